@@ -1,0 +1,48 @@
+"""The topic contract of interfaces.md, in one place (names, ROS types, frame ids).
+
+Used by the bag writer/reader, the offline simulator and the nodes.
+"""
+
+SPEED_REFERENCE = "/drive/speed_reference"
+LOAD_TORQUE = "/drive/load_torque"
+PHASE_CURRENTS = "/motor/phase_currents"
+MOTOR_JOINT_STATE = "/motor/joint_state"
+MOTOR_ROTOR_FLUX = "/motor/rotor_flux"
+VOLTAGE_COMMAND = "/controller/voltage_command"
+PHASE_VOLTAGES = "/inverter/phase_voltages"
+EST_JOINT_STATE = "/estimator/joint_state"
+EST_ROTOR_FLUX = "/estimator/rotor_flux"
+EST_ROTOR_RESISTANCE = "/estimator/rotor_resistance"
+# Project extensions (documented in the README):
+EST_STATOR_CURRENT = "/estimator/stator_current"   # x, y = i_s_hat alpha, beta; z = magnitude
+EST_STATOR_FLUX = "/estimator/stator_flux"         # x, y = psi_s_hat alpha, beta; z = magnitude
+EST_HEALTH = "/estimator/health"                   # diagnostic_msgs/DiagnosticArray, on change
+CLOCK = "/clock"
+
+VECTOR3_STAMPED = "geometry_msgs/msg/Vector3Stamped"
+JOINT_STATE = "sensor_msgs/msg/JointState"
+WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
+DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
+CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+
+TYPES = {
+    SPEED_REFERENCE: JOINT_STATE,
+    LOAD_TORQUE: WRENCH_STAMPED,
+    PHASE_CURRENTS: VECTOR3_STAMPED,
+    MOTOR_JOINT_STATE: JOINT_STATE,
+    MOTOR_ROTOR_FLUX: VECTOR3_STAMPED,
+    VOLTAGE_COMMAND: VECTOR3_STAMPED,
+    PHASE_VOLTAGES: VECTOR3_STAMPED,
+    EST_JOINT_STATE: JOINT_STATE,
+    EST_ROTOR_FLUX: VECTOR3_STAMPED,
+    EST_ROTOR_RESISTANCE: VECTOR3_STAMPED,
+    EST_STATOR_CURRENT: VECTOR3_STAMPED,
+    EST_STATOR_FLUX: VECTOR3_STAMPED,
+    EST_HEALTH: DIAGNOSTIC_ARRAY,
+    CLOCK: CLOCK_TYPE,
+}
+
+# frame_id written in each stamped message: phase quantities "abc", space vectors
+# "alpha_beta", the rotor joint "" (JointState carries the joint name instead).
+FRAME_ABC = "abc"
+FRAME_AB = "alpha_beta"
