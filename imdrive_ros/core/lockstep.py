@@ -1,0 +1,158 @@
+"""The drive's blocks as they exchange data on the wire, and the lock-step order.
+
+Each block takes and returns exactly what its node publishes and subscribes (phase
+quantities as float64 triples, speeds in rad/s, the estimator's rotor flux), so the
+offline simulator (:mod:`imdrive_ros.sim`) and the ROS nodes call the same code with the
+same inputs and produce the same floats.
+
+Sample k closes like this (interfaces.md, Time; one-sample controller delay):
+
+1. plant: publishes the measured currents i_k (and the truth: theta_m, w_m, T_e, psi_r),
+   having integrated [t_{k-1}, t_k) with the applied v_{k-1} and T_L,{k-1};
+2. scenario: publishes w_m_ref,k and T_L,k;
+3. estimator: ``correct(i_k)`` -> estimate k, then ``predict`` over [t_k, t_{k+1}) with
+   the voltage stamped t_k (command v*_k by default; it already has it);
+4. controller: from i_k, w_m_ref,k, the speed feedback (measured w_m,k, or w_m_hat,k when
+   sensorless) and psi_r_hat,k, the command v*_{k+1} (stamped t_{k+1});
+5. inverter: from v*_{k+1} and the measured i_k, the applied v_{k+1};
+6. plant: integrates [t_k, t_{k+1}) with v_k and T_L,k.
+
+With ``controller.delay = 0`` step 4 yields v*_k, step 5 v_k, and step 3's predict runs
+after them. :func:`lockstep_sample` is that order, written once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .dsfoc import DSFOC
+from .inverter import CurrentSensor, Inverter
+from .machine import InductionMachine
+from .observers import CurrentModelObserver, Estimate, make_estimator
+from .params import Params
+from .transforms import ab_to_abc, abc_to_ab
+
+ZERO3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(slots=True)
+class PlantOutput:
+    """What the plant publishes at t_k."""
+
+    i_meas_abc: tuple[float, float, float]   # /motor/phase_currents
+    theta_m: float                            # /motor/joint_state position
+    w_m: float                                # /motor/joint_state velocity
+    T_e: float                                # /motor/joint_state effort
+    psi_r_ab: complex                         # /motor/rotor_flux x, y
+
+
+class PlantBlock:
+    """Machine + phase-current sensors."""
+
+    def __init__(self, params: Params, sensor: CurrentSensor | None = None):
+        self.T_s = params.drive.T_s
+        self.machine = InductionMachine(params.motor, params.drive.plant_substeps)
+        self.sensor = sensor or CurrentSensor()
+
+    def output(self) -> PlantOutput:
+        m = self.machine
+        i_abc = ab_to_abc(m.i_s_ab)
+        return PlantOutput(self.sensor.measure(i_abc), m.theta_m, m.w_m, m.T_e, m.psi_r_ab)
+
+    def advance(self, v_abc: tuple[float, float, float], T_L: float) -> None:
+        self.machine.step(abc_to_ab(*v_abc), T_L, self.T_s)
+
+
+class InverterBlock:
+    """Voltage command -> applied phase voltages (dead-time sign from measured currents)."""
+
+    def __init__(self, params: Params):
+        self.inverter = Inverter(params.inverter, params.drive.T_s)
+
+    def step(self, v_ref_abc, i_meas_abc) -> tuple[float, float, float]:
+        return self.inverter.step(v_ref_abc, i_meas_abc)
+
+
+class EstimatorBlock:
+    """Any estimator of the core behind the wire format."""
+
+    def __init__(self, params: Params, estimator=None):
+        self.estimator = estimator or make_estimator(params)
+        self.needs_speed = self.estimator.needs_speed
+
+    def correct(self, i_meas_abc, w_m_meas: float = float("nan")) -> Estimate:
+        return self.estimator.correct(abc_to_ab(*i_meas_abc), w_m_meas)
+
+    def predict(self, v_abc) -> None:
+        self.estimator.predict(abc_to_ab(*v_abc))
+
+
+class ControllerBlock:
+    """DSFOC on the wire: i_k, w_m_ref, speed feedback, psi_r_hat -> phase-voltage command.
+
+    ``controller.flux_source = internal`` orients on the controller's own current-model
+    observer driven by its speed feedback instead of the estimator's flux.
+    """
+
+    def __init__(self, params: Params):
+        self.dsfoc = DSFOC(params)
+        self.internal = (CurrentModelObserver(params)
+                         if params.controller.flux_source == "internal" else None)
+
+    def step(self, i_meas_abc, w_m_ref: float, w_m_fb: float,
+             psi_r_hat_ab: complex) -> tuple[float, float, float]:
+        i_ab = abc_to_ab(*i_meas_abc)
+        if self.internal is not None:
+            psi_r_hat_ab = self.internal.correct(i_ab, w_m_fb).psi_r_ab
+            self.internal.predict(0j)
+        return self.dsfoc.step_abc(i_meas_abc, i_ab, w_m_ref, w_m_fb, psi_r_hat_ab)
+
+
+@dataclass(slots=True)
+class SampleIO:
+    """Everything stamped t_k that crosses the wire in sample k."""
+
+    plant: PlantOutput
+    w_m_ref: float
+    T_L: float
+    estimate: Estimate
+    v_ref_abc: tuple[float, float, float]   # /controller/voltage_command stamped t_k
+    v_abc: tuple[float, float, float]       # /inverter/phase_voltages stamped t_k
+
+
+class Drive:
+    """The four blocks plus the voltages in flight between samples."""
+
+    def __init__(self, params: Params, sensored: bool, sensor: CurrentSensor | None = None):
+        self.params = params
+        self.sensored = sensored
+        self.delay = params.controller.delay
+        self.use_applied = params.estimator.voltage_source == "applied"
+        self.plant = PlantBlock(params, sensor)
+        self.inverter = InverterBlock(params)
+        self.estimator = EstimatorBlock(params)
+        self.controller = ControllerBlock(params)
+        if self.estimator.needs_speed and not sensored:
+            raise ValueError(f"estimator.type = {params.estimator.type!r} needs the measured "
+                             "speed: it cannot run a sensorless drive")
+        # Voltages stamped t_0: the zero command, and the inverter's answer to it.
+        self.v_ref_next = ZERO3
+        self.v_next = self.inverter.step(ZERO3, ZERO3)
+
+
+def lockstep_sample(drive: Drive, w_m_ref: float, T_L: float) -> SampleIO:
+    """Run sample k of the drive in the contract order (see module docstring)."""
+    out = drive.plant.output()
+    est = drive.estimator.correct(out.i_meas_abc, out.w_m if drive.sensored else float("nan"))
+    w_fb = out.w_m if drive.sensored else est.w_m
+    if drive.delay:
+        v_ref, v = drive.v_ref_next, drive.v_next
+        drive.estimator.predict(v if drive.use_applied else v_ref)
+        drive.v_ref_next = drive.controller.step(out.i_meas_abc, w_m_ref, w_fb, est.psi_r_ab)
+        drive.v_next = drive.inverter.step(drive.v_ref_next, out.i_meas_abc)
+    else:
+        v_ref = drive.controller.step(out.i_meas_abc, w_m_ref, w_fb, est.psi_r_ab)
+        v = drive.inverter.step(v_ref, out.i_meas_abc)
+        drive.estimator.predict(v if drive.use_applied else v_ref)
+    drive.plant.advance(v, T_L)
+    return SampleIO(out, w_m_ref, T_L, est, v_ref, v)

@@ -1,0 +1,123 @@
+"""Induction machine in the stationary alpha-beta frame (design note §1, eq. 1-5).
+
+States: stator current ``i_s_ab``, rotor flux ``psi_r_ab`` (T-model), mechanical speed
+``w_m`` and rotor angle ``theta_m``:
+
+    di_s/dt  = -a1·i_s + c·(eta - j·w_r)·psi_r + b·v_s                    (1)
+    dpsi_r/dt = eta·L_m·i_s - (eta - j·w_r)·psi_r                         (2)
+    T_e      = k_T·Im{conj(psi_r)·i_s}                                    (3)
+    J·dw_m/dt = T_e - T_L - B·w_m                                         (4)
+    psi_s    = (L_m/L_r)·psi_r + sigma·L_s·i_s                            (5)
+
+with b = 1/(sigma L_s), c = L_m/(sigma L_s L_r), a1 = R_s/(sigma L_s) + c·L_m·eta.
+The voltage and the load torque are held constant over a period (zero-order hold);
+the full nonlinear state (electrical and mechanical) is integrated with classical RK4,
+``substeps`` steps per period. Plant parameters may be changed during a run
+(:meth:`InductionMachine.set_param`) to model drift or detuning against the nominal model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+from .errors import ParameterError, check_finite
+from ._kernels import rk4_machine
+from .params import MotorParams
+
+_TWO_PI = 2.0 * math.pi
+
+
+def wrap_angle(theta: float) -> float:
+    """Wrap to [-pi, pi)."""
+    return (theta + math.pi) % _TWO_PI - math.pi
+
+
+class InductionMachine:
+    """The plant: integrates eq. (1)-(4) over one sample period per :meth:`step`."""
+
+    def __init__(self, motor: MotorParams, substeps: int = 1, w_m0: float = 0.0,
+                 theta_m0: float = 0.0):
+        if int(substeps) != substeps or substeps < 1:
+            raise ParameterError(f"drive.plant_substeps = {substeps!r}: must be an integer >= 1")
+        self.substeps = int(substeps)
+        self.nominal = motor
+        self.i_s_ab = 0j
+        self.psi_r_ab = 0j
+        self.w_m = float(w_m0)
+        self.theta_m = float(theta_m0)
+        self._set(motor)
+
+    # ------------------------------------------------------------------ parameters
+    def _set(self, m: MotorParams) -> None:
+        self.par = m
+        sLs = m.sigma_L_s
+        self._b = 1.0 / sLs
+        self._c = m.L_m / (sLs * m.L_r)
+        self._eta = m.R_r / m.L_r
+        self._a1 = m.R_s / sLs + self._c * m.L_m * self._eta
+        self._etaLm = self._eta * m.L_m
+        self._kT = m.k_T
+        self._np = m.n_p
+        self._invJ = 1.0 / m.J
+        self._B = m.B
+
+    def set_param(self, name: str, value: float) -> None:
+        """Change one plant parameter (R_s, R_r, L_s, L_r, L_m, J, B) from now on.
+
+        Validated like the motor data. The states (i_s, psi_r) are kept, i.e. a change of
+        an inductance is a change of the circuit, not of the stored flux.
+        """
+        if name not in ("R_s", "R_r", "L_s", "L_r", "L_m", "J", "B"):
+            raise ParameterError(f"plant parameter {name!r}: not a changeable machine parameter")
+        self._set(replace(self.par, **{name: float(value)}))
+
+    # ------------------------------------------------------------------ outputs
+    @property
+    def T_e(self) -> float:
+        """Air-gap torque, eq. (3)."""
+        p, i = self.psi_r_ab, self.i_s_ab
+        return self._kT * (p.real * i.imag - p.imag * i.real)
+
+    @property
+    def psi_s_ab(self) -> complex:
+        """Stator flux, eq. (5)."""
+        m = self.par
+        return m.L_m / m.L_r * self.psi_r_ab + m.sigma_L_s * self.i_s_ab
+
+    @property
+    def i_r_ab(self) -> complex:
+        """Rotor current from psi_r = L_m i_s + L_r i_r."""
+        m = self.par
+        return (self.psi_r_ab - m.L_m * self.i_s_ab) / m.L_r
+
+    # ------------------------------------------------------------------ dynamics
+    def rhs(self, i_s: complex, psi_r: complex, w_m: float, v_s_ab: complex,
+            T_L: float) -> tuple[complex, complex, float]:
+        """Right-hand side of eq. (1), (2), (4)."""
+        k = complex(self._eta, -self._np * w_m) * psi_r
+        di = -self._a1 * i_s + self._c * k + self._b * v_s_ab
+        dpsi = self._etaLm * i_s - k
+        T_e = self._kT * (psi_r.real * i_s.imag - psi_r.imag * i_s.real)
+        dw = (T_e - T_L - self._B * w_m) * self._invJ
+        return di, dpsi, dw
+
+    def step(self, v_s_ab: complex, T_L: float, T_s: float, kernel=rk4_machine) -> None:
+        """Advance the state by T_s with v_s_ab and T_L held (RK4, ``substeps`` times).
+
+        ``kernel`` is the compiled :func:`._kernels.rk4_machine` when numba is available
+        (about 10x faster than CPython here); ``rk4_machine_py`` is its Python source.
+        """
+        if not math.isfinite(v_s_ab.real + v_s_ab.imag + T_L):
+            check_finite("plant input v_s_ab", v_s_ab.real, v_s_ab.imag)
+            check_finite("plant input T_L", T_L)
+        i, p, w, th = kernel(self.i_s_ab, self.psi_r_ab, self.w_m, self.theta_m, v_s_ab,
+                             T_L, T_s / self.substeps, self.substeps, self._eta,
+                             float(self._np), self._a1, self._c, self._etaLm, self._kT,
+                             self._invJ, self._B, self._b)
+        if not (abs(i) < 1e6 and abs(p) < 1e6 and abs(w) < 1e6):
+            raise FloatingPointError(
+                f"plant state diverged (|i_s| = {abs(i):.3g} A, |psi_r| = {abs(p):.3g} Wb, "
+                f"w_m = {w:.3g} rad/s): check parameters and T_s")
+        self.i_s_ab, self.psi_r_ab, self.w_m = i, p, w
+        self.theta_m = wrap_angle(th)

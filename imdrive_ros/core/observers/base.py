@@ -1,0 +1,79 @@
+"""The estimator interface shared by every observer of the project.
+
+Each sample k an estimator is called in the order of design note §3.6:
+
+1. ``correct(i_s_ab, w_m_meas)``: take the measurement of sample k (the measured stator
+   current; the measured speed, ``nan`` when the drive has no sensor, used only by
+   estimators whose ``needs_speed`` is true) and return the sample-k :class:`Estimate`;
+2. (the controller runs, using the estimate);
+3. ``predict(v_s_ab)``: advance the internal state over [t_k, t_{k+1}) with the voltage
+   stamped t_k (commanded or applied, per ``estimator.voltage_source``).
+
+The same two calls run in the offline simulator, the estimator node and the offline
+comparison. :class:`Estimate` is what the estimator topics carry.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+
+@dataclass(slots=True)
+class Estimate:
+    """Sample-k estimate (SI units; space vectors alpha-beta, peak-valued)."""
+
+    w_m: float            # estimated mechanical speed w_m_hat, rad/s
+    theta_m: float        # integral of w_m_hat from the start, wrapped to [-pi, pi)
+    T_e: float            # estimated torque T_e_hat, N m
+    psi_r_ab: complex     # rotor flux psi_r_hat, Wb
+    i_s_ab: complex       # stator current i_s_hat, A
+    i_r_ab: complex       # rotor current i_r_hat, A
+    psi_s_ab: complex     # stator flux psi_s_hat, Wb
+    R_r: float            # rotor resistance R_r_hat (nominal when not adapted), ohm
+    gate_open: bool       # adaptation gate (§3.6): adaptive states run only while open
+    health: str           # "ok" or why states are frozen
+
+
+class Estimator(Protocol):
+    name: str
+    needs_speed: bool     # true: uses the measured speed (sensored observers only)
+
+    def correct(self, i_s_ab: complex, w_m_meas: float) -> Estimate: ...
+
+    def predict(self, v_s_ab: complex) -> None: ...
+
+
+class AdaptationGate:
+    """Gate of §3.6: open while |psi_r_hat| > level (with hysteresis) has held ``hold`` s.
+
+    The level is relative to the nominal rotor flux, so a drive run at a lower flux
+    reference than ours still adapts.
+    """
+
+    def __init__(self, psi_r_nom: float, ratio: float, hysteresis: float, hold: float,
+                 T_s: float):
+        self.on_level = ratio * psi_r_nom
+        self.off_level = ratio * psi_r_nom * (1.0 - hysteresis)
+        self.hold_samples = int(round(hold / T_s))
+        self.count = 0
+        self.open = False
+        self.reason = "magnetising: |psi_r_hat| below the gate"
+
+    def update(self, psi_abs: float) -> bool:
+        if self.open:
+            if psi_abs < self.off_level:
+                self.open = False
+                self.count = 0
+                self.reason = (f"gate closed: |psi_r_hat| = {psi_abs:.3f} Wb fell below "
+                               f"{self.off_level:.3f} Wb")
+        elif psi_abs > self.on_level:
+            self.count += 1
+            if self.count >= self.hold_samples:
+                self.open = True
+                self.reason = "ok"
+            else:
+                self.reason = "gate hold: waiting for the flux to stay above the gate"
+        else:
+            self.count = 0
+        return self.open

@@ -1,0 +1,355 @@
+"""Test scenarios: speed reference, load torque, plant deviations, sensor errors, windows.
+
+A scenario file ``config/scenarios/<ID>.yaml`` holds one mapping ``scenario:`` with
+
+- ``name``, ``description``: the id and what the run tests.
+- ``t_end`` (s): run length from the start of magnetisation, t = 0.
+- ``units``: ``{speed: rpm | rad/s | pu, torque: N*m | pu}`` (default rpm and N*m); ``pu``
+  is per unit of ``motor.n_rated`` (rpm) and ``motor.T_rated`` (N*m).
+- ``speed_reference``, ``load_torque``: breakpoints ``[t, value]``, the first at t = 0,
+  times non-decreasing, linear in between, held after the last. Two breakpoints with the
+  same time make a step; the later value applies from that time on (right-continuous).
+  T_L > 0 opposes positive rotation; the value stamped t_k holds over [t_k, t_{k+1}).
+- ``plant_events``: ``{t, param, scale, ramp}``: from t on the plant's ``param`` (R_s, R_r,
+  L_s, L_r, L_m, J, B) moves linearly over ``ramp`` s (0 = a step) from its present scale to
+  ``nominal * scale``. The controller and estimators keep the nominal model.
+- ``sensor``: ``{noise_std (A), offset [a, b, c] (A), quantum (A, 0 = none), seed}`` per phase.
+- ``windows``: named steady windows ``{name, t0, t1}`` (s) for the metrics.
+- ``load_steps``: load-step times (s) for dip/recovery metrics; default: the steps of
+  ``load_torque`` that increase |T_L|.
+
+Samples are k = 0..N-1 at t_k = k*round(T_s*1e9) ns, t_end included; every comparison of a
+sample time with a breakpoint is done in integer nanoseconds, so breakpoints are exact.
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from imdrive_ros.core.errors import ParameterError
+
+PLANT_PARAMS = ("R_s", "R_r", "L_s", "L_r", "L_m", "J", "B")
+SPEED_UNITS = ("rpm", "rad/s", "pu")
+TORQUE_UNITS = ("N*m", "pu")
+_KEYS = ("name", "description", "t_end", "units", "speed_reference", "load_torque",
+         "plant_events", "sensor", "windows", "load_steps")
+_RPM = 2.0 * math.pi / 60.0
+
+
+@dataclass(frozen=True)
+class PlantEvent:
+    """From ``t`` the plant's ``param`` moves to nominal*``scale`` linearly over ``ramp`` s."""
+    t: float
+    param: str
+    scale: float
+    ramp: float = 0.0
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """Phase-current sensor errors (A): Gaussian noise, per-phase offset, quantisation step."""
+    noise_std: float
+    offset: tuple[float, float, float]
+    quantum: float
+    seed: int
+
+
+@dataclass(frozen=True)
+class Window:
+    """A named steady window [t0, t1] (s) over which the metrics average."""
+    name: str
+    t0: float
+    t1: float
+
+
+def _ns(t: float) -> int:
+    return int(round(t * 1e9))
+
+
+def _dt_ns(T_s: float) -> int:
+    if not (isinstance(T_s, (int, float)) and math.isfinite(T_s) and T_s > 0):
+        raise ParameterError(f"drive.T_s = {T_s!r}: must be a finite number > 0")
+    dt = int(round(T_s * 1e9))
+    if dt <= 0:
+        raise ParameterError(f"drive.T_s = {T_s!r}: must be at least 1 ns")
+    return dt
+
+
+def _eval_pwl(bp_ns: np.ndarray, bp_v: np.ndarray, t_ns: np.ndarray) -> np.ndarray:
+    """Piecewise-linear, right-continuous at steps, held after the last breakpoint."""
+    i = np.searchsorted(bp_ns, t_ns, side="right") - 1  # last breakpoint at or before t
+    i = np.clip(i, 0, len(bp_ns) - 1)
+    j = np.minimum(i + 1, len(bp_ns) - 1)
+    span = (bp_ns[j] - bp_ns[i]).astype(np.float64)
+    frac = np.zeros(len(t_ns))
+    ok = span > 0  # j > i and t < bp[j] (bp[i] is the last <= t), so bp[j] > bp[i]
+    frac[ok] = (t_ns[ok] - bp_ns[i[ok]]).astype(np.float64) / span[ok]
+    return bp_v[i] + (bp_v[j] - bp_v[i]) * frac
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario in SI units (rad/s mechanical, N*m, s). See the module docstring."""
+    name: str
+    description: str
+    t_end: float
+    speed_ref: tuple[tuple[float, float], ...]
+    load_torque: tuple[tuple[float, float], ...]
+    plant_events: tuple[PlantEvent, ...]
+    sensor: SensorSpec
+    windows: tuple[Window, ...]
+    load_steps: tuple[float, ...]
+    text: str
+    source: str
+
+    def n_samples(self, T_s: float) -> int:
+        """Number of samples k = 0..N-1 (t_end included)."""
+        _dt_ns(T_s)
+        return int(round(self.t_end / T_s)) + 1
+
+    def sample_times_ns(self, T_s: float) -> np.ndarray:
+        """Sample stamps t_k = k*round(T_s*1e9) ns (int64)."""
+        return np.arange(self.n_samples(T_s), dtype=np.int64) * np.int64(_dt_ns(T_s))
+
+    def _samples(self, bps, T_s: float) -> np.ndarray:
+        bp_ns = np.array([_ns(t) for t, _ in bps], dtype=np.int64)
+        bp_v = np.array([v for _, v in bps], dtype=np.float64)
+        return _eval_pwl(bp_ns, bp_v, self.sample_times_ns(T_s))
+
+    def speed_reference_samples(self, T_s: float) -> np.ndarray:
+        """Mechanical speed reference w_m_ref (rad/s) at every t_k."""
+        return self._samples(self.speed_ref, T_s)
+
+    def load_torque_samples(self, T_s: float) -> np.ndarray:
+        """Load torque T_L (N*m) at every t_k; it holds over [t_k, t_{k+1})."""
+        return self._samples(self.load_torque, T_s)
+
+    def plant_scale_samples(self, param: str, T_s: float) -> np.ndarray | None:
+        """Plant/nominal ratio of ``param`` at every t_k, or None if no event touches it."""
+        if param not in PLANT_PARAMS:
+            raise ParameterError(f"param = {param!r}: must be one of {', '.join(PLANT_PARAMS)}")
+        evs = sorted((e for e in self.plant_events if e.param == param), key=lambda e: e.t)
+        if not evs:
+            return None
+        bp = [(0, 1.0)]  # (ns, scale)
+        for e in evs:
+            t0 = _ns(e.t)
+            ns = np.array([b[0] for b in bp], dtype=np.int64)
+            now = float(_eval_pwl(ns, np.array([b[1] for b in bp]), np.array([t0]))[0])
+            bp = [b for b in bp if b[0] < t0] + [(t0, now), (t0 + _ns(e.ramp), e.scale)]
+        return _eval_pwl(np.array([b[0] for b in bp], dtype=np.int64),
+                         np.array([b[1] for b in bp], dtype=np.float64), self.sample_times_ns(T_s))
+
+
+# ---------------------------------------------------------------- parsing and validation
+
+def _num(field: str, v) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        hint = ""
+        if isinstance(v, str):
+            try:
+                float(v)
+                hint = " (write floats with a dot, e.g. 1.0e-4: YAML 1.1 reads 1e-4 as a string)"
+            except ValueError:
+                pass
+        raise ParameterError(f"{field} = {v!r}: must be a number{hint}")
+    if not math.isfinite(v):
+        raise ParameterError(f"{field} = {v!r}: must be finite")
+    return float(v)
+
+
+def _mapping(field: str, v, known: tuple[str, ...]) -> dict:
+    if not isinstance(v, dict):
+        raise ParameterError(f"{field} = {v!r}: must be a mapping with keys {', '.join(known)}")
+    bad = [k for k in v if k not in known]
+    if bad:
+        raise ParameterError(f"{field}.{bad[0]} = {v[bad[0]]!r}: unknown key; known keys: "
+                             f"{', '.join(known)}")
+    return v
+
+
+def _list(field: str, v) -> list:
+    if not isinstance(v, list):
+        raise ParameterError(f"{field} = {v!r}: must be a list")
+    return v
+
+
+def _breakpoints(field: str, raw, scale: float) -> tuple[tuple[float, float], ...]:
+    raw = _list(field, raw)
+    if not raw:
+        raise ParameterError(f"{field} = []: needs at least one breakpoint [0.0, value]")
+    out = []
+    for i, bp in enumerate(raw):
+        f = f"{field}[{i}]"
+        if not (isinstance(bp, list) and len(bp) == 2):
+            raise ParameterError(f"{f} = {bp!r}: must be a pair [t (s), value]")
+        try:
+            t, v = _num(f, bp[0]), _num(f, bp[1])
+        except ParameterError as exc:  # report the whole pair
+            raise ParameterError(f"{f} = {bp!r}: {str(exc).split(': ', 1)[1]}") from None
+        if i == 0 and t != 0.0:
+            raise ParameterError(f"{f} = {bp!r}: the first breakpoint must be at t = 0.0")
+        if out and _ns(t) < _ns(out[-1][0]):
+            raise ParameterError(f"{f} = {bp!r}: breakpoint times must not decrease")
+        if len(out) >= 2 and _ns(t) == _ns(out[-1][0]) == _ns(out[-2][0]):
+            raise ParameterError(f"{f} = {bp!r}: at most two breakpoints may share a time (a step)")
+        out.append((t, v * scale))
+    return tuple(out)
+
+
+def _in_range(field: str, t: float, t_end: float) -> float:
+    if not 0.0 <= t <= t_end:
+        raise ParameterError(f"{field} = {t!r}: must be within [0, t_end = {t_end}]")
+    return t
+
+
+def parse_scenario(text: str, *, n_rated_rpm: float, T_rated: float,
+                   source: str = "<string>") -> Scenario:
+    """Parse and validate scenario YAML text; values are converted to SI."""
+    for f, v in (("motor.n_rated", n_rated_rpm), ("motor.T_rated", T_rated)):
+        if _num(f, v) <= 0:
+            raise ParameterError(f"{f} = {v!r}: must be > 0")
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ParameterError(f"scenario file = {source}: not valid YAML: {exc}") from None
+    doc = _mapping(f"top level of {source}", doc, ("scenario",))
+    if "scenario" not in doc:
+        raise ParameterError(f"scenario = (missing) in {source}: the file needs a 'scenario:' mapping")
+    s = _mapping("scenario", doc["scenario"], _KEYS)
+    for k in ("t_end", "speed_reference"):
+        if k not in s:
+            raise ParameterError(f"scenario.{k} = (missing): required key")
+
+    name = s.get("name", Path(source).stem)
+    desc = s.get("description", "")
+    if not isinstance(name, str) or not name:
+        raise ParameterError(f"scenario.name = {name!r}: must be a non-empty string")
+    if not isinstance(desc, str):
+        raise ParameterError(f"scenario.description = {desc!r}: must be a string")
+    t_end = _num("scenario.t_end", s["t_end"])
+    if t_end <= 0:
+        raise ParameterError(f"scenario.t_end = {t_end!r}: must be > 0")
+
+    units = _mapping("scenario.units", s.get("units", {}), ("speed", "torque"))
+    su, tu = units.get("speed", "rpm"), units.get("torque", "N*m")
+    if su not in SPEED_UNITS:
+        raise ParameterError(f"scenario.units.speed = {su!r}: must be one of {', '.join(SPEED_UNITS)}")
+    if tu not in TORQUE_UNITS:
+        raise ParameterError(f"scenario.units.torque = {tu!r}: must be one of {', '.join(TORQUE_UNITS)}")
+    w_scale = {"rpm": _RPM, "rad/s": 1.0, "pu": n_rated_rpm * _RPM}[su]
+    t_scale = T_rated if tu == "pu" else 1.0
+    speed = _breakpoints("scenario.speed_reference", s["speed_reference"], w_scale)
+    load = _breakpoints("scenario.load_torque", s.get("load_torque", [[0.0, 0.0]]), t_scale)
+
+    events = []
+    for i, e in enumerate(_list("scenario.plant_events", s.get("plant_events", []))):
+        f = f"scenario.plant_events[{i}]"
+        e = _mapping(f, e, ("t", "param", "scale", "ramp"))
+        for k in ("t", "param", "scale"):
+            if k not in e:
+                raise ParameterError(f"{f}.{k} = (missing): required key")
+        if e["param"] not in PLANT_PARAMS:
+            raise ParameterError(f"{f}.param = {e['param']!r}: must be one of {', '.join(PLANT_PARAMS)}")
+        t = _in_range(f"{f}.t", _num(f"{f}.t", e["t"]), t_end)
+        sc, rp = _num(f"{f}.scale", e["scale"]), _num(f"{f}.ramp", e.get("ramp", 0.0))
+        if sc <= 0:
+            raise ParameterError(f"{f}.scale = {sc!r}: must be > 0")
+        if rp < 0:
+            raise ParameterError(f"{f}.ramp = {rp!r}: must be >= 0")
+        events.append(PlantEvent(t, e["param"], sc, rp))
+
+    sr = _mapping("scenario.sensor", s.get("sensor", {}), ("noise_std", "offset", "quantum", "seed"))
+    noise = _num("scenario.sensor.noise_std", sr.get("noise_std", 0.0))
+    quantum = _num("scenario.sensor.quantum", sr.get("quantum", 0.0))
+    for k, v in (("noise_std", noise), ("quantum", quantum)):
+        if v < 0:
+            raise ParameterError(f"scenario.sensor.{k} = {v!r}: must be >= 0")
+    off = sr.get("offset", [0.0, 0.0, 0.0])
+    if not (isinstance(off, list) and len(off) == 3):
+        raise ParameterError(f"scenario.sensor.offset = {off!r}: must be a list of 3 numbers (A)")
+    off = tuple(_num(f"scenario.sensor.offset[{i}]", v) for i, v in enumerate(off))
+    seed = sr.get("seed", 1)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ParameterError(f"scenario.sensor.seed = {seed!r}: must be a non-negative integer")
+
+    windows, names = [], set()
+    for i, w in enumerate(_list("scenario.windows", s.get("windows", []))):
+        f = f"scenario.windows[{i}]"
+        w = _mapping(f, w, ("name", "t0", "t1"))
+        for k in ("name", "t0", "t1"):
+            if k not in w:
+                raise ParameterError(f"{f}.{k} = (missing): required key")
+        if not isinstance(w["name"], str) or not w["name"] or w["name"] in names:
+            raise ParameterError(f"{f}.name = {w['name']!r}: must be a non-empty, unique string")
+        names.add(w["name"])
+        t0 = _in_range(f"{f}.t0", _num(f"{f}.t0", w["t0"]), t_end)
+        t1 = _in_range(f"{f}.t1", _num(f"{f}.t1", w["t1"]), t_end)
+        if not t0 < t1:
+            raise ParameterError(f"{f} = {w!r}: t0 must be < t1")
+        windows.append(Window(w["name"], t0, t1))
+
+    if "load_steps" in s:
+        steps = tuple(_in_range(f"scenario.load_steps[{i}]", _num(f"scenario.load_steps[{i}]", t), t_end)
+                      for i, t in enumerate(_list("scenario.load_steps", s["load_steps"])))
+    else:
+        steps = tuple(b[0] for a, b in zip(load, load[1:])
+                      if _ns(a[0]) == _ns(b[0]) and abs(b[1]) > abs(a[1]) and b[0] <= t_end)
+
+    return Scenario(name, desc, t_end, speed, load, tuple(events),
+                    SensorSpec(noise, off, quantum, seed), tuple(windows), steps, text, source)
+
+
+# ---------------------------------------------------------------- files
+
+def default_config_dir() -> Path:
+    """$IMDRIVE_CONFIG_DIR, else the repository's config/, else an installed share dir.
+
+    Installed (pip or colcon) the files sit in ``<prefix>/share/imdrive_ros/config``; the
+    prefix is found by walking up from this file (colcon: ``install/imdrive_ros``), so the
+    core needs no ament index.
+    """
+    env = os.environ.get("IMDRIVE_CONFIG_DIR")
+    if env:
+        return Path(env)
+    here = Path(__file__).resolve()
+    tried = [here.parents[2] / "config"]
+    tried += [d / "share" / "imdrive_ros" / "config" for d in here.parents[2:7]]
+    tried.append(Path(sys.prefix) / "share" / "imdrive_ros" / "config")
+    for p in tried:
+        if (p / "seed_motor.yaml").is_file():
+            return p
+    raise ParameterError(f"config_dir = (not found; tried {', '.join(map(str, tried))}): "
+                         "set IMDRIVE_CONFIG_DIR")
+
+
+def list_scenarios(config_dir=None) -> list[str]:
+    """Ids (file stems) of the scenario files in ``<config_dir>/scenarios``."""
+    d = Path(config_dir if config_dir is not None else default_config_dir()) / "scenarios"
+    return sorted((p.stem for p in d.glob("*.yaml")), key=str.lower) if d.is_dir() else []
+
+
+def load_scenario(name_or_path, *, n_rated_rpm: float, T_rated: float, config_dir=None) -> Scenario:
+    """Load a scenario by id ("S1", "s5a": case-insensitive) or by file path."""
+    s = str(name_or_path)
+    p = Path(s)
+    if not (isinstance(name_or_path, Path) or p.suffix in (".yaml", ".yml") or os.sep in s
+            or "/" in s or p.is_file()):
+        cdir = Path(config_dir if config_dir is not None else default_config_dir())
+        ids = list_scenarios(cdir)
+        match = [i for i in ids if i.lower() == s.lower()]
+        if not match:
+            raise ParameterError(f"scenario = {s!r}: unknown id; available in {cdir / 'scenarios'}: "
+                                 f"{', '.join(ids) or '(none)'}")
+        p = cdir / "scenarios" / f"{match[0]}.yaml"
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ParameterError(f"scenario file = {str(p)!r}: cannot be read ({exc.strerror})") from None
+    return parse_scenario(text, n_rated_rpm=n_rated_rpm, T_rated=T_rated, source=str(p))

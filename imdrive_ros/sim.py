@@ -1,0 +1,126 @@
+"""Offline closed loop: plant, inverter, controller and estimator in one process.
+
+It runs :func:`imdrive_ros.core.lockstep.lockstep_sample` once per sample (the order the
+ROS network follows) and records what crosses the wire, stamped k·round(T_s·1e9) ns. It is
+the reference a network run must reproduce bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .core.inverter import CurrentSensor
+from .core.lockstep import Drive, lockstep_sample
+from .core.params import Params
+from .core.scenario import Scenario
+
+
+@dataclass
+class SimResult:
+    """Per-sample arrays (index k), the inputs of the run and its wall time."""
+
+    params: Params
+    scenario: Scenario
+    sensored: bool
+    t_ns: np.ndarray
+    signals: dict[str, np.ndarray] = field(default_factory=dict)
+    health: list[tuple[int, bool, str]] = field(default_factory=list)  # (k, gate_open, reason) on change
+    wall_s: float = 0.0
+    error: str | None = None          # set when the run stopped early (data kept up to there)
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.t_ns * 1e-9
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.signals[name]
+
+    @property
+    def n(self) -> int:
+        return len(self.t_ns)
+
+
+# Columns recorded per sample: name -> function of (SampleIO, controller) -> float.
+_COLUMNS = (
+    "i_a", "i_b", "i_c", "theta_m", "w_m", "T_e", "psi_r_a", "psi_r_b",
+    "w_m_ref", "T_L", "v_ref_a", "v_ref_b", "v_ref_c", "v_a", "v_b", "v_c",
+    "w_m_hat", "theta_m_hat", "T_e_hat", "psi_r_hat_a", "psi_r_hat_b",
+    "i_s_hat_a", "i_s_hat_b", "psi_s_hat_a", "psi_s_hat_b", "R_r_hat",
+    # controller telemetry (not on the wire)
+    "psi_s_abs", "psi_s_ref", "T_ref", "i_d_ref", "i_q_ref", "i_d", "i_q", "w_e_hat",
+)
+
+
+def _row(io, ctl) -> tuple:
+    p, e = io.plant, io.estimate
+    return (*p.i_meas_abc, p.theta_m, p.w_m, p.T_e, p.psi_r_ab.real, p.psi_r_ab.imag,
+            io.w_m_ref, io.T_L, *io.v_ref_abc, *io.v_abc,
+            e.w_m, e.theta_m, e.T_e, e.psi_r_ab.real, e.psi_r_ab.imag,
+            e.i_s_ab.real, e.i_s_ab.imag, e.psi_s_ab.real, e.psi_s_ab.imag, e.R_r,
+            ctl.psi_s_abs, ctl.psi_s_ref, ctl.T_ref, ctl.i_dq_ref.real, ctl.i_dq_ref.imag,
+            ctl.i_dq.real, ctl.i_dq.imag, ctl.w_e)
+
+
+def simulate(params: Params, scenario: Scenario, sensored: bool = True,
+             progress=None, drive: Drive | None = None) -> SimResult:
+    """Run ``scenario``. ``progress(k, n)`` is called every 1000 samples.
+
+    A run that fails part-way (non-finite signal, diverged plant) keeps the samples
+    computed so far; the error text is in ``result.error``.
+    """
+    T_s = params.drive.T_s
+    n = scenario.n_samples(T_s)
+    t_ns = scenario.sample_times_ns(T_s)
+    w_ref = scenario.speed_reference_samples(T_s).tolist()
+    T_L = scenario.load_torque_samples(T_s).tolist()
+    s = scenario.sensor
+    if drive is None:
+        drive = Drive(params, sensored,
+                      CurrentSensor(s.noise_std, s.offset, s.quantum, s.seed))
+    machine = drive.plant.machine
+    nominal = params.motor
+    events: dict[int, list[tuple[str, float]]] = {}
+    for name in ("R_s", "R_r", "L_s", "L_r", "L_m", "J", "B"):
+        scale = scenario.plant_scale_samples(name, T_s)
+        if scale is None:
+            continue
+        change = np.flatnonzero(np.diff(scale, prepend=1.0) != 0.0)
+        base = getattr(nominal, name)
+        for k in change.tolist():
+            events.setdefault(k, []).append((name, base * float(scale[k])))
+    ctl = drive.controller.dsfoc
+    rows = []
+    health: list[tuple[int, bool, str]] = []
+    last_health = None
+    error = None
+    t0 = time.perf_counter()
+    for k in range(n):
+        try:
+            for name, value in events.get(k, ()):
+                machine.set_param(name, value)
+            io = lockstep_sample(drive, w_ref[k], T_L[k])
+        except (ValueError, FloatingPointError) as exc:
+            error = f"sample {k} (t = {k * T_s:.4f} s): {exc}"
+            break
+        rows.append(_row(io, ctl))
+        h = (io.estimate.gate_open, io.estimate.health)
+        if h != last_health:
+            health.append((k, *h))
+            last_health = h
+        if progress is not None and k % 1000 == 0:
+            progress(k, n)
+    wall = time.perf_counter() - t0
+    if progress is not None:
+        progress(len(rows), n)
+    data = np.array(rows, dtype=np.float64).reshape(len(rows), len(_COLUMNS))
+    signals = {name: data[:, j] for j, name in enumerate(_COLUMNS)}
+    return SimResult(params, scenario, sensored, t_ns[: len(rows)], signals, health, wall, error)
+
+
+def rpm(w: np.ndarray | float):
+    """rad/s (mechanical) -> rpm."""
+    return np.asarray(w) * (30.0 / math.pi)

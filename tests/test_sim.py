@@ -1,0 +1,255 @@
+"""Offline simulator: lock-step order, recorded bag against the contract, 2.2 kW motor,
+failures that keep data, the CLI."""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from imdrive_ros import topics as T
+from imdrive_ros.bag import read_bag
+from imdrive_ros.cli import main as cli_main
+from imdrive_ros.core.lockstep import Drive
+from imdrive_ros.core.params import Params, load_params, parse_params_text
+from imdrive_ros.core.scenario import load_scenario, parse_scenario
+from imdrive_ros.recording import write_sim_bag
+from imdrive_ros.sim import simulate
+
+REPO = Path(__file__).resolve().parents[1]
+RPM = 30.0 / math.pi
+SHORT = """scenario:
+  name: short
+  description: "short S1-like run for bag tests"
+  t_end: 0.5
+  speed_reference: [[0.0, 0.0], [0.3, 0.0], [0.5, 300.0]]
+  load_torque: [[0.0, 0.0], [0.45, 0.0], [0.45, 3.0]]
+  sensor: {noise_std: 0.02, offset: [0.0, 0.0, 0.0], quantum: 0.0, seed: 7}
+  windows:
+    - {name: ramp, t0: 0.35, t1: 0.5}
+"""
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_params()
+
+
+@pytest.fixture(scope="module")
+def short_run(params):
+    sc = parse_scenario(SHORT, n_rated_rpm=1440.0, T_rated=7.2, source="short")
+    return simulate(params, sc, sensored=True)
+
+
+@pytest.fixture(scope="module")
+def short_bag(short_run, tmp_path_factory):
+    path = tmp_path_factory.mktemp("bags") / "short"
+    counts = write_sim_bag(short_run, path)
+    return path, counts
+
+
+LOCKSTEP = [T.PHASE_CURRENTS, T.MOTOR_JOINT_STATE, T.MOTOR_ROTOR_FLUX, T.SPEED_REFERENCE,
+            T.LOAD_TORQUE, T.VOLTAGE_COMMAND, T.PHASE_VOLTAGES, T.EST_JOINT_STATE,
+            T.EST_ROTOR_FLUX, T.EST_ROTOR_RESISTANCE]
+
+
+def test_bag_holds_every_sample_with_integer_ns_stamps(short_run, short_bag):
+    path, counts = short_bag
+    n = short_run.n
+    assert n == 5001
+    data = read_bag(path)
+    want = np.arange(n, dtype=np.int64) * 100_000
+    for topic in LOCKSTEP:
+        td = data.topics[topic]
+        assert counts[topic] == n, topic
+        assert np.array_equal(td.t_ns, want), topic
+        assert np.array_equal(td.log_ns, want), topic
+        assert td.msgtype == T.TYPES[topic]
+
+
+def test_bag_values_equal_the_simulated_floats_bit_for_bit(short_run, short_bag):
+    data = read_bag(short_bag[0])
+    s = short_run.signals
+    i = data.topics[T.PHASE_CURRENTS].fields
+    assert np.array_equal(i["x"], s["i_a"]) and np.array_equal(i["z"], s["i_c"])
+    v = data.topics[T.VOLTAGE_COMMAND].fields
+    assert np.array_equal(v["y"], s["v_ref_b"])
+    js = data.topics[T.MOTOR_JOINT_STATE].fields
+    assert np.array_equal(js["velocity"], s["w_m"])
+    assert np.array_equal(js["effort"], s["T_e"])
+    assert np.array_equal(data.topics[T.SPEED_REFERENCE].fields["velocity"], s["w_m_ref"])
+    assert np.array_equal(data.topics[T.LOAD_TORQUE].fields["torque_z"], s["T_L"])
+    ef = data.topics[T.EST_ROTOR_FLUX].fields
+    assert np.array_equal(ef["x"], s["psi_r_hat_a"])
+    assert np.allclose(ef["z"], np.hypot(s["psi_r_hat_a"], s["psi_r_hat_b"]), rtol=1e-15)
+
+
+def test_bag_is_self_describing(short_run, short_bag, params):
+    path = short_bag[0]
+    data = read_bag(path)
+    assert Params.from_flat(parse_params_text(data.params_text)) == params
+    assert data.scenario_text == SHORT
+    meta = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
+    start_copy = yaml.safe_load((path / "imdrive.yaml").read_text())
+    assert start_copy["imdrive.params"] == data.params_text
+    assert start_copy["imdrive.scenario"] == SHORT
+
+
+def test_bag_reads_back_with_the_independent_mcap_ros2_reader(short_run, short_bag):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    mcaps = list(short_bag[0].glob("*.mcap"))
+    counts: dict[str, int] = {}
+    first_v = None
+    with open(mcaps[0], "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, msg in reader.iter_decoded_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == T.PHASE_VOLTAGES and first_v is None and message.log_time > 0:
+                first_v = (message.log_time, msg.vector.x, msg.header.stamp.nanosec)
+            if channel.topic == T.SPEED_REFERENCE and message.log_time == 0:
+                assert list(msg.name) == ["rotor"] and len(msg.position) == 0
+    for topic in LOCKSTEP:
+        assert counts[topic] == short_run.n
+    assert first_v == (100_000, short_run["v_a"][1], 100_000)
+
+
+def test_check_bag_tool_accepts_the_bag_if_available(short_bag):
+    tool = REPO.parent / "shared" / "tools" / "check_bag.py"
+    if not tool.is_file():
+        pytest.skip("shared/tools/check_bag.py not present in this checkout")
+    out = subprocess.run([sys.executable, str(tool), str(short_bag[0])], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "ERROR" not in out.stdout
+
+
+def test_lockstep_timing_one_sample_delay(short_run, params):
+    """The command stamped t_0 is zero; the applied voltage stamped t_k is what the plant
+    integrated over [t_k, t_k+1): re-integrating the plant with the recorded voltages from
+    the start reproduces the recorded speed exactly."""
+    s = short_run.signals
+    assert s["v_ref_a"][0] == s["v_ref_b"][0] == s["v_ref_c"][0] == 0.0
+    from imdrive_ros.core.machine import InductionMachine
+    from imdrive_ros.core.transforms import abc_to_ab
+
+    m = InductionMachine(params.motor)
+    for k in range(2000):
+        assert m.w_m == s["w_m"][k]
+        m.step(abc_to_ab(s["v_a"][k], s["v_b"][k], s["v_c"][k]), s["T_L"][k], params.drive.T_s)
+
+
+def test_sensor_noise_is_seeded_and_reproducible(short_run, params):
+    again = simulate(params, short_run.scenario, sensored=True)
+    assert np.array_equal(again["i_a"], short_run["i_a"])
+    assert np.array_equal(again["w_m"], short_run["w_m"])
+
+
+def test_2p2kw_motor_per_unit_s1_reaches_rated_speed_and_torque():
+    p = load_params(REPO / "config" / "motor_2p2kw.yaml")
+    sc = load_scenario("S1pu", n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
+    r = simulate(p, sc, sensored=True)
+    assert r.error is None
+    t = r.t
+    for w in sc.windows:
+        m = (t >= w.t0) & (t <= w.t1)
+        assert np.mean(r["w_m"][m]) * RPM == pytest.approx(p.motor.n_rated, rel=0.005), w.name
+    loaded = [w for w in sc.windows if "loaded" in w.name][0]
+    m = (t >= loaded.t0) & (t <= loaded.t1)
+    expect = p.motor.T_rated + p.motor.B * np.mean(r["w_m"][m])
+    assert np.mean(r["T_e"][m]) == pytest.approx(expect, rel=0.01)
+    assert np.hypot(r["i_d_ref"], r["i_q_ref"]).max() <= p.controller.I_max * (1 + 1e-12)
+
+
+def test_a_failing_run_keeps_its_samples_and_names_the_error(params, tmp_path):
+    sc = parse_scenario(SHORT, n_rated_rpm=1440.0, T_rated=7.2, source="short")
+    drive = Drive(params, sensored=True)
+    real = drive.estimator.correct
+    calls = {"n": 0}
+
+    def broken(i_abc, w):
+        calls["n"] += 1
+        if calls["n"] > 1234:
+            i_abc = (math.nan, 0.0, 0.0)
+        return real(i_abc, w)
+
+    drive.estimator.correct = broken
+    r = simulate(params, sc, sensored=True, drive=drive)
+    assert r.n == 1234
+    assert "sample 1234" in r.error and "i_s_ab" in r.error
+    counts = write_sim_bag(r, tmp_path / "partial")
+    assert counts[T.PHASE_CURRENTS] == 1234
+    assert read_bag(tmp_path / "partial").topics[T.MOTOR_JOINT_STATE].count == 1234
+
+
+def test_current_model_cannot_run_sensorless(params):
+    with pytest.raises(ValueError, match="needs the measured speed"):
+        Drive(params, sensored=False)
+
+
+def test_cli_simulate_writes_bag_summary_and_plot(tmp_path, capsys):
+    scen = tmp_path / "short.yaml"
+    scen.write_text(SHORT)
+    out = tmp_path / "run"
+    assert cli_main(["simulate", "--scenario", str(scen), "--sensored", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "ramp" in text and "us/sample" in text
+    assert (out / "metadata.yaml").is_file()
+    png = out / "short.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # never overwrite a bag
+    assert cli_main(["simulate", "--scenario", str(scen), "--sensored", "--out", str(out)]) == 2
+    assert "already exists" in capsys.readouterr().err
+    assert cli_main(["bag", "info", str(out)]) == 0
+    info = capsys.readouterr().out
+    assert "/motor/phase_currents" in info and "5001" in info and "motor:" in info
+
+
+def test_cli_refuses_sensorless_until_the_asmo_lands(capsys):
+    assert cli_main(["simulate", "--scenario", "S1"]) == 2
+    assert "ASMO" in capsys.readouterr().err
+
+
+def test_cli_bad_params_file_names_the_parameter(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    motor:\n      L_m: 0.2\n")
+    assert cli_main(["simulate", "--sensored", "--params", str(bad), "--out",
+                     str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "motor.L_m" in err and "0.2" in err
+    assert not (tmp_path / "x").exists()
+
+
+def test_core_imports_nothing_of_ros():
+    """No ROS (nor bag, nor plotting) import anywhere under imdrive_ros/core."""
+    import ast
+
+    forbidden = {"rclpy", "rosbags", "mcap", "mcap_ros2", "std_msgs", "geometry_msgs",
+                 "sensor_msgs", "rosgraph_msgs", "builtin_interfaces", "diagnostic_msgs",
+                 "ament_index_python", "launch", "launch_ros", "matplotlib"}
+    core = REPO / "imdrive_ros" / "core"
+    files = list(core.rglob("*.py"))
+    assert len(files) >= 8
+    for f in files:
+        for node in ast.walk(ast.parse(f.read_text())):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                names = [node.module or ""]
+            for n in names:
+                assert n.split(".")[0] not in forbidden, f"{f.name} imports {n}"
+    code = ("import sys, imdrive_ros.core.lockstep, imdrive_ros.core.metrics, "
+            "imdrive_ros.core.scenario; bad = [m for m in sys.modules if m.split('.')[0] in "
+            f"{sorted(forbidden)!r}]; print(bad); sys.exit(1 if bad else 0)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr
