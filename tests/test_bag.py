@@ -438,3 +438,21 @@ def test_module_imports_without_ros():
     code = ("import sys; import imdrive_ros.bag; "
             "assert 'rclpy' not in sys.modules and 'rosbags.rosbag2' not in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).parents[1])
+
+
+@pytest.mark.parametrize("name", ["rotor", "r", "joint_12345"])
+def test_joint_velocity_packer_matches_typestore(name):
+    """JointState with only velocity (the speed reference): position and effort empty."""
+    ts = bag.typestore()
+    JS = ts.types["sensor_msgs/msg/JointState"]
+    H = ts.types["std_msgs/msg/Header"]
+    Tm = ts.types["builtin_interfaces/msg/Time"]
+    for t_ns, v in [(0, 0.0), (1_500_000_000, 150.79644737231007), (12_345_678_901, -1e300)]:
+        msg = JS(header=H(stamp=Tm(sec=t_ns // 10**9, nanosec=t_ns % 10**9), frame_id=""),
+                 name=[name], position=np.array([], dtype=np.float64),
+                 velocity=np.array([v]), effort=np.array([], dtype=np.float64))
+        want = bytes(ts.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+        got = bag.cdr_joint_velocity(t_ns, name, v)
+        assert got == want
+        t, pos, vel, eff = bag.uncdr_joint_state(got)
+        assert t == t_ns and vel == v and math.isnan(pos) and math.isnan(eff)

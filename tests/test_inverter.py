@@ -355,3 +355,21 @@ def test_sensor_bad_parameters(kw, name):
     with pytest.raises(ParameterError) as ei:
         CurrentSensor(**kw)
     assert name in str(ei.value)
+
+
+def test_nan_measured_current_is_refused_by_the_inverter():
+    from imdrive_ros.core.errors import SignalError
+    from imdrive_ros.core.inverter import Inverter
+    from imdrive_ros.core.params import load_params
+
+    inv = Inverter(load_params({"inverter.t_d": 2.0e-6}).inverter, 1e-4)
+    with pytest.raises(SignalError, match="phase_currents"):
+        inv.step((10.0, -5.0, -5.0), (math.nan, 1.0, -1.0))
+
+
+def test_scalar_sensor_offset_is_a_parameter_error():
+    from imdrive_ros.core.errors import ParameterError
+    from imdrive_ros.core.inverter import CurrentSensor
+
+    with pytest.raises(ParameterError, match="sensor.offset"):
+        CurrentSensor(offset=0.1)

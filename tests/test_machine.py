@@ -18,9 +18,10 @@ fundamental V_c·sinc(ω T_s/2)·e^{jω t} with no phase shift (mean of e^{jω(T
 the interval). We therefore scale V_c = V / sinc(ω T_s/2), so the fundamental is exactly
 the EC's V·e^{jωt}. What remains are the sideband harmonics at ω + m·2π/T_s; their current
 (∝ T_s²) sampled at the step ends gives a constant offset of ≈ ω V T_s²/(12 σL_s): 1.4e-4 A
-(0.002 % of the rated current) at T_s = 2e-5, 25x more at 1e-4. The 0.1 % steady-state
-checks on current and torque therefore run at T_s = 2e-5; speed/slip-only checks (the
-mechanics average the ripple out) run at the real T_s = 1e-4.
+(0.002 % of the rated current) at T_s = 2e-5, 25x more at 1e-4; the speed-held test
+checks this prediction too. The 0.1 % steady-state checks on current and torque therefore
+run at T_s = 2e-5 (the speed-held one also at 1e-4); speed/slip-only checks (the mechanics
+average the ripple out) run at the real T_s = 1e-4.
 """
 
 from __future__ import annotations
@@ -195,8 +196,8 @@ def test_steady_state_speed_held_matches_equivalent_circuit(T_s):
     e_mag = abs(abs(mach.i_s_ab) - abs(p.I_s)) / abs(p.I_s)
     e_psi = rel(mach.psi_r_ab * rot, p.psi_r)
     e_T = abs(mach.T_e - p.T_e) / p.T_e
-    report(f"1a speed held, T_s = {T_s:g}", i_s_complex_err=e_I, i_s_mag_err=e_mag, psi_r_err=e_psi,
-           torque_err=e_T, speed_drift=abs(mach.w_m - p.w_m))
+    report(f"1a speed held, T_s = {T_s:g}", i_s_complex_err=e_I, i_s_mag_err=e_mag,
+           psi_r_err=e_psi, torque_err=e_T, speed_drift=abs(mach.w_m - p.w_m))
     # the remaining current offset is the ZOH sideband ripple sampled at the step ends,
     # r0 = -j·ω·V·T_s²/(12·σL_s) in the phasor frame (module docstring)
     sigma_L_s = m.L_s - m.L_m ** 2 / m.L_r

@@ -48,8 +48,10 @@ class Inverter:
              i_meas_abc: tuple[float, float, float]) -> tuple[float, float, float]:
         """Applied (v_a, v_b, v_c) averaged over the period whose command is ``v_ref_abc``."""
         va, vb, vc = v_ref_abc
-        if not math.isfinite(va + vb + vc):
+        ia, ib, ic = i_meas_abc
+        if not math.isfinite(va + vb + vc + ia + ib + ic):
             check_finite("inverter input voltage_command", va, vb, vc)
+            check_finite("inverter input phase_currents (dead-time sign)", ia, ib, ic)
         hi = max(va, vb, vc)
         lo = min(va, vb, vc)
         v0 = -0.5 * (hi + lo)
@@ -61,7 +63,6 @@ class Inverter:
             ua, ub, uc = k * ua, k * ub, k * uc
         e = self.dv_dead + self.V_on
         if e:
-            ia, ib, ic = i_meas_abc
             band = self.i_band
             ua -= e * _sgn(ia, band)
             ub -= e * _sgn(ib, band)
@@ -88,7 +89,7 @@ class CurrentSensor:
         for name, v in (("sensor.noise_std", noise_std), ("sensor.quantum", quantum)):
             if not (v >= 0.0 and np.isfinite(v)):
                 raise ParameterError(f"{name} = {v!r}: must be a finite number >= 0")
-        if len(offset) != 3 or not all(np.isfinite(offset)):
+        if np.ndim(offset) != 1 or len(offset) != 3 or not all(np.isfinite(offset)):
             raise ParameterError(f"sensor.offset = {offset!r}: must be 3 finite numbers")
         self.noise_std = float(noise_std)
         self.offset = tuple(float(o) for o in offset)

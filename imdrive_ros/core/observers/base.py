@@ -16,7 +16,7 @@ comparison. :class:`Estimate` is what the estimator topics carry.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 
 @dataclass(slots=True)
@@ -35,6 +35,7 @@ class Estimate:
     health: str           # "ok" or why states are frozen
 
 
+@runtime_checkable
 class Estimator(Protocol):
     name: str
     needs_speed: bool     # true: uses the measured speed (sensored observers only)

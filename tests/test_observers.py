@@ -1,0 +1,100 @@
+"""The estimator interface and its first member, the current-model flux observer."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from imdrive_ros.core.observers import AdaptationGate, CurrentModelObserver, Estimator
+from imdrive_ros.core.params import load_params
+from imdrive_ros.core.scenario import load_scenario, parse_scenario
+from imdrive_ros.sim import simulate
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_params()
+
+
+@pytest.fixture(scope="module")
+def s1(params):
+    sc = load_scenario("S1", n_rated_rpm=1440.0, T_rated=7.2)
+    return simulate(params, sc, sensored=True)
+
+
+def _i_ab(r):
+    return (2 / 3) * r["i_a"] - (r["i_b"] + r["i_c"]) / 3 + 1j * (r["i_b"] - r["i_c"]) / math.sqrt(3)
+
+
+def test_current_model_implements_the_interface(params):
+    obs = CurrentModelObserver(params)
+    assert isinstance(obs, Estimator)
+    est = obs.correct(1.0 + 0.5j, 10.0)
+    assert est.w_m == 10.0 and est.i_s_ab == 1.0 + 0.5j and est.R_r == params.motor.R_r
+    obs.predict(0j)
+
+
+def test_exact_parameters_track_true_rotor_flux_and_torque(s1):
+    r = s1
+    psi = r["psi_r_a"] + 1j * r["psi_r_b"]
+    psi_hat = r["psi_r_hat_a"] + 1j * r["psi_r_hat_b"]
+    for w in r.scenario.windows:
+        m = (r.t >= w.t0) & (r.t <= w.t1)
+        mag = np.abs(np.abs(psi_hat[m]) / np.abs(psi[m]) - 1.0)
+        ang = np.abs(np.angle(psi_hat[m] / psi[m]))
+        assert mag.max() < 2e-3, (w.name, mag.max())
+        assert np.degrees(ang.max()) < 0.1, (w.name, np.degrees(ang.max()))
+        te_err = np.abs(r["T_e_hat"][m] - r["T_e"][m]).max()
+        assert te_err < 0.01 * 7.2, (w.name, te_err)
+
+
+def test_rotor_resistance_detuning_biases_the_flux_as_theory_says(params):
+    """Plant R_r x1.5, model nominal: in steady state the current model gives
+    psi_hat = eta_hat·L_m·i_s/(eta_hat + j·w_sl) with the true slip frequency w_sl."""
+    text = """scenario:
+  name: rr_detuned
+  t_end: 1.6
+  speed_reference: [[0.0, 0.0], [0.3, 0.0], [0.6, 300.0]]
+  load_torque: [[0.0, 0.0], [0.8, 0.0], [0.8, 7.2]]
+  plant_events: [{t: 0.0, param: R_r, scale: 1.5}]
+  windows: [{name: loaded, t0: 1.3, t1: 1.6}]
+"""
+    sc = parse_scenario(text, n_rated_rpm=1440.0, T_rated=7.2, source="rr")
+    r = simulate(params, sc, sensored=True)
+    m = (r.t >= 1.3) & (r.t <= 1.6)
+    psi = (r["psi_r_a"] + 1j * r["psi_r_b"])[m]
+    psi_hat = (r["psi_r_hat_a"] + 1j * r["psi_r_hat_b"])[m]
+    i_s = _i_ab(r)[m]
+    w_e = np.gradient(np.unwrap(np.angle(psi)), r.t[m])
+    w_sl = w_e - params.motor.n_p * r["w_m"][m]
+    eta_hat = params.motor.eta
+    ratio = psi_hat / (params.motor.L_m * i_s)
+    expect = eta_hat / (eta_hat + 1j * w_sl)
+    assert np.median(np.abs(ratio / expect - 1.0)) < 0.01
+    # and the bias is real: the estimate is clearly off the true flux
+    assert np.degrees(np.median(np.abs(np.angle(psi_hat / psi)))) > 2.0
+
+
+def test_adaptation_gate_relative_level_hysteresis_and_hold():
+    g = AdaptationGate(psi_r_nom=0.5, ratio=0.5, hysteresis=0.1, hold=0.01, T_s=1e-3)
+    states = [g.update(0.3) for _ in range(9)]
+    assert not any(states) and "hold" in g.reason
+    assert g.update(0.3) and g.reason == "ok"          # 10th sample above 0.25 Wb
+    assert g.update(0.23)                               # inside the hysteresis band (0.225)
+    assert not g.update(0.22) and "closed" in g.reason
+    # a drive run at a lower flux (0.6 of nominal) still opens the relative gate
+    low = AdaptationGate(psi_r_nom=0.5, ratio=0.5, hysteresis=0.1, hold=0.0, T_s=1e-3)
+    assert low.update(0.6 * 0.5)
+
+
+def test_gate_opens_after_magnetisation_in_s1(s1, params):
+    h = s1.health
+    assert h[0][1] is False and "magnetising" in h[0][2]
+    opened = [k for k, g, reason in h if g]
+    assert opened, h
+    t_open = opened[0] * params.drive.T_s
+    psi_hat = np.hypot(s1["psi_r_hat_a"], s1["psi_r_hat_b"])
+    t_cross = s1.t[np.flatnonzero(psi_hat > 0.5 * params.psi_r_nom)[0]]
+    assert t_open == pytest.approx(t_cross + params.estimator.gate_hold, abs=2e-4)
