@@ -28,9 +28,11 @@ With ``delay = 1`` (default) the voltage returned from sample k is applied over
 
 from __future__ import annotations
 
-import cmath
 import math
 
+import numpy as np
+
+from . import _kernels
 from .errors import check_finite
 from .inverter import dead_time_compensation
 from .params import Params
@@ -38,19 +40,18 @@ from .transforms import ab_to_abc
 
 
 class DSFOC:
-    """Stator-flux-oriented vector controller. One :meth:`step` per sample."""
+    """Stator-flux-oriented vector controller. One :meth:`step` per sample.
+
+    The arithmetic of a period is :func:`._kernels.dsfoc_step` (plain Python compiled by
+    numba when available); this class holds the parameters, the state and the telemetry.
+    """
 
     PSI_FLOOR = 0.05  # Wb, floor of |psi_s| in the divisions of §2 step 3
 
-    def __init__(self, params: Params):
+    def __init__(self, params: Params, kernel=None):
         m, c = params.motor, params.controller
         self.par = c
         self.T_s = T_s = params.drive.T_s
-        self.R_s = m.R_s
-        self.n_p = m.n_p
-        self.Lm_Lr = m.L_m / m.L_r
-        self.sLs = m.sigma_L_s
-        self.eta_Lm = m.eta * m.L_m
         J = m.J
         self.k_t = c.alpha_s * J
         self.k_p = (c.alpha_s + c.alpha_i) * J
@@ -61,21 +62,40 @@ class DSFOC:
         self.k_ppsi = c.alpha_psi * T_r / m.L_s
         self.k_ipsi = self.k_ppsi / T_r
         self.k_pc = c.alpha_c * m.sigma_L_s
-        self.k_ic = c.alpha_c * (m.R_s + m.R_r * self.Lm_Lr**2)
+        self.k_ic = c.alpha_c * (m.R_s + m.R_r * (m.L_m / m.L_r) ** 2)
         self.V_max = params.inverter.V_max
         self.I_max = c.I_max
-        self.ramp_samples = max(1, int(round(c.psi_ramp / T_s)))
-        self.mag_samples = int(round(c.t_magnetise / T_s))
-        self.advance = c.angle_advance * T_s
         inv = params.inverter
         self.dv_dead = inv.V_dc * inv.t_d / T_s if c.dead_time_comp else 0.0
         self.i_band = inv.i_band
-        # states
-        self.k = 0
-        self.tau_i = 0.0
-        self.x_psi = 0.0
-        self.x_d = 0.0
-        self.x_q = 0.0
+        K = _kernels
+        const = [0.0] * 23
+        const[K.DC_LM_LR] = m.L_m / m.L_r
+        const[K.DC_SLS] = m.sigma_L_s
+        const[K.DC_ETA_LM] = m.eta * m.L_m
+        const[K.DC_NP] = float(m.n_p)
+        const[K.DC_PSI_NOM] = c.psi_s_nom
+        const[K.DC_RAMP] = float(max(1, int(round(c.psi_ramp / T_s))))
+        const[K.DC_FW] = 1.0 if c.field_weakening else 0.0
+        const[K.DC_KU] = c.k_u
+        const[K.DC_VMAX] = self.V_max
+        const[K.DC_MAG] = float(int(round(c.t_magnetise / T_s)))
+        const[K.DC_KT] = self.k_t
+        const[K.DC_KP] = self.k_p
+        const[K.DC_TLIM] = self.T_lim
+        const[K.DC_KPPSI] = self.k_ppsi
+        const[K.DC_KIPSI] = self.k_ipsi
+        const[K.DC_IMAX] = c.I_max
+        const[K.DC_KI] = self.k_i
+        const[K.DC_KPC] = self.k_pc
+        const[K.DC_KIC] = self.k_ic
+        const[K.DC_RS] = m.R_s
+        const[K.DC_ADV] = c.angle_advance * T_s
+        const[K.DC_TS] = T_s
+        const[K.DC_FLOOR] = self.PSI_FLOOR
+        self._c = np.array(const)
+        self._st = np.zeros(5)      # k, tau_i, x_psi, x_d, x_q
+        self._kernel = kernel or _kernels.dsfoc_step
         # last sample's internal signals (telemetry and tests)
         self.T_ref = 0.0
         self.i_dq_ref = 0j
@@ -85,6 +105,11 @@ class DSFOC:
         self.w_e = 0.0
         self.v_limited = False
         self.i_limited = False
+
+    @property
+    def tau_i(self) -> float:
+        """Speed-PI integrator state, N m."""
+        return float(self._st[_kernels.DS_TAU_I])
 
     def step(self, i_s_ab: complex, w_m_ref: float, w_m: float, psi_r_hat_ab: complex,
              T_ref: float | None = None) -> complex:
@@ -98,78 +123,14 @@ class DSFOC:
             check_finite("controller input w_m (speed feedback)", w_m)
             check_finite("controller input w_m_ref", w_m_ref)
             check_finite("controller input psi_r_hat", psi_r_hat_ab.real, psi_r_hat_ab.imag)
-        c = self.par
-        k = self.k
-        self.k = k + 1
-        # 1. orientation
-        psi_s = self.Lm_Lr * psi_r_hat_ab + self.sLs * i_s_ab
-        psi_abs = abs(psi_s)
-        u = psi_s / psi_abs if psi_abs > 1e-9 else 1.0 + 0j
-        i_dq = i_s_ab * u.conjugate()
-        i_d, i_q = i_dq.real, i_dq.imag
-        pr2 = psi_r_hat_ab.real**2 + psi_r_hat_ab.imag**2
-        w_sl = self.eta_Lm * (psi_r_hat_ab.real * i_s_ab.imag - psi_r_hat_ab.imag * i_s_ab.real) \
-            / max(pr2, self.PSI_FLOOR * self.PSI_FLOOR)
-        w_e = self.n_p * w_m + w_sl
-        # 6. start-up flux ramp; 4. optional field weakening
-        psi_ref = c.psi_s_nom * min(1.0, k / self.ramp_samples)
-        if c.field_weakening and w_e:
-            psi_ref = min(psi_ref, c.k_u * self.V_max / abs(w_e))
-        # 2. speed loop
-        freeze_speed = False
-        if T_ref is None:
-            if k < self.mag_samples:
-                T_ref = 0.0
-                freeze_speed = True
-            else:
-                T_ref = self.k_t * w_m_ref - self.k_p * w_m + self.tau_i
-        if T_ref > self.T_lim:
-            T_ref, freeze_speed = self.T_lim, True
-        elif T_ref < -self.T_lim:
-            T_ref, freeze_speed = -self.T_lim, True
-        # 3. flux loop with decoupling
-        psi_floor = max(psi_abs, self.PSI_FLOOR)
-        e_psi = psi_ref - psi_abs
-        den = max(psi_abs - self.sLs * i_d, self.PSI_FLOOR)
-        i_d_ref = self.k_ppsi * e_psi + self.x_psi + self.sLs * i_q * i_q / den
-        I_max = self.I_max
-        if i_d_ref > I_max:
-            i_d_ref = I_max
-        elif i_d_ref < -I_max:
-            i_d_ref = -I_max
-        else:
-            self.x_psi += self.T_s * self.k_ipsi * e_psi
-        i_q_ref = T_ref / (1.5 * self.n_p * psi_floor)
-        i_q_lim = math.sqrt(max(I_max * I_max - i_d_ref * i_d_ref, 0.0))
-        self.i_limited = abs(i_q_ref) > i_q_lim
-        if self.i_limited:
-            i_q_ref = math.copysign(i_q_lim, i_q_ref)
-            freeze_speed = True
-        if not freeze_speed and k >= self.mag_samples:
-            self.tau_i += self.T_s * self.k_i * (w_m_ref - w_m)
-        # 5. current PIs with back-EMF feed-forward
-        e_d = i_d_ref - i_d
-        e_q = i_q_ref - i_q
-        v_d = self.k_pc * e_d + self.x_d + self.R_s * i_d
-        v_q = self.k_pc * e_q + self.x_q + self.R_s * i_q + w_e * psi_abs
-        v_abs = math.hypot(v_d, v_q)
-        self.v_limited = v_abs > self.V_max
-        if self.v_limited:
-            s = self.V_max / v_abs
-            v_d *= s
-            v_q *= s
-        else:
-            self.x_d += self.T_s * self.k_ic * e_d
-            self.x_q += self.T_s * self.k_ic * e_q
-        v_ab = complex(v_d, v_q) * u * cmath.exp(1j * self.advance * w_e)
-        # telemetry
-        self.T_ref = T_ref
+        use_T = T_ref is not None
+        (v_re, v_im, self.T_ref, i_d_ref, i_q_ref, i_d, i_q, self.psi_s_abs, self.psi_s_ref,
+         self.w_e, self.v_limited, self.i_limited) = self._kernel(
+            self._st, self._c, i_s_ab.real, i_s_ab.imag, w_m_ref, w_m, psi_r_hat_ab.real,
+            psi_r_hat_ab.imag, T_ref if use_T else 0.0, use_T)
         self.i_dq_ref = complex(i_d_ref, i_q_ref)
-        self.i_dq = i_dq
-        self.psi_s_abs = psi_abs
-        self.psi_s_ref = psi_ref
-        self.w_e = w_e
-        return v_ab
+        self.i_dq = complex(i_d, i_q)
+        return complex(v_re, v_im)
 
     def step_abc(self, i_meas_abc: tuple[float, float, float], i_s_ab: complex, w_m_ref: float,
                  w_m: float, psi_r_hat_ab: complex) -> tuple[float, float, float]:

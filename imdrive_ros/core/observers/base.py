@@ -62,6 +62,8 @@ class AdaptationGate:
         self.reason = "magnetising: |psi_r_hat| below the gate"
 
     def update(self, psi_abs: float) -> bool:
+        if self.open and psi_abs >= self.off_level:   # the common case, first
+            return True
         if self.open:
             if psi_abs < self.off_level:
                 self.open = False

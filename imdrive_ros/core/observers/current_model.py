@@ -36,6 +36,7 @@ class CurrentModelObserver:
         m = params.motor
         self.T_s = params.drive.T_s
         self.L_m, self.L_r, self.sLs = m.L_m, m.L_r, m.sigma_L_s
+        self.Lm_Lr = m.L_m / m.L_r
         self.eta = m.eta
         self.n_p = m.n_p
         self.k_T = m.k_T
@@ -60,12 +61,10 @@ class CurrentModelObserver:
         self._w_r = self.n_p * w_m_meas
         p = self.psi_r_ab
         gate = self.gate.update(abs(p))
-        return Estimate(
-            w_m=w_m_meas, theta_m=self.theta_m,
-            T_e=self.k_T * (p.real * i_s_ab.imag - p.imag * i_s_ab.real),
-            psi_r_ab=p, i_s_ab=i_s_ab, i_r_ab=(p - self.L_m * i_s_ab) / self.L_r,
-            psi_s_ab=self.L_m / self.L_r * p + self.sLs * i_s_ab, R_r=self.R_r,
-            gate_open=gate, health=self.gate.reason)
+        return Estimate(w_m_meas, self.theta_m,
+                        self.k_T * (p.real * i_s_ab.imag - p.imag * i_s_ab.real),
+                        p, i_s_ab, (p - self.L_m * i_s_ab) / self.L_r,
+                        self.Lm_Lr * p + self.sLs * i_s_ab, self.R_r, gate, self.gate.reason)
 
     def predict(self, v_s_ab: complex) -> None:
         T = self.T_s
