@@ -44,7 +44,7 @@ class SimResult:
         return len(self.t_ns)
 
 
-# Columns recorded per sample: name -> function of (SampleIO, controller) -> float.
+# Columns recorded per sample (see _row): the wire signals of SampleIO, then controller telemetry.
 _COLUMNS = (
     "i_a", "i_b", "i_c", "theta_m", "w_m", "T_e", "psi_r_a", "psi_r_b",
     "w_m_ref", "T_L", "v_ref_a", "v_ref_b", "v_ref_c", "v_a", "v_b", "v_c",
@@ -61,8 +61,8 @@ def _row(io, ctl) -> tuple:
             io.w_m_ref, io.T_L, *io.v_ref_abc, *io.v_abc,
             e.w_m, e.theta_m, e.T_e, e.psi_r_ab.real, e.psi_r_ab.imag,
             e.i_s_ab.real, e.i_s_ab.imag, e.psi_s_ab.real, e.psi_s_ab.imag, e.R_r,
-            ctl.psi_s_abs, ctl.psi_s_ref, ctl.T_ref, ctl.i_dq_ref.real, ctl.i_dq_ref.imag,
-            ctl.i_dq.real, ctl.i_dq.imag, ctl.w_e)
+            ctl.psi_s_abs, ctl.psi_s_ref, ctl.T_ref, ctl.i_d_ref, ctl.i_q_ref,
+            ctl.i_d, ctl.i_q, ctl.w_e)
 
 
 def simulate(params: Params, scenario: Scenario, sensored: bool = True,
@@ -107,11 +107,12 @@ def simulate(params: Params, scenario: Scenario, sensored: bool = True,
             error = f"sample {k} (t = {k * T_s:.4f} s): {exc}"
             break
         rows.append(_row(io, ctl))
-        h = (io.estimate.gate_open, io.estimate.health)
-        if h != last_health:
-            health.append((k, *h))
-            last_health = h
-        if progress is not None and k % 1000 == 0:
+        e = io.estimate
+        if e.health is not last_health:   # reasons are new objects only when they change
+            if not health or health[-1][1:] != (e.gate_open, e.health):
+                health.append((k, e.gate_open, e.health))
+            last_health = e.health
+        if progress is not None and not k % 1000:
             progress(k, n)
     wall = time.perf_counter() - t0
     if progress is not None:

@@ -98,8 +98,8 @@ class DSFOC:
         self._kernel = kernel or _kernels.dsfoc_step
         # last sample's internal signals (telemetry and tests)
         self.T_ref = 0.0
-        self.i_dq_ref = 0j
-        self.i_dq = 0j
+        self.i_d_ref = self.i_q_ref = 0.0   # current references in the psi_s frame, A
+        self.i_d = self.i_q = 0.0           # measured current in the psi_s frame, A
         self.psi_s_abs = 0.0
         self.psi_s_ref = 0.0
         self.w_e = 0.0
@@ -124,12 +124,10 @@ class DSFOC:
             check_finite("controller input w_m_ref", w_m_ref)
             check_finite("controller input psi_r_hat", psi_r_hat_ab.real, psi_r_hat_ab.imag)
         use_T = T_ref is not None
-        (v_re, v_im, self.T_ref, i_d_ref, i_q_ref, i_d, i_q, self.psi_s_abs, self.psi_s_ref,
-         self.w_e, self.v_limited, self.i_limited) = self._kernel(
+        (v_re, v_im, self.T_ref, self.i_d_ref, self.i_q_ref, self.i_d, self.i_q, self.psi_s_abs,
+         self.psi_s_ref, self.w_e, self.v_limited, self.i_limited) = self._kernel(
             self._st, self._c, i_s_ab.real, i_s_ab.imag, w_m_ref, w_m, psi_r_hat_ab.real,
             psi_r_hat_ab.imag, T_ref if use_T else 0.0, use_T)
-        self.i_dq_ref = complex(i_d_ref, i_q_ref)
-        self.i_dq = complex(i_d, i_q)
         return complex(v_re, v_im)
 
     def step_abc(self, i_meas_abc: tuple[float, float, float], i_s_ab: complex, w_m_ref: float,

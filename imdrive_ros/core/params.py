@@ -193,10 +193,21 @@ def check_value(name: str, value: Any) -> Any:
 # --------------------------------------------------------------------------- dataclasses
 
 
+class _Group:
+    """Base of the parameter groups: every field validated against SPECS at construction."""
+
+    group = ""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            check_value(f"{self.group}.{f.name}", getattr(self, f.name))
+
+
 @dataclass(frozen=True)
-class MotorParams:
+class MotorParams(_Group):
     """T-equivalent circuit and mechanics (§1). Derived constants as properties."""
 
+    group = "motor"
     R_s: float
     R_r: float
     L_s: float
@@ -209,8 +220,7 @@ class MotorParams:
     T_rated: float
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            check_value(f"motor.{f.name}", getattr(self, f.name))
+        _Group.__post_init__(self)
         if not self.L_m < self.L_s:
             raise ParameterError(f"motor.L_m = {self.L_m!r}: must be < motor.L_s = {self.L_s!r}")
         if not self.L_m <= self.L_r:
@@ -240,13 +250,11 @@ class MotorParams:
 
 
 @dataclass(frozen=True)
-class DriveParams:
+class DriveParams(_Group):
+    group = "drive"
     T_s: float
     plant_substeps: int
 
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            check_value(f"drive.{f.name}", getattr(self, f.name))
 
     @property
     def T_s_ns(self) -> int:
@@ -255,16 +263,14 @@ class DriveParams:
 
 
 @dataclass(frozen=True)
-class InverterParams:
+class InverterParams(_Group):
+    group = "inverter"
     V_dc: float
     t_d: float
     V_on: float
     i_band: float
     trip_ratio: float
 
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            check_value(f"inverter.{f.name}", getattr(self, f.name))
 
     @property
     def V_max(self) -> float:
@@ -273,7 +279,8 @@ class InverterParams:
 
 
 @dataclass(frozen=True)
-class ControllerParams:
+class ControllerParams(_Group):
+    group = "controller"
     psi_s_nom: float
     I_max: float
     alpha_s: float
@@ -291,22 +298,17 @@ class ControllerParams:
     k_u: float
     flux_source: str
 
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            check_value(f"controller.{f.name}", getattr(self, f.name))
 
 
 @dataclass(frozen=True)
-class EstimatorParams:
+class EstimatorParams(_Group):
+    group = "estimator"
     type: str
     voltage_source: str
     psi_gate: float
     gate_hysteresis: float
     gate_hold: float
 
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            check_value(f"estimator.{f.name}", getattr(self, f.name))
 
 
 _GROUPS = {"motor": MotorParams, "drive": DriveParams, "inverter": InverterParams,
