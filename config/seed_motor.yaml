@@ -41,9 +41,26 @@
       field_weakening: false
       k_u: 0.9
       flux_source: estimator   # estimator | internal (own current model on the speed feedback)
-    estimator:
-      type: current_model   # until the ASMO lands: current-model flux observer on measured speed
+    estimator:              # design note §3; defaults of §3.7
+      type: asmo            # asmo | current_model (sensored: flux from the measured speed)
       voltage_source: command   # command | applied
       psi_gate: 0.5         # adaptation gate at 0.5 psi_r_nom (relative, design note §3.6)
       gate_hysteresis: 0.1
       gate_hold: 0.2        # s
+      K1: 10000.0           # A/s, current-SMO switching gain
+      Phi: 2.0              # A, boundary layer (K1/Phi*T_s = 0.5 < 1)
+      flux_gain: scheduled  # scheduled: eq. (13), pole at -lambda0 | unity: g = 1
+      lambda0_ratio: 4.0    # lambda0 = 4 eta_nom = 53 1/s
+      alpha_w: 130.0        # rad/s: K_pw = alpha_w/c = 1.9, K_iw = lambda0 K_pw = 100
+      w_n: 31.41592653589793    # rad/s = 2 pi 5 Hz, projection-gain floor
+      tau_z: 0.002          # s, low-pass of z for adaptation
+      K_ix: 100.0           # cross channel
+      w_fade: 31.41592653589793 # rad/s = 2 pi 5 Hz
+      tau_leak: 0.05        # s
+      mech_ff: true         # mechanical feed-forward with J_hat = motor.J, B_hat = motor.B
+      k_tau: 5.0
+      k_taux: 2.0
+      psi_min: 0.5          # fraction of psi_r_nom (0.25 Wb for the seed motor)
+      lambda_eta: 0.0       # R_r adaptation (16b) off until proven in closed loop
+      eta_min: 0.3          # clamps of eta_hat, fractions of nominal
+      eta_max: 3.0

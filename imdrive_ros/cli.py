@@ -61,10 +61,9 @@ def cmd_simulate(args) -> int:
     except ParameterError as exc:
         print(f"imdrive simulate: {exc}", file=sys.stderr)
         return 2
-    if not args.sensored:
-        print("imdrive simulate: sensorless mode needs the ASMO estimator, which has not "
-              "landed yet (estimator.type = current_model needs the measured speed). "
-              "Run with --sensored.", file=sys.stderr)
+    if not args.sensored and params.estimator.type == "current_model":
+        print("imdrive simulate: estimator.type = current_model needs the measured speed; "
+              "run with --sensored or use the ASMO (estimator.type: asmo)", file=sys.stderr)
         return 2
     out = Path(args.out) if args.out else _default_out(scenario.name, args.sensored)
     if out.exists():
@@ -129,7 +128,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scenario", default="S1", help="scenario id of config/scenarios (S1..S6, "
                    "S5a..S5g, S1pu) or a scenario file path (default S1)")
     s.add_argument("--sensored", action="store_true",
-                   help="speed feedback from the measured speed (required until the ASMO lands)")
+                   help="speed feedback from the measured speed (the estimator still runs "
+                   "beside it); default: sensorless, speed feedback from the estimator")
     s.add_argument("--params", action="append", default=[], metavar="FILE",
                    help="ROS 2 params file overlaid on config/seed_motor.yaml (repeatable)")
     s.add_argument("--out", help="bag folder to create (default runs/<scenario>_<mode>_<time>)")

@@ -15,7 +15,7 @@ from imdrive_ros.sim import simulate
 
 @pytest.fixture(scope="module")
 def params():
-    return load_params()
+    return load_params({"estimator.type": "current_model"})
 
 
 @pytest.fixture(scope="module")

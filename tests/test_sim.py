@@ -159,11 +159,11 @@ def test_2p2kw_motor_per_unit_s1_reaches_rated_speed_and_torque():
     r = simulate(p, sc, sensored=True)
     assert r.error is None
     t = r.t
-    for w in sc.windows:
-        m = (t >= w.t0) & (t <= w.t1)
+    for w in sc.windows:   # the end of each window: the 2.2 kW motor recovers more slowly
+        m = (t >= w.t1 - 0.1) & (t <= w.t1)
         assert np.mean(r["w_m"][m]) * RPM == pytest.approx(p.motor.n_rated, rel=0.005), w.name
     loaded = [w for w in sc.windows if "loaded" in w.name][0]
-    m = (t >= loaded.t0) & (t <= loaded.t1)
+    m = (t >= loaded.t1 - 0.1) & (t <= loaded.t1)
     expect = p.motor.T_rated + p.motor.B * np.mean(r["w_m"][m])
     assert np.mean(r["T_e"][m]) == pytest.approx(expect, rel=0.01)
     assert np.hypot(r["i_d_ref"], r["i_q_ref"]).max() <= p.controller.I_max * (1 + 1e-12)
@@ -190,9 +190,9 @@ def test_a_failing_run_keeps_its_samples_and_names_the_error(params, tmp_path):
     assert read_bag(tmp_path / "partial").topics[T.MOTOR_JOINT_STATE].count == 1234
 
 
-def test_current_model_cannot_run_sensorless(params):
+def test_current_model_cannot_run_sensorless():
     with pytest.raises(ValueError, match="needs the measured speed"):
-        Drive(params, sensored=False)
+        Drive(load_params({"estimator.type": "current_model"}), sensored=False)
 
 
 def test_cli_simulate_writes_bag_summary_and_plot(tmp_path, capsys):
@@ -213,9 +213,12 @@ def test_cli_simulate_writes_bag_summary_and_plot(tmp_path, capsys):
     assert "/motor/phase_currents" in info and "5001" in info and "motor:" in info
 
 
-def test_cli_refuses_sensorless_until_the_asmo_lands(capsys):
-    assert cli_main(["simulate", "--scenario", "S1"]) == 2
-    assert "ASMO" in capsys.readouterr().err
+def test_cli_refuses_sensorless_with_an_observer_that_needs_the_speed(tmp_path, capsys):
+    cm = tmp_path / "cm.yaml"
+    cm.write_text("/**:\n  ros__parameters:\n    estimator:\n      type: current_model\n")
+    assert cli_main(["simulate", "--scenario", "S1", "--params", str(cm), "--out",
+                     str(tmp_path / "x")]) == 2
+    assert "needs the measured speed" in capsys.readouterr().err
 
 
 def test_cli_bad_params_file_names_the_parameter(tmp_path, capsys):

@@ -150,15 +150,21 @@ def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
             v_limited, i_limited)
 
 
-JIT = False
-rk4_machine = rk4_machine_py
-dsfoc_step = dsfoc_step_py
-if os.environ.get("IMDRIVE_NO_JIT", "") not in ("1", "true", "yes"):
-    try:
-        import numba
+_NO_JIT = os.environ.get("IMDRIVE_NO_JIT", "") in ("1", "true", "yes")
+try:
+    import numba
+except ImportError:  # numba is optional: the Python source is the same algorithm
+    numba = None
+    _NO_JIT = True
 
-        rk4_machine = numba.njit(cache=True)(rk4_machine_py)
-        dsfoc_step = numba.njit(cache=True)(dsfoc_step_py)
-        JIT = True
-    except ImportError:  # numba is optional: the Python source is the same algorithm
-        pass
+
+def jit(fn):
+    """``numba.njit(cache=True)(fn)``, or ``fn`` itself without numba / with IMDRIVE_NO_JIT=1."""
+    if _NO_JIT:
+        return fn
+    return numba.njit(cache=True)(fn)
+
+
+JIT = not _NO_JIT
+rk4_machine = jit(rk4_machine_py)
+dsfoc_step = jit(dsfoc_step_py)

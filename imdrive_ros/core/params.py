@@ -101,7 +101,7 @@ SPECS: dict[str, Spec] = {
                                    choices=("estimator", "internal")),
     # Estimator selection and common settings.
     "estimator.type": Spec(str, "estimator run beside / for the controller",
-                           choices=("current_model",)),
+                           choices=("asmo", "current_model")),
     "estimator.voltage_source": Spec(str, "voltage fed to the estimator",
                                      choices=("command", "applied")),
     "estimator.psi_gate": Spec(float, "adaptation gate, fraction of the nominal rotor flux",
@@ -109,6 +109,28 @@ SPECS: dict[str, Spec] = {
     "estimator.gate_hysteresis": Spec(float, "gate hysteresis, fraction of the gate level",
                                       lo=0.0, hi=0.5),
     "estimator.gate_hold": _nonneg("time the flux must stay above the gate before it opens, s"),
+    # ASMO (design note §3, defaults §3.7)
+    "estimator.K1": _pos("current-SMO switching gain K1, A/s (condition 1: >~3e3)"),
+    "estimator.Phi": _pos("boundary layer Phi, A (condition 2: 0 < K1/Phi*T_s < 1)"),
+    "estimator.flux_gain": Spec(str, "rotor-flux SMO gain: scheduled = eq. (13), unity = g = 1",
+                                choices=("scheduled", "unity")),
+    "estimator.lambda0_ratio": _pos("flux-error pole of eq. (13), lambda0 = ratio * eta_nom"),
+    "estimator.alpha_w": _pos("speed-law bandwidth alpha_w, rad/s: K_pw = alpha_w/c, "
+                              "K_iw = lambda0*K_pw"),
+    "estimator.w_n": _pos("projection-gain floor w_n, rad/s (electrical)"),
+    "estimator.tau_z": _pos("low-pass of z on the adaptation path, s"),
+    "estimator.K_ix": _nonneg("cross-channel gain K_ix (0 = no cross channel)"),
+    "estimator.w_fade": _pos("cross-channel fade frequency, rad/s (electrical)"),
+    "estimator.tau_leak": _pos("cross-channel leak time constant, s"),
+    "estimator.mech_ff": Spec(bool, "mechanical feed-forward p(T_e - tau_L - B w_m)/J in the "
+                              "speed law"),
+    "estimator.k_tau": _nonneg("load-torque estimate gain on eps_w"),
+    "estimator.k_taux": _nonneg("load-torque estimate gain on eps_x"),
+    "estimator.psi_min": Spec(float, "flux floor of the speed law, fraction of the nominal rotor "
+                              "flux", lo=0.05, hi=1.0),
+    "estimator.lambda_eta": _nonneg("rotor-resistance adaptation gain of (16b), 0 = off"),
+    "estimator.eta_min": Spec(float, "lower clamp of eta_hat, fraction of nominal", lo=0.05, hi=1.0),
+    "estimator.eta_max": Spec(float, "upper clamp of eta_hat, fraction of nominal", lo=1.0, hi=20.0),
 }
 
 
@@ -308,6 +330,23 @@ class EstimatorParams(_Group):
     psi_gate: float
     gate_hysteresis: float
     gate_hold: float
+    K1: float
+    Phi: float
+    flux_gain: str
+    lambda0_ratio: float
+    alpha_w: float
+    w_n: float
+    tau_z: float
+    K_ix: float
+    w_fade: float
+    tau_leak: float
+    mech_ff: bool
+    k_tau: float
+    k_taux: float
+    psi_min: float
+    lambda_eta: float
+    eta_min: float
+    eta_max: float
 
 
 
@@ -324,6 +363,15 @@ class Params:
     inverter: InverterParams
     controller: ControllerParams
     estimator: EstimatorParams
+
+    def __post_init__(self) -> None:
+        """Rules that tie groups together."""
+        e, T_s = self.estimator, self.drive.T_s
+        if not e.K1 / e.Phi * T_s < 1.0:
+            raise ParameterError(
+                f"estimator.K1 = {e.K1!r}, estimator.Phi = {e.Phi!r}: break gain condition 2 "
+                f"of the design note (0 < K1/Phi*T_s < 1; here {e.K1 / e.Phi * T_s:.3g} with "
+                f"drive.T_s = {T_s!r})")
 
     @classmethod
     def from_flat(cls, flat: Mapping[str, Any]) -> "Params":

@@ -83,4 +83,8 @@ def make_estimator(params: Params):
     kind = params.estimator.type
     if kind == "current_model":
         return CurrentModelObserver(params)
+    if kind == "asmo":
+        from .asmo import ASMO
+
+        return ASMO(params)
     raise ValueError(f"estimator.type = {kind!r}: no such estimator")

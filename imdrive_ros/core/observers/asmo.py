@@ -1,0 +1,285 @@
+"""Adaptive sliding-mode observer (ASMO), design note §3.
+
+Current SMO with boundary-layer switching (8)-(9), rotor-flux SMO with its own gain K2
+(10), the projection speed law with cross channel and mechanical feed-forward (§3.4),
+rotor-resistance adaptation (16b) and the adaptation gate (§3.6). Per sample, in the
+order of §3.6:
+
+correct (sample k, measured i_k; ``_kernels``-style function :func:`asmo_correct_py`):
+    e_i = i_k - i_hat_k,  s = sat(e_i/Phi) per component,  z = K1·s                  (8)
+    z_f: first-order low-pass of z (tau_z), adaptation path only
+    w_e_hat = w_r_hat(k-1) + eta_hat·L_m·Im{conj(psi_hat)·i_s}/max(|psi_hat|², psi_min²)
+    eps_w = Re{conj(z_f)·psi_hat}·w_e_hat/(max(|psi_hat|², psi_min²)·max(w_e_hat², w_n²))
+    eps_x = Im{conj(z_f)·psi_hat}/max(|psi_hat|², psi_min²)
+    k_x = K_ix/(1 + (w_e_hat/w_fade)²)
+    dx/dt = K_iw·eps_w + n_p·(T_e_hat - tau_L_hat - B·w_m_hat)/J
+    dx_c/dt = k_x·eps_x - x_c/tau_leak
+    dtau_L_hat/dt = -k_tau·eps_w - k_taux·(k_x/K_ix)·eps_x
+    deta_hat/dt = lambda_eta·Im{conj(z_f)·(L_m·i_s - psi_hat)}·w_e_hat/(max(|psi|², psi_min²)
+                  ·max(w_e_hat², w_n²)), clamped to [eta_min, eta_max]·eta_nom        (16b)
+    w_r_hat = K_pw·eps_w + x + x_c      (all of this only while the gate is open)
+    g = (lambda0 - j·w_e_hat)/(eta_hat - j·w_r_hat)  (13), or g = 1
+predict (Heun/RK2 over [t_k, t_{k+1}) with the voltage stamped t_k, z held):
+    di_hat/dt  = -(R_s/sigma L_s)·i_hat + c·[eta_hat·(psi_hat - L_m·i_hat) - j·w_r_hat·psi_hat]
+                 + b·v_s + z                                                           (9)
+    dpsi_hat/dt = eta_hat·(L_m·i_hat - psi_hat) + j·w_r_hat·psi_hat + (g - 1)·z/c      (10)
+    (K2·s = (g - 1)·K1·s/c = (g - 1)·z/c; the observer current i_hat stands for i_s inside
+    the period, so the flux sees the current's variation within it, not a held sample.)
+
+Both functions run on real arithmetic so that the numba-compiled kernel and the Python
+source give the same bits.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import _kernels
+from ..errors import check_finite
+from ..machine import wrap_angle
+from ..params import Params
+from .base import AdaptationGate, Estimate
+
+# state vector
+(S_I_RE, S_I_IM, S_P_RE, S_P_IM, S_Z_RE, S_Z_IM, S_ZF_RE, S_ZF_IM, S_X, S_XC, S_TAUL, S_ETA,
+ S_WR, S_K2_RE, S_K2_IM, S_N) = range(16)
+# constant vector
+(C_K1, C_PHI, C_ZF_A, C_LM, C_KT, C_PSIMIN2, C_WN2, C_KPW, C_KIW, C_KIX, C_WFADE, C_TLEAK,
+ C_NP, C_J, C_B, C_MECH, C_KTAU, C_KTAUX, C_LETA, C_ETAMIN, C_ETAMAX, C_TS, C_LAMBDA0,
+ C_SCHED, C_C, C_B_INV, C_AS, C_N) = range(28)
+
+
+def asmo_correct_py(st, c, i_re, i_im, gate_open):
+    """Correction of sample k (see module docstring); mutates ``st``.
+
+    Returns (w_r_hat, T_e_hat, w_e_hat, eps_w, eps_x, i_hat_re, i_hat_im, psi_re, psi_im, eta_hat).
+    """
+    ih_re = st[S_I_RE]
+    ih_im = st[S_I_IM]
+    p_re = st[S_P_RE]
+    p_im = st[S_P_IM]
+    K1 = c[C_K1]
+    Phi = c[C_PHI]
+    s_re = (i_re - ih_re) / Phi
+    s_im = (i_im - ih_im) / Phi
+    s_re = 1.0 if s_re > 1.0 else (-1.0 if s_re < -1.0 else s_re)
+    s_im = 1.0 if s_im > 1.0 else (-1.0 if s_im < -1.0 else s_im)
+    z_re = K1 * s_re
+    z_im = K1 * s_im
+    st[S_Z_RE] = z_re
+    st[S_Z_IM] = z_im
+    a = c[C_ZF_A]
+    zf_re = st[S_ZF_RE] + a * (z_re - st[S_ZF_RE])
+    zf_im = st[S_ZF_IM] + a * (z_im - st[S_ZF_IM])
+    st[S_ZF_RE] = zf_re
+    st[S_ZF_IM] = zf_im
+    eta = st[S_ETA]
+    w_r = st[S_WR]
+    n_p = c[C_NP]
+    den = max(p_re * p_re + p_im * p_im, c[C_PSIMIN2])
+    cross_pi = p_re * i_im - p_im * i_re            # Im{conj(psi_hat) i_s}
+    w_e = w_r + eta * c[C_LM] * cross_pi / den
+    T_e = c[C_KT] * cross_pi
+    eps_w = 0.0
+    eps_x = 0.0
+    if gate_open:
+        T_s = c[C_TS]
+        wn2 = max(w_e * w_e, c[C_WN2])
+        dot = zf_re * p_re + zf_im * p_im           # Re{conj(z_f) psi_hat}
+        crs = zf_re * p_im - zf_im * p_re           # Im{conj(z_f) psi_hat}
+        eps_w = dot * w_e / (den * wn2)
+        eps_x = crs / den
+        r = w_e / c[C_WFADE]
+        kx = c[C_KIX] / (1.0 + r * r)
+        acc = 0.0
+        if c[C_MECH] != 0.0:
+            acc = n_p * (T_e - st[S_TAUL] - c[C_B] * w_r / n_p) / c[C_J]
+        st[S_X] += T_s * (c[C_KIW] * eps_w + acc)
+        st[S_XC] += T_s * (kx * eps_x - st[S_XC] / c[C_TLEAK])
+        fx = kx / c[C_KIX] if c[C_KIX] > 0.0 else 0.0
+        st[S_TAUL] += T_s * (-c[C_KTAU] * eps_w - c[C_KTAUX] * fx * eps_x)
+        if c[C_LETA] > 0.0:
+            d_re = c[C_LM] * i_re - p_re
+            d_im = c[C_LM] * i_im - p_im
+            reg = zf_re * d_im - zf_im * d_re       # Im{conj(z_f)(L_m i_s - psi_hat)}
+            eta += T_s * c[C_LETA] * reg * w_e / (den * wn2)
+            eta = min(max(eta, c[C_ETAMIN]), c[C_ETAMAX])
+            st[S_ETA] = eta
+        w_r = c[C_KPW] * eps_w + st[S_X] + st[S_XC]
+        st[S_WR] = w_r
+    # K2 = (g - 1)/c of eq. (13), used by the prediction
+    if c[C_SCHED] != 0.0:
+        # g = (lambda0 - j w_e)/(eta - j w_r) = (lambda0 - j w_e)(eta + j w_r)/(eta² + w_r²)
+        d = eta * eta + w_r * w_r
+        g_re = (c[C_LAMBDA0] * eta + w_e * w_r) / d
+        g_im = (c[C_LAMBDA0] * w_r - w_e * eta) / d
+        st[S_K2_RE] = (g_re - 1.0) / c[C_C]
+        st[S_K2_IM] = g_im / c[C_C]
+    return (w_r, T_e, w_e, eps_w, eps_x, ih_re, ih_im, p_re, p_im, eta)
+
+
+def asmo_predict_py(st, c, v_re, v_im):
+    """Heun/RK2 step of (9)-(10) over one period with v, z, w_r_hat, eta_hat held.
+
+    Stage derivatives, in real arithmetic (q = eta·(psi - L_m·i) - j·w_r·psi):
+    di = -a_s·i + c·q + b·v + z,   dpsi = -eta·(psi - L_m·i) + j·w_r·psi + K2·z.
+    """
+    h = c[C_TS]
+    Lm = c[C_LM]
+    cc = c[C_C]
+    a_s = c[C_AS]
+    bv_re = c[C_B_INV] * v_re + st[S_Z_RE]
+    bv_im = c[C_B_INV] * v_im + st[S_Z_IM]
+    z_re = st[S_Z_RE]
+    z_im = st[S_Z_IM]
+    kz_re = st[S_K2_RE] * z_re - st[S_K2_IM] * z_im
+    kz_im = st[S_K2_RE] * z_im + st[S_K2_IM] * z_re
+    eta = st[S_ETA]
+    w = st[S_WR]
+    i_re = st[S_I_RE]
+    i_im = st[S_I_IM]
+    p_re = st[S_P_RE]
+    p_im = st[S_P_IM]
+    # stage 1
+    r_re = eta * (p_re - Lm * i_re)
+    r_im = eta * (p_im - Lm * i_im)
+    a1 = -a_s * i_re + cc * (r_re + w * p_im) + bv_re
+    a2 = -a_s * i_im + cc * (r_im - w * p_re) + bv_im
+    a3 = -r_re - w * p_im + kz_re
+    a4 = -r_im + w * p_re + kz_im
+    # stage 2 at the Euler prediction
+    j_re = i_re + h * a1
+    j_im = i_im + h * a2
+    q_re = p_re + h * a3
+    q_im = p_im + h * a4
+    r_re = eta * (q_re - Lm * j_re)
+    r_im = eta * (q_im - Lm * j_im)
+    b1 = -a_s * j_re + cc * (r_re + w * q_im) + bv_re
+    b2 = -a_s * j_im + cc * (r_im - w * q_re) + bv_im
+    b3 = -r_re - w * q_im + kz_re
+    b4 = -r_im + w * q_re + kz_im
+    hh = 0.5 * h
+    st[S_I_RE] = i_re + hh * (a1 + b1)
+    st[S_I_IM] = i_im + hh * (a2 + b2)
+    st[S_P_RE] = p_re + hh * (a3 + b3)
+    st[S_P_IM] = p_im + hh * (a4 + b4)
+
+
+asmo_correct = _kernels.jit(asmo_correct_py)
+asmo_predict = _kernels.jit(asmo_predict_py)
+
+
+class ASMO:
+    """The adaptive sliding-mode observer behind the estimator interface (sensorless)."""
+
+    name = "asmo"
+    needs_speed = False
+    FAULT_AFTER = 1.0  # s: a gate still closed this long after the start is reported as a fault
+
+    def __init__(self, params: Params, kernels=None):
+        m, e = params.motor, params.estimator
+        T_s = params.drive.T_s
+        self.T_s = T_s
+        self.n_p = m.n_p
+        self.L_m, self.L_r = m.L_m, m.L_r
+        self.Lm_Lr = m.L_m / m.L_r
+        self.sLs = m.sigma_L_s
+        psi_r_nom = params.psi_r_nom
+        sLs = m.sigma_L_s
+        cc = m.L_m / (sLs * m.L_r)
+        eta_nom = m.eta
+        lambda0 = e.lambda0_ratio * eta_nom
+        K_pw = e.alpha_w / cc
+        const = np.zeros(C_N)
+        const[C_K1] = e.K1
+        const[C_PHI] = e.Phi
+        const[C_ZF_A] = 1.0 - math.exp(-T_s / e.tau_z)
+        const[C_LM] = m.L_m
+        const[C_KT] = m.k_T
+        const[C_PSIMIN2] = (e.psi_min * psi_r_nom) ** 2
+        const[C_WN2] = e.w_n**2
+        const[C_KPW] = K_pw
+        const[C_KIW] = lambda0 * K_pw
+        const[C_KIX] = e.K_ix
+        const[C_WFADE] = e.w_fade
+        const[C_TLEAK] = e.tau_leak
+        const[C_NP] = float(m.n_p)
+        const[C_J] = m.J
+        const[C_B] = m.B
+        const[C_MECH] = 1.0 if e.mech_ff else 0.0
+        const[C_KTAU] = e.k_tau
+        const[C_KTAUX] = e.k_taux
+        const[C_LETA] = e.lambda_eta
+        const[C_ETAMIN] = e.eta_min * eta_nom
+        const[C_ETAMAX] = e.eta_max * eta_nom
+        const[C_TS] = T_s
+        const[C_LAMBDA0] = lambda0
+        const[C_SCHED] = 1.0 if e.flux_gain == "scheduled" else 0.0
+        const[C_C] = cc
+        const[C_B_INV] = 1.0 / sLs
+        const[C_AS] = m.R_s / sLs
+        self._c = const
+        self._st = np.zeros(S_N)
+        self._st[S_ETA] = eta_nom
+        self.gate = AdaptationGate(psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s)
+        self._fault_samples = int(round(self.FAULT_AFTER / T_s))
+        self._k = 0
+        self.theta_m = 0.0
+        self._w_m = 0.0
+        self._correct, self._predict = kernels or (asmo_correct, asmo_predict)
+        # diagnostics of the last correction
+        self.w_e = 0.0
+        self.eps_w = 0.0
+        self.eps_x = 0.0
+
+    # state views for tests and analysis
+    @property
+    def state(self) -> dict[str, float]:
+        st = self._st
+        return {"i_hat": complex(st[S_I_RE], st[S_I_IM]), "psi_hat": complex(st[S_P_RE], st[S_P_IM]),
+                "x": float(st[S_X]), "x_c": float(st[S_XC]), "tau_L": float(st[S_TAUL]),
+                "eta": float(st[S_ETA]), "w_r": float(st[S_WR]),
+                "K2": complex(st[S_K2_RE], st[S_K2_IM])}
+
+    def set_state(self, *, psi_r_ab: complex | None = None, i_s_ab: complex | None = None,
+                  w_m: float | None = None) -> None:
+        """Initialise states (tests: wrong initial flux, initial speed error)."""
+        st = self._st
+        if psi_r_ab is not None:
+            st[S_P_RE], st[S_P_IM] = psi_r_ab.real, psi_r_ab.imag
+        if i_s_ab is not None:
+            st[S_I_RE], st[S_I_IM] = i_s_ab.real, i_s_ab.imag
+        if w_m is not None:
+            w_r = w_m * self.n_p
+            st[S_WR] = w_r
+            st[S_X] = w_r - st[S_XC]
+            self._w_m = w_m
+
+    def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
+        i_re, i_im = i_s_ab.real, i_s_ab.imag
+        if not math.isfinite(i_re + i_im):
+            check_finite("estimator input i_s_ab", i_re, i_im)
+        st = self._st
+        psi_abs = math.sqrt(st[S_P_RE] ** 2 + st[S_P_IM] ** 2)
+        gate = self.gate.update(psi_abs)
+        (w_r, T_e, self.w_e, self.eps_w, self.eps_x, ih_re, ih_im, p_re, p_im,
+         eta) = self._correct(st, self._c, i_re, i_im, gate)
+        self._k += 1
+        health = self.gate.reason
+        if not gate and self._k > self._fault_samples:
+            health = (f"fault: adaptation gate closed {self._k * self.T_s:.2f} s after the start "
+                      f"(|psi_r_hat| = {psi_abs:.3f} Wb, gate {self.gate.on_level:.3f} Wb)")
+        w_m = w_r / self.n_p
+        self._w_m = w_m
+        p = complex(p_re, p_im)
+        return Estimate(w_m, self.theta_m, T_e, p, complex(ih_re, ih_im),
+                        (p - self.L_m * i_s_ab) / self.L_r, self.Lm_Lr * p + self.sLs * i_s_ab,
+                        self.L_r * eta, gate, health)
+
+    def predict(self, v_s_ab: complex) -> None:
+        if not math.isfinite(v_s_ab.real + v_s_ab.imag):
+            check_finite("estimator input v_s_ab", v_s_ab.real, v_s_ab.imag)
+        self._predict(self._st, self._c, v_s_ab.real, v_s_ab.imag)
+        self.theta_m = wrap_angle(self.theta_m + self.T_s * self._w_m)
