@@ -40,6 +40,8 @@
       dead_time_comp: false
       field_weakening: false
       k_u: 0.9
+      psi_ripple: 0.0       # flux-reference ripple (fraction) for R_r identification, 0 = off
+      psi_ripple_hz: 2.0    # Hz
       flux_source: estimator   # estimator | internal (own current model on the speed feedback)
     estimator:              # design note §3; defaults of §3.7
       type: asmo            # asmo | current_model (sensored: flux from the measured speed)

@@ -58,7 +58,7 @@ def rk4_machine_py(i, p, w, th, v, T_L, h, n, eta, n_p, a1, c, etaLm, kT, invJ, 
 DS_K, DS_TAU_I, DS_X_PSI, DS_X_D, DS_X_Q = range(5)
 (DC_LM_LR, DC_SLS, DC_ETA_LM, DC_NP, DC_PSI_NOM, DC_RAMP, DC_FW, DC_KU, DC_VMAX, DC_MAG,
  DC_KT, DC_KP, DC_TLIM, DC_KPPSI, DC_KIPSI, DC_IMAX, DC_KI, DC_KPC, DC_KIC, DC_RS, DC_ADV,
- DC_TS, DC_FLOOR) = range(23)
+ DC_TS, DC_FLOOR, DC_RIPPLE, DC_RIPPLE_W) = range(25)
 
 
 def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
@@ -88,6 +88,8 @@ def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
     psi_ref = c[DC_PSI_NOM] * min(1.0, k / c[DC_RAMP])
     if c[DC_FW] != 0.0 and w_e != 0.0:
         psi_ref = min(psi_ref, c[DC_KU] * c[DC_VMAX] / abs(w_e))
+    if c[DC_RIPPLE] != 0.0 and k >= c[DC_MAG]:   # flux excitation for R_r identification
+        psi_ref *= 1.0 + c[DC_RIPPLE] * math.sin(c[DC_RIPPLE_W] * (k - c[DC_MAG]) * c[DC_TS])
     # 2. speed loop (2-DOF PI)
     magnetising = k < c[DC_MAG]
     freeze = False

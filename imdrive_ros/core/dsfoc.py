@@ -20,7 +20,9 @@ Per sample, in this order:
    k_p = a_c·sigma·L_s, k_i = a_c·(R_s + R_r·L_m²/L_r²);
    v_ref_ab = v_dq·e^{j(theta_s + angle_advance·T_s·w_e)} (the advance compensates the
    one-sample delay and the zero-order hold);
-6. start-up: psi_s_ref ramped over psi_ramp, T_e_ref held at zero for t_magnetise.
+6. start-up: psi_s_ref ramped over psi_ramp, T_e_ref held at zero for t_magnetise;
+7. optional flux excitation (R_r identification, §3.5): psi_s_ref·(1 + psi_ripple·sin(2π·f·t))
+   from the end of the magnetisation on.
 
 With ``delay = 1`` (default) the voltage returned from sample k is applied over
 [t_{k+1}, t_{k+2}) (interfaces.md, Time); the caller stamps it.
@@ -69,7 +71,7 @@ class DSFOC:
         self.dv_dead = inv.V_dc * inv.t_d / T_s if c.dead_time_comp else 0.0
         self.i_band = inv.i_band
         K = _kernels
-        const = [0.0] * 23
+        const = [0.0] * 25
         const[K.DC_LM_LR] = m.L_m / m.L_r
         const[K.DC_SLS] = m.sigma_L_s
         const[K.DC_ETA_LM] = m.eta * m.L_m
@@ -93,6 +95,8 @@ class DSFOC:
         const[K.DC_ADV] = c.angle_advance * T_s
         const[K.DC_TS] = T_s
         const[K.DC_FLOOR] = self.PSI_FLOOR
+        const[K.DC_RIPPLE] = c.psi_ripple
+        const[K.DC_RIPPLE_W] = 2.0 * math.pi * c.psi_ripple_hz
         self._c = np.array(const)
         self._st = np.zeros(5)      # k, tau_i, x_psi, x_d, x_q
         self._kernel = kernel or _kernels.dsfoc_step

@@ -96,6 +96,9 @@ SPECS: dict[str, Spec] = {
                                       "to the command"),
     "controller.field_weakening": Spec(bool, "psi_s_ref = min(psi_s_nom, k_u*V_max/|w_e|)"),
     "controller.k_u": Spec(float, "field-weakening voltage margin", lo=0.5, hi=1.0),
+    "controller.psi_ripple": Spec(float, "flux-reference ripple amplitude, fraction of psi_s_ref "
+                                  "(R_r identification; 0 = off)", lo=0.0, hi=0.3),
+    "controller.psi_ripple_hz": _pos("flux-reference ripple frequency, Hz"),
     "controller.flux_source": Spec(str, "orientation flux: the estimator's psi_r_hat or the "
                                    "controller's own current model on its speed feedback",
                                    choices=("estimator", "internal")),
@@ -318,6 +321,8 @@ class ControllerParams(_Group):
     dead_time_comp: bool
     field_weakening: bool
     k_u: float
+    psi_ripple: float
+    psi_ripple_hz: float
     flux_source: str
 
 
