@@ -2,6 +2,7 @@
 
     imdrive simulate --scenario S1 [--sensored] [--params FILE] [--out BAGDIR]
     imdrive bag info BAG
+    imdrive report [--out DIR] [--params FILE] [--quick]
     imdrive scenarios
 """
 
@@ -117,6 +118,18 @@ def cmd_scenarios(args) -> int:
     return 0
 
 
+def cmd_report(args) -> int:
+    from .report import run_report
+
+    out = Path(args.out) if args.out else Path("runs") / (
+        "report_" + datetime.datetime.now().strftime("%Y%m%d_%H%M%S"))
+    res = run_report(out, args.params, with_goal_runs=not args.quick,
+                     log=lambda s: print(s, file=sys.stderr, flush=True))
+    print(res["markdown"].split("## Plots")[0])
+    print(f"written: {out / 'report.md'}, {out / 'report.json'} and one PNG per scenario")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="imdrive", description="Sensorless induction-motor drive "
                                  "(DSFOC + observers): simulation, recording, tools.")
@@ -140,6 +153,16 @@ def build_parser() -> argparse.ArgumentParser:
     bi = bsub.add_parser("info", help="topics, types, counts, duration and parameters of a bag")
     bi.add_argument("bag")
     bi.set_defaults(func=cmd_bag_info)
+    rp = sub.add_parser("report", help="ASMO accuracy report over S1-S6 (sensored and sensorless), "
+                        "goals G1-G7; on demand, about two minutes",
+                        description="Runs every scenario sensored and sensorless, the G1 grid and "
+                        "the G5 initial-error runs; prints the table and writes report.md, "
+                        "report.json and PNG plots into --out.")
+    rp.add_argument("--out", help="folder (default runs/report_<time>)")
+    rp.add_argument("--params", action="append", default=[], metavar="FILE",
+                    help="params file overlaid on the defaults (repeatable)")
+    rp.add_argument("--quick", action="store_true", help="scenarios only: skip the G1 grid and G5 runs")
+    rp.set_defaults(func=cmd_report)
     sc = sub.add_parser("scenarios", help="list the scenarios of config/scenarios")
     sc.set_defaults(func=cmd_scenarios)
     return ap
