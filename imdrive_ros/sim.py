@@ -77,21 +77,10 @@ def simulate(params: Params, scenario: Scenario, sensored: bool = True,
     t_ns = scenario.sample_times_ns(T_s)
     w_ref = scenario.speed_reference_samples(T_s).tolist()
     T_L = scenario.load_torque_samples(T_s).tolist()
-    s = scenario.sensor
     if drive is None:
-        drive = Drive(params, sensored,
-                      CurrentSensor(s.noise_std, s.offset, s.quantum, s.seed))
+        drive = Drive(params, sensored, CurrentSensor.from_spec(scenario.sensor))
     machine = drive.plant.machine
-    nominal = params.motor
-    events: dict[int, list[tuple[str, float]]] = {}
-    for name in ("R_s", "R_r", "L_s", "L_r", "L_m", "J", "B"):
-        scale = scenario.plant_scale_samples(name, T_s)
-        if scale is None:
-            continue
-        change = np.flatnonzero(np.diff(scale, prepend=1.0) != 0.0)
-        base = getattr(nominal, name)
-        for k in change.tolist():
-            events.setdefault(k, []).append((name, base * float(scale[k])))
+    events = scenario.plant_changes(T_s, params.motor)
     ctl = drive.controller.dsfoc
     rows = []
     health: list[tuple[int, bool, str]] = []

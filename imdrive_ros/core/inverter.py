@@ -99,6 +99,11 @@ class CurrentSensor:
         self._n = 0
         self.ideal = self.noise_std == 0.0 and self.quantum == 0.0 and not any(self.offset)
 
+    @classmethod
+    def from_spec(cls, spec) -> "CurrentSensor":
+        """From a scenario's :class:`~imdrive_ros.core.scenario.SensorSpec`."""
+        return cls(spec.noise_std, spec.offset, spec.quantum, spec.seed)
+
     def _next_noise(self) -> tuple[float, float, float]:
         if self._n == len(self._noise):
             self._noise = (self._rng.standard_normal((self._BLOCK, 3)) * self.noise_std).tolist()

@@ -130,6 +130,22 @@ class Scenario:
         """Load torque T_L (N*m) at every t_k; it holds over [t_k, t_{k+1})."""
         return self._samples(self.load_torque, T_s)
 
+    def plant_changes(self, T_s: float, nominal) -> dict[int, list[tuple[str, float]]]:
+        """{sample k: [(param, plant value from t_k on), ...]} for the plant events.
+
+        ``nominal`` is the motor's nominal MotorParams. The offline simulator and the plant
+        node apply exactly these changes, at the start of sample k, before its output.
+        """
+        changes: dict[int, list[tuple[str, float]]] = {}
+        for name in PLANT_PARAMS:
+            scale = self.plant_scale_samples(name, T_s)
+            if scale is None:
+                continue
+            base = getattr(nominal, name)
+            for k in np.flatnonzero(np.diff(scale, prepend=1.0) != 0.0).tolist():
+                changes.setdefault(k, []).append((name, base * float(scale[k])))
+        return changes
+
     def plant_scale_samples(self, param: str, T_s: float) -> np.ndarray | None:
         """Plant/nominal ratio of ``param`` at every t_k, or None if no event touches it."""
         if param not in PLANT_PARAMS:
