@@ -10,9 +10,11 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(include=[package_name, package_name + ".*"]),
+    package_data={package_name + ".nodes": ["fastdds.xml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/config/scenarios",
          glob("config/scenarios/*.yaml") + ["config/scenarios/README.md"]),
@@ -31,6 +33,13 @@ setup(
     entry_points={
         "console_scripts": [
             "imdrive = imdrive_ros.cli:main",
+            "recorder = imdrive_ros.nodes.recorder:main",
+            "plant = imdrive_ros.nodes.plant:main",
+            "inverter = imdrive_ros.nodes.inverter:main",
+            "controller = imdrive_ros.nodes.controller:main",
+            "estimator = imdrive_ros.nodes.estimator:main",
+            "scenario = imdrive_ros.nodes.scenario:main",
+            "drive_container = imdrive_ros.nodes.container:main",
         ],
     },
 )

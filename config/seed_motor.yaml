@@ -44,14 +44,14 @@
       psi_ripple_hz: 2.0    # Hz
       flux_source: estimator   # estimator | internal (own current model on the speed feedback)
     estimator:              # design note §3; defaults of §3.7
-      type: asmo            # asmo | current_model (sensored: flux from the measured speed)
+      type: asmo            # asmo | current_model (sensored: flux from the measured speed) | mras | luenberger | ekf | smo (baselines, §4)
       voltage_source: command   # command | applied
       psi_gate: 0.5         # adaptation gate at 0.5 psi_r_nom (relative, design note §3.6)
       gate_hysteresis: 0.1
       gate_hold: 0.2        # s
       K1: 10000.0           # A/s, current-SMO switching gain
       Phi: 2.0              # A, boundary layer (K1/Phi*T_s = 0.5 < 1)
-      flux_gain: scheduled  # scheduled: eq. (13), pole at -lambda0 | unity: g = 1
+      flux_gain: hybrid     # scheduled: eq. (13), pole at -lambda0 | unity: g = 1 | hybrid: g = 1 at low-f_e motoring, (13) elsewhere (docs/asmo_gain_choice.md)
       lambda0_ratio: 4.0    # lambda0 = 4 eta_nom = 53 1/s
       alpha_w: 130.0        # rad/s: K_pw = alpha_w/c = 1.9, K_iw = lambda0 K_pw = 100
       w_n: 31.41592653589793    # rad/s = 2 pi 5 Hz, projection-gain floor
@@ -66,3 +66,28 @@
       lambda_eta: 0.0       # R_r adaptation (16b) off until proven in closed loop
       eta_min: 0.3          # clamps of eta_hat, fractions of nominal
       eta_max: 3.0
+      k_tau_hi: 80.0        # load-torque gain at speed (f = 1); 0 = k_tau everywhere (docs/asmo_adaptation.md)
+      k_taup: 1.0           # proportional load-torque term at speed; 0 = off
+      w_tau_lo: 31.41592653589793    # rad/s = 2 pi 5 Hz: schedule f = 0 below
+      w_tau_hi: 62.83185307179586    # rad/s = 2 pi 10 Hz: f = 1 above
+      eta_w_min: 0.0        # R_r identification window |w_e_hat| >= eta_w_min (rad/s); 0 = always
+      eta_T_min: 0.0        # ... and |T_e_hat| >= eta_T_min T_rated; 0 = always
+      # baselines of design note §4 (estimator.type mras | luenberger | ekf | smo; `imdrive compare`)
+      mras_w_c: 12.566370614359172  # rad/s = 2 pi 2 Hz, MRAS low-pass integrator / high-pass corner
+      mras_alpha_w: 150.0   # 1/s, MRAS speed-loop bandwidth K_p (K_i = eta K_p)
+      luen_k: 1.5           # Luenberger poles at k x motor poles (Kubota gains)
+      luen_w_lambda: 62.83185307179586  # rad/s = 2 pi 10 Hz: regeneration gain rotation saturates here; 0 = plain Kubota
+      luen_K_p: 0.5         # Luenberger speed law Im{conj(e_i) psi_hat}/|psi_hat|^2: K_p ...
+      luen_K_i: 3000.0      # ... and K_i
+      ekf_R: 0.0025         # A^2, EKF current-measurement variance (0.05 A rms)
+      ekf_q_i: 1.0e-4       # A^2 per sample, EKF current process noise
+      ekf_q_psi: 1.0e-9     # Wb^2 per sample, EKF rotor-flux process noise
+      ekf_q_w: 0.01         # (rad/s)^2 per sample, EKF speed random walk
+      smo_g: 1.0            # textbook SMO fixed flux gain (1: flux observer = current model, K2 = 0)
+      smo_K_p: 0.0          # textbook SMO cross-product law K_p (algebraic loop: K_p c K1/Phi T_s < 1)
+      smo_K_i: 5.0          # ... and K_i, 1/s
+      eta_law: "16b"        # R_r regressor: 16b (as written) | in_phase (docs/asmo_adaptation.md)
+      eta_eps_max: 0.0      # ... and |eps_w| <= eta_eps_max (no speed-estimate transient); 0 = always
+      eta_rate_max: 0.0     # slew limit of eta_hat, fraction of nominal per s; 0 = none
+      lambda_Rs: 0.0        # on-line R_s estimate (low speed), 1/s; 0 = off (docs/asmo_adaptation.md)
+      Rs_w_max: 31.41592653589793   # rad/s = 2 pi 5 Hz: R_s estimate only below this |w_e_hat|

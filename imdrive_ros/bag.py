@@ -289,8 +289,10 @@ class BagWriter:
                                  allow_unicode=True), "utf8")
         os.replace(tmp, self.path / "imdrive.yaml")
 
-    def add_topic(self, topic: str, msgtype: str | None = None):
-        """Register ``topic`` (type from ``topics.TYPES`` when None); return its handle."""
+    def add_topic(self, topic: str, msgtype: str | None = None, offered_qos_profiles=()):
+        """Register ``topic`` (type from ``topics.TYPES`` when None); return its handle.
+
+        ``offered_qos_profiles``: rosbags ``Qos`` tuples of the publishers (metadata only)."""
         if msgtype is None:
             if topic not in T.TYPES:
                 raise ValueError(f"topic {topic!r} is not in topics.TYPES: give its msgtype")
@@ -301,7 +303,8 @@ class BagWriter:
                 raise ValueError(f"topic {topic!r} already added with type {handle.msgtype}, "
                                  f"not {msgtype}")
             return handle
-        handle = self._writer.add_connection(topic, msgtype, typestore=typestore())
+        handle = self._writer.add_connection(topic, msgtype, typestore=typestore(),
+                                             offered_qos_profiles=list(offered_qos_profiles))
         self._handles[topic] = handle
         self.counts[topic] = 0
         return handle
@@ -312,6 +315,13 @@ class BagWriter:
             handle_or_topic = self._handles.get(handle_or_topic) or self.add_topic(handle_or_topic)
         self._writer.write(handle_or_topic, t_ns, raw)
         self.counts[handle_or_topic.topic] += 1
+
+    def flush(self) -> None:
+        """Hand the bytes already written (closed chunks) to the OS, so that a killed
+        process loses only the open chunk (rosbags keeps it in memory until 1 MiB)."""
+        bio = getattr(getattr(self._writer, "storage", None), "bio", None)
+        if bio is not None:
+            bio.flush()
 
     def close(self) -> None:
         """Write the MCAP summary and metadata.yaml; safe to call twice."""

@@ -2,6 +2,7 @@
 
     imdrive simulate --scenario S1 [--sensored] [--params FILE] [--out BAGDIR]
     imdrive bag info BAG
+    imdrive bag reindex BAG
     imdrive report [--out DIR] [--params FILE] [--quick]
     imdrive scenarios
 """
@@ -109,6 +110,19 @@ def cmd_bag_info(args) -> int:
     return 0
 
 
+def cmd_bag_reindex(args) -> int:
+    from .bag import BagError
+    from .bagtools import format_reindex, reindex
+
+    try:
+        res = reindex(args.bag)
+    except BagError as exc:
+        print(f"imdrive bag reindex: {exc}", file=sys.stderr)
+        return 2
+    print(format_reindex(res))
+    return 0
+
+
 def cmd_scenarios(args) -> int:
     from .core.scenario import list_scenarios, load_scenario
 
@@ -153,6 +167,10 @@ def build_parser() -> argparse.ArgumentParser:
     bi = bsub.add_parser("info", help="topics, types, counts, duration and parameters of a bag")
     bi.add_argument("bag")
     bi.set_defaults(func=cmd_bag_info)
+    br = bsub.add_parser("reindex", help="rebuild metadata.yaml from the .mcap files; recovers "
+                         "the complete chunks of a killed recording (originals kept as .orig)")
+    br.add_argument("bag")
+    br.set_defaults(func=cmd_bag_reindex)
     rp = sub.add_parser("report", help="ASMO accuracy report over S1-S6 (sensored and sensorless), "
                         "goals G1-G7; on demand, about two minutes",
                         description="Runs every scenario sensored and sensorless, the G1 grid and "
@@ -165,6 +183,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp.set_defaults(func=cmd_report)
     sc = sub.add_parser("scenarios", help="list the scenarios of config/scenarios")
     sc.set_defaults(func=cmd_scenarios)
+    from .nodes.launcher import add_launch_parser; add_launch_parser(sub)  # imdrive launch
+    from .compare import add_compare_parser; add_compare_parser(sub)  # imdrive compare
     return ap
 
 

@@ -111,8 +111,8 @@ def goals(rows: dict[str, dict], params: Params, extra: dict) -> list[dict]:
         worst = max(grid, key=lambda p: abs(p["mean"]) if p["stable"] else math.inf)
         ok = all(p["stable"] and abs(p["mean"]) <= 7.0 for p in grid)
         g.append({"goal": "G1", "rule": "steady abs(mean e) <= 7 rpm, 150-1440 rpm, loads -rated..rated",
-                  "measured": f"worst {worst['mean']:+.2f} rpm at {worst['speed']:g} rpm, "
-                              f"{worst['load']:+g} N m ({len(grid)} points)", "met": ok})
+                  "measured": f"worst {worst['mean']:+.2f} rpm at {worst['speed_rpm']:g} rpm, "
+                              f"{worst['load_Nm']:+g} N m ({len(grid)} points)", "met": ok})
     s5g = rows.get("S5g")
     if s5g:
         w = [v for k, v in s5g["windows"].items() if "loaded" in k]
@@ -136,11 +136,16 @@ def goals(rows: dict[str, dict], params: Params, extra: dict) -> list[dict]:
                   "measured": f"max {s2['max_abs_e']:.1f} rpm", "met": s2["max_abs_e"] <= 20.0})
     g5 = extra.get("g5")
     if g5:
-        worst = max(g5, key=lambda p: p["t_converge"] if math.isfinite(p["t_converge"]) else math.inf)
-        ok = all(p["t_converge"] <= 0.05 for p in g5)
-        g.append({"goal": "G5", "rule": "±30 rpm initial error removed in <= 50 ms at |f_e| >= 5 Hz",
-                  "measured": f"worst {worst['t_converge'] * 1e3:.1f} ms at {worst['speed']:g} rpm "
-                              f"({worst['error']:+g} rpm)", "met": ok})
+        def t_of(p):
+            t = p.get("t_threshold", math.nan)
+            return t if math.isfinite(t) else math.inf
+
+        worst = max(g5, key=t_of)
+        ok = all(t_of(p) <= 0.05 for p in g5)
+        g.append({"goal": "G5", "rule": "±30 rpm initial error removed (abs(e) <= 3 rpm) in <= 50 ms "
+                  "at f_e >= 5 Hz",
+                  "measured": f"worst {t_of(worst) * 1e3:.1f} ms at {worst['speed_rpm']:g} rpm, "
+                              f"{worst['load_Nm']:+g} N m ({worst['error_rpm']:+g} rpm)", "met": ok})
     parts, ok6 = [], True
     for sid, scale in (("S5a", 1.5), ("S5b", 0.5)):
         r = rows.get(sid)
@@ -152,14 +157,17 @@ def goals(rows: dict[str, dict], params: Params, extra: dict) -> list[dict]:
         # overestimates the speed when the plant's R_r is higher: e = +(dRr/Rr)·w_sl
         pred = (scale - 1.0) * extra["rated_slip_rpm"]
         ok_b = abs(bias - pred) <= 0.2 * abs(pred)
-        adapted = next((v["sensorless_mean"] for k, v in w.items() if "adapted" in k), math.nan)
-        ok_a = params.estimator.lambda_eta > 0 and abs(adapted) <= 10.0
+        ident = extra.get("g6_identification", {}).get(sid)
+        adapted = ident["adapted_mean"] if ident else math.nan
+        ok_a = abs(adapted) <= 10.0 and not (ident or {}).get("diverged", True)
         ok6 &= ok_b and ok_a
-        parts.append(f"{sid}: bias {bias:+.1f} (pred {pred:+.1f}) rpm, after 5 s {adapted:+.1f} rpm")
+        parts.append(f"{sid}: bias {bias:+.1f} (pred {pred:+.1f}) rpm; with "
+                     f"config/rr_identification.yaml {adapted:+.1f} rpm after 5 s, R_r_hat "
+                     f"{_fmt((ident or {}).get('R_r_ratio', math.nan), '.2f')} x nominal")
     if parts:
-        note = "" if params.estimator.lambda_eta > 0 else " [R_r adaptation off: lambda_eta = 0]"
-        g.append({"goal": "G6", "rule": "bias = (dRr/Rr) w_sl within 20 %; <= 10 rpm after 5 s with adaptation",
-                  "measured": "; ".join(parts) + note, "met": ok6})
+        g.append({"goal": "G6", "rule": "bias = (dRr/Rr) w_sl within 20 % (adaptation off); "
+                  "abs(e) <= 10 rpm 5 s after the load with adaptation + flux ripple",
+                  "measured": "; ".join(parts), "met": ok6})
     parts, ok7 = [], True
     for sid in ("S5e", "S5f"):
         r = rows.get(sid)
@@ -233,6 +241,8 @@ def run_report(out_dir: Path, param_sources=(), scenarios=SCENARIOS, log=print,
 
         log("G1 grid (sensorless steady points) ...")
         extra["g1_grid"] = experiments.g1_grid(params, sensored=False)
+        log("G6 R_r identification runs (config/rr_identification.yaml) ...")
+        extra["g6_identification"] = g6_identification(param_sources)
         log("G5 initial speed errors ...")
         extra["g5"] = [experiments.initial_speed_error(params, s, l, e)
                        for s in (300.0, 1000.0) for l in (0.0, m.T_rated) for e in (30.0, -30.0)]
@@ -245,6 +255,24 @@ def run_report(out_dir: Path, param_sources=(), scenarios=SCENARIOS, log=print,
     (out_dir / "report.json").write_text(json.dumps(
         {"scenarios": rows, "goals": goal_rows, "extra": extra}, indent=1, default=float))
     return {"rows": rows, "goals": goal_rows, "markdown": md, "extra": extra}
+
+
+def g6_identification(param_sources=()) -> dict:
+    """S5a / S5b sensorless with the identification overlay: error and R_r_hat/R_r at the end."""
+    from .core.scenario import default_config_dir
+
+    p = load_params(*param_sources, default_config_dir() / "rr_identification.yaml")
+    out = {}
+    for sid in ("S5a", "S5b"):
+        sc = load_scenario(sid, n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
+        r = simulate(p, sc, sensored=False)
+        win = [w for w in sc.windows if "adapted" in w.name][-1]
+        m = (r.t >= win.t0) & (r.t <= win.t1)
+        true_rr = p.motor.R_r * _plant_scale(r, "R_r")
+        out[sid] = {"adapted_mean": float(np.mean(_err(r)[m])) if m.any() else math.nan,
+                    "R_r_ratio": float(r["R_r_hat"][-1] / true_rr),
+                    "diverged": diverged(r)}
+    return out
 
 
 def _rated_slip_rpm(params: Params) -> float:

@@ -104,7 +104,7 @@ SPECS: dict[str, Spec] = {
                                    choices=("estimator", "internal")),
     # Estimator selection and common settings.
     "estimator.type": Spec(str, "estimator run beside / for the controller",
-                           choices=("asmo", "current_model")),
+                           choices=("asmo", "current_model", "mras", "luenberger", "ekf", "smo")),
     "estimator.voltage_source": Spec(str, "voltage fed to the estimator",
                                      choices=("command", "applied")),
     "estimator.psi_gate": Spec(float, "adaptation gate, fraction of the nominal rotor flux",
@@ -115,8 +115,10 @@ SPECS: dict[str, Spec] = {
     # ASMO (design note §3, defaults §3.7)
     "estimator.K1": _pos("current-SMO switching gain K1, A/s (condition 1: >~3e3)"),
     "estimator.Phi": _pos("boundary layer Phi, A (condition 2: 0 < K1/Phi*T_s < 1)"),
-    "estimator.flux_gain": Spec(str, "rotor-flux SMO gain: scheduled = eq. (13), unity = g = 1",
-                                choices=("scheduled", "unity")),
+    "estimator.flux_gain": Spec(str, "rotor-flux SMO gain: scheduled = eq. (13), unity = g = 1, "
+                                "hybrid = g = 1 at low-frequency motoring blended smoothly "
+                                "into (13) elsewhere (docs/asmo_gain_choice.md)",
+                                choices=("scheduled", "unity", "hybrid")),
     "estimator.lambda0_ratio": _pos("flux-error pole of eq. (13), lambda0 = ratio * eta_nom"),
     "estimator.alpha_w": _pos("speed-law bandwidth alpha_w, rad/s: K_pw = alpha_w/c, "
                               "K_iw = lambda0*K_pw"),
@@ -134,6 +136,49 @@ SPECS: dict[str, Spec] = {
     "estimator.lambda_eta": _nonneg("rotor-resistance adaptation gain of (16b), 0 = off"),
     "estimator.eta_min": Spec(float, "lower clamp of eta_hat, fraction of nominal", lo=0.05, hi=1.0),
     "estimator.eta_max": Spec(float, "upper clamp of eta_hat, fraction of nominal", lo=1.0, hi=20.0),
+    # load-torque schedule and identification window (docs/asmo_adaptation.md)
+    "estimator.k_tau_hi": _nonneg("load-torque gain on eps_w where the speed is observable: "
+                                  "k_tau + max(k_tau_hi - k_tau, 0)*f(|w_e_hat|) (0 = k_tau "
+                                  "everywhere)"),
+    "estimator.k_taup": _nonneg("proportional load-torque term k_taup*f(|w_e_hat|)*eps_w in the "
+                                "mechanical feed-forward (0 = off)"),
+    "estimator.w_tau_lo": _pos("schedule f of k_tau_hi/k_taup: 0 below this |w_e_hat|, rad/s "
+                               "(electrical)"),
+    "estimator.w_tau_hi": _pos("schedule f of k_tau_hi/k_taup: 1 above this |w_e_hat|, rad/s "
+                               "(electrical; > w_tau_lo)"),
+    "estimator.eta_w_min": _nonneg("R_r identification window: adapt eta_hat only while "
+                                   "|w_e_hat| >= eta_w_min, rad/s (0 = always)"),
+    "estimator.eta_T_min": _nonneg("R_r identification window: adapt eta_hat only while "
+                                   "|T_e_hat| >= eta_T_min*motor.T_rated (0 = always)"),
+    # baselines of design note §4 (estimator.type mras | luenberger | ekf | smo)
+    "estimator.mras_w_c": _pos("MRAS: corner of the low-pass integrator and high-pass, rad/s"),
+    "estimator.mras_alpha_w": _pos("MRAS: speed-law bandwidth K_p = alpha_w, 1/s (K_i = eta*K_p)"),
+    "estimator.luen_k": Spec(float, "Luenberger: observer poles at k times the motor poles",
+                             lo=1.0, hi=1.85),
+    "estimator.luen_w_lambda": _nonneg("Luenberger: regeneration gain modification, rotation "
+                                       "angle atan(sat(w_r_hat, w_lambda)/eta), rad/s "
+                                       "(electrical; 0 = plain Kubota gains)"),
+    "estimator.luen_K_p": _nonneg("Luenberger: speed-law proportional gain, rad/s per A"),
+    "estimator.luen_K_i": _nonneg("Luenberger: speed-law integral gain, rad/s^2 per A"),
+    "estimator.ekf_R": _pos("EKF: current-measurement variance, A^2"),
+    "estimator.ekf_q_i": _pos("EKF: process noise of the currents, A^2 per sample"),
+    "estimator.ekf_q_psi": _pos("EKF: process noise of the rotor flux, Wb^2 per sample"),
+    "estimator.ekf_q_w": _pos("EKF: random walk of w_r, (rad/s)^2 per sample"),
+    "estimator.smo_g": _pos("textbook SMO: fixed real flux gain g (K2 = (g - 1) K1/c)"),
+    "estimator.smo_K_p": _nonneg("textbook SMO: cross-product law proportional gain"),
+    "estimator.smo_K_i": _nonneg("textbook SMO: cross-product law integral gain, 1/s"),
+    "estimator.eta_law": Spec(str, "R_r law regressor: 16b = Im{conj(z_f)(L_m i_s - psi_hat)}; "
+                              "in_phase = only the part of (L_m i_s - psi_hat) along psi_hat "
+                              "(needs the flux ripple)", choices=("16b", "in_phase")),
+    "estimator.eta_eps_max": _nonneg("R_r identification window: adapt eta_hat only while "
+                                     "|eps_w| <= eta_eps_max, i.e. no speed-estimate transient "
+                                     "(0 = always)"),
+    "estimator.eta_rate_max": _nonneg("slew limit of eta_hat in the R_r law, fraction of the "
+                                      "nominal eta per second (0 = no limit)"),
+    "estimator.lambda_Rs": _nonneg("on-line R_s estimate from the cross product eps_x, "
+                                   "convergence rate 1/s (0 = off; R_s_hat kept within "
+                                   "0.5-1.5 motor.R_s)"),
+    "estimator.Rs_w_max": _pos("R_s estimate only while |w_e_hat| <= Rs_w_max, rad/s (electrical)"),
 }
 
 
@@ -352,6 +397,30 @@ class EstimatorParams(_Group):
     lambda_eta: float
     eta_min: float
     eta_max: float
+    k_tau_hi: float
+    k_taup: float
+    w_tau_lo: float
+    w_tau_hi: float
+    eta_w_min: float
+    eta_T_min: float
+    mras_w_c: float
+    mras_alpha_w: float
+    luen_k: float
+    luen_w_lambda: float
+    luen_K_p: float
+    luen_K_i: float
+    ekf_R: float
+    ekf_q_i: float
+    ekf_q_psi: float
+    ekf_q_w: float
+    smo_g: float
+    smo_K_p: float
+    smo_K_i: float
+    eta_law: str
+    eta_eps_max: float
+    eta_rate_max: float
+    lambda_Rs: float
+    Rs_w_max: float
 
 
 

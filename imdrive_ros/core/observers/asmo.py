@@ -26,6 +26,22 @@ predict (Heun/RK2 over [t_k, t_{k+1}) with the voltage stamped t_k, z held):
     (K2·s = (g - 1)·K1·s/c = (g - 1)·z/c; the observer current i_hat stands for i_s inside
     the period, so the flux sees the current's variation within it, not a held sample.)
 
+Options measured against the design note (the evidence is in docs/asmo_gain_choice.md
+and docs/asmo_adaptation.md; defaults in config/seed_motor.yaml):
+
+* ``flux_gain``: ``scheduled`` = (13); ``unity`` = g = 1; ``hybrid`` (default) =
+  g = 1 + w_g·(g13 - 1), w_g = 1 - u_P·u_w, with u_P a smooth sign of the air-gap power
+  (w_e·w_sl: 1 motoring, 0 generating) and u_w = 1/(1 + (w_e/lambda0)^4): g = 1 at
+  low-frequency motoring (accurate, noise-robust), (13) elsewhere (stable in
+  regeneration); K2 is low-passed at lambda0. While the gate is closed K2 = 0.
+* load-torque schedule: k_tau,eff = k_tau + (k_tau_hi - k_tau)·f(|w_e_hat|) and a
+  proportional part tau_p = -k_taup·f·eps_w, f a smoothstep from w_tau_lo to w_tau_hi:
+  a fast load estimate where the speed is observable, the slow one near f_e = 0.
+* ``eta_law``: ``16b`` as written (did not converge in closed loop: keep lambda_eta = 0),
+  or ``in_phase`` (only the part of L_m·i_s - psi_hat along psi_hat, excited by the flux
+  ripple), with a slew limit ``eta_rate_max`` and the window |w_e_hat| >= eta_w_min.
+* ``lambda_Rs``: an on-line R_s estimate at low speed (off; it did not fix G7).
+
 Both functions run on real arithmetic so that the numba-compiled kernel and the Python
 source give the same bits.
 """
@@ -48,7 +64,9 @@ from .base import AdaptationGate, Estimate
 # constant vector
 (C_K1, C_PHI, C_ZF_A, C_LM, C_KT, C_PSIMIN2, C_WN2, C_KPW, C_KIW, C_KIX, C_WFADE, C_TLEAK,
  C_NP, C_J, C_B, C_MECH, C_KTAU, C_KTAUX, C_LETA, C_ETAMIN, C_ETAMAX, C_TS, C_LAMBDA0,
- C_SCHED, C_C, C_B_INV, C_AS, C_N) = range(28)
+ C_SCHED, C_C, C_B_INV, C_AS,
+ C_KTAUHI, C_KTAUP, C_WTLO, C_WTHI, C_ETAWMIN, C_ETATMIN, C_ETALAW, C_ETAEPS, C_ETARATE,
+ C_LRS, C_RSWMAX, C_PHIMIN2, C_ASMIN, C_ASMAX, C_N) = range(42)
 
 
 def asmo_correct_py(st, c, i_re, i_im, gate_open):
@@ -93,30 +111,99 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
         eps_x = crs / den
         r = w_e / c[C_WFADE]
         kx = c[C_KIX] / (1.0 + r * r)
+        # load-torque schedule f(|w_e|): smoothstep from 0 at w_tau_lo to 1 at w_tau_hi
+        k_tau = c[C_KTAU]
+        tau_p = 0.0
+        if c[C_KTAUHI] > 0.0 or c[C_KTAUP] > 0.0:
+            u = (abs(w_e) - c[C_WTLO]) / (c[C_WTHI] - c[C_WTLO])
+            u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+            f_tau = u * u * (3.0 - 2.0 * u)
+            if c[C_KTAUHI] > k_tau:
+                k_tau += (c[C_KTAUHI] - k_tau) * f_tau
+            tau_p = -c[C_KTAUP] * f_tau * eps_w   # proportional part of tau_L_hat
         acc = 0.0
         if c[C_MECH] != 0.0:
-            acc = n_p * (T_e - st[S_TAUL] - c[C_B] * w_r / n_p) / c[C_J]
+            acc = n_p * (T_e - st[S_TAUL] - tau_p - c[C_B] * w_r / n_p) / c[C_J]
         st[S_X] += T_s * (c[C_KIW] * eps_w + acc)
         st[S_XC] += T_s * (kx * eps_x - st[S_XC] / c[C_TLEAK])
         fx = kx / c[C_KIX] if c[C_KIX] > 0.0 else 0.0
-        st[S_TAUL] += T_s * (-c[C_KTAU] * eps_w - c[C_KTAUX] * fx * eps_x)
-        if c[C_LETA] > 0.0:
+        st[S_TAUL] += T_s * (-k_tau * eps_w - c[C_KTAUX] * fx * eps_x)
+        if (c[C_LETA] > 0.0 and abs(w_e) >= c[C_ETAWMIN] and abs(T_e) >= c[C_ETATMIN]
+                and (c[C_ETAEPS] <= 0.0 or abs(eps_w) <= c[C_ETAEPS])):
             d_re = c[C_LM] * i_re - p_re
             d_im = c[C_LM] * i_im - p_im
-            reg = zf_re * d_im - zf_im * d_re       # Im{conj(z_f)(L_m i_s - psi_hat)}
-            eta += T_s * c[C_LETA] * reg * w_e / (den * wn2)
+            if c[C_ETALAW] == 1.0:
+                # in_phase: only the part of (L_m i_s - psi_hat) along psi_hat (the
+                # magnetising transient of the flux ripple) times the cross product; the
+                # quadrature (steady-slip) part is confounded with the speed error
+                reg = (d_re * p_re + d_im * p_im) / den * crs
+            else:
+                reg = zf_re * d_im - zf_im * d_re   # Im{conj(z_f)(L_m i_s - psi_hat)}
+            if c[C_ETARATE] > 0.0:                  # slew limit of eta_hat (1/s²)
+                d_eta = c[C_LETA] * reg * w_e / (den * wn2)
+                d_eta = min(max(d_eta, -c[C_ETARATE]), c[C_ETARATE])
+                eta += T_s * d_eta
+            else:
+                eta += T_s * c[C_LETA] * reg * w_e / (den * wn2)
             eta = min(max(eta, c[C_ETAMIN]), c[C_ETAMAX])
             st[S_ETA] = eta
+        if c[C_LRS] > 0.0 and abs(w_e) <= c[C_RSWMAX]:
+            # R_s estimate (docs/asmo_adaptation.md): a stator-resistance error dR_s adds
+            # z_R = -(dR_s/(sigma L_s))·h, h = i_s·(1 + j w_e (g - 1)/lambda0)/g, to z in
+            # steady state; the speed law nulls its part along psi_hat, the part across
+            # psi_hat stays in eps_x. Normalised gradient on eps_x:
+            # dR_s_hat/dt = lambda_Rs·eps_x·phi/(phi² + phi_min²),
+            # phi = Im{conj(-h/(sigma L_s)) psi_hat}/|psi_hat|²
+            g_re = 1.0 + c[C_C] * st[S_K2_RE]
+            g_im = c[C_C] * st[S_K2_IM]
+            q_re = 1.0 - w_e * g_im / c[C_LAMBDA0]
+            q_im = w_e * (g_re - 1.0) / c[C_LAMBDA0]
+            qi_re = q_re * i_re - q_im * i_im
+            qi_im = q_re * i_im + q_im * i_re
+            g2 = g_re * g_re + g_im * g_im
+            h_re = (qi_re * g_re + qi_im * g_im) / g2
+            h_im = (qi_im * g_re - qi_re * g_im) / g2
+            phi = -c[C_B_INV] * (h_re * p_im - h_im * p_re) / den
+            d_rs = c[C_LRS] * eps_x * phi / (phi * phi + c[C_PHIMIN2])
+            a_s = c[C_AS] + T_s * c[C_B_INV] * d_rs   # c[C_AS] = R_s_hat/(sigma L_s)
+            c[C_AS] = min(max(a_s, c[C_ASMIN]), c[C_ASMAX])
         w_r = c[C_KPW] * eps_w + st[S_X] + st[S_XC]
         st[S_WR] = w_r
-    # K2 = (g - 1)/c of eq. (13), used by the prediction
-    if c[C_SCHED] != 0.0:
+    # K2 = (g - 1)/c of eq. (13), used by the prediction. While the gate is closed w_r_hat
+    # is frozen (possibly far from the truth), and a gain scheduled on it can inflate the
+    # flux estimate until the gate opens on a false flux (measured: 20 Wb at 600 rpm with
+    # a drive held at 0.3 psi_s_nom); so the flux observer runs with g = 1 (K2 = 0) then.
+    if not gate_open:
+        st[S_K2_RE] = 0.0
+        st[S_K2_IM] = 0.0
+    elif c[C_SCHED] != 0.0:
         # g = (lambda0 - j w_e)/(eta - j w_r) = (lambda0 - j w_e)(eta + j w_r)/(eta² + w_r²)
         d = eta * eta + w_r * w_r
         g_re = (c[C_LAMBDA0] * eta + w_e * w_r) / d
         g_im = (c[C_LAMBDA0] * w_r - w_e * eta) / d
-        st[S_K2_RE] = (g_re - 1.0) / c[C_C]
-        st[S_K2_IM] = g_im / c[C_C]
+        if c[C_SCHED] == 2.0:
+            # hybrid (docs/asmo_gain_choice.md): g = 1 + w_g·(g13 - 1), w_g = 1 - u_P·u_w,
+            #   u_P = (1 + tanh(w_e·w_sl/(kappa·eta²) + b·sig²/(w_sl² + sig²)))/2
+            #         -> 1 motoring, 0 generating (sign of the air-gap power T_e·w_e, i.e.
+            #         of w_e·w_sl; the bias b leans to g = 1 near no load and fades once
+            #         |w_sl| >> sig), kappa = 0.01, b = 1, sig = 0.2·eta,
+            #   u_w = 1/(1 + (w_e/lambda0)^4)   -> 1 at low stator frequency,
+            # so g = 1 only at low-frequency motoring and (13) elsewhere. K2 follows its
+            # target through a first-order low-pass at lambda0 (a smooth gain, not
+            # correlated sample by sample with the current noise in z).
+            w_sl = eta * c[C_LM] * cross_pi / den
+            sig2 = 0.04 * eta * eta
+            u_p = 0.5 * (1.0 + math.tanh(w_e * w_sl / (0.01 * eta * eta)
+                                         + sig2 / (w_sl * w_sl + sig2)))
+            r2 = w_e / c[C_LAMBDA0]
+            r2 *= r2
+            w_g = 1.0 - u_p / (1.0 + r2 * r2)
+            a_g = min(c[C_TS] * c[C_LAMBDA0], 1.0)
+            st[S_K2_RE] += a_g * (w_g * (g_re - 1.0) / c[C_C] - st[S_K2_RE])
+            st[S_K2_IM] += a_g * (w_g * g_im / c[C_C] - st[S_K2_IM])
+        else:
+            st[S_K2_RE] = (g_re - 1.0) / c[C_C]
+            st[S_K2_IM] = g_im / c[C_C]
     return (w_r, T_e, w_e, eps_w, eps_x, ih_re, ih_im, p_re, p_im, eta)
 
 
@@ -216,10 +303,32 @@ class ASMO:
         const[C_ETAMAX] = e.eta_max * eta_nom
         const[C_TS] = T_s
         const[C_LAMBDA0] = lambda0
-        const[C_SCHED] = 1.0 if e.flux_gain == "scheduled" else 0.0
+        const[C_SCHED] = {"unity": 0.0, "scheduled": 1.0, "hybrid": 2.0}[e.flux_gain]
         const[C_C] = cc
         const[C_B_INV] = 1.0 / sLs
         const[C_AS] = m.R_s / sLs
+        const[C_KTAUHI] = e.k_tau_hi
+        const[C_KTAUP] = e.k_taup
+        const[C_WTLO] = e.w_tau_lo
+        const[C_WTHI] = e.w_tau_hi
+        const[C_ETAWMIN] = e.eta_w_min
+        const[C_ETATMIN] = e.eta_T_min * m.T_rated
+        const[C_ETALAW] = 1.0 if e.eta_law == "in_phase" else 0.0
+        const[C_ETAEPS] = e.eta_eps_max
+        const[C_ETARATE] = e.eta_rate_max * eta_nom
+        # on-line R_s (a state kept in const[C_AS], which the prediction reads), clamped to
+        # 0.5-1.5 R_s; phi_min = 0.05·I_max/(sigma L_s psi_r_nom) keeps the normalised
+        # gradient finite at no load
+        const[C_LRS] = e.lambda_Rs
+        const[C_RSWMAX] = e.Rs_w_max
+        const[C_PHIMIN2] = (0.05 * params.controller.I_max / (sLs * psi_r_nom)) ** 2
+        const[C_ASMIN] = 0.5 * m.R_s / sLs
+        const[C_ASMAX] = 1.5 * m.R_s / sLs
+        if (e.k_tau_hi > 0.0 or e.k_taup > 0.0) and not e.w_tau_hi > e.w_tau_lo:
+            from ..errors import ParameterError
+            raise ParameterError(f"estimator.w_tau_hi = {e.w_tau_hi!r}: must be > "
+                                 f"estimator.w_tau_lo = {e.w_tau_lo!r} when the load-torque "
+                                 "schedule is on (k_tau_hi or k_taup > 0)")
         self._c = const
         self._st = np.zeros(S_N)
         self._st[S_ETA] = eta_nom

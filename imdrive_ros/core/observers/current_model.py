@@ -87,4 +87,11 @@ def make_estimator(params: Params):
         from .asmo import ASMO
 
         return ASMO(params)
+    baselines = {"mras": (".mras", "MRAS"), "luenberger": (".luenberger", "Luenberger"),
+                 "ekf": (".ekf", "EKF"), "smo": (".smo_textbook", "TextbookSMO")}
+    if kind in baselines:   # design note §4 (imdrive compare)
+        import importlib
+
+        mod, cls = baselines[kind]
+        return getattr(importlib.import_module(mod, __package__), cls)(params)
     raise ValueError(f"estimator.type = {kind!r}: no such estimator")

@@ -1,0 +1,245 @@
+"""Speed-adaptive full-order (Luenberger) observer (Kubota), design note §4.2: a baseline.
+
+Observer (eq. (1)-(2) with hatted quantities plus a linear correction on e_i = i_s - i_hat):
+
+    di_hat/dt  = -(R_s/sigma L_s)·i_hat + c·[eta·(psi_hat - L_m·i_hat) - j·w_r_hat·psi_hat]
+                 + b·v_s + g_i·e_i                                                  (L1)
+    dpsi_hat/dt = eta·(L_m·i_hat - psi_hat) + j·w_r_hat·psi_hat + g_psi·e_i          (L2)
+
+Speed law (Kubota's current-error x flux), normalised by the flux magnitude:
+
+    eps = Im{conj(e_i)·psi_hat}/max(|psi_hat|², psi_min²) = (e_ia·psi_b - e_ib·psi_a)/...
+    w_r_hat = K_p·eps + K_i·∫eps dt                                                   (L3)
+
+Gains. Write a_s = R_s/(sigma L_s), so a_1 = a_s + c·L_m·eta. The error dynamics
+d/dt[e_i; e_psi] = [[-a_1 - g_i, c(eta - j w)], [eta L_m - g_psi, -(eta - j w)]]·[e_i; e_psi]
+have the characteristic polynomial
+
+    P(s) = s² + (a_1 + eta - j w + g_i)·s + (eta - j w)·R,     R = a_s + g_i + c·g_psi
+
+(the motor's own is R = a_s, g_i = 0). Kubota's pole placement at k times the motor poles:
+
+    g_i = (k - 1)·(a_1 + eta - j·w_r_hat),    R = k²·a_s,
+    i.e. g_psi = [(k² - 1)·R_s/(sigma L_s) - g_i]/c                                   (L4)
+
+Low-speed regeneration (derived here, checked numerically in tests/test_baselines.py).
+Linearise about a steady state at stator frequency w_e with a speed error Dw = w_r - w_r_hat:
+from (1)-(2) minus (L1)-(L2) with d/dt = j w_e,
+
+    e_i/(Dw·psi_r) = c·w_e/P(j w_e)     (the numerator is independent of the gains), so
+    eps_DC/Dw = c·w_e·Im{P(j w_e)}/|P(j w_e)|²,
+    Im{P(j w_e)} = (a_1 + eta + Re g_i)·w_e + eta·Im R - w_r·Re R.
+
+The speed loop needs eps_DC/Dw > 0 at every operating point. With Kubota's real R = k² a_s
+the sign term is w_e·[k(a_1 + eta)·w_e - k² a_s·w_r]: it is negative in regeneration
+whenever 0 < w_e/w_r < k·a_s/(a_1 + eta) (0.80 for the seed motor at k = 1.5), i.e. below
+about five times the slip frequency: the known unstable region. The term eta·Im R - w_r·Re R
+vanishes for every w_e if arg R = atan(w_r/eta); then w_e·Im{P} = (a_1 + eta + Re g_i)·w_e²
+> 0 at all w_e, both quadrants and through w_e = 0. This is the Hinkkanen/Harnefors idea
+(shape the gain so the speed-adaptation's steady-state gain cannot change sign) in the
+variables of this model. What is implemented keeps |R| = k² a_s and g_i of (L4) and only
+rotates R:
+
+    R = k²·a_s·e^{j·phi},   phi = atan(sat(w_r_hat, ±w_lambda)/eta),
+    g_psi = [R - a_s - g_i]/c                                                       (L5)
+
+At w_r_hat = 0 it equals Kubota's gain. The rotation is saturated at w_lambda = 2π·10 Hz
+(electrical) so the gain stays moderate at speed; there the sign condition still holds,
+because it reads k(a_1 + eta)(|w_r| - w_sl) > k² a_s·cos(phi_max)·(|w_r| - w_lambda), true
+for w_lambda > w_sl and k < (a_1 + eta)/a_s = 1.87. The observer poles stay stable (at
+1440 rpm -67-104j and -242+556j s⁻¹ instead of Kubota's -168+51j and -141+402j; at 300 rpm
+-52-23j and -258+118j instead of -19+51j and -290+43j).
+``estimator.luen_w_lambda = 0`` gives plain Kubota gains (the test shows that form diverge
+at 150 rpm with rated regenerating load, where the modified one holds).
+
+Discretisation: as the ASMO (§3.6), Heun/RK2 over [t_k, t_{k+1}) with v_s (stamped t_k),
+e_i, the gains and w_r_hat held; the correction uses the predicted i_hat at t_k.
+
+Tuning (how the defaults were chosen). Rule shared by every baseline: on the sensored
+closed-loop runs of tests/test_baselines.py (1440 and 300 rpm with rated load, 150 rpm
+with rated regenerating load) and the same runs with sigma = 0.05 A current noise per phase,
+sweep the gains and keep the set with the smallest transient error whose loaded RMS error
+with noise stays near 1 rpm or below. k = 1.5 (the note's 1.2-2; k < 1.87 for the sign
+condition at speed). K_p passes the current noise straight to w_r_hat (loaded RMS with
+noise 0.5/0.6/1.0/2.1/4.1 rpm for K_p = 0.5/1/2/5/10 at K_i = 2000), so it is small;
+K_i sets the bandwidth (at K_p = 0.5: transient max at 1440 rpm 16/12/8/5 rpm and noisy
+RMS 0.53/0.65/0.92/1.65 rpm for K_i = 2000/3000/5000/10000; K_i = 500 and 1000 left
+63 and 32 rpm). Chosen: K_p = 0.5, K_i = 3000.
+w_lambda = 2π·5, 10, 20 Hz gave the same errors (within 0.1 rpm)
+at 60, 150, 300 and 1440 rpm; 10 Hz is kept. Plain Kubota (w_lambda = 0) with the same
+PI: -14 rpm at 60 rpm and diverged (-173 rpm mean, 438 rpm max) at 150 rpm regenerating.
+The adaptation gate of §3.6 freezes (L3) during magnetisation, like every observer here.
+The R_r law of Kubota & Matsuse (needs flux excitation) is not implemented.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import _kernels
+from ..errors import check_finite
+from ..machine import wrap_angle
+from ..params import Params
+from .base import AdaptationGate, Estimate
+
+# state vector
+(L_I_RE, L_I_IM, L_P_RE, L_P_IM, L_E_RE, L_E_IM, L_XI, L_WR, L_GI_RE, L_GI_IM, L_GP_RE,
+ L_GP_IM, L_N) = range(13)
+# constant vector
+(LC_AS, LC_A1, LC_ETA, LC_LM, LC_C, LC_B, LC_TS, LC_K, LC_WLAM, LC_KP, LC_KI, LC_PSIMIN2,
+ LC_N) = range(13)
+
+
+def luenberger_correct_py(st, c, i_re, i_im, gate_open):
+    """e_i, speed law (L3), gains (L4)-(L5) for the next period; mutates ``st``.
+
+    Returns (w_r_hat, eps, i_hat_re, i_hat_im, psi_re, psi_im).
+    """
+    ih_re = st[L_I_RE]
+    ih_im = st[L_I_IM]
+    p_re = st[L_P_RE]
+    p_im = st[L_P_IM]
+    e_re = i_re - ih_re
+    e_im = i_im - ih_im
+    st[L_E_RE] = e_re
+    st[L_E_IM] = e_im
+    eps = 0.0
+    if gate_open:
+        den = max(p_re * p_re + p_im * p_im, c[LC_PSIMIN2])
+        eps = (e_re * p_im - e_im * p_re) / den                 # Im{conj(e_i) psi_hat}
+        st[L_XI] += c[LC_TS] * c[LC_KI] * eps
+        st[L_WR] = c[LC_KP] * eps + st[L_XI]
+    w = st[L_WR]
+    k = c[LC_K]
+    eta = c[LC_ETA]
+    a_s = c[LC_AS]
+    gi_re = (k - 1.0) * (c[LC_A1] + eta)                       # (L4)
+    gi_im = -(k - 1.0) * w
+    R_re = k * k * a_s
+    R_im = 0.0
+    wl = c[LC_WLAM]
+    if wl > 0.0:                                               # (L5)
+        ws = w if abs(w) < wl else math.copysign(wl, w)
+        r = math.sqrt(eta * eta + ws * ws)
+        R_re = k * k * a_s * eta / r
+        R_im = k * k * a_s * ws / r
+    st[L_GI_RE] = gi_re
+    st[L_GI_IM] = gi_im
+    st[L_GP_RE] = (R_re - a_s - gi_re) / c[LC_C]
+    st[L_GP_IM] = (R_im - gi_im) / c[LC_C]
+    return w, eps, ih_re, ih_im, p_re, p_im
+
+
+def luenberger_predict_py(st, c, v_re, v_im):
+    """Heun/RK2 step of (L1)-(L2) over one period, v, e_i, gains and w_r_hat held."""
+    h = c[LC_TS]
+    Lm = c[LC_LM]
+    cc = c[LC_C]
+    a_s = c[LC_AS]
+    eta = c[LC_ETA]
+    w = st[L_WR]
+    e_re = st[L_E_RE]
+    e_im = st[L_E_IM]
+    # constant inputs: b v + g_i e  and  g_psi e
+    u_re = c[LC_B] * v_re + st[L_GI_RE] * e_re - st[L_GI_IM] * e_im
+    u_im = c[LC_B] * v_im + st[L_GI_RE] * e_im + st[L_GI_IM] * e_re
+    q_re = st[L_GP_RE] * e_re - st[L_GP_IM] * e_im
+    q_im = st[L_GP_RE] * e_im + st[L_GP_IM] * e_re
+    i_re = st[L_I_RE]
+    i_im = st[L_I_IM]
+    p_re = st[L_P_RE]
+    p_im = st[L_P_IM]
+    # stage 1
+    r_re = eta * (p_re - Lm * i_re)
+    r_im = eta * (p_im - Lm * i_im)
+    a1 = -a_s * i_re + cc * (r_re + w * p_im) + u_re
+    a2 = -a_s * i_im + cc * (r_im - w * p_re) + u_im
+    a3 = -r_re - w * p_im + q_re
+    a4 = -r_im + w * p_re + q_im
+    # stage 2 at the Euler prediction
+    j_re = i_re + h * a1
+    j_im = i_im + h * a2
+    s_re = p_re + h * a3
+    s_im = p_im + h * a4
+    r_re = eta * (s_re - Lm * j_re)
+    r_im = eta * (s_im - Lm * j_im)
+    b1 = -a_s * j_re + cc * (r_re + w * s_im) + u_re
+    b2 = -a_s * j_im + cc * (r_im - w * s_re) + u_im
+    b3 = -r_re - w * s_im + q_re
+    b4 = -r_im + w * s_re + q_im
+    hh = 0.5 * h
+    st[L_I_RE] = i_re + hh * (a1 + b1)
+    st[L_I_IM] = i_im + hh * (a2 + b2)
+    st[L_P_RE] = p_re + hh * (a3 + b3)
+    st[L_P_IM] = p_im + hh * (a4 + b4)
+
+
+luenberger_correct = _kernels.jit(luenberger_correct_py)
+luenberger_predict = _kernels.jit(luenberger_predict_py)
+
+
+class Luenberger:
+    """Speed-adaptive full-order observer behind the estimator interface (sensorless)."""
+
+    name = "luenberger"
+    needs_speed = False
+
+    def __init__(self, params: Params, kernels=None):
+        m, e = params.motor, params.estimator
+        T_s = params.drive.T_s
+        self.T_s = T_s
+        self.n_p = m.n_p
+        self.L_m, self.L_r, self.sLs = m.L_m, m.L_r, m.sigma_L_s
+        self.Lm_Lr = m.L_m / m.L_r
+        self.k_T = m.k_T
+        self.R_r = m.R_r
+        sLs = m.sigma_L_s
+        cc = m.L_m / (sLs * m.L_r)
+        c = np.zeros(LC_N)
+        c[LC_AS] = m.R_s / sLs
+        c[LC_A1] = m.R_s / sLs + cc * m.L_m * m.eta
+        c[LC_ETA] = m.eta
+        c[LC_LM] = m.L_m
+        c[LC_C] = cc
+        c[LC_B] = 1.0 / sLs
+        c[LC_TS] = T_s
+        c[LC_K] = e.luen_k
+        c[LC_WLAM] = e.luen_w_lambda
+        c[LC_KP] = e.luen_K_p
+        c[LC_KI] = e.luen_K_i
+        c[LC_PSIMIN2] = (e.psi_min * params.psi_r_nom) ** 2
+        self._c = c
+        self._st = np.zeros(L_N)
+        self.gate = AdaptationGate(params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s)
+        self._correct, self._predict = kernels or (luenberger_correct, luenberger_predict)
+        self.theta_m = 0.0
+        self._w_m = 0.0
+        self.eps = 0.0
+
+    @property
+    def gains(self) -> tuple[complex, complex]:
+        """(g_i, g_psi) of the last correction."""
+        st = self._st
+        return complex(st[L_GI_RE], st[L_GI_IM]), complex(st[L_GP_RE], st[L_GP_IM])
+
+    def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
+        i_re, i_im = i_s_ab.real, i_s_ab.imag
+        if not math.isfinite(i_re + i_im):
+            check_finite("estimator input i_s_ab", i_re, i_im)
+        st = self._st
+        gate = self.gate.update(math.sqrt(st[L_P_RE] ** 2 + st[L_P_IM] ** 2))
+        w_r, self.eps, ih_re, ih_im, p_re, p_im = self._correct(st, self._c, i_re, i_im, gate)
+        w_m = w_r / self.n_p
+        self._w_m = w_m
+        p = complex(p_re, p_im)
+        return Estimate(w_m, self.theta_m, self.k_T * (p_re * i_im - p_im * i_re), p,
+                        complex(ih_re, ih_im), (p - self.L_m * i_s_ab) / self.L_r,
+                        self.Lm_Lr * p + self.sLs * i_s_ab, self.R_r, gate, self.gate.reason)
+
+    def predict(self, v_s_ab: complex) -> None:
+        if not math.isfinite(v_s_ab.real + v_s_ab.imag):
+            check_finite("estimator input v_s_ab", v_s_ab.real, v_s_ab.imag)
+        self._predict(self._st, self._c, v_s_ab.real, v_s_ab.imag)
+        self.theta_m = wrap_angle(self.theta_m + self.T_s * self._w_m)

@@ -1,0 +1,209 @@
+"""Textbook adaptive sliding-mode observer, design note §3.3: a baseline for the ASMO.
+
+The same current SMO as the ASMO (eq. (8)-(9), the same K1, Phi and the same z_f filter),
+but the flux SMO (10) with a *fixed real* gain g and the *cross-product* speed law:
+
+    s = sat(e_i/Phi),  e_i = i_s - i_hat,  z = K1·s                                    (8)
+    di_hat/dt  = -(R_s/sigma L_s)·i_hat + c·[eta·(psi_hat - L_m·i_hat) - j·w_r_hat·psi_hat]
+                 + b·v_s + z                                                           (9)
+    dpsi_hat/dt = eta·(L_m·i_hat - psi_hat) + j·w_r_hat·psi_hat + (g - 1)·z/c          (10)
+    eps = (z_fa·psi_b - z_fb·psi_a)/max(|psi_hat|², psi_min²) = Im{conj(z_f)·psi_hat}/...
+    w_r_hat = (K_p + K_i/s)·eps                                                        (T)
+
+z_f is z through the first-order low-pass tau_z (the equivalent control), as in the ASMO.
+Normalising by |psi_hat|² only fixes the scale of K_p, K_i (the law is the note's
+w = (K_p + K_i/s)(z_a psi_b - z_b psi_a) times 1/|psi_hat|²).
+
+What the ASMO changes, and why this is the baseline: in sliding, with a speed error Dw,
+the equivalent control in steady state is z_eq = c·w_e·Dw·psi_r/(g·eta + j((1-g)w_e + g
+w_sl)) (derived from (11)-(12)), so the cross product has the DC gain
+
+    eps/Dw = c·w_e·[(1 - g)·w_e + g·w_sl]/(g²eta² + [(1 - g)w_e + g w_sl]²)
+
+With g = 1 (the textbook choice: K2 = 0, the flux SMO is the open current model) it is
+proportional to w_e·w_sl: positive when motoring under load, ~0 at no load (only friction
+keeps it alive) and negative in regeneration. A fixed g > 1 (faster flux convergence)
+turns the no-load gain negative. The ASMO's projection law Re{conj(z_f)·psi_hat}·w_e with
+the scheduled gain (13) has a DC gain proportional to w_e² instead.
+
+Measured (eps per rad/s of imposed speed error, offline on the sensored runs of the tests,
+g = 1): +760 at 1440 rpm and +206 at 300 rpm with rated load (the formula gives ~800 and
+~190), +195 at 1000 rpm with half-rated *regenerating* load, -180 at 600 rpm and -45 at
+150 rpm with rated regenerating load. So the sign change in regeneration is real but sits
+at lower speed / higher slip than the ideal-sliding formula says: with K1/Phi·T_s = 0.5
+the current SMO works as a high-gain discrete linear observer, not an ideal sliding mode.
+The offline runs diverge exactly where the measured gain is negative (150, 300 and 600 rpm
+with rated regenerating load) and track at 1000 rpm / half load.
+
+Discretisation: as the ASMO, Heun/RK2 over [t_k, t_{k+1}) with v_s (stamped t_k) and z
+held, i_hat standing for i_s inside the period.
+
+Tuning (how the defaults were chosen). Rule shared by every baseline: on the sensored
+closed-loop runs of tests/test_baselines.py (1440 and 300 rpm with rated load, 150 rpm
+with rated regenerating load) and the same runs with sigma = 0.05 A current noise per phase,
+sweep the gains and keep the set with the smallest transient error whose loaded RMS error
+with noise stays near 1 rpm or below. g = 1 (textbook); g = 2 and 4 diverged already at
+no load (loaded-window errors -2450 and -540 rpm at 1440 rpm), as the DC gain above
+predicts, and g = 0.7 was worse everywhere except in regeneration. K_p is bounded by the one-sample algebraic loop
+K_p·c·(K1/Phi)·T_s < 1 (K_p < 0.03, §3.4) and only added noise (noisy RMS 0.60/0.76 rpm
+for K_p = 0/0.005 at K_i = 5; 1.15 rpm at K_p = 0.01, K_i = 3): K_p = 0. K_i = 0.3 could
+not follow the 0.5 s ramp to 1440 rpm (lost it: -1350 rpm); at K_p = 0, K_i = 1/3/5/10
+gave transient max 87/18/14/9 rpm and noisy RMS 3.6/0.5/0.6/0.8 rpm at 1440 rpm. Chosen: K_i = 5 s⁻¹. In regeneration (150 rpm, rated
+regenerating load) every gain set diverged, as the sign of the DC gain says it must.
+Adaptation gate of §3.6 as for every observer here.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import _kernels
+from ..errors import check_finite
+from ..machine import wrap_angle
+from ..params import Params
+from .base import AdaptationGate, Estimate
+
+# state vector
+(T_I_RE, T_I_IM, T_P_RE, T_P_IM, T_Z_RE, T_Z_IM, T_ZF_RE, T_ZF_IM, T_XI, T_WR, T_N) = range(11)
+# constant vector
+(TC_K1, TC_PHI, TC_ZF_A, TC_AS, TC_ETA, TC_LM, TC_C, TC_B, TC_TS, TC_K2, TC_KP, TC_KI,
+ TC_PSIMIN2, TC_N) = range(14)
+
+
+def smo_correct_py(st, c, i_re, i_im, gate_open):
+    """(8), z_f, the cross-product law (T); mutates ``st``.
+
+    Returns (w_r_hat, eps, i_hat_re, i_hat_im, psi_re, psi_im).
+    """
+    ih_re = st[T_I_RE]
+    ih_im = st[T_I_IM]
+    p_re = st[T_P_RE]
+    p_im = st[T_P_IM]
+    Phi = c[TC_PHI]
+    s_re = (i_re - ih_re) / Phi
+    s_im = (i_im - ih_im) / Phi
+    s_re = 1.0 if s_re > 1.0 else (-1.0 if s_re < -1.0 else s_re)
+    s_im = 1.0 if s_im > 1.0 else (-1.0 if s_im < -1.0 else s_im)
+    z_re = c[TC_K1] * s_re
+    z_im = c[TC_K1] * s_im
+    st[T_Z_RE] = z_re
+    st[T_Z_IM] = z_im
+    a = c[TC_ZF_A]
+    zf_re = st[T_ZF_RE] + a * (z_re - st[T_ZF_RE])
+    zf_im = st[T_ZF_IM] + a * (z_im - st[T_ZF_IM])
+    st[T_ZF_RE] = zf_re
+    st[T_ZF_IM] = zf_im
+    eps = 0.0
+    if gate_open:
+        den = max(p_re * p_re + p_im * p_im, c[TC_PSIMIN2])
+        eps = (zf_re * p_im - zf_im * p_re) / den                 # (T)
+        st[T_XI] += c[TC_TS] * c[TC_KI] * eps
+        st[T_WR] = c[TC_KP] * eps + st[T_XI]
+    return st[T_WR], eps, ih_re, ih_im, p_re, p_im
+
+
+def smo_predict_py(st, c, v_re, v_im):
+    """Heun/RK2 step of (9)-(10) over one period with v, z and w_r_hat held."""
+    h = c[TC_TS]
+    Lm = c[TC_LM]
+    cc = c[TC_C]
+    a_s = c[TC_AS]
+    eta = c[TC_ETA]
+    w = st[T_WR]
+    z_re = st[T_Z_RE]
+    z_im = st[T_Z_IM]
+    u_re = c[TC_B] * v_re + z_re
+    u_im = c[TC_B] * v_im + z_im
+    q_re = c[TC_K2] * z_re                                        # (g - 1) z/c
+    q_im = c[TC_K2] * z_im
+    i_re = st[T_I_RE]
+    i_im = st[T_I_IM]
+    p_re = st[T_P_RE]
+    p_im = st[T_P_IM]
+    r_re = eta * (p_re - Lm * i_re)
+    r_im = eta * (p_im - Lm * i_im)
+    a1 = -a_s * i_re + cc * (r_re + w * p_im) + u_re
+    a2 = -a_s * i_im + cc * (r_im - w * p_re) + u_im
+    a3 = -r_re - w * p_im + q_re
+    a4 = -r_im + w * p_re + q_im
+    j_re = i_re + h * a1
+    j_im = i_im + h * a2
+    s_re = p_re + h * a3
+    s_im = p_im + h * a4
+    r_re = eta * (s_re - Lm * j_re)
+    r_im = eta * (s_im - Lm * j_im)
+    b1 = -a_s * j_re + cc * (r_re + w * s_im) + u_re
+    b2 = -a_s * j_im + cc * (r_im - w * s_re) + u_im
+    b3 = -r_re - w * s_im + q_re
+    b4 = -r_im + w * s_re + q_im
+    hh = 0.5 * h
+    st[T_I_RE] = i_re + hh * (a1 + b1)
+    st[T_I_IM] = i_im + hh * (a2 + b2)
+    st[T_P_RE] = p_re + hh * (a3 + b3)
+    st[T_P_IM] = p_im + hh * (a4 + b4)
+
+
+smo_correct = _kernels.jit(smo_correct_py)
+smo_predict = _kernels.jit(smo_predict_py)
+
+
+class TextbookSMO:
+    """Fixed-gain adaptive SMO with the cross-product speed law (sensorless)."""
+
+    name = "smo"
+    needs_speed = False
+
+    def __init__(self, params: Params, kernels=None):
+        m, e = params.motor, params.estimator
+        T_s = params.drive.T_s
+        self.T_s = T_s
+        self.n_p = m.n_p
+        self.L_m, self.L_r, self.sLs = m.L_m, m.L_r, m.sigma_L_s
+        self.Lm_Lr = m.L_m / m.L_r
+        self.k_T = m.k_T
+        self.R_r = m.R_r
+        sLs = m.sigma_L_s
+        cc = m.L_m / (sLs * m.L_r)
+        c = np.zeros(TC_N)
+        c[TC_K1] = e.K1
+        c[TC_PHI] = e.Phi
+        c[TC_ZF_A] = 1.0 - math.exp(-T_s / e.tau_z)
+        c[TC_AS] = m.R_s / sLs
+        c[TC_ETA] = m.eta
+        c[TC_LM] = m.L_m
+        c[TC_C] = cc
+        c[TC_B] = 1.0 / sLs
+        c[TC_TS] = T_s
+        c[TC_K2] = (e.smo_g - 1.0) / cc
+        c[TC_KP] = e.smo_K_p
+        c[TC_KI] = e.smo_K_i
+        c[TC_PSIMIN2] = (e.psi_min * params.psi_r_nom) ** 2
+        self._c = c
+        self._st = np.zeros(T_N)
+        self.gate = AdaptationGate(params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s)
+        self._correct, self._predict = kernels or (smo_correct, smo_predict)
+        self.theta_m = 0.0
+        self._w_m = 0.0
+        self.eps = 0.0
+
+    def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
+        i_re, i_im = i_s_ab.real, i_s_ab.imag
+        if not math.isfinite(i_re + i_im):
+            check_finite("estimator input i_s_ab", i_re, i_im)
+        st = self._st
+        gate = self.gate.update(math.sqrt(st[T_P_RE] ** 2 + st[T_P_IM] ** 2))
+        w_r, self.eps, ih_re, ih_im, p_re, p_im = self._correct(st, self._c, i_re, i_im, gate)
+        w_m = w_r / self.n_p
+        self._w_m = w_m
+        p = complex(p_re, p_im)
+        return Estimate(w_m, self.theta_m, self.k_T * (p_re * i_im - p_im * i_re), p,
+                        complex(ih_re, ih_im), (p - self.L_m * i_s_ab) / self.L_r,
+                        self.Lm_Lr * p + self.sLs * i_s_ab, self.R_r, gate, self.gate.reason)
+
+    def predict(self, v_s_ab: complex) -> None:
+        if not math.isfinite(v_s_ab.real + v_s_ab.imag):
+            check_finite("estimator input v_s_ab", v_s_ab.real, v_s_ab.imag)
+        self._predict(self._st, self._c, v_s_ab.real, v_s_ab.imag)
+        self.theta_m = wrap_angle(self.theta_m + self.T_s * self._w_m)

@@ -1,0 +1,47 @@
+"""``inverter``: voltage command -> applied phase voltages (core InverterBlock).
+
+Subscribes /controller/voltage_command stamped t_{k+1} and /motor/phase_currents stamped
+t_k (dead-time sign from the measured currents of the previous sample, as in
+``lockstep_sample``) and publishes /inverter/phase_voltages stamped t_{k+1}. The applied
+v_0 answers the zero command v*_0 with zero current (i_{-1} = 0). With
+``controller.delay = 0`` command, current and output all carry t_k.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from .. import topics as T
+from ..bag import cdr_vector3_stamped
+from ..core.lockstep import ZERO3, InverterBlock
+from .lockstep import DriveNode, node_main
+
+
+class InverterNode(DriveNode):
+    NAME = "inverter"
+
+    def __init__(self, name=None, **kw):
+        super().__init__(name, **kw)
+        self.delay = self.params.controller.delay
+        self.k = self._k_seen = -self.delay       # sample -1 turns v*_0 into v_0
+        self.block = InverterBlock(self.params)
+        self.input(T.VOLTAGE_COMMAND, "xyz", self.limits.voltage, offset=self.delay)
+        cur = self.input(T.PHASE_CURRENTS, "xyz", self.limits.current)
+        if self.delay:
+            cur.prefill(-1, ZERO3)
+        self.pub_v = self.output(T.PHASE_VOLTAGES)
+
+    def last_sample(self, n: int) -> int:
+        return n - 1 - self.delay
+
+    def step(self, k, v_ref_abc, i_meas_abc) -> None:
+        v = self.block.step(v_ref_abc, i_meas_abc)
+        self.pub_v(cdr_vector3_stamped((k + self.delay) * self.dt, T.FRAME_ABC, *v))
+
+
+def main(argv=None) -> int:
+    return node_main([InverterNode], argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

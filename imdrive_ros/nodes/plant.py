@@ -1,0 +1,73 @@
+"""``plant``: the motor, its mechanics and the phase-current sensors (core PlantBlock).
+
+Subscribes /inverter/phase_voltages and /drive/load_torque stamped t_k, integrates
+[t_k, t_{k+1}) and publishes i_{k+1}: /motor/phase_currents, /motor/joint_state,
+/motor/rotor_flux and /clock. Sample 0 (i_0) goes out at the start of the run. The
+scenario's plant events and sensor errors apply as in the offline simulator.
+
+    plant --ros-args --params-file config/seed_motor.yaml -p scenario:=S1
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+from .. import topics as T
+from ..bag import cdr_clock, cdr_joint_state, cdr_vector3_stamped
+from ..core.inverter import CurrentSensor
+from ..core.lockstep import PlantBlock
+from ..recording import JOINT
+from .lockstep import DriveNode, load_scenario_param, node_main
+
+
+class PlantNode(DriveNode):
+    NAME = "plant"
+
+    def __init__(self, name=None, **kw):
+        super().__init__(name, **kw)
+        self.scenario = load_scenario_param(self)
+        T_s = self.params.drive.T_s
+        self.samples = self.scenario.n_samples(T_s)
+        self.block = PlantBlock(self.params, CurrentSensor.from_spec(self.scenario.sensor))
+        PlantBlock(self.params).advance((0.0, 0.0, 0.0), 0.0)   # load the compiled kernel now
+        self.events = self.scenario.plant_changes(T_s, self.params.motor)
+        self.input(T.PHASE_VOLTAGES, "xyz", self.limits.voltage)
+        self.input(T.LOAD_TORQUE, "torque_z", self.limits.torque)
+        self.pub_i = self.output(T.PHASE_CURRENTS)
+        self.pub_joint = self.output(T.MOTOR_JOINT_STATE)
+        self.pub_flux = self.output(T.MOTOR_ROTOR_FLUX)
+        self.pub_clock = self.output(T.CLOCK)
+
+    def last_sample(self, n: int) -> int:
+        return n - 2                       # the advance of the last sample is never seen
+
+    def on_start(self) -> None:
+        if self.n != self.samples:
+            raise ValueError(f"the run has {self.n} samples, this node's scenario "
+                             f"{self.scenario.name} {self.samples}: give both the same scenario")
+        self.publish(0)
+
+    def step(self, k, v_abc, T_L) -> None:
+        self.block.advance(v_abc, T_L[0])
+        self.publish(k + 1)
+
+    def publish(self, k: int) -> None:
+        for name, value in self.events.get(k, ()):
+            self.block.machine.set_param(name, value)
+        out = self.block.output()
+        t = k * self.dt
+        p = out.psi_r_ab
+        self.pub_i(cdr_vector3_stamped(t, T.FRAME_ABC, *out.i_meas_abc))
+        self.pub_joint(cdr_joint_state(t, JOINT, out.theta_m, out.w_m, out.T_e))
+        self.pub_flux(cdr_vector3_stamped(t, T.FRAME_AB, p.real, p.imag,
+                                          math.hypot(p.real, p.imag)))
+        self.pub_clock(cdr_clock(t))
+
+
+def main(argv=None) -> int:
+    return node_main([PlantNode], argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,381 @@
+"""``recorder``: record the contract topics into a rosbag2 MCAP bag (interfaces.md, "Bags").
+
+    recorder --ros-args -p bag:=runs/my_run [-p params_file:=config/seed_motor.yaml]
+             [-p scenario:=S1] [-p topics:="['/extra/topic']"] [-p topic_types:="['']"]
+    python -m imdrive_ros.nodes.recorder --ros-args -p bag:=...
+
+Raw subscriptions (the callback gets the CDR bytes, nothing is deserialized) feed
+``imdrive_ros.bag.BagWriter`` (rosbags writer: rosbag2 v9, MCAP, zstd chunks). The log
+time of each message is its header stamp read from the CDR (sec, nanosec at bytes 4..12,
+after the 4-byte encapsulation, for every type that starts with a ``std_msgs/Header``, and
+the clock value of ``/clock``), so a bag's log time equals its stamps; a type without a
+stamp is logged at its receive time on the node's clock.
+
+Parameters:
+
+* ``bag`` (string, required): the bag folder to create; it must not exist.
+* ``params_file`` (string or string array): ROS 2 params files of the run, overlaid on the
+  defaults in order; the complete set (``load_params(*files).to_yaml()``) is stored as
+  ``custom_data`` ``imdrive.params``. Empty: the project's defaults.
+* ``scenario`` (string): scenario id (``S1``) or file; its text is stored as
+  ``imdrive.scenario``. Empty: none.
+* ``contract_topics`` (bool, true): record every topic of ``topics.TYPES``.
+* ``topics`` (string array): extra topics; ``topic_types`` (string array, same order):
+  their types (``pkg/msg/Name``), an empty or missing entry is discovered from the graph
+  (the topic is subscribed once exactly one type is seen for it).
+* ``qos_depth`` (int, 0): 0 = reliable KEEP_ALL (nothing is lost while the recorder keeps
+  up; a reliable publisher then waits for it), > 0 = reliable KEEP_LAST of that depth.
+* ``drain_timeout`` (double, 10 s): on shutdown, keep reading (what the publishers have
+  already delivered, e.g. the last samples of a run) until the topics have been quiet for
+  0.2 s or this much time has passed, then close the bag.
+* ``flush_period`` (double, 0.5 s): how often closed chunks are pushed to the OS.
+* ``executor`` (string, ``events``): the executor of ``main()``, ``events``
+  (``rclpy.experimental.EventsExecutor``, driven by ``spin_once``: its ``spin()`` runs no
+  callbacks) or ``single`` (``SingleThreadedExecutor``, about 5x the overhead per message).
+
+SIGINT / SIGTERM: drain, close the bag (MCAP summary and ``metadata.yaml``), exit 0. A
+second signal skips the drain. A hard kill (SIGKILL, power loss) leaves no
+``metadata.yaml`` and loses the open chunk (up to ~1 MiB uncompressed of the newest
+messages); ``imdrive bag reindex BAG`` recovers the rest.
+"""
+
+from __future__ import annotations
+
+import importlib
+import signal
+import struct
+import sys
+import time
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .. import topics as T
+from ..bag import BagWriter, typestore
+
+NS = 1_000_000_000
+_STAMP_LE = struct.Struct("<iI")
+_STAMP_BE = struct.Struct(">iI")
+_HEADER_TYPES = ("std_msgs/msg/Header",)
+_TIME_TYPES = ("builtin_interfaces/msg/Time",)
+
+
+def message_class(msgtype: str):
+    """``pkg/msg/Name`` -> the rclpy message class (``pkg.msg.Name``)."""
+    parts = msgtype.split("/")
+    if len(parts) == 2:  # pkg/Name (ROS 1 style) -> pkg/msg/Name
+        parts = [parts[0], "msg", parts[1]]
+    if len(parts) != 3 or not all(parts):
+        raise ValueError(f"message type {msgtype!r} is not of the form pkg/msg/Name")
+    mod = importlib.import_module(f"{parts[0]}.{parts[1]}")
+    return getattr(mod, parts[2])
+
+
+def normalize_type(msgtype: str) -> str:
+    parts = msgtype.split("/")
+    return f"{parts[0]}/msg/{parts[1]}" if len(parts) == 2 else msgtype
+
+
+def stamp_kind(msgtype: str) -> str | None:
+    """'header' if the type starts with a std_msgs/Header (or is a Clock-like type whose
+    first field is a builtin Time): the stamp is then at CDR bytes 4..12; else None."""
+    try:
+        fields = typestore().fielddefs[msgtype][1]
+    except KeyError:
+        return None
+    if not fields:
+        return None
+    node = fields[0][1]
+    if node[0].name == "NAME" and node[1] in _HEADER_TYPES + _TIME_TYPES:
+        return "header"
+    return None
+
+
+def _qos_to_rosbags(q):
+    """rclpy QoSProfile -> rosbags Qos (same enum numbering)."""
+    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                    QosReliability, QosTime)
+
+    def enum(cls, v):
+        try:
+            return cls(int(v))
+        except (ValueError, TypeError):
+            return cls.UNKNOWN
+
+    def dur(d):
+        ns = d.nanoseconds
+        return QosTime(ns // NS, ns % NS)
+
+    return Qos(enum(QosHistory, q.history), int(q.depth), enum(QosReliability, q.reliability),
+               enum(QosDurability, q.durability), dur(q.deadline), dur(q.lifespan),
+               enum(QosLiveliness, q.liveliness), dur(q.liveliness_lease_duration),
+               bool(q.avoid_ros_namespace_conventions))
+
+
+def _as_list(value) -> list[str]:
+    if value is None or value == "":
+        return []
+    if isinstance(value, str):
+        return [value]
+    return [str(v) for v in value]
+
+
+class Recorder(Node):
+    """The recording node: raw subscriptions -> BagWriter. ``close()`` closes the bag.
+
+    Keyword arguments override the ROS parameters (for in-process use and tests):
+    ``Recorder(bag=..., params_file=[...], scenario=..., topics=[...], ...)``; drive it with
+    :func:`spin` (or call :meth:`housekeeping` from your own spin loop), then :meth:`close`.
+    """
+
+    def __init__(self, node_name: str = "recorder", *, context=None, **overrides):
+        from rclpy.parameter import Parameter
+
+        super().__init__(node_name, context=context, parameter_overrides=[
+            Parameter(k, value=v) for k, v in overrides.items()])
+        dyn = ParameterDescriptor(dynamic_typing=True)
+        self.declare_parameter("bag", "", ParameterDescriptor(
+            description="bag folder to create (must not exist)"))
+        self.declare_parameter("params_file", [], ParameterDescriptor(
+            dynamic_typing=True, description="ROS 2 params files of the run (imdrive.params)"))
+        self.declare_parameter("scenario", "", ParameterDescriptor(
+            description="scenario id or file (imdrive.scenario)"))
+        self.declare_parameter("contract_topics", True)
+        self.declare_parameter("topics", [], dyn)
+        self.declare_parameter("topic_types", [], dyn)
+        self.declare_parameter("qos_depth", 0)
+        self.declare_parameter("drain_timeout", 10.0)
+        self.declare_parameter("flush_period", 0.5)
+        self.declare_parameter("executor", "events", ParameterDescriptor(
+            description="executor of main(): events (rclpy.experimental.EventsExecutor, "
+            "~5x less overhead per message) or single (SingleThreadedExecutor)"))
+        gp = lambda n: self.get_parameter(n).value  # noqa: E731
+
+        bag = gp("bag")
+        if not bag:
+            raise ValueError("parameter 'bag' (the bag folder to create) is required: "
+                             "--ros-args -p bag:=runs/NAME")
+        params_text, scenario_text = self._texts(_as_list(gp("params_file")), gp("scenario"))
+        depth = int(gp("qos_depth"))
+        if depth < 0:
+            raise ValueError(f"qos_depth = {depth}: must be >= 0 (0 = keep all)")
+        self.qos = QoSProfile(
+            history=HistoryPolicy.KEEP_ALL if depth == 0 else HistoryPolicy.KEEP_LAST,
+            depth=max(depth, 1), reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.VOLATILE)
+        self.drain_timeout = float(gp("drain_timeout"))
+        self.flush_period = float(gp("flush_period"))
+        self.executor_kind = gp("executor")
+        if self.executor_kind not in ("events", "single"):
+            raise ValueError(f"executor = {self.executor_kind!r}: must be events or single")
+
+        wanted: dict[str, str] = {}
+        if gp("contract_topics"):
+            wanted.update(T.TYPES)
+        extra, extra_types = _as_list(gp("topics")), _as_list(gp("topic_types"))
+        if len(extra_types) > len(extra):
+            raise ValueError(f"topic_types has {len(extra_types)} entries for {len(extra)} topics")
+        self._pending: list[str] = []
+        for i, name in enumerate(extra):
+            name = name if name.startswith("/") else "/" + name
+            ty = extra_types[i] if i < len(extra_types) else ""
+            if ty:
+                wanted[name] = normalize_type(ty)
+            elif name not in wanted:
+                self._pending.append(name)
+
+        self.writer = BagWriter(bag, params_text, scenario_text)
+        self.bag = self.writer.path
+        self._subs: dict[str, object] = {}
+        self._handles: dict[str, object] = {}
+        self.received = 0
+        self.t_first = self.t_last = None  # time.monotonic() of the first and last message
+        for name, ty in wanted.items():
+            self._subscribe(name, ty)
+        self._last_flush = time.monotonic()
+        self._last_discovery = 0.0
+        self.get_logger().info(
+            f"recording {len(self._subs)} topics into {self.bag}"
+            + (f"; waiting for the types of {', '.join(self._pending)}" if self._pending else ""))
+
+    # ---------------------------------------------------------------- setup
+    def _texts(self, files: list[str], scenario: str) -> tuple[str, str | None]:
+        from ..core.params import load_params
+        from ..core.scenario import load_scenario
+
+        params = load_params(*files)
+        if not files:
+            self.get_logger().warning("no params_file: imdrive.params holds the project's defaults")
+        scenario_text = None
+        if scenario:
+            scenario_text = load_scenario(scenario, n_rated_rpm=params.motor.n_rated,
+                                          T_rated=params.motor.T_rated).text
+        return params.to_yaml(), scenario_text
+
+    def _subscribe(self, topic: str, msgtype: str) -> None:
+        try:
+            cls = message_class(msgtype)
+            typestore().fielddefs[msgtype]
+        except (ImportError, AttributeError, ValueError, KeyError) as exc:
+            self.get_logger().error(f"{topic}: cannot record type {msgtype} ({exc!r}); skipped")
+            return
+        self._subs[topic] = self.create_subscription(
+            cls, topic, self._callback(topic, msgtype), self.qos, raw=True)
+
+    def _callback(self, topic: str, msgtype: str):
+        stamped = stamp_kind(msgtype) == "header"
+        writer = self.writer
+        handles = self._handles
+        le, be = _STAMP_LE.unpack_from, _STAMP_BE.unpack_from
+        now = self.get_clock().now
+        mono = time.monotonic
+
+        def cb(raw: bytes) -> None:
+            if writer.closed:
+                return
+            if stamped and len(raw) >= 12:
+                sec, nsec = (le if raw[1] & 1 else be)(raw, 4)
+                t = sec * NS + nsec
+            else:
+                t = now().nanoseconds
+            h = handles.get(topic)
+            if h is None:
+                h = handles[topic] = writer.add_topic(topic, msgtype, self._offered_qos(topic))
+            writer.write(h, t, raw)
+            self.received += 1
+            self.t_last = mono()
+            if self.t_first is None:
+                self.t_first = self.t_last
+
+        return cb
+
+    def _offered_qos(self, topic: str) -> list:
+        try:
+            return [_qos_to_rosbags(i.qos_profile)
+                    for i in self.get_publishers_info_by_topic(topic)]
+        except Exception as exc:  # metadata only: never lose a message over it
+            self.get_logger().warning(f"{topic}: publisher QoS unknown ({exc!r})")
+            return []
+
+    def _discover(self) -> None:
+        graph = dict(self.get_topic_names_and_types())
+        for name in list(self._pending):
+            types = graph.get(name)
+            if not types:
+                continue
+            if len(types) > 1:
+                self.get_logger().error(f"{name}: several types {types}; give topic_types")
+                self._pending.remove(name)
+                continue
+            self._pending.remove(name)
+            self.get_logger().info(f"{name}: discovered type {types[0]}")
+            self._subscribe(name, types[0])
+
+    # ---------------------------------------------------------------- running
+    def housekeeping(self) -> None:
+        """Flush closed chunks and discover pending topic types (call from the spin loop)."""
+        t = time.monotonic()
+        if t - self._last_flush >= self.flush_period:
+            self._last_flush = t
+            if not self.writer.closed:
+                self.writer.flush()
+        if self._pending and t - self._last_discovery >= 0.5:
+            self._last_discovery = t
+            self._discover()
+
+    @property
+    def counts(self) -> dict[str, int]:
+        return dict(self.writer.counts)
+
+    def close(self) -> None:
+        """Close the bag (MCAP summary, metadata.yaml); safe to call twice."""
+        if not self.writer.closed:
+            self.writer.close()
+            n = sum(self.writer.counts.values())
+            rate = ""
+            if n > 1 and self.t_last > self.t_first:
+                rate = f" ({(n - 1) / (self.t_last - self.t_first):.0f} msg/s first to last)"
+            self.get_logger().info(
+                f"closed {self.bag}: {n} messages on {len(self.writer.counts)} topics{rate}")
+
+
+def spin(executor, recorder: Recorder, stop, period: float = 0.05,
+         drain: bool = True) -> None:
+    """Drive ``executor`` with spin_once until ``stop()`` is true, then drain: keep reading
+    until no message came for 0.2 s (or ``recorder.drain_timeout``). Does not close."""
+    while not stop():
+        executor.spin_once(timeout_sec=period)
+        recorder.housekeeping()
+    if not drain:
+        return
+    t_end = time.monotonic() + recorder.drain_timeout
+    last_n, quiet_since = recorder.received, time.monotonic()
+    while time.monotonic() < t_end and not getattr(stop, "hard", False):
+        executor.spin_once(timeout_sec=0.02)
+        if recorder.received != last_n:
+            last_n, quiet_since = recorder.received, time.monotonic()
+        elif time.monotonic() - quiet_since >= 0.2:
+            break
+
+
+class _StopFlag:
+    """Set by SIGINT/SIGTERM; a second signal also sets ``hard`` (skip the drain)."""
+
+    def __init__(self):
+        self.set = False
+        self.hard = False
+
+    def __call__(self) -> bool:
+        return self.set
+
+    def handler(self, signum, frame) -> None:
+        self.hard = self.set
+        self.set = True
+
+
+def main(args=None) -> int:
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    from ..core.errors import ParameterError
+
+    args = sys.argv if args is None else args
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # e.g. malformed --ros-args or an unreadable params file
+        print(f"recorder: {exc}", file=sys.stderr)
+        return 2
+    stop = _StopFlag()
+    signal.signal(signal.SIGINT, stop.handler)
+    signal.signal(signal.SIGTERM, stop.handler)
+    rec = None
+    try:
+        try:
+            rec = Recorder()
+        except (ValueError, FileExistsError, OSError, ParameterError) as exc:
+            print(f"recorder: {exc}", file=sys.stderr)  # one line, no traceback
+            return 2
+        if rec.executor_kind == "events":
+            from rclpy.experimental import EventsExecutor
+
+            executor = EventsExecutor()
+        else:
+            executor = SingleThreadedExecutor()
+        executor.add_node(rec)
+        try:
+            spin(executor, rec, stop)
+        finally:
+            rec.close()
+            executor.remove_node(rec)
+        return 0
+    finally:
+        if rec is not None:
+            rec.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

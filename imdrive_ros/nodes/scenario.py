@@ -1,0 +1,53 @@
+"""``scenario``: speed reference and load torque of a scenario file; owns the run.
+
+Publishes /drive/speed_reference (JointState, velocity only) and /drive/load_torque
+(WrenchStamped, torque.z) every sample: sample 0 at the start, sample k+1 when the plant's
+current i_k arrives. It starts the run once every node is matched (``lockstep.nodes``)
+and ends it when the plant's last current has arrived (see ``nodes/lockstep.py``).
+
+    scenario --ros-args --params-file config/seed_motor.yaml -p scenario:=S1
+"""
+
+from __future__ import annotations
+
+import sys
+
+from .. import topics as T
+from ..bag import cdr_joint_velocity, cdr_wrench_torque_z
+from ..recording import JOINT, LOAD_FRAME
+from .lockstep import RunOwner, load_scenario_param, node_main
+
+
+class ScenarioNode(RunOwner):
+    NAME = "scenario"
+
+    def __init__(self, name=None, **kw):
+        super().__init__(name, **kw)
+        sc = self.scenario = load_scenario_param(self)
+        T_s = self.params.drive.T_s
+        self.run_samples, self.run_name = sc.n_samples(T_s), sc.name
+        self.w_ref = sc.speed_reference_samples(T_s).tolist()
+        self.T_L = sc.load_torque_samples(T_s).tolist()
+        self.input(T.PHASE_CURRENTS, "xyz", self.limits.current)
+        self.pub_w = self.output(T.SPEED_REFERENCE)
+        self.pub_T = self.output(T.LOAD_TORQUE)
+
+    def on_start(self) -> None:
+        self.publish(0)
+
+    def step(self, k, _i_abc) -> None:
+        if k + 1 < self.n:
+            self.publish(k + 1)
+
+    def publish(self, k: int) -> None:
+        t = k * self.dt
+        self.pub_w(cdr_joint_velocity(t, JOINT, self.w_ref[k]))
+        self.pub_T(cdr_wrench_torque_z(t, LOAD_FRAME, self.T_L[k]))
+
+
+def main(argv=None) -> int:
+    return node_main([ScenarioNode], argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,569 @@
+"""The rclpy node network: lock-step by stamp, bit for bit against the offline simulator
+(in one process and one process per node), parameters refused at start, faults.
+
+Every test runs in a ROS domain of its own (``ROS_DOMAIN_ID`` from the pid and a counter),
+LOCALHOST discovery, ``ROS_LOG_DIR`` under tmp_path, short scenarios and hard wall-time
+limits (executor loops bounded in time, ``subprocess`` timeouts).
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import glob
+import itertools
+import math
+import os
+import signal
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from imdrive_ros import topics as T  # noqa: E402
+from imdrive_ros.bag import (cdr_vector3_stamped, read_bag, uncdr_joint_state,  # noqa: E402
+                             uncdr_vector3_stamped, uncdr_wrench_stamped)
+from imdrive_ros.core.errors import ParameterError  # noqa: E402
+from imdrive_ros.core.params import load_params  # noqa: E402
+from imdrive_ros.core.scenario import load_scenario  # noqa: E402
+from imdrive_ros.nodes.container import NODE_CLASSES  # noqa: E402
+from imdrive_ros.nodes.lockstep import (DONE, FAILED, MSG_CLASSES, DriveNode,  # noqa: E402
+                                        ReadyReporter, lockstep_qos, make_executor,
+                                        spin_nodes)
+from imdrive_ros.nodes.plant import PlantNode  # noqa: E402
+from imdrive_ros.recording import write_sim_bag  # noqa: E402
+from imdrive_ros.sim import simulate  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+NS = 1_000_000_000
+DT = 100_000
+SHORT = """scenario:
+  name: net_short
+  description: "short run of the node network tests: start-up, speed ramp, load step, R_r drift"
+  t_end: 0.05
+  speed_reference: [[0.0, 0.0], [0.01, 0.0], [0.05, 300.0]]
+  load_torque: [[0.0, 0.0], [0.03, 0.0], [0.03, 2.0]]
+  plant_events:
+    - {t: 0.02, param: R_r, scale: 1.2, ramp: 0.01}
+  sensor: {noise_std: 0.02, offset: [0.01, 0.0, -0.01], quantum: 0.0, seed: 3}
+"""
+# Short magnetisation so the 50 ms run has torque, speed, and gate (health) changes.
+FAST = """/**:
+  ros__parameters:
+    controller: {t_magnetise: 0.01, psi_ramp: 0.005}
+    estimator: {gate_hold: 0.005}
+"""
+N = 501
+WAIT = "-p", "lockstep.nodes:=[plant,inverter,controller,estimator,collector]"
+_ids = itertools.count()
+_BASE = 1 + (os.getpid() % 9) * 11     # domains 1..99: not the default 0, not test_recorder's
+
+
+@pytest.fixture
+def domain(tmp_path, monkeypatch):
+    """A ROS domain of this test's own, local discovery, logs under tmp_path."""
+    d = _BASE + next(_ids) % 11
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(d))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "ros_log"))
+    monkeypatch.delenv("RMW_IMPLEMENTATION", raising=False)
+    return d
+
+
+@pytest.fixture
+def files(tmp_path):
+    (tmp_path / "short.yaml").write_text(SHORT)
+    (tmp_path / "fast.yaml").write_text(FAST)
+    return tmp_path / "short.yaml", tmp_path / "fast.yaml"
+
+
+def ros_args(files, *extra):
+    scen, fast = files
+    return ["--ros-args", "--params-file", str(fast), "-p", f"scenario:={scen}", *WAIT, *extra]
+
+
+class Collector(rclpy.node.Node):
+    """Test subscriber: the raw CDR of every contract topic, in arrival order."""
+
+    def __init__(self, context):
+        super().__init__("collector", context=context)
+        self.msgs = {t: [] for t in T.TYPES}
+        subs = {t: self.create_subscription(MSG_CLASSES[ty], t, self.msgs[t].append,
+                                            lockstep_qos(), raw=True)
+                for t, ty in T.TYPES.items()}
+        self.ready = ReadyReporter(self, subs, {})
+        self.t0 = time.monotonic()
+
+    def poll(self, now):
+        self.ready.poll()
+
+    def drain(self, executor, n, wall=5.0):
+        """Spin until every lock-step topic has n messages (or ``wall`` s passed)."""
+        t_end = time.monotonic() + wall
+        while time.monotonic() < t_end and any(
+                len(m) < n for t, m in self.msgs.items() if t != T.EST_HEALTH):
+            executor.spin_once(timeout_sec=0.01)
+            self.poll(0)
+
+
+class Network:
+    """All drive nodes in one process (one executor) plus the collector, in a context."""
+
+    def __init__(self, args, domain, executor="events"):
+        self.ctx = rclpy.Context()
+        rclpy.init(args=["test", *args], context=self.ctx, domain_id=domain)
+        self.nodes = {cls.NAME: cls(context=self.ctx) for cls in NODE_CLASSES}
+        self.col = Collector(self.ctx)
+        self.ex = make_executor(executor, self.ctx)
+
+    def run(self, wall=60.0):
+        code = spin_nodes(list(self.nodes.values()), self.ex, wall_limit=wall, extra=[self.col])
+        if code == 0:
+            self.col.drain(self.ex, self.nodes["scenario"].run_samples)
+        return code
+
+    def close(self):
+        self.ex.shutdown()
+        for n in (*self.nodes.values(), self.col):
+            n.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+@pytest.fixture
+def network(domain):
+    made = []
+
+    def make(args, executor="events"):
+        made.append(Network(args, domain, executor))
+        return made[-1]
+
+    yield make
+    for n in made:
+        n.close()
+
+
+def offline_raw(tmp_path, params_files, scenario, sensored):
+    """The offline run as the bag holds it: {topic: [CDR bytes per message]}."""
+    from mcap.reader import make_reader
+
+    p = load_params(*params_files)
+    sc = load_scenario(scenario, n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
+    res = simulate(p, sc, sensored=sensored)
+    assert res.error is None and res.n == N
+    bag = tmp_path / f"offline_{len(list(tmp_path.glob('offline_*')))}"
+    write_sim_bag(res, bag)
+    out: dict[str, list[bytes]] = {}
+    for f in sorted(glob.glob(str(bag / "*.mcap"))):
+        with open(f, "rb") as fh:
+            for _, ch, m in make_reader(fh).iter_messages(log_time_order=True):
+                out.setdefault(ch.topic, []).append(bytes(m.data))
+    return res, out
+
+
+def _same_cdr(net: bytes, off: bytes) -> bool:
+    """Equal bytes; across processes DDS pads a payload to 4 bytes (the health message ends
+    with a string), so up to 3 trailing zero bytes after the offline bytes are allowed."""
+    return net == off or (net[:len(off)] == off and len(net) - len(off) < 4
+                          and not any(net[len(off):]) and len(net) % 4 == 0)
+
+
+def assert_same_messages(got: dict, want: dict, n: int = N):
+    for topic, msgs in want.items():
+        net = [bytes(b) for b in got[topic]]
+        diff = next((k for k, (a, b) in enumerate(zip(net, msgs)) if not _same_cdr(a, b)), None)
+        assert len(net) == len(msgs) and diff is None, (
+            f"{topic}: {len(net)} network messages, {len(msgs)} offline, first difference "
+            f"at message {diff}")
+    clock = [sec * NS + nsec for sec, nsec in (struct.unpack_from("<iI", b, 4)
+                                                for b in got[T.CLOCK])]
+    assert clock == [k * DT for k in range(n)]
+
+
+# ------------------------------------------------------------------ bit for bit
+@pytest.mark.parametrize("mode,executor,extra", [
+    ("sensorless", "events", ()),
+    ("sensored", "single", ()),
+    # zero-delay controller, applied voltage to the estimator, the controller's own flux
+    ("sensored", "events", ("-p", "controller.delay:=0", "-p", "estimator.voltage_source:=applied",
+                            "-p", "controller.flux_source:=internal")),
+])
+def test_one_process_network_reproduces_the_offline_bag_bit_for_bit(
+        network, files, tmp_path, mode, executor, extra):
+    net = network(ros_args(files, "-p", f"mode:={mode}", *extra), executor)
+    t0 = time.monotonic()
+    assert net.run() == 0, {n: x.error for n, x in net.nodes.items()}
+    wall = time.monotonic() - t0
+    overrides = {a.split(":=")[0]: a.split(":=")[1] for a in extra if ":=" in a}
+    overrides = {k: int(v) if v.isdigit() else v for k, v in overrides.items()}
+    _, want = offline_raw(tmp_path, [files[1], overrides], files[0], mode == "sensored")
+    assert_same_messages(net.col.msgs, want)
+    assert len(want[T.EST_HEALTH]) >= 2          # the gate opened during the run
+    s = net.nodes["scenario"]
+    print(f"\n{mode}/{executor}: {N} samples, {N / (s.t_end - s.t_go):.0f} steps/s "
+          f"(wall {wall:.2f} s with start-up)")
+    assert all(p.rejected == 0 and p.dropped == 0 for x in net.nodes.values() for p in x.ports)
+
+
+def _node_cmd(name, args, executor="events"):
+    return [sys.executable, "-m", f"imdrive_ros.nodes.{name}", "--executor", executor, *args]
+
+
+def _start(names, args, tmp_path):
+    procs = {}
+    for name in names:
+        err = open(tmp_path / f"{name}.err", "w")
+        procs[name] = subprocess.Popen(_node_cmd(name, args), stdout=subprocess.DEVNULL,
+                                       stderr=err, start_new_session=True)
+    return procs
+
+
+def _kill(procs):
+    for p in procs.values():
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+        p.wait(timeout=10)
+
+
+NODES = ("scenario", "plant", "inverter", "controller", "estimator")
+
+
+def test_one_process_per_node_reproduces_the_offline_bag_bit_for_bit(domain, files, tmp_path):
+    procs = _start(NODES, ros_args(files, "-p", "mode:=sensorless"), tmp_path)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    col = Collector(ctx)
+    ex = make_executor("events", ctx)
+    ex.add_node(col)
+    try:
+        t_end = time.monotonic() + 90
+        while time.monotonic() < t_end and any(p.poll() is None for p in procs.values()):
+            ex.spin_once(timeout_sec=0.01)
+            col.poll(0)
+        col.drain(ex, N)
+        codes = {n: p.poll() for n, p in procs.items()}
+    finally:
+        _kill(procs)
+        ex.shutdown()
+        col.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    errs = {n: (tmp_path / f"{n}.err").read_text() for n in NODES}
+    assert codes == dict.fromkeys(NODES, 0), errs
+    _, want = offline_raw(tmp_path, [files[1]], files[0], False)
+    assert_same_messages(col.msgs, want)
+    print("\n" + next(line for line in errs["scenario"].splitlines() if "ended" in line))
+
+
+def test_launch_records_a_bag_equal_to_the_offline_bag(domain, files, tmp_path):
+    pytest.importorskip("imdrive_ros.nodes.recorder")
+    import numpy as np
+
+    bag = tmp_path / "net_bag"
+    out = subprocess.run([sys.executable, "-m", "imdrive_ros.cli", "launch", "--scenario",
+                          str(files[0]), "--params", str(files[1]), "--sensored",
+                          "--single-process", "--record", str(bag), "--domain-id", str(domain)],
+                         capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-4000:]
+    assert "all nodes exited cleanly" in out.stderr
+    res, _ = offline_raw(tmp_path, [files[1]], files[0], True)
+    off = tmp_path / "off_bag"
+    write_sim_bag(res, off)
+    a, b = read_bag(bag), read_bag(off)
+    assert a.params_text == b.params_text and a.scenario_text == b.scenario_text
+    for topic, want in b.topics.items():
+        got = a.topics[topic]
+        assert np.array_equal(got.t_ns, want.t_ns) and np.array_equal(got.log_ns, want.log_ns)
+        for f, v in want.fields.items():   # same bits (NaN of empty JointState arrays too)
+            assert np.array_equal(got.fields[f].view(np.int64), v.view(np.int64)), (topic, f)
+
+
+# -------------------------------------------------------------- lock-step matching
+class _Pair(DriveNode):
+    """Two inputs, one of them stamped a sample ahead (like the inverter's command)."""
+
+    NAME = "pair"
+
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        self.a = self.input("/test/a", "xyz", 100.0)
+        self.b = self.input("/test/b", "xyz", 100.0, offset=1)
+        self.steps = []
+
+    def step(self, k, a, b):
+        self.steps.append((k, a[0], b[0]))
+
+
+@pytest.fixture
+def ctx(domain):
+    c = rclpy.Context()
+    rclpy.init(args=["test"], context=c, domain_id=domain)
+    yield c
+    rclpy.try_shutdown(context=c)
+
+
+def test_samples_are_matched_by_stamp_never_by_arrival_order(ctx):
+    node = _Pair(context=ctx)
+    try:
+        msg = lambda k, x: cdr_vector3_stamped(k * node.dt, "abc", x, 0.0, 0.0)  # noqa: E731
+        node.begin(4)
+        # b of sample k is stamped t_{k+1}; deliver out of order, across topics and samples
+        for port, k, x in [("b", 2, 20.0), ("a", 1, 1.0), ("b", 3, 30.0), ("a", 2, 2.0),
+                           ("a", 0, 0.5), ("b", 1, 10.0)]:
+            node._on_msg(node.a if port == "a" else node.b, msg(k, x))
+        assert node.steps == [(0, 0.5, 10.0), (1, 1.0, 20.0), (2, 2.0, 30.0)]
+        node._on_msg(node.a, msg(1, 9.0))                     # late duplicate: dropped
+        assert node.a.dropped == 1
+        node._on_msg(node.a, cdr_vector3_stamped(3 * node.dt + 1, "abc", 3.0, 0, 0))
+        assert node.a.dropped == 2                            # off the T_s grid
+        node._on_msg(node.a, msg(3, math.nan))                # rejected: held, counted
+        node._on_msg(node.b, msg(4, 40.0))
+        assert node.steps[-1] == (3, 2.0, 40.0) and node.a.rejected == 1
+        assert node.state is DONE
+    finally:
+        node.destroy_node()
+
+
+def test_a_stalled_sample_stops_the_node_naming_the_missing_topic_and_sample(ctx):
+    node = _Pair(context=ctx, parameter_overrides=[rclpy.parameter.Parameter(
+        "lockstep.timeout", value=0.2)])
+    try:
+        node.begin(10)
+        node._on_msg(node.a, cdr_vector3_stamped(0, "abc", 1.0, 0.0, 0.0))
+        t0 = time.monotonic()
+        while node.state is not FAILED and time.monotonic() - t0 < 5:
+            node.poll(time.monotonic())
+            time.sleep(0.01)
+        assert node.state is FAILED and 0.15 < time.monotonic() - t0 < 1.0
+        assert "/test/b of sample 0" in node.error and "/test/a" not in node.error
+    finally:
+        node.destroy_node()
+
+
+# ----------------------------------------------------------------------- parameters
+@pytest.mark.parametrize("text,words", [
+    ("motor: {R_s: -1.0}", ["motor.R_s", "-1.0", "> 0"]),
+    ("motor: {n_p: 100}", ["motor.n_p", "100", "<= 64"]),
+    ("drive: {T_s: 0.5}", ["drive.T_s", "0.5", "<= 0.01"]),
+    ("inverter: {trip_ratio: 1.0}", ["inverter.trip_ratio", "1.0", "> 1"]),
+    ("estimator: {type: foo}", ["estimator.type", "foo", "asmo"]),
+    ("inverter: {V_dc: 320}", ["inverter.V_dc", "320", "write floats with a dot"]),
+    ("motor: {L_m: 0.2}", ["motor.L_m", "0.2", "< motor.L_s"]),
+    ("lockstep: {timeout: 0.0}", ["lockstep.timeout", "0.0", "> 0"]),
+])
+def test_out_of_range_parameter_is_refused_at_start_with_name_value_and_range(
+        domain, files, tmp_path, text, words):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    " + text + "\n")
+    c = rclpy.Context()
+    rclpy.init(args=["test", "--ros-args", "--params-file", str(bad), "-p",
+                     f"scenario:={files[0]}"], context=c, domain_id=domain)
+    try:
+        with pytest.raises(ParameterError) as exc:
+            PlantNode(context=c)
+        for w in words:
+            assert w in str(exc.value), str(exc.value)
+    finally:
+        rclpy.try_shutdown(context=c)
+
+
+def test_a_node_process_refuses_a_bad_params_file_with_exit_code_2(domain, files, tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    motor: {R_s: -1.0}\n")
+    out = subprocess.run(_node_cmd("controller", ["--ros-args", "--params-file", str(bad)]),
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert "motor.R_s = -1.0: " in out.stderr and "> 0" in out.stderr, out.stderr
+
+
+@pytest.mark.parametrize("extra", [[], ["motor_2p2kw.yaml"]])
+def test_node_parameters_equal_the_offline_loader(domain, extra):
+    files = [str(REPO / "config" / f) for f in ["seed_motor.yaml", *extra]]
+    c = rclpy.Context()
+    rclpy.init(args=["test", "--ros-args", *sum((["--params-file", f] for f in files), [])],
+               context=c, domain_id=domain)
+    try:
+        node = NODE_CLASSES[3](context=c)                  # the controller: no scenario needed
+        assert node.params == load_params(*files[1:])
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=c)
+
+
+def test_parameters_carry_descriptors_and_runtime_changes_are_validated(ctx, files):
+    node = PlantNode(context=ctx, parameter_overrides=[rclpy.parameter.Parameter(
+        "scenario", value=str(files[0]))])
+    try:
+        d = node.describe_parameter("motor.R_s")
+        assert "stator resistance" in d.description and "> 0" in d.additional_constraints
+        assert d.floating_point_range[0].from_value == 5e-324
+        assert node.describe_parameter("motor.n_p").integer_range[0].to_value == 64
+        assert node.get_parameter("motor.R_s").value == 1.54      # seed_motor.yaml default
+        node.poll(time.monotonic())
+        bad = node.set_parameters([rclpy.parameter.Parameter("motor.R_s", value=-1.0)])[0]
+        assert not bad.successful and "motor.R_s" in bad.reason
+        ok = node.set_parameters([rclpy.parameter.Parameter("estimator.K1", value=9000.0)])[0]
+        assert not ok.successful and "not applied" in ok.reason
+    finally:
+        node.destroy_node()
+
+
+# --------------------------------------------------------------------------- faults
+def _corrupt_plant_currents(network, samples, value):
+    plant = network.nodes["plant"]
+    output, calls = plant.block.output, itertools.count()
+
+    def bad_output():
+        out = output()
+        if next(calls) in samples:
+            return dataclasses.replace(out, i_meas_abc=(value, 0.0, -value))
+        return out
+
+    plant.block.output = bad_output
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, 1e9])
+def test_invalid_values_are_rejected_counted_held_and_never_propagated(
+        network, files, value):
+    net = network(ros_args(files, "-p", "mode:=sensorless"))
+    _corrupt_plant_currents(net, {120}, value)
+    assert net.run() == 0, {n: x.error for n, x in net.nodes.items()}
+    for name in ("inverter", "controller", "estimator", "scenario"):
+        assert net.nodes[name].rejected[T.PHASE_CURRENTS] == 1, name
+    sent = uncdr_vector3_stamped(net.col.msgs[T.PHASE_CURRENTS][120])
+    assert not abs(sent[1]) <= 1e6          # the plant did send the bad value
+    for topic, msgs in net.col.msgs.items():
+        if topic in (T.PHASE_CURRENTS, T.CLOCK, T.EST_HEALTH):
+            continue
+        for raw in msgs:
+            vals = (uncdr_joint_state(raw) if T.TYPES[topic] == T.JOINT_STATE else
+                    uncdr_wrench_stamped(raw) if T.TYPES[topic] == T.WRENCH_STAMPED else
+                    uncdr_vector3_stamped(raw))[1:]
+            assert all(math.isfinite(v) or (math.isnan(v) and topic == T.SPEED_REFERENCE)
+                       for v in vals), topic
+
+
+def test_controller_goes_to_zero_voltage_while_measurements_stay_invalid(network, files):
+    net = network(ros_args(files, "-p", "mode:=sensorless", "-p", "lockstep.max_invalid:=5"))
+    _corrupt_plant_currents(net, set(range(50, 70)), math.nan)
+    assert net.run() == 0, {n: x.error for n, x in net.nodes.items()}
+    cmd = [uncdr_vector3_stamped(b)[1:] for b in net.col.msgs[T.VOLTAGE_COMMAND]]
+    # held values for samples 50..53, zero commands from sample 54 (stamped t_55) to 69
+    assert all(v == (0.0, 0.0, 0.0) for v in cmd[55:71])
+    assert cmd[54] != (0.0, 0.0, 0.0) and cmd[71] != (0.0, 0.0, 0.0)
+    assert net.nodes["controller"].rejected[T.PHASE_CURRENTS] == 20
+
+
+def test_a_node_that_stops_publishing_stops_the_others_within_the_timeout(network, files):
+    net = network(ros_args(files, "-p", "mode:=sensorless", "-p", "lockstep.timeout:=0.5"))
+    scen = net.nodes["scenario"]
+    publish = scen.publish
+    scen.publish = lambda k: publish(k) if k <= 100 else None      # silent from sample 101
+    t0 = time.monotonic()
+    assert net.run(wall=30) == 1
+    assert time.monotonic() - t0 < 10
+    err = {n: x.error for n, x in net.nodes.items()}
+    assert all(x.state is FAILED for x in net.nodes.values()), err
+    assert "/drive/load_torque of sample 101" in err["plant"], err
+    assert "/drive/speed_reference of sample 101" in err["controller"], err
+
+
+def test_a_stopped_node_process_is_noticed_and_named_by_the_others(domain, files, tmp_path):
+    long = tmp_path / "long.yaml"
+    long.write_text(SHORT.replace("t_end: 0.05", "t_end: 5.0"))
+    args = ros_args((long, files[1]), "-p", "mode:=sensored", "-p", "lockstep.timeout:=1.0",
+                    "-p", "lockstep.nodes:=[plant,inverter,controller,estimator]")
+    procs = _start(NODES, args, tmp_path)
+    try:
+        err = tmp_path / "scenario.err"
+        t_end = time.monotonic() + 60
+        while "run net_short" not in err.read_text() and time.monotonic() < t_end:
+            time.sleep(0.05)
+        time.sleep(0.3)
+        os.kill(procs["scenario"].pid, signal.SIGSTOP)      # alive, but publishes nothing
+        t_stop = time.monotonic()
+        for name in ("plant", "controller"):
+            assert procs[name].wait(timeout=30) == 1, name
+        assert time.monotonic() - t_stop < 1.0 + 3.0
+    finally:
+        _kill(procs)
+    assert "/drive/load_torque of sample" in (tmp_path / "plant.err").read_text()
+    assert "/drive/speed_reference of sample" in (tmp_path / "controller.err").read_text()
+
+
+def _children(pid):
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as fh:
+            return [int(x) for x in fh.read().split()]
+    except FileNotFoundError:
+        return []
+
+
+def test_launcher_reports_the_node_that_died_and_leaves_no_orphans(domain, files, tmp_path):
+    long = tmp_path / "long.yaml"
+    long.write_text(SHORT.replace("t_end: 0.05", "t_end: 5.0"))
+    cmd = [sys.executable, "-m", "imdrive_ros.cli", "launch", "--scenario", str(long),
+           "--params", str(files[1]), "--timeout", "1.0", "--domain-id", str(domain)]
+    err = tmp_path / "launch.err"
+    with open(err, "w") as fh:
+        launcher = subprocess.Popen(cmd, stderr=fh, stdout=subprocess.DEVNULL)
+    try:
+        t_end = time.monotonic() + 60
+        while "run net_short:" not in err.read_text() and time.monotonic() < t_end:
+            time.sleep(0.05)
+        kids = _children(launcher.pid)
+        assert len(kids) == 5
+        victim = next(k for k in kids if "nodes.estimator" in Path(f"/proc/{k}/cmdline")
+                      .read_text().replace("\0", " "))
+        os.kill(victim, signal.SIGKILL)
+        assert launcher.wait(timeout=30) == 1
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+    text = err.read_text()
+    assert "node estimator was killed by SIGKILL" in text, text
+    assert "/estimator/joint_state" in text, text        # the controller names what it misses
+    assert all(not Path(f"/proc/{k}").exists() for k in kids)
+
+
+def test_interrupted_launch_stops_every_node(domain, files, tmp_path):
+    long = tmp_path / "long.yaml"
+    long.write_text(SHORT.replace("t_end: 0.05", "t_end: 5.0"))
+    cmd = [sys.executable, "-m", "imdrive_ros.cli", "launch", "--scenario", str(long),
+           "--params", str(files[1]), "--single-process", "--domain-id", str(domain)]
+    err = tmp_path / "launch.err"
+    with open(err, "w") as fh:
+        launcher = subprocess.Popen(cmd, stderr=fh, stdout=subprocess.DEVNULL)
+    try:
+        t_end = time.monotonic() + 60
+        while "run net_short:" not in err.read_text() and time.monotonic() < t_end:
+            time.sleep(0.05)
+        kids = _children(launcher.pid)
+        launcher.send_signal(signal.SIGINT)
+        assert launcher.wait(timeout=30) == 130
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+    assert "interrupted" in err.read_text()
+    assert kids and all(not Path(f"/proc/{k}").exists() for k in kids)
+
+
+# ------------------------------------------------------------------------ packaging
+def test_console_scripts_and_launch_file():
+    tree = ast.parse((REPO / "setup.py").read_text())
+    scripts = next(ast.literal_eval(kw.value)["console_scripts"] for node in ast.walk(tree)
+                   if isinstance(node, ast.Call) for kw in node.keywords
+                   if kw.arg == "entry_points")
+    import importlib
+
+    for name in NODES:
+        entry = next(s for s in scripts if s.split("=")[0].strip() == name)
+        mod, func = entry.split("=")[1].strip().split(":")
+        assert mod == f"imdrive_ros.nodes.{name}" and callable(
+            getattr(importlib.import_module(mod), func))
+    src = (REPO / "launch" / "drive.launch.py").read_text()
+    ast.parse(src)
+    assert all(f'"{n}"' in src for n in NODES)
