@@ -208,7 +208,8 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
 
 
 def asmo_predict_py(st, c, v_re, v_im):
-    """Heun/RK2 step of (9)-(10) over one period with v, z, w_r_hat, eta_hat held.
+    """Heun/RK2 step of (9)-(10) over one period with v, z, w_r_hat, eta_hat held;
+    returns the new |psi_hat|.
 
     Stage derivatives, in real arithmetic (q = eta·(psi - L_m·i) - j·w_r·psi):
     di = -a_s·i + c·q + b·v + z,   dpsi = -eta·(psi - L_m·i) + j·w_r·psi + K2·z.
@@ -250,8 +251,11 @@ def asmo_predict_py(st, c, v_re, v_im):
     hh = 0.5 * h
     st[S_I_RE] = i_re + hh * (a1 + b1)
     st[S_I_IM] = i_im + hh * (a2 + b2)
-    st[S_P_RE] = p_re + hh * (a3 + b3)
-    st[S_P_IM] = p_im + hh * (a4 + b4)
+    p_re = p_re + hh * (a3 + b3)
+    p_im = p_im + hh * (a4 + b4)
+    st[S_P_RE] = p_re
+    st[S_P_IM] = p_im
+    return math.sqrt(p_re * p_re + p_im * p_im)   # |psi_hat| for the next sample's gate
 
 
 asmo_correct = _kernels.jit(asmo_correct_py)
@@ -335,6 +339,7 @@ class ASMO:
         self.gate = AdaptationGate(psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s)
         self._fault_samples = int(round(self.FAULT_AFTER / T_s))
         self._k = 0
+        self._psi_abs = 0.0
         self.theta_m = 0.0
         self._w_m = 0.0
         self._correct, self._predict = kernels or (asmo_correct, asmo_predict)
@@ -358,6 +363,7 @@ class ASMO:
         st = self._st
         if psi_r_ab is not None:
             st[S_P_RE], st[S_P_IM] = psi_r_ab.real, psi_r_ab.imag
+            self._psi_abs = abs(psi_r_ab)
         if i_s_ab is not None:
             st[S_I_RE], st[S_I_IM] = i_s_ab.real, i_s_ab.imag
         if w_m is not None:
@@ -370,11 +376,10 @@ class ASMO:
         i_re, i_im = i_s_ab.real, i_s_ab.imag
         if not math.isfinite(i_re + i_im):
             check_finite("estimator input i_s_ab", i_re, i_im)
-        st = self._st
-        psi_abs = math.sqrt(st[S_P_RE] ** 2 + st[S_P_IM] ** 2)
+        psi_abs = self._psi_abs
         gate = self.gate.update(psi_abs)
         (w_r, T_e, self.w_e, self.eps_w, self.eps_x, ih_re, ih_im, p_re, p_im,
-         eta) = self._correct(st, self._c, i_re, i_im, gate)
+         eta) = self._correct(self._st, self._c, i_re, i_im, gate)
         self._k += 1
         health = self.gate.reason
         if not gate and self._k > self._fault_samples:
@@ -390,5 +395,5 @@ class ASMO:
     def predict(self, v_s_ab: complex) -> None:
         if not math.isfinite(v_s_ab.real + v_s_ab.imag):
             check_finite("estimator input v_s_ab", v_s_ab.real, v_s_ab.imag)
-        self._predict(self._st, self._c, v_s_ab.real, v_s_ab.imag)
+        self._psi_abs = self._predict(self._st, self._c, v_s_ab.real, v_s_ab.imag)
         self.theta_m = wrap_angle(self.theta_m + self.T_s * self._w_m)
