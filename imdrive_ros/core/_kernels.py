@@ -152,6 +152,37 @@ def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
             v_limited, i_limited)
 
 
+def im_observer_heun_py(i_re, i_im, p_re, p_im, u_re, u_im, q_re, q_im, eta, w, a_s, cc, Lm, h):
+    """One Heun/RK2 step of the machine model (1)-(2) as observers use it, with inputs held:
+
+        di/dt   = -a_s·i + c·[eta·(psi - L_m·i) - j·w·psi] + u
+        dpsi/dt = -eta·(psi - L_m·i) + j·w·psi + q
+
+    (a_s = R_s/(sigma L_s); u = b·v plus the observer's current correction, q its flux
+    correction). Returns the new (i_re, i_im, psi_re, psi_im). Shared by the ASMO, the
+    Luenberger observer and the textbook SMO, so they are discretised alike (§3.6, §4).
+    """
+    r_re = eta * (p_re - Lm * i_re)
+    r_im = eta * (p_im - Lm * i_im)
+    a1 = -a_s * i_re + cc * (r_re + w * p_im) + u_re
+    a2 = -a_s * i_im + cc * (r_im - w * p_re) + u_im
+    a3 = -r_re - w * p_im + q_re
+    a4 = -r_im + w * p_re + q_im
+    j_re = i_re + h * a1                  # Euler prediction
+    j_im = i_im + h * a2
+    s_re = p_re + h * a3
+    s_im = p_im + h * a4
+    r_re = eta * (s_re - Lm * j_re)
+    r_im = eta * (s_im - Lm * j_im)
+    b1 = -a_s * j_re + cc * (r_re + w * s_im) + u_re
+    b2 = -a_s * j_im + cc * (r_im - w * s_re) + u_im
+    b3 = -r_re - w * s_im + q_re
+    b4 = -r_im + w * s_re + q_im
+    hh = 0.5 * h
+    return (i_re + hh * (a1 + b1), i_im + hh * (a2 + b2), p_re + hh * (a3 + b3),
+            p_im + hh * (a4 + b4))
+
+
 _NO_JIT = os.environ.get("IMDRIVE_NO_JIT", "") in ("1", "true", "yes")
 try:
     import numba
@@ -170,3 +201,4 @@ def jit(fn):
 JIT = not _NO_JIT
 rk4_machine = jit(rk4_machine_py)
 dsfoc_step = jit(dsfoc_step_py)
+im_observer_heun = jit(im_observer_heun_py)

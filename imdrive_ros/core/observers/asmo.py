@@ -53,6 +53,7 @@ import math
 import numpy as np
 
 from .. import _kernels
+from .._kernels import im_observer_heun
 from ..errors import check_finite
 from ..machine import wrap_angle
 from ..params import Params
@@ -208,51 +209,17 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
 
 
 def asmo_predict_py(st, c, v_re, v_im):
-    """Heun/RK2 step of (9)-(10) over one period with v, z, w_r_hat, eta_hat held;
-    returns the new |psi_hat|.
-
-    Stage derivatives, in real arithmetic (q = eta·(psi - L_m·i) - j·w_r·psi):
-    di = -a_s·i + c·q + b·v + z,   dpsi = -eta·(psi - L_m·i) + j·w_r·psi + K2·z.
-    """
-    h = c[C_TS]
-    Lm = c[C_LM]
-    cc = c[C_C]
-    a_s = c[C_AS]
-    bv_re = c[C_B_INV] * v_re + st[S_Z_RE]
-    bv_im = c[C_B_INV] * v_im + st[S_Z_IM]
+    """Heun/RK2 step of (9)-(10) over one period with v, z, w_r_hat, eta_hat held
+    (u = b·v + z, q = K2·z); returns the new |psi_hat|."""
     z_re = st[S_Z_RE]
     z_im = st[S_Z_IM]
-    kz_re = st[S_K2_RE] * z_re - st[S_K2_IM] * z_im
-    kz_im = st[S_K2_RE] * z_im + st[S_K2_IM] * z_re
-    eta = st[S_ETA]
-    w = st[S_WR]
-    i_re = st[S_I_RE]
-    i_im = st[S_I_IM]
-    p_re = st[S_P_RE]
-    p_im = st[S_P_IM]
-    # stage 1
-    r_re = eta * (p_re - Lm * i_re)
-    r_im = eta * (p_im - Lm * i_im)
-    a1 = -a_s * i_re + cc * (r_re + w * p_im) + bv_re
-    a2 = -a_s * i_im + cc * (r_im - w * p_re) + bv_im
-    a3 = -r_re - w * p_im + kz_re
-    a4 = -r_im + w * p_re + kz_im
-    # stage 2 at the Euler prediction
-    j_re = i_re + h * a1
-    j_im = i_im + h * a2
-    q_re = p_re + h * a3
-    q_im = p_im + h * a4
-    r_re = eta * (q_re - Lm * j_re)
-    r_im = eta * (q_im - Lm * j_im)
-    b1 = -a_s * j_re + cc * (r_re + w * q_im) + bv_re
-    b2 = -a_s * j_im + cc * (r_im - w * q_re) + bv_im
-    b3 = -r_re - w * q_im + kz_re
-    b4 = -r_im + w * q_re + kz_im
-    hh = 0.5 * h
-    st[S_I_RE] = i_re + hh * (a1 + b1)
-    st[S_I_IM] = i_im + hh * (a2 + b2)
-    p_re = p_re + hh * (a3 + b3)
-    p_im = p_im + hh * (a4 + b4)
+    i_re, i_im, p_re, p_im = im_observer_heun(
+        st[S_I_RE], st[S_I_IM], st[S_P_RE], st[S_P_IM],
+        c[C_B_INV] * v_re + z_re, c[C_B_INV] * v_im + z_im,
+        st[S_K2_RE] * z_re - st[S_K2_IM] * z_im, st[S_K2_RE] * z_im + st[S_K2_IM] * z_re,
+        st[S_ETA], st[S_WR], c[C_AS], c[C_C], c[C_LM], c[C_TS])
+    st[S_I_RE] = i_re
+    st[S_I_IM] = i_im
     st[S_P_RE] = p_re
     st[S_P_IM] = p_im
     return math.sqrt(p_re * p_re + p_im * p_im)   # |psi_hat| for the next sample's gate

@@ -79,6 +79,7 @@ import math
 import numpy as np
 
 from .. import _kernels
+from .._kernels import im_observer_heun
 from ..errors import check_finite
 from ..machine import wrap_angle
 from ..params import Params
@@ -133,47 +134,20 @@ def luenberger_correct_py(st, c, i_re, i_im, gate_open):
 
 
 def luenberger_predict_py(st, c, v_re, v_im):
-    """Heun/RK2 step of (L1)-(L2) over one period, v, e_i, gains and w_r_hat held."""
-    h = c[LC_TS]
-    Lm = c[LC_LM]
-    cc = c[LC_C]
-    a_s = c[LC_AS]
-    eta = c[LC_ETA]
-    w = st[L_WR]
+    """Heun/RK2 step of (L1)-(L2) over one period, v, e_i, gains and w_r_hat held
+    (u = b·v + g_i·e_i, q = g_psi·e_i)."""
     e_re = st[L_E_RE]
     e_im = st[L_E_IM]
-    # constant inputs: b v + g_i e  and  g_psi e
-    u_re = c[LC_B] * v_re + st[L_GI_RE] * e_re - st[L_GI_IM] * e_im
-    u_im = c[LC_B] * v_im + st[L_GI_RE] * e_im + st[L_GI_IM] * e_re
-    q_re = st[L_GP_RE] * e_re - st[L_GP_IM] * e_im
-    q_im = st[L_GP_RE] * e_im + st[L_GP_IM] * e_re
-    i_re = st[L_I_RE]
-    i_im = st[L_I_IM]
-    p_re = st[L_P_RE]
-    p_im = st[L_P_IM]
-    # stage 1
-    r_re = eta * (p_re - Lm * i_re)
-    r_im = eta * (p_im - Lm * i_im)
-    a1 = -a_s * i_re + cc * (r_re + w * p_im) + u_re
-    a2 = -a_s * i_im + cc * (r_im - w * p_re) + u_im
-    a3 = -r_re - w * p_im + q_re
-    a4 = -r_im + w * p_re + q_im
-    # stage 2 at the Euler prediction
-    j_re = i_re + h * a1
-    j_im = i_im + h * a2
-    s_re = p_re + h * a3
-    s_im = p_im + h * a4
-    r_re = eta * (s_re - Lm * j_re)
-    r_im = eta * (s_im - Lm * j_im)
-    b1 = -a_s * j_re + cc * (r_re + w * s_im) + u_re
-    b2 = -a_s * j_im + cc * (r_im - w * s_re) + u_im
-    b3 = -r_re - w * s_im + q_re
-    b4 = -r_im + w * s_re + q_im
-    hh = 0.5 * h
-    st[L_I_RE] = i_re + hh * (a1 + b1)
-    st[L_I_IM] = i_im + hh * (a2 + b2)
-    st[L_P_RE] = p_re + hh * (a3 + b3)
-    st[L_P_IM] = p_im + hh * (a4 + b4)
+    i_re, i_im, p_re, p_im = im_observer_heun(
+        st[L_I_RE], st[L_I_IM], st[L_P_RE], st[L_P_IM],
+        c[LC_B] * v_re + st[L_GI_RE] * e_re - st[L_GI_IM] * e_im,
+        c[LC_B] * v_im + st[L_GI_RE] * e_im + st[L_GI_IM] * e_re,
+        st[L_GP_RE] * e_re - st[L_GP_IM] * e_im, st[L_GP_RE] * e_im + st[L_GP_IM] * e_re,
+        c[LC_ETA], st[L_WR], c[LC_AS], c[LC_C], c[LC_LM], c[LC_TS])
+    st[L_I_RE] = i_re
+    st[L_I_IM] = i_im
+    st[L_P_RE] = p_re
+    st[L_P_IM] = p_im
 
 
 luenberger_correct = _kernels.jit(luenberger_correct_py)

@@ -60,6 +60,7 @@ import math
 import numpy as np
 
 from .. import _kernels
+from .._kernels import im_observer_heun
 from ..errors import check_finite
 from ..machine import wrap_angle
 from ..params import Params
@@ -105,44 +106,18 @@ def smo_correct_py(st, c, i_re, i_im, gate_open):
 
 
 def smo_predict_py(st, c, v_re, v_im):
-    """Heun/RK2 step of (9)-(10) over one period with v, z and w_r_hat held."""
-    h = c[TC_TS]
-    Lm = c[TC_LM]
-    cc = c[TC_C]
-    a_s = c[TC_AS]
-    eta = c[TC_ETA]
-    w = st[T_WR]
+    """Heun/RK2 step of (9)-(10) over one period with v, z and w_r_hat held
+    (u = b·v + z, q = (g - 1)·z/c)."""
     z_re = st[T_Z_RE]
     z_im = st[T_Z_IM]
-    u_re = c[TC_B] * v_re + z_re
-    u_im = c[TC_B] * v_im + z_im
-    q_re = c[TC_K2] * z_re                                        # (g - 1) z/c
-    q_im = c[TC_K2] * z_im
-    i_re = st[T_I_RE]
-    i_im = st[T_I_IM]
-    p_re = st[T_P_RE]
-    p_im = st[T_P_IM]
-    r_re = eta * (p_re - Lm * i_re)
-    r_im = eta * (p_im - Lm * i_im)
-    a1 = -a_s * i_re + cc * (r_re + w * p_im) + u_re
-    a2 = -a_s * i_im + cc * (r_im - w * p_re) + u_im
-    a3 = -r_re - w * p_im + q_re
-    a4 = -r_im + w * p_re + q_im
-    j_re = i_re + h * a1
-    j_im = i_im + h * a2
-    s_re = p_re + h * a3
-    s_im = p_im + h * a4
-    r_re = eta * (s_re - Lm * j_re)
-    r_im = eta * (s_im - Lm * j_im)
-    b1 = -a_s * j_re + cc * (r_re + w * s_im) + u_re
-    b2 = -a_s * j_im + cc * (r_im - w * s_re) + u_im
-    b3 = -r_re - w * s_im + q_re
-    b4 = -r_im + w * s_re + q_im
-    hh = 0.5 * h
-    st[T_I_RE] = i_re + hh * (a1 + b1)
-    st[T_I_IM] = i_im + hh * (a2 + b2)
-    st[T_P_RE] = p_re + hh * (a3 + b3)
-    st[T_P_IM] = p_im + hh * (a4 + b4)
+    i_re, i_im, p_re, p_im = im_observer_heun(
+        st[T_I_RE], st[T_I_IM], st[T_P_RE], st[T_P_IM],
+        c[TC_B] * v_re + z_re, c[TC_B] * v_im + z_im, c[TC_K2] * z_re, c[TC_K2] * z_im,
+        c[TC_ETA], st[T_WR], c[TC_AS], c[TC_C], c[TC_LM], c[TC_TS])
+    st[T_I_RE] = i_re
+    st[T_I_IM] = i_im
+    st[T_P_RE] = p_re
+    st[T_P_IM] = p_im
 
 
 smo_correct = _kernels.jit(smo_correct_py)
