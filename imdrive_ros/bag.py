@@ -432,7 +432,7 @@ def read_bag(path: str | os.PathLike, topics=None) -> BagData:
         decoders: dict[int, tuple] = {}
         try:
             with open(f, "rb") as fh:
-                reader = make_reader(fh)
+                reader = make_reader(fh, validate_crcs=True)
                 summary = reader.get_summary()
                 for ch in (summary.channels.values() if summary else ()):
                     if want is None or ch.topic in want:  # topics without messages too

@@ -185,6 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     sc.set_defaults(func=cmd_scenarios)
     from .nodes.launcher import add_launch_parser; add_launch_parser(sub)  # imdrive launch
     from .compare import add_compare_parser; add_compare_parser(sub)  # imdrive compare
+    from .replay import add_replay_parser; add_replay_parser(sub)  # imdrive replay
     return ap
 
 

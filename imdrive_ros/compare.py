@@ -12,7 +12,23 @@ if that topic is missing). Samples are matched by header stamp; a voltage missin
 stamp is taken as the last one before it (zero before the first).
 
 Parameters: the bag's ``imdrive.params`` over the project defaults (names this version
-does not know are dropped and listed), then each ``--params`` file. The estimate of
+does not know are dropped and listed), then each ``--params`` file. The motor data of the
+contract (``motor.R_s, R_r, L_s, L_r, L_m, n_p, J, B``, ``drive.T_s``, ``inverter.V_dc``)
+must come from the bag or a ``--params`` file: the seed motor's defaults are never taken
+for an unknown motor (refused, naming what is missing).
+
+Bad input (one rule set, :func:`clean_stamps`, shared with ``imdrive replay``; the bag is
+only read, never changed): a truncated/corrupted MCAP, a folder that is not a bag,
+missing ``/motor/phase_currents`` or both voltage topics, missing/malformed
+``imdrive.params`` or a value breaking a rule are refused with the reason. Current
+stamps out of order are sorted by stamp and counted (a note); exact duplicates (same
+stamp, same values) are dropped and counted; duplicates with *different* values are
+refused (which measurement is true is unknown). A sample time that disagrees with
+``drive.T_s`` by more than 1 % (median step) is refused, and so is a gap (a step over
+1.5 T_s) or a step under 0.5 T_s, naming the first one: the observers integrate each
+step with ``drive.T_s``, and a filled-in current would be a measurement nobody made.
+Voltage messages get the same sort/duplicate rules; a voltage missing at a current
+stamp is held from the last earlier one and counted (as before). The estimate of
 ``/motor/joint_state`` (mechanical speed) is the ground truth; a bag without it is still
 run, and its metrics say that the speed error was not scored.
 
@@ -110,17 +126,88 @@ def parse_windows(text: str | None) -> list[tuple[str, float, float]] | None:
     return out
 
 
+REQUIRED_PARAMS = ("motor.R_s", "motor.R_r", "motor.L_s", "motor.L_r", "motor.L_m", "motor.n_p",
+                   "motor.J", "motor.B", "drive.T_s", "inverter.V_dc")
+
+
 def _bag_params(params_text: str | None, params_files, notes: list[str]):
-    from .core.params import SPECS, load_params, parse_params_text
+    from .core.errors import ParameterError
+    from .core.params import SPECS, load_params, parse_params_text, read_params_file
 
     flat = parse_params_text(params_text, "imdrive.params") if params_text else {}
     unknown = sorted(k for k in flat if k not in SPECS)
     if unknown:
         notes.append("imdrive.params names unknown to this version, ignored: " + ", ".join(unknown))
         flat = {k: v for k, v in flat.items() if k in SPECS}
+    given = set(flat)
+    for f in params_files:
+        given |= set(read_params_file(f))
+    missing = [k for k in REQUIRED_PARAMS if k not in given]
+    if missing:
+        where = ("the bag has no imdrive.params (metadata.yaml custom_data, the MCAP metadata "
+                 "record 'imdrive' or imdrive.yaml)" if not params_text else
+                 "imdrive.params lacks " + ", ".join(missing))
+        raise ParameterError(f"{where}: the observers need the motor data "
+                             f"({', '.join(missing)}); give them with --params FILE")
     if not params_text:
-        notes.append("no imdrive.params in the bag: project defaults")
+        notes.append("no imdrive.params in the bag: motor data from --params, the rest defaults")
     return load_params(flat, *params_files)
+
+
+def clean_stamps(t_ns: np.ndarray, values: np.ndarray, what: str, T_s_ns: int | None,
+                 notes: list[str]) -> np.ndarray:
+    """Indices (into the arrays in bag order) of the samples to use, in stamp order.
+
+    Sorts by stamp (out-of-order messages counted in ``notes``), drops exact duplicates
+    (counted), refuses duplicates with different values; with ``T_s_ns`` also refuses a
+    sample time other than drive.T_s (> 1 % on the median step), gaps (> 1.5 T_s) and
+    steps < 0.5 T_s, naming the first. Raises :class:`CompareError` (without the bag path).
+    """
+    n = t_ns.size
+    back = int(np.count_nonzero(t_ns[1:] < t_ns[:-1])) if n > 1 else 0
+    order = np.argsort(t_ns, kind="stable")
+    st = t_ns[order]
+    if back:
+        notes.append(f"{what}: {back} message(s) out of stamp order: sorted by stamp")
+    dup = np.flatnonzero(st[1:] == st[:-1]) + 1 if n > 1 else np.zeros(0, np.int64)
+    if dup.size:
+        vals = values[order]
+        differ = np.flatnonzero(np.any(vals[dup] != vals[dup - 1], axis=-1)
+                                if vals.ndim > 1 else vals[dup] != vals[dup - 1])
+        if differ.size:
+            j = dup[differ[0]]
+            raise CompareError(f"{what}: {differ.size} duplicated stamp(s) with different "
+                               f"values, first at stamp {int(st[j])} ns ({vals[j - 1].tolist()} "
+                               f"and {vals[j].tolist()}): cannot tell which is the measurement")
+        notes.append(f"{what}: {dup.size} duplicated message(s) (same stamp, same values) "
+                     "dropped")
+        keep = np.ones(n, bool)
+        keep[dup] = False
+        order, st = order[keep], st[keep]
+    if T_s_ns is not None and st.size > 1:
+        d = np.diff(st)
+        med = float(np.median(d))
+        if abs(med - T_s_ns) > 0.01 * T_s_ns:
+            raise CompareError(f"{what}: the stamps are {med * 1e-9:.6g} s apart (median) but "
+                               f"drive.T_s = {T_s_ns * 1e-9:.6g} s: the observers integrate "
+                               "with drive.T_s; give the bag's sample time with --params "
+                               f"(drive: {{T_s: {med * 1e-9:.6g}}})")
+        bad = np.flatnonzero((d > 1.5 * T_s_ns) | (d < 0.5 * T_s_ns))
+        if bad.size:
+            j = bad[0]
+            kind = "gap" if d[j] > 1.5 * T_s_ns else "step shorter than T_s/2"
+            miss = f", {int(round(d[j] / T_s_ns)) - 1} sample(s) missing" if kind == "gap" else ""
+            raise CompareError(f"{what}: {bad.size} irregular step(s); first a {kind} from "
+                               f"stamp {int(st[j])} ns to {int(st[j + 1])} ns ({d[j] * 1e-9:.6g} s"
+                               f" for drive.T_s = {T_s_ns * 1e-9:.6g} s{miss}, at t = "
+                               f"{(st[j] - st[0]) * 1e-9:.6g} s): refused, a filled-in sample "
+                               "would be a measurement nobody made (cut the bag with "
+                               "--window before the gap for replay)")
+        off = int(np.count_nonzero(d != T_s_ns))
+        if off:
+            notes.append(f"{what}: {off} step(s) differ from drive.T_s (max |error| "
+                         f"{int(np.max(np.abs(d - T_s_ns)))} ns): the observers use drive.T_s")
+    return order
 
 
 def _hold_index(src_t: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -204,7 +291,11 @@ def load_inputs(path, params_files=(), windows=None) -> BagInputs:
     cur = data.topics.get(T.PHASE_CURRENTS)
     if cur is None or cur.count == 0:
         raise CompareError(f"{path}: no {T.PHASE_CURRENTS} messages: nothing to replay")
-    order = np.argsort(cur.t_ns, kind="stable")
+    cvals = np.column_stack([cur.fields[k] for k in ("x", "y", "z")])
+    try:
+        order = clean_stamps(cur.t_ns, cvals, T.PHASE_CURRENTS, params.drive.T_s_ns, notes)
+    except CompareError as exc:
+        raise CompareError(f"{path}: {exc}") from None
     t_ns = cur.t_ns[order]
     i_ab = clarke(*(cur.fields[k][order] for k in ("x", "y", "z")))
     # voltage per estimator.voltage_source, else the other topic
@@ -218,17 +309,20 @@ def load_inputs(path, params_files=(), windows=None) -> BagInputs:
     if vtopic != first:
         notes.append(f"estimator.voltage_source = {params.estimator.voltage_source} but the bag "
                      f"has no {first}: used {vtopic}")
-    (va, vb, vc), exact = _at_stamps(data.topics[vtopic], ("x", "y", "z"), t_ns)
+    vd = data.topics[vtopic]
+    try:
+        vorder = clean_stamps(vd.t_ns, np.column_stack([vd.fields[k] for k in ("x", "y", "z")]),
+                              vtopic, None, notes)
+    except CompareError as exc:
+        raise CompareError(f"{path}: {exc}") from None
+    vd = dataclasses.replace(vd, t_ns=vd.t_ns[vorder], log_ns=vd.log_ns[vorder],
+                             fields={k: v[vorder] for k, v in vd.fields.items()})
+    (va, vb, vc), exact = _at_stamps(vd, ("x", "y", "z"), t_ns)
     if exact < t_ns.size:
         notes.append(f"{vtopic}: {t_ns.size - exact} of {t_ns.size} current stamps without a "
                      "voltage of the same stamp (held the last earlier one)")
     v_ab = clarke(va, vb, vc)
     t = (t_ns - t_ns[0]) * 1e-9
-    if t_ns.size > 1:
-        dt = float(np.median(np.diff(t_ns)))
-        if abs(dt - params.drive.T_s_ns) > 0.01 * params.drive.T_s_ns:
-            notes.append(f"current stamps are {dt * 1e-9:.6g} s apart but drive.T_s = "
-                         f"{params.drive.T_s:.6g} s: the observers use drive.T_s")
     w_m = psi_abs = None
     js = data.topics.get(T.MOTOR_JOINT_STATE)
     if js is not None and js.count and "velocity" in js.fields:

@@ -49,7 +49,7 @@ _COLUMNS = (
     "i_a", "i_b", "i_c", "theta_m", "w_m", "T_e", "psi_r_a", "psi_r_b",
     "w_m_ref", "T_L", "v_ref_a", "v_ref_b", "v_ref_c", "v_a", "v_b", "v_c",
     "w_m_hat", "theta_m_hat", "T_e_hat", "psi_r_hat_a", "psi_r_hat_b",
-    "i_s_hat_a", "i_s_hat_b", "psi_s_hat_a", "psi_s_hat_b", "R_r_hat",
+    "i_s_hat_a", "i_s_hat_b", "psi_s_hat_a", "psi_s_hat_b", "R_r_hat", "i_r_hat_a", "i_r_hat_b",
     # controller telemetry (not on the wire)
     "psi_s_abs", "psi_s_ref", "T_ref", "i_d_ref", "i_q_ref", "i_d", "i_q", "w_e_hat",
 )
@@ -61,6 +61,7 @@ def _row(io, ctl) -> tuple:
             io.w_m_ref, io.T_L, *io.v_ref_abc, *io.v_abc,
             e.w_m, e.theta_m, e.T_e, e.psi_r_ab.real, e.psi_r_ab.imag,
             e.i_s_ab.real, e.i_s_ab.imag, e.psi_s_ab.real, e.psi_s_ab.imag, e.R_r,
+            e.i_r_ab.real, e.i_r_ab.imag,
             ctl.psi_s_abs, ctl.psi_s_ref, ctl.T_ref, ctl.i_d_ref, ctl.i_q_ref,
             ctl.i_d, ctl.i_q, ctl.w_e)
 
@@ -69,8 +70,9 @@ def simulate(params: Params, scenario: Scenario, sensored: bool = True,
              progress=None, drive: Drive | None = None) -> SimResult:
     """Run ``scenario``. ``progress(k, n)`` is called every 1000 samples.
 
-    A run that fails part-way (non-finite signal, diverged plant) keeps the samples
-    computed so far; the error text is in ``result.error``.
+    A run that fails part-way (non-finite signal, diverged plant, an inverter over-current
+    trip) keeps the samples computed so far (for a trip, up to the sample that tripped);
+    the error text is in ``result.error``.
     """
     T_s = params.drive.T_s
     n = scenario.n_samples(T_s)
@@ -80,6 +82,7 @@ def simulate(params: Params, scenario: Scenario, sensored: bool = True,
     if drive is None:
         drive = Drive(params, sensored, CurrentSensor.from_spec(scenario.sensor))
     machine = drive.plant.machine
+    inverter = drive.inverter
     events = scenario.plant_changes(T_s, params.motor)
     ctl = drive.controller.dsfoc
     rows = []
@@ -96,6 +99,9 @@ def simulate(params: Params, scenario: Scenario, sensored: bool = True,
             error = f"sample {k} (t = {k * T_s:.4f} s): {exc}"
             break
         rows.append(_row(io, ctl))
+        if inverter.tripped:            # a drive fault: the run ends here, samples kept
+            error = f"sample {k} (t = {k * T_s:.4f} s): {inverter.trip_message}"
+            break
         e = io.estimate
         if e.health is not last_health:   # reasons are new objects only when they change
             if not health or health[-1][1:] != (e.gate_open, e.health):

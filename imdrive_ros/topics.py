@@ -16,6 +16,7 @@ EST_ROTOR_RESISTANCE = "/estimator/rotor_resistance"
 # Project extensions (documented in the README):
 EST_STATOR_CURRENT = "/estimator/stator_current"   # x, y = i_s_hat alpha, beta; z = magnitude
 EST_STATOR_FLUX = "/estimator/stator_flux"         # x, y = psi_s_hat alpha, beta; z = magnitude
+EST_ROTOR_CURRENT = "/estimator/rotor_current"     # x, y = i_r_hat alpha, beta; z = magnitude
 EST_HEALTH = "/estimator/health"                   # diagnostic_msgs/DiagnosticArray, on change
 CLOCK = "/clock"
 
@@ -38,6 +39,7 @@ TYPES = {
     EST_ROTOR_RESISTANCE: VECTOR3_STAMPED,
     EST_STATOR_CURRENT: VECTOR3_STAMPED,
     EST_STATOR_FLUX: VECTOR3_STAMPED,
+    EST_ROTOR_CURRENT: VECTOR3_STAMPED,
     EST_HEALTH: DIAGNOSTIC_ARRAY,
     CLOCK: CLOCK_TYPE,
 }

@@ -373,3 +373,81 @@ def test_scalar_sensor_offset_is_a_parameter_error():
 
     with pytest.raises(ParameterError, match="sensor.offset"):
         CurrentSensor(offset=0.1)
+
+
+# ----------------------------------------------------------------- over-current trip
+
+
+def test_over_current_trip_latches_zero_voltage_and_names_current_and_level():
+    par = InverterParams(V_dc=V_DC, t_d=T_D, V_on=0.0, i_band=I_BAND, trip_ratio=1.3)
+    inv = Inverter(par, T_S, I_max=10.0)               # trip level 13 A of |i_s|
+    assert inv.i_trip == pytest.approx(13.0)
+    below = balanced(12.9, 0.4)                        # |i_s| = 12.9 A (Clarke: own helper)
+    assert abs(clarke(below)) == pytest.approx(12.9)
+    v = inv.step(V_CMD, below)
+    assert not inv.tripped and any(abs(x) > 1.0 for x in v)
+    # a zero-sequence part does not count: |i_s| is the Clarke vector's magnitude
+    inv.step(V_CMD, tuple(x + 5.0 for x in below))
+    assert not inv.tripped
+    over = balanced(13.1, 2.0)
+    assert inv.step(V_CMD, over) == (0.0, 0.0, 0.0)
+    assert inv.tripped
+    msg = inv.trip_message
+    assert "over-current trip" in msg and "13.100 A" in msg and "13.000 A" in msg, msg
+    assert "trip_ratio = 1.3" in msg and "I_max = 10 A" in msg, msg
+    for _ in range(3):                                 # latched: zero even at zero current
+        assert inv.step(V_CMD, (0.0, 0.0, 0.0)) == (0.0, 0.0, 0.0)
+    assert inv.tripped
+
+
+def test_no_trip_without_a_current_limit():
+    inv = make_inv()
+    inv.step(V_CMD, balanced(1e4, 0.0))
+    assert not inv.tripped and inv.i_trip == math.inf
+
+
+HARD_STEP = """scenario:
+  name: hard_step
+  description: "hard speed step 0 -> 1440 rpm at 15 ms (short magnetisation)"
+  t_end: 0.05
+  speed_reference: [[0.0, 0.0], [0.015, 0.0], [0.015, 1440.0]]
+  load_torque: [[0.0, 0.0]]
+  plant_events: []
+  sensor: {noise_std: 0.0, offset: [0.0, 0.0, 0.0], quantum: 0.0, seed: 1}
+"""
+FAST = {"controller.t_magnetise": 0.01, "controller.psi_ramp": 0.005, "estimator.gate_hold": 0.005}
+
+
+def test_offline_run_ends_with_the_fault_when_the_inverter_trips(tmp_path):
+    from imdrive_ros.core.params import load_params
+    from imdrive_ros.core.scenario import load_scenario
+    from imdrive_ros.sim import simulate
+
+    (tmp_path / "step.yaml").write_text(HARD_STEP)
+    p = load_params({**FAST, "inverter.trip_ratio": 1.02})
+    sc = load_scenario(tmp_path / "step.yaml", n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
+    r = simulate(p, sc, sensored=False)
+    assert r.error is not None and "over-current trip" in r.error, r.error
+    k = r.n - 1                                       # samples kept up to the one that tripped
+    assert r.error.startswith(f"sample {k} (t = ")
+    i = np.abs([clarke(x) for x in zip(r["i_a"], r["i_b"], r["i_c"])])
+    level = 1.02 * p.controller.I_max
+    assert i[k] > level and np.all(i[:k] <= level) and 100 < k < sc.n_samples(p.drive.T_s) - 1
+    # with the default trip level the same step runs to the end
+    r = simulate(load_params(FAST), sc, sensored=False)
+    assert r.error is None and r.n == sc.n_samples(p.drive.T_s)
+
+
+def test_s1_rated_load_step_does_not_trip_at_the_default_level():
+    from imdrive_ros.core.params import load_params
+    from imdrive_ros.core.scenario import load_scenario
+    from imdrive_ros.sim import simulate
+
+    p = load_params()
+    assert p.inverter.trip_ratio == 1.3
+    sc = load_scenario("S1", n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
+    assert sc.load_torque_samples(p.drive.T_s).max() >= p.motor.T_rated   # a rated load step
+    r = simulate(p, sc, sensored=False)
+    assert r.error is None and r.n == sc.n_samples(p.drive.T_s)
+    i = np.abs([clarke(x) for x in zip(r["i_a"], r["i_b"], r["i_c"])])
+    assert i.max() < p.inverter.trip_ratio * p.controller.I_max

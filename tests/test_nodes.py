@@ -14,6 +14,7 @@ import glob
 import itertools
 import math
 import os
+import re
 import signal
 import struct
 import subprocess
@@ -490,8 +491,12 @@ def test_a_stopped_node_process_is_noticed_and_named_by_the_others(domain, files
         assert time.monotonic() - t_stop < 1.0 + 3.0
     finally:
         _kill(procs)
-    assert "/drive/load_torque of sample" in (tmp_path / "plant.err").read_text()
-    assert "/drive/speed_reference of sample" in (tmp_path / "controller.err").read_text()
+    # the error names the silent node's topic among what the node was waiting for (under
+    # load other inputs of that sample may still be missing too, e.g. the plant's current)
+    assert re.search(r"waiting for [^\n]*/drive/load_torque[^\n]* of sample",
+                     (tmp_path / "plant.err").read_text())
+    assert re.search(r"waiting for [^\n]*/drive/speed_reference[^\n]* of sample",
+                     (tmp_path / "controller.err").read_text())
 
 
 def _children(pid):
@@ -567,3 +572,133 @@ def test_console_scripts_and_launch_file():
     src = (REPO / "launch" / "drive.launch.py").read_text()
     ast.parse(src)
     assert all(f'"{n}"' in src for n in NODES)
+
+
+# ------------------------------------------------------------------ over-current trip
+HARD_STEP = SHORT.replace("speed_reference: [[0.0, 0.0], [0.01, 0.0], [0.05, 300.0]]",
+                          "speed_reference: [[0.0, 0.0], [0.015, 0.0], [0.015, 1440.0]]")
+
+
+def test_an_inverter_trip_ends_the_launched_run_with_the_fault(domain, files, tmp_path):
+    """trip_ratio just above 1 and a hard speed step: the inverter trips at the sample the
+    offline simulator trips, aborts the run for every node, launch names the fault."""
+    step = tmp_path / "step.yaml"
+    step.write_text(HARD_STEP)
+    trip = tmp_path / "trip.yaml"
+    trip.write_text("/**:\n  ros__parameters:\n    inverter: {trip_ratio: 1.02}\n")
+    p = load_params(files[1], trip)
+    res = simulate(p, load_scenario(step, n_rated_rpm=p.motor.n_rated,
+                                    T_rated=p.motor.T_rated), sensored=False)
+    assert res.error and "over-current trip" in res.error
+    t0 = time.monotonic()
+    out = subprocess.run([sys.executable, "-m", "imdrive_ros.cli", "launch", "--scenario",
+                          str(step), "--params", str(files[1]), "--params", str(trip),
+                          "--single-process", "--timeout", "5.0", "--domain-id", str(domain)],
+                         capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    wall = time.monotonic() - t0
+    assert out.returncode == 1, out.stderr[-4000:]
+    err = out.stderr
+    assert f"inverter: {res.error}" in err, (res.error, err[-4000:])
+    assert "failed: drive fault in node drive_container" in err, err[-4000:]
+    for node in ("plant", "controller", "estimator", "scenario"):
+        assert f"{node}: run aborted by node inverter (inverter: sample" in err, (node, err[-3000:])
+    print(f"\nlaunch with a trip: {wall:.2f} s wall")
+    assert wall < 5.0 + 10.0          # stopped by the abort, not by the input timeout
+
+
+# --------------------------------------------------------- estimator gains while running
+class _Tuner(rclpy.node.Node):
+    """Sets estimator parameters through the parameter services once sample ``at`` is done;
+    the scenario's sample ``at + 50`` waits for the answers (so they come while running)."""
+
+    def __init__(self, context, scenario, estimator, at, requests):
+        from rclpy.parameter_client import AsyncParameterClient
+
+        super().__init__("tuner", context=context)
+        self.client = AsyncParameterClient(self, "estimator")
+        self.estimator, self.at, self.requests = estimator, at, requests
+        self.futures = []
+        self.held = None
+        publish = scenario.publish
+
+        def gated(k):
+            if k == at + 50 and not self.answered():
+                self.held = lambda: publish(k)
+            else:
+                publish(k)
+
+        scenario.publish = gated
+
+    def answered(self):
+        return bool(self.futures) and all(f.done() for f in self.futures)
+
+    def poll(self, now):
+        if not self.futures and self.estimator.k > self.at and self.client.services_are_ready():
+            self.futures = [self.client.set_parameters(
+                [rclpy.parameter.Parameter(n, value=v) for n, v in req]) for req in self.requests]
+        if self.held is not None and self.answered():
+            self.held, held = None, self.held
+            held()
+
+
+def test_estimator_gains_change_while_running_at_a_sample_boundary(network, files, tmp_path):
+    from imdrive_ros.core.lockstep import Drive, EstimatorBlock
+    from imdrive_ros.core.inverter import CurrentSensor
+
+    long = tmp_path / "long.yaml"
+    long.write_text(SHORT.replace("t_end: 0.05", "t_end: 0.1"))
+    net = network(ros_args((long, files[1]), "-p", "mode:=sensorless"))
+    est = net.nodes["estimator"]
+    requests = [
+        [("estimator.K1", 25000.0)],                   # K1/Phi*T_s = 1.25: gain condition 2
+        [("estimator.w_tau_hi", 20.0)],                # < w_tau_lo with the schedule on
+        [("estimator.K1", -1.0)],                      # the SPECS range
+        [("estimator.type", "mras")],                  # structure: not at run time
+        [("estimator.K1", 6000.0), ("estimator.alpha_w", 80.0)],
+    ]
+    tuner = _Tuner(net.ctx, net.nodes["scenario"], est, 150, requests)
+    try:
+        code = spin_nodes(list(net.nodes.values()), net.ex, wall_limit=60,
+                          extra=[net.col, tuner])
+        assert code == 0, {n: x.error for n, x in net.nodes.items()}
+        t_end = time.monotonic() + 5
+        while not all(f.done() for f in tuner.futures) and time.monotonic() < t_end:
+            net.ex.spin_once(timeout_sec=0.01)
+        assert tuner.futures and all(f.done() for f in tuner.futures)
+        res = [[(r.successful, r.reason) for r in f.result().results] for f in tuner.futures]
+    finally:
+        tuner.destroy_node()
+    (c2,), (sched,), (rng,), (typ,), ok = res
+    assert not c2[0] and "gain condition 2" in c2[1] and "estimator.K1 = 25000.0" in c2[1], c2
+    assert not sched[0] and "estimator.w_tau_hi = 20.0: must be > estimator.w_tau_lo" in sched[1]
+    assert not rng[0] and "estimator.K1" in rng[1], rng
+    assert not typ[0] and "not applied" in typ[1], typ
+    assert ok == [(True, ""), (True, "")], ok
+    assert est.get_parameter("estimator.K1").value == 6000.0
+    # applied once, at one sample boundary, after the request
+    (k, changes), = est.gain_changes
+    assert changes == {"estimator.K1": 6000.0, "estimator.alpha_w": 80.0} and 150 < k <= 201
+    assert est.params.estimator.K1 == 6000.0
+    # offline: the same run with the gains changed before the correction of sample k
+    p = load_params(files[1])
+    sc = load_scenario(long, n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
+    new = load_params(files[1], changes)
+
+    class Switch(EstimatorBlock):
+        calls = 0
+
+        def correct(self, i, w):
+            if self.calls == k:
+                self.set_params(new)
+            self.calls += 1
+            return super().correct(i, w)
+
+    drive = Drive(p, False, CurrentSensor.from_spec(sc.sensor))
+    drive.estimator = Switch(p)
+    want = simulate(p, sc, sensored=False, drive=drive)["w_m_hat"]
+    plain = simulate(p, sc, sensored=False)["w_m_hat"]
+    net.col.drain(net.ex, len(want))
+    got = [uncdr_joint_state(b)[2] for b in net.col.msgs[T.EST_JOINT_STATE]]
+    assert len(got) == len(want) and all(a == b for a, b in zip(got, want))   # bit for bit
+    # the same up to k, the new gains from k on (with the states kept: bit for bit above)
+    assert (plain[:k] == want[:k]).all() and (plain[k:] != want[k:]).any()

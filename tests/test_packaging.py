@@ -1,11 +1,14 @@
-"""The ament_python layout builds with colcon (as on a ROS 2 install) and finds its config."""
+"""The ament_python layout builds with colcon (as on a ROS 2 install), finds its config,
+and every node script of the install starts, shows its topics and stops on SIGINT."""
 
 from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -13,21 +16,29 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 
 
-def test_colcon_builds_an_ament_python_package(tmp_path):
+@pytest.fixture(scope="module")
+def colcon_install(tmp_path_factory):
+    """``colcon build`` of a copy of the repository: (workspace, install prefix)."""
     colcon = shutil.which("colcon") or str(Path(sys.executable).parent / "colcon")
     if not Path(colcon).exists():
         pytest.skip("colcon not installed")
-    src = tmp_path / "src" / "imdrive_ros"
+    ws = tmp_path_factory.mktemp("colcon_ws")
+    src = ws / "src" / "imdrive_ros"
     shutil.copytree(REPO, src, ignore=shutil.ignore_patterns(
         ".venv", "runs", "build", "install", "log", ".git", "__pycache__", "*.egg-info"))
-    out = subprocess.run([colcon, "build"], cwd=tmp_path, capture_output=True, text=True,
+    out = subprocess.run([colcon, "build"], cwd=ws, capture_output=True, text=True,
                          timeout=300)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    return ws, ws / "install" / "imdrive_ros"
+
+
+def test_colcon_builds_an_ament_python_package(colcon_install):
+    tmp_path, prefix = colcon_install
     log = (tmp_path / "log" / "latest_build" / "logger_all.log").read_text()
     assert "with type 'ros.ament_python'" in log     # not silently a plain python package
-    prefix = tmp_path / "install" / "imdrive_ros"
     assert (prefix / "lib" / "imdrive_ros" / "imdrive").is_file()
-    assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / "imdrive_ros").is_file()
+    assert (prefix / "share" / "ament_index" / "resource_index" / "packages"
+            / "imdrive_ros").is_file()
     site = next(prefix.glob("lib/python3*/site-packages"))
     code = ("from imdrive_ros.core.scenario import default_config_dir; "
             "from imdrive_ros.core.params import load_params; "
@@ -38,3 +49,93 @@ def test_colcon_builds_an_ament_python_package(tmp_path):
                          text=True, env=env, timeout=120)
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip() == str(prefix / "share" / "imdrive_ros" / "config")
+
+
+# node script -> topics it must show in the graph (publishers and subscriptions)
+NODE_TOPICS = {
+    "plant": ["/motor/phase_currents", "/motor/joint_state", "/motor/rotor_flux", "/clock",
+              "/inverter/phase_voltages", "/drive/load_torque"],
+    "inverter": ["/inverter/phase_voltages", "/controller/voltage_command"],
+    "controller": ["/controller/voltage_command", "/drive/speed_reference",
+                   "/estimator/rotor_flux"],
+    "estimator": ["/estimator/joint_state", "/estimator/rotor_flux",
+                  "/estimator/rotor_resistance", "/estimator/stator_current",
+                  "/estimator/stator_flux", "/estimator/health"],
+    "scenario": ["/drive/speed_reference", "/drive/load_torque", "/drive/run"],
+    "recorder": ["/motor/phase_currents", "/inverter/phase_voltages", "/estimator/joint_state",
+                 "/controller/voltage_command", "/drive/speed_reference"],
+}
+
+
+def test_every_installed_node_script_starts_shows_its_topics_and_stops_on_sigint(
+        colcon_install, tmp_path):
+    rclpy = pytest.importorskip("rclpy")
+    ws, prefix = colcon_install
+    site = next(prefix.glob("lib/python3*/site-packages"))
+    share = prefix / "share" / "imdrive_ros"
+    domain = 230 + os.getpid() % 3      # 1-99 test_nodes, 100-199 recorder, 200-229 replay
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("IMDRIVE_CONFIG_DIR", "RMW_IMPLEMENTATION",
+                        "FASTRTPS_DEFAULT_PROFILES_FILE")}
+    env.update(PATH=f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}",
+               PYTHONPATH=str(site), AMENT_PREFIX_PATH=f"{prefix}{os.pathsep}{sys.prefix}",
+               ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               ROS_LOG_DIR=str(tmp_path / "ros_log"))
+    where = subprocess.run([sys.executable, "-c",
+                            "import imdrive_ros; print(imdrive_ros.__file__)"],
+                           env=env, cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert where.stdout.startswith(str(site)), where     # the install, not the editable checkout
+    params = ["--params-file", str(share / "config" / "seed_motor.yaml")]
+    extra = {"plant": ["-p", "scenario:=S1"], "scenario": ["-p", "scenario:=S1"],
+             "recorder": ["-p", f"bag:={tmp_path / 'bag'}", "-p", "scenario:=S1"]}
+    procs, errs = {}, {}
+    try:
+        for name in NODE_TOPICS:
+            script = prefix / "lib" / "imdrive_ros" / name
+            assert script.is_file(), script
+            errs[name] = tmp_path / f"{name}.err"
+            with open(errs[name], "w") as fh:
+                procs[name] = subprocess.Popen(
+                    [str(script), "--ros-args", *params, *extra.get(name, [])], env=env,
+                    cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=fh, start_new_session=True)
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, domain_id=domain)
+        from rclpy.node import Node
+
+        node = Node("graph_check", context=ctx)
+        try:
+            want = {t for ts in NODE_TOPICS.values() for t in ts}
+            by_node: dict = {}
+            t_end = time.monotonic() + 40
+            while time.monotonic() < t_end:
+                topics = {t for t, _ in node.get_topic_names_and_types()}
+                names = {n for n, _ in node.get_node_names_and_namespaces()}
+                by_node = {n: {t for t, _ in node.get_publisher_names_and_types_by_node(n, "/")}
+                           | {t for t, _ in node.get_subscriber_names_and_types_by_node(n, "/")}
+                           for n in NODE_TOPICS if n in names}
+                if want <= topics and all(set(ts) <= by_node.get(n, set())
+                                          for n, ts in NODE_TOPICS.items()):
+                    break
+                assert all(p.poll() is None for p in procs.values()), {
+                    n: (p.poll(), errs[n].read_text()[-1500:]) for n, p in procs.items()}
+                time.sleep(0.1)
+            missing = {n: sorted(set(ts) - by_node.get(n, set())) for n, ts in NODE_TOPICS.items()}
+            assert not any(missing.values()), missing
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown(context=ctx)
+        for p in procs.values():
+            os.killpg(p.pid, signal.SIGINT)
+        codes = {}
+        for n, p in procs.items():
+            try:
+                codes[n] = p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                codes[n] = "still running 20 s after SIGINT"
+        assert codes == dict.fromkeys(NODE_TOPICS, 0), {
+            n: (c, errs[n].read_text()[-1500:]) for n, c in codes.items() if c != 0}
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(timeout=10)

@@ -90,6 +90,19 @@ def test_bag_values_equal_the_simulated_floats_bit_for_bit(short_run, short_bag)
     assert np.allclose(ef["z"], np.hypot(s["psi_r_hat_a"], s["psi_r_hat_b"]), rtol=1e-15)
 
 
+def test_bag_carries_the_rotor_current_estimate(short_run, short_bag, params):
+    """/estimator/rotor_current = (psi_r_hat - L_m i_s)/L_r from the estimate and the
+    measured current (design note §3.1)."""
+    s = short_run.signals
+    rc = read_bag(short_bag[0]).topics[T.EST_ROTOR_CURRENT]
+    assert rc.count == short_run.n
+    m = params.motor
+    i_ab = (2 / 3) * s["i_a"] - (s["i_b"] + s["i_c"]) / 3 + 1j * (s["i_b"] - s["i_c"]) / math.sqrt(3)
+    i_r = (s["psi_r_hat_a"] + 1j * s["psi_r_hat_b"] - m.L_m * i_ab) / m.L_r
+    assert np.allclose(rc.fields["x"], i_r.real, atol=1e-12)
+    assert np.allclose(rc.fields["y"], i_r.imag, atol=1e-12)
+
+
 def test_bag_is_self_describing(short_run, short_bag, params):
     path = short_bag[0]
     data = read_bag(path)

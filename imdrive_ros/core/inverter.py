@@ -11,6 +11,12 @@ Inverter, per period:
    *measured* currents, as a real gate driver's compensation would see them;
 4. applied phase-to-neutral voltages = pole voltages minus their mean (star point).
 
+Over-current trip (given ``I_max``): if the measured phase-current magnitude |i_s| (the
+amplitude-invariant space vector of the measured currents) exceeds
+``inverter.trip_ratio * controller.I_max`` (above the controller's current limit, so a
+rated load step does not trip it), the inverter latches a trip: zero voltage from that
+period on, ``tripped`` true and ``trip_message`` naming the current and the level.
+
 Current sensor, per phase: i_meas = Q(i + offset + sigma·n), n ~ N(0, 1) from a seeded
 generator (reproducible), Q rounding to the quantum q (q = 0: none).
 """
@@ -36,13 +42,19 @@ def _sgn(i: float, band: float) -> float:
 class Inverter:
     """Turns the phase voltage command into applied phase-to-neutral voltages."""
 
-    def __init__(self, par: InverterParams, T_s: float):
+    def __init__(self, par: InverterParams, T_s: float, I_max: float | None = None):
         self.par = par
         self.V_dc = par.V_dc
         self.dv_dead = par.V_dc * par.t_d / T_s   # average pole-voltage error of the dead time
         self.V_on = par.V_on
         self.i_band = par.i_band
         self.limited = False                       # last period hit the linear-range limit
+        # over-current trip level (inf: no trip) and its latch
+        self.I_max = I_max
+        self.i_trip = math.inf if I_max is None else par.trip_ratio * I_max
+        self._i_trip2 = self.i_trip * self.i_trip
+        self.tripped = False
+        self.trip_message = ""
 
     def step(self, v_ref_abc: tuple[float, float, float],
              i_meas_abc: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -52,6 +64,14 @@ class Inverter:
         if not math.isfinite(va + vb + vc + ia + ib + ic):
             check_finite("inverter input voltage_command", va, vb, vc)
             check_finite("inverter input phase_currents (dead-time sign)", ia, ib, ic)
+        if self.tripped:
+            return (0.0, 0.0, 0.0)
+        # |i_s|^2 of the amplitude-invariant Clarke vector: alpha = (2/3)(ia - (ib + ic)/2)
+        alpha = (2.0 / 3.0) * (ia - 0.5 * (ib + ic))
+        d = ib - ic
+        if alpha * alpha + d * d * (1.0 / 3.0) > self._i_trip2:
+            self.trip(math.sqrt(alpha * alpha + d * d / 3.0))
+            return (0.0, 0.0, 0.0)
         hi = max(va, vb, vc)
         lo = min(va, vb, vc)
         v0 = -0.5 * (hi + lo)
@@ -69,6 +89,15 @@ class Inverter:
             uc -= e * _sgn(ic, band)
         m = (ua + ub + uc) / 3.0
         return (ua - m, ub - m, uc - m)
+
+    def trip(self, i_abs: float) -> None:
+        """Latch the over-current trip (zero voltage from now on)."""
+        self.tripped = True
+        self.limited = False
+        self.trip_message = (
+            f"inverter over-current trip: |i_s| = {i_abs:.3f} A > trip level {self.i_trip:.3f} A "
+            f"(inverter.trip_ratio = {self.par.trip_ratio:g} x controller.I_max = "
+            f"{self.I_max:g} A); output voltage zero from then on")
 
 
 def dead_time_compensation(i_meas_abc: tuple[float, float, float], dv: float,

@@ -64,10 +64,19 @@ class PlantBlock:
 
 
 class InverterBlock:
-    """Voltage command -> applied phase voltages (dead-time sign from measured currents)."""
+    """Voltage command -> applied phase voltages (dead-time sign from measured currents);
+    over-current trip at ``inverter.trip_ratio * controller.I_max``."""
 
     def __init__(self, params: Params):
-        self.inverter = Inverter(params.inverter, params.drive.T_s)
+        self.inverter = Inverter(params.inverter, params.drive.T_s, params.controller.I_max)
+
+    @property
+    def tripped(self) -> bool:
+        return self.inverter.tripped
+
+    @property
+    def trip_message(self) -> str:
+        return self.inverter.trip_message
 
     def step(self, v_ref_abc, i_meas_abc) -> tuple[float, float, float]:
         return self.inverter.step(v_ref_abc, i_meas_abc)
@@ -85,6 +94,17 @@ class EstimatorBlock:
 
     def predict(self, v_abc) -> None:
         self.estimator.predict(abc_to_ab(*v_abc))
+
+    def set_params(self, params: Params) -> None:
+        """New estimator gains while running (states kept); only estimators with a
+        ``set_params`` (the ASMO) can; ParameterError otherwise."""
+        change = getattr(self.estimator, "set_params", None)
+        if change is None:
+            from .errors import ParameterError
+
+            raise ParameterError(f"estimator.type = {params.estimator.type!r}: gains can change "
+                                 "at run time only for the asmo (restart with a params file)")
+        change(params)
 
 
 class ControllerBlock:

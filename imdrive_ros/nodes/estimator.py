@@ -6,7 +6,19 @@ estimator that needs it, the measured speed /motor/joint_state. Sample k runs
 ``predict(v_{k-1})`` then ``correct(i_k)`` (the offline order, split at the sample
 boundary, so it works for either controller delay) and publishes /estimator/joint_state,
 /estimator/rotor_flux, /estimator/rotor_resistance, /estimator/stator_current,
-/estimator/stator_flux stamped t_k, and /estimator/health when it changes.
+/estimator/stator_flux, /estimator/rotor_current stamped t_k, and /estimator/health when it
+changes.
+
+**Gains while running.** The ``estimator.*`` gains (every ``estimator.`` name except
+``type`` and ``voltage_source``) of the ASMO can be set through the standard parameter
+services (``ros2 param set /estimator estimator.K1 9000.0``, ``set_parameters_atomically``
+for several at once). A change is validated like a params file (the SPECS rule of the
+name, then the cross rules: gain condition 2, the load-torque schedule, ...) against the
+running set plus the changes accepted before it, and refused with that rule's message
+when it breaks one. An accepted change is applied at the next sample boundary (after the
+prediction into t_k, before the correction with i_k): the ASMO's constant vector is
+rebuilt from the new parameter set, its states are kept. ``gain_changes`` lists
+``(k, {name: value})`` as applied; the log says the same.
 """
 
 from __future__ import annotations
@@ -14,11 +26,20 @@ from __future__ import annotations
 import math
 import sys
 
+from rcl_interfaces.msg import SetParametersResult
+
 from .. import topics as T
 from ..bag import cdr_joint_state, cdr_vector3_stamped
+from ..core.errors import ParameterError
 from ..core.lockstep import EstimatorBlock
+from ..core.params import SPECS, Params, check_value
 from ..recording import JOINT, health_message
 from .lockstep import DriveNode, node_main
+
+# estimator gains that may change while running (structure, i.e. the type and which voltage
+# topic is subscribed, may not)
+RUNTIME_GAINS = frozenset(n for n in SPECS if n.startswith("estimator.")
+                          and n not in ("estimator.type", "estimator.voltage_source"))
 
 
 class EstimatorNode(DriveNode):
@@ -42,23 +63,58 @@ class EstimatorNode(DriveNode):
             self.input(T.MOTOR_JOINT_STATE, "velocity", lim.speed)
         out = self.output
         self.pubs = [out(t) for t in (T.EST_JOINT_STATE, T.EST_ROTOR_FLUX, T.EST_ROTOR_RESISTANCE,
-                                      T.EST_STATOR_CURRENT, T.EST_STATOR_FLUX, T.EST_HEALTH)]
+                                      T.EST_STATOR_CURRENT, T.EST_STATOR_FLUX,
+                                      T.EST_ROTOR_CURRENT, T.EST_HEALTH)]
         self._health_obj = None
         self._health = None
+        self._pending: dict = {}          # accepted gain changes, applied at the next sample
+        self.gain_changes: list[tuple[int, dict]] = []
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        if not self._running_params or not params or any(
+                p.name not in RUNTIME_GAINS for p in params):
+            return super()._on_set_parameters(params)
+        changes = {}
+        try:
+            for p in params:
+                changes[p.name] = check_value(p.name, p.value)
+            new = Params.from_flat({**self.params.flat(), **self._pending, **changes})
+            if new.estimator.type != "asmo":
+                raise ParameterError(f"estimator.type = {new.estimator.type!r}: gains can change "
+                                     "at run time only for the asmo (restart with a params file)")
+            from ..core.observers.asmo import asmo_constants
+
+            asmo_constants(new)                    # the ASMO's own cross rules
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=f"refused: {exc}")
+        self._pending.update(changes)
+        return SetParametersResult(successful=True)
+
+    def _apply_gains(self, k: int) -> None:
+        changes, self._pending = self._pending, {}
+        new = Params.from_flat({**self.params.flat(), **changes})
+        self.block.set_params(new)
+        self.params = new
+        self.gain_changes.append((k, changes))
+        self.get_logger().info(f"sample {k} (t = {k * self.dt * 1e-9:.4f} s): estimator gains "
+                               "applied: " + ", ".join(f"{n} = {v!r}" for n, v in changes.items()))
 
     def step(self, k, i_abc, v_abc, w_m=(math.nan,)) -> None:
         if k:
             self.block.predict(v_abc)
+        if self._pending:                          # sample boundary t_k
+            self._apply_gains(k)
         e = self.block.correct(i_abc, w_m[0])
         t = k * self.dt
         ab, hyp = T.FRAME_AB, math.hypot
-        joint, flux, rr, cur, sflux, health = self.pubs
-        p, i, s = e.psi_r_ab, e.i_s_ab, e.psi_s_ab
+        joint, flux, rr, cur, sflux, rcur, health = self.pubs
+        p, i, s, ir = e.psi_r_ab, e.i_s_ab, e.psi_s_ab, e.i_r_ab
         joint(cdr_joint_state(t, JOINT, e.theta_m, e.w_m, e.T_e))
         flux(cdr_vector3_stamped(t, ab, p.real, p.imag, hyp(p.real, p.imag)))
         rr(cdr_vector3_stamped(t, "", e.R_r, 0.0, 0.0))
         cur(cdr_vector3_stamped(t, ab, i.real, i.imag, hyp(i.real, i.imag)))
         sflux(cdr_vector3_stamped(t, ab, s.real, s.imag, hyp(s.real, s.imag)))
+        rcur(cdr_vector3_stamped(t, ab, ir.real, ir.imag, hyp(ir.real, ir.imag)))
         if e.health is not self._health_obj:   # as sim.simulate records it: on change
             if self._health != (e.gate_open, e.health):
                 self._health = (e.gate_open, e.health)

@@ -5,6 +5,11 @@ t_k (dead-time sign from the measured currents of the previous sample, as in
 ``lockstep_sample``) and publishes /inverter/phase_voltages stamped t_{k+1}. The applied
 v_0 answers the zero command v*_0 with zero current (i_{-1} = 0). With
 ``controller.delay = 0`` command, current and output all carry t_k.
+
+Over-current trip (``inverter.trip_ratio * controller.I_max``, core ``Inverter``): the
+sample whose measured current trips publishes zero voltage, then the node aborts the run
+on /drive/run (``aborted``, by ``inverter``, the reason names the current and the level),
+so every node stops at once, and exits with code 3 (a drive fault).
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ class InverterNode(DriveNode):
         if self.delay:
             cur.prefill(-1, ZERO3)
         self.pub_v = self.output(T.PHASE_VOLTAGES)
+        self.control_publisher()                  # /drive/run: abort on an over-current trip
 
     def last_sample(self, n: int) -> int:
         return n - 1 - self.delay
@@ -37,6 +43,8 @@ class InverterNode(DriveNode):
     def step(self, k, v_ref_abc, i_meas_abc) -> None:
         v = self.block.step(v_ref_abc, i_meas_abc)
         self.pub_v(cdr_vector3_stamped((k + self.delay) * self.dt, T.FRAME_ABC, *v))
+        if self.block.tripped:
+            self.fault(f"sample {k} (t = {k * self.dt * 1e-9:.4f} s): {self.block.trip_message}")
 
 
 def main(argv=None) -> int:

@@ -10,7 +10,11 @@ nodes end by themselves when the scenario ends. If a node fails, the others get
 ``lockstep.timeout`` (+2 s) to stop by themselves (naming what they miss), then every
 process still alive is stopped (SIGINT, SIGTERM, SIGKILL); Ctrl-C does the same. Every
 child dies with the launcher (PR_SET_PDEATHSIG), so no orphan is left.
-Exit code: 0 the run ended, 1 a node failed, 2 bad arguments, 130 interrupted.
+A drive fault (the inverter's over-current trip) aborts the run for every node at once;
+its node exits with code 3 and the launcher ends with ``failed: drive fault in node ...``
+and the node's message.
+Exit code: 0 the run ended, 1 a node failed (or a drive fault), 2 bad arguments,
+130 interrupted.
 """
 
 from __future__ import annotations
@@ -62,7 +66,12 @@ def _die_with_parent() -> None:
         pass
 
 
+FAULT = 3   # a node's exit code for a drive fault (nodes/lockstep.py: node_main)
+
+
 def _describe(rc: int) -> str:
+    if rc == FAULT:
+        return "stopped on a drive fault (exit code 3)"
     if rc < 0:
         try:
             return f"was killed by {signal.Signals(-rc).name}"
@@ -175,6 +184,7 @@ def _supervise(procs, grace: float, say, record) -> int:
         codes = {n: p.poll() for n, p in procs.items()}
         if first_failure is None:
             bad = [(n, codes[n]) for n in procs if codes[n] not in (None, 0)]
+            bad.sort(key=lambda b: b[1] != FAULT)      # a drive fault is the cause
             if bad:
                 first_failure, t_fail = bad[0], time.monotonic()
                 say(f"node {bad[0][0]} {_describe(bad[0][1])}; waiting up to {grace:.0f} s "
@@ -185,7 +195,12 @@ def _supervise(procs, grace: float, say, record) -> int:
                 for n, p in procs.items():
                     if p.returncode != 0:
                         say(f"  {n} {_describe(p.returncode)}")
-                say(f"failed: node {first_failure[0]} {_describe(first_failure[1])}")
+                fault = [n for n, p in procs.items() if p.returncode == FAULT]
+                if fault:
+                    say(f"failed: drive fault in node {fault[0]} (its message is above, "
+                        f"'{fault[0]}: sample ...')")
+                else:
+                    say(f"failed: node {first_failure[0]} {_describe(first_failure[1])}")
                 return 1
             continue
         if all(codes[n] == 0 for n in drive):

@@ -307,12 +307,15 @@ class ReadyReporter:
         return r
 
 
-def run_message(state: str, samples: int, dt_ns: int, scenario: str, reason: str = "") -> DiagnosticArray:
+def run_message(state: str, samples: int, dt_ns: int, scenario: str, reason: str = "",
+                by: str = "scenario") -> DiagnosticArray:
+    """A /drive/run message; ``by`` names the node that sends it (the run owner, or a node
+    that aborts the run on a drive fault such as the inverter's over-current trip)."""
     msg = DiagnosticArray()
-    last = (samples - 1) * dt_ns
+    last = (max(samples, 1) - 1) * dt_ns
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(last, 1_000_000_000)
     values = {"state": state, "samples": str(samples), "T_s_ns": str(dt_ns),
-              "last_stamp_ns": str(last), "scenario": scenario, "reason": reason}
+              "last_stamp_ns": str(last), "scenario": scenario, "reason": reason, "by": by}
     level = {"running": 0, "ended": 0}.get(state, 2)
     msg.status = [DiagnosticStatus(level=level, name="run", message=f"{state}: {reason}" if reason
                                    else state, values=[KeyValue(key=k, value=v)
@@ -359,6 +362,8 @@ class DriveNode(Node):
         self.dt = self.params.drive.T_s_ns
         self.state = WAITING
         self.error: str | None = None
+        self.faulted = False      # failed on a drive fault (exit code 3), see fault()
+        self._control_pubs: list = []
         self.ports: list[Port] = []
         self._pubs: dict[str, object] = {}
         self.k = self.FIRST
@@ -519,7 +524,10 @@ class DriveNode(Node):
                 return
             self.begin(int(v["samples"]))
         elif state == "aborted" and self.state in (WAITING, RUNNING):
-            self.fail(f"run aborted by the scenario node ({v.get('reason', '')}); this node "
+            by = v.get("by", "scenario")
+            if by == self.get_name():
+                return
+            self.fail(f"run aborted by node {by} ({v.get('reason', '')}); this node "
                       f"was {self.waiting_for()}")
 
     def begin(self, n: int) -> None:
@@ -545,6 +553,33 @@ class DriveNode(Node):
     def _wake(self) -> None:
         if self.wake is not None and not self.wake.done():
             self.wake.set_result(self.state)
+
+    def control_publisher(self):
+        """A publisher of /drive/run (transient local), flushed when the process ends."""
+        pub = self.create_publisher(DiagnosticArray, RUN, CONTROL_WRITER_QOS)
+        self._control_pubs.append(pub)
+        return pub
+
+    def fault(self, why: str) -> None:
+        """A drive fault (e.g. the inverter's over-current trip): abort the run for every
+        node on /drive/run (state ``aborted``, ``by`` this node), then fail with ``why``."""
+        if self.state in (DONE, FAILED):
+            return
+        if not self._control_pubs:
+            self.control_publisher()
+        self._control_pubs[0].publish(run_message("aborted", self.n or 0, self.dt, "",
+                                                  f"{self.get_name()}: {why}",
+                                                  by=self.get_name()))
+        self.faulted = True
+        self.fail(why)
+
+    def flush_control(self, timeout: float = 1.0) -> None:
+        """Wait (bounded) until every reader has the /drive/run messages of this node, so
+        an abort reaches the others before this process exits."""
+        from rclpy.duration import Duration
+
+        for pub in self._control_pubs:
+            pub.wait_for_all_acked(Duration(seconds=timeout))
 
     def fail(self, why: str) -> None:
         if self.state in (DONE, FAILED):
@@ -606,7 +641,7 @@ class RunOwner(DriveNode):
         self._go_why = "waiting for the first report"
         self._ready_sub = self.create_subscription(DiagnosticArray, READY, self._on_ready,
                                                    CONTROL_READER_QOS)
-        self._run_pub = self.create_publisher(DiagnosticArray, RUN, CONTROL_WRITER_QOS)
+        self._run_pub = self.control_publisher()
         self.run_samples = 0
         self.run_name = ""
 
@@ -770,8 +805,10 @@ def use_dds_profile(env=None) -> None:
 def node_main(classes, argv=None) -> int:
     """Console-script body: ``<node> [--executor events|single] --ros-args ...``.
 
-    Exit codes: 0 the run ended, 1 it failed (timeout, fault, abort), 2 bad parameters,
-    130 interrupted.
+    Exit codes: 0 the run ended, or the node was stopped by SIGINT / SIGTERM (as ROS 2
+    nodes under ``ros2 launch`` do; it says so on stderr), 1 it failed (timeout, abort,
+    block error), 2 bad parameters, 3 a drive fault of a node of this process (e.g. the
+    inverter's over-current trip; it aborted the run for the others).
     """
     import argparse
 
@@ -801,6 +838,14 @@ def node_main(classes, argv=None) -> int:
         for n in nodes:
             if n.state is FAILED:
                 print(f"{n.get_name()}: {n.error}", file=sys.stderr)
+        if code == 1:                 # an abort must reach the others before we exit
+            for n in nodes:
+                n.flush_control()
+        if code == 1 and any(n.faulted for n in nodes):
+            return 3
+        if code == 130:
+            print(f"{names}: interrupted; stopped", file=sys.stderr)
+            return 0
         return code
     finally:
         for n in nodes:

@@ -229,6 +229,70 @@ asmo_correct = _kernels.jit(asmo_correct_py)
 asmo_predict = _kernels.jit(asmo_predict_py)
 
 
+def asmo_constants(params: Params) -> np.ndarray:
+    """The ASMO's constant vector (gains of §3.7, motor data, T_s) from a validated
+    parameter set; raises :class:`ParameterError` for the ASMO's own cross rules."""
+    m, e = params.motor, params.estimator
+    T_s = params.drive.T_s
+    psi_r_nom = params.psi_r_nom
+    sLs = m.sigma_L_s
+    cc = m.L_m / (sLs * m.L_r)
+    eta_nom = m.eta
+    lambda0 = e.lambda0_ratio * eta_nom
+    K_pw = e.alpha_w / cc
+    const = np.zeros(C_N)
+    const[C_K1] = e.K1
+    const[C_PHI] = e.Phi
+    const[C_ZF_A] = 1.0 - math.exp(-T_s / e.tau_z)
+    const[C_LM] = m.L_m
+    const[C_KT] = m.k_T
+    const[C_PSIMIN2] = (e.psi_min * psi_r_nom) ** 2
+    const[C_WN2] = e.w_n**2
+    const[C_KPW] = K_pw
+    const[C_KIW] = lambda0 * K_pw
+    const[C_KIX] = e.K_ix
+    const[C_WFADE] = e.w_fade
+    const[C_TLEAK] = e.tau_leak
+    const[C_NP] = float(m.n_p)
+    const[C_J] = m.J
+    const[C_B] = m.B
+    const[C_MECH] = 1.0 if e.mech_ff else 0.0
+    const[C_KTAU] = e.k_tau
+    const[C_KTAUX] = e.k_taux
+    const[C_LETA] = e.lambda_eta
+    const[C_ETAMIN] = e.eta_min * eta_nom
+    const[C_ETAMAX] = e.eta_max * eta_nom
+    const[C_TS] = T_s
+    const[C_LAMBDA0] = lambda0
+    const[C_SCHED] = {"unity": 0.0, "scheduled": 1.0, "hybrid": 2.0}[e.flux_gain]
+    const[C_C] = cc
+    const[C_B_INV] = 1.0 / sLs
+    const[C_AS] = m.R_s / sLs
+    const[C_KTAUHI] = e.k_tau_hi
+    const[C_KTAUP] = e.k_taup
+    const[C_WTLO] = e.w_tau_lo
+    const[C_WTHI] = e.w_tau_hi
+    const[C_ETAWMIN] = e.eta_w_min
+    const[C_ETATMIN] = e.eta_T_min * m.T_rated
+    const[C_ETALAW] = 1.0 if e.eta_law == "in_phase" else 0.0
+    const[C_ETAEPS] = e.eta_eps_max
+    const[C_ETARATE] = e.eta_rate_max * eta_nom
+    # on-line R_s (a state kept in const[C_AS], which the prediction reads), clamped to
+    # 0.5-1.5 R_s; phi_min = 0.05·I_max/(sigma L_s psi_r_nom) keeps the normalised
+    # gradient finite at no load
+    const[C_LRS] = e.lambda_Rs
+    const[C_RSWMAX] = e.Rs_w_max
+    const[C_PHIMIN2] = (0.05 * params.controller.I_max / (sLs * psi_r_nom)) ** 2
+    const[C_ASMIN] = 0.5 * m.R_s / sLs
+    const[C_ASMAX] = 1.5 * m.R_s / sLs
+    if (e.k_tau_hi > 0.0 or e.k_taup > 0.0) and not e.w_tau_hi > e.w_tau_lo:
+        from ..errors import ParameterError
+        raise ParameterError(f"estimator.w_tau_hi = {e.w_tau_hi!r}: must be > "
+                             f"estimator.w_tau_lo = {e.w_tau_lo!r} when the load-torque "
+                             "schedule is on (k_tau_hi or k_taup > 0)")
+    return const
+
+
 class ASMO:
     """The adaptive sliding-mode observer behind the estimator interface (sensorless)."""
 
@@ -244,66 +308,11 @@ class ASMO:
         self.L_m, self.L_r = m.L_m, m.L_r
         self.Lm_Lr = m.L_m / m.L_r
         self.sLs = m.sigma_L_s
-        psi_r_nom = params.psi_r_nom
-        sLs = m.sigma_L_s
-        cc = m.L_m / (sLs * m.L_r)
-        eta_nom = m.eta
-        lambda0 = e.lambda0_ratio * eta_nom
-        K_pw = e.alpha_w / cc
-        const = np.zeros(C_N)
-        const[C_K1] = e.K1
-        const[C_PHI] = e.Phi
-        const[C_ZF_A] = 1.0 - math.exp(-T_s / e.tau_z)
-        const[C_LM] = m.L_m
-        const[C_KT] = m.k_T
-        const[C_PSIMIN2] = (e.psi_min * psi_r_nom) ** 2
-        const[C_WN2] = e.w_n**2
-        const[C_KPW] = K_pw
-        const[C_KIW] = lambda0 * K_pw
-        const[C_KIX] = e.K_ix
-        const[C_WFADE] = e.w_fade
-        const[C_TLEAK] = e.tau_leak
-        const[C_NP] = float(m.n_p)
-        const[C_J] = m.J
-        const[C_B] = m.B
-        const[C_MECH] = 1.0 if e.mech_ff else 0.0
-        const[C_KTAU] = e.k_tau
-        const[C_KTAUX] = e.k_taux
-        const[C_LETA] = e.lambda_eta
-        const[C_ETAMIN] = e.eta_min * eta_nom
-        const[C_ETAMAX] = e.eta_max * eta_nom
-        const[C_TS] = T_s
-        const[C_LAMBDA0] = lambda0
-        const[C_SCHED] = {"unity": 0.0, "scheduled": 1.0, "hybrid": 2.0}[e.flux_gain]
-        const[C_C] = cc
-        const[C_B_INV] = 1.0 / sLs
-        const[C_AS] = m.R_s / sLs
-        const[C_KTAUHI] = e.k_tau_hi
-        const[C_KTAUP] = e.k_taup
-        const[C_WTLO] = e.w_tau_lo
-        const[C_WTHI] = e.w_tau_hi
-        const[C_ETAWMIN] = e.eta_w_min
-        const[C_ETATMIN] = e.eta_T_min * m.T_rated
-        const[C_ETALAW] = 1.0 if e.eta_law == "in_phase" else 0.0
-        const[C_ETAEPS] = e.eta_eps_max
-        const[C_ETARATE] = e.eta_rate_max * eta_nom
-        # on-line R_s (a state kept in const[C_AS], which the prediction reads), clamped to
-        # 0.5-1.5 R_s; phi_min = 0.05·I_max/(sigma L_s psi_r_nom) keeps the normalised
-        # gradient finite at no load
-        const[C_LRS] = e.lambda_Rs
-        const[C_RSWMAX] = e.Rs_w_max
-        const[C_PHIMIN2] = (0.05 * params.controller.I_max / (sLs * psi_r_nom)) ** 2
-        const[C_ASMIN] = 0.5 * m.R_s / sLs
-        const[C_ASMAX] = 1.5 * m.R_s / sLs
-        if (e.k_tau_hi > 0.0 or e.k_taup > 0.0) and not e.w_tau_hi > e.w_tau_lo:
-            from ..errors import ParameterError
-            raise ParameterError(f"estimator.w_tau_hi = {e.w_tau_hi!r}: must be > "
-                                 f"estimator.w_tau_lo = {e.w_tau_lo!r} when the load-torque "
-                                 "schedule is on (k_tau_hi or k_taup > 0)")
-        self._c = const
+        self._c = asmo_constants(params)
         self._st = np.zeros(S_N)
-        self._st[S_ETA] = eta_nom
-        self.gate = AdaptationGate(psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s)
+        self._st[S_ETA] = m.eta
+        self.gate = AdaptationGate(params.psi_r_nom, e.psi_gate, e.gate_hysteresis,
+                                   e.gate_hold, T_s)
         self._fault_samples = int(round(self.FAULT_AFTER / T_s))
         self._k = 0
         self._psi_abs = 0.0
@@ -314,6 +323,22 @@ class ASMO:
         self.w_e = 0.0
         self.eps_w = 0.0
         self.eps_x = 0.0
+
+    def set_params(self, params: Params) -> None:
+        """New gains while running (at a sample boundary: between ``predict`` and the next
+        ``correct``): the constant vector is rebuilt from ``params``, the gate takes the new
+        levels and hold; every state (currents, flux, speed, integrators, eta_hat, the gate's
+        open/count, the on-line R_s estimate) is kept. ``motor`` and ``drive`` must not
+        change (the states are in their units)."""
+        old = self._c
+        const = asmo_constants(params)
+        const[C_AS] = min(max(old[C_AS], const[C_ASMIN]), const[C_ASMAX])   # R_s estimate: a state
+        e = params.estimator
+        g = self.gate
+        g.on_level = e.psi_gate * params.psi_r_nom
+        g.off_level = g.on_level * (1.0 - e.gate_hysteresis)
+        g.hold_samples = int(round(e.gate_hold / params.drive.T_s))
+        self._c = const
 
     # state views for tests and analysis
     @property

@@ -1,0 +1,333 @@
+"""``imdrive replay``: a bag's inputs played through a live ``estimator`` node, recorded.
+
+    imdrive replay BAG [--estimator asmo|mras|luenberger|ekf|smo] [--params FILE]
+                   [--rate lockstep|REALTIME_FACTOR] [--window T0:T1] --out OUTBAG
+                   [--domain-id N] [--timeout S]
+
+The bag is read and checked exactly as ``imdrive compare`` reads it (``compare.load_inputs``:
+parameters = the bag's ``imdrive.params`` over the defaults, then ``--params``; the same
+bad-input rules: out-of-order stamps sorted and counted, exact duplicates dropped and
+counted, conflicting duplicates, gaps and a sample time other than ``drive.T_s``
+refused). Replay also needs the current stamps on the grid k·round(T_s·1e9) of the
+contract (the node matches samples by k = stamp / T_s): an off-grid stamp is refused.
+
+A ``player`` node (``nodes/player.py``) and the ``estimator`` node run in this process on
+one executor, in a ROS domain of their own (``--domain-id``, default ``ROS_DOMAIN_ID`` or
+100 + pid % 100; LOCALHOST discovery unless set). The player publishes the raw CDR of
+``/motor/phase_currents`` and of the voltage topic of sample k with their original
+stamps; lock-step by default (sample k+1 goes out when the estimator's output for k
+arrives), or at ``--rate F`` times real time. ``--window T0:T1`` (s from the bag's first
+current sample) replays a part: the estimator starts fresh at its first sample. That is
+a flying start: the observers of this version start at w_m_hat = 0 with the adaptation
+gate closed, and on a machine already at speed they do not lock (measured: S1short from
+0.5 s, 460 -> 1440 rpm: every observer stays at 0 rpm; a note says so when the bag's true
+speed at T0 exceeds 10 % of rated). Start windows at standstill or low speed.
+
+OUTBAG gets the played inputs, the bag's ground truth in the window (``/motor/joint_state``,
+``/motor/rotor_flux``, copied), every estimator output, and the parameters used as
+``imdrive.params`` (so ``imdrive compare OUTBAG`` works on it). The replayed estimate is
+the offline one bit for bit (:func:`offline`, tested).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import topics as T
+from .compare import OBSERVERS, BagInputs, CompareError, load_inputs, observer_params
+
+TRUTH_TOPICS = (T.MOTOR_JOINT_STATE, T.MOTOR_ROTOR_FLUX)
+
+
+class ReplayError(RuntimeError):
+    """The replay cannot run or did not finish: the message says why."""
+
+
+def parse_rate(text) -> str | float:
+    if text is None or str(text).strip().lower() == "lockstep":
+        return "lockstep"
+    try:
+        f = float(text)
+    except ValueError:
+        raise ValueError(f"--rate {text!r}: want lockstep or a real-time factor > 0") from None
+    if not (math.isfinite(f) and f > 0):
+        raise ValueError(f"--rate {text!r}: want lockstep or a real-time factor > 0")
+    return f
+
+
+def parse_window(text) -> tuple[float, float] | None:
+    if not text:
+        return None
+    parts = str(text).split(":")
+    try:
+        t0, t1 = (float(x) for x in parts)
+    except ValueError:
+        raise ValueError(f"--window {text!r}: want T0:T1 (s from the first sample)") from None
+    if not (math.isfinite(t0) and math.isfinite(t1) and 0 <= t0 < t1):
+        raise ValueError(f"--window {text!r}: want finite 0 <= T0 < T1")
+    return t0, t1
+
+
+@dataclass
+class ReplayPlan:
+    inp: BagInputs                  # the (windowed) inputs, as imdrive compare reads them
+    params: object
+    samples: list                   # [(k, current raw CDR, voltage raw CDR)]
+    truth: dict                     # topic -> [(t_ns, raw)] within the window
+    scenario_text: str | None
+    synthesised: int = 0            # voltages held (no message of that stamp in the bag)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def k0(self) -> int:
+        return self.samples[0][0]
+
+
+def _raw_messages(path: Path, topics) -> dict:
+    """topic -> [(stamp, raw)] in log-time order (stable), from every .mcap of the bag."""
+    from mcap.reader import make_reader
+
+    from .nodes.player import stamp_of
+
+    acc = {t: [] for t in topics}
+    for f in sorted(path.glob("*.mcap")):
+        with open(f, "rb") as fh:
+            for _, ch, msg in make_reader(fh, validate_crcs=True).iter_messages(
+                    topics=list(topics), log_time_order=False):
+                acc[ch.topic].append((msg.log_time, len(acc[ch.topic]), stamp_of(msg.data),
+                                      bytes(msg.data)))
+    return {t: [(s, r) for _, _, s, r in sorted(v, key=lambda x: (x[0], x[1]))]
+            for t, v in acc.items()}
+
+
+def _scenario_text(bag: Path) -> str | None:
+    """imdrive.scenario of metadata.yaml (else imdrive.yaml), without reading the messages."""
+    import yaml
+
+    from .bag import _texts_from
+
+    for f, key in ((bag / "metadata.yaml", "rosbag2_bagfile_information"), (bag / "imdrive.yaml", None)):
+        try:
+            doc = yaml.safe_load(f.read_text("utf8"))
+            doc = doc.get(key, {}).get("custom_data") if key else doc
+            text = _texts_from(doc)[1]
+        except (OSError, yaml.YAMLError, AttributeError):
+            continue
+        if text is not None:
+            return text
+    return None
+
+
+def plan(bag, estimator: str | None = None, params_files=(), window=None) -> ReplayPlan:
+    """Read and check ``bag`` and build the samples to play (raises CompareError/ReplayError)."""
+    from .bag import cdr_vector3_stamped, uncdr_vector3_stamped
+
+    bag = Path(bag)
+    inp = load_inputs(bag, params_files)
+    params = inp.params
+    if estimator:
+        if estimator not in OBSERVERS:
+            raise ValueError(f"--estimator {estimator}: choose from {', '.join(OBSERVERS)}")
+        params = observer_params(params, estimator)
+    source = "applied" if inp.voltage_topic == T.PHASE_VOLTAGES else "command"
+    if params.estimator.voltage_source != source:   # compare's fallback: the node must agree
+        params = dataclasses.replace(params, estimator=dataclasses.replace(
+            params.estimator, voltage_source=source))
+    dt = params.drive.T_s_ns
+    off = np.flatnonzero(inp.t_ns % dt)
+    if off.size:
+        raise ReplayError(f"{bag}: {off.size} current stamp(s) off the grid k*T_s "
+                          f"(T_s = {dt} ns), first {int(inp.t_ns[off[0]])} ns: the estimator "
+                          "node matches samples by k = stamp / T_s (interfaces.md, Time)")
+    sel = np.arange(inp.n)
+    if window is not None:
+        t0, t1 = window
+        sel = np.flatnonzero((inp.t >= t0 - 1e-12) & (inp.t <= t1 + 1e-12))
+        if sel.size < 2:
+            raise ReplayError(f"{bag}: --window {t0}:{t1} holds {sel.size} sample(s) of a "
+                              f"{inp.duration:.4f} s bag")
+    raw = _raw_messages(bag, (T.PHASE_CURRENTS, inp.voltage_topic, *TRUTH_TOPICS))
+    cur = {}
+    for s, r in raw[T.PHASE_CURRENTS]:
+        cur.setdefault(s, r)             # the first of exact duplicates, as compare keeps it
+    volt = {}
+    for s, r in raw[inp.voltage_topic]:
+        volt.setdefault(s, r)
+    vst = np.array(sorted(volt), dtype=np.int64)
+    samples, synth = [], 0
+    for j in sel.tolist():
+        t = int(inp.t_ns[j])
+        cv = volt.get(t)
+        if cv is None:                   # held from the last earlier voltage, zero before
+            i = int(np.searchsorted(vst, t, side="right")) - 1
+            xyz = uncdr_vector3_stamped(volt[int(vst[i])])[1:] if i >= 0 else (0.0, 0.0, 0.0)
+            cv = cdr_vector3_stamped(t, T.FRAME_ABC, *xyz)
+            synth += 1
+        samples.append((t // dt, cur[t], cv))
+    lo, hi = int(inp.t_ns[sel[0]]), int(inp.t_ns[sel[-1]])
+    truth = {tp: [(s, r) for s, r in raw[tp] if lo <= s <= hi] for tp in TRUTH_TOPICS if raw[tp]}
+    notes = list(inp.notes)
+    if window is not None and inp.w_m is not None and sel[0] > 0:
+        w0 = abs(float(inp.w_m[sel[0]]))
+        if w0 > 0.1 * params.motor.w_m_rated:
+            notes.append(f"--window starts at {w0 * 30.0 / math.pi:.0f} rpm (true): a flying "
+                         "start, which the observers (w_m_hat = 0, gate closed at start) may "
+                         "not lock onto")
+    if synth:
+        notes.append(f"{inp.voltage_topic}: {synth} voltage(s) synthesised from the held value "
+                     "(no message of that stamp)")
+    win = BagInputs(inp.path, inp.name, params, inp.t_ns[sel], inp.t[sel] - inp.t[sel[0]],
+                    inp.i_ab[sel], inp.v_ab[sel], inp.voltage_topic,
+                    None if inp.w_m is None else inp.w_m[sel],
+                    None if inp.psi_abs is None else inp.psi_abs[sel], [], "none",
+                    None if inp.R_r_true is None else inp.R_r_true[sel], notes)
+    scen = None if window is not None else _scenario_text(bag)
+    return ReplayPlan(win, params, samples, truth, scen, synth, notes)
+
+
+def offline(p: ReplayPlan, estimator: str | None = None) -> dict:
+    """The same estimate computed offline by the core (``imdrive compare``'s loop)."""
+    from .compare import run_observer
+
+    return run_observer(estimator or p.params.estimator.type, p.inp)
+
+
+def _domain(domain_id) -> int:
+    if domain_id is not None:
+        return int(domain_id)
+    env = os.environ.get("ROS_DOMAIN_ID")
+    return int(env) if env not in (None, "") else 100 + os.getpid() % 100
+
+
+def replay(bag, out, estimator: str | None = None, params_files=(), rate="lockstep",
+           window=None, domain_id=None, wall_limit: float | None = None,
+           start_timeout: float = 30.0, log=None, prepared: ReplayPlan | None = None) -> dict:
+    """Replay ``bag`` through a live estimator node into the new bag ``out``; returns a summary.
+
+    ``prepared``: the :func:`plan` of the same arguments, if already made.
+    Raises CompareError / ReplayError / ParameterError with the reason."""
+    import rclpy
+
+    from .bag import BagWriter
+    from .nodes.lockstep import make_executor, use_dds_profile
+    from .nodes.player import EST_TOPICS, PlayerNode, ReplayEstimatorNode
+
+    out = Path(out)
+    if out.exists():
+        raise ReplayError(f"{out} already exists: refusing to overwrite a bag")
+    rate = parse_rate(rate) if not isinstance(rate, float) else rate
+    p = prepared if prepared is not None else plan(bag, estimator, params_files, window)
+    params_text = p.params.to_yaml()
+    if log:
+        log(f"replay {bag}: {len(p.samples)} samples from k = {p.k0}, {p.inp.voltage_topic}, "
+            f"estimator {p.params.estimator.type}, rate {rate}")
+        for n in p.notes:
+            log(f"  note: {n}")
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    use_dds_profile()
+    tmp = tempfile.mkdtemp(prefix="imdrive_replay_")
+    pfile = Path(tmp) / "params.yaml"
+    pfile.write_text(params_text, encoding="utf-8")
+    ctx = rclpy.Context()
+    rclpy.init(args=["imdrive-replay", "--ros-args", "--params-file", str(pfile)], context=ctx,
+               domain_id=_domain(domain_id))
+    nodes, ex, why = [], None, None
+    writer = BagWriter(out, params_text, p.scenario_text)
+    try:
+        for tp in (T.PHASE_CURRENTS, p.inp.voltage_topic, *p.truth, *EST_TOPICS):
+            writer.add_topic(tp)
+        for tp, msgs in p.truth.items():
+            for s, r in msgs:
+                writer.write(tp, s, r)
+        est = ReplayEstimatorNode(context=ctx)
+        nodes.append(est)
+        if est.block.needs_speed:
+            raise ReplayError(f"estimator {p.params.estimator.type} needs the measured speed: "
+                              "not replayable sensorless")
+        est.start_at(p.k0)
+        player = PlayerNode(p.samples, p.inp.voltage_topic, p.params.drive.T_s_ns, rate,
+                            writer, context=ctx, run_name=f"replay {Path(bag).name}")
+        nodes.append(player)
+        ex = make_executor("events", ctx)
+        from .nodes.player import spin_replay
+
+        t0 = time.monotonic()
+        why = spin_replay(player, est, ex, start_timeout, wall_limit)
+        wall = time.monotonic() - (player.t_go or t0)
+        player.end(why is None, why or "")
+        counts = dict(player.counts)
+    finally:
+        writer.close()
+        if ex is not None:
+            ex.shutdown()
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        pfile.unlink(missing_ok=True)
+        os.rmdir(tmp)
+    res = {"bag": str(bag), "out": str(out), "samples": len(p.samples), "k0": p.k0,
+           "estimator": p.params.estimator.type, "voltage_topic": p.inp.voltage_topic,
+           "rate": rate, "synthesised_voltages": p.synthesised, "notes": p.notes,
+           "outputs": counts, "wall_s": wall,
+           "steps_per_s": len(p.samples) / wall if wall > 0 else None, "error": why}
+    if why is not None:
+        raise ReplayError(f"replay of {bag} stopped: {why} (partial bag kept in {out})")
+    return res
+
+
+def cmd_replay(args) -> int:
+    from .core.errors import ParameterError
+
+    try:
+        res = replay(args.bag, args.out, args.estimator, args.params, parse_rate(args.rate),
+                     parse_window(args.window), args.domain_id, args.timeout,
+                     log=lambda s: print(s, file=sys.stderr, flush=True))
+    except (CompareError, ReplayError, ParameterError, ValueError) as exc:
+        print(f"imdrive replay: {exc}", file=sys.stderr)
+        return 2 if not isinstance(exc, ReplayError) or "stopped:" not in str(exc) else 1
+    except KeyboardInterrupt:
+        return 130
+    print(f"replayed {res['samples']} samples of {res['bag']} through the {res['estimator']} "
+          f"node in {res['wall_s']:.2f} s ({res['steps_per_s']:.0f} steps/s); written: {res['out']}")
+    return 0
+
+
+def add_replay_parser(subparsers, prog_parser=None) -> argparse.ArgumentParser:
+    r = (prog_parser if prog_parser is not None else subparsers.add_parser(
+        "replay", help="play a bag's currents and voltages through a live estimator node "
+        "and record its outputs",
+        description="Publish the bag's /motor/phase_currents and voltage (raw CDR, original "
+        "stamps) into a live estimator node, lock-step or at a real-time factor, and record "
+        "the estimator's outputs (with the played inputs) into OUTBAG."))
+    r.add_argument("bag", metavar="BAG", help="rosbag2 folder")
+    r.add_argument("--estimator", choices=OBSERVERS,
+                   help="estimator.type (default: the bag's parameters)")
+    r.add_argument("--params", action="append", default=[], metavar="FILE",
+                   help="params file overlaid on the bag's imdrive.params (repeatable)")
+    r.add_argument("--rate", default="lockstep", metavar="lockstep|F",
+                   help="lockstep (default) or a real-time factor F > 0")
+    r.add_argument("--window", metavar="T0:T1", help="replay only T0..T1 (s from the first sample)")
+    r.add_argument("--out", required=True, metavar="OUTBAG", help="bag folder to create")
+    r.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: the environment's, "
+                   "else 100 + pid %% 100)")
+    r.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="wall-time limit of the replay, s")
+    r.set_defaults(func=cmd_replay)
+    return r
+
+
+def main(argv=None, prog="imdrive replay") -> int:
+    ap = argparse.ArgumentParser(prog=prog, description="replay a bag through the estimator node")
+    add_replay_parser(None, ap)
+    args = ap.parse_args(argv)
+    return args.func(args)
