@@ -148,14 +148,14 @@ def network(domain):
         n.close()
 
 
-def offline_raw(tmp_path, params_files, scenario, sensored):
+def offline_raw(tmp_path, params_files, scenario, sensored, n=N):
     """The offline run as the bag holds it: {topic: [CDR bytes per message]}."""
     from mcap.reader import make_reader
 
     p = load_params(*params_files)
     sc = load_scenario(scenario, n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
     res = simulate(p, sc, sensored=sensored)
-    assert res.error is None and res.n == N
+    assert res.error is None and res.n == n
     bag = tmp_path / f"offline_{len(list(tmp_path.glob('offline_*')))}"
     write_sim_bag(res, bag)
     out: dict[str, list[bytes]] = {}
@@ -208,6 +208,18 @@ def test_one_process_network_reproduces_the_offline_bag_bit_for_bit(
     print(f"\n{mode}/{executor}: {N} samples, {N / (s.t_end - s.t_go):.0f} steps/s "
           f"(wall {wall:.2f} s with start-up)")
     assert all(p.rejected == 0 and p.dropped == 0 for x in net.nodes.values() for p in x.ports)
+
+
+@pytest.mark.parametrize("scenario", ["S1", "S3"])
+@pytest.mark.parametrize("mode", ["sensorless", "sensored"])
+def test_full_s1_and_s3_on_the_network_equal_the_offline_runs(network, tmp_path, scenario, mode):
+    """The shipped scenarios with the default parameters, all 30001 samples (one process)."""
+    net = network(["--ros-args", "-p", f"scenario:={scenario}", *WAIT, "-p", f"mode:={mode}"])
+    assert net.run(wall=240) == 0, {n: x.error for n, x in net.nodes.items()}
+    res, want = offline_raw(tmp_path, [], scenario, mode == "sensored", n=30001)
+    assert_same_messages(net.col.msgs, want, n=30001)
+    e = (res["w_m_hat"] - res["w_m"]) * 30.0 / math.pi
+    assert abs(e[-5000:].mean()) < 7.0            # and the run itself is a good one (G1 bound)
 
 
 def _node_cmd(name, args, executor="events"):
