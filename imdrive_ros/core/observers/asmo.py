@@ -54,10 +54,8 @@ import numpy as np
 
 from .. import _kernels
 from .._kernels import im_observer_heun
-from ..errors import check_finite
-from ..machine import wrap_angle
 from ..params import Params
-from .base import AdaptationGate, Estimate
+from .base import AdaptationGate, Estimate, ObserverBase
 
 # state vector
 (S_I_RE, S_I_IM, S_P_RE, S_P_IM, S_Z_RE, S_Z_IM, S_ZF_RE, S_ZF_IM, S_X, S_XC, S_TAUL, S_ETA,
@@ -293,21 +291,16 @@ def asmo_constants(params: Params) -> np.ndarray:
     return const
 
 
-class ASMO:
+class ASMO(ObserverBase):
     """The adaptive sliding-mode observer behind the estimator interface (sensorless)."""
 
     name = "asmo"
-    needs_speed = False
     FAULT_AFTER = 1.0  # s: a gate still closed this long after the start is reported as a fault
 
     def __init__(self, params: Params, kernels=None):
         m, e = params.motor, params.estimator
         T_s = params.drive.T_s
-        self.T_s = T_s
-        self.n_p = m.n_p
-        self.L_m, self.L_r = m.L_m, m.L_r
-        self.Lm_Lr = m.L_m / m.L_r
-        self.sLs = m.sigma_L_s
+        self._init_model(params)
         self._c = asmo_constants(params)
         self._st = np.zeros(S_N)
         self._st[S_ETA] = m.eta
@@ -316,8 +309,6 @@ class ASMO:
         self._fault_samples = int(round(self.FAULT_AFTER / T_s))
         self._k = 0
         self._psi_abs = 0.0
-        self.theta_m = 0.0
-        self._w_m = 0.0
         self._correct, self._predict = kernels or (asmo_correct, asmo_predict)
         # diagnostics of the last correction
         self.w_e = 0.0
@@ -365,9 +356,8 @@ class ASMO:
             self._w_m = w_m
 
     def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
+        self._check_current(i_s_ab)
         i_re, i_im = i_s_ab.real, i_s_ab.imag
-        if not math.isfinite(i_re + i_im):
-            check_finite("estimator input i_s_ab", i_re, i_im)
         psi_abs = self._psi_abs
         gate = self.gate.update(psi_abs)
         (w_r, T_e, self.w_e, self.eps_w, self.eps_x, ih_re, ih_im, p_re, p_im,
@@ -377,15 +367,10 @@ class ASMO:
         if not gate and self._k > self._fault_samples:
             health = (f"fault: adaptation gate closed {self._k * self.T_s:.2f} s after the start "
                       f"(|psi_r_hat| = {psi_abs:.3f} Wb, gate {self.gate.on_level:.3f} Wb)")
-        w_m = w_r / self.n_p
-        self._w_m = w_m
-        p = complex(p_re, p_im)
-        return Estimate(w_m, self.theta_m, T_e, p, complex(ih_re, ih_im),
-                        (p - self.L_m * i_s_ab) / self.L_r, self.Lm_Lr * p + self.sLs * i_s_ab,
-                        self.L_r * eta, gate, health)
+        return self._estimate(w_r, T_e, complex(p_re, p_im), complex(ih_re, ih_im), i_s_ab,
+                              self.L_r * eta, gate, health)
 
     def predict(self, v_s_ab: complex) -> None:
-        if not math.isfinite(v_s_ab.real + v_s_ab.imag):
-            check_finite("estimator input v_s_ab", v_s_ab.real, v_s_ab.imag)
+        self._check_voltage(v_s_ab)
         self._psi_abs = self._predict(self._st, self._c, v_s_ab.real, v_s_ab.imag)
-        self.theta_m = wrap_angle(self.theta_m + self.T_s * self._w_m)
+        self._advance_theta()

@@ -15,8 +15,12 @@ comparison. :class:`Estimate` is what the estimator topics carry.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
+
+from ..errors import check_finite
+from ..machine import wrap_angle
 
 
 @dataclass(slots=True)
@@ -80,3 +84,43 @@ class AdaptationGate:
         else:
             self.count = 0
         return self.open
+
+
+class ObserverBase:
+    """What every observer class shares: the nominal-model constants it reports with, the
+    :class:`Estimate` built from its state, the input checks and the angle integral."""
+
+    needs_speed = False
+
+    def _init_model(self, params) -> None:
+        m = params.motor
+        self.T_s = params.drive.T_s
+        self.n_p = m.n_p
+        self.L_m, self.L_r, self.sLs = m.L_m, m.L_r, m.sigma_L_s
+        self.Lm_Lr = m.L_m / m.L_r
+        self.k_T = m.k_T
+        self.R_r = m.R_r
+        self.theta_m = 0.0
+        self._w_m = 0.0
+
+    @staticmethod
+    def _check_current(i_s_ab: complex) -> None:
+        if not math.isfinite(i_s_ab.real + i_s_ab.imag):
+            check_finite("estimator input i_s_ab", i_s_ab.real, i_s_ab.imag)
+
+    @staticmethod
+    def _check_voltage(v_s_ab: complex) -> None:
+        if not math.isfinite(v_s_ab.real + v_s_ab.imag):
+            check_finite("estimator input v_s_ab", v_s_ab.real, v_s_ab.imag)
+
+    def _estimate(self, w_r: float, T_e: float, p: complex, i_hat: complex, i_s_ab: complex,
+                  R_r: float, gate: bool, health: str) -> Estimate:
+        """Sample-k estimate: i_r = (psi_r - L_m i_s)/L_r, psi_s = (L_m/L_r) psi_r + sigma L_s i_s."""
+        w_m = w_r / self.n_p
+        self._w_m = w_m
+        return Estimate(w_m, self.theta_m, T_e, p, i_hat, (p - self.L_m * i_s_ab) / self.L_r,
+                        self.Lm_Lr * p + self.sLs * i_s_ab, R_r, gate, health)
+
+    def _advance_theta(self) -> None:
+        """theta_m_hat integrates w_m_hat over the period just predicted."""
+        self.theta_m = wrap_angle(self.theta_m + self.T_s * self._w_m)

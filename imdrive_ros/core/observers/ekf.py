@@ -52,9 +52,8 @@ import numpy as np
 
 from .. import _kernels
 from ..errors import check_finite
-from ..machine import wrap_angle
 from ..params import Params
-from .base import AdaptationGate, Estimate
+from .base import ObserverBase, AdaptationGate, Estimate
 
 (EC_AS, EC_ETA, EC_LM, EC_C, EC_B, EC_TS, EC_R, EC_QI, EC_QP, EC_QW, EC_N) = range(11)
 P0_W = 100.0   # (rad/s)²: speed variance when the gate opens
@@ -186,7 +185,7 @@ ekf_correct = _kernels.jit(ekf_correct_py)
 ekf_predict = _kernels.jit(ekf_predict_py)
 
 
-class EKF:
+class EKF(ObserverBase):
     """Speed/flux EKF behind the estimator interface (sensorless)."""
 
     name = "ekf"
@@ -195,12 +194,7 @@ class EKF:
     def __init__(self, params: Params, kernels=None):
         m, e = params.motor, params.estimator
         T_s = params.drive.T_s
-        self.T_s = T_s
-        self.n_p = m.n_p
-        self.L_m, self.L_r, self.sLs = m.L_m, m.L_r, m.sigma_L_s
-        self.Lm_Lr = m.L_m / m.L_r
-        self.k_T = m.k_T
-        self.R_r = m.R_r
+        self._init_model(params)
         sLs = m.sigma_L_s
         c = np.zeros(EC_N)
         c[EC_AS] = m.R_s / sLs
@@ -219,17 +213,14 @@ class EKF:
         self.gate = AdaptationGate(params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s)
         self._gate = False
         self._correct, self._predict = kernels or (ekf_correct, ekf_predict)
-        self.theta_m = 0.0
-        self._w_m = 0.0
 
     @property
     def covariance(self) -> np.ndarray:
         return self._P.copy()
 
     def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
+        self._check_current(i_s_ab)
         i_re, i_im = i_s_ab.real, i_s_ab.imag
-        if not math.isfinite(i_re + i_im):
-            check_finite("estimator input i_s_ab", i_re, i_im)
         x = self._x
         gate = self.gate.update(math.sqrt(x[2] * x[2] + x[3] * x[3]))
         if gate and not self._gate:
@@ -239,15 +230,10 @@ class EKF:
         ih_re, ih_im, p_re, p_im, w_r = x.tolist()
         if not math.isfinite(w_r + p_re + p_im):
             check_finite("EKF state (diverged)", w_r, p_re, p_im)
-        w_m = w_r / self.n_p
-        self._w_m = w_m
-        p = complex(p_re, p_im)
-        return Estimate(w_m, self.theta_m, self.k_T * (p_re * i_im - p_im * i_re), p,
-                        complex(ih_re, ih_im), (p - self.L_m * i_s_ab) / self.L_r,
-                        self.Lm_Lr * p + self.sLs * i_s_ab, self.R_r, gate, self.gate.reason)
+        return self._estimate(w_r, self.k_T * (p_re * i_im - p_im * i_re), complex(p_re, p_im),
+                              complex(ih_re, ih_im), i_s_ab, self.R_r, gate, self.gate.reason)
 
     def predict(self, v_s_ab: complex) -> None:
-        if not math.isfinite(v_s_ab.real + v_s_ab.imag):
-            check_finite("estimator input v_s_ab", v_s_ab.real, v_s_ab.imag)
+        self._check_voltage(v_s_ab)
         self._predict(self._x, self._P, self._c, v_s_ab.real, v_s_ab.imag, self._gate)
-        self.theta_m = wrap_angle(self.theta_m + self.T_s * self._w_m)
+        self._advance_theta()

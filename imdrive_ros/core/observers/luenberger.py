@@ -80,10 +80,8 @@ import numpy as np
 
 from .. import _kernels
 from .._kernels import im_observer_heun
-from ..errors import check_finite
-from ..machine import wrap_angle
 from ..params import Params
-from .base import AdaptationGate, Estimate
+from .base import ObserverBase, AdaptationGate, Estimate
 
 # state vector
 (L_I_RE, L_I_IM, L_P_RE, L_P_IM, L_E_RE, L_E_IM, L_XI, L_WR, L_GI_RE, L_GI_IM, L_GP_RE,
@@ -154,7 +152,7 @@ luenberger_correct = _kernels.jit(luenberger_correct_py)
 luenberger_predict = _kernels.jit(luenberger_predict_py)
 
 
-class Luenberger:
+class Luenberger(ObserverBase):
     """Speed-adaptive full-order observer behind the estimator interface (sensorless)."""
 
     name = "luenberger"
@@ -163,12 +161,7 @@ class Luenberger:
     def __init__(self, params: Params, kernels=None):
         m, e = params.motor, params.estimator
         T_s = params.drive.T_s
-        self.T_s = T_s
-        self.n_p = m.n_p
-        self.L_m, self.L_r, self.sLs = m.L_m, m.L_r, m.sigma_L_s
-        self.Lm_Lr = m.L_m / m.L_r
-        self.k_T = m.k_T
-        self.R_r = m.R_r
+        self._init_model(params)
         sLs = m.sigma_L_s
         cc = m.L_m / (sLs * m.L_r)
         c = np.zeros(LC_N)
@@ -188,8 +181,6 @@ class Luenberger:
         self._st = np.zeros(L_N)
         self.gate = AdaptationGate(params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s)
         self._correct, self._predict = kernels or (luenberger_correct, luenberger_predict)
-        self.theta_m = 0.0
-        self._w_m = 0.0
         self.eps = 0.0
 
     @property
@@ -199,21 +190,15 @@ class Luenberger:
         return complex(st[L_GI_RE], st[L_GI_IM]), complex(st[L_GP_RE], st[L_GP_IM])
 
     def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
+        self._check_current(i_s_ab)
         i_re, i_im = i_s_ab.real, i_s_ab.imag
-        if not math.isfinite(i_re + i_im):
-            check_finite("estimator input i_s_ab", i_re, i_im)
         st = self._st
         gate = self.gate.update(math.sqrt(st[L_P_RE] ** 2 + st[L_P_IM] ** 2))
         w_r, self.eps, ih_re, ih_im, p_re, p_im = self._correct(st, self._c, i_re, i_im, gate)
-        w_m = w_r / self.n_p
-        self._w_m = w_m
-        p = complex(p_re, p_im)
-        return Estimate(w_m, self.theta_m, self.k_T * (p_re * i_im - p_im * i_re), p,
-                        complex(ih_re, ih_im), (p - self.L_m * i_s_ab) / self.L_r,
-                        self.Lm_Lr * p + self.sLs * i_s_ab, self.R_r, gate, self.gate.reason)
+        return self._estimate(w_r, self.k_T * (p_re * i_im - p_im * i_re), complex(p_re, p_im),
+                              complex(ih_re, ih_im), i_s_ab, self.R_r, gate, self.gate.reason)
 
     def predict(self, v_s_ab: complex) -> None:
-        if not math.isfinite(v_s_ab.real + v_s_ab.imag):
-            check_finite("estimator input v_s_ab", v_s_ab.real, v_s_ab.imag)
+        self._check_voltage(v_s_ab)
         self._predict(self._st, self._c, v_s_ab.real, v_s_ab.imag)
-        self.theta_m = wrap_angle(self.theta_m + self.T_s * self._w_m)
+        self._advance_theta()

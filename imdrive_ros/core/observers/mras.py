@@ -68,10 +68,8 @@ import math
 import numpy as np
 
 from .. import _kernels
-from ..errors import check_finite
-from ..machine import wrap_angle
 from ..params import Params
-from .base import AdaptationGate, Estimate
+from .base import ObserverBase, AdaptationGate, Estimate
 
 # state vector
 (M_PV_RE, M_PV_IM, M_PI_RE, M_PI_IM, M_PH_RE, M_PH_IM, M_XI, M_WR, M_IP_RE, M_IP_IM,
@@ -148,7 +146,7 @@ def mras_correct_py(st, c, i_re, i_im, gate_open):
 mras_correct = _kernels.jit(mras_correct_py)
 
 
-class MRAS:
+class MRAS(ObserverBase):
     """Rotor-flux MRAS behind the estimator interface (sensorless)."""
 
     name = "mras"
@@ -157,12 +155,7 @@ class MRAS:
     def __init__(self, params: Params, kernels=None):
         m, e = params.motor, params.estimator
         T_s = params.drive.T_s
-        self.T_s = T_s
-        self.n_p = m.n_p
-        self.L_m, self.L_r, self.sLs = m.L_m, m.L_r, m.sigma_L_s
-        self.Lm_Lr = m.L_m / m.L_r
-        self.k_T = m.k_T
-        self.R_r = m.R_r
+        self._init_model(params)
         c = np.zeros(MC_N)
         w_c = e.mras_w_c
         c[MC_A] = math.exp(-w_c * T_s)
@@ -180,8 +173,6 @@ class MRAS:
         self._st = np.zeros(M_N)
         self.gate = AdaptationGate(params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s)
         self._correct = kernels or mras_correct
-        self.theta_m = 0.0
-        self._w_m = 0.0
         self.eps = 0.0
 
     @property
@@ -191,26 +182,20 @@ class MRAS:
                 "psi_h": complex(st[M_PH_RE], st[M_PH_IM]), "w_r": float(st[M_WR])}
 
     def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
+        self._check_current(i_s_ab)
         i_re, i_im = i_s_ab.real, i_s_ab.imag
-        if not math.isfinite(i_re + i_im):
-            check_finite("estimator input i_s_ab", i_re, i_im)
         st = self._st
         # gate on the larger of the two fluxes: the current model's alone collapses when
         # w_r_hat lags (apparent slip), which would close the gate and freeze the lag in
         gate = self.gate.update(math.sqrt(max(st[M_PI_RE] ** 2 + st[M_PI_IM] ** 2,
                                               st[M_PV_RE] ** 2 + st[M_PV_IM] ** 2)))
         w_r, self.eps, p_re, p_im = self._correct(st, self._c, i_re, i_im, gate)
-        w_m = w_r / self.n_p
-        self._w_m = w_m
-        p = complex(p_re, p_im)
-        return Estimate(w_m, self.theta_m, self.k_T * (p_re * i_im - p_im * i_re), p, i_s_ab,
-                        (p - self.L_m * i_s_ab) / self.L_r, self.Lm_Lr * p + self.sLs * i_s_ab,
-                        self.R_r, gate, self.gate.reason)
+        return self._estimate(w_r, self.k_T * (p_re * i_im - p_im * i_re), complex(p_re, p_im),
+                              i_s_ab, i_s_ab, self.R_r, gate, self.gate.reason)
 
     def predict(self, v_s_ab: complex) -> None:
-        if not math.isfinite(v_s_ab.real + v_s_ab.imag):
-            check_finite("estimator input v_s_ab", v_s_ab.real, v_s_ab.imag)
+        self._check_voltage(v_s_ab)
         st = self._st
         st[M_V_RE] = v_s_ab.real     # applied over [t_k, t_{k+1}): integrated at sample k+1
         st[M_V_IM] = v_s_ab.imag
-        self.theta_m = wrap_angle(self.theta_m + self.T_s * self._w_m)
+        self._advance_theta()
