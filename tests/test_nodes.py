@@ -480,8 +480,9 @@ def test_a_node_that_stops_publishing_stops_the_others_within_the_timeout(networ
     assert time.monotonic() - t0 < 10
     err = {n: x.error for n, x in net.nodes.items()}
     assert all(x.state is FAILED for x in net.nodes.values()), err
-    assert "/drive/load_torque of sample 101" in err["plant"], err
-    assert "/drive/speed_reference of sample 101" in err["controller"], err
+    assert re.search(r"waiting for [^\n]*/drive/load_torque[^\n]* of sample 101", err["plant"]), err
+    assert re.search(r"waiting for [^\n]*/drive/speed_reference[^\n]* of sample 101",
+                     err["controller"]), err
 
 
 def test_a_stopped_node_process_is_noticed_and_named_by_the_others(domain, files, tmp_path):
@@ -542,7 +543,9 @@ def test_launcher_reports_the_node_that_died_and_leaves_no_orphans(domain, files
             launcher.kill()
     text = err.read_text()
     assert "node estimator was killed by SIGKILL" in text, text
-    assert "/estimator/joint_state" in text, text        # the controller names what it misses
+    # the controller names what it misses: the dead estimator's topics (joint_state or
+    # rotor_flux, whichever of the sample it checks first)
+    assert re.search(r"controller: waiting for [^\n]*/estimator/(joint_state|rotor_flux)", text), text
     assert all(not Path(f"/proc/{k}").exists() for k in kids)
 
 
