@@ -152,6 +152,16 @@ def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
             v_limited, i_limited)
 
 
+def smo_switch_py(i_re, i_im, ih_re, ih_im, K1, Phi):
+    """Switching term of the current SMO, eq. (8): z = K1·sat((i_s - i_hat)/Phi), the
+    saturation per component (boundary layer Phi). Shared by the ASMO and the textbook SMO."""
+    s_re = (i_re - ih_re) / Phi
+    s_im = (i_im - ih_im) / Phi
+    s_re = 1.0 if s_re > 1.0 else (-1.0 if s_re < -1.0 else s_re)
+    s_im = 1.0 if s_im > 1.0 else (-1.0 if s_im < -1.0 else s_im)
+    return K1 * s_re, K1 * s_im
+
+
 def im_observer_heun_py(i_re, i_im, p_re, p_im, u_re, u_im, q_re, q_im, eta, w, a_s, cc, Lm, h):
     """One Heun/RK2 step of the machine model (1)-(2) as observers use it, with inputs held:
 
@@ -202,3 +212,4 @@ JIT = not _NO_JIT
 rk4_machine = jit(rk4_machine_py)
 dsfoc_step = jit(dsfoc_step_py)
 im_observer_heun = jit(im_observer_heun_py)
+smo_switch = jit(smo_switch_py)

@@ -53,7 +53,7 @@ import math
 import numpy as np
 
 from .. import _kernels
-from .._kernels import im_observer_heun
+from .._kernels import im_observer_heun, smo_switch
 from ..params import Params
 from .base import AdaptationGate, Estimate, ObserverBase
 
@@ -77,14 +77,7 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
     ih_im = st[S_I_IM]
     p_re = st[S_P_RE]
     p_im = st[S_P_IM]
-    K1 = c[C_K1]
-    Phi = c[C_PHI]
-    s_re = (i_re - ih_re) / Phi
-    s_im = (i_im - ih_im) / Phi
-    s_re = 1.0 if s_re > 1.0 else (-1.0 if s_re < -1.0 else s_re)
-    s_im = 1.0 if s_im > 1.0 else (-1.0 if s_im < -1.0 else s_im)
-    z_re = K1 * s_re
-    z_im = K1 * s_im
+    z_re, z_im = smo_switch(i_re, i_im, ih_re, ih_im, c[C_K1], c[C_PHI])
     st[S_Z_RE] = z_re
     st[S_Z_IM] = z_im
     a = c[C_ZF_A]

@@ -189,7 +189,6 @@ class EKF(ObserverBase):
     """Speed/flux EKF behind the estimator interface (sensorless)."""
 
     name = "ekf"
-    needs_speed = False
 
     def __init__(self, params: Params, kernels=None):
         m, e = params.motor, params.estimator

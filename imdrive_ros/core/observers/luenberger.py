@@ -156,7 +156,6 @@ class Luenberger(ObserverBase):
     """Speed-adaptive full-order observer behind the estimator interface (sensorless)."""
 
     name = "luenberger"
-    needs_speed = False
 
     def __init__(self, params: Params, kernels=None):
         m, e = params.motor, params.estimator

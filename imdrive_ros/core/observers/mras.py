@@ -150,7 +150,6 @@ class MRAS(ObserverBase):
     """Rotor-flux MRAS behind the estimator interface (sensorless)."""
 
     name = "mras"
-    needs_speed = False
 
     def __init__(self, params: Params, kernels=None):
         m, e = params.motor, params.estimator

@@ -60,7 +60,7 @@ import math
 import numpy as np
 
 from .. import _kernels
-from .._kernels import im_observer_heun
+from .._kernels import im_observer_heun, smo_switch
 from ..params import Params
 from .base import ObserverBase, AdaptationGate, Estimate
 
@@ -80,13 +80,7 @@ def smo_correct_py(st, c, i_re, i_im, gate_open):
     ih_im = st[T_I_IM]
     p_re = st[T_P_RE]
     p_im = st[T_P_IM]
-    Phi = c[TC_PHI]
-    s_re = (i_re - ih_re) / Phi
-    s_im = (i_im - ih_im) / Phi
-    s_re = 1.0 if s_re > 1.0 else (-1.0 if s_re < -1.0 else s_re)
-    s_im = 1.0 if s_im > 1.0 else (-1.0 if s_im < -1.0 else s_im)
-    z_re = c[TC_K1] * s_re
-    z_im = c[TC_K1] * s_im
+    z_re, z_im = smo_switch(i_re, i_im, ih_re, ih_im, c[TC_K1], c[TC_PHI])
     st[T_Z_RE] = z_re
     st[T_Z_IM] = z_im
     a = c[TC_ZF_A]
@@ -126,7 +120,6 @@ class TextbookSMO(ObserverBase):
     """Fixed-gain adaptive SMO with the cross-product speed law (sensorless)."""
 
     name = "smo"
-    needs_speed = False
 
     def __init__(self, params: Params, kernels=None):
         m, e = params.motor, params.estimator
