@@ -16,13 +16,19 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
-        ("share/" + package_name + "/config/scenarios",
-         glob("config/scenarios/*.yaml") + ["config/scenarios/README.md"]),
+        (
+            "share/" + package_name + "/config/scenarios",
+            glob("config/scenarios/*.yaml") + ["config/scenarios/README.md"],
+        ),
     ],
     install_requires=["setuptools", "numpy", "pyyaml", "mcap", "rosbags", "matplotlib"],
     extras_require={
-        "ros": ["ros-jazzy-rclpy", "ros-jazzy-rmw-fastrtps-cpp", "ros-jazzy-common-interfaces",
-                "ros-jazzy-rosgraph-msgs"],
+        "ros": [
+            "ros-jazzy-rclpy",
+            "ros-jazzy-rmw-fastrtps-cpp",
+            "ros-jazzy-common-interfaces",
+            "ros-jazzy-rosgraph-msgs",
+        ],
         "test": ["pytest", "mcap-ros2-support"],
     },
     zip_safe=True,

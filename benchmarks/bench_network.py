@@ -66,18 +66,37 @@ def _kill_all(procs) -> None:
 # ----------------------------------------------------------------------- drive network
 def per_node(files, domain: int, executor: str, timeout: float = 120.0) -> float:
     scen, fast = files
-    args = ["--ros-args", "--params-file", str(fast), "-p", f"scenario:={scen}",
-            "-p", "mode:=sensorless"]
+    args = [
+        "--ros-args",
+        "--params-file",
+        str(fast),
+        "-p",
+        f"scenario:={scen}",
+        "-p",
+        "mode:=sensorless",
+    ]
     env = _env(domain)
     tmp = Path(scen).parent
     procs = []
     try:
         for name in NODES:
             err = open(tmp / f"{name}.err", "w")
-            procs.append(subprocess.Popen(
-                [sys.executable, "-m", f"imdrive_ros.nodes.{name}", "--executor", executor,
-                 *args], env=env, stdout=subprocess.DEVNULL, stderr=err,
-                start_new_session=True))
+            procs.append(
+                subprocess.Popen(
+                    [
+                        sys.executable,
+                        "-m",
+                        f"imdrive_ros.nodes.{name}",
+                        "--executor",
+                        executor,
+                        *args,
+                    ],
+                    env=env,
+                    stdout=subprocess.DEVNULL,
+                    stderr=err,
+                    start_new_session=True,
+                )
+            )
         t_end = time.monotonic() + timeout
         while time.monotonic() < t_end and any(p.poll() is None for p in procs):
             time.sleep(0.05)
@@ -99,9 +118,20 @@ def one_process(files, domain: int, executor: str) -> float:
     scen, fast = files
     use_dds_profile()
     ctx = rclpy.Context()
-    rclpy.init(args=["bench", "--ros-args", "--params-file", str(fast), "-p",
-                     f"scenario:={scen}", "-p", "mode:=sensorless"], context=ctx,
-               domain_id=domain)
+    rclpy.init(
+        args=[
+            "bench",
+            "--ros-args",
+            "--params-file",
+            str(fast),
+            "-p",
+            f"scenario:={scen}",
+            "-p",
+            "mode:=sensorless",
+        ],
+        context=ctx,
+        domain_id=domain,
+    )
     nodes = []
     try:
         nodes = [cls(context=ctx) for cls in NODE_CLASSES]
@@ -125,7 +155,7 @@ def offline(files) -> tuple[float, int]:
     scen, fast = files
     p = load_params(fast)
     sc = load_scenario(scen, n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
-    simulate(p, sc, sensored=False)                  # warm-up
+    simulate(p, sc, sensored=False)  # warm-up
     r = min((simulate(p, sc, sensored=False) for _ in range(3)), key=lambda r: r.wall_s)
     return r.n / r.wall_s, r.n
 
@@ -145,10 +175,10 @@ class RingMember:
         self.i, self.laps = i, laps
         self.node = Node(f"ring_{i}", context=context)
         qos = lockstep_qos()
-        self.pub = self.node.create_publisher(Vector3Stamped, f"/bench_ring/m{(i + 1) % RING}",
-                                              qos)
-        self.sub = self.node.create_subscription(Vector3Stamped, f"/bench_ring/m{i}",
-                                                 self._on_msg, qos, raw=True)
+        self.pub = self.node.create_publisher(Vector3Stamped, f"/bench_ring/m{(i + 1) % RING}", qos)
+        self.sub = self.node.create_subscription(
+            Vector3Stamped, f"/bench_ring/m{i}", self._on_msg, qos, raw=True
+        )
         self.publish = getattr(self.pub.handle, "publish_raw", None) or self.pub.publish
         self.held: list = []
         self.done = False
@@ -188,6 +218,7 @@ class RingMember:
     def _wake(self) -> None:
         if self.wake is not None and not self.wake.done() and self.done:
             self.wake.set_result(True)
+
     def matched(self) -> bool:
         return self.pub.get_subscription_count() >= 1 and self.sub.get_publisher_count() >= 1
 
@@ -213,7 +244,7 @@ def _spin_ring(members, ex, wall: float = 60.0, leader: bool = True) -> None:
     for m in members:
         m.wake = wake
     while time.monotonic() < t_limit and not all(m.done for m in members):
-        if wake.done():                   # a member is done: wait for the others
+        if wake.done():  # a member is done: wait for the others
             wake = Future()
             for m in members:
                 m.wake = None if m.done else wake
@@ -222,7 +253,7 @@ def _spin_ring(members, ex, wall: float = 60.0, leader: bool = True) -> None:
             m.poll()
         if not started and all(m.matched() for m in members):
             t_matched = t_matched or time.monotonic()
-            if time.monotonic() - t_matched > 0.5:     # let the other side match as well
+            if time.monotonic() - t_matched > 0.5:  # let the other side match as well
                 next(m for m in members if m.i == 0).start()
                 started = True
     if not all(m.done for m in members):
@@ -256,9 +287,16 @@ def ring_member_main(i: int, laps: int) -> int:
 
 def ring_processes(laps: int, domain: int) -> float:
     env = _env(domain)
-    procs = [subprocess.Popen([sys.executable, __file__, "--ring-member", str(i), "--laps",
-                               str(laps)], env=env, stdout=subprocess.PIPE, text=True,
-                              start_new_session=True) for i in range(RING)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, __file__, "--ring-member", str(i), "--laps", str(laps)],
+            env=env,
+            stdout=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
+        for i in range(RING)
+    ]
     try:
         out, _ = procs[0].communicate(timeout=90)
         for p in procs[1:]:
@@ -313,15 +351,26 @@ def main(argv=None) -> int:
         rows = []
         rate, n_off = offline(files)
         rows.append(("offline simulator (sim.simulate, best of 3)", rate))
-        rows.append((f"drive network, all {len(NODES)} nodes in one process ({a.executor})",
-                     one_process(files, a.domain_id, a.executor)))
-        rows.append((f"drive network, one process per node ({len(NODES)} processes, "
-                     f"{a.executor})", per_node(files, a.domain_id + 1, a.executor)))
-        rows.append((f"bare ring, {RING} nodes in one process",
-                     ring_one_process(n, a.domain_id + 2)))
+        rows.append(
+            (
+                f"drive network, all {len(NODES)} nodes in one process ({a.executor})",
+                one_process(files, a.domain_id, a.executor),
+            )
+        )
+        rows.append(
+            (
+                f"drive network, one process per node ({len(NODES)} processes, {a.executor})",
+                per_node(files, a.domain_id + 1, a.executor),
+            )
+        )
+        rows.append(
+            (f"bare ring, {RING} nodes in one process", ring_one_process(n, a.domain_id + 2))
+        )
         rows.append((f"bare ring, {RING} processes", ring_processes(n, a.domain_id + 3)))
-    print(f"lock-step steps/s, {n_off} samples per run (T_s = 100 us; ring: one lap of {RING} "
-          "messages = one step), measured in this run:")
+    print(
+        f"lock-step steps/s, {n_off} samples per run (T_s = 100 us; ring: one lap of {RING} "
+        "messages = one step), measured in this run:"
+    )
     w = max(len(r[0]) for r in rows)
     print(f"  {'what':<{w}}  {'steps/s':>9}  {'x real time':>11}")
     for name, rate in rows:

@@ -61,13 +61,22 @@ def main(argv=None) -> int:
             tmp = Path(tempfile.mkdtemp())
             bag = tmp / "S1"
             write_sim_bag(simulate(p, sc, sensored=False), bag)
-        topics = [T.PHASE_CURRENTS, T.VOLTAGE_COMMAND, T.PHASE_VOLTAGES, T.MOTOR_JOINT_STATE,
-                  T.MOTOR_ROTOR_FLUX, T.SPEED_REFERENCE, T.LOAD_TORQUE]
+        topics = [
+            T.PHASE_CURRENTS,
+            T.VOLTAGE_COMMAND,
+            T.PHASE_VOLTAGES,
+            T.MOTOR_JOINT_STATE,
+            T.MOTOR_ROTOR_FLUX,
+            T.SPEED_REFERENCE,
+            T.LOAD_TORQUE,
+        ]
         t_read, data = best(lambda: read_bag(bag, topics=topics), args.repeat)
         n = data.topics[T.PHASE_CURRENTS].count
         t_inp, inp = best(lambda: load_inputs(bag), args.repeat)
-        print(f"bag {bag}: {n} samples ({inp.duration:.2f} s recorded); numba kernels "
-              f"{'on' if JIT else 'off (IMDRIVE_NO_JIT or numba missing)'}")
+        print(
+            f"bag {bag}: {n} samples ({inp.duration:.2f} s recorded); numba kernels "
+            f"{'on' if JIT else 'off (IMDRIVE_NO_JIT or numba missing)'}"
+        )
         print(f"  {'plain read (read_bag)':<28} {n / t_read:>12,.0f} samples/s  ({t_read:.3f} s)")
         print(f"  {'inputs (read + match)':<28} {n / t_inp:>12,.0f} samples/s  ({t_inp:.3f} s)")
         ok = True
@@ -77,8 +86,10 @@ def main(argv=None) -> int:
             goal = GOALS[name]
             verdict = "ok" if sps >= goal else "BELOW GOAL"
             ok &= sps >= goal
-            print(f"  {name:<28} {sps:>12,.0f} samples/s  ({run['compute_s'] * 1e6 / run['samples']:.2f}"
-                  f" us/sample; goal >= {goal:,}: {verdict}; {sps * inp.params.drive.T_s:.1f}x real time)")
+            print(
+                f"  {name:<28} {sps:>12,.0f} samples/s  ({run['compute_s'] * 1e6 / run['samples']:.2f}"
+                f" us/sample; goal >= {goal:,}: {verdict}; {sps * inp.params.drive.T_s:.1f}x real time)"
+            )
         return 0 if ok else 1
     finally:
         if tmp is not None:

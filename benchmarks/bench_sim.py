@@ -41,8 +41,10 @@ def main() -> None:
     sim_s = best.t[-1]
     us = best.wall_s / best.n * 1e6
     print(f"numba kernel: {'on' if JIT else 'off (IMDRIVE_NO_JIT or numba missing)'}")
-    print(f"simulate S1 sensored: {best.n} samples, {sim_s:.1f} s simulated in {best.wall_s:.3f} s "
-          f"-> {sim_s / best.wall_s:.1f}x real time, {us:.2f} us/sample (incl. recording rows)")
+    print(
+        f"simulate S1 sensored: {best.n} samples, {sim_s:.1f} s simulated in {best.wall_s:.3f} s "
+        f"-> {sim_s / best.wall_s:.1f}x real time, {us:.2f} us/sample (incl. recording rows)"
+    )
 
     d = Drive(p, True)
     for _ in range(4000):
@@ -61,9 +63,13 @@ def main() -> None:
     for name, fn in blocks.items():
         print(f"  {name:<32} {per_call(fn):7.2f} us")
     print("baselines (same run):")
-    print(f"  {'bare machine.step, kernel':<32} {per_call(lambda: m.step(1 + 1j, 0.0, 1e-4)):7.2f} us")
-    print(f"  {'bare machine.step, CPython':<32} "
-          f"{per_call(lambda: m.step(1 + 1j, 0.0, 1e-4, kernel=rk4_machine_py)):7.2f} us")
+    print(
+        f"  {'bare machine.step, kernel':<32} {per_call(lambda: m.step(1 + 1j, 0.0, 1e-4)):7.2f} us"
+    )
+    print(
+        f"  {'bare machine.step, CPython':<32} "
+        f"{per_call(lambda: m.step(1 + 1j, 0.0, 1e-4, kernel=rk4_machine_py)):7.2f} us"
+    )
     print(f"  {'empty Python call':<32} {per_call(lambda: None):7.2f} us")
     tmp = Path(tempfile.mkdtemp())
     try:
@@ -72,8 +78,10 @@ def main() -> None:
         dt = time.perf_counter() - t0
         n = sum(counts.values())
         size = sum(f.stat().st_size for f in (tmp / "bag").iterdir())
-        print(f"bag write: {n} messages in {dt:.2f} s ({n / dt / 1e3:.0f} k msg/s), "
-              f"{size / 1e6:.1f} MB ({size / 1e6 / sim_s:.2f} MB per simulated second)")
+        print(
+            f"bag write: {n} messages in {dt:.2f} s ({n / dt / 1e3:.0f} k msg/s), "
+            f"{size / 1e6:.1f} MB ({size / 1e6 / sim_s:.2f} MB per simulated second)"
+        )
     finally:
         shutil.rmtree(tmp)
 

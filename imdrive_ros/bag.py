@@ -121,8 +121,9 @@ def cdr_vector3_stamped(t_ns: int, frame_id: str, x: float, y: float, z: float) 
     return s.pack(_ENC, sec, nsec, blob, x, y, z)
 
 
-def cdr_wrench_stamped(t_ns: int, frame_id: str, fx: float, fy: float, fz: float,
-                       tx: float, ty: float, tz: float) -> bytes:
+def cdr_wrench_stamped(
+    t_ns: int, frame_id: str, fx: float, fy: float, fz: float, tx: float, ty: float, tz: float
+) -> bytes:
     """geometry_msgs/msg/WrenchStamped (force xyz, torque xyz)."""
     s, blob = _header_layout(frame_id, 6)
     sec, nsec = divmod(t_ns, NS)
@@ -136,8 +137,7 @@ def cdr_wrench_torque_z(t_ns: int, frame_id: str, torque_z: float) -> bytes:
     return s.pack(_ENC, sec, nsec, blob, 0.0, 0.0, 0.0, 0.0, 0.0, torque_z)
 
 
-def cdr_joint_state(t_ns: int, name: str, position: float, velocity: float,
-                    effort: float) -> bytes:
+def cdr_joint_state(t_ns: int, name: str, position: float, velocity: float, effort: float) -> bytes:
     """sensor_msgs/msg/JointState of one joint ``name``, frame_id ""."""
     s, blob = _joint_layout("", name)
     sec, nsec = divmod(t_ns, NS)
@@ -164,19 +164,30 @@ def cdr_clock(t_ns: int) -> bytes:
     return _CLOCK.pack(_ENC, sec, nsec)
 
 
-def cdr_diagnostic_array(t_ns: int, name: str, level: int, message: str,
-                         values: dict[str, str], hardware_id: str = "") -> bytes:
+def cdr_diagnostic_array(
+    t_ns: int, name: str, level: int, message: str, values: dict[str, str], hardware_id: str = ""
+) -> bytes:
     """diagnostic_msgs/msg/DiagnosticArray with one status (rare: uses the typestore)."""
     ts = typestore()
     M = ts.types
     sec, nsec = divmod(t_ns, NS)
     msg = M["diagnostic_msgs/msg/DiagnosticArray"](
         header=M["std_msgs/msg/Header"](
-            stamp=M["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=""),
-        status=[M["diagnostic_msgs/msg/DiagnosticStatus"](
-            level=level, name=name, message=message, hardware_id=hardware_id,
-            values=[M["diagnostic_msgs/msg/KeyValue"](key=str(k), value=str(v))
-                    for k, v in values.items()])])
+            stamp=M["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=""
+        ),
+        status=[
+            M["diagnostic_msgs/msg/DiagnosticStatus"](
+                level=level,
+                name=name,
+                message=message,
+                hardware_id=hardware_id,
+                values=[
+                    M["diagnostic_msgs/msg/KeyValue"](key=str(k), value=str(v))
+                    for k, v in values.items()
+                ],
+            )
+        ],
+    )
     return bytes(ts.serialize_cdr(msg, T.DIAGNOSTIC_ARRAY))
 
 
@@ -244,8 +255,9 @@ class _LiteralDumper(yaml.SafeDumper):
 
 
 _LiteralDumper.add_representer(
-    str, lambda d, s: d.represent_scalar("tag:yaml.org,2002:str", s,
-                                         style="|" if "\n" in s else None))
+    str,
+    lambda d, s: d.represent_scalar("tag:yaml.org,2002:str", s, style="|" if "\n" in s else None),
+)
 
 
 class BagWriter:
@@ -257,17 +269,20 @@ class BagWriter:
     and ``metadata.yaml``, so a failed run keeps what it wrote.
     """
 
-    def __init__(self, path: str | os.PathLike, params_text: str,
-                 scenario_text: str | None = None):
+    def __init__(self, path: str | os.PathLike, params_text: str, scenario_text: str | None = None):
         from rosbags.rosbag2 import Writer, WriterError
         from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
 
         self.path = Path(path)
         if os.path.lexists(self.path):
-            raise FileExistsError(f"{self.path} already exists: refusing to overwrite a bag "
-                                  "(choose a new output path or remove the old one)")
+            raise FileExistsError(
+                f"{self.path} already exists: refusing to overwrite a bag "
+                "(choose a new output path or remove the old one)"
+            )
         if not isinstance(params_text, str):
-            raise TypeError(f"params_text must be a str (the parameter YAML), got {type(params_text)}")
+            raise TypeError(
+                f"params_text must be a str (the parameter YAML), got {type(params_text)}"
+            )
         texts = {"imdrive.params": params_text}
         if scenario_text is not None:
             if not isinstance(scenario_text, str):
@@ -285,8 +300,9 @@ class BagWriter:
         self._handles: dict = {}
         self.counts: dict[str, int] = {}
         tmp = self.path / "imdrive.yaml.tmp"
-        tmp.write_text(yaml.dump(texts, Dumper=_LiteralDumper, sort_keys=False,
-                                 allow_unicode=True), "utf8")
+        tmp.write_text(
+            yaml.dump(texts, Dumper=_LiteralDumper, sort_keys=False, allow_unicode=True), "utf8"
+        )
         os.replace(tmp, self.path / "imdrive.yaml")
 
     def add_topic(self, topic: str, msgtype: str | None = None, offered_qos_profiles=()):
@@ -300,11 +316,13 @@ class BagWriter:
         handle = self._handles.get(topic)
         if handle is not None:
             if handle.msgtype != msgtype:
-                raise ValueError(f"topic {topic!r} already added with type {handle.msgtype}, "
-                                 f"not {msgtype}")
+                raise ValueError(
+                    f"topic {topic!r} already added with type {handle.msgtype}, not {msgtype}"
+                )
             return handle
-        handle = self._writer.add_connection(topic, msgtype, typestore=typestore(),
-                                             offered_qos_profiles=list(offered_qos_profiles))
+        handle = self._writer.add_connection(
+            topic, msgtype, typestore=typestore(), offered_qos_profiles=list(offered_qos_profiles)
+        )
         self._handles[topic] = handle
         self.counts[topic] = 0
         return handle
@@ -367,8 +385,10 @@ class BagData:
 _DECODERS = {
     T.VECTOR3_STAMPED: (uncdr_vector3_stamped, ("x", "y", "z")),
     T.JOINT_STATE: (uncdr_joint_state, ("position", "velocity", "effort")),
-    T.WRENCH_STAMPED: (uncdr_wrench_stamped_all, ("force_x", "force_y", "force_z",
-                                                  "torque_x", "torque_y", "torque_z")),
+    T.WRENCH_STAMPED: (
+        uncdr_wrench_stamped_all,
+        ("force_x", "force_y", "force_z", "torque_x", "torque_y", "torque_z"),
+    ),
 }
 
 
@@ -388,7 +408,8 @@ def _decoder_for(schema) -> tuple:
     lines = [ln.split("#")[0].split() for ln in schema.data.decode(errors="replace").splitlines()]
     first = next((ln for ln in lines if ln), None)
     if schema.name == T.CLOCK_TYPE or (
-            first and first[0] in ("std_msgs/Header", "Header", "std_msgs/msg/Header")):
+        first and first[0] in ("std_msgs/Header", "Header", "std_msgs/msg/Header")
+    ):
         return _stamp_only, ()
     return None, ()
 
@@ -404,20 +425,27 @@ def read_bag(path: str | os.PathLike, topics=None) -> BagData:
 
     path = Path(path)
     meta_path = path / "metadata.yaml"
-    files = sorted(glob.glob(os.path.join(glob.escape(str(path)), "*.mcap"))) if path.is_dir() else []
+    files = (
+        sorted(glob.glob(os.path.join(glob.escape(str(path)), "*.mcap"))) if path.is_dir() else []
+    )
     if not path.is_dir() or (not files and not meta_path.is_file()):
         raise BagError(f"{path}: not a rosbag2 folder (no metadata.yaml and no .mcap file)")
     if not meta_path.is_file():
-        raise BagError(f"{path}: no metadata.yaml (the recorder was probably killed before it "
-                       f"closed the bag); recover it with `imdrive bag reindex {path}`")
+        raise BagError(
+            f"{path}: no metadata.yaml (the recorder was probably killed before it "
+            f"closed the bag); recover it with `imdrive bag reindex {path}`"
+        )
     if not files:
-        raise BagError(f"{path}: metadata.yaml but no .mcap file (a non-MCAP storage, or the "
-                       "data files were moved)")
+        raise BagError(
+            f"{path}: metadata.yaml but no .mcap file (a non-MCAP storage, or the "
+            "data files were moved)"
+        )
     try:
         info = yaml.safe_load(meta_path.read_text("utf8"))["rosbag2_bagfile_information"]
     except Exception as exc:
-        raise BagError(f"{meta_path}: unreadable rosbag2 metadata ({exc}); "
-                       f"try `imdrive bag reindex {path}`") from None
+        raise BagError(
+            f"{meta_path}: unreadable rosbag2 metadata ({exc}); try `imdrive bag reindex {path}`"
+        ) from None
     params, scenario = _texts_from(info.get("custom_data"))
     if params is None and (path / "imdrive.yaml").is_file():
         try:
@@ -434,29 +462,31 @@ def read_bag(path: str | os.PathLike, topics=None) -> BagData:
             with open(f, "rb") as fh:
                 reader = make_reader(fh, validate_crcs=True)
                 summary = reader.get_summary()
-                for ch in (summary.channels.values() if summary else ()):
+                for ch in summary.channels.values() if summary else ():
                     if want is None or ch.topic in want:  # topics without messages too
                         sch = summary.schemas.get(ch.schema_id)
                         acc.setdefault(ch.topic, (sch.name if sch else "", [], []))
-                for schema, channel, msg in reader.iter_messages(topics=want,
-                                                                 log_time_order=False):
+                for schema, channel, msg in reader.iter_messages(topics=want, log_time_order=False):
                     dec = decoders.get(channel.id)
                     if dec is None:
                         msgtype = schema.name if schema else ""
                         dec = decoders[channel.id] = (*_decoder_for(schema), msgtype)
                         entry = acc.setdefault(channel.topic, (msgtype, [], []))
                         if entry[0] != msgtype:
-                            raise BagError(f"{f}: topic {channel.topic} has type {msgtype} "
-                                           f"and {entry[0]}")
+                            raise BagError(
+                                f"{f}: topic {channel.topic} has type {msgtype} and {entry[0]}"
+                            )
                     rows, logs = acc[channel.topic][1:]
                     logs.append(msg.log_time)
                     if dec[0] is not None:
                         try:
                             rows.append(dec[0](msg.data))
                         except (struct.error, ValueError, IndexError) as exc:
-                            raise BagError(f"{f}: message on {channel.topic} at log time "
-                                           f"{msg.log_time} is not a valid {dec[2]} CDR "
-                                           f"payload ({exc})") from None
+                            raise BagError(
+                                f"{f}: message on {channel.topic} at log time "
+                                f"{msg.log_time} is not a valid {dec[2]} CDR "
+                                f"payload ({exc})"
+                            ) from None
                 if params is None:
                     for rec in reader.iter_metadata():
                         if rec.name == "imdrive":
@@ -466,8 +496,10 @@ def read_bag(path: str | os.PathLike, topics=None) -> BagData:
             raise
         except Exception as exc:
             why = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-            raise BagError(f"{f}: truncated or corrupted MCAP file ({why}); try "
-                           f"`imdrive bag reindex {path}` to recover the complete chunks") from None
+            raise BagError(
+                f"{f}: truncated or corrupted MCAP file ({why}); try "
+                f"`imdrive bag reindex {path}` to recover the complete chunks"
+            ) from None
 
     out: dict[str, TopicData] = {}
     for topic, (msgtype, rows, logs) in acc.items():

@@ -35,9 +35,13 @@ from .bag import BagError, typestore
 MAGIC = b"\x89MCAP0\r\n"
 _HDR = struct.Struct("<BQ")
 OP_FOOTER = 0x02
-ROSBAGS_CHUNK = 2**20   # the rosbags writer closes a chunk above this many uncompressed bytes
-_TEXT_KEYS = {"imdrive.params": "imdrive.params", "params": "imdrive.params",
-              "imdrive.scenario": "imdrive.scenario", "scenario": "imdrive.scenario"}
+ROSBAGS_CHUNK = 2**20  # the rosbags writer closes a chunk above this many uncompressed bytes
+_TEXT_KEYS = {
+    "imdrive.params": "imdrive.params",
+    "params": "imdrive.params",
+    "imdrive.scenario": "imdrive.scenario",
+    "scenario": "imdrive.scenario",
+}
 
 
 class _Limited:
@@ -147,11 +151,18 @@ def _recover(path: Path, tmp: Path, texts: dict[str, str]) -> dict:
     from mcap.writer import CompressionType, Writer
 
     size = path.stat().st_size
-    info = {"path": path.name, "state": "recovered", "size": size, "chunks": 0,
-            "corrupt_chunks": 0, "unknown_channel_messages": 0, "stop": None}
+    info = {
+        "path": path.name,
+        "state": "recovered",
+        "size": size,
+        "chunks": 0,
+        "corrupt_chunks": 0,
+        "unknown_channel_messages": 0,
+        "stop": None,
+    }
     st = _FileStats(path.name)
-    schemas, channels = {}, {}          # original id -> record
-    out_schema, out_channel = {}, {}    # original id -> new id
+    schemas, channels = {}, {}  # original id -> record
+    out_schema, out_channel = {}, {}  # original id -> new id
     metadata: dict[str, dict] = {}
     with open(path, "rb") as fh:
         head = fh.read(len(MAGIC))
@@ -180,9 +191,11 @@ def _recover(path: Path, tmp: Path, texts: dict[str, str]) -> dict:
                         if sid is None:
                             s = schemas[ch.schema_id]
                             sid = out_schema[ch.schema_id] = w.register_schema(
-                                s.name, s.encoding, s.data)
+                                s.name, s.encoding, s.data
+                            )
                     new = out_channel[cid] = w.register_channel(
-                        ch.topic, ch.message_encoding, sid, dict(ch.metadata))
+                        ch.topic, ch.message_encoding, sid, dict(ch.metadata)
+                    )
                 return new
 
             def take(rec) -> None:
@@ -213,7 +226,8 @@ def _recover(path: Path, tmp: Path, texts: dict[str, str]) -> dict:
                                 info["corrupt_chunks"] += 1
                                 info.setdefault("corrupt", []).append(
                                     f"chunk {rec.message_start_time}..{rec.message_end_time} ns: "
-                                    f"{type(exc).__name__}")
+                                    f"{type(exc).__name__}"
+                                )
                                 continue
                             info["chunks"] += 1
                             for r in inner:
@@ -230,8 +244,13 @@ def _recover(path: Path, tmp: Path, texts: dict[str, str]) -> dict:
                     info["stop"] = f"unreadable record ({type(exc).__name__}: {exc})"
             w.finish()
     info.update(footer=footer, messages=st.count, start_ns=st.t_min, end_ns=st.t_max)
-    return {"info": info, "stats": st, "schemas": schemas, "channels": channels,
-            "metadata": metadata}
+    return {
+        "info": info,
+        "stats": st,
+        "schemas": schemas,
+        "channels": channels,
+        "metadata": metadata,
+    }
 
 
 def _read_complete(path: Path, summary, meta) -> dict:
@@ -241,11 +260,23 @@ def _read_complete(path: Path, summary, meta) -> dict:
     st.per_channel = dict(s.channel_message_counts)
     if s.message_count:
         st.t_min, st.t_max = s.message_start_time, s.message_end_time
-    info = {"path": path.name, "state": "complete", "size": path.stat().st_size,
-            "chunks": len(summary.chunk_indexes), "messages": st.count,
-            "start_ns": st.t_min, "end_ns": st.t_max, "tail_bytes_lost": 0}
-    return {"info": info, "stats": st, "schemas": summary.schemas,
-            "channels": summary.channels, "metadata": meta}
+    info = {
+        "path": path.name,
+        "state": "complete",
+        "size": path.stat().st_size,
+        "chunks": len(summary.chunk_indexes),
+        "messages": st.count,
+        "start_ns": st.t_min,
+        "end_ns": st.t_max,
+        "tail_bytes_lost": 0,
+    }
+    return {
+        "info": info,
+        "stats": st,
+        "schemas": summary.schemas,
+        "channels": summary.channels,
+        "metadata": meta,
+    }
 
 
 def _load_yaml(path: Path):
@@ -299,7 +330,7 @@ def reindex(bag_dir: str | os.PathLike) -> dict:
             tmp.unlink(missing_ok=True)
             raise
         orig = _free_name(f.with_name(f.name + ".orig"))
-        os.rename(f, orig)          # keep the original, then put the readable copy in place
+        os.rename(f, orig)  # keep the original, then put the readable copy in place
         os.replace(tmp, f)
         res["info"]["original"] = orig.name
         results.append(res)
@@ -345,11 +376,14 @@ def reindex(bag_dir: str | os.PathLike) -> dict:
                 digest = old.get("type_description_hash") if old.get("type") == msgtype else None
                 entry = topics[key] = {
                     "topic_metadata": {
-                        "name": ch.topic, "type": msgtype,
+                        "name": ch.topic,
+                        "type": msgtype,
                         "serialization_format": ch.message_encoding or "cdr",
                         "offered_qos_profiles": _qos_list(ch),
-                        "type_description_hash": digest or _type_hash(msgtype, sch)},
-                    "message_count": 0}
+                        "type_description_hash": digest or _type_hash(msgtype, sch),
+                    },
+                    "message_count": 0,
+                }
             entry["message_count"] += r["stats"].per_channel.get(cid, 0)
 
     stats = [r["stats"] for r in results]
@@ -367,15 +401,21 @@ def reindex(bag_dir: str | os.PathLike) -> dict:
         "topics_with_message_count": list(topics.values()),
         "compression_format": "",
         "compression_mode": "",
-        "files": [{"path": s.name,
-                   "starting_time": {"nanoseconds_since_epoch": s.t_min or 0},
-                   "duration": {"nanoseconds": (s.t_max - s.t_min) if s.count else 0},
-                   "message_count": s.count} for s in stats],
+        "files": [
+            {
+                "path": s.name,
+                "starting_time": {"nanoseconds_since_epoch": s.t_min or 0},
+                "duration": {"nanoseconds": (s.t_max - s.t_min) if s.count else 0},
+                "message_count": s.count,
+            }
+            for s in stats
+        ],
         "custom_data": custom or None,
         "ros_distro": (old_info or {}).get("ros_distro") or "jazzy",
     }
-    text = yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False,
-                          allow_unicode=True, width=1000)
+    text = yaml.safe_dump(
+        {"rosbag2_bagfile_information": info}, sort_keys=False, allow_unicode=True, width=1000
+    )
     backup = None
     if meta_path.is_file():
         if meta_path.read_text("utf8", errors="replace") == text:
@@ -397,27 +437,34 @@ def reindex(bag_dir: str | os.PathLike) -> dict:
             f"{i['path']}: no summary (the writer did not close it: killed?). Recovered "
             f"{i['messages']} messages from {i['chunks']} complete chunks; kept the original "
             f"as {i['original']}. Lost: the chunk that was open when the writer stopped (up "
-            f"to ~1 MiB uncompressed of the newest messages, after {last}), never written")
+            f"to ~1 MiB uncompressed of the newest messages, after {last}), never written"
+        )
         if i["tail_bytes_lost"]:
-            notes.append(f"{i['path']}: {i['tail_bytes_lost']} bytes at the end are an "
-                         "incomplete record (index records or a half-written chunk), dropped")
+            notes.append(
+                f"{i['path']}: {i['tail_bytes_lost']} bytes at the end are an "
+                "incomplete record (index records or a half-written chunk), dropped"
+            )
         if i.get("corrupt_chunks"):
-            notes.append(f"{i['path']}: {i['corrupt_chunks']} corrupt chunks skipped: "
-                         + "; ".join(i.get("corrupt", [])))
+            notes.append(
+                f"{i['path']}: {i['corrupt_chunks']} corrupt chunks skipped: "
+                + "; ".join(i.get("corrupt", []))
+            )
         if i.get("unknown_channel_messages"):
-            notes.append(f"{i['path']}: {i['unknown_channel_messages']} messages of unknown "
-                         "channels dropped")
+            notes.append(
+                f"{i['path']}: {i['unknown_channel_messages']} messages of unknown channels dropped"
+            )
         if i.get("stop"):
             notes.append(f"{i['path']}: stopped reading: {i['stop']}")
     missing = [k for k in ("imdrive.params", "imdrive.scenario") if k not in custom]
     if missing:
-        notes.append(f"custom_data has no {', '.join(missing)} (no imdrive.yaml, no MCAP "
-                     "metadata record, no old metadata.yaml with them)")
+        notes.append(
+            f"custom_data has no {', '.join(missing)} (no imdrive.yaml, no MCAP "
+            "metadata record, no old metadata.yaml with them)"
+        )
     return {
         "bag": str(bag),
         "files": [r["info"] for r in results],
-        "topics": {k[0]: {"type": k[1], "count": v["message_count"]}
-                   for k, v in topics.items()},
+        "topics": {k[0]: {"type": k[1], "count": v["message_count"]} for k, v in topics.items()},
         "message_count": total,
         "start_ns": start,
         "duration_ns": info["duration"]["nanoseconds"],
@@ -433,13 +480,18 @@ def format_reindex(res: dict) -> str:
     lines = [f"bag: {res['bag']}"]
     for i in res["files"]:
         if i["state"] == "complete":
-            lines.append(f"  {i['path']}: complete ({i['messages']} messages, "
-                         f"{i['chunks']} chunks)")
+            lines.append(
+                f"  {i['path']}: complete ({i['messages']} messages, {i['chunks']} chunks)"
+            )
         else:
-            lines.append(f"  {i['path']}: RECOVERED {i['messages']} messages from "
-                         f"{i['chunks']} complete chunks (original kept as {i['original']})")
-    lines.append(f"messages: {res['message_count']}  start {res['start_ns'] * 1e-9:.6f} s  "
-                 f"duration {res['duration_ns'] * 1e-9:.6f} s")
+            lines.append(
+                f"  {i['path']}: RECOVERED {i['messages']} messages from "
+                f"{i['chunks']} complete chunks (original kept as {i['original']})"
+            )
+    lines.append(
+        f"messages: {res['message_count']}  start {res['start_ns'] * 1e-9:.6f} s  "
+        f"duration {res['duration_ns'] * 1e-9:.6f} s"
+    )
     for name, t in res["topics"].items():
         lines.append(f"  {name:<32} {t['type']:<36} {t['count']:>8}")
     lines.append("custom_data: " + (", ".join(res["custom_data_keys"]) or "(none)"))

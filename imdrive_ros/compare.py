@@ -59,10 +59,15 @@ import numpy as np
 from . import topics as T
 
 OBSERVERS = ("asmo", "mras", "luenberger", "ekf", "smo")
-LABELS = {"asmo": "ASMO (§3)", "mras": "MRAS (Schauder)", "luenberger": "Luenberger (Kubota, mod.)",
-          "ekf": "EKF", "smo": "textbook SMO"}
+LABELS = {
+    "asmo": "ASMO (§3)",
+    "mras": "MRAS (Schauder)",
+    "luenberger": "Luenberger (Kubota, mod.)",
+    "ekf": "EKF",
+    "smo": "textbook SMO",
+}
 RPM = 30.0 / math.pi
-PROGRESS_AFTER_S = 3.0   # bags longer than this (recorded time) get a progress bar
+PROGRESS_AFTER_S = 3.0  # bags longer than this (recorded time) get a progress bar
 _CHUNK = 8192
 
 _TWO_THIRDS = 2.0 / 3.0
@@ -82,16 +87,16 @@ class BagInputs:
     path: Path
     name: str
     params: object
-    t_ns: np.ndarray                 # stamps of the current samples
-    t: np.ndarray                    # s from the first current sample
+    t_ns: np.ndarray  # stamps of the current samples
+    t: np.ndarray  # s from the first current sample
     i_ab: np.ndarray
     v_ab: np.ndarray
     voltage_topic: str
-    w_m: np.ndarray | None           # ground truth (mechanical rad/s) or None
-    psi_abs: np.ndarray | None       # true |psi_r| or None
+    w_m: np.ndarray | None  # ground truth (mechanical rad/s) or None
+    psi_abs: np.ndarray | None  # true |psi_r| or None
     windows: list[tuple[str, float, float]]
     windows_source: str
-    R_r_true: np.ndarray | None      # plant R_r per sample (from the scenario) or None
+    R_r_true: np.ndarray | None  # plant R_r per sample (from the scenario) or None
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -126,8 +131,18 @@ def parse_windows(text: str | None) -> list[tuple[str, float, float]] | None:
     return out
 
 
-REQUIRED_PARAMS = ("motor.R_s", "motor.R_r", "motor.L_s", "motor.L_r", "motor.L_m", "motor.n_p",
-                   "motor.J", "motor.B", "drive.T_s", "inverter.V_dc")
+REQUIRED_PARAMS = (
+    "motor.R_s",
+    "motor.R_r",
+    "motor.L_s",
+    "motor.L_r",
+    "motor.L_m",
+    "motor.n_p",
+    "motor.J",
+    "motor.B",
+    "drive.T_s",
+    "inverter.V_dc",
+)
 
 
 def _bag_params(params_text: str | None, params_files, notes: list[str]):
@@ -144,18 +159,24 @@ def _bag_params(params_text: str | None, params_files, notes: list[str]):
         given |= set(read_params_file(f))
     missing = [k for k in REQUIRED_PARAMS if k not in given]
     if missing:
-        where = ("the bag has no imdrive.params (metadata.yaml custom_data, the MCAP metadata "
-                 "record 'imdrive' or imdrive.yaml)" if not params_text else
-                 "imdrive.params lacks " + ", ".join(missing))
-        raise ParameterError(f"{where}: the observers need the motor data "
-                             f"({', '.join(missing)}); give them with --params FILE")
+        where = (
+            "the bag has no imdrive.params (metadata.yaml custom_data, the MCAP metadata "
+            "record 'imdrive' or imdrive.yaml)"
+            if not params_text
+            else "imdrive.params lacks " + ", ".join(missing)
+        )
+        raise ParameterError(
+            f"{where}: the observers need the motor data "
+            f"({', '.join(missing)}); give them with --params FILE"
+        )
     if not params_text:
         notes.append("no imdrive.params in the bag: motor data from --params, the rest defaults")
     return load_params(flat, *params_files)
 
 
-def clean_stamps(t_ns: np.ndarray, values: np.ndarray, what: str, T_s_ns: int | None,
-                 notes: list[str]) -> np.ndarray:
+def clean_stamps(
+    t_ns: np.ndarray, values: np.ndarray, what: str, T_s_ns: int | None, notes: list[str]
+) -> np.ndarray:
     """Indices (into the arrays in bag order) of the samples to use, in stamp order.
 
     Sorts by stamp (out-of-order messages counted in ``notes``), drops exact duplicates
@@ -172,15 +193,19 @@ def clean_stamps(t_ns: np.ndarray, values: np.ndarray, what: str, T_s_ns: int | 
     dup = np.flatnonzero(st[1:] == st[:-1]) + 1 if n > 1 else np.zeros(0, np.int64)
     if dup.size:
         vals = values[order]
-        differ = np.flatnonzero(np.any(vals[dup] != vals[dup - 1], axis=-1)
-                                if vals.ndim > 1 else vals[dup] != vals[dup - 1])
+        differ = np.flatnonzero(
+            np.any(vals[dup] != vals[dup - 1], axis=-1)
+            if vals.ndim > 1
+            else vals[dup] != vals[dup - 1]
+        )
         if differ.size:
             j = dup[differ[0]]
-            raise CompareError(f"{what}: {differ.size} duplicated stamp(s) with different "
-                               f"values, first at stamp {int(st[j])} ns ({vals[j - 1].tolist()} "
-                               f"and {vals[j].tolist()}): cannot tell which is the measurement")
-        notes.append(f"{what}: {dup.size} duplicated message(s) (same stamp, same values) "
-                     "dropped")
+            raise CompareError(
+                f"{what}: {differ.size} duplicated stamp(s) with different "
+                f"values, first at stamp {int(st[j])} ns ({vals[j - 1].tolist()} "
+                f"and {vals[j].tolist()}): cannot tell which is the measurement"
+            )
+        notes.append(f"{what}: {dup.size} duplicated message(s) (same stamp, same values) dropped")
         keep = np.ones(n, bool)
         keep[dup] = False
         order, st = order[keep], st[keep]
@@ -188,25 +213,31 @@ def clean_stamps(t_ns: np.ndarray, values: np.ndarray, what: str, T_s_ns: int | 
         d = np.diff(st)
         med = float(np.median(d))
         if abs(med - T_s_ns) > 0.01 * T_s_ns:
-            raise CompareError(f"{what}: the stamps are {med * 1e-9:.6g} s apart (median) but "
-                               f"drive.T_s = {T_s_ns * 1e-9:.6g} s: the observers integrate "
-                               "with drive.T_s; give the bag's sample time with --params "
-                               f"(drive: {{T_s: {med * 1e-9:.6g}}})")
+            raise CompareError(
+                f"{what}: the stamps are {med * 1e-9:.6g} s apart (median) but "
+                f"drive.T_s = {T_s_ns * 1e-9:.6g} s: the observers integrate "
+                "with drive.T_s; give the bag's sample time with --params "
+                f"(drive: {{T_s: {med * 1e-9:.6g}}})"
+            )
         bad = np.flatnonzero((d > 1.5 * T_s_ns) | (d < 0.5 * T_s_ns))
         if bad.size:
             j = bad[0]
             kind = "gap" if d[j] > 1.5 * T_s_ns else "step shorter than T_s/2"
             miss = f", {int(round(d[j] / T_s_ns)) - 1} sample(s) missing" if kind == "gap" else ""
-            raise CompareError(f"{what}: {bad.size} irregular step(s); first a {kind} from "
-                               f"stamp {int(st[j])} ns to {int(st[j + 1])} ns ({d[j] * 1e-9:.6g} s"
-                               f" for drive.T_s = {T_s_ns * 1e-9:.6g} s{miss}, at t = "
-                               f"{(st[j] - st[0]) * 1e-9:.6g} s): refused, a filled-in sample "
-                               "would be a measurement nobody made (cut the bag with "
-                               "--window before the gap for replay)")
+            raise CompareError(
+                f"{what}: {bad.size} irregular step(s); first a {kind} from "
+                f"stamp {int(st[j])} ns to {int(st[j + 1])} ns ({d[j] * 1e-9:.6g} s"
+                f" for drive.T_s = {T_s_ns * 1e-9:.6g} s{miss}, at t = "
+                f"{(st[j] - st[0]) * 1e-9:.6g} s): refused, a filled-in sample "
+                "would be a measurement nobody made (cut the bag with "
+                "--window before the gap for replay)"
+            )
         off = int(np.count_nonzero(d != T_s_ns))
         if off:
-            notes.append(f"{what}: {off} step(s) differ from drive.T_s (max |error| "
-                         f"{int(np.max(np.abs(d - T_s_ns)))} ns): the observers use drive.T_s")
+            notes.append(
+                f"{what}: {off} step(s) differ from drive.T_s (max |error| "
+                f"{int(np.max(np.abs(d - T_s_ns)))} ns): the observers use drive.T_s"
+            )
     return order
 
 
@@ -277,8 +308,15 @@ def load_inputs(path, params_files=(), windows=None) -> BagInputs:
     from .core.scenario import parse_scenario
 
     path = Path(path)
-    want = [T.PHASE_CURRENTS, T.VOLTAGE_COMMAND, T.PHASE_VOLTAGES, T.MOTOR_JOINT_STATE,
-            T.MOTOR_ROTOR_FLUX, T.SPEED_REFERENCE, T.LOAD_TORQUE]
+    want = [
+        T.PHASE_CURRENTS,
+        T.VOLTAGE_COMMAND,
+        T.PHASE_VOLTAGES,
+        T.MOTOR_JOINT_STATE,
+        T.MOTOR_ROTOR_FLUX,
+        T.SPEED_REFERENCE,
+        T.LOAD_TORQUE,
+    ]
     try:
         data = read_bag(path, topics=want)
     except BagError as exc:
@@ -301,26 +339,38 @@ def load_inputs(path, params_files=(), windows=None) -> BagInputs:
     # voltage per estimator.voltage_source, else the other topic
     first = T.VOLTAGE_COMMAND if params.estimator.voltage_source == "command" else T.PHASE_VOLTAGES
     other = T.PHASE_VOLTAGES if first == T.VOLTAGE_COMMAND else T.VOLTAGE_COMMAND
-    vtopic = next((tp for tp in (first, other)
-                   if tp in data.topics and data.topics[tp].count), None)
+    vtopic = next(
+        (tp for tp in (first, other) if tp in data.topics and data.topics[tp].count), None
+    )
     if vtopic is None:
-        raise CompareError(f"{path}: neither {T.VOLTAGE_COMMAND} nor {T.PHASE_VOLTAGES} has "
-                           "messages: the observers need the voltage")
+        raise CompareError(
+            f"{path}: neither {T.VOLTAGE_COMMAND} nor {T.PHASE_VOLTAGES} has "
+            "messages: the observers need the voltage"
+        )
     if vtopic != first:
-        notes.append(f"estimator.voltage_source = {params.estimator.voltage_source} but the bag "
-                     f"has no {first}: used {vtopic}")
+        notes.append(
+            f"estimator.voltage_source = {params.estimator.voltage_source} but the bag "
+            f"has no {first}: used {vtopic}"
+        )
     vd = data.topics[vtopic]
     try:
-        vorder = clean_stamps(vd.t_ns, np.column_stack([vd.fields[k] for k in ("x", "y", "z")]),
-                              vtopic, None, notes)
+        vorder = clean_stamps(
+            vd.t_ns, np.column_stack([vd.fields[k] for k in ("x", "y", "z")]), vtopic, None, notes
+        )
     except CompareError as exc:
         raise CompareError(f"{path}: {exc}") from None
-    vd = dataclasses.replace(vd, t_ns=vd.t_ns[vorder], log_ns=vd.log_ns[vorder],
-                             fields={k: v[vorder] for k, v in vd.fields.items()})
+    vd = dataclasses.replace(
+        vd,
+        t_ns=vd.t_ns[vorder],
+        log_ns=vd.log_ns[vorder],
+        fields={k: v[vorder] for k, v in vd.fields.items()},
+    )
     (va, vb, vc), exact = _at_stamps(vd, ("x", "y", "z"), t_ns)
     if exact < t_ns.size:
-        notes.append(f"{vtopic}: {t_ns.size - exact} of {t_ns.size} current stamps without a "
-                     "voltage of the same stamp (held the last earlier one)")
+        notes.append(
+            f"{vtopic}: {t_ns.size - exact} of {t_ns.size} current stamps without a "
+            "voltage of the same stamp (held the last earlier one)"
+        )
     v_ab = clarke(va, vb, vc)
     t = (t_ns - t_ns[0]) * 1e-9
     w_m = psi_abs = None
@@ -336,8 +386,12 @@ def load_inputs(path, params_files=(), windows=None) -> BagInputs:
     scenario = None
     if data.scenario_text:
         try:
-            scenario = parse_scenario(data.scenario_text, n_rated_rpm=params.motor.n_rated,
-                                      T_rated=params.motor.T_rated, source="imdrive.scenario")
+            scenario = parse_scenario(
+                data.scenario_text,
+                n_rated_rpm=params.motor.n_rated,
+                T_rated=params.motor.T_rated,
+                source="imdrive.scenario",
+            )
         except ParameterError as exc:
             notes.append(f"imdrive.scenario not usable ({exc})")
     # plant R_r from the scenario (the bag's motor.* is the nominal model)
@@ -364,17 +418,23 @@ def load_inputs(path, params_files=(), windows=None) -> BagInputs:
         if sig:
             spans, src = _detect_windows(t, sig), "detected (speed reference / load torque hold)"
         elif w_m is not None:
-            spans, src = _detect_from_speed(t, w_m, params.motor.w_m_rated), "detected (true speed steady)"
+            spans, src = (
+                _detect_from_speed(t, w_m, params.motor.w_m_rated),
+                "detected (true speed steady)",
+            )
         else:
             spans, src = [], "none (no reference, no ground truth)"
         wins = []
         for a, b in spans:
             m = (t >= a) & (t <= b)
-            lvl = sig[0][m].mean() * RPM if sig else (w_m[m].mean() * RPM if w_m is not None else 0.0)
+            lvl = (
+                sig[0][m].mean() * RPM if sig else (w_m[m].mean() * RPM if w_m is not None else 0.0)
+            )
             wins.append((f"steady{len(wins) + 1}_{lvl:.0f}rpm", a, b))
     name = path.name or str(path)
-    return BagInputs(path, name, params, t_ns, t, i_ab, v_ab, vtopic, w_m, psi_abs, wins, src,
-                     R_r_true, notes)
+    return BagInputs(
+        path, name, params, t_ns, t, i_ab, v_ab, vtopic, w_m, psi_abs, wins, src, R_r_true, notes
+    )
 
 
 def observer_params(params, name: str):
@@ -391,7 +451,7 @@ def run_observer(name: str, inp: BagInputs, progress=None) -> dict:
     from .core.observers import make_estimator
 
     p = observer_params(inp.params, name)
-    warm = make_estimator(p)          # load the compiled kernels outside the timed loop
+    warm = make_estimator(p)  # load the compiled kernels outside the timed loop
     warm.correct(0j, math.nan)
     warm.predict(0j)
     obs = make_estimator(p)
@@ -424,22 +484,40 @@ def run_observer(name: str, inp: BagInputs, progress=None) -> dict:
     compute = time.perf_counter() - t0
     done = n if error is None else k
     if progress is not None and error is not None:
-        progress(n, n)          # close the bar
+        progress(n, n)  # close the bar
     varies = bool(np.isfinite(rr).any() and np.nanmax(rr) != np.nanmin(rr))
     estimates_rr = varies or (name == "asmo" and p.estimator.lambda_eta > 0.0)
-    return {"w_m": w, "psi_abs": psi, "R_r": rr, "gate": gate, "samples": done,
-            "compute_s": compute, "error": error, "estimates_R_r": estimates_rr}
+    return {
+        "w_m": w,
+        "psi_abs": psi,
+        "R_r": rr,
+        "gate": gate,
+        "samples": done,
+        "compute_s": compute,
+        "error": error,
+        "estimates_R_r": estimates_rr,
+    }
 
 
 def _speed_stats(err_rpm: np.ndarray) -> dict:
     e = err_rpm[np.isfinite(err_rpm)]
     diverged = e.size < err_rpm.size
     if e.size == 0:
-        return {"rmse_rpm": None, "mean_rpm": None, "mean_abs_rpm": None, "max_abs_rpm": None,
-                "n": 0, "nonfinite": int(err_rpm.size)}
-    out = {"rmse_rpm": float(np.sqrt(np.mean(e * e))), "mean_rpm": float(e.mean()),
-           "mean_abs_rpm": float(np.abs(e).mean()), "max_abs_rpm": float(np.abs(e).max()),
-           "n": int(e.size)}
+        return {
+            "rmse_rpm": None,
+            "mean_rpm": None,
+            "mean_abs_rpm": None,
+            "max_abs_rpm": None,
+            "n": 0,
+            "nonfinite": int(err_rpm.size),
+        }
+    out = {
+        "rmse_rpm": float(np.sqrt(np.mean(e * e))),
+        "mean_rpm": float(e.mean()),
+        "mean_abs_rpm": float(np.abs(e).mean()),
+        "max_abs_rpm": float(np.abs(e).max()),
+        "n": int(e.size),
+    }
     if diverged:
         out["nonfinite"] = int(err_rpm.size - e.size)
     return out
@@ -452,15 +530,22 @@ def _finite(x) -> float | None:
 def score(inp: BagInputs, name: str, run: dict) -> dict:
     """Metrics of one observer on one bag (JSON-ready; None where not defined)."""
     n = max(inp.n, 1)
-    out = {"observer": name, "label": LABELS.get(name, name), "samples": run["samples"],
-           "compute_s": run["compute_s"],
-           "us_per_sample": run["compute_s"] / max(run["samples"], 1) * 1e6,
-           "samples_per_s": run["samples"] / run["compute_s"] if run["compute_s"] > 0 else None,
-           "error": run["error"], "ground_truth": inp.w_m is not None}
+    out = {
+        "observer": name,
+        "label": LABELS.get(name, name),
+        "samples": run["samples"],
+        "compute_s": run["compute_s"],
+        "us_per_sample": run["compute_s"] / max(run["samples"], 1) * 1e6,
+        "samples_per_s": run["samples"] / run["compute_s"] if run["compute_s"] > 0 else None,
+        "error": run["error"],
+        "ground_truth": inp.w_m is not None,
+    }
     g = run["gate"]
     opened = np.flatnonzero(g)
-    out["gate"] = {"first_open_s": float(inp.t[opened[0]]) if opened.size else None,
-                   "open_fraction": float(np.count_nonzero(g) / n)}
+    out["gate"] = {
+        "first_open_s": float(inp.t[opened[0]]) if opened.size else None,
+        "open_fraction": float(np.count_nonzero(g) / n),
+    }
     w_hat = run["w_m"] * RPM
     wins = {}
     if inp.w_m is not None:
@@ -470,22 +555,29 @@ def score(inp: BagInputs, name: str, run: dict) -> dict:
             m = (inp.t >= t0) & (inp.t <= t1)
             wins[label] = {"t0": t0, "t1": t1, **_speed_stats(err[m])}
     else:
-        out["speed"] = {"note": f"no {T.MOTOR_JOINT_STATE} in the bag: no ground truth, speed "
-                        "error not scored", "mean_estimate_rpm": _finite(np.nanmean(w_hat))
-                        if np.isfinite(w_hat).any() else None}
+        out["speed"] = {
+            "note": f"no {T.MOTOR_JOINT_STATE} in the bag: no ground truth, speed error not scored",
+            "mean_estimate_rpm": _finite(np.nanmean(w_hat)) if np.isfinite(w_hat).any() else None,
+        }
         for label, t0, t1 in inp.windows:
             m = (inp.t >= t0) & (inp.t <= t1)
             ww = w_hat[m]
-            wins[label] = {"t0": t0, "t1": t1, "n": int(m.sum()),
-                           "mean_estimate_rpm": _finite(np.nanmean(ww)) if np.isfinite(ww).any() else None,
-                           "note": "no ground truth"}
+            wins[label] = {
+                "t0": t0,
+                "t1": t1,
+                "n": int(m.sum()),
+                "mean_estimate_rpm": _finite(np.nanmean(ww)) if np.isfinite(ww).any() else None,
+                "note": "no ground truth",
+            }
     out["windows"] = wins
     if inp.psi_abs is not None:
         m = (inp.psi_abs > 0.5 * inp.params.psi_r_nom) & np.isfinite(run["psi_abs"])
         if m.any():
             rel = (run["psi_abs"][m] / inp.psi_abs[m] - 1.0) * 100.0
-            out["flux"] = {"rms_mag_err_pct": float(np.sqrt(np.mean(rel * rel))),
-                           "max_abs_mag_err_pct": float(np.abs(rel).max())}
+            out["flux"] = {
+                "rms_mag_err_pct": float(np.sqrt(np.mean(rel * rel))),
+                "max_abs_mag_err_pct": float(np.abs(rel).max()),
+            }
     rr = run["R_r"]
     rinfo = {"estimated": run["estimates_R_r"]}
     fin = np.isfinite(rr)
@@ -494,9 +586,11 @@ def score(inp: BagInputs, name: str, run: dict) -> dict:
         rinfo["final_ohm"] = float(rr[last])
         if run["estimates_R_r"] and inp.R_r_true is not None:
             rel = (rr[fin] - inp.R_r_true[fin]) / inp.R_r_true[fin] * 100.0
-            rinfo.update(true_final_ohm=float(inp.R_r_true[last]),
-                         error_final_pct=float(rel[-1]),
-                         mean_abs_error_pct=float(np.abs(rel).mean()))
+            rinfo.update(
+                true_final_ohm=float(inp.R_r_true[last]),
+                error_final_pct=float(rel[-1]),
+                mean_abs_error_pct=float(np.abs(rel).mean()),
+            )
         elif run["estimates_R_r"]:
             rinfo["note"] = "true R_r unknown (no imdrive.scenario)"
     out["R_r"] = rinfo
@@ -508,13 +602,21 @@ def _fmt(x, spec=".2f") -> str:
 
 
 def markdown(results: dict) -> str:
-    lines = ["# Observer comparison", "",
-             "Speed error e = w_m_hat - w_m, mechanical rpm (estimate minus true). Observers run "
-             "offline from the core on each bag's recorded currents and voltages.", ""]
+    lines = [
+        "# Observer comparison",
+        "",
+        "Speed error e = w_m_hat - w_m, mechanical rpm (estimate minus true). Observers run "
+        "offline from the core on each bag's recorded currents and voltages.",
+        "",
+    ]
     for bag in results["bags"]:
-        lines += [f"## {bag['name']}", "",
-                  f"{bag['samples']} samples, {bag['duration_s']:.3f} s; voltage from "
-                  f"`{bag['voltage_topic']}`; windows: {bag['windows_source']}.", ""]
+        lines += [
+            f"## {bag['name']}",
+            "",
+            f"{bag['samples']} samples, {bag['duration_s']:.3f} s; voltage from "
+            f"`{bag['voltage_topic']}`; windows: {bag['windows_source']}.",
+            "",
+        ]
         for note in bag["notes"]:
             lines.append(f"- note: {note}")
         if bag["notes"]:
@@ -529,8 +631,13 @@ def markdown(results: dict) -> str:
             lines.append("|" + "---|" * len(head))
             for m in obs.values():
                 s = m["speed"]
-                row = [m["label"], _fmt(s["rmse_rpm"]), _fmt(s["mean_rpm"]),
-                       _fmt(s["mean_abs_rpm"]), _fmt(s["max_abs_rpm"])]
+                row = [
+                    m["label"],
+                    _fmt(s["rmse_rpm"]),
+                    _fmt(s["mean_rpm"]),
+                    _fmt(s["mean_abs_rpm"]),
+                    _fmt(s["max_abs_rpm"]),
+                ]
                 for w in wnames:
                     ws = m["windows"][w]
                     row.append(f"{_fmt(ws['mean_rpm'])} / {_fmt(ws['max_abs_rpm'])}")
@@ -540,22 +647,32 @@ def markdown(results: dict) -> str:
                 row.append("ok" if m["error"] is None else "FAILED: " + m["error"])
                 lines.append("| " + " | ".join(row) + " |")
         else:
-            lines.append(f"**No ground truth** (`{T.MOTOR_JOINT_STATE}` missing): speed error "
-                         "not scored; mean estimated speed per window shown.")
+            lines.append(
+                f"**No ground truth** (`{T.MOTOR_JOINT_STATE}` missing): speed error "
+                "not scored; mean estimated speed per window shown."
+            )
             lines.append("")
-            head = ["observer", "mean estimate (rpm)"] + [f"{w} (rpm)" for w in wnames] + [
-                "µs/sample", "status"]
+            head = (
+                ["observer", "mean estimate (rpm)"]
+                + [f"{w} (rpm)" for w in wnames]
+                + ["µs/sample", "status"]
+            )
             lines.append("| " + " | ".join(head) + " |")
             lines.append("|" + "---|" * len(head))
             for m in obs.values():
                 row = [m["label"], _fmt(m["speed"]["mean_estimate_rpm"], ".1f")]
                 row += [_fmt(m["windows"][w]["mean_estimate_rpm"], ".1f") for w in wnames]
-                row += [_fmt(m["us_per_sample"]), "ok" if m["error"] is None else "FAILED: " + m["error"]]
+                row += [
+                    _fmt(m["us_per_sample"]),
+                    "ok" if m["error"] is None else "FAILED: " + m["error"],
+                ]
                 lines.append("| " + " | ".join(row) + " |")
         lines += ["", f"![{bag['name']}]({bag['plot']})", ""]
-    lines.append("RMSE/mean/max in rpm over the whole bag and per window (mean / max abs); "
-                 "µs/sample = wall time of the offline loop per sample (correct + predict + "
-                 "storing the outputs).")
+    lines.append(
+        "RMSE/mean/max in rpm over the whole bag and per window (mean / max abs); "
+        "µs/sample = wall time of the offline loop per sample (correct + predict + "
+        "storing the outputs)."
+    )
     return "\n".join(lines) + "\n"
 
 
@@ -573,8 +690,9 @@ def plot_bag(inp: BagInputs, runs: dict, path: Path) -> None:
     for name, r in runs.items():
         ax[0].plot(t, r["w_m"][::step] * RPM, lw=1.0, label=LABELS.get(name, name))
         if inp.w_m is not None:
-            ax[1].plot(t, (r["w_m"][::step] - inp.w_m[::step]) * RPM, lw=0.8,
-                       label=LABELS.get(name, name))
+            ax[1].plot(
+                t, (r["w_m"][::step] - inp.w_m[::step]) * RPM, lw=0.8, label=LABELS.get(name, name)
+            )
         ax[2].plot(t, r["psi_abs"][::step], lw=0.8, label=LABELS.get(name, name))
         ax[3].plot(t, r["R_r"][::step], lw=0.8, label=LABELS.get(name, name))
     if inp.psi_abs is not None:
@@ -586,12 +704,18 @@ def plot_bag(inp: BagInputs, runs: dict, path: Path) -> None:
         ax[1].set_ylabel("w_m_hat - w_m, rpm")
         finite = [np.abs((r["w_m"] - inp.w_m) * RPM) for r in runs.values()]
         finite = np.concatenate([f[np.isfinite(f)] for f in finite]) if finite else np.array([])
-        if finite.size:   # zoom on the steady errors, not the divergences
+        if finite.size:  # zoom on the steady errors, not the divergences
             lim = max(float(np.percentile(finite, 99)) * 1.5, 1.0)
             ax[1].set_ylim(-lim, lim)
     else:
-        ax[1].text(0.5, 0.5, "no ground truth (/motor/joint_state missing)", ha="center",
-                   va="center", transform=ax[1].transAxes)
+        ax[1].text(
+            0.5,
+            0.5,
+            "no ground truth (/motor/joint_state missing)",
+            ha="center",
+            va="center",
+            transform=ax[1].transAxes,
+        )
     for a, t0, t1 in inp.windows:
         for x in ax:
             x.axvspan(t0, t1, color="0.9", zorder=0)
@@ -627,8 +751,15 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "bag"
 
 
-def compare(bags, out, observers=OBSERVERS, params_files=(), windows=None,
-            progress: bool | None = None, log=None) -> dict:
+def compare(
+    bags,
+    out,
+    observers=OBSERVERS,
+    params_files=(),
+    windows=None,
+    progress: bool | None = None,
+    log=None,
+) -> dict:
     """Run ``observers`` over each bag; write metrics.json, metrics.md and the PNGs into ``out``.
 
     Returns the results dict (what metrics.json holds). ``progress``: True/False forces
@@ -642,8 +773,11 @@ def compare(bags, out, observers=OBSERVERS, params_files=(), windows=None,
         raise ValueError(f"--observers {','.join(bad)}: unknown; choose from {','.join(OBSERVERS)}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    results = {"observers": list(observers), "params_files": [str(p) for p in params_files],
-               "bags": []}
+    results = {
+        "observers": list(observers),
+        "params_files": [str(p) for p in params_files],
+        "bags": [],
+    }
     used = set()
     for bag in bags:
         if log:
@@ -664,21 +798,37 @@ def compare(bags, out, observers=OBSERVERS, params_files=(), windows=None,
             if log:
                 m = per_obs[name]
                 s = m["speed"]
-                what = (f"RMSE {_fmt(s['rmse_rpm'])} rpm, max {_fmt(s['max_abs_rpm'])} rpm"
-                        if m["ground_truth"] else "no ground truth")
-                log(f"  {name:<10} {m['samples']} samples, {m['us_per_sample']:.2f} µs/sample, {what}"
-                    + ("" if m["error"] is None else f"  [{m['error']}]"))
+                what = (
+                    f"RMSE {_fmt(s['rmse_rpm'])} rpm, max {_fmt(s['max_abs_rpm'])} rpm"
+                    if m["ground_truth"]
+                    else "no ground truth"
+                )
+                log(
+                    f"  {name:<10} {m['samples']} samples, {m['us_per_sample']:.2f} µs/sample, {what}"
+                    + ("" if m["error"] is None else f"  [{m['error']}]")
+                )
         png = f"{stem}.png"
         plot_bag(inp, runs, out / png)
-        results["bags"].append({
-            "name": inp.name, "path": str(inp.path), "samples": inp.n, "duration_s": inp.duration,
-            "T_s": inp.params.drive.T_s, "voltage_topic": inp.voltage_topic,
-            "ground_truth": inp.w_m is not None, "true_flux": inp.psi_abs is not None,
-            "windows": [list(w) for w in inp.windows], "windows_source": inp.windows_source,
-            "notes": inp.notes, "plot": png, "observers": per_obs})
-    (out / "metrics.json").write_text(json.dumps(_json_clean(results), indent=2,
-                                                 allow_nan=False) + "\n",
-                                      encoding="utf-8")
+        results["bags"].append(
+            {
+                "name": inp.name,
+                "path": str(inp.path),
+                "samples": inp.n,
+                "duration_s": inp.duration,
+                "T_s": inp.params.drive.T_s,
+                "voltage_topic": inp.voltage_topic,
+                "ground_truth": inp.w_m is not None,
+                "true_flux": inp.psi_abs is not None,
+                "windows": [list(w) for w in inp.windows],
+                "windows_source": inp.windows_source,
+                "notes": inp.notes,
+                "plot": png,
+                "observers": per_obs,
+            }
+        )
+    (out / "metrics.json").write_text(
+        json.dumps(_json_clean(results), indent=2, allow_nan=False) + "\n", encoding="utf-8"
+    )
     (out / "metrics.md").write_text(markdown(results), encoding="utf-8")
     return results
 
@@ -689,33 +839,57 @@ def cmd_compare(args) -> int:
     try:
         wins = parse_windows(args.windows)
         obs = [o.strip() for o in args.observers.split(",") if o.strip()]
-        res = compare(args.bags, args.out, obs, args.params, wins,
-                      True if args.progress else None,
-                      log=lambda s: print(s, file=sys.stderr, flush=True))
+        res = compare(
+            args.bags,
+            args.out,
+            obs,
+            args.params,
+            wins,
+            True if args.progress else None,
+            log=lambda s: print(s, file=sys.stderr, flush=True),
+        )
     except (CompareError, ParameterError, ValueError) as exc:
         print(f"imdrive compare: {exc}", file=sys.stderr)
         return 2
     print(markdown(res))
-    print(f"written: {Path(args.out) / 'metrics.json'}, {Path(args.out) / 'metrics.md'} and "
-          f"{len(res['bags'])} PNG plot(s)")
+    print(
+        f"written: {Path(args.out) / 'metrics.json'}, {Path(args.out) / 'metrics.md'} and "
+        f"{len(res['bags'])} PNG plot(s)"
+    )
     return 0
 
 
 def add_compare_parser(subparsers) -> None:
     """Register ``imdrive compare`` on the CLI's subparsers."""
     c = subparsers.add_parser(
-        "compare", help="run the observers (ASMO and baselines) offline over bags and score them",
+        "compare",
+        help="run the observers (ASMO and baselines) offline over bags and score them",
         description="Feed each bag's recorded currents and voltages to the observers of the "
         "core (no ROS), score the speed estimates against /motor/joint_state and write "
-        "metrics.json, metrics.md and one PNG per bag into --out.")
+        "metrics.json, metrics.md and one PNG per bag into --out.",
+    )
     c.add_argument("bags", nargs="+", metavar="BAG", help="rosbag2 folder(s)")
-    c.add_argument("--observers", default=",".join(OBSERVERS),
-                   help=f"comma-separated subset of {','.join(OBSERVERS)} (default: all)")
-    c.add_argument("--params", action="append", default=[], metavar="FILE",
-                   help="params file overlaid on each bag's imdrive.params (repeatable)")
-    c.add_argument("--windows", metavar="LABEL:T0:T1,...",
-                   help="steady windows (s from the first sample) instead of the scenario's")
+    c.add_argument(
+        "--observers",
+        default=",".join(OBSERVERS),
+        help=f"comma-separated subset of {','.join(OBSERVERS)} (default: all)",
+    )
+    c.add_argument(
+        "--params",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="params file overlaid on each bag's imdrive.params (repeatable)",
+    )
+    c.add_argument(
+        "--windows",
+        metavar="LABEL:T0:T1,...",
+        help="steady windows (s from the first sample) instead of the scenario's",
+    )
     c.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
-    c.add_argument("--progress", action="store_true",
-                   help="show progress bars even when not a terminal or for short bags")
+    c.add_argument(
+        "--progress",
+        action="store_true",
+        help="show progress bars even when not a terminal or for short bags",
+    )
     c.set_defaults(func=cmd_compare)

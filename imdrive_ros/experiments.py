@@ -36,43 +36,64 @@ from .core.scenario import load_scenario, parse_scenario
 from .sim import SimResult, simulate
 from .summary import run_metrics
 
-RPM = 30.0 / math.pi            # rad/s -> rpm
-T_RELEASE = 0.3                 # s, speed reference released (design note §5.2)
+RPM = 30.0 / math.pi  # rad/s -> rpm
+T_RELEASE = 0.3  # s, speed reference released (design note §5.2)
 
 
 # ----------------------------------------------------------------------------- helpers
 
-def steady_timeline(speed_rpm: float, *, ramp_rpm_s: float = 2880.0, t_load_ramp: float = 0.1,
-                    t_settle: float = 0.8, t_window: float = 0.4) -> dict[str, float]:
+
+def steady_timeline(
+    speed_rpm: float,
+    *,
+    ramp_rpm_s: float = 2880.0,
+    t_load_ramp: float = 0.1,
+    t_settle: float = 0.8,
+    t_window: float = 0.4,
+) -> dict[str, float]:
     """Times (s) of one steady operating point: ramp end, load start/end, window."""
     t_ramp = T_RELEASE + abs(speed_rpm) / ramp_rpm_s
     t_load0 = t_ramp + 0.1
     t_load1 = t_load0 + t_load_ramp
     t0 = t_load1 + t_settle
-    return {"t_ramp_end": t_ramp, "t_load0": t_load0, "t_load1": t_load1,
-            "t0": t0, "t1": t0 + t_window}
+    return {
+        "t_ramp_end": t_ramp,
+        "t_load0": t_load0,
+        "t_load1": t_load1,
+        "t0": t0,
+        "t1": t0 + t_window,
+    }
 
 
 def _scenario(params: Params, name: str, t_end: float, speed_bp, load_bp, windows=()):
     """An in-memory scenario (rpm, N*m breakpoints), parsed and validated like a file."""
+
     def bps(pts):
         return "[" + ", ".join(f"[{float(t)!r}, {float(v)!r}]" for t, v in pts) + "]"
-    win = "".join(f"\n    - {{name: {n}, t0: {float(a)!r}, t1: {float(b)!r}}}"
-                  for n, a, b in windows)
-    text = (f"scenario:\n  name: {name}\n  t_end: {float(t_end)!r}\n"
-            f"  units: {{speed: rpm, torque: N*m}}\n"
-            f"  speed_reference: {bps(speed_bp)}\n  load_torque: {bps(load_bp)}\n"
-            f"  windows: {'[]' if not windows else ''}{win}\n")
+
+    win = "".join(
+        f"\n    - {{name: {n}, t0: {float(a)!r}, t1: {float(b)!r}}}" for n, a, b in windows
+    )
+    text = (
+        f"scenario:\n  name: {name}\n  t_end: {float(t_end)!r}\n"
+        f"  units: {{speed: rpm, torque: N*m}}\n"
+        f"  speed_reference: {bps(speed_bp)}\n  load_torque: {bps(load_bp)}\n"
+        f"  windows: {'[]' if not windows else ''}{win}\n"
+    )
     m = params.motor
     return parse_scenario(text, n_rated_rpm=m.n_rated, T_rated=m.T_rated, source=f"<{name}>")
 
 
 def _steady_scenario(params: Params, speed_rpm: float, load_Nm: float, **timing):
     tl = steady_timeline(speed_rpm, **timing)
-    sc = _scenario(params, f"steady_{speed_rpm:g}rpm_{load_Nm:g}Nm", tl["t1"],
-                   [(0.0, 0.0), (T_RELEASE, 0.0), (tl["t_ramp_end"], speed_rpm)],
-                   [(0.0, 0.0), (tl["t_load0"], 0.0), (tl["t_load1"], load_Nm)],
-                   [("steady", tl["t0"], tl["t1"])])
+    sc = _scenario(
+        params,
+        f"steady_{speed_rpm:g}rpm_{load_Nm:g}Nm",
+        tl["t1"],
+        [(0.0, 0.0), (T_RELEASE, 0.0), (tl["t_ramp_end"], speed_rpm)],
+        [(0.0, 0.0), (tl["t_load0"], 0.0), (tl["t_load1"], load_Nm)],
+        [("steady", tl["t0"], tl["t1"])],
+    )
     return sc, tl
 
 
@@ -80,37 +101,61 @@ def _gate_mask(r: SimResult) -> np.ndarray:
     """Per-sample gate state from the health change list."""
     gate = np.zeros(r.n, dtype=bool)
     for (k, g, _), nxt in zip(r.health, r.health[1:] + [(r.n, None, None)]):
-        gate[k:nxt[0]] = g
+        gate[k : nxt[0]] = g
     return gate
 
 
 def _steady_metrics(r: SimResult, tl: dict, speed_rpm: float, load_Nm: float) -> dict:
     t = r.t
-    band = 0.02 * r.params.motor.n_rated          # ±2 % of rated speed (§5.4 recovery band)
-    out = {"speed_rpm": speed_rpm, "load_Nm": load_Nm, "error": r.error,
-           "window": (tl["t0"], tl["t1"])}
+    band = 0.02 * r.params.motor.n_rated  # ±2 % of rated speed (§5.4 recovery band)
+    out = {
+        "speed_rpm": speed_rpm,
+        "load_Nm": load_Nm,
+        "error": r.error,
+        "window": (tl["t0"], tl["t1"]),
+    }
     m = (t >= tl["t0"]) & (t <= tl["t1"])
     if r.error is not None or not m.any():
-        out.update(mean=math.nan, max=math.nan, tracking_mean=math.nan, tracking_max=math.nan,
-                   run_max=math.nan, f_e_hz=math.nan, stable=False)
+        out.update(
+            mean=math.nan,
+            max=math.nan,
+            tracking_mean=math.nan,
+            tracking_max=math.nan,
+            run_max=math.nan,
+            f_e_hz=math.nan,
+            stable=False,
+        )
         return out
     e = (r["w_m_hat"] - r["w_m"]) * RPM
     tr = (r["w_m"] - r["w_m_ref"]) * RPM
     after = t >= T_RELEASE
-    out.update(mean=float(e[m].mean()), max=float(np.abs(e[m]).max()),
-               tracking_mean=float(tr[m].mean()), tracking_max=float(np.abs(tr[m]).max()),
-               run_max=float(np.abs(e[after]).max()),
-               f_e_hz=float(np.mean(r["w_e_hat"][m]) / (2.0 * math.pi)),
-               T_e=float(np.mean(r["T_e"][m])))
-    out["stable"] = bool(np.isfinite(e).all() and out["max"] <= band
-                         and out["tracking_max"] <= band)
+    out.update(
+        mean=float(e[m].mean()),
+        max=float(np.abs(e[m]).max()),
+        tracking_mean=float(tr[m].mean()),
+        tracking_max=float(np.abs(tr[m]).max()),
+        run_max=float(np.abs(e[after]).max()),
+        f_e_hz=float(np.mean(r["w_e_hat"][m]) / (2.0 * math.pi)),
+        T_e=float(np.mean(r["T_e"][m])),
+    )
+    out["stable"] = bool(
+        np.isfinite(e).all() and out["max"] <= band and out["tracking_max"] <= band
+    )
     return out
 
 
 # ----------------------------------------------------------------------------- G1
 
-def steady_point(params: Params, speed_rpm: float, load_Nm: float, sensored: bool = False,
-                 t_settle: float = 0.8, t_window: float = 0.4, **timing) -> dict:
+
+def steady_point(
+    params: Params,
+    speed_rpm: float,
+    load_Nm: float,
+    sensored: bool = False,
+    t_settle: float = 0.8,
+    t_window: float = 0.4,
+    **timing,
+) -> dict:
     """G1 (§5.4): steady estimation error at one operating point.
 
     Timeline in the module docstring (ramp to ``speed_rpm`` after the 0.3 s release, the
@@ -121,27 +166,43 @@ def steady_point(params: Params, speed_rpm: float, load_Nm: float, sensored: boo
     ``stable``: the run finished and both |e| and |tracking| stayed within ±2 % of rated
     speed (the recovery band of §5.4) over the whole window. ``error`` is the run's error text.
     """
-    sc, tl = _steady_scenario(params, speed_rpm, load_Nm, t_settle=t_settle, t_window=t_window,
-                              **timing)
+    sc, tl = _steady_scenario(
+        params, speed_rpm, load_Nm, t_settle=t_settle, t_window=t_window, **timing
+    )
     r = simulate(params, sc, sensored=sensored)
     return _steady_metrics(r, tl, speed_rpm, load_Nm)
 
 
-def g1_grid(params: Params, speeds=(150, 300, 600, 1000, 1440), loads_pu=(-1, -0.5, 0, 0.5, 1),
-            sensored: bool = False, **kw) -> list[dict]:
+def g1_grid(
+    params: Params,
+    speeds=(150, 300, 600, 1000, 1440),
+    loads_pu=(-1, -0.5, 0, 0.5, 1),
+    sensored: bool = False,
+    **kw,
+) -> list[dict]:
     """G1 (§5.4) over a grid: :func:`steady_point` at every speed (rpm) x load (p.u. of
     ``motor.T_rated``; negative = regeneration). Each point is the dict of
     :func:`steady_point` (speed_rpm, load_Nm, mean, max, stable, ...)."""
     T_r = params.motor.T_rated
-    return [steady_point(params, float(n), float(l) * T_r, sensored=sensored, **kw)
-            for n in speeds for l in loads_pu]
+    return [
+        steady_point(params, float(n), float(l) * T_r, sensored=sensored, **kw)
+        for n in speeds
+        for l in loads_pu
+    ]
 
 
 # ----------------------------------------------------------------------------- G5
 
-def initial_speed_error(params: Params, speed_rpm: float, load_Nm: float,
-                        error_rpm: float = 30.0, threshold_rpm: float = 3.0,
-                        t_observe: float = 0.25, t_settle: float = 0.8) -> dict:
+
+def initial_speed_error(
+    params: Params,
+    speed_rpm: float,
+    load_Nm: float,
+    error_rpm: float = 30.0,
+    threshold_rpm: float = 3.0,
+    t_observe: float = 0.25,
+    t_settle: float = 0.8,
+) -> dict:
     """G5 (§5.4): time to remove an initial speed-estimate error (≤ 50 ms at |f_e| ≥ 5 Hz).
 
     A *sensored* drive (the controller runs on the measured speed, so the injected error
@@ -159,13 +220,22 @@ def initial_speed_error(params: Params, speed_rpm: float, load_Nm: float,
     """
     tl = steady_timeline(speed_rpm, t_settle=t_settle)
     t_inj = tl["t0"]
-    sc1 = _scenario(params, "g5_settle", t_inj,
-                    [(0.0, 0.0), (T_RELEASE, 0.0), (tl["t_ramp_end"], speed_rpm)],
-                    [(0.0, 0.0), (tl["t_load0"], 0.0), (tl["t_load1"], load_Nm)])
+    sc1 = _scenario(
+        params,
+        "g5_settle",
+        t_inj,
+        [(0.0, 0.0), (T_RELEASE, 0.0), (tl["t_ramp_end"], speed_rpm)],
+        [(0.0, 0.0), (tl["t_load0"], 0.0), (tl["t_load1"], load_Nm)],
+    )
     drive = Drive(params, sensored=True)
     r1 = simulate(params, sc1, sensored=True, drive=drive)
-    out = {"speed_rpm": speed_rpm, "load_Nm": load_Nm, "error_rpm": error_rpm,
-           "threshold_rpm": threshold_rpm, "error": r1.error}
+    out = {
+        "speed_rpm": speed_rpm,
+        "load_Nm": load_Nm,
+        "error_rpm": error_rpm,
+        "threshold_rpm": threshold_rpm,
+        "error": r1.error,
+    }
     if r1.error is not None:
         return out
     last = r1.t >= t_inj - 0.1
@@ -188,14 +258,18 @@ def initial_speed_error(params: Params, speed_rpm: float, load_Nm: float,
             return 0.0
         return math.nan if idx[-1] == e.size - 1 else float(t[idx[-1] + 1])
 
-    out.update(e0=float(e[0]), peak=float(np.abs(e).max()),
-               e_end=float(e[t >= t[-1] - 0.02].mean()),
-               t_threshold=settle(np.abs(e) > threshold_rpm),
-               t_10pct=settle(np.abs(e - e_before) > 0.1 * abs(error_rpm)))
+    out.update(
+        e0=float(e[0]),
+        peak=float(np.abs(e).max()),
+        e_end=float(e[t >= t[-1] - 0.02].mean()),
+        t_threshold=settle(np.abs(e) > threshold_rpm),
+        t_10pct=settle(np.abs(e - e_before) > 0.1 * abs(error_rpm)),
+    )
     return out
 
 
 # ----------------------------------------------------------------------------- scenarios
+
 
 def run_scenario(params: Params, scenario_id: str, sensored: bool) -> SimResult:
     """One scenario file of config/scenarios (by id) at the motor's rated values."""
@@ -214,13 +288,18 @@ def s2_max_error(params: Params, result: SimResult | None = None) -> dict:
     k = int(np.argmax(e))
     rev = (r.t >= 1.5) & (r.t <= 2.8)
     m = run_metrics(r)
-    return {"max": float(e[k]), "t_max": float(r.t[k]), "reversal_max": float(e[rev].max()),
-            "windows": {n: w["estimate_mean_rpm"] for n, w in m["windows"].items()},
-            "error": r.error}
+    return {
+        "max": float(e[k]),
+        "t_max": float(r.t[k]),
+        "reversal_max": float(e[rev].max()),
+        "windows": {n: w["estimate_mean_rpm"] for n, w in m["windows"].items()},
+        "error": r.error,
+    }
 
 
-def load_step_ratio(params: Params, scenario_id: str,
-                    results: tuple[SimResult, SimResult] | None = None) -> dict:
+def load_step_ratio(
+    params: Params, scenario_id: str, results: tuple[SimResult, SimResult] | None = None
+) -> dict:
     """G3 (§5.4, S4: dip ≤ 1.2x sensored) and the issue's 1.3x for S1/S3: the load-step dip
     of the sensorless run over the sensored run's dip (both with the same controller and the
     default estimator; metrics of :func:`imdrive_ros.summary.run_metrics`).
@@ -233,33 +312,61 @@ def load_step_ratio(params: Params, scenario_id: str,
     ±2 % of rated speed. ``results``: existing (sensorless, sensored) runs of the scenario
     to measure instead of running them.
     """
-    rl, rs = results if results is not None else (run_scenario(params, scenario_id, False),
-                                                   run_scenario(params, scenario_id, True))
+    rl, rs = (
+        results
+        if results is not None
+        else (run_scenario(params, scenario_id, False), run_scenario(params, scenario_id, True))
+    )
     ml, ms = run_metrics(rl), run_metrics(rs)
     steps = {}
     for name, sl in ml["load_steps"].items():
         ss = ms["load_steps"][name]
-        steps[name] = {"dip_sensorless": sl["dip_rpm"], "dip_sensored": ss["dip_rpm"],
-                       "ratio": sl["dip_rpm"] / ss["dip_rpm"] if ss["dip_rpm"] > 0 else math.nan,
-                       "recovery_sensorless": sl["recovery_s"],
-                       "recovery_sensored": ss["recovery_s"]}
-    windows = {n: {"mean": w["estimate_mean_rpm"], "max": w["estimate_max_rpm"],
-                   "tracking_mean": w["tracking_mean_rpm"], "tracking_max": w["tracking_max_rpm"]}
-               for n, w in ml["windows"].items()}
+        steps[name] = {
+            "dip_sensorless": sl["dip_rpm"],
+            "dip_sensored": ss["dip_rpm"],
+            "ratio": sl["dip_rpm"] / ss["dip_rpm"] if ss["dip_rpm"] > 0 else math.nan,
+            "recovery_sensorless": sl["recovery_s"],
+            "recovery_sensored": ss["recovery_s"],
+        }
+    windows = {
+        n: {
+            "mean": w["estimate_mean_rpm"],
+            "max": w["estimate_max_rpm"],
+            "tracking_mean": w["tracking_mean_rpm"],
+            "tracking_max": w["tracking_max_rpm"],
+        }
+        for n, w in ml["windows"].items()
+    }
     e = np.abs(rl["w_m_hat"] - rl["w_m"]) * RPM
     band = 0.02 * params.motor.n_rated
-    stable = (rl.error is None and rs.error is None and bool(np.isfinite(e).all())
-              and all(w["max"] <= band and w["tracking_max"] <= band for w in windows.values()))
-    return {"steps": steps, "windows": windows, "run_max": float(e.max()) if e.size else math.nan,
-            "error": (rl.error, rs.error), "stable": stable}
+    stable = (
+        rl.error is None
+        and rs.error is None
+        and bool(np.isfinite(e).all())
+        and all(w["max"] <= band and w["tracking_max"] <= band for w in windows.values())
+    )
+    return {
+        "steps": steps,
+        "windows": windows,
+        "run_max": float(e.max()) if e.size else math.nan,
+        "error": (rl.error, rs.error),
+        "stable": stable,
+    }
 
 
 # ----------------------------------------------------------------------------- gate
 
-def low_flux_drive(params: Params, ratio: float = 0.6, speed_rpm: float = 600.0,
-                   load_Nm: float = 0.0, sensored: bool = False,
-                   flux_source: str | None = None, t_settle: float = 0.8,
-                   t_window: float = 0.4) -> dict:
+
+def low_flux_drive(
+    params: Params,
+    ratio: float = 0.6,
+    speed_rpm: float = 600.0,
+    load_Nm: float = 0.0,
+    sensored: bool = False,
+    flux_source: str | None = None,
+    t_settle: float = 0.8,
+    t_window: float = 0.4,
+) -> dict:
     """The adaptation gate (§3.6): a drive magnetised below the estimator's nominal flux.
 
     ``Params.psi_r_nom`` follows ``controller.psi_s_nom``, so lowering that parameter would
@@ -277,9 +384,13 @@ def low_flux_drive(params: Params, ratio: float = 0.6, speed_rpm: float = 600.0,
     ``w_hat_span_closed`` (max - min of w_m_hat while the gate was closed, rpm: 0 =
     frozen) and ``w_span_closed`` (the same for the true speed).
     """
-    low = load_params(params.flat(), {"controller.psi_s_nom": ratio * params.controller.psi_s_nom,
-                                      **({"controller.flux_source": flux_source}
-                                         if flux_source else {})})
+    low = load_params(
+        params.flat(),
+        {
+            "controller.psi_s_nom": ratio * params.controller.psi_s_nom,
+            **({"controller.flux_source": flux_source} if flux_source else {}),
+        },
+    )
     drive = Drive(params, sensored)
     drive.controller = ControllerBlock(low)
     sc, tl = _steady_scenario(params, speed_rpm, load_Nm, t_settle=t_settle, t_window=t_window)
@@ -291,12 +402,15 @@ def low_flux_drive(params: Params, ratio: float = 0.6, speed_rpm: float = 600.0,
     faults = [k for k, _, h in r.health if h.startswith("fault")]
     closed = ~gate
     psi_abs = np.hypot(r["psi_r_a"][m], r["psi_r_b"][m])
-    out.update(ratio=ratio, gate_level=drive.estimator.estimator.gate.on_level,
-               psi_r=float(psi_abs.mean()) if m.any() else math.nan,
-               psi_r_hat_max=float(np.hypot(r["psi_r_hat_a"], r["psi_r_hat_b"]).max()),
-               t_gate_open=float(r.t[opened[0]]) if opened.size else math.nan,
-               health=r.health[-1][2] if r.health else "",
-               t_fault=float(r.t[faults[0]]) if faults else math.nan,
-               w_hat_span_closed=float(np.ptp(r["w_m_hat"][closed]) * RPM if closed.any() else 0.0),
-               w_span_closed=float(np.ptp(r["w_m"][closed]) * RPM if closed.any() else 0.0))
+    out.update(
+        ratio=ratio,
+        gate_level=drive.estimator.estimator.gate.on_level,
+        psi_r=float(psi_abs.mean()) if m.any() else math.nan,
+        psi_r_hat_max=float(np.hypot(r["psi_r_hat_a"], r["psi_r_hat_b"]).max()),
+        t_gate_open=float(r.t[opened[0]]) if opened.size else math.nan,
+        health=r.health[-1][2] if r.health else "",
+        t_fault=float(r.t[faults[0]]) if faults else math.nan,
+        w_hat_span_closed=float(np.ptp(r["w_m_hat"][closed]) * RPM if closed.any() else 0.0),
+        w_span_closed=float(np.ptp(r["w_m"][closed]) * RPM if closed.any() else 0.0),
+    )
     return out

@@ -10,43 +10,122 @@ from __future__ import annotations
 import math
 
 from . import topics as T
-from .bag import (BagWriter, cdr_diagnostic_array, cdr_joint_state, cdr_joint_velocity,
-                  cdr_vector3_stamped, cdr_wrench_torque_z)
+from .bag import (
+    BagWriter,
+    cdr_diagnostic_array,
+    cdr_joint_state,
+    cdr_joint_velocity,
+    cdr_vector3_stamped,
+    cdr_wrench_torque_z,
+)
 from .sim import SimResult
 
 JOINT = "rotor"
-LOAD_FRAME = "rotor"   # frame_id of /drive/load_torque: the torque acts about the rotor axis
+LOAD_FRAME = "rotor"  # frame_id of /drive/load_torque: the torque acts about the rotor axis
 
 
 def health_message(t_ns: int, gate_open: bool, reason: str) -> bytes:
     """/estimator/health: level OK while the adaptation gate is open, WARN while frozen."""
-    return cdr_diagnostic_array(t_ns, "estimator", 0 if gate_open else 1, reason,
-                                {"gate_open": "true" if gate_open else "false"})
+    return cdr_diagnostic_array(
+        t_ns,
+        "estimator",
+        0 if gate_open else 1,
+        reason,
+        {"gate_open": "true" if gate_open else "false"},
+    )
 
 
 def write_sim_bag(result: SimResult, path, progress=None) -> dict[str, int]:
     """Write ``result`` to a new bag folder ``path``; returns the per-topic message counts."""
     s = result.signals
-    cols = [s[name].tolist() for name in (
-        "i_a", "i_b", "i_c", "theta_m", "w_m", "T_e", "psi_r_a", "psi_r_b",
-        "w_m_ref", "T_L", "v_ref_a", "v_ref_b", "v_ref_c", "v_a", "v_b", "v_c",
-        "w_m_hat", "theta_m_hat", "T_e_hat", "psi_r_hat_a", "psi_r_hat_b",
-        "i_s_hat_a", "i_s_hat_b", "psi_s_hat_a", "psi_s_hat_b", "R_r_hat", "i_r_hat_a",
-        "i_r_hat_b")]
+    cols = [
+        s[name].tolist()
+        for name in (
+            "i_a",
+            "i_b",
+            "i_c",
+            "theta_m",
+            "w_m",
+            "T_e",
+            "psi_r_a",
+            "psi_r_b",
+            "w_m_ref",
+            "T_L",
+            "v_ref_a",
+            "v_ref_b",
+            "v_ref_c",
+            "v_a",
+            "v_b",
+            "v_c",
+            "w_m_hat",
+            "theta_m_hat",
+            "T_e_hat",
+            "psi_r_hat_a",
+            "psi_r_hat_b",
+            "i_s_hat_a",
+            "i_s_hat_b",
+            "psi_s_hat_a",
+            "psi_s_hat_b",
+            "R_r_hat",
+            "i_r_hat_a",
+            "i_r_hat_b",
+        )
+    ]
     health = {k: (g, r) for k, g, r in result.health}
     abc, ab = T.FRAME_ABC, T.FRAME_AB
     hyp = math.hypot
     with BagWriter(path, result.params.to_yaml(), result.scenario.text) as w:
-        h = {t: w.add_topic(t) for t in (
-            T.PHASE_CURRENTS, T.MOTOR_JOINT_STATE, T.MOTOR_ROTOR_FLUX, T.SPEED_REFERENCE,
-            T.LOAD_TORQUE, T.EST_JOINT_STATE, T.EST_ROTOR_FLUX, T.EST_ROTOR_RESISTANCE,
-            T.EST_STATOR_CURRENT, T.EST_STATOR_FLUX, T.EST_ROTOR_CURRENT, T.EST_HEALTH,
-            T.VOLTAGE_COMMAND,
-            T.PHASE_VOLTAGES)}
+        h = {
+            t: w.add_topic(t)
+            for t in (
+                T.PHASE_CURRENTS,
+                T.MOTOR_JOINT_STATE,
+                T.MOTOR_ROTOR_FLUX,
+                T.SPEED_REFERENCE,
+                T.LOAD_TORQUE,
+                T.EST_JOINT_STATE,
+                T.EST_ROTOR_FLUX,
+                T.EST_ROTOR_RESISTANCE,
+                T.EST_STATOR_CURRENT,
+                T.EST_STATOR_FLUX,
+                T.EST_ROTOR_CURRENT,
+                T.EST_HEALTH,
+                T.VOLTAGE_COMMAND,
+                T.PHASE_VOLTAGES,
+            )
+        }
         write = w.write
-        for k, (t, ia, ib, ic, th, wm, te, pa, pb, wr, tl, ra, rb, rc, va, vb, vc,
-                wh, thh, teh, pha, phb, isa, isb, psa, psb, rr, ira, irb) in enumerate(
-                zip(result.t_ns.tolist(), *cols)):
+        for k, (
+            t,
+            ia,
+            ib,
+            ic,
+            th,
+            wm,
+            te,
+            pa,
+            pb,
+            wr,
+            tl,
+            ra,
+            rb,
+            rc,
+            va,
+            vb,
+            vc,
+            wh,
+            thh,
+            teh,
+            pha,
+            phb,
+            isa,
+            isb,
+            psa,
+            psb,
+            rr,
+            ira,
+            irb,
+        ) in enumerate(zip(result.t_ns.tolist(), *cols)):
             write(h[T.PHASE_CURRENTS], t, cdr_vector3_stamped(t, abc, ia, ib, ic))
             write(h[T.MOTOR_JOINT_STATE], t, cdr_joint_state(t, JOINT, th, wm, te))
             write(h[T.MOTOR_ROTOR_FLUX], t, cdr_vector3_stamped(t, ab, pa, pb, hyp(pa, pb)))

@@ -80,12 +80,12 @@ def parse_window(text) -> tuple[float, float] | None:
 
 @dataclass
 class ReplayPlan:
-    inp: BagInputs                  # the (windowed) inputs, as imdrive compare reads them
+    inp: BagInputs  # the (windowed) inputs, as imdrive compare reads them
     params: object
-    samples: list                   # [(k, current raw CDR, voltage raw CDR)]
-    truth: dict                     # topic -> [(t_ns, raw)] within the window
+    samples: list  # [(k, current raw CDR, voltage raw CDR)]
+    truth: dict  # topic -> [(t_ns, raw)] within the window
     scenario_text: str | None
-    synthesised: int = 0            # voltages held (no message of that stamp in the bag)
+    synthesised: int = 0  # voltages held (no message of that stamp in the bag)
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -103,11 +103,14 @@ def _raw_messages(path: Path, topics) -> dict:
     for f in sorted(path.glob("*.mcap")):
         with open(f, "rb") as fh:
             for _, ch, msg in make_reader(fh, validate_crcs=True).iter_messages(
-                    topics=list(topics), log_time_order=False):
-                acc[ch.topic].append((msg.log_time, len(acc[ch.topic]), stamp_of(msg.data),
-                                      bytes(msg.data)))
-    return {t: [(s, r) for _, _, s, r in sorted(v, key=lambda x: (x[0], x[1]))]
-            for t, v in acc.items()}
+                topics=list(topics), log_time_order=False
+            ):
+                acc[ch.topic].append(
+                    (msg.log_time, len(acc[ch.topic]), stamp_of(msg.data), bytes(msg.data))
+                )
+    return {
+        t: [(s, r) for _, _, s, r in sorted(v, key=lambda x: (x[0], x[1]))] for t, v in acc.items()
+    }
 
 
 def _scenario_text(bag: Path) -> str | None:
@@ -116,7 +119,10 @@ def _scenario_text(bag: Path) -> str | None:
 
     from .bag import _texts_from
 
-    for f, key in ((bag / "metadata.yaml", "rosbag2_bagfile_information"), (bag / "imdrive.yaml", None)):
+    for f, key in (
+        (bag / "metadata.yaml", "rosbag2_bagfile_information"),
+        (bag / "imdrive.yaml", None),
+    ):
         try:
             doc = yaml.safe_load(f.read_text("utf8"))
             doc = doc.get(key, {}).get("custom_data") if key else doc
@@ -140,26 +146,31 @@ def plan(bag, estimator: str | None = None, params_files=(), window=None) -> Rep
             raise ValueError(f"--estimator {estimator}: choose from {', '.join(OBSERVERS)}")
         params = observer_params(params, estimator)
     source = "applied" if inp.voltage_topic == T.PHASE_VOLTAGES else "command"
-    if params.estimator.voltage_source != source:   # compare's fallback: the node must agree
-        params = dataclasses.replace(params, estimator=dataclasses.replace(
-            params.estimator, voltage_source=source))
+    if params.estimator.voltage_source != source:  # compare's fallback: the node must agree
+        params = dataclasses.replace(
+            params, estimator=dataclasses.replace(params.estimator, voltage_source=source)
+        )
     dt = params.drive.T_s_ns
     off = np.flatnonzero(inp.t_ns % dt)
     if off.size:
-        raise ReplayError(f"{bag}: {off.size} current stamp(s) off the grid k*T_s "
-                          f"(T_s = {dt} ns), first {int(inp.t_ns[off[0]])} ns: the estimator "
-                          "node matches samples by k = stamp / T_s (interfaces.md, Time)")
+        raise ReplayError(
+            f"{bag}: {off.size} current stamp(s) off the grid k*T_s "
+            f"(T_s = {dt} ns), first {int(inp.t_ns[off[0]])} ns: the estimator "
+            "node matches samples by k = stamp / T_s (interfaces.md, Time)"
+        )
     sel = np.arange(inp.n)
     if window is not None:
         t0, t1 = window
         sel = np.flatnonzero((inp.t >= t0 - 1e-12) & (inp.t <= t1 + 1e-12))
         if sel.size < 2:
-            raise ReplayError(f"{bag}: --window {t0}:{t1} holds {sel.size} sample(s) of a "
-                              f"{inp.duration:.4f} s bag")
+            raise ReplayError(
+                f"{bag}: --window {t0}:{t1} holds {sel.size} sample(s) of a "
+                f"{inp.duration:.4f} s bag"
+            )
     raw = _raw_messages(bag, (T.PHASE_CURRENTS, inp.voltage_topic, *TRUTH_TOPICS))
     cur = {}
     for s, r in raw[T.PHASE_CURRENTS]:
-        cur.setdefault(s, r)             # the first of exact duplicates, as compare keeps it
+        cur.setdefault(s, r)  # the first of exact duplicates, as compare keeps it
     volt = {}
     for s, r in raw[inp.voltage_topic]:
         volt.setdefault(s, r)
@@ -168,7 +179,7 @@ def plan(bag, estimator: str | None = None, params_files=(), window=None) -> Rep
     for j in sel.tolist():
         t = int(inp.t_ns[j])
         cv = volt.get(t)
-        if cv is None:                   # held from the last earlier voltage, zero before
+        if cv is None:  # held from the last earlier voltage, zero before
             i = int(np.searchsorted(vst, t, side="right")) - 1
             xyz = uncdr_vector3_stamped(volt[int(vst[i])])[1:] if i >= 0 else (0.0, 0.0, 0.0)
             cv = cdr_vector3_stamped(t, T.FRAME_ABC, *xyz)
@@ -180,17 +191,32 @@ def plan(bag, estimator: str | None = None, params_files=(), window=None) -> Rep
     if window is not None and inp.w_m is not None and sel[0] > 0:
         w0 = abs(float(inp.w_m[sel[0]]))
         if w0 > 0.1 * params.motor.w_m_rated:
-            notes.append(f"--window starts at {w0 * 30.0 / math.pi:.0f} rpm (true): a flying "
-                         "start, which the observers (w_m_hat = 0, gate closed at start) may "
-                         "not lock onto")
+            notes.append(
+                f"--window starts at {w0 * 30.0 / math.pi:.0f} rpm (true): a flying "
+                "start, which the observers (w_m_hat = 0, gate closed at start) may "
+                "not lock onto"
+            )
     if synth:
-        notes.append(f"{inp.voltage_topic}: {synth} voltage(s) synthesised from the held value "
-                     "(no message of that stamp)")
-    win = BagInputs(inp.path, inp.name, params, inp.t_ns[sel], inp.t[sel] - inp.t[sel[0]],
-                    inp.i_ab[sel], inp.v_ab[sel], inp.voltage_topic,
-                    None if inp.w_m is None else inp.w_m[sel],
-                    None if inp.psi_abs is None else inp.psi_abs[sel], [], "none",
-                    None if inp.R_r_true is None else inp.R_r_true[sel], notes)
+        notes.append(
+            f"{inp.voltage_topic}: {synth} voltage(s) synthesised from the held value "
+            "(no message of that stamp)"
+        )
+    win = BagInputs(
+        inp.path,
+        inp.name,
+        params,
+        inp.t_ns[sel],
+        inp.t[sel] - inp.t[sel[0]],
+        inp.i_ab[sel],
+        inp.v_ab[sel],
+        inp.voltage_topic,
+        None if inp.w_m is None else inp.w_m[sel],
+        None if inp.psi_abs is None else inp.psi_abs[sel],
+        [],
+        "none",
+        None if inp.R_r_true is None else inp.R_r_true[sel],
+        notes,
+    )
     scen = None if window is not None else _scenario_text(bag)
     return ReplayPlan(win, params, samples, truth, scen, synth, notes)
 
@@ -209,9 +235,19 @@ def _domain(domain_id) -> int:
     return int(env) if env not in (None, "") else 100 + os.getpid() % 100
 
 
-def replay(bag, out, estimator: str | None = None, params_files=(), rate="lockstep",
-           window=None, domain_id=None, wall_limit: float | None = None,
-           start_timeout: float = 30.0, log=None, prepared: ReplayPlan | None = None) -> dict:
+def replay(
+    bag,
+    out,
+    estimator: str | None = None,
+    params_files=(),
+    rate="lockstep",
+    window=None,
+    domain_id=None,
+    wall_limit: float | None = None,
+    start_timeout: float = 30.0,
+    log=None,
+    prepared: ReplayPlan | None = None,
+) -> dict:
     """Replay ``bag`` through a live estimator node into the new bag ``out``; returns a summary.
 
     ``prepared``: the :func:`plan` of the same arguments, if already made.
@@ -229,8 +265,10 @@ def replay(bag, out, estimator: str | None = None, params_files=(), rate="lockst
     p = prepared if prepared is not None else plan(bag, estimator, params_files, window)
     params_text = p.params.to_yaml()
     if log:
-        log(f"replay {bag}: {len(p.samples)} samples from k = {p.k0}, {p.inp.voltage_topic}, "
-            f"estimator {p.params.estimator.type}, rate {rate}")
+        log(
+            f"replay {bag}: {len(p.samples)} samples from k = {p.k0}, {p.inp.voltage_topic}, "
+            f"estimator {p.params.estimator.type}, rate {rate}"
+        )
         for n in p.notes:
             log(f"  note: {n}")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -239,8 +277,11 @@ def replay(bag, out, estimator: str | None = None, params_files=(), rate="lockst
     pfile = Path(tmp) / "params.yaml"
     pfile.write_text(params_text, encoding="utf-8")
     ctx = rclpy.Context()
-    rclpy.init(args=["imdrive-replay", "--ros-args", "--params-file", str(pfile)], context=ctx,
-               domain_id=_domain(domain_id))
+    rclpy.init(
+        args=["imdrive-replay", "--ros-args", "--params-file", str(pfile)],
+        context=ctx,
+        domain_id=_domain(domain_id),
+    )
     nodes, ex, why = [], None, None
     writer = BagWriter(out, params_text, p.scenario_text)
     try:
@@ -252,11 +293,20 @@ def replay(bag, out, estimator: str | None = None, params_files=(), rate="lockst
         est = ReplayEstimatorNode(context=ctx)
         nodes.append(est)
         if est.block.needs_speed:
-            raise ReplayError(f"estimator {p.params.estimator.type} needs the measured speed: "
-                              "not replayable sensorless")
+            raise ReplayError(
+                f"estimator {p.params.estimator.type} needs the measured speed: "
+                "not replayable sensorless"
+            )
         est.start_at(p.k0)
-        player = PlayerNode(p.samples, p.inp.voltage_topic, p.params.drive.T_s_ns, rate,
-                            writer, context=ctx, run_name=f"replay {Path(bag).name}")
+        player = PlayerNode(
+            p.samples,
+            p.inp.voltage_topic,
+            p.params.drive.T_s_ns,
+            rate,
+            writer,
+            context=ctx,
+            run_name=f"replay {Path(bag).name}",
+        )
         nodes.append(player)
         ex = make_executor("events", ctx)
         from .nodes.player import spin_replay
@@ -275,11 +325,21 @@ def replay(bag, out, estimator: str | None = None, params_files=(), rate="lockst
         rclpy.try_shutdown(context=ctx)
         pfile.unlink(missing_ok=True)
         os.rmdir(tmp)
-    res = {"bag": str(bag), "out": str(out), "samples": len(p.samples), "k0": p.k0,
-           "estimator": p.params.estimator.type, "voltage_topic": p.inp.voltage_topic,
-           "rate": rate, "synthesised_voltages": p.synthesised, "notes": p.notes,
-           "outputs": counts, "wall_s": wall,
-           "steps_per_s": len(p.samples) / wall if wall > 0 else None, "error": why}
+    res = {
+        "bag": str(bag),
+        "out": str(out),
+        "samples": len(p.samples),
+        "k0": p.k0,
+        "estimator": p.params.estimator.type,
+        "voltage_topic": p.inp.voltage_topic,
+        "rate": rate,
+        "synthesised_voltages": p.synthesised,
+        "notes": p.notes,
+        "outputs": counts,
+        "wall_s": wall,
+        "steps_per_s": len(p.samples) / wall if wall > 0 else None,
+        "error": why,
+    }
     if why is not None:
         raise ReplayError(f"replay of {bag} stopped: {why} (partial bag kept in {out})")
     return res
@@ -289,39 +349,69 @@ def cmd_replay(args) -> int:
     from .core.errors import ParameterError
 
     try:
-        res = replay(args.bag, args.out, args.estimator, args.params, parse_rate(args.rate),
-                     parse_window(args.window), args.domain_id, args.timeout,
-                     log=lambda s: print(s, file=sys.stderr, flush=True))
+        res = replay(
+            args.bag,
+            args.out,
+            args.estimator,
+            args.params,
+            parse_rate(args.rate),
+            parse_window(args.window),
+            args.domain_id,
+            args.timeout,
+            log=lambda s: print(s, file=sys.stderr, flush=True),
+        )
     except (CompareError, ReplayError, ParameterError, ValueError) as exc:
         print(f"imdrive replay: {exc}", file=sys.stderr)
         return 2 if not isinstance(exc, ReplayError) or "stopped:" not in str(exc) else 1
     except KeyboardInterrupt:
         return 130
-    print(f"replayed {res['samples']} samples of {res['bag']} through the {res['estimator']} "
-          f"node in {res['wall_s']:.2f} s ({res['steps_per_s']:.0f} steps/s); written: {res['out']}")
+    print(
+        f"replayed {res['samples']} samples of {res['bag']} through the {res['estimator']} "
+        f"node in {res['wall_s']:.2f} s ({res['steps_per_s']:.0f} steps/s); written: {res['out']}"
+    )
     return 0
 
 
 def add_replay_parser(subparsers, prog_parser=None) -> argparse.ArgumentParser:
-    r = (prog_parser if prog_parser is not None else subparsers.add_parser(
-        "replay", help="play a bag's currents and voltages through a live estimator node "
-        "and record its outputs",
-        description="Publish the bag's /motor/phase_currents and voltage (raw CDR, original "
-        "stamps) into a live estimator node, lock-step or at a real-time factor, and record "
-        "the estimator's outputs (with the played inputs) into OUTBAG."))
+    r = (
+        prog_parser
+        if prog_parser is not None
+        else subparsers.add_parser(
+            "replay",
+            help="play a bag's currents and voltages through a live estimator node "
+            "and record its outputs",
+            description="Publish the bag's /motor/phase_currents and voltage (raw CDR, original "
+            "stamps) into a live estimator node, lock-step or at a real-time factor, and record "
+            "the estimator's outputs (with the played inputs) into OUTBAG.",
+        )
+    )
     r.add_argument("bag", metavar="BAG", help="rosbag2 folder")
-    r.add_argument("--estimator", choices=OBSERVERS,
-                   help="estimator.type (default: the bag's parameters)")
-    r.add_argument("--params", action="append", default=[], metavar="FILE",
-                   help="params file overlaid on the bag's imdrive.params (repeatable)")
-    r.add_argument("--rate", default="lockstep", metavar="lockstep|F",
-                   help="lockstep (default) or a real-time factor F > 0")
+    r.add_argument(
+        "--estimator", choices=OBSERVERS, help="estimator.type (default: the bag's parameters)"
+    )
+    r.add_argument(
+        "--params",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="params file overlaid on the bag's imdrive.params (repeatable)",
+    )
+    r.add_argument(
+        "--rate",
+        default="lockstep",
+        metavar="lockstep|F",
+        help="lockstep (default) or a real-time factor F > 0",
+    )
     r.add_argument("--window", metavar="T0:T1", help="replay only T0..T1 (s from the first sample)")
     r.add_argument("--out", required=True, metavar="OUTBAG", help="bag folder to create")
-    r.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: the environment's, "
-                   "else 100 + pid %% 100)")
-    r.add_argument("--timeout", type=float, default=None, metavar="S",
-                   help="wall-time limit of the replay, s")
+    r.add_argument(
+        "--domain-id",
+        type=int,
+        help="ROS_DOMAIN_ID (default: the environment's, else 100 + pid %% 100)",
+    )
+    r.add_argument(
+        "--timeout", type=float, default=None, metavar="S", help="wall-time limit of the replay, s"
+    )
     r.set_defaults(func=cmd_replay)
     return r
 

@@ -35,14 +35,20 @@ def _err(r: SimResult) -> np.ndarray:
 
 def diverged(r: SimResult) -> bool:
     e = _err(r)
-    return r.error is not None or not np.all(np.isfinite(e)) or float(np.abs(e).max()) > DIVERGED_RPM
+    return (
+        r.error is not None or not np.all(np.isfinite(e)) or float(np.abs(e).max()) > DIVERGED_RPM
+    )
 
 
 def scenario_row(name: str, sensored: SimResult, sensorless: SimResult) -> dict:
     """Numbers of one scenario: per window and per load step, both runs."""
-    out = {"scenario": name, "description": sensorless.scenario.description,
-           "diverged": {"sensored": diverged(sensored), "sensorless": diverged(sensorless)},
-           "windows": {}, "load_steps": {}}
+    out = {
+        "scenario": name,
+        "description": sensorless.scenario.description,
+        "diverged": {"sensored": diverged(sensored), "sensorless": diverged(sensorless)},
+        "windows": {},
+        "load_steps": {},
+    }
     ms, ml = run_metrics(sensored), run_metrics(sensorless)
     for w in sensorless.scenario.windows:
         out["windows"][w.name] = {
@@ -50,13 +56,17 @@ def scenario_row(name: str, sensored: SimResult, sensorless: SimResult) -> dict:
             "sensorless_max": ml["windows"][w.name]["estimate_max_rpm"],
             "sensored_mean": ms["windows"][w.name]["estimate_mean_rpm"],
             "sensored_max": ms["windows"][w.name]["estimate_max_rpm"],
-            "tracking_mean": ml["windows"][w.name]["tracking_mean_rpm"]}
+            "tracking_mean": ml["windows"][w.name]["tracking_mean_rpm"],
+        }
     for step, d in ml["load_steps"].items():
         ref = ms["load_steps"][step]
-        out["load_steps"][step] = {"dip": d["dip_rpm"], "recovery": d["recovery_s"],
-                                   "dip_sensored": ref["dip_rpm"],
-                                   "recovery_sensored": ref["recovery_s"],
-                                   "dip_ratio": d["dip_rpm"] / ref["dip_rpm"] if ref["dip_rpm"] else math.nan}
+        out["load_steps"][step] = {
+            "dip": d["dip_rpm"],
+            "recovery": d["recovery_s"],
+            "dip_sensored": ref["dip_rpm"],
+            "recovery_sensored": ref["recovery_s"],
+            "dip_ratio": d["dip_rpm"] / ref["dip_rpm"] if ref["dip_rpm"] else math.nan,
+        }
     rr = sensorless["R_r_hat"]
     R_r_true = sensorless.params.motor.R_r * _plant_scale(sensorless, "R_r")
     out["R_r_hat_err_pct"] = float((rr[-1] - R_r_true) / R_r_true * 100.0)
@@ -80,7 +90,9 @@ def plot_scenario(name: str, sensored: SimResult, sensorless: SimResult, png: Pa
     ax[0].plot(r.t, r["w_m_ref"] * RPM, "k--", lw=1, label="reference")
     ax[0].plot(r.t, r["w_m"] * RPM, lw=1.2, label="true w_m (sensorless drive)")
     ax[0].plot(r.t, r["w_m_hat"] * RPM, lw=1, label="ASMO w_m_hat")
-    ax[0].plot(sensored.t, sensored["w_m"] * RPM, lw=0.8, alpha=0.6, label="true w_m (sensored drive)")
+    ax[0].plot(
+        sensored.t, sensored["w_m"] * RPM, lw=0.8, alpha=0.6, label="true w_m (sensored drive)"
+    )
     ax[0].set_ylabel("speed (rpm)")
     ax[1].plot(r.t, _err(r), lw=1, label="e sensorless")
     ax[1].plot(sensored.t, _err(sensored), lw=0.8, alpha=0.7, label="e sensored (ASMO beside)")
@@ -110,42 +122,77 @@ def goals(rows: dict[str, dict], params: Params, extra: dict) -> list[dict]:
     if grid:
         worst = max(grid, key=lambda p: abs(p["mean"]) if p["stable"] else math.inf)
         ok = all(p["stable"] and abs(p["mean"]) <= 7.0 for p in grid)
-        g.append({"goal": "G1", "rule": "steady abs(mean e) <= 7 rpm, 150-1440 rpm, loads -rated..rated",
-                  "measured": f"worst {worst['mean']:+.2f} rpm at {worst['speed_rpm']:g} rpm, "
-                              f"{worst['load_Nm']:+g} N m ({len(grid)} points)", "met": ok})
+        g.append(
+            {
+                "goal": "G1",
+                "rule": "steady abs(mean e) <= 7 rpm, 150-1440 rpm, loads -rated..rated",
+                "measured": f"worst {worst['mean']:+.2f} rpm at {worst['speed_rpm']:g} rpm, "
+                f"{worst['load_Nm']:+g} N m ({len(grid)} points)",
+                "met": ok,
+            }
+        )
     s5g = rows.get("S5g")
     if s5g:
         w = [v for k, v in s5g["windows"].items() if "loaded" in k]
         m = w[-1]["sensorless_mean"] if w else math.nan
         ok = not s5g["diverged"]["sensorless"] and abs(m) <= 5.0
-        g.append({"goal": "G2", "rule": "30 rpm rated load, sigma_i = 0.05 A: abs(mean e) <= 5 rpm, no loss of control",
-                  "measured": "diverged" if s5g["diverged"]["sensorless"] else f"mean {m:+.2f} rpm", "met": ok})
+        g.append(
+            {
+                "goal": "G2",
+                "rule": "30 rpm rated load, sigma_i = 0.05 A: abs(mean e) <= 5 rpm, no loss of control",
+                "measured": "diverged" if s5g["diverged"]["sensorless"] else f"mean {m:+.2f} rpm",
+                "met": ok,
+            }
+        )
     s4 = rows.get("S4")
     if s4 and s4["load_steps"]:
         ls = next(iter(s4["load_steps"].values()))
         w = [v for k, v in s4["windows"].items() if "loaded" in k]
         m = w[-1]["sensorless_mean"] if w else math.nan
-        ok = (ls["dip_ratio"] <= 1.2 and ls["recovery"] <= 0.5 and abs(m) <= 5.0
-              and not s4["diverged"]["sensorless"])
-        g.append({"goal": "G3", "rule": "S4 dip <= 1.2 x sensored, recovery <= 0.5 s, abs(mean e) <= 5 rpm",
-                  "measured": f"dip {ls['dip']:.0f}/{ls['dip_sensored']:.0f} rpm = {ls['dip_ratio']:.2f}x, "
-                              f"recovery {ls['recovery']:.3f} s, mean {m:+.2f} rpm", "met": ok})
+        ok = (
+            ls["dip_ratio"] <= 1.2
+            and ls["recovery"] <= 0.5
+            and abs(m) <= 5.0
+            and not s4["diverged"]["sensorless"]
+        )
+        g.append(
+            {
+                "goal": "G3",
+                "rule": "S4 dip <= 1.2 x sensored, recovery <= 0.5 s, abs(mean e) <= 5 rpm",
+                "measured": f"dip {ls['dip']:.0f}/{ls['dip_sensored']:.0f} rpm = {ls['dip_ratio']:.2f}x, "
+                f"recovery {ls['recovery']:.3f} s, mean {m:+.2f} rpm",
+                "met": ok,
+            }
+        )
     s2 = rows.get("S2")
     if s2:
-        g.append({"goal": "G4", "rule": "S2 max abs(e) <= 20 rpm",
-                  "measured": f"max {s2['max_abs_e']:.1f} rpm", "met": s2["max_abs_e"] <= 20.0})
+        g.append(
+            {
+                "goal": "G4",
+                "rule": "S2 max abs(e) <= 20 rpm",
+                "measured": f"max {s2['max_abs_e']:.1f} rpm",
+                "met": s2["max_abs_e"] <= 20.0,
+            }
+        )
     g5 = extra.get("g5")
     if g5:
+
         def t_of(p):
             t = p.get("t_threshold", math.nan)
             return t if math.isfinite(t) else math.inf
 
         worst = max(g5, key=t_of)
         ok = all(t_of(p) <= 0.05 for p in g5)
-        g.append({"goal": "G5", "rule": "±30 rpm initial error removed (abs(e) <= 3 rpm) in <= 50 ms "
-                  "at f_e >= 5 Hz",
-                  "measured": f"worst {t_of(worst) * 1e3:.1f} ms at {worst['speed_rpm']:g} rpm, "
-                              f"{worst['load_Nm']:+g} N m ({worst['error_rpm']:+g} rpm)", "met": ok})
+        g.append(
+            {
+                "goal": "G5",
+                "rule": "±30 rpm initial error removed (abs(e) <= 3 rpm) in <= 50 ms "
+                "at f_e >= 5 Hz",
+                "measured": f"worst {t_of(worst) * 1e3:.1f} ms at {worst['speed_rpm']:g} rpm, "
+                f"{worst['load_Nm']:+g} N m ({worst['error_rpm']:+g} rpm)",
+                "met": ok,
+            }
+        )
     parts, ok6 = [], True
     for sid, scale in (("S5a", 1.5), ("S5b", 0.5)):
         r = rows.get(sid)
@@ -161,23 +208,39 @@ def goals(rows: dict[str, dict], params: Params, extra: dict) -> list[dict]:
         adapted = ident["adapted_mean"] if ident else math.nan
         ok_a = abs(adapted) <= 10.0 and not (ident or {}).get("diverged", True)
         ok6 &= ok_b and ok_a
-        parts.append(f"{sid}: bias {bias:+.1f} (pred {pred:+.1f}) rpm; with "
-                     f"config/rr_identification.yaml {adapted:+.1f} rpm after 5 s, R_r_hat "
-                     f"{_fmt((ident or {}).get('R_r_ratio', math.nan), '.2f')} x nominal")
+        parts.append(
+            f"{sid}: bias {bias:+.1f} (pred {pred:+.1f}) rpm; with "
+            f"config/rr_identification.yaml {adapted:+.1f} rpm after 5 s, R_r_hat "
+            f"{_fmt((ident or {}).get('R_r_ratio', math.nan), '.2f')} x nominal"
+        )
     if parts:
-        g.append({"goal": "G6", "rule": "bias = (dRr/Rr) w_sl within 20 % (adaptation off); "
-                  "abs(e) <= 10 rpm 5 s after the load with adaptation + flux ripple",
-                  "measured": "; ".join(parts), "met": ok6})
+        g.append(
+            {
+                "goal": "G6",
+                "rule": "bias = (dRr/Rr) w_sl within 20 % (adaptation off); "
+                "abs(e) <= 10 rpm 5 s after the load with adaptation + flux ripple",
+                "measured": "; ".join(parts),
+                "met": ok6,
+            }
+        )
     parts, ok7 = [], True
     for sid in ("S5e", "S5f"):
         r = rows.get(sid)
         if r:
             dv = r["diverged"]["sensorless"]
             ok7 &= not dv
-            parts.append(f"{sid}: " + ("diverged" if dv else f"max abs(e) {r['max_abs_e']:.1f} rpm"))
+            parts.append(
+                f"{sid}: " + ("diverged" if dv else f"max abs(e) {r['max_abs_e']:.1f} rpm")
+            )
     if parts:
-        g.append({"goal": "G7", "rule": "stable with R_s ±10 % at 30 rpm", "measured": "; ".join(parts),
-                  "met": ok7})
+        g.append(
+            {
+                "goal": "G7",
+                "rule": "stable with R_s ±10 % at 30 rpm",
+                "measured": "; ".join(parts),
+                "met": ok7,
+            }
+        )
     return g
 
 
@@ -186,42 +249,64 @@ def _fmt(x: float, f: str = "+.2f") -> str:
 
 
 def to_markdown(rows: dict[str, dict], goal_rows: list[dict], params_note: str, wall: float) -> str:
-    lines = ["# ASMO accuracy report", "",
-             f"Generated by `imdrive report` ({params_note}); {wall:.0f} s wall. "
-             "e = w_m_hat − w_m (rpm); mean is signed, max is |e|; dips in rpm of the true speed "
-             "below the reference; recovery to ±2 % of rated speed.", "",
-             "## Goals (design note §5.4)", "", "| goal | rule | measured | status |",
-             "|---|---|---|---|"]
+    lines = [
+        "# ASMO accuracy report",
+        "",
+        f"Generated by `imdrive report` ({params_note}); {wall:.0f} s wall. "
+        "e = w_m_hat − w_m (rpm); mean is signed, max is |e|; dips in rpm of the true speed "
+        "below the reference; recovery to ±2 % of rated speed.",
+        "",
+        "## Goals (design note §5.4)",
+        "",
+        "| goal | rule | measured | status |",
+        "|---|---|---|---|",
+    ]
     for g in goal_rows:
-        lines.append(f"| {g['goal']} | {g['rule']} | {g['measured']} | "
-                     f"{'met' if g['met'] else '**not met**'} |")
-    lines += ["", "## Per scenario (§5.3)", "",
-              "| scenario | window | sensorless mean | max | sensored mean | max |",
-              "|---|---|---|---|---|---|"]
+        lines.append(
+            f"| {g['goal']} | {g['rule']} | {g['measured']} | "
+            f"{'met' if g['met'] else '**not met**'} |"
+        )
+    lines += [
+        "",
+        "## Per scenario (§5.3)",
+        "",
+        "| scenario | window | sensorless mean | max | sensored mean | max |",
+        "|---|---|---|---|---|---|",
+    ]
     for name, r in rows.items():
         tag = " (diverged)" if r["diverged"]["sensorless"] else ""
         for wname, w in r["windows"].items():
-            lines.append(f"| {name}{tag} | {wname} | {_fmt(w['sensorless_mean'])} | "
-                         f"{_fmt(w['sensorless_max'], '.2f')} | {_fmt(w['sensored_mean'])} | "
-                         f"{_fmt(w['sensored_max'], '.2f')} |")
-    lines += ["", "| scenario | load step | dip sensorless | dip sensored | ratio | recovery sensorless | recovery sensored |",
-              "|---|---|---|---|---|---|---|"]
+            lines.append(
+                f"| {name}{tag} | {wname} | {_fmt(w['sensorless_mean'])} | "
+                f"{_fmt(w['sensorless_max'], '.2f')} | {_fmt(w['sensored_mean'])} | "
+                f"{_fmt(w['sensored_max'], '.2f')} |"
+            )
+    lines += [
+        "",
+        "| scenario | load step | dip sensorless | dip sensored | ratio | recovery sensorless | recovery sensored |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for name, r in rows.items():
         for step, d in r["load_steps"].items():
-            lines.append(f"| {name} | {step} | {_fmt(d['dip'], '.1f')} | {_fmt(d['dip_sensored'], '.1f')} | "
-                         f"{_fmt(d['dip_ratio'], '.2f')} | {_fmt(d['recovery'], '.3f')} s | "
-                         f"{_fmt(d['recovery_sensored'], '.3f')} s |")
+            lines.append(
+                f"| {name} | {step} | {_fmt(d['dip'], '.1f')} | {_fmt(d['dip_sensored'], '.1f')} | "
+                f"{_fmt(d['dip_ratio'], '.2f')} | {_fmt(d['recovery'], '.3f')} s | "
+                f"{_fmt(d['recovery_sensored'], '.3f')} s |"
+            )
     lines += ["", "| scenario | max abs e (rpm) | R_r_hat error at end (%) |", "|---|---|---|"]
     for name, r in rows.items():
-        lines.append(f"| {name} | {_fmt(r['max_abs_e'], '.1f')} | {_fmt(r['R_r_hat_err_pct'], '+.1f')} |")
+        lines.append(
+            f"| {name} | {_fmt(r['max_abs_e'], '.1f')} | {_fmt(r['R_r_hat_err_pct'], '+.1f')} |"
+        )
     lines += ["", "## Plots", ""]
     for name in rows:
         lines.append(f"![{name}]({name}.png)")
     return "\n".join(lines) + "\n"
 
 
-def run_report(out_dir: Path, param_sources=(), scenarios=SCENARIOS, log=print,
-               with_goal_runs: bool = True) -> dict:
+def run_report(
+    out_dir: Path, param_sources=(), scenarios=SCENARIOS, log=print, with_goal_runs: bool = True
+) -> dict:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     params = load_params(*param_sources)
@@ -244,16 +329,24 @@ def run_report(out_dir: Path, param_sources=(), scenarios=SCENARIOS, log=print,
         log("G6 R_r identification runs (config/rr_identification.yaml) ...")
         extra["g6_identification"] = g6_identification(param_sources)
         log("G5 initial speed errors ...")
-        extra["g5"] = [experiments.initial_speed_error(params, s, l, e)
-                       for s in (300.0, 1000.0) for l in (0.0, m.T_rated) for e in (30.0, -30.0)]
+        extra["g5"] = [
+            experiments.initial_speed_error(params, s, l, e)
+            for s in (300.0, 1000.0)
+            for l in (0.0, m.T_rated)
+            for e in (30.0, -30.0)
+        ]
     goal_rows = goals(rows, params, extra)
     wall = time.perf_counter() - t0
-    note = "defaults of config/seed_motor.yaml" if not param_sources else \
-        "params " + ", ".join(map(str, param_sources))
+    note = (
+        "defaults of config/seed_motor.yaml"
+        if not param_sources
+        else "params " + ", ".join(map(str, param_sources))
+    )
     md = to_markdown(rows, goal_rows, note, wall)
     (out_dir / "report.md").write_text(md)
-    (out_dir / "report.json").write_text(json.dumps(
-        {"scenarios": rows, "goals": goal_rows, "extra": extra}, indent=1, default=float))
+    (out_dir / "report.json").write_text(
+        json.dumps({"scenarios": rows, "goals": goal_rows, "extra": extra}, indent=1, default=float)
+    )
     return {"rows": rows, "goals": goal_rows, "markdown": md, "extra": extra}
 
 
@@ -269,9 +362,11 @@ def g6_identification(param_sources=()) -> dict:
         win = [w for w in sc.windows if "adapted" in w.name][-1]
         m = (r.t >= win.t0) & (r.t <= win.t1)
         true_rr = p.motor.R_r * _plant_scale(r, "R_r")
-        out[sid] = {"adapted_mean": float(np.mean(_err(r)[m])) if m.any() else math.nan,
-                    "R_r_ratio": float(r["R_r_hat"][-1] / true_rr),
-                    "diverged": diverged(r)}
+        out[sid] = {
+            "adapted_mean": float(np.mean(_err(r)[m])) if m.any() else math.nan,
+            "R_r_ratio": float(r["R_r_hat"][-1] / true_rr),
+            "diverged": diverged(r),
+        }
     return out
 
 

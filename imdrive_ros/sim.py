@@ -28,9 +28,11 @@ class SimResult:
     sensored: bool
     t_ns: np.ndarray
     signals: dict[str, np.ndarray] = field(default_factory=dict)
-    health: list[tuple[int, bool, str]] = field(default_factory=list)  # (k, gate_open, reason) on change
+    health: list[tuple[int, bool, str]] = field(
+        default_factory=list
+    )  # (k, gate_open, reason) on change
     wall_s: float = 0.0
-    error: str | None = None          # set when the run stopped early (data kept up to there)
+    error: str | None = None  # set when the run stopped early (data kept up to there)
 
     @property
     def t(self) -> np.ndarray:
@@ -46,28 +48,89 @@ class SimResult:
 
 # Columns recorded per sample (see _row): the wire signals of SampleIO, then controller telemetry.
 _COLUMNS = (
-    "i_a", "i_b", "i_c", "theta_m", "w_m", "T_e", "psi_r_a", "psi_r_b",
-    "w_m_ref", "T_L", "v_ref_a", "v_ref_b", "v_ref_c", "v_a", "v_b", "v_c",
-    "w_m_hat", "theta_m_hat", "T_e_hat", "psi_r_hat_a", "psi_r_hat_b",
-    "i_s_hat_a", "i_s_hat_b", "psi_s_hat_a", "psi_s_hat_b", "R_r_hat", "i_r_hat_a", "i_r_hat_b",
+    "i_a",
+    "i_b",
+    "i_c",
+    "theta_m",
+    "w_m",
+    "T_e",
+    "psi_r_a",
+    "psi_r_b",
+    "w_m_ref",
+    "T_L",
+    "v_ref_a",
+    "v_ref_b",
+    "v_ref_c",
+    "v_a",
+    "v_b",
+    "v_c",
+    "w_m_hat",
+    "theta_m_hat",
+    "T_e_hat",
+    "psi_r_hat_a",
+    "psi_r_hat_b",
+    "i_s_hat_a",
+    "i_s_hat_b",
+    "psi_s_hat_a",
+    "psi_s_hat_b",
+    "R_r_hat",
+    "i_r_hat_a",
+    "i_r_hat_b",
     # controller telemetry (not on the wire)
-    "psi_s_abs", "psi_s_ref", "T_ref", "i_d_ref", "i_q_ref", "i_d", "i_q", "w_e_hat",
+    "psi_s_abs",
+    "psi_s_ref",
+    "T_ref",
+    "i_d_ref",
+    "i_q_ref",
+    "i_d",
+    "i_q",
+    "w_e_hat",
 )
 
 
 def _row(io, ctl) -> tuple:
     p, e = io.plant, io.estimate
-    return (*p.i_meas_abc, p.theta_m, p.w_m, p.T_e, p.psi_r_ab.real, p.psi_r_ab.imag,
-            io.w_m_ref, io.T_L, *io.v_ref_abc, *io.v_abc,
-            e.w_m, e.theta_m, e.T_e, e.psi_r_ab.real, e.psi_r_ab.imag,
-            e.i_s_ab.real, e.i_s_ab.imag, e.psi_s_ab.real, e.psi_s_ab.imag, e.R_r,
-            e.i_r_ab.real, e.i_r_ab.imag,
-            ctl.psi_s_abs, ctl.psi_s_ref, ctl.T_ref, ctl.i_d_ref, ctl.i_q_ref,
-            ctl.i_d, ctl.i_q, ctl.w_e)
+    return (
+        *p.i_meas_abc,
+        p.theta_m,
+        p.w_m,
+        p.T_e,
+        p.psi_r_ab.real,
+        p.psi_r_ab.imag,
+        io.w_m_ref,
+        io.T_L,
+        *io.v_ref_abc,
+        *io.v_abc,
+        e.w_m,
+        e.theta_m,
+        e.T_e,
+        e.psi_r_ab.real,
+        e.psi_r_ab.imag,
+        e.i_s_ab.real,
+        e.i_s_ab.imag,
+        e.psi_s_ab.real,
+        e.psi_s_ab.imag,
+        e.R_r,
+        e.i_r_ab.real,
+        e.i_r_ab.imag,
+        ctl.psi_s_abs,
+        ctl.psi_s_ref,
+        ctl.T_ref,
+        ctl.i_d_ref,
+        ctl.i_q_ref,
+        ctl.i_d,
+        ctl.i_q,
+        ctl.w_e,
+    )
 
 
-def simulate(params: Params, scenario: Scenario, sensored: bool = True,
-             progress=None, drive: Drive | None = None) -> SimResult:
+def simulate(
+    params: Params,
+    scenario: Scenario,
+    sensored: bool = True,
+    progress=None,
+    drive: Drive | None = None,
+) -> SimResult:
     """Run ``scenario``. ``progress(k, n)`` is called every 1000 samples.
 
     A run that fails part-way (non-finite signal, diverged plant, an inverter over-current
@@ -99,11 +162,11 @@ def simulate(params: Params, scenario: Scenario, sensored: bool = True,
             error = f"sample {k} (t = {k * T_s:.4f} s): {exc}"
             break
         rows.append(_row(io, ctl))
-        if inverter.tripped:            # a drive fault: the run ends here, samples kept
+        if inverter.tripped:  # a drive fault: the run ends here, samples kept
             error = f"sample {k} (t = {k * T_s:.4f} s): {inverter.trip_message}"
             break
         e = io.estimate
-        if e.health is not last_health:   # reasons are new objects only when they change
+        if e.health is not last_health:  # reasons are new objects only when they change
             if not health or health[-1][1:] != (e.gate_open, e.health):
                 health.append((k, e.gate_open, e.health))
             last_health = e.health

@@ -26,9 +26,12 @@ def run_metrics(r: SimResult) -> dict:
         out["windows"][win.name] = {
             "speed_rpm": float(np.mean(w[m]) * RPM) if m.any() else math.nan,
             "T_e": float(np.mean(r["T_e"][m])) if m.any() else math.nan,
-            "tracking_mean_rpm": tr["mean"], "tracking_max_rpm": tr["max_abs"],
-            "estimate_mean_rpm": es["mean"], "estimate_max_rpm": es["max_abs"],
-            "psi_s_err_max_pct": ps["max_abs"]}
+            "tracking_mean_rpm": tr["mean"],
+            "tracking_max_rpm": tr["max_abs"],
+            "estimate_mean_rpm": es["mean"],
+            "estimate_max_rpm": es["max_abs"],
+            "psi_s_err_max_pct": ps["max_abs"],
+        }
     band = 0.02 * r.params.motor.w_m_rated
     T_L = r["T_L"]
     for ts in sorted(r.scenario.load_steps):
@@ -44,24 +47,33 @@ def run_metrics(r: SimResult) -> dict:
 def format_summary(r: SimResult, bag: str | None = None, counts: dict | None = None) -> str:
     m = run_metrics(r)
     mode = "sensored" if r.sensored else "sensorless"
-    lines = [f"scenario {r.scenario.name} ({mode}, estimator {r.params.estimator.type}): "
-             f"{r.n} samples, {r.t[-1]:.3f} s simulated in {r.wall_s:.2f} s wall "
-             f"({r.t[-1] / max(r.wall_s, 1e-9):.1f}x real time, "
-             f"{r.wall_s / max(r.n, 1) * 1e6:.2f} us/sample)"]
+    lines = [
+        f"scenario {r.scenario.name} ({mode}, estimator {r.params.estimator.type}): "
+        f"{r.n} samples, {r.t[-1]:.3f} s simulated in {r.wall_s:.2f} s wall "
+        f"({r.t[-1] / max(r.wall_s, 1e-9):.1f}x real time, "
+        f"{r.wall_s / max(r.n, 1) * 1e6:.2f} us/sample)"
+    ]
     if r.error:
         lines.append(f"RUN STOPPED EARLY: {r.error}")
-    lines.append(f"  {'window':<24}{'speed':>9}{'T_e':>8}{'track mean':>12}{'track max':>11}"
-                 f"{'est mean':>10}{'est max':>9}{'|psi_s| err':>13}")
-    lines.append(f"  {'':<24}{'rpm':>9}{'N m':>8}{'rpm':>12}{'rpm':>11}{'rpm':>10}{'rpm':>9}"
-                 f"{'max %':>13}")
+    lines.append(
+        f"  {'window':<24}{'speed':>9}{'T_e':>8}{'track mean':>12}{'track max':>11}"
+        f"{'est mean':>10}{'est max':>9}{'|psi_s| err':>13}"
+    )
+    lines.append(
+        f"  {'':<24}{'rpm':>9}{'N m':>8}{'rpm':>12}{'rpm':>11}{'rpm':>10}{'rpm':>9}{'max %':>13}"
+    )
     for name, w in m["windows"].items():
-        lines.append(f"  {name:<24}{w['speed_rpm']:9.1f}{w['T_e']:8.2f}"
-                     f"{w['tracking_mean_rpm']:12.2f}{w['tracking_max_rpm']:11.2f}"
-                     f"{w['estimate_mean_rpm']:10.2f}{w['estimate_max_rpm']:9.2f}"
-                     f"{w['psi_s_err_max_pct']:13.2f}")
+        lines.append(
+            f"  {name:<24}{w['speed_rpm']:9.1f}{w['T_e']:8.2f}"
+            f"{w['tracking_mean_rpm']:12.2f}{w['tracking_max_rpm']:11.2f}"
+            f"{w['estimate_mean_rpm']:10.2f}{w['estimate_max_rpm']:9.2f}"
+            f"{w['psi_s_err_max_pct']:13.2f}"
+        )
     for name, s in m["load_steps"].items():
-        lines.append(f"  load step at {name}: dip {s['dip_rpm']:.1f} rpm, recovery to ±2 % "
-                     f"in {s['recovery_s']:.3f} s")
+        lines.append(
+            f"  load step at {name}: dip {s['dip_rpm']:.1f} rpm, recovery to ±2 % "
+            f"in {s['recovery_s']:.3f} s"
+        )
     if bag:
         total = sum((counts or {}).values())
         lines.append(f"  bag: {bag} ({total} messages on {len(counts or {})} topics)")

@@ -14,10 +14,10 @@ EST_JOINT_STATE = "/estimator/joint_state"
 EST_ROTOR_FLUX = "/estimator/rotor_flux"
 EST_ROTOR_RESISTANCE = "/estimator/rotor_resistance"
 # Project extensions (documented in the README):
-EST_STATOR_CURRENT = "/estimator/stator_current"   # x, y = i_s_hat alpha, beta; z = magnitude
-EST_STATOR_FLUX = "/estimator/stator_flux"         # x, y = psi_s_hat alpha, beta; z = magnitude
-EST_ROTOR_CURRENT = "/estimator/rotor_current"     # x, y = i_r_hat alpha, beta; z = magnitude
-EST_HEALTH = "/estimator/health"                   # diagnostic_msgs/DiagnosticArray, on change
+EST_STATOR_CURRENT = "/estimator/stator_current"  # x, y = i_s_hat alpha, beta; z = magnitude
+EST_STATOR_FLUX = "/estimator/stator_flux"  # x, y = psi_s_hat alpha, beta; z = magnitude
+EST_ROTOR_CURRENT = "/estimator/rotor_current"  # x, y = i_r_hat alpha, beta; z = magnitude
+EST_HEALTH = "/estimator/health"  # diagnostic_msgs/DiagnosticArray, on change
 CLOCK = "/clock"
 
 VECTOR3_STAMPED = "geometry_msgs/msg/Vector3Stamped"

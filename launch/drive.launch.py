@@ -21,25 +21,38 @@ NODES = ("scenario", "plant", "inverter", "controller", "estimator")
 
 def _on_exit(event, context):
     if event.returncode != 0:
-        return [EmitEvent(event=Shutdown(
-            reason=f"node {event.action.name} exited with code {event.returncode}"))]
+        return [
+            EmitEvent(
+                event=Shutdown(
+                    reason=f"node {event.action.name} exited with code {event.returncode}"
+                )
+            )
+        ]
     return []
 
 
 def generate_launch_description():
     args = [
-        DeclareLaunchArgument("scenario", default_value="S1",
-                              description="scenario id of config/scenarios or a file"),
-        DeclareLaunchArgument("mode", default_value="sensorless",
-                              choices=["sensorless", "sensored"]),
-        DeclareLaunchArgument("params_file", default_value=PathJoinSubstitution(
-            [FindPackageShare("imdrive_ros"), "config", "seed_motor.yaml"]),
-            description="ROS 2 params file (overlaid on the seed motor defaults)"),
+        DeclareLaunchArgument(
+            "scenario", default_value="S1", description="scenario id of config/scenarios or a file"
+        ),
+        DeclareLaunchArgument(
+            "mode", default_value="sensorless", choices=["sensorless", "sensored"]
+        ),
+        DeclareLaunchArgument(
+            "params_file",
+            default_value=PathJoinSubstitution(
+                [FindPackageShare("imdrive_ros"), "config", "seed_motor.yaml"]
+            ),
+            description="ROS 2 params file (overlaid on the seed motor defaults)",
+        ),
     ]
-    params = [LaunchConfiguration("params_file"),
-              {"scenario": LaunchConfiguration("scenario"),
-               "mode": LaunchConfiguration("mode")}]
-    nodes = [Node(package="imdrive_ros", executable=name, name=name, parameters=params,
-                  output="screen") for name in NODES]
-    return LaunchDescription(args + nodes + [
-        RegisterEventHandler(OnProcessExit(on_exit=_on_exit))])
+    params = [
+        LaunchConfiguration("params_file"),
+        {"scenario": LaunchConfiguration("scenario"), "mode": LaunchConfiguration("mode")},
+    ]
+    nodes = [
+        Node(package="imdrive_ros", executable=name, name=name, parameters=params, output="screen")
+        for name in NODES
+    ]
+    return LaunchDescription(args + nodes + [RegisterEventHandler(OnProcessExit(on_exit=_on_exit))])

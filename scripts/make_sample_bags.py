@@ -91,8 +91,10 @@ def golden(results: dict) -> dict:
     out = {"observers": results["observers"], "bags": {}}
     for bag in results["bags"]:
         b = {k: v for k, v in bag.items() if k not in ("path", "plot", "observers")}
-        b["observers"] = {name: {k: v for k, v in m.items() if k not in TIMING}
-                          for name, m in bag["observers"].items()}
+        b["observers"] = {
+            name: {k: v for k, v in m.items() if k not in TIMING}
+            for name, m in bag["observers"].items()
+        }
         out["bags"][bag["name"]] = b
     return out
 
@@ -101,8 +103,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(REPO / "bags"))
     ap.add_argument("--force", action="store_true", help="replace existing bags")
-    ap.add_argument("--golden-only", action="store_true", help="keep the bags, only recompute "
-                    "golden_metrics.json (after a deliberate change of an observer)")
+    ap.add_argument(
+        "--golden-only",
+        action="store_true",
+        help="keep the bags, only recompute "
+        "golden_metrics.json (after a deliberate change of an observer)",
+    )
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -117,10 +123,20 @@ def main(argv=None) -> int:
                 shutil.rmtree(bag)
             sc = Path(tmp) / f"{name}.yaml"
             sc.write_text(text)
-            env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                       ROS_LOG_DIR=str(Path(tmp) / "ros_log"))
-            cmd = [*imdrive, "launch", "--scenario", str(sc), "--single-process",
-                   "--record", str(bag)]
+            env = dict(
+                os.environ,
+                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                ROS_LOG_DIR=str(Path(tmp) / "ros_log"),
+            )
+            cmd = [
+                *imdrive,
+                "launch",
+                "--scenario",
+                str(sc),
+                "--single-process",
+                "--record",
+                str(bag),
+            ]
             print("$ " + " ".join(cmd), file=sys.stderr, flush=True)
             r = subprocess.run(cmd, env=env, timeout=600)
             if r.returncode:
@@ -128,10 +144,14 @@ def main(argv=None) -> int:
                 return 1
         from imdrive_ros.compare import compare
 
-        res = compare([out / n for n in SCENARIOS], Path(tmp) / "cmp",
-                      log=lambda s: print(s, file=sys.stderr, flush=True))
-    (out / "golden_metrics.json").write_text(json.dumps(golden(res), indent=1, sort_keys=True)
-                                             + "\n")
+        res = compare(
+            [out / n for n in SCENARIOS],
+            Path(tmp) / "cmp",
+            log=lambda s: print(s, file=sys.stderr, flush=True),
+        )
+    (out / "golden_metrics.json").write_text(
+        json.dumps(golden(res), indent=1, sort_keys=True) + "\n"
+    )
     size = sum(f.stat().st_size for n in SCENARIOS for f in (out / n).rglob("*") if f.is_file())
     print(f"written {len(SCENARIOS)} bags ({size / 1e6:.1f} MB) and {out / 'golden_metrics.json'}")
     return 0

@@ -15,8 +15,14 @@ import pytest
 from imdrive_ros import experiments as X
 from imdrive_ros.core import _kernels
 from imdrive_ros.core.errors import ParameterError
-from imdrive_ros.core.observers.asmo import (ASMO, S_ETA, asmo_correct, asmo_correct_py,
-                                             asmo_predict, asmo_predict_py)
+from imdrive_ros.core.observers.asmo import (
+    ASMO,
+    S_ETA,
+    asmo_correct,
+    asmo_correct_py,
+    asmo_predict,
+    asmo_predict_py,
+)
 from imdrive_ros.core.params import SPECS, load_params
 from imdrive_ros.core.scenario import parse_scenario
 from imdrive_ros.core.transforms import abc_to_ab
@@ -43,39 +49,54 @@ def s3(params):
 
 # ----------------------------------------------------------------------------- G1
 
+
 def test_g1_steady_error_over_speed_and_load_grid(params):
     """G1: 150-1440 rpm, -rated...rated (motoring and regenerating), sensorless closed loop."""
-    grid = X.g1_grid(params, speeds=(150, 300, 600, 1000, 1440), loads_pu=(-1, -0.5, 0, 0.5, 1),
-                     sensored=False)
+    grid = X.g1_grid(
+        params, speeds=(150, 300, 600, 1000, 1440), loads_pu=(-1, -0.5, 0, 0.5, 1), sensored=False
+    )
     print("\nG1 sensorless grid (e = w_m_hat - w_m, steady window):")
-    print(f"  {'rpm':>6} {'T_L':>6} {'f_e Hz':>7} {'mean':>8} {'max':>7} {'track':>7} "
-          f"{'run max':>8} stable")
+    print(
+        f"  {'rpm':>6} {'T_L':>6} {'f_e Hz':>7} {'mean':>8} {'max':>7} {'track':>7} "
+        f"{'run max':>8} stable"
+    )
     for q in grid:
-        print(f"  {q['speed_rpm']:6.0f} {q['load_Nm']:6.1f} {q['f_e_hz']:7.1f} {q['mean']:8.3f} "
-              f"{q['max']:7.3f} {q['tracking_mean']:7.3f} {q['run_max']:8.1f} {q['stable']}")
+        print(
+            f"  {q['speed_rpm']:6.0f} {q['load_Nm']:6.1f} {q['f_e_hz']:7.1f} {q['mean']:8.3f} "
+            f"{q['max']:7.3f} {q['tracking_mean']:7.3f} {q['run_max']:8.1f} {q['stable']}"
+        )
     worst = max(grid, key=lambda q: abs(q["mean"]) if math.isfinite(q["mean"]) else math.inf)
-    print(f"  worst |mean|: {worst['mean']:.3f} rpm at {worst['speed_rpm']:g} rpm, "
-          f"{worst['load_Nm']:g} N m")
-    bad = [(q["speed_rpm"], q["load_Nm"], q["mean"], q["stable"], q["error"]) for q in grid
-           if not (q["stable"] and abs(q["mean"]) <= 7.0)]   # G1: <= 0.5 % of rated = 7 rpm
+    print(
+        f"  worst |mean|: {worst['mean']:.3f} rpm at {worst['speed_rpm']:g} rpm, "
+        f"{worst['load_Nm']:g} N m"
+    )
+    bad = [
+        (q["speed_rpm"], q["load_Nm"], q["mean"], q["stable"], q["error"])
+        for q in grid
+        if not (q["stable"] and abs(q["mean"]) <= 7.0)
+    ]  # G1: <= 0.5 % of rated = 7 rpm
     assert not bad, bad
 
 
 # ----------------------------------------------------------------------------- G4
 
+
 def test_g4_s2_max_error(params):
     """G4: S2 (start, 50 % load, reversal 1000 -> -1000 rpm) sensorless."""
     m = X.s2_max_error(params)
-    print(f"\nG4 S2: max |e| {m['max']:.2f} rpm at t = {m['t_max']:.4f} s, through the reversal "
-          f"{m['reversal_max']:.2f} rpm, window means {m['windows']}")
+    print(
+        f"\nG4 S2: max |e| {m['max']:.2f} rpm at t = {m['t_max']:.4f} s, through the reversal "
+        f"{m['reversal_max']:.2f} rpm, window means {m['windows']}"
+    )
     assert m["error"] is None
-    assert m["max"] <= 20.0                                  # G4: max transient error <= 20 rpm
+    assert m["max"] <= 20.0  # G4: max transient error <= 20 rpm
 
 
 # ----------------------------------------------------------------------------- G5
 
-G5_POINTS = [(n, l, err) for n in (300.0, 1000.0) for l in (0.0, T_RATED, -T_RATED)
-             for err in (30.0, -30.0)]
+G5_POINTS = [
+    (n, l, err) for n in (300.0, 1000.0) for l in (0.0, T_RATED, -T_RATED) for err in (30.0, -30.0)
+]
 
 
 def test_g5_initial_speed_error_removed_within_50_ms(params):
@@ -84,23 +105,28 @@ def test_g5_initial_speed_error_removed_within_50_ms(params):
     print("\nG5 (threshold 3 rpm; 10 %: |e - e_before| <= 3 rpm):")
     res = [X.initial_speed_error(params, n, l, err) for n, l, err in G5_POINTS]
     for q in res:
-        print(f"  {q['speed_rpm']:6.0f} rpm {q['load_Nm']:5.1f} N m f_e {q['f_e_hz']:5.1f} Hz "
-              f"err {q['error_rpm']:+.0f}: e0 {q['e0']:+7.2f}  "
-              f"t(|e|<3) {q['t_threshold'] * 1e3:6.1f} ms"
-              f"  t(10 %) {q['t_10pct'] * 1e3:6.1f} ms  e_end {q['e_end']:+.2f}")
+        print(
+            f"  {q['speed_rpm']:6.0f} rpm {q['load_Nm']:5.1f} N m f_e {q['f_e_hz']:5.1f} Hz "
+            f"err {q['error_rpm']:+.0f}: e0 {q['e0']:+7.2f}  "
+            f"t(|e|<3) {q['t_threshold'] * 1e3:6.1f} ms"
+            f"  t(10 %) {q['t_10pct'] * 1e3:6.1f} ms  e_end {q['e_end']:+.2f}"
+        )
     # below 5 Hz the projection gain fades by design (G5: report it, not pass/fail)
     low = X.initial_speed_error(params, 150.0, -T_RATED, 30.0)
-    print(f"  report only: 150 rpm regenerating, f_e {low['f_e_hz']:.1f} Hz: t(|e|<3) "
-          f"{low['t_threshold'] * 1e3:.1f} ms (nan = not within {0.25 * 1e3:.0f} ms), "
-          f"e_end {low['e_end']:+.2f} rpm")
+    print(
+        f"  report only: 150 rpm regenerating, f_e {low['f_e_hz']:.1f} Hz: t(|e|<3) "
+        f"{low['t_threshold'] * 1e3:.1f} ms (nan = not within {0.25 * 1e3:.0f} ms), "
+        f"e_end {low['e_end']:+.2f} rpm"
+    )
     for q in res:
         assert q["error"] is None
-        assert abs(q["f_e_hz"]) >= 5.0, q                    # the point is in G5's range
-        assert q["t_threshold"] <= 0.050, q                  # G5: removed in <= 50 ms
+        assert abs(q["f_e_hz"]) >= 5.0, q  # the point is in G5's range
+        assert q["t_threshold"] <= 0.050, q  # G5: removed in <= 50 ms
         assert q["t_10pct"] <= 0.050, q
 
 
 # ----------------------------------------------------------------------------- S1, S3
+
 
 @pytest.mark.parametrize("sid", ["S1", "S3"])
 def test_sensorless_scenario_windows_and_load_step_dip(sid, params, s1, s3):
@@ -109,37 +135,44 @@ def test_sensorless_scenario_windows_and_load_step_dip(sid, params, s1, s3):
     m = X.load_step_ratio(params, sid, results=s1 if sid == "S1" else s3)
     print(f"\n{sid} sensorless: run max |e| {m['run_max']:.2f} rpm")
     for name, w in m["windows"].items():
-        print(f"  {name}: mean e {w['mean']:+.3f} rpm, max |e| {w['max']:.3f}, tracking mean "
-              f"{w['tracking_mean']:+.3f} (max {w['tracking_max']:.2f}) rpm")
+        print(
+            f"  {name}: mean e {w['mean']:+.3f} rpm, max |e| {w['max']:.3f}, tracking mean "
+            f"{w['tracking_mean']:+.3f} (max {w['tracking_max']:.2f}) rpm"
+        )
     for name, s in m["steps"].items():
-        print(f"  load step {name}: dip {s['dip_sensorless']:.1f} rpm vs sensored "
-              f"{s['dip_sensored']:.1f} rpm (ratio {s['ratio']:.3f}); recovery "
-              f"{s['recovery_sensorless']:.3f} s vs {s['recovery_sensored']:.3f} s")
+        print(
+            f"  load step {name}: dip {s['dip_sensorless']:.1f} rpm vs sensored "
+            f"{s['dip_sensored']:.1f} rpm (ratio {s['ratio']:.3f}); recovery "
+            f"{s['recovery_sensorless']:.3f} s vs {s['recovery_sensored']:.3f} s"
+        )
     assert m["error"] == (None, None)
-    assert m["stable"]                        # finished, |e| and tracking within ±2 % rated
+    assert m["stable"]  # finished, |e| and tracking within ±2 % rated
     assert m["windows"] and m["steps"]
     for name, w in m["windows"].items():
-        assert abs(w["mean"]) <= 7.0, (name, w)                # G1 level: 7 rpm (issue text)
+        assert abs(w["mean"]) <= 7.0, (name, w)  # G1 level: 7 rpm (issue text)
     for name, s in m["steps"].items():
-        assert s["ratio"] <= 1.3, (name, s)                    # issue: dip <= 1.3x sensored
+        assert s["ratio"] <= 1.3, (name, s)  # issue: dip <= 1.3x sensored
 
 
 # ----------------------------------------------------------------------------- gate
+
 
 @pytest.mark.parametrize("load", [0.0, T_RATED])
 def test_gate_opens_and_tracks_at_0p6_nominal_flux(params, load):
     """§3.6 / issue: a drive magnetised to 0.6 psi_s_nom (controller only; the ASMO keeps
     the nominal gate) still opens the gate and estimates the speed (600 rpm, sensorless)."""
     q = X.low_flux_drive(params, ratio=0.6, speed_rpm=600.0, load_Nm=load)
-    print(f"\n0.6 psi_s_nom, 600 rpm, {load:g} N m: true |psi_r| {q['psi_r']:.3f} Wb, gate "
-          f"{q['gate_level']:.3f} Wb, opened at {q['t_gate_open']:.4f} s, health {q['health']!r}, "
-          f"mean e {q['mean']:+.3f} rpm (max {q['max']:.3f}), tracking {q['tracking_mean']:+.3f}")
-    assert q["psi_r"] < 0.65 * params.psi_r_nom               # the drive really runs at low flux
+    print(
+        f"\n0.6 psi_s_nom, 600 rpm, {load:g} N m: true |psi_r| {q['psi_r']:.3f} Wb, gate "
+        f"{q['gate_level']:.3f} Wb, opened at {q['t_gate_open']:.4f} s, health {q['health']!r}, "
+        f"mean e {q['mean']:+.3f} rpm (max {q['max']:.3f}), tracking {q['tracking_mean']:+.3f}"
+    )
+    assert q["psi_r"] < 0.65 * params.psi_r_nom  # the drive really runs at low flux
     assert q["error"] is None
-    assert q["t_gate_open"] < X.T_RELEASE + 0.1               # gate open by the release
-    assert q["health"] == "ok"                                # issue: health "ok"
+    assert q["t_gate_open"] < X.T_RELEASE + 0.1  # gate open by the release
+    assert q["health"] == "ok"  # issue: health "ok"
     assert q["stable"]
-    assert abs(q["mean"]) <= 7.0                              # issue: tracks speed, 7 rpm (G1)
+    assert abs(q["mean"]) <= 7.0  # issue: tracks speed, 7 rpm (G1)
 
 
 def test_gate_that_never_opens_reports_a_fault_and_freezes_the_estimate(params):
@@ -147,14 +180,16 @@ def test_gate_that_never_opens_reports_a_fault_and_freezes_the_estimate(params):
     zero speed command: the gate never opens, health starts with "fault" from 1 s on (not
     before), and w_m_hat stays frozen at its initial value."""
     q = X.low_flux_drive(params, ratio=0.3, speed_rpm=0.0)
-    print(f"\n0.3 psi_s_nom at standstill: true |psi_r| {q['psi_r']:.3f} Wb, gate "
-          f"{q['gate_level']:.3f} Wb, first fault at {q['t_fault']:.4f} s, last health "
-          f"{q['health']!r}, w_m_hat span {q['w_hat_span_closed']:.3g} rpm")
+    print(
+        f"\n0.3 psi_s_nom at standstill: true |psi_r| {q['psi_r']:.3f} Wb, gate "
+        f"{q['gate_level']:.3f} Wb, first fault at {q['t_fault']:.4f} s, last health "
+        f"{q['health']!r}, w_m_hat span {q['w_hat_span_closed']:.3g} rpm"
+    )
     assert q["error"] is None
-    assert math.isnan(q["t_gate_open"])                       # never opens
-    assert q["health"].startswith("fault")                    # issue: "fault" after 1 s
+    assert math.isnan(q["t_gate_open"])  # never opens
+    assert q["health"].startswith("fault")  # issue: "fault" after 1 s
     assert 1.0 <= q["t_fault"] <= 1.0 + 2 * params.drive.T_s  # ASMO.FAULT_AFTER = 1 s
-    assert q["w_hat_span_closed"] == 0.0                      # frozen while closed
+    assert q["w_hat_span_closed"] == 0.0  # frozen while closed
 
 
 @pytest.mark.parametrize("flux_gain", ["scheduled", "unity"])
@@ -166,30 +201,36 @@ def test_gate_stays_closed_while_the_rotor_turns_at_0p3_flux(flux_gain):
     rotor-flux gains: the default (13) and g = 1."""
     p = load_params({"estimator.flux_gain": flux_gain})
     q = X.low_flux_drive(p, ratio=0.3, speed_rpm=600.0, sensored=True, flux_source="internal")
-    msg = (f"flux_gain {flux_gain}: true |psi_r| {q['psi_r']:.3f} Wb, gate {q['gate_level']:.3f} "
-           f"Wb, max |psi_r_hat| {q['psi_r_hat_max']:.3f} Wb, gate opened at "
-           f"{q['t_gate_open']:.4f} s, last health {q['health'][:40]!r}, w_m_hat span while "
-           f"closed {q['w_hat_span_closed']:.3g} rpm (true speed span {q['w_span_closed']:.0f} "
-           f"rpm), window mean e {q['mean']:+.1f} rpm")
+    msg = (
+        f"flux_gain {flux_gain}: true |psi_r| {q['psi_r']:.3f} Wb, gate {q['gate_level']:.3f} "
+        f"Wb, max |psi_r_hat| {q['psi_r_hat_max']:.3f} Wb, gate opened at "
+        f"{q['t_gate_open']:.4f} s, last health {q['health'][:40]!r}, w_m_hat span while "
+        f"closed {q['w_hat_span_closed']:.3g} rpm (true speed span {q['w_span_closed']:.0f} "
+        f"rpm), window mean e {q['mean']:+.1f} rpm"
+    )
     print(f"\n0.3 psi_s_nom at 600 rpm (sensored, internal flux), {msg}")
     assert q["error"] is None
-    assert q["w_hat_span_closed"] == 0.0, msg                 # frozen while closed
-    assert q["psi_r_hat_max"] < q["gate_level"], msg          # the flux estimate stays bounded
-    assert math.isnan(q["t_gate_open"]), msg                  # the gate never opens
-    assert q["health"].startswith("fault"), msg               # issue: "fault" after 1 s
+    assert q["w_hat_span_closed"] == 0.0, msg  # frozen while closed
+    assert q["psi_r_hat_max"] < q["gate_level"], msg  # the flux estimate stays bounded
+    assert math.isnan(q["t_gate_open"]), msg  # the gate never opens
+    assert q["health"].startswith("fault"), msg  # issue: "fault" after 1 s
 
 
 # ----------------------------------------------------------------------------- bad gains
 
-@pytest.mark.parametrize("override, words", [
-    ({"estimator.K1": -1.0e4}, ["estimator.K1", "> 0"]),
-    ({"estimator.K1": 0.0}, ["estimator.K1", "> 0"]),
-    ({"estimator.alpha_w": float("nan")}, ["estimator.alpha_w", "finite"]),
-    ({"estimator.alpha_w": float("inf")}, ["estimator.alpha_w", "finite"]),
-    ({"estimator.Phi": 0.5}, ["estimator.K1", "estimator.Phi", "condition 2"]),   # 2.0 >= 1
-    ({"estimator.Phi": 1.0}, ["estimator.K1", "estimator.Phi", "condition 2"]),   # = 1 exactly
-    ({"estimator.flux_gain": "fixed"}, ["estimator.flux_gain", "scheduled", "unity"]),
-])
+
+@pytest.mark.parametrize(
+    "override, words",
+    [
+        ({"estimator.K1": -1.0e4}, ["estimator.K1", "> 0"]),
+        ({"estimator.K1": 0.0}, ["estimator.K1", "> 0"]),
+        ({"estimator.alpha_w": float("nan")}, ["estimator.alpha_w", "finite"]),
+        ({"estimator.alpha_w": float("inf")}, ["estimator.alpha_w", "finite"]),
+        ({"estimator.Phi": 0.5}, ["estimator.K1", "estimator.Phi", "condition 2"]),  # 2.0 >= 1
+        ({"estimator.Phi": 1.0}, ["estimator.K1", "estimator.Phi", "condition 2"]),  # = 1 exactly
+        ({"estimator.flux_gain": "fixed"}, ["estimator.flux_gain", "scheduled", "unity"]),
+    ],
+)
 def test_bad_gains_are_refused_with_the_rule_named(override, words):
     """Issue: bad estimator gains raise ParameterError naming the parameter and its rule."""
     with pytest.raises(ParameterError) as exc:
@@ -201,11 +242,12 @@ def test_bad_gains_are_refused_with_the_rule_named(override, words):
 
 
 def test_condition_2_boundary_accepts_just_below_one():
-    p = load_params({"estimator.Phi": 1.0001})                # K1/Phi*T_s = 0.9999 < 1
+    p = load_params({"estimator.Phi": 1.0001})  # K1/Phi*T_s = 0.9999 < 1
     assert p.estimator.Phi == 1.0001
 
 
 # ----------------------------------------------------------------------------- kernels
+
 
 def _replay(asmo: ASMO, r):
     """Feed a recorded run's measured currents and the voltages stamped t_k (the command,
@@ -215,8 +257,22 @@ def _replay(asmo: ASMO, r):
     est, st = [], []
     for i3, v3 in zip(i_abc, v_abc):
         e = asmo.correct(abc_to_ab(*i3))
-        est.append((e.w_m, e.theta_m, e.T_e, e.psi_r_ab.real, e.psi_r_ab.imag, e.i_s_ab.real,
-                    e.i_s_ab.imag, e.R_r, float(e.gate_open), asmo.w_e, asmo.eps_w, asmo.eps_x))
+        est.append(
+            (
+                e.w_m,
+                e.theta_m,
+                e.T_e,
+                e.psi_r_ab.real,
+                e.psi_r_ab.imag,
+                e.i_s_ab.real,
+                e.i_s_ab.imag,
+                e.R_r,
+                float(e.gate_open),
+                asmo.w_e,
+                asmo.eps_w,
+                asmo.eps_x,
+            )
+        )
         asmo.predict(abc_to_ab(*v3))
         st.append(asmo._st.copy())
     return np.array(est), np.array(st)
@@ -226,12 +282,16 @@ def _replay(asmo: ASMO, r):
 def recorded(params):
     """0.5 s closed loop (5001 samples): magnetisation, gate opening at ~0.26 s, a ramp to
     600 rpm and a rated load step, so every adaptive branch runs."""
-    sc = parse_scenario("""scenario:
+    sc = parse_scenario(
+        """scenario:
   name: kernel_check
   t_end: 0.5
   speed_reference: [[0.0, 0.0], [0.3, 0.0], [0.4, 600.0]]
   load_torque: [[0.0, 0.0], [0.42, 0.0], [0.42, 7.2]]
-""", n_rated_rpm=1440.0, T_rated=7.2)
+""",
+        n_rated_rpm=1440.0,
+        T_rated=7.2,
+    )
     r = simulate(params, sc, sensored=False)
     assert r.error is None
     return r
@@ -240,11 +300,19 @@ def recorded(params):
 def _kernel_variants():
     """Defaults plus gain sets that switch on every other branch of the kernels (options
     that this parameter set does not have are left out)."""
-    variants = [{}, {"estimator.lambda_eta": 2000.0},
-                {"estimator.flux_gain": "unity", "estimator.mech_ff": False, "estimator.K_ix": 0.0}]
-    optional = [{"estimator.k_tau_hi": 50.0, "estimator.k_taup": 0.5},
-                {"estimator.lambda_eta": 2000.0, "estimator.eta_w_min": 2 * math.pi * 5,
-                 "estimator.eta_T_min": 0.3}]
+    variants = [
+        {},
+        {"estimator.lambda_eta": 2000.0},
+        {"estimator.flux_gain": "unity", "estimator.mech_ff": False, "estimator.K_ix": 0.0},
+    ]
+    optional = [
+        {"estimator.k_tau_hi": 50.0, "estimator.k_taup": 0.5},
+        {
+            "estimator.lambda_eta": 2000.0,
+            "estimator.eta_w_min": 2 * math.pi * 5,
+            "estimator.eta_T_min": 0.3,
+        },
+    ]
     return variants + [v for v in optional if all(k in SPECS for k in v)]
 
 
@@ -258,18 +326,21 @@ def test_compiled_kernels_equal_their_python_source_bit_for_bit(recorded, overri
     est_c, st_c = _replay(ASMO(p), recorded)
     est_p, st_p = _replay(ASMO(p, kernels=(asmo_correct_py, asmo_predict_py)), recorded)
     gate = est_c[:, 8]
-    print(f"\n{override or 'defaults'}: {len(est_c)} samples, gate open for {int(gate.sum())}, "
-          f"final w_m_hat {est_c[-1, 0] * X.RPM:.2f} rpm, "
-          f"eta_hat/eta {st_c[-1, S_ETA] / p.motor.eta:.4f}")
-    assert gate.sum() > 2000                                  # the adaptive branches ran
-    assert est_c.tobytes() == est_p.tobytes()                 # issue: bit for bit
+    print(
+        f"\n{override or 'defaults'}: {len(est_c)} samples, gate open for {int(gate.sum())}, "
+        f"final w_m_hat {est_c[-1, 0] * X.RPM:.2f} rpm, "
+        f"eta_hat/eta {st_c[-1, S_ETA] / p.motor.eta:.4f}"
+    )
+    assert gate.sum() > 2000  # the adaptive branches ran
+    assert est_c.tobytes() == est_p.tobytes()  # issue: bit for bit
     assert st_c.tobytes() == st_p.tobytes()
-    if not override:   # the replay is the closed loop: it reproduces the recorded estimate
+    if not override:  # the replay is the closed loop: it reproduces the recorded estimate
         assert est_c[:, 0].tobytes() == recorded["w_m_hat"].tobytes()
         assert est_c[:, 3].tobytes() == recorded["psi_r_hat_a"].tobytes()
 
 
 # ----------------------------------------------------------------------------- estimates
+
 
 def test_estimates_besides_speed_in_sensored_s1(s1, params):
     """Issue: exact parameters, sensored S1, steady windows: rotor flux within 1 % / 0.5 deg
@@ -290,16 +361,27 @@ def test_estimates_besides_speed_in_sensored_s1(s1, params):
         te = np.abs(r["T_e_hat"][m] - r["T_e"][m])
         di = np.abs(i_hat[m] - i_s[m])
         k = int(np.argmax(ang))
-        print(f"\nS1 sensored {w.name}: |psi| err max {mag.max() * 100:.3f} %, angle max "
-              f"{ang.max():.3f} deg at t = {r.t[m][k]:.4f} s (e there {e[m][k]:+.2f} rpm), T_e err "
-              f"max {te.max():.4f} N m, |i_s_hat - i_s| max {di.max():.4f} A, "
-              f"R_r_hat {np.unique(r['R_r_hat'][m])}")
-        for name, val, bound in (("|psi_r| %", mag.max() * 100, 1.0),     # issue: 1 %
-                                 ("angle deg", ang.max(), 0.5),           # issue: 0.5 deg
-                                 ("T_e N m", te.max(), 0.02 * T_RATED),   # issue: 2 % of rated
-                                 ("i_s A", di.max(), 0.2)):               # issue: 0.2 A
+        print(
+            f"\nS1 sensored {w.name}: |psi| err max {mag.max() * 100:.3f} %, angle max "
+            f"{ang.max():.3f} deg at t = {r.t[m][k]:.4f} s (e there {e[m][k]:+.2f} rpm), T_e err "
+            f"max {te.max():.4f} N m, |i_s_hat - i_s| max {di.max():.4f} A, "
+            f"R_r_hat {np.unique(r['R_r_hat'][m])}"
+        )
+        for name, val, bound in (
+            ("|psi_r| %", mag.max() * 100, 1.0),  # issue: 1 %
+            ("angle deg", ang.max(), 0.5),  # issue: 0.5 deg
+            ("T_e N m", te.max(), 0.02 * T_RATED),  # issue: 2 % of rated
+            ("i_s A", di.max(), 0.2),
+        ):  # issue: 0.2 A
             if not val <= bound:
-                fails.append((w.name, name, round(float(val), 4), bound,
-                              f"t {r.t[m][k]:.4f} s, e {e[m][k]:+.2f} rpm at the worst angle"))
-        assert np.all(r["R_r_hat"][m] == params.motor.R_r)     # issue: lambda_eta = 0
+                fails.append(
+                    (
+                        w.name,
+                        name,
+                        round(float(val), 4),
+                        bound,
+                        f"t {r.t[m][k]:.4f} s, e {e[m][k]:+.2f} rpm at the worst angle",
+                    )
+                )
+        assert np.all(r["R_r_hat"][m] == params.motor.R_r)  # issue: lambda_eta = 0
     assert not fails, fails

@@ -38,15 +38,35 @@ def _signals(n=N):
     """A rotating current and voltage (50 Hz), enough for the observers to run."""
     k = np.arange(n)
     th = 2 * math.pi * 50.0 * k * DT * 1e-9
-    cur = [(3.0 * math.cos(a), 3.0 * math.cos(a - 2.094395102393195),
-            3.0 * math.cos(a + 2.094395102393195)) for a in th]
-    vol = [(100.0 * math.cos(a + 0.3), 100.0 * math.cos(a + 0.3 - 2.094395102393195),
-            100.0 * math.cos(a + 0.3 + 2.094395102393195)) for a in th]
+    cur = [
+        (
+            3.0 * math.cos(a),
+            3.0 * math.cos(a - 2.094395102393195),
+            3.0 * math.cos(a + 2.094395102393195),
+        )
+        for a in th
+    ]
+    vol = [
+        (
+            100.0 * math.cos(a + 0.3),
+            100.0 * math.cos(a + 0.3 - 2.094395102393195),
+            100.0 * math.cos(a + 0.3 + 2.094395102393195),
+        )
+        for a in th
+    ]
     return cur, vol
 
 
-def write_bag(path, params=PARAMS, stamps=None, cur_topic=T.PHASE_CURRENTS,
-              volt_topic=T.VOLTAGE_COMMAND, cur=None, vol=None, log=None):
+def write_bag(
+    path,
+    params=PARAMS,
+    stamps=None,
+    cur_topic=T.PHASE_CURRENTS,
+    volt_topic=T.VOLTAGE_COMMAND,
+    cur=None,
+    vol=None,
+    log=None,
+):
     """A bag of currents + one voltage topic; ``stamps`` header stamps, ``log`` log times
     (default: the stamps)."""
     c0, v0 = _signals()
@@ -132,8 +152,8 @@ def test_corrupted_mcap_is_refused(good, tmp_path, unchanged):
     shutil.copytree(good, bad)
     f = next(bad.glob("*.mcap"))
     data = bytearray(f.read_bytes())
-    mid = len(data) // 4            # inside the (only) chunk
-    data[mid:mid + 64] = bytes(b ^ 0x5A for b in data[mid:mid + 64])
+    mid = len(data) // 4  # inside the (only) chunk
+    data[mid : mid + 64] = bytes(b ^ 0x5A for b in data[mid : mid + 64])
     f.write_bytes(bytes(data))
     unchanged(bad)
     # rosbags writes no chunk CRC and zstd frames without checksum: a flipped byte inside
@@ -141,8 +161,15 @@ def test_corrupted_mcap_is_refused(good, tmp_path, unchanged):
     # each is refused with its reason, never run.
     with pytest.raises(CompareError) as ei:
         load_inputs(bad)
-    assert any(m in str(ei.value) for m in ("truncated or corrupted MCAP", "not a valid",
-                                            "irregular step", "duplicated stamp")), str(ei.value)
+    assert any(
+        m in str(ei.value)
+        for m in (
+            "truncated or corrupted MCAP",
+            "not a valid",
+            "irregular step",
+            "duplicated stamp",
+        )
+    ), str(ei.value)
 
 
 def test_a_folder_that_is_not_a_bag_is_refused(tmp_path, capsys, unchanged):
@@ -199,8 +226,11 @@ def test_missing_params_are_refused_unless_given_with_params(tmp_path, unchanged
 
 
 def test_params_without_motor_data_are_refused(tmp_path, unchanged):
-    b = unchanged(write_bag(tmp_path / "partial", params="/**:\n  ros__parameters:\n"
-                            "    drive: {T_s: 1.0e-4}\n"))
+    b = unchanged(
+        write_bag(
+            tmp_path / "partial", params="/**:\n  ros__parameters:\n    drive: {T_s: 1.0e-4}\n"
+        )
+    )
     refused(b, "imdrive.params lacks", "motor.R_s", "motor.L_m")
 
 
@@ -223,8 +253,15 @@ def test_out_of_order_stamps_are_sorted_and_counted(tmp_path, unchanged):
     idx[10], idx[11] = idx[11], idx[10]
     idx[200], idx[203] = idx[203], idx[200]
     # arrival (log time) in order, header stamps not: messages overtook each other
-    b = unchanged(write_bag(tmp_path / "order", stamps=[stamps[i] for i in idx],
-                            cur=[cur[i] for i in idx], vol=[vol[i] for i in idx], log=stamps))
+    b = unchanged(
+        write_bag(
+            tmp_path / "order",
+            stamps=[stamps[i] for i in idx],
+            cur=[cur[i] for i in idx],
+            vol=[vol[i] for i in idx],
+            log=stamps,
+        )
+    )
     inp = load_inputs(b)
     good = load_inputs(write_bag(tmp_path / "ref"))
     assert np.array_equal(inp.t_ns, good.t_ns) and np.array_equal(inp.i_ab, good.i_ab)
@@ -239,8 +276,14 @@ def test_exact_duplicates_are_dropped_and_counted(tmp_path, unchanged):
     idx = list(range(N))
     for j in (50, 51, 300):
         idx.insert(idx.index(j) + 1, j)
-    b = unchanged(write_bag(tmp_path / "dup", stamps=[stamps[i] for i in idx],
-                            cur=[cur[i] for i in idx], vol=[vol[i] for i in idx]))
+    b = unchanged(
+        write_bag(
+            tmp_path / "dup",
+            stamps=[stamps[i] for i in idx],
+            cur=[cur[i] for i in idx],
+            vol=[vol[i] for i in idx],
+        )
+    )
     inp = load_inputs(b)
     assert inp.n == N
     assert any(f"{T.PHASE_CURRENTS}: 3 duplicated message(s)" in n for n in inp.notes), inp.notes
@@ -258,10 +301,20 @@ def test_duplicates_with_different_values_are_refused(tmp_path, unchanged):
 def test_a_gap_is_refused_naming_the_first(tmp_path, capsys, unchanged):
     cur, vol = _signals()
     keep = [k for k in range(N) if not (120 <= k < 125 or 250 <= k < 252)]
-    b = unchanged(write_bag(tmp_path / "gap", stamps=[k * DT for k in keep],
-                            cur=[cur[k] for k in keep], vol=[vol[k] for k in keep]))
-    msg = refused(b, "2 irregular step(s)", f"gap from stamp {119 * DT} ns to {125 * DT} ns",
-                  "5 sample(s) missing")
+    b = unchanged(
+        write_bag(
+            tmp_path / "gap",
+            stamps=[k * DT for k in keep],
+            cur=[cur[k] for k in keep],
+            vol=[vol[k] for k in keep],
+        )
+    )
+    msg = refused(
+        b,
+        "2 irregular step(s)",
+        f"gap from stamp {119 * DT} ns to {125 * DT} ns",
+        "5 sample(s) missing",
+    )
     assert "t = 0.0119 s" in msg
     cli_refuses(b, tmp_path, capsys, "gap from stamp")
 
@@ -270,7 +323,9 @@ def test_a_sample_time_other_than_drive_T_s_is_refused(tmp_path, unchanged):
     b = unchanged(write_bag(tmp_path / "ts", stamps=[k * 2 * DT for k in range(N)]))
     refused(b, "0.0002 s apart", "drive.T_s = 0.0001 s", "--params")
     pf = tmp_path / "ts.yaml"
-    pf.write_text("/**:\n  ros__parameters:\n    drive: {T_s: 2.0e-4}\n    estimator: {K1: 5000.0}\n")
+    pf.write_text(
+        "/**:\n  ros__parameters:\n    drive: {T_s: 2.0e-4}\n    estimator: {K1: 5000.0}\n"
+    )
     assert load_inputs(b, [pf]).n == N
 
 
@@ -288,19 +343,40 @@ def test_replay_refuses_what_compare_refuses(tmp_path, capsys, unchanged):
     cur, vol = _signals()
     keep = [k for k in range(N) if not 120 <= k < 125]
     cases = {
-        "gap": (write_bag(tmp_path / "gap", stamps=[k * DT for k in keep],
-                          cur=[cur[k] for k in keep], vol=[vol[k] for k in keep]), "gap from stamp"),
+        "gap": (
+            write_bag(
+                tmp_path / "gap",
+                stamps=[k * DT for k in keep],
+                cur=[cur[k] for k in keep],
+                vol=[vol[k] for k in keep],
+            ),
+            "gap from stamp",
+        ),
         "novolt": (write_bag(tmp_path / "novolt", volt_topic=None), "need the voltage"),
-        "partial": (write_bag(tmp_path / "partial", params="/**:\n  ros__parameters:\n"
-                              "    drive: {T_s: 1.0e-4}\n"), "imdrive.params lacks"),
+        "partial": (
+            write_bag(
+                tmp_path / "partial", params="/**:\n  ros__parameters:\n    drive: {T_s: 1.0e-4}\n"
+            ),
+            "imdrive.params lacks",
+        ),
         "notabag": (tmp_path, "not a rosbag2 folder"),
-        "ts": (write_bag(tmp_path / "ts", stamps=[k * 2 * DT for k in range(N)]),
-               "drive.T_s = 0.0001 s"),
-        "rule": (write_bag(tmp_path / "rule", params=PARAMS.replace("L_m: 0.0915", "L_m: 0.2")),
-                 "motor.L_m = 0.2"),
-        "dupdiff": (write_bag(tmp_path / "dupdiff", stamps=[k * DT for k in range(N)] + [7 * DT],
-                              cur=cur + [(9.0, -4.5, -4.5)], vol=vol + [vol[7]]),
-                    "different values"),
+        "ts": (
+            write_bag(tmp_path / "ts", stamps=[k * 2 * DT for k in range(N)]),
+            "drive.T_s = 0.0001 s",
+        ),
+        "rule": (
+            write_bag(tmp_path / "rule", params=PARAMS.replace("L_m: 0.0915", "L_m: 0.2")),
+            "motor.L_m = 0.2",
+        ),
+        "dupdiff": (
+            write_bag(
+                tmp_path / "dupdiff",
+                stamps=[k * DT for k in range(N)] + [7 * DT],
+                cur=cur + [(9.0, -4.5, -4.5)],
+                vol=vol + [vol[7]],
+            ),
+            "different values",
+        ),
     }
     trunc = tmp_path / "trunc"
     shutil.copytree(cases["gap"][0], trunc)
@@ -321,7 +397,7 @@ def test_replay_refuses_stamps_off_the_grid_that_compare_accepts(tmp_path, uncha
     from imdrive_ros.replay import ReplayError, plan
 
     b = unchanged(write_bag(tmp_path / "offgrid", stamps=[k * DT + 37_000 for k in range(N)]))
-    assert load_inputs(b).n == N                    # every step is T_s: compare runs it
+    assert load_inputs(b).n == N  # every step is T_s: compare runs it
     with pytest.raises(ReplayError, match="off the grid k\\*T_s .* first 37000 ns"):
         plan(b)
 
@@ -334,18 +410,29 @@ def test_replay_plays_sorted_deduplicated_samples_with_counted_held_voltages(tmp
     stamps = [k * DT for k in range(N)]
     idx = list(range(N))
     idx[10], idx[11] = idx[11], idx[10]
-    idx.insert(100, 99)                                   # an exact duplicate
-    b = unchanged(write_bag(tmp_path / "messy", stamps=[stamps[i] for i in idx],
-                            cur=[cur[i] for i in idx], vol=[vol[i] for i in idx], log=[
-                                k * DT for k in range(len(idx))]))
+    idx.insert(100, 99)  # an exact duplicate
+    b = unchanged(
+        write_bag(
+            tmp_path / "messy",
+            stamps=[stamps[i] for i in idx],
+            cur=[cur[i] for i in idx],
+            vol=[vol[i] for i in idx],
+            log=[k * DT for k in range(len(idx))],
+        )
+    )
     # and a bag whose voltage misses 3 stamps: held, counted, the same values as compare
     vkeep = [k for k in range(N) if k not in (30, 31, 200)]
     with BagWriter(tmp_path / "vgap", PARAMS) as w:
         for k in range(N):
-            w.write(w.add_topic(T.PHASE_CURRENTS), k * DT, cdr_vector3_stamped(k * DT, "abc", *cur[k]))
+            w.write(
+                w.add_topic(T.PHASE_CURRENTS), k * DT, cdr_vector3_stamped(k * DT, "abc", *cur[k])
+            )
             if k in vkeep:
-                w.write(w.add_topic(T.VOLTAGE_COMMAND), k * DT,
-                        cdr_vector3_stamped(k * DT, "abc", *vol[k]))
+                w.write(
+                    w.add_topic(T.VOLTAGE_COMMAND),
+                    k * DT,
+                    cdr_vector3_stamped(k * DT, "abc", *vol[k]),
+                )
     unchanged(tmp_path / "vgap")
     p = plan(b)
     assert [k for k, _, _ in p.samples] == list(range(N))

@@ -18,24 +18,50 @@ from imdrive_ros import topics as T
 TS = bag.typestore()
 M = TS.types
 CHECK_BAG = Path(__file__).resolve().parents[2] / "shared" / "tools" / "check_bag.py"
-PARAMS = ("/**:\n  ros__parameters:\n"
-          "    motor: {R_s: 1.54, R_r: 1.294, L_s: 0.1004, L_r: 0.0969, L_m: 0.0915, n_p: 2,"
-          " J: 0.015, B: 0.002}\n    drive: {T_s: 1.0e-4}\n    inverter: {V_dc: 320.0}\n")
+PARAMS = (
+    "/**:\n  ros__parameters:\n"
+    "    motor: {R_s: 1.54, R_r: 1.294, L_s: 0.1004, L_r: 0.0969, L_m: 0.0915, n_p: 2,"
+    " J: 0.015, B: 0.002}\n    drive: {T_s: 1.0e-4}\n    inverter: {V_dc: 320.0}\n"
+)
 SCENARIO = "speed:\n  - {t: 0.0, w_m_ref: 100.0}\nload: []\nseed: 7\n"
 
-FRAMES = ["", "a", "ab", "abc", "abcd", "abcde", "abcdef", "abcdefg", "abcdefgh",
-          T.FRAME_ABC, T.FRAME_AB, "é"]
-STAMPS = [0, 1, 999_999_999, 1_000_000_000, 100_000 * 12345,
-          1_700_000_000_123_456_789, (2**31 - 1) * 10**9 + 999_999_999]
-VALUES = [(0.0, -0.0, 1.0), (-1.5, 2.25e-300, -3.0e300), (math.pi, -math.e, 1e-12),
-          (math.inf, -math.inf, 12345.678)]
+FRAMES = [
+    "",
+    "a",
+    "ab",
+    "abc",
+    "abcd",
+    "abcde",
+    "abcdef",
+    "abcdefg",
+    "abcdefgh",
+    T.FRAME_ABC,
+    T.FRAME_AB,
+    "é",
+]
+STAMPS = [
+    0,
+    1,
+    999_999_999,
+    1_000_000_000,
+    100_000 * 12345,
+    1_700_000_000_123_456_789,
+    (2**31 - 1) * 10**9 + 999_999_999,
+]
+VALUES = [
+    (0.0, -0.0, 1.0),
+    (-1.5, 2.25e-300, -3.0e300),
+    (math.pi, -math.e, 1e-12),
+    (math.inf, -math.inf, 12345.678),
+]
 
 
 # ------------------------------------------------------------------ typestore helpers
 def header(t_ns, frame_id=""):
     return M["std_msgs/msg/Header"](
         stamp=M["builtin_interfaces/msg/Time"](sec=t_ns // 10**9, nanosec=t_ns % 10**9),
-        frame_id=frame_id)
+        frame_id=frame_id,
+    )
 
 
 def ser(msg, typ):
@@ -43,22 +69,37 @@ def ser(msg, typ):
 
 
 def ts_vector3(t_ns, frame_id, x, y, z):
-    return ser(M[T.VECTOR3_STAMPED](header=header(t_ns, frame_id),
-                                    vector=M["geometry_msgs/msg/Vector3"](x=x, y=y, z=z)),
-               T.VECTOR3_STAMPED)
+    return ser(
+        M[T.VECTOR3_STAMPED](
+            header=header(t_ns, frame_id), vector=M["geometry_msgs/msg/Vector3"](x=x, y=y, z=z)
+        ),
+        T.VECTOR3_STAMPED,
+    )
 
 
 def ts_wrench(t_ns, frame_id, f, tq):
     V = M["geometry_msgs/msg/Vector3"]
-    return ser(M[T.WRENCH_STAMPED](header=header(t_ns, frame_id), wrench=M[
-        "geometry_msgs/msg/Wrench"](force=V(*f), torque=V(*tq))), T.WRENCH_STAMPED)
+    return ser(
+        M[T.WRENCH_STAMPED](
+            header=header(t_ns, frame_id),
+            wrench=M["geometry_msgs/msg/Wrench"](force=V(*f), torque=V(*tq)),
+        ),
+        T.WRENCH_STAMPED,
+    )
 
 
 def ts_joint(t_ns, names, pos, vel, eff, frame_id=""):
     a = lambda v: np.array(v, dtype=np.float64)  # noqa: E731
-    return ser(M[T.JOINT_STATE](header=header(t_ns, frame_id), name=list(names),
-                                position=a(pos), velocity=a(vel), effort=a(eff)),
-               T.JOINT_STATE)
+    return ser(
+        M[T.JOINT_STATE](
+            header=header(t_ns, frame_id),
+            name=list(names),
+            position=a(pos),
+            velocity=a(vel),
+            effort=a(eff),
+        ),
+        T.JOINT_STATE,
+    )
 
 
 def same(a, b):
@@ -105,8 +146,9 @@ def test_clock_packer_matches_typestore():
 
 
 def test_diagnostic_array_round_trips_through_typestore():
-    raw = bag.cdr_diagnostic_array(1_234_500_000, "estimator", 1, "R_r adaptation gated",
-                                   {"gate": "closed", "w_m_hat": "12.5"})
+    raw = bag.cdr_diagnostic_array(
+        1_234_500_000, "estimator", 1, "R_r adaptation gated", {"gate": "closed", "w_m_hat": "12.5"}
+    )
     msg = TS.deserialize_cdr(raw, T.DIAGNOSTIC_ARRAY)
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1, 234_500_000)
     (st,) = msg.status
@@ -121,7 +163,7 @@ def test_joint_state_unpacker_generic_layouts(frame_id):
         (["rotor"], [1.0], [2.0], [3.0]),
         (["a", "bcdef", "xy"], [1.0, 9.0, 9.0], [-2.0, 9.0, 9.0], [3.5, 9.0, 9.0]),
         ([], [], [], []),
-        (["rotor"], [], [4.0], []),          # only velocity, as a speed reference may be
+        (["rotor"], [], [4.0], []),  # only velocity, as a speed reference may be
         (["j"], [0.5], [], [6.0]),
         (["abcdefg", "h"], [], [], [1e300, 2.0]),
     ]
@@ -130,8 +172,12 @@ def test_joint_state_unpacker_generic_layouts(frame_id):
             raw = ts_joint(t, names, p, v, e, frame_id)
             msg = TS.deserialize_cdr(raw, T.JOINT_STATE)
             first = lambda a: float(a[0]) if len(a) else math.nan  # noqa: E731
-            want = (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
-                    first(msg.position), first(msg.velocity), first(msg.effort))
+            want = (
+                msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
+                first(msg.position),
+                first(msg.velocity),
+                first(msg.effort),
+            )
             got = bag.uncdr_joint_state(raw)
             assert got[0] == want[0] == t
             assert all(same(a, b) for a, b in zip(got[1:], want[1:])), (names, p, v, e, got)
@@ -181,15 +227,24 @@ def write_run(path, scenario=SCENARIO, n=N, fail_at=None):
 def test_round_trip_read_bag(tmp_path):
     w = write_run(tmp_path / "run")
     assert w.closed
-    assert w.counts == {T.PHASE_CURRENTS: N, T.VOLTAGE_COMMAND: N, T.MOTOR_JOINT_STATE: N,
-                        T.LOAD_TORQUE: N, T.CLOCK: N, T.EST_HEALTH: 4}
+    assert w.counts == {
+        T.PHASE_CURRENTS: N,
+        T.VOLTAGE_COMMAND: N,
+        T.MOTOR_JOINT_STATE: N,
+        T.LOAD_TORQUE: N,
+        T.CLOCK: N,
+        T.EST_HEALTH: 4,
+    }
     d = bag.read_bag(tmp_path / "run")
     assert d.params_text == PARAMS and d.scenario_text == SCENARIO
     assert set(d.topics) == set(w.counts)
     t = np.arange(N, dtype=np.int64) * STEP
     rows = [sample_values(k) for k in range(N)]
-    for topic, idx, keys in [(T.PHASE_CURRENTS, 0, "xyz"), (T.VOLTAGE_COMMAND, 1, "xyz"),
-                             (T.MOTOR_JOINT_STATE, 2, ("position", "velocity", "effort"))]:
+    for topic, idx, keys in [
+        (T.PHASE_CURRENTS, 0, "xyz"),
+        (T.VOLTAGE_COMMAND, 1, "xyz"),
+        (T.MOTOR_JOINT_STATE, 2, ("position", "velocity", "effort")),
+    ]:
         td = d.topics[topic]
         assert td.msgtype == T.TYPES[topic] and td.count == N
         assert td.t_ns.dtype == np.int64 and np.array_equal(td.t_ns, t)
@@ -218,8 +273,10 @@ def test_round_trip_rosbags_anyreader(tmp_path):
         counts = {c.topic: c.msgcount for c in r.connections}
         assert counts == w.counts
         assert {c.topic: c.msgtype for c in r.connections} == {t: T.TYPES[t] for t in counts}
-        assert r.readers[0].storage.metadata.custom == {"imdrive.params": PARAMS,
-                                                "imdrive.scenario": SCENARIO}
+        assert r.readers[0].storage.metadata.custom == {
+            "imdrive.params": PARAMS,
+            "imdrive.scenario": SCENARIO,
+        }
         conns = [c for c in r.connections if c.topic in (T.PHASE_CURRENTS, T.MOTOR_JOINT_STATE)]
         seen = {T.PHASE_CURRENTS: [], T.MOTOR_JOINT_STATE: []}
         for c, log_ns, raw in r.messages(connections=conns):
@@ -250,7 +307,8 @@ def test_round_trip_mcap_ros2_decoder(tmp_path):
         assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
         assert {s.encoding for s in summary.schemas.values()} == {"ros2msg"}
         for schema, channel, message, msg in reader.iter_decoded_messages(
-                topics=[T.VOLTAGE_COMMAND, T.MOTOR_JOINT_STATE, T.LOAD_TORQUE]):
+            topics=[T.VOLTAGE_COMMAND, T.MOTOR_JOINT_STATE, T.LOAD_TORQUE]
+        ):
             got.setdefault(channel.topic, []).append((message.log_time, msg))
     assert [len(v) for v in got.values()] == [N, N, N]
     for k in (0, 1, 99, N - 1):
@@ -268,8 +326,12 @@ def test_round_trip_mcap_ros2_decoder(tmp_path):
 @pytest.mark.skipif(not CHECK_BAG.is_file(), reason="no ../shared/tools/check_bag.py here")
 def test_shared_check_bag_accepts_it(tmp_path):
     write_run(tmp_path / "run")
-    res = subprocess.run([sys.executable, str(CHECK_BAG), str(tmp_path / "run")],
-                         capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [sys.executable, str(CHECK_BAG), str(tmp_path / "run")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode == 0, res.stdout + res.stderr
     assert "0 error(s)" in res.stdout
     assert "WARN" not in res.stdout, res.stdout
@@ -281,7 +343,9 @@ def test_recovery_file_written_at_open_and_metadata(tmp_path):
     try:
         assert sorted(p.name for p in path.iterdir()) == ["imdrive.yaml", "run.mcap"]
         assert yaml.safe_load((path / "imdrive.yaml").read_text()) == {
-            "imdrive.params": PARAMS, "imdrive.scenario": SCENARIO}
+            "imdrive.params": PARAMS,
+            "imdrive.scenario": SCENARIO,
+        }
         assert not (path / "metadata.yaml").exists()
         w.write(T.PHASE_CURRENTS, 0, bag.cdr_vector3_stamped(0, T.FRAME_ABC, 1.0, 2.0, 3.0))
     finally:
@@ -294,7 +358,8 @@ def test_recovery_file_written_at_open_and_metadata(tmp_path):
     # without a scenario only the params are stored
     with bag.BagWriter(tmp_path / "p", PARAMS):
         assert yaml.safe_load((tmp_path / "p" / "imdrive.yaml").read_text()) == {
-            "imdrive.params": PARAMS}
+            "imdrive.params": PARAMS
+        }
     assert bag.read_bag(tmp_path / "p").scenario_text is None
 
 
@@ -361,19 +426,31 @@ def test_foreign_bag_with_mcap_metadata_record(tmp_path):
         w.add_metadata("imdrive", {"imdrive.params": PARAMS})
         sid = {}
         for typ in (T.VECTOR3_STAMPED, T.JOINT_STATE):
-            sid[typ] = w.register_schema(typ, "ros2msg",
-                                         TS.generate_msgdef(typ, ros_version=2)[0].encode())
+            sid[typ] = w.register_schema(
+                typ, "ros2msg", TS.generate_msgdef(typ, ros_version=2)[0].encode()
+            )
         ci = w.register_channel(T.PHASE_CURRENTS, "cdr", sid[T.VECTOR3_STAMPED])
         cj = w.register_channel(T.MOTOR_JOINT_STATE, "cdr", sid[T.JOINT_STATE])
         for k in (2, 0, 1):  # out of log-time order in the file
             t = 1_700_000_000_000_000_000 + k * STEP
-            w.add_message(ci, log_time=t, publish_time=t, data=ts_vector3(
-                t, "drive_frame_long", k, -k, 0.5 * k))
-            w.add_message(cj, log_time=t, publish_time=t, data=ts_joint(
-                t, ["shaft", "rotor"], [k, 9.0], [], [2.0 * k, 9.0], frame_id="x"))
+            w.add_message(
+                ci,
+                log_time=t,
+                publish_time=t,
+                data=ts_vector3(t, "drive_frame_long", k, -k, 0.5 * k),
+            )
+            w.add_message(
+                cj,
+                log_time=t,
+                publish_time=t,
+                data=ts_joint(t, ["shaft", "rotor"], [k, 9.0], [], [2.0 * k, 9.0], frame_id="x"),
+            )
         w.finish()
-    (path / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": {
-        "version": 9, "storage_identifier": "mcap"}}))
+    (path / "metadata.yaml").write_text(
+        yaml.safe_dump(
+            {"rosbag2_bagfile_information": {"version": 9, "storage_identifier": "mcap"}}
+        )
+    )
     d = bag.read_bag(path)
     assert d.params_text == PARAMS and d.scenario_text is None
     t0 = 1_700_000_000_000_000_000
@@ -404,7 +481,7 @@ def test_corrupted_chunk_is_a_clear_error(tmp_path):
     (f,) = (tmp_path / "run").glob("*.mcap")
     data = bytearray(f.read_bytes())
     mid = len(data) // 3
-    data[mid:mid + 64] = bytes(64)
+    data[mid : mid + 64] = bytes(64)
     f.write_bytes(bytes(data))
     with pytest.raises(bag.BagError, match=r"truncated or corrupted"):
         bag.read_bag(tmp_path / "run")
@@ -435,8 +512,10 @@ def test_metadata_without_mcap(tmp_path):
 
 
 def test_module_imports_without_ros():
-    code = ("import sys; import imdrive_ros.bag; "
-            "assert 'rclpy' not in sys.modules and 'rosbags.rosbag2' not in sys.modules")
+    code = (
+        "import sys; import imdrive_ros.bag; "
+        "assert 'rclpy' not in sys.modules and 'rosbags.rosbag2' not in sys.modules"
+    )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).parents[1])
 
 
@@ -448,9 +527,13 @@ def test_joint_velocity_packer_matches_typestore(name):
     H = ts.types["std_msgs/msg/Header"]
     Tm = ts.types["builtin_interfaces/msg/Time"]
     for t_ns, v in [(0, 0.0), (1_500_000_000, 150.79644737231007), (12_345_678_901, -1e300)]:
-        msg = JS(header=H(stamp=Tm(sec=t_ns // 10**9, nanosec=t_ns % 10**9), frame_id=""),
-                 name=[name], position=np.array([], dtype=np.float64),
-                 velocity=np.array([v]), effort=np.array([], dtype=np.float64))
+        msg = JS(
+            header=H(stamp=Tm(sec=t_ns // 10**9, nanosec=t_ns % 10**9), frame_id=""),
+            name=[name],
+            position=np.array([], dtype=np.float64),
+            velocity=np.array([v]),
+            effort=np.array([], dtype=np.float64),
+        )
         want = bytes(ts.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
         got = bag.cdr_joint_velocity(t_ns, name, v)
         assert got == want

@@ -24,8 +24,8 @@ from imdrive_ros.sim import simulate
 
 RPM = 30.0 / math.pi
 BASELINES = ("mras", "luenberger", "ekf", "smo")
-MEAN_BOUND, MAX_BOUND, RUN_BOUND = 1.5, 5.0, 100.0     # rpm
-FLUX_MAG_BOUND, FLUX_ANG_BOUND = 0.03, 2.0              # fraction, deg
+MEAN_BOUND, MAX_BOUND, RUN_BOUND = 1.5, 5.0, 100.0  # rpm
+FLUX_MAG_BOUND, FLUX_ANG_BOUND = 0.03, 2.0  # fraction, deg
 
 SCENARIOS = {
     "1440rpm": """scenario:
@@ -75,7 +75,7 @@ def offline(kind: str, r, over: dict | None = None):
         try:
             e = obs.correct(i, math.nan)
             obs.predict(v)
-        except ValueError:        # a diverged state (non-finite): keep NaN from here on
+        except ValueError:  # a diverged state (non-finite): keep NaN from here on
             break
         w[k] = e.w_m
         psi[k] = e.psi_r_ab
@@ -119,8 +119,7 @@ def _error_matrix_poly(g_i, g_psi, w, m):
     a_s = m.R_s / sLs
     c = m.L_m / (sLs * m.L_r)
     a1 = a_s + c * m.L_m * m.eta
-    A = np.array([[-a1 - g_i, c * (m.eta - 1j * w)],
-                  [m.eta * m.L_m - g_psi, -(m.eta - 1j * w)]])
+    A = np.array([[-a1 - g_i, c * (m.eta - 1j * w)], [m.eta * m.L_m - g_psi, -(m.eta - 1j * w)]])
     return A, a_s, a1, c
 
 
@@ -136,7 +135,7 @@ def _gains_at(kind_over, w_r):
         p = load_params({"estimator.type": "luenberger", **kind_over})
         _OBS[key] = (make_estimator(p), p.motor)
     obs, motor = _OBS[key]
-    obs._st[L_WR] = w_r       # the gate is closed, so the correction keeps it
+    obs._st[L_WR] = w_r  # the gate is closed, so the correction keeps it
     obs.correct(0j, math.nan)
     return obs.gains, motor
 
@@ -149,8 +148,11 @@ def test_luenberger_gains_place_poles_and_keep_the_speed_gain_sign():
         (g_i, g_psi), _ = _gains_at({"estimator.luen_w_lambda": 0.0}, w)
         A, *_ = _error_matrix_poly(g_i, g_psi, w, m)
         M, *_ = _error_matrix_poly(0.0, 0.0, w, m)
-        assert np.allclose(np.sort_complex(np.linalg.eigvals(A)),
-                           np.sort_complex(k * np.linalg.eigvals(M)), rtol=1e-9)
+        assert np.allclose(
+            np.sort_complex(np.linalg.eigvals(A)),
+            np.sort_complex(k * np.linalg.eigvals(M)),
+            rtol=1e-9,
+        )
     # DC gain of the speed law ~ w_e·Im{P(j w_e)}: sign over motoring and regenerating points
     bad_plain, bad_mod = 0, 0
     for w in np.linspace(-300.0, 300.0, 61):
@@ -168,9 +170,9 @@ def test_luenberger_gains_place_poles_and_keep_the_speed_gain_sign():
                     else:
                         bad_mod += 1
                 if count == "mod":
-                    assert np.all(np.linalg.eigvals(A).real < -5.0), (w, w_sl)   # stable, margin
-    assert bad_plain > 20     # Kubota's known unstable region (low-speed regeneration)
-    assert bad_mod == 0       # the rotated gain (L5) removes it everywhere on the grid
+                    assert np.all(np.linalg.eigvals(A).real < -5.0), (w, w_sl)  # stable, margin
+    assert bad_plain > 20  # Kubota's known unstable region (low-speed regeneration)
+    assert bad_mod == 0  # the rotated gain (L5) removes it everywhere on the grid
     # at standstill the modification is Kubota's gain
     assert np.allclose(_gains_at({}, 0.0)[0], _gains_at({"estimator.luen_w_lambda": 0.0}, 0.0)[0])
 
@@ -183,7 +185,7 @@ def test_luenberger_regeneration_needs_the_gain_modification(runs):
     assert np.all(np.isfinite(err)) and np.abs(err[m]).max() <= MAX_BOUND
     w0, _ = offline("luenberger", r, {"estimator.luen_w_lambda": 0.0})
     err0 = (w0 - r["w_m"]) * RPM
-    assert not np.all(np.isfinite(err0)) or np.abs(err0[m]).max() > 50.0   # plain Kubota fails
+    assert not np.all(np.isfinite(err0)) or np.abs(err0[m]).max() > 50.0  # plain Kubota fails
 
 
 def test_textbook_smo_fails_where_its_dc_gain_says(runs):

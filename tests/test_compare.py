@@ -11,8 +11,14 @@ import pytest
 from imdrive_ros import topics as T
 from imdrive_ros.bag import BagWriter, cdr_vector3_stamped, read_bag
 from imdrive_ros.cli import main
-from imdrive_ros.compare import (OBSERVERS, _detect_windows, compare, load_inputs,
-                                 parse_windows, run_observer)
+from imdrive_ros.compare import (
+    OBSERVERS,
+    _detect_windows,
+    compare,
+    load_inputs,
+    parse_windows,
+    run_observer,
+)
 from imdrive_ros.core.params import load_params
 from imdrive_ros.core.scenario import parse_scenario
 from imdrive_ros.recording import write_sim_bag
@@ -65,8 +71,12 @@ def bare_bag(sim, tmp_path_factory):
     with BagWriter(path, MINIMAL_PARAMS) as w:
         hi, hv = w.add_topic(T.PHASE_CURRENTS), w.add_topic(T.PHASE_VOLTAGES)
         for k, t in enumerate(sim.t_ns.tolist()):
-            w.write(hi, t, cdr_vector3_stamped(t, T.FRAME_ABC, s["i_a"][k], s["i_b"][k], s["i_c"][k]))
-            w.write(hv, t, cdr_vector3_stamped(t, T.FRAME_ABC, s["v_a"][k], s["v_b"][k], s["v_c"][k]))
+            w.write(
+                hi, t, cdr_vector3_stamped(t, T.FRAME_ABC, s["i_a"][k], s["i_b"][k], s["i_c"][k])
+            )
+            w.write(
+                hv, t, cdr_vector3_stamped(t, T.FRAME_ABC, s["v_a"][k], s["v_b"][k], s["v_c"][k])
+            )
     return path
 
 
@@ -76,10 +86,11 @@ def test_asmo_offline_equals_the_recorded_estimate_bit_for_bit(bag):
     run = run_observer("asmo", inp)
     rec = read_bag(bag, topics=[T.EST_JOINT_STATE]).topics[T.EST_JOINT_STATE]
     assert run["error"] is None and run["samples"] == inp.n == rec.count
-    assert np.array_equal(run["w_m"], rec.fields["velocity"])      # same bits, every sample
+    assert np.array_equal(run["w_m"], rec.fields["velocity"])  # same bits, every sample
     assert run["gate"].any() and not run["gate"][0]
     # a different voltage source would not reproduce it: the check can fail
     from dataclasses import replace
+
     inp2 = replace(inp, v_ab=np.roll(inp.v_ab, 1))
     assert not np.array_equal(run_observer("asmo", inp2)["w_m"], rec.fields["velocity"])
 
@@ -88,28 +99,29 @@ def test_compare_writes_metrics_table_and_plot(bag, sim, tmp_path):
     out = tmp_path / "out"
     res = compare([bag], out)
     text = (out / "metrics.json").read_text()
-    assert "NaN" not in text and "Infinity" not in text      # strict JSON
+    assert "NaN" not in text and "Infinity" not in text  # strict JSON
     data = json.loads(text)
     assert data["observers"] == list(OBSERVERS) == res["observers"]
     b = data["bags"][0]
     assert b["ground_truth"] and b["true_flux"] and b["windows_source"] == "imdrive.scenario"
     assert b["windows"] == [["loaded_300rpm", 0.75, 0.9]]
     assert set(b["observers"]) == set(OBSERVERS)
-    err_rec = (sim["w_m_hat"] - sim["w_m"]) * RPM           # what the drive's ASMO recorded
+    err_rec = (sim["w_m_hat"] - sim["w_m"]) * RPM  # what the drive's ASMO recorded
     a = b["observers"]["asmo"]
     assert a["samples"] == sim.n and a["error"] is None and a["us_per_sample"] > 0
     assert a["speed"]["rmse_rpm"] == pytest.approx(float(np.sqrt(np.mean(err_rec**2))), rel=1e-12)
     assert a["speed"]["max_abs_rpm"] == pytest.approx(float(np.abs(err_rec).max()), rel=1e-12)
     m = (sim.t >= 0.75) & (sim.t <= 0.9)
-    assert a["windows"]["loaded_300rpm"]["mean_rpm"] == pytest.approx(float(err_rec[m].mean()),
-                                                                       rel=1e-9, abs=1e-12)
+    assert a["windows"]["loaded_300rpm"]["mean_rpm"] == pytest.approx(
+        float(err_rec[m].mean()), rel=1e-9, abs=1e-12
+    )
     assert a["R_r"] == {"estimated": False, "final_ohm": pytest.approx(1.294)}
     for name, o in b["observers"].items():
         assert o["samples"] == sim.n and o["error"] is None, name
         s = o["speed"]
         assert {"rmse_rpm", "mean_rpm", "mean_abs_rpm", "max_abs_rpm"} <= set(s)
         assert s["mean_abs_rpm"] <= s["rmse_rpm"] <= s["max_abs_rpm"]
-        assert o["windows"]["loaded_300rpm"]["max_abs_rpm"] < 30.0, name    # all track here
+        assert o["windows"]["loaded_300rpm"]["max_abs_rpm"] < 30.0, name  # all track here
         assert o["flux"]["rms_mag_err_pct"] < 5.0, name
     md = (out / "metrics.md").read_text()
     assert md.count("| ok |") == len(OBSERVERS) and "loaded_300rpm mean / max" in md
@@ -130,18 +142,29 @@ def test_bag_without_ground_truth_still_runs(bare_bag, sim, tmp_path):
         o = b["observers"][name]
         assert o["samples"] == sim.n and o["error"] is None
         assert "no ground truth" in o["speed"]["note"] and "rmse_rpm" not in o["speed"]
-        assert o["speed"]["mean_estimate_rpm"] > 50.0      # it did estimate a speed
+        assert o["speed"]["mean_estimate_rpm"] > 50.0  # it did estimate a speed
     assert "No ground truth" in (out / "metrics.md").read_text()
     assert (out / b["plot"]).is_file()
     # ideal inverter: applied == command, so the ASMO still reproduces the drive's estimate
     assert res["bags"][0]["observers"]["asmo"]["speed"]["mean_estimate_rpm"] == pytest.approx(
-        float(np.mean(sim["w_m_hat"])) * RPM, rel=1e-9)
+        float(np.mean(sim["w_m_hat"])) * RPM, rel=1e-9
+    )
 
 
 def test_cli_compare_with_windows_and_subset(bag, tmp_path, capsys):
     out = tmp_path / "cli"
-    rc = main(["compare", str(bag), "--observers", "mras,ekf", "--windows", "late:0.8:0.9",
-               "--out", str(out)])
+    rc = main(
+        [
+            "compare",
+            str(bag),
+            "--observers",
+            "mras,ekf",
+            "--windows",
+            "late:0.8:0.9",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     b = json.loads((out / "metrics.json").read_text())["bags"][0]
     assert list(b["observers"]) == ["mras", "ekf"] and b["windows_source"] == "--windows"
@@ -177,4 +200,8 @@ def test_windows_option_and_detection():
     ref = np.where(t < 1.0, 0.0, 100.0)
     load = np.where(t < 2.0, 0.0, 5.0)
     wins = _detect_windows(t, [ref, load])
-    assert [(round(a, 3), round(b, 3)) for a, b in wins] == [(0.5, 0.999), (1.5, 1.999), (2.5, 2.999)]
+    assert [(round(a, 3), round(b, 3)) for a, b in wins] == [
+        (0.5, 0.999),
+        (1.5, 1.999),
+        (2.5, 2.999),
+    ]

@@ -29,7 +29,9 @@ def params():
 def true_psi_s(r, params):
     """|psi_s| of the plant from the true rotor flux and the (ideal) measured current, eq. (5)."""
     m = params.motor
-    i_ab = (2 / 3) * r["i_a"] - (r["i_b"] + r["i_c"]) / 3 + 1j * (r["i_b"] - r["i_c"]) / math.sqrt(3)
+    i_ab = (
+        (2 / 3) * r["i_a"] - (r["i_b"] + r["i_c"]) / 3 + 1j * (r["i_b"] - r["i_c"]) / math.sqrt(3)
+    )
     psi_r = r["psi_r_a"] + 1j * r["psi_r_b"]
     return np.abs(m.L_m / m.L_r * psi_r + m.sigma_L_s * i_ab)
 
@@ -99,8 +101,8 @@ def test_torque_step_reaches_90pct_within_current_loop_bandwidth(params):
     T_s = params.drive.T_s
     # 2.3/alpha_c = 1.83 ms plus the one-sample computation delay and the ZOH (1.5 T_s)
     assert t90 <= 2.3 / alpha_c + 2.0 * T_s, t90
-    assert t90 >= 1.0 / alpha_c       # a first-order response, not a jump: the test can fail
-    assert Te[sel].max() < 1.1 * T1   # no large overshoot
+    assert t90 >= 1.0 / alpha_c  # a first-order response, not a jump: the test can fail
+    assert Te[sel].max() < 1.1 * T1  # no large overshoot
     assert np.mean(Te[t > t_step + 0.04]) == pytest.approx(T1, rel=0.01)
 
 
@@ -116,9 +118,9 @@ def test_speed_step_respects_current_and_voltage_limits_with_anti_windup(params)
     c = params.controller
     i_ref = np.hypot(r["i_d_ref"], r["i_q_ref"])
     assert i_ref.max() <= c.I_max * (1 + 1e-12)
-    assert i_ref.max() > 0.99 * c.I_max          # the limit really was reached
+    assert i_ref.max() > 0.99 * c.I_max  # the limit really was reached
     i_act = np.hypot(r["i_d"], r["i_q"])
-    assert i_act.max() < 1.15 * c.I_max          # the note measured ~8 % overshoot of I_max
+    assert i_act.max() < 1.15 * c.I_max  # the note measured ~8 % overshoot of I_max
     v = np.abs(abc_to_ab_arr(r["v_ref_a"], r["v_ref_b"], r["v_ref_c"]))
     assert v.max() <= params.inverter.V_max * (1 + 1e-9)
     # anti-windup: the speed settles without a large overshoot after the saturated start
@@ -141,7 +143,7 @@ def test_voltage_limit_binds_and_holds(params):
     assert v.max() <= p.inverter.V_max * (1 + 1e-9)
     assert v.max() > 0.999 * p.inverter.V_max
     assert np.all(np.isfinite(r["w_m"]))
-    assert r["w_m"][-1] * RPM < 1440.0   # cannot reach the speed at this DC link, but stays bounded
+    assert r["w_m"][-1] * RPM < 1440.0  # cannot reach the speed at this DC link, but stays bounded
 
 
 def abc_to_ab_arr(a, b, c):

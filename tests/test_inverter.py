@@ -160,14 +160,17 @@ def span(v) -> float:
     return max(v) - min(v)
 
 
-@pytest.mark.parametrize("mag, angle", [
-    (0.99 * 2.0 / 3.0 * V_DC, 0.0),                     # near a hexagon vertex
-    (0.99 * 2.0 / 3.0 * V_DC, math.pi / 3),             # another vertex
-    (0.99 * 2.0 / 3.0 * V_DC, -2 * math.pi / 3),
-    (0.999 * V_DC / math.sqrt(3.0), math.pi / 6),       # edge midpoint (inscribed circle)
-    (1.05 * V_DC / math.sqrt(3.0), 0.1),                # beyond the circle, inside hexagon
-    (50.0, 1.234),
-])
+@pytest.mark.parametrize(
+    "mag, angle",
+    [
+        (0.99 * 2.0 / 3.0 * V_DC, 0.0),  # near a hexagon vertex
+        (0.99 * 2.0 / 3.0 * V_DC, math.pi / 3),  # another vertex
+        (0.99 * 2.0 / 3.0 * V_DC, -2 * math.pi / 3),
+        (0.999 * V_DC / math.sqrt(3.0), math.pi / 6),  # edge midpoint (inscribed circle)
+        (1.05 * V_DC / math.sqrt(3.0), 0.1),  # beyond the circle, inside hexagon
+        (50.0, 1.234),
+    ],
+)
 def test_inside_hexagon_passes_unchanged(mag, angle):
     v = balanced(mag, angle)
     assert span(v) <= V_DC  # the test's own hexagon criterion
@@ -185,12 +188,15 @@ def test_beyond_inscribed_circle_at_vertex_is_not_limited():
     assert abs(clarke(out)) == pytest.approx(mag, rel=1e-12)
 
 
-@pytest.mark.parametrize("mag, angle", [
-    (1.01 * 2.0 / 3.0 * V_DC, 0.0),
-    (1.01 * V_DC / math.sqrt(3.0), math.pi / 6),
-    (400.0, 0.7),
-    (1e4, -2.5),
-])
+@pytest.mark.parametrize(
+    "mag, angle",
+    [
+        (1.01 * 2.0 / 3.0 * V_DC, 0.0),
+        (1.01 * V_DC / math.sqrt(3.0), math.pi / 6),
+        (400.0, 0.7),
+        (1e4, -2.5),
+    ],
+)
 def test_outside_hexagon_scaled_onto_boundary(mag, angle):
     v = balanced(mag, angle)
     assert span(v) > V_DC
@@ -264,13 +270,16 @@ def test_limited_command_with_dead_time_adds_pattern():
 # --------------------------------------------------------------------------- bad signals
 
 
-@pytest.mark.parametrize("cmd", [
-    (math.nan, 0.0, 0.0),
-    (0.0, math.inf, 0.0),
-    (0.0, 0.0, -math.inf),
-    (math.inf, -math.inf, 0.0),
-    (math.nan, math.nan, math.nan),
-])
+@pytest.mark.parametrize(
+    "cmd",
+    [
+        (math.nan, 0.0, 0.0),
+        (0.0, math.inf, 0.0),
+        (0.0, 0.0, -math.inf),
+        (math.inf, -math.inf, 0.0),
+        (math.nan, math.nan, math.nan),
+    ],
+)
 @pytest.mark.parametrize("t_d", [0.0, T_D])
 def test_non_finite_command_raises(cmd, t_d):
     inv = make_inv(t_d=t_d)
@@ -344,13 +353,16 @@ def test_ideal_sensor_returns_input():
         assert tuple(s.measure(i)) == i
 
 
-@pytest.mark.parametrize("kw, name", [
-    (dict(noise_std=-0.1), "sensor.noise_std"),
-    (dict(noise_std=math.nan), "sensor.noise_std"),
-    (dict(offset=(0.1, 0.2)), "sensor.offset"),
-    (dict(offset=(0.1, math.nan, 0.0)), "sensor.offset"),
-    (dict(quantum=-0.01), "sensor.quantum"),
-])
+@pytest.mark.parametrize(
+    "kw, name",
+    [
+        (dict(noise_std=-0.1), "sensor.noise_std"),
+        (dict(noise_std=math.nan), "sensor.noise_std"),
+        (dict(offset=(0.1, 0.2)), "sensor.offset"),
+        (dict(offset=(0.1, math.nan, 0.0)), "sensor.offset"),
+        (dict(quantum=-0.01), "sensor.quantum"),
+    ],
+)
 def test_sensor_bad_parameters(kw, name):
     with pytest.raises(ParameterError) as ei:
         CurrentSensor(**kw)
@@ -380,9 +392,9 @@ def test_scalar_sensor_offset_is_a_parameter_error():
 
 def test_over_current_trip_latches_zero_voltage_and_names_current_and_level():
     par = InverterParams(V_dc=V_DC, t_d=T_D, V_on=0.0, i_band=I_BAND, trip_ratio=1.3)
-    inv = Inverter(par, T_S, I_max=10.0)               # trip level 13 A of |i_s|
+    inv = Inverter(par, T_S, I_max=10.0)  # trip level 13 A of |i_s|
     assert inv.i_trip == pytest.approx(13.0)
-    below = balanced(12.9, 0.4)                        # |i_s| = 12.9 A (Clarke: own helper)
+    below = balanced(12.9, 0.4)  # |i_s| = 12.9 A (Clarke: own helper)
     assert abs(clarke(below)) == pytest.approx(12.9)
     v = inv.step(V_CMD, below)
     assert not inv.tripped and any(abs(x) > 1.0 for x in v)
@@ -395,7 +407,7 @@ def test_over_current_trip_latches_zero_voltage_and_names_current_and_level():
     msg = inv.trip_message
     assert "over-current trip" in msg and "13.100 A" in msg and "13.000 A" in msg, msg
     assert "trip_ratio = 1.3" in msg and "I_max = 10 A" in msg, msg
-    for _ in range(3):                                 # latched: zero even at zero current
+    for _ in range(3):  # latched: zero even at zero current
         assert inv.step(V_CMD, (0.0, 0.0, 0.0)) == (0.0, 0.0, 0.0)
     assert inv.tripped
 
@@ -428,7 +440,7 @@ def test_offline_run_ends_with_the_fault_when_the_inverter_trips(tmp_path):
     sc = load_scenario(tmp_path / "step.yaml", n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
     r = simulate(p, sc, sensored=False)
     assert r.error is not None and "over-current trip" in r.error, r.error
-    k = r.n - 1                                       # samples kept up to the one that tripped
+    k = r.n - 1  # samples kept up to the one that tripped
     assert r.error.startswith(f"sample {k} (t = ")
     i = np.abs([clarke(x) for x in zip(r["i_a"], r["i_b"], r["i_c"])])
     level = 1.02 * p.controller.I_max
@@ -446,7 +458,7 @@ def test_s1_rated_load_step_does_not_trip_at_the_default_level():
     p = load_params()
     assert p.inverter.trip_ratio == 1.3
     sc = load_scenario("S1", n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
-    assert sc.load_torque_samples(p.drive.T_s).max() >= p.motor.T_rated   # a rated load step
+    assert sc.load_torque_samples(p.drive.T_s).max() >= p.motor.T_rated  # a rated load step
     r = simulate(p, sc, sensored=False)
     assert r.error is None and r.n == sc.n_samples(p.drive.T_s)
     i = np.abs([clarke(x) for x in zip(r["i_a"], r["i_b"], r["i_c"])])

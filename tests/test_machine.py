@@ -196,12 +196,18 @@ def test_steady_state_speed_held_matches_equivalent_circuit(T_s):
     e_mag = abs(abs(mach.i_s_ab) - abs(p.I_s)) / abs(p.I_s)
     e_psi = rel(mach.psi_r_ab * rot, p.psi_r)
     e_T = abs(mach.T_e - p.T_e) / p.T_e
-    report(f"1a speed held, T_s = {T_s:g}", i_s_complex_err=e_I, i_s_mag_err=e_mag,
-           psi_r_err=e_psi, torque_err=e_T, speed_drift=abs(mach.w_m - p.w_m))
+    report(
+        f"1a speed held, T_s = {T_s:g}",
+        i_s_complex_err=e_I,
+        i_s_mag_err=e_mag,
+        psi_r_err=e_psi,
+        torque_err=e_T,
+        speed_drift=abs(mach.w_m - p.w_m),
+    )
     # the remaining current offset is the ZOH sideband ripple sampled at the step ends,
     # r0 = -j·ω·V·T_s²/(12·σL_s) in the phasor frame (module docstring)
-    sigma_L_s = m.L_s - m.L_m ** 2 / m.L_r
-    r0 = -1j * W_E * V_PEAK * T_s ** 2 / (12.0 * sigma_L_s)
+    sigma_L_s = m.L_s - m.L_m**2 / m.L_r
+    r0 = -1j * W_E * V_PEAK * T_s**2 / (12.0 * sigma_L_s)
     e_r0 = rel(mach.i_s_ab * rot - p.I_s, r0)
     report("1a ZOH sideband offset", predicted_A=abs(r0), rel_err_of_prediction=e_r0)
     assert e_r0 < 0.05
@@ -314,8 +320,18 @@ def test_energy_balance_over_a_direct_on_line_start():
     res_el = (E_in - (E_cu + E_mech + dW)) / E_in
     res_mech = (E_mech - (dE_kin + E_B + E_L)) / E_mech
     e_theta = abs(theta_sum - theta_int)
-    report("3 energy", E_in=E_in, E_cu=E_cu, E_mech=E_mech, dW_mag=dW, w_end=w0,
-           residual_el=res_el, residual_mech=res_mech, theta=theta_sum, theta_err=e_theta)
+    report(
+        "3 energy",
+        E_in=E_in,
+        E_cu=E_cu,
+        E_mech=E_mech,
+        dW_mag=dW,
+        w_end=w0,
+        residual_el=res_el,
+        residual_mech=res_mech,
+        theta=theta_sum,
+        theta_err=e_theta,
+    )
     # a real transient: accelerated to well over half speed, mechanics a large share
     assert w0 > 0.5 * w_sync(m)
     assert E_mech > 0.1 * E_in
@@ -363,9 +379,17 @@ def test_rk4_converges_with_order_four():
         err[n] = (abs(out.i_s_ab - ref.i_s_ab), abs(out.psi_r_ab - ref.psi_r_ab))
     order_i = (math.log2(err[1][0] / err[2][0]), math.log2(err[2][0] / err[4][0]))
     order_p = (math.log2(err[1][1] / err[2][1]), math.log2(err[2][1] / err[4][1]))
-    report("4 RK4 order", e_i_1=err[1][0], e_i_2=err[2][0], e_i_4=err[4][0],
-           order_i_12=order_i[0], order_i_24=order_i[1],
-           e_psi_1=err[1][1], order_psi_12=order_p[0], order_psi_24=order_p[1])
+    report(
+        "4 RK4 order",
+        e_i_1=err[1][0],
+        e_i_2=err[2][0],
+        e_i_4=err[4][0],
+        order_i_12=order_i[0],
+        order_i_24=order_i[1],
+        e_psi_1=err[1][1],
+        order_psi_12=order_p[0],
+        order_psi_24=order_p[1],
+    )
     for q in order_i + order_p:
         assert 3.5 < q < 4.5
     assert err[1][0] < 1e-6  # far below a 0.05 A current-sensor noise
@@ -384,7 +408,7 @@ def test_one_period_matches_exact_discretisation_at_frozen_speed():
     T_s = TS_REAL
     src = _transient_state(m, T_s)
     w_r = m.n_p * src.w_m
-    sLs = m.L_s - m.L_m ** 2 / m.L_r
+    sLs = m.L_s - m.L_m**2 / m.L_r
     b, c, eta = 1.0 / sLs, m.L_m / (sLs * m.L_r), m.R_r / m.L_r
     a1 = m.R_s / sLs + c * m.L_m * eta
     A = np.array([[-a1, c * (eta - 1j * w_r)], [eta * m.L_m, -(eta - 1j * w_r)]])
@@ -396,8 +420,13 @@ def test_one_period_matches_exact_discretisation_at_frozen_speed():
     for n in (1, 64):
         out = _one_period(m, src, n, v, 0.0, T_s)
         errs[n] = (abs(out.i_s_ab - x1[0]), abs(out.psi_r_ab - x1[1]))
-    report("4 exact ZOH", e_i_1=errs[1][0], e_psi_1=errs[1][1], e_i_64=errs[64][0],
-           e_psi_64=errs[64][1])
+    report(
+        "4 exact ZOH",
+        e_i_1=errs[1][0],
+        e_psi_1=errs[1][1],
+        e_i_64=errs[64][0],
+        e_psi_64=errs[64][1],
+    )
     assert errs[1][0] < 1e-6 and errs[1][1] < 1e-8
     assert errs[64][0] < 1e-11 and errs[64][1] < 1e-12
 
@@ -427,9 +456,17 @@ def test_rotor_resistance_change_scales_the_slip():
     s2 = slip_of(mach)
     s2_ec = ec_slip(replace(m, R_r=1.5 * m.R_r), T_L)
     ratio, ratio_ec = s2 / s1, s2_ec / s1_ec
-    report("5 R_r x1.5", s1=s1, s2=s2, ratio=ratio, ratio_ec=ratio_ec,
-           ratio_err_vs_ec=abs(ratio / ratio_ec - 1.0), ratio_err_vs_1p5=abs(ratio / 1.5 - 1.0),
-           s1_err=abs(s1 / s1_ec - 1.0), s2_err=abs(s2 / s2_ec - 1.0))
+    report(
+        "5 R_r x1.5",
+        s1=s1,
+        s2=s2,
+        ratio=ratio,
+        ratio_ec=ratio_ec,
+        ratio_err_vs_ec=abs(ratio / ratio_ec - 1.0),
+        ratio_err_vs_1p5=abs(ratio / 1.5 - 1.0),
+        s1_err=abs(s1 / s1_ec - 1.0),
+        s2_err=abs(s2 / s2_ec - 1.0),
+    )
     assert abs(ratio / ratio_ec - 1.0) < 0.01
     assert abs(ratio / 1.5 - 1.0) < 0.01
     assert abs(s1 / s1_ec - 1.0) < 1e-3
@@ -439,8 +476,15 @@ def test_rotor_resistance_change_scales_the_slip():
 # ------------------------------------------------------------------ 6. bad input
 
 
-@pytest.mark.parametrize("v", [complex(math.nan, 0.0), complex(0.0, math.inf),
-                               complex(-math.inf, 1.0), complex(math.nan, math.nan)])
+@pytest.mark.parametrize(
+    "v",
+    [
+        complex(math.nan, 0.0),
+        complex(0.0, math.inf),
+        complex(-math.inf, 1.0),
+        complex(math.nan, math.nan),
+    ],
+)
 def test_non_finite_voltage_raises_signal_error(v):
     mach = machine_at(MOTOR, ec_point(MOTOR, S_RATED))
     state = (mach.i_s_ab, mach.psi_r_ab, mach.w_m, mach.theta_m)

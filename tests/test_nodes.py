@@ -27,15 +27,27 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from imdrive_ros import topics as T  # noqa: E402
-from imdrive_ros.bag import (cdr_vector3_stamped, read_bag, uncdr_joint_state,  # noqa: E402
-                             uncdr_vector3_stamped, uncdr_wrench_stamped)
+from imdrive_ros.bag import (
+    cdr_vector3_stamped,
+    read_bag,
+    uncdr_joint_state,  # noqa: E402
+    uncdr_vector3_stamped,
+    uncdr_wrench_stamped,
+)
 from imdrive_ros.core.errors import ParameterError  # noqa: E402
 from imdrive_ros.core.params import load_params  # noqa: E402
 from imdrive_ros.core.scenario import load_scenario  # noqa: E402
 from imdrive_ros.nodes.container import NODE_CLASSES  # noqa: E402
-from imdrive_ros.nodes.lockstep import (DONE, FAILED, MSG_CLASSES, DriveNode,  # noqa: E402
-                                        ReadyReporter, lockstep_qos, make_executor,
-                                        spin_nodes)
+from imdrive_ros.nodes.lockstep import (
+    DONE,
+    FAILED,
+    MSG_CLASSES,
+    DriveNode,  # noqa: E402
+    ReadyReporter,
+    lockstep_qos,
+    make_executor,
+    spin_nodes,
+)
 from imdrive_ros.nodes.plant import PlantNode  # noqa: E402
 from imdrive_ros.recording import write_sim_bag  # noqa: E402
 from imdrive_ros.sim import simulate  # noqa: E402
@@ -62,7 +74,7 @@ FAST = """/**:
 N = 501
 WAIT = "-p", "lockstep.nodes:=[plant,inverter,controller,estimator,collector]"
 _ids = itertools.count()
-_BASE = 1 + (os.getpid() % 9) * 11     # domains 1..99: not the default 0, not test_recorder's
+_BASE = 1 + (os.getpid() % 9) * 11  # domains 1..99: not the default 0, not test_recorder's
 
 
 @pytest.fixture
@@ -94,9 +106,12 @@ class Collector(rclpy.node.Node):
     def __init__(self, context):
         super().__init__("collector", context=context)
         self.msgs = {t: [] for t in T.TYPES}
-        subs = {t: self.create_subscription(MSG_CLASSES[ty], t, self.msgs[t].append,
-                                            lockstep_qos(), raw=True)
-                for t, ty in T.TYPES.items()}
+        subs = {
+            t: self.create_subscription(
+                MSG_CLASSES[ty], t, self.msgs[t].append, lockstep_qos(), raw=True
+            )
+            for t, ty in T.TYPES.items()
+        }
         self.ready = ReadyReporter(self, subs, {})
         self.t0 = time.monotonic()
 
@@ -107,7 +122,8 @@ class Collector(rclpy.node.Node):
         """Spin until every lock-step topic has n messages (or ``wall`` s passed)."""
         t_end = time.monotonic() + wall
         while time.monotonic() < t_end and any(
-                len(m) < n for t, m in self.msgs.items() if t != T.EST_HEALTH):
+            len(m) < n for t, m in self.msgs.items() if t != T.EST_HEALTH
+        ):
             executor.spin_once(timeout_sec=0.01)
             self.poll(0)
 
@@ -169,8 +185,12 @@ def offline_raw(tmp_path, params_files, scenario, sensored, n=N):
 def _same_cdr(net: bytes, off: bytes) -> bool:
     """Equal bytes; across processes DDS pads a payload to 4 bytes (the health message ends
     with a string), so up to 3 trailing zero bytes after the offline bytes are allowed."""
-    return net == off or (net[:len(off)] == off and len(net) - len(off) < 4
-                          and not any(net[len(off):]) and len(net) % 4 == 0)
+    return net == off or (
+        net[: len(off)] == off
+        and len(net) - len(off) < 4
+        and not any(net[len(off) :])
+        and len(net) % 4 == 0
+    )
 
 
 def assert_same_messages(got: dict, want: dict, n: int = N):
@@ -179,22 +199,38 @@ def assert_same_messages(got: dict, want: dict, n: int = N):
         diff = next((k for k, (a, b) in enumerate(zip(net, msgs)) if not _same_cdr(a, b)), None)
         assert len(net) == len(msgs) and diff is None, (
             f"{topic}: {len(net)} network messages, {len(msgs)} offline, first difference "
-            f"at message {diff}")
-    clock = [sec * NS + nsec for sec, nsec in (struct.unpack_from("<iI", b, 4)
-                                                for b in got[T.CLOCK])]
+            f"at message {diff}"
+        )
+    clock = [
+        sec * NS + nsec for sec, nsec in (struct.unpack_from("<iI", b, 4) for b in got[T.CLOCK])
+    ]
     assert clock == [k * DT for k in range(n)]
 
 
 # ------------------------------------------------------------------ bit for bit
-@pytest.mark.parametrize("mode,executor,extra", [
-    ("sensorless", "events", ()),
-    ("sensored", "single", ()),
-    # zero-delay controller, applied voltage to the estimator, the controller's own flux
-    ("sensored", "events", ("-p", "controller.delay:=0", "-p", "estimator.voltage_source:=applied",
-                            "-p", "controller.flux_source:=internal")),
-])
+@pytest.mark.parametrize(
+    "mode,executor,extra",
+    [
+        ("sensorless", "events", ()),
+        ("sensored", "single", ()),
+        # zero-delay controller, applied voltage to the estimator, the controller's own flux
+        (
+            "sensored",
+            "events",
+            (
+                "-p",
+                "controller.delay:=0",
+                "-p",
+                "estimator.voltage_source:=applied",
+                "-p",
+                "controller.flux_source:=internal",
+            ),
+        ),
+    ],
+)
 def test_one_process_network_reproduces_the_offline_bag_bit_for_bit(
-        network, files, tmp_path, mode, executor, extra):
+    network, files, tmp_path, mode, executor, extra
+):
     net = network(ros_args(files, "-p", f"mode:={mode}", *extra), executor)
     t0 = time.monotonic()
     assert net.run() == 0, {n: x.error for n, x in net.nodes.items()}
@@ -203,10 +239,12 @@ def test_one_process_network_reproduces_the_offline_bag_bit_for_bit(
     overrides = {k: int(v) if v.isdigit() else v for k, v in overrides.items()}
     _, want = offline_raw(tmp_path, [files[1], overrides], files[0], mode == "sensored")
     assert_same_messages(net.col.msgs, want)
-    assert len(want[T.EST_HEALTH]) >= 2          # the gate opened during the run
+    assert len(want[T.EST_HEALTH]) >= 2  # the gate opened during the run
     s = net.nodes["scenario"]
-    print(f"\n{mode}/{executor}: {N} samples, {N / (s.t_end - s.t_go):.0f} steps/s "
-          f"(wall {wall:.2f} s with start-up)")
+    print(
+        f"\n{mode}/{executor}: {N} samples, {N / (s.t_end - s.t_go):.0f} steps/s "
+        f"(wall {wall:.2f} s with start-up)"
+    )
     assert all(p.rejected == 0 and p.dropped == 0 for x in net.nodes.values() for p in x.ports)
 
 
@@ -219,7 +257,7 @@ def test_full_s1_and_s3_on_the_network_equal_the_offline_runs(network, tmp_path,
     res, want = offline_raw(tmp_path, [], scenario, mode == "sensored", n=30001)
     assert_same_messages(net.col.msgs, want, n=30001)
     e = (res["w_m_hat"] - res["w_m"]) * 30.0 / math.pi
-    assert abs(e[-5000:].mean()) < 7.0            # and the run itself is a good one (G1 bound)
+    assert abs(e[-5000:].mean()) < 7.0  # and the run itself is a good one (G1 bound)
 
 
 def _node_cmd(name, args, executor="events"):
@@ -230,8 +268,9 @@ def _start(names, args, tmp_path):
     procs = {}
     for name in names:
         err = open(tmp_path / f"{name}.err", "w")
-        procs[name] = subprocess.Popen(_node_cmd(name, args), stdout=subprocess.DEVNULL,
-                                       stderr=err, start_new_session=True)
+        procs[name] = subprocess.Popen(
+            _node_cmd(name, args), stdout=subprocess.DEVNULL, stderr=err, start_new_session=True
+        )
     return procs
 
 
@@ -276,10 +315,28 @@ def test_launch_records_a_bag_equal_to_the_offline_bag(domain, files, tmp_path):
     import numpy as np
 
     bag = tmp_path / "net_bag"
-    out = subprocess.run([sys.executable, "-m", "imdrive_ros.cli", "launch", "--scenario",
-                          str(files[0]), "--params", str(files[1]), "--sensored",
-                          "--single-process", "--record", str(bag), "--domain-id", str(domain)],
-                         capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "imdrive_ros.cli",
+            "launch",
+            "--scenario",
+            str(files[0]),
+            "--params",
+            str(files[1]),
+            "--sensored",
+            "--single-process",
+            "--record",
+            str(bag),
+            "--domain-id",
+            str(domain),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
     assert out.returncode == 0, out.stderr[-4000:]
     assert "all nodes exited cleanly" in out.stderr
     res, _ = offline_raw(tmp_path, [files[1]], files[0], True)
@@ -290,7 +347,7 @@ def test_launch_records_a_bag_equal_to_the_offline_bag(domain, files, tmp_path):
     for topic, want in b.topics.items():
         got = a.topics[topic]
         assert np.array_equal(got.t_ns, want.t_ns) and np.array_equal(got.log_ns, want.log_ns)
-        for f, v in want.fields.items():   # same bits (NaN of empty JointState arrays too)
+        for f, v in want.fields.items():  # same bits (NaN of empty JointState arrays too)
             assert np.array_equal(got.fields[f].view(np.int64), v.view(np.int64)), (topic, f)
 
 
@@ -324,15 +381,21 @@ def test_samples_are_matched_by_stamp_never_by_arrival_order(ctx):
         msg = lambda k, x: cdr_vector3_stamped(k * node.dt, "abc", x, 0.0, 0.0)  # noqa: E731
         node.begin(4)
         # b of sample k is stamped t_{k+1}; deliver out of order, across topics and samples
-        for port, k, x in [("b", 2, 20.0), ("a", 1, 1.0), ("b", 3, 30.0), ("a", 2, 2.0),
-                           ("a", 0, 0.5), ("b", 1, 10.0)]:
+        for port, k, x in [
+            ("b", 2, 20.0),
+            ("a", 1, 1.0),
+            ("b", 3, 30.0),
+            ("a", 2, 2.0),
+            ("a", 0, 0.5),
+            ("b", 1, 10.0),
+        ]:
             node._on_msg(node.a if port == "a" else node.b, msg(k, x))
         assert node.steps == [(0, 0.5, 10.0), (1, 1.0, 20.0), (2, 2.0, 30.0)]
-        node._on_msg(node.a, msg(1, 9.0))                     # late duplicate: dropped
+        node._on_msg(node.a, msg(1, 9.0))  # late duplicate: dropped
         assert node.a.dropped == 1
         node._on_msg(node.a, cdr_vector3_stamped(3 * node.dt + 1, "abc", 3.0, 0, 0))
-        assert node.a.dropped == 2                            # off the T_s grid
-        node._on_msg(node.a, msg(3, math.nan))                # rejected: held, counted
+        assert node.a.dropped == 2  # off the T_s grid
+        node._on_msg(node.a, msg(3, math.nan))  # rejected: held, counted
         node._on_msg(node.b, msg(4, 40.0))
         assert node.steps[-1] == (3, 2.0, 40.0) and node.a.rejected == 1
         assert node.state is DONE
@@ -341,8 +404,9 @@ def test_samples_are_matched_by_stamp_never_by_arrival_order(ctx):
 
 
 def test_a_stalled_sample_stops_the_node_naming_the_missing_topic_and_sample(ctx):
-    node = _Pair(context=ctx, parameter_overrides=[rclpy.parameter.Parameter(
-        "lockstep.timeout", value=0.2)])
+    node = _Pair(
+        context=ctx, parameter_overrides=[rclpy.parameter.Parameter("lockstep.timeout", value=0.2)]
+    )
     try:
         node.begin(10)
         node._on_msg(node.a, cdr_vector3_stamped(0, "abc", 1.0, 0.0, 0.0))
@@ -357,23 +421,30 @@ def test_a_stalled_sample_stops_the_node_naming_the_missing_topic_and_sample(ctx
 
 
 # ----------------------------------------------------------------------- parameters
-@pytest.mark.parametrize("text,words", [
-    ("motor: {R_s: -1.0}", ["motor.R_s", "-1.0", "> 0"]),
-    ("motor: {n_p: 100}", ["motor.n_p", "100", "<= 64"]),
-    ("drive: {T_s: 0.5}", ["drive.T_s", "0.5", "<= 0.01"]),
-    ("inverter: {trip_ratio: 1.0}", ["inverter.trip_ratio", "1.0", "> 1"]),
-    ("estimator: {type: foo}", ["estimator.type", "foo", "asmo"]),
-    ("inverter: {V_dc: 320}", ["inverter.V_dc", "320", "write floats with a dot"]),
-    ("motor: {L_m: 0.2}", ["motor.L_m", "0.2", "< motor.L_s"]),
-    ("lockstep: {timeout: 0.0}", ["lockstep.timeout", "0.0", "> 0"]),
-])
+@pytest.mark.parametrize(
+    "text,words",
+    [
+        ("motor: {R_s: -1.0}", ["motor.R_s", "-1.0", "> 0"]),
+        ("motor: {n_p: 100}", ["motor.n_p", "100", "<= 64"]),
+        ("drive: {T_s: 0.5}", ["drive.T_s", "0.5", "<= 0.01"]),
+        ("inverter: {trip_ratio: 1.0}", ["inverter.trip_ratio", "1.0", "> 1"]),
+        ("estimator: {type: foo}", ["estimator.type", "foo", "asmo"]),
+        ("inverter: {V_dc: 320}", ["inverter.V_dc", "320", "write floats with a dot"]),
+        ("motor: {L_m: 0.2}", ["motor.L_m", "0.2", "< motor.L_s"]),
+        ("lockstep: {timeout: 0.0}", ["lockstep.timeout", "0.0", "> 0"]),
+    ],
+)
 def test_out_of_range_parameter_is_refused_at_start_with_name_value_and_range(
-        domain, files, tmp_path, text, words):
+    domain, files, tmp_path, text, words
+):
     bad = tmp_path / "bad.yaml"
     bad.write_text("/**:\n  ros__parameters:\n    " + text + "\n")
     c = rclpy.Context()
-    rclpy.init(args=["test", "--ros-args", "--params-file", str(bad), "-p",
-                     f"scenario:={files[0]}"], context=c, domain_id=domain)
+    rclpy.init(
+        args=["test", "--ros-args", "--params-file", str(bad), "-p", f"scenario:={files[0]}"],
+        context=c,
+        domain_id=domain,
+    )
     try:
         with pytest.raises(ParameterError) as exc:
             PlantNode(context=c)
@@ -386,8 +457,12 @@ def test_out_of_range_parameter_is_refused_at_start_with_name_value_and_range(
 def test_a_node_process_refuses_a_bad_params_file_with_exit_code_2(domain, files, tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("/**:\n  ros__parameters:\n    motor: {R_s: -1.0}\n")
-    out = subprocess.run(_node_cmd("controller", ["--ros-args", "--params-file", str(bad)]),
-                         capture_output=True, text=True, timeout=60)
+    out = subprocess.run(
+        _node_cmd("controller", ["--ros-args", "--params-file", str(bad)]),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.returncode == 2
     assert "motor.R_s = -1.0: " in out.stderr and "> 0" in out.stderr, out.stderr
 
@@ -396,10 +471,13 @@ def test_a_node_process_refuses_a_bad_params_file_with_exit_code_2(domain, files
 def test_node_parameters_equal_the_offline_loader(domain, extra):
     files = [str(REPO / "config" / f) for f in ["seed_motor.yaml", *extra]]
     c = rclpy.Context()
-    rclpy.init(args=["test", "--ros-args", *sum((["--params-file", f] for f in files), [])],
-               context=c, domain_id=domain)
+    rclpy.init(
+        args=["test", "--ros-args", *sum((["--params-file", f] for f in files), [])],
+        context=c,
+        domain_id=domain,
+    )
     try:
-        node = NODE_CLASSES[3](context=c)                  # the controller: no scenario needed
+        node = NODE_CLASSES[3](context=c)  # the controller: no scenario needed
         assert node.params == load_params(*files[1:])
         node.destroy_node()
     finally:
@@ -407,14 +485,16 @@ def test_node_parameters_equal_the_offline_loader(domain, extra):
 
 
 def test_parameters_carry_descriptors_and_runtime_changes_are_validated(ctx, files):
-    node = PlantNode(context=ctx, parameter_overrides=[rclpy.parameter.Parameter(
-        "scenario", value=str(files[0]))])
+    node = PlantNode(
+        context=ctx,
+        parameter_overrides=[rclpy.parameter.Parameter("scenario", value=str(files[0]))],
+    )
     try:
         d = node.describe_parameter("motor.R_s")
         assert "stator resistance" in d.description and "> 0" in d.additional_constraints
         assert d.floating_point_range[0].from_value == 5e-324
         assert node.describe_parameter("motor.n_p").integer_range[0].to_value == 64
-        assert node.get_parameter("motor.R_s").value == 1.54      # seed_motor.yaml default
+        assert node.get_parameter("motor.R_s").value == 1.54  # seed_motor.yaml default
         node.poll(time.monotonic())
         bad = node.set_parameters([rclpy.parameter.Parameter("motor.R_s", value=-1.0)])[0]
         assert not bad.successful and "motor.R_s" in bad.reason
@@ -439,24 +519,28 @@ def _corrupt_plant_currents(network, samples, value):
 
 
 @pytest.mark.parametrize("value", [math.nan, math.inf, 1e9])
-def test_invalid_values_are_rejected_counted_held_and_never_propagated(
-        network, files, value):
+def test_invalid_values_are_rejected_counted_held_and_never_propagated(network, files, value):
     net = network(ros_args(files, "-p", "mode:=sensorless"))
     _corrupt_plant_currents(net, {120}, value)
     assert net.run() == 0, {n: x.error for n, x in net.nodes.items()}
     for name in ("inverter", "controller", "estimator", "scenario"):
         assert net.nodes[name].rejected[T.PHASE_CURRENTS] == 1, name
     sent = uncdr_vector3_stamped(net.col.msgs[T.PHASE_CURRENTS][120])
-    assert not abs(sent[1]) <= 1e6          # the plant did send the bad value
+    assert not abs(sent[1]) <= 1e6  # the plant did send the bad value
     for topic, msgs in net.col.msgs.items():
         if topic in (T.PHASE_CURRENTS, T.CLOCK, T.EST_HEALTH):
             continue
         for raw in msgs:
-            vals = (uncdr_joint_state(raw) if T.TYPES[topic] == T.JOINT_STATE else
-                    uncdr_wrench_stamped(raw) if T.TYPES[topic] == T.WRENCH_STAMPED else
-                    uncdr_vector3_stamped(raw))[1:]
-            assert all(math.isfinite(v) or (math.isnan(v) and topic == T.SPEED_REFERENCE)
-                       for v in vals), topic
+            vals = (
+                uncdr_joint_state(raw)
+                if T.TYPES[topic] == T.JOINT_STATE
+                else uncdr_wrench_stamped(raw)
+                if T.TYPES[topic] == T.WRENCH_STAMPED
+                else uncdr_vector3_stamped(raw)
+            )[1:]
+            assert all(
+                math.isfinite(v) or (math.isnan(v) and topic == T.SPEED_REFERENCE) for v in vals
+            ), topic
 
 
 def test_controller_goes_to_zero_voltage_while_measurements_stay_invalid(network, files):
@@ -474,22 +558,30 @@ def test_a_node_that_stops_publishing_stops_the_others_within_the_timeout(networ
     net = network(ros_args(files, "-p", "mode:=sensorless", "-p", "lockstep.timeout:=0.5"))
     scen = net.nodes["scenario"]
     publish = scen.publish
-    scen.publish = lambda k: publish(k) if k <= 100 else None      # silent from sample 101
+    scen.publish = lambda k: publish(k) if k <= 100 else None  # silent from sample 101
     t0 = time.monotonic()
     assert net.run(wall=30) == 1
     assert time.monotonic() - t0 < 10
     err = {n: x.error for n, x in net.nodes.items()}
     assert all(x.state is FAILED for x in net.nodes.values()), err
     assert re.search(r"waiting for [^\n]*/drive/load_torque[^\n]* of sample 101", err["plant"]), err
-    assert re.search(r"waiting for [^\n]*/drive/speed_reference[^\n]* of sample 101",
-                     err["controller"]), err
+    assert re.search(
+        r"waiting for [^\n]*/drive/speed_reference[^\n]* of sample 101", err["controller"]
+    ), err
 
 
 def test_a_stopped_node_process_is_noticed_and_named_by_the_others(domain, files, tmp_path):
     long = tmp_path / "long.yaml"
     long.write_text(SHORT.replace("t_end: 0.05", "t_end: 5.0"))
-    args = ros_args((long, files[1]), "-p", "mode:=sensored", "-p", "lockstep.timeout:=1.0",
-                    "-p", "lockstep.nodes:=[plant,inverter,controller,estimator]")
+    args = ros_args(
+        (long, files[1]),
+        "-p",
+        "mode:=sensored",
+        "-p",
+        "lockstep.timeout:=1.0",
+        "-p",
+        "lockstep.nodes:=[plant,inverter,controller,estimator]",
+    )
     procs = _start(NODES, args, tmp_path)
     try:
         err = tmp_path / "scenario.err"
@@ -497,7 +589,7 @@ def test_a_stopped_node_process_is_noticed_and_named_by_the_others(domain, files
         while "run net_short" not in err.read_text() and time.monotonic() < t_end:
             time.sleep(0.05)
         time.sleep(0.3)
-        os.kill(procs["scenario"].pid, signal.SIGSTOP)      # alive, but publishes nothing
+        os.kill(procs["scenario"].pid, signal.SIGSTOP)  # alive, but publishes nothing
         t_stop = time.monotonic()
         for name in ("plant", "controller"):
             assert procs[name].wait(timeout=30) == 1, name
@@ -506,10 +598,14 @@ def test_a_stopped_node_process_is_noticed_and_named_by_the_others(domain, files
         _kill(procs)
     # the error names the silent node's topic among what the node was waiting for (under
     # load other inputs of that sample may still be missing too, e.g. the plant's current)
-    assert re.search(r"waiting for [^\n]*/drive/load_torque[^\n]* of sample",
-                     (tmp_path / "plant.err").read_text())
-    assert re.search(r"waiting for [^\n]*/drive/speed_reference[^\n]* of sample",
-                     (tmp_path / "controller.err").read_text())
+    assert re.search(
+        r"waiting for [^\n]*/drive/load_torque[^\n]* of sample",
+        (tmp_path / "plant.err").read_text(),
+    )
+    assert re.search(
+        r"waiting for [^\n]*/drive/speed_reference[^\n]* of sample",
+        (tmp_path / "controller.err").read_text(),
+    )
 
 
 def _children(pid):
@@ -523,8 +619,20 @@ def _children(pid):
 def test_launcher_reports_the_node_that_died_and_leaves_no_orphans(domain, files, tmp_path):
     long = tmp_path / "long.yaml"
     long.write_text(SHORT.replace("t_end: 0.05", "t_end: 5.0"))
-    cmd = [sys.executable, "-m", "imdrive_ros.cli", "launch", "--scenario", str(long),
-           "--params", str(files[1]), "--timeout", "1.0", "--domain-id", str(domain)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "imdrive_ros.cli",
+        "launch",
+        "--scenario",
+        str(long),
+        "--params",
+        str(files[1]),
+        "--timeout",
+        "1.0",
+        "--domain-id",
+        str(domain),
+    ]
     err = tmp_path / "launch.err"
     with open(err, "w") as fh:
         launcher = subprocess.Popen(cmd, stderr=fh, stdout=subprocess.DEVNULL)
@@ -534,8 +642,11 @@ def test_launcher_reports_the_node_that_died_and_leaves_no_orphans(domain, files
             time.sleep(0.05)
         kids = _children(launcher.pid)
         assert len(kids) == 5
-        victim = next(k for k in kids if "nodes.estimator" in Path(f"/proc/{k}/cmdline")
-                      .read_text().replace("\0", " "))
+        victim = next(
+            k
+            for k in kids
+            if "nodes.estimator" in Path(f"/proc/{k}/cmdline").read_text().replace("\0", " ")
+        )
         os.kill(victim, signal.SIGKILL)
         assert launcher.wait(timeout=30) == 1
     finally:
@@ -545,15 +656,28 @@ def test_launcher_reports_the_node_that_died_and_leaves_no_orphans(domain, files
     assert "node estimator was killed by SIGKILL" in text, text
     # the controller names what it misses: the dead estimator's topics (joint_state or
     # rotor_flux, whichever of the sample it checks first)
-    assert re.search(r"controller: waiting for [^\n]*/estimator/(joint_state|rotor_flux)", text), text
+    assert re.search(r"controller: waiting for [^\n]*/estimator/(joint_state|rotor_flux)", text), (
+        text
+    )
     assert all(not Path(f"/proc/{k}").exists() for k in kids)
 
 
 def test_interrupted_launch_stops_every_node(domain, files, tmp_path):
     long = tmp_path / "long.yaml"
     long.write_text(SHORT.replace("t_end: 0.05", "t_end: 5.0"))
-    cmd = [sys.executable, "-m", "imdrive_ros.cli", "launch", "--scenario", str(long),
-           "--params", str(files[1]), "--single-process", "--domain-id", str(domain)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "imdrive_ros.cli",
+        "launch",
+        "--scenario",
+        str(long),
+        "--params",
+        str(files[1]),
+        "--single-process",
+        "--domain-id",
+        str(domain),
+    ]
     err = tmp_path / "launch.err"
     with open(err, "w") as fh:
         launcher = subprocess.Popen(cmd, stderr=fh, stdout=subprocess.DEVNULL)
@@ -574,24 +698,31 @@ def test_interrupted_launch_stops_every_node(domain, files, tmp_path):
 # ------------------------------------------------------------------------ packaging
 def test_console_scripts_and_launch_file():
     tree = ast.parse((REPO / "setup.py").read_text())
-    scripts = next(ast.literal_eval(kw.value)["console_scripts"] for node in ast.walk(tree)
-                   if isinstance(node, ast.Call) for kw in node.keywords
-                   if kw.arg == "entry_points")
+    scripts = next(
+        ast.literal_eval(kw.value)["console_scripts"]
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Call)
+        for kw in node.keywords
+        if kw.arg == "entry_points"
+    )
     import importlib
 
     for name in NODES:
         entry = next(s for s in scripts if s.split("=")[0].strip() == name)
         mod, func = entry.split("=")[1].strip().split(":")
         assert mod == f"imdrive_ros.nodes.{name}" and callable(
-            getattr(importlib.import_module(mod), func))
+            getattr(importlib.import_module(mod), func)
+        )
     src = (REPO / "launch" / "drive.launch.py").read_text()
     ast.parse(src)
     assert all(f'"{n}"' in src for n in NODES)
 
 
 # ------------------------------------------------------------------ over-current trip
-HARD_STEP = SHORT.replace("speed_reference: [[0.0, 0.0], [0.01, 0.0], [0.05, 300.0]]",
-                          "speed_reference: [[0.0, 0.0], [0.015, 0.0], [0.015, 1440.0]]")
+HARD_STEP = SHORT.replace(
+    "speed_reference: [[0.0, 0.0], [0.01, 0.0], [0.05, 300.0]]",
+    "speed_reference: [[0.0, 0.0], [0.015, 0.0], [0.015, 1440.0]]",
+)
 
 
 def test_an_inverter_trip_ends_the_launched_run_with_the_fault(domain, files, tmp_path):
@@ -602,14 +733,34 @@ def test_an_inverter_trip_ends_the_launched_run_with_the_fault(domain, files, tm
     trip = tmp_path / "trip.yaml"
     trip.write_text("/**:\n  ros__parameters:\n    inverter: {trip_ratio: 1.02}\n")
     p = load_params(files[1], trip)
-    res = simulate(p, load_scenario(step, n_rated_rpm=p.motor.n_rated,
-                                    T_rated=p.motor.T_rated), sensored=False)
+    res = simulate(
+        p, load_scenario(step, n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated), sensored=False
+    )
     assert res.error and "over-current trip" in res.error
     t0 = time.monotonic()
-    out = subprocess.run([sys.executable, "-m", "imdrive_ros.cli", "launch", "--scenario",
-                          str(step), "--params", str(files[1]), "--params", str(trip),
-                          "--single-process", "--timeout", "5.0", "--domain-id", str(domain)],
-                         capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "imdrive_ros.cli",
+            "launch",
+            "--scenario",
+            str(step),
+            "--params",
+            str(files[1]),
+            "--params",
+            str(trip),
+            "--single-process",
+            "--timeout",
+            "5.0",
+            "--domain-id",
+            str(domain),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=tmp_path,
+    )
     wall = time.monotonic() - t0
     assert out.returncode == 1, out.stderr[-4000:]
     err = out.stderr
@@ -618,7 +769,7 @@ def test_an_inverter_trip_ends_the_launched_run_with_the_fault(domain, files, tm
     for node in ("plant", "controller", "estimator", "scenario"):
         assert f"{node}: run aborted by node inverter (inverter: sample" in err, (node, err[-3000:])
     print(f"\nlaunch with a trip: {wall:.2f} s wall")
-    assert wall < 5.0 + 10.0          # stopped by the abort, not by the input timeout
+    assert wall < 5.0 + 10.0  # stopped by the abort, not by the input timeout
 
 
 # --------------------------------------------------------- estimator gains while running
@@ -649,8 +800,10 @@ class _Tuner(rclpy.node.Node):
 
     def poll(self, now):
         if not self.futures and self.estimator.k > self.at and self.client.services_are_ready():
-            self.futures = [self.client.set_parameters(
-                [rclpy.parameter.Parameter(n, value=v) for n, v in req]) for req in self.requests]
+            self.futures = [
+                self.client.set_parameters([rclpy.parameter.Parameter(n, value=v) for n, v in req])
+                for req in self.requests
+            ]
         if self.held is not None and self.answered():
             self.held, held = None, self.held
             held()
@@ -665,16 +818,15 @@ def test_estimator_gains_change_while_running_at_a_sample_boundary(network, file
     net = network(ros_args((long, files[1]), "-p", "mode:=sensorless"))
     est = net.nodes["estimator"]
     requests = [
-        [("estimator.K1", 25000.0)],                   # K1/Phi*T_s = 1.25: gain condition 2
-        [("estimator.w_tau_hi", 20.0)],                # < w_tau_lo with the schedule on
-        [("estimator.K1", -1.0)],                      # the SPECS range
-        [("estimator.type", "mras")],                  # structure: not at run time
+        [("estimator.K1", 25000.0)],  # K1/Phi*T_s = 1.25: gain condition 2
+        [("estimator.w_tau_hi", 20.0)],  # < w_tau_lo with the schedule on
+        [("estimator.K1", -1.0)],  # the SPECS range
+        [("estimator.type", "mras")],  # structure: not at run time
         [("estimator.K1", 6000.0), ("estimator.alpha_w", 80.0)],
     ]
     tuner = _Tuner(net.ctx, net.nodes["scenario"], est, 150, requests)
     try:
-        code = spin_nodes(list(net.nodes.values()), net.ex, wall_limit=60,
-                          extra=[net.col, tuner])
+        code = spin_nodes(list(net.nodes.values()), net.ex, wall_limit=60, extra=[net.col, tuner])
         assert code == 0, {n: x.error for n, x in net.nodes.items()}
         t_end = time.monotonic() + 5
         while not all(f.done() for f in tuner.futures) and time.monotonic() < t_end:
@@ -691,7 +843,7 @@ def test_estimator_gains_change_while_running_at_a_sample_boundary(network, file
     assert ok == [(True, ""), (True, "")], ok
     assert est.get_parameter("estimator.K1").value == 6000.0
     # applied once, at one sample boundary, after the request
-    (k, changes), = est.gain_changes
+    ((k, changes),) = est.gain_changes
     assert changes == {"estimator.K1": 6000.0, "estimator.alpha_w": 80.0} and 150 < k <= 201
     assert est.params.estimator.K1 == 6000.0
     # offline: the same run with the gains changed before the correction of sample k
@@ -714,6 +866,6 @@ def test_estimator_gains_change_while_running_at_a_sample_boundary(network, file
     plain = simulate(p, sc, sensored=False)["w_m_hat"]
     net.col.drain(net.ex, len(want))
     got = [uncdr_joint_state(b)[2] for b in net.col.msgs[T.EST_JOINT_STATE]]
-    assert len(got) == len(want) and all(a == b for a, b in zip(got, want))   # bit for bit
+    assert len(got) == len(want) and all(a == b for a, b in zip(got, want))  # bit for bit
     # the same up to k, the new gains from k on (with the states kept: bit for bit above)
     assert (plain[:k] == want[:k]).all() and (plain[k:] != want[k:]).any()

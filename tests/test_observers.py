@@ -25,7 +25,9 @@ def s1(params):
 
 
 def _i_ab(r):
-    return (2 / 3) * r["i_a"] - (r["i_b"] + r["i_c"]) / 3 + 1j * (r["i_b"] - r["i_c"]) / math.sqrt(3)
+    return (
+        (2 / 3) * r["i_a"] - (r["i_b"] + r["i_c"]) / 3 + 1j * (r["i_b"] - r["i_c"]) / math.sqrt(3)
+    )
 
 
 def test_current_model_implements_the_interface(params):
@@ -81,8 +83,8 @@ def test_adaptation_gate_relative_level_hysteresis_and_hold():
     g = AdaptationGate(psi_r_nom=0.5, ratio=0.5, hysteresis=0.1, hold=0.01, T_s=1e-3)
     states = [g.update(0.3) for _ in range(9)]
     assert not any(states) and "hold" in g.reason
-    assert g.update(0.3) and g.reason == "ok"          # 10th sample above 0.25 Wb
-    assert g.update(0.23)                               # inside the hysteresis band (0.225)
+    assert g.update(0.3) and g.reason == "ok"  # 10th sample above 0.25 Wb
+    assert g.update(0.23)  # inside the hysteresis band (0.225)
     assert not g.update(0.22) and "closed" in g.reason
     # a drive run at a lower flux (0.6 of nominal) still opens the relative gate
     low = AdaptationGate(psi_r_nom=0.5, ratio=0.5, hysteresis=0.1, hold=0.0, T_s=1e-3)

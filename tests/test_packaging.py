@@ -24,10 +24,14 @@ def colcon_install(tmp_path_factory):
         pytest.skip("colcon not installed")
     ws = tmp_path_factory.mktemp("colcon_ws")
     src = ws / "src" / "imdrive_ros"
-    shutil.copytree(REPO, src, ignore=shutil.ignore_patterns(
-        ".venv", "runs", "build", "install", "log", ".git", "__pycache__", "*.egg-info"))
-    out = subprocess.run([colcon, "build"], cwd=ws, capture_output=True, text=True,
-                         timeout=300)
+    shutil.copytree(
+        REPO,
+        src,
+        ignore=shutil.ignore_patterns(
+            ".venv", "runs", "build", "install", "log", ".git", "__pycache__", "*.egg-info"
+        ),
+    )
+    out = subprocess.run([colcon, "build"], cwd=ws, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     return ws, ws / "install" / "imdrive_ros"
 
@@ -35,59 +39,102 @@ def colcon_install(tmp_path_factory):
 def test_colcon_builds_an_ament_python_package(colcon_install):
     tmp_path, prefix = colcon_install
     log = (tmp_path / "log" / "latest_build" / "logger_all.log").read_text()
-    assert "with type 'ros.ament_python'" in log     # not silently a plain python package
+    assert "with type 'ros.ament_python'" in log  # not silently a plain python package
     assert (prefix / "lib" / "imdrive_ros" / "imdrive").is_file()
-    assert (prefix / "share" / "ament_index" / "resource_index" / "packages"
-            / "imdrive_ros").is_file()
+    assert (
+        prefix / "share" / "ament_index" / "resource_index" / "packages" / "imdrive_ros"
+    ).is_file()
     site = next(prefix.glob("lib/python3*/site-packages"))
-    code = ("from imdrive_ros.core.scenario import default_config_dir; "
-            "from imdrive_ros.core.params import load_params; "
-            "print(default_config_dir()); load_params()")
+    code = (
+        "from imdrive_ros.core.scenario import default_config_dir; "
+        "from imdrive_ros.core.params import load_params; "
+        "print(default_config_dir()); load_params()"
+    )
     env = {k: v for k, v in os.environ.items() if k != "IMDRIVE_CONFIG_DIR"}
     env["PYTHONPATH"] = str(site)
-    run = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
-                         text=True, env=env, timeout=120)
+    run = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip() == str(prefix / "share" / "imdrive_ros" / "config")
 
 
 # node script -> topics it must show in the graph (publishers and subscriptions)
 NODE_TOPICS = {
-    "plant": ["/motor/phase_currents", "/motor/joint_state", "/motor/rotor_flux", "/clock",
-              "/inverter/phase_voltages", "/drive/load_torque"],
+    "plant": [
+        "/motor/phase_currents",
+        "/motor/joint_state",
+        "/motor/rotor_flux",
+        "/clock",
+        "/inverter/phase_voltages",
+        "/drive/load_torque",
+    ],
     "inverter": ["/inverter/phase_voltages", "/controller/voltage_command"],
-    "controller": ["/controller/voltage_command", "/drive/speed_reference",
-                   "/estimator/rotor_flux"],
-    "estimator": ["/estimator/joint_state", "/estimator/rotor_flux",
-                  "/estimator/rotor_resistance", "/estimator/stator_current",
-                  "/estimator/stator_flux", "/estimator/health"],
+    "controller": [
+        "/controller/voltage_command",
+        "/drive/speed_reference",
+        "/estimator/rotor_flux",
+    ],
+    "estimator": [
+        "/estimator/joint_state",
+        "/estimator/rotor_flux",
+        "/estimator/rotor_resistance",
+        "/estimator/stator_current",
+        "/estimator/stator_flux",
+        "/estimator/health",
+    ],
     "scenario": ["/drive/speed_reference", "/drive/load_torque", "/drive/run"],
-    "recorder": ["/motor/phase_currents", "/inverter/phase_voltages", "/estimator/joint_state",
-                 "/controller/voltage_command", "/drive/speed_reference"],
+    "recorder": [
+        "/motor/phase_currents",
+        "/inverter/phase_voltages",
+        "/estimator/joint_state",
+        "/controller/voltage_command",
+        "/drive/speed_reference",
+    ],
 }
 
 
 def test_every_installed_node_script_starts_shows_its_topics_and_stops_on_sigint(
-        colcon_install, tmp_path):
+    colcon_install, tmp_path
+):
     rclpy = pytest.importorskip("rclpy")
     ws, prefix = colcon_install
     site = next(prefix.glob("lib/python3*/site-packages"))
     share = prefix / "share" / "imdrive_ros"
-    domain = 230 + os.getpid() % 3      # 1-99 test_nodes, 100-199 recorder, 200-229 replay
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("IMDRIVE_CONFIG_DIR", "RMW_IMPLEMENTATION",
-                        "FASTRTPS_DEFAULT_PROFILES_FILE")}
-    env.update(PATH=f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}",
-               PYTHONPATH=str(site), AMENT_PREFIX_PATH=f"{prefix}{os.pathsep}{sys.prefix}",
-               ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               ROS_LOG_DIR=str(tmp_path / "ros_log"))
-    where = subprocess.run([sys.executable, "-c",
-                            "import imdrive_ros; print(imdrive_ros.__file__)"],
-                           env=env, cwd=tmp_path, capture_output=True, text=True, timeout=60)
-    assert where.stdout.startswith(str(site)), where     # the install, not the editable checkout
+    domain = 230 + os.getpid() % 3  # 1-99 test_nodes, 100-199 recorder, 200-229 replay
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("IMDRIVE_CONFIG_DIR", "RMW_IMPLEMENTATION", "FASTRTPS_DEFAULT_PROFILES_FILE")
+    }
+    env.update(
+        PATH=f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}",
+        PYTHONPATH=str(site),
+        AMENT_PREFIX_PATH=f"{prefix}{os.pathsep}{sys.prefix}",
+        ROS_DOMAIN_ID=str(domain),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        ROS_LOG_DIR=str(tmp_path / "ros_log"),
+    )
+    where = subprocess.run(
+        [sys.executable, "-c", "import imdrive_ros; print(imdrive_ros.__file__)"],
+        env=env,
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert where.stdout.startswith(str(site)), where  # the install, not the editable checkout
     params = ["--params-file", str(share / "config" / "seed_motor.yaml")]
-    extra = {"plant": ["-p", "scenario:=S1"], "scenario": ["-p", "scenario:=S1"],
-             "recorder": ["-p", f"bag:={tmp_path / 'bag'}", "-p", "scenario:=S1"]}
+    extra = {
+        "plant": ["-p", "scenario:=S1"],
+        "scenario": ["-p", "scenario:=S1"],
+        "recorder": ["-p", f"bag:={tmp_path / 'bag'}", "-p", "scenario:=S1"],
+    }
     procs, errs = {}, {}
     try:
         for name in NODE_TOPICS:
@@ -96,8 +143,13 @@ def test_every_installed_node_script_starts_shows_its_topics_and_stops_on_sigint
             errs[name] = tmp_path / f"{name}.err"
             with open(errs[name], "w") as fh:
                 procs[name] = subprocess.Popen(
-                    [str(script), "--ros-args", *params, *extra.get(name, [])], env=env,
-                    cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=fh, start_new_session=True)
+                    [str(script), "--ros-args", *params, *extra.get(name, [])],
+                    env=env,
+                    cwd=tmp_path,
+                    stdout=subprocess.DEVNULL,
+                    stderr=fh,
+                    start_new_session=True,
+                )
         ctx = rclpy.Context()
         rclpy.init(context=ctx, domain_id=domain)
         from rclpy.node import Node
@@ -110,14 +162,19 @@ def test_every_installed_node_script_starts_shows_its_topics_and_stops_on_sigint
             while time.monotonic() < t_end:
                 topics = {t for t, _ in node.get_topic_names_and_types()}
                 names = {n for n, _ in node.get_node_names_and_namespaces()}
-                by_node = {n: {t for t, _ in node.get_publisher_names_and_types_by_node(n, "/")}
-                           | {t for t, _ in node.get_subscriber_names_and_types_by_node(n, "/")}
-                           for n in NODE_TOPICS if n in names}
-                if want <= topics and all(set(ts) <= by_node.get(n, set())
-                                          for n, ts in NODE_TOPICS.items()):
+                by_node = {
+                    n: {t for t, _ in node.get_publisher_names_and_types_by_node(n, "/")}
+                    | {t for t, _ in node.get_subscriber_names_and_types_by_node(n, "/")}
+                    for n in NODE_TOPICS
+                    if n in names
+                }
+                if want <= topics and all(
+                    set(ts) <= by_node.get(n, set()) for n, ts in NODE_TOPICS.items()
+                ):
                     break
                 assert all(p.poll() is None for p in procs.values()), {
-                    n: (p.poll(), errs[n].read_text()[-1500:]) for n, p in procs.items()}
+                    n: (p.poll(), errs[n].read_text()[-1500:]) for n, p in procs.items()
+                }
                 time.sleep(0.1)
             missing = {n: sorted(set(ts) - by_node.get(n, set())) for n, ts in NODE_TOPICS.items()}
             assert not any(missing.values()), missing
@@ -133,7 +190,8 @@ def test_every_installed_node_script_starts_shows_its_topics_and_stops_on_sigint
             except subprocess.TimeoutExpired:
                 codes[n] = "still running 20 s after SIGINT"
         assert codes == dict.fromkeys(NODE_TOPICS, 0), {
-            n: (c, errs[n].read_text()[-1500:]) for n, c in codes.items() if c != 0}
+            n: (c, errs[n].read_text()[-1500:]) for n, c in codes.items() if c != 0
+        }
     finally:
         for p in procs.values():
             if p.poll() is None:

@@ -81,8 +81,8 @@ def test_seed_derived_constants():
     m = load_params().motor
     sigma = 1.0 - 0.0915**2 / (0.1004 * 0.0969)
     assert m.sigma == pytest.approx(sigma, rel=1e-12)
-    assert m.sigma == pytest.approx(0.1394, abs=5e-5)          # note's rounding
-    assert m.sigma_L_s == pytest.approx(0.0140, abs=5e-5)      # 14.0 mH
+    assert m.sigma == pytest.approx(0.1394, abs=5e-5)  # note's rounding
+    assert m.sigma_L_s == pytest.approx(0.0140, abs=5e-5)  # 14.0 mH
     assert m.k_T == pytest.approx(1.5 * 2 * 0.0915 / 0.0969, rel=1e-12)
     assert m.k_T == pytest.approx(2.833, abs=5e-4)
     assert m.eta == pytest.approx(1.294 / 0.0969, rel=1e-12)
@@ -138,9 +138,15 @@ def test_motor_2p2kw_values_and_inverse_gamma():
 # --------------------------------------------------------------------------- overlays
 
 
-OVERRIDE = {"motor.R_s": 2.0, "motor.L_m": 0.09, "controller.I_max": 9.5,
-            "inverter.t_d": 2.0e-6, "estimator.voltage_source": "applied",
-            "controller.dead_time_comp": True, "motor.n_p": 3}
+OVERRIDE = {
+    "motor.R_s": 2.0,
+    "motor.L_m": 0.09,
+    "controller.I_max": 9.5,
+    "inverter.t_d": 2.0e-6,
+    "estimator.voltage_source": "applied",
+    "controller.dead_time_comp": True,
+    "motor.n_p": 3,
+}
 
 NESTED = ros(
     "    motor:\n"
@@ -185,10 +191,14 @@ def test_nested_dotted_and_dict_overlays_agree(tmp_path):
     p_dotted = load_params(write(tmp_path, "dotted.yaml", DOTTED))
     p_mixed = load_params(write(tmp_path, "mixed.yaml", MIXED))
     p_dict = load_params(OVERRIDE)
-    p_ndict = load_params({"motor": {"R_s": 2.0, "L_m": 0.09, "n_p": 3},
-                           "controller": {"I_max": 9.5, "dead_time_comp": True},
-                           "inverter": {"t_d": 2.0e-6},
-                           "estimator": {"voltage_source": "applied"}})
+    p_ndict = load_params(
+        {
+            "motor": {"R_s": 2.0, "L_m": 0.09, "n_p": 3},
+            "controller": {"I_max": 9.5, "dead_time_comp": True},
+            "inverter": {"t_d": 2.0e-6},
+            "estimator": {"voltage_source": "applied"},
+        }
+    )
     assert p_nested == p_dotted == p_mixed == p_dict == p_ndict
     p = p_nested
     assert p.motor.R_s == 2.0 and p.motor.L_m == 0.09 and p.motor.n_p == 3
@@ -213,8 +223,10 @@ def test_overlays_apply_in_order(tmp_path):
 
 
 def test_node_sections_merge(tmp_path):
-    text = ("/**:\n  ros__parameters:\n    motor.R_s: 2.0\n"
-            "plant:\n  ros__parameters:\n    motor:\n      R_r: 1.7\n")
+    text = (
+        "/**:\n  ros__parameters:\n    motor.R_s: 2.0\n"
+        "plant:\n  ros__parameters:\n    motor:\n      R_r: 1.7\n"
+    )
     p = load_params(write(tmp_path, "n.yaml", text))
     assert p.motor.R_s == 2.0 and p.motor.R_r == 1.7
 
@@ -229,37 +241,43 @@ def test_int_given_for_float_is_accepted():
 # --------------------------------------------------------------------------- validation
 
 
-@pytest.mark.parametrize("name, value, rule", [
-    ("motor.R_s", -1.0, "> 0"),
-    ("motor.R_s", 0.0, "> 0"),
-    ("motor.R_r", -0.5, "> 0"),
-    ("motor.R_r", 0.0, "> 0"),
-    ("motor.L_s", -0.1, "> 0"),
-    ("motor.L_s", 0.0, "> 0"),
-    ("motor.L_r", 0.0, "> 0"),
-    ("motor.L_m", -0.09, "> 0"),
-    ("motor.L_m", 0.0, "> 0"),
-    ("motor.n_p", 2.5, "integer"),
-    ("motor.n_p", 0, ">= 1"),
-    ("motor.J", 0.0, "> 0"),
-    ("motor.B", -0.1, ">= 0"),
-    ("drive.T_s", 0.0, ">="),
-    ("drive.T_s", -1e-4, ">="),
-    ("inverter.V_dc", -320.0, "> 0"),
-    ("controller.I_max", 0.0, "> 0"),
-])
+@pytest.mark.parametrize(
+    "name, value, rule",
+    [
+        ("motor.R_s", -1.0, "> 0"),
+        ("motor.R_s", 0.0, "> 0"),
+        ("motor.R_r", -0.5, "> 0"),
+        ("motor.R_r", 0.0, "> 0"),
+        ("motor.L_s", -0.1, "> 0"),
+        ("motor.L_s", 0.0, "> 0"),
+        ("motor.L_r", 0.0, "> 0"),
+        ("motor.L_m", -0.09, "> 0"),
+        ("motor.L_m", 0.0, "> 0"),
+        ("motor.n_p", 2.5, "integer"),
+        ("motor.n_p", 0, ">= 1"),
+        ("motor.J", 0.0, "> 0"),
+        ("motor.B", -0.1, ">= 0"),
+        ("drive.T_s", 0.0, ">="),
+        ("drive.T_s", -1e-4, ">="),
+        ("inverter.V_dc", -320.0, "> 0"),
+        ("controller.I_max", 0.0, "> 0"),
+    ],
+)
 def test_range_rules_named(name, value, rule):
     with pytest.raises(ParameterError) as ei:
         load_params({name: value})
     assert_names(ei.value, name, repr(value), "must be", rule)
 
 
-@pytest.mark.parametrize("name, value, rule", [
-    ("motor.R_s", -1.0, "> 0"),
-    ("motor.n_p", 2.5, "integer"),
-    ("motor.J", 0.0, "> 0"),
-    ("drive.T_s", -1e-4, ">="),
-])
+@pytest.mark.parametrize(
+    "name, value, rule",
+    [
+        ("motor.R_s", -1.0, "> 0"),
+        ("motor.n_p", 2.5, "integer"),
+        ("motor.J", 0.0, "> 0"),
+        ("drive.T_s", -1e-4, ">="),
+    ],
+)
 def test_range_rules_from_file(tmp_path, name, value, rule):
     g, f = name.split(".")
     path = write(tmp_path, "bad.yaml", ros(f"    {g}:\n      {f}: {value!r}\n"))
@@ -294,8 +312,10 @@ def test_lm_above_lr():
 
 def test_motor_params_direct_validation():
     base = load_params().motor
-    kw = {f: getattr(base, f) for f in ("R_s", "R_r", "L_s", "L_r", "L_m", "n_p", "J", "B",
-                                        "n_rated", "T_rated")}
+    kw = {
+        f: getattr(base, f)
+        for f in ("R_s", "R_r", "L_s", "L_r", "L_m", "n_p", "J", "B", "n_rated", "T_rated")
+    }
     assert MotorParams(**kw) == base
     with pytest.raises(ParameterError) as ei:
         MotorParams(**{**kw, "J": -1.0})
@@ -310,14 +330,17 @@ def test_yaml_exponent_without_dot_hints(tmp_path):
     assert_names(ei.value, "drive.T_s", "1e-4", "dot")
 
 
-@pytest.mark.parametrize("name, yaml_value, shown", [
-    ("motor.R_s", ".nan", "nan"),
-    ("motor.R_r", ".inf", "inf"),
-    ("motor.J", "-.inf", "-inf"),
-    ("inverter.V_dc", ".nan", "nan"),
-    ("motor.n_p", ".nan", "nan"),
-    ("motor.B", ".inf", "inf"),
-])
+@pytest.mark.parametrize(
+    "name, yaml_value, shown",
+    [
+        ("motor.R_s", ".nan", "nan"),
+        ("motor.R_r", ".inf", "inf"),
+        ("motor.J", "-.inf", "-inf"),
+        ("inverter.V_dc", ".nan", "nan"),
+        ("motor.n_p", ".nan", "nan"),
+        ("motor.B", ".inf", "inf"),
+    ],
+)
 def test_non_finite_values(tmp_path, name, yaml_value, shown):
     g, f = name.split(".")
     path = write(tmp_path, "nf.yaml", ros(f"    {g}:\n      {f}: {yaml_value}\n"))
@@ -352,12 +375,15 @@ def test_invalid_choice(tmp_path):
     assert_names(ei.value, "controller.flux_source", "estimator", "internal")
 
 
-@pytest.mark.parametrize("name, value", [
-    ("motor.R_s", True),
-    ("motor.n_p", True),
-    ("drive.T_s", False),
-    ("controller.delay", True),
-])
+@pytest.mark.parametrize(
+    "name, value",
+    [
+        ("motor.R_s", True),
+        ("motor.n_p", True),
+        ("drive.T_s", False),
+        ("controller.delay", True),
+    ],
+)
 def test_booleans_rejected_for_numbers(tmp_path, name, value):
     with pytest.raises(ParameterError) as ei:
         load_params({name: value})
@@ -383,13 +409,16 @@ def test_malformed_yaml_names_file(tmp_path):
     assert_names(ei.value, str(path), "YAML")
 
 
-@pytest.mark.parametrize("text", [
-    "motor:\n  R_s: 1.54\n",                       # no ros__parameters
-    "/**:\n  motor:\n    R_s: 1.54\n",            # section without ros__parameters
-    "",                                           # empty file
-    "- 1\n- 2\n",                                 # not a mapping
-    "/**:\n  ros__parameters: [1, 2]\n",         # body not a mapping
-])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "motor:\n  R_s: 1.54\n",  # no ros__parameters
+        "/**:\n  motor:\n    R_s: 1.54\n",  # section without ros__parameters
+        "",  # empty file
+        "- 1\n- 2\n",  # not a mapping
+        "/**:\n  ros__parameters: [1, 2]\n",  # body not a mapping
+    ],
+)
 def test_not_a_ros_params_file_names_file(tmp_path, text):
     path = write(tmp_path, "noros.yaml", text)
     with pytest.raises(ParameterError) as ei:
@@ -427,10 +456,16 @@ def test_to_yaml_round_trip_seed():
 
 
 def test_to_yaml_round_trip_modified(tmp_path):
-    p = load_params(P2K2_FILE, {"inverter.t_d": 2.0e-6, "drive.T_s": 5.0e-5,
-                                "controller.alpha_c": 2 * math.pi * 173.3,
-                                "estimator.voltage_source": "applied",
-                                "controller.dead_time_comp": True})
+    p = load_params(
+        P2K2_FILE,
+        {
+            "inverter.t_d": 2.0e-6,
+            "drive.T_s": 5.0e-5,
+            "controller.alpha_c": 2 * math.pi * 173.3,
+            "estimator.voltage_source": "applied",
+            "controller.dead_time_comp": True,
+        },
+    )
     text = p.to_yaml()
     q = Params.from_flat(parse_params_text(text))
     assert q == p
@@ -453,7 +488,15 @@ def test_params_from_minimal_bag_text():
     seed = load_params()
     m = p.motor
     assert (m.R_s, m.R_r, m.L_s, m.L_r, m.L_m, m.n_p, m.J, m.B) == (
-        3.7, 2.1, 0.245, 0.224, 0.224, 2, 0.02, 0.001)
+        3.7,
+        2.1,
+        0.245,
+        0.224,
+        0.224,
+        2,
+        0.02,
+        0.001,
+    )
     assert p.drive.T_s == 5e-5
     assert p.inverter.V_dc == 540.0
     # everything else from the defaults
@@ -462,7 +505,11 @@ def test_params_from_minimal_bag_text():
     assert p.estimator == seed.estimator
     assert p.drive.plant_substeps == seed.drive.plant_substeps
     assert (p.inverter.t_d, p.inverter.V_on, p.inverter.i_band, p.inverter.trip_ratio) == (
-        seed.inverter.t_d, seed.inverter.V_on, seed.inverter.i_band, seed.inverter.trip_ratio)
+        seed.inverter.t_d,
+        seed.inverter.V_on,
+        seed.inverter.i_band,
+        seed.inverter.trip_ratio,
+    )
 
 
 def test_params_from_text_bad_text_names_source():

@@ -100,8 +100,12 @@ def publisher_node(ctx, topics=TOPICS, name="test_publisher"):
     from sensor_msgs.msg import JointState
 
     node = Node(name, context=ctx)
-    qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1,
-                     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+    qos = QoSProfile(
+        history=HistoryPolicy.KEEP_ALL,
+        depth=1,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
     cls = {T.VECTOR3_STAMPED: Vector3Stamped, T.JOINT_STATE: JointState}
     return node, {t: node.create_publisher(cls[T.TYPES[t]], t, qos) for t in topics}
 
@@ -150,8 +154,15 @@ def wait_acked(pubs: dict, seconds: float = 30.0) -> None:
 
 
 def start_recorder(bag: Path, env: dict, *extra: str, log=None) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "imdrive_ros.nodes.recorder", "--ros-args",
-           "-p", f"bag:={bag}", *extra]
+    cmd = [
+        sys.executable,
+        "-m",
+        "imdrive_ros.nodes.recorder",
+        "--ros-args",
+        "-p",
+        f"bag:={bag}",
+        *extra,
+    ]
     return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT if log else None)
 
 
@@ -203,15 +214,18 @@ def check_bag_complete(path: Path, counts: dict[str, int], with_scenario=True) -
     assert info["version"] == 9 and info["storage_identifier"] == "mcap"
     assert info["custom_data"]["imdrive.params"] == data.params_text
     assert ("imdrive.scenario" in info["custom_data"]) == with_scenario
-    mc = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+    mc = {
+        t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]
+    }
     for t in TOPICS:
         assert mc[t] == counts[t]
     assert (path / "imdrive.yaml").is_file()
 
     seen: dict[str, int] = {}
     with AnyReader([path]) as reader:
-        for conn, t_log, raw in reader.messages([c for c in reader.connections
-                                                 if c.topic in TOPICS]):
+        for conn, t_log, raw in reader.messages(
+            [c for c in reader.connections if c.topic in TOPICS]
+        ):
             msg = reader.deserialize(raw, conn.msgtype)
             assert msg.header.stamp.sec * B.NS + msg.header.stamp.nanosec == t_log
             seen[conn.topic] = seen.get(conn.topic, 0) + 1
@@ -221,8 +235,9 @@ def check_bag_complete(path: Path, counts: dict[str, int], with_scenario=True) -
     for f in sorted(path.glob("*.mcap")):
         with open(f, "rb") as fh:
             reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-            for _s, ch, m, msg in reader.iter_decoded_messages(topics=list(TOPICS),
-                                                               log_time_order=False):
+            for _s, ch, m, msg in reader.iter_decoded_messages(
+                topics=list(TOPICS), log_time_order=False
+            ):
                 st = msg.header.stamp.sec * B.NS + msg.header.stamp.nanosec
                 assert st == m.log_time
                 seen[ch.topic] = seen.get(ch.topic, 0) + 1
@@ -232,8 +247,12 @@ def check_bag_complete(path: Path, counts: dict[str, int], with_scenario=True) -
 def run_check_bag(path: Path) -> None:
     if not CHECK_BAG.is_file():
         return
-    r = subprocess.run([sys.executable, str(CHECK_BAG), str(path), "--replay-only", "--quiet"],
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, str(CHECK_BAG), str(path), "--replay-only", "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stdout + r.stderr
 
 
@@ -241,8 +260,13 @@ def run_check_bag(path: Path) -> None:
 def test_stamp_kinds_and_message_classes():
     from imdrive_ros.nodes.recorder import message_class, normalize_type, stamp_kind
 
-    for ty in (T.VECTOR3_STAMPED, T.JOINT_STATE, T.WRENCH_STAMPED, T.DIAGNOSTIC_ARRAY,
-               T.CLOCK_TYPE):
+    for ty in (
+        T.VECTOR3_STAMPED,
+        T.JOINT_STATE,
+        T.WRENCH_STAMPED,
+        T.DIAGNOSTIC_ARRAY,
+        T.CLOCK_TYPE,
+    ):
         assert stamp_kind(ty) == "header", ty
     assert stamp_kind("std_msgs/msg/String") is None
     assert stamp_kind("no_such/msg/Type") is None
@@ -267,8 +291,9 @@ def test_record_in_process(tmp_path, ros_env, executor, n):
             ex = EventsExecutor(context=rc.ctx)
         else:
             ex = rc.rclpy.executors.SingleThreadedExecutor(context=rc.ctx)
-        rec = Recorder(context=rc.ctx, bag=str(path), params_file=[str(params_file(tmp_path))],
-                       scenario="S1")
+        rec = Recorder(
+            context=rc.ctx, bag=str(path), params_file=[str(params_file(tmp_path))], scenario="S1"
+        )
         pub_node, pubs = publisher_node(rc.ctx)
         ex.add_node(rec)
         ex.add_node(pub_node)
@@ -284,8 +309,10 @@ def test_record_in_process(tmp_path, ros_env, executor, n):
             rate = rec.received / (time.monotonic() - t0)
             spin(ex, rec, stop=lambda: True)  # the drain: nothing more may come
             rec.close()
-            print(f"in-process {executor}: {rec.received} messages, {rate:.0f} msg/s "
-                  "published and recorded in one thread")
+            print(
+                f"in-process {executor}: {rec.received} messages, {rate:.0f} msg/s "
+                "published and recorded in one thread"
+            )
         finally:
             rec.close()
             ex.remove_node(rec)
@@ -319,18 +346,31 @@ def test_record_subprocess_sigint(tmp_path, ros_env):
     domain, env = ros_env
     path = tmp_path / "bag"
     log = open(tmp_path / "recorder.log", "w+")
-    proc = start_recorder(path, env, "-p", f"params_file:={params_file(tmp_path)}",
-                          "-p", "scenario:=S1", "-p", "topics:=[/test/discovered, /test/typed]",
-                          "-p", "topic_types:=['', std_msgs/msg/String]", log=log)
+    proc = start_recorder(
+        path,
+        env,
+        "-p",
+        f"params_file:={params_file(tmp_path)}",
+        "-p",
+        "scenario:=S1",
+        "-p",
+        "topics:=[/test/discovered, /test/typed]",
+        "-p",
+        "topic_types:=['', std_msgs/msg/String]",
+        log=log,
+    )
     try:
         with RosContext(domain) as rc:
             node, pubs = publisher_node(rc.ctx)
             from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-            q = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1,
-                           reliability=ReliabilityPolicy.RELIABLE)
-            extra = {"/test/discovered": node.create_publisher(String, "/test/discovered", q),
-                     "/test/typed": node.create_publisher(String, "/test/typed", q)}
+            q = QoSProfile(
+                history=HistoryPolicy.KEEP_ALL, depth=1, reliability=ReliabilityPolicy.RELIABLE
+            )
+            extra = {
+                "/test/discovered": node.create_publisher(String, "/test/discovered", q),
+                "/test/typed": node.create_publisher(String, "/test/typed", q),
+            }
             deadline = time.monotonic() + 120
             wait_matched({**pubs, **extra}, time.monotonic() + 30)
             t0 = time.monotonic()
@@ -341,9 +381,11 @@ def test_record_subprocess_sigint(tmp_path, ros_env):
                     publish(p, String(data=f"{t} {i}"), deadline)
             wait_acked({**pubs, **extra})
             t_ack = time.monotonic() - t0
-            print(f"subprocess: {len(TOPICS) * N} messages published in {t_pub:.2f} s, all "
-                  f"acknowledged after {t_ack:.2f} s ({len(TOPICS) * N / t_ack:.0f} msg/s), "
-                  f"{retries} publish retries")
+            print(
+                f"subprocess: {len(TOPICS) * N} messages published in {t_pub:.2f} s, all "
+                f"acknowledged after {t_ack:.2f} s ({len(TOPICS) * N / t_ack:.0f} msg/s), "
+                f"{retries} publish retries"
+            )
             rc_code = stop(proc, signal.SIGINT)
             node.destroy_node()
     finally:
@@ -361,8 +403,10 @@ def test_record_subprocess_sigint(tmp_path, ros_env):
     for t in ("/test/discovered", "/test/typed"):
         assert data.topics[t].count == 10 and data.topics[t].msgtype == "std_msgs/msg/String"
     info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    qos = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
-           for t in info["topics_with_message_count"]}
+    qos = {
+        t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+        for t in info["topics_with_message_count"]
+    }
     assert qos[T.PHASE_CURRENTS][0]["reliability"] == "reliable"
     run_check_bag(path)
 
@@ -390,9 +434,20 @@ def test_record_subprocess_sigterm_without_messages(tmp_path, ros_env):
 def test_recorder_exits_2_on_an_existing_bag(tmp_path, ros_env):
     _, env = ros_env
     (tmp_path / "bag").mkdir()
-    r = subprocess.run([sys.executable, "-m", "imdrive_ros.nodes.recorder", "--ros-args",
-                        "-p", f"bag:={tmp_path / 'bag'}"], env=env, capture_output=True,
-                       text=True, timeout=60)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "imdrive_ros.nodes.recorder",
+            "--ros-args",
+            "-p",
+            f"bag:={tmp_path / 'bag'}",
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2 and "already exists" in r.stderr
 
 
@@ -441,9 +496,17 @@ def test_kill_recovery(tmp_path, ros_env):
     domain, env = ros_env
     path = tmp_path / "bag"
     n = 20000  # 3 x 20000 messages of ~75-100 bytes: about 5 chunks of 1 MiB
-    proc = start_recorder(path, env, "-p", f"params_file:={params_file(tmp_path)}",
-                          "-p", "scenario:=S1", "-p", "flush_period:=0.2",
-                          log=subprocess.DEVNULL)
+    proc = start_recorder(
+        path,
+        env,
+        "-p",
+        f"params_file:={params_file(tmp_path)}",
+        "-p",
+        "scenario:=S1",
+        "-p",
+        "flush_period:=0.2",
+        log=subprocess.DEVNULL,
+    )
     mcap_file = path / "bag.mcap"
     try:
         with RosContext(domain) as rc:
@@ -472,10 +535,15 @@ def test_kill_recovery(tmp_path, ros_env):
     n_closed = sum(len(v) for v in closed.values())
     record_min = 9 + 22 + len(B.cdr_vector3_stamped(0, T.FRAME_ABC, 0.0, 0.0, 0.0))
     assert n_closed >= len(TOPICS) * n - ROSBAGS_CHUNK // record_min, n_closed  # one chunk lost
-    assert n_closed < len(TOPICS) * n   # the open chunk was lost indeed
+    assert n_closed < len(TOPICS) * n  # the open chunk was lost indeed
 
-    r = subprocess.run([sys.executable, "-m", "imdrive_ros.cli", "bag", "reindex", str(path)],
-                       env=env, capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "imdrive_ros.cli", "bag", "reindex", str(path)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     print(r.stdout, r.stderr)
     assert r.returncode == 0, r.stderr
     assert "RECOVERED" in r.stdout and "bag.mcap.orig" in r.stdout and "open" in r.stdout
@@ -488,8 +556,13 @@ def test_kill_recovery(tmp_path, ros_env):
         assert data.topics[t].log_ns.tolist() == sorted(closed[t])
     check_bag_complete(path, counts)
     run_check_bag(path)
-    info = subprocess.run([sys.executable, "-m", "imdrive_ros.cli", "bag", "info", str(path)],
-                          env=env, capture_output=True, text=True, timeout=60)
+    info = subprocess.run(
+        [sys.executable, "-m", "imdrive_ros.cli", "bag", "info", str(path)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert info.returncode == 0, info.stderr
     assert f"messages: {n_closed}" in info.stdout
 
@@ -501,12 +574,21 @@ def _write_bag(path: Path, n: int, params="p: 1\n", scenario="s: 2\n"):
     h = {t: w.add_topic(t) for t in TOPICS}
     for k in range(n):
         t = k * STEP
-        w.write(h[T.PHASE_CURRENTS], t, B.cdr_vector3_stamped(t, T.FRAME_ABC,
-                                                              value(T.PHASE_CURRENTS, k), 1, -1))
-        w.write(h[T.VOLTAGE_COMMAND], t, B.cdr_vector3_stamped(t, T.FRAME_ABC,
-                                                               value(T.VOLTAGE_COMMAND, k), 1, -1))
-        w.write(h[T.MOTOR_JOINT_STATE], t, B.cdr_joint_state(t, "rotor",
-                                                             value(T.MOTOR_JOINT_STATE, k), 2, 3))
+        w.write(
+            h[T.PHASE_CURRENTS],
+            t,
+            B.cdr_vector3_stamped(t, T.FRAME_ABC, value(T.PHASE_CURRENTS, k), 1, -1),
+        )
+        w.write(
+            h[T.VOLTAGE_COMMAND],
+            t,
+            B.cdr_vector3_stamped(t, T.FRAME_ABC, value(T.VOLTAGE_COMMAND, k), 1, -1),
+        )
+        w.write(
+            h[T.MOTOR_JOINT_STATE],
+            t,
+            B.cdr_joint_state(t, "rotor", value(T.MOTOR_JOINT_STATE, k), 2, 3),
+        )
     return w
 
 
@@ -541,7 +623,11 @@ def test_reindex_killed_copy_and_idempotent(tmp_path):
     assert not res2["recovered"] and res2["files"][0]["state"] == "complete"
     assert (killed / "metadata.yaml").read_text() == meta1
     assert sorted(p.name for p in killed.iterdir()) == [
-        "imdrive.yaml", "killed.mcap", "killed.mcap.orig", "metadata.yaml"]
+        "imdrive.yaml",
+        "killed.mcap",
+        "killed.mcap.orig",
+        "metadata.yaml",
+    ]
 
     # a complete bag that lost its metadata.yaml: rebuilt like the writer wrote it
     ref = yaml.safe_load((full / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
@@ -549,12 +635,26 @@ def test_reindex_killed_copy_and_idempotent(tmp_path):
     res3 = reindex(full)
     assert not res3["recovered"] and not list(full.glob("*.orig"))
     new = yaml.safe_load((full / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    for key in ("version", "storage_identifier", "relative_file_paths", "duration",
-                "starting_time", "message_count", "custom_data", "files"):
+    for key in (
+        "version",
+        "storage_identifier",
+        "relative_file_paths",
+        "duration",
+        "starting_time",
+        "message_count",
+        "custom_data",
+        "files",
+    ):
         assert new[key] == ref[key], key
-    strip = lambda ts: [(t["topic_metadata"]["name"], t["topic_metadata"]["type"],  # noqa: E731
-                         t["topic_metadata"]["type_description_hash"], t["message_count"])
-                        for t in ts]
+    strip = lambda ts: [
+        (
+            t["topic_metadata"]["name"],
+            t["topic_metadata"]["type"],  # noqa: E731
+            t["topic_metadata"]["type_description_hash"],
+            t["message_count"],
+        )
+        for t in ts
+    ]
     assert strip(new["topics_with_message_count"]) == strip(ref["topics_with_message_count"])
 
 

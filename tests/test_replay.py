@@ -81,15 +81,15 @@ def test_replay_equals_the_offline_estimate_bit_for_bit(sim_bag, tmp_path, domai
     before = {f.name: f.read_bytes() for f in sim_bag.iterdir()}
     stat = {f.name: f.stat().st_mtime_ns for f in sim_bag.iterdir()}
     res = replay(sim_bag, out, wall_limit=WALL)
-    assert {f.name: f.read_bytes() for f in sim_bag.iterdir()} == before      # never changed
+    assert {f.name: f.read_bytes() for f in sim_bag.iterdir()} == before  # never changed
     assert {f.name: f.stat().st_mtime_ns for f in sim_bag.iterdir()} == stat
     p = plan(sim_bag)
     off = offline(p)
     got = _replayed(out)
     js = got[T.EST_JOINT_STATE]
     assert res["error"] is None and res["samples"] == p.inp.n == js.count
-    assert np.array_equal(js.t_ns, p.inp.t_ns)                     # original stamps
-    assert np.array_equal(js.fields["velocity"], off["w_m"])       # same bits, every sample
+    assert np.array_equal(js.t_ns, p.inp.t_ns)  # original stamps
+    assert np.array_equal(js.fields["velocity"], off["w_m"])  # same bits, every sample
     fl = got[T.EST_ROTOR_FLUX]
     assert np.array_equal(np.hypot(fl.fields["x"], fl.fields["y"]), off["psi_abs"])
     # ... and the simulator's own recorded estimate (the same ASMO in the drive loop)
@@ -99,14 +99,30 @@ def test_replay_equals_the_offline_estimate_bit_for_bit(sim_bag, tmp_path, domai
     data = read_bag(out)
     assert data.params_text and data.topics[T.PHASE_CURRENTS].count == p.inp.n
     assert data.topics[T.MOTOR_JOINT_STATE].count == p.inp.n
-    print(f"replay: {res['samples']} samples in {res['wall_s']:.2f} s "
-          f"({res['steps_per_s']:.0f} steps/s)")
+    print(
+        f"replay: {res['samples']} samples in {res['wall_s']:.2f} s "
+        f"({res['steps_per_s']:.0f} steps/s)"
+    )
 
 
 def test_replay_of_a_window_with_another_estimator_and_a_rate(sim_bag, tmp_path, domain):
     out = tmp_path / "win"
-    res = main(["replay", str(sim_bag), "--estimator", "mras", "--window", "0.1:0.18",
-                "--rate", "20", "--out", str(out), "--timeout", str(WALL)])
+    res = main(
+        [
+            "replay",
+            str(sim_bag),
+            "--estimator",
+            "mras",
+            "--window",
+            "0.1:0.18",
+            "--rate",
+            "20",
+            "--out",
+            str(out),
+            "--timeout",
+            str(WALL),
+        ]
+    )
     assert res == 0
     p = plan(sim_bag, "mras", window=(0.1, 0.18))
     assert p.k0 == 1000 and p.inp.n == 801
@@ -169,20 +185,41 @@ def write_foreign_bag(path: Path, sim, k_offset: int) -> Path:
         schema = w.register_msgdef(T.VECTOR3_STAMPED, VECTOR3_STAMPED_MSGDEF)
         for k in range(sim.t_ns.size):
             t = (k + k_offset) * dt
-            hdr = {"stamp": {"sec": t // 1_000_000_000, "nanosec": t % 1_000_000_000},
-                   "frame_id": "abc"}
-            w.write_message(T.PHASE_CURRENTS, schema, {"header": hdr, "vector": {
-                "x": s["i_a"][k], "y": s["i_b"][k], "z": s["i_c"][k]}}, log_time=t, publish_time=t)
-            w.write_message(T.PHASE_VOLTAGES, schema, {"header": hdr, "vector": {
-                "x": s["v_a"][k], "y": s["v_b"][k], "z": s["v_c"][k]}}, log_time=t, publish_time=t)
+            hdr = {
+                "stamp": {"sec": t // 1_000_000_000, "nanosec": t % 1_000_000_000},
+                "frame_id": "abc",
+            }
+            w.write_message(
+                T.PHASE_CURRENTS,
+                schema,
+                {"header": hdr, "vector": {"x": s["i_a"][k], "y": s["i_b"][k], "z": s["i_c"][k]}},
+                log_time=t,
+                publish_time=t,
+            )
+            w.write_message(
+                T.PHASE_VOLTAGES,
+                schema,
+                {"header": hdr, "vector": {"x": s["v_a"][k], "y": s["v_b"][k], "z": s["v_c"][k]}},
+                log_time=t,
+                publish_time=t,
+            )
         w.finish()
     n = int(sim.t_ns.size)
-    meta = {"rosbag2_bagfile_information": {
-        "version": 9, "storage_identifier": "mcap", "relative_file_paths": ["foreign_0.mcap"],
-        "duration": {"nanoseconds": (n - 1) * dt},
-        "starting_time": {"nanoseconds_since_epoch": k_offset * dt},
-        "message_count": 2 * n, "topics_with_message_count": [], "compression_format": "",
-        "compression_mode": "", "files": [], "custom_data": {"imdrive.params": MINIMAL}}}
+    meta = {
+        "rosbag2_bagfile_information": {
+            "version": 9,
+            "storage_identifier": "mcap",
+            "relative_file_paths": ["foreign_0.mcap"],
+            "duration": {"nanoseconds": (n - 1) * dt},
+            "starting_time": {"nanoseconds_since_epoch": k_offset * dt},
+            "message_count": 2 * n,
+            "topics_with_message_count": [],
+            "compression_format": "",
+            "compression_mode": "",
+            "files": [],
+            "custom_data": {"imdrive.params": MINIMAL},
+        }
+    }
     (path / "metadata.yaml").write_text(yaml.safe_dump(meta))
     return path
 
@@ -191,8 +228,9 @@ def test_a_bag_from_elsewhere_at_another_flux_level_replays(tmp_path, domain):
     # another drive: our controller, sensored, at psi_s = 0.45 Wb (not 0.55), its own
     # scenario; the bag carries none of that, only motor.*, drive.T_s, inverter.V_dc
     p = load_params({"controller.psi_s_nom": 0.45})
-    sim = simulate(p, parse_scenario(FOREIGN, n_rated_rpm=1440.0, T_rated=7.2, source="f"),
-                   sensored=True)
+    sim = simulate(
+        p, parse_scenario(FOREIGN, n_rated_rpm=1440.0, T_rated=7.2, source="f"), sensored=True
+    )
     assert sim.error is None
     bag = write_foreign_bag(tmp_path / "foreign", sim, k_offset=50_000)
     out = tmp_path / "out"
@@ -222,11 +260,17 @@ def test_replay_synthesises_missing_voltages_as_compare_holds_them(sim_bag, tmp_
     bag = tmp_path / "vgap"
     with BagWriter(bag, MINIMAL) as w:
         for k, t in enumerate(cur.t_ns.tolist()):
-            w.write(T.PHASE_CURRENTS, t, cdr_vector3_stamped(
-                t, T.FRAME_ABC, *(cur.fields[a][k] for a in "xyz")))
+            w.write(
+                T.PHASE_CURRENTS,
+                t,
+                cdr_vector3_stamped(t, T.FRAME_ABC, *(cur.fields[a][k] for a in "xyz")),
+            )
             if k % 97 != 5:
-                w.write(T.VOLTAGE_COMMAND, t, cdr_vector3_stamped(
-                    t, T.FRAME_ABC, *(vol.fields[a][k] for a in "xyz")))
+                w.write(
+                    T.VOLTAGE_COMMAND,
+                    t,
+                    cdr_vector3_stamped(t, T.FRAME_ABC, *(vol.fields[a][k] for a in "xyz")),
+                )
     res = replay(bag, tmp_path / "out", wall_limit=WALL)
     p = plan(bag)
     assert res["synthesised_voltages"] == p.synthesised == len(range(5, cur.count, 97))
@@ -243,7 +287,8 @@ def _golden_module():
     import importlib.util
 
     spec = importlib.util.spec_from_file_location(
-        "make_sample_bags", BAGS.parent / "scripts" / "make_sample_bags.py")
+        "make_sample_bags", BAGS.parent / "scripts" / "make_sample_bags.py"
+    )
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
@@ -264,34 +309,45 @@ def _close(a, b, where=""):
         assert a == b, f"{where}: {a!r} != {b!r}"
 
 
-@pytest.mark.skipif(not all((BAGS / n / "metadata.yaml").is_file() for n in SAMPLE),
-                    reason="sample bags not made (scripts/make_sample_bags.py)")
+@pytest.mark.skipif(
+    not all((BAGS / n / "metadata.yaml").is_file() for n in SAMPLE),
+    reason="sample bags not made (scripts/make_sample_bags.py)",
+)
 def test_shipped_bags_reproduce_the_golden_metrics(tmp_path, monkeypatch):
     import json
 
     from imdrive_ros import compare as cmp
     from imdrive_ros.compare import compare
 
-    monkeypatch.setattr(cmp, "plot_bag", lambda *a: None)     # the numbers only: faster
+    monkeypatch.setattr(cmp, "plot_bag", lambda *a: None)  # the numbers only: faster
 
-    before = {n: sorted((f.name, f.stat().st_size, f.stat().st_mtime_ns)
-                        for f in (BAGS / n).iterdir()) for n in SAMPLE}
+    before = {
+        n: sorted((f.name, f.stat().st_size, f.stat().st_mtime_ns) for f in (BAGS / n).iterdir())
+        for n in SAMPLE
+    }
     res = compare([BAGS / n for n in SAMPLE], tmp_path / "cmp", progress=False)
     want = json.loads((BAGS / "golden_metrics.json").read_text())
-    got = json.loads(json.dumps(_golden_module().golden(
-        json.loads((tmp_path / "cmp" / "metrics.json").read_text()))))
+    got = json.loads(
+        json.dumps(
+            _golden_module().golden(json.loads((tmp_path / "cmp" / "metrics.json").read_text()))
+        )
+    )
     _close(got, want, "golden")
     assert [b["samples"] for b in res["bags"]] == [15001, 16001, 16001, 15001]
     assert all(b["windows_source"] == "imdrive.scenario" for b in res["bags"])
-    after = {n: sorted((f.name, f.stat().st_size, f.stat().st_mtime_ns)
-                       for f in (BAGS / n).iterdir()) for n in SAMPLE}
+    after = {
+        n: sorted((f.name, f.stat().st_size, f.stat().st_mtime_ns) for f in (BAGS / n).iterdir())
+        for n in SAMPLE
+    }
     assert before == after
     size = sum(f.stat().st_size for n in SAMPLE for f in (BAGS / n).iterdir())
     assert size < 40e6
 
 
-@pytest.mark.skipif(not (BAGS / "S4short" / "metadata.yaml").is_file(),
-                    reason="sample bags not made (scripts/make_sample_bags.py)")
+@pytest.mark.skipif(
+    not (BAGS / "S4short" / "metadata.yaml").is_file(),
+    reason="sample bags not made (scripts/make_sample_bags.py)",
+)
 def test_a_shipped_bag_replays_equal_to_the_network_recording(tmp_path, domain):
     """A window of S4short (from 0.9 s, the load on): the replayed estimate equals the
     offline one from the same window; the bag's inputs are those the network recorded."""

@@ -1,4 +1,5 @@
 """Scenario format: loading, sampling on the integer-ns grid, validation messages."""
+
 import math
 import textwrap
 
@@ -34,8 +35,21 @@ def k_of(t):
 
 def test_every_shipped_scenario_loads():
     ids = list_scenarios()
-    for want in ("S1", "S1pu", "S2", "S3", "S4", "S5a", "S5b", "S5c", "S5d", "S5e", "S5f",
-                 "S5g", "S6"):
+    for want in (
+        "S1",
+        "S1pu",
+        "S2",
+        "S3",
+        "S4",
+        "S5a",
+        "S5b",
+        "S5c",
+        "S5d",
+        "S5e",
+        "S5f",
+        "S5g",
+        "S6",
+    ):
         assert want in ids
     for i in ids:
         s = load_scenario(i, **RATED)
@@ -107,13 +121,27 @@ BAD = [
     ("  t_end: 1.0", "  t_end: -1.0", "scenario.t_end"),
     ("  t_end: 1.0", "  t_end: .nan", "scenario.t_end"),
     ("  t_end: 1.0", "  t_end: 1e-4", "write floats with a dot"),
-    ("[[0.0, 0.0], [0.2, 0.0], [0.4, 100.0]]", "[[0.1, 0.0], [0.4, 100.0]]", "scenario.speed_reference[0]"),
-    ("[[0.0, 0.0], [0.2, 0.0], [0.4, 100.0]]", "[[0.0, 0.0], [0.4, 0.0], [0.2, 100.0]]",
-     "scenario.speed_reference[2] = [0.2, 100.0]: breakpoint times must not decrease"),
-    ("[[0.0, 0.0], [0.5, 0.0], [0.5, 2.0]]", "[[0.0, 0.0], [0.5, 0.0], [0.5, 2.0], [0.5, 3.0]]",
-     "scenario.load_torque[3]"),
+    (
+        "[[0.0, 0.0], [0.2, 0.0], [0.4, 100.0]]",
+        "[[0.1, 0.0], [0.4, 100.0]]",
+        "scenario.speed_reference[0]",
+    ),
+    (
+        "[[0.0, 0.0], [0.2, 0.0], [0.4, 100.0]]",
+        "[[0.0, 0.0], [0.4, 0.0], [0.2, 100.0]]",
+        "scenario.speed_reference[2] = [0.2, 100.0]: breakpoint times must not decrease",
+    ),
+    (
+        "[[0.0, 0.0], [0.5, 0.0], [0.5, 2.0]]",
+        "[[0.0, 0.0], [0.5, 0.0], [0.5, 2.0], [0.5, 3.0]]",
+        "scenario.load_torque[3]",
+    ),
     ("[[0.0, 0.0], [0.5, 0.0], [0.5, 2.0]]", "[[0.0, 0.0], [0.5]]", "scenario.load_torque[1]"),
-    ("[[0.0, 0.0], [0.5, 0.0], [0.5, 2.0]]", "[[0.0, 0.0], [0.5, .inf]]", "scenario.load_torque[1]"),
+    (
+        "[[0.0, 0.0], [0.5, 0.0], [0.5, 2.0]]",
+        "[[0.0, 0.0], [0.5, .inf]]",
+        "scenario.load_torque[1]",
+    ),
     ("[[0.0, 0.0], [0.5, 0.0], [0.5, 2.0]]", "[[0.0, 0.0], [0.5, abc]]", "scenario.load_torque[1]"),
     ("  t_end: 1.0", "  t_end: 1.0\n  units: {speed: rmp}", "scenario.units.speed"),
     ("  t_end: 1.0", "  t_end: 1.0\n  units: {torque: Nm}", "scenario.units.torque"),
@@ -131,8 +159,11 @@ BAD = [
     ("t0: 0.6, t1: 1.0", "t0: 0.6, t1: 0.5", "scenario.windows[0]"),
     ("t0: 0.6, t1: 1.0", "t0: 0.6, t1: 1.5", "scenario.windows[0].t1"),
     ("t0: 0.6, t1: 1.0", "t0: -0.1, t1: 1.0", "scenario.windows[0].t0"),
-    ("[{name: w, t0: 0.6, t1: 1.0}]", "[{name: w, t0: 0.6, t1: 1.0}, {name: w, t0: 0.1, t1: 0.2}]",
-     "scenario.windows[1].name"),
+    (
+        "[{name: w, t0: 0.6, t1: 1.0}]",
+        "[{name: w, t0: 0.6, t1: 1.0}, {name: w, t0: 0.1, t1: 0.2}]",
+        "scenario.windows[1].name",
+    ),
     ("  t_end: 1.0", "  t_end: 1.0\n  load_step: [0.5]", "scenario.load_step"),
     ("  t_end: 1.0", "  t_end: 1.0\n  load_steps: [1.5]", "scenario.load_steps[0]"),
     ("  t_end: 1.0\n", "", "scenario.t_end"),
@@ -150,7 +181,9 @@ def test_validation(tmp_path, old, new, needle):
 
 
 def test_unknown_key_lists_known_keys():
-    with pytest.raises(ParameterError, match=r"scenario\.t_ned = .*known keys: name, description, t_end"):
+    with pytest.raises(
+        ParameterError, match=r"scenario\.t_ned = .*known keys: name, description, t_end"
+    ):
         parse(GOOD.replace("t_end", "t_ned"))
 
 

@@ -54,9 +54,18 @@ def short_bag(short_run, tmp_path_factory):
     return path, counts
 
 
-LOCKSTEP = [T.PHASE_CURRENTS, T.MOTOR_JOINT_STATE, T.MOTOR_ROTOR_FLUX, T.SPEED_REFERENCE,
-            T.LOAD_TORQUE, T.VOLTAGE_COMMAND, T.PHASE_VOLTAGES, T.EST_JOINT_STATE,
-            T.EST_ROTOR_FLUX, T.EST_ROTOR_RESISTANCE]
+LOCKSTEP = [
+    T.PHASE_CURRENTS,
+    T.MOTOR_JOINT_STATE,
+    T.MOTOR_ROTOR_FLUX,
+    T.SPEED_REFERENCE,
+    T.LOAD_TORQUE,
+    T.VOLTAGE_COMMAND,
+    T.PHASE_VOLTAGES,
+    T.EST_JOINT_STATE,
+    T.EST_ROTOR_FLUX,
+    T.EST_ROTOR_RESISTANCE,
+]
 
 
 def test_bag_holds_every_sample_with_integer_ns_stamps(short_run, short_bag):
@@ -97,7 +106,9 @@ def test_bag_carries_the_rotor_current_estimate(short_run, short_bag, params):
     rc = read_bag(short_bag[0]).topics[T.EST_ROTOR_CURRENT]
     assert rc.count == short_run.n
     m = params.motor
-    i_ab = (2 / 3) * s["i_a"] - (s["i_b"] + s["i_c"]) / 3 + 1j * (s["i_b"] - s["i_c"]) / math.sqrt(3)
+    i_ab = (
+        (2 / 3) * s["i_a"] - (s["i_b"] + s["i_c"]) / 3 + 1j * (s["i_b"] - s["i_c"]) / math.sqrt(3)
+    )
     i_r = (s["psi_r_hat_a"] + 1j * s["psi_r_hat_b"] - m.L_m * i_ab) / m.L_r
     assert np.allclose(rc.fields["x"], i_r.real, atol=1e-12)
     assert np.allclose(rc.fields["y"], i_r.imag, atol=1e-12)
@@ -139,8 +150,9 @@ def test_check_bag_tool_accepts_the_bag_if_available(short_bag):
     tool = REPO.parent / "shared" / "tools" / "check_bag.py"
     if not tool.is_file():
         pytest.skip("shared/tools/check_bag.py not present in this checkout")
-    out = subprocess.run([sys.executable, str(tool), str(short_bag[0])], capture_output=True,
-                         text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, str(tool), str(short_bag[0])], capture_output=True, text=True, timeout=120
+    )
     assert out.returncode == 0, out.stdout + out.stderr
     assert "ERROR" not in out.stdout
 
@@ -172,7 +184,7 @@ def test_2p2kw_motor_per_unit_s1_reaches_rated_speed_and_torque():
     r = simulate(p, sc, sensored=True)
     assert r.error is None
     t = r.t
-    for w in sc.windows:   # the end of each window: the 2.2 kW motor recovers more slowly
+    for w in sc.windows:  # the end of each window: the 2.2 kW motor recovers more slowly
         m = (t >= w.t1 - 0.1) & (t <= w.t1)
         assert np.mean(r["w_m"][m]) * RPM == pytest.approx(p.motor.n_rated, rel=0.005), w.name
     loaded = [w for w in sc.windows if "loaded" in w.name][0]
@@ -229,16 +241,22 @@ def test_cli_simulate_writes_bag_summary_and_plot(tmp_path, capsys):
 def test_cli_refuses_sensorless_with_an_observer_that_needs_the_speed(tmp_path, capsys):
     cm = tmp_path / "cm.yaml"
     cm.write_text("/**:\n  ros__parameters:\n    estimator:\n      type: current_model\n")
-    assert cli_main(["simulate", "--scenario", "S1", "--params", str(cm), "--out",
-                     str(tmp_path / "x")]) == 2
+    assert (
+        cli_main(
+            ["simulate", "--scenario", "S1", "--params", str(cm), "--out", str(tmp_path / "x")]
+        )
+        == 2
+    )
     assert "needs the measured speed" in capsys.readouterr().err
 
 
 def test_cli_bad_params_file_names_the_parameter(tmp_path, capsys):
     bad = tmp_path / "bad.yaml"
     bad.write_text("/**:\n  ros__parameters:\n    motor:\n      L_m: 0.2\n")
-    assert cli_main(["simulate", "--sensored", "--params", str(bad), "--out",
-                     str(tmp_path / "x")]) == 2
+    assert (
+        cli_main(["simulate", "--sensored", "--params", str(bad), "--out", str(tmp_path / "x")])
+        == 2
+    )
     err = capsys.readouterr().err
     assert "motor.L_m" in err and "0.2" in err
     assert not (tmp_path / "x").exists()
@@ -248,9 +266,22 @@ def test_core_imports_nothing_of_ros():
     """No ROS (nor bag, nor plotting) import anywhere under imdrive_ros/core."""
     import ast
 
-    forbidden = {"rclpy", "rosbags", "mcap", "mcap_ros2", "std_msgs", "geometry_msgs",
-                 "sensor_msgs", "rosgraph_msgs", "builtin_interfaces", "diagnostic_msgs",
-                 "ament_index_python", "launch", "launch_ros", "matplotlib"}
+    forbidden = {
+        "rclpy",
+        "rosbags",
+        "mcap",
+        "mcap_ros2",
+        "std_msgs",
+        "geometry_msgs",
+        "sensor_msgs",
+        "rosgraph_msgs",
+        "builtin_interfaces",
+        "diagnostic_msgs",
+        "ament_index_python",
+        "launch",
+        "launch_ros",
+        "matplotlib",
+    }
     core = REPO / "imdrive_ros" / "core"
     files = list(core.rglob("*.py"))
     assert len(files) >= 8
@@ -263,9 +294,16 @@ def test_core_imports_nothing_of_ros():
                 names = [node.module or ""]
             for n in names:
                 assert n.split(".")[0] not in forbidden, f"{f.name} imports {n}"
-    code = ("import sys, imdrive_ros.core.lockstep, imdrive_ros.core.metrics, "
-            "imdrive_ros.core.scenario; bad = [m for m in sys.modules if m.split('.')[0] in "
-            f"{sorted(forbidden)!r}]; print(bad); sys.exit(1 if bad else 0)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=120)
+    code = (
+        "import sys, imdrive_ros.core.lockstep, imdrive_ros.core.metrics, "
+        "imdrive_ros.core.scenario; bad = [m for m in sys.modules if m.split('.')[0] in "
+        f"{sorted(forbidden)!r}]; print(bad); sys.exit(1 if bad else 0)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+        timeout=120,
+    )
     assert out.returncode == 0, out.stdout + out.stderr

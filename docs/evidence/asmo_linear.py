@@ -56,7 +56,7 @@ def operating_point(params: Params, n_rpm: float, T_L: float) -> dict:
         return abs(m.L_m / m.L_r * Psi + sLs * complex(i_d, i_q))
 
     lo, hi = 0.05, 1.0
-    for _ in range(100):                       # |psi_s| increases with Psi in this range
+    for _ in range(100):  # |psi_s| increases with Psi in this range
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if psi_s_abs(mid) < psi_s_ref else (lo, mid)
     Psi = 0.5 * (lo + hi)
@@ -65,7 +65,7 @@ def operating_point(params: Params, n_rpm: float, T_L: float) -> dict:
     w_sl = eta * m.L_m * i_q / Psi
     w_e = w_r + w_sl
     psi_s = m.L_m / m.L_r * Psi + sLs * I_c
-    V = m.R_s * I_c + 1j * w_e * psi_s         # continuous steady state (rotor-flux frame)
+    V = m.R_s * I_c + 1j * w_e * psi_s  # continuous steady state (rotor-flux frame)
     # exact ZOH discretisation at the frozen speed: x' = M x + [b; 0] v
     b = 1.0 / sLs
     cc = m.L_m / (sLs * m.L_r)
@@ -76,9 +76,21 @@ def operating_point(params: Params, n_rpm: float, T_L: float) -> dict:
     Phi = Q @ np.diag(np.exp(lam * T_s)) @ np.linalg.inv(Q)
     Gam = np.linalg.solve(M, (Phi - np.eye(2))) @ np.array([b, 0.0])
     X = np.linalg.solve(cmath.exp(1j * w_e * T_s) * np.eye(2) - Phi, Gam * V)
-    return {"n_rpm": n_rpm, "T_L": T_L, "T_e": T_e, "w_m": w_m, "w_r": w_r, "w_sl": w_sl,
-            "w_e": w_e, "Psi": Psi, "I": complex(X[0]), "psi_r": complex(X[1]), "V": V,
-            "I_cont": I_c, "power_sign": math.copysign(1.0, T_e * w_r) if T_e * w_r else 0.0}
+    return {
+        "n_rpm": n_rpm,
+        "T_L": T_L,
+        "T_e": T_e,
+        "w_m": w_m,
+        "w_r": w_r,
+        "w_sl": w_sl,
+        "w_e": w_e,
+        "Psi": Psi,
+        "I": complex(X[0]),
+        "psi_r": complex(X[1]),
+        "V": V,
+        "I_cont": I_c,
+        "power_sign": math.copysign(1.0, T_e * w_r) if T_e * w_r else 0.0,
+    }
 
 
 # ------------------------------------------------------------------ discrete observer map
@@ -115,8 +127,9 @@ class DiscreteASMO:
         A.asmo_predict(st, self.c, V.real, V.imag)
         rot = cmath.exp(-1j * op["w_e"] * self.T_s)
         y = np.empty(self.ns) if out is None else out
-        for k, (ir, ii) in enumerate(((A.S_I_RE, A.S_I_IM), (A.S_P_RE, A.S_P_IM),
-                                      (A.S_ZF_RE, A.S_ZF_IM))):
+        for k, (ir, ii) in enumerate(
+            ((A.S_I_RE, A.S_I_IM), (A.S_P_RE, A.S_P_IM), (A.S_ZF_RE, A.S_ZF_IM))
+        ):
             v = complex(st[ir], st[ii]) * rot
             y[2 * k], y[2 * k + 1] = v.real, v.imag
         y[6], y[7], y[8], y[9] = st[A.S_X], st[A.S_XC], st[A.S_TAUL], st[A.S_WR]
@@ -127,8 +140,18 @@ class DiscreteASMO:
     def guess(self, op):
         I, P = op["I"], op["psi_r"]
         T_e_hat = self.k_T * (P.real * I.imag - P.imag * I.real)
-        S = [I.real, I.imag, P.real, P.imag, 0.0, 0.0, op["w_r"], 0.0,
-             T_e_hat - self.B * op["w_r"] / self.n_p, op["w_r"]]
+        S = [
+            I.real,
+            I.imag,
+            P.real,
+            P.imag,
+            0.0,
+            0.0,
+            op["w_r"],
+            0.0,
+            T_e_hat - self.B * op["w_r"] / self.n_p,
+            op["w_r"],
+        ]
         return np.array(S + [0.0, 0.0] if self.k2_state else S)
 
     SCALE = np.array([1e-6, 1e-6, 1e-7, 1e-7, 1e-4, 1e-4, 1e-6, 1e-6, 1e-7, 1e-6, 1e-8, 1e-8])
@@ -170,8 +193,9 @@ class DiscreteASMO:
 def hybrid_weight(w_e, w_sl, eta, lam0, kappa=0.01, bias=1.0, sig_ratio=0.2):
     """w_g of the hybrid gain (asmo.py): 1 = eq. (13), 0 = g = 1."""
     sig2 = (sig_ratio * eta) ** 2
-    u_p = 0.5 * (1.0 + math.tanh(w_e * w_sl / (kappa * eta * eta)
-                                 + bias * sig2 / (w_sl * w_sl + sig2)))
+    u_p = 0.5 * (
+        1.0 + math.tanh(w_e * w_sl / (kappa * eta * eta) + bias * sig2 / (w_sl * w_sl + sig2))
+    )
     return 1.0 - u_p / (1.0 + (w_e / lam0) ** 4)
 
 
@@ -204,16 +228,16 @@ def continuous_model(params: Params, op: dict, gain: str, w_blend: float | None 
         g = 1.0
     elif gain == "scheduled":
         g = g13
-    else:                           # hybrid: w_blend given, or the law of asmo.py at this point
+    else:  # hybrid: w_blend given, or the law of asmo.py at this point
         if w_blend is None:
             w_blend = hybrid_weight(op["w_e"], op["w_sl"], eta, lam0)
         g = 1.0 + w_blend * (g13 - 1.0)
     kz = e.K1 / e.Phi
-    Psi = op["Psi"]                 # rotor-flux frame: Psi real
+    Psi = op["Psi"]  # rotor-flux frame: Psi real
     I = op["I_cont"]
     psi_min2 = (e.psi_min * params.psi_r_nom) ** 2
     den = max(Psi * Psi, psi_min2)
-    wn2 = max(w_e * w_e, e.w_n ** 2)
+    wn2 = max(w_e * w_e, e.w_n**2)
     K_pw = e.alpha_w / cc
     K_iw = lam0 * K_pw
     kx = e.K_ix / (1.0 + (w_e / e.w_fade) ** 2)
@@ -233,14 +257,14 @@ def continuous_model(params: Params, op: dict, gain: str, w_blend: float | None 
     n = 9
     Amat = np.zeros((n, n))
 
-    def cplx_block(coef):          # multiplication by a complex number as a 2x2 real block
+    def cplx_block(coef):  # multiplication by a complex number as a 2x2 real block
         return np.array([[coef.real, -coef.imag], [coef.imag, coef.real]])
 
     # eps_w, eps_x as rows over the state (depend on zf only)
     ew = np.zeros(n)
-    ew[4] = Psi * w_e / (den * wn2)                  # Re{conj(zf) Psi} = zf_r Psi
+    ew[4] = Psi * w_e / (den * wn2)  # Re{conj(zf) Psi} = zf_r Psi
     ex = np.zeros(n)
-    ex[5] = -Psi / den                               # Im{conj(zf) Psi} = -zf_i Psi
+    ex[5] = -Psi / den  # Im{conj(zf) Psi} = -zf_i Psi
     # w_r_hat row: K_pw eps_w + x + xc ; Dw = -w_r_hat perturbation
     wr = K_pw * ew
     wr[6] += 1.0
@@ -249,7 +273,7 @@ def continuous_model(params: Params, op: dict, gain: str, w_blend: float | None 
     # e_i
     Amat[0:2, 0:2] = cplx_block(-(a1 + kz + 1j * w_e))
     Amat[0:2, 2:4] = cplx_block(cc * (eta - 1j * w_r))
-    jPsi = cc * (-1j) * Psi                           # coefficient of Dw
+    jPsi = cc * (-1j) * Psi  # coefficient of Dw
     Amat[0, :] += jPsi.real * dw
     Amat[1, :] += jPsi.imag * dw
     # e_psi = -(eta - j w_r) e_psi + j Dw Psi - (g-1) z/c - j w_e e_psi

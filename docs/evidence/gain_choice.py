@@ -57,7 +57,7 @@ def _params(gain: str, tries: int = 20):
     for k in range(tries):
         try:
             return load_params({"estimator.flux_gain": gain})
-        except Exception as exc:          # noqa: BLE001
+        except Exception as exc:  # noqa: BLE001
             if k == tries - 1:
                 raise
             print(f"  load_params failed ({exc!s:.80}), retrying in 5 s", flush=True)
@@ -93,7 +93,7 @@ def _make_lp_kernel():
         import numba
 
         return numba.njit(correct_lp)
-    except ImportError:          # pragma: no cover
+    except ImportError:  # pragma: no cover
         return correct_lp
 
 
@@ -108,8 +108,10 @@ def make_drive(variant: str, sensored: bool, sensor_spec=None) -> tuple:
     d = Drive(p, sensored, sensor)
     est = d.estimator.estimator
     if variant == "hybrid" and est._c[A.C_SCHED] != 2.0:
-        note = ("ASMO.__init__ does not map flux_gain 'hybrid' to C_SCHED = 2 yet (it runs "
-                "as g = 1 without it); the script sets C_SCHED = 2 itself.")
+        note = (
+            "ASMO.__init__ does not map flux_gain 'hybrid' to C_SCHED = 2 yet (it runs "
+            "as g = 1 without it); the script sets C_SCHED = 2 itself."
+        )
         if note not in NOTES:
             NOTES.append(note)
             print("NOTE:", note, flush=True)
@@ -124,8 +126,10 @@ def make_drive(variant: str, sensored: bool, sensor_spec=None) -> tuple:
 # ------------------------------------------------------------------ scenarios
 def scen_text(name, n, TL, *, t_end=2.5, t_load=1.0, noise=0.0, windows=None):
     t_ramp = 0.3 + max(abs(n) / 3000.0, 0.1)
-    win = windows or [("noload", round(t_ramp + 0.2, 3), t_load),
-                      ("loaded", round(t_load + 0.6, 3), t_end)]
+    win = windows or [
+        ("noload", round(t_ramp + 0.2, 3), t_load),
+        ("loaded", round(t_load + 0.6, 3), t_end),
+    ]
     wtxt = "\n".join(f"    - {{name: {w}, t0: {a}, t1: {b}}}" for w, a, b in win)
     return f"""scenario:
   name: {name}
@@ -140,8 +144,12 @@ def scen_text(name, n, TL, *, t_end=2.5, t_load=1.0, noise=0.0, windows=None):
 
 
 def scen(name, n, TL, **kw):
-    return parse_scenario(scen_text(name, n, TL, **kw), n_rated_rpm=N_RATED, T_rated=T_RATED,
-                          source=f"gain_choice.py:{name}")
+    return parse_scenario(
+        scen_text(name, n, TL, **kw),
+        n_rated_rpm=N_RATED,
+        T_rated=T_RATED,
+        source=f"gain_choice.py:{name}",
+    )
 
 
 def shipped(name):
@@ -152,8 +160,9 @@ def with_noise(name, sigma=0.05):
     s = shipped(name)
     txt = s.text.replace("noise_std: 0.0,", f"noise_std: {sigma},")
     assert txt != s.text, name
-    return parse_scenario(txt, n_rated_rpm=N_RATED, T_rated=T_RATED,
-                          source=f"{name} with noise {sigma} A")
+    return parse_scenario(
+        txt, n_rated_rpm=N_RATED, T_rated=T_RATED, source=f"{name} with noise {sigma} A"
+    )
 
 
 # ------------------------------------------------------------------ one closed-loop run
@@ -178,9 +187,13 @@ def run(variant, scenario, sensored=False, keep=None):
         m = (r.t >= last.t0) & (r.t <= last.t1)
         ctl = bool(np.mean(np.abs(rpm(r["w_m"][m] - r["w_m_ref"][m]))) > 50.0)
     if keep is not None:
-        TRACES[keep] = {"t": r.t[::10], "e": e[::10], "w_m": rpm(r["w_m"][::10]),
-                        "psi": np.hypot(r["psi_r_a"], r["psi_r_b"])[::10],
-                        "psi_hat": np.hypot(r["psi_r_hat_a"], r["psi_r_hat_b"])[::10]}
+        TRACES[keep] = {
+            "t": r.t[::10],
+            "e": e[::10],
+            "w_m": rpm(r["w_m"][::10]),
+            "psi": np.hypot(r["psi_r_a"], r["psi_r_b"])[::10],
+            "psi_hat": np.hypot(r["psi_r_hat_a"], r["psi_r_hat_b"])[::10],
+        }
     return {"div": bool(div), "ctl": ctl, "error": r.error, "emax": emax, "windows": wins}
 
 
@@ -198,8 +211,14 @@ def fmt(res, win=None):
 def wrong_flux(variant, n, scale, t_inj=1.2, t_after=1.5):
     """Sensored, no load: psi_hat scaled at t_inj in steady state; time to stay within 1 %."""
     name = f"wf_{n}"
-    s = scen(name, n, 0.0, t_end=t_inj + t_after, t_load=t_inj + t_after - 0.1,
-             windows=[("w", 0.9, t_inj)])
+    s = scen(
+        name,
+        n,
+        0.0,
+        t_end=t_inj + t_after,
+        t_load=t_inj + t_after - 0.1,
+        windows=[("w", 0.9, t_inj)],
+    )
     p, d = make_drive(variant, True)
     T_s = p.drive.T_s
     N = s.n_samples(T_s)
@@ -223,8 +242,8 @@ def wrong_flux(variant, n, scale, t_inj=1.2, t_after=1.5):
         if k == k_inj:
             ph = complex(est._st[A.S_P_RE], est._st[A.S_P_IM])
             est.set_state(psi_r_ab=scale * ph)
-    after = rel[k_inj + 1:]
-    base = float(np.nanmax(rel[int(0.9 / T_s):k_inj + 1]))
+    after = rel[k_inj + 1 :]
+    base = float(np.nanmax(rel[int(0.9 / T_s) : k_inj + 1]))
     bad = np.flatnonzero(~(after < 0.01))
     if err is not None or not np.all(np.isfinite(after)):
         t_conv = math.nan
@@ -235,9 +254,14 @@ def wrong_flux(variant, n, scale, t_inj=1.2, t_after=1.5):
     else:
         t_conv = (bad[-1] + 1) * T_s
     t = np.arange(N) * T_s
-    TRACES[f"wf/{variant}/{n}/{scale}"] = {"t": t[k_inj + 1::5] - t_inj, "rel": after[::5]}
-    return {"t_conv": t_conv, "base": base, "ew_max": float(np.nanmax(np.abs(ew[k_inj:]))),
-            "dw_max": float(np.nanmax(np.abs(dw[k_inj:]))), "error": err}
+    TRACES[f"wf/{variant}/{n}/{scale}"] = {"t": t[k_inj + 1 :: 5] - t_inj, "rel": after[::5]}
+    return {
+        "t_conv": t_conv,
+        "base": base,
+        "ew_max": float(np.nanmax(np.abs(ew[k_inj:]))),
+        "dw_max": float(np.nanmax(np.abs(dw[k_inj:]))),
+        "error": err,
+    }
 
 
 def fmt_t(x):
@@ -257,8 +281,9 @@ def main():
     A_cases = ["S1", "S2", "S3", "S4", "S6", "S5a", "S5b", "S5c", "S5d", "S5e", "S5f", "S5g"]
     for name in A_cases:
         s = shipped(name)
-        results["A"][name] = {v: run(v, s, keep=f"A/{name}/{v}" if name in ("S5g", "S6")
-                                     else None) for v in VARIANTS}
+        results["A"][name] = {
+            v: run(v, s, keep=f"A/{name}/{v}" if name in ("S5g", "S6") else None) for v in VARIANTS
+        }
         print(f"A {name} done {time.perf_counter() - t0:.0f} s", flush=True)
 
     # B. regeneration (and motoring counterparts), sensored and sensorless
@@ -267,9 +292,18 @@ def main():
         for TL in (-3.6, -7.2):
             B_cases.append((f"regen {n} rpm {TL:+.1f} N m", scen(f"R{n}_{TL}", n, TL)))
     B_cases.append(("regen 30 rpm -1.8 N m", scen("R30_-1.8", 30, -1.8)))
-    B_cases.append(("regen 30 rpm -3.0 N m, 8 s", scen("R30_-3.0_long", 30, -3.0, t_end=8.0,
-                                                       windows=[("early", 1.7, 3.0),
-                                                                ("late", 7.0, 8.0)])))
+    B_cases.append(
+        (
+            "regen 30 rpm -3.0 N m, 8 s",
+            scen(
+                "R30_-3.0_long",
+                30,
+                -3.0,
+                t_end=8.0,
+                windows=[("early", 1.7, 3.0), ("late", 7.0, 8.0)],
+            ),
+        )
+    )
     for n in (150, 300, 600, 1440):
         B_cases.append((f"motoring {n} rpm +7.2 N m", scen(f"M{n}", n, 7.2)))
     for label, s in B_cases:
@@ -282,11 +316,15 @@ def main():
         print(f"B {label} done {time.perf_counter() - t0:.0f} s", flush=True)
 
     # C. current noise sigma = 0.05 A, sensorless
-    C_cases = [("S1 + noise", with_noise("S1")), ("S3 + noise", with_noise("S3")),
-               ("S4 + noise", with_noise("S4")), ("S5g", shipped("S5g")),
-               ("150 rpm rated + noise", scen("M150n", 150, 7.2, noise=0.05)),
-               ("300 rpm rated + noise", scen("M300n", 300, 7.2, noise=0.05)),
-               ("S6 + noise", with_noise("S6"))]
+    C_cases = [
+        ("S1 + noise", with_noise("S1")),
+        ("S3 + noise", with_noise("S3")),
+        ("S4 + noise", with_noise("S4")),
+        ("S5g", shipped("S5g")),
+        ("150 rpm rated + noise", scen("M150n", 150, 7.2, noise=0.05)),
+        ("300 rpm rated + noise", scen("M300n", 300, 7.2, noise=0.05)),
+        ("S6 + noise", with_noise("S6")),
+    ]
     for label, s in C_cases:
         results["C"][label] = {v: run(v, s) for v in VARIANTS}
         print(f"C {label} done {time.perf_counter() - t0:.0f} s", flush=True)
@@ -307,18 +345,26 @@ def write_outputs(results, wall, A_cases):
     sys.path.insert(0, str(HERE))
     from pole_map import provenance
 
-    L = ["# Flux-gain choice: closed-loop measurements (generated by gain_choice.py)", "",
-         provenance(), "",
-         "Cells: signed mean of e = w_m_hat - w_m (max |e|) in rpm per steady window; "
-         "**DIV** = diverged (run error, |e| > 300 rpm, or non-finite); ctl = control lost "
-         "(true speed > 50 rpm off its reference in the last window). (13)+LP* is an "
-         "experiment (eq. (13) with the hybrid's low-pass on K2), not a parameter choice. "
-         f"Wall time {wall:.0f} s.", ""]
+    L = [
+        "# Flux-gain choice: closed-loop measurements (generated by gain_choice.py)",
+        "",
+        provenance(),
+        "",
+        "Cells: signed mean of e = w_m_hat - w_m (max |e|) in rpm per steady window; "
+        "**DIV** = diverged (run error, |e| > 300 rpm, or non-finite); ctl = control lost "
+        "(true speed > 50 rpm off its reference in the last window). (13)+LP* is an "
+        "experiment (eq. (13) with the hybrid's low-pass on K2), not a parameter choice. "
+        f"Wall time {wall:.0f} s.",
+        "",
+    ]
     if NOTES:
         L += ["Notes: " + " ".join(NOTES), ""]
-    L += ["## A. Shipped scenarios, sensorless (noise-free except S5g)", "",
-          "| scenario | window | " + " | ".join(LABEL[v] for v in V) + " |",
-          "|---|---|" + "---|" * len(V)]
+    L += [
+        "## A. Shipped scenarios, sensorless (noise-free except S5g)",
+        "",
+        "| scenario | window | " + " | ".join(LABEL[v] for v in V) + " |",
+        "|---|---|" + "---|" * len(V),
+    ]
     for name in A_cases:
         row = results["A"][name]
         wnames = list(next(iter(row.values()))["windows"]) or ["-"]
@@ -328,10 +374,14 @@ def write_outputs(results, wall, A_cases):
                 r = row[v]
                 cells.append("**DIV**" if r["div"] else fmt(r, w) if r["windows"] else "-")
             L.append(f"| {name} | {w} | " + " | ".join(cells) + " |")
-    L += ["", "## B. Regeneration and motoring (load ramped at 1.0-1.1 s; window 'loaded' "
-          "1.6-2.5 s, or early/late)", "",
-          "| case | mode | " + " | ".join(LABEL[v] for v in V) + " |",
-          "|---|---|" + "---|" * len(V)]
+    L += [
+        "",
+        "## B. Regeneration and motoring (load ramped at 1.0-1.1 s; window 'loaded' "
+        "1.6-2.5 s, or early/late)",
+        "",
+        "| case | mode | " + " | ".join(LABEL[v] for v in V) + " |",
+        "|---|---|" + "---|" * len(V),
+    ]
     for label, row in results["B"].items():
         for mode in ("sensored", "sensorless"):
             cells = []
@@ -342,23 +392,38 @@ def write_outputs(results, wall, A_cases):
                 else:
                     ws = r["windows"]
                     keys = [k for k in ws if k != "noload"]
-                    cells.append(" / ".join(f"{ws[k][0]:+.2f} ({ws[k][1]:.1f})" for k in keys)
-                                 + (" ctl" if r["ctl"] else ""))
+                    cells.append(
+                        " / ".join(f"{ws[k][0]:+.2f} ({ws[k][1]:.1f})" for k in keys)
+                        + (" ctl" if r["ctl"] else "")
+                    )
             L.append(f"| {label} | {mode} | " + " | ".join(cells) + " |")
-    L += ["", "## C. Current noise sigma = 0.05 A per phase, sensorless", "",
-          "| case | windows | " + " | ".join(LABEL[v] for v in V) + " |",
-          "|---|---|" + "---|" * len(V)]
+    L += [
+        "",
+        "## C. Current noise sigma = 0.05 A per phase, sensorless",
+        "",
+        "| case | windows | " + " | ".join(LABEL[v] for v in V) + " |",
+        "|---|---|" + "---|" * len(V),
+    ]
     for label, row in results["C"].items():
         wn = " / ".join(next(iter(row.values()))["windows"])
         L.append(f"| {label} | {wn} | " + " | ".join(fmt(row[v]) for v in V) + " |")
-    L += ["", "## D. Wrong initial rotor flux (sensored, no load): time until "
-          "|psi_hat - psi|/|psi| stays < 1 %", "",
-          "Cells: time (largest |w_m_hat - w_m| after the step, rpm). Design pole of (13): "
-          "ln(0.3/0.01)/lambda0 = 64 ms.", "",
-          "| case | " + " | ".join(LABEL[v] for v in V) + " |", "|---|" + "---|" * len(V)]
+    L += [
+        "",
+        "## D. Wrong initial rotor flux (sensored, no load): time until "
+        "|psi_hat - psi|/|psi| stays < 1 %",
+        "",
+        "Cells: time (largest |w_m_hat - w_m| after the step, rpm). Design pole of (13): "
+        "ln(0.3/0.01)/lambda0 = 64 ms.",
+        "",
+        "| case | " + " | ".join(LABEL[v] for v in V) + " |",
+        "|---|" + "---|" * len(V),
+    ]
     for label, row in results["D"].items():
-        L.append(f"| {label} | " + " | ".join(
-            f"{fmt_t(row[v]['t_conv'])} ({row[v]['ew_max']:.0f})" for v in V) + " |")
+        L.append(
+            f"| {label} | "
+            + " | ".join(f"{fmt_t(row[v]['t_conv'])} ({row[v]['ew_max']:.0f})" for v in V)
+            + " |"
+        )
     base = max(r["base"] for row in results["D"].values() for r in row.values())
     L += ["", f"Largest steady relative flux error before the step (all cases): {base:.4f}.", ""]
     (HERE / "gain_choice.md").write_text("\n".join(L) + "\n")
@@ -372,6 +437,7 @@ def write_outputs(results, wall, A_cases):
         if isinstance(o, float) and not math.isfinite(o):
             return str(o)
         return o
+
     (HERE / "gain_choice.json").write_text(json.dumps(clean(results), indent=1))
     plots()
 
@@ -391,8 +457,9 @@ def plots():
         tr = TRACES.get(f"{key}/scheduled/{sens}")
         if tr is not None:
             axs[1, col].plot(tr["t"], tr["psi"], "k--", lw=1, label="|psi_r| true ((13) run)")
-        axs[0, col].set_title(f"300 rpm, T_L -> -7.2 N m at 1.0-1.1 s, "
-                              f"{'sensored' if sens else 'sensorless'}")
+        axs[0, col].set_title(
+            f"300 rpm, T_L -> -7.2 N m at 1.0-1.1 s, {'sensored' if sens else 'sensorless'}"
+        )
         axs[0, col].set_ylabel("w_m_hat - w_m [rpm] (clipped +-400)")
         axs[1, col].set_ylabel("rotor flux [Wb]")
         axs[1, col].set_xlabel("t [s]")
@@ -409,27 +476,31 @@ def plots():
             tr = TRACES.get(f"A/{name}/{v}")
             if tr is not None:
                 e = np.clip(tr["e"], -100, 100)
-                if name == "S5g":           # 20 ms moving average (traces kept every 1 ms)
+                if name == "S5g":  # 20 ms moving average (traces kept every 1 ms)
                     e = np.convolve(e, np.ones(20) / 20, mode="same")
                 ax.plot(tr["t"], e, color=colors[v], lw=1.0, label=LABEL[v])
-        ax.set_title(f"{name}: w_m_hat - w_m [rpm] (clipped +-100"
-                     + ("; 20 ms moving average, sigma = 0.05 A)" if name == "S5g" else ")"))
+        ax.set_title(
+            f"{name}: w_m_hat - w_m [rpm] (clipped +-100"
+            + ("; 20 ms moving average, sigma = 0.05 A)" if name == "S5g" else ")")
+        )
         ax.set_xlabel("t [s]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.savefig(HERE / "gc_noise_S5g_S6.png", dpi=110)
     plt.close(fig)
     # wrong initial flux
-    fig, axs = plt.subplots(2, 3, figsize=(15, 7), sharex=True, sharey=True,
-                            constrained_layout=True)
+    fig, axs = plt.subplots(
+        2, 3, figsize=(15, 7), sharex=True, sharey=True, constrained_layout=True
+    )
     for col, n in enumerate((1440, 300, 30)):
         for row, scale in enumerate((0.7, 1.3)):
             ax = axs[row, col]
             for v in VARIANTS:
                 tr = TRACES.get(f"wf/{v}/{n}/{scale}")
                 if tr is not None:
-                    ax.semilogy(tr["t"], np.maximum(tr["rel"], 1e-5), color=colors[v],
-                                label=LABEL[v])
+                    ax.semilogy(
+                        tr["t"], np.maximum(tr["rel"], 1e-5), color=colors[v], label=LABEL[v]
+                    )
             ax.axhline(0.01, color="k", lw=0.8, ls="--")
             ax.set_title(f"{n} rpm, psi_hat x {scale} (sensored, no load)")
             ax.grid(alpha=0.3, which="both")

@@ -46,10 +46,17 @@ RPM = 30.0 / math.pi
 W5, W10 = 2 * math.pi * 5.0, 2 * math.pi * 10.0
 CONFIGS = {
     "baseline": {},
-    "k_tau sched": {"estimator.k_tau_hi": 80.0, "estimator.w_tau_lo": W5,
-                    "estimator.w_tau_hi": W10},
-    "recommended": {"estimator.k_tau_hi": 80.0, "estimator.k_taup": 1.0,
-                    "estimator.w_tau_lo": W5, "estimator.w_tau_hi": W10},
+    "k_tau sched": {
+        "estimator.k_tau_hi": 80.0,
+        "estimator.w_tau_lo": W5,
+        "estimator.w_tau_hi": W10,
+    },
+    "recommended": {
+        "estimator.k_tau_hi": 80.0,
+        "estimator.k_taup": 1.0,
+        "estimator.w_tau_lo": W5,
+        "estimator.w_tau_hi": W10,
+    },
 }
 
 
@@ -57,10 +64,18 @@ def scenarios(m) -> dict:
     kw = {"n_rated_rpm": m.n_rated, "T_rated": m.T_rated}
     sc = {n: load_scenario(n, **kw) for n in ("S1", "S2", "S3", "S4", "S6")}
     s1 = (Path(__file__).resolve().parents[2] / "config" / "scenarios" / "S1.yaml").read_text()
-    sc["S1@300"] = parse_scenario(s1.replace("1440.0]", "300.0]").replace("name: S1", "name: S1at300")
-                                  .replace("1440rpm", "300rpm"), **kw, source="<S1 at 300 rpm>")
-    sc["S1+noise"] = parse_scenario(s1.replace("noise_std: 0.0", "noise_std: 0.05")
-                                    .replace("name: S1", "name: S1noise"), **kw, source="<S1 noise>")
+    sc["S1@300"] = parse_scenario(
+        s1.replace("1440.0]", "300.0]")
+        .replace("name: S1", "name: S1at300")
+        .replace("1440rpm", "300rpm"),
+        **kw,
+        source="<S1 at 300 rpm>",
+    )
+    sc["S1+noise"] = parse_scenario(
+        s1.replace("noise_std: 0.0", "noise_std: 0.05").replace("name: S1", "name: S1noise"),
+        **kw,
+        source="<S1 noise>",
+    )
     return sc
 
 
@@ -73,12 +88,17 @@ def step_metrics(r, r_sens=None) -> dict:
         w3 = (t >= ts) & (t < ts + 0.3)
         w10 = (t >= ts) & (t < ts + 1.0)
         ls = run_metrics(r)["load_steps"][f"{ts:g}s"]
-        out.update(max03=float(np.abs(e[w3]).max()), rms1=float(np.sqrt(np.mean(e[w10] ** 2))),
-                   dip=ls["dip_rpm"], rec=ls["recovery_s"])
+        out.update(
+            max03=float(np.abs(e[w3]).max()),
+            rms1=float(np.sqrt(np.mean(e[w10] ** 2))),
+            dip=ls["dip_rpm"],
+            rec=ls["recovery_s"],
+        )
         if r_sens is not None:
             lss = run_metrics(r_sens)["load_steps"][f"{ts:g}s"]
-            out.update(dip_s=lss["dip_rpm"], rec_s=lss["recovery_s"],
-                       ratio=ls["dip_rpm"] / lss["dip_rpm"])
+            out.update(
+                dip_s=lss["dip_rpm"], rec_s=lss["recovery_s"], ratio=ls["dip_rpm"] / lss["dip_rpm"]
+            )
     out["max_run"] = float(np.abs(e[t >= 0.3]).max())
     return out
 
@@ -106,8 +126,11 @@ def linear_model(k_tau: float, k_taup: float, params) -> dict:
         th += dt * (-k_tau * eps)
         out[k] = D / p * RPM
     poly = [1.0, lam0 + e.alpha_w, lam0 * e.alpha_w + p * c * k_taup / J, p * c * k_tau / J]
-    return {"peak": float(np.abs(out).max()), "rms1": float(np.sqrt(np.mean(out ** 2))),
-            "roots": np.roots(poly)}
+    return {
+        "peak": float(np.abs(out).max()),
+        "rms1": float(np.sqrt(np.mean(out**2))),
+        "roots": np.roots(poly),
+    }
 
 
 def main() -> None:
@@ -118,8 +141,10 @@ def main() -> None:
     # independent sensored reference: measured speed and the controller's own current-model
     # flux (the ASMO is not in the loop), the same for every estimator setting
     p_int = load_params({"controller.flux_source": "internal"})
-    ref = {n: run_metrics(simulate(p_int, sc[n], sensored=True))["load_steps"]
-           for n in ("S1", "S3", "S4", "S1@300")}
+    ref = {
+        n: run_metrics(simulate(p_int, sc[n], sensored=True))["load_steps"]
+        for n in ("S1", "S3", "S4", "S1@300")
+    }
     for cname, ov in CONFIGS.items():
         p = load_params(ov)
         res[cname] = {}
@@ -136,44 +161,60 @@ def main() -> None:
         e = (r["w_m_hat"] - r["w_m"]) * RPM
         w = (r.t >= 2.1) & (r.t <= 2.5)
         res[cname]["noise"] = (float(e[w].mean()), float(e[w].std()))
-        res[cname]["G5"] = {n: initial_speed_error(p, n, p.motor.T_rated)["t_threshold"]
-                            for n in (150.0, 300.0, 1440.0)}
+        res[cname]["G5"] = {
+            n: initial_speed_error(p, n, p.motor.T_rated)["t_threshold"]
+            for n in (150.0, 300.0, 1440.0)
+        }
         g = g1_grid(p)
         res[cname]["G1"] = (max(abs(x["mean"]) for x in g), sum(not x["stable"] for x in g), len(g))
 
-    print("### Load step: estimation-error transient and dip (sensorless vs sensored, same settings)\n")
-    print("Sensored A: measured speed, orientation on the ASMO flux (same estimator settings). "
-          "Sensored B: measured speed, the controller's own current-model flux (ASMO not in the "
-          "loop; one reference for all settings).\n")
-    print("| case | scenario | max abs(e) 0-0.3 s after step (rpm) | RMS e 0-1 s (rpm) | "
-          "dip sensorless / sensored A / sensored B (rpm) | ratio to A / B | "
-          "recovery sensorless / A / B (s) |")
+    print(
+        "### Load step: estimation-error transient and dip (sensorless vs sensored, same settings)\n"
+    )
+    print(
+        "Sensored A: measured speed, orientation on the ASMO flux (same estimator settings). "
+        "Sensored B: measured speed, the controller's own current-model flux (ASMO not in the "
+        "loop; one reference for all settings).\n"
+    )
+    print(
+        "| case | scenario | max abs(e) 0-0.3 s after step (rpm) | RMS e 0-1 s (rpm) | "
+        "dip sensorless / sensored A / sensored B (rpm) | ratio to A / B | "
+        "recovery sensorless / A / B (s) |"
+    )
     print("|---|---|---|---|---|---|---|")
     for cname in CONFIGS:
         for n in ("S1", "S1@300", "S3", "S4"):
             d = res[cname][n]
             b = next(iter(ref[n].values()))
-            print(f"| {cname} | {n} | {d['max03']:.1f} | {d['rms1']:.2f} | {d['dip']:.1f} / "
-                  f"{d['dip_s']:.1f} / {b['dip_rpm']:.1f} | {d['ratio']:.2f} / "
-                  f"{d['dip'] / b['dip_rpm']:.2f} | {d['rec']:.3f} / {d['rec_s']:.3f} / "
-                  f"{b['recovery_s']:.3f} |")
+            print(
+                f"| {cname} | {n} | {d['max03']:.1f} | {d['rms1']:.2f} | {d['dip']:.1f} / "
+                f"{d['dip_s']:.1f} / {b['dip_rpm']:.1f} | {d['ratio']:.2f} / "
+                f"{d['dip'] / b['dip_rpm']:.2f} | {d['rec']:.3f} / {d['rec_s']:.3f} / "
+                f"{b['recovery_s']:.3f} |"
+            )
     print("\n### Side effects\n")
-    print("| case | S2 max abs(e) (rpm) | S6 max abs(e) (rpm) | S1+noise loaded mean / std of e (rpm) | "
-          "G5 t(3 rpm) 150 / 300 / 1440 rpm (ms) | G1 worst abs(mean) (rpm), unstable points |")
+    print(
+        "| case | S2 max abs(e) (rpm) | S6 max abs(e) (rpm) | S1+noise loaded mean / std of e (rpm) | "
+        "G5 t(3 rpm) 150 / 300 / 1440 rpm (ms) | G1 worst abs(mean) (rpm), unstable points |"
+    )
     print("|---|---|---|---|---|---|")
     for cname in CONFIGS:
         d = res[cname]
         g5 = " / ".join(f"{1e3 * v:.0f}" for v in d["G5"].values())
-        print(f"| {cname} | {d['S2']['max_run']:.1f} | {d['S6']['max_run']:.1f} | "
-              f"{d['noise'][0]:.2f} / {d['noise'][1]:.2f} | {g5} | {d['G1'][0]:.2f}, "
-              f"{d['G1'][1]}/{d['G1'][2]} |")
+        print(
+            f"| {cname} | {d['S2']['max_run']:.1f} | {d['S6']['max_run']:.1f} | "
+            f"{d['noise'][0]:.2f} / {d['noise'][1]:.2f} | {g5} | {d['G1'][0]:.2f}, "
+            f"{d['G1'][1]}/{d['G1'][2]} |"
+        )
     print("\n### Linearised loop (|ω̂_e| ≥ ω_n), rated load step, feed-forward Ĵ = J\n")
     print("| k_τ | k_taup | peak abs(e) (rpm) | RMS 0-1 s (rpm) | closed-loop roots (1/s) |")
     print("|---|---|---|---|---|")
     for kt, kp in ((5, 0), (20, 0), (50, 0), (80, 0), (130, 0), (80, 1), (80, 2), (80, 5)):
         lm = linear_model(kt, kp, base)
-        roots = ", ".join(f"{z.real:.0f}{z.imag:+.0f}j" if abs(z.imag) > 0.5 else f"{z.real:.0f}"
-                          for z in lm["roots"])
+        roots = ", ".join(
+            f"{z.real:.0f}{z.imag:+.0f}j" if abs(z.imag) > 0.5 else f"{z.real:.0f}"
+            for z in lm["roots"]
+        )
         print(f"| {kt} | {kp} | {lm['peak']:.1f} | {lm['rms1']:.2f} | {roots} |")
 
     # plots

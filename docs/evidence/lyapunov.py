@@ -47,7 +47,7 @@ def lambda_w(params) -> float:
     m, e = params.motor, params.estimator
     c = m.L_m / (m.sigma_L_s * m.L_r)
     K_iw = e.lambda0_ratio * m.eta * e.alpha_w / c
-    return K_iw * c / params.psi_r_nom ** 2
+    return K_iw * c / params.psi_r_nom**2
 
 
 def smooth(x: np.ndarray, n: int) -> np.ndarray:
@@ -84,15 +84,19 @@ def analyse(name: str, params) -> dict:
     n_avg = max(1, int(round(1e-3 / dt)))
     res = {"name": name, "lambda_w": lam, "t": t, "r": r, "gate_t": t[min(gate_k, len(t) - 1)]}
     for scale in (1.0, 0.25, 4.0):
-        V = 0.5 * np.abs(e_psi) ** 2 + dw ** 2 / (2.0 * lam * scale)
+        V = 0.5 * np.abs(e_psi) ** 2 + dw**2 / (2.0 * lam * scale)
         dV = np.gradient(smooth(V, n_avg), dt)
         sel = np.arange(len(t)) >= gate_k + n_avg
         d = dV[sel]
         thr = 0.01 * np.abs(d).max()
-        rel = dV / np.maximum(smooth(V, n_avg), 1e-300)      # d ln V / dt, 1/s
+        rel = dV / np.maximum(smooth(V, n_avg), 1e-300)  # d ln V / dt, 1/s
         grow = sel & (rel > REL_GROW)
         res[scale] = {
-            "V": V, "dV": dV, "rel": rel, "sel": sel, "grow": grow,
+            "V": V,
+            "dV": dV,
+            "rel": rel,
+            "sel": sel,
+            "grow": grow,
             "frac_pos": float(np.mean(d > 0.0)),
             "frac_pos_sig": float(np.mean(d > thr)),
             "frac_grow": float(np.mean(grow[sel])),
@@ -103,17 +107,26 @@ def analyse(name: str, params) -> dict:
     return res
 
 
-REL_GROW = 1.0   # 1/s: "V growing" = d ln V/dt above this (scale-free, unlike a level threshold)
+REL_GROW = 1.0  # 1/s: "V growing" = d ln V/dt above this (scale-free, unlike a level threshold)
 
 
 def phases_of(name: str) -> list[tuple[float, float, str]]:
     if name == "S1":
-        return [(0.26, 0.3, "gate open, standstill"), (0.3, 0.8, "acceleration 0->1440 rpm"),
-                (0.8, 1.5, "1440 rpm, no load"), (1.5, 2.5, "load step on / loaded"),
-                (2.5, 3.01, "load removed")]
-    return [(0.26, 0.3, "gate open, standstill"), (0.3, 0.8, "acceleration 0->1000 rpm"),
-            (0.8, 1.0, "1000 rpm, no load"), (1.0, 1.5, "50 % load step / loaded"),
-            (1.5, 2.5, "reversal 1000->-1000 rpm"), (2.5, 3.51, "after the reversal")]
+        return [
+            (0.26, 0.3, "gate open, standstill"),
+            (0.3, 0.8, "acceleration 0->1440 rpm"),
+            (0.8, 1.5, "1440 rpm, no load"),
+            (1.5, 2.5, "load step on / loaded"),
+            (2.5, 3.01, "load removed"),
+        ]
+    return [
+        (0.26, 0.3, "gate open, standstill"),
+        (0.3, 0.8, "acceleration 0->1000 rpm"),
+        (0.8, 1.0, "1000 rpm, no load"),
+        (1.0, 1.5, "50 % load step / loaded"),
+        (1.5, 2.5, "reversal 1000->-1000 rpm"),
+        (2.5, 3.51, "after the reversal"),
+    ]
 
 
 def phase_table(t, V, grow, sel, name) -> list[dict]:
@@ -123,8 +136,17 @@ def phase_table(t, V, grow, sel, name) -> list[dict]:
         if not m.any():
             continue
         k0, k1 = np.flatnonzero(m)[[0, -1]]
-        rows.append({"phase": lab, "t0": a, "t1": b, "frac_grow": float(np.mean(grow[m])),
-                     "V_start": float(V[k0]), "V_max": float(V[m].max()), "V_end": float(V[k1])})
+        rows.append(
+            {
+                "phase": lab,
+                "t0": a,
+                "t1": b,
+                "frac_grow": float(np.mean(grow[m])),
+                "V_start": float(V[k0]),
+                "V_max": float(V[m].max()),
+                "V_end": float(V[k1]),
+            }
+        )
     return rows
 
 
@@ -148,19 +170,36 @@ def plot(res: dict) -> Path:
     ax[1].plot(t, (r["w_m_hat"] - r["w_m"]) * RPM, lw=0.8, label="e = w_m_hat - w_m")
     ax[1].set_ylabel("e (rpm)")
     ax[2].semilogy(t, np.maximum(d["V"], 1e-12), lw=0.8, label="V")
-    ax[2].semilogy(t, np.maximum(0.5 * np.abs((r["psi_r_a"] - r["psi_r_hat_a"])
-                                             + 1j * (r["psi_r_b"] - r["psi_r_hat_b"])) ** 2,
-                                 1e-12), lw=0.6, alpha=0.7, label="½|e_ψ|²")
+    ax[2].semilogy(
+        t,
+        np.maximum(
+            0.5
+            * np.abs((r["psi_r_a"] - r["psi_r_hat_a"]) + 1j * (r["psi_r_b"] - r["psi_r_hat_b"]))
+            ** 2,
+            1e-12,
+        ),
+        lw=0.6,
+        alpha=0.7,
+        label="½|e_ψ|²",
+    )
     ax[2].set_ylabel("V")
     ax[3].plot(t, d["dV"], lw=0.6, label="dV/dt")
     pos = d["sel"] & (d["dV"] > d["thr"])
-    ax[3].fill_between(t, 0, 1, where=pos, color="r", alpha=0.3,
-                       transform=ax[3].get_xaxis_transform(), label="dV/dt > 1 % of its max")
+    ax[3].fill_between(
+        t,
+        0,
+        1,
+        where=pos,
+        color="r",
+        alpha=0.3,
+        transform=ax[3].get_xaxis_transform(),
+        label="dV/dt > 1 % of its max",
+    )
     for a in ax[:3]:
-        a.fill_between(t, 0, 1, where=d["grow"], color="orange", alpha=0.15,
-                       transform=a.get_xaxis_transform())
-        a.fill_between(t, 0, 1, where=pos, color="r", alpha=0.2,
-                       transform=a.get_xaxis_transform())
+        a.fill_between(
+            t, 0, 1, where=d["grow"], color="orange", alpha=0.15, transform=a.get_xaxis_transform()
+        )
+        a.fill_between(t, 0, 1, where=pos, color="r", alpha=0.2, transform=a.get_xaxis_transform())
     ax[2].plot([], [], color="orange", alpha=0.4, lw=6, label=f"d ln V/dt > {REL_GROW:g}/s")
     lim = 3.0 * np.percentile(np.abs(d["dV"][d["sel"]]), 99.5)
     ax[3].set_ylim(-lim, lim)
@@ -169,9 +208,12 @@ def plot(res: dict) -> Path:
     for a in ax:
         a.grid(alpha=0.3)
         a.legend(loc="best", fontsize=8)
-    fig.suptitle(f"{res['name']} sensorless: V = ½|e_ψ|² + Δω²/(2λ_ω), "
-                 f"λ_ω = {res['lambda_w']:.3g}; orange: V growing (d ln V/dt > {REL_GROW:g}/s), "
-                 "red: dV/dt > 1 % of its max", fontsize=10)
+    fig.suptitle(
+        f"{res['name']} sensorless: V = ½|e_ψ|² + Δω²/(2λ_ω), "
+        f"λ_ω = {res['lambda_w']:.3g}; orange: V growing (d ln V/dt > {REL_GROW:g}/s), "
+        "red: dV/dt > 1 % of its max",
+        fontsize=10,
+    )
     fig.tight_layout()
     path = OUT / f"lyapunov_{res['name']}.png"
     fig.savefig(path, dpi=100)
@@ -181,8 +223,10 @@ def plot(res: dict) -> Path:
 
 def main() -> None:
     params = load_params()
-    print("| run | λ_ω scale | dV/dt > 0 (all samples) | dV/dt > 1 % of max | "
-          f"d ln V/dt > {REL_GROW:g}/s |")
+    print(
+        "| run | λ_ω scale | dV/dt > 0 (all samples) | dV/dt > 1 % of max | "
+        f"d ln V/dt > {REL_GROW:g}/s |"
+    )
     print("|---|---|---|---|---|")
     results = []
     for name in ("S1", "S2"):
@@ -190,21 +234,29 @@ def main() -> None:
         results.append(res)
         for scale in (1.0, 0.25, 4.0):
             d = res[scale]
-            print(f"| {name} | {scale:g} | {d['frac_pos']:.1%} | {d['frac_pos_sig']:.1%} | "
-                  f"{d['frac_grow']:.1%} |")
+            print(
+                f"| {name} | {scale:g} | {d['frac_pos']:.1%} | {d['frac_pos_sig']:.1%} | "
+                f"{d['frac_grow']:.1%} |"
+            )
         print(f"  -> {plot(res).relative_to(OUT.parent.parent)}")
-    print(f"\nper phase (λ_ω scale 1): share of the phase with d ln V/dt > {REL_GROW:g}/s, V at "
-          "start / max / end")
+    print(
+        f"\nper phase (λ_ω scale 1): share of the phase with d ln V/dt > {REL_GROW:g}/s, V at "
+        "start / max / end"
+    )
     print("| run | phase | V growing | V start | V max | V end |")
     print("|---|---|---|---|---|---|")
     for res in results:
         for row in res[1.0]["phases"]:
-            print(f"| {res['name']} | {row['phase']} ({row['t0']:g}-{row['t1']:g} s) | "
-                  f"{row['frac_grow']:.0%} | {row['V_start']:.2g} | {row['V_max']:.2g} | "
-                  f"{row['V_end']:.2g} |")
+            print(
+                f"| {res['name']} | {row['phase']} ({row['t0']:g}-{row['t1']:g} s) | "
+                f"{row['frac_grow']:.0%} | {row['V_start']:.2g} | {row['V_max']:.2g} | "
+                f"{row['V_end']:.2g} |"
+            )
     for res in results:
-        print(f"\n{res['name']}: λ_ω = {res['lambda_w']:.4g}, gate open at {res['gate_t']:.3f} s; "
-              "intervals with dV/dt > 1 % of its max (λ_ω scale 1):")
+        print(
+            f"\n{res['name']}: λ_ω = {res['lambda_w']:.4g}, gate open at {res['gate_t']:.3f} s; "
+            "intervals with dV/dt > 1 % of its max (λ_ω scale 1):"
+        )
         for a, b in res[1.0]["pos_intervals"]:
             print(f"    {a:.4f}-{b:.4f} s  ({where(a, b, res['name'])})")
 

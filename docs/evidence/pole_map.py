@@ -35,9 +35,12 @@ import asmo_linear as L  # noqa: E402
 from imdrive_ros.core.observers import asmo as A  # noqa: E402
 from imdrive_ros.core.params import load_params  # noqa: E402
 
-GAINS = (("scheduled", 1.0, "(13) scheduled"), ("unity", 0.0, "g = 1 (unity)"),
-         ("hybrid", 2.0, "hybrid"))
-UNSTABLE = 0.02      # 1/s: max Re(lambda) above this = unstable (a time constant < 50 s)
+GAINS = (
+    ("scheduled", 1.0, "(13) scheduled"),
+    ("unity", 0.0, "g = 1 (unity)"),
+    ("hybrid", 2.0, "hybrid"),
+)
+UNSTABLE = 0.02  # 1/s: max Re(lambda) above this = unstable (a time constant < 50 s)
 
 
 def params_retry(overrides=None, tries=20):
@@ -45,7 +48,7 @@ def params_retry(overrides=None, tries=20):
     for k in range(tries):
         try:
             return load_params(overrides or {})
-        except Exception as exc:          # noqa: BLE001 (ParameterError while the tree is mid-edit)
+        except Exception as exc:  # noqa: BLE001 (ParameterError while the tree is mid-edit)
             if k == tries - 1:
                 raise
             print(f"  load_params failed ({exc!s:.80}), retrying in 5 s", flush=True)
@@ -59,15 +62,22 @@ def provenance() -> str:
 
     root = HERE.parent.parent
     try:
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root,
-                              capture_output=True, text=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "imdrive_ros", "config"],
-                               cwd=root, capture_output=True, text=True).stdout.strip()
+        head = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--", "imdrive_ros", "config"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+        ).stdout.strip()
     except OSError:
         head, dirty = "?", ""
     h = hashlib.sha1(Path(A.__file__).read_bytes()).hexdigest()[:10]
-    return (f"Source: commit {head}{' + uncommitted changes' if dirty else ''}; "
-            f"asmo.py sha1 {h}; run {time.strftime('%Y-%m-%d %H:%M')}.")
+    return (
+        f"Source: commit {head}{' + uncommitted changes' if dirty else ''}; "
+        f"asmo.py sha1 {h}; run {time.strftime('%Y-%m-%d %H:%M')}."
+    )
 
 
 def max_re(lam):
@@ -81,8 +91,15 @@ def main():
     m = p.motor
     eta = m.eta
     lam0 = p.estimator.lambda0_ratio * eta
-    speeds = np.unique(np.concatenate([np.arange(0.0, 200.0, 10.0), np.arange(200.0, 600.0, 25.0),
-                                       np.arange(600.0, 1501.0, 50.0)]))
+    speeds = np.unique(
+        np.concatenate(
+            [
+                np.arange(0.0, 200.0, 10.0),
+                np.arange(200.0, 600.0, 25.0),
+                np.arange(600.0, 1501.0, 50.0),
+            ]
+        )
+    )
     torques = np.round(np.arange(-7.2, 7.2001, 0.6), 6)
     ops = [[L.operating_point(p, n, T) for T in torques] for n in speeds]
 
@@ -101,8 +118,11 @@ def main():
                     sp.append((n, T, z))
         maps[name] = M
         slow[name] = sp
-        print(f"discrete map {name}: {len(speeds) * len(torques)} points, "
-              f"{time.perf_counter() - t_start:.1f} s", flush=True)
+        print(
+            f"discrete map {name}: {len(speeds) * len(torques)} points, "
+            f"{time.perf_counter() - t_start:.1f} s",
+            flush=True,
+        )
 
     # 2. flux-error dynamics alone (speed law off: K_pw = K_iw = K_ix = 0, no feed-forward)
     frozen = {}
@@ -128,7 +148,7 @@ def main():
                 else:
                     wg = L.hybrid_weight(op["w_e"], op["w_sl"], eta, lam0)
                 g = 1.0 + wg * (g13 - 1.0)
-                ana = -(1j * op["w_e"] + g * (eta - 1j * op["w_r"]))   # synchronous frame
+                ana = -(1j * op["w_e"] + g * (eta - 1j * op["w_r"]))  # synchronous frame
                 z = lam[np.argmin(np.abs(lam - ana))] if lam.size else complex("nan")
                 rows.append((T, n, ana, z))
         frozen[name] = rows
@@ -146,8 +166,17 @@ def main():
         dev[name] = worst
 
     # blend sweep (continuous model, validated above): max Re vs w_g at chosen points
-    sweep_pts = [(30, 7.2), (150, 7.2), (1440, 7.2), (30, -1.0), (60, -3.6), (150, -3.6),
-                 (150, -7.2), (300, -7.2), (600, -7.2)]
+    sweep_pts = [
+        (30, 7.2),
+        (150, 7.2),
+        (1440, 7.2),
+        (30, -1.0),
+        (60, -3.6),
+        (150, -3.6),
+        (150, -7.2),
+        (300, -7.2),
+        (600, -7.2),
+    ]
     wgs = np.linspace(0.0, 1.0, 41)
     sweep = {}
     for n, T in sweep_pts:
@@ -161,32 +190,38 @@ def main():
 
     # mechanism: which speed-law path destabilises g = 1 (discrete linearisation)
     mech_pts = ((150, -7.2), (300, -7.2), (600, -7.2), (150, -3.6), (30, 7.2), (0, 7.2))
-    mech_cases = (("full observer", ()), ("cross channel off (K_ix = 0)", (A.C_KIX,)),
-                  ("mechanical feed-forward off", (A.C_MECH,)), ("k_tau = 0", (A.C_KTAU,)))
+    mech_cases = (
+        ("full observer", ()),
+        ("cross channel off (K_ix = 0)", (A.C_KIX,)),
+        ("mechanical feed-forward off", (A.C_MECH,)),
+        ("k_tau = 0", (A.C_KTAU,)),
+    )
     mech = {}
     for name, code, _ in GAINS[:2]:
         for lab, zero in mech_cases:
             d = L.DiscreteASMO(p, sched_code=code)
             for k in zero:
                 d.c0[k] = 0.0
-            mech[(name, lab)] = [max_re(d.poles(L.operating_point(p, n, T))[1])
-                                 for n, T in mech_pts]
+            mech[(name, lab)] = [
+                max_re(d.poles(L.operating_point(p, n, T))[1]) for n, T in mech_pts
+            ]
 
     # ------------------------------------------------------------------ figures
     ext = [torques[0] - 0.3, torques[-1] + 0.3, speeds[0], speeds[-1]]
     fig, axs = plt.subplots(1, 3, figsize=(15, 5.2), sharey=True, constrained_layout=True)
     for ax, (name, _, label) in zip(axs, GAINS):
         M = maps[name]
-        im = ax.pcolormesh(torques, speeds, np.clip(M, -6, 6), cmap="RdBu_r", vmin=-6, vmax=6,
-                           shading="nearest")
+        im = ax.pcolormesh(
+            torques, speeds, np.clip(M, -6, 6), cmap="RdBu_r", vmin=-6, vmax=6, shading="nearest"
+        )
         ax.contour(torques, speeds, M, levels=[UNSTABLE], colors="k", linewidths=1.5)
         ax.contourf(torques, speeds, M, levels=[UNSTABLE, 1e9], colors="none", hatches=["///"])
         # power-sign boundary w_e*w_sl = 0 (w_e = 0) in the generating half
         nb = [L.operating_point(p, 0.0, T)["w_sl"] for T in torques]
-        ax.plot(torques, [-w / m.n_p * 30 / math.pi for w in nb], "g--", lw=1,
-                label="w_e = 0 (f_e = 0)")
-        for (n, T) in ((150, -3.6), (150, -7.2), (300, -3.6), (300, -7.2), (600, -3.6),
-                       (600, -7.2)):
+        ax.plot(
+            torques, [-w / m.n_p * 30 / math.pi for w in nb], "g--", lw=1, label="w_e = 0 (f_e = 0)"
+        )
+        for n, T in ((150, -3.6), (150, -7.2), (300, -3.6), (300, -7.2), (600, -3.6), (600, -7.2)):
             ax.plot(T, n, "kx", ms=7)
         ax.plot(-7.2, 60, "ks", mfc="none", ms=7)
         ax.plot([7.2, 7.2], [30, 0], "ko", mfc="none", ms=6)
@@ -197,8 +232,10 @@ def main():
     axs[0].set_ylabel("speed [rpm]")
     axs[0].legend(loc="upper left", fontsize=8)
     fig.colorbar(im, ax=axs, label="max Re(lambda) [1/s] (clipped at +-6)")
-    fig.suptitle("Discrete ASMO linearised around steady operating points (frozen-speed machine "
-                 "as reference); x = regeneration test points, square = S6, circles = S3/S4")
+    fig.suptitle(
+        "Discrete ASMO linearised around steady operating points (frozen-speed machine "
+        "as reference); x = regeneration test points, square = S6, circles = S3/S4"
+    )
     fig.savefig(HERE / "pole_stability_map.png", dpi=110)
     plt.close(fig)
 
@@ -209,8 +246,14 @@ def main():
         for name, _, label in GAINS:
             for T in sel:
                 j = int(np.argmin(np.abs(torques - T)))
-                ax.plot(speeds, maps[name][:, j], styles[name], color=colors[T],
-                        lw=2 if name == "hybrid" else 1.3, label=f"{label}, T_L = {T:+.1f}")
+                ax.plot(
+                    speeds,
+                    maps[name][:, j],
+                    styles[name],
+                    color=colors[T],
+                    lw=2 if name == "hybrid" else 1.3,
+                    label=f"{label}, T_L = {T:+.1f}",
+                )
         ax.axhline(0, color="k", lw=0.8)
         ax.set_xlabel("speed [rpm]")
         ax.set_ylabel("max Re(lambda) [1/s]")
@@ -222,14 +265,22 @@ def main():
     fig.savefig(HERE / "pole_dominant_vs_speed.png", dpi=110)
     plt.close(fig)
 
-    fig, axs = plt.subplots(2, 3, figsize=(15, 8.5), sharex=True, sharey=True,
-                            constrained_layout=True)
+    fig, axs = plt.subplots(
+        2, 3, figsize=(15, 8.5), sharex=True, sharey=True, constrained_layout=True
+    )
     for col, (name, _, label) in enumerate(GAINS):
         for row, Tsel in enumerate((7.2, -7.2)):
             ax = axs[row, col]
             pts = [(n, z) for (n, T, z) in slow[name] if abs(T - Tsel) < 1e-6]
-            sc = ax.scatter([z.real for _, z in pts], [z.imag for _, z in pts],
-                            c=[n for n, _ in pts], cmap="viridis", s=9, vmin=0, vmax=1500)
+            sc = ax.scatter(
+                [z.real for _, z in pts],
+                [z.imag for _, z in pts],
+                c=[n for n, _ in pts],
+                cmap="viridis",
+                s=9,
+                vmin=0,
+                vmax=1500,
+            )
             ax.axvline(0, color="r", lw=0.8)
             ax.set_title(f"{label}, T_L = {Tsel:+.1f} N m")
             ax.set_xlim(-80, 15)
@@ -259,8 +310,10 @@ def main():
         ax.set_xlabel("speed [rpm]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle("Flux-error pole of (12) with the speed frozen: analytic "
-                 "-(j w_e + g (eta - j w_r)) (lines) vs discrete observer (dots)")
+    fig.suptitle(
+        "Flux-error pole of (12) with the speed frozen: analytic "
+        "-(j w_e + g (eta - j w_r)) (lines) vs discrete observer (dots)"
+    )
     fig.savefig(HERE / "pole_flux_error_12.png", dpi=110)
     plt.close(fig)
 
@@ -280,8 +333,15 @@ def main():
     fig, ax = plt.subplots(figsize=(7.5, 5.2), constrained_layout=True)
     ts = np.linspace(-7.2, 7.2, 145)
     ns = np.linspace(0.0, 600.0, 121)
-    W = np.array([[L.hybrid_weight((o := L.operating_point(p, n, T))["w_e"], o["w_sl"], eta, lam0)
-                   for T in ts] for n in ns])
+    W = np.array(
+        [
+            [
+                L.hybrid_weight((o := L.operating_point(p, n, T))["w_e"], o["w_sl"], eta, lam0)
+                for T in ts
+            ]
+            for n in ns
+        ]
+    )
     im = ax.pcolormesh(ts, ns, W, cmap="viridis", vmin=0, vmax=1, shading="nearest")
     cs = ax.contour(ts, ns, W, levels=[0.1, 0.5, 0.9], colors="w", linewidths=1)
     ax.clabel(cs, fmt="%.1f", fontsize=8)
@@ -292,22 +352,27 @@ def main():
     ax.set_ylabel("speed [rpm]")
     ax.legend(loc="upper left", fontsize=8)
     fig.colorbar(im, label="w_g  (0: g = 1, 1: eq. (13))")
-    ax.set_title("hybrid blend weight w_g at steady operating points (0-600 rpm; "
-                 "w_g -> 1 above)")
+    ax.set_title("hybrid blend weight w_g at steady operating points (0-600 rpm; w_g -> 1 above)")
     fig.savefig(HERE / "pole_hybrid_weight.png", dpi=110)
     plt.close(fig)
 
     # ------------------------------------------------------------------ markdown
-    lines = ["# Pole map of the ASMO error dynamics (generated by pole_map.py)", "",
-             provenance(), "",
-             f"Grid: {len(speeds)} speeds 0-1500 rpm x {len(torques)} load torques "
-             f"-7.2..+7.2 N m (T_e = T_L + B w_m, |psi_s| = {p.controller.psi_s_nom} Wb); "
-             f"unstable = max Re(lambda) > {UNSTABLE} 1/s. "
-             f"Runtime {time.perf_counter() - t_start:.0f} s.", "",
-             "## Unstable operating points (discrete linearisation, full observer)", "",
-             "| gain | unstable points | speed range of the unstable set [rpm] | "
-             "torque range [N m] | worst max Re [1/s] (at) | motoring worst max Re [1/s] |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        "# Pole map of the ASMO error dynamics (generated by pole_map.py)",
+        "",
+        provenance(),
+        "",
+        f"Grid: {len(speeds)} speeds 0-1500 rpm x {len(torques)} load torques "
+        f"-7.2..+7.2 N m (T_e = T_L + B w_m, |psi_s| = {p.controller.psi_s_nom} Wb); "
+        f"unstable = max Re(lambda) > {UNSTABLE} 1/s. "
+        f"Runtime {time.perf_counter() - t_start:.0f} s.",
+        "",
+        "## Unstable operating points (discrete linearisation, full observer)",
+        "",
+        "| gain | unstable points | speed range of the unstable set [rpm] | "
+        "torque range [N m] | worst max Re [1/s] (at) | motoring worst max Re [1/s] |",
+        "|---|---|---|---|---|---|",
+    ]
     for name, _, label in GAINS:
         M = maps[name]
         bad = np.argwhere(M > UNSTABLE)
@@ -318,33 +383,74 @@ def main():
             trng = f"{torques[bad[:, 1]].min():+.1f}..{torques[bad[:, 1]].max():+.1f}"
         else:
             rng = trng = "none"
-        lines.append(f"| {label} | {len(bad)} / {M.size} | {rng} | {trng} | "
-                     f"{M[i, j]:+.2f} ({speeds[i]:.0f} rpm, {torques[j]:+.1f}) | "
-                     f"{mot.max():+.2f} |")
-    lines += ["", "## Dominant pole max Re(lambda) [1/s] at selected points", "",
-              "| point | " + " | ".join(lbl for _, _, lbl in GAINS) + " |",
-              "|---|" + "---|" * len(GAINS)]
-    for n, T in ((0, 7.2), (30, 7.2), (150, 7.2), (300, 7.2), (1440, 7.2), (30, 0.0),
-                 (300, 0.0), (30, -1.2), (60, -7.2), (150, -3.6), (150, -7.2), (300, -3.6),
-                 (300, -7.2), (600, -3.6), (600, -7.2), (1000, -7.2), (1450, -7.2)):
+        lines.append(
+            f"| {label} | {len(bad)} / {M.size} | {rng} | {trng} | "
+            f"{M[i, j]:+.2f} ({speeds[i]:.0f} rpm, {torques[j]:+.1f}) | "
+            f"{mot.max():+.2f} |"
+        )
+    lines += [
+        "",
+        "## Dominant pole max Re(lambda) [1/s] at selected points",
+        "",
+        "| point | " + " | ".join(lbl for _, _, lbl in GAINS) + " |",
+        "|---|" + "---|" * len(GAINS),
+    ]
+    for n, T in (
+        (0, 7.2),
+        (30, 7.2),
+        (150, 7.2),
+        (300, 7.2),
+        (1440, 7.2),
+        (30, 0.0),
+        (300, 0.0),
+        (30, -1.2),
+        (60, -7.2),
+        (150, -3.6),
+        (150, -7.2),
+        (300, -3.6),
+        (300, -7.2),
+        (600, -3.6),
+        (600, -7.2),
+        (1000, -7.2),
+        (1450, -7.2),
+    ):
         i = int(np.argmin(np.abs(speeds - n)))
         j = int(np.argmin(np.abs(torques - T)))
-        lines.append(f"| {speeds[i]:.0f} rpm, T_L {torques[j]:+.1f} | " +
-                     " | ".join(f"{maps[g][i, j]:+.2f}" for g, _, _ in GAINS) + " |")
-    lines += ["", "## Mechanism: max Re(lambda) [1/s] with one speed-law path removed", "",
-              "| gain, variant | " + " | ".join(f"{n} rpm, {T:+.1f}" for n, T in mech_pts) + " |",
-              "|---|" + "---|" * len(mech_pts)]
+        lines.append(
+            f"| {speeds[i]:.0f} rpm, T_L {torques[j]:+.1f} | "
+            + " | ".join(f"{maps[g][i, j]:+.2f}" for g, _, _ in GAINS)
+            + " |"
+        )
+    lines += [
+        "",
+        "## Mechanism: max Re(lambda) [1/s] with one speed-law path removed",
+        "",
+        "| gain, variant | " + " | ".join(f"{n} rpm, {T:+.1f}" for n, T in mech_pts) + " |",
+        "|---|" + "---|" * len(mech_pts),
+    ]
     for (name, lab), vals in mech.items():
-        lines.append(f"| {dict((g, l) for g, _, l in GAINS)[name]}, {lab} | " +
-                     " | ".join(f"{v:+.2f}" for v in vals) + " |")
-    lines += ["", "## Cross-checks", "",
-              "Largest |max Re| difference between the hand-linearised continuous model and the "
-              "discrete linearisation over the grid (slow modes): " +
-              ", ".join(f"{lbl} {dev[g]:.2f} 1/s" for g, _, lbl in GAINS) + ".", "",
-              "Flux-error pole with the speed frozen (analytic (12) vs discrete), largest "
-              "distance |analytic - discrete| over speed at T_L = +-7.2 N m: " +
-              ", ".join(f"{lbl} {max(abs(r[2] - r[3]) for r in frozen[g]):.2f} 1/s"
-                        for g, _, lbl in GAINS) + ".", ""]
+        lines.append(
+            f"| {dict((g, l) for g, _, l in GAINS)[name]}, {lab} | "
+            + " | ".join(f"{v:+.2f}" for v in vals)
+            + " |"
+        )
+    lines += [
+        "",
+        "## Cross-checks",
+        "",
+        "Largest |max Re| difference between the hand-linearised continuous model and the "
+        "discrete linearisation over the grid (slow modes): "
+        + ", ".join(f"{lbl} {dev[g]:.2f} 1/s" for g, _, lbl in GAINS)
+        + ".",
+        "",
+        "Flux-error pole with the speed frozen (analytic (12) vs discrete), largest "
+        "distance |analytic - discrete| over speed at T_L = +-7.2 N m: "
+        + ", ".join(
+            f"{lbl} {max(abs(r[2] - r[3]) for r in frozen[g]):.2f} 1/s" for g, _, lbl in GAINS
+        )
+        + ".",
+        "",
+    ]
     (HERE / "pole_map.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     print(f"total {time.perf_counter() - t_start:.1f} s")

@@ -42,10 +42,15 @@ RPM = 30.0 / math.pi
 RATED_SLIP_RPM = 59.0
 SCALE = {"S5a": 1.5, "S5b": 0.5, "S5c": 1.5, "S5d": 0.5, "R1440x1.5": 1.5, "R1440x0.5": 0.5}
 NOTE_WINDOW = {"estimator.eta_w_min": 4 * math.pi, "estimator.eta_T_min": 0.3}
-RECOMMENDED = {"estimator.eta_law": "in_phase", "estimator.lambda_eta": 2000.0,
-               "estimator.eta_rate_max": 0.25, "estimator.eta_w_min": 2 * math.pi * 5.0,
-               "estimator.eta_T_min": 0.0,
-               "controller.psi_ripple": 0.1, "controller.psi_ripple_hz": 2.0}
+RECOMMENDED = {
+    "estimator.eta_law": "in_phase",
+    "estimator.lambda_eta": 2000.0,
+    "estimator.eta_rate_max": 0.25,
+    "estimator.eta_w_min": 2 * math.pi * 5.0,
+    "estimator.eta_T_min": 0.0,
+    "controller.psi_ripple": 0.1,
+    "controller.psi_ripple_hz": 2.0,
+}
 
 
 def scenarios(m) -> dict:
@@ -53,11 +58,14 @@ def scenarios(m) -> dict:
     sc = {n: load_scenario(n, **kw) for n in ("S5a", "S5b", "S5c", "S5d", "S1", "S2", "S3", "S4")}
     txt = (Path(__file__).resolve().parents[2] / "config" / "scenarios" / "S5a.yaml").read_text()
     txt = txt.replace("300.0]", "1440.0]").replace("300rpm", "1440rpm")
-    sc["R1440x1.5"] = parse_scenario(txt.replace("name: S5a", "name: R1440x1p5"), **kw,
-                                     source="<S5a at 1440 rpm>")
-    sc["R1440x0.5"] = parse_scenario(txt.replace("name: S5a", "name: R1440x0p5")
-                                     .replace("scale: 1.5", "scale: 0.5"), **kw,
-                                     source="<S5b at 1440 rpm>")
+    sc["R1440x1.5"] = parse_scenario(
+        txt.replace("name: S5a", "name: R1440x1p5"), **kw, source="<S5a at 1440 rpm>"
+    )
+    sc["R1440x0.5"] = parse_scenario(
+        txt.replace("name: S5a", "name: R1440x0p5").replace("scale: 1.5", "scale: 0.5"),
+        **kw,
+        source="<S5b at 1440 rpm>",
+    )
     return sc
 
 
@@ -67,10 +75,14 @@ def adapt_metrics(r, name: str) -> dict:
     rr = r["R_r_hat"] / r.params.motor.R_r
     w = (t >= t[-1] - 0.4) if t.size else t > 0
     ok = r.error is None and w.any() and np.isfinite(e[w]).all()
-    out = {"Rr_end": float(rr[-1]) if rr.size else math.nan,
-           "Rr_min": float(rr[t > 0.3].min()), "Rr_max": float(rr.max()),
-           "e_mean": float(e[w].mean()) if ok else math.nan,
-           "e_max": float(np.abs(e[w]).max()) if ok else math.nan, "error": r.error}
+    out = {
+        "Rr_end": float(rr[-1]) if rr.size else math.nan,
+        "Rr_min": float(rr[t > 0.3].min()),
+        "Rr_max": float(rr.max()),
+        "e_mean": float(e[w].mean()) if ok else math.nan,
+        "e_max": float(np.abs(e[w]).max()) if ok else math.nan,
+        "error": r.error,
+    }
     target = SCALE.get(name, 1.0)
     out["converged"] = bool(ok and np.all(np.abs(rr[w] / target - 1.0) <= 0.05))
     out["pass"] = ok and out["e_max"] <= 10.0
@@ -78,9 +90,11 @@ def adapt_metrics(r, name: str) -> dict:
 
 
 def fmt(d: dict) -> str:
-    return (f"{d['Rr_end']:.2f} [{d['Rr_min']:.2f}, {d['Rr_max']:.2f}] | "
-            f"{d['e_mean']:.1f} / {d['e_max']:.1f} | "
-            f"{'yes' if d['converged'] else 'no'} | {'pass' if d['pass'] else 'FAIL'}")
+    return (
+        f"{d['Rr_end']:.2f} [{d['Rr_min']:.2f}, {d['Rr_max']:.2f}] | "
+        f"{d['e_mean']:.1f} / {d['e_max']:.1f} | "
+        f"{'yes' if d['converged'] else 'no'} | {'pass' if d['pass'] else 'FAIL'}"
+    )
 
 
 def main() -> None:
@@ -89,8 +103,10 @@ def main() -> None:
     traces: dict[tuple[str, str], object] = {}
 
     print("### A. Bias without adaptation (window loaded_bias) vs (ΔR_r/R_r)·rated slip\n")
-    print("| scenario | mean e (rpm) | T_e (N m) | prediction (rpm) | prediction x T_e/T_rated (rpm) | "
-          "ratio | final state |")
+    print(
+        "| scenario | mean e (rpm) | T_e (N m) | prediction (rpm) | prediction x T_e/T_rated (rpm) | "
+        "ratio | final state |"
+    )
     print("|---|---|---|---|---|---|---|")
     for n in ("S5a", "S5b", "S5c", "S5d"):
         r = simulate(base, sc[n], sensored=False)
@@ -99,19 +115,29 @@ def main() -> None:
         pred = (SCALE[n] - 1.0) * RATED_SLIP_RPM
         pred_t = pred * w["T_e"] / base.motor.T_rated
         fin = run_metrics(r)["windows"]["loaded_adapted"]
-        print(f"| {n} | {w['estimate_mean_rpm']:.1f} | {w['T_e']:.2f} | {pred:.1f} | {pred_t:.1f} | "
-              f"{w['estimate_mean_rpm'] / pred_t:.2f} | e {fin['estimate_mean_rpm']:.1f} rpm, "
-              f"speed {fin['speed_rpm']:.1f} rpm at 6.6-7 s |")
+        print(
+            f"| {n} | {w['estimate_mean_rpm']:.1f} | {w['T_e']:.2f} | {pred:.1f} | {pred_t:.1f} | "
+            f"{w['estimate_mean_rpm'] / pred_t:.2f} | e {fin['estimate_mean_rpm']:.1f} rpm, "
+            f"speed {fin['speed_rpm']:.1f} rpm at 6.6-7 s |"
+        )
 
-    head = ("| R̂_r/R_r at 7 s [min, max after 0.3 s] | e mean / max abs, last 0.4 s (rpm) | "
-            "converged (5 %, last 0.4 s) | G6 (≤ 10 rpm) |")
+    head = (
+        "| R̂_r/R_r at 7 s [min, max after 0.3 s] | e mean / max abs, last 0.4 s (rpm) | "
+        "converged (5 %, last 0.4 s) | G6 (≤ 10 rpm) |"
+    )
     print("\n### B. Law (16b) as written, note's window (|f_e| > 2 Hz, T > 30 %)\n")
     print("| λ_η | ripple | f (Hz) | scenario " + head)
     print("|---|---|---|---|---|---|---|---|")
     n_conv = n_tot = 0
     for lam, rip, f in itertools.product((2e3, 5e3, 1e4), (0.05, 0.1), (1.0, 2.0, 3.0)):
-        ov = dict(NOTE_WINDOW, **{"estimator.lambda_eta": lam, "controller.psi_ripple": rip,
-                                  "controller.psi_ripple_hz": f})
+        ov = dict(
+            NOTE_WINDOW,
+            **{
+                "estimator.lambda_eta": lam,
+                "controller.psi_ripple": rip,
+                "controller.psi_ripple_hz": f,
+            },
+        )
         names = ("S5a", "S5b") if rip == 0.05 else ("S5a", "S5b", "S5c", "S5d")
         for n in names:
             r = simulate(load_params(ov), sc[n], sensored=False)
@@ -139,42 +165,78 @@ def main() -> None:
         keep = "in_phase" if (rip, f) == (0.1, 2.0) else None
         row(f"λ_η 2e3, ripple {rip:g} at {f:g} Hz", ov, ("S5a", "S5b"), keep)
     for lam in (1e3, 5e3, 1e4):
-        row(f"λ_η {lam:g}, ripple 0.1 at 2 Hz", dict(RECOMMENDED, **{"estimator.lambda_eta": lam}),
-            ("S5a", "S5b"))
+        row(
+            f"λ_η {lam:g}, ripple 0.1 at 2 Hz",
+            dict(RECOMMENDED, **{"estimator.lambda_eta": lam}),
+            ("S5a", "S5b"),
+        )
     for rate in (0.0, 0.1, 0.5):
-        row(f"recommended, slew limit {rate:g} p.u./s (0 = none)",
-            dict(RECOMMENDED, **{"estimator.eta_rate_max": rate}), ("S5a", "S5b", "S1"))
+        row(
+            f"recommended, slew limit {rate:g} p.u./s (0 = none)",
+            dict(RECOMMENDED, **{"estimator.eta_rate_max": rate}),
+            ("S5a", "S5b", "S1"),
+        )
     row("recommended", RECOMMENDED, ("S1",))
-    row("recommended + torque window 30 %", dict(RECOMMENDED, **{"estimator.eta_T_min": 0.3}),
-        ("S5a", "S5b", "S1"))
-    row("recommended, no ripple", dict(RECOMMENDED, **{"controller.psi_ripple": 0.0}),
-        ("S5a", "S5b"))
+    row(
+        "recommended + torque window 30 %",
+        dict(RECOMMENDED, **{"estimator.eta_T_min": 0.3}),
+        ("S5a", "S5b", "S1"),
+    )
+    row(
+        "recommended, no ripple",
+        dict(RECOMMENDED, **{"controller.psi_ripple": 0.0}),
+        ("S5a", "S5b"),
+    )
     row("recommended", RECOMMENDED, ("S5c", "S5d", "R1440x1.5", "R1440x0.5"), "in_phase")
     for f in (1.0, 2.0):
-        row(f"recommended but window 2 Hz, λ_η 5e3, ripple at {f:g} Hz",
-            dict(RECOMMENDED, **{"estimator.eta_w_min": 4 * math.pi, "estimator.lambda_eta": 5e3,
-                                 "controller.psi_ripple_hz": f}), ("S5c", "S5d", "S3", "S4"))
+        row(
+            f"recommended but window 2 Hz, λ_η 5e3, ripple at {f:g} Hz",
+            dict(
+                RECOMMENDED,
+                **{
+                    "estimator.eta_w_min": 4 * math.pi,
+                    "estimator.lambda_eta": 5e3,
+                    "controller.psi_ripple_hz": f,
+                },
+            ),
+            ("S5c", "S5d", "S3", "S4"),
+        )
 
     print("\n### Price of ripple + adaptation on the nominal machine (recommended vs defaults)\n")
-    print("| scenario | setting | window: mean / max abs(e) (rpm) | load step: dip (rpm) / recovery (s) | "
-          "R̂_r/R_r [min, max] |")
+    print(
+        "| scenario | setting | window: mean / max abs(e) (rpm) | load step: dip (rpm) / recovery (s) | "
+        "R̂_r/R_r [min, max] |"
+    )
     print("|---|---|---|---|---|")
     for n in ("S1", "S2", "S3", "S4"):
-        for label, ov in (("defaults", {}), ("ripple 10 % at 2 Hz only", {
-                "controller.psi_ripple": 0.1, "controller.psi_ripple_hz": 2.0}),
-                ("recommended", RECOMMENDED)):
+        for label, ov in (
+            ("defaults", {}),
+            (
+                "ripple 10 % at 2 Hz only",
+                {"controller.psi_ripple": 0.1, "controller.psi_ripple_hz": 2.0},
+            ),
+            ("recommended", RECOMMENDED),
+        ):
             r = simulate(load_params(ov), sc[n], sensored=False)
             m = run_metrics(r)
-            wins = "; ".join(f"{k} {v['estimate_mean_rpm']:.1f} / {v['estimate_max_rpm']:.1f}"
-                             for k, v in m["windows"].items())
-            steps = "; ".join(f"{v['dip_rpm']:.0f} / {v['recovery_s']:.3f}"
-                              for v in m["load_steps"].values())
+            wins = "; ".join(
+                f"{k} {v['estimate_mean_rpm']:.1f} / {v['estimate_max_rpm']:.1f}"
+                for k, v in m["windows"].items()
+            )
+            steps = "; ".join(
+                f"{v['dip_rpm']:.0f} / {v['recovery_s']:.3f}" for v in m["load_steps"].values()
+            )
             rr = r["R_r_hat"] / base.motor.R_r
             print(f"| {n} | {label} | {wins} | {steps} | [{rr.min():.2f}, {rr.max():.2f}] |")
 
-    for key, title in (("16b", "law (16b), λ_η = 5e3, ripple 10 % at 2 Hz, note's window"),
-                       ("in_phase", "in-phase law, recommended setting (λ_η = 2e3, 0.25 p.u./s, "
-                                    "ripple 10 % at 2 Hz, |f_e| ≥ 5 Hz)")):
+    for key, title in (
+        ("16b", "law (16b), λ_η = 5e3, ripple 10 % at 2 Hz, note's window"),
+        (
+            "in_phase",
+            "in-phase law, recommended setting (λ_η = 2e3, 0.25 p.u./s, "
+            "ripple 10 % at 2 Hz, |f_e| ≥ 5 Hz)",
+        ),
+    ):
         fig, ax = plt.subplots(2, 1, sharex=True, figsize=(10, 7))
         for n, col in zip(("S5a", "S5b", "S5c", "S5d"), ("C0", "C1", "C2", "C3")):
             for src, ls in ((key, "-"), ("none", ":")):
@@ -182,8 +244,14 @@ def main() -> None:
                 if r is None:
                     continue
                 lab = f"{n}" + (" (defaults: no adaptation, no ripple)" if src == "none" else "")
-                ax[0].plot(r.t, r["R_r_hat"] / base.motor.R_r, ls, color=col, lw=0.9,
-                           label=lab if src != "none" else None)
+                ax[0].plot(
+                    r.t,
+                    r["R_r_hat"] / base.motor.R_r,
+                    ls,
+                    color=col,
+                    lw=0.9,
+                    label=lab if src != "none" else None,
+                )
                 ax[1].plot(r.t, (r["w_m_hat"] - r["w_m"]) * RPM, ls, color=col, lw=0.9, label=lab)
         ax[0].axhline(1.5, color="k", lw=0.5, ls="--")
         ax[0].axhline(0.5, color="k", lw=0.5, ls="--")

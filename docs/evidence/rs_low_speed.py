@@ -82,29 +82,43 @@ def main() -> None:
     sc = {n: load_scenario(n, **kw) for n in ("S5e", "S5f", "S3", "S4")}
 
     print("### 1. G7 with the defaults (sensorless)\n")
-    print("| scenario | no-load 30 rpm: mean / max abs(e) (rpm) | loaded: mean / max abs(e) (rpm) | "
-          "loaded true speed (rpm) | state |")
+    print(
+        "| scenario | no-load 30 rpm: mean / max abs(e) (rpm) | loaded: mean / max abs(e) (rpm) | "
+        "loaded true speed (rpm) | state |"
+    )
     print("|---|---|---|---|---|")
     for n in ("S3", "S5e", "S5f"):
         r = simulate(base, sc[n], sensored=False)
         w = run_metrics(r)["windows"]
         nl, ld = list(w.values())
         e = np.abs(r["w_m_hat"] - r["w_m"]) * RPM
-        state = ("diverged" if e[-1] > 300 else
-                 "outside ±2 % (29 rpm)" if ld["estimate_max_rpm"] > 29.0 else "ok")
-        print(f"| {n} | {nl['estimate_mean_rpm']:.1f} / {nl['estimate_max_rpm']:.1f} | "
-              f"{ld['estimate_mean_rpm']:.1f} / {ld['estimate_max_rpm']:.1f} | {ld['speed_rpm']:.1f} | "
-              f"{state} |")
+        state = (
+            "diverged"
+            if e[-1] > 300
+            else "outside ±2 % (29 rpm)"
+            if ld["estimate_max_rpm"] > 29.0
+            else "ok"
+        )
+        print(
+            f"| {n} | {nl['estimate_mean_rpm']:.1f} / {nl['estimate_max_rpm']:.1f} | "
+            f"{ld['estimate_mean_rpm']:.1f} / {ld['estimate_max_rpm']:.1f} | {ld['speed_rpm']:.1f} | "
+            f"{state} |"
+        )
 
     print("\n### 2. Steady check of z_R: ε_x/φ against ΔR_s (sensored drive, rated load)\n")
-    print("| speed (rpm) | R_s plant / nominal | ΔR_s (Ω) | mean e (rpm) | ε_x | φ | ε_x/φ (Ω) | "
-          "ε_x/φ ÷ ΔR_s |")
+    print(
+        "| speed (rpm) | R_s plant / nominal | ΔR_s (Ω) | mean e (rpm) | ε_x | φ | ε_x/φ (Ω) | "
+        "ε_x/φ ÷ ΔR_s |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     s5f = (Path(__file__).resolve().parents[2] / "config" / "scenarios" / "S5f.yaml").read_text()
     for spd in (30.0, 150.0):
         for k in (0.9, 1.0, 1.1):
-            txt = (s5f.replace("scale: 0.9", f"scale: {k}").replace("30.0]", f"{spd}]")
-                   .replace("name: S5f", f"name: rs_{spd:g}_{k:g}"))
+            txt = (
+                s5f.replace("scale: 0.9", f"scale: {k}")
+                .replace("30.0]", f"{spd}]")
+                .replace("name: S5f", f"name: rs_{spd:g}_{k:g}")
+            )
             s = parse_scenario(txt, **kw, source="<R_s steady check>")
             r, rec, drive = run_recorded(base, s, sensored=True)
             w = r.t > 2.5
@@ -113,12 +127,16 @@ def main() -> None:
             ph = phi_now(drive)
             dR = m.R_s * (k - 1.0)
             ratio = f"{ex / ph / dR:.2f}" if dR != 0.0 else "-"
-            print(f"| {spd:g} | {k:g} | {dR:+.3f} | {e:.1f} | {ex:.2f} | {ph:.0f} | {ex / ph:+.4f} | "
-                  f"{ratio} |")
+            print(
+                f"| {spd:g} | {k:g} | {dR:+.3f} | {e:.1f} | {ex:.2f} | {ph:.0f} | {ex / ph:+.4f} | "
+                f"{ratio} |"
+            )
 
     print("\n### 3. On-line R_s estimate (sensorless)\n")
-    print("| λ_Rs (1/s) | scenario | R̂_s/R_s,nom at end (truth) | loaded: mean / max abs(e) (rpm) | "
-          "max abs(e) after 0.3 s (rpm) | state |")
+    print(
+        "| λ_Rs (1/s) | scenario | R̂_s/R_s,nom at end (truth) | loaded: mean / max abs(e) (rpm) | "
+        "max abs(e) after 0.3 s (rpm) | state |"
+    )
     print("|---|---|---|---|---|---|")
     truth = {"S5e": 1.1, "S5f": 0.9, "S3": 1.0, "S4": 1.0}
     traces = {}
@@ -130,10 +148,17 @@ def main() -> None:
             ld = list(run_metrics(r)["windows"].values())[-1]
             e = np.abs(r["w_m_hat"] - r["w_m"]) * RPM
             emax = float(e[r.t > 0.3].max())
-            state = ("diverged" if e[-1] > 300 else
-                     "outside ±2 % (29 rpm)" if ld["estimate_max_rpm"] > 29.0 else "ok")
-            print(f"| {lam:g} | {n} | {rec[-1, 0]:.3f} ({truth[n]:g}) | {ld['estimate_mean_rpm']:.1f} / "
-                  f"{ld['estimate_max_rpm']:.1f} | {emax:.0f} | {state} |")
+            state = (
+                "diverged"
+                if e[-1] > 300
+                else "outside ±2 % (29 rpm)"
+                if ld["estimate_max_rpm"] > 29.0
+                else "ok"
+            )
+            print(
+                f"| {lam:g} | {n} | {rec[-1, 0]:.3f} ({truth[n]:g}) | {ld['estimate_mean_rpm']:.1f} / "
+                f"{ld['estimate_max_rpm']:.1f} | {emax:.0f} | {state} |"
+            )
 
     fig, ax = plt.subplots(3, 1, sharex=True, figsize=(10, 9))
     for n, col in (("S5e", "C0"), ("S5f", "C1")):

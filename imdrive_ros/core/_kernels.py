@@ -56,9 +56,33 @@ def rk4_machine_py(i, p, w, th, v, T_L, h, n, eta, n_p, a1, c, etaLm, kT, invJ, 
 
 # DSFOC state vector (float64 array) and constant vector, see dsfoc.py for the equations.
 DS_K, DS_TAU_I, DS_X_PSI, DS_X_D, DS_X_Q = range(5)
-(DC_LM_LR, DC_SLS, DC_ETA_LM, DC_NP, DC_PSI_NOM, DC_RAMP, DC_FW, DC_KU, DC_VMAX, DC_MAG,
- DC_KT, DC_KP, DC_TLIM, DC_KPPSI, DC_KIPSI, DC_IMAX, DC_KI, DC_KPC, DC_KIC, DC_RS, DC_ADV,
- DC_TS, DC_FLOOR, DC_RIPPLE, DC_RIPPLE_W) = range(25)
+(
+    DC_LM_LR,
+    DC_SLS,
+    DC_ETA_LM,
+    DC_NP,
+    DC_PSI_NOM,
+    DC_RAMP,
+    DC_FW,
+    DC_KU,
+    DC_VMAX,
+    DC_MAG,
+    DC_KT,
+    DC_KP,
+    DC_TLIM,
+    DC_KPPSI,
+    DC_KIPSI,
+    DC_IMAX,
+    DC_KI,
+    DC_KPC,
+    DC_KIC,
+    DC_RS,
+    DC_ADV,
+    DC_TS,
+    DC_FLOOR,
+    DC_RIPPLE,
+    DC_RIPPLE_W,
+) = range(25)
 
 
 def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
@@ -88,7 +112,7 @@ def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
     psi_ref = c[DC_PSI_NOM] * min(1.0, k / c[DC_RAMP])
     if c[DC_FW] != 0.0 and w_e != 0.0:
         psi_ref = min(psi_ref, c[DC_KU] * c[DC_VMAX] / abs(w_e))
-    if c[DC_RIPPLE] != 0.0 and k >= c[DC_MAG]:   # flux excitation for R_r identification
+    if c[DC_RIPPLE] != 0.0 and k >= c[DC_MAG]:  # flux excitation for R_r identification
         psi_ref *= 1.0 + c[DC_RIPPLE] * math.sin(c[DC_RIPPLE_W] * (k - c[DC_MAG]) * c[DC_TS])
     # 2. speed loop (2-DOF PI)
     magnetising = k < c[DC_MAG]
@@ -148,8 +172,20 @@ def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
     r_im = u_re * sa + u_im * ca
     v_re = v_d * r_re - v_q * r_im
     v_im = v_d * r_im + v_q * r_re
-    return (v_re, v_im, T_ref, i_d_ref, i_q_ref, i_d, i_q, psi_abs, psi_ref, w_e,
-            v_limited, i_limited)
+    return (
+        v_re,
+        v_im,
+        T_ref,
+        i_d_ref,
+        i_q_ref,
+        i_d,
+        i_q,
+        psi_abs,
+        psi_ref,
+        w_e,
+        v_limited,
+        i_limited,
+    )
 
 
 def smo_switch_py(i_re, i_im, ih_re, ih_im, K1, Phi):
@@ -178,7 +214,7 @@ def im_observer_heun_py(i_re, i_im, p_re, p_im, u_re, u_im, q_re, q_im, eta, w, 
     a2 = -a_s * i_im + cc * (r_im - w * p_re) + u_im
     a3 = -r_re - w * p_im + q_re
     a4 = -r_im + w * p_re + q_im
-    j_re = i_re + h * a1                  # Euler prediction
+    j_re = i_re + h * a1  # Euler prediction
     j_im = i_im + h * a2
     s_re = p_re + h * a3
     s_im = p_im + h * a4
@@ -189,8 +225,12 @@ def im_observer_heun_py(i_re, i_im, p_re, p_im, u_re, u_im, q_re, q_im, eta, w, 
     b3 = -r_re - w * s_im + q_re
     b4 = -r_im + w * s_re + q_im
     hh = 0.5 * h
-    return (i_re + hh * (a1 + b1), i_im + hh * (a2 + b2), p_re + hh * (a3 + b3),
-            p_im + hh * (a4 + b4))
+    return (
+        i_re + hh * (a1 + b1),
+        i_im + hh * (a2 + b2),
+        p_re + hh * (a3 + b3),
+        p_im + hh * (a4 + b4),
+    )
 
 
 _NO_JIT = os.environ.get("IMDRIVE_NO_JIT", "") in ("1", "true", "yes")

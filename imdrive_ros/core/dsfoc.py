@@ -98,12 +98,12 @@ class DSFOC:
         const[K.DC_RIPPLE] = c.psi_ripple
         const[K.DC_RIPPLE_W] = 2.0 * math.pi * c.psi_ripple_hz
         self._c = np.array(const)
-        self._st = np.zeros(5)      # k, tau_i, x_psi, x_d, x_q
+        self._st = np.zeros(5)  # k, tau_i, x_psi, x_d, x_q
         self._kernel = kernel or _kernels.dsfoc_step
         # last sample's internal signals (telemetry and tests)
         self.T_ref = 0.0
-        self.i_d_ref = self.i_q_ref = 0.0   # current references in the psi_s frame, A
-        self.i_d = self.i_q = 0.0           # measured current in the psi_s frame, A
+        self.i_d_ref = self.i_q_ref = 0.0  # current references in the psi_s frame, A
+        self.i_d = self.i_q = 0.0  # measured current in the psi_s frame, A
         self.psi_s_abs = 0.0
         self.psi_s_ref = 0.0
         self.w_e = 0.0
@@ -115,27 +115,61 @@ class DSFOC:
         """Speed-PI integrator state, N m."""
         return float(self._st[_kernels.DS_TAU_I])
 
-    def step(self, i_s_ab: complex, w_m_ref: float, w_m: float, psi_r_hat_ab: complex,
-             T_ref: float | None = None) -> complex:
+    def step(
+        self,
+        i_s_ab: complex,
+        w_m_ref: float,
+        w_m: float,
+        psi_r_hat_ab: complex,
+        T_ref: float | None = None,
+    ) -> complex:
         """One control period: measured current of sample k, speed reference and speed
         feedback (measured or estimated, rad/s mechanical), observer rotor flux. Returns
         the stator-voltage reference (alpha-beta). ``T_ref`` bypasses the speed loop
         (torque control, used by tests and by a torque-mode drive)."""
-        if not math.isfinite(i_s_ab.real + i_s_ab.imag + w_m + w_m_ref + psi_r_hat_ab.real
-                             + psi_r_hat_ab.imag):
+        if not math.isfinite(
+            i_s_ab.real + i_s_ab.imag + w_m + w_m_ref + psi_r_hat_ab.real + psi_r_hat_ab.imag
+        ):
             check_finite("controller input i_s_ab", i_s_ab.real, i_s_ab.imag)
             check_finite("controller input w_m (speed feedback)", w_m)
             check_finite("controller input w_m_ref", w_m_ref)
             check_finite("controller input psi_r_hat", psi_r_hat_ab.real, psi_r_hat_ab.imag)
         use_T = T_ref is not None
-        (v_re, v_im, self.T_ref, self.i_d_ref, self.i_q_ref, self.i_d, self.i_q, self.psi_s_abs,
-         self.psi_s_ref, self.w_e, self.v_limited, self.i_limited) = self._kernel(
-            self._st, self._c, i_s_ab.real, i_s_ab.imag, w_m_ref, w_m, psi_r_hat_ab.real,
-            psi_r_hat_ab.imag, T_ref if use_T else 0.0, use_T)
+        (
+            v_re,
+            v_im,
+            self.T_ref,
+            self.i_d_ref,
+            self.i_q_ref,
+            self.i_d,
+            self.i_q,
+            self.psi_s_abs,
+            self.psi_s_ref,
+            self.w_e,
+            self.v_limited,
+            self.i_limited,
+        ) = self._kernel(
+            self._st,
+            self._c,
+            i_s_ab.real,
+            i_s_ab.imag,
+            w_m_ref,
+            w_m,
+            psi_r_hat_ab.real,
+            psi_r_hat_ab.imag,
+            T_ref if use_T else 0.0,
+            use_T,
+        )
         return complex(v_re, v_im)
 
-    def step_abc(self, i_meas_abc: tuple[float, float, float], i_s_ab: complex, w_m_ref: float,
-                 w_m: float, psi_r_hat_ab: complex) -> tuple[float, float, float]:
+    def step_abc(
+        self,
+        i_meas_abc: tuple[float, float, float],
+        i_s_ab: complex,
+        w_m_ref: float,
+        w_m: float,
+        psi_r_hat_ab: complex,
+    ) -> tuple[float, float, float]:
         """:meth:`step` with the phase-voltage command out, dead-time compensation added."""
         va, vb, vc = ab_to_abc(self.step(i_s_ab, w_m_ref, w_m, psi_r_hat_ab))
         if self.dv_dead:

@@ -45,10 +45,10 @@ class Inverter:
     def __init__(self, par: InverterParams, T_s: float, I_max: float | None = None):
         self.par = par
         self.V_dc = par.V_dc
-        self.dv_dead = par.V_dc * par.t_d / T_s   # average pole-voltage error of the dead time
+        self.dv_dead = par.V_dc * par.t_d / T_s  # average pole-voltage error of the dead time
         self.V_on = par.V_on
         self.i_band = par.i_band
-        self.limited = False                       # last period hit the linear-range limit
+        self.limited = False  # last period hit the linear-range limit
         # over-current trip level (inf: no trip) and its latch
         self.I_max = I_max
         self.i_trip = math.inf if I_max is None else par.trip_ratio * I_max
@@ -56,8 +56,9 @@ class Inverter:
         self.tripped = False
         self.trip_message = ""
 
-    def step(self, v_ref_abc: tuple[float, float, float],
-             i_meas_abc: tuple[float, float, float]) -> tuple[float, float, float]:
+    def step(
+        self, v_ref_abc: tuple[float, float, float], i_meas_abc: tuple[float, float, float]
+    ) -> tuple[float, float, float]:
         """Applied (v_a, v_b, v_c) averaged over the period whose command is ``v_ref_abc``."""
         va, vb, vc = v_ref_abc
         ia, ib, ic = i_meas_abc
@@ -97,11 +98,13 @@ class Inverter:
         self.trip_message = (
             f"inverter over-current trip: |i_s| = {i_abs:.3f} A > trip level {self.i_trip:.3f} A "
             f"(inverter.trip_ratio = {self.par.trip_ratio:g} x controller.I_max = "
-            f"{self.I_max:g} A); output voltage zero from then on")
+            f"{self.I_max:g} A); output voltage zero from then on"
+        )
 
 
-def dead_time_compensation(i_meas_abc: tuple[float, float, float], dv: float,
-                           band: float) -> tuple[float, float, float]:
+def dead_time_compensation(
+    i_meas_abc: tuple[float, float, float], dv: float, band: float
+) -> tuple[float, float, float]:
     """Phase-to-neutral voltage that cancels a pole error of -sgn(i)·dv (controller side)."""
     sa, sb, sc = (_sgn(i, band) for i in i_meas_abc)
     m = (sa + sb + sc) / 3.0
@@ -113,8 +116,9 @@ class CurrentSensor:
 
     _BLOCK = 4096
 
-    def __init__(self, noise_std: float = 0.0, offset=(0.0, 0.0, 0.0), quantum: float = 0.0,
-                 seed: int = 1):
+    def __init__(
+        self, noise_std: float = 0.0, offset=(0.0, 0.0, 0.0), quantum: float = 0.0, seed: int = 1
+    ):
         for name, v in (("sensor.noise_std", noise_std), ("sensor.quantum", quantum)):
             if not (v >= 0.0 and np.isfinite(v)):
                 raise ParameterError(f"{name} = {v!r}: must be a finite number >= 0")

@@ -39,11 +39,11 @@ ZERO3 = (0.0, 0.0, 0.0)
 class PlantOutput:
     """What the plant publishes at t_k."""
 
-    i_meas_abc: tuple[float, float, float]   # /motor/phase_currents
-    theta_m: float                            # /motor/joint_state position
-    w_m: float                                # /motor/joint_state velocity
-    T_e: float                                # /motor/joint_state effort
-    psi_r_ab: complex                         # /motor/rotor_flux x, y
+    i_meas_abc: tuple[float, float, float]  # /motor/phase_currents
+    theta_m: float  # /motor/joint_state position
+    w_m: float  # /motor/joint_state velocity
+    T_e: float  # /motor/joint_state effort
+    psi_r_ab: complex  # /motor/rotor_flux x, y
 
 
 class PlantBlock:
@@ -102,8 +102,10 @@ class EstimatorBlock:
         if change is None:
             from .errors import ParameterError
 
-            raise ParameterError(f"estimator.type = {params.estimator.type!r}: gains can change "
-                                 "at run time only for the asmo (restart with a params file)")
+            raise ParameterError(
+                f"estimator.type = {params.estimator.type!r}: gains can change "
+                "at run time only for the asmo (restart with a params file)"
+            )
         change(params)
 
 
@@ -116,11 +118,13 @@ class ControllerBlock:
 
     def __init__(self, params: Params):
         self.dsfoc = DSFOC(params)
-        self.internal = (CurrentModelObserver(params)
-                         if params.controller.flux_source == "internal" else None)
+        self.internal = (
+            CurrentModelObserver(params) if params.controller.flux_source == "internal" else None
+        )
 
-    def step(self, i_meas_abc, w_m_ref: float, w_m_fb: float,
-             psi_r_hat_ab: complex) -> tuple[float, float, float]:
+    def step(
+        self, i_meas_abc, w_m_ref: float, w_m_fb: float, psi_r_hat_ab: complex
+    ) -> tuple[float, float, float]:
         i_ab = abc_to_ab(*i_meas_abc)
         if self.internal is not None:
             psi_r_hat_ab = self.internal.correct(i_ab, w_m_fb).psi_r_ab
@@ -136,8 +140,8 @@ class SampleIO:
     w_m_ref: float
     T_L: float
     estimate: Estimate
-    v_ref_abc: tuple[float, float, float]   # /controller/voltage_command stamped t_k
-    v_abc: tuple[float, float, float]       # /inverter/phase_voltages stamped t_k
+    v_ref_abc: tuple[float, float, float]  # /controller/voltage_command stamped t_k
+    v_abc: tuple[float, float, float]  # /inverter/phase_voltages stamped t_k
 
 
 class Drive:
@@ -153,8 +157,10 @@ class Drive:
         self.estimator = EstimatorBlock(params)
         self.controller = ControllerBlock(params)
         if self.estimator.needs_speed and not sensored:
-            raise ValueError(f"estimator.type = {params.estimator.type!r} needs the measured "
-                             "speed: it cannot run a sensorless drive")
+            raise ValueError(
+                f"estimator.type = {params.estimator.type!r} needs the measured "
+                "speed: it cannot run a sensorless drive"
+            )
         # Voltages stamped t_0: the zero command, and the inverter's answer to it.
         self.v_ref_next = ZERO3
         self.v_next = self.inverter.step(ZERO3, ZERO3)

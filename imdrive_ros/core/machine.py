@@ -36,8 +36,9 @@ def wrap_angle(theta: float) -> float:
 class InductionMachine:
     """The plant: integrates eq. (1)-(4) over one sample period per :meth:`step`."""
 
-    def __init__(self, motor: MotorParams, substeps: int = 1, w_m0: float = 0.0,
-                 theta_m0: float = 0.0):
+    def __init__(
+        self, motor: MotorParams, substeps: int = 1, w_m0: float = 0.0, theta_m0: float = 0.0
+    ):
         if int(substeps) != substeps or substeps < 1:
             raise ParameterError(f"drive.plant_substeps = {substeps!r}: must be an integer >= 1")
         self.substeps = int(substeps)
@@ -92,8 +93,9 @@ class InductionMachine:
         return (self.psi_r_ab - m.L_m * self.i_s_ab) / m.L_r
 
     # ------------------------------------------------------------------ dynamics
-    def rhs(self, i_s: complex, psi_r: complex, w_m: float, v_s_ab: complex,
-            T_L: float) -> tuple[complex, complex, float]:
+    def rhs(
+        self, i_s: complex, psi_r: complex, w_m: float, v_s_ab: complex, T_L: float
+    ) -> tuple[complex, complex, float]:
         """Right-hand side of eq. (1), (2), (4)."""
         k = complex(self._eta, -self._np * w_m) * psi_r
         di = -self._a1 * i_s + self._c * k + self._b * v_s_ab
@@ -111,13 +113,29 @@ class InductionMachine:
         if not math.isfinite(v_s_ab.real + v_s_ab.imag + T_L):
             check_finite("plant input v_s_ab", v_s_ab.real, v_s_ab.imag)
             check_finite("plant input T_L", T_L)
-        i, p, w, th = kernel(self.i_s_ab, self.psi_r_ab, self.w_m, self.theta_m, v_s_ab,
-                             T_L, T_s / self.substeps, self.substeps, self._eta,
-                             float(self._np), self._a1, self._c, self._etaLm, self._kT,
-                             self._invJ, self._B, self._b)
+        i, p, w, th = kernel(
+            self.i_s_ab,
+            self.psi_r_ab,
+            self.w_m,
+            self.theta_m,
+            v_s_ab,
+            T_L,
+            T_s / self.substeps,
+            self.substeps,
+            self._eta,
+            float(self._np),
+            self._a1,
+            self._c,
+            self._etaLm,
+            self._kT,
+            self._invJ,
+            self._B,
+            self._b,
+        )
         if not (abs(i) < 1e6 and abs(p) < 1e6 and abs(w) < 1e6):
             raise FloatingPointError(
                 f"plant state diverged (|i_s| = {abs(i):.3g} A, |psi_r| = {abs(p):.3g} Wb, "
-                f"w_m = {w:.3g} rad/s): check parameters and T_s")
+                f"w_m = {w:.3g} rad/s): check parameters and T_s"
+            )
         self.i_s_ab, self.psi_r_ab, self.w_m = i, p, w
         self.theta_m = wrap_angle(th)

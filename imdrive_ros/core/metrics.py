@@ -24,12 +24,22 @@ def window_stats(t: np.ndarray, err: np.ndarray, t0: float, t1: float) -> dict[s
     e = err[window_mask(t, t0, t1)]
     if e.size == 0:
         return {"mean": math.nan, "max_abs": math.nan, "rms": math.nan, "n": 0}
-    return {"mean": float(e.mean()), "max_abs": float(np.abs(e).max()),
-            "rms": float(np.sqrt(np.mean(e * e))), "n": int(e.size)}
+    return {
+        "mean": float(e.mean()),
+        "max_abs": float(np.abs(e).max()),
+        "rms": float(np.sqrt(np.mean(e * e))),
+        "n": int(e.size),
+    }
 
 
-def load_step_response(t: np.ndarray, w_m: np.ndarray, w_m_ref: np.ndarray, t_step: float,
-                       band: float, t_end: float | None = None) -> dict[str, float]:
+def load_step_response(
+    t: np.ndarray,
+    w_m: np.ndarray,
+    w_m_ref: np.ndarray,
+    t_step: float,
+    band: float,
+    t_end: float | None = None,
+) -> dict[str, float]:
     """Dip (rad/s, >= 0) and recovery time (s) after the load step at ``t_step``.
 
     ``band`` is the ±tolerance (rad/s) the speed must stay within; the analysis ends at

@@ -75,8 +75,13 @@ SPECS: dict[str, Spec] = {
     "inverter.t_d": _nonneg("dead time, s (voltage error V_dc*t_d/T_s per pole)", hi=1e-5),
     "inverter.V_on": _nonneg("device on-state drop, V", hi=10.0),
     "inverter.i_band": _pos("current band around zero where the dead-time sign is linear, A"),
-    "inverter.trip_ratio": Spec(float, "over-current trip level as a multiple of controller.I_max",
-                                lo=1.0, lo_open=True, hi=10.0),
+    "inverter.trip_ratio": Spec(
+        float,
+        "over-current trip level as a multiple of controller.I_max",
+        lo=1.0,
+        lo_open=True,
+        hi=10.0,
+    ),
     # DSFOC controller (§2).
     "controller.psi_s_nom": _pos("stator-flux reference, Wb peak"),
     "controller.I_max": _pos("current-reference limit, A peak"),
@@ -85,79 +90,120 @@ SPECS: dict[str, Spec] = {
     "controller.alpha_psi": _pos("flux-loop bandwidth, rad/s"),
     "controller.alpha_c": _pos("current-loop bandwidth, rad/s"),
     "controller.T_max_pu": _pos("torque-reference limit, multiple of motor.T_rated"),
-    "controller.pullout_margin": Spec(float, "fraction of the pull-out torque allowed", lo=0.1, hi=1.0),
+    "controller.pullout_margin": Spec(
+        float, "fraction of the pull-out torque allowed", lo=0.1, hi=1.0
+    ),
     "controller.psi_ramp": _nonneg("stator-flux reference ramp time at start-up, s"),
     "controller.t_magnetise": _nonneg("torque held at zero from the start for this time, s"),
-    "controller.delay": Spec(int, "computation delay in samples (1 = DSP-like default, 0 = ideal)",
-                             lo=0, hi=1),
-    "controller.angle_advance": _nonneg("rotation of the voltage by angle_advance*T_s*w_e "
-                                        "(1.5 compensates delay + ZOH)", hi=3.0),
-    "controller.dead_time_comp": Spec(bool, "add the dead-time voltage (by measured current sign) "
-                                      "to the command"),
+    "controller.delay": Spec(
+        int, "computation delay in samples (1 = DSP-like default, 0 = ideal)", lo=0, hi=1
+    ),
+    "controller.angle_advance": _nonneg(
+        "rotation of the voltage by angle_advance*T_s*w_e (1.5 compensates delay + ZOH)", hi=3.0
+    ),
+    "controller.dead_time_comp": Spec(
+        bool, "add the dead-time voltage (by measured current sign) to the command"
+    ),
     "controller.field_weakening": Spec(bool, "psi_s_ref = min(psi_s_nom, k_u*V_max/|w_e|)"),
     "controller.k_u": Spec(float, "field-weakening voltage margin", lo=0.5, hi=1.0),
-    "controller.psi_ripple": Spec(float, "flux-reference ripple amplitude, fraction of psi_s_ref "
-                                  "(R_r identification; 0 = off)", lo=0.0, hi=0.3),
+    "controller.psi_ripple": Spec(
+        float,
+        "flux-reference ripple amplitude, fraction of psi_s_ref (R_r identification; 0 = off)",
+        lo=0.0,
+        hi=0.3,
+    ),
     "controller.psi_ripple_hz": _pos("flux-reference ripple frequency, Hz"),
-    "controller.flux_source": Spec(str, "orientation flux: the estimator's psi_r_hat or the "
-                                   "controller's own current model on its speed feedback",
-                                   choices=("estimator", "internal")),
+    "controller.flux_source": Spec(
+        str,
+        "orientation flux: the estimator's psi_r_hat or the "
+        "controller's own current model on its speed feedback",
+        choices=("estimator", "internal"),
+    ),
     # Estimator selection and common settings.
-    "estimator.type": Spec(str, "estimator run beside / for the controller",
-                           choices=("asmo", "current_model", "mras", "luenberger", "ekf", "smo")),
-    "estimator.voltage_source": Spec(str, "voltage fed to the estimator",
-                                     choices=("command", "applied")),
-    "estimator.psi_gate": Spec(float, "adaptation gate, fraction of the nominal rotor flux",
-                               lo=0.05, hi=0.95),
-    "estimator.gate_hysteresis": Spec(float, "gate hysteresis, fraction of the gate level",
-                                      lo=0.0, hi=0.5),
+    "estimator.type": Spec(
+        str,
+        "estimator run beside / for the controller",
+        choices=("asmo", "current_model", "mras", "luenberger", "ekf", "smo"),
+    ),
+    "estimator.voltage_source": Spec(
+        str, "voltage fed to the estimator", choices=("command", "applied")
+    ),
+    "estimator.psi_gate": Spec(
+        float, "adaptation gate, fraction of the nominal rotor flux", lo=0.05, hi=0.95
+    ),
+    "estimator.gate_hysteresis": Spec(
+        float, "gate hysteresis, fraction of the gate level", lo=0.0, hi=0.5
+    ),
     "estimator.gate_hold": _nonneg("time the flux must stay above the gate before it opens, s"),
     # ASMO (design note §3, defaults §3.7)
     "estimator.K1": _pos("current-SMO switching gain K1, A/s (condition 1: >~3e3)"),
     "estimator.Phi": _pos("boundary layer Phi, A (condition 2: 0 < K1/Phi*T_s < 1)"),
-    "estimator.flux_gain": Spec(str, "rotor-flux SMO gain: scheduled = eq. (13), unity = g = 1, "
-                                "hybrid = g = 1 at low-frequency motoring blended smoothly "
-                                "into (13) elsewhere (docs/asmo_gain_choice.md)",
-                                choices=("scheduled", "unity", "hybrid")),
+    "estimator.flux_gain": Spec(
+        str,
+        "rotor-flux SMO gain: scheduled = eq. (13), unity = g = 1, "
+        "hybrid = g = 1 at low-frequency motoring blended smoothly "
+        "into (13) elsewhere (docs/asmo_gain_choice.md)",
+        choices=("scheduled", "unity", "hybrid"),
+    ),
     "estimator.lambda0_ratio": _pos("flux-error pole of eq. (13), lambda0 = ratio * eta_nom"),
-    "estimator.alpha_w": _pos("speed-law bandwidth alpha_w, rad/s: K_pw = alpha_w/c, "
-                              "K_iw = lambda0*K_pw"),
+    "estimator.alpha_w": _pos(
+        "speed-law bandwidth alpha_w, rad/s: K_pw = alpha_w/c, K_iw = lambda0*K_pw"
+    ),
     "estimator.w_n": _pos("projection-gain floor w_n, rad/s (electrical)"),
     "estimator.tau_z": _pos("low-pass of z on the adaptation path, s"),
     "estimator.K_ix": _nonneg("cross-channel gain K_ix (0 = no cross channel)"),
     "estimator.w_fade": _pos("cross-channel fade frequency, rad/s (electrical)"),
     "estimator.tau_leak": _pos("cross-channel leak time constant, s"),
-    "estimator.mech_ff": Spec(bool, "mechanical feed-forward p(T_e - tau_L - B w_m)/J in the "
-                              "speed law"),
+    "estimator.mech_ff": Spec(
+        bool, "mechanical feed-forward p(T_e - tau_L - B w_m)/J in the speed law"
+    ),
     "estimator.k_tau": _nonneg("load-torque estimate gain on eps_w"),
     "estimator.k_taux": _nonneg("load-torque estimate gain on eps_x"),
-    "estimator.psi_min": Spec(float, "flux floor of the speed law, fraction of the nominal rotor "
-                              "flux", lo=0.05, hi=1.0),
+    "estimator.psi_min": Spec(
+        float, "flux floor of the speed law, fraction of the nominal rotor flux", lo=0.05, hi=1.0
+    ),
     "estimator.lambda_eta": _nonneg("rotor-resistance adaptation gain of (16b), 0 = off"),
-    "estimator.eta_min": Spec(float, "lower clamp of eta_hat, fraction of nominal", lo=0.05, hi=1.0),
-    "estimator.eta_max": Spec(float, "upper clamp of eta_hat, fraction of nominal", lo=1.0, hi=20.0),
+    "estimator.eta_min": Spec(
+        float, "lower clamp of eta_hat, fraction of nominal", lo=0.05, hi=1.0
+    ),
+    "estimator.eta_max": Spec(
+        float, "upper clamp of eta_hat, fraction of nominal", lo=1.0, hi=20.0
+    ),
     # load-torque schedule and identification window (docs/asmo_adaptation.md)
-    "estimator.k_tau_hi": _nonneg("load-torque gain on eps_w where the speed is observable: "
-                                  "k_tau + max(k_tau_hi - k_tau, 0)*f(|w_e_hat|) (0 = k_tau "
-                                  "everywhere)"),
-    "estimator.k_taup": _nonneg("proportional load-torque term k_taup*f(|w_e_hat|)*eps_w in the "
-                                "mechanical feed-forward (0 = off)"),
-    "estimator.w_tau_lo": _pos("schedule f of k_tau_hi/k_taup: 0 below this |w_e_hat|, rad/s "
-                               "(electrical)"),
-    "estimator.w_tau_hi": _pos("schedule f of k_tau_hi/k_taup: 1 above this |w_e_hat|, rad/s "
-                               "(electrical; > w_tau_lo)"),
-    "estimator.eta_w_min": _nonneg("R_r identification window: adapt eta_hat only while "
-                                   "|w_e_hat| >= eta_w_min, rad/s (0 = always)"),
-    "estimator.eta_T_min": _nonneg("R_r identification window: adapt eta_hat only while "
-                                   "|T_e_hat| >= eta_T_min*motor.T_rated (0 = always)"),
+    "estimator.k_tau_hi": _nonneg(
+        "load-torque gain on eps_w where the speed is observable: "
+        "k_tau + max(k_tau_hi - k_tau, 0)*f(|w_e_hat|) (0 = k_tau "
+        "everywhere)"
+    ),
+    "estimator.k_taup": _nonneg(
+        "proportional load-torque term k_taup*f(|w_e_hat|)*eps_w in the "
+        "mechanical feed-forward (0 = off)"
+    ),
+    "estimator.w_tau_lo": _pos(
+        "schedule f of k_tau_hi/k_taup: 0 below this |w_e_hat|, rad/s (electrical)"
+    ),
+    "estimator.w_tau_hi": _pos(
+        "schedule f of k_tau_hi/k_taup: 1 above this |w_e_hat|, rad/s (electrical; > w_tau_lo)"
+    ),
+    "estimator.eta_w_min": _nonneg(
+        "R_r identification window: adapt eta_hat only while "
+        "|w_e_hat| >= eta_w_min, rad/s (0 = always)"
+    ),
+    "estimator.eta_T_min": _nonneg(
+        "R_r identification window: adapt eta_hat only while "
+        "|T_e_hat| >= eta_T_min*motor.T_rated (0 = always)"
+    ),
     # baselines of design note §4 (estimator.type mras | luenberger | ekf | smo)
     "estimator.mras_w_c": _pos("MRAS: corner of the low-pass integrator and high-pass, rad/s"),
     "estimator.mras_alpha_w": _pos("MRAS: speed-law bandwidth K_p = alpha_w, 1/s (K_i = eta*K_p)"),
-    "estimator.luen_k": Spec(float, "Luenberger: observer poles at k times the motor poles",
-                             lo=1.0, hi=1.85),
-    "estimator.luen_w_lambda": _nonneg("Luenberger: regeneration gain modification, rotation "
-                                       "angle atan(sat(w_r_hat, w_lambda)/eta), rad/s "
-                                       "(electrical; 0 = plain Kubota gains)"),
+    "estimator.luen_k": Spec(
+        float, "Luenberger: observer poles at k times the motor poles", lo=1.0, hi=1.85
+    ),
+    "estimator.luen_w_lambda": _nonneg(
+        "Luenberger: regeneration gain modification, rotation "
+        "angle atan(sat(w_r_hat, w_lambda)/eta), rad/s "
+        "(electrical; 0 = plain Kubota gains)"
+    ),
     "estimator.luen_K_p": _nonneg("Luenberger: speed-law proportional gain, rad/s per A"),
     "estimator.luen_K_i": _nonneg("Luenberger: speed-law integral gain, rad/s^2 per A"),
     "estimator.ekf_R": _pos("EKF: current-measurement variance, A^2"),
@@ -167,17 +213,27 @@ SPECS: dict[str, Spec] = {
     "estimator.smo_g": _pos("textbook SMO: fixed real flux gain g (K2 = (g - 1) K1/c)"),
     "estimator.smo_K_p": _nonneg("textbook SMO: cross-product law proportional gain"),
     "estimator.smo_K_i": _nonneg("textbook SMO: cross-product law integral gain, 1/s"),
-    "estimator.eta_law": Spec(str, "R_r law regressor: 16b = Im{conj(z_f)(L_m i_s - psi_hat)}; "
-                              "in_phase = only the part of (L_m i_s - psi_hat) along psi_hat "
-                              "(needs the flux ripple)", choices=("16b", "in_phase")),
-    "estimator.eta_eps_max": _nonneg("R_r identification window: adapt eta_hat only while "
-                                     "|eps_w| <= eta_eps_max, i.e. no speed-estimate transient "
-                                     "(0 = always)"),
-    "estimator.eta_rate_max": _nonneg("slew limit of eta_hat in the R_r law, fraction of the "
-                                      "nominal eta per second (0 = no limit)"),
-    "estimator.lambda_Rs": _nonneg("on-line R_s estimate from the cross product eps_x, "
-                                   "convergence rate 1/s (0 = off; R_s_hat kept within "
-                                   "0.5-1.5 motor.R_s)"),
+    "estimator.eta_law": Spec(
+        str,
+        "R_r law regressor: 16b = Im{conj(z_f)(L_m i_s - psi_hat)}; "
+        "in_phase = only the part of (L_m i_s - psi_hat) along psi_hat "
+        "(needs the flux ripple)",
+        choices=("16b", "in_phase"),
+    ),
+    "estimator.eta_eps_max": _nonneg(
+        "R_r identification window: adapt eta_hat only while "
+        "|eps_w| <= eta_eps_max, i.e. no speed-estimate transient "
+        "(0 = always)"
+    ),
+    "estimator.eta_rate_max": _nonneg(
+        "slew limit of eta_hat in the R_r law, fraction of the "
+        "nominal eta per second (0 = no limit)"
+    ),
+    "estimator.lambda_Rs": _nonneg(
+        "on-line R_s estimate from the cross product eps_x, "
+        "convergence rate 1/s (0 = off; R_s_hat kept within "
+        "0.5-1.5 motor.R_s)"
+    ),
     "estimator.Rs_w_max": _pos("R_s estimate only while |w_e_hat| <= Rs_w_max, rad/s (electrical)"),
 }
 
@@ -230,8 +286,10 @@ def check_value(name: str, value: Any) -> Any:
     spec = SPECS.get(name)
     if spec is None:
         known = sorted(k for k in SPECS if k.split(".")[0] == name.split(".")[0])
-        raise ParameterError(f"{name} = {value!r}: unknown parameter (known in this group: "
-                             f"{', '.join(known) or ', '.join(sorted(SPECS))})")
+        raise ParameterError(
+            f"{name} = {value!r}: unknown parameter (known in this group: "
+            f"{', '.join(known) or ', '.join(sorted(SPECS))})"
+        )
     rule = spec.rule()
     if spec.kind is bool:
         if not isinstance(value, bool):
@@ -325,7 +383,6 @@ class DriveParams(_Group):
     T_s: float
     plant_substeps: int
 
-
     @property
     def T_s_ns(self) -> int:
         """Sample period in integer nanoseconds; stamps are k·T_s_ns (interfaces.md)."""
@@ -340,7 +397,6 @@ class InverterParams(_Group):
     V_on: float
     i_band: float
     trip_ratio: float
-
 
     @property
     def V_max(self) -> float:
@@ -369,7 +425,6 @@ class ControllerParams(_Group):
     psi_ripple: float
     psi_ripple_hz: float
     flux_source: str
-
 
 
 @dataclass(frozen=True)
@@ -423,9 +478,13 @@ class EstimatorParams(_Group):
     Rs_w_max: float
 
 
-
-_GROUPS = {"motor": MotorParams, "drive": DriveParams, "inverter": InverterParams,
-           "controller": ControllerParams, "estimator": EstimatorParams}
+_GROUPS = {
+    "motor": MotorParams,
+    "drive": DriveParams,
+    "inverter": InverterParams,
+    "controller": ControllerParams,
+    "estimator": EstimatorParams,
+}
 
 
 @dataclass(frozen=True)
@@ -445,7 +504,8 @@ class Params:
             raise ParameterError(
                 f"estimator.K1 = {e.K1!r}, estimator.Phi = {e.Phi!r}: break gain condition 2 "
                 f"of the design note (0 < K1/Phi*T_s < 1; here {e.K1 / e.Phi * T_s:.3g} with "
-                f"drive.T_s = {T_s!r})")
+                f"drive.T_s = {T_s!r})"
+            )
 
     @classmethod
     def from_flat(cls, flat: Mapping[str, Any]) -> "Params":

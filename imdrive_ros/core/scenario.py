@@ -21,6 +21,7 @@ A scenario file ``config/scenarios/<ID>.yaml`` holds one mapping ``scenario:`` w
 Samples are k = 0..N-1 at t_k = k*round(T_s*1e9) ns, t_end included; every comparison of a
 sample time with a breakpoint is done in integer nanoseconds, so breakpoints are exact.
 """
+
 from __future__ import annotations
 
 import math
@@ -37,14 +38,25 @@ from imdrive_ros.core.errors import ParameterError
 PLANT_PARAMS = ("R_s", "R_r", "L_s", "L_r", "L_m", "J", "B")
 SPEED_UNITS = ("rpm", "rad/s", "pu")
 TORQUE_UNITS = ("N*m", "pu")
-_KEYS = ("name", "description", "t_end", "units", "speed_reference", "load_torque",
-         "plant_events", "sensor", "windows", "load_steps")
+_KEYS = (
+    "name",
+    "description",
+    "t_end",
+    "units",
+    "speed_reference",
+    "load_torque",
+    "plant_events",
+    "sensor",
+    "windows",
+    "load_steps",
+)
 _RPM = 2.0 * math.pi / 60.0
 
 
 @dataclass(frozen=True)
 class PlantEvent:
     """From ``t`` the plant's ``param`` moves to nominal*``scale`` linearly over ``ramp`` s."""
+
     t: float
     param: str
     scale: float
@@ -54,6 +66,7 @@ class PlantEvent:
 @dataclass(frozen=True)
 class SensorSpec:
     """Phase-current sensor errors (A): Gaussian noise, per-phase offset, quantisation step."""
+
     noise_std: float
     offset: tuple[float, float, float]
     quantum: float
@@ -63,6 +76,7 @@ class SensorSpec:
 @dataclass(frozen=True)
 class Window:
     """A named steady window [t0, t1] (s) over which the metrics average."""
+
     name: str
     t0: float
     t1: float
@@ -96,6 +110,7 @@ def _eval_pwl(bp_ns: np.ndarray, bp_v: np.ndarray, t_ns: np.ndarray) -> np.ndarr
 @dataclass(frozen=True)
 class Scenario:
     """A validated scenario in SI units (rad/s mechanical, N*m, s). See the module docstring."""
+
     name: str
     description: str
     t_end: float
@@ -159,11 +174,15 @@ class Scenario:
             ns = np.array([b[0] for b in bp], dtype=np.int64)
             now = float(_eval_pwl(ns, np.array([b[1] for b in bp]), np.array([t0]))[0])
             bp = [b for b in bp if b[0] < t0] + [(t0, now), (t0 + _ns(e.ramp), e.scale)]
-        return _eval_pwl(np.array([b[0] for b in bp], dtype=np.int64),
-                         np.array([b[1] for b in bp], dtype=np.float64), self.sample_times_ns(T_s))
+        return _eval_pwl(
+            np.array([b[0] for b in bp], dtype=np.int64),
+            np.array([b[1] for b in bp], dtype=np.float64),
+            self.sample_times_ns(T_s),
+        )
 
 
 # ---------------------------------------------------------------- parsing and validation
+
 
 def _num(field: str, v) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
@@ -185,8 +204,9 @@ def _mapping(field: str, v, known: tuple[str, ...]) -> dict:
         raise ParameterError(f"{field} = {v!r}: must be a mapping with keys {', '.join(known)}")
     bad = [k for k in v if k not in known]
     if bad:
-        raise ParameterError(f"{field}.{bad[0]} = {v[bad[0]]!r}: unknown key; known keys: "
-                             f"{', '.join(known)}")
+        raise ParameterError(
+            f"{field}.{bad[0]} = {v[bad[0]]!r}: unknown key; known keys: {', '.join(known)}"
+        )
     return v
 
 
@@ -225,8 +245,9 @@ def _in_range(field: str, t: float, t_end: float) -> float:
     return t
 
 
-def parse_scenario(text: str, *, n_rated_rpm: float, T_rated: float,
-                   source: str = "<string>") -> Scenario:
+def parse_scenario(
+    text: str, *, n_rated_rpm: float, T_rated: float, source: str = "<string>"
+) -> Scenario:
     """Parse and validate scenario YAML text; values are converted to SI."""
     for f, v in (("motor.n_rated", n_rated_rpm), ("motor.T_rated", T_rated)):
         if _num(f, v) <= 0:
@@ -237,7 +258,9 @@ def parse_scenario(text: str, *, n_rated_rpm: float, T_rated: float,
         raise ParameterError(f"scenario file = {source}: not valid YAML: {exc}") from None
     doc = _mapping(f"top level of {source}", doc, ("scenario",))
     if "scenario" not in doc:
-        raise ParameterError(f"scenario = (missing) in {source}: the file needs a 'scenario:' mapping")
+        raise ParameterError(
+            f"scenario = (missing) in {source}: the file needs a 'scenario:' mapping"
+        )
     s = _mapping("scenario", doc["scenario"], _KEYS)
     for k in ("t_end", "speed_reference"):
         if k not in s:
@@ -256,9 +279,13 @@ def parse_scenario(text: str, *, n_rated_rpm: float, T_rated: float,
     units = _mapping("scenario.units", s.get("units", {}), ("speed", "torque"))
     su, tu = units.get("speed", "rpm"), units.get("torque", "N*m")
     if su not in SPEED_UNITS:
-        raise ParameterError(f"scenario.units.speed = {su!r}: must be one of {', '.join(SPEED_UNITS)}")
+        raise ParameterError(
+            f"scenario.units.speed = {su!r}: must be one of {', '.join(SPEED_UNITS)}"
+        )
     if tu not in TORQUE_UNITS:
-        raise ParameterError(f"scenario.units.torque = {tu!r}: must be one of {', '.join(TORQUE_UNITS)}")
+        raise ParameterError(
+            f"scenario.units.torque = {tu!r}: must be one of {', '.join(TORQUE_UNITS)}"
+        )
     w_scale = {"rpm": _RPM, "rad/s": 1.0, "pu": n_rated_rpm * _RPM}[su]
     t_scale = T_rated if tu == "pu" else 1.0
     speed = _breakpoints("scenario.speed_reference", s["speed_reference"], w_scale)
@@ -272,7 +299,9 @@ def parse_scenario(text: str, *, n_rated_rpm: float, T_rated: float,
             if k not in e:
                 raise ParameterError(f"{f}.{k} = (missing): required key")
         if e["param"] not in PLANT_PARAMS:
-            raise ParameterError(f"{f}.param = {e['param']!r}: must be one of {', '.join(PLANT_PARAMS)}")
+            raise ParameterError(
+                f"{f}.param = {e['param']!r}: must be one of {', '.join(PLANT_PARAMS)}"
+            )
         t = _in_range(f"{f}.t", _num(f"{f}.t", e["t"]), t_end)
         sc, rp = _num(f"{f}.scale", e["scale"]), _num(f"{f}.ramp", e.get("ramp", 0.0))
         if sc <= 0:
@@ -281,7 +310,9 @@ def parse_scenario(text: str, *, n_rated_rpm: float, T_rated: float,
             raise ParameterError(f"{f}.ramp = {rp!r}: must be >= 0")
         events.append(PlantEvent(t, e["param"], sc, rp))
 
-    sr = _mapping("scenario.sensor", s.get("sensor", {}), ("noise_std", "offset", "quantum", "seed"))
+    sr = _mapping(
+        "scenario.sensor", s.get("sensor", {}), ("noise_std", "offset", "quantum", "seed")
+    )
     noise = _num("scenario.sensor.noise_std", sr.get("noise_std", 0.0))
     quantum = _num("scenario.sensor.quantum", sr.get("quantum", 0.0))
     for k, v in (("noise_std", noise), ("quantum", quantum)):
@@ -312,17 +343,34 @@ def parse_scenario(text: str, *, n_rated_rpm: float, T_rated: float,
         windows.append(Window(w["name"], t0, t1))
 
     if "load_steps" in s:
-        steps = tuple(_in_range(f"scenario.load_steps[{i}]", _num(f"scenario.load_steps[{i}]", t), t_end)
-                      for i, t in enumerate(_list("scenario.load_steps", s["load_steps"])))
+        steps = tuple(
+            _in_range(f"scenario.load_steps[{i}]", _num(f"scenario.load_steps[{i}]", t), t_end)
+            for i, t in enumerate(_list("scenario.load_steps", s["load_steps"]))
+        )
     else:
-        steps = tuple(b[0] for a, b in zip(load, load[1:])
-                      if _ns(a[0]) == _ns(b[0]) and abs(b[1]) > abs(a[1]) and b[0] <= t_end)
+        steps = tuple(
+            b[0]
+            for a, b in zip(load, load[1:])
+            if _ns(a[0]) == _ns(b[0]) and abs(b[1]) > abs(a[1]) and b[0] <= t_end
+        )
 
-    return Scenario(name, desc, t_end, speed, load, tuple(events),
-                    SensorSpec(noise, off, quantum, seed), tuple(windows), steps, text, source)
+    return Scenario(
+        name,
+        desc,
+        t_end,
+        speed,
+        load,
+        tuple(events),
+        SensorSpec(noise, off, quantum, seed),
+        tuple(windows),
+        steps,
+        text,
+        source,
+    )
 
 
 # ---------------------------------------------------------------- files
+
 
 def default_config_dir() -> Path:
     """$IMDRIVE_CONFIG_DIR, else the repository's config/, else an installed share dir.
@@ -341,8 +389,9 @@ def default_config_dir() -> Path:
     for p in tried:
         if (p / "seed_motor.yaml").is_file():
             return p
-    raise ParameterError(f"config_dir = (not found; tried {', '.join(map(str, tried))}): "
-                         "set IMDRIVE_CONFIG_DIR")
+    raise ParameterError(
+        f"config_dir = (not found; tried {', '.join(map(str, tried))}): set IMDRIVE_CONFIG_DIR"
+    )
 
 
 def list_scenarios(config_dir=None) -> list[str]:
@@ -355,17 +404,26 @@ def load_scenario(name_or_path, *, n_rated_rpm: float, T_rated: float, config_di
     """Load a scenario by id ("S1", "s5a": case-insensitive) or by file path."""
     s = str(name_or_path)
     p = Path(s)
-    if not (isinstance(name_or_path, Path) or p.suffix in (".yaml", ".yml") or os.sep in s
-            or "/" in s or p.is_file()):
+    if not (
+        isinstance(name_or_path, Path)
+        or p.suffix in (".yaml", ".yml")
+        or os.sep in s
+        or "/" in s
+        or p.is_file()
+    ):
         cdir = Path(config_dir if config_dir is not None else default_config_dir())
         ids = list_scenarios(cdir)
         match = [i for i in ids if i.lower() == s.lower()]
         if not match:
-            raise ParameterError(f"scenario = {s!r}: unknown id; available in {cdir / 'scenarios'}: "
-                                 f"{', '.join(ids) or '(none)'}")
+            raise ParameterError(
+                f"scenario = {s!r}: unknown id; available in {cdir / 'scenarios'}: "
+                f"{', '.join(ids) or '(none)'}"
+            )
         p = cdir / "scenarios" / f"{match[0]}.yaml"
     try:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
-        raise ParameterError(f"scenario file = {str(p)!r}: cannot be read ({exc.strerror})") from None
+        raise ParameterError(
+            f"scenario file = {str(p)!r}: cannot be read ({exc.strerror})"
+        ) from None
     return parse_scenario(text, n_rated_rpm=n_rated_rpm, T_rated=T_rated, source=str(p))

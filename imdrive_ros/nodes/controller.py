@@ -25,21 +25,27 @@ class ControllerNode(DriveNode):
 
     def __init__(self, name=None, **kw):
         super().__init__(name, **kw)
-        mode = self.node_param("mode", "sensorless", "speed feedback: sensorless = "
-                               "/estimator/joint_state, sensored = /motor/joint_state",
-                               choices=("sensorless", "sensored"))
+        mode = self.node_param(
+            "mode",
+            "sensorless",
+            "speed feedback: sensorless = /estimator/joint_state, sensored = /motor/joint_state",
+            choices=("sensorless", "sensored"),
+        )
         p = self.params
         if mode == "sensorless" and p.estimator.type == CurrentModelObserver.name:
-            raise ParameterError(f"estimator.type = {p.estimator.type!r}: needs the measured "
-                                 "speed, it cannot run a sensorless drive (mode:=sensored)")
+            raise ParameterError(
+                f"estimator.type = {p.estimator.type!r}: needs the measured "
+                "speed, it cannot run a sensorless drive (mode:=sensored)"
+            )
         self.delay = p.controller.delay
         self.block = ControllerBlock(p)
-        ControllerBlock(p).step(ZERO3, 0.0, 0.0, 0j)   # load the compiled kernel now
+        ControllerBlock(p).step(ZERO3, 0.0, 0.0, 0j)  # load the compiled kernel now
         lim = self.limits
         self.input(T.PHASE_CURRENTS, "xyz", lim.current)
         self.input(T.SPEED_REFERENCE, "velocity", lim.speed)
-        self.input(T.MOTOR_JOINT_STATE if mode == "sensored" else T.EST_JOINT_STATE,
-                   "velocity", lim.speed)
+        self.input(
+            T.MOTOR_JOINT_STATE if mode == "sensored" else T.EST_JOINT_STATE, "velocity", lim.speed
+        )
         if p.controller.flux_source == "estimator":
             self.input(T.EST_ROTOR_FLUX, "xy", lim.flux)
         self.pub_v = self.output(T.VOLTAGE_COMMAND)
@@ -55,8 +61,10 @@ class ControllerNode(DriveNode):
     def step(self, k, i_abc, w_ref, w_fb, psi_r=(0.0, 0.0)) -> None:
         bad = [p.topic for p in self.ports if p.held_run >= self.max_invalid]
         if bad and not self.safe:
-            self.get_logger().error(f"sample {k}: {', '.join(bad)} invalid for "
-                                    f"{self.max_invalid} samples: zero voltage (safe state)")
+            self.get_logger().error(
+                f"sample {k}: {', '.join(bad)} invalid for "
+                f"{self.max_invalid} samples: zero voltage (safe state)"
+            )
         elif self.safe and not bad:
             self.get_logger().warning(f"sample {k}: inputs valid again, leaving the safe state")
         self.safe = bool(bad)

@@ -38,8 +38,11 @@ from .lockstep import DriveNode, node_main
 
 # estimator gains that may change while running (structure, i.e. the type and which voltage
 # topic is subscribed, may not)
-RUNTIME_GAINS = frozenset(n for n in SPECS if n.startswith("estimator.")
-                          and n not in ("estimator.type", "estimator.voltage_source"))
+RUNTIME_GAINS = frozenset(
+    n
+    for n in SPECS
+    if n.startswith("estimator.") and n not in ("estimator.type", "estimator.voltage_source")
+)
 
 
 class EstimatorNode(DriveNode):
@@ -49,30 +52,43 @@ class EstimatorNode(DriveNode):
         super().__init__(name, **kw)
         p = self.params
         self.block = EstimatorBlock(p)
-        warm = EstimatorBlock(p)                   # load compiled kernels and the typestore now
+        warm = EstimatorBlock(p)  # load compiled kernels and the typestore now
         warm.correct((0.0, 0.0, 0.0), 0.0)
         warm.predict((0.0, 0.0, 0.0))
         health_message(0, True, "ok")
         lim = self.limits
         self.input(T.PHASE_CURRENTS, "xyz", lim.current)
         applied = p.estimator.voltage_source == "applied"
-        volt = self.input(T.PHASE_VOLTAGES if applied else T.VOLTAGE_COMMAND, "xyz",
-                          lim.voltage, offset=-1)
-        volt.prefill(0, (0.0, 0.0, 0.0))        # no prediction before sample 0
+        volt = self.input(
+            T.PHASE_VOLTAGES if applied else T.VOLTAGE_COMMAND, "xyz", lim.voltage, offset=-1
+        )
+        volt.prefill(0, (0.0, 0.0, 0.0))  # no prediction before sample 0
         if self.block.needs_speed:
             self.input(T.MOTOR_JOINT_STATE, "velocity", lim.speed)
         out = self.output
-        self.pubs = [out(t) for t in (T.EST_JOINT_STATE, T.EST_ROTOR_FLUX, T.EST_ROTOR_RESISTANCE,
-                                      T.EST_STATOR_CURRENT, T.EST_STATOR_FLUX,
-                                      T.EST_ROTOR_CURRENT, T.EST_HEALTH)]
+        self.pubs = [
+            out(t)
+            for t in (
+                T.EST_JOINT_STATE,
+                T.EST_ROTOR_FLUX,
+                T.EST_ROTOR_RESISTANCE,
+                T.EST_STATOR_CURRENT,
+                T.EST_STATOR_FLUX,
+                T.EST_ROTOR_CURRENT,
+                T.EST_HEALTH,
+            )
+        ]
         self._health_obj = None
         self._health = None
-        self._pending: dict = {}          # accepted gain changes, applied at the next sample
+        self._pending: dict = {}  # accepted gain changes, applied at the next sample
         self.gain_changes: list[tuple[int, dict]] = []
 
     def _on_set_parameters(self, params) -> SetParametersResult:
-        if not self._running_params or not params or any(
-                p.name not in RUNTIME_GAINS for p in params):
+        if (
+            not self._running_params
+            or not params
+            or any(p.name not in RUNTIME_GAINS for p in params)
+        ):
             return super()._on_set_parameters(params)
         changes = {}
         try:
@@ -80,11 +96,13 @@ class EstimatorNode(DriveNode):
                 changes[p.name] = check_value(p.name, p.value)
             new = Params.from_flat({**self.params.flat(), **self._pending, **changes})
             if new.estimator.type != "asmo":
-                raise ParameterError(f"estimator.type = {new.estimator.type!r}: gains can change "
-                                     "at run time only for the asmo (restart with a params file)")
+                raise ParameterError(
+                    f"estimator.type = {new.estimator.type!r}: gains can change "
+                    "at run time only for the asmo (restart with a params file)"
+                )
             from ..core.observers.asmo import asmo_constants
 
-            asmo_constants(new)                    # the ASMO's own cross rules
+            asmo_constants(new)  # the ASMO's own cross rules
         except ParameterError as exc:
             return SetParametersResult(successful=False, reason=f"refused: {exc}")
         self._pending.update(changes)
@@ -96,13 +114,15 @@ class EstimatorNode(DriveNode):
         self.block.set_params(new)
         self.params = new
         self.gain_changes.append((k, changes))
-        self.get_logger().info(f"sample {k} (t = {k * self.dt * 1e-9:.4f} s): estimator gains "
-                               "applied: " + ", ".join(f"{n} = {v!r}" for n, v in changes.items()))
+        self.get_logger().info(
+            f"sample {k} (t = {k * self.dt * 1e-9:.4f} s): estimator gains "
+            "applied: " + ", ".join(f"{n} = {v!r}" for n, v in changes.items())
+        )
 
     def step(self, k, i_abc, v_abc, w_m=(math.nan,)) -> None:
         if k:
             self.block.predict(v_abc)
-        if self._pending:                          # sample boundary t_k
+        if self._pending:  # sample boundary t_k
             self._apply_gains(k)
         e = self.block.correct(i_abc, w_m[0])
         t = k * self.dt
@@ -115,7 +135,7 @@ class EstimatorNode(DriveNode):
         cur(cdr_vector3_stamped(t, ab, i.real, i.imag, hyp(i.real, i.imag)))
         sflux(cdr_vector3_stamped(t, ab, s.real, s.imag, hyp(s.real, s.imag)))
         rcur(cdr_vector3_stamped(t, ab, ir.real, ir.imag, hyp(ir.real, ir.imag)))
-        if e.health is not self._health_obj:   # as sim.simulate records it: on change
+        if e.health is not self._health_obj:  # as sim.simulate records it: on change
             if self._health != (e.gate_open, e.health):
                 self._health = (e.gate_open, e.health)
                 health(health_message(t, e.gate_open, e.health))

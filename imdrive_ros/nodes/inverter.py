@@ -28,14 +28,14 @@ class InverterNode(DriveNode):
     def __init__(self, name=None, **kw):
         super().__init__(name, **kw)
         self.delay = self.params.controller.delay
-        self.k = self._k_seen = -self.delay       # sample -1 turns v*_0 into v_0
+        self.k = self._k_seen = -self.delay  # sample -1 turns v*_0 into v_0
         self.block = InverterBlock(self.params)
         self.input(T.VOLTAGE_COMMAND, "xyz", self.limits.voltage, offset=self.delay)
         cur = self.input(T.PHASE_CURRENTS, "xyz", self.limits.current)
         if self.delay:
             cur.prefill(-1, ZERO3)
         self.pub_v = self.output(T.PHASE_VOLTAGES)
-        self.control_publisher()                  # /drive/run: abort on an over-current trip
+        self.control_publisher()  # /drive/run: abort on an over-current trip
 
     def last_sample(self, n: int) -> int:
         return n - 1 - self.delay

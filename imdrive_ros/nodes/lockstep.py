@@ -45,8 +45,12 @@ from dataclasses import dataclass, field
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -54,36 +58,51 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from .. import topics as T
-from ..bag import (cdr_joint_state, cdr_joint_velocity, uncdr_joint_state,
-                   uncdr_vector3_stamped, uncdr_wrench_stamped)
+from ..bag import (
+    cdr_joint_state,
+    cdr_joint_velocity,
+    uncdr_joint_state,
+    uncdr_vector3_stamped,
+    uncdr_wrench_stamped,
+)
 from ..core.errors import ParameterError
 from ..core.params import SPECS, Params, Spec, check_value, read_params_file
 
-READY = "/drive/ready"   # diagnostic_msgs/DiagnosticArray, one status per node (its matching)
-RUN = "/drive/run"       # diagnostic_msgs/DiagnosticArray from the run owner (running/ended/aborted)
+READY = "/drive/ready"  # diagnostic_msgs/DiagnosticArray, one status per node (its matching)
+RUN = "/drive/run"  # diagnostic_msgs/DiagnosticArray from the run owner (running/ended/aborted)
 DRIVE_NODES = ("plant", "inverter", "controller", "estimator")
 WAITING, RUNNING, DONE, FAILED = "waiting", "running", "done", "failed"
 
-MSG_CLASSES = {T.VECTOR3_STAMPED: Vector3Stamped, T.JOINT_STATE: JointState,
-               T.WRENCH_STAMPED: WrenchStamped, T.DIAGNOSTIC_ARRAY: DiagnosticArray,
-               T.CLOCK_TYPE: Clock}
+MSG_CLASSES = {
+    T.VECTOR3_STAMPED: Vector3Stamped,
+    T.JOINT_STATE: JointState,
+    T.WRENCH_STAMPED: WrenchStamped,
+    T.DIAGNOSTIC_ARRAY: DiagnosticArray,
+    T.CLOCK_TYPE: Clock,
+}
 
 
 def lockstep_qos(depth: int = 0) -> QoSProfile:
     """Contract topics: reliable, volatile; depth 0 = KEEP_ALL (a slow reader such as the
     recorder makes the writer wait instead of losing samples), else KEEP_LAST(depth)."""
-    return QoSProfile(history=HistoryPolicy.KEEP_ALL if depth == 0 else HistoryPolicy.KEEP_LAST,
-                      depth=max(depth, 1), reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_ALL if depth == 0 else HistoryPolicy.KEEP_LAST,
+        depth=max(depth, 1),
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
 
 
 def _control_qos(depth: int) -> QoSProfile:
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
 
 
-CONTROL_WRITER_QOS = _control_qos(1)     # a late joiner gets the last report / run state
+CONTROL_WRITER_QOS = _control_qos(1)  # a late joiner gets the last report / run state
 CONTROL_READER_QOS = _control_qos(100)
 
 # ----------------------------------------------------------------------------- parameters
@@ -141,11 +160,12 @@ def _declare(node: Node, name: str, default, spec: Spec):
     except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
         over = getattr(node, "_parameter_overrides", {}).get(name)
         value = over.value if over is not None else default
-        check_spec(name, spec, value)          # raises the rule's message when it applies
+        check_spec(name, spec, value)  # raises the rule's message when it applies
         kind = spec.kind.__name__
         hint = " (write floats with a dot, e.g. 320.0)" if spec.kind is float else ""
-        raise ParameterError(f"{name} = {value!r}: refused, must be {spec.rule()} "
-                             f"(type {kind}{hint}; {exc})") from None
+        raise ParameterError(
+            f"{name} = {value!r}: refused, must be {spec.rule()} (type {kind}{hint}; {exc})"
+        ) from None
 
 
 def declare_drive_params(node: Node) -> Params:
@@ -155,7 +175,7 @@ def declare_drive_params(node: Node) -> Params:
     defaults = read_params_file(default_config_dir() / "seed_motor.yaml")
     flat = {}
     for name, spec in SPECS.items():
-        if name not in defaults:   # no default: only a params file can set it
+        if name not in defaults:  # no default: only a params file can set it
             over = getattr(node, "_parameter_overrides", {}).get(name)
             if over is None:
                 continue
@@ -176,9 +196,13 @@ class Limits:
 
     @classmethod
     def of(cls, p: Params, factor: float) -> "Limits":
-        return cls(factor * p.controller.I_max, factor * p.inverter.V_dc,
-                   factor * p.motor.w_m_rated, factor * p.motor.T_rated,
-                   factor * p.controller.psi_s_nom)
+        return cls(
+            factor * p.controller.I_max,
+            factor * p.inverter.V_dc,
+            factor * p.motor.w_m_rated,
+            factor * p.motor.T_rated,
+            factor * p.controller.psi_s_nom,
+        )
 
 
 # ------------------------------------------------------------------------ decoding inputs
@@ -227,8 +251,12 @@ def _torque_z(b):
 
 
 DECODERS = {"xyz": _xyz, "xy": _xy, "velocity": _any_velocity, "torque_z": _torque_z}
-_KIND_TYPES = {"xyz": T.VECTOR3_STAMPED, "xy": T.VECTOR3_STAMPED, "velocity": T.JOINT_STATE,
-               "torque_z": T.WRENCH_STAMPED}
+_KIND_TYPES = {
+    "xyz": T.VECTOR3_STAMPED,
+    "xy": T.VECTOR3_STAMPED,
+    "velocity": T.JOINT_STATE,
+    "torque_z": T.WRENCH_STAMPED,
+}
 
 
 @dataclass(eq=False)
@@ -239,14 +267,14 @@ class Port:
     decode: object
     limit: float
     offset: int = 0
-    buf: dict = field(default_factory=dict)    # k -> values tuple
-    bad: set = field(default_factory=set)      # k whose value was rejected (held)
-    hold: tuple = ()                           # value of the latest valid sample ...
-    hold_k: int = -(2**62)                     # ... and its index
-    rejected: int = 0                          # non-finite / out-of-range values
-    dropped: int = 0                           # late, duplicate, off-grid, undecodable
-    held_run: int = 0                          # consecutive stepped samples that were held
-    burst: int = 0                             # current burst of rejected messages
+    buf: dict = field(default_factory=dict)  # k -> values tuple
+    bad: set = field(default_factory=set)  # k whose value was rejected (held)
+    hold: tuple = ()  # value of the latest valid sample ...
+    hold_k: int = -(2**62)  # ... and its index
+    rejected: int = 0  # non-finite / out-of-range values
+    dropped: int = 0  # late, duplicate, off-grid, undecodable
+    held_run: int = 0  # consecutive stepped samples that were held
+    burst: int = 0  # current burst of rejected messages
     sub: object = None
 
     def prefill(self, k: int, values: tuple) -> None:
@@ -266,8 +294,12 @@ class Report:
 def _report_msg(name: str, r: Report) -> DiagnosticArray:
     values = [KeyValue(key="sub:" + t, value=str(c)) for t, c in r.subs.items()]
     values += [KeyValue(key="pub:" + t, value=str(c)) for t, c in r.pubs.items()]
-    st = DiagnosticStatus(level=DiagnosticStatus.OK if r.ready else DiagnosticStatus.WARN,
-                          name=name, message=r.why or "ready", values=values)
+    st = DiagnosticStatus(
+        level=DiagnosticStatus.OK if r.ready else DiagnosticStatus.WARN,
+        name=name,
+        message=r.why or "ready",
+        values=values,
+    )
     return DiagnosticArray(status=[st])
 
 
@@ -307,19 +339,32 @@ class ReadyReporter:
         return r
 
 
-def run_message(state: str, samples: int, dt_ns: int, scenario: str, reason: str = "",
-                by: str = "scenario") -> DiagnosticArray:
+def run_message(
+    state: str, samples: int, dt_ns: int, scenario: str, reason: str = "", by: str = "scenario"
+) -> DiagnosticArray:
     """A /drive/run message; ``by`` names the node that sends it (the run owner, or a node
     that aborts the run on a drive fault such as the inverter's over-current trip)."""
     msg = DiagnosticArray()
     last = (max(samples, 1) - 1) * dt_ns
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(last, 1_000_000_000)
-    values = {"state": state, "samples": str(samples), "T_s_ns": str(dt_ns),
-              "last_stamp_ns": str(last), "scenario": scenario, "reason": reason, "by": by}
+    values = {
+        "state": state,
+        "samples": str(samples),
+        "T_s_ns": str(dt_ns),
+        "last_stamp_ns": str(last),
+        "scenario": scenario,
+        "reason": reason,
+        "by": by,
+    }
     level = {"running": 0, "ended": 0}.get(state, 2)
-    msg.status = [DiagnosticStatus(level=level, name="run", message=f"{state}: {reason}" if reason
-                                   else state, values=[KeyValue(key=k, value=v)
-                                                       for k, v in values.items()])]
+    msg.status = [
+        DiagnosticStatus(
+            level=level,
+            name="run",
+            message=f"{state}: {reason}" if reason else state,
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
+    ]
     return msg
 
 
@@ -333,36 +378,60 @@ class DriveNode(Node):
     """
 
     NAME = "drive"
-    FIRST = 0          # first sample index stepped
+    FIRST = 0  # first sample index stepped
 
     def __init__(self, name: str | None = None, *, context=None, parameter_overrides=None):
-        super().__init__(name or self.NAME, context=context,
-                         parameter_overrides=parameter_overrides)
+        super().__init__(
+            name or self.NAME, context=context, parameter_overrides=parameter_overrides
+        )
         self._specs: dict[str, Spec] = {}
         self._running_params = False
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.params = declare_drive_params(self)
-        self.timeout = self.node_param("lockstep.timeout", 5.0, "input timeout: a sample "
-                                       "that does not complete within this time stops the "
-                                       "node with an error, s", lo=0.0, lo_open=True)
-        self.start_timeout = self.node_param("lockstep.start_timeout", 60.0, "time allowed "
-                                             "for matching and the start of the run, s",
-                                             lo=0.0, lo_open=True)
-        factor = self.node_param("lockstep.limit_factor", 100.0, "sanity range of incoming "
-                                 "values, multiple of I_max, V_dc, rated speed and torque, "
-                                 "psi_s_nom", lo=1.0)
-        self.max_invalid = self.node_param("lockstep.max_invalid", 10, "consecutive "
-                                           "rejected samples of an input before the "
-                                           "controller goes to zero voltage", lo=1)
-        depth = self.node_param("lockstep.depth", 0, "history of the contract topics: 0 = "
-                                "keep all (reliable, a slow reader slows the writer), > 0 = "
-                                "keep last", lo=0)
+        self.timeout = self.node_param(
+            "lockstep.timeout",
+            5.0,
+            "input timeout: a sample "
+            "that does not complete within this time stops the "
+            "node with an error, s",
+            lo=0.0,
+            lo_open=True,
+        )
+        self.start_timeout = self.node_param(
+            "lockstep.start_timeout",
+            60.0,
+            "time allowed for matching and the start of the run, s",
+            lo=0.0,
+            lo_open=True,
+        )
+        factor = self.node_param(
+            "lockstep.limit_factor",
+            100.0,
+            "sanity range of incoming "
+            "values, multiple of I_max, V_dc, rated speed and torque, "
+            "psi_s_nom",
+            lo=1.0,
+        )
+        self.max_invalid = self.node_param(
+            "lockstep.max_invalid",
+            10,
+            "consecutive rejected samples of an input before the controller goes to zero voltage",
+            lo=1,
+        )
+        depth = self.node_param(
+            "lockstep.depth",
+            0,
+            "history of the contract topics: 0 = "
+            "keep all (reliable, a slow reader slows the writer), > 0 = "
+            "keep last",
+            lo=0,
+        )
         self.limits = Limits.of(self.params, factor)
         self.qos = lockstep_qos(depth)
         self.dt = self.params.drive.T_s_ns
         self.state = WAITING
         self.error: str | None = None
-        self.faulted = False      # failed on a drive fault (exit code 3), see fault()
+        self.faulted = False  # failed on a drive fault (exit code 3), see fault()
         self._control_pubs: list = []
         self.ports: list[Port] = []
         self._pubs: dict[str, object] = {}
@@ -372,10 +441,11 @@ class DriveNode(Node):
         self._t0 = self._t_seen = time.monotonic()
         self._k_seen = self.k
         self.t_go = self.t_end = None
-        self.wake = None        # a Future the spin loop waits on: completed on done / failed
+        self.wake = None  # a Future the spin loop waits on: completed on done / failed
         self.ready = ReadyReporter(self, {}, self._pubs)
-        self._run_sub = self.create_subscription(DiagnosticArray, RUN, self._on_run,
-                                                 CONTROL_READER_QOS)
+        self._run_sub = self.create_subscription(
+            DiagnosticArray, RUN, self._on_run, CONTROL_READER_QOS
+        )
 
     # ---------------------------------------------------------------- parameters
     def node_param(self, name: str, default, description: str, **rule):
@@ -395,19 +465,23 @@ class DriveNode(Node):
             except ParameterError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
             if self._running_params:
-                return SetParametersResult(successful=False, reason=(
-                    f"{p.name} = {p.value!r}: valid, but not applied: this node reads its "
-                    "parameters at start only (change them in the params file)"))
+                return SetParametersResult(
+                    successful=False,
+                    reason=(
+                        f"{p.name} = {p.value!r}: valid, but not applied: this node reads its "
+                        "parameters at start only (change them in the params file)"
+                    ),
+                )
         return SetParametersResult(successful=True)
 
     # ---------------------------------------------------------------- wiring
     def input(self, topic: str, kind: str, limit: float, offset: int = 0) -> Port:
         port = Port(topic, DECODERS[kind], limit, offset)
         port.hold = (0.0,) * {"xyz": 3, "xy": 2}.get(kind, 1)
-        msgtype = T.TYPES.get(topic) or _KIND_TYPES[kind]     # contract type, else by kind
-        port.sub = self.create_subscription(MSG_CLASSES[msgtype], topic,
-                                            functools.partial(self._on_msg, port),
-                                            self.qos, raw=True)
+        msgtype = T.TYPES.get(topic) or _KIND_TYPES[kind]  # contract type, else by kind
+        port.sub = self.create_subscription(
+            MSG_CLASSES[msgtype], topic, functools.partial(self._on_msg, port), self.qos, raw=True
+        )
         self.ports.append(port)
         self.ready.subs[topic] = port.sub
         return port
@@ -445,21 +519,27 @@ class DriveNode(Node):
         k, r = divmod(t, self.dt)
         k -= port.offset
         if r or k < self.k or k in port.buf:
-            self._drop(port, f"stamp {t} ns is off the T_s grid" if r else
-                       f"late or duplicate message for sample {k} (now at {self.k})")
+            self._drop(
+                port,
+                f"stamp {t} ns is off the T_s grid"
+                if r
+                else f"late or duplicate message for sample {k} (now at {self.k})",
+            )
             return
         lim = port.limit
         for v in vals:
-            if not abs(v) <= lim:            # NaN fails this too
+            if not abs(v) <= lim:  # NaN fails this too
                 self._reject(port, k, vals)
                 vals = port.hold
                 break
         else:
-            if k > port.hold_k:              # the latest valid sample, whatever the arrival
+            if k > port.hold_k:  # the latest valid sample, whatever the arrival
                 port.hold, port.hold_k = vals, k
             if port.burst:
-                self.get_logger().info(f"{port.topic}: valid again at sample {k} after "
-                                       f"{port.burst} rejected message(s)")
+                self.get_logger().info(
+                    f"{port.topic}: valid again at sample {k} after "
+                    f"{port.burst} rejected message(s)"
+                )
                 port.burst = 0
         port.buf[k] = vals
         if k == self.k and self.state is RUNNING:
@@ -472,14 +552,16 @@ class DriveNode(Node):
             self.get_logger().warning(
                 f"{port.topic}: rejected sample {k} (t = {k * self.dt * 1e-9:.4f} s), value "
                 f"{vals} is not finite or beyond +-{port.limit:g}; holding the last valid "
-                f"value {port.hold} (rejected so far: {port.rejected})")
+                f"value {port.hold} (rejected so far: {port.rejected})"
+            )
         port.burst += 1
 
     def _drop(self, port: Port, why: str) -> None:
         port.dropped += 1
         if port.dropped in (1, 10, 100, 1000) or port.dropped % 10000 == 0:
-            self.get_logger().warning(f"{port.topic}: dropped: {why} (dropped so far: "
-                                      f"{port.dropped})")
+            self.get_logger().warning(
+                f"{port.topic}: dropped: {why} (dropped so far: {port.dropped})"
+            )
 
     def _advance(self) -> None:
         ports = self.ports
@@ -504,11 +586,15 @@ class DriveNode(Node):
             except Exception as exc:  # noqa: BLE001 - any failure of the block ends the run
                 hint = ""
                 if "cannot publish" in str(exc):
-                    hint = (" (a subscriber stopped acknowledging, e.g. a killed recorder: "
-                            "lockstep.depth = 0 keeps every sample until all readers have it; "
-                            "lockstep.depth > 0 lets a slow reader lose samples instead)")
-                self.fail(f"sample {k} (t = {k * self.dt * 1e-9:.4f} s): "
-                          f"{type(exc).__name__}: {exc}{hint}")
+                    hint = (
+                        " (a subscriber stopped acknowledging, e.g. a killed recorder: "
+                        "lockstep.depth = 0 keeps every sample until all readers have it; "
+                        "lockstep.depth > 0 lets a slow reader lose samples instead)"
+                    )
+                self.fail(
+                    f"sample {k} (t = {k * self.dt * 1e-9:.4f} s): "
+                    f"{type(exc).__name__}: {exc}{hint}"
+                )
                 return
             self.k = k + 1
 
@@ -519,16 +605,20 @@ class DriveNode(Node):
         state = v.get("state")
         if state == "running" and self.state is WAITING:
             if int(v.get("T_s_ns", -1)) != self.dt:
-                self.fail(f"drive.T_s differs: the run has T_s = {v.get('T_s_ns')} ns, this "
-                          f"node {self.dt} ns (give every node the same params files)")
+                self.fail(
+                    f"drive.T_s differs: the run has T_s = {v.get('T_s_ns')} ns, this "
+                    f"node {self.dt} ns (give every node the same params files)"
+                )
                 return
             self.begin(int(v["samples"]))
         elif state == "aborted" and self.state in (WAITING, RUNNING):
             by = v.get("by", "scenario")
             if by == self.get_name():
                 return
-            self.fail(f"run aborted by node {by} ({v.get('reason', '')}); this node "
-                      f"was {self.waiting_for()}")
+            self.fail(
+                f"run aborted by node {by} ({v.get('reason', '')}); this node "
+                f"was {self.waiting_for()}"
+            )
 
     def begin(self, n: int) -> None:
         """The run starts: n samples. Publish sample 0, then step what is complete."""
@@ -567,9 +657,11 @@ class DriveNode(Node):
             return
         if not self._control_pubs:
             self.control_publisher()
-        self._control_pubs[0].publish(run_message("aborted", self.n or 0, self.dt, "",
-                                                  f"{self.get_name()}: {why}",
-                                                  by=self.get_name()))
+        self._control_pubs[0].publish(
+            run_message(
+                "aborted", self.n or 0, self.dt, "", f"{self.get_name()}: {why}", by=self.get_name()
+            )
+        )
         self.faulted = True
         self.fail(why)
 
@@ -592,18 +684,21 @@ class DriveNode(Node):
 
     def poll(self, now: float) -> None:
         """Housekeeping from the spin loop: readiness while waiting, the input timeout."""
-        self._running_params = True   # construction is over: parameters are fixed
+        self._running_params = True  # construction is over: parameters are fixed
         if self.state is WAITING:
             r = self.ready.poll()
             if now - self._t0 > self.start_timeout:
-                self.fail(f"the run did not start within lockstep.start_timeout = "
-                          f"{self.start_timeout} s: {self.wait_reason(r)}")
+                self.fail(
+                    f"the run did not start within lockstep.start_timeout = "
+                    f"{self.start_timeout} s: {self.wait_reason(r)}"
+                )
         elif self.state is RUNNING:
             if self.k != self._k_seen:
                 self._k_seen, self._t_seen = self.k, now
             elif now - self._t_seen > self.timeout:
-                self.fail(f"{self.waiting_for()}: nothing within lockstep.timeout = "
-                          f"{self.timeout} s")
+                self.fail(
+                    f"{self.waiting_for()}: nothing within lockstep.timeout = {self.timeout} s"
+                )
 
     def waiting_for(self) -> str:
         """What the node waits for: the missing topics of its current sample."""
@@ -611,8 +706,7 @@ class DriveNode(Node):
             return "waiting for the start of the run"
         k = self.k
         missing = [p.topic for p in self.ports if k not in p.buf]
-        return (f"waiting for {', '.join(missing)} of sample {k} "
-                f"(t = {k * self.dt * 1e-9:.4f} s)")
+        return f"waiting for {', '.join(missing)} of sample {k} (t = {k * self.dt * 1e-9:.4f} s)"
 
     def wait_reason(self, r: Report) -> str:
         return r.why or "no /drive/run from the scenario node (is it running?)"
@@ -634,13 +728,17 @@ class RunOwner(DriveNode):
 
     def __init__(self, name=None, **kw):
         super().__init__(name, **kw)
-        self.wait_nodes = self.node_param("lockstep.nodes", list(DRIVE_NODES), "nodes the run "
-                                          "waits for before it starts (besides this one)")
+        self.wait_nodes = self.node_param(
+            "lockstep.nodes",
+            list(DRIVE_NODES),
+            "nodes the run waits for before it starts (besides this one)",
+        )
         self.reports: dict[str, Report] = {}
         self._graph_seen: dict[str, tuple] = {}
         self._go_why = "waiting for the first report"
-        self._ready_sub = self.create_subscription(DiagnosticArray, READY, self._on_ready,
-                                                   CONTROL_READER_QOS)
+        self._ready_sub = self.create_subscription(
+            DiagnosticArray, READY, self._on_ready, CONTROL_READER_QOS
+        )
         self._run_pub = self.control_publisher()
         self.run_samples = 0
         self.run_name = ""
@@ -655,8 +753,9 @@ class RunOwner(DriveNode):
         may show them one by one)."""
         for n, ns in self.get_node_names_and_namespaces():
             if n == name:
-                subs = frozenset(t for t, _ in self.get_subscriber_names_and_types_by_node(n, ns)
-                                 if t in T.TYPES)
+                subs = frozenset(
+                    t for t, _ in self.get_subscriber_names_and_types_by_node(n, ns) if t in T.TYPES
+                )
                 seen = self._graph_seen.get(name)
                 now = time.monotonic()
                 if seen is None or seen[0] != subs:
@@ -692,10 +791,12 @@ class RunOwner(DriveNode):
         if self.state is WAITING:
             self._go_why = self.go_check()
             if self._go_why is None:
-                self._run_pub.publish(run_message("running", self.run_samples, self.dt,
-                                                  self.run_name))
-                self.get_logger().info(f"run {self.run_name}: {self.run_samples} samples, "
-                                       f"T_s = {self.dt} ns")
+                self._run_pub.publish(
+                    run_message("running", self.run_samples, self.dt, self.run_name)
+                )
+                self.get_logger().info(
+                    f"run {self.run_name}: {self.run_samples} samples, T_s = {self.dt} ns"
+                )
                 self.begin(self.run_samples)
                 return
         super().poll(now)
@@ -707,23 +808,29 @@ class RunOwner(DriveNode):
         if self.state is DONE:
             wall = self.t_end - self.t_go
             rate = self.run_samples / wall if wall > 0 else float("inf")
-            self.get_logger().info(f"run {self.run_name} ended: {self.run_samples} samples in "
-                                   f"{wall:.3f} s wall ({rate:.0f} steps/s)")
+            self.get_logger().info(
+                f"run {self.run_name} ended: {self.run_samples} samples in "
+                f"{wall:.3f} s wall ({rate:.0f} steps/s)"
+            )
             self._run_pub.publish(run_message("ended", self.run_samples, self.dt, self.run_name))
         else:
-            self._run_pub.publish(run_message("aborted", self.run_samples, self.dt,
-                                              self.run_name, self.error or ""))
+            self._run_pub.publish(
+                run_message("aborted", self.run_samples, self.dt, self.run_name, self.error or "")
+            )
 
 
 def load_scenario_param(node: DriveNode):
     """Declare ``scenario`` (id of config/scenarios or a file) and load it."""
     from ..core.scenario import load_scenario
 
-    name = node.node_param("scenario", "", "scenario id of config/scenarios (S1, S5a, ...) or "
-                           "a scenario file path")
+    name = node.node_param(
+        "scenario", "", "scenario id of config/scenarios (S1, S5a, ...) or a scenario file path"
+    )
     if not name:
-        raise ParameterError("scenario = '': required, a scenario id (S1) or a file path "
-                             "(--ros-args -p scenario:=S1)")
+        raise ParameterError(
+            "scenario = '': required, a scenario id (S1) or a file path "
+            "(--ros-args -p scenario:=S1)"
+        )
     p = node.params
     return load_scenario(name, n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
 
@@ -770,10 +877,12 @@ def spin_nodes(nodes, executor, wall_limit: float | None = None, extra=()) -> in
                 if hasattr(n, "poll"):
                     n.poll(now)
             failed = [n.get_name() for n in nodes if n.state is FAILED]
-            if failed and t_failed is None:   # the others get their own timeout to tell
-                t_failed = now                # what they miss, then they are stopped
-            if failed and (now - t_failed > max(n.timeout for n in nodes) + 1.0
-                           or all(n.state in (DONE, FAILED) for n in nodes)):
+            if failed and t_failed is None:  # the others get their own timeout to tell
+                t_failed = now  # what they miss, then they are stopped
+            if failed and (
+                now - t_failed > max(n.timeout for n in nodes) + 1.0
+                or all(n.state in (DONE, FAILED) for n in nodes)
+            ):
                 for n in nodes:
                     n.fail(f"stopped because node {failed[0]} failed")
                 return 1
@@ -838,7 +947,7 @@ def node_main(classes, argv=None) -> int:
         for n in nodes:
             if n.state is FAILED:
                 print(f"{n.get_name()}: {n.error}", file=sys.stderr)
-        if code == 1:                 # an abort must reach the others before we exit
+        if code == 1:  # an abort must reach the others before we exit
             for n in nodes:
                 n.flush_control()
         if code == 1 and any(n.faulted for n in nodes):

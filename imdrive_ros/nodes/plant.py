@@ -30,7 +30,7 @@ class PlantNode(DriveNode):
         T_s = self.params.drive.T_s
         self.samples = self.scenario.n_samples(T_s)
         self.block = PlantBlock(self.params, CurrentSensor.from_spec(self.scenario.sensor))
-        PlantBlock(self.params).advance((0.0, 0.0, 0.0), 0.0)   # load the compiled kernel now
+        PlantBlock(self.params).advance((0.0, 0.0, 0.0), 0.0)  # load the compiled kernel now
         self.events = self.scenario.plant_changes(T_s, self.params.motor)
         self.input(T.PHASE_VOLTAGES, "xyz", self.limits.voltage)
         self.input(T.LOAD_TORQUE, "torque_z", self.limits.torque)
@@ -40,12 +40,14 @@ class PlantNode(DriveNode):
         self.pub_clock = self.output(T.CLOCK)
 
     def last_sample(self, n: int) -> int:
-        return n - 2                       # the advance of the last sample is never seen
+        return n - 2  # the advance of the last sample is never seen
 
     def on_start(self) -> None:
         if self.n != self.samples:
-            raise ValueError(f"the run has {self.n} samples, this node's scenario "
-                             f"{self.scenario.name} {self.samples}: give both the same scenario")
+            raise ValueError(
+                f"the run has {self.n} samples, this node's scenario "
+                f"{self.scenario.name} {self.samples}: give both the same scenario"
+            )
         self.publish(0)
 
     def step(self, k, v_abc, T_L) -> None:
@@ -60,8 +62,9 @@ class PlantNode(DriveNode):
         p = out.psi_r_ab
         self.pub_i(cdr_vector3_stamped(t, T.FRAME_ABC, *out.i_meas_abc))
         self.pub_joint(cdr_joint_state(t, JOINT, out.theta_m, out.w_m, out.T_e))
-        self.pub_flux(cdr_vector3_stamped(t, T.FRAME_AB, p.real, p.imag,
-                                          math.hypot(p.real, p.imag)))
+        self.pub_flux(
+            cdr_vector3_stamped(t, T.FRAME_AB, p.real, p.imag, math.hypot(p.real, p.imag))
+        )
         self.pub_clock(cdr_clock(t))
 
 

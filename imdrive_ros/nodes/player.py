@@ -29,14 +29,29 @@ from rclpy.task import Future
 
 from .. import topics as T
 from .estimator import EstimatorNode
-from .lockstep import (CONTROL_WRITER_QOS, FAILED, MSG_CLASSES, RUN, DiagnosticArray,
-                       ReadyReporter, lockstep_qos, run_message)
+from .lockstep import (
+    CONTROL_WRITER_QOS,
+    FAILED,
+    MSG_CLASSES,
+    RUN,
+    DiagnosticArray,
+    ReadyReporter,
+    lockstep_qos,
+    run_message,
+)
 
 NS = 1_000_000_000
 _STAMP = struct.Struct("<iI")
-EST_TOPICS = (T.EST_JOINT_STATE, T.EST_ROTOR_FLUX, T.EST_ROTOR_RESISTANCE, T.EST_STATOR_CURRENT,
-              T.EST_STATOR_FLUX, T.EST_ROTOR_CURRENT, T.EST_HEALTH)
-PER_SAMPLE = EST_TOPICS[:-1]          # the health is published on change only
+EST_TOPICS = (
+    T.EST_JOINT_STATE,
+    T.EST_ROTOR_FLUX,
+    T.EST_ROTOR_RESISTANCE,
+    T.EST_STATOR_CURRENT,
+    T.EST_STATOR_FLUX,
+    T.EST_ROTOR_CURRENT,
+    T.EST_HEALTH,
+)
+PER_SAMPLE = EST_TOPICS[:-1]  # the health is published on change only
 
 
 def stamp_of(raw) -> int:
@@ -52,11 +67,11 @@ class ReplayEstimatorNode(EstimatorNode):
         self.k = self.k0 = self._k_seen = int(k0)
         volt = self.ports[1]
         volt.buf.clear()
-        volt.prefill(self.k0, (0.0, 0.0, 0.0))   # offset -1: the slot of v_{k0-1}
+        volt.prefill(self.k0, (0.0, 0.0, 0.0))  # offset -1: the slot of v_{k0-1}
 
     def step(self, k, i_abc, v_abc, *rest) -> None:
         if k and k == getattr(self, "k0", 0):
-            self.block.predict = lambda v: None           # nothing to predict from yet
+            self.block.predict = lambda v: None  # nothing to predict from yet
             try:
                 super().step(k, i_abc, v_abc, *rest)
             finally:
@@ -71,8 +86,17 @@ class PlayerNode(Node):
     ``writer``: a BagWriter (or None); ``rate``: "lockstep" or a real-time factor > 0.
     """
 
-    def __init__(self, samples, voltage_topic: str, dt_ns: int, rate="lockstep", writer=None,
-                 name: str = "player", context=None, run_name: str = "replay"):
+    def __init__(
+        self,
+        samples,
+        voltage_topic: str,
+        dt_ns: int,
+        rate="lockstep",
+        writer=None,
+        name: str = "player",
+        context=None,
+        run_name: str = "replay",
+    ):
         super().__init__(name, context=context)
         self.samples = samples
         self.dt = dt_ns
@@ -85,17 +109,23 @@ class PlayerNode(Node):
         self.pub_v = self.create_publisher(MSG_CLASSES[T.VECTOR3_STAMPED], voltage_topic, qos)
         self._pi = getattr(self.pub_i.handle, "publish_raw", None) or self.pub_i.publish
         self._pv = getattr(self.pub_v.handle, "publish_raw", None) or self.pub_v.publish
-        self.subs = {t: self.create_subscription(MSG_CLASSES[T.TYPES[t]], t,
-                                                 lambda raw, t=t: self._on_output(t, raw),
-                                                 qos, raw=True) for t in EST_TOPICS}
-        self.ready = ReadyReporter(self, {t: self.subs[t] for t in PER_SAMPLE},
-                                   {T.PHASE_CURRENTS: self.pub_i, voltage_topic: self.pub_v})
+        self.subs = {
+            t: self.create_subscription(
+                MSG_CLASSES[T.TYPES[t]], t, lambda raw, t=t: self._on_output(t, raw), qos, raw=True
+            )
+            for t in EST_TOPICS
+        }
+        self.ready = ReadyReporter(
+            self,
+            {t: self.subs[t] for t in PER_SAMPLE},
+            {T.PHASE_CURRENTS: self.pub_i, voltage_topic: self.pub_v},
+        )
         self._run_pub = self.create_publisher(DiagnosticArray, RUN, CONTROL_WRITER_QOS)
         self.k_first = samples[0][0]
         self.k_last = samples[-1][0]
         self.counts = dict.fromkeys(EST_TOPICS, 0)
-        self.next = 0                   # index into samples of the next one to publish
-        self.got = self.k_first - 1     # last sample index whose joint state arrived
+        self.next = 0  # index into samples of the next one to publish
+        self.got = self.k_first - 1  # last sample index whose joint state arrived
         self.started = False
         self.t_go = self.t_end = None
         self.done = Future()
@@ -166,12 +196,20 @@ class PlayerNode(Node):
             self._publish_due(now)
 
     def end(self, ok: bool, reason: str = "") -> None:
-        self._run_pub.publish(run_message("ended" if ok else "aborted", self.k_last + 1,
-                                          self.dt, self.run_name, reason))
+        self._run_pub.publish(
+            run_message(
+                "ended" if ok else "aborted", self.k_last + 1, self.dt, self.run_name, reason
+            )
+        )
 
 
-def spin_replay(player: PlayerNode, estimator: ReplayEstimatorNode, executor,
-                start_timeout: float = 30.0, wall_limit: float | None = None) -> str | None:
+def spin_replay(
+    player: PlayerNode,
+    estimator: ReplayEstimatorNode,
+    executor,
+    start_timeout: float = 30.0,
+    wall_limit: float | None = None,
+) -> str | None:
     """Spin until every output of every sample is in; None, or the reason it stopped."""
     for n in (estimator, player):
         executor.add_node(n)
@@ -194,8 +232,10 @@ def spin_replay(player: PlayerNode, estimator: ReplayEstimatorNode, executor,
         if estimator.state is FAILED:
             return f"estimator: {estimator.error}"
         if now > deadline:
-            return (f"wall-time limit of {wall_limit} s reached: {player.got - player.k_first + 1}"
-                    f" of {len(player.samples)} samples estimated")
+            return (
+                f"wall-time limit of {wall_limit} s reached: {player.got - player.k_first + 1}"
+                f" of {len(player.samples)} samples estimated"
+            )
         if not estimator.context.ok():
             return "interrupted"
 

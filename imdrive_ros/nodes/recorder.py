@@ -95,8 +95,14 @@ def stamp_kind(msgtype: str) -> str | None:
 
 def _qos_to_rosbags(q):
     """rclpy QoSProfile -> rosbags Qos (same enum numbering)."""
-    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
-                                    QosReliability, QosTime)
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
 
     def enum(cls, v):
         try:
@@ -108,10 +114,17 @@ def _qos_to_rosbags(q):
         ns = d.nanoseconds
         return QosTime(ns // NS, ns % NS)
 
-    return Qos(enum(QosHistory, q.history), int(q.depth), enum(QosReliability, q.reliability),
-               enum(QosDurability, q.durability), dur(q.deadline), dur(q.lifespan),
-               enum(QosLiveliness, q.liveliness), dur(q.liveliness_lease_duration),
-               bool(q.avoid_ros_namespace_conventions))
+    return Qos(
+        enum(QosHistory, q.history),
+        int(q.depth),
+        enum(QosReliability, q.reliability),
+        enum(QosDurability, q.durability),
+        dur(q.deadline),
+        dur(q.lifespan),
+        enum(QosLiveliness, q.liveliness),
+        dur(q.liveliness_lease_duration),
+        bool(q.avoid_ros_namespace_conventions),
+    )
 
 
 def _as_list(value) -> list[str]:
@@ -133,38 +146,59 @@ class Recorder(Node):
     def __init__(self, node_name: str = "recorder", *, context=None, **overrides):
         from rclpy.parameter import Parameter
 
-        super().__init__(node_name, context=context, parameter_overrides=[
-            Parameter(k, value=v) for k, v in overrides.items()])
+        super().__init__(
+            node_name,
+            context=context,
+            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
+        )
         dyn = ParameterDescriptor(dynamic_typing=True)
-        self.declare_parameter("bag", "", ParameterDescriptor(
-            description="bag folder to create (must not exist)"))
-        self.declare_parameter("params_file", [], ParameterDescriptor(
-            dynamic_typing=True, description="ROS 2 params files of the run (imdrive.params)"))
-        self.declare_parameter("scenario", "", ParameterDescriptor(
-            description="scenario id or file (imdrive.scenario)"))
+        self.declare_parameter(
+            "bag", "", ParameterDescriptor(description="bag folder to create (must not exist)")
+        )
+        self.declare_parameter(
+            "params_file",
+            [],
+            ParameterDescriptor(
+                dynamic_typing=True, description="ROS 2 params files of the run (imdrive.params)"
+            ),
+        )
+        self.declare_parameter(
+            "scenario",
+            "",
+            ParameterDescriptor(description="scenario id or file (imdrive.scenario)"),
+        )
         self.declare_parameter("contract_topics", True)
         self.declare_parameter("topics", [], dyn)
         self.declare_parameter("topic_types", [], dyn)
         self.declare_parameter("qos_depth", 0)
         self.declare_parameter("drain_timeout", 10.0)
         self.declare_parameter("flush_period", 0.5)
-        self.declare_parameter("executor", "events", ParameterDescriptor(
-            description="executor of main(): events (rclpy.experimental.EventsExecutor, "
-            "~5x less overhead per message) or single (SingleThreadedExecutor)"))
+        self.declare_parameter(
+            "executor",
+            "events",
+            ParameterDescriptor(
+                description="executor of main(): events (rclpy.experimental.EventsExecutor, "
+                "~5x less overhead per message) or single (SingleThreadedExecutor)"
+            ),
+        )
         gp = lambda n: self.get_parameter(n).value  # noqa: E731
 
         bag = gp("bag")
         if not bag:
-            raise ValueError("parameter 'bag' (the bag folder to create) is required: "
-                             "--ros-args -p bag:=runs/NAME")
+            raise ValueError(
+                "parameter 'bag' (the bag folder to create) is required: "
+                "--ros-args -p bag:=runs/NAME"
+            )
         params_text, scenario_text = self._texts(_as_list(gp("params_file")), gp("scenario"))
         depth = int(gp("qos_depth"))
         if depth < 0:
             raise ValueError(f"qos_depth = {depth}: must be >= 0 (0 = keep all)")
         self.qos = QoSProfile(
             history=HistoryPolicy.KEEP_ALL if depth == 0 else HistoryPolicy.KEEP_LAST,
-            depth=max(depth, 1), reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.VOLATILE)
+            depth=max(depth, 1),
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.VOLATILE,
+        )
         self.drain_timeout = float(gp("drain_timeout"))
         self.flush_period = float(gp("flush_period"))
         self.executor_kind = gp("executor")
@@ -198,7 +232,8 @@ class Recorder(Node):
         self._last_discovery = 0.0
         self.get_logger().info(
             f"recording {len(self._subs)} topics into {self.bag}"
-            + (f"; waiting for the types of {', '.join(self._pending)}" if self._pending else ""))
+            + (f"; waiting for the types of {', '.join(self._pending)}" if self._pending else "")
+        )
 
     # ---------------------------------------------------------------- setup
     def _texts(self, files: list[str], scenario: str) -> tuple[str, str | None]:
@@ -210,8 +245,9 @@ class Recorder(Node):
             self.get_logger().warning("no params_file: imdrive.params holds the project's defaults")
         scenario_text = None
         if scenario:
-            scenario_text = load_scenario(scenario, n_rated_rpm=params.motor.n_rated,
-                                          T_rated=params.motor.T_rated).text
+            scenario_text = load_scenario(
+                scenario, n_rated_rpm=params.motor.n_rated, T_rated=params.motor.T_rated
+            ).text
         return params.to_yaml(), scenario_text
 
     def _subscribe(self, topic: str, msgtype: str) -> None:
@@ -222,7 +258,8 @@ class Recorder(Node):
             self.get_logger().error(f"{topic}: cannot record type {msgtype} ({exc!r}); skipped")
             return
         self._subs[topic] = self.create_subscription(
-            cls, topic, self._callback(topic, msgtype), self.qos, raw=True)
+            cls, topic, self._callback(topic, msgtype), self.qos, raw=True
+        )
 
     def _callback(self, topic: str, msgtype: str):
         stamped = stamp_kind(msgtype) == "header"
@@ -253,8 +290,9 @@ class Recorder(Node):
 
     def _offered_qos(self, topic: str) -> list:
         try:
-            return [_qos_to_rosbags(i.qos_profile)
-                    for i in self.get_publishers_info_by_topic(topic)]
+            return [
+                _qos_to_rosbags(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)
+            ]
         except Exception as exc:  # metadata only: never lose a message over it
             self.get_logger().warning(f"{topic}: publisher QoS unknown ({exc!r})")
             return []
@@ -298,11 +336,11 @@ class Recorder(Node):
             if n > 1 and self.t_last > self.t_first:
                 rate = f" ({(n - 1) / (self.t_last - self.t_first):.0f} msg/s first to last)"
             self.get_logger().info(
-                f"closed {self.bag}: {n} messages on {len(self.writer.counts)} topics{rate}")
+                f"closed {self.bag}: {n} messages on {len(self.writer.counts)} topics{rate}"
+            )
 
 
-def spin(executor, recorder: Recorder, stop, period: float = 0.05,
-         drain: bool = True) -> None:
+def spin(executor, recorder: Recorder, stop, period: float = 0.05, drain: bool = True) -> None:
     """Drive ``executor`` with spin_once until ``stop()`` is true, then drain: keep reading
     until no message came for 0.2 s (or ``recorder.drain_timeout``). Does not close."""
     while not stop():

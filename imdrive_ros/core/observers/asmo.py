@@ -58,14 +58,69 @@ from ..params import Params
 from .base import AdaptationGate, Estimate, ObserverBase
 
 # state vector
-(S_I_RE, S_I_IM, S_P_RE, S_P_IM, S_Z_RE, S_Z_IM, S_ZF_RE, S_ZF_IM, S_X, S_XC, S_TAUL, S_ETA,
- S_WR, S_K2_RE, S_K2_IM, S_N) = range(16)
+(
+    S_I_RE,
+    S_I_IM,
+    S_P_RE,
+    S_P_IM,
+    S_Z_RE,
+    S_Z_IM,
+    S_ZF_RE,
+    S_ZF_IM,
+    S_X,
+    S_XC,
+    S_TAUL,
+    S_ETA,
+    S_WR,
+    S_K2_RE,
+    S_K2_IM,
+    S_N,
+) = range(16)
 # constant vector
-(C_K1, C_PHI, C_ZF_A, C_LM, C_KT, C_PSIMIN2, C_WN2, C_KPW, C_KIW, C_KIX, C_WFADE, C_TLEAK,
- C_NP, C_J, C_B, C_MECH, C_KTAU, C_KTAUX, C_LETA, C_ETAMIN, C_ETAMAX, C_TS, C_LAMBDA0,
- C_SCHED, C_C, C_B_INV, C_AS,
- C_KTAUHI, C_KTAUP, C_WTLO, C_WTHI, C_ETAWMIN, C_ETATMIN, C_ETALAW, C_ETAEPS, C_ETARATE,
- C_LRS, C_RSWMAX, C_PHIMIN2, C_ASMIN, C_ASMAX, C_N) = range(42)
+(
+    C_K1,
+    C_PHI,
+    C_ZF_A,
+    C_LM,
+    C_KT,
+    C_PSIMIN2,
+    C_WN2,
+    C_KPW,
+    C_KIW,
+    C_KIX,
+    C_WFADE,
+    C_TLEAK,
+    C_NP,
+    C_J,
+    C_B,
+    C_MECH,
+    C_KTAU,
+    C_KTAUX,
+    C_LETA,
+    C_ETAMIN,
+    C_ETAMAX,
+    C_TS,
+    C_LAMBDA0,
+    C_SCHED,
+    C_C,
+    C_B_INV,
+    C_AS,
+    C_KTAUHI,
+    C_KTAUP,
+    C_WTLO,
+    C_WTHI,
+    C_ETAWMIN,
+    C_ETATMIN,
+    C_ETALAW,
+    C_ETAEPS,
+    C_ETARATE,
+    C_LRS,
+    C_RSWMAX,
+    C_PHIMIN2,
+    C_ASMIN,
+    C_ASMAX,
+    C_N,
+) = range(42)
 
 
 def asmo_correct_py(st, c, i_re, i_im, gate_open):
@@ -89,7 +144,7 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
     w_r = st[S_WR]
     n_p = c[C_NP]
     den = max(p_re * p_re + p_im * p_im, c[C_PSIMIN2])
-    cross_pi = p_re * i_im - p_im * i_re            # Im{conj(psi_hat) i_s}
+    cross_pi = p_re * i_im - p_im * i_re  # Im{conj(psi_hat) i_s}
     w_e = w_r + eta * c[C_LM] * cross_pi / den
     T_e = c[C_KT] * cross_pi
     eps_w = 0.0
@@ -97,8 +152,8 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
     if gate_open:
         T_s = c[C_TS]
         wn2 = max(w_e * w_e, c[C_WN2])
-        dot = zf_re * p_re + zf_im * p_im           # Re{conj(z_f) psi_hat}
-        crs = zf_re * p_im - zf_im * p_re           # Im{conj(z_f) psi_hat}
+        dot = zf_re * p_re + zf_im * p_im  # Re{conj(z_f) psi_hat}
+        crs = zf_re * p_im - zf_im * p_re  # Im{conj(z_f) psi_hat}
         eps_w = dot * w_e / (den * wn2)
         eps_x = crs / den
         r = w_e / c[C_WFADE]
@@ -112,7 +167,7 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
             f_tau = u * u * (3.0 - 2.0 * u)
             if c[C_KTAUHI] > k_tau:
                 k_tau += (c[C_KTAUHI] - k_tau) * f_tau
-            tau_p = -c[C_KTAUP] * f_tau * eps_w   # proportional part of tau_L_hat
+            tau_p = -c[C_KTAUP] * f_tau * eps_w  # proportional part of tau_L_hat
         acc = 0.0
         if c[C_MECH] != 0.0:
             acc = n_p * (T_e - st[S_TAUL] - tau_p - c[C_B] * w_r / n_p) / c[C_J]
@@ -120,8 +175,12 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
         st[S_XC] += T_s * (kx * eps_x - st[S_XC] / c[C_TLEAK])
         fx = kx / c[C_KIX] if c[C_KIX] > 0.0 else 0.0
         st[S_TAUL] += T_s * (-k_tau * eps_w - c[C_KTAUX] * fx * eps_x)
-        if (c[C_LETA] > 0.0 and abs(w_e) >= c[C_ETAWMIN] and abs(T_e) >= c[C_ETATMIN]
-                and (c[C_ETAEPS] <= 0.0 or abs(eps_w) <= c[C_ETAEPS])):
+        if (
+            c[C_LETA] > 0.0
+            and abs(w_e) >= c[C_ETAWMIN]
+            and abs(T_e) >= c[C_ETATMIN]
+            and (c[C_ETAEPS] <= 0.0 or abs(eps_w) <= c[C_ETAEPS])
+        ):
             d_re = c[C_LM] * i_re - p_re
             d_im = c[C_LM] * i_im - p_im
             if c[C_ETALAW] == 1.0:
@@ -130,8 +189,8 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
                 # quadrature (steady-slip) part is confounded with the speed error
                 reg = (d_re * p_re + d_im * p_im) / den * crs
             else:
-                reg = zf_re * d_im - zf_im * d_re   # Im{conj(z_f)(L_m i_s - psi_hat)}
-            if c[C_ETARATE] > 0.0:                  # slew limit of eta_hat (1/s²)
+                reg = zf_re * d_im - zf_im * d_re  # Im{conj(z_f)(L_m i_s - psi_hat)}
+            if c[C_ETARATE] > 0.0:  # slew limit of eta_hat (1/s²)
                 d_eta = c[C_LETA] * reg * w_e / (den * wn2)
                 d_eta = min(max(d_eta, -c[C_ETARATE]), c[C_ETARATE])
                 eta += T_s * d_eta
@@ -157,7 +216,7 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
             h_im = (qi_im * g_re - qi_re * g_im) / g2
             phi = -c[C_B_INV] * (h_re * p_im - h_im * p_re) / den
             d_rs = c[C_LRS] * eps_x * phi / (phi * phi + c[C_PHIMIN2])
-            a_s = c[C_AS] + T_s * c[C_B_INV] * d_rs   # c[C_AS] = R_s_hat/(sigma L_s)
+            a_s = c[C_AS] + T_s * c[C_B_INV] * d_rs  # c[C_AS] = R_s_hat/(sigma L_s)
             c[C_AS] = min(max(a_s, c[C_ASMIN]), c[C_ASMAX])
         w_r = c[C_KPW] * eps_w + st[S_X] + st[S_XC]
         st[S_WR] = w_r
@@ -185,8 +244,9 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
             # correlated sample by sample with the current noise in z).
             w_sl = eta * c[C_LM] * cross_pi / den
             sig2 = 0.04 * eta * eta
-            u_p = 0.5 * (1.0 + math.tanh(w_e * w_sl / (0.01 * eta * eta)
-                                         + sig2 / (w_sl * w_sl + sig2)))
+            u_p = 0.5 * (
+                1.0 + math.tanh(w_e * w_sl / (0.01 * eta * eta) + sig2 / (w_sl * w_sl + sig2))
+            )
             r2 = w_e / c[C_LAMBDA0]
             r2 *= r2
             w_g = 1.0 - u_p / (1.0 + r2 * r2)
@@ -205,15 +265,26 @@ def asmo_predict_py(st, c, v_re, v_im):
     z_re = st[S_Z_RE]
     z_im = st[S_Z_IM]
     i_re, i_im, p_re, p_im = im_observer_heun(
-        st[S_I_RE], st[S_I_IM], st[S_P_RE], st[S_P_IM],
-        c[C_B_INV] * v_re + z_re, c[C_B_INV] * v_im + z_im,
-        st[S_K2_RE] * z_re - st[S_K2_IM] * z_im, st[S_K2_RE] * z_im + st[S_K2_IM] * z_re,
-        st[S_ETA], st[S_WR], c[C_AS], c[C_C], c[C_LM], c[C_TS])
+        st[S_I_RE],
+        st[S_I_IM],
+        st[S_P_RE],
+        st[S_P_IM],
+        c[C_B_INV] * v_re + z_re,
+        c[C_B_INV] * v_im + z_im,
+        st[S_K2_RE] * z_re - st[S_K2_IM] * z_im,
+        st[S_K2_RE] * z_im + st[S_K2_IM] * z_re,
+        st[S_ETA],
+        st[S_WR],
+        c[C_AS],
+        c[C_C],
+        c[C_LM],
+        c[C_TS],
+    )
     st[S_I_RE] = i_re
     st[S_I_IM] = i_im
     st[S_P_RE] = p_re
     st[S_P_IM] = p_im
-    return math.sqrt(p_re * p_re + p_im * p_im)   # |psi_hat| for the next sample's gate
+    return math.sqrt(p_re * p_re + p_im * p_im)  # |psi_hat| for the next sample's gate
 
 
 asmo_correct = _kernels.jit(asmo_correct_py)
@@ -278,9 +349,12 @@ def asmo_constants(params: Params) -> np.ndarray:
     const[C_ASMAX] = 1.5 * m.R_s / sLs
     if (e.k_tau_hi > 0.0 or e.k_taup > 0.0) and not e.w_tau_hi > e.w_tau_lo:
         from ..errors import ParameterError
-        raise ParameterError(f"estimator.w_tau_hi = {e.w_tau_hi!r}: must be > "
-                             f"estimator.w_tau_lo = {e.w_tau_lo!r} when the load-torque "
-                             "schedule is on (k_tau_hi or k_taup > 0)")
+
+        raise ParameterError(
+            f"estimator.w_tau_hi = {e.w_tau_hi!r}: must be > "
+            f"estimator.w_tau_lo = {e.w_tau_lo!r} when the load-torque "
+            "schedule is on (k_tau_hi or k_taup > 0)"
+        )
     return const
 
 
@@ -297,8 +371,9 @@ class ASMO(ObserverBase):
         self._c = asmo_constants(params)
         self._st = np.zeros(S_N)
         self._st[S_ETA] = m.eta
-        self.gate = AdaptationGate(params.psi_r_nom, e.psi_gate, e.gate_hysteresis,
-                                   e.gate_hold, T_s)
+        self.gate = AdaptationGate(
+            params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s
+        )
         self._fault_samples = int(round(self.FAULT_AFTER / T_s))
         self._k = 0
         self._psi_abs = 0.0
@@ -316,7 +391,7 @@ class ASMO(ObserverBase):
         change (the states are in their units)."""
         old = self._c
         const = asmo_constants(params)
-        const[C_AS] = min(max(old[C_AS], const[C_ASMIN]), const[C_ASMAX])   # R_s estimate: a state
+        const[C_AS] = min(max(old[C_AS], const[C_ASMIN]), const[C_ASMAX])  # R_s estimate: a state
         e = params.estimator
         g = self.gate
         g.on_level = e.psi_gate * params.psi_r_nom
@@ -328,13 +403,24 @@ class ASMO(ObserverBase):
     @property
     def state(self) -> dict[str, float]:
         st = self._st
-        return {"i_hat": complex(st[S_I_RE], st[S_I_IM]), "psi_hat": complex(st[S_P_RE], st[S_P_IM]),
-                "x": float(st[S_X]), "x_c": float(st[S_XC]), "tau_L": float(st[S_TAUL]),
-                "eta": float(st[S_ETA]), "w_r": float(st[S_WR]),
-                "K2": complex(st[S_K2_RE], st[S_K2_IM])}
+        return {
+            "i_hat": complex(st[S_I_RE], st[S_I_IM]),
+            "psi_hat": complex(st[S_P_RE], st[S_P_IM]),
+            "x": float(st[S_X]),
+            "x_c": float(st[S_XC]),
+            "tau_L": float(st[S_TAUL]),
+            "eta": float(st[S_ETA]),
+            "w_r": float(st[S_WR]),
+            "K2": complex(st[S_K2_RE], st[S_K2_IM]),
+        }
 
-    def set_state(self, *, psi_r_ab: complex | None = None, i_s_ab: complex | None = None,
-                  w_m: float | None = None) -> None:
+    def set_state(
+        self,
+        *,
+        psi_r_ab: complex | None = None,
+        i_s_ab: complex | None = None,
+        w_m: float | None = None,
+    ) -> None:
         """Initialise states (tests: wrong initial flux, initial speed error)."""
         st = self._st
         if psi_r_ab is not None:
@@ -353,15 +439,26 @@ class ASMO(ObserverBase):
         i_re, i_im = i_s_ab.real, i_s_ab.imag
         psi_abs = self._psi_abs
         gate = self.gate.update(psi_abs)
-        (w_r, T_e, self.w_e, self.eps_w, self.eps_x, ih_re, ih_im, p_re, p_im,
-         eta) = self._correct(self._st, self._c, i_re, i_im, gate)
+        (w_r, T_e, self.w_e, self.eps_w, self.eps_x, ih_re, ih_im, p_re, p_im, eta) = self._correct(
+            self._st, self._c, i_re, i_im, gate
+        )
         self._k += 1
         health = self.gate.reason
         if not gate and self._k > self._fault_samples:
-            health = (f"fault: adaptation gate closed {self._k * self.T_s:.2f} s after the start "
-                      f"(|psi_r_hat| = {psi_abs:.3f} Wb, gate {self.gate.on_level:.3f} Wb)")
-        return self._estimate(w_r, T_e, complex(p_re, p_im), complex(ih_re, ih_im), i_s_ab,
-                              self.L_r * eta, gate, health)
+            health = (
+                f"fault: adaptation gate closed {self._k * self.T_s:.2f} s after the start "
+                f"(|psi_r_hat| = {psi_abs:.3f} Wb, gate {self.gate.on_level:.3f} Wb)"
+            )
+        return self._estimate(
+            w_r,
+            T_e,
+            complex(p_re, p_im),
+            complex(ih_re, ih_im),
+            i_s_ab,
+            self.L_r * eta,
+            gate,
+            health,
+        )
 
     def predict(self, v_s_ab: complex) -> None:
         self._check_voltage(v_s_ab)

@@ -27,22 +27,22 @@ from ..machine import wrap_angle
 class Estimate:
     """Sample-k estimate (SI units; space vectors alpha-beta, peak-valued)."""
 
-    w_m: float            # estimated mechanical speed w_m_hat, rad/s
-    theta_m: float        # integral of w_m_hat from the start, wrapped to [-pi, pi)
-    T_e: float            # estimated torque T_e_hat, N m
-    psi_r_ab: complex     # rotor flux psi_r_hat, Wb
-    i_s_ab: complex       # stator current i_s_hat, A
-    i_r_ab: complex       # rotor current i_r_hat, A
-    psi_s_ab: complex     # stator flux psi_s_hat, Wb
-    R_r: float            # rotor resistance R_r_hat (nominal when not adapted), ohm
-    gate_open: bool       # adaptation gate (§3.6): adaptive states run only while open
-    health: str           # "ok" or why states are frozen
+    w_m: float  # estimated mechanical speed w_m_hat, rad/s
+    theta_m: float  # integral of w_m_hat from the start, wrapped to [-pi, pi)
+    T_e: float  # estimated torque T_e_hat, N m
+    psi_r_ab: complex  # rotor flux psi_r_hat, Wb
+    i_s_ab: complex  # stator current i_s_hat, A
+    i_r_ab: complex  # rotor current i_r_hat, A
+    psi_s_ab: complex  # stator flux psi_s_hat, Wb
+    R_r: float  # rotor resistance R_r_hat (nominal when not adapted), ohm
+    gate_open: bool  # adaptation gate (§3.6): adaptive states run only while open
+    health: str  # "ok" or why states are frozen
 
 
 @runtime_checkable
 class Estimator(Protocol):
     name: str
-    needs_speed: bool     # true: uses the measured speed (sensored observers only)
+    needs_speed: bool  # true: uses the measured speed (sensored observers only)
 
     def correct(self, i_s_ab: complex, w_m_meas: float) -> Estimate: ...
 
@@ -56,8 +56,7 @@ class AdaptationGate:
     reference than ours still adapts.
     """
 
-    def __init__(self, psi_r_nom: float, ratio: float, hysteresis: float, hold: float,
-                 T_s: float):
+    def __init__(self, psi_r_nom: float, ratio: float, hysteresis: float, hold: float, T_s: float):
         self.on_level = ratio * psi_r_nom
         self.off_level = ratio * psi_r_nom * (1.0 - hysteresis)
         self.hold_samples = int(round(hold / T_s))
@@ -66,14 +65,16 @@ class AdaptationGate:
         self.reason = "magnetising: |psi_r_hat| below the gate"
 
     def update(self, psi_abs: float) -> bool:
-        if self.open and psi_abs >= self.off_level:   # the common case, first
+        if self.open and psi_abs >= self.off_level:  # the common case, first
             return True
         if self.open:
             if psi_abs < self.off_level:
                 self.open = False
                 self.count = 0
-                self.reason = (f"gate closed: |psi_r_hat| = {psi_abs:.3f} Wb fell below "
-                               f"{self.off_level:.3f} Wb")
+                self.reason = (
+                    f"gate closed: |psi_r_hat| = {psi_abs:.3f} Wb fell below "
+                    f"{self.off_level:.3f} Wb"
+                )
         elif psi_abs > self.on_level:
             self.count += 1
             if self.count >= self.hold_samples:
@@ -113,13 +114,32 @@ class ObserverBase:
         if not math.isfinite(v_s_ab.real + v_s_ab.imag):
             check_finite("estimator input v_s_ab", v_s_ab.real, v_s_ab.imag)
 
-    def _estimate(self, w_r: float, T_e: float, p: complex, i_hat: complex, i_s_ab: complex,
-                  R_r: float, gate: bool, health: str) -> Estimate:
+    def _estimate(
+        self,
+        w_r: float,
+        T_e: float,
+        p: complex,
+        i_hat: complex,
+        i_s_ab: complex,
+        R_r: float,
+        gate: bool,
+        health: str,
+    ) -> Estimate:
         """Sample-k estimate: i_r = (psi_r - L_m i_s)/L_r, psi_s = (L_m/L_r) psi_r + sigma L_s i_s."""
         w_m = w_r / self.n_p
         self._w_m = w_m
-        return Estimate(w_m, self.theta_m, T_e, p, i_hat, (p - self.L_m * i_s_ab) / self.L_r,
-                        self.Lm_Lr * p + self.sLs * i_s_ab, R_r, gate, health)
+        return Estimate(
+            w_m,
+            self.theta_m,
+            T_e,
+            p,
+            i_hat,
+            (p - self.L_m * i_s_ab) / self.L_r,
+            self.Lm_Lr * p + self.sLs * i_s_ab,
+            R_r,
+            gate,
+            health,
+        )
 
     def _advance_theta(self) -> None:
         """theta_m_hat integrates w_m_hat over the period just predicted."""

@@ -42,8 +42,9 @@ class CurrentModelObserver:
         self.k_T = m.k_T
         self.R_r = m.R_r
         e = params.estimator
-        self.gate = AdaptationGate(params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold,
-                                   self.T_s)
+        self.gate = AdaptationGate(
+            params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, self.T_s
+        )
         self.psi_r_ab = 0j
         self.theta_m = 0.0
         self._i = 0j
@@ -54,17 +55,26 @@ class CurrentModelObserver:
     def correct(self, i_s_ab: complex, w_m_meas: float) -> Estimate:
         if not math.isfinite(i_s_ab.real + i_s_ab.imag + w_m_meas):
             check_finite("estimator input i_s_ab", i_s_ab.real, i_s_ab.imag)
-            check_finite("estimator input w_m (measured speed; this observer needs a sensor)",
-                         w_m_meas)
+            check_finite(
+                "estimator input w_m (measured speed; this observer needs a sensor)", w_m_meas
+            )
         self._i = i_s_ab
         self._w_m = w_m_meas
         self._w_r = self.n_p * w_m_meas
         p = self.psi_r_ab
         gate = self.gate.update(abs(p))
-        return Estimate(w_m_meas, self.theta_m,
-                        self.k_T * (p.real * i_s_ab.imag - p.imag * i_s_ab.real),
-                        p, i_s_ab, (p - self.L_m * i_s_ab) / self.L_r,
-                        self.Lm_Lr * p + self.sLs * i_s_ab, self.R_r, gate, self.gate.reason)
+        return Estimate(
+            w_m_meas,
+            self.theta_m,
+            self.k_T * (p.real * i_s_ab.imag - p.imag * i_s_ab.real),
+            p,
+            i_s_ab,
+            (p - self.L_m * i_s_ab) / self.L_r,
+            self.Lm_Lr * p + self.sLs * i_s_ab,
+            self.R_r,
+            gate,
+            self.gate.reason,
+        )
 
     def predict(self, v_s_ab: complex) -> None:
         T = self.T_s
@@ -87,9 +97,13 @@ def make_estimator(params: Params):
         from .asmo import ASMO
 
         return ASMO(params)
-    baselines = {"mras": (".mras", "MRAS"), "luenberger": (".luenberger", "Luenberger"),
-                 "ekf": (".ekf", "EKF"), "smo": (".smo_textbook", "TextbookSMO")}
-    if kind in baselines:   # design note §4 (imdrive compare)
+    baselines = {
+        "mras": (".mras", "MRAS"),
+        "luenberger": (".luenberger", "Luenberger"),
+        "ekf": (".ekf", "EKF"),
+        "smo": (".smo_textbook", "TextbookSMO"),
+    }
+    if kind in baselines:  # design note §4 (imdrive compare)
         import importlib
 
         mod, cls = baselines[kind]

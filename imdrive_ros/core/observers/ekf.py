@@ -56,7 +56,7 @@ from ..params import Params
 from .base import ObserverBase, AdaptationGate, Estimate
 
 (EC_AS, EC_ETA, EC_LM, EC_C, EC_B, EC_TS, EC_R, EC_QI, EC_QP, EC_QW, EC_N) = range(11)
-P0_W = 100.0   # (rad/s)²: speed variance when the gate opens
+P0_W = 100.0  # (rad/s)²: speed variance when the gate opens
 
 
 def ekf_f_py(x0, x1, x2, x3, w, c, v_re, v_im):
@@ -67,10 +67,12 @@ def ekf_f_py(x0, x1, x2, x3, w, c, v_re, v_im):
     cc = c[EC_C]
     r_re = eta * (x2 - Lm * x0)
     r_im = eta * (x3 - Lm * x1)
-    return (-a_s * x0 + cc * (r_re + w * x3) + c[EC_B] * v_re,
-            -a_s * x1 + cc * (r_im - w * x2) + c[EC_B] * v_im,
-            -r_re - w * x3,
-            -r_im + w * x2)
+    return (
+        -a_s * x0 + cc * (r_re + w * x3) + c[EC_B] * v_re,
+        -a_s * x1 + cc * (r_im - w * x2) + c[EC_B] * v_im,
+        -r_re - w * x3,
+        -r_im + w * x2,
+    )
 
 
 _f = _kernels.jit(ekf_f_py)
@@ -119,8 +121,9 @@ def ekf_predict_py(x, P, c, v_re, v_im, gate_open):
     h = c[EC_TS]
     w = x[4]
     a1, a2, a3, a4 = _f(x[0], x[1], x[2], x[3], w, c, v_re, v_im)
-    b1, b2, b3, b4 = _f(x[0] + h * a1, x[1] + h * a2, x[2] + h * a3, x[3] + h * a4, w, c,
-                        v_re, v_im)
+    b1, b2, b3, b4 = _f(
+        x[0] + h * a1, x[1] + h * a2, x[2] + h * a3, x[3] + h * a4, w, c, v_re, v_im
+    )
     # Jacobian (E2) at the corrected state, times h
     eta = c[EC_ETA]
     cc = c[EC_C]
@@ -209,7 +212,9 @@ class EKF(ObserverBase):
         self._c = c
         self._x = np.zeros(5)
         self._P = np.diag([1.0, 1.0, 1e-2, 1e-2, 0.0])
-        self.gate = AdaptationGate(params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s)
+        self.gate = AdaptationGate(
+            params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s
+        )
         self._gate = False
         self._correct, self._predict = kernels or (ekf_correct, ekf_predict)
 
@@ -229,8 +234,16 @@ class EKF(ObserverBase):
         ih_re, ih_im, p_re, p_im, w_r = x.tolist()
         if not math.isfinite(w_r + p_re + p_im):
             check_finite("EKF state (diverged)", w_r, p_re, p_im)
-        return self._estimate(w_r, self.k_T * (p_re * i_im - p_im * i_re), complex(p_re, p_im),
-                              complex(ih_re, ih_im), i_s_ab, self.R_r, gate, self.gate.reason)
+        return self._estimate(
+            w_r,
+            self.k_T * (p_re * i_im - p_im * i_re),
+            complex(p_re, p_im),
+            complex(ih_re, ih_im),
+            i_s_ab,
+            self.R_r,
+            gate,
+            self.gate.reason,
+        )
 
     def predict(self, v_s_ab: complex) -> None:
         self._check_voltage(v_s_ab)

@@ -84,11 +84,25 @@ from ..params import Params
 from .base import ObserverBase, AdaptationGate, Estimate
 
 # state vector
-(L_I_RE, L_I_IM, L_P_RE, L_P_IM, L_E_RE, L_E_IM, L_XI, L_WR, L_GI_RE, L_GI_IM, L_GP_RE,
- L_GP_IM, L_N) = range(13)
+(
+    L_I_RE,
+    L_I_IM,
+    L_P_RE,
+    L_P_IM,
+    L_E_RE,
+    L_E_IM,
+    L_XI,
+    L_WR,
+    L_GI_RE,
+    L_GI_IM,
+    L_GP_RE,
+    L_GP_IM,
+    L_N,
+) = range(13)
 # constant vector
-(LC_AS, LC_A1, LC_ETA, LC_LM, LC_C, LC_B, LC_TS, LC_K, LC_WLAM, LC_KP, LC_KI, LC_PSIMIN2,
- LC_N) = range(13)
+(LC_AS, LC_A1, LC_ETA, LC_LM, LC_C, LC_B, LC_TS, LC_K, LC_WLAM, LC_KP, LC_KI, LC_PSIMIN2, LC_N) = (
+    range(13)
+)
 
 
 def luenberger_correct_py(st, c, i_re, i_im, gate_open):
@@ -107,19 +121,19 @@ def luenberger_correct_py(st, c, i_re, i_im, gate_open):
     eps = 0.0
     if gate_open:
         den = max(p_re * p_re + p_im * p_im, c[LC_PSIMIN2])
-        eps = (e_re * p_im - e_im * p_re) / den                 # Im{conj(e_i) psi_hat}
+        eps = (e_re * p_im - e_im * p_re) / den  # Im{conj(e_i) psi_hat}
         st[L_XI] += c[LC_TS] * c[LC_KI] * eps
         st[L_WR] = c[LC_KP] * eps + st[L_XI]
     w = st[L_WR]
     k = c[LC_K]
     eta = c[LC_ETA]
     a_s = c[LC_AS]
-    gi_re = (k - 1.0) * (c[LC_A1] + eta)                       # (L4)
+    gi_re = (k - 1.0) * (c[LC_A1] + eta)  # (L4)
     gi_im = -(k - 1.0) * w
     R_re = k * k * a_s
     R_im = 0.0
     wl = c[LC_WLAM]
-    if wl > 0.0:                                               # (L5)
+    if wl > 0.0:  # (L5)
         ws = w if abs(w) < wl else math.copysign(wl, w)
         r = math.sqrt(eta * eta + ws * ws)
         R_re = k * k * a_s * eta / r
@@ -137,11 +151,21 @@ def luenberger_predict_py(st, c, v_re, v_im):
     e_re = st[L_E_RE]
     e_im = st[L_E_IM]
     i_re, i_im, p_re, p_im = im_observer_heun(
-        st[L_I_RE], st[L_I_IM], st[L_P_RE], st[L_P_IM],
+        st[L_I_RE],
+        st[L_I_IM],
+        st[L_P_RE],
+        st[L_P_IM],
         c[LC_B] * v_re + st[L_GI_RE] * e_re - st[L_GI_IM] * e_im,
         c[LC_B] * v_im + st[L_GI_RE] * e_im + st[L_GI_IM] * e_re,
-        st[L_GP_RE] * e_re - st[L_GP_IM] * e_im, st[L_GP_RE] * e_im + st[L_GP_IM] * e_re,
-        c[LC_ETA], st[L_WR], c[LC_AS], c[LC_C], c[LC_LM], c[LC_TS])
+        st[L_GP_RE] * e_re - st[L_GP_IM] * e_im,
+        st[L_GP_RE] * e_im + st[L_GP_IM] * e_re,
+        c[LC_ETA],
+        st[L_WR],
+        c[LC_AS],
+        c[LC_C],
+        c[LC_LM],
+        c[LC_TS],
+    )
     st[L_I_RE] = i_re
     st[L_I_IM] = i_im
     st[L_P_RE] = p_re
@@ -178,7 +202,9 @@ class Luenberger(ObserverBase):
         c[LC_PSIMIN2] = (e.psi_min * params.psi_r_nom) ** 2
         self._c = c
         self._st = np.zeros(L_N)
-        self.gate = AdaptationGate(params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s)
+        self.gate = AdaptationGate(
+            params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s
+        )
         self._correct, self._predict = kernels or (luenberger_correct, luenberger_predict)
         self.eps = 0.0
 
@@ -194,8 +220,16 @@ class Luenberger(ObserverBase):
         st = self._st
         gate = self.gate.update(math.sqrt(st[L_P_RE] ** 2 + st[L_P_IM] ** 2))
         w_r, self.eps, ih_re, ih_im, p_re, p_im = self._correct(st, self._c, i_re, i_im, gate)
-        return self._estimate(w_r, self.k_T * (p_re * i_im - p_im * i_re), complex(p_re, p_im),
-                              complex(ih_re, ih_im), i_s_ab, self.R_r, gate, self.gate.reason)
+        return self._estimate(
+            w_r,
+            self.k_T * (p_re * i_im - p_im * i_re),
+            complex(p_re, p_im),
+            complex(ih_re, ih_im),
+            i_s_ab,
+            self.R_r,
+            gate,
+            self.gate.reason,
+        )
 
     def predict(self, v_s_ab: complex) -> None:
         self._check_voltage(v_s_ab)

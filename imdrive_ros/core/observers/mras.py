@@ -72,11 +72,26 @@ from ..params import Params
 from .base import ObserverBase, AdaptationGate, Estimate
 
 # state vector
-(M_PV_RE, M_PV_IM, M_PI_RE, M_PI_IM, M_PH_RE, M_PH_IM, M_XI, M_WR, M_IP_RE, M_IP_IM,
- M_V_RE, M_V_IM, M_STARTED, M_N) = range(14)
+(
+    M_PV_RE,
+    M_PV_IM,
+    M_PI_RE,
+    M_PI_IM,
+    M_PH_RE,
+    M_PH_IM,
+    M_XI,
+    M_WR,
+    M_IP_RE,
+    M_IP_IM,
+    M_V_RE,
+    M_V_IM,
+    M_STARTED,
+    M_N,
+) = range(14)
 # constant vector
-(MC_A, MC_PHI, MC_LR_LM, MC_RS, MC_SLS, MC_TS, MC_ETA, MC_ETALM, MC_KP, MC_KI, MC_PSIMIN2,
- MC_N) = range(12)
+(MC_A, MC_PHI, MC_LR_LM, MC_RS, MC_SLS, MC_TS, MC_ETA, MC_ETALM, MC_KP, MC_KI, MC_PSIMIN2, MC_N) = (
+    range(12)
+)
 
 
 def mras_correct_py(st, c, i_re, i_im, gate_open):
@@ -135,9 +150,10 @@ def mras_correct_py(st, c, i_re, i_im, gate_open):
         v_im = st[M_PV_IM]
         h_re = st[M_PH_RE]
         h_im = st[M_PH_IM]
-        den = max(math.sqrt((v_re * v_re + v_im * v_im) * (h_re * h_re + h_im * h_im)),
-                  c[MC_PSIMIN2])
-        eps = (h_re * v_im - h_im * v_re) / den                    # (S): sin(delta)
+        den = max(
+            math.sqrt((v_re * v_re + v_im * v_im) * (h_re * h_re + h_im * h_im)), c[MC_PSIMIN2]
+        )
+        eps = (h_re * v_im - h_im * v_re) / den  # (S): sin(delta)
         st[M_XI] += T * c[MC_KI] * eps
         st[M_WR] = c[MC_KP] * eps + st[M_XI]
     return st[M_WR], eps, st[M_PI_RE], st[M_PI_IM]
@@ -170,15 +186,21 @@ class MRAS(ObserverBase):
         c[MC_PSIMIN2] = (e.psi_min * params.psi_r_nom) ** 2
         self._c = c
         self._st = np.zeros(M_N)
-        self.gate = AdaptationGate(params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s)
+        self.gate = AdaptationGate(
+            params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s
+        )
         self._correct = kernels or mras_correct
         self.eps = 0.0
 
     @property
     def state(self) -> dict[str, object]:
         st = self._st
-        return {"psi_v": complex(st[M_PV_RE], st[M_PV_IM]), "psi_i": complex(st[M_PI_RE], st[M_PI_IM]),
-                "psi_h": complex(st[M_PH_RE], st[M_PH_IM]), "w_r": float(st[M_WR])}
+        return {
+            "psi_v": complex(st[M_PV_RE], st[M_PV_IM]),
+            "psi_i": complex(st[M_PI_RE], st[M_PI_IM]),
+            "psi_h": complex(st[M_PH_RE], st[M_PH_IM]),
+            "w_r": float(st[M_WR]),
+        }
 
     def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
         self._check_current(i_s_ab)
@@ -186,15 +208,24 @@ class MRAS(ObserverBase):
         st = self._st
         # gate on the larger of the two fluxes: the current model's alone collapses when
         # w_r_hat lags (apparent slip), which would close the gate and freeze the lag in
-        gate = self.gate.update(math.sqrt(max(st[M_PI_RE] ** 2 + st[M_PI_IM] ** 2,
-                                              st[M_PV_RE] ** 2 + st[M_PV_IM] ** 2)))
+        gate = self.gate.update(
+            math.sqrt(max(st[M_PI_RE] ** 2 + st[M_PI_IM] ** 2, st[M_PV_RE] ** 2 + st[M_PV_IM] ** 2))
+        )
         w_r, self.eps, p_re, p_im = self._correct(st, self._c, i_re, i_im, gate)
-        return self._estimate(w_r, self.k_T * (p_re * i_im - p_im * i_re), complex(p_re, p_im),
-                              i_s_ab, i_s_ab, self.R_r, gate, self.gate.reason)
+        return self._estimate(
+            w_r,
+            self.k_T * (p_re * i_im - p_im * i_re),
+            complex(p_re, p_im),
+            i_s_ab,
+            i_s_ab,
+            self.R_r,
+            gate,
+            self.gate.reason,
+        )
 
     def predict(self, v_s_ab: complex) -> None:
         self._check_voltage(v_s_ab)
         st = self._st
-        st[M_V_RE] = v_s_ab.real     # applied over [t_k, t_{k+1}): integrated at sample k+1
+        st[M_V_RE] = v_s_ab.real  # applied over [t_k, t_{k+1}): integrated at sample k+1
         st[M_V_IM] = v_s_ab.imag
         self._advance_theta()

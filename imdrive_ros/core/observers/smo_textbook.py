@@ -67,8 +67,22 @@ from .base import ObserverBase, AdaptationGate, Estimate
 # state vector
 (T_I_RE, T_I_IM, T_P_RE, T_P_IM, T_Z_RE, T_Z_IM, T_ZF_RE, T_ZF_IM, T_XI, T_WR, T_N) = range(11)
 # constant vector
-(TC_K1, TC_PHI, TC_ZF_A, TC_AS, TC_ETA, TC_LM, TC_C, TC_B, TC_TS, TC_K2, TC_KP, TC_KI,
- TC_PSIMIN2, TC_N) = range(14)
+(
+    TC_K1,
+    TC_PHI,
+    TC_ZF_A,
+    TC_AS,
+    TC_ETA,
+    TC_LM,
+    TC_C,
+    TC_B,
+    TC_TS,
+    TC_K2,
+    TC_KP,
+    TC_KI,
+    TC_PSIMIN2,
+    TC_N,
+) = range(14)
 
 
 def smo_correct_py(st, c, i_re, i_im, gate_open):
@@ -91,7 +105,7 @@ def smo_correct_py(st, c, i_re, i_im, gate_open):
     eps = 0.0
     if gate_open:
         den = max(p_re * p_re + p_im * p_im, c[TC_PSIMIN2])
-        eps = (zf_re * p_im - zf_im * p_re) / den                 # (T)
+        eps = (zf_re * p_im - zf_im * p_re) / den  # (T)
         st[T_XI] += c[TC_TS] * c[TC_KI] * eps
         st[T_WR] = c[TC_KP] * eps + st[T_XI]
     return st[T_WR], eps, ih_re, ih_im, p_re, p_im
@@ -103,9 +117,21 @@ def smo_predict_py(st, c, v_re, v_im):
     z_re = st[T_Z_RE]
     z_im = st[T_Z_IM]
     i_re, i_im, p_re, p_im = im_observer_heun(
-        st[T_I_RE], st[T_I_IM], st[T_P_RE], st[T_P_IM],
-        c[TC_B] * v_re + z_re, c[TC_B] * v_im + z_im, c[TC_K2] * z_re, c[TC_K2] * z_im,
-        c[TC_ETA], st[T_WR], c[TC_AS], c[TC_C], c[TC_LM], c[TC_TS])
+        st[T_I_RE],
+        st[T_I_IM],
+        st[T_P_RE],
+        st[T_P_IM],
+        c[TC_B] * v_re + z_re,
+        c[TC_B] * v_im + z_im,
+        c[TC_K2] * z_re,
+        c[TC_K2] * z_im,
+        c[TC_ETA],
+        st[T_WR],
+        c[TC_AS],
+        c[TC_C],
+        c[TC_LM],
+        c[TC_TS],
+    )
     st[T_I_RE] = i_re
     st[T_I_IM] = i_im
     st[T_P_RE] = p_re
@@ -143,7 +169,9 @@ class TextbookSMO(ObserverBase):
         c[TC_PSIMIN2] = (e.psi_min * params.psi_r_nom) ** 2
         self._c = c
         self._st = np.zeros(T_N)
-        self.gate = AdaptationGate(params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s)
+        self.gate = AdaptationGate(
+            params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s
+        )
         self._correct, self._predict = kernels or (smo_correct, smo_predict)
         self.eps = 0.0
 
@@ -153,8 +181,16 @@ class TextbookSMO(ObserverBase):
         st = self._st
         gate = self.gate.update(math.sqrt(st[T_P_RE] ** 2 + st[T_P_IM] ** 2))
         w_r, self.eps, ih_re, ih_im, p_re, p_im = self._correct(st, self._c, i_re, i_im, gate)
-        return self._estimate(w_r, self.k_T * (p_re * i_im - p_im * i_re), complex(p_re, p_im),
-                              complex(ih_re, ih_im), i_s_ab, self.R_r, gate, self.gate.reason)
+        return self._estimate(
+            w_r,
+            self.k_T * (p_re * i_im - p_im * i_re),
+            complex(p_re, p_im),
+            complex(ih_re, ih_im),
+            i_s_ab,
+            self.R_r,
+            gate,
+            self.gate.reason,
+        )
 
     def predict(self, v_s_ab: complex) -> None:
         self._check_voltage(v_s_ab)
