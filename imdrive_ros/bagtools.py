@@ -30,7 +30,8 @@ from pathlib import Path
 
 import yaml
 
-from .bag import BagError, typestore
+from .bag import BagError
+from .wire import typestore
 
 MAGIC = b"\x89MCAP0\r\n"
 _HDR = struct.Struct("<BQ")

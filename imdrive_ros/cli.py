@@ -11,34 +11,10 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import os
 import sys
-import time
 from pathlib import Path
 
-
-class Progress:
-    """A one-line progress bar on stderr (only when it is a terminal, or forced)."""
-
-    def __init__(self, label: str, enabled: bool | None = None):
-        self.label = label
-        self.enabled = sys.stderr.isatty() if enabled is None else enabled
-        self.t0 = time.perf_counter()
-        self.last = 0.0
-
-    def __call__(self, k: int, n: int) -> None:
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        if now - self.last < 0.2 and k < n:
-            return
-        self.last = now
-        frac = k / max(n, 1)
-        bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}% ({now - self.t0:5.1f} s)")
-        if k >= n:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+from .progress import Progress
 
 
 def _default_out(scenario: str, sensored: bool) -> Path:
@@ -50,6 +26,7 @@ def _default_out(scenario: str, sensored: bool) -> Path:
 def cmd_simulate(args) -> int:
     from .core.errors import ParameterError
     from .core.params import load_params
+    from .core.registry import estimator_info
     from .core.scenario import load_scenario
     from .recording import write_sim_bag
     from .sim import simulate
@@ -63,10 +40,10 @@ def cmd_simulate(args) -> int:
     except ParameterError as exc:
         print(f"imdrive simulate: {exc}", file=sys.stderr)
         return 2
-    if not args.sensored and params.estimator.type == "current_model":
+    if not args.sensored and estimator_info(params.estimator.type).needs_speed:
         print(
-            "imdrive simulate: estimator.type = current_model needs the measured speed; "
-            "run with --sensored or use the ASMO (estimator.type: asmo)",
+            f"imdrive simulate: estimator.type = {params.estimator.type} needs the measured "
+            "speed; run with --sensored or use the ASMO (estimator.type: asmo)",
             file=sys.stderr,
         )
         return 2

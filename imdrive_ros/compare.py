@@ -57,15 +57,10 @@ from pathlib import Path
 import numpy as np
 
 from . import topics as T
+from .core.registry import COMPARED, ESTIMATORS
 
-OBSERVERS = ("asmo", "mras", "luenberger", "ekf", "smo")
-LABELS = {
-    "asmo": "ASMO (§3)",
-    "mras": "MRAS (Schauder)",
-    "luenberger": "Luenberger (Kubota, mod.)",
-    "ekf": "EKF",
-    "smo": "textbook SMO",
-}
+OBSERVERS = COMPARED
+LABELS = {name: e.label for name, e in ESTIMATORS.items()}
 RPM = 30.0 / math.pi
 PROGRESS_AFTER_S = 3.0  # bags longer than this (recorded time) get a progress bar
 _CHUNK = 8192
@@ -766,7 +761,7 @@ def compare(
     the progress bar on/off; None shows it on a terminal for bags longer than
     ``PROGRESS_AFTER_S``.
     """
-    from .cli import Progress
+    from .progress import Progress
 
     bad = [o for o in observers if o not in OBSERVERS]
     if bad:

@@ -10,29 +10,17 @@ from __future__ import annotations
 import math
 
 from . import topics as T
-from .bag import (
-    BagWriter,
-    cdr_diagnostic_array,
+from .bag import BagWriter
+from .sim import SimResult
+from .wire import (
+    JOINT,
+    LOAD_FRAME,
     cdr_joint_state,
     cdr_joint_velocity,
     cdr_vector3_stamped,
     cdr_wrench_torque_z,
+    health_message,
 )
-from .sim import SimResult
-
-JOINT = "rotor"
-LOAD_FRAME = "rotor"  # frame_id of /drive/load_torque: the torque acts about the rotor axis
-
-
-def health_message(t_ns: int, gate_open: bool, reason: str) -> bytes:
-    """/estimator/health: level OK while the adaptation gate is open, WARN while frozen."""
-    return cdr_diagnostic_array(
-        t_ns,
-        "estimator",
-        0 if gate_open else 1,
-        reason,
-        {"gate_open": "true" if gate_open else "false"},
-    )
 
 
 def write_sim_bag(result: SimResult, path, progress=None) -> dict[str, int]:

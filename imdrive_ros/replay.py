@@ -136,7 +136,7 @@ def _scenario_text(bag: Path) -> str | None:
 
 def plan(bag, estimator: str | None = None, params_files=(), window=None) -> ReplayPlan:
     """Read and check ``bag`` and build the samples to play (raises CompareError/ReplayError)."""
-    from .bag import cdr_vector3_stamped, uncdr_vector3_stamped
+    from .wire import cdr_vector3_stamped, uncdr_vector3_stamped
 
     bag = Path(bag)
     inp = load_inputs(bag, params_files)

@@ -19,9 +19,10 @@ import numpy as np
 import pytest
 
 from imdrive_ros import topics as T
-from imdrive_ros.bag import BagWriter, cdr_vector3_stamped
+from imdrive_ros.bag import BagWriter
 from imdrive_ros.cli import main
 from imdrive_ros.compare import CompareError, load_inputs, run_observer
+from imdrive_ros.wire import cdr_vector3_stamped
 
 DT = 100_000
 N = 400
@@ -403,8 +404,8 @@ def test_replay_refuses_stamps_off_the_grid_that_compare_accepts(tmp_path, uncha
 
 
 def test_replay_plays_sorted_deduplicated_samples_with_counted_held_voltages(tmp_path, unchanged):
-    from imdrive_ros.bag import uncdr_vector3_stamped
     from imdrive_ros.replay import plan
+    from imdrive_ros.wire import uncdr_vector3_stamped
 
     cur, vol = _signals()
     stamps = [k * DT for k in range(N)]

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 import yaml
 
-from imdrive_ros import bag
+from imdrive_ros import bag, wire
 from imdrive_ros import topics as T
 
-TS = bag.typestore()
+TS = wire.typestore()
 M = TS.types
 CHECK_BAG = Path(__file__).resolve().parents[2] / "shared" / "tools" / "check_bag.py"
 PARAMS = (
@@ -112,21 +112,21 @@ def same(a, b):
 def test_vector3_stamped_packer_matches_typestore(frame_id):
     for t in STAMPS:
         for v in VALUES:
-            raw = bag.cdr_vector3_stamped(t, frame_id, *v)
+            raw = wire.cdr_vector3_stamped(t, frame_id, *v)
             assert isinstance(raw, bytes)
             assert raw == ts_vector3(t, frame_id, *v)
-            assert bag.uncdr_vector3_stamped(raw) == (t, *v)
+            assert wire.uncdr_vector3_stamped(raw) == (t, *v)
 
 
 @pytest.mark.parametrize("frame_id", FRAMES)
 def test_wrench_stamped_packers_match_typestore(frame_id):
     for t in STAMPS:
         for f, tq in [(VALUES[0], VALUES[1]), (VALUES[2], VALUES[3])]:
-            raw = bag.cdr_wrench_stamped(t, frame_id, *f, *tq)
+            raw = wire.cdr_wrench_stamped(t, frame_id, *f, *tq)
             assert raw == ts_wrench(t, frame_id, f, tq)
-            assert bag.uncdr_wrench_stamped_all(raw) == (t, *f, *tq)
-            assert bag.uncdr_wrench_stamped(raw) == (t, tq[2])
-        raw = bag.cdr_wrench_torque_z(t, frame_id, -7.5)
+            assert wire.uncdr_wrench_stamped_all(raw) == (t, *f, *tq)
+            assert wire.uncdr_wrench_stamped(raw) == (t, tq[2])
+        raw = wire.cdr_wrench_torque_z(t, frame_id, -7.5)
         assert raw == ts_wrench(t, frame_id, (0.0, 0.0, 0.0), (0.0, 0.0, -7.5))
 
 
@@ -134,19 +134,19 @@ def test_wrench_stamped_packers_match_typestore(frame_id):
 def test_joint_state_packer_matches_typestore(name):
     for t in STAMPS:
         for v in VALUES:
-            raw = bag.cdr_joint_state(t, name, *v)
+            raw = wire.cdr_joint_state(t, name, *v)
             assert raw == ts_joint(t, [name], [v[0]], [v[1]], [v[2]])
-            assert bag.uncdr_joint_state(raw) == (t, *v)
+            assert wire.uncdr_joint_state(raw) == (t, *v)
 
 
 def test_clock_packer_matches_typestore():
     for t in STAMPS:
         want = ser(M[T.CLOCK_TYPE](clock=header(t).stamp), T.CLOCK_TYPE)
-        assert bag.cdr_clock(t) == want
+        assert wire.cdr_clock(t) == want
 
 
 def test_diagnostic_array_round_trips_through_typestore():
-    raw = bag.cdr_diagnostic_array(
+    raw = wire.cdr_diagnostic_array(
         1_234_500_000, "estimator", 1, "R_r adaptation gated", {"gate": "closed", "w_m_hat": "12.5"}
     )
     msg = TS.deserialize_cdr(raw, T.DIAGNOSTIC_ARRAY)
@@ -178,16 +178,16 @@ def test_joint_state_unpacker_generic_layouts(frame_id):
                 first(msg.velocity),
                 first(msg.effort),
             )
-            got = bag.uncdr_joint_state(raw)
+            got = wire.uncdr_joint_state(raw)
             assert got[0] == want[0] == t
             assert all(same(a, b) for a, b in zip(got[1:], want[1:])), (names, p, v, e, got)
 
 
 def test_unpackers_refuse_big_endian():
-    raw = bytearray(bag.cdr_vector3_stamped(5, "abc", 1.0, 2.0, 3.0))
+    raw = bytearray(wire.cdr_vector3_stamped(5, "abc", 1.0, 2.0, 3.0))
     raw[1] = 0
     with pytest.raises(ValueError, match="CDR_LE"):
-        bag.uncdr_vector3_stamped(bytes(raw))
+        wire.uncdr_vector3_stamped(bytes(raw))
 
 
 # ---------------------------------------------------------------------------- bags
@@ -214,13 +214,15 @@ def write_run(path, scenario=SCENARIO, n=N, fail_at=None):
                 raise RuntimeError("simulated failure")
             t = k * STEP
             i, v, j = sample_values(k)
-            w.write(hi, t, bag.cdr_vector3_stamped(t, T.FRAME_ABC, *i))
-            w.write(hv, t, bag.cdr_vector3_stamped(t, T.FRAME_ABC, *v))
-            w.write(hj, t, bag.cdr_joint_state(t, "rotor", *j))
-            w.write(T.LOAD_TORQUE, t, bag.cdr_wrench_torque_z(t, "", 0.5 * k))  # by name
-            w.write(T.CLOCK, t, bag.cdr_clock(t))
+            w.write(hi, t, wire.cdr_vector3_stamped(t, T.FRAME_ABC, *i))
+            w.write(hv, t, wire.cdr_vector3_stamped(t, T.FRAME_ABC, *v))
+            w.write(hj, t, wire.cdr_joint_state(t, "rotor", *j))
+            w.write(T.LOAD_TORQUE, t, wire.cdr_wrench_torque_z(t, "", 0.5 * k))  # by name
+            w.write(T.CLOCK, t, wire.cdr_clock(t))
             if k % 50 == 0:
-                w.write(T.EST_HEALTH, t, bag.cdr_diagnostic_array(t, "est", 0, "ok", {"k": str(k)}))
+                w.write(
+                    T.EST_HEALTH, t, wire.cdr_diagnostic_array(t, "est", 0, "ok", {"k": str(k)})
+                )
     return w
 
 
@@ -347,7 +349,7 @@ def test_recovery_file_written_at_open_and_metadata(tmp_path):
             "imdrive.scenario": SCENARIO,
         }
         assert not (path / "metadata.yaml").exists()
-        w.write(T.PHASE_CURRENTS, 0, bag.cdr_vector3_stamped(0, T.FRAME_ABC, 1.0, 2.0, 3.0))
+        w.write(T.PHASE_CURRENTS, 0, wire.cdr_vector3_stamped(0, T.FRAME_ABC, 1.0, 2.0, 3.0))
     finally:
         w.close()
     w.close()  # idempotent
@@ -384,7 +386,7 @@ def test_add_topic_rules(tmp_path):
         with pytest.raises(ValueError, match="/not/known"):
             w.add_topic("/not/known")
         w.add_topic("/not/known", T.VECTOR3_STAMPED)
-        w.write("/not/known", 7, bag.cdr_vector3_stamped(7, "", 1.0, 2.0, 3.0))
+        w.write("/not/known", 7, wire.cdr_vector3_stamped(7, "", 1.0, 2.0, 3.0))
     d = bag.read_bag(tmp_path / "b")
     empty = d.topics[T.PHASE_CURRENTS]  # registered, never written: present and empty
     assert empty.count == 0 and empty.msgtype == T.VECTOR3_STAMPED
@@ -522,7 +524,7 @@ def test_module_imports_without_ros():
 @pytest.mark.parametrize("name", ["rotor", "r", "joint_12345"])
 def test_joint_velocity_packer_matches_typestore(name):
     """JointState with only velocity (the speed reference): position and effort empty."""
-    ts = bag.typestore()
+    ts = wire.typestore()
     JS = ts.types["sensor_msgs/msg/JointState"]
     H = ts.types["std_msgs/msg/Header"]
     Tm = ts.types["builtin_interfaces/msg/Time"]
@@ -535,7 +537,7 @@ def test_joint_velocity_packer_matches_typestore(name):
             effort=np.array([], dtype=np.float64),
         )
         want = bytes(ts.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
-        got = bag.cdr_joint_velocity(t_ns, name, v)
+        got = wire.cdr_joint_velocity(t_ns, name, v)
         assert got == want
-        t, pos, vel, eff = bag.uncdr_joint_state(got)
+        t, pos, vel, eff = wire.uncdr_joint_state(got)
         assert t == t_ns and vel == v and math.isnan(pos) and math.isnan(eff)

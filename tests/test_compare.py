@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from imdrive_ros import topics as T
-from imdrive_ros.bag import BagWriter, cdr_vector3_stamped, read_bag
+from imdrive_ros.bag import BagWriter, read_bag
 from imdrive_ros.cli import main
 from imdrive_ros.compare import (
     OBSERVERS,
@@ -23,6 +23,7 @@ from imdrive_ros.core.params import load_params
 from imdrive_ros.core.scenario import parse_scenario
 from imdrive_ros.recording import write_sim_bag
 from imdrive_ros.sim import simulate
+from imdrive_ros.wire import cdr_vector3_stamped
 
 RPM = 30.0 / math.pi
 SCENARIO = """scenario:

@@ -27,13 +27,7 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from imdrive_ros import topics as T  # noqa: E402
-from imdrive_ros.bag import (
-    cdr_vector3_stamped,
-    read_bag,
-    uncdr_joint_state,  # noqa: E402
-    uncdr_vector3_stamped,
-    uncdr_wrench_stamped,
-)
+from imdrive_ros.bag import read_bag  # noqa: E402
 from imdrive_ros.core.errors import ParameterError  # noqa: E402
 from imdrive_ros.core.params import load_params  # noqa: E402
 from imdrive_ros.core.scenario import load_scenario  # noqa: E402
@@ -51,6 +45,12 @@ from imdrive_ros.nodes.lockstep import (
 from imdrive_ros.nodes.plant import PlantNode  # noqa: E402
 from imdrive_ros.recording import write_sim_bag  # noqa: E402
 from imdrive_ros.sim import simulate  # noqa: E402
+from imdrive_ros.wire import (  # noqa: E402
+    cdr_vector3_stamped,
+    uncdr_joint_state,
+    uncdr_vector3_stamped,
+    uncdr_wrench_stamped,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 NS = 1_000_000_000
@@ -810,8 +810,8 @@ class _Tuner(rclpy.node.Node):
 
 
 def test_estimator_gains_change_while_running_at_a_sample_boundary(network, files, tmp_path):
-    from imdrive_ros.core.lockstep import Drive, EstimatorBlock
     from imdrive_ros.core.inverter import CurrentSensor
+    from imdrive_ros.core.lockstep import Drive, EstimatorBlock
 
     long = tmp_path / "long.yaml"
     long.write_text(SHORT.replace("t_end: 0.05", "t_end: 0.1"))

@@ -255,7 +255,7 @@ def test_replay_synthesises_missing_voltages_as_compare_holds_them(sim_bag, tmp_
 
     src = read_bag(sim_bag, topics=[T.PHASE_CURRENTS, T.VOLTAGE_COMMAND]).topics
     cur, vol = src[T.PHASE_CURRENTS], src[T.VOLTAGE_COMMAND]
-    from imdrive_ros.bag import cdr_vector3_stamped
+    from imdrive_ros.wire import cdr_vector3_stamped
 
     bag = tmp_path / "vgap"
     with BagWriter(bag, MINIMAL) as w:

@@ -29,9 +29,9 @@ sys.path.insert(0, str(HERE))
 import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
+import asmo_linear as L  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 
-import asmo_linear as L  # noqa: E402
 from imdrive_ros.core.observers import asmo as A  # noqa: E402
 from imdrive_ros.core.params import load_params  # noqa: E402
 

@@ -21,8 +21,8 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
-from .errors import ParameterError, check_finite
 from ._kernels import rk4_machine
+from .errors import ParameterError, check_finite
 from .params import MotorParams
 
 _TWO_PI = 2.0 * math.pi

@@ -19,6 +19,7 @@ from typing import Any, Mapping
 import yaml
 
 from .errors import ParameterError
+from .registry import ESTIMATORS
 
 
 @dataclass(frozen=True)
@@ -123,7 +124,7 @@ SPECS: dict[str, Spec] = {
     "estimator.type": Spec(
         str,
         "estimator run beside / for the controller",
-        choices=("asmo", "current_model", "mras", "luenberger", "ekf", "smo"),
+        choices=tuple(ESTIMATORS),
     ),
     "estimator.voltage_source": Spec(
         str, "voltage fed to the estimator", choices=("command", "applied")

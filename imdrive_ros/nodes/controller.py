@@ -13,10 +13,10 @@ from __future__ import annotations
 import sys
 
 from .. import topics as T
-from ..bag import cdr_vector3_stamped
 from ..core.errors import ParameterError
 from ..core.lockstep import ZERO3, ControllerBlock
 from ..core.observers.current_model import CurrentModelObserver
+from ..wire import cdr_vector3_stamped
 from .lockstep import DriveNode, node_main
 
 

@@ -29,11 +29,10 @@ import sys
 from rcl_interfaces.msg import SetParametersResult
 
 from .. import topics as T
-from ..bag import cdr_joint_state, cdr_vector3_stamped
 from ..core.errors import ParameterError
 from ..core.lockstep import EstimatorBlock
 from ..core.params import SPECS, Params, check_value
-from ..recording import JOINT, health_message
+from ..wire import JOINT, cdr_joint_state, cdr_vector3_stamped, health_message
 from .lockstep import DriveNode, node_main
 
 # estimator gains that may change while running (structure, i.e. the type and which voltage

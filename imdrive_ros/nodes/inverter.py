@@ -17,8 +17,8 @@ from __future__ import annotations
 import sys
 
 from .. import topics as T
-from ..bag import cdr_vector3_stamped
 from ..core.lockstep import ZERO3, InverterBlock
+from ..wire import cdr_vector3_stamped
 from .lockstep import DriveNode, node_main
 
 

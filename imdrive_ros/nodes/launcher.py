@@ -120,6 +120,7 @@ def _stop(procs: dict[str, subprocess.Popen]) -> None:
 def cmd_launch(args) -> int:
     from ..core.errors import ParameterError
     from ..core.params import load_params
+    from ..core.registry import estimator_info
     from ..core.scenario import load_scenario
 
     say = lambda s: print(f"imdrive launch: {s}", file=sys.stderr, flush=True)  # noqa: E731
@@ -131,8 +132,8 @@ def cmd_launch(args) -> int:
     except ParameterError as exc:
         say(str(exc))
         return 2
-    if not args.sensored and params.estimator.type == "current_model":
-        say("estimator.type = current_model needs the measured speed: use --sensored")
+    if not args.sensored and estimator_info(params.estimator.type).needs_speed:
+        say(f"estimator.type = {params.estimator.type} needs the measured speed: use --sensored")
         return 2
     if args.record:
         if importlib.util.find_spec("imdrive_ros.nodes.recorder") is None:

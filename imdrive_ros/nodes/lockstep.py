@@ -39,8 +39,8 @@ import os
 import struct
 import sys
 import time
-from pathlib import Path
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -58,15 +58,15 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from .. import topics as T
-from ..bag import (
+from ..core.errors import ParameterError
+from ..core.params import SPECS, Params, Spec, check_value, read_params_file
+from ..wire import (
     cdr_joint_state,
     cdr_joint_velocity,
     uncdr_joint_state,
     uncdr_vector3_stamped,
     uncdr_wrench_stamped,
 )
-from ..core.errors import ParameterError
-from ..core.params import SPECS, Params, Spec, check_value, read_params_file
 
 READY = "/drive/ready"  # diagnostic_msgs/DiagnosticArray, one status per node (its matching)
 RUN = "/drive/run"  # diagnostic_msgs/DiagnosticArray from the run owner (running/ended/aborted)

@@ -14,10 +14,9 @@ import math
 import sys
 
 from .. import topics as T
-from ..bag import cdr_clock, cdr_joint_state, cdr_vector3_stamped
 from ..core.inverter import CurrentSensor
 from ..core.lockstep import PlantBlock
-from ..recording import JOINT
+from ..wire import JOINT, cdr_clock, cdr_joint_state, cdr_vector3_stamped
 from .lockstep import DriveNode, load_scenario_param, node_main
 
 

@@ -53,7 +53,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .. import topics as T
-from ..bag import BagWriter, typestore
+from ..bag import BagWriter
+from ..wire import typestore
 
 NS = 1_000_000_000
 _STAMP_LE = struct.Struct("<iI")

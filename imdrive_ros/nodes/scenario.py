@@ -13,8 +13,7 @@ from __future__ import annotations
 import sys
 
 from .. import topics as T
-from ..bag import cdr_joint_velocity, cdr_wrench_torque_z
-from ..recording import JOINT, LOAD_FRAME
+from ..wire import JOINT, LOAD_FRAME, cdr_joint_velocity, cdr_wrench_torque_z
 from .lockstep import RunOwner, load_scenario_param, node_main
 
 

@@ -1,6 +1,16 @@
 """Observers (estimators) behind one interface: :class:`base.Estimator`."""
 
 from .base import AdaptationGate, Estimate, Estimator
-from .current_model import CurrentModelObserver, make_estimator
+from .current_model import CurrentModelObserver
+from ..registry import ESTIMATORS, EstimatorInfo, estimator_info, make_estimator
 
-__all__ = ["AdaptationGate", "Estimate", "Estimator", "CurrentModelObserver", "make_estimator"]
+__all__ = [
+    "ESTIMATORS",
+    "AdaptationGate",
+    "CurrentModelObserver",
+    "Estimate",
+    "Estimator",
+    "EstimatorInfo",
+    "estimator_info",
+    "make_estimator",
+]

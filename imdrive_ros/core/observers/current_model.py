@@ -23,8 +23,8 @@ import cmath
 import math
 
 from ..errors import check_finite
-from ..params import Params
 from ..machine import wrap_angle
+from ..params import Params
 from .base import AdaptationGate, Estimate
 
 
@@ -86,26 +86,3 @@ class CurrentModelObserver:
         self._i_prev = self._i
         self.psi_r_ab = phi * self.psi_r_ab + self.eta * self.L_m * (G0 * self._i + G1 * slope)
         self.theta_m = wrap_angle(self.theta_m + self.T_s * self._w_m)
-
-
-def make_estimator(params: Params):
-    """The estimator named by ``estimator.type``."""
-    kind = params.estimator.type
-    if kind == "current_model":
-        return CurrentModelObserver(params)
-    if kind == "asmo":
-        from .asmo import ASMO
-
-        return ASMO(params)
-    baselines = {
-        "mras": (".mras", "MRAS"),
-        "luenberger": (".luenberger", "Luenberger"),
-        "ekf": (".ekf", "EKF"),
-        "smo": (".smo_textbook", "TextbookSMO"),
-    }
-    if kind in baselines:  # design note §4 (imdrive compare)
-        import importlib
-
-        mod, cls = baselines[kind]
-        return getattr(importlib.import_module(mod, __package__), cls)(params)
-    raise ValueError(f"estimator.type = {kind!r}: no such estimator")

@@ -53,7 +53,7 @@ import numpy as np
 from .. import _kernels
 from ..errors import check_finite
 from ..params import Params
-from .base import ObserverBase, AdaptationGate, Estimate
+from .base import AdaptationGate, Estimate, ObserverBase
 
 (EC_AS, EC_ETA, EC_LM, EC_C, EC_B, EC_TS, EC_R, EC_QI, EC_QP, EC_QW, EC_N) = range(11)
 P0_W = 100.0  # (rad/s)²: speed variance when the gate opens

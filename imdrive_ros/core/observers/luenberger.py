@@ -81,7 +81,7 @@ import numpy as np
 from .. import _kernels
 from .._kernels import im_observer_heun
 from ..params import Params
-from .base import ObserverBase, AdaptationGate, Estimate
+from .base import AdaptationGate, Estimate, ObserverBase
 
 # state vector
 (

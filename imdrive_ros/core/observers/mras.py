@@ -69,7 +69,7 @@ import numpy as np
 
 from .. import _kernels
 from ..params import Params
-from .base import ObserverBase, AdaptationGate, Estimate
+from .base import AdaptationGate, Estimate, ObserverBase
 
 # state vector
 (

@@ -62,7 +62,7 @@ import numpy as np
 from .. import _kernels
 from .._kernels import im_observer_heun, smo_switch
 from ..params import Params
-from .base import ObserverBase, AdaptationGate, Estimate
+from .base import AdaptationGate, Estimate, ObserverBase
 
 # state vector
 (T_I_RE, T_I_IM, T_P_RE, T_P_IM, T_Z_RE, T_Z_IM, T_ZF_RE, T_ZF_IM, T_XI, T_WR, T_N) = range(11)

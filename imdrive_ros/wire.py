@@ -1,0 +1,259 @@
+"""The wire format of the contract messages (interfaces.md): CDR packing and unpacking,
+stamps, frame and joint names. One module for everything that puts a contract message
+on the wire or reads one: the nodes, the recorder, the player and the bag writer/reader.
+
+Why hand packing: ``typestore.serialize_cdr`` was measured at 7.6 µs per Vector3Stamped
+(2.3 µs for the call alone and 4.4 µs with building the message objects on a later
+machine), and one simulated run writes ~300 k messages (several topics at every 100 µs
+sample), so the serializer would dominate the run. The types on the hot path have a
+fixed layout once their strings are known, so each is one ``struct.Struct.pack`` call
+(~0.4 µs) with the constant strings precomputed per frame_id (and joint name).
+
+CDR layout (XCDR1, little endian, what ROS 2 Jazzy writes and the typestore produces):
+
+* 4-byte encapsulation header ``00 01 00 00`` (CDR_LE). Alignment below is relative to
+  the byte after it (offset 0).
+* primitives are aligned to their own size (uint32 to 4, float64 to 8) with zero padding;
+* a string is a uint32 length that counts the terminating NUL, the UTF-8 bytes, the NUL;
+* a sequence is a uint32 element count, then the elements; the padding before the first
+  element is only there if the sequence is non-empty.
+
+So ``std_msgs/Header`` is ``int32 sec @0, uint32 nanosec @4, string frame_id @8``, and:
+
+* ``Vector3Stamped``: header, pad to 8, ``float64 x, y, z``;
+* ``WrenchStamped``: header, pad to 8, ``float64 force.xyz, torque.xyz``;
+* ``JointState``: header, ``string[] name``, ``float64[] position, velocity, effort``
+  (one joint: count 1, pad to 8, value; the count+pad between values is always 8 bytes);
+* ``rosgraph_msgs/Clock``: ``int32 sec, uint32 nanosec``.
+
+Stamps are integer nanoseconds: ``sec = t_ns // 10**9``, ``nanosec = t_ns % 10**9``.
+The unpackers parse string and sequence lengths, so they read bags from other writers.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import struct
+
+from . import topics as T
+
+JOINT = (
+    "rotor"  # the one joint of /motor/joint_state, /estimator/joint_state, /drive/speed_reference
+)
+LOAD_FRAME = "rotor"  # frame_id of /drive/load_torque: the torque acts about the rotor axis
+
+NS = 1_000_000_000
+_ENC = b"\x00\x01\x00\x00"  # CDR little-endian encapsulation header
+_STAMP = struct.Struct("<iI")
+_U32 = struct.Struct("<I")
+_D = struct.Struct("<d")
+_D3 = struct.Struct("<3d")
+_D6 = struct.Struct("<6d")
+_NAN = math.nan
+
+
+@functools.cache
+def typestore():
+    """The ROS 2 Jazzy typestore of rosbags (built once, ~0.1 s)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+# --------------------------------------------------------------------------- packers
+class _Blob:
+    """Constant CDR bytes, tracking their offset (after the encapsulation) for alignment."""
+
+    def __init__(self, offset: int):
+        self.off, self.buf = offset, bytearray()
+
+    def align(self, n: int) -> _Blob:
+        pad = -self.off % n
+        self.buf += bytes(pad)
+        self.off += pad
+        return self
+
+    def u32(self, v: int) -> _Blob:
+        self.align(4)
+        self.buf += _U32.pack(v)
+        self.off += 4
+        return self
+
+    def string(self, s: str) -> _Blob:
+        b = s.encode() + b"\0"
+        self.u32(len(b))
+        self.buf += b
+        self.off += len(b)
+        return self
+
+
+@functools.cache
+def _header_layout(frame_id: str, n_doubles: int) -> tuple[struct.Struct, bytes]:
+    """Header then ``n_doubles`` float64 (Vector3Stamped: 3, WrenchStamped: 6)."""
+    blob = bytes(_Blob(8).string(frame_id).align(8).buf)
+    return struct.Struct(f"<4siI{len(blob)}s{n_doubles}d"), blob
+
+
+@functools.cache
+def _joint_layout(frame_id: str, name: str) -> tuple[struct.Struct, bytes]:
+    """JointState with one joint: [enc, sec, nsec, blob, pos, sep, vel, sep, eff]."""
+    blob = bytes(_Blob(8).string(frame_id).u32(1).string(name).u32(1).align(8).buf)
+    return struct.Struct(f"<4siI{len(blob)}sd8sd8sd"), blob
+
+
+_SEP = b"\x01\x00\x00\x00\x00\x00\x00\x00"  # count 1 + pad to 8, between the joint values
+_CLOCK = struct.Struct("<4siI")
+
+
+def cdr_vector3_stamped(t_ns: int, frame_id: str, x: float, y: float, z: float) -> bytes:
+    """geometry_msgs/msg/Vector3Stamped."""
+    s, blob = _header_layout(frame_id, 3)
+    sec, nsec = divmod(t_ns, NS)
+    return s.pack(_ENC, sec, nsec, blob, x, y, z)
+
+
+def cdr_wrench_stamped(
+    t_ns: int, frame_id: str, fx: float, fy: float, fz: float, tx: float, ty: float, tz: float
+) -> bytes:
+    """geometry_msgs/msg/WrenchStamped (force xyz, torque xyz)."""
+    s, blob = _header_layout(frame_id, 6)
+    sec, nsec = divmod(t_ns, NS)
+    return s.pack(_ENC, sec, nsec, blob, fx, fy, fz, tx, ty, tz)
+
+
+def cdr_wrench_torque_z(t_ns: int, frame_id: str, torque_z: float) -> bytes:
+    """geometry_msgs/msg/WrenchStamped with only ``wrench.torque.z`` (a load torque)."""
+    s, blob = _header_layout(frame_id, 6)
+    sec, nsec = divmod(t_ns, NS)
+    return s.pack(_ENC, sec, nsec, blob, 0.0, 0.0, 0.0, 0.0, 0.0, torque_z)
+
+
+def cdr_joint_state(t_ns: int, name: str, position: float, velocity: float, effort: float) -> bytes:
+    """sensor_msgs/msg/JointState of one joint ``name``, frame_id ""."""
+    s, blob = _joint_layout("", name)
+    sec, nsec = divmod(t_ns, NS)
+    return s.pack(_ENC, sec, nsec, blob, position, _SEP, velocity, _SEP, effort)
+
+
+@functools.cache
+def _joint_velocity_layout(name: str) -> tuple[struct.Struct, bytes]:
+    """JointState, one joint, velocity only: [enc, sec, nsec, blob, vel, effort count 0]."""
+    blob = bytes(_Blob(8).string("").u32(1).string(name).u32(0).u32(1).align(8).buf)
+    return struct.Struct(f"<4siI{len(blob)}sd4s"), blob
+
+
+def cdr_joint_velocity(t_ns: int, name: str, velocity: float) -> bytes:
+    """sensor_msgs/msg/JointState of one joint with only ``velocity`` (position, effort empty)."""
+    s, blob = _joint_velocity_layout(name)
+    sec, nsec = divmod(t_ns, NS)
+    return s.pack(_ENC, sec, nsec, blob, velocity, b"\0\0\0\0")
+
+
+def cdr_clock(t_ns: int) -> bytes:
+    """rosgraph_msgs/msg/Clock."""
+    sec, nsec = divmod(t_ns, NS)
+    return _CLOCK.pack(_ENC, sec, nsec)
+
+
+def cdr_diagnostic_array(
+    t_ns: int, name: str, level: int, message: str, values: dict[str, str], hardware_id: str = ""
+) -> bytes:
+    """diagnostic_msgs/msg/DiagnosticArray with one status (rare: uses the typestore)."""
+    ts = typestore()
+    M = ts.types
+    sec, nsec = divmod(t_ns, NS)
+    msg = M["diagnostic_msgs/msg/DiagnosticArray"](
+        header=M["std_msgs/msg/Header"](
+            stamp=M["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=""
+        ),
+        status=[
+            M["diagnostic_msgs/msg/DiagnosticStatus"](
+                level=level,
+                name=name,
+                message=message,
+                hardware_id=hardware_id,
+                values=[
+                    M["diagnostic_msgs/msg/KeyValue"](key=str(k), value=str(v))
+                    for k, v in values.items()
+                ],
+            )
+        ],
+    )
+    return bytes(ts.serialize_cdr(msg, T.DIAGNOSTIC_ARRAY))
+
+
+# ------------------------------------------------------------------------- unpackers
+def _check_le(b) -> None:
+    if b[1] != 1:
+        raise ValueError(f"CDR encapsulation {bytes(b[:4]).hex()} is not CDR_LE (00010000)")
+
+
+def _stamp_end(b) -> tuple[int, int]:
+    """(t_ns, offset after the header's frame_id), offsets relative to the payload."""
+    _check_le(b)
+    sec, nsec = _STAMP.unpack_from(b, 4)
+    return sec * NS + nsec, 16 + _U32.unpack_from(b, 12)[0]
+
+
+def uncdr_vector3_stamped(b) -> tuple[int, float, float, float]:
+    """Vector3Stamped CDR -> (t_ns, x, y, z)."""
+    t, off = _stamp_end(b)
+    return (t, *_D3.unpack_from(b, off + (-(off - 4) % 8)))
+
+
+def _wrench(b) -> tuple[int, float, float, float, float, float, float]:
+    t, off = _stamp_end(b)
+    return (t, *_D6.unpack_from(b, off + (-(off - 4) % 8)))
+
+
+def uncdr_wrench_stamped(b) -> tuple[int, float]:
+    """WrenchStamped CDR -> (t_ns, torque_z)."""
+    w = _wrench(b)
+    return w[0], w[6]
+
+
+def uncdr_wrench_stamped_all(b) -> tuple[int, float, float, float, float, float, float]:
+    """WrenchStamped CDR -> (t_ns, force_x, force_y, force_z, torque_x, torque_y, torque_z)."""
+    return _wrench(b)
+
+
+def uncdr_joint_state(b) -> tuple[int, float, float, float]:
+    """JointState CDR -> (t_ns, position[0], velocity[0], effort[0]); NaN for an empty array."""
+    t, off = _stamp_end(b)
+    off += -(off - 4) % 4
+    n_names = _U32.unpack_from(b, off)[0]
+    off += 4
+    for _ in range(n_names):
+        off += -(off - 4) % 4
+        off += 4 + _U32.unpack_from(b, off)[0]
+    out = [t]
+    for _ in range(3):
+        off += -(off - 4) % 4
+        n = _U32.unpack_from(b, off)[0]
+        off += 4
+        if n:
+            off += -(off - 4) % 8
+            out.append(_D.unpack_from(b, off)[0])
+            off += 8 * n
+        else:
+            out.append(_NAN)
+    return tuple(out)
+
+
+def uncdr_stamp(b) -> tuple[int]:
+    """The header stamp of any message that starts with a std_msgs/Header (or a Clock)."""
+    _check_le(b)
+    sec, nsec = _STAMP.unpack_from(b, 4)
+    return (sec * NS + nsec,)
+
+
+def health_message(t_ns: int, gate_open: bool, reason: str) -> bytes:
+    """/estimator/health: level OK while the adaptation gate is open, WARN while frozen."""
+    return cdr_diagnostic_array(
+        t_ns,
+        "estimator",
+        0 if gate_open else 1,
+        reason,
+        {"gate_open": "true" if gate_open else "false"},
+    )
