@@ -27,6 +27,7 @@ import yaml
 
 from imdrive_ros import bag as B
 from imdrive_ros import topics as T
+from imdrive_ros import wire
 from imdrive_ros.bagtools import ROSBAGS_CHUNK, reindex
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -47,7 +48,7 @@ def make_msg(topic: str, k: int):
     from geometry_msgs.msg import Vector3Stamped
     from sensor_msgs.msg import JointState
 
-    sec, nsec = divmod(k * STEP, B.NS)
+    sec, nsec = divmod(k * STEP, wire.NS)
     if T.TYPES[topic] == T.JOINT_STATE:
         m = JointState()
         m.name = ["rotor"]
@@ -227,7 +228,7 @@ def check_bag_complete(path: Path, counts: dict[str, int], with_scenario=True) -
             [c for c in reader.connections if c.topic in TOPICS]
         ):
             msg = reader.deserialize(raw, conn.msgtype)
-            assert msg.header.stamp.sec * B.NS + msg.header.stamp.nanosec == t_log
+            assert msg.header.stamp.sec * wire.NS + msg.header.stamp.nanosec == t_log
             seen[conn.topic] = seen.get(conn.topic, 0) + 1
     assert {t: seen.get(t, 0) for t in TOPICS} == {t: counts[t] for t in TOPICS}
 
@@ -238,7 +239,7 @@ def check_bag_complete(path: Path, counts: dict[str, int], with_scenario=True) -
             for _s, ch, m, msg in reader.iter_decoded_messages(
                 topics=list(TOPICS), log_time_order=False
             ):
-                st = msg.header.stamp.sec * B.NS + msg.header.stamp.nanosec
+                st = msg.header.stamp.sec * wire.NS + msg.header.stamp.nanosec
                 assert st == m.log_time
                 seen[ch.topic] = seen.get(ch.topic, 0) + 1
     assert {t: seen.get(t, 0) for t in TOPICS} == {t: counts[t] for t in TOPICS}
@@ -533,7 +534,7 @@ def test_kill_recovery(tmp_path, ros_env):
         B.read_bag(path)
     closed = complete_chunk_messages(mcap_file)
     n_closed = sum(len(v) for v in closed.values())
-    record_min = 9 + 22 + len(B.cdr_vector3_stamped(0, T.FRAME_ABC, 0.0, 0.0, 0.0))
+    record_min = 9 + 22 + len(wire.cdr_vector3_stamped(0, T.FRAME_ABC, 0.0, 0.0, 0.0))
     assert n_closed >= len(TOPICS) * n - ROSBAGS_CHUNK // record_min, n_closed  # one chunk lost
     assert n_closed < len(TOPICS) * n  # the open chunk was lost indeed
 
@@ -577,17 +578,17 @@ def _write_bag(path: Path, n: int, params="p: 1\n", scenario="s: 2\n"):
         w.write(
             h[T.PHASE_CURRENTS],
             t,
-            B.cdr_vector3_stamped(t, T.FRAME_ABC, value(T.PHASE_CURRENTS, k), 1, -1),
+            wire.cdr_vector3_stamped(t, T.FRAME_ABC, value(T.PHASE_CURRENTS, k), 1, -1),
         )
         w.write(
             h[T.VOLTAGE_COMMAND],
             t,
-            B.cdr_vector3_stamped(t, T.FRAME_ABC, value(T.VOLTAGE_COMMAND, k), 1, -1),
+            wire.cdr_vector3_stamped(t, T.FRAME_ABC, value(T.VOLTAGE_COMMAND, k), 1, -1),
         )
         w.write(
             h[T.MOTOR_JOINT_STATE],
             t,
-            B.cdr_joint_state(t, "rotor", value(T.MOTOR_JOINT_STATE, k), 2, 3),
+            wire.cdr_joint_state(t, "rotor", value(T.MOTOR_JOINT_STATE, k), 2, 3),
         )
     return w
 
