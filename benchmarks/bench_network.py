@@ -45,7 +45,7 @@ FAST = """/**:
 
 
 def _env(domain: int) -> dict:
-    from imdrive_ros.nodes.lockstep import use_dds_profile
+    from imdrive_ros.nodes.runtime import use_dds_profile
 
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(domain)
@@ -113,7 +113,7 @@ def one_process(files, domain: int, executor: str) -> float:
     import rclpy
 
     from imdrive_ros.nodes.container import NODE_CLASSES
-    from imdrive_ros.nodes.lockstep import make_executor, spin_nodes, use_dds_profile
+    from imdrive_ros.nodes.runtime import make_executor, spin_nodes, use_dds_profile
 
     scen, fast = files
     use_dds_profile()
@@ -170,7 +170,7 @@ class RingMember:
         from geometry_msgs.msg import Vector3Stamped
         from rclpy.node import Node
 
-        from imdrive_ros.nodes.lockstep import lockstep_qos
+        from imdrive_ros.nodes.ports import lockstep_qos
 
         self.i, self.laps = i, laps
         self.node = Node(f"ring_{i}", context=context)
@@ -264,7 +264,7 @@ def ring_member_main(i: int, laps: int) -> int:
     """``bench_network.py --ring-member I --laps N`` (a process of the 4-process ring)."""
     import rclpy
 
-    from imdrive_ros.nodes.lockstep import make_executor
+    from imdrive_ros.nodes.runtime import make_executor
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
@@ -312,7 +312,7 @@ def ring_processes(laps: int, domain: int) -> float:
 def ring_one_process(laps: int, domain: int) -> float:
     import rclpy
 
-    from imdrive_ros.nodes.lockstep import make_executor
+    from imdrive_ros.nodes.runtime import make_executor
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)

@@ -97,7 +97,7 @@ def _raw_messages(path: Path, topics) -> dict:
     """topic -> [(stamp, raw)] in log-time order (stable), from every .mcap of the bag."""
     from mcap.reader import make_reader
 
-    from .nodes.player import stamp_of
+    from .wire import stamp_ns
 
     acc = {t: [] for t in topics}
     for f in sorted(path.glob("*.mcap")):
@@ -106,7 +106,7 @@ def _raw_messages(path: Path, topics) -> dict:
                 topics=list(topics), log_time_order=False
             ):
                 acc[ch.topic].append(
-                    (msg.log_time, len(acc[ch.topic]), stamp_of(msg.data), bytes(msg.data))
+                    (msg.log_time, len(acc[ch.topic]), stamp_ns(msg.data), bytes(msg.data))
                 )
     return {
         t: [(s, r) for _, _, s, r in sorted(v, key=lambda x: (x[0], x[1]))] for t, v in acc.items()
@@ -255,8 +255,9 @@ def replay(
     import rclpy
 
     from .bag import BagWriter
-    from .nodes.lockstep import make_executor, use_dds_profile
-    from .nodes.player import EST_TOPICS, PlayerNode, ReplayEstimatorNode
+    from .nodes.estimator import EstimatorNode
+    from .nodes.player import EST_TOPICS, PlayerNode
+    from .nodes.runtime import make_executor, use_dds_profile
 
     out = Path(out)
     if out.exists():
@@ -290,7 +291,7 @@ def replay(
         for tp, msgs in p.truth.items():
             for s, r in msgs:
                 writer.write(tp, s, r)
-        est = ReplayEstimatorNode(context=ctx)
+        est = EstimatorNode(context=ctx)
         nodes.append(est)
         if est.block.needs_speed:
             raise ReplayError(

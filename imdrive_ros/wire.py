@@ -46,6 +46,7 @@ LOAD_FRAME = "rotor"  # frame_id of /drive/load_torque: the torque acts about th
 NS = 1_000_000_000
 _ENC = b"\x00\x01\x00\x00"  # CDR little-endian encapsulation header
 _STAMP = struct.Struct("<iI")
+_STAMP_BE = struct.Struct(">iI")
 _U32 = struct.Struct("<I")
 _D = struct.Struct("<d")
 _D3 = struct.Struct("<3d")
@@ -248,12 +249,58 @@ def uncdr_stamp(b) -> tuple[int]:
     return (sec * NS + nsec,)
 
 
+def stamp_ns(b) -> int:
+    """The header stamp (ns) of a message that starts with a std_msgs/Header or is a Clock,
+    in either byte order (bit 0 of the encapsulation's second byte: 1 = little endian)."""
+    sec, nsec = (_STAMP if b[1] & 1 else _STAMP_BE).unpack_from(b, 4)
+    return sec * NS + nsec
+
+
+def _fixed_joint_velocity(ref: bytes, values_from_end: int, velocity_from_end: int):
+    """Fast reader of the velocity of one JointState layout of ours (``ref``): a message
+    of the same size whose header strings and counts (bytes 12 .. the values) equal those
+    of ``ref`` has its velocity at a fixed offset; returns None for any other message."""
+    size = len(ref)
+    fixed_end, at = size - values_from_end, size - velocity_from_end
+    prefix = ref[12:fixed_end]
+
+    def velocity(b):
+        if len(b) == size and b[1] == 1 and b[12:fixed_end] == prefix:
+            sec, nsec = _STAMP.unpack_from(b, 4)
+            return sec * NS + nsec, _D.unpack_from(b, at)[0]
+        return None
+
+    return velocity
+
+
+# cdr_joint_state: [pos][count+pad][vel][count+pad][eff] = 40 bytes of values, the velocity
+# 24 before the end; cdr_joint_velocity: [vel][effort count 0] = 12 bytes, velocity 12 before.
+_STATE_VELOCITY = _fixed_joint_velocity(cdr_joint_state(0, JOINT, 0.0, 0.0, 0.0), 40, 24)
+_VELOCITY_ONLY = _fixed_joint_velocity(cdr_joint_velocity(0, JOINT, 0.0), 12, 12)
+_STATE_SIZE = len(cdr_joint_state(0, JOINT, 0.0, 0.0, 0.0))
+
+
+def uncdr_joint_velocity(b) -> tuple[int, float]:
+    """JointState CDR -> (t_ns, velocity[0]); NaN for an empty velocity array.
+
+    The lock-step hot path: the two layouts our nodes write (one joint ``rotor``, frame
+    "": :func:`cdr_joint_state`, :func:`cdr_joint_velocity`) are read at fixed offsets,
+    any other message is parsed in full (:func:`uncdr_joint_state`)."""
+    fast = (_STATE_VELOCITY if len(b) == _STATE_SIZE else _VELOCITY_ONLY)(b)
+    if fast is not None:
+        return fast
+    t, _, v, _ = uncdr_joint_state(b)
+    return t, v
+
+
 def health_message(t_ns: int, gate_open: bool, reason: str) -> bytes:
-    """/estimator/health: level OK while the adaptation gate is open, WARN while frozen."""
+    """/estimator/health: level OK while the adaptation gate is open, WARN while frozen
+    (the message's own constants, interfaces.md)."""
+    status = typestore().types["diagnostic_msgs/msg/DiagnosticStatus"]
     return cdr_diagnostic_array(
         t_ns,
         "estimator",
-        0 if gate_open else 1,
+        status.OK if gate_open else status.WARN,
         reason,
         {"gate_open": "true" if gate_open else "false"},
     )

@@ -1,9 +1,9 @@
 """The rclpy node network: lock-step by stamp, bit for bit against the offline simulator
 (in one process and one process per node), parameters refused at start, faults.
 
-Every test runs in a ROS domain of its own (``ROS_DOMAIN_ID`` from the pid and a counter),
-LOCALHOST discovery, ``ROS_LOG_DIR`` under tmp_path, short scenarios and hard wall-time
-limits (executor loops bounded in time, ``subprocess`` timeouts).
+Every ROS test runs in a ROS domain no other process uses meanwhile (``ros_domain`` of
+conftest.py), LOCALHOST discovery, ``ROS_LOG_DIR`` under tmp_path, short scenarios and hard
+wall-time limits (executor loops bounded in time, ``subprocess`` timeouts).
 """
 
 from __future__ import annotations
@@ -31,18 +31,13 @@ from imdrive_ros.bag import read_bag  # noqa: E402
 from imdrive_ros.core.errors import ParameterError  # noqa: E402
 from imdrive_ros.core.params import load_params  # noqa: E402
 from imdrive_ros.core.scenario import load_scenario  # noqa: E402
+from imdrive_ros.nodes import run_protocol as rp  # noqa: E402
+from imdrive_ros.nodes.base import DONE, FAILED, DriveNode  # noqa: E402
 from imdrive_ros.nodes.container import NODE_CLASSES  # noqa: E402
-from imdrive_ros.nodes.lockstep import (
-    DONE,
-    FAILED,
-    MSG_CLASSES,
-    DriveNode,  # noqa: E402
-    ReadyReporter,
-    lockstep_qos,
-    make_executor,
-    spin_nodes,
-)
 from imdrive_ros.nodes.plant import PlantNode  # noqa: E402
+from imdrive_ros.nodes.ports import MSG_CLASSES, lockstep_qos  # noqa: E402
+from imdrive_ros.nodes.run_protocol import ReadyReporter  # noqa: E402
+from imdrive_ros.nodes.runtime import make_executor, spin_nodes  # noqa: E402
 from imdrive_ros.recording import write_sim_bag  # noqa: E402
 from imdrive_ros.sim import simulate  # noqa: E402
 from imdrive_ros.wire import (  # noqa: E402
@@ -73,19 +68,6 @@ FAST = """/**:
 """
 N = 501
 WAIT = "-p", "lockstep.nodes:=[plant,inverter,controller,estimator,collector]"
-_ids = itertools.count()
-_BASE = 1 + (os.getpid() % 9) * 11  # domains 1..99: not the default 0, not test_recorder's
-
-
-@pytest.fixture
-def domain(tmp_path, monkeypatch):
-    """A ROS domain of this test's own, local discovery, logs under tmp_path."""
-    d = _BASE + next(_ids) % 11
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(d))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "ros_log"))
-    monkeypatch.delenv("RMW_IMPLEMENTATION", raising=False)
-    return d
 
 
 @pytest.fixture
@@ -131,9 +113,9 @@ class Collector(rclpy.node.Node):
 class Network:
     """All drive nodes in one process (one executor) plus the collector, in a context."""
 
-    def __init__(self, args, domain, executor="events"):
+    def __init__(self, args, ros_domain, executor="events"):
         self.ctx = rclpy.Context()
-        rclpy.init(args=["test", *args], context=self.ctx, domain_id=domain)
+        rclpy.init(args=["test", *args], context=self.ctx, domain_id=ros_domain)
         self.nodes = {cls.NAME: cls(context=self.ctx) for cls in NODE_CLASSES}
         self.col = Collector(self.ctx)
         self.ex = make_executor(executor, self.ctx)
@@ -152,11 +134,11 @@ class Network:
 
 
 @pytest.fixture
-def network(domain):
+def network(ros_domain):
     made = []
 
     def make(args, executor="events"):
-        made.append(Network(args, domain, executor))
+        made.append(Network(args, ros_domain, executor))
         return made[-1]
 
     yield make
@@ -284,10 +266,10 @@ def _kill(procs):
 NODES = ("scenario", "plant", "inverter", "controller", "estimator")
 
 
-def test_one_process_per_node_reproduces_the_offline_bag_bit_for_bit(domain, files, tmp_path):
+def test_one_process_per_node_reproduces_the_offline_bag_bit_for_bit(ros_domain, files, tmp_path):
     procs = _start(NODES, ros_args(files, "-p", "mode:=sensorless"), tmp_path)
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain)
+    rclpy.init(context=ctx, domain_id=ros_domain)
     col = Collector(ctx)
     ex = make_executor("events", ctx)
     ex.add_node(col)
@@ -310,7 +292,7 @@ def test_one_process_per_node_reproduces_the_offline_bag_bit_for_bit(domain, fil
     print("\n" + next(line for line in errs["scenario"].splitlines() if "ended" in line))
 
 
-def test_launch_records_a_bag_equal_to_the_offline_bag(domain, files, tmp_path):
+def test_launch_records_a_bag_equal_to_the_offline_bag(ros_domain, files, tmp_path):
     pytest.importorskip("imdrive_ros.nodes.recorder")
     import numpy as np
 
@@ -330,7 +312,7 @@ def test_launch_records_a_bag_equal_to_the_offline_bag(domain, files, tmp_path):
             "--record",
             str(bag),
             "--domain-id",
-            str(domain),
+            str(ros_domain),
         ],
         capture_output=True,
         text=True,
@@ -368,9 +350,9 @@ class _Pair(DriveNode):
 
 
 @pytest.fixture
-def ctx(domain):
+def ctx(ros_domain):
     c = rclpy.Context()
-    rclpy.init(args=["test"], context=c, domain_id=domain)
+    rclpy.init(args=["test"], context=c, domain_id=ros_domain)
     yield c
     rclpy.try_shutdown(context=c)
 
@@ -435,7 +417,7 @@ def test_a_stalled_sample_stops_the_node_naming_the_missing_topic_and_sample(ctx
     ],
 )
 def test_out_of_range_parameter_is_refused_at_start_with_name_value_and_range(
-    domain, files, tmp_path, text, words
+    ros_domain, files, tmp_path, text, words
 ):
     bad = tmp_path / "bad.yaml"
     bad.write_text("/**:\n  ros__parameters:\n    " + text + "\n")
@@ -443,7 +425,7 @@ def test_out_of_range_parameter_is_refused_at_start_with_name_value_and_range(
     rclpy.init(
         args=["test", "--ros-args", "--params-file", str(bad), "-p", f"scenario:={files[0]}"],
         context=c,
-        domain_id=domain,
+        domain_id=ros_domain,
     )
     try:
         with pytest.raises(ParameterError) as exc:
@@ -454,7 +436,7 @@ def test_out_of_range_parameter_is_refused_at_start_with_name_value_and_range(
         rclpy.try_shutdown(context=c)
 
 
-def test_a_node_process_refuses_a_bad_params_file_with_exit_code_2(domain, files, tmp_path):
+def test_a_node_process_refuses_a_bad_params_file_with_exit_code_2(ros_domain, files, tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("/**:\n  ros__parameters:\n    motor: {R_s: -1.0}\n")
     out = subprocess.run(
@@ -468,13 +450,13 @@ def test_a_node_process_refuses_a_bad_params_file_with_exit_code_2(domain, files
 
 
 @pytest.mark.parametrize("extra", [[], ["motor_2p2kw.yaml"]])
-def test_node_parameters_equal_the_offline_loader(domain, extra):
+def test_node_parameters_equal_the_offline_loader(ros_domain, extra):
     files = [str(REPO / "config" / f) for f in ["seed_motor.yaml", *extra]]
     c = rclpy.Context()
     rclpy.init(
         args=["test", "--ros-args", *sum((["--params-file", f] for f in files), [])],
         context=c,
-        domain_id=domain,
+        domain_id=ros_domain,
     )
     try:
         node = NODE_CLASSES[3](context=c)  # the controller: no scenario needed
@@ -570,7 +552,7 @@ def test_a_node_that_stops_publishing_stops_the_others_within_the_timeout(networ
     ), err
 
 
-def test_a_stopped_node_process_is_noticed_and_named_by_the_others(domain, files, tmp_path):
+def test_a_stopped_node_process_is_noticed_and_named_by_the_others(ros_domain, files, tmp_path):
     long = tmp_path / "long.yaml"
     long.write_text(SHORT.replace("t_end: 0.05", "t_end: 5.0"))
     args = ros_args(
@@ -616,7 +598,7 @@ def _children(pid):
         return []
 
 
-def test_launcher_reports_the_node_that_died_and_leaves_no_orphans(domain, files, tmp_path):
+def test_launcher_reports_the_node_that_died_and_leaves_no_orphans(ros_domain, files, tmp_path):
     long = tmp_path / "long.yaml"
     long.write_text(SHORT.replace("t_end: 0.05", "t_end: 5.0"))
     cmd = [
@@ -631,7 +613,7 @@ def test_launcher_reports_the_node_that_died_and_leaves_no_orphans(domain, files
         "--timeout",
         "1.0",
         "--domain-id",
-        str(domain),
+        str(ros_domain),
     ]
     err = tmp_path / "launch.err"
     with open(err, "w") as fh:
@@ -662,7 +644,7 @@ def test_launcher_reports_the_node_that_died_and_leaves_no_orphans(domain, files
     assert all(not Path(f"/proc/{k}").exists() for k in kids)
 
 
-def test_interrupted_launch_stops_every_node(domain, files, tmp_path):
+def test_interrupted_launch_stops_every_node(ros_domain, files, tmp_path):
     long = tmp_path / "long.yaml"
     long.write_text(SHORT.replace("t_end: 0.05", "t_end: 5.0"))
     cmd = [
@@ -676,7 +658,7 @@ def test_interrupted_launch_stops_every_node(domain, files, tmp_path):
         str(files[1]),
         "--single-process",
         "--domain-id",
-        str(domain),
+        str(ros_domain),
     ]
     err = tmp_path / "launch.err"
     with open(err, "w") as fh:
@@ -695,27 +677,143 @@ def test_interrupted_launch_stops_every_node(domain, files, tmp_path):
     assert kids and all(not Path(f"/proc/{k}").exists() for k in kids)
 
 
-# ------------------------------------------------------------------------ packaging
-def test_console_scripts_and_launch_file():
-    tree = ast.parse((REPO / "setup.py").read_text())
-    scripts = next(
-        ast.literal_eval(kw.value)["console_scripts"]
-        for node in ast.walk(tree)
-        if isinstance(node, ast.Call)
-        for kw in node.keywords
-        if kw.arg == "entry_points"
-    )
-    import importlib
+# ---------------------------------------------------------------- the run protocol
+def _over_the_wire(msg):
+    from rclpy.serialization import deserialize_message, serialize_message
 
-    for name in NODES:
-        entry = next(s for s in scripts if s.split("=")[0].strip() == name)
-        mod, func = entry.split("=")[1].strip().split(":")
-        assert mod == f"imdrive_ros.nodes.{name}" and callable(
-            getattr(importlib.import_module(mod), func)
-        )
-    src = (REPO / "launch" / "drive.launch.py").read_text()
-    ast.parse(src)
-    assert all(f'"{n}"' in src for n in NODES)
+    return deserialize_message(serialize_message(msg), type(msg))
+
+
+@pytest.mark.parametrize(
+    "state,reason,level",
+    [("running", "", "OK"), ("ended", "", "OK"), ("aborted", "inverter: trip", "ERROR")],
+)
+def test_run_messages_carry_the_byte_levels_and_read_back_as_sent(state, reason, level):
+    """interfaces.md: levels are the message's byte constants (an int in the byte field
+    came out of serialization as an arbitrary byte)."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    msg = _over_the_wire(rp.run_message(state, N, DT, "net_short", reason, by="inverter"))
+    assert msg.status[0].level == getattr(DiagnosticStatus, level)
+    assert rp.parse_run(msg) == rp.Run(state, N, DT, "net_short", reason, "inverter")
+    assert msg.header.stamp.sec * NS + msg.header.stamp.nanosec == (N - 1) * DT
+
+
+@pytest.mark.parametrize(
+    "report",
+    [
+        rp.Report(True, "", {T.PHASE_CURRENTS: 1}, {T.VOLTAGE_COMMAND: 2}),
+        rp.Report(False, f"no publisher on {T.PHASE_CURRENTS}", {T.PHASE_CURRENTS: 0}, {}),
+    ],
+)
+def test_ready_reports_read_back_as_sent(report):
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    (st,) = _over_the_wire(rp.report_message("plant", report)).status
+    assert st.level == (DiagnosticStatus.OK if report.ready else DiagnosticStatus.WARN)
+    assert st.name == "plant" and rp.parse_report(st) == report
+
+
+# ----------------------------------------------------------------- decoding inputs
+def test_the_joint_velocity_fast_path_reads_what_the_full_parse_reads():
+    """Our two JointState layouts are read at fixed offsets; every other layout (other
+    names, frame ids, several joints, empty arrays) falls back to the full parse."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from imdrive_ros.wire import cdr_joint_state, cdr_joint_velocity, uncdr_joint_velocity
+
+    def foreign(frame, names, vel, pos=None):
+        m = JointState(name=names, velocity=vel, position=pos or [], effort=[])
+        m.header.frame_id = frame
+        m.header.stamp.sec, m.header.stamp.nanosec = 3, 400_000
+        return serialize_message(m)
+
+    msgs = [
+        cdr_joint_state(7 * DT, "rotor", 0.5, -12.25, 3.0),
+        cdr_joint_velocity(DT, "rotor", 9.5),
+    ]
+    msgs += [
+        foreign("", ["rotor"], [1.5], [0.5]),
+        foreign("", ["rotoR"], [2.5]),  # the size of the velocity-only layout, other name
+        foreign("x", ["roto"], [3.5], [0.1]),
+        foreign("base", ["a", "b"], [4.5, 5.5]),
+        foreign("", ["rotor"], []),
+    ]
+    for b in msgs:
+        t, v = uncdr_joint_velocity(b)
+        t_full, _, v_full, _ = uncdr_joint_state(b)
+        assert t == t_full and (v == v_full or math.isnan(v) and math.isnan(v_full)), b.hex()
+    assert uncdr_joint_velocity(msgs[0]) == (7 * DT, -12.25)
+    assert uncdr_joint_velocity(msgs[-2])[1] == 4.5 and math.isnan(
+        uncdr_joint_velocity(msgs[-1])[1]
+    )
+
+
+# ------------------------------------------------------------------- import rules
+FORBIDDEN = ("sim", "recording", "compare", "report", "replay", "experiments", "cli", "summary")
+
+
+def _import_graph() -> dict[str, set[str]]:
+    """Module -> the package modules it imports (top level and inside functions)."""
+    pkg = REPO / "imdrive_ros"
+    mods = {}
+    for f in pkg.rglob("*.py"):
+        parts = f.relative_to(REPO).with_suffix("").parts
+        mods[".".join(parts[:-1] if f.name == "__init__.py" else parts)] = f
+    graph = {}
+    for m, f in mods.items():
+        here = m.split(".") if f.name == "__init__.py" else m.split(".")[:-1]
+        out = set()
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    base = ".".join(here[: len(here) - node.level + 1] + ([base] if base else []))
+                targets = [base] + [f"{base}.{a.name}" for a in node.names]
+            else:
+                continue
+            for t in targets:
+                while t and t not in mods:
+                    t = t.rpartition(".")[0]
+                if t and t != m and not m.startswith(t + "."):  # not its own package
+                    out.add(t)
+        graph[m] = out
+    return graph
+
+
+def test_nodes_reach_neither_the_simulator_nor_the_analysis_nor_the_cli_and_have_no_cycle():
+    graph = _import_graph()
+    nodes = [m for m in graph if m.startswith("imdrive_ros.nodes.")]
+    assert len(nodes) >= 10
+    for m in nodes:
+        seen, todo = set(), [m]
+        while todo:
+            for t in graph[todo.pop()] - seen:
+                seen.add(t)
+                todo.append(t)
+        bad = sorted(t for t in seen if t.split(".")[1] in FORBIDDEN)
+        assert not bad, f"{m} reaches {bad}"
+        assert m not in seen, f"{m} is on an import cycle"
+
+
+# -------------------------------------------------------- estimator gains, no ASMO
+def test_an_estimator_without_run_time_gains_refuses_a_change_while_running(ctx):
+    from imdrive_ros.nodes.estimator import EstimatorNode
+
+    node = EstimatorNode(
+        context=ctx,
+        parameter_overrides=[rclpy.parameter.Parameter("estimator.type", value="mras")],
+    )
+    try:
+        node.poll(time.monotonic())  # started: parameters are fixed
+        (r,) = node.set_parameters([rclpy.parameter.Parameter("estimator.K1", value=9000.0)])
+        assert not r.successful and "estimator.type = 'mras'" in r.reason, r.reason
+        assert "while running" in r.reason and not node.tunable
+    finally:
+        node.destroy_node()
 
 
 # ------------------------------------------------------------------ over-current trip
@@ -725,7 +823,7 @@ HARD_STEP = SHORT.replace(
 )
 
 
-def test_an_inverter_trip_ends_the_launched_run_with_the_fault(domain, files, tmp_path):
+def test_an_inverter_trip_ends_the_launched_run_with_the_fault(ros_domain, files, tmp_path):
     """trip_ratio just above 1 and a hard speed step: the inverter trips at the sample the
     offline simulator trips, aborts the run for every node, launch names the fault."""
     step = tmp_path / "step.yaml"
@@ -754,7 +852,7 @@ def test_an_inverter_trip_ends_the_launched_run_with_the_fault(domain, files, tm
             "--timeout",
             "5.0",
             "--domain-id",
-            str(domain),
+            str(ros_domain),
         ],
         capture_output=True,
         text=True,

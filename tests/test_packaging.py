@@ -1,8 +1,11 @@
 """The ament_python layout builds with colcon (as on a ROS 2 install), finds its config,
-and every node script of the install starts, shows its topics and stops on SIGINT."""
+and every node script of the install starts, shows its topics and stops on SIGINT; the
+console scripts and the launch file name the nodes."""
 
 from __future__ import annotations
 
+import ast
+import importlib
 import os
 import shutil
 import signal
@@ -14,6 +17,32 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+NODES = ("scenario", "plant", "inverter", "controller", "estimator")
+
+
+def console_scripts() -> dict[str, str]:
+    """setup.py's console scripts: name -> ``module:function``."""
+    tree = ast.parse((REPO / "setup.py").read_text())
+    entries = next(
+        ast.literal_eval(kw.value)["console_scripts"]
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Call)
+        for kw in node.keywords
+        if kw.arg == "entry_points"
+    )
+    return {n.strip(): t.strip() for n, t in (e.split("=") for e in entries)}
+
+
+def test_console_scripts_and_launch_file():
+    scripts = console_scripts()
+    for name in (*NODES, "recorder", "drive_container"):
+        mod, func = scripts[name].split(":")
+        module = "container" if name == "drive_container" else name
+        assert mod == f"imdrive_ros.nodes.{module}", (name, mod)
+        assert callable(getattr(importlib.import_module(mod), func)), name
+    src = (REPO / "launch" / "drive.launch.py").read_text()
+    ast.parse(src)
+    assert all(f'"{n}"' in src for n in NODES)
 
 
 @pytest.fixture(scope="module")
@@ -100,25 +129,22 @@ NODE_TOPICS = {
 
 
 def test_every_installed_node_script_starts_shows_its_topics_and_stops_on_sigint(
-    colcon_install, tmp_path
+    colcon_install, tmp_path, ros_domain
 ):
     rclpy = pytest.importorskip("rclpy")
     ws, prefix = colcon_install
     site = next(prefix.glob("lib/python3*/site-packages"))
     share = prefix / "share" / "imdrive_ros"
-    domain = 230 + os.getpid() % 3  # 1-99 test_nodes, 100-199 recorder, 200-229 replay
+    domain = ros_domain  # ROS_DOMAIN_ID, LOCALHOST, ROS_LOG_DIR: set by the fixture
     env = {
         k: v
         for k, v in os.environ.items()
-        if k not in ("IMDRIVE_CONFIG_DIR", "RMW_IMPLEMENTATION", "FASTRTPS_DEFAULT_PROFILES_FILE")
+        if k not in ("IMDRIVE_CONFIG_DIR", "FASTRTPS_DEFAULT_PROFILES_FILE")
     }
     env.update(
         PATH=f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}",
         PYTHONPATH=str(site),
         AMENT_PREFIX_PATH=f"{prefix}{os.pathsep}{sys.prefix}",
-        ROS_DOMAIN_ID=str(domain),
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-        ROS_LOG_DIR=str(tmp_path / "ros_log"),
     )
     where = subprocess.run(
         [sys.executable, "-c", "import imdrive_ros; print(imdrive_ros.__file__)"],

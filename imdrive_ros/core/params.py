@@ -282,9 +282,10 @@ def read_params_file(path) -> dict[str, Any]:
     return parse_params_text(text, str(path))
 
 
-def check_value(name: str, value: Any) -> Any:
-    """Validate one value against :data:`SPECS`; return it converted to the spec's type."""
-    spec = SPECS.get(name)
+def check_value(name: str, value: Any, spec: Spec | None = None) -> Any:
+    """Validate one value against its rule, :data:`SPECS` ``[name]`` or ``spec`` (a name
+    outside the table, e.g. a node's own parameter); return it converted to its type."""
+    spec = SPECS.get(name) if spec is None else spec
     if spec is None:
         known = sorted(k for k in SPECS if k.split(".")[0] == name.split(".")[0])
         raise ParameterError(

@@ -13,8 +13,8 @@ import sys
 from .controller import ControllerNode
 from .estimator import EstimatorNode
 from .inverter import InverterNode
-from .lockstep import node_main
 from .plant import PlantNode
+from .runtime import node_main
 from .scenario import ScenarioNode
 
 NODE_CLASSES = (ScenarioNode, PlantNode, InverterNode, ControllerNode, EstimatorNode)

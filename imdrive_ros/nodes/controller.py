@@ -15,9 +15,10 @@ import sys
 from .. import topics as T
 from ..core.errors import ParameterError
 from ..core.lockstep import ZERO3, ControllerBlock
-from ..core.observers.current_model import CurrentModelObserver
+from ..core.registry import estimator_info
 from ..wire import cdr_vector3_stamped
-from .lockstep import DriveNode, node_main
+from .base import DriveNode
+from .runtime import node_main
 
 
 class ControllerNode(DriveNode):
@@ -32,7 +33,7 @@ class ControllerNode(DriveNode):
             choices=("sensorless", "sensored"),
         )
         p = self.params
-        if mode == "sensorless" and p.estimator.type == CurrentModelObserver.name:
+        if mode == "sensorless" and estimator_info(p.estimator.type).needs_speed:
             raise ParameterError(
                 f"estimator.type = {p.estimator.type!r}: needs the measured "
                 "speed, it cannot run a sensorless drive (mode:=sensored)"

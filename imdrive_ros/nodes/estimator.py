@@ -10,12 +10,14 @@ boundary, so it works for either controller delay) and publishes /estimator/join
 changes.
 
 **Gains while running.** The ``estimator.*`` gains (every ``estimator.`` name except
-``type`` and ``voltage_source``) of the ASMO can be set through the standard parameter
+``type`` and ``voltage_source``) of an estimator that can take new gains while running
+(one with ``set_params``: the ASMO) can be set through the standard parameter
 services (``ros2 param set /estimator estimator.K1 9000.0``, ``set_parameters_atomically``
 for several at once). A change is validated like a params file (the SPECS rule of the
-name, then the cross rules: gain condition 2, the load-torque schedule, ...) against the
-running set plus the changes accepted before it, and refused with that rule's message
-when it breaks one. An accepted change is applied at the next sample boundary (after the
+name, then the cross rules and the estimator's own, e.g. the ASMO's gain condition 2 and
+load-torque schedule, by building an estimator of the new set) against the running set
+plus the changes accepted before it, and refused with that rule's message when it breaks
+one. An accepted change is applied at the next sample boundary (after the
 prediction into t_k, before the correction with i_k): the ASMO's constant vector is
 rebuilt from the new parameter set, its states are kept. ``gain_changes`` lists
 ``(k, {name: value})`` as applied; the log says the same.
@@ -32,8 +34,10 @@ from .. import topics as T
 from ..core.errors import ParameterError
 from ..core.lockstep import EstimatorBlock
 from ..core.params import SPECS, Params, check_value
+from ..core.registry import make_estimator
 from ..wire import JOINT, cdr_joint_state, cdr_vector3_stamped, health_message
-from .lockstep import DriveNode, node_main
+from .base import DriveNode
+from .runtime import node_main
 
 # estimator gains that may change while running (structure, i.e. the type and which voltage
 # topic is subscribed, may not)
@@ -46,6 +50,15 @@ RUNTIME_GAINS = frozenset(
 
 class EstimatorNode(DriveNode):
     NAME = "estimator"
+    OUTPUTS = (  # every sample, the health on change only
+        T.EST_JOINT_STATE,
+        T.EST_ROTOR_FLUX,
+        T.EST_ROTOR_RESISTANCE,
+        T.EST_STATOR_CURRENT,
+        T.EST_STATOR_FLUX,
+        T.EST_ROTOR_CURRENT,
+        T.EST_HEALTH,
+    )
 
     def __init__(self, name=None, **kw):
         super().__init__(name, **kw)
@@ -58,50 +71,46 @@ class EstimatorNode(DriveNode):
         lim = self.limits
         self.input(T.PHASE_CURRENTS, "xyz", lim.current)
         applied = p.estimator.voltage_source == "applied"
-        volt = self.input(
+        self.volt = self.input(
             T.PHASE_VOLTAGES if applied else T.VOLTAGE_COMMAND, "xyz", lim.voltage, offset=-1
         )
-        volt.prefill(0, (0.0, 0.0, 0.0))  # no prediction before sample 0
+        self.k0 = 0  # the first sample: no prediction into it
+        self.volt.prefill(self.k0, (0.0, 0.0, 0.0))
         if self.block.needs_speed:
             self.input(T.MOTOR_JOINT_STATE, "velocity", lim.speed)
-        out = self.output
-        self.pubs = [
-            out(t)
-            for t in (
-                T.EST_JOINT_STATE,
-                T.EST_ROTOR_FLUX,
-                T.EST_ROTOR_RESISTANCE,
-                T.EST_STATOR_CURRENT,
-                T.EST_STATOR_FLUX,
-                T.EST_ROTOR_CURRENT,
-                T.EST_HEALTH,
-            )
-        ]
+        self.pubs = [self.output(t) for t in self.OUTPUTS]
         self._health_obj = None
         self._health = None
+        self.tunable = hasattr(self.block.estimator, "set_params")  # new gains while running
         self._pending: dict = {}  # accepted gain changes, applied at the next sample
         self.gain_changes: list[tuple[int, dict]] = []
 
-    def _on_set_parameters(self, params) -> SetParametersResult:
+    def start_at(self, k0: int) -> None:
+        """Start at sample ``k0`` instead of 0 (before the run starts; a replayed window):
+        no prediction into it, as offline."""
+        self.first_sample(k0)
+        self.k0 = k0
+        self.volt.buf.clear()
+        self.volt.prefill(k0, (0.0, 0.0, 0.0))  # offset -1: the slot of v_{k0-1}
+
+    def on_set_parameters(self, params) -> SetParametersResult:
         if (
             not self._running_params
             or not params
             or any(p.name not in RUNTIME_GAINS for p in params)
         ):
-            return super()._on_set_parameters(params)
+            return super().on_set_parameters(params)
         changes = {}
         try:
+            if not self.tunable:
+                raise ParameterError(
+                    f"estimator.type = {self.params.estimator.type!r}: its gains cannot "
+                    "change while running (restart with a params file)"
+                )
             for p in params:
                 changes[p.name] = check_value(p.name, p.value)
             new = Params.from_flat({**self.params.flat(), **self._pending, **changes})
-            if new.estimator.type != "asmo":
-                raise ParameterError(
-                    f"estimator.type = {new.estimator.type!r}: gains can change "
-                    "at run time only for the asmo (restart with a params file)"
-                )
-            from ..core.observers.asmo import asmo_constants
-
-            asmo_constants(new)  # the ASMO's own cross rules
+            make_estimator(new)  # the estimator's own rules (ASMO: gain condition 2, ...)
         except ParameterError as exc:
             return SetParametersResult(successful=False, reason=f"refused: {exc}")
         self._pending.update(changes)
@@ -119,7 +128,7 @@ class EstimatorNode(DriveNode):
         )
 
     def step(self, k, i_abc, v_abc, w_m=(math.nan,)) -> None:
-        if k:
+        if k != self.k0:
             self.block.predict(v_abc)
         if self._pending:  # sample boundary t_k
             self._apply_gains(k)

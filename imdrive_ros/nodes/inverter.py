@@ -19,7 +19,8 @@ import sys
 from .. import topics as T
 from ..core.lockstep import ZERO3, InverterBlock
 from ..wire import cdr_vector3_stamped
-from .lockstep import DriveNode, node_main
+from .base import DriveNode
+from .runtime import node_main
 
 
 class InverterNode(DriveNode):
@@ -28,7 +29,7 @@ class InverterNode(DriveNode):
     def __init__(self, name=None, **kw):
         super().__init__(name, **kw)
         self.delay = self.params.controller.delay
-        self.k = self._k_seen = -self.delay  # sample -1 turns v*_0 into v_0
+        self.first_sample(-self.delay)  # sample -1 turns v*_0 into v_0
         self.block = InverterBlock(self.params)
         self.input(T.VOLTAGE_COMMAND, "xyz", self.limits.voltage, offset=self.delay)
         cur = self.input(T.PHASE_CURRENTS, "xyz", self.limits.current)

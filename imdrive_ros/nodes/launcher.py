@@ -85,7 +85,7 @@ def _die_with_parent() -> None:
         pass
 
 
-FAULT = 3  # a node's exit code for a drive fault (nodes/lockstep.py: node_main)
+FAULT = 3  # a node's exit code for a drive fault (nodes/runtime.py: node_main)
 
 
 def _describe(rc: int) -> str:
@@ -147,7 +147,7 @@ def cmd_launch(args) -> int:
             return 2
         Path(args.record).absolute().parent.mkdir(parents=True, exist_ok=True)
 
-    from .lockstep import use_dds_profile
+    from .runtime import use_dds_profile
 
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(

@@ -17,7 +17,9 @@ from .. import topics as T
 from ..core.inverter import CurrentSensor
 from ..core.lockstep import PlantBlock
 from ..wire import JOINT, cdr_clock, cdr_joint_state, cdr_vector3_stamped
-from .lockstep import DriveNode, load_scenario_param, node_main
+from .base import DriveNode
+from .params import load_scenario_param
+from .runtime import node_main
 
 
 class PlantNode(DriveNode):

@@ -1,8 +1,11 @@
-"""``player``: plays a bag's input topics into a live ``estimator`` node and records its outputs.
+"""``player``: plays input samples into a live ``estimator`` node and records its outputs.
 
-Used by ``imdrive replay`` (``imdrive_ros/replay.py``), which runs a :class:`PlayerNode`
-and a :class:`ReplayEstimatorNode` (the ``estimator`` node, able to start at the first
-sample of a window) in one process on one executor, like ``nodes/container.py``.
+``imdrive replay`` (``imdrive_ros/replay.py``) reads and checks a bag, builds the samples
+and runs a :class:`PlayerNode` with an :class:`~imdrive_ros.nodes.estimator.EstimatorNode`
+(started at the first sample of the bag or of a window,
+:meth:`~imdrive_ros.nodes.estimator.EstimatorNode.start_at`) in one process on one
+executor, like ``nodes/container.py``. The node reads no bag: it gets the samples as raw
+CDR and writes to any object with ``write(topic, t_ns, raw)``.
 
 The player publishes, per sample k, the bag's raw CDR of ``/motor/phase_currents`` and of
 the voltage topic stamped t_k, with their original stamps (a voltage missing at t_k is
@@ -13,71 +16,27 @@ own are matched. Pacing (``rate``): ``lockstep`` publishes sample k+1 when the e
 wall time (t_k - t_first)/F after the start (the estimator buffers what comes early;
 reliable keep-all QoS, nothing is lost). Every estimator output and every played input
 is written to a BagWriter (log time = header stamp).
-
-    player BAG --out OUTBAG [...]   # console script: the same as ``imdrive replay``
 """
 
 from __future__ import annotations
 
 import math
-import struct
-import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.task import Future
 
 from .. import topics as T
+from ..wire import NS, stamp_ns
+from . import run_protocol as rp
+from .base import FAILED
 from .estimator import EstimatorNode
-from .lockstep import (
-    CONTROL_WRITER_QOS,
-    FAILED,
-    MSG_CLASSES,
-    RUN,
-    DiagnosticArray,
-    ReadyReporter,
-    lockstep_qos,
-    run_message,
-)
+from .ports import MSG_CLASSES, lockstep_qos, raw_publisher
+from .run_protocol import CONTROL_WRITER_QOS, ReadyReporter
 
-NS = 1_000_000_000
-_STAMP = struct.Struct("<iI")
-EST_TOPICS = (
-    T.EST_JOINT_STATE,
-    T.EST_ROTOR_FLUX,
-    T.EST_ROTOR_RESISTANCE,
-    T.EST_STATOR_CURRENT,
-    T.EST_STATOR_FLUX,
-    T.EST_ROTOR_CURRENT,
-    T.EST_HEALTH,
-)
-PER_SAMPLE = EST_TOPICS[:-1]  # the health is published on change only
-
-
-def stamp_of(raw) -> int:
-    sec, nsec = _STAMP.unpack_from(raw, 4)
-    return sec * NS + nsec
-
-
-class ReplayEstimatorNode(EstimatorNode):
-    """The ``estimator`` node, started at sample ``k0`` (the first sample of the bag or of
-    a ``--window``): no prediction before its first correction, as offline."""
-
-    def start_at(self, k0: int) -> None:
-        self.k = self.k0 = self._k_seen = int(k0)
-        volt = self.ports[1]
-        volt.buf.clear()
-        volt.prefill(self.k0, (0.0, 0.0, 0.0))  # offset -1: the slot of v_{k0-1}
-
-    def step(self, k, i_abc, v_abc, *rest) -> None:
-        if k and k == getattr(self, "k0", 0):
-            self.block.predict = lambda v: None  # nothing to predict from yet
-            try:
-                super().step(k, i_abc, v_abc, *rest)
-            finally:
-                del self.block.predict
-            return
-        super().step(k, i_abc, v_abc, *rest)
+EST_TOPICS = EstimatorNode.OUTPUTS  # what the player records
+PER_SAMPLE = tuple(t for t in EST_TOPICS if t != T.EST_HEALTH)  # the health: on change only
 
 
 class PlayerNode(Node):
@@ -107,8 +66,7 @@ class PlayerNode(Node):
         qos = lockstep_qos()
         self.pub_i = self.create_publisher(MSG_CLASSES[T.VECTOR3_STAMPED], T.PHASE_CURRENTS, qos)
         self.pub_v = self.create_publisher(MSG_CLASSES[T.VECTOR3_STAMPED], voltage_topic, qos)
-        self._pi = getattr(self.pub_i.handle, "publish_raw", None) or self.pub_i.publish
-        self._pv = getattr(self.pub_v.handle, "publish_raw", None) or self.pub_v.publish
+        self._pi, self._pv = raw_publisher(self.pub_i), raw_publisher(self.pub_v)
         self.subs = {
             t: self.create_subscription(
                 MSG_CLASSES[T.TYPES[t]], t, lambda raw, t=t: self._on_output(t, raw), qos, raw=True
@@ -120,7 +78,7 @@ class PlayerNode(Node):
             {t: self.subs[t] for t in PER_SAMPLE},
             {T.PHASE_CURRENTS: self.pub_i, voltage_topic: self.pub_v},
         )
-        self._run_pub = self.create_publisher(DiagnosticArray, RUN, CONTROL_WRITER_QOS)
+        self._run_pub = self.create_publisher(DiagnosticArray, rp.RUN, CONTROL_WRITER_QOS)
         self.k_first = samples[0][0]
         self.k_last = samples[-1][0]
         self.counts = dict.fromkeys(EST_TOPICS, 0)
@@ -155,7 +113,7 @@ class PlayerNode(Node):
 
     def _on_output(self, topic: str, raw) -> None:
         self.counts[topic] += 1
-        t = stamp_of(raw)
+        t = stamp_ns(raw)
         if self.writer is not None:
             self.writer.write(topic, t, bytes(raw))
         if topic == T.EST_JOINT_STATE:
@@ -187,7 +145,7 @@ class PlayerNode(Node):
     def start(self) -> None:
         self.started = True
         self.t_go = time.monotonic()
-        self._run_pub.publish(run_message("running", self.k_last + 1, self.dt, self.run_name))
+        self._run_pub.publish(rp.run_message(rp.RUNNING, self.k_last + 1, self.dt, self.run_name))
         self._publish_due(self.t_go)
 
     def poll(self, now: float) -> None:
@@ -197,15 +155,15 @@ class PlayerNode(Node):
 
     def end(self, ok: bool, reason: str = "") -> None:
         self._run_pub.publish(
-            run_message(
-                "ended" if ok else "aborted", self.k_last + 1, self.dt, self.run_name, reason
+            rp.run_message(
+                rp.ENDED if ok else rp.ABORTED, self.k_last + 1, self.dt, self.run_name, reason
             )
         )
 
 
 def spin_replay(
     player: PlayerNode,
-    estimator: ReplayEstimatorNode,
+    estimator: EstimatorNode,
     executor,
     start_timeout: float = 30.0,
     wall_limit: float | None = None,
@@ -238,13 +196,3 @@ def spin_replay(
             )
         if not estimator.context.ok():
             return "interrupted"
-
-
-def main(argv=None) -> int:
-    from ..replay import main as replay_main
-
-    return replay_main(sys.argv[1:] if argv is None else argv[1:], prog="player")
-
-
-if __name__ == "__main__":
-    sys.exit(main())

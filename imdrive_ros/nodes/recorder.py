@@ -43,24 +43,24 @@ from __future__ import annotations
 
 import importlib
 import signal
-import struct
 import sys
 import time
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 
 from .. import topics as T
 from ..bag import BagWriter
-from ..wire import typestore
+from ..core.errors import ParameterError
+from ..wire import NS, stamp_ns, typestore
+from .ports import lockstep_qos
+from .runtime import make_executor
 
-NS = 1_000_000_000
-_STAMP_LE = struct.Struct("<iI")
-_STAMP_BE = struct.Struct(">iI")
-_HEADER_TYPES = ("std_msgs/msg/Header",)
-_TIME_TYPES = ("builtin_interfaces/msg/Time",)
+# first field types that put a stamp at CDR bytes 4..12 (rosidl's names of the field types)
+_STAMP_FIELDS = ("std_msgs/Header", "builtin_interfaces/Time")
 
 
 def message_class(msgtype: str):
@@ -81,17 +81,14 @@ def normalize_type(msgtype: str) -> str:
 
 def stamp_kind(msgtype: str) -> str | None:
     """'header' if the type starts with a std_msgs/Header (or is a Clock-like type whose
-    first field is a builtin Time): the stamp is then at CDR bytes 4..12; else None."""
+    first field is a builtin Time): the stamp is then at CDR bytes 4..12; else None.
+    Read from the rclpy message class (``get_fields_and_field_types``)."""
     try:
-        fields = typestore().fielddefs[msgtype][1]
-    except KeyError:
+        fields = message_class(msgtype).get_fields_and_field_types()
+    except (ImportError, AttributeError, ValueError):
         return None
-    if not fields:
-        return None
-    node = fields[0][1]
-    if node[0].name == "NAME" and node[1] in _HEADER_TYPES + _TIME_TYPES:
-        return "header"
-    return None
+    first = next(iter(fields.values()), None)
+    return "header" if first in _STAMP_FIELDS else None
 
 
 def _qos_to_rosbags(q):
@@ -145,8 +142,6 @@ class Recorder(Node):
     """
 
     def __init__(self, node_name: str = "recorder", *, context=None, **overrides):
-        from rclpy.parameter import Parameter
-
         super().__init__(
             node_name,
             context=context,
@@ -194,12 +189,7 @@ class Recorder(Node):
         depth = int(gp("qos_depth"))
         if depth < 0:
             raise ValueError(f"qos_depth = {depth}: must be >= 0 (0 = keep all)")
-        self.qos = QoSProfile(
-            history=HistoryPolicy.KEEP_ALL if depth == 0 else HistoryPolicy.KEEP_LAST,
-            depth=max(depth, 1),
-            reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.VOLATILE,
-        )
+        self.qos = lockstep_qos(depth)
         self.drain_timeout = float(gp("drain_timeout"))
         self.flush_period = float(gp("flush_period"))
         self.executor_kind = gp("executor")
@@ -254,7 +244,7 @@ class Recorder(Node):
     def _subscribe(self, topic: str, msgtype: str) -> None:
         try:
             cls = message_class(msgtype)
-            typestore().fielddefs[msgtype]
+            typestore().types[msgtype]  # the bag's schema comes from the typestore
         except (ImportError, AttributeError, ValueError, KeyError) as exc:
             self.get_logger().error(f"{topic}: cannot record type {msgtype} ({exc!r}); skipped")
             return
@@ -266,18 +256,13 @@ class Recorder(Node):
         stamped = stamp_kind(msgtype) == "header"
         writer = self.writer
         handles = self._handles
-        le, be = _STAMP_LE.unpack_from, _STAMP_BE.unpack_from
         now = self.get_clock().now
         mono = time.monotonic
 
         def cb(raw: bytes) -> None:
             if writer.closed:
                 return
-            if stamped and len(raw) >= 12:
-                sec, nsec = (le if raw[1] & 1 else be)(raw, 4)
-                t = sec * NS + nsec
-            else:
-                t = now().nanoseconds
+            t = stamp_ns(raw) if stamped and len(raw) >= 12 else now().nanoseconds
             h = handles.get(topic)
             if h is None:
                 h = handles[topic] = writer.add_topic(topic, msgtype, self._offered_qos(topic))
@@ -294,7 +279,7 @@ class Recorder(Node):
             return [
                 _qos_to_rosbags(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)
             ]
-        except Exception as exc:  # metadata only: never lose a message over it
+        except Exception as exc:  # noqa: BLE001 - metadata only: never lose a message over it
             self.get_logger().warning(f"{topic}: publisher QoS unknown ({exc!r})")
             return []
 
@@ -375,15 +360,10 @@ class _StopFlag:
 
 
 def main(args=None) -> int:
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    from ..core.errors import ParameterError
-
     args = sys.argv if args is None else args
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as exc:  # e.g. malformed --ros-args or an unreadable params file
+    except Exception as exc:  # noqa: BLE001 - malformed --ros-args, unreadable params file
         print(f"recorder: {exc}", file=sys.stderr)
         return 2
     stop = _StopFlag()
@@ -396,12 +376,7 @@ def main(args=None) -> int:
         except (ValueError, FileExistsError, OSError, ParameterError) as exc:
             print(f"recorder: {exc}", file=sys.stderr)  # one line, no traceback
             return 2
-        if rec.executor_kind == "events":
-            from rclpy.experimental import EventsExecutor
-
-            executor = EventsExecutor()
-        else:
-            executor = SingleThreadedExecutor()
+        executor = make_executor(rec.executor_kind)
         executor.add_node(rec)
         try:
             spin(executor, rec, stop)

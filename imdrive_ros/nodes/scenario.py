@@ -3,7 +3,7 @@
 Publishes /drive/speed_reference (JointState, velocity only) and /drive/load_torque
 (WrenchStamped, torque.z) every sample: sample 0 at the start, sample k+1 when the plant's
 current i_k arrives. It starts the run once every node is matched (``lockstep.nodes``)
-and ends it when the plant's last current has arrived (see ``nodes/lockstep.py``).
+and ends it when the plant's last current has arrived (see ``nodes/base.py``).
 
     scenario --ros-args --params-file config/seed_motor.yaml -p scenario:=S1
 """
@@ -14,7 +14,9 @@ import sys
 
 from .. import topics as T
 from ..wire import JOINT, LOAD_FRAME, cdr_joint_velocity, cdr_wrench_torque_z
-from .lockstep import RunOwner, load_scenario_param, node_main
+from .base import RunOwner
+from .params import load_scenario_param
+from .runtime import node_main
 
 
 class ScenarioNode(RunOwner):

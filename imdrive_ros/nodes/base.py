@@ -1,0 +1,500 @@
+"""The drive node's state machine: lock-step by stamp, the start and end of a run, faults.
+
+**Lock-step** (interfaces.md, Time). A node processes samples k = first, first + 1, ...
+Each input :class:`~imdrive_ros.nodes.ports.Port` buffers messages by
+``k = stamp_ns // T_s_ns - offset`` (integer ns; ``offset`` = 1 for an input that is
+stamped one sample ahead, e.g. the inverter's command v*_{k+1}); sample k is stepped when
+every port holds k, never by arrival order. A value that is not finite or beyond the sanity
+range (``lockstep.limit_factor`` times the nominal current, DC-link voltage, rated speed
+and torque, flux) is rejected, counted (``port.rejected``), logged once per burst, and
+replaced by the last valid value of that port (never propagated). Late, duplicate and
+off-grid stamps are dropped and counted (``port.dropped``). If sample k does not complete
+within ``lockstep.timeout`` seconds the node stops with an error naming the missing
+topic(s) and the sample.
+
+**Start of a run** (:mod:`~imdrive_ros.nodes.run_protocol`). Every node reports on
+``/drive/ready`` how many publishers each of its subscriptions and how many subscribers
+each of its publishers have matched. The run owner (the scenario node, :class:`RunOwner`)
+waits for the reports of ``lockstep.nodes`` (a listed node that does not report, e.g. the
+recorder, counts once its subscriptions show in the graph), until every subscription has
+a publisher and every publisher has matched every reported reader of its topic; then it
+publishes ``/drive/run`` ``running`` and every node makes its sample-0 publications (zero
+command, v_0, the scenario's inputs, i_0). Each node knows the last sample from that
+message, stops publishing there and ends by itself; the owner publishes ``ended`` (or
+``aborted`` with the reason) when it is done. A drive fault of any node (the inverter's
+over-current trip) aborts the run for all (:meth:`DriveNode.fault`).
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
+from rclpy.node import Node
+
+from .. import topics as T
+from ..core.errors import ParameterError
+from ..core.params import SPECS, Spec
+from . import run_protocol as rp
+from .params import check, declare, declare_drive_params, node_spec
+from .ports import KINDS, MSG_CLASSES, Limits, Port, lockstep_qos, raw_publisher
+from .run_protocol import CONTROL_READER_QOS, CONTROL_WRITER_QOS, ReadyReporter, Report
+
+DRIVE_NODES = ("plant", "inverter", "controller", "estimator")
+WAITING, RUNNING, DONE, FAILED = "waiting", "running", "done", "failed"
+
+
+class DriveNode(Node):
+    """Base of the drive nodes: parameters, ports, the lock-step state machine.
+
+    A subclass creates its block, calls :meth:`input` / :meth:`output`, and implements
+    ``on_start()`` (sample-0 publications), ``step(k, *values)`` (one per input port, in
+    the order of the ``input`` calls) and, if needed, ``last_sample(n)``.
+    """
+
+    NAME = "drive"
+
+    def __init__(self, name: str | None = None, *, context=None, parameter_overrides=None):
+        super().__init__(
+            name or self.NAME, context=context, parameter_overrides=parameter_overrides
+        )
+        self._specs: dict[str, Spec | None] = {}  # the node's own parameters
+        self._running_params = False
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.params = declare_drive_params(self)
+        self.timeout = self.node_param(
+            "lockstep.timeout",
+            5.0,
+            "input timeout: a sample that does not complete within this time stops the "
+            "node with an error, s",
+            lo=0.0,
+            lo_open=True,
+        )
+        self.start_timeout = self.node_param(
+            "lockstep.start_timeout",
+            60.0,
+            "time allowed for matching and the start of the run, s",
+            lo=0.0,
+            lo_open=True,
+        )
+        factor = self.node_param(
+            "lockstep.limit_factor",
+            100.0,
+            "sanity range of incoming values, multiple of I_max, V_dc, rated speed and "
+            "torque, psi_s_nom",
+            lo=1.0,
+        )
+        self.max_invalid = self.node_param(
+            "lockstep.max_invalid",
+            10,
+            "consecutive rejected samples of an input before the controller goes to zero voltage",
+            lo=1,
+        )
+        depth = self.node_param(
+            "lockstep.depth",
+            0,
+            "history of the contract topics: 0 = keep all (reliable, a slow reader slows "
+            "the writer), > 0 = keep last",
+            lo=0,
+        )
+        self.limits = Limits.of(self.params, factor)
+        self.qos = lockstep_qos(depth)
+        self.dt = self.params.drive.T_s_ns
+        self.state = WAITING
+        self.error: str | None = None
+        self.faulted = False  # failed on a drive fault (exit code 3), see fault()
+        self._control_pubs: list = []
+        self.ports: list[Port] = []
+        self._pubs: dict[str, object] = {}
+        self.k = 0
+        self.last: int | None = None
+        self.n: int | None = None
+        self._t0 = self._t_seen = time.monotonic()
+        self._k_seen = self.k
+        self.t_go = self.t_end = None
+        self.wake = None  # a Future the spin loop waits on: completed on done / failed
+        self.ready = ReadyReporter(self, {}, self._pubs)
+        self._run_sub = self.create_subscription(
+            DiagnosticArray, rp.RUN, self._on_run, CONTROL_READER_QOS
+        )
+
+    # ---------------------------------------------------------------- parameters
+    def node_param(self, name: str, default, description: str, **rule):
+        """Declare a node parameter (not part of Params) with a descriptor; return its value."""
+        spec = self._specs[name] = node_spec(default, description, **rule)
+        return check(name, declare(self, name, default, spec, description), spec)
+
+    def on_set_parameters(self, params) -> SetParametersResult:
+        """Every value set (at start and while running) is validated by its rule; after
+        the start a valid change is refused too: the node reads its parameters once."""
+        for p in params:
+            if p.name not in SPECS and p.name not in self._specs:
+                continue  # ROS's own (use_sim_time)
+            try:
+                check(p.name, p.value, self._specs.get(p.name))
+            except ParameterError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            if self._running_params:
+                return SetParametersResult(
+                    successful=False,
+                    reason=(
+                        f"{p.name} = {p.value!r}: valid, but not applied: this node reads its "
+                        "parameters at start only (change them in the params file)"
+                    ),
+                )
+        return SetParametersResult(successful=True)
+
+    # ---------------------------------------------------------------- wiring
+    def input(self, topic: str, kind: str, limit: float, offset: int = 0) -> Port:
+        """A lock-step input of ``kind`` (``xyz``, ``xy``, ``velocity``, ``torque_z``)."""
+        port = Port.of(topic, kind, limit, offset)
+        msgtype = T.TYPES.get(topic) or KINDS[kind].msgtype  # contract type, else by kind
+        port.sub = self.create_subscription(
+            MSG_CLASSES[msgtype], topic, functools.partial(self._on_msg, port), self.qos, raw=True
+        )
+        self.ports.append(port)
+        self.ready.subs[topic] = port.sub
+        return port
+
+    def output(self, topic: str):
+        """A publisher of a contract topic; returns a function that publishes CDR bytes
+        (:func:`~imdrive_ros.nodes.ports.raw_publisher`)."""
+        pub = self.create_publisher(MSG_CLASSES[T.TYPES[topic]], topic, self.qos)
+        self._pubs[topic] = pub
+        return raw_publisher(pub)
+
+    def first_sample(self, k: int) -> None:
+        """Start stepping at sample k instead of 0 (before the run starts)."""
+        self.k = self._k_seen = k
+
+    # ---------------------------------------------------------------- subclass hooks
+    def last_sample(self, n: int) -> int:
+        """Index of the last sample this node steps (n samples in the run)."""
+        return n - 1
+
+    def on_start(self) -> None:
+        pass
+
+    def on_done(self) -> None:
+        pass
+
+    def step(self, k: int, *values) -> None:
+        raise NotImplementedError
+
+    # ---------------------------------------------------------------- lock-step
+    def _on_msg(self, port: Port, raw) -> None:
+        if self.state is not RUNNING and self.state is not WAITING:
+            return
+        try:
+            t, vals = port.decode(raw)
+        except Exception as exc:  # noqa: BLE001 - a malformed message is dropped, not fatal
+            self._drop(port, f"undecodable message ({exc})")
+            return
+        k, r = divmod(t, self.dt)
+        k -= port.offset
+        if r or k < self.k or k in port.buf:
+            self._drop(
+                port,
+                f"stamp {t} ns is off the T_s grid"
+                if r
+                else f"late or duplicate message for sample {k} (now at {self.k})",
+            )
+            return
+        lim = port.limit
+        for v in vals:
+            if not abs(v) <= lim:  # NaN fails this too
+                self._reject(port, k, vals)
+                vals = port.hold
+                break
+        else:
+            if k > port.hold_k:  # the latest valid sample, whatever the arrival
+                port.hold, port.hold_k = vals, k
+            if port.burst:
+                self.get_logger().info(
+                    f"{port.topic}: valid again at sample {k} after "
+                    f"{port.burst} rejected message(s)"
+                )
+                port.burst = 0
+        port.buf[k] = vals
+        if k == self.k and self.state is RUNNING:
+            self._advance()
+
+    def _reject(self, port: Port, k: int, vals) -> None:
+        port.rejected += 1
+        port.bad.add(k)
+        if not port.burst:
+            self.get_logger().warning(
+                f"{port.topic}: rejected sample {k} (t = {k * self.dt * 1e-9:.4f} s), value "
+                f"{vals} is not finite or beyond +-{port.limit:g}; holding the last valid "
+                f"value {port.hold} (rejected so far: {port.rejected})"
+            )
+        port.burst += 1
+
+    def _drop(self, port: Port, why: str) -> None:
+        port.dropped += 1
+        if port.dropped in (1, 10, 100, 1000) or port.dropped % 10000 == 0:
+            self.get_logger().warning(
+                f"{port.topic}: dropped: {why} (dropped so far: {port.dropped})"
+            )
+
+    def _advance(self) -> None:
+        ports = self.ports
+        while self.state is RUNNING:
+            k = self.k
+            if k > self.last:
+                self._finish()
+                return
+            for p in ports:
+                if k not in p.buf:
+                    return
+            vals = []
+            for p in ports:
+                vals.append(p.buf.pop(k))
+                if p.bad and k in p.bad:
+                    p.bad.discard(k)
+                    p.held_run += 1
+                else:
+                    p.held_run = 0
+            try:
+                self.step(k, *vals)
+            except Exception as exc:  # noqa: BLE001 - any failure of the block ends the run
+                hint = ""
+                if "cannot publish" in str(exc):
+                    hint = (
+                        " (a subscriber stopped acknowledging, e.g. a killed recorder: "
+                        "lockstep.depth = 0 keeps every sample until all readers have it; "
+                        "lockstep.depth > 0 lets a slow reader lose samples instead)"
+                    )
+                self.fail(
+                    f"sample {k} (t = {k * self.dt * 1e-9:.4f} s): "
+                    f"{type(exc).__name__}: {exc}{hint}"
+                )
+                return
+            self.k = k + 1
+
+    def _on_run(self, msg: DiagnosticArray) -> None:
+        run = rp.parse_run(msg)
+        if run is None:
+            return
+        if run.state == rp.RUNNING and self.state is WAITING:
+            if run.T_s_ns != self.dt:
+                self.fail(
+                    f"drive.T_s differs: the run has T_s = {run.T_s_ns} ns, this "
+                    f"node {self.dt} ns (give every node the same params files)"
+                )
+                return
+            self.begin(run.samples)
+        elif run.state == rp.ABORTED and self.state in (WAITING, RUNNING):
+            if run.by == self.get_name():
+                return
+            self.fail(
+                f"run aborted by node {run.by} ({run.reason}); this node was {self.waiting_for()}"
+            )
+
+    def begin(self, n: int) -> None:
+        """The run starts: n samples. Publish sample 0, then step what is complete."""
+        self.n = n
+        self.last = self.last_sample(n)
+        self.state = RUNNING
+        self.t_go = time.monotonic()
+        self._k_seen, self._t_seen = self.k, self.t_go
+        try:
+            self.on_start()
+        except Exception as exc:  # noqa: BLE001
+            self.fail(f"start: {type(exc).__name__}: {exc}")
+            return
+        self._advance()
+
+    def _finish(self) -> None:
+        self.state = DONE
+        self.t_end = time.monotonic()
+        self.on_done()
+        self._wake()
+
+    def _wake(self) -> None:
+        if self.wake is not None and not self.wake.done():
+            self.wake.set_result(self.state)
+
+    def control_publisher(self):
+        """A publisher of /drive/run (transient local), flushed when the process ends."""
+        pub = self.create_publisher(DiagnosticArray, rp.RUN, CONTROL_WRITER_QOS)
+        self._control_pubs.append(pub)
+        return pub
+
+    def fault(self, why: str) -> None:
+        """A drive fault (e.g. the inverter's over-current trip): abort the run for every
+        node on /drive/run (state ``aborted``, ``by`` this node), then fail with ``why``."""
+        if self.state in (DONE, FAILED):
+            return
+        if not self._control_pubs:
+            self.control_publisher()
+        self._control_pubs[0].publish(
+            rp.run_message(
+                rp.ABORTED,
+                self.n or 0,
+                self.dt,
+                "",
+                f"{self.get_name()}: {why}",
+                by=self.get_name(),
+            )
+        )
+        self.faulted = True
+        self.fail(why)
+
+    def flush_control(self, timeout: float = 1.0) -> None:
+        """Wait (bounded) until every reader has the /drive/run messages of this node, so
+        an abort reaches the others before this process exits."""
+        for pub in self._control_pubs:
+            pub.wait_for_all_acked(Duration(seconds=timeout))
+
+    def fail(self, why: str) -> None:
+        if self.state in (DONE, FAILED):
+            return
+        self.state = FAILED
+        self.error = why
+        self.get_logger().error(why)
+        self.on_done()
+        self._wake()
+
+    def poll(self, now: float) -> None:
+        """Housekeeping from the spin loop: readiness while waiting, the input timeout."""
+        self._running_params = True  # construction is over: parameters are fixed
+        if self.state is WAITING:
+            r = self.ready.poll()
+            if now - self._t0 > self.start_timeout:
+                self.fail(
+                    f"the run did not start within lockstep.start_timeout = "
+                    f"{self.start_timeout} s: {self.wait_reason(r)}"
+                )
+        elif self.state is RUNNING:
+            if self.k != self._k_seen:
+                self._k_seen, self._t_seen = self.k, now
+            elif now - self._t_seen > self.timeout:
+                self.fail(
+                    f"{self.waiting_for()}: nothing within lockstep.timeout = {self.timeout} s"
+                )
+
+    def waiting_for(self) -> str:
+        """What the node waits for: the missing topics of its current sample."""
+        if self.state is WAITING:
+            return "waiting for the start of the run"
+        k = self.k
+        missing = [p.topic for p in self.ports if k not in p.buf]
+        return f"waiting for {', '.join(missing)} of sample {k} (t = {k * self.dt * 1e-9:.4f} s)"
+
+    def wait_reason(self, r: Report) -> str:
+        return r.why or "no /drive/run from the scenario node (is it running?)"
+
+    def flush(self, timeout: float = 2.0) -> None:
+        """Wait until every reader has acknowledged what this node published."""
+        for pub in self._pubs.values():
+            pub.wait_for_all_acked(Duration(seconds=timeout))
+
+    @property
+    def rejected(self) -> dict[str, int]:
+        return {p.topic: p.rejected for p in self.ports}
+
+
+class RunOwner(DriveNode):
+    """The node that starts the run (when every node is matched) and ends it.
+
+    A subclass sets ``run_samples`` and ``run_name`` in its constructor."""
+
+    def __init__(self, name=None, **kw):
+        super().__init__(name, **kw)
+        self.wait_nodes = self.node_param(
+            "lockstep.nodes",
+            list(DRIVE_NODES),
+            "nodes the run waits for before it starts (besides this one)",
+        )
+        self.reports: dict[str, Report] = {}
+        self._graph_seen: dict[str, tuple] = {}
+        self._go_why = "waiting for the first report"
+        self._ready_sub = self.create_subscription(
+            DiagnosticArray, rp.READY, self._on_ready, CONTROL_READER_QOS
+        )
+        self._run_pub = self.control_publisher()
+        self.run_samples = 0
+        self.run_name = ""
+
+    def _on_ready(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            self.reports[st.name] = rp.parse_report(st)
+
+    def _graph_report(self, name: str) -> Report | None:
+        """A listed node that does not report (e.g. the recorder): its contract
+        subscriptions from the graph, once they have not changed for 0.5 s (discovery
+        may show them one by one)."""
+        for n, ns in self.get_node_names_and_namespaces():
+            if n == name:
+                subs = frozenset(
+                    t for t, _ in self.get_subscriber_names_and_types_by_node(n, ns) if t in T.TYPES
+                )
+                seen = self._graph_seen.get(name)
+                now = time.monotonic()
+                if seen is None or seen[0] != subs:
+                    self._graph_seen[name] = (subs, now)
+                    return None
+                if subs and now - seen[1] >= 0.5:
+                    return Report(True, "", dict.fromkeys(subs, 1), {})
+        return None
+
+    def go_check(self) -> str | None:
+        """None when the run can start, else what it waits for."""
+        reports = dict(self.reports)
+        reports[self.get_name()] = self.ready.report()
+        for name in self.wait_nodes:
+            if name not in reports:
+                r = self._graph_report(name)
+                if r is None:
+                    return f"no ready report from node {name!r}"
+                reports[name] = r
+        readers: dict[str, int] = {}
+        for name, r in reports.items():
+            if not r.ready:
+                return f"node {name!r}: {r.why}"
+            for t in r.subs:
+                readers[t] = readers.get(t, 0) + 1
+        for name, r in reports.items():
+            for t, c in r.pubs.items():
+                if c < readers.get(t, 0):
+                    return f"node {name!r}: {t} matched {c} of {readers[t]} subscriber(s)"
+        return None
+
+    def poll(self, now: float) -> None:
+        if self.state is WAITING:
+            self._go_why = self.go_check()
+            if self._go_why is None:
+                self._run_pub.publish(
+                    rp.run_message(rp.RUNNING, self.run_samples, self.dt, self.run_name)
+                )
+                self.get_logger().info(
+                    f"run {self.run_name}: {self.run_samples} samples, T_s = {self.dt} ns"
+                )
+                self.begin(self.run_samples)
+                return
+        super().poll(now)
+
+    def wait_reason(self, r: Report) -> str:
+        return self._go_why or r.why
+
+    def on_done(self) -> None:
+        if self.state is DONE:
+            wall = self.t_end - self.t_go
+            rate = self.run_samples / wall if wall > 0 else float("inf")
+            self.get_logger().info(
+                f"run {self.run_name} ended: {self.run_samples} samples in "
+                f"{wall:.3f} s wall ({rate:.0f} steps/s)"
+            )
+            self._run_pub.publish(
+                rp.run_message(rp.ENDED, self.run_samples, self.dt, self.run_name)
+            )
+        else:
+            self._run_pub.publish(
+                rp.run_message(
+                    rp.ABORTED, self.run_samples, self.dt, self.run_name, self.error or ""
+                )
+            )

@@ -1,0 +1,143 @@
+"""The contract topics as a node sees them: QoS, message classes, lock-step input ports.
+
+A :class:`Port` is one input of a drive node: its topic, how its CDR payload is read
+(:data:`KINDS`, the codec in :mod:`imdrive_ros.wire`), the sanity limit of its values, the
+sample offset of its stamps, and the buffer and fault counters the lock-step of
+:class:`~imdrive_ros.nodes.base.DriveNode` fills (interfaces.md, Time):
+``k = stamp_ns // T_s_ns - offset``. :class:`Limits` are those sanity ranges, a multiple
+(``lockstep.limit_factor``) of the drive's nominal values.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from .. import topics as T
+from ..core.params import Params
+from ..wire import uncdr_joint_velocity, uncdr_vector3_stamped, uncdr_wrench_stamped
+
+MSG_CLASSES = {
+    T.VECTOR3_STAMPED: Vector3Stamped,
+    T.JOINT_STATE: JointState,
+    T.WRENCH_STAMPED: WrenchStamped,
+    T.DIAGNOSTIC_ARRAY: DiagnosticArray,
+    T.CLOCK_TYPE: Clock,
+}
+
+
+def lockstep_qos(depth: int = 0) -> QoSProfile:
+    """Contract topics: reliable, volatile; depth 0 = KEEP_ALL (a slow reader such as the
+    recorder makes the writer wait instead of losing samples), else KEEP_LAST(depth)."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_ALL if depth == 0 else HistoryPolicy.KEEP_LAST,
+        depth=max(depth, 1),
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+def raw_publisher(pub) -> Callable[[bytes], None]:
+    """The function that publishes CDR bytes on ``pub``: the rcl handle's ``publish_raw``.
+
+    ``Publisher.publish(bytes)`` is the public way and calls the same ``publish_raw`` after
+    taking the handle and two type checks. Measured here (one run, alternating, shared
+    machine): 2.00 against 0.92 us per message with no reader, 14.6 against 8.7 us (median)
+    with one reader process; in the one-process network (5 nodes, ~17 messages a sample)
+    254 against 223 us CPU per sample (median of the 5 quietest of 10 runs each), best
+    3990 against 4590 steps/s. That 13 % is kept; ``publish`` where the handle lacks it."""
+    return getattr(pub.handle, "publish_raw", None) or pub.publish
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Sanity ranges of incoming values: |x| <= these (beyond: rejected as out of range)."""
+
+    current: float
+    voltage: float
+    speed: float
+    torque: float
+    flux: float
+
+    @classmethod
+    def of(cls, p: Params, factor: float) -> Limits:
+        return cls(
+            factor * p.controller.I_max,
+            factor * p.inverter.V_dc,
+            factor * p.motor.w_m_rated,
+            factor * p.motor.T_rated,
+            factor * p.controller.psi_s_nom,
+        )
+
+
+def _xyz(b):
+    t, x, y, z = uncdr_vector3_stamped(b)
+    return t, (x, y, z)
+
+
+def _xy(b):
+    t, x, y, _ = uncdr_vector3_stamped(b)
+    return t, (x, y)
+
+
+def _velocity(b):
+    t, v = uncdr_joint_velocity(b)
+    return t, (v,)
+
+
+def _torque_z(b):
+    t, tz = uncdr_wrench_stamped(b)
+    return t, (tz,)
+
+
+@dataclass(frozen=True)
+class Kind:
+    """What an input reads from its messages: ``decode(cdr) -> (t_ns, values)``, the
+    message type (for a topic outside the contract) and the number of values."""
+
+    decode: Callable
+    msgtype: str
+    width: int
+
+
+KINDS = {
+    "xyz": Kind(_xyz, T.VECTOR3_STAMPED, 3),  # phase quantities a, b, c
+    "xy": Kind(_xy, T.VECTOR3_STAMPED, 2),  # a space vector alpha, beta
+    "velocity": Kind(_velocity, T.JOINT_STATE, 1),  # the rotor joint's velocity
+    "torque_z": Kind(_torque_z, T.WRENCH_STAMPED, 1),  # a torque about the rotor axis
+}
+
+
+@dataclass(eq=False)
+class Port:
+    """One lock-step input: messages buffered by sample index, with its fault counters."""
+
+    topic: str
+    decode: Callable
+    limit: float
+    offset: int = 0
+    buf: dict = field(default_factory=dict)  # k -> values tuple
+    bad: set = field(default_factory=set)  # k whose value was rejected (held)
+    hold: tuple = ()  # value of the latest valid sample ...
+    hold_k: int = -(2**62)  # ... and its index
+    rejected: int = 0  # non-finite / out-of-range values
+    dropped: int = 0  # late, duplicate, off-grid, undecodable
+    held_run: int = 0  # consecutive stepped samples that were held
+    burst: int = 0  # current burst of rejected messages
+    sub: object = None
+
+    @classmethod
+    def of(cls, topic: str, kind: str, limit: float, offset: int = 0) -> Port:
+        """A port reading ``kind`` (:data:`KINDS`), holding zeros until a valid value."""
+        k = KINDS[kind]
+        return cls(topic, k.decode, limit, offset, hold=(0.0,) * k.width)
+
+    def prefill(self, k: int, values: tuple) -> None:
+        """Provide sample k without a message (e.g. the inverter's i_{-1} = 0)."""
+        self.buf[k] = values

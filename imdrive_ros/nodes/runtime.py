@@ -1,0 +1,137 @@
+"""Running drive nodes: executors, the spin loop, the Fast DDS profile, the console-script body.
+
+rclpy facts this relies on (``ros-on-pypi.md``): ``EventsExecutor.spin()`` runs no
+callbacks here, so every loop is ``spin_until_future_complete`` / ``spin_once`` with a
+timeout; rclpy's signal handlers shut the context down on SIGINT / SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
+from rclpy.task import Future
+from rclpy.utilities import remove_ros_args
+
+from .base import DONE, FAILED
+
+DDS_PROFILE = Path(__file__).with_name("fastdds.xml")
+
+
+def make_executor(kind: str = "events", context=None):
+    """``events``: rclpy's EventsExecutor (driven by spin_once; its spin() runs nothing
+    here); ``single``: SingleThreadedExecutor."""
+    if kind == "events":
+        return EventsExecutor(context=context)
+    if kind == "single":
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f"executor = {kind!r}: must be events or single")
+
+
+def spin_nodes(nodes, executor, wall_limit: float | None = None, extra=()) -> int:
+    """Spin until every node is done (0) or one failed (1); ``wall_limit`` s bounds it.
+
+    ``extra`` nodes (a test collector, a recorder) are spun too but not waited for.
+    Ctrl-C / SIGTERM (rclpy's handlers shut the context down) returns 130.
+    """
+    for n in (*nodes, *extra):
+        executor.add_node(n)
+    deadline = math.inf if wall_limit is None else time.monotonic() + wall_limit
+    ctx = nodes[0].context
+    wake = t_failed = None
+    try:
+        while ctx.ok():
+            if wake is None or wake.done():
+                wake = Future()
+                for n in nodes:
+                    n.wake = wake
+            # Many callbacks per call (the EventsExecutor's C++ loop), back every 5 ms to poll.
+            executor.spin_until_future_complete(wake, timeout_sec=0.005)
+            now = time.monotonic()
+            for n in (*nodes, *extra):
+                if hasattr(n, "poll"):
+                    n.poll(now)
+            failed = [n.get_name() for n in nodes if n.state is FAILED]
+            if failed and t_failed is None:  # the others get their own timeout to tell
+                t_failed = now  # what they miss, then they are stopped
+            if failed and (
+                now - t_failed > max(n.timeout for n in nodes) + 1.0
+                or all(n.state in (DONE, FAILED) for n in nodes)
+            ):
+                for n in nodes:
+                    n.fail(f"stopped because node {failed[0]} failed")
+                return 1
+            if all(n.state is DONE for n in nodes):
+                for n in nodes:
+                    n.flush()
+                return 0
+            if now > deadline:
+                for n in nodes:
+                    n.fail(f"wall-time limit of {wall_limit} s reached at sample {n.k}")
+                return 1
+        return 130
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 130
+
+
+def use_dds_profile(env=None) -> None:
+    """Use the project's Fast DDS profile (50 ms writer heartbeat instead of 3 s, so the
+    final acknowledgements, and with them the end of a run, come quickly) unless the user
+    gave one. Must run before the first ``rclpy.init`` of the process."""
+    env = os.environ if env is None else env
+    if DDS_PROFILE.is_file() and not env.get("FASTRTPS_DEFAULT_PROFILES_FILE"):
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(DDS_PROFILE)
+
+
+def node_main(classes, argv=None) -> int:
+    """Console-script body: ``<node> [--executor events|single] --ros-args ...``.
+
+    Exit codes: 0 the run ended, or the node was stopped by SIGINT / SIGTERM (as ROS 2
+    nodes under ``ros2 launch`` do; it says so on stderr), 1 it failed (timeout, abort,
+    block error), 2 bad parameters, 3 a drive fault of a node of this process (e.g. the
+    inverter's over-current trip; it aborted the run for the others).
+    """
+    argv = sys.argv if argv is None else argv
+    names = "+".join(c.NAME for c in classes)
+    ap = argparse.ArgumentParser(prog=names, description="imdrive lock-step node(s)")
+    ap.add_argument("--executor", choices=("events", "single"), default="events")
+    ap.add_argument("--wall-limit", type=float, default=None, help="stop after this many s")
+    opts = ap.parse_args(remove_ros_args(args=argv)[1:])
+    use_dds_profile()
+    try:
+        rclpy.init(args=argv)
+    except Exception as exc:  # noqa: BLE001 - e.g. an unreadable params file
+        print(f"{names}: {exc}", file=sys.stderr)
+        return 2
+    nodes = []
+    try:
+        try:
+            for cls in classes:
+                nodes.append(cls())
+        except Exception as exc:  # noqa: BLE001 - bad parameters, scenario, ...
+            print(f"{names}: {exc}", file=sys.stderr)
+            return 2
+        code = spin_nodes(nodes, make_executor(opts.executor), opts.wall_limit)
+        for n in nodes:
+            if n.state is FAILED:
+                print(f"{n.get_name()}: {n.error}", file=sys.stderr)
+        if code == 1:  # an abort must reach the others before we exit
+            for n in nodes:
+                n.flush_control()
+        if code == 1 and any(n.faulted for n in nodes):
+            return 3
+        if code == 130:
+            print(f"{names}: interrupted; stopped", file=sys.stderr)
+            return 0
+        return code
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown()
