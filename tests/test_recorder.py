@@ -6,13 +6,13 @@ a subprocess; the bag must hold exactly N per topic, log time = stamp, and read 
 ``read_bag``, rosbags ``AnyReader`` and ``mcap`` + ``mcap_ros2``. A SIGKILLed recorder is
 recovered by reindex: every message of the complete chunks comes back.
 
-Isolation: every ROS test has its own ROS_DOMAIN_ID, ROS_LOG_DIR under tmp_path and
+Isolation: every ROS test has a ROS_DOMAIN_ID no other process uses meanwhile
+(``ros_domain`` of conftest.py), ROS_LOG_DIR under tmp_path and
 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST; every loop and subprocess has a wall-time limit.
 """
 
 from __future__ import annotations
 
-import itertools
 import os
 import shutil
 import signal
@@ -36,7 +36,6 @@ STEP = 100_000  # ns: stamps k * 100 us
 TOPICS = (T.PHASE_CURRENTS, T.VOLTAGE_COMMAND, T.MOTOR_JOINT_STATE)
 N = 5000
 PARAMS_OVERLAY = "/**:\n  ros__parameters:\n    motor:\n      R_s: 1.6\n"
-_domains = itertools.count()
 
 
 # ------------------------------------------------------------------------- helpers
@@ -62,16 +61,9 @@ def make_msg(topic: str, k: int):
 
 
 @pytest.fixture
-def ros_env(tmp_path, monkeypatch):
-    """(domain id, env for subprocesses): a fresh domain, logs under tmp_path, localhost."""
-    domain = 100 + (os.getpid() + next(_domains)) % 100
-    log_dir = tmp_path / "ros_log"
-    log_dir.mkdir()
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_LOG_DIR", str(log_dir))
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
-    env = dict(os.environ)
-    return domain, env
+def ros_env(ros_domain):
+    """(domain id, env for subprocesses): conftest's ``ros_domain``, as set in the env."""
+    return ros_domain, dict(os.environ)
 
 
 class RosContext:
@@ -88,10 +80,7 @@ class RosContext:
         return self
 
     def __exit__(self, *exc):
-        try:
-            self.ctx.try_shutdown()
-        except Exception:
-            pass
+        self.ctx.try_shutdown()
 
 
 def publisher_node(ctx, topics=TOPICS, name="test_publisher"):
