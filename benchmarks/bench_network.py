@@ -186,7 +186,7 @@ class RingMember:
         self.wake = None
 
     def _send(self, k: int) -> None:
-        from imdrive_ros.bag import cdr_vector3_stamped
+        from imdrive_ros.wire import cdr_vector3_stamped
 
         raw = cdr_vector3_stamped(k * 100_000, "abc", float(k), 0.0, 0.0)
         if self.pub.get_subscription_count() < 1:
