@@ -275,9 +275,9 @@ def _fixed_joint_velocity(ref: bytes, values_from_end: int, velocity_from_end: i
 
 # cdr_joint_state: [pos][count+pad][vel][count+pad][eff] = 40 bytes of values, the velocity
 # 24 before the end; cdr_joint_velocity: [vel][effort count 0] = 12 bytes, velocity 12 before.
-_STATE_VELOCITY = _fixed_joint_velocity(cdr_joint_state(0, JOINT, 0.0, 0.0, 0.0), 40, 24)
+_STATE_REF = cdr_joint_state(0, JOINT, 0.0, 0.0, 0.0)
+_STATE_VELOCITY = _fixed_joint_velocity(_STATE_REF, 40, 24)
 _VELOCITY_ONLY = _fixed_joint_velocity(cdr_joint_velocity(0, JOINT, 0.0), 12, 12)
-_STATE_SIZE = len(cdr_joint_state(0, JOINT, 0.0, 0.0, 0.0))
 
 
 def uncdr_joint_velocity(b) -> tuple[int, float]:
@@ -286,7 +286,7 @@ def uncdr_joint_velocity(b) -> tuple[int, float]:
     The lock-step hot path: the two layouts our nodes write (one joint ``rotor``, frame
     "": :func:`cdr_joint_state`, :func:`cdr_joint_velocity`) are read at fixed offsets,
     any other message is parsed in full (:func:`uncdr_joint_state`)."""
-    fast = (_STATE_VELOCITY if len(b) == _STATE_SIZE else _VELOCITY_ONLY)(b)
+    fast = (_STATE_VELOCITY if len(b) == len(_STATE_REF) else _VELOCITY_ONLY)(b)
     if fast is not None:
         return fast
     t, _, v, _ = uncdr_joint_state(b)
