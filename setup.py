@@ -46,7 +46,7 @@ setup(
             "estimator = imdrive_ros.nodes.estimator:main",
             "scenario = imdrive_ros.nodes.scenario:main",
             "drive_container = imdrive_ros.nodes.container:main",
-            "player = imdrive_ros.nodes.player:main",
+            "player = imdrive_ros.replay:main",
         ],
     },
 )
