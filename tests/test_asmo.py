@@ -95,7 +95,10 @@ def test_g4_s2_max_error(params):
 # ----------------------------------------------------------------------------- G5
 
 G5_POINTS = [
-    (n, l, err) for n in (300.0, 1000.0) for l in (0.0, T_RATED, -T_RATED) for err in (30.0, -30.0)
+    (n, t_l, err)
+    for n in (300.0, 1000.0)
+    for t_l in (0.0, T_RATED, -T_RATED)
+    for err in (30.0, -30.0)
 ]
 
 
@@ -103,7 +106,7 @@ def test_g5_initial_speed_error_removed_within_50_ms(params):
     """G5: a ±30 rpm error of the estimate (sensored drive in steady state) is removed in
     <= 50 ms where |f_e| >= 5 Hz. Removed = |e| stays <= 3 rpm (= 10 % of 30 rpm)."""
     print("\nG5 (threshold 3 rpm; 10 %: |e - e_before| <= 3 rpm):")
-    res = [X.initial_speed_error(params, n, l, err) for n, l, err in G5_POINTS]
+    res = [X.initial_speed_error(params, n, t_l, err) for n, t_l, err in G5_POINTS]
     for q in res:
         print(
             f"  {q['speed_rpm']:6.0f} rpm {q['load_Nm']:5.1f} N m f_e {q['f_e_hz']:5.1f} Hz "
@@ -243,7 +246,7 @@ def test_bad_gains_are_refused_with_the_rule_named(override, words):
 
 def test_condition_2_boundary_accepts_just_below_one():
     p = load_params({"estimator.Phi": 1.0001})  # K1/Phi*T_s = 0.9999 < 1
-    assert p.estimator.Phi == 1.0001
+    assert p.asmo.Phi == 1.0001
 
 
 # ----------------------------------------------------------------------------- kernels
@@ -347,7 +350,7 @@ def test_estimates_besides_speed_in_sensored_s1(s1, params):
     of the true psi_r, T_e_hat within 2 % of rated torque of the true T_e, i_s_hat within
     0.2 A of the measured current (the SMO slides), R_r_hat = nominal R_r (lambda_eta = 0)."""
     r = s1[1]
-    assert r.error is None and params.estimator.lambda_eta == 0.0
+    assert r.error is None and params.asmo.lambda_eta == 0.0
     psi = r["psi_r_a"] + 1j * r["psi_r_b"]
     psi_hat = r["psi_r_hat_a"] + 1j * r["psi_r_hat_b"]
     i_s = np.array([abc_to_ab(*x) for x in np.column_stack([r["i_a"], r["i_b"], r["i_c"]])])

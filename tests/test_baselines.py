@@ -142,7 +142,7 @@ def _gains_at(kind_over, w_r):
 
 def test_luenberger_gains_place_poles_and_keep_the_speed_gain_sign():
     m = load_params().motor
-    k = load_params().estimator.luen_k
+    k = load_params().luenberger.k
     # plain Kubota gains: observer poles = k x motor poles at every speed
     for w in (0.0, 60.0, -150.0, 300.0):
         (g_i, g_psi), _ = _gains_at({"estimator.luen_w_lambda": 0.0}, w)

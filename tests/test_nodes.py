@@ -845,7 +845,7 @@ def test_estimator_gains_change_while_running_at_a_sample_boundary(network, file
     # applied once, at one sample boundary, after the request
     ((k, changes),) = est.gain_changes
     assert changes == {"estimator.K1": 6000.0, "estimator.alpha_w": 80.0} and 150 < k <= 201
-    assert est.params.estimator.K1 == 6000.0
+    assert est.params.asmo.K1 == 6000.0
     # offline: the same run with the gains changed before the correction of sample k
     p = load_params(files[1])
     sc = load_scenario(long, n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)

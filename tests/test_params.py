@@ -552,3 +552,73 @@ def test_specs_have_descriptions_and_rules():
         assert name.count(".") == 1, name
         assert spec.description.strip(), name
         assert spec.rule(), name
+
+
+# --------------------------------------------------------------------------- declarations
+
+
+def test_specs_come_from_the_group_fields():
+    """One declaration per parameter: SPECS is the groups' fields under their flat names,
+    and the flat names in files and bags map to the right group field."""
+    import dataclasses
+    import typing
+
+    p = load_params()
+    flat = p.flat()
+    seen = []
+    for group in dataclasses.fields(Params):
+        obj = getattr(p, group.name)
+        hints = typing.get_type_hints(type(obj))
+        for f in dataclasses.fields(obj):
+            name = type(obj).prefix + f.name
+            seen.append(name)
+            assert SPECS[name].kind is hints[f.name], name
+            assert SPECS[name].description == f.metadata["description"], name
+            assert flat[name] is getattr(obj, f.name), name
+    assert sorted(seen) == sorted(SPECS) == sorted(flat)
+    # the contract's flat names, per observer group
+    assert p.asmo.K1 == flat["estimator.K1"] and p.asmo.psi_min == flat["estimator.psi_min"]
+    assert p.mras.w_c == flat["estimator.mras_w_c"]
+    assert p.luenberger.k == flat["estimator.luen_k"]
+    assert p.ekf.q_w == flat["estimator.ekf_q_w"]
+    assert p.smo.g == flat["estimator.smo_g"]
+    assert p.estimator.type == flat["estimator.type"]
+
+
+def test_flat_order_is_the_seed_file_order():
+    """Params.flat() and to_yaml() list the names as config/seed_motor.yaml does."""
+    doc = yaml.safe_load(SEED_FILE.read_text(encoding="utf-8"))
+    assert list(flatten(doc["/**"]["ros__parameters"])) == list(SPECS) == list(load_params().flat())
+
+
+def test_to_yaml_equals_the_sample_bags_params_text():
+    """The text stored as imdrive.params in the sample bags is what to_yaml() writes for
+    its values, byte for byte."""
+    bags = sorted((Path(__file__).parents[1] / "bags").glob("*/metadata.yaml"))
+    assert bags
+    for meta in bags:
+        info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+        text = info["custom_data"]["imdrive.params"]
+        assert params_from_text(text).to_yaml() == text, meta
+
+
+def test_cross_rules_in_one_step():
+    """Gain condition 2 and the load-torque schedule are checked whenever a Params is made
+    (from files, from_flat or dataclasses.replace), whatever the estimator type."""
+    import dataclasses
+
+    for over in ({}, {"estimator.type": "mras"}):
+        with pytest.raises(ParameterError) as ei:
+            load_params({**over, "estimator.w_tau_hi": 20.0})
+        assert_names(
+            ei.value, "estimator.w_tau_hi = 20.0: must be > estimator.w_tau_lo", "schedule"
+        )
+    off = {"estimator.k_tau_hi": 0.0, "estimator.k_taup": 0.0, "estimator.w_tau_hi": 20.0}
+    assert load_params(off).asmo.w_tau_hi == 20.0  # schedule off: no rule
+    p = load_params()
+    with pytest.raises(ParameterError) as ei:
+        dataclasses.replace(p, asmo=dataclasses.replace(p.asmo, Phi=0.5))
+    assert_names(ei.value, "estimator.K1", "estimator.Phi", "condition 2")
+    with pytest.raises(ParameterError) as ei:
+        dataclasses.replace(p, drive=dataclasses.replace(p.drive, T_s=2.0e-4))  # 1.0
+    assert_names(ei.value, "condition 2", "drive.T_s = 0.0002")

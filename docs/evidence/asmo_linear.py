@@ -216,7 +216,7 @@ def continuous_model(params: Params, op: dict, gain: str, w_blend: float | None 
       dx/dt = K_iw·eps_w + n_p·(dT_e_hat - tau_L - B·w_r_hat/n_p)/J,  dT_e_hat = -k_T·Im{conj(e_psi)·I}
       dx_c/dt = k_x·eps_x - x_c/tau_leak,   dtau_L/dt = -k_tau·eps_w - k_taux·(k_x/K_ix)·eps_x
     """
-    m, e = params.motor, params.estimator
+    m, e = params.motor, params.asmo
     sLs = m.sigma_L_s
     cc = m.L_m / (sLs * m.L_r)
     eta = m.eta

@@ -110,7 +110,7 @@ def linear_model(k_tau: float, k_taup: float, params) -> dict:
     dτ̂_L/dt = −k_τ ε; τ̂_L,tot = τ̂_L − k_taup ε. Characteristic polynomial
     s³ + (λ₀+α_ω)s² + (λ₀α_ω + p c k_taup/J)s + p c k_τ/J.
     """
-    m, e = params.motor, params.estimator
+    m, e = params.motor, params.asmo
     c = m.L_m / (m.sigma_L_s * m.L_r)
     lam0 = e.lambda0_ratio * m.eta
     Kp = e.alpha_w / c

@@ -44,7 +44,7 @@ RPM = 30.0 / math.pi
 
 
 def lambda_w(params) -> float:
-    m, e = params.motor, params.estimator
+    m, e = params.motor, params.asmo
     c = m.L_m / (m.sigma_L_s * m.L_r)
     K_iw = e.lambda0_ratio * m.eta * e.alpha_w / c
     return K_iw * c / params.psi_r_nom**2

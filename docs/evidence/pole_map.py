@@ -90,7 +90,7 @@ def main():
     p = params_retry()
     m = p.motor
     eta = m.eta
-    lam0 = p.estimator.lambda0_ratio * eta
+    lam0 = p.asmo.lambda0_ratio * eta
     speeds = np.unique(
         np.concatenate(
             [

@@ -133,7 +133,7 @@ class CurrentSensor:
         self.ideal = self.noise_std == 0.0 and self.quantum == 0.0 and not any(self.offset)
 
     @classmethod
-    def from_spec(cls, spec) -> "CurrentSensor":
+    def from_spec(cls, spec) -> CurrentSensor:
         """From a scenario's :class:`~imdrive_ros.core.scenario.SensorSpec`."""
         return cls(spec.noise_std, spec.offset, spec.quantum, spec.seed)
 

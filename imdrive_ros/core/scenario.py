@@ -25,15 +25,16 @@ sample time with a breakpoint is done in integer nanoseconds, so breakpoints are
 from __future__ import annotations
 
 import math
-import os
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from imdrive_ros.core.errors import ParameterError
+from .config import default_config_dir as default_config_dir  # re-exported for callers
+from .config import list_scenarios as list_scenarios  # re-exported for callers
+from .config import read_text, scenario_path
+from .errors import ParameterError
 
 PLANT_PARAMS = ("R_s", "R_r", "L_s", "L_r", "L_m", "J", "B")
 SPEED_UNITS = ("rpm", "rad/s", "pu")
@@ -372,56 +373,12 @@ def parse_scenario(
 # ---------------------------------------------------------------- files
 
 
-def default_config_dir() -> Path:
-    """$IMDRIVE_CONFIG_DIR, else the repository's config/, else an installed share dir.
-
-    Installed (pip or colcon) the files sit in ``<prefix>/share/imdrive_ros/config``; the
-    prefix is found by walking up from this file (colcon: ``install/imdrive_ros``), so the
-    core needs no ament index.
-    """
-    env = os.environ.get("IMDRIVE_CONFIG_DIR")
-    if env:
-        return Path(env)
-    here = Path(__file__).resolve()
-    tried = [here.parents[2] / "config"]
-    tried += [d / "share" / "imdrive_ros" / "config" for d in here.parents[2:7]]
-    tried.append(Path(sys.prefix) / "share" / "imdrive_ros" / "config")
-    for p in tried:
-        if (p / "seed_motor.yaml").is_file():
-            return p
-    raise ParameterError(
-        f"config_dir = (not found; tried {', '.join(map(str, tried))}): set IMDRIVE_CONFIG_DIR"
-    )
-
-
-def list_scenarios(config_dir=None) -> list[str]:
-    """Ids (file stems) of the scenario files in ``<config_dir>/scenarios``."""
-    d = Path(config_dir if config_dir is not None else default_config_dir()) / "scenarios"
-    return sorted((p.stem for p in d.glob("*.yaml")), key=str.lower) if d.is_dir() else []
-
-
 def load_scenario(name_or_path, *, n_rated_rpm: float, T_rated: float, config_dir=None) -> Scenario:
-    """Load a scenario by id ("S1", "s5a": case-insensitive) or by file path."""
-    s = str(name_or_path)
-    p = Path(s)
-    if not (
-        isinstance(name_or_path, Path)
-        or p.suffix in (".yaml", ".yml")
-        or os.sep in s
-        or "/" in s
-        or p.is_file()
-    ):
-        cdir = Path(config_dir if config_dir is not None else default_config_dir())
-        ids = list_scenarios(cdir)
-        match = [i for i in ids if i.lower() == s.lower()]
-        if not match:
-            raise ParameterError(
-                f"scenario = {s!r}: unknown id; available in {cdir / 'scenarios'}: "
-                f"{', '.join(ids) or '(none)'}"
-            )
-        p = cdir / "scenarios" / f"{match[0]}.yaml"
+    """Load a scenario by id ("S1", "s5a": case-insensitive) or by file path (the file is
+    found and read by :mod:`.config`)."""
+    p = scenario_path(name_or_path, config_dir)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = read_text(p)
     except OSError as exc:
         raise ParameterError(
             f"scenario file = {str(p)!r}: cannot be read ({exc.strerror})"

@@ -1,8 +1,8 @@
 """Observers (estimators) behind one interface: :class:`base.Estimator`."""
 
+from ..registry import ESTIMATORS, EstimatorInfo, estimator_info, make_estimator
 from .base import AdaptationGate, Estimate, Estimator
 from .current_model import CurrentModelObserver
-from ..registry import ESTIMATORS, EstimatorInfo, estimator_info, make_estimator
 
 __all__ = [
     "ESTIMATORS",

@@ -293,8 +293,8 @@ asmo_predict = _kernels.jit(asmo_predict_py)
 
 def asmo_constants(params: Params) -> np.ndarray:
     """The ASMO's constant vector (gains of §3.7, motor data, T_s) from a validated
-    parameter set; raises :class:`ParameterError` for the ASMO's own cross rules."""
-    m, e = params.motor, params.estimator
+    parameter set (its cross rules are checked when the :class:`Params` is made)."""
+    m, e = params.motor, params.asmo
     T_s = params.drive.T_s
     psi_r_nom = params.psi_r_nom
     sLs = m.sigma_L_s
@@ -347,14 +347,6 @@ def asmo_constants(params: Params) -> np.ndarray:
     const[C_PHIMIN2] = (0.05 * params.controller.I_max / (sLs * psi_r_nom)) ** 2
     const[C_ASMIN] = 0.5 * m.R_s / sLs
     const[C_ASMAX] = 1.5 * m.R_s / sLs
-    if (e.k_tau_hi > 0.0 or e.k_taup > 0.0) and not e.w_tau_hi > e.w_tau_lo:
-        from ..errors import ParameterError
-
-        raise ParameterError(
-            f"estimator.w_tau_hi = {e.w_tau_hi!r}: must be > "
-            f"estimator.w_tau_lo = {e.w_tau_lo!r} when the load-torque "
-            "schedule is on (k_tau_hi or k_taup > 0)"
-        )
     return const
 
 

@@ -205,10 +205,10 @@ class EKF(ObserverBase):
         c[EC_C] = m.L_m / (sLs * m.L_r)
         c[EC_B] = 1.0 / sLs
         c[EC_TS] = T_s
-        c[EC_R] = e.ekf_R
-        c[EC_QI] = e.ekf_q_i
-        c[EC_QP] = e.ekf_q_psi
-        c[EC_QW] = e.ekf_q_w
+        c[EC_R] = params.ekf.R
+        c[EC_QI] = params.ekf.q_i
+        c[EC_QP] = params.ekf.q_psi
+        c[EC_QW] = params.ekf.q_w
         self._c = c
         self._x = np.zeros(5)
         self._P = np.diag([1.0, 1.0, 1e-2, 1e-2, 0.0])

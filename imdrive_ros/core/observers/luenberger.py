@@ -195,11 +195,11 @@ class Luenberger(ObserverBase):
         c[LC_C] = cc
         c[LC_B] = 1.0 / sLs
         c[LC_TS] = T_s
-        c[LC_K] = e.luen_k
-        c[LC_WLAM] = e.luen_w_lambda
-        c[LC_KP] = e.luen_K_p
-        c[LC_KI] = e.luen_K_i
-        c[LC_PSIMIN2] = (e.psi_min * params.psi_r_nom) ** 2
+        c[LC_K] = params.luenberger.k
+        c[LC_WLAM] = params.luenberger.w_lambda
+        c[LC_KP] = params.luenberger.K_p
+        c[LC_KI] = params.luenberger.K_i
+        c[LC_PSIMIN2] = (params.asmo.psi_min * params.psi_r_nom) ** 2
         self._c = c
         self._st = np.zeros(L_N)
         self.gate = AdaptationGate(

@@ -172,7 +172,7 @@ class MRAS(ObserverBase):
         T_s = params.drive.T_s
         self._init_model(params)
         c = np.zeros(MC_N)
-        w_c = e.mras_w_c
+        w_c = params.mras.w_c
         c[MC_A] = math.exp(-w_c * T_s)
         c[MC_PHI] = -math.expm1(-w_c * T_s) / (w_c * T_s)
         c[MC_LR_LM] = m.L_r / m.L_m
@@ -181,9 +181,9 @@ class MRAS(ObserverBase):
         c[MC_TS] = T_s
         c[MC_ETA] = m.eta
         c[MC_ETALM] = m.eta * m.L_m
-        c[MC_KP] = e.mras_alpha_w
-        c[MC_KI] = m.eta * e.mras_alpha_w
-        c[MC_PSIMIN2] = (e.psi_min * params.psi_r_nom) ** 2
+        c[MC_KP] = params.mras.alpha_w
+        c[MC_KI] = m.eta * params.mras.alpha_w
+        c[MC_PSIMIN2] = (params.asmo.psi_min * params.psi_r_nom) ** 2
         self._c = c
         self._st = np.zeros(M_N)
         self.gate = AdaptationGate(
