@@ -16,8 +16,8 @@ from imdrive_ros import experiments as X
 from imdrive_ros.core import _kernels
 from imdrive_ros.core.errors import ParameterError
 from imdrive_ros.core.observers.asmo import (
+    AS,
     ASMO,
-    S_ETA,
     asmo_correct,
     asmo_correct_py,
     asmo_predict,
@@ -332,7 +332,7 @@ def test_compiled_kernels_equal_their_python_source_bit_for_bit(recorded, overri
     print(
         f"\n{override or 'defaults'}: {len(est_c)} samples, gate open for {int(gate.sum())}, "
         f"final w_m_hat {est_c[-1, 0] * X.RPM:.2f} rpm, "
-        f"eta_hat/eta {st_c[-1, S_ETA] / p.motor.eta:.4f}"
+        f"eta_hat/eta {st_c[-1, AS.eta] / p.motor.eta:.4f}"
     )
     assert gate.sum() > 2000  # the adaptive branches ran
     assert est_c.tobytes() == est_p.tobytes()  # issue: bit for bit

@@ -101,26 +101,28 @@ class DiscreteASMO:
         est = A.ASMO(params)
         self.c0 = est._c.copy()
         if sched_code is not None:
-            self.c0[A.C_SCHED] = sched_code
+            self.c0[A.AC.flux_gain] = sched_code
         self.c = self.c0.copy()
-        self.k2_state = self.c0[A.C_SCHED] == 2.0
+        self.k2_state = self.c0[A.AC.flux_gain] == 2.0
         self.ns = NS + 2 if self.k2_state else NS
-        self.eta = est._st[A.S_ETA]
+        self.eta = est._st[A.AS.eta]
+        self.a_s = est._st[A.AS.a_s]  # the nominal R_s (the on-line estimate's start)
         self.n_p = params.motor.n_p
         self.T_s = params.drive.T_s
         self.B = params.motor.B
         self.k_T = params.motor.k_T
-        self.st = np.zeros(A.S_N)
+        self.st = np.zeros(len(A.AS))
 
     def step(self, S, op, gate_open=True, out=None):
         st = self.st
         st[:] = 0.0
-        st[A.S_I_RE], st[A.S_I_IM], st[A.S_P_RE], st[A.S_P_IM] = S[0], S[1], S[2], S[3]
-        st[A.S_ZF_RE], st[A.S_ZF_IM] = S[4], S[5]
-        st[A.S_X], st[A.S_XC], st[A.S_TAUL], st[A.S_WR] = S[6], S[7], S[8], S[9]
-        st[A.S_ETA] = self.eta
+        st[A.AS.i_re], st[A.AS.i_im], st[A.AS.psi_re], st[A.AS.psi_im] = S[0], S[1], S[2], S[3]
+        st[A.AS.zf_re], st[A.AS.zf_im] = S[4], S[5]
+        st[A.AS.x], st[A.AS.x_c], st[A.AS.tau_L], st[A.AS.w_r] = S[6], S[7], S[8], S[9]
+        st[A.AS.eta] = self.eta
+        st[A.AS.a_s] = self.a_s
         if self.k2_state:
-            st[A.S_K2_RE], st[A.S_K2_IM] = S[10], S[11]
+            st[A.AS.K2_re], st[A.AS.K2_im] = S[10], S[11]
         self.c[:] = self.c0
         I, V = op["I"], op["V"]
         res = A.asmo_correct(st, self.c, I.real, I.imag, gate_open)
@@ -128,13 +130,13 @@ class DiscreteASMO:
         rot = cmath.exp(-1j * op["w_e"] * self.T_s)
         y = np.empty(self.ns) if out is None else out
         for k, (ir, ii) in enumerate(
-            ((A.S_I_RE, A.S_I_IM), (A.S_P_RE, A.S_P_IM), (A.S_ZF_RE, A.S_ZF_IM))
+            ((A.AS.i_re, A.AS.i_im), (A.AS.psi_re, A.AS.psi_im), (A.AS.zf_re, A.AS.zf_im))
         ):
             v = complex(st[ir], st[ii]) * rot
             y[2 * k], y[2 * k + 1] = v.real, v.imag
-        y[6], y[7], y[8], y[9] = st[A.S_X], st[A.S_XC], st[A.S_TAUL], st[A.S_WR]
+        y[6], y[7], y[8], y[9] = st[A.AS.x], st[A.AS.x_c], st[A.AS.tau_L], st[A.AS.w_r]
         if self.k2_state:
-            y[10], y[11] = st[A.S_K2_RE], st[A.S_K2_IM]
+            y[10], y[11] = st[A.AS.K2_re], st[A.AS.K2_im]
         return y, res
 
     def guess(self, op):

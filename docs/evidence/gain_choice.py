@@ -77,7 +77,7 @@ def params_for(variant: str):
 def _make_lp_kernel():
     """(13) with K2 low-passed at lambda0: wraps the compiled correction of asmo.py."""
     corr = A.asmo_correct
-    S_K2_RE, S_K2_IM, C_TS, C_LAMBDA0 = A.S_K2_RE, A.S_K2_IM, A.C_TS, A.C_LAMBDA0
+    S_K2_RE, S_K2_IM, C_TS, C_LAMBDA0 = A.AS.K2_re, A.AS.K2_im, A.AC.T_s, A.AC.lambda0
 
     def correct_lp(st, c, i_re, i_im, gate_open):
         k2r = st[S_K2_RE]
@@ -107,7 +107,7 @@ def make_drive(variant: str, sensored: bool, sensor_spec=None) -> tuple:
     sensor = CurrentSensor(s.noise_std, s.offset, s.quantum, s.seed) if s else CurrentSensor()
     d = Drive(p, sensored, sensor)
     est = d.estimator.estimator
-    if variant == "hybrid" and est._c[A.C_SCHED] != 2.0:
+    if variant == "hybrid" and est._c[A.AC.flux_gain] != 2.0:
         note = (
             "ASMO.__init__ does not map flux_gain 'hybrid' to C_SCHED = 2 yet (it runs "
             "as g = 1 without it); the script sets C_SCHED = 2 itself."
@@ -115,7 +115,7 @@ def make_drive(variant: str, sensored: bool, sensor_spec=None) -> tuple:
         if note not in NOTES:
             NOTES.append(note)
             print("NOTE:", note, flush=True)
-        est._c[A.C_SCHED] = 2.0
+        est._c[A.AC.flux_gain] = 2.0
     if variant == "scheduled_lp":
         if _LP is None:
             _LP = _make_lp_kernel()
@@ -240,7 +240,7 @@ def wrong_flux(variant, n, scale, t_inj=1.2, t_after=1.5):
         ew[k] = rpm(io.estimate.w_m - io.plant.w_m)
         dw[k] = rpm(io.plant.w_m - w_ref[k])
         if k == k_inj:
-            ph = complex(est._st[A.S_P_RE], est._st[A.S_P_IM])
+            ph = complex(est._st[A.AS.psi_re], est._st[A.AS.psi_im])
             est.set_state(psi_r_ab=scale * ph)
     after = rel[k_inj + 1 :]
     base = float(np.nanmax(rel[int(0.9 / T_s) : k_inj + 1]))

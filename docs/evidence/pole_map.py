@@ -128,9 +128,9 @@ def main():
     frozen = {}
     for name, code, _ in GAINS:
         d = L.DiscreteASMO(p, sched_code=code)
-        for k in (A.C_KPW, A.C_KIW, A.C_KIX, A.C_MECH, A.C_KTAU, A.C_KTAUX):
+        for k in (A.AC.K_pw, A.AC.K_iw, A.AC.K_ix, A.AC.mech_ff, A.AC.k_tau, A.AC.k_taux):
             d.c0[k] = 0.0
-        for k in (getattr(A, "C_KTAUHI", None), getattr(A, "C_KTAUP", None)):
+        for k in (A.AC.k_tau_hi, A.AC.k_taup):
             if k is not None:
                 d.c0[k] = 0.0
         rows = []
@@ -192,9 +192,9 @@ def main():
     mech_pts = ((150, -7.2), (300, -7.2), (600, -7.2), (150, -3.6), (30, 7.2), (0, 7.2))
     mech_cases = (
         ("full observer", ()),
-        ("cross channel off (K_ix = 0)", (A.C_KIX,)),
-        ("mechanical feed-forward off", (A.C_MECH,)),
-        ("k_tau = 0", (A.C_KTAU,)),
+        ("cross channel off (K_ix = 0)", (A.AC.K_ix,)),
+        ("mechanical feed-forward off", (A.AC.mech_ff,)),
+        ("k_tau = 0", (A.AC.k_tau,)),
     )
     mech = {}
     for name, code, _ in GAINS[:2]:

@@ -54,7 +54,7 @@ def run_recorded(params, scenario, sensored: bool):
 
     def recording_correct(i_abc, w_m_meas=float("nan")):
         out = correct(i_abc, w_m_meas)
-        rec.append((asmo._c[A.C_AS] * scale, asmo.eps_x))
+        rec.append((asmo._st[A.AS.a_s] * scale, asmo.eps_x))
         return out
 
     est.correct = recording_correct
@@ -67,12 +67,12 @@ def phi_now(drive) -> float:
     """φ of the R_s law from the ASMO's present state (as in the kernel)."""
     a = drive.estimator.estimator
     c, st = a._c, a._st
-    p = complex(st[A.S_P_RE], st[A.S_P_IM])
-    den = max(abs(p) ** 2, c[A.C_PSIMIN2])
+    p = complex(st[A.AS.psi_re], st[A.AS.psi_im])
+    den = max(abs(p) ** 2, c[A.AC.psi_min2])
     i = drive.plant.machine.i_s_ab
-    g = 1.0 + c[A.C_C] * complex(st[A.S_K2_RE], st[A.S_K2_IM])
-    h = i * (1.0 + 1j * a.w_e * (g - 1.0) / c[A.C_LAMBDA0]) / g
-    return float(-c[A.C_B_INV] * (h.real * p.imag - h.imag * p.real) / den)
+    g = 1.0 + c[A.AC.cc] * complex(st[A.AS.K2_re], st[A.AS.K2_im])
+    h = i * (1.0 + 1j * a.w_e * (g - 1.0) / c[A.AC.lambda0]) / g
+    return float(-c[A.AC.b] * (h.real * p.imag - h.imag * p.real) / den)
 
 
 def main() -> None:

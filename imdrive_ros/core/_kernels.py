@@ -91,35 +91,14 @@ def rk4_machine_py(i, p, w, th, v, T_L, h, n, eta, n_p, a1, c, etaLm, kT, invJ, 
     return i, p, w, th
 
 
-# DSFOC state vector (float64 array) and constant vector, see dsfoc.py for the equations.
-DS_K, DS_TAU_I, DS_X_PSI, DS_X_D, DS_X_Q = range(5)
-(
-    DC_LM_LR,
-    DC_SLS,
-    DC_ETA_LM,
-    DC_NP,
-    DC_PSI_NOM,
-    DC_RAMP,
-    DC_FW,
-    DC_KU,
-    DC_VMAX,
-    DC_MAG,
-    DC_KT,
-    DC_KP,
-    DC_TLIM,
-    DC_KPPSI,
-    DC_KIPSI,
-    DC_IMAX,
-    DC_KI,
-    DC_KPC,
-    DC_KIC,
-    DC_RS,
-    DC_ADV,
-    DC_TS,
-    DC_FLOOR,
-    DC_RIPPLE,
-    DC_RIPPLE_W,
-) = range(25)
+# DSFOC state and constants (dsfoc.py has the equations; the constants are built there)
+DS = layout("DsfocState", "k tau_i x_psi x_d x_q")
+DC = layout(
+    "DsfocConst",
+    "Lm_Lr sigma_L_s eta_L_m n_p psi_s_nom ramp_samples field_weakening k_u V_max "
+    "magnetise_samples k_t k_p T_lim k_ppsi k_ipsi I_max k_i k_pc k_ic R_s advance T_s "
+    "psi_floor psi_ripple w_ripple",
+)
 
 
 def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
@@ -128,12 +107,12 @@ def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
     Returns (v_re, v_im, T_ref, i_d_ref, i_q_ref, i_d, i_q, |psi_s|, psi_s_ref, w_e,
     v_limited, i_limited).
     """
-    k = st[DS_K]
-    st[DS_K] = k + 1.0
-    floor = c[DC_FLOOR]
+    k = st[DS.k]
+    st[DS.k] = k + 1.0
+    floor = c[DC.psi_floor]
     # 1. orientation
-    ps_re = c[DC_LM_LR] * p_re + c[DC_SLS] * i_re
-    ps_im = c[DC_LM_LR] * p_im + c[DC_SLS] * i_im
+    ps_re = c[DC.Lm_Lr] * p_re + c[DC.sigma_L_s] * i_re
+    ps_im = c[DC.Lm_Lr] * p_im + c[DC.sigma_L_s] * i_im
     psi_abs = math.sqrt(ps_re * ps_re + ps_im * ps_im)  # not hypot: numba and CPython differ
     if psi_abs > 1e-9:
         u_re = ps_re / psi_abs
@@ -144,15 +123,19 @@ def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
     i_d = i_re * u_re + i_im * u_im
     i_q = i_im * u_re - i_re * u_im
     pr2 = max(p_re * p_re + p_im * p_im, floor * floor)
-    w_e = c[DC_NP] * w_m + c[DC_ETA_LM] * (p_re * i_im - p_im * i_re) / pr2
+    w_e = c[DC.n_p] * w_m + c[DC.eta_L_m] * (p_re * i_im - p_im * i_re) / pr2
     # 6. start-up flux ramp; 4. optional field weakening
-    psi_ref = c[DC_PSI_NOM] * min(1.0, k / c[DC_RAMP])
-    if c[DC_FW] != 0.0 and w_e != 0.0:
-        psi_ref = min(psi_ref, c[DC_KU] * c[DC_VMAX] / abs(w_e))
-    if c[DC_RIPPLE] != 0.0 and k >= c[DC_MAG]:  # flux excitation for R_r identification
-        psi_ref *= 1.0 + c[DC_RIPPLE] * math.sin(c[DC_RIPPLE_W] * (k - c[DC_MAG]) * c[DC_TS])
+    psi_ref = c[DC.psi_s_nom] * min(1.0, k / c[DC.ramp_samples])
+    if c[DC.field_weakening] != 0.0 and w_e != 0.0:
+        psi_ref = min(psi_ref, c[DC.k_u] * c[DC.V_max] / abs(w_e))
+    if (
+        c[DC.psi_ripple] != 0.0 and k >= c[DC.magnetise_samples]
+    ):  # flux excitation for R_r identification
+        psi_ref *= 1.0 + c[DC.psi_ripple] * math.sin(
+            c[DC.w_ripple] * (k - c[DC.magnetise_samples]) * c[DC.T_s]
+        )
     # 2. speed loop (2-DOF PI)
-    magnetising = k < c[DC_MAG]
+    magnetising = k < c[DC.magnetise_samples]
     freeze = False
     if use_T_in:
         T_ref = T_in
@@ -160,8 +143,8 @@ def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
         T_ref = 0.0
         freeze = True
     else:
-        T_ref = c[DC_KT] * w_ref - c[DC_KP] * w_m + st[DS_TAU_I]
-    T_lim = c[DC_TLIM]
+        T_ref = c[DC.k_t] * w_ref - c[DC.k_p] * w_m + st[DS.tau_i]
+    T_lim = c[DC.T_lim]
     if T_ref > T_lim:
         T_ref = T_lim
         freeze = True
@@ -170,39 +153,39 @@ def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
         freeze = True
     # 3. flux loop with decoupling
     e_psi = psi_ref - psi_abs
-    den = max(psi_abs - c[DC_SLS] * i_d, floor)
-    i_d_ref = c[DC_KPPSI] * e_psi + st[DS_X_PSI] + c[DC_SLS] * i_q * i_q / den
-    I_max = c[DC_IMAX]
+    den = max(psi_abs - c[DC.sigma_L_s] * i_d, floor)
+    i_d_ref = c[DC.k_ppsi] * e_psi + st[DS.x_psi] + c[DC.sigma_L_s] * i_q * i_q / den
+    I_max = c[DC.I_max]
     if i_d_ref > I_max:
         i_d_ref = I_max
     elif i_d_ref < -I_max:
         i_d_ref = -I_max
     else:
-        st[DS_X_PSI] += c[DC_TS] * c[DC_KIPSI] * e_psi
-    i_q_ref = T_ref / (1.5 * c[DC_NP] * max(psi_abs, floor))
+        st[DS.x_psi] += c[DC.T_s] * c[DC.k_ipsi] * e_psi
+    i_q_ref = T_ref / (1.5 * c[DC.n_p] * max(psi_abs, floor))
     i_q_lim = math.sqrt(max(I_max * I_max - i_d_ref * i_d_ref, 0.0))
     i_limited = abs(i_q_ref) > i_q_lim
     if i_limited:
         i_q_ref = math.copysign(i_q_lim, i_q_ref)
         freeze = True
     if not freeze and not magnetising:
-        st[DS_TAU_I] += c[DC_TS] * c[DC_KI] * (w_ref - w_m)
+        st[DS.tau_i] += c[DC.T_s] * c[DC.k_i] * (w_ref - w_m)
     # 5. current PIs with back-EMF feed-forward, voltage limit with frozen integrators
     e_d = i_d_ref - i_d
     e_q = i_q_ref - i_q
-    v_d = c[DC_KPC] * e_d + st[DS_X_D] + c[DC_RS] * i_d
-    v_q = c[DC_KPC] * e_q + st[DS_X_Q] + c[DC_RS] * i_q + w_e * psi_abs
+    v_d = c[DC.k_pc] * e_d + st[DS.x_d] + c[DC.R_s] * i_d
+    v_q = c[DC.k_pc] * e_q + st[DS.x_q] + c[DC.R_s] * i_q + w_e * psi_abs
     v_abs = math.sqrt(v_d * v_d + v_q * v_q)
-    v_limited = v_abs > c[DC_VMAX]
+    v_limited = v_abs > c[DC.V_max]
     if v_limited:
-        sc = c[DC_VMAX] / v_abs
+        sc = c[DC.V_max] / v_abs
         v_d *= sc
         v_q *= sc
     else:
-        st[DS_X_D] += c[DC_TS] * c[DC_KIC] * e_d
-        st[DS_X_Q] += c[DC_TS] * c[DC_KIC] * e_q
+        st[DS.x_d] += c[DC.T_s] * c[DC.k_ic] * e_d
+        st[DS.x_q] += c[DC.T_s] * c[DC.k_ic] * e_q
     # back to alpha-beta, advanced by angle_advance*T_s*w_e
-    ang = c[DC_ADV] * w_e
+    ang = c[DC.advance] * w_e
     ca = math.cos(ang)
     sa = math.sin(ang)
     r_re = u_re * ca - u_im * sa

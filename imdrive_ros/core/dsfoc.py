@@ -32,9 +32,8 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from . import _kernels
+from ._kernels import DC, DS, new_vector
 from .errors import check_finite
 from .inverter import dead_time_compensation
 from .params import Params
@@ -70,35 +69,35 @@ class DSFOC:
         inv = params.inverter
         self.dv_dead = inv.V_dc * inv.t_d / T_s if c.dead_time_comp else 0.0
         self.i_band = inv.i_band
-        K = _kernels
-        const = [0.0] * 25
-        const[K.DC_LM_LR] = m.L_m / m.L_r
-        const[K.DC_SLS] = m.sigma_L_s
-        const[K.DC_ETA_LM] = m.eta * m.L_m
-        const[K.DC_NP] = float(m.n_p)
-        const[K.DC_PSI_NOM] = c.psi_s_nom
-        const[K.DC_RAMP] = float(max(1, int(round(c.psi_ramp / T_s))))
-        const[K.DC_FW] = 1.0 if c.field_weakening else 0.0
-        const[K.DC_KU] = c.k_u
-        const[K.DC_VMAX] = self.V_max
-        const[K.DC_MAG] = float(int(round(c.t_magnetise / T_s)))
-        const[K.DC_KT] = self.k_t
-        const[K.DC_KP] = self.k_p
-        const[K.DC_TLIM] = self.T_lim
-        const[K.DC_KPPSI] = self.k_ppsi
-        const[K.DC_KIPSI] = self.k_ipsi
-        const[K.DC_IMAX] = c.I_max
-        const[K.DC_KI] = self.k_i
-        const[K.DC_KPC] = self.k_pc
-        const[K.DC_KIC] = self.k_ic
-        const[K.DC_RS] = m.R_s
-        const[K.DC_ADV] = c.angle_advance * T_s
-        const[K.DC_TS] = T_s
-        const[K.DC_FLOOR] = self.PSI_FLOOR
-        const[K.DC_RIPPLE] = c.psi_ripple
-        const[K.DC_RIPPLE_W] = 2.0 * math.pi * c.psi_ripple_hz
-        self._c = np.array(const)
-        self._st = np.zeros(5)  # k, tau_i, x_psi, x_d, x_q
+        self._c = new_vector(
+            DC,
+            Lm_Lr=m.L_m / m.L_r,
+            sigma_L_s=m.sigma_L_s,
+            eta_L_m=m.eta * m.L_m,
+            n_p=m.n_p,
+            psi_s_nom=c.psi_s_nom,
+            ramp_samples=max(1, int(round(c.psi_ramp / T_s))),
+            field_weakening=1.0 if c.field_weakening else 0.0,
+            k_u=c.k_u,
+            V_max=self.V_max,
+            magnetise_samples=int(round(c.t_magnetise / T_s)),
+            k_t=self.k_t,
+            k_p=self.k_p,
+            T_lim=self.T_lim,
+            k_ppsi=self.k_ppsi,
+            k_ipsi=self.k_ipsi,
+            I_max=c.I_max,
+            k_i=self.k_i,
+            k_pc=self.k_pc,
+            k_ic=self.k_ic,
+            R_s=m.R_s,
+            advance=c.angle_advance * T_s,
+            T_s=T_s,
+            psi_floor=self.PSI_FLOOR,
+            psi_ripple=c.psi_ripple,
+            w_ripple=2.0 * math.pi * c.psi_ripple_hz,
+        )
+        self._st = new_vector(DS, k=0.0, tau_i=0.0, x_psi=0.0, x_d=0.0, x_q=0.0)
         self._kernel = kernel or _kernels.dsfoc_step
         # last sample's internal signals (telemetry and tests)
         self.T_ref = 0.0
@@ -113,7 +112,7 @@ class DSFOC:
     @property
     def tau_i(self) -> float:
         """Speed-PI integrator state, N m."""
-        return float(self._st[_kernels.DS_TAU_I])
+        return float(self._st[DS.tau_i])
 
     def step(
         self,

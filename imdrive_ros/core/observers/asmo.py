@@ -53,74 +53,28 @@ import math
 import numpy as np
 
 from .. import _kernels
-from .._kernels import im_observer_heun, smo_switch
+from .._kernels import im_observer_heun, layout, new_vector, smo_switch
 from ..params import Params
 from .base import AdaptationGate, Estimate, ObserverBase
 
-# state vector
-(
-    S_I_RE,
-    S_I_IM,
-    S_P_RE,
-    S_P_IM,
-    S_Z_RE,
-    S_Z_IM,
-    S_ZF_RE,
-    S_ZF_IM,
-    S_X,
-    S_XC,
-    S_TAUL,
-    S_ETA,
-    S_WR,
-    S_K2_RE,
-    S_K2_IM,
-    S_N,
-) = range(16)
-# constant vector
-(
-    C_K1,
-    C_PHI,
-    C_ZF_A,
-    C_LM,
-    C_KT,
-    C_PSIMIN2,
-    C_WN2,
-    C_KPW,
-    C_KIW,
-    C_KIX,
-    C_WFADE,
-    C_TLEAK,
-    C_NP,
-    C_J,
-    C_B,
-    C_MECH,
-    C_KTAU,
-    C_KTAUX,
-    C_LETA,
-    C_ETAMIN,
-    C_ETAMAX,
-    C_TS,
-    C_LAMBDA0,
-    C_SCHED,
-    C_C,
-    C_B_INV,
-    C_AS,
-    C_KTAUHI,
-    C_KTAUP,
-    C_WTLO,
-    C_WTHI,
-    C_ETAWMIN,
-    C_ETATMIN,
-    C_ETALAW,
-    C_ETAEPS,
-    C_ETARATE,
-    C_LRS,
-    C_RSWMAX,
-    C_PHIMIN2,
-    C_ASMIN,
-    C_ASMAX,
-    C_N,
-) = range(42)
+# State: observer current and flux, z and its low-pass z_f, the speed-law integrators
+# x, x_c, the load-torque estimate tau_L, eta_hat, w_r_hat, the flux gain K2 and a_s, the
+# on-line R_s estimate as R_s_hat/(sigma L_s) (the form the prediction uses).
+AS = layout(
+    "AsmoState", "i_re i_im psi_re psi_im z_re z_im zf_re zf_im x x_c tau_L eta w_r K2_re K2_im a_s"
+)
+# Constants (asmo_constants): gains of §3.7 and their derived forms, motor data, T_s.
+AC = layout(
+    "AsmoConst",
+    "K1 Phi zf_a L_m k_T psi_min2 w_n2 K_pw K_iw K_ix w_fade tau_leak n_p J B mech_ff k_tau "
+    "k_taux lambda_eta eta_min eta_max T_s lambda0 flux_gain cc b k_tau_hi k_taup w_tau_lo "
+    "w_tau_hi eta_w_min eta_T_min eta_law eta_eps_max eta_rate_max lambda_Rs Rs_w_max "
+    "phi_min2 a_s_min a_s_max",
+)
+# codes of the flux_gain and eta_law options in the constant vector
+UNITY, SCHEDULED, HYBRID = 0.0, 1.0, 2.0
+FLUX_GAINS = {"unity": UNITY, "scheduled": SCHEDULED, "hybrid": HYBRID}
+ETA_16B, ETA_IN_PHASE = 0.0, 1.0
 
 
 def asmo_correct_py(st, c, i_re, i_im, gate_open):
@@ -128,111 +82,111 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
 
     Returns (w_r_hat, T_e_hat, w_e_hat, eps_w, eps_x, i_hat_re, i_hat_im, psi_re, psi_im, eta_hat).
     """
-    ih_re = st[S_I_RE]
-    ih_im = st[S_I_IM]
-    p_re = st[S_P_RE]
-    p_im = st[S_P_IM]
-    z_re, z_im = smo_switch(i_re, i_im, ih_re, ih_im, c[C_K1], c[C_PHI])
-    st[S_Z_RE] = z_re
-    st[S_Z_IM] = z_im
-    a = c[C_ZF_A]
-    zf_re = st[S_ZF_RE] + a * (z_re - st[S_ZF_RE])
-    zf_im = st[S_ZF_IM] + a * (z_im - st[S_ZF_IM])
-    st[S_ZF_RE] = zf_re
-    st[S_ZF_IM] = zf_im
-    eta = st[S_ETA]
-    w_r = st[S_WR]
-    n_p = c[C_NP]
-    den = max(p_re * p_re + p_im * p_im, c[C_PSIMIN2])
+    ih_re = st[AS.i_re]
+    ih_im = st[AS.i_im]
+    p_re = st[AS.psi_re]
+    p_im = st[AS.psi_im]
+    z_re, z_im = smo_switch(i_re, i_im, ih_re, ih_im, c[AC.K1], c[AC.Phi])
+    st[AS.z_re] = z_re
+    st[AS.z_im] = z_im
+    a = c[AC.zf_a]
+    zf_re = st[AS.zf_re] + a * (z_re - st[AS.zf_re])
+    zf_im = st[AS.zf_im] + a * (z_im - st[AS.zf_im])
+    st[AS.zf_re] = zf_re
+    st[AS.zf_im] = zf_im
+    eta = st[AS.eta]
+    w_r = st[AS.w_r]
+    n_p = c[AC.n_p]
+    den = max(p_re * p_re + p_im * p_im, c[AC.psi_min2])
     cross_pi = p_re * i_im - p_im * i_re  # Im{conj(psi_hat) i_s}
-    w_e = w_r + eta * c[C_LM] * cross_pi / den
-    T_e = c[C_KT] * cross_pi
+    w_e = w_r + eta * c[AC.L_m] * cross_pi / den
+    T_e = c[AC.k_T] * cross_pi
     eps_w = 0.0
     eps_x = 0.0
     if gate_open:
-        T_s = c[C_TS]
-        wn2 = max(w_e * w_e, c[C_WN2])
+        T_s = c[AC.T_s]
+        wn2 = max(w_e * w_e, c[AC.w_n2])
         dot = zf_re * p_re + zf_im * p_im  # Re{conj(z_f) psi_hat}
         crs = zf_re * p_im - zf_im * p_re  # Im{conj(z_f) psi_hat}
         eps_w = dot * w_e / (den * wn2)
         eps_x = crs / den
-        r = w_e / c[C_WFADE]
-        kx = c[C_KIX] / (1.0 + r * r)
+        r = w_e / c[AC.w_fade]
+        kx = c[AC.K_ix] / (1.0 + r * r)
         # load-torque schedule f(|w_e|): smoothstep from 0 at w_tau_lo to 1 at w_tau_hi
-        k_tau = c[C_KTAU]
+        k_tau = c[AC.k_tau]
         tau_p = 0.0
-        if c[C_KTAUHI] > 0.0 or c[C_KTAUP] > 0.0:
-            u = (abs(w_e) - c[C_WTLO]) / (c[C_WTHI] - c[C_WTLO])
+        if c[AC.k_tau_hi] > 0.0 or c[AC.k_taup] > 0.0:
+            u = (abs(w_e) - c[AC.w_tau_lo]) / (c[AC.w_tau_hi] - c[AC.w_tau_lo])
             u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
             f_tau = u * u * (3.0 - 2.0 * u)
-            if c[C_KTAUHI] > k_tau:
-                k_tau += (c[C_KTAUHI] - k_tau) * f_tau
-            tau_p = -c[C_KTAUP] * f_tau * eps_w  # proportional part of tau_L_hat
+            if c[AC.k_tau_hi] > k_tau:
+                k_tau += (c[AC.k_tau_hi] - k_tau) * f_tau
+            tau_p = -c[AC.k_taup] * f_tau * eps_w  # proportional part of tau_L_hat
         acc = 0.0
-        if c[C_MECH] != 0.0:
-            acc = n_p * (T_e - st[S_TAUL] - tau_p - c[C_B] * w_r / n_p) / c[C_J]
-        st[S_X] += T_s * (c[C_KIW] * eps_w + acc)
-        st[S_XC] += T_s * (kx * eps_x - st[S_XC] / c[C_TLEAK])
-        fx = kx / c[C_KIX] if c[C_KIX] > 0.0 else 0.0
-        st[S_TAUL] += T_s * (-k_tau * eps_w - c[C_KTAUX] * fx * eps_x)
+        if c[AC.mech_ff] != 0.0:
+            acc = n_p * (T_e - st[AS.tau_L] - tau_p - c[AC.B] * w_r / n_p) / c[AC.J]
+        st[AS.x] += T_s * (c[AC.K_iw] * eps_w + acc)
+        st[AS.x_c] += T_s * (kx * eps_x - st[AS.x_c] / c[AC.tau_leak])
+        fx = kx / c[AC.K_ix] if c[AC.K_ix] > 0.0 else 0.0
+        st[AS.tau_L] += T_s * (-k_tau * eps_w - c[AC.k_taux] * fx * eps_x)
         if (
-            c[C_LETA] > 0.0
-            and abs(w_e) >= c[C_ETAWMIN]
-            and abs(T_e) >= c[C_ETATMIN]
-            and (c[C_ETAEPS] <= 0.0 or abs(eps_w) <= c[C_ETAEPS])
+            c[AC.lambda_eta] > 0.0
+            and abs(w_e) >= c[AC.eta_w_min]
+            and abs(T_e) >= c[AC.eta_T_min]
+            and (c[AC.eta_eps_max] <= 0.0 or abs(eps_w) <= c[AC.eta_eps_max])
         ):
-            d_re = c[C_LM] * i_re - p_re
-            d_im = c[C_LM] * i_im - p_im
-            if c[C_ETALAW] == 1.0:
+            d_re = c[AC.L_m] * i_re - p_re
+            d_im = c[AC.L_m] * i_im - p_im
+            if c[AC.eta_law] == ETA_IN_PHASE:
                 # in_phase: only the part of (L_m i_s - psi_hat) along psi_hat (the
                 # magnetising transient of the flux ripple) times the cross product; the
                 # quadrature (steady-slip) part is confounded with the speed error
                 reg = (d_re * p_re + d_im * p_im) / den * crs
             else:
                 reg = zf_re * d_im - zf_im * d_re  # Im{conj(z_f)(L_m i_s - psi_hat)}
-            if c[C_ETARATE] > 0.0:  # slew limit of eta_hat (1/s²)
-                d_eta = c[C_LETA] * reg * w_e / (den * wn2)
-                d_eta = min(max(d_eta, -c[C_ETARATE]), c[C_ETARATE])
+            if c[AC.eta_rate_max] > 0.0:  # slew limit of eta_hat (1/s²)
+                d_eta = c[AC.lambda_eta] * reg * w_e / (den * wn2)
+                d_eta = min(max(d_eta, -c[AC.eta_rate_max]), c[AC.eta_rate_max])
                 eta += T_s * d_eta
             else:
-                eta += T_s * c[C_LETA] * reg * w_e / (den * wn2)
-            eta = min(max(eta, c[C_ETAMIN]), c[C_ETAMAX])
-            st[S_ETA] = eta
-        if c[C_LRS] > 0.0 and abs(w_e) <= c[C_RSWMAX]:
+                eta += T_s * c[AC.lambda_eta] * reg * w_e / (den * wn2)
+            eta = min(max(eta, c[AC.eta_min]), c[AC.eta_max])
+            st[AS.eta] = eta
+        if c[AC.lambda_Rs] > 0.0 and abs(w_e) <= c[AC.Rs_w_max]:
             # R_s estimate (docs/asmo_adaptation.md): a stator-resistance error dR_s adds
             # z_R = -(dR_s/(sigma L_s))·h, h = i_s·(1 + j w_e (g - 1)/lambda0)/g, to z in
             # steady state; the speed law nulls its part along psi_hat, the part across
             # psi_hat stays in eps_x. Normalised gradient on eps_x:
             # dR_s_hat/dt = lambda_Rs·eps_x·phi/(phi² + phi_min²),
             # phi = Im{conj(-h/(sigma L_s)) psi_hat}/|psi_hat|²
-            g_re = 1.0 + c[C_C] * st[S_K2_RE]
-            g_im = c[C_C] * st[S_K2_IM]
-            q_re = 1.0 - w_e * g_im / c[C_LAMBDA0]
-            q_im = w_e * (g_re - 1.0) / c[C_LAMBDA0]
+            g_re = 1.0 + c[AC.cc] * st[AS.K2_re]
+            g_im = c[AC.cc] * st[AS.K2_im]
+            q_re = 1.0 - w_e * g_im / c[AC.lambda0]
+            q_im = w_e * (g_re - 1.0) / c[AC.lambda0]
             qi_re = q_re * i_re - q_im * i_im
             qi_im = q_re * i_im + q_im * i_re
             g2 = g_re * g_re + g_im * g_im
             h_re = (qi_re * g_re + qi_im * g_im) / g2
             h_im = (qi_im * g_re - qi_re * g_im) / g2
-            phi = -c[C_B_INV] * (h_re * p_im - h_im * p_re) / den
-            d_rs = c[C_LRS] * eps_x * phi / (phi * phi + c[C_PHIMIN2])
-            a_s = c[C_AS] + T_s * c[C_B_INV] * d_rs  # c[C_AS] = R_s_hat/(sigma L_s)
-            c[C_AS] = min(max(a_s, c[C_ASMIN]), c[C_ASMAX])
-        w_r = c[C_KPW] * eps_w + st[S_X] + st[S_XC]
-        st[S_WR] = w_r
+            phi = -c[AC.b] * (h_re * p_im - h_im * p_re) / den
+            d_rs = c[AC.lambda_Rs] * eps_x * phi / (phi * phi + c[AC.phi_min2])
+            a_s = st[AS.a_s] + T_s * c[AC.b] * d_rs  # a_s = R_s_hat/(sigma L_s)
+            st[AS.a_s] = min(max(a_s, c[AC.a_s_min]), c[AC.a_s_max])
+        w_r = c[AC.K_pw] * eps_w + st[AS.x] + st[AS.x_c]
+        st[AS.w_r] = w_r
     # K2 = (g - 1)/c of eq. (13), used by the prediction. While the gate is closed w_r_hat
     # is frozen (possibly far from the truth), and a gain scheduled on it can inflate the
     # flux estimate until the gate opens on a false flux (measured: 20 Wb at 600 rpm with
     # a drive held at 0.3 psi_s_nom); so the flux observer runs with g = 1 (K2 = 0) then.
     if not gate_open:
-        st[S_K2_RE] = 0.0
-        st[S_K2_IM] = 0.0
-    elif c[C_SCHED] != 0.0:
+        st[AS.K2_re] = 0.0
+        st[AS.K2_im] = 0.0
+    elif c[AC.flux_gain] != UNITY:
         # g = (lambda0 - j w_e)/(eta - j w_r) = (lambda0 - j w_e)(eta + j w_r)/(eta² + w_r²)
         d = eta * eta + w_r * w_r
-        g_re = (c[C_LAMBDA0] * eta + w_e * w_r) / d
-        g_im = (c[C_LAMBDA0] * w_r - w_e * eta) / d
-        if c[C_SCHED] == 2.0:
+        g_re = (c[AC.lambda0] * eta + w_e * w_r) / d
+        g_im = (c[AC.lambda0] * w_r - w_e * eta) / d
+        if c[AC.flux_gain] == HYBRID:
             # hybrid (docs/asmo_gain_choice.md): g = 1 + w_g·(g13 - 1), w_g = 1 - u_P·u_w,
             #   u_P = (1 + tanh(w_e·w_sl/(kappa·eta²) + b·sig²/(w_sl² + sig²)))/2
             #         -> 1 motoring, 0 generating (sign of the air-gap power T_e·w_e, i.e.
@@ -242,48 +196,48 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
             # so g = 1 only at low-frequency motoring and (13) elsewhere. K2 follows its
             # target through a first-order low-pass at lambda0 (a smooth gain, not
             # correlated sample by sample with the current noise in z).
-            w_sl = eta * c[C_LM] * cross_pi / den
+            w_sl = eta * c[AC.L_m] * cross_pi / den
             sig2 = 0.04 * eta * eta
             u_p = 0.5 * (
                 1.0 + math.tanh(w_e * w_sl / (0.01 * eta * eta) + sig2 / (w_sl * w_sl + sig2))
             )
-            r2 = w_e / c[C_LAMBDA0]
+            r2 = w_e / c[AC.lambda0]
             r2 *= r2
             w_g = 1.0 - u_p / (1.0 + r2 * r2)
-            a_g = min(c[C_TS] * c[C_LAMBDA0], 1.0)
-            st[S_K2_RE] += a_g * (w_g * (g_re - 1.0) / c[C_C] - st[S_K2_RE])
-            st[S_K2_IM] += a_g * (w_g * g_im / c[C_C] - st[S_K2_IM])
+            a_g = min(c[AC.T_s] * c[AC.lambda0], 1.0)
+            st[AS.K2_re] += a_g * (w_g * (g_re - 1.0) / c[AC.cc] - st[AS.K2_re])
+            st[AS.K2_im] += a_g * (w_g * g_im / c[AC.cc] - st[AS.K2_im])
         else:
-            st[S_K2_RE] = (g_re - 1.0) / c[C_C]
-            st[S_K2_IM] = g_im / c[C_C]
+            st[AS.K2_re] = (g_re - 1.0) / c[AC.cc]
+            st[AS.K2_im] = g_im / c[AC.cc]
     return (w_r, T_e, w_e, eps_w, eps_x, ih_re, ih_im, p_re, p_im, eta)
 
 
 def asmo_predict_py(st, c, v_re, v_im):
     """Heun/RK2 step of (9)-(10) over one period with v, z, w_r_hat, eta_hat held
     (u = b·v + z, q = K2·z); returns the new |psi_hat|."""
-    z_re = st[S_Z_RE]
-    z_im = st[S_Z_IM]
+    z_re = st[AS.z_re]
+    z_im = st[AS.z_im]
     i_re, i_im, p_re, p_im = im_observer_heun(
-        st[S_I_RE],
-        st[S_I_IM],
-        st[S_P_RE],
-        st[S_P_IM],
-        c[C_B_INV] * v_re + z_re,
-        c[C_B_INV] * v_im + z_im,
-        st[S_K2_RE] * z_re - st[S_K2_IM] * z_im,
-        st[S_K2_RE] * z_im + st[S_K2_IM] * z_re,
-        st[S_ETA],
-        st[S_WR],
-        c[C_AS],
-        c[C_C],
-        c[C_LM],
-        c[C_TS],
+        st[AS.i_re],
+        st[AS.i_im],
+        st[AS.psi_re],
+        st[AS.psi_im],
+        c[AC.b] * v_re + z_re,
+        c[AC.b] * v_im + z_im,
+        st[AS.K2_re] * z_re - st[AS.K2_im] * z_im,
+        st[AS.K2_re] * z_im + st[AS.K2_im] * z_re,
+        st[AS.eta],
+        st[AS.w_r],
+        st[AS.a_s],
+        c[AC.cc],
+        c[AC.L_m],
+        c[AC.T_s],
     )
-    st[S_I_RE] = i_re
-    st[S_I_IM] = i_im
-    st[S_P_RE] = p_re
-    st[S_P_IM] = p_im
+    st[AS.i_re] = i_re
+    st[AS.i_im] = i_im
+    st[AS.psi_re] = p_re
+    st[AS.psi_im] = p_im
     return math.sqrt(p_re * p_re + p_im * p_im)  # |psi_hat| for the next sample's gate
 
 
@@ -302,52 +256,51 @@ def asmo_constants(params: Params) -> np.ndarray:
     eta_nom = m.eta
     lambda0 = e.lambda0_ratio * eta_nom
     K_pw = e.alpha_w / cc
-    const = np.zeros(C_N)
-    const[C_K1] = e.K1
-    const[C_PHI] = e.Phi
-    const[C_ZF_A] = 1.0 - math.exp(-T_s / e.tau_z)
-    const[C_LM] = m.L_m
-    const[C_KT] = m.k_T
-    const[C_PSIMIN2] = (e.psi_min * psi_r_nom) ** 2
-    const[C_WN2] = e.w_n**2
-    const[C_KPW] = K_pw
-    const[C_KIW] = lambda0 * K_pw
-    const[C_KIX] = e.K_ix
-    const[C_WFADE] = e.w_fade
-    const[C_TLEAK] = e.tau_leak
-    const[C_NP] = float(m.n_p)
-    const[C_J] = m.J
-    const[C_B] = m.B
-    const[C_MECH] = 1.0 if e.mech_ff else 0.0
-    const[C_KTAU] = e.k_tau
-    const[C_KTAUX] = e.k_taux
-    const[C_LETA] = e.lambda_eta
-    const[C_ETAMIN] = e.eta_min * eta_nom
-    const[C_ETAMAX] = e.eta_max * eta_nom
-    const[C_TS] = T_s
-    const[C_LAMBDA0] = lambda0
-    const[C_SCHED] = {"unity": 0.0, "scheduled": 1.0, "hybrid": 2.0}[e.flux_gain]
-    const[C_C] = cc
-    const[C_B_INV] = 1.0 / sLs
-    const[C_AS] = m.R_s / sLs
-    const[C_KTAUHI] = e.k_tau_hi
-    const[C_KTAUP] = e.k_taup
-    const[C_WTLO] = e.w_tau_lo
-    const[C_WTHI] = e.w_tau_hi
-    const[C_ETAWMIN] = e.eta_w_min
-    const[C_ETATMIN] = e.eta_T_min * m.T_rated
-    const[C_ETALAW] = 1.0 if e.eta_law == "in_phase" else 0.0
-    const[C_ETAEPS] = e.eta_eps_max
-    const[C_ETARATE] = e.eta_rate_max * eta_nom
-    # on-line R_s (a state kept in const[C_AS], which the prediction reads), clamped to
-    # 0.5-1.5 R_s; phi_min = 0.05·I_max/(sigma L_s psi_r_nom) keeps the normalised
-    # gradient finite at no load
-    const[C_LRS] = e.lambda_Rs
-    const[C_RSWMAX] = e.Rs_w_max
-    const[C_PHIMIN2] = (0.05 * params.controller.I_max / (sLs * psi_r_nom)) ** 2
-    const[C_ASMIN] = 0.5 * m.R_s / sLs
-    const[C_ASMAX] = 1.5 * m.R_s / sLs
-    return const
+    return new_vector(
+        AC,
+        K1=e.K1,
+        Phi=e.Phi,
+        zf_a=1.0 - math.exp(-T_s / e.tau_z),
+        L_m=m.L_m,
+        k_T=m.k_T,
+        psi_min2=(e.psi_min * psi_r_nom) ** 2,
+        w_n2=e.w_n**2,
+        K_pw=K_pw,
+        K_iw=lambda0 * K_pw,
+        K_ix=e.K_ix,
+        w_fade=e.w_fade,
+        tau_leak=e.tau_leak,
+        n_p=m.n_p,
+        J=m.J,
+        B=m.B,
+        mech_ff=1.0 if e.mech_ff else 0.0,
+        k_tau=e.k_tau,
+        k_taux=e.k_taux,
+        lambda_eta=e.lambda_eta,
+        eta_min=e.eta_min * eta_nom,
+        eta_max=e.eta_max * eta_nom,
+        T_s=T_s,
+        lambda0=lambda0,
+        flux_gain=FLUX_GAINS[e.flux_gain],
+        cc=cc,
+        b=1.0 / sLs,
+        k_tau_hi=e.k_tau_hi,
+        k_taup=e.k_taup,
+        w_tau_lo=e.w_tau_lo,
+        w_tau_hi=e.w_tau_hi,
+        eta_w_min=e.eta_w_min,
+        eta_T_min=e.eta_T_min * m.T_rated,
+        eta_law=ETA_IN_PHASE if e.eta_law == "in_phase" else ETA_16B,
+        eta_eps_max=e.eta_eps_max,
+        eta_rate_max=e.eta_rate_max * eta_nom,
+        # on-line R_s (the state a_s), clamped to 0.5-1.5 R_s; phi_min = 0.05·I_max/(sigma
+        # L_s psi_r_nom) keeps the normalised gradient finite at no load
+        lambda_Rs=e.lambda_Rs,
+        Rs_w_max=e.Rs_w_max,
+        phi_min2=(0.05 * params.controller.I_max / (sLs * psi_r_nom)) ** 2,
+        a_s_min=0.5 * m.R_s / sLs,
+        a_s_max=1.5 * m.R_s / sLs,
+    )
 
 
 class ASMO(ObserverBase):
@@ -361,8 +314,26 @@ class ASMO(ObserverBase):
         T_s = params.drive.T_s
         self._init_model(params)
         self._c = asmo_constants(params)
-        self._st = np.zeros(S_N)
-        self._st[S_ETA] = m.eta
+        z = 0.0
+        self._st = new_vector(
+            AS,
+            i_re=z,
+            i_im=z,
+            psi_re=z,
+            psi_im=z,
+            z_re=z,
+            z_im=z,
+            zf_re=z,
+            zf_im=z,
+            x=z,
+            x_c=z,
+            tau_L=z,
+            eta=m.eta,
+            w_r=z,
+            K2_re=z,
+            K2_im=z,
+            a_s=m.R_s / m.sigma_L_s,
+        )
         self.gate = AdaptationGate(
             params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s
         )
@@ -381,9 +352,9 @@ class ASMO(ObserverBase):
         levels and hold; every state (currents, flux, speed, integrators, eta_hat, the gate's
         open/count, the on-line R_s estimate) is kept. ``motor`` and ``drive`` must not
         change (the states are in their units)."""
-        old = self._c
         const = asmo_constants(params)
-        const[C_AS] = min(max(old[C_AS], const[C_ASMIN]), const[C_ASMAX])  # R_s estimate: a state
+        st = self._st  # the R_s estimate within the new clamps
+        st[AS.a_s] = min(max(st[AS.a_s], const[AC.a_s_min]), const[AC.a_s_max])
         e = params.estimator
         g = self.gate
         g.on_level = e.psi_gate * params.psi_r_nom
@@ -396,14 +367,15 @@ class ASMO(ObserverBase):
     def state(self) -> dict[str, float]:
         st = self._st
         return {
-            "i_hat": complex(st[S_I_RE], st[S_I_IM]),
-            "psi_hat": complex(st[S_P_RE], st[S_P_IM]),
-            "x": float(st[S_X]),
-            "x_c": float(st[S_XC]),
-            "tau_L": float(st[S_TAUL]),
-            "eta": float(st[S_ETA]),
-            "w_r": float(st[S_WR]),
-            "K2": complex(st[S_K2_RE], st[S_K2_IM]),
+            "i_hat": complex(st[AS.i_re], st[AS.i_im]),
+            "psi_hat": complex(st[AS.psi_re], st[AS.psi_im]),
+            "x": float(st[AS.x]),
+            "x_c": float(st[AS.x_c]),
+            "tau_L": float(st[AS.tau_L]),
+            "eta": float(st[AS.eta]),
+            "w_r": float(st[AS.w_r]),
+            "K2": complex(st[AS.K2_re], st[AS.K2_im]),
+            "R_s": float(st[AS.a_s]) * self.sLs,
         }
 
     def set_state(
@@ -416,14 +388,14 @@ class ASMO(ObserverBase):
         """Initialise states (tests: wrong initial flux, initial speed error)."""
         st = self._st
         if psi_r_ab is not None:
-            st[S_P_RE], st[S_P_IM] = psi_r_ab.real, psi_r_ab.imag
+            st[AS.psi_re], st[AS.psi_im] = psi_r_ab.real, psi_r_ab.imag
             self._psi_abs = abs(psi_r_ab)
         if i_s_ab is not None:
-            st[S_I_RE], st[S_I_IM] = i_s_ab.real, i_s_ab.imag
+            st[AS.i_re], st[AS.i_im] = i_s_ab.real, i_s_ab.imag
         if w_m is not None:
             w_r = w_m * self.n_p
-            st[S_WR] = w_r
-            st[S_X] = w_r - st[S_XC]
+            st[AS.w_r] = w_r
+            st[AS.x] = w_r - st[AS.x_c]
             self._w_m = w_m
 
     def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:

@@ -51,25 +51,31 @@ import math
 import numpy as np
 
 from .. import _kernels
+from .._kernels import layout, new_vector
 from ..errors import check_finite
 from ..params import Params
 from .base import AdaptationGate, Estimate, ObserverBase
 
-(EC_AS, EC_ETA, EC_LM, EC_C, EC_B, EC_TS, EC_R, EC_QI, EC_QP, EC_QW, EC_N) = range(11)
+# State x: current, rotor flux, w_r. The covariance P, the gain K and the Jacobian A are
+# matrices over x in this order (their indices are numbers in the loops below, as in (E2)).
+# Constants: motor data, T_s and the noise covariances R, Q = diag(q_i, q_i, q_psi, q_psi,
+# q_w).
+EX = layout("EkfState", "i_re i_im psi_re psi_im w_r")
+EC = layout("EkfConst", "a_s eta L_m cc b T_s R q_i q_psi q_w")
 P0_W = 100.0  # (rad/s)²: speed variance when the gate opens
 
 
 def ekf_f_py(x0, x1, x2, x3, w, c, v_re, v_im):
     """(1)-(2): derivatives of i_s and psi_r (real arithmetic)."""
-    a_s = c[EC_AS]
-    eta = c[EC_ETA]
-    Lm = c[EC_LM]
-    cc = c[EC_C]
+    a_s = c[EC.a_s]
+    eta = c[EC.eta]
+    Lm = c[EC.L_m]
+    cc = c[EC.cc]
     r_re = eta * (x2 - Lm * x0)
     r_im = eta * (x3 - Lm * x1)
     return (
-        -a_s * x0 + cc * (r_re + w * x3) + c[EC_B] * v_re,
-        -a_s * x1 + cc * (r_im - w * x2) + c[EC_B] * v_im,
+        -a_s * x0 + cc * (r_re + w * x3) + c[EC.b] * v_re,
+        -a_s * x1 + cc * (r_im - w * x2) + c[EC.b] * v_im,
         -r_re - w * x3,
         -r_im + w * x2,
     )
@@ -80,7 +86,7 @@ _f = _kernels.jit(ekf_f_py)
 
 def ekf_correct_py(x, P, c, i_re, i_im, gate_open):
     """(E3); mutates x and P."""
-    R = c[EC_R]
+    R = c[EC.R]
     s00 = P[0, 0] + R
     s01 = P[0, 1]
     s10 = P[1, 0]
@@ -90,8 +96,8 @@ def ekf_correct_py(x, P, c, i_re, i_im, gate_open):
     i01 = -s01 / det
     i10 = -s10 / det
     i11 = s00 / det
-    y0 = i_re - x[0]
-    y1 = i_im - x[1]
+    y0 = i_re - x[EX.i_re]
+    y1 = i_im - x[EX.i_im]
     K = np.empty((5, 2))
     n = 5 if gate_open else 4
     for r in range(5):
@@ -118,17 +124,21 @@ def ekf_correct_py(x, P, c, i_re, i_im, gate_open):
 
 def ekf_predict_py(x, P, c, v_re, v_im, gate_open):
     """(E4) with the Heun/RK2 state step; mutates x and P."""
-    h = c[EC_TS]
-    w = x[4]
-    a1, a2, a3, a4 = _f(x[0], x[1], x[2], x[3], w, c, v_re, v_im)
+    h = c[EC.T_s]
+    i_re = x[EX.i_re]
+    i_im = x[EX.i_im]
+    p_re = x[EX.psi_re]
+    p_im = x[EX.psi_im]
+    w = x[EX.w_r]
+    a1, a2, a3, a4 = _f(i_re, i_im, p_re, p_im, w, c, v_re, v_im)
     b1, b2, b3, b4 = _f(
-        x[0] + h * a1, x[1] + h * a2, x[2] + h * a3, x[3] + h * a4, w, c, v_re, v_im
+        i_re + h * a1, i_im + h * a2, p_re + h * a3, p_im + h * a4, w, c, v_re, v_im
     )
     # Jacobian (E2) at the corrected state, times h
-    eta = c[EC_ETA]
-    cc = c[EC_C]
-    a_1 = c[EC_AS] + cc * c[EC_LM] * eta
-    eLm = eta * c[EC_LM]
+    eta = c[EC.eta]
+    cc = c[EC.cc]
+    a_1 = c[EC.a_s] + cc * c[EC.L_m] * eta
+    eLm = eta * c[EC.L_m]
     A = np.zeros((5, 5))
     A[0, 0] = -a_1
     A[0, 2] = cc * eta
@@ -143,15 +153,15 @@ def ekf_predict_py(x, P, c, v_re, v_im, gate_open):
     A[3, 2] = w
     A[3, 3] = -eta
     if gate_open:
-        A[0, 4] = cc * x[3]
-        A[1, 4] = -cc * x[2]
-        A[2, 4] = -x[3]
-        A[3, 4] = x[2]
+        A[0, 4] = cc * p_im
+        A[1, 4] = -cc * p_re
+        A[2, 4] = -p_im
+        A[3, 4] = p_re
     hh = 0.5 * h
-    x[0] += hh * (a1 + b1)
-    x[1] += hh * (a2 + b2)
-    x[2] += hh * (a3 + b3)
-    x[3] += hh * (a4 + b4)
+    x[EX.i_re] = i_re + hh * (a1 + b1)
+    x[EX.i_im] = i_im + hh * (a2 + b2)
+    x[EX.psi_re] = p_re + hh * (a3 + b3)
+    x[EX.psi_im] = p_im + hh * (a4 + b4)
     # F = I + hA + (hA)²/2
     F = np.empty((5, 5))
     for r in range(5):
@@ -176,12 +186,12 @@ def ekf_predict_py(x, P, c, v_re, v_im, gate_open):
                 acc += FP[r, k] * F[s, k]
             P[r, s] = acc
             P[s, r] = acc
-    P[0, 0] += c[EC_QI]
-    P[1, 1] += c[EC_QI]
-    P[2, 2] += c[EC_QP]
-    P[3, 3] += c[EC_QP]
+    P[0, 0] += c[EC.q_i]
+    P[1, 1] += c[EC.q_i]
+    P[2, 2] += c[EC.q_psi]
+    P[3, 3] += c[EC.q_psi]
     if gate_open:
-        P[4, 4] += c[EC_QW]
+        P[4, 4] += c[EC.q_w]
 
 
 ekf_correct = _kernels.jit(ekf_correct_py)
@@ -198,19 +208,20 @@ class EKF(ObserverBase):
         T_s = params.drive.T_s
         self._init_model(params)
         sLs = m.sigma_L_s
-        c = np.zeros(EC_N)
-        c[EC_AS] = m.R_s / sLs
-        c[EC_ETA] = m.eta
-        c[EC_LM] = m.L_m
-        c[EC_C] = m.L_m / (sLs * m.L_r)
-        c[EC_B] = 1.0 / sLs
-        c[EC_TS] = T_s
-        c[EC_R] = params.ekf.R
-        c[EC_QI] = params.ekf.q_i
-        c[EC_QP] = params.ekf.q_psi
-        c[EC_QW] = params.ekf.q_w
-        self._c = c
-        self._x = np.zeros(5)
+        self._c = new_vector(
+            EC,
+            a_s=m.R_s / sLs,
+            eta=m.eta,
+            L_m=m.L_m,
+            cc=m.L_m / (sLs * m.L_r),
+            b=1.0 / sLs,
+            T_s=T_s,
+            R=params.ekf.R,
+            q_i=params.ekf.q_i,
+            q_psi=params.ekf.q_psi,
+            q_w=params.ekf.q_w,
+        )
+        self._x = new_vector(EX, i_re=0.0, i_im=0.0, psi_re=0.0, psi_im=0.0, w_r=0.0)
         self._P = np.diag([1.0, 1.0, 1e-2, 1e-2, 0.0])
         self.gate = AdaptationGate(
             params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s
@@ -226,12 +237,13 @@ class EKF(ObserverBase):
         self._check_current(i_s_ab)
         i_re, i_im = i_s_ab.real, i_s_ab.imag
         x = self._x
-        gate = self.gate.update(math.sqrt(x[2] * x[2] + x[3] * x[3]))
+        p_re, p_im = x[EX.psi_re], x[EX.psi_im]
+        gate = self.gate.update(math.sqrt(p_re * p_re + p_im * p_im))
         if gate and not self._gate:
             self._P[4, 4] = P0_W
         self._gate = gate
         self._correct(x, self._P, self._c, i_re, i_im, gate)
-        ih_re, ih_im, p_re, p_im, w_r = x.tolist()
+        ih_re, ih_im, p_re, p_im, w_r = x.tolist()  # in the order of EX
         if not math.isfinite(w_r + p_re + p_im):
             check_finite("EKF state (diverged)", w_r, p_re, p_im)
         return self._estimate(

@@ -76,33 +76,19 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from .. import _kernels
-from .._kernels import im_observer_heun
+from .._kernels import im_observer_heun, layout, new_vector
 from ..params import Params
 from .base import AdaptationGate, Estimate, ObserverBase
 
-# state vector
-(
-    L_I_RE,
-    L_I_IM,
-    L_P_RE,
-    L_P_IM,
-    L_E_RE,
-    L_E_IM,
-    L_XI,
-    L_WR,
-    L_GI_RE,
-    L_GI_IM,
-    L_GP_RE,
-    L_GP_IM,
-    L_N,
-) = range(13)
-# constant vector
-(LC_AS, LC_A1, LC_ETA, LC_LM, LC_C, LC_B, LC_TS, LC_K, LC_WLAM, LC_KP, LC_KI, LC_PSIMIN2, LC_N) = (
-    range(13)
+# State: observer current and flux, the current error e_i of the last correction, the
+# speed-law integrator xi, w_r_hat, and the gains g_i, g_psi for the next period.
+LS = layout(
+    "LuenbergerState",
+    "i_re i_im psi_re psi_im e_re e_im xi w_r g_i_re g_i_im g_psi_re g_psi_im",
 )
+# Constants: a_s = R_s/(sigma L_s), a_1, motor data, T_s, k, w_lambda, the PI gains.
+LC = layout("LuenbergerConst", "a_s a1 eta L_m cc b T_s k w_lambda K_p K_i psi_min2")
 
 
 def luenberger_correct_py(st, c, i_re, i_im, gate_open):
@@ -110,66 +96,66 @@ def luenberger_correct_py(st, c, i_re, i_im, gate_open):
 
     Returns (w_r_hat, eps, i_hat_re, i_hat_im, psi_re, psi_im).
     """
-    ih_re = st[L_I_RE]
-    ih_im = st[L_I_IM]
-    p_re = st[L_P_RE]
-    p_im = st[L_P_IM]
+    ih_re = st[LS.i_re]
+    ih_im = st[LS.i_im]
+    p_re = st[LS.psi_re]
+    p_im = st[LS.psi_im]
     e_re = i_re - ih_re
     e_im = i_im - ih_im
-    st[L_E_RE] = e_re
-    st[L_E_IM] = e_im
+    st[LS.e_re] = e_re
+    st[LS.e_im] = e_im
     eps = 0.0
     if gate_open:
-        den = max(p_re * p_re + p_im * p_im, c[LC_PSIMIN2])
+        den = max(p_re * p_re + p_im * p_im, c[LC.psi_min2])
         eps = (e_re * p_im - e_im * p_re) / den  # Im{conj(e_i) psi_hat}
-        st[L_XI] += c[LC_TS] * c[LC_KI] * eps
-        st[L_WR] = c[LC_KP] * eps + st[L_XI]
-    w = st[L_WR]
-    k = c[LC_K]
-    eta = c[LC_ETA]
-    a_s = c[LC_AS]
-    gi_re = (k - 1.0) * (c[LC_A1] + eta)  # (L4)
+        st[LS.xi] += c[LC.T_s] * c[LC.K_i] * eps
+        st[LS.w_r] = c[LC.K_p] * eps + st[LS.xi]
+    w = st[LS.w_r]
+    k = c[LC.k]
+    eta = c[LC.eta]
+    a_s = c[LC.a_s]
+    gi_re = (k - 1.0) * (c[LC.a1] + eta)  # (L4)
     gi_im = -(k - 1.0) * w
     R_re = k * k * a_s
     R_im = 0.0
-    wl = c[LC_WLAM]
+    wl = c[LC.w_lambda]
     if wl > 0.0:  # (L5)
         ws = w if abs(w) < wl else math.copysign(wl, w)
         r = math.sqrt(eta * eta + ws * ws)
         R_re = k * k * a_s * eta / r
         R_im = k * k * a_s * ws / r
-    st[L_GI_RE] = gi_re
-    st[L_GI_IM] = gi_im
-    st[L_GP_RE] = (R_re - a_s - gi_re) / c[LC_C]
-    st[L_GP_IM] = (R_im - gi_im) / c[LC_C]
+    st[LS.g_i_re] = gi_re
+    st[LS.g_i_im] = gi_im
+    st[LS.g_psi_re] = (R_re - a_s - gi_re) / c[LC.cc]
+    st[LS.g_psi_im] = (R_im - gi_im) / c[LC.cc]
     return w, eps, ih_re, ih_im, p_re, p_im
 
 
 def luenberger_predict_py(st, c, v_re, v_im):
     """Heun/RK2 step of (L1)-(L2) over one period, v, e_i, gains and w_r_hat held
     (u = b·v + g_i·e_i, q = g_psi·e_i)."""
-    e_re = st[L_E_RE]
-    e_im = st[L_E_IM]
+    e_re = st[LS.e_re]
+    e_im = st[LS.e_im]
     i_re, i_im, p_re, p_im = im_observer_heun(
-        st[L_I_RE],
-        st[L_I_IM],
-        st[L_P_RE],
-        st[L_P_IM],
-        c[LC_B] * v_re + st[L_GI_RE] * e_re - st[L_GI_IM] * e_im,
-        c[LC_B] * v_im + st[L_GI_RE] * e_im + st[L_GI_IM] * e_re,
-        st[L_GP_RE] * e_re - st[L_GP_IM] * e_im,
-        st[L_GP_RE] * e_im + st[L_GP_IM] * e_re,
-        c[LC_ETA],
-        st[L_WR],
-        c[LC_AS],
-        c[LC_C],
-        c[LC_LM],
-        c[LC_TS],
+        st[LS.i_re],
+        st[LS.i_im],
+        st[LS.psi_re],
+        st[LS.psi_im],
+        c[LC.b] * v_re + st[LS.g_i_re] * e_re - st[LS.g_i_im] * e_im,
+        c[LC.b] * v_im + st[LS.g_i_re] * e_im + st[LS.g_i_im] * e_re,
+        st[LS.g_psi_re] * e_re - st[LS.g_psi_im] * e_im,
+        st[LS.g_psi_re] * e_im + st[LS.g_psi_im] * e_re,
+        c[LC.eta],
+        st[LS.w_r],
+        c[LC.a_s],
+        c[LC.cc],
+        c[LC.L_m],
+        c[LC.T_s],
     )
-    st[L_I_RE] = i_re
-    st[L_I_IM] = i_im
-    st[L_P_RE] = p_re
-    st[L_P_IM] = p_im
+    st[LS.i_re] = i_re
+    st[LS.i_im] = i_im
+    st[LS.psi_re] = p_re
+    st[LS.psi_im] = p_im
 
 
 luenberger_correct = _kernels.jit(luenberger_correct_py)
@@ -187,21 +173,38 @@ class Luenberger(ObserverBase):
         self._init_model(params)
         sLs = m.sigma_L_s
         cc = m.L_m / (sLs * m.L_r)
-        c = np.zeros(LC_N)
-        c[LC_AS] = m.R_s / sLs
-        c[LC_A1] = m.R_s / sLs + cc * m.L_m * m.eta
-        c[LC_ETA] = m.eta
-        c[LC_LM] = m.L_m
-        c[LC_C] = cc
-        c[LC_B] = 1.0 / sLs
-        c[LC_TS] = T_s
-        c[LC_K] = params.luenberger.k
-        c[LC_WLAM] = params.luenberger.w_lambda
-        c[LC_KP] = params.luenberger.K_p
-        c[LC_KI] = params.luenberger.K_i
-        c[LC_PSIMIN2] = (params.asmo.psi_min * params.psi_r_nom) ** 2
-        self._c = c
-        self._st = np.zeros(L_N)
+        lu = params.luenberger
+        self._c = new_vector(
+            LC,
+            a_s=m.R_s / sLs,
+            a1=m.R_s / sLs + cc * m.L_m * m.eta,
+            eta=m.eta,
+            L_m=m.L_m,
+            cc=cc,
+            b=1.0 / sLs,
+            T_s=T_s,
+            k=lu.k,
+            w_lambda=lu.w_lambda,
+            K_p=lu.K_p,
+            K_i=lu.K_i,
+            psi_min2=(params.asmo.psi_min * params.psi_r_nom) ** 2,
+        )
+        z = 0.0
+        self._st = new_vector(
+            LS,
+            i_re=z,
+            i_im=z,
+            psi_re=z,
+            psi_im=z,
+            e_re=z,
+            e_im=z,
+            xi=z,
+            w_r=z,
+            g_i_re=z,
+            g_i_im=z,
+            g_psi_re=z,
+            g_psi_im=z,
+        )
         self.gate = AdaptationGate(
             params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s
         )
@@ -212,13 +215,13 @@ class Luenberger(ObserverBase):
     def gains(self) -> tuple[complex, complex]:
         """(g_i, g_psi) of the last correction."""
         st = self._st
-        return complex(st[L_GI_RE], st[L_GI_IM]), complex(st[L_GP_RE], st[L_GP_IM])
+        return complex(st[LS.g_i_re], st[LS.g_i_im]), complex(st[LS.g_psi_re], st[LS.g_psi_im])
 
     def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
         self._check_current(i_s_ab)
         i_re, i_im = i_s_ab.real, i_s_ab.imag
         st = self._st
-        gate = self.gate.update(math.sqrt(st[L_P_RE] ** 2 + st[L_P_IM] ** 2))
+        gate = self.gate.update(math.sqrt(st[LS.psi_re] ** 2 + st[LS.psi_im] ** 2))
         w_r, self.eps, ih_re, ih_im, p_re, p_im = self._correct(st, self._c, i_re, i_im, gate)
         return self._estimate(
             w_r,

@@ -65,33 +65,21 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from .. import _kernels
+from .._kernels import layout, new_vector
 from ..params import Params
 from .base import AdaptationGate, Estimate, ObserverBase
 
-# state vector
-(
-    M_PV_RE,
-    M_PV_IM,
-    M_PI_RE,
-    M_PI_IM,
-    M_PH_RE,
-    M_PH_IM,
-    M_XI,
-    M_WR,
-    M_IP_RE,
-    M_IP_IM,
-    M_V_RE,
-    M_V_IM,
-    M_STARTED,
-    M_N,
-) = range(14)
-# constant vector
-(MC_A, MC_PHI, MC_LR_LM, MC_RS, MC_SLS, MC_TS, MC_ETA, MC_ETALM, MC_KP, MC_KI, MC_PSIMIN2, MC_N) = (
-    range(12)
+# State: voltage-model flux psi_v, current-model flux psi_i and its high-passed form psi_h,
+# the speed-law integrator xi, w_r_hat, the previous current and the voltage held over
+# the period (integrated at the next sample), started (0 before the first sample).
+MS = layout(
+    "MrasState",
+    "psi_v_re psi_v_im psi_i_re psi_i_im psi_h_re psi_h_im xi w_r i_prev_re i_prev_im v_re "
+    "v_im started",
 )
+# Constants: a = exp(-w_c T_s), phi = (1 - a)/(w_c T_s), motor data, T_s, the PI gains.
+MC = layout("MrasConst", "a phi Lr_Lm R_s sigma_L_s T_s eta eta_L_m K_p K_i psi_min2")
 
 
 def mras_correct_py(st, c, i_re, i_im, gate_open):
@@ -99,22 +87,22 @@ def mras_correct_py(st, c, i_re, i_im, gate_open):
 
     Returns (w_r_hat, eps, psi_i_re, psi_i_im).
     """
-    T = c[MC_TS]
-    if st[M_STARTED] != 0.0:
-        ip_re = st[M_IP_RE]
-        ip_im = st[M_IP_IM]
-        a = c[MC_A]
-        phi = c[MC_PHI]
+    T = c[MC.T_s]
+    if st[MS.started] != 0.0:
+        ip_re = st[MS.i_prev_re]
+        ip_im = st[MS.i_prev_im]
+        a = c[MC.a]
+        phi = c[MC.phi]
         # (V): LPI of the increment of v - R_s i - sigma L_s di/dt over the period
-        rt = c[MC_RS] * T * 0.5
-        du_re = T * st[M_V_RE] - rt * (ip_re + i_re) - c[MC_SLS] * (i_re - ip_re)
-        du_im = T * st[M_V_IM] - rt * (ip_im + i_im) - c[MC_SLS] * (i_im - ip_im)
-        k = c[MC_LR_LM] * phi
-        st[M_PV_RE] = a * st[M_PV_RE] + k * du_re
-        st[M_PV_IM] = a * st[M_PV_IM] + k * du_im
+        rt = c[MC.R_s] * T * 0.5
+        du_re = T * st[MS.v_re] - rt * (ip_re + i_re) - c[MC.sigma_L_s] * (i_re - ip_re)
+        du_im = T * st[MS.v_im] - rt * (ip_im + i_im) - c[MC.sigma_L_s] * (i_im - ip_im)
+        k = c[MC.Lr_Lm] * phi
+        st[MS.psi_v_re] = a * st[MS.psi_v_re] + k * du_re
+        st[MS.psi_v_im] = a * st[MS.psi_v_im] + k * du_im
         # (C): exact step for a linear current, w_r_hat held; A = -eta + j w_r
-        eta = c[MC_ETA]
-        w = st[M_WR]
+        eta = c[MC.eta]
+        w = st[MS.w_r]
         ex = math.exp(-eta * T)
         E_re = ex * math.cos(w * T)
         E_im = ex * math.sin(w * T)
@@ -132,31 +120,31 @@ def mras_correct_py(st, c, i_re, i_im, gate_open):
         s_im = (i_im - ip_im) / T
         u_re = G0_re * ip_re - G0_im * ip_im + G1_re * s_re - G1_im * s_im
         u_im = G0_re * ip_im + G0_im * ip_re + G1_re * s_im + G1_im * s_re
-        p_re = st[M_PI_RE]
-        p_im = st[M_PI_IM]
-        q_re = E_re * p_re - E_im * p_im + c[MC_ETALM] * u_re
-        q_im = E_re * p_im + E_im * p_re + c[MC_ETALM] * u_im
+        p_re = st[MS.psi_i_re]
+        p_im = st[MS.psi_i_im]
+        q_re = E_re * p_re - E_im * p_im + c[MC.eta_L_m] * u_re
+        q_im = E_re * p_im + E_im * p_re + c[MC.eta_L_m] * u_im
         # the same high-pass on the current model: LPI of its increment
-        st[M_PH_RE] = a * st[M_PH_RE] + phi * (q_re - p_re)
-        st[M_PH_IM] = a * st[M_PH_IM] + phi * (q_im - p_im)
-        st[M_PI_RE] = q_re
-        st[M_PI_IM] = q_im
-    st[M_STARTED] = 1.0
-    st[M_IP_RE] = i_re
-    st[M_IP_IM] = i_im
+        st[MS.psi_h_re] = a * st[MS.psi_h_re] + phi * (q_re - p_re)
+        st[MS.psi_h_im] = a * st[MS.psi_h_im] + phi * (q_im - p_im)
+        st[MS.psi_i_re] = q_re
+        st[MS.psi_i_im] = q_im
+    st[MS.started] = 1.0
+    st[MS.i_prev_re] = i_re
+    st[MS.i_prev_im] = i_im
     eps = 0.0
     if gate_open:
-        v_re = st[M_PV_RE]
-        v_im = st[M_PV_IM]
-        h_re = st[M_PH_RE]
-        h_im = st[M_PH_IM]
+        v_re = st[MS.psi_v_re]
+        v_im = st[MS.psi_v_im]
+        h_re = st[MS.psi_h_re]
+        h_im = st[MS.psi_h_im]
         den = max(
-            math.sqrt((v_re * v_re + v_im * v_im) * (h_re * h_re + h_im * h_im)), c[MC_PSIMIN2]
+            math.sqrt((v_re * v_re + v_im * v_im) * (h_re * h_re + h_im * h_im)), c[MC.psi_min2]
         )
         eps = (h_re * v_im - h_im * v_re) / den  # (S): sin(delta)
-        st[M_XI] += T * c[MC_KI] * eps
-        st[M_WR] = c[MC_KP] * eps + st[M_XI]
-    return st[M_WR], eps, st[M_PI_RE], st[M_PI_IM]
+        st[MS.xi] += T * c[MC.K_i] * eps
+        st[MS.w_r] = c[MC.K_p] * eps + st[MS.xi]
+    return st[MS.w_r], eps, st[MS.psi_i_re], st[MS.psi_i_im]
 
 
 mras_correct = _kernels.jit(mras_correct_py)
@@ -171,21 +159,38 @@ class MRAS(ObserverBase):
         m, e = params.motor, params.estimator
         T_s = params.drive.T_s
         self._init_model(params)
-        c = np.zeros(MC_N)
-        w_c = params.mras.w_c
-        c[MC_A] = math.exp(-w_c * T_s)
-        c[MC_PHI] = -math.expm1(-w_c * T_s) / (w_c * T_s)
-        c[MC_LR_LM] = m.L_r / m.L_m
-        c[MC_RS] = m.R_s
-        c[MC_SLS] = m.sigma_L_s
-        c[MC_TS] = T_s
-        c[MC_ETA] = m.eta
-        c[MC_ETALM] = m.eta * m.L_m
-        c[MC_KP] = params.mras.alpha_w
-        c[MC_KI] = m.eta * params.mras.alpha_w
-        c[MC_PSIMIN2] = (params.asmo.psi_min * params.psi_r_nom) ** 2
-        self._c = c
-        self._st = np.zeros(M_N)
+        w_c, alpha_w = params.mras.w_c, params.mras.alpha_w
+        self._c = new_vector(
+            MC,
+            a=math.exp(-w_c * T_s),
+            phi=-math.expm1(-w_c * T_s) / (w_c * T_s),
+            Lr_Lm=m.L_r / m.L_m,
+            R_s=m.R_s,
+            sigma_L_s=m.sigma_L_s,
+            T_s=T_s,
+            eta=m.eta,
+            eta_L_m=m.eta * m.L_m,
+            K_p=alpha_w,
+            K_i=m.eta * alpha_w,
+            psi_min2=(params.asmo.psi_min * params.psi_r_nom) ** 2,
+        )
+        z = 0.0
+        self._st = new_vector(
+            MS,
+            psi_v_re=z,
+            psi_v_im=z,
+            psi_i_re=z,
+            psi_i_im=z,
+            psi_h_re=z,
+            psi_h_im=z,
+            xi=z,
+            w_r=z,
+            i_prev_re=z,
+            i_prev_im=z,
+            v_re=z,
+            v_im=z,
+            started=z,
+        )
         self.gate = AdaptationGate(
             params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s
         )
@@ -196,10 +201,10 @@ class MRAS(ObserverBase):
     def state(self) -> dict[str, object]:
         st = self._st
         return {
-            "psi_v": complex(st[M_PV_RE], st[M_PV_IM]),
-            "psi_i": complex(st[M_PI_RE], st[M_PI_IM]),
-            "psi_h": complex(st[M_PH_RE], st[M_PH_IM]),
-            "w_r": float(st[M_WR]),
+            "psi_v": complex(st[MS.psi_v_re], st[MS.psi_v_im]),
+            "psi_i": complex(st[MS.psi_i_re], st[MS.psi_i_im]),
+            "psi_h": complex(st[MS.psi_h_re], st[MS.psi_h_im]),
+            "w_r": float(st[MS.w_r]),
         }
 
     def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
@@ -209,7 +214,12 @@ class MRAS(ObserverBase):
         # gate on the larger of the two fluxes: the current model's alone collapses when
         # w_r_hat lags (apparent slip), which would close the gate and freeze the lag in
         gate = self.gate.update(
-            math.sqrt(max(st[M_PI_RE] ** 2 + st[M_PI_IM] ** 2, st[M_PV_RE] ** 2 + st[M_PV_IM] ** 2))
+            math.sqrt(
+                max(
+                    st[MS.psi_i_re] ** 2 + st[MS.psi_i_im] ** 2,
+                    st[MS.psi_v_re] ** 2 + st[MS.psi_v_im] ** 2,
+                )
+            )
         )
         w_r, self.eps, p_re, p_im = self._correct(st, self._c, i_re, i_im, gate)
         return self._estimate(
@@ -226,6 +236,6 @@ class MRAS(ObserverBase):
     def predict(self, v_s_ab: complex) -> None:
         self._check_voltage(v_s_ab)
         st = self._st
-        st[M_V_RE] = v_s_ab.real  # applied over [t_k, t_{k+1}): integrated at sample k+1
-        st[M_V_IM] = v_s_ab.imag
+        st[MS.v_re] = v_s_ab.real  # applied over [t_k, t_{k+1}): integrated at sample k+1
+        st[MS.v_im] = v_s_ab.imag
         self._advance_theta()

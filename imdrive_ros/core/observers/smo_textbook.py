@@ -57,32 +57,17 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from .. import _kernels
-from .._kernels import im_observer_heun, smo_switch
+from .._kernels import im_observer_heun, layout, new_vector, smo_switch
 from ..params import Params
 from .base import AdaptationGate, Estimate, ObserverBase
 
-# state vector
-(T_I_RE, T_I_IM, T_P_RE, T_P_IM, T_Z_RE, T_Z_IM, T_ZF_RE, T_ZF_IM, T_XI, T_WR, T_N) = range(11)
-# constant vector
-(
-    TC_K1,
-    TC_PHI,
-    TC_ZF_A,
-    TC_AS,
-    TC_ETA,
-    TC_LM,
-    TC_C,
-    TC_B,
-    TC_TS,
-    TC_K2,
-    TC_KP,
-    TC_KI,
-    TC_PSIMIN2,
-    TC_N,
-) = range(14)
+# State: observer current and flux, z and its low-pass z_f, the speed-law integrator xi
+# and w_r_hat.
+TS = layout("SmoState", "i_re i_im psi_re psi_im z_re z_im zf_re zf_im xi w_r")
+# Constants: the current SMO's K1, Phi and z_f filter (shared with the ASMO), motor data,
+# T_s, the fixed flux gain K2 = (g - 1)/c, the PI gains.
+TC = layout("SmoConst", "K1 Phi zf_a a_s eta L_m cc b T_s K2 K_p K_i psi_min2")
 
 
 def smo_correct_py(st, c, i_re, i_im, gate_open):
@@ -90,52 +75,52 @@ def smo_correct_py(st, c, i_re, i_im, gate_open):
 
     Returns (w_r_hat, eps, i_hat_re, i_hat_im, psi_re, psi_im).
     """
-    ih_re = st[T_I_RE]
-    ih_im = st[T_I_IM]
-    p_re = st[T_P_RE]
-    p_im = st[T_P_IM]
-    z_re, z_im = smo_switch(i_re, i_im, ih_re, ih_im, c[TC_K1], c[TC_PHI])
-    st[T_Z_RE] = z_re
-    st[T_Z_IM] = z_im
-    a = c[TC_ZF_A]
-    zf_re = st[T_ZF_RE] + a * (z_re - st[T_ZF_RE])
-    zf_im = st[T_ZF_IM] + a * (z_im - st[T_ZF_IM])
-    st[T_ZF_RE] = zf_re
-    st[T_ZF_IM] = zf_im
+    ih_re = st[TS.i_re]
+    ih_im = st[TS.i_im]
+    p_re = st[TS.psi_re]
+    p_im = st[TS.psi_im]
+    z_re, z_im = smo_switch(i_re, i_im, ih_re, ih_im, c[TC.K1], c[TC.Phi])
+    st[TS.z_re] = z_re
+    st[TS.z_im] = z_im
+    a = c[TC.zf_a]
+    zf_re = st[TS.zf_re] + a * (z_re - st[TS.zf_re])
+    zf_im = st[TS.zf_im] + a * (z_im - st[TS.zf_im])
+    st[TS.zf_re] = zf_re
+    st[TS.zf_im] = zf_im
     eps = 0.0
     if gate_open:
-        den = max(p_re * p_re + p_im * p_im, c[TC_PSIMIN2])
+        den = max(p_re * p_re + p_im * p_im, c[TC.psi_min2])
         eps = (zf_re * p_im - zf_im * p_re) / den  # (T)
-        st[T_XI] += c[TC_TS] * c[TC_KI] * eps
-        st[T_WR] = c[TC_KP] * eps + st[T_XI]
-    return st[T_WR], eps, ih_re, ih_im, p_re, p_im
+        st[TS.xi] += c[TC.T_s] * c[TC.K_i] * eps
+        st[TS.w_r] = c[TC.K_p] * eps + st[TS.xi]
+    return st[TS.w_r], eps, ih_re, ih_im, p_re, p_im
 
 
 def smo_predict_py(st, c, v_re, v_im):
     """Heun/RK2 step of (9)-(10) over one period with v, z and w_r_hat held
     (u = b·v + z, q = (g - 1)·z/c)."""
-    z_re = st[T_Z_RE]
-    z_im = st[T_Z_IM]
+    z_re = st[TS.z_re]
+    z_im = st[TS.z_im]
     i_re, i_im, p_re, p_im = im_observer_heun(
-        st[T_I_RE],
-        st[T_I_IM],
-        st[T_P_RE],
-        st[T_P_IM],
-        c[TC_B] * v_re + z_re,
-        c[TC_B] * v_im + z_im,
-        c[TC_K2] * z_re,
-        c[TC_K2] * z_im,
-        c[TC_ETA],
-        st[T_WR],
-        c[TC_AS],
-        c[TC_C],
-        c[TC_LM],
-        c[TC_TS],
+        st[TS.i_re],
+        st[TS.i_im],
+        st[TS.psi_re],
+        st[TS.psi_im],
+        c[TC.b] * v_re + z_re,
+        c[TC.b] * v_im + z_im,
+        c[TC.K2] * z_re,
+        c[TC.K2] * z_im,
+        c[TC.eta],
+        st[TS.w_r],
+        c[TC.a_s],
+        c[TC.cc],
+        c[TC.L_m],
+        c[TC.T_s],
     )
-    st[T_I_RE] = i_re
-    st[T_I_IM] = i_im
-    st[T_P_RE] = p_re
-    st[T_P_IM] = p_im
+    st[TS.i_re] = i_re
+    st[TS.i_im] = i_im
+    st[TS.psi_re] = p_re
+    st[TS.psi_im] = p_im
 
 
 smo_correct = _kernels.jit(smo_correct_py)
@@ -153,22 +138,37 @@ class TextbookSMO(ObserverBase):
         self._init_model(params)
         sLs = m.sigma_L_s
         cc = m.L_m / (sLs * m.L_r)
-        c = np.zeros(TC_N)
-        c[TC_K1] = params.asmo.K1
-        c[TC_PHI] = params.asmo.Phi
-        c[TC_ZF_A] = 1.0 - math.exp(-T_s / params.asmo.tau_z)
-        c[TC_AS] = m.R_s / sLs
-        c[TC_ETA] = m.eta
-        c[TC_LM] = m.L_m
-        c[TC_C] = cc
-        c[TC_B] = 1.0 / sLs
-        c[TC_TS] = T_s
-        c[TC_K2] = (params.smo.g - 1.0) / cc
-        c[TC_KP] = params.smo.K_p
-        c[TC_KI] = params.smo.K_i
-        c[TC_PSIMIN2] = (params.asmo.psi_min * params.psi_r_nom) ** 2
-        self._c = c
-        self._st = np.zeros(T_N)
+        a = params.asmo  # the same current SMO as the ASMO (K1, Phi, z_f) and flux floor
+        self._c = new_vector(
+            TC,
+            K1=a.K1,
+            Phi=a.Phi,
+            zf_a=1.0 - math.exp(-T_s / a.tau_z),
+            a_s=m.R_s / sLs,
+            eta=m.eta,
+            L_m=m.L_m,
+            cc=cc,
+            b=1.0 / sLs,
+            T_s=T_s,
+            K2=(params.smo.g - 1.0) / cc,
+            K_p=params.smo.K_p,
+            K_i=params.smo.K_i,
+            psi_min2=(a.psi_min * params.psi_r_nom) ** 2,
+        )
+        z = 0.0
+        self._st = new_vector(
+            TS,
+            i_re=z,
+            i_im=z,
+            psi_re=z,
+            psi_im=z,
+            z_re=z,
+            z_im=z,
+            zf_re=z,
+            zf_im=z,
+            xi=z,
+            w_r=z,
+        )
         self.gate = AdaptationGate(
             params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s
         )
@@ -179,7 +179,7 @@ class TextbookSMO(ObserverBase):
         self._check_current(i_s_ab)
         i_re, i_im = i_s_ab.real, i_s_ab.imag
         st = self._st
-        gate = self.gate.update(math.sqrt(st[T_P_RE] ** 2 + st[T_P_IM] ** 2))
+        gate = self.gate.update(math.sqrt(st[TS.psi_re] ** 2 + st[TS.psi_im] ** 2))
         w_r, self.eps, ih_re, ih_im, p_re, p_im = self._correct(st, self._c, i_re, i_im, gate)
         return self._estimate(
             w_r,
