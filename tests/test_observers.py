@@ -100,3 +100,17 @@ def test_gate_opens_after_magnetisation_in_s1(s1, params):
     psi_hat = np.hypot(s1["psi_r_hat_a"], s1["psi_r_hat_b"])
     t_cross = s1.t[np.flatnonzero(psi_hat > 0.5 * params.psi_r_nom)[0]]
     assert t_open == pytest.approx(t_cross + params.estimator.gate_hold, abs=2e-4)
+
+
+def test_every_estimator_is_on_the_one_base_with_its_registry_row():
+    """All observers share ObserverBase; their name and needs_speed are the registry's."""
+    from imdrive_ros.core.observers import ESTIMATORS
+    from imdrive_ros.core.observers.base import ObserverBase
+
+    p = load_params()
+    for name, info in ESTIMATORS.items():
+        est = info.make(p)
+        assert isinstance(est, ObserverBase) and isinstance(est, Estimator), name
+        assert est.name == name and est.needs_speed is info.needs_speed, name
+        assert est.gate.on_level == p.estimator.psi_gate * p.psi_r_nom, name
+    assert [n for n, e in ESTIMATORS.items() if e.needs_speed] == ["current_model"]

@@ -55,7 +55,7 @@ import numpy as np
 from .. import _kernels
 from .._kernels import im_observer_heun, layout, new_vector, smo_switch
 from ..params import Params
-from .base import AdaptationGate, Estimate, ObserverBase
+from .base import Estimate, ObserverBase
 
 # State: observer current and flux, z and its low-pass z_f, the speed-law integrators
 # x, x_c, the load-torque estimate tau_L, eta_hat, w_r_hat, the flux gain K2 and a_s, the
@@ -303,16 +303,15 @@ def asmo_constants(params: Params) -> np.ndarray:
     )
 
 
-class ASMO(ObserverBase):
+class ASMO(ObserverBase, name="asmo"):
     """The adaptive sliding-mode observer behind the estimator interface (sensorless)."""
 
-    name = "asmo"
     FAULT_AFTER = 1.0  # s: a gate still closed this long after the start is reported as a fault
 
     def __init__(self, params: Params, kernels=None):
-        m, e = params.motor, params.estimator
+        m = params.motor
         T_s = params.drive.T_s
-        self._init_model(params)
+        super().__init__(params)
         self._c = asmo_constants(params)
         z = 0.0
         self._st = new_vector(
@@ -334,9 +333,6 @@ class ASMO(ObserverBase):
             K2_im=z,
             a_s=m.R_s / m.sigma_L_s,
         )
-        self.gate = AdaptationGate(
-            params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s
-        )
         self._fault_samples = int(round(self.FAULT_AFTER / T_s))
         self._k = 0
         self._psi_abs = 0.0
@@ -356,10 +352,9 @@ class ASMO(ObserverBase):
         st = self._st  # the R_s estimate within the new clamps
         st[AS.a_s] = min(max(st[AS.a_s], const[AC.a_s_min]), const[AC.a_s_max])
         e = params.estimator
-        g = self.gate
-        g.on_level = e.psi_gate * params.psi_r_nom
-        g.off_level = g.on_level * (1.0 - e.gate_hysteresis)
-        g.hold_samples = int(round(e.gate_hold / params.drive.T_s))
+        self.gate.set_levels(
+            params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, params.drive.T_s
+        )
         self._c = const
 
     # state views for tests and analysis
@@ -414,7 +409,7 @@ class ASMO(ObserverBase):
                 f"(|psi_r_hat| = {psi_abs:.3f} Wb, gate {self.gate.on_level:.3f} Wb)"
             )
         return self._estimate(
-            w_r,
+            w_r / self.n_p,
             T_e,
             complex(p_re, p_im),
             complex(ih_re, ih_im),

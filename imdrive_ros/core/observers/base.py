@@ -17,10 +17,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 from ..errors import check_finite
 from ..machine import wrap_angle
+from ..params import Params
+from ..registry import estimator_info
 
 
 @dataclass(slots=True)
@@ -57,12 +59,24 @@ class AdaptationGate:
     """
 
     def __init__(self, psi_r_nom: float, ratio: float, hysteresis: float, hold: float, T_s: float):
-        self.on_level = ratio * psi_r_nom
-        self.off_level = ratio * psi_r_nom * (1.0 - hysteresis)
-        self.hold_samples = int(round(hold / T_s))
+        self.set_levels(psi_r_nom, ratio, hysteresis, hold, T_s)
         self.count = 0
         self.open = False
         self.reason = "magnetising: |psi_r_hat| below the gate"
+
+    @classmethod
+    def of(cls, params: Params) -> AdaptationGate:
+        """The gate of ``estimator.psi_gate``, ``gate_hysteresis`` and ``gate_hold``."""
+        e = params.estimator
+        return cls(params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, params.drive.T_s)
+
+    def set_levels(
+        self, psi_r_nom: float, ratio: float, hysteresis: float, hold: float, T_s: float
+    ) -> None:
+        """New levels and hold; the open/closed state and the hold count are kept."""
+        self.on_level = ratio * psi_r_nom
+        self.off_level = self.on_level * (1.0 - hysteresis)
+        self.hold_samples = int(round(hold / T_s))
 
     def update(self, psi_abs: float) -> bool:
         if self.open and psi_abs >= self.off_level:  # the common case, first
@@ -88,12 +102,20 @@ class AdaptationGate:
 
 
 class ObserverBase:
-    """What every observer class shares: the nominal-model constants it reports with, the
-    :class:`Estimate` built from its state, the input checks and the angle integral."""
+    """What every observer class shares: its registry row (``class X(ObserverBase,
+    name="x")``: the name and ``needs_speed`` come from :data:`..registry.ESTIMATORS`), the
+    nominal-model constants it reports with, the adaptation gate, the :class:`Estimate`
+    built from its state, the input checks and the angle integral."""
 
-    needs_speed = False
+    name: ClassVar[str]
+    needs_speed: ClassVar[bool]
 
-    def _init_model(self, params) -> None:
+    def __init_subclass__(cls, *, name: str, **kw: Any) -> None:
+        super().__init_subclass__(**kw)
+        cls.name = name
+        cls.needs_speed = estimator_info(name).needs_speed
+
+    def __init__(self, params: Params) -> None:
         m = params.motor
         self.T_s = params.drive.T_s
         self.n_p = m.n_p
@@ -101,6 +123,7 @@ class ObserverBase:
         self.Lm_Lr = m.L_m / m.L_r
         self.k_T = m.k_T
         self.R_r = m.R_r
+        self.gate = AdaptationGate.of(params)
         self.theta_m = 0.0
         self._w_m = 0.0
 
@@ -116,7 +139,7 @@ class ObserverBase:
 
     def _estimate(
         self,
-        w_r: float,
+        w_m: float,
         T_e: float,
         p: complex,
         i_hat: complex,
@@ -126,7 +149,6 @@ class ObserverBase:
         health: str,
     ) -> Estimate:
         """Sample-k estimate: i_r = (psi_r - L_m i_s)/L_r, psi_s = (L_m/L_r) psi_r + sigma L_s i_s."""
-        w_m = w_r / self.n_p
         self._w_m = w_m
         return Estimate(
             w_m,

@@ -54,7 +54,7 @@ from .. import _kernels
 from .._kernels import layout, new_vector
 from ..errors import check_finite
 from ..params import Params
-from .base import AdaptationGate, Estimate, ObserverBase
+from .base import Estimate, ObserverBase
 
 # State x: current, rotor flux, w_r. The covariance P, the gain K and the Jacobian A are
 # matrices over x in this order (their indices are numbers in the loops below, as in (E2)).
@@ -198,15 +198,13 @@ ekf_correct = _kernels.jit(ekf_correct_py)
 ekf_predict = _kernels.jit(ekf_predict_py)
 
 
-class EKF(ObserverBase):
+class EKF(ObserverBase, name="ekf"):
     """Speed/flux EKF behind the estimator interface (sensorless)."""
 
-    name = "ekf"
-
     def __init__(self, params: Params, kernels=None):
-        m, e = params.motor, params.estimator
+        m = params.motor
         T_s = params.drive.T_s
-        self._init_model(params)
+        super().__init__(params)
         sLs = m.sigma_L_s
         self._c = new_vector(
             EC,
@@ -223,9 +221,6 @@ class EKF(ObserverBase):
         )
         self._x = new_vector(EX, i_re=0.0, i_im=0.0, psi_re=0.0, psi_im=0.0, w_r=0.0)
         self._P = np.diag([1.0, 1.0, 1e-2, 1e-2, 0.0])
-        self.gate = AdaptationGate(
-            params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s
-        )
         self._gate = False
         self._correct, self._predict = kernels or (ekf_correct, ekf_predict)
 
@@ -247,7 +242,7 @@ class EKF(ObserverBase):
         if not math.isfinite(w_r + p_re + p_im):
             check_finite("EKF state (diverged)", w_r, p_re, p_im)
         return self._estimate(
-            w_r,
+            w_r / self.n_p,
             self.k_T * (p_re * i_im - p_im * i_re),
             complex(p_re, p_im),
             complex(ih_re, ih_im),

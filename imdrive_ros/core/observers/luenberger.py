@@ -79,7 +79,7 @@ import math
 from .. import _kernels
 from .._kernels import im_observer_heun, layout, new_vector
 from ..params import Params
-from .base import AdaptationGate, Estimate, ObserverBase
+from .base import Estimate, ObserverBase
 
 # State: observer current and flux, the current error e_i of the last correction, the
 # speed-law integrator xi, w_r_hat, and the gains g_i, g_psi for the next period.
@@ -162,15 +162,13 @@ luenberger_correct = _kernels.jit(luenberger_correct_py)
 luenberger_predict = _kernels.jit(luenberger_predict_py)
 
 
-class Luenberger(ObserverBase):
+class Luenberger(ObserverBase, name="luenberger"):
     """Speed-adaptive full-order observer behind the estimator interface (sensorless)."""
 
-    name = "luenberger"
-
     def __init__(self, params: Params, kernels=None):
-        m, e = params.motor, params.estimator
+        m = params.motor
         T_s = params.drive.T_s
-        self._init_model(params)
+        super().__init__(params)
         sLs = m.sigma_L_s
         cc = m.L_m / (sLs * m.L_r)
         lu = params.luenberger
@@ -205,9 +203,6 @@ class Luenberger(ObserverBase):
             g_psi_re=z,
             g_psi_im=z,
         )
-        self.gate = AdaptationGate(
-            params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s
-        )
         self._correct, self._predict = kernels or (luenberger_correct, luenberger_predict)
         self.eps = 0.0
 
@@ -224,7 +219,7 @@ class Luenberger(ObserverBase):
         gate = self.gate.update(math.sqrt(st[LS.psi_re] ** 2 + st[LS.psi_im] ** 2))
         w_r, self.eps, ih_re, ih_im, p_re, p_im = self._correct(st, self._c, i_re, i_im, gate)
         return self._estimate(
-            w_r,
+            w_r / self.n_p,
             self.k_T * (p_re * i_im - p_im * i_re),
             complex(p_re, p_im),
             complex(ih_re, ih_im),

@@ -68,7 +68,7 @@ import math
 from .. import _kernels
 from .._kernels import layout, new_vector
 from ..params import Params
-from .base import AdaptationGate, Estimate, ObserverBase
+from .base import Estimate, ObserverBase
 
 # State: voltage-model flux psi_v, current-model flux psi_i and its high-passed form psi_h,
 # the speed-law integrator xi, w_r_hat, the previous current and the voltage held over
@@ -150,15 +150,13 @@ def mras_correct_py(st, c, i_re, i_im, gate_open):
 mras_correct = _kernels.jit(mras_correct_py)
 
 
-class MRAS(ObserverBase):
+class MRAS(ObserverBase, name="mras"):
     """Rotor-flux MRAS behind the estimator interface (sensorless)."""
 
-    name = "mras"
-
     def __init__(self, params: Params, kernels=None):
-        m, e = params.motor, params.estimator
+        m = params.motor
         T_s = params.drive.T_s
-        self._init_model(params)
+        super().__init__(params)
         w_c, alpha_w = params.mras.w_c, params.mras.alpha_w
         self._c = new_vector(
             MC,
@@ -191,9 +189,6 @@ class MRAS(ObserverBase):
             v_im=z,
             started=z,
         )
-        self.gate = AdaptationGate(
-            params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s
-        )
         self._correct = kernels or mras_correct
         self.eps = 0.0
 
@@ -223,7 +218,7 @@ class MRAS(ObserverBase):
         )
         w_r, self.eps, p_re, p_im = self._correct(st, self._c, i_re, i_im, gate)
         return self._estimate(
-            w_r,
+            w_r / self.n_p,
             self.k_T * (p_re * i_im - p_im * i_re),
             complex(p_re, p_im),
             i_s_ab,

@@ -60,7 +60,7 @@ import math
 from .. import _kernels
 from .._kernels import im_observer_heun, layout, new_vector, smo_switch
 from ..params import Params
-from .base import AdaptationGate, Estimate, ObserverBase
+from .base import Estimate, ObserverBase
 
 # State: observer current and flux, z and its low-pass z_f, the speed-law integrator xi
 # and w_r_hat.
@@ -127,15 +127,13 @@ smo_correct = _kernels.jit(smo_correct_py)
 smo_predict = _kernels.jit(smo_predict_py)
 
 
-class TextbookSMO(ObserverBase):
+class TextbookSMO(ObserverBase, name="smo"):
     """Fixed-gain adaptive SMO with the cross-product speed law (sensorless)."""
 
-    name = "smo"
-
     def __init__(self, params: Params, kernels=None):
-        m, e = params.motor, params.estimator
+        m = params.motor
         T_s = params.drive.T_s
-        self._init_model(params)
+        super().__init__(params)
         sLs = m.sigma_L_s
         cc = m.L_m / (sLs * m.L_r)
         a = params.asmo  # the same current SMO as the ASMO (K1, Phi, z_f) and flux floor
@@ -169,9 +167,6 @@ class TextbookSMO(ObserverBase):
             xi=z,
             w_r=z,
         )
-        self.gate = AdaptationGate(
-            params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s
-        )
         self._correct, self._predict = kernels or (smo_correct, smo_predict)
         self.eps = 0.0
 
@@ -182,7 +177,7 @@ class TextbookSMO(ObserverBase):
         gate = self.gate.update(math.sqrt(st[TS.psi_re] ** 2 + st[TS.psi_im] ** 2))
         w_r, self.eps, ih_re, ih_im, p_re, p_im = self._correct(st, self._c, i_re, i_im, gate)
         return self._estimate(
-            w_r,
+            w_r / self.n_p,
             self.k_T * (p_re * i_im - p_im * i_re),
             complex(p_re, p_im),
             complex(ih_re, ih_im),
