@@ -1,5 +1,5 @@
 """The ASMO (design note §3) in closed loop: goals G1, G4, G5 of §5.4, S1/S3, the adaptation
-gate, gain validation, kernel/source identity and the estimates besides speed.
+gate, gain validation and the estimates besides speed.
 
 Exact parameters and no noise unless stated; e = w_m_hat - w_m in rpm. Run with ``-s`` to
 see the measured numbers. The experiments themselves live in :mod:`imdrive_ros.experiments`.
@@ -13,20 +13,9 @@ import numpy as np
 import pytest
 
 from imdrive_ros import experiments as X
-from imdrive_ros.core import _kernels
 from imdrive_ros.core.errors import ParameterError
-from imdrive_ros.core.observers.asmo import (
-    AS,
-    ASMO,
-    asmo_correct,
-    asmo_correct_py,
-    asmo_predict,
-    asmo_predict_py,
-)
-from imdrive_ros.core.params import SPECS, load_params
-from imdrive_ros.core.scenario import parse_scenario
+from imdrive_ros.core.params import load_params
 from imdrive_ros.core.transforms import abc_to_ab
-from imdrive_ros.sim import simulate
 
 T_RATED = 7.2
 
@@ -249,97 +238,7 @@ def test_condition_2_boundary_accepts_just_below_one():
     assert p.asmo.Phi == 1.0001
 
 
-# ----------------------------------------------------------------------------- kernels
-
-
-def _replay(asmo: ASMO, r):
-    """Feed a recorded run's measured currents and the voltages stamped t_k (the command,
-    one-sample delay) to ``asmo``; returns per-sample estimates and states as arrays."""
-    i_abc = np.column_stack([r["i_a"], r["i_b"], r["i_c"]]).tolist()
-    v_abc = np.column_stack([r["v_ref_a"], r["v_ref_b"], r["v_ref_c"]]).tolist()
-    est, st = [], []
-    for i3, v3 in zip(i_abc, v_abc):
-        e = asmo.correct(abc_to_ab(*i3))
-        est.append(
-            (
-                e.w_m,
-                e.theta_m,
-                e.T_e,
-                e.psi_r_ab.real,
-                e.psi_r_ab.imag,
-                e.i_s_ab.real,
-                e.i_s_ab.imag,
-                e.R_r,
-                float(e.gate_open),
-                asmo.w_e,
-                asmo.eps_w,
-                asmo.eps_x,
-            )
-        )
-        asmo.predict(abc_to_ab(*v3))
-        st.append(asmo._st.copy())
-    return np.array(est), np.array(st)
-
-
-@pytest.fixture(scope="module")
-def recorded(params):
-    """0.5 s closed loop (5001 samples): magnetisation, gate opening at ~0.26 s, a ramp to
-    600 rpm and a rated load step, so every adaptive branch runs."""
-    sc = parse_scenario(
-        """scenario:
-  name: kernel_check
-  t_end: 0.5
-  speed_reference: [[0.0, 0.0], [0.3, 0.0], [0.4, 600.0]]
-  load_torque: [[0.0, 0.0], [0.42, 0.0], [0.42, 7.2]]
-""",
-        n_rated_rpm=1440.0,
-        T_rated=7.2,
-    )
-    r = simulate(params, sc, sensored=False)
-    assert r.error is None
-    return r
-
-
-def _kernel_variants():
-    """Defaults plus gain sets that switch on every other branch of the kernels (options
-    that this parameter set does not have are left out)."""
-    variants = [
-        {},
-        {"estimator.lambda_eta": 2000.0},
-        {"estimator.flux_gain": "unity", "estimator.mech_ff": False, "estimator.K_ix": 0.0},
-    ]
-    optional = [
-        {"estimator.k_tau_hi": 50.0, "estimator.k_taup": 0.5},
-        {
-            "estimator.lambda_eta": 2000.0,
-            "estimator.eta_w_min": 2 * math.pi * 5,
-            "estimator.eta_T_min": 0.3,
-        },
-    ]
-    return variants + [v for v in optional if all(k in SPECS for k in v)]
-
-
-@pytest.mark.skipif(not _kernels.JIT, reason="numba kernels disabled (IMDRIVE_NO_JIT or no numba)")
-@pytest.mark.parametrize("override", _kernel_variants())
-def test_compiled_kernels_equal_their_python_source_bit_for_bit(recorded, override):
-    """Issue: asmo_correct/asmo_predict (numba) == asmo_correct_py/asmo_predict_py, bit for
-    bit, over the same recorded closed-loop inputs."""
-    assert asmo_correct is not asmo_correct_py and asmo_predict is not asmo_predict_py
-    p = load_params(override)
-    est_c, st_c = _replay(ASMO(p), recorded)
-    est_p, st_p = _replay(ASMO(p, kernels=(asmo_correct_py, asmo_predict_py)), recorded)
-    gate = est_c[:, 8]
-    print(
-        f"\n{override or 'defaults'}: {len(est_c)} samples, gate open for {int(gate.sum())}, "
-        f"final w_m_hat {est_c[-1, 0] * X.RPM:.2f} rpm, "
-        f"eta_hat/eta {st_c[-1, AS.eta] / p.motor.eta:.4f}"
-    )
-    assert gate.sum() > 2000  # the adaptive branches ran
-    assert est_c.tobytes() == est_p.tobytes()  # issue: bit for bit
-    assert st_c.tobytes() == st_p.tobytes()
-    if not override:  # the replay is the closed loop: it reproduces the recorded estimate
-        assert est_c[:, 0].tobytes() == recorded["w_m_hat"].tobytes()
-        assert est_c[:, 3].tobytes() == recorded["psi_r_hat_a"].tobytes()
+# (the kernels against their Python source: tests/test_kernels.py)
 
 
 # ----------------------------------------------------------------------------- estimates

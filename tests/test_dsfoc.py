@@ -160,25 +160,4 @@ def test_non_finite_inputs_are_refused_with_the_signal_named(params):
         ctl.step(1 + 0j, 0.0, 0.0, complex(0.0, math.nan))
 
 
-def test_compiled_kernel_equals_its_python_source_bit_for_bit(params):
-    """The numba kernel and the plain-Python DSFOC give the same bits over a closed loop."""
-    from imdrive_ros.core import _kernels
-
-    if not _kernels.JIT:
-        pytest.skip("numba not available: only the Python source runs")
-    runs = []
-    for kernel in (_kernels.dsfoc_step, _kernels.dsfoc_step_py):
-        ctl = DSFOC(params, kernel=kernel)
-        mach = InductionMachine(params.motor)
-        obs = CurrentModelObserver(params)
-        out = []
-        v = 0j
-        for k in range(6000):
-            est = obs.correct(mach.i_s_ab, mach.w_m)
-            obs.predict(0j)
-            v_next = ctl.step(mach.i_s_ab, 100.0 if k > 2600 else 0.0, mach.w_m, est.psi_r_ab)
-            mach.step(v, 1.0 if k > 4000 else 0.0, params.drive.T_s)
-            v = v_next
-            out.append((v_next, ctl.T_ref, ctl.psi_s_abs, ctl.w_e))
-        runs.append(out)
-    assert runs[0] == runs[1]
+# (the kernel against its Python source: tests/test_kernels.py)

@@ -49,7 +49,7 @@ class DSFOC:
 
     PSI_FLOOR = 0.05  # Wb, floor of |psi_s| in the divisions of §2 step 3
 
-    def __init__(self, params: Params, kernel=None):
+    def __init__(self, params: Params):
         m, c = params.motor, params.controller
         self.par = c
         self.T_s = T_s = params.drive.T_s
@@ -98,7 +98,7 @@ class DSFOC:
             w_ripple=2.0 * math.pi * c.psi_ripple_hz,
         )
         self._st = new_vector(DS, k=0.0, tau_i=0.0, x_psi=0.0, x_d=0.0, x_q=0.0)
-        self._kernel = kernel or _kernels.dsfoc_step
+        self._kernel = _kernels.dsfoc_step
         # last sample's internal signals (telemetry and tests)
         self.T_ref = 0.0
         self.i_d_ref = self.i_q_ref = 0.0  # current references in the psi_s frame, A

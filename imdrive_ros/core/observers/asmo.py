@@ -308,7 +308,7 @@ class ASMO(ObserverBase, name="asmo"):
 
     FAULT_AFTER = 1.0  # s: a gate still closed this long after the start is reported as a fault
 
-    def __init__(self, params: Params, kernels=None):
+    def __init__(self, params: Params):
         m = params.motor
         T_s = params.drive.T_s
         super().__init__(params)
@@ -336,7 +336,7 @@ class ASMO(ObserverBase, name="asmo"):
         self._fault_samples = int(round(self.FAULT_AFTER / T_s))
         self._k = 0
         self._psi_abs = 0.0
-        self._correct, self._predict = kernels or (asmo_correct, asmo_predict)
+        self._correct, self._predict = asmo_correct, asmo_predict
         # diagnostics of the last correction
         self.w_e = 0.0
         self.eps_w = 0.0

@@ -201,7 +201,7 @@ ekf_predict = _kernels.jit(ekf_predict_py)
 class EKF(ObserverBase, name="ekf"):
     """Speed/flux EKF behind the estimator interface (sensorless)."""
 
-    def __init__(self, params: Params, kernels=None):
+    def __init__(self, params: Params):
         m = params.motor
         T_s = params.drive.T_s
         super().__init__(params)
@@ -222,7 +222,7 @@ class EKF(ObserverBase, name="ekf"):
         self._x = new_vector(EX, i_re=0.0, i_im=0.0, psi_re=0.0, psi_im=0.0, w_r=0.0)
         self._P = np.diag([1.0, 1.0, 1e-2, 1e-2, 0.0])
         self._gate = False
-        self._correct, self._predict = kernels or (ekf_correct, ekf_predict)
+        self._correct, self._predict = ekf_correct, ekf_predict
 
     @property
     def covariance(self) -> np.ndarray:

@@ -165,7 +165,7 @@ luenberger_predict = _kernels.jit(luenberger_predict_py)
 class Luenberger(ObserverBase, name="luenberger"):
     """Speed-adaptive full-order observer behind the estimator interface (sensorless)."""
 
-    def __init__(self, params: Params, kernels=None):
+    def __init__(self, params: Params):
         m = params.motor
         T_s = params.drive.T_s
         super().__init__(params)
@@ -203,7 +203,7 @@ class Luenberger(ObserverBase, name="luenberger"):
             g_psi_re=z,
             g_psi_im=z,
         )
-        self._correct, self._predict = kernels or (luenberger_correct, luenberger_predict)
+        self._correct, self._predict = luenberger_correct, luenberger_predict
         self.eps = 0.0
 
     @property

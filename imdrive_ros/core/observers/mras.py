@@ -153,7 +153,7 @@ mras_correct = _kernels.jit(mras_correct_py)
 class MRAS(ObserverBase, name="mras"):
     """Rotor-flux MRAS behind the estimator interface (sensorless)."""
 
-    def __init__(self, params: Params, kernels=None):
+    def __init__(self, params: Params):
         m = params.motor
         T_s = params.drive.T_s
         super().__init__(params)
@@ -189,7 +189,7 @@ class MRAS(ObserverBase, name="mras"):
             v_im=z,
             started=z,
         )
-        self._correct = kernels or mras_correct
+        self._correct = mras_correct
         self.eps = 0.0
 
     @property

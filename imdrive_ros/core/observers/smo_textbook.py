@@ -130,7 +130,7 @@ smo_predict = _kernels.jit(smo_predict_py)
 class TextbookSMO(ObserverBase, name="smo"):
     """Fixed-gain adaptive SMO with the cross-product speed law (sensorless)."""
 
-    def __init__(self, params: Params, kernels=None):
+    def __init__(self, params: Params):
         m = params.motor
         T_s = params.drive.T_s
         super().__init__(params)
@@ -167,7 +167,7 @@ class TextbookSMO(ObserverBase, name="smo"):
             xi=z,
             w_r=z,
         )
-        self._correct, self._predict = kernels or (smo_correct, smo_predict)
+        self._correct, self._predict = smo_correct, smo_predict
         self.eps = 0.0
 
     def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
