@@ -12,11 +12,12 @@ from __future__ import annotations
 import collections
 import math
 import os
+from typing import Any
 
 import numpy as np
 
 
-def layout(name: str, fields: str):
+def layout(name: str, fields: str) -> Any:
     """Named layout of a kernel's float64 state or constant vector, declared once.
 
     Returns a namedtuple whose field values are the indices (``L.psi_re == 2``), so a kernel
@@ -32,7 +33,7 @@ def layout(name: str, fields: str):
     return collections.namedtuple(name, names)(*range(len(names)))
 
 
-def new_vector(lay, **values: float) -> np.ndarray:
+def new_vector(lay: Any, **values: float) -> np.ndarray:
     """A float64 vector of layout ``lay`` with every field given by name (none missing)."""
     missing = [f for f in lay._fields if f not in values]
     extra = [f for f in values if f not in lay._fields]
@@ -45,7 +46,7 @@ def new_vector(lay, **values: float) -> np.ndarray:
     return np.array([float(values[f]) for f in lay._fields], dtype=np.float64)
 
 
-def named(lay, vec) -> dict[str, float]:
+def named(lay: Any, vec: np.ndarray) -> dict[str, float]:
     """The vector ``vec`` of layout ``lay`` as ``{field: value}`` (tests, analysis)."""
     return {f: float(vec[i]) for i, f in enumerate(lay._fields)}
 
@@ -257,7 +258,7 @@ _NO_JIT = os.environ.get("IMDRIVE_NO_JIT", "") in ("1", "true", "yes")
 try:
     import numba
 except ImportError:  # numba is optional: the Python source is the same algorithm
-    numba = None
+    numba = None  # type: ignore[assignment]
     _NO_JIT = True
 
 

@@ -24,11 +24,15 @@ generator (reproducible), Q rounding to the quantum q (q = 0: none).
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import ParameterError, check_finite
 from .params import InverterParams
+
+if TYPE_CHECKING:
+    from .scenario import SensorSpec
 
 
 def _sgn(i: float, band: float) -> float:
@@ -117,8 +121,12 @@ class CurrentSensor:
     _BLOCK = 4096
 
     def __init__(
-        self, noise_std: float = 0.0, offset=(0.0, 0.0, 0.0), quantum: float = 0.0, seed: int = 1
-    ):
+        self,
+        noise_std: float = 0.0,
+        offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        quantum: float = 0.0,
+        seed: int = 1,
+    ) -> None:
         for name, v in (("sensor.noise_std", noise_std), ("sensor.quantum", quantum)):
             if not (v >= 0.0 and np.isfinite(v)):
                 raise ParameterError(f"{name} = {v!r}: must be a finite number >= 0")
@@ -133,7 +141,7 @@ class CurrentSensor:
         self.ideal = self.noise_std == 0.0 and self.quantum == 0.0 and not any(self.offset)
 
     @classmethod
-    def from_spec(cls, spec) -> CurrentSensor:
+    def from_spec(cls, spec: SensorSpec) -> CurrentSensor:
         """From a scenario's :class:`~imdrive_ros.core.scenario.SensorSpec`."""
         return cls(spec.noise_std, spec.offset, spec.quantum, spec.seed)
 

@@ -28,11 +28,12 @@ from dataclasses import dataclass
 from .dsfoc import DSFOC
 from .inverter import CurrentSensor, Inverter
 from .machine import InductionMachine
-from .observers import CurrentModelObserver, Estimate, make_estimator
+from .observers import CurrentModelObserver, Estimate, Estimator, make_estimator
 from .params import Params
 from .transforms import ab_to_abc, abc_to_ab
 
-ZERO3 = (0.0, 0.0, 0.0)
+Phase3 = tuple[float, float, float]  # a phase triple (a, b, c) as on the wire
+ZERO3: Phase3 = (0.0, 0.0, 0.0)
 
 
 @dataclass(slots=True)
@@ -78,21 +79,21 @@ class InverterBlock:
     def trip_message(self) -> str:
         return self.inverter.trip_message
 
-    def step(self, v_ref_abc, i_meas_abc) -> tuple[float, float, float]:
+    def step(self, v_ref_abc: Phase3, i_meas_abc: Phase3) -> Phase3:
         return self.inverter.step(v_ref_abc, i_meas_abc)
 
 
 class EstimatorBlock:
     """Any estimator of the core behind the wire format."""
 
-    def __init__(self, params: Params, estimator=None):
+    def __init__(self, params: Params, estimator: Estimator | None = None):
         self.estimator = estimator or make_estimator(params)
         self.needs_speed = self.estimator.needs_speed
 
-    def correct(self, i_meas_abc, w_m_meas: float = float("nan")) -> Estimate:
+    def correct(self, i_meas_abc: Phase3, w_m_meas: float = float("nan")) -> Estimate:
         return self.estimator.correct(abc_to_ab(*i_meas_abc), w_m_meas)
 
-    def predict(self, v_abc) -> None:
+    def predict(self, v_abc: Phase3) -> None:
         self.estimator.predict(abc_to_ab(*v_abc))
 
     def set_params(self, params: Params) -> None:
@@ -123,8 +124,8 @@ class ControllerBlock:
         )
 
     def step(
-        self, i_meas_abc, w_m_ref: float, w_m_fb: float, psi_r_hat_ab: complex
-    ) -> tuple[float, float, float]:
+        self, i_meas_abc: Phase3, w_m_ref: float, w_m_fb: float, psi_r_hat_ab: complex
+    ) -> Phase3:
         i_ab = abc_to_ab(*i_meas_abc)
         if self.internal is not None:
             psi_r_hat_ab = self.internal.correct(i_ab, w_m_fb).psi_r_ab

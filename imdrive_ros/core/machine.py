@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import Any
 
 from ._kernels import rk4_machine
 from .errors import ParameterError, check_finite
@@ -71,7 +72,8 @@ class InductionMachine:
         """
         if name not in ("R_s", "R_r", "L_s", "L_r", "L_m", "J", "B"):
             raise ParameterError(f"plant parameter {name!r}: not a changeable machine parameter")
-        self._set(replace(self.par, **{name: float(value)}))
+        change: dict[str, Any] = {name: float(value)}
+        self._set(replace(self.par, **change))
 
     # ------------------------------------------------------------------ outputs
     @property
@@ -104,7 +106,7 @@ class InductionMachine:
         dw = (T_e - T_L - self._B * w_m) * self._invJ
         return di, dpsi, dw
 
-    def step(self, v_s_ab: complex, T_L: float, T_s: float, kernel=rk4_machine) -> None:
+    def step(self, v_s_ab: complex, T_L: float, T_s: float, kernel: Any = rk4_machine) -> None:
         """Advance the state by T_s with v_s_ab and T_L held (RK4, ``substeps`` times).
 
         ``kernel`` is the compiled :func:`._kernels.rk4_machine` when numba is available

@@ -407,7 +407,8 @@ class Params:
         missing = sorted(set(SPECS) - set(flat))
         if missing:
             raise ParameterError(f"missing parameters: {', '.join(missing)}")
-        return cls(**{g: _GROUPS[g](**kw) for g, kw in groups.items()})
+        made: dict[str, Any] = {g: _GROUPS[g](**kw) for g, kw in groups.items()}
+        return cls(**made)
 
     def flat(self) -> dict[str, Any]:
         """``{flat name: value}`` in the order of the params files."""
@@ -433,7 +434,9 @@ _GROUPS: dict[str, type[_Group]] = {f.name: get_type_hints(Params)[f.name] for f
 
 
 def _declarations() -> tuple[dict[str, tuple[str, str]], dict[str, Spec]]:
-    first, last, specs = [], [], {}
+    first: list[tuple[str, tuple[str, str]]] = []
+    last: list[tuple[str, tuple[str, str]]] = []
+    specs: dict[str, Spec] = {}
     for g, cls in _GROUPS.items():
         hints = get_type_hints(cls)
         for f in fields(cls):

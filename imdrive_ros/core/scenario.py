@@ -27,14 +27,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
 
+from .config import PathLike, read_text, scenario_path
 from .config import default_config_dir as default_config_dir  # re-exported for callers
 from .config import list_scenarios as list_scenarios  # re-exported for callers
-from .config import read_text, scenario_path
 from .errors import ParameterError
+
+if TYPE_CHECKING:
+    from .params import MotorParams
 
 PLANT_PARAMS = ("R_s", "R_r", "L_s", "L_r", "L_m", "J", "B")
 SPEED_UNITS = ("rpm", "rad/s", "pu")
@@ -133,7 +137,7 @@ class Scenario:
         """Sample stamps t_k = k*round(T_s*1e9) ns (int64)."""
         return np.arange(self.n_samples(T_s), dtype=np.int64) * np.int64(_dt_ns(T_s))
 
-    def _samples(self, bps, T_s: float) -> np.ndarray:
+    def _samples(self, bps: tuple[tuple[float, float], ...], T_s: float) -> np.ndarray:
         bp_ns = np.array([_ns(t) for t, _ in bps], dtype=np.int64)
         bp_v = np.array([v for _, v in bps], dtype=np.float64)
         return _eval_pwl(bp_ns, bp_v, self.sample_times_ns(T_s))
@@ -146,7 +150,7 @@ class Scenario:
         """Load torque T_L (N*m) at every t_k; it holds over [t_k, t_{k+1})."""
         return self._samples(self.load_torque, T_s)
 
-    def plant_changes(self, T_s: float, nominal) -> dict[int, list[tuple[str, float]]]:
+    def plant_changes(self, T_s: float, nominal: MotorParams) -> dict[int, list[tuple[str, float]]]:
         """{sample k: [(param, plant value from t_k on), ...]} for the plant events.
 
         ``nominal`` is the motor's nominal MotorParams. The offline simulator and the plant
@@ -185,7 +189,7 @@ class Scenario:
 # ---------------------------------------------------------------- parsing and validation
 
 
-def _num(field: str, v) -> float:
+def _num(field: str, v: Any) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         hint = ""
         if isinstance(v, str):
@@ -200,7 +204,7 @@ def _num(field: str, v) -> float:
     return float(v)
 
 
-def _mapping(field: str, v, known: tuple[str, ...]) -> dict:
+def _mapping(field: str, v: Any, known: tuple[str, ...]) -> dict[str, Any]:
     if not isinstance(v, dict):
         raise ParameterError(f"{field} = {v!r}: must be a mapping with keys {', '.join(known)}")
     bad = [k for k in v if k not in known]
@@ -211,17 +215,17 @@ def _mapping(field: str, v, known: tuple[str, ...]) -> dict:
     return v
 
 
-def _list(field: str, v) -> list:
+def _list(field: str, v: Any) -> list[Any]:
     if not isinstance(v, list):
         raise ParameterError(f"{field} = {v!r}: must be a list")
     return v
 
 
-def _breakpoints(field: str, raw, scale: float) -> tuple[tuple[float, float], ...]:
+def _breakpoints(field: str, raw: Any, scale: float) -> tuple[tuple[float, float], ...]:
     raw = _list(field, raw)
     if not raw:
         raise ParameterError(f"{field} = []: needs at least one breakpoint [0.0, value]")
-    out = []
+    out: list[tuple[float, float]] = []
     for i, bp in enumerate(raw):
         f = f"{field}[{i}]"
         if not (isinstance(bp, list) and len(bp) == 2):
@@ -373,7 +377,13 @@ def parse_scenario(
 # ---------------------------------------------------------------- files
 
 
-def load_scenario(name_or_path, *, n_rated_rpm: float, T_rated: float, config_dir=None) -> Scenario:
+def load_scenario(
+    name_or_path: PathLike,
+    *,
+    n_rated_rpm: float,
+    T_rated: float,
+    config_dir: PathLike | None = None,
+) -> Scenario:
     """Load a scenario by id ("S1", "s5a": case-insensitive) or by file path (the file is
     found and read by :mod:`.config`)."""
     p = scenario_path(name_or_path, config_dir)

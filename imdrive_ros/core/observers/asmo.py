@@ -359,7 +359,7 @@ class ASMO(ObserverBase, name="asmo"):
 
     # state views for tests and analysis
     @property
-    def state(self) -> dict[str, float]:
+    def state(self) -> dict[str, float | complex]:
         st = self._st
         return {
             "i_hat": complex(st[AS.i_re], st[AS.i_im]),
