@@ -1,4 +1,4 @@
-# imdrive_ros defaults: the seed motor of the design note (§5.1) and every drive setting.
+# imdrive_ros defaults: the seed motor of docs/design.md §5.1 and every drive setting.
 # A ROS 2 parameter file: `--ros-args --params-file config/seed_motor.yaml` for the nodes,
 # `imdrive simulate --params FILE` overlays another file on top of this one.
 # Floats are written with a dot (YAML 1.1 reads 1e-4 as a string).
@@ -24,7 +24,7 @@
       V_on: 0.0             # V, device on-state drop
       i_band: 0.1           # A, dead-time sign is linear within +-i_band of zero current
       trip_ratio: 1.3       # over-current trip at trip_ratio * controller.I_max
-    controller:             # DSFOC (design note §2); gains follow from these bandwidths
+    controller:             # DSFOC (docs/design.md §2); gains follow from these bandwidths
       psi_s_nom: 0.55       # Wb peak, stator-flux reference
       I_max: 11.2           # A peak, current-reference limit (1.5 p.u.)
       alpha_s: 25.0         # rad/s, speed loop (2-DOF PI: k_t = a_s J, k_p = (a_s + a_i) J, k_i = a_s a_i J)
@@ -43,10 +43,10 @@
       psi_ripple: 0.0       # flux-reference ripple (fraction) for R_r identification, 0 = off
       psi_ripple_hz: 2.0    # Hz
       flux_source: estimator   # estimator | internal (own current model on the speed feedback)
-    estimator:              # design note §3; defaults of §3.7
+    estimator:              # docs/design.md §3; defaults of §3.7 (§6: what measurements changed)
       type: asmo            # asmo | current_model (sensored: flux from the measured speed) | mras | luenberger | ekf | smo (baselines, §4)
       voltage_source: command   # command | applied
-      psi_gate: 0.5         # adaptation gate at 0.5 psi_r_nom (relative, design note §3.6)
+      psi_gate: 0.5         # adaptation gate at 0.5 psi_r_nom (relative, docs/design.md §3.6)
       gate_hysteresis: 0.1
       gate_hold: 0.2        # s
       K1: 10000.0           # A/s, current-SMO switching gain
@@ -72,7 +72,7 @@
       w_tau_hi: 62.83185307179586    # rad/s = 2 pi 10 Hz: f = 1 above
       eta_w_min: 0.0        # R_r identification window |w_e_hat| >= eta_w_min (rad/s); 0 = always
       eta_T_min: 0.0        # ... and |T_e_hat| >= eta_T_min T_rated; 0 = always
-      # baselines of design note §4 (estimator.type mras | luenberger | ekf | smo; `imdrive compare`)
+      # baselines of docs/design.md §4 (estimator.type mras | luenberger | ekf | smo; `imdrive compare`)
       mras_w_c: 12.566370614359172  # rad/s = 2 pi 2 Hz, MRAS low-pass integrator / high-pass corner
       mras_alpha_w: 150.0   # 1/s, MRAS speed-loop bandwidth K_p (K_i = eta K_p)
       luen_k: 1.5           # Luenberger poles at k x motor poles (Kubota gains)

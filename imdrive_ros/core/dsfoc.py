@@ -1,4 +1,4 @@
-"""Direct stator-flux-oriented controller (DSFOC), design note §2.
+"""Direct stator-flux-oriented controller (DSFOC), docs/design.md §2.
 
 Per sample, in this order:
 

@@ -1,4 +1,4 @@
-"""Induction machine in the stationary alpha-beta frame (design note §1, eq. 1-5).
+"""Induction machine in the stationary alpha-beta frame (docs/design.md §1, eq. 1-5).
 
 States: stator current ``i_s_ab``, rotor flux ``psi_r_ab`` (T-model), mechanical speed
 ``w_m`` and rotor angle ``theta_m``:

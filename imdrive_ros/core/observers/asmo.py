@@ -1,4 +1,4 @@
-"""Adaptive sliding-mode observer (ASMO), design note §3.
+"""Adaptive sliding-mode observer (ASMO), docs/design.md §3.
 
 Current SMO with boundary-layer switching (8)-(9), rotor-flux SMO with its own gain K2
 (10), the projection speed law with cross channel and mechanical feed-forward (§3.4),
@@ -26,8 +26,8 @@ predict (Heun/RK2 over [t_k, t_{k+1}) with the voltage stamped t_k, z held):
     (K2·s = (g - 1)·K1·s/c = (g - 1)·z/c; the observer current i_hat stands for i_s inside
     the period, so the flux sees the current's variation within it, not a held sample.)
 
-Options measured against the design note (the evidence is in docs/asmo_gain_choice.md
-and docs/asmo_adaptation.md; defaults in config/seed_motor.yaml):
+Options measured against the original design (docs/design.md §6; the evidence is in
+docs/asmo_gain_choice.md and docs/asmo_adaptation.md; defaults in config/seed_motor.yaml):
 
 * ``flux_gain``: ``scheduled`` = (13); ``unity`` = g = 1; ``hybrid`` (default) =
   g = 1 + w_g·(g13 - 1), w_g = 1 - u_P·u_w, with u_P a smooth sign of the air-gap power

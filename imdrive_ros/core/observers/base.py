@@ -1,6 +1,6 @@
 """The estimator interface shared by every observer of the project.
 
-Each sample k an estimator is called in the order of design note §3.6:
+Each sample k an estimator is called in the order of docs/design.md §3.6:
 
 1. ``correct(i_s_ab, w_m_meas)``: take the measurement of sample k (the measured stator
    current; the measured speed, ``nan`` when the drive has no sensor, used only by

@@ -1,4 +1,4 @@
-"""Current-model rotor-flux observer on the measured speed (sensored; design note eq. 2).
+"""Current-model rotor-flux observer on the measured speed (sensored; docs/design.md eq. 2).
 
     dpsi_r_hat/dt = eta·(L_m·i_s - psi_r_hat) + j·w_r·psi_r_hat,    w_r = n_p·w_m (measured)
 

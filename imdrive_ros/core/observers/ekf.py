@@ -1,4 +1,4 @@
-"""Extended Kalman filter for speed and rotor flux, design note §4.3: a baseline.
+"""Extended Kalman filter for speed and rotor flux, docs/design.md §4.3: a baseline.
 
 State x = [i_sa, i_sb, psi_ra, psi_rb, w_r], input v_s (held over the period), measurement
 y = i_s (H = [I_2 0]). Process model: eq. (1)-(2) with the speed a random walk,
@@ -15,7 +15,7 @@ Jacobian A = df/dx (a_1 = R_s/sigma L_s + c·L_m·eta):
      [0, eta L_m, w,      -eta,  psi_a],
      [0,    0,    0,      0,     0]]                                                   (E2)
 
-(the w_r column is [c·(-j)psi_r; j·psi_r], as in the note). Per sample, in the order of
+(the w_r column is [c·(-j)psi_r; j·psi_r], as in the original design). Per sample, in the order of
 the estimator interface:
 
 correct (measurement i_k):  S = P_ii + R·I,  K = P·H'·S⁻¹,  x += K·(i_k - i_hat),
@@ -29,14 +29,14 @@ Adaptation gate (§3.6, as every observer here): while it is closed the speed is
 treated as known (its gain row, covariance row/column and process noise are zero); when it
 opens P_ww starts at P0_W = 100 (rad/s)².
 
-Tuning (how the defaults were chosen). R = 0.05² A² is the design note's measurement
+Tuning (how the defaults were chosen). R = 0.05² A² is the design's measurement
 variance (a 0.05 A rms sensor; a noise-free simulation still has model error, which the
 process noise covers). Rule shared by every baseline: on the sensored closed-loop runs of
 tests/test_baselines.py (1440 and 300 rpm with rated load, 150 rpm with rated
 regenerating load) and the same runs with sigma = 0.05 A current noise per phase, sweep
 and keep the set with the smallest transient error whose loaded RMS error with noise
 stays near 1 rpm or below. Q per sample, swept over q_w = 0.01/0.03/0.1/1,
-q_i = 1e-5/1e-4/3e-4/1e-3, q_psi = 1e-9/1e-8/1e-7 (the note's starting point is
+q_i = 1e-5/1e-4/3e-4/1e-3, q_psi = 1e-9/1e-8/1e-7 (the original design's starting point is
 q_i = 1e-3, q_psi = 1e-7, q_w = 1...10). q_w sets the speed bandwidth against noise: with
 q_i = 1e-4, q_psi = 1e-9 the 1440 rpm transient max was 13/9/6/3 rpm and the noisy loaded
 RMS 0.6/1.0/1.6/4.2 rpm for q_w = 0.01/0.03/0.1/1. A larger q_psi gave a larger loaded bias

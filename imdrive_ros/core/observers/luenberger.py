@@ -1,4 +1,4 @@
-"""Speed-adaptive full-order (Luenberger) observer (Kubota), design note §4.2: a baseline.
+"""Speed-adaptive full-order (Luenberger) observer (Kubota), docs/design.md §4.2: a baseline.
 
 Observer (eq. (1)-(2) with hatted quantities plus a linear correction on e_i = i_s - i_hat):
 
@@ -59,7 +59,7 @@ Tuning (how the defaults were chosen). Rule shared by every baseline: on the sen
 closed-loop runs of tests/test_baselines.py (1440 and 300 rpm with rated load, 150 rpm
 with rated regenerating load) and the same runs with sigma = 0.05 A current noise per phase,
 sweep the gains and keep the set with the smallest transient error whose loaded RMS error
-with noise stays near 1 rpm or below. k = 1.5 (the note's 1.2-2; k < 1.87 for the sign
+with noise stays near 1 rpm or below. k = 1.5 (the original design's 1.2-2; k < 1.87 for the sign
 condition at speed). K_p passes the current noise straight to w_r_hat (loaded RMS with
 noise 0.5/0.6/1.0/2.1/4.1 rpm for K_p = 0.5/1/2/5/10 at K_i = 2000), so it is small;
 K_i sets the bandwidth (at K_p = 0.5: transient max at 1440 rpm 16/12/8/5 rpm and noisy

@@ -1,4 +1,4 @@
-"""Rotor-flux MRAS (Schauder), design note §4.1: a baseline beside the ASMO.
+"""Rotor-flux MRAS (Schauder), docs/design.md §4.1: a baseline beside the ASMO.
 
 Reference model (voltage model, stator equation (5) solved for the rotor flux), with the
 pure integrator replaced by the low-pass integrator LPI = 1/(s + w_c):
@@ -13,7 +13,7 @@ and the same high-pass s/(s + w_c) on it, written as the LPI of its derivative:
 psi_h = LPI{dpsi_r^i/dt}. Speed law (Schauder's error, normalised to sin(delta)):
 
     eps   = Im{conj(psi_h)·psi_r^v}/max(|psi_h|·|psi_r^v|, psi_min²)  (= sin of the angle
-            delta by which psi^v leads psi_h; the note's /|psi_r^v|² is the same at delta -> 0)
+            delta by which psi^v leads psi_h; the original /|psi_r^v|² is the same at delta -> 0)
     w_r_hat = K_p·eps + K_i·∫eps dt,     K_i = eta·K_p,   K_p = alpha_w                (S)
 
 The angle error obeys delta ~ Dw/(s + eta), so K_p(1 + eta/s)/(s + eta) = K_p/s: a
@@ -53,7 +53,7 @@ f_c = 1/2/3 Hz x K_p = 60/100/150/200/300 s⁻¹. f_c hardly mattered (it only c
 long the start-up transient of the filters lasts: noload max 41/27/29 rpm at 1440 rpm,
 K_p = 100); the loaded error fell as 1/K_p (-1.7/-0.9/-0.55 rpm mean at 1440 rpm for
 K_p = 60/100/150, a lag behind the slowly recovering speed) while the noisy RMS rose
-(1.1/1.3/1.8 rpm at 150/200/300). Chosen: f_c = 2 Hz, K_p = 150 s⁻¹ (top of the note's
+(1.1/1.3/1.8 rpm at 150/200/300). Chosen: f_c = 2 Hz, K_p = 150 s⁻¹ (top of the original design's
 60-150 s⁻¹).
 
 Expected weaknesses (not fixed, they are the method): the LPI degrades below ~2-3·f_c, the

@@ -1,4 +1,4 @@
-"""Textbook adaptive sliding-mode observer, design note §3.3: a baseline for the ASMO.
+"""Textbook adaptive sliding-mode observer, docs/design.md §3.3: a baseline for the ASMO.
 
 The same current SMO as the ASMO (eq. (8)-(9), the same K1, Phi and the same z_f filter),
 but the flux SMO (10) with a *fixed real* gain g and the *cross-product* speed law:
@@ -11,7 +11,7 @@ but the flux SMO (10) with a *fixed real* gain g and the *cross-product* speed l
     w_r_hat = (K_p + K_i/s)·eps                                                        (T)
 
 z_f is z through the first-order low-pass tau_z (the equivalent control), as in the ASMO.
-Normalising by |psi_hat|² only fixes the scale of K_p, K_i (the law is the note's
+Normalising by |psi_hat|² only fixes the scale of K_p, K_i (the law is the original design's
 w = (K_p + K_i/s)(z_a psi_b - z_b psi_a) times 1/|psi_hat|²).
 
 What the ASMO changes, and why this is the baseline: in sliding, with a speed error Dw,
