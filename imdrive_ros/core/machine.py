@@ -53,11 +53,10 @@ class InductionMachine:
     # ------------------------------------------------------------------ parameters
     def _set(self, m: MotorParams) -> None:
         self.par = m
-        sLs = m.sigma_L_s
-        self._b = 1.0 / sLs
-        self._c = m.L_m / (sLs * m.L_r)
-        self._eta = m.R_r / m.L_r
-        self._a1 = m.R_s / sLs + self._c * m.L_m * self._eta
+        self._b = m.b
+        self._c = m.c
+        self._eta = m.eta
+        self._a1 = m.a1
         self._etaLm = self._eta * m.L_m
         self._kT = m.k_T
         self._np = m.n_p

@@ -148,6 +148,26 @@ class MotorParams(_Group):
         return self.R_r / self.L_r
 
     @property
+    def b(self) -> float:
+        """b = 1/(sigma L_s), eq. (1)."""
+        return 1.0 / self.sigma_L_s
+
+    @property
+    def c(self) -> float:
+        """c = L_m/(sigma L_s L_r), eq. (1)."""
+        return self.L_m / (self.sigma_L_s * self.L_r)
+
+    @property
+    def a_s(self) -> float:
+        """R_s/(sigma L_s), the stator part of a1."""
+        return self.R_s / self.sigma_L_s
+
+    @property
+    def a1(self) -> float:
+        """a1 = R_s/(sigma L_s) + c·L_m·eta, eq. (1)."""
+        return self.a_s + self.c * self.L_m * self.eta
+
+    @property
     def k_T(self) -> float:
         """(3/2)·n_p·L_m/L_r, eq. (3)."""
         return 1.5 * self.n_p * self.L_m / self.L_r
@@ -426,6 +446,11 @@ class Params:
     def psi_r_nom(self) -> float:
         """No-load rotor flux for the stator-flux reference: psi_r = (L_m/L_r)·psi_s."""
         return self.motor.L_m / self.motor.L_s * self.controller.psi_s_nom
+
+    @property
+    def psi_min2(self) -> float:
+        """(psi_min·psi_r_nom)²: the squared flux floor of the observers' speed laws."""
+        return (self.asmo.psi_min * self.psi_r_nom) ** 2
 
 
 # The tables derived from the declarations: the group classes by attribute of Params, each

@@ -252,7 +252,7 @@ def asmo_constants(params: Params) -> np.ndarray:
     T_s = params.drive.T_s
     psi_r_nom = params.psi_r_nom
     sLs = m.sigma_L_s
-    cc = m.L_m / (sLs * m.L_r)
+    cc = m.c
     eta_nom = m.eta
     lambda0 = e.lambda0_ratio * eta_nom
     K_pw = e.alpha_w / cc
@@ -263,7 +263,7 @@ def asmo_constants(params: Params) -> np.ndarray:
         zf_a=1.0 - math.exp(-T_s / e.tau_z),
         L_m=m.L_m,
         k_T=m.k_T,
-        psi_min2=(e.psi_min * psi_r_nom) ** 2,
+        psi_min2=params.psi_min2,
         w_n2=e.w_n**2,
         K_pw=K_pw,
         K_iw=lambda0 * K_pw,
@@ -283,7 +283,7 @@ def asmo_constants(params: Params) -> np.ndarray:
         lambda0=lambda0,
         flux_gain=FLUX_GAINS[e.flux_gain],
         cc=cc,
-        b=1.0 / sLs,
+        b=m.b,
         k_tau_hi=e.k_tau_hi,
         k_taup=e.k_taup,
         w_tau_lo=e.w_tau_lo,
@@ -331,7 +331,7 @@ class ASMO(ObserverBase, name="asmo"):
             w_r=z,
             K2_re=z,
             K2_im=z,
-            a_s=m.R_s / m.sigma_L_s,
+            a_s=m.a_s,
         )
         self._fault_samples = int(round(self.FAULT_AFTER / T_s))
         self._k = 0

@@ -205,14 +205,13 @@ class EKF(ObserverBase, name="ekf"):
         m = params.motor
         T_s = params.drive.T_s
         super().__init__(params)
-        sLs = m.sigma_L_s
         self._c = new_vector(
             EC,
-            a_s=m.R_s / sLs,
+            a_s=m.a_s,
             eta=m.eta,
             L_m=m.L_m,
-            cc=m.L_m / (sLs * m.L_r),
-            b=1.0 / sLs,
+            cc=m.c,
+            b=m.b,
             T_s=T_s,
             R=params.ekf.R,
             q_i=params.ekf.q_i,

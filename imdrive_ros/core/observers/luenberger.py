@@ -169,23 +169,21 @@ class Luenberger(ObserverBase, name="luenberger"):
         m = params.motor
         T_s = params.drive.T_s
         super().__init__(params)
-        sLs = m.sigma_L_s
-        cc = m.L_m / (sLs * m.L_r)
         lu = params.luenberger
         self._c = new_vector(
             LC,
-            a_s=m.R_s / sLs,
-            a1=m.R_s / sLs + cc * m.L_m * m.eta,
+            a_s=m.a_s,
+            a1=m.a1,
             eta=m.eta,
             L_m=m.L_m,
-            cc=cc,
-            b=1.0 / sLs,
+            cc=m.c,
+            b=m.b,
             T_s=T_s,
             k=lu.k,
             w_lambda=lu.w_lambda,
             K_p=lu.K_p,
             K_i=lu.K_i,
-            psi_min2=(params.asmo.psi_min * params.psi_r_nom) ** 2,
+            psi_min2=params.psi_min2,
         )
         z = 0.0
         self._st = new_vector(

@@ -170,7 +170,7 @@ class MRAS(ObserverBase, name="mras"):
             eta_L_m=m.eta * m.L_m,
             K_p=alpha_w,
             K_i=m.eta * alpha_w,
-            psi_min2=(params.asmo.psi_min * params.psi_r_nom) ** 2,
+            psi_min2=params.psi_min2,
         )
         z = 0.0
         self._st = new_vector(

@@ -134,24 +134,22 @@ class TextbookSMO(ObserverBase, name="smo"):
         m = params.motor
         T_s = params.drive.T_s
         super().__init__(params)
-        sLs = m.sigma_L_s
-        cc = m.L_m / (sLs * m.L_r)
-        a = params.asmo  # the same current SMO as the ASMO (K1, Phi, z_f) and flux floor
+        a = params.asmo  # the same current SMO as the ASMO (K1, Phi, z_f)
         self._c = new_vector(
             TC,
             K1=a.K1,
             Phi=a.Phi,
             zf_a=1.0 - math.exp(-T_s / a.tau_z),
-            a_s=m.R_s / sLs,
+            a_s=m.a_s,
             eta=m.eta,
             L_m=m.L_m,
-            cc=cc,
-            b=1.0 / sLs,
+            cc=m.c,
+            b=m.b,
             T_s=T_s,
-            K2=(params.smo.g - 1.0) / cc,
+            K2=(params.smo.g - 1.0) / m.c,
             K_p=params.smo.K_p,
             K_i=params.smo.K_i,
-            psi_min2=(a.psi_min * params.psi_r_nom) ** 2,
+            psi_min2=params.psi_min2,
         )
         z = 0.0
         self._st = new_vector(
