@@ -129,14 +129,12 @@ def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
     psi_ref = c[DC.psi_s_nom] * min(1.0, k / c[DC.ramp_samples])
     if c[DC.field_weakening] != 0.0 and w_e != 0.0:
         psi_ref = min(psi_ref, c[DC.k_u] * c[DC.V_max] / abs(w_e))
-    if (
-        c[DC.psi_ripple] != 0.0 and k >= c[DC.magnetise_samples]
-    ):  # flux excitation for R_r identification
-        psi_ref *= 1.0 + c[DC.psi_ripple] * math.sin(
-            c[DC.w_ripple] * (k - c[DC.magnetise_samples]) * c[DC.T_s]
-        )
+    # 7. flux excitation for R_r identification
+    k_mag = c[DC.magnetise_samples]
+    if c[DC.psi_ripple] != 0.0 and k >= k_mag:
+        psi_ref *= 1.0 + c[DC.psi_ripple] * math.sin(c[DC.w_ripple] * (k - k_mag) * c[DC.T_s])
     # 2. speed loop (2-DOF PI)
-    magnetising = k < c[DC.magnetise_samples]
+    magnetising = k < k_mag
     freeze = False
     if use_T_in:
         T_ref = T_in
