@@ -1,4 +1,4 @@
-"""Induction machine in the stationary alpha-beta frame (design note §1, eq. 1-5).
+"""Induction machine in the stationary alpha-beta frame (docs/design.md §1, eq. 1-5).
 
 States: stator current ``i_s_ab``, rotor flux ``psi_r_ab`` (T-model), mechanical speed
 ``w_m`` and rotor angle ``theta_m``:
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import Any
 
 from ._kernels import rk4_machine
 from .errors import ParameterError, check_finite
@@ -52,11 +53,10 @@ class InductionMachine:
     # ------------------------------------------------------------------ parameters
     def _set(self, m: MotorParams) -> None:
         self.par = m
-        sLs = m.sigma_L_s
-        self._b = 1.0 / sLs
-        self._c = m.L_m / (sLs * m.L_r)
-        self._eta = m.R_r / m.L_r
-        self._a1 = m.R_s / sLs + self._c * m.L_m * self._eta
+        self._b = m.b
+        self._c = m.c
+        self._eta = m.eta
+        self._a1 = m.a1
         self._etaLm = self._eta * m.L_m
         self._kT = m.k_T
         self._np = m.n_p
@@ -71,7 +71,8 @@ class InductionMachine:
         """
         if name not in ("R_s", "R_r", "L_s", "L_r", "L_m", "J", "B"):
             raise ParameterError(f"plant parameter {name!r}: not a changeable machine parameter")
-        self._set(replace(self.par, **{name: float(value)}))
+        change: dict[str, Any] = {name: float(value)}
+        self._set(replace(self.par, **change))
 
     # ------------------------------------------------------------------ outputs
     @property
@@ -104,7 +105,7 @@ class InductionMachine:
         dw = (T_e - T_L - self._B * w_m) * self._invJ
         return di, dpsi, dw
 
-    def step(self, v_s_ab: complex, T_L: float, T_s: float, kernel=rk4_machine) -> None:
+    def step(self, v_s_ab: complex, T_L: float, T_s: float, kernel: Any = rk4_machine) -> None:
         """Advance the state by T_s with v_s_ab and T_L held (RK4, ``substeps`` times).
 
         ``kernel`` is the compiled :func:`._kernels.rk4_machine` when numba is available

@@ -1,4 +1,4 @@
-"""Extended Kalman filter for speed and rotor flux, design note §4.3: a baseline.
+"""Extended Kalman filter for speed and rotor flux, docs/design.md §4.3: a baseline.
 
 State x = [i_sa, i_sb, psi_ra, psi_rb, w_r], input v_s (held over the period), measurement
 y = i_s (H = [I_2 0]). Process model: eq. (1)-(2) with the speed a random walk,
@@ -15,7 +15,7 @@ Jacobian A = df/dx (a_1 = R_s/sigma L_s + c·L_m·eta):
      [0, eta L_m, w,      -eta,  psi_a],
      [0,    0,    0,      0,     0]]                                                   (E2)
 
-(the w_r column is [c·(-j)psi_r; j·psi_r], as in the note). Per sample, in the order of
+(the w_r column is [c·(-j)psi_r; j·psi_r], as in the original design). Per sample, in the order of
 the estimator interface:
 
 correct (measurement i_k):  S = P_ii + R·I,  K = P·H'·S⁻¹,  x += K·(i_k - i_hat),
@@ -29,14 +29,14 @@ Adaptation gate (§3.6, as every observer here): while it is closed the speed is
 treated as known (its gain row, covariance row/column and process noise are zero); when it
 opens P_ww starts at P0_W = 100 (rad/s)².
 
-Tuning (how the defaults were chosen). R = 0.05² A² is the design note's measurement
+Tuning (how the defaults were chosen). R = 0.05² A² is the design's measurement
 variance (a 0.05 A rms sensor; a noise-free simulation still has model error, which the
 process noise covers). Rule shared by every baseline: on the sensored closed-loop runs of
 tests/test_baselines.py (1440 and 300 rpm with rated load, 150 rpm with rated
 regenerating load) and the same runs with sigma = 0.05 A current noise per phase, sweep
 and keep the set with the smallest transient error whose loaded RMS error with noise
 stays near 1 rpm or below. Q per sample, swept over q_w = 0.01/0.03/0.1/1,
-q_i = 1e-5/1e-4/3e-4/1e-3, q_psi = 1e-9/1e-8/1e-7 (the note's starting point is
+q_i = 1e-5/1e-4/3e-4/1e-3, q_psi = 1e-9/1e-8/1e-7 (the original design's starting point is
 q_i = 1e-3, q_psi = 1e-7, q_w = 1...10). q_w sets the speed bandwidth against noise: with
 q_i = 1e-4, q_psi = 1e-9 the 1440 rpm transient max was 13/9/6/3 rpm and the noisy loaded
 RMS 0.6/1.0/1.6/4.2 rpm for q_w = 0.01/0.03/0.1/1. A larger q_psi gave a larger loaded bias
@@ -51,25 +51,31 @@ import math
 import numpy as np
 
 from .. import _kernels
+from .._kernels import layout, new_vector
 from ..errors import check_finite
 from ..params import Params
-from .base import AdaptationGate, Estimate, ObserverBase
+from .base import Estimate, ObserverBase
 
-(EC_AS, EC_ETA, EC_LM, EC_C, EC_B, EC_TS, EC_R, EC_QI, EC_QP, EC_QW, EC_N) = range(11)
+# State x: current, rotor flux, w_r. The covariance P, the gain K and the Jacobian A are
+# matrices over x in this order (their indices are numbers in the loops below, as in (E2)).
+# Constants: motor data, T_s and the noise covariances R, Q = diag(q_i, q_i, q_psi, q_psi,
+# q_w).
+EX = layout("EkfState", "i_re i_im psi_re psi_im w_r")
+EC = layout("EkfConst", "a_s eta L_m cc b T_s R q_i q_psi q_w")
 P0_W = 100.0  # (rad/s)²: speed variance when the gate opens
 
 
 def ekf_f_py(x0, x1, x2, x3, w, c, v_re, v_im):
     """(1)-(2): derivatives of i_s and psi_r (real arithmetic)."""
-    a_s = c[EC_AS]
-    eta = c[EC_ETA]
-    Lm = c[EC_LM]
-    cc = c[EC_C]
+    a_s = c[EC.a_s]
+    eta = c[EC.eta]
+    Lm = c[EC.L_m]
+    cc = c[EC.cc]
     r_re = eta * (x2 - Lm * x0)
     r_im = eta * (x3 - Lm * x1)
     return (
-        -a_s * x0 + cc * (r_re + w * x3) + c[EC_B] * v_re,
-        -a_s * x1 + cc * (r_im - w * x2) + c[EC_B] * v_im,
+        -a_s * x0 + cc * (r_re + w * x3) + c[EC.b] * v_re,
+        -a_s * x1 + cc * (r_im - w * x2) + c[EC.b] * v_im,
         -r_re - w * x3,
         -r_im + w * x2,
     )
@@ -80,7 +86,7 @@ _f = _kernels.jit(ekf_f_py)
 
 def ekf_correct_py(x, P, c, i_re, i_im, gate_open):
     """(E3); mutates x and P."""
-    R = c[EC_R]
+    R = c[EC.R]
     s00 = P[0, 0] + R
     s01 = P[0, 1]
     s10 = P[1, 0]
@@ -90,8 +96,8 @@ def ekf_correct_py(x, P, c, i_re, i_im, gate_open):
     i01 = -s01 / det
     i10 = -s10 / det
     i11 = s00 / det
-    y0 = i_re - x[0]
-    y1 = i_im - x[1]
+    y0 = i_re - x[EX.i_re]
+    y1 = i_im - x[EX.i_im]
     K = np.empty((5, 2))
     n = 5 if gate_open else 4
     for r in range(5):
@@ -118,17 +124,21 @@ def ekf_correct_py(x, P, c, i_re, i_im, gate_open):
 
 def ekf_predict_py(x, P, c, v_re, v_im, gate_open):
     """(E4) with the Heun/RK2 state step; mutates x and P."""
-    h = c[EC_TS]
-    w = x[4]
-    a1, a2, a3, a4 = _f(x[0], x[1], x[2], x[3], w, c, v_re, v_im)
+    h = c[EC.T_s]
+    i_re = x[EX.i_re]
+    i_im = x[EX.i_im]
+    p_re = x[EX.psi_re]
+    p_im = x[EX.psi_im]
+    w = x[EX.w_r]
+    a1, a2, a3, a4 = _f(i_re, i_im, p_re, p_im, w, c, v_re, v_im)
     b1, b2, b3, b4 = _f(
-        x[0] + h * a1, x[1] + h * a2, x[2] + h * a3, x[3] + h * a4, w, c, v_re, v_im
+        i_re + h * a1, i_im + h * a2, p_re + h * a3, p_im + h * a4, w, c, v_re, v_im
     )
     # Jacobian (E2) at the corrected state, times h
-    eta = c[EC_ETA]
-    cc = c[EC_C]
-    a_1 = c[EC_AS] + cc * c[EC_LM] * eta
-    eLm = eta * c[EC_LM]
+    eta = c[EC.eta]
+    cc = c[EC.cc]
+    a_1 = c[EC.a_s] + cc * c[EC.L_m] * eta
+    eLm = eta * c[EC.L_m]
     A = np.zeros((5, 5))
     A[0, 0] = -a_1
     A[0, 2] = cc * eta
@@ -143,15 +153,15 @@ def ekf_predict_py(x, P, c, v_re, v_im, gate_open):
     A[3, 2] = w
     A[3, 3] = -eta
     if gate_open:
-        A[0, 4] = cc * x[3]
-        A[1, 4] = -cc * x[2]
-        A[2, 4] = -x[3]
-        A[3, 4] = x[2]
+        A[0, 4] = cc * p_im
+        A[1, 4] = -cc * p_re
+        A[2, 4] = -p_im
+        A[3, 4] = p_re
     hh = 0.5 * h
-    x[0] += hh * (a1 + b1)
-    x[1] += hh * (a2 + b2)
-    x[2] += hh * (a3 + b3)
-    x[3] += hh * (a4 + b4)
+    x[EX.i_re] = i_re + hh * (a1 + b1)
+    x[EX.i_im] = i_im + hh * (a2 + b2)
+    x[EX.psi_re] = p_re + hh * (a3 + b3)
+    x[EX.psi_im] = p_im + hh * (a4 + b4)
     # F = I + hA + (hA)²/2
     F = np.empty((5, 5))
     for r in range(5):
@@ -176,47 +186,42 @@ def ekf_predict_py(x, P, c, v_re, v_im, gate_open):
                 acc += FP[r, k] * F[s, k]
             P[r, s] = acc
             P[s, r] = acc
-    P[0, 0] += c[EC_QI]
-    P[1, 1] += c[EC_QI]
-    P[2, 2] += c[EC_QP]
-    P[3, 3] += c[EC_QP]
+    P[0, 0] += c[EC.q_i]
+    P[1, 1] += c[EC.q_i]
+    P[2, 2] += c[EC.q_psi]
+    P[3, 3] += c[EC.q_psi]
     if gate_open:
-        P[4, 4] += c[EC_QW]
+        P[4, 4] += c[EC.q_w]
 
 
 ekf_correct = _kernels.jit(ekf_correct_py)
 ekf_predict = _kernels.jit(ekf_predict_py)
 
 
-class EKF(ObserverBase):
+class EKF(ObserverBase, name="ekf"):
     """Speed/flux EKF behind the estimator interface (sensorless)."""
 
-    name = "ekf"
-
-    def __init__(self, params: Params, kernels=None):
-        m, e = params.motor, params.estimator
+    def __init__(self, params: Params):
+        m = params.motor
         T_s = params.drive.T_s
-        self._init_model(params)
-        sLs = m.sigma_L_s
-        c = np.zeros(EC_N)
-        c[EC_AS] = m.R_s / sLs
-        c[EC_ETA] = m.eta
-        c[EC_LM] = m.L_m
-        c[EC_C] = m.L_m / (sLs * m.L_r)
-        c[EC_B] = 1.0 / sLs
-        c[EC_TS] = T_s
-        c[EC_R] = e.ekf_R
-        c[EC_QI] = e.ekf_q_i
-        c[EC_QP] = e.ekf_q_psi
-        c[EC_QW] = e.ekf_q_w
-        self._c = c
-        self._x = np.zeros(5)
-        self._P = np.diag([1.0, 1.0, 1e-2, 1e-2, 0.0])
-        self.gate = AdaptationGate(
-            params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s
+        super().__init__(params)
+        self._c = new_vector(
+            EC,
+            a_s=m.a_s,
+            eta=m.eta,
+            L_m=m.L_m,
+            cc=m.c,
+            b=m.b,
+            T_s=T_s,
+            R=params.ekf.R,
+            q_i=params.ekf.q_i,
+            q_psi=params.ekf.q_psi,
+            q_w=params.ekf.q_w,
         )
+        self._x = new_vector(EX, i_re=0.0, i_im=0.0, psi_re=0.0, psi_im=0.0, w_r=0.0)
+        self._P = np.diag([1.0, 1.0, 1e-2, 1e-2, 0.0])
         self._gate = False
-        self._correct, self._predict = kernels or (ekf_correct, ekf_predict)
+        self._correct, self._predict = ekf_correct, ekf_predict
 
     @property
     def covariance(self) -> np.ndarray:
@@ -226,16 +231,17 @@ class EKF(ObserverBase):
         self._check_current(i_s_ab)
         i_re, i_im = i_s_ab.real, i_s_ab.imag
         x = self._x
-        gate = self.gate.update(math.sqrt(x[2] * x[2] + x[3] * x[3]))
+        p_re, p_im = x[EX.psi_re], x[EX.psi_im]
+        gate = self.gate.update(math.sqrt(p_re * p_re + p_im * p_im))
         if gate and not self._gate:
             self._P[4, 4] = P0_W
         self._gate = gate
         self._correct(x, self._P, self._c, i_re, i_im, gate)
-        ih_re, ih_im, p_re, p_im, w_r = x.tolist()
+        ih_re, ih_im, p_re, p_im, w_r = x.tolist()  # in the order of EX
         if not math.isfinite(w_r + p_re + p_im):
             check_finite("EKF state (diverged)", w_r, p_re, p_im)
         return self._estimate(
-            w_r,
+            w_r / self.n_p,
             self.k_T * (p_re * i_im - p_im * i_re),
             complex(p_re, p_im),
             complex(ih_re, ih_im),
