@@ -24,8 +24,10 @@ import time
 from pathlib import Path
 
 from imdrive_ros import topics as T
+from imdrive_ros.analysis.compare import OBSERVERS
+from imdrive_ros.analysis.inputs import load_inputs
+from imdrive_ros.analysis.run import run_observer
 from imdrive_ros.bag import read_bag
-from imdrive_ros.compare import OBSERVERS, load_inputs, run_observer
 from imdrive_ros.core._kernels import JIT
 
 GOALS = {"asmo": 100_000, "mras": 100_000, "luenberger": 100_000, "smo": 100_000, "ekf": 20_000}
@@ -81,13 +83,13 @@ def main(argv=None) -> int:
         print(f"  {'inputs (read + match)':<28} {n / t_inp:>12,.0f} samples/s  ({t_inp:.3f} s)")
         ok = True
         for name in OBSERVERS:
-            t_run, run = best(lambda: run_observer(name, inp), args.repeat)
-            sps = run["samples"] / run["compute_s"]
+            t_run, run = best(lambda name=name: run_observer(name, inp), args.repeat)
+            sps = run.samples / run.compute_s
             goal = GOALS[name]
             verdict = "ok" if sps >= goal else "BELOW GOAL"
             ok &= sps >= goal
             print(
-                f"  {name:<28} {sps:>12,.0f} samples/s  ({run['compute_s'] * 1e6 / run['samples']:.2f}"
+                f"  {name:<28} {sps:>12,.0f} samples/s  ({run.compute_s * 1e6 / run.samples:.2f}"
                 f" us/sample; goal >= {goal:,}: {verdict}; {sps * inp.params.drive.T_s:.1f}x real time)"
             )
         return 0 if ok else 1

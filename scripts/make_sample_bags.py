@@ -142,13 +142,16 @@ def main(argv=None) -> int:
             if r.returncode:
                 print(f"{name}: imdrive launch exited {r.returncode}", file=sys.stderr)
                 return 1
-        from imdrive_ros.compare import compare
+        from imdrive_ros.analysis.compare import compare
 
-        res = compare(
+        done = compare(
             [out / n for n in SCENARIOS],
             Path(tmp) / "cmp",
             log=lambda s: print(s, file=sys.stderr, flush=True),
         )
+        if done.failed:
+            return 1  # compare logged which bag and why
+        res = json.loads((Path(tmp) / "cmp" / "metrics.json").read_text())
     (out / "golden_metrics.json").write_text(
         json.dumps(golden(res), indent=1, sort_keys=True) + "\n"
     )

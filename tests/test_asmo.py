@@ -2,7 +2,7 @@
 gate, gain validation, kernel/source identity and the estimates besides speed.
 
 Exact parameters and no noise unless stated; e = w_m_hat - w_m in rpm. Run with ``-s`` to
-see the measured numbers. The experiments themselves live in :mod:`imdrive_ros.experiments`.
+see the measured numbers. The experiments themselves live in :mod:`imdrive_ros.analysis.experiments`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from imdrive_ros import experiments as X
+from imdrive_ros.analysis import experiments as X
 from imdrive_ros.core import _kernels
 from imdrive_ros.core.errors import ParameterError
 from imdrive_ros.core.observers.asmo import (

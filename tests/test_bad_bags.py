@@ -1,7 +1,7 @@
 """Bad input for ``imdrive compare`` (and ``imdrive replay``): each case a clear error or a
 documented, counted handling, and the input bag is never changed.
 
-Handling (compare.py docstring, ``clean_stamps``): not a bag / truncated / corrupted /
+Handling (``analysis/inputs.py`` docstring, ``clean_stamps``): not a bag / truncated / corrupted /
 no currents / no voltage / no or malformed imdrive.params / a rule broken / a sample time
 other than drive.T_s / a gap / conflicting duplicates: refused with the reason;
 out-of-order stamps: sorted and counted; exact duplicates: dropped and counted.
@@ -10,6 +10,7 @@ out-of-order stamps: sorted and counted; exact duplicates: dropped and counted.
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import os
 import shutil
@@ -19,9 +20,10 @@ import numpy as np
 import pytest
 
 from imdrive_ros import topics as T
+from imdrive_ros.analysis.inputs import CompareError, load_inputs
+from imdrive_ros.analysis.run import run_observer
 from imdrive_ros.bag import BagWriter
 from imdrive_ros.cli import main
-from imdrive_ros.compare import CompareError, load_inputs, run_observer
 from imdrive_ros.wire import cdr_vector3_stamped
 
 DT = 100_000
@@ -134,7 +136,7 @@ def test_good_bag_runs_without_notes(good, unchanged):
     unchanged(good)
     inp = load_inputs(good)
     assert inp.n == N and inp.notes[-1].startswith("no /motor/joint_state")
-    assert run_observer("asmo", inp)["error"] is None
+    assert run_observer("asmo", inp).error is None
 
 
 def test_truncated_mcap_is_refused(good, tmp_path, capsys, unchanged):
@@ -339,7 +341,7 @@ def test_small_jitter_is_accepted_and_counted(tmp_path, unchanged):
 
 # ------------------------------------------------------------------ imdrive replay
 def test_replay_refuses_what_compare_refuses(tmp_path, capsys, unchanged):
-    from imdrive_ros.replay import plan
+    from imdrive_ros.analysis.replay import plan
 
     cur, vol = _signals()
     keep = [k for k in range(N) if not 120 <= k < 125]
@@ -395,7 +397,7 @@ def test_replay_refuses_what_compare_refuses(tmp_path, capsys, unchanged):
 
 
 def test_replay_refuses_stamps_off_the_grid_that_compare_accepts(tmp_path, unchanged):
-    from imdrive_ros.replay import ReplayError, plan
+    from imdrive_ros.analysis.replay import ReplayError, plan
 
     b = unchanged(write_bag(tmp_path / "offgrid", stamps=[k * DT + 37_000 for k in range(N)]))
     assert load_inputs(b).n == N  # every step is T_s: compare runs it
@@ -404,7 +406,7 @@ def test_replay_refuses_stamps_off_the_grid_that_compare_accepts(tmp_path, uncha
 
 
 def test_replay_plays_sorted_deduplicated_samples_with_counted_held_voltages(tmp_path, unchanged):
-    from imdrive_ros.replay import plan
+    from imdrive_ros.analysis.replay import plan
     from imdrive_ros.wire import uncdr_vector3_stamped
 
     cur, vol = _signals()
@@ -443,3 +445,34 @@ def test_replay_plays_sorted_deduplicated_samples_with_counted_held_voltages(tmp
     assert q.synthesised == 3 and any("3 voltage(s) synthesised" in n for n in q.notes)
     assert uncdr_vector3_stamped(q.samples[31][2]) == (31 * DT, *vol[29])
     assert any("3 of 400 current stamps without a voltage" in n for n in q.notes)
+
+
+def test_one_bad_bag_among_good_ones_is_named_and_the_good_ones_are_written(
+    good, tmp_path, capsys, unchanged
+):
+    """Before the fix `imdrive compare A B C` stopped at the bad bag and wrote nothing."""
+    other = write_bag(tmp_path / "other")
+    bad = tmp_path / "trunc"
+    shutil.copytree(good, bad)
+    f = next(bad.glob("*.mcap"))
+    f.write_bytes(f.read_bytes()[:2000])
+    for b in (good, bad, other):
+        unchanged(b)
+    out = tmp_path / "cmp"
+    code = main(
+        ["compare", str(good), str(bad), str(other), "--observers", "asmo", "--out", str(out)]
+    )
+    cap = capsys.readouterr()
+    assert code == 2
+    assert "not compared" in cap.err and str(bad) in cap.err and "truncated or corrupted" in cap.err
+    data = json.loads((out / "metrics.json").read_text())
+    assert [b["name"] for b in data["bags"]] == ["good", "other"]
+    assert [f["path"] for f in data["failed"]] == [str(bad)]
+    assert "truncated or corrupted" in data["failed"][0]["reason"]
+    assert all(b["observers"]["asmo"]["samples"] == N for b in data["bags"])
+    md = (out / "metrics.md").read_text()
+    assert "## Not compared" in md and str(bad) in md
+    assert "| ASMO" in cap.out  # the table of the good ones is printed
+    # every bag bad: nothing written, exit 2
+    assert main(["compare", str(bad), "--out", str(tmp_path / "none")]) == 2
+    assert not (tmp_path / "none").exists()

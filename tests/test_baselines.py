@@ -16,7 +16,7 @@ import math
 import numpy as np
 import pytest
 
-from imdrive_ros.compare import clarke
+from imdrive_ros.analysis.inputs import clarke
 from imdrive_ros.core.observers import Estimator, make_estimator
 from imdrive_ros.core.params import load_params
 from imdrive_ros.core.scenario import parse_scenario

@@ -1,24 +1,24 @@
-"""`imdrive compare`: observers run offline over bags, metrics, tables and plots."""
+"""`imdrive compare`: observers run offline over bags, metrics, tables and plots; the
+shipped sample bags reproduce ``bags/golden_metrics.json``."""
 
 from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from imdrive_ros import topics as T
+from imdrive_ros.analysis import compare as cmp
+from imdrive_ros.analysis.compare import OBSERVERS, compare
+from imdrive_ros.analysis.inputs import load_inputs
+from imdrive_ros.analysis.run import run_observer
+from imdrive_ros.analysis.windows import detect_windows, parse_windows
 from imdrive_ros.bag import BagWriter, read_bag
 from imdrive_ros.cli import main
-from imdrive_ros.compare import (
-    OBSERVERS,
-    _detect_windows,
-    compare,
-    load_inputs,
-    parse_windows,
-    run_observer,
-)
+from imdrive_ros.core import metrics
 from imdrive_ros.core.params import load_params
 from imdrive_ros.core.scenario import parse_scenario
 from imdrive_ros.recording import write_sim_bag
@@ -86,14 +86,14 @@ def test_asmo_offline_equals_the_recorded_estimate_bit_for_bit(bag):
     assert inp.voltage_topic == T.VOLTAGE_COMMAND and inp.notes == []
     run = run_observer("asmo", inp)
     rec = read_bag(bag, topics=[T.EST_JOINT_STATE]).topics[T.EST_JOINT_STATE]
-    assert run["error"] is None and run["samples"] == inp.n == rec.count
-    assert np.array_equal(run["w_m"], rec.fields["velocity"])  # same bits, every sample
-    assert run["gate"].any() and not run["gate"][0]
+    assert run.error is None and run.samples == inp.n == rec.count
+    assert np.array_equal(run.w_m, rec.fields["velocity"])  # same bits, every sample
+    assert run.gate.any() and not run.gate[0]
     # a different voltage source would not reproduce it: the check can fail
     from dataclasses import replace
 
     inp2 = replace(inp, v_ab=np.roll(inp.v_ab, 1))
-    assert not np.array_equal(run_observer("asmo", inp2)["w_m"], rec.fields["velocity"])
+    assert not np.array_equal(run_observer("asmo", inp2).w_m, rec.fields["velocity"])
 
 
 def test_compare_writes_metrics_table_and_plot(bag, sim, tmp_path):
@@ -102,7 +102,7 @@ def test_compare_writes_metrics_table_and_plot(bag, sim, tmp_path):
     text = (out / "metrics.json").read_text()
     assert "NaN" not in text and "Infinity" not in text  # strict JSON
     data = json.loads(text)
-    assert data["observers"] == list(OBSERVERS) == res["observers"]
+    assert data["observers"] == list(OBSERVERS) == res.observers and data["failed"] == []
     b = data["bags"][0]
     assert b["ground_truth"] and b["true_flux"] and b["windows_source"] == "imdrive.scenario"
     assert b["windows"] == [["loaded_300rpm", 0.75, 0.9]]
@@ -113,9 +113,19 @@ def test_compare_writes_metrics_table_and_plot(bag, sim, tmp_path):
     assert a["speed"]["rmse_rpm"] == pytest.approx(float(np.sqrt(np.mean(err_rec**2))), rel=1e-12)
     assert a["speed"]["max_abs_rpm"] == pytest.approx(float(np.abs(err_rec).max()), rel=1e-12)
     m = (sim.t >= 0.75) & (sim.t <= 0.9)
-    assert a["windows"]["loaded_300rpm"]["mean_rpm"] == pytest.approx(
-        float(err_rec[m].mean()), rel=1e-9, abs=1e-12
-    )
+    w = a["windows"]["loaded_300rpm"]
+    assert w["mean_rpm"] == pytest.approx(float(err_rec[m].mean()), rel=1e-9, abs=1e-12)
+    assert w["rmse_rpm"] == pytest.approx(float(np.sqrt(np.mean(err_rec[m] ** 2))), rel=1e-9)
+    # §5.4 run metrics: max from 0.3 s, J = window RMS + 0.1 run max, no divergence here
+    run_max = float(np.abs(err_rec[sim.t >= 0.3]).max())
+    assert a["score"] == {
+        "settle_s": 0.3,
+        "run_max_abs_rpm": pytest.approx(run_max, rel=1e-12),
+        "diverged": False,
+        "diverged_at_s": None,
+        "steady_rms_rpm": pytest.approx(w["rmse_rpm"], rel=1e-12),
+        "J": pytest.approx(w["rmse_rpm"] + 0.1 * run_max, rel=1e-12),
+    }
     assert a["R_r"] == {"estimated": False, "final_ohm": pytest.approx(1.294)}
     for name, o in b["observers"].items():
         assert o["samples"] == sim.n and o["error"] is None, name
@@ -125,7 +135,8 @@ def test_compare_writes_metrics_table_and_plot(bag, sim, tmp_path):
         assert o["windows"]["loaded_300rpm"]["max_abs_rpm"] < 30.0, name  # all track here
         assert o["flux"]["rms_mag_err_pct"] < 5.0, name
     md = (out / "metrics.md").read_text()
-    assert md.count("| ok |") == len(OBSERVERS) and "loaded_300rpm mean / max" in md
+    assert md.count("| ok |") == len(OBSERVERS) and "loaded_300rpm mean / RMS / max" in md
+    assert f"{w['mean_rpm']:.2f} / {w['rmse_rpm']:.2f} / {w['max_abs_rpm']:.2f}" in md
     png = (out / b["plot"]).read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20000
 
@@ -146,8 +157,9 @@ def test_bag_without_ground_truth_still_runs(bare_bag, sim, tmp_path):
         assert o["speed"]["mean_estimate_rpm"] > 50.0  # it did estimate a speed
     assert "No ground truth" in (out / "metrics.md").read_text()
     assert (out / b["plot"]).is_file()
+    assert "score" not in b["observers"]["asmo"]  # nothing to score against
     # ideal inverter: applied == command, so the ASMO still reproduces the drive's estimate
-    assert res["bags"][0]["observers"]["asmo"]["speed"]["mean_estimate_rpm"] == pytest.approx(
+    assert res.bags[0].observers["asmo"].mean_estimate_rpm == pytest.approx(
         float(np.mean(sim["w_m_hat"])) * RPM, rel=1e-9
     )
 
@@ -181,14 +193,14 @@ def test_progress_and_rotor_resistance_metrics(bag, tmp_path):
     run = run_observer("mras", inp, lambda k, n: calls.append((k, n)))
     assert calls[-1] == (inp.n, inp.n) and len(calls) >= 2
     assert all(a[0] < b[0] for a, b in zip(calls, calls[1:]))
-    assert not run["estimates_R_r"]
+    assert not run.estimates_R_r
     # the ASMO with R_r adaptation on (via --params): R_r error against the plant's R_r
     f = tmp_path / "rr.yaml"
     f.write_text("/**:\n  ros__parameters:\n    estimator: {lambda_eta: 2000.0}\n")
     res = compare([bag], tmp_path / "out", observers=("asmo",), params_files=[f])
-    rr = res["bags"][0]["observers"]["asmo"]["R_r"]
-    assert rr["estimated"] and rr["true_final_ohm"] == pytest.approx(1.294)
-    assert rr["error_final_pct"] == pytest.approx((rr["final_ohm"] / 1.294 - 1.0) * 100.0)
+    rr = res.bags[0].observers["asmo"].R_r
+    assert rr.estimated and rr.true_final_ohm == pytest.approx(1.294)
+    assert rr.error_final_pct == pytest.approx((rr.final_ohm / 1.294 - 1.0) * 100.0)
     assert "R_r err %" in (tmp_path / "out" / "metrics.md").read_text()
 
 
@@ -200,9 +212,154 @@ def test_windows_option_and_detection():
     t = np.arange(0, 3.0, 1e-3)
     ref = np.where(t < 1.0, 0.0, 100.0)
     load = np.where(t < 2.0, 0.0, 5.0)
-    wins = _detect_windows(t, [ref, load])
+    wins = detect_windows(t, [ref, load])
     assert [(round(a, 3), round(b, 3)) for a, b in wins] == [
         (0.5, 0.999),
         (1.5, 1.999),
         (2.5, 2.999),
     ]
+
+
+def test_detected_windows_leave_out_samples_without_a_value():
+    """A reference that starts late (NaN before its first stamp) makes no window there."""
+    t = np.arange(0, 3.0, 1e-3)
+    ref = np.where(t < 1.0, np.nan, 100.0)
+    assert [(round(a, 3), round(b, 3)) for a, b in detect_windows(t, [ref])] == [(2.0, 2.999)]
+
+
+# ------------------------------------------------------------------ topics that start late
+def _copy_bag(src, dst, keep):
+    """``src`` rewritten to ``dst`` with the messages for which ``keep(topic, stamp)``."""
+    from mcap.reader import make_reader
+
+    from imdrive_ros.wire import uncdr_stamp
+
+    data = read_bag(src, topics=[])
+    with BagWriter(dst, data.params_text, data.scenario_text) as w:
+        for f in sorted(src.glob("*.mcap")):
+            with open(f, "rb") as fh:
+                for _, ch, msg in make_reader(fh).iter_messages(log_time_order=True):
+                    if keep(ch.topic, uncdr_stamp(msg.data)[0]):
+                        w.write(ch.topic, msg.log_time, bytes(msg.data))
+    return dst
+
+
+def test_truth_that_starts_late_is_not_scored_before_its_first_stamp(bag, sim, tmp_path):
+    """Before the fix the speed before the first /motor/joint_state was taken as 0 rpm, so
+    the ramp (0.3-0.5 s) was scored as an error of up to 300 rpm."""
+    t_late = 500_000_000  # ns: the machine turns at about 300 rpm by then
+    late = _copy_bag(
+        bag, tmp_path / "late_truth", lambda tp, st: tp != T.MOTOR_JOINT_STATE or st >= t_late
+    )
+    inp = load_inputs(late)
+    k = int(np.searchsorted(sim.t_ns, t_late))
+    assert inp.n == sim.n and np.isnan(inp.w_m[:k]).all() and np.isfinite(inp.w_m[k:]).all()
+    assert any(
+        f"{T.MOTOR_JOINT_STATE} starts at t = 0.5 s: the {k} sample(s)" in n for n in inp.notes
+    )
+    res = compare([late], tmp_path / "out", observers=("asmo",))
+    a = res.bags[0].observers["asmo"]
+    err = ((sim["w_m_hat"] - sim["w_m"]) * RPM)[k:]  # the samples that have a truth
+    assert a.speed.n == err.size and a.speed.nonfinite == 0
+    assert a.speed.rms == pytest.approx(float(np.sqrt(np.mean(err**2))), rel=1e-12)
+    assert a.speed.max_abs == pytest.approx(float(np.abs(err).max()), rel=1e-12)
+    assert a.speed.max_abs < 30.0 and not a.e.diverged  # not 300 rpm against a made-up 0
+
+
+def test_voltage_that_starts_late_is_not_filled_in(bag, tmp_path):
+    """Current samples before the first voltage are not used: the observers start at the
+    first sample with a voltage, as on a bag cut there (before: zero volts were fed)."""
+    t_late = 100_000_000
+    late = _copy_bag(
+        bag, tmp_path / "late_volt", lambda tp, st: tp != T.VOLTAGE_COMMAND or st >= t_late
+    )
+    cut = _copy_bag(bag, tmp_path / "cut", lambda tp, st: st >= t_late)
+    a, b = load_inputs(late), load_inputs(cut)
+    assert a.n == b.n and a.t_ns[0] == t_late and a.t[0] == pytest.approx(0.1)  # t from the bag
+    assert any(f"{T.VOLTAGE_COMMAND} starts 1000 sample(s) after" in n for n in a.notes)
+    assert np.array_equal(a.i_ab, b.i_ab) and np.array_equal(a.v_ab, b.v_ab)
+    assert np.array_equal(run_observer("asmo", a).w_m, run_observer("asmo", b).w_m)
+
+
+# ------------------------------------------------------------------ the shipped sample bags
+BAGS = Path(__file__).resolve().parents[1] / "bags"
+SAMPLE = ("S1short", "S2short", "S3short", "S4short")
+# per observer, the fields before the §5.4 run metrics (score) were added: every value of
+# these is unchanged by that change (they keep their keys); "score" is derived from them
+OLD_OBSERVER_KEYS = {
+    "observer", "label", "samples", "error", "ground_truth", "gate", "speed", "windows",
+    "flux", "R_r",
+}  # fmt: skip
+
+
+def _golden_module():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "make_sample_bags", BAGS.parent / "scripts" / "make_sample_bags.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _close(a, b, where=""):
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and set(a) == set(b), f"{where}: keys {set(a) ^ set(b)}"
+        for k in a:
+            _close(a[k], b[k], f"{where}.{k}")
+    elif isinstance(a, list):
+        assert isinstance(b, list) and len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            _close(x, y, f"{where}[{i}]")
+    elif isinstance(a, float) and not isinstance(b, bool) and isinstance(b, (int, float)):
+        assert math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12), f"{where}: {a} != {b}"
+    else:
+        assert a == b, f"{where}: {a!r} != {b!r}"
+
+
+@pytest.mark.skipif(
+    not all((BAGS / n / "metadata.yaml").is_file() for n in SAMPLE),
+    reason="sample bags not made (scripts/make_sample_bags.py)",
+)
+def test_shipped_bags_reproduce_the_golden_metrics(tmp_path, monkeypatch):
+    monkeypatch.setattr(cmp, "plot_bag", lambda *a: None)  # the numbers only: faster
+
+    before = {
+        n: sorted((f.name, f.stat().st_size, f.stat().st_mtime_ns) for f in (BAGS / n).iterdir())
+        for n in SAMPLE
+    }
+    res = compare([BAGS / n for n in SAMPLE], tmp_path / "cmp", progress=False)
+    want = json.loads((BAGS / "golden_metrics.json").read_text())
+    got = json.loads(
+        json.dumps(
+            _golden_module().golden(json.loads((tmp_path / "cmp" / "metrics.json").read_text()))
+        )
+    )
+    _close(got, want, "golden")
+    assert [b.samples for b in res.bags] == [15001, 16001, 16001, 15001]
+    assert all(b.windows_source == "imdrive.scenario" for b in res.bags)
+    after = {
+        n: sorted((f.name, f.stat().st_size, f.stat().st_mtime_ns) for f in (BAGS / n).iterdir())
+        for n in SAMPLE
+    }
+    assert before == after
+    size = sum(f.stat().st_size for n in SAMPLE for f in (BAGS / n).iterdir())
+    assert size < 40e6
+    # the fields of before plus "score", which follows from them (§5.4, core.metrics)
+    diverged = set()
+    for bname, b in want["bags"].items():
+        for name, o in b["observers"].items():
+            assert set(o) == OLD_OBSERVER_KEYS | {"score"}, (bname, name)
+            sc, sp, wins = o["score"], o["speed"], o["windows"].values()
+            assert sc["settle_s"] == metrics.SETTLE_S
+            assert sc["run_max_abs_rpm"] <= sp["max_abs_rpm"]
+            rms = float(np.mean([w["rmse_rpm"] for w in wins]))
+            assert sc["steady_rms_rpm"] == pytest.approx(rms, rel=1e-12)
+            if sc["diverged"]:
+                diverged.add((bname, name))
+                assert sc["J"] == 1000.0 and sp["max_abs_rpm"] > 300.0
+            else:
+                assert sc["J"] == pytest.approx(rms + 0.1 * sc["run_max_abs_rpm"], rel=1e-12)
+                assert sc["run_max_abs_rpm"] == sp["max_abs_rpm"]  # |e| = 0 before 0.3 s
+    assert diverged == {("S3short", "mras"), ("S4short", "mras")}

@@ -19,12 +19,12 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from imdrive_ros import topics as T  # noqa: E402
+from imdrive_ros.analysis.replay import ReplayError, offline, plan, replay  # noqa: E402
 from imdrive_ros.bag import read_bag  # noqa: E402
 from imdrive_ros.cli import main  # noqa: E402
 from imdrive_ros.core.params import load_params  # noqa: E402
 from imdrive_ros.core.scenario import parse_scenario  # noqa: E402
 from imdrive_ros.recording import write_sim_bag  # noqa: E402
-from imdrive_ros.replay import ReplayError, offline, plan, replay  # noqa: E402
 from imdrive_ros.sim import simulate  # noqa: E402
 
 RPM = 30.0 / math.pi
@@ -89,9 +89,9 @@ def test_replay_equals_the_offline_estimate_bit_for_bit(sim_bag, tmp_path, domai
     js = got[T.EST_JOINT_STATE]
     assert res["error"] is None and res["samples"] == p.inp.n == js.count
     assert np.array_equal(js.t_ns, p.inp.t_ns)  # original stamps
-    assert np.array_equal(js.fields["velocity"], off["w_m"])  # same bits, every sample
+    assert np.array_equal(js.fields["velocity"], off.w_m)  # same bits, every sample
     fl = got[T.EST_ROTOR_FLUX]
-    assert np.array_equal(np.hypot(fl.fields["x"], fl.fields["y"]), off["psi_abs"])
+    assert np.array_equal(np.hypot(fl.fields["x"], fl.fields["y"]), off.psi_abs)
     # ... and the simulator's own recorded estimate (the same ASMO in the drive loop)
     rec = read_bag(sim_bag, topics=[T.EST_JOINT_STATE]).topics[T.EST_JOINT_STATE]
     assert np.array_equal(js.fields["velocity"], rec.fields["velocity"])
@@ -128,7 +128,7 @@ def test_replay_of_a_window_with_another_estimator_and_a_rate(sim_bag, tmp_path,
     assert p.k0 == 1000 and p.inp.n == 801
     js = _replayed(out)[T.EST_JOINT_STATE]
     assert np.array_equal(js.t_ns, p.inp.t_ns)
-    assert np.array_equal(js.fields["velocity"], offline(p)["w_m"])
+    assert np.array_equal(js.fields["velocity"], offline(p).w_m)
 
 
 def test_replay_refuses_an_existing_outbag_and_bad_options(sim_bag, tmp_path, capsys):
@@ -240,7 +240,7 @@ def test_a_bag_from_elsewhere_at_another_flux_level_replays(tmp_path, domain):
     assert any("used /inverter/phase_voltages" in n for n in res["notes"])
     js = _replayed(out)[T.EST_JOINT_STATE]
     assert js.count == sim.t_ns.size and js.t_ns[0] == 50_000 * 100_000
-    w_off = offline(p)["w_m"]
+    w_off = offline(p).w_m
     assert np.array_equal(js.fields["velocity"], w_off)
     # the replayed ASMO (defaults, psi_s_nom 0.55 assumed) follows that drive's true speed
     err = (js.fields["velocity"] - sim.signals["w_m"]) * RPM
@@ -275,73 +275,12 @@ def test_replay_synthesises_missing_voltages_as_compare_holds_them(sim_bag, tmp_
     p = plan(bag)
     assert res["synthesised_voltages"] == p.synthesised == len(range(5, cur.count, 97))
     js = _replayed(tmp_path / "out")[T.EST_JOINT_STATE]
-    assert np.array_equal(js.fields["velocity"], offline(p)["w_m"])
+    assert np.array_equal(js.fields["velocity"], offline(p).w_m)
 
 
 # ------------------------------------------------------------------ the shipped sample bags
+# (their golden metrics: tests/test_compare.py)
 BAGS = Path(__file__).resolve().parents[1] / "bags"
-SAMPLE = ("S1short", "S2short", "S3short", "S4short")
-
-
-def _golden_module():
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location(
-        "make_sample_bags", BAGS.parent / "scripts" / "make_sample_bags.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def _close(a, b, where=""):
-    if isinstance(a, dict):
-        assert isinstance(b, dict) and set(a) == set(b), f"{where}: keys {set(a) ^ set(b)}"
-        for k in a:
-            _close(a[k], b[k], f"{where}.{k}")
-    elif isinstance(a, list):
-        assert isinstance(b, list) and len(a) == len(b), where
-        for i, (x, y) in enumerate(zip(a, b)):
-            _close(x, y, f"{where}[{i}]")
-    elif isinstance(a, float) and not isinstance(b, bool) and isinstance(b, (int, float)):
-        assert math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12), f"{where}: {a} != {b}"
-    else:
-        assert a == b, f"{where}: {a!r} != {b!r}"
-
-
-@pytest.mark.skipif(
-    not all((BAGS / n / "metadata.yaml").is_file() for n in SAMPLE),
-    reason="sample bags not made (scripts/make_sample_bags.py)",
-)
-def test_shipped_bags_reproduce_the_golden_metrics(tmp_path, monkeypatch):
-    import json
-
-    from imdrive_ros import compare as cmp
-    from imdrive_ros.compare import compare
-
-    monkeypatch.setattr(cmp, "plot_bag", lambda *a: None)  # the numbers only: faster
-
-    before = {
-        n: sorted((f.name, f.stat().st_size, f.stat().st_mtime_ns) for f in (BAGS / n).iterdir())
-        for n in SAMPLE
-    }
-    res = compare([BAGS / n for n in SAMPLE], tmp_path / "cmp", progress=False)
-    want = json.loads((BAGS / "golden_metrics.json").read_text())
-    got = json.loads(
-        json.dumps(
-            _golden_module().golden(json.loads((tmp_path / "cmp" / "metrics.json").read_text()))
-        )
-    )
-    _close(got, want, "golden")
-    assert [b["samples"] for b in res["bags"]] == [15001, 16001, 16001, 15001]
-    assert all(b["windows_source"] == "imdrive.scenario" for b in res["bags"])
-    after = {
-        n: sorted((f.name, f.stat().st_size, f.stat().st_mtime_ns) for f in (BAGS / n).iterdir())
-        for n in SAMPLE
-    }
-    assert before == after
-    size = sum(f.stat().st_size for n in SAMPLE for f in (BAGS / n).iterdir())
-    assert size < 40e6
 
 
 @pytest.mark.skipif(
@@ -356,5 +295,5 @@ def test_a_shipped_bag_replays_equal_to_the_network_recording(tmp_path, domain):
     res = replay(bag, tmp_path / "out", window=(0.9, 1.2), wall_limit=WALL, prepared=p)
     js = _replayed(tmp_path / "out")[T.EST_JOINT_STATE]
     assert res["samples"] == p.inp.n == js.count == 3001 and p.k0 == 9000
-    assert np.array_equal(js.fields["velocity"], offline(p)["w_m"])
+    assert np.array_equal(js.fields["velocity"], offline(p).w_m)
     assert np.array_equal(js.t_ns, np.arange(9000, 12001) * 100_000)

@@ -135,7 +135,7 @@ def test_bag_reads_back_with_the_independent_mcap_ros2_reader(short_run, short_b
     first_v = None
     with open(mcaps[0], "rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-        for schema, channel, message, msg in reader.iter_decoded_messages():
+        for _schema, channel, message, msg in reader.iter_decoded_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if channel.topic == T.PHASE_VOLTAGES and first_v is None and message.log_time > 0:
                 first_v = (message.log_time, msg.vector.x, msg.header.stamp.nanosec)
@@ -227,6 +227,7 @@ def test_cli_simulate_writes_bag_summary_and_plot(tmp_path, capsys):
     assert cli_main(["simulate", "--scenario", str(scen), "--sensored", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "ramp" in text and "us/sample" in text
+    assert "est mean" in text and "est RMS" in text and "run max |e|" in text and " J " in text
     assert (out / "metadata.yaml").is_file()
     png = out / "short.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -307,3 +308,20 @@ def test_core_imports_nothing_of_ros():
         timeout=120,
     )
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_cli_scenarios_lists_them_at_the_motors_rated_point(tmp_path, capsys):
+    """Before the fix the rated point was fixed at 1440 rpm / 7.2 N m: the per-unit S1pu
+    read the seed motor's values whatever motor --params gave."""
+    assert cli_main(["scenarios"]) == 0
+    seed = {ln.split()[0]: ln for ln in capsys.readouterr().out.splitlines()}
+    assert "1440 rpm" in seed["S1pu"] and "7.20 N*m" in seed["S1pu"] and "S6" in seed
+    cfg = Path(__file__).resolve().parents[1] / "config" / "motor_2p2kw.yaml"
+    assert cli_main(["scenarios", "--params", str(cfg)]) == 0
+    big = {ln.split()[0]: ln for ln in capsys.readouterr().out.splitlines()}
+    assert "1439 rpm" in big["S1pu"] and "14.60 N*m" in big["S1pu"]
+    assert big["S1"] == seed["S1"]  # a scenario in rpm and N m does not scale
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    motor:\n      L_m: 0.2\n")
+    assert cli_main(["scenarios", "--params", str(bad)]) == 2
+    assert "motor.L_m" in capsys.readouterr().err

@@ -180,7 +180,7 @@ def run(variant, scenario, sensored=False, keep=None):
     wins = {}
     for w in scenario.windows:
         st = window_stats(r.t, e, w.t0, w.t1)
-        wins[w.name] = (st["mean"], st["max_abs"])
+        wins[w.name] = (st.mean, st.max_abs)
     last = scenario.windows[-1] if scenario.windows else None
     ctl = False
     if last is not None and not div:

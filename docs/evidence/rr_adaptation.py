@@ -32,10 +32,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from imdrive_ros.analysis.summary import run_metrics  # noqa: E402
 from imdrive_ros.core.params import load_params  # noqa: E402
 from imdrive_ros.core.scenario import load_scenario, parse_scenario  # noqa: E402
 from imdrive_ros.sim import simulate  # noqa: E402
-from imdrive_ros.summary import run_metrics  # noqa: E402
 
 OUT = Path(__file__).resolve().parent
 RPM = 30.0 / math.pi

@@ -3,8 +3,9 @@
 Each function builds its scenario in memory (:func:`~imdrive_ros.core.scenario.parse_scenario`),
 runs it with :func:`~imdrive_ros.sim.simulate` and returns a plain dict of measured numbers.
 Units: speeds and speed errors in mechanical rpm, times in s, torques in N*m. The error is
-e = w_m_hat - w_m (estimate minus true, §5.4); "mean" is its signed mean over a steady
-window, "max" the largest |e| there; "tracking" is w_m - w_m_ref.
+e = w_m_hat - w_m (estimate minus true, §5.4; :mod:`imdrive_ros.core.metrics`); "mean" is
+its signed mean over a steady window, "rms" its RMS there, "max" the largest |e| there;
+"tracking" is w_m - w_m_ref.
 
 Common timeline of a steady operating point (:func:`steady_timeline`):
 
@@ -30,14 +31,15 @@ import math
 
 import numpy as np
 
-from .core.lockstep import ControllerBlock, Drive
-from .core.params import Params, load_params
-from .core.scenario import load_scenario, parse_scenario
-from .sim import SimResult, simulate
+from ..core import metrics
+from ..core.lockstep import ControllerBlock, Drive
+from ..core.params import Params, load_params
+from ..core.scenario import load_scenario, parse_scenario
+from ..sim import SimResult, simulate
 from .summary import run_metrics
 
-RPM = 30.0 / math.pi  # rad/s -> rpm
-T_RELEASE = 0.3  # s, speed reference released (design note §5.2)
+RPM = metrics.RPM  # rad/s -> rpm
+T_RELEASE = metrics.SETTLE_S  # s, speed reference released (design note §5.2)
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -118,6 +120,7 @@ def _steady_metrics(r: SimResult, tl: dict, speed_rpm: float, load_Nm: float) ->
     if r.error is not None or not m.any():
         out.update(
             mean=math.nan,
+            rms=math.nan,
             max=math.nan,
             tracking_mean=math.nan,
             tracking_max=math.nan,
@@ -128,13 +131,14 @@ def _steady_metrics(r: SimResult, tl: dict, speed_rpm: float, load_Nm: float) ->
         return out
     e = (r["w_m_hat"] - r["w_m"]) * RPM
     tr = (r["w_m"] - r["w_m_ref"]) * RPM
-    after = t >= T_RELEASE
+    es, ts = metrics.error_stats(e[m]), metrics.error_stats(tr[m])
     out.update(
-        mean=float(e[m].mean()),
-        max=float(np.abs(e[m]).max()),
-        tracking_mean=float(tr[m].mean()),
-        tracking_max=float(np.abs(tr[m]).max()),
-        run_max=float(np.abs(e[after]).max()),
+        mean=es.mean,
+        rms=es.rms,
+        max=es.max_abs,
+        tracking_mean=ts.mean,
+        tracking_max=ts.max_abs,
+        run_max=metrics.run_max_abs(t, e, T_RELEASE),
         f_e_hz=float(np.mean(r["w_e_hat"][m]) / (2.0 * math.pi)),
         T_e=float(np.mean(r["T_e"][m])),
     )
@@ -160,7 +164,8 @@ def steady_point(
 
     Timeline in the module docstring (ramp to ``speed_rpm`` after the 0.3 s release, the
     load ramped in 0.1 s after the speed ramp, a window ``t_settle`` after the load). Returns
-    ``mean`` (signed mean of e in the window, rpm), ``max`` (max |e| there), ``tracking_mean``
+    ``mean`` (signed mean of e in the window, rpm), ``rms`` (its RMS), ``max`` (max |e|
+    there), ``tracking_mean``
     / ``tracking_max`` (w_m - w_m_ref), ``run_max`` (max |e| from the release on: transients
     included), ``f_e_hz`` (the controller's w_e_hat over 2 pi in the window), ``T_e``, and
     ``stable``: the run finished and both |e| and |tracking| stayed within ±2 % of rated
@@ -185,9 +190,9 @@ def g1_grid(
     :func:`steady_point` (speed_rpm, load_Nm, mean, max, stable, ...)."""
     T_r = params.motor.T_rated
     return [
-        steady_point(params, float(n), float(l) * T_r, sensored=sensored, **kw)
+        steady_point(params, float(n), float(load) * T_r, sensored=sensored, **kw)
         for n in speeds
-        for l in loads_pu
+        for load in loads_pu
     ]
 
 
@@ -302,11 +307,11 @@ def load_step_ratio(
 ) -> dict:
     """G3 (§5.4, S4: dip ≤ 1.2x sensored) and the issue's 1.3x for S1/S3: the load-step dip
     of the sensorless run over the sensored run's dip (both with the same controller and the
-    default estimator; metrics of :func:`imdrive_ros.summary.run_metrics`).
+    default estimator; metrics of :func:`imdrive_ros.analysis.summary.run_metrics`).
 
     Returns ``steps``: per load step {dip_sensorless, dip_sensored (rpm), ratio,
     recovery_sensorless, recovery_sensored (s)}; ``windows``: per steady window of the
-    sensorless run {mean, max (e, rpm), tracking_mean, tracking_max}; ``run_max`` (max |e|
+    sensorless run {mean, rms, max (e, rpm), tracking_mean, tracking_max}; ``run_max`` (max |e|
     of the sensorless run), ``error`` (sensorless, sensored), and ``stable``: both runs
     finished and, in every window of the sensorless run, |e| and |tracking| stayed within
     ±2 % of rated speed. ``results``: existing (sensorless, sensored) runs of the scenario
@@ -331,6 +336,7 @@ def load_step_ratio(
     windows = {
         n: {
             "mean": w["estimate_mean_rpm"],
+            "rms": w["estimate_rms_rpm"],
             "max": w["estimate_max_rpm"],
             "tracking_mean": w["tracking_mean_rpm"],
             "tracking_max": w["tracking_max_rpm"],

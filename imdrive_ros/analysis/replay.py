@@ -4,7 +4,7 @@
                    [--rate lockstep|REALTIME_FACTOR] [--window T0:T1] --out OUTBAG
                    [--domain-id N] [--timeout S]
 
-The bag is read and checked exactly as ``imdrive compare`` reads it (``compare.load_inputs``:
+The bag is read and checked exactly as ``imdrive compare`` reads it (:func:`.inputs.load_inputs`:
 parameters = the bag's ``imdrive.params`` over the defaults, then ``--params``; the same
 bad-input rules: out-of-order stamps sorted and counted, exact duplicates dropped and
 counted, conflicting duplicates, gaps and a sample time other than ``drive.T_s``
@@ -31,11 +31,9 @@ the offline one bit for bit (:func:`offline`, tested).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 import os
-import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -43,8 +41,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import topics as T
-from .compare import OBSERVERS, BagInputs, CompareError, load_inputs, observer_params
+from .. import topics as T
+from ..core.registry import COMPARED
+from .inputs import BagInputs, load_inputs
+from .run import ObserverRun, observer_params, run_observer
 
 TRUTH_TOPICS = (T.MOTOR_JOINT_STATE, T.MOTOR_ROTOR_FLUX)
 
@@ -97,7 +97,7 @@ def _raw_messages(path: Path, topics) -> dict:
     """topic -> [(stamp, raw)] in log-time order (stable), from every .mcap of the bag."""
     from mcap.reader import make_reader
 
-    from .nodes.player import stamp_of
+    from ..nodes.player import stamp_of
 
     acc = {t: [] for t in topics}
     for f in sorted(path.glob("*.mcap")):
@@ -117,7 +117,7 @@ def _scenario_text(bag: Path) -> str | None:
     """imdrive.scenario of metadata.yaml (else imdrive.yaml), without reading the messages."""
     import yaml
 
-    from .bag import _texts_from
+    from ..bag import _texts_from
 
     for f, key in (
         (bag / "metadata.yaml", "rosbag2_bagfile_information"),
@@ -136,14 +136,14 @@ def _scenario_text(bag: Path) -> str | None:
 
 def plan(bag, estimator: str | None = None, params_files=(), window=None) -> ReplayPlan:
     """Read and check ``bag`` and build the samples to play (raises CompareError/ReplayError)."""
-    from .wire import cdr_vector3_stamped, uncdr_vector3_stamped
+    from ..wire import cdr_vector3_stamped, uncdr_vector3_stamped
 
     bag = Path(bag)
     inp = load_inputs(bag, params_files)
     params = inp.params
     if estimator:
-        if estimator not in OBSERVERS:
-            raise ValueError(f"--estimator {estimator}: choose from {', '.join(OBSERVERS)}")
+        if estimator not in COMPARED:
+            raise ValueError(f"--estimator {estimator}: choose from {', '.join(COMPARED)}")
         params = observer_params(params, estimator)
     source = "applied" if inp.voltage_topic == T.PHASE_VOLTAGES else "command"
     if params.estimator.voltage_source != source:  # compare's fallback: the node must agree
@@ -179,9 +179,9 @@ def plan(bag, estimator: str | None = None, params_files=(), window=None) -> Rep
     for j in sel.tolist():
         t = int(inp.t_ns[j])
         cv = volt.get(t)
-        if cv is None:  # held from the last earlier voltage, zero before
-            i = int(np.searchsorted(vst, t, side="right")) - 1
-            xyz = uncdr_vector3_stamped(volt[int(vst[i])])[1:] if i >= 0 else (0.0, 0.0, 0.0)
+        if cv is None:  # held from the last earlier voltage (load_inputs keeps no sample
+            i = int(np.searchsorted(vst, t, side="right")) - 1  # before the first one)
+            xyz = uncdr_vector3_stamped(volt[int(vst[i])])[1:]
             cv = cdr_vector3_stamped(t, T.FRAME_ABC, *xyz)
             synth += 1
         samples.append((t // dt, cur[t], cv))
@@ -201,30 +201,26 @@ def plan(bag, estimator: str | None = None, params_files=(), window=None) -> Rep
             f"{inp.voltage_topic}: {synth} voltage(s) synthesised from the held value "
             "(no message of that stamp)"
         )
-    win = BagInputs(
-        inp.path,
-        inp.name,
-        params,
-        inp.t_ns[sel],
-        inp.t[sel] - inp.t[sel[0]],
-        inp.i_ab[sel],
-        inp.v_ab[sel],
-        inp.voltage_topic,
-        None if inp.w_m is None else inp.w_m[sel],
-        None if inp.psi_abs is None else inp.psi_abs[sel],
-        [],
-        "none",
-        None if inp.R_r_true is None else inp.R_r_true[sel],
-        notes,
+    win = dataclasses.replace(
+        inp,
+        params=params,
+        t_ns=inp.t_ns[sel],
+        t=inp.t[sel] - inp.t[sel[0]],
+        i_ab=inp.i_ab[sel],
+        v_ab=inp.v_ab[sel],
+        w_m=None if inp.w_m is None else inp.w_m[sel],
+        psi_abs=None if inp.psi_abs is None else inp.psi_abs[sel],
+        windows=[],
+        windows_source="none",
+        R_r_true=None if inp.R_r_true is None else inp.R_r_true[sel],
+        notes=notes,
     )
     scen = None if window is not None else _scenario_text(bag)
     return ReplayPlan(win, params, samples, truth, scen, synth, notes)
 
 
-def offline(p: ReplayPlan, estimator: str | None = None) -> dict:
+def offline(p: ReplayPlan, estimator: str | None = None) -> ObserverRun:
     """The same estimate computed offline by the core (``imdrive compare``'s loop)."""
-    from .compare import run_observer
-
     return run_observer(estimator or p.params.estimator.type, p.inp)
 
 
@@ -254,9 +250,9 @@ def replay(
     Raises CompareError / ReplayError / ParameterError with the reason."""
     import rclpy
 
-    from .bag import BagWriter
-    from .nodes.lockstep import make_executor, use_dds_profile
-    from .nodes.player import EST_TOPICS, PlayerNode, ReplayEstimatorNode
+    from ..bag import BagWriter
+    from ..nodes.lockstep import make_executor, use_dds_profile
+    from ..nodes.player import EST_TOPICS, PlayerNode, ReplayEstimatorNode, spin_replay
 
     out = Path(out)
     if out.exists():
@@ -309,8 +305,6 @@ def replay(
         )
         nodes.append(player)
         ex = make_executor("events", ctx)
-        from .nodes.player import spin_replay
-
         t0 = time.monotonic()
         why = spin_replay(player, est, ex, start_timeout, wall_limit)
         wall = time.monotonic() - (player.t_go or t0)
@@ -343,81 +337,3 @@ def replay(
     if why is not None:
         raise ReplayError(f"replay of {bag} stopped: {why} (partial bag kept in {out})")
     return res
-
-
-def cmd_replay(args) -> int:
-    from .core.errors import ParameterError
-
-    try:
-        res = replay(
-            args.bag,
-            args.out,
-            args.estimator,
-            args.params,
-            parse_rate(args.rate),
-            parse_window(args.window),
-            args.domain_id,
-            args.timeout,
-            log=lambda s: print(s, file=sys.stderr, flush=True),
-        )
-    except (CompareError, ReplayError, ParameterError, ValueError) as exc:
-        print(f"imdrive replay: {exc}", file=sys.stderr)
-        return 2 if not isinstance(exc, ReplayError) or "stopped:" not in str(exc) else 1
-    except KeyboardInterrupt:
-        return 130
-    print(
-        f"replayed {res['samples']} samples of {res['bag']} through the {res['estimator']} "
-        f"node in {res['wall_s']:.2f} s ({res['steps_per_s']:.0f} steps/s); written: {res['out']}"
-    )
-    return 0
-
-
-def add_replay_parser(subparsers, prog_parser=None) -> argparse.ArgumentParser:
-    r = (
-        prog_parser
-        if prog_parser is not None
-        else subparsers.add_parser(
-            "replay",
-            help="play a bag's currents and voltages through a live estimator node "
-            "and record its outputs",
-            description="Publish the bag's /motor/phase_currents and voltage (raw CDR, original "
-            "stamps) into a live estimator node, lock-step or at a real-time factor, and record "
-            "the estimator's outputs (with the played inputs) into OUTBAG.",
-        )
-    )
-    r.add_argument("bag", metavar="BAG", help="rosbag2 folder")
-    r.add_argument(
-        "--estimator", choices=OBSERVERS, help="estimator.type (default: the bag's parameters)"
-    )
-    r.add_argument(
-        "--params",
-        action="append",
-        default=[],
-        metavar="FILE",
-        help="params file overlaid on the bag's imdrive.params (repeatable)",
-    )
-    r.add_argument(
-        "--rate",
-        default="lockstep",
-        metavar="lockstep|F",
-        help="lockstep (default) or a real-time factor F > 0",
-    )
-    r.add_argument("--window", metavar="T0:T1", help="replay only T0..T1 (s from the first sample)")
-    r.add_argument("--out", required=True, metavar="OUTBAG", help="bag folder to create")
-    r.add_argument(
-        "--domain-id",
-        type=int,
-        help="ROS_DOMAIN_ID (default: the environment's, else 100 + pid %% 100)",
-    )
-    r.add_argument(
-        "--timeout", type=float, default=None, metavar="S", help="wall-time limit of the replay, s"
-    )
-    r.set_defaults(func=cmd_replay)
-    return r
-
-
-def main(argv=None, prog="imdrive replay") -> int:
-    ap = argparse.ArgumentParser(prog=prog, description="replay a bag through the estimator node")
-    add_replay_parser(None, ap)
-    args = ap.parse_args(argv)
-    return args.func(args)

@@ -147,7 +147,7 @@ def cmd_launch(args) -> int:
             return 2
         Path(args.record).absolute().parent.mkdir(parents=True, exist_ok=True)
 
-    from .lockstep import use_dds_profile
+    from ..nodes.lockstep import use_dds_profile
 
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(

@@ -1,0 +1,107 @@
+"""``imdrive compare``: the observers of the core, run offline over recorded bags, scored.
+
+    imdrive compare BAG [BAG ...] [--observers asmo,mras,luenberger,ekf,smo]
+                    [--params FILE] [--windows LABEL:T0:T1,...] --out DIR
+
+For each bag (:mod:`.inputs`: bag -> arrays, the bad-input rules; :mod:`.windows`: the
+steady windows) each observer runs exactly as the estimator node would run it
+(:mod:`.run`), is scored (:mod:`.score`, the metrics of :mod:`imdrive_ros.core.metrics`)
+and rendered (:mod:`.render`). A bag that cannot be read is reported with its reason and
+the others are still compared.
+
+Writes into DIR: ``metrics.json`` (per bag and observer: rmse_rpm, mean_rpm, mean_abs_rpm,
+max_abs_rpm of e = w_m_hat - w_m over the run and per window; ``score``: the whole-run
+max from 0.3 s, divergence and J; the R_r estimate error where R_r is estimated, samples
+processed, compute time per sample; ``failed``: the bags not compared and why),
+``metrics.md`` (the same as tables) and one PNG per bag (speed true and estimated, speed
+error, rotor-flux magnitude with the true one where recorded, R_r_hat).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from ..core.registry import COMPARED
+from ..progress import Progress
+from .inputs import CompareError, load_inputs
+from .jsonout import write_json
+from .render import markdown, plot_bag, result_json
+from .run import run_observer
+from .score import BagFailure, CompareResult, bag_result, score
+
+OBSERVERS = COMPARED
+PROGRESS_AFTER_S = 3.0  # bags longer than this (recorded time) get a progress bar
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "bag"
+
+
+def _fmt(x, spec=".2f") -> str:
+    return "–" if x is None or x != x else format(x, spec)
+
+
+def compare(
+    bags,
+    out,
+    observers=OBSERVERS,
+    params_files=(),
+    windows=None,
+    progress: bool | None = None,
+    log=None,
+) -> CompareResult:
+    """Run ``observers`` over each bag; write metrics.json, metrics.md and the PNGs into ``out``.
+
+    A bag that cannot be read (:class:`CompareError`) is listed in ``failed`` with its
+    reason and the others are still compared; nothing is written when no bag could be.
+    ``progress``: True/False forces the progress bar on/off; None shows it on a terminal
+    for bags longer than ``PROGRESS_AFTER_S``.
+    """
+    bad = [o for o in observers if o not in OBSERVERS]
+    if bad:
+        raise ValueError(f"--observers {','.join(bad)}: unknown; choose from {','.join(OBSERVERS)}")
+    out = Path(out)
+    res = CompareResult(list(observers), [str(p) for p in params_files])
+    used = set()
+    for bag in bags:
+        if log:
+            log(f"reading {bag}")
+        try:
+            inp = load_inputs(bag, params_files, windows)
+        except CompareError as exc:
+            res.failed.append(BagFailure(str(bag), str(exc)))
+            if log:
+                log(f"  not compared: {exc}")
+            continue
+        stem = _safe(inp.name)
+        while stem in used:
+            stem += "_"
+        used.add(stem)
+        long_bag = inp.duration > PROGRESS_AFTER_S
+        runs, scores = {}, {}
+        for name in observers:
+            pb = None
+            if progress or (progress is None and long_bag):
+                pb = Progress(f"{inp.name}: {name:<10}", True if progress else None)
+            runs[name] = run_observer(name, inp, pb)
+            scores[name] = m = score(inp, name, runs[name])
+            if log:
+                what = (
+                    f"RMSE {_fmt(m.speed.rms)} rpm, steady RMS {_fmt(m.e.steady_rms)} rpm, "
+                    f"run max {_fmt(m.e.run_max_abs)} rpm, J {_fmt(m.e.J)}"
+                    if m.ground_truth
+                    else "no ground truth"
+                )
+                log(
+                    f"  {name:<10} {m.samples} samples, {m.us_per_sample:.2f} µs/sample, {what}"
+                    + ("" if m.status == "ok" else f"  [{m.status}]")
+                )
+        png = f"{stem}.png"
+        out.mkdir(parents=True, exist_ok=True)
+        plot_bag(inp, runs, scores, out / png)
+        res.bags.append(bag_result(inp, scores, png))
+    if res.bags:
+        write_json(out / "metrics.json", result_json(res))
+        (out / "metrics.md").write_text(markdown(res), encoding="utf-8")
+    return res

@@ -1,0 +1,375 @@
+"""Bag -> arrays: what one bag gives the observers (``imdrive compare`` and ``imdrive replay``).
+
+Per sample k the observers get the measured phase currents of ``/motor/phase_currents``
+stamped t_k and the voltage stamped t_k from the topic named by
+``estimator.voltage_source`` (``command`` -> ``/controller/voltage_command``, ``applied``
+-> ``/inverter/phase_voltages``; the other one if that topic is missing). Samples are
+matched by header stamp; a voltage missing at a stamp is held from the last earlier one
+(counted in a note).
+
+Parameters: the bag's ``imdrive.params`` over the project defaults (names this version
+does not know are dropped and listed), then each ``--params`` file. The motor data of the
+contract (``motor.R_s, R_r, L_s, L_r, L_m, n_p, J, B``, ``drive.T_s``, ``inverter.V_dc``)
+must come from the bag or a ``--params`` file: the seed motor's defaults are never taken
+for an unknown motor (refused, naming what is missing).
+
+Bad input (one rule set, :func:`clean_stamps`, shared with ``imdrive replay``; the bag is
+only read, never changed): a truncated/corrupted MCAP, a folder that is not a bag,
+missing ``/motor/phase_currents`` or both voltage topics, missing/malformed
+``imdrive.params`` or a value breaking a rule are refused with the reason. Current
+stamps out of order are sorted by stamp and counted (a note); exact duplicates (same
+stamp, same values) are dropped and counted; duplicates with *different* values are
+refused (which measurement is true is unknown). A sample time that disagrees with
+``drive.T_s`` by more than 1 % (median step) is refused, and so is a gap (a step over
+1.5 T_s) or a step under 0.5 T_s, naming the first one: the observers integrate each
+step with ``drive.T_s``, and a filled-in current would be a measurement nobody made.
+Voltage messages get the same sort/duplicate rules.
+
+A topic that starts after the first current sample is never filled in before its first
+stamp: current samples before the first voltage are not used (the observers start at
+the first current sample that has a voltage; a note counts the samples left out), and
+samples before the first ``/motor/joint_state`` (``/motor/rotor_flux``) have no truth
+(NaN: not scored; a note counts them). After its first stamp a truth topic is held from
+its last earlier stamp, like the voltage. ``/motor/joint_state`` (mechanical speed) is
+the ground truth; a bag without it is still run, and its metrics say that the speed
+error was not scored.
+
+Times ``t`` are in s from the bag's first current sample (also when the first samples
+are not used), so that a scenario's windows stay where they were recorded.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import topics as T
+from ..bag import BagError, read_bag
+from ..core.errors import ParameterError
+from ..core.params import SPECS, load_params, parse_params_text, read_params_file
+from ..core.scenario import parse_scenario
+from .windows import choose_windows
+
+_TWO_THIRDS = 2.0 / 3.0
+_INV_SQRT3 = 1.0 / 3.0**0.5
+
+REQUIRED_PARAMS = (
+    "motor.R_s",
+    "motor.R_r",
+    "motor.L_s",
+    "motor.L_r",
+    "motor.L_m",
+    "motor.n_p",
+    "motor.J",
+    "motor.B",
+    "drive.T_s",
+    "inverter.V_dc",
+)
+
+
+class CompareError(RuntimeError):
+    """A bag cannot be compared: the message names the bag and the reason."""
+
+
+def clarke(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Vectorised :func:`imdrive_ros.core.transforms.abc_to_ab` (the same operations, so
+    the same bits as the scalar transform the nodes and the simulator use)."""
+    return (_TWO_THIRDS * a - (b + c) / 3.0) + 1j * ((b - c) * _INV_SQRT3)
+
+
+@dataclass
+class BagInputs:
+    """What one bag gives the comparison: inputs, truth (or None), windows, notes."""
+
+    path: Path
+    name: str
+    params: object
+    t_ns: np.ndarray  # stamps of the current samples used
+    t: np.ndarray  # s from the bag's first current sample
+    i_ab: np.ndarray
+    v_ab: np.ndarray
+    voltage_topic: str
+    w_m: np.ndarray | None  # ground truth (mechanical rad/s; NaN = no truth yet) or None
+    psi_abs: np.ndarray | None  # true |psi_r| (NaN = no truth yet) or None
+    windows: list[tuple[str, float, float]]
+    windows_source: str
+    R_r_true: np.ndarray | None  # plant R_r per sample (from the scenario) or None
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def n(self) -> int:
+        return int(self.t_ns.size)
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1]) if self.n else 0.0
+
+    @property
+    def scored(self) -> np.ndarray | None:
+        """Samples with a true speed (where the speed error is defined), or None."""
+        return None if self.w_m is None else np.isfinite(self.w_m)
+
+
+def bag_params(params_text: str | None, params_files, notes: list[str]):
+    """The bag's ``imdrive.params`` over the defaults, then ``params_files`` (see above)."""
+    flat = parse_params_text(params_text, "imdrive.params") if params_text else {}
+    unknown = sorted(k for k in flat if k not in SPECS)
+    if unknown:
+        notes.append("imdrive.params names unknown to this version, ignored: " + ", ".join(unknown))
+        flat = {k: v for k, v in flat.items() if k in SPECS}
+    given = set(flat)
+    for f in params_files:
+        given |= set(read_params_file(f))
+    missing = [k for k in REQUIRED_PARAMS if k not in given]
+    if missing:
+        where = (
+            "the bag has no imdrive.params (metadata.yaml custom_data, the MCAP metadata "
+            "record 'imdrive' or imdrive.yaml)"
+            if not params_text
+            else "imdrive.params lacks " + ", ".join(missing)
+        )
+        raise ParameterError(
+            f"{where}: the observers need the motor data "
+            f"({', '.join(missing)}); give them with --params FILE"
+        )
+    if not params_text:
+        notes.append("no imdrive.params in the bag: motor data from --params, the rest defaults")
+    return load_params(flat, *params_files)
+
+
+def clean_stamps(
+    t_ns: np.ndarray, values: np.ndarray, what: str, T_s_ns: int | None, notes: list[str]
+) -> np.ndarray:
+    """Indices (into the arrays in bag order) of the samples to use, in stamp order.
+
+    Sorts by stamp (out-of-order messages counted in ``notes``), drops exact duplicates
+    (counted), refuses duplicates with different values; with ``T_s_ns`` also refuses a
+    sample time other than drive.T_s (> 1 % on the median step), gaps (> 1.5 T_s) and
+    steps < 0.5 T_s, naming the first. Raises :class:`CompareError` (without the bag path).
+    """
+    n = t_ns.size
+    back = int(np.count_nonzero(t_ns[1:] < t_ns[:-1])) if n > 1 else 0
+    order = np.argsort(t_ns, kind="stable")
+    st = t_ns[order]
+    if back:
+        notes.append(f"{what}: {back} message(s) out of stamp order: sorted by stamp")
+    dup = np.flatnonzero(st[1:] == st[:-1]) + 1 if n > 1 else np.zeros(0, np.int64)
+    if dup.size:
+        vals = values[order]
+        differ = np.flatnonzero(
+            np.any(vals[dup] != vals[dup - 1], axis=-1)
+            if vals.ndim > 1
+            else vals[dup] != vals[dup - 1]
+        )
+        if differ.size:
+            j = dup[differ[0]]
+            raise CompareError(
+                f"{what}: {differ.size} duplicated stamp(s) with different "
+                f"values, first at stamp {int(st[j])} ns ({vals[j - 1].tolist()} "
+                f"and {vals[j].tolist()}): cannot tell which is the measurement"
+            )
+        notes.append(f"{what}: {dup.size} duplicated message(s) (same stamp, same values) dropped")
+        keep = np.ones(n, bool)
+        keep[dup] = False
+        order, st = order[keep], st[keep]
+    if T_s_ns is not None and st.size > 1:
+        d = np.diff(st)
+        med = float(np.median(d))
+        if abs(med - T_s_ns) > 0.01 * T_s_ns:
+            raise CompareError(
+                f"{what}: the stamps are {med * 1e-9:.6g} s apart (median) but "
+                f"drive.T_s = {T_s_ns * 1e-9:.6g} s: the observers integrate "
+                "with drive.T_s; give the bag's sample time with --params "
+                f"(drive: {{T_s: {med * 1e-9:.6g}}})"
+            )
+        bad = np.flatnonzero((d > 1.5 * T_s_ns) | (d < 0.5 * T_s_ns))
+        if bad.size:
+            j = bad[0]
+            kind = "gap" if d[j] > 1.5 * T_s_ns else "step shorter than T_s/2"
+            miss = f", {int(round(d[j] / T_s_ns)) - 1} sample(s) missing" if kind == "gap" else ""
+            raise CompareError(
+                f"{what}: {bad.size} irregular step(s); first a {kind} from "
+                f"stamp {int(st[j])} ns to {int(st[j + 1])} ns ({d[j] * 1e-9:.6g} s"
+                f" for drive.T_s = {T_s_ns * 1e-9:.6g} s{miss}, at t = "
+                f"{(st[j] - st[0]) * 1e-9:.6g} s): refused, a filled-in sample "
+                "would be a measurement nobody made (cut the bag with "
+                "--window before the gap for replay)"
+            )
+        off = int(np.count_nonzero(d != T_s_ns))
+        if off:
+            notes.append(
+                f"{what}: {off} step(s) differ from drive.T_s (max |error| "
+                f"{int(np.max(np.abs(d - T_s_ns)))} ns): the observers use drive.T_s"
+            )
+    return order
+
+
+@dataclass
+class Held:
+    """Fields of a topic at given stamps: held from its last stamp <= each stamp."""
+
+    cols: list[np.ndarray]  # NaN before the topic's first stamp
+    before: int  # stamps before the topic's first stamp (no value)
+    exact: int  # stamps that have a message of exactly that stamp
+
+
+def at_stamps(td, names, t_ns: np.ndarray) -> Held:
+    """Fields ``names`` of topic ``td`` at the sorted stamps ``t_ns``: held from the last
+    earlier (or equal) stamp of the topic, NaN before its first stamp (never zero)."""
+    order = np.argsort(td.t_ns, kind="stable")
+    st = td.t_ns[order]
+    idx = np.searchsorted(st, t_ns, side="right") - 1
+    ok = idx >= 0
+    exact = int(np.count_nonzero(ok & (st[np.maximum(idx, 0)] == t_ns)))
+    cols = []
+    for n in names:
+        out = np.full(t_ns.size, np.nan)
+        out[ok] = td.fields[n][order][idx[ok]]
+        cols.append(out)
+    return Held(cols, int(t_ns.size - np.count_nonzero(ok)), exact)
+
+
+def _cleaned(td, what: str, notes: list[str]):
+    """``td`` in stamp order, exact duplicates dropped (the rules of :func:`clean_stamps`)."""
+    order = clean_stamps(
+        td.t_ns, np.column_stack([td.fields[k] for k in ("x", "y", "z")]), what, None, notes
+    )
+    return dataclasses.replace(
+        td,
+        t_ns=td.t_ns[order],
+        log_ns=td.log_ns[order],
+        fields={k: v[order] for k, v in td.fields.items()},
+    )
+
+
+def _late_truth(held: Held, topic: str, t: np.ndarray, notes: list[str]) -> None:
+    if held.before:
+        notes.append(
+            f"{topic} starts at t = {t[held.before]:.6g} s: the {held.before} sample(s) "
+            "before it have no truth (not scored)"
+            if held.before < t.size
+            else f"{topic}: no message at or after the current samples (not scored)"
+        )
+
+
+def load_inputs(path, params_files=(), windows=None) -> BagInputs:
+    """Read one bag into :class:`BagInputs` (see the module docstring for the rules)."""
+    path = Path(path)
+    want = [
+        T.PHASE_CURRENTS,
+        T.VOLTAGE_COMMAND,
+        T.PHASE_VOLTAGES,
+        T.MOTOR_JOINT_STATE,
+        T.MOTOR_ROTOR_FLUX,
+        T.SPEED_REFERENCE,
+        T.LOAD_TORQUE,
+    ]
+    try:
+        data = read_bag(path, topics=want)
+    except BagError as exc:
+        raise CompareError(str(exc)) from None
+    notes: list[str] = []
+    try:
+        params = bag_params(data.params_text, params_files, notes)
+    except ParameterError as exc:
+        raise CompareError(f"{path}: parameters: {exc}") from None
+    cur = data.topics.get(T.PHASE_CURRENTS)
+    if cur is None or cur.count == 0:
+        raise CompareError(f"{path}: no {T.PHASE_CURRENTS} messages: nothing to replay")
+    cvals = np.column_stack([cur.fields[k] for k in ("x", "y", "z")])
+    try:
+        order = clean_stamps(cur.t_ns, cvals, T.PHASE_CURRENTS, params.drive.T_s_ns, notes)
+    except CompareError as exc:
+        raise CompareError(f"{path}: {exc}") from None
+    t_ns = cur.t_ns[order]
+    t_ns0 = int(t_ns[0])
+    i_ab = clarke(*(cur.fields[k][order] for k in ("x", "y", "z")))
+    # voltage per estimator.voltage_source, else the other topic
+    first = T.VOLTAGE_COMMAND if params.estimator.voltage_source == "command" else T.PHASE_VOLTAGES
+    other = T.PHASE_VOLTAGES if first == T.VOLTAGE_COMMAND else T.VOLTAGE_COMMAND
+    vtopic = next(
+        (tp for tp in (first, other) if tp in data.topics and data.topics[tp].count), None
+    )
+    if vtopic is None:
+        raise CompareError(
+            f"{path}: neither {T.VOLTAGE_COMMAND} nor {T.PHASE_VOLTAGES} has "
+            "messages: the observers need the voltage"
+        )
+    if vtopic != first:
+        notes.append(
+            f"estimator.voltage_source = {params.estimator.voltage_source} but the bag "
+            f"has no {first}: used {vtopic}"
+        )
+    try:
+        vd = _cleaned(data.topics[vtopic], vtopic, notes)
+    except CompareError as exc:
+        raise CompareError(f"{path}: {exc}") from None
+    volt = at_stamps(vd, ("x", "y", "z"), t_ns)
+    if volt.before >= t_ns.size:
+        raise CompareError(
+            f"{path}: {vtopic} starts at stamp {int(vd.t_ns[0])} ns, after the last current "
+            f"sample ({int(t_ns[-1])} ns): no sample has a voltage"
+        )
+    use = slice(volt.before, None)  # the current samples that have a voltage
+    if volt.before:
+        notes.append(
+            f"{vtopic} starts {volt.before} sample(s) after {T.PHASE_CURRENTS} (at t = "
+            f"{(int(t_ns[volt.before]) - t_ns0) * 1e-9:.6g} s): the current samples before "
+            "it are not used (the observers start there)"
+        )
+    t_ns, i_ab = t_ns[use], i_ab[use]
+    if volt.exact < t_ns.size:
+        notes.append(
+            f"{vtopic}: {t_ns.size - volt.exact} of {t_ns.size} current stamps without a "
+            "voltage of the same stamp (held the last earlier one)"
+        )
+    v_ab = clarke(*(c[use] for c in volt.cols))
+    t = (t_ns - t_ns0) * 1e-9
+    w_m = psi_abs = None
+    js = data.topics.get(T.MOTOR_JOINT_STATE)
+    if js is not None and js.count and "velocity" in js.fields:
+        h = at_stamps(js, ("velocity",), t_ns)
+        _late_truth(h, T.MOTOR_JOINT_STATE, t, notes)
+        w_m = h.cols[0]
+    else:
+        notes.append(f"no {T.MOTOR_JOINT_STATE}: no ground truth, speed error not scored")
+    fl = data.topics.get(T.MOTOR_ROTOR_FLUX)
+    if fl is not None and fl.count:
+        h = at_stamps(fl, ("x", "y"), t_ns)
+        _late_truth(h, T.MOTOR_ROTOR_FLUX, t, notes)
+        psi_abs = np.hypot(*h.cols)
+    scenario = None
+    if data.scenario_text:
+        try:
+            scenario = parse_scenario(
+                data.scenario_text,
+                n_rated_rpm=params.motor.n_rated,
+                T_rated=params.motor.T_rated,
+                source="imdrive.scenario",
+            )
+        except ParameterError as exc:
+            notes.append(f"imdrive.scenario not usable ({exc})")
+    # plant R_r from the scenario (the bag's motor.* is the nominal model)
+    R_r_true = None
+    if scenario is not None:
+        k = np.rint(t / params.drive.T_s).astype(np.int64)
+        scale = scenario.plant_scale_samples("R_r", params.drive.T_s)
+        if scale is None:
+            R_r_true = np.full(t.size, params.motor.R_r)
+        else:
+            R_r_true = params.motor.R_r * scale[np.clip(k, 0, scale.size - 1)]
+    signals = []  # speed reference / load torque, for detected windows
+    for tp, fname in ((T.SPEED_REFERENCE, "velocity"), (T.LOAD_TORQUE, "torque_z")):
+        td = data.topics.get(tp)
+        if td is not None and td.count:
+            signals.append(at_stamps(td, (fname,), t_ns).cols[0])
+    wins, src = choose_windows(
+        t, windows, scenario, signals, w_m, params.motor.w_m_rated if w_m is not None else None
+    )
+    name = path.name or str(path)
+    return BagInputs(
+        path, name, params, t_ns, t, i_ab, v_ab, vtopic, w_m, psi_abs, wins, src, R_r_true, notes
+    )

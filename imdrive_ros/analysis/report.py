@@ -1,0 +1,480 @@
+"""Accuracy report of the ASMO over S1-S6 (design note §5.3 table, goals G1-G7 of §5.4).
+
+``imdrive report [--out DIR]`` runs every scenario sensored and sensorless, prints the
+table and writes ``report.md``, ``report.json`` and one PNG per scenario into DIR. On
+demand, not in CI (about two minutes here; ``--quick``: the scenarios only, the goals
+that need other runs (G1, G5, the adaptation part of G6) are reported "not run").
+
+Metrics (§5.4, :mod:`imdrive_ros.core.metrics`): e = w_m_hat - w_m in rpm; per steady
+window the signed mean, the RMS and the max |e|; the whole-run max |e| from
+``metrics.SETTLE_S``; a run diverged when it stopped on an error or |e| > 300 rpm (or not
+finite) after the first 0.5 s; loss of control: the true speed more than 0.2 x rated
+speed from its reference for longer than 0.5 s; J as in the core. A load-step dip is the
+largest drop of the true speed below the reference after the step, the recovery the time
+until it stays within ±2 % of rated speed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from ..core import metrics
+from ..core.metrics import RPM, ErrorStats
+from ..core.params import Params, load_params
+from ..core.scenario import default_config_dir, load_scenario
+from ..sim import SimResult, simulate
+from . import experiments
+from .jsonout import write_json
+from .summary import loss_of_control, run_metrics, speed_error
+
+SCENARIOS = ("S1", "S2", "S3", "S4", "S5a", "S5b", "S5c", "S5d", "S5e", "S5f", "S5g", "S6")
+G2_MEAN_RPM = 1.0  # §5.4 G2: |mean e| <= 1 rpm and steady RMS(e) <= 1 rpm
+G2_RMS_RPM = 1.0
+
+
+def _err(r: SimResult):
+    return (r["w_m_hat"] - r["w_m"]) * RPM
+
+
+def diverged(r: SimResult) -> bool:
+    """§5.4 divergence (:func:`summary.speed_error`: the core's rule, or stopped early)."""
+    return speed_error(r).diverged
+
+
+@dataclass
+class WindowRow:
+    sensorless: ErrorStats  # e of the sensorless drive
+    sensored: ErrorStats  # e of the ASMO beside the sensored drive
+    tracking_mean: float  # w_m - w_m_ref of the sensorless drive, rpm
+
+
+@dataclass
+class LoadStepRow:
+    dip: float  # rpm, sensorless drive
+    recovery: float  # s
+    dip_sensored: float
+    recovery_sensored: float
+    dip_ratio: float
+
+
+@dataclass
+class ScenarioRow:
+    """One scenario, sensored and sensorless."""
+
+    scenario: str
+    description: str
+    diverged_sensored: bool
+    diverged_sensorless: bool
+    windows: dict[str, WindowRow] = field(default_factory=dict)
+    load_steps: dict[str, LoadStepRow] = field(default_factory=dict)
+    R_r_hat_err_pct: float = math.nan
+    max_abs_e: float = math.nan  # sensorless, whole run from metrics.SETTLE_S
+    J: float = math.nan  # sensorless
+    loss_of_control_s: float | None = None  # sensorless drive, start of the loss
+
+
+@dataclass
+class Goal:
+    goal: str
+    rule: str
+    measured: str
+    met: bool | None  # None: not run
+
+
+@dataclass
+class Report:
+    rows: dict[str, ScenarioRow]
+    goals: list[Goal]
+    markdown: str
+    extra: dict
+
+
+def scenario_row(name: str, sensored: SimResult, sensorless: SimResult) -> ScenarioRow:
+    """Numbers of one scenario: per window and per load step, both runs."""
+    es, el = speed_error(sensored), speed_error(sensorless)
+    ms, ml = run_metrics(sensored), run_metrics(sensorless)
+    row = ScenarioRow(
+        name, sensorless.scenario.description, es.diverged, el.diverged, max_abs_e=el.run_max_abs
+    )
+    row.J = el.J
+    row.loss_of_control_s = loss_of_control(sensorless)
+    for w in sensorless.scenario.windows:
+        row.windows[w.name] = WindowRow(
+            el.windows[w.name], es.windows[w.name], ml["windows"][w.name]["tracking_mean_rpm"]
+        )
+    for step, d in ml["load_steps"].items():
+        ref = ms["load_steps"][step]
+        row.load_steps[step] = LoadStepRow(
+            d["dip_rpm"],
+            d["recovery_s"],
+            ref["dip_rpm"],
+            ref["recovery_s"],
+            d["dip_rpm"] / ref["dip_rpm"] if ref["dip_rpm"] else math.nan,
+        )
+    rr = sensorless["R_r_hat"]
+    R_r_true = sensorless.params.motor.R_r * _plant_scale(sensorless, "R_r")
+    row.R_r_hat_err_pct = float((rr[-1] - R_r_true) / R_r_true * 100.0)
+    return row
+
+
+def _plant_scale(r: SimResult, param: str) -> float:
+    s = r.scenario.plant_scale_samples(param, r.params.drive.T_s)
+    return 1.0 if s is None else float(s[min(r.n, len(s)) - 1])
+
+
+def plot_scenario(name: str, sensored: SimResult, sensorless: SimResult, png: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(3, 1, sharex=True, figsize=(10, 8))
+    r = sensorless
+    ax[0].plot(r.t, r["w_m_ref"] * RPM, "k--", lw=1, label="reference")
+    ax[0].plot(r.t, r["w_m"] * RPM, lw=1.2, label="true w_m (sensorless drive)")
+    ax[0].plot(r.t, r["w_m_hat"] * RPM, lw=1, label="ASMO w_m_hat")
+    ax[0].plot(
+        sensored.t, sensored["w_m"] * RPM, lw=0.8, alpha=0.6, label="true w_m (sensored drive)"
+    )
+    ax[0].set_ylabel("speed (rpm)")
+    ax[1].plot(r.t, _err(r), lw=1, label="e sensorless")
+    ax[1].plot(sensored.t, _err(sensored), lw=0.8, alpha=0.7, label="e sensored (ASMO beside)")
+    se = speed_error(r)
+    for w in r.scenario.windows:
+        st = se.windows[w.name]
+        ax[1].axvspan(w.t0, w.t1, color="g", alpha=0.08)
+        ax[1].annotate(
+            f"mean {st.mean:+.2f}\nRMS {st.rms:.2f}",
+            (0.5 * (w.t0 + w.t1), 1.0),
+            xycoords=("data", "axes fraction"),
+            ha="center",
+            va="top",
+            fontsize=7,
+            bbox={"fc": "white", "alpha": 0.8, "lw": 0},
+        )
+    lim = np.nanpercentile(np.abs(_err(r)), 99.5) if r.n else 1.0
+    ax[1].set_ylim(-1.3 * max(lim, 1.0), 1.3 * max(lim, 1.0))
+    ax[1].set_ylabel("e = w_m_hat - w_m (rpm)")
+    ax[2].plot(r.t, r["T_e"], lw=1, label="T_e")
+    ax[2].plot(r.t, r["T_e_hat"], lw=0.8, label="T_e_hat")
+    ax[2].plot(r.t, r["T_L"], "k--", lw=1, label="T_L")
+    ax[2].set_ylabel("torque (N m)")
+    ax[2].set_xlabel("time (s)")
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8, loc="best")
+    fig.suptitle(f"{name}: {r.scenario.description}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+
+
+def _fmt(x, f: str = "+.2f") -> str:
+    return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, f)
+
+
+def _loaded(row: ScenarioRow) -> WindowRow | None:
+    """The last window whose name says 'loaded'."""
+    w = [v for k, v in row.windows.items() if "loaded" in k]
+    return w[-1] if w else None
+
+
+NOT_RUN = "not run (imdrive report --quick)"
+
+
+def goals(rows: dict[str, ScenarioRow], params: Params, extra: dict) -> list[Goal]:
+    """G1-G7 of §5.4, each with the measured number and met / not met / not run (None)."""
+    g = []
+    grid = extra.get("g1_grid")
+    rule = "steady abs(mean e) <= 7 rpm, 150-1440 rpm, loads -rated..rated"
+    if grid:
+        worst = max(grid, key=lambda p: abs(p["mean"]) if p["stable"] else math.inf)
+        worst_rms = max(grid, key=lambda p: p["rms"] if p["stable"] else math.inf)
+        ok = all(p["stable"] and abs(p["mean"]) <= 7.0 for p in grid)
+        g.append(
+            Goal(
+                "G1",
+                rule,
+                f"worst mean {worst['mean']:+.2f} rpm at {worst['speed_rpm']:g} rpm, "
+                f"{worst['load_Nm']:+g} N m; worst RMS {worst_rms['rms']:.2f} rpm at "
+                f"{worst_rms['speed_rpm']:g} rpm, {worst_rms['load_Nm']:+g} N m "
+                f"({len(grid)} points)",
+                ok,
+            )
+        )
+    else:
+        g.append(Goal("G1", rule, NOT_RUN, None))
+    s5g = rows.get("S5g")
+    if s5g:
+        w = _loaded(s5g)
+        st = w.sensorless if w else ErrorStats(math.nan, math.nan, math.nan, math.nan, 0)
+        lost = s5g.loss_of_control_s
+        ok = (
+            not s5g.diverged_sensorless
+            and lost is None
+            and abs(st.mean) <= G2_MEAN_RPM
+            and st.rms <= G2_RMS_RPM
+        )
+        if s5g.diverged_sensorless:
+            measured = "diverged"
+        elif lost is not None:
+            measured = f"loss of control from {lost:.3f} s"
+        else:
+            measured = f"mean {st.mean:+.2f} rpm, RMS {st.rms:.2f} rpm"
+        g.append(
+            Goal(
+                "G2",
+                "30 rpm rated load, sigma_i = 0.05 A: abs(mean e) <= 1 rpm and steady "
+                "RMS(e) <= 1 rpm, no loss of control",
+                measured,
+                ok,
+            )
+        )
+    s4 = rows.get("S4")
+    if s4 and s4.load_steps:
+        ls = next(iter(s4.load_steps.values()))
+        w = _loaded(s4)
+        m = w.sensorless.mean if w else math.nan
+        rms = w.sensorless.rms if w else math.nan
+        ok = (
+            ls.dip_ratio <= 1.2
+            and ls.recovery <= 0.5
+            and abs(m) <= 5.0
+            and not s4.diverged_sensorless
+        )
+        g.append(
+            Goal(
+                "G3",
+                "S4 dip <= 1.2 x sensored, recovery <= 0.5 s, abs(mean e) <= 5 rpm",
+                f"dip {ls.dip:.0f}/{ls.dip_sensored:.0f} rpm = {ls.dip_ratio:.2f}x, "
+                f"recovery {ls.recovery:.3f} s, mean {m:+.2f} rpm (RMS {rms:.2f} rpm)",
+                ok,
+            )
+        )
+    s2 = rows.get("S2")
+    if s2:
+        g.append(
+            Goal(
+                "G4",
+                "S2 max abs(e) <= 20 rpm",
+                f"max {s2.max_abs_e:.1f} rpm",
+                not s2.diverged_sensorless and s2.max_abs_e <= 20.0,
+            )
+        )
+    g5 = extra.get("g5")
+    rule = "±30 rpm initial error removed (abs(e) <= 3 rpm) in <= 50 ms at f_e >= 5 Hz"
+    if g5:
+
+        def t_of(p):
+            t = p.get("t_threshold", math.nan)
+            return t if math.isfinite(t) else math.inf
+
+        worst = max(g5, key=t_of)
+        g.append(
+            Goal(
+                "G5",
+                rule,
+                f"worst {t_of(worst) * 1e3:.1f} ms at {worst['speed_rpm']:g} rpm, "
+                f"{worst['load_Nm']:+g} N m ({worst['error_rpm']:+g} rpm)",
+                all(t_of(p) <= 0.05 for p in g5),
+            )
+        )
+    else:
+        g.append(Goal("G5", rule, NOT_RUN, None))
+    parts, ok6 = [], True
+    idents = extra.get("g6_identification")
+    for sid, scale in (("S5a", 1.5), ("S5b", 0.5)):
+        r = rows.get(sid)
+        if not r:
+            continue
+        bias = next((v.sensorless.mean for k, v in r.windows.items() if "bias" in k), math.nan)
+        # the model's slip is R_r_nom/R_r times the true one, so w_hat = w_e - w_sl_model
+        # overestimates the speed when the plant's R_r is higher: e = +(dRr/Rr)·w_sl
+        pred = (scale - 1.0) * extra["rated_slip_rpm"]
+        ok6 &= abs(bias - pred) <= 0.2 * abs(pred)
+        text = (
+            f"{sid}: bias {bias:+.1f} (pred {pred:+.1f}) rpm; with config/rr_identification.yaml "
+        )
+        if idents is None:
+            text += "not run"
+        else:
+            ident = idents.get(sid, {})
+            adapted = ident.get("adapted_mean", math.nan)
+            ok6 &= abs(adapted) <= 10.0 and not ident.get("diverged", True)
+            text += (
+                f"{adapted:+.1f} rpm after 5 s, R_r_hat "
+                f"{_fmt(ident.get('R_r_ratio', math.nan), '.2f')} x nominal"
+            )
+        parts.append(text)
+    if parts:
+        g.append(
+            Goal(
+                "G6",
+                "bias = (dRr/Rr) w_sl within 20 % (adaptation off); "
+                "abs(e) <= 10 rpm 5 s after the load with adaptation + flux ripple",
+                "; ".join(parts) + ("" if idents is not None else f" ({NOT_RUN})"),
+                ok6 if idents is not None or not ok6 else None,  # a failed bias is known
+            )
+        )
+    parts, ok7 = [], True
+    for sid in ("S5e", "S5f"):
+        r = rows.get(sid)
+        if r:
+            dv = r.diverged_sensorless
+            ok7 &= not dv
+            parts.append(f"{sid}: " + ("diverged" if dv else f"max abs(e) {r.max_abs_e:.1f} rpm"))
+    if parts:
+        g.append(Goal("G7", "stable with R_s ±10 % at 30 rpm", "; ".join(parts), ok7))
+    return g
+
+
+def _status(met: bool | None) -> str:
+    return "not run" if met is None else ("met" if met else "**not met**")
+
+
+def to_markdown(
+    rows: dict[str, ScenarioRow], goal_rows: list[Goal], params_note: str, wall: float
+) -> str:
+    lines = [
+        "# ASMO accuracy report",
+        "",
+        f"Generated by `imdrive report` ({params_note}); {wall:.0f} s wall. "
+        "e = w_m_hat − w_m (rpm); per steady window the signed mean, the RMS and the max "
+        f"|e|; run max = max |e| from {metrics.SETTLE_S:g} s on; dips in rpm of the true "
+        "speed below the reference; recovery to ±2 % of rated speed.",
+        "",
+        "## Goals (design note §5.4)",
+        "",
+        "| goal | rule | measured | status |",
+        "|---|---|---|---|",
+    ]
+    for g in goal_rows:
+        lines.append(f"| {g.goal} | {g.rule} | {g.measured} | {_status(g.met)} |")
+    lines += [
+        "",
+        "## Per scenario (§5.3)",
+        "",
+        "| scenario | window | sensorless mean | RMS | max | sensored mean | RMS | max |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in rows.items():
+        tag = " (diverged)" if r.diverged_sensorless else ""
+        for wname, w in r.windows.items():
+            a, b = w.sensorless, w.sensored
+            lines.append(
+                f"| {name}{tag} | {wname} | {_fmt(a.mean)} | {_fmt(a.rms, '.2f')} | "
+                f"{_fmt(a.max_abs, '.2f')} | {_fmt(b.mean)} | {_fmt(b.rms, '.2f')} | "
+                f"{_fmt(b.max_abs, '.2f')} |"
+            )
+    lines += [
+        "",
+        "| scenario | load step | dip sensorless | dip sensored | ratio | recovery sensorless | recovery sensored |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, r in rows.items():
+        for step, d in r.load_steps.items():
+            lines.append(
+                f"| {name} | {step} | {_fmt(d.dip, '.1f')} | {_fmt(d.dip_sensored, '.1f')} | "
+                f"{_fmt(d.dip_ratio, '.2f')} | {_fmt(d.recovery, '.3f')} s | "
+                f"{_fmt(d.recovery_sensored, '.3f')} s |"
+            )
+    lines += [
+        "",
+        f"| scenario | run max abs e (rpm, from {metrics.SETTLE_S:g} s) | J (rpm) | "
+        "diverged / loss of control | R_r_hat error at end (%) |",
+        "|---|---|---|---|---|",
+    ]
+    for name, r in rows.items():
+        state = "diverged" if r.diverged_sensorless else "no"
+        if r.loss_of_control_s is not None:
+            state += f" / lost control from {r.loss_of_control_s:.2f} s"
+        lines.append(
+            f"| {name} | {_fmt(r.max_abs_e, '.1f')} | {_fmt(r.J, '.2f')} | {state} | "
+            f"{_fmt(r.R_r_hat_err_pct, '+.1f')} |"
+        )
+    lines += ["", "## Plots", ""]
+    for name in rows:
+        lines.append(f"![{name}]({name}.png)")
+    return "\n".join(lines) + "\n"
+
+
+def run_report(
+    out_dir: Path, param_sources=(), scenarios=SCENARIOS, log=print, with_goal_runs: bool = True
+) -> Report:
+    out_dir = Path(out_dir)
+    params = load_params(*param_sources)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    rows: dict[str, ScenarioRow] = {}
+    for j, sid in enumerate(scenarios):
+        sc = load_scenario(sid, n_rated_rpm=params.motor.n_rated, T_rated=params.motor.T_rated)
+        log(f"[{j + 1}/{len(scenarios)}] {sid}: sensored and sensorless ({sc.t_end:g} s each)")
+        a = simulate(params, sc, sensored=True)
+        b = simulate(params, sc, sensored=False)
+        rows[sc.name] = scenario_row(sc.name, a, b)
+        plot_scenario(sc.name, a, b, out_dir / f"{sc.name}.png")
+    m = params.motor
+    extra = {"rated_slip_rpm": _rated_slip_rpm(params)}
+    if with_goal_runs:
+        log("G1 grid (sensorless steady points) ...")
+        extra["g1_grid"] = experiments.g1_grid(params, sensored=False)
+        log("G6 R_r identification runs (config/rr_identification.yaml) ...")
+        extra["g6_identification"] = g6_identification(param_sources)
+        log("G5 initial speed errors ...")
+        extra["g5"] = [
+            experiments.initial_speed_error(params, s, load, e)
+            for s in (300.0, 1000.0)
+            for load in (0.0, m.T_rated)
+            for e in (30.0, -30.0)
+        ]
+    goal_rows = goals(rows, params, extra)
+    wall = time.perf_counter() - t0
+    note = (
+        "defaults of config/seed_motor.yaml"
+        if not param_sources
+        else "params " + ", ".join(map(str, param_sources))
+    )
+    md = to_markdown(rows, goal_rows, note, wall)
+    (out_dir / "report.md").write_text(md, encoding="utf-8")
+    write_json(
+        out_dir / "report.json",
+        {
+            "scenarios": {k: asdict(v) for k, v in rows.items()},
+            "goals": [asdict(g) for g in goal_rows],
+            "extra": extra,
+        },
+        indent=1,
+    )
+    return Report(rows, goal_rows, md, extra)
+
+
+def g6_identification(param_sources=()) -> dict:
+    """S5a / S5b sensorless with the identification overlay: error and R_r_hat/R_r at the end."""
+    p = load_params(*param_sources, default_config_dir() / "rr_identification.yaml")
+    out = {}
+    for sid in ("S5a", "S5b"):
+        sc = load_scenario(sid, n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
+        r = simulate(p, sc, sensored=False)
+        win = [w for w in sc.windows if "adapted" in w.name][-1]
+        st = metrics.window_stats(r.t, _err(r), win.t0, win.t1)
+        true_rr = p.motor.R_r * _plant_scale(r, "R_r")
+        out[sid] = {
+            "adapted_mean": st.mean,
+            "adapted_rms": st.rms,
+            "R_r_ratio": float(r["R_r_hat"][-1] / true_rr),
+            "diverged": diverged(r),
+        }
+    return out
+
+
+def _rated_slip_rpm(params: Params) -> float:
+    """Mechanical rated slip from the steady state at rated torque and nominal flux:
+    w_sl = T_e·R_r/((3/2)·n_p·psi_r²) (electrical), divided by n_p."""
+    m = params.motor
+    psi_r = params.psi_r_nom
+    w_sl = m.T_rated * m.R_r / (1.5 * m.n_p * psi_r**2)
+    return w_sl / m.n_p * RPM

@@ -1,0 +1,105 @@
+"""Steady windows of a bag: given (``--windows``), the scenario's, or detected.
+
+Times in s from the bag's first current sample. Order of choice (:func:`choose_windows`):
+``--windows`` if given, else the scenario's windows (``imdrive.scenario``), else detected
+where the speed reference and load torque (or, without them, the true speed) hold still.
+Samples without a value (NaN: before a topic's first stamp) belong to no window.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..core.metrics import RPM
+
+Window = tuple[str, float, float]  # (label, t0, t1)
+
+
+def parse_windows(text: str | None) -> list[Window] | None:
+    """``LABEL:T0:T1,LABEL:T0:T1`` -> [(label, t0, t1)]; None for no option."""
+    if not text:
+        return None
+    out = []
+    for item in text.split(","):
+        parts = item.strip().split(":")
+        if len(parts) != 3:
+            raise ValueError(f"--windows item {item!r}: want LABEL:T0:T1 (times in s)")
+        try:
+            t0, t1 = float(parts[1]), float(parts[2])
+        except ValueError:
+            raise ValueError(f"--windows item {item!r}: T0 and T1 must be numbers (s)") from None
+        if not (math.isfinite(t0) and math.isfinite(t1) and t0 < t1):
+            raise ValueError(f"--windows item {item!r}: want finite T0 < T1")
+        out.append((parts[0] or f"w{len(out) + 1}", t0, t1))
+    return out
+
+
+def detect_windows(t, signals, min_len=0.4, settle=0.5) -> list[tuple[float, float]]:
+    """Steady windows where every signal of ``signals`` holds (to 1e-9 of its range):
+    of each stretch of at least ``min_len`` s, the part after max(``settle``, half of it)."""
+    if not signals or t.size < 2:
+        return []
+    valid = np.ones(t.size, bool)
+    for s in signals:
+        valid &= np.isfinite(s)
+    change = np.zeros(t.size, bool)
+    change[1:] = valid[1:] != valid[:-1]
+    for s in signals:
+        tol = 1e-9 * max(float(np.max(np.abs(s[valid]), initial=0.0)), 1.0)
+        change[1:] |= np.abs(np.diff(s)) > tol
+    starts = np.concatenate(([0], np.flatnonzero(change)))
+    ends = np.concatenate((starts[1:] - 1, [t.size - 1]))
+    out = []
+    for a, b in zip(starts, ends):
+        if not valid[a]:
+            continue
+        t0, t1 = float(t[a]), float(t[b])
+        if t1 - t0 < min_len:
+            continue
+        w0 = t0 + max(settle, 0.5 * (t1 - t0))
+        if t1 - w0 >= 0.1:
+            out.append((w0, t1))
+    return out
+
+
+def detect_from_speed(t, w, rated_w) -> list[tuple[float, float]]:
+    """Steady windows of the true speed: |w(t) - w(t - 0.1 s)| < 0.2 % of rated, >= 0.3 s."""
+    if t.size < 10:
+        return []
+    T = float(np.median(np.diff(t)))
+    lag = max(int(round(0.1 / T)), 1)
+    if w.size <= lag:
+        return []
+    steady = np.zeros(w.size, bool)
+    steady[lag:] = np.abs(w[lag:] - w[:-lag]) < 0.002 * rated_w
+    out = []
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], steady.astype(np.int8), [0]))))
+    for a, b in zip(edges[::2], edges[1::2]):
+        if t[b - 1] - t[a] >= 0.3:
+            out.append((float(t[a]) + 0.1, float(t[b - 1])))
+    return out
+
+
+def choose_windows(t, given, scenario, signals, w_m, rated_w) -> tuple[list[Window], str]:
+    """The bag's windows and where they came from (see the module docstring).
+
+    ``signals``: the speed reference and load torque at the samples (those recorded);
+    ``w_m``: the true speed or None; ``rated_w``: the rated speed (same unit as w_m)."""
+    if given:
+        return list(given), "--windows"
+    if scenario is not None and scenario.windows:
+        return [(w.name, w.t0, w.t1) for w in scenario.windows], "imdrive.scenario"
+    if signals:
+        spans, src = detect_windows(t, signals), "detected (speed reference / load torque hold)"
+    elif w_m is not None:
+        spans, src = detect_from_speed(t, w_m, rated_w), "detected (true speed steady)"
+    else:
+        return [], "none (no reference, no ground truth)"
+    level = signals[0] if signals else w_m
+    wins = []
+    for a, b in spans:
+        m = (t >= a) & (t <= b)
+        wins.append((f"steady{len(wins) + 1}_{level[m].mean() * RPM:.0f}rpm", a, b))
+    return wins, src

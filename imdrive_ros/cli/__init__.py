@@ -1,0 +1,45 @@
+"""``imdrive``: the project's command line.
+
+    imdrive simulate --scenario S1 [--sensored] [--params FILE] [--out BAGDIR] [--progress]
+    imdrive scenarios [--params FILE]
+    imdrive launch [--scenario S1] [--sensored] [--params FILE] [--record BAGDIR]
+                   [--single-process] [--domain-id N] [--timeout S] [--executor events|single]
+    imdrive compare BAG [BAG ...] [--observers asmo,mras,luenberger,ekf,smo] [--params FILE]
+                    [--windows LABEL:T0:T1,...] --out DIR [--progress]
+    imdrive replay BAG [--estimator NAME] [--params FILE] [--rate lockstep|FACTOR]
+                   [--window T0:T1] --out OUTBAG [--domain-id N] [--timeout S]
+    imdrive report [--out DIR] [--params FILE] [--quick]
+    imdrive bag info BAG
+    imdrive bag reindex BAG
+
+One module per command group (argument parsing, printing, exit codes); the work itself is
+done by :mod:`imdrive_ros.analysis`, :mod:`imdrive_ros.sim`, the bag tools and the nodes,
+imported when a command runs, so that ``imdrive --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from . import bag, compare, launch, replay, report, simulate
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="imdrive",
+        description="Sensorless induction-motor drive "
+        "(DSFOC + observers): simulation, recording, tools.",
+    )
+    sub = ap.add_subparsers(dest="command", required=True)
+    simulate.add_parsers(sub)  # imdrive simulate, imdrive scenarios
+    bag.add_parser(sub)  # imdrive bag info|reindex
+    report.add_parser(sub)  # imdrive report
+    launch.add_launch_parser(sub)  # imdrive launch
+    compare.add_compare_parser(sub)  # imdrive compare
+    replay.add_replay_parser(sub)  # imdrive replay
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)

@@ -1,0 +1,85 @@
+"""``imdrive compare``: observers offline over bags (:mod:`imdrive_ros.analysis.compare`)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from ..core.registry import COMPARED
+
+
+def cmd_compare(args) -> int:
+    """Exit 0 when every bag was compared; 2 for bad options or when a bag was refused
+    (the others are still compared and written; each refused bag is named with its reason)."""
+    from ..analysis.compare import compare
+    from ..analysis.render import markdown
+    from ..analysis.windows import parse_windows
+    from ..core.errors import ParameterError
+
+    try:
+        wins = parse_windows(args.windows)
+        obs = [o.strip() for o in args.observers.split(",") if o.strip()]
+        res = compare(
+            args.bags,
+            args.out,
+            obs,
+            args.params,
+            wins,
+            True if args.progress else None,
+            log=lambda s: print(s, file=sys.stderr, flush=True),
+        )
+    except (ParameterError, ValueError) as exc:
+        print(f"imdrive compare: {exc}", file=sys.stderr)
+        return 2
+    if res.bags:
+        print(markdown(res))
+        print(
+            f"written: {Path(args.out) / 'metrics.json'}, {Path(args.out) / 'metrics.md'} and "
+            f"{len(res.bags)} PNG plot(s)"
+        )
+    for f in res.failed:
+        print(f"imdrive compare: not compared: {f.message}", file=sys.stderr)
+    if res.failed:
+        print(
+            f"imdrive compare: {len(res.failed)} of {len(res.failed) + len(res.bags)} bag(s) "
+            "not compared" + ("" if res.bags else "; nothing written"),
+            file=sys.stderr,
+        )
+        return 2
+    return 0
+
+
+def add_compare_parser(subparsers) -> None:
+    """Register ``imdrive compare`` on the CLI's subparsers."""
+    c = subparsers.add_parser(
+        "compare",
+        help="run the observers (ASMO and baselines) offline over bags and score them",
+        description="Feed each bag's recorded currents and voltages to the observers of the "
+        "core (no ROS), score the speed estimates against /motor/joint_state and write "
+        "metrics.json, metrics.md and one PNG per bag into --out.",
+    )
+    c.add_argument("bags", nargs="+", metavar="BAG", help="rosbag2 folder(s)")
+    c.add_argument(
+        "--observers",
+        default=",".join(COMPARED),
+        help=f"comma-separated subset of {','.join(COMPARED)} (default: all)",
+    )
+    c.add_argument(
+        "--params",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="params file overlaid on each bag's imdrive.params (repeatable)",
+    )
+    c.add_argument(
+        "--windows",
+        metavar="LABEL:T0:T1,...",
+        help="steady windows (s from the first sample) instead of the scenario's",
+    )
+    c.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
+    c.add_argument(
+        "--progress",
+        action="store_true",
+        help="show progress bars even when not a terminal or for short bags",
+    )
+    c.set_defaults(func=cmd_compare)

@@ -1,0 +1,95 @@
+"""``imdrive replay``: a bag through a live estimator node (:mod:`imdrive_ros.analysis.replay`).
+
+Also the ``player`` console script (:func:`player_main`)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..core.registry import COMPARED
+
+
+def cmd_replay(args) -> int:
+    from ..analysis.inputs import CompareError
+    from ..analysis.replay import ReplayError, parse_rate, parse_window, replay
+    from ..core.errors import ParameterError
+
+    try:
+        res = replay(
+            args.bag,
+            args.out,
+            args.estimator,
+            args.params,
+            parse_rate(args.rate),
+            parse_window(args.window),
+            args.domain_id,
+            args.timeout,
+            log=lambda s: print(s, file=sys.stderr, flush=True),
+        )
+    except (CompareError, ReplayError, ParameterError, ValueError) as exc:
+        print(f"imdrive replay: {exc}", file=sys.stderr)
+        return 2 if not isinstance(exc, ReplayError) or "stopped:" not in str(exc) else 1
+    except KeyboardInterrupt:
+        return 130
+    print(
+        f"replayed {res['samples']} samples of {res['bag']} through the {res['estimator']} "
+        f"node in {res['wall_s']:.2f} s ({res['steps_per_s']:.0f} steps/s); written: {res['out']}"
+    )
+    return 0
+
+
+def add_replay_parser(subparsers, prog_parser=None) -> argparse.ArgumentParser:
+    r = (
+        prog_parser
+        if prog_parser is not None
+        else subparsers.add_parser(
+            "replay",
+            help="play a bag's currents and voltages through a live estimator node "
+            "and record its outputs",
+            description="Publish the bag's /motor/phase_currents and voltage (raw CDR, original "
+            "stamps) into a live estimator node, lock-step or at a real-time factor, and record "
+            "the estimator's outputs (with the played inputs) into OUTBAG.",
+        )
+    )
+    r.add_argument("bag", metavar="BAG", help="rosbag2 folder")
+    r.add_argument(
+        "--estimator", choices=COMPARED, help="estimator.type (default: the bag's parameters)"
+    )
+    r.add_argument(
+        "--params",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="params file overlaid on the bag's imdrive.params (repeatable)",
+    )
+    r.add_argument(
+        "--rate",
+        default="lockstep",
+        metavar="lockstep|F",
+        help="lockstep (default) or a real-time factor F > 0",
+    )
+    r.add_argument("--window", metavar="T0:T1", help="replay only T0..T1 (s from the first sample)")
+    r.add_argument("--out", required=True, metavar="OUTBAG", help="bag folder to create")
+    r.add_argument(
+        "--domain-id",
+        type=int,
+        help="ROS_DOMAIN_ID (default: the environment's, else 100 + pid %% 100)",
+    )
+    r.add_argument(
+        "--timeout", type=float, default=None, metavar="S", help="wall-time limit of the replay, s"
+    )
+    r.set_defaults(func=cmd_replay)
+    return r
+
+
+def main(argv=None, prog="imdrive replay") -> int:
+    ap = argparse.ArgumentParser(prog=prog, description="replay a bag through the estimator node")
+    add_replay_parser(None, ap)
+    args = ap.parse_args(argv)
+    return args.func(args)
+
+
+def player_main() -> int:
+    """The ``player`` console script: the same as ``imdrive replay``."""
+    return main(sys.argv[1:], prog="player")

@@ -1,0 +1,56 @@
+"""``imdrive report``: the ASMO accuracy report (S1-S6, goals G1-G7)."""
+
+from __future__ import annotations
+
+import datetime
+import sys
+from pathlib import Path
+
+
+def cmd_report(args) -> int:
+    from ..analysis.report import run_report
+    from ..core.errors import ParameterError
+
+    out = (
+        Path(args.out)
+        if args.out
+        else Path("runs") / ("report_" + datetime.datetime.now().strftime("%Y%m%d_%H%M%S"))
+    )
+    try:
+        res = run_report(
+            out,
+            args.params,
+            with_goal_runs=not args.quick,
+            log=lambda s: print(s, file=sys.stderr, flush=True),
+        )
+    except ParameterError as exc:
+        print(f"imdrive report: {exc}", file=sys.stderr)
+        return 2
+    print(res.markdown.split("## Plots")[0])
+    print(f"written: {out / 'report.md'}, {out / 'report.json'} and one PNG per scenario")
+    return 0
+
+
+def add_parser(sub) -> None:
+    rp = sub.add_parser(
+        "report",
+        help="ASMO accuracy report over S1-S6 (sensored and sensorless), "
+        "goals G1-G7; on demand, about two minutes",
+        description="Runs every scenario sensored and sensorless, the G1 grid, "
+        "the G5 initial-error runs and the G6 identification runs; prints the table and "
+        "writes report.md, report.json and PNG plots into --out.",
+    )
+    rp.add_argument("--out", help="folder (default runs/report_<time>)")
+    rp.add_argument(
+        "--params",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="params file overlaid on the defaults (repeatable)",
+    )
+    rp.add_argument(
+        "--quick",
+        action="store_true",
+        help="scenarios only: skip the G1 grid, G5 and G6 identification runs",
+    )
+    rp.set_defaults(func=cmd_report)

@@ -1,0 +1,121 @@
+"""``imdrive simulate`` (one scenario offline, recorded to a bag) and ``imdrive scenarios``."""
+
+from __future__ import annotations
+
+import datetime
+import math
+import sys
+from pathlib import Path
+
+from ..progress import Progress
+
+
+def _default_out(scenario: str, sensored: bool) -> Path:
+    stamp = datetime.datetime.now().strftime("%Y%m%d_%H%M%S")
+    mode = "sensored" if sensored else "sensorless"
+    return Path("runs") / f"{scenario}_{mode}_{stamp}"
+
+
+def cmd_simulate(args) -> int:
+    from ..analysis.summary import format_summary, plot_run
+    from ..core.errors import ParameterError
+    from ..core.params import load_params
+    from ..core.registry import estimator_info
+    from ..core.scenario import load_scenario
+    from ..recording import write_sim_bag
+    from ..sim import simulate
+
+    try:
+        params = load_params(*args.params)
+        scenario = load_scenario(
+            args.scenario, n_rated_rpm=params.motor.n_rated, T_rated=params.motor.T_rated
+        )
+    except ParameterError as exc:
+        print(f"imdrive simulate: {exc}", file=sys.stderr)
+        return 2
+    if not args.sensored and estimator_info(params.estimator.type).needs_speed:
+        print(
+            f"imdrive simulate: estimator.type = {params.estimator.type} needs the measured "
+            "speed; run with --sensored or use the ASMO (estimator.type: asmo)",
+            file=sys.stderr,
+        )
+        return 2
+    out = Path(args.out) if args.out else _default_out(scenario.name, args.sensored)
+    if out.exists():
+        print(
+            f"imdrive simulate: {out} already exists; choose another --out "
+            "(bags are never overwritten)",
+            file=sys.stderr,
+        )
+        return 2
+    out.parent.mkdir(parents=True, exist_ok=True)
+    progress = Progress(f"simulate {scenario.name}", True if args.progress else None)
+    result = simulate(params, scenario, sensored=args.sensored, progress=progress)
+    counts = write_sim_bag(result, out, progress=Progress("write bag", progress.enabled))
+    png = out / f"{scenario.name}.png"
+    plot_run(result, png)
+    print(format_summary(result, str(out), counts))
+    print(f"  plot: {png}")
+    return 1 if result.error else 0
+
+
+def cmd_scenarios(args) -> int:
+    """List the scenarios at the motor's rated point (``--params``; per-unit files scale)."""
+    from ..core.errors import ParameterError
+    from ..core.params import load_params
+    from ..core.scenario import list_scenarios, load_scenario
+
+    try:
+        params = load_params(*args.params)
+        m = params.motor
+        print(f"motor: rated {m.n_rated:g} rpm, {m.T_rated:g} N*m")
+        print(f"{'id':<6} {'t_end':>7} {'max |n_ref|':>12} {'max |T_L|':>10}  description")
+        for name in list_scenarios():
+            sc = load_scenario(name, n_rated_rpm=m.n_rated, T_rated=m.T_rated)
+            n_max = max(abs(v) for _, v in sc.speed_ref) * 30.0 / math.pi
+            t_max = max(abs(v) for _, v in sc.load_torque)
+            print(
+                f"{name:<6} {sc.t_end:5.2f} s {n_max:8.0f} rpm {t_max:6.2f} N*m  {sc.description}"
+            )
+    except ParameterError as exc:
+        print(f"imdrive scenarios: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _params_option(p, help_text: str) -> None:
+    p.add_argument(
+        "--params", action="append", default=[], metavar="FILE", help=help_text + " (repeatable)"
+    )
+
+
+def add_parsers(sub) -> None:
+    s = sub.add_parser(
+        "simulate",
+        help="run a scenario offline and record it to a bag",
+        description="Run plant, inverter, DSFOC controller and estimator in one "
+        "process, sample by sample in the lock-step order, and write a rosbag2 "
+        "MCAP bag, a summary and a PNG plot.",
+    )
+    s.add_argument(
+        "--scenario",
+        default="S1",
+        help="scenario id of config/scenarios (S1..S6, "
+        "S5a..S5g, S1pu) or a scenario file path (default S1)",
+    )
+    s.add_argument(
+        "--sensored",
+        action="store_true",
+        help="speed feedback from the measured speed (the estimator still runs "
+        "beside it); default: sensorless, speed feedback from the estimator",
+    )
+    _params_option(s, "ROS 2 params file overlaid on config/seed_motor.yaml")
+    s.add_argument("--out", help="bag folder to create (default runs/<scenario>_<mode>_<time>)")
+    s.add_argument("--progress", action="store_true", help="show progress even when not a tty")
+    s.set_defaults(func=cmd_simulate)
+    sc = sub.add_parser(
+        "scenarios",
+        help="list the scenarios of config/scenarios at the motor's rated point",
+    )
+    _params_option(sc, "params file overlaid on the defaults (the motor's rated point)")
+    sc.set_defaults(func=cmd_scenarios)
