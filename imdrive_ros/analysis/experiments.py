@@ -165,9 +165,8 @@ def steady_point(
     Timeline in the module docstring (ramp to ``speed_rpm`` after the 0.3 s release, the
     load ramped in 0.1 s after the speed ramp, a window ``t_settle`` after the load). Returns
     ``mean`` (signed mean of e in the window, rpm), ``rms`` (its RMS), ``max`` (max |e|
-    there), ``tracking_mean``
-    / ``tracking_max`` (w_m - w_m_ref), ``run_max`` (max |e| from the release on: transients
-    included), ``f_e_hz`` (the controller's w_e_hat over 2 pi in the window), ``T_e``, and
+    there), ``tracking_mean`` / ``tracking_max`` (w_m - w_m_ref), ``run_max`` (max |e| from
+    the release on: transients included), ``f_e_hz`` (the controller's w_e_hat over 2 pi in the window), ``T_e``, and
     ``stable``: the run finished and both |e| and |tracking| stayed within ±2 % of rated
     speed (the recovery band of §5.4) over the whole window. ``error`` is the run's error text.
     """
@@ -183,17 +182,21 @@ def g1_grid(
     speeds=(150, 300, 600, 1000, 1440),
     loads_pu=(-1, -0.5, 0, 0.5, 1),
     sensored: bool = False,
+    progress=None,
     **kw,
 ) -> list[dict]:
     """G1 (§5.4) over a grid: :func:`steady_point` at every speed (rpm) x load (p.u. of
     ``motor.T_rated``; negative = regeneration). Each point is the dict of
-    :func:`steady_point` (speed_rpm, load_Nm, mean, max, stable, ...)."""
+    :func:`steady_point` (speed_rpm, load_Nm, mean, rms, max, stable, ...).
+    ``progress(k, n)`` is called after each point."""
     T_r = params.motor.T_rated
-    return [
-        steady_point(params, float(n), float(load) * T_r, sensored=sensored, **kw)
-        for n in speeds
-        for load in loads_pu
-    ]
+    grid = [(float(n), float(load) * T_r) for n in speeds for load in loads_pu]
+    out = []
+    for n, load in grid:
+        out.append(steady_point(params, n, load, sensored=sensored, **kw))
+        if progress is not None:
+            progress(len(out), len(grid))
+    return out
 
 
 # ----------------------------------------------------------------------------- G5

@@ -25,6 +25,7 @@ from ..core import metrics
 from ..core.metrics import RPM, ErrorStats
 from ..core.params import Params, load_params
 from ..core.scenario import default_config_dir, load_scenario
+from ..progress import Progress
 from ..sim import SimResult, simulate
 from . import experiments
 from .jsonout import write_json
@@ -300,7 +301,7 @@ def goals(rows: dict[str, ScenarioRow], params: Params, extra: dict) -> list[Goa
             f"{sid}: bias {bias:+.1f} (pred {pred:+.1f}) rpm; with config/rr_identification.yaml "
         )
         if idents is None:
-            text += "not run"
+            text += NOT_RUN
         else:
             ident = idents.get(sid, {})
             adapted = ident.get("adapted_mean", math.nan)
@@ -316,7 +317,7 @@ def goals(rows: dict[str, ScenarioRow], params: Params, extra: dict) -> list[Goa
                 "G6",
                 "bias = (dRr/Rr) w_sl within 20 % (adaptation off); "
                 "abs(e) <= 10 rpm 5 s after the load with adaptation + flux ripple",
-                "; ".join(parts) + ("" if idents is not None else f" ({NOT_RUN})"),
+                "; ".join(parts),
                 ok6 if idents is not None or not ok6 else None,  # a failed bias is known
             )
         )
@@ -403,8 +404,16 @@ def to_markdown(
 
 
 def run_report(
-    out_dir: Path, param_sources=(), scenarios=SCENARIOS, log=print, with_goal_runs: bool = True
+    out_dir: Path,
+    param_sources=(),
+    scenarios=SCENARIOS,
+    log=print,
+    with_goal_runs: bool = True,
+    progress: bool | None = None,
 ) -> Report:
+    """Run the scenarios and (unless ``with_goal_runs`` is false) the goal runs; write
+    report.md, report.json and the PNGs into ``out_dir``. ``progress``: bars for the goal
+    runs on stderr (None: on a terminal)."""
     out_dir = Path(out_dir)
     params = load_params(*param_sources)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -421,16 +430,22 @@ def run_report(
     extra = {"rated_slip_rpm": _rated_slip_rpm(params)}
     if with_goal_runs:
         log("G1 grid (sensorless steady points) ...")
-        extra["g1_grid"] = experiments.g1_grid(params, sensored=False)
+        extra["g1_grid"] = experiments.g1_grid(
+            params, sensored=False, progress=Progress("G1 grid", progress)
+        )
         log("G6 R_r identification runs (config/rr_identification.yaml) ...")
         extra["g6_identification"] = g6_identification(param_sources)
         log("G5 initial speed errors ...")
-        extra["g5"] = [
-            experiments.initial_speed_error(params, s, load, e)
+        points = [
+            (s, load, e)
             for s in (300.0, 1000.0)
             for load in (0.0, m.T_rated)
             for e in (30.0, -30.0)
         ]
+        pb, extra["g5"] = Progress("G5 runs", progress), []
+        for s, load, e in points:
+            extra["g5"].append(experiments.initial_speed_error(params, s, load, e))
+            pb(len(extra["g5"]), len(points))
     goal_rows = goals(rows, params, extra)
     wall = time.perf_counter() - t0
     note = (
