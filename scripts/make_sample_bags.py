@@ -153,7 +153,7 @@ def main(argv=None) -> int:
             return 1  # compare logged which bag and why
         res = json.loads((Path(tmp) / "cmp" / "metrics.json").read_text())
     (out / "golden_metrics.json").write_text(
-        json.dumps(golden(res), indent=1, sort_keys=True) + "\n"
+        json.dumps(golden(res), indent=1, sort_keys=True, allow_nan=False) + "\n"
     )
     size = sum(f.stat().st_size for n in SCENARIOS for f in (out / n).rglob("*") if f.is_file())
     print(f"written {len(SCENARIOS)} bags ({size / 1e6:.1f} MB) and {out / 'golden_metrics.json'}")

@@ -26,7 +26,7 @@ from ..core.registry import COMPARED
 from ..progress import Progress
 from .inputs import CompareError, load_inputs
 from .jsonout import write_json
-from .render import markdown, plot_bag, result_json
+from .render import fmt_num, markdown, plot_bag, result_json
 from .run import run_observer
 from .score import BagFailure, CompareResult, bag_result, score
 
@@ -36,10 +36,6 @@ PROGRESS_AFTER_S = 3.0  # bags longer than this (recorded time) get a progress b
 
 def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "bag"
-
-
-def _fmt(x, spec=".2f") -> str:
-    return "–" if x is None or x != x else format(x, spec)
 
 
 def compare(
@@ -88,8 +84,9 @@ def compare(
             scores[name] = m = score(inp, name, runs[name])
             if log:
                 what = (
-                    f"RMSE {_fmt(m.speed.rms)} rpm, steady RMS {_fmt(m.e.steady_rms)} rpm, "
-                    f"run max {_fmt(m.e.run_max_abs)} rpm, J {_fmt(m.e.J)}"
+                    f"RMSE {fmt_num(m.speed.rms)} / mean {fmt_num(m.speed.mean)} rpm, steady "
+                    f"RMS {fmt_num(m.e.steady_rms)} rpm, run max {fmt_num(m.e.run_max_abs)} rpm, "
+                    f"J {fmt_num(m.e.J)}"
                     if m.ground_truth
                     else "no ground truth"
                 )

@@ -115,7 +115,8 @@ def result_json(res: CompareResult) -> dict:
 # ------------------------------------------------------------------------------ markdown
 
 
-def _fmt(x, spec=".2f") -> str:
+def fmt_num(x, spec=".2f") -> str:
+    """``x`` formatted, or a dash for None / nan."""
     return "–" if x is None or x != x else format(x, spec)
 
 
@@ -151,13 +152,19 @@ def markdown(res: CompareResult) -> str:
             lines += [_row(head), "|" + "---|" * len(head)]
             for m in obs:
                 s = m.speed
-                row = [m.label, _fmt(s.rms), _fmt(s.mean), _fmt(s.mean_abs), _fmt(s.max_abs)]
+                row = [
+                    m.label,
+                    fmt_num(s.rms),
+                    fmt_num(s.mean),
+                    fmt_num(s.mean_abs),
+                    fmt_num(s.max_abs),
+                ]
                 for w in m.windows:
                     st = w.error
-                    row.append(f"{_fmt(st.mean)} / {_fmt(st.rms)} / {_fmt(st.max_abs)}")
-                row += [_fmt(m.e.run_max_abs), _fmt(m.e.J)]
-                row.append(_fmt(m.R_r.error_final_pct) if m.R_r.estimated else "not est.")
-                row += [_fmt(m.us_per_sample), m.status]
+                    row.append(f"{fmt_num(st.mean)} / {fmt_num(st.rms)} / {fmt_num(st.max_abs)}")
+                row += [fmt_num(m.e.run_max_abs), fmt_num(m.e.J)]
+                row.append(fmt_num(m.R_r.error_final_pct) if m.R_r.estimated else "not est.")
+                row += [fmt_num(m.us_per_sample), m.status]
                 lines.append(_row(row))
         else:
             lines.append(
@@ -169,9 +176,9 @@ def markdown(res: CompareResult) -> str:
             head += ["µs/sample", "status"]
             lines += [_row(head), "|" + "---|" * len(head)]
             for m in obs:
-                row = [m.label, _fmt(m.mean_estimate_rpm, ".1f")]
-                row += [_fmt(w.mean_estimate_rpm, ".1f") for w in m.windows]
-                row += [_fmt(m.us_per_sample), m.status]
+                row = [m.label, fmt_num(m.mean_estimate_rpm, ".1f")]
+                row += [fmt_num(w.mean_estimate_rpm, ".1f") for w in m.windows]
+                row += [fmt_num(m.us_per_sample), m.status]
                 lines.append(_row(row))
         lines += ["", f"![{bag.name}]({bag.plot})", ""]
     if res.failed:
@@ -218,8 +225,8 @@ def plot_bag(
                 t,
                 (r.w_m[::step] - inp.w_m[::step]) * RPM,
                 lw=0.8,
-                label=f"{label}: steady RMS {_fmt(e.steady_rms)}, run max "
-                f"{_fmt(e.run_max_abs, '.1f')} rpm" + (" (diverged)" if e.diverged else ""),
+                label=f"{label}: steady RMS {fmt_num(e.steady_rms)}, run max "
+                f"{fmt_num(e.run_max_abs, '.1f')} rpm" + (" (diverged)" if e.diverged else ""),
             )
         ax[2].plot(t, r.psi_abs[::step], lw=0.8, label=label)
         ax[3].plot(t, r.R_r[::step], lw=0.8, label=label)
