@@ -1,0 +1,1 @@
+"""Analyses over many runs: sweeps (robustness maps), comparison and reports."""

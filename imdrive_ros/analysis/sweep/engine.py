@@ -1,0 +1,516 @@
+"""The sweep engine: cases on Dask distributed workers, rows into a Parquet dataset.
+
+- :class:`Engine`: a ``LocalCluster`` (processes, one thread each; all cores by default) or
+  a running scheduler (``scheduler=ADDRESS``). Before fanning out, the parent process runs
+  the warm-up (:func:`~.case.warm_kernels`), so a cold numba cache is compiled and
+  written by one process; every worker then loads the kernels once in a worker plugin
+  (on a remote cluster, first one worker per host, then the rest), so no case pays for
+  them. :meth:`Engine.run` submits tasks (a chunk of cases each: the cases of one group
+  share a sensored drive run or a bag; sensorless chunks grow until a task holds about
+  0.25 s of work) through a sliding window of about two tasks per worker thread, so the
+  scheduler never holds more than that. A worker that dies takes its task with it: the
+  task's cases are resubmitted one by one (the retry), and a case whose worker dies again
+  is a failed row. The scheduler of our LocalCluster runs with ``allowed-failures = 0`` so
+  that it hands every death back to us; an outside scheduler retries on its own
+  (``distributed.scheduler.allowed-failures``, default 3) before we see it.
+- :class:`SerialEngine`: the same interface in this process (``--workers 0``).
+- :class:`SweepTable`: ``DIR/table/part-NNNNN.parquet`` (one per batch of finished rows,
+  written to a hidden temporary file and renamed, so a kill leaves only whole parts; at
+  most the rows of the batch in flight are lost) and ``DIR/sweep.json`` (project version,
+  digest of the case list) for ``--resume``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import sys
+import time
+from collections import deque
+from itertools import count
+from pathlib import Path
+
+from distributed import WorkerPlugin
+
+from imdrive_ros import __version__
+from imdrive_ros.core.errors import ParameterError
+from imdrive_ros.progress import Progress
+
+from .case import HEAD, METRICS, failed_row, run_case, warm_kernels
+from .spec import Case, SweepSpec, cases_digest, expand
+
+TARGET_TASK_S = 0.25  # a sensorless task grows to about this much work
+MAX_CHUNK = 64
+_TASK_IDS = count()
+
+
+def run_chunk(cases: list[Case]) -> list[dict]:
+    """The task a worker runs: its cases, one row each."""
+    return [run_case(c) for c in cases]
+
+
+# ----------------------------------------------------------------------------- engines
+
+
+class SerialEngine:
+    """Cases run one after another in this process (debugging, small tuning budgets)."""
+
+    n_workers = 1
+    startup_s = 0.0
+
+    def __init__(self, log=None):
+        self.log = log or (lambda s: None)
+        self.warmed: set[str] = set()
+
+    def warm(self, observers) -> None:
+        new = [o for o in observers if o not in self.warmed]
+        if new:
+            t = warm_kernels(new)
+            self.log(f"kernels loaded in this process ({t:.1f} s; compiles on a cold cache)")
+            self.warmed.update(new)
+
+    def run(self, cases, on_rows) -> None:
+        for c in cases:
+            on_rows([run_case(c)])
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class Engine(SerialEngine):
+    """Dask distributed: our own LocalCluster (``workers`` processes) or ``scheduler``."""
+
+    def __init__(self, workers: int | None = None, scheduler: str | None = None, log=None):
+        super().__init__(log)
+        self.workers = workers or os.cpu_count() or 1
+        self.scheduler = scheduler
+        self.client = None
+        self.cluster = None
+        self.startup_s = math.nan
+        self._plugins: set[str] = set()
+
+    def start(self) -> float:
+        """Start (or connect to) the cluster; seconds taken (the warm-up excluded)."""
+        import dask
+        from distributed import Client, LocalCluster
+
+        t0 = time.perf_counter()
+        if self.scheduler:
+            self.client = Client(self.scheduler)
+        else:
+            with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+                self.cluster = LocalCluster(
+                    n_workers=self.workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    silence_logs=logging.ERROR,
+                )
+            self.client = Client(self.cluster)
+        self.client.wait_for_workers(1 if self.scheduler else self.workers)
+        self.startup_s = time.perf_counter() - t0
+        return self.startup_s
+
+    @property
+    def n_workers(self) -> int:
+        if self.client is None:
+            return self.workers
+        return max(1, sum(self.client.nthreads().values()))
+
+    def warm(self, observers) -> None:
+        """Kernels compiled in this process first, then loaded once by every worker."""
+        observers = tuple(dict.fromkeys(observers))
+        name = "imdrive-warm-" + "-".join(sorted(observers))
+        if name in self._plugins:
+            return
+        super().warm(observers)
+        if self.client is None:
+            self.start()
+        t0 = time.perf_counter()
+        if self.scheduler:  # another host may have a cold cache: one worker per host first
+            hosts: dict[str, str] = {}
+            for addr, w in self.client.scheduler_info(n_workers=-1)["workers"].items():
+                hosts.setdefault(w.get("host", addr), addr)
+            self.client.run(warm_kernels, observers, workers=list(hosts.values()))
+        self.client.register_plugin(_WarmPlugin(observers), name=name)
+        self._plugins.add(name)
+        self.log(f"{self.n_workers} workers loaded the kernels ({time.perf_counter() - t0:.1f} s)")
+
+    def run(self, cases, on_rows) -> None:
+        """Run ``cases``; ``on_rows(rows)`` gets each finished task's rows (any order)."""
+        from distributed import as_completed
+        from distributed.scheduler import KilledWorker
+
+        if self.client is None:
+            self.start()
+        todo = deque(cases)
+        retry: deque = deque()  # (case, first error) to run alone, second attempt
+        cost = _Cost()
+        ac = as_completed()
+        inflight = 0
+        limit = 2 * self.n_workers
+        meta = {}
+
+        def submit():
+            nonlocal inflight
+            while inflight < limit and (retry or todo):
+                if retry:
+                    chunk, attempt = [retry.popleft()], 2
+                else:
+                    chunk, attempt = _take_chunk(todo, cost.chunk(len(todo), self.n_workers)), 1
+                fut = self.client.submit(
+                    run_chunk,
+                    chunk,
+                    key=f"imdrive-sweep-{next(_TASK_IDS)}-{chunk[0].key[:16]}-a{attempt}",
+                    pure=False,
+                    priority=attempt,
+                )
+                meta[fut.key] = (chunk, attempt)
+                ac.add(fut)
+                inflight += 1
+
+        submit()
+        for fut in ac:
+            inflight -= 1
+            chunk, attempt = meta.pop(fut.key)
+            try:
+                rows = fut.result()
+            except KilledWorker as exc:
+                if attempt == 1:
+                    retry.extend(chunk)
+                    rows = []
+                else:
+                    rows = [
+                        failed_row(
+                            chunk[0],
+                            "worker died twice while running this case (KilledWorker: "
+                            f"{exc}); recorded as failed",
+                        )
+                    ]
+            finally:
+                fut.release()
+            if rows:
+                cost.add(rows)
+                on_rows(rows)
+            submit()
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+        self.client = self.cluster = None
+
+
+def _take_chunk(todo: deque, size: int) -> list[Case]:
+    """Up to ``size`` cases, but a whole group (a shared drive run or bag) at most."""
+    first = todo.popleft()
+    chunk = [first]
+    shared = first.kind != "sensorless"
+    while todo and len(chunk) < (MAX_CHUNK if shared else size):
+        if shared and todo[0].group != first.group:
+            break
+        chunk.append(todo.popleft())
+    return chunk
+
+
+class _Cost:
+    """Measured cost per case -> chunk size for about TARGET_TASK_S of work per task."""
+
+    def __init__(self):
+        self.n = 0
+        self.s = 0.0
+
+    def add(self, rows):
+        for r in rows:
+            if math.isfinite(r["cost_s"]):
+                self.n += 1
+                self.s += r["cost_s"]
+
+    def chunk(self, remaining: int, workers: int) -> int:
+        if self.n < 2 * workers:
+            return 1
+        c = self.s / self.n
+        size = int(TARGET_TASK_S / max(c, 1e-6))
+        return max(1, min(size, MAX_CHUNK, remaining // (4 * workers) or 1))
+
+
+class _WarmPlugin(WorkerPlugin):
+    """Every worker (also one that joins or is restarted later) loads the kernels once."""
+
+    def __init__(self, observers):
+        self.observers = tuple(observers)
+
+    def setup(self, worker):
+        warm_kernels(self.observers)
+
+
+# ----------------------------------------------------------------------------- the table
+
+
+def arrow_schema(spec: SweepSpec):
+    """The table's columns: head, one per axis (its type), the metrics."""
+    import pyarrow as pa
+
+    f64, s, b, i64 = pa.float64(), pa.string(), pa.bool_(), pa.int64()
+    types = {
+        "key": s,
+        "index": i64,
+        "kind": s,
+        "observer": s,
+        "scenario_name": s,
+        "seed": i64,
+        "status": s,
+        "failed": b,
+        "error": s,
+        "tripped": b,
+        "diverged": b,
+        "lost_control": b,
+        "win_names": pa.list_(s),
+        "win_mean": pa.list_(f64),
+        "win_rms": pa.list_(f64),
+        "win_max": pa.list_(f64),
+        "win_f_e_hz": pa.list_(f64),
+        "n_samples": i64,
+        "version": s,
+        "params_text": s,
+        "scenario_text": s,
+    }
+    kinds = {float: f64, int: i64, bool: b, str: s}
+    cols = [(n, types[n]) for n in HEAD]
+    cols += [(a.name, kinds[a.kind]) for a in spec.axes]
+    cols += [
+        (n, types.get(n, f64)) for n in METRICS if n != "seed" or "seed" not in spec.axis_names
+    ]
+    return pa.schema(cols)
+
+
+class SweepTable:
+    """The sweep folder: ``table/`` (Parquet parts), ``sweep.json``, outputs."""
+
+    def __init__(self, out):
+        self.out = Path(out)
+        self.dir = self.out / "table"
+        self.manifest_path = self.out / "sweep.json"
+
+    def parts(self) -> list[Path]:
+        return sorted(self.dir.glob("part-*.parquet")) if self.dir.is_dir() else []
+
+    def manifest(self) -> dict | None:
+        if not self.manifest_path.is_file():
+            return None
+        try:
+            return json.loads(self.manifest_path.read_text())
+        except (OSError, ValueError) as exc:
+            raise ParameterError(f"{self.manifest_path}: unreadable ({exc})") from None
+
+    def read(self, columns=None):
+        """The whole table (pyarrow.Table) or None when empty."""
+        import pyarrow.parquet as pq
+
+        parts = self.parts()
+        if not parts:
+            return None
+        return pq.ParquetDataset([str(p) for p in parts]).read(columns=columns)
+
+    def keys(self) -> list[str]:
+        t = self.read(columns=["key"])
+        return [] if t is None else t.column("key").to_pylist()
+
+    def clear(self) -> None:
+        """Remove what a sweep writes (parts, manifest, outputs); nothing else."""
+        for p in self.parts():
+            p.unlink()
+        for p in [self.manifest_path, self.out / "summary.md", self.out / "spec.yaml"]:
+            if p.exists():
+                p.unlink()
+        for p in self.out.glob("heatmap_*.png"):
+            p.unlink()
+        for p in self.out.glob("scatter_*.png"):
+            p.unlink()
+
+    def write_manifest(self, m: dict) -> None:
+        self.out.mkdir(parents=True, exist_ok=True)
+        tmp = self.manifest_path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(m, indent=1))
+        os.replace(tmp, self.manifest_path)
+
+    def write_part(self, rows: list[dict], schema) -> Path:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        self.dir.mkdir(parents=True, exist_ok=True)
+        parts = self.parts()
+        n = int(parts[-1].stem.split("-")[1]) + 1 if parts else 0
+        path = self.dir / f"part-{n:05d}.parquet"
+        tmp = self.dir / f".part-{n:05d}.parquet.tmp"
+        pq.write_table(pa.Table.from_pylist(rows, schema=schema), tmp, compression="zstd")
+        os.replace(tmp, path)
+        return path
+
+
+# ----------------------------------------------------------------------------- progress
+
+
+class SweepProgress(Progress):
+    """One line: cases done (this run / all), failed, diverged, rate, ETA."""
+
+    def update(self, done: int, total: int, failed: int, diverged: int, new: int) -> None:
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if now - self.last < 0.5 and done < total:
+            return
+        self.last = now
+        el = now - self.t0
+        rate = new / el if el > 0 else 0.0
+        left = total - done
+        eta = f"{_dur(left / rate)}" if rate > 0 and left else ("0 s" if not left else "?")
+        sys.stderr.write(
+            f"\r{self.label}: {done}/{total} cases, {failed} failed, {diverged} diverged, "
+            f"{rate:.2f} cases/s, ETA {eta}   "
+        )
+        if done >= total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _dur(s: float) -> str:
+    if s < 90:
+        return f"{s:.0f} s"
+    if s < 5400:
+        return f"{s / 60:.1f} min"
+    return f"{s / 3600:.1f} h"
+
+
+# ----------------------------------------------------------------------------- a sweep
+
+
+class ResumeRefused(ParameterError):
+    """The folder holds another sweep (version or cases differ); --restart to replace."""
+
+
+def run_sweep(
+    spec: SweepSpec,
+    out,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    resume: bool = False,
+    restart: bool = False,
+    batch: int = 200,
+    flush_s: float = 10.0,
+    progress: bool | None = None,
+    plots: bool = True,
+    log=None,
+) -> dict:
+    """Run a spec into ``out`` (see the module docstring). Returns counts and timings."""
+    log = log or (lambda s: print(s, file=sys.stderr, flush=True))
+    cases = expand(spec)
+    digest = cases_digest(cases)
+    table = SweepTable(out)
+    have = table.manifest()
+    if (have is not None or table.parts()) and not restart:
+        if not resume:
+            raise ResumeRefused(
+                f"--out {out}: already holds a sweep table; --resume to continue it or "
+                "--restart to start over (deletes the table)"
+            )
+        if have is None:
+            raise ResumeRefused(f"--out {out}: part files without sweep.json; --restart")
+        if have.get("version") != __version__:
+            raise ResumeRefused(
+                f"--out {out}: written by imdrive_ros {have.get('version')}, this is "
+                f"{__version__} (case keys include the version); --restart to start over"
+            )
+        if have.get("cases_digest") != digest:
+            raise ResumeRefused(
+                f"--out {out}: holds another sweep ({have.get('n_cases')} cases of "
+                f"{have.get('spec')}; this spec resolves to {len(cases)} other or changed "
+                "cases: spec, params or scenario files differ); --restart to start over"
+            )
+    if restart:
+        table.clear()
+    table.write_manifest(
+        {
+            "version": __version__,
+            "cases_digest": digest,
+            "n_cases": len(cases),
+            "spec": spec.source,
+            "name": spec.name,
+            "kind": spec.kind,
+        }
+    )
+    (table.out / "spec.yaml").write_text(spec.text)
+    wanted = {c.key for c in cases}
+    done_keys = set(table.keys()) & wanted
+    todo = [c for c in cases if c.key not in done_keys]
+    log(
+        f"sweep {spec.name}: {len(cases)} cases ({spec.n_points} points x "
+        f"{len(spec.observers)} observers, {spec.kind}); {len(done_keys)} already in the "
+        f"table, {len(todo)} to run"
+    )
+    schema = arrow_schema(spec)
+    stats = {
+        "cases": len(cases),
+        "skipped": len(done_keys),
+        "ran": 0,
+        "failed": 0,
+        "diverged": 0,
+        "startup_s": 0.0,
+        "run_s": 0.0,
+        "parts": 0,
+    }
+    buf: list[dict] = []
+    last = [time.perf_counter()]
+
+    def flush():
+        if buf:
+            table.write_part(buf, schema)
+            stats["parts"] += 1
+            buf.clear()
+        last[0] = time.perf_counter()
+
+    if todo:
+        eng = SerialEngine(log) if workers == 0 else Engine(workers, scheduler, log)
+        try:
+            eng.warm(spec.observers + ((spec.drive_estimator,) if spec.drive_estimator else ()))
+            stats["startup_s"] = eng.startup_s
+            bar = SweepProgress(f"sweep {spec.name}", progress)
+
+            def on_rows(rows):
+                buf.extend(rows)
+                stats["ran"] += len(rows)
+                stats["failed"] += sum(r["failed"] for r in rows)
+                stats["diverged"] += sum(r["diverged"] for r in rows)
+                if len(buf) >= batch or time.perf_counter() - last[0] >= flush_s:
+                    flush()
+                bar.update(
+                    len(done_keys) + stats["ran"],
+                    len(cases),
+                    stats["failed"],
+                    stats["diverged"],
+                    stats["ran"],
+                )
+
+            t0 = time.perf_counter()
+            try:
+                eng.run(todo, on_rows)
+            finally:
+                flush()  # also on Ctrl-C: the finished rows are kept
+                stats["run_s"] = time.perf_counter() - t0
+            stats["workers"] = eng.n_workers
+        finally:
+            eng.close()
+    from .outputs import write_outputs
+
+    stats["outputs"] = write_outputs(spec, table, plots=plots)
+    return stats

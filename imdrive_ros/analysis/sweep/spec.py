@@ -1,0 +1,738 @@
+"""Sweep specs: read and validate a spec YAML, expand it into cases defined by text alone.
+
+The format is documented in ``config/sweeps/README.md``. A spec names the kind of run, the
+observers, the axes (lists or ranges), full factorial or seeded Monte-Carlo sampling and,
+for operating-point sweeps, the steady-point timeline of
+:func:`imdrive_ros.experiments.steady_timeline`. Validation follows the params files: every
+bad key or value is one :class:`~imdrive_ros.core.errors.ParameterError` line naming it
+(``<file>: sweep.axes.noise_std[1] = -0.1: must be a number >= 0``).
+
+:func:`expand` turns a spec into :class:`Case` objects. A case holds everything a run needs
+as text (the resolved params YAML of ``Params.to_yaml()``, the scenario YAML, the sensor
+seed, the kind, the observer; for bags the bag's path and content digest), so a worker
+needs nothing else, and its key (a SHA-256 of that text, the axis values and
+``imdrive_ros.__version__``) identifies the case across runs (``--resume``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from imdrive_ros import __version__
+from imdrive_ros.core.errors import ParameterError
+from imdrive_ros.core.params import (
+    SPECS,
+    Params,
+    check_value,
+    parse_params_text,
+    read_params_file,
+)
+from imdrive_ros.core.registry import ESTIMATORS
+from imdrive_ros.core.scenario import PLANT_PARAMS, default_config_dir, load_scenario
+from imdrive_ros.experiments import T_RELEASE, steady_timeline
+
+KINDS = ("sensorless", "sensored", "bags")
+_TOP = (
+    "name",
+    "description",
+    "kind",
+    "params",
+    "set",
+    "observers",
+    "drive_estimator",
+    "timeline",
+    "sampling",
+    "axes",
+)
+_TIMELINE = {  # key: (default, lower bound, bound open) — steady_timeline's keywords
+    "ramp_rpm_s": (2880.0, 0.0, True),
+    "t_load_ramp": (0.1, 0.0, False),
+    "t_settle": (0.8, 0.0, False),
+    "t_window": (0.4, 0.0, True),
+}
+SPEED_AXES = ("speed_rpm", "speed_pu")
+LOAD_AXES = ("load_Nm", "load_pu")
+SENSOR_AXES = ("noise_std", "offset_a", "offset_b", "offset_c", "quantum", "seed")
+PLANT_AXES = tuple(f"plant_{p}" for p in PLANT_PARAMS)
+FILE_AXES = ("motor", "scenario", "bag")
+# value rule of each named axis: (type, lower bound or None, bound open, rule text)
+_RULES: dict[str, tuple[type, float | None, bool, str]] = {
+    **{a: (float, None, False, "a finite number") for a in SPEED_AXES + LOAD_AXES},
+    "noise_std": (float, 0.0, False, "a number >= 0 (A)"),
+    "quantum": (float, 0.0, False, "a number >= 0 (A)"),
+    **{a: (float, None, False, "a finite number (A)") for a in SENSOR_AXES[1:4]},
+    "seed": (int, 0.0, False, "an integer >= 0"),
+    **{a: (float, 0.0, True, "a number > 0 (plant / model ratio)") for a in PLANT_AXES},
+    **{a: (str, None, False, "a file path") for a in FILE_AXES},
+}
+_RULES["scenario"] = (str, None, False, "a scenario id (S1, ...) or a scenario file path")
+_RULES["bag"] = (str, None, False, "a bag folder path")
+
+
+def _sha(*parts: str) -> str:
+    h = hashlib.sha256()
+    for p in parts:
+        h.update(p.encode())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One axis: explicit ``values`` (a list or a gridded range), or for Monte-Carlo
+    sampling a continuous range ``lo``..``hi`` (log-uniform if ``log``)."""
+
+    name: str
+    kind: type
+    values: tuple | range | None
+    lo: float | None = None
+    hi: float | None = None
+    log: bool = False
+
+    def draw(self, rng: np.random.Generator):
+        if self.values is not None:
+            return self.values[int(rng.integers(len(self.values)))]
+        u = float(rng.random())
+        if self.log:
+            return math.exp(math.log(self.lo) + (math.log(self.hi) - math.log(self.lo)) * u)
+        return self.lo + (self.hi - self.lo) * u
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A validated sweep spec. ``text`` is the file as read; ``source`` its path."""
+
+    name: str
+    description: str
+    kind: str
+    observers: tuple[str, ...]
+    drive_estimator: str | None
+    params_files: tuple[str, ...]
+    overrides: tuple[tuple[str, Any], ...]
+    timeline: tuple[tuple[str, float], ...]
+    sampling: str
+    n_draws: int
+    draw_seed: int
+    axes: tuple[Axis, ...]
+    source: str
+    base_dir: str
+    text: str
+
+    @property
+    def axis_names(self) -> tuple[str, ...]:
+        return tuple(a.name for a in self.axes)
+
+    @property
+    def n_points(self) -> int:
+        """Points of the axis space (cases per observer)."""
+        if self.sampling == "monte_carlo":
+            return self.n_draws
+        return math.prod(len(a.values) for a in self.axes)
+
+    @property
+    def n_cases(self) -> int:
+        return self.n_points * len(self.observers)
+
+
+@dataclass(frozen=True)
+class Case:
+    """One run, defined by text alone (see the module docstring). ``axes`` are the column
+    values, in spec order. For ``sensored`` the drive runs with ``drive_params_text`` (the
+    estimator in the loop) and ``observer`` is replayed beside it with ``params_text``; for
+    ``bags`` ``params_text`` is the overlay on the bag's own ``imdrive.params``."""
+
+    index: int
+    kind: str
+    observer: str
+    axes: tuple[tuple[str, Any], ...]
+    params_text: str
+    scenario_text: str
+    seed: int | None
+    drive_params_text: str = ""
+    bag: str = ""
+    bag_digest: str = ""
+    version: str = __version__
+    key: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        if not self.key:
+            object.__setattr__(self, "key", case_key(self))
+
+    @property
+    def group(self) -> str:
+        """Cases of one group share their expensive part (a sensored drive run, a bag)."""
+        if self.kind == "sensored":
+            return "drive:" + _sha(self.drive_params_text, self.scenario_text)[:24]
+        if self.kind == "bags":
+            return "bag:" + self.bag_digest[:24]
+        return "case:" + self.key
+
+
+def case_key(c: Case) -> str:
+    """SHA-256 of the case's full definition and the project version (``__version__``)."""
+    head = json.dumps(
+        [c.version, c.kind, c.observer, sorted(c.axes), c.seed, c.bag, c.bag_digest],
+        sort_keys=True,
+        default=repr,
+    )
+    return _sha(head, c.params_text, c.scenario_text, c.drive_params_text)
+
+
+# ----------------------------------------------------------------------------- parsing
+
+
+class _Src:
+    """Error prefix and path resolution for one spec file."""
+
+    def __init__(self, source: str, base_dir: Path):
+        self.source = source
+        self.base_dir = base_dir
+
+    def err(self, msg: str) -> ParameterError:
+        return ParameterError(f"{self.source}: {msg}")
+
+    def path(self, field: str, value, what: str = "file") -> Path:
+        """A path relative to the spec's folder, else the working directory, else the
+        project's config folder."""
+        if not isinstance(value, str) or not value:
+            raise self.err(f"{field} = {value!r}: must be a {what} path")
+        p = Path(value).expanduser()
+        tries = [p] if p.is_absolute() else [self.base_dir / p, Path.cwd() / p]
+        if not p.is_absolute():
+            try:
+                tries.append(default_config_dir() / p)
+            except ParameterError:
+                pass
+        for t in tries:
+            if t.is_dir() if what == "folder" else t.is_file():
+                return t.resolve()
+        raise self.err(
+            f"{field} = {value!r}: no such {what} (looked in the spec's folder, "
+            "the working directory and the config folder)"
+        )
+
+
+def _number(src: _Src, f: str, v, kind: type, lo, lo_open: bool, rule: str):
+    if kind is str:
+        if not isinstance(v, str) or not v:
+            raise src.err(f"{f} = {v!r}: must be {rule}")
+        return v
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        hint = " (write floats with a dot, e.g. 1.0e-4)" if isinstance(v, str) else ""
+        raise src.err(f"{f} = {v!r}: must be {rule}{hint}")
+    if kind is int and (isinstance(v, float) and not v.is_integer()):
+        raise src.err(f"{f} = {v!r}: must be {rule}")
+    v = int(v) if kind is int else float(v)
+    if not math.isfinite(v) or (lo is not None and (v <= lo if lo_open else v < lo)):
+        raise src.err(f"{f} = {v!r}: must be {rule}")
+    return v
+
+
+def _axis(src: _Src, name: str, raw, sampling: str) -> Axis:
+    f = f"sweep.axes.{name}"
+    if "." in name:  # a parameter of the params files
+        if name == "estimator.type":
+            raise src.err(f"{f}: the observers are given by sweep.observers")
+        if name not in SPECS:
+            try:
+                check_value(name, None)
+            except ParameterError as exc:
+                raise src.err(f"sweep.axes.{exc}") from None
+        kind = SPECS[name].kind
+
+        def check(fi, v):
+            try:
+                return check_value(name, v)
+            except ParameterError as exc:
+                raise src.err(f"{fi}{str(exc)[len(name) :]}") from None
+    elif name in _RULES:
+        kind, lo, lo_open, rule = _RULES[name]
+
+        def check(fi, v):
+            return _number(src, fi, v, kind, lo, lo_open, rule)
+    else:
+        known = ", ".join(SPEED_AXES + LOAD_AXES + SENSOR_AXES + PLANT_AXES + FILE_AXES)
+        raise src.err(
+            f"{f} = {raw!r}: unknown axis; known: {known}, or any parameter name "
+            "of config/seed_motor.yaml (e.g. controller.dead_time_comp)"
+        )
+    if isinstance(raw, dict):
+        bad = [k for k in raw if k not in ("from", "to", "num", "step", "log")]
+        if bad:
+            raise src.err(
+                f"{f}.{bad[0]} = {raw[bad[0]]!r}: unknown key; a range has "
+                "from, to and num or step (optional log: true)"
+            )
+        if kind not in (int, float):
+            raise src.err(f"{f} = {raw!r}: a range needs a numeric axis; give a list")
+        for k in ("from", "to"):
+            if k not in raw:
+                raise src.err(f"{f}.{k} = (missing): a range needs from and to")
+        a, b = check(f"{f}.from", raw["from"]), check(f"{f}.to", raw["to"])
+        log = raw.get("log", False)
+        if not isinstance(log, bool):
+            raise src.err(f"{f}.log = {log!r}: must be true or false")
+        if log and not (a > 0 and b > 0):
+            raise src.err(f"{f} = {raw!r}: a log range needs from and to > 0")
+        if "num" in raw and "step" in raw:
+            raise src.err(f"{f} = {raw!r}: give num or step, not both")
+        if kind is int:
+            if "num" in raw or log:
+                raise src.err(f"{f} = {raw!r}: an integer range is from..to (optional step)")
+            st = _number(src, f"{f}.step", raw.get("step", 1), int, 0.0, True, "an integer > 0")
+            if b < a:
+                raise src.err(f"{f} = {raw!r}: to must be >= from")
+            return Axis(name, kind, range(a, b + 1, st))
+        if "num" in raw:
+            n = _number(src, f"{f}.num", raw["num"], int, 0.0, True, "an integer > 0")
+            pts = np.geomspace(a, b, n) if log else np.linspace(a, b, n)
+            return Axis(name, kind, tuple(check(f, float(v)) for v in pts))
+        if "step" in raw:
+            st = _number(src, f"{f}.step", raw["step"], float, 0.0, True, "a number > 0")
+            if log:
+                raise src.err(f"{f} = {raw!r}: a log range takes num, not step")
+            if b < a:
+                raise src.err(f"{f} = {raw!r}: to must be >= from with a step")
+            n = int(math.floor((b - a) / st + 1e-9)) + 1
+            return Axis(name, kind, tuple(check(f, a + i * st) for i in range(n)))
+        if sampling != "monte_carlo":
+            raise src.err(
+                f"{f} = {raw!r}: a range needs num or step in factorial "
+                "sampling (continuous ranges are for monte_carlo)"
+            )
+        if not b > a:
+            raise src.err(f"{f} = {raw!r}: to must be > from")
+        return Axis(name, kind, None, a, b, log)
+    vals = raw if isinstance(raw, list) else [raw]
+    if not vals:
+        raise src.err(f"{f} = []: needs at least one value")
+    out = tuple(check(f"{f}[{i}]" if isinstance(raw, list) else f, v) for i, v in enumerate(vals))
+    if len(set(out)) != len(out):
+        raise src.err(f"{f} = {raw!r}: values must be unique")
+    return Axis(name, kind, out)
+
+
+def parse_spec(text: str, source: str = "<spec>", base_dir=None) -> SweepSpec:
+    """Parse and validate spec YAML text (paths relative to ``base_dir``)."""
+    src = _Src(source, Path(base_dir) if base_dir is not None else Path.cwd())
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        msg = " ".join(str(exc).split())
+        raise src.err(f"not valid YAML ({msg})") from None
+    if not isinstance(doc, dict) or list(doc) != ["sweep"] or not isinstance(doc["sweep"], dict):
+        raise src.err("top level: the file must hold one mapping 'sweep:'")
+    s = doc["sweep"]
+    bad = [k for k in s if k not in _TOP]
+    if bad:
+        raise src.err(f"sweep.{bad[0]} = {s[bad[0]]!r}: unknown key; known keys: {', '.join(_TOP)}")
+    name = s.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name:
+        raise src.err(f"sweep.name = {name!r}: must be a non-empty string")
+    desc = s.get("description", "")
+    if not isinstance(desc, str):
+        raise src.err(f"sweep.description = {desc!r}: must be a string")
+    kind = s.get("kind", "sensorless")
+    if kind not in KINDS:
+        raise src.err(f"sweep.kind = {kind!r}: must be one of {', '.join(KINDS)}")
+
+    obs = s.get("observers")
+    if not isinstance(obs, list) or not obs:
+        raise src.err(
+            f"sweep.observers = {obs!r}: must be a non-empty list of {', '.join(ESTIMATORS)}"
+        )
+    for i, o in enumerate(obs):
+        if o not in ESTIMATORS:
+            raise src.err(f"sweep.observers[{i}] = {o!r}: must be one of {', '.join(ESTIMATORS)}")
+        if ESTIMATORS[o].needs_speed:
+            raise src.err(
+                f"sweep.observers[{i}] = {o!r}: runs on the measured speed and estimates "
+                "none, so there is no speed error to score (as sweep.drive_estimator of a "
+                "sensored sweep it orients the drive)"
+            )
+    if len(set(obs)) != len(obs):
+        raise src.err(f"sweep.observers = {obs!r}: names must be unique")
+    drive_est = None
+    if kind == "sensored":
+        drive_est = s.get("drive_estimator", "asmo")
+        if drive_est not in ESTIMATORS:
+            raise src.err(
+                f"sweep.drive_estimator = {drive_est!r}: must be one of {', '.join(ESTIMATORS)}"
+            )
+    elif "drive_estimator" in s:
+        raise src.err(f"sweep.drive_estimator = {s['drive_estimator']!r}: only for kind: sensored")
+
+    pf = s.get("params", [])
+    if not isinstance(pf, list):
+        pf = [pf]
+    params_files = tuple(str(src.path(f"sweep.params[{i}]", p)) for i, p in enumerate(pf))
+    for p in params_files:
+        read_params_file(p)  # fails here, naming the file
+    raw_set = s.get("set", {}) or {}
+    if not isinstance(raw_set, dict):
+        raise src.err(f"sweep.set = {raw_set!r}: must be a mapping of parameter names")
+    flat_set = parse_params_text(yaml.safe_dump({"/**": {"ros__parameters": raw_set}}))
+    overrides = []
+    for k, v in flat_set.items():
+        if k == "estimator.type":
+            raise src.err("sweep.set.estimator.type: the observers are given by sweep.observers")
+        try:
+            overrides.append((k, check_value(k, v)))
+        except ParameterError as exc:
+            raise src.err(f"sweep.set.{exc}") from None
+
+    samp = s.get("sampling", {"mode": "factorial"})
+    if not isinstance(samp, dict):
+        raise src.err(
+            f"sweep.sampling = {samp!r}: must be a mapping {{mode: factorial}} or "
+            "{mode: monte_carlo, n: N, seed: S}"
+        )
+    bad = [k for k in samp if k not in ("mode", "n", "seed")]
+    if bad:
+        raise src.err(
+            f"sweep.sampling.{bad[0]} = {samp[bad[0]]!r}: unknown key; known: mode, n, seed"
+        )
+    mode = samp.get("mode", "factorial")
+    if mode not in ("factorial", "monte_carlo"):
+        raise src.err(f"sweep.sampling.mode = {mode!r}: must be factorial or monte_carlo")
+    n_draws, draw_seed = 0, 0
+    if mode == "monte_carlo":
+        if "n" not in samp:
+            raise src.err("sweep.sampling.n = (missing): monte_carlo needs the number of draws")
+        n_draws = _number(src, "sweep.sampling.n", samp["n"], int, 0.0, True, "an integer > 0")
+        draw_seed = _number(
+            src, "sweep.sampling.seed", samp.get("seed", 0), int, 0.0, False, "an integer >= 0"
+        )
+    else:
+        for k in ("n", "seed"):
+            if k in samp:
+                raise src.err(f"sweep.sampling.{k} = {samp[k]!r}: only for mode: monte_carlo")
+
+    raw_axes = s.get("axes", {})
+    if not isinstance(raw_axes, dict) or not raw_axes:
+        raise src.err(f"sweep.axes = {raw_axes!r}: must be a non-empty mapping of axes")
+    axes = tuple(_axis(src, str(k), v, mode) for k, v in raw_axes.items())
+    names = [a.name for a in axes]
+    _check_axis_set(src, kind, names)
+    for a in axes:
+        if a.name in ("motor", "bag", "scenario"):
+            what = "folder" if a.name == "bag" else "file"
+            for i, v in enumerate(a.values):
+                if a.name == "scenario" and not (v.endswith((".yaml", ".yml")) or "/" in v):
+                    continue  # an id, checked when expanded
+                src.path(f"sweep.axes.{a.name}[{i}]", v, what)
+
+    tl = s.get("timeline", {}) or {}
+    op_mode = any(n in names for n in SPEED_AXES)
+    if not isinstance(tl, dict):
+        raise src.err(f"sweep.timeline = {tl!r}: must be a mapping of {', '.join(_TIMELINE)}")
+    if tl and not op_mode:
+        raise src.err("sweep.timeline: only for operating-point sweeps (speed_rpm / speed_pu)")
+    timeline = []
+    for k in tl:
+        if k not in _TIMELINE:
+            raise src.err(
+                f"sweep.timeline.{k} = {tl[k]!r}: unknown key; known: {', '.join(_TIMELINE)}"
+            )
+    for k, (dflt, lo, lo_open) in _TIMELINE.items():
+        unit = "rpm/s" if k == "ramp_rpm_s" else "s"
+        rule = f"a number {'>' if lo_open else '>='} {lo:g} ({unit})"
+        v = _number(src, f"sweep.timeline.{k}", tl.get(k, dflt), float, lo, lo_open, rule)
+        timeline.append((k, v))
+    return SweepSpec(
+        name,
+        desc,
+        kind,
+        tuple(obs),
+        drive_est,
+        params_files,
+        tuple(overrides),
+        tuple(timeline),
+        mode,
+        n_draws,
+        draw_seed,
+        axes,
+        source,
+        str(src.base_dir),
+        text,
+    )
+
+
+def _check_axis_set(src: _Src, kind: str, names: list[str]) -> None:
+    speed = [n for n in names if n in SPEED_AXES]
+    load = [n for n in names if n in LOAD_AXES]
+    if len(speed) > 1 or len(load) > 1:
+        two = speed if len(speed) > 1 else load
+        raise src.err(f"sweep.axes.{two[1]}: give one of {' or '.join(two)}, not both")
+    if kind == "bags":
+        if "bag" not in names:
+            raise src.err("sweep.axes.bag = (missing): kind: bags needs the bag folders")
+        for n in names:
+            if n != "bag" and "." not in n:
+                raise src.err(
+                    f"sweep.axes.{n}: not an axis of kind: bags (the recorded data "
+                    "fixes it); bags take bag and parameter names"
+                )
+        return
+    if "bag" in names:
+        raise src.err("sweep.axes.bag: only for kind: bags")
+    if "scenario" in names:
+        if speed or load:
+            raise src.err(
+                f"sweep.axes.{(speed + load)[0]}: give either scenario or the "
+                "speed/load axes (a scenario fixes its own speed and load)"
+            )
+    elif not speed:
+        raise src.err(
+            "sweep.axes.speed_rpm = (missing): a closed-loop sweep needs "
+            "speed_rpm or speed_pu (operating points) or scenario"
+        )
+    if "plant_L_m" in names:
+        for n in ("plant_L_s", "plant_L_r"):
+            if n in names:
+                raise src.err(
+                    f"sweep.axes.{n}: plant_L_m already moves L_s and L_r "
+                    "(leakage held); give one or the other"
+                )
+
+
+def load_spec(path) -> SweepSpec:
+    """Read and validate a spec file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ParameterError(f"sweep spec = {str(p)!r}: cannot be read ({exc.strerror})") from None
+    return parse_spec(text, str(p), p.resolve().parent)
+
+
+# ----------------------------------------------------------------------------- expansion
+
+
+def _points(spec: SweepSpec):
+    """Axis value tuples in spec order: factorial (first axis outermost) or seeded draws."""
+    if spec.sampling == "monte_carlo":
+        rng = np.random.default_rng(spec.draw_seed)
+        for _ in range(spec.n_draws):
+            yield tuple(a.draw(rng) for a in spec.axes)
+    else:
+        yield from itertools.product(*(a.values for a in spec.axes))
+
+
+def bag_digest(folder: Path) -> str:
+    """SHA-256 over the names and bytes of every file in a bag folder."""
+    h = hashlib.sha256()
+    for f in sorted(p for p in Path(folder).rglob("*") if p.is_file()):
+        h.update(str(f.relative_to(folder)).encode() + b"\0")
+        with open(f, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    return h.hexdigest()
+
+
+def _overlay_text(flat: dict[str, Any]) -> str:
+    nested: dict[str, dict[str, Any]] = {}
+    for k, v in flat.items():
+        g, _, f = k.partition(".")
+        nested.setdefault(g, {})[f] = v
+    return yaml.safe_dump({"/**": {"ros__parameters": nested}}, sort_keys=False)
+
+
+class _ParamsCache:
+    """Resolved Params (and their text) per distinct overlay chain."""
+
+    def __init__(self, src: _Src, spec: SweepSpec):
+        self.src = src
+        self.files = {}
+        self.base = [self._file(p) for p in spec.params_files]
+        self.set = dict(spec.overrides)
+        self.cache: dict[str, tuple[Params, str]] = {}
+
+    def _file(self, path: str) -> dict:
+        if path not in self.files:
+            self.files[path] = read_params_file(path)
+        return self.files[path]
+
+    def get(self, motor: str | None, dotted: dict, extra: dict, where: str):
+        layers = list(self.base)
+        if motor is not None:
+            layers.append(self._file(str(self.src.path("sweep.axes.motor", motor))))
+        layers += [self.set, dotted, extra]
+        ck = json.dumps([motor, sorted(dotted.items()), sorted(extra.items())], default=repr)
+        if ck not in self.cache:
+            from imdrive_ros.core.params import load_params
+
+            try:
+                p = load_params(*layers)
+            except ParameterError as exc:
+                raise self.src.err(f"case {where}: {exc}") from None
+            self.cache[ck] = (p, p.to_yaml())
+        return self.cache[ck]
+
+
+def _op_scenario(spec, vals, p: Params, sensor: dict, plant: dict) -> str:
+    m = p.motor
+    tl_kw = dict(spec.timeline)
+    if "speed_pu" in vals:
+        speed = vals["speed_pu"] * m.n_rated
+    else:
+        speed = vals["speed_rpm"]
+    unit, load = ("pu", vals["load_pu"]) if "load_pu" in vals else ("N*m", vals.get("load_Nm", 0.0))
+    tl = steady_timeline(speed, **tl_kw)
+    doc = {
+        "name": f"op_{speed:g}rpm_{load:g}{'pu' if unit == 'pu' else 'Nm'}",
+        "description": f"sweep operating point: {speed:g} rpm, load {load:g} {unit} "
+        "(imdrive_ros.experiments.steady_timeline)",
+        "t_end": tl["t1"],
+        "units": {"speed": "rpm", "torque": unit},
+        "speed_reference": [[0.0, 0.0], [T_RELEASE, 0.0], [tl["t_ramp_end"], speed]],
+        "load_torque": [[0.0, 0.0], [tl["t_load0"], 0.0], [tl["t_load1"], load]],
+        "plant_events": [{"t": 0.0, "param": k, "scale": v, "ramp": 0.0} for k, v in plant.items()],
+        "sensor": {
+            "noise_std": sensor.get("noise_std", 0.0),
+            "offset": [sensor.get(f"offset_{x}", 0.0) for x in "abc"],
+            "quantum": sensor.get("quantum", 0.0),
+            "seed": sensor.get("seed", 1),
+        },
+        "windows": [{"name": "steady", "t0": tl["t0"], "t1": tl["t1"]}],
+        "load_steps": [],
+    }
+    return yaml.safe_dump({"scenario": doc}, sort_keys=False, default_flow_style=None)
+
+
+def _file_scenario(src: _Src, ident: str, sensor: dict, plant: dict, cache: dict) -> str:
+    if ident not in cache:
+        s = (
+            str(src.path("sweep.axes.scenario", ident))
+            if ident.endswith((".yaml", ".yml")) or "/" in ident
+            else ident
+        )
+        try:
+            sc = load_scenario(s, n_rated_rpm=1.0, T_rated=1.0)  # text and windows only
+        except ParameterError as exc:
+            raise src.err(f"sweep.axes.scenario: {exc}") from None
+        if not sc.windows:
+            raise src.err(
+                f"sweep.axes.scenario = {ident!r}: the scenario has no windows; "
+                "the steady metrics need at least one"
+            )
+        cache[ident] = sc
+    sc = cache[ident]
+    if not sensor and not plant:
+        return sc.text
+    doc = yaml.safe_load(sc.text)
+    body = doc["scenario"]
+    if sensor:
+        sr = dict(body.get("sensor", {}) or {})
+        off = list(sr.get("offset", [0.0, 0.0, 0.0]))
+        for i, x in enumerate("abc"):
+            if f"offset_{x}" in sensor:
+                off[i] = sensor[f"offset_{x}"]
+        sr["offset"] = off
+        for k in ("noise_std", "quantum", "seed"):
+            if k in sensor:
+                sr[k] = sensor[k]
+        body["sensor"] = sr
+    if plant:
+        events = list(body.get("plant_events", []) or [])
+        have = {e.get("param") for e in events if isinstance(e, dict)}
+        for k, v in plant.items():
+            if k in have:
+                raise src.err(
+                    f"sweep.axes.plant_{k}: scenario {ident!r} already has a plant event on {k}"
+                )
+            events.append({"t": 0.0, "param": k, "scale": v, "ramp": 0.0})
+        body["plant_events"] = events
+    return yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
+
+
+def expand(spec: SweepSpec, overrides: dict[str, Any] | None = None) -> list[Case]:
+    """The spec's cases, observers innermost. ``overrides`` (dotted parameter names) go on
+    top of every observer's parameters, not the sensored drive's (for tuning)."""
+    src = _Src(spec.source, Path(spec.base_dir))
+    pc = _ParamsCache(src, spec)
+    extra = {}
+    for k, v in (overrides or {}).items():
+        extra[k] = check_value(k, v)
+    scen_cache: dict = {}
+    bags: dict[str, tuple[str, str]] = {}
+    cases: list[Case] = []
+    names = spec.axis_names
+    for vals_t in _points(spec):
+        vals = dict(zip(names, vals_t))
+        where = ", ".join(f"{k} = {v!r}" for k, v in vals.items())
+        dotted = {k: v for k, v in vals.items() if "." in k}
+        sensor = {k: vals[k] for k in SENSOR_AXES if k in vals}
+        motor = vals.get("motor")
+        if spec.kind == "bags":
+            b = vals["bag"]
+            if b not in bags:
+                folder = src.path("sweep.axes.bag", b, "folder")
+                bags[b] = (str(folder), bag_digest(folder))
+            folder, dig = bags[b]
+            flat = {**{k: v for f in pc.base for k, v in f.items()}, **pc.set, **dotted}
+            for obs in spec.observers:
+                text = _overlay_text({**flat, **extra, "estimator.type": obs})
+                cases.append(
+                    Case(
+                        len(cases),
+                        "bags",
+                        obs,
+                        tuple(vals.items()),
+                        text,
+                        "",
+                        None,
+                        bag=folder,
+                        bag_digest=dig,
+                    )
+                )
+            continue
+        p0, _ = pc.get(motor, dotted, {"estimator.type": spec.observers[0]}, where)
+        plant = {}
+        for k in PLANT_PARAMS:
+            sc = vals.get(f"plant_{k}")
+            if sc is not None and sc != 1.0:
+                plant[k] = sc
+        if "L_m" in plant:  # leakage inductances held: L_s, L_r move with L_m
+            d = (plant["L_m"] - 1.0) * p0.motor.L_m
+            plant["L_s"] = (p0.motor.L_s + d) / p0.motor.L_s
+            plant["L_r"] = (p0.motor.L_r + d) / p0.motor.L_r
+        if "scenario" in vals:
+            stext = _file_scenario(src, vals["scenario"], sensor, plant, scen_cache)
+        else:
+            stext = _op_scenario(spec, vals, p0, sensor, plant)
+        seed = sensor.get("seed")
+        if seed is None:  # the scenario file's own seed, or the default of 1
+            seed = scen_cache[vals["scenario"]].sensor.seed if "scenario" in vals else 1
+        drive_text = ""
+        if spec.kind == "sensored":
+            _, drive_text = pc.get(motor, dotted, {"estimator.type": spec.drive_estimator}, where)
+        for obs in spec.observers:
+            _, ptext = pc.get(motor, dotted, {**extra, "estimator.type": obs}, where)
+            cases.append(
+                Case(
+                    len(cases),
+                    spec.kind,
+                    obs,
+                    tuple(vals.items()),
+                    ptext,
+                    stext,
+                    seed,
+                    drive_params_text=drive_text,
+                )
+            )
+    return cases
+
+
+def cases_digest(cases: list[Case]) -> str:
+    """One hash of a case list (its sorted keys): the identity of a sweep for --resume."""
+    return _sha(*sorted(c.key for c in cases))

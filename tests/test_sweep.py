@@ -1,0 +1,456 @@
+"""imdrive sweep: spec validation and expansion, the §5.4 scores, the Dask engine (2 worker
+processes = serial, bit for bit), failing and dying cases as rows, resume after SIGKILL."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imdrive_ros.analysis.sweep import case as C
+from imdrive_ros.analysis.sweep.case import run_case
+from imdrive_ros.analysis.sweep.engine import Engine, SweepTable, run_chunk
+from imdrive_ros.analysis.sweep.spec import Case, expand, load_spec, parse_spec
+from imdrive_ros.core.errors import ParameterError
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = ROOT / "config" / "sweeps" / "small.yaml"
+# every column of a row that run_case computes (cost_s is wall time: left out)
+COMPARED = [c for c in C.HEAD + C.METRICS if c != "cost_s"]
+SHORT = "{ramp_rpm_s: 6000.0, t_load_ramp: 0.02, t_settle: 0.05, t_window: 0.05}"
+
+
+def spec_text(body: str) -> str:
+    return "sweep:\n" + textwrap.indent(textwrap.dedent(body), "  ")
+
+
+def parse(body: str, **kw):
+    return parse_spec(spec_text(body), "t.yaml", **kw)
+
+
+def same(a, b) -> bool:
+    """Equal values, NaN equal to NaN, floats compared bit for bit."""
+    if isinstance(a, float) and isinstance(b, float):
+        return a == b or (math.isnan(a) and math.isnan(b))
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+    return a == b and type(a) is type(b)
+
+
+# ----------------------------------------------------------------------------- spec
+
+
+@pytest.mark.parametrize(
+    "body, where",
+    [
+        ("observers: [asmo]\naxes: {speed_rpm: [1.0]}\nobservrs: [x]\n", "sweep.observrs"),
+        ("observers: [asmo]\naxes: {speed_rpm: [1.0], sped: [1.0]}\n", "sweep.axes.sped"),
+        ("observers: [asmo, kalman]\naxes: {speed_rpm: [1.0]}\n", "sweep.observers[1]"),
+        ("observers: [current_model]\naxes: {speed_rpm: [1.0]}\n", "sweep.observers[0]"),
+        (
+            "observers: [asmo]\naxes: {speed_rpm: [1.0], noise_std: [0.0, -0.1]}\n",
+            "sweep.axes.noise_std[1]",
+        ),
+        (
+            "observers: [asmo]\naxes: {speed_rpm: [1.0], plant_R_r: [0.0]}\n",
+            "sweep.axes.plant_R_r[0]",
+        ),
+        ("observers: [asmo]\naxes: {speed_rpm: {from: 1.0, to: 2.0}}\n", "sweep.axes.speed_rpm"),
+        (
+            "observers: [asmo]\naxes: {speed_rpm: {from: 1.0, to: 2.0, nun: 3}}\n",
+            "sweep.axes.speed_rpm.nun",
+        ),
+        (
+            "observers: [asmo]\naxes: {speed_rpm: [1.0], controller.dead_time_comp: [yes, 1]}\n",
+            "sweep.axes.controller.dead_time_comp[1]",
+        ),
+        (
+            "observers: [asmo]\naxes: {speed_rpm: [1.0], controller.dead_tim_comp: [true]}\n",
+            "sweep.axes.controller.dead_tim_comp",
+        ),
+        (
+            "observers: [asmo]\nset: {estimator.K1: -1.0}\naxes: {speed_rpm: [1.0]}\n",
+            "sweep.set.estimator.K1",
+        ),
+        (
+            "observers: [asmo]\ntimeline: {t_setle: 1.0}\naxes: {speed_rpm: [1.0]}\n",
+            "sweep.timeline.t_setle",
+        ),
+        (
+            "observers: [asmo]\nsampling: {mode: monte_carlo}\naxes: {speed_rpm: [1.0]}\n",
+            "sweep.sampling.n",
+        ),
+        ("kind: bags\nobservers: [asmo]\naxes: {bag: [x], noise_std: [0.1]}\n", "sweep.axes"),
+        ("observers: [asmo]\naxes: {load_pu: [1.0]}\n", "sweep.axes.speed_rpm"),
+        ("observers: [asmo]\naxes: {scenario: [S1], speed_rpm: [1.0]}\n", "sweep.axes.speed_rpm"),
+    ],
+)
+def test_bad_spec_is_one_line_naming_the_key(body, where):
+    with pytest.raises(ParameterError) as ei:
+        parse(body)
+    msg = str(ei.value)
+    assert "\n" not in msg and msg.startswith("t.yaml: ") and where in msg, msg
+
+
+def test_cli_bad_spec_exits_2_with_one_line(tmp_path, capsys):
+    from imdrive_ros.analysis.sweep.cli import main
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(spec_text("observers: [asmo]\naxes: {speed_rpm: [1.0], sigma: [0.1]}\n"))
+    assert main([str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "sweep.axes.sigma" in err and "unknown axis" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_expand_factorial_monte_carlo_and_keys():
+    s = parse(
+        """
+        observers: [asmo, mras]
+        timeline: {SHORT}
+        axes:
+          speed_rpm: {from: 100.0, to: 300.0, num: 3}
+          load_pu: {from: -1.0, to: 1.0, step: 1.0}
+          seed: {from: 1, to: 2}
+        """.replace("{SHORT}", SHORT)
+    )
+    cases = expand(s)
+    assert s.n_cases == len(cases) == 3 * 3 * 2 * 2
+    assert [c.observer for c in cases[:4]] == ["asmo", "mras", "asmo", "mras"]
+    assert sorted({dict(c.axes)["speed_rpm"] for c in cases}) == [100.0, 200.0, 300.0]
+    assert sorted({dict(c.axes)["load_pu"] for c in cases}) == [-1.0, 0.0, 1.0]
+    assert len({c.key for c in cases}) == len(cases)
+    assert [c.key for c in expand(s)] == [c.key for c in cases]  # deterministic
+    c = cases[0]
+    other = Case(
+        c.index,
+        c.kind,
+        c.observer,
+        c.axes,
+        c.params_text,
+        c.scenario_text,
+        c.seed,
+        version="0.0.0-other",
+    )
+    assert other.key != c.key  # the project version is part of the key
+
+    mc = (
+        "observers: [asmo]\nsampling: {mode: monte_carlo, n: 20, seed: SEED}\naxes:\n"
+        "  speed_rpm: {from: 30.0, to: 1440.0, log: true}\n  load_pu: [-1.0, 0.0, 1.0]\n"
+    )
+    a, b, d = (expand(parse(mc.replace("SEED", s))) for s in ("7", "7", "8"))
+    sp = [dict(c.axes)["speed_rpm"] for c in a]
+    assert len(a) == 20 and all(30.0 <= v <= 1440.0 for v in sp)
+    assert [c.key for c in a] == [c.key for c in b] != [c.key for c in d]
+    assert {dict(c.axes)["load_pu"] for c in a} == {-1.0, 0.0, 1.0}
+
+
+def test_case_text_carries_every_axis():
+    s = parse(
+        f"""
+        observers: [ekf]
+        set: {{inverter.t_d: 2.0e-6}}
+        timeline: {SHORT}
+        axes:
+          speed_pu: [0.5]
+          load_Nm: [-3.6]
+          noise_std: [0.05]
+          offset_b: [0.02]
+          plant_R_s: [1.1]
+          plant_L_m: [0.9]
+          controller.dead_time_comp: [true]
+          motor: [../motor_2p2kw.yaml]
+        """,
+        base_dir=ROOT / "config" / "sweeps",
+    )
+    (c,) = expand(s)
+    p = C.params_of(c.params_text)
+    assert p.estimator.type == "ekf" and p.controller.dead_time_comp is True
+    assert p.inverter.t_d == 2.0e-6 and p.motor.R_s == 3.7  # the 2.2 kW motor file
+    sc = C.scenario_of(c, p)
+    assert sc.sensor.noise_std == 0.05 and sc.sensor.offset == (0.0, 0.02, 0.0)
+    w_ref = sc.speed_reference_samples(p.drive.T_s)
+    assert w_ref[-1] == pytest.approx(0.5 * p.motor.w_m_rated, rel=1e-12)
+    assert sc.load_torque_samples(p.drive.T_s)[-1] == -3.6
+    (win,) = sc.windows
+    assert win.t1 == sc.t_end and win.t1 - win.t0 == pytest.approx(0.05)
+    ch = sc.plant_changes(p.drive.T_s, p.motor)[0]
+    got = dict(ch)
+    m = p.motor
+    assert got["R_s"] == pytest.approx(1.1 * m.R_s)
+    # L_m scaled with the leakage inductances held
+    assert got["L_m"] == pytest.approx(0.9 * m.L_m)
+    assert got["L_s"] - got["L_m"] == pytest.approx(m.L_s - m.L_m)
+    assert got["L_r"] - got["L_m"] == pytest.approx(m.L_r - m.L_m)
+
+
+def test_scenario_axis_overlays_sensor_and_refuses_a_second_plant_event():
+    s = parse("observers: [asmo]\naxes: {scenario: [S3, S5e], noise_std: [0.05], seed: [4]}\n")
+    cases = expand(s)
+    for c in cases:
+        sc = C.scenario_of(c, C.params_of(c.params_text))
+        assert sc.sensor.noise_std == 0.05 and sc.sensor.seed == 4 and c.seed == 4
+        assert sc.windows  # the file's own windows
+    with pytest.raises(ParameterError, match=r"sweep.axes.plant_R_s: scenario 'S5e' already"):
+        expand(parse("observers: [asmo]\naxes: {scenario: [S5e], plant_R_s: [0.9]}\n"))
+
+
+def test_shipped_specs_parse():
+    r = load_spec(ROOT / "config" / "sweeps" / "robustness.yaml")
+    assert r.kind == "sensorless" and r.observers == ("asmo", "mras", "luenberger", "ekf", "smo")
+    assert r.n_cases == 4050  # the count the README states
+    speeds = dict((a.name, a.values) for a in r.axes)["speed_rpm"]
+    assert min(speeds) == 15.0 and max(speeds) == 1440.0 and {30.0, 60.0} <= set(speeds)
+    assert load_spec(SMALL).n_cases == 8
+
+
+# ----------------------------------------------------------------------------- scores
+
+
+def test_metric_definitions():
+    T_s = 1e-3
+    t = np.arange(2001) * T_s  # 2 s
+    e = np.zeros_like(t)
+    assert not C.is_diverged(t, e)
+    e[400] = 1000.0  # before 0.5 s: not divergence
+    assert not C.is_diverged(t, e)
+    e[600] = 300.5
+    assert C.is_diverged(t, e)
+    e[600] = -300.0  # |e| = 300 is not above the limit
+    assert not C.is_diverged(t, e)
+    e[1500] = np.nan
+    assert C.is_diverged(t, e)
+
+    w_rated = 150.0
+    w_ref = np.full_like(t, 100.0)
+    w = w_ref.copy()
+    w[100:590] = 100.0 - 0.21 * w_rated  # 0.49 s outside the band: kept control
+    assert not C.lost_control(t, w, w_ref, w_rated)
+    w[1000:1520] = 100.0 + 0.21 * w_rated  # 0.52 s: lost
+    assert C.lost_control(t, w, w_ref, w_rated)
+    w = w_ref.copy()
+    w[1000:1400] = np.nan  # non-finite counts as outside
+    w[1400:1520] = 0.0
+    assert C.lost_control(t, w, w_ref, w_rated)
+
+    m, rms, mx = C.window_stats(t, np.where(t < 1.0, 0.0, np.where(t < 1.5, 3.0, -4.0)), 1.0, 2.0)
+    n3, n4 = np.sum((t >= 1.0) & (t < 1.5)), np.sum(t >= 1.5)
+    assert m == pytest.approx((3 * n3 - 4 * n4) / (n3 + n4))
+    assert rms == pytest.approx(math.sqrt((9 * n3 + 16 * n4) / (n3 + n4)))
+    assert mx == 4.0
+    assert all(math.isnan(x) for x in C.window_stats(t, e, 5.0, 6.0))
+    assert C.objective([1.0, 3.0], 20.0, False) == pytest.approx(2.0 + 2.0)
+    assert C.objective([1.0], 20.0, True) == 1000.0
+
+
+def test_sensored_replay_equals_the_observer_beside_the_drive():
+    """kind sensored: the observer replayed on the recorded currents and voltages is the
+    estimator that ran beside the drive, bit for bit, and its row matches."""
+    s = parse(
+        f"kind: sensored\nobservers: [asmo, luenberger]\ntimeline: {SHORT}\n"
+        "axes: {speed_rpm: [300.0], load_pu: [0.5]}\n"
+    )
+    ca, cl = expand(s)
+    assert ca.group == cl.group and ca.drive_params_text != cl.params_text
+    p = C.params_of(ca.drive_params_text)
+    sc = C.scenario_of(ca, p)
+    run = C._closed_loop(p, sc, sensored=True)
+    rep = C._replay(C.params_of(ca.params_text), "asmo", run, sc)
+    assert np.array_equal(rep["w_m"], run["w_m_hat"])
+    row = run_case(ca)
+    e = (run["w_m_hat"] - run["w_m"]) * C.RPM
+    (w,) = sc.windows
+    assert row["status"] == "ok" and row["lost_control"] is False
+    assert row["win_rms"] == [C.window_stats(run["t"], e, w.t0, w.t1)[1]]
+    assert row["run_max"] == float(np.max(np.abs(e)))
+    rl = run_case(cl)  # the drive run is shared, the observer is another one
+    assert rl["status"] == "ok" and rl["win_rms"] != row["win_rms"]
+
+
+def test_bag_kind_matches_the_golden_comparison():
+    s = parse(
+        "kind: bags\nobservers: [asmo]\naxes: {bag: [../../bags/S3short]}\n",
+        base_dir=ROOT / "config" / "sweeps",
+    )
+    (c,) = expand(s)
+    row = run_case(c)
+    gold = json.loads((ROOT / "bags" / "golden_metrics.json").read_text())
+    gw = gold["bags"]["S3short"]["observers"]["asmo"]["windows"]
+    assert row["status"] == "ok" and row["lost_control"] is None
+    assert sorted(row["win_names"]) == sorted(gw)
+    for i, name in enumerate(row["win_names"]):
+        assert row["win_mean"][i] == pytest.approx(gw[name]["mean_rpm"], rel=1e-9, abs=1e-12)
+        assert row["win_rms"][i] == pytest.approx(gw[name]["rmse_rpm"], rel=1e-9, abs=1e-12)
+        assert row["win_max"][i] == pytest.approx(gw[name]["max_abs_rpm"], rel=1e-9, abs=1e-12)
+
+
+# ----------------------------------------------------------------------------- engine
+
+
+def _failing_cases() -> list[Case]:
+    """An over-current trip, a diverging ASMO, and a case whose scenario text is broken."""
+    trip = parse(
+        "observers: [asmo]\nset: {inverter.trip_ratio: 1.01}\n"
+        "timeline: {ramp_rpm_s: 1.0e+6, t_load_ramp: 0.02, t_settle: 0.05, t_window: 0.05}\n"
+        "axes: {speed_rpm: [1000.0], load_pu: [0.0]}\n"
+    )
+    div = parse(
+        f"observers: [asmo]\nset: {{estimator.alpha_w: 20000.0}}\ntimeline: {SHORT}\n"
+        "axes: {speed_rpm: [300.0], load_pu: [0.0]}\n"
+    )
+    (a,), (b,) = expand(trip), expand(div)
+    broken = Case(
+        99,
+        a.kind,
+        a.observer,
+        a.axes,
+        a.params_text,
+        a.scenario_text.replace("t_end: ", "t_end: -"),
+        a.seed,
+    )
+    return [a, b, broken]
+
+
+@pytest.fixture(scope="module")
+def engine():
+    eng = Engine(workers=2)
+    eng.start()
+    eng.warm(["asmo", "mras"])
+    yield eng
+    eng.close()
+
+
+def _run(eng, cases):
+    rows = []
+    eng.run(cases, rows.extend)
+    return sorted(rows, key=lambda r: r["key"])
+
+
+def test_cluster_equals_serial_bit_for_bit(engine):
+    cases = expand(load_spec(SMALL)) + _failing_cases()
+    assert engine.n_workers == 2
+    got = _run(engine, cases)
+    want = sorted((run_case(c) for c in cases), key=lambda r: r["key"])
+    assert [r["key"] for r in got] == [r["key"] for r in want] == sorted(c.key for c in cases)
+    for g, w in zip(got, want):
+        bad = [k for k in COMPARED if not same(g[k], w[k])]
+        assert not bad, (g["observer"], dict(g.get("speed_rpm", ())), bad)
+    ok = [r for r in got if r["status"] == "ok"]
+    assert len(ok) == 8 and all(r["J"] < 1000 and np.isfinite(r["e_rms"]) for r in ok)
+
+    by_key = {r["key"]: r for r in got}
+    trip, div, broken = (by_key[c.key] for c in cases[8:])
+    assert trip["status"] == "tripped" and trip["tripped"] and not trip["failed"]
+    assert "over-current trip" in trip["error"] and trip["J"] == 1000.0
+    assert trip["t_end"] < 0.4  # the run ended at the trip
+    assert div["status"] == "diverged" and div["diverged"] and div["run_max"] > 300
+    assert div["J"] == 1000.0 and div["error"] is None
+    assert broken["status"] == "failed" and broken["failed"]
+    assert broken["error"].startswith("ParameterError: ") and "scenario.t_end" in broken["error"]
+
+
+def test_worker_death_is_retried_once_then_a_failed_row(engine, tmp_path):
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    cases = expand(load_spec(SMALL))[:3]
+    victim = cases[1].key
+    log = str(tmp_path / "attempts")
+
+    def dying(chunk):
+        with open(log, "a") as fh:
+            fh.write("".join(c.key + "\n" for c in chunk))
+        if any(c.key == victim for c in chunk):
+            os._exit(3)
+        return run_chunk(chunk)
+
+    import imdrive_ros.analysis.sweep.engine as E
+
+    orig = E.run_chunk
+    E.run_chunk = dying
+    try:
+        rows = _run(engine, cases)
+    finally:
+        E.run_chunk = orig
+    attempts = Path(log).read_text().split()
+    assert attempts.count(victim) == 2  # the first try and one retry
+    (dead,) = [r for r in rows if r["key"] == victim]
+    assert dead["failed"] and "worker died twice" in dead["error"]
+    assert sorted(r["key"] for r in rows) == sorted(c.key for c in cases)
+    assert all(r["status"] == "ok" for r in rows if r["key"] != victim)
+
+
+# ----------------------------------------------------------------------------- resume
+
+
+def _sweep(spec, out, *extra):
+    return [
+        sys.executable,
+        "-m",
+        "imdrive_ros.analysis.sweep",
+        str(spec),
+        "--out",
+        str(out),
+        *extra,
+    ]
+
+
+def test_resume_after_sigkill(tmp_path, capsys):
+    spec = tmp_path / "r.yaml"
+    spec.write_text(
+        spec_text(f"""
+        observers: [asmo, mras]
+        timeline: {SHORT}
+        axes: {{speed_rpm: [150.0, 300.0], load_pu: [0.0, 0.5], seed: [1, 2, 3]}}
+        """)
+    )
+    cases = expand(load_spec(spec))
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    table = SweepTable(out)
+    p = subprocess.Popen(
+        _sweep(spec, out, "--workers", "2", "--batch", "1", "--no-plots"),
+        start_new_session=True,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        t_end = time.monotonic() + 120
+        while len(table.parts()) < 3 and p.poll() is None and time.monotonic() < t_end:
+            time.sleep(0.02)
+    finally:
+        os.killpg(p.pid, signal.SIGKILL)  # the sweep and its cluster, at once
+        p.wait()
+    before = table.keys()
+    assert 3 <= len(before) < len(cases), "the kill came too late to test a resume"
+    assert len(set(before)) == len(before)
+
+    from imdrive_ros.analysis.sweep.cli import main
+
+    assert main([str(spec), "--out", str(out), "--workers", "2"]) == 2  # never by accident
+    assert "--resume to continue" in capsys.readouterr().err
+
+    # the rerun in this process, serially (the table logic is the same for every engine)
+    assert main([str(spec), "--out", str(out), "--workers", "0", "--resume", "--no-plots"]) == 0
+    err = capsys.readouterr().err
+    assert f"{len(before)} already in the table, {len(cases) - len(before)} to run" in err
+    keys = table.keys()
+    assert len(keys) == len(set(keys)) == len(cases)  # none lost, none twice
+    assert set(keys) == {c.key for c in cases}
+    assert set(before) <= set(keys)
+
+    spec.write_text(spec.read_text().replace("seed: [1, 2, 3]", "seed: [1, 2]"))
+    assert main([str(spec), "--out", str(out), "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "holds another sweep" in err and "--restart" in err and err.count("\n") == 1
+    assert len(table.keys()) == len(cases)  # refused: the table is untouched
