@@ -211,6 +211,9 @@ def test_shipped_specs_parse():
     speeds = dict((a.name, a.values) for a in r.axes)["speed_rpm"]
     assert min(speeds) == 15.0 and max(speeds) == 1440.0 and {30.0, 60.0} <= set(speeds)
     assert load_spec(SMALL).n_cases == 8
+    readme = (ROOT / "config" / "sweeps" / "README.md").read_text()
+    example = readme.split("```yaml\n")[1].split("```")[0]
+    assert parse_spec(example, "README").n_cases == 5 * 3 * 5 * 2 * 3 * 2
 
 
 # ----------------------------------------------------------------------------- scores
@@ -336,7 +339,11 @@ def _run(eng, cases):
 
 
 def test_cluster_equals_serial_bit_for_bit(engine):
-    cases = expand(load_spec(SMALL)) + _failing_cases()
+    sensored = parse(
+        f"kind: sensored\nobservers: [asmo, mras]\ntimeline: {SHORT}\n"
+        "axes: {speed_rpm: [300.0], load_pu: [-0.5], noise_std: [0.05]}\n"
+    )
+    cases = expand(load_spec(SMALL)) + _failing_cases() + expand(sensored)
     assert engine.n_workers == 2
     got = _run(engine, cases)
     want = sorted((run_case(c) for c in cases), key=lambda r: r["key"])
@@ -345,10 +352,10 @@ def test_cluster_equals_serial_bit_for_bit(engine):
         bad = [k for k in COMPARED if not same(g[k], w[k])]
         assert not bad, (g["observer"], dict(g.get("speed_rpm", ())), bad)
     ok = [r for r in got if r["status"] == "ok"]
-    assert len(ok) == 8 and all(r["J"] < 1000 and np.isfinite(r["e_rms"]) for r in ok)
+    assert len(ok) == 10 and all(r["J"] < 1000 and np.isfinite(r["e_rms"]) for r in ok)
 
     by_key = {r["key"]: r for r in got}
-    trip, div, broken = (by_key[c.key] for c in cases[8:])
+    trip, div, broken = (by_key[c.key] for c in cases[8:11])
     assert trip["status"] == "tripped" and trip["tripped"] and not trip["failed"]
     assert "over-current trip" in trip["error"] and trip["J"] == 1000.0
     assert trip["t_end"] < 0.4  # the run ended at the trip

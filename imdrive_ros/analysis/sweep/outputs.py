@@ -22,8 +22,8 @@ _MARKS = (("failed", "F"), ("tripped", "T"), ("diverged", "X"), ("lost_control",
 _LABELS = {
     "speed_rpm": "speed (rpm)",
     "speed_pu": "speed (pu of rated)",
-    "load_Nm": "load (N·m; < 0 regenerating)",
-    "load_pu": "load (pu of rated; < 0 regenerating)",
+    "load_Nm": "load torque (N·m; < 0 regenerating)",
+    "load_pu": "load torque (pu of rated; < 0 regenerating)",
 }
 
 
@@ -100,6 +100,62 @@ def _safe(s: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.=+-]+", "_", s).strip("_") or "all"
 
 
+def _tick(v) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _scatter(ax, rows, x, y, norm):
+    good = [r for r in rows if _finished(r)]
+    bad = [r for r in rows if not _finished(r)]
+    xv = (lambda rs: [r[x] for r in rs]) if x else (lambda rs: [0.0] * len(rs))
+    im = ax.scatter(
+        xv(good),
+        [r[y] for r in good],
+        c=[r["e_rms"] for r in good],
+        norm=norm,
+        s=14,
+        cmap="viridis",
+    )
+    ax.scatter(xv(bad), [r[y] for r in bad], marker="x", color="red", s=18)
+    return im
+
+
+def _grid(ax, rows, x, y, xs, ys, norm):
+    grid = np.full((len(ys), len(xs)), np.nan)
+    labels = {}
+    for iy, vy in enumerate(ys):
+        for ix, vx in enumerate(xs):
+            cell = [r for r in rows if r[y] == vy and (x is None or r[x] == vx)]
+            mark = next((m for k, m in _MARKS if any(r[k] for r in cell)), "")
+            if cell and not mark:
+                grid[iy, ix] = float(np.median([r["e_rms"] for r in cell]))
+            labels[iy, ix] = mark or (_f(grid[iy, ix], ".2g") if cell else "")
+    im = ax.imshow(
+        np.ma.masked_invalid(grid), norm=norm, cmap="viridis", aspect="auto", origin="lower"
+    )
+    mid = math.sqrt(norm.vmin * norm.vmax)
+    for (iy, ix), txt in labels.items():
+        v = grid[iy, ix]
+        if math.isfinite(v):
+            ax.text(
+                ix,
+                iy,
+                txt,
+                ha="center",
+                va="center",
+                fontsize=6,
+                color="white" if v < mid else "black",
+            )
+        elif txt:
+            ax.text(
+                ix, iy, txt, ha="center", va="center", fontsize=8, color="red", fontweight="bold"
+            )
+    ax.set_facecolor("0.9")
+    ax.set_xticks(range(len(xs)), [_tick(v) for v in xs] if x else [""], fontsize=7)
+    ax.set_yticks(range(len(ys)), [_tick(v) for v in ys], fontsize=7)
+    return im
+
+
 def heatmaps(spec: SweepSpec, rows: list[dict], out) -> list[str]:
     """One PNG per sheet (see the module docstring); returns the file names."""
     import matplotlib
@@ -125,76 +181,28 @@ def heatmaps(spec: SweepSpec, rows: list[dict], out) -> list[str]:
         fig, axs = plt.subplots(
             1,
             len(obs),
-            figsize=(2.2 + 2.1 * len(obs) * max(1, len(xs)) / 5, 1.6 + 0.32 * len(ys)),
+            figsize=(1.5 + 0.45 * len(obs) * max(len(xs), 3), 1.4 + 0.3 * max(len(ys), 3)),
             squeeze=False,
             sharey=True,
+            layout="constrained",
         )
         im = None
         for j, o in enumerate(obs):
             ax = axs[0][j]
             ro = [r for r in rs if r["observer"] == o]
             if mc:
-                good = [r for r in ro if _finished(r)]
-                bad = [r for r in ro if not _finished(r)]
-                im = ax.scatter(
-                    [r[x] for r in good] if x else [0] * len(good),
-                    [r[y] for r in good],
-                    c=[r["e_rms"] for r in good],
-                    norm=norm,
-                    s=14,
-                    cmap="viridis",
-                )
-                ax.scatter(
-                    [r[x] for r in bad] if x else [0] * len(bad),
-                    [r[y] for r in bad],
-                    marker="x",
-                    color="red",
-                    s=18,
-                )
+                im = _scatter(ax, ro, x, y, norm)
             else:
-                grid = np.full((len(ys), len(xs)), np.nan)
-                for iy, vy in enumerate(ys):
-                    for ix, vx in enumerate(xs):
-                        cell = [r for r in ro if r[y] == vy and (x is None or r[x] == vx)]
-                        mark = next((m for k, m in _MARKS if any(r[k] for r in cell)), "")
-                        if cell and not mark:
-                            grid[iy, ix] = float(np.median([r["e_rms"] for r in cell]))
-                        txt = mark or (_f(grid[iy, ix], ".2g") if cell else "")
-                        ax.text(
-                            ix,
-                            iy,
-                            txt,
-                            ha="center",
-                            va="center",
-                            fontsize=6,
-                            color="red" if mark else "white",
-                            fontweight="bold" if mark else None,
-                        )
-                im = ax.imshow(
-                    np.ma.masked_invalid(grid),
-                    norm=norm,
-                    cmap="viridis",
-                    aspect="auto",
-                    origin="lower",
-                )
-                ax.set_facecolor("0.85")
-                ax.set_xticks(
-                    range(len(xs)),
-                    [f"{v:g}" if isinstance(v, float) else str(v) for v in xs] if x else [""],
-                    fontsize=7,
-                )
-                ax.set_yticks(
-                    range(len(ys)),
-                    [f"{v:g}" if isinstance(v, float) else str(v) for v in ys],
-                    fontsize=7,
-                )
+                im = _grid(ax, ro, x, y, xs, ys, norm)
             ax.set_title(o, fontsize=9)
-            ax.set_xlabel(_LABELS.get(x, x or ""), fontsize=7)
+        fig.supxlabel(_LABELS.get(x, x or ""), fontsize=8)
         axs[0][0].set_ylabel(_LABELS.get(y, y), fontsize=8)
         if im is not None:
             fig.colorbar(im, ax=axs[0].tolist(), shrink=0.9, label="steady RMS of e (rpm)")
         fig.suptitle(
-            f"{spec.name}: {title}   (X diverged, T trip, F failed, L loss of control)", fontsize=9
+            f"{spec.name}: {title}\nsteady RMS of e per case; X diverged, T trip, "
+            "F failed, L loss of control",
+            fontsize=8,
         )
         name = ("scatter_" if mc else "heatmap_") + _safe(title.replace(" = ", "=")) + ".png"
         fig.savefig(out / name, dpi=110)
