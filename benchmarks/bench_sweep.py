@@ -6,15 +6,19 @@ Cases: scenario S1 (3 s simulated, sensorless ASMO in the loop) with sigma_i = 0
 sensor seeds 1..N, so every case is a distinct full-length closed-loop run. For each worker
 count, measured in the same run: the cluster start-up (LocalCluster + client), the
 workers' kernel loading (the warm-up plugin), and the sweep itself (submission to the last
-row, start-up excluded); from the rows, the mean cost of a case on a worker, and the
-engine's overhead per case = (wall x workers - sum of case costs) / N. Before them a few
-cases run serially in this process (no Dask) as the per-case baseline. The 1,000-case
-figures are extrapolated linearly from N (start-up excluded), and say so.
+row, start-up excluded); from the rows, the mean wall and CPU time of a case on a worker;
+the CPU time of the worker processes and of this process (client + scheduler) over the
+sweep. On a machine shared with other work the wall times show the CPU we were given (the
+"cores obtained"); the CPU times do not depend on it, so the 2-vs-1 ratio on two free
+cores is also predicted from them. Before the sweeps a few cases run serially in this
+process (no Dask) as the per-case baseline. The 1,000-case figures are extrapolated
+linearly from N (start-up excluded), and say so.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 
@@ -42,7 +46,10 @@ def main() -> int:
     cases = expand(_spec(a.n))
     t = time.perf_counter()
     warm_kernels(["asmo"])
-    print(f"parent warm-up (kernels loaded or compiled): {time.perf_counter() - t:.2f} s")
+    print(
+        f"parent warm-up (kernels loaded or compiled): {time.perf_counter() - t:.2f} s; "
+        f"load average before: {os.getloadavg()[0]:.1f} (2 cores, shared)"
+    )
     serial = [run_case(c)["cost_s"] for c in cases[: a.serial]]
     base = sum(serial) / len(serial)
     print(
@@ -58,22 +65,35 @@ def main() -> int:
         eng.warm(["asmo"])
         t_warm = time.perf_counter() - t
         rows = []
-        t = time.perf_counter()
+        wcpu0 = eng.client.run(time.process_time)
+        p0, t = time.process_time(), time.perf_counter()
         eng.run(cases, rows.extend)
-        wall = time.perf_counter() - t
+        wall, pcpu = time.perf_counter() - t, time.process_time() - p0
+        wcpu = sum(v - wcpu0[k] for k, v in eng.client.run(time.process_time).items())
         eng.close()
         assert len(rows) == len(cases) and not any(r["failed"] for r in rows)
         cost = sum(r["cost_s"] for r in rows)
-        res[w] = wall
+        cpu = sum(r["cpu_s"] for r in rows)
+        n = len(rows)
+        res[w] = (wall, wcpu, pcpu)
         print(
             f"{w} worker(s): start-up {t_start:.2f} s, kernel load {t_warm:.2f} s, "
-            f"{len(cases)} cases in {wall:.2f} s ({len(cases) / wall:.2f} cases/s); "
-            f"mean case cost on a worker {cost / len(rows) * 1e3:.0f} ms, engine overhead "
-            f"{(wall * w - cost) / len(rows) * 1e3:.1f} ms per case; "
-            f"1,000 cases extrapolated: {wall / len(cases) * 1000 / 60:.1f} min"
+            f"{n} cases in {wall:.2f} s ({n / wall:.2f} cases/s; 1,000 cases extrapolated: "
+            f"{wall / n * 1000 / 60:.1f} min); per case {cost / n * 1e3:.0f} ms wall, "
+            f"{cpu / n * 1e3:.0f} ms CPU in the case; worker processes {wcpu / n * 1e3:.0f} ms "
+            f"CPU, this process (client + scheduler) {pcpu / n * 1e3:.1f} ms CPU per case; "
+            f"CPU obtained {wcpu / wall:.2f} cores; load average {os.getloadavg()[0]:.1f}"
         )
     if 1 in res and 2 in res:
-        print(f"2 workers / 1 worker wall time: {res[2] / res[1]:.3f} (goal <= 0.55)")
+        (w1, c1, p1), (w2, c2, p2) = res[1], res[2]
+        print(f"2 workers / 1 worker wall time, measured: {w2 / w1:.3f} (goal <= 0.55)")
+        # On 2 free cores: 1 worker runs its CPU c1 on one core (the client and scheduler on
+        # the other); 2 workers share both cores with the client and scheduler.
+        print(
+            f"... predicted for 2 free cores from the CPU times: "
+            f"{(c2 + p2) / 2 / max(c1, p1):.3f} (workers' + this process's CPU over 2 cores, "
+            "against 1 worker's CPU)"
+        )
     return 0
 
 

@@ -24,8 +24,8 @@ from imdrive_ros.core.errors import ParameterError
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ROOT / "config" / "sweeps" / "small.yaml"
-# every column of a row that run_case computes (cost_s is wall time: left out)
-COMPARED = [c for c in C.HEAD + C.METRICS if c != "cost_s"]
+# every column of a row that run_case computes (the run's wall and CPU time left out)
+COMPARED = [c for c in C.HEAD + C.METRICS if c not in ("cost_s", "cpu_s")]
 SHORT = "{ramp_rpm_s: 6000.0, t_load_ramp: 0.02, t_settle: 0.05, t_window: 0.05}"
 
 

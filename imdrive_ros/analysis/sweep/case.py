@@ -24,7 +24,8 @@ Scores, with e = w_m_hat - w_m in mechanical rpm (design note §5.4):
 - ``tripped``: the inverter's over-current trip ended the run (``error`` holds its text);
 - ``J`` = mean over steady windows of RMS(e) + 0.1 * run_max (the tuning objective of
   issue 12); 1000 for a case that diverged, tripped, failed or did not finish its run;
-- ``cost_s``: the wall time of the call.
+- ``cost_s``: the wall time of the call; ``cpu_s`` its CPU time (this thread), which is
+  what a case costs a core whatever else runs on the machine.
 
 A case that raises is a row with ``failed = True`` and the error text, never an exception.
 """
@@ -77,6 +78,7 @@ METRICS = (
     "t_end",
     "n_samples",
     "cost_s",
+    "cpu_s",
     "version",
     "params_text",
     "scenario_text",
@@ -241,6 +243,7 @@ def _base_row(case: Case) -> dict:
         t_end=math.nan,
         n_samples=0,
         cost_s=math.nan,
+        cpu_s=math.nan,
         version=case.version,
         params_text=case.params_text,
         scenario_text=case.scenario_text,
@@ -347,13 +350,14 @@ def _run(case: Case, row: dict) -> None:
 
 def run_case(case: Case) -> dict:
     """Run and score one case: a row of the sweep table (see the module docstring)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     row = _base_row(case)
     try:
         _run(case, row)
     except Exception as exc:  # noqa: BLE001 - a case that raises is a row with its error
         row.update(failed_row(case, " ".join(f"{type(exc).__name__}: {exc}".split())))
     row["cost_s"] = time.perf_counter() - t0
+    row["cpu_s"] = time.thread_time() - c0
     return row
 
 

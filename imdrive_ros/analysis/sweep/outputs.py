@@ -241,13 +241,14 @@ def summary_md(spec: SweepSpec, rows: list[dict], pngs: list[str], n_cases: int)
             f"{_f(s['rms_p95'])} | {_f(s['mean_abs_median'])} | {_f(s['run_max_worst'], '.1f')} |"
         )
     cost = [r["cost_s"] for r in rows if math.isfinite(r["cost_s"])]
+    cpu = [r["cpu_s"] for r in rows if math.isfinite(r["cpu_s"])]
     sim = [r["t_end"] for r in rows if math.isfinite(r["t_end"])]
-    if cost:
+    if cost and cpu:
         lines += [
             "",
-            f"Cost: {sum(cost):.1f} case-seconds, {np.mean(cost) * 1e3:.0f} ms per case "
-            f"(median {np.median(cost) * 1e3:.0f} ms) for {np.mean(sim) if sim else 0:.2f} s "
-            "simulated on average.",
+            f"Cost: {sum(cost):.1f} case-seconds of wall time ({sum(cpu):.1f} s CPU): per "
+            f"case {np.mean(cost) * 1e3:.0f} ms wall, {np.mean(cpu) * 1e3:.0f} ms CPU, for "
+            f"{np.mean(sim) if sim else 0:.2f} s simulated on average.",
         ]
     bad = [r for r in rows if r["failed"] or r["tripped"]]
     if bad:
