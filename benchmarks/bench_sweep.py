@@ -39,13 +39,14 @@ def main() -> int:
     ap.add_argument("--serial", type=int, default=3, help="serial baseline cases (default 3)")
     a = ap.parse_args()
 
-    from imdrive_ros.analysis.sweep.case import run_case, warm_kernels
+    from imdrive_ros.analysis.sweep.case import run_case, warm_kernels, warm_params
     from imdrive_ros.analysis.sweep.engine import Engine
     from imdrive_ros.analysis.sweep.spec import expand
 
     cases = expand(_spec(a.n))
     t = time.perf_counter()
-    warm_kernels(["asmo"])
+    warm = warm_params(cases)
+    warm_kernels(warm)
     print(
         f"parent warm-up (kernels loaded or compiled): {time.perf_counter() - t:.2f} s; "
         f"load average before: {os.getloadavg()[0]:.1f} (2 cores, shared)"
@@ -62,7 +63,7 @@ def main() -> int:
         eng = Engine(workers=w, log=lambda s: None)
         t_start = eng.start()
         t = time.perf_counter()
-        eng.warm(["asmo"])
+        eng.warm(warm)
         t_warm = time.perf_counter() - t
         rows = []
         wcpu0 = eng.client.run(time.process_time)

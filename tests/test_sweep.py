@@ -327,7 +327,7 @@ def _failing_cases() -> list[Case]:
 def engine():
     eng = Engine(workers=2)
     eng.start()
-    eng.warm(["asmo", "mras"])
+    eng.warm(C.warm_params(expand(load_spec(SMALL))))
     yield eng
     eng.close()
 
@@ -416,8 +416,8 @@ def test_resume_after_sigkill(tmp_path, capsys):
     spec.write_text(
         spec_text(f"""
         observers: [asmo, mras]
-        timeline: {SHORT}
-        axes: {{speed_rpm: [150.0, 300.0], load_pu: [0.0, 0.5], seed: [1, 2, 3]}}
+        timeline: {{ramp_rpm_s: 1.0e+5, t_load_ramp: 0.01, t_settle: 0.01, t_window: 0.01}}
+        axes: {{speed_rpm: [150.0, 300.0], load_pu: [0.0, 0.5], seed: [1, 2]}}
         """)
     )
     cases = expand(load_spec(spec))
@@ -456,7 +456,7 @@ def test_resume_after_sigkill(tmp_path, capsys):
     assert set(keys) == {c.key for c in cases}
     assert set(before) <= set(keys)
 
-    spec.write_text(spec.read_text().replace("seed: [1, 2, 3]", "seed: [1, 2]"))
+    spec.write_text(spec.read_text().replace("seed: [1, 2]", "seed: [1, 3]"))
     assert main([str(spec), "--out", str(out), "--resume"]) == 2
     err = capsys.readouterr().err
     assert "holds another sweep" in err and "--restart" in err and err.count("\n") == 1

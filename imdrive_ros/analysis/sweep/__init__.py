@@ -8,11 +8,11 @@
 - :mod:`.cli`: :func:`add_sweep_parser` / :func:`cmd_sweep` for ``imdrive sweep``.
 
 For tuning (issue 12): ``expand(spec, overrides=candidate)`` gives a candidate's cases,
-and one :class:`~.engine.Engine` (started and warmed once) runs each generation through
-``Engine.run(cases, on_rows)``; the rows' ``J`` is the objective.
+and one :class:`~.engine.Engine` (started once, ``Engine.warm(warm_params(cases))``) runs
+each generation through ``Engine.run(cases, on_rows)``; the rows' ``J`` is the objective.
 """
 
-from .case import run_case, warm_kernels
+from .case import run_case, warm_kernels, warm_params
 from .cli import add_sweep_parser, cmd_sweep
 from .spec import Case, SweepSpec, expand, load_spec, parse_spec
 
@@ -26,4 +26,5 @@ __all__ = [
     "parse_spec",
     "run_case",
     "warm_kernels",
+    "warm_params",
 ]

@@ -371,17 +371,35 @@ scenario:
 """
 
 
-def warm_kernels(observers) -> float:
-    """Load (and on a cold numba cache compile) every kernel the observers' cases call:
-    a 50-sample drive run sensorless and sensored with each, and a replay. Returns s."""
+def warm_params(cases) -> list[str]:
+    """Complete params texts whose runs call every kernel the cases call: the first of each
+    observer (and of each sensored drive estimator); defaults for a bag's observer."""
+    out: dict[tuple[str, str], str] = {}
+    for c in cases:
+        if ("obs", c.observer) not in out:
+            out["obs", c.observer] = (
+                load_params({"estimator.type": c.observer}).to_yaml()
+                if c.kind == "bags"
+                else c.params_text
+            )
+        if c.drive_params_text:
+            out.setdefault(
+                ("drive", params_of(c.drive_params_text).estimator.type), c.drive_params_text
+            )
+    return list(out.values())
+
+
+def warm_kernels(params_texts) -> float:
+    """Load (on a cold numba cache: compile) every kernel runs with these params call: a
+    50-sample drive run sensored, a replay and a sensorless run with each. Returns s."""
     from imdrive_ros.core.registry import ESTIMATORS
 
     t0 = time.perf_counter()
-    for name in dict.fromkeys([*observers, "current_model"]):
-        p = load_params({"estimator.type": name})
+    for text in params_texts:
+        p = params_of(text)
         sc = parse_scenario(_WARM, n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
         run = _closed_loop(p, sc, sensored=True)
-        if not ESTIMATORS[name].needs_speed:
-            _replay(p, name, run, sc)
+        if not ESTIMATORS[p.estimator.type].needs_speed:
+            _replay(p, p.estimator.type, run, sc)
             _closed_loop(p, sc, sensored=False)
     return time.perf_counter() - t0

@@ -38,8 +38,8 @@ from imdrive_ros import __version__
 from imdrive_ros.core.errors import ParameterError
 from imdrive_ros.progress import Progress
 
-from .case import HEAD, METRICS, failed_row, run_case, warm_kernels
-from .spec import Case, SweepSpec, cases_digest, expand
+from .case import HEAD, METRICS, failed_row, run_case, warm_kernels, warm_params
+from .spec import Case, SweepSpec, cases_digest, digest, expand
 
 TARGET_TASK_S = 0.25  # a sensorless task grows to about this much work
 MAX_CHUNK = 64
@@ -64,8 +64,9 @@ class SerialEngine:
         self.log = log or (lambda s: None)
         self.warmed: set[str] = set()
 
-    def warm(self, observers) -> None:
-        new = [o for o in observers if o not in self.warmed]
+    def warm(self, params_texts) -> None:
+        """Load the kernels runs with these params call (see :func:`~.case.warm_params`)."""
+        new = [t for t in dict.fromkeys(params_texts) if t not in self.warmed]
         if new:
             t = warm_kernels(new)
             self.log(f"kernels loaded in this process ({t:.1f} s; compiles on a cold cache)")
@@ -125,13 +126,13 @@ class Engine(SerialEngine):
             return self.workers
         return max(1, sum(self.client.nthreads().values()))
 
-    def warm(self, observers) -> None:
+    def warm(self, params_texts) -> None:
         """Kernels compiled in this process first, then loaded once by every worker."""
-        observers = tuple(dict.fromkeys(observers))
-        name = "imdrive-warm-" + "-".join(sorted(observers))
+        texts = tuple(dict.fromkeys(params_texts))
+        name = "imdrive-warm-" + digest(*sorted(texts))[:16]
         if name in self._plugins:
             return
-        super().warm(observers)
+        super().warm(texts)
         if self.client is None:
             self.start()
         t0 = time.perf_counter()
@@ -139,8 +140,8 @@ class Engine(SerialEngine):
             hosts: dict[str, str] = {}
             for addr, w in self.client.scheduler_info(n_workers=-1)["workers"].items():
                 hosts.setdefault(w.get("host", addr), addr)
-            self.client.run(warm_kernels, observers, workers=list(hosts.values()))
-        self.client.register_plugin(_WarmPlugin(observers), name=name)
+            self.client.run(warm_kernels, texts, workers=list(hosts.values()))
+        self.client.register_plugin(_WarmPlugin(texts), name=name)
         self._plugins.add(name)
         self.log(f"{self.n_workers} workers loaded the kernels ({time.perf_counter() - t0:.1f} s)")
 
@@ -246,11 +247,11 @@ class _Cost:
 class _WarmPlugin(WorkerPlugin):
     """Every worker (also one that joins or is restarted later) loads the kernels once."""
 
-    def __init__(self, observers):
-        self.observers = tuple(observers)
+    def __init__(self, params_texts):
+        self.params_texts = tuple(params_texts)
 
     def setup(self, worker):
-        warm_kernels(self.observers)
+        warm_kernels(self.params_texts)
 
 
 # ----------------------------------------------------------------------------- the table
@@ -482,7 +483,7 @@ def run_sweep(
     if todo:
         eng = SerialEngine(log) if workers == 0 else Engine(workers, scheduler, log)
         try:
-            eng.warm(spec.observers + ((spec.drive_estimator,) if spec.drive_estimator else ()))
+            eng.warm(warm_params(todo))
             stats["startup_s"] = eng.startup_s
             bar = SweepProgress(f"sweep {spec.name}", progress)
 

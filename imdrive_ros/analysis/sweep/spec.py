@@ -78,7 +78,8 @@ _RULES["scenario"] = (str, None, False, "a scenario id (S1, ...) or a scenario f
 _RULES["bag"] = (str, None, False, "a bag folder path")
 
 
-def _sha(*parts: str) -> str:
+def digest(*parts: str) -> str:
+    """SHA-256 (hex) of text parts, each terminated by a NUL."""
     h = hashlib.sha256()
     for p in parts:
         h.update(p.encode())
@@ -171,7 +172,7 @@ class Case:
     def group(self) -> str:
         """Cases of one group share their expensive part (a sensored drive run, a bag)."""
         if self.kind == "sensored":
-            return "drive:" + _sha(self.drive_params_text, self.scenario_text)[:24]
+            return "drive:" + digest(self.drive_params_text, self.scenario_text)[:24]
         if self.kind == "bags":
             return "bag:" + self.bag_digest[:24]
         return "case:" + self.key
@@ -184,7 +185,7 @@ def case_key(c: Case) -> str:
         sort_keys=True,
         default=repr,
     )
-    return _sha(head, c.params_text, c.scenario_text, c.drive_params_text)
+    return digest(head, c.params_text, c.scenario_text, c.drive_params_text)
 
 
 # ----------------------------------------------------------------------------- parsing
@@ -735,4 +736,4 @@ def expand(spec: SweepSpec, overrides: dict[str, Any] | None = None) -> list[Cas
 
 def cases_digest(cases: list[Case]) -> str:
     """One hash of a case list (its sorted keys): the identity of a sweep for --resume."""
-    return _sha(*sorted(c.key for c in cases))
+    return digest(*sorted(c.key for c in cases))
