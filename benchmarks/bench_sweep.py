@@ -10,7 +10,8 @@ row, start-up excluded); from the rows, the mean wall and CPU time of a case on 
 the CPU time of the worker processes and of this process (client + scheduler) over the
 sweep. On a machine shared with other work the wall times show the CPU we were given (the
 "cores obtained"); the CPU times do not depend on it, so the 2-vs-1 ratio on two free
-cores is also predicted from them. Before the sweeps a few cases run serially in this
+cores is also predicted from them, and the engine's own cost is measured apart: CPU per
+task around an empty chunk (the fixed cost a chunk of cases pays once). Before the sweeps a few cases run serially in this
 process (no Dask) as the per-case baseline. The 1,000-case figures are extrapolated
 linearly from N (start-up excluded), and say so.
 """
@@ -29,6 +30,25 @@ def _spec(n: int):
         "sweep:\n  name: bench\n  observers: [asmo]\n"
         f"  axes: {{scenario: [S1], noise_std: [0.05], seed: {{from: 1, to: {n}}}}}\n",
         "<bench>",
+    )
+
+
+def _task_overhead(eng, n: int = 400) -> str:
+    """CPU per Dask task around an empty chunk (client + scheduler here, and the workers)."""
+    from distributed import as_completed
+
+    from imdrive_ros.analysis.sweep.engine import run_chunk
+
+    w0, p0, t = eng.client.run(time.process_time), time.process_time(), time.perf_counter()
+    futs = [eng.client.submit(run_chunk, [], pure=False) for _ in range(n)]
+    for f in as_completed(futs):
+        f.result()
+    wall, pcpu = time.perf_counter() - t, time.process_time() - p0
+    wcpu = sum(v - w0[k] for k, v in eng.client.run(time.process_time).items())
+    return (
+        f"engine overhead: {n} empty tasks in {wall:.2f} s ({n / wall:.0f} tasks/s); CPU per "
+        f"task {pcpu / n * 1e3:.2f} ms here (client + scheduler), {wcpu / n * 1e3:.2f} ms "
+        "on the workers"
     )
 
 
@@ -71,6 +91,7 @@ def main() -> int:
         eng.run(cases, rows.extend)
         wall, pcpu = time.perf_counter() - t, time.process_time() - p0
         wcpu = sum(v - wcpu0[k] for k, v in eng.client.run(time.process_time).items())
+        overhead = _task_overhead(eng)
         eng.close()
         assert len(rows) == len(cases) and not any(r["failed"] for r in rows)
         cost = sum(r["cost_s"] for r in rows)
@@ -85,6 +106,7 @@ def main() -> int:
             f"CPU, this process (client + scheduler) {pcpu / n * 1e3:.1f} ms CPU per case; "
             f"CPU obtained {wcpu / wall:.2f} cores; load average {os.getloadavg()[0]:.1f}"
         )
+        print(f"  {overhead}")
     if 1 in res and 2 in res:
         (w1, c1, p1), (w2, c2, p2) = res[1], res[2]
         print(f"2 workers / 1 worker wall time, measured: {w2 / w1:.3f} (goal <= 0.55)")

@@ -24,7 +24,7 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
 
 def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("spec", help="sweep spec YAML (e.g. config/sweeps/robustness.yaml)")
-    p.add_argument("--out", required=True, help="folder for the table and outputs")
+    p.add_argument("--out", help="folder for the table and outputs (required unless --dry-run)")
     p.add_argument(
         "--workers",
         type=int,
@@ -76,6 +76,8 @@ def cmd_sweep(args) -> int:
         return fail("--resume and --restart: give one")
     try:
         spec = load_spec(args.spec)
+        if not args.dry_run and not args.out:
+            return fail("--out DIR is required (the folder for the table and outputs)")
         if args.dry_run:
             print(
                 f"sweep {spec.name}: {spec.n_cases} cases ({spec.n_points} points x "

@@ -107,12 +107,19 @@ class Engine(SerialEngine):
         if self.scheduler:
             self.client = Client(self.scheduler)
         else:
-            with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+            # allowed-failures 0: every worker death comes back to us (one retry, above);
+            # no statistical profiler sampling the case's thread every 10 ms (measured: a
+            # quarter of a worker's background CPU)
+            cfg = {
+                "distributed.scheduler.allowed-failures": 0,
+                "distributed.worker.profile.enabled": False,
+            }
+            with dask.config.set(cfg):
                 self.cluster = LocalCluster(
                     n_workers=self.workers,
                     threads_per_worker=1,
                     processes=True,
-                    dashboard_address=None,
+                    dashboard_address=":0",  # a free port: no clash with another cluster
                     silence_logs=logging.ERROR,
                 )
             self.client = Client(self.cluster)
