@@ -414,10 +414,10 @@ def _sweep(spec, out, *extra):
 def test_resume_after_sigkill(tmp_path, capsys):
     spec = tmp_path / "r.yaml"
     spec.write_text(
-        spec_text(f"""
+        spec_text("""
         observers: [asmo, mras]
-        timeline: {{ramp_rpm_s: 1.0e+5, t_load_ramp: 0.01, t_settle: 0.01, t_window: 0.01}}
-        axes: {{speed_rpm: [150.0, 300.0], load_pu: [0.0, 0.5], seed: [1, 2]}}
+        timeline: {ramp_rpm_s: 1.0e+5, t_load_ramp: 0.01, t_settle: 0.01, t_window: 0.01}
+        axes: {speed_rpm: [150.0, 300.0], load_pu: [0.0, 0.5], seed: [1, 2]}
         """)
     )
     cases = expand(load_spec(spec))

@@ -273,7 +273,7 @@ def _score(row, t, w_m, w_hat, windows, *, w_ref=None, w_e=None, w_rated, error,
     diverged = is_diverged(t, e) or (error is not None and not tripped)
     loc = None if w_ref is None else lost_control(t, w_m, w_ref, w_rated)
     rms = [s[1] for s in stats]
-    bad = diverged or tripped or error is not None or not stats
+    bad = diverged or tripped or not stats  # a run stopped on an error counts as diverged
     status = "tripped" if tripped else "diverged" if diverged else "lost_control" if loc else "ok"
     row.update(
         status=status,

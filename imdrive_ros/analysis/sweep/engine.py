@@ -107,7 +107,7 @@ class Engine(SerialEngine):
         if self.scheduler:
             self.client = Client(self.scheduler)
         else:
-            # allowed-failures 0: every worker death comes back to us (one retry, above);
+            # allowed-failures 0: every worker death comes back to run() (one retry there);
             # no statistical profiler sampling the case's thread every 10 ms (measured: a
             # quarter of a worker's background CPU)
             cfg = {
@@ -160,7 +160,7 @@ class Engine(SerialEngine):
         if self.client is None:
             self.start()
         todo = deque(cases)
-        retry: deque = deque()  # (case, first error) to run alone, second attempt
+        retry: deque = deque()  # cases of a task whose worker died: alone, second attempt
         cost = _Cost()
         ac = as_completed()
         inflight = 0
