@@ -77,5 +77,5 @@ def run_observer(name: str, inp: BagInputs, progress=None) -> ObserverRun:
     if progress is not None and error is not None:
         progress(n, n)  # close the bar
     varies = bool(np.isfinite(rr).any() and np.nanmax(rr) != np.nanmin(rr))
-    estimates_rr = varies or (name == "asmo" and p.estimator.lambda_eta > 0.0)
+    estimates_rr = varies or (name == "asmo" and p.asmo.lambda_eta > 0.0)
     return ObserverRun(w, psi, rr, gate, done, compute, error, estimates_rr)
