@@ -20,6 +20,10 @@ setup(
             "share/" + package_name + "/config/scenarios",
             glob("config/scenarios/*.yaml") + ["config/scenarios/README.md"],
         ),
+        (
+            "share/" + package_name + "/config/sweeps",
+            glob("config/sweeps/*.yaml") + ["config/sweeps/README.md"],
+        ),
     ],
     install_requires=["setuptools", "numpy", "pyyaml", "mcap", "rosbags", "matplotlib"],
     extras_require={

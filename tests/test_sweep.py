@@ -268,7 +268,7 @@ def test_sensored_replay_equals_the_observer_beside_the_drive():
     sc = C.scenario_of(ca, p)
     run = C._closed_loop(p, sc, sensored=True)
     rep = C._replay(C.params_of(ca.params_text), "asmo", run, sc)
-    assert np.array_equal(rep["w_m"], run["w_m_hat"])
+    assert np.array_equal(rep.w_m, run["w_m_hat"])
     row = run_case(ca)
     e = (run["w_m_hat"] - run["w_m"]) * C.RPM
     (w,) = sc.windows

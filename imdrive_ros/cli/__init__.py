@@ -11,6 +11,7 @@
     imdrive report [--out DIR] [--params FILE] [--quick]
     imdrive bag info BAG
     imdrive bag reindex BAG
+    imdrive sweep SPEC.yaml --out DIR [--workers N] [--scheduler ADDRESS] [--resume | --restart]
 
 One module per command group (argument parsing, printing, exit codes); the work itself is
 done by :mod:`imdrive_ros.analysis`, :mod:`imdrive_ros.sim`, the bag tools and the nodes,
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 
+from ..analysis.sweep.cli import add_sweep_parser
 from . import bag, compare, launch, replay, report, simulate
 
 
@@ -37,6 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     launch.add_launch_parser(sub)  # imdrive launch
     compare.add_compare_parser(sub)  # imdrive compare
     replay.add_replay_parser(sub)  # imdrive replay
+    add_sweep_parser(sub)  # imdrive sweep
     return ap
 
 

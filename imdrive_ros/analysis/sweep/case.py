@@ -7,10 +7,10 @@ YAML, a ``Scenario`` from ``parse_scenario``), run, and scored:
   loop (its speed is the feedback);
 - ``sensored``: the drive runs on the measured speed with ``drive_estimator`` in the loop
   (its flux orients the controller), and the observer is replayed open loop on that run's
-  measured currents and voltages (:func:`imdrive_ros.compare.run_observer`), which is the
+  measured currents and voltages (:func:`imdrive_ros.analysis.run.run_observer`), which is the
   same, bit for bit, as running it beside the drive (tested). The drive run is shared by
   the observers of one case group and kept in a small per-process cache;
-- ``bags``: the observer replayed over a recorded bag (:func:`imdrive_ros.compare.load_inputs`).
+- ``bags``: the observer replayed over a recorded bag (:func:`imdrive_ros.analysis.inputs.load_inputs`).
 
 Scores, with e = w_m_hat - w_m in mechanical rpm (design note §5.4):
 
@@ -171,7 +171,7 @@ def scenario_of(case: Case, p: Params) -> Scenario:
 
 def _closed_loop(p: Params, sc: Scenario, sensored: bool) -> dict:
     """Run the drive; the arrays the scores and a replay need."""
-    from imdrive_ros.compare import clarke
+    from imdrive_ros.analysis.inputs import clarke
     from imdrive_ros.core.inverter import CurrentSensor
     from imdrive_ros.core.lockstep import Drive
     from imdrive_ros.sim import simulate
@@ -196,7 +196,8 @@ def _closed_loop(p: Params, sc: Scenario, sensored: bool) -> dict:
 
 def _replay(p: Params, name: str, run: dict, sc: Scenario) -> dict:
     """Observer ``name`` (params ``p``) open loop on a run's measured currents and voltage."""
-    from imdrive_ros.compare import BagInputs, run_observer
+    from imdrive_ros.analysis.inputs import BagInputs
+    from imdrive_ros.analysis.run import run_observer
 
     src = p.estimator.voltage_source
     inp = BagInputs(
@@ -300,7 +301,8 @@ def _score(row, t, w_m, w_hat, windows, *, w_ref=None, w_e=None, w_rated, error,
 
 def _run(case: Case, row: dict) -> None:
     if case.kind == "bags":
-        from imdrive_ros.compare import load_inputs, run_observer
+        from imdrive_ros.analysis.inputs import load_inputs
+        from imdrive_ros.analysis.run import run_observer
 
         inp = _BAGS.get(case.bag_digest, lambda: load_inputs(case.bag))
         over = parse_params_text(case.params_text, "case overlay")
@@ -314,10 +316,10 @@ def _run(case: Case, row: dict) -> None:
             row,
             inp.t,
             inp.w_m,
-            run["w_m"],
+            run.w_m,
             inp.windows,
             w_rated=p.motor.w_m_rated,
-            error=run["error"],
+            error=run.error,
             tripped=False,
         )
         return
@@ -332,8 +334,8 @@ def _run(case: Case, row: dict) -> None:
         dp = params_of(case.drive_params_text, "drive params")
         run = _DRIVES.get(case.group, lambda: _closed_loop(dp, sc, sensored=True))
         rep = _replay(p, case.observer, run, sc)
-        w_hat = rep["w_m"]
-        error = run["error"] if run["error"] is not None else rep["error"]
+        w_hat = rep.w_m
+        error = run["error"] if run["error"] is not None else rep.error
     _score(
         row,
         run["t"],

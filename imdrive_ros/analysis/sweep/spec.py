@@ -3,7 +3,7 @@
 The format is documented in ``config/sweeps/README.md``. A spec names the kind of run, the
 observers, the axes (lists or ranges), full factorial or seeded Monte-Carlo sampling and,
 for operating-point sweeps, the steady-point timeline of
-:func:`imdrive_ros.experiments.steady_timeline`. Validation follows the params files: every
+:func:`imdrive_ros.analysis.experiments.steady_timeline`. Validation follows the params files: every
 bad key or value is one :class:`~imdrive_ros.core.errors.ParameterError` line naming it
 (``<file>: sweep.axes.noise_std[1] = -0.1: must be a number >= 0``).
 
@@ -38,7 +38,7 @@ from imdrive_ros.core.params import (
 )
 from imdrive_ros.core.registry import ESTIMATORS
 from imdrive_ros.core.scenario import PLANT_PARAMS, default_config_dir, load_scenario
-from imdrive_ros.experiments import T_RELEASE, steady_timeline
+from imdrive_ros.analysis.experiments import T_RELEASE, steady_timeline
 
 KINDS = ("sensorless", "sensored", "bags")
 _TOP = (
@@ -592,7 +592,7 @@ def _op_scenario(spec, vals, p: Params, sensor: dict, plant: dict) -> str:
     doc = {
         "name": f"op_{speed:g}rpm_{load:g}{'pu' if unit == 'pu' else 'Nm'}",
         "description": f"sweep operating point: {speed:g} rpm, load {load:g} {unit} "
-        "(imdrive_ros.experiments.steady_timeline)",
+        "(imdrive_ros.analysis.experiments.steady_timeline)",
         "t_end": tl["t1"],
         "units": {"speed": "rpm", "torque": unit},
         "speed_reference": [[0.0, 0.0], [T_RELEASE, 0.0], [tl["t_ramp_end"], speed]],
