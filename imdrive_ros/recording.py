@@ -3,11 +3,17 @@
 Every lock-step topic gets one message per sample, stamped (header and log time)
 t_k = k·round(T_s·1e9) ns, written in the order of the lock-step contract. The estimator's
 health goes out only when it changes (it is not a lock-step input of any block).
+
+The whole run is packed at once (``BagWriter.write_samples``: numpy over the fixed CDR
+layouts of ``wire``), with the same bytes per message as the per-message packers the
+nodes use (tested); magnitudes are ``math.hypot`` as in the nodes.
 """
 
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 from . import topics as T
 from .bag import BagWriter
@@ -15,120 +21,94 @@ from .sim import SimResult
 from .wire import (
     JOINT,
     LOAD_FRAME,
-    cdr_joint_state,
-    cdr_joint_velocity,
-    cdr_vector3_stamped,
-    cdr_wrench_torque_z,
     health_message,
+    joint_state_layout,
+    joint_velocity_layout,
+    vector3_stamped_layout,
+    wrench_stamped_layout,
 )
+
+# the order of the topics in the bag (channel ids) and of the messages of a sample;
+# the health message, when there is one, goes before the voltage command
+TOPICS = (
+    T.PHASE_CURRENTS,
+    T.MOTOR_JOINT_STATE,
+    T.MOTOR_ROTOR_FLUX,
+    T.SPEED_REFERENCE,
+    T.LOAD_TORQUE,
+    T.EST_JOINT_STATE,
+    T.EST_ROTOR_FLUX,
+    T.EST_ROTOR_RESISTANCE,
+    T.EST_STATOR_CURRENT,
+    T.EST_STATOR_FLUX,
+    T.EST_ROTOR_CURRENT,
+    T.EST_HEALTH,
+    T.VOLTAGE_COMMAND,
+    T.PHASE_VOLTAGES,
+)
+
+
+def _hypot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """CPython's ``math.hypot`` elementwise (numpy's may differ in the last bit)."""
+    return np.fromiter(map(math.hypot, a.tolist(), b.tolist()), np.float64, len(a))
 
 
 def write_sim_bag(result: SimResult, path, progress=None) -> dict[str, int]:
     """Write ``result`` to a new bag folder ``path``; returns the per-topic message counts."""
     s = result.signals
-    cols = [
-        s[name].tolist()
-        for name in (
-            "i_a",
-            "i_b",
-            "i_c",
-            "theta_m",
-            "w_m",
-            "T_e",
-            "psi_r_a",
-            "psi_r_b",
-            "w_m_ref",
-            "T_L",
-            "v_ref_a",
-            "v_ref_b",
-            "v_ref_c",
-            "v_a",
-            "v_b",
-            "v_c",
-            "w_m_hat",
-            "theta_m_hat",
-            "T_e_hat",
-            "psi_r_hat_a",
-            "psi_r_hat_b",
-            "i_s_hat_a",
-            "i_s_hat_b",
-            "psi_s_hat_a",
-            "psi_s_hat_b",
-            "R_r_hat",
-            "i_r_hat_a",
-            "i_r_hat_b",
-        )
+    n = result.n
+    abc, ab = vector3_stamped_layout(T.FRAME_ABC), vector3_stamped_layout(T.FRAME_AB)
+
+    def xyz(x, y, z=None):
+        return {"x": s[x], "y": s[y], "z": s[z] if z else _hypot(s[x], s[y])}
+
+    zero = np.zeros(n)
+    columns = [
+        (T.PHASE_CURRENTS, abc, xyz("i_a", "i_b", "i_c")),
+        (
+            T.MOTOR_JOINT_STATE,
+            joint_state_layout(JOINT),
+            {"position": s["theta_m"], "velocity": s["w_m"], "effort": s["T_e"]},
+        ),
+        (T.MOTOR_ROTOR_FLUX, ab, xyz("psi_r_a", "psi_r_b")),
+        (T.SPEED_REFERENCE, joint_velocity_layout(JOINT), {"velocity": s["w_m_ref"]}),
+        (
+            T.LOAD_TORQUE,
+            wrench_stamped_layout(LOAD_FRAME),
+            {k: zero for k in ("force_x", "force_y", "force_z", "torque_x", "torque_y")}
+            | {"torque_z": s["T_L"]},
+        ),
+        (
+            T.EST_JOINT_STATE,
+            joint_state_layout(JOINT),
+            {"position": s["theta_m_hat"], "velocity": s["w_m_hat"], "effort": s["T_e_hat"]},
+        ),
+        (T.EST_ROTOR_FLUX, ab, xyz("psi_r_hat_a", "psi_r_hat_b")),
+        (
+            T.EST_ROTOR_RESISTANCE,
+            vector3_stamped_layout(""),
+            {"x": s["R_r_hat"], "y": zero, "z": zero},
+        ),
+        (T.EST_STATOR_CURRENT, ab, xyz("i_s_hat_a", "i_s_hat_b")),
+        (T.EST_STATOR_FLUX, ab, xyz("psi_s_hat_a", "psi_s_hat_b")),
+        (T.EST_ROTOR_CURRENT, ab, xyz("i_r_hat_a", "i_r_hat_b")),
+        (T.VOLTAGE_COMMAND, abc, xyz("v_ref_a", "v_ref_b", "v_ref_c")),
+        (T.PHASE_VOLTAGES, abc, xyz("v_a", "v_b", "v_c")),
     ]
-    health = {k: (g, r) for k, g, r in result.health}
-    abc, ab = T.FRAME_ABC, T.FRAME_AB
-    hyp = math.hypot
+    t_ns = result.t_ns
+    health_at = columns.index(next(c for c in columns if c[0] == T.VOLTAGE_COMMAND))
+    extra = [
+        (k, health_at, T.EST_HEALTH, health_message(int(t_ns[k]), gate, reason))
+        for k, gate, reason in result.health
+        if k < n
+    ]
+    if progress is not None:
+        progress(0, n)
     with BagWriter(path, result.params.to_yaml(), result.scenario.text) as w:
-        h = {
-            t: w.add_topic(t)
-            for t in (
-                T.PHASE_CURRENTS,
-                T.MOTOR_JOINT_STATE,
-                T.MOTOR_ROTOR_FLUX,
-                T.SPEED_REFERENCE,
-                T.LOAD_TORQUE,
-                T.EST_JOINT_STATE,
-                T.EST_ROTOR_FLUX,
-                T.EST_ROTOR_RESISTANCE,
-                T.EST_STATOR_CURRENT,
-                T.EST_STATOR_FLUX,
-                T.EST_ROTOR_CURRENT,
-                T.EST_HEALTH,
-                T.VOLTAGE_COMMAND,
-                T.PHASE_VOLTAGES,
-            )
-        }
-        write = w.write
-        for k, (
-            t,
-            ia,
-            ib,
-            ic,
-            th,
-            wm,
-            te,
-            pa,
-            pb,
-            wr,
-            tl,
-            ra,
-            rb,
-            rc,
-            va,
-            vb,
-            vc,
-            wh,
-            thh,
-            teh,
-            pha,
-            phb,
-            isa,
-            isb,
-            psa,
-            psb,
-            rr,
-            ira,
-            irb,
-        ) in enumerate(zip(result.t_ns.tolist(), *cols)):
-            write(h[T.PHASE_CURRENTS], t, cdr_vector3_stamped(t, abc, ia, ib, ic))
-            write(h[T.MOTOR_JOINT_STATE], t, cdr_joint_state(t, JOINT, th, wm, te))
-            write(h[T.MOTOR_ROTOR_FLUX], t, cdr_vector3_stamped(t, ab, pa, pb, hyp(pa, pb)))
-            write(h[T.SPEED_REFERENCE], t, cdr_joint_velocity(t, JOINT, wr))
-            write(h[T.LOAD_TORQUE], t, cdr_wrench_torque_z(t, LOAD_FRAME, tl))
-            write(h[T.EST_JOINT_STATE], t, cdr_joint_state(t, JOINT, thh, wh, teh))
-            write(h[T.EST_ROTOR_FLUX], t, cdr_vector3_stamped(t, ab, pha, phb, hyp(pha, phb)))
-            write(h[T.EST_ROTOR_RESISTANCE], t, cdr_vector3_stamped(t, "", rr, 0.0, 0.0))
-            write(h[T.EST_STATOR_CURRENT], t, cdr_vector3_stamped(t, ab, isa, isb, hyp(isa, isb)))
-            write(h[T.EST_STATOR_FLUX], t, cdr_vector3_stamped(t, ab, psa, psb, hyp(psa, psb)))
-            write(h[T.EST_ROTOR_CURRENT], t, cdr_vector3_stamped(t, ab, ira, irb, hyp(ira, irb)))
-            if k in health:
-                write(h[T.EST_HEALTH], t, health_message(t, *health[k]))
-            write(h[T.VOLTAGE_COMMAND], t, cdr_vector3_stamped(t, abc, ra, rb, rc))
-            write(h[T.PHASE_VOLTAGES], t, cdr_vector3_stamped(t, abc, va, vb, vc))
-            if progress is not None and k % 2000 == 0:
-                progress(k, result.n)
-        return dict(w.counts)
+        for t in TOPICS:
+            w.add_topic(t)
+        w.write_samples(t_ns, columns, extra)
+        counts = w.counts
+    if progress is not None:
+        progress(n, n)
+    return counts

@@ -35,6 +35,9 @@ from __future__ import annotations
 import functools
 import math
 import struct
+from dataclasses import dataclass
+
+import numpy as np
 
 from . import topics as T
 
@@ -137,15 +140,15 @@ def cdr_joint_state(t_ns: int, name: str, position: float, velocity: float, effo
 
 
 @functools.cache
-def _joint_velocity_layout(name: str) -> tuple[struct.Struct, bytes]:
+def _joint_velocity_layout(frame_id: str, name: str) -> tuple[struct.Struct, bytes]:
     """JointState, one joint, velocity only: [enc, sec, nsec, blob, vel, effort count 0]."""
-    blob = bytes(_Blob(8).string("").u32(1).string(name).u32(0).u32(1).align(8).buf)
+    blob = bytes(_Blob(8).string(frame_id).u32(1).string(name).u32(0).u32(1).align(8).buf)
     return struct.Struct(f"<4siI{len(blob)}sd4s"), blob
 
 
 def cdr_joint_velocity(t_ns: int, name: str, velocity: float) -> bytes:
     """sensor_msgs/msg/JointState of one joint with only ``velocity`` (position, effort empty)."""
-    s, blob = _joint_velocity_layout(name)
+    s, blob = _joint_velocity_layout("", name)
     sec, nsec = divmod(t_ns, NS)
     return s.pack(_ENC, sec, nsec, blob, velocity, b"\0\0\0\0")
 
@@ -181,6 +184,168 @@ def cdr_diagnostic_array(
         ],
     )
     return bytes(ts.serialize_cdr(msg, T.DIAGNOSTIC_ARRAY))
+
+
+# --------------------------------------------------------------------- fixed layouts
+@dataclass(frozen=True)
+class FixedLayout:
+    """A CDR payload of fixed size whose bytes are constant except for some fields.
+
+    ``template`` is the payload with every field zero; ``fields`` are (name, byte offset in
+    the payload, numpy type). Derived from the packers above (the template *is* the packer's
+    output for a zero stamp and zero values), so the scalar packers, the bag writer's bulk
+    packing and the bag reader's fast path share one definition of each layout. Stamps are
+    the fields ``sec`` (int32) and ``nanosec`` (uint32) at offsets 4 and 8.
+    """
+
+    msgtype: str
+    template: bytes
+    fields: tuple[tuple[str, int, str], ...]
+
+    @property
+    def size(self) -> int:
+        return len(self.template)
+
+    @functools.cached_property
+    def dtype(self) -> np.dtype:
+        """Structured dtype over the payload (the fields at their offsets)."""
+        names, offsets, formats = zip(*self.fields)
+        return np.dtype(
+            {"names": names, "formats": formats, "offsets": offsets, "itemsize": self.size}
+        )
+
+    @functools.cached_property
+    def constant_index(self) -> np.ndarray:
+        """Byte positions that are the same in every payload of this layout."""
+        free = np.zeros(self.size, bool)
+        for _, off, fmt in self.fields:
+            free[off : off + np.dtype(fmt).itemsize] = True
+        return np.flatnonzero(~free)
+
+    @functools.cached_property
+    def constant_words(self) -> tuple[tuple[int, str, int], ...]:
+        """The constant bytes as (offset, numpy type, value) words of 8, 4, 2 or 1 bytes:
+        a payload has this layout's constants when each word at its offset has its value
+        (one comparison per word and payload, what the bag reader's fast path does)."""
+        out, idx = [], self.constant_index.tolist()
+        i = 0
+        while i < len(idx):
+            a = idx[i]
+            run = 1
+            while i + run < len(idx) and idx[i + run] == a + run:
+                run += 1
+            b = a + run
+            while a < b:
+                w = next(w for w in (8, 4, 2, 1) if a + w <= b)
+                out.append((a, f"<u{w}", int.from_bytes(self.template[a : a + w], "little")))
+                a += w
+            i += run
+        return tuple(out)
+
+
+_STAMP_FIELDS = (("sec", 4, "<i4"), ("nanosec", 8, "<u4"))
+_VECTOR3 = ("x", "y", "z")
+_WRENCH = ("force_x", "force_y", "force_z", "torque_x", "torque_y", "torque_z")
+
+
+def _doubles(names, first: int) -> tuple[tuple[str, int, str], ...]:
+    return tuple((n, first + 8 * i, "<f8") for i, n in enumerate(names))
+
+
+@functools.cache
+def vector3_stamped_layout(frame_id: str) -> FixedLayout:
+    """geometry_msgs/msg/Vector3Stamped of ``frame_id``: fields sec, nanosec, x, y, z."""
+    raw = cdr_vector3_stamped(0, frame_id, 0.0, 0.0, 0.0)
+    return FixedLayout(T.VECTOR3_STAMPED, raw, _STAMP_FIELDS + _doubles(_VECTOR3, len(raw) - 24))
+
+
+@functools.cache
+def wrench_stamped_layout(frame_id: str) -> FixedLayout:
+    """geometry_msgs/msg/WrenchStamped of ``frame_id``: sec, nanosec, force_x .. torque_z."""
+    raw = cdr_wrench_stamped(0, frame_id, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    return FixedLayout(T.WRENCH_STAMPED, raw, _STAMP_FIELDS + _doubles(_WRENCH, len(raw) - 48))
+
+
+@functools.cache
+def joint_state_layout(name: str, frame_id: str = "") -> FixedLayout:
+    """sensor_msgs/msg/JointState of one joint ``name`` with position, velocity, effort."""
+    s, blob = _joint_layout(frame_id, name)
+    raw = s.pack(_ENC, 0, 0, blob, 0.0, _SEP, 0.0, _SEP, 0.0)
+    first = 12 + len(blob)
+    return FixedLayout(
+        T.JOINT_STATE,
+        raw,
+        _STAMP_FIELDS
+        + (
+            ("position", first, "<f8"),
+            ("velocity", first + 16, "<f8"),
+            ("effort", first + 32, "<f8"),
+        ),
+    )
+
+
+@functools.cache
+def joint_velocity_layout(name: str, frame_id: str = "") -> FixedLayout:
+    """sensor_msgs/msg/JointState of one joint with only ``velocity`` (the speed reference)."""
+    s, blob = _joint_velocity_layout(frame_id, name)
+    raw = s.pack(_ENC, 0, 0, blob, 0.0, b"\0\0\0\0")
+    return FixedLayout(T.JOINT_STATE, raw, _STAMP_FIELDS + (("velocity", 12 + len(blob), "<f8"),))
+
+
+def _cdr_string(b, off: int) -> tuple[str, int] | None:
+    """The CDR string at ``off`` (aligned to 4 after the encapsulation): (text, end)."""
+    off += -(off - 4) % 4
+    if off + 4 > len(b):
+        return None
+    n = _U32.unpack_from(b, off)[0]
+    end = off + 4 + n
+    if n == 0 or end > len(b) or b[end - 1] != 0:
+        return None
+    try:
+        return bytes(b[off + 4 : end - 1]).decode(), end
+    except UnicodeDecodeError:
+        return None
+
+
+def fixed_layout_of(msgtype: str, b) -> FixedLayout | None:
+    """The fixed layout that payload ``b`` of ``msgtype`` would have, from its strings and
+    counts, or None (another type, several joints, a frame_id that is not UTF-8...).
+
+    Only a candidate: a payload belongs to the layout when its length is ``layout.size``
+    and its bytes at ``layout.constant_index`` equal the template's (what the bag
+    reader's fast path verifies for every message)."""
+    if len(b) < 16 or bytes(b[:4]) != _ENC:
+        return None
+    frame = _cdr_string(b, 12)
+    if frame is None:
+        return None
+    frame_id, off = frame
+    if msgtype == T.VECTOR3_STAMPED:
+        return vector3_stamped_layout(frame_id)
+    if msgtype == T.WRENCH_STAMPED:
+        return wrench_stamped_layout(frame_id)
+    if msgtype != T.JOINT_STATE:
+        return None
+    off += -(off - 4) % 4
+    if off + 4 > len(b) or _U32.unpack_from(b, off)[0] != 1:
+        return None
+    name = _cdr_string(b, off + 4)
+    if name is None:
+        return None
+    name, off = name
+    counts = []
+    for _ in range(3):
+        off += -(off - 4) % 4
+        if off + 4 > len(b):
+            return None
+        n = _U32.unpack_from(b, off)[0]
+        counts.append(n)
+        off += 4 + (-(off + 4 - 4) % 8 + 8 * n if n else 0)
+    if counts == [1, 1, 1]:
+        return joint_state_layout(name, frame_id)
+    if counts == [0, 1, 0]:
+        return joint_velocity_layout(name, frame_id)
+    return None
 
 
 # ------------------------------------------------------------------------- unpackers

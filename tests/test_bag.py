@@ -17,7 +17,14 @@ from imdrive_ros import topics as T
 
 TS = wire.typestore()
 M = TS.types
-CHECK_BAG = Path(__file__).resolve().parents[2] / "shared" / "tools" / "check_bag.py"
+CHECK_BAG = next(  # ../shared/tools of the repository (or of the folder holding worktrees)
+    (
+        p / "shared" / "tools" / "check_bag.py"
+        for p in Path(__file__).resolve().parents[1:]
+        if (p / "shared" / "tools" / "check_bag.py").is_file()
+    ),
+    Path(__file__).resolve().parents[2] / "shared" / "tools" / "check_bag.py",
+)
 PARAMS = (
     "/**:\n  ros__parameters:\n"
     "    motor: {R_s: 1.54, R_r: 1.294, L_s: 0.1004, L_r: 0.0969, L_m: 0.0915, n_p: 2,"
@@ -308,7 +315,7 @@ def test_round_trip_mcap_ros2_decoder(tmp_path):
         summary = reader.get_summary()
         assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
         assert {s.encoding for s in summary.schemas.values()} == {"ros2msg"}
-        for schema, channel, message, msg in reader.iter_decoded_messages(
+        for _schema, channel, message, msg in reader.iter_decoded_messages(
             topics=[T.VOLTAGE_COMMAND, T.MOTOR_JOINT_STATE, T.LOAD_TORQUE]
         ):
             got.setdefault(channel.topic, []).append((message.log_time, msg))
@@ -485,8 +492,9 @@ def test_corrupted_chunk_is_a_clear_error(tmp_path):
     mid = len(data) // 3
     data[mid : mid + 64] = bytes(64)
     f.write_bytes(bytes(data))
-    with pytest.raises(bag.BagError, match=r"truncated or corrupted"):
+    with pytest.raises(bag.BagError, match=r"corrupted") as ei:
         bag.read_bag(tmp_path / "run")
+    assert str(f) in str(ei.value) and "\n" not in str(ei.value)
 
 
 def test_not_a_bag_folder(tmp_path):

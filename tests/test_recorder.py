@@ -28,7 +28,8 @@ import yaml
 from imdrive_ros import bag as B
 from imdrive_ros import topics as T
 from imdrive_ros import wire
-from imdrive_ros.bagtools import ROSBAGS_CHUNK, reindex
+from imdrive_ros.bag.reindex import CHUNK_SIZE as ROSBAGS_CHUNK  # noqa: E402
+from imdrive_ros.bag.reindex import reindex
 
 ROOT = Path(__file__).resolve().parents[1]
 CHECK_BAG = ROOT.parent / "shared" / "tools" / "check_bag.py"

@@ -5,7 +5,7 @@
     python -m imdrive_ros.nodes.recorder --ros-args -p bag:=...
 
 Raw subscriptions (the callback gets the CDR bytes, nothing is deserialized) feed
-``imdrive_ros.bag.BagWriter`` (rosbags writer: rosbag2 v9, MCAP, zstd chunks). The log
+``imdrive_ros.bag.BagWriter`` (rosbag2 v9, MCAP, zstd chunks with CRCs). The log
 time of each message is its header stamp read from the CDR (sec, nanosec at bytes 4..12,
 after the 4-byte encapsulation, for every type that starts with a ``std_msgs/Header``, and
 the clock value of ``/clock``), so a bag's log time equals its stamps; a type without a
@@ -53,7 +53,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .. import topics as T
-from ..bag import BagWriter
+from ..bag import BagWriter, Qos
 from ..wire import typestore
 
 NS = 1_000_000_000
@@ -92,40 +92,6 @@ def stamp_kind(msgtype: str) -> str | None:
     if node[0].name == "NAME" and node[1] in _HEADER_TYPES + _TIME_TYPES:
         return "header"
     return None
-
-
-def _qos_to_rosbags(q):
-    """rclpy QoSProfile -> rosbags Qos (same enum numbering)."""
-    from rosbags.interfaces import (
-        Qos,
-        QosDurability,
-        QosHistory,
-        QosLiveliness,
-        QosReliability,
-        QosTime,
-    )
-
-    def enum(cls, v):
-        try:
-            return cls(int(v))
-        except (ValueError, TypeError):
-            return cls.UNKNOWN
-
-    def dur(d):
-        ns = d.nanoseconds
-        return QosTime(ns // NS, ns % NS)
-
-    return Qos(
-        enum(QosHistory, q.history),
-        int(q.depth),
-        enum(QosReliability, q.reliability),
-        enum(QosDurability, q.durability),
-        dur(q.deadline),
-        dur(q.lifespan),
-        enum(QosLiveliness, q.liveliness),
-        dur(q.liveliness_lease_duration),
-        bool(q.avoid_ros_namespace_conventions),
-    )
 
 
 def _as_list(value) -> list[str]:
@@ -292,9 +258,9 @@ class Recorder(Node):
     def _offered_qos(self, topic: str) -> list:
         try:
             return [
-                _qos_to_rosbags(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)
+                Qos.from_profile(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)
             ]
-        except Exception as exc:  # metadata only: never lose a message over it
+        except Exception as exc:  # noqa: BLE001 - metadata only: never lose a message over it
             self.get_logger().warning(f"{topic}: publisher QoS unknown ({exc!r})")
             return []
 
