@@ -3,7 +3,7 @@
 ``add_bag_parser(subparsers)`` adds them to the ``imdrive`` parser; ``python -m
 imdrive_ros.bag.cli info BAG`` runs them alone. Exit status: 0 done, 1 ``info
 --accept-partial`` read a damaged bag (the problems are printed), 2 refused (one line on
-stderr naming the file and the problem).
+stderr naming the file and the problem), 3 an internal error (a bug: please report it).
 """
 
 from __future__ import annotations
@@ -22,6 +22,12 @@ def cmd_info(args) -> int:
     except BagError as exc:
         print(f"imdrive bag info: {exc}", file=sys.stderr)
         return 2
+    except Exception as exc:  # noqa: BLE001 - the last line of defence, not the mechanism
+        print(
+            f"imdrive bag info: internal error reading {args.bag}: {exc!r}; please report it",
+            file=sys.stderr,
+        )
+        return 3
     print(format_info(data))
     if data.problems:
         for p in data.problems:
@@ -38,6 +44,9 @@ def cmd_reindex(args) -> int:
         res = reindex(args.bag)
     except BagError as exc:
         print(f"imdrive bag reindex: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"imdrive bag reindex: {args.bag}: {exc.strerror} ({exc.filename})", file=sys.stderr)
         return 2
     print(format_reindex(res))
     return 0

@@ -45,13 +45,18 @@ def load_yaml_file(path: Path):
         raise BagError(
             f"{path}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})"
         ) from None
+    return parse_yaml(text, str(path))
+
+
+def parse_yaml(text: str, where: str):
+    """A YAML document; not YAML is a one-line BagError naming ``where``."""
     try:
         return yaml.load(text, Loader=_Loader)
-    except yaml.YAMLError as exc:
+    except Exception as exc:  # noqa: BLE001 - YAMLError, or a constructor's ValueError
         mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
+        line = f" at line {mark.line + 1}" if mark is not None else ""
         why = getattr(exc, "problem", None) or type(exc).__name__
-        raise BagError(f"{path}: not valid YAML ({why}{where})") from None
+        raise BagError(f"{where}: not valid YAML ({why}{line})") from None
 
 
 def texts_in(mapping, where: str) -> dict[str, str]:

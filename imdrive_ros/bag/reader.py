@@ -61,7 +61,7 @@ from ..wire import (
 )
 from . import mcapio
 from .errors import BagError
-from .meta import agreed_texts, load_imdrive_yaml, load_metadata, texts_in
+from .meta import agreed_texts, load_imdrive_yaml, load_metadata, parse_yaml, texts_in
 from .meta import texts_from as _texts_from
 
 _texts_from = _texts_from  # the lenient form (replay reads the scenario with it)
@@ -280,6 +280,8 @@ def _fast(data, sc: mcapio.Scan, U, spans, channels, schemas, want, inner) -> li
     if (head[:, 0] != 5).any():
         raise _NotFast("a message index points at a record that is not a message")
     length = np.ascontiguousarray(head[:, 1:]).view("<u8")[:, 0].astype(np.int64)
+    if length.size and (length.min() < 22 or length.max() > U.size):
+        raise _NotFast("a message record of an impossible length")
     end = off + 9 + length
     # tiling: within each chunk the indexed records and the walked gaps cover every byte
     cut = np.searchsorted(off, base)
@@ -293,6 +295,8 @@ def _fast(data, sc: mcapio.Scan, U, spans, channels, schemas, want, inner) -> li
             _walk_gap(U, int(ends[g]), int(starts[g]), inner)
     for (op, i), rec in inner.items():  # schemas and channels inside chunks (rosbags)
         (schemas if op == 3 else channels).setdefault(i, rec)
+    if not set(np.unique(cid).tolist()) <= set(channels):
+        raise _NotFast("messages of a channel without a channel record")
     parts = []
     by_cid = np.argsort(cid, kind="stable")
     bounds = np.searchsorted(cid[by_cid], np.arange(max(channels, default=0) + 2))
@@ -380,6 +384,8 @@ def _general(
         dec, msgtype, rows, logs = entry
         if logs is None:
             return
+        if msg.log_time >= 2**63:
+            raise BagError(f"{f}: a message with log time {msg.log_time} (>= 2**63 ns): corrupted")
         logs.append(msg.log_time)
         if dec is not None:
             try:
@@ -407,7 +413,11 @@ def _general(
                     schemas.setdefault(rec.id, rec)
     for pos in sc.messages:  # messages outside chunks, in file order
         length = struct.unpack_from("<Q", data, pos + 1)[0]
-        take(mcapio._parse_message(data, pos, length))
+        try:
+            msg = mcapio._parse_message(data, pos, length)
+        except Exception:  # noqa: BLE001 - whatever the mcap parser meets
+            raise BagError(f"{f}: malformed message record at offset {pos}") from None
+        take(msg)
     parts = []
     for cidx, ch in channels.items():
         if want is not None and ch.topic not in want:
@@ -461,7 +471,7 @@ def _read_file(f: Path, bag: Path, want, fast: bool, problem) -> tuple:
     total = sum(c.usize for c in order)
     try:
         U = np.empty(total, np.uint8)
-    except MemoryError:
+    except (MemoryError, ValueError):
         raise BagError(f"{f}: the chunks claim {total} bytes uncompressed: corrupted") from None
     spans, pos = [], 0
     for c in order:
@@ -520,14 +530,7 @@ def _read_file(f: Path, bag: Path, want, fast: bool, problem) -> tuple:
         if name == "imdrive":
             copies.append((label, texts_in(rec, f"{f}: metadata record 'imdrive'")))
         elif name == "rosbag2" and "serialized_metadata" in rec:
-            import yaml
-
-            try:
-                doc = yaml.load(
-                    rec["serialized_metadata"], Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-                )
-            except yaml.YAMLError:
-                raise BagError(f"{f}: metadata record 'rosbag2' is not valid YAML") from None
+            doc = parse_yaml(rec["serialized_metadata"], f"{f}: metadata record 'rosbag2'")
             doc = doc.get("rosbag2_bagfile_information", doc) if isinstance(doc, dict) else doc
             if not isinstance(doc, dict):
                 raise BagError(f"{f}: metadata record 'rosbag2' is not a mapping")
