@@ -29,7 +29,6 @@ Run: .venv/bin/python benchmarks/bench_bag.py [--repeat 3]
 from __future__ import annotations
 
 import argparse
-import math
 import shutil
 import tempfile
 import time
@@ -52,7 +51,12 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
 
+    import sys
+
     from mcap.reader import make_reader
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from test_bag_fast import reference_sim_bag  # the first round's writer, the reference
 
     from imdrive_ros import topics as T
     from imdrive_ros import wire
@@ -148,45 +152,8 @@ def main() -> None:
         write_sim_bag(result, fresh())
 
     def w_sim_first_round():
-        """The first round's write_sim_bag: scalar packers per message, rosbags Writer."""
-        from rosbags.rosbag2 import Writer
-        from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
-
-        w = Writer(fresh(), version=9, storage_plugin=StoragePlugin.MCAP)
-        w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-        w.open()
-        h = {t: w.add_connection(t, ty, typestore=ts) for t, ty in types.items()}
-        s = result.signals
-        names = "i_a i_b i_c theta_m w_m T_e psi_r_a psi_r_b w_m_ref T_L v_ref_a v_ref_b v_ref_c"
-        cols = [s[x].tolist() for x in (names + " v_a v_b v_c").split()]
-        health = {k: (g, r) for k, g, r in result.health}
-        v3, js, hyp = wire.cdr_vector3_stamped, wire.cdr_joint_state, math.hypot
-        est = [
-            s[x].tolist()
-            for x in (
-                "w_m_hat theta_m_hat T_e_hat psi_r_hat_a psi_r_hat_b i_s_hat_a i_s_hat_b "
-                "psi_s_hat_a psi_s_hat_b R_r_hat i_r_hat_a i_r_hat_b"
-            ).split()
-        ]
-        for k, (t, *v) in enumerate(zip(result.t_ns.tolist(), *cols, *est)):
-            ia, ib, ic, th, wm, te, pa, pb, wr, tl, ra, rb, rc, va, vb, vc = v[:16]
-            wh, thh, teh, pha, phb, isa, isb, psa, psb, rr, ira, irb = v[16:]
-            w.write(h[T.PHASE_CURRENTS], t, v3(t, "abc", ia, ib, ic))
-            w.write(h[T.MOTOR_JOINT_STATE], t, js(t, "rotor", th, wm, te))
-            w.write(h[T.MOTOR_ROTOR_FLUX], t, v3(t, "alpha_beta", pa, pb, hyp(pa, pb)))
-            w.write(h[T.SPEED_REFERENCE], t, wire.cdr_joint_velocity(t, "rotor", wr))
-            w.write(h[T.LOAD_TORQUE], t, wire.cdr_wrench_torque_z(t, "rotor", tl))
-            w.write(h[T.EST_JOINT_STATE], t, js(t, "rotor", thh, wh, teh))
-            w.write(h[T.EST_ROTOR_FLUX], t, v3(t, "alpha_beta", pha, phb, hyp(pha, phb)))
-            w.write(h[T.EST_ROTOR_RESISTANCE], t, v3(t, "", rr, 0.0, 0.0))
-            w.write(h[T.EST_STATOR_CURRENT], t, v3(t, "alpha_beta", isa, isb, hyp(isa, isb)))
-            w.write(h[T.EST_STATOR_FLUX], t, v3(t, "alpha_beta", psa, psb, hyp(psa, psb)))
-            w.write(h[T.EST_ROTOR_CURRENT], t, v3(t, "alpha_beta", ira, irb, hyp(ira, irb)))
-            if k in health:
-                w.write(h[T.EST_HEALTH], t, wire.health_message(t, *health[k]))
-            w.write(h[T.VOLTAGE_COMMAND], t, v3(t, "abc", ra, rb, rc))
-            w.write(h[T.PHASE_VOLTAGES], t, v3(t, "abc", va, vb, vc))
-        w.close()
+        """The first round's write_sim_bag (scalar packers, rosbags), kept in the tests."""
+        reference_sim_bag(result, fresh())
 
     print("\nwriters (same payloads, zstd chunks, into a file):")
     for name, fn in [

@@ -28,6 +28,11 @@ So ``std_msgs/Header`` is ``int32 sec @0, uint32 nanosec @4, string frame_id @8`
 
 Stamps are integer nanoseconds: ``sec = t_ns // 10**9``, ``nanosec = t_ns % 10**9``.
 The unpackers parse string and sequence lengths, so they read bags from other writers.
+
+:class:`FixedLayout` describes the same layouts for arrays of messages (a template and
+the offsets of the stamp and the values, derived from the packers): the bag writer packs
+a whole run with numpy through it, and the bag reader's fast path proves a payload has
+the layout (size and every constant byte) before it reads the values at their offsets.
 """
 
 from __future__ import annotations

@@ -28,7 +28,7 @@ import yaml
 from imdrive_ros import bag as B
 from imdrive_ros import topics as T
 from imdrive_ros import wire
-from imdrive_ros.bag.reindex import CHUNK_SIZE as ROSBAGS_CHUNK  # noqa: E402
+from imdrive_ros.bag.mcapio import CHUNK_SIZE as ROSBAGS_CHUNK
 from imdrive_ros.bag.reindex import reindex
 
 ROOT = Path(__file__).resolve().parents[1]
