@@ -298,7 +298,7 @@ def _fast(data, sc: mcapio.Scan, U, spans, channels, schemas, want, inner) -> li
     if not set(np.unique(cid).tolist()) <= set(channels):
         raise _NotFast("messages of a channel without a channel record")
     parts = []
-    by_cid = np.argsort(cid, kind="stable")
+    by_cid = np.argsort(cid.astype(np.uint16), kind="stable")  # a radix sort
     bounds = np.searchsorted(cid[by_cid], np.arange(max(channels, default=0) + 2))
     for c, ch in channels.items():
         if want is not None and ch.topic not in want:
@@ -317,9 +317,9 @@ def _fast_channel(U, off, length, log_idx, c: int, ch, schema) -> _Part:
     log_ns = np.empty(m, np.int64)
     fields = {k: np.empty(m, np.float64) for k in names} if dec is not None else None
     head = mcapio.MESSAGE_HEAD_SIZE
-    groups = np.unique(length)
-    for L in groups:  # one group of record sizes per layout (one in a lock-step bag)
-        sel = np.arange(m) if groups.size == 1 else np.flatnonzero(length == L)
+    one = not m or (length == length[0]).all()  # one record size (a lock-step bag)
+    for L in length[:1] if one else np.unique(length):  # a group per record size
+        sel = np.arange(m) if one else np.flatnonzero(length == L)
         P = int(L) - 22
         lay, words, values = None, (), ()
         if dec is None:
@@ -337,7 +337,7 @@ def _fast_channel(U, off, length, log_idx, c: int, ch, schema) -> _Part:
             width, words = head + 12, ((1, "<u1", 1),)
             values = [("sec", 4, "<i4"), ("nanosec", 8, "<u4")]
         for run in _runs(U, off[sel], width):
-            idx = sel[run[3] : run[4]]
+            idx = slice(run[3], run[4]) if one else sel[run[3] : run[4]]
             log = _col(run, 15, "<u8")
             if (
                 (_col(run, 9, "<u2") != c).any()
