@@ -660,3 +660,22 @@ def test_other_layouts_go_to_the_general_path(tmp_path):
     ]
     d = fast_and_general(mcap_bag(tmp_path / "mixed", mixed), expect_fast=False)
     assert d.topics[T.PHASE_CURRENTS].t_ns[0] == 5
+
+
+def test_reindex_keeps_publish_times_and_sequences_of_other_writers(tmp_path):
+    from mcap.reader import make_reader
+
+    bag = mcap_bag(tmp_path / "b", foreign_messages(400), chunk_size=4096)
+    (bag / "metadata.yaml").unlink()
+    f = bag / "other.mcap"
+    data = f.read_bytes()
+    sc = mcapio.scan(data)
+    f.write_bytes(data[: sc.chunks[5].pos])  # killed: five complete chunks
+    res = reindex(bag)
+    assert res["recovered"] and res["message_count"] > 0
+    with open(f, "rb") as fh:
+        msgs = [m for _, _, m in make_reader(fh, validate_crcs=True).iter_messages()]
+    assert len(msgs) == res["message_count"]
+    assert all(m.publish_time == m.log_time + 1 and m.sequence == 3 for m in msgs)
+    d = read_bag(bag)
+    assert d.integrity.ok and all(r.chunk_crcs == r.chunks for r in d.integrity.files)

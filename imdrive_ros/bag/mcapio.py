@@ -282,25 +282,16 @@ class ChunkBuilder:
         self._offs: list[int] = []
         self._room = self.limit - self._base  # bytes the per-message buffer may take
 
-    def add(self, cid: int, log_time: int, raw) -> None:
-        """One message record: sequence 0, publish time = log time (the hot path)."""
+    def add(self, cid: int, log_time: int, raw, publish_time=None, sequence: int = 0) -> None:
+        """One message record (publish time = log time unless given: reindex keeps both)."""
         buf = self._buf
         self._offs.append(len(buf))
-        buf += MESSAGE_HEAD.pack(5, 22 + len(raw), cid, 0, log_time, log_time)
+        pub = log_time if publish_time is None else publish_time
+        buf += MESSAGE_HEAD.pack(5, 22 + len(raw), cid, sequence, log_time, pub)
         buf += raw
         self._cids.append(cid)
         self._logs.append(log_time)
         if len(buf) > self._room:
-            self.close_chunk()
-
-    def add_record(self, cid: int, log_time: int, raw, publish_time: int, sequence: int) -> None:
-        """One message record with its own publish time and sequence (reindex)."""
-        self._offs.append(len(self._buf))
-        self._buf += MESSAGE_HEAD.pack(5, 22 + len(raw), cid, sequence, log_time, publish_time)
-        self._buf += raw
-        self._cids.append(cid)
-        self._logs.append(log_time)
-        if len(self._buf) > self._room:
             self.close_chunk()
 
     def _seal(self) -> None:
@@ -373,7 +364,7 @@ class Closed:
     def add(self, *args, **kwargs) -> None:
         raise ValueError("the bag is closed: no more messages can be written")
 
-    add_records = add_record = add
+    add_records = add
 
 
 # --------------------------------------------------------------------------- scan

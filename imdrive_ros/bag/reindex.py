@@ -214,7 +214,7 @@ def _recover(path: Path, tmp: Path, texts: dict[str, str]) -> dict:
                     if new is None:
                         info["unknown_channel_messages"] += 1
                         return
-                    chunks.add_record(new, rec.log_time, rec.data, rec.publish_time, rec.sequence)
+                    chunks.add(new, rec.log_time, rec.data, rec.publish_time, rec.sequence)
                     st.add(rec.channel_id, rec.log_time)
 
             if head == MAGIC:
