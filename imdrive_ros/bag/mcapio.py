@@ -61,7 +61,7 @@ from mcap.records import (
 
 MAGIC = b"\x89MCAP0\r\n"
 CHUNK_SIZE = 2**20  # close a chunk after the message that takes it past this many bytes
-ZSTD_LEVEL = -1  # measured (benchmarks/bench_bag.py): 2.5x faster than 3, 2.6 % larger
+ZSTD_LEVEL = -1  # bench_bag.py: 1.3-2.5x faster than 3 (rosbags), 2.6 % larger; 1: no gain
 MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log, publish
 MESSAGE_HEAD_SIZE = MESSAGE_HEAD.size  # 31
 _REC = struct.Struct("<BQ")
