@@ -492,3 +492,28 @@ def test_a_message_of_an_unknown_channel_is_refused(tmp_path):
         w.finish()
     (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
     refused(bag, "b.mcap", "channel 99, which has no record")
+
+
+def test_metadata_without_topic_list_is_read_and_says_not_checked(copy):
+    """Bags written by hand elsewhere (tests/test_replay.py's foreign bag) list no topics."""
+    bag, _ = copy("ours")
+    edit_metadata(bag, lambda i: i.__setitem__("topics_with_message_count", []))
+    d = read_bag(bag)
+    assert d.integrity.ok and "lists no topics_with_message_count: not checked" in (
+        d.integrity.counts
+    )
+    edit_metadata(bag, lambda i: i.__setitem__("message_count", 3))  # the total still counts
+    refused(bag, "message_count 3, the .mcap files hold")
+
+
+def test_a_type_in_metadata_yaml_other_than_the_mcap_is_refused(copy):
+    bag, _ = copy("ours")
+
+    def retype(i):
+        t = next(
+            t for t in i["topics_with_message_count"] if t["topic_metadata"]["name"] == T.CLOCK
+        )
+        t["topic_metadata"]["type"] = "std_msgs/msg/Header"
+
+    edit_metadata(bag, retype)
+    refused(bag, T.CLOCK, "std_msgs/msg/Header", T.CLOCK_TYPE)

@@ -96,7 +96,7 @@ class BagMetadata:
     storage: str | None = None
     files: list[str] | None = None  # relative_file_paths
     message_count: int | None = None
-    topic_counts: dict[str, int] | None = None  # summed over entries of the same name
+    topic_counts: dict[str, int] | None = None  # summed over entries of one name; None: none
     topic_types: dict[str, list[str]] | None = None
 
 
@@ -135,7 +135,7 @@ def load_metadata(path: Path) -> BagMetadata:
     if info.get("message_count") is not None:
         m.message_count = _int(info["message_count"], f"{path}: message_count")
     twc = info.get("topics_with_message_count")
-    if twc is not None:
+    if twc:  # absent or empty (bags written by hand elsewhere): per-topic counts not checked
         if not isinstance(twc, list):
             raise BagError(f"{path}: topics_with_message_count is {_kind(twc)}, expected a list")
         m.topic_counts, m.topic_types = {}, {}

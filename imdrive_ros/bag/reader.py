@@ -619,52 +619,49 @@ def read_bag(
             fields = {k: v[order] for k, v in fields.items()}
         out[topic] = TopicData(msgtype, t_ns, log_ns, fields)
 
-    checked = []
-    if all(r.statistics for r in integ.files):
-        checked.append("the MCAP statistics")
+    integ.counts = _check_counts(meta, out, want, integ, problem)
+    return BagData(path, texts.get("imdrive.params"), texts.get("imdrive.scenario"), out, integ)
+
+
+def _check_counts(meta, out: dict, want, integ: Integrity, problem) -> str:
+    """Counts per topic (and in all) against metadata.yaml; the line for the report (the
+    MCAP statistics were compared per file, in :func:`_read_file`)."""
+    where = meta.path
+    checked = ["the MCAP statistics"]
+    if not all(r.statistics for r in integ.files):
+        checked = ["the MCAP statistics (absent in some file: not checked there)"]
+    if meta.topic_counts is None:
+        checked.append("(metadata.yaml lists no topics_with_message_count: not checked)")
     else:
-        checked.append("(no statistics record in some file: not checked there)")
-    if meta.topic_counts is not None:
         checked.append("metadata.yaml")
         for topic, td in out.items():
             exp = meta.topic_counts.get(topic)
             if exp is None:
                 problem(
-                    f"{meta_path}: {topic} ({td.count} messages in the .mcap files) is not "
-                    "in topics_with_message_count"
+                    f"{where}: {topic} ({td.count} messages in the .mcap files) is not in "
+                    "topics_with_message_count"
                 )
             elif exp != td.count:
                 problem(
-                    f"{meta_path}: {topic}: {td.count} messages in the .mcap files, "
+                    f"{where}: {topic}: {td.count} messages in the .mcap files, "
                     f"metadata.yaml says {exp}"
                 )
-            elif msgtype_mismatch(meta, topic, td.msgtype):
+            elif td.msgtype not in meta.topic_types[topic]:
                 raise BagError(
-                    f"{meta_path}: {topic} has type {meta.topic_types[topic]}, the .mcap file "
-                    f"says {td.msgtype}"
+                    f"{where}: {topic} has type {meta.topic_types[topic]}, the .mcap files "
+                    f"say {td.msgtype}"
                 )
         for topic, exp in meta.topic_counts.items():
             if exp and topic not in out and (want is None or topic in want):
                 problem(
-                    f"{meta_path}: {topic}: metadata.yaml says {exp} messages, the .mcap "
-                    "files have no such topic"
+                    f"{where}: {topic}: metadata.yaml says {exp} messages, the .mcap files "
+                    "have no such topic"
                 )
-        total = sum(td.count for td in out.values())
-        if want is None and meta.message_count is not None and meta.message_count != total:
-            problem(
-                f"{meta_path}: message_count {meta.message_count}, the .mcap files hold {total}"
-            )
-    else:
-        checked.append("(metadata.yaml has no topics_with_message_count: not checked)")
-    n = sum(td.count for td in out.values())
-    integ.counts = (
-        f"message counts of {len(out)} topics ({n} messages) compared with "
+    total = sum(td.count for td in out.values())
+    if want is None and meta.message_count is not None and meta.message_count != total:
+        problem(f"{where}: message_count {meta.message_count}, the .mcap files hold {total}")
+    return (
+        f"message counts of {len(out)} topics ({total} messages) compared with "
         + " and ".join(checked)
-        + (": equal" if not problems else f": {len(problems)} problem(s)")
+        + (": equal" if integ.ok else f": {len(integ.problems)} problem(s)")
     )
-    return BagData(path, texts.get("imdrive.params"), texts.get("imdrive.scenario"), out, integ)
-
-
-def msgtype_mismatch(meta, topic: str, msgtype: str) -> bool:
-    types = (meta.topic_types or {}).get(topic)
-    return bool(types) and msgtype not in types
