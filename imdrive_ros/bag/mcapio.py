@@ -264,7 +264,7 @@ class ChunkBuilder:
 
     Two ways in, one rule for where a chunk ends (after the record that takes it past
     ``limit`` bytes), so the per-message and the bulk path write the same file for the same
-    messages: :meth:`add` (one message, ~0.6 us) and :meth:`add_records` (records already
+    messages: :meth:`add` (one message, ~0.7 us) and :meth:`add_records` (records already
     packed back to back, e.g. a whole simulated run).
     """
 

@@ -22,7 +22,7 @@ What :func:`read_bag` verifies, in order (:attr:`BagData.integrity` says what it
 
 Two readers of the messages, the same result bit for bit (tested):
 
-* the **fast path** (numpy, ~2-5 M messages/s here) for what it can prove it reads right:
+* the **fast path** (numpy, ~2.4 M messages/s on S1 here) for what it proves it reads right:
   the message index records of each chunk must tile the chunk exactly (every record
   indexed once, gaps only non-message records, walked), each record's channel and log
   time must equal its index entry, and a channel of a fixed layout

@@ -4,11 +4,11 @@ CRCs), the run's texts in ``custom_data`` and ``imdrive.yaml``.
 
 Two ways in, one chunk builder (so both give the same file for the same messages):
 
-* :meth:`BagWriter.write` one CDR message at a time (the recorder and replay: ~0.6 us per
+* :meth:`BagWriter.write` one CDR message at a time (the recorder and replay: ~0.9 us per
   message here);
 * :meth:`BagWriter.write_samples` a whole run held in arrays: per sample one message per
   column, every payload a ``wire.FixedLayout`` packed by numpy into one structured array
-  of message records (``imdrive_ros.recording.write_sim_bag``: ~10x the rosbags writer).
+  of message records (``imdrive_ros.recording.write_sim_bag``: ~12x the rosbags writer).
 
 What a bag holds, as the rosbags writer wrote it before (tests compare the two message by
 message): schemas ``ros2msg`` from the ROS 2 Jazzy typestore, channel ids in the order
@@ -16,7 +16,8 @@ topics are added, channel metadata ``offered_qos_profiles`` (a YAML list, rosbag
 sequence 0, publish time = log time, a ``rosbag2`` metadata record with the
 metadata.yaml content at close; and ``metadata.yaml``: topics with type, serialization
 format, offered QoS, RIHS01 type hash and count, ``custom_data`` ``imdrive.params`` and
-``imdrive.scenario``. Beyond that, an ``imdrive`` metadata record with the texts at open.
+``imdrive.scenario``. Beyond that, an ``imdrive`` metadata record with the texts at open,
+and ``ros_distro: jazzy`` (rosbags wrote "rosbags").
 """
 
 from __future__ import annotations
