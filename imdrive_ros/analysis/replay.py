@@ -117,7 +117,7 @@ def _scenario_text(bag: Path) -> str | None:
     """imdrive.scenario of metadata.yaml (else imdrive.yaml), without reading the messages."""
     import yaml
 
-    from ..bag import _texts_from
+    from ..bag import texts_from
 
     for f, key in (
         (bag / "metadata.yaml", "rosbag2_bagfile_information"),
@@ -126,7 +126,7 @@ def _scenario_text(bag: Path) -> str | None:
         try:
             doc = yaml.safe_load(f.read_text("utf8"))
             doc = doc.get(key, {}).get("custom_data") if key else doc
-            text = _texts_from(doc)[1]
+            text = texts_from(doc)[1]
         except (OSError, yaml.YAMLError, AttributeError):
             continue
         if text is not None:

@@ -23,7 +23,8 @@ from __future__ import annotations
 import argparse
 
 from ..analysis.sweep.cli import add_sweep_parser
-from . import bag, compare, launch, replay, report, simulate
+from ..bag.cli import add_bag_parser
+from . import compare, launch, replay, report, simulate
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -34,7 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = ap.add_subparsers(dest="command", required=True)
     simulate.add_parsers(sub)  # imdrive simulate, imdrive scenarios
-    bag.add_parser(sub)  # imdrive bag info|reindex
+    add_bag_parser(sub)  # imdrive bag info|reindex
     report.add_parser(sub)  # imdrive report
     launch.add_launch_parser(sub)  # imdrive launch
     compare.add_compare_parser(sub)  # imdrive compare

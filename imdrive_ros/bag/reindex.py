@@ -1,23 +1,26 @@
 """Bag maintenance: ``reindex`` rebuilds ``metadata.yaml`` from a bag's ``.mcap`` files and
 recovers a recording whose writer was killed (``imdrive bag reindex BAG``).
 
-What a hard kill (SIGKILL, power loss, OOM) leaves behind: the rosbags MCAP writer keeps
-the open chunk in memory and writes it (zstd compressed) only when it reaches 1 MiB
-uncompressed or at close, then writes the summary and ``metadata.yaml`` at close. So a
-killed bag folder has ``imdrive.yaml`` (both texts, written at start) and a ``.mcap`` that
-ends after the last closed chunk (perhaps inside its message index records, or inside a
-half-written record), without summary or footer, and no ``metadata.yaml``. The open
-chunk, the newest messages (up to ~1 MiB uncompressed, a few thousand messages), is lost.
+What a hard kill (SIGKILL, power loss, OOM) leaves behind: the writer keeps the open chunk
+in memory and writes it (zstd compressed, with its CRC) only when it passes CHUNK_SIZE
+(1 MiB) uncompressed or at close, then writes the summary and ``metadata.yaml`` at close.
+So a killed bag folder has ``imdrive.yaml`` (both texts, written at start) and a ``.mcap``
+that ends after the last closed chunk (perhaps inside its message index records, or
+inside a half-written record), without summary or footer, and no ``metadata.yaml``. The
+open chunk, the newest messages (up to ~1 MiB uncompressed, a few thousand messages), is
+lost.
 
 ``reindex`` reads every complete top-level record of each ``.mcap`` in file order with
 ``mcap.stream_reader.StreamReader`` (a non-seeking read that needs no summary), checks each
-chunk's CRC when it has one, and stops at the first record that runs past the end of the
-file. A file that lacks its summary is rewritten as a complete MCAP (same schemas,
-channels with their QoS metadata, messages in the original order, zstd chunks, an
-``imdrive`` metadata record) and the original is kept beside it as ``<name>.mcap.orig``.
-Then ``metadata.yaml`` (rosbag2 version 9, storage mcap) is written from what was read,
-with ``custom_data`` from the old ``metadata.yaml``, the MCAP metadata records and
-``imdrive.yaml``. An existing ``metadata.yaml`` that differs is kept as
+chunk's CRC when it has one (a corrupt chunk is skipped and reported), and stops at the
+first record that runs past the end of the file. A file that lacks its summary is
+rewritten as a complete MCAP by the bag writer's own file writer (:mod:`.mcapio`: same
+schemas, channels with their QoS metadata, messages in the original order with their log
+and publish times and sequence numbers, zstd chunks with CRCs, data-section and summary
+CRCs, an ``imdrive`` metadata record) and the original is kept beside it as
+``<name>.mcap.orig``. Then ``metadata.yaml`` (rosbag2 version 9, storage mcap) is written
+from what was read, with ``custom_data`` from the old ``metadata.yaml``, the MCAP metadata
+records and ``imdrive.yaml``. An existing ``metadata.yaml`` that differs is kept as
 ``metadata.yaml.orig``.
 """
 
@@ -30,19 +33,14 @@ from pathlib import Path
 
 import yaml
 
-from .bag import BagError
-from .wire import typestore
+from ..wire import typestore
+from . import mcapio
+from .errors import BagError
+from .mcapio import MAGIC
+from .meta import TEXT_KEYS as _TEXT_KEYS
 
-MAGIC = b"\x89MCAP0\r\n"
 _HDR = struct.Struct("<BQ")
 OP_FOOTER = 0x02
-ROSBAGS_CHUNK = 2**20  # the rosbags writer closes a chunk above this many uncompressed bytes
-_TEXT_KEYS = {
-    "imdrive.params": "imdrive.params",
-    "params": "imdrive.params",
-    "imdrive.scenario": "imdrive.scenario",
-    "scenario": "imdrive.scenario",
-}
 
 
 class _Limited:
@@ -90,7 +88,7 @@ def _summary_ok(path: Path):
                 return None
             meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
             return summary, meta
-    except Exception:
+    except Exception:  # noqa: BLE001 - any failure: not a complete file, recover it
         return None
 
 
@@ -113,7 +111,7 @@ def _type_hash(msgtype: str, schema) -> str:
 
             ts.register(get_types_from_msg(schema.data.decode(), msgtype))
         return ts.hash_rihs01(msgtype)
-    except Exception:
+    except Exception:  # noqa: BLE001 - a type the typestore cannot parse: no hash
         return ""
 
 
@@ -149,7 +147,8 @@ def _recover(path: Path, tmp: Path, texts: dict[str, str]) -> dict:
     from mcap.exceptions import EndOfFile, McapError
     from mcap.records import Channel, Chunk, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader, breakup_chunk
-    from mcap.writer import CompressionType, Writer
+
+    from .writer import _library
 
     size = path.stat().st_size
     info = {
@@ -177,10 +176,15 @@ def _recover(path: Path, tmp: Path, texts: dict[str, str]) -> dict:
             end, footer, _ = _scan(fh, size)
         info["tail_bytes_lost"] = size - end
         with open(tmp, "xb") as out:
-            w = Writer(out, chunk_size=ROSBAGS_CHUNK, compression=CompressionType.ZSTD)
-            w.start(profile="ros2", library="imdrive_ros bag reindex")
+            sink = mcapio.McapSink(out, f"{_library()} bag reindex")
+            chunks = mcapio.ChunkBuilder(sink)
             if texts:
-                w.add_metadata("imdrive", dict(texts))
+                sink.metadata("imdrive", dict(texts))
+            ids = {"schema": 0, "channel": 0}
+
+            def new_id(kind: str) -> int:
+                ids[kind] += 1
+                return ids[kind]
 
             def channel_id(cid: int):
                 new = out_channel.get(cid)
@@ -191,12 +195,10 @@ def _recover(path: Path, tmp: Path, texts: dict[str, str]) -> dict:
                         sid = out_schema.get(ch.schema_id)
                         if sid is None:
                             s = schemas[ch.schema_id]
-                            sid = out_schema[ch.schema_id] = w.register_schema(
-                                s.name, s.encoding, s.data
-                            )
-                    new = out_channel[cid] = w.register_channel(
-                        ch.topic, ch.message_encoding, sid, dict(ch.metadata)
-                    )
+                            sid = out_schema[ch.schema_id] = new_id("schema")
+                            sink.schema(sid, s.name, s.encoding, s.data)
+                    new = out_channel[cid] = new_id("channel")
+                    sink.channel(new, sid, ch.topic, ch.message_encoding, dict(ch.metadata))
                 return new
 
             def take(rec) -> None:
@@ -212,7 +214,7 @@ def _recover(path: Path, tmp: Path, texts: dict[str, str]) -> dict:
                     if new is None:
                         info["unknown_channel_messages"] += 1
                         return
-                    w.add_message(new, rec.log_time, rec.data, rec.publish_time, rec.sequence)
+                    chunks.add(new, rec.log_time, rec.data, rec.publish_time, rec.sequence)
                     st.add(rec.channel_id, rec.log_time)
 
             if head == MAGIC:
@@ -223,7 +225,7 @@ def _recover(path: Path, tmp: Path, texts: dict[str, str]) -> dict:
                         if isinstance(rec, Chunk):
                             try:
                                 inner = breakup_chunk(rec, validate_crc=True)
-                            except Exception as exc:
+                            except Exception as exc:  # noqa: BLE001 - a corrupt chunk
                                 info["corrupt_chunks"] += 1
                                 info.setdefault("corrupt", []).append(
                                     f"chunk {rec.message_start_time}..{rec.message_end_time} ns: "
@@ -236,14 +238,15 @@ def _recover(path: Path, tmp: Path, texts: dict[str, str]) -> dict:
                         elif isinstance(rec, Metadata):
                             metadata[rec.name] = dict(rec.metadata)
                             if rec.name not in ("imdrive", "rosbag2"):
-                                w.add_metadata(rec.name, dict(rec.metadata))
+                                sink.metadata(rec.name, dict(rec.metadata))
                         else:
                             take(rec)
                 except EndOfFile:
                     pass  # expected: a killed file ends after its last complete record
                 except (McapError, struct.error, ValueError, UnicodeDecodeError) as exc:
                     info["stop"] = f"unreadable record ({type(exc).__name__}: {exc})"
-            w.finish()
+            chunks.close_chunk()
+            sink.finish()
     info.update(footer=footer, messages=st.count, start_ns=st.t_min, end_ns=st.t_max)
     return {
         "info": info,
