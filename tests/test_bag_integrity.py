@@ -189,7 +189,7 @@ def test_malformed_topic_entry_names_its_index(copy):
     ],
 )
 def test_4_contract_topic_of_another_type(tmp_path, capsys, msgtype, raw):
-    from imdrive_ros.compare import CompareError, load_inputs
+    from imdrive_ros.analysis.inputs import CompareError, load_inputs
 
     with BagWriter(tmp_path / "b", PARAMS) as w:
         w.add_topic(T.PHASE_CURRENTS, msgtype)
