@@ -157,8 +157,8 @@ def main():
     dev = {}
     for name, _, _ in GAINS:
         worst = 0.0
-        for i, n in enumerate(speeds):
-            for j, T in enumerate(torques):
+        for i in range(len(speeds)):
+            for j in range(len(torques)):
                 Ac, _ = L.continuous_model(p, ops[i][j], name)
                 lc = np.linalg.eigvals(Ac)
                 lc = lc[np.abs(lc) < 600.0]
@@ -207,7 +207,6 @@ def main():
             ]
 
     # ------------------------------------------------------------------ figures
-    ext = [torques[0] - 0.3, torques[-1] + 0.3, speeds[0], speeds[-1]]
     fig, axs = plt.subplots(1, 3, figsize=(15, 5.2), sharey=True, constrained_layout=True)
     for ax, (name, _, label) in zip(axs, GAINS):
         M = maps[name]

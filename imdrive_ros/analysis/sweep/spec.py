@@ -28,6 +28,7 @@ import numpy as np
 import yaml
 
 from imdrive_ros import __version__
+from imdrive_ros.analysis.experiments import T_RELEASE, steady_timeline
 from imdrive_ros.core.errors import ParameterError
 from imdrive_ros.core.params import (
     SPECS,
@@ -38,7 +39,6 @@ from imdrive_ros.core.params import (
 )
 from imdrive_ros.core.registry import ESTIMATORS
 from imdrive_ros.core.scenario import PLANT_PARAMS, default_config_dir, load_scenario
-from imdrive_ros.analysis.experiments import T_RELEASE, steady_timeline
 
 KINDS = ("sensorless", "sensored", "bags")
 _TOP = (
