@@ -81,12 +81,12 @@ class Map:
         """X_{k+1} and outputs y_k for state X_k and input delta_k = u (sync frame)."""
         self._load(X)
         st = self.st
-        I = self.op["I"]
+        I_op = self.op["I"]
         V = self.op["V"]
         d = complex(u[0], u[1])
-        iz = I + (d if channel in ("all", "Z") else 0)
-        iT = I + (d if channel in ("all", "T") else 0)
-        iW = I + (d if channel in ("all", "W") else 0)
+        iz = I_op + (d if channel in ("all", "Z") else 0)
+        iT = I_op + (d if channel in ("all", "T") else 0)
+        iW = I_op + (d if channel in ("all", "W") else 0)
         c = self.c.copy()
         P.proto_correct(st, c, iz.real, iz.imag, True, iT.real, iT.imag, iW.real, iW.imag)
         y = np.array([st[getattr(S, n)] for n in OUTPUTS[self.law]])
@@ -106,13 +106,13 @@ class Map:
 
     def guess(self):
         op = self.op
-        I, Pp = op["I"], op["psi_r"]
+        I_op, Pp = op["I"], op["psi_r"]
         X = np.zeros(self.ns)
         names = [f for f, _ in self.fields]
-        X[names.index("i_re")], X[names.index("i_im")] = I.real, I.imag
+        X[names.index("i_re")], X[names.index("i_im")] = I_op.real, I_op.imag
         X[names.index("p_re")], X[names.index("p_im")] = Pp.real, Pp.imag
         kT = self.est.k_T
-        T_e = kT * (Pp.real * I.imag - Pp.imag * I.real)
+        T_e = kT * (Pp.real * I_op.imag - Pp.imag * I_op.real)
         B = self.c[P.C.B]
         X[names.index("x")] = op["w_r"]
         X[names.index("wr")] = op["w_r"]

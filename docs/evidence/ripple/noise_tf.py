@@ -152,7 +152,7 @@ def analyse(p, tag, n_rpm, T_L, opt):
     psds = []
     for ch in L.CHANNELS:
         diffs = []
-        for s in range(SEEDS if ch == "all" else 1):
+        for _ in range(SEEDS if ch == "all" else 1):
             d = (rng.standard_normal(rec.t.size) + 1j * rng.standard_normal(rec.t.size)) * SIG_AB
             y, _ = replay_diag(rec, opt, d, ch)
             diffs.append((y - base)[m] * conv)
