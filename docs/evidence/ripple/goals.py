@@ -20,6 +20,7 @@ after the gate opens. Writes goals_<motor>.json and goals.md beside this file.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import time
 
@@ -28,6 +29,7 @@ import harness as H
 import numpy as np
 
 from imdrive_ros import experiments as X
+from imdrive_ros.core.scenario import PlantEvent
 
 RPM = H.RPM
 
@@ -140,6 +142,82 @@ def closed_loop(p, name, make, log):
     return out
 
 
+# ----------------------------------------------------------------------------- R_s
+def rs_block(p, log):
+    """R_s +-10 % at low speed: (a) frozen-speed fixed points of the linearised observers
+    (bias of w_hat and the largest Re of its poles) at 30 rpm no load / rated and 150 rpm
+    no load; (b) closed loop, 30 rpm held 6 s at *no* load (the fold S5f escapes by its
+    load step at 1.5 s), shipped, fix, and the fix without the R_s projection; (c) S5e/S5f
+    with the fix without the projection."""
+    import linear as L
+
+    from imdrive_ros.core.params import load_params
+
+    ks = p.motor.n_rated / 1440.0
+    T_r = p.motor.T_rated
+    w_b = P.fix_rules(p)["wb"]
+    laws = {
+        "shipped": {},
+        f"fix (w_b {w_b:.0f})": {"law": 1, "adapt": False},
+        "fix (w_b 1250)": {"law": 1, "adapt": False, "w_b": 1250.0},
+    }
+    fp = []
+    for rs in (0.9, 1.1):
+        pl = load_params(p.flat(), {"motor.R_s": p.motor.R_s * rs})
+        for n, T in ((30.0, 0.05), (30.0, T_r), (150.0, 0.05)):
+            op = L.operating_point(pl, n * ks, T)
+            row = {"R_s": rs, "n_rpm": n * ks, "T_L": T}
+            for name, opt in laws.items():
+                M = L.Map(p, op, **opt)
+                Xf = M.fixed_point(iters=60)
+                lam = np.log(np.linalg.eigvals(M.linearise()[0]).astype(complex)) / p.drive.T_s
+                wr = Xf[[f for f, _ in M.fields].index("wr")]
+                row[name] = {
+                    "bias_rpm": (wr - op["w_r"]) / p.motor.n_p * RPM,
+                    "max_re": float(np.max(lam.real)),
+                    "converged": M.resid < 1e-6,
+                }
+            fp.append(row)
+            log(
+                f"  fixed point R_s x{rs} {n * ks:.0f} rpm {T:.2f} N m: "
+                + "  ".join(
+                    f"{k} {v['bias_rpm']:+.2f} rpm (max Re {v['max_re']:+.2f}"
+                    f"{'' if v['converged'] else ', no fixed point'})"
+                    for k, v in row.items()
+                    if isinstance(v, dict)
+                )
+            )
+    mk = {**makers(), "fix without projection": P.factory(law=1, proj=False)}
+    cl = {}
+    for rs in (0.9, 1.1):
+        sc = H.scenario(
+            p,
+            f"noload_rs{rs}",
+            6.0,
+            [(0.0, 0.0), (0.3, 0.0), (0.8, 30.0 * ks)],
+            [(0.0, 0.0)],
+            [("early", 1.0, 1.5), ("late", 5.5, 6.0)],
+        )
+        sc = dataclasses.replace(
+            sc,
+            plant_events=(PlantEvent(0.0, "R_s", rs, 0.0),),
+        )
+        for name, m in mk.items():
+            r = H.closed_loop(m, p, sc)
+            cl[f"noload 6 s R_s x{rs}: {name}"] = H.closed_loop_metrics(r)
+    scs = H.shipped_scenarios(p, ("S5e", "S5f"))
+    for sid, sc in scs.items():
+        r = H.closed_loop(mk["fix without projection"], p, sc)
+        cl[f"{sid}: fix without projection"] = H.closed_loop_metrics(r)
+    for k, m in cl.items():
+        log(
+            f"  {k}: "
+            + "; ".join(f"{w} {v['mean']:+.2f}/{v['rms']:.2f}" for w, v in m["windows"].items())
+            + f" (max {m['run_max']:.1f}{', DIVERGED' if m['diverged'] else ''})"
+        )
+    return {"fixed_points": fp, "closed_loop": cl}
+
+
 # ----------------------------------------------------------------------------- table
 def goal_rows(motor, ol, cl):
     rows = []
@@ -213,7 +291,7 @@ def goal_rows(motor, ol, cl):
 
 def markdown(results):
     lines = []
-    for motor, (ol, cl, wall) in results.items():
+    for motor, (ol, cl, wall, rs) in results.items():
         lines += [
             f"## {motor} ({wall:.0f} s)",
             "",
@@ -263,6 +341,37 @@ def markdown(results):
                     ws + f" (max {m['run_max']:.1f}{', DIVERGED' if m['diverged'] else ''})"
                 )
             lines.append(f"| {sid} | " + " | ".join(cells) + " |")
+        lines += [
+            "",
+            "R_s +-10 % at low speed: frozen-speed fixed points (bias rpm, max Re 1/s):",
+            "",
+            "| R_s | point | "
+            + " | ".join(
+                k for k in rs["fixed_points"][0] if isinstance(rs["fixed_points"][0][k], dict)
+            )
+            + " |",
+            "|---|---|" + "---|" * sum(isinstance(v, dict) for v in rs["fixed_points"][0].values()),
+        ]
+        for row in rs["fixed_points"]:
+            cells = [
+                f"{v['bias_rpm']:+.2f} ({v['max_re']:+.2f}{'' if v['converged'] else ', no fixed point'})"
+                for v in row.values()
+                if isinstance(v, dict)
+            ]
+            lines.append(
+                f"| x{row['R_s']} | {row['n_rpm']:.0f} rpm, {row['T_L']:.2f} N m | "
+                + " | ".join(cells)
+                + " |"
+            )
+        lines += ["", "| closed loop (R_s) | windows mean/RMS (max) |", "|---|---|"]
+        for k, m in rs["closed_loop"].items():
+            ws = "; ".join(
+                f"{w} {v['mean']:+.2f}/{v['rms']:.2f}" if math.isfinite(v["mean"]) else f"{w} —"
+                for w, v in m["windows"].items()
+            )
+            lines.append(
+                f"| {k} | {ws} (max {m['run_max']:.1f}{', DIVERGED' if m['diverged'] else ''}) |"
+            )
         lines.append("")
     return "\n".join(lines)
 
@@ -281,11 +390,18 @@ def main():
         print(f"== {motor} motor", flush=True)
         ol = open_loop(p, lambda s: print(s, flush=True))
         cl = {n: closed_loop(p, n, m, lambda s: print(s, flush=True)) for n, m in makers().items()}
+        rs = rs_block(p, lambda s: print(s, flush=True))
         wall = time.perf_counter() - t0
-        results[motor] = (ol, cl, wall)
+        results[motor] = (ol, cl, wall, rs)
         H.write_json(
             f"goals_{motor}.json",
-            {"open_loop": ol, "closed_loop": cl, "wall_s": wall, "fix_rules": P.fix_rules(p)},
+            {
+                "open_loop": ol,
+                "closed_loop": cl,
+                "R_s": rs,
+                "wall_s": wall,
+                "fix_rules": P.fix_rules(p),
+            },
         )
         print(f"   {motor}: {wall:.0f} s", flush=True)
     md = markdown(results)

@@ -200,6 +200,44 @@ def analyse(p, tag, n_rpm, T_L, opt):
     return res, (f, pred_psd, fw, meas_psd, names)
 
 
+def chain(p):
+    """The brief's back-of-envelope, measured link by link (shipped law, 30 rpm rated load,
+    white noise sigma_ab per alpha-beta component): RMS per component of the current error
+    e_i, of z = K1 sat(e_i/Phi), of z_f, and of the proportional path K_pw·eps_w (rpm)."""
+    n = 30.0 / 1440.0 * p.motor.n_rated
+    rec = recording(p, n, p.motor.T_rated)
+    m = (rec.t >= T0) & (rec.t <= T1)
+    rng = np.random.default_rng(11)
+    d = (rng.standard_normal(rec.t.size) + 1j * rng.standard_normal(rec.t.size)) * SIG_AB
+    cols = {}
+    for tag, add in (("clean", None), ("noisy", d)):
+        est = P.ProtoASMO(p)
+        st = est._st
+        i_list = (rec.i_ab if add is None else rec.i_ab + add).tolist()
+        v_list = rec.v_ab.tolist()
+        y = np.empty((len(i_list), 4))
+        for k in range(len(i_list)):
+            ih = complex(st[P.S.i_re], st[P.S.i_im])
+            est.correct(i_list[k])
+            y[k] = ((i_list[k] - ih).real, st[P.S.z_re], st[P.S.zf_re], st[P.S.d_p])
+            est.predict(v_list[k])
+        cols[tag] = y
+    dy = (cols["noisy"] - cols["clean"])[m]
+    rms = np.sqrt(np.mean(dy**2, axis=0))
+    out = {
+        "sigma_ab": SIG_AB,
+        "e_i_rms": rms[0],
+        "z_rms": rms[1],
+        "z_f_rms": rms[2],
+        "proportional_path_rpm": rms[3] / p.motor.n_p * H.RPM,
+    }
+    print(
+        f"chain (shipped, 30 rpm loaded): sigma_ab {SIG_AB:.4f} A -> e_i {rms[0]:.4f} A, "
+        f"z {rms[1]:.0f} A/s, z_f {rms[2]:.1f} A/s, K_pw·eps_w {out['proportional_path_rpm']:.2f} rpm"
+    )
+    return out
+
+
 def plot(res, curves, law, png):
     f, pp, fw, pm, names = curves
     fig, ax = plt.subplots(1, 2, figsize=(14, 5.5))
@@ -274,7 +312,8 @@ def main():
                 f"  sinusoid {fs_:+7.1f} Hz: w_hat gain pred {gp[0]:8.1f}  meas {gm[0]:8.1f} rpm/A"
             )
         print(f"  [{time.perf_counter() - t0:.0f} s]", flush=True)
-    H.write_json(f"noise_tf{suffix}.json", {"sigma_phase": SIG_PHASE, "points": out})
+    extra = {} if a.fix else {"chain": chain(p)}
+    H.write_json(f"noise_tf{suffix}.json", {"sigma_phase": SIG_PHASE, "points": out, **extra})
     print(f"wall {time.perf_counter() - t0:.0f} s")
 
 

@@ -66,6 +66,27 @@ def main():
         "max_clean": H.open_loop(ad, clean)["run_max"],
         "peak_noisy": noisy_peak(ad, clean, sig_ab),
     }
+    # the noise estimate (R1) and the bandwidth it sets (R4), over the steady window and
+    # through the load step, on the noisy and the noise-free recording
+    for tag, rec in (("noisy", noisy), ("noise-free", clean)):
+        est = P.ProtoASMO(p, law=1)
+        dg = H.replay(est, rec, diag=True)["diag"]
+        sig = np.sqrt(dg[:, P.ProtoASMO.DIAG.index("s2")])
+        wbs = dg[:, P.ProtoASMO.DIAG.index("wb")]
+        m = rec.t >= 0.5
+        res["observers"]["fix (adaptive)"][f"sigma_ab_hat_{tag}"] = [
+            float(sig[m].min()),
+            float(sig[m].max()),
+        ]
+        res["observers"]["fix (adaptive)"][f"w_b_{tag}"] = [
+            float(wbs[m].min()),
+            float(wbs[m].max()),
+        ]
+        print(
+            f"fix adaptive, {tag} recording: sigma_ab_hat {sig[m].min():.4f}-{sig[m].max():.4f} A "
+            f"(true {sig_ab if tag == 'noisy' else 0.0:.4f}), w_b {wbs[m].min():.0f}-{wbs[m].max():.0f} rad/s",
+            flush=True,
+        )
     print("fix adapt. ", res["observers"]["fix (adaptive)"], flush=True)
     for wb in W_B:
         mk = P.factory(law=1, w_b=wb)
