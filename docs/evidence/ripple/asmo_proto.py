@@ -7,10 +7,12 @@ R_s and R_r estimation left out: both are off by default) with
   replay is bit-identical, checked by ``check_shipped``), plus diagnostics: the output
   w_r_hat = K_pw·eps_w + x + x_c is split into its paths (proportional K_pw·eps_w, integral
   part of x from K_iw·eps_w, mechanical part of x, cross channel x_c);
-* ``law = 1`` -- the fix of docs/asmo_ripple.md §4: the speed law on the flux-angle error
-  m measured from the stationary-frame (leaky) integral of z, a mechanical observer of
-  speed and load torque with all three poles at the bandwidth w_b (gains from w_b alone),
-  and an optional boundary layer (high gain outside |m_r| > Phi_m);
+* ``law = 1`` -- the fix of docs/asmo_ripple.md §4, equations (R1)-(R9): the speed law on
+  the flux-angle error m measured from the stationary-frame (leaky) integral of z, a
+  mechanical observer of speed and load torque with all three poles at the bandwidth w_b
+  (gains from w_b alone), w_b set from the sensor noise measured on the SMO innovation,
+  the DC of m faded near f_e = 0, and the part of z along i_s removed at low f_e and light
+  load (R_s-blind); the K2 block (hybrid flux gain) and the prediction are unchanged;
 
 and separate current inputs for the three uses of the measured current in the correction
 (switching term z; T_e_hat in the mechanical model; w_e_hat, i.e. the slip in the gain
@@ -35,7 +37,8 @@ from imdrive_ros.core.params import Params
 S = layout(
     "ProtoState",
     "i_re i_im p_re p_im z_re z_im zf_re zf_im x xc tau eta wr k2_re k2_im "
-    "xi q_re q_im m_re m_im ti d_p d_i d_m d_c we epsw epsx ml_re ml_im e_re e_im s2 wb wef wg tef",
+    "xi q_re q_im m_re m_im ti d_p d_i d_m d_c we epsw epsx ml_re ml_im e_re e_im s2 wb wef "
+    "wg tef",
 )
 C = layout(
     "ProtoConst",
