@@ -7,6 +7,9 @@ tried over the ids Fast DDS can use on Linux (1..101 and 215..232; 0 is everyone
 default), held until the test ends (the lock goes with the process if it dies). The test
 also gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, ``ROS_LOG_DIR`` under its tmp_path
 and no ``RMW_IMPLEMENTATION`` (the default, Fast DDS); subprocesses inherit all of it.
+
+``launch``: ``imdrive launch`` runs in that domain (:class:`Launch`: the output, the node
+processes, orphans), killed when the test ends.
 """
 
 from __future__ import annotations
@@ -14,6 +17,12 @@ from __future__ import annotations
 import fcntl
 import itertools
 import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import pytest
 
@@ -49,3 +58,100 @@ def ros_domain(tmp_path, monkeypatch) -> int:
         yield d
     finally:
         os.close(fd)
+
+
+# ------------------------------------------------------------------ imdrive launch
+class Launch:
+    """``imdrive launch ARGS --domain-id D`` as a subprocess: stderr (the launcher's and
+    every node's, inherited) in a file, the node processes found by their command line."""
+
+    def __init__(self, args, tmp_path: Path, domain: int, name: str = "launch"):
+        self.err = tmp_path / f"{name}.err"
+        self.cmd = [sys.executable, "-m", "imdrive_ros.cli", "launch", *map(str, args)]
+        self.cmd += ["--domain-id", str(domain)]
+        with open(self.err, "w") as fh:
+            self.proc = subprocess.Popen(
+                self.cmd, stderr=fh, stdout=subprocess.DEVNULL, cwd=tmp_path
+            )
+        self.t0 = time.monotonic()
+        self.seen: dict[str, int] = {}  # every node process seen: name -> pid
+
+    def text(self) -> str:
+        return self.err.read_text(errors="replace")
+
+    def wait_for(self, pattern: str, timeout: float = 90.0, step: float = 0.02):
+        """The first match of ``pattern`` in the output; fails after ``timeout`` s or when
+        the launcher has exited without it."""
+        t_end = time.monotonic() + timeout
+        while True:
+            done = self.proc.poll() is not None
+            m = re.search(pattern, self.text())
+            if m:
+                return m
+            assert not done, (
+                f"launcher exited ({self.proc.returncode}) before {pattern!r}:\n"
+                + (self.text()[-3000:])
+            )
+            assert time.monotonic() < t_end, (
+                f"no {pattern!r} within {timeout} s:\n" + (self.text()[-3000:])
+            )
+            time.sleep(step)
+
+    def children(self) -> dict[str, int]:
+        """The launcher's node processes now: name (``imdrive_ros.nodes.<name>``) -> pid."""
+        out = {}
+        try:
+            with open(f"/proc/{self.proc.pid}/task/{self.proc.pid}/children") as fh:
+                pids = [int(x) for x in fh.read().split()]
+        except FileNotFoundError:
+            pids = []
+        for pid in pids:
+            try:
+                cmd = Path(f"/proc/{pid}/cmdline").read_text().split("\0")
+            except OSError:
+                continue
+            mod = next((c for c in cmd if c.startswith("imdrive_ros.nodes.")), None)
+            if mod:
+                out[mod.rsplit(".", 1)[1]] = pid
+        self.seen.update(out)
+        return out
+
+    def wait(self, timeout: float) -> int:
+        return self.proc.wait(timeout=timeout)
+
+    def alive(self) -> list[str]:
+        """Node processes seen so far that still exist (not zombies): orphans once the
+        launcher is gone."""
+        out = []
+        for name, pid in self.seen.items():
+            try:
+                state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+            except (OSError, IndexError):
+                continue
+            if state != "Z":
+                out.append(name)
+        return out
+
+    def cleanup(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(10)
+        for pid in self.seen.values():
+            try:
+                os.killpg(pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+
+
+@pytest.fixture
+def launch(ros_domain, tmp_path):
+    """A factory of :class:`Launch` runs in the test's ROS domain; all killed at the end."""
+    made: list[Launch] = []
+
+    def start(*args, name: str = "launch") -> Launch:
+        made.append(Launch(args, tmp_path, ros_domain, name))
+        return made[-1]
+
+    yield start
+    for run in made:
+        run.cleanup()

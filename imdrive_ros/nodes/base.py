@@ -22,7 +22,14 @@ publishes ``/drive/run`` ``running`` and every node makes its sample-0 publicati
 command, v_0, the scenario's inputs, i_0). Each node knows the last sample from that
 message, stops publishing there and ends by itself; the owner publishes ``ended`` (or
 ``aborted`` with the reason) when it is done. A drive fault of any node (the inverter's
-over-current trip) aborts the run for all (:meth:`DriveNode.fault`).
+over-current trip) aborts the run for all (:meth:`DriveNode.fault`), and so does a node
+stopped by SIGINT / SIGTERM while the run goes or while others wait for it
+(:meth:`DriveNode.stop_by_signal`): the others stop at once, naming it.
+
+**Health** (:mod:`~imdrive_ros.nodes.diagnostics`): every node publishes its state on
+``/diagnostics`` about once a second of wall time (:meth:`DriveNode.diagnostic_status`:
+samples done, steps/s, inputs rejected and dropped per topic, timeouts, plus what a
+subclass adds in :meth:`DriveNode.health`, e.g. the estimator's gate, the inverter's trip).
 """
 
 from __future__ import annotations
@@ -39,6 +46,7 @@ from .. import topics as T
 from ..core.errors import ParameterError
 from ..core.params import SPECS, Spec
 from . import run_protocol as rp
+from .diagnostics import ERROR, OK, WARN, Diagnostics, status, worst
 from .params import check, declare, declare_drive_params, node_spec
 from .ports import KINDS, MSG_CLASSES, Limits, Port, lockstep_qos, raw_publisher
 from .run_protocol import CONTROL_READER_QOS, CONTROL_WRITER_QOS, ReadyReporter, Report
@@ -100,16 +108,26 @@ class DriveNode(Node):
             "the writer), > 0 = keep last",
             lo=0,
         )
+        period = self.node_param(
+            "diagnostic_updater.period",
+            1.0,
+            "period of /diagnostics, s of wall time (steady clock, whatever use_sim_time says)",
+            lo=0.0,
+            lo_open=True,
+        )
         self.limits = Limits.of(self.params, factor)
         self.qos = lockstep_qos(depth)
         self.dt = self.params.drive.T_s_ns
         self.state = WAITING
         self.error: str | None = None
         self.faulted = False  # failed on a drive fault (exit code 3), see fault()
-        self._control_pubs: list = []
+        self.timeouts = 0  # inputs that did not come within lockstep.timeout
+        # /drive/run of this node (transient local): an abort (fault, stop by a signal)
+        # reaches the others; made now, so that it is matched before it is needed
+        self.run_pub = self.create_publisher(DiagnosticArray, rp.RUN, CONTROL_WRITER_QOS)
         self.ports: list[Port] = []
         self._pubs: dict[str, object] = {}
-        self.k = 0
+        self.k = self._k_first = 0
         self.last: int | None = None
         self.n: int | None = None
         self._t0 = self._t_seen = time.monotonic()
@@ -120,6 +138,8 @@ class DriveNode(Node):
         self._run_sub = self.create_subscription(
             DiagnosticArray, rp.RUN, self._on_run, CONTROL_READER_QOS
         )
+        self.diagnostics = Diagnostics(self, period)
+        self._rate = (self.k, self._t0, 0.0)  # (k, time, steps/s) of the last status
 
     # ---------------------------------------------------------------- parameters
     def node_param(self, name: str, default, description: str, **rule):
@@ -168,7 +188,7 @@ class DriveNode(Node):
 
     def first_sample(self, k: int) -> None:
         """Start stepping at sample k instead of 0 (before the run starts)."""
-        self.k = self._k_seen = k
+        self.k = self._k_seen = self._k_first = k
 
     # ---------------------------------------------------------------- subclass hooks
     def last_sample(self, n: int) -> int:
@@ -319,19 +339,16 @@ class DriveNode(Node):
             self.wake.set_result(self.state)
 
     def control_publisher(self):
-        """A publisher of /drive/run (transient local), flushed when the process ends."""
-        pub = self.create_publisher(DiagnosticArray, rp.RUN, CONTROL_WRITER_QOS)
-        self._control_pubs.append(pub)
-        return pub
+        """The node's publisher of /drive/run (transient local), flushed when the process
+        ends (:meth:`flush_control`)."""
+        return self.run_pub
 
-    def fault(self, why: str) -> None:
-        """A drive fault (e.g. the inverter's over-current trip): abort the run for every
-        node on /drive/run (state ``aborted``, ``by`` this node), then fail with ``why``."""
+    def abort(self, why: str, log: bool = True) -> None:
+        """Abort the run for every node on /drive/run (state ``aborted``, ``by`` this node,
+        the reason ``<node>: why``), then fail with ``why``."""
         if self.state in (DONE, FAILED):
             return
-        if not self._control_pubs:
-            self.control_publisher()
-        self._control_pubs[0].publish(
+        self.run_pub.publish(
             rp.run_message(
                 rp.ABORTED,
                 self.n or 0,
@@ -341,26 +358,48 @@ class DriveNode(Node):
                 by=self.get_name(),
             )
         )
+        self.fail(why, log)
+
+    def fault(self, why: str) -> None:
+        """A drive fault (e.g. the inverter's over-current trip): :meth:`abort` the run,
+        exit code 3 (``faulted``)."""
+        if self.state in (DONE, FAILED):
+            return
         self.faulted = True
-        self.fail(why)
+        self.abort(why)
+
+    def stop_by_signal(self, signame: str) -> bool:
+        """Stopped by ``signame`` (SIGINT / SIGTERM): abort the run if that cuts it short,
+        i.e. while it runs, or while it waits for the start (the caller tells whether
+        other nodes could wait for this one). True if it aborted, False if nothing was
+        cut (done, failed)."""
+        if self.state is RUNNING:
+            where = f"at sample {self.k} (t = {self.k * self.dt * 1e-9:.4f} s)"
+        elif self.state is WAITING:
+            where = "before the start of the run"
+        else:
+            return False
+        self.abort(f"stopped by {signame} {where}", log=False)
+        return True
 
     def flush_control(self, timeout: float = 1.0) -> None:
         """Wait (bounded) until every reader has the /drive/run messages of this node, so
         an abort reaches the others before this process exits."""
-        for pub in self._control_pubs:
-            pub.wait_for_all_acked(Duration(seconds=timeout))
+        self.run_pub.wait_for_all_acked(Duration(seconds=timeout))
 
-    def fail(self, why: str) -> None:
+    def fail(self, why: str, log: bool = True) -> None:
         if self.state in (DONE, FAILED):
             return
         self.state = FAILED
         self.error = why
-        self.get_logger().error(why)
+        if log:
+            self.get_logger().error(why)
         self.on_done()
         self._wake()
 
     def poll(self, now: float) -> None:
-        """Housekeeping from the spin loop: readiness while waiting, the input timeout."""
+        """Housekeeping from the spin loop (``now``: time.monotonic): readiness while
+        waiting, the input timeout, /diagnostics."""
         self._running_params = True  # construction is over: parameters are fixed
         if self.state is WAITING:
             r = self.ready.poll()
@@ -373,9 +412,63 @@ class DriveNode(Node):
             if self.k != self._k_seen:
                 self._k_seen, self._t_seen = self.k, now
             elif now - self._t_seen > self.timeout:
+                self.timeouts += 1
                 self.fail(
                     f"{self.waiting_for()}: nothing within lockstep.timeout = {self.timeout} s"
                 )
+        self.diagnostics.poll(now)
+
+    # ---------------------------------------------------------------- health
+    def health(self) -> tuple[bytes, str, list]:
+        """What a subclass adds to its /diagnostics status: (level, message, values)."""
+        return OK, "", []
+
+    def diagnostic_status(self) -> list:
+        """The node's /diagnostics status ``<node>: lock-step``: ERROR when failed, WARN
+        while inputs were rejected or dropped, else OK (or what :meth:`health` says);
+        values: state, sample, samples, samples done, steps/s (since the last status),
+        inputs rejected / dropped (total and per topic), timeouts, then :meth:`health`'s."""
+        now = time.monotonic()
+        k0, t0, rate = self._rate
+        if self.state is RUNNING and now > t0:
+            rate = (self.k - k0) / (now - t0)
+        elif self.state is not RUNNING:
+            rate = 0.0
+        self._rate = (self.k, now, rate)
+        rejected = sum(p.rejected for p in self.ports)
+        dropped = sum(p.dropped for p in self.ports)
+        n = self.n or 0
+        level, message = (
+            OK,
+            {
+                WAITING: "waiting for the start of the run",
+                RUNNING: f"running: sample {self.k} of {n}",
+                DONE: f"done: {n} samples",
+                FAILED: f"failed: {self.error}",
+            }[self.state],
+        )
+        if self.state is FAILED:
+            level = ERROR
+        if rejected or dropped:
+            level = worst(level, WARN)
+            message += f"; {rejected} input value(s) rejected, {dropped} message(s) dropped"
+        extra_level, extra_message, extra = self.health()
+        level = worst(level, extra_level)
+        if extra_message:
+            message += "; " + extra_message
+        values = [
+            ("state", self.state),
+            ("sample", self.k),
+            ("samples", n),
+            ("samples done", max(0, self.k - self._k_first)),
+            ("steps/s", f"{rate:.0f}"),
+            ("inputs rejected", rejected),
+            ("inputs dropped", dropped),
+            ("timeouts", self.timeouts),
+        ]
+        values += [(f"rejected {p.topic}", p.rejected) for p in self.ports]
+        values += [(f"dropped {p.topic}", p.dropped) for p in self.ports]
+        return [status(f"{self.get_name()}: lock-step", level, message, values + extra)]
 
     def waiting_for(self) -> str:
         """What the node waits for: the missing topics of its current sample."""
@@ -416,7 +509,7 @@ class RunOwner(DriveNode):
         self._ready_sub = self.create_subscription(
             DiagnosticArray, rp.READY, self._on_ready, CONTROL_READER_QOS
         )
-        self._run_pub = self.control_publisher()
+        self._run_pub = self.run_pub
         self.run_samples = 0
         self.run_name = ""
 
@@ -481,6 +574,9 @@ class RunOwner(DriveNode):
     def wait_reason(self, r: Report) -> str:
         return self._go_why or r.why
 
+    def abort(self, why: str, log: bool = True) -> None:
+        self.fail(why, log)  # on_done publishes the abort (by this node, the reason)
+
     def on_done(self) -> None:
         if self.state is DONE:
             wall = self.t_end - self.t_go
@@ -495,6 +591,11 @@ class RunOwner(DriveNode):
         else:
             self._run_pub.publish(
                 rp.run_message(
-                    rp.ABORTED, self.run_samples, self.dt, self.run_name, self.error or ""
+                    rp.ABORTED,
+                    self.run_samples,
+                    self.dt,
+                    self.run_name,
+                    f"{self.get_name()}: {self.error or ''}",
+                    by=self.get_name(),
                 )
             )

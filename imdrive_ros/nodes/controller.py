@@ -5,7 +5,8 @@ Subscribes /motor/phase_currents, /drive/speed_reference, the speed feedback
 ``controller.flux_source = internal``, /estimator/rotor_flux for the orientation, all
 stamped t_k; publishes /controller/voltage_command stamped t_{k+1} (one-sample delay;
 t_k with ``controller.delay = 0``). The zero command v*_0 goes out at the start. While an
-input stays rejected for ``lockstep.max_invalid`` samples the command is zero (safe state).
+input stays rejected for ``lockstep.max_invalid`` samples the command is zero (safe state;
+``/diagnostics`` says so, level WARN).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from ..core.lockstep import ZERO3, ControllerBlock
 from ..core.registry import estimator_info
 from ..wire import cdr_vector3_stamped
 from .base import DriveNode
+from .diagnostics import OK, WARN
 from .runtime import node_main
 
 
@@ -58,6 +60,12 @@ class ControllerNode(DriveNode):
     def on_start(self) -> None:
         if self.delay:
             self.pub_v(cdr_vector3_stamped(0, T.FRAME_ABC, *ZERO3))
+
+    def health(self) -> tuple[bytes, str, list]:
+        values = [("safe state", str(self.safe).lower())]
+        if self.safe:
+            return WARN, "zero voltage (safe state): inputs invalid", values
+        return OK, "", values
 
     def step(self, k, i_abc, w_ref, w_fb, psi_r=(0.0, 0.0)) -> None:
         bad = [p.topic for p in self.ports if p.held_run >= self.max_invalid]

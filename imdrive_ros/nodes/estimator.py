@@ -9,6 +9,9 @@ boundary, so it works for either controller delay) and publishes /estimator/join
 /estimator/stator_flux, /estimator/rotor_current stamped t_k, and /estimator/health when it
 changes.
 
+**Health** on ``/diagnostics``: the lock-step counters of every node plus ``gate open``
+and ``gate`` (the estimator's reason); WARN while the adaptation gate is closed.
+
 **Gains while running.** The ``estimator.*`` gains (every ``estimator.`` name except
 ``type`` and ``voltage_source``) of an estimator that can take new gains while running
 (one with ``set_params``: the ASMO) can be set through the standard parameter
@@ -37,6 +40,7 @@ from ..core.params import SPECS, Params, check_value
 from ..core.registry import make_estimator
 from ..wire import JOINT, cdr_joint_state, cdr_vector3_stamped, health_message
 from .base import DriveNode
+from .diagnostics import OK, WARN
 from .runtime import node_main
 
 # estimator gains that may change while running (structure, i.e. the type and which voltage
@@ -126,6 +130,13 @@ class EstimatorNode(DriveNode):
             f"sample {k} (t = {k * self.dt * 1e-9:.4f} s): estimator gains "
             "applied: " + ", ".join(f"{n} = {v!r}" for n, v in changes.items())
         )
+
+    def health(self) -> tuple[bytes, str, list]:
+        if self._health is None:
+            return OK, "", [("gate open", "unknown"), ("gate", "no sample yet")]
+        gate_open, reason = self._health
+        values = [("gate open", str(gate_open).lower()), ("gate", reason)]
+        return (OK, "", values) if gate_open else (WARN, f"gate closed: {reason}", values)
 
     def step(self, k, i_abc, v_abc, w_m=(math.nan,)) -> None:
         if k != self.k0:

@@ -9,7 +9,8 @@ v_0 answers the zero command v*_0 with zero current (i_{-1} = 0). With
 Over-current trip (``inverter.trip_ratio * controller.I_max``, core ``Inverter``): the
 sample whose measured current trips publishes zero voltage, then the node aborts the run
 on /drive/run (``aborted``, by ``inverter``, the reason names the current and the level),
-so every node stops at once, and exits with code 3 (a drive fault).
+so every node stops at once, and exits with code 3 (a drive fault). ``/diagnostics``
+carries ``tripped`` and ``trip`` (the message), level ERROR once tripped.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from .. import topics as T
 from ..core.lockstep import ZERO3, InverterBlock
 from ..wire import cdr_vector3_stamped
 from .base import DriveNode
+from .diagnostics import ERROR, OK
 from .runtime import node_main
 
 
@@ -36,10 +38,14 @@ class InverterNode(DriveNode):
         if self.delay:
             cur.prefill(-1, ZERO3)
         self.pub_v = self.output(T.PHASE_VOLTAGES)
-        self.control_publisher()  # /drive/run: abort on an over-current trip
 
     def last_sample(self, n: int) -> int:
         return n - 1 - self.delay
+
+    def health(self) -> tuple[bytes, str, list]:
+        tripped = self.block.tripped
+        values = [("tripped", str(tripped).lower()), ("trip", self.block.trip_message)]
+        return (ERROR, self.block.trip_message, values) if tripped else (OK, "", values)
 
     def step(self, k, v_ref_abc, i_meas_abc) -> None:
         v = self.block.step(v_ref_abc, i_meas_abc)

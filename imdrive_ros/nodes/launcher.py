@@ -2,17 +2,24 @@
 
     imdrive launch [--scenario S1] [--sensored] [--params FILE] [--record BAGDIR]
                    [--single-process] [--domain-id N] [--timeout S]
+                   [--view] [--view-port P] [--progress] [--use-sim-time]
 
 Starts one process per node (``python -m imdrive_ros.nodes.<node>`` with this
 interpreter), or all nodes in one (``--single-process``), plus the recorder with
 ``--record``, in a ROS domain of their own (``ROS_DOMAIN_ID``, LOCALHOST discovery). The
 nodes end by themselves when the scenario ends. If a node fails, the others get
 ``lockstep.timeout`` (+2 s) to stop by themselves (naming what they miss), then every
-process still alive is stopped (SIGINT, SIGTERM, SIGKILL); Ctrl-C does the same. Every
+process still alive is stopped (SIGTERM, then SIGKILL); Ctrl-C does the same. Every
 child dies with the launcher (PR_SET_PDEATHSIG), so no orphan is left.
 A drive fault (the inverter's over-current trip) aborts the run for every node at once;
 its node exits with code 3 and the launcher ends with ``failed: drive fault in node ...``
 and the node's message.
+A node stopped by SIGINT / SIGTERM mid-run aborts the run (exit code 128 + the signal)
+and is named as the one that stopped; one that exits 0 while the others neither end nor
+fail within ``EARLY_END`` s more is named too.
+``--view`` starts the ``viewer`` node (Foxglove WebSocket server, ``nodes/viewer.py``)
+beside the network, ``--progress`` (or a terminal) the progress line
+(``nodes/monitor.py``): neither is waited for and neither stops the run by dying.
 Exit code: 0 the run ended, 1 a node failed (or a drive fault), 2 bad arguments,
 130 interrupted.
 """
@@ -70,6 +77,16 @@ def add_launch_parser(subparsers) -> None:
         "--timeout", type=float, default=5.0, help="lockstep.timeout of the nodes, s (default 5)"
     )
     p.add_argument("--executor", choices=("events", "single"), default="events")
+    p.add_argument(
+        "--view", action="store_true", help="serve the run to Foxglove (viewer node, WebSocket)"
+    )
+    p.add_argument(
+        "--view-port", type=int, default=8765, help="port of --view (default 8765; 0 = any)"
+    )
+    p.add_argument(
+        "--progress", action="store_true", help="show the progress line also when not a terminal"
+    )
+    p.add_argument("--use-sim-time", action="store_true", help="every node's clock follows /clock")
     p.set_defaults(func=cmd_launch)
 
 
@@ -86,11 +103,30 @@ def _die_with_parent() -> None:
 
 
 FAULT = 3  # a node's exit code for a drive fault (nodes/runtime.py: node_main)
+AUX = ("viewer", "monitor")  # not waited for; their death stops nothing
+EARLY_END = 10.0  # s beyond the grace a node may have ended before the others do
+
+
+def _stopped(rc: int) -> str | None:
+    """The signal's name if ``rc`` is 128 + a signal number (a node stopped by it mid-run)."""
+    try:
+        return signal.Signals(rc - 128).name if rc > 128 else None
+    except ValueError:
+        return None
+
+
+def _cause(failure: tuple[str, int]) -> int:
+    """Rank of a failed node as the cause: a drive fault, a stop by a signal, a death by
+    a signal, then the rest (the others' failures follow from these)."""
+    rc = failure[1]
+    return 0 if rc == FAULT else 1 if _stopped(rc) else 2 if rc < 0 else 3
 
 
 def _describe(rc: int) -> str:
     if rc == FAULT:
         return "stopped on a drive fault (exit code 3)"
+    if _stopped(rc):
+        return f"was stopped by {_stopped(rc)} (exit code {rc}; it aborted the run)"
     if rc < 0:
         try:
             return f"was killed by {signal.Signals(-rc).name}"
@@ -100,8 +136,10 @@ def _describe(rc: int) -> str:
 
 
 def _stop(procs: dict[str, subprocess.Popen]) -> None:
-    """SIGINT, then SIGTERM, then SIGKILL the process groups still running; reap all."""
-    for sig, wait in ((signal.SIGINT, 5.0), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+    """SIGTERM, then SIGKILL the process groups still running; reap all. (Not SIGINT
+    first: a node still importing would print a KeyboardInterrupt traceback; once running,
+    nodes and recorder treat both alike.)"""
+    for sig, wait in ((signal.SIGTERM, 5.0), (signal.SIGKILL, 2.0)):
         alive = [p for p in procs.values() if p.poll() is None]
         if not alive:
             return
@@ -172,6 +210,8 @@ def cmd_launch(args) -> int:
         "-p",
         f"lockstep.nodes:=[{','.join(wait)}]",
     ]
+    if args.use_sim_time:
+        ros += ["-p", "use_sim_time:=true"]
     py = [sys.executable, "-m"]
     cmds: dict[str, list[str]] = {}
     if args.record:
@@ -182,8 +222,13 @@ def cmd_launch(args) -> int:
             "-p",
             f"scenario:={_quote(scen)}",
         ]
-        if files:
-            rec += ["-p", "params_file:=[" + ",".join(_quote(f) for f in files) + "]"]
+        # the run's files, or the defaults' file: the recorder knows it is the complete set
+        from ..core.scenario import default_config_dir
+
+        rec_files = files or [str(default_config_dir() / "seed_motor.yaml")]
+        rec += ["-p", "params_file:=[" + ",".join(_quote(f) for f in rec_files) + "]"]
+        if args.use_sim_time:
+            rec += ["-p", "use_sim_time:=true"]
         cmds["recorder"] = py + ["imdrive_ros.nodes.recorder"] + rec
     if args.single_process:
         cmds["drive_container"] = (
@@ -192,6 +237,12 @@ def cmd_launch(args) -> int:
     else:
         for name in NODES:
             cmds[name] = py + [f"imdrive_ros.nodes.{name}", "--executor", args.executor] + ros
+    sim_time = ["-p", "use_sim_time:=true"] if args.use_sim_time else []
+    if args.view:
+        view = ["--ros-args", "-p", f"port:={args.view_port}", *sim_time]
+        cmds["viewer"] = py + ["imdrive_ros.nodes.viewer"] + view
+    if args.progress or sys.stderr.isatty():
+        cmds["monitor"] = py + ["imdrive_ros.nodes.monitor", "--force", "--ros-args", *sim_time]
 
     say(
         f"scenario {scenario.name} ({scenario.n_samples(params.drive.T_s)} samples, {mode}), "
@@ -216,40 +267,64 @@ def cmd_launch(args) -> int:
 
 
 def _supervise(procs, grace: float, say, record) -> int:
-    drive = [n for n in procs if n != "recorder"]
-    first_failure: tuple[str, int] | None = None
+    """Wait for the drive nodes; on a failure give the others ``grace`` s, stop the rest
+    and name the cause: of the nodes that had exited by then, the first by :func:`_cause`
+    (a node stopped by a signal may exit after the others it stopped)."""
+    drive = [n for n in procs if n != "recorder" and n not in AUX]
+    watched = [n for n in procs if n not in AUX]
+    exits: dict[str, tuple[float, int]] = {}  # node -> (when seen, exit code)
     t_fail = None
     while True:
         time.sleep(0.05)
-        codes = {n: p.poll() for n, p in procs.items()}
-        if first_failure is None:
-            bad = [(n, codes[n]) for n in procs if codes[n] not in (None, 0)]
-            bad.sort(key=lambda b: b[1] != FAULT)  # a drive fault is the cause
-            if bad:
-                first_failure, t_fail = bad[0], time.monotonic()
-                say(
-                    f"node {bad[0][0]} {_describe(bad[0][1])}; waiting up to {grace:.0f} s "
-                    "for the others to stop"
-                )
-        if first_failure is not None:
-            if all(codes[n] is not None for n in drive) or time.monotonic() - t_fail > grace:
+        now = time.monotonic()
+        for n, p in procs.items():
+            if n not in exits and p.poll() is not None:
+                exits[n] = (now, p.returncode)
+                if n in AUX:
+                    if p.returncode != 0:
+                        say(f"{n} {_describe(p.returncode)}; the run goes on")
+                elif p.returncode != 0:
+                    say(f"node {n} {_describe(p.returncode)}")
+        failed = {n: e for n, e in exits.items() if n in watched and e[1] != 0}
+        ended = {n: e[0] for n, e in exits.items() if n in drive and e[1] == 0}
+        if t_fail is None and failed:
+            t_fail = now
+            say(f"waiting up to {grace:.0f} s for the others to stop")
+        early = min(ended, key=ended.get) if ended and len(ended) < len(drive) else None
+        if t_fail is None and early and now - ended[early] > grace + EARLY_END:
+            say(f"node {early} exited with code 0 and the others have not ended: stopping them")
+            t_fail = now - grace  # the others wait for it: stop them now
+        if t_fail is not None:
+            if all(n in exits for n in drive) or now - t_fail > grace:
                 _stop(procs)
                 for n, p in procs.items():
-                    if p.returncode != 0:
-                        say(f"  {n} {_describe(p.returncode)}")
-                fault = [n for n, p in procs.items() if p.returncode == FAULT]
-                if fault:
+                    if n not in exits and p.returncode != 0:
+                        say(f"  {n} {_describe(p.returncode)} (stopped)")
+                if not failed and all(procs[n].returncode == 0 for n in watched):
+                    say("the scenario ended; all nodes exited cleanly (the last ones late)")
+                    return 0
+                if not failed:
+                    say(f"failed: node {early} ended (exit code 0) before the others")
+                    return 1
+                cause = min(failed, key=lambda n: (_cause((n, failed[n][1])), failed[n][0]))
+                rc = failed[cause][1]
+                if rc == FAULT:
                     say(
-                        f"failed: drive fault in node {fault[0]} (its message is above, "
-                        f"'{fault[0]}: sample ...')"
+                        f"failed: drive fault in node {cause} (its message is above, "
+                        f"'{cause}: sample ...')"
                     )
                 else:
-                    say(f"failed: node {first_failure[0]} {_describe(first_failure[1])}")
+                    say(f"failed: node {cause} {_describe(rc)}")
                 return 1
             continue
-        if all(codes[n] == 0 for n in drive):
+        if len(ended) == len(drive):
+            if "monitor" in procs:  # let it draw the end of the run first
+                try:
+                    procs["monitor"].wait(timeout=2.0)
+                except subprocess.TimeoutExpired:
+                    pass
             if "recorder" in procs:
-                _stop({"recorder": procs["recorder"]})  # SIGINT: it drains and closes the bag
+                _stop({"recorder": procs["recorder"]})  # SIGTERM: it drains, closes the bag
                 rc = procs["recorder"].returncode
                 if rc != 0:
                     say(f"failed: the recorder {_describe(rc)}")

@@ -2,7 +2,11 @@
 
 rclpy facts this relies on (``ros-on-pypi.md``): ``EventsExecutor.spin()`` runs no
 callbacks here, so every loop is ``spin_until_future_complete`` / ``spin_once`` with a
-timeout; rclpy's signal handlers shut the context down on SIGINT / SIGTERM.
+timeout. SIGINT / SIGTERM: rclpy's own handlers would shut the context down at once, and
+whatever a node publishes after that (the run owner's end of run, an abort) raises
+``RCLError: publisher's context is invalid``; so :func:`node_main` takes the signals
+itself (:class:`StopFlag`), the spin loop returns, and the node aborts the run (if that
+cuts it short) while its context is still valid.
 """
 
 from __future__ import annotations
@@ -10,6 +14,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -17,10 +22,12 @@ from pathlib import Path
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
 
-from .base import DONE, FAILED
+from . import run_protocol as rp
+from .base import DONE, FAILED, RUNNING, WAITING
 
 DDS_PROFILE = Path(__file__).with_name("fastdds.xml")
 
@@ -35,11 +42,32 @@ def make_executor(kind: str = "events", context=None):
     raise ValueError(f"executor = {kind!r}: must be events or single")
 
 
-def spin_nodes(nodes, executor, wall_limit: float | None = None, extra=()) -> int:
+class StopFlag:
+    """SIGINT / SIGTERM handler: records the signal (``signum``); true once one came. A
+    second signal ends the process at once (exit code 128 + its number)."""
+
+    def __init__(self):
+        self.signum: int | None = None
+
+    def __call__(self) -> bool:
+        return self.signum is not None
+
+    def handler(self, signum, frame) -> None:
+        if self.signum is not None:
+            os._exit(128 + signum)
+        self.signum = signum
+
+    def install(self) -> StopFlag:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self.handler)
+        return self
+
+
+def spin_nodes(nodes, executor, wall_limit: float | None = None, extra=(), stop=None) -> int:
     """Spin until every node is done (0) or one failed (1); ``wall_limit`` s bounds it.
 
     ``extra`` nodes (a test collector, a recorder) are spun too but not waited for.
-    Ctrl-C / SIGTERM (rclpy's handlers shut the context down) returns 130.
+    ``stop()`` true (a :class:`StopFlag`), Ctrl-C, or the context shut down returns 130.
     """
     for n in (*nodes, *extra):
         executor.add_node(n)
@@ -47,7 +75,7 @@ def spin_nodes(nodes, executor, wall_limit: float | None = None, extra=()) -> in
     ctx = nodes[0].context
     wake = t_failed = None
     try:
-        while ctx.ok():
+        while ctx.ok() and not (stop is not None and stop()):
             if wake is None or wake.done():
                 wake = Future()
                 for n in nodes:
@@ -90,14 +118,55 @@ def use_dds_profile(env=None) -> None:
         env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(DDS_PROFILE)
 
 
+PEER_WAIT = 1.0  # s a node stopped while waiting looks for a peer that waits for it
+
+
+def _peers(nodes, timeout: float) -> bool:
+    """Whether a /drive/run reader outside this process is in the graph (a node that
+    would wait for these ones), looking for up to ``timeout`` s (discovery)."""
+    own = {n.get_name() for n in nodes}
+    t_end = time.monotonic() + timeout
+    while True:
+        if any(i.node_name not in own for i in nodes[0].get_subscriptions_info_by_topic(rp.RUN)):
+            return True
+        if time.monotonic() >= t_end:
+            return False
+        time.sleep(0.02)
+
+
+def stop_nodes(nodes, signum: int) -> int:
+    """The nodes of a process were stopped by signal ``signum``: the exit code.
+
+    0 when nothing was cut short: every node had done its part of the run, or the nodes
+    were waiting for a run that no other node waits for (a lone ``ros2 run``). Otherwise
+    (a run going, or others waiting for these nodes to start one) every such node aborts
+    the run on /drive/run, naming itself and the signal, so that the others stop at once
+    and say why, and the code is 128 + ``signum`` (130 SIGINT, 143 SIGTERM)."""
+    name = signal.Signals(signum).name
+    cut = any(n.state is RUNNING for n in nodes) or (
+        any(n.state is WAITING for n in nodes) and _peers(nodes, PEER_WAIT)
+    )
+    if not cut:
+        return 0
+    for n in nodes:
+        if n.stop_by_signal(name):
+            print(f"{n.get_name()}: {n.error}; the run is aborted", file=sys.stderr)
+    for n in nodes:
+        n.flush_control()
+    return 128 + signum
+
+
 def node_main(classes, argv=None) -> int:
     """Console-script body: ``<node> [--executor events|single] --ros-args ...``.
 
-    Exit codes: 0 the run ended, or the node was stopped by SIGINT / SIGTERM (as ROS 2
-    nodes under ``ros2 launch`` do; it says so on stderr), 1 it failed (timeout, abort,
-    block error), 2 bad parameters, 3 a drive fault of a node of this process (e.g. the
-    inverter's over-current trip; it aborted the run for the others).
+    Exit codes: 0 the run ended, or the node was stopped by SIGINT / SIGTERM with nothing
+    cut short (waiting alone, or done), 1 it failed (timeout, abort by another node, block
+    error), 2 bad parameters, 3 a drive fault of a node of this process (e.g. the
+    inverter's over-current trip; it aborted the run for the others), 128 + the signal
+    number (130 SIGINT, 143 SIGTERM) stopped by that signal while a run went or others
+    waited for it: it aborted the run for every node first (:func:`stop_nodes`).
     """
+    stop = StopFlag().install()  # before rclpy.init: see the module docstring
     argv = sys.argv if argv is None else argv
     names = "+".join(c.NAME for c in classes)
     ap = argparse.ArgumentParser(prog=names, description="imdrive lock-step node(s)")
@@ -106,7 +175,7 @@ def node_main(classes, argv=None) -> int:
     opts = ap.parse_args(remove_ros_args(args=argv)[1:])
     use_dds_profile()
     try:
-        rclpy.init(args=argv)
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # noqa: BLE001 - e.g. an unreadable params file
         print(f"{names}: {exc}", file=sys.stderr)
         return 2
@@ -115,10 +184,20 @@ def node_main(classes, argv=None) -> int:
         try:
             for cls in classes:
                 nodes.append(cls())
+                if stop():
+                    return 128 + stop.signum  # stopped while starting: no run to cut
         except Exception as exc:  # noqa: BLE001 - bad parameters, scenario, ...
             print(f"{names}: {exc}", file=sys.stderr)
             return 2
-        code = spin_nodes(nodes, make_executor(opts.executor), opts.wall_limit)
+        code = spin_nodes(nodes, make_executor(opts.executor), opts.wall_limit, stop=stop)
+        if code == 130 and stop():
+            cut = stop_nodes(nodes, stop.signum)
+            if cut:
+                return cut
+            if not any(n.state is FAILED for n in nodes):
+                print(f"{names}: stopped by {signal.Signals(stop.signum).name}", file=sys.stderr)
+                return 0
+            code = 1  # it had failed before the signal came
         for n in nodes:
             if n.state is FAILED:
                 print(f"{n.get_name()}: {n.error}", file=sys.stderr)

@@ -1,0 +1,78 @@
+"""``/diagnostics``: each node's health, as ``diagnostic_updater`` publishes it.
+
+A ``diagnostic_msgs/DiagnosticArray`` per node about once a second of **wall time on a
+steady clock** (``time.monotonic`` from the spin loop, whatever ``use_sim_time`` says;
+``diagnostic_updater.period`` s, the parameter name of ``diagnostic_updater``), header
+stamp from the node's clock (ROS time: the simulated time with ``use_sim_time``), one
+``DiagnosticStatus`` named ``<node>: lock-step`` with ``hardware_id`` :data:`HARDWARE_ID`,
+a level from the message's byte constants (``OK`` / ``WARN`` / ``ERROR``) and key/values.
+That is the form ``diagnostic_aggregator``, ``rqt_robot_monitor`` and Foxglove's
+diagnostics panels read.
+
+``/diagnostics`` is not a contract topic (``topics.TYPES``): the recorder never records it,
+so runs and bags stay equal to the offline ones. Reliable, keep-last 10, volatile (as
+``diagnostic_updater``: a slow reader never makes a node wait).
+"""
+
+from __future__ import annotations
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+TOPIC = "/diagnostics"
+HARDWARE_ID = "imdrive_ros"  # the (simulated) drive the statuses are about
+QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+OK, WARN, ERROR, STALE = (
+    DiagnosticStatus.OK,
+    DiagnosticStatus.WARN,
+    DiagnosticStatus.ERROR,
+    DiagnosticStatus.STALE,
+)
+
+
+def worst(*levels: bytes) -> bytes:
+    """The most severe of OK < WARN < ERROR (byte constants compare by their value)."""
+    return max(levels, key=lambda b: b[0])
+
+
+def status(name: str, level: bytes, message: str, values) -> DiagnosticStatus:
+    """A DiagnosticStatus of this drive: ``values`` are (key, value) pairs, stringified."""
+    return DiagnosticStatus(
+        level=level,
+        name=name,
+        message=message,
+        hardware_id=HARDWARE_ID,
+        values=[KeyValue(key=str(k), value=str(v)) for k, v in values],
+    )
+
+
+def parse(st: DiagnosticStatus) -> dict[str, str]:
+    """The key/values of a status as a dict."""
+    return {kv.key: kv.value for kv in st.values}
+
+
+class Diagnostics:
+    """Publishes ``node.diagnostic_status()`` (a list of DiagnosticStatus) on /diagnostics
+    every ``period`` s of the steady clock the spin loop passes to :meth:`poll`."""
+
+    def __init__(self, node, period: float = 1.0):
+        self.node, self.period = node, period
+        self.pub = node.create_publisher(DiagnosticArray, TOPIC, QOS)
+        self._next = -math.inf
+
+    def poll(self, now: float) -> None:
+        if now >= self._next:
+            self._next = now + self.period
+            self.publish()
+
+    def publish(self) -> None:
+        msg = DiagnosticArray(status=self.node.diagnostic_status())
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        self.pub.publish(msg)

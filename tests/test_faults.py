@@ -1,0 +1,347 @@
+"""Faults in the network, every kind tested (issue 14), through ``imdrive launch``.
+
+* **A drive node killed** (SIGKILL) at a random moment, during start-up or the run, in the
+  one-process-per-node mode: the launcher names it within ``NAMED_WITHIN`` s of the kill
+  and ends within ``ENDED_WITHIN`` s, no node process outlives it (no orphans, no hangs).
+* **A drive node stopped** (SIGTERM): named as that node's stop (exit code 143 after it
+  aborted the run for the others, or killed by SIGTERM if it was still importing), not
+  a bystander's failure.
+* **The launcher killed** (SIGKILL): every node ends by itself (PR_SET_PDEATHSIG), none
+  prints a traceback.
+* **The recorder killed** (SIGKILL) during start-up, mid-run, in the drain or after the
+  close: ``imdrive bag reindex`` gives back exactly the messages of the complete chunks
+  (read independently with mcap's NonSeekingReader), each equal to the offline run's.
+
+One function runs a case (:func:`drive_case`, :func:`recorder_case`,
+:func:`launcher_case`); CI runs a fixed seeded subset (``CI_*``: every drive node
+once, SIGTERM twice, the launcher once, the recorder in each of its four phases; about
+2 minutes here, 2 shared cores). The random campaign runs on demand:
+``IMDRIVE_FAULT_CAMPAIGN=30 bash scripts/test.sh tests/test_faults.py -k campaign -s``
+(30 drive-node cases, half as many recorder cases, a fifth as many launcher kills; about
+10 minutes) and prints the figures.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import re
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from imdrive_ros.bag import read_bag  # noqa: E402
+from imdrive_ros.core.params import load_params  # noqa: E402
+from imdrive_ros.core.scenario import load_scenario  # noqa: E402
+from imdrive_ros.recording import write_sim_bag  # noqa: E402
+from imdrive_ros.sim import simulate  # noqa: E402
+
+NODES = ("scenario", "plant", "inverter", "controller", "estimator")
+DT = 100_000
+TIMEOUT = 1.0  # launch --timeout: lockstep.timeout of the nodes
+NAMED_WITHIN = 2.0  # s from the kill to the launcher's line naming the node
+ENDED_WITHIN = TIMEOUT + 2.0 + 7.0  # s to the launcher's exit: grace, then SIGTERM/SIGKILL
+EARLY_END = 10.0  # launcher.EARLY_END: a node that ended (0) before the others, named late
+GONE_WITHIN = 5.0  # s for every node to end after the launcher was killed
+SCENARIO = """scenario:
+  name: {name}
+  description: "fault tests: start-up, speed ramp, load step"
+  t_end: {t_end}
+  speed_reference: [[0.0, 0.0], [0.01, 0.0], [0.1, 300.0]]
+  load_torque: [[0.0, 0.0], [0.05, 0.0], [0.05, 2.0]]
+  plant_events: []
+  sensor: {{noise_std: 0.02, offset: [0.01, 0.0, -0.01], quantum: 0.0, seed: 3}}
+"""
+FAST = """/**:
+  ros__parameters:
+    controller: {t_magnetise: 0.01, psi_ramp: 0.005}
+    estimator: {gate_hold: 0.005}
+"""
+TRACE = re.compile(r"Traceback|RCLError|context is invalid")
+
+
+@pytest.fixture
+def files(tmp_path):
+    """(long scenario that never ends within a case, short one, fast params)."""
+    long, short, fast = (tmp_path / f for f in ("long.yaml", "short.yaml", "fast.yaml"))
+    long.write_text(SCENARIO.format(name="net_fault", t_end=10.0))
+    short.write_text(SCENARIO.format(name="net_rec", t_end=0.3))
+    fast.write_text(FAST)
+    return long, short, fast
+
+
+@dataclass(frozen=True)
+class Case:
+    """Kill ``node`` with ``sig`` ``delay`` s after the start (``phase`` start-up: after
+    the launch; run: after the run started; recorder: also drain, after-close)."""
+
+    node: str
+    sig: str
+    phase: str
+    delay: float
+
+    def __str__(self) -> str:
+        return f"{self.node}-{self.sig}-{self.phase}-{self.delay:.2f}s"
+
+
+def _draw(rng: random.Random, node: str, sig: str, phase: str) -> Case:
+    lo, hi = {"start-up": (0.2, 3.0), "run": (0.0, 2.0)}.get(phase, (0.0, 0.15))
+    return Case(node, sig, phase, round(rng.uniform(lo, hi), 2))
+
+
+_rng = random.Random(14)  # the CI subset: fixed by this seed
+CI_KILLS = [
+    _draw(_rng, node, "SIGKILL", phase)
+    for node, phase in zip(NODES, ("start-up", "run", "start-up", "run", "run"))
+]
+CI_TERMS = [_draw(_rng, "inverter", "SIGTERM", "run"), _draw(_rng, "plant", "SIGTERM", "start-up")]
+CI_RECORDER = [
+    _draw(_rng, "recorder", "SIGKILL", p) for p in ("start-up", "run", "drain", "after-close")
+]
+
+
+@dataclass
+class Outcome:
+    case: Case
+    actual_phase: str  # start-up / run (whether the run had started at the kill)
+    named_s: float  # kill -> the launcher's line naming the node
+    ended_s: float  # kill -> the launcher's exit
+    verdict: str
+
+
+def _kill_at(run, case: Case, started_pattern: str) -> tuple[int, float, bool]:
+    """Wait for the case's moment, kill its node: (pid, time of the kill, run started)."""
+    if case.phase == "start-up":  # ``delay`` s after the launcher spawned the node
+        t_end = time.monotonic() + 60
+        while case.node not in run.children():
+            assert time.monotonic() < t_end and run.proc.poll() is None, run.text()[-2000:]
+            time.sleep(0.01)
+        time.sleep(case.delay)
+    else:
+        run.wait_for(started_pattern)
+        time.sleep(case.delay)
+    kids = run.children()
+    assert case.node in kids, (case, kids, run.text()[-2000:])
+    started = re.search(started_pattern, run.text()) is not None
+    os.kill(kids[case.node], getattr(signal, case.sig))
+    return kids[case.node], time.monotonic(), started
+
+
+def drive_case(launch, files, case: Case) -> Outcome:
+    long, _, fast = files
+    run = launch("--scenario", long, "--params", fast, "--timeout", TIMEOUT, name=str(case))
+    _, t_kill, started = _kill_at(run, case, r"run net_fault:")
+    sig = case.sig
+    named = rf"node {case.node} (was killed by {sig}|was stopped by {sig}|exited with code 0)"
+    m = run.wait_for(named, timeout=NAMED_WITHIN + EARLY_END + 10.0, step=0.01)
+    t_named = time.monotonic() - t_kill
+    rc = run.wait(timeout=ENDED_WITHIN + EARLY_END + 30.0)
+    t_ended = time.monotonic() - t_kill
+    text = run.text()
+    verdict = next((ln for ln in text.splitlines() if "imdrive launch: failed:" in ln), "")
+    out = Outcome(case, "run" if started else "start-up", t_named, t_ended, verdict)
+    assert rc == 1, (out, text[-3000:])
+    assert verdict.startswith(f"imdrive launch: failed: node {case.node} "), (out, text[-3000:])
+    late = m.group(1) == "exited with code 0"  # stopped before it saw a peer: named late
+    assert late or t_named < NAMED_WITHIN, (out, text[-3000:])
+    assert t_ended < ENDED_WITHIN + (EARLY_END + 1.0 if late else 0.0), (out, text[-3000:])
+    if sig == "SIGTERM" and started:
+        assert "was stopped by SIGTERM (exit code 143" in verdict, (out, text[-3000:])
+        assert re.search(
+            rf"run aborted by node {case.node} \({case.node}: stopped by SIGTERM", text
+        )
+    assert not TRACE.search(text), (out, text[-3000:])
+    time.sleep(0.5)
+    assert not run.alive(), (out, run.alive())
+    return out
+
+
+@pytest.mark.parametrize("case", CI_KILLS + CI_TERMS, ids=str)
+def test_a_killed_or_stopped_drive_node_is_named_without_orphans_or_hangs(launch, files, case):
+    out = drive_case(launch, files, case)
+    print(
+        f"\n{case} ({out.actual_phase}): named in {out.named_s:.2f} s, launcher ended in "
+        f"{out.ended_s:.2f} s: {out.verdict}"
+    )
+
+
+# ---------------------------------------------------------------------- the launcher
+def launcher_case(launch, files, delay: float) -> tuple[float, str]:
+    long, _, fast = files
+    run = launch("--scenario", long, "--params", fast, "--timeout", TIMEOUT, name="launcher")
+    run.wait_for(r"run net_fault:")
+    time.sleep(delay)
+    kids = run.children()
+    assert set(kids) == set(NODES), kids
+    run.proc.send_signal(signal.SIGKILL)
+    t_kill = time.monotonic()
+    assert run.wait(timeout=10) == -signal.SIGKILL
+    while run.alive() and time.monotonic() - t_kill < GONE_WITHIN + 5.0:
+        time.sleep(0.05)
+    t_gone = time.monotonic() - t_kill
+    time.sleep(0.3)  # the last lines of the nodes
+    text = run.text()
+    assert not run.alive() and t_gone < GONE_WITHIN, (t_gone, run.alive(), text[-3000:])
+    assert not TRACE.search(text), text[-4000:]
+    return t_gone, text
+
+
+def test_a_killed_launcher_leaves_no_orphans_and_no_tracebacks(launch, files):
+    t_gone, text = launcher_case(launch, files, 0.5)
+    assert "stopped by SIGTERM" in text  # the nodes saw their parent die (PDEATHSIG)
+    print(f"\nlauncher killed mid-run: every node gone {t_gone:.2f} s later, no traceback")
+
+
+# ---------------------------------------------------------------------- the recorder
+def complete_chunk_messages(mcap_file: Path) -> dict[str, list[int]]:
+    """Independent of reindex: per topic the log times of every message in a complete
+    chunk (mcap's NonSeekingReader, log_time_order=False, EndOfFile caught)."""
+    from mcap.exceptions import McapError
+    from mcap.reader import NonSeekingReader
+
+    out: dict[str, list[int]] = {}
+    with open(mcap_file, "rb") as fh:
+        try:
+            for _s, ch, m in NonSeekingReader(fh).iter_messages(log_time_order=False):
+                out.setdefault(ch.topic, []).append(m.log_time)
+        except McapError:  # EndOfFile or a torn record: the tail of a killed writer
+            pass
+    return out
+
+
+def offline_bag(tmp_path, files):
+    _, short, fast = files
+    off = tmp_path / "offline"
+    if not off.exists():
+        p = load_params(fast)
+        sc = load_scenario(short, n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
+        res = simulate(p, sc, sensored=False)
+        assert res.error is None
+        write_sim_bag(res, off)
+    return read_bag(off)
+
+
+def recorder_case(launch, files, tmp_path, case: Case) -> tuple[str, int, int]:
+    """(what the reindex said, messages recovered, messages of the complete run)."""
+    _, short, fast = files
+    bag = tmp_path / f"bag_{case}"
+    run = launch(
+        "--scenario",
+        short,
+        "--params",
+        fast,
+        "--single-process",
+        "--timeout",
+        TIMEOUT,
+        "--record",
+        bag,
+        name=str(case),
+    )
+    if case.phase in ("start-up", "run"):
+        _kill_at(run, case, r"run net_rec:")
+    else:  # drain: when the drive process is gone; after-close: when the bag is closed
+        pattern = r"run net_rec ended" if case.phase == "drain" else r"\[recorder\]: closed "
+        run.wait_for(pattern, timeout=120, step=0.005)
+        if case.phase == "drain":
+            while "drive_container" in run.children():
+                time.sleep(0.005)
+        time.sleep(case.delay)
+        pid = run.children().get("recorder") or run.seen["recorder"]
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass  # it had exited (after the close): nothing to kill
+    rc = run.wait(timeout=60)
+    text = run.text()
+    assert not TRACE.search(text), text[-3000:]
+    assert not run.alive(), run.alive()
+    closed = (bag / "metadata.yaml").exists()
+    if case.phase == "after-close" or closed and rc == 0:
+        assert rc == 0 or "recorder was killed by SIGKILL" in text, text[-3000:]
+    else:  # "failed: node recorder ..." (mid-run) or "failed: the recorder ..." (at the end)
+        assert rc == 1 and "recorder was killed by SIGKILL" in text, text[-3000:]
+    mcaps = sorted(bag.glob("*.mcap")) if bag.exists() else []
+    r = subprocess.run(
+        [sys.executable, "-m", "imdrive_ros.cli", "bag", "reindex", str(bag)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert "Traceback" not in r.stderr + r.stdout, r.stderr
+    if not mcaps:  # killed before the bag had a file: nothing to recover, said in one line
+        assert r.returncode != 0 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        return r.stderr.strip(), 0, 0
+    assert r.returncode == 0, r.stdout + r.stderr
+    chunks = {}
+    for f in mcaps:
+        src = f.with_name(f.name + ".orig") if f.with_name(f.name + ".orig").exists() else f
+        for t, v in complete_chunk_messages(src).items():
+            chunks.setdefault(t, []).extend(v)
+    got, want = read_bag(bag), offline_bag(tmp_path, files)
+    assert set(got.topics) == {t for t, v in chunks.items() if v}, (set(got.topics), chunks.keys())
+    for topic, td in got.topics.items():
+        assert td.log_ns.tolist() == sorted(chunks[topic]), topic  # exactly the complete chunks
+        w = want.topics[topic]
+        idx = np.searchsorted(w.t_ns, td.t_ns)
+        assert np.array_equal(w.t_ns[idx], td.t_ns), topic  # stamps of the offline run
+        for f, v in w.fields.items():  # and its values, bit for bit
+            assert np.array_equal(td.fields[f].view(np.int64), v[idx].view(np.int64)), (topic, f)
+    n = sum(td.count for td in got.topics.values())
+    return r.stdout.strip().splitlines()[0], n, sum(td.count for td in want.topics.values())
+
+
+@pytest.mark.parametrize("case", CI_RECORDER, ids=str)
+def test_a_killed_recorder_is_recovered_to_exactly_its_complete_chunks(
+    launch, files, tmp_path, case
+):
+    said, n, total = recorder_case(launch, files, tmp_path, case)
+    print(f"\n{case}: {n} of {total} messages recovered ({said})")
+
+
+# ------------------------------------------------------------------------ campaign
+@pytest.mark.skipif(
+    not os.environ.get("IMDRIVE_FAULT_CAMPAIGN"),
+    reason="the random fault campaign runs on demand: IMDRIVE_FAULT_CAMPAIGN=30",
+)
+def test_campaign(launch, files, tmp_path):
+    n = int(os.environ["IMDRIVE_FAULT_CAMPAIGN"])
+    rng = random.Random(int(os.environ.get("IMDRIVE_FAULT_SEED", "2024")))
+    outcomes = []
+    for _ in range(n):
+        sig = rng.choice(("SIGKILL", "SIGKILL", "SIGTERM"))
+        outcomes.append(
+            drive_case(
+                launch, files, _draw(rng, rng.choice(NODES), sig, rng.choice(("start-up", "run")))
+            )
+        )
+    rec = []
+    for i in range(max(1, n // 2)):
+        phase = ("start-up", "run", "drain", "after-close")[i % 4]
+        rec.append(recorder_case(launch, files, tmp_path, _draw(rng, "recorder", "SIGKILL", phase)))
+    gone = [launcher_case(launch, files, rng.uniform(0.0, 2.0))[0] for _ in range(max(1, n // 5))]
+    named = np.array([o.named_s for o in outcomes if "code 0" not in o.verdict])
+    ended = np.array([o.ended_s for o in outcomes])
+    early = sum("code 0" in o.verdict for o in outcomes)
+    print(
+        f"\ndrive nodes: {len(outcomes)} cases "
+        f"({sum(o.actual_phase == 'start-up' for o in outcomes)} during start-up, "
+        f"{sum(o.case.sig == 'SIGTERM' for o in outcomes)} SIGTERM), every one named; "
+        f"named within {named.min():.2f}-{named.max():.2f} s (median {np.median(named):.2f}), "
+        f"launcher ended within {ended.min():.2f}-{ended.max():.2f} s; "
+        f"{early} stopped before seeing a peer, named after the grace; 0 orphans"
+    )
+    print(
+        f"recorder: {len(rec)} kills, every one recovered to its complete chunks; "
+        + ", ".join(f"{k}/{t}" for _, k, t in rec)
+    )
+    print(f"launcher: {len(gone)} kills, nodes gone within {max(gone):.2f} s, 0 tracebacks")
+    for o in outcomes:
+        print(f"  {o.case} ({o.actual_phase}): {o.named_s:.2f} / {o.ended_s:.2f} s: {o.verdict}")
