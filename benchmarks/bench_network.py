@@ -9,10 +9,17 @@ Prints steps (samples) per second of
 * the offline simulator (``imdrive_ros.sim.simulate``, same scenario and parameters);
 * a bare message ring: 4 processes passing one stamped Vector3Stamped around (one lap =
   one step; the same QoS as the lock-step topics, raw CDR), and the same 4 nodes in one
-  process.
+  process;
+* with ``--viewer`` (foxglove-sdk and websockets installed): the one-process-per-node
+  network again, with and without the ``viewer`` node and a Foxglove WebSocket client
+  subscribed to every channel, alternating (``--viewer`` pairs), so the ratio says what
+  the live view costs.
 
-Short runs (``--samples``, default 2000), sensorless, T_s = 100 us. Not a test.
+Short runs (``--samples``, default 2000), sensorless, T_s = 100 us. Not a test. Every row
+runs in one ROS domain, one after the other: ``--domain-id``, else ``ROS_DOMAIN_ID``, else
+150 + pid % 50.
 Run: .venv/bin/python benchmarks/bench_network.py [--samples N] [--executor events|single]
+     [--viewer PAIRS]
 """
 
 from __future__ import annotations
@@ -20,11 +27,14 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import signal
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 NODES = ("scenario", "plant", "inverter", "controller", "estimator")
 RING = 4
@@ -55,8 +65,6 @@ def _env(domain: int) -> dict:
 
 
 def _kill_all(procs) -> None:
-    import signal
-
     for p in procs:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
@@ -64,7 +72,66 @@ def _kill_all(procs) -> None:
 
 
 # ----------------------------------------------------------------------- drive network
-def per_node(files, domain: int, executor: str, timeout: float = 120.0) -> float:
+class _FoxgloveClient:
+    """A Foxglove WebSocket client in a thread: subscribes to every advertised channel
+    and counts the messages it gets."""
+
+    def __init__(self, url: str):
+        import threading
+
+        self.url, self.count, self.stop = url, 0, False
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        import json
+
+        from websockets.sync.client import connect
+
+        with connect(self.url, subprotocols=["foxglove.sdk.v1"], max_size=None) as ws:
+            channels = []
+            while not channels:
+                m = json.loads(ws.recv())
+                if m["op"] == "advertise":
+                    channels = m["channels"]
+            subs = [{"id": i, "channelId": c["id"]} for i, c in enumerate(channels)]
+            ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+            while not self.stop:
+                try:
+                    m = ws.recv(timeout=0.2)
+                except TimeoutError:
+                    continue
+                if isinstance(m, bytes) and m[0] == 1:
+                    self.count += 1
+
+    def close(self) -> int:
+        self.stop = True
+        self.thread.join(5)
+        return self.count
+
+
+def _start_viewer(env: dict, tmp: Path):
+    err = tmp / "viewer.err"
+    with open(err, "w") as fh:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "imdrive_ros.nodes.viewer", "--ros-args", "-p", "port:=0"],
+            env=env,
+            stderr=fh,
+            start_new_session=True,
+        )
+    t_end = time.monotonic() + 60
+    while not (m := re.search(r"(ws://\S+)", err.read_text())):
+        if time.monotonic() > t_end or proc.poll() is not None:
+            raise RuntimeError("viewer did not start:\n" + err.read_text())
+        time.sleep(0.05)
+    return proc, _FoxgloveClient(m.group(1))
+
+
+def per_node(
+    files, domain: int, executor: str, timeout: float = 120.0, viewer: bool = False
+) -> tuple[float, int]:
+    """Steps/s of the one-process-per-node network (and the messages a Foxglove client
+    got through a viewer, with ``viewer``)."""
     scen, fast = files
     args = [
         "--ros-args",
@@ -78,7 +145,12 @@ def per_node(files, domain: int, executor: str, timeout: float = 120.0) -> float
     env = _env(domain)
     tmp = Path(scen).parent
     procs = []
+    client = None
     try:
+        if viewer:
+            v, client = _start_viewer(env, tmp)
+            procs.append(v)
+            time.sleep(1.0)  # the client has subscribed before the run starts
         for name in NODES:
             err = open(tmp / f"{name}.err", "w")
             procs.append(
@@ -98,15 +170,20 @@ def per_node(files, domain: int, executor: str, timeout: float = 120.0) -> float
                 )
             )
         t_end = time.monotonic() + timeout
-        while time.monotonic() < t_end and any(p.poll() is None for p in procs):
+        drive = procs[1:] if viewer else procs
+        while time.monotonic() < t_end and any(p.poll() is None for p in drive):
             time.sleep(0.05)
     finally:
+        got = client.close() if client else 0
+        if viewer and procs[0].poll() is None:  # a clean end: no stale reader in the domain
+            procs[0].send_signal(signal.SIGINT)
+            procs[0].wait(10)
         _kill_all(procs)
     text = (tmp / "scenario.err").read_text()
     m = re.search(r"ended: \d+ samples in [\d.]+ s wall \((\d+) steps/s\)", text)
     if not m:
         raise RuntimeError("one process per node: no end of run in the scenario log:\n" + text)
-    return float(m.group(1))
+    return float(m.group(1)), got
 
 
 def one_process(files, domain: int, executor: str) -> float:
@@ -334,7 +411,19 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=2000, help="samples per run (default 2000)")
     ap.add_argument("--executor", choices=("events", "single"), default="events")
-    ap.add_argument("--domain-id", type=int, default=150 + os.getpid() % 50)
+    ap.add_argument(
+        "--domain-id",
+        type=int,
+        default=int(os.environ.get("ROS_DOMAIN_ID") or 150 + os.getpid() % 50),
+        help="ROS domain of every row (default: ROS_DOMAIN_ID, else 150 + pid %% 50)",
+    )
+    ap.add_argument(
+        "--viewer",
+        type=int,
+        default=0,
+        metavar="PAIRS",
+        help="also measure the network with the viewer and a Foxglove client (pairs of runs)",
+    )
     ap.add_argument("--ring-member", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--laps", type=int, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
@@ -360,13 +449,26 @@ def main(argv=None) -> int:
         rows.append(
             (
                 f"drive network, one process per node ({len(NODES)} processes, {a.executor})",
-                per_node(files, a.domain_id + 1, a.executor),
+                per_node(files, a.domain_id, a.executor)[0],
             )
         )
-        rows.append(
-            (f"bare ring, {RING} nodes in one process", ring_one_process(n, a.domain_id + 2))
-        )
-        rows.append((f"bare ring, {RING} processes", ring_processes(n, a.domain_id + 3)))
+        rows.append((f"bare ring, {RING} nodes in one process", ring_one_process(n, a.domain_id)))
+        rows.append((f"bare ring, {RING} processes", ring_processes(n, a.domain_id)))
+        pairs = []
+        for _ in range(a.viewer):
+            without = per_node(files, a.domain_id, a.executor)[0]
+            with_, got = per_node(files, a.domain_id, a.executor, viewer=True)
+            pairs.append((without, with_, got))
+        if pairs:
+            w0, w1, got = (np.median([p[i] for p in pairs]) for i in range(3))
+            rows.append(("  the same, median of the runs alternating with the ones below", w0))
+            rows.append(
+                (
+                    f"  + viewer, a Foxglove client on every channel ({got:.0f} messages "
+                    f"forwarded of ~{15 * n}; ratio {w1 / w0:.2f})",
+                    w1,
+                )
+            )
     print(
         f"lock-step steps/s, {n_off} samples per run (T_s = 100 us; ring: one lap of {RING} "
         "messages = one step), measured in this run:"

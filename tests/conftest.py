@@ -77,7 +77,7 @@ class Launch:
         self.seen: dict[str, int] = {}  # every node process seen: name -> pid
 
     def text(self) -> str:
-        return self.err.read_text(errors="replace")
+        return self.err.read_bytes().decode(errors="replace")  # "\r" kept (progress lines)
 
     def wait_for(self, pattern: str, timeout: float = 90.0, step: float = 0.02):
         """The first match of ``pattern`` in the output; fails after ``timeout`` s or when

@@ -73,7 +73,7 @@ def files(tmp_path):
     """(long scenario that never ends within a case, short one, fast params)."""
     long, short, fast = (tmp_path / f for f in ("long.yaml", "short.yaml", "fast.yaml"))
     long.write_text(SCENARIO.format(name="net_fault", t_end=10.0))
-    short.write_text(SCENARIO.format(name="net_rec", t_end=0.3))
+    short.write_text(SCENARIO.format(name="net_rec", t_end=0.8))
     fast.write_text(FAST)
     return long, short, fast
 
@@ -93,7 +93,9 @@ class Case:
 
 
 def _draw(rng: random.Random, node: str, sig: str, phase: str) -> Case:
-    lo, hi = {"start-up": (0.2, 3.0), "run": (0.0, 2.0)}.get(phase, (0.0, 0.15))
+    lo, hi = {"start-up": (0.2, 5.0), "run": (0.0, 2.0)}.get(phase, (0.0, 0.15))
+    if node == "recorder" and phase == "run":
+        lo, hi = 0.5, 2.5  # after its first chunks (about 1 MiB each)
     return Case(node, sig, phase, round(rng.uniform(lo, hi), 2))
 
 
@@ -289,13 +291,20 @@ def recorder_case(launch, files, tmp_path, case: Case) -> tuple[str, int, int]:
     assert set(got.topics) == {t for t, v in chunks.items() if v}, (set(got.topics), chunks.keys())
     for topic, td in got.topics.items():
         assert td.log_ns.tolist() == sorted(chunks[topic]), topic  # exactly the complete chunks
+        if topic == "/clock":  # not in an offline bag: its stamps are the sample times
+            n_run = want.topics["/motor/phase_currents"].count
+            assert np.all(td.t_ns % DT == 0) and td.t_ns.max() < n_run * DT, topic
+            continue
         w = want.topics[topic]
         idx = np.searchsorted(w.t_ns, td.t_ns)
         assert np.array_equal(w.t_ns[idx], td.t_ns), topic  # stamps of the offline run
         for f, v in w.fields.items():  # and its values, bit for bit
             assert np.array_equal(td.fields[f].view(np.int64), v[idx].view(np.int64)), (topic, f)
     n = sum(td.count for td in got.topics.values())
-    return r.stdout.strip().splitlines()[0], n, sum(td.count for td in want.topics.values())
+    total = (
+        sum(td.count for td in want.topics.values()) + want.topics["/motor/phase_currents"].count
+    )
+    return r.stdout.strip().splitlines()[0], n, total  # total: the offline bag's and /clock
 
 
 @pytest.mark.parametrize("case", CI_RECORDER, ids=str)

@@ -22,6 +22,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
@@ -294,8 +295,6 @@ def test_one_process_per_node_reproduces_the_offline_bag_bit_for_bit(ros_domain,
 
 def test_launch_records_a_bag_equal_to_the_offline_bag(ros_domain, files, tmp_path):
     pytest.importorskip("imdrive_ros.nodes.recorder")
-    import numpy as np
-
     bag = tmp_path / "net_bag"
     out = subprocess.run(
         [
@@ -967,3 +966,208 @@ def test_estimator_gains_change_while_running_at_a_sample_boundary(network, file
     assert len(got) == len(want) and all(a == b for a, b in zip(got, want))  # bit for bit
     # the same up to k, the new gains from k on (with the states kept: bit for bit above)
     assert (plain[:k] == want[:k]).all() and (plain[k:] != want[k:]).any()
+
+
+# --------------------------------------------------------------------- /diagnostics
+class DiagCollector(rclpy.node.Node):
+    """Every /diagnostics array with the wall (monotonic) time it came."""
+
+    def __init__(self, context):
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        from imdrive_ros.nodes import diagnostics as D
+
+        super().__init__("diag_collector", context=context)
+        self.got = []  # (monotonic time, DiagnosticArray)
+        self.create_subscription(
+            DiagnosticArray, D.TOPIC, lambda m: self.got.append((time.monotonic(), m)), D.QOS
+        )
+
+
+def _statuses(got, node):
+    return [(t, m, st) for t, m in got for st in m.status if st.name == f"{node}: lock-step"]
+
+
+@pytest.mark.parametrize("sim_time", [False, True])
+def test_every_node_publishes_diagnostics_on_a_steady_clock_and_honours_use_sim_time(
+    network, files, tmp_path, sim_time
+):
+    """/diagnostics every diagnostic_updater.period s of wall time whatever use_sim_time
+    says, in diagnostic_updater's form; with use_sim_time a node's clock (and the header
+    stamps) follow /clock, i.e. the sample stamps of the run; without it, the wall clock."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    long = tmp_path / "long.yaml"
+    long.write_text(SHORT.replace("t_end: 0.05", "t_end: 1.0"))
+    n = 10001
+    net = network(
+        ros_args(
+            (long, files[1]),
+            "-p",
+            "mode:=sensorless",
+            "-p",
+            "diagnostic_updater.period:=0.2",
+            "-p",
+            f"use_sim_time:={'true' if sim_time else 'false'}",
+        )
+    )
+    diag = DiagCollector(net.ctx)
+    clocks = {}  # node -> [(k, now ns)] read in its steps
+    for name, node in net.nodes.items():
+        step, clocks[name] = node.step, []
+
+        def probe(k, *vals, _node=node, _step=step, _out=clocks[name]):
+            _out.append((k, _node.get_clock().now().nanoseconds))
+            return _step(k, *vals)
+
+        node.step = probe
+    try:
+        t0 = time.time_ns()
+        code = spin_nodes(list(net.nodes.values()), net.ex, wall_limit=120, extra=[net.col, diag])
+        t1 = time.time_ns()
+        assert code == 0, {k: x.error for k, x in net.nodes.items()}
+    finally:
+        diag.destroy_node()
+    s = net.nodes["scenario"]
+    run_wall = s.t_end - s.t_go
+    for name in NODES:
+        sts = _statuses(diag.got, name)
+        assert len(sts) >= max(3, run_wall / 0.2 - 2), (name, len(sts), run_wall)
+        for _, m, st in sts:
+            assert st.hardware_id == "imdrive_ros" and st.level in (
+                DiagnosticStatus.OK,
+                DiagnosticStatus.WARN,
+            ), (name, st)
+            v = {kv.key: kv.value for kv in st.values}
+            assert {
+                "state",
+                "sample",
+                "samples",
+                "samples done",
+                "steps/s",
+                "inputs rejected",
+                "inputs dropped",
+                "timeouts",
+            } <= set(v), v
+            stamp = m.header.stamp.sec * NS + m.header.stamp.nanosec
+            if sim_time:
+                assert 0 <= stamp <= (n - 1) * DT, (name, stamp)
+            else:
+                assert t0 - NS <= stamp <= t1 + NS, (name, stamp)
+        gaps = np.diff([t for t, _, st in sts if st.values[0].value == "running"])
+        if run_wall > 1.0:  # several periods within the run: spaced by the wall-time period
+            assert 0.12 < float(np.median(gaps)) < 0.45, (name, gaps)
+        running = [int(dict((kv.key, kv.value) for kv in st.values)["sample"]) for *_, st in sts]
+        assert running == sorted(running), (name, running)
+    est = [{kv.key: kv.value for kv in st.values} for *_, st in _statuses(diag.got, "estimator")]
+    assert all("gate open" in v and "gate" in v for v in est)
+    # the clock each node read in its steps
+    for name, reads in clocks.items():
+        k = np.array([r[0] for r in reads])
+        now = np.array([r[1] for r in reads])
+        assert len(k) > 0.9 * n, name
+        if sim_time:
+            lag = (k * DT - now) / DT  # samples the node's clock is behind its step
+            assert np.all(np.diff(now) >= 0), name  # simulated time never goes back
+            assert np.all(lag >= -1), (name, lag.min())  # never ahead of the next sample
+            # measured here (one process): 0 or 1 sample behind, at every step
+            assert np.percentile(lag, 99) <= 5 and np.median(lag) <= 2, (name, np.median(lag))
+            print(
+                f"\n{name}: clock behind its sample by median {np.median(lag):.0f}, "
+                f"99 % {np.percentile(lag, 99):.0f}, max {lag.max():.0f} samples"
+            )
+        else:
+            assert np.all((now >= t0) & (now <= t1)), name  # the wall clock
+
+
+def test_health_levels_come_from_the_state_and_the_blocks(ctx, files):
+    """ERROR when failed or tripped, WARN while inputs were rejected, the gate is closed
+    or the controller is in its safe state, else OK; byte constants, over the wire too."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    from imdrive_ros.nodes.controller import ControllerNode
+    from imdrive_ros.nodes.estimator import EstimatorNode
+    from imdrive_ros.nodes.inverter import InverterNode
+
+    OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+
+    def status(node):
+        (st,) = _over_the_wire(DiagnosticArray(status=node.diagnostic_status())).status
+        return st.level, st.message, {kv.key: kv.value for kv in st.values}
+
+    est, inv, con = (
+        EstimatorNode(context=ctx),
+        InverterNode(context=ctx),
+        ControllerNode(context=ctx),
+    )
+    try:
+        assert status(est)[0] == OK and status(est)[2]["state"] == "waiting"
+        est._health = (False, "magnetising: |psi_r_hat| below the gate")
+        level, msg, v = status(est)
+        assert level == WARN and "gate closed: magnetising" in msg and v["gate open"] == "false"
+        est._health = (True, "ok")
+        assert status(est)[0] == OK and status(est)[2]["gate"] == "ok"
+        est.ports[0].rejected = 2
+        level, msg, v = status(est)
+        assert (
+            level == WARN
+            and v["inputs rejected"] == "2"
+            and v[f"rejected {T.PHASE_CURRENTS}"] == "2"
+        )
+        inv.block.inverter.tripped, inv.block.inverter.trip_message = (
+            True,
+            "over-current trip: 20 A",
+        )
+        level, msg, v = status(inv)
+        assert level == ERROR and v["tripped"] == "true" and "20 A" in v["trip"]
+        con.safe = True
+        assert status(con)[0] == WARN and status(con)[2]["safe state"] == "true"
+        con.fail("waiting for /motor/phase_currents of sample 3: nothing within lockstep.timeout")
+        level, msg, v = status(con)
+        assert level == ERROR and v["state"] == "failed" and msg.startswith("failed: waiting")
+    finally:
+        for n in (est, inv, con):
+            n.destroy_node()
+
+
+# ------------------------------------------------------------------ the main job
+def test_the_launched_main_job_logs_no_warning_and_records_no_diagnostics(launch, files, tmp_path):
+    """As scripts/demo.sh: one process per node, the recorder on, the defaults (no
+    --params): no WARN / ERROR line, no warning, no traceback, no progress line without
+    a terminal; the bag holds the contract topics only (no /diagnostics), equal to the
+    offline bag."""
+    bag = tmp_path / "bag"
+    run = launch("--scenario", files[0], "--record", bag)
+    assert run.wait(timeout=180) == 0, run.text()[-4000:]
+    text = run.text()
+    bad = [ln for ln in text.splitlines() if re.search(r"WARN|ERROR|[Ww]arning|Traceback", ln)]
+    assert not bad, bad
+    assert "all nodes exited cleanly" in text, text[-2000:]
+    assert not re.search(r"\d+/\d+ samples, \d+ steps/s", text)  # no progress line
+    res, _ = offline_raw(tmp_path, [], files[0], False)
+    off = tmp_path / "off_bag"
+    write_sim_bag(res, off)
+    a, b = read_bag(bag), read_bag(off)
+    assert a.params_text == b.params_text == load_params().to_yaml()
+    assert set(a.topics) == set(b.topics) | {T.CLOCK} == set(T.TYPES)  # no /diagnostics
+    assert np.array_equal(a.topics[T.CLOCK].t_ns, np.arange(N) * DT)  # (not in offline bags)
+    for topic, want in b.topics.items():
+        got = a.topics[topic]
+        assert np.array_equal(got.t_ns, want.t_ns) and np.array_equal(got.log_ns, want.log_ns)
+        for f, v in want.fields.items():
+            assert np.array_equal(got.fields[f].view(np.int64), v.view(np.int64)), (topic, f)
+
+
+def test_launch_shows_its_progress_on_one_line(launch, files, tmp_path):
+    """--progress (forced: the test's stderr is no terminal): samples done of the total,
+    steps/s and ETA on one line (carriage returns), rising, ending at 100 %."""
+    long = tmp_path / "long.yaml"
+    long.write_text(SHORT.replace("t_end: 0.05", "t_end: 1.5"))
+    run = launch("--scenario", long, "--params", files[1], "--single-process", "--progress")
+    assert run.wait(timeout=180) == 0, run.text()[-4000:]
+    text = run.text()
+    lines = re.findall(r"net_short: (\d+)/15001 samples, (\d+) steps/s, ETA (\d+ s|\?)", text)
+    done = [int(k) for k, _, _ in lines]
+    assert len(done) >= 3 and done == sorted(done) and done[-1] == 15001, lines
+    assert any(0 < k < 15001 for k in done) and "100.0%" in text, lines
+    assert "\r" in text and not re.search(r"WARN|ERROR|Traceback", text), text[-2000:]

@@ -1,12 +1,14 @@
 """The ament_python layout builds with colcon (as on a ROS 2 install), finds its config,
-and every node script of the install starts, shows its topics and stops on SIGINT; the
-console scripts and the launch file name the nodes."""
+and every node script of the install starts, shows its topics and stops on SIGINT (exit
+code 0, or 130 for a node whose run it cut short, after it aborted the run); the console
+scripts and the launch file name the nodes; the Foxglove layout is installed."""
 
 from __future__ import annotations
 
 import ast
 import importlib
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -43,6 +45,18 @@ def test_console_scripts_and_launch_file():
     src = (REPO / "launch" / "drive.launch.py").read_text()
     ast.parse(src)
     assert all(f'"{n}"' in src for n in NODES)
+    assert '"use_sim_time"' in src and 'executable="viewer"' in src
+
+
+def test_the_viewer_console_script():
+    """``viewer = imdrive_ros.nodes.viewer:main`` (the line the lead adds to setup.py)."""
+    scripts = console_scripts()
+    if "viewer" not in scripts:
+        pytest.skip("setup.py has no 'viewer' console script yet (NOTES-rostools.md)")
+    mod, func = scripts["viewer"].split(":")
+    assert mod == "imdrive_ros.nodes.viewer" and callable(
+        getattr(importlib.import_module(mod), func)
+    )
 
 
 @pytest.fixture(scope="module")
@@ -126,6 +140,8 @@ NODE_TOPICS = {
         "/drive/speed_reference",
     ],
 }
+for _name in ("scenario", "plant", "inverter", "controller", "estimator"):
+    NODE_TOPICS[_name].append("/diagnostics")
 
 
 def test_every_installed_node_script_starts_shows_its_topics_and_stops_on_sigint(
@@ -161,9 +177,12 @@ def test_every_installed_node_script_starts_shows_its_topics_and_stops_on_sigint
         "scenario": ["-p", "scenario:=S1"],
         "recorder": ["-p", f"bag:={tmp_path / 'bag'}", "-p", "scenario:=S1"],
     }
+    node_topics = dict(NODE_TOPICS)
+    if (prefix / "lib" / "imdrive_ros" / "viewer").is_file():  # setup.py has the viewer
+        node_topics["viewer"] = []  # it subscribes only while a Foxglove client does
     procs, errs = {}, {}
     try:
-        for name in NODE_TOPICS:
+        for name in node_topics:
             script = prefix / "lib" / "imdrive_ros" / name
             assert script.is_file(), script
             errs[name] = tmp_path / f"{name}.err"
@@ -182,7 +201,7 @@ def test_every_installed_node_script_starts_shows_its_topics_and_stops_on_sigint
 
         node = Node("graph_check", context=ctx)
         try:
-            want = {t for ts in NODE_TOPICS.values() for t in ts}
+            want = {t for ts in node_topics.values() for t in ts}
             by_node: dict = {}
             t_end = time.monotonic() + 40
             while time.monotonic() < t_end:
@@ -191,19 +210,19 @@ def test_every_installed_node_script_starts_shows_its_topics_and_stops_on_sigint
                 by_node = {
                     n: {t for t, _ in node.get_publisher_names_and_types_by_node(n, "/")}
                     | {t for t, _ in node.get_subscriber_names_and_types_by_node(n, "/")}
-                    for n in NODE_TOPICS
+                    for n in node_topics
                     if n in names
                 }
                 if want <= topics and all(
-                    set(ts) <= by_node.get(n, set()) for n, ts in NODE_TOPICS.items()
+                    n in by_node and set(ts) <= by_node[n] for n, ts in node_topics.items()
                 ):
                     break
                 assert all(p.poll() is None for p in procs.values()), {
                     n: (p.poll(), errs[n].read_text()[-1500:]) for n, p in procs.items()
                 }
                 time.sleep(0.1)
-            missing = {n: sorted(set(ts) - by_node.get(n, set())) for n, ts in NODE_TOPICS.items()}
-            assert not any(missing.values()), missing
+            missing = {n: sorted(set(ts) - by_node.get(n, set())) for n, ts in node_topics.items()}
+            assert not any(missing.values()) and set(node_topics) <= set(by_node), missing
         finally:
             node.destroy_node()
             rclpy.try_shutdown(context=ctx)
@@ -215,9 +234,16 @@ def test_every_installed_node_script_starts_shows_its_topics_and_stops_on_sigint
                 codes[n] = p.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 codes[n] = "still running 20 s after SIGINT"
-        assert codes == dict.fromkeys(NODE_TOPICS, 0), {
-            n: (c, errs[n].read_text()[-1500:]) for n, c in codes.items() if c != 0
+        # 0, or 130 for a node that was in a run (the scenario starts one once all are
+        # matched): it says it stopped the run, and why
+        want = {
+            n: 130 if re.search(r"stopped by SIGINT (at sample|before)", errs[n].read_text()) else 0
+            for n in node_topics
         }
+        assert codes == want and want["recorder"] == 0, {
+            n: (c, errs[n].read_text()[-1500:]) for n, c in codes.items() if c != want[n]
+        }
+        assert not any("Traceback" in e.read_text() for e in errs.values())
     finally:
         for p in procs.values():
             if p.poll() is None:

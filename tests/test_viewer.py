@@ -250,7 +250,8 @@ def test_a_foxglove_client_follows_the_run_and_killing_the_viewer_stops_nothing(
     off = tmp_path / "off_bag"
     write_sim_bag(res, off)
     a, b = read_bag(bag), read_bag(off)
-    assert set(a.topics) == set(b.topics)
+    assert set(a.topics) == set(b.topics) | {T.CLOCK} == set(T.TYPES)  # no /diagnostics
+    assert np.array_equal(a.topics[T.CLOCK].t_ns, np.arange(n) * DT)  # (not in offline bags)
     for topic, w in b.topics.items():
         g = a.topics[topic]
         assert np.array_equal(g.t_ns, w.t_ns) and np.array_equal(g.log_ns, w.log_ns), topic
@@ -319,6 +320,7 @@ def test_subscriptions_follow_the_clients_best_effort_and_decimated(ros_domain, 
                 await asyncio.sleep(1.0)
                 assert not viewer_subs()  # nobody watches: nothing subscribed
                 await c.subscribe(T.PHASE_CURRENTS)
+                await asyncio.to_thread(wait, lambda: viewer_subs(), "in the graph")
                 await asyncio.to_thread(wait, lambda: pub.get_subscription_count() >= 1, "match")
                 (info,) = viewer_subs()
                 # (the graph shows the reliability; the history is not in discovery)

@@ -399,7 +399,7 @@ class DriveNode(Node):
 
     def poll(self, now: float) -> None:
         """Housekeeping from the spin loop (``now``: time.monotonic): readiness while
-        waiting, the input timeout, /diagnostics."""
+        waiting, the input timeout."""
         self._running_params = True  # construction is over: parameters are fixed
         if self.state is WAITING:
             r = self.ready.poll()
@@ -416,7 +416,6 @@ class DriveNode(Node):
                 self.fail(
                     f"{self.waiting_for()}: nothing within lockstep.timeout = {self.timeout} s"
                 )
-        self.diagnostics.poll(now)
 
     # ---------------------------------------------------------------- health
     def health(self) -> tuple[bytes, str, list]:

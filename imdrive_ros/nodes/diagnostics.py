@@ -1,7 +1,9 @@
 """``/diagnostics``: each node's health, as ``diagnostic_updater`` publishes it.
 
 A ``diagnostic_msgs/DiagnosticArray`` per node about once a second of **wall time on a
-steady clock** (``time.monotonic`` from the spin loop, whatever ``use_sim_time`` says;
+steady clock** (a ROS timer on ``ClockType.STEADY_TIME``, whatever ``use_sim_time`` says;
+a timer, not the spin loop's housekeeping, because an executor busy with the lock-step
+of one process does not come back to that loop until the run ends; period
 ``diagnostic_updater.period`` s, the parameter name of ``diagnostic_updater``), header
 stamp from the node's clock (ROS time: the simulated time with ``use_sim_time``), one
 ``DiagnosticStatus`` named ``<node>: lock-step`` with ``hardware_id`` :data:`HARDWARE_ID`,
@@ -16,9 +18,8 @@ so runs and bags stay equal to the offline ones. Reliable, keep-last 10, volatil
 
 from __future__ import annotations
 
-import math
-
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 TOPIC = "/diagnostics"
@@ -60,17 +61,14 @@ def parse(st: DiagnosticStatus) -> dict[str, str]:
 
 class Diagnostics:
     """Publishes ``node.diagnostic_status()`` (a list of DiagnosticStatus) on /diagnostics
-    every ``period`` s of the steady clock the spin loop passes to :meth:`poll`."""
+    every ``period`` s of a steady clock (a timer of the node)."""
 
     def __init__(self, node, period: float = 1.0):
         self.node, self.period = node, period
         self.pub = node.create_publisher(DiagnosticArray, TOPIC, QOS)
-        self._next = -math.inf
-
-    def poll(self, now: float) -> None:
-        if now >= self._next:
-            self._next = now + self.period
-            self.publish()
+        self.timer = node.create_timer(
+            period, self.publish, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
 
     def publish(self) -> None:
         msg = DiagnosticArray(status=self.node.diagnostic_status())

@@ -7,7 +7,9 @@ its end or abort) and ``/diagnostics`` (each drive node's ``sample`` about once 
 wall time, :mod:`~imdrive_ros.nodes.diagnostics`), and draws ``samples done of total,
 steps/s, ETA`` with :class:`imdrive_ros.progress.Progress` on stderr (only on a terminal,
 unless ``--force``). Samples done = the smallest ``sample`` the drive nodes reported (the
-lock-step is as far as its slowest node). It ends by itself when the run ends or is
+lock-step is as far as its slowest node); steps/s = the slowest node's rate over its last
+status period (a rate since the start would depend on when this node saw the start).
+It ends by itself when the run ends or is
 aborted, or on SIGINT / SIGTERM (exit code 0). It subscribes to no contract topic: the
 lock-step never waits for it.
 """
@@ -44,6 +46,8 @@ class MonitorNode(Node):
         self.state = "waiting"
         self.t_go: float | None = None
         self.sample: dict[str, int] = {}  # node -> its latest reported sample
+        self.rate: dict[str, float] = {}  # node -> its steps/s over its last period
+        self.first: tuple[float, int] | None = None  # (time, samples done) first seen
         self.create_subscription(DiagnosticArray, rp.RUN, self._on_run, rp.CONTROL_READER_QOS)
         self.create_subscription(DiagnosticArray, D.TOPIC, self._on_diagnostics, D.QOS)
 
@@ -67,9 +71,16 @@ class MonitorNode(Node):
         for st in msg.status:
             if st.name.endswith(SUFFIX):
                 v = D.parse(st)
-                if v.get("state") in ("running", "done") and v.get("sample", "").isdigit():
-                    self.sample[st.name[: -len(SUFFIX)]] = int(v["sample"])
+                name = st.name[: -len(SUFFIX)]
+                if v.get("state") == "running" and v.get("sample", "").isdigit():
+                    self.sample[name] = int(v["sample"])
+                    self.rate[name] = float(v.get("steps/s") or 0.0)
+                elif v.get("state") == "done":
+                    self.sample[name] = self.samples or 0
+                    self.rate.pop(name, None)
         if self.state == "running":
+            if self.first is None and self.sample:
+                self.first = (time.monotonic(), self.done())
             self.draw()
 
     def done(self) -> int:
@@ -80,8 +91,12 @@ class MonitorNode(Node):
         """One update of the line; ``ended``: the run ended (all samples, end of line)."""
         n = self.samples or 0
         k = n if ended else min(self.done(), n - 1)  # Progress ends the line at k = n
-        wall = time.monotonic() - (self.t_go or time.monotonic())
-        rate = k / wall if wall > 0 else 0.0
+        if ended:  # the mean rate over what this node saw of the run
+            t0, k0 = self.first or (self.t_go or time.monotonic(), 0)
+            wall = time.monotonic() - t0
+            rate = (k - k0) / wall if wall > 0 else 0.0
+        else:
+            rate = min(self.rate.values(), default=0.0)
         eta = f"{(n - k) / rate:.0f} s" if rate > 0 else "?"
         self.progress.label = f"{self.label}: {k}/{n} samples, {rate:.0f} steps/s, ETA {eta}"
         self.progress(k, n)
