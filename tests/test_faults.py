@@ -176,13 +176,14 @@ def test_a_killed_or_stopped_drive_node_is_named_without_orphans_or_hangs(launch
 
 
 # ---------------------------------------------------------------------- the launcher
-def launcher_case(launch, files, delay: float) -> tuple[float, str]:
+def launcher_case(launch, files, delay: float, single: bool = False) -> tuple[float, str]:
     long, _, fast = files
-    run = launch("--scenario", long, "--params", fast, "--timeout", TIMEOUT, name="launcher")
+    mode = ["--single-process"] if single else []
+    run = launch("--scenario", long, "--params", fast, "--timeout", TIMEOUT, *mode, name="launcher")
     run.wait_for(r"run net_fault:")
     time.sleep(delay)
     kids = run.children()
-    assert set(kids) == set(NODES), kids
+    assert set(kids) == ({"container"} if single else set(NODES)), kids
     run.proc.send_signal(signal.SIGKILL)
     t_kill = time.monotonic()
     assert run.wait(timeout=10) == -signal.SIGKILL
@@ -196,8 +197,9 @@ def launcher_case(launch, files, delay: float) -> tuple[float, str]:
     return t_gone, text
 
 
-def test_a_killed_launcher_leaves_no_orphans_and_no_tracebacks(launch, files):
-    t_gone, text = launcher_case(launch, files, 0.5)
+@pytest.mark.parametrize("single", [False, True], ids=["per-node", "single-process"])
+def test_a_killed_launcher_leaves_no_orphans_and_no_tracebacks(launch, files, single):
+    t_gone, text = launcher_case(launch, files, 0.5, single)
     assert "stopped by SIGTERM" in text  # the nodes saw their parent die (PDEATHSIG)
     print(f"\nlauncher killed mid-run: every node gone {t_gone:.2f} s later, no traceback")
 
@@ -253,7 +255,7 @@ def recorder_case(launch, files, tmp_path, case: Case) -> tuple[str, int, int]:
         pattern = r"run net_rec ended" if case.phase == "drain" else r"\[recorder\]: closed "
         run.wait_for(pattern, timeout=120, step=0.005)
         if case.phase == "drain":
-            while "drive_container" in run.children():
+            while "container" in run.children():
                 time.sleep(0.005)
         time.sleep(case.delay)
         pid = run.children().get("recorder") or run.seen["recorder"]
@@ -335,7 +337,10 @@ def test_campaign(launch, files, tmp_path):
     for i in range(max(1, n // 2)):
         phase = ("start-up", "run", "drain", "after-close")[i % 4]
         rec.append(recorder_case(launch, files, tmp_path, _draw(rng, "recorder", "SIGKILL", phase)))
-    gone = [launcher_case(launch, files, rng.uniform(0.0, 2.0))[0] for _ in range(max(1, n // 5))]
+    gone = [
+        launcher_case(launch, files, rng.uniform(0.0, 2.0), rng.random() < 0.5)[0]
+        for _ in range(max(1, n // 5))
+    ]
     named = np.array([o.named_s for o in outcomes if "code 0" not in o.verdict])
     ended = np.array([o.ended_s for o in outcomes])
     early = sum("code 0" in o.verdict for o in outcomes)

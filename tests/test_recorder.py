@@ -235,8 +235,11 @@ def check_bag_complete(path: Path, counts: dict[str, int], with_scenario=True) -
 
 
 def run_check_bag(path: Path) -> None:
+    """The independent contract check of shared/tools; skips (visibly, with the reason)
+    where that tool is not beside the repository. Called last in a test: every check
+    before it has run when it skips."""
     if not CHECK_BAG.is_file():
-        return
+        pytest.skip(f"{CHECK_BAG} is absent: the bag was not checked by the independent reader")
     r = subprocess.run(
         [sys.executable, str(CHECK_BAG), str(path), "--replay-only", "--quiet"],
         capture_output=True,
@@ -545,7 +548,6 @@ def test_kill_recovery(tmp_path, ros_env):
     for t in TOPICS:
         assert data.topics[t].log_ns.tolist() == sorted(closed[t])
     check_bag_complete(path, counts)
-    run_check_bag(path)
     info = subprocess.run(
         [sys.executable, "-m", "imdrive_ros.cli", "bag", "info", str(path)],
         env=env,
@@ -555,6 +557,7 @@ def test_kill_recovery(tmp_path, ros_env):
     )
     assert info.returncode == 0, info.stderr
     assert f"messages: {n_closed}" in info.stdout
+    run_check_bag(path)  # last: it may skip
 
 
 # ------------------------------------------------------------- reindex without ROS

@@ -119,9 +119,9 @@ def main(argv=None) -> int:
     try:
         executor = make_executor("events")
         executor.add_node(node)
-        never = Future()
+        stopped = stop.wakes(Future())
         while not stop() and node.state != "over":
-            executor.spin_until_future_complete(never, timeout_sec=0.1)
+            executor.spin_until_future_complete(stopped, timeout_sec=0.1)
         return 0
     finally:
         node.destroy_node()

@@ -43,11 +43,15 @@ def make_executor(kind: str = "events", context=None):
 
 
 class StopFlag:
-    """SIGINT / SIGTERM handler: records the signal (``signum``); true once one came. A
-    second signal ends the process at once (exit code 128 + its number)."""
+    """SIGINT / SIGTERM handler: records the signal (``signum``); true once one came, and
+    completes the future given to :meth:`wakes` (an executor busy with a lock-step in one
+    process returns from ``spin_until_future_complete`` only when that future is done:
+    measured, it does not come back for its timeout while callbacks keep coming). A second
+    signal ends the process at once (exit code 128 + its number)."""
 
     def __init__(self):
         self.signum: int | None = None
+        self._future: Future | None = None
 
     def __call__(self) -> bool:
         return self.signum is not None
@@ -56,6 +60,15 @@ class StopFlag:
         if self.signum is not None:
             os._exit(128 + signum)
         self.signum = signum
+        if self._future is not None and not self._future.done():
+            self._future.set_result(signum)
+
+    def wakes(self, future: Future) -> Future:
+        """Complete ``future`` too when a signal comes (now, if one came); returns it."""
+        self._future = future
+        if self.signum is not None and not future.done():
+            future.set_result(self.signum)
+        return future
 
     def install(self) -> StopFlag:
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -80,6 +93,8 @@ def spin_nodes(nodes, executor, wall_limit: float | None = None, extra=(), stop=
                 wake = Future()
                 for n in nodes:
                     n.wake = wake
+                if isinstance(stop, StopFlag):
+                    stop.wakes(wake)
             # Many callbacks per call (the EventsExecutor's C++ loop), back every 5 ms to poll.
             executor.spin_until_future_complete(wake, timeout_sec=0.005)
             now = time.monotonic()

@@ -39,6 +39,7 @@ import sys
 
 import rclpy
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -220,11 +221,11 @@ def main(args=None) -> int:
             return 2
         executor = make_executor("events")
         executor.add_node(node)
-        never = Future()
+        # the housekeeping runs on a timer: a busy executor does not come back to this loop
+        node.create_timer(0.05, node.housekeeping, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        stopped = stop.wakes(Future())
         while not stop():
-            # many callbacks per call (the EventsExecutor's C++ loop), back every 50 ms
-            executor.spin_until_future_complete(never, timeout_sec=0.05)
-            node.housekeeping()
+            executor.spin_until_future_complete(stopped, timeout_sec=1.0)
         node.close()
         return 0
     finally:
