@@ -145,13 +145,22 @@ class Launch:
 
 @pytest.fixture
 def launch(ros_domain, tmp_path):
-    """A factory of :class:`Launch` runs in the test's ROS domain; all killed at the end."""
+    """A factory of :class:`Launch` runs in the test's ROS domain (``fresh_domain``: in one
+    of its own, e.g. after a killed run, whose participants stay in discovery for their
+    lease of 20 s); all killed at the end."""
     made: list[Launch] = []
+    locks: list[int] = []
 
-    def start(*args, name: str = "launch") -> Launch:
-        made.append(Launch(args, tmp_path, ros_domain, name))
+    def start(*args, name: str = "launch", fresh_domain: bool = False) -> Launch:
+        domain = ros_domain
+        if fresh_domain:
+            domain, fd = lock_domain()
+            locks.append(fd)
+        made.append(Launch(args, tmp_path, domain, name))
         return made[-1]
 
     yield start
     for run in made:
         run.cleanup()
+    for fd in locks:
+        os.close(fd)

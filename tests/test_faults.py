@@ -137,9 +137,18 @@ def _kill_at(run, case: Case, started_pattern: str) -> tuple[int, float, bool]:
     return kids[case.node], time.monotonic(), started
 
 
-def drive_case(launch, files, case: Case) -> Outcome:
+def drive_case(launch, files, case: Case, fresh: bool = False) -> Outcome:
     long, _, fast = files
-    run = launch("--scenario", long, "--params", fast, "--timeout", TIMEOUT, name=str(case))
+    run = launch(
+        "--scenario",
+        long,
+        "--params",
+        fast,
+        "--timeout",
+        TIMEOUT,
+        name=str(case),
+        fresh_domain=fresh,
+    )
     _, t_kill, started = _kill_at(run, case, r"run net_fault:")
     sig = case.sig
     named = rf"node {case.node} (was killed by {sig}|was stopped by {sig}|exited with code 0)"
@@ -176,10 +185,22 @@ def test_a_killed_or_stopped_drive_node_is_named_without_orphans_or_hangs(launch
 
 
 # ---------------------------------------------------------------------- the launcher
-def launcher_case(launch, files, delay: float, single: bool = False) -> tuple[float, str]:
+def launcher_case(
+    launch, files, delay: float, single: bool = False, fresh: bool = False
+) -> tuple[float, str]:
     long, _, fast = files
     mode = ["--single-process"] if single else []
-    run = launch("--scenario", long, "--params", fast, "--timeout", TIMEOUT, *mode, name="launcher")
+    run = launch(
+        "--scenario",
+        long,
+        "--params",
+        fast,
+        "--timeout",
+        TIMEOUT,
+        *mode,
+        name="launcher",
+        fresh_domain=fresh,
+    )
     run.wait_for(r"run net_fault:")
     time.sleep(delay)
     kids = run.children()
@@ -233,10 +254,10 @@ def offline_bag(tmp_path, files):
     return read_bag(off)
 
 
-def recorder_case(launch, files, tmp_path, case: Case) -> tuple[str, int, int]:
+def recorder_case(launch, files, tmp_path, case: Case, fresh: bool = False) -> tuple[str, int, int]:
     """(what the reindex said, messages recovered, messages of the complete run)."""
     _, short, fast = files
-    bag = tmp_path / f"bag_{case}"
+    bag = tmp_path / f"bag{len(list(tmp_path.glob('bag*')))}_{case}"
     run = launch(
         "--scenario",
         short,
@@ -248,6 +269,7 @@ def recorder_case(launch, files, tmp_path, case: Case) -> tuple[str, int, int]:
         "--record",
         bag,
         name=str(case),
+        fresh_domain=fresh,
     )
     if case.phase in ("start-up", "run"):
         _kill_at(run, case, r"run net_rec:")
@@ -325,20 +347,18 @@ def test_a_killed_recorder_is_recovered_to_exactly_its_complete_chunks(
 def test_campaign(launch, files, tmp_path):
     n = int(os.environ["IMDRIVE_FAULT_CAMPAIGN"])
     rng = random.Random(int(os.environ.get("IMDRIVE_FAULT_SEED", "2024")))
-    outcomes = []
+    outcomes = []  # every case in a ROS domain of its own (a killed one stays in discovery)
     for _ in range(n):
         sig = rng.choice(("SIGKILL", "SIGKILL", "SIGTERM"))
-        outcomes.append(
-            drive_case(
-                launch, files, _draw(rng, rng.choice(NODES), sig, rng.choice(("start-up", "run")))
-            )
-        )
+        case = _draw(rng, rng.choice(NODES), sig, rng.choice(("start-up", "run")))
+        outcomes.append(drive_case(launch, files, case, fresh=True))
     rec = []
     for i in range(max(1, n // 2)):
         phase = ("start-up", "run", "drain", "after-close")[i % 4]
-        rec.append(recorder_case(launch, files, tmp_path, _draw(rng, "recorder", "SIGKILL", phase)))
+        case = _draw(rng, "recorder", "SIGKILL", phase)
+        rec.append(recorder_case(launch, files, tmp_path, case, fresh=True))
     gone = [
-        launcher_case(launch, files, rng.uniform(0.0, 2.0), rng.random() < 0.5)[0]
+        launcher_case(launch, files, rng.uniform(0.0, 2.0), rng.random() < 0.5, fresh=True)[0]
         for _ in range(max(1, n // 5))
     ]
     named = np.array([o.named_s for o in outcomes if "code 0" not in o.verdict])
