@@ -5,7 +5,8 @@
   and ends within ``ENDED_WITHIN`` s, no node process outlives it (no orphans, no hangs).
 * **A drive node stopped** (SIGTERM): named as that node's stop (exit code 143 after it
   aborted the run for the others, or killed by SIGTERM if it was still importing), not
-  a bystander's failure.
+  a bystander's failure, within ``STOP_NAMED_WITHIN`` s (it waits up to 1 s for the others
+  to acknowledge the abort, and up to 1 s for a peer while waiting for the start).
 * **The launcher killed** (SIGKILL): every node ends by itself (PR_SET_PDEATHSIG), none
   prints a traceback.
 * **The recorder killed** (SIGKILL) during start-up, mid-run, in the drain or after the
@@ -47,7 +48,8 @@ from imdrive_ros.sim import simulate  # noqa: E402
 NODES = ("scenario", "plant", "inverter", "controller", "estimator")
 DT = 100_000
 TIMEOUT = 1.0  # launch --timeout: lockstep.timeout of the nodes
-NAMED_WITHIN = 2.0  # s from the kill to the launcher's line naming the node
+NAMED_WITHIN = 1.0  # s from a kill to the launcher's line naming the node (it polls at 20 Hz)
+STOP_NAMED_WITHIN = 3.0  # s from a stop (SIGTERM) to that line
 ENDED_WITHIN = TIMEOUT + 2.0 + 7.0  # s to the launcher's exit: grace, then SIGTERM/SIGKILL
 EARLY_END = 10.0  # launcher.EARLY_END: a node that ended (0) before the others, named late
 GONE_WITHIN = 5.0  # s for every node to end after the launcher was killed
@@ -162,7 +164,8 @@ def drive_case(launch, files, case: Case, fresh: bool = False) -> Outcome:
     assert rc == 1, (out, text[-3000:])
     assert verdict.startswith(f"imdrive launch: failed: node {case.node} "), (out, text[-3000:])
     late = m.group(1) == "exited with code 0"  # stopped before it saw a peer: named late
-    assert late or t_named < NAMED_WITHIN, (out, text[-3000:])
+    bound = STOP_NAMED_WITHIN if "stopped by" in m.group(1) else NAMED_WITHIN
+    assert late or t_named < bound, (out, text[-3000:])
     assert t_ended < ENDED_WITHIN + (EARLY_END + 1.0 if late else 0.0), (out, text[-3000:])
     if sig == "SIGTERM" and started:
         assert "was stopped by SIGTERM (exit code 143" in verdict, (out, text[-3000:])
@@ -361,14 +364,17 @@ def test_campaign(launch, files, tmp_path):
         launcher_case(launch, files, rng.uniform(0.0, 2.0), rng.random() < 0.5, fresh=True)[0]
         for _ in range(max(1, n // 5))
     ]
-    named = np.array([o.named_s for o in outcomes if "code 0" not in o.verdict])
+    stop = [o.named_s for o in outcomes if "stopped by" in o.verdict]
+    named = np.array([o.named_s for o in outcomes if "killed by" in o.verdict])
     ended = np.array([o.ended_s for o in outcomes])
     early = sum("code 0" in o.verdict for o in outcomes)
     print(
         f"\ndrive nodes: {len(outcomes)} cases "
         f"({sum(o.actual_phase == 'start-up' for o in outcomes)} during start-up, "
         f"{sum(o.case.sig == 'SIGTERM' for o in outcomes)} SIGTERM), every one named; "
-        f"named within {named.min():.2f}-{named.max():.2f} s (median {np.median(named):.2f}), "
+        f"killed: named within {named.min():.2f}-{named.max():.2f} s (median "
+        f"{np.median(named):.2f}), stopped (143): named within {min(stop, default=0):.2f}-"
+        f"{max(stop, default=0):.2f} s, "
         f"launcher ended within {ended.min():.2f}-{ended.max():.2f} s; "
         f"{early} stopped before seeing a peer, named after the grace; 0 orphans"
     )
