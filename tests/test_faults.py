@@ -70,6 +70,17 @@ FAST = """/**:
 TRACE = re.compile(r"Traceback|RCLError|context is invalid")
 
 
+@pytest.fixture(autouse=True)
+def udp_only(monkeypatch):
+    """Fast DDS over UDP only in these tests (``FASTDDS_BUILTIN_TRANSPORTS``): a process
+    killed while it creates a shared-memory port leaves it at size 0 in /dev/shm, and every
+    later participant that picks that port spins forever in boost's open_or_create
+    (seen here once: a later test hung in ``rcl_node_init``). Without shared memory the
+    kills leave nothing behind; what is tested (naming, orphans, recovery) does not depend
+    on the transport."""
+    monkeypatch.setenv("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
+
+
 @pytest.fixture
 def files(tmp_path):
     """(long scenario that never ends within a case, short one, fast params)."""
