@@ -1,6 +1,7 @@
 """The ament_python layout builds with colcon (as on a ROS 2 install), finds its config,
 and every node script of the install starts, shows its topics and stops on SIGINT (exit
-code 0, or 130 for a node whose run it cut short, after it aborted the run); the console
+code 0, 130 for a node whose run it cut short after it aborted the run, 1 for one whose
+run another node had aborted first); the console
 scripts and the launch file name the nodes; the Foxglove layout is installed."""
 
 from __future__ import annotations
@@ -234,13 +235,21 @@ def test_every_installed_node_script_starts_shows_its_topics_and_stops_on_sigint
                 codes[n] = p.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 codes[n] = "still running 20 s after SIGINT"
-        # 0, or 130 for a node that was in a run (the scenario starts one once all are
-        # matched): it says it stopped the run, and why
-        want = {
-            n: 130 if re.search(r"stopped by SIGINT (at sample|before)", errs[n].read_text()) else 0
-            for n in node_topics
-        }
-        assert codes == want and want["recorder"] == 0, {
+
+        # the scenario starts a run once all are matched, so SIGINT cuts it: the node that
+        # handles it first aborts the run (130, "<node>: stopped by SIGINT ..."), one that
+        # got that abort before its own signal failed by it (1, "run aborted by node ...");
+        # a node with nothing cut (the recorder, or one already done) exits 0
+        def expected(n):
+            err = errs[n].read_text()
+            if re.search(rf"^{n}: stopped by SIGINT (at sample|before)", err, re.M):
+                return 130
+            if re.search(r"run aborted by node \w+ \(\w+: stopped by SIGINT", err):
+                return 1
+            return 0
+
+        want = {n: expected(n) for n in node_topics}
+        assert codes == want and want["recorder"] == 0 and 130 in want.values(), {
             n: (c, errs[n].read_text()[-1500:]) for n, c in codes.items() if c != want[n]
         }
         assert not any("Traceback" in e.read_text() for e in errs.values())

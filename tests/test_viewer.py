@@ -350,6 +350,7 @@ def test_subscriptions_follow_the_clients_best_effort_and_decimated(ros_domain, 
 def test_the_viewer_refuses_bad_parameters_in_one_line(ros_domain):
     for arg, words in [
         ("decimation:=0", "decimation"),
+        ("port:=fast", "port"),
         ("topics:=[/no/such/topic]", "/no/such/topic"),
     ]:
         out = subprocess.run(
@@ -360,8 +361,7 @@ def test_the_viewer_refuses_bad_parameters_in_one_line(ros_domain):
                 "--ros-args",
                 "-p",
                 arg,
-                "-p",
-                "port:=0",
+                *([] if arg.startswith("port") else ["-p", "port:=0"]),
             ],
             capture_output=True,
             text=True,

@@ -40,7 +40,7 @@ import sys
 import rclpy
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import InvalidParameterValueException
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -105,6 +105,9 @@ class ViewerNode(Node):
                 return self.declare_parameter(pname, default, d).value
             except InvalidParameterValueException as exc:
                 raise ValueError(f"{pname}: refused, must be in [{lo}, {hi}] ({exc})") from None
+            except InvalidParameterTypeException as exc:
+                kind = type(default).__name__
+                raise ValueError(f"{pname}: refused, must be of type {kind} ({exc})") from None
 
         host = declare("host", "localhost", "address the WebSocket server binds to")
         port = declare("port", 8765, "WebSocket port (0: any free port)", 0, 65535)
