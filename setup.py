@@ -20,6 +20,7 @@ setup(
             "share/" + package_name + "/config/scenarios",
             glob("config/scenarios/*.yaml") + ["config/scenarios/README.md"],
         ),
+        ("share/" + package_name + "/config/foxglove", glob("config/foxglove/*.json")),
         (
             "share/" + package_name + "/config/sweeps",
             glob("config/sweeps/*.yaml") + ["config/sweeps/README.md"],
@@ -51,6 +52,7 @@ setup(
             "scenario = imdrive_ros.nodes.scenario:main",
             "drive_container = imdrive_ros.nodes.container:main",
             "player = imdrive_ros.cli.replay:player_main",
+            "viewer = imdrive_ros.nodes.viewer:main",
         ],
     },
 )

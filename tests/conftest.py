@@ -48,8 +48,12 @@ def lock_domain() -> tuple[int, int]:
 @pytest.fixture
 def ros_domain(tmp_path, monkeypatch) -> int:
     """A ROS domain id no other process uses while the test runs, set in the environment
-    with localhost discovery and logs under tmp_path."""
+    with localhost discovery and logs under tmp_path. Fast DDS runs over UDP only: the
+    tests kill processes, and a process killed while it creates a shared-memory port leaves
+    ``/dev/shm/fastrtps_port<N>`` at size 0, on which every later participant that picks
+    that port spins forever (seen here: a whole test run hung)."""
     d, fd = lock_domain()
+    monkeypatch.setenv("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
     monkeypatch.setenv("ROS_DOMAIN_ID", str(d))
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "ros_log"))
