@@ -326,8 +326,13 @@ def recorder_case(launch, files, tmp_path, case: Case, fresh: bool = False) -> t
         for t, v in complete_chunk_messages(src).items():
             chunks.setdefault(t, []).extend(v)
     got, want = read_bag(bag), offline_bag(tmp_path, files)
-    assert set(got.topics) == {t for t, v in chunks.items() if v}, (set(got.topics), chunks.keys())
+    # the recovered bag keeps every channel the recorder had registered, also those whose
+    # messages were all in the lost open chunk (killed before the first chunk closed)
+    with_msgs = {t for t, td in got.topics.items() if td.count}
+    assert with_msgs == {t for t, v in chunks.items() if v}, (with_msgs, chunks.keys())
     for topic, td in got.topics.items():
+        if not td.count:
+            continue
         assert td.log_ns.tolist() == sorted(chunks[topic]), topic  # exactly the complete chunks
         if topic == "/clock":  # not in an offline bag: its stamps are the sample times
             n_run = want.topics["/motor/phase_currents"].count
