@@ -16,6 +16,10 @@ from typing import Any
 
 import numpy as np
 
+from .transforms import clarke_py, inv_clarke_py
+
+_TWO_PI = 2.0 * math.pi
+
 
 def layout(name: str, fields: str) -> Any:
     """Named layout of a kernel's float64 state or constant vector, declared once.
@@ -49,6 +53,36 @@ def new_vector(lay: Any, **values: float) -> np.ndarray:
 def named(lay: Any, vec: np.ndarray) -> dict[str, float]:
     """The vector ``vec`` of layout ``lay`` as ``{field: value}`` (tests, analysis)."""
     return {f: float(vec[i]) for i, f in enumerate(lay._fields)}
+
+
+def wrap_angle_py(theta):
+    """Wrap to [-pi, pi) (Python's float ``%``: the sign of the divisor; numba's ``%`` gives
+    the same bits, tested)."""
+    return (theta + math.pi) % _TWO_PI - math.pi
+
+
+def c_mul_py(a_re, a_im, b_re, b_im):
+    """The complex product as CPython computes it (``_Py_c_prod``), on real arithmetic.
+
+    Where the Python path multiplied complex numbers (a float operand is a complex with a
+    zero imaginary part there, Python <= 3.13), the kernels call this with the same operands,
+    so the zero terms and their signs come out as they did.
+    """
+    return a_re * b_re - a_im * b_im, a_re * b_im + a_im * b_re
+
+
+def c_div_py(a_re, a_im, b_re, b_im):
+    """The complex quotient a/b as CPython computes it (``_Py_c_quot``: Smith's algorithm,
+    scaled by the larger part of b), on real arithmetic; b nonzero and finite."""
+    abs_re = -b_re if b_re < 0 else b_re
+    abs_im = -b_im if b_im < 0 else b_im
+    if abs_re >= abs_im:
+        ratio = b_im / b_re
+        denom = b_re + b_im * ratio
+        return (a_re + a_im * ratio) / denom, (a_im - a_re * ratio) / denom
+    ratio = b_re / b_im
+    denom = b_re * ratio + b_im
+    return (a_re * ratio + a_im) / denom, (a_im * ratio - a_re) / denom
 
 
 def rk4_machine_py(i, p, w, th, v, T_L, h, n, eta, n_p, a1, c, etaLm, kT, invJ, B, b):
@@ -98,7 +132,11 @@ DC = layout(
     "DsfocConst",
     "Lm_Lr sigma_L_s eta_L_m n_p psi_s_nom ramp_samples field_weakening k_u V_max "
     "magnetise_samples k_t k_p T_lim k_ppsi k_ipsi I_max k_i k_pc k_ic R_s advance T_s "
-    "psi_floor psi_ripple w_ripple",
+    "psi_floor psi_ripple w_ripple dv_dead i_band",
+)
+# DSFOC telemetry of the last period (the DSFOC's attributes read it)
+DT = layout(
+    "DsfocTelemetry", "T_ref i_d_ref i_q_ref i_d i_q psi_s_abs psi_s_ref w_e v_limited i_limited"
 )
 
 
@@ -268,6 +306,11 @@ def jit(fn):
 
 
 JIT = not _NO_JIT
+clarke = jit(clarke_py)
+inv_clarke = jit(inv_clarke_py)
+wrap_angle = jit(wrap_angle_py)
+c_mul = jit(c_mul_py)
+c_div = jit(c_div_py)
 rk4_machine = jit(rk4_machine_py)
 dsfoc_step = jit(dsfoc_step_py)
 im_observer_heun = jit(im_observer_heun_py)

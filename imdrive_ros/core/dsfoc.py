@@ -32,19 +32,64 @@ from __future__ import annotations
 
 import math
 
-from . import _kernels
-from ._kernels import DC, DS, new_vector
+import numpy as np
+
+from ._kernels import DC, DS, DT, clarke, dsfoc_step, inv_clarke, jit, new_vector
 from .errors import check_finite
-from .inverter import dead_time_compensation
+from .inverter import dead_time_comp
 from .params import Params
-from .transforms import ab_to_abc
+
+
+def dsfoc_period_py(st, c, tele, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
+    """:func:`._kernels.dsfoc_step` with its telemetry stored in ``tele`` (layout DT);
+    returns the voltage reference (v_re, v_im)."""
+    (
+        v_re,
+        v_im,
+        tele[DT.T_ref],
+        tele[DT.i_d_ref],
+        tele[DT.i_q_ref],
+        tele[DT.i_d],
+        tele[DT.i_q],
+        tele[DT.psi_s_abs],
+        tele[DT.psi_s_ref],
+        tele[DT.w_e],
+        v_lim,
+        i_lim,
+    ) = dsfoc_step(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in)
+    tele[DT.v_limited] = 1.0 if v_lim else 0.0
+    tele[DT.i_limited] = 1.0 if i_lim else 0.0
+    return v_re, v_im
+
+
+dsfoc_period = jit(dsfoc_period_py)
+
+
+def controller_step_py(st, c, tele, ia, ib, ic, w_ref, w_fb, p_re, p_im):
+    """The controller on the wire: measured phase currents, speed reference and feedback,
+    the orientation flux -> phase-voltage command (dead-time compensation added when
+    ``c[DC.dv_dead]`` is set). One DSFOC period; mutates ``st`` and ``tele``."""
+    i_re, i_im = clarke(ia, ib, ic)
+    v_re, v_im = dsfoc_period(st, c, tele, i_re, i_im, w_ref, w_fb, p_re, p_im, 0.0, False)
+    va, vb, vc = inv_clarke(v_re, v_im)
+    dv = c[DC.dv_dead]
+    if dv != 0.0:
+        ca, cb, cc = dead_time_comp(ia, ib, ic, dv, c[DC.i_band])
+        va = va + ca
+        vb = vb + cb
+        vc = vc + cc
+    return va, vb, vc
+
+
+controller_step = jit(controller_step_py)
 
 
 class DSFOC:
     """Stator-flux-oriented vector controller. One :meth:`step` per sample.
 
     The arithmetic of a period is :func:`._kernels.dsfoc_step` (plain Python compiled by
-    numba when available); this class holds the parameters, the state and the telemetry.
+    numba when available; :func:`controller_step` adds the transforms and the dead-time
+    compensation); this class holds the parameters, the state and the telemetry vectors.
     """
 
     PSI_FLOOR = 0.05  # Wb, floor of |psi_s| in the divisions of §2 step 3
@@ -96,18 +141,31 @@ class DSFOC:
             psi_floor=self.PSI_FLOOR,
             psi_ripple=c.psi_ripple,
             w_ripple=2.0 * math.pi * c.psi_ripple_hz,
+            dv_dead=self.dv_dead,
+            i_band=self.i_band,
         )
         self._st = new_vector(DS, k=0.0, tau_i=0.0, x_psi=0.0, x_d=0.0, x_q=0.0)
-        self._kernel = _kernels.dsfoc_step
-        # last sample's internal signals (telemetry and tests)
-        self.T_ref = 0.0
-        self.i_d_ref = self.i_q_ref = 0.0  # current references in the psi_s frame, A
-        self.i_d = self.i_q = 0.0  # measured current in the psi_s frame, A
-        self.psi_s_abs = 0.0
-        self.psi_s_ref = 0.0
-        self.w_e = 0.0
-        self.v_limited = False
-        self.i_limited = False
+        # last sample's internal signals (telemetry and tests: the properties below)
+        self._tele = np.zeros(len(DT))
+        self._period, self._step_abc = dsfoc_period, controller_step
+
+    T_ref = property(lambda self: float(self._tele[DT.T_ref]))
+    i_d_ref = property(lambda self: float(self._tele[DT.i_d_ref]))  # psi_s frame, A
+    i_q_ref = property(lambda self: float(self._tele[DT.i_q_ref]))
+    i_d = property(lambda self: float(self._tele[DT.i_d]))  # measured, psi_s frame, A
+    i_q = property(lambda self: float(self._tele[DT.i_q]))
+    psi_s_abs = property(lambda self: float(self._tele[DT.psi_s_abs]))
+    psi_s_ref = property(lambda self: float(self._tele[DT.psi_s_ref]))
+    w_e = property(lambda self: float(self._tele[DT.w_e]))
+    v_limited = property(lambda self: bool(self._tele[DT.v_limited]))
+    i_limited = property(lambda self: bool(self._tele[DT.i_limited]))
+
+    @staticmethod
+    def _check(i_s_ab: complex, w_m_ref: float, w_m: float, psi_r_hat_ab: complex) -> None:
+        check_finite("controller input i_s_ab", i_s_ab.real, i_s_ab.imag)
+        check_finite("controller input w_m (speed feedback)", w_m)
+        check_finite("controller input w_m_ref", w_m_ref)
+        check_finite("controller input psi_r_hat", psi_r_hat_ab.real, psi_r_hat_ab.imag)
 
     @property
     def tau_i(self) -> float:
@@ -129,27 +187,12 @@ class DSFOC:
         if not math.isfinite(
             i_s_ab.real + i_s_ab.imag + w_m + w_m_ref + psi_r_hat_ab.real + psi_r_hat_ab.imag
         ):
-            check_finite("controller input i_s_ab", i_s_ab.real, i_s_ab.imag)
-            check_finite("controller input w_m (speed feedback)", w_m)
-            check_finite("controller input w_m_ref", w_m_ref)
-            check_finite("controller input psi_r_hat", psi_r_hat_ab.real, psi_r_hat_ab.imag)
+            self._check(i_s_ab, w_m_ref, w_m, psi_r_hat_ab)
         use_T = T_ref is not None
-        (
-            v_re,
-            v_im,
-            self.T_ref,
-            self.i_d_ref,
-            self.i_q_ref,
-            self.i_d,
-            self.i_q,
-            self.psi_s_abs,
-            self.psi_s_ref,
-            self.w_e,
-            self.v_limited,
-            self.i_limited,
-        ) = self._kernel(
+        v_re, v_im = self._period(
             self._st,
             self._c,
+            self._tele,
             i_s_ab.real,
             i_s_ab.imag,
             w_m_ref,
@@ -169,9 +212,19 @@ class DSFOC:
         w_m: float,
         psi_r_hat_ab: complex,
     ) -> tuple[float, float, float]:
-        """:meth:`step` with the phase-voltage command out, dead-time compensation added."""
-        va, vb, vc = ab_to_abc(self.step(i_s_ab, w_m_ref, w_m, psi_r_hat_ab))
-        if self.dv_dead:
-            ca, cb, cc = dead_time_compensation(i_meas_abc, self.dv_dead, self.i_band)
-            va, vb, vc = va + ca, vb + cb, vc + cc
-        return (va, vb, vc)
+        """:meth:`step` with the phase-voltage command out, dead-time compensation added
+        (:func:`controller_step`; ``i_s_ab`` is the Clarke vector of ``i_meas_abc``)."""
+        if not math.isfinite(
+            i_s_ab.real + i_s_ab.imag + w_m + w_m_ref + psi_r_hat_ab.real + psi_r_hat_ab.imag
+        ):
+            self._check(i_s_ab, w_m_ref, w_m, psi_r_hat_ab)
+        return self._step_abc(
+            self._st,
+            self._c,
+            self._tele,
+            *i_meas_abc,
+            w_m_ref,
+            w_m,
+            psi_r_hat_ab.real,
+            psi_r_hat_ab.imag,
+        )

@@ -28,19 +28,116 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ._kernels import jit, layout
 from .errors import ParameterError, check_finite
 from .params import InverterParams
 
 if TYPE_CHECKING:
     from .scenario import SensorSpec
 
+# Inverter state (the latched trip and the last period's limit flag) and constants.
+IS = layout("InverterState", "tripped limited")
+IC = layout("InverterConst", "V_dc dv_dead V_on i_band i_trip2")
+# Sensor constants: ideal (1: pass the current through), noise (1: add the next noise row),
+# the per-phase offsets and the quantum (0: none).
+SC = layout("SensorConst", "ideal noise off_a off_b off_c quantum")
 
-def _sgn(i: float, band: float) -> float:
+
+def sgn_band_py(i, band):
+    """sgn(i), linear within ±band (the dead-time effect fades at the zero crossing)."""
     if i >= band:
         return 1.0
     if i <= -band:
         return -1.0
     return i / band
+
+
+sgn_band = jit(sgn_band_py)
+
+
+def inverter_step_py(st, c, va, vb, vc, ia, ib, ic):
+    """One period of the inverter (module docstring, steps 1-4, and the trip) for finite
+    inputs; mutates ``st``. Returns (v_a, v_b, v_c, i_trip): i_trip = |i_s| when this period
+    tripped, else -1."""
+    if st[IS.tripped] != 0.0:
+        return 0.0, 0.0, 0.0, -1.0
+    # |i_s|^2 of the amplitude-invariant Clarke vector: alpha = (2/3)(ia - (ib + ic)/2)
+    alpha = (2.0 / 3.0) * (ia - 0.5 * (ib + ic))
+    d = ib - ic
+    if alpha * alpha + d * d * (1.0 / 3.0) > c[IC.i_trip2]:
+        st[IS.tripped] = 1.0
+        st[IS.limited] = 0.0
+        return 0.0, 0.0, 0.0, math.sqrt(alpha * alpha + d * d / 3.0)
+    # max()/min() as CPython's builtins pick them (the first of equal values)
+    hi = va
+    if vb > hi:
+        hi = vb
+    if vc > hi:
+        hi = vc
+    lo = va
+    if vb < lo:
+        lo = vb
+    if vc < lo:
+        lo = vc
+    v0 = -0.5 * (hi + lo)
+    span = hi - lo
+    ua = va + v0
+    ub = vb + v0
+    uc = vc + v0
+    limited = span > c[IC.V_dc]
+    st[IS.limited] = 1.0 if limited else 0.0
+    if limited:
+        k = c[IC.V_dc] / span
+        ua = k * ua
+        ub = k * ub
+        uc = k * uc
+    e = c[IC.dv_dead] + c[IC.V_on]
+    if e != 0.0:
+        band = c[IC.i_band]
+        ua -= e * sgn_band(ia, band)
+        ub -= e * sgn_band(ib, band)
+        uc -= e * sgn_band(ic, band)
+    m = (ua + ub + uc) / 3.0
+    return ua - m, ub - m, uc - m, -1.0
+
+
+inverter_step = jit(inverter_step_py)
+
+
+def dead_time_comp_py(ia, ib, ic, dv, band):
+    """Phase-to-neutral voltage that cancels a pole error of -sgn(i)·dv (controller side)."""
+    sa = sgn_band(ia, band)
+    sb = sgn_band(ib, band)
+    sc = sgn_band(ic, band)
+    m = (sa + sb + sc) / 3.0
+    return dv * (sa - m), dv * (sb - m), dv * (sc - m)
+
+
+dead_time_comp = jit(dead_time_comp_py)
+
+
+def sensor_measure_py(c, a, b, cc, na, nb, nc):
+    """The measured phase currents: Q(i + offset + noise) (module docstring); the noise
+    (na, nb, nc) is the sensor's next row when ``c[SC.noise]`` is set."""
+    if c[SC.ideal] != 0.0:
+        return a, b, cc
+    if c[SC.noise] != 0.0:
+        a = a + c[SC.off_a] + na
+        b = b + c[SC.off_b] + nb
+        cc = cc + c[SC.off_c] + nc
+    else:
+        a = a + c[SC.off_a]
+        b = b + c[SC.off_b]
+        cc = cc + c[SC.off_c]
+    q = c[SC.quantum]
+    if q != 0.0:  # round() is Python's half to even in numba too (tested)
+        a = round(a / q) * q
+        b = round(b / q) * q
+        cc = round(cc / q) * q
+    return a, b, cc
+
+
+sensor_measure = jit(sensor_measure_py)
 
 
 class Inverter:
@@ -52,13 +149,25 @@ class Inverter:
         self.dv_dead = par.V_dc * par.t_d / T_s  # average pole-voltage error of the dead time
         self.V_on = par.V_on
         self.i_band = par.i_band
-        self.limited = False  # last period hit the linear-range limit
         # over-current trip level (inf: no trip) and its latch
         self.I_max = I_max
         self.i_trip = math.inf if I_max is None else par.trip_ratio * I_max
-        self._i_trip2 = self.i_trip * self.i_trip
-        self.tripped = False
+        self._c = np.array(
+            [self.V_dc, self.dv_dead, self.V_on, self.i_band, self.i_trip * self.i_trip]
+        )
+        self._st = np.zeros(len(IS))
         self.trip_message = ""
+        self._step = inverter_step
+
+    @property
+    def tripped(self) -> bool:
+        """The over-current trip has latched."""
+        return bool(self._st[IS.tripped])
+
+    @property
+    def limited(self) -> bool:
+        """The last period hit the linear-range limit."""
+        return bool(self._st[IS.limited])
 
     def step(
         self, v_ref_abc: tuple[float, float, float], i_meas_abc: tuple[float, float, float]
@@ -69,36 +178,15 @@ class Inverter:
         if not math.isfinite(va + vb + vc + ia + ib + ic):
             check_finite("inverter input voltage_command", va, vb, vc)
             check_finite("inverter input phase_currents (dead-time sign)", ia, ib, ic)
-        if self.tripped:
-            return (0.0, 0.0, 0.0)
-        # |i_s|^2 of the amplitude-invariant Clarke vector: alpha = (2/3)(ia - (ib + ic)/2)
-        alpha = (2.0 / 3.0) * (ia - 0.5 * (ib + ic))
-        d = ib - ic
-        if alpha * alpha + d * d * (1.0 / 3.0) > self._i_trip2:
-            self.trip(math.sqrt(alpha * alpha + d * d / 3.0))
-            return (0.0, 0.0, 0.0)
-        hi = max(va, vb, vc)
-        lo = min(va, vb, vc)
-        v0 = -0.5 * (hi + lo)
-        span = hi - lo
-        ua, ub, uc = va + v0, vb + v0, vc + v0
-        self.limited = span > self.V_dc
-        if self.limited:
-            k = self.V_dc / span
-            ua, ub, uc = k * ua, k * ub, k * uc
-        e = self.dv_dead + self.V_on
-        if e:
-            band = self.i_band
-            ua -= e * _sgn(ia, band)
-            ub -= e * _sgn(ib, band)
-            uc -= e * _sgn(ic, band)
-        m = (ua + ub + uc) / 3.0
-        return (ua - m, ub - m, uc - m)
+        ua, ub, uc, i_trip = self._step(self._st, self._c, va, vb, vc, ia, ib, ic)
+        if i_trip >= 0.0:
+            self.trip(i_trip)
+        return (ua, ub, uc)
 
     def trip(self, i_abs: float) -> None:
         """Latch the over-current trip (zero voltage from now on)."""
-        self.tripped = True
-        self.limited = False
+        self._st[IS.tripped] = 1.0
+        self._st[IS.limited] = 0.0
         self.trip_message = (
             f"inverter over-current trip: |i_s| = {i_abs:.3f} A > trip level {self.i_trip:.3f} A "
             f"(inverter.trip_ratio = {self.par.trip_ratio:g} x controller.I_max = "
@@ -110,9 +198,7 @@ def dead_time_compensation(
     i_meas_abc: tuple[float, float, float], dv: float, band: float
 ) -> tuple[float, float, float]:
     """Phase-to-neutral voltage that cancels a pole error of -sgn(i)·dv (controller side)."""
-    sa, sb, sc = (_sgn(i, band) for i in i_meas_abc)
-    m = (sa + sb + sc) / 3.0
-    return (dv * (sa - m), dv * (sb - m), dv * (sc - m))
+    return dead_time_comp(*i_meas_abc, dv, band)
 
 
 class CurrentSensor:
@@ -136,34 +222,57 @@ class CurrentSensor:
         self.offset = tuple(float(o) for o in offset)
         self.quantum = float(quantum)
         self._rng = np.random.default_rng(seed)
-        self._noise: list = []
-        self._n = 0
+        self._noise = np.zeros((0, 3))  # the block of noise rows in use, and as floats
+        self._rows: list = []
+        self._n = 0  # rows of the block used
         self.ideal = self.noise_std == 0.0 and self.quantum == 0.0 and not any(self.offset)
+        self._c = np.array(
+            [float(self.ideal), float(self.noise_std != 0.0), *self.offset, self.quantum]
+        )
+        self._measure = sensor_measure
 
     @classmethod
     def from_spec(cls, spec: SensorSpec) -> CurrentSensor:
         """From a scenario's :class:`~imdrive_ros.core.scenario.SensorSpec`."""
         return cls(spec.noise_std, spec.offset, spec.quantum, spec.seed)
 
+    def _draw(self) -> None:
+        self._noise = self._rng.standard_normal((self._BLOCK, 3)) * self.noise_std
+        self._rows = self._noise.tolist()
+        self._n = 0
+
     def _next_noise(self) -> tuple[float, float, float]:
-        if self._n == len(self._noise):
-            self._noise = (self._rng.standard_normal((self._BLOCK, 3)) * self.noise_std).tolist()
-            self._n = 0
-        r = self._noise[self._n]
+        if self._n == len(self._rows):
+            self._draw()
+        r = self._rows[self._n]
         self._n += 1
         return r
+
+    def noise_rows(self, n: int) -> np.ndarray:
+        """The noise rows of the next ``n`` measurements, taken as ``n`` calls of
+        :meth:`measure` take them (the same blocks from the seeded generator): the fused loop
+        reads them from this array. Empty without noise."""
+        if not self.noise_std:
+            return np.zeros((0, 3))
+        parts = []
+        while n > 0:
+            if self._n == len(self._rows):
+                self._draw()
+            take = min(n, len(self._rows) - self._n)
+            parts.append(self._noise[self._n : self._n + take])
+            self._n += take
+            n -= take
+        return np.concatenate(parts) if parts else np.zeros((0, 3))
+
+    def snapshot(self) -> tuple:
+        """The generator's and the block's state (:meth:`restore` puts it back)."""
+        return (self._rng.bit_generator.state, self._noise, self._rows, self._n)
+
+    def restore(self, snap: tuple) -> None:
+        self._rng.bit_generator.state, self._noise, self._rows, self._n = snap
 
     def measure(self, i_abc: tuple[float, float, float]) -> tuple[float, float, float]:
         if self.ideal:
             return i_abc
-        oa, ob, oc = self.offset
-        a, b, c = i_abc
-        if self.noise_std:
-            na, nb, nc = self._next_noise()
-            a, b, c = a + oa + na, b + ob + nb, c + oc + nc
-        else:
-            a, b, c = a + oa, b + ob, c + oc
-        q = self.quantum
-        if q:
-            a, b, c = round(a / q) * q, round(b / q) * q, round(c / q) * q
-        return (a, b, c)
+        na, nb, nc = self._next_noise() if self.noise_std else (0.0, 0.0, 0.0)
+        return self._measure(self._c, *i_abc, na, nb, nc)

@@ -22,16 +22,66 @@ import math
 from dataclasses import replace
 from typing import Any
 
-from ._kernels import rk4_machine
+import numpy as np
+
+from ._kernels import jit, layout, rk4_machine, wrap_angle
 from .errors import ParameterError, check_finite
 from .params import MotorParams
 
-_TWO_PI = 2.0 * math.pi
+# The plant's state and its constants (from the plant's MotorParams; they change with the
+# scenario's plant events): the vectors :func:`machine_advance` works on.
+MX = layout("MachineState", "i_re i_im psi_re psi_im w_m theta_m")
+MP = layout("MachineConst", "eta n_p a1 c etaLm kT invJ B b")
+DIVERGED = 1e6  # |i_s| (A), |psi_r| (Wb) or |w_m| (rad/s) at or above this: the plant diverged
 
 
-def wrap_angle(theta: float) -> float:
-    """Wrap to [-pi, pi)."""
-    return (theta + math.pi) % _TWO_PI - math.pi
+def machine_advance_py(x, pc, v_re, v_im, T_L, h, n):
+    """``n`` RK4 steps of length ``h`` of the state ``x`` (layout MX) with v and T_L held,
+    theta_m wrapped. The state is written only if it stays below :data:`DIVERGED`.
+
+    Returns (ok, |i_s|, |psi_r|, w_m) of the new state (abs as CPython's, libm hypot).
+    """
+    i, p, w, th = rk4_machine(
+        complex(x[MX.i_re], x[MX.i_im]),
+        complex(x[MX.psi_re], x[MX.psi_im]),
+        x[MX.w_m],
+        x[MX.theta_m],
+        complex(v_re, v_im),
+        T_L,
+        h,
+        n,
+        pc[MP.eta],
+        pc[MP.n_p],
+        pc[MP.a1],
+        pc[MP.c],
+        pc[MP.etaLm],
+        pc[MP.kT],
+        pc[MP.invJ],
+        pc[MP.B],
+        pc[MP.b],
+    )
+    a_i = abs(i)
+    a_p = abs(p)
+    if not (a_i < DIVERGED and a_p < DIVERGED and abs(w) < DIVERGED):
+        return False, a_i, a_p, w
+    x[MX.i_re] = i.real
+    x[MX.i_im] = i.imag
+    x[MX.psi_re] = p.real
+    x[MX.psi_im] = p.imag
+    x[MX.w_m] = w
+    x[MX.theta_m] = wrap_angle(th)
+    return True, a_i, a_p, w
+
+
+machine_advance = jit(machine_advance_py)
+
+
+def diverged_message(a_i: float, a_p: float, w: float) -> str:
+    """The error text of a diverged plant state."""
+    return (
+        f"plant state diverged (|i_s| = {a_i:.3g} A, |psi_r| = {a_p:.3g} Wb, "
+        f"w_m = {w:.3g} rad/s): check parameters and T_s"
+    )
 
 
 class InductionMachine:
@@ -44,11 +94,41 @@ class InductionMachine:
             raise ParameterError(f"drive.plant_substeps = {substeps!r}: must be an integer >= 1")
         self.substeps = int(substeps)
         self.nominal = motor
-        self.i_s_ab = 0j
-        self.psi_r_ab = 0j
-        self.w_m = float(w_m0)
-        self.theta_m = float(theta_m0)
+        self._x = np.array([0.0, 0.0, 0.0, 0.0, float(w_m0), float(theta_m0)])
         self._set(motor)
+
+    # ------------------------------------------------------------------ state
+    @property
+    def i_s_ab(self) -> complex:
+        return complex(self._x[MX.i_re], self._x[MX.i_im])
+
+    @i_s_ab.setter
+    def i_s_ab(self, v: complex) -> None:
+        self._x[MX.i_re], self._x[MX.i_im] = v.real, v.imag
+
+    @property
+    def psi_r_ab(self) -> complex:
+        return complex(self._x[MX.psi_re], self._x[MX.psi_im])
+
+    @psi_r_ab.setter
+    def psi_r_ab(self, v: complex) -> None:
+        self._x[MX.psi_re], self._x[MX.psi_im] = v.real, v.imag
+
+    @property
+    def w_m(self) -> float:
+        return float(self._x[MX.w_m])
+
+    @w_m.setter
+    def w_m(self, v: float) -> None:
+        self._x[MX.w_m] = v
+
+    @property
+    def theta_m(self) -> float:
+        return float(self._x[MX.theta_m])
+
+    @theta_m.setter
+    def theta_m(self, v: float) -> None:
+        self._x[MX.theta_m] = v
 
     # ------------------------------------------------------------------ parameters
     def _set(self, m: MotorParams) -> None:
@@ -62,6 +142,11 @@ class InductionMachine:
         self._np = m.n_p
         self._invJ = 1.0 / m.J
         self._B = m.B
+        self._pc = np.array(
+            [self._eta, self._np, self._a1, self._c, self._etaLm, self._kT, self._invJ]
+            + [self._B, self._b],
+            dtype=np.float64,
+        )
 
     def set_param(self, name: str, value: float) -> None:
         """Change one plant parameter (R_s, R_r, L_s, L_r, L_m, J, B) from now on.
@@ -105,38 +190,15 @@ class InductionMachine:
         dw = (T_e - T_L - self._B * w_m) * self._invJ
         return di, dpsi, dw
 
-    def step(self, v_s_ab: complex, T_L: float, T_s: float, kernel: Any = rk4_machine) -> None:
-        """Advance the state by T_s with v_s_ab and T_L held (RK4, ``substeps`` times).
-
-        ``kernel`` is the compiled :func:`._kernels.rk4_machine` when numba is available
-        (about 10x faster than CPython here); ``rk4_machine_py`` is its Python source.
-        """
+    def step(self, v_s_ab: complex, T_L: float, T_s: float) -> None:
+        """Advance the state by T_s with v_s_ab and T_L held (RK4, ``substeps`` times):
+        :func:`machine_advance` (compiled with numba when available, about 10x faster than
+        CPython here)."""
         if not math.isfinite(v_s_ab.real + v_s_ab.imag + T_L):
             check_finite("plant input v_s_ab", v_s_ab.real, v_s_ab.imag)
             check_finite("plant input T_L", T_L)
-        i, p, w, th = kernel(
-            self.i_s_ab,
-            self.psi_r_ab,
-            self.w_m,
-            self.theta_m,
-            v_s_ab,
-            T_L,
-            T_s / self.substeps,
-            self.substeps,
-            self._eta,
-            float(self._np),
-            self._a1,
-            self._c,
-            self._etaLm,
-            self._kT,
-            self._invJ,
-            self._B,
-            self._b,
+        ok, a_i, a_p, w = machine_advance(
+            self._x, self._pc, v_s_ab.real, v_s_ab.imag, T_L, T_s / self.substeps, self.substeps
         )
-        if not (abs(i) < 1e6 and abs(p) < 1e6 and abs(w) < 1e6):
-            raise FloatingPointError(
-                f"plant state diverged (|i_s| = {abs(i):.3g} A, |psi_r| = {abs(p):.3g} Wb, "
-                f"w_m = {w:.3g} rad/s): check parameters and T_s"
-            )
-        self.i_s_ab, self.psi_r_ab, self.w_m = i, p, w
-        self.theta_m = wrap_angle(th)
+        if not ok:
+            raise FloatingPointError(diverged_message(a_i, a_p, w))

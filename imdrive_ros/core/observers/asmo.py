@@ -55,7 +55,7 @@ import numpy as np
 from .. import _kernels
 from .._kernels import im_observer_heun, layout, new_vector, smo_switch
 from ..params import Params
-from .base import Estimate, ObserverBase
+from .base import EO, FAULT, OB, OBC, ObserverBase, advance_theta, estimate_out, gate_update
 
 # State: observer current and flux, z and its low-pass z_f, the speed-law integrators
 # x, x_c, the load-torque estimate tau_L, eta_hat, w_r_hat, the flux gain K2 and a_s, the
@@ -245,6 +245,38 @@ asmo_correct = _kernels.jit(asmo_correct_py)
 asmo_predict = _kernels.jit(asmo_predict_py)
 
 
+def asmo_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
+    """The estimator interface's correct (observers/base.py): the gate on the |psi_hat| of
+    the last prediction, :func:`asmo_correct`, the estimate; a gate still closed
+    ``fault_samples`` after the start is the fault. Returns 0."""
+    psi_abs = g[OB.psi_gate]
+    gate = gate_update(g, gc, psi_abs)
+    w_r, T_e, w_e, eps_w, eps_x, ih_re, ih_im, p_re, p_im, eta = asmo_correct(
+        st, c, i_re, i_im, gate
+    )
+    g[OB.k] += 1.0
+    R_r = gc[OBC.L_r] * eta
+    estimate_out(o, g, gc, w_r / gc[OBC.n_p], T_e, p_re, p_im, ih_re, ih_im, i_re, i_im, R_r, gate)
+    if not gate and g[OB.k] > gc[OBC.fault_samples]:
+        o[EO.health] = FAULT
+        o[EO.health_a] = psi_abs
+        o[EO.health_b] = g[OB.k] * gc[OBC.T_s]
+    o[EO.d0] = w_e
+    o[EO.d1] = eps_w
+    o[EO.d2] = eps_x
+    return 0
+
+
+def asmo_predict_block_py(st, c, g, gc, v_re, v_im):
+    """:func:`asmo_predict`; keeps |psi_hat| for the next sample's gate."""
+    g[OB.psi_gate] = asmo_predict(st, c, v_re, v_im)
+    advance_theta(g, gc)
+
+
+asmo_correct_block = _kernels.jit(asmo_correct_block_py)
+asmo_predict_block = _kernels.jit(asmo_predict_block_py)
+
+
 def asmo_constants(params: Params) -> np.ndarray:
     """The ASMO's constant vector (gains of §3.7, motor data, T_s) from a validated
     parameter set (its cross rules are checked when the :class:`Params` is made)."""
@@ -333,14 +365,13 @@ class ASMO(ObserverBase, name="asmo"):
             K2_im=z,
             a_s=m.a_s,
         )
-        self._fault_samples = int(round(self.FAULT_AFTER / T_s))
-        self._k = 0
-        self._psi_abs = 0.0
-        self._correct, self._predict = asmo_correct, asmo_predict
-        # diagnostics of the last correction
-        self.w_e = 0.0
-        self.eps_w = 0.0
-        self.eps_x = 0.0
+        self._gc[OBC.fault_samples] = int(round(self.FAULT_AFTER / T_s))
+        self._correct_block, self._predict_block = asmo_correct_block, asmo_predict_block
+
+    # diagnostics of the last correction
+    w_e = property(lambda self: float(self._o[EO.d0]))
+    eps_w = property(lambda self: float(self._o[EO.d1]))
+    eps_x = property(lambda self: float(self._o[EO.d2]))
 
     def set_params(self, params: Params) -> None:
         """New gains while running (at a sample boundary: between ``predict`` and the next
@@ -384,7 +415,7 @@ class ASMO(ObserverBase, name="asmo"):
         st = self._st
         if psi_r_ab is not None:
             st[AS.psi_re], st[AS.psi_im] = psi_r_ab.real, psi_r_ab.imag
-            self._psi_abs = abs(psi_r_ab)
+            self._g[OB.psi_gate] = abs(psi_r_ab)
         if i_s_ab is not None:
             st[AS.i_re], st[AS.i_im] = i_s_ab.real, i_s_ab.imag
         if w_m is not None:
@@ -392,34 +423,3 @@ class ASMO(ObserverBase, name="asmo"):
             st[AS.w_r] = w_r
             st[AS.x] = w_r - st[AS.x_c]
             self._w_m = w_m
-
-    def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
-        self._check_current(i_s_ab)
-        i_re, i_im = i_s_ab.real, i_s_ab.imag
-        psi_abs = self._psi_abs
-        gate = self.gate.update(psi_abs)
-        (w_r, T_e, self.w_e, self.eps_w, self.eps_x, ih_re, ih_im, p_re, p_im, eta) = self._correct(
-            self._st, self._c, i_re, i_im, gate
-        )
-        self._k += 1
-        health = self.gate.reason
-        if not gate and self._k > self._fault_samples:
-            health = (
-                f"fault: adaptation gate closed {self._k * self.T_s:.2f} s after the start "
-                f"(|psi_r_hat| = {psi_abs:.3f} Wb, gate {self.gate.on_level:.3f} Wb)"
-            )
-        return self._estimate(
-            w_r / self.n_p,
-            T_e,
-            complex(p_re, p_im),
-            complex(ih_re, ih_im),
-            i_s_ab,
-            self.L_r * eta,
-            gate,
-            health,
-        )
-
-    def predict(self, v_s_ab: complex) -> None:
-        self._check_voltage(v_s_ab)
-        self._psi_abs = self._predict(self._st, self._c, v_s_ab.real, v_s_ab.imag)
-        self._advance_theta()

@@ -11,6 +11,14 @@ Each sample k an estimator is called in the order of docs/design.md §3.6:
 
 The same two calls run in the offline simulator, the estimator node and the offline
 comparison. :class:`Estimate` is what the estimator topics carry.
+
+Each observer module writes both calls once, as block kernels on float64 vectors:
+``<name>_correct_block(st, c, g, gc, i_re, i_im, w_m_meas, o)`` and
+``<name>_predict_block(st, c, g, gc, v_re, v_im)`` (its own state and constants, the
+shared state :data:`OB` and constants :data:`OBC`, the estimate out :data:`EO`). The
+classes call them once per sample; the fused loops (:mod:`..fused`) call the same compiled
+functions through :mod:`.blocks`. Text (the health reasons) is made here from the codes and
+values the kernels leave (:func:`health_text`), for both.
 """
 
 from __future__ import annotations
@@ -19,10 +27,12 @@ import math
 from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
+import numpy as np
+
+from .._kernels import c_div, c_mul, jit, layout, wrap_angle
 from ..errors import check_finite
-from ..machine import wrap_angle
 from ..params import Params
-from ..registry import estimator_info
+from ..registry import ESTIMATORS, estimator_info
 
 
 @dataclass(slots=True)
@@ -51,18 +61,142 @@ class Estimator(Protocol):
     def predict(self, v_s_ab: complex) -> None: ...
 
 
+# The state every observer shares: the adaptation gate (open, hold count, reason code,
+# |psi_r_hat| when it closed), the angle integral theta_m_hat and the speed it integrates,
+# the samples corrected, and the gate input kept from the prediction (the ASMO's).
+OB = layout("ObserverBase", "gate_open gate_count gate_code gate_psi theta_m w_m k psi_gate")
+# Its constants: gate levels and hold, T_s, the nominal-model constants the estimate is
+# reported with, the ASMO's fault time in samples, and ``two`` = 2.0 read at run time, so
+# that ``math.pow(x, two)`` stays the libm pow that CPython's ``x ** 2`` calls (measured:
+# pow differs from x*x in the last bit for ~0.1 % of arguments, and numba turns a literal
+# exponent 2.0 into x*x).
+OBC = layout(
+    "ObserverBaseConst",
+    "on_level off_level hold_samples T_s n_p L_m L_r Lm_Lr sLs k_T R_r fault_samples two",
+)
+# The sample-k estimate as the block kernels leave it (:class:`Estimate` is made from it):
+# health is a reason code with its values health_a, health_b; d0..d2 are diagnostics.
+EO = layout(
+    "EstimateOut",
+    "w_m theta_m T_e psi_re psi_im ih_re ih_im ir_re ir_im ps_re ps_im R_r gate_open "
+    "health health_a health_b d0 d1 d2",
+)
+# health codes
+OK, MAGNETISING, HOLD, CLOSED, FAULT = 0.0, 1.0, 2.0, 3.0, 4.0
+# each estimator's code in the fused loops (:mod:`.blocks`): its row in the registry
+KINDS = {name: float(i) for i, name in enumerate(ESTIMATORS)}
+
+
+def health_text(code: float, a: float, b: float, on_level: float, off_level: float) -> str:
+    """The health reason of ``code`` with its values (a: |psi_r_hat|, Wb; b: time, s)."""
+    if code == OK:
+        return "ok"
+    if code == MAGNETISING:
+        return "magnetising: |psi_r_hat| below the gate"
+    if code == HOLD:
+        return "gate hold: waiting for the flux to stay above the gate"
+    if code == CLOSED:
+        return f"gate closed: |psi_r_hat| = {a:.3f} Wb fell below {off_level:.3f} Wb"
+    return (
+        f"fault: adaptation gate closed {b:.2f} s after the start "
+        f"(|psi_r_hat| = {a:.3f} Wb, gate {on_level:.3f} Wb)"
+    )
+
+
+def gate_update_py(g, gc, psi_abs):
+    """The gate of §3.6 (:class:`AdaptationGate`) on the shared state ``g``; returns open."""
+    if g[OB.gate_open] != 0.0 and psi_abs >= gc[OBC.off_level]:  # the common case, first
+        return True
+    if g[OB.gate_open] != 0.0:
+        if psi_abs < gc[OBC.off_level]:
+            g[OB.gate_open] = 0.0
+            g[OB.gate_count] = 0.0
+            g[OB.gate_code] = CLOSED
+            g[OB.gate_psi] = psi_abs
+    elif psi_abs > gc[OBC.on_level]:
+        g[OB.gate_count] += 1.0
+        if g[OB.gate_count] >= gc[OBC.hold_samples]:
+            g[OB.gate_open] = 1.0
+            g[OB.gate_code] = OK
+        else:
+            g[OB.gate_code] = HOLD
+    else:
+        g[OB.gate_count] = 0.0
+    return g[OB.gate_open] != 0.0
+
+
+gate_update = jit(gate_update_py)
+
+
+def estimate_out_py(o, g, gc, w_m, T_e, p_re, p_im, ih_re, ih_im, i_re, i_im, R_r, gate):
+    """Write the sample-k estimate into ``o``: i_r = (psi_r - L_m i_s)/L_r and
+    psi_s = (L_m/L_r) psi_r + sigma L_s i_s from the measured current (as CPython's complex
+    arithmetic computes them: :func:`.._kernels.c_mul`), the gate's reason; keep w_m for
+    the angle."""
+    g[OB.w_m] = w_m
+    o[EO.w_m] = w_m
+    o[EO.theta_m] = g[OB.theta_m]
+    o[EO.T_e] = T_e
+    o[EO.psi_re] = p_re
+    o[EO.psi_im] = p_im
+    o[EO.ih_re] = ih_re
+    o[EO.ih_im] = ih_im
+    x_re, x_im = c_mul(gc[OBC.L_m], 0.0, i_re, i_im)
+    o[EO.ir_re], o[EO.ir_im] = c_div(p_re - x_re, p_im - x_im, gc[OBC.L_r], 0.0)
+    a_re, a_im = c_mul(gc[OBC.Lm_Lr], 0.0, p_re, p_im)
+    b_re, b_im = c_mul(gc[OBC.sLs], 0.0, i_re, i_im)
+    o[EO.ps_re] = a_re + b_re
+    o[EO.ps_im] = a_im + b_im
+    o[EO.R_r] = R_r
+    o[EO.gate_open] = 1.0 if gate else 0.0
+    o[EO.health] = g[OB.gate_code]
+    o[EO.health_a] = g[OB.gate_psi]
+    o[EO.health_b] = 0.0
+
+
+estimate_out = jit(estimate_out_py)
+
+
+def advance_theta_py(g, gc):
+    """theta_m_hat integrates w_m_hat over the period just predicted."""
+    g[OB.theta_m] = wrap_angle(g[OB.theta_m] + gc[OBC.T_s] * g[OB.w_m])
+
+
+advance_theta = jit(advance_theta_py)
+
+
+def _set_levels(gc, psi_r_nom, ratio, hysteresis, hold, T_s) -> None:
+    on = ratio * psi_r_nom
+    gc[OBC.on_level] = on
+    gc[OBC.off_level] = on * (1.0 - hysteresis)
+    gc[OBC.hold_samples] = int(round(hold / T_s))
+
+
+def base_vectors(T_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Fresh shared state (gate closed: magnetising) and constants (levels still zero)."""
+    g = np.zeros(len(OB))
+    g[OB.gate_code] = MAGNETISING
+    gc = np.zeros(len(OBC))
+    gc[OBC.T_s] = T_s
+    gc[OBC.fault_samples] = math.inf
+    gc[OBC.two] = 2.0
+    return g, gc
+
+
 class AdaptationGate:
     """Gate of §3.6: open while |psi_r_hat| > level (with hysteresis) has held ``hold`` s.
 
     The level is relative to the nominal rotor flux, so a drive run at a lower flux
-    reference than ours still adapts.
+    reference than ours still adapts. Its state lives in the shared observer vectors
+    (:data:`OB`, :data:`OBC`; an observer's gate works on the observer's own);
+    :func:`gate_update` is the arithmetic.
     """
 
     def __init__(self, psi_r_nom: float, ratio: float, hysteresis: float, hold: float, T_s: float):
+        self._g, self._c = base_vectors(T_s)
         self.set_levels(psi_r_nom, ratio, hysteresis, hold, T_s)
-        self.count = 0
-        self.open = False
-        self.reason = "magnetising: |psi_r_hat| below the gate"
+        self._key: tuple = ()
+        self._text = ""
 
     @classmethod
     def of(cls, params: Params) -> AdaptationGate:
@@ -74,46 +208,53 @@ class AdaptationGate:
         self, psi_r_nom: float, ratio: float, hysteresis: float, hold: float, T_s: float
     ) -> None:
         """New levels and hold; the open/closed state and the hold count are kept."""
-        self.on_level = ratio * psi_r_nom
-        self.off_level = self.on_level * (1.0 - hysteresis)
-        self.hold_samples = int(round(hold / T_s))
+        _set_levels(self._c, psi_r_nom, ratio, hysteresis, hold, T_s)
+
+    on_level = property(lambda self: float(self._c[OBC.on_level]))
+    off_level = property(lambda self: float(self._c[OBC.off_level]))
+    hold_samples = property(lambda self: int(self._c[OBC.hold_samples]))
+    open = property(lambda self: bool(self._g[OB.gate_open]))
+    count = property(lambda self: int(self._g[OB.gate_count]))
+
+    def text(self, code: float, a: float = 0.0, b: float = 0.0) -> str:
+        """:func:`health_text` with this gate's levels; the same string object while code
+        and values stay the same (the simulator compares reasons by identity first)."""
+        key = (code, a, b)
+        if key != self._key:
+            self._key = key
+            self._text = health_text(code, a, b, self.on_level, self.off_level)
+        return self._text
+
+    @property
+    def reason(self) -> str:
+        """Why the gate is closed, or "ok"."""
+        return self.text(float(self._g[OB.gate_code]), float(self._g[OB.gate_psi]))
 
     def update(self, psi_abs: float) -> bool:
-        if self.open and psi_abs >= self.off_level:  # the common case, first
-            return True
-        if self.open:
-            if psi_abs < self.off_level:
-                self.open = False
-                self.count = 0
-                self.reason = (
-                    f"gate closed: |psi_r_hat| = {psi_abs:.3f} Wb fell below "
-                    f"{self.off_level:.3f} Wb"
-                )
-        elif psi_abs > self.on_level:
-            self.count += 1
-            if self.count >= self.hold_samples:
-                self.open = True
-                self.reason = "ok"
-            else:
-                self.reason = "gate hold: waiting for the flux to stay above the gate"
-        else:
-            self.count = 0
-        return self.open
+        return gate_update(self._g, self._c, psi_abs)
 
 
 class ObserverBase:
     """What every observer class shares: its registry row (``class X(ObserverBase,
-    name="x")``: the name and ``needs_speed`` come from :data:`..registry.ESTIMATORS`), the
-    nominal-model constants it reports with, the adaptation gate, the :class:`Estimate`
-    built from its state, the input checks and the angle integral."""
+    name="x")``: the name, ``needs_speed`` and the fused loops' ``kind`` come from
+    :data:`..registry.ESTIMATORS`), the shared vectors (gate, angle, estimate out), the
+    input checks, and ``correct``/``predict`` on the block kernels a subclass sets in
+    ``self._correct_block`` / ``self._predict_block`` with its ``self._st`` and ``self._c``.
+    """
 
     name: ClassVar[str]
     needs_speed: ClassVar[bool]
+    kind: ClassVar[float]
+    _st: np.ndarray
+    _c: np.ndarray
+    _correct_block: Any
+    _predict_block: Any
 
     def __init_subclass__(cls, *, name: str, **kw: Any) -> None:
         super().__init_subclass__(**kw)
         cls.name = name
         cls.needs_speed = estimator_info(name).needs_speed
+        cls.kind = KINDS[name]
 
     def __init__(self, params: Params) -> None:
         m = params.motor
@@ -124,45 +265,60 @@ class ObserverBase:
         self.k_T = m.k_T
         self.R_r = m.R_r
         self.gate = AdaptationGate.of(params)
-        self.theta_m = 0.0
-        self._w_m = 0.0
+        self._g, self._gc = self.gate._g, self.gate._c
+        gc = self._gc
+        gc[OBC.n_p] = m.n_p
+        gc[OBC.L_m], gc[OBC.L_r], gc[OBC.Lm_Lr], gc[OBC.sLs] = m.L_m, m.L_r, self.Lm_Lr, self.sLs
+        gc[OBC.k_T], gc[OBC.R_r] = self.k_T, self.R_r
+        self._o = np.zeros(len(EO))
 
-    @staticmethod
-    def _check_current(i_s_ab: complex) -> None:
+    @property
+    def theta_m(self) -> float:
+        """Integral of w_m_hat from the start, wrapped to [-pi, pi)."""
+        return float(self._g[OB.theta_m])
+
+    @property
+    def _w_m(self) -> float:
+        return float(self._g[OB.w_m])
+
+    @_w_m.setter
+    def _w_m(self, w_m: float) -> None:
+        self._g[OB.w_m] = w_m
+
+    def _check_inputs(self, i_s_ab: complex, w_m_meas: float) -> None:
         if not math.isfinite(i_s_ab.real + i_s_ab.imag):
             check_finite("estimator input i_s_ab", i_s_ab.real, i_s_ab.imag)
 
-    @staticmethod
-    def _check_voltage(v_s_ab: complex) -> None:
+    def _check_voltage(self, v_s_ab: complex) -> None:
         if not math.isfinite(v_s_ab.real + v_s_ab.imag):
             check_finite("estimator input v_s_ab", v_s_ab.real, v_s_ab.imag)
 
-    def _estimate(
-        self,
-        w_m: float,
-        T_e: float,
-        p: complex,
-        i_hat: complex,
-        i_s_ab: complex,
-        R_r: float,
-        gate: bool,
-        health: str,
-    ) -> Estimate:
-        """Sample-k estimate: i_r = (psi_r - L_m i_s)/L_r, psi_s = (L_m/L_r) psi_r + sigma L_s i_s."""
-        self._w_m = w_m
+    def _diverged(self) -> None:
+        """The correction kernel reported a non-finite state (the EKF checks its own)."""
+
+    def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
+        self._check_inputs(i_s_ab, w_m_meas)
+        if self._correct_block(
+            self._st, self._c, self._g, self._gc, i_s_ab.real, i_s_ab.imag, w_m_meas, self._o
+        ):
+            self._diverged()
+        # the fields of EO up to the diagnostics, in its order
+        (w, th, T_e, p_re, p_im, ih_re, ih_im, ir_re, ir_im, ps_re, ps_im, R_r, gate, h, ha, hb) = (
+            self._o[: EO.d0].tolist()
+        )
         return Estimate(
-            w_m,
-            self.theta_m,
+            w,
+            th,
             T_e,
-            p,
-            i_hat,
-            (p - self.L_m * i_s_ab) / self.L_r,
-            self.Lm_Lr * p + self.sLs * i_s_ab,
+            complex(p_re, p_im),
+            complex(ih_re, ih_im),
+            complex(ir_re, ir_im),
+            complex(ps_re, ps_im),
             R_r,
-            gate,
-            health,
+            gate != 0.0,
+            self.gate.text(h, ha, hb),
         )
 
-    def _advance_theta(self) -> None:
-        """theta_m_hat integrates w_m_hat over the period just predicted."""
-        self.theta_m = wrap_angle(self.theta_m + self.T_s * self._w_m)
+    def predict(self, v_s_ab: complex) -> None:
+        self._check_voltage(v_s_ab)
+        self._predict_block(self._st, self._c, self._g, self._gc, v_s_ab.real, v_s_ab.imag)

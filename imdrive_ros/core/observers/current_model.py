@@ -20,51 +20,87 @@ R_r detuning as the theory says (slip-gain error).
 
 from __future__ import annotations
 
-import cmath
 import math
 
+import numpy as np
+
+from .._kernels import c_div, c_mul, jit, layout
 from ..errors import check_finite
 from ..params import Params
-from .base import Estimate, ObserverBase
+from .base import OBC, ObserverBase, advance_theta, estimate_out, gate_update
+
+# State: the flux, the current of this sample and of the last, w_r = n_p·w_m (measured).
+CS = layout("CurrentModelState", "psi_re psi_im i_re i_im ip_re ip_im w_r")
+CC = layout("CurrentModelConst", "eta L_m")
+
+
+def cm_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
+    """Sample k: keep i_k and w_r, the gate on |psi_r_hat|, the estimate (psi_r_hat of
+    the last prediction). Returns 0."""
+    st[CS.i_re] = i_re
+    st[CS.i_im] = i_im
+    st[CS.w_r] = gc[OBC.n_p] * w_m_meas
+    p_re = st[CS.psi_re]
+    p_im = st[CS.psi_im]
+    gate = gate_update(g, gc, abs(complex(p_re, p_im)))  # abs: libm hypot, as CPython's
+    T_e = gc[OBC.k_T] * (p_re * i_im - p_im * i_re)
+    estimate_out(o, g, gc, w_m_meas, T_e, p_re, p_im, i_re, i_im, i_re, i_im, gc[OBC.R_r], gate)
+    return 0
+
+
+def cm_predict_block_py(st, c, g, gc, v_re, v_im):
+    """The exact step of the module docstring over [t_k, t_{k+1}), in the operations of
+    CPython's complex arithmetic (:func:`.._kernels.c_mul`, :func:`.._kernels.c_div`,
+    cmath.exp = exp(re)·(cos, sin)) on which it was first written."""
+    T = gc[OBC.T_s]
+    eta = c[CC.eta]
+    A_re = -eta
+    A_im = st[CS.w_r]
+    at_re, at_im = c_mul(A_re, A_im, T, 0.0)  # A*T
+    ex = math.exp(at_re)
+    ph_re = ex * math.cos(at_im)  # phi = exp(A T)
+    ph_im = ex * math.sin(at_im)
+    n_re = ph_re - 1.0  # phi - 1
+    n_im = ph_im - 0.0
+    G0_re, G0_im = c_div(n_re, n_im, A_re, A_im)
+    aa_re, aa_im = c_mul(A_re, A_im, A_re, A_im)
+    G1_re, G1_im = c_div(n_re - at_re, n_im - at_im, aa_re, aa_im)
+    i_re = st[CS.i_re]
+    i_im = st[CS.i_im]
+    s_re, s_im = c_div(i_re - st[CS.ip_re], i_im - st[CS.ip_im], T, 0.0)  # slope
+    st[CS.ip_re] = i_re
+    st[CS.ip_im] = i_im
+    t0_re, t0_im = c_mul(G0_re, G0_im, i_re, i_im)
+    t1_re, t1_im = c_mul(G1_re, G1_im, s_re, s_im)
+    u_re, u_im = c_mul(eta * c[CC.L_m], 0.0, t0_re + t1_re, t0_im + t1_im)
+    q_re, q_im = c_mul(ph_re, ph_im, st[CS.psi_re], st[CS.psi_im])
+    st[CS.psi_re] = q_re + u_re
+    st[CS.psi_im] = q_im + u_im
+    advance_theta(g, gc)
+
+
+cm_correct_block = jit(cm_correct_block_py)
+cm_predict_block = jit(cm_predict_block_py)
 
 
 class CurrentModelObserver(ObserverBase, name="current_model"):
     def __init__(self, params: Params):
         super().__init__(params)
         self.eta = params.motor.eta
-        self.psi_r_ab = 0j
-        self._i = 0j
-        self._i_prev = 0j
-        self._w_r = 0.0
+        self._st = np.zeros(len(CS))
+        self._c = np.array([self.eta, self.L_m])
+        self._correct_block, self._predict_block = cm_correct_block, cm_predict_block
 
-    def correct(self, i_s_ab: complex, w_m_meas: float) -> Estimate:
+    @property
+    def psi_r_ab(self) -> complex:
+        return complex(self._st[CS.psi_re], self._st[CS.psi_im])
+
+    def _check_inputs(self, i_s_ab: complex, w_m_meas: float) -> None:
         if not math.isfinite(i_s_ab.real + i_s_ab.imag + w_m_meas):
             check_finite("estimator input i_s_ab", i_s_ab.real, i_s_ab.imag)
             check_finite(
                 "estimator input w_m (measured speed; this observer needs a sensor)", w_m_meas
             )
-        self._i = i_s_ab
-        self._w_r = self.n_p * w_m_meas
-        p = self.psi_r_ab
-        gate = self.gate.update(abs(p))
-        return self._estimate(
-            w_m_meas,
-            self.k_T * (p.real * i_s_ab.imag - p.imag * i_s_ab.real),
-            p,
-            i_s_ab,
-            i_s_ab,
-            self.R_r,
-            gate,
-            self.gate.reason,
-        )
 
-    def predict(self, v_s_ab: complex) -> None:
-        T = self.T_s
-        A = complex(-self.eta, self._w_r)
-        phi = cmath.exp(A * T)
-        G0 = (phi - 1.0) / A
-        G1 = (phi - 1.0 - A * T) / (A * A)
-        slope = (self._i - self._i_prev) / T
-        self._i_prev = self._i
-        self.psi_r_ab = phi * self.psi_r_ab + self.eta * self.L_m * (G0 * self._i + G1 * slope)
-        self._advance_theta()
+    def _check_voltage(self, v_s_ab: complex) -> None:
+        """The voltage is not used."""

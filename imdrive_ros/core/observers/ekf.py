@@ -54,7 +54,7 @@ from .. import _kernels
 from .._kernels import layout, new_vector
 from ..errors import check_finite
 from ..params import Params
-from .base import Estimate, ObserverBase
+from .base import OB, OBC, ObserverBase, advance_theta, estimate_out, gate_update
 
 # State x: current, rotor flux, w_r. The covariance P, the gain K and the Jacobian A are
 # matrices over x in this order (their indices are numbers in the loops below, as in (E2)).
@@ -196,6 +196,43 @@ def ekf_predict_py(x, P, c, v_re, v_im, gate_open):
 
 ekf_correct = _kernels.jit(ekf_correct_py)
 ekf_predict = _kernels.jit(ekf_predict_py)
+N_X = len(EX)  # the state vector of the blocks: x, then P row by row
+
+
+def ekf_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
+    """The estimator interface's correct: the gate on |psi_hat| (P_ww starts at P0_W when
+    it opens), (E3), the estimate. Returns 1 when the state is no longer finite, else 0."""
+    x = st[:N_X]
+    P = st[N_X:].reshape((N_X, N_X))
+    p_re = x[EX.psi_re]
+    p_im = x[EX.psi_im]
+    was_open = g[OB.gate_open] != 0.0
+    gate = gate_update(g, gc, math.sqrt(p_re * p_re + p_im * p_im))
+    if gate and not was_open:
+        P[4, 4] = P0_W
+    ekf_correct(x, P, c, i_re, i_im, gate)
+    w_r = x[EX.w_r]
+    p_re = x[EX.psi_re]
+    p_im = x[EX.psi_im]
+    T_e = gc[OBC.k_T] * (p_re * i_im - p_im * i_re)
+    ih_re = x[EX.i_re]
+    ih_im = x[EX.i_im]
+    estimate_out(
+        o, g, gc, w_r / gc[OBC.n_p], T_e, p_re, p_im, ih_re, ih_im, i_re, i_im, gc[OBC.R_r], gate
+    )
+    return 0 if math.isfinite(w_r + p_re + p_im) else 1
+
+
+def ekf_predict_block_py(st, c, g, gc, v_re, v_im):
+    """(E4) and the angle."""
+    x = st[:N_X]
+    P = st[N_X:].reshape((N_X, N_X))
+    ekf_predict(x, P, c, v_re, v_im, g[OB.gate_open] != 0.0)
+    advance_theta(g, gc)
+
+
+ekf_correct_block = _kernels.jit(ekf_correct_block_py)
+ekf_predict_block = _kernels.jit(ekf_predict_block_py)
 
 
 class EKF(ObserverBase, name="ekf"):
@@ -218,40 +255,20 @@ class EKF(ObserverBase, name="ekf"):
             q_psi=params.ekf.q_psi,
             q_w=params.ekf.q_w,
         )
-        self._x = new_vector(EX, i_re=0.0, i_im=0.0, psi_re=0.0, psi_im=0.0, w_r=0.0)
-        self._P = np.diag([1.0, 1.0, 1e-2, 1e-2, 0.0])
-        self._gate = False
-        self._correct, self._predict = ekf_correct, ekf_predict
+        self._st = np.concatenate(
+            [
+                new_vector(EX, i_re=0.0, i_im=0.0, psi_re=0.0, psi_im=0.0, w_r=0.0),
+                np.diag([1.0, 1.0, 1e-2, 1e-2, 0.0]).ravel(),
+            ]
+        )
+        self._x = self._st[:N_X]  # views: the state and the covariance
+        self._P = self._st[N_X:].reshape((N_X, N_X))
+        self._correct_block, self._predict_block = ekf_correct_block, ekf_predict_block
 
     @property
     def covariance(self) -> np.ndarray:
         return self._P.copy()
 
-    def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
-        self._check_current(i_s_ab)
-        i_re, i_im = i_s_ab.real, i_s_ab.imag
-        x = self._x
-        p_re, p_im = x[EX.psi_re], x[EX.psi_im]
-        gate = self.gate.update(math.sqrt(p_re * p_re + p_im * p_im))
-        if gate and not self._gate:
-            self._P[4, 4] = P0_W
-        self._gate = gate
-        self._correct(x, self._P, self._c, i_re, i_im, gate)
-        ih_re, ih_im, p_re, p_im, w_r = x.tolist()  # in the order of EX
-        if not math.isfinite(w_r + p_re + p_im):
-            check_finite("EKF state (diverged)", w_r, p_re, p_im)
-        return self._estimate(
-            w_r / self.n_p,
-            self.k_T * (p_re * i_im - p_im * i_re),
-            complex(p_re, p_im),
-            complex(ih_re, ih_im),
-            i_s_ab,
-            self.R_r,
-            gate,
-            self.gate.reason,
-        )
-
-    def predict(self, v_s_ab: complex) -> None:
-        self._check_voltage(v_s_ab)
-        self._predict(self._x, self._P, self._c, v_s_ab.real, v_s_ab.imag, self._gate)
-        self._advance_theta()
+    def _diverged(self) -> None:
+        ih_re, ih_im, p_re, p_im, w_r = self._x.tolist()  # in the order of EX
+        check_finite("EKF state (diverged)", w_r, p_re, p_im)

@@ -79,7 +79,7 @@ import math
 from .. import _kernels
 from .._kernels import im_observer_heun, layout, new_vector
 from ..params import Params
-from .base import Estimate, ObserverBase
+from .base import EO, OBC, ObserverBase, advance_theta, estimate_out, gate_update
 
 # State: observer current and flux, the current error e_i of the last correction, the
 # speed-law integrator xi, w_r_hat, and the gains g_i, g_psi for the next period.
@@ -162,6 +162,32 @@ luenberger_correct = _kernels.jit(luenberger_correct_py)
 luenberger_predict = _kernels.jit(luenberger_predict_py)
 
 
+def luenberger_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
+    """The estimator interface's correct: the gate on |psi_hat|, :func:`luenberger_correct`,
+    the estimate. Returns 0."""
+    two = gc[OBC.two]  # x ** 2 as CPython computes it (libm pow), see OBC
+    gate = gate_update(
+        g, gc, math.sqrt(math.pow(st[LS.psi_re], two) + math.pow(st[LS.psi_im], two))
+    )
+    w_r, eps, ih_re, ih_im, p_re, p_im = luenberger_correct(st, c, i_re, i_im, gate)
+    T_e = gc[OBC.k_T] * (p_re * i_im - p_im * i_re)
+    estimate_out(
+        o, g, gc, w_r / gc[OBC.n_p], T_e, p_re, p_im, ih_re, ih_im, i_re, i_im, gc[OBC.R_r], gate
+    )
+    o[EO.d0] = eps
+    return 0
+
+
+def luenberger_predict_block_py(st, c, g, gc, v_re, v_im):
+    """:func:`luenberger_predict` and the angle."""
+    luenberger_predict(st, c, v_re, v_im)
+    advance_theta(g, gc)
+
+
+luenberger_correct_block = _kernels.jit(luenberger_correct_block_py)
+luenberger_predict_block = _kernels.jit(luenberger_predict_block_py)
+
+
 class Luenberger(ObserverBase, name="luenberger"):
     """Speed-adaptive full-order observer behind the estimator interface (sensorless)."""
 
@@ -201,33 +227,15 @@ class Luenberger(ObserverBase, name="luenberger"):
             g_psi_re=z,
             g_psi_im=z,
         )
-        self._correct, self._predict = luenberger_correct, luenberger_predict
-        self.eps = 0.0
+        self._correct_block, self._predict_block = (
+            luenberger_correct_block,
+            luenberger_predict_block,
+        )
+
+    eps = property(lambda self: float(self._o[EO.d0]))  # speed-law error of the last sample
 
     @property
     def gains(self) -> tuple[complex, complex]:
         """(g_i, g_psi) of the last correction."""
         st = self._st
         return complex(st[LS.g_i_re], st[LS.g_i_im]), complex(st[LS.g_psi_re], st[LS.g_psi_im])
-
-    def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
-        self._check_current(i_s_ab)
-        i_re, i_im = i_s_ab.real, i_s_ab.imag
-        st = self._st
-        gate = self.gate.update(math.sqrt(st[LS.psi_re] ** 2 + st[LS.psi_im] ** 2))
-        w_r, self.eps, ih_re, ih_im, p_re, p_im = self._correct(st, self._c, i_re, i_im, gate)
-        return self._estimate(
-            w_r / self.n_p,
-            self.k_T * (p_re * i_im - p_im * i_re),
-            complex(p_re, p_im),
-            complex(ih_re, ih_im),
-            i_s_ab,
-            self.R_r,
-            gate,
-            self.gate.reason,
-        )
-
-    def predict(self, v_s_ab: complex) -> None:
-        self._check_voltage(v_s_ab)
-        self._predict(self._st, self._c, v_s_ab.real, v_s_ab.imag)
-        self._advance_theta()

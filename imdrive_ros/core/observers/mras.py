@@ -68,7 +68,7 @@ import math
 from .. import _kernels
 from .._kernels import layout, new_vector
 from ..params import Params
-from .base import Estimate, ObserverBase
+from .base import EO, OBC, ObserverBase, advance_theta, estimate_out, gate_update
 
 # State: voltage-model flux psi_v, current-model flux psi_i and its high-passed form psi_h,
 # the speed-law integrator xi, w_r_hat, the previous current and the voltage held over
@@ -150,6 +150,35 @@ def mras_correct_py(st, c, i_re, i_im, gate_open):
 mras_correct = _kernels.jit(mras_correct_py)
 
 
+def mras_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
+    """The estimator interface's correct: the gate on the larger of |psi_r^i| and
+    |psi_r^v| (the current model's alone collapses when w_r_hat lags: apparent slip, which
+    would close the gate and freeze the lag in), :func:`mras_correct`, the estimate.
+    Returns 0."""
+    two = gc[OBC.two]  # x ** 2 as CPython computes it (libm pow), see OBC
+    a = math.pow(st[MS.psi_i_re], two) + math.pow(st[MS.psi_i_im], two)
+    b = math.pow(st[MS.psi_v_re], two) + math.pow(st[MS.psi_v_im], two)
+    gate = gate_update(g, gc, math.sqrt(b if b > a else a))  # max(a, b) as CPython's
+    w_r, eps, p_re, p_im = mras_correct(st, c, i_re, i_im, gate)
+    T_e = gc[OBC.k_T] * (p_re * i_im - p_im * i_re)
+    estimate_out(
+        o, g, gc, w_r / gc[OBC.n_p], T_e, p_re, p_im, i_re, i_im, i_re, i_im, gc[OBC.R_r], gate
+    )
+    o[EO.d0] = eps
+    return 0
+
+
+def mras_predict_block_py(st, c, g, gc, v_re, v_im):
+    """Keep the voltage: applied over [t_k, t_{k+1}), integrated at sample k+1."""
+    st[MS.v_re] = v_re
+    st[MS.v_im] = v_im
+    advance_theta(g, gc)
+
+
+mras_correct_block = _kernels.jit(mras_correct_block_py)
+mras_predict_block = _kernels.jit(mras_predict_block_py)
+
+
 class MRAS(ObserverBase, name="mras"):
     """Rotor-flux MRAS behind the estimator interface (sensorless)."""
 
@@ -189,8 +218,9 @@ class MRAS(ObserverBase, name="mras"):
             v_im=z,
             started=z,
         )
-        self._correct = mras_correct
-        self.eps = 0.0
+        self._correct_block, self._predict_block = mras_correct_block, mras_predict_block
+
+    eps = property(lambda self: float(self._o[EO.d0]))  # speed-law error of the last sample
 
     @property
     def state(self) -> dict[str, object]:
@@ -201,36 +231,3 @@ class MRAS(ObserverBase, name="mras"):
             "psi_h": complex(st[MS.psi_h_re], st[MS.psi_h_im]),
             "w_r": float(st[MS.w_r]),
         }
-
-    def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
-        self._check_current(i_s_ab)
-        i_re, i_im = i_s_ab.real, i_s_ab.imag
-        st = self._st
-        # gate on the larger of the two fluxes: the current model's alone collapses when
-        # w_r_hat lags (apparent slip), which would close the gate and freeze the lag in
-        gate = self.gate.update(
-            math.sqrt(
-                max(
-                    st[MS.psi_i_re] ** 2 + st[MS.psi_i_im] ** 2,
-                    st[MS.psi_v_re] ** 2 + st[MS.psi_v_im] ** 2,
-                )
-            )
-        )
-        w_r, self.eps, p_re, p_im = self._correct(st, self._c, i_re, i_im, gate)
-        return self._estimate(
-            w_r / self.n_p,
-            self.k_T * (p_re * i_im - p_im * i_re),
-            complex(p_re, p_im),
-            i_s_ab,
-            i_s_ab,
-            self.R_r,
-            gate,
-            self.gate.reason,
-        )
-
-    def predict(self, v_s_ab: complex) -> None:
-        self._check_voltage(v_s_ab)
-        st = self._st
-        st[MS.v_re] = v_s_ab.real  # applied over [t_k, t_{k+1}): integrated at sample k+1
-        st[MS.v_im] = v_s_ab.imag
-        self._advance_theta()

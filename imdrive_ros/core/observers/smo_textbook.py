@@ -60,7 +60,7 @@ import math
 from .. import _kernels
 from .._kernels import im_observer_heun, layout, new_vector, smo_switch
 from ..params import Params
-from .base import Estimate, ObserverBase
+from .base import EO, OBC, ObserverBase, advance_theta, estimate_out, gate_update
 
 # State: observer current and flux, z and its low-pass z_f, the speed-law integrator xi
 # and w_r_hat.
@@ -127,6 +127,32 @@ smo_correct = _kernels.jit(smo_correct_py)
 smo_predict = _kernels.jit(smo_predict_py)
 
 
+def smo_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
+    """The estimator interface's correct: the gate on |psi_hat|, :func:`smo_correct`,
+    the estimate. Returns 0."""
+    two = gc[OBC.two]  # x ** 2 as CPython computes it (libm pow), see OBC
+    gate = gate_update(
+        g, gc, math.sqrt(math.pow(st[TS.psi_re], two) + math.pow(st[TS.psi_im], two))
+    )
+    w_r, eps, ih_re, ih_im, p_re, p_im = smo_correct(st, c, i_re, i_im, gate)
+    T_e = gc[OBC.k_T] * (p_re * i_im - p_im * i_re)
+    estimate_out(
+        o, g, gc, w_r / gc[OBC.n_p], T_e, p_re, p_im, ih_re, ih_im, i_re, i_im, gc[OBC.R_r], gate
+    )
+    o[EO.d0] = eps
+    return 0
+
+
+def smo_predict_block_py(st, c, g, gc, v_re, v_im):
+    """:func:`smo_predict` and the angle."""
+    smo_predict(st, c, v_re, v_im)
+    advance_theta(g, gc)
+
+
+smo_correct_block = _kernels.jit(smo_correct_block_py)
+smo_predict_block = _kernels.jit(smo_predict_block_py)
+
+
 class TextbookSMO(ObserverBase, name="smo"):
     """Fixed-gain adaptive SMO with the cross-product speed law (sensorless)."""
 
@@ -165,27 +191,6 @@ class TextbookSMO(ObserverBase, name="smo"):
             xi=z,
             w_r=z,
         )
-        self._correct, self._predict = smo_correct, smo_predict
-        self.eps = 0.0
+        self._correct_block, self._predict_block = smo_correct_block, smo_predict_block
 
-    def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
-        self._check_current(i_s_ab)
-        i_re, i_im = i_s_ab.real, i_s_ab.imag
-        st = self._st
-        gate = self.gate.update(math.sqrt(st[TS.psi_re] ** 2 + st[TS.psi_im] ** 2))
-        w_r, self.eps, ih_re, ih_im, p_re, p_im = self._correct(st, self._c, i_re, i_im, gate)
-        return self._estimate(
-            w_r / self.n_p,
-            self.k_T * (p_re * i_im - p_im * i_re),
-            complex(p_re, p_im),
-            complex(ih_re, ih_im),
-            i_s_ab,
-            self.R_r,
-            gate,
-            self.gate.reason,
-        )
-
-    def predict(self, v_s_ab: complex) -> None:
-        self._check_voltage(v_s_ab)
-        self._predict(self._st, self._c, v_s_ab.real, v_s_ab.imag)
-        self._advance_theta()
+    eps = property(lambda self: float(self._o[EO.d0]))  # speed-law error of the last sample
