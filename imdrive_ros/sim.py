@@ -1,18 +1,26 @@
 """Offline closed loop: plant, inverter, controller and estimator in one process.
 
-It runs :func:`imdrive_ros.core.lockstep.lockstep_sample` once per sample (the order the
-ROS network follows) and records what crosses the wire, stamped k·round(T_s·1e9) ns. It is
-the reference a network run must reproduce bit for bit.
+It runs the lock-step contract (the order the ROS network follows) and records what
+crosses the wire, stamped k·round(T_s·1e9) ns: the reference a network run must reproduce
+bit for bit. By default the whole run is one compiled loop
+(:func:`imdrive_ros.core.fused.run_drive`, about 20x faster); ``stepwise=True`` calls
+:func:`imdrive_ros.core.lockstep.lockstep_sample` once per sample (the blocks the nodes
+call), for debugging. Both run the same kernels on the same state, so they give the same
+bits (tests/test_fused.py). What the fused loop cannot run (a drive with replaced blocks,
+a block input that is not finite, a refused plant event) runs step by step, with a
+one-line notice on stderr.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from .core.fused import COLUMNS, Fallback, run_drive
 from .core.inverter import CurrentSensor
 from .core.lockstep import Drive, lockstep_sample
 from .core.params import Params
@@ -46,46 +54,7 @@ class SimResult:
         return len(self.t_ns)
 
 
-# Columns recorded per sample (see _row): the wire signals of SampleIO, then controller telemetry.
-_COLUMNS = (
-    "i_a",
-    "i_b",
-    "i_c",
-    "theta_m",
-    "w_m",
-    "T_e",
-    "psi_r_a",
-    "psi_r_b",
-    "w_m_ref",
-    "T_L",
-    "v_ref_a",
-    "v_ref_b",
-    "v_ref_c",
-    "v_a",
-    "v_b",
-    "v_c",
-    "w_m_hat",
-    "theta_m_hat",
-    "T_e_hat",
-    "psi_r_hat_a",
-    "psi_r_hat_b",
-    "i_s_hat_a",
-    "i_s_hat_b",
-    "psi_s_hat_a",
-    "psi_s_hat_b",
-    "R_r_hat",
-    "i_r_hat_a",
-    "i_r_hat_b",
-    # controller telemetry (not on the wire)
-    "psi_s_abs",
-    "psi_s_ref",
-    "T_ref",
-    "i_d_ref",
-    "i_q_ref",
-    "i_d",
-    "i_q",
-    "w_e_hat",
-)
+_COLUMNS = tuple(COLUMNS)  # recorded per sample (see _row): wire signals, then telemetry
 
 
 def _row(io, ctl) -> tuple:
@@ -130,23 +99,53 @@ def simulate(
     sensored: bool = True,
     progress=None,
     drive: Drive | None = None,
+    stepwise: bool = False,
 ) -> SimResult:
-    """Run ``scenario``. ``progress(k, n)`` is called every 1000 samples.
+    """Run ``scenario``. ``progress(k, n)`` is called every 1000 samples (stepwise) or
+    between chunks of the fused loop. ``drive``: run this drive (it may have run before;
+    it continues from its state), else a new one. ``stepwise``: one
+    :func:`lockstep_sample` call per sample instead of the fused loop (same results).
 
     A run that fails part-way (non-finite signal, diverged plant, an inverter over-current
     trip) keeps the samples computed so far (for a trip, up to the sample that tripped);
     the error text is in ``result.error``.
     """
     T_s = params.drive.T_s
-    n = scenario.n_samples(T_s)
     t_ns = scenario.sample_times_ns(T_s)
-    w_ref = scenario.speed_reference_samples(T_s).tolist()
-    T_L = scenario.load_torque_samples(T_s).tolist()
+    w_ref = scenario.speed_reference_samples(T_s)
+    T_L = scenario.load_torque_samples(T_s)
     if drive is None:
         drive = Drive(params, sensored, CurrentSensor.from_spec(scenario.sensor))
+    events = scenario.plant_changes(T_s, params.motor)
+    if not stepwise:
+        t0 = time.perf_counter()
+        try:
+            run = run_drive(drive, w_ref, T_L, events, progress)
+        except Fallback as exc:
+            print(f"imdrive: running step by step: {exc}", file=sys.stderr)
+        else:
+            wall = time.perf_counter() - t0
+            if progress is not None:
+                progress(len(run.data), len(t_ns))
+            error = None
+            if run.stop is not None:
+                k, message = run.stop
+                error = f"sample {k} (t = {k * T_s:.4f} s): {message}"
+            n = len(run.data)
+            signals = {name: run.data[:, j] for j, name in enumerate(_COLUMNS)}
+            return SimResult(params, scenario, sensored, t_ns[:n], signals, run.health, wall, error)
+    return _stepwise(params, scenario, sensored, progress, drive, w_ref, T_L, events)
+
+
+def _stepwise(params, scenario, sensored, progress, drive, w_ref, T_L, events) -> SimResult:
+    """:func:`simulate`, one :func:`lockstep_sample` per sample."""
+    T_s = params.drive.T_s
+    n = scenario.n_samples(T_s)
+    t_ns = scenario.sample_times_ns(T_s)
+    w_ref = w_ref.tolist()
+    T_L = T_L.tolist()
     machine = drive.plant.machine
     inverter = drive.inverter
-    events = scenario.plant_changes(T_s, params.motor)
     ctl = drive.controller.dsfoc
     rows = []
     health: list[tuple[int, bool, str]] = []

@@ -76,6 +76,23 @@ def machine_advance_py(x, pc, v_re, v_im, T_L, h, n):
 machine_advance = jit(machine_advance_py)
 
 
+def plant_constants(m: MotorParams) -> np.ndarray:
+    """The constant vector (layout MP) of the plant with parameters ``m``."""
+    eta = m.eta
+    return np.array(
+        [eta, m.n_p, m.a1, m.c, eta * m.L_m, m.k_T, 1.0 / m.J, m.B, m.b], dtype=np.float64
+    )
+
+
+def changed(par: MotorParams, name: str, value: float) -> MotorParams:
+    """``par`` with plant parameter ``name`` (R_s, R_r, L_s, L_r, L_m, J, B) = ``value``,
+    validated like the motor data (ParameterError)."""
+    if name not in ("R_s", "R_r", "L_s", "L_r", "L_m", "J", "B"):
+        raise ParameterError(f"plant parameter {name!r}: not a changeable machine parameter")
+    change: dict[str, Any] = {name: float(value)}
+    return replace(par, **change)
+
+
 def diverged_message(a_i: float, a_p: float, w: float) -> str:
     """The error text of a diverged plant state."""
     return (
@@ -133,20 +150,11 @@ class InductionMachine:
     # ------------------------------------------------------------------ parameters
     def _set(self, m: MotorParams) -> None:
         self.par = m
-        self._b = m.b
-        self._c = m.c
-        self._eta = m.eta
-        self._a1 = m.a1
-        self._etaLm = self._eta * m.L_m
-        self._kT = m.k_T
-        self._np = m.n_p
-        self._invJ = 1.0 / m.J
-        self._B = m.B
-        self._pc = np.array(
-            [self._eta, self._np, self._a1, self._c, self._etaLm, self._kT, self._invJ]
-            + [self._B, self._b],
-            dtype=np.float64,
+        self._pc = plant_constants(m)
+        (self._eta, self._np, self._a1, self._c, self._etaLm, self._kT, self._invJ, self._B) = (
+            self._pc[: MP.b].tolist()
         )
+        self._b = float(self._pc[MP.b])
 
     def set_param(self, name: str, value: float) -> None:
         """Change one plant parameter (R_s, R_r, L_s, L_r, L_m, J, B) from now on.
@@ -154,10 +162,7 @@ class InductionMachine:
         Validated like the motor data. The states (i_s, psi_r) are kept, i.e. a change of
         an inductance is a change of the circuit, not of the stored flux.
         """
-        if name not in ("R_s", "R_r", "L_s", "L_r", "L_m", "J", "B"):
-            raise ParameterError(f"plant parameter {name!r}: not a changeable machine parameter")
-        change: dict[str, Any] = {name: float(value)}
-        self._set(replace(self.par, **change))
+        self._set(changed(self.par, name, value))
 
     # ------------------------------------------------------------------ outputs
     @property

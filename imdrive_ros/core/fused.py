@@ -1,0 +1,469 @@
+"""The fused loops: N samples of the lock-step contract, or of an observer over recorded
+inputs, inside one compiled kernel.
+
+:func:`drive_loop` runs the order of :func:`.lockstep.lockstep_sample` (plant output and
+sensor, estimator correct, controller, inverter, estimator predict, plant advance; both
+``controller.delay`` values, ``estimator.voltage_source`` command/applied,
+``controller.flux_source`` estimator/internal) with the scenario's plant events, and
+records per sample the columns :data:`COLUMNS` and the estimator's health (gate, reason
+code and values). It calls the very block kernels the stepwise classes call (machine,
+sensor, estimator blocks through :mod:`.observers.blocks`, controller, inverter), on the
+same state vectors, so the two paths give the same bits by construction (and
+tests/test_fused.py checks it). Sensor noise comes from the sensor's own seeded blocks
+(:meth:`.inverter.CurrentSensor.noise_rows`).
+
+:func:`run_drive` runs a :class:`.lockstep.Drive` that way (its blocks' state vectors are
+the kernel's: a drive can be run again, or continue from where it stopped); it raises
+:class:`Fallback` (the drive restored) for what the loop does not do: drives whose blocks
+were replaced or patched, and the error paths the stepwise blocks raise on with a text of
+their own (a non-finite input to a block, a bad plant event). The over-current trip and a
+diverged plant end the loop like the stepwise run ends.
+
+:func:`observer_loop` is ``imdrive compare``'s loop: correct(i_k), then predict(v_k).
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._kernels import DT, clarke, inv_clarke, jit, layout
+from .dsfoc import DSFOC, controller_step
+from .errors import ParameterError
+from .inverter import IS, SC, CurrentSensor, Inverter, inverter_step, sensor_measure
+from .lockstep import ControllerBlock, Drive, EstimatorBlock, InverterBlock, PlantBlock
+from .machine import (
+    MP,
+    MX,
+    InductionMachine,
+    changed,
+    diverged_message,
+    machine_advance,
+    plant_constants,
+)
+from .observers.base import EO, FAULT, ObserverBase, health_text
+from .observers.blocks import K_CM, estimator_correct, estimator_predict
+from .observers.current_model import CurrentModelObserver, cm_correct_block, cm_predict_block
+from .registry import ESTIMATORS
+
+# What the offline simulator records per sample (sim.SimResult.signals): the wire signals
+# of lockstep.SampleIO, then controller telemetry (not on the wire).
+COLUMNS = (
+    "i_a i_b i_c theta_m w_m T_e psi_r_a psi_r_b w_m_ref T_L v_ref_a v_ref_b v_ref_c "
+    "v_a v_b v_c w_m_hat theta_m_hat T_e_hat psi_r_hat_a psi_r_hat_b i_s_hat_a i_s_hat_b "
+    "psi_s_hat_a psi_s_hat_b R_r_hat i_r_hat_a i_r_hat_b "
+    "psi_s_abs psi_s_ref T_ref i_d_ref i_q_ref i_d i_q w_e_hat"
+).split()
+SIG = layout("Signals", " ".join(COLUMNS))
+# per-sample health: gate open, reason code and its values (observers/base.py)
+HL = layout("Health", "gate code a b")
+# the loop's options and counters: sensored, delay, applied, internal, the estimator's
+# kind, the plant step (h, substeps), the next plant event
+LF = layout("LoopFlags", "sensored delay applied internal kind h nsub ev_next")
+# in flight between samples (lockstep.Drive): the command and the applied voltage, abc
+VF = layout("InFlight", "ref_a ref_b ref_c a b c")
+# how a loop ended
+DONE, TRIPPED, DIVERGED, CHECK = 0, 1, 2, 3
+
+
+def _finite2(a, b):
+    return math.isfinite(a) and math.isfinite(b)
+
+
+def _finite3(a, b, c):
+    return math.isfinite(a) and math.isfinite(b) and math.isfinite(c)
+
+
+finite2 = jit(_finite2)
+finite3 = jit(_finite3)
+
+
+def drive_loop_py(
+    k0, k1, w_ref, T_L, noise, ev_k, ev_pc, f, vf, x, pc, sc,
+    est_st, est_c, est_g, est_gc, est_o, dst, dc, tele,
+    cm_st, cm_c, cm_g, cm_gc, cm_o, ist, ic, out, hl,
+):  # fmt: skip
+    """Samples k0..k1-1 of the lock-step contract (module docstring); mutates every state.
+
+    Returns (samples done, how it ended, v1, v2, v3): DONE; TRIPPED (the sample that
+    tripped is recorded; v1 = |i_s| when the trip happened in this call, else -1);
+    DIVERGED (the plant, at the returned sample, not recorded; v1..v3 = |i_s|, |psi_r|,
+    w_m); CHECK (a block input was not finite at the returned sample: the stepwise
+    blocks raise there with their own text).
+    """
+    sensored = f[LF.sensored] != 0.0
+    delay = f[LF.delay] != 0.0
+    applied = f[LF.applied] != 0.0
+    internal = f[LF.internal] != 0.0
+    kind = f[LF.kind]
+    cm = kind == K_CM
+    h = f[LF.h]
+    nsub = int(f[LF.nsub])
+    noisy = sc[SC.noise] != 0.0
+    n_ev = ev_k.shape[0]
+    trip = -1.0
+    for k in range(k0, k1):
+        vr_a = vr_b = vr_c = v_a = v_b = v_c = u_re = u_im = 0.0
+        # plant events take effect at the start of sample k, before its output
+        j = int(f[LF.ev_next])
+        while j < n_ev and ev_k[j] == k:
+            for m in range(pc.shape[0]):
+                pc[m] = ev_pc[j, m]
+            j += 1
+        f[LF.ev_next] = j
+        # 1. plant output and sensor
+        i_re = x[MX.i_re]
+        i_im = x[MX.i_im]
+        p_re = x[MX.psi_re]
+        p_im = x[MX.psi_im]
+        w_m = x[MX.w_m]
+        ta, tb, tc = inv_clarke(i_re, i_im)
+        na = nb = nc = 0.0
+        if noisy:
+            na = noise[k, 0]
+            nb = noise[k, 1]
+            nc = noise[k, 2]
+        ia, ib, ic_ = sensor_measure(sc, ta, tb, tc, na, nb, nc)
+        r = out[k]
+        r[SIG.i_a] = ia
+        r[SIG.i_b] = ib
+        r[SIG.i_c] = ic_
+        r[SIG.theta_m] = x[MX.theta_m]
+        r[SIG.w_m] = w_m
+        r[SIG.T_e] = pc[MP.kT] * (p_re * i_im - p_im * i_re)
+        r[SIG.psi_r_a] = p_re
+        r[SIG.psi_r_b] = p_im
+        wr = w_ref[k]
+        tl = T_L[k]
+        r[SIG.w_m_ref] = wr
+        r[SIG.T_L] = tl
+        # 2. estimator correct
+        ci_re, ci_im = clarke(ia, ib, ic_)
+        w_meas = w_m if sensored else math.nan
+        if not finite2(ci_re, ci_im) or (cm and not math.isfinite(w_meas)):
+            return k, CHECK, 0.0, 0.0, 0.0
+        if estimator_correct(kind, est_st, est_c, est_g, est_gc, ci_re, ci_im, w_meas, est_o):
+            return k, CHECK, 0.0, 0.0, 0.0
+        w_fb = w_m if sensored else est_o[EO.w_m]
+        if delay:
+            vr_a = vf[VF.ref_a]
+            vr_b = vf[VF.ref_b]
+            vr_c = vf[VF.ref_c]
+            v_a = vf[VF.a]
+            v_b = vf[VF.b]
+            v_c = vf[VF.c]
+            # 3. predict over [t_k, t_{k+1}) with the voltage stamped t_k
+            if applied:
+                u_re, u_im = clarke(v_a, v_b, v_c)
+            else:
+                u_re, u_im = clarke(vr_a, vr_b, vr_c)
+            if not cm and not finite2(u_re, u_im):
+                return k, CHECK, 0.0, 0.0, 0.0
+            estimator_predict(kind, est_st, est_c, est_g, est_gc, u_re, u_im)
+        # 4. controller (its own current model with flux_source = internal)
+        q_re = est_o[EO.psi_re]
+        q_im = est_o[EO.psi_im]
+        if internal:
+            if not (finite2(ci_re, ci_im) and math.isfinite(w_fb)):
+                return k, CHECK, 0.0, 0.0, 0.0
+            cm_correct_block(cm_st, cm_c, cm_g, cm_gc, ci_re, ci_im, w_fb, cm_o)
+            q_re = cm_o[EO.psi_re]
+            q_im = cm_o[EO.psi_im]
+            cm_predict_block(cm_st, cm_c, cm_g, cm_gc, 0.0, 0.0)
+        if not (finite2(ci_re, ci_im) and finite2(w_fb, wr) and finite2(q_re, q_im)):
+            return k, CHECK, 0.0, 0.0, 0.0
+        ca, cb, cc = controller_step(dst, dc, tele, ia, ib, ic_, wr, w_fb, q_re, q_im)
+        # 5. inverter (the dead-time sign from the measured currents)
+        if not (finite3(ca, cb, cc) and finite3(ia, ib, ic_)):
+            return k, CHECK, 0.0, 0.0, 0.0
+        sa, sb, s_c, i_trip = inverter_step(ist, ic, ca, cb, cc, ia, ib, ic_)
+        if i_trip >= 0.0:
+            trip = i_trip
+        if delay:
+            vf[VF.ref_a] = ca
+            vf[VF.ref_b] = cb
+            vf[VF.ref_c] = cc
+            vf[VF.a] = sa
+            vf[VF.b] = sb
+            vf[VF.c] = s_c
+        else:
+            vr_a, vr_b, vr_c, v_a, v_b, v_c = ca, cb, cc, sa, sb, s_c
+            if applied:
+                u_re, u_im = clarke(v_a, v_b, v_c)
+            else:
+                u_re, u_im = clarke(vr_a, vr_b, vr_c)
+            if not cm and not finite2(u_re, u_im):
+                return k, CHECK, 0.0, 0.0, 0.0
+            estimator_predict(kind, est_st, est_c, est_g, est_gc, u_re, u_im)
+        # 6. plant: [t_k, t_{k+1}) with v_k and T_L,k
+        u_re, u_im = clarke(v_a, v_b, v_c)
+        if not (finite2(u_re, u_im) and math.isfinite(tl)):
+            return k, CHECK, 0.0, 0.0, 0.0
+        ok, a_i, a_p, w_new = machine_advance(x, pc, u_re, u_im, tl, h, nsub)
+        if not ok:
+            return k, DIVERGED, a_i, a_p, w_new
+        # the rest of the row: voltages, estimate, controller telemetry
+        r[SIG.v_ref_a] = vr_a
+        r[SIG.v_ref_b] = vr_b
+        r[SIG.v_ref_c] = vr_c
+        r[SIG.v_a] = v_a
+        r[SIG.v_b] = v_b
+        r[SIG.v_c] = v_c
+        r[SIG.w_m_hat] = est_o[EO.w_m]
+        r[SIG.theta_m_hat] = est_o[EO.theta_m]
+        r[SIG.T_e_hat] = est_o[EO.T_e]
+        r[SIG.psi_r_hat_a] = est_o[EO.psi_re]
+        r[SIG.psi_r_hat_b] = est_o[EO.psi_im]
+        r[SIG.i_s_hat_a] = est_o[EO.ih_re]
+        r[SIG.i_s_hat_b] = est_o[EO.ih_im]
+        r[SIG.psi_s_hat_a] = est_o[EO.ps_re]
+        r[SIG.psi_s_hat_b] = est_o[EO.ps_im]
+        r[SIG.R_r_hat] = est_o[EO.R_r]
+        r[SIG.i_r_hat_a] = est_o[EO.ir_re]
+        r[SIG.i_r_hat_b] = est_o[EO.ir_im]
+        r[SIG.psi_s_abs] = tele[DT.psi_s_abs]
+        r[SIG.psi_s_ref] = tele[DT.psi_s_ref]
+        r[SIG.T_ref] = tele[DT.T_ref]
+        r[SIG.i_d_ref] = tele[DT.i_d_ref]
+        r[SIG.i_q_ref] = tele[DT.i_q_ref]
+        r[SIG.i_d] = tele[DT.i_d]
+        r[SIG.i_q] = tele[DT.i_q]
+        r[SIG.w_e_hat] = tele[DT.w_e]
+        e = hl[k]
+        e[HL.gate] = est_o[EO.gate_open]
+        e[HL.code] = est_o[EO.health]
+        e[HL.a] = est_o[EO.health_a]
+        e[HL.b] = est_o[EO.health_b]
+        if ist[IS.tripped] != 0.0:  # a drive fault: the run ends with this sample
+            return k + 1, TRIPPED, trip, 0.0, 0.0
+    return k1, DONE, 0.0, 0.0, 0.0
+
+
+drive_loop = jit(drive_loop_py)
+
+
+def observer_loop_py(k0, k1, kind, st, c, g, gc, o, i_re, i_im, v_re, v_im, w, psi, rr, gate):
+    """``imdrive compare``'s loop over recorded inputs, samples k0..k1-1: correct(i_k)
+    without a measured speed, then predict(v_k); per sample w_m_hat, |psi_r_hat| (abs:
+    libm hypot, as CPython's), R_r_hat and the gate. Returns (samples done, DONE or CHECK:
+    an input or state the stepwise estimator raises on)."""
+    for k in range(k0, k1):
+        if kind == K_CM or not finite2(i_re[k], i_im[k]):
+            return k, CHECK
+        if estimator_correct(kind, st, c, g, gc, i_re[k], i_im[k], math.nan, o):
+            return k, CHECK
+        if not finite2(v_re[k], v_im[k]):
+            return k, CHECK
+        estimator_predict(kind, st, c, g, gc, v_re[k], v_im[k])
+        w[k] = o[EO.w_m]
+        psi[k] = abs(complex(o[EO.psi_re], o[EO.psi_im]))
+        rr[k] = o[EO.R_r]
+        gate[k] = o[EO.gate_open] != 0.0
+    return k1, DONE
+
+
+observer_loop = jit(observer_loop_py)
+
+
+# ---------------------------------------------------------------- running a Drive
+
+
+class Fallback(Exception):
+    """The fused loop cannot give this run's result; the message says why (one line). The
+    drive is as it was: run it step by step."""
+
+
+@dataclass
+class DriveRun:
+    """What :func:`run_drive` gives: the recorded rows, the health on change, how it
+    stopped (None, or (sample, message) of the trip or the diverged plant)."""
+
+    data: np.ndarray  # (samples, len(COLUMNS))
+    health: list[tuple[int, bool, str]]
+    stop: tuple[int, str] | None
+
+
+_KERNELS = (  # (object attribute, the kernel the fused loop calls in its place)
+    ("_step", inverter_step, Inverter),
+    ("_measure", sensor_measure, CurrentSensor),
+    ("_step_abc", controller_step, DSFOC),
+)
+_METHODS = {  # methods the loop does the work of: replaced on an instance, it cannot
+    PlantBlock: ("output", "advance"),
+    InverterBlock: ("step",),
+    EstimatorBlock: ("correct", "predict"),
+    ControllerBlock: ("step",),
+    InductionMachine: ("step",),
+    CurrentSensor: ("measure",),
+    Inverter: ("step",),
+    DSFOC: ("step_abc",),
+}
+
+
+def unsupported(drive: Drive) -> str | None:
+    """Why :func:`run_drive` cannot run ``drive`` (a block replaced by another class or
+    a patched method), or None."""
+    est = drive.estimator.estimator
+    internal = drive.controller.internal if type(drive.controller) is ControllerBlock else None
+    parts = {
+        "drive": (drive, Drive),
+        "plant": (drive.plant, PlantBlock),
+        "plant machine": (drive.plant.machine, InductionMachine),
+        "plant sensor": (drive.plant.sensor, CurrentSensor),
+        "inverter": (drive.inverter, InverterBlock),
+        "inverter core": (drive.inverter.inverter, Inverter),
+        "estimator": (drive.estimator, EstimatorBlock),
+        "controller": (drive.controller, ControllerBlock),
+        "controller DSFOC": (getattr(drive.controller, "dsfoc", None), DSFOC),
+    }
+    if internal is not None:
+        parts["controller flux model"] = (internal, CurrentModelObserver)
+    for what, (obj, cls) in parts.items():
+        if type(obj) is not cls:
+            return f"the {what} is a {type(obj).__name__}, not a {cls.__name__}"
+        for m in _METHODS.get(cls, ()):
+            if m in vars(obj):
+                return f"the {what}'s {m} is replaced"
+        for attr, kernel, owner in _KERNELS:
+            if owner is cls and getattr(obj, attr) is not kernel:
+                return f"the {what} runs another kernel"
+    info = ESTIMATORS.get(getattr(est, "name", ""))
+    if info is None or type(est) is not _estimator_class(info):
+        return f"the estimator is a {type(est).__name__}, not one of the registry's"
+    for obs in (est, internal):
+        if obs is not None and any(m in vars(obs) for m in ("correct", "predict")):
+            return "an estimator's correct or predict is replaced"
+    return None
+
+
+def _estimator_class(info) -> type:
+    return getattr(importlib.import_module(f".observers.{info.module}", __package__), info.cls)
+
+
+def _plant_events(
+    machine: InductionMachine, events: dict[int, list[tuple[str, float]]]
+) -> tuple[np.ndarray, np.ndarray, list]:
+    """The plant's constant vector after the events of each sample that has some (as
+    ``machine.set_param`` would leave it), and the MotorParams after each."""
+    par = machine.par
+    ks, rows, pars = [], [], []
+    for k in sorted(events):
+        for name, value in events[k]:
+            try:
+                par = changed(par, name, value)
+            except ParameterError as exc:
+                raise Fallback(
+                    f"the plant event at sample {k} is refused ({exc}); the stepwise run reports it"
+                ) from None
+        ks.append(k)
+        rows.append(plant_constants(par))
+        pars.append(par)
+    pc = np.array(rows).reshape(len(rows), len(MP))
+    return np.array(ks, dtype=np.int64), pc, pars
+
+
+def run_drive(
+    drive: Drive,
+    w_ref: np.ndarray,
+    T_L: np.ndarray,
+    events: dict[int, list[tuple[str, float]]],
+    progress=None,
+    chunk: int = 16384,
+) -> DriveRun:
+    """Run ``drive`` over the samples of ``w_ref``/``T_L`` with the plant ``events``
+    (``Scenario.plant_changes``) in the fused loop, as ``len(w_ref)`` calls of
+    :func:`.lockstep.lockstep_sample` would (each sample's events applied first). The
+    drive's blocks end in the state the stepwise run leaves. ``progress(k, n)`` is called
+    between chunks. Raises :class:`Fallback` (drive unchanged) for what the loop cannot do.
+    """
+    why = unsupported(drive)
+    if why is not None:
+        raise Fallback(why)
+    n = len(w_ref)
+    plant, machine, sensor = drive.plant, drive.plant.machine, drive.plant.sensor
+    inv = drive.inverter.inverter
+    est = drive.estimator.estimator
+    ctl = drive.controller.dsfoc
+    cm = drive.controller.internal or CurrentModelObserver(drive.params)  # unused if None
+    ev_k, ev_pc, ev_par = _plant_events(machine, events)
+    arrays = [machine._x, est._st, est._g, est._o, ctl._st, ctl._tele, inv._st]
+    arrays += [cm._st, cm._g, cm._o]
+    saved = [a.copy() for a in arrays]
+    noise_at = sensor.snapshot()
+    noise = sensor.noise_rows(n)
+    f = np.array(
+        [
+            float(drive.sensored),
+            float(bool(drive.delay)),
+            float(drive.use_applied),
+            float(drive.controller.internal is not None),
+            est.kind,
+            plant.T_s / machine.substeps,
+            machine.substeps,
+            0.0,
+        ]
+    )
+    vf = np.array([*drive.v_ref_next, *drive.v_next], dtype=np.float64)
+    pc = machine._pc.copy()
+    out = np.empty((n, len(COLUMNS)))
+    hl = np.empty((n, len(HL)))
+    args = (
+        w_ref, T_L, noise, ev_k, ev_pc, f, vf, machine._x, pc, sensor._c,
+        est._st, est._c, est._g, est._gc, est._o, ctl._st, ctl._c, ctl._tele,
+        cm._st, cm._c, cm._g, cm._gc, cm._o, inv._st, inv._c, out, hl,
+    )  # fmt: skip
+    k, how, v1, v2, v3 = 0, DONE, 0.0, 0.0, 0.0
+    try:
+        for k0 in range(0, n, chunk):
+            k, how, v1, v2, v3 = drive_loop(k0, min(k0 + chunk, n), *args)
+            if how != DONE:
+                break
+            if progress is not None:
+                progress(k, n)
+    except ArithmeticError as exc:  # numba raises ZeroDivisionError like CPython
+        how, why = CHECK, f"{type(exc).__name__}: {exc}"
+    else:
+        why = f"a non-finite block input at sample {k}"
+    if how == CHECK:
+        for a, s in zip(arrays, saved):
+            a[:] = s
+        sensor.restore(noise_at)
+        raise Fallback(f"{why}; the stepwise run reports it")
+    # the blocks' state beyond the vectors: plant parameters, sensor, in-flight voltages
+    started = k + 1 if how == DIVERGED else k  # samples whose plant output ran
+    applied_ev = int(np.searchsorted(ev_k, started - 1, side="right"))
+    if applied_ev:
+        machine._set(ev_par[applied_ev - 1])
+    if started < n:
+        sensor.restore(noise_at)
+        sensor.noise_rows(started)
+    drive.v_ref_next, drive.v_next = tuple(vf[:3].tolist()), tuple(vf[3:].tolist())
+    rows = k
+    stop = None
+    if how == TRIPPED:
+        if v1 >= 0.0:
+            inv.trip(v1)
+        stop = (k - 1, inv.trip_message)
+    elif how == DIVERGED:
+        stop = (k, diverged_message(v1, v2, v3))
+    n_health = rows - 1 if how == TRIPPED else rows
+    return DriveRun(out[:rows], health_changes(hl[:n_health], est), stop)
+
+
+def health_changes(hl: np.ndarray, est: ObserverBase) -> list[tuple[int, bool, str]]:
+    """(k, gate_open, reason) at every sample whose (gate, reason) differs from the last
+    one listed, as the stepwise simulator lists them."""
+    if not len(hl):
+        return []
+    code = hl[:, HL.code]
+    at = np.flatnonzero(np.concatenate([[True], code[1:] != code[:-1]]) | (code == FAULT))
+    on, off = est.gate.on_level, est.gate.off_level
+    health: list[tuple[int, bool, str]] = []
+    for k, (gate, c, a, b) in zip(at.tolist(), hl[at].tolist()):
+        item = (gate != 0.0, health_text(c, a, b, on, off))
+        if not health or health[-1][1:] != item:
+            health.append((k, *item))
+    return health
