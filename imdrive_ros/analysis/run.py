@@ -1,5 +1,10 @@
 """The observer loop: one observer of the core over one bag's inputs, as the estimator
-node would run it (per sample k: ``correct(i_k)``, then ``predict(v_k)``; no ROS)."""
+node would run it (per sample k: ``correct(i_k)``, then ``predict(v_k)``; no ROS).
+
+The loop is compiled (:func:`imdrive_ros.core.fused.observer_loop`: the estimator's own
+block kernels on its state vectors, the same bits as its ``correct``/``predict``); a
+sample the estimator would refuse (a non-finite input or state) is left to the
+per-sample Python loop (``stepwise=True``), which names the error exactly."""
 
 from __future__ import annotations
 
@@ -10,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.fused import DONE, observer_loop
 from ..core.observers import make_estimator
 from .inputs import BagInputs
 
@@ -35,24 +41,48 @@ def observer_params(params, name: str):
     return dataclasses.replace(params, estimator=dataclasses.replace(params.estimator, type=name))
 
 
-def run_observer(name: str, inp: BagInputs, progress=None) -> ObserverRun:
+def run_observer(name: str, inp: BagInputs, progress=None, stepwise: bool = False) -> ObserverRun:
     """Run observer ``name`` over the bag's inputs.
 
     ``progress(k, n)`` is called between chunks of samples. A failure part-way (a
     diverged state) keeps the samples computed so far (the rest NaN) and names the error.
+    ``stepwise``: call ``correct``/``predict`` from Python per sample (the same results).
     """
     p = observer_params(inp.params, name)
-    warm = make_estimator(p)  # load the compiled kernels outside the timed loop
-    warm.correct(0j, math.nan)
-    warm.predict(0j)
-    obs = make_estimator(p)
     n = inp.n
-    i_list = inp.i_ab.tolist()
-    v_list = inp.v_ab.tolist()
     w = np.full(n, np.nan)
     psi = np.full(n, np.nan)
     rr = np.full(n, np.nan)
     gate = np.zeros(n, bool)
+    if not stepwise:
+        obs = make_estimator(p)
+        i_re, i_im = np.ascontiguousarray(inp.i_ab.real), np.ascontiguousarray(inp.i_ab.imag)
+        v_re, v_im = np.ascontiguousarray(inp.v_ab.real), np.ascontiguousarray(inp.v_ab.imag)
+        vec = (obs.kind, obs._st, obs._c, obs._g, obs._gc, obs._o)
+        io = (i_re, i_im, v_re, v_im, w, psi, rr, gate)
+        observer_loop(0, 0, *vec, *io)  # load the compiled loop outside the timed part
+        k, how = 0, DONE
+        t0 = time.perf_counter()
+        try:
+            for a in range(0, n, _CHUNK):
+                k, how = observer_loop(a, min(a + _CHUNK, n), *vec, *io)
+                if how != DONE:
+                    break
+                if progress is not None:
+                    progress(k, n)
+        except ArithmeticError:  # numba raises ZeroDivisionError like CPython
+            how = -1
+        compute = time.perf_counter() - t0
+        if how == DONE:
+            return _result(name, p, w, psi, rr, gate, n, compute, None)
+        w[:] = psi[:] = rr[:] = np.nan  # the per-sample loop names the error (rare path)
+        gate[:] = False
+    warm = make_estimator(p)  # load the compiled kernels outside the timed loop
+    warm.correct(0j, math.nan)
+    warm.predict(0j)
+    obs = make_estimator(p)
+    i_list = inp.i_ab.tolist()
+    v_list = inp.v_ab.tolist()
     correct, predict = obs.correct, obs.predict
     nan = math.nan
     error = None
@@ -76,6 +106,10 @@ def run_observer(name: str, inp: BagInputs, progress=None) -> ObserverRun:
     done = n if error is None else k
     if progress is not None and error is not None:
         progress(n, n)  # close the bar
+    return _result(name, p, w, psi, rr, gate, done, compute, error)
+
+
+def _result(name, p, w, psi, rr, gate, done, compute, error) -> ObserverRun:
     varies = bool(np.isfinite(rr).any() and np.nanmax(rr) != np.nanmin(rr))
     estimates_rr = varies or (name == "asmo" and p.asmo.lambda_eta > 0.0)
     return ObserverRun(w, psi, rr, gate, done, compute, error, estimates_rr)

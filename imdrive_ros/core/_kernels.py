@@ -56,9 +56,13 @@ def named(lay: Any, vec: np.ndarray) -> dict[str, float]:
 
 
 def wrap_angle_py(theta):
-    """Wrap to [-pi, pi) (Python's float ``%``: the sign of the divisor; numba's ``%`` gives
-    the same bits, tested)."""
-    return (theta + math.pi) % _TWO_PI - math.pi
+    """Wrap to [-pi, pi): ``(theta + pi) % 2pi - pi`` with Python's float ``%`` (the sign
+    of the divisor; numba's ``%`` gives the same bits, tested). Inside (0, 2pi) the
+    remainder is the number itself (fmod is exact), so that case skips fmod (18 ns)."""
+    y = theta + math.pi
+    if 0.0 < y < _TWO_PI:
+        return y - math.pi
+    return y % _TWO_PI - math.pi
 
 
 def c_mul_py(a_re, a_im, b_re, b_im):
@@ -298,11 +302,16 @@ except ImportError:  # numba is optional: the Python source is the same algorith
     _NO_JIT = True
 
 
-def jit(fn):
-    """``numba.njit(cache=True)(fn)``, or ``fn`` itself without numba / with IMDRIVE_NO_JIT=1."""
+def jit(fn, inline: bool = False):
+    """``numba.njit(cache=True)(fn)``, or ``fn`` itself without numba / with IMDRIVE_NO_JIT=1.
+
+    ``inline``: numba inlines the function's IR into compiled callers (``inline="always"``;
+    the same operations in the same order, without a call: the dispatch of
+    observers/blocks.py cost 29 ns per call in the fused loop otherwise, measured).
+    """
     if _NO_JIT:
         return fn
-    return numba.njit(cache=True)(fn)
+    return numba.njit(cache=True, inline="always" if inline else "never")(fn)
 
 
 JIT = not _NO_JIT

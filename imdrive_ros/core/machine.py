@@ -33,13 +33,15 @@ from .params import MotorParams
 MX = layout("MachineState", "i_re i_im psi_re psi_im w_m theta_m")
 MP = layout("MachineConst", "eta n_p a1 c etaLm kT invJ B b")
 DIVERGED = 1e6  # |i_s| (A), |psi_r| (Wb) or |w_m| (rad/s) at or above this: the plant diverged
+_SAFE2 = (0.99 * DIVERGED) ** 2
 
 
 def machine_advance_py(x, pc, v_re, v_im, T_L, h, n):
     """``n`` RK4 steps of length ``h`` of the state ``x`` (layout MX) with v and T_L held,
     theta_m wrapped. The state is written only if it stays below :data:`DIVERGED`.
 
-    Returns (ok, |i_s|, |psi_r|, w_m) of the new state (abs as CPython's, libm hypot).
+    Returns (ok, |i_s|, |psi_r|, w_m) of the new state when it diverged (abs as CPython's:
+    libm hypot), (True, 0, 0, w_m) otherwise.
     """
     i, p, w, th = rk4_machine(
         complex(x[MX.i_re], x[MX.i_im]),
@@ -60,17 +62,23 @@ def machine_advance_py(x, pc, v_re, v_im, T_L, h, n):
         pc[MP.B],
         pc[MP.b],
     )
-    a_i = abs(i)
-    a_p = abs(p)
-    if not (a_i < DIVERGED and a_p < DIVERGED and abs(w) < DIVERGED):
-        return False, a_i, a_p, w
+    # |x| < DIVERGED as CPython's abs (hypot, 28 ns) decides it, without the hypot where
+    # x.real² + x.imag² is clearly below (within 1 %; hypot is within an ulp)
+    i2 = i.real * i.real + i.imag * i.imag
+    p2 = p.real * p.real + p.imag * p.imag
+    safe = _SAFE2
+    if not (i2 < safe and p2 < safe and abs(w) < DIVERGED):
+        a_i = abs(i)
+        a_p = abs(p)
+        if not (a_i < DIVERGED and a_p < DIVERGED and abs(w) < DIVERGED):
+            return False, a_i, a_p, w
     x[MX.i_re] = i.real
     x[MX.i_im] = i.imag
     x[MX.psi_re] = p.real
     x[MX.psi_im] = p.imag
     x[MX.w_m] = w
     x[MX.theta_m] = wrap_angle(th)
-    return True, a_i, a_p, w
+    return True, 0.0, 0.0, w
 
 
 machine_advance = jit(machine_advance_py)

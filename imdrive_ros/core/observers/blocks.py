@@ -59,5 +59,5 @@ def estimator_predict_py(kind, st, c, g, gc, v_re, v_im):
         cm_predict_block(st, c, g, gc, v_re, v_im)
 
 
-estimator_correct = jit(estimator_correct_py)
-estimator_predict = jit(estimator_predict_py)
+estimator_correct = jit(estimator_correct_py, inline=True)
+estimator_predict = jit(estimator_predict_py, inline=True)
