@@ -1,8 +1,10 @@
 """Every compiled kernel equals its Python source, bit for bit, over real closed-loop data.
 
-The kernels (``_kernels.rk4_machine``, ``dsfoc_step``, ``smo_switch``, ``im_observer_heun``
-and the correct/predict kernels of the ASMO, MRAS, Luenberger observer, EKF and textbook
-SMO) are plain Python compiled by numba. The reference is the Python source as it runs
+The kernels (``_kernels.rk4_machine``, ``dsfoc_step``, ``smo_switch``, ``im_observer_heun``,
+the machine step, the inverter, the sensor, the dead-time compensation, the controller on
+the wire, the adaptation gate and the estimate, the correct/predict kernels and blocks of
+the ASMO, current model, MRAS, Luenberger observer, EKF and textbook SMO, and the fused
+loops of ``core/fused.py``) are plain Python compiled by numba. The reference is the Python source as it runs
 with ``IMDRIVE_NO_JIT=1``: this file, run as a script in a subprocess with that variable
 set, replays the same recorded inputs through the same classes and writes every output and
 state per sample; the test compares them with the compiled run of this process. Nothing is
@@ -20,9 +22,17 @@ Inputs, recorded from closed-loop runs of the simulator (seed motor, defaults):
 
 Each kernel runs on both, with parameter variants that switch on its other branches; the
 test checks that those branches ran (gate open and closed, eta_hat and R_s_hat moving,
-voltage and current limits binding, ...), so it cannot pass on an idle path. The closed
-loops themselves (every recorded signal of the simulator) are compared the same way, and
-the ASMO replay is checked to reproduce the closed loop's recorded estimate.
+voltage and current limits binding, the dead time, the trip, ...), so it cannot pass on an
+idle path. The closed loops themselves (every recorded signal of the simulator, fused and
+stepwise) are compared the same way, and the ASMO replay is checked to reproduce the
+closed loop's recorded estimate.
+
+Where the Python source stands for a CPython operation whose bits numba might not
+reproduce (complex arithmetic, ``%``, ``round``, ``abs`` of a complex, ``x ** 2``,
+``cmath.exp``), :func:`test_compiled_primitives_equal_cpython` compares the compiled
+kernel with CPython's own operation on random and edge-case arguments, and
+:func:`test_current_model_equals_its_complex_form` the current model with the complex
+expression it was first written in.
 """
 
 from __future__ import annotations
@@ -35,8 +45,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from imdrive_ros.analysis.run import run_observer
 from imdrive_ros.core import _kernels
 from imdrive_ros.core.dsfoc import DSFOC
+from imdrive_ros.core.inverter import CurrentSensor, Inverter, dead_time_compensation
 from imdrive_ros.core.machine import InductionMachine
 from imdrive_ros.core.params import load_params
 from imdrive_ros.core.registry import make_estimator
@@ -101,7 +113,9 @@ OBSERVERS = {
     "ekf": ("ekf", {}),
     "smo": ("smo", {}),
     "smo_g": ("smo", {"estimator.smo_g": 1.5, "estimator.smo_K_p": 0.005}),
+    "current_model": ("current_model", {}),
 }
+COMPARED = ("asmo", "mras", "luenberger", "ekf", "smo")  # the compare replay's observers
 # DSFOC variants, replayed on each trajectory's controller inputs
 CONTROLLERS = {
     "dsfoc": {},
@@ -113,6 +127,17 @@ CONTROLLERS = {
         "controller.angle_advance": 0.5,
     },
     "dsfoc_torque_mode": {},  # the speed loop bypassed: T_ref given
+    "controller_dead_time": {  # on the wire (step_abc), with the dead-time compensation
+        "inverter.t_d": 3.0e-6,
+        "controller.dead_time_comp": True,
+    },
+}
+# inverter variants: dead time and device drop with a current band; a trip level that the
+# run reaches (I_max 3 A: trips at 3.9 A)
+INVERTERS = {
+    "inverter": {},
+    "inverter_dead_time": {"inverter.t_d": 3.0e-6, "inverter.V_on": 1.2, "inverter.i_band": 0.3},
+    "inverter_trip": {"controller.I_max": 3.0},
 }
 
 
@@ -141,12 +166,13 @@ SIGNALS = (
 ).split()
 
 
-def closed_loop(key: str):
+def closed_loop(key: str, stepwise: bool = False):
     """The closed-loop run of trajectory ``key`` (simulator: every block in the loop)."""
     from imdrive_ros.sim import simulate
 
     sensored, _, text = TRAJECTORIES[key]
-    r = simulate(load_params(), parse_scenario(text, **RATED, source=key), sensored=sensored)
+    sc = parse_scenario(text, **RATED, source=key)
+    r = simulate(load_params(), sc, sensored=sensored, stepwise=stepwise)
     assert r.error is None, r.error
     return r
 
@@ -163,7 +189,8 @@ def run_kernels(inputs: Path) -> dict[str, np.ndarray]:
         d = {name.split("/", 1)[1]: data[name] for name in data.files if name.startswith(key)}
         n_run = int(d["n_run"][0])
         sensored = bool(d["sensored"][0])
-        i_ab = [abc_to_ab(*x) for x in np.column_stack([d["i_a"], d["i_b"], d["i_c"]]).tolist()]
+        i_abc = [tuple(x) for x in np.column_stack([d["i_a"], d["i_b"], d["i_c"]]).tolist()]
+        i_ab = [abc_to_ab(*x) for x in i_abc]
         v_ref = [
             abc_to_ab(*x)
             for x in np.column_stack([d["v_ref_a"], d["v_ref_b"], d["v_ref_c"]]).tolist()
@@ -173,9 +200,28 @@ def run_kernels(inputs: Path) -> dict[str, np.ndarray]:
         w_fb = w_m if sensored else d["w_m_hat"].tolist()
         psi_hat = _complex(d["psi_r_hat_a"], d["psi_r_hat_b"])
 
-        # the whole closed loop (plant, inverter, controller, the ASMO in or beside the loop)
-        r = closed_loop(key)
-        out[f"{key}/closed_loop"] = np.column_stack([r.signals[n] for n in sorted(r.signals)])
+        # the whole closed loop (plant, inverter, controller, the ASMO in or beside the loop),
+        # the fused loop and step by step
+        for name, stepwise in (("closed_loop", False), ("closed_loop_stepwise", True)):
+            r = closed_loop(key, stepwise)
+            out[f"{key}/{name}"] = np.column_stack([r.signals[n] for n in sorted(r.signals)])
+
+        # inverter and sensor on the run's commands and currents
+        v_ref_abc = np.column_stack([d["v_ref_a"], d["v_ref_b"], d["v_ref_c"]]).tolist()
+        for name, over in INVERTERS.items():
+            pi = load_params(over)
+            inv = Inverter(pi.inverter, pi.drive.T_s, pi.controller.I_max)
+            rows = []
+            for k in range(len(i_abc)):
+                v = inv.step(tuple(v_ref_abc[k]), i_abc[k])
+                rows.append((*v, float(inv.limited), float(inv.tripped)))
+            out[f"{key}/{name}"] = np.array(rows)
+        sensor = CurrentSensor(noise_std=0.05, offset=(0.02, -0.01, 0.005), quantum=0.01, seed=9)
+        out[f"{key}/sensor"] = np.array([sensor.measure(x) for x in i_abc])
+        band = load_params().inverter.i_band
+        out[f"{key}/dead_time_comp"] = np.array(
+            [dead_time_compensation(x, 4.8, band) for x in i_abc]
+        )
 
         # plant: RK4 over the applied voltage and load of the run
         p = load_params()
@@ -196,7 +242,10 @@ def run_kernels(inputs: Path) -> dict[str, np.ndarray]:
             rows = []
             for k in range(n_run):
                 T_in = T_ref[k] if name == "dsfoc_torque_mode" else None
-                v = ctl.step(i_ab[k], w_ref[k], w_fb[k], psi_hat[k], T_in)
+                if name == "controller_dead_time":
+                    v = abc_to_ab(*ctl.step_abc(i_abc[k], i_ab[k], w_ref[k], w_fb[k], psi_hat[k]))
+                else:
+                    v = ctl.step(i_ab[k], w_ref[k], w_fb[k], psi_hat[k], T_in)
                 rows.append(
                     (v.real, v.imag, ctl.T_ref, ctl.i_d_ref, ctl.i_q_ref, ctl.i_d, ctl.i_q)
                     + (ctl.psi_s_abs, ctl.psi_s_ref, ctl.w_e, ctl.v_limited, ctl.i_limited)
@@ -265,7 +314,26 @@ def run_kernels(inputs: Path) -> dict[str, np.ndarray]:
                 )
                 obs.predict(v_ref[k])
             out[f"{key}/{name}"] = np.array(rows)
+
+        # the compare replay (compiled loop) of each observer on the currents and commands
+        rows = []
+        for name in COMPARED:
+            run = run_observer(name, bag_inputs(name, i_ab, v_ref))
+            rows += [run.w_m, run.psi_abs, run.R_r, run.gate.astype(float)]
+        out[f"{key}/observer_loop"] = np.column_stack(rows)
     return out
+
+
+def bag_inputs(name: str, i_ab: list[complex], v_ab: list[complex]):
+    """BagInputs of a replay over the given currents and voltages (no bag needed)."""
+    from imdrive_ros.analysis.inputs import BagInputs
+
+    n = len(i_ab)
+    t_ns = np.arange(n, dtype=np.int64) * 100_000
+    return BagInputs(
+        Path("<trajectory>"), "trajectory", load_params({"estimator.type": name}), t_ns,
+        t_ns * 1e-9, np.array(i_ab), np.array(v_ab), "command", None, None, [], "none", None,
+    )  # fmt: skip
 
 
 def _run_python_sources(inputs: Path, result: Path) -> None:
@@ -288,7 +356,19 @@ def both(tmp_path_factory):
     return compiled, python
 
 
-KERNELS = ["closed_loop", "rk4_machine", *CONTROLLERS, "smo_switch", "im_observer_heun", *OBSERVERS]
+KERNELS = [
+    "closed_loop",
+    "closed_loop_stepwise",
+    "rk4_machine",
+    *CONTROLLERS,
+    *INVERTERS,
+    "sensor",
+    "dead_time_comp",
+    "smo_switch",
+    "im_observer_heun",
+    *OBSERVERS,
+    "observer_loop",
+]
 
 
 @pytest.mark.parametrize("trajectory", list(TRAJECTORIES))
@@ -335,6 +415,21 @@ def test_the_replays_exercise_every_branch(both):
     assert np.ptp(noisy[:, 3]) > 0.0  # R_r_hat (eta_hat) adapted
     in_phase = compiled["noisy/asmo_eta_in_phase"]
     assert np.ptp(in_phase[:, 3]) > 0.0
+    for traj in TRAJECTORIES:
+        dead = compiled[f"{traj}/inverter_dead_time"]
+        assert np.any(dead[:, :3] != compiled[f"{traj}/inverter"][:, :3]), traj  # dead time
+        trip = compiled[f"{traj}/inverter_trip"]
+        assert 0 < trip[:, 4].sum() < len(trip) - 100, traj  # tripped part-way, then latched
+        assert np.all(trip[trip[:, 4] == 1.0, :3] == 0.0), traj
+        comp = np.abs(compiled[f"{traj}/dead_time_comp"])
+        full = np.isclose(comp, 4.8 * 2.0 / 3.0) | np.isclose(comp, 4.8 * 4.0 / 3.0)
+        assert full.any() and np.any(~full & (comp > 0.0)), traj  # full, and within the band
+        sensor = compiled[f"{traj}/sensor"]
+        assert np.all(np.abs(sensor / 0.01 - np.round(sensor / 0.01)) < 1e-6), traj  # quantised
+        loop = compiled[f"{traj}/observer_loop"]
+        assert np.all(np.isfinite(loop)) and all(
+            loop[:, 4 * j + 3].sum() > 1500 for j in range(len(COMPARED))
+        ), traj
     rs = compiled["regen/asmo_scheduled_Rs"]
     assert np.ptp(rs[:, -1]) > 0.0  # the a_s state (R_s_hat) moved
     regen = compiled["regen/asmo"]
@@ -367,6 +462,131 @@ def test_constant_vectors_stay_constant():
     est.set_params(load_params({"estimator.lambda_Rs": 50.0, "estimator.K1": 9000.0}))
     assert est._st.tobytes() == st.tobytes()
     assert est._c.tobytes() != c0.tobytes()
+
+
+def test_compiled_primitives_equal_cpython():
+    """The operations the kernels write out by hand, or trust numba for, against CPython's
+    own: complex product and quotient (c_mul, c_div), the wrap (float %), the sensor's
+    round (half to even), abs of a complex (libm hypot), x ** 2 (libm pow; numba would
+    fold a literal 2.0 into x*x), cmath.exp as exp·(cos, sin). Random and edge-case
+    arguments; every bit must agree."""
+    import cmath
+    import math
+
+    import numba
+
+    from imdrive_ros.core.inverter import SC, sensor_measure
+    from imdrive_ros.core.observers.base import OBC, abs_overflows, base_vectors, sq_overflows
+
+    if not _kernels.JIT:
+        pytest.skip("numba kernels disabled")
+    rng = np.random.default_rng(11)
+    n = 20000
+    mag = 10.0 ** rng.uniform(-6, 6, (4, n))
+    a_re, a_im, b_re, b_im = rng.standard_normal((4, n)) * mag
+    edge = [0.0, -0.0, 1.0, -1.0, 0.5, -2.5, 1e-300, 1e300]
+    pairs = [(x, y) for x in edge for y in edge]
+    b_im[: len(pairs)] = 0.0  # a float operand is a complex with a zero imaginary part
+    b_im[len(pairs) : 2 * len(pairs)] = -0.0
+    a_re[: len(pairs)], a_im[: len(pairs)] = np.array(pairs).T
+    b_re[b_re == 0.0] = 1.5
+    bits = lambda v: np.asarray(v, dtype=np.float64).view(np.int64)  # noqa: E731
+    za = [complex(x, y) for x, y in zip(a_re.tolist(), a_im.tolist())]
+    zb = [complex(x, y) for x, y in zip(b_re.tolist(), b_im.tolist())]
+    for kernel, op in ((_kernels.c_mul, lambda x, y: x * y), (_kernels.c_div, lambda x, y: x / y)):
+        got = np.array([kernel(*p) for p in zip(a_re, a_im, b_re, b_im)])
+        want = np.array([(z.real, z.imag) for z in (op(x, y) for x, y in zip(za, zb))])
+        assert np.array_equal(bits(got), bits(want)), kernel
+    theta = np.concatenate([rng.uniform(-20, 20, n), [math.pi, -math.pi, 0.0, -0.0, 7.0 * math.pi]])
+    theta = np.concatenate([theta, np.nextafter(theta[-5:], 10.0), np.nextafter(theta[-5:], -10)])
+
+    @numba.njit
+    def wraps(x):
+        out = np.empty_like(x)
+        for i in range(x.size):
+            out[i] = _kernels.wrap_angle(x[i])
+        return out
+
+    two_pi = 2.0 * math.pi
+    want = [(x + math.pi) % two_pi - math.pi for x in theta.tolist()]
+    assert np.array_equal(bits(wraps(theta)), bits(want))
+    q = 0.01
+    i = np.concatenate([rng.standard_normal(n) * 5.0, (np.arange(-200, 200) + 0.5) * q])
+    c = np.zeros(len(SC))
+    c[SC.quantum] = q
+    got = [sensor_measure(c, x, 0.0, 0.0, 0.0, 0.0, 0.0)[0] for x in i.tolist()]
+    assert np.array_equal(bits(got), bits([round(x / q) * q for x in i.tolist()]))
+
+    @numba.njit
+    def abs_pow(x, y, two):
+        out = np.empty((x.size, 2))
+        for k in range(x.size):
+            out[k, 0] = abs(complex(x[k], y[k]))
+            out[k, 1] = math.pow(x[k], two)
+        return out
+
+    _, gc = base_vectors(1e-4)
+    ok = np.abs(a_re) < 1e150  # beyond, CPython's x ** 2 raises (sq_overflows says so)
+    got = abs_pow(a_re[ok], a_im[ok], gc[OBC.two])
+    assert np.array_equal(bits(got[:, 0]), bits([abs(z) for z in np.array(za)[ok].tolist()]))
+    assert np.array_equal(bits(got[:, 1]), bits([x**2 for x in a_re[ok].tolist()]))
+    assert np.any(bits(got[:, 1]) != bits(a_re[ok] * a_re[ok]))  # the distinction matters
+    for x in (1e300, -1e155, 1e154, math.inf, math.nan):
+        try:
+            x**2
+            raised = False
+        except OverflowError:
+            raised = True
+        assert sq_overflows(x, gc[OBC.two])[1] is raised, x
+    for z in (complex(1.5e308, 1.5e308), complex(1e308, 1e308), complex(math.inf, 1.0)):
+        try:
+            abs(z)
+            raised = False
+        except OverflowError:
+            raised = True
+        assert abs_overflows(z.real, z.imag)[1] is raised, z
+
+    @numba.njit
+    def exps(x, y):
+        out = np.empty((x.size, 2))
+        for k in range(x.size):
+            e = math.exp(x[k])
+            out[k, 0] = e * math.cos(y[k])
+            out[k, 1] = e * math.sin(y[k])
+        return out
+
+    x, y = -rng.uniform(0.0, 0.1, n), rng.uniform(-1.0, 1.0, n)
+    want = [cmath.exp(complex(u, v)) for u, v in zip(x.tolist(), y.tolist())]
+    assert np.array_equal(bits(exps(x, y)), bits([(z.real, z.imag) for z in want]))
+
+
+def test_current_model_equals_its_complex_form():
+    """The current model's exact step (real arithmetic in the kernel) against the complex
+    expression it was first written in, over a closed-loop run's currents and speeds."""
+    import cmath
+
+    from imdrive_ros.core.observers import CurrentModelObserver
+
+    p = load_params()
+    r = closed_loop("regen")
+    i_ab = (2 / 3) * r["i_a"] - (r["i_b"] + r["i_c"]) / 3.0 + 1j * ((r["i_b"] - r["i_c"]) / 3**0.5)
+    obs = CurrentModelObserver(p)
+    eta, L_m, T, n_p = p.motor.eta, p.motor.L_m, p.drive.T_s, p.motor.n_p
+    psi, i_prev = 0j, 0j
+    for k, (i, w) in enumerate(zip(i_ab.tolist(), r["w_m"].tolist())):
+        e = obs.correct(i, w)
+        assert e.psi_r_ab == psi and e.i_r_ab == (psi - L_m * i) / p.motor.L_r, k
+        obs.predict(0j)
+        A = complex(-eta, n_p * w)  # the reference: as current_model.py first had it
+        phi = cmath.exp(A * T)
+        G0 = (phi - 1.0) / A
+        G1 = (phi - 1.0 - A * T) / (A * A)
+        slope = (i - i_prev) / T
+        i_prev = i
+        psi = phi * psi + eta * L_m * (G0 * i + G1 * slope)
+        assert obs.psi_r_ab.real.hex() == psi.real.hex(), k
+        assert obs.psi_r_ab.imag.hex() == psi.imag.hex(), k
+    assert abs(psi) > 0.4  # magnetised: the comparison saw the working flux
 
 
 if __name__ == "__main__":  # the reference run: python tests/test_kernels.py INPUTS OUT

@@ -36,6 +36,7 @@ from .errors import ParameterError
 from .inverter import IS, SC, CurrentSensor, Inverter, inverter_step, sensor_measure
 from .lockstep import ControllerBlock, Drive, EstimatorBlock, InverterBlock, PlantBlock
 from .machine import (
+    ABS_OVERFLOW,
     MP,
     MX,
     InductionMachine,
@@ -201,8 +202,10 @@ def drive_loop_py(
         u_re, u_im = clarke(v_a, v_b, v_c)
         if not (finite2(u_re, u_im) and math.isfinite(tl)):
             return k, CHECK, 0.0, 0.0, 0.0
-        ok, a_i, a_p, w_new = machine_advance(x, pc, u_re, u_im, tl, h, nsub)
-        if not ok:
+        status, a_i, a_p, w_new = machine_advance(x, pc, u_re, u_im, tl, h, nsub)
+        if status == ABS_OVERFLOW:
+            return k, CHECK, 0.0, 0.0, 0.0
+        if status:
             return k, DIVERGED, a_i, a_p, w_new
         # the rest of the row: voltages, estimate, controller telemetry
         out[k, SIG.v_ref_a] = vr_a

@@ -34,14 +34,16 @@ MX = layout("MachineState", "i_re i_im psi_re psi_im w_m theta_m")
 MP = layout("MachineConst", "eta n_p a1 c etaLm kT invJ B b")
 DIVERGED = 1e6  # |i_s| (A), |psi_r| (Wb) or |w_m| (rad/s) at or above this: the plant diverged
 _SAFE2 = (0.99 * DIVERGED) ** 2
+ABS_OVERFLOW = 2  # machine_advance: |i_s| or |psi_r| beyond the float range
 
 
 def machine_advance_py(x, pc, v_re, v_im, T_L, h, n):
     """``n`` RK4 steps of length ``h`` of the state ``x`` (layout MX) with v and T_L held,
     theta_m wrapped. The state is written only if it stays below :data:`DIVERGED`.
 
-    Returns (ok, |i_s|, |psi_r|, w_m) of the new state when it diverged (abs as CPython's:
-    libm hypot), (True, 0, 0, w_m) otherwise.
+    Returns (status, |i_s|, |psi_r|, w_m): status 0 (state written; the magnitudes 0), 1
+    diverged (magnitudes as CPython's abs: libm hypot), :data:`ABS_OVERFLOW` (a magnitude
+    beyond the float range: CPython's abs raised OverflowError there).
     """
     i, p, w, th = rk4_machine(
         complex(x[MX.i_re], x[MX.i_im]),
@@ -70,15 +72,19 @@ def machine_advance_py(x, pc, v_re, v_im, T_L, h, n):
     if not (i2 < safe and p2 < safe and abs(w) < DIVERGED):
         a_i = abs(i)
         a_p = abs(p)
+        if (math.isinf(a_i) and math.isfinite(i.real) and math.isfinite(i.imag)) or (
+            math.isinf(a_p) and math.isfinite(p.real) and math.isfinite(p.imag)
+        ):
+            return ABS_OVERFLOW, a_i, a_p, w  # CPython's abs raises OverflowError there
         if not (a_i < DIVERGED and a_p < DIVERGED and abs(w) < DIVERGED):
-            return False, a_i, a_p, w
+            return 1, a_i, a_p, w
     x[MX.i_re] = i.real
     x[MX.i_im] = i.imag
     x[MX.psi_re] = p.real
     x[MX.psi_im] = p.imag
     x[MX.w_m] = w
     x[MX.theta_m] = wrap_angle(th)
-    return True, 0.0, 0.0, w
+    return 0, 0.0, 0.0, w
 
 
 machine_advance = jit(machine_advance_py)
@@ -210,8 +216,10 @@ class InductionMachine:
         if not math.isfinite(v_s_ab.real + v_s_ab.imag + T_L):
             check_finite("plant input v_s_ab", v_s_ab.real, v_s_ab.imag)
             check_finite("plant input T_L", T_L)
-        ok, a_i, a_p, w = machine_advance(
+        status, a_i, a_p, w = machine_advance(
             self._x, self._pc, v_s_ab.real, v_s_ab.imag, T_L, T_s / self.substeps, self.substeps
         )
-        if not ok:
+        if status == ABS_OVERFLOW:
+            raise OverflowError("absolute value too large")
+        if status:
             raise FloatingPointError(diverged_message(a_i, a_p, w))

@@ -23,6 +23,7 @@ values the kernels leave (:func:`health_text`), for both.
 
 from __future__ import annotations
 
+import errno
 import math
 from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol, runtime_checkable
@@ -83,6 +84,10 @@ EO = layout(
 )
 # health codes
 OK, MAGNETISING, HOLD, CLOSED, FAULT = 0.0, 1.0, 2.0, 3.0, 4.0
+# what a correct block returns besides 0: a state that is not finite (the EKF's check), and
+# where CPython raised OverflowError in the Python this was first written in: x ** 2 and
+# abs() of a complex beyond the float range (numba gives inf there)
+NONFINITE, POW_OVERFLOW, ABS_OVERFLOW = 1, 2, 3
 # each estimator's code in the fused loops (:mod:`.blocks`): its row in the registry
 KINDS = {name: float(i) for i, name in enumerate(ESTIMATORS)}
 
@@ -101,6 +106,24 @@ def health_text(code: float, a: float, b: float, on_level: float, off_level: flo
         f"fault: adaptation gate closed {b:.2f} s after the start "
         f"(|psi_r_hat| = {a:.3f} Wb, gate {on_level:.3f} Wb)"
     )
+
+
+def sq_overflows_py(x, two):
+    """x ** 2 as CPython computes it (libm pow) and whether CPython raised on it."""
+    v = math.pow(x, two)
+    return v, math.isinf(v) and math.isfinite(x)
+
+
+sq_overflows = jit(sq_overflows_py)
+
+
+def abs_overflows_py(re, im):
+    """abs(complex(re, im)) as CPython computes it (libm hypot) and whether it raised."""
+    v = abs(complex(re, im))
+    return v, math.isinf(v) and math.isfinite(re) and math.isfinite(im)
+
+
+abs_overflows = jit(abs_overflows_py)
 
 
 def gate_update_py(g, gc, psi_abs):
@@ -298,10 +321,15 @@ class ObserverBase:
 
     def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
         self._check_inputs(i_s_ab, w_m_meas)
-        if self._correct_block(
+        status = self._correct_block(
             self._st, self._c, self._g, self._gc, i_s_ab.real, i_s_ab.imag, w_m_meas, self._o
-        ):
+        )
+        if status == NONFINITE:
             self._diverged()
+        elif status == POW_OVERFLOW:
+            raise OverflowError(errno.ERANGE, "Numerical result out of range")
+        elif status == ABS_OVERFLOW:
+            raise OverflowError("absolute value too large")
         # the fields of EO up to the diagnostics, in its order
         (w, th, T_e, p_re, p_im, ih_re, ih_im, ir_re, ir_im, ps_re, ps_im, R_r, gate, h, ha, hb) = (
             self._o[: EO.d0].tolist()

@@ -27,7 +27,15 @@ import numpy as np
 from .._kernels import c_div, c_mul, jit, layout
 from ..errors import check_finite
 from ..params import Params
-from .base import OBC, ObserverBase, advance_theta, estimate_out, gate_update
+from .base import (
+    ABS_OVERFLOW,
+    OBC,
+    ObserverBase,
+    abs_overflows,
+    advance_theta,
+    estimate_out,
+    gate_update,
+)
 
 # State: the flux, the current of this sample and of the last, w_r = n_p·w_m (measured).
 CS = layout("CurrentModelState", "psi_re psi_im i_re i_im ip_re ip_im w_r")
@@ -36,13 +44,16 @@ CC = layout("CurrentModelConst", "eta L_m")
 
 def cm_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
     """Sample k: keep i_k and w_r, the gate on |psi_r_hat|, the estimate (psi_r_hat of
-    the last prediction). Returns 0."""
+    the last prediction). Returns 0 (or ABS_OVERFLOW, observers/base.py)."""
     st[CS.i_re] = i_re
     st[CS.i_im] = i_im
     st[CS.w_r] = gc[OBC.n_p] * w_m_meas
     p_re = st[CS.psi_re]
     p_im = st[CS.psi_im]
-    gate = gate_update(g, gc, abs(complex(p_re, p_im)))  # abs: libm hypot, as CPython's
+    psi_abs, bad = abs_overflows(p_re, p_im)  # abs: libm hypot, as CPython's
+    if bad:
+        return ABS_OVERFLOW
+    gate = gate_update(g, gc, psi_abs)
     T_e = gc[OBC.k_T] * (p_re * i_im - p_im * i_re)
     estimate_out(o, g, gc, w_m_meas, T_e, p_re, p_im, i_re, i_im, i_re, i_im, gc[OBC.R_r], gate)
     return 0

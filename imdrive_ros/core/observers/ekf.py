@@ -54,7 +54,7 @@ from .. import _kernels
 from .._kernels import layout, new_vector
 from ..errors import check_finite
 from ..params import Params
-from .base import OB, OBC, ObserverBase, advance_theta, estimate_out, gate_update
+from .base import NONFINITE, OB, OBC, ObserverBase, advance_theta, estimate_out, gate_update
 
 # State x: current, rotor flux, w_r. The covariance P, the gain K and the Jacobian A are
 # matrices over x in this order (their indices are numbers in the loops below, as in (E2)).
@@ -201,7 +201,8 @@ N_X = len(EX)  # the state vector of the blocks: x, then P row by row
 
 def ekf_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
     """The estimator interface's correct: the gate on |psi_hat| (P_ww starts at P0_W when
-    it opens), (E3), the estimate. Returns 1 when the state is no longer finite, else 0."""
+    it opens), (E3), the estimate. Returns NONFINITE when the state is no longer finite, else
+    0."""
     x = st[:N_X]
     P = st[N_X:].reshape((N_X, N_X))
     p_re = x[EX.psi_re]
@@ -220,7 +221,7 @@ def ekf_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
     estimate_out(
         o, g, gc, w_r / gc[OBC.n_p], T_e, p_re, p_im, ih_re, ih_im, i_re, i_im, gc[OBC.R_r], gate
     )
-    return 0 if math.isfinite(w_r + p_re + p_im) else 1
+    return 0 if math.isfinite(w_r + p_re + p_im) else NONFINITE
 
 
 def ekf_predict_block_py(st, c, g, gc, v_re, v_im):

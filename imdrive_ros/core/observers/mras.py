@@ -68,7 +68,16 @@ import math
 from .. import _kernels
 from .._kernels import layout, new_vector
 from ..params import Params
-from .base import EO, OBC, ObserverBase, advance_theta, estimate_out, gate_update
+from .base import (
+    EO,
+    OBC,
+    POW_OVERFLOW,
+    ObserverBase,
+    advance_theta,
+    estimate_out,
+    gate_update,
+    sq_overflows,
+)
 
 # State: voltage-model flux psi_v, current-model flux psi_i and its high-passed form psi_h,
 # the speed-law integrator xi, w_r_hat, the previous current and the voltage held over
@@ -154,10 +163,16 @@ def mras_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
     """The estimator interface's correct: the gate on the larger of |psi_r^i| and
     |psi_r^v| (the current model's alone collapses when w_r_hat lags: apparent slip, which
     would close the gate and freeze the lag in), :func:`mras_correct`, the estimate.
-    Returns 0."""
+    Returns 0 (or POW_OVERFLOW, observers/base.py)."""
     two = gc[OBC.two]  # x ** 2 as CPython computes it (libm pow), see OBC
-    a = math.pow(st[MS.psi_i_re], two) + math.pow(st[MS.psi_i_im], two)
-    b = math.pow(st[MS.psi_v_re], two) + math.pow(st[MS.psi_v_im], two)
+    a0, bad0 = sq_overflows(st[MS.psi_i_re], two)
+    a1, bad1 = sq_overflows(st[MS.psi_i_im], two)
+    b0, bad2 = sq_overflows(st[MS.psi_v_re], two)
+    b1, bad3 = sq_overflows(st[MS.psi_v_im], two)
+    if bad0 or bad1 or bad2 or bad3:
+        return POW_OVERFLOW
+    a = a0 + a1
+    b = b0 + b1
     gate = gate_update(g, gc, math.sqrt(b if b > a else a))  # max(a, b) as CPython's
     w_r, eps, p_re, p_im = mras_correct(st, c, i_re, i_im, gate)
     T_e = gc[OBC.k_T] * (p_re * i_im - p_im * i_re)

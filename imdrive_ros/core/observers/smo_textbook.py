@@ -60,7 +60,16 @@ import math
 from .. import _kernels
 from .._kernels import im_observer_heun, layout, new_vector, smo_switch
 from ..params import Params
-from .base import EO, OBC, ObserverBase, advance_theta, estimate_out, gate_update
+from .base import (
+    EO,
+    OBC,
+    POW_OVERFLOW,
+    ObserverBase,
+    advance_theta,
+    estimate_out,
+    gate_update,
+    sq_overflows,
+)
 
 # State: observer current and flux, z and its low-pass z_f, the speed-law integrator xi
 # and w_r_hat.
@@ -129,11 +138,15 @@ smo_predict = _kernels.jit(smo_predict_py)
 
 def smo_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
     """The estimator interface's correct: the gate on |psi_hat|, :func:`smo_correct`,
-    the estimate. Returns 0."""
+    the estimate. Returns 0 (or POW_OVERFLOW, observers/base.py)."""
     two = gc[OBC.two]  # x ** 2 as CPython computes it (libm pow), see OBC
-    gate = gate_update(
-        g, gc, math.sqrt(math.pow(st[TS.psi_re], two) + math.pow(st[TS.psi_im], two))
-    )
+    a, bad_a = sq_overflows(st[TS.psi_re], two)
+    if bad_a:
+        return POW_OVERFLOW
+    b, bad_b = sq_overflows(st[TS.psi_im], two)
+    if bad_b:
+        return POW_OVERFLOW
+    gate = gate_update(g, gc, math.sqrt(a + b))
     w_r, eps, ih_re, ih_im, p_re, p_im = smo_correct(st, c, i_re, i_im, gate)
     T_e = gc[OBC.k_T] * (p_re * i_im - p_im * i_re)
     estimate_out(
