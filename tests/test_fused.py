@@ -1,0 +1,321 @@
+"""The fused loops equal the step-by-step path bit for bit: every recorded signal, the
+health list, the stop sample and the error text; and the drive's state after a run.
+
+``simulate`` runs the fused closed loop by default and ``simulate(..., stepwise=True)``
+one ``lockstep_sample`` per sample (the blocks the ROS nodes call, tests/test_nodes.py);
+``run_observer`` runs the compiled compare loop, ``stepwise=True`` the per-sample calls.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imdrive_ros.analysis.inputs import BagInputs
+from imdrive_ros.analysis.run import run_observer
+from imdrive_ros.core.inverter import CurrentSensor
+from imdrive_ros.core.lockstep import ControllerBlock, Drive
+from imdrive_ros.core.params import load_params
+from imdrive_ros.core.scenario import load_scenario, parse_scenario
+from imdrive_ros.sim import simulate
+
+RATED = {"n_rated_rpm": 1440.0, "T_rated": 7.2}
+SHORT = """scenario:
+  name: short
+  t_end: 0.6
+  speed_reference: [[0.0, 0.0], [0.3, 0.0], [0.45, 600.0]]
+  load_torque: [[0.0, 0.0], [0.5, 0.0], [0.5, 5.0]]
+"""
+NOISY = """scenario:
+  name: noisy
+  t_end: 0.6
+  speed_reference: [[0.0, 0.0], [0.3, 0.0], [0.45, 300.0]]
+  load_torque: [[0.0, 0.0], [0.5, 0.0], [0.5, 5.0]]
+  sensor: {noise_std: 0.03, offset: [0.02, -0.01, 0.005], quantum: 0.01, seed: 5}
+"""
+RAMPS = """scenario:
+  name: ramps
+  t_end: 1.0
+  speed_reference: [[0.0, 0.0], [0.3, 0.0], [0.45, 300.0]]
+  load_torque: [[0.0, 0.0], [0.5, 0.0], [0.5, 5.0]]
+  plant_events:
+    - {t: 0.1, param: R_r, scale: 1.5, ramp: 0.2}
+    - {t: 0.2, param: R_s, scale: 0.9, ramp: 0.1}
+    - {t: 0.55, param: L_m, scale: 0.95, ramp: 0.05}
+    - {t: 0.6, param: J, scale: 2.0}
+    - {t: 0.7, param: R_r, scale: 1.0, ramp: 0.1}
+    - {t: 0.8, param: B, scale: 3.0}
+    - {t: 0.8, param: L_s, scale: 1.02}
+    - {t: 0.85, param: L_r, scale: 1.01, ramp: 0.02}
+"""
+HARD_STEP = """scenario:
+  name: hard_step
+  t_end: 0.05
+  speed_reference: [[0.0, 0.0], [0.015, 0.0], [0.015, 1440.0]]
+"""
+FAST = {"controller.t_magnetise": 0.01, "controller.psi_ramp": 0.005, "estimator.gate_hold": 0.005}
+
+
+def scenario(text_or_name: str, t_end: float | None = None, p=None):
+    p = p or load_params()
+    if "\n" in text_or_name:
+        sc = parse_scenario(text_or_name, **RATED, source="test")
+    else:
+        sc = load_scenario(text_or_name, n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
+    return sc if t_end is None else dataclasses.replace(sc, t_end=t_end, windows=())
+
+
+def assert_same(a, b) -> None:
+    """Two runs agree: every signal bit for bit, the stamps, the health list, the error."""
+    assert a.signals.keys() == b.signals.keys()
+    assert a.t_ns.tobytes() == b.t_ns.tobytes()
+    for name in a.signals:
+        x, y = a.signals[name], b.signals[name]
+        if x.tobytes() != y.tobytes():
+            k = int(np.flatnonzero(x.view(np.int64) != y.view(np.int64))[0])
+            pytest.fail(f"{name} differs first at sample {k}: {x[k]!r} != {y[k]!r}")
+    assert a.health == b.health
+    assert a.error == b.error
+
+
+def both(over, text, sensored, t_end=None):
+    p = load_params(over)
+    sc = scenario(text, t_end, p)
+    fused = simulate(p, sc, sensored=sensored)
+    step = simulate(p, sc, sensored=sensored, stepwise=True)
+    assert_same(fused, step)
+    return fused
+
+
+@pytest.mark.parametrize("name", ["S1", "S3"])
+@pytest.mark.parametrize("sensored", [True, False], ids=["sensored", "sensorless"])
+def test_s1_s3_fused_equals_stepwise(name, sensored):
+    r = both({}, name, sensored)
+    assert r.error is None and r.n == 30001
+    assert [h[2] for h in r.health] == [
+        "magnetising: |psi_r_hat| below the gate",
+        "gate hold: waiting for the flux to stay above the gate",
+        "ok",
+    ]
+
+
+CASES = {
+    # every estimator (the current model needs the measured speed)
+    "asmo": ({}, SHORT, False),
+    "mras": ({"estimator.type": "mras"}, SHORT, False),
+    "luenberger": ({"estimator.type": "luenberger"}, SHORT, False),
+    "ekf": ({"estimator.type": "ekf"}, SHORT, False),
+    "smo": ({"estimator.type": "smo"}, SHORT, False),
+    "current_model": ({"estimator.type": "current_model"}, SHORT, True),
+    "mras_sensored_noisy": ({"estimator.type": "mras"}, NOISY, True),
+    # timing and voltage options
+    "delay0": ({"controller.delay": 0}, SHORT, False),
+    "applied": ({"estimator.voltage_source": "applied"}, SHORT, False),
+    "delay0_applied_ekf": (
+        {"controller.delay": 0, "estimator.voltage_source": "applied", "estimator.type": "ekf"},
+        SHORT,
+        False,
+    ),
+    "internal_flux": ({"controller.flux_source": "internal"}, SHORT, False),
+    "internal_flux_sensored": ({"controller.flux_source": "internal"}, NOISY, True),
+    "dead_time_comp": (
+        {"inverter.t_d": 3.0e-6, "inverter.V_on": 1.0, "controller.dead_time_comp": True},
+        SHORT,
+        False,
+    ),
+    # the gate closes again (dead time without compensation) and reopens
+    "dead_time_gate_closes": ({"inverter.t_d": 3.0e-6}, SHORT, True),
+    # sensor errors
+    "noise_offset_quantum": ({}, NOISY, False),
+    # limits, field weakening, flux ripple
+    "limits": ({"inverter.V_dc": 150.0, "controller.I_max": 6.0}, SHORT, False),
+    "fw_ripple": (
+        {"controller.field_weakening": True, "inverter.V_dc": 200.0, "controller.psi_ripple": 0.1},
+        SHORT,
+        False,
+    ),
+    # plant events with ramps; the ASMO's R_s and R_r estimates
+    "ramps": ({}, RAMPS, False),
+    "ramps_Rs_eta": (
+        {"estimator.lambda_Rs": 50.0, "estimator.lambda_eta": 2000.0},
+        RAMPS,
+        False,
+    ),
+    # the ASMO's fault: a gate still closed 1 s after the start (the text every 10 ms)
+    "gate_fault": ({"estimator.gate_hold": 1.2}, SHORT.replace("0.6", "1.3", 1), True),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_short_runs_fused_equal_stepwise(case):
+    over, text, sensored = CASES[case]
+    r = both(over, text, sensored)
+    assert r.error is None
+    if case == "dead_time_gate_closes":
+        assert any("gate closed" in h[2] for h in r.health)
+    if case == "gate_fault":
+        assert sum("fault: adaptation gate closed" in h[2] for h in r.health) > 20
+
+
+@pytest.mark.parametrize("name", ["S5a", "S5b", "S5c", "S5d", "S5e", "S5f"])
+def test_s5_plant_events_fused_equal_stepwise(name):
+    both({}, name, False, t_end=1.2)
+
+
+def test_over_current_trip_same_stop_and_message():
+    for delay in (1, 0):
+        r = both({**FAST, "inverter.trip_ratio": 1.02, "controller.delay": delay}, HARD_STEP, False)
+        assert r.error is not None and "over-current trip" in r.error
+        assert r.error.startswith(f"sample {r.n - 1} (t = ") and 100 < r.n < 500
+
+
+def test_diverged_plant_same_error_and_samples():
+    text = SHORT.replace("  load_torque:", "  plant_events: [{t: 0.35, param: J, scale: 1.0e-6}]\n"
+                         "  load_torque:")  # fmt: skip
+    r = both({}, text, True)
+    assert r.error.startswith("sample 3501 (t = 0.3501 s): plant state diverged (|i_s| = ")
+    assert r.n == 3501
+
+
+def test_refused_plant_event_falls_back_with_a_notice(capsys):
+    text = SHORT.replace(
+        "  load_torque:", "  plant_events: [{t: 0.1, param: L_m, scale: 1.2, ramp: 0.1}]\n"
+        "  load_torque:"
+    )  # fmt: skip
+    r = both({}, text, True)
+    assert "imdrive: running step by step: the plant event at sample" in capsys.readouterr().err
+    assert "motor.L_m" in r.error and r.error.startswith(f"sample {r.n} (t = ")
+
+
+def test_a_patched_block_runs_step_by_step(capsys):
+    """A drive whose block was replaced (here: NaN currents after 1234 samples) is not
+    the fused loop's: it says so and runs it step by step (the error named as there)."""
+    p = load_params()
+    sc = scenario(SHORT)
+    drive = Drive(p, sensored=True)
+    real = drive.estimator.correct
+    calls = {"n": 0}
+
+    def broken(i_abc, w):
+        calls["n"] += 1
+        return real((math.nan, 0.0, 0.0) if calls["n"] > 1234 else i_abc, w)
+
+    drive.estimator.correct = broken
+    r = simulate(p, sc, sensored=True, drive=drive)
+    assert "running step by step: the estimator's correct is replaced" in capsys.readouterr().err
+    assert r.n == 1234 and "i_s_ab" in r.error
+
+
+def test_a_non_finite_input_falls_back_and_names_the_error(capsys):
+    """A NaN reaching a block inside the fused loop (here an ASMO flux set to NaN): the
+    drive is restored and the run repeated step by step, which names the block and the
+    values; the samples before are kept."""
+    p = load_params()
+    sc = scenario(SHORT)
+    runs = []
+    for stepwise in (False, True):
+        drive = Drive(p, False)
+        simulate(p, dataclasses.replace(sc, t_end=0.1), sensored=False, drive=drive)
+        drive.estimator.estimator.set_state(psi_r_ab=complex(math.nan, 0.0))
+        runs.append(simulate(p, sc, sensored=False, drive=drive, stepwise=stepwise))
+    assert_same(*runs)
+    assert "running step by step: a non-finite block input at sample 0" in capsys.readouterr().err
+    assert runs[0].n == 0 and "controller input psi_r_hat" in runs[0].error
+
+
+def test_a_drive_runs_on_from_its_state_like_the_stepwise_one():
+    """Two runs on one drive (with a state change between, as the G5 experiment does), a
+    controller replaced by another ControllerBlock, noisy sensors: the fused and stepwise
+    drives end in the same state and give the same second run."""
+    p = load_params()
+    sc1, sc2 = scenario(NOISY), scenario(SHORT.replace("[0.0, 0.0], [0.3", "[0.0, 300.0], [0.3"))
+    runs = []
+    for stepwise in (False, True):
+        drive = Drive(p, True, CurrentSensor.from_spec(sc1.sensor))
+        drive.controller = ControllerBlock(load_params({"controller.psi_s_nom": 0.5}))
+        a = simulate(p, sc1, sensored=True, drive=drive, stepwise=stepwise)
+        drive.estimator.estimator.set_state(w_m=drive.plant.machine.w_m + 3.0)
+        b = simulate(p, sc2, sensored=True, drive=drive, stepwise=stepwise)
+        runs.append((a, b, drive))
+    (a1, b1, d1), (a2, b2, d2) = runs
+    assert_same(a1, a2)
+    assert_same(b1, b2)
+    assert d1.plant.machine._x.tobytes() == d2.plant.machine._x.tobytes()
+    assert d1.estimator.estimator._st.tobytes() == d2.estimator.estimator._st.tobytes()
+    assert d1.v_next == d2.v_next and d1.v_ref_next == d2.v_ref_next
+    assert d1.plant.sensor.noise_rows(5).tobytes() == d2.plant.sensor.noise_rows(5).tobytes()
+
+
+def test_a_run_that_stops_leaves_the_drive_as_the_stepwise_one():
+    p = load_params({**FAST, "inverter.trip_ratio": 1.02})
+    sc = scenario(HARD_STEP)
+    drives = []
+    for stepwise in (False, True):
+        drive = Drive(p, False, CurrentSensor(noise_std=0.01, seed=3))
+        simulate(p, sc, sensored=False, drive=drive, stepwise=stepwise)
+        drives.append(drive)
+    d1, d2 = drives
+    assert d1.inverter.tripped and d2.inverter.tripped
+    assert d1.inverter.trip_message == d2.inverter.trip_message
+    assert d1.plant.machine._x.tobytes() == d2.plant.machine._x.tobytes()
+    assert d1.plant.sensor.noise_rows(3).tobytes() == d2.plant.sensor.noise_rows(3).tobytes()
+    # a tripped drive run again stops at its first sample, with the same message
+    a = simulate(p, sc, sensored=False, drive=d1)
+    b = simulate(p, sc, sensored=False, drive=d2, stepwise=True)
+    assert_same(a, b)
+    assert a.n == 1
+
+
+# ---------------------------------------------------------------- compare replay
+
+
+@pytest.fixture(scope="module")
+def replay_inputs():
+    p = load_params()
+    r = simulate(p, scenario(NOISY), sensored=False)
+    s = r.signals
+    clarke = lambda a, b, c: (2 / 3) * a - (b + c) / 3.0 + 1j * ((b - c) * (1 / 3**0.5))  # noqa: E731
+    return (
+        p,
+        r,
+        clarke(s["i_a"], s["i_b"], s["i_c"]),
+        clarke(s["v_ref_a"], s["v_ref_b"], s["v_ref_c"]),
+    )
+
+
+def _inputs(p, r, i_ab, v_ab):
+    return BagInputs(
+        Path("<run>"), "run", p, r.t_ns, r.t, i_ab, v_ab, "command", r["w_m"], None, [], "none",
+        None,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("name", ["asmo", "mras", "luenberger", "ekf", "smo"])
+def test_compiled_compare_replay_equals_the_per_sample_calls(replay_inputs, name):
+    p, r, i_ab, v_ab = replay_inputs
+    inp = _inputs(p, r, i_ab, v_ab)
+    a = run_observer(name, inp)
+    b = run_observer(name, inp, stepwise=True)
+    for f in ("w_m", "psi_abs", "R_r", "gate"):
+        assert getattr(a, f).tobytes() == getattr(b, f).tobytes(), f
+    assert (a.samples, a.error, a.estimates_R_r) == (b.samples, b.error, b.estimates_R_r)
+    assert a.error is None and a.gate.sum() > 1500
+    if name == "asmo":  # the replay is the closed loop's estimate
+        assert a.w_m.tobytes() == r["w_m_hat"].tobytes()
+
+
+def test_compare_replay_with_a_bad_sample_names_it_as_before(replay_inputs):
+    p, r, i_ab, v_ab = replay_inputs
+    i_bad = i_ab.copy()
+    i_bad[2500] = complex(math.nan, 0.0)
+    inp = _inputs(p, r, i_bad, v_ab)
+    a = run_observer("luenberger", inp)
+    b = run_observer("luenberger", inp, stepwise=True)
+    assert a.error == b.error and a.error.startswith("stopped at sample 2500 (t = 0.2500 s)")
+    assert a.samples == b.samples == 2500
+    for f in ("w_m", "psi_abs", "R_r", "gate"):
+        assert getattr(a, f).tobytes() == getattr(b, f).tobytes(), f
