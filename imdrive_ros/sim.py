@@ -118,13 +118,11 @@ def simulate(
         drive = Drive(params, sensored, CurrentSensor.from_spec(scenario.sensor))
     events = scenario.plant_changes(T_s, params.motor)
     if not stepwise:
-        t0 = time.perf_counter()
         try:
             run = run_drive(drive, w_ref, T_L, events, progress)
         except Fallback as exc:
             print(f"imdrive: running step by step: {exc}", file=sys.stderr)
         else:
-            wall = time.perf_counter() - t0
             if progress is not None:
                 progress(len(run.data), len(t_ns))
             error = None
@@ -133,7 +131,9 @@ def simulate(
                 error = f"sample {k} (t = {k * T_s:.4f} s): {message}"
             n = len(run.data)
             signals = {name: run.data[:, j] for j, name in enumerate(_COLUMNS)}
-            return SimResult(params, scenario, sensored, t_ns[:n], signals, run.health, wall, error)
+            return SimResult(
+                params, scenario, sensored, t_ns[:n], signals, run.health, run.wall_s, error
+            )
     return _stepwise(params, scenario, sensored, progress, drive, w_ref, T_L, events)
 
 

@@ -325,3 +325,77 @@ def test_cli_scenarios_lists_them_at_the_motors_rated_point(tmp_path, capsys):
     bad.write_text("/**:\n  ros__parameters:\n    motor:\n      L_m: 0.2\n")
     assert cli_main(["scenarios", "--params", str(bad)]) == 2
     assert "motor.L_m" in capsys.readouterr().err
+
+
+def test_cli_simulate_stepwise_gives_the_same_bag(tmp_path, capsys):
+    """--stepwise: the per-sample path; the same samples as the default fused loop."""
+    scen = tmp_path / "short.yaml"
+    scen.write_text(SHORT)
+    for name, extra in (("fused", []), ("step", ["--stepwise"])):
+        args = ["simulate", "--scenario", str(scen), "--sensored", "--out", str(tmp_path / name)]
+        assert cli_main(args + extra) == 0
+    capsys.readouterr()
+    a, b = read_bag(tmp_path / "fused"), read_bag(tmp_path / "step")
+    for topic in LOCKSTEP:
+        fa, fb = a.topics[topic].fields, b.topics[topic].fields
+        assert fa.keys() == fb.keys()
+        for k in fa:
+            x, y = np.asarray(fa[k]), np.asarray(fb[k])
+            same = x.tobytes() == y.tobytes() if x.dtype.kind == "f" else np.array_equal(x, y)
+            assert same, (topic, k)
+
+
+def test_cli_parsing_imports_no_heavy_package():
+    """`imdrive --help` and `imdrive scenarios` import neither numba nor matplotlib nor
+    dask nor rclpy; the sweep's parser is built only for `imdrive sweep`, and the others
+    list it with the same one-line help."""
+    code = (
+        "import sys\n"
+        "from imdrive_ros.cli import main\n"
+        "for argv in (['--help'], ['scenarios']):\n"
+        "    try:\n"
+        "        main(argv)\n"
+        "    except SystemExit:\n"
+        "        pass\n"
+        "heavy = ('numba', 'matplotlib', 'dask', 'rclpy', 'distributed')\n"
+        "print(sorted({m.split('.')[0] for m in sys.modules} & set(heavy)))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=REPO
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout
+    import argparse
+
+    from imdrive_ros.analysis.sweep.cli import add_sweep_parser
+    from imdrive_ros.cli import SWEEP_HELP, build_parser
+
+    real = argparse.ArgumentParser().add_subparsers()
+    add_sweep_parser(real)
+    assert real._choices_actions[0].help == SWEEP_HELP
+    full = build_parser()  # the whole parser, the sweep's included
+    assert full.parse_args(["sweep", "spec.yaml", "--dry-run"]).dry_run
+
+
+def test_compile_notice_says_it_once_on_a_cache_miss_only():
+    from imdrive_ros.core import _kernels
+
+    if not _kernels.JIT:
+        pytest.skip("numba kernels disabled")
+    import numba
+
+    said = []
+
+    def fresh(x):  # not cached: compiled on its first call in this process
+        return x + 1.0
+
+    f = numba.njit(fresh)
+    with _kernels.compile_notice(said.append, "compiling"):
+        f(1.0)
+        f(2.0)  # compiled already
+        numba.njit(fresh)(3.0)  # another compilation: still one line
+    assert said == ["compiling"]
+    said.clear()
+    with _kernels.compile_notice(said.append, "compiling"):
+        _kernels.clarke(1.0, 2.0, 3.0)  # from the on-disk cache
+    assert said == []

@@ -15,18 +15,29 @@
 
 One module per command group (argument parsing, printing, exit codes); the work itself is
 done by :mod:`imdrive_ros.analysis`, :mod:`imdrive_ros.sim`, the bag tools and the nodes,
-imported when a command runs, so that ``imdrive --help`` stays fast.
+imported when a command runs, so that parsing stays cheap (benchmarks/bench_startup.py):
+the command modules import only the standard library and the estimator table at parse
+time, and the sweep's parser (whose package imports Dask, the simulator and numba) is
+built only for ``imdrive sweep``; the others list it with its one-line help.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 
-from ..analysis.sweep.cli import add_sweep_parser
 from . import bag, compare, launch, replay, report, simulate
 
+SWEEP_HELP = "many runs at once on Dask: a robustness map of the observers"
 
-def build_parser() -> argparse.ArgumentParser:
+
+def _sweep_stub(args) -> int:  # pragma: no cover - the real parser replaces it for `sweep`
+    raise SystemExit("imdrive sweep: internal error (the sweep parser was not built)")
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``imdrive`` parser; ``command``: the command about to run (the sweep's full
+    parser is built only for ``sweep``, or when ``command`` is None)."""
     ap = argparse.ArgumentParser(
         prog="imdrive",
         description="Sensorless induction-motor drive "
@@ -39,10 +50,17 @@ def build_parser() -> argparse.ArgumentParser:
     launch.add_launch_parser(sub)  # imdrive launch
     compare.add_compare_parser(sub)  # imdrive compare
     replay.add_replay_parser(sub)  # imdrive replay
-    add_sweep_parser(sub)  # imdrive sweep
+    if command in (None, "sweep"):
+        from ..analysis.sweep.cli import add_sweep_parser
+
+        add_sweep_parser(sub)  # imdrive sweep
+    else:
+        sub.add_parser("sweep", help=SWEEP_HELP).set_defaults(func=_sweep_stub)
     return ap
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = next((a for a in argv if not a.startswith("-")), "")
+    args = build_parser(command).parse_args(argv)
     return args.func(args)

@@ -15,19 +15,22 @@ def cmd_compare(args) -> int:
     from ..analysis.render import markdown
     from ..analysis.windows import parse_windows
     from ..core.errors import ParameterError
+    from .simulate import compiling
 
+    say = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
     try:
         wins = parse_windows(args.windows)
         obs = [o.strip() for o in args.observers.split(",") if o.strip()]
-        res = compare(
-            args.bags,
-            args.out,
-            obs,
-            args.params,
-            wins,
-            True if args.progress else None,
-            log=lambda s: print(s, file=sys.stderr, flush=True),
-        )
+        with compiling(lambda s: say(f"imdrive compare: {s}")):
+            res = compare(
+                args.bags,
+                args.out,
+                obs,
+                args.params,
+                wins,
+                True if args.progress else None,
+                log=say,
+            )
     except (ParameterError, ValueError) as exc:
         print(f"imdrive compare: {exc}", file=sys.stderr)
         return 2

@@ -16,13 +16,12 @@ def cmd_report(args) -> int:
         if args.out
         else Path("runs") / ("report_" + datetime.datetime.now().strftime("%Y%m%d_%H%M%S"))
     )
+    from .simulate import compiling
+
+    say = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
     try:
-        res = run_report(
-            out,
-            args.params,
-            with_goal_runs=not args.quick,
-            log=lambda s: print(s, file=sys.stderr, flush=True),
-        )
+        with compiling(lambda s: say(f"imdrive report: {s}")):
+            res = run_report(out, args.params, with_goal_runs=not args.quick, log=say)
     except ParameterError as exc:
         print(f"imdrive report: {exc}", file=sys.stderr)
         return 2

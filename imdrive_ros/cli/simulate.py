@@ -16,14 +16,21 @@ def _default_out(scenario: str, sensored: bool) -> Path:
     return Path("runs") / f"{scenario}_{mode}_{stamp}"
 
 
+COMPILING = "compiling kernels (first run after an install or a change, about {} s)..."
+
+
+def compiling(say, seconds: int = 60):
+    """``core._kernels.compile_notice``: one line on stderr when numba compiles."""
+    from ..core._kernels import compile_notice
+
+    return compile_notice(say, COMPILING.format(seconds))
+
+
 def cmd_simulate(args) -> int:
-    from ..analysis.summary import format_summary, plot_run
     from ..core.errors import ParameterError
     from ..core.params import load_params
     from ..core.registry import estimator_info
     from ..core.scenario import load_scenario
-    from ..recording import write_sim_bag
-    from ..sim import simulate
 
     try:
         params = load_params(*args.params)
@@ -49,9 +56,18 @@ def cmd_simulate(args) -> int:
         )
         return 2
     out.parent.mkdir(parents=True, exist_ok=True)
+    from ..sim import simulate
+
     progress = Progress(f"simulate {scenario.name}", True if args.progress else None)
-    result = simulate(params, scenario, sensored=args.sensored, progress=progress)
+    with compiling(lambda s: print(f"imdrive simulate: {s}", file=sys.stderr, flush=True)):
+        result = simulate(
+            params, scenario, sensored=args.sensored, progress=progress, stepwise=args.stepwise
+        )
+    from ..recording import write_sim_bag
+
     counts = write_sim_bag(result, out, progress=Progress("write bag", progress.enabled))
+    from ..analysis.summary import format_summary, plot_run
+
     png = out / f"{scenario.name}.png"
     plot_run(result, png)
     print(format_summary(result, str(out), counts))
@@ -112,6 +128,12 @@ def add_parsers(sub) -> None:
     _params_option(s, "ROS 2 params file overlaid on config/seed_motor.yaml")
     s.add_argument("--out", help="bag folder to create (default runs/<scenario>_<mode>_<time>)")
     s.add_argument("--progress", action="store_true", help="show progress even when not a tty")
+    s.add_argument(
+        "--stepwise",
+        action="store_true",
+        help="call the blocks sample by sample (as the nodes do) instead of the fused "
+        "compiled loop: the same results, slower; for debugging",
+    )
     s.set_defaults(func=cmd_simulate)
     sc = sub.add_parser(
         "scenarios",

@@ -10,8 +10,10 @@ give the same bits.
 from __future__ import annotations
 
 import collections
+import contextlib
 import math
 import os
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -315,6 +317,33 @@ def jit(fn, inline: bool = False):
 
 
 JIT = not _NO_JIT
+
+
+@contextlib.contextmanager
+def compile_notice(say: Callable[[str], None], text: str) -> Iterator[None]:
+    """While inside, ``say(text)`` once if numba compiles a kernel (its on-disk cache is
+    missing or stale: a fresh install or changed sources); a run on a warm cache says
+    nothing. Uses numba's event API ("numba:compile" fires only on a cache miss)."""
+    if _NO_JIT:
+        yield
+        return
+    from numba.core import event
+
+    class _Once(event.Listener):
+        said = False
+
+        def on_start(self, ev: Any) -> None:
+            if not self.said:
+                self.said = True
+                say(text)
+
+        def on_end(self, ev: Any) -> None:
+            pass
+
+    with event.install_listener("numba:compile", _Once()):
+        yield
+
+
 clarke = jit(clarke_py)
 inv_clarke = jit(inv_clarke_py)
 wrap_angle = jit(wrap_angle_py)

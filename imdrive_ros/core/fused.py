@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -285,6 +286,7 @@ class DriveRun:
     data: np.ndarray  # (samples, len(COLUMNS))
     health: list[tuple[int, bool, str]]
     stop: tuple[int, str] | None
+    wall_s: float  # the loop's wall time
 
 
 _KERNELS = (  # (object attribute, the kernel the fused loop calls in its place)
@@ -417,7 +419,10 @@ def run_drive(
         cm._st, cm._c, cm._g, cm._gc, cm._o, inv._st, inv._c, out, hl,
     )  # fmt: skip
     k, how, v1, v2, v3 = 0, DONE, 0.0, 0.0, 0.0
+    t0 = time.perf_counter()
     try:
+        drive_loop(0, 0, *args)  # load (or compile) the loop outside the timed part
+        t0 = time.perf_counter()
         for k0 in range(0, n, chunk):
             k, how, v1, v2, v3 = drive_loop(k0, min(k0 + chunk, n), *args)
             if how != DONE:
@@ -428,6 +433,7 @@ def run_drive(
         how, why = CHECK, f"{type(exc).__name__}: {exc}"
     else:
         why = f"a non-finite block input at sample {k}"
+    wall = time.perf_counter() - t0
     if how == CHECK:
         for a, s in zip(arrays, saved):
             a[:] = s
@@ -451,7 +457,7 @@ def run_drive(
     elif how == DIVERGED:
         stop = (k, diverged_message(v1, v2, v3))
     n_health = rows - 1 if how == TRIPPED else rows
-    return DriveRun(out[:rows], health_changes(hl[:n_health], est), stop)
+    return DriveRun(out[:rows], health_changes(hl[:n_health], est), stop, wall)
 
 
 def health_changes(hl: np.ndarray, est: ObserverBase) -> list[tuple[int, bool, str]]:
