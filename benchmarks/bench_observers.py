@@ -7,16 +7,19 @@ records it to a temporary bag first. Measured in the same run, best of --repeat 
 
 * plain read: ``read_bag`` of the bag's replay topics (currents, both voltages, truth);
 * inputs: the same read plus matching by stamp and the Clarke transform (``load_inputs``);
-* each observer: the offline loop of ``imdrive compare`` (``run_observer``: ``correct`` +
-  ``predict`` through the estimator interface and storing the outputs), samples/s.
+* each observer: the offline loop of ``imdrive compare`` (``run_observer``: correct(i_k)
+  then predict(v_k) and storing the outputs), compiled (``core/fused.observer_loop``, the
+  default) beside the per-sample Python calls of the estimator interface
+  (``stepwise=True``: what the loop was before), samples/s; the outputs are checked equal.
 
-Goals (issue): ASMO, MRAS, Luenberger and textbook SMO >= 100 000 samples/s (10x real
-time at 10 kHz), the EKF >= 20 000 samples/s.
+Goals (issue 2): ASMO, MRAS, Luenberger and textbook SMO >= 100 000 samples/s (10x real
+time at 10 kHz), the EKF >= 20 000 samples/s (the per-sample path's goals, kept).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import sys
 import tempfile
@@ -77,20 +80,30 @@ def main(argv=None) -> int:
         t_inp, inp = best(lambda: load_inputs(bag), args.repeat)
         print(
             f"bag {bag}: {n} samples ({inp.duration:.2f} s recorded); numba kernels "
-            f"{'on' if JIT else 'off (IMDRIVE_NO_JIT or numba missing)'}"
+            f"{'on' if JIT else 'off (IMDRIVE_NO_JIT or numba missing)'}; load average "
+            f"{' '.join(f'{x:.2f}' for x in os.getloadavg())} (2 cores, shared)"
         )
         print(f"  {'plain read (read_bag)':<28} {n / t_read:>12,.0f} samples/s  ({t_read:.3f} s)")
         print(f"  {'inputs (read + match)':<28} {n / t_inp:>12,.0f} samples/s  ({t_inp:.3f} s)")
         ok = True
+        print(f"  {'observer':<12} {'compiled loop':>16} {'per-sample calls':>18} {'ratio':>7}")
         for name in OBSERVERS:
-            t_run, run = best(lambda name=name: run_observer(name, inp), args.repeat)
-            sps = run.samples / run.compute_s
+            _, fast = best(lambda name=name: run_observer(name, inp), args.repeat)
+            _, slow = best(
+                lambda name=name: run_observer(name, inp, stepwise=True), max(1, args.repeat // 2)
+            )
+            same = all(
+                getattr(fast, f).tobytes() == getattr(slow, f).tobytes()
+                for f in ("w_m", "psi_abs", "R_r", "gate")
+            )
+            sps, sps_py = fast.samples / fast.compute_s, slow.samples / slow.compute_s
             goal = GOALS[name]
-            verdict = "ok" if sps >= goal else "BELOW GOAL"
-            ok &= sps >= goal
+            ok &= sps >= goal and same
             print(
-                f"  {name:<28} {sps:>12,.0f} samples/s  ({run.compute_s * 1e6 / run.samples:.2f}"
-                f" us/sample; goal >= {goal:,}: {verdict}; {sps * inp.params.drive.T_s:.1f}x real time)"
+                f"  {name:<12} {sps:>12,.0f} /s {sps_py:>14,.0f} /s {sps / sps_py:>6.0f}x"
+                f"  ({fast.compute_s * 1e6 / fast.samples:.3f} us/sample, "
+                f"{sps * inp.params.drive.T_s:.0f}x real time; goal >= {goal:,}: "
+                f"{'ok' if sps >= goal else 'BELOW GOAL'}; outputs {'equal' if same else 'DIFFER'})"
             )
         return 0 if ok else 1
     finally:
