@@ -304,7 +304,7 @@ except ImportError:  # numba is optional: the Python source is the same algorith
     _NO_JIT = True
 
 
-def jit(fn, inline: bool = False):
+def jit(fn: Any, inline: bool = False) -> Any:
     """``numba.njit(cache=True)(fn)``, or ``fn`` itself without numba / with IMDRIVE_NO_JIT=1.
 
     ``inline``: numba inlines the function's IR into compiled callers (``inline="always"``;

@@ -27,7 +27,9 @@ from __future__ import annotations
 import importlib
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -49,7 +51,7 @@ from .machine import (
 from .observers.base import EO, FAULT, ObserverBase, health_text
 from .observers.blocks import K_CM, estimator_correct, estimator_predict
 from .observers.current_model import CurrentModelObserver, cm_correct_block, cm_predict_block
-from .registry import ESTIMATORS
+from .registry import ESTIMATORS, EstimatorInfo
 
 # What the offline simulator records per sample (sim.SimResult.signals): the wire signals
 # of lockstep.SampleIO, then controller telemetry (not on the wire).
@@ -342,7 +344,7 @@ def unsupported(drive: Drive) -> str | None:
     return None
 
 
-def _estimator_class(info) -> type:
+def _estimator_class(info: EstimatorInfo) -> type:
     return getattr(importlib.import_module(f".observers.{info.module}", __package__), info.cls)
 
 
@@ -373,7 +375,7 @@ def run_drive(
     w_ref: np.ndarray,
     T_L: np.ndarray,
     events: dict[int, list[tuple[str, float]]],
-    progress=None,
+    progress: Callable[[int, int], None] | None = None,
     chunk: int = 16384,
 ) -> DriveRun:
     """Run ``drive`` over the samples of ``w_ref``/``T_L`` with the plant ``events``
@@ -388,7 +390,7 @@ def run_drive(
     n = len(w_ref)
     plant, machine, sensor = drive.plant, drive.plant.machine, drive.plant.sensor
     inv = drive.inverter.inverter
-    est = drive.estimator.estimator
+    est = cast(ObserverBase, drive.estimator.estimator)  # unsupported() checked it
     ctl = drive.controller.dsfoc
     cm = drive.controller.internal or CurrentModelObserver(drive.params)  # unused if None
     ev_k, ev_pc, ev_par = _plant_events(machine, events)

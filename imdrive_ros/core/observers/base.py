@@ -188,7 +188,9 @@ def advance_theta_py(g, gc):
 advance_theta = jit(advance_theta_py)
 
 
-def _set_levels(gc, psi_r_nom, ratio, hysteresis, hold, T_s) -> None:
+def _set_levels(
+    gc: np.ndarray, psi_r_nom: float, ratio: float, hysteresis: float, hold: float, T_s: float
+) -> None:
     on = ratio * psi_r_nom
     gc[OBC.on_level] = on
     gc[OBC.off_level] = on * (1.0 - hysteresis)
