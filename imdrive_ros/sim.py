@@ -121,7 +121,11 @@ def simulate(
         try:
             run = run_drive(drive, w_ref, T_L, events, progress)
         except Fallback as exc:
-            print(f"imdrive: running step by step: {exc}", file=sys.stderr)
+            start = 0 if exc.done is None else len(exc.done.data)
+            print(f"imdrive: running step by step from sample {start}: {exc}", file=sys.stderr)
+            return _stepwise(
+                params, scenario, sensored, progress, drive, w_ref, T_L, events, exc.done
+            )
         else:
             if progress is not None:
                 progress(len(run.data), len(t_ns))
@@ -137,8 +141,11 @@ def simulate(
     return _stepwise(params, scenario, sensored, progress, drive, w_ref, T_L, events)
 
 
-def _stepwise(params, scenario, sensored, progress, drive, w_ref, T_L, events) -> SimResult:
-    """:func:`simulate`, one :func:`lockstep_sample` per sample."""
+def _stepwise(
+    params, scenario, sensored, progress, drive, w_ref, T_L, events, done=None
+) -> SimResult:
+    """:func:`simulate`, one :func:`lockstep_sample` per sample (after the samples
+    ``done`` of the fused loop, when it stopped before the end)."""
     T_s = params.drive.T_s
     n = scenario.n_samples(T_s)
     t_ns = scenario.sample_times_ns(T_s)
@@ -147,12 +154,13 @@ def _stepwise(params, scenario, sensored, progress, drive, w_ref, T_L, events) -
     machine = drive.plant.machine
     inverter = drive.inverter
     ctl = drive.controller.dsfoc
+    start = 0 if done is None else len(done.data)
     rows = []
-    health: list[tuple[int, bool, str]] = []
+    health: list[tuple[int, bool, str]] = [] if done is None else list(done.health)
     last_health = None
     error = None
     t0 = time.perf_counter()
-    for k in range(n):
+    for k in range(start, n):
         try:
             for name, value in events.get(k, ()):
                 machine.set_param(name, value)
@@ -172,11 +180,14 @@ def _stepwise(params, scenario, sensored, progress, drive, w_ref, T_L, events) -
         if progress is not None and not k % 1000:
             progress(k, n)
     wall = time.perf_counter() - t0
-    if progress is not None:
-        progress(len(rows), n)
     data = np.array(rows, dtype=np.float64).reshape(len(rows), len(_COLUMNS))
+    if done is not None:
+        data = np.concatenate([done.data, data])
+        wall += done.wall_s
+    if progress is not None:
+        progress(len(data), n)
     signals = {name: data[:, j] for j, name in enumerate(_COLUMNS)}
-    return SimResult(params, scenario, sensored, t_ns[: len(rows)], signals, health, wall, error)
+    return SimResult(params, scenario, sensored, t_ns[: len(data)], signals, health, wall, error)
 
 
 def rpm(w: np.ndarray | float):

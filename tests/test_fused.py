@@ -187,7 +187,8 @@ def test_refused_plant_event_falls_back_with_a_notice(capsys):
         "  load_torque:"
     )  # fmt: skip
     r = both({}, text, True)
-    assert "imdrive: running step by step: the plant event at sample" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"imdrive: running step by step from sample {r.n}: the plant event at sample" in err
     assert "motor.L_m" in r.error and r.error.startswith(f"sample {r.n} (t = ")
 
 
@@ -206,7 +207,8 @@ def test_a_patched_block_runs_step_by_step(capsys):
 
     drive.estimator.correct = broken
     r = simulate(p, sc, sensored=True, drive=drive)
-    assert "running step by step: the estimator's correct is replaced" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "running step by step from sample 0: the estimator's correct is replaced" in err
     assert r.n == 1234 and "i_s_ab" in r.error
 
 
@@ -223,8 +225,30 @@ def test_a_non_finite_input_falls_back_and_names_the_error(capsys):
         drive.estimator.estimator.set_state(psi_r_ab=complex(math.nan, 0.0))
         runs.append(simulate(p, sc, sensored=False, drive=drive, stepwise=stepwise))
     assert_same(*runs)
-    assert "running step by step: a non-finite block input at sample 0" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "running step by step from sample 0: a non-finite block input at sample 0" in err
     assert runs[0].n == 0 and "controller input psi_r_hat" in runs[0].error
+
+
+def test_a_non_finite_value_mid_run_continues_step_by_step_from_there(capsys):
+    """An infinite load-torque estimate in the ASMO's state: harmless while the gate is
+    closed, the speed estimate goes non-finite when it opens. The samples before run fused
+    (run again up to there), the rest step by step: the same result as all step by step."""
+    from imdrive_ros.core.observers.asmo import AS
+
+    p = load_params()
+    sc = scenario(SHORT)
+    runs = []
+    for stepwise in (False, True):
+        drive = Drive(p, False)
+        drive.estimator.estimator._st[AS.tau_L] = math.inf
+        runs.append(simulate(p, sc, sensored=False, drive=drive, stepwise=stepwise))
+    assert_same(*runs)
+    k = runs[0].n
+    assert 2000 < k < 6000 and runs[0].error.startswith(f"sample {k} (t = ")
+    assert f"running step by step from sample {k}: a non-finite block input" in (
+        capsys.readouterr().err
+    )
 
 
 def test_a_drive_runs_on_from_its_state_like_the_stepwise_one():

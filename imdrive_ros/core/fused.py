@@ -276,8 +276,13 @@ observer_loop = jit(observer_loop_py)
 
 
 class Fallback(Exception):
-    """The fused loop cannot give this run's result; the message says why (one line). The
-    drive is as it was: run it step by step."""
+    """The fused loop cannot give this run's result from sample ``len(done.data)`` on
+    (``done``: the samples before, run fused, or None: from the start); the message says
+    why (one line). The drive is in the state after ``done``: run the rest step by step."""
+
+    def __init__(self, message: str, done: DriveRun | None = None):
+        super().__init__(message)
+        self.done = done
 
 
 @dataclass
@@ -350,24 +355,25 @@ def _estimator_class(info: EstimatorInfo) -> type:
 
 def _plant_events(
     machine: InductionMachine, events: dict[int, list[tuple[str, float]]]
-) -> tuple[np.ndarray, np.ndarray, list]:
+) -> tuple[np.ndarray, np.ndarray, list, tuple[int, str] | None]:
     """The plant's constant vector after the events of each sample that has some (as
-    ``machine.set_param`` would leave it), and the MotorParams after each."""
+    ``machine.set_param`` would leave it), the MotorParams after each, and (sample, error)
+    of the first event refused (the events up to the sample before it), or None."""
     par = machine.par
     ks, rows, pars = [], [], []
+    refused = None
     for k in sorted(events):
-        for name, value in events[k]:
-            try:
+        try:
+            for name, value in events[k]:
                 par = changed(par, name, value)
-            except ParameterError as exc:
-                raise Fallback(
-                    f"the plant event at sample {k} is refused ({exc}); the stepwise run reports it"
-                ) from None
+        except ParameterError as exc:
+            refused = (k, str(exc))
+            break
         ks.append(k)
         rows.append(plant_constants(par))
         pars.append(par)
     pc = np.array(rows).reshape(len(rows), len(MP))
-    return np.array(ks, dtype=np.int64), pc, pars
+    return np.array(ks, dtype=np.int64), pc, pars, refused
 
 
 def run_drive(
@@ -382,7 +388,9 @@ def run_drive(
     (``Scenario.plant_changes``) in the fused loop, as ``len(w_ref)`` calls of
     :func:`.lockstep.lockstep_sample` would (each sample's events applied first). The
     drive's blocks end in the state the stepwise run leaves. ``progress(k, n)`` is called
-    between chunks. Raises :class:`Fallback` (drive unchanged) for what the loop cannot do.
+    between chunks. Raises :class:`Fallback` for what the loop cannot do: with the drive
+    unchanged (replaced blocks), or after the samples before the one it cannot run (a
+    non-finite block input, a refused plant event), run fused again up to there.
     """
     why = unsupported(drive)
     if why is not None:
@@ -393,7 +401,13 @@ def run_drive(
     est = cast(ObserverBase, drive.estimator.estimator)  # unsupported() checked it
     ctl = drive.controller.dsfoc
     cm = drive.controller.internal or CurrentModelObserver(drive.params)  # unused if None
-    ev_k, ev_pc, ev_par = _plant_events(machine, events)
+    ev_k, ev_pc, ev_par, refused = _plant_events(machine, events)
+    if refused is not None:
+        k, exc = refused
+        raise Fallback(
+            f"the plant event at sample {k} is refused ({exc})",
+            _prefix(drive, w_ref, T_L, events, k),
+        )
     arrays = [machine._x, est._st, est._g, est._o, ctl._st, ctl._tele, inv._st]
     arrays += [cm._st, cm._g, cm._o]
     saved = [a.copy() for a in arrays]
@@ -432,15 +446,15 @@ def run_drive(
             if progress is not None:
                 progress(k, n)
     except ArithmeticError as exc:  # numba raises ZeroDivisionError like CPython
-        how, why = CHECK, f"{type(exc).__name__}: {exc}"
+        how, why, at_sample = CHECK, f"{type(exc).__name__}: {exc}", False
     else:
-        why = f"a non-finite block input at sample {k}"
+        why, at_sample = f"a non-finite block input at sample {k}", True
     wall = time.perf_counter() - t0
     if how == CHECK:
         for a, s in zip(arrays, saved):
             a[:] = s
         sensor.restore(noise_at)
-        raise Fallback(f"{why}; the stepwise run reports it")
+        raise Fallback(why, _prefix(drive, w_ref, T_L, events, k) if at_sample else None)
     # the blocks' state beyond the vectors: plant parameters, sensor, in-flight voltages
     started = k + 1 if how == DIVERGED else k  # samples whose plant output ran
     applied_ev = int(np.searchsorted(ev_k, started - 1, side="right"))
@@ -460,6 +474,19 @@ def run_drive(
         stop = (k, diverged_message(v1, v2, v3))
     n_health = rows - 1 if how == TRIPPED else rows
     return DriveRun(out[:rows], health_changes(hl[:n_health], est), stop, wall)
+
+
+def _prefix(
+    drive: Drive,
+    w_ref: np.ndarray,
+    T_L: np.ndarray,
+    events: dict[int, list[tuple[str, float]]],
+    k: int,
+) -> DriveRun | None:
+    """The first ``k`` samples run fused (the drive restored to its start before)."""
+    if k == 0:
+        return None
+    return run_drive(drive, w_ref[:k], T_L[:k], {j: e for j, e in events.items() if j < k})
 
 
 def health_changes(hl: np.ndarray, est: ObserverBase) -> list[tuple[int, bool, str]]:
