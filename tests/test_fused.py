@@ -343,3 +343,9 @@ def test_compare_replay_with_a_bad_sample_names_it_as_before(replay_inputs):
     assert a.samples == b.samples == 2500
     for f in ("w_m", "psi_abs", "R_r", "gate"):
         assert getattr(a, f).tobytes() == getattr(b, f).tobytes(), f
+
+
+def test_a_trip_before_a_refused_plant_event_ends_the_run_there():
+    text = HARD_STEP + "  plant_events: [{t: 0.04, param: L_m, scale: 1.2}]\n"
+    r = both({**FAST, "inverter.trip_ratio": 1.02}, text, False)
+    assert "over-current trip" in r.error and r.n < 400

@@ -388,7 +388,7 @@ def run_drive(
     (``Scenario.plant_changes``) in the fused loop, as ``len(w_ref)`` calls of
     :func:`.lockstep.lockstep_sample` would (each sample's events applied first). The
     drive's blocks end in the state the stepwise run leaves. ``progress(k, n)`` is called
-    between chunks. Raises :class:`Fallback` for what the loop cannot do: with the drive
+    between chunks (not at the end). Raises :class:`Fallback` for what the loop cannot do: with the drive
     unchanged (replaced blocks), or after the samples before the one it cannot run (a
     non-finite block input, a refused plant event), run fused again up to there.
     """
@@ -404,10 +404,10 @@ def run_drive(
     ev_k, ev_pc, ev_par, refused = _plant_events(machine, events)
     if refused is not None:
         k, exc = refused
-        raise Fallback(
-            f"the plant event at sample {k} is refused ({exc})",
-            _prefix(drive, w_ref, T_L, events, k),
-        )
+        done = _prefix(drive, w_ref, T_L, events, k)
+        if done is not None and done.stop is not None:
+            return done  # the run ended (trip, diverged) before the refused event
+        raise Fallback(f"the plant event at sample {k} is refused ({exc})", done)
     arrays = [machine._x, est._st, est._g, est._o, ctl._st, ctl._tele, inv._st]
     arrays += [cm._st, cm._g, cm._o]
     saved = [a.copy() for a in arrays]
@@ -443,7 +443,7 @@ def run_drive(
             k, how, v1, v2, v3 = drive_loop(k0, min(k0 + chunk, n), *args)
             if how != DONE:
                 break
-            if progress is not None:
+            if progress is not None and k < n:  # the caller reports the end
                 progress(k, n)
     except ArithmeticError as exc:  # numba raises ZeroDivisionError like CPython
         how, why, at_sample = CHECK, f"{type(exc).__name__}: {exc}", False
