@@ -31,7 +31,7 @@ from . import bag, compare, launch, replay, report, simulate
 SWEEP_HELP = "many runs at once on Dask: a robustness map of the observers"
 
 
-def _sweep_stub(args) -> int:  # pragma: no cover - the real parser replaces it for `sweep`
+def _sweep_stub(args) -> int:  # main() builds the real parser for `imdrive sweep`
     raise SystemExit("imdrive sweep: internal error (the sweep parser was not built)")
 
 

@@ -16,14 +16,14 @@ def _default_out(scenario: str, sensored: bool) -> Path:
     return Path("runs") / f"{scenario}_{mode}_{stamp}"
 
 
-COMPILING = "compiling kernels (first run after an install or a change, about {} s)..."
+COMPILING = "compiling kernels (first run after an install or a change, about a minute)..."
 
 
-def compiling(say, seconds: int = 60):
-    """``core._kernels.compile_notice``: one line on stderr when numba compiles."""
+def compiling(say):
+    """``core._kernels.compile_notice``: ``say`` one line when numba compiles."""
     from ..core._kernels import compile_notice
 
-    return compile_notice(say, COMPILING.format(seconds))
+    return compile_notice(say, COMPILING)
 
 
 def cmd_simulate(args) -> int:
