@@ -11,9 +11,10 @@ with the baselines, not with another run):
   ``scenarios``, ``bag info BAG``, ``simulate --scenario S1`` whole with the bag and
   the PNG, ``compare BAG`` with all five observers), best and median of --repeat;
 * per command, the heavy packages it imports (``python -X importtime``: numba, numpy,
-  matplotlib, rclpy, dask, rosbags, mcap, yaml; cumulative ms of the first import);
+  matplotlib, rclpy, dask, rosbags, mcap, yaml, llvmlite; ms in each package's modules);
 * in one process: import of the simulator, the first compiled call (numba's one-time
-  initialisation and the first cache load), loading the fused loop, and the loop itself.
+  initialisation and the first cache load), loading the fused loop and the loop itself,
+  then loading the compare replay loop and the replay itself.
 
 The first run of the script fills the cache (it says so); the rows are taken after that.
 """
@@ -49,7 +50,18 @@ d = Drive(p, False)  # its first kernel call: numba's initialisation + one cache
 t4 = time.perf_counter()
 r = simulate(p, sc, sensored=False, drive=d)
 t5 = time.perf_counter()
-print(t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4 - r.wall_s, r.wall_s)
+from pathlib import Path
+from imdrive_ros.analysis.inputs import BagInputs, clarke
+from imdrive_ros.analysis.run import run_observer
+s = r.signals
+inp = BagInputs(Path("x"), "x", p, r.t_ns, r.t, clarke(s["i_a"], s["i_b"], s["i_c"]),
+                clarke(s["v_ref_a"], s["v_ref_b"], s["v_ref_c"]), "command", None, None, [],
+                "none", None)
+t6 = time.perf_counter()
+o = run_observer("asmo", inp)
+t7 = time.perf_counter()
+print(t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4 - r.wall_s, r.wall_s, t7 - t6 - o.compute_s,
+      o.compute_s)
 """
 
 
@@ -72,7 +84,8 @@ def timed(cmd, cwd, repeat, fresh=None) -> tuple[float, float]:
 
 
 def imports(args: list[str], cwd: Path) -> dict[str, float]:
-    """Cumulative ms of the first import of each heavy package when running ``args``."""
+    """Milliseconds spent importing each heavy package's modules (the sum of their own
+    times in ``-X importtime``) when running ``args``."""
     out = subprocess.run(
         [PY, "-X", "importtime", "-m", "imdrive_ros.cli", *args],
         cwd=cwd,
@@ -82,10 +95,15 @@ def imports(args: list[str], cwd: Path) -> dict[str, float]:
     )
     found: dict[str, float] = {}
     for line in out.stderr.splitlines():
-        m = re.match(r"import time:\s+\d+ \|\s+(\d+) \|( *)(\S+)", line)
-        if m and m.group(3) in HEAVY and m.group(3) not in found:
-            found[m.group(3)] = int(m.group(1)) / 1000.0
+        m = re.match(r"import time:\s+(\d+) \|\s+\d+ \|\s*(\S+)", line)
+        if m and m.group(2).split(".")[0] in HEAVY:
+            top = m.group(2).split(".")[0]
+            found[top] = found.get(top, 0.0) + int(m.group(1)) / 1000.0
     return found
+
+
+def ms(v: float) -> str:
+    return f"{v:.0f}" if v >= 1.0 else f"{v:.1f}"
 
 
 def main(argv=None) -> int:
@@ -132,7 +150,7 @@ def main(argv=None) -> int:
         for label, cmd, fresh, _ in rows:
             best, med = timed(cmd, tmp, args.repeat, fresh)
             print(f"  {label:<36} {best:6.2f} s / {med:6.2f} s")
-        print("\nheavy imports per command (ms, cumulative, first import):")
+        print("\nheavy imports per command (ms in the package's own modules):")
         for label, a in (
             ("--help", ["--help"]),
             ("scenarios", ["scenarios"]),
@@ -141,7 +159,7 @@ def main(argv=None) -> int:
             ("compare", ["compare", str(bag), "--out", str(tmp / "impc")]),
         ):
             found = imports(a, tmp)
-            text = ", ".join(f"{k} {v:.0f}" for k, v in found.items()) or "none of them"
+            text = ", ".join(f"{k} {ms(v)}" for k, v in found.items()) or "none of them"
             print(f"  {label:<12} {text}")
         print("\nin one process (best of the runs, s):")
         best = None
@@ -157,6 +175,8 @@ def main(argv=None) -> int:
             "first kernel call (numba init + one cache load)",
             "simulate: load the fused loop, setup",
             "simulate: the loop (30 001 samples)",
+            "compare: load the replay loop, setup (ASMO)",
+            "compare: the replay loop (ASMO, 30 001 samples)",
         )
         for name, v in zip(names, best):
             print(f"  {name:<48} {v:6.3f}")
