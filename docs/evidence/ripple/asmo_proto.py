@@ -31,7 +31,7 @@ import numpy as np
 
 from imdrive_ros.core import _kernels
 from imdrive_ros.core._kernels import im_observer_heun, layout, smo_switch
-from imdrive_ros.core.observers.base import AdaptationGate, ObserverBase
+from imdrive_ros.core.observers.base import ObserverBase
 from imdrive_ros.core.params import Params
 
 S = layout(
@@ -279,15 +279,33 @@ FIX_DEFAULTS = {
 }
 
 
+# the shipped speed law's own parameters (config/seed_motor.yaml before the port, design
+# note §3.4/§3.7): no longer parameters of the product, whose law reads none of them
+SHIPPED_LAW = {
+    "alpha_w": 130.0,
+    "K_ix": 100.0,
+    "w_fade": 2.0 * math.pi * 5.0,
+    "tau_leak": 0.05,
+    "k_tau": 5.0,
+    "k_taux": 2.0,
+    "k_tau_hi": 80.0,
+    "k_taup": 1.0,
+    "w_tau_lo": 2.0 * math.pi * 5.0,
+    "w_tau_hi": 2.0 * math.pi * 10.0,
+}
+
+
 def proto_constants(params: Params, **opt) -> np.ndarray:
-    m, e = params.motor, params.estimator
+    m, e = params.motor, params.asmo
+    o = {**FIX_DEFAULTS, "law": 0, **opt}
+    sl = {k: o.get(k, v) for k, v in SHIPPED_LAW.items()}
     T_s = params.drive.T_s
     psi_r_nom = params.psi_r_nom
     sLs = m.sigma_L_s
     cc = m.L_m / (sLs * m.L_r)
     eta_nom = m.eta
     lambda0 = e.lambda0_ratio * eta_nom
-    K_pw = e.alpha_w / cc
+    K_pw = sl["alpha_w"] / cc
     k = np.zeros(len(C))
     k[C.K1] = e.K1
     k[C.Phi] = e.Phi
@@ -298,28 +316,27 @@ def proto_constants(params: Params, **opt) -> np.ndarray:
     k[C.wn2] = e.w_n**2
     k[C.kpw] = K_pw
     k[C.kiw] = lambda0 * K_pw
-    k[C.kix] = e.K_ix
-    k[C.wfade] = e.w_fade
-    k[C.tleak] = e.tau_leak
+    k[C.kix] = sl["K_ix"]
+    k[C.wfade] = sl["w_fade"]
+    k[C.tleak] = sl["tau_leak"]
     k[C.np] = float(m.n_p)
     k[C.J] = m.J
     k[C.B] = m.B
     k[C.mech] = 1.0 if e.mech_ff else 0.0
-    k[C.ktau] = e.k_tau
-    k[C.ktaux] = e.k_taux
+    k[C.ktau] = sl["k_tau"]
+    k[C.ktaux] = sl["k_taux"]
     k[C.Ts] = T_s
     k[C.lambda0] = lambda0
     k[C.sched] = {"unity": 0.0, "scheduled": 1.0, "hybrid": 2.0}[e.flux_gain]
     k[C.c] = cc
     k[C.binv] = 1.0 / sLs
     k[C.a_s] = m.R_s / sLs
-    k[C.ktauhi] = e.k_tau_hi
-    k[C.ktaup] = e.k_taup
-    k[C.wtlo] = e.w_tau_lo
-    k[C.wthi] = e.w_tau_hi
+    k[C.ktauhi] = sl["k_tau_hi"]
+    k[C.ktaup] = sl["k_taup"]
+    k[C.wtlo] = sl["w_tau_lo"]
+    k[C.wthi] = sl["w_tau_hi"]
     if e.lambda_eta > 0.0 or e.lambda_Rs > 0.0:
         raise ValueError("asmo_proto: R_r / R_s adaptation not copied (keep them off)")
-    o = {**FIX_DEFAULTS, "law": 0, **opt}
     k[C.law] = float(o["law"])
     if o["law"]:
         r = fix_rules(params, **o)
@@ -349,7 +366,7 @@ def fix_rules(params: Params, **opt) -> dict:
     R_s projection below w_n (4th order) and below 0.2 T_rated; i_s floor 0.1 I_max.
     """
     o = {**FIX_DEFAULTS, **opt}
-    m, e = params.motor, params.estimator
+    m, e = params.motor, params.asmo
     T_s = params.drive.T_s
     cc = m.L_m / (m.sigma_L_s * m.L_r)
     sig_ab = math.sqrt(2.0 / 3.0) * o["i_noise"]
@@ -381,23 +398,16 @@ def fix_rules(params: Params, **opt) -> dict:
     }
 
 
-class ProtoASMO(ObserverBase):
+class ProtoASMO(ObserverBase, name="asmo"):
     """The prototype behind the estimator interface (see the module docstring)."""
 
-    name = "asmo"
-
     def __init__(self, params: Params, **opt):
-        e = params.estimator
-        T_s = params.drive.T_s
-        self._init_model(params)
+        super().__init__(params)
         self._c = proto_constants(params, **opt)
         self._st = np.zeros(len(S))
         self._st[S.eta] = params.motor.eta
         if self._c[C.law]:
             self._st[S.s2] = fix_rules(params, **opt)["sigma_ab"] ** 2  # prior
-        self.gate = AdaptationGate(
-            params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s
-        )
         self._psi_abs = 0.0
         self._rr = params.motor.R_r
         # injection into single uses of the current (linearisation checks): complex or 0
@@ -416,7 +426,7 @@ class ProtoASMO(ObserverBase):
         w_r = proto_correct(st, self._c, iz.real, iz.imag, gate, iT.real, iT.imag, iW.real, iW.imag)
         T_e = self.k_T * (p_re * i_s_ab.imag - p_im * i_s_ab.real)
         return self._estimate(
-            w_r,
+            w_r / self.n_p,
             T_e,
             complex(p_re, p_im),
             complex(ih_re, ih_im),

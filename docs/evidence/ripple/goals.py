@@ -7,9 +7,9 @@ Open loop (harness.record + replay): the operating points of harness.operating_p
 the shipped scenarios S1-S6, S5a-g, each recorded sensored (controller on its own current
 model) and replayed through the shipped ASMO, the fix, the Luenberger observer and the EKF.
 Closed loop (sensorless, the estimator in the loop): S1-S6, S5a-g; G1 (25 steady points,
-150-1440 rpm x -1..1 p.u., timeline of imdrive_ros.experiments.steady_point), G3 (S4 dip
+150-1440 rpm x -1..1 p.u., timeline of imdrive_ros.analysis.experiments.steady_point), G3 (S4 dip
 against the sensored run with the same estimator, recovery), G4 (S2 max), G5 (+-30 rpm
-initial error at 300/1000 rpm, 0 and rated load, imdrive_ros.experiments), G7 (S5e/S5f),
+initial error at 300/1000 rpm, 0 and rated load, imdrive_ros.analysis.experiments), G7 (S5e/S5f),
 G2 (S5g loaded window). On the 2.2 kW motor the scenarios and points are the same per unit
 (speeds x n_rated/1440, torques x T_rated/7.2).
 
@@ -28,7 +28,7 @@ import asmo_proto as P
 import harness as H
 import numpy as np
 
-from imdrive_ros import experiments as X
+from imdrive_ros.analysis import experiments as X
 from imdrive_ros.core.scenario import PlantEvent
 
 RPM = H.RPM

@@ -13,7 +13,7 @@ replayed through an estimator: ``correct(i_k)``, ``predict(v_k)``.
 Closed loop: the sensorless drive of ``imdrive_ros.sim.simulate`` with the estimator object
 in the loop (``Drive`` + ``EstimatorBlock(params, estimator=...)``); :func:`use_estimator`
 swaps the estimator that every ``Drive`` builds, so the goal experiments of
-``imdrive_ros.experiments`` (G1 grid, G5) run with a prototype too.
+``imdrive_ros.analysis.experiments`` (G1 grid, G5) run with a prototype too.
 
 Metrics (issue 9, design note §5.4): e = w_m_hat - w_m in mechanical rpm; per steady
 window the signed mean and the RMS of e; the whole-run max |e| from the moment the
