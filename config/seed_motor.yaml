@@ -52,24 +52,17 @@
       K1: 10000.0           # A/s, current-SMO switching gain
       Phi: 2.0              # A, boundary layer (K1/Phi*T_s = 0.5 < 1)
       flux_gain: hybrid     # scheduled: eq. (13), pole at -lambda0 | unity: g = 1 | hybrid: g = 1 at low-f_e motoring, (13) elsewhere (docs/asmo_gain_choice.md)
-      lambda0_ratio: 4.0    # lambda0 = 4 eta_nom = 53 1/s
-      alpha_w: 130.0        # rad/s: K_pw = alpha_w/c = 1.9, K_iw = lambda0 K_pw = 100
-      w_n: 31.41592653589793    # rad/s = 2 pi 5 Hz, projection-gain floor
-      tau_z: 0.002          # s, low-pass of z for adaptation
-      K_ix: 100.0           # cross channel
-      w_fade: 31.41592653589793 # rad/s = 2 pi 5 Hz
-      tau_leak: 0.05        # s
-      mech_ff: true         # mechanical feed-forward with J_hat = motor.J, B_hat = motor.B
-      k_tau: 5.0
-      k_taux: 2.0
+      lambda0_ratio: 4.0    # lambda0 = 4 eta_nom = 53 1/s (also the floor of the speed observer's bandwidth)
+      w_n: 31.41592653589793    # rad/s = 2 pi 5 Hz, corner of the R_s projection (R2); floor in the R_r/R_s regressors
+      tau_z: 0.002          # s, low-pass z_f of the R_r/R_s regressors and the textbook SMO
+      mech_ff: true         # mechanical model with J_hat = motor.J, B_hat = motor.B in the speed observer (R9)
       psi_min: 0.5          # fraction of psi_r_nom (0.25 Wb for the seed motor)
+      ripple_rpm: 0.5       # rpm, target RMS of the noise ripple: bandwidth w_b from the measured noise (R4; 350 rad/s at 0.05 A)
+      i_noise: 0.05         # A rms per phase, prior of the noise estimate (R1)
+      tau_noise: 0.1        # s, averaging time of the noise estimate (R1)
       lambda_eta: 0.0       # R_r adaptation (16b) off until proven in closed loop
       eta_min: 0.3          # clamps of eta_hat, fractions of nominal
       eta_max: 3.0
-      k_tau_hi: 80.0        # load-torque gain at speed (f = 1); 0 = k_tau everywhere (docs/asmo_adaptation.md)
-      k_taup: 1.0           # proportional load-torque term at speed; 0 = off
-      w_tau_lo: 31.41592653589793    # rad/s = 2 pi 5 Hz: schedule f = 0 below
-      w_tau_hi: 62.83185307179586    # rad/s = 2 pi 10 Hz: f = 1 above
       eta_w_min: 0.0        # R_r identification window |w_e_hat| >= eta_w_min (rad/s); 0 = always
       eta_T_min: 0.0        # ... and |T_e_hat| >= eta_T_min T_rated; 0 = always
       # baselines of docs/design.md §4 (estimator.type mras | luenberger | ekf | smo; `imdrive compare`)

@@ -3,6 +3,9 @@ gate, gain validation and the estimates besides speed.
 
 Exact parameters and no noise unless stated; e = w_m_hat - w_m in rpm. Run with ``-s`` to
 see the measured numbers. The experiments themselves live in :mod:`imdrive_ros.analysis.experiments`.
+Each accuracy test asserts the goal of §5.4 and, where the goal is far looser than what
+the ASMO of issue 9 (§3.4, (R1)-(R9)) measures, a regression margin stated beside it
+(about 2x the measured value); noise and R_s: tests/test_ripple.py.
 """
 
 from __future__ import annotations
@@ -65,6 +68,9 @@ def test_g1_steady_error_over_speed_and_load_grid(params):
         if not (q["stable"] and abs(q["mean"]) <= 7.0)
     ]  # G1: <= 0.5 % of rated = 7 rpm
     assert not bad, bad
+    # regression margin: 2x the worst measured, -0.25 rpm at 1440 rpm (the shipped law's
+    # worst was -1.14 rpm at 150 rpm regenerating)
+    assert abs(worst["mean"]) <= 0.5, worst
 
 
 # ----------------------------------------------------------------------------- G4
@@ -79,6 +85,7 @@ def test_g4_s2_max_error(params):
     )
     assert m["error"] is None
     assert m["max"] <= 20.0  # G4: max transient error <= 20 rpm
+    assert m["max"] <= 3.0  # regression margin: 2x the 1.5 rpm measured (shipped law 10.5)
 
 
 # ----------------------------------------------------------------------------- G5
@@ -115,6 +122,9 @@ def test_g5_initial_speed_error_removed_within_50_ms(params):
         assert abs(q["f_e_hz"]) >= 5.0, q  # the point is in G5's range
         assert q["t_threshold"] <= 0.050, q  # G5: removed in <= 50 ms
         assert q["t_10pct"] <= 0.050, q
+        # regression margin: 2x the 4.4 ms measured (w_b at the cap, 1250 rad/s; the shipped
+        # law took up to 26 ms)
+        assert q["t_threshold"] <= 0.009, q
 
 
 # ----------------------------------------------------------------------------- S1, S3
@@ -123,7 +133,10 @@ def test_g5_initial_speed_error_removed_within_50_ms(params):
 @pytest.mark.parametrize("sid", ["S1", "S3"])
 def test_sensorless_scenario_windows_and_load_step_dip(sid, params, s1, s3):
     """Issue: S1 and S3 sensorless are stable, |mean e| <= 7 rpm in the steady windows,
-    and the load-step dip is within 1.3x the sensored run's dip."""
+    and the load-step dip is within 1.3x the sensored run's dip. Regression margins: |mean|
+    <= 0.5 rpm (2x the 0.25 measured at 1440 rpm), run max <= 7 rpm (2x the 3.5 / 3.2
+    measured; the shipped law 26.9 / 11.0), dip within 5 % of the sensored one (measured
+    0.998 / 1.000)."""
     m = X.load_step_ratio(params, sid, results=s1 if sid == "S1" else s3)
     print(f"\n{sid} sensorless: run max |e| {m['run_max']:.2f} rpm")
     for name, w in m["windows"].items():
@@ -142,8 +155,11 @@ def test_sensorless_scenario_windows_and_load_step_dip(sid, params, s1, s3):
     assert m["windows"] and m["steps"]
     for name, w in m["windows"].items():
         assert abs(w["mean"]) <= 7.0, (name, w)  # G1 level: 7 rpm (issue text)
+        assert abs(w["mean"]) <= 0.5, (name, w)  # regression margin
     for name, s in m["steps"].items():
         assert s["ratio"] <= 1.3, (name, s)  # issue: dip <= 1.3x sensored
+        assert s["ratio"] <= 1.05, (name, s)  # regression margin
+    assert m["run_max"] <= 7.0  # regression margin
 
 
 # ----------------------------------------------------------------------------- gate
@@ -165,6 +181,7 @@ def test_gate_opens_and_tracks_at_0p6_nominal_flux(params, load):
     assert q["health"] == "ok"  # issue: health "ok"
     assert q["stable"]
     assert abs(q["mean"]) <= 7.0  # issue: tracks speed, 7 rpm (G1)
+    assert abs(q["mean"]) <= 0.1  # regression margin: ~3x the 0.02 / 0.03 measured
 
 
 def test_gate_that_never_opens_reports_a_fault_and_freezes_the_estimate(params):
@@ -216,8 +233,9 @@ def test_gate_stays_closed_while_the_rotor_turns_at_0p3_flux(flux_gain):
     [
         ({"estimator.K1": -1.0e4}, ["estimator.K1", "> 0"]),
         ({"estimator.K1": 0.0}, ["estimator.K1", "> 0"]),
-        ({"estimator.alpha_w": float("nan")}, ["estimator.alpha_w", "finite"]),
-        ({"estimator.alpha_w": float("inf")}, ["estimator.alpha_w", "finite"]),
+        ({"estimator.ripple_rpm": float("nan")}, ["estimator.ripple_rpm", "finite"]),
+        ({"estimator.i_noise": float("inf")}, ["estimator.i_noise", "finite"]),
+        ({"estimator.tau_noise": 0.0}, ["estimator.tau_noise", "> 0"]),
         ({"estimator.Phi": 0.5}, ["estimator.K1", "estimator.Phi", "condition 2"]),  # 2.0 >= 1
         ({"estimator.Phi": 1.0}, ["estimator.K1", "estimator.Phi", "condition 2"]),  # = 1 exactly
         ({"estimator.flux_gain": "fixed"}, ["estimator.flux_gain", "scheduled", "unity"]),

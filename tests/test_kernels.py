@@ -74,16 +74,9 @@ OBSERVERS = {
         "asmo",
         {"estimator.flux_gain": "scheduled", "estimator.lambda_Rs": 50.0},
     ),
-    "asmo_unity_plain": (
-        "asmo",
-        {
-            "estimator.flux_gain": "unity",
-            "estimator.mech_ff": False,
-            "estimator.K_ix": 0.0,
-            "estimator.k_tau_hi": 0.0,
-            "estimator.k_taup": 0.0,
-        },
-    ),
+    "asmo_unity_plain": ("asmo", {"estimator.flux_gain": "unity", "estimator.mech_ff": False}),
+    # a ripple target so low that the bandwidth (R4) sits on its floor lambda0
+    "asmo_slow": ("asmo", {"estimator.ripple_rpm": 0.01}),
     "asmo_eta_16b": ("asmo", {"estimator.lambda_eta": 2000.0, "estimator.eta_T_min": 0.1}),
     "asmo_eta_in_phase": (
         "asmo",
@@ -250,9 +243,7 @@ def run_kernels(inputs: Path) -> dict[str, np.ndarray]:
                     st = obs._x.tolist() + obs._P.ravel().tolist()
                 else:
                     st = obs._st.tolist()
-                diag = [
-                    getattr(obs, x) for x in ("w_e", "eps_w", "eps_x", "eps") if hasattr(obs, x)
-                ]
+                diag = [getattr(obs, x) for x in ("w_e", "dw", "u", "eps") if hasattr(obs, x)]
                 rows.append(
                     [e.w_m, e.theta_m, e.T_e, e.R_r, float(e.gate_open)]
                     + [
@@ -337,6 +328,18 @@ def test_the_replays_exercise_every_branch(both):
     assert np.ptp(in_phase[:, 3]) > 0.0
     rs = compiled["regen/asmo_scheduled_Rs"]
     assert np.ptp(rs[:, -1]) > 0.0  # the a_s state (R_s_hat) moved
+    # the ASMO's bandwidth (R4) inside its clamps on noisy data, on the cap K1/(4 Phi) on
+    # noise-free data and on the floor lambda0 with a tiny ripple target
+    from imdrive_ros.core.observers.asmo import AS
+
+    a = load_params().asmo
+    col = 5 + 8 + 3 + AS.w_b  # estimate, 4 complex outputs, 3 diagnostics, then the state
+    lam0 = a.lambda0_ratio * load_params().motor.eta
+    cap = a.K1 / (4.0 * a.Phi)
+    w_b = compiled["noisy/asmo"][:, col]
+    assert np.any((w_b > 1.5 * lam0) & (w_b < 0.5 * cap))
+    assert np.any(compiled["regen/asmo"][:, col] == cap)
+    assert np.any(compiled["noisy/asmo_slow"][:, col] == lam0)
     regen = compiled["regen/asmo"]
     w_e = regen[:, 13]
     T_e = regen[:, 2]

@@ -917,10 +917,10 @@ def test_estimator_gains_change_while_running_at_a_sample_boundary(network, file
     est = net.nodes["estimator"]
     requests = [
         [("estimator.K1", 25000.0)],  # K1/Phi*T_s = 1.25: gain condition 2
-        [("estimator.w_tau_hi", 20.0)],  # < w_tau_lo with the schedule on
+        [("estimator.tau_noise", 5.0e-5)],  # < drive.T_s: the cross rule
         [("estimator.K1", -1.0)],  # the SPECS range
         [("estimator.type", "mras")],  # structure: not at run time
-        [("estimator.K1", 6000.0), ("estimator.alpha_w", 80.0)],
+        [("estimator.K1", 6000.0), ("estimator.ripple_rpm", 0.8)],
     ]
     tuner = _Tuner(net.ctx, net.nodes["scenario"], est, 150, requests)
     try:
@@ -935,14 +935,14 @@ def test_estimator_gains_change_while_running_at_a_sample_boundary(network, file
         tuner.destroy_node()
     (c2,), (sched,), (rng,), (typ,), ok = res
     assert not c2[0] and "gain condition 2" in c2[1] and "estimator.K1 = 25000.0" in c2[1], c2
-    assert not sched[0] and "estimator.w_tau_hi = 20.0: must be > estimator.w_tau_lo" in sched[1]
+    assert not sched[0] and "estimator.tau_noise = 5e-05: must be >= drive.T_s" in sched[1]
     assert not rng[0] and "estimator.K1" in rng[1], rng
     assert not typ[0] and "not applied" in typ[1], typ
     assert ok == [(True, ""), (True, "")], ok
     assert est.get_parameter("estimator.K1").value == 6000.0
     # applied once, at one sample boundary, after the request
     ((k, changes),) = est.gain_changes
-    assert changes == {"estimator.K1": 6000.0, "estimator.alpha_w": 80.0} and 150 < k <= 201
+    assert changes == {"estimator.K1": 6000.0, "estimator.ripple_rpm": 0.8} and 150 < k <= 201
     assert est.params.asmo.K1 == 6000.0
     # offline: the same run with the gains changed before the correction of sample k
     p = load_params(files[1])

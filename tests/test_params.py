@@ -591,30 +591,47 @@ def test_flat_order_is_the_seed_file_order():
     assert list(flatten(doc["/**"]["ros__parameters"])) == list(SPECS) == list(load_params().flat())
 
 
+def _without(text: str, drop) -> str:
+    """A params text (to_yaml layout: group at 4 spaces, fields at 6) without the lines of
+    the flat names for which ``drop(name)`` is true."""
+    out, group = [], ""
+    for line in text.splitlines(keepends=True):
+        if line.startswith("    ") and not line.startswith("     "):
+            group = line.strip().rstrip(":")
+        elif line.startswith("      ") and drop(f"{group}.{line.split(':')[0].strip()}"):
+            continue
+        out.append(line)
+    return "".join(out)
+
+
 def test_to_yaml_equals_the_sample_bags_params_text():
     """The text stored as imdrive.params in the sample bags is what to_yaml() writes for
-    its values, byte for byte."""
+    its values, byte for byte. The bags were recorded before the ASMO's speed law of issue
+    9 (docs/asmo_ripple.md): the names of the old law, which this version no longer knows
+    (compare ignores them with a note), and the names the bags cannot have are left out of
+    the comparison; every other line is compared."""
     bags = sorted((Path(__file__).parents[1] / "bags").glob("*/metadata.yaml"))
     assert bags
     for meta in bags:
         info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
         text = info["custom_data"]["imdrive.params"]
-        assert params_from_text(text).to_yaml() == text, meta
+        flat = parse_params_text(text)
+        known = _without(text, lambda n: n not in SPECS)
+        assert len(flat) - len(parse_params_text(known)) <= 10, meta  # only the old law's
+        written = params_from_text(known).to_yaml()
+        assert _without(written, lambda n, f=flat: n not in f) == known, meta
 
 
 def test_cross_rules_in_one_step():
-    """Gain condition 2 and the load-torque schedule are checked whenever a Params is made
+    """Gain condition 2 and the noise averaging time are checked whenever a Params is made
     (from files, from_flat or dataclasses.replace), whatever the estimator type."""
     import dataclasses
 
     for over in ({}, {"estimator.type": "mras"}):
         with pytest.raises(ParameterError) as ei:
-            load_params({**over, "estimator.w_tau_hi": 20.0})
-        assert_names(
-            ei.value, "estimator.w_tau_hi = 20.0: must be > estimator.w_tau_lo", "schedule"
-        )
-    off = {"estimator.k_tau_hi": 0.0, "estimator.k_taup": 0.0, "estimator.w_tau_hi": 20.0}
-    assert load_params(off).asmo.w_tau_hi == 20.0  # schedule off: no rule
+            load_params({**over, "estimator.tau_noise": 5.0e-5})
+        assert_names(ei.value, "estimator.tau_noise = 5e-05: must be >= drive.T_s = 0.0001")
+    assert load_params({"estimator.tau_noise": 1.0e-4}).asmo.tau_noise == 1.0e-4  # = T_s
     p = load_params()
     with pytest.raises(ParameterError) as ei:
         dataclasses.replace(p, asmo=dataclasses.replace(p.asmo, Phi=0.5))

@@ -307,7 +307,8 @@ def _failing_cases() -> list[Case]:
         "axes: {speed_rpm: [1000.0], load_pu: [0.0]}\n"
     )
     div = parse(
-        f"observers: [asmo]\nset: {{estimator.alpha_w: 20000.0}}\ntimeline: {SHORT}\n"
+        f"observers: [asmo]\nset: {{estimator.lambda_eta: 10000000.0, estimator.eta_max: 20.0}}\n"
+        f"timeline: {SHORT}\n"
         "axes: {speed_rpm: [300.0], load_pu: [0.0]}\n"
     )
     (a,), (b,) = expand(trip), expand(div)

@@ -19,7 +19,7 @@ in files and bags are those of the contract: a group's prefix plus the field nam
 
 Rules between parameters: the motor's own (L_m < L_s, L_m <= L_r) when a
 :class:`MotorParams` is made, so that a plant changed during a run is checked too; every
-other one (gain condition 2, the load-torque schedule) in :meth:`Params.__post_init__`.
+other one (gain condition 2, the noise averaging time) in :meth:`Params.__post_init__`.
 
 Derived quantities (sigma, time constants, controller gains) are computed from these
 values by the formulas of docs/design.md (§1, §2), never stored twice.
@@ -260,7 +260,9 @@ class EstimatorParams(_Group):
 @dataclass(frozen=True)
 class AsmoParams(_Group):
     """The ASMO (§3, defaults §3.7). The textbook SMO shares its current SMO (K1, Phi,
-    tau_z), and every speed law its flux floor psi_min."""
+    tau_z), and every speed law its flux floor psi_min. The speed law (R1)-(R9) of §3.4
+    takes every gain from the motor data and three design values: ripple_rpm, i_noise,
+    tau_noise."""
 
     prefix = "estimator."
     K1: float = _pos("current-SMO switching gain K1, A/s (condition 1: >~3e3)")
@@ -271,40 +273,33 @@ class AsmoParams(_Group):
         "into (13) elsewhere (docs/asmo_gain_choice.md)",
         choices=("scheduled", "unity", "hybrid"),
     )
-    lambda0_ratio: float = _pos("flux-error pole of eq. (13), lambda0 = ratio * eta_nom")
-    alpha_w: float = _pos(
-        "speed-law bandwidth alpha_w, rad/s: K_pw = alpha_w/c, K_iw = lambda0*K_pw"
+    lambda0_ratio: float = _pos(
+        "flux-error pole of eq. (13), lambda0 = ratio * eta_nom; also the floor of the "
+        "speed observer's bandwidth w_b (R4)"
     )
-    w_n: float = _pos("projection-gain floor w_n, rad/s (electrical)")
-    tau_z: float = _pos("low-pass of z on the adaptation path, s")
-    K_ix: float = _nonneg("cross-channel gain K_ix (0 = no cross channel)")
-    w_fade: float = _pos("cross-channel fade frequency, rad/s (electrical)")
-    tau_leak: float = _pos("cross-channel leak time constant, s")
-    mech_ff: bool = par("mechanical feed-forward p(T_e - tau_L - B w_m)/J in the speed law")
-    k_tau: float = _nonneg("load-torque estimate gain on eps_w")
-    k_taux: float = _nonneg("load-torque estimate gain on eps_x")
+    w_n: float = _pos(
+        "corner of the R_s projection (R2), rad/s (electrical); floor of w_e_hat in the "
+        "R_r / R_s regressors (16b)"
+    )
+    tau_z: float = _pos(
+        "low-pass of z in the R_r / R_s regressors (z_f, 16b) and the textbook SMO's law, s"
+    )
+    mech_ff: bool = par("mechanical model n_p(T_e - tau_L - B w_m)/J in the speed observer (R9)")
     psi_min: float = par(
         "flux floor of the speed law, fraction of the nominal rotor flux", lo=0.05, hi=1.0
     )
+    ripple_rpm: float = _pos(
+        "target RMS of the speed estimate's noise ripple, rpm: sets the bandwidth "
+        "w_b = (e_tgt/(K_n sigma_theta))^(2/3) from the measured noise (R4)"
+    )
+    i_noise: float = _pos(
+        "current-sensor noise, A rms per phase: prior of the noise estimate sigma_ab (R1)"
+    )
+    tau_noise: float = _pos("averaging time of the noise estimate sigma_ab (R1), s (>= drive.T_s)")
     lambda_eta: float = _nonneg("rotor-resistance adaptation gain of (16b), 0 = off")
     eta_min: float = par("lower clamp of eta_hat, fraction of nominal", lo=0.05, hi=1.0)
     eta_max: float = par("upper clamp of eta_hat, fraction of nominal", lo=1.0, hi=20.0)
-    # load-torque schedule and identification window (docs/asmo_adaptation.md)
-    k_tau_hi: float = _nonneg(
-        "load-torque gain on eps_w where the speed is observable: "
-        "k_tau + max(k_tau_hi - k_tau, 0)*f(|w_e_hat|) (0 = k_tau "
-        "everywhere)"
-    )
-    k_taup: float = _nonneg(
-        "proportional load-torque term k_taup*f(|w_e_hat|)*eps_w in the "
-        "mechanical feed-forward (0 = off)"
-    )
-    w_tau_lo: float = _pos(
-        "schedule f of k_tau_hi/k_taup: 0 below this |w_e_hat|, rad/s (electrical)"
-    )
-    w_tau_hi: float = _pos(
-        "schedule f of k_tau_hi/k_taup: 1 above this |w_e_hat|, rad/s (electrical; > w_tau_lo)"
-    )
+    # identification window of the R_r law (docs/asmo_adaptation.md)
     eta_w_min: float = _nonneg(
         "R_r identification window: adapt eta_hat only while "
         "|w_e_hat| >= eta_w_min, rad/s (0 = always)"
@@ -409,11 +404,10 @@ class Params:
                 f"of the design note (0 < K1/Phi*T_s < 1; here {a.K1 / a.Phi * T_s:.3g} with "
                 f"drive.T_s = {T_s!r})"
             )
-        if (a.k_tau_hi > 0.0 or a.k_taup > 0.0) and not a.w_tau_hi > a.w_tau_lo:
+        if not a.tau_noise >= T_s:
             raise ParameterError(
-                f"estimator.w_tau_hi = {a.w_tau_hi!r}: must be > "
-                f"estimator.w_tau_lo = {a.w_tau_lo!r} when the load-torque "
-                "schedule is on (k_tau_hi or k_taup > 0)"
+                f"estimator.tau_noise = {a.tau_noise!r}: must be >= drive.T_s = {T_s!r} "
+                "(the noise estimate (R1) averages over tau_noise/T_s samples)"
             )
 
     @classmethod

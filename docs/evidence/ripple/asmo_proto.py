@@ -38,13 +38,14 @@ S = layout(
     "ProtoState",
     "i_re i_im p_re p_im z_re z_im zf_re zf_im x xc tau eta wr k2_re k2_im "
     "xi q_re q_im m_re m_im ti d_p d_i d_m d_c we epsw epsx ml_re ml_im e_re e_im s2 wb wef "
-    "wg tef",
+    "wg tef if_re if_im",
 )
 C = layout(
     "ProtoConst",
     "K1 Phi zf_a Lm kT psimin2 wn2 kpw kiw kix wfade tleak np J B mech ktau ktaux Ts "
     "lambda0 sched c binv a_s ktauhi ktaup wtlo wthi "
-    "law wq wb adapt s2_a g_inv e_tgt k_n wb_min wb_max wef_a proj imin2 w_r tq0 tef_a",
+    "law wq wb adapt s2_a g_inv e_tgt k_n wb_min wb_max wef_a proj imin2 w_r tq0 tef_a "
+    "idir if_a pmax d0",
 )
 
 
@@ -125,15 +126,29 @@ def proto_correct_py(st, c, i_re, i_im, gate_open, iT_re, iT_im, iW_re, iW_im):
         pw = 0.0
         zq_re = z_re
         zq_im = z_im
+        # the current direction of the projection: the measured current (idir = 0, phase 1)
+        # or its component in the psi_hat frame low-passed at lambda0 and turned back
+        # (idir = 1): the measured one is correlated with the noise of z in the same
+        # sample, so Re{z conj(i)}·i has a mean (a bias along i_s, ~K1/Phi·sigma²/|i_s|)
+        j_re = i_re
+        j_im = i_im
+        if c[C.idir] != 0.0:
+            pa = math.sqrt(den)
+            ia_re = (i_re * p_re + i_im * p_im) / pa  # i conj(psi_hat)/|psi_hat|
+            ia_im = (i_im * p_re - i_re * p_im) / pa
+            st[S.if_re] += c[C.if_a] * (ia_re - st[S.if_re])
+            st[S.if_im] += c[C.if_a] * (ia_im - st[S.if_im])
+            j_re = (st[S.if_re] * p_re - st[S.if_im] * p_im) / pa
+            j_im = (st[S.if_re] * p_im + st[S.if_im] * p_re) / pa
         if c[C.proj] != 0.0:
             r4 = (wef / c[C.w_r]) ** 2
             st[S.tef] += c[C.tef_a] * (T_e - st[S.tef])
             tq = st[S.tef] / c[C.tq0]
-            pw = 1.0 / ((1.0 + r4 * r4) * (1.0 + tq * tq))
-            i2 = max(i_re * i_re + i_im * i_im, c[C.imin2])
-            pr = pw * (z_re * i_re + z_im * i_im) / i2
-            zq_re = z_re - pr * i_re
-            zq_im = z_im - pr * i_im
+            pw = c[C.pmax] / ((1.0 + r4 * r4) * (1.0 + tq * tq))
+            i2 = max(j_re * j_re + j_im * j_im, c[C.imin2])
+            pr = pw * (z_re * j_re + z_im * j_im) / i2
+            zq_re = z_re - pr * j_re
+            zq_im = z_im - pr * j_im
         # (R3) q: leaky integral of z in the stationary frame, dq/dt = z - w_q q
         q_re = st[S.q_re] + T_s * (zq_re - c[C.wq] * st[S.q_re])
         q_im = st[S.q_im] + T_s * (zq_im - c[C.wq] * st[S.q_im])
@@ -181,16 +196,16 @@ def proto_correct_py(st, c, i_re, i_im, gate_open, iT_re, iT_im, iW_re, iW_im):
             if pw > 0.0:
                 # (R8) with the projection: high-frequency part along the current
                 #      direction iota, steady part across it (R_s-free, scaled to Dw)
-                ia = math.sqrt(max(i_re * i_re + i_im * i_im, c[C.imin2]))
+                ia = math.sqrt(max(j_re * j_re + j_im * j_im, c[C.imin2]))
                 pa = math.sqrt(den)
-                io_r = (i_re * p_re + i_im * p_im) / (ia * pa)
-                io_i = (i_im * p_re - i_re * p_im) / (ia * pa)
+                io_r = (j_re * p_re + j_im * p_im) / (ia * pa)
+                io_i = (j_im * p_re - j_re * p_im) / (ia * pa)
                 h_re = m_re - st[S.ml_re]
                 h_im = m_im - st[S.ml_im]
                 u_p = (io_r * h_re + io_i * h_im) / max(io_r, 0.3)
                 g2 = al * al + be * be
                 dd = -(io_r * be + io_i * al) / g2  # Im{conj(iota)/gamma}
-                d0 = 0.1 / math.sqrt(g2)
+                d0 = c[C.d0] / math.sqrt(g2)
                 u_dc = (io_r * st[S.ml_im] - io_i * st[S.ml_re]) * dd / (dd * dd + d0 * d0)
                 reg = (1.0 - pw) * reg + pw * (al * u_p + (1.0 - fade) * u_dc)
                 u = (1.0 - pw) * u + pw * u_p
@@ -276,6 +291,10 @@ FIX_DEFAULTS = {
     "tau_s": 0.1,  # s, averaging time of the noise estimate
     "proj": True,  # R_s-blind projection at low f_e and light load (R2, R8)
     "tef_w": 1.0,  # light-load test on T_e_hat low-passed at tef_w·eta_nom
+    "idir": 0,  # current direction of R2/R8: 0 measured, 1 psi-frame low-pass at idir_w
+    "idir_w": None,  # rad/s, corner of that low-pass; None = lambda0
+    "pmax": 1.0,  # largest weight of the R_s projection (exploration; 1 = the fix)
+    "d0": 0.1,  # regularisation of D in (R8), times 1/|gamma| (exploration; 0.1 = the fix)
 }
 
 
@@ -349,6 +368,10 @@ def proto_constants(params: Params, **opt) -> np.ndarray:
         k[C.w_r] = e.w_n
         k[C.tq0] = 0.2 * m.T_rated
         k[C.tef_a] = min(T_s * o["tef_w"] * m.eta, 1.0)
+        k[C.idir] = float(o["idir"])
+        k[C.pmax] = float(o["pmax"])
+        k[C.d0] = float(o["d0"])
+        k[C.if_a] = min(T_s * (lambda0 if o["idir_w"] is None else o["idir_w"]), 1.0)
     return k
 
 

@@ -1,11 +1,17 @@
-"""Every goal of issue 9 / the ripple brief, shipped ASMO against the prototype fix, on the
-seed motor and the 2.2 kW motor (docs/asmo_ripple.md §5).
+"""Every goal of issue 9 / the ripple brief, the shipped law against the fix as ported into
+``asmo.py``, on the seed motor and the 2.2 kW motor (docs/asmo_ripple.md §5).
+
+"shipped" is the speed law of the release before the port, which the product no longer
+has: the prototype's bit-identical copy (``asmo_proto``, law 0, with its own constants
+``SHIPPED_LAW``). "fix" is the product's ASMO (``imdrive_ros.core.observers.asmo``); every
+open-loop recording is also replayed through the prototype's law 1, the reference of the
+port, and the table says whether the two are bit-identical.
 
     .venv/bin/python docs/evidence/ripple/goals.py [--motor seed|2p2|both]   (~3 min per motor)
 
 Open loop (harness.record + replay): the operating points of harness.operating_points and
 the shipped scenarios S1-S6, S5a-g, each recorded sensored (controller on its own current
-model) and replayed through the shipped ASMO, the fix, the Luenberger observer and the EKF.
+model) and replayed through the shipped law, the fix, the Luenberger observer and the EKF.
 Closed loop (sensorless, the estimator in the loop): S1-S6, S5a-g; G1 (25 steady points,
 150-1440 rpm x -1..1 p.u., timeline of imdrive_ros.analysis.experiments.steady_point), G3 (S4 dip
 against the sensored run with the same estimator, recovery), G4 (S2 max), G5 (+-30 rpm
@@ -36,8 +42,8 @@ RPM = H.RPM
 
 def makers():
     return {
-        "shipped": H.shipped("asmo"),
-        "fix": P.factory(law=1),
+        "shipped": P.factory(law=0),
+        "fix": H.shipped("asmo"),
     }
 
 
@@ -50,6 +56,9 @@ def open_loop(p, log):
     for tag, sc in {**ops, **scs}.items():
         rec = H.record(p, sc)
         out[tag] = {n: H.open_loop(m, rec) for n, m in mk.items()}
+        port = H.replay(mk["fix"](p), rec)["w_m_hat"]
+        proto = H.replay(P.ProtoASMO(p, law=1), rec)["w_m_hat"]
+        out[tag]["fix"]["equals_prototype"] = port.tobytes() == proto.tobytes()
         log(
             f"  open loop {tag}: "
             + "  ".join(f"{n} {H.fmt(v, _win(v)[0] or '')}" for n, v in out[tag].items())
@@ -187,7 +196,11 @@ def rs_block(p, log):
                     if isinstance(v, dict)
                 )
             )
-    mk = {**makers(), "fix without projection": P.factory(law=1, proj=False)}
+    mk = {
+        **makers(),
+        "fix without projection": P.factory(law=1, proj=False),
+        "fix + R_s estimate (lambda_Rs 50)": with_overlay({"estimator.lambda_Rs": 50.0}),
+    }
     cl = {}
     for rs in (0.9, 1.1):
         sc = H.scenario(
@@ -207,8 +220,9 @@ def rs_block(p, log):
             cl[f"noload 6 s R_s x{rs}: {name}"] = H.closed_loop_metrics(r)
     scs = H.shipped_scenarios(p, ("S5e", "S5f"))
     for sid, sc in scs.items():
-        r = H.closed_loop(mk["fix without projection"], p, sc)
-        cl[f"{sid}: fix without projection"] = H.closed_loop_metrics(r)
+        for name in ("fix without projection", "fix + R_s estimate (lambda_Rs 50)"):
+            r = H.closed_loop(mk[name], p, sc)
+            cl[f"{sid}: {name}"] = H.closed_loop_metrics(r)
     for k, m in cl.items():
         log(
             f"  {k}: "
@@ -216,6 +230,17 @@ def rs_block(p, log):
             + f" (max {m['run_max']:.1f}{', DIVERGED' if m['diverged'] else ''})"
         )
     return {"fixed_points": fp, "closed_loop": cl}
+
+
+def with_overlay(over: dict):
+    """Factory of the product's ASMO with parameter overrides (the drive keeps its own)."""
+    from imdrive_ros.core.observers.asmo import ASMO
+    from imdrive_ros.core.params import load_params
+
+    def make(p):
+        return ASMO(load_params(p.flat(), over))
+
+    return make
 
 
 # ----------------------------------------------------------------------------- table

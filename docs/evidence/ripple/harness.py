@@ -1,6 +1,7 @@
 """Harness of the ripple study (docs/asmo_ripple.md): recordings, open-loop replay, closed
 loop with any estimator, and the metrics of issue 9. A helper module of the scripts beside
-it; run it alone to print the reproduction table of the issue with the shipped defaults:
+it; run it alone to print the reproduction table of the issue (the shipped law as the
+prototype's law 0, the product's ASMO with the fix, the baselines):
 
     .venv/bin/python docs/evidence/ripple/harness.py        (about 1 min)
 
@@ -355,19 +356,24 @@ def fmt(m: dict, window: str = "steady") -> str:
 
 # ----------------------------------------------------------------------------- main
 def main() -> None:
+    import asmo_proto
+
     t0 = time.perf_counter()
     p = params()
     ops = operating_points(p)
-    names = ("asmo", "luenberger", "ekf", "smo", "mras")
+    makers = {
+        "shipped law": asmo_proto.factory(law=0),  # the ASMO before issue 9 (prototype copy)
+        **{n: shipped(n) for n in ("asmo", "luenberger", "ekf", "smo", "mras")},
+    }
     res = {}
-    print("open-loop replay, shipped defaults: steady window mean/RMS of e (rpm); run max")
-    print(f"{'point':<18}" + "".join(f"{n:>22}" for n in names))
+    print("open-loop replay, defaults: steady window mean/RMS of e (rpm); run max")
+    print(f"{'point':<18}" + "".join(f"{n:>22}" for n in makers))
     for tag, sc in ops.items():
         rec = record(p, sc)
         res[tag] = {}
         row = f"{tag:<18}"
-        for n in names:
-            m = open_loop(shipped(n), rec)
+        for n, make in makers.items():
+            m = open_loop(make, rec)
             res[tag][n] = m
             row += f"{fmt(m):>14} ({m['run_max']:5.1f})"
         print(row, flush=True)

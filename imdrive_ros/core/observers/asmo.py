@@ -1,24 +1,29 @@
 """Adaptive sliding-mode observer (ASMO), docs/design.md §3.
 
 Current SMO with boundary-layer switching (8)-(9), rotor-flux SMO with its own gain K2
-(10), the projection speed law with cross channel and mechanical feed-forward (§3.4),
+(10), the speed law on the flux-angle error with a speed and load-torque observer whose
+bandwidth follows the measured sensor noise (§3.4, (R1)-(R9); docs/asmo_ripple.md),
 rotor-resistance adaptation (16b) and the adaptation gate (§3.6). Per sample, in the
 order of §3.6:
 
 correct (sample k, measured i_k; ``_kernels``-style function :func:`asmo_correct_py`):
     e_i = i_k - i_hat_k,  s = sat(e_i/Phi) per component,  z = K1·s                  (8)
-    z_f: first-order low-pass of z (tau_z), adaptation path only
-    w_e_hat = w_r_hat(k-1) + eta_hat·L_m·Im{conj(psi_hat)·i_s}/max(|psi_hat|², psi_min²)
-    eps_w = Re{conj(z_f)·psi_hat}·w_e_hat/(max(|psi_hat|², psi_min²)·max(w_e_hat², w_n²))
-    eps_x = Im{conj(z_f)·psi_hat}/max(|psi_hat|², psi_min²)
-    k_x = K_ix/(1 + (w_e_hat/w_fade)²)
-    dx/dt = K_iw·eps_w + n_p·(T_e_hat - tau_L_hat - B·w_m_hat)/J
-    dx_c/dt = k_x·eps_x - x_c/tau_leak
-    dtau_L_hat/dt = -k_tau·eps_w - k_taux·(k_x/K_ix)·eps_x
-    deta_hat/dt = lambda_eta·Im{conj(z_f)·(L_m·i_s - psi_hat)}·w_e_hat/(max(|psi|², psi_min²)
-                  ·max(w_e_hat², w_n²)), clamped to [eta_min, eta_max]·eta_nom        (16b)
-    w_r_hat = K_pw·eps_w + x + x_c      (all of this only while the gate is open)
-    g = (lambda0 - j·w_e_hat)/(eta_hat - j·w_r_hat)  (13), or g = 1
+    w_e_hat = w_r_hat(k-1) + eta_hat·L_m·Im{conj(psi_hat)·i_s}/D,  D = max(|psi_hat|², psi_min²)
+    sigma_ab² += (T_s/tau_noise)·(|e_i,k - e_i,k-1|²/(2G) - sigma_ab²)                 (R1)
+    z_q = z - pi·Re{z·conj(i_s)}/max(|i_s|², (0.1 I_max)²)·i_s,
+          pi = 1/[(1 + (w_e,f/w_n)^4)(1 + (T_e,f/(0.2 T_rated))²)]                     (R2)
+    q += T_s·(z_q - w_q·q)          (stationary frame: the flux-angle error, not its rate) (R3)
+    w_b = clamp[(e_tgt/(K_n·sigma_ab/(c·sqrt D)))^(2/3), lambda0, K1/(4 Phi)]          (R4)
+    m = LPF_3w_b(j·q·conj(psi_hat)/(c·D))              (= Dw/(s + gamma) in steady state) (R5)
+    m_u = m - fade·LPF_wq(m),  fade = 1/(1 + (w_e,f/w_q)²),  w_e,f = LPF_lambda0(w_e_hat) (R6)
+  while the gate is open:
+    dw = Re{gamma·m_u},  u = Re m_u,  gamma = j·w_e,f + g·(eta_hat - j·w_r_hat)         (R7)
+    (dw, u) blended towards the R_s-free parts across / along i_s with the weight pi    (R8)
+    w_r_hat = x + k1·u,   dx/dt = n_p·(T_e_hat - tau_L_hat - B·w_m_hat)/J + k1·dw,
+    tau_L_hat = t_I - (J/n_p)·k2·u,   dt_I/dt = -(J/n_p)·k2·dw,   k1 = w_b, k2 = w_b²/3   (R9)
+    deta_hat/dt = lambda_eta·Im{conj(z_f)·(L_m·i_s - psi_hat)}·w_e_hat/(D·max(w_e_hat², w_n²)),
+                  clamped to [eta_min, eta_max]·eta_nom, z_f = LPF_tau_z(z)            (16b)
+    g = (lambda0 - j·w_e_hat)/(eta_hat - j·w_r_hat)  (13), or g = 1 (hybrid: §6)
 predict (Heun/RK2 over [t_k, t_{k+1}) with the voltage stamped t_k, z held):
     di_hat/dt  = -(R_s/sigma L_s)·i_hat + c·[eta_hat·(psi_hat - L_m·i_hat) - j·w_r_hat·psi_hat]
                  + b·v_s + z                                                           (9)
@@ -26,21 +31,27 @@ predict (Heun/RK2 over [t_k, t_{k+1}) with the voltage stamped t_k, z held):
     (K2·s = (g - 1)·K1·s/c = (g - 1)·z/c; the observer current i_hat stands for i_s inside
     the period, so the flux sees the current's variation within it, not a held sample.)
 
+(R1)-(R6) run from the first sample (the filters and the noise estimate settle while the
+machine magnetises), (R7)-(R9) only while the gate is open. Every constant follows from
+the motor data, T_s, K1, Phi, lambda0 and the three design values ``ripple_rpm``,
+``i_noise``, ``tau_noise`` (:func:`asmo_constants`, design §3.7):
+K_n = sqrt(7/4·T_s), e_tgt = ripple_rpm·n_p·pi/30, G = 1 + (1 + kappa)² + kappa³/(2 - kappa)
+with kappa = K1·T_s/Phi, w_q = eta_nom/2, sigma_ab(0) = sqrt(2/3)·i_noise.
+
 Options measured against the original design (docs/design.md §6; the evidence is in
-docs/asmo_gain_choice.md and docs/asmo_adaptation.md; defaults in config/seed_motor.yaml):
+docs/asmo_ripple.md, docs/asmo_gain_choice.md and docs/asmo_adaptation.md; defaults in
+config/seed_motor.yaml):
 
 * ``flux_gain``: ``scheduled`` = (13); ``unity`` = g = 1; ``hybrid`` (default) =
   g = 1 + w_g·(g13 - 1), w_g = 1 - u_P·u_w, with u_P a smooth sign of the air-gap power
   (w_e·w_sl: 1 motoring, 0 generating) and u_w = 1/(1 + (w_e/lambda0)^4): g = 1 at
   low-frequency motoring (accurate, noise-robust), (13) elsewhere (stable in
   regeneration); K2 is low-passed at lambda0. While the gate is closed K2 = 0.
-* load-torque schedule: k_tau,eff = k_tau + (k_tau_hi - k_tau)·f(|w_e_hat|) and a
-  proportional part tau_p = -k_taup·f·eps_w, f a smoothstep from w_tau_lo to w_tau_hi:
-  a fast load estimate where the speed is observable, the slow one near f_e = 0.
 * ``eta_law``: ``16b`` as written (did not converge in closed loop: keep lambda_eta = 0),
   or ``in_phase`` (only the part of L_m·i_s - psi_hat along psi_hat, excited by the flux
   ripple), with a slew limit ``eta_rate_max`` and the window |w_e_hat| >= eta_w_min.
 * ``lambda_Rs``: an on-line R_s estimate at low speed (off; it did not fix G7).
+  Both read z_f and its projections, computed only while one of them is on.
 
 Both functions run on real arithmetic so that the numba-compiled kernel and the Python
 source give the same bits.
@@ -57,19 +68,24 @@ from .._kernels import im_observer_heun, layout, new_vector, smo_switch
 from ..params import Params
 from .base import Estimate, ObserverBase
 
-# State: observer current and flux, z and its low-pass z_f, the speed-law integrators
-# x, x_c, the load-torque estimate tau_L, eta_hat, w_r_hat, the flux gain K2 and a_s, the
-# on-line R_s estimate as R_s_hat/(sigma L_s) (the form the prediction uses).
+# State: observer current and flux, z; the noise estimate (R1: the previous innovation
+# e_prev and s2 = sigma_ab²); q (R3), m and its low-pass mlp (R5, R6), w_e,f and T_e,f
+# (R6, R2); the speed and load-torque observer x, t_I, tau_L (R9), its bandwidth w_b (R4)
+# and its direct term d = k1·u of the last correction; eta_hat, w_r_hat, the flux gain K2;
+# a_s, the on-line R_s estimate as R_s_hat/(sigma L_s) (the form the prediction uses); z_f,
+# the low-pass of z the R_r / R_s options read.
 AS = layout(
-    "AsmoState", "i_re i_im psi_re psi_im z_re z_im zf_re zf_im x x_c tau_L eta w_r K2_re K2_im a_s"
+    "AsmoState",
+    "i_re i_im psi_re psi_im z_re z_im e_prev_re e_prev_im s2 q_re q_im m_re m_im mlp_re "
+    "mlp_im wef tef x t_I tau_L w_b d eta w_r K2_re K2_im a_s zf_re zf_im",
 )
-# Constants (asmo_constants): gains of §3.7 and their derived forms, motor data, T_s.
+# Constants (asmo_constants): the rules of §3.7 from the motor data, T_s and the gains.
 AC = layout(
     "AsmoConst",
-    "K1 Phi zf_a L_m k_T psi_min2 w_n2 K_pw K_iw K_ix w_fade tau_leak n_p J B mech_ff k_tau "
-    "k_taux lambda_eta eta_min eta_max T_s lambda0 flux_gain cc b k_tau_hi k_taup w_tau_lo "
-    "w_tau_hi eta_w_min eta_T_min eta_law eta_eps_max eta_rate_max lambda_Rs Rs_w_max "
-    "phi_min2 a_s_min a_s_max",
+    "K1 Phi L_m k_T psi_min2 n_p J B mech_ff T_s lambda0 flux_gain cc b "
+    "w_q wb_min wb_max e_tgt k_n g_inv s2_a wef_a tef_a w_proj tq0 imin2 "
+    "zf_a w_n2 lambda_eta eta_min eta_max eta_w_min eta_T_min eta_law eta_eps_max "
+    "eta_rate_max lambda_Rs Rs_w_max phi_min2 a_s_min a_s_max",
 )
 # codes of the flux_gain and eta_law options in the constant vector
 UNITY, SCHEDULED, HYBRID = 0.0, 1.0, 2.0
@@ -78,101 +94,176 @@ ETA_16B, ETA_IN_PHASE = 0.0, 1.0
 
 
 def asmo_correct_py(st, c, i_re, i_im, gate_open):
-    """Correction of sample k (see module docstring); mutates ``st``.
+    """Correction of sample k (module docstring; design §3.4 (R1)-(R9)); mutates ``st``.
 
-    Returns (w_r_hat, T_e_hat, w_e_hat, eps_w, eps_x, i_hat_re, i_hat_im, psi_re, psi_im, eta_hat).
+    Returns (w_r_hat, T_e_hat, w_e_hat, dw, u, i_hat_re, i_hat_im, psi_re, psi_im, eta_hat):
+    dw = Re{gamma·m_u} and u, the speed-error and flux-angle-error signals the observer
+    (R9) integrated (0 while the gate is closed).
     """
     ih_re = st[AS.i_re]
     ih_im = st[AS.i_im]
     p_re = st[AS.psi_re]
     p_im = st[AS.psi_im]
-    z_re, z_im = smo_switch(i_re, i_im, ih_re, ih_im, c[AC.K1], c[AC.Phi])
+    z_re, z_im = smo_switch(i_re, i_im, ih_re, ih_im, c[AC.K1], c[AC.Phi])  # (8)
     st[AS.z_re] = z_re
     st[AS.z_im] = z_im
-    a = c[AC.zf_a]
-    zf_re = st[AS.zf_re] + a * (z_re - st[AS.zf_re])
-    zf_im = st[AS.zf_im] + a * (z_im - st[AS.zf_im])
-    st[AS.zf_re] = zf_re
-    st[AS.zf_im] = zf_im
     eta = st[AS.eta]
     w_r = st[AS.w_r]
     n_p = c[AC.n_p]
+    T_s = c[AC.T_s]
+    cc = c[AC.cc]
     den = max(p_re * p_re + p_im * p_im, c[AC.psi_min2])
     cross_pi = p_re * i_im - p_im * i_re  # Im{conj(psi_hat) i_s}
     w_e = w_r + eta * c[AC.L_m] * cross_pi / den
     T_e = c[AC.k_T] * cross_pi
-    eps_w = 0.0
-    eps_x = 0.0
+    # (R1) sensor-noise level from the first difference of the SMO innovation:
+    #      E|e_k - e_k-1|² = 2 G sigma_ab² inside the boundary layer
+    e_re = i_re - ih_re
+    e_im = i_im - ih_im
+    d_re = e_re - st[AS.e_prev_re]
+    d_im = e_im - st[AS.e_prev_im]
+    st[AS.e_prev_re] = e_re
+    st[AS.e_prev_im] = e_im
+    st[AS.s2] += c[AC.s2_a] * ((d_re * d_re + d_im * d_im) * c[AC.g_inv] - st[AS.s2])
+    # (R2) R_s-blind part of z at low f_e and light load: with g = 1 an R_s error adds
+    #      -(dR_s/sigma L_s)·i_s to z, so the part of z along i_s is dropped with weight pi
+    wef = st[AS.wef]
+    r4 = wef / c[AC.w_proj]
+    r4 *= r4
+    st[AS.tef] += c[AC.tef_a] * (T_e - st[AS.tef])
+    tq = st[AS.tef] / c[AC.tq0]
+    pw = 1.0 / ((1.0 + r4 * r4) * (1.0 + tq * tq))
+    i2 = max(i_re * i_re + i_im * i_im, c[AC.imin2])
+    pr = pw * (z_re * i_re + z_im * i_im) / i2
+    zq_re = z_re - pr * i_re
+    zq_im = z_im - pr * i_im
+    # (R3) q: leaky integral of z in the stationary frame, dq/dt = z_q - w_q·q
+    q_re = st[AS.q_re] + T_s * (zq_re - c[AC.w_q] * st[AS.q_re])
+    q_im = st[AS.q_im] + T_s * (zq_im - c[AC.w_q] * st[AS.q_im])
+    st[AS.q_re] = q_re
+    st[AS.q_im] = q_im
+    # (R4) bandwidth: the largest that keeps the noise ripple at its target,
+    #      w_b = (e_tgt/(K_n·sigma_theta))^(2/3), sigma_theta = sigma_ab/(c·|psi_hat|)
+    sig_th = math.sqrt(max(st[AS.s2], 1e-30)) / (cc * math.sqrt(den))
+    w_b = (c[AC.e_tgt] / (c[AC.k_n] * sig_th)) ** (2.0 / 3.0)
+    w_b = min(max(w_b, c[AC.wb_min]), c[AC.wb_max])
+    st[AS.w_b] = w_b
+    k1 = w_b
+    k2 = w_b * w_b / 3.0
+    a = 1.0 - math.exp(-3.0 * T_s * w_b)
+    # (R5) m = j·q·conj(psi_hat)/(c·|psi_hat|²): the flux-angle error (true minus estimate;
+    #      m = Dw/(s + gamma) in steady state), low-passed at 3 w_b
+    m_re = st[AS.m_re] + a * (-(q_im * p_re - q_re * p_im) / (cc * den) - st[AS.m_re])
+    m_im = st[AS.m_im] + a * ((q_re * p_re + q_im * p_im) / (cc * den) - st[AS.m_im])
+    st[AS.m_re] = m_re
+    st[AS.m_im] = m_im
+    # (R6) DC of m faded near f_e = 0 (a steady z is a bias there, not a speed error):
+    #      m_u = m - fade·m_lp, m_lp = LPF_wq(m), fade = 1/(1 + (w_e,f/w_q)²), on w_e_hat
+    #      low-passed at lambda0 (the raw one closes a one-sample loop with the DC of m)
+    b = T_s * c[AC.w_q]
+    st[AS.mlp_re] += b * (m_re - st[AS.mlp_re])
+    st[AS.mlp_im] += b * (m_im - st[AS.mlp_im])
+    wef += c[AC.wef_a] * (w_e - wef)
+    st[AS.wef] = wef
+    r2 = wef / c[AC.w_q]
+    fade = 1.0 / (1.0 + r2 * r2)
+    mu_re = m_re - fade * st[AS.mlp_re]
+    mu_im = m_im - fade * st[AS.mlp_im]
+    # the R_r / R_s options' regressors (§3.5): z_f, the projection eps_w and the cross
+    # product eps_x, computed only while an option is on
+    options = c[AC.lambda_eta] > 0.0 or c[AC.lambda_Rs] > 0.0
+    zf_re = 0.0
+    zf_im = 0.0
+    if options:
+        a_f = c[AC.zf_a]
+        zf_re = st[AS.zf_re] + a_f * (z_re - st[AS.zf_re])
+        zf_im = st[AS.zf_im] + a_f * (z_im - st[AS.zf_im])
+        st[AS.zf_re] = zf_re
+        st[AS.zf_im] = zf_im
+    dw = 0.0
+    u = 0.0
     if gate_open:
-        T_s = c[AC.T_s]
-        wn2 = max(w_e * w_e, c[AC.w_n2])
-        dot = zf_re * p_re + zf_im * p_im  # Re{conj(z_f) psi_hat}
-        crs = zf_re * p_im - zf_im * p_re  # Im{conj(z_f) psi_hat}
-        eps_w = dot * w_e / (den * wn2)
-        eps_x = crs / den
-        r = w_e / c[AC.w_fade]
-        kx = c[AC.K_ix] / (1.0 + r * r)
-        # load-torque schedule f(|w_e|): smoothstep from 0 at w_tau_lo to 1 at w_tau_hi
-        k_tau = c[AC.k_tau]
-        tau_p = 0.0
-        if c[AC.k_tau_hi] > 0.0 or c[AC.k_taup] > 0.0:
-            u = (abs(w_e) - c[AC.w_tau_lo]) / (c[AC.w_tau_hi] - c[AC.w_tau_lo])
-            u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
-            f_tau = u * u * (3.0 - 2.0 * u)
-            if c[AC.k_tau_hi] > k_tau:
-                k_tau += (c[AC.k_tau_hi] - k_tau) * f_tau
-            tau_p = -c[AC.k_taup] * f_tau * eps_w  # proportional part of tau_L_hat
+        # (R7) Dw = Re{(s + gamma)·m}: gamma = alpha + j·beta = j·w_e,f + g·(eta - j·w_r), the
+        #      synchronous flux-error pole, g = 1 + c·K2 (the flux gain of the last sample)
+        g_re = 1.0 + cc * st[AS.K2_re]
+        g_im = cc * st[AS.K2_im]
+        al = g_re * eta + g_im * w_r
+        be = wef + g_im * eta - g_re * w_r
+        dw = al * mu_re - be * mu_im
+        u = mu_re
+        if pw > 0.0:
+            # (R8) with the projection: the high-frequency part along the current direction
+            #      iota, the steady part across it (R_s-free), scaled to Dw
+            ia = math.sqrt(max(i_re * i_re + i_im * i_im, c[AC.imin2]))
+            pa = math.sqrt(den)
+            io_r = (i_re * p_re + i_im * p_im) / (ia * pa)
+            io_i = (i_im * p_re - i_re * p_im) / (ia * pa)
+            h_re = m_re - st[AS.mlp_re]
+            h_im = m_im - st[AS.mlp_im]
+            u_p = (io_r * h_re + io_i * h_im) / max(io_r, 0.3)
+            g2 = al * al + be * be
+            dd = -(io_r * be + io_i * al) / g2  # Im{conj(iota)/gamma}
+            d0 = 0.1 / math.sqrt(g2)
+            u_dc = (io_r * st[AS.mlp_im] - io_i * st[AS.mlp_re]) * dd / (dd * dd + d0 * d0)
+            dw = (1.0 - pw) * dw + pw * (al * u_p + (1.0 - fade) * u_dc)
+            u = (1.0 - pw) * u + pw * u_p
+        # (R9) speed and load-torque observer, all three poles at -w_b:
+        #      w_r_hat = x + k1·u,  dx/dt = n_p·(T_e_hat - tau_L_hat - B·w_m_hat)/J + k1·dw,
+        #      tau_L_hat = t_I - (J/n_p)·k2·u,  dt_I/dt = -(J/n_p)·k2·dw
         acc = 0.0
         if c[AC.mech_ff] != 0.0:
-            acc = n_p * (T_e - st[AS.tau_L] - tau_p - c[AC.B] * w_r / n_p) / c[AC.J]
-        st[AS.x] += T_s * (c[AC.K_iw] * eps_w + acc)
-        st[AS.x_c] += T_s * (kx * eps_x - st[AS.x_c] / c[AC.tau_leak])
-        fx = kx / c[AC.K_ix] if c[AC.K_ix] > 0.0 else 0.0
-        st[AS.tau_L] += T_s * (-k_tau * eps_w - c[AC.k_taux] * fx * eps_x)
-        if (
-            c[AC.lambda_eta] > 0.0
-            and abs(w_e) >= c[AC.eta_w_min]
-            and abs(T_e) >= c[AC.eta_T_min]
-            and (c[AC.eta_eps_max] <= 0.0 or abs(eps_w) <= c[AC.eta_eps_max])
-        ):
-            d_re = c[AC.L_m] * i_re - p_re
-            d_im = c[AC.L_m] * i_im - p_im
-            if c[AC.eta_law] == ETA_IN_PHASE:
-                # in_phase: only the part of (L_m i_s - psi_hat) along psi_hat (the
-                # magnetising transient of the flux ripple) times the cross product; the
-                # quadrature (steady-slip) part is confounded with the speed error
-                reg = (d_re * p_re + d_im * p_im) / den * crs
-            else:
-                reg = zf_re * d_im - zf_im * d_re  # Im{conj(z_f)(L_m i_s - psi_hat)}
-            if c[AC.eta_rate_max] > 0.0:  # slew limit of eta_hat (1/s²)
-                d_eta = c[AC.lambda_eta] * reg * w_e / (den * wn2)
-                d_eta = min(max(d_eta, -c[AC.eta_rate_max]), c[AC.eta_rate_max])
-                eta += T_s * d_eta
-            else:
-                eta += T_s * c[AC.lambda_eta] * reg * w_e / (den * wn2)
-            eta = min(max(eta, c[AC.eta_min]), c[AC.eta_max])
-            st[AS.eta] = eta
-        if c[AC.lambda_Rs] > 0.0 and abs(w_e) <= c[AC.Rs_w_max]:
-            # R_s estimate (docs/asmo_adaptation.md): a stator-resistance error dR_s adds
-            # z_R = -(dR_s/(sigma L_s))·h, h = i_s·(1 + j w_e (g - 1)/lambda0)/g, to z in
-            # steady state; the speed law nulls its part along psi_hat, the part across
-            # psi_hat stays in eps_x. Normalised gradient on eps_x:
-            # dR_s_hat/dt = lambda_Rs·eps_x·phi/(phi² + phi_min²),
-            # phi = Im{conj(-h/(sigma L_s)) psi_hat}/|psi_hat|²
-            g_re = 1.0 + c[AC.cc] * st[AS.K2_re]
-            g_im = c[AC.cc] * st[AS.K2_im]
-            q_re = 1.0 - w_e * g_im / c[AC.lambda0]
-            q_im = w_e * (g_re - 1.0) / c[AC.lambda0]
-            qi_re = q_re * i_re - q_im * i_im
-            qi_im = q_re * i_im + q_im * i_re
-            g2 = g_re * g_re + g_im * g_im
-            h_re = (qi_re * g_re + qi_im * g_im) / g2
-            h_im = (qi_im * g_re - qi_re * g_im) / g2
-            phi = -c[AC.b] * (h_re * p_im - h_im * p_re) / den
-            d_rs = c[AC.lambda_Rs] * eps_x * phi / (phi * phi + c[AC.phi_min2])
-            a_s = st[AS.a_s] + T_s * c[AC.b] * d_rs  # a_s = R_s_hat/(sigma L_s)
-            st[AS.a_s] = min(max(a_s, c[AC.a_s_min]), c[AC.a_s_max])
-        w_r = c[AC.K_pw] * eps_w + st[AS.x] + st[AS.x_c]
+            acc = n_p * (T_e - st[AS.tau_L] - c[AC.B] * w_r / n_p) / c[AC.J]
+        jn = c[AC.J] / n_p
+        st[AS.x] += T_s * (k1 * dw + acc)
+        st[AS.t_I] -= T_s * k2 * dw * jn
+        st[AS.tau_L] = st[AS.t_I] - k2 * u * jn
+        st[AS.d] = k1 * u
+        if options:
+            wn2 = max(w_e * w_e, c[AC.w_n2])
+            crs = zf_re * p_im - zf_im * p_re  # Im{conj(z_f) psi_hat}
+            eps_w = (zf_re * p_re + zf_im * p_im) * w_e / (den * wn2)  # Re{conj(z_f) psi_hat}
+            eps_x = crs / den
+            if (
+                c[AC.lambda_eta] > 0.0
+                and abs(w_e) >= c[AC.eta_w_min]
+                and abs(T_e) >= c[AC.eta_T_min]
+                and (c[AC.eta_eps_max] <= 0.0 or abs(eps_w) <= c[AC.eta_eps_max])
+            ):
+                dl_re = c[AC.L_m] * i_re - p_re
+                dl_im = c[AC.L_m] * i_im - p_im
+                if c[AC.eta_law] == ETA_IN_PHASE:
+                    # in_phase: only the part of (L_m i_s - psi_hat) along psi_hat (the
+                    # magnetising transient of the flux ripple) times the cross product; the
+                    # quadrature (steady-slip) part is confounded with the speed error
+                    reg = (dl_re * p_re + dl_im * p_im) / den * crs
+                else:
+                    reg = zf_re * dl_im - zf_im * dl_re  # Im{conj(z_f)(L_m i_s - psi_hat)}
+                if c[AC.eta_rate_max] > 0.0:  # slew limit of eta_hat (1/s²)
+                    d_eta = c[AC.lambda_eta] * reg * w_e / (den * wn2)
+                    d_eta = min(max(d_eta, -c[AC.eta_rate_max]), c[AC.eta_rate_max])
+                    eta += T_s * d_eta
+                else:
+                    eta += T_s * c[AC.lambda_eta] * reg * w_e / (den * wn2)  # (16b)
+                eta = min(max(eta, c[AC.eta_min]), c[AC.eta_max])
+                st[AS.eta] = eta
+            if c[AC.lambda_Rs] > 0.0 and abs(w_e) <= c[AC.Rs_w_max]:
+                # R_s estimate (docs/asmo_adaptation.md): a stator-resistance error dR_s adds
+                # z_R = -(dR_s/(sigma L_s))·h, h = i_s·(1 + j w_e (g - 1)/lambda0)/g, to z in
+                # steady state; normalised gradient on its part across psi_hat, eps_x:
+                # dR_s_hat/dt = lambda_Rs·eps_x·phi/(phi² + phi_min²),
+                # phi = Im{conj(-h/(sigma L_s)) psi_hat}/|psi_hat|²
+                qs_re = 1.0 - w_e * g_im / c[AC.lambda0]
+                qs_im = w_e * (g_re - 1.0) / c[AC.lambda0]
+                qi_re = qs_re * i_re - qs_im * i_im
+                qi_im = qs_re * i_im + qs_im * i_re
+                gg = g_re * g_re + g_im * g_im
+                hh_re = (qi_re * g_re + qi_im * g_im) / gg
+                hh_im = (qi_im * g_re - qi_re * g_im) / gg
+                phi = -c[AC.b] * (hh_re * p_im - hh_im * p_re) / den
+                d_rs = c[AC.lambda_Rs] * eps_x * phi / (phi * phi + c[AC.phi_min2])
+                a_s = st[AS.a_s] + T_s * c[AC.b] * d_rs  # a_s = R_s_hat/(sigma L_s)
+                st[AS.a_s] = min(max(a_s, c[AC.a_s_min]), c[AC.a_s_max])
+        w_r = st[AS.x] + k1 * u
         st[AS.w_r] = w_r
     # K2 = (g - 1)/c of eq. (13), used by the prediction. While the gate is closed w_r_hat
     # is frozen (possibly far from the truth), and a gain scheduled on it can inflate the
@@ -204,13 +295,13 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
             r2 = w_e / c[AC.lambda0]
             r2 *= r2
             w_g = 1.0 - u_p / (1.0 + r2 * r2)
-            a_g = min(c[AC.T_s] * c[AC.lambda0], 1.0)
-            st[AS.K2_re] += a_g * (w_g * (g_re - 1.0) / c[AC.cc] - st[AS.K2_re])
-            st[AS.K2_im] += a_g * (w_g * g_im / c[AC.cc] - st[AS.K2_im])
+            a_g = min(T_s * c[AC.lambda0], 1.0)
+            st[AS.K2_re] += a_g * (w_g * (g_re - 1.0) / cc - st[AS.K2_re])
+            st[AS.K2_im] += a_g * (w_g * g_im / cc - st[AS.K2_im])
         else:
-            st[AS.K2_re] = (g_re - 1.0) / c[AC.cc]
-            st[AS.K2_im] = g_im / c[AC.cc]
-    return (w_r, T_e, w_e, eps_w, eps_x, ih_re, ih_im, p_re, p_im, eta)
+            st[AS.K2_re] = (g_re - 1.0) / cc
+            st[AS.K2_im] = g_im / cc
+    return (w_r, T_e, w_e, dw, u, ih_re, ih_im, p_re, p_im, eta)
 
 
 def asmo_predict_py(st, c, v_re, v_im):
@@ -245,49 +336,86 @@ asmo_correct = _kernels.jit(asmo_correct_py)
 asmo_predict = _kernels.jit(asmo_predict_py)
 
 
+def noise_rules(params: Params) -> dict[str, float]:
+    """The rules of the noise-scaled bandwidth (design §3.7, docs/asmo_ripple.md §4.3).
+
+    sigma_ab = sqrt(2/3)·i_noise (per alpha-beta component, amplitude-invariant Clarke),
+    sigma_theta = sigma_ab/(c·psi_r_nom) (flux-angle noise per sample), K_n = sqrt(7/4·T_s)
+    (e_rms = K_n·sigma_theta·w_b^1.5 for three poles at -w_b), e_tgt = ripple_rpm·n_p·pi/30,
+    w_b from the prior sigma_ab within [lambda0, K1/(4 Phi)], kappa = K1·T_s/Phi and
+    G = 1 + (1 + kappa)² + kappa³/(2 - kappa) (E|e_k - e_k-1|² = 2·G·sigma_ab²).
+    """
+    m, e = params.motor, params.asmo
+    T_s = params.drive.T_s
+    sig_ab = math.sqrt(2.0 / 3.0) * e.i_noise
+    sig_th = sig_ab / (m.c * params.psi_r_nom)
+    k_n = math.sqrt(7.0 / 4.0 * T_s)
+    e_tgt = e.ripple_rpm * m.n_p * math.pi / 30.0
+    kappa = e.K1 * T_s / e.Phi
+    G = 1.0 + (1.0 + kappa) ** 2 + kappa**3 / (2.0 - kappa)
+    wb_min = e.lambda0_ratio * m.eta
+    wb_max = e.K1 / (4.0 * e.Phi)
+    w_b = min(max((e_tgt / (k_n * sig_th)) ** (2.0 / 3.0), wb_min), wb_max)
+    return {
+        "sigma_ab": sig_ab,
+        "sigma_theta": sig_th,
+        "k_n": k_n,
+        "e_tgt": e_tgt,
+        "G": G,
+        "w_b": w_b,
+        "wb_min": wb_min,
+        "wb_max": wb_max,
+        "k1": w_b,
+        "k2": w_b * w_b / 3.0,
+    }
+
+
 def asmo_constants(params: Params) -> np.ndarray:
-    """The ASMO's constant vector (gains of §3.7, motor data, T_s) from a validated
-    parameter set (its cross rules are checked when the :class:`Params` is made)."""
+    """The ASMO's constant vector (the rules of §3.7 from the motor data, T_s and the
+    parameters) from a validated parameter set (its cross rules are checked when the
+    :class:`Params` is made)."""
     m, e = params.motor, params.asmo
     T_s = params.drive.T_s
     psi_r_nom = params.psi_r_nom
     sLs = m.sigma_L_s
-    cc = m.c
     eta_nom = m.eta
     lambda0 = e.lambda0_ratio * eta_nom
-    K_pw = e.alpha_w / cc
+    r = noise_rules(params)
     return new_vector(
         AC,
         K1=e.K1,
         Phi=e.Phi,
-        zf_a=1.0 - math.exp(-T_s / e.tau_z),
         L_m=m.L_m,
         k_T=m.k_T,
         psi_min2=params.psi_min2,
-        w_n2=e.w_n**2,
-        K_pw=K_pw,
-        K_iw=lambda0 * K_pw,
-        K_ix=e.K_ix,
-        w_fade=e.w_fade,
-        tau_leak=e.tau_leak,
         n_p=m.n_p,
         J=m.J,
         B=m.B,
         mech_ff=1.0 if e.mech_ff else 0.0,
-        k_tau=e.k_tau,
-        k_taux=e.k_taux,
-        lambda_eta=e.lambda_eta,
-        eta_min=e.eta_min * eta_nom,
-        eta_max=e.eta_max * eta_nom,
         T_s=T_s,
         lambda0=lambda0,
         flux_gain=FLUX_GAINS[e.flux_gain],
-        cc=cc,
+        cc=m.c,
         b=m.b,
-        k_tau_hi=e.k_tau_hi,
-        k_taup=e.k_taup,
-        w_tau_lo=e.w_tau_lo,
-        w_tau_hi=e.w_tau_hi,
+        # (R1)-(R9), docs/asmo_ripple.md §4.3
+        w_q=eta_nom / 2.0,  # leak of q, low-pass m_lp and DC fade corner
+        wb_min=r["wb_min"],
+        wb_max=r["wb_max"],
+        e_tgt=r["e_tgt"],
+        k_n=r["k_n"],
+        g_inv=1.0 / (2.0 * r["G"]),
+        s2_a=T_s / e.tau_noise,
+        wef_a=min(T_s * lambda0, 1.0),
+        tef_a=min(T_s * eta_nom, 1.0),
+        w_proj=e.w_n,  # corner of the R_s projection (R2)
+        tq0=0.2 * m.T_rated,  # light-load scale of the R_s projection (R2)
+        imin2=(0.1 * params.controller.I_max) ** 2,  # floor of |i_s|² in (R2), (R8)
+        # the R_r / R_s options (§3.5, §6)
+        zf_a=1.0 - math.exp(-T_s / e.tau_z),
+        w_n2=e.w_n**2,
+        lambda_eta=e.lambda_eta,
+        eta_min=e.eta_min * eta_nom,
+        eta_max=e.eta_max * eta_nom,
         eta_w_min=e.eta_w_min,
         eta_T_min=e.eta_T_min * m.T_rated,
         eta_law=ETA_IN_PHASE if e.eta_law == "in_phase" else ETA_16B,
@@ -322,32 +450,46 @@ class ASMO(ObserverBase, name="asmo"):
             psi_im=z,
             z_re=z,
             z_im=z,
-            zf_re=z,
-            zf_im=z,
+            e_prev_re=z,
+            e_prev_im=z,
+            s2=noise_rules(params)["sigma_ab"] ** 2,  # the prior of (R1)
+            q_re=z,
+            q_im=z,
+            m_re=z,
+            m_im=z,
+            mlp_re=z,
+            mlp_im=z,
+            wef=z,
+            tef=z,
             x=z,
-            x_c=z,
+            t_I=z,
             tau_L=z,
+            w_b=z,
+            d=z,
             eta=m.eta,
             w_r=z,
             K2_re=z,
             K2_im=z,
             a_s=m.a_s,
+            zf_re=z,
+            zf_im=z,
         )
         self._fault_samples = int(round(self.FAULT_AFTER / T_s))
         self._k = 0
         self._psi_abs = 0.0
         self._correct, self._predict = asmo_correct, asmo_predict
-        # diagnostics of the last correction
+        # diagnostics of the last correction: w_e_hat, and the speed-error and
+        # flux-angle-error signals of (R7)-(R8) that (R9) integrated
         self.w_e = 0.0
-        self.eps_w = 0.0
-        self.eps_x = 0.0
+        self.dw = 0.0
+        self.u = 0.0
 
     def set_params(self, params: Params) -> None:
         """New gains while running (at a sample boundary: between ``predict`` and the next
         ``correct``): the constant vector is rebuilt from ``params``, the gate takes the new
-        levels and hold; every state (currents, flux, speed, integrators, eta_hat, the gate's
-        open/count, the on-line R_s estimate) is kept. ``motor`` and ``drive`` must not
-        change (the states are in their units)."""
+        levels and hold; every state (currents, flux, speed, the observer's integrators,
+        the noise estimate, eta_hat, the gate's open/count, the on-line R_s estimate) is
+        kept. ``motor`` and ``drive`` must not change (the states are in their units)."""
         const = asmo_constants(params)
         st = self._st  # the R_s estimate within the new clamps
         st[AS.a_s] = min(max(st[AS.a_s], const[AC.a_s_min]), const[AC.a_s_max])
@@ -365,8 +507,10 @@ class ASMO(ObserverBase, name="asmo"):
             "i_hat": complex(st[AS.i_re], st[AS.i_im]),
             "psi_hat": complex(st[AS.psi_re], st[AS.psi_im]),
             "x": float(st[AS.x]),
-            "x_c": float(st[AS.x_c]),
             "tau_L": float(st[AS.tau_L]),
+            "w_b": float(st[AS.w_b]),
+            "sigma_ab": math.sqrt(max(float(st[AS.s2]), 0.0)),
+            "m": complex(st[AS.m_re], st[AS.m_im]),
             "eta": float(st[AS.eta]),
             "w_r": float(st[AS.w_r]),
             "K2": complex(st[AS.K2_re], st[AS.K2_im]),
@@ -390,7 +534,7 @@ class ASMO(ObserverBase, name="asmo"):
         if w_m is not None:
             w_r = w_m * self.n_p
             st[AS.w_r] = w_r
-            st[AS.x] = w_r - st[AS.x_c]
+            st[AS.x] = w_r - st[AS.d]  # (R9): w_r_hat = x + k1·u
             self._w_m = w_m
 
     def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
@@ -398,7 +542,7 @@ class ASMO(ObserverBase, name="asmo"):
         i_re, i_im = i_s_ab.real, i_s_ab.imag
         psi_abs = self._psi_abs
         gate = self.gate.update(psi_abs)
-        (w_r, T_e, self.w_e, self.eps_w, self.eps_x, ih_re, ih_im, p_re, p_im, eta) = self._correct(
+        (w_r, T_e, self.w_e, self.dw, self.u, ih_re, ih_im, p_re, p_im, eta) = self._correct(
             self._st, self._c, i_re, i_im, gate
         )
         self._k += 1
