@@ -27,6 +27,8 @@ import pytest
 from imdrive_ros.analysis.inputs import BagInputs, clarke
 from imdrive_ros.analysis.run import run_observer
 from imdrive_ros.core import metrics
+from imdrive_ros.core.inverter import CurrentSensor
+from imdrive_ros.core.lockstep import Drive, EstimatorBlock
 from imdrive_ros.core.observers import asmo as A
 from imdrive_ros.core.params import Params, load_params
 from imdrive_ros.core.scenario import PlantEvent, Scenario, load_scenario, parse_scenario
@@ -507,3 +509,28 @@ def test_rs_minus_10pct_at_30rpm_stays_bounded(params):
             assert abs(w.mean) <= 10.0 and w.rms <= 10.0, (name, w)
     assert res["S5f"][1] <= 63.0  # regression margin
     assert abs(res["noload_rs"][0]["late"].mean) <= 2.0  # regression margin
+
+
+def test_rs_option_identifies_rs_on_the_new_law(params):
+    """The on-line R_s option (lambda_Rs, off by default) re-derived on the new law (design
+    §6: the gradient on the part of z_f the speed law (R7) does not null): in S5e / S5f
+    (R_s +-10 % at 30 rpm, rated load at 1.5 s) R_s_hat ends within 2 % of the plant's R_s
+    (measured 1.100 / 0.900) and the loaded window meets G2's bounds, |mean| <= 1 and RMS
+    <= 1 rpm (measured +0.01 / 0.21 and -0.01 / 0.62; without the option +2.94 / 3.88 and
+    -3.89 / 8.06; with the law's former cross-product regressor both diverged)."""
+    p = load_params({"estimator.lambda_Rs": 50.0})
+    for sid, scale in (("S5e", 1.1), ("S5f", 0.9)):
+        sc = load_scenario(sid, n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
+        est = A.ASMO(p)
+        drive = Drive(p, False, CurrentSensor.from_spec(sc.sensor))
+        drive.estimator = EstimatorBlock(p, estimator=est)
+        r = simulate(p, sc, sensored=False, drive=drive)
+        assert r.error is None, r.error
+        e = (r["w_m_hat"] - r["w_m"]) * RPM
+        w = window(r.t, e, sc, "loaded_30rpm")
+        ratio = est.state["R_s"] / (p.motor.R_s * scale)
+        print(
+            f"\n{sid} with lambda_Rs: loaded {w.mean:+.3f} / {w.rms:.3f} rpm, R_s_hat/R_s {ratio:.4f}"
+        )
+        assert abs(ratio - 1.0) <= 0.02
+        assert abs(w.mean) <= 1.0 and w.rms <= 1.0

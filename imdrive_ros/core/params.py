@@ -327,8 +327,8 @@ class AsmoParams(_Group):
         after_baselines=True,
     )
     lambda_Rs: float = _nonneg(
-        "on-line R_s estimate from the cross product eps_x, "
-        "convergence rate 1/s (0 = off; R_s_hat kept within "
+        "on-line R_s estimate from the part of z_f the speed law does not null "
+        "(eps_R, docs/design.md §6), convergence rate 1/s (0 = off; R_s_hat kept within "
         "0.5-1.5 motor.R_s)",
         after_baselines=True,
     )

@@ -3,8 +3,9 @@
 Not the project's ASMO: a copy of ``imdrive_ros/core/observers/asmo.py`` (correct/predict,
 R_s and R_r estimation left out: both are off by default) with
 
-* ``law = 0`` -- the shipped speed law of design note §3.4, arithmetic as in asmo.py (the
-  replay is bit-identical, checked by ``check_shipped``), plus diagnostics: the output
+* ``law = 0`` -- the speed law shipped before issue 9 (the original design note's §3.4),
+  arithmetic as in asmo.py of that release (its replay was bit-identical; its own
+  constants, no longer parameters of the product, are ``SHIPPED_LAW``), plus diagnostics: the output
   w_r_hat = K_pw·eps_w + x + x_c is split into its paths (proportional K_pw·eps_w, integral
   part of x from K_iw·eps_w, mechanical part of x, cross channel x_c);
 * ``law = 1`` -- the fix of docs/asmo_ripple.md §4, equations (R1)-(R9): the speed law on
@@ -12,7 +13,10 @@ R_s and R_r estimation left out: both are off by default) with
   mechanical observer of speed and load torque with all three poles at the bandwidth w_b
   (gains from w_b alone), w_b set from the sensor noise measured on the SMO innovation,
   the DC of m faded near f_e = 0, and the part of z along i_s removed at low f_e and light
-  load (R_s-blind); the K2 block (hybrid flux gain) and the prediction are unchanged;
+  load (R_s-blind); the K2 block (hybrid flux gain) and the prediction are unchanged. It is
+  the reference of the port into asmo.py (``check_port``: bit-identical on every replay).
+  The options ``idir``, ``pmax``, ``d0`` are variants tried in phase 2 against the no-load
+  excursions of docs/asmo_ripple.md §5.2 (not adopted; the defaults are the fix);
 
 and separate current inputs for the three uses of the measured current in the correction
 (switching term z; T_e_hat in the mechanical model; w_e_hat, i.e. the slip in the gain
@@ -497,11 +501,12 @@ def factory(**opt):
     return make
 
 
-def check_shipped(rec) -> float:
-    """Replay ``rec`` with the shipped ASMO and with law 0 of the copy: max |difference| of
-    w_m_hat (0.0 = bit-identical)."""
+def check_port(rec) -> float:
+    """Replay ``rec`` with the product's ASMO (the port) and with law 1 of the prototype:
+    max |difference| of w_m_hat (0.0 = bit-identical). Before the port, the same check of
+    law 0 against the shipped ASMO gave 0.0 (phase 1)."""
     import harness as H
 
     a = H.replay(H.shipped("asmo")(rec.params), rec)["w_m_hat"]
-    b = H.replay(ProtoASMO(rec.params), rec)["w_m_hat"]
+    b = H.replay(ProtoASMO(rec.params, law=1), rec)["w_m_hat"]
     return float(np.max(np.abs(a - b)))

@@ -156,8 +156,9 @@ def rs_block(p, log):
     """R_s +-10 % at low speed: (a) frozen-speed fixed points of the linearised observers
     (bias of w_hat and the largest Re of its poles) at 30 rpm no load / rated and 150 rpm
     no load; (b) closed loop, 30 rpm held 6 s at *no* load (the fold S5f escapes by its
-    load step at 1.5 s), shipped, fix, and the fix without the R_s projection; (c) S5e/S5f
-    with the fix without the projection."""
+    load step at 1.5 s), shipped, fix, the fix without the R_s projection and the fix with
+    the on-line R_s estimate (lambda_Rs = 50); (c) S5e/S5f with the last two, S5g (noise)
+    and S6 (f_e ~ 0) with the R_s estimate."""
     import linear as L
 
     from imdrive_ros.core.params import load_params
@@ -218,9 +219,11 @@ def rs_block(p, log):
         for name, m in mk.items():
             r = H.closed_loop(m, p, sc)
             cl[f"noload 6 s R_s x{rs}: {name}"] = H.closed_loop_metrics(r)
-    scs = H.shipped_scenarios(p, ("S5e", "S5f"))
+    scs = H.shipped_scenarios(p, ("S5e", "S5f", "S5g", "S6"))
     for sid, sc in scs.items():
         for name in ("fix without projection", "fix + R_s estimate (lambda_Rs 50)"):
+            if name == "fix without projection" and sid in ("S5g", "S6"):
+                continue
             r = H.closed_loop(mk[name], p, sc)
             cl[f"{sid}: {name}"] = H.closed_loop_metrics(r)
     for k, m in cl.items():

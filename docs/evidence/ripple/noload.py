@@ -10,9 +10,11 @@ projection (R2, R8) costs and buys where speed and R_s are confounded.
     5.5-6 s), 15 ... 90 rpm.
 
 Observers: the fix as ported (the product's ASMO), the shipped law (prototype law 0) and
-three prototype variants of the fix that were tried against (a): without the projection
-(``proj=False``), the projection weight capped at 0.9 (``pmax=0.9``), and the
-regularisation of D in (R8) ten times larger (``d0=1.0``). Writes ``noload.json``.
+four prototype variants of the fix that were tried against (a): without the projection
+(``proj=False``), the projection weight capped at 0.9 (``pmax=0.9``), the regularisation
+of D in (R8) ten times larger (``d0=1.0``), and the projection's current direction taken
+from the current low-passed at lambda0 in the psi_hat frame (``idir=1``). Writes
+``noload.json``.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ def makers() -> dict:
         "fix without projection": P.factory(law=1, proj=False),
         "fix, pmax 0.9": P.factory(law=1, pmax=0.9),
         "fix, d0 1.0": P.factory(law=1, d0=1.0),
+        "fix, idir": P.factory(law=1, idir=1),
     }
 
 

@@ -39,7 +39,7 @@ POINTS = {
     "30rpm_regen": (30.0, -1.0),
 }
 EST = {
-    "shipped": ({}, H.shipped("asmo")),
+    "shipped": ({}, P.factory(law=0)),
     "fix": ({"law": 1, "adapt": False, "w_b": 1250.0}, P.factory(law=1)),
 }
 

@@ -50,7 +50,8 @@ config/seed_motor.yaml):
 * ``eta_law``: ``16b`` as written (did not converge in closed loop: keep lambda_eta = 0),
   or ``in_phase`` (only the part of L_m·i_s - psi_hat along psi_hat, excited by the flux
   ripple), with a slew limit ``eta_rate_max`` and the window |w_e_hat| >= eta_w_min.
-* ``lambda_Rs``: an on-line R_s estimate at low speed (off; it did not fix G7).
+* ``lambda_Rs``: an on-line R_s estimate at low speed (off: it identifies R_s in S5e/S5f
+  but is not robust to sensor noise nor at f_e ~ 0 under load, docs/asmo_adaptation.md §4).
   Both read z_f and its projections, computed only while one of them is on.
 
 Both functions run on real arithmetic so that the numba-compiled kernel and the Python
@@ -169,8 +170,8 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
     fade = 1.0 / (1.0 + r2 * r2)
     mu_re = m_re - fade * st[AS.mlp_re]
     mu_im = m_im - fade * st[AS.mlp_im]
-    # the R_r / R_s options' regressors (§3.5): z_f, the projection eps_w and the cross
-    # product eps_x, computed only while an option is on
+    # the R_r / R_s options' regressors (§3.5): z_f and its products with psi_hat,
+    # computed only while an option is on
     options = c[AC.lambda_eta] > 0.0 or c[AC.lambda_Rs] > 0.0
     zf_re = 0.0
     zf_im = 0.0
@@ -220,9 +221,9 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
         st[AS.d] = k1 * u
         if options:
             wn2 = max(w_e * w_e, c[AC.w_n2])
+            dot = zf_re * p_re + zf_im * p_im  # Re{conj(z_f) psi_hat}
             crs = zf_re * p_im - zf_im * p_re  # Im{conj(z_f) psi_hat}
-            eps_w = (zf_re * p_re + zf_im * p_im) * w_e / (den * wn2)  # Re{conj(z_f) psi_hat}
-            eps_x = crs / den
+            eps_w = dot * w_e / (den * wn2)
             if (
                 c[AC.lambda_eta] > 0.0
                 and abs(w_e) >= c[AC.eta_w_min]
@@ -247,11 +248,14 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
                 eta = min(max(eta, c[AC.eta_min]), c[AC.eta_max])
                 st[AS.eta] = eta
             if c[AC.lambda_Rs] > 0.0 and abs(w_e) <= c[AC.Rs_w_max]:
-                # R_s estimate (docs/asmo_adaptation.md): a stator-resistance error dR_s adds
-                # z_R = -(dR_s/(sigma L_s))·h, h = i_s·(1 + j w_e (g - 1)/lambda0)/g, to z in
-                # steady state; normalised gradient on its part across psi_hat, eps_x:
-                # dR_s_hat/dt = lambda_Rs·eps_x·phi/(phi² + phi_min²),
-                # phi = Im{conj(-h/(sigma L_s)) psi_hat}/|psi_hat|²
+                # R_s estimate (docs/asmo_adaptation.md §4, design §6): a stator-resistance
+                # error dR_s adds z_R = -(dR_s/(sigma L_s))·h, h = i_s·(1 + j w_e (g - 1)/
+                # lambda0)/g, to z in steady state. In steady state the speed law (R5)-(R7)
+                # nulls Re{conj(gamma)·conj(z)·psi_hat}; the R_s law nulls the other part,
+                # eps_R = Im{conj(gamma)·conj(z_f)·psi_hat}/(D·|gamma|) (for a real gamma, (13),
+                # the cross product eps_x), by a normalised gradient:
+                # dR_s_hat/dt = lambda_Rs·eps_R·phi/(phi² + phi_min²),
+                # phi = Im{conj(gamma)·conj(-h/(sigma L_s))·psi_hat}/(D·|gamma|)
                 qs_re = 1.0 - w_e * g_im / c[AC.lambda0]
                 qs_im = w_e * (g_re - 1.0) / c[AC.lambda0]
                 qi_re = qs_re * i_re - qs_im * i_im
@@ -259,8 +263,12 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
                 gg = g_re * g_re + g_im * g_im
                 hh_re = (qi_re * g_re + qi_im * g_im) / gg
                 hh_im = (qi_im * g_re - qi_re * g_im) / gg
-                phi = -c[AC.b] * (hh_re * p_im - hh_im * p_re) / den
-                d_rs = c[AC.lambda_Rs] * eps_x * phi / (phi * phi + c[AC.phi_min2])
+                ga = math.sqrt(al * al + be * be)
+                eps_r = (crs * al - dot * be) / (den * ga)
+                dot_h = hh_re * p_re + hh_im * p_im
+                crs_h = hh_re * p_im - hh_im * p_re
+                phi = -c[AC.b] * (crs_h * al - dot_h * be) / (den * ga)
+                d_rs = c[AC.lambda_Rs] * eps_r * phi / (phi * phi + c[AC.phi_min2])
                 a_s = st[AS.a_s] + T_s * c[AC.b] * d_rs  # a_s = R_s_hat/(sigma L_s)
                 st[AS.a_s] = min(max(a_s, c[AC.a_s_min]), c[AC.a_s_max])
         w_r = st[AS.x] + k1 * u
