@@ -1,7 +1,9 @@
 # The public 2.2 kW, 400 V, 50 Hz, 4-pole motor of motulator (docs/design.md §5.1), overlaid
 # on config/seed_motor.yaml. Its inverse-Gamma data (R_s 3.7, R_R 2.1, L_sigma 21 mH,
 # L_M 224 mH) taken as a T-model with L_r = L_m: L_m = L_r = L_M, L_s = L_M + L_sigma,
-# R_r = R_R. Controller gains follow from the same bandwidth formulas as the seed motor.
+# R_r = R_R. Controller gains follow from the same bandwidth formulas as the seed motor,
+# and so does every constant of the ASMO's speed law (docs/design.md §3.7): nothing else
+# needs to change for this motor.
 /**:
   ros__parameters:
     motor:
