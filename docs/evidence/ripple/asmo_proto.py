@@ -3,8 +3,9 @@
 Not the project's ASMO: a copy of ``imdrive_ros/core/observers/asmo.py`` (correct/predict,
 R_s and R_r estimation left out: both are off by default) with
 
-* ``law = 0`` -- the shipped speed law of design note §3.4, arithmetic as in asmo.py (the
-  replay is bit-identical, checked by ``check_shipped``), plus diagnostics: the output
+* ``law = 0`` -- the speed law shipped before issue 9 (the original design note's §3.4),
+  arithmetic as in asmo.py of that release (its replay was bit-identical; its own
+  constants, no longer parameters of the product, are ``SHIPPED_LAW``), plus diagnostics: the output
   w_r_hat = K_pw·eps_w + x + x_c is split into its paths (proportional K_pw·eps_w, integral
   part of x from K_iw·eps_w, mechanical part of x, cross channel x_c);
 * ``law = 1`` -- the fix of docs/asmo_ripple.md §4, equations (R1)-(R9): the speed law on
@@ -12,7 +13,10 @@ R_s and R_r estimation left out: both are off by default) with
   mechanical observer of speed and load torque with all three poles at the bandwidth w_b
   (gains from w_b alone), w_b set from the sensor noise measured on the SMO innovation,
   the DC of m faded near f_e = 0, and the part of z along i_s removed at low f_e and light
-  load (R_s-blind); the K2 block (hybrid flux gain) and the prediction are unchanged;
+  load (R_s-blind); the K2 block (hybrid flux gain) and the prediction are unchanged. It is
+  the reference of the port into asmo.py (``check_port``: bit-identical on every replay).
+  The options ``idir``, ``pmax``, ``d0`` are variants tried in phase 2 against the no-load
+  excursions of docs/asmo_ripple.md §5.2 (not adopted; the defaults are the fix);
 
 and separate current inputs for the three uses of the measured current in the correction
 (switching term z; T_e_hat in the mechanical model; w_e_hat, i.e. the slip in the gain
@@ -31,20 +35,21 @@ import numpy as np
 
 from imdrive_ros.core import _kernels
 from imdrive_ros.core._kernels import im_observer_heun, layout, smo_switch
-from imdrive_ros.core.observers.base import AdaptationGate, ObserverBase
+from imdrive_ros.core.observers.base import ObserverBase
 from imdrive_ros.core.params import Params
 
 S = layout(
     "ProtoState",
     "i_re i_im p_re p_im z_re z_im zf_re zf_im x xc tau eta wr k2_re k2_im "
     "xi q_re q_im m_re m_im ti d_p d_i d_m d_c we epsw epsx ml_re ml_im e_re e_im s2 wb wef "
-    "wg tef",
+    "wg tef if_re if_im",
 )
 C = layout(
     "ProtoConst",
     "K1 Phi zf_a Lm kT psimin2 wn2 kpw kiw kix wfade tleak np J B mech ktau ktaux Ts "
     "lambda0 sched c binv a_s ktauhi ktaup wtlo wthi "
-    "law wq wb adapt s2_a g_inv e_tgt k_n wb_min wb_max wef_a proj imin2 w_r tq0 tef_a",
+    "law wq wb adapt s2_a g_inv e_tgt k_n wb_min wb_max wef_a proj imin2 w_r tq0 tef_a "
+    "idir if_a pmax d0",
 )
 
 
@@ -125,15 +130,29 @@ def proto_correct_py(st, c, i_re, i_im, gate_open, iT_re, iT_im, iW_re, iW_im):
         pw = 0.0
         zq_re = z_re
         zq_im = z_im
+        # the current direction of the projection: the measured current (idir = 0, phase 1)
+        # or its component in the psi_hat frame low-passed at lambda0 and turned back
+        # (idir = 1): the measured one is correlated with the noise of z in the same
+        # sample, so Re{z conj(i)}·i has a mean (a bias along i_s, ~K1/Phi·sigma²/|i_s|)
+        j_re = i_re
+        j_im = i_im
+        if c[C.idir] != 0.0:
+            pa = math.sqrt(den)
+            ia_re = (i_re * p_re + i_im * p_im) / pa  # i conj(psi_hat)/|psi_hat|
+            ia_im = (i_im * p_re - i_re * p_im) / pa
+            st[S.if_re] += c[C.if_a] * (ia_re - st[S.if_re])
+            st[S.if_im] += c[C.if_a] * (ia_im - st[S.if_im])
+            j_re = (st[S.if_re] * p_re - st[S.if_im] * p_im) / pa
+            j_im = (st[S.if_re] * p_im + st[S.if_im] * p_re) / pa
         if c[C.proj] != 0.0:
             r4 = (wef / c[C.w_r]) ** 2
             st[S.tef] += c[C.tef_a] * (T_e - st[S.tef])
             tq = st[S.tef] / c[C.tq0]
-            pw = 1.0 / ((1.0 + r4 * r4) * (1.0 + tq * tq))
-            i2 = max(i_re * i_re + i_im * i_im, c[C.imin2])
-            pr = pw * (z_re * i_re + z_im * i_im) / i2
-            zq_re = z_re - pr * i_re
-            zq_im = z_im - pr * i_im
+            pw = c[C.pmax] / ((1.0 + r4 * r4) * (1.0 + tq * tq))
+            i2 = max(j_re * j_re + j_im * j_im, c[C.imin2])
+            pr = pw * (z_re * j_re + z_im * j_im) / i2
+            zq_re = z_re - pr * j_re
+            zq_im = z_im - pr * j_im
         # (R3) q: leaky integral of z in the stationary frame, dq/dt = z - w_q q
         q_re = st[S.q_re] + T_s * (zq_re - c[C.wq] * st[S.q_re])
         q_im = st[S.q_im] + T_s * (zq_im - c[C.wq] * st[S.q_im])
@@ -181,16 +200,16 @@ def proto_correct_py(st, c, i_re, i_im, gate_open, iT_re, iT_im, iW_re, iW_im):
             if pw > 0.0:
                 # (R8) with the projection: high-frequency part along the current
                 #      direction iota, steady part across it (R_s-free, scaled to Dw)
-                ia = math.sqrt(max(i_re * i_re + i_im * i_im, c[C.imin2]))
+                ia = math.sqrt(max(j_re * j_re + j_im * j_im, c[C.imin2]))
                 pa = math.sqrt(den)
-                io_r = (i_re * p_re + i_im * p_im) / (ia * pa)
-                io_i = (i_im * p_re - i_re * p_im) / (ia * pa)
+                io_r = (j_re * p_re + j_im * p_im) / (ia * pa)
+                io_i = (j_im * p_re - j_re * p_im) / (ia * pa)
                 h_re = m_re - st[S.ml_re]
                 h_im = m_im - st[S.ml_im]
                 u_p = (io_r * h_re + io_i * h_im) / max(io_r, 0.3)
                 g2 = al * al + be * be
                 dd = -(io_r * be + io_i * al) / g2  # Im{conj(iota)/gamma}
-                d0 = 0.1 / math.sqrt(g2)
+                d0 = c[C.d0] / math.sqrt(g2)
                 u_dc = (io_r * st[S.ml_im] - io_i * st[S.ml_re]) * dd / (dd * dd + d0 * d0)
                 reg = (1.0 - pw) * reg + pw * (al * u_p + (1.0 - fade) * u_dc)
                 u = (1.0 - pw) * u + pw * u_p
@@ -276,18 +295,40 @@ FIX_DEFAULTS = {
     "tau_s": 0.1,  # s, averaging time of the noise estimate
     "proj": True,  # R_s-blind projection at low f_e and light load (R2, R8)
     "tef_w": 1.0,  # light-load test on T_e_hat low-passed at tef_w·eta_nom
+    "idir": 0,  # current direction of R2/R8: 0 measured, 1 psi-frame low-pass at idir_w
+    "idir_w": None,  # rad/s, corner of that low-pass; None = lambda0
+    "pmax": 1.0,  # largest weight of the R_s projection (exploration; 1 = the fix)
+    "d0": 0.1,  # regularisation of D in (R8), times 1/|gamma| (exploration; 0.1 = the fix)
+}
+
+
+# the shipped speed law's own parameters (config/seed_motor.yaml before the port, design
+# note §3.4/§3.7): no longer parameters of the product, whose law reads none of them
+SHIPPED_LAW = {
+    "alpha_w": 130.0,
+    "K_ix": 100.0,
+    "w_fade": 2.0 * math.pi * 5.0,
+    "tau_leak": 0.05,
+    "k_tau": 5.0,
+    "k_taux": 2.0,
+    "k_tau_hi": 80.0,
+    "k_taup": 1.0,
+    "w_tau_lo": 2.0 * math.pi * 5.0,
+    "w_tau_hi": 2.0 * math.pi * 10.0,
 }
 
 
 def proto_constants(params: Params, **opt) -> np.ndarray:
-    m, e = params.motor, params.estimator
+    m, e = params.motor, params.asmo
+    o = {**FIX_DEFAULTS, "law": 0, **opt}
+    sl = {k: o.get(k, v) for k, v in SHIPPED_LAW.items()}
     T_s = params.drive.T_s
     psi_r_nom = params.psi_r_nom
     sLs = m.sigma_L_s
     cc = m.L_m / (sLs * m.L_r)
     eta_nom = m.eta
     lambda0 = e.lambda0_ratio * eta_nom
-    K_pw = e.alpha_w / cc
+    K_pw = sl["alpha_w"] / cc
     k = np.zeros(len(C))
     k[C.K1] = e.K1
     k[C.Phi] = e.Phi
@@ -298,28 +339,27 @@ def proto_constants(params: Params, **opt) -> np.ndarray:
     k[C.wn2] = e.w_n**2
     k[C.kpw] = K_pw
     k[C.kiw] = lambda0 * K_pw
-    k[C.kix] = e.K_ix
-    k[C.wfade] = e.w_fade
-    k[C.tleak] = e.tau_leak
+    k[C.kix] = sl["K_ix"]
+    k[C.wfade] = sl["w_fade"]
+    k[C.tleak] = sl["tau_leak"]
     k[C.np] = float(m.n_p)
     k[C.J] = m.J
     k[C.B] = m.B
     k[C.mech] = 1.0 if e.mech_ff else 0.0
-    k[C.ktau] = e.k_tau
-    k[C.ktaux] = e.k_taux
+    k[C.ktau] = sl["k_tau"]
+    k[C.ktaux] = sl["k_taux"]
     k[C.Ts] = T_s
     k[C.lambda0] = lambda0
     k[C.sched] = {"unity": 0.0, "scheduled": 1.0, "hybrid": 2.0}[e.flux_gain]
     k[C.c] = cc
     k[C.binv] = 1.0 / sLs
     k[C.a_s] = m.R_s / sLs
-    k[C.ktauhi] = e.k_tau_hi
-    k[C.ktaup] = e.k_taup
-    k[C.wtlo] = e.w_tau_lo
-    k[C.wthi] = e.w_tau_hi
+    k[C.ktauhi] = sl["k_tau_hi"]
+    k[C.ktaup] = sl["k_taup"]
+    k[C.wtlo] = sl["w_tau_lo"]
+    k[C.wthi] = sl["w_tau_hi"]
     if e.lambda_eta > 0.0 or e.lambda_Rs > 0.0:
         raise ValueError("asmo_proto: R_r / R_s adaptation not copied (keep them off)")
-    o = {**FIX_DEFAULTS, "law": 0, **opt}
     k[C.law] = float(o["law"])
     if o["law"]:
         r = fix_rules(params, **o)
@@ -332,6 +372,10 @@ def proto_constants(params: Params, **opt) -> np.ndarray:
         k[C.w_r] = e.w_n
         k[C.tq0] = 0.2 * m.T_rated
         k[C.tef_a] = min(T_s * o["tef_w"] * m.eta, 1.0)
+        k[C.idir] = float(o["idir"])
+        k[C.pmax] = float(o["pmax"])
+        k[C.d0] = float(o["d0"])
+        k[C.if_a] = min(T_s * (lambda0 if o["idir_w"] is None else o["idir_w"]), 1.0)
     return k
 
 
@@ -349,7 +393,7 @@ def fix_rules(params: Params, **opt) -> dict:
     R_s projection below w_n (4th order) and below 0.2 T_rated; i_s floor 0.1 I_max.
     """
     o = {**FIX_DEFAULTS, **opt}
-    m, e = params.motor, params.estimator
+    m, e = params.motor, params.asmo
     T_s = params.drive.T_s
     cc = m.L_m / (m.sigma_L_s * m.L_r)
     sig_ab = math.sqrt(2.0 / 3.0) * o["i_noise"]
@@ -381,23 +425,16 @@ def fix_rules(params: Params, **opt) -> dict:
     }
 
 
-class ProtoASMO(ObserverBase):
+class ProtoASMO(ObserverBase, name="asmo"):
     """The prototype behind the estimator interface (see the module docstring)."""
 
-    name = "asmo"
-
     def __init__(self, params: Params, **opt):
-        e = params.estimator
-        T_s = params.drive.T_s
-        self._init_model(params)
+        super().__init__(params)
         self._c = proto_constants(params, **opt)
         self._st = np.zeros(len(S))
         self._st[S.eta] = params.motor.eta
         if self._c[C.law]:
             self._st[S.s2] = fix_rules(params, **opt)["sigma_ab"] ** 2  # prior
-        self.gate = AdaptationGate(
-            params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, T_s
-        )
         self._psi_abs = 0.0
         self._rr = params.motor.R_r
         # injection into single uses of the current (linearisation checks): complex or 0
@@ -416,7 +453,7 @@ class ProtoASMO(ObserverBase):
         w_r = proto_correct(st, self._c, iz.real, iz.imag, gate, iT.real, iT.imag, iW.real, iW.imag)
         T_e = self.k_T * (p_re * i_s_ab.imag - p_im * i_s_ab.real)
         return self._estimate(
-            w_r,
+            w_r / self.n_p,
             T_e,
             complex(p_re, p_im),
             complex(ih_re, ih_im),
@@ -464,11 +501,12 @@ def factory(**opt):
     return make
 
 
-def check_shipped(rec) -> float:
-    """Replay ``rec`` with the shipped ASMO and with law 0 of the copy: max |difference| of
-    w_m_hat (0.0 = bit-identical)."""
+def check_port(rec) -> float:
+    """Replay ``rec`` with the product's ASMO (the port) and with law 1 of the prototype:
+    max |difference| of w_m_hat (0.0 = bit-identical). Before the port, the same check of
+    law 0 against the shipped ASMO gave 0.0 (phase 1)."""
     import harness as H
 
     a = H.replay(H.shipped("asmo")(rec.params), rec)["w_m_hat"]
-    b = H.replay(ProtoASMO(rec.params), rec)["w_m_hat"]
+    b = H.replay(ProtoASMO(rec.params, law=1), rec)["w_m_hat"]
     return float(np.max(np.abs(a - b)))
