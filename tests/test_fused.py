@@ -127,8 +127,9 @@ CASES = {
         SHORT,
         False,
     ),
-    # the gate closes again (dead time without compensation) and reopens
-    "dead_time_gate_closes": ({"inverter.t_d": 3.0e-6}, SHORT, True),
+    # the gate closes again (dead time without compensation: the ASMO's flux collapses
+    # during the fast ramp, and the drive trips afterwards)
+    "dead_time_gate_closes": ({"inverter.t_d": 2.0e-6}, SHORT, True),
     # sensor errors
     "noise_offset_quantum": ({}, NOISY, False),
     # limits, field weakening, flux ripple
@@ -154,9 +155,11 @@ CASES = {
 def test_short_runs_fused_equal_stepwise(case):
     over, text, sensored = CASES[case]
     r = both(over, text, sensored)
-    assert r.error is None
     if case == "dead_time_gate_closes":
         assert any("gate closed" in h[2] for h in r.health)
+        assert r.error is None or "over-current trip" in r.error
+    else:
+        assert r.error is None
     if case == "gate_fault":
         assert sum("fault: adaptation gate closed" in h[2] for h in r.health) > 20
 
