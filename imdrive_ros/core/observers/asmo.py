@@ -350,9 +350,7 @@ def asmo_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
     ``fault_samples`` after the start is the fault. Returns 0."""
     psi_abs = g[OB.psi_gate]
     gate = gate_update(g, gc, psi_abs)
-    w_r, T_e, w_e, dw, u, ih_re, ih_im, p_re, p_im, eta = asmo_correct(
-        st, c, i_re, i_im, gate
-    )
+    w_r, T_e, w_e, dw, u, ih_re, ih_im, p_re, p_im, eta = asmo_correct(st, c, i_re, i_im, gate)
     g[OB.k] += 1.0
     R_r = gc[OBC.L_r] * eta
     estimate_out(o, g, gc, w_r / gc[OBC.n_p], T_e, p_re, p_im, ih_re, ih_im, i_re, i_im, R_r, gate)
