@@ -1114,12 +1114,9 @@ def test_health_levels_come_from_the_state_and_the_blocks(ctx, files):
             and v["inputs rejected"] == "2"
             and v[f"rejected {T.PHASE_CURRENTS}"] == "2"
         )
-        inv.block.inverter.tripped, inv.block.inverter.trip_message = (
-            True,
-            "over-current trip: 20 A",
-        )
+        inv.block.inverter.trip(20.0)  # the latch, as a measured 20 A would set it
         level, msg, v = status(inv)
-        assert level == ERROR and v["tripped"] == "true" and "20 A" in v["trip"]
+        assert level == ERROR and v["tripped"] == "true" and "20.000 A" in v["trip"]
         con.safe = True
         assert status(con)[0] == WARN and status(con)[2]["safe state"] == "true"
         con.fail("waiting for /motor/phase_currents of sample 3: nothing within lockstep.timeout")
