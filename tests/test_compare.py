@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from imdrive_ros import topics as T
-from imdrive_ros.analysis import compare as cmp
 from imdrive_ros.analysis.compare import OBSERVERS, compare
 from imdrive_ros.analysis.inputs import load_inputs
 from imdrive_ros.analysis.run import run_observer
@@ -322,35 +321,32 @@ def _close(a, b, where=""):
     not all((BAGS / n / "metadata.yaml").is_file() for n in SAMPLE),
     reason="sample bags not made (scripts/make_sample_bags.py)",
 )
-def test_shipped_bags_reproduce_the_golden_metrics(tmp_path, monkeypatch):
-    monkeypatch.setattr(cmp, "plot_bag", lambda *a: None)  # the numbers only: faster
-
-    before = {
-        n: sorted((f.name, f.stat().st_size, f.stat().st_mtime_ns) for f in (BAGS / n).iterdir())
-        for n in SAMPLE
-    }
-    res = compare([BAGS / n for n in SAMPLE], tmp_path / "cmp", progress=False)
+def test_shipped_bags_reproduce_the_golden_metrics(tmp_path):
+    """The code pinned to its own earlier output (a regression check; the goals these
+    values must meet: tests/test_sample_bags.py), on bags whose content is the pinned one."""
+    mod = _golden_module()
+    res = compare([BAGS / n for n in SAMPLE], tmp_path / "cmp", progress=False, plots=False)
     want = json.loads((BAGS / "golden_metrics.json").read_text())
     got = json.loads(
-        json.dumps(
-            _golden_module().golden(json.loads((tmp_path / "cmp" / "metrics.json").read_text()))
-        )
+        json.dumps(mod.golden(json.loads((tmp_path / "cmp" / "metrics.json").read_text())))
     )
-    _close(got, want, "golden")
+    _close(got, {k: want[k] for k in got}, "golden")
     assert [b.samples for b in res.bags] == [15001, 16001, 16001, 15001]
     assert all(b.windows_source == "imdrive.scenario" for b in res.bags)
-    after = {
-        n: sorted((f.name, f.stat().st_size, f.stat().st_mtime_ns) for f in (BAGS / n).iterdir())
-        for n in SAMPLE
-    }
-    assert before == after
+    assert all(not b.problems and len(b.checks) == 5 for b in res.bags)
+    # the bags are the ones the metrics were made from, unchanged by the compare: the
+    # per-topic hash of stamps, log times and payloads (not names, sizes and times)
+    for n in SAMPLE:
+        assert mod.content_hashes(BAGS / n) == want["content"][n], n
     size = sum(f.stat().st_size for n in SAMPLE for f in (BAGS / n).iterdir())
     assert size < 40e6
     # the fields of before plus "score", which follows from them (§5.4, core.metrics)
     diverged = set()
     for bname, b in want["bags"].items():
         for name, o in b["observers"].items():
-            assert set(o) == OLD_OBSERVER_KEYS | {"score"}, (bname, name)
+            assert set(o) == OLD_OBSERVER_KEYS | {"score", "status"}, (bname, name)
+            want_status = "diverged at" if o["score"]["diverged"] else "ok"
+            assert o["status"].startswith(want_status), (bname, name, o["status"])
             sc, sp, wins = o["score"], o["speed"], o["windows"].values()
             assert sc["settle_s"] == metrics.SETTLE_S
             assert sc["run_max_abs_rpm"] <= sp["max_abs_rpm"]

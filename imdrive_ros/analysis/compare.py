@@ -46,13 +46,18 @@ def compare(
     windows=None,
     progress: bool | None = None,
     log=None,
+    *,
+    accept_partial: bool = False,
+    plots: bool = True,
 ) -> CompareResult:
     """Run ``observers`` over each bag; write metrics.json, metrics.md and the PNGs into ``out``.
 
     A bag that cannot be read (:class:`CompareError`) is listed in ``failed`` with its
     reason and the others are still compared; nothing is written when no bag could be.
     ``progress``: True/False forces the progress bar on/off; None shows it on a terminal
-    for bags longer than ``PROGRESS_AFTER_S``.
+    for bags longer than ``PROGRESS_AFTER_S``. ``accept_partial``: a damaged or
+    implausible bag is scored instead of refused, its problems in every output and no
+    status "ok" (:mod:`.inputs`). ``plots=False``: no PNG (the numbers only).
     """
     bad = [o for o in observers if o not in OBSERVERS]
     if bad:
@@ -64,12 +69,15 @@ def compare(
         if log:
             log(f"reading {bag}")
         try:
-            inp = load_inputs(bag, params_files, windows)
+            inp = load_inputs(bag, params_files, windows, accept_partial=accept_partial)
         except CompareError as exc:
             res.failed.append(BagFailure(str(bag), str(exc)))
             if log:
                 log(f"  not compared: {exc}")
             continue
+        if log:
+            for p in inp.problems:
+                log(f"  FLAGGED: {p}")
         stem = _safe(inp.name)
         while stem in used:
             stem += "_"
@@ -94,9 +102,10 @@ def compare(
                     f"  {name:<10} {m.samples} samples, {m.us_per_sample:.2f} µs/sample, {what}"
                     + ("" if m.status == "ok" else f"  [{m.status}]")
                 )
-        png = f"{stem}.png"
+        png = f"{stem}.png" if plots else ""
         out.mkdir(parents=True, exist_ok=True)
-        plot_bag(inp, runs, scores, out / png)
+        if plots:
+            plot_bag(inp, runs, scores, out / png)
         res.bags.append(bag_result(inp, scores, png))
     if res.bags:
         write_json(out / "metrics.json", result_json(res))

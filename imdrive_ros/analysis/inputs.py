@@ -36,11 +36,36 @@ error was not scored.
 
 Times ``t`` are in s from the bag's first current sample (also when the first samples
 are not used), so that a scenario's windows stay where they were recorded.
+
+Plausibility before scoring (:func:`plausibility`, issue 14), on every message of the
+topics used, before anything runs:
+
+* currents, the voltage used and the truth (``/motor/joint_state`` velocity,
+  ``/motor/rotor_flux``) finite;
+* the current magnitude max(|i_a|, |i_b|, |i_c|, |i_s|) (|i_s| the amplitude-invariant
+  space vector, the inverter's trip measure) at most ``inverter.trip_ratio ×
+  controller.I_max`` when ``controller.I_max`` is given (the bag's ``imdrive.params`` or a
+  ``--params`` file: the inverter trips above it and the run ends), otherwise at most
+  ``inverter.V_dc / motor.R_s`` (more than the inverter can drive through the stator);
+* phase voltages |v_x| at most ``inverter.V_dc`` (phase-to-neutral of a two-level
+  inverter stays within 2/3 V_dc; the DSFOC command within V_dc/√3 plus dead-time
+  compensation);
+* the true speed |w_m| at most π/(n_p·T_s) (an electrical frequency above the Nyquist
+  frequency of the sampling) and the true |psi_r| at most L_m times the current bound
+  (by (2), d|psi_r|/dt ≤ η·(L_m·|i_s| − |psi_r|): the rotor flux never exceeds L_m·|i_s|);
+* the stamps regular (:func:`clean_stamps`, refused when not).
+
+A bag that breaks a value rule is refused naming the topic, the count, the first stamp,
+the value and the bound; with ``accept_partial=True`` (``--accept-partial``) it is read and
+scored instead, the broken rules (and the reader's damage, ``BagData.problems``) listed in
+``BagInputs.problems``: every output shows them and no status is "ok". What was checked,
+with the largest value found, is stated in ``BagInputs.checks``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -98,6 +123,10 @@ class BagInputs:
     windows_source: str
     R_r_true: np.ndarray | None  # plant R_r per sample (from the scenario) or None
     notes: list[str] = field(default_factory=list)
+    # damage accepted with accept_partial (the reader's, broken plausibility rules): the
+    # result is flagged; empty for a sound bag
+    problems: list[str] = field(default_factory=list)
+    checks: list[str] = field(default_factory=list)  # what was verified (plausibility, stamps)
 
     @property
     def n(self) -> int:
@@ -113,8 +142,9 @@ class BagInputs:
         return None if self.w_m is None else np.isfinite(self.w_m)
 
 
-def bag_params(params_text: str | None, params_files, notes: list[str]):
-    """The bag's ``imdrive.params`` over the defaults, then ``params_files`` (see above)."""
+def bag_params(params_text: str | None, params_files, notes: list[str], given_out=None):
+    """The bag's ``imdrive.params`` over the defaults, then ``params_files`` (see above).
+    ``given_out``: a set that receives the names given (not defaults)."""
     flat = parse_params_text(params_text, "imdrive.params") if params_text else {}
     unknown = sorted(k for k in flat if k not in SPECS)
     if unknown:
@@ -137,7 +167,103 @@ def bag_params(params_text: str | None, params_files, notes: list[str]):
         )
     if not params_text:
         notes.append("no imdrive.params in the bag: motor data from --params, the rest defaults")
+    if given_out is not None:
+        given_out |= given
     return load_params(flat, *params_files)
+
+
+@dataclass
+class Plausibility:
+    """What :func:`plausibility` checked (a line per topic: the rule, its source and the
+    largest value found) and the rules broken (a line each: topic, count, first stamp,
+    value, bound)."""
+
+    checks: list[str] = field(default_factory=list)
+    failures: list[str] = field(default_factory=list)
+
+
+def current_bound(params, I_max_given: bool) -> tuple[float, str]:
+    """The largest plausible current magnitude, A, and where it comes from (module docstring)."""
+    inv = params.inverter
+    if I_max_given:
+        i_max = params.controller.I_max
+        return inv.trip_ratio * i_max, (
+            f"inverter.trip_ratio × controller.I_max = {inv.trip_ratio:g} × {i_max:g} A: "
+            "the inverter trips above it"
+        )
+    return inv.V_dc / params.motor.R_s, (
+        f"inverter.V_dc / motor.R_s = {inv.V_dc:g} V / {params.motor.R_s:g} Ω: more than "
+        "the inverter can drive through the stator"
+    )
+
+
+def _rule(res: Plausibility, topic: str, td, cols, mag, label, bound, source, unit) -> None:
+    """One topic: ``cols`` finite and ``mag`` (per message) at most ``bound``."""
+    vals = np.column_stack([td.fields[c] for c in cols])
+    fin = np.isfinite(vals).all(axis=1)
+
+    def first(mask):
+        idx = np.flatnonzero(mask)
+        return int(idx[np.argmin(td.t_ns[idx])])
+
+    if not fin.all():
+        j = first(~fin)
+        what = ", ".join(
+            f"{c} = {vals[j, i]!r}" for i, c in enumerate(cols) if not np.isfinite(vals[j, i])
+        )
+        res.failures.append(
+            f"{topic}: {np.count_nonzero(~fin)} message(s) with a non-finite {label}, first "
+            f"at stamp {int(td.t_ns[j])} ns ({what})"
+        )
+    over = fin & (mag > bound)
+    if over.any():
+        j = first(over)
+        res.failures.append(
+            f"{topic}: {np.count_nonzero(over)} message(s) with {label} above "
+            f"{bound:.6g} {unit} ({source}), first at stamp {int(td.t_ns[j])} ns "
+            f"({mag[j]:.6g} {unit}; largest {mag[fin].max():.6g} {unit})"
+        )
+    largest = f"{mag[fin].max():.6g} {unit}" if fin.any() else "none finite"
+    res.checks.append(
+        f"{topic}: {label} finite and at most {bound:.6g} {unit} ({source}): "
+        f"{td.count} message(s), largest {largest}"
+    )
+
+
+def plausibility(params, topics: dict, voltage_topic: str, I_max_given: bool) -> Plausibility:
+    """The value rules of the module docstring over every message of the currents, the
+    voltage topic used and the truth topics present (``topics``: ``BagData.topics``)."""
+    res = Plausibility()
+    i_lim, i_src = current_bound(params, I_max_given)
+    cur = topics[T.PHASE_CURRENTS]
+    ia, ib, ic = (cur.fields[k] for k in ("x", "y", "z"))
+    with np.errstate(invalid="ignore", over="ignore"):
+        mag = np.maximum.reduce([np.abs(ia), np.abs(ib), np.abs(ic), np.abs(clarke(ia, ib, ic))])
+        _rule(res, T.PHASE_CURRENTS, cur, "xyz", mag, "current magnitude", i_lim, i_src, "A")
+        vd = topics[voltage_topic]
+        vmag = np.max(np.abs(np.column_stack([vd.fields[k] for k in "xyz"])), axis=1)
+        V_dc = params.inverter.V_dc
+        src = f"inverter.V_dc = {V_dc:g} V: a two-level inverter's phase voltages stay within it"
+        _rule(res, voltage_topic, vd, "xyz", vmag, "phase voltage", V_dc, src, "V")
+        js = topics.get(T.MOTOR_JOINT_STATE)
+        if js is not None and js.count and "velocity" in js.fields:
+            w_lim = math.pi / (params.motor.n_p * params.drive.T_s)
+            src = (
+                f"π/(motor.n_p·drive.T_s) = π/({params.motor.n_p}·{params.drive.T_s:g} s): "
+                "an electrical frequency above the Nyquist frequency of the sampling"
+            )
+            w = np.abs(js.fields["velocity"])
+            _rule(res, T.MOTOR_JOINT_STATE, js, ("velocity",), w, "true speed", w_lim, src, "rad/s")
+        fl = topics.get(T.MOTOR_ROTOR_FLUX)
+        if fl is not None and fl.count:
+            psi_lim = params.motor.L_m * i_lim
+            src = (
+                f"motor.L_m × the current bound = {params.motor.L_m:g} H × {i_lim:.6g} A: "
+                "by (2) |psi_r| never exceeds L_m·|i_s|"
+            )
+            psi = np.hypot(fl.fields["x"], fl.fields["y"])
+            _rule(res, T.MOTOR_ROTOR_FLUX, fl, "xyz", psi, "true |psi_r|", psi_lim, src, "Wb")
+    return res
 
 
 def clean_stamps(
@@ -255,38 +381,42 @@ def _late_truth(held: Held, topic: str, t: np.ndarray, notes: list[str]) -> None
         )
 
 
-def load_inputs(path, params_files=(), windows=None) -> BagInputs:
+INPUT_TOPICS = (
+    T.PHASE_CURRENTS,
+    T.VOLTAGE_COMMAND,
+    T.PHASE_VOLTAGES,
+    T.MOTOR_JOINT_STATE,
+    T.MOTOR_ROTOR_FLUX,
+    T.SPEED_REFERENCE,
+    T.LOAD_TORQUE,
+)
+
+
+def load_inputs(path, params_files=(), windows=None, *, accept_partial=False) -> BagInputs:
     """Read one bag into :class:`BagInputs` (see the module docstring for the rules)."""
+    return read_inputs(path, params_files, windows, accept_partial=accept_partial)[0]
+
+
+def read_inputs(
+    path, params_files=(), windows=None, *, accept_partial=False, raw=()
+) -> tuple[BagInputs, object]:
+    """:func:`load_inputs` and the :class:`~imdrive_ros.bag.BagData` it was made from
+    (``raw``: topics whose CDR payloads it keeps, for ``imdrive replay``)."""
     path = Path(path)
-    want = [
-        T.PHASE_CURRENTS,
-        T.VOLTAGE_COMMAND,
-        T.PHASE_VOLTAGES,
-        T.MOTOR_JOINT_STATE,
-        T.MOTOR_ROTOR_FLUX,
-        T.SPEED_REFERENCE,
-        T.LOAD_TORQUE,
-    ]
     try:
-        data = read_bag(path, topics=want)
+        data = read_bag(path, topics=INPUT_TOPICS, accept_partial=accept_partial, raw=raw)
     except BagError as exc:
         raise CompareError(str(exc)) from None
     notes: list[str] = []
+    problems = list(data.problems)
+    given: set[str] = set()
     try:
-        params = bag_params(data.params_text, params_files, notes)
+        params = bag_params(data.params_text, params_files, notes, given)
     except ParameterError as exc:
         raise CompareError(f"{path}: parameters: {exc}") from None
     cur = data.topics.get(T.PHASE_CURRENTS)
     if cur is None or cur.count == 0:
         raise CompareError(f"{path}: no {T.PHASE_CURRENTS} messages: nothing to replay")
-    cvals = np.column_stack([cur.fields[k] for k in ("x", "y", "z")])
-    try:
-        order = clean_stamps(cur.t_ns, cvals, T.PHASE_CURRENTS, params.drive.T_s_ns, notes)
-    except CompareError as exc:
-        raise CompareError(f"{path}: {exc}") from None
-    t_ns = cur.t_ns[order]
-    t_ns0 = int(t_ns[0])
-    i_ab = clarke(*(cur.fields[k][order] for k in ("x", "y", "z")))
     # voltage per estimator.voltage_source, else the other topic
     first = T.VOLTAGE_COMMAND if params.estimator.voltage_source == "command" else T.PHASE_VOLTAGES
     other = T.PHASE_VOLTAGES if first == T.VOLTAGE_COMMAND else T.VOLTAGE_COMMAND
@@ -298,6 +428,26 @@ def load_inputs(path, params_files=(), windows=None) -> BagInputs:
             f"{path}: neither {T.VOLTAGE_COMMAND} nor {T.PHASE_VOLTAGES} has "
             "messages: the observers need the voltage"
         )
+    pl = plausibility(params, data.topics, vtopic, "controller.I_max" in given)
+    if pl.failures and not accept_partial:
+        more = f" (and {len(pl.failures) - 1} more rule(s) broken)" if len(pl.failures) > 1 else ""
+        raise CompareError(
+            f"{path}: implausible input, not a measurement of this drive: {pl.failures[0]}"
+            f"{more}; refused (--accept-partial scores it, flagged)"
+        )
+    problems += [f"implausible: {f}" for f in pl.failures]
+    cvals = np.column_stack([cur.fields[k] for k in ("x", "y", "z")])
+    try:
+        order = clean_stamps(cur.t_ns, cvals, T.PHASE_CURRENTS, params.drive.T_s_ns, notes)
+    except CompareError as exc:
+        raise CompareError(f"{path}: {exc}") from None
+    checks = pl.checks + [
+        f"{T.PHASE_CURRENTS}: stamps in order or sorted, duplicates only exact, median step "
+        "within 1 % of drive.T_s, every step within 0.5-1.5 drive.T_s (clean_stamps)"
+    ]
+    t_ns = cur.t_ns[order]
+    t_ns0 = int(t_ns[0])
+    i_ab = clarke(*(cur.fields[k][order] for k in ("x", "y", "z")))
     if vtopic != first:
         notes.append(
             f"estimator.voltage_source = {params.estimator.voltage_source} but the bag "
@@ -370,6 +520,8 @@ def load_inputs(path, params_files=(), windows=None) -> BagInputs:
         t, windows, scenario, signals, w_m, params.motor.w_m_rated if w_m is not None else None
     )
     name = path.name or str(path)
-    return BagInputs(
+    inp = BagInputs(
         path, name, params, t_ns, t, i_ab, v_ab, vtopic, w_m, psi_abs, wins, src, R_r_true, notes
     )
+    inp.problems, inp.checks = problems, checks
+    return inp, data

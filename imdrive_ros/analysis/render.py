@@ -39,6 +39,7 @@ def observer_json(m: ObserverScore) -> dict:
         "us_per_sample": m.us_per_sample,
         "samples_per_s": m.samples_per_s,
         "error": m.error,
+        "status": m.status,
         "ground_truth": m.ground_truth,
         "gate": {"first_open_s": m.gate.first_open_s, "open_fraction": m.gate.open_fraction},
     }
@@ -97,6 +98,8 @@ def bag_json(b: BagResult) -> dict:
         "windows": [list(w) for w in b.windows],
         "windows_source": b.windows_source,
         "notes": b.notes,
+        "problems": b.problems,
+        "checks": b.checks,
         "plot": b.plot,
         "observers": {k: observer_json(m) for k, m in b.observers.items()},
     }
@@ -124,6 +127,19 @@ def _row(cells) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
+def problems_md(problems: list[str]) -> list[str]:
+    """The loud block of a flagged bag (read with --accept-partial), or nothing."""
+    if not problems:
+        return []
+    return [
+        f"**FLAGGED: {len(problems)} problem(s) of this bag, read with --accept-partial "
+        "(damaged or implausible): the results below are not ok.**",
+        "",
+        *(f"- **PROBLEM:** {p}" for p in problems),
+        "",
+    ]
+
+
 def markdown(res: CompareResult) -> str:
     lines = [
         "# Observer comparison",
@@ -140,6 +156,7 @@ def markdown(res: CompareResult) -> str:
             f"`{bag.voltage_topic}`; windows: {bag.windows_source}.",
             "",
         ]
+        lines += problems_md(bag.problems)
         lines += [f"- note: {note}" for note in bag.notes]
         if bag.notes:
             lines.append("")
@@ -180,7 +197,11 @@ def markdown(res: CompareResult) -> str:
                 row += [fmt_num(w.mean_estimate_rpm, ".1f") for w in m.windows]
                 row += [fmt_num(m.us_per_sample), m.status]
                 lines.append(_row(row))
-        lines += ["", f"![{bag.name}]({bag.plot})", ""]
+        lines += ["", "Checked before scoring:", ""]
+        lines += [f"- {c}" for c in bag.checks]
+        lines.append("")
+        if bag.plot:
+            lines += [f"![{bag.name}]({bag.plot})", ""]
     if res.failed:
         lines += ["## Not compared", ""]
         lines += [f"- {f.message}" for f in res.failed]

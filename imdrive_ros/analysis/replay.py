@@ -43,7 +43,7 @@ import numpy as np
 
 from .. import topics as T
 from ..core.registry import COMPARED
-from .inputs import BagInputs, load_inputs
+from .inputs import BagInputs, read_inputs
 from .run import ObserverRun, observer_params, run_observer
 
 TRUTH_TOPICS = (T.MOTOR_JOINT_STATE, T.MOTOR_ROTOR_FLUX)
@@ -87,59 +87,33 @@ class ReplayPlan:
     scenario_text: str | None
     synthesised: int = 0  # voltages held (no message of that stamp in the bag)
     notes: list[str] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)  # accept_partial: the input is flagged
 
     @property
     def k0(self) -> int:
         return self.samples[0][0]
 
 
-def _raw_messages(path: Path, topics) -> dict:
-    """topic -> [(stamp, raw)] in log-time order (stable), from every .mcap of the bag."""
-    from mcap.reader import make_reader
-
-    from ..wire import stamp_ns
-
-    acc = {t: [] for t in topics}
-    for f in sorted(path.glob("*.mcap")):
-        with open(f, "rb") as fh:
-            for _, ch, msg in make_reader(fh, validate_crcs=True).iter_messages(
-                topics=list(topics), log_time_order=False
-            ):
-                acc[ch.topic].append(
-                    (msg.log_time, len(acc[ch.topic]), stamp_ns(msg.data), bytes(msg.data))
-                )
-    return {
-        t: [(s, r) for _, _, s, r in sorted(v, key=lambda x: (x[0], x[1]))] for t, v in acc.items()
-    }
+def _raw_messages(data, topics) -> dict:
+    """topic -> [(stamp, raw CDR)] in log-time order, as the verified reader read them."""
+    out = {}
+    for t in topics:
+        td = data.topics.get(t)
+        out[t] = [] if td is None else list(zip(td.t_ns.tolist(), td.raw))
+    return out
 
 
-def _scenario_text(bag: Path) -> str | None:
-    """imdrive.scenario of metadata.yaml (else imdrive.yaml), without reading the messages."""
-    import yaml
-
-    from ..bag import texts_from
-
-    for f, key in (
-        (bag / "metadata.yaml", "rosbag2_bagfile_information"),
-        (bag / "imdrive.yaml", None),
-    ):
-        try:
-            doc = yaml.safe_load(f.read_text("utf8"))
-            doc = doc.get(key, {}).get("custom_data") if key else doc
-            text = texts_from(doc)[1]
-        except (OSError, yaml.YAMLError, AttributeError):
-            continue
-        if text is not None:
-            return text
-    return None
-
-
-def plan(bag, estimator: str | None = None, params_files=(), window=None) -> ReplayPlan:
-    """Read and check ``bag`` and build the samples to play (raises CompareError/ReplayError)."""
+def plan(
+    bag, estimator: str | None = None, params_files=(), window=None, *, accept_partial=False
+) -> ReplayPlan:
+    """Read and check ``bag`` and build the samples to play (raises CompareError/ReplayError).
+    ``accept_partial``: as ``imdrive compare --accept-partial`` (the problems in
+    ``ReplayPlan.problems``)."""
     from ..wire import cdr_vector3_stamped, uncdr_vector3_stamped
 
     bag = Path(bag)
-    inp = load_inputs(bag, params_files)
+    played = (T.PHASE_CURRENTS, T.VOLTAGE_COMMAND, T.PHASE_VOLTAGES, *TRUTH_TOPICS)
+    inp, data = read_inputs(bag, params_files, accept_partial=accept_partial, raw=played)
     params = inp.params
     if estimator:
         if estimator not in COMPARED:
@@ -167,7 +141,7 @@ def plan(bag, estimator: str | None = None, params_files=(), window=None) -> Rep
                 f"{bag}: --window {t0}:{t1} holds {sel.size} sample(s) of a "
                 f"{inp.duration:.4f} s bag"
             )
-    raw = _raw_messages(bag, (T.PHASE_CURRENTS, inp.voltage_topic, *TRUTH_TOPICS))
+    raw = _raw_messages(data, (T.PHASE_CURRENTS, inp.voltage_topic, *TRUTH_TOPICS))
     cur = {}
     for s, r in raw[T.PHASE_CURRENTS]:
         cur.setdefault(s, r)  # the first of exact duplicates, as compare keeps it
@@ -215,8 +189,8 @@ def plan(bag, estimator: str | None = None, params_files=(), window=None) -> Rep
         R_r_true=None if inp.R_r_true is None else inp.R_r_true[sel],
         notes=notes,
     )
-    scen = None if window is not None else _scenario_text(bag)
-    return ReplayPlan(win, params, samples, truth, scen, synth, notes)
+    scen = None if window is not None else data.scenario_text
+    return ReplayPlan(win, params, samples, truth, scen, synth, notes, list(inp.problems))
 
 
 def offline(p: ReplayPlan, estimator: str | None = None) -> ObserverRun:
@@ -243,10 +217,13 @@ def replay(
     start_timeout: float = 30.0,
     log=None,
     prepared: ReplayPlan | None = None,
+    accept_partial: bool = False,
 ) -> dict:
     """Replay ``bag`` through a live estimator node into the new bag ``out``; returns a summary.
 
     ``prepared``: the :func:`plan` of the same arguments, if already made.
+    ``accept_partial``: replay a damaged or implausible bag (:func:`plan`); its problems
+    go into ``out``'s metadata (``custom_data`` ``imdrive.input_problems``) and the summary.
     Raises CompareError / ReplayError / ParameterError with the reason."""
     import rclpy
 
@@ -259,7 +236,9 @@ def replay(
     if out.exists():
         raise ReplayError(f"{out} already exists: refusing to overwrite a bag")
     rate = parse_rate(rate) if not isinstance(rate, float) else rate
-    p = prepared if prepared is not None else plan(bag, estimator, params_files, window)
+    if prepared is None:
+        prepared = plan(bag, estimator, params_files, window, accept_partial=accept_partial)
+    p = prepared
     params_text = p.params.to_yaml()
     if log:
         log(
@@ -268,6 +247,8 @@ def replay(
         )
         for n in p.notes:
             log(f"  note: {n}")
+        for n in p.problems:
+            log(f"  FLAGGED: {n}")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     use_dds_profile()
     tmp = tempfile.mkdtemp(prefix="imdrive_replay_")
@@ -280,7 +261,13 @@ def replay(
         domain_id=_domain(domain_id),
     )
     nodes, ex, why = [], None, None
-    writer = BagWriter(out, params_text, p.scenario_text)
+    flagged = {}
+    if p.problems:
+        flagged["imdrive.input_problems"] = (
+            f"FLAGGED: replayed from {bag}, read with --accept-partial; "
+            f"{len(p.problems)} problem(s) of that bag:\n" + "".join(f"- {x}\n" for x in p.problems)
+        )
+    writer = BagWriter(out, params_text, p.scenario_text, extra_texts=flagged)
     try:
         for tp in (T.PHASE_CURRENTS, p.inp.voltage_topic, *p.truth, *EST_TOPICS):
             writer.add_topic(tp)
@@ -330,6 +317,7 @@ def replay(
         "rate": rate,
         "synthesised_voltages": p.synthesised,
         "notes": p.notes,
+        "problems": p.problems,
         "outputs": counts,
         "wall_s": wall,
         "steps_per_s": len(p.samples) / wall if wall > 0 else None,

@@ -74,6 +74,7 @@ class ObserverScore:
     flux: FluxScore | None
     R_r: RotorResistanceScore
     mean_estimate_rpm: float | None = None  # without ground truth
+    bag_problems: int = 0  # problems of the bag it ran on (BagInputs.problems): flagged
 
     @property
     def us_per_sample(self) -> float:
@@ -85,11 +86,16 @@ class ObserverScore:
 
     @property
     def status(self) -> str:
+        """ "ok", or why not: failed, diverged, and FLAGGED when its bag has problems (read
+        with accept_partial: damaged or implausible)."""
+        out = []
         if self.error is not None:
-            return "FAILED: " + self.error
-        if self.e is not None and self.e.diverged:
-            return f"diverged at t = {self.e.diverged_at:.3f} s"
-        return "ok"
+            out.append("FAILED: " + self.error)
+        elif self.e is not None and self.e.diverged:
+            out.append(f"diverged at t = {self.e.diverged_at:.3f} s")
+        if self.bag_problems:
+            out.append(f"FLAGGED: {self.bag_problems} problem(s) of the bag (listed with it)")
+        return "; ".join(out) or "ok"
 
 
 @dataclass
@@ -109,6 +115,8 @@ class BagResult:
     notes: list[str]
     plot: str  # PNG file name in the output folder
     observers: dict[str, ObserverScore]
+    problems: list[str] = field(default_factory=list)  # BagInputs.problems: flagged
+    checks: list[str] = field(default_factory=list)  # BagInputs.checks: what was verified
 
 
 @dataclass
@@ -193,6 +201,7 @@ def score(inp: BagInputs, name: str, run: ObserverRun) -> ObserverScore:
         flux=flux,
         R_r=rr,
         mean_estimate_rpm=mean_est,
+        bag_problems=len(inp.problems),
     )
 
 
@@ -211,4 +220,6 @@ def bag_result(inp: BagInputs, scores: dict[str, ObserverScore], plot: str) -> B
         notes=list(inp.notes),
         plot=plot,
         observers=scores,
+        problems=list(inp.problems),
+        checks=list(inp.checks),
     )

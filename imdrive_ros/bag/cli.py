@@ -24,7 +24,8 @@ def cmd_info(args) -> int:
         return 2
     except Exception as exc:  # noqa: BLE001 - the last line of defence, not the mechanism
         print(
-            f"imdrive bag info: internal error reading {args.bag}: {exc!r}; please report it",
+            f"imdrive bag info: internal error: {type(exc).__name__}: "
+            f"{' '.join(str(exc).split())} (reading {args.bag}; please report)",
             file=sys.stderr,
         )
         return 3

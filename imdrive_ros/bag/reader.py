@@ -72,6 +72,7 @@ class TopicData:
     t_ns: np.ndarray
     log_ns: np.ndarray
     fields: dict[str, np.ndarray] = field(default_factory=dict)
+    raw: list[bytes] | None = None  # the CDR payloads, for the topics read_bag(raw=...) names
 
     @property
     def count(self) -> int:
@@ -194,6 +195,7 @@ class _Part:
     t_ns: np.ndarray
     log_ns: np.ndarray
     fields: dict[str, np.ndarray] | None  # None: no decoder (t_ns = log_ns)
+    raw: list[bytes] | None = None
 
 
 # --------------------------------------------------------------------- fast path
@@ -250,7 +252,7 @@ def _walk_gap(U, a: int, b: int, found: dict) -> None:
         a += 9 + length
 
 
-def _fast(data, sc: mcapio.Scan, U, spans, channels, schemas, want, inner) -> list[_Part]:
+def _fast(data, sc: mcapio.Scan, U, spans, channels, schemas, want, inner, raw) -> list[_Part]:
     """Every message of the wanted channels, vectorised (see the module docstring).
     ``U``: the uncompressed chunks back to back, ``spans``: (chunk, start, stop) in U."""
     if sc.messages:
@@ -302,7 +304,14 @@ def _fast(data, sc: mcapio.Scan, U, spans, channels, schemas, want, inner) -> li
             continue
         sel = by_cid[bounds[c] : bounds[c + 1]] if c + 1 < bounds.size else by_cid[:0]
         schema = schemas.get(ch.schema_id)
-        parts.append(_fast_channel(U, off[sel], length[sel], log[sel], c, ch, schema))
+        part = _fast_channel(U, off[sel], length[sel], log[sel], c, ch, schema)
+        if ch.topic in raw:
+            head = mcapio.MESSAGE_HEAD_SIZE
+            part.raw = [
+                U[o + head : o + 9 + n].tobytes()
+                for o, n in zip(off[sel].tolist(), length[sel].tolist())
+            ]
+        parts.append(part)
     return parts
 
 
@@ -358,13 +367,13 @@ def _fast_channel(U, off, length, log_idx, c: int, ch, schema) -> _Part:
 
 # ------------------------------------------------------------------ general path
 def _general(
-    f: Path, data, sc: mcapio.Scan, U, spans, channels, schemas, want, inner
+    f: Path, data, sc: mcapio.Scan, U, spans, channels, schemas, want, inner, raw
 ) -> list[_Part]:
     """One message at a time through the ``mcap`` package's record parser."""
     from mcap.records import Channel, Chunk, Message, Schema
     from mcap.stream_reader import breakup_chunk
 
-    acc: dict[int, tuple] = {}  # channel -> (decoder, msgtype, rows, logs)
+    acc: dict[int, tuple] = {}  # channel -> (decoder, msgtype, rows, logs, payloads or None)
 
     def take(msg) -> None:
         entry = acc.get(msg.channel_id)
@@ -373,14 +382,17 @@ def _general(
             if ch is None:
                 raise BagError(f"{f}: a message of channel {msg.channel_id}, which has no record")
             if want is not None and ch.topic not in want:
-                acc[msg.channel_id] = entry = (None, None, None, None)
+                acc[msg.channel_id] = entry = (None, None, None, None, None)
             else:
                 schema = schemas.get(ch.schema_id)
                 dec = _decoder_for(schema)[0]
-                entry = acc[msg.channel_id] = (dec, schema.name if schema else "", [], [])
-        dec, msgtype, rows, logs = entry
+                keep = [] if ch.topic in raw else None
+                entry = acc[msg.channel_id] = (dec, schema.name if schema else "", [], [], keep)
+        dec, msgtype, rows, logs, payloads = entry
         if logs is None:
             return
+        if payloads is not None:
+            payloads.append(bytes(msg.data))
         if msg.log_time >= 2**63:
             raise BagError(f"{f}: a message with log time {msg.log_time} (>= 2**63 ns): corrupted")
         logs.append(msg.log_time)
@@ -421,7 +433,7 @@ def _general(
             continue
         schema = schemas.get(ch.schema_id)
         dec, names = _decoder_for(schema)
-        _, _, rows, logs = acc.get(cidx, (None, None, [], []))
+        _, _, rows, logs, payloads = acc.get(cidx, (None, None, [], [], None))
         log_ns = np.array(logs, dtype=np.int64)
         if dec is None:
             part = _Part(cidx, ch.topic, schema.name if schema else "", log_ns.copy(), log_ns, None)
@@ -430,12 +442,14 @@ def _general(
             t_ns = np.array(cols[0], dtype=np.int64)
             fields = {k: np.array(v, dtype=np.float64) for k, v in zip(names, cols[1:])}
             part = _Part(cidx, ch.topic, schema.name if schema else "", t_ns, log_ns, fields)
+        if ch.topic in raw:
+            part.raw = payloads if payloads is not None else []
         parts.append(part)
     return parts
 
 
 # ----------------------------------------------------------------------- reading
-def _read_file(f: Path, bag: Path, want, fast: bool, problem) -> tuple:
+def _read_file(f: Path, bag: Path, want, fast: bool, problem, raw=frozenset()) -> tuple:
     """(parts, report, text copies) of one .mcap file, verified (module docstring)."""
     try:
         data = f.read_bytes()
@@ -487,13 +501,13 @@ def _read_file(f: Path, bag: Path, want, fast: bool, problem) -> tuple:
     parts = None
     if fast:
         try:
-            parts = _fast(data, sc, U, spans, channels, schemas, want, inner)
+            parts = _fast(data, sc, U, spans, channels, schemas, want, inner, raw)
         except _NotFast as why:
             rep.reader = f"general ({why})"
     else:
         rep.reader = "general (asked for)"
     if parts is None:
-        parts = _general(f, data, sc, U, spans, channels, schemas, want, inner)
+        parts = _general(f, data, sc, U, spans, channels, schemas, want, inner, raw)
     for (op, i), rec in inner.items():
         other = (schemas if op == 3 else channels).get(i)
         if other is not None and other != rec:
@@ -541,13 +555,19 @@ def _read_file(f: Path, bag: Path, want, fast: bool, problem) -> tuple:
 
 
 def read_bag(
-    path: str | os.PathLike, topics=None, *, accept_partial: bool = False, fast: bool = True
+    path: str | os.PathLike,
+    topics=None,
+    *,
+    accept_partial: bool = False,
+    fast: bool = True,
+    raw=(),
 ) -> BagData:
     """Read a rosbag2 MCAP bag folder into numpy arrays, verified (module docstring).
 
     ``topics``: names to keep (None: all). ``accept_partial``: read what is sound of a
     damaged bag and list the damage in ``BagData.problems`` instead of refusing it.
-    ``fast=False``: always the general path (for tests and debugging).
+    ``fast=False``: always the general path (for tests and debugging). ``raw``: topics
+    whose CDR payloads are kept too (``TopicData.raw``, in the order of the arrays).
     Any bad input is a :class:`BagError` of one line naming the file and the problem."""
     path = Path(path)
     meta_path = path / "metadata.yaml"
@@ -568,6 +588,7 @@ def read_bag(
         )
     meta = load_metadata(meta_path)
     want = None if topics is None else [topics] if isinstance(topics, str) else list(topics)
+    raw = frozenset([raw] if isinstance(raw, str) else raw)
     problems: list[str] = []
 
     def problem(text: str) -> None:
@@ -591,7 +612,7 @@ def read_bag(
     integ = Integrity(problems=problems)
     acc: dict[str, list] = {}  # topic -> [msgtype, parts]
     for f in files:
-        parts, rep, more = _read_file(Path(f), path, want, fast, problem)
+        parts, rep, more = _read_file(Path(f), path, want, fast, problem, raw)
         integ.files.append(rep)
         copies += more
         for p in parts:
@@ -610,11 +631,14 @@ def read_bag(
             fields = {}
         else:
             fields = {k: np.concatenate([p.fields[k] for p in parts]) for k in names_}
+        payloads = [b for p in parts for b in p.raw] if topic in raw else None
         if not np.all(log_ns[1:] >= log_ns[:-1]):
             order = np.argsort(log_ns, kind="stable")
             log_ns, t_ns = log_ns[order], t_ns[order]
             fields = {k: v[order] for k, v in fields.items()}
-        out[topic] = TopicData(msgtype, t_ns, log_ns, fields)
+            if payloads is not None:
+                payloads = [payloads[i] for i in order.tolist()]
+        out[topic] = TopicData(msgtype, t_ns, log_ns, fields, payloads)
 
     integ.counts = _check_counts(meta, out, want, integ, problem)
     return BagData(path, texts.get("imdrive.params"), texts.get("imdrive.scenario"), out, integ)

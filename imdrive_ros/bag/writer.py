@@ -165,7 +165,10 @@ class BagWriter:
         *,
         chunk_size: int = mcapio.CHUNK_SIZE,
         compression: str = "zstd",
+        extra_texts: dict[str, str] | None = None,
     ):
+        """``extra_texts``: more ``custom_data`` entries (strings; e.g. the problems of a
+        replayed input bag), stored beside the texts and not read back by the reader."""
         self.path = Path(path)
         if not isinstance(params_text, str):
             raise TypeError(
@@ -176,6 +179,10 @@ class BagWriter:
             if not isinstance(scenario_text, str):
                 raise TypeError(f"scenario_text must be a str or None, got {type(scenario_text)}")
             texts["imdrive.scenario"] = scenario_text
+        for k, v in (extra_texts or {}).items():
+            if not isinstance(v, str) or k in texts:
+                raise TypeError(f"extra_texts[{k!r}] must be a str of a new key, got {type(v)}")
+            texts[k] = v
         if os.path.lexists(self.path):
             raise FileExistsError(
                 f"{self.path} already exists: refusing to overwrite a bag "

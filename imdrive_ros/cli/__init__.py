@@ -16,11 +16,20 @@
 One module per command group (argument parsing, printing, exit codes); the work itself is
 done by :mod:`imdrive_ros.analysis`, :mod:`imdrive_ros.sim`, the bag tools and the nodes,
 imported when a command runs, so that ``imdrive --help`` stays fast.
+
+Exit status: 0 done; 1 the command ran but the result is not ok (a node failed, a run
+stopped, a result flagged by ``--accept-partial``); 2 refused (bad options or input, one
+line naming the problem); 3 an internal error: the last line of defence (:func:`main`)
+turns any exception a command did not handle into the one line ``imdrive <command>:
+internal error: <type>: <message> (please report)`` (``IMDRIVE_TRACEBACK=1`` shows the
+traceback instead); 130 interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 
 from ..analysis.sweep.cli import add_sweep_parser
 from ..bag.cli import add_bag_parser
@@ -44,6 +53,24 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+INTERNAL_ERROR = 3
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the last line of defence, not the mechanism
+        if os.environ.get("IMDRIVE_TRACEBACK"):
+            raise
+        cmd = " ".join(
+            str(c) for c in (args.command, getattr(args, f"{args.command}_command", None)) if c
+        )
+        msg = " ".join(str(exc).split()) or "(no message)"
+        print(
+            f"imdrive {cmd}: internal error: {type(exc).__name__}: {msg} (please report)",
+            file=sys.stderr,
+        )
+        return INTERNAL_ERROR

@@ -9,8 +9,10 @@ from ..core.registry import COMPARED
 
 
 def cmd_compare(args) -> int:
-    """Exit 0 when every bag was compared; 2 for bad options or when a bag was refused
-    (the others are still compared and written; each refused bag is named with its reason)."""
+    """Exit 0 when every bag was compared; 1 when a bag read with ``--accept-partial`` had
+    problems (scored, flagged: each problem on stderr and in every output); 2 for bad
+    options or when a bag was refused (the others are still compared and written; each
+    refused bag is named with its reason)."""
     from ..analysis.compare import compare
     from ..analysis.render import markdown
     from ..analysis.windows import parse_windows
@@ -27,6 +29,7 @@ def cmd_compare(args) -> int:
             wins,
             True if args.progress else None,
             log=lambda s: print(s, file=sys.stderr, flush=True),
+            accept_partial=args.accept_partial,
         )
     except (ParameterError, ValueError) as exc:
         print(f"imdrive compare: {exc}", file=sys.stderr)
@@ -46,6 +49,17 @@ def cmd_compare(args) -> int:
             file=sys.stderr,
         )
         return 2
+    flagged = [b for b in res.bags if b.problems]
+    for b in flagged:
+        for p in b.problems:
+            print(f"imdrive compare: FLAGGED: {b.name}: {p}", file=sys.stderr)
+    if flagged:
+        print(
+            f"imdrive compare: {len(flagged)} bag(s) flagged (read with --accept-partial): "
+            "their results are not ok",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 
@@ -77,6 +91,13 @@ def add_compare_parser(subparsers) -> None:
         help="steady windows (s from the first sample) instead of the scenario's",
     )
     c.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
+    c.add_argument(
+        "--accept-partial",
+        action="store_true",
+        help="score a damaged bag (what is sound of it) or one that fails the plausibility "
+        "checks instead of refusing it: its problems go into every output and no status is "
+        "ok; exit status 1",
+    )
     c.add_argument(
         "--progress",
         action="store_true",

@@ -26,6 +26,7 @@ def cmd_replay(args) -> int:
             args.domain_id,
             args.timeout,
             log=lambda s: print(s, file=sys.stderr, flush=True),
+            accept_partial=args.accept_partial,
         )
     except (CompareError, ReplayError, ParameterError, ValueError) as exc:
         print(f"imdrive replay: {exc}", file=sys.stderr)
@@ -36,6 +37,16 @@ def cmd_replay(args) -> int:
         f"replayed {res['samples']} samples of {res['bag']} through the {res['estimator']} "
         f"node in {res['wall_s']:.2f} s ({res['steps_per_s']:.0f} steps/s); written: {res['out']}"
     )
+    for p in res["problems"]:
+        print(f"imdrive replay: FLAGGED: {p}", file=sys.stderr)
+    if res["problems"]:
+        print(
+            f"imdrive replay: the input was read with --accept-partial and has "
+            f"{len(res['problems'])} problem(s) (in {res['out']}/metadata.yaml custom_data "
+            "imdrive.input_problems): the result is not ok",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 
@@ -71,6 +82,13 @@ def add_replay_parser(subparsers, prog_parser=None) -> argparse.ArgumentParser:
     )
     r.add_argument("--window", metavar="T0:T1", help="replay only T0..T1 (s from the first sample)")
     r.add_argument("--out", required=True, metavar="OUTBAG", help="bag folder to create")
+    r.add_argument(
+        "--accept-partial",
+        action="store_true",
+        help="replay a damaged bag (what is sound of it) or one that fails the plausibility "
+        "checks instead of refusing it: its problems go into the output bag's metadata; "
+        "exit status 1",
+    )
     r.add_argument(
         "--domain-id",
         type=int,
