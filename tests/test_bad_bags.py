@@ -203,23 +203,45 @@ def test_applied_voltage_alone_is_used_with_a_note(tmp_path, unchanged):
 
 
 def _strip_params(bag: Path):
-    """Remove imdrive.params everywhere (metadata.yaml custom_data, imdrive.yaml)."""
+    """Remove imdrive.params everywhere: metadata.yaml custom_data, imdrive.yaml and the
+    MCAP metadata records (the .mcap rewritten by the mcap package's writer with the same
+    schemas, channels and messages and no metadata record), as a bag from elsewhere."""
     import yaml
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
 
     meta = bag / "metadata.yaml"
     doc = yaml.safe_load(meta.read_text())
     doc["rosbag2_bagfile_information"].pop("custom_data", None)
     meta.write_text(yaml.safe_dump(doc))
     (bag / "imdrive.yaml").unlink(missing_ok=True)
+    f = next(bag.glob("*.mcap"))
+    with open(f, "rb") as fh:
+        msgs = list(make_reader(fh).iter_messages(log_time_order=False))
+    with open(f, "wb") as fh:
+        w = Writer(fh)
+        w.start(profile="ros2", library="test_bad_bags")
+        ids = {}
+        for schema, ch, msg in msgs:
+            if ch.id not in ids:
+                sid = w.register_schema(schema.name, schema.encoding, schema.data)
+                ids[ch.id] = w.register_channel(ch.topic, ch.message_encoding, sid, ch.metadata)
+            w.add_message(ids[ch.id], msg.log_time, msg.data, msg.publish_time, msg.sequence)
+        w.finish()
 
 
 def test_missing_params_are_refused_unless_given_with_params(tmp_path, unchanged):
-    b = write_bag(tmp_path / "noparams")
-    _strip_params(b)
     from imdrive_ros.bag import read_bag
 
-    if read_bag(b).params_text is not None:
-        pytest.skip("the MCAP metadata record still carries imdrive.params")
+    b = write_bag(tmp_path / "noparams")
+    before = read_bag(b)
+    _strip_params(b)
+    after = read_bag(b)  # the same messages, no copy of the texts anywhere
+    assert after.params_text is None and after.integrity.copies == []
+    assert after.topics.keys() == before.topics.keys()
+    for k, td in before.topics.items():
+        assert np.array_equal(td.t_ns, after.topics[k].t_ns)
+        assert all(np.array_equal(v, after.topics[k].fields[n]) for n, v in td.fields.items())
     unchanged(b)
     refused(b, "no imdrive.params", "motor.R_s", "--params")
     pf = tmp_path / "motor.yaml"
@@ -476,3 +498,43 @@ def test_one_bad_bag_among_good_ones_is_named_and_the_good_ones_are_written(
     # every bag bad: nothing written, exit 2
     assert main(["compare", str(bad), "--out", str(tmp_path / "none")]) == 2
     assert not (tmp_path / "none").exists()
+
+
+# ------------------------------------------------------- the last line of defence
+@pytest.mark.parametrize(
+    "argv,target",
+    [
+        (["simulate", "--scenario", "S1"], "imdrive_ros.core.params.load_params"),
+        (["scenarios"], "imdrive_ros.core.params.load_params"),
+        (["launch"], "imdrive_ros.core.params.load_params"),
+        (["report", "--quick"], "imdrive_ros.analysis.report.run_report"),
+        (["compare", "B", "--out", "O"], "imdrive_ros.analysis.compare.compare"),
+        (["replay", "B", "--out", "O"], "imdrive_ros.analysis.replay.replay"),
+        (["bag", "info", "B"], "imdrive_ros.bag.reader.read_bag"),
+        (["bag", "reindex", "B"], "imdrive_ros.bag.reindex.reindex"),
+        (["sweep", "S.yaml", "--out", "O"], "imdrive_ros.analysis.sweep.spec.load_spec"),
+    ],
+)
+def test_an_unexpected_exception_is_one_line_and_exit_3(argv, target, capsys, monkeypatch):
+    """Any command: a bug (here injected where the command does its work) is one line
+    'imdrive <cmd>: internal error: <type>: <msg> (please report)', exit status 3."""
+    import importlib
+
+    mod, name = target.rsplit(".", 1)
+
+    def boom(*a, **k):
+        raise ZeroDivisionError("injected\nfailure")
+
+    monkeypatch.setattr(importlib.import_module(mod), name, boom)
+    cmd = " ".join(argv[:2] if argv[0] == "bag" else argv[:1])
+    assert main(argv) == 3
+    cap = capsys.readouterr()
+    lines = cap.err.strip().splitlines()
+    assert lines[-1].startswith(
+        f"imdrive {cmd}: internal error: ZeroDivisionError: injected failure"
+    )
+    assert lines[-1].endswith("(please report)") and "Traceback" not in cap.err + cap.out
+    monkeypatch.setenv("IMDRIVE_TRACEBACK", "1")  # for a bug report: the traceback
+    if argv[:2] != ["bag", "info"]:  # (bag info has its own guard, the same line)
+        with pytest.raises(ZeroDivisionError):
+            main(argv)

@@ -101,8 +101,10 @@ class CompareError(RuntimeError):
 
 def clarke(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Vectorised :func:`imdrive_ros.core.transforms.abc_to_ab` (the same operations, so
-    the same bits as the scalar transform the nodes and the simulator use)."""
-    return (_TWO_THIRDS * a - (b + c) / 3.0) + 1j * ((b - c) * _INV_SQRT3)
+    the same bits as the scalar transform the nodes and the simulator use). Non-finite
+    values give non-finite results quietly (flagged by :func:`plausibility`)."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        return (_TWO_THIRDS * a - (b + c) / 3.0) + 1j * ((b - c) * _INV_SQRT3)
 
 
 @dataclass
@@ -209,7 +211,9 @@ def _rule(res: Plausibility, topic: str, td, cols, mag, label, bound, source, un
     if not fin.all():
         j = first(~fin)
         what = ", ".join(
-            f"{c} = {vals[j, i]!r}" for i, c in enumerate(cols) if not np.isfinite(vals[j, i])
+            f"{c} = {float(vals[j, i])!r}"
+            for i, c in enumerate(cols)
+            if not np.isfinite(vals[j, i])
         )
         res.failures.append(
             f"{topic}: {np.count_nonzero(~fin)} message(s) with a non-finite {label}, first "

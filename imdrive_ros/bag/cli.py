@@ -25,7 +25,7 @@ def cmd_info(args) -> int:
     except Exception as exc:  # noqa: BLE001 - the last line of defence, not the mechanism
         print(
             f"imdrive bag info: internal error: {type(exc).__name__}: "
-            f"{' '.join(str(exc).split())} (reading {args.bag}; please report)",
+            f"{' '.join(str(exc).split())} (please report)",
             file=sys.stderr,
         )
         return 3
