@@ -331,7 +331,9 @@ def test_data_section_crc_catches_a_damaged_message_index(copy):
     refused(bag, "data-section CRC mismatch")
     d = read_bag(bag, accept_partial=True)
     assert d.problems == [
-        f"{f}: data-section CRC mismatch: a record of the data section is corrupted"
+        f"{f}: data-section CRC mismatch: a record of the data section is corrupted",
+        f"{f}: message records disagree with their index entries: corrupted; the records "
+        "were read without the index",
     ]
     assert "general" in d.integrity.files[0].reader  # the index no longer proves the records
     assert same_data(d, read_bag(copy("ours")[0]))  # the messages themselves are sound

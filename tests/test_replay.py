@@ -143,6 +143,39 @@ def test_replay_refuses_an_existing_outbag_and_bad_options(sim_bag, tmp_path, ca
     assert not (tmp_path / "x").exists()
 
 
+def test_accept_partial_replays_a_damaged_bag_flagged_in_the_output(
+    sim_bag, tmp_path, domain, capsys
+):
+    """A count in metadata.yaml that disagrees with the .mcap: refused; with
+    --accept-partial replayed (equal to the offline estimate), the problem printed, in the
+    output bag's custom_data (imdrive.input_problems), and exit status 1."""
+    import shutil
+
+    import yaml
+
+    bag = tmp_path / "damaged"
+    shutil.copytree(sim_bag, bag)
+    meta = bag / "metadata.yaml"
+    doc = yaml.safe_load(meta.read_text())
+    for t in doc["rosbag2_bagfile_information"]["topics_with_message_count"]:
+        if t["topic_metadata"]["name"] == T.MOTOR_ROTOR_FLUX:
+            t["message_count"] += 1
+    meta.write_text(yaml.safe_dump(doc))
+    assert main(["replay", str(bag), "--out", str(tmp_path / "no")]) == 2
+    assert "--accept-partial" in capsys.readouterr().err and not (tmp_path / "no").exists()
+    out = tmp_path / "out"
+    assert main(["replay", str(bag), "--accept-partial", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    want = f"{T.MOTOR_ROTOR_FLUX}: 2501 messages in the .mcap files, metadata.yaml says 2502"
+    assert f"FLAGGED: {bag / 'metadata.yaml'}: {want}" in err
+    info = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    text = info["custom_data"]["imdrive.input_problems"]
+    assert text.startswith(f"FLAGGED: replayed from {bag}") and want in text
+    assert "imdrive.input_problems" in (out / "imdrive.yaml").read_text()
+    js = _replayed(out)[T.EST_JOINT_STATE]
+    assert np.array_equal(js.fields["velocity"], offline(plan(bag, accept_partial=True)).w_m)
+
+
 MINIMAL = """/**:
   ros__parameters:
     motor: {R_s: 1.54, R_r: 1.294, L_s: 0.1004, L_r: 0.0969, L_m: 0.0915, n_p: 2, J: 0.015, B: 0.002}

@@ -147,9 +147,11 @@ def test_bag_reads_back_with_the_independent_mcap_ros2_reader(short_run, short_b
 
 
 def test_check_bag_tool_accepts_the_bag_if_available(short_bag):
-    tool = REPO.parent / "shared" / "tools" / "check_bag.py"
-    if not tool.is_file():
-        pytest.skip("shared/tools/check_bag.py not present in this checkout")
+    # ../shared beside the repository, or beside the folder of a git worktree
+    found = [p / "shared" / "tools" / "check_bag.py" for p in REPO.parents]
+    tool = next((f for f in found if f.is_file()), None)
+    if tool is None:
+        pytest.skip(f"no shared/tools/check_bag.py in a folder above {REPO} (a user's clone)")
     out = subprocess.run(
         [sys.executable, str(tool), str(short_bag[0])], capture_output=True, text=True, timeout=120
     )

@@ -1,18 +1,21 @@
 """``imdrive compare``: the observers of the core, run offline over recorded bags, scored.
 
     imdrive compare BAG [BAG ...] [--observers asmo,mras,luenberger,ekf,smo]
-                    [--params FILE] [--windows LABEL:T0:T1,...] --out DIR
+                    [--params FILE] [--windows LABEL:T0:T1,...] --out DIR [--accept-partial]
 
-For each bag (:mod:`.inputs`: bag -> arrays, the bad-input rules; :mod:`.windows`: the
-steady windows) each observer runs exactly as the estimator node would run it
-(:mod:`.run`), is scored (:mod:`.score`, the metrics of :mod:`imdrive_ros.core.metrics`)
-and rendered (:mod:`.render`). A bag that cannot be read is reported with its reason and
-the others are still compared.
+For each bag (:mod:`.inputs`: bag -> arrays, the bad-input and plausibility rules;
+:mod:`.windows`: the steady windows) each observer runs exactly as the estimator node
+would run it (:mod:`.run`), is scored (:mod:`.score`, the metrics of
+:mod:`imdrive_ros.core.metrics`) and rendered (:mod:`.render`). A bag that cannot be read
+or fails the plausibility rules is reported with its reason and the others are still
+compared; with ``--accept-partial`` such a bag is scored instead, flagged: its problems
+in every output, no status "ok".
 
 Writes into DIR: ``metrics.json`` (per bag and observer: rmse_rpm, mean_rpm, mean_abs_rpm,
 max_abs_rpm of e = w_m_hat - w_m over the run and per window; ``score``: the whole-run
 max from 0.3 s, divergence and J; the R_r estimate error where R_r is estimated, samples
-processed, compute time per sample; ``failed``: the bags not compared and why),
+processed, compute time per sample, ``status``; per bag ``problems`` (flagged) and
+``checks`` (what was verified before scoring); ``failed``: the bags not compared and why),
 ``metrics.md`` (the same as tables) and one PNG per bag (speed true and estimated, speed
 error, rotor-flux magnitude with the true one where recorded, R_r_hat).
 """

@@ -2,13 +2,16 @@
 
     imdrive replay BAG [--estimator asmo|mras|luenberger|ekf|smo] [--params FILE]
                    [--rate lockstep|REALTIME_FACTOR] [--window T0:T1] --out OUTBAG
-                   [--domain-id N] [--timeout S]
+                   [--domain-id N] [--timeout S] [--accept-partial]
 
-The bag is read and checked exactly as ``imdrive compare`` reads it (:func:`.inputs.load_inputs`:
+The bag is read and checked exactly as ``imdrive compare`` reads it (:func:`.inputs.read_inputs`:
 parameters = the bag's ``imdrive.params`` over the defaults, then ``--params``; the same
 bad-input rules: out-of-order stamps sorted and counted, exact duplicates dropped and
 counted, conflicting duplicates, gaps and a sample time other than ``drive.T_s``
-refused). Replay also needs the current stamps on the grid k·round(T_s·1e9) of the
+refused; the same plausibility rules). The raw CDR played is what that verified read
+read (``read_bag(raw=...)``). With ``--accept-partial`` a damaged or implausible bag is
+replayed instead of refused, and its problems go into OUTBAG's ``custom_data``
+(``imdrive.input_problems``) and the summary (exit status 1). Replay also needs the current stamps on the grid k·round(T_s·1e9) of the
 contract (the node matches samples by k = stamp / T_s): an off-grid stamp is refused.
 
 A ``player`` node (``nodes/player.py``) and the ``estimator`` node run in this process on

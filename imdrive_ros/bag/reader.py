@@ -35,6 +35,12 @@ Two readers of the messages, the same result bit for bit (tested):
   ``wire`` decoders) for everything else: no message index, other layouts (several
   joints...), messages outside chunks.
 
+A message index that disagrees with the records it indexes (an entry outside its chunk or
+not at a message, records overlapping, another channel or log time) is corruption, not a
+reason to change paths: which side is right is unknown (a bag without CRCs shows a flipped
+log time only this way), so it is an error — or, with ``accept_partial``, a problem, the
+records read by the general path.
+
 Messages come per topic in the order of the summary's chunk index (else file order), then
 record order, finally sorted by log time (stable) if they are not in order.
 """
@@ -185,6 +191,11 @@ class _NotFast(Exception):
     """The fast path cannot prove it reads this file right (the text says why)."""
 
 
+class _Corrupt(_NotFast):
+    """The message index and the records it indexes disagree: the file is corrupted (an
+    MCAP writer indexes every message of a chunk), and which of them is right is unknown."""
+
+
 @dataclass
 class _Part:
     """Messages of one channel of one file, decoded."""
@@ -266,7 +277,7 @@ def _fast(data, sc: mcapio.Scan, U, spans, channels, schemas, want, inner, raw) 
         for cid, p, n in c.indexes:
             e = np.frombuffer(data, "<u8", count=n // 8, offset=p).reshape(-1, 2)
             if e.size and int(e[:, 1].max()) + mcapio.MESSAGE_HEAD_SIZE > sizes[i]:
-                raise _NotFast("a message index points outside its chunk")
+                raise _Corrupt("a message index points outside its chunk")
             logs.append(e[:, 0])
             offs.append(e[:, 1].astype(np.int64) + base[i])
             cids.append(np.full(len(e), cid, np.int64))
@@ -277,10 +288,10 @@ def _fast(data, sc: mcapio.Scan, U, spans, channels, schemas, want, inner, raw) 
     off, log, cid = off[order], log[order], cid[order]
     head = _window(U, 9)[off]
     if (head[:, 0] != 5).any():
-        raise _NotFast("a message index points at a record that is not a message")
+        raise _Corrupt("a message index points at a record that is not a message")
     length = np.ascontiguousarray(head[:, 1:]).view("<u8")[:, 0].astype(np.int64)
     if length.size and (length.min() < 22 or length.max() > U.size):
-        raise _NotFast("a message record of an impossible length")
+        raise _Corrupt("a message record of an impossible length")
     end = off + 9 + length
     # tiling: within each chunk the indexed records and the walked gaps cover every byte
     cut = np.searchsorted(off, base)
@@ -289,7 +300,7 @@ def _fast(data, sc: mcapio.Scan, U, spans, channels, schemas, want, inner, raw) 
         starts = np.concatenate((off[a:b], [base[i + 1]]))
         ends = np.concatenate(([base[i]], end[a:b]))
         if (ends > starts).any():
-            raise _NotFast("records of a chunk overlap (or run past it)")
+            raise _Corrupt("records of a chunk overlap (or run past it)")
         for g in np.flatnonzero(ends != starts):
             _walk_gap(U, int(ends[g]), int(starts[g]), inner)
     for (op, i), rec in inner.items():  # schemas and channels inside chunks (rosbags)
@@ -350,7 +361,7 @@ def _fast_channel(U, off, length, log_idx, c: int, ch, schema) -> _Part:
                 or (log != log_idx[idx]).any()
                 or (log >> np.uint64(63)).any()
             ):
-                raise _NotFast("message records disagree with their index entries")
+                raise _Corrupt("message records disagree with their index entries")
             log_ns[idx] = log
             if dec is None:
                 t_ns[idx] = log
@@ -504,6 +515,8 @@ def _read_file(f: Path, bag: Path, want, fast: bool, problem, raw=frozenset()) -
             parts = _fast(data, sc, U, spans, channels, schemas, want, inner, raw)
         except _NotFast as why:
             rep.reader = f"general ({why})"
+            if isinstance(why, _Corrupt):  # refuse to guess (fuzz suite, issue 14)
+                problem(f"{f}: {why}: corrupted; the records were read without the index")
     else:
         rep.reader = "general (asked for)"
     if parts is None:

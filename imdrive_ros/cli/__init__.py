@@ -5,11 +5,12 @@
     imdrive launch [--scenario S1] [--sensored] [--params FILE] [--record BAGDIR]
                    [--single-process] [--domain-id N] [--timeout S] [--executor events|single]
     imdrive compare BAG [BAG ...] [--observers asmo,mras,luenberger,ekf,smo] [--params FILE]
-                    [--windows LABEL:T0:T1,...] --out DIR [--progress]
+                    [--windows LABEL:T0:T1,...] --out DIR [--progress] [--accept-partial]
     imdrive replay BAG [--estimator NAME] [--params FILE] [--rate lockstep|FACTOR]
                    [--window T0:T1] --out OUTBAG [--domain-id N] [--timeout S]
+                   [--accept-partial]
     imdrive report [--out DIR] [--params FILE] [--quick]
-    imdrive bag info BAG
+    imdrive bag info [--accept-partial] BAG
     imdrive bag reindex BAG
     imdrive sweep SPEC.yaml --out DIR [--workers N] [--scheduler ADDRESS] [--resume | --restart]
 
