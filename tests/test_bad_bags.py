@@ -24,7 +24,7 @@ from imdrive_ros.analysis.inputs import CompareError, load_inputs
 from imdrive_ros.analysis.run import run_observer
 from imdrive_ros.bag import BagWriter
 from imdrive_ros.cli import main
-from imdrive_ros.wire import cdr_vector3_stamped
+from imdrive_ros.wire import cdr_joint_state, cdr_vector3_stamped
 
 DT = 100_000
 N = 400
@@ -293,6 +293,39 @@ def test_out_of_order_stamps_are_sorted_and_counted(tmp_path, unchanged):
     assert np.array_equal(inp.v_ab, good.v_ab)
     assert f"{T.PHASE_CURRENTS}: 3 message(s) out of stamp order: sorted by stamp" in inp.notes
     assert f"{T.VOLTAGE_COMMAND}: 3 message(s) out of stamp order: sorted by stamp" in inp.notes
+
+
+def _with_truth(path, truth):
+    """A good bag plus /motor/joint_state messages ``truth``: [(stamp, velocity)] in order."""
+    cur, vol = _signals()
+    with BagWriter(path, PARAMS) as w:
+        for k in range(N):
+            t = k * DT
+            w.write(T.PHASE_CURRENTS, t, cdr_vector3_stamped(t, T.FRAME_ABC, *cur[k]))
+            w.write(T.VOLTAGE_COMMAND, t, cdr_vector3_stamped(t, T.FRAME_ABC, *vol[k]))
+        for i, (t, v) in enumerate(truth):
+            w.write(T.MOTOR_JOINT_STATE, i * DT, cdr_joint_state(t, "rotor", 0.0, v, 0.0))
+    return path
+
+
+def test_truth_gets_the_stamp_rules_of_the_voltage(tmp_path, unchanged):
+    """A truth message whose stamp moved (reordered, or a flipped bit in a bag without
+    CRCs): sorted and the current stamps without truth of their own counted; conflicting
+    duplicates refused (which is the true speed is unknown)."""
+    truth = [(k * DT, 10.0 + k) for k in range(N)]
+    good = load_inputs(unchanged(_with_truth(tmp_path / "t0", truth)))
+    assert not any(T.MOTOR_JOINT_STATE in n for n in good.notes)
+    moved = list(truth)
+    moved[77] = (244 * DT + 77, 10.0 + 77)  # now between samples 244 and 245
+    inp = load_inputs(unchanged(_with_truth(tmp_path / "t1", moved)))
+    assert f"{T.MOTOR_JOINT_STATE}: 1 message(s) out of stamp order: sorted by stamp" in inp.notes
+    assert (
+        f"{T.MOTOR_JOINT_STATE}: 1 of {N} current stamps without a message of the same stamp "
+        "(held the last earlier one)" in inp.notes
+    )
+    assert inp.w_m[77] == good.w_m[76] and inp.w_m[245] == good.w_m[245]
+    dup = truth + [(300 * DT, 99.0)]
+    refused(unchanged(_with_truth(tmp_path / "t2", dup)), T.MOTOR_JOINT_STATE, "different values")
 
 
 def test_exact_duplicates_are_dropped_and_counted(tmp_path, unchanged):

@@ -30,7 +30,9 @@ stamp: current samples before the first voltage are not used (the observers star
 the first current sample that has a voltage; a note counts the samples left out), and
 samples before the first ``/motor/joint_state`` (``/motor/rotor_flux``) have no truth
 (NaN: not scored; a note counts them). After its first stamp a truth topic is held from
-its last earlier stamp, like the voltage. ``/motor/joint_state`` (mechanical speed) is
+its last earlier stamp, like the voltage, with the voltage's stamp rules (sorted and
+counted, exact duplicates dropped, conflicting ones refused; current stamps without a
+truth message of that stamp counted in a note). ``/motor/joint_state`` (mechanical speed) is
 the ground truth; a bag without it is still run, and its metrics say that the speed
 error was not scored.
 
@@ -362,11 +364,10 @@ def at_stamps(td, names, t_ns: np.ndarray) -> Held:
     return Held(cols, int(t_ns.size - np.count_nonzero(ok)), exact)
 
 
-def _cleaned(td, what: str, notes: list[str]):
-    """``td`` in stamp order, exact duplicates dropped (the rules of :func:`clean_stamps`)."""
-    order = clean_stamps(
-        td.t_ns, np.column_stack([td.fields[k] for k in ("x", "y", "z")]), what, None, notes
-    )
+def _cleaned(td, what: str, notes: list[str], cols=("x", "y", "z")):
+    """``td`` in stamp order, exact duplicates dropped (the rules of :func:`clean_stamps`
+    on the fields ``cols``)."""
+    order = clean_stamps(td.t_ns, np.column_stack([td.fields[k] for k in cols]), what, None, notes)
     return dataclasses.replace(
         td,
         t_ns=td.t_ns[order],
@@ -375,14 +376,26 @@ def _cleaned(td, what: str, notes: list[str]):
     )
 
 
-def _late_truth(held: Held, topic: str, t: np.ndarray, notes: list[str]) -> None:
-    if held.before:
+def _truth_at(topic: str, td, cols, t_ns: np.ndarray, t: np.ndarray, notes: list[str]):
+    """Truth topic ``topic`` at the current stamps ``t_ns``: the stamp rules of the voltage
+    (sorted, exact duplicates dropped, conflicting ones refused: raises CompareError),
+    held from its last earlier stamp, NaN before its first (not scored); each departure
+    is counted in a note. Returns the columns ``cols``."""
+    h = at_stamps(_cleaned(td, topic, notes, cols), cols, t_ns)
+    if h.before:
         notes.append(
-            f"{topic} starts at t = {t[held.before]:.6g} s: the {held.before} sample(s) "
+            f"{topic} starts at t = {t[h.before]:.6g} s: the {h.before} sample(s) "
             "before it have no truth (not scored)"
-            if held.before < t.size
+            if h.before < t.size
             else f"{topic}: no message at or after the current samples (not scored)"
         )
+    held = t_ns.size - h.before - h.exact
+    if held:
+        notes.append(
+            f"{topic}: {held} of {t_ns.size - h.before} current stamps without a message of "
+            "the same stamp (held the last earlier one)"
+        )
+    return h.cols
 
 
 INPUT_TOPICS = (
@@ -484,17 +497,16 @@ def read_inputs(
     t = (t_ns - t_ns0) * 1e-9
     w_m = psi_abs = None
     js = data.topics.get(T.MOTOR_JOINT_STATE)
-    if js is not None and js.count and "velocity" in js.fields:
-        h = at_stamps(js, ("velocity",), t_ns)
-        _late_truth(h, T.MOTOR_JOINT_STATE, t, notes)
-        w_m = h.cols[0]
-    else:
-        notes.append(f"no {T.MOTOR_JOINT_STATE}: no ground truth, speed error not scored")
     fl = data.topics.get(T.MOTOR_ROTOR_FLUX)
-    if fl is not None and fl.count:
-        h = at_stamps(fl, ("x", "y"), t_ns)
-        _late_truth(h, T.MOTOR_ROTOR_FLUX, t, notes)
-        psi_abs = np.hypot(*h.cols)
+    try:
+        if js is not None and js.count and "velocity" in js.fields:
+            (w_m,) = _truth_at(T.MOTOR_JOINT_STATE, js, ("velocity",), t_ns, t, notes)
+        else:
+            notes.append(f"no {T.MOTOR_JOINT_STATE}: no ground truth, speed error not scored")
+        if fl is not None and fl.count:
+            psi_abs = np.hypot(*_truth_at(T.MOTOR_ROTOR_FLUX, fl, ("x", "y"), t_ns, t, notes))
+    except CompareError as exc:
+        raise CompareError(f"{path}: {exc}") from None
     scenario = None
     if data.scenario_text:
         try:
