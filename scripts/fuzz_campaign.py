@@ -34,7 +34,8 @@ what no check can see in a bag *without CRCs* (``rosbags*``), counted apart:
   log times, texts) — for ``info`` any payload value or header stamp (the reader does not
   judge values; compare's and replay's plausibility rules do), for ``compare``/``replay``
   only float values that every plausibility rule accepts (a flipped mantissa bit of a
-  current is still a current);
+  current is still a current), and for ``replay``, which plays the raw CDR, bytes no
+  reader decodes (a frame_id, a joint name, padding) with the values played unchanged;
 * **noted**: header stamps changed in a way the documented handling of real bags repairs
   (a message out of stamp order is sorted, a voltage missing at a stamp is held) and the
   result says so in its notes, as it would for a bag whose messages overtook each other.
@@ -308,6 +309,22 @@ def _read_replay(bag: Path):
     return key, bool(p.problems), p
 
 
+def decoded_plan(p) -> str:
+    """What a replay plan plays and copies, decoded (stamps and values; as text, so that
+    NaN equals NaN): the raw CDR without the bytes no reader decodes (frame_id, joint
+    names, padding)."""
+    from imdrive_ros import topics as T
+    from imdrive_ros.wire import uncdr_joint_state, uncdr_vector3_stamped
+
+    dec = {T.MOTOR_JOINT_STATE: uncdr_joint_state, T.MOTOR_ROTOR_FLUX: uncdr_vector3_stamped}
+    return repr(
+        (
+            [(k, uncdr_vector3_stamped(c), uncdr_vector3_stamped(v)) for k, c, v in p.samples],
+            [(t, [dec[t](r) for _, r in v]) for t, v in sorted(p.truth.items())],
+        )
+    )
+
+
 class _Refused(Exception):
     """compare listed the bag as not compared (its reason is a clean one-line error)."""
 
@@ -401,6 +418,12 @@ def classify(reader, bag, base, scratch, changed=None) -> tuple[str, str, object
         return "undetectable", "plausible float values changed (no CRC covers them)", detail
     elif changed == "stamps" and detail.notes != base[2].notes:
         return "noted", f"stamps changed; the result says: {detail.notes}"[:300], detail
+    elif (
+        reader == "replay"
+        and key[2:] == base[0][2:]
+        and decoded_plan(detail) == decoded_plan(base[2])
+    ):
+        return "undetectable", "bytes no reader decodes changed (no CRC); values the same", detail
     return "different", _difference(reader, detail, base[2]), detail
 
 

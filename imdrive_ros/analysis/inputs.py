@@ -74,7 +74,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import topics as T
-from ..bag import BagError, read_bag
+from ..bag import BagData, BagError, read_bag
 from ..core.errors import ParameterError
 from ..core.params import SPECS, load_params, parse_params_text, read_params_file
 from ..core.scenario import parse_scenario
@@ -416,7 +416,7 @@ def load_inputs(path, params_files=(), windows=None, *, accept_partial=False) ->
 
 def read_inputs(
     path, params_files=(), windows=None, *, accept_partial=False, raw=()
-) -> tuple[BagInputs, object]:
+) -> tuple[BagInputs, BagData]:
     """:func:`load_inputs` and the :class:`~imdrive_ros.bag.BagData` it was made from
     (``raw``: topics whose CDR payloads it keeps, for ``imdrive replay``)."""
     path = Path(path)
@@ -537,7 +537,7 @@ def read_inputs(
     )
     name = path.name or str(path)
     inp = BagInputs(
-        path, name, params, t_ns, t, i_ab, v_ab, vtopic, w_m, psi_abs, wins, src, R_r_true, notes
-    )
-    inp.problems, inp.checks = problems, checks
+        path, name, params, t_ns, t, i_ab, v_ab, vtopic, w_m, psi_abs, wins, src, R_r_true,
+        notes, problems, checks,
+    )  # fmt: skip
     return inp, data

@@ -11,8 +11,9 @@ counted, conflicting duplicates, gaps and a sample time other than ``drive.T_s``
 refused; the same plausibility rules). The raw CDR played is what that verified read
 read (``read_bag(raw=...)``). With ``--accept-partial`` a damaged or implausible bag is
 replayed instead of refused, and its problems go into OUTBAG's ``custom_data``
-(``imdrive.input_problems``) and the summary (exit status 1). Replay also needs the current stamps on the grid k·round(T_s·1e9) of the
-contract (the node matches samples by k = stamp / T_s): an off-grid stamp is refused.
+(``imdrive.input_problems``) and the summary (exit status 1). Replay also needs the
+current stamps on the grid k·round(T_s·1e9) of the contract (the node matches samples by
+k = stamp / T_s): an off-grid stamp is refused.
 
 A ``player`` node (``nodes/player.py``) and the ``estimator`` node run in this process on
 one executor, in a ROS domain of their own (``--domain-id``, default ``ROS_DOMAIN_ID`` or

@@ -11,6 +11,8 @@ from ..core.registry import COMPARED
 
 
 def cmd_replay(args) -> int:
+    """Exit 0 replayed; 1 the replay stopped, or the input was read with --accept-partial
+    and has problems (printed, and in OUTBAG's metadata); 2 refused (bad options or input)."""
     from ..analysis.inputs import CompareError
     from ..analysis.replay import ReplayError, parse_rate, parse_window, replay
     from ..core.errors import ParameterError
