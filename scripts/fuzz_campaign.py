@@ -384,10 +384,26 @@ def payload_changed(got, base) -> str | None:
     return "finite" if finite else "non-finite"
 
 
+def _read_inputs_topics(bag: Path):
+    """The topics compare and replay read (``inputs.INPUT_TOPICS``), by the plain reader."""
+    from imdrive_ros.analysis.inputs import INPUT_TOPICS
+    from imdrive_ros.bag import read_bag
+
+    return read_bag(bag, topics=INPUT_TOPICS)
+
+
+def inputs_changed(bag: Path, base) -> str | None:
+    """:func:`payload_changed` of the topics compare and replay read (None if unreadable)."""
+    try:
+        return payload_changed(_read_inputs_topics(bag), base)
+    except Exception:  # noqa: BLE001 - any refusal: the readers' own outcome says what
+        return None
+
+
 def classify(reader, bag, base, scratch, changed=None) -> tuple[str, str, object]:
     """(outcome, detail, result) of one reader on a corrupted copy, against ``base`` = the
-    pristine (key, flagged, result). ``changed``: :func:`payload_changed` of what the plain
-    reader (``info``) read of this copy, for compare and replay."""
+    pristine (key, flagged, result). ``changed``: :func:`inputs_changed` of the copy (for
+    compare and replay)."""
     clean = _clean_types()
     old = signal.signal(signal.SIGALRM, _alarm)
     signal.setitimer(signal.ITIMER_REAL, TIME_LIMIT_S)
@@ -458,7 +474,7 @@ def campaign(n: int, seed: int, root: Path, log=None, readers=READERS) -> list[d
     bags = make_bags(root / "pristine")
     scratch = root / "scratch"
     scratch.mkdir()
-    base, regions, values = {}, {}, {}
+    base, regions, values, inputs = {}, {}, {}, {}
 
     def fresh(b: str) -> Path:  # a copy of a pristine bag where the cases are (same path)
         case = root / "case" / b
@@ -470,6 +486,7 @@ def campaign(n: int, seed: int, root: Path, log=None, readers=READERS) -> list[d
         regions[b] = _regions(_mcap(path).read_bytes())
         values[b] = _value_positions(path) if b == "rosbags-plain" else []
         case = fresh(b)
+        inputs[b] = _read_inputs_topics(case)
         for r in readers:
             shutil.rmtree(scratch / "cmp", ignore_errors=True)
             base[b, r] = run_reader(r, case, scratch)
@@ -479,13 +496,11 @@ def campaign(n: int, seed: int, root: Path, log=None, readers=READERS) -> list[d
         rng = np.random.default_rng(s)
         case = fresh(b)
         what = mutate(kind, case, rng, regions[b], values[b])
-        changed = None
+        changed = inputs_changed(case, inputs[b])
         for r in readers:
             shutil.rmtree(scratch / "cmp", ignore_errors=True)
             t0 = time.perf_counter()
-            outcome, detail, got = classify(r, case, base[b, r], scratch, changed)
-            if r == "info" and got is not None:
-                changed = payload_changed(got, base[b, r][2])
+            outcome, detail, _ = classify(r, case, base[b, r], scratch, changed)
             rows.append(
                 {
                     "case": i,
