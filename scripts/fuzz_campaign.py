@@ -421,11 +421,11 @@ def classify(reader, bag, base, scratch, changed=None) -> tuple[str, str, object
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
-    if key == base[0]:
-        return "same", "", detail
-    if flagged:
+    if flagged:  # (also when the data read are the pristine ones: the output says PARTIAL)
         probs = getattr(detail, "problems", None) or []
         return "flagged", f"{len(probs)} problem(s): {probs[0]:.200}" if probs else "not ok", detail
+    if key == base[0]:
+        return "same", "", detail
     if reader in ("info", "partial"):
         changed = payload_changed(detail, base[2])
         if changed:  # the reader does not judge payload content: compare's/replay's rules do

@@ -86,8 +86,8 @@ class ObserverScore:
 
     @property
     def status(self) -> str:
-        """ "ok", or why not: failed, diverged, and FLAGGED when its bag has problems (read
-        with accept_partial: damaged or implausible)."""
+        """The status: ok, or why not (failed, diverged; FLAGGED when its bag has problems,
+        read with accept_partial: damaged or implausible)."""
         out = []
         if self.error is not None:
             out.append("FAILED: " + self.error)

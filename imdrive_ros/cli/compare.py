@@ -10,7 +10,7 @@ from ..core.registry import COMPARED
 
 def cmd_compare(args) -> int:
     """Exit 0 when every bag was compared; 1 when a bag read with ``--accept-partial`` had
-    problems (scored, flagged: each problem on stderr and in every output); 2 for bad
+    problems (scored, flagged: each problem logged and in every output); 2 for bad
     options or when a bag was refused (the others are still compared and written; each
     refused bag is named with its reason)."""
     from ..analysis.compare import compare
@@ -49,14 +49,11 @@ def cmd_compare(args) -> int:
             file=sys.stderr,
         )
         return 2
-    flagged = [b for b in res.bags if b.problems]
-    for b in flagged:
-        for p in b.problems:
-            print(f"imdrive compare: FLAGGED: {b.name}: {p}", file=sys.stderr)
-    if flagged:
+    flagged = [b.name for b in res.bags if b.problems]
+    if flagged:  # each problem was logged above and is in the table
         print(
-            f"imdrive compare: {len(flagged)} bag(s) flagged (read with --accept-partial): "
-            "their results are not ok",
+            f"imdrive compare: FLAGGED (read with --accept-partial, problems listed above): "
+            f"{', '.join(flagged)}: the results are not ok",
             file=sys.stderr,
         )
         return 1
