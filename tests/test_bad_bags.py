@@ -571,3 +571,29 @@ def test_an_unexpected_exception_is_one_line_and_exit_3(argv, target, capsys, mo
     if argv[:2] != ["bag", "info"]:  # (bag info has its own guard, the same line)
         with pytest.raises(ZeroDivisionError):
             main(argv)
+
+
+def test_a_bug_deep_inside_is_not_passed_off_as_a_refusal(good, tmp_path, capsys, monkeypatch):
+    """compare and replay refuse bad options and input with exit 2; a ValueError from
+    inside the work (a bug) is an internal error (exit 3), not "imdrive compare: <msg>"."""
+    import imdrive_ros.analysis.compare as cmp
+    import imdrive_ros.analysis.replay as rp
+
+    def boom(*a, **k):
+        raise ValueError("math domain error")
+
+    monkeypatch.setattr(cmp, "run_observer", boom)
+    monkeypatch.setattr(rp, "read_inputs", boom)
+    for argv in (
+        ["compare", str(good), "--observers", "asmo", "--out", str(tmp_path / "c")],
+        ["replay", str(good), "--out", str(tmp_path / "r")],
+    ):
+        assert main(argv) == 3
+        err = capsys.readouterr().err.strip().splitlines()[-1]
+        assert (
+            err
+            == f"imdrive {argv[0]}: internal error: ValueError: math domain error (please report)"
+        )
+    assert main(["compare", str(good), "--observers", "nope", "--out", str(tmp_path / "c")]) == 2
+    assert "--observers nope: unknown" in capsys.readouterr().err
+    assert main(["replay", str(good), "--rate", "0", "--out", str(tmp_path / "r")]) == 2

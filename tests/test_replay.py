@@ -144,7 +144,7 @@ def test_replay_refuses_an_existing_outbag_and_bad_options(sim_bag, tmp_path, ca
 
 
 def test_accept_partial_replays_a_damaged_bag_flagged_in_the_output(
-    sim_bag, tmp_path, domain, capsys
+    sim_bag, tmp_path, domain, capfd
 ):
     """A count in metadata.yaml that disagrees with the .mcap: refused; with
     --accept-partial replayed (equal to the offline estimate), the problem printed, in the
@@ -162,10 +162,10 @@ def test_accept_partial_replays_a_damaged_bag_flagged_in_the_output(
             t["message_count"] += 1
     meta.write_text(yaml.safe_dump(doc))
     assert main(["replay", str(bag), "--out", str(tmp_path / "no")]) == 2
-    assert "--accept-partial" in capsys.readouterr().err and not (tmp_path / "no").exists()
+    assert "--accept-partial" in capfd.readouterr().err and not (tmp_path / "no").exists()
     out = tmp_path / "out"
     assert main(["replay", str(bag), "--accept-partial", "--out", str(out)]) == 1
-    err = capsys.readouterr().err
+    err = capfd.readouterr().err
     want = f"{T.MOTOR_ROTOR_FLUX}: 2501 messages in the .mcap files, metadata.yaml says 2502"
     assert f"FLAGGED: {bag / 'metadata.yaml'}: {want}" in err
     info = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]

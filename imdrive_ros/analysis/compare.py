@@ -41,6 +41,13 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "bag"
 
 
+def check_observers(observers) -> None:
+    """ValueError naming the unknown ones."""
+    bad = [o for o in observers if o not in OBSERVERS]
+    if bad:
+        raise ValueError(f"--observers {','.join(bad)}: unknown; choose from {','.join(OBSERVERS)}")
+
+
 def compare(
     bags,
     out,
@@ -62,9 +69,7 @@ def compare(
     implausible bag is scored instead of refused, its problems in every output and no
     status "ok" (:mod:`.inputs`). ``plots=False``: no PNG (the numbers only).
     """
-    bad = [o for o in observers if o not in OBSERVERS]
-    if bad:
-        raise ValueError(f"--observers {','.join(bad)}: unknown; choose from {','.join(OBSERVERS)}")
+    check_observers(observers)
     out = Path(out)
     res = CompareResult(list(observers), [str(p) for p in params_files])
     used = set()

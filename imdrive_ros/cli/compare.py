@@ -13,14 +13,19 @@ def cmd_compare(args) -> int:
     problems (scored, flagged: each problem logged and in every output); 2 for bad
     options or when a bag was refused (the others are still compared and written; each
     refused bag is named with its reason)."""
-    from ..analysis.compare import compare
+    from ..analysis.compare import check_observers, compare
     from ..analysis.render import markdown
     from ..analysis.windows import parse_windows
     from ..core.errors import ParameterError
 
-    try:
+    try:  # bad options: ValueError; anything else that is a ValueError is a bug (guard)
         wins = parse_windows(args.windows)
         obs = [o.strip() for o in args.observers.split(",") if o.strip()]
+        check_observers(obs)
+    except ValueError as exc:
+        print(f"imdrive compare: {exc}", file=sys.stderr)
+        return 2
+    try:
         res = compare(
             args.bags,
             args.out,
@@ -31,7 +36,7 @@ def cmd_compare(args) -> int:
             log=lambda s: print(s, file=sys.stderr, flush=True),
             accept_partial=args.accept_partial,
         )
-    except (ParameterError, ValueError) as exc:
+    except ParameterError as exc:
         print(f"imdrive compare: {exc}", file=sys.stderr)
         return 2
     if res.bags:

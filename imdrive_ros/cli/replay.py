@@ -17,20 +17,25 @@ def cmd_replay(args) -> int:
     from ..analysis.replay import ReplayError, parse_rate, parse_window, replay
     from ..core.errors import ParameterError
 
+    try:  # bad options: ValueError; anything else that is a ValueError is a bug (guard)
+        rate, window = parse_rate(args.rate), parse_window(args.window)
+    except ValueError as exc:
+        print(f"imdrive replay: {exc}", file=sys.stderr)
+        return 2
     try:
         res = replay(
             args.bag,
             args.out,
             args.estimator,
             args.params,
-            parse_rate(args.rate),
-            parse_window(args.window),
+            rate,
+            window,
             args.domain_id,
             args.timeout,
             log=lambda s: print(s, file=sys.stderr, flush=True),
             accept_partial=args.accept_partial,
         )
-    except (CompareError, ReplayError, ParameterError, ValueError) as exc:
+    except (CompareError, ReplayError, ParameterError) as exc:
         print(f"imdrive replay: {exc}", file=sys.stderr)
         return 2 if not isinstance(exc, ReplayError) or "stopped:" not in str(exc) else 1
     except KeyboardInterrupt:
