@@ -5,11 +5,12 @@
     imdrive launch [--scenario S1] [--sensored] [--params FILE] [--record BAGDIR]
                    [--single-process] [--domain-id N] [--timeout S] [--executor events|single]
     imdrive compare BAG [BAG ...] [--observers asmo,mras,luenberger,ekf,smo] [--params FILE]
-                    [--windows LABEL:T0:T1,...] --out DIR [--progress]
+                    [--windows LABEL:T0:T1,...] --out DIR [--progress] [--accept-partial]
     imdrive replay BAG [--estimator NAME] [--params FILE] [--rate lockstep|FACTOR]
                    [--window T0:T1] --out OUTBAG [--domain-id N] [--timeout S]
+                   [--accept-partial]
     imdrive report [--out DIR] [--params FILE] [--quick]
-    imdrive bag info BAG
+    imdrive bag info [--accept-partial] BAG
     imdrive bag reindex BAG
     imdrive sweep SPEC.yaml --out DIR [--workers N] [--scheduler ADDRESS] [--resume | --restart]
 
@@ -19,11 +20,19 @@ imported when a command runs, so that parsing stays cheap (benchmarks/bench_star
 the command modules import only the standard library and the estimator table at parse
 time, and the sweep's parser (whose package imports Dask, the simulator and numba) is
 built only for ``imdrive sweep``; the others list it with its one-line help.
+
+Exit status: 0 done; 1 the command ran but the result is not ok (a node failed, a run
+stopped, a result flagged by ``--accept-partial``); 2 refused (bad options or input, one
+line naming the problem); 3 an internal error: the last line of defence (:func:`main`)
+turns any exception a command did not handle into the one line ``imdrive <command>:
+internal error: <type>: <message> (please report)`` (``IMDRIVE_TRACEBACK=1`` shows the
+traceback instead); 130 interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from ..bag.cli import add_bag_parser
@@ -60,8 +69,26 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return ap
 
 
+INTERNAL_ERROR = 3
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), "")
     args = build_parser(command).parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the last line of defence, not the mechanism
+        if os.environ.get("IMDRIVE_TRACEBACK"):
+            raise
+        cmd = " ".join(
+            str(c) for c in (args.command, getattr(args, f"{args.command}_command", None)) if c
+        )
+        msg = " ".join(str(exc).split()) or "(no message)"
+        print(
+            f"imdrive {cmd}: internal error: {type(exc).__name__}: {msg} (please report)",
+            file=sys.stderr,
+        )
+        return INTERNAL_ERROR
