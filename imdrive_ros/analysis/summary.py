@@ -14,6 +14,7 @@ import numpy as np
 from ..core import metrics
 from ..core.metrics import RPM, SpeedErrorMetrics
 from ..sim import SimResult
+from .plotting import envelope
 
 
 def speed_error(r: SimResult) -> SpeedErrorMetrics:
@@ -130,12 +131,16 @@ def plot_run(r: SimResult, png_path) -> None:
     t = r.t
     se = speed_error(r)
     fig, ax = plt.subplots(5, 1, sharex=True, figsize=(10, 12))
-    ax[0].plot(t, r["w_m_ref"] * RPM, "k--", lw=1, label="reference")
-    ax[0].plot(t, r["w_m"] * RPM, lw=1.2, label="true w_m")
-    ax[0].plot(t, r["w_m_hat"] * RPM, lw=1, label=f"estimate ({r.params.estimator.type})")
+
+    def line(a, y, *fmt, **kw):  # every peak kept, a few thousand points drawn
+        a.plot(*envelope(t, y), *fmt, **kw)
+
+    line(ax[0], r["w_m_ref"] * RPM, "k--", lw=1, label="reference")
+    line(ax[0], r["w_m"] * RPM, lw=1.2, label="true w_m")
+    line(ax[0], r["w_m_hat"] * RPM, lw=1, label=f"estimate ({r.params.estimator.type})")
     ax[0].set_ylabel("speed (rpm)")
-    ax[1].plot(
-        t,
+    line(
+        ax[1],
         (r["w_m_hat"] - r["w_m"]) * RPM,
         lw=0.8,
         label=f"e = w_m_hat - w_m (run max {se.run_max_abs:.2f} rpm from {se.settle_s:g} s)",
@@ -158,17 +163,17 @@ def plot_run(r: SimResult, png_path) -> None:
         lim = 1.3 * max(float(np.percentile(fin, 99.5)), 1.0)
         ax[1].set_ylim(-lim, lim)
     ax[1].set_ylabel("e (rpm)")
-    ax[2].plot(t, r["T_e"], lw=1, label="T_e")
-    ax[2].plot(t, r["T_ref"], lw=1, alpha=0.7, label="T_e reference")
-    ax[2].plot(t, r["T_L"], "k--", lw=1, label="load T_L")
+    line(ax[2], r["T_e"], lw=1, label="T_e")
+    line(ax[2], r["T_ref"], lw=1, alpha=0.7, label="T_e reference")
+    line(ax[2], r["T_L"], "k--", lw=1, label="load T_L")
     ax[2].set_ylabel("torque (N m)")
-    ax[3].plot(t, r["psi_s_abs"], lw=1, label="|psi_s_hat|")
-    ax[3].plot(t, r["psi_s_ref"], "k--", lw=1, label="psi_s reference")
-    ax[3].plot(t, np.hypot(r["psi_r_a"], r["psi_r_b"]), lw=1, label="true |psi_r|")
+    line(ax[3], r["psi_s_abs"], lw=1, label="|psi_s_hat|")
+    line(ax[3], r["psi_s_ref"], "k--", lw=1, label="psi_s reference")
+    line(ax[3], np.hypot(r["psi_r_a"], r["psi_r_b"]), lw=1, label="true |psi_r|")
     ax[3].set_ylabel("flux (Wb)")
-    ax[4].plot(t, r["i_d"], lw=1, label="i_d (psi_s frame)")
-    ax[4].plot(t, r["i_q"], lw=1, label="i_q")
-    ax[4].plot(t, np.hypot(r["i_d"], r["i_q"]), lw=0.8, alpha=0.6, label="|i_s|")
+    line(ax[4], r["i_d"], lw=1, label="i_d (psi_s frame)")
+    line(ax[4], r["i_q"], lw=1, label="i_q")
+    line(ax[4], np.hypot(r["i_d"], r["i_q"]), lw=0.8, alpha=0.6, label="|i_s|")
     ax[4].axhline(r.params.controller.I_max, color="r", ls=":", lw=1, label="I_max")
     ax[4].set_ylabel("current (A)")
     ax[4].set_xlabel("time (s)")
@@ -177,6 +182,8 @@ def plot_run(r: SimResult, png_path) -> None:
         a.legend(loc="best", fontsize=8)
     mode = "sensored" if r.sensored else "sensorless"
     fig.suptitle(f"{r.scenario.name} ({mode}): {r.scenario.description}", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(png_path, dpi=110)
+    # a fixed layout and a fast PNG level: tight_layout measured 0.5 s (it lays out every
+    # tick label twice) and the default zlib level 0.3 s of the ~1.3 s this figure took
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.05, top=0.95, hspace=0.12)
+    fig.savefig(png_path, dpi=100, pil_kwargs={"compress_level": 1})
     plt.close(fig)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -26,7 +27,88 @@ def compiling(say):
     return compile_notice(say, COMPILING)
 
 
+class _Plotter:
+    """The run's PNG drawn in a forked process while the parent simulates and writes the
+    bag: the child imports matplotlib at once (~0.4-0.6 s, in parallel with numba's import
+    and the run), then draws what it is sent. Without ``fork`` (or if the child dies) the
+    plot is drawn in this process. Measured here (S1, load ~2): whole command 2.9 s with
+    the plot drawn after the bag, ~2.0 s with this."""
+
+    def __init__(self) -> None:
+        import multiprocessing as mp
+
+        self.proc = self.conn = None
+        if "fork" in mp.get_all_start_methods():
+            ctx = mp.get_context("fork")
+            self.conn, child = ctx.Pipe()
+            self.proc = ctx.Process(target=_plot_child, args=(child,), daemon=True)
+            self.proc.start()
+            child.close()
+
+    def draw(self, result, png) -> None:
+        """Start drawing ``result`` into ``png`` (in the child when there is one)."""
+        self.job = (result, png)
+        if self.conn is not None:
+            try:
+                self.conn.send(self.job)
+                return
+            except (BrokenPipeError, OSError):
+                self.close()
+        from ..analysis.summary import plot_run
+
+        plot_run(result, png)
+        self.job = None
+
+    def wait(self) -> None:
+        """Until the PNG is written; a failure of the child is re-raised here."""
+        if self.conn is not None:
+            try:
+                err = self.conn.recv()
+            except (EOFError, OSError):
+                err = "the plotting process died"
+            self.close()
+            if err is not None:
+                raise RuntimeError(f"plot: {err}")
+
+    def close(self) -> None:
+        if self.conn is not None:
+            self.conn.close()
+            self.conn = None
+        if self.proc is not None:
+            self.proc.join(timeout=5.0)
+            if self.proc.is_alive():
+                self.proc.kill()
+            self.proc = None
+
+
+def _plot_child(conn) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # noqa: F401 - imported while the parent runs the scenario
+
+    try:
+        job = conn.recv()
+    except EOFError:  # the parent ended without a run to plot
+        return
+    try:
+        from ..analysis.summary import plot_run
+
+        plot_run(*job)
+        conn.send(None)
+    except Exception as exc:  # noqa: BLE001 - reported by the parent
+        conn.send(f"{type(exc).__name__}: {exc}")
+
+
 def cmd_simulate(args) -> int:
+    plotter = _Plotter()
+    try:
+        return _simulate(args, plotter)
+    finally:
+        plotter.close()
+
+
+def _simulate(args, plotter: _Plotter) -> int:
     from ..core.errors import ParameterError
     from ..core.params import load_params
     from ..core.registry import estimator_info
@@ -65,11 +147,17 @@ def cmd_simulate(args) -> int:
         )
     from ..recording import write_sim_bag
 
-    counts = write_sim_bag(result, out, progress=Progress("write bag", progress.enabled))
-    from ..analysis.summary import format_summary, plot_run
-
     png = out / f"{scenario.name}.png"
-    plot_run(result, png)
+    tmp = out.parent / f".{out.name}.tmp.{png.name}"  # the bag folder does not exist yet
+    try:
+        plotter.draw(result, tmp)
+        counts = write_sim_bag(result, out, progress=Progress("write bag", progress.enabled))
+        plotter.wait()
+        os.replace(tmp, png)
+    finally:
+        tmp.unlink(missing_ok=True)
+    from ..analysis.summary import format_summary
+
     print(format_summary(result, str(out), counts))
     print(f"  plot: {png}")
     return 1 if result.error else 0
