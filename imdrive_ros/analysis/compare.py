@@ -59,6 +59,7 @@ def compare(
     *,
     accept_partial: bool = False,
     plots: bool = True,
+    plot_process=None,
 ) -> CompareResult:
     """Run ``observers`` over each bag; write metrics.json, metrics.md and the PNGs into ``out``.
 
@@ -67,7 +68,9 @@ def compare(
     ``progress``: True/False forces the progress bar on/off; None shows it on a terminal
     for bags longer than ``PROGRESS_AFTER_S``. ``accept_partial``: a damaged or
     implausible bag is scored instead of refused, its problems in every output and no
-    status "ok" (:mod:`.inputs`). ``plots=False``: no PNG (the numbers only).
+    status "ok" (:mod:`.inputs`). ``plots=False``: no PNG (the numbers only);
+    ``plot_process``: a :class:`.plotting.PlotProcess` that draws them while the next bag
+    runs (waited for before returning).
     """
     check_observers(observers)
     out = Path(out)
@@ -112,9 +115,13 @@ def compare(
                 )
         png = f"{stem}.png" if plots else ""
         out.mkdir(parents=True, exist_ok=True)
-        if plots:
+        if plots and plot_process is not None:
+            plot_process.submit(plot_bag, inp, runs, scores, out / png)
+        elif plots:
             plot_bag(inp, runs, scores, out / png)
         res.bags.append(bag_result(inp, scores, png))
+    if plot_process is not None:
+        plot_process.wait()
     if res.bags:
         write_json(out / "metrics.json", result_json(res))
         (out / "metrics.md").write_text(markdown(res), encoding="utf-8")

@@ -1,5 +1,6 @@
 """What the plots of runs share: a min/max envelope that keeps every peak of a long signal
-while drawing a few thousand points instead of every sample.
+while drawing a few thousand points instead of every sample, and a forked process that
+draws the PNGs while the command goes on.
 
 A 3 s run at T_s = 100 µs has 30 001 samples per signal; drawing each costs matplotlib
 about 1 s per figure (measured: `legend(loc="best")` alone 0.7 s on S1's five panels),
@@ -9,6 +10,8 @@ in time order, so a line plot of it covers exactly the pixels the full signal wo
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 
@@ -42,3 +45,87 @@ def envelope(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS):
     if m * b < n:  # the tail that does not fill a bucket, as is
         te, ye = np.concatenate((te, t[m * b :])), np.concatenate((ye, y[m * b :]))
     return te, ye
+
+
+class PlotProcess:
+    """PNGs drawn in a forked process while the caller goes on (writes a bag, runs the
+    next observers): the child imports matplotlib at once (~0.4-0.6 s here, in parallel
+    with numba's import and the run), then calls each submitted ``fn(*args)`` (a
+    module-level plotting function: the job is pickled) in order. Without ``fork``, or
+    once the child has died, jobs are drawn in this process. :meth:`wait` returns when
+    every job is done and raises the first failure. Measured (S1, load ~2): ``imdrive
+    simulate`` 2.9 s with the plot after the bag, 2.45 s with this."""
+
+    def __init__(self) -> None:
+        import multiprocessing as mp
+
+        self.proc = self.conn = None
+        self.pending = 0
+        if "fork" in mp.get_all_start_methods():
+            ctx = mp.get_context("fork")
+            self.conn, child = ctx.Pipe()
+            self.proc = ctx.Process(target=_plot_child, args=(child, self.conn), daemon=True)
+            self.proc.start()
+            child.close()
+
+    def submit(self, fn: Callable, *args) -> None:
+        if self.conn is not None:
+            try:
+                self.conn.send((fn, args))
+                self.pending += 1
+                return
+            except (BrokenPipeError, OSError, EOFError):
+                self.close()
+        fn(*args)
+
+    def wait(self) -> None:
+        errors = []
+        while self.pending and self.conn is not None:
+            try:
+                err = self.conn.recv()
+            except (EOFError, OSError):
+                err = "the plotting process died"
+                self.close()
+            self.pending -= 1
+            if err is not None:
+                errors.append(err)
+        self.pending = 0
+        if errors:
+            raise RuntimeError(f"plot: {errors[0]}")
+
+    def close(self) -> None:
+        """End the child (after :meth:`wait`, or to give up); safe to call twice."""
+        if self.conn is not None:
+            self.conn.close()
+            self.conn = None
+        if self.proc is not None:
+            self.proc.join(timeout=5.0)
+            if self.proc.is_alive():
+                self.proc.kill()
+                self.proc.join()
+            self.proc = None
+
+    def __enter__(self) -> PlotProcess:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _plot_child(conn, parent_end) -> None:
+    parent_end.close()  # the fork's copy: else closing the parent's end never ends recv()
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # noqa: F401 - imported while the parent works
+
+    while True:
+        try:
+            fn, args = conn.recv()
+        except (EOFError, OSError):  # the parent closed: no more jobs
+            return
+        try:
+            fn(*args)
+            conn.send(None)
+        except Exception as exc:  # noqa: BLE001 - reported by the parent's wait()
+            conn.send(f"{type(exc).__name__}: {exc}")

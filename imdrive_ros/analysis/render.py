@@ -11,6 +11,7 @@ from .. import topics as T
 from ..core import metrics
 from ..core.metrics import RPM, ErrorStats
 from .inputs import BagInputs
+from .plotting import envelope
 from .run import ObserverRun
 from .score import BagResult, CompareResult, ObserverScore
 
@@ -232,29 +233,32 @@ def plot_bag(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    step = max(1, inp.n // 20000)
-    t = inp.t[::step]
+    t = inp.t
     fig, ax = plt.subplots(4, 1, figsize=(11, 11), sharex=True)
+
+    def line(a, y, *fmt, **kw):  # every peak kept, a few thousand points drawn
+        a.plot(*envelope(t, y), *fmt, **kw)
+
     if inp.w_m is not None:
-        ax[0].plot(t, inp.w_m[::step] * RPM, "k", lw=2.0, label="true")
+        line(ax[0], inp.w_m * RPM, "k", lw=2.0, label="true")
     for name, r in runs.items():
         label = scores[name].label
-        ax[0].plot(t, r.w_m[::step] * RPM, lw=1.0, label=label)
+        line(ax[0], r.w_m * RPM, lw=1.0, label=label)
         if inp.w_m is not None:
             e = scores[name].e
-            ax[1].plot(
-                t,
-                (r.w_m[::step] - inp.w_m[::step]) * RPM,
+            line(
+                ax[1],
+                (r.w_m - inp.w_m) * RPM,
                 lw=0.8,
                 label=f"{label}: steady RMS {fmt_num(e.steady_rms)}, run max "
                 f"{fmt_num(e.run_max_abs, '.1f')} rpm" + (" (diverged)" if e.diverged else ""),
             )
-        ax[2].plot(t, r.psi_abs[::step], lw=0.8, label=label)
-        ax[3].plot(t, r.R_r[::step], lw=0.8, label=label)
+        line(ax[2], r.psi_abs, lw=0.8, label=label)
+        line(ax[3], r.R_r, lw=0.8, label=label)
     if inp.psi_abs is not None:
-        ax[2].plot(t, inp.psi_abs[::step], "k", lw=1.5, label="true")
+        line(ax[2], inp.psi_abs, "k", lw=1.5, label="true")
     if inp.R_r_true is not None:
-        ax[3].plot(t, inp.R_r_true[::step], "k--", lw=1.2, label="plant")
+        line(ax[3], inp.R_r_true, "k--", lw=1.2, label="plant")
     ax[0].set_ylabel("speed, rpm")
     if inp.w_m is not None:
         ax[1].set_ylabel("w_m_hat - w_m, rpm")
@@ -284,6 +288,6 @@ def plot_bag(
         if x.get_legend_handles_labels()[1]:
             x.legend(loc="best", fontsize=7)
     ax[0].set_title(inp.name)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.05, top=0.96, hspace=0.1)
+    fig.savefig(path, dpi=90, pil_kwargs={"compress_level": 1})  # see plotting.py
     plt.close(fig)

@@ -27,8 +27,10 @@ def cmd_compare(args) -> int:
     except ValueError as exc:
         print(f"imdrive compare: {exc}", file=sys.stderr)
         return 2
+    from ..analysis.plotting import PlotProcess
+
     try:
-        with compiling(lambda s: say(f"imdrive compare: {s}")):
+        with compiling(lambda s: say(f"imdrive compare: {s}")), PlotProcess() as plots:
             res = compare(
                 args.bags,
                 args.out,
@@ -38,6 +40,7 @@ def cmd_compare(args) -> int:
                 True if args.progress else None,
                 log=say,
                 accept_partial=args.accept_partial,
+                plot_process=plots,
             )
     except ParameterError as exc:
         print(f"imdrive compare: {exc}", file=sys.stderr)

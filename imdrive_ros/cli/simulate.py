@@ -27,88 +27,14 @@ def compiling(say):
     return compile_notice(say, COMPILING)
 
 
-class _Plotter:
-    """The run's PNG drawn in a forked process while the parent simulates and writes the
-    bag: the child imports matplotlib at once (~0.4-0.6 s, in parallel with numba's import
-    and the run), then draws what it is sent. Without ``fork`` (or if the child dies) the
-    plot is drawn in this process. Measured here (S1, load ~2): whole command 2.9 s with
-    the plot drawn after the bag, ~2.0 s with this."""
-
-    def __init__(self) -> None:
-        import multiprocessing as mp
-
-        self.proc = self.conn = None
-        if "fork" in mp.get_all_start_methods():
-            ctx = mp.get_context("fork")
-            self.conn, child = ctx.Pipe()
-            self.proc = ctx.Process(target=_plot_child, args=(child,), daemon=True)
-            self.proc.start()
-            child.close()
-
-    def draw(self, result, png) -> None:
-        """Start drawing ``result`` into ``png`` (in the child when there is one)."""
-        self.job = (result, png)
-        if self.conn is not None:
-            try:
-                self.conn.send(self.job)
-                return
-            except (BrokenPipeError, OSError):
-                self.close()
-        from ..analysis.summary import plot_run
-
-        plot_run(result, png)
-        self.job = None
-
-    def wait(self) -> None:
-        """Until the PNG is written; a failure of the child is re-raised here."""
-        if self.conn is not None:
-            try:
-                err = self.conn.recv()
-            except (EOFError, OSError):
-                err = "the plotting process died"
-            self.close()
-            if err is not None:
-                raise RuntimeError(f"plot: {err}")
-
-    def close(self) -> None:
-        if self.conn is not None:
-            self.conn.close()
-            self.conn = None
-        if self.proc is not None:
-            self.proc.join(timeout=5.0)
-            if self.proc.is_alive():
-                self.proc.kill()
-            self.proc = None
-
-
-def _plot_child(conn) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot  # noqa: F401 - imported while the parent runs the scenario
-
-    try:
-        job = conn.recv()
-    except EOFError:  # the parent ended without a run to plot
-        return
-    try:
-        from ..analysis.summary import plot_run
-
-        plot_run(*job)
-        conn.send(None)
-    except Exception as exc:  # noqa: BLE001 - reported by the parent
-        conn.send(f"{type(exc).__name__}: {exc}")
-
-
 def cmd_simulate(args) -> int:
-    plotter = _Plotter()
-    try:
-        return _simulate(args, plotter)
-    finally:
-        plotter.close()
+    from ..analysis.plotting import PlotProcess
+
+    with PlotProcess() as plots:  # matplotlib is imported in it while the run goes
+        return _simulate(args, plots)
 
 
-def _simulate(args, plotter: _Plotter) -> int:
+def _simulate(args, plots) -> int:
     from ..core.errors import ParameterError
     from ..core.params import load_params
     from ..core.registry import estimator_info
@@ -150,9 +76,11 @@ def _simulate(args, plotter: _Plotter) -> int:
     png = out / f"{scenario.name}.png"
     tmp = out.parent / f".{out.name}.tmp.{png.name}"  # the bag folder does not exist yet
     try:
-        plotter.draw(result, tmp)
+        from ..analysis.summary import plot_run
+
+        plots.submit(plot_run, result, tmp)  # drawn while the bag is written
         counts = write_sim_bag(result, out, progress=Progress("write bag", progress.enabled))
-        plotter.wait()
+        plots.wait()
         os.replace(tmp, png)
     finally:
         tmp.unlink(missing_ok=True)
