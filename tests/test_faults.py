@@ -401,3 +401,23 @@ def test_campaign(launch, files, tmp_path):
     print(f"launcher: {len(gone)} kills, nodes gone within {max(gone):.2f} s, 0 tracebacks")
     for o in outcomes:
         print(f"  {o.case} ({o.actual_phase}): {o.named_s:.2f} / {o.ended_s:.2f} s: {o.verdict}")
+
+
+def test_a_repeated_pdeathsig_does_not_skip_the_abort_but_a_later_signal_ends_at_once(
+    monkeypatch,
+):
+    """The dead launcher's threads each send the node its PDEATHSIG (measured: the
+    launcher has two threads); only a signal after StopFlag.REPEAT_S ends it at once."""
+    from imdrive_ros.nodes import runtime
+
+    exits: list[int] = []
+    monkeypatch.setattr(runtime.os, "_exit", exits.append)
+    stop = runtime.StopFlag()
+    stop.handler(signal.SIGTERM, None)
+    stop.handler(signal.SIGTERM, None)  # the repeat: the run is still aborted in order
+    assert stop() and stop.signum == signal.SIGTERM and exits == []
+    stop.handler(signal.SIGINT, None)  # another signal: at once
+    assert exits == [128 + signal.SIGINT]
+    stop._t_first -= stop.REPEAT_S
+    stop.handler(signal.SIGTERM, None)  # the same one later (a second Ctrl-C): at once
+    assert exits == [128 + signal.SIGINT, 128 + signal.SIGTERM]

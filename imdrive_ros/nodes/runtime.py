@@ -47,10 +47,16 @@ class StopFlag:
     completes the future given to :meth:`wakes` (an executor busy with a lock-step in one
     process returns from ``spin_until_future_complete`` only when that future is done:
     measured, it does not come back for its timeout while callbacks keep coming). A second
-    signal ends the process at once (exit code 128 + its number)."""
+    signal ends the process at once (exit code 128 + its number), except a repeat of the
+    first within ``REPEAT_S``: the launcher's PR_SET_PDEATHSIG is sent once per thread of
+    the dead launcher that the node is reparented through (Linux ``forget_original_parent``;
+    numpy's BLAS gives it two), and that repeat must not skip the abort of the run."""
+
+    REPEAT_S = 0.5
 
     def __init__(self):
         self.signum: int | None = None
+        self._t_first = 0.0
         self._future: Future | None = None
 
     def __call__(self) -> bool:
@@ -58,8 +64,11 @@ class StopFlag:
 
     def handler(self, signum, frame) -> None:
         if self.signum is not None:
+            if signum == self.signum and time.monotonic() - self._t_first < self.REPEAT_S:
+                return
             os._exit(128 + signum)
         self.signum = signum
+        self._t_first = time.monotonic()
         if self._future is not None and not self._future.done():
             self._future.set_result(signum)
 
