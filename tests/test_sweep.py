@@ -20,6 +20,7 @@ from imdrive_ros.analysis.sweep import case as C
 from imdrive_ros.analysis.sweep.case import run_case
 from imdrive_ros.analysis.sweep.engine import Engine, SweepTable, run_chunk
 from imdrive_ros.analysis.sweep.spec import Case, expand, load_spec, parse_spec
+from imdrive_ros.core import metrics as M
 from imdrive_ros.core.errors import ParameterError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -219,42 +220,6 @@ def test_shipped_specs_parse():
 # ----------------------------------------------------------------------------- scores
 
 
-def test_metric_definitions():
-    T_s = 1e-3
-    t = np.arange(2001) * T_s  # 2 s
-    e = np.zeros_like(t)
-    assert not C.is_diverged(t, e)
-    e[400] = 1000.0  # before 0.5 s: not divergence
-    assert not C.is_diverged(t, e)
-    e[600] = 300.5
-    assert C.is_diverged(t, e)
-    e[600] = -300.0  # |e| = 300 is not above the limit
-    assert not C.is_diverged(t, e)
-    e[1500] = np.nan
-    assert C.is_diverged(t, e)
-
-    w_rated = 150.0
-    w_ref = np.full_like(t, 100.0)
-    w = w_ref.copy()
-    w[100:590] = 100.0 - 0.21 * w_rated  # 0.49 s outside the band: kept control
-    assert not C.lost_control(t, w, w_ref, w_rated)
-    w[1000:1520] = 100.0 + 0.21 * w_rated  # 0.52 s: lost
-    assert C.lost_control(t, w, w_ref, w_rated)
-    w = w_ref.copy()
-    w[1000:1400] = np.nan  # non-finite counts as outside
-    w[1400:1520] = 0.0
-    assert C.lost_control(t, w, w_ref, w_rated)
-
-    m, rms, mx = C.window_stats(t, np.where(t < 1.0, 0.0, np.where(t < 1.5, 3.0, -4.0)), 1.0, 2.0)
-    n3, n4 = np.sum((t >= 1.0) & (t < 1.5)), np.sum(t >= 1.5)
-    assert m == pytest.approx((3 * n3 - 4 * n4) / (n3 + n4))
-    assert rms == pytest.approx(math.sqrt((9 * n3 + 16 * n4) / (n3 + n4)))
-    assert mx == 4.0
-    assert all(math.isnan(x) for x in C.window_stats(t, e, 5.0, 6.0))
-    assert C.objective([1.0, 3.0], 20.0, False) == pytest.approx(2.0 + 2.0)
-    assert C.objective([1.0], 20.0, True) == 1000.0
-
-
 def test_sensored_replay_equals_the_observer_beside_the_drive():
     """kind sensored: the observer replayed on the recorded currents and voltages is the
     estimator that ran beside the drive, bit for bit, and its row matches."""
@@ -273,8 +238,10 @@ def test_sensored_replay_equals_the_observer_beside_the_drive():
     e = (run["w_m_hat"] - run["w_m"]) * C.RPM
     (w,) = sc.windows
     assert row["status"] == "ok" and row["lost_control"] is False
-    assert row["win_rms"] == [C.window_stats(run["t"], e, w.t0, w.t1)[1]]
-    assert row["run_max"] == float(np.max(np.abs(e)))
+    # the scores are core.metrics' (tests/test_metrics.py checks their definitions)
+    assert row["win_rms"] == [M.window_stats(run["t"], e, w.t0, w.t1).rms]
+    assert row["run_max"] == M.run_max_abs(run["t"], e) > 0.0
+    assert row["J"] == M.objective(row["win_rms"], row["run_max"], False)
     rl = run_case(cl)  # the drive run is shared, the observer is another one
     assert rl["status"] == "ok" and rl["win_rms"] != row["win_rms"]
 

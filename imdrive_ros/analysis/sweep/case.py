@@ -16,7 +16,8 @@ Scores, with e = w_m_hat - w_m in mechanical rpm (design note §5.4):
 
 - per steady window: the signed mean, the RMS and the max |e|; the scalar columns
   ``e_mean``, ``e_rms`` are the means over the windows, ``e_max`` the largest;
-- ``run_max``: max |e| over the whole run (NaN if a value is not finite);
+- ``run_max``: max |e| from the release of the reference at 0.3 s on (NaN if a value is
+  not finite); the definitions of these scores are :mod:`imdrive_ros.core.metrics`;
 - ``diverged``: |e| > 300 rpm or a non-finite e after the first 0.5 s, or a run that
   stopped on a non-finite or diverged signal (not a trip);
 - ``lost_control`` (closed loop only): the true speed more than 0.2 x rated speed from its
@@ -40,18 +41,19 @@ from pathlib import Path
 
 import numpy as np
 
+from imdrive_ros.core.metrics import (
+    J_DIVERGED,
+    RPM,
+    divergence_time,
+    loss_of_control_time,
+    objective,
+    run_max_abs,
+    window_stats,
+)
 from imdrive_ros.core.params import Params, load_params, parse_params_text
 from imdrive_ros.core.scenario import Scenario, parse_scenario
 
 from .spec import Case
-
-RPM = 30.0 / math.pi
-DIVERGE_RPM = 300.0  # |e| above this after T_DIVERGE: diverged
-T_DIVERGE = 0.5  # s
-LOC_BAND = 0.2  # loss of control: |w_m - w_m_ref| > LOC_BAND * rated speed ...
-LOC_TIME = 0.5  # ... for longer than this (s)
-J_DIVERGED = 1000.0
-J_RUN_MAX_WEIGHT = 0.1
 
 # Columns of every row, in table order; the axis columns go after "observer".
 HEAD = ("key", "index", "kind", "observer")
@@ -83,48 +85,6 @@ METRICS = (
     "params_text",
     "scenario_text",
 )
-
-
-# ------------------------------------------------------------------ metrics of §5.4
-# TODO(lead): use core.metrics (the definitions there are being written by another helper)
-
-
-def window_stats(t: np.ndarray, e: np.ndarray, t0: float, t1: float) -> tuple[float, float, float]:
-    """Signed mean, RMS and max |e| over t0 <= t <= t1 (NaN for an empty window)."""
-    m = (t >= t0) & (t <= t1)
-    if not m.any():
-        return math.nan, math.nan, math.nan
-    w = e[m]
-    with np.errstate(over="ignore", invalid="ignore"):
-        return float(w.mean()), float(np.sqrt(np.mean(w * w))), float(np.abs(w).max())
-
-
-def is_diverged(t: np.ndarray, e: np.ndarray) -> bool:
-    """|e| > 300 rpm or a non-finite e after the first 0.5 s."""
-    a = np.abs(e[t >= T_DIVERGE])
-    return bool(np.any(~np.isfinite(a)) or np.any(a > DIVERGE_RPM))
-
-
-def lost_control(t: np.ndarray, w_m: np.ndarray, w_ref: np.ndarray, w_rated: float) -> bool:
-    """The true speed more than 0.2 x rated from its reference for longer than 0.5 s
-    (continuously; a non-finite speed counts as outside). Samples hold over T_s."""
-    if t.size < 2:
-        return False
-    T_s = float(t[1] - t[0])
-    with np.errstate(invalid="ignore"):
-        out = ~(np.abs(w_m - w_ref) <= LOC_BAND * w_rated)
-    if not out.any():
-        return False
-    edges = np.diff(np.concatenate(([0], out.view(np.int8), [0])))
-    longest = int((np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)).max())
-    return longest * T_s > LOC_TIME
-
-
-def objective(win_rms: list[float], run_max: float, bad: bool) -> float:
-    """J = mean over steady windows of RMS(e) + 0.1 run_max; 1000 when ``bad``."""
-    if bad:
-        return J_DIVERGED
-    return float(np.mean(win_rms)) + J_RUN_MAX_WEIGHT * run_max
 
 
 # ------------------------------------------------------------------ caches (per process)
@@ -269,11 +229,10 @@ def _score(row, t, w_m, w_hat, windows, *, w_ref=None, w_e=None, w_rated, error,
         fe.append(
             float(np.mean(w_e[m]) / (2 * math.pi)) if w_e is not None and m.any() else math.nan
         )
-    with np.errstate(invalid="ignore"):
-        run_max = float(np.max(np.abs(e))) if e.size and np.isfinite(e).all() else math.nan
-    diverged = is_diverged(t, e) or (error is not None and not tripped)
-    loc = None if w_ref is None else lost_control(t, w_m, w_ref, w_rated)
-    rms = [s[1] for s in stats]
+    run_max = run_max_abs(t, e) if np.isfinite(e).all() else math.nan
+    diverged = divergence_time(t, e) is not None or (error is not None and not tripped)
+    loc = None if w_ref is None else loss_of_control_time(t, w_m, w_ref, w_rated) is not None
+    rms = [s.rms for s in stats]
     bad = diverged or tripped or not stats  # a run stopped on an error counts as diverged
     status = "tripped" if tripped else "diverged" if diverged else "lost_control" if loc else "ok"
     row.update(
@@ -283,16 +242,16 @@ def _score(row, t, w_m, w_hat, windows, *, w_ref=None, w_e=None, w_rated, error,
         tripped=bool(tripped),
         diverged=bool(diverged),
         lost_control=loc,
-        e_mean=float(np.mean([s[0] for s in stats])) if stats else math.nan,
+        e_mean=float(np.mean([s.mean for s in stats])) if stats else math.nan,
         e_rms=float(np.mean(rms)) if stats else math.nan,
-        e_max=float(np.max([s[2] for s in stats])) if stats else math.nan,
+        e_max=float(np.max([s.max_abs for s in stats])) if stats else math.nan,
         run_max=run_max,
         J=objective(rms, run_max, bad),
         f_e_hz=float(np.mean(fe)) if fe else math.nan,
         win_names=[w[0] for w in windows],
-        win_mean=[s[0] for s in stats],
+        win_mean=[s.mean for s in stats],
         win_rms=rms,
-        win_max=[s[2] for s in stats],
+        win_max=[s.max_abs for s in stats],
         win_f_e_hz=fe,
         t_end=float(t[-1]) if t.size else 0.0,
         n_samples=int(t.size),
