@@ -2,7 +2,8 @@
 
 ``imdrive report [--out DIR]`` runs every scenario sensored and sensorless, prints the
 table and writes ``report.md``, ``report.json`` and one PNG per scenario into DIR. On
-demand, not in CI (about two minutes here; ``--quick``: the scenarios only, the goals
+demand (about 10 s here, most of it the plots; ``tests/test_goals.py`` runs it without
+them; ``--quick``: the scenarios only, the goals
 that need other runs (G1, G5, the adaptation part of G6) are reported "not run").
 
 Metrics (§5.4, :mod:`imdrive_ros.core.metrics`): e = w_m_hat - w_m in rpm; per steady
@@ -410,10 +411,11 @@ def run_report(
     log=print,
     with_goal_runs: bool = True,
     progress: bool | None = None,
+    plots: bool = True,
 ) -> Report:
     """Run the scenarios and (unless ``with_goal_runs`` is false) the goal runs; write
-    report.md, report.json and the PNGs into ``out_dir``. ``progress``: bars for the goal
-    runs on stderr (None: on a terminal)."""
+    report.md, report.json and (unless ``plots`` is false) the PNGs into ``out_dir``.
+    ``progress``: bars for the goal runs on stderr (None: on a terminal)."""
     out_dir = Path(out_dir)
     params = load_params(*param_sources)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -425,7 +427,8 @@ def run_report(
         a = simulate(params, sc, sensored=True)
         b = simulate(params, sc, sensored=False)
         rows[sc.name] = scenario_row(sc.name, a, b)
-        plot_scenario(sc.name, a, b, out_dir / f"{sc.name}.png")
+        if plots:
+            plot_scenario(sc.name, a, b, out_dir / f"{sc.name}.png")
     m = params.motor
     extra = {"rated_slip_rpm": _rated_slip_rpm(params)}
     if with_goal_runs:

@@ -34,7 +34,7 @@ def add_parser(sub) -> None:
     rp = sub.add_parser(
         "report",
         help="ASMO accuracy report over S1-S6 (sensored and sensorless), "
-        "goals G1-G7; on demand, about two minutes",
+        "goals G1-G7; about 10 s here",
         description="Runs every scenario sensored and sensorless, the G1 grid, "
         "the G5 initial-error runs and the G6 identification runs; prints the table and "
         "writes report.md, report.json and PNG plots into --out.",
