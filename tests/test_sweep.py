@@ -429,3 +429,17 @@ def test_resume_after_sigkill(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "holds another sweep" in err and "--restart" in err and err.count("\n") == 1
     assert len(table.keys()) == len(cases)  # refused: the table is untouched
+
+
+def test_report_goal_runs_on_the_engine_equal_the_serial_ones():
+    """issue 11: `imdrive report`'s G1 grid, G5 and G6 runs go through the sweep engine;
+    on a 2-process LocalCluster they equal the runs in this process bit for bit."""
+    from imdrive_ros.analysis.report import goal_runs
+    from imdrive_ros.core.params import load_params
+
+    p = load_params()
+    serial = goal_runs(p, workers=0, log=lambda s: None, progress=False)
+    dask = goal_runs(p, workers=2, log=lambda s: None, progress=False)
+    assert len(serial["g1_grid"]) == 25 and len(serial["g5"]) == 8
+    assert set(serial["g6_identification"]) == {"S5a", "S5b"}
+    assert json.dumps(dask, sort_keys=True) == json.dumps(serial, sort_keys=True)

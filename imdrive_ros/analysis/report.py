@@ -1,10 +1,10 @@
 """Accuracy report of the ASMO over S1-S6 (design note §5.3 table, goals G1-G7 of §5.4).
 
 ``imdrive report [--out DIR]`` runs every scenario sensored and sensorless, prints the
-table and writes ``report.md``, ``report.json`` and one PNG per scenario into DIR. On
-demand (about 10 s here, most of it the plots; ``tests/test_goals.py`` runs it without
-them; ``--quick``: the scenarios only, the goals
-that need other runs (G1, G5, the adaptation part of G6) are reported "not run").
+table and writes ``report.md``, ``report.json`` and one PNG per scenario into DIR (about
+10 s here, most of it the plots; ``tests/test_goals.py`` runs it without them). The goal
+runs (G1 grid, G5, G6 identification) go through the sweep engine (:func:`goal_runs`;
+``--workers N`` on Dask); ``--quick`` skips them and reports those goals "not run".
 
 Metrics (§5.4, :mod:`imdrive_ros.core.metrics`): e = w_m_hat - w_m in rpm; per steady
 window the signed mean, the RMS and the max |e|; the whole-run max |e| from
@@ -412,10 +412,12 @@ def run_report(
     with_goal_runs: bool = True,
     progress: bool | None = None,
     plots: bool = True,
+    workers: int = 0,
 ) -> Report:
-    """Run the scenarios and (unless ``with_goal_runs`` is false) the goal runs; write
-    report.md, report.json and (unless ``plots`` is false) the PNGs into ``out_dir``.
-    ``progress``: bars for the goal runs on stderr (None: on a terminal)."""
+    """Run the scenarios and (unless ``with_goal_runs`` is false) the goal runs
+    (:func:`goal_runs`, on ``workers``); write report.md, report.json and (unless ``plots``
+    is false) the PNGs into ``out_dir``. ``progress``: bars for the goal runs on stderr
+    (None: on a terminal)."""
     out_dir = Path(out_dir)
     params = load_params(*param_sources)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -429,26 +431,9 @@ def run_report(
         rows[sc.name] = scenario_row(sc.name, a, b)
         if plots:
             plot_scenario(sc.name, a, b, out_dir / f"{sc.name}.png")
-    m = params.motor
-    extra = {"rated_slip_rpm": _rated_slip_rpm(params)}
+    extra: dict = {"rated_slip_rpm": _rated_slip_rpm(params)}
     if with_goal_runs:
-        log("G1 grid (sensorless steady points) ...")
-        extra["g1_grid"] = experiments.g1_grid(
-            params, sensored=False, progress=Progress("G1 grid", progress)
-        )
-        log("G6 R_r identification runs (config/rr_identification.yaml) ...")
-        extra["g6_identification"] = g6_identification(param_sources)
-        log("G5 initial speed errors ...")
-        points = [
-            (s, load, e)
-            for s in (300.0, 1000.0)
-            for load in (0.0, m.T_rated)
-            for e in (30.0, -30.0)
-        ]
-        pb, extra["g5"] = Progress("G5 runs", progress), []
-        for s, load, e in points:
-            extra["g5"].append(experiments.initial_speed_error(params, s, load, e))
-            pb(len(extra["g5"]), len(points))
+        extra.update(goal_runs(params, param_sources, workers, log, progress))
     goal_rows = goals(rows, params, extra)
     wall = time.perf_counter() - t0
     note = (
@@ -470,23 +455,48 @@ def run_report(
     return Report(rows, goal_rows, md, extra)
 
 
-def g6_identification(param_sources=()) -> dict:
-    """S5a / S5b sensorless with the identification overlay: error and R_r_hat/R_r at the end."""
-    p = load_params(*param_sources, default_config_dir() / "rr_identification.yaml")
-    out = {}
-    for sid in ("S5a", "S5b"):
-        sc = load_scenario(sid, n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
-        r = simulate(p, sc, sensored=False)
-        win = [w for w in sc.windows if "adapted" in w.name][-1]
-        st = metrics.window_stats(r.t, _err(r), win.t0, win.t1)
-        true_rr = p.motor.R_r * _plant_scale(r, "R_r")
-        out[sid] = {
-            "adapted_mean": st.mean,
-            "adapted_rms": st.rms,
-            "R_r_ratio": float(r["R_r_hat"][-1] / true_rr),
-            "diverged": diverged(r),
-        }
+def goal_runs(params: Params, param_sources=(), workers: int = 0, log=print, progress=None):
+    """The goal runs beyond the scenarios, on the sweep engine (``imdrive sweep``'s): the G1
+    grid (25 steady points), the G5 initial-error runs (8) and the G6 identification runs
+    (S5a, S5b with ``config/rr_identification.yaml``), each one pure call. ``workers`` 0
+    runs them in this process (the default: the 35 runs take about 2 s of CPU here, less
+    than a Dask cluster's start-up of 3-4 s), N > 0 on a LocalCluster of N processes."""
+    from .sweep.engine import Engine, SerialEngine
+
+    ident = load_params(*param_sources, default_config_dir() / "rr_identification.yaml")
+    T_r = params.motor.T_rated
+    g1 = [
+        (params, s, lo * T_r) for s in (150, 300, 600, 1000, 1440) for lo in (-1, -0.5, 0, 0.5, 1)
+    ]
+    g5 = [(params, s, lo, e) for s in (300.0, 1000.0) for lo in (0.0, T_r) for e in (30.0, -30.0)]
+    g6 = [(ident, sid) for sid in ("S5a", "S5b")]
+    engine = SerialEngine(log) if workers == 0 else Engine(workers, log=log)
+    with engine:
+        if workers:
+            engine.warm([params.to_yaml(), ident.to_yaml()])
+        log("G1 grid (sensorless steady points) ...")
+        out = {"g1_grid": engine.map(experiments.steady_point, g1, Progress("G1 grid", progress))}
+        log("G6 R_r identification runs (config/rr_identification.yaml) ...")
+        out["g6_identification"] = dict(zip(("S5a", "S5b"), engine.map(g6_point, g6)))
+        log("G5 initial speed errors ...")
+        out["g5"] = engine.map(experiments.initial_speed_error, g5, Progress("G5 runs", progress))
     return out
+
+
+def g6_point(params: Params, sid: str) -> dict:
+    """G6 with R_r adaptation (``params`` with the identification overlay): S5a or S5b
+    sensorless; the error in its last "adapted" window and R_r_hat / R_r at the end."""
+    sc = load_scenario(sid, n_rated_rpm=params.motor.n_rated, T_rated=params.motor.T_rated)
+    r = simulate(params, sc, sensored=False)
+    win = [w for w in sc.windows if "adapted" in w.name][-1]
+    st = metrics.window_stats(r.t, _err(r), win.t0, win.t1)
+    true_rr = params.motor.R_r * _plant_scale(r, "R_r")
+    return {
+        "adapted_mean": st.mean,
+        "adapted_rms": st.rms,
+        "R_r_ratio": float(r["R_r_hat"][-1] / true_rr),
+        "diverged": diverged(r),
+    }
 
 
 def _rated_slip_rpm(params: Params) -> float:

@@ -21,7 +21,9 @@ def cmd_report(args) -> int:
     say = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
     try:
         with compiling(lambda s: say(f"imdrive report: {s}")):
-            res = run_report(out, args.params, with_goal_runs=not args.quick, log=say)
+            res = run_report(
+                out, args.params, with_goal_runs=not args.quick, log=say, workers=args.workers
+            )
     except ParameterError as exc:
         print(f"imdrive report: {exc}", file=sys.stderr)
         return 2
@@ -51,5 +53,13 @@ def add_parser(sub) -> None:
         "--quick",
         action="store_true",
         help="scenarios only: skip the G1 grid, G5 and G6 identification runs",
+    )
+    rp.add_argument(
+        "--workers",
+        type=int,
+        default=0,
+        metavar="N",
+        help="run the goal runs on the sweep engine's Dask cluster of N processes "
+        "(default 0: in this process, faster for these 35 short runs)",
     )
     rp.set_defaults(func=cmd_report)

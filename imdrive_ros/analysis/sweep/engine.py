@@ -76,6 +76,17 @@ class SerialEngine:
         for c in cases:
             on_rows([run_case(c)])
 
+    def map(self, fn, items, progress=None) -> list:
+        """``[fn(*item) for item in items]`` (picklable ``fn`` and items), in order;
+        ``progress(done, total)`` after each. The goal runs of ``imdrive report`` go so."""
+        items = list(items)
+        out = []
+        for item in items:
+            out.append(fn(*item))
+            if progress is not None:
+                progress(len(out), len(items))
+        return out
+
     def close(self) -> None:
         pass
 
@@ -209,6 +220,25 @@ class Engine(SerialEngine):
                 cost.add(rows)
                 on_rows(rows)
             submit()
+
+    def map(self, fn, items, progress=None) -> list:
+        """:meth:`SerialEngine.map` on the workers: one task per item, results in order."""
+        from distributed import as_completed
+
+        if self.client is None:
+            self.start()
+        items = list(items)
+        futs = [
+            self.client.submit(fn, *item, key=f"imdrive-map-{next(_TASK_IDS)}", pure=False)
+            for item in items
+        ]
+        for done, _ in enumerate(as_completed(futs), 1):
+            if progress is not None:
+                progress(done, len(items))
+        out = [f.result() for f in futs]
+        for f in futs:
+            f.release()
+        return out
 
     def close(self) -> None:
         if self.client is not None:
