@@ -47,6 +47,23 @@ def envelope(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS):
     return te, ye
 
 
+def annotate_windows(ax, windows, stats) -> None:
+    """Shade each steady window of ``windows`` on ``ax`` and write its mean and RMS of the
+    speed error (``stats[name]``: an ErrorStats) at the top."""
+    for w in windows:
+        st = stats[w.name]
+        ax.axvspan(w.t0, w.t1, color="g", alpha=0.08)
+        ax.annotate(
+            f"mean {st.mean:+.2f}\nRMS {st.rms:.2f}",
+            (0.5 * (w.t0 + w.t1), 1.0),
+            xycoords=("data", "axes fraction"),
+            ha="center",
+            va="top",
+            fontsize=7,
+            bbox={"fc": "white", "alpha": 0.8, "lw": 0},
+        )
+
+
 class PlotProcess:
     """PNGs drawn in a forked process while the caller goes on (writes a bag, runs the
     next observers): the child imports matplotlib at once (~0.4-0.6 s here, in parallel

@@ -30,6 +30,7 @@ from ..progress import Progress
 from ..sim import SimResult, simulate
 from . import experiments
 from .jsonout import write_json
+from .plotting import annotate_windows, envelope
 from .summary import loss_of_control, run_metrics, speed_error
 
 SCENARIOS = ("S1", "S2", "S3", "S4", "S5a", "S5b", "S5c", "S5d", "S5e", "S5f", "S5g", "S6")
@@ -136,42 +137,35 @@ def plot_scenario(name: str, sensored: SimResult, sensorless: SimResult, png: Pa
 
     fig, ax = plt.subplots(3, 1, sharex=True, figsize=(10, 8))
     r = sensorless
-    ax[0].plot(r.t, r["w_m_ref"] * RPM, "k--", lw=1, label="reference")
-    ax[0].plot(r.t, r["w_m"] * RPM, lw=1.2, label="true w_m (sensorless drive)")
-    ax[0].plot(r.t, r["w_m_hat"] * RPM, lw=1, label="ASMO w_m_hat")
-    ax[0].plot(
-        sensored.t, sensored["w_m"] * RPM, lw=0.8, alpha=0.6, label="true w_m (sensored drive)"
+
+    def line(a, res, y, *fmt, **kw):  # every peak kept, a few thousand points drawn
+        a.plot(*envelope(res.t, y), *fmt, **kw)
+
+    line(ax[0], r, r["w_m_ref"] * RPM, "k--", lw=1, label="reference")
+    line(ax[0], r, r["w_m"] * RPM, lw=1.2, label="true w_m (sensorless drive)")
+    line(ax[0], r, r["w_m_hat"] * RPM, lw=1, label="ASMO w_m_hat")
+    line(
+        ax[0], sensored, sensored["w_m"] * RPM, lw=0.8, alpha=0.6, label="true w_m (sensored drive)"
     )
     ax[0].set_ylabel("speed (rpm)")
-    ax[1].plot(r.t, _err(r), lw=1, label="e sensorless")
-    ax[1].plot(sensored.t, _err(sensored), lw=0.8, alpha=0.7, label="e sensored (ASMO beside)")
+    line(ax[1], r, _err(r), lw=1, label="e sensorless")
+    line(ax[1], sensored, _err(sensored), lw=0.8, alpha=0.7, label="e sensored (ASMO beside)")
     se = speed_error(r)
-    for w in r.scenario.windows:
-        st = se.windows[w.name]
-        ax[1].axvspan(w.t0, w.t1, color="g", alpha=0.08)
-        ax[1].annotate(
-            f"mean {st.mean:+.2f}\nRMS {st.rms:.2f}",
-            (0.5 * (w.t0 + w.t1), 1.0),
-            xycoords=("data", "axes fraction"),
-            ha="center",
-            va="top",
-            fontsize=7,
-            bbox={"fc": "white", "alpha": 0.8, "lw": 0},
-        )
+    annotate_windows(ax[1], r.scenario.windows, se.windows)
     lim = np.nanpercentile(np.abs(_err(r)), 99.5) if r.n else 1.0
     ax[1].set_ylim(-1.3 * max(lim, 1.0), 1.3 * max(lim, 1.0))
     ax[1].set_ylabel("e = w_m_hat - w_m (rpm)")
-    ax[2].plot(r.t, r["T_e"], lw=1, label="T_e")
-    ax[2].plot(r.t, r["T_e_hat"], lw=0.8, label="T_e_hat")
-    ax[2].plot(r.t, r["T_L"], "k--", lw=1, label="T_L")
+    line(ax[2], r, r["T_e"], lw=1, label="T_e")
+    line(ax[2], r, r["T_e_hat"], lw=0.8, label="T_e_hat")
+    line(ax[2], r, r["T_L"], "k--", lw=1, label="T_L")
     ax[2].set_ylabel("torque (N m)")
     ax[2].set_xlabel("time (s)")
     for a in ax:
         a.grid(alpha=0.3)
-        a.legend(fontsize=8, loc="best")
+        a.legend(fontsize=8, loc="upper left")  # loc="best" searches every point (slow)
     fig.suptitle(f"{name}: {r.scenario.description}", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(png, dpi=100)
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.07, top=0.94, hspace=0.12)
+    fig.savefig(png, dpi=100, pil_kwargs={"compress_level": 1})
     plt.close(fig)
 
 

@@ -14,7 +14,7 @@ import numpy as np
 from ..core import metrics
 from ..core.metrics import RPM, SpeedErrorMetrics
 from ..sim import SimResult
-from .plotting import envelope
+from .plotting import annotate_windows, envelope
 
 
 def speed_error(r: SimResult) -> SpeedErrorMetrics:
@@ -145,18 +145,7 @@ def plot_run(r: SimResult, png_path) -> None:
         lw=0.8,
         label=f"e = w_m_hat - w_m (run max {se.run_max_abs:.2f} rpm from {se.settle_s:g} s)",
     )
-    for w in r.scenario.windows:
-        st = se.windows[w.name]
-        ax[1].axvspan(w.t0, w.t1, color="g", alpha=0.08)
-        ax[1].annotate(
-            f"mean {st.mean:+.2f}\nRMS {st.rms:.2f}",
-            (0.5 * (w.t0 + w.t1), 1.0),
-            xycoords=("data", "axes fraction"),
-            ha="center",
-            va="top",
-            fontsize=7,
-            bbox={"fc": "white", "alpha": 0.8, "lw": 0},
-        )
+    annotate_windows(ax[1], r.scenario.windows, se.windows)
     fin = np.abs(((r["w_m_hat"] - r["w_m"]) * RPM)[t >= se.settle_s])
     fin = fin[np.isfinite(fin)]
     if fin.size:  # zoom on the steady errors, not the divergences
