@@ -11,6 +11,8 @@
     imdrive report [--out DIR] [--params FILE] [--quick]
     imdrive bag info BAG
     imdrive bag reindex BAG
+    imdrive stability [--observer NAME] [--speeds ...] [--loads ...] [--detune Rs=±10%,Rr=±30%]
+                      [--sigma-i ...] [--scenario S1] --out DIR
     imdrive sweep SPEC.yaml --out DIR [--workers N] [--scheduler ADDRESS] [--resume | --restart]
 
 One module per command group (argument parsing, printing, exit codes); the work itself is
@@ -27,7 +29,7 @@ import argparse
 import sys
 
 from ..bag.cli import add_bag_parser
-from . import compare, launch, replay, report, simulate
+from . import compare, launch, replay, report, simulate, stability
 
 SWEEP_HELP = "many runs at once on Dask: a robustness map of the observers"
 
@@ -51,6 +53,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     launch.add_launch_parser(sub)  # imdrive launch
     compare.add_compare_parser(sub)  # imdrive compare
     replay.add_replay_parser(sub)  # imdrive replay
+    stability.add_stability_parser(sub)  # imdrive stability
     if command in (None, "sweep"):
         from ..analysis.sweep.cli import add_sweep_parser
 
