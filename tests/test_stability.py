@@ -115,7 +115,7 @@ def test_asmo_g1_no_longer_unstable_under_load_but_light_regeneration_is(tmp_pat
             assert pts[(60.0, -1.2)]["class"] == "unstable", pts[(60.0, -1.2)]["max_re"]
     wb = [p["w_b"] for c in hybrid["cases"] for p in c["points"]]
     assert max(wb) == pytest.approx(1250.0) and min(wb) < 400.0  # cap and the 0.05 A value
-    ly = hybrid["lyapunov"]
+    (ly,) = hybrid["lyapunov"]
     assert ly["scenario"] == "S1" and ly["replay_max_diff_rad_s"] == 0.0
     assert ly["w_b"] == pytest.approx(1250.0)
     out = tmp_path / "hybrid"

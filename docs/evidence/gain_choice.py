@@ -1,5 +1,10 @@
 """Design-choice evidence "(13) or g = 1?" for the ASMO flux gain (closed loop, our code).
 
+**First round (the ASMO's speed law before issue 9): runs only at commit 72e30cb**
+(``git worktree add /tmp/r1 72e30cb``, then run it there); it reads state fields and
+parameters the current ASMO no longer has. Kept, not ported, as the record of
+docs/asmo_gain_choice.md; the current code's evidence is listed in docs/evidence/README.md.
+
 Run on demand (not a test; ~2-3 min on one core):
     .venv/bin/python docs/evidence/gain_choice.py
 Writes docs/evidence/gain_choice.md, gain_choice.json and gc_*.png (used by

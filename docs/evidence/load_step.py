@@ -1,5 +1,10 @@
 """Load-step transient of the ASMO's mechanical feed-forward (docs/asmo_adaptation.md, item 1).
 
+**First round (the ASMO's speed law before issue 9): runs only at commit 72e30cb**
+(``git worktree add /tmp/r1 72e30cb``, then run it there); it reads state fields and
+parameters the current ASMO no longer has. Kept, not ported, as the record of
+docs/asmo_adaptation.md item 1; the current code's evidence is listed in docs/evidence/README.md.
+
 On-demand evidence, not a test. Design note §3.4: an unmeasured load step ΔT_L enters the
 speed law's mechanical model as a torque imbalance, so ω̂ takes a transient of about
 ΔT_L/(Ĵ·α_ω) that decays with the load-torque estimate τ̂_L (k_τ = 5: ≈ 6.5 1/s).

@@ -1,5 +1,10 @@
 """Rotor-resistance adaptation in closed loop with the flux ripple (docs/asmo_adaptation.md, item 2).
 
+**First round (the ASMO's speed law before issue 9): runs only at commit 72e30cb**
+(``git worktree add /tmp/r1 72e30cb``, then run it there); it reads state fields and
+parameters the current ASMO no longer has. Kept, not ported, as the record of
+docs/asmo_adaptation.md item 2; the current code's evidence is listed in docs/evidence/README.md.
+
 On-demand evidence, not a test. Goal G6 (design note §5.4) on S5a/S5b (plant R_r x1.5 /
 x0.5, 300 rpm, rated load from 1.6 s, end 7 s) and S5c/S5d (the same at 30 rpm):
 

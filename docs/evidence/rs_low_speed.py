@@ -1,5 +1,10 @@
 """G7: stator-resistance error at 30 rpm, and an on-line R_s estimate (docs/asmo_adaptation.md, item 4).
 
+**First round (the ASMO's speed law before issue 9): runs only at commit 72e30cb**
+(``git worktree add /tmp/r1 72e30cb``, then run it there); it reads state fields and
+parameters the current ASMO no longer has. Kept, not ported, as the record of
+docs/asmo_adaptation.md item 4; the current code's evidence is listed in docs/evidence/README.md.
+
 On-demand evidence, not a test.
 
 1. G7 as it stands: S5e / S5f (plant R_s x1.1 / x0.9, 30 rpm, rated load from 1.5 s),

@@ -25,7 +25,10 @@ def cmd_stability(args) -> int:
 
         params = load_params(*args.params)
         m = params.motor
-        speeds = parse_values(args.speeds or DEFAULT_SPEEDS, "--speeds", m.n_rated)
+        no_grid = (args.speeds or "").strip().lower() == "none"
+        speeds = (
+            [] if no_grid else parse_values(args.speeds or DEFAULT_SPEEDS, "--speeds", m.n_rated)
+        )
         loads = (
             parse_values(args.loads, "--loads", m.T_rated)
             if args.loads
@@ -43,13 +46,15 @@ def cmd_stability(args) -> int:
             sigmas = parse_values(text, "--sigma-i", 1.0)
             if min(sigmas) < 0.0:
                 raise ValueError(f"--sigma-i: {min(sigmas):g} A is negative")
-        scenario = None
-        if asmo and (args.scenario or "S1").lower() != "none":
+        scenarios = []
+        names = [s.strip() for s in (args.scenario or "S1").split(",") if s.strip()]
+        if asmo and [n.lower() for n in names] != ["none"]:
             from ..core.scenario import load_scenario
 
-            scenario = load_scenario(
-                args.scenario or "S1", n_rated_rpm=m.n_rated, T_rated=m.T_rated
-            )
+            for name in names:
+                scenarios.append(load_scenario(name, n_rated_rpm=m.n_rated, T_rated=m.T_rated))
+        if no_grid and not scenarios:
+            raise ValueError("--speeds none: nothing to do without a --scenario (ASMO)")
         out = Path(args.out)
         if out.exists() and not out.is_dir():
             raise ValueError(f"--out: {out} exists and is not a folder")
@@ -59,10 +64,11 @@ def cmd_stability(args) -> int:
     from .simulate import compiling
 
     n_pts = len(cases) * len(sigmas or [None]) * len(speeds) * len(loads)
-    say(
-        f"{args.observer}: {len(cases)} case(s) x {len(sigmas or [None])} bandwidth(s) x "
-        f"{len(speeds)} speeds x {len(loads)} loads = {n_pts} points"
-    )
+    if speeds:
+        say(
+            f"{args.observer}: {len(cases)} case(s) x {len(sigmas or [None])} bandwidth(s) x "
+            f"{len(speeds)} speeds x {len(loads)} loads = {n_pts} points"
+        )
     progress = Progress(f"stability {args.observer}", True if args.progress else None)
     with compiling(say):
         res = run_stability(
@@ -72,10 +78,10 @@ def cmd_stability(args) -> int:
             loads,
             cases,
             sigmas,
-            scenario,
+            scenarios,
             out,
             progress,
-            Progress(f"lyapunov {scenario.name}", progress.enabled) if scenario else None,
+            lambda name: Progress(f"lyapunov {name}", progress.enabled),
         )
     print(res.markdown())
     print("written: " + ", ".join(str(f) for f in res.files))
@@ -112,7 +118,8 @@ def add_stability_parser(subparsers) -> None:
         "--speeds",
         metavar="LIST",
         help="speeds in rpm: values and ranges start:stop:step, a 'pu' suffix for "
-        f"per unit of motor.n_rated (default {DEFAULT_SPEEDS})",
+        f"per unit of motor.n_rated, or none: no grid, the Lyapunov run only (default "
+        f"{DEFAULT_SPEEDS})",
     )
     c.add_argument(
         "--loads",
@@ -136,7 +143,7 @@ def add_stability_parser(subparsers) -> None:
     c.add_argument(
         "--scenario",
         metavar="S",
-        help="ASMO: scenario of the Lyapunov run (default S1; none to skip)",
+        help="ASMO: scenario(s) of the Lyapunov run, comma-separated (default S1; none to skip)",
     )
     c.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
     c.add_argument("--progress", action="store_true", help="show progress even when not a terminal")

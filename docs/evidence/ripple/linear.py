@@ -1,8 +1,10 @@
 """Linearisation of the discrete prototype ASMO (asmo_proto.py) with the current as input.
 
-As docs/evidence/asmo_linear.py does for the pole map, the reference is the true machine at
-a frozen speed in sinusoidal steady state (exact zero-order-hold discretisation,
-``asmo_linear.operating_point``); one sample of the observer (correct + predict, gate open)
+As ``imdrive stability`` does for the product's observers
+(imdrive_ros/analysis/stability/linear.py, which holds the general part: the operating
+point and the frequency responses), the reference is the true machine at a frozen speed in
+sinusoidal steady state (exact zero-order-hold discretisation, ``operating_point``); one
+sample of the prototype observer (correct + predict, gate open)
 is, in the frame rotating at w_e, a time-invariant map of its state. Here the *measured
 current* is an input too, i_k = I·e^{j w_e k T_s}·(1) + delta_k·e^{j w_e k T_s}, with
 delta the perturbation in the synchronous frame (two reals), entering all three uses of the
@@ -23,16 +25,18 @@ an output sinusoid at f_n - f_e of amplitude |H_d - j H_q|·A_n.
 from __future__ import annotations
 
 import cmath
-import math
-import sys
-from pathlib import Path
+import dataclasses
 
+import asmo_proto as P
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # docs/evidence: asmo_linear
-
-import asmo_linear  # noqa: E402
-import asmo_proto as P  # noqa: E402
+from imdrive_ros.analysis.stability import linear as _lin
+from imdrive_ros.analysis.stability.linear import (  # noqa: F401 (used by the scripts)
+    freq_response,
+    psd_white,
+    rms_white,
+    sinusoid_gain,
+)
 
 S = P.S
 ROT = {0: ("i", "p", "zf"), 1: ("i", "p", "q")}
@@ -43,7 +47,8 @@ CHANNELS = ("all", "Z", "T", "W")
 
 
 def operating_point(params, n_rpm, T_L):
-    return asmo_linear.operating_point(params, n_rpm, T_L)
+    """The plant's steady state as a dict (the keys the scripts read: I, V, w_e, w_r, psi_r)."""
+    return dataclasses.asdict(_lin.operating_point(params, n_rpm, T_L))
 
 
 class Map:
@@ -172,34 +177,3 @@ class Map:
             self.fixed_point()
         self.A, self.B, self.C, self.D = self.jac(channel=channel)
         return self.A, self.B, self.C, self.D
-
-
-def freq_response(A, B, C, D, f, T_s):
-    """H[f_index, output, input] (complex) at sync-frame frequencies f (Hz, may be < 0)."""
-    n = A.shape[0]
-    out = np.empty((len(f), C.shape[0], B.shape[1]), complex)
-    eye = np.eye(n)
-    for k, fk in enumerate(f):
-        z = cmath.exp(2j * math.pi * fk * T_s)
-        out[k] = C @ np.linalg.solve(z * eye - A, B) + D
-    return out
-
-
-def psd_white(H, sigma_ab, T_s):
-    """One-sided PSD (per Hz) of each output for white isotropic noise sigma_ab per component."""
-    return 2.0 * sigma_ab**2 * T_s * np.sum(np.abs(H) ** 2, axis=2)
-
-
-def rms_white(A, B, C, D, sigma_ab, T_s, n=4001, f_lo=0.2):
-    """RMS of each output for white isotropic noise: the PSD integrated from ``f_lo`` (the
-    split of x into its integral and mechanical parts is unbounded at f = 0: the parts are
-    two integrators of one loop) up to Nyquist, on a log-spaced grid."""
-    f = np.geomspace(f_lo, 0.5 / T_s, n)
-    H = freq_response(A, B, C, D, f, T_s)
-    S_ = psd_white(H, sigma_ab, T_s)
-    return np.sqrt(np.trapezoid(S_, f, axis=0))
-
-
-def sinusoid_gain(H):
-    """|H_d - j H_q| per output: amplitude gain of a positive-sequence input phasor."""
-    return np.abs(H[:, :, 0] - 1j * H[:, :, 1])

@@ -33,23 +33,24 @@ class StabilityResult:
     speeds: list[float]
     loads: list[float]
     files: list[Path] = field(default_factory=list)
-    lyapunov: dict | None = None
+    lyapunov: list[dict] = field(default_factory=list)
     wall_s: float = 0.0
 
     def markdown(self) -> str:
         """The summary table (one row per case) and the f_e = 0 line."""
-        lines = [
-            f"# Stability map: {estimator_info(self.observer).label}",
-            "",
-            f"Grid {len(self.speeds)} speeds {min(self.speeds):g}..{max(self.speeds):g} rpm x "
-            f"{len(self.loads)} loads {min(self.loads):+g}..{max(self.loads):+g} N m; classes: "
-            f"stable max Re lambda < -{MARGIN:g} 1/s, unstable > +{MARGIN:g}, marginal between. "
-            f"Wall time {self.wall_s:.0f} s.",
-            "",
-            "| case | stable | marginal | unstable | no fixed point | worst max Re [1/s] (at) "
-            "| unstable set: speeds [rpm], loads [N m], f_e [Hz] | f_e = 0 line: max Re [1/s] |",
-            "|---|---|---|---|---|---|---|---|",
-        ]
+        lines = [f"# Stability map: {estimator_info(self.observer).label}", ""]
+        if self.cases:
+            lines += [
+                f"Grid {len(self.speeds)} speeds {min(self.speeds):g}..{max(self.speeds):g} rpm "
+                f"x {len(self.loads)} loads {min(self.loads):+g}..{max(self.loads):+g} N m; "
+                f"classes: stable max Re lambda < -{MARGIN:g} 1/s, unstable > +{MARGIN:g}, "
+                f"marginal between. Wall time {self.wall_s:.0f} s.",
+                "",
+                "| case | stable | marginal | unstable | no fixed point | worst max Re [1/s] "
+                "(at) | unstable set: speeds [rpm], loads [N m], f_e [Hz] | f_e = 0 line: "
+                "max Re [1/s] |",
+                "|---|---|---|---|---|---|---|---|",
+            ]
         for res in self.cases:
             s = res.summary()
             c = s["counts"]
@@ -68,8 +69,7 @@ class StabilityResult:
                 f"| {res.tag} | {c['stable']} | {c['marginal']} | {c['unstable']} | "
                 f"{c['no fixed point']} | {worst} | {un} | {zf} |"
             )
-        if self.lyapunov:
-            ly = self.lyapunov
+        for ly in self.lyapunov:
             s1 = ly["per_scale"].get("1", {})
             lines += [
                 "",
@@ -87,7 +87,13 @@ class StabilityResult:
                     f"{d['frac_growing']:.1%} |"
                 )
             if s1:
+                iv = s1["intervals_dV_pos_significant"]
                 lines += [
+                    "",
+                    "dV/dt > 1 % of its max (lambda_w scale 1): "
+                    + (", ".join(f"{a:.4f}-{b:.4f} s" for a, b in iv[:12]) if iv else "never")
+                    + (f" and {len(iv) - 12} more" if len(iv) > 12 else "")
+                    + ".",
                     "",
                     "| phase (lambda_w scale 1) | V growing | V start | V max | V end |",
                     "|---|---|---|---|---|",
@@ -141,31 +147,34 @@ def run_stability(
     loads: Sequence[float],
     cases: Sequence[Case],
     sigmas: Sequence[float] | None,
-    scenario=None,
+    scenarios: Sequence = (),
     out: Path | None = None,
     progress: Callable[[int, int], None] | None = None,
-    lyapunov_progress=None,
+    lyapunov_progress: Callable[[str], Callable[[int, int], None] | None] | None = None,
 ) -> StabilityResult:
-    """The grid for every case (and, for the ASMO, every frozen noise level ``sigmas``),
-    the Lyapunov run of ``scenario`` (ASMO only), and, with ``out``, the files:
-    stability.json, stability.md, pole_map[_sigma<S>].png, root_locus[_sigma<S>].png,
-    lyapunov_<scenario>.png."""
+    """The grid (none if ``speeds`` is empty) for every case and, for the ASMO, every
+    frozen noise level ``sigmas``; the Lyapunov run of each scenario (ASMO only); with
+    ``out`` the files: stability.json, stability.md, pole_map[_sigma<S>].png,
+    root_locus[_sigma<S>].png (the first case: nominal), lyapunov_<scenario>.png."""
     t0 = time.perf_counter()
     sig: list[float | None] = list(sigmas) if observer == "asmo" and sigmas else [None]
-    results = run_grid(params, observer, speeds, loads, cases, sig, progress)
+    results = run_grid(params, observer, speeds, loads, cases, sig, progress) if speeds else []
     res = StabilityResult(observer, results, list(speeds), list(loads))
-    ly = None
-    if scenario is not None and observer == "asmo":
+    runs = []
+    if observer == "asmo":
         from .lyapunov import lyapunov_run
 
-        ly = lyapunov_run(params, scenario, lyapunov_progress)
-        res.lyapunov = {"scenario": scenario.name, **ly.stats}
+        for sc in scenarios:
+            prog = lyapunov_progress(sc.name) if lyapunov_progress else None
+            runs.append(lyapunov_run(params, sc, prog))
+            res.lyapunov.append({"scenario": sc.name, **runs[-1].stats})
     if out is not None:
-        from . import plots
-
         out.mkdir(parents=True, exist_ok=True)
+        res.files += [out / "stability.json", out / "stability.md"]
         label = estimator_info(observer).label
-        for s in sig:
+        for s in sig if results else []:
+            from . import plots
+
             sel = [r for r in results if r.sigma_i == s]
             tag = "" if s is None else f"_sigma{s:g}"
             wb = ""
@@ -176,21 +185,18 @@ def run_stability(
             res.files.append(
                 plots.pole_map(sel, res.speeds, res.loads, title, out / f"pole_map{tag}.png")
             )
-            nom = next((r for r in sel if not r.case.scale), sel[0])
-            w = nom.summary().get("worst")
+            w = sel[0].summary().get("worst")
             sel_loads = plots.locus_loads(res.loads, w["T_L"] if w else None)
             res.files.append(
-                plots.root_locus(sel, sel_loads, f"{label}: root locus over speed",
+                plots.root_locus(sel[:1], sel_loads, f"{label}: root locus over speed{wb}",
                                  out / f"root_locus{tag}.png")
             )  # fmt: skip
-        if ly is not None:
+        for ly in runs:
             from .lyapunov import plot
 
-            res.files.append(plot(ly, out / f"lyapunov_{scenario.name}.png"))
+            res.files.append(plot(ly, out / f"lyapunov_{ly.scenario}.png"))
         res.wall_s = time.perf_counter() - t0
         (out / "stability.md").write_text(res.markdown(), encoding="utf-8")
-        res.files.insert(0, out / "stability.md")
-        res.files.insert(0, out / "stability.json")
-        write_json(out / "stability.json", res.as_json(params))
+        write_json(out / "stability.json", res.as_json(params), indent=None)
     res.wall_s = time.perf_counter() - t0
     return res

@@ -69,7 +69,7 @@ def _smooth(x: np.ndarray, n: int) -> np.ndarray:
     return np.convolve(x, np.ones(n) / n, mode="same")
 
 
-def _intervals(t, mask, min_len=2e-3, gap=5e-3) -> list[tuple[float, float]]:
+def _intervals(t, mask, min_len=0.0, gap=5e-3) -> list[tuple[float, float]]:
     idx = np.flatnonzero(mask)
     if idx.size == 0:
         return []
