@@ -1,18 +1,21 @@
 """``imdrive compare``: the observers of the core, run offline over recorded bags, scored.
 
     imdrive compare BAG [BAG ...] [--observers asmo,mras,luenberger,ekf,smo]
-                    [--params FILE] [--windows LABEL:T0:T1,...] --out DIR
+                    [--params FILE] [--windows LABEL:T0:T1,...] --out DIR [--accept-partial]
 
-For each bag (:mod:`.inputs`: bag -> arrays, the bad-input rules; :mod:`.windows`: the
-steady windows) each observer runs exactly as the estimator node would run it
-(:mod:`.run`), is scored (:mod:`.score`, the metrics of :mod:`imdrive_ros.core.metrics`)
-and rendered (:mod:`.render`). A bag that cannot be read is reported with its reason and
-the others are still compared.
+For each bag (:mod:`.inputs`: bag -> arrays, the bad-input and plausibility rules;
+:mod:`.windows`: the steady windows) each observer runs exactly as the estimator node
+would run it (:mod:`.run`), is scored (:mod:`.score`, the metrics of
+:mod:`imdrive_ros.core.metrics`) and rendered (:mod:`.render`). A bag that cannot be read
+or fails the plausibility rules is reported with its reason and the others are still
+compared; with ``--accept-partial`` such a bag is scored instead, flagged: its problems
+in every output, no status "ok".
 
 Writes into DIR: ``metrics.json`` (per bag and observer: rmse_rpm, mean_rpm, mean_abs_rpm,
 max_abs_rpm of e = w_m_hat - w_m over the run and per window; ``score``: the whole-run
 max from 0.3 s, divergence and J; the R_r estimate error where R_r is estimated, samples
-processed, compute time per sample; ``failed``: the bags not compared and why),
+processed, compute time per sample, ``status``; per bag ``problems`` (flagged) and
+``checks`` (what was verified before scoring); ``failed``: the bags not compared and why),
 ``metrics.md`` (the same as tables) and one PNG per bag (speed true and estimated, speed
 error, rotor-flux magnitude with the true one where recorded, R_r_hat).
 """
@@ -38,6 +41,13 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "bag"
 
 
+def check_observers(observers) -> None:
+    """ValueError naming the unknown ones."""
+    bad = [o for o in observers if o not in OBSERVERS]
+    if bad:
+        raise ValueError(f"--observers {','.join(bad)}: unknown; choose from {','.join(OBSERVERS)}")
+
+
 def compare(
     bags,
     out,
@@ -46,17 +56,23 @@ def compare(
     windows=None,
     progress: bool | None = None,
     log=None,
+    *,
+    accept_partial: bool = False,
+    plots: bool = True,
+    plot_process=None,
 ) -> CompareResult:
     """Run ``observers`` over each bag; write metrics.json, metrics.md and the PNGs into ``out``.
 
     A bag that cannot be read (:class:`CompareError`) is listed in ``failed`` with its
     reason and the others are still compared; nothing is written when no bag could be.
     ``progress``: True/False forces the progress bar on/off; None shows it on a terminal
-    for bags longer than ``PROGRESS_AFTER_S``.
+    for bags longer than ``PROGRESS_AFTER_S``. ``accept_partial``: a damaged or
+    implausible bag is scored instead of refused, its problems in every output and no
+    status "ok" (:mod:`.inputs`). ``plots=False``: no PNG (the numbers only);
+    ``plot_process``: a :class:`.plotting.PlotProcess` that draws them while the next bag
+    runs (waited for before returning).
     """
-    bad = [o for o in observers if o not in OBSERVERS]
-    if bad:
-        raise ValueError(f"--observers {','.join(bad)}: unknown; choose from {','.join(OBSERVERS)}")
+    check_observers(observers)
     out = Path(out)
     res = CompareResult(list(observers), [str(p) for p in params_files])
     used = set()
@@ -64,12 +80,15 @@ def compare(
         if log:
             log(f"reading {bag}")
         try:
-            inp = load_inputs(bag, params_files, windows)
+            inp = load_inputs(bag, params_files, windows, accept_partial=accept_partial)
         except CompareError as exc:
             res.failed.append(BagFailure(str(bag), str(exc)))
             if log:
                 log(f"  not compared: {exc}")
             continue
+        if log:
+            for p in inp.problems:
+                log(f"  FLAGGED: {p}")
         stem = _safe(inp.name)
         while stem in used:
             stem += "_"
@@ -94,10 +113,15 @@ def compare(
                     f"  {name:<10} {m.samples} samples, {m.us_per_sample:.2f} µs/sample, {what}"
                     + ("" if m.status == "ok" else f"  [{m.status}]")
                 )
-        png = f"{stem}.png"
+        png = f"{stem}.png" if plots else ""
         out.mkdir(parents=True, exist_ok=True)
-        plot_bag(inp, runs, scores, out / png)
+        if plots and plot_process is not None:
+            plot_process.submit(plot_bag, inp, runs, scores, out / png)
+        elif plots:
+            plot_bag(inp, runs, scores, out / png)
         res.bags.append(bag_result(inp, scores, png))
+    if plot_process is not None:
+        plot_process.wait()
     if res.bags:
         write_json(out / "metrics.json", result_json(res))
         (out / "metrics.md").write_text(markdown(res), encoding="utf-8")

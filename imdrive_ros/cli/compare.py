@@ -9,19 +9,28 @@ from ..core.registry import COMPARED
 
 
 def cmd_compare(args) -> int:
-    """Exit 0 when every bag was compared; 2 for bad options or when a bag was refused
-    (the others are still compared and written; each refused bag is named with its reason)."""
-    from ..analysis.compare import compare
+    """Exit 0 when every bag was compared; 1 when a bag read with ``--accept-partial`` had
+    problems (scored, flagged: each problem logged and in every output); 2 for bad
+    options or when a bag was refused (the others are still compared and written; each
+    refused bag is named with its reason)."""
+    from ..analysis.compare import check_observers, compare
     from ..analysis.render import markdown
     from ..analysis.windows import parse_windows
     from ..core.errors import ParameterError
     from .simulate import compiling
 
     say = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
-    try:
+    try:  # bad options: ValueError; anything else that is a ValueError is a bug (guard)
         wins = parse_windows(args.windows)
         obs = [o.strip() for o in args.observers.split(",") if o.strip()]
-        with compiling(lambda s: say(f"imdrive compare: {s}")):
+        check_observers(obs)
+    except ValueError as exc:
+        print(f"imdrive compare: {exc}", file=sys.stderr)
+        return 2
+    from ..analysis.plotting import PlotProcess
+
+    try:
+        with compiling(lambda s: say(f"imdrive compare: {s}")), PlotProcess() as plots:
             res = compare(
                 args.bags,
                 args.out,
@@ -30,8 +39,10 @@ def cmd_compare(args) -> int:
                 wins,
                 True if args.progress else None,
                 log=say,
+                accept_partial=args.accept_partial,
+                plot_process=plots,
             )
-    except (ParameterError, ValueError) as exc:
+    except ParameterError as exc:
         print(f"imdrive compare: {exc}", file=sys.stderr)
         return 2
     if res.bags:
@@ -49,6 +60,14 @@ def cmd_compare(args) -> int:
             file=sys.stderr,
         )
         return 2
+    flagged = [b.name for b in res.bags if b.problems]
+    if flagged:  # each problem was logged above and is in the table
+        print(
+            f"imdrive compare: FLAGGED (read with --accept-partial, problems listed above): "
+            f"{', '.join(flagged)}: the results are not ok",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 
@@ -80,6 +99,13 @@ def add_compare_parser(subparsers) -> None:
         help="steady windows (s from the first sample) instead of the scenario's",
     )
     c.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
+    c.add_argument(
+        "--accept-partial",
+        action="store_true",
+        help="score a damaged bag (what is sound of it) or one that fails the plausibility "
+        "checks instead of refusing it: its problems go into every output and no status is "
+        "ok; exit status 1",
+    )
     c.add_argument(
         "--progress",
         action="store_true",
