@@ -67,7 +67,9 @@ def points(case: dict) -> dict[tuple[float, float], dict]:
 
 
 # ------------------------------------------------------------ 1. known unstable regions
-def test_the_plain_kubota_observers_unstable_region_is_found_where_derived(tmp_path, params):
+def test_the_plain_kubota_observers_unstable_region_is_found_where_derived(
+    tmp_path, params, capsys
+):
     """luenberger.py: with Kubota's real R = k² a_s the speed law's DC gain changes sign in
     regeneration for 0 < w_e/w_r < k a_s/(a_1 + eta) (0.80). Every grid point at least
     0.1 away from that boundary (and from w_e = 0) is classed accordingly: unstable inside,
@@ -76,7 +78,10 @@ def test_the_plain_kubota_observers_unstable_region_is_found_where_derived(tmp_p
     grid = ["--observer", "luenberger", "--speeds", "90,150,200,300,450,900"]
     loads = "--loads=-7.2,-5.4,-3.6,7.2"
     plain = stability(tmp_path, "kubota", *grid, loads, overrides="luen_w_lambda: 0.0")
-    shipped = stability(tmp_path, "rotated", *grid, loads)
+    shipped = stability(tmp_path, "rotated", *grid, loads, "--progress")
+    err = capsys.readouterr().err
+    assert "6 speeds x 4 loads = 24 points" in err and "stability luenberger [" in err
+    assert "100.0%" in err  # the progress line, forced off a terminal
     m, k = params.motor, params.luenberger.k
     bound = k * m.a_s / (m.a1 + m.eta)
     checked = {"unstable": 0, "stable": 0}
@@ -407,3 +412,13 @@ def test_bad_options_give_one_line_and_exit_2(tmp_path, capsys, args, says):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("imdrive stability: ") and says in err[0], err
     assert not (tmp_path / "x").exists()
+
+
+def test_an_out_folder_that_cannot_be_made_is_a_bad_option(tmp_path, capsys):
+    """Checked before the grid runs: --out naming a file, or a folder under a file."""
+    f = tmp_path / "file"
+    f.write_text("")
+    for out in (f, f / "x"):
+        assert main(["stability", "--observer", "luenberger", "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("imdrive stability: --out: "), err

@@ -58,6 +58,10 @@ def cmd_stability(args) -> int:
         out = Path(args.out)
         if out.exists() and not out.is_dir():
             raise ValueError(f"--out: {out} exists and is not a folder")
+        try:  # before the grid's minutes, not after
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ValueError(f"--out: cannot create {out} ({exc.strerror or exc})") from None
     except (ParameterError, ValueError) as exc:
         print(f"imdrive stability: {exc}", file=sys.stderr)
         return 2

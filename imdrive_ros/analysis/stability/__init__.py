@@ -180,7 +180,8 @@ def run_stability(
             wb = ""
             if s is not None:
                 w = [p.w_b for r in sel for row in r.grid for p in row if math.isfinite(p.w_b)]
-                wb = f", w_b frozen at {min(w):.0f}-{max(w):.0f} rad/s" if w else ""
+                span = f"{min(w):.0f}" + (f"-{max(w):.0f}" if max(w) - min(w) >= 0.5 else "")
+                wb = f", w_b frozen at {span} rad/s (sigma_i {s:g} A)" if w else ""
             title = f"{label}: dominant pole of the linearised discrete observer{wb}"
             res.files.append(
                 plots.pole_map(sel, res.speeds, res.loads, title, out / f"pole_map{tag}.png")

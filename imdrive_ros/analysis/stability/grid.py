@@ -8,7 +8,10 @@ lambda = ln(mu)/T_s of the discrete poles mu):
 - **unstable**: max Re lambda > +MARGIN;
 - **marginal**: in between (neither decays nor grows measurably within seconds; where the
   speed is unobservable, f_e = 0 under load, the observers sit here);
-- **no fixed point**: Newton's method found no steady state of the observer there.
+- **no fixed point**: no steady state with the gate open was found there (Newton's method
+  from the observer matching the plant, along the detuning from the nominal plant's, and
+  from runs on the steady-state inputs); the point's note says what such a run does: a
+  limit cycle, divergence, or the gate closing (the flux estimate collapsing).
 
 The grid is (speed, load torque) with T_e = T_L + B·w_m at the controller's stator-flux
 reference; speeds >= 0 and loads of both signs cover the four quadrants (the equations are
@@ -36,7 +39,9 @@ CLASS_RULES = {
     STABLE: f"max Re lambda < -{MARGIN} 1/s",
     MARGINAL: f"-{MARGIN} <= max Re lambda <= +{MARGIN} 1/s",
     UNSTABLE: f"max Re lambda > +{MARGIN} 1/s",
-    NO_FIXED_POINT: "no steady state of the observer found (Newton's method)",
+    NO_FIXED_POINT: "no steady state with the gate open found (Newton's method from the "
+    "truth, along the detuning, from runs): where looked at, a run on the steady-state inputs "
+    "ends in a limit cycle, diverges, or closes the gate",
 }
 
 

@@ -478,10 +478,12 @@ class ObserverMap:
         if done < n or not np.all(np.isfinite(st)):
             self.run_note = f"diverged in a run on the steady-state inputs (sample {done})"
             raise FloatingPointError(f"{self.name}: the observer run stopped at sample {done}")
-        last = w[-min(n, int(round(1.0 / self.T_s))) :] * RPM
+        m = min(n, int(round(1.0 / self.T_s)))
+        last = w[-m:] * RPM
+        closed = "" if gate[-m:].all() else ", the gate closing (|psi_hat| below its level)"
         self.run_note = (
             f"a run on the steady-state inputs: w_m_hat within {last.min():.1f}..{last.max():.1f} "
-            f"rpm over its last second (true {self.op.n_rpm:g} rpm)"
+            f"rpm over its last second (true {self.op.n_rpm:g} rpm){closed}"
         )
         return self.extract(st, (self.op.w_e * self.T_s * n) % (2.0 * math.pi))
 

@@ -220,11 +220,9 @@ def _stats(res: LyapunovResult, sc: Scenario, T_s: float, gate_k: int) -> dict:
 
 def plot(res: LyapunovResult, path: Path) -> Path:
     """Speed, error, V and its parts (log), dV/dt with the intervals where it is > 0."""
-    import matplotlib
+    from .plots import pyplot, save_png
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     t = res.t
     T_s = float(t[1] - t[0]) if len(t) > 1 else 1e-4
     n_avg = max(1, int(round(1e-3 / T_s)))
@@ -262,6 +260,4 @@ def plot(res: LyapunovResult, path: Path) -> Path:
         fontsize=9,
     )
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
-    return path
+    return save_png(fig, path)

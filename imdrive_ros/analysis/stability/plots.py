@@ -15,7 +15,22 @@ CLIP = 6.0  # 1/s: colour range of the map
 DPI = 80
 
 
-def _plt():
+def save_png(fig, path: Path, dpi: int = DPI) -> Path:
+    """``fig`` as a 256-colour palette PNG at ``path`` (a third of the RGBA file's size,
+    measured on these maps: they are committed as evidence), then closed."""
+    import io
+
+    from PIL import Image  # matplotlib's own dependency
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    pyplot().close(fig)
+    img = Image.open(buf).convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT)
+    img.save(path, format="PNG", optimize=True)
+    return path
+
+
+def pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
@@ -36,7 +51,7 @@ def pole_map(results: Sequence[CaseResult], speeds, loads, title: str, path: Pat
     """One panel per case: max Re lambda over (T_L, speed), the classes marked (unstable
     hatched inside the +MARGIN contour, marginal dotted between the +-MARGIN contours), the
     w_e = 0 line, points without a fixed point as x."""
-    plt = _plt()
+    plt = pyplot()
     n = len(results)
     cols = min(n, 3)
     rows = math.ceil(n / cols)
@@ -97,9 +112,7 @@ def pole_map(results: Sequence[CaseResult], speeds, loads, title: str, path: Pat
         f"(±{MARGIN:g}), x: no fixed point; T_L < 0 regenerates above the f_e = 0 line",
         fontsize=9,
     )
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return save_png(fig, path)
 
 
 def locus_loads(loads: Sequence[float], worst_load: float | None) -> list[float]:
@@ -123,7 +136,7 @@ def root_locus(
 ) -> Path:  # fmt: skip
     """Rows: cases; columns: loads; the slow poles (Re lambda > re_min) of every speed,
     coloured by speed."""
-    plt = _plt()
+    plt = pyplot()
     rows, cols = len(results), len(loads_sel)
     fig, axs = plt.subplots(
         rows, cols, figsize=(3.3 * cols + 1.0, 2.8 * rows + 0.6), squeeze=False,
@@ -163,6 +176,4 @@ def root_locus(
     fig.suptitle(
         title + f" (poles with Re lambda > {re_min:g} 1/s; grey: marginal band)", fontsize=10
     )
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return save_png(fig, path)
