@@ -37,6 +37,7 @@ import pytest
 from imdrive_ros.analysis.stability import grid as G
 from imdrive_ros.analysis.stability import linear as L
 from imdrive_ros.cli import main
+from imdrive_ros.cli.stability import OBSERVERS
 from imdrive_ros.core._kernels import clarke
 from imdrive_ros.core.observers import asmo as A
 from imdrive_ros.core.params import Params, load_params
@@ -98,6 +99,17 @@ def test_the_plain_kubota_observers_unstable_region_is_found_where_derived(
     assert plain["cases"][0]["summary"]["counts"]["unstable"] >= 5
     c = shipped["cases"][0]["summary"]["counts"]
     assert c["unstable"] == 0 and c["no fixed point"] == 0, c
+    for run in (plain, shipped):  # f_e = 0: the speed unobservable, a pole at the origin
+        zf = run["cases"][0]["zero_frequency"]
+        assert len(zf) == 3 and all(abs(p["f_e"]) < 1e-6 for p in zf), zf
+        assert all(p["class"] == "marginal" and abs(p["max_re"]) < 0.05 for p in zf), zf
+
+
+def test_classes_have_the_margin():
+    """+0.02 1/s (the first round's worst hybrid point) is marginal, not unstable."""
+    cls = [G.classify(x) for x in (-0.51, -0.49, 0.02, 0.49, 0.51, math.nan)]
+    assert cls == ["stable", "marginal", "marginal", "marginal", "unstable", "no fixed point"]
+    assert set(OBSERVERS) == set(L.OBSERVERS)  # the CLI's choices: those with a layout
 
 
 def test_asmo_g1_no_longer_unstable_under_load_but_light_regeneration_is(tmp_path):
