@@ -413,6 +413,7 @@ def test_left_out_fields_are_constants_diagnostics_or_overwritten(name, params):
         (["--speeds", "0:abc"], "--speeds"),
         (["--speeds", "100:0:10"], "--speeds"),
         (["--loads", "1e999"], "--loads"),
+        (["--loads", "30", "--speeds", "300"], "beyond pull-out"),
         (["--observer", "mras", "--sigma-i", "0.05"], "--sigma-i"),
         (["--observer", "ekf", "--scenario", "S1"], "--scenario"),
         (["--scenario", "S99"], "scenario"),

@@ -3,7 +3,8 @@
 **First round (the ASMO's speed law before issue 9): runs only at commit 72e30cb**
 (``git worktree add /tmp/r1 72e30cb``, then run it there); it reads state fields and
 parameters the current ASMO no longer has. Kept, not ported, as the record of
-docs/asmo_gain_choice.md (the current linearisation: imdrive_ros/analysis/stability); the current code's evidence is listed in docs/evidence/README.md.
+docs/asmo_gain_choice.md (the current linearisation: imdrive_ros/analysis/stability); the
+current code's evidence is listed in docs/evidence/README.md.
 
 Used by ``pole_map.py`` and ``gain_choice.py``; run on demand, not part of the tests.
 

@@ -20,7 +20,7 @@ def cmd_stability(args) -> int:
     say = lambda s: print(f"imdrive stability: {s}", file=sys.stderr, flush=True)  # noqa: E731
     try:
         from ..analysis.stability import run_stability
-        from ..analysis.stability.grid import parse_detune, parse_values
+        from ..analysis.stability.grid import check_reachable, parse_detune, parse_values
         from ..core.params import load_params
 
         params = load_params(*args.params)
@@ -35,6 +35,7 @@ def cmd_stability(args) -> int:
             else [m.T_rated * k / 12.0 for k in range(-12, 13)]
         )
         cases = parse_detune(args.detune)
+        check_reachable(params, speeds, loads, cases)
         asmo = args.observer == "asmo"
         if args.sigma_i is not None and not asmo:
             raise ValueError("--sigma-i: the frozen noise level is the ASMO's (its bandwidth (R4))")
@@ -128,8 +129,8 @@ def add_stability_parser(subparsers) -> None:
     c.add_argument(
         "--loads",
         metavar="LIST",
-        help="load torques in N m, as --speeds ('pu': of motor.T_rated; a leading minus needs --loads=-7.2:7.2:0.6; default "
-        "25 loads from -T_rated to +T_rated)",
+        help="load torques in N m, as --speeds ('pu': of motor.T_rated; a leading minus "
+        "needs the = form, --loads=-7.2:7.2:0.6; default 25 loads from -T_rated to +T_rated)",
     )
     c.add_argument(
         "--detune",

@@ -134,6 +134,24 @@ def parse_detune(text: str | None) -> list[Case]:
     return cases
 
 
+def check_reachable(
+    params: Params, speeds: Sequence[float], loads: Sequence[float], cases: Sequence[Case]
+) -> None:
+    """ValueError naming ``--loads`` if a (speed, load) of the grid is beyond pull-out at
+    the controller's stator flux for one of the cases' plants (not a finding about the
+    observer: the drive cannot hold that point). Pull-out depends on T_e = T_L + B·w_m
+    alone, monotonic in the speed: the lowest and the highest speed are checked."""
+    ends = sorted({min(speeds), max(speeds)}) if speeds else []
+    for case in cases:
+        plant = detuned(params, **case.scale)
+        for T in sorted(loads, key=abs, reverse=True):
+            for n in ends:
+                try:
+                    operating_point(plant, n, T)
+                except ValueError as exc:
+                    raise ValueError(f"--loads: {exc} ({case.name} plant)") from None
+
+
 # ------------------------------------------------------------------ the grid
 @dataclass
 class Point:
