@@ -52,6 +52,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ...core import metrics
 from ...core._kernels import jit
 from ...core.fused import observer_loop
 from ...core.observers import make_estimator
@@ -60,7 +61,7 @@ from ...core.observers.blocks import estimator_correct, estimator_predict
 from ...core.params import Params
 from ..run import observer_params
 
-RPM = 30.0 / math.pi
+RPM = metrics.RPM  # rad/s -> rpm
 
 
 # ---------------------------------------------------------------------- operating point

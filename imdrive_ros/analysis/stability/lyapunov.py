@@ -33,12 +33,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ...core import metrics
 from ...core._kernels import clarke
 from ...core.observers import asmo as A
 from ...core.params import Params
 from ...core.scenario import Scenario
 
-RPM = 30.0 / math.pi
+RPM = metrics.RPM  # rad/s -> rpm
 SCALES = (1.0, 0.25, 4.0)
 REL_GROW = 1.0  # 1/s: "V growing" = d ln V/dt above this
 
