@@ -16,7 +16,6 @@ The compiled kernel against its Python source: tests/test_kernels.py (asmo varia
 
 from __future__ import annotations
 
-import cmath
 import dataclasses
 import math
 from pathlib import Path
@@ -26,6 +25,7 @@ import pytest
 
 from imdrive_ros.analysis.inputs import BagInputs, clarke
 from imdrive_ros.analysis.run import run_observer
+from imdrive_ros.analysis.stability import linear as L
 from imdrive_ros.core import metrics
 from imdrive_ros.core.inverter import CurrentSensor
 from imdrive_ros.core.lockstep import Drive, EstimatorBlock
@@ -156,150 +156,16 @@ def window(t, e, sc: Scenario, name: str) -> metrics.ErrorStats:
 
 
 # ------------------------------------------------------- linearised map of the product kernel
-# As docs/evidence/ripple/linear.py does for the prototype: the true machine at a frozen
-# speed in sinusoidal steady state (exact zero-order-hold discretisation), one sample of the
-# ASMO's kernels (gate open) a time-invariant map of its state in the frame rotating at w_e,
-# the measured current an input, i_k = (I + delta_k)·e^{j w_e k T_s}. The noise estimate
-# sigma_ab² is frozen (its averaging rate set to 0 in a copy of the constants), so the
-# bandwidth (R4) is that of the noise level it holds.
-
-ROTATING = ("i", "psi", "q")  # stationary-frame vectors: rotated into the synchronous frame
-INVARIANT = ("m", "mlp", "K2")  # complex, rotation-invariant (already in the psi_hat frame)
-REALS = ("x", "t_I", "tau_L", "w_r", "wef", "tef")
+# `imdrive stability`'s map (analysis/stability/linear.py): the true machine at a frozen
+# speed in sinusoidal steady state, one sample of the ASMO's block kernels (gate open) a
+# time-invariant map of its state in the frame rotating at w_e, the measured current an
+# input; the noise estimate is frozen, so the bandwidth (R4) is that of the level it holds.
 
 
-def operating_point(p: Params, n_rpm: float, T_L: float) -> dict:
-    """Steady state at mechanical speed n_rpm with T_e = T_L + B·w_m, |psi_s| = psi_s_nom."""
-    m = p.motor
-    w_r = m.n_p * n_rpm * math.pi / 30.0
-    T_e = T_L + m.B * w_r / m.n_p
-    sLs = m.sigma_L_s
-
-    def psi_s(Psi):
-        return abs(m.L_m / m.L_r * Psi + sLs * complex(Psi / m.L_m, T_e / (m.k_T * Psi)))
-
-    lo, hi = 0.05, 2.0
-    for _ in range(100):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if psi_s(mid) < p.controller.psi_s_nom else (lo, mid)
-    Psi = 0.5 * (lo + hi)
-    I_c = complex(Psi / m.L_m, T_e / (m.k_T * Psi))
-    w_e = w_r + m.eta * m.L_m * I_c.imag / Psi
-    V = m.R_s * I_c + 1j * w_e * (m.L_m / m.L_r * Psi + sLs * I_c)
-    M = np.array([[-m.a1, m.c * (m.eta - 1j * w_r)], [m.eta * m.L_m, -(m.eta - 1j * w_r)]])
-    T_s = p.drive.T_s
-    lam, Q = np.linalg.eig(M)
-    Ph = Q @ np.diag(np.exp(lam * T_s)) @ np.linalg.inv(Q)
-    Gam = np.linalg.solve(M, Ph - np.eye(2)) @ np.array([m.b, 0.0])
-    X_ = np.linalg.solve(cmath.exp(1j * w_e * T_s) * np.eye(2) - Ph, Gam * V)
-    return {"w_r": w_r, "w_e": w_e, "I": complex(X_[0]), "psi": complex(X_[1]), "V": V}
-
-
-class Map:
-    """One sample of ``asmo_correct`` + ``asmo_predict`` in the synchronous frame at ``op``
-    with the noise estimate frozen at ``sigma_ab`` (A per alpha-beta component)."""
-
-    def __init__(self, p: Params, op: dict, sigma_ab: float):
-        self.est = A.ASMO(p)
-        self.c = self.est._c.copy()
-        self.c[A.AC.s2_a] = 0.0
-        self.st0 = self.est._st.copy()
-        self.st0[A.AS.s2] = sigma_ab**2
-        self.op = op
-        self.rot = cmath.exp(-1j * op["w_e"] * p.drive.T_s)
-        self.fields: list[tuple[int, str]] = []  # (state index, kind)
-        for n in ROTATING:
-            self.fields += [(getattr(A.AS, n + "_re"), "rot"), (getattr(A.AS, n + "_im"), "")]
-        for n in INVARIANT:
-            self.fields += [(getattr(A.AS, n + "_re"), ""), (getattr(A.AS, n + "_im"), "")]
-        self.fields += [(getattr(A.AS, n), "") for n in REALS]
-        self.ns = len(self.fields)
-
-    def step(self, X_, u=0j):
-        st = self.st0.copy()
-        for (k, _), x in zip(self.fields, X_):
-            st[k] = x
-        i = self.op["I"] + u
-        A.asmo_correct(st, self.c, i.real, i.imag, True)
-        y = st[A.AS.w_r]
-        A.asmo_predict(st, self.c, self.op["V"].real, self.op["V"].imag)
-        out = np.array([st[k] for k, _ in self.fields])
-        for j, (_, kind) in enumerate(self.fields):
-            if kind == "rot":
-                v = complex(out[j], out[j + 1]) * self.rot
-                out[j], out[j + 1] = v.real, v.imag
-        return out, y
-
-    def _scale(self):
-        sc = np.full(self.ns, 1e-6)
-        for j, (k, _) in enumerate(self.fields):
-            if k in (A.AS.q_re, A.AS.q_im, A.AS.psi_re, A.AS.psi_im):
-                sc[j] = 1e-7
-            elif k in (A.AS.m_re, A.AS.m_im, A.AS.mlp_re, A.AS.mlp_im, A.AS.K2_re, A.AS.K2_im):
-                sc[j] = 1e-8
-        return sc
-
-    def jac(self, X_):
-        sc = self._scale()
-        Am = np.empty((self.ns, self.ns))
-        Cm = np.empty(self.ns)
-        for j in range(self.ns):
-            Xp, Xm = X_.copy(), X_.copy()
-            Xp[j] += sc[j]
-            Xm[j] -= sc[j]
-            (a, ya), (b, yb) = self.step(Xp), self.step(Xm)
-            Am[:, j] = (a - b) / (2 * sc[j])
-            Cm[j] = (ya - yb) / (2 * sc[j])
-        du = 1e-6
-        Bm = np.empty((self.ns, 2))
-        Dm = np.empty(2)
-        for j, u in enumerate((du, 1j * du)):
-            (a, ya), (b, yb) = self.step(X_, u), self.step(X_, -u)
-            Bm[:, j] = (a - b) / (2 * du)
-            Dm[j] = (ya - yb) / (2 * du)
-        return Am, Bm, Cm, Dm
-
-    def linearise(self):
-        """Newton's method for the fixed point, then (A, B, C, D) of w_r_hat there."""
-        op, m = self.op, self.est
-        X_ = np.zeros(self.ns)
-        guess = {
-            A.AS.i_re: op["I"].real,
-            A.AS.i_im: op["I"].imag,
-            A.AS.psi_re: op["psi"].real,
-            A.AS.psi_im: op["psi"].imag,
-            A.AS.x: op["w_r"],
-            A.AS.w_r: op["w_r"],
-            A.AS.wef: op["w_e"],
-        }
-        T_e = m.k_T * (op["psi"].conjugate() * op["I"]).imag
-        guess[A.AS.tef] = T_e
-        guess[A.AS.t_I] = guess[A.AS.tau_L] = T_e - self.c[A.AC.B] * op["w_r"] / m.n_p
-        for j, (k, _) in enumerate(self.fields):
-            X_[j] = guess.get(k, 0.0)
-        for _ in range(40):
-            r = self.step(X_)[0] - X_
-            if np.max(np.abs(r)) < 1e-12:
-                break
-            X_ = X_ + np.linalg.lstsq(self.jac(X_)[0] - np.eye(self.ns), -r, rcond=None)[0]
-        self.resid = float(np.max(np.abs(self.step(X_)[0] - X_)))
-        return self.jac(X_)
-
-    def poles(self):
-        Am = self.linearise()[0]
-        return np.log(np.linalg.eigvals(Am).astype(complex)) / self.c[A.AC.T_s]
-
-
-def rms_white(Am, Bm, Cm, Dm, sigma_ab, T_s, f_lo=0.2, n=4001) -> float:
-    """RMS of the output for white isotropic current noise sigma_ab per component: the
-    one-sided PSD 2·sigma_ab²·T_s·(|H_d|² + |H_q|²) integrated from f_lo to Nyquist."""
-    f = np.geomspace(f_lo, 0.5 / T_s, n)
-    eye = np.eye(Am.shape[0])
-    H = np.array(
-        [Cm @ np.linalg.solve(cmath.exp(2j * math.pi * fk * T_s) * eye - Am, Bm) for fk in f]
-    )
-    S = 2.0 * sigma_ab**2 * T_s * np.sum(np.abs(H + Dm) ** 2, axis=1)
-    return float(np.sqrt(np.sum(0.5 * (S[1:] + S[:-1]) * np.diff(f))))
+def asmo_map(p: Params, n_rpm: float, T_L: float, sigma_ab: float) -> L.ObserverMap:
+    """The linearised ASMO at (n_rpm, T_L) with sigma_ab² (A² per alpha-beta component)
+    frozen in its noise estimate (the map takes the per-phase sigma_i = sqrt(3/2) sigma_ab)."""
+    return L.ObserverMap(p, "asmo", L.operating_point(p, n_rpm, T_L), math.sqrt(1.5) * sigma_ab)
 
 
 # ----------------------------------------------------------------------------- G2
@@ -342,10 +208,9 @@ def test_g2_open_loop_noise_and_its_linearised_prediction(params, s5g_recording)
     m = metrics.window_mask(t, 2.0, 3.5)
     sig_hat = float(np.sqrt(np.mean(s2[m])))
     sig_ab = math.sqrt(2.0 / 3.0) * sc.sensor.noise_std  # amplitude-invariant Clarke
-    op = operating_point(params, 30.0, params.motor.T_rated)
-    M = Map(params, op, sig_hat)
+    M = asmo_map(params, 30.0, params.motor.T_rated, sig_hat)
     Am, Bm, Cm, Dm = M.linearise()
-    pred = rms_white(Am, Bm, Cm, Dm, sig_ab, params.drive.T_s) / params.motor.n_p * RPM
+    pred = float(L.rms_white(Am, Bm, Cm, Dm, sig_ab, params.drive.T_s)[0]) * RPM
     print(
         f"\nG2 S5g open loop, loaded_30rpm: mean {w.mean:+.3f} rpm, RMS {w.rms:.3f} rpm; "
         f"sigma_hat {sig_hat:.4f} A (true {sig_ab:.4f}); linearised prediction {pred:.3f} rpm "
@@ -444,13 +309,13 @@ def test_no_lightly_damped_mode_of_the_speed_loop(params, n_rpm, T_pu):
     map, at the bandwidths of noise-free data (the cap) and of the prior noise (i_noise),
     other than the stationary-frame DC mode of the leaky integral q (|Im lambda| = w_e),
     has Re lambda <= -3 1/s or a damping ratio >= 0.3."""
-    op = operating_point(params, n_rpm, T_pu * params.motor.T_rated)
     sig0 = A.noise_rules(params)["sigma_ab"]
     for sig in (0.0, sig0):
-        M = Map(params, op, sig)
-        lam = M.poles()
+        M = asmo_map(params, n_rpm, T_pu * params.motor.T_rated, sig)
+        lam = M.poles()[1]
         assert M.resid < 1e-9, M.resid
-        dc = np.abs(np.abs(lam.imag) - abs(op["w_e"])) < 0.05 * abs(op["w_e"]) + 0.5
+        w_e = M.op.w_e
+        dc = np.abs(np.abs(lam.imag) - abs(w_e)) < 0.05 * abs(w_e) + 0.5
         zeta = -lam.real / np.maximum(np.abs(lam), 1e-12)
         bad = lam[~dc & (lam.real > -3.0) & (zeta < 0.3)]
         slow = lam[~dc][np.argsort(-lam[~dc].real)[:2]]
