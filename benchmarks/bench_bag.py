@@ -2,7 +2,7 @@
 
 Workload: scenario S1 sensorless simulated offline (3 s, 30 001 samples, 13 lock-step
 topics + the estimator's health: 390 016 messages of 60-130 bytes), the contract topics
-of interfaces.md. Timings are the best of ``--repeat`` runs (the machine is shared: read
+of docs/design.md §7. Timings are the best of ``--repeat`` runs (the machine is shared: read
 the ratios, which are measured side by side, rather than the absolute figures).
 
 Writers (all from the same pre-packed CDR payloads, zstd chunks of ~1 MiB, into a file):

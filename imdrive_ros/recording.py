@@ -1,4 +1,4 @@
-"""Write a simulated run as a rosbag2 MCAP bag per interfaces.md.
+"""Write a simulated run as a rosbag2 MCAP bag per docs/design.md §7.4.
 
 Every lock-step topic gets one message per sample, stamped (header and log time)
 t_k = k·round(T_s·1e9) ns, written in the order of the lock-step contract. The estimator's

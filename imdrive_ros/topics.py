@@ -1,4 +1,4 @@
-"""The topic contract of interfaces.md, in one place (names, ROS types, frame ids).
+"""The topic contract of docs/design.md §7.2, in one place (names, ROS types, frame ids).
 
 Used by the bag writer/reader, the offline simulator and the nodes.
 """

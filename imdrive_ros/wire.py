@@ -1,4 +1,4 @@
-"""The wire format of the contract messages (interfaces.md): CDR packing and unpacking,
+"""The wire format of the contract messages (docs/design.md §7): CDR packing and unpacking,
 stamps, frame and joint names. One module for everything that puts a contract message
 on the wire or reads one: the nodes, the recorder, the player and the bag writer/reader.
 
@@ -465,7 +465,7 @@ def uncdr_joint_velocity(b) -> tuple[int, float]:
 
 def health_message(t_ns: int, gate_open: bool, reason: str) -> bytes:
     """/estimator/health: level OK while the adaptation gate is open, WARN while frozen
-    (the message's own constants, interfaces.md)."""
+    (the message's own constants, docs/design.md §7)."""
     status = typestore().types["diagnostic_msgs/msg/DiagnosticStatus"]
     return cdr_diagnostic_array(
         t_ns,

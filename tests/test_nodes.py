@@ -688,7 +688,7 @@ def _over_the_wire(msg):
     [("running", "", "OK"), ("ended", "", "OK"), ("aborted", "inverter: trip", "ERROR")],
 )
 def test_run_messages_carry_the_byte_levels_and_read_back_as_sent(state, reason, level):
-    """interfaces.md: levels are the message's byte constants (an int in the byte field
+    """docs/design.md §7.2: levels are the message's byte constants (an int in the byte field
     came out of serialization as an arbitrary byte)."""
     from diagnostic_msgs.msg import DiagnosticStatus
 

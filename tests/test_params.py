@@ -1,6 +1,6 @@
 """Tests of the parameter files, their validation and the derived motor constants.
 
-Expected values come from design note §5.1 and the interfaces.md parameter table; the
+Expected values come from design note §5.1 and the parameter table of docs/design.md §7.3; the
 derived constants are recomputed here from the raw T-model values.
 """
 

@@ -134,7 +134,7 @@ def plan(
         raise ReplayError(
             f"{bag}: {off.size} current stamp(s) off the grid k*T_s "
             f"(T_s = {dt} ns), first {int(inp.t_ns[off[0]])} ns: the estimator "
-            "node matches samples by k = stamp / T_s (interfaces.md, Time)"
+            "node matches samples by k = stamp / T_s (docs/design.md §7.1)"
         )
     sel = np.arange(inp.n)
     if window is not None:

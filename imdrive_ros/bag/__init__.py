@@ -1,4 +1,4 @@
-"""Bag I/O for the rosbag2 contract of interfaces.md ("Bags"): pure Python, no rclpy.
+"""Bag I/O for the rosbag2 contract of docs/design.md §7.4: pure Python, no rclpy.
 
 * :mod:`.writer` — :class:`BagWriter`: rosbag2 v9 folder, one MCAP file (zstd chunks, chunk,
   data-section and summary CRCs), per message or a whole run of fixed-layout messages at

@@ -537,7 +537,7 @@ def _read_file(f: Path, bag: Path, want, fast: bool, problem, raw=frozenset()) -
         if want_type is not None and (msgtype != want_type or ch.message_encoding != "cdr"):
             got = msgtype if msgtype != want_type else f"encoding {ch.message_encoding!r}"
             raise BagError(
-                f"{f}: topic {ch.topic} has {got}, the contract (interfaces.md) says "
+                f"{f}: topic {ch.topic} has {got}, the contract (docs/design.md §7) says "
                 f"{want_type} in CDR"
             )
     if sc.statistics is not None:

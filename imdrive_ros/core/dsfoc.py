@@ -25,7 +25,7 @@ Per sample, in this order:
    from the end of the magnetisation on.
 
 With ``delay = 1`` (default) the voltage returned from sample k is applied over
-[t_{k+1}, t_{k+2}) (interfaces.md, Time); the caller stamps it.
+[t_{k+1}, t_{k+2}) (docs/design.md §7.1); the caller stamps it.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ quantities as float64 triples, speeds in rad/s, the estimator's rotor flux), so 
 offline simulator (:mod:`imdrive_ros.sim`) and the ROS nodes call the same code with the
 same inputs and produce the same floats.
 
-Sample k closes like this (interfaces.md, Time; one-sample controller delay):
+Sample k closes like this (docs/design.md §7.1; one-sample controller delay):
 
 1. plant: publishes the measured currents i_k (and the truth: theta_m, w_m, T_e, psi_r),
    having integrated [t_{k-1}, t_k) with the applied v_{k-1} and T_L,{k-1};

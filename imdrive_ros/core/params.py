@@ -187,7 +187,7 @@ class DriveParams(_Group):
 
     @property
     def T_s_ns(self) -> int:
-        """Sample period in integer nanoseconds; stamps are k·T_s_ns (interfaces.md)."""
+        """Sample period in integer nanoseconds; stamps are k·T_s_ns (docs/design.md §7)."""
         return int(round(self.T_s * 1e9))
 
 

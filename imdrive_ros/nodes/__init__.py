@@ -15,6 +15,6 @@ one process; ``recorder`` writes bags; ``player`` plays samples into an estimato
 * ``runtime``: executors, the spin loop, the Fast DDS profile, the console-script body.
 
 The wire format itself (CDR) is :mod:`imdrive_ros.wire`; topics and timing follow
-interfaces.md. Nodes import the core, the wire codec and the bag writer, never the
+docs/design.md §7. Nodes import the core, the wire codec and the bag writer, never the
 simulator, the analysis or the CLI.
 """

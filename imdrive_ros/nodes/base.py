@@ -1,6 +1,6 @@
 """The drive node's state machine: lock-step by stamp, the start and end of a run, faults.
 
-**Lock-step** (interfaces.md, Time). A node processes samples k = first, first + 1, ...
+**Lock-step** (docs/design.md §7.1). A node processes samples k = first, first + 1, ...
 Each input :class:`~imdrive_ros.nodes.ports.Port` buffers messages by
 ``k = stamp_ns // T_s_ns - offset`` (integer ns; ``offset`` = 1 for an input that is
 stamped one sample ahead, e.g. the inverter's command v*_{k+1}); sample k is stepped when

@@ -3,7 +3,7 @@
 A :class:`Port` is one input of a drive node: its topic, how its CDR payload is read
 (:data:`KINDS`, the codec in :mod:`imdrive_ros.wire`), the sanity limit of its values, the
 sample offset of its stamps, and the buffer and fault counters the lock-step of
-:class:`~imdrive_ros.nodes.base.DriveNode` fills (interfaces.md, Time):
+:class:`~imdrive_ros.nodes.base.DriveNode` fills (docs/design.md §7.1):
 ``k = stamp_ns // T_s_ns - offset``. :class:`Limits` are those sanity ranges, a multiple
 (``lockstep.limit_factor``) of the drive's nominal values.
 """

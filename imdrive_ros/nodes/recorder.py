@@ -1,4 +1,4 @@
-"""``recorder``: record the contract topics into a rosbag2 MCAP bag (interfaces.md, "Bags").
+"""``recorder``: record the contract topics into a rosbag2 MCAP bag (docs/design.md §7.4).
 
     recorder --ros-args -p bag:=runs/my_run [-p params_file:=config/seed_motor.yaml]
              [-p scenario:=S1] [-p topics:="['/extra/topic']"] [-p topic_types:="['']"]

@@ -1,4 +1,4 @@
-"""The start and end of a run on the wire: ``/drive/ready`` and ``/drive/run`` (interfaces.md).
+"""The start and end of a run on the wire: ``/drive/ready`` and ``/drive/run`` (docs/design.md §7).
 
 Both are ``diagnostic_msgs/DiagnosticArray``, reliable and transient local (a late joiner
 gets the last message), with levels from the message's byte constants
