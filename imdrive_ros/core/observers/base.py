@@ -180,6 +180,35 @@ def estimate_out_py(o, g, gc, w_m, T_e, p_re, p_im, ih_re, ih_im, i_re, i_im, R_
 estimate_out = jit(estimate_out_py)
 
 
+def flux_gate_py(g, gc, p_re, p_im):
+    """The gate of §3.6 on |psi_hat| = sqrt(p_re ** 2 + p_im ** 2) as CPython computes it:
+    (open, overflow); on an overflow (CPython would raise) the gate is left as it was."""
+    two = gc[OBC.two]  # x ** 2 as CPython computes it (libm pow), see OBC
+    a, bad_a = sq_overflows(p_re, two)
+    if bad_a:
+        return False, True
+    b, bad_b = sq_overflows(p_im, two)
+    if bad_b:
+        return False, True
+    return gate_update(g, gc, math.sqrt(a + b)), False
+
+
+flux_gate = jit(flux_gate_py)
+
+
+def flux_estimate_out_py(o, g, gc, w_r, eps, p_re, p_im, ih_re, ih_im, i_re, i_im, gate):
+    """:func:`estimate_out` of a rotor-flux observer: w_m = w_r/n_p, T_e = k_T·Im{psi_r* i_s}
+    from the measured current, the speed law's error ``eps`` as the first diagnostic."""
+    T_e = gc[OBC.k_T] * (p_re * i_im - p_im * i_re)
+    estimate_out(
+        o, g, gc, w_r / gc[OBC.n_p], T_e, p_re, p_im, ih_re, ih_im, i_re, i_im, gc[OBC.R_r], gate
+    )
+    o[EO.d0] = eps
+
+
+flux_estimate_out = jit(flux_estimate_out_py)
+
+
 def advance_theta_py(g, gc):
     """theta_m_hat integrates w_m_hat over the period just predicted."""
     g[OB.theta_m] = wrap_angle(g[OB.theta_m] + gc[OBC.T_s] * g[OB.w_m])

@@ -74,7 +74,7 @@ from .base import (
     POW_OVERFLOW,
     ObserverBase,
     advance_theta,
-    estimate_out,
+    flux_estimate_out,
     gate_update,
     sq_overflows,
 )
@@ -175,11 +175,7 @@ def mras_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
     b = b0 + b1
     gate = gate_update(g, gc, math.sqrt(b if b > a else a))  # max(a, b) as CPython's
     w_r, eps, p_re, p_im = mras_correct(st, c, i_re, i_im, gate)
-    T_e = gc[OBC.k_T] * (p_re * i_im - p_im * i_re)
-    estimate_out(
-        o, g, gc, w_r / gc[OBC.n_p], T_e, p_re, p_im, i_re, i_im, i_re, i_im, gc[OBC.R_r], gate
-    )
-    o[EO.d0] = eps
+    flux_estimate_out(o, g, gc, w_r, eps, p_re, p_im, i_re, i_im, i_re, i_im, gate)
     return 0
 
 

@@ -60,16 +60,7 @@ import math
 from .. import _kernels
 from .._kernels import im_observer_heun, layout, new_vector, smo_switch
 from ..params import Params
-from .base import (
-    EO,
-    OBC,
-    POW_OVERFLOW,
-    ObserverBase,
-    advance_theta,
-    estimate_out,
-    gate_update,
-    sq_overflows,
-)
+from .base import EO, POW_OVERFLOW, ObserverBase, advance_theta, flux_estimate_out, flux_gate
 
 # State: observer current and flux, z and its low-pass z_f, the speed-law integrator xi
 # and w_r_hat.
@@ -137,22 +128,13 @@ smo_predict = _kernels.jit(smo_predict_py)
 
 
 def smo_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
-    """The estimator interface's correct: the gate on |psi_hat|, :func:`smo_correct`,
-    the estimate. Returns 0 (or POW_OVERFLOW, observers/base.py)."""
-    two = gc[OBC.two]  # x ** 2 as CPython computes it (libm pow), see OBC
-    a, bad_a = sq_overflows(st[TS.psi_re], two)
-    if bad_a:
+    """The estimator interface's correct: the gate on |psi_hat| (:func:`.base.flux_gate`),
+    :func:`smo_correct`, the estimate. Returns 0 (or POW_OVERFLOW, observers/base.py)."""
+    gate, overflow = flux_gate(g, gc, st[TS.psi_re], st[TS.psi_im])
+    if overflow:
         return POW_OVERFLOW
-    b, bad_b = sq_overflows(st[TS.psi_im], two)
-    if bad_b:
-        return POW_OVERFLOW
-    gate = gate_update(g, gc, math.sqrt(a + b))
     w_r, eps, ih_re, ih_im, p_re, p_im = smo_correct(st, c, i_re, i_im, gate)
-    T_e = gc[OBC.k_T] * (p_re * i_im - p_im * i_re)
-    estimate_out(
-        o, g, gc, w_r / gc[OBC.n_p], T_e, p_re, p_im, ih_re, ih_im, i_re, i_im, gc[OBC.R_r], gate
-    )
-    o[EO.d0] = eps
+    flux_estimate_out(o, g, gc, w_r, eps, p_re, p_im, ih_re, ih_im, i_re, i_im, gate)
     return 0
 
 
