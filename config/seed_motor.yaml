@@ -70,15 +70,15 @@
       mras_alpha_w: 150.0   # 1/s, MRAS speed-loop bandwidth K_p (K_i = eta K_p)
       luen_k: 1.5           # Luenberger poles at k x motor poles (Kubota gains)
       luen_w_lambda: 62.83185307179586  # rad/s = 2 pi 10 Hz: regeneration gain rotation saturates here; 0 = plain Kubota
-      luen_K_p: 0.5         # Luenberger speed law Im{conj(e_i) psi_hat}/|psi_hat|^2: K_p ...
-      luen_K_i: 3000.0      # ... and K_i
-      ekf_R: 0.0025         # A^2, EKF current-measurement variance (0.05 A rms)
-      ekf_q_i: 1.0e-4       # A^2 per sample, EKF current process noise
-      ekf_q_psi: 1.0e-9     # Wb^2 per sample, EKF rotor-flux process noise
-      ekf_q_w: 0.01         # (rad/s)^2 per sample, EKF speed random walk
+      luen_w_s: 685.2       # rad/s, Luenberger speed-law rate: K_i = w_s/G, G = c/(k a1 + (k-1) eta) (3000 here)
+      luen_rho_p: 0.1142    # Luenberger proportional share: K_p = rho_p/G (0.5 here)
+      ekf_i_noise: 0.05     # A rms, EKF current-sensor noise: R = i_noise^2
+      ekf_v_noise: 1.4      # V rms over a sample, EKF voltage model error: q_i = (b T_s v_noise)^2 (1.0e-4 here)
+      ekf_eta_noise: 0.04724  # EKF flux model error, relative eta error: q_psi = (eta_noise eta psi_r_nom T_s)^2 (1.0e-9 here)
+      ekf_a_noise: 1.042    # EKF speed random walk, x rated acceleration: q_w = (a_noise n_p T_rated T_s/J)^2 (0.01 here)
       smo_g: 1.0            # textbook SMO fixed flux gain (1: flux observer = current model, K2 = 0)
-      smo_K_p: 0.0          # textbook SMO cross-product law K_p (algebraic loop: K_p c K1/Phi T_s < 1)
-      smo_K_i: 5.0          # ... and K_i, 1/s
+      smo_rho_p: 0.0        # textbook SMO one-sample loop gain of K_p: K_p = rho_p Phi/(c K1 T_s), < 1
+      smo_w_i: 3953.0       # rad/s, textbook SMO integral rate at the rated point: K_i = w_i/G_T (5.0 here)
       eta_law: "16b"        # R_r regressor: 16b (as written) | in_phase (docs/asmo_adaptation.md)
       eta_eps_max: 0.0      # ... and |eps_w| <= eta_eps_max (no speed-estimate transient); 0 = always
       eta_rate_max: 0.0     # slew limit of eta_hat, fraction of nominal per s; 0 = none

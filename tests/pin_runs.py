@@ -77,7 +77,7 @@ YAMLS = {
             "estimator.mras_w_c": 10.0,
             "estimator.K1": 9000.0,
             "estimator.luen_k": 1.2,
-            "estimator.ekf_q_w": 0.02,
+            "estimator.ekf_a_noise": 1.47,
             "estimator.smo_g": 1.5,
             "controller.delay": 0,
         }

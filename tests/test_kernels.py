@@ -105,7 +105,7 @@ OBSERVERS = {
     "luenberger_kubota": ("luenberger", {"estimator.luen_w_lambda": 0.0}),
     "ekf": ("ekf", {}),
     "smo": ("smo", {}),
-    "smo_g": ("smo", {"estimator.smo_g": 1.5, "estimator.smo_K_p": 0.005}),
+    "smo_g": ("smo", {"estimator.smo_g": 1.5, "estimator.smo_rho_p": 0.17}),
     "current_model": ("current_model", {}),
 }
 COMPARED = ("asmo", "mras", "luenberger", "ekf", "smo")  # the compare replay's observers

@@ -580,7 +580,7 @@ def test_specs_come_from_the_group_fields():
     assert p.asmo.K1 == flat["estimator.K1"] and p.asmo.psi_min == flat["estimator.psi_min"]
     assert p.mras.w_c == flat["estimator.mras_w_c"]
     assert p.luenberger.k == flat["estimator.luen_k"]
-    assert p.ekf.q_w == flat["estimator.ekf_q_w"]
+    assert p.ekf.a_noise == flat["estimator.ekf_a_noise"]
     assert p.smo.g == flat["estimator.smo_g"]
     assert p.estimator.type == flat["estimator.type"]
 
@@ -607,7 +607,8 @@ def _without(text: str, drop) -> str:
 def test_to_yaml_equals_the_sample_bags_params_text():
     """The text stored as imdrive.params in the sample bags is what to_yaml() writes for
     its values, byte for byte. The bags were recorded before the ASMO's speed law of issue
-    9 (docs/asmo_ripple.md): the names of the old law, which this version no longer knows
+    9 (docs/asmo_ripple.md) and the baselines' normalised gains of issue 12: the names of
+    the old law and the baselines' 8 absolute gains, which this version no longer knows
     (compare ignores them with a note), and the names the bags cannot have are left out of
     the comparison; every other line is compared."""
     bags = sorted((Path(__file__).parents[1] / "bags").glob("*/metadata.yaml"))
@@ -617,7 +618,7 @@ def test_to_yaml_equals_the_sample_bags_params_text():
         text = info["custom_data"]["imdrive.params"]
         flat = parse_params_text(text)
         known = _without(text, lambda n: n not in SPECS)
-        assert len(flat) - len(parse_params_text(known)) <= 10, meta  # only the old law's
+        assert len(flat) - len(parse_params_text(known)) <= 10 + 8, meta  # only the old names
         written = params_from_text(known).to_yaml()
         assert _without(written, lambda n, f=flat: n not in f) == known, meta
 

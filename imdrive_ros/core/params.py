@@ -340,8 +340,15 @@ class AsmoParams(_Group):
 # baselines of §4 (estimator.type mras | luenberger | ekf | smo)
 
 
+# Each baseline's gains follow from motor data and these normalised values (bandwidths,
+# ratios, physical noise levels), as the ASMO's do (docs/design.md §3.7, §4); the formulas
+# are in the observers' modules (the functions that build their constants).
+
+
 @dataclass(frozen=True)
 class MrasParams(_Group):
+    """MRAS (§4.1): already bandwidths; K_i = eta*K_p follows from the motor data."""
+
     prefix = "estimator.mras_"
     w_c: float = _pos("MRAS: corner of the low-pass integrator and high-pass, rad/s")
     alpha_w: float = _pos("MRAS: speed-law bandwidth K_p = alpha_w, 1/s (K_i = eta*K_p)")
@@ -349,6 +356,9 @@ class MrasParams(_Group):
 
 @dataclass(frozen=True)
 class LuenbergerParams(_Group):
+    """Kubota observer (§4.2): pole ratio k, the regeneration rotation, and the speed law as a
+    bandwidth and a ratio, K_p and K_i from the motor data (luenberger.speed_law_gains)."""
+
     prefix = "estimator.luen_"
     k: float = par("Luenberger: observer poles at k times the motor poles", lo=1.0, hi=1.85)
     w_lambda: float = _nonneg(
@@ -356,25 +366,52 @@ class LuenbergerParams(_Group):
         "angle atan(sat(w_r_hat, w_lambda)/eta), rad/s "
         "(electrical; 0 = plain Kubota gains)"
     )
-    K_p: float = _nonneg("Luenberger: speed-law proportional gain, rad/s per A")
-    K_i: float = _nonneg("Luenberger: speed-law integral gain, rad/s^2 per A")
+    w_s: float = _pos(
+        "Luenberger: speed-law bandwidth w_s, rad/s: K_i = w_s/G, G = c/(k a_1 + (k - 1) eta) "
+        "the gain from a speed error to the law's error eps below the current-error pole (L6)"
+    )
+    rho_p: float = _nonneg(
+        "Luenberger: proportional share of the speed law, K_p = rho_p/G (dimensionless, L6)"
+    )
 
 
 @dataclass(frozen=True)
 class EkfParams(_Group):
+    """EKF (§4.3): R and Q from physical noise levels and the motor data (ekf.noise_covariances)."""
+
     prefix = "estimator.ekf_"
-    R: float = _pos("EKF: current-measurement variance, A^2")
-    q_i: float = _pos("EKF: process noise of the currents, A^2 per sample")
-    q_psi: float = _pos("EKF: process noise of the rotor flux, Wb^2 per sample")
-    q_w: float = _pos("EKF: random walk of w_r, (rad/s)^2 per sample")
+    i_noise: float = _pos("EKF: current-sensor noise, A rms: R = i_noise^2 (E5)")
+    v_noise: float = _pos(
+        "EKF: stator-voltage model error, V rms held over a sample: q_i = (b T_s v_noise)^2 (E5)"
+    )
+    eta_noise: float = _pos(
+        "EKF: rotor-flux model error as a relative error of eta over a sample at the nominal "
+        "flux: q_psi = (eta_noise eta psi_r_nom T_s)^2 (E5)"
+    )
+    a_noise: float = _pos(
+        "EKF: speed random walk, fraction of the rated acceleration n_p T_rated/J over a "
+        "sample: q_w = (a_noise n_p T_rated T_s/J)^2 (E5)"
+    )
 
 
 @dataclass(frozen=True)
 class SmoParams(_Group):
+    """Textbook SMO (§3.3): fixed flux gain g; K_p and K_i from a loop gain and a rated-point
+    rate (smo_textbook.speed_law_gains)."""
+
     prefix = "estimator.smo_"
     g: float = _pos("textbook SMO: fixed real flux gain g (K2 = (g - 1) K1/c)")
-    K_p: float = _nonneg("textbook SMO: cross-product law proportional gain")
-    K_i: float = _nonneg("textbook SMO: cross-product law integral gain, 1/s")
+    rho_p: float = par(
+        "textbook SMO: one-sample loop gain of the law's proportional path, "
+        "K_p = rho_p Phi/(c K1 T_s) (the algebraic loop needs rho_p < 1)",
+        lo=0.0,
+        hi=1.0,
+        hi_open=True,
+    )
+    w_i: float = _nonneg(
+        "textbook SMO: integral gain of the law at the rated point, rad/s: K_i = w_i/G_T, "
+        "G_T = c w_e w_sl/(eta^2 + w_sl^2) the law's DC gain there (g = 1)"
+    )
 
 
 # --------------------------------------------------------------------------- the set

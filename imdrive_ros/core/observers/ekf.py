@@ -29,6 +29,18 @@ Adaptation gate (§3.6, as every observer here): while it is closed the speed is
 treated as known (its gain row, covariance row/column and process noise are zero); when it
 opens P_ww starts at P0_W = 100 (rad/s)².
 
+Noise covariances from physical noise levels and the motor data (per sample, T = T_s):
+
+    R     = i_noise²                       (a current sensor of i_noise A rms)
+    q_i   = (b·T·v_noise)²                 (a stator-voltage error v_noise held over a sample)
+    q_psi = (eta_noise·eta·psi_r_nom·T)²   (a relative error eta_noise of eta, nominal flux)
+    q_w   = (a_noise·n_p·T_rated·T/J)²     (a_noise times the rated acceleration)        (E5)
+
+(``estimator.ekf_i_noise``, ``ekf_v_noise``, ``ekf_eta_noise``, ``ekf_a_noise``). Only the
+ratios Q/R set the gain, so ``ekf_i_noise`` is the sensor's datum and the other three are
+the tuning. The forms are per sample, like the filter: at another T_s they keep the
+physical errors, not the continuous-time intensities.
+
 Tuning (how the defaults were chosen). R = 0.05² A² is the design's measurement
 variance (a 0.05 A rms sensor; a noise-free simulation still has model error, which the
 process noise covers). Rule shared by every baseline: on the sensored closed-loop runs of
@@ -41,7 +53,9 @@ q_i = 1e-3, q_psi = 1e-7, q_w = 1...10). q_w sets the speed bandwidth against no
 q_i = 1e-4, q_psi = 1e-9 the 1440 rpm transient max was 13/9/6/3 rpm and the noisy loaded
 RMS 0.6/1.0/1.6/4.2 rpm for q_w = 0.01/0.03/0.1/1. A larger q_psi gave a larger loaded bias
 (-0.12/-0.24/-0.37 rpm at 1440 rpm for 1e-9/1e-8/1e-7). Chosen: q_i = 1e-4, q_psi = 1e-9,
-q_w = 0.01, which puts the EKF at the same noise level as the Luenberger observer.
+q_w = 0.01, which puts the EKF at the same noise level as the Luenberger observer; in (E5)
+v_noise = 1.4 V, eta_noise = 0.04724, a_noise = 1.042 (on the seed motor q_i = 1.0001e-4,
+q_psi = 0.99986e-9, q_w = 1.0006e-2).
 """
 
 from __future__ import annotations
@@ -236,6 +250,17 @@ ekf_correct_block = _kernels.jit(ekf_correct_block_py)
 ekf_predict_block = _kernels.jit(ekf_predict_block_py)
 
 
+def noise_covariances(params: Params) -> tuple[float, float, float, float]:
+    """(R, q_i, q_psi, q_w) of (E5) from the physical noise levels and the motor data."""
+    m, e, T = params.motor, params.ekf, params.drive.T_s
+    return (
+        e.i_noise**2,
+        (m.b * T * e.v_noise) ** 2,
+        (e.eta_noise * m.eta * params.psi_r_nom * T) ** 2,
+        (e.a_noise * m.n_p * m.T_rated * T / m.J) ** 2,
+    )
+
+
 class EKF(ObserverBase, name="ekf"):
     """Speed/flux EKF behind the estimator interface (sensorless)."""
 
@@ -243,6 +268,7 @@ class EKF(ObserverBase, name="ekf"):
         m = params.motor
         T_s = params.drive.T_s
         super().__init__(params)
+        R, q_i, q_psi, q_w = noise_covariances(params)
         self._c = new_vector(
             EC,
             a_s=m.a_s,
@@ -251,10 +277,10 @@ class EKF(ObserverBase, name="ekf"):
             cc=m.c,
             b=m.b,
             T_s=T_s,
-            R=params.ekf.R,
-            q_i=params.ekf.q_i,
-            q_psi=params.ekf.q_psi,
-            q_w=params.ekf.q_w,
+            R=R,
+            q_i=q_i,
+            q_psi=q_psi,
+            q_w=q_w,
         )
         self._st = np.concatenate(
             [

@@ -52,6 +52,17 @@ for w_lambda > w_sl and k < (a_1 + eta)/a_s = 1.87. The observer poles stay stab
 ``estimator.luen_w_lambda = 0`` gives plain Kubota gains (the test shows that form diverge
 at 150 rpm with rated regenerating load, where the modified one holds).
 
+Speed-law gains from the motor data (L6). A speed error Dw drives the current error at
+-j·c·psi_r·Dw (eq. (1) minus (L1)), and with (L4) the current error alone decays at the
+real part of the (1,1) entry of the error matrix, p_i = k·a_1 + (k - 1)·eta. Below p_i the
+law's error is therefore eps ~ G·Dw with
+
+    G = c/(k·a_1 + (k - 1)·eta),    K_i = w_s/G,    K_p = rho_p/G                      (L6)
+
+so (L3) is a PI loop on Dw with integral rate w_s (rad/s) and proportional share rho_p,
+the same for every motor (``estimator.luen_w_s``, ``estimator.luen_rho_p``). G is
+0.2284 A/(Wb·rad/s) for the seed motor at k = 1.5 and 0.1137 for the 2.2 kW motor.
+
 Discretisation: as the ASMO (§3.6), Heun/RK2 over [t_k, t_{k+1}) with v_s (stamped t_k),
 e_i, the gains and w_r_hat held; the correction uses the predicted i_hat at t_k.
 
@@ -64,7 +75,9 @@ condition at speed). K_p passes the current noise straight to w_r_hat (loaded RM
 noise 0.5/0.6/1.0/2.1/4.1 rpm for K_p = 0.5/1/2/5/10 at K_i = 2000), so it is small;
 K_i sets the bandwidth (at K_p = 0.5: transient max at 1440 rpm 16/12/8/5 rpm and noisy
 RMS 0.53/0.65/0.92/1.65 rpm for K_i = 2000/3000/5000/10000; K_i = 500 and 1000 left
-63 and 32 rpm). Chosen: K_p = 0.5, K_i = 3000.
+63 and 32 rpm). Chosen: K_p = 0.5, K_i = 3000, i.e. (L6) w_s = 685.2 rad/s,
+rho_p = 0.1142 (the normalised defaults give K_i = 2999.9, K_p = 0.49998 on the seed
+motor).
 w_lambda = 2π·5, 10, 20 Hz gave the same errors (within 0.1 rpm)
 at 60, 150, 300 and 1440 rpm; 10 Hz is kept. Plain Kubota (w_lambda = 0) with the same
 PI: -14 rpm at 60 rpm and diverged (-173 rpm mean, 438 rpm max) at 150 rpm regenerating.
@@ -201,6 +214,14 @@ luenberger_correct_block = _kernels.jit(luenberger_correct_block_py)
 luenberger_predict_block = _kernels.jit(luenberger_predict_block_py)
 
 
+def speed_law_gains(params: Params) -> tuple[float, float]:
+    """(K_p, K_i) of the speed law (L3) from (L6): rho_p/G and w_s/G,
+    G = c/(k·a_1 + (k - 1)·eta)."""
+    m, lu = params.motor, params.luenberger
+    G = m.c / (lu.k * m.a1 + (lu.k - 1.0) * m.eta)
+    return lu.rho_p / G, lu.w_s / G
+
+
 class Luenberger(ObserverBase, name="luenberger"):
     """Speed-adaptive full-order observer behind the estimator interface (sensorless)."""
 
@@ -209,6 +230,7 @@ class Luenberger(ObserverBase, name="luenberger"):
         T_s = params.drive.T_s
         super().__init__(params)
         lu = params.luenberger
+        K_p, K_i = speed_law_gains(params)
         self._c = new_vector(
             LC,
             a_s=m.a_s,
@@ -220,8 +242,8 @@ class Luenberger(ObserverBase, name="luenberger"):
             T_s=T_s,
             k=lu.k,
             w_lambda=lu.w_lambda,
-            K_p=lu.K_p,
-            K_i=lu.K_i,
+            K_p=K_p,
+            K_i=K_i,
             psi_min2=params.psi_min2,
         )
         z = 0.0

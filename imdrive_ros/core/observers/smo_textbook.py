@@ -35,6 +35,17 @@ the current SMO works as a high-gain discrete linear observer, not an ideal slid
 The offline runs diverge exactly where the measured gain is negative (150, 300 and 600 rpm
 with rated regenerating load) and track at 1000 rpm / half load.
 
+Gains from the motor data (the law's two scales). The proportional path closes a
+one-sample algebraic loop of gain K_p·c·(K1/Phi)·T_s (w_r_hat moves z within the sample
+through the current SMO's linear gain K1/Phi), and the integral acts on the DC gain above,
+which for g = 1 at the rated point (w_sl of rated torque at the nominal flux,
+w_sl = R_r·T_rated/((3/2)·p·psi_r_nom²), w_e = p·w_m_rated + w_sl) is
+G_T = c·w_e·w_sl/(eta² + w_sl²) (790.5 for the seed motor, 780.4 for the 2.2 kW motor):
+
+    K_p = rho_p·Phi/(c·K1·T_s)   (rho_p < 1),     K_i = w_i/G_T                         (T2)
+
+(``estimator.smo_rho_p``, ``estimator.smo_w_i``; rho_p is a loop gain, w_i a rate in rad/s).
+
 Discretisation: as the ASMO, Heun/RK2 over [t_k, t_{k+1}) with v_s (stamped t_k) and z
 held, i_hat standing for i_s inside the period.
 
@@ -48,7 +59,8 @@ predicts, and g = 0.7 was worse everywhere except in regeneration. K_p is bounde
 K_p·c·(K1/Phi)·T_s < 1 (K_p < 0.03, §3.4) and only added noise (noisy RMS 0.60/0.76 rpm
 for K_p = 0/0.005 at K_i = 5; 1.15 rpm at K_p = 0.01, K_i = 3): K_p = 0. K_i = 0.3 could
 not follow the 0.5 s ramp to 1440 rpm (lost it: -1350 rpm); at K_p = 0, K_i = 1/3/5/10
-gave transient max 87/18/14/9 rpm and noisy RMS 3.6/0.5/0.6/0.8 rpm at 1440 rpm. Chosen: K_i = 5 s⁻¹. In regeneration (150 rpm, rated
+gave transient max 87/18/14/9 rpm and noisy RMS 3.6/0.5/0.6/0.8 rpm at 1440 rpm. Chosen: K_i = 5 s⁻¹,
+i.e. (T2) rho_p = 0, w_i = 3953 rad/s (K_i = 5.0003 on the seed motor). In regeneration (150 rpm, rated
 regenerating load) every gain set diverged, as the sign of the DC gain says it must.
 Adaptation gate of §3.6 as for every observer here.
 """
@@ -166,6 +178,15 @@ smo_correct_block = _kernels.jit(smo_correct_block_py)
 smo_predict_block = _kernels.jit(smo_predict_block_py)
 
 
+def speed_law_gains(params: Params) -> tuple[float, float]:
+    """(K_p, K_i) of the law (T) from (T2)."""
+    m, a, s = params.motor, params.asmo, params.smo
+    w_sl = m.R_r * m.T_rated / (1.5 * m.n_p * params.psi_r_nom**2)
+    w_e = m.n_p * m.w_m_rated + w_sl
+    G_T = m.c * w_e * w_sl / (m.eta**2 + w_sl**2)
+    return s.rho_p * a.Phi / (m.c * a.K1 * params.drive.T_s), s.w_i / G_T
+
+
 class TextbookSMO(ObserverBase, name="smo"):
     """Fixed-gain adaptive SMO with the cross-product speed law (sensorless)."""
 
@@ -174,6 +195,7 @@ class TextbookSMO(ObserverBase, name="smo"):
         T_s = params.drive.T_s
         super().__init__(params)
         a = params.asmo  # the same current SMO as the ASMO (K1, Phi, z_f)
+        K_p, K_i = speed_law_gains(params)
         self._c = new_vector(
             TC,
             K1=a.K1,
@@ -186,8 +208,8 @@ class TextbookSMO(ObserverBase, name="smo"):
             b=m.b,
             T_s=T_s,
             K2=(params.smo.g - 1.0) / m.c,
-            K_p=params.smo.K_p,
-            K_i=params.smo.K_i,
+            K_p=K_p,
+            K_i=K_i,
             psi_min2=params.psi_min2,
         )
         z = 0.0
