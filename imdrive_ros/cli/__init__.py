@@ -12,6 +12,8 @@
     imdrive bag info BAG
     imdrive bag reindex BAG
     imdrive sweep SPEC.yaml --out DIR [--workers N] [--scheduler ADDRESS] [--resume | --restart]
+    imdrive tune --observer NAME --train SPEC [...] --validate SPEC [...] [--test SPEC ...]
+                 [--method es-pso|cmaes|both] [--budget N] [--seed S] --out DIR
 
 One module per command group (argument parsing, printing, exit codes); the work itself is
 done by :mod:`imdrive_ros.analysis`, :mod:`imdrive_ros.sim`, the bag tools and the nodes,
@@ -27,7 +29,7 @@ import argparse
 import sys
 
 from ..bag.cli import add_bag_parser
-from . import compare, launch, replay, report, simulate
+from . import compare, launch, replay, report, simulate, tune
 
 SWEEP_HELP = "many runs at once on Dask: a robustness map of the observers"
 
@@ -51,6 +53,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     launch.add_launch_parser(sub)  # imdrive launch
     compare.add_compare_parser(sub)  # imdrive compare
     replay.add_replay_parser(sub)  # imdrive replay
+    tune.add_tune_parser(sub)  # imdrive tune
     if command in (None, "sweep"):
         from ..analysis.sweep.cli import add_sweep_parser
 
