@@ -203,6 +203,26 @@ def test_a_candidate_breaking_a_rule_is_refused_with_the_rule_named():
 
 # ----------------------------------------------------------------------------- tuning runs
 
+
+def test_a_candidates_cases_are_those_the_sweep_expands():
+    """The tuner's fast expansion of a candidate (the observer's parameter sets rebuilt with
+    the overrides on top) gives the texts and keys of ``sweep.spec.expand``: on the shipped
+    training and test sets (operating points, scenarios, sensored replays, plant axes, the
+    2.2 kW motor), with a base overlay."""
+    import glob
+
+    from imdrive_ros.analysis.tune.run import load_set
+
+    base = {"estimator.K1": 9000.0}
+    ov = {"estimator.smo_g": 1.3, "estimator.smo_w_i": 2500.0}
+    for kind in ("train", "test"):
+        cs = load_set(kind, sorted(glob.glob(str(CONFIG / "tune" / f"{kind}_*.yaml"))), "smo")
+        fast, slow = cs.cases(ov, base), cs.expand({**base, **ov})
+        assert [(lab, c.key) for lab, c in fast] == [(lab, c.key) for lab, c in slow]
+        assert [c.params_text for _, c in fast] == [c.params_text for _, c in slow]
+        assert [c.key for _, c in cs.cases({}, base)] == [c.key for _, c in cs.expand(base)]
+
+
 TINY = """\
 scenario:
   name: tiny

@@ -135,22 +135,48 @@ def overlay_text(overrides: dict[str, Any], header: str = "") -> str:
 # ----------------------------------------------------------------------------- the sets
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass
 class CaseSet:
     """The specs of one set (train, validate, test) for one observer."""
 
     name: str
     specs: tuple  # SweepSpec, observers replaced by the one tuned
+    _protos: dict = dataclasses.field(default_factory=dict, repr=False)
 
-    def cases(self, overrides: dict[str, Any]) -> list[tuple[str, Any]]:
-        """(label, Case) of every case of the set with these parameter overrides."""
+    def expand(self, overrides: dict[str, Any]) -> list[tuple[str, Case]]:
+        """(label, Case) of every case of the set with these parameter overrides, by
+        ``sweep.spec.expand`` (what :meth:`cases` must equal; tested)."""
         from imdrive_ros.analysis.sweep.spec import expand
 
-        out = []
-        for s in self.specs:
-            for c in expand(s, overrides=overrides):
-                out.append((f"{s.name}:{c.index}", c))
-        return out
+        return [(f"{s.name}:{c.index}", c) for s in self.specs for c in expand(s, overrides)]
+
+    def cases(self, overrides: dict[str, Any], base: dict[str, Any] | None = None):
+        """:meth:`expand` of ``{**base, **overrides}``, fast: the set is expanded once per
+        base and a candidate only rebuilds each distinct observer parameter set with its
+        overrides on top (the last layer of ``expand`` too), so the texts and case keys
+        are the same without parsing the specs' files again (that took 0.2 s a candidate).
+        Raises ParameterError for a candidate a rule refuses."""
+        from imdrive_ros.analysis.sweep.case import params_of
+
+        base = base or {}
+        ck = json.dumps(base, sort_keys=True, default=repr)
+        if ck not in self._protos:
+            protos = self.expand(base)
+            flats = {}
+            for _, c in protos:
+                if c.kind != "bags" and c.params_text not in flats:
+                    flats[c.params_text] = params_of(c.params_text).flat()
+            self._protos[ck] = (protos, flats)
+        protos, flats = self._protos[ck]
+        if not overrides:
+            return list(protos)
+        if any(c.kind == "bags" for _, c in protos):  # a bag's params text is an overlay
+            return self.expand({**base, **overrides})
+        texts = {t: Params.from_flat({**f, **overrides}).to_yaml() for t, f in flats.items()}
+        return [
+            (lab, dataclasses.replace(c, params_text=texts[c.params_text], key=""))
+            for lab, c in protos
+        ]
 
 
 def load_set(name: str, paths: Sequence[str], observer: str) -> CaseSet:
@@ -208,11 +234,11 @@ class CaseCache:
         self._last = time.perf_counter()
 
 
-def set_score(labelled_rows: list[tuple[str, dict]]) -> dict:
+def set_score(labelled_rows: list[tuple[str, Case, dict]]) -> dict:
     """Mean J of a set, and what makes it up: the steady RMS and run max of the cases that
     finished (J = (n_ok·(rms + 0.1·max) + 1000·n_bad)/n), per case the details."""
-    J = [r["J"] for _, r in labelled_rows]
-    ok = [r for _, r in labelled_rows if r["J"] < J_DIVERGED]
+    J = [r["J"] for _, _, r in labelled_rows]
+    ok = [r for _, _, r in labelled_rows if r["J"] < J_DIVERGED]
 
     def mean(v):
         v = [x for x in v if x is not None and math.isfinite(x)]
@@ -227,6 +253,7 @@ def set_score(labelled_rows: list[tuple[str, dict]]) -> dict:
         "cases": [
             {
                 "label": lab,
+                "axes": {k: v for k, v in c.axes},
                 "status": r["status"],
                 "J": r["J"],
                 "e_mean": r["e_mean"],
@@ -239,7 +266,7 @@ def set_score(labelled_rows: list[tuple[str, dict]]) -> dict:
                 "win_f_e_hz": list(r["win_f_e_hz"] or []),
                 "error": r["error"],
             }
-            for lab, r in labelled_rows
+            for lab, c, r in labelled_rows
         ],
     }
 
@@ -254,7 +281,7 @@ class Evaluator:
         self._warm = False
 
     def expand(self, cset: CaseSet, overrides: dict[str, Any]) -> list[tuple[str, Case]]:
-        return cset.cases({**self.base, **overrides})
+        return cset.cases(overrides, self.base)
 
     def run(self, cases: Iterable[Case], on_case: Callable[[int], None] | None = None) -> None:
         """Run the cases not yet in the cache (each key once), a sensored drive's cases
@@ -283,7 +310,7 @@ class Evaluator:
         """The set's score for one parameter overlay (runs what is missing)."""
         lc = self.expand(cset, overrides)
         self.run([c for _, c in lc])
-        return set_score([(lab, self.cache.rows[c.key]) for lab, c in lc])
+        return set_score([(lab, c, self.cache.rows[c.key]) for lab, c in lc])
 
 
 # ----------------------------------------------------------------------------- trials
@@ -392,7 +419,7 @@ class Tuner:
         }
         if cfg.test:
             self.sets["test"] = load_set("test", cfg.test, cfg.observer)
-        default_train = self.sets["train"].cases(self.base)
+        default_train = self.sets["train"].cases({}, self.base)
         if not default_train:
             raise ParameterError("--train: the specs give no cases")
         self.labels = [lab for lab, _ in default_train]
@@ -481,7 +508,7 @@ class Tuner:
             if r["cases"] is None:
                 r.update(status="refused", objective=math.nan, fitness=J_REFUSED, score=None)
                 continue
-            sc = set_score([(lab, self.ev.cache.rows[c.key]) for lab, c in r["cases"]])
+            sc = set_score([(lab, c, self.ev.cache.rows[c.key]) for lab, c in r["cases"]])
             r.update(status="ok", objective=sc["J"], fitness=sc["J"], score=sc)
         return out
 
