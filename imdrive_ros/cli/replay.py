@@ -11,23 +11,31 @@ from ..core.registry import COMPARED
 
 
 def cmd_replay(args) -> int:
+    """Exit 0 replayed; 1 the replay stopped, or the input was read with --accept-partial
+    and has problems (printed, and in OUTBAG's metadata); 2 refused (bad options or input)."""
     from ..analysis.inputs import CompareError
     from ..analysis.replay import ReplayError, parse_rate, parse_window, replay
     from ..core.errors import ParameterError
 
+    try:  # bad options: ValueError; anything else that is a ValueError is a bug (guard)
+        rate, window = parse_rate(args.rate), parse_window(args.window)
+    except ValueError as exc:
+        print(f"imdrive replay: {exc}", file=sys.stderr)
+        return 2
     try:
         res = replay(
             args.bag,
             args.out,
             args.estimator,
             args.params,
-            parse_rate(args.rate),
-            parse_window(args.window),
+            rate,
+            window,
             args.domain_id,
             args.timeout,
             log=lambda s: print(s, file=sys.stderr, flush=True),
+            accept_partial=args.accept_partial,
         )
-    except (CompareError, ReplayError, ParameterError, ValueError) as exc:
+    except (CompareError, ReplayError, ParameterError) as exc:
         print(f"imdrive replay: {exc}", file=sys.stderr)
         return 2 if not isinstance(exc, ReplayError) or "stopped:" not in str(exc) else 1
     except KeyboardInterrupt:
@@ -36,6 +44,16 @@ def cmd_replay(args) -> int:
         f"replayed {res['samples']} samples of {res['bag']} through the {res['estimator']} "
         f"node in {res['wall_s']:.2f} s ({res['steps_per_s']:.0f} steps/s); written: {res['out']}"
     )
+    for p in res["problems"]:
+        print(f"imdrive replay: FLAGGED: {p}", file=sys.stderr)
+    if res["problems"]:
+        print(
+            f"imdrive replay: the input was read with --accept-partial and has "
+            f"{len(res['problems'])} problem(s) (in {res['out']}/metadata.yaml custom_data "
+            "imdrive.input_problems): the result is not ok",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 
@@ -71,6 +89,13 @@ def add_replay_parser(subparsers, prog_parser=None) -> argparse.ArgumentParser:
     )
     r.add_argument("--window", metavar="T0:T1", help="replay only T0..T1 (s from the first sample)")
     r.add_argument("--out", required=True, metavar="OUTBAG", help="bag folder to create")
+    r.add_argument(
+        "--accept-partial",
+        action="store_true",
+        help="replay a damaged bag (what is sound of it) or one that fails the plausibility "
+        "checks instead of refusing it: its problems go into the output bag's metadata; "
+        "exit status 1",
+    )
     r.add_argument(
         "--domain-id",
         type=int,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -27,6 +28,13 @@ def compiling(say):
 
 
 def cmd_simulate(args) -> int:
+    from ..analysis.plotting import PlotProcess
+
+    with PlotProcess() as plots:  # matplotlib is imported in it while the run goes
+        return _simulate(args, plots)
+
+
+def _simulate(args, plots) -> int:
     from ..core.errors import ParameterError
     from ..core.params import load_params
     from ..core.registry import estimator_info
@@ -65,11 +73,19 @@ def cmd_simulate(args) -> int:
         )
     from ..recording import write_sim_bag
 
-    counts = write_sim_bag(result, out, progress=Progress("write bag", progress.enabled))
-    from ..analysis.summary import format_summary, plot_run
-
     png = out / f"{scenario.name}.png"
-    plot_run(result, png)
+    tmp = out.parent / f".{out.name}.tmp.{png.name}"  # the bag folder does not exist yet
+    try:
+        from ..analysis.summary import plot_run
+
+        plots.submit(plot_run, result, tmp)  # drawn while the bag is written
+        counts = write_sim_bag(result, out, progress=Progress("write bag", progress.enabled))
+        plots.wait()
+        os.replace(tmp, png)
+    finally:
+        tmp.unlink(missing_ok=True)
+    from ..analysis.summary import format_summary
+
     print(format_summary(result, str(out), counts))
     print(f"  plot: {png}")
     return 1 if result.error else 0
