@@ -84,6 +84,7 @@ def _subset(score: dict, big_motor: bool) -> dict:
         "J": mean([c["J"] for c in cs]),
         "n": len(cs),
         "n_bad": len(cs) - len(ok),
+        "steady_mean": mean([abs(c["e_mean"]) for c in ok]),
         "steady_rms": mean([c["e_rms"] for c in ok]),
         "run_max": mean([c["run_max"] for c in ok]),
     }
@@ -97,8 +98,9 @@ def summary(results: dict, walls: dict, load: list[float], args) -> tuple[str, d
         "# The fair comparison (issue 12)",
         "",
         f"Budget {args.budget} trials per observer and method (population {args.popsize}), "
-        f"seed {args.seed}, methods {args.method}. Cells: mean J over the set (mean steady "
-        "RMS / mean run max of the cases that finished, rpm; a diverged case counts 1000).",
+        f"seed {args.seed}, methods {args.method}. Cells: mean J over the set (over the cases "
+        "that finished: mean |signed mean of e| / mean RMS of e in the steady windows / mean "
+        "run max |e|, rpm; a diverged case counts 1000 in J).",
         "",
         "| observer | | train | validate | test | ships |",
         "|---|---|---|---|---|---|",
@@ -118,7 +120,7 @@ def summary(results: dict, walls: dict, load: list[float], args) -> tuple[str, d
             )
     lines += [
         "",
-        "## The test set by motor: defaults against what ships (mean J, RMS / max)",
+        "## The test set by motor: defaults against what ships (mean J, |mean| / RMS / max)",
         "",
         "| observer | 2.2 kW motor: defaults | ships | seed motor, new points: defaults | ships |",
         "|---|---|---|---|---|",

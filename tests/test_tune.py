@@ -285,6 +285,16 @@ def test_a_tuning_run_is_deterministic_and_writes_its_outputs(sets, tmp_path):
     assert a["chosen"] in ("es-pso", "cmaes") and a["chosen"] == b["chosen"]
     for f in ("params.yaml", "scores.json", "scores.md", "convergence.png", "tune.json"):
         assert (tmp_path / "a" / f).is_file()
+    # every set score states the mean and the RMS of e (and J is made of them)
+    for s in (a["default"], *a["methods"].values()):
+        for st in ("train", "validate"):
+            sc, cs = s[st], s[st]["cases"]
+            assert sc["steady_mean"] == pytest.approx(np.mean([abs(c["e_mean"]) for c in cs]))
+            assert sc["steady_rms"] == pytest.approx(np.mean([c["e_rms"] for c in cs]))
+            assert sc["J"] == pytest.approx(sc["steady_rms"] + 0.1 * sc["run_max"])
+            assert 0.0 <= sc["steady_mean"] <= sc["steady_rms"]
+    md = (tmp_path / "a" / "scores.md").read_text()
+    assert "mean |signed mean of e| / mean RMS of e" in md
     # the overlay as --params: its cases score what the trial table says
     from imdrive_ros.analysis.tune.run import params_overlay
 

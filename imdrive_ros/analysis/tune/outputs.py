@@ -19,11 +19,12 @@ def _f(x: float | None, fmt: str = ".3f") -> str:
 
 
 def score_cell(s: dict | None) -> str:
-    """'J (RMS / max, n bad)' of a set score."""
+    """'J (|mean| / RMS / max, n bad)' of a set score."""
     if not s:
         return "–"
     bad = f", {s['n_bad']}/{s['n']} diverged" if s["n_bad"] else ""
-    return f"{_f(s['J'])} ({_f(s['steady_rms'])} / {_f(s['run_max'], '.2f')}{bad})"
+    mean = _f(s.get("steady_mean"))
+    return f"{_f(s['J'])} ({mean} / {_f(s['steady_rms'])} / {_f(s['run_max'], '.2f')}{bad})"
 
 
 def scores_md(scores: dict) -> str:
@@ -32,8 +33,8 @@ def scores_md(scores: dict) -> str:
         f"# Tuning of {obs}\n\n"
         f"Budget {scores['budget']} trials per method (population {scores['popsize']}), "
         f"seed {scores['seed']}, imdrive_ros {scores['version']}. Cells: mean J over the "
-        "set's cases (mean steady RMS / mean run max of the cases that finished, rpm; "
-        "diverged cases count 1000). Chosen on validation: "
+        "set's cases (over the cases that finished: mean |signed mean of e| / mean RMS of e "
+        "in the steady windows / mean run max |e|, rpm; diverged cases count 1000 in J). Chosen on validation: "
         f"**{scores['chosen']}**; beats the defaults on validation: "
         f"**{'yes' if scores['beats_default'] else 'no'}**.\n\n"
         "| | trials (refused) | train | validate | test |\n|---|---|---|---|---|\n"
