@@ -66,6 +66,7 @@
       eta_w_min: 0.0        # R_r identification window |w_e_hat| >= eta_w_min (rad/s); 0 = always
       eta_T_min: 0.0        # ... and |T_e_hat| >= eta_T_min T_rated; 0 = always
       # baselines of docs/design.md §4 (estimator.type mras | luenberger | ekf | smo; `imdrive compare`)
+      # MRAS: not the tuned values (2 pi 7 Hz, 50: flux error 9 % and mean error 2 rpm at 300-1440 rpm, docs/tuning.md)
       mras_w_c: 12.566370614359172  # rad/s = 2 pi 2 Hz, MRAS low-pass integrator / high-pass corner
       mras_alpha_w: 150.0   # 1/s, MRAS speed-loop bandwidth K_p (K_i = eta K_p)
       luen_k: 1.5           # Luenberger poles at k x motor poles (Kubota gains)
@@ -73,12 +74,14 @@
       luen_w_s: 685.2       # rad/s, Luenberger speed-law rate: K_i = w_s/G, G = c/(k a1 + (k-1) eta) (3000 here)
       luen_rho_p: 0.1142    # Luenberger proportional share: K_p = rho_p/G (0.5 here)
       ekf_i_noise: 0.05     # A rms, EKF current-sensor noise: R = i_noise^2
+      # EKF: not the tuned values (they diverge on the sample bag S2short's fast reversal, docs/tuning.md)
       ekf_v_noise: 1.4      # V rms over a sample, EKF voltage model error: q_i = (b T_s v_noise)^2 (1.0e-4 here)
       ekf_eta_noise: 0.04724  # EKF flux model error, relative eta error: q_psi = (eta_noise eta psi_r_nom T_s)^2 (1.0e-9 here)
       ekf_a_noise: 1.042    # EKF speed random walk, x rated acceleration: q_w = (a_noise n_p T_rated T_s/J)^2 (0.01 here)
-      smo_g: 1.0            # textbook SMO fixed flux gain (1: flux observer = current model, K2 = 0)
-      smo_rho_p: 0.0        # textbook SMO one-sample loop gain of K_p: K_p = rho_p Phi/(c K1 T_s), < 1
-      smo_w_i: 3953.0       # rad/s, textbook SMO integral rate at the rated point: K_i = w_i/G_T (5.0 here)
+      # textbook SMO: tuned by imdrive tune (ES-PSO, docs/tuning.md)
+      smo_g: 0.835          # textbook SMO fixed flux gain (1: flux observer = current model, K2 = 0; before 1.0)
+      smo_rho_p: 0.112      # textbook SMO one-sample loop gain of K_p: K_p = rho_p Phi/(c K1 T_s), < 1 (0.00332 here; before 0)
+      smo_w_i: 7250.0       # rad/s, textbook SMO integral rate at the rated point: K_i = w_i/G_T (9.17 here; before 3953)
       eta_law: "16b"        # R_r regressor: 16b (as written) | in_phase (docs/asmo_adaptation.md)
       eta_eps_max: 0.0      # ... and |eps_w| <= eta_eps_max (no speed-estimate transient); 0 = always
       eta_rate_max: 0.0     # slew limit of eta_hat, fraction of nominal per s; 0 = none

@@ -2,23 +2,25 @@
 
     .venv/bin/python scripts/run_fair_comparison.py [--budget 300] [--seed 1]
         [--method both|es-pso|cmaes] [--observers asmo,luenberger,ekf,smo,mras]
-        [--out runs/fair] [--workers N | --scheduler ADDRESS] [--resume] [--ship]
+        [--out runs/fair] [--workers N | --scheduler ADDRESS] [--resume]
 
 Each observer is tuned by ``imdrive_ros.analysis.tune.tune`` with the same method(s), the
 same budget, seed and population and the same sets (``config/tune/``: train_*, val_*,
 test_*), all on one Dask engine started once. The ASMO runs first: the textbook SMO shares
 its current SMO (K1, Phi), so where the ASMO's tuned values beat its defaults on
 validation they are the textbook SMO's base (``--params``) too. Per observer the method
-better on validation is the candidate, and it is shipped only where it beats the
-observer's defaults on validation; the test set (the 2.2 kW motor and points used in
-neither) is scored after that and judged by the goals of ``fair.goals``.
+better on validation is the candidate, and it is chosen (column "chosen") only where it
+beats the observer's defaults on validation; the test set (the 2.2 kW motor and points
+used in neither) is scored after that and judged by the goals of ``fair.goals`` with each
+observer's chosen configuration. (Which tuned values became the shipped defaults of
+``config/seed_motor.yaml`` also depended on the pinned behaviour tests: docs/tuning.md.)
 
 Writes into ``--out``: one tuning folder per observer, ``summary.md`` / ``summary.json``
 (tables, goals, the wall time and the machine's load while it ran) and
-``convergence_all.png``; copies the plots to ``docs/evidence/tuning/``. ``--ship`` writes
-``config/tuned/<observer>.yaml`` for every observer whose tuned values ship, and
-``config/tuned/provenance.json``. The script starts a LocalCluster, hence the ``__main__``
-guard.
+``convergence_all.png``; copies that plot, the summary and each ``scores.md`` to
+``docs/evidence/tuning/``. ``--resume`` after a kill continues; on a finished campaign it
+rebuilds the tables from the recorded trials and cases without running any. The script
+starts a LocalCluster, hence the ``__main__`` guard.
 """
 
 from __future__ import annotations
@@ -61,8 +63,8 @@ def _cell(s):
     return score_cell(s)
 
 
-def _shipped(s: dict) -> tuple[str, dict]:
-    """(what ships, its scores by set) for one observer's tuning scores."""
+def _chosen(s: dict) -> tuple[str, dict]:
+    """(what is chosen: defaults or tuned, its scores by set) for one observer's tuning."""
     if s["beats_default"]:
         m = s["chosen"]
         return f"tuned ({m})", s["methods"][m]
@@ -90,23 +92,24 @@ def _subset(score: dict, big_motor: bool) -> dict:
     }
 
 
-def summary(results: dict, walls: dict, load: list[float], args) -> tuple[str, dict]:
+def summary(results: dict, walls: dict, load: list[float]) -> tuple[str, dict]:
     from imdrive_ros.analysis.tune.fair import goals, goals_md
 
     obs = list(results)
+    r0 = results[obs[0]]  # the same budget, population, seed and methods for all
     lines = [
         "# The fair comparison (issue 12)",
         "",
-        f"Budget {args.budget} trials per observer and method (population {args.popsize}), "
-        f"seed {args.seed}, methods {args.method}. Cells: mean J over the set (over the cases "
+        f"Budget {r0['budget']} trials per observer and method (population {r0['popsize']}), "
+        f"seed {r0['seed']}, methods {', '.join(r0['methods'])}. Cells: mean J over the set (over the cases "
         "that finished: mean |signed mean of e| / mean RMS of e in the steady windows / mean "
         "run max |e|, rpm; a diverged case counts 1000 in J).",
         "",
-        "| observer | | train | validate | test | ships |",
+        "| observer | | train | validate | test | chosen |",
         "|---|---|---|---|---|---|",
     ]
     for o, s in results.items():
-        what, _ = _shipped(s)
+        what, _ = _chosen(s)
         d = s["default"]
         lines.append(
             f"| {o} | defaults | {_cell(d['train'])} | {_cell(d['validate'])} | "
@@ -120,15 +123,15 @@ def summary(results: dict, walls: dict, load: list[float], args) -> tuple[str, d
             )
     lines += [
         "",
-        "## The test set by motor: defaults against what ships (mean J, |mean| / RMS / max)",
+        "## The test set by motor: defaults against the chosen (mean J, |mean| / RMS / max)",
         "",
-        "| observer | 2.2 kW motor: defaults | ships | seed motor, new points: defaults | ships |",
+        "| observer | 2.2 kW motor: defaults | chosen | seed motor, new points: defaults | chosen |",
         "|---|---|---|---|---|",
     ]
     for o, s in results.items():
         if "test" not in s["default"]:
             continue
-        sh = _shipped(s)[1]["test"]
+        sh = _chosen(s)[1]["test"]
         cells = []
         for big in (True, False):
             for sc in (s["default"]["test"], sh):
@@ -147,13 +150,13 @@ def summary(results: dict, walls: dict, load: list[float], args) -> tuple[str, d
             )
     out = {"observers": obs, "walls_s": walls, "load": load}
     if all("test" in s["default"] for s in results.values()) and "asmo" in results:
-        shipped = {o: _shipped(s)[1]["test"] for o, s in results.items()}
+        chosen = {o: _chosen(s)[1]["test"] for o, s in results.items()}
         defaults = {o: s["default"]["test"] for o, s in results.items()}
-        g, g0 = goals(shipped), goals(defaults)
+        g, g0 = goals(chosen), goals(defaults)
         out["goals"], out["goals_defaults"] = g, g0
         lines += [
             "",
-            "## Goals on the test set (shipped configuration of every observer)",
+            "## Goals on the test set (the chosen configuration of every observer)",
             "",
             goals_md(g, obs),
             "## The same with every observer's defaults (before tuning)",
@@ -165,10 +168,15 @@ def summary(results: dict, walls: dict, load: list[float], args) -> tuple[str, d
     tot = sum(walls.values())
     lines += [
         "",
-        f"Wall time {tot / 60:.1f} min ("
+        f"Wall time of the tuning {tot / 60:.1f} min ("
         + ", ".join(f"{o} {w / 60:.1f}" for o, w in walls.items())
-        + f" min); 1-min load average {min(load):.1f}-{max(load):.1f} "
-        f"(mean {sum(load) / len(load):.1f}) on {os.cpu_count()} cores.",
+        + " min; summed over the invocations each tune.json records)"
+        + (
+            f"; 1-min load average during the last invocation {min(load):.1f}-{max(load):.1f} "
+            f"(mean {sum(load) / len(load):.1f}) on {os.cpu_count()} cores."
+            if load
+            else "."
+        ),
     ]
     return "\n".join(lines) + "\n", out
 
@@ -210,7 +218,12 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--scheduler", default=None)
     ap.add_argument("--resume", action="store_true", help="continue the runs in --out")
-    ap.add_argument("--ship", action="store_true", help="write config/tuned/ from the results")
+    ap.add_argument(
+        "--tables-only",
+        action="store_true",
+        help="rebuild the summary and the plot from each DIR/<observer>/scores.json (runs "
+        "nothing; for a campaign run under other defaults)",
+    )
     a = ap.parse_args()
 
     from imdrive_ros.analysis.sweep.engine import Engine
@@ -230,36 +243,43 @@ def main() -> int:
     sampler.start()
     t_all = time.perf_counter()
     try:
-        with Engine(a.workers, a.scheduler, log) as eng:
-            for o in obs:
-                base = None
-                if o == "smo" and "asmo" in results and results["asmo"]["beats_default"]:
-                    base = str(out / "asmo" / "params.yaml")  # the shared current SMO
-                cfg = TuneConfig(
-                    observer=o,
-                    train=sets["train"],
-                    validate=sets["val"],
-                    test=sets["test"],
-                    out=str(out / o),
-                    methods=methods,
-                    budget=a.budget,
-                    seed=a.seed,
-                    popsize=a.popsize,
-                    params=base,
-                    resume=a.resume,
-                )
-                t0 = time.perf_counter()
-                results[o] = tune(cfg, eng, log, progress=True)
-                walls[o] = time.perf_counter() - t0
-                log(f"{o}: {walls[o] / 60:.1f} min; chosen {results[o]['chosen']}, beats the "
-                    f"defaults on validation: {results[o]['beats_default']}")  # fmt: skip
-    except ParameterError as exc:
+        if a.tables_only:
+            results = {o: json.loads((out / o / "scores.json").read_text()) for o in obs}
+        else:
+            with Engine(a.workers, a.scheduler, log) as eng:
+                for o in obs:
+                    base = None
+                    if o == "smo" and "asmo" in results and results["asmo"]["beats_default"]:
+                        base = str(out / "asmo" / "params.yaml")  # the shared current SMO
+                    cfg = TuneConfig(
+                        observer=o,
+                        train=sets["train"],
+                        validate=sets["val"],
+                        test=sets["test"],
+                        out=str(out / o),
+                        methods=methods,
+                        budget=a.budget,
+                        seed=a.seed,
+                        popsize=a.popsize,
+                        params=base,
+                        resume=a.resume,
+                    )
+                    t0 = time.perf_counter()
+                    results[o] = tune(cfg, eng, log, progress=True)
+                    log(f"{o}: {(time.perf_counter() - t0) / 60:.1f} min; chosen "
+                        f"{results[o]['chosen']}, beats the defaults on validation: "
+                        f"{results[o]['beats_default']}")  # fmt: skip
+        for o in obs:  # the tuning's wall time over every invocation (a resume adds its own)
+            runs = json.loads((out / o / "tune.json").read_text())["runs"]
+            walls[o] = sum(r.get("wall_s", 0.0) for r in runs)
+    except (ParameterError, OSError) as exc:
         print(f"run_fair_comparison: {exc}", file=sys.stderr)
         return 2
     finally:
         sampler.stop()
     walls["total"] = time.perf_counter() - t_all
-    md, js = summary(results, {k: v for k, v in walls.items() if k != "total"}, sampler.samples, a)
+    load = [] if a.tables_only else sampler.samples
+    md, js = summary(results, {k: v for k, v in walls.items() if k != "total"}, load)
     (out / "summary.md").write_text(md)
     (out / "summary.json").write_text(
         json.dumps({**js, "total_s": walls["total"]}, indent=1, default=str)
@@ -269,29 +289,8 @@ def main() -> int:
     docs.mkdir(parents=True, exist_ok=True)
     shutil.copy(out / "convergence_all.png", docs / "convergence_all.png")
     for o in results:
-        shutil.copy(out / o / "convergence.png", docs / f"convergence_{o}.png")
         shutil.copy(out / o / "scores.md", docs / f"scores_{o}.md")
     shutil.copy(out / "summary.md", docs / "summary.md")
-    if a.ship:
-        tuned = ROOT / "config" / "tuned"
-        tuned.mkdir(parents=True, exist_ok=True)
-        prov = {}
-        for o, s in results.items():
-            prov[o] = {
-                "ships": s["beats_default"],
-                "method": s["chosen"],
-                "overrides": s["methods"][s["chosen"]]["overrides"],
-                "validate_J": s["methods"][s["chosen"]]["validate"]["J"],
-                "default_validate_J": s["default"]["validate"]["J"],
-                "train_J": s["methods"][s["chosen"]]["train"]["J"],
-                "default_train_J": s["default"]["train"]["J"],
-                "budget": a.budget,
-                "seed": a.seed,
-                "version": s["version"],
-            }
-            if s["beats_default"]:
-                shutil.copy(out / o / "params.yaml", tuned / f"{o}.yaml")
-        (tuned / "provenance.json").write_text(json.dumps(prov, indent=1) + "\n")
     print(md)
     return 0
 

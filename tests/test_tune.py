@@ -128,17 +128,24 @@ def _motor(path=None):
 
 def test_normalised_gains_reproduce_todays_on_the_seed_motor_and_scale_with_the_motor():
     """The shipped normalised defaults give the gains of before (Luenberger K_p 0.5, K_i
-    3000; EKF R 0.0025, q_i 1e-4, q_psi 1e-9, q_w 0.01; textbook SMO K_p 0, K_i 5) within
-    0.07 %, and on the 2.2 kW motor the gains its own data give: (L6), (E5), (T2) written
-    out here from the motor constants of config/motor_2p2kw.yaml."""
+    3000; EKF R 0.0025, q_i 1e-4, q_psi 1e-9, q_w 0.01; the textbook SMO's values of
+    before, rho_p = 0 and w_i = 3953, K_p 0, K_i 5; its shipped values are the tuned ones,
+    docs/tuning.md) within 0.07 %, and on the 2.2 kW motor the gains its own data give:
+    (L6), (E5), (T2) written out here from the motor constants of
+    config/motor_2p2kw.yaml."""
     from imdrive_ros.core.observers import ekf, luenberger, smo_textbook
     from imdrive_ros.core.observers.luenberger import LC, Luenberger
 
     p = _motor()
     assert luenberger.speed_law_gains(p) == pytest.approx((0.5, 3000.0), rel=7e-4)
     assert ekf.noise_covariances(p) == pytest.approx((0.0025, 1e-4, 1e-9, 0.01), rel=7e-4)
-    K_p, K_i = smo_textbook.speed_law_gains(p)
+    before = {"estimator.smo_rho_p": 0.0, "estimator.smo_w_i": 3953.0}
+    K_p, K_i = smo_textbook.speed_law_gains(load_params(before))
     assert K_p == 0.0 and K_i == pytest.approx(5.0, rel=7e-4)
+    assert (p.smo.rho_p, p.smo.w_i) == (0.112, 7250.0)  # tuned (docs/tuning.md)
+    K_p, K_i = smo_textbook.speed_law_gains(p)
+    assert K_p * p.motor.c * p.asmo.K1 * p.drive.T_s / p.asmo.Phi == pytest.approx(0.112)
+    assert K_i == pytest.approx(5.0 * 7250.0 / 3953.0, rel=7e-4)
     c = Luenberger(p)._c
     assert (c[LC.K_p], c[LC.K_i]) == luenberger.speed_law_gains(p)  # the builder uses them
 
@@ -162,7 +169,7 @@ def test_normalised_gains_reproduce_todays_on_the_seed_motor_and_scale_with_the_
     w_sl = R_r * T_rated / (1.5 * n_p * psi_r**2)
     w_e = n_p * 1439.0 * math.pi / 30.0 + w_sl
     G_T = c_ * w_e * w_sl / (eta**2 + w_sl**2)
-    assert smo_textbook.speed_law_gains(q)[1] == pytest.approx(3953.0 / G_T, rel=1e-12)
+    assert smo_textbook.speed_law_gains(q)[1] == pytest.approx(7250.0 / G_T, rel=1e-12)
     # the scaling is real: half the speed-law gain on this motor, four times the q_w
     assert luenberger.speed_law_gains(q)[1] / 3000.0 == pytest.approx(2.01, abs=0.01)
     assert ekf.noise_covariances(q)[3] / 0.01 == pytest.approx(4.11, abs=0.01)

@@ -62,6 +62,12 @@ not follow the 0.5 s ramp to 1440 rpm (lost it: -1350 rpm); at K_p = 0, K_i = 1/
 gave transient max 87/18/14/9 rpm and noisy RMS 3.6/0.5/0.6/0.8 rpm at 1440 rpm. Chosen: K_i = 5 s⁻¹,
 i.e. (T2) rho_p = 0, w_i = 3953 rad/s (K_i = 5.0003 on the seed motor). In regeneration (150 rpm, rated
 regenerating load) every gain set diverged, as the sign of the DC gain says it must.
+Shipped since issue 12: the values ``imdrive tune`` (ES-PSO, the fair comparison) found on
+low-frequency noisy cases, g = 0.835, rho_p = 0.112, w_i = 7250 rad/s (K_p = 0.00332,
+K_i = 9.17 on the seed motor): validation objective 155 -> 77 rpm, diverged cases of the
+tuning sets 19 -> 5 (docs/tuning.md). With g < 1 the bracket (1 - g)·w_e + g·w_sl of the
+DC gain above is less negative in regeneration; the values of before are the overlay
+``{smo_g: 1.0, smo_rho_p: 0.0, smo_w_i: 3953.0}``.
 Adaptation gate of §3.6 as for every observer here.
 """
 
