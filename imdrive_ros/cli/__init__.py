@@ -15,6 +15,8 @@
     imdrive stability [--observer NAME] [--speeds ...] [--loads ...] [--detune Rs=±10%,Rr=±30%]
                       [--sigma-i ...] [--scenario S1] --out DIR
     imdrive sweep SPEC.yaml --out DIR [--workers N] [--scheduler ADDRESS] [--resume | --restart]
+    imdrive tune --observer NAME --train SPEC [...] --validate SPEC [...] [--test SPEC ...]
+                 [--method es-pso|cmaes|both] [--budget N] [--seed S] --out DIR
 
 One module per command group (argument parsing, printing, exit codes); the work itself is
 done by :mod:`imdrive_ros.analysis`, :mod:`imdrive_ros.sim`, the bag tools and the nodes,
@@ -38,7 +40,7 @@ import os
 import sys
 
 from ..bag.cli import add_bag_parser
-from . import compare, launch, replay, report, simulate, stability
+from . import compare, launch, replay, report, simulate, stability, tune
 
 SWEEP_HELP = "many runs at once on Dask: a robustness map of the observers"
 
@@ -63,6 +65,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     compare.add_compare_parser(sub)  # imdrive compare
     replay.add_replay_parser(sub)  # imdrive replay
     stability.add_stability_parser(sub)  # imdrive stability
+    tune.add_tune_parser(sub)  # imdrive tune
     if command in (None, "sweep"):
         from ..analysis.sweep.cli import add_sweep_parser
 
