@@ -349,7 +349,7 @@ def test_cli_simulate_stepwise_gives_the_same_bag(tmp_path, capsys):
 
 def test_cli_parsing_imports_no_heavy_package():
     """`imdrive --help` and `imdrive scenarios` import neither numba nor matplotlib nor
-    dask nor rclpy; the sweep's parser is built only for `imdrive sweep`, and the others
+    dask nor rclpy (`--help` not even numpy); the sweep's parser is built only for `imdrive sweep`, and the others
     list it with the same one-line help."""
     code = (
         "import sys\n"
@@ -363,6 +363,14 @@ def test_cli_parsing_imports_no_heavy_package():
         "print(sorted({m.split('.')[0] for m in sys.modules} & set(heavy)))\n"
     )
     out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=REPO
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout
+    code = code.replace("['--help'], ['scenarios']", "['--help'],").replace(
+        "'distributed')", "'distributed', 'numpy', 'yaml')"
+    )
+    out = subprocess.run(  # --help alone: not even numpy (the bag package loads lazily)
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=REPO
     )
     assert out.returncode == 0, out.stderr

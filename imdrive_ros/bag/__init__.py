@@ -14,20 +14,26 @@
 The CDR payloads are packed and unpacked in :mod:`imdrive_ros.wire`.
 """
 
-from .errors import BagError
-from .meta import texts_from
-from .reader import BagData, FileReport, Integrity, TopicData, read_bag
-from .writer import BagWriter, Qos, Topic
+import importlib
 
-__all__ = [
-    "BagData",
-    "BagError",
-    "BagWriter",
-    "FileReport",
-    "Integrity",
-    "Qos",
-    "Topic",
-    "TopicData",
-    "read_bag",
-    "texts_from",
-]
+# Loaded on first use (PEP 562), so that ``imdrive --help`` and ``imdrive bag --help``,
+# which import :mod:`.cli`, do not load numpy and the readers (0.07 s against 0.33 s here).
+_EXPORTS = {
+    "BagError": ".errors",
+    "texts_from": ".meta",
+    "BagData": ".reader",
+    "FileReport": ".reader",
+    "Integrity": ".reader",
+    "TopicData": ".reader",
+    "read_bag": ".reader",
+    "BagWriter": ".writer",
+    "Qos": ".writer",
+    "Topic": ".writer",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name], __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
