@@ -46,7 +46,6 @@ def per_observer(rows: list[dict], observers) -> list[dict]:
     for o in observers:
         rs = [r for r in rows if r["observer"] == o]
         fin = [r for r in rs if _finished(r)]
-        done = [r for r in rs if not r["failed"]]
         out.append(
             {
                 "observer": o,
@@ -60,7 +59,7 @@ def per_observer(rows: list[dict], observers) -> list[dict]:
                 "rms_p95": _pct([r["e_rms"] for r in fin], 95),
                 "mean_abs_median": _pct([abs(r["e_mean"]) for r in fin], 50),
                 "run_max_worst": max(
-                    (r["run_max"] for r in done if math.isfinite(r["run_max"])), default=math.nan
+                    (r["run_max"] for r in fin if math.isfinite(r["run_max"])), default=math.nan
                 ),
                 "cost_s": float(np.nansum([r["cost_s"] for r in rs])),
             }
@@ -225,7 +224,7 @@ def summary_md(spec: SweepSpec, rows: list[dict], pngs: list[str], n_cases: int)
         "e = w_m_hat - w_m (rpm). *Steady RMS* is the RMS of e over the case's steady "
         "window(s) (mean over windows); its median and 95th percentile are taken over the "
         "cases that finished without divergence or trip. *Worst run max* is the largest "
-        "whole-run max |e| of any finished case (diverged ones included). Diverged: "
+        "whole-run max |e| of those cases too (a diverged one is counted as diverged). Diverged: "
         "|e| > 300 rpm or non-finite after 0.5 s; loss of control: true speed > 0.2 x "
         "rated from its reference for > 0.5 s (closed loop).",
         "",
