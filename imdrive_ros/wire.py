@@ -56,6 +56,7 @@ _ENC = b"\x00\x01\x00\x00"  # CDR little-endian encapsulation header
 _STAMP = struct.Struct("<iI")
 _STAMP_BE = struct.Struct(">iI")
 _U32 = struct.Struct("<I")
+_I32 = struct.Struct("<i")
 _D = struct.Struct("<d")
 _D3 = struct.Struct("<3d")
 _D6 = struct.Struct("<6d")
@@ -87,6 +88,17 @@ class _Blob:
         self.align(4)
         self.buf += _U32.pack(v)
         self.off += 4
+        return self
+
+    def i32(self, v: int) -> _Blob:
+        self.align(4)
+        self.buf += _I32.pack(v)
+        self.off += 4
+        return self
+
+    def u8(self, v: int) -> _Blob:
+        self.buf += bytes((v,))
+        self.off += 1
         return self
 
     def string(self, s: str) -> _Blob:
@@ -165,31 +177,24 @@ def cdr_clock(t_ns: int) -> bytes:
     return _CLOCK.pack(_ENC, sec, nsec)
 
 
+# diagnostic_msgs/msg/DiagnosticStatus's level constants (tests/test_bag.py checks them
+# against the typestore's), so writing a bag never needs rosbags' typestore (0.3 s to load)
+DIAG_OK, DIAG_WARN, DIAG_ERROR, DIAG_STALE = 0, 1, 2, 3
+
+
 def cdr_diagnostic_array(
     t_ns: int, name: str, level: int, message: str, values: dict[str, str], hardware_id: str = ""
 ) -> bytes:
-    """diagnostic_msgs/msg/DiagnosticArray with one status (rare: uses the typestore)."""
-    ts = typestore()
-    M = ts.types
+    """diagnostic_msgs/msg/DiagnosticArray with one status: header, a sequence of one
+    DiagnosticStatus (level byte, name, message, hardware_id, values as KeyValue strings),
+    packed as CDR (byte-identical to rosbags' serializer, tested)."""
     sec, nsec = divmod(t_ns, NS)
-    msg = M["diagnostic_msgs/msg/DiagnosticArray"](
-        header=M["std_msgs/msg/Header"](
-            stamp=M["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=""
-        ),
-        status=[
-            M["diagnostic_msgs/msg/DiagnosticStatus"](
-                level=level,
-                name=name,
-                message=message,
-                hardware_id=hardware_id,
-                values=[
-                    M["diagnostic_msgs/msg/KeyValue"](key=str(k), value=str(v))
-                    for k, v in values.items()
-                ],
-            )
-        ],
-    )
-    return bytes(ts.serialize_cdr(msg, T.DIAGNOSTIC_ARRAY))
+    b = _Blob(0).i32(sec).u32(nsec).string("")  # header: stamp, frame_id
+    b.u32(1).u8(int(level)).string(name).string(message).string(hardware_id)
+    b.u32(len(values))
+    for k, v in values.items():
+        b.string(str(k)).string(str(v))
+    return _ENC + bytes(b.buf)
 
 
 # --------------------------------------------------------------------- fixed layouts
@@ -466,11 +471,10 @@ def uncdr_joint_velocity(b) -> tuple[int, float]:
 def health_message(t_ns: int, gate_open: bool, reason: str) -> bytes:
     """/estimator/health: level OK while the adaptation gate is open, WARN while frozen
     (the message's own constants, docs/design.md §7)."""
-    status = typestore().types["diagnostic_msgs/msg/DiagnosticStatus"]
     return cdr_diagnostic_array(
         t_ns,
         "estimator",
-        status.OK if gate_open else status.WARN,
+        DIAG_OK if gate_open else DIAG_WARN,
         reason,
         {"gate_open": "true" if gate_open else "false"},
     )

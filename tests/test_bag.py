@@ -152,6 +152,44 @@ def test_clock_packer_matches_typestore():
         assert wire.cdr_clock(t) == want
 
 
+@pytest.mark.parametrize(
+    "level, values, hw",
+    [(0, {}, ""), (1, {"gate": "closed", "w_m_hat": "12.5"}, "imdrive_ros"), (2, {"k": ""}, "x")],
+)
+def test_diagnostic_array_packer_matches_typestore(level, values, hw):
+    for t in STAMPS:
+        for name, message in (("estimator", "R_r adaptation gated"), ("a", ""), ("plänt", "µ")):
+            st = M["diagnostic_msgs/msg/DiagnosticStatus"](
+                level=level,
+                name=name,
+                message=message,
+                hardware_id=hw,
+                values=[
+                    M["diagnostic_msgs/msg/KeyValue"](key=k, value=v) for k, v in values.items()
+                ],
+            )
+            want = ser(M[T.DIAGNOSTIC_ARRAY](header=header(t), status=[st]), T.DIAGNOSTIC_ARRAY)
+            assert wire.cdr_diagnostic_array(t, name, level, message, values, hw) == want
+
+
+def test_diagnostic_levels_and_schemas_are_the_typestores():
+    """wire's level constants and bag/schemas.py (what the writer embeds without loading
+    the typestore) equal rosbags' ROS 2 Jazzy typestore; every contract type is there."""
+    from imdrive_ros.bag.schemas import SCHEMAS
+
+    status = M["diagnostic_msgs/msg/DiagnosticStatus"]
+    assert (wire.DIAG_OK, wire.DIAG_WARN, wire.DIAG_ERROR, wire.DIAG_STALE) == (
+        status.OK,
+        status.WARN,
+        status.ERROR,
+        status.STALE,
+    )
+    assert set(SCHEMAS) == set(T.TYPES.values())
+    for msgtype, (enc, msgdef, digest) in SCHEMAS.items():
+        assert (enc, msgdef) == ("ros2msg", TS.generate_msgdef(msgtype, ros_version=2)[0])
+        assert digest == TS.hash_rihs01(msgtype)
+
+
 def test_diagnostic_array_round_trips_through_typestore():
     raw = wire.cdr_diagnostic_array(
         1_234_500_000, "estimator", 1, "R_r adaptation gated", {"gate": "closed", "w_m_hat": "12.5"}

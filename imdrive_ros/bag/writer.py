@@ -147,6 +147,20 @@ def dump_yaml(doc) -> str:
     )
 
 
+def _schema(msgtype: str) -> tuple[str, str, str]:
+    """(encoding, schema text, RIHS01 hash) of ``msgtype``: the contract's types from the
+    table of :mod:`.schemas` (no typestore to load), any other from rosbags' typestore;
+    KeyError if it has none."""
+    from .schemas import SCHEMAS
+
+    if msgtype in SCHEMAS:
+        return SCHEMAS[msgtype]
+    ts = typestore()
+    msgdef, _ = ts.generate_msgdef(msgtype, ros_version=2)
+    enc = "ros2idl" if msgdef.startswith("=" * 80 + "\nIDL: ") else "ros2msg"
+    return enc, msgdef, ts.hash_rihs01(msgtype)
+
+
 class BagWriter:
     """Write a rosbag2 bag (v9, MCAP, zstd chunks with CRCs) with the run's texts.
 
@@ -230,19 +244,16 @@ class BagWriter:
         qos = tuple(offered_qos_profiles)
         if not all(isinstance(q, Qos) for q in qos):
             raise TypeError("offered_qos_profiles must be imdrive_ros.bag.Qos values")
-        ts = typestore()
         try:
-            digest = ts.hash_rihs01(msgtype)
-            sid = self._schemas.get(msgtype)
-            if sid is None:
-                msgdef, _ = ts.generate_msgdef(msgtype, ros_version=2)
-                enc = "ros2idl" if msgdef.startswith("=" * 80 + "\nIDL: ") else "ros2msg"
-                sid = self._schemas[msgtype] = len(self._schemas) + 1
-                self._sink.schema(sid, msgtype, enc, msgdef.encode())
+            enc, msgdef, digest = _schema(msgtype)
         except KeyError:
             raise ValueError(
                 f"message type {msgtype!r} is not in the ROS 2 Jazzy typestore"
             ) from None
+        sid = self._schemas.get(msgtype)
+        if sid is None:
+            sid = self._schemas[msgtype] = len(self._schemas) + 1
+            self._sink.schema(sid, msgtype, enc, msgdef.encode())
         handle = Topic(len(self._handles) + 1, topic, msgtype, qos, digest)
         qos_text = dump_yaml([q.to_dict() for q in qos]).strip()
         self._sink.channel(handle.id, sid, topic, "cdr", {"offered_qos_profiles": qos_text})
