@@ -24,7 +24,7 @@ generator (reproducible), Q rounding to the quantum q (q = 0: none).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -223,7 +223,7 @@ class CurrentSensor:
         self.quantum = float(quantum)
         self._rng = np.random.default_rng(seed)
         self._noise = np.zeros((0, 3))  # the block of noise rows in use, and as floats
-        self._rows: list = []
+        self._rows: list[Any] | None = []
         self._n = 0  # rows of the block used
         self.ideal = self.noise_std == 0.0 and self.quantum == 0.0 and not any(self.offset)
         self._c = np.array(
@@ -238,15 +238,17 @@ class CurrentSensor:
 
     def _draw(self) -> None:
         self._noise = self._rng.standard_normal((self._BLOCK, 3)) * self.noise_std
-        self._rows = self._noise.tolist()
-        self._n = 0
+        self._rows = None  # as Python floats once the stepwise path takes a row (35 ms a
+        self._n = 0  # block: the fused loop reads the array and never needs them)
 
     def _next_noise(self) -> tuple[float, float, float]:
-        if self._n == len(self._rows):
+        if self._n == len(self._noise):
             self._draw()
-        r = self._rows[self._n]
+        if self._rows is None:
+            self._rows = self._noise.tolist()
+        na, nb, nc = self._rows[self._n]
         self._n += 1
-        return r
+        return na, nb, nc
 
     def noise_rows(self, n: int) -> np.ndarray:
         """The noise rows of the next ``n`` measurements, taken as ``n`` calls of
@@ -256,9 +258,9 @@ class CurrentSensor:
             return np.zeros((0, 3))
         parts = []
         while n > 0:
-            if self._n == len(self._rows):
+            if self._n == len(self._noise):
                 self._draw()
-            take = min(n, len(self._rows) - self._n)
+            take = min(n, len(self._noise) - self._n)
             parts.append(self._noise[self._n : self._n + take])
             self._n += take
             n -= take

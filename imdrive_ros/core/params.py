@@ -34,7 +34,7 @@ from typing import Any, ClassVar, get_type_hints
 
 import yaml
 
-from .config import PathLike, default_config_dir, read_text
+from .config import PathLike, default_config_dir, read_text, safe_yaml
 from .errors import ParameterError
 from .registry import ESTIMATORS
 
@@ -569,7 +569,7 @@ def parse_params_text(text: str, source: str = "<text>") -> dict[str, Any]:
     Accepts ``/**`` and node-name sections (all merged in file order).
     """
     try:
-        doc = yaml.safe_load(text)
+        doc = safe_yaml(text)
     except yaml.YAMLError as exc:
         raise ParameterError(f"{source}: not valid YAML ({exc})") from None
     if not isinstance(doc, Mapping) or not doc:

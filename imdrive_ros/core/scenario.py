@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import yaml
 
-from .config import PathLike, read_text, scenario_path
+from .config import PathLike, read_text, safe_yaml, scenario_path
 from .config import default_config_dir as default_config_dir  # re-exported for callers
 from .config import list_scenarios as list_scenarios  # re-exported for callers
 from .errors import ParameterError
@@ -258,7 +258,7 @@ def parse_scenario(
         if _num(f, v) <= 0:
             raise ParameterError(f"{f} = {v!r}: must be > 0")
     try:
-        doc = yaml.safe_load(text)
+        doc = safe_yaml(text)
     except yaml.YAMLError as exc:
         raise ParameterError(f"scenario file = {source}: not valid YAML: {exc}") from None
     doc = _mapping(f"top level of {source}", doc, ("scenario",))
