@@ -17,7 +17,7 @@ import numpy as np
 
 from . import topics as T
 from .bag import BagWriter
-from .sim import SimResult
+from .results import SimResult
 from .wire import (
     JOINT,
     LOAD_FRAME,

@@ -16,7 +16,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -25,34 +24,7 @@ from .core.inverter import CurrentSensor
 from .core.lockstep import Drive, lockstep_sample
 from .core.params import Params
 from .core.scenario import Scenario
-
-
-@dataclass
-class SimResult:
-    """Per-sample arrays (index k), the inputs of the run and its wall time."""
-
-    params: Params
-    scenario: Scenario
-    sensored: bool
-    t_ns: np.ndarray
-    signals: dict[str, np.ndarray] = field(default_factory=dict)
-    health: list[tuple[int, bool, str]] = field(
-        default_factory=list
-    )  # (k, gate_open, reason) on change
-    wall_s: float = 0.0
-    error: str | None = None  # set when the run stopped early (data kept up to there)
-
-    @property
-    def t(self) -> np.ndarray:
-        return self.t_ns * 1e-9
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self.signals[name]
-
-    @property
-    def n(self) -> int:
-        return len(self.t_ns)
-
+from .results import SimResult
 
 _COLUMNS = tuple(COLUMNS)  # recorded per sample (see _row): wire signals, then telemetry
 

@@ -73,7 +73,9 @@ class PlotProcess:
     every job is done and raises the first failure. Measured (S1, load ~2): ``imdrive
     simulate`` 2.9 s with the plot after the bag, 2.45 s with this."""
 
-    def __init__(self) -> None:
+    def __init__(self, preload: tuple[str, ...] = ()) -> None:
+        """``preload``: modules the child imports after matplotlib, before the first job
+        (those the jobs' functions and arguments need to unpickle)."""
         import multiprocessing as mp
 
         self.proc = self.conn = None
@@ -81,7 +83,9 @@ class PlotProcess:
         if "fork" in mp.get_all_start_methods():
             ctx = mp.get_context("fork")
             self.conn, child = ctx.Pipe()
-            self.proc = ctx.Process(target=_plot_child, args=(child, self.conn), daemon=True)
+            self.proc = ctx.Process(
+                target=_plot_child, args=(child, self.conn, preload), daemon=True
+            )
             self.proc.start()
             child.close()
 
@@ -129,12 +133,17 @@ class PlotProcess:
         self.close()
 
 
-def _plot_child(conn, parent_end) -> None:
+def _plot_child(conn, parent_end, preload=()) -> None:
     parent_end.close()  # the fork's copy: else closing the parent's end never ends recv()
+    import importlib
+
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot  # noqa: F401 - imported while the parent works
+
+    for name in preload:
+        importlib.import_module(name)
 
     while True:
         try:

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..core import metrics
 from ..core.metrics import RPM, SpeedErrorMetrics
-from ..sim import SimResult
+from ..results import SimResult
 from .plotting import annotate_windows, envelope
 
 

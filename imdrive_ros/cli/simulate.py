@@ -30,7 +30,9 @@ def compiling(say):
 def cmd_simulate(args) -> int:
     from ..analysis.plotting import PlotProcess
 
-    with PlotProcess() as plots:  # matplotlib is imported in it while the run goes
+    # forked first: the child imports matplotlib and the plot's modules (no simulator, no
+    # numba: imdrive_ros.results) while this process imports numba and runs
+    with PlotProcess(preload=("imdrive_ros.analysis.summary",)) as plots:
         return _simulate(args, plots)
 
 
