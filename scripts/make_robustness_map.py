@@ -4,8 +4,8 @@
                                                     [--scheduler ADDRESS] [--restart]
 
 Runs the shipped spec through the sweep engine into ``--out`` (continuing a sweep already
-there: ``--resume``), then copies its ``summary.md`` and heatmaps into ``docs/robustness/``
-for the README. 4050 cases of 1.7-2.2 s simulated each (what that costs here: NOTES-sweep.md,
+there: ``--resume``), then copies its ``summary.md`` and the heatmaps of the nominal plant into
+``docs/robustness/`` for the README (all 18 sheets stay in ``--out``). 4050 cases of 1.7-2.2 s simulated each (what that costs here: NOTES-sweep.md,
 "Cost"). The script starts a LocalCluster, hence the ``__main__`` guard.
 """
 
@@ -51,11 +51,19 @@ def main() -> int:
     for old in docs.glob("heatmap_*.png"):
         old.unlink()
     out = Path(a.out)
-    for name in ["summary.md", *stats["outputs"]["pngs"]]:
+    # the repository keeps the summary and the two sheets of the nominal plant (the README
+    # shows them, ~0.13 MB each); every sheet stays in --out
+    sheets = [n for n in stats["outputs"]["pngs"] if "plant_R_s=1.0_plant_R_r=1.0" in n]
+    for name in sheets:
         shutil.copy2(out / name, docs / name)
+    text = (out / "summary.md").read_text(encoding="utf-8").replace(f"{ROOT}/", "")
+    keep = [
+        ln for ln in text.splitlines() if not ln.startswith("![") or any(n in ln for n in sheets)
+    ]
+    (docs / "summary.md").write_text("\n".join(keep) + "\n", encoding="utf-8")
     print(
-        f"{stats['ran']} cases run, {stats['skipped']} from the table; "
-        f"{docs / 'summary.md'} and {len(stats['outputs']['pngs'])} heatmaps written"
+        f"{stats['ran']} cases run, {stats['skipped']} from the table; {docs / 'summary.md'} "
+        f"and {len(sheets)} of {len(stats['outputs']['pngs'])} heatmaps copied (all in {out})"
     )
     return 0
 
