@@ -12,8 +12,7 @@ from ..core import metrics
 from ..core.metrics import RPM, ErrorStats
 from .inputs import BagInputs
 from .plotting import envelope
-from .run import ObserverRun
-from .score import BagResult, CompareResult, ObserverScore
+from .score import BagResult, CompareResult, ObserverRun, ObserverScore
 
 # ------------------------------------------------------------------------------ JSON
 

@@ -48,7 +48,8 @@ import numpy as np
 from .. import topics as T
 from ..core.registry import COMPARED
 from .inputs import BagInputs, read_inputs
-from .run import ObserverRun, observer_params, run_observer
+from .run import observer_params, run_observer
+from .score import ObserverRun
 
 TRUTH_TOPICS = (T.MOTOR_JOINT_STATE, T.MOTOR_ROTOR_FLUX)
 

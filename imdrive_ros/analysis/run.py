@@ -11,29 +11,15 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
 from ..core.fused import DONE, observer_loop
 from ..core.observers import make_estimator
 from .inputs import BagInputs
+from .score import ObserverRun
 
 _CHUNK = 8192  # samples between progress calls
-
-
-@dataclass
-class ObserverRun:
-    """Per-sample outputs of one observer on one bag (NaN after a failure) and timing."""
-
-    w_m: np.ndarray  # mechanical rad/s
-    psi_abs: np.ndarray  # |psi_r_hat|, Wb
-    R_r: np.ndarray  # R_r_hat, ohm
-    gate: np.ndarray  # adaptation gate open (bool)
-    samples: int  # samples computed
-    compute_s: float  # wall time of the loop
-    error: str | None  # why it stopped early, or None
-    estimates_R_r: bool
 
 
 def observer_params(params, name: str):

@@ -16,9 +16,22 @@ from ..core import metrics
 from ..core.metrics import RPM, ErrorStats, SpeedErrorMetrics
 from ..core.registry import ESTIMATORS
 from .inputs import BagInputs
-from .run import ObserverRun
 
 LABELS = {name: e.label for name, e in ESTIMATORS.items()}
+
+
+@dataclass
+class ObserverRun:
+    """Per-sample outputs of one observer on one bag (NaN after a failure) and timing."""
+
+    w_m: np.ndarray  # mechanical rad/s
+    psi_abs: np.ndarray  # |psi_r_hat|, Wb
+    R_r: np.ndarray  # R_r_hat, ohm
+    gate: np.ndarray  # adaptation gate open (bool)
+    samples: int  # samples computed
+    compute_s: float  # wall time of the loop
+    error: str | None  # why it stopped early, or None
+    estimates_R_r: bool
 
 
 @dataclass

@@ -30,7 +30,12 @@ def cmd_compare(args) -> int:
     from ..analysis.plotting import PlotProcess
 
     try:
-        with compiling(lambda s: say(f"imdrive compare: {s}")), PlotProcess() as plots:
+        with (
+            compiling(lambda s: say(f"imdrive compare: {s}")),
+            PlotProcess(
+                preload=("imdrive_ros.analysis.render",)  # the plots' modules, without numba
+            ) as plots,
+        ):
             res = compare(
                 args.bags,
                 args.out,

@@ -563,6 +563,17 @@ def _nest_keys(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
+def overlay_yaml(flat: Mapping[str, Any], header: str = "") -> str:
+    """A ROS 2 params file (a ``--params`` overlay) holding the dotted ``flat`` values,
+    nested by group, with ``header`` as leading comment lines."""
+    nested: dict[str, dict[str, Any]] = {}
+    for k, v in flat.items():
+        g, _, f = k.partition(".")
+        nested.setdefault(g, {})[f] = v
+    body = yaml.safe_dump({"/**": {"ros__parameters": nested}}, sort_keys=False)
+    return "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines()) + body
+
+
 def parse_params_text(text: str, source: str = "<text>") -> dict[str, Any]:
     """Read a ROS 2 params file text into a flat ``{dotted name: value}`` dict.
 

@@ -34,6 +34,7 @@ from imdrive_ros.core.params import (
     SPECS,
     Params,
     check_value,
+    overlay_yaml,
     parse_params_text,
     read_params_file,
 )
@@ -540,14 +541,6 @@ def bag_digest(folder: Path) -> str:
     return h.hexdigest()
 
 
-def _overlay_text(flat: dict[str, Any]) -> str:
-    nested: dict[str, dict[str, Any]] = {}
-    for k, v in flat.items():
-        g, _, f = k.partition(".")
-        nested.setdefault(g, {})[f] = v
-    return yaml.safe_dump({"/**": {"ros__parameters": nested}}, sort_keys=False)
-
-
 class _ParamsCache:
     """Resolved Params (and their text) per distinct overlay chain."""
 
@@ -682,7 +675,7 @@ def expand(spec: SweepSpec, overrides: dict[str, Any] | None = None) -> list[Cas
             folder, dig = bags[b]
             flat = {**{k: v for f in pc.base for k, v in f.items()}, **pc.set, **dotted}
             for obs in spec.observers:
-                text = _overlay_text({**flat, **extra, "estimator.type": obs})
+                text = overlay_yaml({**flat, **extra, "estimator.type": obs})
                 cases.append(
                     Case(
                         len(cases),

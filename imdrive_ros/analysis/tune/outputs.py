@@ -6,10 +6,8 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:
-    from .run import TuneConfig
+from imdrive_ros.core.params import overlay_yaml
 
 SETS = ("train", "validate", "test")
 
@@ -90,11 +88,9 @@ def convergence_png(
     plt.close(fig)
 
 
-def write_outputs(out: Path, scores: dict, cfg: TuneConfig) -> dict:
+def write_outputs(out: Path, scores: dict, train, validate) -> dict:
     """The overlays (``params.yaml``: the chosen; ``<method>/params.yaml``), the scores
-    and the plot; returns their paths."""
-    from .run import overlay_text
-
+    and the plot; returns their paths. ``train``, ``validate``: the sets' spec names."""
     obs = scores["observer"]
     written = {}
     for m, r in scores["methods"].items():
@@ -106,7 +102,7 @@ def write_outputs(out: Path, scores: dict, cfg: TuneConfig) -> dict:
             f"(defaults {_f(scores['default']['train']['J'], '.4g')}, "
             f"{_f(scores['default']['validate']['J'], '.4g')})"
         )
-        (out / m / "params.yaml").write_text(overlay_text(r["overrides"], head))
+        (out / m / "params.yaml").write_text(overlay_yaml(r["overrides"], head))
         written[m] = str(out / m / "params.yaml")
     ch = scores["methods"][scores["chosen"]]
     head = (
@@ -114,9 +110,9 @@ def write_outputs(out: Path, scores: dict, cfg: TuneConfig) -> dict:
         f"(validate J {_f(ch['validate']['J'], '.4g')} against the defaults' "
         f"{_f(scores['default']['validate']['J'], '.4g')}: "
         f"{'better' if scores['beats_default'] else 'NOT better'})\n"
-        f"train: {', '.join(cfg.train)}\nvalidate: {', '.join(cfg.validate)}"
+        f"train: {', '.join(train)}\nvalidate: {', '.join(validate)}"
     )
-    (out / "params.yaml").write_text(overlay_text(ch["overrides"], head))
+    (out / "params.yaml").write_text(overlay_yaml(ch["overrides"], head))
     written["params"] = str(out / "params.yaml")
     (out / "scores.json").write_text(json.dumps(scores, indent=1, default=str))
     written["scores"] = str(out / "scores.json")

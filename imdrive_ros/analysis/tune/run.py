@@ -53,7 +53,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pyarrow as pa  # type: ignore[import-untyped]
 import pyarrow.parquet as pq  # type: ignore[import-untyped]
-import yaml
 
 from imdrive_ros import __version__
 from imdrive_ros.core.errors import ParameterError
@@ -119,17 +118,6 @@ def round_sig(x: float, digits: int = SIG_DIGITS) -> float:
     if x == 0.0 or not math.isfinite(x):
         return x
     return float(f"{x:.{digits}g}")
-
-
-def overlay_text(overrides: dict[str, Any], header: str = "") -> str:
-    """A ROS 2 params file (the ``--params`` overlay) holding ``overrides``."""
-    nested: dict[str, dict[str, Any]] = {}
-    for k, v in overrides.items():
-        g, _, f = k.partition(".")
-        nested.setdefault(g, {})[f] = v
-    body = yaml.safe_dump({"/**": {"ros__parameters": nested}}, sort_keys=False)
-    head = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
-    return head + body
 
 
 # ----------------------------------------------------------------------------- the sets
@@ -648,7 +636,7 @@ class Tuner:
         )
         from .outputs import write_outputs
 
-        scores["outputs"] = write_outputs(self.out, scores, self.cfg)
+        scores["outputs"] = write_outputs(self.out, scores, self.cfg.train, self.cfg.validate)
         run_rec.update(
             finished=True,
             trials_run=counters["trials"],
