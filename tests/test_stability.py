@@ -40,6 +40,7 @@ from imdrive_ros.cli import main
 from imdrive_ros.cli.stability import OBSERVERS
 from imdrive_ros.core._kernels import clarke
 from imdrive_ros.core.observers import asmo as A
+from imdrive_ros.core.observers.luenberger import speed_law_gains
 from imdrive_ros.core.params import Params, load_params
 from imdrive_ros.core.scenario import parse_scenario
 from imdrive_ros.sim import simulate
@@ -169,7 +170,8 @@ def luenberger_jacobian(p: Params, op: L.OperatingPoint, X: np.ndarray):
     D = abs(ps) ** 2
     assert D > p.psi_min2
     eps = (e.conjugate() * ps).imag / D
-    w = lu.K_p * eps + xi + h * lu.K_i * eps
+    K_p, K_i = speed_law_gains(p)  # (L6)
+    w = K_p * eps + xi + h * K_i * eps
     gi = (k - 1) * (m.a1 + m.eta) - 1j * (k - 1) * w
     R = k * k * m.a_s * (cmath.exp(1j * math.atan(max(-wl, min(wl, w)) / m.eta)) if wl else 1)
     gp = (R - m.a_s - gi) / m.c
@@ -182,8 +184,8 @@ def luenberger_jacobian(p: Params, op: L.OperatingPoint, X: np.ndarray):
         de = di - dih
         deps = ((de.conjugate() * ps).imag + (e.conjugate() * dps).imag) / D
         deps -= eps * 2.0 * (ps.conjugate() * dps).real / D
-        dxi1 = dxi + h * lu.K_i * deps
-        dw = lu.K_p * deps + dxi1
+        dxi1 = dxi + h * K_i * deps
+        dw = K_p * deps + dxi1
         dgi = -1j * (k - 1) * dw
         dR = 1j * R * dw / m.eta / (1 + (w / m.eta) ** 2) if wl and abs(w) < wl else 0.0
         dU = np.array([gi * de + dgi * e, gp * de + (dR - dgi) / m.c * e])
