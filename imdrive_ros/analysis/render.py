@@ -285,7 +285,7 @@ def plot_bag(
     for x in ax:
         x.grid(True, alpha=0.3)
         if x.get_legend_handles_labels()[1]:
-            x.legend(loc="best", fontsize=7)
+            x.legend(loc="upper left", fontsize=7)  # "best" searches every point: slow
     ax[0].set_title(inp.name)
     fig.subplots_adjust(left=0.08, right=0.98, bottom=0.05, top=0.96, hspace=0.1)
     fig.savefig(path, dpi=90, pil_kwargs={"compress_level": 1})  # see plotting.py
