@@ -60,6 +60,7 @@ def main() -> None:
 
     from imdrive_ros import topics as T
     from imdrive_ros import wire
+    from imdrive_ros.analysis.inputs import INPUT_TOPICS
     from imdrive_ros.bag import BagWriter, mcapio, read_bag
     from imdrive_ros.core.params import load_params
     from imdrive_ros.core.scenario import load_scenario
@@ -198,16 +199,7 @@ def main() -> None:
         ("ours read_bag -> BagData (fast, verified)", lambda: read_bag(bag)),
         ("ours read_bag, 7 topics of compare", None),
     ]
-    want = [
-        T.PHASE_CURRENTS,
-        T.VOLTAGE_COMMAND,
-        T.PHASE_VOLTAGES,
-        T.MOTOR_JOINT_STATE,
-        T.MOTOR_ROTOR_FLUX,
-        T.SPEED_REFERENCE,
-        T.LOAD_TORQUE,
-    ]
-    readers[-1] = (readers[-1][0], lambda: read_bag(bag, topics=want))
+    readers[-1] = (readers[-1][0], lambda: read_bag(bag, topics=INPUT_TOPICS))
     print("\nreaders (the bag above):")
     rrows = [(name, best(fn, args.repeat)) for name, fn in readers]
     base = rrows[0][1]

@@ -28,7 +28,7 @@ from pathlib import Path
 
 from imdrive_ros import topics as T
 from imdrive_ros.analysis.compare import OBSERVERS
-from imdrive_ros.analysis.inputs import load_inputs
+from imdrive_ros.analysis.inputs import INPUT_TOPICS, load_inputs
 from imdrive_ros.analysis.run import run_observer
 from imdrive_ros.bag import read_bag
 from imdrive_ros.core._kernels import JIT
@@ -66,16 +66,7 @@ def main(argv=None) -> int:
             tmp = Path(tempfile.mkdtemp())
             bag = tmp / "S1"
             write_sim_bag(simulate(p, sc, sensored=False), bag)
-        topics = [
-            T.PHASE_CURRENTS,
-            T.VOLTAGE_COMMAND,
-            T.PHASE_VOLTAGES,
-            T.MOTOR_JOINT_STATE,
-            T.MOTOR_ROTOR_FLUX,
-            T.SPEED_REFERENCE,
-            T.LOAD_TORQUE,
-        ]
-        t_read, data = best(lambda: read_bag(bag, topics=topics), args.repeat)
+        t_read, data = best(lambda: read_bag(bag, topics=INPUT_TOPICS), args.repeat)
         n = data.topics[T.PHASE_CURRENTS].count
         t_inp, inp = best(lambda: load_inputs(bag), args.repeat)
         print(
