@@ -30,6 +30,38 @@ DOMAIN_IDS = (*range(1, 102), *range(215, 233))
 _turn = itertools.count(os.getpid())  # start each search elsewhere: no instant reuse
 
 
+# A short network run for the node tests (fault tests, viewer): start-up, ramp to 300 rpm,
+# a load step, light sensor noise; and the params that shorten the start-up.
+SHORT_RUN = """scenario:
+  name: {name}
+  description: "short network run: start-up, speed ramp, load step"
+  t_end: {t_end}
+  speed_reference: [[0.0, 0.0], [0.01, 0.0], [0.1, 300.0]]
+  load_torque: [[0.0, 0.0], [0.05, 0.0], [0.05, 2.0]]
+  plant_events: []
+  sensor: {{noise_std: 0.02, offset: [0.01, 0.0, -0.01], quantum: 0.0, seed: 3}}
+"""
+FAST_START = """/**:
+  ros__parameters:
+    controller: {t_magnetise: 0.01, psi_ramp: 0.005}
+    estimator: {gate_hold: 0.005}
+"""
+
+
+@pytest.fixture
+def short_run(tmp_path):
+    """``make(name, t_end) -> (scenario file, fast params file)`` in the test's folder."""
+    fast = tmp_path / "fast.yaml"
+    fast.write_text(FAST_START)
+
+    def make(name: str, t_end: float):
+        scen = tmp_path / f"{name}.yaml"
+        scen.write_text(SHORT_RUN.format(name=name, t_end=t_end))
+        return scen, fast
+
+    return make
+
+
 def lock_domain() -> tuple[int, int]:
     """(domain id, fd of its lock file) of a domain no other process holds; close the fd
     to release it."""

@@ -53,20 +53,6 @@ STOP_NAMED_WITHIN = 3.0  # s from a stop (SIGTERM) to that line
 ENDED_WITHIN = TIMEOUT + 2.0 + 7.0  # s to the launcher's exit: grace, then SIGTERM/SIGKILL
 EARLY_END = 10.0  # launcher.EARLY_END: a node that ended (0) before the others, named late
 GONE_WITHIN = 5.0  # s for every node to end after the launcher was killed
-SCENARIO = """scenario:
-  name: {name}
-  description: "fault tests: start-up, speed ramp, load step"
-  t_end: {t_end}
-  speed_reference: [[0.0, 0.0], [0.01, 0.0], [0.1, 300.0]]
-  load_torque: [[0.0, 0.0], [0.05, 0.0], [0.05, 2.0]]
-  plant_events: []
-  sensor: {{noise_std: 0.02, offset: [0.01, 0.0, -0.01], quantum: 0.0, seed: 3}}
-"""
-FAST = """/**:
-  ros__parameters:
-    controller: {t_magnetise: 0.01, psi_ramp: 0.005}
-    estimator: {gate_hold: 0.005}
-"""
 TRACE = re.compile(r"Traceback|RCLError|context is invalid")
 
 
@@ -82,12 +68,10 @@ def udp_only(monkeypatch):
 
 
 @pytest.fixture
-def files(tmp_path):
+def files(short_run):
     """(long scenario that never ends within a case, short one, fast params)."""
-    long, short, fast = (tmp_path / f for f in ("long.yaml", "short.yaml", "fast.yaml"))
-    long.write_text(SCENARIO.format(name="net_fault", t_end=10.0))
-    short.write_text(SCENARIO.format(name="net_rec", t_end=0.8))
-    fast.write_text(FAST)
+    long, fast = short_run("net_fault", 10.0)
+    short, _ = short_run("net_rec", 0.8)
     return long, short, fast
 
 

@@ -43,20 +43,6 @@ REPO = Path(__file__).resolve().parents[1]
 LAYOUT = REPO / "config" / "foxglove" / "imdrive_drive.json"
 SUBPROTOCOL = "foxglove.sdk.v1"
 DT = 100_000
-SCENARIO = """scenario:
-  name: view_short
-  description: "viewer test: start-up, speed ramp, load step"
-  t_end: {t_end}
-  speed_reference: [[0.0, 0.0], [0.01, 0.0], [0.1, 300.0]]
-  load_torque: [[0.0, 0.0], [0.05, 0.0], [0.05, 2.0]]
-  plant_events: []
-  sensor: {{noise_std: 0.02, offset: [0.01, 0.0, -0.01], quantum: 0.0, seed: 3}}
-"""
-FAST = """/**:
-  ros__parameters:
-    controller: {t_magnetise: 0.01, psi_ramp: 0.005}
-    estimator: {gate_hold: 0.005}
-"""
 
 
 class Client:
@@ -200,11 +186,11 @@ def offline(files, n):
     return res
 
 
-def test_a_foxglove_client_follows_the_run_and_killing_the_viewer_stops_nothing(launch, tmp_path):
+def test_a_foxglove_client_follows_the_run_and_killing_the_viewer_stops_nothing(
+    launch, tmp_path, short_run
+):
     t_end, n = 0.5, 5001
-    scen, fast = tmp_path / "view.yaml", tmp_path / "fast.yaml"
-    scen.write_text(SCENARIO.format(t_end=t_end))
-    fast.write_text(FAST)
+    scen, fast = short_run("view_short", t_end)
     bag = tmp_path / "bag"
     run = launch(
         "--scenario", scen, "--params", fast, "--record", bag, "--view", "--view-port", "0"
