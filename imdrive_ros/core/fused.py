@@ -85,6 +85,23 @@ finite2 = jit(_finite2)
 finite3 = jit(_finite3)
 
 
+def _predict(kind, st, c, g, gc, cm, applied, vr_a, vr_b, vr_c, v_a, v_b, v_c):
+    """Step 3 of the contract: the estimator predicts over [t_k, t_{k+1}) with the voltage
+    stamped t_k, the applied one or the command (``estimator.voltage_source``). False (and
+    no prediction) when that voltage is not finite: the caller stops the loop there."""
+    if applied:
+        u_re, u_im = clarke(v_a, v_b, v_c)
+    else:
+        u_re, u_im = clarke(vr_a, vr_b, vr_c)
+    if not cm and not finite2(u_re, u_im):
+        return False
+    estimator_predict(kind, st, c, g, gc, u_re, u_im)
+    return True
+
+
+predict = jit(_predict)
+
+
 def drive_loop_py(
     k0, k1, w_ref, T_L, noise, ev_k, ev_pc, f, vf, x, pc, sc,
     est_st, est_c, est_g, est_gc, est_o, dst, dc, tele,
@@ -110,7 +127,7 @@ def drive_loop_py(
     n_ev = ev_k.shape[0]
     trip = -1.0
     for k in range(k0, k1):
-        vr_a = vr_b = vr_c = v_a = v_b = v_c = u_re = u_im = 0.0
+        vr_a = vr_b = vr_c = v_a = v_b = v_c = 0.0
         # plant events take effect at the start of sample k, before its output
         j = int(f[LF.ev_next])
         while j < n_ev and ev_k[j] == k:
@@ -159,13 +176,10 @@ def drive_loop_py(
             v_b = vf[VF.b]
             v_c = vf[VF.c]
             # 3. predict over [t_k, t_{k+1}) with the voltage stamped t_k
-            if applied:
-                u_re, u_im = clarke(v_a, v_b, v_c)
-            else:
-                u_re, u_im = clarke(vr_a, vr_b, vr_c)
-            if not cm and not finite2(u_re, u_im):
+            if not predict(
+                kind, est_st, est_c, est_g, est_gc, cm, applied, vr_a, vr_b, vr_c, v_a, v_b, v_c
+            ):
                 return k, CHECK, 0.0, 0.0, 0.0
-            estimator_predict(kind, est_st, est_c, est_g, est_gc, u_re, u_im)
         # 4. controller (its own current model with flux_source = internal)
         q_re = est_o[EO.psi_re]
         q_im = est_o[EO.psi_im]
@@ -194,13 +208,10 @@ def drive_loop_py(
             vf[VF.c] = s_c
         else:
             vr_a, vr_b, vr_c, v_a, v_b, v_c = ca, cb, cc, sa, sb, s_c
-            if applied:
-                u_re, u_im = clarke(v_a, v_b, v_c)
-            else:
-                u_re, u_im = clarke(vr_a, vr_b, vr_c)
-            if not cm and not finite2(u_re, u_im):
+            if not predict(
+                kind, est_st, est_c, est_g, est_gc, cm, applied, vr_a, vr_b, vr_c, v_a, v_b, v_c
+            ):
                 return k, CHECK, 0.0, 0.0, 0.0
-            estimator_predict(kind, est_st, est_c, est_g, est_gc, u_re, u_im)
         # 6. plant: [t_k, t_{k+1}) with v_k and T_L,k
         u_re, u_im = clarke(v_a, v_b, v_c)
         if not (finite2(u_re, u_im) and math.isfinite(tl)):
