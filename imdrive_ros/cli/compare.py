@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from ..core.registry import COMPARED
+from .options import params_option
 
 
 def cmd_compare(args) -> int:
@@ -91,13 +92,7 @@ def add_compare_parser(subparsers) -> None:
         default=",".join(COMPARED),
         help=f"comma-separated subset of {','.join(COMPARED)} (default: all)",
     )
-    c.add_argument(
-        "--params",
-        action="append",
-        default=[],
-        metavar="FILE",
-        help="params file overlaid on each bag's imdrive.params (repeatable)",
-    )
+    params_option(c, "params file overlaid on each bag's imdrive.params")
     c.add_argument(
         "--windows",
         metavar="LABEL:T0:T1,...",

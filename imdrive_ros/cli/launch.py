@@ -35,6 +35,8 @@ import sys
 import time
 from pathlib import Path
 
+from .options import params_option
+
 NODES = ("scenario", "plant", "inverter", "controller", "estimator")
 
 
@@ -57,13 +59,7 @@ def add_launch_parser(subparsers) -> None:
         help="speed feedback from the measured "
         "speed (controller mode sensored); default sensorless",
     )
-    p.add_argument(
-        "--params",
-        action="append",
-        default=[],
-        metavar="FILE",
-        help="ROS 2 params file overlaid on config/seed_motor.yaml (repeatable)",
-    )
+    params_option(p, "ROS 2 params file overlaid on config/seed_motor.yaml")
     p.add_argument(
         "--record",
         metavar="BAGDIR",

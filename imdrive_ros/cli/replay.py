@@ -8,6 +8,7 @@ import argparse
 import sys
 
 from ..core.registry import COMPARED
+from .options import params_option
 
 
 def cmd_replay(args) -> int:
@@ -74,13 +75,7 @@ def add_replay_parser(subparsers, prog_parser=None) -> argparse.ArgumentParser:
     r.add_argument(
         "--estimator", choices=COMPARED, help="estimator.type (default: the bag's parameters)"
     )
-    r.add_argument(
-        "--params",
-        action="append",
-        default=[],
-        metavar="FILE",
-        help="params file overlaid on the bag's imdrive.params (repeatable)",
-    )
+    params_option(r, "params file overlaid on the bag's imdrive.params")
     r.add_argument(
         "--rate",
         default="lockstep",

@@ -6,6 +6,8 @@ import datetime
 import sys
 from pathlib import Path
 
+from .options import params_option
+
 
 def cmd_report(args) -> int:
     from ..analysis.report import run_report
@@ -42,13 +44,7 @@ def add_parser(sub) -> None:
         "writes report.md, report.json and PNG plots into --out.",
     )
     rp.add_argument("--out", help="folder (default runs/report_<time>)")
-    rp.add_argument(
-        "--params",
-        action="append",
-        default=[],
-        metavar="FILE",
-        help="params file overlaid on the defaults (repeatable)",
-    )
+    params_option(rp, "params file overlaid on the defaults")
     rp.add_argument(
         "--quick",
         action="store_true",

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from ..progress import Progress
+from .options import params_option
 
 
 def _default_out(scenario: str, sensored: bool) -> Path:
@@ -117,12 +118,6 @@ def cmd_scenarios(args) -> int:
     return 0
 
 
-def _params_option(p, help_text: str) -> None:
-    p.add_argument(
-        "--params", action="append", default=[], metavar="FILE", help=help_text + " (repeatable)"
-    )
-
-
 def add_parsers(sub) -> None:
     s = sub.add_parser(
         "simulate",
@@ -143,7 +138,7 @@ def add_parsers(sub) -> None:
         help="speed feedback from the measured speed (the estimator still runs "
         "beside it); default: sensorless, speed feedback from the estimator",
     )
-    _params_option(s, "ROS 2 params file overlaid on config/seed_motor.yaml")
+    params_option(s, "ROS 2 params file overlaid on config/seed_motor.yaml")
     s.add_argument("--out", help="bag folder to create (default runs/<scenario>_<mode>_<time>)")
     s.add_argument("--progress", action="store_true", help="show progress even when not a tty")
     s.add_argument(
@@ -157,5 +152,5 @@ def add_parsers(sub) -> None:
         "scenarios",
         help="list the scenarios of config/scenarios at the motor's rated point",
     )
-    _params_option(sc, "params file overlaid on the defaults (the motor's rated point)")
+    params_option(sc, "params file overlaid on the defaults (the motor's rated point)")
     sc.set_defaults(func=cmd_scenarios)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from ..core.registry import COMPARED
 from ..progress import Progress
+from .options import params_option
 
 OBSERVERS = ("asmo", "luenberger", "mras", "ekf", "smo")  # those with a linearised map
 DEFAULT_SPEEDS = "0:200:10,200:600:25,600:1500:50"  # rpm: finer where f_e crosses 0
@@ -112,13 +113,7 @@ def add_stability_parser(subparsers) -> None:
         default="asmo",
         help=f"the observer (default asmo; the compared ones: {', '.join(COMPARED)})",
     )
-    c.add_argument(
-        "--params",
-        action="append",
-        default=[],
-        metavar="FILE",
-        help="params file overlaid on the defaults (repeatable): the observer's model",
-    )
+    params_option(c, "params file overlaid on the defaults, the observer's model")
     c.add_argument(
         "--speeds",
         metavar="LIST",
