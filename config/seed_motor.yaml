@@ -2,6 +2,14 @@
 # A ROS 2 parameter file: `--ros-args --params-file config/seed_motor.yaml` for the nodes,
 # `imdrive simulate --params FILE` overlays another file on top of this one.
 # Floats are written with a dot (YAML 1.1 reads 1e-4 as a string).
+#
+# The plant beyond this nameplate model is scenario data (a scenario's `plant:` mapping,
+# docs/design.md §1.1-1.2; the controller and the observers never see it). Assumed for the
+# seed motor, no measured data: main-flux saturation S = 7 with L_s 10 % below its
+# unsaturated value at |psi_s| = 0.605 Wb (110 % of psi_s_nom), beta = 1.208 1/Wb (S8);
+# a 1.5 kW TEFC thermal model, R_th = 0.55 K/W stator, 1.6 K/W rotor (about 70 K rise on
+# the rated copper losses 128 W and 45 W), time constants 20 and 30 min (S9, which gives
+# the reasoning).
 /**:
   ros__parameters:
     motor:                  # nominal T-equivalent circuit (what controller and estimators use)

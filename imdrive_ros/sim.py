@@ -87,7 +87,7 @@ def simulate(
     w_ref = scenario.speed_reference_samples(T_s)
     T_L = scenario.load_torque_samples(T_s)
     if drive is None:
-        drive = Drive(params, sensored, CurrentSensor.from_spec(scenario.sensor))
+        drive = Drive(params, sensored, CurrentSensor.from_spec(scenario.sensor), scenario.plant)
     events = scenario.plant_changes(T_s, params.motor)
     if not stepwise:
         try:

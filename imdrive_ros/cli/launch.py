@@ -153,16 +153,12 @@ def _stop(procs: dict[str, subprocess.Popen]) -> None:
 
 def cmd_launch(args) -> int:
     from ..core.errors import ParameterError
-    from ..core.params import load_params
     from ..core.registry import estimator_info
-    from ..core.scenario import load_scenario
+    from ..core.scenario import load_run
 
     say = lambda s: print(f"imdrive launch: {s}", file=sys.stderr, flush=True)  # noqa: E731
-    try:
-        params = load_params(*args.params)
-        scenario = load_scenario(
-            args.scenario, n_rated_rpm=params.motor.n_rated, T_rated=params.motor.T_rated
-        )
+    try:  # the scenario's own params overlays under the user's --params
+        params, scenario = load_run(args.scenario, *args.params)
     except ParameterError as exc:
         say(str(exc))
         return 2
@@ -189,7 +185,7 @@ def cmd_launch(args) -> int:
     )
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     use_dds_profile(env)
-    files = [str(Path(f).absolute()) for f in args.params]
+    files = [str(Path(f).absolute()) for f in (*scenario.params, *args.params)]
     scen = str(Path(scenario.source).absolute())
     mode = "sensored" if args.sensored else "sensorless"
     wait = list(NODES[1:]) + (["recorder"] if args.record else [])

@@ -39,15 +39,11 @@ def cmd_simulate(args) -> int:
 
 def _simulate(args, plots) -> int:
     from ..core.errors import ParameterError
-    from ..core.params import load_params
     from ..core.registry import estimator_info
-    from ..core.scenario import load_scenario
+    from ..core.scenario import load_run
 
-    try:
-        params = load_params(*args.params)
-        scenario = load_scenario(
-            args.scenario, n_rated_rpm=params.motor.n_rated, T_rated=params.motor.T_rated
-        )
+    try:  # the scenario's own params overlays under the user's --params
+        params, scenario = load_run(args.scenario, *args.params)
     except ParameterError as exc:
         print(f"imdrive simulate: {exc}", file=sys.stderr)
         return 2

@@ -42,11 +42,14 @@ from .machine import (
     ABS_OVERFLOW,
     MP,
     MX,
+    PO,
     InductionMachine,
     changed,
     diverged_message,
     machine_advance,
+    plant_advance,
     plant_constants,
+    plant_torque,
 )
 from .observers.base import EO, FAULT, ObserverBase, health_text
 from .observers.blocks import K_CM, estimator_correct, estimator_predict
@@ -103,7 +106,7 @@ predict = jit(_predict)
 
 
 def drive_loop_py(
-    k0, k1, w_ref, T_L, noise, ev_k, ev_pc, f, vf, x, pc, sc,
+    k0, k1, w_ref, T_L, noise, ev_k, ev_pc, f, vf, x, pc, po, sc,
     est_st, est_c, est_g, est_gc, est_o, dst, dc, tele,
     cm_st, cm_c, cm_g, cm_gc, cm_o, ist, ic, out, hl,
 ):  # fmt: skip
@@ -125,6 +128,7 @@ def drive_loop_py(
     nsub = int(f[LF.nsub])
     noisy = sc[SC.noise] != 0.0
     n_ev = ev_k.shape[0]
+    real = po[PO.sat] != 0.0 or po[PO.thermal] != 0.0
     trip = -1.0
     for k in range(k0, k1):
         vr_a = vr_b = vr_c = v_a = v_b = v_c = 0.0
@@ -153,7 +157,10 @@ def drive_loop_py(
         out[k, SIG.i_c] = ic_
         out[k, SIG.theta_m] = x[MX.theta_m]
         out[k, SIG.w_m] = w_m
-        out[k, SIG.T_e] = pc[MP.kT] * (p_re * i_im - p_im * i_re)
+        if real:  # the plant options (machine.plant_options)
+            out[k, SIG.T_e] = plant_torque(x, pc, po)
+        else:
+            out[k, SIG.T_e] = pc[MP.kT] * (p_re * i_im - p_im * i_re)
         out[k, SIG.psi_r_a] = p_re
         out[k, SIG.psi_r_b] = p_im
         wr = w_ref[k]
@@ -216,7 +223,10 @@ def drive_loop_py(
         u_re, u_im = clarke(v_a, v_b, v_c)
         if not (finite2(u_re, u_im) and math.isfinite(tl)):
             return k, CHECK, 0.0, 0.0, 0.0
-        status, a_i, a_p, w_new = machine_advance(x, pc, u_re, u_im, tl, h, nsub)
+        if real:
+            status, a_i, a_p, w_new = plant_advance(x, pc, po, u_re, u_im, tl, h, nsub)
+        else:
+            status, a_i, a_p, w_new = machine_advance(x, pc, u_re, u_im, tl, h, nsub)
         if status == ABS_OVERFLOW:
             return k, CHECK, 0.0, 0.0, 0.0
         if status:
@@ -441,7 +451,7 @@ def run_drive(
     out = np.empty((n, len(COLUMNS)))
     hl = np.empty((n, len(HL)))
     args = (
-        w_ref, T_L, noise, ev_k, ev_pc, f, vf, machine._x, pc, sensor._c,
+        w_ref, T_L, noise, ev_k, ev_pc, f, vf, machine._x, pc, machine._po, sensor._c,
         est._st, est._c, est._g, est._gc, est._o, ctl._st, ctl._c, ctl._tele,
         cm._st, cm._c, cm._g, cm._gc, cm._o, inv._st, inv._c, out, hl,
     )  # fmt: skip

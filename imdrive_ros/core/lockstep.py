@@ -30,6 +30,7 @@ from .inverter import CurrentSensor, Inverter
 from .machine import InductionMachine
 from .observers import CurrentModelObserver, Estimate, Estimator, make_estimator
 from .params import Params
+from .scenario import PlantSpec
 from .transforms import ab_to_abc, abc_to_ab
 
 Phase3 = tuple[float, float, float]  # a phase triple (a, b, c) as on the wire
@@ -48,11 +49,13 @@ class PlantOutput:
 
 
 class PlantBlock:
-    """Machine + phase-current sensors."""
+    """Machine + phase-current sensors; ``plant``: the scenario's plant options."""
 
-    def __init__(self, params: Params, sensor: CurrentSensor | None = None):
+    def __init__(
+        self, params: Params, sensor: CurrentSensor | None = None, plant: PlantSpec | None = None
+    ):
         self.T_s = params.drive.T_s
-        self.machine = InductionMachine(params.motor, params.drive.plant_substeps)
+        self.machine = InductionMachine(params.motor, params.drive.plant_substeps, plant=plant)
         self.sensor = sensor or CurrentSensor()
 
     def output(self) -> PlantOutput:
@@ -148,12 +151,18 @@ class SampleIO:
 class Drive:
     """The four blocks plus the voltages in flight between samples."""
 
-    def __init__(self, params: Params, sensored: bool, sensor: CurrentSensor | None = None):
+    def __init__(
+        self,
+        params: Params,
+        sensored: bool,
+        sensor: CurrentSensor | None = None,
+        plant: PlantSpec | None = None,
+    ):
         self.params = params
         self.sensored = sensored
         self.delay = params.controller.delay
         self.use_applied = params.estimator.voltage_source == "applied"
-        self.plant = PlantBlock(params, sensor)
+        self.plant = PlantBlock(params, sensor, plant)
         self.inverter = InverterBlock(params)
         self.estimator = EstimatorBlock(params)
         self.controller = ControllerBlock(params)

@@ -14,6 +14,16 @@ The voltage and the load torque are held constant over a period (zero-order hold
 the full nonlinear state (electrical and mechanical) is integrated with classical RK4,
 ``substeps`` steps per period. Plant parameters may be changed during a run
 (:meth:`InductionMachine.set_param`) to model drift or detuning against the nominal model.
+
+The scenario's ``plant`` options (:class:`.scenario.PlantSpec`, off by default) make the
+plant more real than the nameplate model the controller and the observers keep:
+
+* main-flux saturation (§1.1, eq. S1-S5): the plant integrates the Γ-model fluxes psi_s,
+  psi_R with L_s(psi_s) = L_su/(1 + (beta·|psi_s|)^S), explicit in the flux state; the
+  T-model outputs (i_s, psi_r = (L_m/L_s)·psi_R) are written into the state's i/psi slots
+  after every advance, so the outputs read the same slots either way;
+* the thermal model (§1.2, eq. T1-T3): stator and rotor temperature rises heated by their
+  copper losses, R_s and R_r following them.
 """
 
 from __future__ import annotations
@@ -27,14 +37,174 @@ import numpy as np
 from ._kernels import jit, layout, rk4_machine, wrap_angle
 from .errors import ParameterError, check_finite
 from .params import MotorParams
+from .scenario import PlantSpec
 
 # The plant's state and its constants (from the plant's MotorParams; they change with the
-# scenario's plant events): the vectors :func:`machine_advance` works on.
-MX = layout("MachineState", "i_re i_im psi_re psi_im w_m theta_m")
-MP = layout("MachineConst", "eta n_p a1 c etaLm kT invJ B b")
+# scenario's plant events): the vectors :func:`machine_advance` works on. The state's
+# i/psi slots are the T-model outputs; ps/pR are the Γ-model fluxes psi_s, psi_R (the
+# integrated state with saturation on, eq. S1-S2), th_s/th_r the temperature rises (K).
+MX = layout("MachineState", "i_re i_im psi_re psi_im w_m theta_m ps_re ps_im pR_re pR_im th_s th_r")
+# T-model constants (eq. 1-4), then what saturation and the thermal model need besides:
+# R_s, R_r, L_m, 1/L_r (a1 and eta at a temperature), 1/L_su, 1/L_sigma, R_R/R_r, L_m/L_s
+MP = layout(
+    "MachineConst",
+    "eta n_p a1 c etaLm kT invJ B b R_s R_r L_m inv_L_r inv_L_su inv_L_sig RR_Rr Lm_Ls",
+)
+# The plant options of the run (scenario ``plant``, not changed by plant events): saturation
+# on, S, beta (1/Wb); thermal on, R_th (K/W), tau (s, scaled), alpha (1/K) of stator, rotor
+PO = layout("PlantOptions", "sat S beta thermal Rth_s Rth_r tau_s tau_r alpha_s alpha_r")
 DIVERGED = 1e6  # |i_s| (A), |psi_r| (Wb) or |w_m| (rad/s) at or above this: the plant diverged
 _SAFE2 = (0.99 * DIVERGED) ** 2
 ABS_OVERFLOW = 2  # machine_advance: |i_s| or |psi_r| beyond the float range
+
+
+def l_s_inverse_py(ps_re, ps_im, S, beta, inv_L_su):
+    """1/L_s(psi_s) = (1 + (beta·|psi_s|)^S)/L_su, eq. (S3); the power S (an integer >= 1)
+    by repeated products, so compiled = CPython bit for bit."""
+    x = beta * math.sqrt(ps_re * ps_re + ps_im * ps_im)
+    xs = x
+    for _ in range(int(S) - 1):
+        xs *= x
+    return (1.0 + xs) * inv_L_su
+
+
+l_s_inverse = jit(l_s_inverse_py, inline=True)
+
+
+def gamma_rhs_py(s_re, s_im, r_re, r_im, w, v_re, v_im, T_L, R_s, R_R, S, beta, iLsu, iLsig,
+                 n_p, kp, invJ, B):  # fmt: skip
+    """The Γ-model right-hand side, eq. (S1)-(S5): (dpsi_s, dpsi_R, dw_m, i_s), real
+    arithmetic (kp = (3/2)·n_p)."""
+    g = l_s_inverse(s_re, s_im, S, beta, iLsu)
+    iR_re = (r_re - s_re) * iLsig
+    iR_im = (r_im - s_im) * iLsig
+    i_re = s_re * g - iR_re
+    i_im = s_im * g - iR_im
+    wr = n_p * w
+    dw = (kp * (s_re * i_im - s_im * i_re) - T_L - B * w) * invJ
+    return (
+        v_re - R_s * i_re,
+        v_im - R_s * i_im,
+        -R_R * iR_re - wr * r_im,
+        -R_R * iR_im + wr * r_re,
+        dw,
+        i_re,
+        i_im,
+    )
+
+
+gamma_rhs = jit(gamma_rhs_py, inline=True)
+
+
+def rk4_gamma_py(s_re, s_im, r_re, r_im, w, th, v_re, v_im, T_L, h, n, R_s, R_R, S, beta,
+                 iLsu, iLsig, n_p, kp, invJ, B):  # fmt: skip
+    """n RK4 steps of length h of the saturated Γ-model (S1)-(S5) and dtheta/dt = w_m,
+    v and T_L held. Returns psi_s, psi_R (re, im), w_m, theta_m (unwrapped) and the
+    stator current i_s at the end."""
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    for _ in range(n):
+        a1, a2, a3, a4, a5, _i, _j = gamma_rhs(
+            s_re,
+            s_im,
+            r_re,
+            r_im,
+            w,
+            v_re,
+            v_im,
+            T_L,
+            R_s,
+            R_R,
+            S,
+            beta,
+            iLsu,
+            iLsig,
+            n_p,
+            kp,
+            invJ,
+            B,
+        )
+        b1, b2, b3, b4, b5, _i, _j = gamma_rhs(
+            s_re + h2 * a1, s_im + h2 * a2, r_re + h2 * a3, r_im + h2 * a4, w + h2 * a5,
+            v_re, v_im, T_L, R_s, R_R, S, beta, iLsu, iLsig, n_p, kp, invJ, B,
+        )  # fmt: skip
+        w2 = w + h2 * a5
+        c1, c2, c3, c4, c5, _i, _j = gamma_rhs(
+            s_re + h2 * b1, s_im + h2 * b2, r_re + h2 * b3, r_im + h2 * b4, w + h2 * b5,
+            v_re, v_im, T_L, R_s, R_R, S, beta, iLsu, iLsig, n_p, kp, invJ, B,
+        )  # fmt: skip
+        w3 = w + h2 * b5
+        d1, d2, d3, d4, d5, _i, _j = gamma_rhs(
+            s_re + h * c1, s_im + h * c2, r_re + h * c3, r_im + h * c4, w + h * c5,
+            v_re, v_im, T_L, R_s, R_R, S, beta, iLsu, iLsig, n_p, kp, invJ, B,
+        )  # fmt: skip
+        w4 = w + h * c5
+        th += h6 * (w + 2.0 * w2 + 2.0 * w3 + w4)
+        s_re += h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+        s_im += h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+        r_re += h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+        r_im += h6 * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
+        w += h6 * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
+    _a, _b, _c, _d, _e, i_re, i_im = gamma_rhs(
+        s_re, s_im, r_re, r_im, w, 0.0, 0.0, 0.0, R_s, R_R, S, beta, iLsu, iLsig, n_p, kp, invJ, B
+    )
+    return s_re, s_im, r_re, r_im, w, th, i_re, i_im
+
+
+rk4_gamma = jit(rk4_gamma_py)
+
+
+def plant_torque_py(x, pc, po):
+    """The plant's air-gap torque from the state: eq. (3), or (S4) with saturation on."""
+    if po[PO.sat] != 0.0:
+        return 1.5 * pc[MP.n_p] * (x[MX.ps_re] * x[MX.i_im] - x[MX.ps_im] * x[MX.i_re])
+    return pc[MP.kT] * (x[MX.psi_re] * x[MX.i_im] - x[MX.psi_im] * x[MX.i_re])
+
+
+plant_torque = jit(plant_torque_py, inline=True)
+
+
+def plant_resistances_py(x, pc, po):
+    """R_s, R_r of the plant at its temperature rises, eq. (T3) (the nameplate's with the
+    thermal model off)."""
+    if po[PO.thermal] == 0.0:
+        return pc[MP.R_s], pc[MP.R_r]
+    return (
+        pc[MP.R_s] * (1.0 + po[PO.alpha_s] * x[MX.th_s]),
+        pc[MP.R_r] * (1.0 + po[PO.alpha_r] * x[MX.th_r]),
+    )
+
+
+plant_resistances = jit(plant_resistances_py, inline=True)
+
+
+def write_state_py(x, i, p, w, th):
+    """Write i_s, psi_r, w_m and theta_m (wrapped) into ``x`` if they stay below
+    :data:`DIVERGED`: the status and magnitudes of :func:`machine_advance`."""
+    # |x| < DIVERGED as CPython's abs (hypot, 28 ns) decides it, without the hypot where
+    # x.real² + x.imag² is clearly below (within 1 %; hypot is within an ulp)
+    i2 = i.real * i.real + i.imag * i.imag
+    p2 = p.real * p.real + p.imag * p.imag
+    safe = _SAFE2
+    if not (i2 < safe and p2 < safe and abs(w) < DIVERGED):
+        a_i = abs(i)
+        a_p = abs(p)
+        if (math.isinf(a_i) and math.isfinite(i.real) and math.isfinite(i.imag)) or (
+            math.isinf(a_p) and math.isfinite(p.real) and math.isfinite(p.imag)
+        ):
+            return ABS_OVERFLOW, a_i, a_p, w  # CPython's abs raises OverflowError there
+        if not (a_i < DIVERGED and a_p < DIVERGED and abs(w) < DIVERGED):
+            return 1, a_i, a_p, w
+    x[MX.i_re] = i.real
+    x[MX.i_im] = i.imag
+    x[MX.psi_re] = p.real
+    x[MX.psi_im] = p.imag
+    x[MX.w_m] = w
+    x[MX.theta_m] = wrap_angle(th)
+    return 0, 0.0, 0.0, w
+
+
+write_state = jit(write_state_py, inline=True)
 
 
 def machine_advance_py(x, pc, v_re, v_im, T_L, h, n):
@@ -64,38 +234,123 @@ def machine_advance_py(x, pc, v_re, v_im, T_L, h, n):
         pc[MP.B],
         pc[MP.b],
     )
-    # |x| < DIVERGED as CPython's abs (hypot, 28 ns) decides it, without the hypot where
-    # x.real² + x.imag² is clearly below (within 1 %; hypot is within an ulp)
-    i2 = i.real * i.real + i.imag * i.imag
-    p2 = p.real * p.real + p.imag * p.imag
-    safe = _SAFE2
-    if not (i2 < safe and p2 < safe and abs(w) < DIVERGED):
-        a_i = abs(i)
-        a_p = abs(p)
-        if (math.isinf(a_i) and math.isfinite(i.real) and math.isfinite(i.imag)) or (
-            math.isinf(a_p) and math.isfinite(p.real) and math.isfinite(p.imag)
-        ):
-            return ABS_OVERFLOW, a_i, a_p, w  # CPython's abs raises OverflowError there
-        if not (a_i < DIVERGED and a_p < DIVERGED and abs(w) < DIVERGED):
-            return 1, a_i, a_p, w
-    x[MX.i_re] = i.real
-    x[MX.i_im] = i.imag
-    x[MX.psi_re] = p.real
-    x[MX.psi_im] = p.imag
-    x[MX.w_m] = w
-    x[MX.theta_m] = wrap_angle(th)
-    return 0, 0.0, 0.0, w
+    return write_state(x, i, p, w, th)
 
 
 machine_advance = jit(machine_advance_py)
 
 
+def plant_advance_py(x, pc, po, v_re, v_im, T_L, h, n):
+    """:func:`machine_advance` with the plant options ``po``: eq. (1)-(4), or the Γ-model (S1)-(S5) with saturation on (``po``,
+    layout PO); with the thermal model on, R_s and R_r at the temperatures of the start of
+    the step (T3), then the temperatures over the step (T1)-(T2). The state is written only
+    if it stays below :data:`DIVERGED`.
+
+    Returns (status, |i_s|, |psi_r|, w_m): status 0 (state written; the magnitudes 0), 1
+    diverged (magnitudes as CPython's abs: libm hypot), :data:`ABS_OVERFLOW` (a magnitude
+    beyond the float range: CPython's abs raised OverflowError there).
+    """
+    sat = po[PO.sat] != 0.0
+    thermal = po[PO.thermal] != 0.0
+    eta = pc[MP.eta]
+    a1 = pc[MP.a1]
+    etaLm = pc[MP.etaLm]
+    R_s = R_r = P_s = P_r = 0.0
+    if thermal:
+        R_s, R_r = plant_resistances(x, pc, po)
+        # copper losses at the start of the step (T1)
+        i2 = x[MX.i_re] * x[MX.i_re] + x[MX.i_im] * x[MX.i_im]
+        if sat:
+            ir_re = (x[MX.pR_re] - x[MX.ps_re]) * pc[MP.inv_L_sig]
+            ir_im = (x[MX.pR_im] - x[MX.ps_im]) * pc[MP.inv_L_sig]
+            P_r = 1.5 * R_r * pc[MP.RR_Rr] * (ir_re * ir_re + ir_im * ir_im)
+        else:
+            ir_re = (x[MX.psi_re] - pc[MP.L_m] * x[MX.i_re]) * pc[MP.inv_L_r]
+            ir_im = (x[MX.psi_im] - pc[MP.L_m] * x[MX.i_im]) * pc[MP.inv_L_r]
+            P_r = 1.5 * R_r * (ir_re * ir_re + ir_im * ir_im)
+            eta = R_r * pc[MP.inv_L_r]
+            etaLm = eta * pc[MP.L_m]
+            a1 = R_s * pc[MP.b] + pc[MP.c] * pc[MP.L_m] * eta
+        P_s = 1.5 * R_s * i2
+    s_re = s_im = r_re = r_im = 0.0
+    if sat:
+        if not thermal:
+            R_s = pc[MP.R_s]
+            R_r = pc[MP.R_r]
+        s_re, s_im, r_re, r_im, w, th, i_re, i_im = rk4_gamma(
+            x[MX.ps_re], x[MX.ps_im], x[MX.pR_re], x[MX.pR_im], x[MX.w_m], x[MX.theta_m],
+            v_re, v_im, T_L, h, n, R_s, R_r * pc[MP.RR_Rr], po[PO.S], po[PO.beta],
+            pc[MP.inv_L_su], pc[MP.inv_L_sig], pc[MP.n_p], 1.5 * pc[MP.n_p], pc[MP.invJ],
+            pc[MP.B],
+        )  # fmt: skip
+        i = complex(i_re, i_im)
+        p = complex(r_re * pc[MP.Lm_Ls], r_im * pc[MP.Lm_Ls])
+    else:
+        i, p, w, th = rk4_machine(
+            complex(x[MX.i_re], x[MX.i_im]),
+            complex(x[MX.psi_re], x[MX.psi_im]),
+            x[MX.w_m],
+            x[MX.theta_m],
+            complex(v_re, v_im),
+            T_L,
+            h,
+            n,
+            eta,
+            pc[MP.n_p],
+            a1,
+            pc[MP.c],
+            etaLm,
+            pc[MP.kT],
+            pc[MP.invJ],
+            pc[MP.B],
+            pc[MP.b],
+        )
+    status, a_i, a_p, w = write_state(x, i, p, w, th)
+    if status:
+        return status, a_i, a_p, w
+    if sat:
+        x[MX.ps_re] = s_re
+        x[MX.ps_im] = s_im
+        x[MX.pR_re] = r_re
+        x[MX.pR_im] = r_im
+    if thermal:
+        # the rises over the step with the losses held, exact for constant losses (T2)
+        t = h * n
+        x[MX.th_s] += (po[PO.Rth_s] * P_s - x[MX.th_s]) * (1.0 - math.exp(-t / po[PO.tau_s]))
+        x[MX.th_r] += (po[PO.Rth_r] * P_r - x[MX.th_r]) * (1.0 - math.exp(-t / po[PO.tau_r]))
+    return 0, 0.0, 0.0, w
+
+
+plant_advance = jit(plant_advance_py)
+
+
 def plant_constants(m: MotorParams) -> np.ndarray:
-    """The constant vector (layout MP) of the plant with parameters ``m``."""
+    """The constant vector (layout MP) of the plant with parameters ``m``; the Γ-model's
+    from the T-model's, eq. (S0): L_su = L_s, L_sigma = L_s·(L_s L_r - L_m²)/L_m²,
+    R_R = (L_s/L_m)²·R_r."""
     eta = m.eta
+    gam = m.L_s / m.L_m
+    L_sig = m.L_s * (m.L_s * m.L_r - m.L_m * m.L_m) / (m.L_m * m.L_m)
     return np.array(
-        [eta, m.n_p, m.a1, m.c, eta * m.L_m, m.k_T, 1.0 / m.J, m.B, m.b], dtype=np.float64
+        [eta, m.n_p, m.a1, m.c, eta * m.L_m, m.k_T, 1.0 / m.J, m.B, m.b]
+        + [m.R_s, m.R_r, m.L_m, 1.0 / m.L_r, 1.0 / m.L_s, 1.0 / L_sig, gam * gam, 1.0 / gam],
+        dtype=np.float64,
     )
+
+
+def plant_options(plant: PlantSpec | None) -> np.ndarray:
+    """The option vector (layout PO) of the scenario's ``plant`` spec (None: all off)."""
+    po = np.zeros(len(PO))
+    sat = plant.saturation if plant is not None else None
+    th = plant.thermal if plant is not None else None
+    if sat is not None:
+        po[PO.sat], po[PO.S], po[PO.beta] = 1.0, sat.S, sat.beta
+    if th is not None:
+        po[PO.thermal] = 1.0
+        po[PO.Rth_s], po[PO.Rth_r] = th.R_th_s, th.R_th_r
+        po[PO.tau_s], po[PO.tau_r] = th.tau_s * th.tau_scale, th.tau_r * th.tau_scale
+        po[PO.alpha_s], po[PO.alpha_r] = th.alpha_s, th.alpha_r
+    return po
 
 
 def changed(par: MotorParams, name: str, value: float) -> MotorParams:
@@ -119,14 +374,34 @@ class InductionMachine:
     """The plant: integrates eq. (1)-(4) over one sample period per :meth:`step`."""
 
     def __init__(
-        self, motor: MotorParams, substeps: int = 1, w_m0: float = 0.0, theta_m0: float = 0.0
+        self,
+        motor: MotorParams,
+        substeps: int = 1,
+        w_m0: float = 0.0,
+        theta_m0: float = 0.0,
+        plant: PlantSpec | None = None,
     ):
         if int(substeps) != substeps or substeps < 1:
             raise ParameterError(f"drive.plant_substeps = {substeps!r}: must be an integer >= 1")
         self.substeps = int(substeps)
         self.nominal = motor
-        self._x = np.array([0.0, 0.0, 0.0, 0.0, float(w_m0), float(theta_m0)])
+        self.plant = plant
+        self._x = np.zeros(len(MX))
+        self._x[MX.w_m], self._x[MX.theta_m] = float(w_m0), float(theta_m0)
+        self._po = plant_options(plant)
+        self._real = bool(self._po[PO.sat] != 0.0 or self._po[PO.thermal] != 0.0)
+        if plant is not None and plant.thermal is not None:  # a hot start (scenario)
+            self._x[MX.th_s] = plant.thermal.theta_s0
+            self._x[MX.th_r] = plant.thermal.theta_r0
         self._set(motor)
+
+    @property
+    def saturation(self) -> bool:
+        return self._po[PO.sat] != 0.0
+
+    @property
+    def thermal(self) -> bool:
+        return self._po[PO.thermal] != 0.0
 
     # ------------------------------------------------------------------ state
     @property
@@ -181,21 +456,60 @@ class InductionMachine:
     # ------------------------------------------------------------------ outputs
     @property
     def T_e(self) -> float:
-        """Air-gap torque, eq. (3)."""
+        """Air-gap torque, eq. (3) ((S4) with saturation on)."""
+        if self._real:
+            return float(plant_torque(self._x, self._pc, self._po))
         p, i = self.psi_r_ab, self.i_s_ab
         return self._kT * (p.real * i.imag - p.imag * i.real)
 
     @property
     def psi_s_ab(self) -> complex:
-        """Stator flux, eq. (5)."""
+        """Stator flux, eq. (5) (the Γ-model state with saturation on)."""
+        if self.saturation:
+            return complex(self._x[MX.ps_re], self._x[MX.ps_im])
         m = self.par
         return m.L_m / m.L_r * self.psi_r_ab + m.sigma_L_s * self.i_s_ab
 
     @property
     def i_r_ab(self) -> complex:
-        """Rotor current from psi_r = L_m i_s + L_r i_r."""
+        """Rotor current from psi_r = L_m i_s + L_r i_r (with saturation on the T-model
+        rotor current (L_s/L_m)·i_R of the Γ-model's, eq. S0)."""
         m = self.par
+        if self.saturation:
+            x = self._x
+            i_R = complex(x[MX.pR_re] - x[MX.ps_re], x[MX.pR_im] - x[MX.ps_im])
+            return i_R * float(self._pc[MP.inv_L_sig]) / float(self._pc[MP.Lm_Ls])
         return (self.psi_r_ab - m.L_m * self.i_s_ab) / m.L_r
+
+    @property
+    def L_s_true(self) -> float:
+        """The plant's stator inductance L_s(psi_s), eq. (S3) (L_s with saturation off)."""
+        if not self.saturation:
+            return self.par.L_s
+        x, po = self._x, self._po
+        return 1.0 / l_s_inverse(
+            x[MX.ps_re], x[MX.ps_im], po[PO.S], po[PO.beta], self._pc[MP.inv_L_su]
+        )
+
+    @property
+    def theta_s(self) -> float:
+        """Stator winding temperature rise, K (0 with the thermal model off)."""
+        return float(self._x[MX.th_s])
+
+    @property
+    def theta_r(self) -> float:
+        """Rotor cage temperature rise, K (0 with the thermal model off)."""
+        return float(self._x[MX.th_r])
+
+    @property
+    def R_s_true(self) -> float:
+        """The plant's R_s at its temperature, eq. (T3)."""
+        return float(plant_resistances(self._x, self._pc, self._po)[0])
+
+    @property
+    def R_r_true(self) -> float:
+        """The plant's R_r at its temperature, eq. (T3)."""
+        return float(plant_resistances(self._x, self._pc, self._po)[1])
 
     # ------------------------------------------------------------------ dynamics
     def rhs(
@@ -216,9 +530,15 @@ class InductionMachine:
         if not math.isfinite(v_s_ab.real + v_s_ab.imag + T_L):
             check_finite("plant input v_s_ab", v_s_ab.real, v_s_ab.imag)
             check_finite("plant input T_L", T_L)
-        status, a_i, a_p, w = machine_advance(
-            self._x, self._pc, v_s_ab.real, v_s_ab.imag, T_L, T_s / self.substeps, self.substeps
-        )
+        h, n = T_s / self.substeps, self.substeps
+        if self._real:
+            status, a_i, a_p, w = plant_advance(
+                self._x, self._pc, self._po, v_s_ab.real, v_s_ab.imag, T_L, h, n
+            )
+        else:
+            status, a_i, a_p, w = machine_advance(
+                self._x, self._pc, v_s_ab.real, v_s_ab.imag, T_L, h, n
+            )
         if status == ABS_OVERFLOW:
             raise OverflowError("absolute value too large")
         if status:

@@ -17,6 +17,14 @@ A scenario file ``config/scenarios/<ID>.yaml`` holds one mapping ``scenario:`` w
 - ``windows``: named steady windows ``{name, t0, t1}`` (s) for the metrics.
 - ``load_steps``: load-step times (s) for dip/recovery metrics; default: the steps of
   ``load_torque`` that increase |T_L|.
+- ``plant``: the plant's truth beyond the nameplate model (docs/design.md §1.1-1.2; each
+  off when absent; ``imdrive.params`` stays the model the controller and observers use):
+  ``saturation: {S, psi, drop}``: L_s(psi_s) = L_su/(1 + (beta·|psi_s|)^S), beta such that
+  L_s(psi) = (1 - drop)·L_su; ``thermal: {R_th_s, R_th_r (K/W), tau_s, tau_r (s),
+  tau_scale, theta_s0, theta_r0 (K, initial rises), alpha_s, alpha_r (1/K; default copper
+  and aluminium)}``.
+- ``params``: params overlays (files, relative to the scenario's folder or config/) the
+  scenario runs with, under the user's own ``--params`` (:func:`load_run`).
 
 Samples are k = 0..N-1 at t_k = k*round(T_s*1e9) ns, t_end included; every comparison of a
 sample time with a breakpoint is done in integer nanoseconds, so breakpoints are exact.
@@ -24,6 +32,7 @@ sample time with a breakpoint is done in integer nanoseconds, so breakpoints are
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,7 +47,7 @@ from .config import list_scenarios as list_scenarios  # re-exported for callers
 from .errors import ParameterError
 
 if TYPE_CHECKING:
-    from .params import MotorParams
+    from .params import MotorParams, Params
 
 PLANT_PARAMS = ("R_s", "R_r", "L_s", "L_r", "L_m", "J", "B")
 SPEED_UNITS = ("rpm", "rad/s", "pu")
@@ -54,7 +63,11 @@ _KEYS = (
     "sensor",
     "windows",
     "load_steps",
+    "plant",
+    "params",
 )
+ALPHA_CU = 0.00393  # 1/K, copper at 20 °C (IEC 60028: 1/254.5 K)
+ALPHA_AL = 0.00403  # 1/K, aluminium at 20 °C (cast rotor cage)
 _RPM = 2.0 * math.pi / 60.0
 
 
@@ -85,6 +98,38 @@ class Window:
     name: str
     t0: float
     t1: float
+
+
+@dataclass(frozen=True)
+class Saturation:
+    """Main-flux saturation, eq. (S3): L_s(psi_s) = L_su/(1 + (beta·|psi_s|)^S)."""
+
+    S: int
+    beta: float  # 1/Wb
+
+
+@dataclass(frozen=True)
+class Thermal:
+    """First-order stator and rotor temperature rises over the nameplate's temperature,
+    eq. (T1)-(T3); the plant's time constants are tau·tau_scale."""
+
+    R_th_s: float  # K/W
+    R_th_r: float
+    tau_s: float  # s
+    tau_r: float
+    tau_scale: float = 1.0
+    theta_s0: float = 0.0  # K
+    theta_r0: float = 0.0
+    alpha_s: float = ALPHA_CU  # 1/K
+    alpha_r: float = ALPHA_AL
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """The scenario's ``plant`` options (None: off)."""
+
+    saturation: Saturation | None = None
+    thermal: Thermal | None = None
 
 
 def _ns(t: float) -> int:
@@ -127,6 +172,8 @@ class Scenario:
     load_steps: tuple[float, ...]
     text: str
     source: str
+    plant: PlantSpec = PlantSpec()
+    params: tuple[Path, ...] = ()  # params overlays (resolved paths)
 
     def n_samples(self, T_s: float) -> int:
         """Number of samples k = 0..N-1 (t_end included)."""
@@ -371,7 +418,71 @@ def parse_scenario(
         steps,
         text,
         source,
+        _plant(s.get("plant", {})),
+        _overlays(s.get("params", []), source),
     )
+
+
+def _positive(field: str, v: Any) -> float:
+    x = _num(field, v)
+    if not x > 0:
+        raise ParameterError(f"{field} = {v!r}: must be > 0")
+    return x
+
+
+def _plant(raw: Any) -> PlantSpec:
+    """The ``plant`` mapping (module docstring)."""
+    p = _mapping("scenario.plant", raw, ("saturation", "thermal"))
+    sat = th = None
+    if "saturation" in p:
+        f = "scenario.plant.saturation"
+        m = _mapping(f, p["saturation"], ("S", "psi", "drop"))
+        for k in ("S", "psi", "drop"):
+            if k not in m:
+                raise ParameterError(f"{f}.{k} = (missing): required key")
+        S = m["S"]
+        if isinstance(S, bool) or not isinstance(S, int) or not 1 <= S <= 20:
+            raise ParameterError(f"{f}.S = {S!r}: must be an integer from 1 to 20")
+        psi = _positive(f"{f}.psi", m["psi"])
+        drop = _num(f"{f}.drop", m["drop"])
+        if not 0.0 <= drop < 1.0:
+            raise ParameterError(f"{f}.drop = {drop!r}: must be >= 0 and < 1")
+        # L_su/(1 + (beta psi)^S) = (1 - drop) L_su  <=>  (beta psi)^S = drop/(1 - drop)
+        sat = Saturation(S, (drop / (1.0 - drop)) ** (1.0 / S) / psi)
+    if "thermal" in p:
+        f = "scenario.plant.thermal"
+        keys = tuple(Thermal.__dataclass_fields__)
+        m = _mapping(f, p["thermal"], keys)
+        for k in keys[:4]:
+            if k not in m:
+                raise ParameterError(f"{f}.{k} = (missing): required key")
+        v = {k: _num(f"{f}.{k}", m[k]) for k in m}
+        for k in ("R_th_s", "R_th_r", "tau_s", "tau_r", "tau_scale"):
+            if k in v and not v[k] > 0:
+                raise ParameterError(f"{f}.{k} = {m[k]!r}: must be > 0")
+        for k in ("theta_s0", "theta_r0", "alpha_s", "alpha_r"):
+            if k in v and not v[k] >= 0:
+                raise ParameterError(f"{f}.{k} = {m[k]!r}: must be >= 0")
+        th = Thermal(**v)
+    return PlantSpec(sat, th)
+
+
+def _overlays(raw: Any, source: str) -> tuple[Path, ...]:
+    """The ``params`` overlays, each found beside the scenario file or in config/."""
+    out = []
+    for i, name in enumerate(_list("scenario.params", raw)):
+        f = f"scenario.params[{i}]"
+        if not isinstance(name, str) or not name:
+            raise ParameterError(f"{f} = {name!r}: must be a params file name")
+        here = Path(source).parent / name
+        path = here if here.is_file() else default_config_dir() / name
+        if not path.is_file():
+            raise ParameterError(
+                f"{f} = {name!r}: no such file beside the scenario ({here.parent}) "
+                f"or in {default_config_dir()}"
+            )
+        out.append(path)
+    return tuple(out)
 
 
 # ---------------------------------------------------------------- files
@@ -394,3 +505,23 @@ def load_scenario(
             f"scenario file = {str(p)!r}: cannot be read ({exc.strerror})"
         ) from None
     return parse_scenario(text, n_rated_rpm=n_rated_rpm, T_rated=T_rated, source=str(p))
+
+
+def replace_plant(sc: Scenario, plant: PlantSpec) -> Scenario:
+    """``sc`` with the plant options ``plant`` (tests, benchmarks)."""
+    return dataclasses.replace(sc, plant=plant)
+
+
+def load_run(name_or_path: PathLike, *sources: Any) -> tuple[Params, Scenario]:
+    """The params and the scenario of a run: the defaults, the scenario's ``params``
+    overlays, then ``sources`` (the user's ``--params``, which win), and the scenario
+    parsed at the rated point of those params."""
+    from .params import load_params
+
+    params = load_params(*sources)
+    sc = load_scenario(name_or_path, n_rated_rpm=params.motor.n_rated, T_rated=params.motor.T_rated)
+    if sc.params:
+        params = load_params(*sc.params, *sources)
+        m = params.motor
+        sc = load_scenario(name_or_path, n_rated_rpm=m.n_rated, T_rated=m.T_rated)
+    return params, sc

@@ -30,7 +30,8 @@ class PlantNode(DriveNode):
         self.scenario = load_scenario_param(self)
         T_s = self.params.drive.T_s
         self.samples = self.scenario.n_samples(T_s)
-        self.block = PlantBlock(self.params, CurrentSensor.from_spec(self.scenario.sensor))
+        sensor = CurrentSensor.from_spec(self.scenario.sensor)
+        self.block = PlantBlock(self.params, sensor, self.scenario.plant)
         PlantBlock(self.params).advance((0.0, 0.0, 0.0), 0.0)  # load the compiled kernel now
         self.events = self.scenario.plant_changes(T_s, self.params.motor)
         self.input(T.PHASE_VOLTAGES, "xyz", self.limits.voltage)

@@ -1,0 +1,328 @@
+"""The plant-realism options of the scenario's ``plant`` (docs/design.md §1.1-1.2, issue 18).
+
+Each expected value is computed here, independently of the kernel:
+
+* saturation off in effect (beta = 0): the Γ-model plant (S1)-(S5) is the T-model (1)-(5)
+  in other coordinates, so the two agree to rounding;
+* the saturated steady state at a held speed against the operating point solved by hand
+  from the Γ-model equations in the synchronous frame (bisection on |psi_s|);
+* the thermal model's final temperatures against the loss balance theta = R_th·P (the
+  losses from the T-circuit's steady currents) and its exponential approach;
+* R(theta) (T3) as the plant's DC current at a hot start;
+* fused = stepwise bit for bit with each option on, and the compiled plant kernel = its
+  Python source (IMDRIVE_NO_JIT=1 in a subprocess).
+"""
+
+from __future__ import annotations
+
+import cmath
+import dataclasses
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imdrive_ros.core.errors import ParameterError
+from imdrive_ros.core.machine import InductionMachine
+from imdrive_ros.core.params import load_params
+from imdrive_ros.core.scenario import (
+    ALPHA_AL,
+    ALPHA_CU,
+    PlantSpec,
+    Saturation,
+    Thermal,
+    load_run,
+    load_scenario,
+    parse_scenario,
+)
+from imdrive_ros.sim import simulate
+
+P = load_params()
+MOTOR = P.motor
+HELD = dataclasses.replace(MOTOR, J=1.0e6, B=0.0)  # the speed held by the inertia
+RATED = {"n_rated_rpm": 1440.0, "T_rated": 7.2}
+W_E = 2.0 * math.pi * 50.0
+SEED_SAT = Saturation(7, (0.1 / 0.9) ** (1.0 / 7.0) / 0.605)  # S8's knee
+
+
+def zoh(V: float, w_e: float, T_s: float):
+    """Midpoint-sampled staircase of V·e^{jω t}, amplitude-corrected (tests/test_machine.py)."""
+    x = 0.5 * w_e * T_s
+    V_c = V * x / math.sin(x)
+    return lambda k: V_c * cmath.exp(1j * w_e * (k + 0.5) * T_s)
+
+
+def run(m: InductionMachine, v, T_L: float, T_s: float, n: int, k0: int = 0) -> int:
+    for k in range(k0, k0 + n):
+        m.step(v(k), T_L, T_s)
+    return k0 + n
+
+
+# ------------------------------------------------------------------ saturation
+
+
+def test_saturation_with_beta_zero_equals_the_linear_plant():
+    """beta = 0: L_s(psi_s) = L_su, the Γ-model plant is the T-model one to rounding over a
+    direct-on-line start (every state, the torque and the stator flux)."""
+    lin = InductionMachine(MOTOR)
+    gam = InductionMachine(MOTOR, plant=PlantSpec(Saturation(7, 0.0)))
+    assert gam.saturation and not lin.saturation
+    v = zoh(180.0, W_E, 1.0e-4)
+    rows = []
+    for k in range(3000):
+        lin.step(v(k), 2.0, 1.0e-4)
+        gam.step(v(k), 2.0, 1.0e-4)
+        rows.append(
+            [(m.i_s_ab, m.psi_r_ab, m.psi_s_ab, m.i_r_ab, m.T_e, m.w_m) for m in (gam, lin)]
+        )
+    got, want = (np.array([r[j] for r in rows]) for j in (0, 1))
+    # the error of each signal relative to its size over the run
+    worst = np.max(np.abs(got - want), axis=0) / np.max(np.abs(want), axis=0)
+    assert lin.w_m > 50.0  # it ran up
+    assert np.all(worst < 1e-12), worst
+    assert gam.L_s_true == MOTOR.L_s
+
+
+def gamma_operating_point(sat: Saturation, V: float, w_e: float, w_r: float):
+    """The Γ-model steady state (S1)-(S3) in the synchronous frame, solved here: with
+    i_R = -j w_sl psi_s/(R_R + j w_sl L_sig) the stator equation reads
+    V = psi_s·[j w_e + R_s (1/L_M(|psi_s|) + j w_sl/(R_R + j w_sl L_sig))]; bisection on |psi_s|."""
+    m = MOTOR
+    gam = m.L_s / m.L_m
+    L_sig = gam * gam * m.L_r - m.L_s
+    R_R = gam * gam * m.R_r
+    w_sl = w_e - w_r
+    y_R = 1j * w_sl / (R_R + 1j * w_sl * L_sig)
+
+    def bracket(a: float) -> complex:
+        L_M = m.L_s / (1.0 + (sat.beta * a) ** sat.S)
+        return 1j * w_e + m.R_s * (1.0 / L_M + y_R)
+
+    lo, hi = 0.01, 2.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid * abs(bracket(mid)) < V:
+            lo = mid
+        else:
+            hi = mid
+    psi_s = V / bracket(0.5 * (lo + hi))
+    L_M = m.L_s / (1.0 + (sat.beta * abs(psi_s)) ** sat.S)
+    i_R = -y_R * psi_s
+    i_s = psi_s / L_M - i_R
+    T_e = 1.5 * m.n_p * (psi_s.conjugate() * i_s).imag
+    return psi_s, i_s, T_e, L_M
+
+
+def test_saturated_steady_state_matches_the_hand_solved_operating_point():
+    """At 50 Hz, 3 % slip held, |psi_s| about 0.63 Wb (on the knee: L_s 14 % below L_su):
+    |i_s|, T_e, |psi_s| and L_s(psi_s) of the plant within 0.1 % of the hand-solved point,
+    which differs from the unsaturated one by more than 10 % in current."""
+    T_s = 2.0e-5
+    V = 205.0
+    w_r = 0.97 * W_E
+    psi_s, i_s, T_e, L_M = gamma_operating_point(SEED_SAT, V, W_E, w_r)
+    _psi0, i_lin, _T0, _L0 = gamma_operating_point(Saturation(7, 0.0), V, W_E, w_r)
+    assert abs(i_s) > 1.1 * abs(i_lin) and L_M < 0.9 * MOTOR.L_s  # saturation matters here
+    m = InductionMachine(HELD, w_m0=w_r / MOTOR.n_p, plant=PlantSpec(SEED_SAT))
+    v = zoh(V, W_E, T_s)
+    k = run(m, v, 0.0, T_s, int(1.0 / T_s))  # >10 rotor time constants
+    got_i, got_T, got_psi, got_L = [], [], [], []
+    for _ in range(int(0.02 / T_s)):  # one period: average out the ZOH ripple
+        k = run(m, v, 0.0, T_s, 1, k)
+        got_i.append(abs(m.i_s_ab))
+        got_T.append(m.T_e)
+        got_psi.append(abs(m.psi_s_ab))
+        got_L.append(m.L_s_true)
+    for got, want in (
+        (np.mean(got_i), abs(i_s)),
+        (np.mean(got_T), T_e),
+        (np.mean(got_psi), abs(psi_s)),
+        (np.mean(got_L), L_M),
+    ):
+        assert abs(got - want) < 1e-3 * abs(want), (got, want)
+
+
+# ------------------------------------------------------------------ thermal
+
+
+def ec_currents(m, V: float, w_e: float, s: float):
+    """T-circuit steady currents (peak phasors) at slip s."""
+    L_ls, L_lr = m.L_s - m.L_m, m.L_r - m.L_m
+    Z_m = 1j * w_e * m.L_m
+    Z_r = m.R_r / s + 1j * w_e * L_lr
+    I_s = V / (m.R_s + 1j * w_e * L_ls + Z_m * Z_r / (Z_m + Z_r))
+    return I_s, -I_s * Z_m / (Z_m + Z_r)
+
+
+def test_thermal_rises_follow_the_loss_balance_and_the_exponential_approach():
+    """Constant losses (resistances frozen: alpha = 0; speed held; 50 Hz, 4 % slip): each
+    rise approaches R_th·P (P = (3/2) R |i|² from the T-circuit's currents) as
+    theta(t) = R_th·P·(1 - e^{-t/tau}) within 1e-4 of R_th·P, the plant started on the
+    electrical steady state."""
+    T_s = 2.0e-5  # the ZOH's sideband current (test_machine.py) below 1e-4 of the losses
+    th = Thermal(0.55, 1.6, 0.4, 0.7, alpha_s=0.0, alpha_r=0.0)
+    s = 0.04
+    m = InductionMachine(HELD, w_m0=(1 - s) * W_E / MOTOR.n_p, plant=PlantSpec(None, th))
+    I_s, I_r = ec_currents(MOTOR, 180.0, W_E, s)
+    m.i_s_ab, m.psi_r_ab = I_s, MOTOR.L_m * I_s + MOTOR.L_r * I_r  # on the steady state
+    want_s = th.R_th_s * 1.5 * MOTOR.R_s * abs(I_s) ** 2
+    want_r = th.R_th_r * 1.5 * MOTOR.R_r * abs(I_r) ** 2
+    v = zoh(180.0, W_E, T_s)
+    k = 0
+    errs = []
+    for t in (0.5, 1.0, 2.0, 5.0):
+        k = run(m, v, 0.0, T_s, int(round(t / T_s)) - k, k)
+        for got, want, tau in ((m.theta_s, want_s, th.tau_s), (m.theta_r, want_r, th.tau_r)):
+            errs.append(abs(got - want * (1.0 - math.exp(-t / tau))) / want)
+    assert max(errs) < 1e-4, errs
+    assert m.R_s_true == MOTOR.R_s and m.R_r_true == MOTOR.R_r  # alpha = 0
+
+
+def test_resistances_follow_the_temperature_law():
+    """A hot start (stator +40 K, rotor +75 K, time constants so long the rises stay):
+    R = R_nom (1 + alpha theta) (T3), R_s x 1.157, R_r x 1.302, and the plant runs on them:
+    its DC current at standstill is V/R_s(theta_s)."""
+    th = Thermal(0.55, 1.6, 1.0e9, 1.0e9, theta_s0=40.0, theta_r0=75.0)
+    m = InductionMachine(MOTOR, plant=PlantSpec(None, th))
+    assert m.R_s_true == pytest.approx(MOTOR.R_s * (1 + ALPHA_CU * 40.0), rel=1e-15)
+    assert m.R_r_true == pytest.approx(MOTOR.R_r * (1 + ALPHA_AL * 75.0), rel=1e-15)
+    assert round(m.R_s_true / MOTOR.R_s, 3) == 1.157 and round(m.R_r_true / MOTOR.R_r, 3) == 1.302
+    run(m, lambda k: 10.0 + 0j, 0.0, 1.0e-4, 20000)  # DC: no torque, the shaft stays
+    assert m.i_s_ab.real == pytest.approx(10.0 / m.R_s_true, rel=1e-6) and abs(m.w_m) < 1e-12
+    assert m.theta_s == pytest.approx(40.0, rel=1e-6)
+
+
+def test_the_thermal_model_off_and_on_with_cold_motor_and_no_current():
+    """No current, no heat: a cold motor stays at rise 0 and equals the linear plant bit
+    for bit at rest (no losses, no parameter change)."""
+    m = InductionMachine(MOTOR, plant=PlantSpec(None, Thermal(0.55, 1.6, 1.0, 1.0)))
+    run(m, lambda k: 0j, 0.0, 1.0e-4, 100)
+    assert m.theta_s == 0.0 and m.theta_r == 0.0 and m.i_s_ab == 0j
+
+
+# ------------------------------------------------------------------ equalities
+
+
+FAST = {"controller.t_magnetise": 0.05, "controller.psi_ramp": 0.02, "estimator.gate_hold": 0.02}
+
+
+def _same(a, b):
+    for name in a.signals:
+        assert a.signals[name].tobytes() == b.signals[name].tobytes(), name
+    assert a.health == b.health and a.error == b.error
+
+
+@pytest.mark.parametrize("sid", ["S8", "S9"])
+def test_fused_equals_stepwise_with_each_option_on(sid):
+    params, sc = load_run(sid, FAST)
+    sc = dataclasses.replace(sc, t_end=1.2, windows=())
+    fused = simulate(params, sc, sensored=False)
+    step = simulate(params, sc, sensored=False, stepwise=True)
+    assert fused.error is None and fused.n == sc.n_samples(params.drive.T_s)
+    _same(fused, step)
+
+
+def test_saturation_and_thermal_together_fused_equals_stepwise():
+    params, sc = load_run("S9", FAST)
+    sc = dataclasses.replace(
+        sc, t_end=1.2, windows=(), plant=dataclasses.replace(sc.plant, saturation=SEED_SAT)
+    )
+    _same(simulate(params, sc, sensored=True), simulate(params, sc, sensored=True, stepwise=True))
+
+
+_KERNEL_RUN = r"""
+import cmath, sys
+from imdrive_ros.core import _kernels
+from imdrive_ros.core.machine import InductionMachine
+from imdrive_ros.core.params import load_params
+from imdrive_ros.core.scenario import PlantSpec, Saturation, Thermal
+assert _kernels.JIT == (sys.argv[1] == "jit")
+beta = (0.1 / 0.9) ** (1.0 / 7.0) / 0.605
+th = Thermal(0.55, 1.6, 0.3, 0.5, theta_s0=10.0, theta_r0=20.0)
+out = []
+for plant in (PlantSpec(Saturation(7, beta)), PlantSpec(None, th), PlantSpec(Saturation(7, beta), th)):
+    m = InductionMachine(load_params().motor, substeps=2, plant=plant)
+    for k in range(1500):
+        m.step(210.0 * cmath.exp(1j * 314.159 * k * 1e-4), 3.0, 1.0e-4)
+    out += [m._x.tobytes().hex(), float(m.T_e).hex()]
+print(" ".join(out))
+"""
+
+
+def test_compiled_plant_equals_its_python_source():
+    """The Γ-model and thermal kernels compiled = their Python source, bit for bit."""
+    env = dict(os.environ, IMDRIVE_NO_JIT="1")
+    root = Path(__file__).resolve().parents[1]
+    py = subprocess.run(
+        [sys.executable, "-c", _KERNEL_RUN, "py"], env=env, cwd=root, capture_output=True, text=True
+    )
+    assert py.returncode == 0, py.stderr
+    jit = subprocess.run(
+        [sys.executable, "-c", _KERNEL_RUN, "jit"], cwd=root, capture_output=True, text=True
+    )
+    assert jit.returncode == 0, jit.stderr
+    assert py.stdout == jit.stdout
+
+
+# ------------------------------------------------------------------ scenarios
+
+
+def test_s8_and_s9_load_with_their_plant_and_overlay():
+    p8, s8 = load_run("S8")
+    assert s8.plant.saturation == SEED_SAT and s8.plant.thermal is None
+    assert p8.controller.psi_s_nom == 0.605 and p8.motor == MOTOR  # the observers' model kept
+    assert load_run("S8", {"controller.psi_s_nom": 0.5})[0].controller.psi_s_nom == 0.5
+    p9, s9 = load_run("S9")
+    th = s9.plant.thermal
+    assert p9 == P and s9.plant.saturation is None
+    assert (th.theta_s0, th.theta_r0, th.tau_scale) == (40.0, 75.0, 0.01)
+    assert load_run("S1") == (P, load_scenario("S1", **RATED))  # no plant, no overlay
+
+
+def _parse(plant: str) -> None:
+    parse_scenario(
+        f"scenario:\n  t_end: 1.0\n  speed_reference: [[0.0, 0.0]]\n  {plant}\n",
+        **RATED,
+        source=str(Path(__file__)),
+    )
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("plant: {saturation: {S: 7.5, psi: 0.6, drop: 0.1}}", "scenario.plant.saturation.S = 7.5"),
+        ("plant: {saturation: {S: 7, psi: 0.6, drop: 1.0}}", "scenario.plant.saturation.drop"),
+        ("plant: {saturation: {S: 7, psi: 0.6}}", "scenario.plant.saturation.drop = (missing)"),
+        ("plant: {thermal: {R_th_s: 1.0, R_th_r: 1.0, tau_s: 0.0, tau_r: 1.0}}", "tau_s = 0.0"),
+        (
+            "plant: {thermal: {R_th_s: 1.0, R_th_r: 1.0, tau_s: 1.0, tau_r: 1.0, theta_s0: -5.0}}",
+            "theta_s0 = -5.0",
+        ),
+        ("plant: {magnets: true}", "scenario.plant.magnets"),
+        ("params: [no_such_file.yaml]", "scenario.params[0] = 'no_such_file.yaml'"),
+    ],
+)
+def test_bad_plant_and_params_keys_are_named(text, message):
+    with pytest.raises(ParameterError, match=None) as exc:
+        _parse(text)
+    assert message in str(exc.value)
+
+
+def test_s9_drifts_hotter_under_rated_load():
+    """S9 (offline, sensored, fused): the rises climb under the rated load from the hot
+    start (time constants 12 s and 18 s), so R_s and R_r drift away from the nameplate."""
+    params, sc = load_run("S9")
+    sc = dataclasses.replace(sc, t_end=3.0, windows=())
+    from imdrive_ros.core.inverter import CurrentSensor
+    from imdrive_ros.core.lockstep import Drive
+
+    d = Drive(params, True, CurrentSensor.from_spec(sc.sensor), sc.plant)
+    r = simulate(params, sc, sensored=True, drive=d)
+    m = d.plant.machine
+    assert r.error is None
+    assert 40.0 < m.theta_s < 70.0 and m.R_s_true > 1.157 * MOTOR.R_s
+    assert abs(r.signals["w_m"][-1] * 30 / math.pi - 1440.0) < 5.0
