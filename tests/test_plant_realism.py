@@ -326,3 +326,31 @@ def test_s9_drifts_hotter_under_rated_load():
     assert r.error is None
     assert 40.0 < m.theta_s < 70.0 and m.R_s_true > 1.157 * MOTOR.R_s
     assert abs(r.signals["w_m"][-1] * 30 / math.pi - 1440.0) < 5.0
+
+
+def test_the_node_network_equals_the_offline_run_with_both_options_on(ros_domain, tmp_path):
+    """The plant node applies the scenario's plant options as the offline simulator does:
+    the network's messages equal the offline bag's bit for bit (one process, 501 samples,
+    saturation and a fast-heating thermal model on, with an R_r plant event)."""
+    pytest.importorskip("rclpy")
+    import test_nodes as tn  # the network helpers of tests/test_nodes.py
+
+    text = tn.SHORT.replace(
+        "  t_end: 0.05\n",
+        "  t_end: 0.05\n  plant:\n    saturation: {S: 7, psi: 0.605, drop: 0.1}\n"
+        "    thermal: {R_th_s: 0.55, R_th_r: 1.6, tau_s: 0.05, tau_r: 0.08,"
+        " theta_s0: 40.0, theta_r0: 75.0}\n",
+    )
+    assert text != tn.SHORT
+    files = (tmp_path / "short.yaml", tmp_path / "fast.yaml")
+    files[0].write_text(text)
+    files[1].write_text(tn.FAST)
+    net = tn.Network(tn.ros_args(files, "-p", "mode:=sensorless"), ros_domain)
+    try:
+        assert net.run() == 0, {n: x.error for n, x in net.nodes.items()}
+        _, want = tn.offline_raw(tmp_path, [files[1]], files[0], False)
+        tn.assert_same_messages(net.col.msgs, want)
+        m = net.nodes["plant"].block.machine
+        assert m.saturation and m.thermal and m.theta_s != 40.0
+    finally:
+        net.close()
