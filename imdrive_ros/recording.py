@@ -95,6 +95,9 @@ def write_sim_bag(result: SimResult, path, progress=None) -> dict[str, int]:
         (T.VOLTAGE_COMMAND, abc, xyz("v_ref_a", "v_ref_b", "v_ref_c")),
         (T.PHASE_VOLTAGES, abc, xyz("v_a", "v_b", "v_c")),
     ]
+    truth = [(t, x, y) for t, (_, (x, y)) in T.TRUTH.items() if x in s]  # options on
+    for topic, x, y in truth:
+        columns.append((topic, vector3_stamped_layout(""), {"x": s[x], "y": s[y], "z": zero}))
     t_ns = result.t_ns
     health_at = columns.index(next(c for c in columns if c[0] == T.VOLTAGE_COMMAND))
     extra = [
@@ -107,6 +110,8 @@ def write_sim_bag(result: SimResult, path, progress=None) -> dict[str, int]:
     with BagWriter(path, result.params.to_yaml(), result.scenario.text) as w:
         for t in TOPICS:
             w.add_topic(t)
+        for t, _, _ in truth:
+            w.add_topic(t, T.VECTOR3_STAMPED)
         w.write_samples(t_ns, columns, extra)
         counts = w.counts
     if progress is not None:

@@ -22,6 +22,7 @@ import numpy as np
 from .core.fused import COLUMNS, Fallback, run_drive
 from .core.inverter import CurrentSensor
 from .core.lockstep import Drive, lockstep_sample
+from .core.machine import TR
 from .core.params import Params
 from .core.scenario import Scenario
 from .results import SimResult
@@ -107,6 +108,7 @@ def simulate(
                 error = f"sample {k} (t = {k * T_s:.4f} s): {message}"
             n = len(run.data)
             signals = {name: run.data[:, j] for j, name in enumerate(_COLUMNS)}
+            signals |= _truth(drive, run.truth)
             return SimResult(
                 params, scenario, sensored, t_ns[:n], signals, run.health, run.wall_s, error
             )
@@ -128,6 +130,7 @@ def _stepwise(
     ctl = drive.controller.dsfoc
     start = 0 if done is None else len(done.data)
     rows = []
+    truth = []
     health: list[tuple[int, bool, str]] = [] if done is None else list(done.health)
     last_health = None
     error = None
@@ -141,6 +144,8 @@ def _stepwise(
             error = f"sample {k} (t = {k * T_s:.4f} s): {exc}"
             break
         rows.append(_row(io, ctl))
+        if io.plant.truth is not None:
+            truth.append(io.plant.truth)
         if inverter.tripped:  # a drive fault: the run ends here, samples kept
             error = f"sample {k} (t = {k * T_s:.4f} s): {inverter.trip_message}"
             break
@@ -153,13 +158,24 @@ def _stepwise(
             progress(k, n)
     wall = time.perf_counter() - t0
     data = np.array(rows, dtype=np.float64).reshape(len(rows), len(_COLUMNS))
+    tr = np.array(truth, dtype=np.float64).reshape(len(truth), len(TR)) if truth else None
     if done is not None:
         data = np.concatenate([done.data, data])
         wall += done.wall_s
+        if done.truth is not None:
+            tr = done.truth if tr is None else np.concatenate([done.truth, tr])
     if progress is not None:
         progress(len(data), n)
     signals = {name: data[:, j] for j, name in enumerate(_COLUMNS)}
+    signals |= _truth(drive, tr)
     return SimResult(params, scenario, sensored, t_ns[: len(data)], signals, health, wall, error)
+
+
+def _truth(drive: Drive, tr: np.ndarray | None) -> dict[str, np.ndarray]:
+    """The recorded signals of the plant options' truth (none with every option off)."""
+    if tr is None:
+        return {}
+    return {name: tr[:, j] for name, j in drive.plant.machine.truth_signals().items()}
 
 
 def rpm(w: np.ndarray | float):

@@ -44,6 +44,18 @@ TYPES = {
     CLOCK: CLOCK_TYPE,
 }
 
+# The plant options' ground truth (docs/design.md §7.2), geometry_msgs/Vector3Stamped, frame
+# "": published by the plant only when the scenario's plant option is on, so they are not
+# contract topics (TYPES: every run has those); the recorder takes them with -p topics:=[...].
+PLANT_STATOR_INDUCTANCE = "/motor/stator_inductance"  # x = L_s(psi_s) (H), y = |psi_s| (Wb)
+PLANT_TEMPERATURE = "/motor/temperature"  # x = theta_s, y = theta_r: rises (K)
+PLANT_RESISTANCE = "/motor/resistance"  # x = R_s, y = R_r (ohm) at those temperatures
+TRUTH = {  # topic: (option, (the recorded signals in x, y)); z = 0
+    PLANT_STATOR_INDUCTANCE: ("saturation", ("L_s_true", "psi_s_true")),
+    PLANT_TEMPERATURE: ("thermal", ("theta_s", "theta_r")),
+    PLANT_RESISTANCE: ("thermal", ("R_s_true", "R_r_true")),
+}
+
 # frame_id written in each stamped message: phase quantities "abc", space vectors
 # "alpha_beta", the rotor joint "" (JointState carries the joint name instead).
 FRAME_ABC = "abc"

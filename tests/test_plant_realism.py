@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from imdrive_ros import topics as T
 from imdrive_ros.core.errors import ParameterError
 from imdrive_ros.core.machine import InductionMachine
 from imdrive_ros.core.params import load_params
@@ -211,6 +212,7 @@ FAST = {"controller.t_magnetise": 0.05, "controller.psi_ramp": 0.02, "estimator.
 
 
 def _same(a, b):
+    assert a.signals.keys() == b.signals.keys()
     for name in a.signals:
         assert a.signals[name].tobytes() == b.signals[name].tobytes(), name
     assert a.health == b.health and a.error == b.error
@@ -335,6 +337,8 @@ def test_the_node_network_equals_the_offline_run_with_both_options_on(ros_domain
     pytest.importorskip("rclpy")
     import test_nodes as tn  # the network helpers of tests/test_nodes.py
 
+    from imdrive_ros.nodes.ports import MSG_CLASSES, lockstep_qos
+
     text = tn.SHORT.replace(
         "  t_end: 0.05\n",
         "  t_end: 0.05\n  plant:\n    saturation: {S: 7, psi: 0.605, drop: 0.1}\n"
@@ -346,11 +350,43 @@ def test_the_node_network_equals_the_offline_run_with_both_options_on(ros_domain
     files[0].write_text(text)
     files[1].write_text(tn.FAST)
     net = tn.Network(tn.ros_args(files, "-p", "mode:=sensorless"), ros_domain)
+    col = net.col
+    for t in T.TRUTH:  # the truth topics too, waited for like the contract ones
+        col.msgs[t] = []
+        col.ready.subs[t] = col.create_subscription(
+            MSG_CLASSES[T.VECTOR3_STAMPED], t, col.msgs[t].append, lockstep_qos(), raw=True
+        )
     try:
         assert net.run() == 0, {n: x.error for n, x in net.nodes.items()}
         _, want = tn.offline_raw(tmp_path, [files[1]], files[0], False)
+        assert set(T.TRUTH) <= set(want)  # the offline bag has the truth topics
         tn.assert_same_messages(net.col.msgs, want)
         m = net.nodes["plant"].block.machine
         assert m.saturation and m.thermal and m.theta_s != 40.0
     finally:
         net.close()
+
+
+def test_the_truth_signals_only_with_their_option_on():
+    """S1: no truth signal; S8: L_s(psi_s) and |psi_s| (S3 holds sample by sample, and the
+    no-load window sits on the knee: L_s 6-12 % below L_su); S9: the rises and R_s, R_r
+    (T3 sample by sample, the stator heating on)."""
+    truth = {"L_s_true", "psi_s_true", "theta_s", "theta_r", "R_s_true", "R_r_true"}
+    p1, s1 = load_run("S1", FAST)
+    r1 = simulate(p1, dataclasses.replace(s1, t_end=0.2))
+    assert not truth & set(r1.signals)
+    p8, s8 = load_run("S8")
+    r8 = simulate(p8, dataclasses.replace(s8, t_end=1.5))
+    assert truth & set(r8.signals) == {"L_s_true", "psi_s_true"}
+    L, psi = r8["L_s_true"], r8["psi_s_true"]
+    want = MOTOR.L_s / (1.0 + (SEED_SAT.beta * psi) ** 7)
+    assert np.max(np.abs(L - want) / want) < 1e-12
+    win = (r8.t >= 1.2) & (r8.t <= 1.5)
+    assert np.all((L[win] > 0.88 * MOTOR.L_s) & (L[win] < 0.94 * MOTOR.L_s))
+    p9, s9 = load_run("S9")
+    r9 = simulate(p9, dataclasses.replace(s9, t_end=3.0))
+    assert truth & set(r9.signals) == {"theta_s", "theta_r", "R_s_true", "R_r_true"}
+    assert r9["theta_s"][0] == 40.0 and r9["theta_r"][0] == 75.0
+    assert np.allclose(r9["R_s_true"], MOTOR.R_s * (1 + ALPHA_CU * r9["theta_s"]), rtol=1e-15)
+    assert np.allclose(r9["R_r_true"], MOTOR.R_r * (1 + ALPHA_AL * r9["theta_r"]), rtol=1e-15)
+    assert r9["theta_s"][-1] > 45.0

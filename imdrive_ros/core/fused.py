@@ -43,6 +43,7 @@ from .machine import (
     MP,
     MX,
     PO,
+    TR,
     InductionMachine,
     changed,
     diverged_message,
@@ -50,6 +51,7 @@ from .machine import (
     plant_advance,
     plant_constants,
     plant_torque,
+    plant_truth,
 )
 from .observers.base import EO, FAULT, ObserverBase, health_text
 from .observers.blocks import K_CM, estimator_correct, estimator_predict
@@ -108,7 +110,7 @@ predict = jit(_predict)
 def drive_loop_py(
     k0, k1, w_ref, T_L, noise, ev_k, ev_pc, f, vf, x, pc, po, sc,
     est_st, est_c, est_g, est_gc, est_o, dst, dc, tele,
-    cm_st, cm_c, cm_g, cm_gc, cm_o, ist, ic, out, hl,
+    cm_st, cm_c, cm_g, cm_gc, cm_o, ist, ic, out, hl, tr,
 ):  # fmt: skip
     """Samples k0..k1-1 of the lock-step contract (module docstring); mutates every state.
 
@@ -163,6 +165,8 @@ def drive_loop_py(
             out[k, SIG.T_e] = pc[MP.kT] * (p_re * i_im - p_im * i_re)
         out[k, SIG.psi_r_a] = p_re
         out[k, SIG.psi_r_b] = p_im
+        if real:
+            plant_truth(x, pc, po, tr, k)
         wr = w_ref[k]
         tl = T_L[k]
         out[k, SIG.w_m_ref] = wr
@@ -315,6 +319,7 @@ class DriveRun:
     health: list[tuple[int, bool, str]]
     stop: tuple[int, str] | None
     wall_s: float  # the loop's wall time
+    truth: np.ndarray | None = None  # the plant's truth per sample (layout TR), options on
 
 
 _KERNELS = (  # (object attribute, the kernel the fused loop calls in its place)
@@ -450,10 +455,11 @@ def run_drive(
     pc = machine._pc.copy()
     out = np.empty((n, len(COLUMNS)))
     hl = np.empty((n, len(HL)))
+    tr = np.empty((n if machine._real else 0, len(TR)))
     args = (
         w_ref, T_L, noise, ev_k, ev_pc, f, vf, machine._x, pc, machine._po, sensor._c,
         est._st, est._c, est._g, est._gc, est._o, ctl._st, ctl._c, ctl._tele,
-        cm._st, cm._c, cm._g, cm._gc, cm._o, inv._st, inv._c, out, hl,
+        cm._st, cm._c, cm._g, cm._gc, cm._o, inv._st, inv._c, out, hl, tr,
     )  # fmt: skip
     k, how, v1, v2, v3 = 0, DONE, 0.0, 0.0, 0.0
     t0 = time.perf_counter()
@@ -494,7 +500,8 @@ def run_drive(
     elif how == DIVERGED:
         stop = (k, diverged_message(v1, v2, v3))
     n_health = rows - 1 if how == TRIPPED else rows
-    return DriveRun(out[:rows], health_changes(hl[:n_health], est), stop, wall)
+    truth = tr[:rows] if machine._real else None
+    return DriveRun(out[:rows], health_changes(hl[:n_health], est), stop, wall, truth)
 
 
 def _prefix(

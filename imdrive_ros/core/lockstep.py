@@ -25,6 +25,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from .dsfoc import DSFOC
 from .inverter import CurrentSensor, Inverter
 from .machine import InductionMachine
@@ -46,6 +48,7 @@ class PlantOutput:
     w_m: float  # /motor/joint_state velocity
     T_e: float  # /motor/joint_state effort
     psi_r_ab: complex  # /motor/rotor_flux x, y
+    truth: np.ndarray | None = None  # the plant options' truth (machine.TR), None: off
 
 
 class PlantBlock:
@@ -61,7 +64,8 @@ class PlantBlock:
     def output(self) -> PlantOutput:
         m = self.machine
         i_abc = ab_to_abc(m.i_s_ab)
-        return PlantOutput(self.sensor.measure(i_abc), m.theta_m, m.w_m, m.T_e, m.psi_r_ab)
+        truth = m.truth() if m._real else None
+        return PlantOutput(self.sensor.measure(i_abc), m.theta_m, m.w_m, m.T_e, m.psi_r_ab, truth)
 
     def advance(self, v_abc: tuple[float, float, float], T_L: float) -> None:
         self.machine.step(abc_to_ab(*v_abc), T_L, self.T_s)

@@ -53,6 +53,13 @@ MP = layout(
 # The plant options of the run (scenario ``plant``, not changed by plant events): saturation
 # on, S, beta (1/Wb); thermal on, R_th (K/W), tau (s, scaled), alpha (1/K) of stator, rotor
 PO = layout("PlantOptions", "sat S beta thermal Rth_s Rth_r tau_s tau_r alpha_s alpha_r")
+# The plant's ground truth of the options (published only with the option on, docs/design.md
+# §7.2): L_s(psi_s) (H), |psi_s| (Wb), the rises theta_s, theta_r (K), R_s, R_r (ohm)
+TR = layout("PlantTruth", "L_s psi_s theta_s theta_r R_s R_r")
+TRUTH_SIGNALS = {  # the recorded signal of each truth field, by option
+    "saturation": ("L_s_true", "psi_s_true"),
+    "thermal": ("theta_s", "theta_r", "R_s_true", "R_r_true"),
+}
 DIVERGED = 1e6  # |i_s| (A), |psi_r| (Wb) or |w_m| (rad/s) at or above this: the plant diverged
 _SAFE2 = (0.99 * DIVERGED) ** 2
 ABS_OVERFLOW = 2  # machine_advance: |i_s| or |psi_r| beyond the float range
@@ -176,6 +183,25 @@ def plant_resistances_py(x, pc, po):
 
 
 plant_resistances = jit(plant_resistances_py, inline=True)
+
+
+def plant_truth_py(x, pc, po, out, k):
+    """Row ``k`` of ``out`` (layout TR): the plant's truth at its present state."""
+    ps_re = x[MX.ps_re]
+    ps_im = x[MX.ps_im]
+    if po[PO.sat] != 0.0:
+        out[k, TR.L_s] = 1.0 / l_s_inverse(ps_re, ps_im, po[PO.S], po[PO.beta], pc[MP.inv_L_su])
+    else:
+        out[k, TR.L_s] = 1.0 / pc[MP.inv_L_su]
+    out[k, TR.psi_s] = math.sqrt(ps_re * ps_re + ps_im * ps_im)
+    out[k, TR.theta_s] = x[MX.th_s]
+    out[k, TR.theta_r] = x[MX.th_r]
+    R_s, R_r = plant_resistances(x, pc, po)
+    out[k, TR.R_s] = R_s
+    out[k, TR.R_r] = R_r
+
+
+plant_truth = jit(plant_truth_py, inline=True)
 
 
 def write_state_py(x, i, p, w, th):
@@ -490,6 +516,19 @@ class InductionMachine:
         return 1.0 / l_s_inverse(
             x[MX.ps_re], x[MX.ps_im], po[PO.S], po[PO.beta], self._pc[MP.inv_L_su]
         )
+
+    def truth(self) -> np.ndarray:
+        """The plant's truth now (layout TR, :func:`plant_truth`)."""
+        out = np.zeros((1, len(TR)))
+        plant_truth(self._x, self._pc, self._po, out, 0)
+        return out[0]
+
+    def truth_signals(self) -> dict[str, int]:
+        """{recorded signal name: TR index} of the options on (empty: none)."""
+        names = dict(zip(("saturation", "thermal"), (self.saturation, self.thermal)))
+        fields = {"L_s_true": TR.L_s, "psi_s_true": TR.psi_s, "theta_s": TR.theta_s}
+        fields |= {"theta_r": TR.theta_r, "R_s_true": TR.R_s, "R_r_true": TR.R_r}
+        return {s: fields[s] for opt, on in names.items() if on for s in TRUTH_SIGNALS[opt]}
 
     @property
     def theta_s(self) -> float:

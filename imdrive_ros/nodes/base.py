@@ -182,7 +182,8 @@ class DriveNode(Node):
     def output(self, topic: str):
         """A publisher of a contract topic; returns a function that publishes CDR bytes
         (:func:`~imdrive_ros.nodes.ports.raw_publisher`)."""
-        pub = self.create_publisher(MSG_CLASSES[T.TYPES[topic]], topic, self.qos)
+        msgtype = T.TYPES.get(topic) or T.VECTOR3_STAMPED  # else a truth topic (T.TRUTH)
+        pub = self.create_publisher(MSG_CLASSES[msgtype], topic, self.qos)
         self._pubs[topic] = pub
         return raw_publisher(pub)
 

@@ -2,7 +2,8 @@
 
 Subscribes /inverter/phase_voltages and /drive/load_torque stamped t_k, integrates
 [t_k, t_{k+1}) and publishes i_{k+1}: /motor/phase_currents, /motor/joint_state,
-/motor/rotor_flux and /clock. Sample 0 (i_0) goes out at the start of the run. The
+/motor/rotor_flux and /clock (and, with a scenario plant option on, its truth topics of
+topics.TRUTH). Sample 0 (i_0) goes out at the start of the run. The
 scenario's plant events and sensor errors apply as in the offline simulator.
 
     plant --ros-args --params-file config/seed_motor.yaml -p scenario:=S1
@@ -40,6 +41,13 @@ class PlantNode(DriveNode):
         self.pub_joint = self.output(T.MOTOR_JOINT_STATE)
         self.pub_flux = self.output(T.MOTOR_ROTOR_FLUX)
         self.pub_clock = self.output(T.CLOCK)
+        # the plant options' truth, only with the option on (T.TRUTH)
+        signals = self.block.machine.truth_signals()
+        self.truth = [
+            (self.output(topic), signals[x], signals[y])
+            for topic, (_, (x, y)) in T.TRUTH.items()
+            if x in signals
+        ]
 
     def last_sample(self, n: int) -> int:
         return n - 2  # the advance of the last sample is never seen
@@ -67,6 +75,8 @@ class PlantNode(DriveNode):
         self.pub_flux(
             cdr_vector3_stamped(t, T.FRAME_AB, p.real, p.imag, math.hypot(p.real, p.imag))
         )
+        for pub, x, y in self.truth:
+            pub(cdr_vector3_stamped(t, "", float(out.truth[x]), float(out.truth[y]), 0.0))
         self.pub_clock(cdr_clock(t))
 
 
