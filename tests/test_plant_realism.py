@@ -390,3 +390,21 @@ def test_the_truth_signals_only_with_their_option_on():
     assert np.allclose(r9["R_s_true"], MOTOR.R_s * (1 + ALPHA_CU * r9["theta_s"]), rtol=1e-15)
     assert np.allclose(r9["R_r_true"], MOTOR.R_r * (1 + ALPHA_AL * r9["theta_r"]), rtol=1e-15)
     assert r9["theta_s"][-1] > 45.0
+
+
+def test_report_rows_show_every_observer_on_s8_and_s9():
+    """imdrive report's plant-realism rows: every compared observer sensorless, each window
+    with mean and RMS on the real and on the nameplate plant; the nameplate plant is
+    accurate (|mean| and RMS < 1 rpm) and the hot motor of S9 costs every observer > 10 rpm
+    of mean error (the drift the issue quotes)."""
+    from imdrive_ros.analysis.report import realism_markdown, realism_rows
+    from imdrive_ros.core.registry import COMPARED
+
+    rows = realism_rows(log=lambda s: None)
+    assert len(rows) == len(COMPARED) * 4  # S8 and S9 have two windows each
+    for r in rows:
+        assert abs(r.nameplate.mean) < 1.0 and r.nameplate.rms < 1.0, r
+        if r.scenario == "S9":
+            assert r.real.mean > 10.0 and r.real.rms >= abs(r.real.mean), r
+    md = "\n".join(realism_markdown(rows))
+    assert "| S9 | loaded_hotter |" in md and "nameplate plant mean" in md

@@ -19,13 +19,14 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from ..core import metrics
 from ..core.metrics import RPM, ErrorStats
 from ..core.params import Params, load_params
-from ..core.scenario import default_config_dir, load_scenario
+from ..core.registry import COMPARED, estimator_info
+from ..core.scenario import PlantSpec, default_config_dir, load_run, load_scenario
 from ..progress import Progress
 from ..sim import SimResult, simulate
 from . import experiments
@@ -398,6 +399,76 @@ def to_markdown(
     return "\n".join(lines) + "\n"
 
 
+# The plant beyond its nameplate (docs/design.md §1.1-1.2): every compared observer in the
+# loop on these scenarios, and on the same runs with the nameplate plant (options off)
+REALISM = ("S8", "S9")
+
+
+@dataclass
+class RealismRow:
+    """One observer in one steady window of a plant-realism scenario, sensorless."""
+
+    scenario: str
+    window: str
+    estimator: str
+    real: ErrorStats  # the plant with its scenario's options
+    nameplate: ErrorStats  # the same run on the nameplate plant
+    diverged: bool
+
+
+def realism_rows(param_sources=(), scenarios=REALISM, log=print) -> list[RealismRow]:
+    """Each compared observer sensorless on ``scenarios`` (their own params overlays under
+    ``param_sources``), with the scenario's plant and with the nameplate plant."""
+    rows = []
+    for sid in scenarios:
+        params, sc = load_run(sid, *param_sources)
+        plain = replace(sc, plant=PlantSpec())
+        log(
+            f"plant realism {sc.name}: {len(COMPARED)} observers sensorless, real and nameplate plant"
+        )
+        for est in COMPARED:
+            p = replace(params, estimator=replace(params.estimator, type=est))
+            real, base = (
+                speed_error(simulate(p, sc, sensored=False)),
+                speed_error(simulate(p, plain, sensored=False)),
+            )
+            for w in sc.windows:
+                rows.append(
+                    RealismRow(
+                        sc.name,
+                        w.name,
+                        est,
+                        real.windows[w.name],
+                        base.windows[w.name],
+                        real.diverged,
+                    )
+                )
+    return rows
+
+
+def realism_markdown(rows: list[RealismRow]) -> list[str]:
+    if not rows:
+        return []
+    lines = [
+        "",
+        "## The plant beyond its nameplate (S8 saturation, S9 a hot motor)",
+        "",
+        "Every observer in the loop (sensorless); e over the steady windows, the plant with its "
+        "scenario's options and the same run on the nameplate plant (docs/design.md §1.1-1.2).",
+        "",
+        "| scenario | window | observer | mean | RMS | nameplate plant mean | RMS |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        tag = " (diverged)" if r.diverged else ""
+        lines.append(
+            f"| {r.scenario} | {r.window} | {estimator_info(r.estimator).label}{tag} | "
+            f"{_fmt(r.real.mean)} | {_fmt(r.real.rms, '.2f')} | {_fmt(r.nameplate.mean)} | "
+            f"{_fmt(r.nameplate.rms, '.2f')} |"
+        )
+    return lines
+
+
 def run_report(
     out_dir: Path,
     param_sources=(),
@@ -407,6 +478,7 @@ def run_report(
     progress: bool | None = None,
     plots: bool = True,
     workers: int = 0,
+    realism=REALISM,
 ) -> Report:
     """Run the scenarios and (unless ``with_goal_runs`` is false) the goal runs
     (:func:`goal_runs`, on ``workers``); write report.md, report.json and (unless ``plots``
@@ -429,6 +501,7 @@ def run_report(
     if with_goal_runs:
         extra.update(goal_runs(params, param_sources, workers, log, progress))
     goal_rows = goals(rows, params, extra)
+    real_rows = realism_rows(param_sources, realism, log)
     wall = time.perf_counter() - t0
     note = (
         "defaults of config/seed_motor.yaml"
@@ -436,12 +509,18 @@ def run_report(
         else "params " + ", ".join(map(str, param_sources))
     )
     md = to_markdown(rows, goal_rows, note, wall)
+    if real_rows:
+        head, plots_part = md.split("\n## Plots", 1)
+        md = "\n".join(
+            [head.rstrip("\n"), *realism_markdown(real_rows), "", "## Plots" + plots_part]
+        )
     (out_dir / "report.md").write_text(md, encoding="utf-8")
     write_json(
         out_dir / "report.json",
         {
             "scenarios": {k: asdict(v) for k, v in rows.items()},
             "goals": [asdict(g) for g in goal_rows],
+            "plant_realism": [asdict(r) for r in real_rows],
             "extra": extra,
         },
         indent=1,
