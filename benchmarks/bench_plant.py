@@ -5,8 +5,9 @@
 S1 sensorless (the ASMO), the fused loop (``simulate``), us per sample, best of N in
 each of R rounds that alternate the modes (the machine is shared: read the ratios):
 the averaged linear plant (the default), with main-flux saturation (the Γ-model plant,
-docs/design.md §1.1) and with the thermal model (§1.2). Goals: saturation <= 1.7x,
-thermal <= 1.2x the linear plant.
+docs/design.md §1.1), with the thermal model (§1.2) and behind the carrier-PWM inverter
+(§1.3, single and double update). Goals: carrier <= 3x, saturation <= 1.7x, thermal
+<= 1.2x the averaged linear plant.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ MODES = {
     "linear (default)": PlantSpec(),
     "saturation": PlantSpec(Saturation(7, 1.2)),
     "thermal": PlantSpec(None, Thermal(0.55, 1.6, 1200.0, 1800.0)),
+    "carrier, single": PlantSpec(pwm="single"),
+    "carrier, double": PlantSpec(pwm="double"),
 }
 
 

@@ -9,8 +9,11 @@ Each expected value is computed here, independently of the kernel:
 * the thermal model's final temperatures against the loss balance theta = R_th·P (the
   losses from the T-circuit's steady currents) and its exponential approach;
 * R(theta) (T3) as the plant's DC current at a hot start;
-* fused = stepwise bit for bit with each option on, and the compiled plant kernel = its
-  Python source (IMDRIVE_NO_JIT=1 in a subprocess).
+* carrier PWM: the period average of the switched voltages against the command, the dead
+  time against the averaged inverter's model, and the RK4 error of one switched period
+  against its exact (matrix-exponential) solution, falling as h^4;
+* fused = stepwise and network = offline bit for bit with each option on, and the compiled
+  plant kernels = their Python source (IMDRIVE_NO_JIT=1 in a subprocess).
 """
 
 from __future__ import annotations
@@ -218,7 +221,7 @@ def _same(a, b):
     assert a.health == b.health and a.error == b.error
 
 
-@pytest.mark.parametrize("sid", ["S8", "S9"])
+@pytest.mark.parametrize("sid", ["S8", "S9", "S7", "S7c"])
 def test_fused_equals_stepwise_with_each_option_on(sid):
     params, sc = load_run(sid, FAST)
     sc = dataclasses.replace(sc, t_end=1.2, windows=())
@@ -230,9 +233,8 @@ def test_fused_equals_stepwise_with_each_option_on(sid):
 
 def test_saturation_and_thermal_together_fused_equals_stepwise():
     params, sc = load_run("S9", FAST)
-    sc = dataclasses.replace(
-        sc, t_end=1.2, windows=(), plant=dataclasses.replace(sc.plant, saturation=SEED_SAT)
-    )
+    plant = dataclasses.replace(sc.plant, saturation=SEED_SAT, pwm="double")
+    sc = dataclasses.replace(sc, t_end=1.2, windows=(), plant=plant)
     _same(simulate(params, sc, sensored=True), simulate(params, sc, sensored=True, stepwise=True))
 
 
@@ -245,11 +247,22 @@ from imdrive_ros.core.scenario import PlantSpec, Saturation, Thermal
 assert _kernels.JIT == (sys.argv[1] == "jit")
 beta = (0.1 / 0.9) ** (1.0 / 7.0) / 0.605
 th = Thermal(0.55, 1.6, 0.3, 0.5, theta_s0=10.0, theta_r0=20.0)
+p = load_params({"inverter.t_d": 2.0e-6, "inverter.V_on": 1.0})
 out = []
-for plant in (PlantSpec(Saturation(7, beta)), PlantSpec(None, th), PlantSpec(Saturation(7, beta), th)):
-    m = InductionMachine(load_params().motor, substeps=2, plant=plant)
+for plant in (
+    PlantSpec(Saturation(7, beta)),
+    PlantSpec(None, th),
+    PlantSpec(Saturation(7, beta), th),
+    PlantSpec(pwm="single"),
+    PlantSpec(Saturation(7, beta), th, "double"),
+):
+    m = InductionMachine(p.motor, substeps=2, plant=plant, inverter=p.inverter)
     for k in range(1500):
-        m.step(210.0 * cmath.exp(1j * 314.159 * k * 1e-4), 3.0, 1.0e-4)
+        v = 210.0 * cmath.exp(1j * 314.159 * k * 1e-4)
+        if m.pwm:
+            m.step_abc((v.real, -0.5 * v.real + 0.866 * v.imag, -0.5 * v.real - 0.866 * v.imag), 3.0, 1.0e-4)
+        else:
+            m.step(v, 3.0, 1.0e-4)
     out += [m._x.tobytes().hex(), float(m.T_e).hex()]
 print(" ".join(out))
 """
@@ -333,7 +346,8 @@ def test_s9_drifts_hotter_under_rated_load():
 def test_the_node_network_equals_the_offline_run_with_both_options_on(ros_domain, tmp_path):
     """The plant node applies the scenario's plant options as the offline simulator does:
     the network's messages equal the offline bag's bit for bit (one process, 501 samples,
-    saturation and a fast-heating thermal model on, with an R_r plant event)."""
+    carrier PWM with a 2 us dead time, saturation and a fast-heating thermal model on, with
+    an R_r plant event), the truth topics included."""
     pytest.importorskip("rclpy")
     import test_nodes as tn  # the network helpers of tests/test_nodes.py
 
@@ -341,14 +355,16 @@ def test_the_node_network_equals_the_offline_run_with_both_options_on(ros_domain
 
     text = tn.SHORT.replace(
         "  t_end: 0.05\n",
-        "  t_end: 0.05\n  plant:\n    saturation: {S: 7, psi: 0.605, drop: 0.1}\n"
+        "  t_end: 0.05\n  plant:\n    pwm: single\n    saturation: {S: 7, psi: 0.605, drop: 0.1}\n"
         "    thermal: {R_th_s: 0.55, R_th_r: 1.6, tau_s: 0.05, tau_r: 0.08,"
         " theta_s0: 40.0, theta_r0: 75.0}\n",
     )
     assert text != tn.SHORT
     files = (tmp_path / "short.yaml", tmp_path / "fast.yaml")
     files[0].write_text(text)
-    files[1].write_text(tn.FAST)
+    files[1].write_text(
+        tn.FAST.replace("    estimator:", "    inverter: {t_d: 2.0e-6}\n    estimator:")
+    )
     net = tn.Network(tn.ros_args(files, "-p", "mode:=sensorless"), ros_domain)
     col = net.col
     for t in T.TRUTH:  # the truth topics too, waited for like the contract ones
@@ -359,6 +375,7 @@ def test_the_node_network_equals_the_offline_run_with_both_options_on(ros_domain
     try:
         assert net.run() == 0, {n: x.error for n, x in net.nodes.items()}
         _, want = tn.offline_raw(tmp_path, [files[1]], files[0], False)
+        assert net.nodes["inverter"].block.inverter.dv_dead == 0.0  # the plant switches
         assert set(T.TRUTH) <= set(want)  # the offline bag has the truth topics
         tn.assert_same_messages(net.col.msgs, want)
         m = net.nodes["plant"].block.machine
@@ -392,19 +409,109 @@ def test_the_truth_signals_only_with_their_option_on():
     assert r9["theta_s"][-1] > 45.0
 
 
-def test_report_rows_show_every_observer_on_s8_and_s9():
+def test_report_rows_show_every_observer_on_s7_to_s9():
     """imdrive report's plant-realism rows: every compared observer sensorless, each window
-    with mean and RMS on the real and on the nameplate plant; the nameplate plant is
-    accurate (|mean| and RMS < 1 rpm) and the hot motor of S9 costs every observer > 10 rpm
-    of mean error (the drift the issue quotes)."""
+    with mean and RMS on the real and on the nameplate plant; on S8 and S9 the nameplate
+    plant is accurate (|mean| and RMS < 1 rpm) and the hot motor of S9 costs every observer
+    > 10 rpm of mean error (the drift the issue quotes)."""
     from imdrive_ros.analysis.report import realism_markdown, realism_rows
     from imdrive_ros.core.registry import COMPARED
 
     rows = realism_rows(log=lambda s: None)
-    assert len(rows) == len(COMPARED) * 4  # S8 and S9 have two windows each
+    assert len(rows) == len(COMPARED) * 8  # S7, S7c, S8 and S9 have two windows each
     for r in rows:
-        assert abs(r.nameplate.mean) < 1.0 and r.nameplate.rms < 1.0, r
+        if r.scenario in ("S8", "S9"):
+            assert abs(r.nameplate.mean) < 1.0 and r.nameplate.rms < 1.0, r
         if r.scenario == "S9":
             assert r.real.mean > 10.0 and r.real.rms >= abs(r.real.mean), r
     md = "\n".join(realism_markdown(rows))
     assert "| S9 | loaded_hotter |" in md and "nameplate plant mean" in md
+
+
+# ------------------------------------------------------------------ carrier PWM
+
+
+def _command(k: int, T: float, V: float = 120.0, f: float = 30.0):
+    ang = 2.0 * math.pi * f * k * T
+    return tuple(V * math.cos(ang - j * 2.0 * math.pi / 3.0) for j in range(3))
+
+
+@pytest.mark.parametrize("mode", ["single", "double"])
+def test_carrier_period_average_equals_the_command_without_dead_time(mode):
+    """No dead time, no device drop: the period average of the switched phase voltages
+    equals the phase-voltage command to 1e-12 of V_dc, every period (a ramp-up with load)."""
+    inv = dataclasses.replace(P.inverter, t_d=0.0, V_on=0.0)
+    m = InductionMachine(MOTOR, 1, plant=PlantSpec(pwm=mode), inverter=inv)
+    worst = 0.0
+    for k in range(2000):
+        v = _command(k, 1.0e-4)
+        m.step_abc(v, 2.0, 1.0e-4)
+        worst = max(worst, max(abs(a - b) for a, b in zip(m.v_avg_abc, v)))
+    assert m.w_m > 10.0 and worst < 1e-12 * inv.V_dc, worst
+
+
+def test_carrier_dead_time_shifts_by_the_plant_current_sign():
+    """Dead time t_d, single update: with the phase currents away from zero each leg's
+    period-average pole voltage is off by -sgn(i)·V_dc·t_d/T (the averaged inverter's
+    model, eq. P2), the phase voltages by that minus its mean, to 1e-12 of V_dc."""
+    inv = dataclasses.replace(P.inverter, t_d=2.0e-6, V_on=0.0)
+    m = InductionMachine(HELD, 1, plant=PlantSpec(pwm="single"), inverter=inv)
+    m.i_s_ab = 5.0 * cmath.exp(0.3j)  # phase currents 4.8, 1.3, -6.1 A
+    v = _command(7, 1.0e-4)
+    i_abc = (m.i_s_ab.real, *[(m.i_s_ab * cmath.exp(-2j * math.pi * j / 3)).real for j in (1, 2)])
+    assert min(abs(i) for i in i_abc) > 1.0
+    m.step_abc(v, 0.0, 1.0e-4)
+    e = [-math.copysign(inv.V_dc * inv.t_d / 1.0e-4, i) for i in i_abc]
+    want = [vx + ex - sum(e) / 3.0 for vx, ex in zip(v, e)]
+    assert max(abs(a - b) for a, b in zip(m.v_avg_abc, want)) < 1e-12 * inv.V_dc
+
+
+def _exact_period(m0, v_abc, T, V_dc, w_r):
+    """The linear electrical state (i_s, psi_r) after one single-update period at a frozen
+    speed: the switching instants from the duties, each interval's exact solution by the
+    matrix exponential of the augmented system (Taylor series, 40 terms)."""
+    hi, lo = max(v_abc), min(v_abc)
+    d = [0.5 + (vx - 0.5 * (hi + lo)) / V_dc for vx in v_abc]
+    on = [(0.5 * (1 - dx) * T, 0.5 * (1 + dx) * T) for dx in d]
+    edges = sorted({0.0, T, *[t for ab in on for t in ab]})
+    m = MOTOR
+    eta, wr = m.eta, w_r
+    A = np.zeros((5, 5))
+    # z = [i_re, i_im, psi_re, psi_im, 1]; di = -a1 i + c (eta - j w_r) psi + b v
+    A[0, 0] = A[1, 1] = -m.a1
+    A[0, 2], A[0, 3], A[1, 2], A[1, 3] = m.c * eta, m.c * wr, -m.c * wr, m.c * eta
+    A[2, 0] = A[3, 1] = eta * m.L_m
+    A[2, 2], A[2, 3], A[3, 2], A[3, 3] = -eta, -wr, wr, -eta
+    z = np.array([m0.i_s_ab.real, m0.i_s_ab.imag, m0.psi_r_ab.real, m0.psi_r_ab.imag, 1.0])
+    for t0, t1 in zip(edges, edges[1:]):
+        mid = 0.5 * (t0 + t1)
+        u = [(0.5 if a <= mid < b else -0.5) * V_dc for a, b in on]
+        u = [ux - sum(u) / 3.0 for ux in u]
+        v = complex((2 * u[0] - u[1] - u[2]) / 3.0, (u[1] - u[2]) / math.sqrt(3.0))
+        Ak = A.copy()
+        Ak[0, 4], Ak[1, 4] = m.b * v.real, m.b * v.imag
+        E, term = np.eye(5), np.eye(5)
+        for j in range(1, 40):
+            term = term @ Ak * ((t1 - t0) / j)
+            E = E + term
+        z = E @ z
+    return complex(z[0], z[1]), complex(z[2], z[3])
+
+
+def test_carrier_rk4_error_against_the_exact_switched_period_falls_as_h4():
+    """One period (a slow 2 ms carrier, so that the error is well above rounding) from a
+    running state at a frozen speed: the error of i_s against the exact piecewise solution
+    falls 16x per halving of the RK4 step (ratio 13-19 while above 1e-11 A)."""
+    frozen = dataclasses.replace(MOTOR, J=1.0e12, B=0.0)
+    inv = dataclasses.replace(P.inverter, t_d=0.0, V_on=0.0)
+    T, w_m = 2.0e-3, 100.0
+    errs = []
+    for n in (1, 2, 4, 8):
+        m = InductionMachine(frozen, n, w_m0=w_m, plant=PlantSpec(pwm="single"), inverter=inv)
+        m.i_s_ab, m.psi_r_ab = 4.0 - 3.0j, 0.3 + 0.4j
+        v = (150.0, -40.0, -110.0)
+        want_i, want_p = _exact_period(m, v, T, inv.V_dc, MOTOR.n_p * w_m)
+        m.step_abc(v, 0.0, T)
+        errs.append(abs(m.i_s_ab - want_i) + abs(m.psi_r_ab - want_p))
+    ratios = [a / b for a, b in zip(errs, errs[1:]) if b > 1e-11]
+    assert len(ratios) >= 2 and all(13.0 < r < 19.0 for r in ratios), (errs, ratios)

@@ -401,7 +401,7 @@ def to_markdown(
 
 # The plant beyond its nameplate (docs/design.md §1.1-1.2): every compared observer in the
 # loop on these scenarios, and on the same runs with the nameplate plant (options off)
-REALISM = ("S8", "S9")
+REALISM = ("S7", "S7c", "S8", "S9")
 
 
 @dataclass
@@ -451,10 +451,11 @@ def realism_markdown(rows: list[RealismRow]) -> list[str]:
         return []
     lines = [
         "",
-        "## The plant beyond its nameplate (S8 saturation, S9 a hot motor)",
+        "## The plant beyond its nameplate (S7/S7c carrier PWM, S8 saturation, S9 hot)",
         "",
         "Every observer in the loop (sensorless); e over the steady windows, the plant with its "
-        "scenario's options and the same run on the nameplate plant (docs/design.md §1.1-1.2).",
+        "scenario's options and the same run on the nameplate plant behind the averaged "
+        "inverter (docs/design.md §1.1-1.3; S7, S7c: the same dead time, averaged).",
         "",
         "| scenario | window | observer | mean | RMS | nameplate plant mean | RMS |",
         "|---|---|---|---|---|---|---|",

@@ -1,5 +1,5 @@
 """``imdrive report``: the ASMO accuracy report (S1-S6, goals G1-G7; every observer on the
-plant-realism scenarios S8, S9)."""
+plant-realism scenarios S7-S9)."""
 
 from __future__ import annotations
 
@@ -39,7 +39,8 @@ def add_parser(sub) -> None:
     rp = sub.add_parser(
         "report",
         help="ASMO accuracy report over S1-S6 (sensored and sensorless), "
-        "goals G1-G7, every observer on S8/S9 (saturation, a hot motor); about 15 s here",
+        "goals G1-G7, every observer on S7-S9 (carrier PWM, saturation, a hot motor); "
+        "about 20 s here",
         description="Runs every scenario sensored and sensorless, the G1 grid, "
         "the G5 initial-error runs and the G6 identification runs; prints the table and "
         "writes report.md, report.json and PNG plots into --out.",

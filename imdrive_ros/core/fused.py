@@ -52,6 +52,7 @@ from .machine import (
     plant_constants,
     plant_torque,
     plant_truth,
+    switched_advance,
 )
 from .observers.base import EO, FAULT, ObserverBase, health_text
 from .observers.blocks import K_CM, estimator_correct, estimator_predict
@@ -71,7 +72,7 @@ SIG = layout("Signals", " ".join(COLUMNS))
 HL = layout("Health", "gate code a b")
 # the loop's options and counters: sensored, delay, applied, internal, the estimator's
 # kind, the plant step (h, substeps), the next plant event
-LF = layout("LoopFlags", "sensored delay applied internal kind h nsub ev_next")
+LF = layout("LoopFlags", "sensored delay applied internal kind h nsub ev_next T_s")
 # in flight between samples (lockstep.Drive): the command and the applied voltage, abc
 VF = layout("InFlight", "ref_a ref_b ref_c a b c")
 # how a loop ended
@@ -131,6 +132,8 @@ def drive_loop_py(
     noisy = sc[SC.noise] != 0.0
     n_ev = ev_k.shape[0]
     real = po[PO.sat] != 0.0 or po[PO.thermal] != 0.0
+    carrier = po[PO.pwm] != 0.0
+    T_s = f[LF.T_s]
     trip = -1.0
     for k in range(k0, k1):
         vr_a = vr_b = vr_c = v_a = v_b = v_c = 0.0
@@ -227,7 +230,9 @@ def drive_loop_py(
         u_re, u_im = clarke(v_a, v_b, v_c)
         if not (finite2(u_re, u_im) and math.isfinite(tl)):
             return k, CHECK, 0.0, 0.0, 0.0
-        if real:
+        if carrier:
+            status, a_i, a_p, w_new = switched_advance(x, pc, po, v_a, v_b, v_c, tl, T_s, nsub)
+        elif real:
             status, a_i, a_p, w_new = plant_advance(x, pc, po, u_re, u_im, tl, h, nsub)
         else:
             status, a_i, a_p, w_new = machine_advance(x, pc, u_re, u_im, tl, h, nsub)
@@ -449,6 +454,7 @@ def run_drive(
             plant.T_s / machine.substeps,
             machine.substeps,
             0.0,
+            plant.T_s,
         ]
     )
     vf = np.array([*drive.v_ref_next, *drive.v_next], dtype=np.float64)

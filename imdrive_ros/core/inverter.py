@@ -143,11 +143,15 @@ sensor_measure = jit(sensor_measure_py)
 class Inverter:
     """Turns the phase voltage command into applied phase-to-neutral voltages."""
 
-    def __init__(self, par: InverterParams, T_s: float, I_max: float | None = None):
+    def __init__(
+        self, par: InverterParams, T_s: float, I_max: float | None = None, ideal: bool = False
+    ):
         self.par = par
         self.V_dc = par.V_dc
-        self.dv_dead = par.V_dc * par.t_d / T_s  # average pole-voltage error of the dead time
-        self.V_on = par.V_on
+        # average pole-voltage error of the dead time, and the device drop (none when
+        # ``ideal``: the plant switches and applies them, carrier PWM)
+        self.dv_dead = 0.0 if ideal else par.V_dc * par.t_d / T_s
+        self.V_on = 0.0 if ideal else par.V_on
         self.i_band = par.i_band
         # over-current trip level (inf: no trip) and its latch
         self.I_max = I_max

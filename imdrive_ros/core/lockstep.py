@@ -58,7 +58,9 @@ class PlantBlock:
         self, params: Params, sensor: CurrentSensor | None = None, plant: PlantSpec | None = None
     ):
         self.T_s = params.drive.T_s
-        self.machine = InductionMachine(params.motor, params.drive.plant_substeps, plant=plant)
+        self.machine = InductionMachine(
+            params.motor, params.drive.plant_substeps, plant=plant, inverter=params.inverter
+        )
         self.sensor = sensor or CurrentSensor()
 
     def output(self) -> PlantOutput:
@@ -68,15 +70,23 @@ class PlantBlock:
         return PlantOutput(self.sensor.measure(i_abc), m.theta_m, m.w_m, m.T_e, m.psi_r_ab, truth)
 
     def advance(self, v_abc: tuple[float, float, float], T_L: float) -> None:
-        self.machine.step(abc_to_ab(*v_abc), T_L, self.T_s)
+        if self.machine.pwm:  # the switching inverter, from its command (§1.3)
+            self.machine.step_abc(v_abc, T_L, self.T_s)
+        else:
+            self.machine.step(abc_to_ab(*v_abc), T_L, self.T_s)
 
 
 class InverterBlock:
     """Voltage command -> applied phase voltages (dead-time sign from measured currents);
-    over-current trip at ``inverter.trip_ratio * controller.I_max``."""
+    over-current trip at ``inverter.trip_ratio * controller.I_max``. ``carrier``: the
+    plant switches (scenario ``plant.pwm``, §1.3): the output is the command the legs
+    switch from, after the injection and the limit, without the averaged dead time and
+    device drop (the plant applies them, on its own current)."""
 
-    def __init__(self, params: Params):
-        self.inverter = Inverter(params.inverter, params.drive.T_s, params.controller.I_max)
+    def __init__(self, params: Params, carrier: bool = False):
+        self.inverter = Inverter(
+            params.inverter, params.drive.T_s, params.controller.I_max, ideal=carrier
+        )
 
     @property
     def tripped(self) -> bool:
@@ -167,7 +177,7 @@ class Drive:
         self.delay = params.controller.delay
         self.use_applied = params.estimator.voltage_source == "applied"
         self.plant = PlantBlock(params, sensor, plant)
-        self.inverter = InverterBlock(params)
+        self.inverter = InverterBlock(params, carrier=self.plant.machine.pwm)
         self.estimator = EstimatorBlock(params)
         self.controller = ControllerBlock(params)
         if self.estimator.needs_speed and not sensored:

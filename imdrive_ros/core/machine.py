@@ -34,16 +34,23 @@ from typing import Any
 
 import numpy as np
 
-from ._kernels import jit, layout, rk4_machine, wrap_angle
+from ._kernels import clarke, inv_clarke, jit, layout, rk4_machine, wrap_angle
 from .errors import ParameterError, check_finite
-from .params import MotorParams
+from .inverter import sgn_band
+from .params import InverterParams, MotorParams
 from .scenario import PlantSpec
 
 # The plant's state and its constants (from the plant's MotorParams; they change with the
 # scenario's plant events): the vectors :func:`machine_advance` works on. The state's
 # i/psi slots are the T-model outputs; ps/pR are the Γ-model fluxes psi_s, psi_R (the
 # integrated state with saturation on, eq. S1-S2), th_s/th_r the temperature rises (K).
-MX = layout("MachineState", "i_re i_im psi_re psi_im w_m theta_m ps_re ps_im pR_re pR_im th_s th_r")
+MX = layout(
+    "MachineState",
+    "i_re i_im psi_re psi_im w_m theta_m ps_re ps_im pR_re pR_im th_s th_r "
+    "carrier v_avg_a v_avg_b v_avg_c",
+)
+# carrier: the carrier's half at the period start with double update (0 peak, 1 valley);
+# v_avg_*: the period average of the switched phase voltages of the last period (carrier PWM)
 # T-model constants (eq. 1-4), then what saturation and the thermal model need besides:
 # R_s, R_r, L_m, 1/L_r (a1 and eta at a temperature), 1/L_su, 1/L_sigma, R_R/R_r, L_m/L_s
 MP = layout(
@@ -52,7 +59,12 @@ MP = layout(
 )
 # The plant options of the run (scenario ``plant``, not changed by plant events): saturation
 # on, S, beta (1/Wb); thermal on, R_th (K/W), tau (s, scaled), alpha (1/K) of stator, rotor
-PO = layout("PlantOptions", "sat S beta thermal Rth_s Rth_r tau_s tau_r alpha_s alpha_r")
+PO = layout(
+    "PlantOptions",
+    "sat S beta thermal Rth_s Rth_r tau_s tau_r alpha_s alpha_r pwm V_dc t_d V_on i_band",
+)
+# pwm: 0 the averaged inverter, 1 carrier PWM with single update, 2 with double update
+PWM_MODES = {"single": 1.0, "double": 2.0}
 # The plant's ground truth of the options (published only with the option on, docs/design.md
 # §7.2): L_s(psi_s) (H), |psi_s| (Wb), the rises theta_s, theta_r (K), R_s, R_r (ohm)
 TR = layout("PlantTruth", "L_s psi_s theta_s theta_r R_s R_r")
@@ -350,6 +362,164 @@ def plant_advance_py(x, pc, po, v_re, v_im, T_L, h, n):
 plant_advance = jit(plant_advance_py)
 
 
+def on_interval_py(d, s, t_d, T, half):
+    """[a, b) of the upper switch of a leg with duty ``d`` over one period T, eq. (P1)-(P2):
+    ``half`` 0 single update (symmetric carrier of period T, peaks at the period's ends: on
+    over [(1 - d)T/2, (1 + d)T/2)), 1 the falling half of a carrier of period 2T (on over
+    [(1 - d)T, T)), 2 its rising half (on over [0, dT)); the dead time delays a turn-on by
+    s·t_d while the leg's current flows out (s > 0: the lower diode conducts) and a turn-off
+    by -s·t_d while it flows in (s < 0), s = sgn(i) linear within ±i_band; the edges are
+    kept within [0, T]."""
+    if half == 0:
+        a = 0.5 * (1.0 - d) * T
+        b = 0.5 * (1.0 + d) * T
+    elif half == 1:
+        a = (1.0 - d) * T
+        b = T
+    else:
+        a = 0.0
+        b = d * T
+    if s > 0.0 and half != 2:
+        a += s * t_d
+    if s < 0.0 and half != 1:
+        b -= s * t_d
+    if a > T:
+        a = T
+    if b > T:
+        b = T
+    if b < a:
+        b = a
+    return a, b
+
+
+on_interval = jit(on_interval_py, inline=True)
+
+
+def duty_py(u, V_dc):
+    """The duty of a leg with pole reference u (from the DC-link midpoint), within [0, 1]."""
+    d = 0.5 + u / V_dc
+    if d < 0.0:
+        return 0.0
+    if d > 1.0:
+        return 1.0
+    return d
+
+
+duty = jit(duty_py, inline=True)
+
+
+def sort6_py(a, b, c, d, e, f):
+    """Six numbers in ascending order (a 12-comparator sorting network, Bose-Nelson)."""
+    if c < b:
+        b, c = c, b
+    if c < a:
+        a, c = c, a
+    if b < a:
+        a, b = b, a
+    if f < e:
+        e, f = f, e
+    if f < d:
+        d, f = f, d
+    if e < d:
+        d, e = e, d
+    if d < a:
+        a, d = d, a
+    if e < b:
+        b, e = e, b
+    if f < c:
+        c, f = f, c
+    if e < c:
+        c, e = e, c
+    if d < b:
+        b, d = d, b
+    if d < c:
+        c, d = d, c
+    return a, b, c, d, e, f
+
+
+sort6 = jit(sort6_py, inline=True)
+
+
+def switched_advance_py(x, pc, po, va, vb, vc, T_L, T, n):
+    """One period T of the plant behind a two-level inverter with carrier-comparison PWM
+    (docs/design.md §1.3, eq. P1-P3): the duties of the phase-voltage command (min-max
+    injection, d = 1/2 + u/V_dc), the switching instants on the carrier (``po[PO.pwm]``:
+    single or double update, :func:`on_interval`), the dead time and the device drop by
+    the sign of the plant's own phase currents at the period start (linear within
+    ±i_band, as the averaged inverter's: the current ripple crosses zero there); the plant integrated over each
+    piecewise-constant interval with ``n`` RK4 steps (:func:`plant_advance` with
+    saturation or the thermal model on). Writes the period average of the switched phase
+    voltages into x[v_avg_*]. Returns :func:`machine_advance`'s (status, |i_s|, |psi_r|,
+    w_m)."""
+    V_dc = po[PO.V_dc]
+    half = 0
+    if po[PO.pwm] == 2.0:
+        half = 1 if x[MX.carrier] == 0.0 else 2
+        x[MX.carrier] = 1.0 - x[MX.carrier]
+    # pole references: the min-max injection (as the inverter's), the duties within [0, 1]
+    hi = va
+    if vb > hi:
+        hi = vb
+    if vc > hi:
+        hi = vc
+    lo = va
+    if vb < lo:
+        lo = vb
+    if vc < lo:
+        lo = vc
+    v0 = -0.5 * (hi + lo)
+    ia, ib, ic = inv_clarke(x[MX.i_re], x[MX.i_im])
+    band = po[PO.i_band]
+    s_a = sgn_band(ia, band)
+    s_b = sgn_band(ib, band)
+    s_c = sgn_band(ic, band)
+    t_d = po[PO.t_d]
+    a0, b0 = on_interval(duty(va + v0, V_dc), s_a, t_d, T, half)
+    a1, b1 = on_interval(duty(vb + v0, V_dc), s_b, t_d, T, half)
+    a2, b2 = on_interval(duty(vc + v0, V_dc), s_c, t_d, T, half)
+    # the six edges in time order (a sorting network), between 0 and T
+    e0, e1, e2, e3, e4, e5 = sort6(a0, b0, a1, b1, a2, b2)
+    real = po[PO.sat] != 0.0 or po[PO.thermal] != 0.0
+    half_dc = 0.5 * V_dc
+    V_on = po[PO.V_on]
+    sum_a = sum_b = sum_c = 0.0
+    status, a_i, a_p, w = 0, 0.0, 0.0, x[MX.w_m]
+    t0 = 0.0
+    for m in range(7):
+        t1 = e0 if m == 0 else (e1 if m == 1 else (e2 if m == 2 else (e3 if m == 3 else (
+            e4 if m == 4 else (e5 if m == 5 else T)))))  # fmt: skip
+        L = t1 - t0
+        if L <= 0.0:
+            t0 = t1
+            continue
+        mid = t0 + 0.5 * L
+        t0 = t1
+        ua = (half_dc if a0 <= mid < b0 else -half_dc) - s_a * V_on
+        ub = (half_dc if a1 <= mid < b1 else -half_dc) - s_b * V_on
+        uc = (half_dc if a2 <= mid < b2 else -half_dc) - s_c * V_on
+        mean = (ua + ub + uc) / 3.0
+        ua -= mean
+        ub -= mean
+        uc -= mean
+        sum_a += ua * L
+        sum_b += ub * L
+        sum_c += uc * L
+        u_re, u_im = clarke(ua, ub, uc)
+        if real:
+            status, a_i, a_p, w = plant_advance(x, pc, po, u_re, u_im, T_L, L / n, n)
+        else:
+            status, a_i, a_p, w = machine_advance(x, pc, u_re, u_im, T_L, L / n, n)
+        if status:
+            return status, a_i, a_p, w
+    x[MX.v_avg_a] = sum_a / T
+    x[MX.v_avg_b] = sum_b / T
+    x[MX.v_avg_c] = sum_c / T
+    return status, a_i, a_p, w
+
+
+switched_advance = jit(switched_advance_py)
+
+
 def plant_constants(m: MotorParams) -> np.ndarray:
     """The constant vector (layout MP) of the plant with parameters ``m``; the Γ-model's
     from the T-model's, eq. (S0): L_su = L_s, L_sigma = L_s·(L_s L_r - L_m²)/L_m²,
@@ -364,9 +534,16 @@ def plant_constants(m: MotorParams) -> np.ndarray:
     )
 
 
-def plant_options(plant: PlantSpec | None) -> np.ndarray:
-    """The option vector (layout PO) of the scenario's ``plant`` spec (None: all off)."""
+def plant_options(plant: PlantSpec | None, inverter: InverterParams | None = None) -> np.ndarray:
+    """The option vector (layout PO) of the scenario's ``plant`` spec (None: all off);
+    carrier PWM takes V_dc, t_d and V_on from ``inverter``."""
     po = np.zeros(len(PO))
+    if plant is not None and plant.pwm is not None:
+        if inverter is None:
+            raise ParameterError(f"scenario.plant.pwm = {plant.pwm!r}: needs the inverter's data")
+        po[PO.pwm] = PWM_MODES[plant.pwm]
+        po[PO.V_dc], po[PO.t_d], po[PO.V_on] = inverter.V_dc, inverter.t_d, inverter.V_on
+        po[PO.i_band] = inverter.i_band
     sat = plant.saturation if plant is not None else None
     th = plant.thermal if plant is not None else None
     if sat is not None:
@@ -406,6 +583,7 @@ class InductionMachine:
         w_m0: float = 0.0,
         theta_m0: float = 0.0,
         plant: PlantSpec | None = None,
+        inverter: InverterParams | None = None,
     ):
         if int(substeps) != substeps or substeps < 1:
             raise ParameterError(f"drive.plant_substeps = {substeps!r}: must be an integer >= 1")
@@ -414,7 +592,8 @@ class InductionMachine:
         self.plant = plant
         self._x = np.zeros(len(MX))
         self._x[MX.w_m], self._x[MX.theta_m] = float(w_m0), float(theta_m0)
-        self._po = plant_options(plant)
+        self._po = plant_options(plant, inverter)
+        self.pwm = bool(self._po[PO.pwm] != 0.0)  # carrier PWM: step_abc
         self._real = bool(self._po[PO.sat] != 0.0 or self._po[PO.thermal] != 0.0)
         if plant is not None and plant.thermal is not None:  # a hot start (scenario)
             self._x[MX.th_s] = plant.thermal.theta_s0
@@ -478,6 +657,29 @@ class InductionMachine:
         an inductance is a change of the circuit, not of the stored flux.
         """
         self._set(changed(self.par, name, value))
+
+    def step_abc(self, v_abc: tuple[float, float, float], T_L: float, T_s: float) -> None:
+        """With carrier PWM: one period behind the switching inverter whose command is the
+        phase voltages ``v_abc`` (:func:`switched_advance`, ``substeps`` RK4 steps per
+        switching interval); else :meth:`step` with their Clarke vector."""
+        if not self.pwm:
+            self.step(complex(*clarke(*v_abc)), T_L, T_s)
+            return
+        if not math.isfinite(v_abc[0] + v_abc[1] + v_abc[2] + T_L):
+            check_finite("plant input v_abc", *v_abc)
+            check_finite("plant input T_L", T_L)
+        status, a_i, a_p, w = switched_advance(
+            self._x, self._pc, self._po, *v_abc, T_L, T_s, self.substeps
+        )
+        if status == ABS_OVERFLOW:
+            raise OverflowError("absolute value too large")
+        if status:
+            raise FloatingPointError(diverged_message(a_i, a_p, w))
+
+    @property
+    def v_avg_abc(self) -> tuple[float, float, float]:
+        """The period average of the switched phase voltages of the last period (carrier)."""
+        return (float(self._x[MX.v_avg_a]), float(self._x[MX.v_avg_b]), float(self._x[MX.v_avg_c]))
 
     # ------------------------------------------------------------------ outputs
     @property

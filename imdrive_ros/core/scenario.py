@@ -130,6 +130,7 @@ class PlantSpec:
 
     saturation: Saturation | None = None
     thermal: Thermal | None = None
+    pwm: str | None = None  # carrier PWM: "single" or "double" update (None: averaged)
 
 
 def _ns(t: float) -> int:
@@ -432,7 +433,7 @@ def _positive(field: str, v: Any) -> float:
 
 def _plant(raw: Any) -> PlantSpec:
     """The ``plant`` mapping (module docstring)."""
-    p = _mapping("scenario.plant", raw, ("saturation", "thermal"))
+    p = _mapping("scenario.plant", raw, ("saturation", "thermal", "pwm"))
     sat = th = None
     if "saturation" in p:
         f = "scenario.plant.saturation"
@@ -464,7 +465,10 @@ def _plant(raw: Any) -> PlantSpec:
             if k in v and not v[k] >= 0:
                 raise ParameterError(f"{f}.{k} = {m[k]!r}: must be >= 0")
         th = Thermal(**v)
-    return PlantSpec(sat, th)
+    pwm = p.get("pwm")
+    if pwm is not None and pwm not in ("single", "double"):
+        raise ParameterError(f"scenario.plant.pwm = {pwm!r}: must be one of single, double")
+    return PlantSpec(sat, th, pwm)
 
 
 def _overlays(raw: Any, source: str) -> tuple[Path, ...]:

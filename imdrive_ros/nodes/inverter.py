@@ -22,6 +22,7 @@ from ..core.lockstep import ZERO3, InverterBlock
 from ..wire import cdr_vector3_stamped
 from .base import DriveNode
 from .diagnostics import ERROR, OK
+from .params import load_scenario_param
 from .runtime import node_main
 
 
@@ -32,7 +33,9 @@ class InverterNode(DriveNode):
         super().__init__(name, **kw)
         self.delay = self.params.controller.delay
         self.first_sample(-self.delay)  # sample -1 turns v*_0 into v_0
-        self.block = InverterBlock(self.params)
+        scenario = load_scenario_param(self, required=False)
+        carrier = scenario is not None and scenario.plant.pwm is not None  # the plant switches
+        self.block = InverterBlock(self.params, carrier=carrier)
         self.input(T.VOLTAGE_COMMAND, "xyz", self.limits.voltage, offset=self.delay)
         cur = self.input(T.PHASE_CURRENTS, "xyz", self.limits.current)
         if self.delay:

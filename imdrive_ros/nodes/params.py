@@ -119,11 +119,14 @@ def declare_drive_params(node: Node) -> Params:
     return Params.from_flat(flat)
 
 
-def load_scenario_param(node):
-    """Declare ``scenario`` (id of config/scenarios or a file) and load it."""
+def load_scenario_param(node, required: bool = True):
+    """Declare ``scenario`` (id of config/scenarios or a file) and load it (not
+    ``required``: None when not given)."""
     name = node.node_param(
         "scenario", "", "scenario id of config/scenarios (S1, S5a, ...) or a scenario file path"
     )
+    if not name and not required:
+        return None
     if not name:
         raise ParameterError(
             "scenario = '': required, a scenario id (S1) or a file path "
