@@ -89,6 +89,8 @@ def test_saturation_with_beta_zero_equals_the_linear_plant():
     assert lin.w_m > 50.0  # it ran up
     assert np.all(worst < 1e-12), worst
     assert gam.L_s_true == MOTOR.L_s
+    with pytest.raises(ValueError, match="the Γ-model fluxes"):
+        gam.i_s_ab = 1.0 + 0j  # not a state with saturation on
 
 
 def gamma_operating_point(sat: Saturation, V: float, w_e: float, w_r: float):

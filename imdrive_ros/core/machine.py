@@ -574,7 +574,9 @@ def diverged_message(a_i: float, a_p: float, w: float) -> str:
 
 
 class InductionMachine:
-    """The plant: integrates eq. (1)-(4) over one sample period per :meth:`step`."""
+    """The plant: integrates eq. (1)-(4) over one sample period per :meth:`step` (with the
+    scenario's ``plant`` options: (S1)-(S5), (T1)-(T3), and :meth:`step_abc` behind the
+    switching inverter, (P1)-(P3))."""
 
     def __init__(
         self,
@@ -615,6 +617,7 @@ class InductionMachine:
 
     @i_s_ab.setter
     def i_s_ab(self, v: complex) -> None:
+        self._linear_state("i_s_ab")
         self._x[MX.i_re], self._x[MX.i_im] = v.real, v.imag
 
     @property
@@ -623,7 +626,15 @@ class InductionMachine:
 
     @psi_r_ab.setter
     def psi_r_ab(self, v: complex) -> None:
+        self._linear_state("psi_r_ab")
         self._x[MX.psi_re], self._x[MX.psi_im] = v.real, v.imag
+
+    def _linear_state(self, name: str) -> None:
+        if self.saturation:
+            raise ValueError(
+                f"InductionMachine.{name}: with scenario.plant.saturation the plant's state "
+                "is the Γ-model fluxes (psi_s, psi_R); i_s and psi_r are outputs"
+            )
 
     @property
     def w_m(self) -> float:
