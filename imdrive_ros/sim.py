@@ -134,8 +134,8 @@ def _stepwise(
     t0 = time.perf_counter()
     for k in range(start, n):
         try:
-            for name, value in events.get(k, ()):
-                machine.set_param(name, value)
+            if k in events:  # one sample's plant events together (machine.changed)
+                machine.apply_changes(events[k])
             io = lockstep_sample(drive, w_ref[k], T_L[k])
         except (ValueError, FloatingPointError) as exc:
             error = f"sample {k} (t = {k * T_s:.4f} s): {exc}"

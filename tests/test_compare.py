@@ -219,6 +219,21 @@ def test_windows_option_and_detection():
     ]
 
 
+@pytest.mark.parametrize(
+    "t_step, want",
+    [(1.2, [(1.05, 1.2), (1.7, 2.0)]), (1.1, [(0.95, 1.1), (1.6, 2.0)]), (1.09, [(1.59, 2.0)])],
+)
+def test_every_steady_part_of_at_least_0_3_s_is_found(t_step, want):
+    """The recording of issue 19, item 7 (w_m_ref ramped to 300 rpm until 0.8 s, no load,
+    then a regenerating load step): the no-load part 0.8 s - t_step is found when it lasts
+    0.3 s or more (its last 0.15-0.3 s), the regenerating part after it as before."""
+    t = np.arange(0, 2.0 + 0.5e-4, 1e-4)
+    ref = np.interp(t, [0.0, 0.3, 0.8], [0.0, 0.0, 300.0])
+    load = np.where(t < t_step, 0.0, -3.6)
+    wins = detect_windows(t, [ref, load])
+    assert [(round(a, 4), round(b, 3)) for a, b in wins] == want
+
+
 def test_detected_windows_leave_out_samples_without_a_value():
     """A reference that starts late (NaN before its first stamp) makes no window there."""
     t = np.arange(0, 3.0, 1e-3)

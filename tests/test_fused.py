@@ -184,6 +184,31 @@ def test_diverged_plant_same_error_and_samples():
     assert r.n == 3501
 
 
+@pytest.mark.parametrize("scale", [0.9, 1.1])
+def test_inductance_events_of_one_sample_apply_together(scale, capsys):
+    """L_m x0.9 / x1.1 with the leakages held (L_s, L_r move by the same 9.15 mH: what the
+    sweep's plant_L_m builds) from t = 0: one event alone makes an invalid motor, the
+    three together a valid one; fused = stepwise, to the end, no fallback (issue 19,
+    item 6). The plant ran the new circuit: at standstill, magnetised (0.28-0.299 s),
+    eq. (2) settles to psi_r = L_m i_s, so |psi_r|/|i_s| is the plant's L_m (within 2 %:
+    the flux is still settling, 0.2-1.2 % measured), not the model's."""
+    m = load_params().motor
+    d = (scale - 1.0) * m.L_m
+    ev = "".join(
+        f"    - {{t: 0.0, param: {k}, scale: {(getattr(m, k) + d) / getattr(m, k)!r}}}\n"
+        for k in ("L_s", "L_r", "L_m")
+    )
+    r = both(
+        {}, SHORT.replace("  load_torque:", "  plant_events:\n" + ev + "  load_torque:"), False
+    )
+    assert r.error is None and r.n == 6001
+    assert "step by step" not in capsys.readouterr().err
+    k = slice(2800, 2990)
+    i_s = np.hypot(r["i_a"][k], (r["i_a"][k] + 2.0 * r["i_b"][k]) / math.sqrt(3.0))
+    L_m = np.mean(np.hypot(r["psi_r_a"][k], r["psi_r_b"][k]) / i_s)
+    assert L_m == pytest.approx(m.L_m + d, rel=0.02)
+
+
 def test_refused_plant_event_falls_back_with_a_notice(capsys):
     text = SHORT.replace(
         "  load_torque:", "  plant_events: [{t: 0.1, param: L_m, scale: 1.2, ramp: 0.1}]\n"

@@ -34,7 +34,7 @@ import numpy as np
 import pytest
 
 from imdrive_ros.core.errors import ParameterError, SignalError
-from imdrive_ros.core.machine import InductionMachine
+from imdrive_ros.core.machine import InductionMachine, plant_constants
 from imdrive_ros.core.params import MotorParams, load_params
 
 MOTOR: MotorParams = load_params().motor
@@ -507,6 +507,30 @@ def test_magnetising_inductance_not_below_L_s_is_rejected(value):
     with pytest.raises(ParameterError, match="L_m"):
         mach.set_param("L_m", value)
     assert mach.par == MOTOR  # unchanged after the rejected change
+
+
+@pytest.mark.parametrize("scale", [0.85, 0.9, 1.1])
+def test_one_samples_inductance_changes_are_validated_together(scale):
+    """L_m scaled with the leakages held (L_s, L_r move with it, the sweep's plant_L_m):
+    a valid motor, though applied one at a time (L_s first when it falls, L_m first when
+    it rises) it passes through an invalid one (issue 19, item 6)."""
+    d = (scale - 1.0) * MOTOR.L_m
+    ev = [("L_s", MOTOR.L_s + d), ("L_r", MOTOR.L_r + d), ("L_m", MOTOR.L_m + d)]
+    if scale > 1.0:
+        ev.reverse()
+    one_by_one = InductionMachine(MOTOR)
+    with pytest.raises(ParameterError, match="L_m"):
+        for name, value in ev:
+            one_by_one.set_param(name, value)
+    mach = InductionMachine(MOTOR)
+    mach.apply_changes(ev)
+    m = mach.par
+    assert (m.L_s, m.L_r, m.L_m) == (MOTOR.L_s + d, MOTOR.L_r + d, MOTOR.L_m + d)
+    assert m.L_s - m.L_m == pytest.approx(MOTOR.L_s - MOTOR.L_m, rel=1e-12)
+    assert mach.par.R_s == MOTOR.R_s and mach._pc.tolist() == plant_constants(m).tolist()
+    with pytest.raises(ParameterError, match=r"motor\.L_m = .*must be < motor\.L_s"):
+        mach.apply_changes([("L_m", m.L_s)])  # the result of the changes, validated once
+    assert mach.par == m  # unchanged after the rejected change
 
 
 @pytest.mark.parametrize("value", [-1.0, 0.0, math.nan])

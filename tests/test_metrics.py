@@ -43,9 +43,16 @@ def test_run_max_starts_at_the_settle_time():
 
 @pytest.mark.parametrize(
     "t_bad, value, diverged",
-    [(0.4, 1000.0, False), (0.6, 301.0, True), (0.6, 300.0, False), (1.5, math.nan, True)],
+    [
+        (0.29, 1000.0, False),
+        (0.3, 301.0, True),
+        (0.4, 940.0, True),
+        (0.6, 301.0, True),
+        (0.6, 300.0, False),
+        (1.5, math.nan, True),
+    ],
 )
-def test_divergence_is_300_rpm_or_not_finite_after_half_a_second(t_bad, value, diverged):
+def test_divergence_is_300_rpm_or_not_finite_from_the_settle_time(t_bad, value, diverged):
     e = np.zeros_like(t)
     k = int(round(t_bad / T_S))
     e[k] = value
@@ -53,6 +60,20 @@ def test_divergence_is_300_rpm_or_not_finite_after_half_a_second(t_bad, value, d
     assert (at is not None) == diverged
     if diverged:
         assert at == pytest.approx(t_bad)
+
+
+@pytest.mark.parametrize("t_bad", [0.3, 0.4, 0.49, 1.0])
+def test_a_run_max_above_300_rpm_is_always_a_divergence(t_bad):
+    """One start for the run max and the divergence rule (issue 19, item 7: an MRAS with a
+    940 rpm run max at 0.4 s was "ok", the rule starting at 0.5 s)."""
+    e = np.zeros_like(t)
+    e[int(round(t_bad / T_S))] = 940.0
+    m = M.speed_error_metrics(t, e, [("w", 1.5, 2.0)])
+    assert m.run_max_abs == 940.0 and m.diverged_at == pytest.approx(t_bad)
+    assert m.J == M.J_DIVERGED
+    late = M.speed_error_metrics(t, e, [("w", 1.5, 2.0)], settle_s=1.2)  # a later start
+    assert late.run_max_abs == 0.0
+    assert late.diverged_at is None
 
 
 @pytest.mark.parametrize("length, lost", [(0.45, False), (0.55, True)])

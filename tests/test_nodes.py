@@ -53,12 +53,16 @@ NS = 1_000_000_000
 DT = 100_000
 SHORT = """scenario:
   name: net_short
-  description: "short run of the node network tests: start-up, speed ramp, load step, R_r drift"
+  description: "short run of the node network tests: start-up, speed ramp, load step, R_r drift,
+    L_m -10 % with L_s and L_r (each alone an invalid motor: applied together)"
   t_end: 0.05
   speed_reference: [[0.0, 0.0], [0.01, 0.0], [0.05, 300.0]]
   load_torque: [[0.0, 0.0], [0.03, 0.0], [0.03, 2.0]]
   plant_events:
     - {t: 0.02, param: R_r, scale: 1.2, ramp: 0.01}
+    - {t: 0.04, param: L_s, scale: 0.91}
+    - {t: 0.04, param: L_r, scale: 0.906}
+    - {t: 0.04, param: L_m, scale: 0.9}
   sensor: {noise_std: 0.02, offset: [0.01, 0.0, -0.01], quantum: 0.0, seed: 3}
 """
 # Short magnetisation so the 50 ms run has torque, speed, and gate (health) changes.

@@ -263,6 +263,79 @@ def test_bag_kind_matches_the_golden_comparison():
         assert row["win_max"][i] == pytest.approx(gw[name]["max_abs_rpm"], rel=1e-9, abs=1e-12)
 
 
+def test_plant_L_m_axis_runs_and_gives_observer_results():
+    """plant_L_m 0.9 and 1.1 (L_s, L_r moved with it, the leakages held): every case runs
+    to its end and is scored, as the nominal plant is (issue 19, item 6: each was refused
+    at its first plant event, the L_m, L_s and L_r events checked one at a time, and scored
+    as diverged)."""
+    s = parse(
+        f"observers: [asmo, mras]\ntimeline: {SHORT}\n"
+        "axes: {speed_rpm: [300.0], load_pu: [0.5], plant_L_m: [0.9, 1.0, 1.1]}\n"
+    )
+    rows = [run_case(c) for c in expand(s)]
+    for r in rows:
+        assert r["status"] == "ok" and r["error"] is None, (r["plant_L_m"], r["error"])
+        assert r["n_samples"] == 5701 and r["J"] < 1000.0 and math.isfinite(r["e_rms"])
+    # the plant differs: the observers (nominal model) see another error than at 1.0
+    rms = {(r["observer"], r["plant_L_m"]): r["e_rms"] for r in rows}
+    for o in ("asmo", "mras"):
+        assert len({rms[o, 0.9], rms[o, 1.0], rms[o, 1.1]}) == 3
+
+
+def test_a_refused_case_is_counted_as_refused_never_diverged(tmp_path):
+    """A case whose plant event makes an invalid motor (L_m x1.2 > L_s, from 0.3 s) is
+    refused before its run: status refused, no score, counted apart from diverged in the
+    summary and marked R on the map, never an observer's result (issue 19, item 6)."""
+    from imdrive_ros.analysis.sweep import outputs as O
+
+    s = parse(f"observers: [asmo, mras]\ntimeline: {SHORT}\naxes: {{speed_rpm: [150.0, 300.0]}}\n")
+    cases = expand(s)
+    bad = "  plant_events:\n  - {t: 0.3, param: L_m, scale: 1.2, ramp: 0.0}\n"
+    for i in (2, 3):  # the 300 rpm point, both observers
+        c = cases[i]
+        text = c.scenario_text.replace("  plant_events: []\n", bad)
+        assert text != c.scenario_text
+        cases[i] = Case(i, c.kind, c.observer, c.axes, c.params_text, text, c.seed)
+    rows = [run_case(c) for c in cases]
+    assert [r["status"] for r in rows] == ["ok", "ok", "refused", "refused"]
+    for r in rows[2:]:
+        assert r["failed"] and not r["diverged"] and r["n_samples"] == 0
+        assert math.isnan(r["e_rms"]) and math.isnan(r["run_max"])
+        assert r["error"] == (
+            "scenario.plant_events: the plant at sample 3000 (t = 0.3000 s) is refused: "
+            "motor.L_m = 0.1098: must be < motor.L_s = 0.1004"
+        )
+    counts = {o["observer"]: o for o in O.per_observer(rows, s.observers)}
+    for o in ("asmo", "mras"):
+        assert (counts[o]["ok"], counts[o]["refused"], counts[o]["diverged"]) == (1, 1, 0)
+        assert counts[o]["failed"] == 0
+    md = O.summary_md(s, rows, [], len(rows))
+    assert "| asmo | 2 | 1 | 0 | 0 | 0 | 1 | 0 |" in md
+    assert "refused: scenario.plant_events: the plant at sample 3000" in md
+    marks = []
+    O._grid(_Ax(marks), rows[:1] + rows[2:3], None, "speed_rpm", [None], [150.0, 300.0], _norm())
+    assert [m for m in marks if not m[0].replace(".", "").isdigit()] == [("R", 1)]
+
+
+class _Ax:
+    """The calls _grid makes on a matplotlib Axes; texts kept as (text, row)."""
+
+    def __init__(self, marks):
+        self.marks = marks
+
+    def text(self, ix, iy, txt, **kw):
+        self.marks.append((txt, iy))
+
+    def __getattr__(self, name):
+        return lambda *a, **k: None
+
+
+def _norm():
+    from matplotlib.colors import LogNorm
+
+    return LogNorm(vmin=0.01, vmax=10.0)
+
+
 # ----------------------------------------------------------------------------- engine
 
 
@@ -329,8 +402,8 @@ def test_cluster_equals_serial_bit_for_bit(engine):
     assert trip["t_end"] < 0.4  # the run ended at the trip
     assert div["status"] == "diverged" and div["diverged"] and div["run_max"] > 300
     assert div["J"] == 1000.0 and div["error"] is None
-    assert broken["status"] == "failed" and broken["failed"]
-    assert broken["error"].startswith("ParameterError: ") and "scenario.t_end" in broken["error"]
+    assert broken["status"] == "refused" and broken["failed"] and not broken["diverged"]
+    assert broken["error"].startswith("scenario.t_end = -") and broken["J"] == 1000.0
 
 
 def test_worker_death_is_retried_once_then_a_failed_row(engine, tmp_path):

@@ -211,7 +211,7 @@ def markdown(res: CompareResult) -> str:
         "mean / RMS / max |e| (design note §5.4); run max = max |e| from "
         f"t = {metrics.SETTLE_S:g} s on; J = mean over the windows of RMS(e) + "
         f"{metrics.J_MAX_WEIGHT:g} · run max ({metrics.J_DIVERGED:g} if diverged: |e| > "
-        f"{metrics.DIVERGED_RPM:g} rpm or not finite after {metrics.DIVERGE_AFTER_S:g} s); "
+        f"{metrics.DIVERGED_RPM:g} rpm or not finite from {metrics.SETTLE_S:g} s on); "
         "µs/sample = wall time of the offline loop per sample (correct + predict + storing "
         "the outputs)."
     )

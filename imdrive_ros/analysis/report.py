@@ -9,7 +9,7 @@ runs (G1 grid, G5, G6 identification) go through the sweep engine (:func:`goal_r
 Metrics (§5.4, :mod:`imdrive_ros.core.metrics`): e = w_m_hat - w_m in rpm; per steady
 window the signed mean, the RMS and the max |e|; the whole-run max |e| from
 ``metrics.SETTLE_S``; a run diverged when it stopped on an error or |e| > 300 rpm (or not
-finite) after the first 0.5 s; loss of control: the true speed more than 0.2 x rated
+finite) from the same ``SETTLE_S`` on; loss of control: the true speed more than 0.2 x rated
 speed from its reference for longer than 0.5 s; J as in the core. A load-step dip is the
 largest drop of the true speed below the reference after the step, the recovery the time
 until it stays within ±2 % of rated speed.

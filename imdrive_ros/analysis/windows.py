@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from ..core.metrics import RPM
+from ..core.metrics import RPM, SETTLE_S
 
 Window = tuple[str, float, float]  # (label, t0, t1)
 
@@ -36,9 +36,18 @@ def parse_windows(text: str | None) -> list[Window] | None:
     return out
 
 
-def detect_windows(t, signals, min_len=0.4, settle=0.5) -> list[tuple[float, float]]:
-    """Steady windows where every signal of ``signals`` holds (to 1e-9 of its range):
-    of each stretch of at least ``min_len`` s, the part after max(``settle``, half of it)."""
+MIN_STEADY_S = 0.3  # s, every steady part at least this long gets a window
+
+
+def detect_windows(t, signals, min_len=MIN_STEADY_S, settle=0.5) -> list[tuple[float, float]]:
+    """Steady windows where every signal of ``signals`` holds (to 1e-9 of its range): of
+    each stretch of at least ``min_len`` s (up to the next change), the part after
+    max(``settle``, half of it), but never less than its last ``min_len``/2: every steady
+    part of 0.3 s or more is found (issue 19: a 0.4 s one was not). No window starts
+    before ``SETTLE_S``, where the scores start (the drive magnetises before it). A 0.3-0.65 s stretch
+    keeps its last 0.15-0.3 s, which is settled after a speed ramp (the seed drive is
+    within 0.2 % of rated speed 0.09-0.17 s after a ramp to 300 or 1440 rpm ends); the
+    windows of longer stretches are as before."""
     if not signals or t.size < 2:
         return []
     valid = np.ones(t.size, bool)
@@ -51,15 +60,18 @@ def detect_windows(t, signals, min_len=0.4, settle=0.5) -> list[tuple[float, flo
         change[1:] |= np.abs(np.diff(s)) > tol
     starts = np.concatenate(([0], np.flatnonzero(change)))
     ends = np.concatenate((starts[1:] - 1, [t.size - 1]))
+    dt = float(np.median(np.diff(t)))
     out = []
     for a, b in zip(starts, ends):
         if not valid[a]:
             continue
         t0, t1 = float(t[a]), float(t[b])
-        if t1 - t0 < min_len:
+        length = t1 + dt - t0  # the stretch holds until the next sample
+        if length < min_len - 1e-9 * dt:
             continue
-        w0 = t0 + max(settle, 0.5 * (t1 - t0))
-        if t1 - w0 >= 0.1:
+        w0 = t0 + min(max(settle, 0.5 * (t1 - t0)), length - 0.5 * min_len)
+        w0 = max(w0, SETTLE_S)  # where the scores start (core.metrics): no start-up window
+        if t1 + dt - w0 >= 0.5 * min_len - 1e-9 * dt:
             out.append((w0, t1))
     return out
 

@@ -35,7 +35,6 @@ import numpy as np
 
 from ._kernels import DT, clarke, inv_clarke, jit, layout
 from .dsfoc import DSFOC, controller_step
-from .errors import ParameterError
 from .inverter import IS, SC, CurrentSensor, Inverter, inverter_step, sensor_measure
 from .lockstep import ControllerBlock, Drive, EstimatorBlock, InverterBlock, PlantBlock
 from .machine import (
@@ -43,10 +42,10 @@ from .machine import (
     MP,
     MX,
     InductionMachine,
-    changed,
     diverged_message,
     machine_advance,
     plant_constants,
+    plant_motors,
 )
 from .observers.base import EO, FAULT, ObserverBase, health_text
 from .observers.blocks import K_CM, estimator_correct, estimator_predict
@@ -368,22 +367,11 @@ def _plant_events(
     machine: InductionMachine, events: dict[int, list[tuple[str, float]]]
 ) -> tuple[np.ndarray, np.ndarray, list, tuple[int, str] | None]:
     """The plant's constant vector after the events of each sample that has some (as
-    ``machine.set_param`` would leave it), the MotorParams after each, and (sample, error)
-    of the first event refused (the events up to the sample before it), or None."""
-    par = machine.par
-    ks, rows, pars = [], [], []
-    refused = None
-    for k in sorted(events):
-        try:
-            for name, value in events[k]:
-                par = changed(par, name, value)
-        except ParameterError as exc:
-            refused = (k, str(exc))
-            break
-        ks.append(k)
-        rows.append(plant_constants(par))
-        pars.append(par)
-    pc = np.array(rows).reshape(len(rows), len(MP))
+    ``machine.apply_changes`` would leave it: :func:`.machine.plant_motors`), the
+    MotorParams after each, and (sample, error) of the first sample refused (the events up
+    to the sample before it), or None."""
+    ks, pars, refused = plant_motors(machine.par, events)
+    pc = np.array([plant_constants(par) for par in pars]).reshape(len(pars), len(MP))
     return np.array(ks, dtype=np.int64), pc, pars, refused
 
 

@@ -13,12 +13,13 @@ with b = 1/(sigma L_s), c = L_m/(sigma L_s L_r), a1 = R_s/(sigma L_s) + c·L_m·
 The voltage and the load torque are held constant over a period (zero-order hold);
 the full nonlinear state (electrical and mechanical) is integrated with classical RK4,
 ``substeps`` steps per period. Plant parameters may be changed during a run
-(:meth:`InductionMachine.set_param`) to model drift or detuning against the nominal model.
+(:meth:`InductionMachine.apply_changes`) to model drift or detuning against the nominal model.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import replace
 from typing import Any
 
@@ -27,6 +28,7 @@ import numpy as np
 from ._kernels import jit, layout, rk4_machine, wrap_angle
 from .errors import ParameterError, check_finite
 from .params import MotorParams
+from .scenario import PLANT_PARAMS
 
 # The plant's state and its constants (from the plant's MotorParams; they change with the
 # scenario's plant events): the vectors :func:`machine_advance` works on.
@@ -98,13 +100,51 @@ def plant_constants(m: MotorParams) -> np.ndarray:
     )
 
 
-def changed(par: MotorParams, name: str, value: float) -> MotorParams:
-    """``par`` with plant parameter ``name`` (R_s, R_r, L_s, L_r, L_m, J, B) = ``value``,
-    validated like the motor data (ParameterError)."""
-    if name not in ("R_s", "R_r", "L_s", "L_r", "L_m", "J", "B"):
-        raise ParameterError(f"plant parameter {name!r}: not a changeable machine parameter")
-    change: dict[str, Any] = {name: float(value)}
+def changed(par: MotorParams, changes: Iterable[tuple[str, float]]) -> MotorParams:
+    """``par`` with the plant parameters ``changes`` ((name, value) pairs of R_s, R_r, L_s,
+    L_r, L_m, J, B) applied together, the resulting motor validated once like the motor
+    data (ParameterError): the events of one sample are one change of the circuit (an
+    L_m moved with L_s and L_r, §1), never checked one parameter at a time."""
+    change: dict[str, Any] = {}
+    for name, value in changes:
+        if name not in PLANT_PARAMS:
+            raise ParameterError(f"plant parameter {name!r}: not a changeable machine parameter")
+        change[name] = float(value)
     return replace(par, **change)
+
+
+def plant_motors(
+    par: MotorParams, events: dict[int, list[tuple[str, float]]]
+) -> tuple[list[int], list[MotorParams], tuple[int, str] | None]:
+    """The samples with plant events (``Scenario.plant_changes``), in order, the plant's
+    MotorParams after each (:func:`changed` of that sample's events together, as
+    :meth:`InductionMachine.apply_changes` leaves it), and (sample, error) of the first
+    sample whose motor is refused (the lists stop before it), or None."""
+    ks: list[int] = []
+    pars: list[MotorParams] = []
+    for k in sorted(events):
+        try:
+            par = changed(par, events[k])
+        except ParameterError as exc:
+            return ks, pars, (k, str(exc))
+        ks.append(k)
+        pars.append(par)
+    return ks, pars, None
+
+
+def check_plant_events(
+    par: MotorParams, events: dict[int, list[tuple[str, float]]], T_s: float
+) -> None:
+    """ParameterError naming the first sample whose plant motor :func:`plant_motors`
+    refuses: a scenario whose plant events make an invalid motor is bad input, refused
+    before the run (``imdrive simulate``, sweep cases)."""
+    refused = plant_motors(par, events)[2]
+    if refused is not None:
+        k, exc = refused
+        raise ParameterError(
+            f"scenario.plant_events: the plant at sample {k} (t = {k * T_s:.4f} s) is "
+            f"refused: {exc}"
+        )
 
 
 def diverged_message(a_i: float, a_p: float, w: float) -> str:
@@ -171,12 +211,16 @@ class InductionMachine:
         self._b = float(self._pc[MP.b])
 
     def set_param(self, name: str, value: float) -> None:
-        """Change one plant parameter (R_s, R_r, L_s, L_r, L_m, J, B) from now on.
+        """Change one plant parameter (R_s, R_r, L_s, L_r, L_m, J, B) from now on
+        (:meth:`apply_changes` of that one change)."""
+        self.apply_changes([(name, value)])
 
-        Validated like the motor data. The states (i_s, psi_r) are kept, i.e. a change of
-        an inductance is a change of the circuit, not of the stored flux.
-        """
-        self._set(changed(self.par, name, value))
+    def apply_changes(self, changes: Iterable[tuple[str, float]]) -> None:
+        """Change plant parameters from now on, all at once (:func:`changed`: one sample's
+        plant events, validated together; the plant is unchanged if refused). The states
+        (i_s, psi_r) are kept, i.e. a change of an inductance is a change of the circuit,
+        not of the stored flux."""
+        self._set(changed(self.par, changes))
 
     # ------------------------------------------------------------------ outputs
     @property

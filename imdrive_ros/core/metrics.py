@@ -6,13 +6,15 @@ The speed error is e = w_m_hat - w_m in mechanical rpm (estimate minus true).
 - Per steady window (:func:`error_stats`): the signed **mean** of e, its **RMS**
   sqrt(mean(e²)) and the **max** |e| (also the mean |e|). A mean alone hides a ripple
   (a ±9 rpm noise ripple has a mean near 0); every output gives mean *and* RMS.
-- **Whole-run max** (:func:`run_max_abs`): the largest |e| from ``SETTLE_S`` = 0.3 s on,
-  the release of the speed reference (§5.2). Before it the drive magnetises at standstill
-  and the estimator starts (its gate opens at about 0.26 s), so the start-up of a fresh
-  estimator is left out and no speed transient is: on the sample bags every observer's
-  |e| is 0 before 0.3 s, while 0.5 s would hide the MRAS's 65 rpm at 0.48 s of S1short.
+- One start for the run's scores, ``SETTLE_S`` = 0.3 s, the release of the speed
+  reference (§5.2, §5.4): before it the drive magnetises at standstill and the estimator
+  starts (its gate opens at about 0.26 s), so the start-up of a fresh estimator is left
+  out and no speed transient is: on the sample bags every observer's |e| is 0 before
+  0.3 s, while 0.5 s would hide the MRAS's 65 rpm at 0.48 s of S1short.
+- **Whole-run max** (:func:`run_max_abs`): the largest |e| from ``SETTLE_S`` on.
 - **Divergence** (:func:`divergence_time`): |e| > ``DIVERGED_RPM`` = 300 rpm or a
-  non-finite e after the first ``DIVERGE_AFTER_S`` = 0.5 s.
+  non-finite e from ``SETTLE_S`` on: the same start, so a run max above 300 rpm is always
+  a divergence (issue 19: with 0.5 s here, an MRAS with a 940 rpm run max was "ok").
 - **Loss of control** (:func:`loss_of_control_time`, closed loop): the true speed more than
   ``LOSS_OF_CONTROL_PU`` = 0.2 × rated speed away from its reference for longer than
   ``LOSS_OF_CONTROL_S`` = 0.5 s.
@@ -36,9 +38,8 @@ from dataclasses import dataclass
 import numpy as np
 
 RPM = 30.0 / math.pi  # rad/s -> rpm
-SETTLE_S = 0.3  # s, the whole-run max is taken from here (release of the reference, §5.2)
+SETTLE_S = 0.3  # s, run max and divergence from here on (release of the reference, §5.2)
 DIVERGED_RPM = 300.0
-DIVERGE_AFTER_S = 0.5
 LOSS_OF_CONTROL_PU = 0.2  # of rated speed
 LOSS_OF_CONTROL_S = 0.5
 J_MAX_WEIGHT = 0.1
@@ -95,9 +96,9 @@ def divergence_time(
     t: np.ndarray,
     e: np.ndarray,
     limit: float = DIVERGED_RPM,
-    after_s: float = DIVERGE_AFTER_S,
+    after_s: float = SETTLE_S,
 ) -> float | None:
-    """First time after ``after_s`` with |e| > ``limit`` or e not finite; None if none."""
+    """First time from ``after_s`` on with |e| > ``limit`` or e not finite; None if none."""
     late = t >= after_s
     bad = late & ~(np.abs(e) <= limit)  # a NaN fails the comparison: counted as bad
     k = np.flatnonzero(bad)
@@ -142,7 +143,7 @@ class SpeedErrorMetrics:
 
     windows: dict[str, ErrorStats]  # per steady window
     run_max_abs: float  # max |e| from settle_s on
-    settle_s: float
+    settle_s: float  # the start of the run max and of the divergence rule
     diverged_at: float | None  # s, None if it did not diverge
     J: float
 
@@ -163,13 +164,14 @@ def speed_error_metrics(
     windows: Iterable[tuple[str, float, float]],
     settle_s: float = SETTLE_S,
 ) -> SpeedErrorMetrics:
-    """Per-window stats, whole-run max, divergence and J of e (rpm) at times t (s).
+    """Per-window stats, whole-run max and divergence (both from ``settle_s`` on) and J
+    of e (rpm) at times t (s).
 
     ``windows``: (name, t0, t1). Pass only the samples where e is defined (where the true
     speed is known); a non-finite e among them is a diverged estimate."""
     wins = {name: window_stats(t, e, t0, t1) for name, t0, t1 in windows}
     run_max = run_max_abs(t, e, settle_s)
-    div = divergence_time(t, e)
+    div = divergence_time(t, e, after_s=settle_s)
     used = [w.rms for w in wins.values() if w.n]
     return SpeedErrorMetrics(
         wins, run_max, settle_s, div, objective(used, run_max, div is not None)

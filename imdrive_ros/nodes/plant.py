@@ -56,8 +56,8 @@ class PlantNode(DriveNode):
         self.publish(k + 1)
 
     def publish(self, k: int) -> None:
-        for name, value in self.events.get(k, ()):
-            self.block.machine.set_param(name, value)
+        if k in self.events:  # together, as the offline simulator (machine.changed)
+            self.block.machine.apply_changes(self.events[k])
         out = self.block.output()
         t = k * self.dt
         p = out.psi_r_ab

@@ -18,17 +18,24 @@ Scores, with e = w_m_hat - w_m in mechanical rpm (design note §5.4):
   ``e_mean``, ``e_rms`` are the means over the windows, ``e_max`` the largest;
 - ``run_max``: max |e| from the release of the reference at 0.3 s on (NaN if a value is
   not finite); the definitions of these scores are :mod:`imdrive_ros.core.metrics`;
-- ``diverged``: |e| > 300 rpm or a non-finite e after the first 0.5 s, or a run that
-  stopped on a non-finite or diverged signal (not a trip);
+- ``diverged``: |e| > 300 rpm or a non-finite e from 0.3 s on (the run max's start), or
+  a run that stopped on a non-finite or diverged signal (not a trip);
 - ``lost_control`` (closed loop only): the true speed more than 0.2 x rated speed from its
   reference for longer than 0.5 s;
 - ``tripped``: the inverter's over-current trip ended the run (``error`` holds its text);
 - ``J`` = mean over steady windows of RMS(e) + 0.1 * run_max (the tuning objective of
-  issue 12); 1000 for a case that diverged, tripped, failed or did not finish its run;
+  issue 12); 1000 for a case that diverged, tripped, was refused, failed or did not finish
+  its run (the tuning's penalty; never an observer's score: see ``status``);
 - ``cost_s``: the wall time of the call; ``cpu_s`` its CPU time (this thread), which is
   what a case costs a core whatever else runs on the machine.
 
-A case that raises is a row with ``failed = True`` and the error text, never an exception.
+``status`` is one of ``ok``, ``lost_control``, ``diverged``, ``tripped`` (an observer
+result) or, with ``failed = True`` (no run scored, never an observer result, issue 19):
+``refused``, the case's input is bad (a ParameterError: its params or scenario text, or a
+plant event that makes an invalid motor, checked before the run by
+:func:`imdrive_ros.core.machine.check_plant_events`), ``error`` holding the rule; and
+``failed``, the case raised anything else or its worker died twice, ``error`` holding
+``<type>: <message>``. A case that raises is such a row, never an exception.
 """
 
 from __future__ import annotations
@@ -41,6 +48,8 @@ from pathlib import Path
 
 import numpy as np
 
+from imdrive_ros.core.errors import ParameterError
+from imdrive_ros.core.machine import check_plant_events
 from imdrive_ros.core.metrics import (
     J_DIVERGED,
     RPM,
@@ -212,10 +221,11 @@ def _base_row(case: Case) -> dict:
     return row
 
 
-def failed_row(case: Case, error: str, cost_s: float = math.nan) -> dict:
-    """The row of a case that produced no run (raised, or its worker died twice)."""
+def failed_row(case: Case, error: str, cost_s: float = math.nan, status: str = "failed") -> dict:
+    """The row of a case that produced no run: ``status`` ``failed`` (raised, or its
+    worker died twice) or ``refused`` (bad input)."""
     row = _base_row(case)
-    row.update(error=error, cost_s=cost_s)
+    row.update(status=status, error=error, cost_s=cost_s)
     return row
 
 
@@ -286,11 +296,13 @@ def _run(case: Case, row: dict) -> None:
     sc = scenario_of(case, p)
     row["scenario_name"] = sc.name
     windows = [(w.name, w.t0, w.t1) for w in sc.windows]
+    dp = p if case.kind == "sensorless" else params_of(case.drive_params_text, "drive params")
+    T_s = dp.drive.T_s  # the drive's plant: its events make a valid motor, or refused
+    check_plant_events(dp.motor, sc.plant_changes(T_s, dp.motor), T_s)
     if case.kind == "sensorless":
         run = _closed_loop(p, sc, sensored=False)
         w_hat, error = run["w_m_hat"], run["error"]
     else:
-        dp = params_of(case.drive_params_text, "drive params")
         run = _DRIVES.get(case.group, lambda: _closed_loop(dp, sc, sensored=True))
         rep = _replay(p, case.observer, run, sc)
         w_hat = rep.w_m
@@ -315,6 +327,8 @@ def run_case(case: Case) -> dict:
     row = _base_row(case)
     try:
         _run(case, row)
+    except ParameterError as exc:  # bad input: refused, not an observer result
+        row.update(failed_row(case, " ".join(str(exc).split()), status="refused"))
     except Exception as exc:  # noqa: BLE001 - a case that raises is a row with its error
         row.update(failed_row(case, " ".join(f"{type(exc).__name__}: {exc}".split())))
     row["cost_s"] = time.perf_counter() - t0

@@ -107,7 +107,8 @@ def cmd_sweep(args) -> int:
     out = stats["outputs"]
     print(open(out["summary"], encoding="utf-8").read().split("## ")[0].rstrip())
     print(
-        f"\n{stats['ran']} cases run ({stats['failed']} failed, {stats['diverged']} diverged), "
+        f"\n{stats['ran']} cases run ({stats['refused']} refused, {stats['failed']} failed, "
+        f"{stats['diverged']} diverged), "
         f"{stats['skipped']} skipped (already in the table); cluster start "
         f"{stats['startup_s']:.1f} s, run {stats['run_s']:.1f} s"
     )

@@ -399,9 +399,12 @@ class SweepTable:
 
 
 class SweepProgress(Progress):
-    """One line: cases done (this run / all), failed, diverged, rate, ETA."""
+    """One line: cases done (this run / all), refused and failed (no run), diverged, rate,
+    ETA."""
 
-    def update(self, done: int, total: int, failed: int, diverged: int, new: int) -> None:
+    def update(
+        self, done: int, total: int, refused: int, failed: int, diverged: int, new: int
+    ) -> None:
         if not self.enabled:
             return
         now = time.perf_counter()
@@ -413,7 +416,8 @@ class SweepProgress(Progress):
         left = total - done
         eta = f"{_dur(left / rate)}" if rate > 0 and left else ("0 s" if not left else "?")
         sys.stderr.write(
-            f"\r{self.label}: {done}/{total} cases, {failed} failed, {diverged} diverged, "
+            f"\r{self.label}: {done}/{total} cases, {refused} refused, {failed} failed, "
+            f"{diverged} diverged, "
             f"{rate:.2f} cases/s, ETA {eta}   "
         )
         if done >= total:
@@ -501,6 +505,7 @@ def run_sweep(
         "cases": len(cases),
         "skipped": len(done_keys),
         "ran": 0,
+        "refused": 0,
         "failed": 0,
         "diverged": 0,
         "startup_s": 0.0,
@@ -527,13 +532,14 @@ def run_sweep(
             def on_rows(rows):
                 buf.extend(rows)
                 stats["ran"] += len(rows)
-                stats["failed"] += sum(r["failed"] for r in rows)
-                stats["diverged"] += sum(r["diverged"] for r in rows)
+                for k in ("refused", "failed", "diverged"):  # by status: apart
+                    stats[k] += sum(r["status"] == k for r in rows)
                 if len(buf) >= batch or time.perf_counter() - last[0] >= flush_s:
                     flush()
                 bar.update(
                     len(done_keys) + stats["ran"],
                     len(cases),
+                    stats["refused"],
                     stats["failed"],
                     stats["diverged"],
                     stats["ran"],

@@ -3,7 +3,8 @@
 Heatmaps: observer x speed x load, one sheet (PNG) per level of every other axis that
 varies (noise, detuning, dead-time compensation, motor, ...). A cell shows the steady RMS
 of e (rpm; the median over the cell's cases when a seed axis repeats them); a cell with a
-diverged case is marked X, a trip T, a failed case F, a loss of control L. Monte-Carlo
+diverged case is marked X, a trip T, a loss of control L, and a case without a run to
+score (never an observer result) R when refused (bad input) or F when it failed. Monte-Carlo
 sweeps get a scatter plot (speed against load) per observer instead. Without speed/load
 axes (scenario or bag sweeps) the sheet is observer x scenario (or bag).
 """
@@ -16,9 +17,18 @@ from itertools import product
 
 import numpy as np
 
+from imdrive_ros.core.metrics import SETTLE_S
+
 from .spec import LOAD_AXES, SPEED_AXES, SweepSpec
 
-_MARKS = (("failed", "F"), ("tripped", "T"), ("diverged", "X"), ("lost_control", "L"))
+# cell marks by status, the first present wins: no run scored, then the observer results
+_MARKS = (
+    ("refused", "R"),
+    ("failed", "F"),
+    ("tripped", "T"),
+    ("diverged", "X"),
+    ("lost_control", "L"),
+)
 _LABELS = {
     "speed_rpm": "speed (rpm)",
     "speed_pu": "speed (pu of rated)",
@@ -28,7 +38,8 @@ _LABELS = {
 
 
 def _finished(r: dict) -> bool:
-    return not r["failed"] and not r["tripped"] and not r["diverged"]
+    """The case's run was scored and it neither tripped nor diverged."""
+    return r["status"] in ("ok", "lost_control")
 
 
 def _pct(v: list[float], q: float) -> float:
@@ -51,10 +62,7 @@ def per_observer(rows: list[dict], observers) -> list[dict]:
                 "observer": o,
                 "cases": len(rs),
                 "ok": sum(r["status"] == "ok" for r in rs),
-                "diverged": sum(bool(r["diverged"]) for r in rs),
-                "lost_control": sum(bool(r["lost_control"]) for r in rs),
-                "tripped": sum(bool(r["tripped"]) for r in rs),
-                "failed": sum(bool(r["failed"]) for r in rs),
+                **{k: sum(r["status"] == k for r in rs) for k, _ in _MARKS},
                 "rms_median": _pct([r["e_rms"] for r in fin], 50),
                 "rms_p95": _pct([r["e_rms"] for r in fin], 95),
                 "mean_abs_median": _pct([abs(r["e_mean"]) for r in fin], 50),
@@ -125,7 +133,7 @@ def _grid(ax, rows, x, y, xs, ys, norm):
     for iy, vy in enumerate(ys):
         for ix, vx in enumerate(xs):
             cell = [r for r in rows if r[y] == vy and (x is None or r[x] == vx)]
-            mark = next((m for k, m in _MARKS if any(r[k] for r in cell)), "")
+            mark = next((m for k, m in _MARKS if any(r["status"] == k for r in cell)), "")
             if cell and not mark:
                 grid[iy, ix] = float(np.median([r["e_rms"] for r in cell]))
             labels[iy, ix] = mark or (_f(grid[iy, ix], ".2g") if cell else "")
@@ -200,7 +208,7 @@ def heatmaps(spec: SweepSpec, rows: list[dict], out) -> list[str]:
             fig.colorbar(im, ax=axs[0].tolist(), shrink=0.9, label="steady RMS of e (rpm)")
         fig.suptitle(
             f"{spec.name}: {title}\nsteady RMS of e per case; X diverged, T trip, "
-            "F failed, L loss of control",
+            "L loss of control; no run: R refused, F failed",
             fontsize=8,
         )
         name = ("scatter_" if mc else "heatmap_") + _safe(title.replace(" = ", "=")) + ".png"
@@ -225,19 +233,22 @@ def summary_md(spec: SweepSpec, rows: list[dict], pngs: list[str], n_cases: int)
         "window(s) (mean over windows); its median and 95th percentile are taken over the "
         "cases that finished without divergence or trip. *Worst run max* is the largest "
         "whole-run max |e| of those cases too (a diverged one is counted as diverged). Diverged: "
-        "|e| > 300 rpm or non-finite after 0.5 s; loss of control: true speed > 0.2 x "
-        "rated from its reference for > 0.5 s (closed loop).",
+        f"|e| > 300 rpm or non-finite from {SETTLE_S:g} s on; loss of control: true "
+        "speed > 0.2 x rated from its reference for > 0.5 s (closed loop). Refused (bad "
+        "input: params, scenario, a plant event making an invalid motor) and failed (an "
+        "error, a worker died) cases have no run: they are no observer's result.",
         "",
-        "| observer | cases | ok | diverged | loss of control | tripped | failed "
+        "| observer | cases | ok | diverged | loss of control | tripped | refused | failed "
         "| median steady RMS (rpm) | p95 steady RMS (rpm) | median abs. steady mean (rpm) "
         "| worst run max (rpm) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for s in per_observer(rows, spec.observers):
         lines.append(
             f"| {s['observer']} | {s['cases']} | {s['ok']} | {s['diverged']} | "
-            f"{s['lost_control']} | {s['tripped']} | {s['failed']} | {_f(s['rms_median'])} | "
-            f"{_f(s['rms_p95'])} | {_f(s['mean_abs_median'])} | {_f(s['run_max_worst'], '.1f')} |"
+            f"{s['lost_control']} | {s['tripped']} | {s['refused']} | {s['failed']} | "
+            f"{_f(s['rms_median'])} | {_f(s['rms_p95'])} | {_f(s['mean_abs_median'])} | "
+            f"{_f(s['run_max_worst'], '.1f')} |"
         )
     cost = [r["cost_s"] for r in rows if math.isfinite(r["cost_s"])]
     cpu = [r["cpu_s"] for r in rows if math.isfinite(r["cpu_s"])]
@@ -249,12 +260,12 @@ def summary_md(spec: SweepSpec, rows: list[dict], pngs: list[str], n_cases: int)
             f"case {np.mean(cost) * 1e3:.0f} ms wall, {np.mean(cpu) * 1e3:.0f} ms CPU, for "
             f"{np.mean(sim) if sim else 0:.2f} s simulated on average.",
         ]
-    bad = [r for r in rows if r["failed"] or r["tripped"]]
+    bad = [r for r in rows if r["status"] in ("refused", "failed", "tripped")]
     if bad:
-        lines += ["", "## Failed or tripped cases (first 20)", ""]
+        lines += ["", "## Refused, failed or tripped cases (first 20)", ""]
         for r in sorted(bad, key=lambda r: r["index"])[:20]:
             ax = ", ".join(f"{a.name} = {r[a.name]}" for a in spec.axes)
-            lines.append(f"- #{r['index']} {r['observer']} ({ax}): {r['error']}")
+            lines.append(f"- #{r['index']} {r['observer']} ({ax}), {r['status']}: {r['error']}")
     if pngs:
         lines += ["", "## Heatmaps", ""] + [f"![{p}]({p})" for p in pngs]
     lines += ["", "Table: `table/` (Parquet; `pyarrow.parquet.read_table('table')`).", ""]

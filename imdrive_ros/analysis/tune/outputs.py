@@ -20,7 +20,9 @@ def score_cell(s: dict | None) -> str:
     """'J (|mean| / RMS / max, n bad)' of a set score."""
     if not s:
         return "–"
-    bad = f", {s['n_bad']}/{s['n']} diverged" if s["n_bad"] else ""
+    no_run = s.get("n_no_run", 0)  # refused or failed: no run, not diverged
+    bad = f", {s['n_bad'] - no_run}/{s['n']} diverged" if s["n_bad"] > no_run else ""
+    bad += f", {no_run}/{s['n']} without a run" if no_run else ""
     mean = _f(s.get("steady_mean"))
     return f"{_f(s['J'])} ({mean} / {_f(s['steady_rms'])} / {_f(s['run_max'], '.2f')}{bad})"
 

@@ -226,7 +226,9 @@ def set_score(labelled_rows: list[tuple[str, Case, dict]]) -> dict:
     """Mean J of a set, and what makes it up: the steady RMS and run max of the cases that
     finished (J = (n_ok·(rms + 0.1·max) + 1000·n_bad)/n), per case the details; beside
     them ``steady_mean``, the mean over the cases that finished of |signed mean of e| over
-    their steady windows (the bias, which J does not see apart from the RMS)."""
+    their steady windows (the bias, which J does not see apart from the RMS); ``n_no_run``
+    of the ``n_bad`` cases have no run at all (status refused or failed: 1000 in J as a
+    penalty, never an observer's result)."""
     J = [r["J"] for _, _, r in labelled_rows]
     ok = [r for _, _, r in labelled_rows if r["J"] < J_DIVERGED]
 
@@ -238,6 +240,7 @@ def set_score(labelled_rows: list[tuple[str, Case, dict]]) -> dict:
         "J": mean(J) if J else math.nan,
         "n": len(J),
         "n_bad": len(J) - len(ok),
+        "n_no_run": sum(r["status"] in ("refused", "failed") for _, _, r in labelled_rows),
         "steady_mean": mean([abs(r["e_mean"]) for r in ok if r["e_mean"] is not None]),
         "steady_rms": mean([r["e_rms"] for r in ok]),
         "run_max": mean([r["run_max"] for r in ok]),
