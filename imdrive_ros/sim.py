@@ -8,7 +8,7 @@ bit for bit. By default the whole run is one compiled loop
 call), for debugging. Both run the same kernels on the same state, so they give the same
 bits (tests/test_fused.py). What the fused loop cannot run (a drive with replaced blocks,
 a block input that is not finite, a refused plant event) runs step by step, with a
-one-line notice on stderr.
+one-line notice on stderr (none when that stops at once: the error says it all).
 """
 
 from __future__ import annotations
@@ -94,9 +94,9 @@ def simulate(
             run = run_drive(drive, w_ref, T_L, events, progress)
         except Fallback as exc:
             start = 0 if exc.done is None else len(exc.done.data)
-            print(f"imdrive: running step by step from sample {start}: {exc}", file=sys.stderr)
+            notice = f"imdrive: running step by step from sample {start}: {exc}"
             return _stepwise(
-                params, scenario, sensored, progress, drive, w_ref, T_L, events, exc.done
+                params, scenario, sensored, progress, drive, w_ref, T_L, events, exc.done, notice
             )
         else:
             if progress is not None:
@@ -114,10 +114,12 @@ def simulate(
 
 
 def _stepwise(
-    params, scenario, sensored, progress, drive, w_ref, T_L, events, done=None
+    params, scenario, sensored, progress, drive, w_ref, T_L, events, done=None, notice=None
 ) -> SimResult:
     """:func:`simulate`, one :func:`lockstep_sample` per sample (after the samples
-    ``done`` of the fused loop, when it stopped before the end)."""
+    ``done`` of the fused loop, when it stopped before the end). ``notice`` (the fallback's
+    one line) goes to stderr once a sample has run step by step: a run that stops at its
+    first step-by-step sample only has its error (``result.error``)."""
     T_s = params.drive.T_s
     n = scenario.n_samples(T_s)
     t_ns = scenario.sample_times_ns(T_s)
@@ -141,6 +143,9 @@ def _stepwise(
             error = f"sample {k} (t = {k * T_s:.4f} s): {exc}"
             break
         rows.append(_row(io, ctl))
+        if notice is not None:
+            print(notice, file=sys.stderr)
+            notice = None
         if inverter.tripped:  # a drive fault: the run ends here, samples kept
             error = f"sample {k} (t = {k * T_s:.4f} s): {inverter.trip_message}"
             break

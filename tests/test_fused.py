@@ -209,15 +209,18 @@ def test_inductance_events_of_one_sample_apply_together(scale, capsys):
     assert L_m == pytest.approx(m.L_m + d, rel=0.02)
 
 
-def test_refused_plant_event_falls_back_with_a_notice(capsys):
+def test_a_refused_plant_event_stops_the_run_there_without_a_notice(capsys):
+    """The samples before the refused event run fused; the step-by-step part stops at
+    once, so no notice of a step-by-step run: the error names the rule."""
     text = SHORT.replace(
         "  load_torque:", "  plant_events: [{t: 0.1, param: L_m, scale: 1.2, ramp: 0.1}]\n"
         "  load_torque:"
     )  # fmt: skip
     r = both({}, text, True)
-    err = capsys.readouterr().err
-    assert f"imdrive: running step by step from sample {r.n}: the plant event at sample" in err
-    assert "motor.L_m" in r.error and r.error.startswith(f"sample {r.n} (t = ")
+    assert "step by step" not in capsys.readouterr().err
+    # L_m ramps up 20 % over 0.1 s from 0.1 s: it passes L_r (x1.059) at 0.1296 s
+    assert r.n == 1296 and r.error.startswith("sample 1296 (t = 0.1296 s): motor.L_m = 0.0969")
+    assert r.error.endswith("must be <= motor.L_r = 0.0969")
 
 
 def test_a_patched_block_runs_step_by_step(capsys):
@@ -253,8 +256,7 @@ def test_a_non_finite_input_falls_back_and_names_the_error(capsys):
         drive.estimator.estimator.set_state(psi_r_ab=complex(math.nan, 0.0))
         runs.append(simulate(p, sc, sensored=False, drive=drive, stepwise=stepwise))
     assert_same(*runs)
-    err = capsys.readouterr().err
-    assert "running step by step from sample 0: a non-finite block input at sample 0" in err
+    assert "step by step" not in capsys.readouterr().err  # it stopped at once: no notice
     assert runs[0].n == 0 and "controller input psi_r_hat" in runs[0].error
 
 
@@ -274,9 +276,7 @@ def test_a_non_finite_value_mid_run_continues_step_by_step_from_there(capsys):
     assert_same(*runs)
     k = runs[0].n
     assert 2000 < k < 6000 and runs[0].error.startswith(f"sample {k} (t = ")
-    assert f"running step by step from sample {k}: a non-finite block input" in (
-        capsys.readouterr().err
-    )
+    assert "step by step" not in capsys.readouterr().err  # it stopped at once: no notice
 
 
 def test_a_drive_runs_on_from_its_state_like_the_stepwise_one():

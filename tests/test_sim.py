@@ -265,6 +265,50 @@ def test_cli_bad_params_file_names_the_parameter(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.parametrize(
+    "extra, want",
+    [
+        (
+            "  plant_events: [{t: 0.0, param: L_m, scale: 1.2}]\n",
+            "imdrive simulate: scenario.plant_events: the plant at sample 0 (t = 0.0000 s) is "
+            "refused: motor.L_m = 0.1098: must be < motor.L_s = 0.1004",
+        ),
+        (  # refused mid-run: refused before it too, the input is bad all the same
+            "  plant_events: [{t: 0.05, param: L_m, scale: 1.2, ramp: 0.1}]\n",
+            "imdrive simulate: scenario.plant_events: the plant at sample 796 (t = 0.0796 s) "
+            "is refused: motor.L_m = 0.0969168: must be <= motor.L_r = 0.0969",
+        ),
+        (
+            "  sensor: {offset: [1.0e+300, 0.0, 0.0]}\n",
+            "imdrive simulate: scenario bad cannot start, nothing written: sample 0 (t = "
+            "0.0000 s): inverter input voltage_command = (nan, nan, nan): must be finite",
+        ),
+    ],
+    ids=["L_m_at_0", "L_m_ramp", "offset_1e300"],
+)
+def test_cli_a_scenario_refused_before_or_at_its_first_sample_is_exit_2_and_one_line(
+    tmp_path, extra, want
+):
+    """Issue 19, item 8: these ended in `internal error: IndexError: index -1 is out of
+    bounds` (exit 3) after writing a bag of no sample."""
+    scen = tmp_path / "bad.yaml"
+    scen.write_text(
+        "scenario:\n  name: bad\n  t_end: 0.2\n  speed_reference: [[0.0, 0.0]]\n" + extra
+    )
+    out = tmp_path / "run"
+    r = subprocess.run(
+        [sys.executable, "-m", "imdrive_ros.cli", "simulate", "--scenario", str(scen)]
+        + ["--sensored", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.splitlines() == [r.stderr.strip()] and r.stderr.startswith(want), r.stderr
+    assert r.stdout == "" and not out.exists() and list(tmp_path.iterdir()) == [scen]
+
+
 def test_core_imports_nothing_of_ros():
     """No ROS (nor bag, nor plotting) import anywhere under imdrive_ros/core."""
     import ast

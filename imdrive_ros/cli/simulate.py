@@ -39,6 +39,7 @@ def cmd_simulate(args) -> int:
 
 def _simulate(args, plots) -> int:
     from ..core.errors import ParameterError
+    from ..core.machine import check_plant_events
     from ..core.params import load_params
     from ..core.registry import estimator_info
     from ..core.scenario import load_scenario
@@ -48,6 +49,8 @@ def _simulate(args, plots) -> int:
         scenario = load_scenario(
             args.scenario, n_rated_rpm=params.motor.n_rated, T_rated=params.motor.T_rated
         )
+        T_s, motor = params.drive.T_s, params.motor  # the plant's motor at each event: valid
+        check_plant_events(motor, scenario.plant_changes(T_s, motor), T_s)
     except ParameterError as exc:
         print(f"imdrive simulate: {exc}", file=sys.stderr)
         return 2
@@ -74,6 +77,13 @@ def _simulate(args, plots) -> int:
         result = simulate(
             params, scenario, sensored=args.sensored, progress=progress, stepwise=args.stepwise
         )
+    if not result.n:  # stopped at its first sample: nothing to record, the input is at fault
+        print(
+            f"imdrive simulate: scenario {scenario.name} cannot start, nothing written: "
+            f"{result.error}",
+            file=sys.stderr,
+        )
+        return 2
     from ..recording import write_sim_bag
 
     png = out / f"{scenario.name}.png"
