@@ -504,6 +504,65 @@ def test_resume_after_sigkill(tmp_path, capsys):
     assert len(table.keys()) == len(cases)  # refused: the table is untouched
 
 
+def test_a_second_run_on_a_held_out_is_refused_naming_the_holder(tmp_path):
+    """Issue 19, item 3: a sweep and a --resume of it 6 s later both ran (298 rows for 200
+    keys). Two processes: while a sweep runs (stopped with SIGSTOP once it has written a
+    part, so it cannot end during the test), a --resume and a tuning run on its --out are
+    refused (exit 2, one line naming the holder's pid); once the holder is killed
+    (SIGKILL: the kernel drops the lock) the --resume runs and every key is there once."""
+    spec = tmp_path / "r.yaml"
+    spec.write_text(
+        spec_text(f"""
+        observers: [asmo, mras]
+        timeline: {SHORT}
+        axes: {{speed_rpm: {{from: 100.0, to: 1400.0, num: 20}}, load_pu: [0.0, 0.5]}}
+        """)
+    )
+    n = len(expand(load_spec(spec)))
+    out = tmp_path / "out"
+    table = SweepTable(out)
+    first = subprocess.Popen(
+        _sweep(spec, out, "--workers", "0", "--batch", "1", "--no-plots"),
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        t_end = time.monotonic() + 120
+        while not table.parts() and first.poll() is None and time.monotonic() < t_end:
+            time.sleep(0.01)
+        os.killpg(first.pid, signal.SIGSTOP)
+        assert first.poll() is None and table.parts(), "the first sweep ended too soon"
+        cmds = [
+            _sweep(spec, out, "--workers", "0", "--resume", "--no-plots"),
+            [sys.executable, "-m", "imdrive_ros.cli", "tune", "--observer", "asmo"]
+            + ["--train", str(spec), "--validate", str(spec), "--workers", "0"]
+            + ["--out", str(out)],
+        ]
+        for cmd in cmds:
+            r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+            assert r.returncode == 2, r.stderr
+            assert r.stderr.count("\n") == 1 and r.stdout == "", r.stderr
+            assert f"--out {out}: in use by another run (pid {first.pid}, imdrive sweep" in (
+                r.stderr
+            )
+    finally:
+        os.killpg(first.pid, signal.SIGKILL)
+        first.wait()
+    done = len(table.keys())
+    assert 1 <= done < n
+    r = subprocess.run(
+        _sweep(spec, out, "--workers", "0", "--resume", "--no-plots"),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    assert f"{done} already in the table, {n - done} to run" in r.stderr
+    keys = table.keys()
+    assert len(keys) == len(set(keys)) == n
+
+
 def test_report_goal_runs_on_the_engine_equal_the_serial_ones():
     """issue 11: `imdrive report`'s G1 grid, G5 and G6 runs go through the sweep engine;
     on a 2-process LocalCluster they equal the runs in this process bit for bit."""

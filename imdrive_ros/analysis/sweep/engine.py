@@ -14,6 +14,8 @@
   that it hands every death back to us; an outside scheduler retries on its own
   (``distributed.scheduler.allowed-failures``, default 3) before we see it.
 - :class:`SerialEngine`: the same interface in this process (``--workers 0``).
+- :func:`out_lock`: ``DIR/.imdrive.lock``, held by a sweep (and a tuning run) while it
+  runs: a second one on the same ``DIR`` is refused naming the holder's pid.
 - :class:`SweepTable`: ``DIR/table/part-NNNNN.parquet`` (one per batch of finished rows,
   written to a hidden temporary file and renamed, so a kill leaves only whole parts; at
   most the rows of the batch in flight are lost) and ``DIR/sweep.json`` (project version,
@@ -22,6 +24,7 @@
 
 from __future__ import annotations
 
+import fcntl
 import json
 import logging
 import math
@@ -29,6 +32,7 @@ import os
 import sys
 import time
 from collections import deque
+from contextlib import contextmanager
 from itertools import count
 from pathlib import Path
 
@@ -440,7 +444,50 @@ class ResumeRefused(ParameterError):
     """The folder holds another sweep (version or cases differ); --restart to replace."""
 
 
-def run_sweep(
+LOCK_NAME = ".imdrive.lock"
+
+
+class OutLocked(ParameterError):
+    """Another sweep or tuning run holds the folder's lock."""
+
+
+@contextmanager
+def out_lock(out: Path, command: str):
+    """Hold ``out``/.imdrive.lock (``fcntl.flock``, exclusive, not waiting) while a sweep or
+    a tuning run reads and writes ``out``, so two runs never mix their rows in one table
+    (issue 19, item 3): a second run on the same folder is refused (:class:`OutLocked`,
+    naming the holder's pid and command, which the holder writes into the file). The lock
+    belongs to the open file, so the kernel drops it when the holder ends, however it
+    ends (a SIGKILL too); the file stays, harmless. Creates ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / LOCK_NAME
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 200, 0).decode("utf-8", "replace").split()
+            who = f"pid {holder[0]}, {' '.join(holder[1:])}" if holder else "a starting run"
+            raise OutLocked(
+                f"--out {out}: in use by another run ({who}; lock {path}); wait for it to "
+                "end or choose another --out"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()} imdrive {command}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def run_sweep(spec: SweepSpec, out, **kw) -> dict:
+    """Run a spec into ``out`` (see the module docstring; the keywords of
+    :func:`_run_sweep`), holding ``out``'s lock (:func:`out_lock`) from before the resume
+    check to the last output. Returns counts and timings."""
+    with out_lock(Path(out), "sweep"):
+        return _run_sweep(spec, out, **kw)
+
+
+def _run_sweep(
     spec: SweepSpec,
     out,
     *,
@@ -454,7 +501,7 @@ def run_sweep(
     plots: bool = True,
     log=None,
 ) -> dict:
-    """Run a spec into ``out`` (see the module docstring). Returns counts and timings."""
+    """:func:`run_sweep` under the lock."""
     log = log or (lambda s: print(s, file=sys.stderr, flush=True))
     cases = expand(spec)
     digest = cases_digest(cases)

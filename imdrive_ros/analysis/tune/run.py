@@ -11,6 +11,8 @@ each generation's cases run on one sweep :class:`~imdrive_ros.analysis.sweep.eng
 
 The folder ``DIR``:
 
+- ``.imdrive.lock``: held while the run runs (a second sweep or tuning run on ``DIR`` is
+  refused naming its pid: :func:`~imdrive_ros.analysis.sweep.engine.out_lock`);
 - ``tune.json``: what the run is (version, observer, methods, budget, population, seed,
   the space, the base overlay, the sets and their case keys) and one entry per invocation
   (trials and cases it ran, wall time);
@@ -576,6 +578,14 @@ class Tuner:
     # -- everything ---------------------------------------------------------------------
 
     def run(self) -> dict:
+        """Everything, holding ``--out``'s lock (a second sweep or tuning run on the
+        folder is refused: :func:`~imdrive_ros.analysis.sweep.engine.out_lock`)."""
+        from imdrive_ros.analysis.sweep.engine import out_lock
+
+        with out_lock(self.out, "tune"):
+            return self._run()
+
+    def _run(self) -> dict:
         from imdrive_ros.analysis.sweep.engine import SerialEngine
 
         t0 = time.perf_counter()
