@@ -309,6 +309,11 @@ def test_a_refused_case_is_counted_as_refused_never_diverged(tmp_path):
     for o in ("asmo", "mras"):
         assert (counts[o]["ok"], counts[o]["refused"], counts[o]["diverged"]) == (1, 1, 0)
         assert counts[o]["failed"] == 0
+    # the observer results stay counted by their flags: a diverged case that also lost
+    # control counts in both columns (as the robustness map's summary always did)
+    both = {**rows[0], "status": "diverged", "diverged": True, "lost_control": True}
+    (c,) = O.per_observer([both, rows[2]], ["asmo"])
+    assert (c["ok"], c["diverged"], c["lost_control"], c["refused"]) == (0, 1, 1, 1)
     md = O.summary_md(s, rows, [], len(rows))
     assert "| asmo | 2 | 1 | 0 | 0 | 0 | 1 | 0 |" in md
     assert "refused: scenario.plant_events: the plant at sample 3000" in md

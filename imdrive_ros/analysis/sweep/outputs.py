@@ -62,7 +62,10 @@ def per_observer(rows: list[dict], observers) -> list[dict]:
                 "observer": o,
                 "cases": len(rs),
                 "ok": sum(r["status"] == "ok" for r in rs),
-                **{k: sum(r["status"] == k for r in rs) for k, _ in _MARKS},
+                # flags (a diverged case may have lost control too); no run: by status
+                **{k: sum(bool(r[k]) for r in rs) for k in ("diverged", "lost_control")},
+                "tripped": sum(bool(r["tripped"]) for r in rs),
+                **{k: sum(r["status"] == k for r in rs) for k in ("refused", "failed")},
                 "rms_median": _pct([r["e_rms"] for r in fin], 50),
                 "rms_p95": _pct([r["e_rms"] for r in fin], 95),
                 "mean_abs_median": _pct([abs(r["e_mean"]) for r in fin], 50),
