@@ -3,6 +3,8 @@ failures that keep data, the CLI."""
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import math
 import os
 import subprocess
@@ -307,6 +309,146 @@ def test_cli_a_scenario_refused_before_or_at_its_first_sample_is_exit_2_and_one_
     assert r.returncode == 2, r.stderr
     assert r.stderr.splitlines() == [r.stderr.strip()] and r.stderr.startswith(want), r.stderr
     assert r.stdout == "" and not out.exists() and list(tmp_path.iterdir()) == [scen]
+
+
+@contextlib.contextmanager
+def read_only_dir(path: Path):
+    """A folder nobody may write into: mode 555, or for root (whom modes do not stop) the
+    immutable attribute (chattr +i); skipped where neither holds."""
+    path.mkdir()
+    root = os.geteuid() == 0
+    if root:
+        r = subprocess.run(["chattr", "+i", str(path)], capture_output=True)
+        if r.returncode:
+            pytest.skip("root, and chattr +i is refused here: no read-only folder to test")
+    else:
+        path.chmod(0o555)
+    try:
+        with pytest.raises(OSError):
+            (path / "probe").touch()
+        yield path
+    finally:
+        if root:
+            subprocess.run(["chattr", "-i", str(path)], check=True)
+        else:
+            path.chmod(0o755)
+
+
+@pytest.mark.parametrize("sub", ["run", "sub/run"])
+def test_cli_simulate_into_a_read_only_folder_is_one_line_before_the_run(tmp_path, sub):
+    """Issue 19, item 11: three chained tracebacks of the plotting process, then
+    `internal error: OSError`, and a 0-byte .tmp.png; now one line, exit 2, before the run
+    (nothing simulated), nothing left."""
+    scen = tmp_path / "short.yaml"
+    scen.write_text(SHORT)
+    with read_only_dir(tmp_path / "ro") as ro:
+        r = subprocess.run(
+            [sys.executable, "-m", "imdrive_ros.cli", "simulate", "--scenario", str(scen)]
+            + ["--sensored", "--out", str(ro / sub)],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert list(ro.iterdir()) == []
+    assert r.returncode == 2, r.stderr
+    assert r.stdout == "" and r.stderr.count("\n") == 1, r.stderr
+    assert r.stderr.startswith(f"imdrive simulate: --out {ro / sub}: cannot write there: ")
+    named = ro / "sub" if "/" in sub else ro / ".run.tmp.short.png"  # what could not be made
+    assert r.stderr.rstrip().endswith(f"({named})"), r.stderr
+
+
+class _FullDisk:
+    """A file whose writes fail with ENOSPC once ``room`` bytes are written (a disk that
+    fills during the write)."""
+
+    def __init__(self, fh, room: int):
+        self.fh, self.room = fh, room
+
+    def write(self, b) -> int:
+        if len(b) > self.room:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        self.room -= len(b)
+        return self.fh.write(b)
+
+    def __getattr__(self, name):
+        return getattr(self.fh, name)
+
+
+def test_cli_simulate_on_a_full_disk_is_one_line_and_the_bag_is_recoverable(
+    tmp_path, capsys, monkeypatch
+):
+    """The bag's writes fail with ENOSPC after 300 kB: one line naming it (exit 2), no
+    temporary file left (plot, imdrive.yaml, metadata.yaml), the part written kept, and
+    `imdrive bag reindex` recovers it once there is room again."""
+    import imdrive_ros.bag.writer as W
+
+    real_open = open
+    full = lambda f, mode: _FullDisk(real_open(f, mode), 300_000)  # noqa: E731
+    monkeypatch.setattr(W, "open", full, raising=False)
+    scen = tmp_path / "short.yaml"
+    scen.write_text(SHORT)
+    out = tmp_path / "run"
+    assert cli_main(["simulate", "--scenario", str(scen), "--sensored", "--out", str(out)]) == 2
+    cap = capsys.readouterr()
+    assert cap.out == "" and cap.err == (
+        f"imdrive simulate: cannot write the bag {out}: No space left on device; the part "
+        f"written is kept (imdrive bag reindex {out} recovers what it can)\n"
+    )
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run", "short.yaml"]
+    assert sorted(p.name for p in out.iterdir()) == ["imdrive.yaml", "run.mcap"]
+    monkeypatch.undo()
+    assert cli_main(["bag", "reindex", str(out)]) == 0
+    capsys.readouterr()
+    got = read_bag(out).topics[T.PHASE_CURRENTS]
+    assert 0 < got.count < 5001  # the complete chunks before the disk filled
+
+
+def test_a_full_disk_while_the_plot_is_written_is_one_line_and_leaves_no_tmp_png(
+    tmp_path, capsys, monkeypatch
+):
+    """The plot's savefig fails with ENOSPC in the plotting process (after writing part of
+    the file): one line, exit 2, the bag complete, no .tmp.png, no traceback of the
+    plotting process."""
+    import imdrive_ros.analysis.summary as S
+
+    monkeypatch.setattr(S, "plot_run", _plot_on_a_full_disk)
+    scen = tmp_path / "short.yaml"
+    scen.write_text(SHORT)
+    out = tmp_path / "run"
+    assert cli_main(["simulate", "--scenario", str(scen), "--sensored", "--out", str(out)]) == 2
+    cap = capsys.readouterr()
+    assert cap.out == "" and cap.err == (
+        f"imdrive simulate: cannot write the plot {out / 'short.png'}: No space left on "
+        f"device; the bag {out} is complete\n"
+    )
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run", "short.yaml"]
+    assert read_bag(out).topics[T.PHASE_CURRENTS].count == 5001
+
+
+def _plot_on_a_full_disk(result, png):
+    Path(png).write_bytes(b"\x89PNG partial")
+    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+def test_bag_reindex_on_a_full_disk_names_the_error(tmp_path, capsys, monkeypatch):
+    """`bag reindex` said "No space left on device (None)": an OSError without a file name
+    is its text alone, one with a file name adds it."""
+    import imdrive_ros.bag.reindex as R
+
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(R, "reindex", full)
+    assert cli_main(["bag", "reindex", str(tmp_path)]) == 2
+    assert capsys.readouterr().err == f"imdrive bag reindex: {tmp_path}: No space left on device\n"
+
+    def denied(*a, **k):
+        raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(tmp_path / "x.tmp"))
+
+    monkeypatch.setattr(R, "reindex", denied)
+    assert cli_main(["bag", "reindex", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"imdrive bag reindex: {tmp_path}: Permission denied ({tmp_path / 'x.tmp'})\n"
 
 
 def test_core_imports_nothing_of_ros():

@@ -80,6 +80,7 @@ class PlotProcess:
 
         self.proc = self.conn = None
         self.pending = 0
+        self.errors: list = []  # failures kept by wait(raise_errors=False)
         if "fork" in mp.get_all_start_methods():
             ctx = mp.get_context("fork")
             self.conn, child = ctx.Pipe()
@@ -99,8 +100,12 @@ class PlotProcess:
                 self.close()
         fn(*args)
 
-    def wait(self) -> None:
-        errors = []
+    def wait(self, raise_errors: bool = True) -> None:
+        """Until every job is done; then raise the first failure (an OSError as it was
+        raised, a full disk say; else RuntimeError ``plot: <type>: <message>``), or with
+        ``raise_errors=False`` keep it for the next :meth:`wait`."""
+        errors = self.errors
+        self.errors = []
         while self.pending and self.conn is not None:
             try:
                 err = self.conn.recv()
@@ -111,7 +116,11 @@ class PlotProcess:
             if err is not None:
                 errors.append(err)
         self.pending = 0
-        if errors:
+        if errors and not raise_errors:
+            self.errors = errors
+        elif errors:
+            if isinstance(errors[0], OSError):
+                raise errors[0]
             raise RuntimeError(f"plot: {errors[0]}")
 
     def close(self) -> None:
@@ -152,6 +161,12 @@ def _plot_child(conn, parent_end, preload=()) -> None:
             return
         try:
             fn(*args)
-            conn.send(None)
+            err = None
+        except OSError as exc:  # a full disk, a read-only folder: the parent's wait() raises it
+            err = OSError(exc.errno, exc.strerror, exc.filename)
         except Exception as exc:  # noqa: BLE001 - reported by the parent's wait()
-            conn.send(f"{type(exc).__name__}: {exc}")
+            err = f"{type(exc).__name__}: {exc}"
+        try:
+            conn.send(err)
+        except OSError:  # the parent has gone (it stopped on its own error): end quietly
+            return

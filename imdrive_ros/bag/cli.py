@@ -38,7 +38,7 @@ def cmd_info(args) -> int:
 
 
 def cmd_reindex(args) -> int:
-    from .errors import BagError
+    from .errors import BagError, os_error_text
     from .reindex import format_reindex, reindex
 
     try:
@@ -46,8 +46,8 @@ def cmd_reindex(args) -> int:
     except BagError as exc:
         print(f"imdrive bag reindex: {exc}", file=sys.stderr)
         return 2
-    except OSError as exc:
-        print(f"imdrive bag reindex: {args.bag}: {exc.strerror} ({exc.filename})", file=sys.stderr)
+    except OSError as exc:  # a full disk, a read-only folder: its text, never "(None)"
+        print(f"imdrive bag reindex: {args.bag}: {os_error_text(exc)}", file=sys.stderr)
         return 2
     print(format_reindex(res))
     return 0

@@ -161,6 +161,18 @@ def _schema(msgtype: str) -> tuple[str, str, str]:
     return enc, msgdef, ts.hash_rihs01(msgtype)
 
 
+def _replace_text(path: Path, text: str) -> None:
+    """``path`` replaced by ``text`` at once (written to ``path``.tmp, renamed); on an error
+    (a full disk) the temporary file is removed and the old ``path`` kept."""
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        tmp.write_text(text, "utf8")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 class BagWriter:
     """Write a rosbag2 bag (v9, MCAP, zstd chunks with CRCs) with the run's texts.
 
@@ -217,9 +229,7 @@ class BagWriter:
         self._handles: dict[str, Topic] = {}
         self._schemas: dict[str, int] = {}
         self._fh.flush()
-        tmp = self.path / "imdrive.yaml.tmp"
-        tmp.write_text(dump_yaml(texts), "utf8")
-        os.replace(tmp, self.path / "imdrive.yaml")
+        _replace_text(self.path / "imdrive.yaml", dump_yaml(texts))
 
     # ----------------------------------------------------------------- topics
     def add_topic(
@@ -382,9 +392,7 @@ class BagWriter:
             self._sink.finish()
         finally:
             self._fh.close()
-        tmp = self.path / "metadata.yaml.tmp"
-        tmp.write_text(dump_yaml({"rosbag2_bagfile_information": info}), "utf8")
-        os.replace(tmp, self.path / "metadata.yaml")
+        _replace_text(self.path / "metadata.yaml", dump_yaml({"rosbag2_bagfile_information": info}))
 
     def _metadata(self) -> dict:
         s = self._sink

@@ -38,6 +38,7 @@ def cmd_simulate(args) -> int:
 
 
 def _simulate(args, plots) -> int:
+    from ..bag.errors import os_error_text
     from ..core.errors import ParameterError
     from ..core.machine import check_plant_events
     from ..core.params import load_params
@@ -69,7 +70,24 @@ def _simulate(args, plots) -> int:
             file=sys.stderr,
         )
         return 2
-    out.parent.mkdir(parents=True, exist_ok=True)
+    png = out / f"{scenario.name}.png"
+    tmp = out.parent / f".{out.name}.tmp.{png.name}"  # the bag folder does not exist yet
+    try:  # a folder we cannot write into is refused before the run
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp.touch()
+    except OSError as exc:
+        msg = f"--out {out}: cannot write there: {os_error_text(exc)}"
+        print(f"imdrive simulate: {msg}", file=sys.stderr)
+        return 2
+    try:
+        return _run_and_write(args, params, scenario, out, png, tmp, plots)
+    finally:
+        tmp.unlink(missing_ok=True)  # after the plot job has ended (_run_and_write): none left
+
+
+def _run_and_write(args, params, scenario, out, png, tmp, plots) -> int:
+    """Run, then write the bag and the plot (its job drawn into ``tmp`` meanwhile)."""
+    from ..bag.errors import os_error_text
     from ..sim import simulate
 
     progress = Progress(f"simulate {scenario.name}", True if args.progress else None)
@@ -84,19 +102,29 @@ def _simulate(args, plots) -> int:
             file=sys.stderr,
         )
         return 2
+    from ..analysis.summary import plot_run
     from ..recording import write_sim_bag
 
-    png = out / f"{scenario.name}.png"
-    tmp = out.parent / f".{out.name}.tmp.{png.name}"  # the bag folder does not exist yet
+    what = f"the plot {png}"
     try:
-        from ..analysis.summary import plot_run
-
         plots.submit(plot_run, result, tmp)  # drawn while the bag is written
-        counts = write_sim_bag(result, out, progress=Progress("write bag", progress.enabled))
-        plots.wait()
+        what = f"the bag {out}"
+        try:
+            counts = write_sim_bag(result, out, progress=Progress("write bag", progress.enabled))
+        finally:
+            plots.wait(raise_errors=False)  # the job has ended before its file is removed
+        what = f"the plot {png}"
+        plots.wait()  # the plot's own error, if any
         os.replace(tmp, png)
-    finally:
-        tmp.unlink(missing_ok=True)
+    except OSError as exc:  # a full disk, a folder that became read-only: one line
+        if what.startswith("the plot"):
+            kept = f"; the bag {out} is complete"
+        elif out.is_dir():
+            kept = f"; the part written is kept (imdrive bag reindex {out} recovers what it can)"
+        else:
+            kept = ""
+        print(f"imdrive simulate: cannot write {what}: {os_error_text(exc)}{kept}", file=sys.stderr)
+        return 2
     from ..analysis.summary import format_summary
 
     print(format_summary(result, str(out), counts))
