@@ -396,3 +396,25 @@ def test_bad_input_is_one_line(sets, tmp_path, capsys):
     assert main(base + out + ["--resume"]) == 2
     err = capsys.readouterr().err
     assert "holds another tuning run (seed differ" in err and err.count("\n") == 1
+
+
+def test_a_set_score_counts_cases_without_a_run_apart_from_diverged():
+    """Issue 19, item 6: a refused or failed case (no run) is 1000 in J (the penalty) but
+    never reported as diverged."""
+    from imdrive_ros.analysis.sweep.spec import Case
+    from imdrive_ros.analysis.tune.outputs import score_cell
+    from imdrive_ros.analysis.tune.run import set_score
+
+    base = {"e_mean": 0.5, "e_rms": 1.0, "run_max": 10.0, "f_e_hz": 5.0, "error": None}
+    base.update(win_names=["w"], win_rms=[1.0], win_mean=[0.5], win_f_e_hz=[5.0])
+    rows = [
+        {**base, "status": "ok", "J": 2.0},
+        {**base, "status": "diverged", "J": 1000.0},
+        {**base, "status": "refused", "J": 1000.0, "error": "scenario.plant_events: ..."},
+        {**base, "status": "failed", "J": 1000.0, "error": "ZeroDivisionError: x"},
+    ]
+    c = Case(0, "sensorless", "asmo", (), "", "", None)
+    sc = set_score([("t", c, r) for r in rows])
+    assert (sc["n"], sc["n_bad"], sc["n_no_run"]) == (4, 3, 2)
+    assert sc["J"] == pytest.approx((2.0 + 3000.0) / 4) and sc["steady_rms"] == 1.0
+    assert score_cell(sc).endswith("(0.500 / 1.000 / 10.00, 1/4 diverged, 2/4 without a run)")
