@@ -95,3 +95,42 @@ def test_the_rooms_import_in_one_direction():
             assert not bad, f"{m} imports {bad}"
         if m.startswith("imdrive_ros.analysis"):
             assert not [d for d in deps if d.startswith("imdrive_ros.cli")], m
+
+
+# Exceptions used as control flow inside one module, never shown to a user: a fused run
+# handed back to the stepwise path, a bag read handed to the slow reader.
+_INTERNAL_SIGNALS = {"Fallback", "_NotFast", "_Corrupt"}
+
+
+def _exception_classes() -> dict[str, list[str]]:
+    """Every class of the package that derives from an exception: name -> its modules."""
+    import importlib
+    import inspect
+
+    out: dict[str, list[str]] = {}
+    for name, f in _modules().items():
+        tree = ast.parse(f.read_text(encoding="utf-8"))
+        defined = [n.name for n in ast.walk(tree) if isinstance(n, ast.ClassDef)]
+        if not defined:
+            continue
+        mod = importlib.import_module(name)
+        for cls_name in defined:
+            cls = getattr(mod, cls_name, None)
+            if inspect.isclass(cls) and issubclass(cls, BaseException):
+                out.setdefault(cls_name, []).append(name)
+    return out
+
+
+def test_every_error_class_is_defined_once_below_the_one_root():
+    import importlib
+
+    from imdrive_ros.core.errors import ImdriveError
+
+    classes = _exception_classes()
+    assert len(classes) >= 9, classes  # the package's errors were found at all
+    for name, where in classes.items():
+        assert len(where) == 1, f"{name} is defined in {where}"
+        if name in _INTERNAL_SIGNALS:
+            continue
+        cls = getattr(importlib.import_module(where[0]), name)
+        assert issubclass(cls, ImdriveError), f"{where[0]}.{name} is not an ImdriveError"

@@ -18,15 +18,16 @@ import pytest
 
 from imdrive_ros.analysis.sweep import case as C
 from imdrive_ros.analysis.sweep.case import run_case
-from imdrive_ros.analysis.sweep.engine import Engine, SweepTable, run_chunk
+from imdrive_ros.analysis.sweep.engine import Engine, run_chunk
 from imdrive_ros.analysis.sweep.spec import Case, expand, load_spec, parse_spec
+from imdrive_ros.analysis.sweep.table import HEAD, METRICS, SweepTable
 from imdrive_ros.core import metrics as M
 from imdrive_ros.core.errors import ParameterError
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ROOT / "config" / "sweeps" / "small.yaml"
 # every column of a row that run_case computes (the run's wall and CPU time left out)
-COMPARED = [c for c in C.HEAD + C.METRICS if c not in ("cost_s", "cpu_s")]
+COMPARED = [c for c in HEAD + METRICS if c not in ("cost_s", "cpu_s")]
 SHORT = "{ramp_rpm_s: 6000.0, t_load_ramp: 0.02, t_settle: 0.05, t_window: 0.05}"
 
 

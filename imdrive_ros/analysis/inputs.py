@@ -75,7 +75,7 @@ import numpy as np
 
 from .. import topics as T
 from ..bag import BagData, BagError, read_bag
-from ..core.errors import ParameterError
+from ..core.errors import ImdriveError, ParameterError
 from ..core.params import SPECS, load_params, parse_params_text, read_params_file
 from ..core.scenario import parse_scenario
 from .windows import choose_windows
@@ -97,7 +97,7 @@ REQUIRED_PARAMS = (
 )
 
 
-class CompareError(RuntimeError):
+class CompareError(ImdriveError, RuntimeError):
     """A bag cannot be compared: the message names the bag and the reason."""
 
 

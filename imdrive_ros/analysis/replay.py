@@ -46,6 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import topics as T
+from ..core.errors import ImdriveError
 from ..core.registry import COMPARED
 from .inputs import BagInputs, read_inputs
 from .run import observer_params, run_observer
@@ -54,7 +55,7 @@ from .score import ObserverRun
 TRUTH_TOPICS = (T.MOTOR_JOINT_STATE, T.MOTOR_ROTOR_FLUX)
 
 
-class ReplayError(RuntimeError):
+class ReplayError(ImdriveError, RuntimeError):
     """The replay cannot run or did not finish: the message says why."""
 
 

@@ -59,6 +59,8 @@ from mcap.records import (
     SummaryOffset,
 )
 
+from ..core.errors import ImdriveError
+
 MAGIC = b"\x89MCAP0\r\n"
 CHUNK_SIZE = 2**20  # close a chunk after the message that takes it past this many bytes
 ZSTD_LEVEL = -1  # bench_bag.py: 1.3-2.5x faster than 3 (rosbags), 2.6 % larger; 1: no gain
@@ -74,7 +76,7 @@ _FOOTER = struct.Struct("<BQQQI")  # opcode, length 20, summary start, offsets s
 _FOOTER_SIZE = _FOOTER.size  # 29
 
 
-class McapFormatError(ValueError):
+class McapFormatError(ImdriveError, ValueError):
     """The file is not a complete, well-formed MCAP file (the text says where and why)."""
 
 

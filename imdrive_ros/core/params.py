@@ -37,6 +37,7 @@ import yaml
 from .config import PathLike, default_config_dir, read_text, safe_yaml
 from .errors import ParameterError
 from .registry import ESTIMATORS
+from .rules import number
 
 
 @dataclass(frozen=True)
@@ -529,23 +530,16 @@ def check_value(name: str, value: Any, spec: Spec | None = None) -> Any:
         if not isinstance(value, str) or (spec.choices and value not in spec.choices):
             raise ParameterError(f"{name} = {value!r}: must be {rule}")
         return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        hint = " (write floats with a dot, e.g. 1.0e-4)" if isinstance(value, str) else ""
-        raise ParameterError(f"{name} = {value!r}: must be {rule}{hint}")
-    if spec.kind is int:
-        if isinstance(value, float) and not value.is_integer():
-            raise ParameterError(f"{name} = {value!r}: must be {rule}")
-        value = int(value)
-    else:
-        value = float(value)
-    if not math.isfinite(value):
-        raise ParameterError(f"{name} = {value!r}: must be {rule}")
-    lo, hi = spec.lo, spec.hi
-    if lo is not None and (value <= lo if spec.lo_open else value < lo):
-        raise ParameterError(f"{name} = {value!r}: must be {rule}")
-    if hi is not None and (value >= hi if spec.hi_open else value > hi):
-        raise ParameterError(f"{name} = {value!r}: must be {rule}")
-    return value
+    return number(
+        name,
+        value,
+        kind=spec.kind,
+        rule=rule,
+        lo=spec.lo,
+        lo_open=spec.lo_open,
+        hi=spec.hi,
+        hi_open=spec.hi_open,
+    )
 
 
 # --------------------------------------------------------------------------- files and text

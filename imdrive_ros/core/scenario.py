@@ -36,6 +36,7 @@ from .config import PathLike, read_text, safe_yaml, scenario_path
 from .config import default_config_dir as default_config_dir  # re-exported for callers
 from .config import list_scenarios as list_scenarios  # re-exported for callers
 from .errors import ParameterError
+from .rules import number
 
 if TYPE_CHECKING:
     from .params import MotorParams
@@ -92,8 +93,7 @@ def _ns(t: float) -> int:
 
 
 def _dt_ns(T_s: float) -> int:
-    if not (isinstance(T_s, (int, float)) and math.isfinite(T_s) and T_s > 0):
-        raise ParameterError(f"drive.T_s = {T_s!r}: must be a finite number > 0")
+    T_s = number("drive.T_s", T_s, rule="a finite number > 0", lo=0.0, lo_open=True)
     dt = int(round(T_s * 1e9))
     if dt <= 0:
         raise ParameterError(f"drive.T_s = {T_s!r}: must be at least 1 ns")
@@ -190,18 +190,7 @@ class Scenario:
 
 
 def _num(field: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        hint = ""
-        if isinstance(v, str):
-            try:
-                float(v)
-                hint = " (write floats with a dot, e.g. 1.0e-4: YAML 1.1 reads 1e-4 as a string)"
-            except ValueError:
-                pass
-        raise ParameterError(f"{field} = {v!r}: must be a number{hint}")
-    if not math.isfinite(v):
-        raise ParameterError(f"{field} = {v!r}: must be finite")
-    return float(v)
+    return float(number(field, v))
 
 
 def _mapping(field: str, v: Any, known: tuple[str, ...]) -> dict[str, Any]:

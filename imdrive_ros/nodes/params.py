@@ -27,6 +27,7 @@ from rclpy.parameter import Parameter
 
 from ..core.errors import ParameterError
 from ..core.params import SPECS, Params, Spec, check_value, read_params_file
+from ..core.rules import number_hint
 from ..core.scenario import default_config_dir, load_scenario
 
 _BIG = sys.float_info.max
@@ -90,7 +91,7 @@ def declare(node: Node, name: str, default, spec: Spec | None, description: str 
         if spec is None:
             raise ParameterError(f"{name} = {value!r}: refused, must be a string array") from None
         kind = spec.kind.__name__
-        hint = " (write floats with a dot, e.g. 320.0)" if spec.kind is float else ""
+        hint = number_hint(value, spec.kind)
         raise ParameterError(
             f"{name} = {value!r}: refused, must be {spec.rule()} (type {kind}{hint}; {exc})"
         ) from None

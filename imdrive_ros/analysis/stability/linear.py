@@ -54,6 +54,7 @@ import numpy as np
 
 from ...core import metrics
 from ...core._kernels import jit
+from ...core.errors import ImdriveError
 from ...core.fused import observer_loop
 from ...core.observers import make_estimator
 from ...core.observers.base import EO, OB, OK
@@ -301,7 +302,7 @@ def _module_layout(est) -> tuple:
     return getattr(mod, lay)
 
 
-class NotConverged(RuntimeError):
+class NotConverged(ImdriveError, RuntimeError):
     """No fixed point of the observer map was found at this operating point."""
 
 

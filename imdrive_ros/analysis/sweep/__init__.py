@@ -3,7 +3,9 @@
 - :mod:`.spec`: the spec format (``config/sweeps/README.md``), validation, expansion into
   :class:`~.spec.Case` objects defined by text alone, and their keys;
 - :mod:`.case`: :func:`~.case.run_case` (one pure call per case) and the §5.4 scores;
-- :mod:`.engine`: the Dask engine, the Parquet table, ``--resume``;
+- :mod:`.engine`: the Dask engine, ``--resume``;
+- :mod:`.table`: the case-result store (columns, Arrow types, the Parquet folder) that the
+  sweep and the tuner share;
 - :mod:`.outputs`: ``summary.md`` and the heatmaps;
 - :mod:`.cli`: :func:`add_sweep_parser` / :func:`cmd_sweep` for ``imdrive sweep``.
 

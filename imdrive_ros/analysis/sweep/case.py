@@ -55,38 +55,6 @@ from imdrive_ros.core.scenario import Scenario, parse_scenario
 
 from .spec import Case
 
-# Columns of every row, in table order; the axis columns go after "observer".
-HEAD = ("key", "index", "kind", "observer")
-METRICS = (
-    "scenario_name",
-    "seed",
-    "status",
-    "failed",
-    "error",
-    "tripped",
-    "diverged",
-    "lost_control",
-    "e_mean",
-    "e_rms",
-    "e_max",
-    "run_max",
-    "J",
-    "f_e_hz",
-    "win_names",
-    "win_mean",
-    "win_rms",
-    "win_max",
-    "win_f_e_hz",
-    "t_end",
-    "n_samples",
-    "cost_s",
-    "cpu_s",
-    "version",
-    "params_text",
-    "scenario_text",
-)
-
-
 # ------------------------------------------------------------------ caches (per process)
 
 

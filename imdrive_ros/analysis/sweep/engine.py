@@ -14,7 +14,7 @@
   that it hands every death back to us; an outside scheduler retries on its own
   (``distributed.scheduler.allowed-failures``, default 3) before we see it.
 - :class:`SerialEngine`: the same interface in this process (``--workers 0``).
-- :class:`SweepTable`: ``DIR/table/part-NNNNN.parquet`` (one per batch of finished rows,
+- :class:`~.table.SweepTable`: ``DIR/table/part-NNNNN.parquet`` (one per batch of finished rows,
   written to a hidden temporary file and renamed, so a kill leaves only whole parts; at
   most the rows of the batch in flight are lost) and ``DIR/sweep.json`` (project version,
   digest of the case list) for ``--resume``.
@@ -22,7 +22,6 @@
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import os
@@ -30,16 +29,15 @@ import sys
 import time
 from collections import deque
 from itertools import count
-from pathlib import Path
 
 from distributed import WorkerPlugin
 
 from imdrive_ros import __version__
-from imdrive_ros.core.errors import ParameterError
 from imdrive_ros.progress import Progress
 
-from .case import HEAD, METRICS, failed_row, run_case, warm_kernels, warm_params
+from .case import failed_row, run_case, warm_kernels, warm_params
 from .spec import Case, SweepSpec, cases_digest, digest, expand
+from .table import ResumeRefused, SweepTable, sweep_schema
 
 TARGET_TASK_S = 0.25  # a sensorless task grows to about this much work
 MAX_CHUNK = 64
@@ -291,110 +289,6 @@ class _WarmPlugin(WorkerPlugin):
         warm_kernels(self.params_texts)
 
 
-# ----------------------------------------------------------------------------- the table
-
-
-def arrow_schema(spec: SweepSpec):
-    """The table's columns: head, one per axis (its type), the metrics."""
-    import pyarrow as pa
-
-    f64, s, b, i64 = pa.float64(), pa.string(), pa.bool_(), pa.int64()
-    types = {
-        "key": s,
-        "index": i64,
-        "kind": s,
-        "observer": s,
-        "scenario_name": s,
-        "seed": i64,
-        "status": s,
-        "failed": b,
-        "error": s,
-        "tripped": b,
-        "diverged": b,
-        "lost_control": b,
-        "win_names": pa.list_(s),
-        "win_mean": pa.list_(f64),
-        "win_rms": pa.list_(f64),
-        "win_max": pa.list_(f64),
-        "win_f_e_hz": pa.list_(f64),
-        "n_samples": i64,
-        "version": s,
-        "params_text": s,
-        "scenario_text": s,
-    }
-    kinds = {float: f64, int: i64, bool: b, str: s}
-    cols = [(n, types[n]) for n in HEAD]
-    cols += [(a.name, kinds[a.kind]) for a in spec.axes]
-    cols += [
-        (n, types.get(n, f64)) for n in METRICS if n != "seed" or "seed" not in spec.axis_names
-    ]
-    return pa.schema(cols)
-
-
-class SweepTable:
-    """The sweep folder: ``table/`` (Parquet parts), ``sweep.json``, outputs."""
-
-    def __init__(self, out):
-        self.out = Path(out)
-        self.dir = self.out / "table"
-        self.manifest_path = self.out / "sweep.json"
-
-    def parts(self) -> list[Path]:
-        return sorted(self.dir.glob("part-*.parquet")) if self.dir.is_dir() else []
-
-    def manifest(self) -> dict | None:
-        if not self.manifest_path.is_file():
-            return None
-        try:
-            return json.loads(self.manifest_path.read_text())
-        except (OSError, ValueError) as exc:
-            raise ParameterError(f"{self.manifest_path}: unreadable ({exc})") from None
-
-    def read(self, columns=None):
-        """The whole table (pyarrow.Table) or None when empty."""
-        import pyarrow.parquet as pq
-
-        parts = self.parts()
-        if not parts:
-            return None
-        return pq.ParquetDataset([str(p) for p in parts]).read(columns=columns)
-
-    def keys(self) -> list[str]:
-        t = self.read(columns=["key"])
-        return [] if t is None else t.column("key").to_pylist()
-
-    def clear(self) -> None:
-        """Remove what a sweep writes (parts, manifest, outputs); nothing else."""
-        for p in self.parts():
-            p.unlink()
-        for p in [self.manifest_path, self.out / "summary.md", self.out / "spec.yaml"]:
-            if p.exists():
-                p.unlink()
-        for p in self.out.glob("heatmap_*.png"):
-            p.unlink()
-        for p in self.out.glob("scatter_*.png"):
-            p.unlink()
-
-    def write_manifest(self, m: dict) -> None:
-        self.out.mkdir(parents=True, exist_ok=True)
-        tmp = self.manifest_path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(m, indent=1))
-        os.replace(tmp, self.manifest_path)
-
-    def write_part(self, rows: list[dict], schema) -> Path:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-
-        self.dir.mkdir(parents=True, exist_ok=True)
-        parts = self.parts()
-        n = int(parts[-1].stem.split("-")[1]) + 1 if parts else 0
-        path = self.dir / f"part-{n:05d}.parquet"
-        tmp = self.dir / f".part-{n:05d}.parquet.tmp"
-        pq.write_table(pa.Table.from_pylist(rows, schema=schema), tmp, compression="zstd")
-        os.replace(tmp, path)
-        return path
-
-
 # ----------------------------------------------------------------------------- progress
 
 
@@ -430,10 +324,6 @@ def _dur(s: float) -> str:
 
 
 # ----------------------------------------------------------------------------- a sweep
-
-
-class ResumeRefused(ParameterError):
-    """The folder holds another sweep (version or cases differ); --restart to replace."""
 
 
 def run_sweep(
@@ -496,7 +386,7 @@ def run_sweep(
         f"{len(spec.observers)} observers, {spec.kind}); {len(done_keys)} already in the "
         f"table, {len(todo)} to run"
     )
-    schema = arrow_schema(spec)
+    schema = sweep_schema(spec)
     stats = {
         "cases": len(cases),
         "skipped": len(done_keys),

@@ -39,6 +39,7 @@ from imdrive_ros.core.params import (
     read_params_file,
 )
 from imdrive_ros.core.registry import ESTIMATORS
+from imdrive_ros.core.rules import number
 from imdrive_ros.core.scenario import PLANT_PARAMS, default_config_dir, load_scenario
 
 KINDS = ("sensorless", "sensored", "bags")
@@ -228,15 +229,10 @@ def _number(src: _Src, f: str, v, kind: type, lo, lo_open: bool, rule: str):
         if not isinstance(v, str) or not v:
             raise src.err(f"{f} = {v!r}: must be {rule}")
         return v
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        hint = " (write floats with a dot, e.g. 1.0e-4)" if isinstance(v, str) else ""
-        raise src.err(f"{f} = {v!r}: must be {rule}{hint}")
-    if kind is int and (isinstance(v, float) and not v.is_integer()):
-        raise src.err(f"{f} = {v!r}: must be {rule}")
-    v = int(v) if kind is int else float(v)
-    if not math.isfinite(v) or (lo is not None and (v <= lo if lo_open else v < lo)):
-        raise src.err(f"{f} = {v!r}: must be {rule}")
-    return v
+    try:
+        return number(f, v, kind=kind, rule=rule, lo=lo, lo_open=lo_open)
+    except ParameterError as exc:
+        raise src.err(str(exc)) from None
 
 
 def _axis(src: _Src, name: str, raw, sampling: str) -> Axis:

@@ -55,6 +55,7 @@ import pyarrow as pa  # type: ignore[import-untyped]
 import pyarrow.parquet as pq  # type: ignore[import-untyped]
 
 from imdrive_ros import __version__
+from imdrive_ros.analysis.sweep.table import TUNE_COLUMNS, ResumeRefused, SweepTable, arrow_schema
 from imdrive_ros.core.errors import ParameterError
 from imdrive_ros.core.metrics import J_DIVERGED
 from imdrive_ros.core.params import Params, parse_params_text, read_params_file
@@ -71,29 +72,6 @@ J_REFUSED = 2.0 * J_DIVERGED  # fitness told to the optimiser for a refused cand
 SIG_DIGITS = 6  # candidates' parameter values are rounded to this (the overlay is exact)
 DEFAULT_POPSIZE = 10
 FLUSH_S = 5.0
-
-CASE_COLS = (
-    "key",
-    "status",
-    "error",
-    "J",
-    "e_mean",
-    "e_rms",
-    "e_max",
-    "run_max",
-    "f_e_hz",
-    "win_names",
-    "win_mean",
-    "win_rms",
-    "win_max",
-    "win_f_e_hz",
-    "cost_s",
-    "cpu_s",
-)
-
-
-class ResumeRefused(ParameterError):
-    """The folder holds another tuning run (or one this code no longer reproduces)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -187,8 +165,6 @@ class CaseCache:
     """Every case run, by key, in ``DIR/cases`` (Parquet parts, as the sweep table)."""
 
     def __init__(self, folder: Path):
-        from imdrive_ros.analysis.sweep.engine import SweepTable
-
         self.table = SweepTable(folder)
         self.rows: dict[str, dict] = {}
         t = self.table.read()
@@ -201,7 +177,7 @@ class CaseCache:
 
     def add(self, rows: list[dict]) -> None:
         for r in rows:
-            row = {k: r[k] for k in CASE_COLS}
+            row = {k: r[k] for k in TUNE_COLUMNS}
             if row["key"] not in self.rows:
                 self.rows[row["key"]] = row
                 self.pending.append(row)
@@ -211,13 +187,7 @@ class CaseCache:
 
     def flush(self) -> None:
         if self.pending:
-            f64, s = pa.float64(), pa.string()
-            lst = pa.list_(f64)
-            types = {"key": s, "status": s, "error": s, "win_names": pa.list_(s)}
-            for k in ("win_mean", "win_rms", "win_max", "win_f_e_hz"):
-                types[k] = lst
-            schema = pa.schema([(k, types.get(k, f64)) for k in CASE_COLS])
-            self.table.write_part(self.pending, schema)
+            self.table.write_part(self.pending, arrow_schema(TUNE_COLUMNS))
             self.pending = []
         self._last = time.perf_counter()
 
