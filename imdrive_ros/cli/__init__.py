@@ -27,8 +27,9 @@ built only for ``imdrive sweep``; the others list it with its one-line help.
 
 Exit status: 0 done; 1 the command ran but the result is not ok (a node failed, a run
 stopped, a result flagged by ``--accept-partial``); 2 refused (bad options or input, one
-line naming the problem); 3 an internal error: the last line of defence (:func:`main`)
-turns any exception a command did not handle into the one line ``imdrive <command>:
+line naming the problem; :func:`main` also turns a ``ParameterError`` a command did not
+catch into that line); 3 an internal error: the last line of defence (:func:`main`)
+turns any other exception a command did not handle into the one line ``imdrive <command>:
 internal error: <type>: <message> (please report)`` (``IMDRIVE_TRACEBACK=1`` shows the
 traceback instead); 130 interrupted.
 """
@@ -75,6 +76,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return ap
 
 
+REFUSED = 2
 INTERNAL_ERROR = 3
 
 
@@ -87,12 +89,17 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         return 130
     except Exception as exc:  # noqa: BLE001 - the last line of defence, not the mechanism
+        from ..core.errors import ParameterError
+
         if os.environ.get("IMDRIVE_TRACEBACK"):
             raise
         cmd = " ".join(
             str(c) for c in (args.command, getattr(args, f"{args.command}_command", None)) if c
         )
         msg = " ".join(str(exc).split()) or "(no message)"
+        if isinstance(exc, ParameterError):  # a refusal a command did not catch: still one
+            print(f"imdrive {cmd}: {msg}", file=sys.stderr)  # line and exit 2
+            return REFUSED
         print(
             f"imdrive {cmd}: internal error: {type(exc).__name__}: {msg} (please report)",
             file=sys.stderr,

@@ -35,7 +35,7 @@ import sys
 import time
 from pathlib import Path
 
-from .options import params_option
+from .options import check_domain_id, domain_id_option, params_option
 
 NODES = ("scenario", "plant", "inverter", "controller", "estimator")
 
@@ -68,7 +68,7 @@ def add_launch_parser(subparsers) -> None:
     p.add_argument(
         "--single-process", action="store_true", help="all nodes in one process on one executor"
     )
-    p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default 100 + pid %% 100)")
+    domain_id_option(p, "ROS_DOMAIN_ID (default 100 + pid %% 100)")
     p.add_argument(
         "--timeout", type=float, default=5.0, help="lockstep.timeout of the nodes, s (default 5)"
     )
@@ -158,11 +158,14 @@ def cmd_launch(args) -> int:
     from ..core.scenario import load_scenario
 
     say = lambda s: print(f"imdrive launch: {s}", file=sys.stderr, flush=True)  # noqa: E731
+    if not check_domain_id("launch", args.domain_id):
+        return 2
     try:
         params = load_params(*args.params)
         scenario = load_scenario(
             args.scenario, n_rated_rpm=params.motor.n_rated, T_rated=params.motor.T_rated
         )
+        scenario.n_samples(params.drive.T_s)  # the cap of samples per run, before any node
     except ParameterError as exc:
         say(str(exc))
         return 2

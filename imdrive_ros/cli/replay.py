@@ -8,7 +8,7 @@ import argparse
 import sys
 
 from ..core.registry import COMPARED
-from .options import params_option
+from .options import check_domain_id, domain_id_option, params_option
 
 
 def cmd_replay(args) -> int:
@@ -18,6 +18,8 @@ def cmd_replay(args) -> int:
     from ..analysis.replay import ReplayError, parse_rate, parse_window, replay
     from ..core.errors import ParameterError
 
+    if not check_domain_id("replay", args.domain_id):
+        return 2
     try:  # bad options: ValueError; anything else that is a ValueError is a bug (guard)
         rate, window = parse_rate(args.rate), parse_window(args.window)
     except ValueError as exc:
@@ -91,11 +93,7 @@ def add_replay_parser(subparsers, prog_parser=None) -> argparse.ArgumentParser:
         "checks instead of refusing it: its problems go into the output bag's metadata; "
         "exit status 1",
     )
-    r.add_argument(
-        "--domain-id",
-        type=int,
-        help="ROS_DOMAIN_ID (default: the environment's, else 100 + pid %% 100)",
-    )
+    domain_id_option(r, "ROS_DOMAIN_ID (default: the environment's, else 100 + pid %% 100)")
     r.add_argument(
         "--timeout", type=float, default=None, metavar="S", help="wall-time limit of the replay, s"
     )

@@ -48,6 +48,7 @@ def _simulate(args, plots) -> int:
         scenario = load_scenario(
             args.scenario, n_rated_rpm=params.motor.n_rated, T_rated=params.motor.T_rated
         )
+        scenario.n_samples(params.drive.T_s)  # the cap of samples per run, before any array
     except ParameterError as exc:
         print(f"imdrive simulate: {exc}", file=sys.stderr)
         return 2

@@ -17,16 +17,74 @@ from typing import Any
 
 import yaml
 
-from .errors import ParameterError
+from .errors import ImdriveError, ParameterError
 
 # libyaml's parser where PyYAML has it (measured: a 2 KB params text in 1.5 ms against 12 ms
 # with the pure-Python one; a sweep case parses one params and one scenario text).
-_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+_SAFE_LOADER: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+_MERGE = "tag:yaml.org,2002:merge"
+
+
+class DuplicateKeyError(ImdriveError, yaml.YAMLError):
+    """A mapping of a YAML text holds a key twice (YAML says keys are unique; PyYAML keeps
+    the last one silently)."""
+
+
+class _UniqueKeyLoader(_SAFE_LOADER):
+    """The safe loader (libyaml's parser) that refuses a mapping with a key given twice.
+
+    ``construct_mapping`` is PyYAML's (``SafeConstructor``: merges flattened, then
+    ``BaseConstructor``: key, hashable, value) with the check in the same pass. Only the
+    keys written in the mapping itself are compared (a ``<<`` merge may be overridden, as
+    YAML allows); keys are compared as constructed, so ``1`` and ``1.0`` are one key, as
+    they are in the dict."""
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        if not isinstance(node, yaml.MappingNode):
+            return super().construct_mapping(node, deep=deep)  # raises its error
+        own = sum(1 for k, _ in node.value if k.tag != _MERGE)
+        self.flatten_mapping(node)  # the merged entries first, then the mapping's own
+        first_own = len(node.value) - own
+        mapping: dict[Any, Any] = {}
+        lines: dict[Any, int] = {}
+        for i, (key_node, value_node) in enumerate(node.value):
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                hash(key)
+            except TypeError:
+                raise yaml.constructor.ConstructorError(
+                    "while constructing a mapping",
+                    node.start_mark,
+                    "found unhashable key",
+                    key_node.start_mark,
+                ) from None
+            if i >= first_own:
+                line = key_node.start_mark.line + 1
+                if key in lines:
+                    raise DuplicateKeyError(
+                        f"duplicate key {key!r} at line {line} (first at line {lines[key]}): "
+                        "each key may be given once"
+                    )
+                lines[key] = line
+            mapping[key] = self.construct_object(value_node, deep=deep)
+        return mapping
 
 
 def safe_yaml(text: str) -> Any:
-    """``yaml.safe_load`` of ``text`` (raises ``yaml.YAMLError``), with libyaml if present."""
-    return yaml.load(text, Loader=_SAFE_LOADER)
+    """``yaml.safe_load`` of ``text`` with libyaml if present, refusing duplicate keys.
+
+    Raises ``yaml.YAMLError`` (:class:`DuplicateKeyError` for a key given twice; also for
+    what the constructor raises outside YAML's errors: an integer too long to convert,
+    nesting too deep); :func:`yaml_error` gives its one-line text."""
+    try:
+        return yaml.load(text, Loader=_UniqueKeyLoader)
+    except (ValueError, OverflowError, RecursionError) as exc:
+        raise yaml.YAMLError(f"{type(exc).__name__}: {exc}") from None
+
+
+def yaml_error(exc: yaml.YAMLError) -> str:
+    """The text of a YAML error on one line (PyYAML's spans several)."""
+    return " ".join(str(exc).split())
 
 
 PathLike = str | os.PathLike[str]
@@ -55,9 +113,16 @@ def default_config_dir() -> Path:
 
 
 def read_text(path: PathLike) -> str:
-    """The file's text (UTF-8); OSError as raised by ``open``."""
+    """The file's text (UTF-8); OSError as raised by ``open``, a file that is not UTF-8
+    text a :class:`ParameterError` naming it."""
     with open(path, encoding="utf-8") as fh:
-        return fh.read()
+        try:
+            return fh.read()
+        except UnicodeDecodeError as exc:
+            raise ParameterError(
+                f"{os.fspath(path)}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at "
+                f"offset {exc.start}: {exc.reason}); save the file as UTF-8"
+            ) from None
 
 
 def list_scenarios(config_dir: PathLike | None = None) -> list[str]:

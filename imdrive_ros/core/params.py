@@ -34,10 +34,10 @@ from typing import Any, ClassVar, get_type_hints
 
 import yaml
 
-from .config import PathLike, default_config_dir, read_text, safe_yaml
+from .config import PathLike, default_config_dir, read_text, safe_yaml, yaml_error
 from .errors import ParameterError
 from .registry import ESTIMATORS
-from .rules import number
+from .rules import number, shown
 
 
 @dataclass(frozen=True)
@@ -518,17 +518,17 @@ def check_value(name: str, value: Any, spec: Spec | None = None) -> Any:
     if spec is None:
         known = sorted(k for k in SPECS if k.split(".")[0] == name.split(".")[0])
         raise ParameterError(
-            f"{name} = {value!r}: unknown parameter (known in this group: "
+            f"{name} = {shown(value)}: unknown parameter (known in this group: "
             f"{', '.join(known) or ', '.join(sorted(SPECS))})"
         )
     rule = spec.rule()
     if spec.kind is bool:
         if not isinstance(value, bool):
-            raise ParameterError(f"{name} = {value!r}: must be {rule}")
+            raise ParameterError(f"{name} = {shown(value)}: must be {rule}")
         return value
     if spec.kind is str:
         if not isinstance(value, str) or (spec.choices and value not in spec.choices):
-            raise ParameterError(f"{name} = {value!r}: must be {rule}")
+            raise ParameterError(f"{name} = {shown(value)}: must be {rule}")
         return value
     return number(
         name,
@@ -545,16 +545,29 @@ def check_value(name: str, value: Any, spec: Spec | None = None) -> Any:
 # --------------------------------------------------------------------------- files and text
 
 
-def _nest_keys(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Flatten nested and dotted keys into one dotted mapping."""
+def _nest_keys(tree: Mapping[str, Any], prefix: str = "", where: str = "") -> dict[str, Any]:
+    """Flatten nested and dotted keys into one dotted mapping; a name given twice (a nested
+    and a dotted key of one section) is refused (``where`` prefixes the message)."""
     out: dict[str, Any] = {}
     for key, value in tree.items():
         name = f"{prefix}{key}"
         if isinstance(value, Mapping):
-            out.update(_nest_keys(value, name + "."))
+            for k, v in _nest_keys(value, name + ".", where).items():
+                if k in out:
+                    _twice(where, k, v)
+                out[k] = v
         else:
+            if name in out:
+                _twice(where, name, value)
             out[name] = value
     return out
+
+
+def _twice(where: str, name: str, value: Any) -> None:
+    raise ParameterError(
+        f"{where}{name} = {shown(value)}: given twice in one section (as a nested and a "
+        "dotted key); give it once"
+    )
 
 
 def overlay_yaml(flat: Mapping[str, Any], header: str = "") -> str:
@@ -576,7 +589,7 @@ def parse_params_text(text: str, source: str = "<text>") -> dict[str, Any]:
     try:
         doc = safe_yaml(text)
     except yaml.YAMLError as exc:
-        raise ParameterError(f"{source}: not valid YAML ({exc})") from None
+        raise ParameterError(f"{source}: not valid YAML ({yaml_error(exc)})") from None
     if not isinstance(doc, Mapping) or not doc:
         raise ParameterError(f"{source}: not a ROS 2 params file (want '/**: ros__parameters:')")
     flat: dict[str, Any] = {}
@@ -586,7 +599,7 @@ def parse_params_text(text: str, source: str = "<text>") -> dict[str, Any]:
         body = section["ros__parameters"] or {}
         if not isinstance(body, Mapping):
             raise ParameterError(f"{source}: {node}.ros__parameters is not a mapping")
-        flat.update(_nest_keys(body))
+        flat.update(_nest_keys(body, where=f"{source}: "))
     return flat
 
 

@@ -2,8 +2,12 @@
 
 A scenario file ``config/scenarios/<ID>.yaml`` holds one mapping ``scenario:`` with
 
-- ``name``, ``description``: the id and what the run tests.
-- ``t_end`` (s): run length from the start of magnetisation, t = 0.
+- ``name``, ``description``: the id and what the run tests; the name must match
+  ``[A-Za-z0-9_.-]{1,64}`` (it names the output files; default: the file stem, other
+  characters replaced by ``_``).
+- ``t_end`` (s): run length from the start of magnetisation, t = 0; at most
+  :data:`MAX_SAMPLES` samples (``t_end / T_s + 1``), and every time of the file at most
+  :data:`MAX_TIME_S` (docs/design.md §7.5).
 - ``units``: ``{speed: rpm | rad/s | pu, torque: N*m | pu}`` (default rpm and N*m); ``pu``
   is per unit of ``motor.n_rated`` (rpm) and ``motor.T_rated`` (N*m).
 - ``speed_reference``, ``load_torque``: breakpoints ``[t, value]``, the first at t = 0,
@@ -25,6 +29,7 @@ sample time with a breakpoint is done in integer nanoseconds, so breakpoints are
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -32,11 +37,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import yaml
 
-from .config import PathLike, read_text, safe_yaml, scenario_path
+from .config import PathLike, read_text, safe_yaml, scenario_path, yaml_error
 from .config import default_config_dir as default_config_dir  # re-exported for callers
 from .config import list_scenarios as list_scenarios  # re-exported for callers
 from .errors import ParameterError
-from .rules import number
+from .rules import check_name, number
 
 if TYPE_CHECKING:
     from .params import MotorParams
@@ -57,6 +62,9 @@ _KEYS = (
     "load_steps",
 )
 _RPM = 2.0 * math.pi / 60.0
+# Caps, checked before anything is allocated (README "Limits", docs/design.md §7):
+MAX_SAMPLES = 2_000_000  # samples of one run (t_end / T_s + 1): ~0.6 GB of recorded signals
+MAX_TIME_S = 1.0e6  # any time or duration of a scenario (s); its ns stamps stay in int64
 
 
 @dataclass(frozen=True)
@@ -129,9 +137,16 @@ class Scenario:
     source: str
 
     def n_samples(self, T_s: float) -> int:
-        """Number of samples k = 0..N-1 (t_end included)."""
+        """Number of samples k = 0..N-1 (t_end included); more than :data:`MAX_SAMPLES`
+        is refused (ParameterError) before any array of the run is allocated."""
         _dt_ns(T_s)
-        return int(round(self.t_end / T_s)) + 1
+        n = int(round(self.t_end / T_s)) + 1
+        if n > MAX_SAMPLES:
+            raise ParameterError(
+                f"scenario.t_end = {self.t_end!r}: {n} samples at drive.T_s = {T_s!r}, over "
+                f"the cap of {MAX_SAMPLES} samples per run (t_end / T_s + 1)"
+            )
+        return n
 
     def sample_times_ns(self, T_s: float) -> np.ndarray:
         """Sample stamps t_k = k*round(T_s*1e9) ns (int64)."""
@@ -193,6 +208,12 @@ def _num(field: str, v: Any) -> float:
     return float(number(field, v))
 
 
+def _time(field: str, v: Any, rule: str = "a number >= 0 (s)", lo_open: bool = False) -> float:
+    """A time or duration: a number in [0, MAX_TIME_S] s (``lo_open``: > 0)."""
+    rule = f"{rule}, at most {MAX_TIME_S:g} s"
+    return float(number(field, v, rule=rule, lo=0.0, lo_open=lo_open, hi=MAX_TIME_S))
+
+
 def _mapping(field: str, v: Any, known: tuple[str, ...]) -> dict[str, Any]:
     if not isinstance(v, dict):
         raise ParameterError(f"{field} = {v!r}: must be a mapping with keys {', '.join(known)}")
@@ -220,7 +241,7 @@ def _breakpoints(field: str, raw: Any, scale: float) -> tuple[tuple[float, float
         if not (isinstance(bp, list) and len(bp) == 2):
             raise ParameterError(f"{f} = {bp!r}: must be a pair [t (s), value]")
         try:
-            t, v = _num(f, bp[0]), _num(f, bp[1])
+            t, v = _time(f, bp[0], "a time >= 0 (s)"), _num(f, bp[1])
         except ParameterError as exc:  # report the whole pair
             raise ParameterError(f"{f} = {bp!r}: {str(exc).split(': ', 1)[1]}") from None
         if i == 0 and t != 0.0:
@@ -249,7 +270,9 @@ def parse_scenario(
     try:
         doc = safe_yaml(text)
     except yaml.YAMLError as exc:
-        raise ParameterError(f"scenario file = {source}: not valid YAML: {exc}") from None
+        raise ParameterError(
+            f"scenario file = {source}: not valid YAML: {yaml_error(exc)}"
+        ) from None
     doc = _mapping(f"top level of {source}", doc, ("scenario",))
     if "scenario" not in doc:
         raise ParameterError(
@@ -260,15 +283,14 @@ def parse_scenario(
         if k not in s:
             raise ParameterError(f"scenario.{k} = (missing): required key")
 
-    name = s.get("name", Path(source).stem)
+    if "name" in s:
+        name = check_name("scenario.name", s["name"])
+    else:  # the file stem, made to fit the rule of a name
+        name = re.sub(r"[^A-Za-z0-9_.-]", "_", Path(source).stem)[:64] or "scenario"
     desc = s.get("description", "")
-    if not isinstance(name, str) or not name:
-        raise ParameterError(f"scenario.name = {name!r}: must be a non-empty string")
     if not isinstance(desc, str):
         raise ParameterError(f"scenario.description = {desc!r}: must be a string")
-    t_end = _num("scenario.t_end", s["t_end"])
-    if t_end <= 0:
-        raise ParameterError(f"scenario.t_end = {t_end!r}: must be > 0")
+    t_end = _time("scenario.t_end", s["t_end"], "a number > 0 (s)", lo_open=True)
 
     units = _mapping("scenario.units", s.get("units", {}), ("speed", "torque"))
     su, tu = units.get("speed", "rpm"), units.get("torque", "N*m")
@@ -297,11 +319,9 @@ def parse_scenario(
                 f"{f}.param = {e['param']!r}: must be one of {', '.join(PLANT_PARAMS)}"
             )
         t = _in_range(f"{f}.t", _num(f"{f}.t", e["t"]), t_end)
-        sc, rp = _num(f"{f}.scale", e["scale"]), _num(f"{f}.ramp", e.get("ramp", 0.0))
+        sc, rp = _num(f"{f}.scale", e["scale"]), _time(f"{f}.ramp", e.get("ramp", 0.0))
         if sc <= 0:
             raise ParameterError(f"{f}.scale = {sc!r}: must be > 0")
-        if rp < 0:
-            raise ParameterError(f"{f}.ramp = {rp!r}: must be >= 0")
         events.append(PlantEvent(t, e["param"], sc, rp))
 
     sr = _mapping(

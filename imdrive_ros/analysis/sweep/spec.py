@@ -29,6 +29,7 @@ import yaml
 
 from imdrive_ros import __version__
 from imdrive_ros.analysis.experiments import T_RELEASE, steady_timeline
+from imdrive_ros.core.config import read_text, safe_yaml, yaml_error
 from imdrive_ros.core.errors import ParameterError
 from imdrive_ros.core.params import (
     SPECS,
@@ -43,6 +44,10 @@ from imdrive_ros.core.rules import number
 from imdrive_ros.core.scenario import PLANT_PARAMS, default_config_dir, load_scenario
 
 KINDS = ("sensorless", "sensored", "bags")
+# The cap of cases of one sweep (points x observers), checked on the spec before any case,
+# range value or draw is made (README "Limits", docs/design.md §7.5): a case holds its
+# params and scenario texts (~8 KB), so 100 000 cases are ~1 GB in the parent process.
+MAX_CASES = 100_000
 _TOP = (
     "name",
     "description",
@@ -235,6 +240,16 @@ def _number(src: _Src, f: str, v, kind: type, lo, lo_open: bool, rule: str):
         raise src.err(str(exc)) from None
 
 
+def _cap(src: _Src, f: str, value, n: float, what: str = "the range has {} values") -> None:
+    """Refuse an axis (or draws) of more than MAX_CASES values before they are made."""
+    if n > MAX_CASES:
+        size = "too many to count" if math.isinf(n) else f"{n:.6g}"
+        raise src.err(
+            f"{f} = {value!r}: {what.format(size)}, over the cap of {MAX_CASES} cases "
+            "per sweep (analysis.sweep.spec.MAX_CASES)"
+        )
+
+
 def _axis(src: _Src, name: str, raw, sampling: str) -> Axis:
     f = f"sweep.axes.{name}"
     if "." in name:  # a parameter of the params files
@@ -242,7 +257,7 @@ def _axis(src: _Src, name: str, raw, sampling: str) -> Axis:
             raise src.err(f"{f}: the observers are given by sweep.observers")
         if name not in SPECS:
             try:
-                check_value(name, None)
+                check_value(name, raw)
             except ParameterError as exc:
                 raise src.err(f"sweep.axes.{exc}") from None
         kind = SPECS[name].kind
@@ -289,9 +304,11 @@ def _axis(src: _Src, name: str, raw, sampling: str) -> Axis:
             st = _number(src, f"{f}.step", raw.get("step", 1), int, 0.0, True, "an integer > 0")
             if b < a:
                 raise src.err(f"{f} = {raw!r}: to must be >= from")
+            _cap(src, f, raw, (b - a) // st + 1)
             return Axis(name, kind, range(a, b + 1, st))
         if "num" in raw:
             n = _number(src, f"{f}.num", raw["num"], int, 0.0, True, "an integer > 0")
+            _cap(src, f"{f}.num", n, n)
             pts = np.geomspace(a, b, n) if log else np.linspace(a, b, n)
             return Axis(name, kind, tuple(check(f, float(v)) for v in pts))
         if "step" in raw:
@@ -300,7 +317,9 @@ def _axis(src: _Src, name: str, raw, sampling: str) -> Axis:
                 raise src.err(f"{f} = {raw!r}: a log range takes num, not step")
             if b < a:
                 raise src.err(f"{f} = {raw!r}: to must be >= from with a step")
-            n = int(math.floor((b - a) / st + 1e-9)) + 1
+            span = (b - a) / st  # inf when b - a overflows: over the cap like any huge count
+            _cap(src, f"{f}.step", st, math.inf if not math.isfinite(span) else span + 1)
+            n = int(math.floor(span + 1e-9)) + 1
             return Axis(name, kind, tuple(check(f, a + i * st) for i in range(n)))
         if sampling != "monte_carlo":
             raise src.err(
@@ -323,10 +342,9 @@ def parse_spec(text: str, source: str = "<spec>", base_dir=None) -> SweepSpec:
     """Parse and validate spec YAML text (paths relative to ``base_dir``)."""
     src = _Src(source, Path(base_dir) if base_dir is not None else Path.cwd())
     try:
-        doc = yaml.safe_load(text)
+        doc = safe_yaml(text)
     except yaml.YAMLError as exc:
-        msg = " ".join(str(exc).split())
-        raise src.err(f"not valid YAML ({msg})") from None
+        raise src.err(f"not valid YAML ({yaml_error(exc)})") from None
     if not isinstance(doc, dict) or list(doc) != ["sweep"] or not isinstance(doc["sweep"], dict):
         raise src.err("top level: the file must hold one mapping 'sweep:'")
     s = doc["sweep"]
@@ -407,6 +425,7 @@ def parse_spec(text: str, source: str = "<spec>", base_dir=None) -> SweepSpec:
         if "n" not in samp:
             raise src.err("sweep.sampling.n = (missing): monte_carlo needs the number of draws")
         n_draws = _number(src, "sweep.sampling.n", samp["n"], int, 0.0, True, "an integer > 0")
+        _cap(src, "sweep.sampling.n", n_draws, n_draws, "{} draws")
         draw_seed = _number(
             src, "sweep.sampling.seed", samp.get("seed", 0), int, 0.0, False, "an integer >= 0"
         )
@@ -421,6 +440,13 @@ def parse_spec(text: str, source: str = "<spec>", base_dir=None) -> SweepSpec:
     axes = tuple(_axis(src, str(k), v, mode) for k, v in raw_axes.items())
     names = [a.name for a in axes]
     _check_axis_set(src, kind, names)
+    points = n_draws if mode == "monte_carlo" else math.prod(len(a.values) for a in axes)
+    if points * len(obs) > MAX_CASES:
+        raise src.err(
+            f"sweep: {points} points x {len(obs)} observers = {points * len(obs)} cases, over "
+            f"the cap of {MAX_CASES} cases per sweep (analysis.sweep.spec.MAX_CASES); "
+            "split the spec"
+        )
     for a in axes:
         if a.name in ("motor", "bag", "scenario"):
             what = "folder" if a.name == "bag" else "file"
@@ -507,7 +533,7 @@ def load_spec(path) -> SweepSpec:
     """Read and validate a spec file."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = read_text(p)
     except OSError as exc:
         raise ParameterError(f"sweep spec = {str(p)!r}: cannot be read ({exc.strerror})") from None
     return parse_spec(text, str(p), p.resolve().parent)
@@ -579,7 +605,7 @@ def _op_scenario(spec, vals, p: Params, sensor: dict, plant: dict) -> str:
     unit, load = ("pu", vals["load_pu"]) if "load_pu" in vals else ("N*m", vals.get("load_Nm", 0.0))
     tl = steady_timeline(speed, **tl_kw)
     doc = {
-        "name": f"op_{speed:g}rpm_{load:g}{'pu' if unit == 'pu' else 'Nm'}",
+        "name": f"op_{speed:g}rpm_{load:g}{'pu' if unit == 'pu' else 'Nm'}".replace("+", ""),
         "description": f"sweep operating point: {speed:g} rpm, load {load:g} {unit} "
         "(imdrive_ros.analysis.experiments.steady_timeline)",
         "t_end": tl["t1"],
