@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -72,11 +73,15 @@ def simulate(
     progress=None,
     drive: Drive | None = None,
     stepwise: bool = False,
+    blocks: Mapping[str, Params] | None = None,
 ) -> SimResult:
     """Run ``scenario``. ``progress(k, n)`` is called every 1000 samples (stepwise) or
     between chunks of the fused loop. ``drive``: run this drive (it may have run before;
     it continues from its state), else a new one. ``stepwise``: one
     :func:`lockstep_sample` call per sample instead of the fused loop (same results).
+    ``blocks``: each block's own parameters by its node's name where a params file gives a
+    node a section of its own (:func:`~imdrive_ros.core.params.load_node_params`; then
+    ``params`` is their :func:`~imdrive_ros.core.params.run_params`), as the network does.
 
     A run that fails part-way (non-finite signal, diverged plant, an inverter over-current
     trip) keeps the samples computed so far (for a trip, up to the sample that tripped);
@@ -87,8 +92,8 @@ def simulate(
     w_ref = scenario.speed_reference_samples(T_s)
     T_L = scenario.load_torque_samples(T_s)
     if drive is None:
-        drive = Drive(params, sensored, CurrentSensor.from_spec(scenario.sensor))
-    events = scenario.plant_changes(T_s, params.motor)
+        drive = Drive(params, sensored, CurrentSensor.from_spec(scenario.sensor), blocks)
+    events = scenario.plant_changes(T_s, (blocks or {}).get("plant", params).motor)
     if not stepwise:
         try:
             run = run_drive(drive, w_ref, T_L, events, progress)

@@ -30,7 +30,7 @@ rclpy = pytest.importorskip("rclpy")
 from imdrive_ros import topics as T  # noqa: E402
 from imdrive_ros.bag import read_bag  # noqa: E402
 from imdrive_ros.core.errors import ParameterError  # noqa: E402
-from imdrive_ros.core.params import load_params  # noqa: E402
+from imdrive_ros.core.params import BLOCKS, load_node_params, load_params, run_params  # noqa: E402
 from imdrive_ros.core.scenario import load_scenario  # noqa: E402
 from imdrive_ros.nodes import run_protocol as rp  # noqa: E402
 from imdrive_ros.nodes.base import DONE, FAILED, DriveNode  # noqa: E402
@@ -147,13 +147,15 @@ def network(ros_domain):
         n.close()
 
 
-def offline_raw(tmp_path, params_files, scenario, sensored, n=N):
-    """The offline run as the bag holds it: {topic: [CDR bytes per message]}."""
+def offline_raw(tmp_path, params_files, scenario, sensored, n=N, per_node=False):
+    """The offline run as the bag holds it: {topic: [CDR bytes per message]};
+    ``per_node``: each block with its node's parameters (as ``imdrive simulate``)."""
     from mcap.reader import make_reader
 
-    p = load_params(*params_files)
+    blocks = load_node_params(BLOCKS, *params_files) if per_node else None
+    p = run_params(blocks) if per_node else load_params(*params_files)
     sc = load_scenario(scenario, n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
-    res = simulate(p, sc, sensored=sensored)
+    res = simulate(p, sc, sensored=sensored, blocks=blocks)
     assert res.error is None and res.n == n
     bag = tmp_path / f"offline_{len(list(tmp_path.glob('offline_*')))}"
     write_sim_bag(res, bag)
@@ -229,6 +231,22 @@ def test_one_process_network_reproduces_the_offline_bag_bit_for_bit(
         f"(wall {wall:.2f} s with start-up)"
     )
     assert all(p.rejected == 0 and p.dropped == 0 for x in net.nodes.values() for p in x.ports)
+
+
+def test_a_node_section_gives_the_network_and_simulate_the_same_run(network, files, tmp_path):
+    """A ``/controller:`` section (motor.R_s = 3.0: the controller's model only): the
+    one-process network equals the offline run built per block, bit for bit (issue 19
+    item 5: simulate gave it to every block)."""
+    ctl = tmp_path / "ctl.yaml"
+    ctl.write_text("/controller:\n  ros__parameters:\n    motor.R_s: 3.0\n")
+    net = network(ros_args(files, "--params-file", str(ctl)))
+    assert net.run() == 0, {n: x.error for n, x in net.nodes.items()}
+    assert net.nodes["controller"].params.motor.R_s == 3.0
+    assert net.nodes["plant"].params.motor.R_s != 3.0
+    _, want = offline_raw(tmp_path, [files[1], ctl], files[0], False, per_node=True)
+    assert_same_messages(net.col.msgs, want)
+    _, merged = offline_raw(tmp_path, [files[1], ctl], files[0], False)  # the old merge
+    assert merged[T.PHASE_VOLTAGES] != want[T.PHASE_VOLTAGES]
 
 
 @pytest.mark.parametrize("scenario", ["S1", "S3"])

@@ -640,3 +640,73 @@ def test_cross_rules_in_one_step():
     with pytest.raises(ParameterError) as ei:
         dataclasses.replace(p, drive=dataclasses.replace(p.drive, T_s=2.0e-4))  # 1.0
     assert_names(ei.value, "condition 2", "drive.T_s = 0.0002")
+
+
+# ------------------------------------------- node sections per block (issue 19 item 5)
+NODE_R_S = (
+    "/**:\n  ros__parameters:\n    controller: {t_magnetise: 0.01, psi_ramp: 0.005}\n"
+    "/controller:\n  ros__parameters:\n    motor.R_s: 3.0\n"
+)
+
+
+def test_a_node_section_is_that_nodes_alone_as_ros_gives_it(tmp_path):
+    from imdrive_ros.core.params import BLOCKS, load_node_params, run_params
+
+    f = write(tmp_path, "ctl.yaml", NODE_R_S)
+    seed = load_params().motor.R_s
+    blocks = load_node_params(BLOCKS, f)
+    assert blocks["controller"].motor.R_s == 3.0 and seed != 3.0
+    assert all(blocks[n].motor.R_s == seed for n in BLOCKS if n != "controller")
+    assert all(blocks[n].controller.t_magnetise == 0.01 for n in BLOCKS)  # /** for all
+    # the sections of a later file replace an earlier file's value of the same key;
+    # a wildcard section of a later file does not undo a node's own (first-seen order)
+    g = write(tmp_path, "later.yaml", "/**:\n  ros__parameters:\n    motor.R_s: 2.0\n")
+    b2 = load_node_params(BLOCKS, f, g)
+    assert b2["controller"].motor.R_s == 3.0 and b2["plant"].motor.R_s == 2.0
+    h = write(tmp_path, "ctl2.yaml", "controller:\n  ros__parameters:\n    motor.R_s: 2.5\n")
+    assert load_node_params(BLOCKS, f, h)["controller"].motor.R_s == 2.5  # '/' added
+    assert load_node_params(BLOCKS, f, {"motor.R_s": 1.9})["controller"].motor.R_s == 1.9
+    p = run_params(blocks)  # the run's set: the true motor is the plant's
+    assert p.motor.R_s == seed and p.controller == blocks["controller"].controller
+    bad = write(tmp_path, "ts.yaml", "/plant:\n  ros__parameters:\n    drive.T_s: 5.0e-5\n")
+    with pytest.raises(ParameterError) as e:
+        run_params(load_node_params(BLOCKS, bad))
+    assert_names(e.value, "drive.T_s differs", "5e-05 for /plant", "/** section")
+    worse = write(tmp_path, "rs.yaml", "/estimator:\n  ros__parameters:\n    motor.R_s: -1.0\n")
+    with pytest.raises(ParameterError) as e:
+        load_node_params(BLOCKS, worse)
+    assert_names(e.value, "section /estimator", "motor.R_s", "-1.0")
+
+
+def test_simulate_gives_a_node_section_to_its_block_only(tmp_path):
+    """Offline, per block: the controller's model has R_s = 3.0, the plant's machine and
+    the estimator the seed R_s; fused = stepwise bit for bit; and it is not the run the
+    old merge gave (R_s = 3.0 in every block)."""
+    import dataclasses
+
+    import numpy as np
+
+    from imdrive_ros.core.lockstep import Drive
+    from imdrive_ros.core.params import BLOCKS, load_node_params, run_params
+    from imdrive_ros.core.scenario import load_scenario
+    from imdrive_ros.sim import simulate
+
+    f = write(tmp_path, "ctl.yaml", NODE_R_S)
+    blocks = load_node_params(BLOCKS, f)
+    p = run_params(blocks)
+    drive = Drive(p, True, blocks=blocks)
+    seed = load_params()
+    assert drive.plant.machine.nominal.R_s == seed.motor.R_s
+    assert drive.controller.dsfoc.k_ic == Drive(load_params(f), True).controller.dsfoc.k_ic
+    assert drive.controller.dsfoc.k_ic != Drive(seed, True).controller.dsfoc.k_ic
+    est = Drive(p, True).estimator.estimator
+    assert np.array_equal(drive.estimator.estimator._c, est._c)  # the estimator: seed motor
+    sc = load_scenario("S1", n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
+    sc = dataclasses.replace(sc, t_end=0.05)
+    fused = simulate(p, sc, sensored=True, blocks=blocks)
+    step = simulate(p, sc, sensored=True, blocks=blocks, stepwise=True)
+    merged = simulate(load_params(f), sc, sensored=True)
+    assert fused.error is None and fused.n == 501
+    for name, v in fused.signals.items():
+        assert np.array_equal(v.view(np.int64), step.signals[name].view(np.int64)), name
+    assert not np.array_equal(fused["v_a"], merged["v_a"])

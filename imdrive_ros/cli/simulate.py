@@ -39,15 +39,15 @@ def cmd_simulate(args) -> int:
 
 def _simulate(args, plots) -> int:
     from ..core.errors import ParameterError
-    from ..core.params import load_params
+    from ..core.params import BLOCKS, load_node_params, run_params
     from ..core.registry import estimator_info
     from ..core.scenario import load_scenario
 
     try:
-        params = load_params(*args.params)
-        scenario = load_scenario(
-            args.scenario, n_rated_rpm=params.motor.n_rated, T_rated=params.motor.T_rated
-        )
+        blocks = load_node_params(BLOCKS, *args.params)  # per node, as the network has them
+        params = run_params(blocks)
+        rated = blocks["scenario"].motor
+        scenario = load_scenario(args.scenario, n_rated_rpm=rated.n_rated, T_rated=rated.T_rated)
         scenario.n_samples(params.drive.T_s)  # the cap of samples per run, before any array
     except ParameterError as exc:
         print(f"imdrive simulate: {exc}", file=sys.stderr)
@@ -73,7 +73,12 @@ def _simulate(args, plots) -> int:
     progress = Progress(f"simulate {scenario.name}", True if args.progress else None)
     with compiling(lambda s: print(f"imdrive simulate: {s}", file=sys.stderr, flush=True)):
         result = simulate(
-            params, scenario, sensored=args.sensored, progress=progress, stepwise=args.stepwise
+            params,
+            scenario,
+            sensored=args.sensored,
+            progress=progress,
+            stepwise=args.stepwise,
+            blocks=blocks,
         )
     from ..recording import write_sim_bag
 

@@ -23,6 +23,7 @@ after them. :func:`lockstep_sample` is that order, written once.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 from .dsfoc import DSFOC
@@ -148,18 +149,29 @@ class SampleIO:
 class Drive:
     """The four blocks plus the voltages in flight between samples."""
 
-    def __init__(self, params: Params, sensored: bool, sensor: CurrentSensor | None = None):
+    def __init__(
+        self,
+        params: Params,
+        sensored: bool,
+        sensor: CurrentSensor | None = None,
+        blocks: Mapping[str, Params] | None = None,
+    ):
+        """``blocks``: the parameters of a block by its node's name (``plant``,
+        ``inverter``, ``controller``, ``estimator``; :func:`~.params.load_node_params`)
+        where they differ from ``params`` (docs/design.md §7.3)."""
+        b = blocks or {}
         self.params = params
         self.sensored = sensored
-        self.delay = params.controller.delay
-        self.use_applied = params.estimator.voltage_source == "applied"
-        self.plant = PlantBlock(params, sensor)
-        self.inverter = InverterBlock(params)
-        self.estimator = EstimatorBlock(params)
-        self.controller = ControllerBlock(params)
+        self.delay = b.get("controller", params).controller.delay
+        est = b.get("estimator", params)
+        self.use_applied = est.estimator.voltage_source == "applied"
+        self.plant = PlantBlock(b.get("plant", params), sensor)
+        self.inverter = InverterBlock(b.get("inverter", params))
+        self.estimator = EstimatorBlock(est)
+        self.controller = ControllerBlock(b.get("controller", params))
         if self.estimator.needs_speed and not sensored:
             raise ValueError(
-                f"estimator.type = {params.estimator.type!r} needs the measured "
+                f"estimator.type = {est.estimator.type!r} needs the measured "
                 "speed: it cannot run a sensorless drive"
             )
         # Voltages stamped t_0: the zero command, and the inverter's answer to it.

@@ -581,35 +581,49 @@ def overlay_yaml(flat: Mapping[str, Any], header: str = "") -> str:
     return "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines()) + body
 
 
-def parse_params_text(text: str, source: str = "<text>") -> dict[str, Any]:
-    """Read a ROS 2 params file text into a flat ``{dotted name: value}`` dict.
-
-    Accepts ``/**`` and node-name sections (all merged in file order).
-    """
+def parse_params_sections(text: str, source: str = "<text>") -> dict[str, dict[str, Any]]:
+    """A ROS 2 params file text by section: ``{node key: {dotted name: value}}`` in file
+    order, the key fully qualified as rcl does (``controller`` reads ``/controller``)."""
     try:
         doc = safe_yaml(text)
     except yaml.YAMLError as exc:
         raise ParameterError(f"{source}: not valid YAML ({yaml_error(exc)})") from None
     if not isinstance(doc, Mapping) or not doc:
         raise ParameterError(f"{source}: not a ROS 2 params file (want '/**: ros__parameters:')")
-    flat: dict[str, Any] = {}
+    sections: dict[str, dict[str, Any]] = {}
     for node, section in doc.items():
         if not isinstance(section, Mapping) or "ros__parameters" not in section:
             raise ParameterError(f"{source}: section {node!r} has no 'ros__parameters' mapping")
         body = section["ros__parameters"] or {}
         if not isinstance(body, Mapping):
             raise ParameterError(f"{source}: {node}.ros__parameters is not a mapping")
-        flat.update(_nest_keys(body, where=f"{source}: "))
+        key = str(node) if str(node).startswith("/") else f"/{node}"
+        sections.setdefault(key, {}).update(_nest_keys(body, where=f"{source}: "))
+    return sections
+
+
+def parse_params_text(text: str, source: str = "<text>") -> dict[str, Any]:
+    """Read a ROS 2 params file text into a flat ``{dotted name: value}`` dict.
+
+    Accepts ``/**`` and node-name sections (all merged in file order; for what one node
+    gets, see :func:`load_node_params`).
+    """
+    flat: dict[str, Any] = {}
+    for body in parse_params_sections(text, source).values():
+        flat.update(body)
     return flat
 
 
 def read_params_file(path: PathLike) -> dict[str, Any]:
     """:func:`parse_params_text` of a file (read by :mod:`.config`)."""
+    return parse_params_text(_params_file_text(path), str(path))
+
+
+def _params_file_text(path: PathLike) -> str:
     try:
-        text = read_text(path)
+        return read_text(path)
     except OSError as exc:
         raise ParameterError(f"params file {path}: {exc.strerror}") from None
-    return parse_params_text(text, str(path))
 
 
 def load_params(
@@ -618,7 +632,8 @@ def load_params(
     """Defaults (``config/seed_motor.yaml``) overlaid by each source in order.
 
     A source is a path, or a dict of dotted overrides. ``defaults_text`` replaces the
-    default file (used by tests).
+    default file (used by tests). Every section of a file is applied (a node's too); the
+    parameters of one node, as the node network gives them, are :func:`load_node_params`.
     """
     if defaults_text is None:
         flat = read_params_file(default_config_dir() / "seed_motor.yaml")
@@ -632,6 +647,76 @@ def load_params(
         else:
             flat.update(read_params_file(src))
     return Params.from_flat(flat)
+
+
+ALL_NODES = ("/**", "/*")  # the wildcard sections that apply to every node (root namespace)
+
+
+def load_node_params(
+    nodes: tuple[str, ...], *sources: PathLike | Mapping[str, Any] | None
+) -> dict[str, Params]:
+    """The parameters of each node of ``nodes`` (in the root namespace) as the ROS 2 node
+    network gives them: the sections of the defaults and of the files merged by section
+    key across files (``--params-file`` in order: a later file's value of a key replaces
+    an earlier one's), then a node gets, in the order the keys first appear, the sections
+    ``/**``, ``/*`` and ``/<node>``; dicts of dotted overrides (``-p``) come last, for every
+    node. A section of another node (``/recorder``) is no block's. (docs/design.md §7.3.)"""
+    files: list[PathLike] = [default_config_dir() / "seed_motor.yaml"]
+    files += [s for s in sources if s is not None and not isinstance(s, Mapping)]
+    merged: dict[str, dict[str, Any]] = {}
+    for f in files:
+        for key, body in parse_params_sections(_params_file_text(f), str(f)).items():
+            merged.setdefault(key, {}).update(body)
+    out: dict[str, Params] = {}
+    for node in nodes:
+        flat: dict[str, Any] = {}
+        for key, body in merged.items():
+            if key in ALL_NODES or key == f"/{node}":
+                flat.update(body)
+        for s in sources:
+            if isinstance(s, Mapping):
+                flat.update(_nest_keys(s))
+        try:
+            out[node] = Params.from_flat(flat)
+        except ParameterError as exc:
+            if f"/{node}" not in merged:
+                raise
+            raise ParameterError(f"section /{node}: {exc}") from None
+    return out
+
+
+BLOCKS = ("plant", "inverter", "controller", "estimator", "scenario")  # nodes with a block
+
+
+def run_params(blocks: Mapping[str, Params]) -> Params:
+    """The parameter set of a run whose blocks have their own (:func:`load_node_params`
+    of :data:`BLOCKS`): motor and drive from the plant (the true motor), each other group
+    from its block. The blocks must share ``drive.T_s`` and ``controller.delay`` (the
+    inverter and the estimator follow the controller's delay), else a ParameterError."""
+    for name, get in (
+        ("drive.T_s", lambda p: p.drive.T_s),
+        ("controller.delay", lambda p: p.controller.delay),
+    ):
+        values = {node: get(p) for node, p in blocks.items()}
+        if len(set(values.values())) > 1:
+            given = ", ".join(f"{v!r} for /{n}" for n, v in values.items())
+            raise ParameterError(
+                f"{name} differs between the nodes ({given}): the nodes must share it "
+                "(give it in the /** section)"
+            )
+    plant, est = blocks["plant"], blocks["estimator"]
+    return Params(
+        motor=plant.motor,
+        drive=plant.drive,
+        inverter=blocks["inverter"].inverter,
+        controller=blocks["controller"].controller,
+        estimator=est.estimator,
+        asmo=est.asmo,
+        mras=est.mras,
+        luenberger=est.luenberger,
+        ekf=est.ekf,
+        smo=est.smo,
+    )
 
 
 def params_from_text(text: str, source: str = "imdrive.params") -> Params:
