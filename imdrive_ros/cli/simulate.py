@@ -41,15 +41,16 @@ def _simulate(args, plots) -> int:
     from ..bag.errors import os_error_text
     from ..core.errors import ParameterError
     from ..core.machine import check_plant_events
-    from ..core.params import load_params
+    from ..core.params import BLOCKS, load_node_params, run_params
     from ..core.registry import estimator_info
     from ..core.scenario import load_scenario
 
     try:
-        params = load_params(*args.params)
-        scenario = load_scenario(
-            args.scenario, n_rated_rpm=params.motor.n_rated, T_rated=params.motor.T_rated
-        )
+        blocks = load_node_params(BLOCKS, *args.params)  # per node, as the network has them
+        params = run_params(blocks)
+        rated = blocks["scenario"].motor
+        scenario = load_scenario(args.scenario, n_rated_rpm=rated.n_rated, T_rated=rated.T_rated)
+        scenario.n_samples(params.drive.T_s)  # the cap of samples per run, before any array
         T_s, motor = params.drive.T_s, params.motor  # the plant's motor at each event: valid
         check_plant_events(motor, scenario.plant_changes(T_s, motor), T_s)
     except ParameterError as exc:
@@ -80,12 +81,12 @@ def _simulate(args, plots) -> int:
         print(f"imdrive simulate: {msg}", file=sys.stderr)
         return 2
     try:
-        return _run_and_write(args, params, scenario, out, png, tmp, plots)
+        return _run_and_write(args, params, blocks, scenario, out, png, tmp, plots)
     finally:
         tmp.unlink(missing_ok=True)  # after the plot job has ended (_run_and_write): none left
 
 
-def _run_and_write(args, params, scenario, out, png, tmp, plots) -> int:
+def _run_and_write(args, params, blocks, scenario, out, png, tmp, plots) -> int:
     """Run, then write the bag and the plot (its job drawn into ``tmp`` meanwhile)."""
     from ..bag.errors import os_error_text
     from ..sim import simulate
@@ -93,7 +94,12 @@ def _run_and_write(args, params, scenario, out, png, tmp, plots) -> int:
     progress = Progress(f"simulate {scenario.name}", True if args.progress else None)
     with compiling(lambda s: print(f"imdrive simulate: {s}", file=sys.stderr, flush=True)):
         result = simulate(
-            params, scenario, sensored=args.sensored, progress=progress, stepwise=args.stepwise
+            params,
+            scenario,
+            sensored=args.sensored,
+            progress=progress,
+            stepwise=args.stepwise,
+            blocks=blocks,
         )
     if not result.n:  # stopped at its first sample: nothing to record, the input is at fault
         print(
