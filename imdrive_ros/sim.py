@@ -8,7 +8,7 @@ bit for bit. By default the whole run is one compiled loop
 call), for debugging. Both run the same kernels on the same state, so they give the same
 bits (tests/test_fused.py). What the fused loop cannot run (a drive with replaced blocks,
 a block input that is not finite, a refused plant event) runs step by step, with a
-one-line notice on stderr.
+one-line notice on stderr (none when that stops at once: the error says it all).
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -73,11 +74,15 @@ def simulate(
     progress=None,
     drive: Drive | None = None,
     stepwise: bool = False,
+    blocks: Mapping[str, Params] | None = None,
 ) -> SimResult:
     """Run ``scenario``. ``progress(k, n)`` is called every 1000 samples (stepwise) or
     between chunks of the fused loop. ``drive``: run this drive (it may have run before;
     it continues from its state), else a new one. ``stepwise``: one
     :func:`lockstep_sample` call per sample instead of the fused loop (same results).
+    ``blocks``: each block's own parameters by its node's name where a params file gives a
+    node a section of its own (:func:`~imdrive_ros.core.params.load_node_params`; then
+    ``params`` is their :func:`~imdrive_ros.core.params.run_params`), as the network does.
 
     A run that fails part-way (non-finite signal, diverged plant, an inverter over-current
     trip) keeps the samples computed so far (for a trip, up to the sample that tripped);
@@ -88,16 +93,18 @@ def simulate(
     w_ref = scenario.speed_reference_samples(T_s)
     T_L = scenario.load_torque_samples(T_s)
     if drive is None:
-        drive = Drive(params, sensored, CurrentSensor.from_spec(scenario.sensor), scenario.plant)
-    events = scenario.plant_changes(T_s, params.motor)
+        drive = Drive(
+            params, sensored, CurrentSensor.from_spec(scenario.sensor), blocks, scenario.plant
+        )
+    events = scenario.plant_changes(T_s, (blocks or {}).get("plant", params).motor)
     if not stepwise:
         try:
             run = run_drive(drive, w_ref, T_L, events, progress)
         except Fallback as exc:
             start = 0 if exc.done is None else len(exc.done.data)
-            print(f"imdrive: running step by step from sample {start}: {exc}", file=sys.stderr)
+            notice = f"imdrive: running step by step from sample {start}: {exc}"
             return _stepwise(
-                params, scenario, sensored, progress, drive, w_ref, T_L, events, exc.done
+                params, scenario, sensored, progress, drive, w_ref, T_L, events, exc.done, notice
             )
         else:
             if progress is not None:
@@ -116,10 +123,12 @@ def simulate(
 
 
 def _stepwise(
-    params, scenario, sensored, progress, drive, w_ref, T_L, events, done=None
+    params, scenario, sensored, progress, drive, w_ref, T_L, events, done=None, notice=None
 ) -> SimResult:
     """:func:`simulate`, one :func:`lockstep_sample` per sample (after the samples
-    ``done`` of the fused loop, when it stopped before the end)."""
+    ``done`` of the fused loop, when it stopped before the end). ``notice`` (the fallback's
+    one line) goes to stderr once a sample has run step by step: a run that stops at its
+    first step-by-step sample only has its error (``result.error``)."""
     T_s = params.drive.T_s
     n = scenario.n_samples(T_s)
     t_ns = scenario.sample_times_ns(T_s)
@@ -137,8 +146,8 @@ def _stepwise(
     t0 = time.perf_counter()
     for k in range(start, n):
         try:
-            for name, value in events.get(k, ()):
-                machine.set_param(name, value)
+            if k in events:  # one sample's plant events together (machine.changed)
+                machine.apply_changes(events[k])
             io = lockstep_sample(drive, w_ref[k], T_L[k])
         except (ValueError, FloatingPointError) as exc:
             error = f"sample {k} (t = {k * T_s:.4f} s): {exc}"
@@ -146,6 +155,9 @@ def _stepwise(
         rows.append(_row(io, ctl))
         if io.plant.truth is not None:
             truth.append(io.plant.truth)
+        if notice is not None:
+            print(notice, file=sys.stderr)
+            notice = None
         if inverter.tripped:  # a drive fault: the run ends here, samples kept
             error = f"sample {k} (t = {k * T_s:.4f} s): {inverter.trip_message}"
             break

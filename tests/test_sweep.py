@@ -18,15 +18,16 @@ import pytest
 
 from imdrive_ros.analysis.sweep import case as C
 from imdrive_ros.analysis.sweep.case import run_case
-from imdrive_ros.analysis.sweep.engine import Engine, SweepTable, run_chunk
+from imdrive_ros.analysis.sweep.engine import Engine, run_chunk
 from imdrive_ros.analysis.sweep.spec import Case, expand, load_spec, parse_spec
+from imdrive_ros.analysis.sweep.table import HEAD, METRICS, SweepTable
 from imdrive_ros.core import metrics as M
 from imdrive_ros.core.errors import ParameterError
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ROOT / "config" / "sweeps" / "small.yaml"
 # every column of a row that run_case computes (the run's wall and CPU time left out)
-COMPARED = [c for c in C.HEAD + C.METRICS if c not in ("cost_s", "cpu_s")]
+COMPARED = [c for c in HEAD + METRICS if c not in ("cost_s", "cpu_s")]
 SHORT = "{ramp_rpm_s: 6000.0, t_load_ramp: 0.02, t_settle: 0.05, t_window: 0.05}"
 
 
@@ -263,6 +264,84 @@ def test_bag_kind_matches_the_golden_comparison():
         assert row["win_max"][i] == pytest.approx(gw[name]["max_abs_rpm"], rel=1e-9, abs=1e-12)
 
 
+def test_plant_L_m_axis_runs_and_gives_observer_results():
+    """plant_L_m 0.9 and 1.1 (L_s, L_r moved with it, the leakages held): every case runs
+    to its end and is scored, as the nominal plant is (issue 19, item 6: each was refused
+    at its first plant event, the L_m, L_s and L_r events checked one at a time, and scored
+    as diverged)."""
+    s = parse(
+        f"observers: [asmo, mras]\ntimeline: {SHORT}\n"
+        "axes: {speed_rpm: [300.0], load_pu: [0.5], plant_L_m: [0.9, 1.0, 1.1]}\n"
+    )
+    rows = [run_case(c) for c in expand(s)]
+    for r in rows:
+        assert r["status"] == "ok" and r["error"] is None, (r["plant_L_m"], r["error"])
+        assert r["n_samples"] == 5701 and r["J"] < 1000.0 and math.isfinite(r["e_rms"])
+    # the plant differs: the observers (nominal model) see another error than at 1.0
+    rms = {(r["observer"], r["plant_L_m"]): r["e_rms"] for r in rows}
+    for o in ("asmo", "mras"):
+        assert len({rms[o, 0.9], rms[o, 1.0], rms[o, 1.1]}) == 3
+
+
+def test_a_refused_case_is_counted_as_refused_never_diverged(tmp_path):
+    """A case whose plant event makes an invalid motor (L_m x1.2 > L_s, from 0.3 s) is
+    refused before its run: status refused, no score, counted apart from diverged in the
+    summary and marked R on the map, never an observer's result (issue 19, item 6)."""
+    from imdrive_ros.analysis.sweep import outputs as O
+
+    s = parse(f"observers: [asmo, mras]\ntimeline: {SHORT}\naxes: {{speed_rpm: [150.0, 300.0]}}\n")
+    cases = expand(s)
+    bad = "  plant_events:\n  - {t: 0.3, param: L_m, scale: 1.2, ramp: 0.0}\n"
+    for i in (2, 3):  # the 300 rpm point, both observers
+        c = cases[i]
+        text = c.scenario_text.replace("  plant_events: []\n", bad)
+        assert text != c.scenario_text
+        cases[i] = Case(i, c.kind, c.observer, c.axes, c.params_text, text, c.seed)
+    rows = [run_case(c) for c in cases]
+    assert [r["status"] for r in rows] == ["ok", "ok", "refused", "refused"]
+    for r in rows[2:]:
+        assert r["failed"] and not r["diverged"] and r["n_samples"] == 0
+        assert math.isnan(r["e_rms"]) and math.isnan(r["run_max"])
+        assert r["error"] == (
+            "scenario.plant_events: the plant at sample 3000 (t = 0.3000 s) is refused: "
+            "motor.L_m = 0.1098: must be < motor.L_s = 0.1004"
+        )
+    counts = {o["observer"]: o for o in O.per_observer(rows, s.observers)}
+    for o in ("asmo", "mras"):
+        assert (counts[o]["ok"], counts[o]["refused"], counts[o]["diverged"]) == (1, 1, 0)
+        assert counts[o]["failed"] == 0
+    # the observer results stay counted by their flags: a diverged case that also lost
+    # control counts in both columns (as the robustness map's summary always did)
+    both = {**rows[0], "status": "diverged", "diverged": True, "lost_control": True}
+    (c,) = O.per_observer([both, rows[2]], ["asmo"])
+    assert (c["ok"], c["diverged"], c["lost_control"], c["refused"]) == (0, 1, 1, 1)
+    md = O.summary_md(s, rows, [], len(rows))
+    assert "| asmo | 2 | 1 | 0 | 0 | 0 | 1 | 0 |" in md
+    assert "refused: scenario.plant_events: the plant at sample 3000" in md
+    marks = []
+    O._grid(_Ax(marks), rows[:1] + rows[2:3], None, "speed_rpm", [None], [150.0, 300.0], _norm())
+    assert [m for m in marks if not m[0].replace(".", "").isdigit()] == [("R", 1)]
+
+
+class _Ax:
+    """The calls _grid makes on a matplotlib Axes; texts kept as (text, row)."""
+
+    def __init__(self, marks):
+        self.marks = marks
+
+    def text(self, ix, iy, txt, **kw):
+        self.marks.append((txt, iy))
+
+    def __getattr__(self, name):
+        return lambda *a, **k: None
+
+
+def _norm():
+    from matplotlib.colors import LogNorm
+
+    return LogNorm(vmin=0.01, vmax=10.0)
+
+
 # ----------------------------------------------------------------------------- engine
 
 
@@ -329,8 +408,8 @@ def test_cluster_equals_serial_bit_for_bit(engine):
     assert trip["t_end"] < 0.4  # the run ended at the trip
     assert div["status"] == "diverged" and div["diverged"] and div["run_max"] > 300
     assert div["J"] == 1000.0 and div["error"] is None
-    assert broken["status"] == "failed" and broken["failed"]
-    assert broken["error"].startswith("ParameterError: ") and "scenario.t_end" in broken["error"]
+    assert broken["status"] == "refused" and broken["failed"] and not broken["diverged"]
+    assert broken["error"].startswith("scenario.t_end = -") and broken["J"] == 1000.0
 
 
 def test_worker_death_is_retried_once_then_a_failed_row(engine, tmp_path):
@@ -429,6 +508,65 @@ def test_resume_after_sigkill(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "holds another sweep" in err and "--restart" in err and err.count("\n") == 1
     assert len(table.keys()) == len(cases)  # refused: the table is untouched
+
+
+def test_a_second_run_on_a_held_out_is_refused_naming_the_holder(tmp_path):
+    """Issue 19, item 3: a sweep and a --resume of it 6 s later both ran (298 rows for 200
+    keys). Two processes: while a sweep runs (stopped with SIGSTOP once it has written a
+    part, so it cannot end during the test), a --resume and a tuning run on its --out are
+    refused (exit 2, one line naming the holder's pid); once the holder is killed
+    (SIGKILL: the kernel drops the lock) the --resume runs and every key is there once."""
+    spec = tmp_path / "r.yaml"
+    spec.write_text(
+        spec_text(f"""
+        observers: [asmo, mras]
+        timeline: {SHORT}
+        axes: {{speed_rpm: {{from: 100.0, to: 1400.0, num: 20}}, load_pu: [0.0, 0.5]}}
+        """)
+    )
+    n = len(expand(load_spec(spec)))
+    out = tmp_path / "out"
+    table = SweepTable(out)
+    first = subprocess.Popen(
+        _sweep(spec, out, "--workers", "0", "--batch", "1", "--no-plots"),
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        t_end = time.monotonic() + 120
+        while not table.parts() and first.poll() is None and time.monotonic() < t_end:
+            time.sleep(0.01)
+        os.killpg(first.pid, signal.SIGSTOP)
+        assert first.poll() is None and table.parts(), "the first sweep ended too soon"
+        cmds = [
+            _sweep(spec, out, "--workers", "0", "--resume", "--no-plots"),
+            [sys.executable, "-m", "imdrive_ros.cli", "tune", "--observer", "asmo"]
+            + ["--train", str(spec), "--validate", str(spec), "--workers", "0"]
+            + ["--out", str(out)],
+        ]
+        for cmd in cmds:
+            r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+            assert r.returncode == 2, r.stderr
+            assert r.stderr.count("\n") == 1 and r.stdout == "", r.stderr
+            assert f"--out {out}: in use by another run (pid {first.pid}, imdrive sweep" in (
+                r.stderr
+            )
+    finally:
+        os.killpg(first.pid, signal.SIGKILL)
+        first.wait()
+    done = len(table.keys())
+    assert 1 <= done < n
+    r = subprocess.run(
+        _sweep(spec, out, "--workers", "0", "--resume", "--no-plots"),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    assert f"{done} already in the table, {n - done} to run" in r.stderr
+    keys = table.keys()
+    assert len(keys) == len(set(keys)) == n
 
 
 def test_report_goal_runs_on_the_engine_equal_the_serial_ones():

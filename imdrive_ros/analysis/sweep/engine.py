@@ -14,7 +14,9 @@
   that it hands every death back to us; an outside scheduler retries on its own
   (``distributed.scheduler.allowed-failures``, default 3) before we see it.
 - :class:`SerialEngine`: the same interface in this process (``--workers 0``).
-- :class:`SweepTable`: ``DIR/table/part-NNNNN.parquet`` (one per batch of finished rows,
+- :func:`out_lock`: ``DIR/.imdrive.lock``, held by a sweep (and a tuning run) while it
+  runs: a second one on the same ``DIR`` is refused naming the holder's pid.
+- :class:`~.table.SweepTable`: ``DIR/table/part-NNNNN.parquet`` (one per batch of finished rows,
   written to a hidden temporary file and renamed, so a kill leaves only whole parts; at
   most the rows of the batch in flight are lost) and ``DIR/sweep.json`` (project version,
   digest of the case list) for ``--resume``.
@@ -22,13 +24,14 @@
 
 from __future__ import annotations
 
-import json
+import fcntl
 import logging
 import math
 import os
 import sys
 import time
 from collections import deque
+from contextlib import contextmanager
 from itertools import count
 from pathlib import Path
 
@@ -38,8 +41,9 @@ from imdrive_ros import __version__
 from imdrive_ros.core.errors import ParameterError
 from imdrive_ros.progress import Progress
 
-from .case import HEAD, METRICS, failed_row, run_case, warm_kernels, warm_params
+from .case import failed_row, run_case, warm_kernels, warm_params
 from .spec import Case, SweepSpec, cases_digest, digest, expand
+from .table import ResumeRefused, SweepTable, sweep_schema
 
 TARGET_TASK_S = 0.25  # a sensorless task grows to about this much work
 MAX_CHUNK = 64
@@ -291,117 +295,16 @@ class _WarmPlugin(WorkerPlugin):
         warm_kernels(self.params_texts)
 
 
-# ----------------------------------------------------------------------------- the table
-
-
-def arrow_schema(spec: SweepSpec):
-    """The table's columns: head, one per axis (its type), the metrics."""
-    import pyarrow as pa
-
-    f64, s, b, i64 = pa.float64(), pa.string(), pa.bool_(), pa.int64()
-    types = {
-        "key": s,
-        "index": i64,
-        "kind": s,
-        "observer": s,
-        "scenario_name": s,
-        "seed": i64,
-        "status": s,
-        "failed": b,
-        "error": s,
-        "tripped": b,
-        "diverged": b,
-        "lost_control": b,
-        "win_names": pa.list_(s),
-        "win_mean": pa.list_(f64),
-        "win_rms": pa.list_(f64),
-        "win_max": pa.list_(f64),
-        "win_f_e_hz": pa.list_(f64),
-        "n_samples": i64,
-        "version": s,
-        "params_text": s,
-        "scenario_text": s,
-    }
-    kinds = {float: f64, int: i64, bool: b, str: s}
-    cols = [(n, types[n]) for n in HEAD]
-    cols += [(a.name, kinds[a.kind]) for a in spec.axes]
-    cols += [
-        (n, types.get(n, f64)) for n in METRICS if n != "seed" or "seed" not in spec.axis_names
-    ]
-    return pa.schema(cols)
-
-
-class SweepTable:
-    """The sweep folder: ``table/`` (Parquet parts), ``sweep.json``, outputs."""
-
-    def __init__(self, out):
-        self.out = Path(out)
-        self.dir = self.out / "table"
-        self.manifest_path = self.out / "sweep.json"
-
-    def parts(self) -> list[Path]:
-        return sorted(self.dir.glob("part-*.parquet")) if self.dir.is_dir() else []
-
-    def manifest(self) -> dict | None:
-        if not self.manifest_path.is_file():
-            return None
-        try:
-            return json.loads(self.manifest_path.read_text())
-        except (OSError, ValueError) as exc:
-            raise ParameterError(f"{self.manifest_path}: unreadable ({exc})") from None
-
-    def read(self, columns=None):
-        """The whole table (pyarrow.Table) or None when empty."""
-        import pyarrow.parquet as pq
-
-        parts = self.parts()
-        if not parts:
-            return None
-        return pq.ParquetDataset([str(p) for p in parts]).read(columns=columns)
-
-    def keys(self) -> list[str]:
-        t = self.read(columns=["key"])
-        return [] if t is None else t.column("key").to_pylist()
-
-    def clear(self) -> None:
-        """Remove what a sweep writes (parts, manifest, outputs); nothing else."""
-        for p in self.parts():
-            p.unlink()
-        for p in [self.manifest_path, self.out / "summary.md", self.out / "spec.yaml"]:
-            if p.exists():
-                p.unlink()
-        for p in self.out.glob("heatmap_*.png"):
-            p.unlink()
-        for p in self.out.glob("scatter_*.png"):
-            p.unlink()
-
-    def write_manifest(self, m: dict) -> None:
-        self.out.mkdir(parents=True, exist_ok=True)
-        tmp = self.manifest_path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(m, indent=1))
-        os.replace(tmp, self.manifest_path)
-
-    def write_part(self, rows: list[dict], schema) -> Path:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-
-        self.dir.mkdir(parents=True, exist_ok=True)
-        parts = self.parts()
-        n = int(parts[-1].stem.split("-")[1]) + 1 if parts else 0
-        path = self.dir / f"part-{n:05d}.parquet"
-        tmp = self.dir / f".part-{n:05d}.parquet.tmp"
-        pq.write_table(pa.Table.from_pylist(rows, schema=schema), tmp, compression="zstd")
-        os.replace(tmp, path)
-        return path
-
-
 # ----------------------------------------------------------------------------- progress
 
 
 class SweepProgress(Progress):
-    """One line: cases done (this run / all), failed, diverged, rate, ETA."""
+    """One line: cases done (this run / all), refused and failed (no run), diverged, rate,
+    ETA."""
 
-    def update(self, done: int, total: int, failed: int, diverged: int, new: int) -> None:
+    def update(
+        self, done: int, total: int, refused: int, failed: int, diverged: int, new: int
+    ) -> None:
         if not self.enabled:
             return
         now = time.perf_counter()
@@ -413,7 +316,8 @@ class SweepProgress(Progress):
         left = total - done
         eta = f"{_dur(left / rate)}" if rate > 0 and left else ("0 s" if not left else "?")
         sys.stderr.write(
-            f"\r{self.label}: {done}/{total} cases, {failed} failed, {diverged} diverged, "
+            f"\r{self.label}: {done}/{total} cases, {refused} refused, {failed} failed, "
+            f"{diverged} diverged, "
             f"{rate:.2f} cases/s, ETA {eta}   "
         )
         if done >= total:
@@ -432,11 +336,50 @@ def _dur(s: float) -> str:
 # ----------------------------------------------------------------------------- a sweep
 
 
-class ResumeRefused(ParameterError):
-    """The folder holds another sweep (version or cases differ); --restart to replace."""
+LOCK_NAME = ".imdrive.lock"
 
 
-def run_sweep(
+class OutLocked(ParameterError):
+    """Another sweep or tuning run holds the folder's lock."""
+
+
+@contextmanager
+def out_lock(out: Path, command: str):
+    """Hold ``out``/.imdrive.lock (``fcntl.flock``, exclusive, not waiting) while a sweep or
+    a tuning run reads and writes ``out``, so two runs never mix their rows in one table
+    (issue 19, item 3): a second run on the same folder is refused (:class:`OutLocked`,
+    naming the holder's pid and command, which the holder writes into the file). The lock
+    belongs to the open file, so the kernel drops it when the holder ends, however it
+    ends (a SIGKILL too); the file stays, harmless. Creates ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / LOCK_NAME
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 200, 0).decode("utf-8", "replace").split()
+            who = f"pid {holder[0]}, {' '.join(holder[1:])}" if holder else "a starting run"
+            raise OutLocked(
+                f"--out {out}: in use by another run ({who}; lock {path}); wait for it to "
+                "end or choose another --out"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()} imdrive {command}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def run_sweep(spec: SweepSpec, out, **kw) -> dict:
+    """Run a spec into ``out`` (see the module docstring; the keywords of
+    :func:`_run_sweep`), holding ``out``'s lock (:func:`out_lock`) from before the resume
+    check to the last output. Returns counts and timings."""
+    with out_lock(Path(out), "sweep"):
+        return _run_sweep(spec, out, **kw)
+
+
+def _run_sweep(
     spec: SweepSpec,
     out,
     *,
@@ -450,7 +393,7 @@ def run_sweep(
     plots: bool = True,
     log=None,
 ) -> dict:
-    """Run a spec into ``out`` (see the module docstring). Returns counts and timings."""
+    """:func:`run_sweep` under the lock."""
     log = log or (lambda s: print(s, file=sys.stderr, flush=True))
     cases = expand(spec)
     digest = cases_digest(cases)
@@ -496,11 +439,12 @@ def run_sweep(
         f"{len(spec.observers)} observers, {spec.kind}); {len(done_keys)} already in the "
         f"table, {len(todo)} to run"
     )
-    schema = arrow_schema(spec)
+    schema = sweep_schema(spec)
     stats = {
         "cases": len(cases),
         "skipped": len(done_keys),
         "ran": 0,
+        "refused": 0,
         "failed": 0,
         "diverged": 0,
         "startup_s": 0.0,
@@ -527,13 +471,14 @@ def run_sweep(
             def on_rows(rows):
                 buf.extend(rows)
                 stats["ran"] += len(rows)
-                stats["failed"] += sum(r["failed"] for r in rows)
-                stats["diverged"] += sum(r["diverged"] for r in rows)
+                for k in ("refused", "failed", "diverged"):  # by status: apart
+                    stats[k] += sum(r["status"] == k for r in rows)
                 if len(buf) >= batch or time.perf_counter() - last[0] >= flush_s:
                     flush()
                 bar.update(
                     len(done_keys) + stats["ran"],
                     len(cases),
+                    stats["refused"],
                     stats["failed"],
                     stats["diverged"],
                     stats["ran"],

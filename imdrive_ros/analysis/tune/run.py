@@ -11,6 +11,8 @@ each generation's cases run on one sweep :class:`~imdrive_ros.analysis.sweep.eng
 
 The folder ``DIR``:
 
+- ``.imdrive.lock``: held while the run runs (a second sweep or tuning run on ``DIR`` is
+  refused naming its pid: :func:`~imdrive_ros.analysis.sweep.engine.out_lock`);
 - ``tune.json``: what the run is (version, observer, methods, budget, population, seed,
   the space, the base overlay, the sets and their case keys) and one entry per invocation
   (trials and cases it ran, wall time);
@@ -55,6 +57,7 @@ import pyarrow as pa  # type: ignore[import-untyped]
 import pyarrow.parquet as pq  # type: ignore[import-untyped]
 
 from imdrive_ros import __version__
+from imdrive_ros.analysis.sweep.table import TUNE_COLUMNS, ResumeRefused, SweepTable, arrow_schema
 from imdrive_ros.core.errors import ParameterError
 from imdrive_ros.core.metrics import J_DIVERGED
 from imdrive_ros.core.params import Params, parse_params_text, read_params_file
@@ -71,29 +74,6 @@ J_REFUSED = 2.0 * J_DIVERGED  # fitness told to the optimiser for a refused cand
 SIG_DIGITS = 6  # candidates' parameter values are rounded to this (the overlay is exact)
 DEFAULT_POPSIZE = 10
 FLUSH_S = 5.0
-
-CASE_COLS = (
-    "key",
-    "status",
-    "error",
-    "J",
-    "e_mean",
-    "e_rms",
-    "e_max",
-    "run_max",
-    "f_e_hz",
-    "win_names",
-    "win_mean",
-    "win_rms",
-    "win_max",
-    "win_f_e_hz",
-    "cost_s",
-    "cpu_s",
-)
-
-
-class ResumeRefused(ParameterError):
-    """The folder holds another tuning run (or one this code no longer reproduces)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -187,8 +167,6 @@ class CaseCache:
     """Every case run, by key, in ``DIR/cases`` (Parquet parts, as the sweep table)."""
 
     def __init__(self, folder: Path):
-        from imdrive_ros.analysis.sweep.engine import SweepTable
-
         self.table = SweepTable(folder)
         self.rows: dict[str, dict] = {}
         t = self.table.read()
@@ -201,7 +179,7 @@ class CaseCache:
 
     def add(self, rows: list[dict]) -> None:
         for r in rows:
-            row = {k: r[k] for k in CASE_COLS}
+            row = {k: r[k] for k in TUNE_COLUMNS}
             if row["key"] not in self.rows:
                 self.rows[row["key"]] = row
                 self.pending.append(row)
@@ -211,13 +189,7 @@ class CaseCache:
 
     def flush(self) -> None:
         if self.pending:
-            f64, s = pa.float64(), pa.string()
-            lst = pa.list_(f64)
-            types = {"key": s, "status": s, "error": s, "win_names": pa.list_(s)}
-            for k in ("win_mean", "win_rms", "win_max", "win_f_e_hz"):
-                types[k] = lst
-            schema = pa.schema([(k, types.get(k, f64)) for k in CASE_COLS])
-            self.table.write_part(self.pending, schema)
+            self.table.write_part(self.pending, arrow_schema(TUNE_COLUMNS))
             self.pending = []
         self._last = time.perf_counter()
 
@@ -226,7 +198,9 @@ def set_score(labelled_rows: list[tuple[str, Case, dict]]) -> dict:
     """Mean J of a set, and what makes it up: the steady RMS and run max of the cases that
     finished (J = (n_ok·(rms + 0.1·max) + 1000·n_bad)/n), per case the details; beside
     them ``steady_mean``, the mean over the cases that finished of |signed mean of e| over
-    their steady windows (the bias, which J does not see apart from the RMS)."""
+    their steady windows (the bias, which J does not see apart from the RMS); ``n_no_run``
+    of the ``n_bad`` cases have no run at all (status refused or failed: 1000 in J as a
+    penalty, never an observer's result)."""
     J = [r["J"] for _, _, r in labelled_rows]
     ok = [r for _, _, r in labelled_rows if r["J"] < J_DIVERGED]
 
@@ -238,6 +212,7 @@ def set_score(labelled_rows: list[tuple[str, Case, dict]]) -> dict:
         "J": mean(J) if J else math.nan,
         "n": len(J),
         "n_bad": len(J) - len(ok),
+        "n_no_run": sum(r["status"] in ("refused", "failed") for _, _, r in labelled_rows),
         "steady_mean": mean([abs(r["e_mean"]) for r in ok if r["e_mean"] is not None]),
         "steady_rms": mean([r["e_rms"] for r in ok]),
         "run_max": mean([r["run_max"] for r in ok]),
@@ -573,6 +548,14 @@ class Tuner:
     # -- everything ---------------------------------------------------------------------
 
     def run(self) -> dict:
+        """Everything, holding ``--out``'s lock (a second sweep or tuning run on the
+        folder is refused: :func:`~imdrive_ros.analysis.sweep.engine.out_lock`)."""
+        from imdrive_ros.analysis.sweep.engine import out_lock
+
+        with out_lock(self.out, "tune"):
+            return self._run()
+
+    def _run(self) -> dict:
         from imdrive_ros.analysis.sweep.engine import SerialEngine
 
         t0 = time.perf_counter()
