@@ -93,9 +93,8 @@ def simulate(
     w_ref = scenario.speed_reference_samples(T_s)
     T_L = scenario.load_torque_samples(T_s)
     if drive is None:
-        drive = Drive(
-            params, sensored, CurrentSensor.from_spec(scenario.sensor), blocks, scenario.plant
-        )
+        sensor = CurrentSensor.from_spec(scenario.sensor)
+        drive = Drive(params, sensored, sensor, plant=scenario.plant, blocks=blocks)
     events = scenario.plant_changes(T_s, (blocks or {}).get("plant", params).motor)
     if not stepwise:
         try:

@@ -171,13 +171,13 @@ class Drive:
         params: Params,
         sensored: bool,
         sensor: CurrentSensor | None = None,
-        blocks: Mapping[str, Params] | None = None,
         plant: PlantSpec | None = None,
+        blocks: Mapping[str, Params] | None = None,
     ):
-        """``blocks``: the parameters of a block by its node's name (``plant``,
-        ``inverter``, ``controller``, ``estimator``; :func:`~.params.load_node_params`)
-        where they differ from ``params`` (docs/design.md §7.3); ``plant``: the scenario's
-        plant options (:class:`.scenario.PlantSpec`)."""
+        """``plant``: the scenario's plant options (:class:`.scenario.PlantSpec`);
+        ``blocks``: the parameters of a block by its node's name (``plant``, ``inverter``,
+        ``controller``, ``estimator``; :func:`~.params.load_node_params`) where they differ
+        from ``params`` (docs/design.md §7.3)."""
         b = blocks or {}
         self.params = params
         self.sensored = sensored
