@@ -50,6 +50,7 @@ setup(
             "controller = imdrive_ros.nodes.controller:main",
             "estimator = imdrive_ros.nodes.estimator:main",
             "scenario = imdrive_ros.nodes.scenario:main",
+            "live = imdrive_ros.nodes.live:main",
             "drive_container = imdrive_ros.nodes.container:main",
             "player = imdrive_ros.cli.replay:player_main",
             "viewer = imdrive_ros.nodes.viewer:main",

@@ -19,12 +19,17 @@ EST_STATOR_FLUX = "/estimator/stator_flux"  # x, y = psi_s_hat alpha, beta; z = 
 EST_ROTOR_CURRENT = "/estimator/rotor_current"  # x, y = i_r_hat alpha, beta; z = magnitude
 EST_HEALTH = "/estimator/health"  # diagnostic_msgs/DiagnosticArray, on change
 CLOCK = "/clock"
+# Commands of a live run (std_msgs/Float64, SI; not recorded, not lock-step: nodes/live.py)
+CMD_SPEED = "/drive/cmd/speed"  # mechanical speed command, rad/s
+CMD_LOAD_TORQUE = "/drive/cmd/load_torque"  # load torque command, N m
 
 VECTOR3_STAMPED = "geometry_msgs/msg/Vector3Stamped"
 JOINT_STATE = "sensor_msgs/msg/JointState"
 WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
 DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+FLOAT64 = "std_msgs/msg/Float64"
+COMMANDS = {CMD_SPEED: FLOAT64, CMD_LOAD_TORQUE: FLOAT64}
 
 TYPES = {
     SPEED_REFERENCE: JOINT_STATE,

@@ -100,12 +100,12 @@ def test_the_advertised_schemas_are_the_ones_the_bags_embed(tmp_path):
     from mcap.reader import make_reader
 
     w = BagWriter(tmp_path / "b", "p: 1\n")
-    for t in T.TYPES:
-        w.write(w.add_topic(t), 0, cdr_vector3_stamped(0, "", 0.0, 0.0, 0.0))
+    for t, ty in {**T.TYPES, **T.COMMANDS}.items():  # (a bag of the commands too)
+        w.write(w.add_topic(t, ty), 0, cdr_vector3_stamped(0, "", 0.0, 0.0, 0.0))
     w.close()
     with open(next((tmp_path / "b").glob("*.mcap")), "rb") as fh:
         schemas = {s.name: s for s in make_reader(fh).get_summary().schemas.values()}
-    assert set(V.KNOWN.values()) == set(T.TYPES.values())  # all of them are in a bag
+    assert set(V.KNOWN.values()) == set(T.TYPES.values()) | {T.FLOAT64}
     for ty in set(V.KNOWN.values()):
         assert schemas[ty].encoding == "ros2msg", ty
         assert schemas[ty].data.decode() == V.schema_text(ty), ty
@@ -145,7 +145,7 @@ def test_the_layout_plots_contract_topics_by_their_stamps():
     inputs = json.loads(re.search(r"export const inputs = (\[[^\]]*\])", script).group(1))
     assert out.startswith("/studio_script/") and set(inputs) <= set(T.TYPES)
     assert "error_rpm" in script and "velocity[0]" in script
-    paths = []
+    paths, publish = [], set()
     for pid, cfg in config.items():
         kind = pid.split("!")[0]
         if kind in ("Plot", "StateTransitions"):
@@ -156,6 +156,10 @@ def test_the_layout_plots_contract_topics_by_their_stamps():
             assert V.KNOWN[cfg["topicToRender"]] == T.DIAGNOSTIC_ARRAY
         elif kind == "RawMessages":
             paths.append(cfg["topicPath"])
+        elif kind == "Publish":  # the live run's commands, which the viewer forwards
+            assert T.COMMANDS[cfg["topicName"]] == cfg["datatype"] == V.KNOWN[cfg["topicName"]]
+            assert set(json.loads(cfg["value"])) == {"data"}, cfg["value"]
+            publish.add(cfg["topicName"])
     wanted = {  # what the layout is for (issue 13): truth vs estimate, error, flux, torque...
         "/motor/joint_state.velocity[0]",
         "/estimator/joint_state.velocity[0]",
@@ -167,6 +171,7 @@ def test_the_layout_plots_contract_topics_by_their_stamps():
         "/estimator/health.status[0].level",
     }
     assert wanted <= set(paths), wanted - set(paths)
+    assert publish == set(T.COMMANDS)  # both commands of a live run have a control
     for p in paths:
         topic = re.match(r"(/[\w/]+?)(?=\.|$)", p).group(1)
         if topic == out:

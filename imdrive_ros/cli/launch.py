@@ -3,6 +3,7 @@
     imdrive launch [--scenario S1] [--sensored] [--params FILE] [--record BAGDIR]
                    [--single-process] [--domain-id N] [--timeout S]
                    [--view] [--view-port P] [--progress] [--use-sim-time]
+                   [--live [--rate F]]
 
 Starts one process per node (``python -m imdrive_ros.nodes.<node>`` with this
 interpreter), or all nodes in one (``--single-process``), plus the recorder with
@@ -20,6 +21,13 @@ fail within ``EARLY_END`` s more is named too.
 ``--view`` starts the ``viewer`` node (Foxglove WebSocket server, ``nodes/viewer.py``)
 beside the network, ``--progress`` (or a terminal) the progress line
 (``nodes/monitor.py``): neither is waited for and neither stops the run by dying.
+``--live``: the ``live`` run owner (``nodes/live.py``) instead of the scenario node: the
+references come from ``/drive/cmd/speed`` and ``/drive/cmd/load_torque`` (std_msgs/Float64,
+rad/s and N·m), the run is paced to at most ``--rate`` times real time (default 1) and goes
+until stopped; the scenario gives the plant's sensor errors and events only. Ctrl-C (or
+SIGTERM) then ends the run in order: the launcher passes the signal to the run owner only,
+every node ends at its last sample, the recorder closes the bag, exit code 0; a second
+Ctrl-C stops everything at once (130).
 Exit code: 0 the run ended, 1 a node failed (or a drive fault), 2 bad arguments,
 130 interrupted.
 """
@@ -83,6 +91,18 @@ def add_launch_parser(subparsers) -> None:
         "--progress", action="store_true", help="show the progress line also when not a terminal"
     )
     p.add_argument("--use-sim-time", action="store_true", help="every node's clock follows /clock")
+    p.add_argument(
+        "--live",
+        action="store_true",
+        help="references from /drive/cmd/speed and /drive/cmd/load_torque (std_msgs/Float64), "
+        "paced to the wall clock, until Ctrl-C",
+    )
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=None,
+        help="with --live: at most this multiple of real time (default 1)",
+    )
     p.set_defaults(func=cmd_launch)
 
 
@@ -158,6 +178,13 @@ def cmd_launch(args) -> int:
     from ..core.scenario import load_scenario
 
     say = lambda s: print(f"imdrive launch: {s}", file=sys.stderr, flush=True)  # noqa: E731
+    if args.rate is not None and not args.live:
+        say("--rate: only with --live")
+        return 2
+    rate = 1.0 if args.rate is None else args.rate
+    if not rate > 0.0 or rate == float("inf"):
+        say(f"--rate = {args.rate}: must be > 0 and finite (a multiple of real time)")
+        return 2
     try:
         params = load_params(*args.params)
         scenario = load_scenario(
@@ -208,6 +235,9 @@ def cmd_launch(args) -> int:
     ]
     if args.use_sim_time:
         ros += ["-p", "use_sim_time:=true"]
+    if args.live:
+        ros += ["-p", f"live.rate:={float(rate)}"]
+    owner = "live" if args.live else "scenario"
     py = [sys.executable, "-m"]
     cmds: dict[str, list[str]] = {}
     if args.record:
@@ -227,11 +257,13 @@ def cmd_launch(args) -> int:
             rec += ["-p", "use_sim_time:=true"]
         cmds["recorder"] = py + ["imdrive_ros.nodes.recorder"] + rec
     if args.single_process:
+        live = ["--live"] if args.live else []
         cmds["drive_container"] = (
-            py + ["imdrive_ros.nodes.container", "--executor", args.executor] + ros
+            py + ["imdrive_ros.nodes.container", *live, "--executor", args.executor] + ros
         )
+        owner = "drive_container"
     else:
-        for name in NODES:
+        for name in (owner, *NODES[1:]):
             cmds[name] = py + [f"imdrive_ros.nodes.{name}", "--executor", args.executor] + ros
     sim_time = ["-p", "use_sim_time:=true"] if args.use_sim_time else []
     if args.view:
@@ -240,8 +272,14 @@ def cmd_launch(args) -> int:
     if args.progress or sys.stderr.isatty():
         cmds["monitor"] = py + ["imdrive_ros.nodes.monitor", "--force", "--ros-args", *sim_time]
 
+    what = (
+        f"live run at <= {rate:g}x real time ({mode}; sensor and plant events of scenario "
+        f"{scenario.name}); Ctrl-C ends it"
+        if args.live
+        else f"scenario {scenario.name} ({scenario.n_samples(params.drive.T_s)} samples, {mode})"
+    )
     say(
-        f"scenario {scenario.name} ({scenario.n_samples(params.drive.T_s)} samples, {mode}), "
+        f"{what}, "
         f"{'one process' if args.single_process else 'one process per node'}, "
         f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}"
     )
@@ -252,6 +290,13 @@ def cmd_launch(args) -> int:
             procs[name] = subprocess.Popen(
                 cmd, env=env, start_new_session=True, preexec_fn=_die_with_parent
             )
+        try:
+            return _supervise(procs, args.timeout + 2.0, say, args.record)
+        except KeyboardInterrupt:
+            if not args.live or procs[owner].poll() is not None:
+                raise
+        say("stopping the live run: the run owner ends it in order (Ctrl-C again: at once)")
+        procs[owner].send_signal(signal.SIGINT)
         return _supervise(procs, args.timeout + 2.0, say, args.record)
     except KeyboardInterrupt:
         say("interrupted: stopping the nodes")

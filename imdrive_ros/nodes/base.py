@@ -35,6 +35,7 @@ subclass adds in :meth:`DriveNode.health`, e.g. the estimator's gate, the invert
 from __future__ import annotations
 
 import functools
+import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -307,6 +308,8 @@ class DriveNode(Node):
                 )
                 return
             self.begin(run.samples)
+        elif run.state == rp.STOPPING and self.state is RUNNING and self.n == rp.LIVE:
+            self.end_at(run.samples)
         elif run.state == rp.ABORTED and self.state in (WAITING, RUNNING):
             if run.by == self.get_name():
                 return
@@ -315,9 +318,10 @@ class DriveNode(Node):
             )
 
     def begin(self, n: int) -> None:
-        """The run starts: n samples. Publish sample 0, then step what is complete."""
+        """The run starts: n samples (:data:`~.run_protocol.LIVE`: until stopped). Publish
+        sample 0, then step what is complete."""
         self.n = n
-        self.last = self.last_sample(n)
+        self.last = math.inf if n == rp.LIVE else self.last_sample(n)
         self.state = RUNNING
         self.t_go = time.monotonic()
         self._k_seen, self._t_seen = self.k, self.t_go
@@ -327,6 +331,17 @@ class DriveNode(Node):
             self.fail(f"start: {type(exc).__name__}: {exc}")
             return
         self._advance()
+
+    def end_at(self, n: int) -> None:
+        """A live run stops: it has n samples; step up to this node's last one, then end."""
+        self.n = n
+        self.last = self.last_sample(n)
+        self._advance()
+
+    def end_on_stop(self) -> bool:
+        """Stopped by a signal: True if this node ends the run in order instead of
+        aborting it (the owner of a live run, :mod:`~imdrive_ros.nodes.live`)."""
+        return False
 
     def _finish(self) -> None:
         self.state = DONE

@@ -3,7 +3,8 @@
 Subscribes /inverter/phase_voltages and /drive/load_torque stamped t_k, integrates
 [t_k, t_{k+1}) and publishes i_{k+1}: /motor/phase_currents, /motor/joint_state,
 /motor/rotor_flux and /clock. Sample 0 (i_0) goes out at the start of the run. The
-scenario's plant events and sensor errors apply as in the offline simulator.
+scenario's plant events and sensor errors apply as in the offline simulator (in a live run
+too: there the scenario's references and end are not used).
 
     plant --ros-args --params-file config/seed_motor.yaml -p scenario:=S1
 """
@@ -17,6 +18,7 @@ from .. import topics as T
 from ..core.inverter import CurrentSensor
 from ..core.lockstep import PlantBlock
 from ..wire import JOINT, cdr_clock, cdr_joint_state, cdr_vector3_stamped
+from . import run_protocol as rp
 from .base import DriveNode
 from .params import load_scenario_param
 from .runtime import node_main
@@ -44,7 +46,8 @@ class PlantNode(DriveNode):
         return n - 2  # the advance of the last sample is never seen
 
     def on_start(self) -> None:
-        if self.n != self.samples:
+        if self.n != self.samples and self.n != rp.LIVE:  # live: the scenario's sensor and
+            # plant events, its t_end is not used
             raise ValueError(
                 f"the run has {self.n} samples, this node's scenario "
                 f"{self.scenario.name} {self.samples}: give both the same scenario"

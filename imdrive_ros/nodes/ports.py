@@ -18,6 +18,7 @@ from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
 
 from .. import topics as T
 from ..core.params import Params
@@ -29,6 +30,7 @@ MSG_CLASSES = {
     T.WRENCH_STAMPED: WrenchStamped,
     T.DIAGNOSTIC_ARRAY: DiagnosticArray,
     T.CLOCK_TYPE: Clock,
+    T.FLOAT64: Float64,
 }
 
 

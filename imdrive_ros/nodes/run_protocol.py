@@ -11,8 +11,10 @@ of the node has a publisher, WARN with the reason otherwise; the values are
 reads one back.
 
 ``/drive/run``: one status ``run`` from the run owner (or from a node that aborts the run
-on a drive fault): ``state`` (``running`` / ``ended``, level OK; ``aborted``, level ERROR),
-``samples``, ``T_s_ns``, ``last_stamp_ns``, ``scenario``, ``reason``, ``by``; the header
+on a drive fault): ``state`` (``running`` / ``stopping`` / ``ended``, level OK; ``aborted``,
+level ERROR), ``samples`` (0 while a live run goes: until stopped; ``stopping`` gives the
+run's final count, the owner's next sample + 2, so that every node ends at its own last
+sample of it, in order), ``T_s_ns``, ``last_stamp_ns``, ``scenario``, ``reason``, ``by``; the header
 stamp is the last sample's stamp. :func:`run_message` builds one, :func:`parse_run` reads
 one.
 """
@@ -104,15 +106,16 @@ class ReadyReporter:
 
 
 # --------------------------------------------------------------------------- /drive/run
-RUNNING, ENDED, ABORTED = "running", "ended", "aborted"
-_LEVELS = {RUNNING: DiagnosticStatus.OK, ENDED: DiagnosticStatus.OK}
+RUNNING, STOPPING, ENDED, ABORTED = "running", "stopping", "ended", "aborted"
+LIVE = 0  # the samples of a live run while it goes: until stopped
+_LEVELS = {RUNNING: DiagnosticStatus.OK, STOPPING: DiagnosticStatus.OK, ENDED: DiagnosticStatus.OK}
 
 
 @dataclass(frozen=True)
 class Run:
     """The content of a /drive/run message."""
 
-    state: str  # running / ended / aborted
+    state: str  # running / stopping / ended / aborted
     samples: int
     T_s_ns: int
     scenario: str = ""

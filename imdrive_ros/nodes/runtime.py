@@ -89,20 +89,27 @@ def spin_nodes(nodes, executor, wall_limit: float | None = None, extra=(), stop=
     """Spin until every node is done (0) or one failed (1); ``wall_limit`` s bounds it.
 
     ``extra`` nodes (a test collector, a recorder) are spun too but not waited for.
-    ``stop()`` true (a :class:`StopFlag`), Ctrl-C, or the context shut down returns 130.
+    ``stop()`` true (a :class:`StopFlag`), Ctrl-C, or the context shut down returns 130,
+    except when a node ends the run in order on it (:meth:`DriveNode.end_on_stop`, the
+    owner of a live run): then the loop goes on until every node is done.
     """
     for n in (*nodes, *extra):
         executor.add_node(n)
     deadline = math.inf if wall_limit is None else time.monotonic() + wall_limit
     ctx = nodes[0].context
     wake = t_failed = None
+    ending = False  # a live run ends in order after a stop
     try:
-        while ctx.ok() and not (stop is not None and stop()):
+        while ctx.ok():
+            if stop is not None and stop() and not ending:
+                ending = any([n.end_on_stop() for n in nodes])
+                if not ending:
+                    return 130
             if wake is None or wake.done():
                 wake = Future()
                 for n in nodes:
                     n.wake = wake
-                if isinstance(stop, StopFlag):
+                if isinstance(stop, StopFlag) and not ending:
                     stop.wakes(wake)
             # Many callbacks per call (the EventsExecutor's C++ loop), back every 5 ms to poll.
             executor.spin_until_future_complete(wake, timeout_sec=0.005)
@@ -214,6 +221,9 @@ def node_main(classes, argv=None) -> int:
             print(f"{names}: {exc}", file=sys.stderr)
             return 2
         code = spin_nodes(nodes, make_executor(opts.executor), opts.wall_limit, stop=stop)
+        if code == 0 and stop():
+            name = signal.Signals(stop.signum).name
+            print(f"{names}: stopped by {name}: the live run ended in order", file=sys.stderr)
         if code == 130 and stop():
             cut = stop_nodes(nodes, stop.signum)
             if cut:

@@ -41,9 +41,13 @@ class ScenarioNode(RunOwner):
             self.publish(k + 1)
 
     def publish(self, k: int) -> None:
+        self.send(k, self.w_ref[k], self.T_L[k])
+
+    def send(self, k: int, w_ref: float, T_L: float) -> None:
+        """Publish the references of sample k (stamped t_k)."""
         t = k * self.dt
-        self.pub_w(cdr_joint_velocity(t, JOINT, self.w_ref[k]))
-        self.pub_T(cdr_wrench_torque_z(t, LOAD_FRAME, self.T_L[k]))
+        self.pub_w(cdr_joint_velocity(t, JOINT, w_ref))
+        self.pub_T(cdr_wrench_torque_z(t, LOAD_FRAME, T_L))
 
 
 def main(argv=None) -> int:

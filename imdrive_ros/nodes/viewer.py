@@ -24,6 +24,15 @@ local (a few messages per run), so a client that connects late still sees the ru
 ``decimation`` N forwards every N-th message of each per-sample topic (1 = full rate);
 ``/estimator/health`` (sent on change), ``/diagnostics`` and ``/drive/run`` always go through.
 
+**Commands** (client publish, for Foxglove's Publish panel): the server advertises the
+``clientPublish`` capability; a client may advertise channels on the two command topics of
+a live run only, ``/drive/cmd/speed`` and ``/drive/cmd/load_torque`` (``std_msgs/msg/Float64``,
+encoding ``cdr``), and their messages are published in ROS as received (raw CDR, reliable)
+for the ``live`` run owner (``nodes/live.py``), which validates and shapes them. A channel
+on any other topic, type or encoding is refused (logged once, its messages dropped and
+counted in ``refused``). The two topics are also served (advertised with their schema),
+so the panel knows the type and a client sees what anyone commands.
+
 **Time.** A message's log time is its header stamp (the sample time, as the bags' log
 time); ``/diagnostics`` and ``/drive/run`` get the latest sample time seen, and the server
 broadcasts that as its current time (the *time* capability), so a live view and a recorded
@@ -50,11 +59,12 @@ from .. import topics as T
 from ..wire import stamp_ns, typestore
 from . import diagnostics as D
 from . import run_protocol as rp
-from .ports import MSG_CLASSES
+from .ports import MSG_CLASSES, raw_publisher
+from .recorder import normalize_type
 from .runtime import StopFlag, make_executor, use_dds_profile
 
 # what the viewer can serve: the contract topics and the drive's diagnostics
-KNOWN = {**T.TYPES, D.TOPIC: T.DIAGNOSTIC_ARRAY, rp.RUN: T.DIAGNOSTIC_ARRAY}
+KNOWN = {**T.TYPES, D.TOPIC: T.DIAGNOSTIC_ARRAY, rp.RUN: T.DIAGNOSTIC_ARRAY, **T.COMMANDS}
 SAMPLED = frozenset(t for t in T.TYPES if t != T.EST_HEALTH)  # one message per sample
 
 
@@ -81,12 +91,30 @@ class _Listener:
 
     def __init__(self):
         self.queue: collections.deque = collections.deque()
+        self.published: collections.deque = collections.deque()  # (topic, cdr) to publish
+        self.client_channels: dict[tuple[int, int], str | None] = {}  # -> topic or refused
 
     def on_subscribe(self, client, channel) -> None:
         self.queue.append((+1, channel.topic))
 
     def on_unsubscribe(self, client, channel) -> None:
         self.queue.append((-1, channel.topic))
+
+    def on_client_advertise(self, client, channel) -> None:
+        ok = (
+            channel.topic in T.COMMANDS
+            and channel.encoding == "cdr"
+            and normalize_type(channel.schema_name) == T.COMMANDS[channel.topic]
+        )
+        self.client_channels[(client.id, channel.id)] = channel.topic if ok else None
+        if not ok:
+            self.published.append((None, channel))
+
+    def on_client_unadvertise(self, client, client_channel_id) -> None:
+        self.client_channels.pop((client.id, client_channel_id), None)
+
+    def on_message_data(self, client, client_channel_id, data) -> None:
+        self.published.append((self.client_channels.get((client.id, client_channel_id)), data))
 
 
 class ViewerNode(Node):
@@ -141,7 +169,7 @@ class ViewerNode(Node):
                 name="imdrive_ros",
                 host=host,
                 port=port,
-                capabilities=[Capability.Time],
+                capabilities=[Capability.Time, Capability.ClientPublish],
                 supported_encodings=["cdr"],
                 server_listener=self.listener,
                 context=self.fox,
@@ -155,6 +183,12 @@ class ViewerNode(Node):
         self.forwarded: collections.Counter = collections.Counter()
         self.now_ns = 0  # the latest sample time seen
         self._time_sent = -1
+        self.commands = {  # publishers of the client-published commands (raw CDR)
+            t: raw_publisher(self.create_publisher(MSG_CLASSES[ty], t, 10))
+            for t, ty in T.COMMANDS.items()
+        }
+        self.relayed: collections.Counter = collections.Counter()  # client messages published
+        self.refused = 0  # client messages (and channels) refused
         self.get_logger().info(
             f"Foxglove WebSocket server at {self.url} ({len(self.channels)} channels, "
             f"decimation {self.decimation}); layout: config/foxglove/imdrive_drive.json"
@@ -198,6 +232,20 @@ class ViewerNode(Node):
                 )
             elif self.refs[topic] <= 0 and topic in self.subs:
                 self.destroy_subscription(self.subs.pop(topic))
+        p = self.listener.published
+        while p:
+            topic, data = p.popleft()
+            if topic is not None:
+                self.commands[topic](bytes(data))
+                self.relayed[topic] += 1
+                continue
+            self.refused += 1
+            if hasattr(data, "topic"):  # a refused channel
+                self.get_logger().warning(
+                    f"client channel {data.topic!r} ({data.schema_name}, {data.encoding}) "
+                    "refused: clients may publish std_msgs/msg/Float64 (cdr) on "
+                    f"{' and '.join(T.COMMANDS)} only"
+                )
         if self.now_ns != self._time_sent:
             self._time_sent = self.now_ns
             self.server.broadcast_time(self.now_ns)
