@@ -1,7 +1,9 @@
 """Write a simulated run as a rosbag2 MCAP bag per docs/design.md §7.4.
 
 Every lock-step topic gets one message per sample, stamped (header and log time)
-t_k = k·round(T_s·1e9) ns, written in the order of the lock-step contract. The estimator's
+t_k = k·round(T_s·1e9) ns, written in the order of the lock-step contract; the telemetry
+topics (``topics.TELEMETRY``) every ``telemetry_every``-th sample, as the nodes publish them
+with ``telemetry.every``. The estimator's
 health goes out only when it changes (it is not a lock-step input of any block).
 
 The whole run is packed at once (``BagWriter.write_samples``: numpy over the fixed CDR
@@ -53,8 +55,16 @@ def _hypot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.fromiter(map(math.hypot, a.tolist(), b.tolist()), np.float64, len(a))
 
 
-def write_sim_bag(result: SimResult, path, progress=None) -> dict[str, int]:
-    """Write ``result`` to a new bag folder ``path``; returns the per-topic message counts."""
+def write_sim_bag(
+    result: SimResult, path, progress=None, telemetry_every: int = 1
+) -> dict[str, int]:
+    """Write ``result`` to a new bag folder ``path``; returns the per-topic message counts.
+
+    ``telemetry_every`` N: the topics of ``topics.TELEMETRY`` only at samples k = 0, N, 2N,
+    ... (what the nodes publish with ``telemetry.every`` = N); written after the others
+    (each topic's messages in stamp order)."""
+    if not (isinstance(telemetry_every, int) and telemetry_every >= 1):
+        raise ValueError(f"telemetry_every = {telemetry_every!r}: must be an integer >= 1")
     s = result.signals
     n = result.n
     abc, ab = vector3_stamped_layout(T.FRAME_ABC), vector3_stamped_layout(T.FRAME_AB)
@@ -95,8 +105,11 @@ def write_sim_bag(result: SimResult, path, progress=None) -> dict[str, int]:
         (T.VOLTAGE_COMMAND, abc, xyz("v_ref_a", "v_ref_b", "v_ref_c")),
         (T.PHASE_VOLTAGES, abc, xyz("v_a", "v_b", "v_c")),
     ]
+    every = telemetry_every
+    tele = [c for c in columns if every > 1 and c[0] in T.TELEMETRY]
+    columns = [c for c in columns if not (every > 1 and c[0] in T.TELEMETRY)]
     t_ns = result.t_ns
-    health_at = columns.index(next(c for c in columns if c[0] == T.VOLTAGE_COMMAND))
+    health_at = [c[0] for c in columns].index(T.VOLTAGE_COMMAND)
     extra = [
         (k, health_at, T.EST_HEALTH, health_message(int(t_ns[k]), gate, reason))
         for k, gate, reason in result.health
@@ -108,6 +121,11 @@ def write_sim_bag(result: SimResult, path, progress=None) -> dict[str, int]:
         for t in TOPICS:
             w.add_topic(t)
         w.write_samples(t_ns, columns, extra)
+        if tele:
+            w.write_samples(
+                t_ns[::every],
+                [(t, lay, {f: v[::every] for f, v in vals.items()}) for t, lay, vals in tele],
+            )
         counts = w.counts
     if progress is not None:
         progress(n, n)

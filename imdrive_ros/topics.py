@@ -23,6 +23,16 @@ CLOCK = "/clock"
 CMD_SPEED = "/drive/cmd/speed"  # mechanical speed command, rad/s
 CMD_LOAD_TORQUE = "/drive/cmd/load_torque"  # load torque command, N m
 
+# The topics that feed nothing in the loop: published and recorded every telemetry.every-th
+# sample (k = 0, N, 2N, ...; docs/design.md §7.2); every other lock-step topic every sample.
+TELEMETRY = (
+    EST_ROTOR_RESISTANCE,
+    EST_STATOR_CURRENT,
+    EST_STATOR_FLUX,
+    EST_ROTOR_CURRENT,
+    MOTOR_ROTOR_FLUX,
+)
+
 VECTOR3_STAMPED = "geometry_msgs/msg/Vector3Stamped"
 JOINT_STATE = "sensor_msgs/msg/JointState"
 WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"

@@ -101,11 +101,13 @@ class Collector(rclpy.node.Node):
     def poll(self, now):
         self.ready.poll()
 
-    def drain(self, executor, n, wall=5.0):
-        """Spin until every lock-step topic has n messages (or ``wall`` s passed)."""
+    def drain(self, executor, n, wall=5.0, every=1):
+        """Spin until every lock-step topic has n messages, a telemetry topic (``every``)
+        those of samples 0, every, 2 every, ... (or ``wall`` s passed)."""
         t_end = time.monotonic() + wall
+        want = {t: -(-n // every) if t in T.TELEMETRY else n for t in self.msgs}
         while time.monotonic() < t_end and any(
-            len(m) < n for t, m in self.msgs.items() if t != T.EST_HEALTH
+            len(m) < want[t] for t, m in self.msgs.items() if t != T.EST_HEALTH
         ):
             executor.spin_once(timeout_sec=0.01)
             self.poll(0)
@@ -124,7 +126,8 @@ class Network:
     def run(self, wall=60.0):
         code = spin_nodes(list(self.nodes.values()), self.ex, wall_limit=wall, extra=[self.col])
         if code == 0:
-            self.col.drain(self.ex, self.nodes["scenario"].run_samples)
+            every = self.nodes["estimator"].every
+            self.col.drain(self.ex, self.nodes["scenario"].run_samples, every=every)
         return code
 
     def close(self):
@@ -147,8 +150,9 @@ def network(ros_domain):
         n.close()
 
 
-def offline_raw(tmp_path, params_files, scenario, sensored, n=N):
-    """The offline run as the bag holds it: {topic: [CDR bytes per message]}."""
+def offline_raw(tmp_path, params_files, scenario, sensored, n=N, every=1):
+    """The offline run as the bag holds it (telemetry every ``every``-th sample):
+    {topic: [CDR bytes per message]}."""
     from mcap.reader import make_reader
 
     p = load_params(*params_files)
@@ -156,7 +160,7 @@ def offline_raw(tmp_path, params_files, scenario, sensored, n=N):
     res = simulate(p, sc, sensored=sensored)
     assert res.error is None and res.n == n
     bag = tmp_path / f"offline_{len(list(tmp_path.glob('offline_*')))}"
-    write_sim_bag(res, bag)
+    write_sim_bag(res, bag, telemetry_every=every)
     out: dict[str, list[bytes]] = {}
     for f in sorted(glob.glob(str(bag / "*.mcap"))):
         with open(f, "rb") as fh:
@@ -229,6 +233,33 @@ def test_one_process_network_reproduces_the_offline_bag_bit_for_bit(
         f"(wall {wall:.2f} s with start-up)"
     )
     assert all(p.rejected == 0 and p.dropped == 0 for x in net.nodes.values() for p in x.ports)
+
+
+def test_decimated_telemetry_on_the_network_equals_the_offline_bag_at_every_10(
+    network, files, tmp_path
+):
+    """telemetry.every = 10: the five topics that feed nothing in the loop at samples
+    0, 10, 20, ... on the network and in the offline bag alike, bit for bit; the loop's
+    topics every sample and unchanged; the bag check scores the decimated true flux at its
+    own stamps only."""
+    from imdrive_ros.analysis.inputs import load_inputs
+
+    net = network(ros_args(files, "-p", "mode:=sensorless", "-p", "telemetry.every:=10"))
+    assert net.run() == 0, {n: x.error for n, x in net.nodes.items()}
+    res, want = offline_raw(tmp_path, [files[1]], files[0], False, every=10)
+    assert_same_messages(net.col.msgs, want)
+    for t in T.TELEMETRY:
+        stamps = [uncdr_vector3_stamped(b)[0] for b in want[t]]
+        assert stamps == [k * DT for k in range(0, N, 10)], t
+    _, full = offline_raw(tmp_path, [files[1]], files[0], False)
+    assert all(want[t] == full[t] for t in full if t not in T.TELEMETRY)
+    bag = sorted(tmp_path.glob("offline_*"))[0]
+    inp = load_inputs(bag)
+    psi = np.hypot(res["psi_r_a"], res["psi_r_b"])
+    k = np.arange(N)
+    assert np.array_equal(inp.psi_abs[k % 10 == 0], psi[k % 10 == 0])
+    assert np.isnan(inp.psi_abs[k % 10 != 0]).all()
+    assert any("telemetry.every = 10" in note for note in inp.notes), inp.notes
 
 
 @pytest.mark.parametrize("scenario", ["S1", "S3"])

@@ -32,7 +32,10 @@ samples before the first ``/motor/joint_state`` (``/motor/rotor_flux``) have no 
 (NaN: not scored; a note counts them). After its first stamp a truth topic is held from
 its last earlier stamp, like the voltage, with the voltage's stamp rules (sorted and
 counted, exact duplicates dropped, conflicting ones refused; current stamps without a
-truth message of that stamp counted in a note). ``/motor/joint_state`` (mechanical speed) is
+truth message of that stamp counted in a note). The decimation rule: ``/motor/rotor_flux``
+is a telemetry topic (``topics.TELEMETRY``, docs/design.md §7.2); recorded every N-th
+sample (``telemetry.every`` = N, seen as a median stamp step of exactly N·T_s) it is
+taken at its own stamps only, NaN (not scored) between them, never held. ``/motor/joint_state`` (mechanical speed) is
 the ground truth; a bag without it is still run, and its metrics say that the speed
 error was not scored.
 
@@ -376,12 +379,37 @@ def _cleaned(td, what: str, notes: list[str], cols=("x", "y", "z")):
     )
 
 
-def _truth_at(topic: str, td, cols, t_ns: np.ndarray, t: np.ndarray, notes: list[str]):
+def decimation(td, T_s_ns: int) -> int:
+    """N > 1 if the stamps of ``td`` (a topic of ``topics.TELEMETRY``) are every N-th sample
+    of ``T_s_ns`` (median step exactly N·T_s: a run with ``telemetry.every`` = N), else 1."""
+    if td.count < 2:
+        return 1
+    step = int(np.median(np.diff(np.sort(td.t_ns))))
+    n = round(step / T_s_ns)
+    return n if n > 1 and step == n * T_s_ns else 1
+
+
+def _truth_at(
+    topic: str, td, cols, t_ns: np.ndarray, t: np.ndarray, notes: list[str], T_s_ns: int = 0
+):
     """Truth topic ``topic`` at the current stamps ``t_ns``: the stamp rules of the voltage
     (sorted, exact duplicates dropped, conflicting ones refused: raises CompareError),
     held from its last earlier stamp, NaN before its first (not scored); each departure
-    is counted in a note. Returns the columns ``cols``."""
-    h = at_stamps(_cleaned(td, topic, notes, cols), cols, t_ns)
+    is counted in a note. A decimated telemetry topic (:func:`decimation`, with
+    ``T_s_ns``) is taken at its own stamps only: NaN (not scored) between them, never
+    held. Returns the columns ``cols``."""
+    td = _cleaned(td, topic, notes, cols)
+    every = decimation(td, T_s_ns) if T_s_ns and topic in T.TELEMETRY else 1
+    h = at_stamps(td, cols, t_ns)
+    if every > 1:
+        off = ~np.isin(t_ns, td.t_ns)
+        for c in h.cols:
+            c[off] = np.nan
+        notes.append(
+            f"{topic}: every {every}th sample (telemetry.every = {every}): scored at its "
+            f"{h.exact} stamps only"
+        )
+        return h.cols
     if h.before:
         notes.append(
             f"{topic} starts at t = {t[h.before]:.6g} s: the {h.before} sample(s) "
@@ -504,7 +532,9 @@ def read_inputs(
         else:
             notes.append(f"no {T.MOTOR_JOINT_STATE}: no ground truth, speed error not scored")
         if fl is not None and fl.count:
-            psi_abs = np.hypot(*_truth_at(T.MOTOR_ROTOR_FLUX, fl, ("x", "y"), t_ns, t, notes))
+            psi_abs = np.hypot(
+                *_truth_at(T.MOTOR_ROTOR_FLUX, fl, ("x", "y"), t_ns, t, notes, params.drive.T_s_ns)
+            )
     except CompareError as exc:
         raise CompareError(f"{path}: {exc}") from None
     scenario = None

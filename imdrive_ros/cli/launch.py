@@ -98,6 +98,14 @@ def add_launch_parser(subparsers) -> None:
         "paced to the wall clock, until Ctrl-C",
     )
     p.add_argument(
+        "--telemetry-every",
+        type=int,
+        default=1,
+        metavar="N",
+        help="publish the 5 topics that feed nothing in the loop every N-th sample "
+        "(telemetry.every; default 1)",
+    )
+    p.add_argument(
         "--rate",
         type=float,
         default=None,
@@ -181,6 +189,9 @@ def cmd_launch(args) -> int:
     if args.rate is not None and not args.live:
         say("--rate: only with --live")
         return 2
+    if args.telemetry_every < 1:
+        say(f"--telemetry-every = {args.telemetry_every}: must be an integer >= 1")
+        return 2
     rate = 1.0 if args.rate is None else args.rate
     if not rate > 0.0 or rate == float("inf"):
         say(f"--rate = {args.rate}: must be > 0 and finite (a multiple of real time)")
@@ -237,6 +248,8 @@ def cmd_launch(args) -> int:
         ros += ["-p", "use_sim_time:=true"]
     if args.live:
         ros += ["-p", f"live.rate:={float(rate)}"]
+    if args.telemetry_every != 1:
+        ros += ["-p", f"telemetry.every:={args.telemetry_every}"]
     owner = "live" if args.live else "scenario"
     py = [sys.executable, "-m"]
     cmds: dict[str, list[str]] = {}

@@ -187,6 +187,18 @@ class DriveNode(Node):
         self._pubs[topic] = pub
         return raw_publisher(pub)
 
+    def telemetry_every(self) -> int:
+        """Declare ``telemetry.every`` (docs/design.md §7.2): the topics that feed nothing in
+        the loop go out every N-th sample (k = 0, N, 2N, ...)."""
+        return self.node_param(
+            "telemetry.every",
+            1,
+            "publish the topics that feed nothing in the loop (estimator R_r, stator "
+            "current, stator flux, rotor current; the plant's true rotor flux) every N-th "
+            "sample; 1 = every sample",
+            lo=1,
+        )
+
     def first_sample(self, k: int) -> None:
         """Start stepping at sample k instead of 0 (before the run starts)."""
         self.k = self._k_seen = self._k_first = k

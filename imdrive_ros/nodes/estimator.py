@@ -5,9 +5,9 @@ Subscribes /motor/phase_currents stamped t_k, the voltage of ``estimator.voltage
 estimator that needs it, the measured speed /motor/joint_state. Sample k runs
 ``predict(v_{k-1})`` then ``correct(i_k)`` (the offline order, split at the sample
 boundary, so it works for either controller delay) and publishes /estimator/joint_state,
-/estimator/rotor_flux, /estimator/rotor_resistance, /estimator/stator_current,
-/estimator/stator_flux, /estimator/rotor_current stamped t_k, and /estimator/health when it
-changes.
+/estimator/rotor_flux stamped t_k, /estimator/rotor_resistance, /estimator/stator_current,
+/estimator/stator_flux, /estimator/rotor_current stamped t_k for every ``telemetry.every``-th
+k (they feed nothing in the loop), and /estimator/health when it changes.
 
 **Health** on ``/diagnostics``: the lock-step counters of every node plus ``gate open``
 and ``gate`` (the estimator's reason); WARN while the adaptation gate is closed.
@@ -83,6 +83,7 @@ class EstimatorNode(DriveNode):
         if self.block.needs_speed:
             self.input(T.MOTOR_JOINT_STATE, "velocity", lim.speed)
         self.pubs = [self.output(t) for t in self.OUTPUTS]
+        self.every = self.telemetry_every()
         self._health_obj = None
         self._health = None
         self.tunable = hasattr(self.block.estimator, "set_params")  # new gains while running
@@ -150,10 +151,11 @@ class EstimatorNode(DriveNode):
         p, i, s, ir = e.psi_r_ab, e.i_s_ab, e.psi_s_ab, e.i_r_ab
         joint(cdr_joint_state(t, JOINT, e.theta_m, e.w_m, e.T_e))
         flux(cdr_vector3_stamped(t, ab, p.real, p.imag, hyp(p.real, p.imag)))
-        rr(cdr_vector3_stamped(t, "", e.R_r, 0.0, 0.0))
-        cur(cdr_vector3_stamped(t, ab, i.real, i.imag, hyp(i.real, i.imag)))
-        sflux(cdr_vector3_stamped(t, ab, s.real, s.imag, hyp(s.real, s.imag)))
-        rcur(cdr_vector3_stamped(t, ab, ir.real, ir.imag, hyp(ir.real, ir.imag)))
+        if not k % self.every:  # telemetry.every: these feed nothing in the loop
+            rr(cdr_vector3_stamped(t, "", e.R_r, 0.0, 0.0))
+            cur(cdr_vector3_stamped(t, ab, i.real, i.imag, hyp(i.real, i.imag)))
+            sflux(cdr_vector3_stamped(t, ab, s.real, s.imag, hyp(s.real, s.imag)))
+            rcur(cdr_vector3_stamped(t, ab, ir.real, ir.imag, hyp(ir.real, ir.imag)))
         if e.health is not self._health_obj:  # as sim.simulate records it: on change
             if self._health != (e.gate_open, e.health):
                 self._health = (e.gate_open, e.health)

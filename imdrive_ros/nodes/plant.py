@@ -2,7 +2,7 @@
 
 Subscribes /inverter/phase_voltages and /drive/load_torque stamped t_k, integrates
 [t_k, t_{k+1}) and publishes i_{k+1}: /motor/phase_currents, /motor/joint_state,
-/motor/rotor_flux and /clock. Sample 0 (i_0) goes out at the start of the run. The
+/motor/rotor_flux (every ``telemetry.every``-th sample) and /clock. Sample 0 (i_0) goes out at the start of the run. The
 scenario's plant events and sensor errors apply as in the offline simulator (in a live run
 too: there the scenario's references and end are not used).
 
@@ -41,6 +41,7 @@ class PlantNode(DriveNode):
         self.pub_joint = self.output(T.MOTOR_JOINT_STATE)
         self.pub_flux = self.output(T.MOTOR_ROTOR_FLUX)
         self.pub_clock = self.output(T.CLOCK)
+        self.every = self.telemetry_every()
 
     def last_sample(self, n: int) -> int:
         return n - 2  # the advance of the last sample is never seen
@@ -66,9 +67,10 @@ class PlantNode(DriveNode):
         p = out.psi_r_ab
         self.pub_i(cdr_vector3_stamped(t, T.FRAME_ABC, *out.i_meas_abc))
         self.pub_joint(cdr_joint_state(t, JOINT, out.theta_m, out.w_m, out.T_e))
-        self.pub_flux(
-            cdr_vector3_stamped(t, T.FRAME_AB, p.real, p.imag, math.hypot(p.real, p.imag))
-        )
+        if not k % self.every:  # telemetry.every: feeds nothing in the loop
+            self.pub_flux(
+                cdr_vector3_stamped(t, T.FRAME_AB, p.real, p.imag, math.hypot(p.real, p.imag))
+            )
         self.pub_clock(cdr_clock(t))
 
 
