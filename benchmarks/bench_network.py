@@ -18,13 +18,19 @@ Prints steps (samples) per second of
 Short runs (``--samples``, default 2000), sensorless, T_s = 100 us. Not a test. Every row
 runs in one ROS domain, one after the other: ``--domain-id``, else ``ROS_DOMAIN_ID``, else
 150 + pid % 50.
-Run: .venv/bin/python benchmarks/bench_network.py [--samples N] [--executor events|single]
-     [--viewer PAIRS]
+Every network run is measured beside the bare ring of the same run, run just before and
+just after it (their geometric mean; ``--runs``, default 3; the medians and the ratios are
+printed), the load average before and after stated.
+``--profile``: then one run of each mode with :class:`Profile` (publish, decode, step,
+buffer work per node, us/sample).
+Run: .venv/bin/python benchmarks/bench_network.py [--samples N] [--runs R] [--profile]
+     [--telemetry-every N] [--only one|per-node] [--executor events|single] [--viewer PAIRS]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import re
 import signal
@@ -38,6 +44,7 @@ import numpy as np
 
 NODES = ("scenario", "plant", "inverter", "controller", "estimator")
 RING = 4
+EXTRA: list[str] = []  # ROS arguments of every network node (--telemetry-every)
 SCENARIO = """scenario:
   name: bench
   description: "network benchmark: magnetise, ramp to 300 rpm, 2 N*m load step"
@@ -128,10 +135,16 @@ def _start_viewer(env: dict, tmp: Path):
 
 
 def per_node(
-    files, domain: int, executor: str, timeout: float = 120.0, viewer: bool = False
+    files,
+    domain: int,
+    executor: str,
+    timeout: float = 120.0,
+    viewer: bool = False,
+    profile: list | None = None,
 ) -> tuple[float, int]:
     """Steps/s of the one-process-per-node network (and the messages a Foxglove client
-    got through a viewer, with ``viewer``)."""
+    got through a viewer, with ``viewer``); with ``profile`` (a list), every node's
+    :class:`Profile` lines appended to it."""
     scen, fast = files
     args = [
         "--ros-args",
@@ -141,6 +154,7 @@ def per_node(
         f"scenario:={scen}",
         "-p",
         "mode:=sensorless",
+        *EXTRA,
     ]
     env = _env(domain)
     tmp = Path(scen).parent
@@ -157,8 +171,11 @@ def per_node(
                 subprocess.Popen(
                     [
                         sys.executable,
-                        "-m",
-                        f"imdrive_ros.nodes.{name}",
+                        *(
+                            [__file__, "--profiled-node", name]
+                            if profile is not None
+                            else ["-m", f"imdrive_ros.nodes.{name}"]
+                        ),
                         "--executor",
                         executor,
                         *args,
@@ -183,10 +200,19 @@ def per_node(
     m = re.search(r"ended: \d+ samples in [\d.]+ s wall \((\d+) steps/s\)", text)
     if not m:
         raise RuntimeError("one process per node: no end of run in the scenario log:\n" + text)
+    if profile is not None:
+        for name in NODES:
+            profile += [
+                line
+                for line in (tmp / f"{name}.err").read_text().splitlines()
+                if "us/sample" in line
+            ]
     return float(m.group(1)), got
 
 
-def one_process(files, domain: int, executor: str) -> float:
+def one_process(files, domain: int, executor: str, profile: list | None = None) -> float:
+    """Steps/s of the network in one process; with ``profile`` (a list), the
+    :class:`Profile` lines appended to it."""
     import rclpy
 
     from imdrive_ros.nodes.container import NODE_CLASSES
@@ -205,11 +231,19 @@ def one_process(files, domain: int, executor: str) -> float:
             f"scenario:={scen}",
             "-p",
             "mode:=sensorless",
+            *EXTRA,
         ],
         context=ctx,
         domain_id=domain,
     )
     nodes = []
+    prof = None
+    if profile is not None:
+        from imdrive_ros.nodes.base import DriveNode
+
+        saved = DriveNode.output, DriveNode._on_msg, DriveNode.begin
+        prof = Profile()
+        prof.install()
     try:
         nodes = [cls(context=ctx) for cls in NODE_CLASSES]
         ex = make_executor(executor, ctx)
@@ -217,8 +251,12 @@ def one_process(files, domain: int, executor: str) -> float:
         if code != 0:
             raise RuntimeError(f"one process: {[n.error for n in nodes]}")
         s = nodes[0]
+        if prof is not None:
+            profile += prof.lines(s.run_samples, "")
         return s.run_samples / (s.t_end - s.t_go)
     finally:
+        if prof is not None:
+            DriveNode.output, DriveNode._on_msg, DriveNode.begin = saved
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown(context=ctx)
@@ -235,6 +273,126 @@ def offline(files) -> tuple[float, int]:
     simulate(p, sc, sensored=False)  # warm-up
     r = min((simulate(p, sc, sensored=False) for _ in range(3)), key=lambda r: r.wall_s)
     return r.n / r.wall_s, r.n
+
+
+# ---------------------------------------------------------------------------- profile
+CATEGORIES = ("publish", "decode", "step", "buffer")
+
+
+class Profile:
+    """Where a node's CPU time goes, per sample (``--profile``; thread CPU time, so that
+    a process waiting for the CPU on a loaded machine does not count): ``publish`` (the rcl
+    publish of its CDR bytes), ``decode`` (reading a taken message's CDR), ``step`` (the
+    block and the packing of its outputs, publish excluded), ``buffer`` (the lock-step's
+    own work: stamps, limits, buffers, the advance; decode and step excluded); and, for
+    the whole process, the CPU time from the start of the run outside these callbacks (the
+    executor, rcl take and DDS). Installed by patching :class:`DriveNode` before the nodes are made."""
+
+    def __init__(self):
+        self.acc: dict[str, dict[str, float]] = {}
+        self.cpu0 = time.process_time()
+        self.started = False
+
+    def install(self) -> None:
+        from imdrive_ros.nodes.base import DriveNode
+
+        pc, acc = time.thread_time, self.acc
+        output, on_msg, begin = DriveNode.output, DriveNode._on_msg, DriveNode.begin
+
+        def node_acc(node) -> dict[str, float]:
+            return acc.setdefault(node.get_name(), dict.fromkeys(CATEGORIES, 0.0))
+
+        def timed_output(node, topic):
+            f, a = output(node, topic), node_acc(node)
+
+            def publish(b):
+                t = pc()
+                f(b)
+                a["publish"] += pc() - t
+
+            return publish
+
+        def timed_on_msg(node, port, raw):
+            a = node_acc(node)
+            t = pc()
+            d0, s0 = a["decode"], a["step"] + a["publish"]
+            on_msg(node, port, raw)
+            a["buffer"] += pc() - t - (a["decode"] - d0) - (a["step"] + a["publish"] - s0)
+
+        def timed_begin(node, n):
+            if not self.started:  # the run starts: CPU from here (not imports, matching)
+                self.started, self.cpu0 = True, time.process_time()
+            a = node_acc(node)
+            for p in node.ports:
+                p.decode = _timed(p.decode, a, "decode")
+            step = node.step
+
+            def timed_step(k, *vals):
+                t, p0 = pc(), a["publish"]
+                step(k, *vals)
+                a["step"] += pc() - t - (a["publish"] - p0)
+
+            node.step = timed_step
+            begin(node, n)
+
+        DriveNode.output, DriveNode._on_msg, DriveNode.begin = (
+            timed_output,
+            timed_on_msg,
+            timed_begin,
+        )
+
+    def lines(self, samples: int, where: str) -> list[str]:
+        cpu = time.process_time() - self.cpu0
+        inside = sum(sum(a.values()) for a in self.acc.values())
+        out = []
+        for name, a in self.acc.items():
+            cells = "  ".join(f"{c} {a[c] / samples * 1e6:6.1f}" for c in CATEGORIES)
+            out.append(
+                f"  {where}{name:<11} us/sample: {cells}  (sum {sum(a.values()) / samples * 1e6:6.1f})"
+            )
+        out.append(
+            f"  {where}process CPU {cpu / samples * 1e6:6.1f} us/sample, of which outside the "
+            f"callbacks (executor, rcl take, DDS) "
+            f"{(cpu - inside) / samples * 1e6:6.1f}"
+        )
+        return out
+
+
+def _timed(f, a: dict, cat: str):
+    pc = time.thread_time
+
+    def g(b):
+        t = pc()
+        r = f(b)
+        a[cat] += pc() - t
+        return r
+
+    return g
+
+
+def profiled_node_main(name: str, argv: list[str]) -> int:
+    """``bench_network.py --profiled-node NAME ...``: the node's console-script body with
+    :class:`Profile` installed; prints its profile when the run ended."""
+    import importlib
+
+    prof = Profile()
+    prof.install()
+    mod = importlib.import_module(f"imdrive_ros.nodes.{name}")
+    cls = next(v for v in vars(mod).values() if getattr(v, "NAME", None) == name)
+    from imdrive_ros.nodes.runtime import node_main
+
+    made = []
+    orig_init = cls.__init__
+
+    def init(self, *a, **kw):
+        orig_init(self, *a, **kw)
+        made.append(self)
+
+    cls.__init__ = init
+    code = node_main([cls], [name, *argv])
+    n = made[0].n if made and made[0].n else 1
+    print("\n".join(prof.lines(n, "")), file=sys.stderr, flush=True)
+    return code
 
 
 # ------------------------------------------------------------------------- bare ring
@@ -410,6 +568,7 @@ def ring_one_process(laps: int, domain: int) -> float:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=2000, help="samples per run (default 2000)")
+    ap.add_argument("--runs", type=int, default=3, help="runs of each row (default 3: median)")
     ap.add_argument("--executor", choices=("events", "single"), default="events")
     ap.add_argument(
         "--domain-id",
@@ -424,59 +583,103 @@ def main(argv=None) -> int:
         metavar="PAIRS",
         help="also measure the network with the viewer and a Foxglove client (pairs of runs)",
     )
+    ap.add_argument(
+        "--telemetry-every", type=int, default=1, metavar="N", help="telemetry.every of the nodes"
+    )
+    ap.add_argument(
+        "--profile",
+        action="store_true",
+        help="then one profiled run per mode: publish, decode, step, buffer work per node",
+    )
+    ap.add_argument("--only", choices=("one", "per-node"), help="measure one mode only")
     ap.add_argument("--ring-member", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--laps", type=int, help=argparse.SUPPRESS)
-    a = ap.parse_args(argv)
+    ap.add_argument("--profiled-node", help=argparse.SUPPRESS)
+    a, rest = ap.parse_known_args(argv)
+    if a.profiled_node is not None:
+        return profiled_node_main(a.profiled_node, rest)
+    if rest:
+        ap.error(f"unrecognized arguments: {' '.join(rest)}")
     if a.ring_member is not None:
         return ring_member_main(a.ring_member, a.laps)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    if a.telemetry_every != 1:
+        EXTRA.extend(["-p", f"telemetry.every:={a.telemetry_every}"])
     n = a.samples
+    load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         scen, fast = Path(tmp) / "bench.yaml", Path(tmp) / "fast.yaml"
         t_end = (n - 1) * 1e-4
         scen.write_text(SCENARIO.format(t_end=f"{t_end:.4f}", t_load=f"{0.6 * t_end:.4f}"))
         fast.write_text(FAST)
         files = (scen, fast)
-        rows = []
         rate, n_off = offline(files)
-        rows.append(("offline simulator (sim.simulate, best of 3)", rate))
-        rows.append(
-            (
-                f"drive network, all {len(NODES)} nodes in one process ({a.executor})",
-                one_process(files, a.domain_id, a.executor),
-            )
-        )
-        rows.append(
-            (
-                f"drive network, one process per node ({len(NODES)} processes, {a.executor})",
-                per_node(files, a.domain_id, a.executor)[0],
-            )
-        )
-        rows.append((f"bare ring, {RING} nodes in one process", ring_one_process(n, a.domain_id)))
-        rows.append((f"bare ring, {RING} processes", ring_processes(n, a.domain_id)))
+        print(f"offline simulator (sim.simulate, best of 3): {rate:.0f} steps/s")
+        one, per = [], []  # (network, ring) per run
+        for r in range(a.runs):
+            # the ring just before and just after each network run (geometric mean): this
+            # machine's speed drifts within seconds
+            if a.only != "per-node":
+                ring = ring_one_process(n, a.domain_id)
+                net = one_process(files, a.domain_id, a.executor)
+                ring = math.sqrt(ring * ring_one_process(n, a.domain_id))
+                one.append((net, ring))
+                print(
+                    f"run {r + 1}: all {len(NODES)} nodes in one process {net:7.0f} steps/s, "
+                    f"bare ring of {RING} in one process {ring:7.0f}: ratio {net / ring:.2f}",
+                    flush=True,
+                )
+            if a.only != "one":
+                ring = ring_processes(n, a.domain_id)
+                net = per_node(files, a.domain_id, a.executor)[0]
+                ring = math.sqrt(ring * ring_processes(n, a.domain_id))
+                per.append((net, ring))
+                print(
+                    f"run {r + 1}: one process per node      {net:7.0f} steps/s, "
+                    f"bare ring of {RING} processes      {ring:7.0f}: ratio {net / ring:.2f}",
+                    flush=True,
+                )
         pairs = []
         for _ in range(a.viewer):
             without = per_node(files, a.domain_id, a.executor)[0]
             with_, got = per_node(files, a.domain_id, a.executor, viewer=True)
             pairs.append((without, with_, got))
-        if pairs:
-            w0, w1, got = (np.median([p[i] for p in pairs]) for i in range(3))
-            rows.append(("  the same, median of the runs alternating with the ones below", w0))
-            rows.append(
-                (
-                    f"  + viewer, a Foxglove client on every channel ({got:.0f} messages "
-                    f"forwarded of ~{15 * n}; ratio {w1 / w0:.2f})",
-                    w1,
-                )
-            )
+        prof_one: list[str] = []
+        prof_per: list[str] = []
+        if a.profile:
+            if a.only != "per-node":
+                one_process(files, a.domain_id, a.executor, profile=prof_one)
+            if a.only != "one":
+                per_node(files, a.domain_id, a.executor, profile=prof_per)
+    load1 = os.getloadavg()[0]
     print(
-        f"lock-step steps/s, {n_off} samples per run (T_s = 100 us; ring: one lap of {RING} "
-        "messages = one step), measured in this run:"
+        f"\nlock-step steps/s, {n_off} samples per run (T_s = 100 us; ring: one lap of {RING} "
+        f"messages = one step; telemetry.every = {a.telemetry_every}), load average "
+        f"{load0:.1f} -> {load1:.1f}; median of {a.runs} run(s), each network run beside the "
+        "ring of the same run:"
     )
-    w = max(len(r[0]) for r in rows)
-    print(f"  {'what':<{w}}  {'steps/s':>9}  {'x real time':>11}")
-    for name, rate in rows:
-        print(f"  {name:<{w}}  {rate:9.0f}  {rate * 1e-4:11.2f}")
+    for what, rows in (("all nodes in one process", one), ("one process per node", per)):
+        if rows:
+            net, ring = (float(np.median([x[i] for x in rows])) for i in (0, 1))
+            ratio = float(np.median([x[0] / x[1] for x in rows]))
+            print(
+                f"  {what:<26} {net:7.0f} steps/s ({net * 1e-4:.2f}x real time), ring "
+                f"{ring:7.0f}; ratio to the ring {ratio:.2f} (runs: "
+                + ", ".join(f"{x[0] / x[1]:.2f}" for x in rows)
+                + ")"
+            )
+    if pairs:
+        w0, w1, got = (np.median([p[i] for p in pairs]) for i in range(3))
+        print(
+            f"  one process per node {w0:.0f} steps/s; + viewer and a Foxglove client on every "
+            f"channel {w1:.0f} ({got:.0f} messages forwarded of ~{15 * n}; ratio {w1 / w0:.2f})"
+        )
+    if prof_one:
+        print("\nprofile, all nodes in one process (one run):")
+        print("\n".join(prof_one))
+    if prof_per:
+        print("\nprofile, one process per node (one run):")
+        print("\n".join(prof_per))
     return 0
 
 

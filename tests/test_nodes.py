@@ -745,6 +745,30 @@ def test_ready_reports_read_back_as_sent(report):
 
 
 # ----------------------------------------------------------------- decoding inputs
+def test_the_vector3_port_decoders_read_what_the_wire_reads():
+    """The ports' one-unpack Vector3Stamped reader = wire.uncdr_vector3_stamped, for any
+    frame id (alignment), and refuses what the wire refuses."""
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.serialization import serialize_message
+
+    from imdrive_ros.nodes.ports import KINDS
+
+    for frame in ("", "a", "abc", "alpha_beta", "a_longer_frame_id"):
+        m = Vector3Stamped()
+        m.header.frame_id, m.header.stamp.sec, m.header.stamp.nanosec = frame, 7, 123_400
+        m.vector.x, m.vector.y, m.vector.z = 1.5, -2.25, math.nan
+        b = serialize_message(m)
+        t, x, y, z = uncdr_vector3_stamped(b)
+        (t1, v1), (t2, v2) = KINDS["xyz"].decode(b), KINDS["xy"].decode(b)
+        assert t1 == t2 == t == 7 * NS + 123_400 and v1[:2] == v2 == (x, y) == (1.5, -2.25)
+        assert math.isnan(v1[2]) and math.isnan(z)
+    for bad in (b"\x00\x00" + b[2:], b[:10]):  # big-endian, truncated
+        with pytest.raises(Exception) as want:
+            uncdr_vector3_stamped(bad)
+        with pytest.raises(type(want.value)):
+            KINDS["xyz"].decode(bad)
+
+
 def test_the_joint_velocity_fast_path_reads_what_the_full_parse_reads():
     """Our two JointState layouts are read at fixed offsets; every other layout (other
     names, frame ids, several joints, empty arrays) falls back to the full parse."""

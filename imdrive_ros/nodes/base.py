@@ -280,12 +280,12 @@ class DriveNode(Node):
             if k > self.last:
                 self._finish()
                 return
+            try:
+                vals = [p.buf[k] for p in ports]
+            except KeyError:  # sample k is not complete yet
+                return
             for p in ports:
-                if k not in p.buf:
-                    return
-            vals = []
-            for p in ports:
-                vals.append(p.buf.pop(k))
+                del p.buf[k]
                 if p.bad and k in p.bad:
                     p.bad.discard(k)
                     p.held_run += 1

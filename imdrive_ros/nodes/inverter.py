@@ -33,6 +33,8 @@ class InverterNode(DriveNode):
         self.delay = self.params.controller.delay
         self.first_sample(-self.delay)  # sample -1 turns v*_0 into v_0
         self.block = InverterBlock(self.params)
+        InverterBlock(self.params).step(ZERO3, ZERO3)  # load the compiled kernel now (measured:
+        # else the first sample of a run takes ~0.3 s)
         self.input(T.VOLTAGE_COMMAND, "xyz", self.limits.voltage, offset=self.delay)
         cur = self.input(T.PHASE_CURRENTS, "xyz", self.limits.current)
         if self.delay:

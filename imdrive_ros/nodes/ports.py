@@ -10,6 +10,7 @@ sample offset of its stamps, and the buffer and fault counters the lock-step of
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -22,7 +23,7 @@ from std_msgs.msg import Float64
 
 from .. import topics as T
 from ..core.params import Params
-from ..wire import uncdr_joint_velocity, uncdr_vector3_stamped, uncdr_wrench_stamped
+from ..wire import NS, uncdr_joint_velocity, uncdr_vector3_stamped, uncdr_wrench_stamped
 
 MSG_CLASSES = {
     T.VECTOR3_STAMPED: Vector3Stamped,
@@ -78,14 +79,24 @@ class Limits:
         )
 
 
+_V3_HEAD = struct.Struct("<xBxxiII")  # CDR_LE flag (1), stamp sec, nanosec, frame_id length
+_V3 = struct.Struct("<3d")
+
+
 def _xyz(b):
-    t, x, y, z = uncdr_vector3_stamped(b)
-    return t, (x, y, z)
+    """Vector3Stamped CDR -> (t_ns, (x, y, z)): what :func:`~imdrive_ros.wire.uncdr_vector3_stamped`
+    reads (tested), in one header unpack (the lock-step hot path: measured here 1.7 -> 0.4 us, best of 9
+    on a loaded machine)."""
+    le, sec, nsec, n = _V3_HEAD.unpack_from(b, 0)
+    if le != 1:
+        uncdr_vector3_stamped(b)  # raises the wire's error (not CDR_LE)
+    off = 16 + n
+    return sec * NS + nsec, _V3.unpack_from(b, off + (-(off - 4) % 8))
 
 
 def _xy(b):
-    t, x, y, _ = uncdr_vector3_stamped(b)
-    return t, (x, y)
+    t, v = _xyz(b)
+    return t, v[:2]
 
 
 def _velocity(b):
