@@ -84,11 +84,18 @@ class MonitorNode(Node):
             self.draw()
 
     def done(self) -> int:
-        """Samples done: the slowest drive node's sample, within [0, samples]."""
-        return min(max(0, min(self.sample.values(), default=0)), self.samples or 0)
+        """Samples done: the slowest drive node's sample, within [0, samples] (a live run:
+        unbounded)."""
+        k = max(0, min(self.sample.values(), default=0))
+        return k if self.samples == rp.LIVE else min(k, self.samples or 0)
 
     def draw(self, ended: bool = False) -> None:
         """One update of the line; ``ended``: the run ended (all samples, end of line)."""
+        if self.samples == rp.LIVE:  # until stopped: the sample and the rate, no ETA
+            k, rate = self.done(), min(self.rate.values(), default=0.0)
+            self.progress.label = f"{self.label}: sample {k}, {rate:.0f} steps/s (live)"
+            self.progress(k, k if ended else k + 1)
+            return
         n = self.samples or 0
         k = n if ended else min(self.done(), n - 1)  # Progress ends the line at k = n
         if ended:  # the mean rate over what this node saw of the run
