@@ -105,11 +105,13 @@ class Collector(rclpy.node.Node):
     def poll(self, now):
         self.ready.poll()
 
-    def drain(self, executor, n, wall=5.0):
-        """Spin until every lock-step topic has n messages (or ``wall`` s passed)."""
+    def drain(self, executor, n, wall=5.0, every=1):
+        """Spin until every lock-step topic has n messages, a telemetry topic (``every``)
+        those of samples 0, every, 2 every, ... (or ``wall`` s passed)."""
         t_end = time.monotonic() + wall
+        want = {t: -(-n // every) if t in T.TELEMETRY else n for t in self.msgs}
         while time.monotonic() < t_end and any(
-            len(m) < n for t, m in self.msgs.items() if t != T.EST_HEALTH
+            len(m) < want[t] for t, m in self.msgs.items() if t != T.EST_HEALTH
         ):
             executor.spin_once(timeout_sec=0.01)
             self.poll(0)
@@ -128,7 +130,8 @@ class Network:
     def run(self, wall=60.0):
         code = spin_nodes(list(self.nodes.values()), self.ex, wall_limit=wall, extra=[self.col])
         if code == 0:
-            self.col.drain(self.ex, self.nodes["scenario"].run_samples)
+            every = self.nodes["estimator"].every
+            self.col.drain(self.ex, self.nodes["scenario"].run_samples, every=every)
         return code
 
     def close(self):
@@ -151,9 +154,10 @@ def network(ros_domain):
         n.close()
 
 
-def offline_raw(tmp_path, params_files, scenario, sensored, n=N, per_node=False):
-    """The offline run as the bag holds it: {topic: [CDR bytes per message]};
-    ``per_node``: each block with its node's parameters (as ``imdrive simulate``)."""
+def offline_raw(tmp_path, params_files, scenario, sensored, n=N, per_node=False, every=1):
+    """The offline run as the bag holds it (telemetry every ``every``-th sample):
+    {topic: [CDR bytes per message]}; ``per_node``: each block with its node's parameters
+    (as ``imdrive simulate``)."""
     from mcap.reader import make_reader
 
     blocks = load_node_params(BLOCKS, *params_files) if per_node else None
@@ -162,7 +166,7 @@ def offline_raw(tmp_path, params_files, scenario, sensored, n=N, per_node=False)
     res = simulate(p, sc, sensored=sensored, blocks=blocks)
     assert res.error is None and res.n == n
     bag = tmp_path / f"offline_{len(list(tmp_path.glob('offline_*')))}"
-    write_sim_bag(res, bag)
+    write_sim_bag(res, bag, telemetry_every=every)
     out: dict[str, list[bytes]] = {}
     for f in sorted(glob.glob(str(bag / "*.mcap"))):
         with open(f, "rb") as fh:
@@ -251,6 +255,33 @@ def test_a_node_section_gives_the_network_and_simulate_the_same_run(network, fil
     assert_same_messages(net.col.msgs, want)
     _, merged = offline_raw(tmp_path, [files[1], ctl], files[0], False)  # the old merge
     assert merged[T.PHASE_VOLTAGES] != want[T.PHASE_VOLTAGES]
+
+
+def test_decimated_telemetry_on_the_network_equals_the_offline_bag_at_every_10(
+    network, files, tmp_path
+):
+    """telemetry.every = 10: the five topics that feed nothing in the loop at samples
+    0, 10, 20, ... on the network and in the offline bag alike, bit for bit; the loop's
+    topics every sample and unchanged; the bag check scores the decimated true flux at its
+    own stamps only."""
+    from imdrive_ros.analysis.inputs import load_inputs
+
+    net = network(ros_args(files, "-p", "mode:=sensorless", "-p", "telemetry.every:=10"))
+    assert net.run() == 0, {n: x.error for n, x in net.nodes.items()}
+    res, want = offline_raw(tmp_path, [files[1]], files[0], False, every=10)
+    assert_same_messages(net.col.msgs, want)
+    for t in T.TELEMETRY:
+        stamps = [uncdr_vector3_stamped(b)[0] for b in want[t]]
+        assert stamps == [k * DT for k in range(0, N, 10)], t
+    _, full = offline_raw(tmp_path, [files[1]], files[0], False)
+    assert all(want[t] == full[t] for t in full if t not in T.TELEMETRY)
+    bag = sorted(tmp_path.glob("offline_*"))[0]
+    inp = load_inputs(bag)
+    psi = np.hypot(res["psi_r_a"], res["psi_r_b"])
+    k = np.arange(N)
+    assert np.array_equal(inp.psi_abs[k % 10 == 0], psi[k % 10 == 0])
+    assert np.isnan(inp.psi_abs[k % 10 != 0]).all()
+    assert any("telemetry.every = 10" in note for note in inp.notes), inp.notes
 
 
 @pytest.mark.parametrize("scenario", ["S1", "S3"])
@@ -736,6 +767,30 @@ def test_ready_reports_read_back_as_sent(report):
 
 
 # ----------------------------------------------------------------- decoding inputs
+def test_the_vector3_port_decoders_read_what_the_wire_reads():
+    """The ports' one-unpack Vector3Stamped reader = wire.uncdr_vector3_stamped, for any
+    frame id (alignment), and refuses what the wire refuses."""
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.serialization import serialize_message
+
+    from imdrive_ros.nodes.ports import KINDS
+
+    for frame in ("", "a", "abc", "alpha_beta", "a_longer_frame_id"):
+        m = Vector3Stamped()
+        m.header.frame_id, m.header.stamp.sec, m.header.stamp.nanosec = frame, 7, 123_400
+        m.vector.x, m.vector.y, m.vector.z = 1.5, -2.25, math.nan
+        b = serialize_message(m)
+        t, x, y, z = uncdr_vector3_stamped(b)
+        (t1, v1), (t2, v2) = KINDS["xyz"].decode(b), KINDS["xy"].decode(b)
+        assert t1 == t2 == t == 7 * NS + 123_400 and v1[:2] == v2 == (x, y) == (1.5, -2.25)
+        assert math.isnan(v1[2]) and math.isnan(z)
+    for bad in (b"\x00\x00" + b[2:], b[:10]):  # big-endian, truncated
+        with pytest.raises(Exception) as want:
+            uncdr_vector3_stamped(bad)
+        with pytest.raises(type(want.value)):
+            KINDS["xyz"].decode(bad)
+
+
 def test_the_joint_velocity_fast_path_reads_what_the_full_parse_reads():
     """Our two JointState layouts are read at fixed offsets; every other layout (other
     names, frame ids, several joints, empty arrays) falls back to the full parse."""

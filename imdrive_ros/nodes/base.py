@@ -35,6 +35,7 @@ subclass adds in :meth:`DriveNode.health`, e.g. the estimator's gate, the invert
 from __future__ import annotations
 
 import functools
+import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -187,6 +188,18 @@ class DriveNode(Node):
         self._pubs[topic] = pub
         return raw_publisher(pub)
 
+    def telemetry_every(self) -> int:
+        """Declare ``telemetry.every`` (docs/design.md §7.2): the topics that feed nothing in
+        the loop go out every N-th sample (k = 0, N, 2N, ...)."""
+        return self.node_param(
+            "telemetry.every",
+            1,
+            "publish the topics that feed nothing in the loop (estimator R_r, stator "
+            "current, stator flux, rotor current; the plant's true rotor flux) every N-th "
+            "sample; 1 = every sample",
+            lo=1,
+        )
+
     def first_sample(self, k: int) -> None:
         """Start stepping at sample k instead of 0 (before the run starts)."""
         self.k = self._k_seen = self._k_first = k
@@ -268,12 +281,12 @@ class DriveNode(Node):
             if k > self.last:
                 self._finish()
                 return
+            try:
+                vals = [p.buf[k] for p in ports]
+            except KeyError:  # sample k is not complete yet
+                return
             for p in ports:
-                if k not in p.buf:
-                    return
-            vals = []
-            for p in ports:
-                vals.append(p.buf.pop(k))
+                del p.buf[k]
                 if p.bad and k in p.bad:
                     p.bad.discard(k)
                     p.held_run += 1
@@ -308,6 +321,8 @@ class DriveNode(Node):
                 )
                 return
             self.begin(run.samples)
+        elif run.state == rp.STOPPING and self.state is RUNNING and self.n == rp.LIVE:
+            self.end_at(run.samples)
         elif run.state == rp.ABORTED and self.state in (WAITING, RUNNING):
             if run.by == self.get_name():
                 return
@@ -316,9 +331,10 @@ class DriveNode(Node):
             )
 
     def begin(self, n: int) -> None:
-        """The run starts: n samples. Publish sample 0, then step what is complete."""
+        """The run starts: n samples (:data:`~.run_protocol.LIVE`: until stopped). Publish
+        sample 0, then step what is complete."""
         self.n = n
-        self.last = self.last_sample(n)
+        self.last = math.inf if n == rp.LIVE else self.last_sample(n)
         self.state = RUNNING
         self.t_go = time.monotonic()
         self._k_seen, self._t_seen = self.k, self.t_go
@@ -328,6 +344,17 @@ class DriveNode(Node):
             self.fail(f"start: {type(exc).__name__}: {exc}")
             return
         self._advance()
+
+    def end_at(self, n: int) -> None:
+        """A live run stops: it has n samples; step up to this node's last one, then end."""
+        self.n = n
+        self.last = self.last_sample(n)
+        self._advance()
+
+    def end_on_stop(self) -> bool:
+        """Stopped by a signal: True if this node ends the run in order instead of
+        aborting it (the owner of a live run, :mod:`~imdrive_ros.nodes.live`)."""
+        return False
 
     def _finish(self) -> None:
         self.state = DONE

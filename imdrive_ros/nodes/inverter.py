@@ -36,6 +36,8 @@ class InverterNode(DriveNode):
         scenario = load_scenario_param(self, required=False)
         carrier = scenario is not None and scenario.plant.pwm is not None  # the plant switches
         self.block = InverterBlock(self.params, carrier=carrier)
+        InverterBlock(self.params, carrier=carrier).step(ZERO3, ZERO3)  # load the compiled
+        # kernel now (measured: else the first sample of a run takes ~0.3 s)
         self.input(T.VOLTAGE_COMMAND, "xyz", self.limits.voltage, offset=self.delay)
         cur = self.input(T.PHASE_CURRENTS, "xyz", self.limits.current)
         if self.delay:

@@ -2,9 +2,10 @@
 
 Subscribes /inverter/phase_voltages and /drive/load_torque stamped t_k, integrates
 [t_k, t_{k+1}) and publishes i_{k+1}: /motor/phase_currents, /motor/joint_state,
-/motor/rotor_flux and /clock (and, with a scenario plant option on, its truth topics of
-topics.TRUTH). Sample 0 (i_0) goes out at the start of the run. The
-scenario's plant events and sensor errors apply as in the offline simulator.
+/motor/rotor_flux (every ``telemetry.every``-th sample) and /clock (and, with a scenario
+plant option on, its truth topics of topics.TRUTH, every sample). Sample 0 (i_0) goes out
+at the start of the run. The scenario's plant events and sensor errors apply as in the
+offline simulator (in a live run too: there the scenario's references and end are not used).
 
     plant --ros-args --params-file config/seed_motor.yaml -p scenario:=S1
 """
@@ -18,6 +19,7 @@ from .. import topics as T
 from ..core.inverter import CurrentSensor
 from ..core.lockstep import PlantBlock
 from ..wire import JOINT, cdr_clock, cdr_joint_state, cdr_vector3_stamped
+from . import run_protocol as rp
 from .base import DriveNode
 from .params import load_scenario_param
 from .runtime import node_main
@@ -48,12 +50,14 @@ class PlantNode(DriveNode):
             for topic, (_, (x, y)) in T.TRUTH.items()
             if x in signals
         ]
+        self.every = self.telemetry_every()
 
     def last_sample(self, n: int) -> int:
         return n - 2  # the advance of the last sample is never seen
 
     def on_start(self) -> None:
-        if self.n != self.samples:
+        if self.n != self.samples and self.n != rp.LIVE:  # live: the scenario's sensor and
+            # plant events, its t_end is not used
             raise ValueError(
                 f"the run has {self.n} samples, this node's scenario "
                 f"{self.scenario.name} {self.samples}: give both the same scenario"
@@ -72,9 +76,10 @@ class PlantNode(DriveNode):
         p = out.psi_r_ab
         self.pub_i(cdr_vector3_stamped(t, T.FRAME_ABC, *out.i_meas_abc))
         self.pub_joint(cdr_joint_state(t, JOINT, out.theta_m, out.w_m, out.T_e))
-        self.pub_flux(
-            cdr_vector3_stamped(t, T.FRAME_AB, p.real, p.imag, math.hypot(p.real, p.imag))
-        )
+        if not k % self.every:  # telemetry.every: feeds nothing in the loop
+            self.pub_flux(
+                cdr_vector3_stamped(t, T.FRAME_AB, p.real, p.imag, math.hypot(p.real, p.imag))
+            )
         for pub, x, y in self.truth:
             pub(cdr_vector3_stamped(t, "", float(out.truth[x]), float(out.truth[y]), 0.0))
         self.pub_clock(cdr_clock(t))
