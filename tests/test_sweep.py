@@ -94,6 +94,23 @@ def same(a, b) -> bool:
         ("kind: bags\nobservers: [asmo]\naxes: {bag: [x], noise_std: [0.1]}\n", "sweep.axes"),
         ("observers: [asmo]\naxes: {load_pu: [1.0]}\n", "sweep.axes.speed_rpm"),
         ("observers: [asmo]\naxes: {scenario: [S1], speed_rpm: [1.0]}\n", "sweep.axes.speed_rpm"),
+        (
+            "observers: [asmo]\naxes: {speed_rpm: [1.0], plant_pwm: [average, carrier]}\n",
+            "sweep.axes.plant_pwm[1]",
+        ),
+        (
+            "observers: [asmo]\naxes: {speed_rpm: [1.0], plant_saturation: [0, 1]}\n",
+            "sweep.axes.plant_saturation[0]",
+        ),
+        (
+            "observers: [asmo]\naxes: {speed_rpm: [1.0], plant_theta_s0: [-5.0]}\n",
+            "sweep.axes.plant_theta_s0[0]",
+        ),
+        ("observers: [asmo]\nplant: {pwm: triple}\naxes: {speed_rpm: [1.0]}\n", "sweep.plant.pwm"),
+        (
+            "observers: [asmo]\nplant: {saturation: {S: 7, psi: 0.6}}\naxes: {speed_rpm: [1.0]}\n",
+            "sweep.plant.saturation.drop",
+        ),
     ],
 )
 def test_bad_spec_is_one_line_naming_the_key(body, where):
@@ -281,6 +298,79 @@ def test_plant_L_m_axis_runs_and_gives_observer_results():
     rms = {(r["observer"], r["plant_L_m"]): r["e_rms"] for r in rows}
     for o in ("asmo", "mras"):
         assert len({rms[o, 0.9], rms[o, 1.0], rms[o, 1.1]}) == 3
+
+
+def test_plant_option_axes_run_the_plant_options_and_the_table_records_them(tmp_path):
+    """Issue 18: the plant options as sweep axes. 4 short cases (saturation off/on x
+    averaged/carrier PWM) through the CLI (fused loop, serial): the table holds the axis
+    values; a case runs its scenario's plant options (its score equals a run of the
+    simulator on the same texts bit for bit, the saturated plant's L_s on the seed's curve);
+    saturation off is the plain plant's case text, and on it changes the estimate error."""
+    from imdrive_ros.analysis.sweep.cli import main
+    from imdrive_ros.core.scenario import Saturation, Thermal
+    from imdrive_ros.sim import simulate
+
+    spec = tmp_path / "p.yaml"
+    spec.write_text(
+        spec_text(f"""
+        observers: [asmo]
+        timeline: {SHORT}
+        axes: {{speed_rpm: [300.0], load_pu: [0.5], plant_saturation: [false, true],
+                plant_pwm: [average, single]}}
+        """)
+    )
+    cases = expand(load_spec(spec))
+    out = tmp_path / "out"
+    assert main([str(spec), "--out", str(out), "--workers", "0", "--no-plots"]) == 0
+    table = SweepTable(out).read().to_pylist()
+    rows = {(r["plant_saturation"], r["plant_pwm"]): r for r in table}
+    assert sorted(rows) == [
+        (False, "average"),
+        (False, "single"),
+        (True, "average"),
+        (True, "single"),
+    ]
+    for r in rows.values():
+        assert r["status"] == "ok" and r["n_samples"] == 5701 and math.isfinite(r["e_rms"]), r
+    by = {(dict(c.axes)["plant_saturation"], dict(c.axes)["plant_pwm"]): c for c in cases}
+    plain = expand(
+        parse(
+            f"observers: [asmo]\ntimeline: {SHORT}\naxes: {{speed_rpm: [300.0], load_pu: [0.5]}}\n"
+        )
+    )[0]
+    assert by[False, "average"].scenario_text == plain.scenario_text  # both off: the plain plant
+    beta = (0.1 / 0.9) ** (1 / 7) / 0.605  # the seed's curve: L_s -10 % at 0.605 Wb, S = 7
+    for (sat, pwm), c in by.items():
+        sc = C.scenario_of(c, C.params_of(c.params_text))
+        assert sc.plant.pwm == (None if pwm == "average" else "single")
+        assert sc.plant.saturation == (
+            Saturation(7, pytest.approx(beta, rel=1e-15)) if sat else None
+        )
+    # the sweep's run of the saturated case is the simulator's run with its plant options
+    c = by[True, "average"]
+    p = C.params_of(c.params_text)
+    res = simulate(p, C.scenario_of(c, p), sensored=False)
+    psi, L_s = res.signals["psi_s_true"], res.signals["L_s_true"]
+    L_su = p.motor.L_s
+    np.testing.assert_allclose(L_s, L_su / (1.0 + (beta * psi) ** 7), rtol=1e-12)
+    (w,) = C.scenario_of(c, p).windows
+    m = (res.t >= w.t0) & (res.t <= w.t1)
+    e = (res.signals["w_m_hat"] - res.signals["w_m"]) * M.RPM
+    assert rows[True, "average"]["e_rms"] == M.window_stats(res.t, e, w.t0, w.t1).rms
+    assert 0.02 < 1.0 - np.mean(L_s[m]) / L_su < 0.10  # near psi_s_nom = 0.55 Wb: ~5 % down
+    # saturation changes what the observer (nameplate model) sees, with either inverter
+    for pwm in ("average", "single"):
+        off, on = rows[False, pwm], rows[True, pwm]
+        assert abs(on["e_mean"] - off["e_mean"]) > 1e-3 * max(1.0, abs(off["e_mean"])), pwm
+    # a thermal axis: the seed's constants, the axis value as the initial rise
+    (hot,) = expand(
+        parse(
+            f"observers: [asmo]\ntimeline: {SHORT}\n"
+            "axes: {speed_rpm: [300.0], plant_theta_s0: [40.0], plant_tau_scale: [0.01]}\n"
+        )
+    )
+    th = C.scenario_of(hot, p).plant.thermal
+    assert th == Thermal(0.55, 1.6, 1200.0, 1800.0, tau_scale=0.01, theta_s0=40.0)
 
 
 def test_a_refused_case_is_counted_as_refused_never_diverged(tmp_path):

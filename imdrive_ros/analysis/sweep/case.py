@@ -41,12 +41,14 @@ plant event that makes an invalid motor, checked before the run by
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import time
 from collections import OrderedDict
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from imdrive_ros.core.errors import ParameterError
 from imdrive_ros.core.machine import check_plant_events
@@ -113,7 +115,7 @@ def _closed_loop(p: Params, sc: Scenario, sensored: bool) -> dict:
     from imdrive_ros.core.lockstep import Drive
     from imdrive_ros.sim import simulate
 
-    drive = Drive(p, sensored, CurrentSensor.from_spec(sc.sensor))
+    drive = Drive(p, sensored, CurrentSensor.from_spec(sc.sensor), plant=sc.plant)
     r = simulate(p, sc, sensored=sensored, drive=drive)
     s = r.signals
     return {
@@ -314,21 +316,37 @@ scenario:
 """
 
 
+# A warm-up entry is a complete params text, optionally followed by this comment line and
+# the scenario's plant options (JSON): still a params text, and the warm-up runs the plant
+# with them, so the kernels of carrier PWM, saturation or the thermal model load too.
+_WARM_PLANT = "# imdrive warm-up plant: "
+
+
+def _plant_json(scenario_text: str) -> str:
+    """The scenario's ``plant`` mapping as sorted JSON ("" when it has none)."""
+    if "\n  plant:" not in scenario_text:
+        return ""
+    plant = (yaml.safe_load(scenario_text)["scenario"] or {}).get("plant") or {}
+    return json.dumps(plant, sort_keys=True) if plant else ""
+
+
 def warm_params(cases) -> list[str]:
-    """Complete params texts whose runs call every kernel the cases call: the first of each
-    observer (and of each sensored drive estimator); defaults for a bag's observer."""
-    out: dict[tuple[str, str], str] = {}
+    """Warm-up entries whose runs call every kernel the cases call: the first of each
+    observer (and of each sensored drive estimator) with each plant-option set of the cases;
+    defaults for a bag's observer."""
+    out: dict[tuple[str, str, str], str] = {}
     for c in cases:
-        if ("obs", c.observer) not in out:
-            out["obs", c.observer] = (
+        plant = "" if c.kind == "bags" else _plant_json(c.scenario_text)
+        tail = f"\n{_WARM_PLANT}{plant}\n" if plant else ""
+        if ("obs", c.observer, plant) not in out:
+            out["obs", c.observer, plant] = (
                 load_params({"estimator.type": c.observer}).to_yaml()
                 if c.kind == "bags"
-                else c.params_text
+                else c.params_text + tail
             )
         if c.drive_params_text:
-            out.setdefault(
-                ("drive", params_of(c.drive_params_text).estimator.type), c.drive_params_text
-            )
+            est = params_of(c.drive_params_text).estimator.type
+            out.setdefault(("drive", est, plant), c.drive_params_text + tail)
     return list(out.values())
 
 
@@ -340,7 +358,10 @@ def warm_kernels(params_texts) -> float:
     t0 = time.perf_counter()
     for text in params_texts:
         p = params_of(text)
-        sc = parse_scenario(_WARM, n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
+        warm = _WARM
+        if _WARM_PLANT in text:  # the plant options (JSON is YAML)
+            warm += "  plant: " + text.split(_WARM_PLANT, 1)[1].strip() + "\n"
+        sc = parse_scenario(warm, n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
         run = _closed_loop(p, sc, sensored=True)
         if not ESTIMATORS[p.estimator.type].needs_speed:
             _replay(p, p.estimator.type, run, sc)

@@ -42,6 +42,7 @@ from imdrive_ros.core.params import (
 from imdrive_ros.core.registry import ESTIMATORS
 from imdrive_ros.core.rules import number
 from imdrive_ros.core.scenario import PLANT_PARAMS, default_config_dir, load_scenario
+from imdrive_ros.core.scenario import _plant as _scenario_plant
 
 KINDS = ("sensorless", "sensored", "bags")
 # The cap of cases of one sweep (points x observers), checked on the spec before any case,
@@ -58,6 +59,7 @@ _TOP = (
     "drive_estimator",
     "timeline",
     "sampling",
+    "plant",
     "axes",
 )
 _TIMELINE = {  # key: (default, lower bound, bound open) — steady_timeline's keywords
@@ -70,6 +72,21 @@ SPEED_AXES = ("speed_rpm", "speed_pu")
 LOAD_AXES = ("load_Nm", "load_pu")
 SENSOR_AXES = ("noise_std", "offset_a", "offset_b", "offset_c", "quantum", "seed")
 PLANT_AXES = tuple(f"plant_{p}" for p in PLANT_PARAMS)
+# the scenario's plant options (docs/design.md §1.1-1.3) as axes: carrier PWM, saturation
+# on/off, the thermal model's initial rises and time-constant scale
+PLANT_OPTION_AXES = (
+    "plant_pwm",
+    "plant_saturation",
+    "plant_theta_s0",
+    "plant_theta_r0",
+    "plant_tau_scale",
+)
+PWM_MODES = ("average", "single", "double")  # average: the cycle-averaged inverter (off)
+# What an option axis turns on when sweep.plant does not give it: the seed motor's stated
+# assumptions (config/seed_motor.yaml; scenarios S8, S9): S = 7, L_s 10 % below L_su at
+# 0.605 Wb; a 1.5 kW TEFC motor's thermal resistances (K/W) and time constants (s).
+SEED_SATURATION = {"S": 7, "psi": 0.605, "drop": 0.1}
+SEED_THERMAL = {"R_th_s": 0.55, "R_th_r": 1.6, "tau_s": 1200.0, "tau_r": 1800.0}
 FILE_AXES = ("motor", "scenario", "bag")
 # value rule of each named axis: (type, lower bound or None, bound open, rule text)
 _RULES: dict[str, tuple[type, float | None, bool, str]] = {
@@ -79,6 +96,11 @@ _RULES: dict[str, tuple[type, float | None, bool, str]] = {
     **{a: (float, None, False, "a finite number (A)") for a in SENSOR_AXES[1:4]},
     "seed": (int, 0.0, False, "an integer >= 0"),
     **{a: (float, 0.0, True, "a number > 0 (plant / model ratio)") for a in PLANT_AXES},
+    "plant_pwm": (str, None, False, f"one of {', '.join(PWM_MODES)}"),
+    "plant_saturation": (bool, None, False, "true or false"),
+    "plant_theta_s0": (float, 0.0, False, "a number >= 0 (K, initial rise)"),
+    "plant_theta_r0": (float, 0.0, False, "a number >= 0 (K, initial rise)"),
+    "plant_tau_scale": (float, 0.0, True, "a number > 0 (thermal time-constant scale)"),
     **{a: (str, None, False, "a file path") for a in FILE_AXES},
 }
 _RULES["scenario"] = (str, None, False, "a scenario id (S1, ...) or a scenario file path")
@@ -134,6 +156,7 @@ class SweepSpec:
     source: str
     base_dir: str
     text: str
+    plant: tuple[tuple[str, Any], ...] = ()  # sweep.plant: every case's plant options
 
     @property
     def axis_names(self) -> tuple[str, ...]:
@@ -230,8 +253,16 @@ class _Src:
 
 
 def _number(src: _Src, f: str, v, kind: type, lo, lo_open: bool, rule: str):
+    if kind is bool:
+        if not isinstance(v, bool):
+            raise src.err(f"{f} = {v!r}: must be {rule}")
+        return v
     if kind is str:
-        if not isinstance(v, str) or not v:
+        if (
+            not isinstance(v, str)
+            or not v
+            or (f.startswith("sweep.axes.plant_pwm") and v not in PWM_MODES)
+        ):
             raise src.err(f"{f} = {v!r}: must be {rule}")
         return v
     try:
@@ -273,7 +304,9 @@ def _axis(src: _Src, name: str, raw, sampling: str) -> Axis:
         def check(fi, v):
             return _number(src, fi, v, kind, lo, lo_open, rule)
     else:
-        known = ", ".join(SPEED_AXES + LOAD_AXES + SENSOR_AXES + PLANT_AXES + FILE_AXES)
+        known = ", ".join(
+            SPEED_AXES + LOAD_AXES + SENSOR_AXES + PLANT_AXES + PLANT_OPTION_AXES + FILE_AXES
+        )
         raise src.err(
             f"{f} = {raw!r}: unknown axis; known: {known}, or any parameter name "
             "of config/seed_motor.yaml (e.g. controller.dead_time_comp)"
@@ -406,6 +439,14 @@ def parse_spec(text: str, source: str = "<spec>", base_dir=None) -> SweepSpec:
         except ParameterError as exc:
             raise src.err(f"sweep.set.{exc}") from None
 
+    raw_plant = s.get("plant", {}) or {}
+    try:  # the scenario's plant mapping, checked by the scenario's own rules
+        _scenario_plant(raw_plant)
+    except ParameterError as exc:
+        raise src.err(f"sweep.{str(exc).removeprefix('scenario.')}") from None
+    if raw_plant and kind == "bags":
+        raise src.err(f"sweep.plant = {raw_plant!r}: not for kind: bags (the recording fixes it)")
+
     samp = s.get("sampling", {"mode": "factorial"})
     if not isinstance(samp, dict):
         raise src.err(
@@ -488,6 +529,7 @@ def parse_spec(text: str, source: str = "<spec>", base_dir=None) -> SweepSpec:
         source,
         str(src.base_dir),
         text,
+        tuple(raw_plant.items()),
     )
 
 
@@ -595,7 +637,27 @@ class _ParamsCache:
         return self.cache[ck]
 
 
-def _op_scenario(spec, vals, p: Params, sensor: dict, plant: dict) -> str:
+def _plant_options(spec: SweepSpec, vals: dict) -> dict:
+    """The scenario ``plant`` mapping of a point: ``sweep.plant``, then the option axes
+    (``plant_pwm`` average = off; ``plant_saturation`` on = sweep.plant's curve or the seed
+    motor's; a thermal axis turns the thermal model on with sweep.plant's constants or the
+    seed motor's, the axis value replacing its ``theta_s0``, ``theta_r0`` or ``tau_scale``)."""
+    opts = {k: (dict(v) if isinstance(v, dict) else v) for k, v in spec.plant}
+    if "plant_pwm" in vals:
+        opts.pop("pwm", None)
+        if vals["plant_pwm"] != "average":
+            opts["pwm"] = vals["plant_pwm"]
+    if "plant_saturation" in vals:
+        sat = opts.pop("saturation", None) or dict(SEED_SATURATION)
+        if vals["plant_saturation"]:
+            opts["saturation"] = sat
+    th = {a[len("plant_") :]: vals[a] for a in PLANT_OPTION_AXES[2:] if a in vals}
+    if th:
+        opts["thermal"] = {**(opts.get("thermal") or SEED_THERMAL), **th}
+    return opts
+
+
+def _op_scenario(spec, vals, p: Params, sensor: dict, plant: dict, opts: dict) -> str:
     m = p.motor
     tl_kw = dict(spec.timeline)
     if "speed_pu" in vals:
@@ -622,10 +684,14 @@ def _op_scenario(spec, vals, p: Params, sensor: dict, plant: dict) -> str:
         "windows": [{"name": "steady", "t0": tl["t0"], "t1": tl["t1"]}],
         "load_steps": [],
     }
+    if opts:
+        doc["plant"] = opts
     return yaml.safe_dump({"scenario": doc}, sort_keys=False, default_flow_style=None)
 
 
-def _file_scenario(src: _Src, ident: str, sensor: dict, plant: dict, cache: dict) -> str:
+def _file_scenario(
+    src: _Src, ident: str, sensor: dict, plant: dict, opts: dict, cache: dict
+) -> str:
     if ident not in cache:
         s = (
             str(src.path("sweep.axes.scenario", ident))
@@ -643,7 +709,7 @@ def _file_scenario(src: _Src, ident: str, sensor: dict, plant: dict, cache: dict
             )
         cache[ident] = sc
     sc = cache[ident]
-    if not sensor and not plant:
+    if not sensor and not plant and not opts:
         return sc.text
     doc = yaml.safe_load(sc.text)
     body = doc["scenario"]
@@ -668,6 +734,15 @@ def _file_scenario(src: _Src, ident: str, sensor: dict, plant: dict, cache: dict
                 )
             events.append({"t": 0.0, "param": k, "scale": v, "ramp": 0.0})
         body["plant_events"] = events
+    if opts:
+        have_opts = dict(body.get("plant", {}) or {})
+        for k in opts:
+            if k in have_opts:
+                raise src.err(
+                    f"sweep: plant.{k} (sweep.plant or a plant option axis): scenario "
+                    f"{ident!r} already has plant.{k}"
+                )
+        body["plant"] = {**have_opts, **opts}
     return yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
 
 
@@ -722,10 +797,11 @@ def expand(spec: SweepSpec, overrides: dict[str, Any] | None = None) -> list[Cas
             d = (plant["L_m"] - 1.0) * p0.motor.L_m
             plant["L_s"] = (p0.motor.L_s + d) / p0.motor.L_s
             plant["L_r"] = (p0.motor.L_r + d) / p0.motor.L_r
+        opts = _plant_options(spec, vals)
         if "scenario" in vals:
-            stext = _file_scenario(src, vals["scenario"], sensor, plant, scen_cache)
+            stext = _file_scenario(src, vals["scenario"], sensor, plant, opts, scen_cache)
         else:
-            stext = _op_scenario(spec, vals, p0, sensor, plant)
+            stext = _op_scenario(spec, vals, p0, sensor, plant, opts)
         seed = sensor.get("seed")
         if seed is None:  # the scenario file's own seed, or the default of 1
             seed = scen_cache[vals["scenario"]].sensor.seed if "scenario" in vals else 1
