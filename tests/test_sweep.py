@@ -230,6 +230,13 @@ def test_shipped_specs_parse():
     speeds = dict((a.name, a.values) for a in r.axes)["speed_rpm"]
     assert min(speeds) == 15.0 and max(speeds) == 1440.0 and {30.0, 60.0} <= set(speeds)
     assert load_spec(SMALL).n_cases == 8
+    m = load_spec(ROOT / "config" / "sweeps" / "realism.yaml")  # issue 20 item 5
+    assert (m.sampling, m.n_draws, m.draw_seed, m.n_cases) == ("monte_carlo", 300, 1, 1500)
+    assert m.observers == r.observers and m.timeline == r.timeline  # comparable maps
+    ax = {a.name: a for a in m.axes}
+    assert (ax["speed_rpm"].lo, ax["speed_rpm"].hi) == (15.0, 1440.0)
+    assert ax["plant_pwm"].values == ("average", "single")
+    assert ax["plant_saturation"].values == (False, True)
     readme = (ROOT / "config" / "sweeps" / "README.md").read_text()
     example = readme.split("```yaml\n")[1].split("```")[0]
     assert parse_spec(example, "README").n_cases == 5 * 3 * 5 * 2 * 3 * 2
