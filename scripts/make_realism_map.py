@@ -114,8 +114,10 @@ def _factors(points: dict[int, dict], observers) -> list[tuple[str, list[tuple[s
     def level_sets():
         any_pt = next(iter(points.values()))["draw"]
         for name, label, f in COLS:
+            if name not in any_pt:
+                continue
             vals = sorted({p["draw"][name] for p in points.values()}, key=repr)
-            if name in any_pt and len(vals) == 2:
+            if len(vals) == 2:
                 yield label, [(_fmt(v, f), lambda d, v=v, n=name: d[n] == v) for v in vals]
         td, comp = "inverter.t_d", "controller.dead_time_comp"
         if td in any_pt and comp in any_pt:  # the dead time with its compensation
@@ -130,18 +132,20 @@ def _factors(points: dict[int, dict], observers) -> list[tuple[str, list[tuple[s
                     for c in (False, True)
                 ],
             )
-        bands = ((15, 60), (60, 300), (300, 1440.0001))
-        yield (
-            "speed rpm",
-            [(f"{a}-{b:.0f}", lambda d, a=a, b=b: a <= d["speed_rpm"] < b) for a, b in bands],
-        )
-        yield (
-            "load",
-            [
-                ("regenerating (< 0)", lambda d: d["load_pu"] < 0),
-                ("motoring (>= 0)", lambda d: d["load_pu"] >= 0),
-            ],
-        )
+        if "speed_rpm" in any_pt:
+            bands = ((15, 60), (60, 300), (300, 1440.0001))
+            yield (
+                "speed rpm",
+                [(f"{a}-{b:.0f}", lambda d, a=a, b=b: a <= d["speed_rpm"] < b) for a, b in bands],
+            )
+        if "load_pu" in any_pt:
+            yield (
+                "load",
+                [
+                    ("regenerating (< 0)", lambda d: d["load_pu"] < 0),
+                    ("motoring (>= 0)", lambda d: d["load_pu"] >= 0),
+                ],
+            )
 
     out = []
     for label, levels in level_sets():
@@ -333,6 +337,8 @@ def main() -> int:
     try:
         spec = parse_spec(text, str(SPEC.relative_to(ROOT)), SPEC.parent)
         if not a.no_run:
+            out.mkdir(parents=True, exist_ok=True)  # the code the cases ran with
+            (out / "realism_commit.txt").write_text(_commit() + "\n", encoding="utf-8")
             run_sweep(
                 spec,
                 out,
@@ -354,6 +360,10 @@ def main() -> int:
         print(f"make_realism_map: {out}: {len(rows)} of {spec.n_cases} cases", file=sys.stderr)
         return 2
     res = analyse(rows, spec)
+    cf = out / "realism_commit.txt"  # written when this script ran the sweep
+    res["commit"] = (
+        cf.read_text(encoding="utf-8").strip() if cf.is_file() else f"{res['commit']} (at analysis)"
+    )
     cost = {
         "cases": len(rows),
         "cpu_s": float(np.nansum([r["cpu_s"] for r in rows])),

@@ -678,3 +678,41 @@ def test_report_goal_runs_on_the_engine_equal_the_serial_ones():
     assert len(serial["g1_grid"]) == 25 and len(serial["g5"]) == 8
     assert set(serial["g6_identification"]) == {"S5a", "S5b"}
     assert json.dumps(dask, sort_keys=True) == json.dumps(serial, sort_keys=True)
+
+
+def test_realism_map_counts_failures_per_observer_and_the_asmo_only_draws():
+    """scripts/make_realism_map.py's analysis on rows made by hand: failures are the
+    statuses diverged / lost_control / tripped (refused and failed apart), the steady
+    statistics over the ok cases, and the draws where the ASMO fails while the EKF holds."""
+    import importlib.util
+
+    spec_ = importlib.util.spec_from_file_location("mrm", ROOT / "scripts" / "make_realism_map.py")
+    R = importlib.util.module_from_spec(spec_)
+    spec_.loader.exec_module(R)
+    spec = parse(
+        "observers: [asmo, ekf]\nsampling: {mode: monte_carlo, n: 4, seed: 1}\n"
+        "axes: {speed_rpm: {from: 15.0, to: 1440.0}, plant_pwm: [average, single]}\n"
+    )
+    status = [("diverged", "ok"), ("ok", "tripped"), ("lost_control", "ok"), ("refused", "ok")]
+    rows = []
+    for i, c in enumerate(expand(spec)):
+        st = status[i // 2][i % 2]
+        rows.append(
+            {**dict(c.axes), "index": c.index, "observer": c.observer, "status": st}
+            | {"e_rms": float(i), "e_mean": -float(i), "run_max": 1.0, "version": "v"}
+        )
+    res = R.analyse(rows, spec)
+    a, e = res["per_observer"]
+    assert (a["failures"], a["diverged"], a["lost_control"], a["refused"], a["ok"]) == (
+        2,
+        1,
+        1,
+        1,
+        1,
+    )
+    assert (e["failures"], e["tripped"], e["ok"]) == (1, 1, 3)
+    assert res["asmo_fails_ekf_holds"] == [0, 2] and res["ekf_fails_asmo_holds"] == [1]
+    assert a["rms"] == {"n": 1, "median": 2.0, "mean": 2.0, "worst": 2.0}  # its ok case: #2
+    assert e["rms"]["n"] == 3 and e["rms"]["worst"] == 7.0 and e["mean_of_mean"] == -13.0 / 3
+    md = R.summary_md(res, {"cases": 8, "cpu_s": 1.0, "wall_s": 1.0, "cpu_per_case": 0.125})
+    assert "fails where the EKF holds (`ok`) in **2** draws" in md
