@@ -94,6 +94,23 @@ def same(a, b) -> bool:
         ("kind: bags\nobservers: [asmo]\naxes: {bag: [x], noise_std: [0.1]}\n", "sweep.axes"),
         ("observers: [asmo]\naxes: {load_pu: [1.0]}\n", "sweep.axes.speed_rpm"),
         ("observers: [asmo]\naxes: {scenario: [S1], speed_rpm: [1.0]}\n", "sweep.axes.speed_rpm"),
+        (
+            "observers: [asmo]\naxes: {speed_rpm: [1.0], plant_pwm: [average, carrier]}\n",
+            "sweep.axes.plant_pwm[1]",
+        ),
+        (
+            "observers: [asmo]\naxes: {speed_rpm: [1.0], plant_saturation: [0, 1]}\n",
+            "sweep.axes.plant_saturation[0]",
+        ),
+        (
+            "observers: [asmo]\naxes: {speed_rpm: [1.0], plant_theta_s0: [-5.0]}\n",
+            "sweep.axes.plant_theta_s0[0]",
+        ),
+        ("observers: [asmo]\nplant: {pwm: triple}\naxes: {speed_rpm: [1.0]}\n", "sweep.plant.pwm"),
+        (
+            "observers: [asmo]\nplant: {saturation: {S: 7, psi: 0.6}}\naxes: {speed_rpm: [1.0]}\n",
+            "sweep.plant.saturation.drop",
+        ),
     ],
 )
 def test_bad_spec_is_one_line_naming_the_key(body, where):
@@ -213,6 +230,13 @@ def test_shipped_specs_parse():
     speeds = dict((a.name, a.values) for a in r.axes)["speed_rpm"]
     assert min(speeds) == 15.0 and max(speeds) == 1440.0 and {30.0, 60.0} <= set(speeds)
     assert load_spec(SMALL).n_cases == 8
+    m = load_spec(ROOT / "config" / "sweeps" / "realism.yaml")  # issue 20 item 5
+    assert (m.sampling, m.n_draws, m.draw_seed, m.n_cases) == ("monte_carlo", 300, 1, 1500)
+    assert m.observers == r.observers and m.timeline == r.timeline  # comparable maps
+    ax = {a.name: a for a in m.axes}
+    assert (ax["speed_rpm"].lo, ax["speed_rpm"].hi) == (15.0, 1440.0)
+    assert ax["plant_pwm"].values == ("average", "single")
+    assert ax["plant_saturation"].values == (False, True)
     readme = (ROOT / "config" / "sweeps" / "README.md").read_text()
     example = readme.split("```yaml\n")[1].split("```")[0]
     assert parse_spec(example, "README").n_cases == 5 * 3 * 5 * 2 * 3 * 2
@@ -281,6 +305,79 @@ def test_plant_L_m_axis_runs_and_gives_observer_results():
     rms = {(r["observer"], r["plant_L_m"]): r["e_rms"] for r in rows}
     for o in ("asmo", "mras"):
         assert len({rms[o, 0.9], rms[o, 1.0], rms[o, 1.1]}) == 3
+
+
+def test_plant_option_axes_run_the_plant_options_and_the_table_records_them(tmp_path):
+    """Issue 18: the plant options as sweep axes. 4 short cases (saturation off/on x
+    averaged/carrier PWM) through the CLI (fused loop, serial): the table holds the axis
+    values; a case runs its scenario's plant options (its score equals a run of the
+    simulator on the same texts bit for bit, the saturated plant's L_s on the seed's curve);
+    saturation off is the plain plant's case text, and on it changes the estimate error."""
+    from imdrive_ros.analysis.sweep.cli import main
+    from imdrive_ros.core.scenario import Saturation, Thermal
+    from imdrive_ros.sim import simulate
+
+    spec = tmp_path / "p.yaml"
+    spec.write_text(
+        spec_text(f"""
+        observers: [asmo]
+        timeline: {SHORT}
+        axes: {{speed_rpm: [300.0], load_pu: [0.5], plant_saturation: [false, true],
+                plant_pwm: [average, single]}}
+        """)
+    )
+    cases = expand(load_spec(spec))
+    out = tmp_path / "out"
+    assert main([str(spec), "--out", str(out), "--workers", "0", "--no-plots"]) == 0
+    table = SweepTable(out).read().to_pylist()
+    rows = {(r["plant_saturation"], r["plant_pwm"]): r for r in table}
+    assert sorted(rows) == [
+        (False, "average"),
+        (False, "single"),
+        (True, "average"),
+        (True, "single"),
+    ]
+    for r in rows.values():
+        assert r["status"] == "ok" and r["n_samples"] == 5701 and math.isfinite(r["e_rms"]), r
+    by = {(dict(c.axes)["plant_saturation"], dict(c.axes)["plant_pwm"]): c for c in cases}
+    plain = expand(
+        parse(
+            f"observers: [asmo]\ntimeline: {SHORT}\naxes: {{speed_rpm: [300.0], load_pu: [0.5]}}\n"
+        )
+    )[0]
+    assert by[False, "average"].scenario_text == plain.scenario_text  # both off: the plain plant
+    beta = (0.1 / 0.9) ** (1 / 7) / 0.605  # the seed's curve: L_s -10 % at 0.605 Wb, S = 7
+    for (sat, pwm), c in by.items():
+        sc = C.scenario_of(c, C.params_of(c.params_text))
+        assert sc.plant.pwm == (None if pwm == "average" else "single")
+        assert sc.plant.saturation == (
+            Saturation(7, pytest.approx(beta, rel=1e-15)) if sat else None
+        )
+    # the sweep's run of the saturated case is the simulator's run with its plant options
+    c = by[True, "average"]
+    p = C.params_of(c.params_text)
+    res = simulate(p, C.scenario_of(c, p), sensored=False)
+    psi, L_s = res.signals["psi_s_true"], res.signals["L_s_true"]
+    L_su = p.motor.L_s
+    np.testing.assert_allclose(L_s, L_su / (1.0 + (beta * psi) ** 7), rtol=1e-12)
+    (w,) = C.scenario_of(c, p).windows
+    m = (res.t >= w.t0) & (res.t <= w.t1)
+    e = (res.signals["w_m_hat"] - res.signals["w_m"]) * M.RPM
+    assert rows[True, "average"]["e_rms"] == M.window_stats(res.t, e, w.t0, w.t1).rms
+    assert 0.02 < 1.0 - np.mean(L_s[m]) / L_su < 0.10  # near psi_s_nom = 0.55 Wb: ~5 % down
+    # saturation changes what the observer (nameplate model) sees, with either inverter
+    for pwm in ("average", "single"):
+        off, on = rows[False, pwm], rows[True, pwm]
+        assert abs(on["e_mean"] - off["e_mean"]) > 1e-3 * max(1.0, abs(off["e_mean"])), pwm
+    # a thermal axis: the seed's constants, the axis value as the initial rise
+    (hot,) = expand(
+        parse(
+            f"observers: [asmo]\ntimeline: {SHORT}\n"
+            "axes: {speed_rpm: [300.0], plant_theta_s0: [40.0], plant_tau_scale: [0.01]}\n"
+        )
+    )
+    th = C.scenario_of(hot, p).plant.thermal
+    assert th == Thermal(0.55, 1.6, 1200.0, 1800.0, tau_scale=0.01, theta_s0=40.0)
 
 
 def test_a_refused_case_is_counted_as_refused_never_diverged(tmp_path):
@@ -581,3 +678,41 @@ def test_report_goal_runs_on_the_engine_equal_the_serial_ones():
     assert len(serial["g1_grid"]) == 25 and len(serial["g5"]) == 8
     assert set(serial["g6_identification"]) == {"S5a", "S5b"}
     assert json.dumps(dask, sort_keys=True) == json.dumps(serial, sort_keys=True)
+
+
+def test_realism_map_counts_failures_per_observer_and_the_asmo_only_draws():
+    """scripts/make_realism_map.py's analysis on rows made by hand: failures are the
+    statuses diverged / lost_control / tripped (refused and failed apart), the steady
+    statistics over the ok cases, and the draws where the ASMO fails while the EKF holds."""
+    import importlib.util
+
+    spec_ = importlib.util.spec_from_file_location("mrm", ROOT / "scripts" / "make_realism_map.py")
+    R = importlib.util.module_from_spec(spec_)
+    spec_.loader.exec_module(R)
+    spec = parse(
+        "observers: [asmo, ekf]\nsampling: {mode: monte_carlo, n: 4, seed: 1}\n"
+        "axes: {speed_rpm: {from: 15.0, to: 1440.0}, plant_pwm: [average, single]}\n"
+    )
+    status = [("diverged", "ok"), ("ok", "tripped"), ("lost_control", "ok"), ("refused", "ok")]
+    rows = []
+    for i, c in enumerate(expand(spec)):
+        st = status[i // 2][i % 2]
+        rows.append(
+            {**dict(c.axes), "index": c.index, "observer": c.observer, "status": st}
+            | {"e_rms": float(i), "e_mean": -float(i), "run_max": 1.0, "version": "v"}
+        )
+    res = R.analyse(rows, spec)
+    a, e = res["per_observer"]
+    assert (a["failures"], a["diverged"], a["lost_control"], a["refused"], a["ok"]) == (
+        2,
+        1,
+        1,
+        1,
+        1,
+    )
+    assert (e["failures"], e["tripped"], e["ok"]) == (1, 1, 3)
+    assert res["asmo_fails_ekf_holds"] == [0, 2] and res["ekf_fails_asmo_holds"] == [1]
+    assert a["rms"] == {"n": 1, "median": 2.0, "mean": 2.0, "worst": 2.0}  # its ok case: #2
+    assert e["rms"]["n"] == 3 and e["rms"]["worst"] == 7.0 and e["mean_of_mean"] == -13.0 / 3
+    md = R.summary_md(res, {"cases": 8, "cpu_s": 1.0, "wall_s": 1.0, "cpu_per_case": 0.125})
+    assert "fails where the EKF holds (`ok`) in **2** draws" in md
