@@ -305,3 +305,52 @@ def test_estimates_besides_speed_in_sensored_s1(s1, params):
                 )
         assert np.all(r["R_r_hat"][m] == params.motor.R_r)  # issue: lambda_eta = 0
     assert not fails, fails
+
+
+# ------------------------------------------------------ issue 20: the leak and the projection
+
+
+@pytest.mark.parametrize(
+    "n_rpm, T_L, R_s",
+    [(1440.0, 0.0, 0.9), (300.0, 7.2, 1.1), (1000.0, -7.2, 1.0), (60.0, 3.6, 0.9)],
+)
+def test_the_leak_of_q_keeps_the_steady_state(params, n_rpm, T_L, R_s):
+    """(R3), (R5): the leak of q grows with f_e (w_l = w_q + k_l·|w_e,f|) and its steady
+    gain is restored by r = (w_l + jw)/(w_q + jw), so the observer's steady state beside a
+    sensored drive (its fixed point, detuned plant) is that of the fixed leak w_q: the
+    speed bias within 0.01 rpm, the flux-angle error m within 0.5 %. Without r the leak's
+    rotation would move m by arg(jw/(jw + w_l)) (asmo_ripple.md §7: a larger fixed leak
+    biased the estimate under load)."""
+    from imdrive_ros.analysis.stability import linear as L
+    from imdrive_ros.core.observers.asmo import AC
+
+    out = []
+    for k_l in (0.0, None):  # before issue 20, shipped
+        M = L.ObserverMap(
+            params, "asmo", L.operating_point(L.detuned(params, R_s=R_s), n_rpm, T_L), 0.05
+        )
+        if k_l is not None:
+            M.c[AC.k_l] = k_l
+        M.fixed_point()
+        m = complex(M.X0[M.names.index("m_re")], M.X0[M.names.index("m_im")])
+        out.append(((M.w_m_hat - M.op.w_m) * 30.0 / math.pi, m))
+    assert M.c[AC.k_l] > 0.0
+    (b0, m0), (b1, m1) = out
+    print(
+        f"\n{n_rpm:g} rpm {T_L:+g} N m R_s x{R_s:g}: bias {b0:.5f} -> {b1:.5f} rpm, m {m0:.3e} -> {m1:.3e}"
+    )
+    assert abs(b1 - b0) < 0.01
+    assert abs(m1 - m0) <= 0.005 * abs(m0) + 1e-9
+
+
+def test_motoring_factor_is_the_sign_of_the_air_gap_power():
+    """The smooth sign of w_e·w_sl shared by the hybrid flux gain and the R_s projection
+    (R2): ~1 motoring (either direction), ~0 generating, leaning to 1 at no load."""
+    from imdrive_ros.core.observers.asmo import KAPPA_P, motoring_py
+
+    eta = 13.4
+    assert motoring_py(30.0, 5.0, eta, KAPPA_P) > 0.999
+    assert motoring_py(-30.0, -5.0, eta, KAPPA_P) > 0.999
+    assert motoring_py(30.0, -5.0, eta, KAPPA_P) < 1e-3
+    assert motoring_py(-30.0, 5.0, eta, KAPPA_P) < 1e-3
+    assert motoring_py(0.0, 0.0, eta, KAPPA_P) == pytest.approx(0.5 * (1.0 + math.tanh(1.0)))

@@ -128,8 +128,9 @@ CASES = {
         False,
     ),
     # the gate closes again (dead time without compensation: the ASMO's flux collapses
-    # during the fast ramp, and the drive trips afterwards)
-    "dead_time_gate_closes": ({"inverter.t_d": 2.0e-6}, SHORT, True),
+    # during the fast ramp, and the drive trips afterwards; 3 us: since issue 20's leak of
+    # q (design §3.4 (R3)) the ASMO holds its flux at the former 2 us)
+    "dead_time_gate_closes": ({"inverter.t_d": 3.0e-6}, SHORT, True),
     # sensor errors
     "noise_offset_quantum": ({}, NOISY, False),
     # limits, field weakening, flux ripple

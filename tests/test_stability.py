@@ -28,12 +28,15 @@ Run with ``-s`` to see the numbers.
 from __future__ import annotations
 
 import cmath
+import dataclasses
 import json
 import math
 
 import numpy as np
 import pytest
 
+from imdrive_ros.analysis import experiments as X
+from imdrive_ros.analysis.stability import closed as C
 from imdrive_ros.analysis.stability import grid as G
 from imdrive_ros.analysis.stability import linear as L
 from imdrive_ros.cli import main
@@ -42,7 +45,7 @@ from imdrive_ros.core._kernels import clarke
 from imdrive_ros.core.observers import asmo as A
 from imdrive_ros.core.observers.luenberger import speed_law_gains
 from imdrive_ros.core.params import Params, load_params
-from imdrive_ros.core.scenario import parse_scenario
+from imdrive_ros.core.scenario import PlantEvent, parse_scenario
 from imdrive_ros.sim import simulate
 
 RPM = 30.0 / math.pi
@@ -437,3 +440,86 @@ def test_an_out_folder_that_cannot_be_made_is_a_bad_option(tmp_path, capsys):
         assert main(["stability", "--observer", "luenberger", "--out", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("imdrive stability: --out: "), err
+
+
+# ------------------------------------------------------------ 6. the closed sensorless loop
+# The ASMO before issue 20: the leak of q fixed at w_q.
+BEFORE_20 = {"k_l": 0.0}
+
+
+def _fe_mode(cm: C.ClosedLoopMap) -> tuple[float, float, int]:
+    """(Re, f Hz) of the least damped mode at the stator frequency, and how many
+    eigenvectors are the rotation of the whole state."""
+    mu, lam, V = cm.poles()
+    rot = cm.rotation_mode(V)
+    fe = cm.w_e / (2 * math.pi)
+    near = (
+        np.isfinite(lam.real) & ~rot & (np.abs(np.abs(lam.imag) / (2 * math.pi) - fe) < 0.25 * fe)
+    )
+    k = int(np.argmax(np.where(near, lam.real, -np.inf)))
+    assert abs(mu[rot][0] - 1.0) < 1e-6  # the symmetry: no dynamics along it
+    return float(lam[k].real), float(abs(lam[k].imag) / (2 * math.pi)), int(rot.sum())
+
+
+def test_closed_loop_map_predicts_the_rated_speed_oscillation_the_open_loop_misses(params):
+    """1440 rpm, no load, plant R_s x0.9, the bandwidth of sigma_i = 0.05 A (w_b 350): the
+    ASMO before issue 20 has a growing mode at the stator frequency in the closed
+    sensorless loop, which the open-loop map beside a sensored drive (stable there) does
+    not see. A closed-loop run with the same frozen bandwidth (noise free, the noise
+    estimate frozen at its 0.05 A prior) grows at the predicted rate (within 15 %) and
+    frequency (within 2 %). At the fixed point the estimate equals the reference (the speed
+    PI integrates) and exactly one eigenvector is the rotation of the whole state."""
+    cm = C.ClosedLoopMap(params, "asmo", 1440.0, 0.0, 0.05, {"R_s": 0.9}, BEFORE_20)
+    cm.start()
+    cm.fixed_point()
+    re, f, n_rot = _fe_mode(cm)
+    assert n_rot == 1
+    assert cm.step(cm.X0, cm.w_e)[1] * RPM == pytest.approx(1440.0, abs=1e-6)
+    om = L.ObserverMap(
+        params, "asmo", L.operating_point(L.detuned(params, R_s=0.9), 1440.0, 0.0), 0.05
+    )
+    for k, v in BEFORE_20.items():
+        om.c[getattr(A.AC, k)] = v
+    lam_open = om.poles()[1]
+    open_re = float(np.max(lam_open.real[np.isfinite(lam_open.real)]))
+    # the run: the map's steady timeline, noise free, w_b frozen at the 0.05 A prior
+    p = load_params({"estimator.tau_noise": 1.0e6})
+    sc, _ = X._steady_scenario(p, 1440.0, 0.0)
+    sc = dataclasses.replace(sc, plant_events=(PlantEvent(0.0, "R_s", 0.9, 0.0),))
+    r, _ = C.simulate_with(p, sc, BEFORE_20)
+    t, e = r.t, (r.signals["w_m_hat"] - r.signals["w_m"]) * RPM
+    m = (t >= 0.85) & (t < 1.15)
+    chunks = e[m][: (m.sum() // 200) * 200].reshape(-1, 200)
+    tc = t[m][: chunks.size].reshape(-1, 200).mean(axis=1)
+    growth = np.polyfit(tc, np.log(chunks.std(axis=1)), 1)[0]
+    spec = np.abs(np.fft.rfft((e[m] - e[m].mean()) * np.hanning(m.sum()), 1 << 18))
+    fm = np.fft.rfftfreq(1 << 18, p.drive.T_s)[int(np.argmax(spec[1:])) + 1]
+    print(
+        f"\nclosed loop {re:+.2f} 1/s at {f:.2f} Hz (f_e {cm.w_e / 2 / math.pi:.2f}); open loop "
+        f"{open_re:+.2f} 1/s; run: {growth:+.2f} 1/s at {fm:.2f} Hz"
+    )
+    assert re > 2.0 and open_re < -2.0
+    assert abs(f - cm.w_e / (2 * math.pi)) < 0.02 * f
+    assert abs(growth - re) < 0.15 * re and abs(fm - f) < 0.02 * f
+
+
+@pytest.mark.parametrize("n_rpm", [1000.0, 1440.0])
+@pytest.mark.parametrize("R_s", [0.8, 0.9, 1.1])
+def test_shipped_asmo_closed_loop_is_damped_at_rated_speed_with_R_s_error(params, n_rpm, R_s):
+    """The shipped ASMO (the leak of q growing with f_e, design §3.4 (R3)): the stator-
+    frequency mode damped faster than 3 1/s with R_s +-10 % and -20 % at the bandwidth of
+    0.05 A (before: up to +13 1/s at R_s x0.8, docs/asmo_robustness.md §3)."""
+    cm = C.ClosedLoopMap(params, "asmo", n_rpm, 0.0, 0.05, {"R_s": R_s})
+    cm.start()
+    cm.fixed_point()
+    re, _, _ = _fe_mode(cm)
+    assert re < -3.0, re
+
+
+def test_closed_loop_constants_by_name_and_refused_names(params):
+    cm = C.ClosedLoopMap(params, "asmo", 300.0, 0.0, 0.0, None, {"k_l": 0.0})
+    assert cm.est._c[A.AC.k_l] == 0.0
+    with pytest.raises(ValueError, match="no constant 'nope'"):
+        C.ClosedLoopMap(params, "asmo", 300.0, 0.0, 0.0, None, {"nope": 1.0})
+    with pytest.raises(ValueError, match="covariance"):
+        C.ClosedLoopMap(params, "ekf", 300.0, 0.0)

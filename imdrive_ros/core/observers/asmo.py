@@ -12,9 +12,11 @@ correct (sample k, measured i_k; ``_kernels``-style function :func:`asmo_correct
     sigma_ab² += (T_s/tau_noise)·(|e_i,k - e_i,k-1|²/(2G) - sigma_ab²)                 (R1)
     z_q = z - pi·Re{z·conj(i_s)}/max(|i_s|², (0.1 I_max)²)·i_s,
           pi = 1/[(1 + (w_e,f/w_n)^4)(1 + (T_e,f/(0.2 T_rated))²)]                     (R2)
-    q += T_s·(z_q - w_q·q)          (stationary frame: the flux-angle error, not its rate) (R3)
+    q += T_s·(z_q - w_l·q),  w_l = w_q + k_l·|w_e,f|  (stationary frame: the flux-angle
+          error, not its rate; the leak grows with f_e, docs/asmo_robustness.md)      (R3)
     w_b = clamp[(e_tgt/(K_n·sigma_ab/(c·sqrt D)))^(2/3), lambda0, K1/(4 Phi)]          (R4)
-    m = LPF_3w_b(j·q·conj(psi_hat)/(c·D))              (= Dw/(s + gamma) in steady state) (R5)
+    m = LPF_3w_b(j·r·q·conj(psi_hat)/(c·D)),  r = (w_l + j w_e,f)/(w_q + j w_e,f)
+          (r restores the steady gain of the leak w_q: m = Dw/(s + gamma) in steady state) (R5)
     m_u = m - fade·LPF_wq(m),  fade = 1/(1 + (w_e,f/w_q)²),  w_e,f = LPF_lambda0(w_e_hat) (R6)
   while the gate is open:
     dw = Re{gamma·m_u},  u = Re m_u,  gamma = j·w_e,f + g·(eta_hat - j·w_r_hat)         (R7)
@@ -36,7 +38,8 @@ machine magnetises), (R7)-(R9) only while the gate is open. Every constant follo
 the motor data, T_s, K1, Phi, lambda0 and the three design values ``ripple_rpm``,
 ``i_noise``, ``tau_noise`` (:func:`asmo_constants`, design §3.7):
 K_n = sqrt(7/4·T_s), e_tgt = ripple_rpm·n_p·pi/30, G = 1 + (1 + kappa)² + kappa³/(2 - kappa)
-with kappa = K1·T_s/Phi, w_q = eta_nom/2, sigma_ab(0) = sqrt(2/3)·i_noise.
+with kappa = K1·T_s/Phi, w_q = eta_nom/2, k_l = 0.1 (:data:`K_LEAK`), sigma_ab(0) =
+sqrt(2/3)·i_noise.
 
 Options measured against the original design (docs/design.md §6; the evidence is in
 docs/asmo_ripple.md, docs/asmo_gain_choice.md and docs/asmo_adaptation.md; defaults in
@@ -84,7 +87,7 @@ AS = layout(
 AC = layout(
     "AsmoConst",
     "K1 Phi L_m k_T psi_min2 n_p J B mech_ff T_s lambda0 flux_gain cc b "
-    "w_q wb_min wb_max e_tgt k_n g_inv s2_a wef_a tef_a w_proj tq0 imin2 "
+    "w_q k_l pw_motoring L_m_kT wb_min wb_max e_tgt k_n g_inv s2_a wef_a tef_a w_proj tq0 imin2 "
     "zf_a w_n2 lambda_eta eta_min eta_max eta_w_min eta_T_min eta_law eta_eps_max "
     "eta_rate_max lambda_Rs Rs_w_max phi_min2 a_s_min a_s_max",
 )
@@ -92,6 +95,24 @@ AC = layout(
 UNITY, SCHEDULED, HYBRID = 0.0, 1.0, 2.0
 FLUX_GAINS = {"unity": UNITY, "scheduled": SCHEDULED, "hybrid": HYBRID}
 ETA_16B, ETA_IN_PHASE = 0.0, 1.0
+# growth of the leak of q (R3) with the stator frequency, w_l = w_q + K_LEAK·|w_e,f|: the
+# integrator's quality factor w_e/w_l tends to 1/K_LEAK (docs/asmo_robustness.md §3)
+K_LEAK = 0.1
+# sharpness of the smooth sign of the air-gap power (motoring): the hybrid flux gain's u_P
+# and the motoring factor of the R_s projection (R2)
+KAPPA_P = 0.01
+
+
+def motoring_py(w_e, w_sl, eta, kappa):
+    """A smooth sign of the air-gap power (of w_e·w_sl): 1 motoring, 0 generating,
+    u_P = (1 + tanh(w_e·w_sl/(kappa·eta²) + b·sig²/(w_sl² + sig²)))/2 with b = 1,
+    sig = 0.2·eta (the bias leans to 1 near no load and fades once |w_sl| >> sig):
+    the hybrid flux gain's u_P and the motoring factor of the R_s projection (R2)."""
+    sig2 = 0.04 * eta * eta
+    return 0.5 * (1.0 + math.tanh(w_e * w_sl / (kappa * eta * eta) + sig2 / (w_sl * w_sl + sig2)))
+
+
+motoring = _kernels.jit(motoring_py, inline=True)
 
 
 def asmo_correct_py(st, c, i_re, i_im, gate_open):
@@ -134,15 +155,31 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
     st[AS.tef] += c[AC.tef_a] * (T_e - st[AS.tef])
     tq = st[AS.tef] / c[AC.tq0]
     pw = 1.0 / ((1.0 + r4 * r4) * (1.0 + tq * tq))
+    if c[AC.pw_motoring] != 0.0:
+        # a study, off: pi only while motoring (by the sign of the air-gap power on the
+        # low-passed w_e,f and T_e,f). It removes the low-speed regeneration band but lets
+        # the no-load R_s -10 % fold happen (the R_s error makes T_e_hat negative there;
+        # docs/asmo_robustness.md §6)
+        pw *= motoring(wef, eta * c[AC.L_m_kT] * st[AS.tef] / den, eta, KAPPA_P)
     i2 = max(i_re * i_re + i_im * i_im, c[AC.imin2])
     pr = pw * (z_re * i_re + z_im * i_im) / i2
     zq_re = z_re - pr * i_re
     zq_im = z_im - pr * i_im
-    # (R3) q: leaky integral of z in the stationary frame, dq/dt = z_q - w_q·q
-    q_re = st[AS.q_re] + T_s * (zq_re - c[AC.w_q] * st[AS.q_re])
-    q_im = st[AS.q_im] + T_s * (zq_im - c[AC.w_q] * st[AS.q_im])
+    # (R3) q: leaky integral of z in the stationary frame, dq/dt = z_q - w_l·q, the leak
+    #      w_l = w_q + k_l·|w_e,f| growing with the stator frequency (the stationary-frame
+    #      DC of q decays at ~w_l/2); its steady gain jw/(jw + w_l) is restored to the
+    #      one of w_q in (R5) by r = (w_l + jw)/(w_q + jw), w = w_e,f (r = 1 at w = 0)
+    w_q = c[AC.w_q]
+    w_l = w_q + c[AC.k_l] * abs(wef)
+    q_re = st[AS.q_re] + T_s * (zq_re - w_l * st[AS.q_re])
+    q_im = st[AS.q_im] + T_s * (zq_im - w_l * st[AS.q_im])
     st[AS.q_re] = q_re
     st[AS.q_im] = q_im
+    rd = w_q * w_q + wef * wef
+    r_re = (w_l * w_q + wef * wef) / rd
+    r_im = wef * (w_q - w_l) / rd
+    qr_re = q_re * r_re - q_im * r_im
+    qr_im = q_re * r_im + q_im * r_re
     # (R4) bandwidth: the largest that keeps the noise ripple at its target,
     #      w_b = (e_tgt/(K_n·sigma_theta))^(2/3), sigma_theta = sigma_ab/(c·|psi_hat|)
     sig_th = math.sqrt(max(st[AS.s2], 1e-30)) / (cc * math.sqrt(den))
@@ -154,8 +191,8 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
     a = 1.0 - math.exp(-3.0 * T_s * w_b)
     # (R5) m = j·q·conj(psi_hat)/(c·|psi_hat|²): the flux-angle error (true minus estimate;
     #      m = Dw/(s + gamma) in steady state), low-passed at 3 w_b
-    m_re = st[AS.m_re] + a * (-(q_im * p_re - q_re * p_im) / (cc * den) - st[AS.m_re])
-    m_im = st[AS.m_im] + a * ((q_re * p_re + q_im * p_im) / (cc * den) - st[AS.m_im])
+    m_re = st[AS.m_re] + a * (-(qr_im * p_re - qr_re * p_im) / (cc * den) - st[AS.m_re])
+    m_im = st[AS.m_im] + a * ((qr_re * p_re + qr_im * p_im) / (cc * den) - st[AS.m_im])
     st[AS.m_re] = m_re
     st[AS.m_im] = m_im
     # (R6) DC of m faded near f_e = 0 (a steady z is a bias there, not a speed error):
@@ -295,11 +332,7 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
             # so g = 1 only at low-frequency motoring and (13) elsewhere. K2 follows its
             # target through a first-order low-pass at lambda0 (a smooth gain, not
             # correlated sample by sample with the current noise in z).
-            w_sl = eta * c[AC.L_m] * cross_pi / den
-            sig2 = 0.04 * eta * eta
-            u_p = 0.5 * (
-                1.0 + math.tanh(w_e * w_sl / (0.01 * eta * eta) + sig2 / (w_sl * w_sl + sig2))
-            )
+            u_p = motoring(w_e, eta * c[AC.L_m] * cross_pi / den, eta, KAPPA_P)
             r2 = w_e / c[AC.lambda0]
             r2 *= r2
             w_g = 1.0 - u_p / (1.0 + r2 * r2)
@@ -436,7 +469,10 @@ def asmo_constants(params: Params) -> np.ndarray:
         cc=m.c,
         b=m.b,
         # (R1)-(R9), docs/asmo_ripple.md §4.3
-        w_q=eta_nom / 2.0,  # leak of q, low-pass m_lp and DC fade corner
+        w_q=eta_nom / 2.0,  # leak of q at f_e = 0, low-pass m_lp and DC fade corner
+        k_l=K_LEAK,  # growth of the leak of q with |w_e,f| (R3)
+        pw_motoring=0.0,  # 1: the R_s projection (R2) only while motoring (a study: not shipped)
+        L_m_kT=m.L_m / m.k_T,  # w_sl = eta·(L_m/k_T)·T_e/|psi_hat|²
         wb_min=r["wb_min"],
         wb_max=r["wb_max"],
         e_tgt=r["e_tgt"],
