@@ -31,9 +31,9 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from imdrive_ros.core._kernels import JIT, rk4_machine_py
+from imdrive_ros.core._kernels import JIT
 from imdrive_ros.core.lockstep import Drive, lockstep_sample
-from imdrive_ros.core.machine import MP, machine_advance
+from imdrive_ros.core.machine import MP, machine_advance, rk4_machine_py
 from imdrive_ros.core.params import load_params
 from imdrive_ros.core.scenario import load_scenario
 from imdrive_ros.sim import simulate

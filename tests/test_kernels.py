@@ -1,6 +1,6 @@
 """Every compiled kernel equals its Python source, bit for bit, over real closed-loop data.
 
-The kernels (``_kernels.rk4_machine``, ``dsfoc_step``, ``smo_switch``, ``im_observer_heun``,
+The kernels (``machine.rk4_machine``, ``dsfoc.dsfoc_step``, ``smo_switch``, ``im_observer_heun``,
 the machine step, the inverter, the sensor, the dead-time compensation, the controller on
 the wire, the adaptation gate and the estimate, the correct/predict kernels and blocks of
 the ASMO, current model, MRAS, Luenberger observer, EKF and textbook SMO, and the fused

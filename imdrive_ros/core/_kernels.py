@@ -1,10 +1,32 @@
-"""Compiled kernels (numba, cached on disk) with their pure-Python source as reference.
+"""The jit toolkit: compiled kernels (numba, cached on disk) with their pure-Python source
+as reference, and the numeric primitives the kernels share.
 
-Each kernel is written once as plain Python (``*_py``) and compiled with
-``numba.njit(cache=True)``: the compiled code is stored beside this file (or in
-``NUMBA_CACHE_DIR``), so a node process does not recompile it on every start. Without
-numba, or with ``IMDRIVE_NO_JIT=1``, the Python source runs as is. A test checks the two
-give the same bits.
+Each kernel is written once as plain Python (``*_py``) in the module of its block (the
+machine's RK4 in machine.py, the DSFOC period in dsfoc.py, each observer's in its own
+module) and compiled there with :func:`jit` (``numba.njit(cache=True)``): the compiled code
+is stored beside the source (or in ``NUMBA_CACHE_DIR``), so a node process does not
+recompile it on every start. Without numba, or with ``IMDRIVE_NO_JIT=1``, the Python source
+runs as is. This module keeps what they share: :func:`jit`, the vector layouts
+(:func:`layout`, :func:`new_vector`, :func:`named`), the compile notice, and the primitives
+below.
+
+**Bit-exactness policy** (every kernel; tests/test_kernels.py checks each kernel against
+its source run by CPython, and ``test_compiled_primitives_equal_cpython`` each primitive
+against CPython's own operation). A kernel computes the bits CPython computes from the
+same source, so the compiled run, the Python reference and the nodes agree bit for bit:
+
+* **CPython-exact complex arithmetic**: where the reference multiplies or divides complex
+  numbers, the kernel does it on real arithmetic with :func:`c_mul` / :func:`c_div`
+  (CPython's ``_Py_c_prod`` and ``_Py_c_quot``, Smith's algorithm, with the zero
+  imaginary part of a float operand and its sign), not with numba's complex type;
+  ``abs`` of a complex is CPython's (libm hypot) on both sides;
+* **no** ``math.hypot``: CPython's own algorithm and numba's (libm) differ in the last bit;
+  a magnitude is ``math.sqrt(x * x + y * y)`` (or ``abs(complex(x, y))`` where the
+  reference is CPython's ``abs``);
+* **integer powers by repeated products** (``x * x``, not ``x ** 2``: CPython calls libm
+  ``pow``, numba expands small integer powers, the bits may differ);
+* the float ``%`` is Python's (the sign of the divisor; numba's gives the same bits,
+  tested: :func:`wrap_angle`).
 """
 
 from __future__ import annotations
@@ -89,166 +111,6 @@ def c_div_py(a_re, a_im, b_re, b_im):
     ratio = b_re / b_im
     denom = b_re * ratio + b_im
     return (a_re * ratio + a_im) / denom, (a_im * ratio - a_re) / denom
-
-
-def rk4_machine_py(i, p, w, th, v, T_L, h, n, eta, n_p, a1, c, etaLm, kT, invJ, B, b):
-    """n RK4 steps of length h of eq. (1), (2), (4) and dtheta/dt = w_m, v and T_L held.
-
-    i = i_s_ab, p = psi_r_ab (complex), w = w_m, th = theta_m (unwrapped).
-    """
-    h2 = 0.5 * h
-    h6 = h / 6.0
-    bv = b * v
-    for _ in range(n):
-        q = (eta - n_p * w * 1j) * p
-        k1i = c * q + bv - a1 * i
-        k1p = etaLm * i - q
-        k1w = (kT * (p.real * i.imag - p.imag * i.real) - T_L - B * w) * invJ
-        i2 = i + h2 * k1i
-        p2 = p + h2 * k1p
-        w2 = w + h2 * k1w
-        q = (eta - n_p * w2 * 1j) * p2
-        k2i = c * q + bv - a1 * i2
-        k2p = etaLm * i2 - q
-        k2w = (kT * (p2.real * i2.imag - p2.imag * i2.real) - T_L - B * w2) * invJ
-        i3 = i + h2 * k2i
-        p3 = p + h2 * k2p
-        w3 = w + h2 * k2w
-        q = (eta - n_p * w3 * 1j) * p3
-        k3i = c * q + bv - a1 * i3
-        k3p = etaLm * i3 - q
-        k3w = (kT * (p3.real * i3.imag - p3.imag * i3.real) - T_L - B * w3) * invJ
-        i4 = i + h * k3i
-        p4 = p + h * k3p
-        w4 = w + h * k3w
-        q = (eta - n_p * w4 * 1j) * p4
-        k4i = c * q + bv - a1 * i4
-        k4p = etaLm * i4 - q
-        k4w = (kT * (p4.real * i4.imag - p4.imag * i4.real) - T_L - B * w4) * invJ
-        th += h6 * (w + 2.0 * w2 + 2.0 * w3 + w4)
-        i += h6 * (k1i + 2.0 * k2i + 2.0 * k3i + k4i)
-        p += h6 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
-        w += h6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
-    return i, p, w, th
-
-
-# DSFOC state and constants (dsfoc.py has the equations; the constants are built there)
-DS = layout("DsfocState", "k tau_i x_psi x_d x_q")
-DC = layout(
-    "DsfocConst",
-    "Lm_Lr sigma_L_s eta_L_m n_p psi_s_nom ramp_samples field_weakening k_u V_max "
-    "magnetise_samples k_t k_p T_lim k_ppsi k_ipsi I_max k_i k_pc k_ic R_s advance T_s "
-    "psi_floor psi_ripple w_ripple dv_dead i_band",
-)
-# DSFOC telemetry of the last period (the DSFOC's attributes read it)
-DT = layout(
-    "DsfocTelemetry", "T_ref i_d_ref i_q_ref i_d i_q psi_s_abs psi_s_ref w_e v_limited i_limited"
-)
-
-
-def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
-    """One DSFOC period (dsfoc.py steps 1-6) on real arithmetic; mutates the state ``st``.
-
-    Returns (v_re, v_im, T_ref, i_d_ref, i_q_ref, i_d, i_q, |psi_s|, psi_s_ref, w_e,
-    v_limited, i_limited).
-    """
-    k = st[DS.k]
-    st[DS.k] = k + 1.0
-    floor = c[DC.psi_floor]
-    # 1. orientation
-    ps_re = c[DC.Lm_Lr] * p_re + c[DC.sigma_L_s] * i_re
-    ps_im = c[DC.Lm_Lr] * p_im + c[DC.sigma_L_s] * i_im
-    psi_abs = math.sqrt(ps_re * ps_re + ps_im * ps_im)  # not hypot: numba and CPython differ
-    if psi_abs > 1e-9:
-        u_re = ps_re / psi_abs
-        u_im = ps_im / psi_abs
-    else:
-        u_re = 1.0
-        u_im = 0.0
-    i_d = i_re * u_re + i_im * u_im
-    i_q = i_im * u_re - i_re * u_im
-    pr2 = max(p_re * p_re + p_im * p_im, floor * floor)
-    w_e = c[DC.n_p] * w_m + c[DC.eta_L_m] * (p_re * i_im - p_im * i_re) / pr2
-    # 6. start-up flux ramp; 4. optional field weakening
-    psi_ref = c[DC.psi_s_nom] * min(1.0, k / c[DC.ramp_samples])
-    if c[DC.field_weakening] != 0.0 and w_e != 0.0:
-        psi_ref = min(psi_ref, c[DC.k_u] * c[DC.V_max] / abs(w_e))
-    # 7. flux excitation for R_r identification
-    k_mag = c[DC.magnetise_samples]
-    if c[DC.psi_ripple] != 0.0 and k >= k_mag:
-        psi_ref *= 1.0 + c[DC.psi_ripple] * math.sin(c[DC.w_ripple] * (k - k_mag) * c[DC.T_s])
-    # 2. speed loop (2-DOF PI)
-    magnetising = k < k_mag
-    freeze = False
-    if use_T_in:
-        T_ref = T_in
-    elif magnetising:
-        T_ref = 0.0
-        freeze = True
-    else:
-        T_ref = c[DC.k_t] * w_ref - c[DC.k_p] * w_m + st[DS.tau_i]
-    T_lim = c[DC.T_lim]
-    if T_ref > T_lim:
-        T_ref = T_lim
-        freeze = True
-    elif T_ref < -T_lim:
-        T_ref = -T_lim
-        freeze = True
-    # 3. flux loop with decoupling
-    e_psi = psi_ref - psi_abs
-    den = max(psi_abs - c[DC.sigma_L_s] * i_d, floor)
-    i_d_ref = c[DC.k_ppsi] * e_psi + st[DS.x_psi] + c[DC.sigma_L_s] * i_q * i_q / den
-    I_max = c[DC.I_max]
-    if i_d_ref > I_max:
-        i_d_ref = I_max
-    elif i_d_ref < -I_max:
-        i_d_ref = -I_max
-    else:
-        st[DS.x_psi] += c[DC.T_s] * c[DC.k_ipsi] * e_psi
-    i_q_ref = T_ref / (1.5 * c[DC.n_p] * max(psi_abs, floor))
-    i_q_lim = math.sqrt(max(I_max * I_max - i_d_ref * i_d_ref, 0.0))
-    i_limited = abs(i_q_ref) > i_q_lim
-    if i_limited:
-        i_q_ref = math.copysign(i_q_lim, i_q_ref)
-        freeze = True
-    if not freeze and not magnetising:
-        st[DS.tau_i] += c[DC.T_s] * c[DC.k_i] * (w_ref - w_m)
-    # 5. current PIs with back-EMF feed-forward, voltage limit with frozen integrators
-    e_d = i_d_ref - i_d
-    e_q = i_q_ref - i_q
-    v_d = c[DC.k_pc] * e_d + st[DS.x_d] + c[DC.R_s] * i_d
-    v_q = c[DC.k_pc] * e_q + st[DS.x_q] + c[DC.R_s] * i_q + w_e * psi_abs
-    v_abs = math.sqrt(v_d * v_d + v_q * v_q)
-    v_limited = v_abs > c[DC.V_max]
-    if v_limited:
-        sc = c[DC.V_max] / v_abs
-        v_d *= sc
-        v_q *= sc
-    else:
-        st[DS.x_d] += c[DC.T_s] * c[DC.k_ic] * e_d
-        st[DS.x_q] += c[DC.T_s] * c[DC.k_ic] * e_q
-    # back to alpha-beta, advanced by angle_advance*T_s*w_e
-    ang = c[DC.advance] * w_e
-    ca = math.cos(ang)
-    sa = math.sin(ang)
-    r_re = u_re * ca - u_im * sa
-    r_im = u_re * sa + u_im * ca
-    v_re = v_d * r_re - v_q * r_im
-    v_im = v_d * r_im + v_q * r_re
-    return (
-        v_re,
-        v_im,
-        T_ref,
-        i_d_ref,
-        i_q_ref,
-        i_d,
-        i_q,
-        psi_abs,
-        psi_ref,
-        w_e,
-        v_limited,
-        i_limited,
-    )
 
 
 def smo_switch_py(i_re, i_im, ih_re, ih_im, K1, Phi):
@@ -349,7 +211,5 @@ inv_clarke = jit(inv_clarke_py)
 wrap_angle = jit(wrap_angle_py)
 c_mul = jit(c_mul_py)
 c_div = jit(c_div_py)
-rk4_machine = jit(rk4_machine_py)
-dsfoc_step = jit(dsfoc_step_py)
 im_observer_heun = jit(im_observer_heun_py)
 smo_switch = jit(smo_switch_py)

@@ -34,14 +34,135 @@ import math
 
 import numpy as np
 
-from ._kernels import DC, DS, DT, clarke, dsfoc_step, inv_clarke, jit, new_vector
+from ._kernels import clarke, inv_clarke, jit, layout, new_vector
 from .errors import check_finite
 from .inverter import dead_time_comp
 from .params import Params
 
+# DSFOC state and constants (the constants are built by :class:`DSFOC`)
+DS = layout("DsfocState", "k tau_i x_psi x_d x_q")
+DC = layout(
+    "DsfocConst",
+    "Lm_Lr sigma_L_s eta_L_m n_p psi_s_nom ramp_samples field_weakening k_u V_max "
+    "magnetise_samples k_t k_p T_lim k_ppsi k_ipsi I_max k_i k_pc k_ic R_s advance T_s "
+    "psi_floor psi_ripple w_ripple dv_dead i_band",
+)
+# DSFOC telemetry of the last period (the DSFOC's attributes read it)
+DT = layout(
+    "DsfocTelemetry", "T_ref i_d_ref i_q_ref i_d i_q psi_s_abs psi_s_ref w_e v_limited i_limited"
+)
+
+
+def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
+    """One DSFOC period (steps 1-7 of the module docstring) on real arithmetic; mutates the state ``st``.
+
+    Returns (v_re, v_im, T_ref, i_d_ref, i_q_ref, i_d, i_q, |psi_s|, psi_s_ref, w_e,
+    v_limited, i_limited).
+    """
+    k = st[DS.k]
+    st[DS.k] = k + 1.0
+    floor = c[DC.psi_floor]
+    # 1. orientation
+    ps_re = c[DC.Lm_Lr] * p_re + c[DC.sigma_L_s] * i_re
+    ps_im = c[DC.Lm_Lr] * p_im + c[DC.sigma_L_s] * i_im
+    psi_abs = math.sqrt(ps_re * ps_re + ps_im * ps_im)  # not hypot: numba and CPython differ
+    if psi_abs > 1e-9:
+        u_re = ps_re / psi_abs
+        u_im = ps_im / psi_abs
+    else:
+        u_re = 1.0
+        u_im = 0.0
+    i_d = i_re * u_re + i_im * u_im
+    i_q = i_im * u_re - i_re * u_im
+    pr2 = max(p_re * p_re + p_im * p_im, floor * floor)
+    w_e = c[DC.n_p] * w_m + c[DC.eta_L_m] * (p_re * i_im - p_im * i_re) / pr2
+    # 6. start-up flux ramp; 4. optional field weakening
+    psi_ref = c[DC.psi_s_nom] * min(1.0, k / c[DC.ramp_samples])
+    if c[DC.field_weakening] != 0.0 and w_e != 0.0:
+        psi_ref = min(psi_ref, c[DC.k_u] * c[DC.V_max] / abs(w_e))
+    # 7. flux excitation for R_r identification
+    k_mag = c[DC.magnetise_samples]
+    if c[DC.psi_ripple] != 0.0 and k >= k_mag:
+        psi_ref *= 1.0 + c[DC.psi_ripple] * math.sin(c[DC.w_ripple] * (k - k_mag) * c[DC.T_s])
+    # 2. speed loop (2-DOF PI)
+    magnetising = k < k_mag
+    freeze = False
+    if use_T_in:
+        T_ref = T_in
+    elif magnetising:
+        T_ref = 0.0
+        freeze = True
+    else:
+        T_ref = c[DC.k_t] * w_ref - c[DC.k_p] * w_m + st[DS.tau_i]
+    T_lim = c[DC.T_lim]
+    if T_ref > T_lim:
+        T_ref = T_lim
+        freeze = True
+    elif T_ref < -T_lim:
+        T_ref = -T_lim
+        freeze = True
+    # 3. flux loop with decoupling
+    e_psi = psi_ref - psi_abs
+    den = max(psi_abs - c[DC.sigma_L_s] * i_d, floor)
+    i_d_ref = c[DC.k_ppsi] * e_psi + st[DS.x_psi] + c[DC.sigma_L_s] * i_q * i_q / den
+    I_max = c[DC.I_max]
+    if i_d_ref > I_max:
+        i_d_ref = I_max
+    elif i_d_ref < -I_max:
+        i_d_ref = -I_max
+    else:
+        st[DS.x_psi] += c[DC.T_s] * c[DC.k_ipsi] * e_psi
+    i_q_ref = T_ref / (1.5 * c[DC.n_p] * max(psi_abs, floor))
+    i_q_lim = math.sqrt(max(I_max * I_max - i_d_ref * i_d_ref, 0.0))
+    i_limited = abs(i_q_ref) > i_q_lim
+    if i_limited:
+        i_q_ref = math.copysign(i_q_lim, i_q_ref)
+        freeze = True
+    if not freeze and not magnetising:
+        st[DS.tau_i] += c[DC.T_s] * c[DC.k_i] * (w_ref - w_m)
+    # 5. current PIs with back-EMF feed-forward, voltage limit with frozen integrators
+    e_d = i_d_ref - i_d
+    e_q = i_q_ref - i_q
+    v_d = c[DC.k_pc] * e_d + st[DS.x_d] + c[DC.R_s] * i_d
+    v_q = c[DC.k_pc] * e_q + st[DS.x_q] + c[DC.R_s] * i_q + w_e * psi_abs
+    v_abs = math.sqrt(v_d * v_d + v_q * v_q)
+    v_limited = v_abs > c[DC.V_max]
+    if v_limited:
+        sc = c[DC.V_max] / v_abs
+        v_d *= sc
+        v_q *= sc
+    else:
+        st[DS.x_d] += c[DC.T_s] * c[DC.k_ic] * e_d
+        st[DS.x_q] += c[DC.T_s] * c[DC.k_ic] * e_q
+    # back to alpha-beta, advanced by angle_advance*T_s*w_e
+    ang = c[DC.advance] * w_e
+    ca = math.cos(ang)
+    sa = math.sin(ang)
+    r_re = u_re * ca - u_im * sa
+    r_im = u_re * sa + u_im * ca
+    v_re = v_d * r_re - v_q * r_im
+    v_im = v_d * r_im + v_q * r_re
+    return (
+        v_re,
+        v_im,
+        T_ref,
+        i_d_ref,
+        i_q_ref,
+        i_d,
+        i_q,
+        psi_abs,
+        psi_ref,
+        w_e,
+        v_limited,
+        i_limited,
+    )
+
+
+dsfoc_step = jit(dsfoc_step_py)
+
 
 def dsfoc_period_py(st, c, tele, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
-    """:func:`._kernels.dsfoc_step` with its telemetry stored in ``tele`` (layout DT);
+    """:func:`dsfoc_step` with its telemetry stored in ``tele`` (layout DT);
     returns the voltage reference (v_re, v_im)."""
     (
         v_re,
@@ -87,7 +208,7 @@ controller_step = jit(controller_step_py)
 class DSFOC:
     """Stator-flux-oriented vector controller. One :meth:`step` per sample.
 
-    The arithmetic of a period is :func:`._kernels.dsfoc_step` (plain Python compiled by
+    The arithmetic of a period is :func:`dsfoc_step` (plain Python compiled by
     numba when available; :func:`controller_step` adds the transforms and the dead-time
     compensation); this class holds the parameters, the state and the telemetry vectors.
     """

@@ -33,8 +33,8 @@ from typing import cast
 
 import numpy as np
 
-from ._kernels import DT, clarke, inv_clarke, jit, layout
-from .dsfoc import DSFOC, controller_step
+from ._kernels import clarke, inv_clarke, jit, layout
+from .dsfoc import DSFOC, DT, controller_step
 from .inverter import IS, SC, CurrentSensor, Inverter, inverter_step, sensor_measure
 from .lockstep import ControllerBlock, Drive, EstimatorBlock, InverterBlock, PlantBlock
 from .machine import (
