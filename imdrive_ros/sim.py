@@ -6,9 +6,9 @@ bit for bit. By default the whole run is one compiled loop
 (:func:`imdrive_ros.core.fused.run_drive`, about 20x faster); ``stepwise=True`` calls
 :func:`imdrive_ros.core.lockstep.lockstep_sample` once per sample (the blocks the nodes
 call), for debugging. Both run the same kernels on the same state, so they give the same
-bits (tests/test_fused.py). What the fused loop cannot run (a drive with replaced blocks,
-a block input that is not finite, a refused plant event) runs step by step, with a
-one-line notice on stderr (none when that stops at once: the error says it all).
+bits (tests/test_fused.py), and record the one row (:data:`imdrive_ros.core.lockstep.SIG`). What the fused loop cannot run (a drive with
+replaced blocks, a block input that is not finite) runs step by step, with a one-line
+notice on stderr (none when that stops at once: the error says it all).
 """
 
 from __future__ import annotations
@@ -20,51 +20,13 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .core.fused import COLUMNS, Fallback, run_drive
+from .core.fused import Fallback, run_drive
 from .core.inverter import CurrentSensor
-from .core.lockstep import Drive, lockstep_sample
+from .core.lockstep import COLUMNS, Drive, lockstep_sample, stepwise_row
 from .core.machine import TR
 from .core.params import Params
 from .core.scenario import Scenario
 from .results import SimResult
-
-_COLUMNS = tuple(COLUMNS)  # recorded per sample (see _row): wire signals, then telemetry
-
-
-def _row(io, ctl) -> tuple:
-    p, e = io.plant, io.estimate
-    return (
-        *p.i_meas_abc,
-        p.theta_m,
-        p.w_m,
-        p.T_e,
-        p.psi_r_ab.real,
-        p.psi_r_ab.imag,
-        io.w_m_ref,
-        io.T_L,
-        *io.v_ref_abc,
-        *io.v_abc,
-        e.w_m,
-        e.theta_m,
-        e.T_e,
-        e.psi_r_ab.real,
-        e.psi_r_ab.imag,
-        e.i_s_ab.real,
-        e.i_s_ab.imag,
-        e.psi_s_ab.real,
-        e.psi_s_ab.imag,
-        e.R_r,
-        e.i_r_ab.real,
-        e.i_r_ab.imag,
-        ctl.psi_s_abs,
-        ctl.psi_s_ref,
-        ctl.T_ref,
-        ctl.i_d_ref,
-        ctl.i_q_ref,
-        ctl.i_d,
-        ctl.i_q,
-        ctl.w_e,
-    )
 
 
 def simulate(
@@ -113,7 +75,7 @@ def simulate(
                 k, message = run.stop
                 error = f"sample {k} (t = {k * T_s:.4f} s): {message}"
             n = len(run.data)
-            signals = {name: run.data[:, j] for j, name in enumerate(_COLUMNS)}
+            signals = {name: run.data[:, j] for j, name in enumerate(COLUMNS)}
             signals |= _truth(drive, run.truth)
             return SimResult(
                 params, scenario, sensored, t_ns[:n], signals, run.health, run.wall_s, error
@@ -151,7 +113,7 @@ def _stepwise(
         except (ValueError, FloatingPointError) as exc:
             error = f"sample {k} (t = {k * T_s:.4f} s): {exc}"
             break
-        rows.append(_row(io, ctl))
+        rows.append(stepwise_row(io, ctl.telemetry))
         if io.plant.truth is not None:
             truth.append(io.plant.truth)
         if notice is not None:
@@ -168,7 +130,7 @@ def _stepwise(
         if progress is not None and not k % 1000:
             progress(k, n)
     wall = time.perf_counter() - t0
-    data = np.array(rows, dtype=np.float64).reshape(len(rows), len(_COLUMNS))
+    data = np.array(rows, dtype=np.float64).reshape(len(rows), len(COLUMNS))
     tr = np.array(truth, dtype=np.float64).reshape(len(truth), len(TR)) if truth else None
     if done is not None:
         data = np.concatenate([done.data, data])
@@ -177,7 +139,7 @@ def _stepwise(
             tr = done.truth if tr is None else np.concatenate([done.truth, tr])
     if progress is not None:
         progress(len(data), n)
-    signals = {name: data[:, j] for j, name in enumerate(_COLUMNS)}
+    signals = {name: data[:, j] for j, name in enumerate(COLUMNS)}
     signals |= _truth(drive, tr)
     return SimResult(params, scenario, sensored, t_ns[: len(data)], signals, health, wall, error)
 

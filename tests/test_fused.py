@@ -210,8 +210,8 @@ def test_inductance_events_of_one_sample_apply_together(scale, capsys):
 
 
 def test_a_refused_plant_event_stops_the_run_there_without_a_notice(capsys):
-    """The samples before the refused event run fused; the step-by-step part stops at
-    once, so no notice of a step-by-step run: the error names the rule."""
+    """The samples before the refused event run fused, then the run ends there with the
+    plant's error, as step by step (no step-by-step run, so no notice): it names the rule."""
     text = SHORT.replace(
         "  load_torque:", "  plant_events: [{t: 0.1, param: L_m, scale: 1.2, ramp: 0.1}]\n"
         "  load_torque:"
@@ -277,6 +277,18 @@ def test_a_non_finite_value_mid_run_continues_step_by_step_from_there(capsys):
     k = runs[0].n
     assert 2000 < k < 6000 and runs[0].error.startswith(f"sample {k} (t = ")
     assert "step by step" not in capsys.readouterr().err  # it stopped at once: no notice
+
+
+def test_both_paths_record_the_one_row_of_lockstep_sig():
+    """The fused loop and the stepwise path fill the row of lockstep.SIG with the one
+    sample_row (every column, in its order, the same bits)."""
+    from imdrive_ros.core import lockstep
+
+    p = load_params(FAST)
+    a, b = (simulate(p, scenario(HARD_STEP), stepwise=s) for s in (False, True))
+    assert list(a.signals)[: len(lockstep.SIG)] == list(lockstep.COLUMNS)
+    assert list(b.signals) == list(a.signals)
+    assert_same(a, b)
 
 
 def test_a_drive_runs_on_from_its_state_like_the_stepwise_one():

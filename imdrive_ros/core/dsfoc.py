@@ -270,6 +270,12 @@ class DSFOC:
         self._tele = np.zeros(len(DT))
         self._period, self._step_abc = dsfoc_period, controller_step
 
+    @property
+    def telemetry(self) -> np.ndarray:
+        """The last period's internal signals, the vector of layout :data:`DT` (read
+        only: the row of the recorded signals, :func:`.lockstep.sample_row`)."""
+        return self._tele
+
     T_ref = property(lambda self: float(self._tele[DT.T_ref]))
     i_d_ref = property(lambda self: float(self._tele[DT.i_d_ref]))  # psi_s frame, A
     i_q_ref = property(lambda self: float(self._tele[DT.i_q_ref]))

@@ -5,7 +5,8 @@ inputs, inside one compiled kernel.
 sensor, estimator correct, controller, inverter, estimator predict, plant advance; both
 ``controller.delay`` values, ``estimator.voltage_source`` command/applied,
 ``controller.flux_source`` estimator/internal) with the scenario's plant events, and
-records per sample the columns :data:`COLUMNS` and the estimator's health (gate, reason
+records per sample the row of :data:`.lockstep.SIG` (:func:`.lockstep.sample_row`, as
+the stepwise path records it) and the estimator's health (gate, reason
 code and values). It calls the very block kernels the stepwise classes call (machine,
 sensor, estimator blocks through :mod:`.observers.blocks`, controller, inverter), on the
 same state vectors, so the two paths give the same bits by construction (and
@@ -15,9 +16,10 @@ tests/test_fused.py checks it). Sensor noise comes from the sensor's own seeded 
 :func:`run_drive` runs a :class:`.lockstep.Drive` that way (its blocks' state vectors are
 the kernel's: a drive can be run again, or continue from where it stopped); it raises
 :class:`Fallback` (the drive restored) for what the loop does not do: drives whose blocks
-were replaced or patched, and the error paths the stepwise blocks raise on with a text of
-their own (a non-finite input to a block, a bad plant event). The over-current trip and a
-diverged plant end the loop like the stepwise run ends.
+were replaced or patched, and a non-finite input to a block (the stepwise blocks raise
+there with a text of their own, the sample's partial work included). The over-current
+trip, a diverged plant and a refused plant event (the samples before it run, then its
+error, the text the stepwise plant gives) end the run like the stepwise run ends.
 
 :func:`observer_loop` is ``imdrive compare``'s loop: correct(i_k), then predict(v_k).
 """
@@ -34,9 +36,17 @@ from typing import cast
 import numpy as np
 
 from ._kernels import clarke, inv_clarke, jit, layout
-from .dsfoc import DSFOC, DT, controller_step
+from .dsfoc import DSFOC, controller_step
 from .inverter import IS, SC, CurrentSensor, Inverter, inverter_step, sensor_measure
-from .lockstep import ControllerBlock, Drive, EstimatorBlock, InverterBlock, PlantBlock
+from .lockstep import (
+    COLUMNS,
+    ControllerBlock,
+    Drive,
+    EstimatorBlock,
+    InverterBlock,
+    PlantBlock,
+    sample_row,
+)
 from .machine import (
     ABS_OVERFLOW,
     MP,
@@ -58,15 +68,6 @@ from .observers.blocks import K_CM, estimator_correct, estimator_predict
 from .observers.current_model import CurrentModelObserver, cm_correct_block, cm_predict_block
 from .registry import ESTIMATORS, EstimatorInfo
 
-# What the offline simulator records per sample (sim.SimResult.signals): the wire signals
-# of lockstep.SampleIO, then controller telemetry (not on the wire).
-COLUMNS = (
-    "i_a i_b i_c theta_m w_m T_e psi_r_a psi_r_b w_m_ref T_L v_ref_a v_ref_b v_ref_c "
-    "v_a v_b v_c w_m_hat theta_m_hat T_e_hat psi_r_hat_a psi_r_hat_b i_s_hat_a i_s_hat_b "
-    "psi_s_hat_a psi_s_hat_b R_r_hat i_r_hat_a i_r_hat_b "
-    "psi_s_abs psi_s_ref T_ref i_d_ref i_q_ref i_d i_q w_e_hat"
-).split()
-SIG = layout("Signals", " ".join(COLUMNS))
 # per-sample health: gate open, reason code and its values (observers/base.py)
 HL = layout("Health", "gate code a b")
 # the loop's options and counters: sensored, delay, applied, internal, the estimator's
@@ -156,23 +157,14 @@ def drive_loop_py(
             nb = noise[k, 1]
             nc = noise[k, 2]
         ia, ib, ic_ = sensor_measure(sc, ta, tb, tc, na, nb, nc)
-        out[k, SIG.i_a] = ia
-        out[k, SIG.i_b] = ib
-        out[k, SIG.i_c] = ic_
-        out[k, SIG.theta_m] = x[MX.theta_m]
-        out[k, SIG.w_m] = w_m
         if real:  # the plant options (machine.plant_options)
-            out[k, SIG.T_e] = plant_torque(x, pc, po)
-        else:
-            out[k, SIG.T_e] = pc[MP.kT] * (p_re * i_im - p_im * i_re)
-        out[k, SIG.psi_r_a] = p_re
-        out[k, SIG.psi_r_b] = p_im
-        if real:
+            T_e = plant_torque(x, pc, po)
             plant_truth(x, pc, po, tr, k)
+        else:
+            T_e = pc[MP.kT] * (p_re * i_im - p_im * i_re)
+        y = (ia, ib, ic_, x[MX.theta_m], w_m, T_e, p_re, p_im)  # the row's plant part
         wr = w_ref[k]
         tl = T_L[k]
-        out[k, SIG.w_m_ref] = wr
-        out[k, SIG.T_L] = tl
         # 2. estimator correct
         ci_re, ci_im = clarke(ia, ib, ic_)
         w_meas = w_m if sensored else math.nan
@@ -239,33 +231,8 @@ def drive_loop_py(
             return k, CHECK, 0.0, 0.0, 0.0
         if status:
             return k, DIVERGED, a_i, a_p, w_new
-        # the rest of the row: voltages, estimate, controller telemetry
-        out[k, SIG.v_ref_a] = vr_a
-        out[k, SIG.v_ref_b] = vr_b
-        out[k, SIG.v_ref_c] = vr_c
-        out[k, SIG.v_a] = v_a
-        out[k, SIG.v_b] = v_b
-        out[k, SIG.v_c] = v_c
-        out[k, SIG.w_m_hat] = est_o[EO.w_m]
-        out[k, SIG.theta_m_hat] = est_o[EO.theta_m]
-        out[k, SIG.T_e_hat] = est_o[EO.T_e]
-        out[k, SIG.psi_r_hat_a] = est_o[EO.psi_re]
-        out[k, SIG.psi_r_hat_b] = est_o[EO.psi_im]
-        out[k, SIG.i_s_hat_a] = est_o[EO.ih_re]
-        out[k, SIG.i_s_hat_b] = est_o[EO.ih_im]
-        out[k, SIG.psi_s_hat_a] = est_o[EO.ps_re]
-        out[k, SIG.psi_s_hat_b] = est_o[EO.ps_im]
-        out[k, SIG.R_r_hat] = est_o[EO.R_r]
-        out[k, SIG.i_r_hat_a] = est_o[EO.ir_re]
-        out[k, SIG.i_r_hat_b] = est_o[EO.ir_im]
-        out[k, SIG.psi_s_abs] = tele[DT.psi_s_abs]
-        out[k, SIG.psi_s_ref] = tele[DT.psi_s_ref]
-        out[k, SIG.T_ref] = tele[DT.T_ref]
-        out[k, SIG.i_d_ref] = tele[DT.i_d_ref]
-        out[k, SIG.i_q_ref] = tele[DT.i_q_ref]
-        out[k, SIG.i_d] = tele[DT.i_d]
-        out[k, SIG.i_q] = tele[DT.i_q]
-        out[k, SIG.w_e_hat] = tele[DT.w_e]
+        # the recorded row (lockstep.SIG)
+        sample_row(out[k], y, wr, tl, (vr_a, vr_b, vr_c), (v_a, v_b, v_c), est_o, tele)
         hl[k, HL.gate] = est_o[EO.gate_open]
         hl[k, HL.code] = est_o[EO.health]
         hl[k, HL.a] = est_o[EO.health_a]
@@ -407,9 +374,10 @@ def run_drive(
     (``Scenario.plant_changes``) in the fused loop, as ``len(w_ref)`` calls of
     :func:`.lockstep.lockstep_sample` would (each sample's events applied first). The
     drive's blocks end in the state the stepwise run leaves. ``progress(k, n)`` is called
-    between chunks (not at the end). Raises :class:`Fallback` for what the loop cannot do: with the drive
-    unchanged (replaced blocks), or after the samples before the one it cannot run (a
-    non-finite block input, a refused plant event), run fused again up to there.
+    between chunks (not at the end). A refused plant event ends the run at its sample
+    (``stop``: the plant's error). Raises :class:`Fallback` for what the loop cannot do:
+    with the drive unchanged (replaced blocks), or after the samples before the one it
+    cannot run (a non-finite block input), run fused again up to there.
     """
     why = unsupported(drive)
     if why is not None:
@@ -424,9 +392,11 @@ def run_drive(
     if refused is not None:
         k, exc = refused
         done = _prefix(drive, w_ref, T_L, events, k)
-        if done is not None and done.stop is not None:
+        if done is None:  # refused at the first sample: nothing ran
+            return DriveRun(np.empty((0, len(COLUMNS))), [], (k, exc), 0.0, None)
+        if done.stop is not None:
             return done  # the run ended (trip, diverged) before the refused event
-        raise Fallback(f"the plant event at sample {k} is refused ({exc})", done)
+        return DriveRun(done.data, done.health, (k, exc), done.wall_s, done.truth)
     arrays = [machine._x, est._st, est._g, est._o, ctl._st, ctl._tele, inv._st]
     arrays += [cm._st, cm._g, cm._o]
     saved = [a.copy() for a in arrays]

@@ -18,7 +18,9 @@ Sample k closes like this (docs/design.md §7.1; one-sample controller delay):
 6. plant: integrates [t_k, t_{k+1}) with v_k and T_L,k.
 
 With ``controller.delay = 0`` step 4 yields v*_k, step 5 v_k, and step 3's predict runs
-after them. :func:`lockstep_sample` is that order, written once.
+after them. :func:`lockstep_sample` is that order (the fused loop of :mod:`.fused` runs it
+again on the blocks' kernels). The signals recorded per sample are one table,
+:data:`SIG` (:data:`COLUMNS`), filled by :func:`sample_row` in both paths.
 """
 
 from __future__ import annotations
@@ -28,10 +30,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .dsfoc import DSFOC
+from ._kernels import jit, layout
+from .dsfoc import DSFOC, DT
 from .inverter import CurrentSensor, Inverter
 from .machine import InductionMachine
 from .observers import CurrentModelObserver, Estimate, Estimator, make_estimator
+from .observers.base import EO, estimate_vector
 from .params import Params
 from .scenario import PlantSpec
 from .transforms import ab_to_abc, abc_to_ab
@@ -196,6 +200,77 @@ class Drive:
         # Voltages stamped t_0: the zero command, and the inverter's answer to it.
         self.v_ref_next = ZERO3
         self.v_next = self.inverter.step(ZERO3, ZERO3)
+
+
+# What the offline simulator records per sample (sim.SimResult.signals), in column order:
+# the wire signals of SampleIO (plant output, scenario, command and applied voltages, the
+# estimate), then the controller's telemetry (not on the wire). :func:`sample_row` fills it.
+SIG = layout(
+    "Signals",
+    "i_a i_b i_c theta_m w_m T_e psi_r_a psi_r_b w_m_ref T_L v_ref_a v_ref_b v_ref_c "
+    "v_a v_b v_c w_m_hat theta_m_hat T_e_hat psi_r_hat_a psi_r_hat_b i_s_hat_a i_s_hat_b "
+    "psi_s_hat_a psi_s_hat_b R_r_hat i_r_hat_a i_r_hat_b "
+    "psi_s_abs psi_s_ref T_ref i_d_ref i_q_ref i_d i_q w_e_hat",
+)
+COLUMNS: tuple[str, ...] = SIG._fields
+
+
+def sample_row_py(r, y, w_m_ref, T_L, v_ref, v, o, tele):
+    """The recorded row of a sample into ``r`` (layout :data:`SIG`; a list or an array
+    row): ``y`` the plant output (i_a, i_b, i_c measured, theta_m, w_m, T_e, psi_r alpha,
+    beta), the scenario's w_m_ref and T_L, the command ``v_ref`` and applied ``v`` (abc),
+    the estimate vector ``o`` (layout :data:`.observers.base.EO`, what
+    :class:`~.observers.base.Estimate` is made of) and the controller's telemetry ``tele``
+    (layout :data:`.dsfoc.DT`)."""
+    r[SIG.i_a] = y[0]
+    r[SIG.i_b] = y[1]
+    r[SIG.i_c] = y[2]
+    r[SIG.theta_m] = y[3]
+    r[SIG.w_m] = y[4]
+    r[SIG.T_e] = y[5]
+    r[SIG.psi_r_a] = y[6]
+    r[SIG.psi_r_b] = y[7]
+    r[SIG.w_m_ref] = w_m_ref
+    r[SIG.T_L] = T_L
+    r[SIG.v_ref_a] = v_ref[0]
+    r[SIG.v_ref_b] = v_ref[1]
+    r[SIG.v_ref_c] = v_ref[2]
+    r[SIG.v_a] = v[0]
+    r[SIG.v_b] = v[1]
+    r[SIG.v_c] = v[2]
+    r[SIG.w_m_hat] = o[EO.w_m]
+    r[SIG.theta_m_hat] = o[EO.theta_m]
+    r[SIG.T_e_hat] = o[EO.T_e]
+    r[SIG.psi_r_hat_a] = o[EO.psi_re]
+    r[SIG.psi_r_hat_b] = o[EO.psi_im]
+    r[SIG.i_s_hat_a] = o[EO.ih_re]
+    r[SIG.i_s_hat_b] = o[EO.ih_im]
+    r[SIG.psi_s_hat_a] = o[EO.ps_re]
+    r[SIG.psi_s_hat_b] = o[EO.ps_im]
+    r[SIG.R_r_hat] = o[EO.R_r]
+    r[SIG.i_r_hat_a] = o[EO.ir_re]
+    r[SIG.i_r_hat_b] = o[EO.ir_im]
+    r[SIG.psi_s_abs] = tele[DT.psi_s_abs]
+    r[SIG.psi_s_ref] = tele[DT.psi_s_ref]
+    r[SIG.T_ref] = tele[DT.T_ref]
+    r[SIG.i_d_ref] = tele[DT.i_d_ref]
+    r[SIG.i_q_ref] = tele[DT.i_q_ref]
+    r[SIG.i_d] = tele[DT.i_d]
+    r[SIG.i_q] = tele[DT.i_q]
+    r[SIG.w_e_hat] = tele[DT.w_e]
+
+
+sample_row = jit(sample_row_py, inline=True)
+
+
+def stepwise_row(io: SampleIO, tele: np.ndarray) -> list[float]:
+    """The recorded row (:data:`SIG`) of a stepwise sample: what crossed the wire, and
+    the controller's telemetry ``tele`` (:attr:`.dsfoc.DSFOC.telemetry`)."""
+    p, e = io.plant, io.estimate
+    y = (*p.i_meas_abc, p.theta_m, p.w_m, p.T_e, p.psi_r_ab.real, p.psi_r_ab.imag)
+    r = [0.0] * len(SIG)
+    sample_row_py(r, y, io.w_m_ref, io.T_L, io.v_ref_abc, io.v_abc, estimate_vector(e), tele)
+    return r
 
 
 def lockstep_sample(drive: Drive, w_m_ref: float, T_L: float) -> SampleIO:

@@ -82,6 +82,22 @@ EO = layout(
     "w_m theta_m T_e psi_re psi_im ih_re ih_im ir_re ir_im ps_re ps_im R_r gate_open "
     "health health_a health_b d0 d1 d2",
 )
+
+
+def estimate_vector(e: Estimate) -> list[float]:
+    """The fields of ``e`` as the vector :data:`EO` holds them (its values up to R_r; the
+    rest zero): the inverse of :meth:`ObserverBase.correct`'s reading of that vector, for
+    the recorded row of any estimator (:func:`..lockstep.sample_row`)."""
+    o = [0.0] * len(EO)
+    o[EO.w_m], o[EO.theta_m], o[EO.T_e] = e.w_m, e.theta_m, e.T_e
+    o[EO.psi_re], o[EO.psi_im] = e.psi_r_ab.real, e.psi_r_ab.imag
+    o[EO.ih_re], o[EO.ih_im] = e.i_s_ab.real, e.i_s_ab.imag
+    o[EO.ir_re], o[EO.ir_im] = e.i_r_ab.real, e.i_r_ab.imag
+    o[EO.ps_re], o[EO.ps_im] = e.psi_s_ab.real, e.psi_s_ab.imag
+    o[EO.R_r] = e.R_r
+    return o
+
+
 # health codes
 OK, MAGNETISING, HOLD, CLOSED, FAULT = 0.0, 1.0, 2.0, 3.0, 4.0
 # what a correct block returns besides 0: a state that is not finite (the EKF's check), and
