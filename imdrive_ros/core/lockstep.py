@@ -25,6 +25,7 @@ again on the blocks' kernels). The signals recorded per sample are one table,
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -263,14 +264,48 @@ def sample_row_py(r, y, w_m_ref, T_L, v_ref, v, o, tele):
 sample_row = jit(sample_row_py, inline=True)
 
 
-def stepwise_row(io: SampleIO, tele: np.ndarray) -> list[float]:
-    """The recorded row (:data:`SIG`) of a stepwise sample: what crossed the wire, and
-    the controller's telemetry ``tele`` (:attr:`.dsfoc.DSFOC.telemetry`)."""
+def _gather() -> operator.itemgetter:
+    """Where each column of :func:`sample_row` comes from, as positions in the flat list
+    of its inputs (y, w_m_ref, T_L, v_ref, v, the EO vector, the DT vector): found by
+    running it once on those positions, so the stepwise row is one C-level gather in the
+    order the table defines (CPython writes the row by name at 2x the cost, measured)."""
+    sizes = (8, 1, 1, 3, 3, len(EO), len(DT))
+    parts, at = [], 0
+    for size in sizes:
+        parts.append(list(range(at, at + size)))
+        at += size
+    y, (w,), (T,), v_ref, v, o, tele = parts
+    r: list[int | None] = [None] * len(SIG)
+    sample_row_py(r, y, w, T, v_ref, v, o, tele)
+    assert None not in r, "sample_row fills every column"
+    return operator.itemgetter(*r)
+
+
+_GATHER = _gather()
+
+
+def stepwise_row(io: SampleIO, tele: np.ndarray) -> tuple[float, ...]:
+    """The recorded row (:data:`SIG`, as :func:`sample_row` fills it) of a stepwise
+    sample: what crossed the wire, and the controller's telemetry ``tele``
+    (:attr:`.dsfoc.DSFOC.telemetry`)."""
     p, e = io.plant, io.estimate
-    y = (*p.i_meas_abc, p.theta_m, p.w_m, p.T_e, p.psi_r_ab.real, p.psi_r_ab.imag)
-    r = [0.0] * len(SIG)
-    sample_row_py(r, y, io.w_m_ref, io.T_L, io.v_ref_abc, io.v_abc, estimate_vector(e), tele)
-    return r
+    psi = p.psi_r_ab
+    return _GATHER(
+        [
+            *p.i_meas_abc,
+            p.theta_m,
+            p.w_m,
+            p.T_e,
+            psi.real,
+            psi.imag,
+            io.w_m_ref,
+            io.T_L,
+            *io.v_ref_abc,
+            *io.v_abc,
+            *estimate_vector(e),
+            *tele.tolist(),
+        ]
+    )
 
 
 def lockstep_sample(drive: Drive, w_m_ref: float, T_L: float) -> SampleIO:

@@ -89,12 +89,11 @@ def estimate_vector(e: Estimate) -> list[float]:
     rest zero): the inverse of :meth:`ObserverBase.correct`'s reading of that vector, for
     the recorded row of any estimator (:func:`..lockstep.sample_row`)."""
     o = [0.0] * len(EO)
-    o[EO.w_m], o[EO.theta_m], o[EO.T_e] = e.w_m, e.theta_m, e.T_e
-    o[EO.psi_re], o[EO.psi_im] = e.psi_r_ab.real, e.psi_r_ab.imag
-    o[EO.ih_re], o[EO.ih_im] = e.i_s_ab.real, e.i_s_ab.imag
-    o[EO.ir_re], o[EO.ir_im] = e.i_r_ab.real, e.i_r_ab.imag
-    o[EO.ps_re], o[EO.ps_im] = e.psi_s_ab.real, e.psi_s_ab.imag
-    o[EO.R_r] = e.R_r
+    L = EO
+    o[L.w_m], o[L.theta_m], o[L.T_e], o[L.R_r] = e.w_m, e.theta_m, e.T_e, e.R_r
+    p, i, ir, ps = e.psi_r_ab, e.i_s_ab, e.i_r_ab, e.psi_s_ab
+    o[L.psi_re], o[L.psi_im], o[L.ih_re], o[L.ih_im] = p.real, p.imag, i.real, i.imag
+    o[L.ir_re], o[L.ir_im], o[L.ps_re], o[L.ps_im] = ir.real, ir.imag, ps.real, ps.imag
     return o
 
 
