@@ -82,6 +82,21 @@ EO = layout(
     "w_m theta_m T_e psi_re psi_im ih_re ih_im ir_re ir_im ps_re ps_im R_r gate_open "
     "health health_a health_b d0 d1 d2",
 )
+
+
+def estimate_vector(e: Estimate) -> list[float]:
+    """The fields of ``e`` as the vector :data:`EO` holds them (its values up to R_r; the
+    rest zero): the inverse of :meth:`ObserverBase.correct`'s reading of that vector, for
+    the recorded row of any estimator (:func:`..lockstep.sample_row`)."""
+    o = [0.0] * len(EO)
+    L = EO
+    o[L.w_m], o[L.theta_m], o[L.T_e], o[L.R_r] = e.w_m, e.theta_m, e.T_e, e.R_r
+    p, i, ir, ps = e.psi_r_ab, e.i_s_ab, e.i_r_ab, e.psi_s_ab
+    o[L.psi_re], o[L.psi_im], o[L.ih_re], o[L.ih_im] = p.real, p.imag, i.real, i.imag
+    o[L.ir_re], o[L.ir_im], o[L.ps_re], o[L.ps_im] = ir.real, ir.imag, ps.real, ps.imag
+    return o
+
+
 # health codes
 OK, MAGNETISING, HOLD, CLOSED, FAULT = 0.0, 1.0, 2.0, 3.0, 4.0
 # what a correct block returns besides 0: a state that is not finite (the EKF's check), and
