@@ -2,7 +2,9 @@
 
 ``ros_domain``: a ROS 2 domain of the test's own. Several test runs share this machine
 (and DDS discovery goes over localhost), so a domain id is taken only while no other
-process holds it: an exclusive ``fcntl.flock`` on ``/tmp/imdrive-ros-domain-<id>.lock``,
+process holds it: an exclusive ``fcntl.flock`` on ``/tmp/imdrive-ros-domain-<id>.lock``
+(``imdrive_ros.cli.options.lock_domain``, the launcher's: a launch started by the test in
+that domain is lent it, a launch of anyone else is refused),
 tried over the ids Fast DDS can use on Linux (1..101 and 215..232; 0 is everyone's
 default), held until the test ends (the lock goes with the process if it dies). The test
 also gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, ``ROS_LOG_DIR`` under its tmp_path
@@ -14,7 +16,6 @@ processes, orphans), killed when the test ends.
 
 from __future__ import annotations
 
-import fcntl
 import itertools
 import os
 import re
@@ -65,15 +66,13 @@ def short_run(tmp_path):
 def lock_domain() -> tuple[int, int]:
     """(domain id, fd of its lock file) of a domain no other process holds; close the fd
     to release it."""
+    from imdrive_ros.cli.options import lock_domain as take
+
     start = next(_turn) % len(DOMAIN_IDS)
     for d in DOMAIN_IDS[start:] + DOMAIN_IDS[:start]:
-        fd = os.open(f"/tmp/imdrive-ros-domain-{d}.lock", os.O_CREAT | os.O_RDWR, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            continue
-        return d, fd
+        fd = take(d, "pytest (a test's ROS domain)")
+        if fd is not None:
+            return d, fd
     raise RuntimeError(f"every ROS domain id of {DOMAIN_IDS[0]}..{DOMAIN_IDS[-1]} is in use")
 
 

@@ -223,6 +223,26 @@ def test_a_killed_launcher_leaves_no_orphans_and_no_tracebacks(launch, files, si
     print(f"\nlauncher killed mid-run: every node gone {t_gone:.2f} s later, no traceback")
 
 
+def test_a_stopped_node_is_named_as_the_one_that_stopped_answering(launch, files):
+    """``kill -STOP`` of the estimator for longer than the timeout: the others time out
+    (exit code 1) and the launcher names the estimator, not the first that timed out."""
+    long, _, fast = files
+    run = launch("--scenario", long, "--params", fast, "--timeout", TIMEOUT, name="frozen")
+    run.wait_for(r"run net_fault:")
+    time.sleep(0.3)
+    pid = run.children()["estimator"]
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        run.wait_for(r"waiting up to \d+ s for the others", timeout=30)
+        time.sleep(TIMEOUT + 0.5)
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    assert run.wait(timeout=30) == 1
+    text = run.text()
+    assert "failed: node estimator stopped answering (its process was stopped" in text, text[-3000:]
+    assert not TRACE.search(text), text[-4000:]
+
+
 # ---------------------------------------------------------------------- the recorder
 def complete_chunk_messages(mcap_file: Path) -> dict[str, list[int]]:
     """Independent of reindex: per topic the log times of every message in a complete
@@ -385,6 +405,74 @@ def test_campaign(launch, files, tmp_path):
     print(f"launcher: {len(gone)} kills, nodes gone within {max(gone):.2f} s, 0 tracebacks")
     for o in outcomes:
         print(f"  {o.case} ({o.actual_phase}): {o.named_s:.2f} / {o.ended_s:.2f} s: {o.verdict}")
+
+
+def test_a_signal_while_the_main_thread_is_inside_the_wake_future_does_not_hang():
+    """The orphan race (issue 19): the stop signal came while the main thread held the
+    wake future's lock (the executor in ``done()`` / ``add_done_callback``); a Python
+    signal handler completing that future there waited for the lock for ever, and the
+    node outlived its killed launcher. The signals are taken in a thread now."""
+    code = (
+        "import os, signal, time\n"
+        "from rclpy.task import Future\n"
+        "from imdrive_ros.nodes.runtime import StopFlag\n"
+        "stop = StopFlag().install()\n"
+        "fut = stop.wakes(Future())\n"
+        "with fut._lock:\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+        "    t = time.monotonic()\n"
+        "    while time.monotonic() - t < 0.2: pass\n"
+        "t = time.monotonic()\n"
+        "while not fut.done() and time.monotonic() - t < 5: time.sleep(0.01)\n"
+        "print(stop.signum, fut.done() and fut.result())\n"
+    )
+    try:
+        out = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, timeout=20
+        )
+    except subprocess.TimeoutExpired:
+        pytest.fail("the process hung in its signal handler (deadlock on the future's lock)")
+    assert out.returncode == 0 and out.stdout.split() == ["15", "15"], out
+
+
+@pytest.mark.skipif(
+    not os.environ.get("IMDRIVE_FAULT_CAMPAIGN"),
+    reason="on demand with the fault campaign: IMDRIVE_FAULT_CAMPAIGN=30 (100 kills)",
+)
+def test_launcher_kill_campaign_under_load(files, ros_domain, tmp_path):
+    """The launcher SIGKILLed ``IMDRIVE_LAUNCHER_KILLS`` (100) times, one process per
+    node, 0-1 s into the run, while two CPU burners load the machine: 0 orphans, 0
+    tracebacks (the orphan race of issue 19). Each case in a ROS domain of its own."""
+    from conftest import Launch, lock_domain
+
+    n = int(os.environ.get("IMDRIVE_LAUNCHER_KILLS", "100"))
+    rng = random.Random(int(os.environ.get("IMDRIVE_FAULT_SEED", "2024")))
+    burn = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(2)]
+    gone = []
+    try:
+        for i in range(n):
+            made = []
+
+            def start(*args, name="launch", fresh_domain=False, made=made, i=i):
+                d, fd = lock_domain()
+                made.append((Launch(args, tmp_path, d, f"{name}{i}"), fd))
+                return made[-1][0]
+
+            try:
+                gone.append(launcher_case(start, files, rng.uniform(0.0, 1.0))[0])
+            finally:
+                for run, fd in made:
+                    run.cleanup()
+                    os.close(fd)
+    finally:
+        for p in burn:
+            p.kill()
+            p.wait()
+    g = np.array(gone)
+    print(
+        f"\nlauncher killed {n} times under load: every node gone within {g.max():.2f} s "
+        f"(mean {g.mean():.2f}, median {np.median(g):.2f}); 0 orphans, 0 tracebacks"
+    )
 
 
 def test_a_repeated_pdeathsig_does_not_skip_the_abort_but_a_later_signal_ends_at_once(

@@ -390,10 +390,9 @@ def test_samples_are_matched_by_stamp_never_by_arrival_order(ctx):
         ]:
             node._on_msg(node.a if port == "a" else node.b, msg(k, x))
         assert node.steps == [(0, 0.5, 10.0), (1, 1.0, 20.0), (2, 2.0, 30.0)]
-        node._on_msg(node.a, msg(1, 9.0))  # late duplicate: dropped
-        assert node.a.dropped == 1
+        # (a second message for sample 1 would abort the run: tests/test_mixing.py)
         node._on_msg(node.a, cdr_vector3_stamped(3 * node.dt + 1, "abc", 3.0, 0, 0))
-        assert node.a.dropped == 2  # off the T_s grid
+        assert node.a.dropped == 1  # off the T_s grid
         node._on_msg(node.a, msg(3, math.nan))  # rejected: held, counted
         node._on_msg(node.b, msg(4, 40.0))
         assert node.steps[-1] == (3, 2.0, 40.0) and node.a.rejected == 1
@@ -417,6 +416,24 @@ def test_a_stalled_sample_stops_the_node_naming_the_missing_topic_and_sample(ctx
         assert "/test/b of sample 0" in node.error and "/test/a" not in node.error
     finally:
         node.destroy_node()
+
+
+def test_a_node_started_alone_says_what_it_waits_for(ros_domain, files, tmp_path):
+    """``python -m imdrive_ros.nodes.estimator`` alone: one line soon after the start
+    saying it waits for the run owner's /drive/run and the ready handshake (it waited in
+    silence until lockstep.start_timeout)."""
+    proc = subprocess.Popen(
+        _node_cmd("estimator", ros_args(files)), stderr=subprocess.PIPE, text=True, cwd=tmp_path
+    )
+    try:
+        time.sleep(4.0)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    lines = [ln for ln in err.splitlines() if "waiting for the start of the run" in ln]
+    assert len(lines) == 1, err
+    assert "/drive/run" in lines[0] and "/drive/ready" in lines[0] and "scenario" in lines[0]
+    assert "lockstep.start_timeout = 60.0 s" in lines[0]
 
 
 # ----------------------------------------------------------------------- parameters

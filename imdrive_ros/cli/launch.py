@@ -6,11 +6,15 @@
 
 Starts one process per node (``python -m imdrive_ros.nodes.<node>`` with this
 interpreter), or all nodes in one (``--single-process``), plus the recorder with
-``--record``, in a ROS domain of their own (``ROS_DOMAIN_ID``, LOCALHOST discovery). The
+``--record``, in a ROS domain of their own (``ROS_DOMAIN_ID``, LOCALHOST discovery; the
+default a free one of 1..101, each held by a lock file for the launch's life, see
+``cli.options.hold_domain``; a ``--domain-id`` held by another run is refused). The
 nodes end by themselves when the scenario ends. If a node fails, the others get
 ``lockstep.timeout`` (+2 s) to stop by themselves (naming what they miss), then every
 process still alive is stopped (SIGTERM, then SIGKILL); Ctrl-C does the same. Every
 child dies with the launcher (PR_SET_PDEATHSIG), so no orphan is left.
+A node that stops answering (its process stopped, SIGSTOP, or not ended by the end of the
+grace) while the others only time out is named as the cause.
 A drive fault (the inverter's over-current trip) aborts the run for every node at once;
 its node exits with code 3 and the launcher ends with ``failed: drive fault in node ...``
 and the node's message.
@@ -27,6 +31,7 @@ Exit code: 0 the run ended, 1 a node failed (or a drive fault), 2 bad arguments,
 from __future__ import annotations
 
 import ctypes
+import functools
 import importlib.util
 import os
 import signal
@@ -35,7 +40,7 @@ import sys
 import time
 from pathlib import Path
 
-from .options import check_domain_id, domain_id_option, params_option
+from .options import check_domain_id, domain_id_option, hold_domain, params_option
 
 NODES = ("scenario", "plant", "inverter", "controller", "estimator")
 
@@ -68,7 +73,9 @@ def add_launch_parser(subparsers) -> None:
     p.add_argument(
         "--single-process", action="store_true", help="all nodes in one process on one executor"
     )
-    domain_id_option(p, "ROS_DOMAIN_ID (default 100 + pid %% 100)")
+    domain_id_option(
+        p, "ROS_DOMAIN_ID (default: a free one of 1..101; one held by another run is refused)"
+    )
     p.add_argument(
         "--timeout", type=float, default=5.0, help="lockstep.timeout of the nodes, s (default 5)"
     )
@@ -91,11 +98,15 @@ def _quote(value: str) -> str:
     return "'" + value.replace("'", "''") + "'"
 
 
-def _die_with_parent() -> None:
+def _die_with_parent(launcher: int) -> None:
+    """In the child before exec: SIGTERM when the launcher dies (PR_SET_PDEATHSIG); if it
+    died between the fork and the prctl (the signal would never come), end now."""
     try:
         ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         pass
+    if os.getppid() != launcher:
+        os._exit(128 + signal.SIGTERM)
 
 
 FAULT = 3  # a node's exit code for a drive fault (nodes/runtime.py: node_main)
@@ -129,6 +140,15 @@ def _describe(rc: int) -> str:
         except ValueError:
             return f"was killed by signal {-rc}"
     return f"exited with code {rc}"
+
+
+def _frozen(pid: int) -> bool:
+    """Whether process ``pid`` is stopped (SIGSTOP / SIGTSTP, a debugger: state T or t)."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] in ("T", "t")
+    except (OSError, IndexError):
+        return False
 
 
 def _stop(procs: dict[str, subprocess.Popen]) -> None:
@@ -186,10 +206,11 @@ def cmd_launch(args) -> int:
 
     from ..nodes.runtime import use_dds_profile
 
+    held = hold_domain("launch", args.domain_id)  # the lock goes with this process
+    if held is None:
+        return 2
     env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(
-        args.domain_id if args.domain_id is not None else 100 + os.getpid() % 100
-    )
+    env["ROS_DOMAIN_ID"] = str(held[0])
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     use_dds_profile(env)
     files = [str(Path(f).absolute()) for f in args.params]
@@ -253,7 +274,10 @@ def cmd_launch(args) -> int:
     try:
         for name, cmd in cmds.items():
             procs[name] = subprocess.Popen(
-                cmd, env=env, start_new_session=True, preexec_fn=_die_with_parent
+                cmd,
+                env=env,
+                start_new_session=True,
+                preexec_fn=functools.partial(_die_with_parent, os.getpid()),
             )
         return _supervise(procs, args.timeout + 2.0, say, args.record)
     except KeyboardInterrupt:
@@ -273,6 +297,7 @@ def _supervise(procs, grace: float, say, record) -> int:
     watched = [n for n in procs if n not in AUX]
     exits: dict[str, tuple[float, int]] = {}  # node -> (when seen, exit code)
     t_fail = None
+    late: dict[str, str] = {}  # drive node -> why it is the one that stopped answering
     while True:
         time.sleep(0.05)
         now = time.monotonic()
@@ -289,6 +314,10 @@ def _supervise(procs, grace: float, say, record) -> int:
         if t_fail is None and failed:
             t_fail = now
             say(f"waiting up to {grace:.0f} s for the others to stop")
+        if t_fail is not None:  # a node stopped (SIGSTOP) while the others time out
+            for n in drive:
+                if n not in exits and n not in late and _frozen(procs[n].pid):
+                    late[n] = "its process was stopped (SIGSTOP?) while the others waited"
         early = min(ended, key=ended.get) if ended and len(ended) < len(drive) else None
         if t_fail is None and early and now - ended[early] > grace + EARLY_END:
             say(f"node {early} exited with code 0 and the others have not ended: stopping them")
@@ -305,6 +334,17 @@ def _supervise(procs, grace: float, say, record) -> int:
                 if not failed:
                     say(f"failed: node {early} ended (exit code 0) before the others")
                     return 1
+                if all(rc == 1 for _, rc in failed.values()):  # timeouts and aborts only
+                    for n in drive:  # one that did not end within the grace is the late one
+                        if n not in exits and n not in late:
+                            late[n] = f"it had not ended {grace:.0f} s after the others failed"
+                    if late:
+                        n = next(iter(late))
+                        say(
+                            f"failed: node {n} stopped answering ({late[n]}); the others "
+                            "timed out waiting for it"
+                        )
+                        return 1
                 cause = min(failed, key=lambda n: (_cause((n, failed[n][1])), failed[n][0]))
                 rc = failed[cause][1]
                 if rc == FAULT:

@@ -48,3 +48,89 @@ def check_domain_id(command: str, domain_id: int | None) -> bool:
             file=sys.stderr,
         )
     return True
+
+
+# One lock file per domain id: a launch holds its domain's (fcntl.flock, released when the
+# process ends, whatever way), so that two runs on one machine never share a domain by
+# chance; the test fixtures take the same files (tests/conftest.py).
+DOMAIN_LOCK = "/tmp/imdrive-ros-domain-{}.lock"
+DEFAULT_DOMAINS = range(1, DOMAIN_ID_SAFE + 1)  # 0 is every ROS 2 program's default
+
+
+def lock_domain(domain_id: int, what: str) -> int | None:
+    """The fd holding ``domain_id``'s lock (its file then names this process: pid and
+    ``what``), or None if another process holds it."""
+    import fcntl
+    import os
+
+    fd = os.open(DOMAIN_LOCK.format(domain_id), os.O_CREAT | os.O_RDWR, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()} {what}\n".encode(), 0)
+    return fd
+
+
+def _holder(domain_id: int) -> tuple[int | None, str]:
+    """(pid, what) the lock file of ``domain_id`` names (None, "") if unreadable."""
+    try:
+        with open(DOMAIN_LOCK.format(domain_id), encoding="utf-8", errors="replace") as fh:
+            pid, _, what = fh.read().strip().partition(" ")
+        return int(pid), what
+    except (OSError, ValueError):
+        return None, ""
+
+
+def _ancestors() -> set[int]:
+    import os
+
+    out, pid = set(), os.getppid()
+    while pid > 1 and pid not in out:
+        out.add(pid)
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                pid = int(fh.read().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            break
+    return out
+
+
+def hold_domain(command: str, domain_id: int | None) -> tuple[int, int | None] | None:
+    """The domain of a run and the fd of its lock: ``domain_id`` if no other process holds
+    it (held by an ancestor of this process, e.g. a test that reserved it: lent, no fd),
+    else None after one line naming the holder; for None a free one of 1..101 (starting
+    at a place of this pid's), None if every one is held."""
+    import os
+    import shlex
+    import sys as _sys
+
+    what = f"imdrive {command} " + shlex.join(_sys.argv[1:])
+    if domain_id is not None:
+        fd = lock_domain(domain_id, what)
+        if fd is not None:
+            return domain_id, fd
+        pid, held_by = _holder(domain_id)
+        if pid is not None and pid in _ancestors():
+            return domain_id, None
+        print(
+            f"imdrive {command}: --domain-id = {domain_id} is held by another run on this "
+            f"machine (pid {pid if pid is not None else '?'}: {held_by or 'unknown'}); choose "
+            "another, or leave --domain-id out and a free one is picked",
+            file=_sys.stderr,
+        )
+        return None
+    ids = list(DEFAULT_DOMAINS)
+    start = os.getpid() % len(ids)
+    for d in ids[start:] + ids[:start]:
+        fd = lock_domain(d, what)
+        if fd is not None:
+            return d, fd
+    print(
+        f"imdrive {command}: every ROS domain id of {ids[0]}..{ids[-1]} is held by another "
+        "run on this machine; give --domain-id",
+        file=_sys.stderr,
+    )
+    return None

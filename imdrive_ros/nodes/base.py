@@ -26,6 +26,15 @@ over-current trip) aborts the run for all (:meth:`DriveNode.fault`), and so does
 stopped by SIGINT / SIGTERM while the run goes or while others wait for it
 (:meth:`DriveNode.stop_by_signal`): the others stop at once, naming it.
 
+**Runs that cannot mix** (docs/design.md §7.1). Each lock-step input has one publisher
+in the network. A node checks the publishers of its inputs (``get_publishers_info_by_topic``)
+when their count changes (polled every ``GRAPH_POLL_S``) and at each diagnostics tick,
+and a second message for a sample it already has is no late message: either aborts the
+run naming the topic, the count and the publishers (another network in this ROS domain).
+The references (``/drive/speed_reference``, ``/drive/load_torque``) and the commands
+(``/drive/cmd/*``) may come from other participants (a player, a live command):
+:func:`shared` topics, duplicates there are dropped and counted as before.
+
 **Health** (:mod:`~imdrive_ros.nodes.diagnostics`): every node publishes its state on
 ``/diagnostics`` about once a second of wall time (:meth:`DriveNode.diagnostic_status`:
 samples done, steps/s, inputs rejected and dropped per topic, timeouts, plus what a
@@ -35,6 +44,7 @@ subclass adds in :meth:`DriveNode.health`, e.g. the estimator's gate, the invert
 from __future__ import annotations
 
 import functools
+import os
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -53,6 +63,48 @@ from .run_protocol import CONTROL_READER_QOS, CONTROL_WRITER_QOS, ReadyReporter,
 
 DRIVE_NODES = ("plant", "inverter", "controller", "estimator")
 WAITING, RUNNING, DONE, FAILED = "waiting", "running", "done", "failed"
+GRAPH_POLL_S = 0.1  # s between two counts of the publishers of the lock-step inputs
+START_SAY_S = 1.0  # s of waiting for the start after which a node says what it waits for
+
+
+def shared(topic: str) -> bool:
+    """Whether other participants may publish ``topic`` besides the network: the
+    references and the commands (``/drive/cmd/*``)."""
+    return topic in (T.SPEED_REFERENCE, T.LOAD_TORQUE) or topic.startswith("/drive/cmd/")
+
+
+def _pids(info) -> list[int] | None:
+    """The processes of this machine that may hold the publisher ``info``: a Fast DDS GUID
+    holds the low 16 bits of its process id (bytes 4-5, little endian; discovery is
+    LOCALHOST). None (unknown) for another layout."""
+    g = bytes(info.endpoint_gid)
+    if g[:2] != b"\x01\x0f":  # not Fast DDS
+        return None
+    tag = g[4] | g[5] << 8
+    try:
+        return [int(d) for d in os.listdir("/proc") if d.isdigit() and int(d) & 0xFFFF == tag]
+    except OSError:
+        return None
+
+
+def _gone(info) -> bool:
+    """Whether the publisher ``info`` is a killed process's (DDS keeps it for its lease,
+    20 s): no process here has its process id."""
+    return _pids(info) == []
+
+
+def _publishers(info) -> str:
+    """``/plant (pid 123), /plant (pid 456, this process)``: the node and its process (or
+    its DDS participant, when that is not known): tells two nodes of one name apart."""
+    out = []
+    for i in info:
+        pids = _pids(i)
+        if pids is not None and len(pids) == 1:
+            who = f"pid {pids[0]}" + (", this process" if pids[0] == os.getpid() else "")
+        else:
+            who = f"participant {bytes(i.endpoint_gid)[2:8].hex()}"
+        out.append(f"{i.node_namespace.rstrip('/')}/{i.node_name} ({who})")
+    return ", ".join(out)
 
 
 class DriveNode(Node):
@@ -140,6 +192,9 @@ class DriveNode(Node):
         )
         self.diagnostics = Diagnostics(self, period)
         self._rate = (self.k, self._t0, 0.0)  # (k, time, steps/s) of the last status
+        self._graph: dict[str, int] = {}  # lock-step input -> publishers counted
+        self._t_graph = 0.0
+        self._said_wait = False
 
     # ---------------------------------------------------------------- parameters
     def node_param(self, name: str, default, description: str, **rule):
@@ -216,6 +271,9 @@ class DriveNode(Node):
         k, r = divmod(t, self.dt)
         k -= port.offset
         if r or k < self.k or k in port.buf:
+            if not r and k >= self._k_first and not shared(port.topic):
+                self.mixed(port.topic, f"a second message for sample {k}")
+                return
             self._drop(
                 port,
                 f"stamp {t} ns is off the T_s grid"
@@ -241,6 +299,36 @@ class DriveNode(Node):
         port.buf[k] = vals
         if k == self.k and self.state is RUNNING:
             self._advance()
+
+    def check_publishers(self) -> None:
+        """Abort (:meth:`mixed`) if a lock-step input has more than one publisher (not
+        counting one of a process that is gone, :func:`_gone`); the publishers are
+        counted on each call and read when their number changed."""
+        if self.state is not WAITING and self.state is not RUNNING:
+            return
+        for p in self.ports:
+            if shared(p.topic):
+                continue
+            n = self.count_publishers(p.topic)
+            if n != self._graph.get(p.topic):
+                self._graph[p.topic] = n
+                if n > 1:
+                    info = [i for i in self.get_publishers_info_by_topic(p.topic) if not _gone(i)]
+                    if len(info) > 1:
+                        self.mixed(p.topic, "", info)
+                        return
+
+    def mixed(self, topic: str, what: str, info=None) -> None:
+        """Another network publishes into this one: abort the run naming ``topic``, the
+        number of its publishers and who they are."""
+        if info is None:
+            info = self.get_publishers_info_by_topic(topic)
+        where = f"{what}: " if what else ""
+        self.abort(
+            f"{topic}: {where}{len(info)} publishers where the network has 1: "
+            f"{_publishers(info)}; another run in this ROS domain? (give each run a domain "
+            "of its own: imdrive launch picks a free one)"
+        )
 
     def _reject(self, port: Port, k: int, vals) -> None:
         port.rejected += 1
@@ -401,8 +489,18 @@ class DriveNode(Node):
         """Housekeeping from the spin loop (``now``: time.monotonic): readiness while
         waiting, the input timeout."""
         self._running_params = True  # construction is over: parameters are fixed
+        if now - self._t_graph >= GRAPH_POLL_S:
+            self._t_graph = now
+            self.check_publishers()
         if self.state is WAITING:
             r = self.ready.poll()
+            if not self._said_wait and now - self._t0 > START_SAY_S:
+                self._said_wait = True
+                self.get_logger().info(
+                    f"waiting for the start of the run: {self.wait_reason(r)} (the run owner, "
+                    f"the scenario node, starts it on {rp.RUN} once every node has reported "
+                    f"ready on {rp.READY}; lockstep.start_timeout = {self.start_timeout} s)"
+                )
             if now - self._t0 > self.start_timeout:
                 self.fail(
                     f"the run did not start within lockstep.start_timeout = "
@@ -427,6 +525,7 @@ class DriveNode(Node):
         while inputs were rejected or dropped, else OK (or what :meth:`health` says);
         values: state, sample, samples, samples done, steps/s (since the last status),
         inputs rejected / dropped (total and per topic), timeouts, then :meth:`health`'s."""
+        self.check_publishers()  # the diagnostics tick
         now = time.monotonic()
         k0, t0, rate = self._rate
         if self.state is RUNNING and now > t0:

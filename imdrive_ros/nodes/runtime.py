@@ -16,6 +16,7 @@ import math
 import os
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -43,14 +44,22 @@ def make_executor(kind: str = "events", context=None):
 
 
 class StopFlag:
-    """SIGINT / SIGTERM handler: records the signal (``signum``); true once one came, and
+    """SIGINT / SIGTERM: records the signal (``signum``); true once one came, and
     completes the future given to :meth:`wakes` (an executor busy with a lock-step in one
     process returns from ``spin_until_future_complete`` only when that future is done:
     measured, it does not come back for its timeout while callbacks keep coming). A second
     signal ends the process at once (exit code 128 + its number), except a repeat of the
     first within ``REPEAT_S``: the launcher's PR_SET_PDEATHSIG is sent once per thread of
     the dead launcher that the node is reparented through (Linux ``forget_original_parent``;
-    numpy's BLAS gives it two), and that repeat must not skip the abort of the run."""
+    numpy's BLAS gives it two), and that repeat must not skip the abort of the run.
+
+    The signals are handled in a thread of their own (:meth:`install`: the C-level handler
+    writes the signal's number to a pipe, ``signal.set_wakeup_fd``), never in a Python
+    signal handler: that one runs in the main thread between any two bytecodes, also while
+    the main thread holds the future's (non-reentrant) lock, in ``done()`` or
+    ``add_done_callback`` called by the executor, and completing the future there waited
+    for that lock for ever (a node left alive after its launcher was killed, 1 run in ~20
+    under load)."""
 
     REPEAT_S = 0.5
 
@@ -80,9 +89,26 @@ class StopFlag:
         return future
 
     def install(self) -> StopFlag:
+        """Take SIGINT / SIGTERM (from the main thread, before ``rclpy.init``): the Python
+        handler does nothing, a daemon thread reads the wakeup pipe and calls
+        :meth:`handler`."""
+        r, w = os.pipe()
+        os.set_blocking(w, False)
         for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self.handler)
+            signal.signal(sig, _ignore)
+        signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+        threading.Thread(target=self._watch, args=(r,), name="signals", daemon=True).start()
         return self
+
+    def _watch(self, fd: int) -> None:
+        while True:
+            for signum in os.read(fd, 64):
+                if signum in (signal.SIGINT, signal.SIGTERM):
+                    self.handler(signum, None)
+
+
+def _ignore(signum, frame) -> None:
+    """The Python-level handler of SIGINT / SIGTERM (:meth:`StopFlag.install`)."""
 
 
 def spin_nodes(nodes, executor, wall_limit: float | None = None, extra=(), stop=None) -> int:
