@@ -63,7 +63,10 @@ def lock_domain(domain_id: int, what: str) -> int | None:
     import fcntl
     import os
 
-    fd = os.open(DOMAIN_LOCK.format(domain_id), os.O_CREAT | os.O_RDWR, 0o666)
+    try:  # another user's lock file may not open for writing: held by that user
+        fd = os.open(DOMAIN_LOCK.format(domain_id), os.O_CREAT | os.O_RDWR, 0o666)
+    except OSError:
+        return None
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
