@@ -210,8 +210,12 @@ def launcher_case(
         time.sleep(0.05)
     t_gone = time.monotonic() - t_kill
     time.sleep(0.3)  # the last lines of the nodes
+    left = run.alive()
+    for name in left:  # an orphan: its Python stacks (faulthandler, on since the executor)
+        os.kill(run.seen[name], signal.SIGABRT)
+    time.sleep(1.0 if left else 0.0)
     text = run.text()
-    assert not run.alive() and t_gone < GONE_WITHIN, (t_gone, run.alive(), text[-3000:])
+    assert not left and t_gone < GONE_WITHIN, (t_gone, left, text[-8000:])
     assert not TRACE.search(text), text[-4000:]
     return t_gone, text
 
@@ -411,7 +415,8 @@ def test_a_signal_while_the_main_thread_is_inside_the_wake_future_does_not_hang(
     """The orphan race (issue 19): the stop signal came while the main thread held the
     wake future's lock (the executor in ``done()`` / ``add_done_callback``); a Python
     signal handler completing that future there waited for the lock for ever, and the
-    node outlived its killed launcher. The signals are taken in a thread now."""
+    node outlived its killed launcher. Now a thread records the signal and touches
+    nothing else; the main thread completes the future (``deliver``)."""
     code = (
         "import os, signal, time\n"
         "from rclpy.task import Future\n"
@@ -421,10 +426,10 @@ def test_a_signal_while_the_main_thread_is_inside_the_wake_future_does_not_hang(
         "with fut._lock:\n"
         "    os.kill(os.getpid(), signal.SIGTERM)\n"
         "    t = time.monotonic()\n"
-        "    while time.monotonic() - t < 0.2: pass\n"
-        "t = time.monotonic()\n"
-        "while not fut.done() and time.monotonic() - t < 5: time.sleep(0.01)\n"
-        "print(stop.signum, fut.done() and fut.result())\n"
+        "    while not stop() and time.monotonic() - t < 5: pass\n"
+        "held = fut._pending()\n"
+        "stop.deliver()\n"
+        "print(stop.signum, held, fut.done() and fut.result())\n"
     )
     try:
         out = subprocess.run(
@@ -432,7 +437,7 @@ def test_a_signal_while_the_main_thread_is_inside_the_wake_future_does_not_hang(
         )
     except subprocess.TimeoutExpired:
         pytest.fail("the process hung in its signal handler (deadlock on the future's lock)")
-    assert out.returncode == 0 and out.stdout.split() == ["15", "15"], out
+    assert out.returncode == 0 and out.stdout.split() == ["15", "True", "15"], out
 
 
 @pytest.mark.skipif(

@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
@@ -44,24 +45,29 @@ def make_executor(kind: str = "events", context=None):
 
 
 class StopFlag:
-    """SIGINT / SIGTERM: records the signal (``signum``); true once one came, and
-    completes the future given to :meth:`wakes` (an executor busy with a lock-step in one
-    process returns from ``spin_until_future_complete`` only when that future is done:
-    measured, it does not come back for its timeout while callbacks keep coming). A second
+    """SIGINT / SIGTERM: records the signal (``signum``); true once one came. A second
     signal ends the process at once (exit code 128 + its number), except a repeat of the
     first within ``REPEAT_S``: the launcher's PR_SET_PDEATHSIG is sent once per thread of
     the dead launcher that the node is reparented through (Linux ``forget_original_parent``;
     numpy's BLAS gives it two), and that repeat must not skip the abort of the run.
 
-    The signals are handled in a thread of their own (:meth:`install`: the C-level handler
-    writes the signal's number to a pipe, ``signal.set_wakeup_fd``), never in a Python
-    signal handler: that one runs in the main thread between any two bytecodes, also while
-    the main thread holds the future's (non-reentrant) lock, in ``done()`` or
-    ``add_done_callback`` called by the executor, and completing the future there waited
-    for that lock for ever (a node left alive after its launcher was killed, 1 run in ~20
-    under load)."""
+    The spin loop's future given to :meth:`wakes` is completed by :meth:`deliver`, called
+    in the main thread only (a steady timer of :func:`spin_nodes`, every ``DELIVER_S``):
+    an executor busy with a lock-step returns from ``spin_until_future_complete`` only when
+    that future is done (measured: not for its timeout while callbacks keep coming).
+
+    The signals are taken by a thread of their own (:meth:`install`: the C-level handler
+    writes the signal's number to a pipe, ``signal.set_wakeup_fd``) that only records them.
+    Not in a Python signal handler completing the future, as before: that one runs in the
+    main thread between any two bytecodes, also while the main thread holds the future's
+    non-reentrant lock (the executor in ``done()`` / ``add_done_callback``), and waited for
+    that lock for ever; nor by completing the future from that thread (it schedules the
+    future's callbacks on the executor from outside its thread): either left a node alive
+    after its launcher was killed (the issue: 1 run in ~20 under load; the second: once
+    in ~35 runs here)."""
 
     REPEAT_S = 0.5
+    DELIVER_S = 0.02
 
     def __init__(self):
         self.signum: int | None = None
@@ -72,21 +78,25 @@ class StopFlag:
         return self.signum is not None
 
     def handler(self, signum, frame) -> None:
+        """Record ``signum`` (the signal thread; touches nothing else)."""
         if self.signum is not None:
             if signum == self.signum and time.monotonic() - self._t_first < self.REPEAT_S:
                 return
             os._exit(128 + signum)
-        self.signum = signum
         self._t_first = time.monotonic()
-        if self._future is not None and not self._future.done():
-            self._future.set_result(signum)
+        self.signum = signum
 
     def wakes(self, future: Future) -> Future:
         """Complete ``future`` too when a signal comes (now, if one came); returns it."""
         self._future = future
-        if self.signum is not None and not future.done():
-            future.set_result(self.signum)
+        self.deliver()
         return future
+
+    def deliver(self) -> None:
+        """In the main thread: complete the future of :meth:`wakes` if a signal came."""
+        f = self._future
+        if self.signum is not None and f is not None and not f.done():
+            f.set_result(self.signum)
 
     def install(self) -> StopFlag:
         """Take SIGINT / SIGTERM (from the main thread, before ``rclpy.init``): the Python
@@ -121,7 +131,10 @@ def spin_nodes(nodes, executor, wall_limit: float | None = None, extra=(), stop=
         executor.add_node(n)
     deadline = math.inf if wall_limit is None else time.monotonic() + wall_limit
     ctx = nodes[0].context
-    wake = t_failed = None
+    wake = t_failed = timer = None
+    if isinstance(stop, StopFlag):  # a signal completes the wake future from here
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        timer = nodes[0].create_timer(stop.DELIVER_S, stop.deliver, clock=steady)
     try:
         while ctx.ok() and not (stop is not None and stop()):
             if wake is None or wake.done():
@@ -157,6 +170,9 @@ def spin_nodes(nodes, executor, wall_limit: float | None = None, extra=(), stop=
         return 130
     except (KeyboardInterrupt, ExternalShutdownException):
         return 130
+    finally:
+        if timer is not None:
+            nodes[0].destroy_timer(timer)
 
 
 def use_dds_profile(env=None) -> None:
