@@ -210,8 +210,12 @@ def launcher_case(
         time.sleep(0.05)
     t_gone = time.monotonic() - t_kill
     time.sleep(0.3)  # the last lines of the nodes
+    left = run.alive()
+    for name in left:  # an orphan: its Python stacks (faulthandler, on since the executor)
+        os.kill(run.seen[name], signal.SIGABRT)
+    time.sleep(1.0 if left else 0.0)
     text = run.text()
-    assert not run.alive() and t_gone < GONE_WITHIN, (t_gone, run.alive(), text[-3000:])
+    assert not left and t_gone < GONE_WITHIN, (t_gone, left, text[-8000:])
     assert not TRACE.search(text), text[-4000:]
     return t_gone, text
 
@@ -221,6 +225,26 @@ def test_a_killed_launcher_leaves_no_orphans_and_no_tracebacks(launch, files, si
     t_gone, text = launcher_case(launch, files, 0.5, single)
     assert "stopped by SIGTERM" in text  # the nodes saw their parent die (PDEATHSIG)
     print(f"\nlauncher killed mid-run: every node gone {t_gone:.2f} s later, no traceback")
+
+
+def test_a_stopped_node_is_named_as_the_one_that_stopped_answering(launch, files):
+    """``kill -STOP`` of the estimator for longer than the timeout: the others time out
+    (exit code 1) and the launcher names the estimator, not the first that timed out."""
+    long, _, fast = files
+    run = launch("--scenario", long, "--params", fast, "--timeout", TIMEOUT, name="frozen")
+    run.wait_for(r"run net_fault:")
+    time.sleep(0.3)
+    pid = run.children()["estimator"]
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        run.wait_for(r"waiting up to \d+ s for the others", timeout=30)
+        time.sleep(TIMEOUT + 0.5)
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    assert run.wait(timeout=30) == 1
+    text = run.text()
+    assert "failed: node estimator stopped answering (its process was stopped" in text, text[-3000:]
+    assert not TRACE.search(text), text[-4000:]
 
 
 # ---------------------------------------------------------------------- the recorder
@@ -385,6 +409,75 @@ def test_campaign(launch, files, tmp_path):
     print(f"launcher: {len(gone)} kills, nodes gone within {max(gone):.2f} s, 0 tracebacks")
     for o in outcomes:
         print(f"  {o.case} ({o.actual_phase}): {o.named_s:.2f} / {o.ended_s:.2f} s: {o.verdict}")
+
+
+def test_a_signal_while_the_main_thread_is_inside_the_wake_future_does_not_hang():
+    """The orphan race (issue 19): the stop signal came while the main thread held the
+    wake future's lock (the executor in ``done()`` / ``add_done_callback``); a Python
+    signal handler completing that future there waited for the lock for ever, and the
+    node outlived its killed launcher. Now a thread records the signal and touches
+    nothing else; the main thread completes the future (``deliver``)."""
+    code = (
+        "import os, signal, time\n"
+        "from rclpy.task import Future\n"
+        "from imdrive_ros.nodes.runtime import StopFlag\n"
+        "stop = StopFlag().install()\n"
+        "fut = stop.wakes(Future())\n"
+        "with fut._lock:\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+        "    t = time.monotonic()\n"
+        "    while not stop() and time.monotonic() - t < 5: pass\n"
+        "held = fut._pending()\n"
+        "stop.deliver()\n"
+        "print(stop.signum, held, fut.done() and fut.result())\n"
+    )
+    try:
+        out = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, timeout=20
+        )
+    except subprocess.TimeoutExpired:
+        pytest.fail("the process hung in its signal handler (deadlock on the future's lock)")
+    assert out.returncode == 0 and out.stdout.split() == ["15", "True", "15"], out
+
+
+@pytest.mark.skipif(
+    not os.environ.get("IMDRIVE_FAULT_CAMPAIGN"),
+    reason="on demand with the fault campaign: IMDRIVE_FAULT_CAMPAIGN=30 (100 kills)",
+)
+def test_launcher_kill_campaign_under_load(files, ros_domain, tmp_path):
+    """The launcher SIGKILLed ``IMDRIVE_LAUNCHER_KILLS`` (100) times, one process per
+    node, 0-1 s into the run, while two CPU burners load the machine: 0 orphans, 0
+    tracebacks (the orphan race of issue 19). Each case in a ROS domain of its own."""
+    from conftest import Launch, lock_domain
+
+    n = int(os.environ.get("IMDRIVE_LAUNCHER_KILLS", "100"))
+    rng = random.Random(int(os.environ.get("IMDRIVE_FAULT_SEED", "2024")))
+    burn = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(2)]
+    gone = []
+    try:
+        for i in range(n):
+            made = []
+
+            def start(*args, name="launch", fresh_domain=False, made=made, i=i):
+                d, fd = lock_domain()
+                made.append((Launch(args, tmp_path, d, f"{name}{i}"), fd))
+                return made[-1][0]
+
+            try:
+                gone.append(launcher_case(start, files, rng.uniform(0.0, 1.0))[0])
+            finally:
+                for run, fd in made:
+                    run.cleanup()
+                    os.close(fd)
+    finally:
+        for p in burn:
+            p.kill()
+            p.wait()
+    g = np.array(gone)
+    print(
+        f"\nlauncher killed {n} times under load: every node gone within {g.max():.2f} s "
+        f"(mean {g.mean():.2f}, median {np.median(g):.2f}); 0 orphans, 0 tracebacks"
+    )
 
 
 def test_a_repeated_pdeathsig_does_not_skip_the_abort_but_a_later_signal_ends_at_once(

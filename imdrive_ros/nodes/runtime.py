@@ -16,10 +16,12 @@ import math
 import os
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
@@ -43,16 +45,29 @@ def make_executor(kind: str = "events", context=None):
 
 
 class StopFlag:
-    """SIGINT / SIGTERM handler: records the signal (``signum``); true once one came, and
-    completes the future given to :meth:`wakes` (an executor busy with a lock-step in one
-    process returns from ``spin_until_future_complete`` only when that future is done:
-    measured, it does not come back for its timeout while callbacks keep coming). A second
+    """SIGINT / SIGTERM: records the signal (``signum``); true once one came. A second
     signal ends the process at once (exit code 128 + its number), except a repeat of the
     first within ``REPEAT_S``: the launcher's PR_SET_PDEATHSIG is sent once per thread of
     the dead launcher that the node is reparented through (Linux ``forget_original_parent``;
-    numpy's BLAS gives it two), and that repeat must not skip the abort of the run."""
+    numpy's BLAS gives it two), and that repeat must not skip the abort of the run.
+
+    The spin loop's future given to :meth:`wakes` is completed by :meth:`deliver`, called
+    in the main thread only (a steady timer of :func:`spin_nodes`, every ``DELIVER_S``):
+    an executor busy with a lock-step returns from ``spin_until_future_complete`` only when
+    that future is done (measured: not for its timeout while callbacks keep coming).
+
+    The signals are taken by a thread of their own (:meth:`install`: the C-level handler
+    writes the signal's number to a pipe, ``signal.set_wakeup_fd``) that only records them.
+    Not in a Python signal handler completing the future, as before: that one runs in the
+    main thread between any two bytecodes, also while the main thread holds the future's
+    non-reentrant lock (the executor in ``done()`` / ``add_done_callback``), and waited for
+    that lock for ever; nor by completing the future from that thread (it schedules the
+    future's callbacks on the executor from outside its thread): either left a node alive
+    after its launcher was killed (the issue: 1 run in ~20 under load; the second: once
+    in ~35 runs here)."""
 
     REPEAT_S = 0.5
+    DELIVER_S = 0.02
 
     def __init__(self):
         self.signum: int | None = None
@@ -63,26 +78,47 @@ class StopFlag:
         return self.signum is not None
 
     def handler(self, signum, frame) -> None:
+        """Record ``signum`` (the signal thread; touches nothing else)."""
         if self.signum is not None:
             if signum == self.signum and time.monotonic() - self._t_first < self.REPEAT_S:
                 return
             os._exit(128 + signum)
-        self.signum = signum
         self._t_first = time.monotonic()
-        if self._future is not None and not self._future.done():
-            self._future.set_result(signum)
+        self.signum = signum
 
     def wakes(self, future: Future) -> Future:
         """Complete ``future`` too when a signal comes (now, if one came); returns it."""
         self._future = future
-        if self.signum is not None and not future.done():
-            future.set_result(self.signum)
+        self.deliver()
         return future
 
+    def deliver(self) -> None:
+        """In the main thread: complete the future of :meth:`wakes` if a signal came."""
+        f = self._future
+        if self.signum is not None and f is not None and not f.done():
+            f.set_result(self.signum)
+
     def install(self) -> StopFlag:
+        """Take SIGINT / SIGTERM (from the main thread, before ``rclpy.init``): the Python
+        handler does nothing, a daemon thread reads the wakeup pipe and calls
+        :meth:`handler`."""
+        r, w = os.pipe()
+        os.set_blocking(w, False)
         for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self.handler)
+            signal.signal(sig, _ignore)
+        signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+        threading.Thread(target=self._watch, args=(r,), name="signals", daemon=True).start()
         return self
+
+    def _watch(self, fd: int) -> None:
+        while True:
+            for signum in os.read(fd, 64):
+                if signum in (signal.SIGINT, signal.SIGTERM):
+                    self.handler(signum, None)
+
+
+def _ignore(signum, frame) -> None:
+    """The Python-level handler of SIGINT / SIGTERM (:meth:`StopFlag.install`)."""
 
 
 def spin_nodes(nodes, executor, wall_limit: float | None = None, extra=(), stop=None) -> int:
@@ -97,8 +133,11 @@ def spin_nodes(nodes, executor, wall_limit: float | None = None, extra=(), stop=
         executor.add_node(n)
     deadline = math.inf if wall_limit is None else time.monotonic() + wall_limit
     ctx = nodes[0].context
-    wake = t_failed = None
+    wake = t_failed = timer = None
     ending = False  # a live run ends in order after a stop
+    if isinstance(stop, StopFlag):  # a signal completes the wake future from here
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        timer = nodes[0].create_timer(stop.DELIVER_S, stop.deliver, clock=steady)
     try:
         while ctx.ok():
             if stop is not None and stop() and not ending:
@@ -138,6 +177,9 @@ def spin_nodes(nodes, executor, wall_limit: float | None = None, extra=(), stop=
         return 130
     except (KeyboardInterrupt, ExternalShutdownException):
         return 130
+    finally:
+        if timer is not None:
+            nodes[0].destroy_timer(timer)
 
 
 def use_dds_profile(env=None) -> None:
