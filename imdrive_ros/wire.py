@@ -45,6 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import topics as T
+from .core.observers.base import is_lost_track
 
 JOINT = (
     "rotor"  # the one joint of /motor/joint_state, /estimator/joint_state, /drive/speed_reference
@@ -469,12 +470,13 @@ def uncdr_joint_velocity(b) -> tuple[int, float]:
 
 
 def health_message(t_ns: int, gate_open: bool, reason: str) -> bytes:
-    """/estimator/health: level OK while the adaptation gate is open, WARN while frozen
-    (the message's own constants, docs/design.md §7)."""
+    """/estimator/health: level OK while the adaptation gate is open, WARN while frozen or
+    while the estimator has lost track and re-acquires (the message's own constants,
+    docs/design.md §7, §3.7 (R10))."""
     return cdr_diagnostic_array(
         t_ns,
         "estimator",
-        DIAG_OK if gate_open else DIAG_WARN,
+        DIAG_OK if gate_open and not is_lost_track(reason) else DIAG_WARN,
         reason,
         {"gate_open": "true" if gate_open else "false"},
     )

@@ -354,3 +354,108 @@ def test_motoring_factor_is_the_sign_of_the_air_gap_power():
     assert motoring_py(30.0, -5.0, eta, KAPPA_P) < 1e-3
     assert motoring_py(-30.0, 5.0, eta, KAPPA_P) < 1e-3
     assert motoring_py(0.0, 0.0, eta, KAPPA_P) == pytest.approx(0.5 * (1.0 + math.tanh(1.0)))
+
+
+# ----------------------------------------------------------------------------- self-recovery
+
+KICK_POINTS = [(n, t_l, s) for n in (750.0, 1440.0) for t_l in (0.0, T_RATED) for s in (0.0, 0.05)]
+
+
+@pytest.mark.parametrize("n_rpm, T_L, noise", KICK_POINTS)
+def test_a_500_rpm_kick_of_the_speed_state_is_detected_and_recovered(params, n_rpm, T_L, noise):
+    """Issue 20 part 4 (design §3.7 (R10)): +500 rpm added to the ASMO's speed state in a
+    sensorless closed loop at steady state is reported as "lost track" within 50 ms, and
+    w_m_hat is back within 10 rpm of the true speed within 0.5 s, without a trip; no
+    lost-track event before the kick (measured: detected 0.1-0.2 ms after it, back in 6-9 ms
+    without noise and 0.10-0.19 s at 0.05 A)."""
+    q = X.speed_state_kick(params, n_rpm, T_L, noise_std=noise)
+    print(
+        f"\n  {n_rpm:.0f} rpm {T_L:+.1f} N m noise {noise:.2f} A: detect "
+        f"{q['t_detect'] * 1e3:.2f} ms, back (10 rpm) {q['t_back'] * 1e3:.1f} ms, after: "
+        f"mean {q['e_mean']:+.3f} rms {q['e_rms']:.3f} rpm, events {q['events']}"
+    )
+    assert q["error"] is None and not q["tripped"], q
+    assert q["events_before"] == 0, q
+    assert q["events"] >= 1, q
+    assert q["t_detect"] <= 0.050, q
+    assert q["t_back"] <= 0.5, q
+    assert abs(q["e_mean"]) <= 1.0 and q["e_rms"] <= 5.0, q
+
+
+def test_the_kick_is_the_same_in_the_fused_loop_and_step_by_step(params):
+    """The test hook acts on the drive between two runs: the fused loop and the stepwise path
+    give the same detection, recovery and errors."""
+    a = X.speed_state_kick(params, 750.0, T_RATED, t_observe=0.1)
+    b = X.speed_state_kick(params, 750.0, T_RATED, t_observe=0.1, stepwise=True)
+    assert a == b
+
+
+def test_no_lost_track_in_the_sensorless_scenarios(s1, s3):
+    """No recovery event (R10) in the nominal S1 and S3 runs."""
+    from imdrive_ros.analysis.summary import recoveries
+
+    for r in (s1[0], s3[0]):
+        assert recoveries(r) == [], r.health
+
+
+def test_a_recovery_is_a_warn_and_a_failure_of_the_maps():
+    """A lost-track health (R10) is WARN on /estimator/health (whatever the gate), a
+    "recovered" status that the sweep's summary does not count as ok, and a RECOVERED in
+    compare's status."""
+    from imdrive_ros import wire
+    from imdrive_ros.analysis.score import (
+        ErrorStats,
+        GateStats,
+        ObserverScore,
+        RotorResistanceScore,
+    )
+    from imdrive_ros.analysis.sweep import case as C
+    from imdrive_ros.analysis.sweep.outputs import per_observer
+    from imdrive_ros.core.observers.base import LOST, health_text, is_lost_track
+
+    reason = health_text(LOST, 59.0, 1.8, 0.5, 0.45)
+    assert is_lost_track(reason) and not is_lost_track(health_text(0.0, 0.0, 0.0, 0.5, 0.45))
+    values = {"gate_open": "true"}
+    assert wire.health_message(0, True, reason) == wire.cdr_diagnostic_array(
+        0, "estimator", wire.DIAG_WARN, reason, values
+    )
+    assert wire.health_message(0, True, "ok") == wire.cdr_diagnostic_array(
+        0, "estimator", wire.DIAG_OK, "ok", values
+    )
+    t = np.linspace(0.0, 1.0, 1001)
+    w = np.full_like(t, 100.0)
+    rows = []
+    for rec in (False, True):
+        row = {"observer": "asmo", "failed": False, "cost_s": 0.0}
+        C._score(
+            row,
+            t,
+            w,
+            w,
+            [("w", 0.5, 1.0)],
+            w_rated=150.0,
+            error=None,
+            tripped=False,
+            recovered=rec,
+        )
+        rows.append(row)
+    assert [r["status"] for r in rows] == ["ok", "recovered"]
+    s = per_observer(rows, ["asmo"])[0]
+    assert (s["ok"], s["recovered"]) == (1, 1)
+    score = ObserverScore(
+        "asmo",
+        "ASMO",
+        1,
+        0.0,
+        None,
+        True,
+        GateStats(0.0, 1.0),
+        ErrorStats(0.0, 0.0, 0.0, 0.0, 1),
+        None,
+        [],
+        None,
+        RotorResistanceScore(False),
+        recoveries=2,
+        t_first_recovery=1.8,
+    )
+    assert score.status.startswith("RECOVERED 2x")

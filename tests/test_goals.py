@@ -107,6 +107,19 @@ def test_G7_stable_with_R_s_detuned_at_30_rpm(report):
         assert r.max_abs_e <= margin(f"G7_{sid}_max"), (sid, r.max_abs_e)
 
 
+def test_no_recovery_event_in_the_report_runs(report):
+    """Issue 20 part 4: the ASMO's loss-of-track warning (design §3.7 (R10)) never fires in
+    G1-G7: the scenario runs, the G1 grid, the G5 kicks and the G6 runs."""
+    rows = {k: r.recoveries for k, r in report.rows.items() if r.recoveries}
+    assert not rows, rows
+    grid = [(p["speed_rpm"], p["load_Nm"]) for p in report.extra["g1_grid"] if p["recoveries"]]
+    assert not grid, grid
+    g5 = [(p["speed_rpm"], p["load_Nm"]) for p in report.extra["g5"] if p.get("recoveries")]
+    assert not g5, g5
+    g6 = {k: v["recoveries"] for k, v in report.extra["g6_identification"].items()}
+    assert not any(g6.values()), g6
+
+
 def test_the_goals_fail_when_the_runs_say_so(report):
     """The judge can fail: the same rows with G4's transient pushed past 20 rpm and G7's
     S5f marked diverged are not met."""

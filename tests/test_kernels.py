@@ -421,14 +421,19 @@ def test_the_replays_exercise_every_branch(both):
         assert np.all(np.isfinite(loop)) and all(
             loop[:, 4 * j + 3].sum() > 1500 for j in range(len(COMPARED))
         ), traj
-    rs = compiled["regen/asmo_scheduled_Rs"]
-    assert np.ptp(rs[:, -1]) > 0.0  # the a_s state (R_s_hat) moved
-    # the ASMO's bandwidth (R4) inside its clamps on noisy data, on the cap K1/(4 Phi) on
-    # noise-free data and on the floor lambda0 with a tiny ripple target
+    # the ASMO's state after the estimate, 4 complex outputs and 3 diagnostics
     from imdrive_ros.core.observers.asmo import AS
 
+    st0 = 5 + 8 + 3
+    rs = compiled["regen/asmo_scheduled_Rs"]
+    assert np.ptp(rs[:, st0 + AS.a_s]) > 0.0  # the a_s state (R_s_hat) moved
+    # the loss-of-track test (R10) both set and cleared on some replay
+    lost = np.concatenate([v[:, st0 + AS.lost] for k, v in compiled.items() if "asmo" in k])
+    assert lost.max() == 1.0 and lost.min() == 0.0
+    # the ASMO's bandwidth (R4) inside its clamps on noisy data, on the cap K1/(4 Phi) on
+    # noise-free data and on the floor lambda0 with a tiny ripple target
     a = load_params().asmo
-    col = 5 + 8 + 3 + AS.w_b  # estimate, 4 complex outputs, 3 diagnostics, then the state
+    col = st0 + AS.w_b
     lam0 = a.lambda0_ratio * load_params().motor.eta
     cap = a.K1 / (4.0 * a.Phi)
     w_b = compiled["noisy/asmo"][:, col]

@@ -109,3 +109,16 @@ def test_content_hash_sees_content_not_files(msb, tmp_path):
     c = msb.content_hashes(_bag(tmp_path / "c", [1.0, 2.0, 3.0000000000000004]))  # one bit
     assert c["topics"][T.PHASE_CURRENTS]["sha256"] != a["topics"][T.PHASE_CURRENTS]["sha256"]
     assert c["topics"][T.PHASE_CURRENTS]["count"] == 3
+
+
+@needs_bags
+@pytest.mark.parametrize("name", SAMPLE)
+def test_no_lost_track_on_the_nominal_sample_bags(name):
+    """Issue 20 part 4: the ASMO's loss-of-track warning (design §3.7 (R10)) never fires on
+    the nominal sample bags (open-loop replay, as compare runs it)."""
+    from imdrive_ros.analysis.inputs import load_inputs
+    from imdrive_ros.analysis.run import run_observer
+
+    run = run_observer("asmo", load_inputs(BAGS / name))
+    assert run.error is None
+    assert run.recoveries == 0, (name, run.t_first_recovery)

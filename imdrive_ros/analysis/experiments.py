@@ -36,7 +36,7 @@ from ..core.lockstep import ControllerBlock, Drive
 from ..core.params import Params, load_params
 from ..core.scenario import load_scenario, parse_scenario
 from ..sim import SimResult, simulate
-from .summary import run_metrics
+from .summary import recoveries, run_metrics
 
 RPM = metrics.RPM  # rad/s -> rpm
 T_RELEASE = metrics.SETTLE_S  # s, speed reference released (design note §5.2)
@@ -115,6 +115,7 @@ def _steady_metrics(r: SimResult, tl: dict, speed_rpm: float, load_Nm: float) ->
         "load_Nm": load_Nm,
         "error": r.error,
         "window": (tl["t0"], tl["t1"]),
+        "recoveries": len(recoveries(r)),
     }
     m = (t >= tl["t0"]) & (t <= tl["t1"])
     if r.error is not None or not m.any():
@@ -255,6 +256,7 @@ def initial_speed_error(
     sc2 = _scenario(params, "g5_observe", t_observe, [(0.0, speed_rpm)], [(0.0, load_Nm)])
     r2 = simulate(params, sc2, sensored=True, drive=drive)
     out["error"] = r2.error
+    out["recoveries"] = len(recoveries(r1)) + len(recoveries(r2))
     if r2.error is not None:
         return out
     e = (r2["w_m_hat"] - r2["w_m"]) * RPM
@@ -272,6 +274,66 @@ def initial_speed_error(
         e_end=float(e[t >= t[-1] - 0.02].mean()),
         t_threshold=settle(np.abs(e) > threshold_rpm),
         t_10pct=settle(np.abs(e - e_before) > 0.1 * abs(error_rpm)),
+    )
+    return out
+
+
+def speed_state_kick(
+    params: Params,
+    speed_rpm: float,
+    load_Nm: float,
+    kick_rpm: float = 500.0,
+    noise_std: float = 0.0,
+    back_rpm: float = 10.0,
+    t_observe: float = 1.0,
+    stepwise: bool = False,
+) -> dict:
+    """Self-recovery (issue 20 part 4, design §3.7 (R10)): the *sensorless* drive settles at
+    the operating point (:func:`steady_timeline`, current-sensor noise ``noise_std`` A rms,
+    seed 1), then ``kick_rpm`` is added to the ASMO's speed state (``set_state(w_m=...)``:
+    the test hook, here only) and the drive runs ``t_observe`` s more on the same drive
+    (fused loop, or ``stepwise``).
+
+    Returns ``t_detect`` (s from the kick to the first "lost track" health, nan if none),
+    ``t_back`` (s until |e| stays <= ``back_rpm``, nan if not), ``e_mean``/``e_rms`` (rpm)
+    from then to the end, ``events`` (lost-track events after the kick), ``events_before``
+    (before it), ``tripped``, ``error`` and ``peak`` (max |e| after the kick)."""
+    from ..core.inverter import CurrentSensor
+
+    tl = steady_timeline(speed_rpm)
+    t_kick = tl["t0"]
+    sc1 = _scenario(
+        params,
+        "kick_settle",
+        t_kick,
+        [(0.0, 0.0), (T_RELEASE, 0.0), (tl["t_ramp_end"], speed_rpm)],
+        [(0.0, 0.0), (tl["t_load0"], 0.0), (tl["t_load1"], load_Nm)],
+    )
+    drive = Drive(params, False, CurrentSensor(noise_std=noise_std, seed=1))
+    r1 = simulate(params, sc1, sensored=False, drive=drive, stepwise=stepwise)
+    out = {"speed_rpm": speed_rpm, "load_Nm": load_Nm, "kick_rpm": kick_rpm, "error": r1.error}
+    out["events_before"] = len(recoveries(r1))
+    out["tripped"] = drive.inverter.tripped
+    if r1.error is not None:
+        return out
+    asmo = drive.estimator.estimator
+    asmo.set_state(w_m=asmo.state["w_r"] / params.motor.n_p + kick_rpm / RPM)
+    sc2 = _scenario(params, "kick_observe", t_observe, [(0.0, speed_rpm)], [(0.0, load_Nm)])
+    r2 = simulate(params, sc2, sensored=False, drive=drive, stepwise=stepwise)
+    ev = recoveries(r2)
+    e = (r2["w_m_hat"] - r2["w_m"]) * RPM
+    bad = np.flatnonzero(~(np.abs(e) <= back_rpm))
+    k = 0 if bad.size == 0 else int(bad[-1]) + 1
+    after = e[k:]
+    out.update(
+        error=r2.error,
+        tripped=drive.inverter.tripped,
+        events=len(ev),
+        t_detect=ev[0] if ev else math.nan,
+        t_back=float(r2.t[k]) if k < e.size else math.nan,
+        e_mean=float(after.mean()) if after.size else math.nan,
+        e_rms=float(np.sqrt(np.mean(after * after))) if after.size else math.nan,
+        peak=float(np.abs(e).max()),
     )
     return out
 

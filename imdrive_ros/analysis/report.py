@@ -31,7 +31,7 @@ from ..sim import SimResult, simulate
 from . import experiments
 from .jsonout import write_json
 from .plotting import annotate_windows, envelope
-from .summary import loss_of_control, run_metrics, speed_error
+from .summary import loss_of_control, recoveries, run_metrics, speed_error
 
 SCENARIOS = ("S1", "S2", "S3", "S4", "S5a", "S5b", "S5c", "S5d", "S5e", "S5f", "S5g", "S6")
 G2_MEAN_RPM = 1.0  # §5.4 G2: |mean e| <= 1 rpm and steady RMS(e) <= 1 rpm
@@ -77,6 +77,7 @@ class ScenarioRow:
     max_abs_e: float = math.nan  # sensorless, whole run from metrics.SETTLE_S
     J: float = math.nan  # sensorless
     loss_of_control_s: float | None = None  # sensorless drive, start of the loss
+    recoveries: int = 0  # sensorless: the estimator's lost-track events (design §3.7 (R10))
 
 
 @dataclass
@@ -104,6 +105,7 @@ def scenario_row(name: str, sensored: SimResult, sensorless: SimResult) -> Scena
     )
     row.J = el.J
     row.loss_of_control_s = loss_of_control(sensorless)
+    row.recoveries = len(recoveries(sensorless))
     for w in sensorless.scenario.windows:
         row.windows[w.name] = WindowRow(
             el.windows[w.name], es.windows[w.name], ml["windows"][w.name]["tracking_mean_rpm"]
@@ -490,6 +492,7 @@ def g6_point(params: Params, sid: str) -> dict:
         "adapted_rms": st.rms,
         "R_r_ratio": float(r["R_r_hat"][-1] / true_rr),
         "diverged": diverged(r),
+        "recoveries": len(recoveries(r)),
     }
 
 

@@ -60,7 +60,7 @@ def run_observer(name: str, inp: BagInputs, progress=None, stepwise: bool = Fals
             how = -1
         compute = time.perf_counter() - t0
         if how == DONE:
-            return _result(name, p, w, psi, rr, gate, n, compute, None)
+            return _result(name, p, w, psi, rr, gate, n, compute, None, obs)
         w[:] = psi[:] = rr[:] = np.nan  # the per-sample loop names the error (rare path)
         gate[:] = False
     warm = make_estimator(p)  # load the compiled kernels outside the timed loop
@@ -92,10 +92,11 @@ def run_observer(name: str, inp: BagInputs, progress=None, stepwise: bool = Fals
     done = n if error is None else k
     if progress is not None and error is not None:
         progress(n, n)  # close the bar
-    return _result(name, p, w, psi, rr, gate, done, compute, error)
+    return _result(name, p, w, psi, rr, gate, done, compute, error, obs)
 
 
-def _result(name, p, w, psi, rr, gate, done, compute, error) -> ObserverRun:
+def _result(name, p, w, psi, rr, gate, done, compute, error, obs) -> ObserverRun:
     varies = bool(np.isfinite(rr).any() and np.nanmax(rr) != np.nanmin(rr))
     estimates_rr = varies or (name == "asmo" and p.asmo.lambda_eta > 0.0)
-    return ObserverRun(w, psi, rr, gate, done, compute, error, estimates_rr)
+    n_lost, t_lost = getattr(obs, "lost_events", (0, math.nan))  # the ASMO's (R10)
+    return ObserverRun(w, psi, rr, gate, done, compute, error, estimates_rr, n_lost, t_lost)

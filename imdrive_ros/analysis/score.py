@@ -8,6 +8,7 @@ divergence and the tuning objective J.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,6 +33,8 @@ class ObserverRun:
     compute_s: float  # wall time of the loop
     error: str | None  # why it stopped early, or None
     estimates_R_r: bool
+    recoveries: int = 0  # lost-track events (the ASMO's self-recovery, design §3.7 (R10))
+    t_first_recovery: float = math.nan  # s from the first sample, nan if none
 
 
 @dataclass
@@ -88,6 +91,8 @@ class ObserverScore:
     R_r: RotorResistanceScore
     mean_estimate_rpm: float | None = None  # without ground truth
     bag_problems: int = 0  # problems of the bag it ran on (BagInputs.problems): flagged
+    recoveries: int = 0  # lost-track events (design §3.7 (R10)): a WARN in the status
+    t_first_recovery: float = math.nan  # s from the bag's first sample
 
     @property
     def us_per_sample(self) -> float:
@@ -106,6 +111,11 @@ class ObserverScore:
             out.append("FAILED: " + self.error)
         elif self.e is not None and self.e.diverged:
             out.append(f"diverged at t = {self.e.diverged_at:.3f} s")
+        if self.recoveries:
+            out.append(
+                f"RECOVERED {self.recoveries}x (lost track first at "
+                f"t = {self.t_first_recovery:.4f} s)"
+            )
         if self.bag_problems:
             out.append(f"FLAGGED: {self.bag_problems} problem(s) of the bag (listed with it)")
         return "; ".join(out) or "ok"
@@ -215,6 +225,8 @@ def score(inp: BagInputs, name: str, run: ObserverRun) -> ObserverScore:
         R_r=rr,
         mean_estimate_rpm=mean_est,
         bag_problems=len(inp.problems),
+        recoveries=run.recoveries,
+        t_first_recovery=float(inp.t[0]) + run.t_first_recovery if run.recoveries else math.nan,
     )
 
 

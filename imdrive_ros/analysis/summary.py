@@ -13,6 +13,7 @@ import numpy as np
 
 from ..core import metrics
 from ..core.metrics import RPM, SpeedErrorMetrics
+from ..core.observers.base import is_lost_track
 from ..results import SimResult
 from .plotting import annotate_windows, envelope
 
@@ -31,6 +32,12 @@ def speed_error(r: SimResult) -> SpeedErrorMetrics:
 def loss_of_control(r: SimResult) -> float | None:
     """Start (s) of the first loss of control (§5.4, closed loop), None if none."""
     return metrics.loss_of_control_time(r.t, r["w_m"], r["w_m_ref"], r.params.motor.w_m_rated)
+
+
+def recoveries(r: SimResult) -> list[float]:
+    """Times (s) the estimator reported a loss of track (design §3.7 (R10)): each one a
+    recovery event, a WARN."""
+    return [float(r.t[k]) for k, _, h in r.health if is_lost_track(h) and k < r.n]
 
 
 def run_metrics(r: SimResult) -> dict:
@@ -111,6 +118,14 @@ def format_summary(r: SimResult, bag: str | None = None, counts: dict | None = N
         state.append(f"DIVERGED at {run['diverged_at_s']:.3f} s")
     if run["loss_of_control_at_s"] is not None:
         state.append(f"LOSS OF CONTROL from {run['loss_of_control_at_s']:.3f} s")
+    lost = recoveries(r)
+    if lost:
+        state.append(
+            f"RECOVERED {len(lost)}x (estimator lost track at "
+            + ", ".join(f"{t:.4f}" for t in lost[:5])
+            + (" ..." if len(lost) > 5 else "")
+            + " s)"
+        )
     lines.append(
         f"  estimate: run max |e| {run['estimate_run_max_rpm']:.2f} rpm (from "
         f"{run['settle_s']:g} s), J {run['J']:.2f} rpm" + ("; " + ", ".join(state) if state else "")

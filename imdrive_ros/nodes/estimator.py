@@ -36,6 +36,7 @@ from rcl_interfaces.msg import SetParametersResult
 from .. import topics as T
 from ..core.errors import ParameterError
 from ..core.lockstep import EstimatorBlock
+from ..core.observers.base import is_lost_track
 from ..core.params import SPECS, Params, check_value
 from ..core.registry import make_estimator
 from ..wire import JOINT, cdr_joint_state, cdr_vector3_stamped, health_message
@@ -136,6 +137,8 @@ class EstimatorNode(DriveNode):
             return OK, "", [("gate open", "unknown"), ("gate", "no sample yet")]
         gate_open, reason = self._health
         values = [("gate open", str(gate_open).lower()), ("gate", reason)]
+        if is_lost_track(reason):
+            return WARN, reason, values
         return (OK, "", values) if gate_open else (WARN, f"gate closed: {reason}", values)
 
     def step(self, k, i_abc, v_abc, w_m=(math.nan,)) -> None:

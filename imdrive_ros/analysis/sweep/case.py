@@ -23,6 +23,9 @@ Scores, with e = w_m_hat - w_m in mechanical rpm (design note §5.4):
 - ``lost_control`` (closed loop only): the true speed more than 0.2 x rated speed from its
   reference for longer than 0.5 s;
 - ``tripped``: the inverter's over-current trip ended the run (``error`` holds its text);
+- ``recovered`` (closed loop): the estimator reported a loss of track and re-acquired
+  (its health said "lost track", docs/design.md §3.7 (R10)): a failure in the maps, the
+  recovery is a safety net, not a way to pass;
 - ``J`` = mean over steady windows of RMS(e) + 0.1 * run_max (the tuning objective of
   issue 12); 1000 for a case that diverged, tripped, failed or did not finish its run;
 - ``cost_s``: the wall time of the call; ``cpu_s`` its CPU time (this thread), which is
@@ -50,6 +53,7 @@ from imdrive_ros.core.metrics import (
     run_max_abs,
     window_stats,
 )
+from imdrive_ros.core.observers.base import is_lost_track
 from imdrive_ros.core.params import Params, load_params, parse_params_text
 from imdrive_ros.core.scenario import Scenario, parse_scenario
 
@@ -66,6 +70,7 @@ METRICS = (
     "tripped",
     "diverged",
     "lost_control",
+    "recovered",
     "e_mean",
     "e_rms",
     "e_max",
@@ -151,6 +156,7 @@ def _closed_loop(p: Params, sc: Scenario, sensored: bool) -> dict:
         "v_applied": clarke(s["v_a"], s["v_b"], s["v_c"]),
         "error": r.error,
         "tripped": drive.inverter.tripped,
+        "recovered": any(is_lost_track(h) for _, _, h in r.health),
     }
 
 
@@ -190,6 +196,7 @@ def _base_row(case: Case) -> dict:
         tripped=False,
         diverged=False,
         lost_control=None,
+        recovered=False,
         e_mean=math.nan,
         e_rms=math.nan,
         e_max=math.nan,
@@ -219,7 +226,9 @@ def failed_row(case: Case, error: str, cost_s: float = math.nan) -> dict:
     return row
 
 
-def _score(row, t, w_m, w_hat, windows, *, w_ref=None, w_e=None, w_rated, error, tripped):
+def _score(
+    row, t, w_m, w_hat, windows, *, w_ref=None, w_e=None, w_rated, error, tripped, recovered=False
+):
     with np.errstate(over="ignore", invalid="ignore"):
         e = (w_hat - w_m) * RPM
     stats = [window_stats(t, e, w0, w1) for _, w0, w1 in windows]
@@ -234,7 +243,17 @@ def _score(row, t, w_m, w_hat, windows, *, w_ref=None, w_e=None, w_rated, error,
     loc = None if w_ref is None else loss_of_control_time(t, w_m, w_ref, w_rated) is not None
     rms = [s.rms for s in stats]
     bad = diverged or tripped or not stats  # a run stopped on an error counts as diverged
-    status = "tripped" if tripped else "diverged" if diverged else "lost_control" if loc else "ok"
+    status = (
+        "tripped"
+        if tripped
+        else "diverged"
+        if diverged
+        else "lost_control"
+        if loc
+        else "recovered"
+        if recovered
+        else "ok"
+    )
     row.update(
         status=status,
         failed=False,
@@ -242,6 +261,7 @@ def _score(row, t, w_m, w_hat, windows, *, w_ref=None, w_e=None, w_rated, error,
         tripped=bool(tripped),
         diverged=bool(diverged),
         lost_control=loc,
+        recovered=bool(recovered),
         e_mean=float(np.mean([s.mean for s in stats])) if stats else math.nan,
         e_rms=float(np.mean(rms)) if stats else math.nan,
         e_max=float(np.max([s.max_abs for s in stats])) if stats else math.nan,
@@ -289,12 +309,14 @@ def _run(case: Case, row: dict) -> None:
     if case.kind == "sensorless":
         run = _closed_loop(p, sc, sensored=False)
         w_hat, error = run["w_m_hat"], run["error"]
+        recovered = run["recovered"]
     else:
         dp = params_of(case.drive_params_text, "drive params")
         run = _DRIVES.get(case.group, lambda: _closed_loop(dp, sc, sensored=True))
         rep = _replay(p, case.observer, run, sc)
         w_hat = rep.w_m
         error = run["error"] if run["error"] is not None else rep.error
+        recovered = False
     _score(
         row,
         run["t"],
@@ -306,6 +328,7 @@ def _run(case: Case, row: dict) -> None:
         w_rated=p.motor.w_m_rated,
         error=error,
         tripped=run["tripped"],
+        recovered=recovered,
     )
 
 

@@ -3,7 +3,7 @@
 Heatmaps: observer x speed x load, one sheet (PNG) per level of every other axis that
 varies (noise, detuning, dead-time compensation, motor, ...). A cell shows the steady RMS
 of e (rpm; the median over the cell's cases when a seed axis repeats them); a cell with a
-diverged case is marked X, a trip T, a failed case F, a loss of control L. Monte-Carlo
+diverged case is marked X, a trip T, a failed case F, a loss of control L, a recovery (the estimator lost track) R. Monte-Carlo
 sweeps get a scatter plot (speed against load) per observer instead. Without speed/load
 axes (scenario or bag sweeps) the sheet is observer x scenario (or bag).
 """
@@ -18,7 +18,13 @@ import numpy as np
 
 from .spec import LOAD_AXES, SPEED_AXES, SweepSpec
 
-_MARKS = (("failed", "F"), ("tripped", "T"), ("diverged", "X"), ("lost_control", "L"))
+_MARKS = (
+    ("failed", "F"),
+    ("tripped", "T"),
+    ("diverged", "X"),
+    ("lost_control", "L"),
+    ("recovered", "R"),
+)
 _LABELS = {
     "speed_rpm": "speed (rpm)",
     "speed_pu": "speed (pu of rated)",
@@ -54,6 +60,7 @@ def per_observer(rows: list[dict], observers) -> list[dict]:
                 "diverged": sum(bool(r["diverged"]) for r in rs),
                 "lost_control": sum(bool(r["lost_control"]) for r in rs),
                 "tripped": sum(bool(r["tripped"]) for r in rs),
+                "recovered": sum(bool(r.get("recovered")) for r in rs),
                 "failed": sum(bool(r["failed"]) for r in rs),
                 "rms_median": _pct([r["e_rms"] for r in fin], 50),
                 "rms_p95": _pct([r["e_rms"] for r in fin], 95),
@@ -125,7 +132,7 @@ def _grid(ax, rows, x, y, xs, ys, norm):
     for iy, vy in enumerate(ys):
         for ix, vx in enumerate(xs):
             cell = [r for r in rows if r[y] == vy and (x is None or r[x] == vx)]
-            mark = next((m for k, m in _MARKS if any(r[k] for r in cell)), "")
+            mark = next((m for k, m in _MARKS if any(r.get(k) for r in cell)), "")
             if cell and not mark:
                 grid[iy, ix] = float(np.median([r["e_rms"] for r in cell]))
             labels[iy, ix] = mark or (_f(grid[iy, ix], ".2g") if cell else "")
@@ -226,17 +233,19 @@ def summary_md(spec: SweepSpec, rows: list[dict], pngs: list[str], n_cases: int)
         "cases that finished without divergence or trip. *Worst run max* is the largest "
         "whole-run max |e| of those cases too (a diverged one is counted as diverged). Diverged: "
         "|e| > 300 rpm or non-finite after 0.5 s; loss of control: true speed > 0.2 x "
-        "rated from its reference for > 0.5 s (closed loop).",
+        "rated from its reference for > 0.5 s (closed loop); recovered: the estimator lost "
+        "track and re-acquired (closed loop; a failure, not in *ok*).",
         "",
-        "| observer | cases | ok | diverged | loss of control | tripped | failed "
+        "| observer | cases | ok | diverged | loss of control | tripped | recovered | failed "
         "| median steady RMS (rpm) | p95 steady RMS (rpm) | median abs. steady mean (rpm) "
         "| worst run max (rpm) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for s in per_observer(rows, spec.observers):
         lines.append(
             f"| {s['observer']} | {s['cases']} | {s['ok']} | {s['diverged']} | "
-            f"{s['lost_control']} | {s['tripped']} | {s['failed']} | {_f(s['rms_median'])} | "
+            f"{s['lost_control']} | {s['tripped']} | {s['recovered']} | {s['failed']} | "
+            f"{_f(s['rms_median'])} | "
             f"{_f(s['rms_p95'])} | {_f(s['mean_abs_median'])} | {_f(s['run_max_worst'], '.1f')} |"
         )
     cost = [r["cost_s"] for r in rows if math.isfinite(r["cost_s"])]

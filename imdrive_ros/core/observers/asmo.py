@@ -26,6 +26,9 @@ correct (sample k, measured i_k; ``_kernels``-style function :func:`asmo_correct
     deta_hat/dt = lambda_eta·Im{conj(z_f)·(L_m·i_s - psi_hat)}·w_e_hat/(D·max(w_e_hat², w_n²)),
                   clamped to [eta_min, eta_max]·eta_nom, z_f = LPF_tau_z(z)            (16b)
     g = (lambda0 - j·w_e_hat)/(eta_hat - j·w_r_hat)  (13), or g = 1 (hybrid: §6)
+    nu = LPF_wd(|e_i|²), w_d = K1/(4 Phi): lost track while nu > nu_on·sigma_ab² + e_lost²,
+    e_lost = (Phi/K1)·c·|psi_hat|·(rated slip), until nu < nu_off·sigma_ab² + e_lost²/4;
+    reported (health LOST), no state changed on it (self-recovery, design §3.7)          (R10)
 predict (Heun/RK2 over [t_k, t_{k+1}) with the voltage stamped t_k, z held):
     di_hat/dt  = -(R_s/sigma L_s)·i_hat + c·[eta_hat·(psi_hat - L_m·i_hat) - j·w_r_hat·psi_hat]
                  + b·v_s + z                                                           (9)
@@ -70,7 +73,17 @@ import numpy as np
 from .. import _kernels
 from .._kernels import im_observer_heun, layout, new_vector, smo_switch
 from ..params import Params
-from .base import EO, FAULT, OB, OBC, ObserverBase, advance_theta, estimate_out, gate_update
+from .base import (
+    EO,
+    FAULT,
+    LOST,
+    OB,
+    OBC,
+    ObserverBase,
+    advance_theta,
+    estimate_out,
+    gate_update,
+)
 
 # State: observer current and flux, z; the noise estimate (R1: the previous innovation
 # e_prev and s2 = sigma_ab²); q (R3), m and its low-pass mlp (R5, R6), w_e,f and T_e,f
@@ -81,7 +94,8 @@ from .base import EO, FAULT, OB, OBC, ObserverBase, advance_theta, estimate_out,
 AS = layout(
     "AsmoState",
     "i_re i_im psi_re psi_im z_re z_im e_prev_re e_prev_im s2 q_re q_im m_re m_im mlp_re "
-    "mlp_im wef tef x t_I tau_L w_b d eta w_r K2_re K2_im a_s zf_re zf_im",
+    "mlp_im wef tef x t_I tau_L w_b d eta w_r K2_re K2_im a_s zf_re zf_im nu lost t_lost "
+    "n_lost t_lost0",
 )
 # Constants (asmo_constants): the rules of §3.7 from the motor data, T_s and the gains.
 AC = layout(
@@ -89,7 +103,8 @@ AC = layout(
     "K1 Phi L_m k_T psi_min2 n_p J B mech_ff T_s lambda0 flux_gain cc b "
     "w_q k_l pw_motoring L_m_kT wb_min wb_max e_tgt k_n g_inv s2_a wef_a tef_a w_proj tq0 imin2 "
     "zf_a w_n2 lambda_eta eta_min eta_max eta_w_min eta_T_min eta_law eta_eps_max "
-    "eta_rate_max lambda_Rs Rs_w_max phi_min2 a_s_min a_s_max",
+    "eta_rate_max lambda_Rs Rs_w_max phi_min2 a_s_min a_s_max nu_a nu_n nu_on nu_off "
+    "e_lost2 lost_rpm",
 )
 # codes of the flux_gain and eta_law options in the constant vector
 UNITY, SCHEDULED, HYBRID = 0.0, 1.0, 2.0
@@ -98,6 +113,9 @@ ETA_16B, ETA_IN_PHASE = 0.0, 1.0
 # growth of the leak of q (R3) with the stator frequency, w_l = w_q + K_LEAK·|w_e,f|: the
 # integrator's quality factor w_e/w_l tends to 1/K_LEAK (docs/asmo_robustness.md §3)
 K_LEAK = 0.1
+# (R10) the loss-of-track test's margin over the noise, in standard deviations of the
+# averaged |e_i|² (chi-square with 2 degrees of freedom: its standard deviation is its mean)
+LOST_SIGMAS = 6.0
 # sharpness of the smooth sign of the air-gap power (motoring): the hybrid flux gain's u_P
 # and the motoring factor of the R_s projection (R2)
 KAPPA_P = 0.01
@@ -147,6 +165,11 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
     st[AS.e_prev_re] = e_re
     st[AS.e_prev_im] = e_im
     st[AS.s2] += c[AC.s2_a] * ((d_re * d_re + d_im * d_im) * c[AC.g_inv] - st[AS.s2])
+    # (R10) loss of track: nu = LPF_wd(|e_i|²) against what the noise explains,
+    #       nu_n·sigma_ab² (E|e_i|² = 4 sigma_ab²/(2 - kappa) inside the boundary layer) with
+    #       its fluctuation, plus the innovation e_lost² = (Phi/K1·c·|psi_hat|·dw_lost)² of a
+    #       speed error dw_lost = the rated slip (design §3.7); on above nu_on, off below nu_off
+    st[AS.nu] += c[AC.nu_a] * ((e_re * e_re + e_im * e_im) - st[AS.nu])
     # (R2) R_s-blind part of z at low f_e and light load: with g = 1 an R_s error adds
     #      -(dR_s/sigma L_s)·i_s to z, so the part of z along i_s is dropped with weight pi
     wef = st[AS.wef]
@@ -310,6 +333,15 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
                 st[AS.a_s] = min(max(a_s, c[AC.a_s_min]), c[AC.a_s_max])
         w_r = st[AS.x] + k1 * u
         st[AS.w_r] = w_r
+        # (R10) while the gate is open; the state is reported, the laws run on unchanged
+        e_l2 = c[AC.e_lost2] * den
+        if st[AS.lost] == 0.0:
+            if st[AS.nu] > c[AC.nu_on] * st[AS.s2] + e_l2:
+                st[AS.lost] = 1.0
+        elif st[AS.nu] < c[AC.nu_off] * st[AS.s2] + 0.25 * e_l2:
+            st[AS.lost] = 0.0
+    else:
+        st[AS.lost] = 0.0
     # K2 = (g - 1)/c of eq. (13), used by the prediction. While the gate is closed w_r_hat
     # is frozen (possibly far from the truth), and a gain scheduled on it can inflate the
     # flux estimate until the gate opens on a false flux (measured: 20 Wb at 600 rpm with
@@ -391,6 +423,17 @@ def asmo_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
         o[EO.health] = FAULT
         o[EO.health_a] = psi_abs
         o[EO.health_b] = g[OB.k] * gc[OBC.T_s]
+    elif st[AS.lost] != 0.0:  # (R10): lost track, re-acquiring (the values fixed per event)
+        if st[AS.t_lost] < 0.0:  # a new event: its time, and the count of events
+            st[AS.t_lost] = (g[OB.k] - 1.0) * gc[OBC.T_s]
+            st[AS.n_lost] += 1.0
+            if st[AS.n_lost] == 1.0:
+                st[AS.t_lost0] = st[AS.t_lost]
+        o[EO.health] = LOST
+        o[EO.health_a] = c[AC.lost_rpm]
+        o[EO.health_b] = st[AS.t_lost]
+    else:
+        st[AS.t_lost] = -1.0
     o[EO.d0] = w_e
     o[EO.d1] = dw
     o[EO.d2] = u
@@ -452,6 +495,11 @@ def asmo_constants(params: Params) -> np.ndarray:
     eta_nom = m.eta
     lambda0 = e.lambda0_ratio * eta_nom
     r = noise_rules(params)
+    # (R10): the innovation's averaging rate (its corner the bandwidth cap K1/(4 Phi)), the
+    # noise's share E|e_i|²/sigma_ab² = 4/(2 - kappa), the rated slip as the lost speed error
+    nu_a = 1.0 - math.exp(-T_s * r["wb_max"])
+    nu_n = 4.0 / (2.0 - e.K1 * T_s / e.Phi)
+    w_lost = eta_nom * m.L_m / m.k_T * m.T_rated / (psi_r_nom * psi_r_nom)
     return new_vector(
         AC,
         K1=e.K1,
@@ -502,6 +550,13 @@ def asmo_constants(params: Params) -> np.ndarray:
         phi_min2=(0.05 * params.controller.I_max / (sLs * psi_r_nom)) ** 2,
         a_s_min=0.5 * m.R_s / sLs,
         a_s_max=1.5 * m.R_s / sLs,
+        # (R10) loss of track (design §3.7)
+        nu_a=nu_a,
+        nu_n=nu_n,
+        nu_on=nu_n * (1.0 + LOST_SIGMAS * math.sqrt(nu_a / (2.0 - nu_a))),
+        nu_off=nu_n,
+        e_lost2=(e.Phi / e.K1 * m.c * w_lost) ** 2,
+        lost_rpm=w_lost / m.n_p * 30.0 / math.pi,
     )
 
 
@@ -547,6 +602,11 @@ class ASMO(ObserverBase, name="asmo"):
             a_s=m.a_s,
             zf_re=z,
             zf_im=z,
+            nu=z,
+            lost=z,
+            t_lost=-1.0,
+            n_lost=z,
+            t_lost0=-1.0,
         )
         self._gc[OBC.fault_samples] = int(round(self.FAULT_AFTER / T_s))
         self._correct_block, self._predict_block = asmo_correct_block, asmo_predict_block
@@ -571,6 +631,13 @@ class ASMO(ObserverBase, name="asmo"):
             params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, params.drive.T_s
         )
         self._c = const
+
+    @property
+    def lost_events(self) -> tuple[int, float]:
+        """The lost-track events (R10) since the start and the time of the first (s, from
+        the first sample; nan if none)."""
+        n = int(self._st[AS.n_lost])
+        return n, float(self._st[AS.t_lost0]) if n else math.nan
 
     # state views for tests and analysis
     @property

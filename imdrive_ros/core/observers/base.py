@@ -83,7 +83,9 @@ EO = layout(
     "health health_a health_b d0 d1 d2",
 )
 # health codes
-OK, MAGNETISING, HOLD, CLOSED, FAULT = 0.0, 1.0, 2.0, 3.0, 4.0
+OK, MAGNETISING, HOLD, CLOSED, FAULT, LOST = 0.0, 1.0, 2.0, 3.0, 4.0, 5.0
+# the start of the LOST reason (a: the speed-error limit, rpm; b: the time it was detected, s)
+LOST_TRACK = "lost track"
 # what a correct block returns besides 0: a state that is not finite (the EKF's check), and
 # where CPython raised OverflowError in the Python this was first written in: x ** 2 and
 # abs() of a complex beyond the float range (numba gives inf there)
@@ -102,10 +104,20 @@ def health_text(code: float, a: float, b: float, on_level: float, off_level: flo
         return "gate hold: waiting for the flux to stay above the gate"
     if code == CLOSED:
         return f"gate closed: |psi_r_hat| = {a:.3f} Wb fell below {off_level:.3f} Wb"
+    if code == LOST:
+        return (
+            f"{LOST_TRACK} at t = {b:.4f} s: the current innovation exceeds what the noise "
+            f"and a {a:.0f} rpm speed error explain; re-acquiring"
+        )
     return (
         f"fault: adaptation gate closed {b:.2f} s after the start "
         f"(|psi_r_hat| = {a:.3f} Wb, gate {on_level:.3f} Wb)"
     )
+
+
+def is_lost_track(reason: str) -> bool:
+    """Whether a health reason is the ASMO's loss-of-track warning (a recovery event)."""
+    return reason.startswith(LOST_TRACK)
 
 
 def sq_overflows_py(x, two):
