@@ -3,7 +3,8 @@
 Heatmaps: observer x speed x load, one sheet (PNG) per level of every other axis that
 varies (noise, detuning, dead-time compensation, motor, ...). A cell shows the steady RMS
 of e (rpm; the median over the cell's cases when a seed axis repeats them); a cell with a
-diverged case is marked X, a trip T, a loss of control L, and a case without a run to
+diverged case is marked X, a trip T, a loss of control L, a recovery (the estimator lost track and re-acquired: a
+failure) V, and a case without a run to
 score (never an observer result) R when refused (bad input) or F when it failed. Monte-Carlo
 sweeps get a scatter plot (speed against load) per observer instead. Without speed/load
 axes (scenario or bag sweeps) the sheet is observer x scenario (or bag).
@@ -28,6 +29,7 @@ _MARKS = (
     ("tripped", "T"),
     ("diverged", "X"),
     ("lost_control", "L"),
+    ("recovered", "V"),
 )
 _LABELS = {
     "speed_rpm": "speed (rpm)",
@@ -65,7 +67,9 @@ def per_observer(rows: list[dict], observers) -> list[dict]:
                 # flags (a diverged case may have lost control too); no run: by status
                 **{k: sum(bool(r[k]) for r in rs) for k in ("diverged", "lost_control")},
                 "tripped": sum(bool(r["tripped"]) for r in rs),
-                **{k: sum(r["status"] == k for r in rs) for k in ("refused", "failed")},
+                **{
+                    k: sum(r["status"] == k for r in rs) for k in ("recovered", "refused", "failed")
+                },
                 "rms_median": _pct([r["e_rms"] for r in fin], 50),
                 "rms_p95": _pct([r["e_rms"] for r in fin], 95),
                 "mean_abs_median": _pct([abs(r["e_mean"]) for r in fin], 50),
@@ -239,17 +243,18 @@ def summary_md(spec: SweepSpec, rows: list[dict], pngs: list[str], n_cases: int)
         f"|e| > 300 rpm or non-finite from {SETTLE_S:g} s on; loss of control: true "
         "speed > 0.2 x rated from its reference for > 0.5 s (closed loop). Refused (bad "
         "input: params, scenario, a plant event making an invalid motor) and failed (an "
-        "error, a worker died) cases have no run: they are no observer's result.",
+        "error, a worker died) cases have no run: they are no observer's result. Recovered: "
+        "the estimator lost track and re-acquired (closed loop; a failure, not in *ok*).",
         "",
-        "| observer | cases | ok | diverged | loss of control | tripped | refused | failed "
+        "| observer | cases | ok | diverged | loss of control | tripped | recovered | refused | failed "
         "| median steady RMS (rpm) | p95 steady RMS (rpm) | median abs. steady mean (rpm) "
         "| worst run max (rpm) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for s in per_observer(rows, spec.observers):
         lines.append(
             f"| {s['observer']} | {s['cases']} | {s['ok']} | {s['diverged']} | "
-            f"{s['lost_control']} | {s['tripped']} | {s['refused']} | {s['failed']} | "
+            f"{s['lost_control']} | {s['tripped']} | {s['recovered']} | {s['refused']} | {s['failed']} | "
             f"{_f(s['rms_median'])} | {_f(s['rms_p95'])} | {_f(s['mean_abs_median'])} | "
             f"{_f(s['run_max_worst'], '.1f')} |"
         )

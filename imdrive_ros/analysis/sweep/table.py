@@ -32,6 +32,7 @@ METRICS = (
     "tripped",
     "diverged",
     "lost_control",
+    "recovered",
     "e_mean",
     "e_rms",
     "e_max",
@@ -73,7 +74,7 @@ TUNE_COLUMNS = (
 _STRING = ("key", "kind", "observer", "scenario_name", "status", "error", "version")
 _STRING += ("params_text", "scenario_text")
 _INT = ("index", "seed", "n_samples")
-_BOOL = ("failed", "tripped", "diverged", "lost_control")
+_BOOL = ("failed", "tripped", "diverged", "lost_control", "recovered")
 _FLOAT_LISTS = ("win_mean", "win_rms", "win_max", "win_f_e_hz")
 
 
