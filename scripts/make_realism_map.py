@@ -9,7 +9,7 @@ seed 2 of issue 20) through the sweep engine into ``--out`` (continuing a sweep 
 there: ``--resume``; ``--no-run``: only read its table), then writes from the table
 
 - ``realism_summary.md``: per observer the counts ok / diverged / lost control / tripped / refused /
-  failed and failures (diverged, lost control or tripped: a case's ``status`` other than
+  failed and failures (diverged, lost control, tripped or recovered: a case's ``status`` other than
   ``ok`` among the cases with a run, as the sweep table counts them), the steady error of
   the ``ok`` cases (RMS: median, mean, worst; the signed steady mean: median of |mean|,
   mean; the worst case's draw), the failures per factor (each two-level axis, speed band,
@@ -33,7 +33,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "config" / "sweeps" / "realism.yaml"
-FAIL = ("diverged", "lost_control", "tripped")  # observer results that lose the speed
+FAIL = ("diverged", "lost_control", "tripped", "recovered")  # results that lose the speed
+# (a recovery, the ASMO's loss-of-track event, counts as a failure: issue 20)
 REF = "ekf"  # the baseline the ASMO is held against (issue 20)
 # the draw's columns shown, with their format
 COLS = (
@@ -230,22 +231,23 @@ def summary_md(res: dict, cost: dict) -> str:
         "timeline as the spec states (robustness.yaml's timeline and 0.4 s steady window). "
         "e = ω̂_m − ω_m (rpm). *Failure* = diverged (|e| > 300 rpm or non-finite from 0.3 s "
         "on), loss of control (true speed > 0.2 × rated from its reference for > 0.5 s) or "
-        "tripped (the inverter's over-current trip), one status per case, as the sweep "
+        "tripped (the inverter's over-current trip) or recovered (the estimator lost track and "
+        "re-acquired: a safety net, not a pass), one status per case, as the sweep "
         "table counts them (`status`); refused / failed cases have no run. The steady "
         "statistics are over the `ok` cases of each observer (so each over its own set): "
         "RMS of e in the window, and its signed mean.",
         "",
-        "| observer | draws | ok | diverged | lost control | tripped | refused | failed | "
+        "| observer | draws | ok | diverged | lost control | tripped | recovered | refused | failed | "
         "failures | steady RMS median / mean / worst (rpm) | steady mean: median abs / mean "
         "(rpm) | worst-RMS draw (its mean, rpm) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---|---|",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|---|",
     ]
     for s in res["per_observer"]:
         r, m = s["rms"], s["abs_mean"]
         L.append(
             f"| {s['observer']} | {s['cases']} | {s['ok']} | {s['diverged']} | "
-            f"{s['lost_control']} | {s['tripped']} | {s['refused']} | {s['failed']} | "
-            f"**{s['failures']}** | {r['median']:.2f} / {r['mean']:.2f} / {r['worst']:.1f} | "
+            f"{s['lost_control']} | {s['tripped']} | {s['recovered']} | {s['refused']} | "
+            f"{s['failed']} | **{s['failures']}** | {r['median']:.2f} / {r['mean']:.2f} / {r['worst']:.1f} | "
             f"{m['median']:.2f} / {s['mean_of_mean']:+.2f} | "
             f"#{s['worst_rms_point']} ({s['worst_rms_mean']:+.1f}) |"
         )
@@ -382,7 +384,7 @@ def main() -> int:
         print(
             f"{s['observer']:>10}: {s['failures']:3d} failures of {s['cases']} "
             f"(diverged {s['diverged']}, lost control {s['lost_control']}, tripped "
-            f"{s['tripped']}); steady RMS median {s['rms']['median']:.2f}, worst "
+            f"{s['tripped']}, recovered {s['recovered']}); steady RMS median {s['rms']['median']:.2f}, worst "
             f"{s['rms']['worst']:.1f} rpm"
         )
     print(

@@ -516,3 +516,65 @@ def test_generated_sweep_specs_raise_only_one_line_project_errors(token, slot, h
     t0 = time.perf_counter()
     check_outcome(lambda: parse_spec(data.decode("utf-8", "replace"), "s.yaml"))
     assert time.perf_counter() - t0 < 2.0
+
+
+# ------------------------------------------------------------------ on demand: through the CLI
+
+CAMPAIGN = int(os.environ.get("IMDRIVE_INPUT_CAMPAIGN", "0") or 0)
+
+
+@pytest.mark.skipif(
+    not CAMPAIGN, reason="the CLI campaign runs on demand: IMDRIVE_INPUT_CAMPAIGN=2000"
+)
+def test_generated_files_through_the_cli(tmp_path):
+    """``IMDRIVE_INPUT_CAMPAIGN=N`` files (params, scenarios, sweep specs in turn, built and
+    mutated as above, seeded by their index) through the command line: ``imdrive scenarios
+    --params``, ``imdrive simulate --scenario`` and ``imdrive sweep --dry-run``. Every run
+    ends in exit 0, 1 or 2 within its time limit (no 3, no hang), a refusal is one line on
+    stderr, nothing prints a traceback, and the input file is never changed. Prints the
+    counts of each outcome."""
+    import random
+
+    tokens = [*TOKENS, "1.0e+3", "0.5", "2"]
+    hows = ["none", "none", "latin-1", "utf-16", "bad byte", "nul", "duplicate line", "cut"]
+    keys = sorted(SPECS)
+    counts: dict[tuple[str, int], int] = {}
+    bad: list[str] = []
+    for n in range(CAMPAIGN):
+        rnd = random.Random(n)
+        token, how, where = rnd.choice(tokens), rnd.choice(hows), rnd.randrange(10**6)
+        kind = ("params", "scenario", "sweep")[n % 3]
+        if kind == "params":
+            text = set_token(SEED_TEXT, rnd.choice(keys), token)
+            args = ["scenarios", "--params", "in.yaml"]
+        elif kind == "scenario":
+            text = scenario_with(rnd.choice(SCENARIO_FIELDS), token)
+            args = ["simulate", "--scenario", "in.yaml", "--out", f"out{n}"]
+        else:
+            text = spec(f"observers: [asmo]\naxes:\n  speed_rpm: [{token}]\n")
+            args = ["sweep", "in.yaml", "--dry-run"]
+        d = tmp_path / str(n)
+        d.mkdir()
+        data = mutate_bytes(text.encode("utf-8"), how, where)
+        (d / "in.yaml").write_bytes(data)
+        try:
+            rc, _, err = run_cli(*args, cwd=d)
+        except subprocess.TimeoutExpired:
+            rc, err = -1, "timeout"
+        counts[(kind, rc)] = counts.get((kind, rc), 0) + 1
+        if rc not in (0, 1, 2) or "Traceback" in err or (rc == 2 and err.count("\n") != 1):
+            bad.append(f"#{n} {kind} {token!r} {how}: exit {rc}: {err.strip()[:300]}")
+        if (d / "in.yaml").read_bytes() != data:
+            bad.append(f"#{n} {kind}: the input file changed")
+    print("\n".join(f"{k} exit {rc}: {c}" for (k, rc), c in sorted(counts.items())))
+    assert not bad, "\n".join(bad[:20])
+
+
+def test_a_run_that_trips_at_its_first_sample_is_summarised_not_a_traceback(tmp_path):
+    """Found by the CLI campaign: a scenario whose sensor noise (1000.5 A, YAML's
+    ``1_000.5``) trips the inverter at sample 0 ended in an IndexError in the summary's
+    load-step analysis (a step the run never reached); now exit 1, the trip named."""
+    (tmp_path / "s.yaml").write_text(SCENARIO.replace("noise_std: 0.0", "noise_std: 1_000.5"))
+    rc, out, err = run_cli("simulate", "--scenario", "s.yaml", "--out", "o", cwd=tmp_path)
+    assert rc == 1, (rc, err)
+    assert "over-current trip" in out and "Traceback" not in out + err

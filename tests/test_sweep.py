@@ -413,7 +413,8 @@ def test_a_refused_case_is_counted_as_refused_never_diverged(tmp_path):
     (c,) = O.per_observer([both, rows[2]], ["asmo"])
     assert (c["ok"], c["diverged"], c["lost_control"], c["refused"]) == (0, 1, 1, 1)
     md = O.summary_md(s, rows, [], len(rows))
-    assert "| asmo | 2 | 1 | 0 | 0 | 0 | 1 | 0 |" in md
+    # observer, cases, ok, diverged, loss of control, tripped, recovered, refused, failed
+    assert "| asmo | 2 | 1 | 0 | 0 | 0 | 0 | 1 | 0 |" in md
     assert "refused: scenario.plant_events: the plant at sample 3000" in md
     marks = []
     O._grid(_Ax(marks), rows[:1] + rows[2:3], None, "speed_rpm", [None], [150.0, 300.0], _norm())
@@ -682,7 +683,8 @@ def test_report_goal_runs_on_the_engine_equal_the_serial_ones():
 
 def test_realism_map_counts_failures_per_observer_and_the_asmo_only_draws():
     """scripts/make_realism_map.py's analysis on rows made by hand: failures are the
-    statuses diverged / lost_control / tripped (refused and failed apart), the steady
+    statuses diverged / lost_control / tripped / recovered (a recovery counts as a failure,
+    issue 20; refused and failed apart), the steady
     statistics over the ok cases, and the draws where the ASMO fails while the EKF holds."""
     import importlib.util
 
@@ -690,10 +692,11 @@ def test_realism_map_counts_failures_per_observer_and_the_asmo_only_draws():
     R = importlib.util.module_from_spec(spec_)
     spec_.loader.exec_module(R)
     spec = parse(
-        "observers: [asmo, ekf]\nsampling: {mode: monte_carlo, n: 4, seed: 1}\n"
+        "observers: [asmo, ekf]\nsampling: {mode: monte_carlo, n: 5, seed: 1}\n"
         "axes: {speed_rpm: {from: 15.0, to: 1440.0}, plant_pwm: [average, single]}\n"
     )
     status = [("diverged", "ok"), ("ok", "tripped"), ("lost_control", "ok"), ("refused", "ok")]
+    status += [("recovered", "ok")]
     rows = []
     for i, c in enumerate(expand(spec)):
         st = status[i // 2][i % 2]
@@ -703,16 +706,11 @@ def test_realism_map_counts_failures_per_observer_and_the_asmo_only_draws():
         )
     res = R.analyse(rows, spec)
     a, e = res["per_observer"]
-    assert (a["failures"], a["diverged"], a["lost_control"], a["refused"], a["ok"]) == (
-        2,
-        1,
-        1,
-        1,
-        1,
-    )
-    assert (e["failures"], e["tripped"], e["ok"]) == (1, 1, 3)
-    assert res["asmo_fails_ekf_holds"] == [0, 2] and res["ekf_fails_asmo_holds"] == [1]
+    got = (a["failures"], a["diverged"], a["lost_control"], a["recovered"], a["refused"], a["ok"])
+    assert got == (3, 1, 1, 1, 1, 1)
+    assert (e["failures"], e["tripped"], e["ok"]) == (1, 1, 4)
+    assert res["asmo_fails_ekf_holds"] == [0, 2, 4] and res["ekf_fails_asmo_holds"] == [1]
     assert a["rms"] == {"n": 1, "median": 2.0, "mean": 2.0, "worst": 2.0}  # its ok case: #2
-    assert e["rms"]["n"] == 3 and e["rms"]["worst"] == 7.0 and e["mean_of_mean"] == -13.0 / 3
-    md = R.summary_md(res, {"cases": 8, "cpu_s": 1.0, "wall_s": 1.0, "cpu_per_case": 0.125})
-    assert "fails where the EKF holds (`ok`) in **2** draws" in md
+    assert e["rms"]["n"] == 4 and e["rms"]["worst"] == 9.0 and e["mean_of_mean"] == -22.0 / 4
+    md = R.summary_md(res, {"cases": 10, "cpu_s": 1.0, "wall_s": 1.0, "cpu_per_case": 0.125})
+    assert "fails where the EKF holds (`ok`) in **3** draws" in md

@@ -67,6 +67,8 @@ def run_metrics(r: SimResult) -> dict:
     for ts in sorted(r.scenario.load_steps):
         # analyse until the load (or the speed reference) changes again
         k0 = int(np.searchsorted(t, ts))
+        if k0 >= len(t):  # the run stopped before the step (a trip, a divergence)
+            continue
         later = np.flatnonzero((T_L[k0:] != T_L[k0]) | (w_ref[k0:] != w_ref[k0]))
         t_next = float(t[k0 + later[0]]) if later.size else None
         ls = metrics.load_step_response(t, w, w_ref, ts, band, t_next)

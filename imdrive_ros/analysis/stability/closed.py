@@ -38,6 +38,7 @@ import math
 import numpy as np
 
 from ...core import metrics
+from ...core.dsfoc import DS
 from ...core.lockstep import Drive, lockstep_sample
 from ...core.machine import MX, InductionMachine
 from ...core.params import Params
@@ -127,8 +128,6 @@ class ClosedLoopMap:
         add("plant.psi_re", "x", MX.psi_re, psi, True)
         add("plant.psi_im", "x", MX.psi_im, psi)
         add("plant.w_m", "x", MX.w_m, m.w_m_rated)
-        from ...core._kernels import DS
-
         for n in _CTL:
             add(f"ctl.{n}", "ctl", getattr(DS, n), m.T_rated if n == "tau_i" else imax)
         vmax = p.inverter.V_dc / math.sqrt(3.0)

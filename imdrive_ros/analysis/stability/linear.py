@@ -222,6 +222,8 @@ def _asmo_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
         "w_b": "diagnostic: recomputed from s2 and |psi_hat| every correction",
         "d": "diagnostic: k1·u of the last correction (read only by set_state)",
     }
+    for n in ("nu", "lost", "t_lost", "n_lost", "t_lost0"):  # (R10): the health flag only
+        left[n] = "diagnostic: the loss-of-track test (R10) feeds the health, never the estimate"
     if not options:
         left["zf_re"] = left["zf_im"] = "R_r / R_s options off: z_f not computed"
     if e.flux_gain == "unity":
