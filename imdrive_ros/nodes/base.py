@@ -383,17 +383,16 @@ class DriveNode(Node):
             try:
                 self.step(k, *vals)
             except Exception as exc:  # noqa: BLE001 - any failure of the block ends the run
-                hint = ""
-                if "cannot publish" in str(exc):
-                    hint = (
-                        " (a subscriber stopped acknowledging, e.g. a killed recorder: "
-                        "lockstep.depth = 0 keeps every sample until all readers have it; "
-                        "lockstep.depth > 0 lets a slow reader lose samples instead)"
+                at = f"sample {k} (t = {k * self.dt * 1e-9:.4f} s)"
+                if "cannot publish" in str(exc):  # rcl's publish error: a reader is gone
+                    self.fail(
+                        f"{at}: cannot publish: a subscriber stopped acknowledging (e.g. a "
+                        "killed recorder; lockstep.depth = 0 keeps every sample until all "
+                        "readers have it, lockstep.depth > 0 lets a slow reader lose samples "
+                        "instead)"
                     )
-                self.fail(
-                    f"sample {k} (t = {k * self.dt * 1e-9:.4f} s): "
-                    f"{type(exc).__name__}: {exc}{hint}"
-                )
+                else:
+                    self.fail(f"{at}: {type(exc).__name__}: {exc}")
                 return
             self.k = k + 1
 
