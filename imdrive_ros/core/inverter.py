@@ -55,6 +55,26 @@ def sgn_band_py(i, band):
 sgn_band = jit(sgn_band_py)
 
 
+def phase_extremes_py(va, vb, vc):
+    """(max, min) of a phase triple as CPython's builtins pick them (the first of equal
+    values): the min-max zero-sequence injection v0 = -(max + min)/2 of the inverter and of
+    the carrier plant's pole references."""
+    hi = va
+    if vb > hi:
+        hi = vb
+    if vc > hi:
+        hi = vc
+    lo = va
+    if vb < lo:
+        lo = vb
+    if vc < lo:
+        lo = vc
+    return hi, lo
+
+
+phase_extremes = jit(phase_extremes_py, inline=True)
+
+
 def inverter_step_py(st, c, va, vb, vc, ia, ib, ic):
     """One period of the inverter (module docstring, steps 1-4, and the trip) for finite
     inputs; mutates ``st``. Returns (v_a, v_b, v_c, i_trip): i_trip = |i_s| when this period
@@ -68,18 +88,8 @@ def inverter_step_py(st, c, va, vb, vc, ia, ib, ic):
         st[IS.tripped] = 1.0
         st[IS.limited] = 0.0
         return 0.0, 0.0, 0.0, math.sqrt(alpha * alpha + d * d / 3.0)
-    # max()/min() as CPython's builtins pick them (the first of equal values)
-    hi = va
-    if vb > hi:
-        hi = vb
-    if vc > hi:
-        hi = vc
-    lo = va
-    if vb < lo:
-        lo = vb
-    if vc < lo:
-        lo = vc
-    v0 = -0.5 * (hi + lo)
+    hi, lo = phase_extremes(va, vb, vc)
+    v0 = -0.5 * (hi + lo)  # the min-max zero-sequence injection
     span = hi - lo
     ua = va + v0
     ub = vb + v0

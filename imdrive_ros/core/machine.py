@@ -37,7 +37,7 @@ import numpy as np
 
 from ._kernels import clarke, inv_clarke, jit, layout, wrap_angle
 from .errors import ParameterError, check_finite
-from .inverter import sgn_band
+from .inverter import phase_extremes, sgn_band
 from .params import InverterParams, MotorParams
 from .scenario import PLANT_PARAMS, PlantSpec
 
@@ -502,16 +502,7 @@ def switched_advance_py(x, pc, po, va, vb, vc, T_L, T, n):
         half = 1 if x[MX.carrier] == 0.0 else 2
         x[MX.carrier] = 1.0 - x[MX.carrier]
     # pole references: the min-max injection (as the inverter's), the duties within [0, 1]
-    hi = va
-    if vb > hi:
-        hi = vb
-    if vc > hi:
-        hi = vc
-    lo = va
-    if vb < lo:
-        lo = vb
-    if vc < lo:
-        lo = vc
+    hi, lo = phase_extremes(va, vb, vc)
     v0 = -0.5 * (hi + lo)
     ia, ib, ic = inv_clarke(x[MX.i_re], x[MX.i_im])
     band = po[PO.i_band]
