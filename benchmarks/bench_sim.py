@@ -33,7 +33,7 @@ import numpy as np
 
 from imdrive_ros.core._kernels import JIT
 from imdrive_ros.core.lockstep import Drive, lockstep_sample
-from imdrive_ros.core.machine import MP, machine_advance, rk4_machine_py
+from imdrive_ros.core.machine import MACHINE_CONST, machine_advance, rk4_machine_py
 from imdrive_ros.core.params import load_params
 from imdrive_ros.core.scenario import load_scenario
 from imdrive_ros.sim import simulate
@@ -122,7 +122,17 @@ def main(argv=None) -> int:
     )
     print(f"  {'machine.step from Python (kernel)':<40} "
           f"{per_call(lambda: m.step(1 + 1j, 0.0, T_s)):7.2f} us")  # fmt: skip
-    py = (m.i_s_ab, m.psi_r_ab, m.w_m, m.theta_m, 1 + 1j, 0.0, T_s, 1, *m._pc[: MP.b + 1].tolist())
+    py = (
+        m.i_s_ab,
+        m.psi_r_ab,
+        m.w_m,
+        m.theta_m,
+        1 + 1j,
+        0.0,
+        T_s,
+        1,
+        *m._pc[: MACHINE_CONST.b + 1].tolist(),
+    )
     print(f"  {'plant RK4 step in CPython':<40} {per_call(lambda: rk4_machine_py(*py)):7.2f} us")
     print(f"  {'empty Python call':<40} {per_call(lambda: None):7.2f} us")
     d = Drive(p, True)

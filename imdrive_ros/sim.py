@@ -23,7 +23,7 @@ import numpy as np
 from .core.fused import Fallback, run_drive
 from .core.inverter import CurrentSensor
 from .core.lockstep import COLUMNS, Drive, lockstep_sample, stepwise_row
-from .core.machine import TR
+from .core.machine import PLANT_TRUTH
 from .core.params import Params
 from .core.scenario import Scenario
 from .results import SimResult
@@ -131,7 +131,7 @@ def _stepwise(
             progress(k, n)
     wall = time.perf_counter() - t0
     data = np.array(rows, dtype=np.float64).reshape(len(rows), len(COLUMNS))
-    tr = np.array(truth, dtype=np.float64).reshape(len(truth), len(TR)) if truth else None
+    tr = np.array(truth, dtype=np.float64).reshape(len(truth), len(PLANT_TRUTH)) if truth else None
     if done is not None:
         data = np.concatenate([done.data, data])
         wall += done.wall_s

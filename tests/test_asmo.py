@@ -322,7 +322,7 @@ def test_the_leak_of_q_keeps_the_steady_state(params, n_rpm, T_L, R_s):
     rotation would move m by arg(jw/(jw + w_l)) (asmo_ripple.md §7: a larger fixed leak
     biased the estimate under load)."""
     from imdrive_ros.analysis.stability import linear as L
-    from imdrive_ros.core.observers.asmo import AC
+    from imdrive_ros.core.observers.asmo import ASMO_CONST
 
     out = []
     for k_l in (0.0, None):  # before issue 20, shipped
@@ -330,11 +330,11 @@ def test_the_leak_of_q_keeps_the_steady_state(params, n_rpm, T_L, R_s):
             params, "asmo", L.operating_point(L.detuned(params, R_s=R_s), n_rpm, T_L), 0.05
         )
         if k_l is not None:
-            M.c[AC.k_l] = k_l
+            M.c[ASMO_CONST.k_l] = k_l
         M.fixed_point()
         m = complex(M.X0[M.names.index("m_re")], M.X0[M.names.index("m_im")])
         out.append(((M.w_m_hat - M.op.w_m) * 30.0 / math.pi, m))
-    assert M.c[AC.k_l] > 0.0
+    assert M.c[ASMO_CONST.k_l] > 0.0
     (b0, m0), (b1, m1) = out
     print(
         f"\n{n_rpm:g} rpm {T_L:+g} N m R_s x{R_s:g}: bias {b0:.5f} -> {b1:.5f} rpm, m {m0:.3e} -> {m1:.3e}"

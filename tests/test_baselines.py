@@ -128,14 +128,14 @@ _OBS = {}
 
 def _gains_at(kind_over, w_r):
     """(g_i, g_psi) the Luenberger observer uses at w_r_hat = w_r."""
-    from imdrive_ros.core.observers.luenberger import LS
+    from imdrive_ros.core.observers.luenberger import LUENBERGER_STATE
 
     key = tuple(sorted(kind_over.items()))
     if key not in _OBS:
         p = load_params({"estimator.type": "luenberger", **kind_over})
         _OBS[key] = (make_estimator(p), p.motor)
     obs, motor = _OBS[key]
-    obs._st[LS.w_r] = w_r  # the gate is closed, so the correction keeps it
+    obs.vectors().st[LUENBERGER_STATE.w_r] = w_r  # the gate is closed, so the correction keeps it
     obs.correct(0j, math.nan)
     return obs.gains, motor
 
@@ -217,8 +217,8 @@ def test_mras_models_agree_when_given_the_true_speed(runs):
     ang, mag = [], []
     m = _window(r, "loaded")
     for k, (i, v) in enumerate(zip(i_ab, v_ab)):
-        obs._st[M.MS.w_r] = n_p * r["w_m"][k - 1] if k else 0.0
-        M.mras_correct(obs._st, obs._c, i.real, i.imag, False)
+        obs.vectors().st[M.MRAS_STATE.w_r] = n_p * r["w_m"][k - 1] if k else 0.0
+        M.mras_correct(obs.vectors().st, obs.vectors().c, i.real, i.imag, False)
         obs.predict(v)
         if m[k]:
             s = obs.state

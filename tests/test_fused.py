@@ -265,14 +265,14 @@ def test_a_non_finite_value_mid_run_continues_step_by_step_from_there(capsys):
     """An infinite load-torque estimate in the ASMO's state: harmless while the gate is
     closed, the speed estimate goes non-finite when it opens. The samples before run fused
     (run again up to there), the rest step by step: the same result as all step by step."""
-    from imdrive_ros.core.observers.asmo import AS
+    from imdrive_ros.core.observers.asmo import ASMO_STATE
 
     p = load_params()
     sc = scenario(SHORT)
     runs = []
     for stepwise in (False, True):
         drive = Drive(p, False)
-        drive.estimator.estimator._st[AS.tau_L] = math.inf
+        drive.estimator.estimator.vectors().st[ASMO_STATE.tau_L] = math.inf
         runs.append(simulate(p, sc, sensored=False, drive=drive, stepwise=stepwise))
     assert_same(*runs)
     k = runs[0].n
@@ -310,7 +310,10 @@ def test_a_drive_runs_on_from_its_state_like_the_stepwise_one():
     assert_same(a1, a2)
     assert_same(b1, b2)
     assert d1.plant.machine._x.tobytes() == d2.plant.machine._x.tobytes()
-    assert d1.estimator.estimator._st.tobytes() == d2.estimator.estimator._st.tobytes()
+    assert (
+        d1.estimator.estimator.vectors().st.tobytes()
+        == d2.estimator.estimator.vectors().st.tobytes()
+    )
     assert d1.v_next == d2.v_next and d1.v_ref_next == d2.v_ref_next
     assert d1.plant.sensor.noise_rows(5).tobytes() == d2.plant.sensor.noise_rows(5).tobytes()
 

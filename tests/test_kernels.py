@@ -291,7 +291,7 @@ def run_kernels(inputs: Path) -> dict[str, np.ndarray]:
                 if kind == "ekf":
                     st = obs._x.tolist() + obs._P.ravel().tolist()
                 else:
-                    st = obs._st.tolist()
+                    st = obs.vectors().st.tolist()
                 diag = [getattr(obs, x) for x in ("w_e", "dw", "u", "eps") if hasattr(obs, x)]
                 rows.append(
                     [e.w_m, e.theta_m, e.T_e, e.R_r, float(e.gate_open)]
@@ -422,18 +422,18 @@ def test_the_replays_exercise_every_branch(both):
             loop[:, 4 * j + 3].sum() > 1500 for j in range(len(COMPARED))
         ), traj
     # the ASMO's state after the estimate, 4 complex outputs and 3 diagnostics
-    from imdrive_ros.core.observers.asmo import AS
+    from imdrive_ros.core.observers.asmo import ASMO_STATE
 
     st0 = 5 + 8 + 3
     rs = compiled["regen/asmo_scheduled_Rs"]
-    assert np.ptp(rs[:, st0 + AS.a_s]) > 0.0  # the a_s state (R_s_hat) moved
+    assert np.ptp(rs[:, st0 + ASMO_STATE.a_s]) > 0.0  # the a_s state (R_s_hat) moved
     # the loss-of-track test (R10) both set and cleared on some replay
-    lost = np.concatenate([v[:, st0 + AS.lost] for k, v in compiled.items() if "asmo" in k])
+    lost = np.concatenate([v[:, st0 + ASMO_STATE.lost] for k, v in compiled.items() if "asmo" in k])
     assert lost.max() == 1.0 and lost.min() == 0.0
     # the ASMO's bandwidth (R4) inside its clamps on noisy data, on the cap K1/(4 Phi) on
     # noise-free data and on the floor lambda0 with a tiny ripple target
     a = load_params().asmo
-    col = st0 + AS.w_b
+    col = st0 + ASMO_STATE.w_b
     lam0 = a.lambda0_ratio * load_params().motor.eta
     cap = a.K1 / (4.0 * a.Phi)
     w_b = compiled["noisy/asmo"][:, col]
@@ -458,18 +458,18 @@ def test_constant_vectors_stay_constant():
 
     drive = Drive(p, True, CurrentSensor())
     est = drive.estimator.estimator
-    c0 = est._c.copy()
+    c0 = est.vectors().c.copy()
     a_s0 = est.state["R_s"]
     ctl_c0 = drive.controller.dsfoc._c.copy()
     assert simulate(p, sc, sensored=True, drive=drive).error is None
-    assert est._c.tobytes() == c0.tobytes()
+    assert est.vectors().c.tobytes() == c0.tobytes()
     assert drive.controller.dsfoc._c.tobytes() == ctl_c0.tobytes()
     assert est.state["R_s"] != a_s0  # it is estimated, in the state
     # set_params rebuilds the constants and keeps every state, the R_s estimate too
-    st = est._st.copy()
+    st = est.vectors().st.copy()
     est.set_params(load_params({"estimator.lambda_Rs": 50.0, "estimator.K1": 9000.0}))
-    assert est._st.tobytes() == st.tobytes()
-    assert est._c.tobytes() != c0.tobytes()
+    assert est.vectors().st.tobytes() == st.tobytes()
+    assert est.vectors().c.tobytes() != c0.tobytes()
 
 
 def test_compiled_primitives_equal_cpython():
@@ -483,8 +483,13 @@ def test_compiled_primitives_equal_cpython():
 
     import numba
 
-    from imdrive_ros.core.inverter import SC, sensor_measure
-    from imdrive_ros.core.observers.base import OBC, abs_overflows, base_vectors, sq_overflows
+    from imdrive_ros.core.inverter import SENSOR_CONST, sensor_measure
+    from imdrive_ros.core.observers.base import (
+        BASE_CONST,
+        abs_overflows,
+        base_vectors,
+        sq_overflows,
+    )
 
     if not _kernels.JIT:
         pytest.skip("numba kernels disabled")
@@ -520,8 +525,8 @@ def test_compiled_primitives_equal_cpython():
     assert np.array_equal(bits(wraps(theta)), bits(want))
     q = 0.01
     i = np.concatenate([rng.standard_normal(n) * 5.0, (np.arange(-200, 200) + 0.5) * q])
-    c = np.zeros(len(SC))
-    c[SC.quantum] = q
+    c = np.zeros(len(SENSOR_CONST))
+    c[SENSOR_CONST.quantum] = q
     got = [sensor_measure(c, x, 0.0, 0.0, 0.0, 0.0, 0.0)[0] for x in i.tolist()]
     assert np.array_equal(bits(got), bits([round(x / q) * q for x in i.tolist()]))
 
@@ -535,7 +540,7 @@ def test_compiled_primitives_equal_cpython():
 
     _, gc = base_vectors(1e-4)
     ok = np.abs(a_re) < 1e150  # beyond, CPython's x ** 2 raises (sq_overflows says so)
-    got = abs_pow(a_re[ok], a_im[ok], gc[OBC.two])
+    got = abs_pow(a_re[ok], a_im[ok], gc[BASE_CONST.two])
     assert np.array_equal(bits(got[:, 0]), bits([abs(z) for z in np.array(za)[ok].tolist()]))
     assert np.array_equal(bits(got[:, 1]), bits([x**2 for x in a_re[ok].tolist()]))
     assert np.any(bits(got[:, 1]) != bits(a_re[ok] * a_re[ok]))  # the distinction matters
@@ -545,7 +550,7 @@ def test_compiled_primitives_equal_cpython():
             raised = False
         except OverflowError:
             raised = True
-        assert sq_overflows(x, gc[OBC.two])[1] is raised, x
+        assert sq_overflows(x, gc[BASE_CONST.two])[1] is raised, x
     for z in (complex(1.5e308, 1.5e308), complex(1e308, 1e308), complex(math.inf, 1.0)):
         try:
             abs(z)
@@ -601,3 +606,29 @@ if __name__ == "__main__":  # the reference run: python tests/test_kernels.py IN
     if _kernels.JIT:
         sys.exit("run with IMDRIVE_NO_JIT=1: the reference is the uncompiled Python source")
     np.savez(sys.argv[2], **run_kernels(Path(sys.argv[1])))
+
+
+def test_layouts_are_typed_and_dense():
+    """Every vector layout is a typing.NamedTuple instance with int fields whose values are
+    its indices 0..n-1 in order (the defaults are written by hand: a repeated or skipped
+    index would make two fields share an entry), one global per layout class."""
+    import importlib
+    import typing
+
+    mods = ["dsfoc", "fused", "inverter", "lockstep", "machine"]
+    mods += [f"observers.{m}" for m in ("asmo", "base", "current_model", "ekf", "luenberger")]
+    mods += ["observers.mras", "observers.smo_textbook"]
+    seen = {}
+    for m in mods:
+        mod = importlib.import_module(f"imdrive_ros.core.{m}")
+        for name, v in vars(mod).items():
+            if not (isinstance(v, tuple) and hasattr(v, "_fields") and name.isupper()):
+                continue
+            cls = type(v)
+            if cls.__module__ != mod.__name__:
+                continue  # imported from its owner
+            assert typing.get_type_hints(cls) == {f: int for f in cls._fields}, name
+            assert tuple(v) == tuple(range(len(v))), f"{m}.{name}: indices {tuple(v)}"
+            assert cls not in seen, f"{m}.{name} and {seen[cls]}: one instance per layout"
+            seen[cls] = f"{m}.{name}"
+    assert len(seen) == 29, sorted(seen.values())  # every layout of the core

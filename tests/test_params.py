@@ -700,7 +700,9 @@ def test_simulate_gives_a_node_section_to_its_block_only(tmp_path):
     assert drive.controller.dsfoc.k_ic == Drive(load_params(f), True).controller.dsfoc.k_ic
     assert drive.controller.dsfoc.k_ic != Drive(seed, True).controller.dsfoc.k_ic
     est = Drive(p, True).estimator.estimator
-    assert np.array_equal(drive.estimator.estimator._c, est._c)  # the estimator: seed motor
+    assert np.array_equal(
+        drive.estimator.estimator.vectors().c, est.vectors().c
+    )  # the estimator: seed motor
     sc = load_scenario("S1", n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
     sc = dataclasses.replace(sc, t_end=0.05)
     fused = simulate(p, sc, sensored=True, blocks=blocks)

@@ -141,12 +141,12 @@ def replay_states(p: Params, r: SimResult, fields) -> dict[str, np.ndarray]:
     est = A.ASMO(p)
     inp = inputs(p, r)
     out = {f: np.empty(inp.n) for f in fields}
-    idx = [getattr(A.AS, f) for f in fields]
+    idx = [getattr(A.ASMO_STATE, f) for f in fields]
     for k, (i, v) in enumerate(zip(inp.i_ab.tolist(), inp.v_ab.tolist())):
         est.correct(i)
         est.predict(v)
         for f, j in zip(fields, idx):
-            out[f][k] = est._st[j]
+            out[f][k] = est.vectors().st[j]
     return out
 
 

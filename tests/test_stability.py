@@ -228,7 +228,7 @@ def asmo_current_flux_rows(p: Params, M: L.ObserverMap) -> tuple[np.ndarray, lis
     def correct(X):
         st = M.load(X)
         A.asmo_correct(st, M.c, I.real, I.imag, True)
-        return np.array([st[A.AS.w_r], st[A.AS.K2_re], st[A.AS.K2_im]]), st
+        return np.array([st[A.ASMO_STATE.w_r], st[A.ASMO_STATE.K2_re], st[A.ASMO_STATE.K2_im]]), st
 
     (w, K2r, K2i), st0 = correct(X0)
     K2 = complex(K2r, K2i)
@@ -236,14 +236,14 @@ def asmo_current_flux_rows(p: Params, M: L.ObserverMap) -> tuple[np.ndarray, lis
     ih, ps = complex(X0[ii], X0[ii + 1]), complex(X0[ip], X0[ip + 1])
     assert max(abs((I - ih).real), abs((I - ih).imag)) < e.Phi  # inside the layer
     z = e.K1 / e.Phi * (I - ih)
-    assert abs(z - complex(st0[A.AS.z_re], st0[A.AS.z_im])) < 1e-9 * e.K1
+    assert abs(z - complex(st0[A.ASMO_STATE.z_re], st0[A.ASMO_STATE.z_im])) < 1e-9 * e.K1
     hs = M.steps_h(X0)
     S = np.empty((3, M.ns))
     for j in range(M.ns):
         dX = np.zeros(M.ns)
         dX[j] = hs[j]
         S[:, j] = (correct(X0 + dX)[0] - correct(X0 - dX)[0]) / (2 * hs[j])
-    Mw, dMw = _model(p, st0[A.AS.eta], st0[A.AS.a_s], w)
+    Mw, dMw = _model(p, st0[A.ASMO_STATE.eta], st0[A.ASMO_STATE.a_s], w)
     x = np.array([ih, ps])
     U = np.array([m.b * M.op.V + z, K2 * z])
     rot = cmath.exp(-1j * M.op.w_e * h)
@@ -382,7 +382,7 @@ def test_left_out_fields_are_constants_diagnostics_or_overwritten(name, params):
     M = L.ObserverMap(params, name, op)
     A_ = M.linearise()[0]
     assert np.all(np.abs(A_).sum(axis=0) > 0), [n for n, c in zip(M.names, A_.T) if not c.any()]
-    lay = L._module_layout(M.est)
+    lay = type(M.est).state_layout
     kept = set(M.idx.tolist())
     n_state = M.nx if M.cov else len(M.st0)
 
@@ -479,7 +479,7 @@ def test_closed_loop_map_predicts_the_rated_speed_oscillation_the_open_loop_miss
         params, "asmo", L.operating_point(L.detuned(params, R_s=0.9), 1440.0, 0.0), 0.05
     )
     for k, v in BEFORE_20.items():
-        om.c[getattr(A.AC, k)] = v
+        om.c[getattr(A.ASMO_CONST, k)] = v
     lam_open = om.poles()[1]
     open_re = float(np.max(lam_open.real[np.isfinite(lam_open.real)]))
     # the run: the map's steady timeline, noise free, w_b frozen at the 0.05 A prior
@@ -518,7 +518,7 @@ def test_shipped_asmo_closed_loop_is_damped_at_rated_speed_with_R_s_error(params
 
 def test_closed_loop_constants_by_name_and_refused_names(params):
     cm = C.ClosedLoopMap(params, "asmo", 300.0, 0.0, 0.0, None, {"k_l": 0.0})
-    assert cm.est._c[A.AC.k_l] == 0.0
+    assert cm.est.vectors().c[A.ASMO_CONST.k_l] == 0.0
     with pytest.raises(ValueError, match="no constant 'nope'"):
         C.ClosedLoopMap(params, "asmo", 300.0, 0.0, 0.0, None, {"nope": 1.0})
     with pytest.raises(ValueError, match="covariance"):

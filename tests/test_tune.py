@@ -134,7 +134,7 @@ def test_normalised_gains_reproduce_todays_on_the_seed_motor_and_scale_with_the_
     (L6), (E5), (T2) written out here from the motor constants of
     config/motor_2p2kw.yaml."""
     from imdrive_ros.core.observers import ekf, luenberger, smo_textbook
-    from imdrive_ros.core.observers.luenberger import LC, Luenberger
+    from imdrive_ros.core.observers.luenberger import LUENBERGER_CONST, Luenberger
 
     p = _motor()
     assert luenberger.speed_law_gains(p) == pytest.approx((0.5, 3000.0), rel=7e-4)
@@ -146,8 +146,10 @@ def test_normalised_gains_reproduce_todays_on_the_seed_motor_and_scale_with_the_
     K_p, K_i = smo_textbook.speed_law_gains(p)
     assert K_p * p.motor.c * p.asmo.K1 * p.drive.T_s / p.asmo.Phi == pytest.approx(0.112)
     assert K_i == pytest.approx(5.0 * 7250.0 / 3953.0, rel=7e-4)
-    c = Luenberger(p)._c
-    assert (c[LC.K_p], c[LC.K_i]) == luenberger.speed_law_gains(p)  # the builder uses them
+    c = Luenberger(p).vectors().c
+    assert (c[LUENBERGER_CONST.K_p], c[LUENBERGER_CONST.K_i]) == luenberger.speed_law_gains(
+        p
+    )  # the builder uses them
 
     q = _motor(CONFIG / "motor_2p2kw.yaml")
     R_s, R_r, L_s, L_r, L_m, n_p, J, T_rated = 3.7, 2.1, 0.245, 0.224, 0.224, 2, 0.015, 14.6

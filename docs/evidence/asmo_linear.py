@@ -105,30 +105,42 @@ class DiscreteASMO:
 
     def __init__(self, params: Params, sched_code: float | None = None):
         est = A.ASMO(params)
-        self.c0 = est._c.copy()
+        self.c0 = est.vectors().c.copy()
         if sched_code is not None:
-            self.c0[A.AC.flux_gain] = sched_code
+            self.c0[A.ASMO_CONST.flux_gain] = sched_code
         self.c = self.c0.copy()
-        self.k2_state = self.c0[A.AC.flux_gain] == 2.0
+        self.k2_state = self.c0[A.ASMO_CONST.flux_gain] == 2.0
         self.ns = NS + 2 if self.k2_state else NS
-        self.eta = est._st[A.AS.eta]
-        self.a_s = est._st[A.AS.a_s]  # the nominal R_s (the on-line estimate's start)
+        self.eta = est.vectors().st[A.ASMO_STATE.eta]
+        self.a_s = est.vectors().st[
+            A.ASMO_STATE.a_s
+        ]  # the nominal R_s (the on-line estimate's start)
         self.n_p = params.motor.n_p
         self.T_s = params.drive.T_s
         self.B = params.motor.B
         self.k_T = params.motor.k_T
-        self.st = np.zeros(len(A.AS))
+        self.st = np.zeros(len(A.ASMO_STATE))
 
     def step(self, S, op, gate_open=True, out=None):
         st = self.st
         st[:] = 0.0
-        st[A.AS.i_re], st[A.AS.i_im], st[A.AS.psi_re], st[A.AS.psi_im] = S[0], S[1], S[2], S[3]
-        st[A.AS.zf_re], st[A.AS.zf_im] = S[4], S[5]
-        st[A.AS.x], st[A.AS.x_c], st[A.AS.tau_L], st[A.AS.w_r] = S[6], S[7], S[8], S[9]
-        st[A.AS.eta] = self.eta
-        st[A.AS.a_s] = self.a_s
+        (
+            st[A.ASMO_STATE.i_re],
+            st[A.ASMO_STATE.i_im],
+            st[A.ASMO_STATE.psi_re],
+            st[A.ASMO_STATE.psi_im],
+        ) = S[0], S[1], S[2], S[3]
+        st[A.ASMO_STATE.zf_re], st[A.ASMO_STATE.zf_im] = S[4], S[5]
+        st[A.ASMO_STATE.x], st[A.ASMO_STATE.x_c], st[A.ASMO_STATE.tau_L], st[A.ASMO_STATE.w_r] = (
+            S[6],
+            S[7],
+            S[8],
+            S[9],
+        )
+        st[A.ASMO_STATE.eta] = self.eta
+        st[A.ASMO_STATE.a_s] = self.a_s
         if self.k2_state:
-            st[A.AS.K2_re], st[A.AS.K2_im] = S[10], S[11]
+            st[A.ASMO_STATE.K2_re], st[A.ASMO_STATE.K2_im] = S[10], S[11]
         self.c[:] = self.c0
         I, V = op["I"], op["V"]
         res = A.asmo_correct(st, self.c, I.real, I.imag, gate_open)
@@ -136,13 +148,22 @@ class DiscreteASMO:
         rot = cmath.exp(-1j * op["w_e"] * self.T_s)
         y = np.empty(self.ns) if out is None else out
         for k, (ir, ii) in enumerate(
-            ((A.AS.i_re, A.AS.i_im), (A.AS.psi_re, A.AS.psi_im), (A.AS.zf_re, A.AS.zf_im))
+            (
+                (A.ASMO_STATE.i_re, A.ASMO_STATE.i_im),
+                (A.ASMO_STATE.psi_re, A.ASMO_STATE.psi_im),
+                (A.ASMO_STATE.zf_re, A.ASMO_STATE.zf_im),
+            )
         ):
             v = complex(st[ir], st[ii]) * rot
             y[2 * k], y[2 * k + 1] = v.real, v.imag
-        y[6], y[7], y[8], y[9] = st[A.AS.x], st[A.AS.x_c], st[A.AS.tau_L], st[A.AS.w_r]
+        y[6], y[7], y[8], y[9] = (
+            st[A.ASMO_STATE.x],
+            st[A.ASMO_STATE.x_c],
+            st[A.ASMO_STATE.tau_L],
+            st[A.ASMO_STATE.w_r],
+        )
         if self.k2_state:
-            y[10], y[11] = st[A.AS.K2_re], st[A.AS.K2_im]
+            y[10], y[11] = st[A.ASMO_STATE.K2_re], st[A.ASMO_STATE.K2_im]
         return y, res
 
     def guess(self, op):

@@ -47,7 +47,7 @@ from imdrive_ros.analysis.stability.plots import pyplot, save_png
 from imdrive_ros.analysis.sweep.case import params_of, scenario_of
 from imdrive_ros.analysis.sweep.spec import expand, parse_spec
 from imdrive_ros.core.metrics import RPM, divergence_time, window_stats
-from imdrive_ros.core.observers.asmo import AC
+from imdrive_ros.core.observers.asmo import ASMO_CONST
 from imdrive_ros.core.params import load_params
 from imdrive_ros.core.scenario import PlantEvent
 
@@ -180,7 +180,7 @@ def reproduce():
         # the same observer open loop beside a sensored drive at the point (docs/stability.md)
         om = ObserverMap(p, "asmo", operating_point(detuned(p, R_s=0.9), n, 0.0), 0.05)
         for k, v in BEFORE.items():
-            om.c[getattr(AC, k)] = v
+            om.c[getattr(ASMO_CONST, k)] = v
         _, lam = om.poles()
         lam = lam[np.isfinite(lam.real)]
         k = int(np.argmax(lam.real))

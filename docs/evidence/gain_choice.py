@@ -82,7 +82,12 @@ def params_for(variant: str):
 def _make_lp_kernel():
     """(13) with K2 low-passed at lambda0: wraps the compiled correction of asmo.py."""
     corr = A.asmo_correct
-    S_K2_RE, S_K2_IM, C_TS, C_LAMBDA0 = A.AS.K2_re, A.AS.K2_im, A.AC.T_s, A.AC.lambda0
+    S_K2_RE, S_K2_IM, C_TS, C_LAMBDA0 = (
+        A.ASMO_STATE.K2_re,
+        A.ASMO_STATE.K2_im,
+        A.ASMO_CONST.T_s,
+        A.ASMO_CONST.lambda0,
+    )
 
     def correct_lp(st, c, i_re, i_im, gate_open):
         k2r = st[S_K2_RE]
@@ -112,7 +117,7 @@ def make_drive(variant: str, sensored: bool, sensor_spec=None) -> tuple:
     sensor = CurrentSensor(s.noise_std, s.offset, s.quantum, s.seed) if s else CurrentSensor()
     d = Drive(p, sensored, sensor)
     est = d.estimator.estimator
-    if variant == "hybrid" and est._c[A.AC.flux_gain] != 2.0:
+    if variant == "hybrid" and est.vectors().c[A.ASMO_CONST.flux_gain] != 2.0:
         note = (
             "ASMO.__init__ does not map flux_gain 'hybrid' to C_SCHED = 2 yet (it runs "
             "as g = 1 without it); the script sets C_SCHED = 2 itself."
@@ -120,7 +125,7 @@ def make_drive(variant: str, sensored: bool, sensor_spec=None) -> tuple:
         if note not in NOTES:
             NOTES.append(note)
             print("NOTE:", note, flush=True)
-        est._c[A.AC.flux_gain] = 2.0
+        est.vectors().c[A.ASMO_CONST.flux_gain] = 2.0
     if variant == "scheduled_lp":
         if _LP is None:
             _LP = _make_lp_kernel()
@@ -245,7 +250,9 @@ def wrong_flux(variant, n, scale, t_inj=1.2, t_after=1.5):
         ew[k] = rpm(io.estimate.w_m - io.plant.w_m)
         dw[k] = rpm(io.plant.w_m - w_ref[k])
         if k == k_inj:
-            ph = complex(est._st[A.AS.psi_re], est._st[A.AS.psi_im])
+            ph = complex(
+                est.vectors().st[A.ASMO_STATE.psi_re], est.vectors().st[A.ASMO_STATE.psi_im]
+            )
             est.set_state(psi_r_ab=scale * ph)
     after = rel[k_inj + 1 :]
     base = float(np.nanmax(rel[int(0.9 / T_s) : k_inj + 1]))

@@ -59,7 +59,7 @@ def run_recorded(params, scenario, sensored: bool):
 
     def recording_correct(i_abc, w_m_meas=float("nan")):
         out = correct(i_abc, w_m_meas)
-        rec.append((asmo._st[A.AS.a_s] * scale, asmo.eps_x))
+        rec.append((asmo.vectors().st[A.ASMO_STATE.a_s] * scale, asmo.eps_x))
         return out
 
     est.correct = recording_correct
@@ -71,13 +71,13 @@ def run_recorded(params, scenario, sensored: bool):
 def phi_now(drive) -> float:
     """φ of the R_s law from the ASMO's present state (as in the kernel)."""
     a = drive.estimator.estimator
-    c, st = a._c, a._st
-    p = complex(st[A.AS.psi_re], st[A.AS.psi_im])
-    den = max(abs(p) ** 2, c[A.AC.psi_min2])
+    c, st = a.vectors().c, a.vectors().st
+    p = complex(st[A.ASMO_STATE.psi_re], st[A.ASMO_STATE.psi_im])
+    den = max(abs(p) ** 2, c[A.ASMO_CONST.psi_min2])
     i = drive.plant.machine.i_s_ab
-    g = 1.0 + c[A.AC.cc] * complex(st[A.AS.K2_re], st[A.AS.K2_im])
-    h = i * (1.0 + 1j * a.w_e * (g - 1.0) / c[A.AC.lambda0]) / g
-    return float(-c[A.AC.b] * (h.real * p.imag - h.imag * p.real) / den)
+    g = 1.0 + c[A.ASMO_CONST.cc] * complex(st[A.ASMO_STATE.K2_re], st[A.ASMO_STATE.K2_im])
+    h = i * (1.0 + 1j * a.w_e * (g - 1.0) / c[A.ASMO_CONST.lambda0]) / g
+    return float(-c[A.ASMO_CONST.b] * (h.real * p.imag - h.imag * p.real) / den)
 
 
 def main() -> None:

@@ -44,7 +44,7 @@ def run_observer(name: str, inp: BagInputs, progress=None, stepwise: bool = Fals
         obs = make_estimator(p)
         i_re, i_im = np.ascontiguousarray(inp.i_ab.real), np.ascontiguousarray(inp.i_ab.imag)
         v_re, v_im = np.ascontiguousarray(inp.v_ab.real), np.ascontiguousarray(inp.v_ab.imag)
-        vec = (obs.kind, obs._st, obs._c, obs._g, obs._gc, obs._o)
+        vec = (obs.kind, *obs.vectors())
         io = (i_re, i_im, v_re, v_im, w, psi, rr, gate)
         observer_loop(0, 0, *vec, *io)  # load the compiled loop outside the timed part
         k, how = 0, DONE

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -14,7 +15,7 @@ OBSERVERS = ("asmo", "luenberger", "mras", "ekf", "smo")  # those with a lineari
 DEFAULT_SPEEDS = "0:200:10,200:600:25,600:1500:50"  # rpm: finer where f_e crosses 0
 
 
-def cmd_stability(args) -> int:
+def cmd_stability(args: argparse.Namespace) -> int:
     """Exit 0 when written; 2 for bad options (one line naming the option)."""
     from ..core.errors import ParameterError
 
@@ -94,7 +95,7 @@ def cmd_stability(args) -> int:
     return 0
 
 
-def add_stability_parser(subparsers) -> None:
+def add_stability_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register ``imdrive stability`` on the CLI's subparsers."""
     c = subparsers.add_parser(
         "stability",

@@ -6,9 +6,21 @@ machine's RK4 in machine.py, the DSFOC period in dsfoc.py, each observer's in it
 module) and compiled there with :func:`jit` (``numba.njit(cache=True)``): the compiled code
 is stored beside the source (or in ``NUMBA_CACHE_DIR``), so a node process does not
 recompile it on every start. Without numba, or with ``IMDRIVE_NO_JIT=1``, the Python source
-runs as is. This module keeps what they share: :func:`jit`, the vector layouts
-(:func:`layout`, :func:`new_vector`, :func:`named`), the compile notice, and the primitives
-below.
+runs as is. This module keeps what they share: :func:`jit`, the name-based view of
+the vector layouts (:func:`new_vector`, :func:`named`), the compile notice, and the
+primitives below.
+
+**Vector layouts.** A kernel's state and constants are float64 vectors; each is described
+once, in the module that owns it, by a ``typing.NamedTuple`` class with ``int`` fields whose
+defaults are the indices, and one module-global instance of it (``ASMO_STATE =
+AsmoState()``), so a kernel reads ``st[ASMO_STATE.psi_re]`` and mypy checks the field name.
+numba folds the global tuple into constants (no cost against a bare index; measured with
+benchmarks/bench_sim.py and bench_observers.py against the untyped namedtuples before),
+CPython runs the same source. Measured against the alternatives (numba 0.68, a 3-field
+step): float64 vector + layout 0.31-0.37 us per call from Python, a 1-element structured
+array 0.63-0.98 us, a numpy record 1.2 us, a recarray 5.4 us; in CPython (the reference
+sources) a structured field access costs ~0.8 us against ~40 ns for an index. Inside a
+compiled loop all are equal (3.75 ns per iteration).
 
 **Bit-exactness policy** (every kernel; tests/test_kernels.py checks each kernel against
 its source run by CPython, and ``test_compiled_primitives_equal_cpython`` each primitive
@@ -31,12 +43,11 @@ same source, so the compiled run, the Python reference and the nodes agree bit f
 
 from __future__ import annotations
 
-import collections
 import contextlib
 import math
 import os
 from collections.abc import Callable, Iterator
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -45,23 +56,17 @@ from .transforms import clarke_py, inv_clarke_py
 _TWO_PI = 2.0 * math.pi
 
 
-def layout(name: str, fields: str) -> Any:
-    """Named layout of a kernel's float64 state or constant vector, declared once.
+class Layout(Protocol):
+    """What :func:`new_vector` and :func:`named` read of a layout: a ``typing.NamedTuple``
+    instance whose fields are the indices of a kernel's float64 vector."""
 
-    Returns a namedtuple whose field values are the indices (``L.psi_re == 2``), so a kernel
-    reads ``st[L.psi_re]``: numba folds the global tuple into constants (no cost against a
-    bare index), CPython runs the same source. Measured here against the alternatives the
-    structure issue names (numba 0.68, a 3-field step): float64 vector + layout 0.31-0.37 us
-    per call from Python, a 1-element structured array 0.63-0.98 us, a numpy record 1.2 us,
-    a recarray 5.4 us; in CPython (the reference sources) a structured field access costs
-    ~0.8 us against ~40 ns for an index. Inside a compiled loop all are equal (3.75 ns per
-    iteration). :func:`new_vector` and :func:`named` give the name-based view.
-    """
-    names = fields.split()
-    return collections.namedtuple(name, names)(*range(len(names)))
+    @property
+    def _fields(self) -> tuple[str, ...]: ...
+
+    def __len__(self) -> int: ...
 
 
-def new_vector(lay: Any, **values: float) -> np.ndarray:
+def new_vector(lay: Layout, **values: float) -> np.ndarray:
     """A float64 vector of layout ``lay`` with every field given by name (none missing)."""
     missing = [f for f in lay._fields if f not in values]
     extra = [f for f in values if f not in lay._fields]
@@ -74,7 +79,7 @@ def new_vector(lay: Any, **values: float) -> np.ndarray:
     return np.array([float(values[f]) for f in lay._fields], dtype=np.float64)
 
 
-def named(lay: Any, vec: np.ndarray) -> dict[str, float]:
+def named(lay: Layout, vec: np.ndarray) -> dict[str, float]:
     """The vector ``vec`` of layout ``lay`` as ``{field: value}`` (tests, analysis)."""
     return {f: float(vec[i]) for i, f in enumerate(lay._fields)}
 

@@ -31,26 +31,76 @@ With ``delay = 1`` (default) the voltage returned from sample k is applied over
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
-from ._kernels import clarke, inv_clarke, jit, layout, new_vector
+from ._kernels import clarke, inv_clarke, jit, new_vector
 from .errors import check_finite
 from .inverter import dead_time_comp
 from .params import Params
 
+
 # DSFOC state and constants (the constants are built by :class:`DSFOC`)
-DS = layout("DsfocState", "k tau_i x_psi x_d x_q")
-DC = layout(
-    "DsfocConst",
-    "Lm_Lr sigma_L_s eta_L_m n_p psi_s_nom ramp_samples field_weakening k_u V_max "
-    "magnetise_samples k_t k_p T_lim k_ppsi k_ipsi I_max k_i k_pc k_ic R_s advance T_s "
-    "psi_floor psi_ripple w_ripple dv_dead i_band",
-)
+class DsfocState(NamedTuple):
+    k: int = 0
+    tau_i: int = 1
+    x_psi: int = 2
+    x_d: int = 3
+    x_q: int = 4
+
+
+DSFOC_STATE = DsfocState()
+
+
+class DsfocConst(NamedTuple):
+    Lm_Lr: int = 0
+    sigma_L_s: int = 1
+    eta_L_m: int = 2
+    n_p: int = 3
+    psi_s_nom: int = 4
+    ramp_samples: int = 5
+    field_weakening: int = 6
+    k_u: int = 7
+    V_max: int = 8
+    magnetise_samples: int = 9
+    k_t: int = 10
+    k_p: int = 11
+    T_lim: int = 12
+    k_ppsi: int = 13
+    k_ipsi: int = 14
+    I_max: int = 15
+    k_i: int = 16
+    k_pc: int = 17
+    k_ic: int = 18
+    R_s: int = 19
+    advance: int = 20
+    T_s: int = 21
+    psi_floor: int = 22
+    psi_ripple: int = 23
+    w_ripple: int = 24
+    dv_dead: int = 25
+    i_band: int = 26
+
+
+DSFOC_CONST = DsfocConst()
+
+
 # DSFOC telemetry of the last period (the DSFOC's attributes read it)
-DT = layout(
-    "DsfocTelemetry", "T_ref i_d_ref i_q_ref i_d i_q psi_s_abs psi_s_ref w_e v_limited i_limited"
-)
+class DsfocTelemetry(NamedTuple):
+    T_ref: int = 0
+    i_d_ref: int = 1
+    i_q_ref: int = 2
+    i_d: int = 3
+    i_q: int = 4
+    psi_s_abs: int = 5
+    psi_s_ref: int = 6
+    w_e: int = 7
+    v_limited: int = 8
+    i_limited: int = 9
+
+
+DSFOC_TELEMETRY = DsfocTelemetry()
 
 
 def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
@@ -59,12 +109,12 @@ def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
     Returns (v_re, v_im, T_ref, i_d_ref, i_q_ref, i_d, i_q, |psi_s|, psi_s_ref, w_e,
     v_limited, i_limited).
     """
-    k = st[DS.k]
-    st[DS.k] = k + 1.0
-    floor = c[DC.psi_floor]
+    k = st[DSFOC_STATE.k]
+    st[DSFOC_STATE.k] = k + 1.0
+    floor = c[DSFOC_CONST.psi_floor]
     # 1. orientation
-    ps_re = c[DC.Lm_Lr] * p_re + c[DC.sigma_L_s] * i_re
-    ps_im = c[DC.Lm_Lr] * p_im + c[DC.sigma_L_s] * i_im
+    ps_re = c[DSFOC_CONST.Lm_Lr] * p_re + c[DSFOC_CONST.sigma_L_s] * i_re
+    ps_im = c[DSFOC_CONST.Lm_Lr] * p_im + c[DSFOC_CONST.sigma_L_s] * i_im
     psi_abs = math.sqrt(ps_re * ps_re + ps_im * ps_im)  # not hypot: numba and CPython differ
     if psi_abs > 1e-9:
         u_re = ps_re / psi_abs
@@ -75,15 +125,17 @@ def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
     i_d = i_re * u_re + i_im * u_im
     i_q = i_im * u_re - i_re * u_im
     pr2 = max(p_re * p_re + p_im * p_im, floor * floor)
-    w_e = c[DC.n_p] * w_m + c[DC.eta_L_m] * (p_re * i_im - p_im * i_re) / pr2
+    w_e = c[DSFOC_CONST.n_p] * w_m + c[DSFOC_CONST.eta_L_m] * (p_re * i_im - p_im * i_re) / pr2
     # 6. start-up flux ramp; 4. optional field weakening
-    psi_ref = c[DC.psi_s_nom] * min(1.0, k / c[DC.ramp_samples])
-    if c[DC.field_weakening] != 0.0 and w_e != 0.0:
-        psi_ref = min(psi_ref, c[DC.k_u] * c[DC.V_max] / abs(w_e))
+    psi_ref = c[DSFOC_CONST.psi_s_nom] * min(1.0, k / c[DSFOC_CONST.ramp_samples])
+    if c[DSFOC_CONST.field_weakening] != 0.0 and w_e != 0.0:
+        psi_ref = min(psi_ref, c[DSFOC_CONST.k_u] * c[DSFOC_CONST.V_max] / abs(w_e))
     # 7. flux excitation for R_r identification
-    k_mag = c[DC.magnetise_samples]
-    if c[DC.psi_ripple] != 0.0 and k >= k_mag:
-        psi_ref *= 1.0 + c[DC.psi_ripple] * math.sin(c[DC.w_ripple] * (k - k_mag) * c[DC.T_s])
+    k_mag = c[DSFOC_CONST.magnetise_samples]
+    if c[DSFOC_CONST.psi_ripple] != 0.0 and k >= k_mag:
+        psi_ref *= 1.0 + c[DSFOC_CONST.psi_ripple] * math.sin(
+            c[DSFOC_CONST.w_ripple] * (k - k_mag) * c[DSFOC_CONST.T_s]
+        )
     # 2. speed loop (2-DOF PI)
     magnetising = k < k_mag
     freeze = False
@@ -93,8 +145,8 @@ def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
         T_ref = 0.0
         freeze = True
     else:
-        T_ref = c[DC.k_t] * w_ref - c[DC.k_p] * w_m + st[DS.tau_i]
-    T_lim = c[DC.T_lim]
+        T_ref = c[DSFOC_CONST.k_t] * w_ref - c[DSFOC_CONST.k_p] * w_m + st[DSFOC_STATE.tau_i]
+    T_lim = c[DSFOC_CONST.T_lim]
     if T_ref > T_lim:
         T_ref = T_lim
         freeze = True
@@ -103,39 +155,43 @@ def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
         freeze = True
     # 3. flux loop with decoupling
     e_psi = psi_ref - psi_abs
-    den = max(psi_abs - c[DC.sigma_L_s] * i_d, floor)
-    i_d_ref = c[DC.k_ppsi] * e_psi + st[DS.x_psi] + c[DC.sigma_L_s] * i_q * i_q / den
-    I_max = c[DC.I_max]
+    den = max(psi_abs - c[DSFOC_CONST.sigma_L_s] * i_d, floor)
+    i_d_ref = (
+        c[DSFOC_CONST.k_ppsi] * e_psi
+        + st[DSFOC_STATE.x_psi]
+        + c[DSFOC_CONST.sigma_L_s] * i_q * i_q / den
+    )
+    I_max = c[DSFOC_CONST.I_max]
     if i_d_ref > I_max:
         i_d_ref = I_max
     elif i_d_ref < -I_max:
         i_d_ref = -I_max
     else:
-        st[DS.x_psi] += c[DC.T_s] * c[DC.k_ipsi] * e_psi
-    i_q_ref = T_ref / (1.5 * c[DC.n_p] * max(psi_abs, floor))
+        st[DSFOC_STATE.x_psi] += c[DSFOC_CONST.T_s] * c[DSFOC_CONST.k_ipsi] * e_psi
+    i_q_ref = T_ref / (1.5 * c[DSFOC_CONST.n_p] * max(psi_abs, floor))
     i_q_lim = math.sqrt(max(I_max * I_max - i_d_ref * i_d_ref, 0.0))
     i_limited = abs(i_q_ref) > i_q_lim
     if i_limited:
         i_q_ref = math.copysign(i_q_lim, i_q_ref)
         freeze = True
     if not freeze and not magnetising:
-        st[DS.tau_i] += c[DC.T_s] * c[DC.k_i] * (w_ref - w_m)
+        st[DSFOC_STATE.tau_i] += c[DSFOC_CONST.T_s] * c[DSFOC_CONST.k_i] * (w_ref - w_m)
     # 5. current PIs with back-EMF feed-forward, voltage limit with frozen integrators
     e_d = i_d_ref - i_d
     e_q = i_q_ref - i_q
-    v_d = c[DC.k_pc] * e_d + st[DS.x_d] + c[DC.R_s] * i_d
-    v_q = c[DC.k_pc] * e_q + st[DS.x_q] + c[DC.R_s] * i_q + w_e * psi_abs
+    v_d = c[DSFOC_CONST.k_pc] * e_d + st[DSFOC_STATE.x_d] + c[DSFOC_CONST.R_s] * i_d
+    v_q = c[DSFOC_CONST.k_pc] * e_q + st[DSFOC_STATE.x_q] + c[DSFOC_CONST.R_s] * i_q + w_e * psi_abs
     v_abs = math.sqrt(v_d * v_d + v_q * v_q)
-    v_limited = v_abs > c[DC.V_max]
+    v_limited = v_abs > c[DSFOC_CONST.V_max]
     if v_limited:
-        sc = c[DC.V_max] / v_abs
+        sc = c[DSFOC_CONST.V_max] / v_abs
         v_d *= sc
         v_q *= sc
     else:
-        st[DS.x_d] += c[DC.T_s] * c[DC.k_ic] * e_d
-        st[DS.x_q] += c[DC.T_s] * c[DC.k_ic] * e_q
+        st[DSFOC_STATE.x_d] += c[DSFOC_CONST.T_s] * c[DSFOC_CONST.k_ic] * e_d
+        st[DSFOC_STATE.x_q] += c[DSFOC_CONST.T_s] * c[DSFOC_CONST.k_ic] * e_q
     # back to alpha-beta, advanced by angle_advance*T_s*w_e
-    ang = c[DC.advance] * w_e
+    ang = c[DSFOC_CONST.advance] * w_e
     ca = math.cos(ang)
     sa = math.sin(ang)
     r_re = u_re * ca - u_im * sa
@@ -162,24 +218,24 @@ dsfoc_step = jit(dsfoc_step_py)
 
 
 def dsfoc_period_py(st, c, tele, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
-    """:func:`dsfoc_step` with its telemetry stored in ``tele`` (layout DT);
+    """:func:`dsfoc_step` with its telemetry stored in ``tele`` (layout DSFOC_TELEMETRY);
     returns the voltage reference (v_re, v_im)."""
     (
         v_re,
         v_im,
-        tele[DT.T_ref],
-        tele[DT.i_d_ref],
-        tele[DT.i_q_ref],
-        tele[DT.i_d],
-        tele[DT.i_q],
-        tele[DT.psi_s_abs],
-        tele[DT.psi_s_ref],
-        tele[DT.w_e],
+        tele[DSFOC_TELEMETRY.T_ref],
+        tele[DSFOC_TELEMETRY.i_d_ref],
+        tele[DSFOC_TELEMETRY.i_q_ref],
+        tele[DSFOC_TELEMETRY.i_d],
+        tele[DSFOC_TELEMETRY.i_q],
+        tele[DSFOC_TELEMETRY.psi_s_abs],
+        tele[DSFOC_TELEMETRY.psi_s_ref],
+        tele[DSFOC_TELEMETRY.w_e],
         v_lim,
         i_lim,
     ) = dsfoc_step(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in)
-    tele[DT.v_limited] = 1.0 if v_lim else 0.0
-    tele[DT.i_limited] = 1.0 if i_lim else 0.0
+    tele[DSFOC_TELEMETRY.v_limited] = 1.0 if v_lim else 0.0
+    tele[DSFOC_TELEMETRY.i_limited] = 1.0 if i_lim else 0.0
     return v_re, v_im
 
 
@@ -193,9 +249,9 @@ def controller_step_py(st, c, tele, ia, ib, ic, w_ref, w_fb, p_re, p_im):
     i_re, i_im = clarke(ia, ib, ic)
     v_re, v_im = dsfoc_period(st, c, tele, i_re, i_im, w_ref, w_fb, p_re, p_im, 0.0, False)
     va, vb, vc = inv_clarke(v_re, v_im)
-    dv = c[DC.dv_dead]
+    dv = c[DSFOC_CONST.dv_dead]
     if dv != 0.0:
-        ca, cb, cc = dead_time_comp(ia, ib, ic, dv, c[DC.i_band])
+        ca, cb, cc = dead_time_comp(ia, ib, ic, dv, c[DSFOC_CONST.i_band])
         va = va + ca
         vb = vb + cb
         vc = vc + cc
@@ -236,7 +292,7 @@ class DSFOC:
         self.dv_dead = inv.V_dc * inv.t_d / T_s if c.dead_time_comp else 0.0
         self.i_band = inv.i_band
         self._c = new_vector(
-            DC,
+            DSFOC_CONST,
             Lm_Lr=m.L_m / m.L_r,
             sigma_L_s=m.sigma_L_s,
             eta_L_m=m.eta * m.L_m,
@@ -265,27 +321,27 @@ class DSFOC:
             dv_dead=self.dv_dead,
             i_band=self.i_band,
         )
-        self._st = new_vector(DS, k=0.0, tau_i=0.0, x_psi=0.0, x_d=0.0, x_q=0.0)
+        self._st = new_vector(DSFOC_STATE, k=0.0, tau_i=0.0, x_psi=0.0, x_d=0.0, x_q=0.0)
         # last sample's internal signals (telemetry and tests: the properties below)
-        self._tele = np.zeros(len(DT))
+        self._tele = np.zeros(len(DSFOC_TELEMETRY))
         self._period, self._step_abc = dsfoc_period, controller_step
 
     @property
     def telemetry(self) -> np.ndarray:
-        """The last period's internal signals, the vector of layout :data:`DT` (read
+        """The last period's internal signals, the vector of layout :data:`DSFOC_TELEMETRY` (read
         only: the row of the recorded signals, :func:`.lockstep.sample_row`)."""
         return self._tele
 
-    T_ref = property(lambda self: float(self._tele[DT.T_ref]))
-    i_d_ref = property(lambda self: float(self._tele[DT.i_d_ref]))  # psi_s frame, A
-    i_q_ref = property(lambda self: float(self._tele[DT.i_q_ref]))
-    i_d = property(lambda self: float(self._tele[DT.i_d]))  # measured, psi_s frame, A
-    i_q = property(lambda self: float(self._tele[DT.i_q]))
-    psi_s_abs = property(lambda self: float(self._tele[DT.psi_s_abs]))
-    psi_s_ref = property(lambda self: float(self._tele[DT.psi_s_ref]))
-    w_e = property(lambda self: float(self._tele[DT.w_e]))
-    v_limited = property(lambda self: bool(self._tele[DT.v_limited]))
-    i_limited = property(lambda self: bool(self._tele[DT.i_limited]))
+    T_ref = property(lambda self: float(self._tele[DSFOC_TELEMETRY.T_ref]))
+    i_d_ref = property(lambda self: float(self._tele[DSFOC_TELEMETRY.i_d_ref]))  # psi_s frame, A
+    i_q_ref = property(lambda self: float(self._tele[DSFOC_TELEMETRY.i_q_ref]))
+    i_d = property(lambda self: float(self._tele[DSFOC_TELEMETRY.i_d]))  # measured, psi_s frame, A
+    i_q = property(lambda self: float(self._tele[DSFOC_TELEMETRY.i_q]))
+    psi_s_abs = property(lambda self: float(self._tele[DSFOC_TELEMETRY.psi_s_abs]))
+    psi_s_ref = property(lambda self: float(self._tele[DSFOC_TELEMETRY.psi_s_ref]))
+    w_e = property(lambda self: float(self._tele[DSFOC_TELEMETRY.w_e]))
+    v_limited = property(lambda self: bool(self._tele[DSFOC_TELEMETRY.v_limited]))
+    i_limited = property(lambda self: bool(self._tele[DSFOC_TELEMETRY.i_limited]))
 
     @staticmethod
     def _check(i_s_ab: complex, w_m_ref: float, w_m: float, psi_r_hat_ab: complex) -> None:
@@ -297,7 +353,7 @@ class DSFOC:
     @property
     def tau_i(self) -> float:
         """Speed-PI integrator state, N m."""
-        return float(self._st[DS.tau_i])
+        return float(self._st[DSFOC_STATE.tau_i])
 
     def step(
         self,

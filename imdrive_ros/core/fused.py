@@ -31,13 +31,20 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import cast
+from typing import NamedTuple, cast
 
 import numpy as np
 
-from ._kernels import clarke, inv_clarke, jit, layout
+from ._kernels import clarke, inv_clarke, jit
 from .dsfoc import DSFOC, controller_step
-from .inverter import IS, SC, CurrentSensor, Inverter, inverter_step, sensor_measure
+from .inverter import (
+    INVERTER_STATE,
+    SENSOR_CONST,
+    CurrentSensor,
+    Inverter,
+    inverter_step,
+    sensor_measure,
+)
 from .lockstep import (
     COLUMNS,
     ControllerBlock,
@@ -49,10 +56,10 @@ from .lockstep import (
 )
 from .machine import (
     ABS_OVERFLOW,
-    MP,
-    MX,
-    PO,
-    TR,
+    MACHINE_CONST,
+    MACHINE_STATE,
+    PLANT_OPTIONS,
+    PLANT_TRUTH,
     InductionMachine,
     diverged_message,
     machine_advance,
@@ -63,18 +70,53 @@ from .machine import (
     plant_truth,
     switched_advance,
 )
-from .observers.base import EO, FAULT, ObserverBase, health_text
+from .observers.base import ESTIMATE_OUT, FAULT, ObserverBase, health_text
 from .observers.blocks import K_CM, estimator_correct, estimator_predict
 from .observers.current_model import CurrentModelObserver, cm_correct_block, cm_predict_block
 from .registry import ESTIMATORS, EstimatorInfo
 
+
 # per-sample health: gate open, reason code and its values (observers/base.py)
-HL = layout("Health", "gate code a b")
+class LoopHealth(NamedTuple):
+    gate: int = 0
+    code: int = 1
+    a: int = 2
+    b: int = 3
+
+
+HEALTH = LoopHealth()
+
+
 # the loop's options and counters: sensored, delay, applied, internal, the estimator's
 # kind, the plant step (h, substeps), the next plant event
-LF = layout("LoopFlags", "sensored delay applied internal kind h nsub ev_next T_s")
+class LoopFlags(NamedTuple):
+    sensored: int = 0
+    delay: int = 1
+    applied: int = 2
+    internal: int = 3
+    kind: int = 4
+    h: int = 5
+    nsub: int = 6
+    ev_next: int = 7
+    T_s: int = 8
+
+
+LOOP_FLAGS = LoopFlags()
+
+
 # in flight between samples (lockstep.Drive): the command and the applied voltage, abc
-VF = layout("InFlight", "ref_a ref_b ref_c a b c")
+class InFlight(NamedTuple):
+    ref_a: int = 0
+    ref_b: int = 1
+    ref_c: int = 2
+    a: int = 3
+    b: int = 4
+    c: int = 5
+
+
+IN_FLIGHT = InFlight()
+
+
 # how a loop ended
 DONE, TRIPPED, DIVERGED, CHECK = 0, 1, 2, 3
 
@@ -121,35 +163,35 @@ def drive_loop_py(
     w_m); CHECK (a block input was not finite at the returned sample: the stepwise
     blocks raise there with their own text).
     """
-    sensored = f[LF.sensored] != 0.0
-    delay = f[LF.delay] != 0.0
-    applied = f[LF.applied] != 0.0
-    internal = f[LF.internal] != 0.0
-    kind = f[LF.kind]
+    sensored = f[LOOP_FLAGS.sensored] != 0.0
+    delay = f[LOOP_FLAGS.delay] != 0.0
+    applied = f[LOOP_FLAGS.applied] != 0.0
+    internal = f[LOOP_FLAGS.internal] != 0.0
+    kind = f[LOOP_FLAGS.kind]
     cm = kind == K_CM
-    h = f[LF.h]
-    nsub = int(f[LF.nsub])
-    noisy = sc[SC.noise] != 0.0
+    h = f[LOOP_FLAGS.h]
+    nsub = int(f[LOOP_FLAGS.nsub])
+    noisy = sc[SENSOR_CONST.noise] != 0.0
     n_ev = ev_k.shape[0]
-    real = po[PO.sat] != 0.0 or po[PO.thermal] != 0.0
-    carrier = po[PO.pwm] != 0.0
-    T_s = f[LF.T_s]
+    real = po[PLANT_OPTIONS.sat] != 0.0 or po[PLANT_OPTIONS.thermal] != 0.0
+    carrier = po[PLANT_OPTIONS.pwm] != 0.0
+    T_s = f[LOOP_FLAGS.T_s]
     trip = -1.0
     for k in range(k0, k1):
         vr_a = vr_b = vr_c = v_a = v_b = v_c = 0.0
         # plant events take effect at the start of sample k, before its output
-        j = int(f[LF.ev_next])
+        j = int(f[LOOP_FLAGS.ev_next])
         while j < n_ev and ev_k[j] == k:
             for m in range(pc.shape[0]):
                 pc[m] = ev_pc[j, m]
             j += 1
-        f[LF.ev_next] = j
+        f[LOOP_FLAGS.ev_next] = j
         # 1. plant output and sensor
-        i_re = x[MX.i_re]
-        i_im = x[MX.i_im]
-        p_re = x[MX.psi_re]
-        p_im = x[MX.psi_im]
-        w_m = x[MX.w_m]
+        i_re = x[MACHINE_STATE.i_re]
+        i_im = x[MACHINE_STATE.i_im]
+        p_re = x[MACHINE_STATE.psi_re]
+        p_im = x[MACHINE_STATE.psi_im]
+        w_m = x[MACHINE_STATE.w_m]
         ta, tb, tc = inv_clarke(i_re, i_im)
         na = nb = nc = 0.0
         if noisy:
@@ -161,8 +203,8 @@ def drive_loop_py(
             T_e = plant_torque(x, pc, po)
             plant_truth(x, pc, po, tr, k)
         else:
-            T_e = pc[MP.kT] * (p_re * i_im - p_im * i_re)
-        y = (ia, ib, ic_, x[MX.theta_m], w_m, T_e, p_re, p_im)  # the row's plant part
+            T_e = pc[MACHINE_CONST.kT] * (p_re * i_im - p_im * i_re)
+        y = (ia, ib, ic_, x[MACHINE_STATE.theta_m], w_m, T_e, p_re, p_im)  # the row's plant part
         wr = w_ref[k]
         tl = T_L[k]
         # 2. estimator correct
@@ -172,28 +214,28 @@ def drive_loop_py(
             return k, CHECK, 0.0, 0.0, 0.0
         if estimator_correct(kind, est_st, est_c, est_g, est_gc, ci_re, ci_im, w_meas, est_o):
             return k, CHECK, 0.0, 0.0, 0.0
-        w_fb = w_m if sensored else est_o[EO.w_m]
+        w_fb = w_m if sensored else est_o[ESTIMATE_OUT.w_m]
         if delay:
-            vr_a = vf[VF.ref_a]
-            vr_b = vf[VF.ref_b]
-            vr_c = vf[VF.ref_c]
-            v_a = vf[VF.a]
-            v_b = vf[VF.b]
-            v_c = vf[VF.c]
+            vr_a = vf[IN_FLIGHT.ref_a]
+            vr_b = vf[IN_FLIGHT.ref_b]
+            vr_c = vf[IN_FLIGHT.ref_c]
+            v_a = vf[IN_FLIGHT.a]
+            v_b = vf[IN_FLIGHT.b]
+            v_c = vf[IN_FLIGHT.c]
             # 3. predict over [t_k, t_{k+1}) with the voltage stamped t_k
             if not predict(
                 kind, est_st, est_c, est_g, est_gc, cm, applied, vr_a, vr_b, vr_c, v_a, v_b, v_c
             ):
                 return k, CHECK, 0.0, 0.0, 0.0
         # 4. controller (its own current model with flux_source = internal)
-        q_re = est_o[EO.psi_re]
-        q_im = est_o[EO.psi_im]
+        q_re = est_o[ESTIMATE_OUT.psi_re]
+        q_im = est_o[ESTIMATE_OUT.psi_im]
         if internal:
             if not (finite2(ci_re, ci_im) and math.isfinite(w_fb)):
                 return k, CHECK, 0.0, 0.0, 0.0
             cm_correct_block(cm_st, cm_c, cm_g, cm_gc, ci_re, ci_im, w_fb, cm_o)
-            q_re = cm_o[EO.psi_re]
-            q_im = cm_o[EO.psi_im]
+            q_re = cm_o[ESTIMATE_OUT.psi_re]
+            q_im = cm_o[ESTIMATE_OUT.psi_im]
             cm_predict_block(cm_st, cm_c, cm_g, cm_gc, 0.0, 0.0)
         if not (finite2(ci_re, ci_im) and finite2(w_fb, wr) and finite2(q_re, q_im)):
             return k, CHECK, 0.0, 0.0, 0.0
@@ -205,12 +247,12 @@ def drive_loop_py(
         if i_trip >= 0.0:
             trip = i_trip
         if delay:
-            vf[VF.ref_a] = ca
-            vf[VF.ref_b] = cb
-            vf[VF.ref_c] = cc
-            vf[VF.a] = sa
-            vf[VF.b] = sb
-            vf[VF.c] = s_c
+            vf[IN_FLIGHT.ref_a] = ca
+            vf[IN_FLIGHT.ref_b] = cb
+            vf[IN_FLIGHT.ref_c] = cc
+            vf[IN_FLIGHT.a] = sa
+            vf[IN_FLIGHT.b] = sb
+            vf[IN_FLIGHT.c] = s_c
         else:
             vr_a, vr_b, vr_c, v_a, v_b, v_c = ca, cb, cc, sa, sb, s_c
             if not predict(
@@ -233,11 +275,11 @@ def drive_loop_py(
             return k, DIVERGED, a_i, a_p, w_new
         # the recorded row (lockstep.SIG)
         sample_row(out[k], y, wr, tl, (vr_a, vr_b, vr_c), (v_a, v_b, v_c), est_o, tele)
-        hl[k, HL.gate] = est_o[EO.gate_open]
-        hl[k, HL.code] = est_o[EO.health]
-        hl[k, HL.a] = est_o[EO.health_a]
-        hl[k, HL.b] = est_o[EO.health_b]
-        if ist[IS.tripped] != 0.0:  # a drive fault: the run ends with this sample
+        hl[k, HEALTH.gate] = est_o[ESTIMATE_OUT.gate_open]
+        hl[k, HEALTH.code] = est_o[ESTIMATE_OUT.health]
+        hl[k, HEALTH.a] = est_o[ESTIMATE_OUT.health_a]
+        hl[k, HEALTH.b] = est_o[ESTIMATE_OUT.health_b]
+        if ist[INVERTER_STATE.tripped] != 0.0:  # a drive fault: the run ends with this sample
             return k + 1, TRIPPED, trip, 0.0, 0.0
     return k1, DONE, 0.0, 0.0, 0.0
 
@@ -258,10 +300,10 @@ def observer_loop_py(k0, k1, kind, st, c, g, gc, o, i_re, i_im, v_re, v_im, w, p
         if not finite2(v_re[k], v_im[k]):
             return k, CHECK
         estimator_predict(kind, st, c, g, gc, v_re[k], v_im[k])
-        w[k] = o[EO.w_m]
-        psi[k] = abs(complex(o[EO.psi_re], o[EO.psi_im]))
-        rr[k] = o[EO.R_r]
-        gate[k] = o[EO.gate_open] != 0.0
+        w[k] = o[ESTIMATE_OUT.w_m]
+        psi[k] = abs(complex(o[ESTIMATE_OUT.psi_re], o[ESTIMATE_OUT.psi_im]))
+        rr[k] = o[ESTIMATE_OUT.R_r]
+        gate[k] = o[ESTIMATE_OUT.gate_open] != 0.0
     return k1, DONE
 
 
@@ -290,7 +332,7 @@ class DriveRun:
     health: list[tuple[int, bool, str]]
     stop: tuple[int, str] | None
     wall_s: float  # the loop's wall time
-    truth: np.ndarray | None = None  # the plant's truth per sample (layout TR), options on
+    truth: np.ndarray | None = None  # the plant's truth per sample (layout PLANT_TRUTH), options on
 
 
 _KERNELS = (  # (object attribute, the kernel the fused loop calls in its place)
@@ -358,7 +400,7 @@ def _plant_events(
     MotorParams after each, and (sample, error) of the first sample refused (the events up
     to the sample before it), or None."""
     ks, pars, refused = plant_motors(machine.par, events)
-    pc = np.array([plant_constants(par) for par in pars]).reshape(len(pars), len(MP))
+    pc = np.array([plant_constants(par) for par in pars]).reshape(len(pars), len(MACHINE_CONST))
     return np.array(ks, dtype=np.int64), pc, pars, refused
 
 
@@ -397,8 +439,9 @@ def run_drive(
         if done.stop is not None:
             return done  # the run ended (trip, diverged) before the refused event
         return DriveRun(done.data, done.health, (k, exc), done.wall_s, done.truth)
-    arrays = [machine._x, est._st, est._g, est._o, ctl._st, ctl._tele, inv._st]
-    arrays += [cm._st, cm._g, cm._o]
+    ev, cv = est.vectors(), cm.vectors()
+    arrays = [machine._x, ev.st, ev.g, ev.o, ctl._st, ctl._tele, inv._st]
+    arrays += [cv.st, cv.g, cv.o]
     saved = [a.copy() for a in arrays]
     noise_at = sensor.snapshot()
     noise = sensor.noise_rows(n)
@@ -418,12 +461,11 @@ def run_drive(
     vf = np.array([*drive.v_ref_next, *drive.v_next], dtype=np.float64)
     pc = machine._pc.copy()
     out = np.empty((n, len(COLUMNS)))
-    hl = np.empty((n, len(HL)))
-    tr = np.empty((n if machine._real else 0, len(TR)))
+    hl = np.empty((n, len(HEALTH)))
+    tr = np.empty((n if machine._real else 0, len(PLANT_TRUTH)))
     args = (
         w_ref, T_L, noise, ev_k, ev_pc, f, vf, machine._x, pc, machine._po, sensor._c,
-        est._st, est._c, est._g, est._gc, est._o, ctl._st, ctl._c, ctl._tele,
-        cm._st, cm._c, cm._g, cm._gc, cm._o, inv._st, inv._c, out, hl, tr,
+        *ev, ctl._st, ctl._c, ctl._tele, *cv, inv._st, inv._c, out, hl, tr,
     )  # fmt: skip
     k, how, v1, v2, v3 = 0, DONE, 0.0, 0.0, 0.0
     t0 = time.perf_counter()
@@ -486,7 +528,7 @@ def health_changes(hl: np.ndarray, est: ObserverBase) -> list[tuple[int, bool, s
     one listed, as the stepwise simulator lists them."""
     if not len(hl):
         return []
-    code = hl[:, HL.code]
+    code = hl[:, HEALTH.code]
     at = np.flatnonzero(np.concatenate([[True], code[1:] != code[:-1]]) | (code == FAULT))
     on, off = est.gate.on_level, est.gate.off_level
     health: list[tuple[int, bool, str]] = []

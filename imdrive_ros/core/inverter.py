@@ -24,23 +24,50 @@ generator (reproducible), Q rounding to the quantum q (q = 0: none).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from ._kernels import jit, layout
+from ._kernels import jit
 from .errors import ParameterError, check_finite
 from .params import InverterParams
 
 if TYPE_CHECKING:
     from .scenario import SensorSpec
 
+
 # Inverter state (the latched trip and the last period's limit flag) and constants.
-IS = layout("InverterState", "tripped limited")
-IC = layout("InverterConst", "V_dc dv_dead V_on i_band i_trip2")
+class InverterState(NamedTuple):
+    tripped: int = 0
+    limited: int = 1
+
+
+INVERTER_STATE = InverterState()
+
+
+class InverterConst(NamedTuple):
+    V_dc: int = 0
+    dv_dead: int = 1
+    V_on: int = 2
+    i_band: int = 3
+    i_trip2: int = 4
+
+
+INVERTER_CONST = InverterConst()
+
+
 # Sensor constants: ideal (1: pass the current through), noise (1: add the next noise row),
 # the per-phase offsets and the quantum (0: none).
-SC = layout("SensorConst", "ideal noise off_a off_b off_c quantum")
+class SensorConst(NamedTuple):
+    ideal: int = 0
+    noise: int = 1
+    off_a: int = 2
+    off_b: int = 3
+    off_c: int = 4
+    quantum: int = 5
+
+
+SENSOR_CONST = SensorConst()
 
 
 def sgn_band_py(i, band):
@@ -79,14 +106,14 @@ def inverter_step_py(st, c, va, vb, vc, ia, ib, ic):
     """One period of the inverter (module docstring, steps 1-4, and the trip) for finite
     inputs; mutates ``st``. Returns (v_a, v_b, v_c, i_trip): i_trip = |i_s| when this period
     tripped, else -1."""
-    if st[IS.tripped] != 0.0:
+    if st[INVERTER_STATE.tripped] != 0.0:
         return 0.0, 0.0, 0.0, -1.0
     # |i_s|^2 of the amplitude-invariant Clarke vector: alpha = (2/3)(ia - (ib + ic)/2)
     alpha = (2.0 / 3.0) * (ia - 0.5 * (ib + ic))
     d = ib - ic
-    if alpha * alpha + d * d * (1.0 / 3.0) > c[IC.i_trip2]:
-        st[IS.tripped] = 1.0
-        st[IS.limited] = 0.0
+    if alpha * alpha + d * d * (1.0 / 3.0) > c[INVERTER_CONST.i_trip2]:
+        st[INVERTER_STATE.tripped] = 1.0
+        st[INVERTER_STATE.limited] = 0.0
         return 0.0, 0.0, 0.0, math.sqrt(alpha * alpha + d * d / 3.0)
     hi, lo = phase_extremes(va, vb, vc)
     v0 = -0.5 * (hi + lo)  # the min-max zero-sequence injection
@@ -94,16 +121,16 @@ def inverter_step_py(st, c, va, vb, vc, ia, ib, ic):
     ua = va + v0
     ub = vb + v0
     uc = vc + v0
-    limited = span > c[IC.V_dc]
-    st[IS.limited] = 1.0 if limited else 0.0
+    limited = span > c[INVERTER_CONST.V_dc]
+    st[INVERTER_STATE.limited] = 1.0 if limited else 0.0
     if limited:
-        k = c[IC.V_dc] / span
+        k = c[INVERTER_CONST.V_dc] / span
         ua = k * ua
         ub = k * ub
         uc = k * uc
-    e = c[IC.dv_dead] + c[IC.V_on]
+    e = c[INVERTER_CONST.dv_dead] + c[INVERTER_CONST.V_on]
     if e != 0.0:
-        band = c[IC.i_band]
+        band = c[INVERTER_CONST.i_band]
         ua -= e * sgn_band(ia, band)
         ub -= e * sgn_band(ib, band)
         uc -= e * sgn_band(ic, band)
@@ -129,17 +156,17 @@ dead_time_comp = jit(dead_time_comp_py)
 def sensor_measure_py(c, a, b, cc, na, nb, nc):
     """The measured phase currents: Q(i + offset + noise) (module docstring); the noise
     (na, nb, nc) is the sensor's next row when ``c[SC.noise]`` is set."""
-    if c[SC.ideal] != 0.0:
+    if c[SENSOR_CONST.ideal] != 0.0:
         return a, b, cc
-    if c[SC.noise] != 0.0:
-        a = a + c[SC.off_a] + na
-        b = b + c[SC.off_b] + nb
-        cc = cc + c[SC.off_c] + nc
+    if c[SENSOR_CONST.noise] != 0.0:
+        a = a + c[SENSOR_CONST.off_a] + na
+        b = b + c[SENSOR_CONST.off_b] + nb
+        cc = cc + c[SENSOR_CONST.off_c] + nc
     else:
-        a = a + c[SC.off_a]
-        b = b + c[SC.off_b]
-        cc = cc + c[SC.off_c]
-    q = c[SC.quantum]
+        a = a + c[SENSOR_CONST.off_a]
+        b = b + c[SENSOR_CONST.off_b]
+        cc = cc + c[SENSOR_CONST.off_c]
+    q = c[SENSOR_CONST.quantum]
     if q != 0.0:  # round() is Python's half to even in numba too (tested)
         a = round(a / q) * q
         b = round(b / q) * q
@@ -169,19 +196,19 @@ class Inverter:
         self._c = np.array(
             [self.V_dc, self.dv_dead, self.V_on, self.i_band, self.i_trip * self.i_trip]
         )
-        self._st = np.zeros(len(IS))
+        self._st = np.zeros(len(INVERTER_STATE))
         self.trip_message = ""
         self._step = inverter_step
 
     @property
     def tripped(self) -> bool:
         """The over-current trip has latched."""
-        return bool(self._st[IS.tripped])
+        return bool(self._st[INVERTER_STATE.tripped])
 
     @property
     def limited(self) -> bool:
         """The last period hit the linear-range limit."""
-        return bool(self._st[IS.limited])
+        return bool(self._st[INVERTER_STATE.limited])
 
     def step(
         self, v_ref_abc: tuple[float, float, float], i_meas_abc: tuple[float, float, float]
@@ -199,8 +226,8 @@ class Inverter:
 
     def trip(self, i_abs: float) -> None:
         """Latch the over-current trip (zero voltage from now on)."""
-        self._st[IS.tripped] = 1.0
-        self._st[IS.limited] = 0.0
+        self._st[INVERTER_STATE.tripped] = 1.0
+        self._st[INVERTER_STATE.limited] = 0.0
         self.trip_message = (
             f"inverter over-current trip: |i_s| = {i_abs:.3f} A > trip level {self.i_trip:.3f} A "
             f"(inverter.trip_ratio = {self.par.trip_ratio:g} x controller.I_max = "

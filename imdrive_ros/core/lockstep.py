@@ -28,15 +28,16 @@ from __future__ import annotations
 import operator
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from ._kernels import jit, layout
-from .dsfoc import DSFOC, DT
+from ._kernels import jit
+from .dsfoc import DSFOC, DSFOC_TELEMETRY
 from .inverter import CurrentSensor, Inverter
 from .machine import InductionMachine
 from .observers import CurrentModelObserver, Estimate, Estimator, make_estimator
-from .observers.base import EO, estimate_vector
+from .observers.base import ESTIMATE_OUT, estimate_vector
 from .params import Params
 from .scenario import PlantSpec
 from .transforms import ab_to_abc, abc_to_ab
@@ -54,7 +55,7 @@ class PlantOutput:
     w_m: float  # /motor/joint_state velocity
     T_e: float  # /motor/joint_state effort
     psi_r_ab: complex  # /motor/rotor_flux x, y
-    truth: np.ndarray | None = None  # the plant options' truth (machine.TR), None: off
+    truth: np.ndarray | None = None  # the plant options' truth (machine.PLANT_TRUTH), None: off
 
 
 class PlantBlock:
@@ -206,13 +207,48 @@ class Drive:
 # What the offline simulator records per sample (sim.SimResult.signals), in column order:
 # the wire signals of SampleIO (plant output, scenario, command and applied voltages, the
 # estimate), then the controller's telemetry (not on the wire). :func:`sample_row` fills it.
-SIG = layout(
-    "Signals",
-    "i_a i_b i_c theta_m w_m T_e psi_r_a psi_r_b w_m_ref T_L v_ref_a v_ref_b v_ref_c "
-    "v_a v_b v_c w_m_hat theta_m_hat T_e_hat psi_r_hat_a psi_r_hat_b i_s_hat_a i_s_hat_b "
-    "psi_s_hat_a psi_s_hat_b R_r_hat i_r_hat_a i_r_hat_b "
-    "psi_s_abs psi_s_ref T_ref i_d_ref i_q_ref i_d i_q w_e_hat",
-)
+class Signals(NamedTuple):
+    i_a: int = 0
+    i_b: int = 1
+    i_c: int = 2
+    theta_m: int = 3
+    w_m: int = 4
+    T_e: int = 5
+    psi_r_a: int = 6
+    psi_r_b: int = 7
+    w_m_ref: int = 8
+    T_L: int = 9
+    v_ref_a: int = 10
+    v_ref_b: int = 11
+    v_ref_c: int = 12
+    v_a: int = 13
+    v_b: int = 14
+    v_c: int = 15
+    w_m_hat: int = 16
+    theta_m_hat: int = 17
+    T_e_hat: int = 18
+    psi_r_hat_a: int = 19
+    psi_r_hat_b: int = 20
+    i_s_hat_a: int = 21
+    i_s_hat_b: int = 22
+    psi_s_hat_a: int = 23
+    psi_s_hat_b: int = 24
+    R_r_hat: int = 25
+    i_r_hat_a: int = 26
+    i_r_hat_b: int = 27
+    psi_s_abs: int = 28
+    psi_s_ref: int = 29
+    T_ref: int = 30
+    i_d_ref: int = 31
+    i_q_ref: int = 32
+    i_d: int = 33
+    i_q: int = 34
+    w_e_hat: int = 35
+
+
+SIG = Signals()
+
+
 COLUMNS: tuple[str, ...] = SIG._fields
 
 
@@ -220,9 +256,9 @@ def sample_row_py(r, y, w_m_ref, T_L, v_ref, v, o, tele):
     """The recorded row of a sample into ``r`` (layout :data:`SIG`; a list or an array
     row): ``y`` the plant output (i_a, i_b, i_c measured, theta_m, w_m, T_e, psi_r alpha,
     beta), the scenario's w_m_ref and T_L, the command ``v_ref`` and applied ``v`` (abc),
-    the estimate vector ``o`` (layout :data:`.observers.base.EO`, what
+    the estimate vector ``o`` (layout :data:`.observers.base.ESTIMATE_OUT`, what
     :class:`~.observers.base.Estimate` is made of) and the controller's telemetry ``tele``
-    (layout :data:`.dsfoc.DT`)."""
+    (layout :data:`.dsfoc.DSFOC_TELEMETRY`)."""
     r[SIG.i_a] = y[0]
     r[SIG.i_b] = y[1]
     r[SIG.i_c] = y[2]
@@ -239,26 +275,26 @@ def sample_row_py(r, y, w_m_ref, T_L, v_ref, v, o, tele):
     r[SIG.v_a] = v[0]
     r[SIG.v_b] = v[1]
     r[SIG.v_c] = v[2]
-    r[SIG.w_m_hat] = o[EO.w_m]
-    r[SIG.theta_m_hat] = o[EO.theta_m]
-    r[SIG.T_e_hat] = o[EO.T_e]
-    r[SIG.psi_r_hat_a] = o[EO.psi_re]
-    r[SIG.psi_r_hat_b] = o[EO.psi_im]
-    r[SIG.i_s_hat_a] = o[EO.ih_re]
-    r[SIG.i_s_hat_b] = o[EO.ih_im]
-    r[SIG.psi_s_hat_a] = o[EO.ps_re]
-    r[SIG.psi_s_hat_b] = o[EO.ps_im]
-    r[SIG.R_r_hat] = o[EO.R_r]
-    r[SIG.i_r_hat_a] = o[EO.ir_re]
-    r[SIG.i_r_hat_b] = o[EO.ir_im]
-    r[SIG.psi_s_abs] = tele[DT.psi_s_abs]
-    r[SIG.psi_s_ref] = tele[DT.psi_s_ref]
-    r[SIG.T_ref] = tele[DT.T_ref]
-    r[SIG.i_d_ref] = tele[DT.i_d_ref]
-    r[SIG.i_q_ref] = tele[DT.i_q_ref]
-    r[SIG.i_d] = tele[DT.i_d]
-    r[SIG.i_q] = tele[DT.i_q]
-    r[SIG.w_e_hat] = tele[DT.w_e]
+    r[SIG.w_m_hat] = o[ESTIMATE_OUT.w_m]
+    r[SIG.theta_m_hat] = o[ESTIMATE_OUT.theta_m]
+    r[SIG.T_e_hat] = o[ESTIMATE_OUT.T_e]
+    r[SIG.psi_r_hat_a] = o[ESTIMATE_OUT.psi_re]
+    r[SIG.psi_r_hat_b] = o[ESTIMATE_OUT.psi_im]
+    r[SIG.i_s_hat_a] = o[ESTIMATE_OUT.ih_re]
+    r[SIG.i_s_hat_b] = o[ESTIMATE_OUT.ih_im]
+    r[SIG.psi_s_hat_a] = o[ESTIMATE_OUT.ps_re]
+    r[SIG.psi_s_hat_b] = o[ESTIMATE_OUT.ps_im]
+    r[SIG.R_r_hat] = o[ESTIMATE_OUT.R_r]
+    r[SIG.i_r_hat_a] = o[ESTIMATE_OUT.ir_re]
+    r[SIG.i_r_hat_b] = o[ESTIMATE_OUT.ir_im]
+    r[SIG.psi_s_abs] = tele[DSFOC_TELEMETRY.psi_s_abs]
+    r[SIG.psi_s_ref] = tele[DSFOC_TELEMETRY.psi_s_ref]
+    r[SIG.T_ref] = tele[DSFOC_TELEMETRY.T_ref]
+    r[SIG.i_d_ref] = tele[DSFOC_TELEMETRY.i_d_ref]
+    r[SIG.i_q_ref] = tele[DSFOC_TELEMETRY.i_q_ref]
+    r[SIG.i_d] = tele[DSFOC_TELEMETRY.i_d]
+    r[SIG.i_q] = tele[DSFOC_TELEMETRY.i_q]
+    r[SIG.w_e_hat] = tele[DSFOC_TELEMETRY.w_e]
 
 
 sample_row = jit(sample_row_py, inline=True)
@@ -266,10 +302,10 @@ sample_row = jit(sample_row_py, inline=True)
 
 def _gather() -> operator.itemgetter:
     """Where each column of :func:`sample_row` comes from, as positions in the flat list
-    of its inputs (y, w_m_ref, T_L, v_ref, v, the EO vector, the DT vector): found by
+    of its inputs (y, w_m_ref, T_L, v_ref, v, the ESTIMATE_OUT vector, the DSFOC_TELEMETRY vector): found by
     running it once on those positions, so the stepwise row is one C-level gather in the
     order the table defines (CPython writes the row by name at 2x the cost, measured)."""
-    sizes = (8, 1, 1, 3, 3, len(EO), len(DT))
+    sizes = (8, 1, 1, 3, 3, len(ESTIMATE_OUT), len(DSFOC_TELEMETRY))
     parts, at = [], 0
     for size in sizes:
         parts.append(list(range(at, at + size)))

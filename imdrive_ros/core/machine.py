@@ -31,44 +31,111 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import replace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from ._kernels import clarke, inv_clarke, jit, layout, wrap_angle
+from ._kernels import clarke, inv_clarke, jit, wrap_angle
 from .errors import ParameterError, check_finite
 from .inverter import phase_extremes, sgn_band
 from .params import InverterParams, MotorParams
 from .scenario import PLANT_PARAMS, PlantSpec
 
+
 # The plant's state and its constants (from the plant's MotorParams; they change with the
 # scenario's plant events): the vectors :func:`machine_advance` works on. The state's
 # i/psi slots are the T-model outputs; ps/pR are the Γ-model fluxes psi_s, psi_R (the
 # integrated state with saturation on, eq. S1-S2), th_s/th_r the temperature rises (K).
-MX = layout(
-    "MachineState",
-    "i_re i_im psi_re psi_im w_m theta_m ps_re ps_im pR_re pR_im th_s th_r "
-    "carrier v_avg_a v_avg_b v_avg_c",
-)
+class MachineState(NamedTuple):
+    i_re: int = 0
+    i_im: int = 1
+    psi_re: int = 2
+    psi_im: int = 3
+    w_m: int = 4
+    theta_m: int = 5
+    ps_re: int = 6
+    ps_im: int = 7
+    pR_re: int = 8
+    pR_im: int = 9
+    th_s: int = 10
+    th_r: int = 11
+    carrier: int = 12
+    v_avg_a: int = 13
+    v_avg_b: int = 14
+    v_avg_c: int = 15
+
+
+MACHINE_STATE = MachineState()
+
+
 # carrier: the carrier's half at the period start with double update (0 peak, 1 valley);
 # v_avg_*: the period average of the switched phase voltages of the last period (carrier PWM)
 # T-model constants (eq. 1-4), then what saturation and the thermal model need besides:
 # R_s, R_r, L_m, 1/L_r (a1 and eta at a temperature), 1/L_su, 1/L_sigma, R_R/R_r, L_m/L_s
-MP = layout(
-    "MachineConst",
-    "eta n_p a1 c etaLm kT invJ B b R_s R_r L_m inv_L_r inv_L_su inv_L_sig RR_Rr Lm_Ls",
-)
+class MachineConst(NamedTuple):
+    eta: int = 0
+    n_p: int = 1
+    a1: int = 2
+    c: int = 3
+    etaLm: int = 4
+    kT: int = 5
+    invJ: int = 6
+    B: int = 7
+    b: int = 8
+    R_s: int = 9
+    R_r: int = 10
+    L_m: int = 11
+    inv_L_r: int = 12
+    inv_L_su: int = 13
+    inv_L_sig: int = 14
+    RR_Rr: int = 15
+    Lm_Ls: int = 16
+
+
+MACHINE_CONST = MachineConst()
+
+
 # The plant options of the run (scenario ``plant``, not changed by plant events): saturation
 # on, S, beta (1/Wb); thermal on, R_th (K/W), tau (s, scaled), alpha (1/K) of stator, rotor
-PO = layout(
-    "PlantOptions",
-    "sat S beta thermal Rth_s Rth_r tau_s tau_r alpha_s alpha_r pwm V_dc t_d V_on i_band",
-)
+class PlantOptions(NamedTuple):
+    sat: int = 0
+    S: int = 1
+    beta: int = 2
+    thermal: int = 3
+    Rth_s: int = 4
+    Rth_r: int = 5
+    tau_s: int = 6
+    tau_r: int = 7
+    alpha_s: int = 8
+    alpha_r: int = 9
+    pwm: int = 10
+    V_dc: int = 11
+    t_d: int = 12
+    V_on: int = 13
+    i_band: int = 14
+
+
+PLANT_OPTIONS = PlantOptions()
+
+
 # pwm: 0 the averaged inverter, 1 carrier PWM with single update, 2 with double update
 PWM_MODES = {"single": 1.0, "double": 2.0}
+
+
 # The plant's ground truth of the options (published only with the option on, docs/design.md
 # §7.2): L_s(psi_s) (H), |psi_s| (Wb), the rises theta_s, theta_r (K), R_s, R_r (ohm)
-TR = layout("PlantTruth", "L_s psi_s theta_s theta_r R_s R_r")
+class PlantTruth(NamedTuple):
+    L_s: int = 0
+    psi_s: int = 1
+    theta_s: int = 2
+    theta_r: int = 3
+    R_s: int = 4
+    R_r: int = 5
+
+
+PLANT_TRUTH = PlantTruth()
+
+
 TRUTH_SIGNALS = {  # the recorded signal of each truth field, by option
     "saturation": ("L_s_true", "psi_s_true"),
     "thermal": ("theta_s", "theta_r", "R_s_true", "R_r_true"),
@@ -220,9 +287,19 @@ rk4_gamma = jit(rk4_gamma_py)
 
 def plant_torque_py(x, pc, po):
     """The plant's air-gap torque from the state: eq. (3), or (S4) with saturation on."""
-    if po[PO.sat] != 0.0:
-        return 1.5 * pc[MP.n_p] * (x[MX.ps_re] * x[MX.i_im] - x[MX.ps_im] * x[MX.i_re])
-    return pc[MP.kT] * (x[MX.psi_re] * x[MX.i_im] - x[MX.psi_im] * x[MX.i_re])
+    if po[PLANT_OPTIONS.sat] != 0.0:
+        return (
+            1.5
+            * pc[MACHINE_CONST.n_p]
+            * (
+                x[MACHINE_STATE.ps_re] * x[MACHINE_STATE.i_im]
+                - x[MACHINE_STATE.ps_im] * x[MACHINE_STATE.i_re]
+            )
+        )
+    return pc[MACHINE_CONST.kT] * (
+        x[MACHINE_STATE.psi_re] * x[MACHINE_STATE.i_im]
+        - x[MACHINE_STATE.psi_im] * x[MACHINE_STATE.i_re]
+    )
 
 
 plant_torque = jit(plant_torque_py, inline=True)
@@ -231,11 +308,11 @@ plant_torque = jit(plant_torque_py, inline=True)
 def plant_resistances_py(x, pc, po):
     """R_s, R_r of the plant at its temperature rises, eq. (T3) (the nameplate's with the
     thermal model off)."""
-    if po[PO.thermal] == 0.0:
-        return pc[MP.R_s], pc[MP.R_r]
+    if po[PLANT_OPTIONS.thermal] == 0.0:
+        return pc[MACHINE_CONST.R_s], pc[MACHINE_CONST.R_r]
     return (
-        pc[MP.R_s] * (1.0 + po[PO.alpha_s] * x[MX.th_s]),
-        pc[MP.R_r] * (1.0 + po[PO.alpha_r] * x[MX.th_r]),
+        pc[MACHINE_CONST.R_s] * (1.0 + po[PLANT_OPTIONS.alpha_s] * x[MACHINE_STATE.th_s]),
+        pc[MACHINE_CONST.R_r] * (1.0 + po[PLANT_OPTIONS.alpha_r] * x[MACHINE_STATE.th_r]),
     )
 
 
@@ -243,19 +320,21 @@ plant_resistances = jit(plant_resistances_py, inline=True)
 
 
 def plant_truth_py(x, pc, po, out, k):
-    """Row ``k`` of ``out`` (layout TR): the plant's truth at its present state."""
-    ps_re = x[MX.ps_re]
-    ps_im = x[MX.ps_im]
-    if po[PO.sat] != 0.0:
-        out[k, TR.L_s] = 1.0 / l_s_inverse(ps_re, ps_im, po[PO.S], po[PO.beta], pc[MP.inv_L_su])
+    """Row ``k`` of ``out`` (layout PLANT_TRUTH): the plant's truth at its present state."""
+    ps_re = x[MACHINE_STATE.ps_re]
+    ps_im = x[MACHINE_STATE.ps_im]
+    if po[PLANT_OPTIONS.sat] != 0.0:
+        out[k, PLANT_TRUTH.L_s] = 1.0 / l_s_inverse(
+            ps_re, ps_im, po[PLANT_OPTIONS.S], po[PLANT_OPTIONS.beta], pc[MACHINE_CONST.inv_L_su]
+        )
     else:
-        out[k, TR.L_s] = 1.0 / pc[MP.inv_L_su]
-    out[k, TR.psi_s] = math.sqrt(ps_re * ps_re + ps_im * ps_im)
-    out[k, TR.theta_s] = x[MX.th_s]
-    out[k, TR.theta_r] = x[MX.th_r]
+        out[k, PLANT_TRUTH.L_s] = 1.0 / pc[MACHINE_CONST.inv_L_su]
+    out[k, PLANT_TRUTH.psi_s] = math.sqrt(ps_re * ps_re + ps_im * ps_im)
+    out[k, PLANT_TRUTH.theta_s] = x[MACHINE_STATE.th_s]
+    out[k, PLANT_TRUTH.theta_r] = x[MACHINE_STATE.th_r]
     R_s, R_r = plant_resistances(x, pc, po)
-    out[k, TR.R_s] = R_s
-    out[k, TR.R_r] = R_r
+    out[k, PLANT_TRUTH.R_s] = R_s
+    out[k, PLANT_TRUTH.R_r] = R_r
 
 
 plant_truth = jit(plant_truth_py, inline=True)
@@ -278,12 +357,12 @@ def write_state_py(x, i, p, w, th):
             return ABS_OVERFLOW, a_i, a_p, w  # CPython's abs raises OverflowError there
         if not (a_i < DIVERGED and a_p < DIVERGED and abs(w) < DIVERGED):
             return 1, a_i, a_p, w
-    x[MX.i_re] = i.real
-    x[MX.i_im] = i.imag
-    x[MX.psi_re] = p.real
-    x[MX.psi_im] = p.imag
-    x[MX.w_m] = w
-    x[MX.theta_m] = wrap_angle(th)
+    x[MACHINE_STATE.i_re] = i.real
+    x[MACHINE_STATE.i_im] = i.imag
+    x[MACHINE_STATE.psi_re] = p.real
+    x[MACHINE_STATE.psi_im] = p.imag
+    x[MACHINE_STATE.w_m] = w
+    x[MACHINE_STATE.theta_m] = wrap_angle(th)
     return 0, 0.0, 0.0, w
 
 
@@ -291,7 +370,7 @@ write_state = jit(write_state_py, inline=True)
 
 
 def machine_advance_py(x, pc, v_re, v_im, T_L, h, n):
-    """``n`` RK4 steps of length ``h`` of the state ``x`` (layout MX) with v and T_L held,
+    """``n`` RK4 steps of length ``h`` of the state ``x`` (layout MACHINE_STATE) with v and T_L held,
     theta_m wrapped. The state is written only if it stays below :data:`DIVERGED`.
 
     Returns (status, |i_s|, |psi_r|, w_m): status 0 (state written; the magnitudes 0), 1
@@ -299,23 +378,23 @@ def machine_advance_py(x, pc, v_re, v_im, T_L, h, n):
     beyond the float range: CPython's abs raised OverflowError there).
     """
     i, p, w, th = rk4_machine(
-        complex(x[MX.i_re], x[MX.i_im]),
-        complex(x[MX.psi_re], x[MX.psi_im]),
-        x[MX.w_m],
-        x[MX.theta_m],
+        complex(x[MACHINE_STATE.i_re], x[MACHINE_STATE.i_im]),
+        complex(x[MACHINE_STATE.psi_re], x[MACHINE_STATE.psi_im]),
+        x[MACHINE_STATE.w_m],
+        x[MACHINE_STATE.theta_m],
         complex(v_re, v_im),
         T_L,
         h,
         n,
-        pc[MP.eta],
-        pc[MP.n_p],
-        pc[MP.a1],
-        pc[MP.c],
-        pc[MP.etaLm],
-        pc[MP.kT],
-        pc[MP.invJ],
-        pc[MP.B],
-        pc[MP.b],
+        pc[MACHINE_CONST.eta],
+        pc[MACHINE_CONST.n_p],
+        pc[MACHINE_CONST.a1],
+        pc[MACHINE_CONST.c],
+        pc[MACHINE_CONST.etaLm],
+        pc[MACHINE_CONST.kT],
+        pc[MACHINE_CONST.invJ],
+        pc[MACHINE_CONST.B],
+        pc[MACHINE_CONST.b],
     )
     return write_state(x, i, p, w, th)
 
@@ -325,7 +404,7 @@ machine_advance = jit(machine_advance_py)
 
 def plant_advance_py(x, pc, po, v_re, v_im, T_L, h, n):
     """:func:`machine_advance` with the plant options ``po``: eq. (1)-(4), or the Γ-model (S1)-(S5) with saturation on (``po``,
-    layout PO); with the thermal model on, R_s and R_r at the temperatures of the start of
+    layout PLANT_OPTIONS); with the thermal model on, R_s and R_r at the temperatures of the start of
     the step (T3), then the temperatures over the step (T1)-(T2). The state is written only
     if it stays below :data:`DIVERGED`.
 
@@ -333,74 +412,85 @@ def plant_advance_py(x, pc, po, v_re, v_im, T_L, h, n):
     diverged (magnitudes as CPython's abs: libm hypot), :data:`ABS_OVERFLOW` (a magnitude
     beyond the float range: CPython's abs raised OverflowError there).
     """
-    sat = po[PO.sat] != 0.0
-    thermal = po[PO.thermal] != 0.0
-    eta = pc[MP.eta]
-    a1 = pc[MP.a1]
-    etaLm = pc[MP.etaLm]
+    sat = po[PLANT_OPTIONS.sat] != 0.0
+    thermal = po[PLANT_OPTIONS.thermal] != 0.0
+    eta = pc[MACHINE_CONST.eta]
+    a1 = pc[MACHINE_CONST.a1]
+    etaLm = pc[MACHINE_CONST.etaLm]
     R_s = R_r = P_s = P_r = 0.0
     if thermal:
         R_s, R_r = plant_resistances(x, pc, po)
         # copper losses at the start of the step (T1)
-        i2 = x[MX.i_re] * x[MX.i_re] + x[MX.i_im] * x[MX.i_im]
+        i2 = (
+            x[MACHINE_STATE.i_re] * x[MACHINE_STATE.i_re]
+            + x[MACHINE_STATE.i_im] * x[MACHINE_STATE.i_im]
+        )
         if sat:
-            ir_re = (x[MX.pR_re] - x[MX.ps_re]) * pc[MP.inv_L_sig]
-            ir_im = (x[MX.pR_im] - x[MX.ps_im]) * pc[MP.inv_L_sig]
-            P_r = 1.5 * R_r * pc[MP.RR_Rr] * (ir_re * ir_re + ir_im * ir_im)
+            ir_re = (x[MACHINE_STATE.pR_re] - x[MACHINE_STATE.ps_re]) * pc[MACHINE_CONST.inv_L_sig]
+            ir_im = (x[MACHINE_STATE.pR_im] - x[MACHINE_STATE.ps_im]) * pc[MACHINE_CONST.inv_L_sig]
+            P_r = 1.5 * R_r * pc[MACHINE_CONST.RR_Rr] * (ir_re * ir_re + ir_im * ir_im)
         else:
-            ir_re = (x[MX.psi_re] - pc[MP.L_m] * x[MX.i_re]) * pc[MP.inv_L_r]
-            ir_im = (x[MX.psi_im] - pc[MP.L_m] * x[MX.i_im]) * pc[MP.inv_L_r]
+            ir_re = (x[MACHINE_STATE.psi_re] - pc[MACHINE_CONST.L_m] * x[MACHINE_STATE.i_re]) * pc[
+                MACHINE_CONST.inv_L_r
+            ]
+            ir_im = (x[MACHINE_STATE.psi_im] - pc[MACHINE_CONST.L_m] * x[MACHINE_STATE.i_im]) * pc[
+                MACHINE_CONST.inv_L_r
+            ]
             P_r = 1.5 * R_r * (ir_re * ir_re + ir_im * ir_im)
-            eta = R_r * pc[MP.inv_L_r]
-            etaLm = eta * pc[MP.L_m]
-            a1 = R_s * pc[MP.b] + pc[MP.c] * pc[MP.L_m] * eta
+            eta = R_r * pc[MACHINE_CONST.inv_L_r]
+            etaLm = eta * pc[MACHINE_CONST.L_m]
+            a1 = R_s * pc[MACHINE_CONST.b] + pc[MACHINE_CONST.c] * pc[MACHINE_CONST.L_m] * eta
         P_s = 1.5 * R_s * i2
     s_re = s_im = r_re = r_im = 0.0
     if sat:
         if not thermal:
-            R_s = pc[MP.R_s]
-            R_r = pc[MP.R_r]
+            R_s = pc[MACHINE_CONST.R_s]
+            R_r = pc[MACHINE_CONST.R_r]
         s_re, s_im, r_re, r_im, w, th, i_re, i_im = rk4_gamma(
-            x[MX.ps_re], x[MX.ps_im], x[MX.pR_re], x[MX.pR_im], x[MX.w_m], x[MX.theta_m],
-            v_re, v_im, T_L, h, n, R_s, R_r * pc[MP.RR_Rr], po[PO.S], po[PO.beta],
-            pc[MP.inv_L_su], pc[MP.inv_L_sig], pc[MP.n_p], 1.5 * pc[MP.n_p], pc[MP.invJ],
-            pc[MP.B],
+            x[MACHINE_STATE.ps_re], x[MACHINE_STATE.ps_im], x[MACHINE_STATE.pR_re], x[MACHINE_STATE.pR_im], x[MACHINE_STATE.w_m], x[MACHINE_STATE.theta_m],
+            v_re, v_im, T_L, h, n, R_s, R_r * pc[MACHINE_CONST.RR_Rr], po[PLANT_OPTIONS.S], po[PLANT_OPTIONS.beta],
+            pc[MACHINE_CONST.inv_L_su], pc[MACHINE_CONST.inv_L_sig], pc[MACHINE_CONST.n_p], 1.5 * pc[MACHINE_CONST.n_p], pc[MACHINE_CONST.invJ],
+            pc[MACHINE_CONST.B],
         )  # fmt: skip
         i = complex(i_re, i_im)
-        p = complex(r_re * pc[MP.Lm_Ls], r_im * pc[MP.Lm_Ls])
+        p = complex(r_re * pc[MACHINE_CONST.Lm_Ls], r_im * pc[MACHINE_CONST.Lm_Ls])
     else:
         i, p, w, th = rk4_machine(
-            complex(x[MX.i_re], x[MX.i_im]),
-            complex(x[MX.psi_re], x[MX.psi_im]),
-            x[MX.w_m],
-            x[MX.theta_m],
+            complex(x[MACHINE_STATE.i_re], x[MACHINE_STATE.i_im]),
+            complex(x[MACHINE_STATE.psi_re], x[MACHINE_STATE.psi_im]),
+            x[MACHINE_STATE.w_m],
+            x[MACHINE_STATE.theta_m],
             complex(v_re, v_im),
             T_L,
             h,
             n,
             eta,
-            pc[MP.n_p],
+            pc[MACHINE_CONST.n_p],
             a1,
-            pc[MP.c],
+            pc[MACHINE_CONST.c],
             etaLm,
-            pc[MP.kT],
-            pc[MP.invJ],
-            pc[MP.B],
-            pc[MP.b],
+            pc[MACHINE_CONST.kT],
+            pc[MACHINE_CONST.invJ],
+            pc[MACHINE_CONST.B],
+            pc[MACHINE_CONST.b],
         )
     status, a_i, a_p, w = write_state(x, i, p, w, th)
     if status:
         return status, a_i, a_p, w
     if sat:
-        x[MX.ps_re] = s_re
-        x[MX.ps_im] = s_im
-        x[MX.pR_re] = r_re
-        x[MX.pR_im] = r_im
+        x[MACHINE_STATE.ps_re] = s_re
+        x[MACHINE_STATE.ps_im] = s_im
+        x[MACHINE_STATE.pR_re] = r_re
+        x[MACHINE_STATE.pR_im] = r_im
     if thermal:
         # the rises over the step with the losses held, exact for constant losses (T2)
         t = h * n
-        x[MX.th_s] += (po[PO.Rth_s] * P_s - x[MX.th_s]) * (1.0 - math.exp(-t / po[PO.tau_s]))
-        x[MX.th_r] += (po[PO.Rth_r] * P_r - x[MX.th_r]) * (1.0 - math.exp(-t / po[PO.tau_r]))
+        x[MACHINE_STATE.th_s] += (po[PLANT_OPTIONS.Rth_s] * P_s - x[MACHINE_STATE.th_s]) * (
+            1.0 - math.exp(-t / po[PLANT_OPTIONS.tau_s])
+        )
+        x[MACHINE_STATE.th_r] += (po[PLANT_OPTIONS.Rth_r] * P_r - x[MACHINE_STATE.th_r]) * (
+            1.0 - math.exp(-t / po[PLANT_OPTIONS.tau_r])
+        )
     return 0, 0.0, 0.0, w
 
 
@@ -496,30 +586,30 @@ def switched_advance_py(x, pc, po, va, vb, vc, T_L, T, n):
     saturation or the thermal model on). Writes the period average of the switched phase
     voltages into x[v_avg_*]. Returns :func:`machine_advance`'s (status, |i_s|, |psi_r|,
     w_m)."""
-    V_dc = po[PO.V_dc]
+    V_dc = po[PLANT_OPTIONS.V_dc]
     half = 0
-    if po[PO.pwm] == 2.0:
-        half = 1 if x[MX.carrier] == 0.0 else 2
-        x[MX.carrier] = 1.0 - x[MX.carrier]
+    if po[PLANT_OPTIONS.pwm] == 2.0:
+        half = 1 if x[MACHINE_STATE.carrier] == 0.0 else 2
+        x[MACHINE_STATE.carrier] = 1.0 - x[MACHINE_STATE.carrier]
     # pole references: the min-max injection (as the inverter's), the duties within [0, 1]
     hi, lo = phase_extremes(va, vb, vc)
     v0 = -0.5 * (hi + lo)
-    ia, ib, ic = inv_clarke(x[MX.i_re], x[MX.i_im])
-    band = po[PO.i_band]
+    ia, ib, ic = inv_clarke(x[MACHINE_STATE.i_re], x[MACHINE_STATE.i_im])
+    band = po[PLANT_OPTIONS.i_band]
     s_a = sgn_band(ia, band)
     s_b = sgn_band(ib, band)
     s_c = sgn_band(ic, band)
-    t_d = po[PO.t_d]
+    t_d = po[PLANT_OPTIONS.t_d]
     a0, b0 = on_interval(duty(va + v0, V_dc), s_a, t_d, T, half)
     a1, b1 = on_interval(duty(vb + v0, V_dc), s_b, t_d, T, half)
     a2, b2 = on_interval(duty(vc + v0, V_dc), s_c, t_d, T, half)
     # the six edges in time order (a sorting network), between 0 and T
     e0, e1, e2, e3, e4, e5 = sort6(a0, b0, a1, b1, a2, b2)
-    real = po[PO.sat] != 0.0 or po[PO.thermal] != 0.0
+    real = po[PLANT_OPTIONS.sat] != 0.0 or po[PLANT_OPTIONS.thermal] != 0.0
     half_dc = 0.5 * V_dc
-    V_on = po[PO.V_on]
+    V_on = po[PLANT_OPTIONS.V_on]
     sum_a = sum_b = sum_c = 0.0
-    status, a_i, a_p, w = 0, 0.0, 0.0, x[MX.w_m]
+    status, a_i, a_p, w = 0, 0.0, 0.0, x[MACHINE_STATE.w_m]
     t0 = 0.0
     for m in range(7):
         t1 = e0 if m == 0 else (e1 if m == 1 else (e2 if m == 2 else (e3 if m == 3 else (
@@ -547,9 +637,9 @@ def switched_advance_py(x, pc, po, va, vb, vc, T_L, T, n):
             status, a_i, a_p, w = machine_advance(x, pc, u_re, u_im, T_L, L / n, n)
         if status:
             return status, a_i, a_p, w
-    x[MX.v_avg_a] = sum_a / T
-    x[MX.v_avg_b] = sum_b / T
-    x[MX.v_avg_c] = sum_c / T
+    x[MACHINE_STATE.v_avg_a] = sum_a / T
+    x[MACHINE_STATE.v_avg_b] = sum_b / T
+    x[MACHINE_STATE.v_avg_c] = sum_c / T
     return status, a_i, a_p, w
 
 
@@ -557,7 +647,7 @@ switched_advance = jit(switched_advance_py)
 
 
 def plant_constants(m: MotorParams) -> np.ndarray:
-    """The constant vector (layout MP) of the plant with parameters ``m``; the Γ-model's
+    """The constant vector (layout MACHINE_CONST) of the plant with parameters ``m``; the Γ-model's
     from the T-model's, eq. (S0): L_su = L_s, L_sigma = L_s·(L_s L_r - L_m²)/L_m²,
     R_R = (L_s/L_m)²·R_r."""
     eta = m.eta
@@ -571,24 +661,31 @@ def plant_constants(m: MotorParams) -> np.ndarray:
 
 
 def plant_options(plant: PlantSpec | None, inverter: InverterParams | None = None) -> np.ndarray:
-    """The option vector (layout PO) of the scenario's ``plant`` spec (None: all off);
+    """The option vector (layout PLANT_OPTIONS) of the scenario's ``plant`` spec (None: all off);
     carrier PWM takes V_dc, t_d and V_on from ``inverter``."""
-    po = np.zeros(len(PO))
+    po = np.zeros(len(PLANT_OPTIONS))
     if plant is not None and plant.pwm is not None:
         if inverter is None:
             raise ParameterError(f"scenario.plant.pwm = {plant.pwm!r}: needs the inverter's data")
-        po[PO.pwm] = PWM_MODES[plant.pwm]
-        po[PO.V_dc], po[PO.t_d], po[PO.V_on] = inverter.V_dc, inverter.t_d, inverter.V_on
-        po[PO.i_band] = inverter.i_band
+        po[PLANT_OPTIONS.pwm] = PWM_MODES[plant.pwm]
+        po[PLANT_OPTIONS.V_dc], po[PLANT_OPTIONS.t_d], po[PLANT_OPTIONS.V_on] = (
+            inverter.V_dc,
+            inverter.t_d,
+            inverter.V_on,
+        )
+        po[PLANT_OPTIONS.i_band] = inverter.i_band
     sat = plant.saturation if plant is not None else None
     th = plant.thermal if plant is not None else None
     if sat is not None:
-        po[PO.sat], po[PO.S], po[PO.beta] = 1.0, sat.S, sat.beta
+        po[PLANT_OPTIONS.sat], po[PLANT_OPTIONS.S], po[PLANT_OPTIONS.beta] = 1.0, sat.S, sat.beta
     if th is not None:
-        po[PO.thermal] = 1.0
-        po[PO.Rth_s], po[PO.Rth_r] = th.R_th_s, th.R_th_r
-        po[PO.tau_s], po[PO.tau_r] = th.tau_s * th.tau_scale, th.tau_r * th.tau_scale
-        po[PO.alpha_s], po[PO.alpha_r] = th.alpha_s, th.alpha_r
+        po[PLANT_OPTIONS.thermal] = 1.0
+        po[PLANT_OPTIONS.Rth_s], po[PLANT_OPTIONS.Rth_r] = th.R_th_s, th.R_th_r
+        po[PLANT_OPTIONS.tau_s], po[PLANT_OPTIONS.tau_r] = (
+            th.tau_s * th.tau_scale,
+            th.tau_r * th.tau_scale,
+        )
+        po[PLANT_OPTIONS.alpha_s], po[PLANT_OPTIONS.alpha_r] = th.alpha_s, th.alpha_r
     return po
 
 
@@ -666,42 +763,44 @@ class InductionMachine:
         self.substeps = int(substeps)
         self.nominal = motor
         self.plant = plant
-        self._x = np.zeros(len(MX))
-        self._x[MX.w_m], self._x[MX.theta_m] = float(w_m0), float(theta_m0)
+        self._x = np.zeros(len(MACHINE_STATE))
+        self._x[MACHINE_STATE.w_m], self._x[MACHINE_STATE.theta_m] = float(w_m0), float(theta_m0)
         self._po = plant_options(plant, inverter)
-        self.pwm = bool(self._po[PO.pwm] != 0.0)  # carrier PWM: step_abc
-        self._real = bool(self._po[PO.sat] != 0.0 or self._po[PO.thermal] != 0.0)
+        self.pwm = bool(self._po[PLANT_OPTIONS.pwm] != 0.0)  # carrier PWM: step_abc
+        self._real = bool(
+            self._po[PLANT_OPTIONS.sat] != 0.0 or self._po[PLANT_OPTIONS.thermal] != 0.0
+        )
         if plant is not None and plant.thermal is not None:  # a hot start (scenario)
-            self._x[MX.th_s] = plant.thermal.theta_s0
-            self._x[MX.th_r] = plant.thermal.theta_r0
+            self._x[MACHINE_STATE.th_s] = plant.thermal.theta_s0
+            self._x[MACHINE_STATE.th_r] = plant.thermal.theta_r0
         self._set(motor)
 
     @property
     def saturation(self) -> bool:
-        return self._po[PO.sat] != 0.0
+        return self._po[PLANT_OPTIONS.sat] != 0.0
 
     @property
     def thermal(self) -> bool:
-        return self._po[PO.thermal] != 0.0
+        return self._po[PLANT_OPTIONS.thermal] != 0.0
 
     # ------------------------------------------------------------------ state
     @property
     def i_s_ab(self) -> complex:
-        return complex(self._x[MX.i_re], self._x[MX.i_im])
+        return complex(self._x[MACHINE_STATE.i_re], self._x[MACHINE_STATE.i_im])
 
     @i_s_ab.setter
     def i_s_ab(self, v: complex) -> None:
         self._linear_state("i_s_ab")
-        self._x[MX.i_re], self._x[MX.i_im] = v.real, v.imag
+        self._x[MACHINE_STATE.i_re], self._x[MACHINE_STATE.i_im] = v.real, v.imag
 
     @property
     def psi_r_ab(self) -> complex:
-        return complex(self._x[MX.psi_re], self._x[MX.psi_im])
+        return complex(self._x[MACHINE_STATE.psi_re], self._x[MACHINE_STATE.psi_im])
 
     @psi_r_ab.setter
     def psi_r_ab(self, v: complex) -> None:
         self._linear_state("psi_r_ab")
-        self._x[MX.psi_re], self._x[MX.psi_im] = v.real, v.imag
+        self._x[MACHINE_STATE.psi_re], self._x[MACHINE_STATE.psi_im] = v.real, v.imag
 
     def _linear_state(self, name: str) -> None:
         if self.saturation:
@@ -712,28 +811,28 @@ class InductionMachine:
 
     @property
     def w_m(self) -> float:
-        return float(self._x[MX.w_m])
+        return float(self._x[MACHINE_STATE.w_m])
 
     @w_m.setter
     def w_m(self, v: float) -> None:
-        self._x[MX.w_m] = v
+        self._x[MACHINE_STATE.w_m] = v
 
     @property
     def theta_m(self) -> float:
-        return float(self._x[MX.theta_m])
+        return float(self._x[MACHINE_STATE.theta_m])
 
     @theta_m.setter
     def theta_m(self, v: float) -> None:
-        self._x[MX.theta_m] = v
+        self._x[MACHINE_STATE.theta_m] = v
 
     # ------------------------------------------------------------------ parameters
     def _set(self, m: MotorParams) -> None:
         self.par = m
         self._pc = plant_constants(m)
         (self._eta, self._np, self._a1, self._c, self._etaLm, self._kT, self._invJ, self._B) = (
-            self._pc[: MP.b].tolist()
+            self._pc[: MACHINE_CONST.b].tolist()
         )
-        self._b = float(self._pc[MP.b])
+        self._b = float(self._pc[MACHINE_CONST.b])
 
     def set_param(self, name: str, value: float) -> None:
         """Change one plant parameter (R_s, R_r, L_s, L_r, L_m, J, B) from now on
@@ -768,7 +867,11 @@ class InductionMachine:
     @property
     def v_avg_abc(self) -> tuple[float, float, float]:
         """The period average of the switched phase voltages of the last period (carrier)."""
-        return (float(self._x[MX.v_avg_a]), float(self._x[MX.v_avg_b]), float(self._x[MX.v_avg_c]))
+        return (
+            float(self._x[MACHINE_STATE.v_avg_a]),
+            float(self._x[MACHINE_STATE.v_avg_b]),
+            float(self._x[MACHINE_STATE.v_avg_c]),
+        )
 
     # ------------------------------------------------------------------ outputs
     @property
@@ -783,7 +886,7 @@ class InductionMachine:
     def psi_s_ab(self) -> complex:
         """Stator flux, eq. (5) (the Γ-model state with saturation on)."""
         if self.saturation:
-            return complex(self._x[MX.ps_re], self._x[MX.ps_im])
+            return complex(self._x[MACHINE_STATE.ps_re], self._x[MACHINE_STATE.ps_im])
         m = self.par
         return m.L_m / m.L_r * self.psi_r_ab + m.sigma_L_s * self.i_s_ab
 
@@ -794,8 +897,15 @@ class InductionMachine:
         m = self.par
         if self.saturation:
             x = self._x
-            i_R = complex(x[MX.pR_re] - x[MX.ps_re], x[MX.pR_im] - x[MX.ps_im])
-            return i_R * float(self._pc[MP.inv_L_sig]) / float(self._pc[MP.Lm_Ls])
+            i_R = complex(
+                x[MACHINE_STATE.pR_re] - x[MACHINE_STATE.ps_re],
+                x[MACHINE_STATE.pR_im] - x[MACHINE_STATE.ps_im],
+            )
+            return (
+                i_R
+                * float(self._pc[MACHINE_CONST.inv_L_sig])
+                / float(self._pc[MACHINE_CONST.Lm_Ls])
+            )
         return (self.psi_r_ab - m.L_m * self.i_s_ab) / m.L_r
 
     @property
@@ -805,31 +915,43 @@ class InductionMachine:
             return self.par.L_s
         x, po = self._x, self._po
         return 1.0 / l_s_inverse(
-            x[MX.ps_re], x[MX.ps_im], po[PO.S], po[PO.beta], self._pc[MP.inv_L_su]
+            x[MACHINE_STATE.ps_re],
+            x[MACHINE_STATE.ps_im],
+            po[PLANT_OPTIONS.S],
+            po[PLANT_OPTIONS.beta],
+            self._pc[MACHINE_CONST.inv_L_su],
         )
 
     def truth(self) -> np.ndarray:
-        """The plant's truth now (layout TR, :func:`plant_truth`)."""
-        out = np.zeros((1, len(TR)))
+        """The plant's truth now (layout PLANT_TRUTH, :func:`plant_truth`)."""
+        out = np.zeros((1, len(PLANT_TRUTH)))
         plant_truth(self._x, self._pc, self._po, out, 0)
         return out[0]
 
     def truth_signals(self) -> dict[str, int]:
         """{recorded signal name: TR index} of the options on (empty: none)."""
         names = dict(zip(("saturation", "thermal"), (self.saturation, self.thermal)))
-        fields = {"L_s_true": TR.L_s, "psi_s_true": TR.psi_s, "theta_s": TR.theta_s}
-        fields |= {"theta_r": TR.theta_r, "R_s_true": TR.R_s, "R_r_true": TR.R_r}
+        fields = {
+            "L_s_true": PLANT_TRUTH.L_s,
+            "psi_s_true": PLANT_TRUTH.psi_s,
+            "theta_s": PLANT_TRUTH.theta_s,
+        }
+        fields |= {
+            "theta_r": PLANT_TRUTH.theta_r,
+            "R_s_true": PLANT_TRUTH.R_s,
+            "R_r_true": PLANT_TRUTH.R_r,
+        }
         return {s: fields[s] for opt, on in names.items() if on for s in TRUTH_SIGNALS[opt]}
 
     @property
     def theta_s(self) -> float:
         """Stator winding temperature rise, K (0 with the thermal model off)."""
-        return float(self._x[MX.th_s])
+        return float(self._x[MACHINE_STATE.th_s])
 
     @property
     def theta_r(self) -> float:
         """Rotor cage temperature rise, K (0 with the thermal model off)."""
-        return float(self._x[MX.th_r])
+        return float(self._x[MACHINE_STATE.th_r])
 
     @property
     def R_s_true(self) -> float:

@@ -186,8 +186,8 @@ def run_stability(
             res.files.append(
                 plots.pole_map(sel, res.speeds, res.loads, title, out / f"pole_map{tag}.png")
             )
-            w = sel[0].summary().get("worst")
-            sel_loads = plots.locus_loads(res.loads, w["T_L"] if w else None)
+            worst = sel[0].summary().get("worst")
+            sel_loads = plots.locus_loads(res.loads, worst["T_L"] if worst else None)
             res.files.append(
                 plots.root_locus(sel[:1], sel_loads, f"{label}: root locus over speed{wb}",
                                  out / f"root_locus{tag}.png")

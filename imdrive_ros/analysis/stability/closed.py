@@ -34,35 +34,39 @@ from __future__ import annotations
 import cmath
 import dataclasses
 import math
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from ...core import metrics
-from ...core.dsfoc import DS
+from ...core.dsfoc import DSFOC_STATE
 from ...core.lockstep import Drive, lockstep_sample
-from ...core.machine import MX, InductionMachine
+from ...core.machine import MACHINE_STATE, InductionMachine
+from ...core.observers.base import ObserverBase
 from ...core.params import Params
 from ...core.transforms import ab_to_abc, abc_to_ab
 from ..run import observer_params
 from .linear import LAYOUTS, NotConverged, detuned, operating_point
+
+if TYPE_CHECKING:
+    from ...core.scenario import Scenario
+    from ...results import SimResult
 
 RPM = metrics.RPM
 
 _CTL = ("tau_i", "x_psi", "x_d", "x_q")  # DSFOC integrators (synchronous frame: invariant)
 
 
-def set_constants(est, const: dict[str, float] | None) -> None:
+def set_constants(est: ObserverBase, const: dict[str, float] | None) -> None:
     """Set entries of an estimator's constant vector by their layout names (a study that
     switches one path of the observer off); ValueError naming an unknown entry."""
     if not const:
         return
-    import importlib
-
-    lay = getattr(importlib.import_module(type(est).__module__), "AC", None)
+    lay, c = type(est).const_layout, est.vectors().c
     for k, v in const.items():
-        if lay is None or k not in lay._fields:
+        if k not in lay._fields:
             raise ValueError(f"{est.name}: no constant {k!r} to set")
-        est._c[getattr(lay, k)] = float(v)
+        c[getattr(lay, k)] = float(v)
 
 
 class ClosedLoopMap:
@@ -96,16 +100,15 @@ class ClosedLoopMap:
         d = Drive(p, sensored=False)
         d.plant.machine = InductionMachine(self.plant.motor, p.drive.plant_substeps)
         self.drive = d
-        est = d.estimator.estimator
+        est = cast(ObserverBase, d.estimator.estimator)  # every observer of the registry
         self.est = est
         if name == "asmo":
             from ...core.observers import asmo as A
 
-            est._c[A.AC.s2_a] = 0.0  # the noise estimate frozen ...
-            est._st[A.AS.s2] = 2.0 / 3.0 * sigma_i**2  # ... at sigma_ab² = (2/3) sigma_i²
-        from .linear import _module_layout
-
-        lay = _module_layout(est)
+            vec = est.vectors()
+            vec.c[A.ASMO_CONST.s2_a] = 0.0  # the noise estimate frozen ...
+            vec.st[A.ASMO_STATE.s2] = 2.0 / 3.0 * sigma_i**2  # ... at sigma_ab² = (2/3) sigma_i²
+        lay = type(est).state_layout
         set_constants(est, const)
         fields, _ = LAYOUTS[name](p)
         # (label, where, index) per real coordinate; vec: positions of the re parts
@@ -123,13 +126,13 @@ class ClosedLoopMap:
             self._where.append((where, idx))
             scale.append(sc)
 
-        add("plant.i_re", "x", MX.i_re, imax, True)
-        add("plant.i_im", "x", MX.i_im, imax)
-        add("plant.psi_re", "x", MX.psi_re, psi, True)
-        add("plant.psi_im", "x", MX.psi_im, psi)
-        add("plant.w_m", "x", MX.w_m, m.w_m_rated)
+        add("plant.i_re", "x", MACHINE_STATE.i_re, imax, True)
+        add("plant.i_im", "x", MACHINE_STATE.i_im, imax)
+        add("plant.psi_re", "x", MACHINE_STATE.psi_re, psi, True)
+        add("plant.psi_im", "x", MACHINE_STATE.psi_im, psi)
+        add("plant.w_m", "x", MACHINE_STATE.w_m, m.w_m_rated)
         for n in _CTL:
-            add(f"ctl.{n}", "ctl", getattr(DS, n), m.T_rated if n == "tau_i" else imax)
+            add(f"ctl.{n}", "ctl", getattr(DSFOC_STATE, n), m.T_rated if n == "tau_i" else imax)
         vmax = p.inverter.V_dc / math.sqrt(3.0)
         for n in ("v_ref", "v"):
             add(f"{n}.re", "v", 0 if n == "v_ref" else 2, vmax, True)
@@ -158,7 +161,7 @@ class ClosedLoopMap:
         d = self.drive
         x = d.plant.machine._x
         ctl = d.controller.dsfoc._st
-        st = self.est._st
+        st = self.est.vectors().st
         vr = abc_to_ab(*d.v_ref_next)
         v = abc_to_ab(*d.v_next)
         vv = (vr.real, vr.imag, v.real, v.imag)
@@ -167,7 +170,7 @@ class ClosedLoopMap:
 
     def write(self, X: np.ndarray) -> None:
         d = self.drive
-        src = {"x": d.plant.machine._x, "ctl": d.controller.dsfoc._st, "obs": self.est._st}
+        src = {"x": d.plant.machine._x, "ctl": d.controller.dsfoc._st, "obs": self.est.vectors().st}
         vv = [0.0] * 4
         for (w, i), val in zip(self._where, X):
             if w == "v":
@@ -191,20 +194,20 @@ class ClosedLoopMap:
         return (
             d.plant.machine._x.copy(),
             d.controller.dsfoc._st.copy(),
-            self.est._st.copy(),
-            self.est._g.copy(),
+            self.est.vectors().st.copy(),
+            self.est.vectors().g.copy(),
             d.v_ref_next,
             d.v_next,
             d.inverter.inverter._st.copy(),  # the trip latch: a wild Newton step may set it
             d.controller.dsfoc._tele.copy(),
         )
 
-    def _restore(self, s) -> None:
+    def _restore(self, s: tuple) -> None:
         d = self.drive
         d.plant.machine._x[:] = s[0]
         d.controller.dsfoc._st[:] = s[1]
-        self.est._st[:] = s[2]
-        self.est._g[:] = s[3]
+        self.est.vectors().st[:] = s[2]
+        self.est.vectors().g[:] = s[3]
         d.v_ref_next, d.v_next = s[4], s[5]
         d.inverter.inverter._st[:] = s[6]
         d.controller.dsfoc._tele[:] = s[7]
@@ -228,20 +231,22 @@ class ClosedLoopMap:
         t_end = tl["t_load1"] + t_start
         sc = dataclasses.replace(sc, t_end=t_end, windows=[])
         r = simulate(self.params, sc, sensored=False, drive=self.drive)
-        from ...core.observers.base import OB
+        from ...core.observers.base import BASE_STATE
 
         bad = [r.error] if r.error else []
         if self.drive.inverter.tripped:
             bad.append("the inverter tripped")
-        if not self.est._g[OB.gate_open]:
+        if not self.est.vectors().g[BASE_STATE.gate_open]:
             bad.append("the gate closed")
         self.start_note = "; ".join(b for b in bad if b)
         self._base = self._snapshot()
         X = self.read()
         ang = cmath.phase(complex(X[2], X[3]))
         self.X_start = self._rot(X, -ang)
-        w_r = m.n_p * self.drive.plant.machine._x[MX.w_m]
-        op = operating_point(self.plant, self.drive.plant.machine._x[MX.w_m] * RPM, self.T_L)
+        w_r = m.n_p * self.drive.plant.machine._x[MACHINE_STATE.w_m]
+        op = operating_point(
+            self.plant, self.drive.plant.machine._x[MACHINE_STATE.w_m] * RPM, self.T_L
+        )
         self.w_e_start = w_r + op.w_sl
         return self.X_start
 
@@ -384,7 +389,9 @@ class ClosedLoopMap:
         }
 
 
-def simulate_with(params: Params, scenario, const: dict[str, float] | None = None):
+def simulate_with(
+    params: Params, scenario: Scenario, const: dict[str, float] | None = None
+) -> tuple[SimResult, Drive]:
     """A closed-loop sensorless run (:func:`imdrive_ros.sim.simulate`) of ``scenario`` with
     entries of the estimator's constant vector set by name (:func:`set_constants`): the
     run-side twin of ``ClosedLoopMap(..., const=...)``, to confirm a path found there.
@@ -393,5 +400,5 @@ def simulate_with(params: Params, scenario, const: dict[str, float] | None = Non
     from ...sim import simulate
 
     d = Drive(params, sensored=False, sensor=CurrentSensor.from_spec(scenario.sensor))
-    set_constants(d.estimator.estimator, const)
+    set_constants(cast(ObserverBase, d.estimator.estimator), const)
     return simulate(params, scenario, sensored=False, drive=d), d

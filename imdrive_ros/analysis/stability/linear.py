@@ -49,6 +49,8 @@ import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from types import ModuleType
+from typing import Any
 
 import numpy as np
 
@@ -57,7 +59,7 @@ from ...core._kernels import jit
 from ...core.errors import ImdriveError
 from ...core.fused import observer_loop
 from ...core.observers import make_estimator
-from ...core.observers.base import EO, OB, OK
+from ...core.observers.base import BASE_STATE, ESTIMATE_OUT, OK
 from ...core.observers.blocks import estimator_correct, estimator_predict
 from ...core.params import Params
 from ..run import observer_params
@@ -176,7 +178,7 @@ def _one_sample_py(kind, ST, c, g0, gc, o, i_re, i_im, v_re, v_im, y):
         g = g0.copy()
         if estimator_correct(kind, st, c, g, gc, i_re[b], i_im[b], math.nan, o):
             return b
-        y[b] = o[EO.w_m]
+        y[b] = o[ESTIMATE_OUT.w_m]
         estimator_predict(kind, st, c, g, gc, v_re, v_im)
     return -1
 
@@ -295,15 +297,6 @@ LAYOUTS = {
 OBSERVERS = tuple(LAYOUTS)
 
 
-def _module_layout(est) -> tuple:
-    """The state layout (namedtuple of indices) of the estimator's module."""
-    import importlib
-
-    mod = importlib.import_module(type(est).__module__)
-    lay = {"asmo": "AS", "luenberger": "LS", "mras": "MS", "smo": "TS", "ekf": "EX"}[est.name]
-    return getattr(mod, lay)
-
-
 class NotConverged(ImdriveError, RuntimeError):
     """No fixed point of the observer map was found at this operating point."""
 
@@ -323,26 +316,30 @@ class ObserverMap:
         self.T_s = p.drive.T_s
         self.n_p = p.motor.n_p
         self.kind = est.kind
-        self.c = est._c.copy()
-        self.st0 = est._st.copy()
-        self.gc = est._gc
-        g = est._g.copy()  # the gate open (its hold already served), |psi| at nominal
-        g[OB.gate_open], g[OB.gate_code], g[OB.gate_count] = 1.0, OK, 0.0
-        g[OB.psi_gate] = p.psi_r_nom
+        ev = est.vectors()
+        self.c = ev.c.copy()
+        self.st0 = ev.st.copy()
+        self.gc = ev.gc
+        g = ev.g.copy()  # the gate open (its hold already served), |psi| at nominal
+        g[BASE_STATE.gate_open], g[BASE_STATE.gate_code], g[BASE_STATE.gate_count] = 1.0, OK, 0.0
+        g[BASE_STATE.psi_gate] = p.psi_r_nom
         self.g0 = g
         self.sigma_i = sigma_i
         if name == "asmo":
             from ...core.observers import asmo as A
 
-            self.c[A.AC.s2_a] = 0.0  # the noise estimate frozen ...
-            self.st0[A.AS.s2] = 2.0 / 3.0 * sigma_i**2  # ... at sigma_ab² = (2/3) sigma_i²
+            self.c[A.ASMO_CONST.s2_a] = 0.0  # the noise estimate frozen ...
+            self.st0[A.ASMO_STATE.s2] = 2.0 / 3.0 * sigma_i**2  # ... at sigma_ab² = (2/3) sigma_i²
             self.w_b = self._asmo_wb(A)
         if name == "mras":
-            self.st0[_module_layout(est).started] = 1.0
-        lay = _module_layout(est)
+            self.st0[type(est).state_layout.started] = 1.0
+        lay = type(est).state_layout
         self.layout = lay
         self.fields, self.left_out = LAYOUTS[name](p)
-        names, idx, scale, vec = [], [], [], []
+        names: list[str] = []
+        idx: list[int] = []  # the state vector's index of each coordinate
+        scale: list[float] = []
+        vec: list[int] = []
         for f in self.fields:
             parts = (f.name + "_re", f.name + "_im") if f.kind in ("vec", "pair") else (f.name,)
             for j, part in enumerate(parts):
@@ -363,7 +360,7 @@ class ObserverMap:
         self.vec = np.array(vec, dtype=np.int64)  # positions of the re parts of "vec" fields
         self._scale = np.array(scale)
         self.ns = len(names)
-        self.o = np.zeros(len(EO))
+        self.o = np.zeros(len(ESTIMATE_OUT))
         self._y1 = np.empty(1)
         self._ca, self._sa = math.cos(op.w_e * self.T_s), math.sin(op.w_e * self.T_s)
         self.X0: np.ndarray | None = None
@@ -371,14 +368,14 @@ class ObserverMap:
         self.found = ""
         self.run_note = ""
 
-    def _asmo_wb(self, A) -> float:
+    def _asmo_wb(self, A: ModuleType) -> float:
         """w_b of (R4) at the frozen noise level and |psi_hat| = |psi_r| of the point."""
         c = self.c
-        sig_ab = math.sqrt(max(self.st0[A.AS.s2], 1e-30))
-        psi = max(abs(self.op.psi_r), math.sqrt(c[A.AC.psi_min2]))
-        sig_th = sig_ab / (c[A.AC.cc] * psi)
-        w_b = (c[A.AC.e_tgt] / (c[A.AC.k_n] * sig_th)) ** (2.0 / 3.0)
-        return min(max(w_b, c[A.AC.wb_min]), c[A.AC.wb_max])
+        sig_ab = math.sqrt(max(self.st0[A.ASMO_STATE.s2], 1e-30))
+        psi = max(abs(self.op.psi_r), math.sqrt(c[A.ASMO_CONST.psi_min2]))
+        sig_th = sig_ab / (c[A.ASMO_CONST.cc] * psi)
+        w_b = (c[A.ASMO_CONST.e_tgt] / (c[A.ASMO_CONST.k_n] * sig_th)) ** (2.0 / 3.0)
+        return min(max(w_b, c[A.ASMO_CONST.wb_min]), c[A.ASMO_CONST.wb_max])
 
     # ------------------------------------------------------------------ the map
     def _rotation(self, angle: float) -> np.ndarray:
@@ -574,7 +571,7 @@ class ObserverMap:
                 X[j] = float(v.real if isinstance(v, complex) else v)
                 j += 1
         if self.cov:
-            P = self.est._st[self.nx :].reshape(self.nx, self.nx).copy()
+            P = self.est.vectors().st[self.nx :].reshape(self.nx, self.nx).copy()
             P[-1, -1] = 1.0
             X[self.n_fields :] = P[self.tri]
         return X
@@ -631,30 +628,31 @@ class ObserverMap:
         state there: where looked at, the observer runs into a limit cycle or diverges)."""
         best = [math.inf]
 
-        def attempt(X, how: str, stable_only: bool = False) -> bool:
+        def attempt(X: Any, how: str, stable_only: bool = False) -> np.ndarray | None:
+            """The fixed point found from ``X`` (kept in self.X0), or None."""
             try:
                 if callable(X):
                     X = X()
                 if X is None or len(X) != self.ns:
-                    return False
+                    return None
                 X, res = self._newton(np.asarray(X, float), iters)
                 if res < tol and stable_only:
                     mu = np.linalg.eigvals(self.jacobian(X)[0])
                     if np.max(np.abs(mu)) >= 1.0:
-                        return False
+                        return None
             except (FloatingPointError, np.linalg.LinAlgError, ZeroDivisionError):
-                return False
+                return None
             best[0] = min(best[0], res)
             if res < tol:
                 self.resid, self.X0, self.found = res, X, how
-                return True
-            return False
+                return X
+            return None
 
-        if not self.cov and attempt(self.guess(), "guess"):
-            return self.X0
+        if not self.cov and (X0 := attempt(self.guess(), "guess")) is not None:
+            return X0
         for k, X in enumerate(starts):
-            if X is not None and attempt(X, f"start {k}"):
-                return self.X0
+            if X is not None and (X0 := attempt(X, f"start {k}")) is not None:
+                return X0
         X = self.guess()
         t, chunk = 0.0, 1.0
         while t < run_s:
@@ -664,8 +662,8 @@ class ObserverMap:
                 break  # the observer diverged on these inputs
             t += chunk
             chunk = t
-            if attempt(X, f"run {t:g} s", stable_only=True):
-                return self.X0
+            if (X0 := attempt(X, f"run {t:g} s", stable_only=True)) is not None:
+                return X0
         self.resid = best[0]
         raise NotConverged(
             f"{self.name} at {self.op.n_rpm:g} rpm, T_L = {self.op.T_L:g} N m: no steady "

@@ -28,6 +28,7 @@ reported). dV/dt is the centred difference of V after a 1 ms moving average.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -70,7 +71,9 @@ def _smooth(x: np.ndarray, n: int) -> np.ndarray:
     return np.convolve(x, np.ones(n) / n, mode="same")
 
 
-def _intervals(t, mask, min_len=0.0, gap=5e-3) -> list[tuple[float, float]]:
+def _intervals(
+    t: np.ndarray, mask: np.ndarray, min_len: float = 0.0, gap: float = 5e-3
+) -> list[tuple[float, float]]:
     idx = np.flatnonzero(mask)
     if idx.size == 0:
         return []
@@ -112,7 +115,9 @@ def phases(sc: Scenario) -> list[tuple[float, float, str]]:
     return out
 
 
-def lyapunov_run(params: Params, sc: Scenario, progress=None) -> LyapunovResult:
+def lyapunov_run(
+    params: Params, sc: Scenario, progress: Callable[[int, int], None] | None = None
+) -> LyapunovResult:
     """V(t) and its parts along the sensorless closed-loop run of ``sc`` (module docstring)."""
     from ...sim import simulate
     from ..run import observer_params
@@ -130,15 +135,15 @@ def lyapunov_run(params: Params, sc: Scenario, progress=None) -> LyapunovResult:
     tau = np.empty(n)
     wb = np.empty(n)
     what = np.empty(n)
-    st = est._st
+    st = est.vectors().st
     for k in range(n):
         i_re, i_im = clarke(ia[k], ib[k], ic[k])
         e = est.correct(complex(i_re, i_im))
         v_re, v_im = clarke(va[k], vb[k], vc[k])
         est.predict(complex(v_re, v_im))
         what[k] = e.w_m
-        tau[k] = st[A.AS.tau_L]
-        wb[k] = st[A.AS.w_b]
+        tau[k] = st[A.ASMO_STATE.tau_L]
+        wb[k] = st[A.ASMO_STATE.w_b]
     diff = float(np.nanmax(np.abs(what - s["w_m_hat"]))) if n else math.nan
     gate_k = next((k for k, g, _ in r.health if g), n)
     t = r.t

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any  # matplotlib's figures and axes (no stubs in requirements.txt)
 
 import numpy as np
 
@@ -15,7 +16,7 @@ CLIP = 6.0  # 1/s: colour range of the map
 DPI = 80
 
 
-def save_png(fig, path: Path, dpi: int = DPI) -> Path:
+def save_png(fig: Any, path: Path, dpi: int = DPI) -> Path:
     """``fig`` as a 256-colour palette PNG at ``path`` (a third of the RGBA file's size,
     measured on these maps: they are committed as evidence), then closed."""
     import io
@@ -39,7 +40,7 @@ def pyplot():
     return plt
 
 
-def _sqrt_axis(ax, lo: float) -> None:
+def _sqrt_axis(ax: Any, lo: float) -> None:
     """A square-root speed axis: the low speeds, where f_e crosses 0, get room."""
     if lo >= 0.0:
         ax.set_yscale(
@@ -47,7 +48,13 @@ def _sqrt_axis(ax, lo: float) -> None:
         )
 
 
-def pole_map(results: Sequence[CaseResult], speeds, loads, title: str, path: Path) -> Path:
+def pole_map(
+    results: Sequence[CaseResult],
+    speeds: Sequence[float],
+    loads: Sequence[float],
+    title: str,
+    path: Path,
+) -> Path:
     """One panel per case: max Re lambda over (T_L, speed), the classes marked (unstable
     hatched inside the +MARGIN contour, marginal dotted between the +-MARGIN contours), the
     w_e = 0 line, points without a fixed point as x."""

@@ -67,23 +67,25 @@ source give the same bits.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from .. import _kernels
-from .._kernels import im_observer_heun, layout, new_vector, smo_switch
+from .._kernels import im_observer_heun, new_vector, smo_switch
 from ..params import Params
 from .base import (
-    EO,
+    BASE_CONST,
+    BASE_STATE,
+    ESTIMATE_OUT,
     FAULT,
     LOST,
-    OB,
-    OBC,
     ObserverBase,
     advance_theta,
     estimate_out,
     gate_update,
 )
+
 
 # State: observer current and flux, z; the noise estimate (R1: the previous innovation
 # e_prev and s2 = sigma_ab²); q (R3), m and its low-pass mlp (R5, R6), w_e,f and T_e,f
@@ -91,21 +93,103 @@ from .base import (
 # and its direct term d = k1·u of the last correction; eta_hat, w_r_hat, the flux gain K2;
 # a_s, the on-line R_s estimate as R_s_hat/(sigma L_s) (the form the prediction uses); z_f,
 # the low-pass of z the R_r / R_s options read.
-AS = layout(
-    "AsmoState",
-    "i_re i_im psi_re psi_im z_re z_im e_prev_re e_prev_im s2 q_re q_im m_re m_im mlp_re "
-    "mlp_im wef tef x t_I tau_L w_b d eta w_r K2_re K2_im a_s zf_re zf_im nu lost t_lost "
-    "n_lost t_lost0",
-)
+class AsmoState(NamedTuple):
+    i_re: int = 0
+    i_im: int = 1
+    psi_re: int = 2
+    psi_im: int = 3
+    z_re: int = 4
+    z_im: int = 5
+    e_prev_re: int = 6
+    e_prev_im: int = 7
+    s2: int = 8
+    q_re: int = 9
+    q_im: int = 10
+    m_re: int = 11
+    m_im: int = 12
+    mlp_re: int = 13
+    mlp_im: int = 14
+    wef: int = 15
+    tef: int = 16
+    x: int = 17
+    t_I: int = 18
+    tau_L: int = 19
+    w_b: int = 20
+    d: int = 21
+    eta: int = 22
+    w_r: int = 23
+    K2_re: int = 24
+    K2_im: int = 25
+    a_s: int = 26
+    zf_re: int = 27
+    zf_im: int = 28
+    nu: int = 29
+    lost: int = 30
+    t_lost: int = 31
+    n_lost: int = 32
+    t_lost0: int = 33
+
+
+ASMO_STATE = AsmoState()
+
+
 # Constants (asmo_constants): the rules of §3.7 from the motor data, T_s and the gains.
-AC = layout(
-    "AsmoConst",
-    "K1 Phi L_m k_T psi_min2 n_p J B mech_ff T_s lambda0 flux_gain cc b "
-    "w_q k_l pw_motoring L_m_kT wb_min wb_max e_tgt k_n g_inv s2_a wef_a tef_a w_proj tq0 imin2 "
-    "zf_a w_n2 lambda_eta eta_min eta_max eta_w_min eta_T_min eta_law eta_eps_max "
-    "eta_rate_max lambda_Rs Rs_w_max phi_min2 a_s_min a_s_max nu_a nu_n nu_on nu_off "
-    "e_lost2 lost_rpm",
-)
+class AsmoConst(NamedTuple):
+    K1: int = 0
+    Phi: int = 1
+    L_m: int = 2
+    k_T: int = 3
+    psi_min2: int = 4
+    n_p: int = 5
+    J: int = 6
+    B: int = 7
+    mech_ff: int = 8
+    T_s: int = 9
+    lambda0: int = 10
+    flux_gain: int = 11
+    cc: int = 12
+    b: int = 13
+    w_q: int = 14
+    k_l: int = 15
+    pw_motoring: int = 16
+    L_m_kT: int = 17
+    wb_min: int = 18
+    wb_max: int = 19
+    e_tgt: int = 20
+    k_n: int = 21
+    g_inv: int = 22
+    s2_a: int = 23
+    wef_a: int = 24
+    tef_a: int = 25
+    w_proj: int = 26
+    tq0: int = 27
+    imin2: int = 28
+    zf_a: int = 29
+    w_n2: int = 30
+    lambda_eta: int = 31
+    eta_min: int = 32
+    eta_max: int = 33
+    eta_w_min: int = 34
+    eta_T_min: int = 35
+    eta_law: int = 36
+    eta_eps_max: int = 37
+    eta_rate_max: int = 38
+    lambda_Rs: int = 39
+    Rs_w_max: int = 40
+    phi_min2: int = 41
+    a_s_min: int = 42
+    a_s_max: int = 43
+    nu_a: int = 44
+    nu_n: int = 45
+    nu_on: int = 46
+    nu_off: int = 47
+    e_lost2: int = 48
+    lost_rpm: int = 49
+
+
+ASMO_CONST = AsmoConst()
+
+
 # codes of the flux_gain and eta_law options in the constant vector
 UNITY, SCHEDULED, HYBRID = 0.0, 1.0, 2.0
 FLUX_GAINS = {"unity": UNITY, "scheduled": SCHEDULED, "hybrid": HYBRID}
@@ -140,51 +224,53 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
     dw = Re{gamma·m_u} and u, the speed-error and flux-angle-error signals the observer
     (R9) integrated (0 while the gate is closed).
     """
-    ih_re = st[AS.i_re]
-    ih_im = st[AS.i_im]
-    p_re = st[AS.psi_re]
-    p_im = st[AS.psi_im]
-    z_re, z_im = smo_switch(i_re, i_im, ih_re, ih_im, c[AC.K1], c[AC.Phi])  # (8)
-    st[AS.z_re] = z_re
-    st[AS.z_im] = z_im
-    eta = st[AS.eta]
-    w_r = st[AS.w_r]
-    n_p = c[AC.n_p]
-    T_s = c[AC.T_s]
-    cc = c[AC.cc]
-    den = max(p_re * p_re + p_im * p_im, c[AC.psi_min2])
+    ih_re = st[ASMO_STATE.i_re]
+    ih_im = st[ASMO_STATE.i_im]
+    p_re = st[ASMO_STATE.psi_re]
+    p_im = st[ASMO_STATE.psi_im]
+    z_re, z_im = smo_switch(i_re, i_im, ih_re, ih_im, c[ASMO_CONST.K1], c[ASMO_CONST.Phi])  # (8)
+    st[ASMO_STATE.z_re] = z_re
+    st[ASMO_STATE.z_im] = z_im
+    eta = st[ASMO_STATE.eta]
+    w_r = st[ASMO_STATE.w_r]
+    n_p = c[ASMO_CONST.n_p]
+    T_s = c[ASMO_CONST.T_s]
+    cc = c[ASMO_CONST.cc]
+    den = max(p_re * p_re + p_im * p_im, c[ASMO_CONST.psi_min2])
     cross_pi = p_re * i_im - p_im * i_re  # Im{conj(psi_hat) i_s}
-    w_e = w_r + eta * c[AC.L_m] * cross_pi / den
-    T_e = c[AC.k_T] * cross_pi
+    w_e = w_r + eta * c[ASMO_CONST.L_m] * cross_pi / den
+    T_e = c[ASMO_CONST.k_T] * cross_pi
     # (R1) sensor-noise level from the first difference of the SMO innovation:
     #      E|e_k - e_k-1|² = 2 G sigma_ab² inside the boundary layer
     e_re = i_re - ih_re
     e_im = i_im - ih_im
-    d_re = e_re - st[AS.e_prev_re]
-    d_im = e_im - st[AS.e_prev_im]
-    st[AS.e_prev_re] = e_re
-    st[AS.e_prev_im] = e_im
-    st[AS.s2] += c[AC.s2_a] * ((d_re * d_re + d_im * d_im) * c[AC.g_inv] - st[AS.s2])
+    d_re = e_re - st[ASMO_STATE.e_prev_re]
+    d_im = e_im - st[ASMO_STATE.e_prev_im]
+    st[ASMO_STATE.e_prev_re] = e_re
+    st[ASMO_STATE.e_prev_im] = e_im
+    st[ASMO_STATE.s2] += c[ASMO_CONST.s2_a] * (
+        (d_re * d_re + d_im * d_im) * c[ASMO_CONST.g_inv] - st[ASMO_STATE.s2]
+    )
     # (R10) loss of track: nu = LPF_wd(|e_i|²) against what the noise explains,
     #       nu_n·sigma_ab² (E|e_i|² = 4 sigma_ab²/(2 - kappa) inside the boundary layer) with
     #       its fluctuation, plus the innovation e_lost² = (Phi/K1·c·|psi_hat|·dw_lost)² of a
     #       speed error dw_lost = the rated slip (design §3.7); on above nu_on, off below nu_off
-    st[AS.nu] += c[AC.nu_a] * ((e_re * e_re + e_im * e_im) - st[AS.nu])
+    st[ASMO_STATE.nu] += c[ASMO_CONST.nu_a] * ((e_re * e_re + e_im * e_im) - st[ASMO_STATE.nu])
     # (R2) R_s-blind part of z at low f_e and light load: with g = 1 an R_s error adds
     #      -(dR_s/sigma L_s)·i_s to z, so the part of z along i_s is dropped with weight pi
-    wef = st[AS.wef]
-    r4 = wef / c[AC.w_proj]
+    wef = st[ASMO_STATE.wef]
+    r4 = wef / c[ASMO_CONST.w_proj]
     r4 *= r4
-    st[AS.tef] += c[AC.tef_a] * (T_e - st[AS.tef])
-    tq = st[AS.tef] / c[AC.tq0]
+    st[ASMO_STATE.tef] += c[ASMO_CONST.tef_a] * (T_e - st[ASMO_STATE.tef])
+    tq = st[ASMO_STATE.tef] / c[ASMO_CONST.tq0]
     pw = 1.0 / ((1.0 + r4 * r4) * (1.0 + tq * tq))
-    if c[AC.pw_motoring] != 0.0:
+    if c[ASMO_CONST.pw_motoring] != 0.0:
         # a study, off: pi only while motoring (by the sign of the air-gap power on the
         # low-passed w_e,f and T_e,f). It removes the low-speed regeneration band but lets
         # the no-load R_s -10 % fold happen (the R_s error makes T_e_hat negative there;
         # docs/asmo_robustness.md §6)
-        pw *= motoring(wef, eta * c[AC.L_m_kT] * st[AS.tef] / den, eta, KAPPA_P)
-    i2 = max(i_re * i_re + i_im * i_im, c[AC.imin2])
+        pw *= motoring(wef, eta * c[ASMO_CONST.L_m_kT] * st[ASMO_STATE.tef] / den, eta, KAPPA_P)
+    i2 = max(i_re * i_re + i_im * i_im, c[ASMO_CONST.imin2])
     pr = pw * (z_re * i_re + z_im * i_im) / i2
     zq_re = z_re - pr * i_re
     zq_im = z_im - pr * i_im
@@ -192,12 +278,12 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
     #      w_l = w_q + k_l·|w_e,f| growing with the stator frequency (the stationary-frame
     #      DC of q decays at ~w_l/2); its steady gain jw/(jw + w_l) is restored to the
     #      one of w_q in (R5) by r = (w_l + jw)/(w_q + jw), w = w_e,f (r = 1 at w = 0)
-    w_q = c[AC.w_q]
-    w_l = w_q + c[AC.k_l] * abs(wef)
-    q_re = st[AS.q_re] + T_s * (zq_re - w_l * st[AS.q_re])
-    q_im = st[AS.q_im] + T_s * (zq_im - w_l * st[AS.q_im])
-    st[AS.q_re] = q_re
-    st[AS.q_im] = q_im
+    w_q = c[ASMO_CONST.w_q]
+    w_l = w_q + c[ASMO_CONST.k_l] * abs(wef)
+    q_re = st[ASMO_STATE.q_re] + T_s * (zq_re - w_l * st[ASMO_STATE.q_re])
+    q_im = st[ASMO_STATE.q_im] + T_s * (zq_im - w_l * st[ASMO_STATE.q_im])
+    st[ASMO_STATE.q_re] = q_re
+    st[ASMO_STATE.q_im] = q_im
     rd = w_q * w_q + wef * wef
     r_re = (w_l * w_q + wef * wef) / rd
     r_im = wef * (w_q - w_l) / rd
@@ -205,49 +291,53 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
     qr_im = q_re * r_im + q_im * r_re
     # (R4) bandwidth: the largest that keeps the noise ripple at its target,
     #      w_b = (e_tgt/(K_n·sigma_theta))^(2/3), sigma_theta = sigma_ab/(c·|psi_hat|)
-    sig_th = math.sqrt(max(st[AS.s2], 1e-30)) / (cc * math.sqrt(den))
-    w_b = (c[AC.e_tgt] / (c[AC.k_n] * sig_th)) ** (2.0 / 3.0)
-    w_b = min(max(w_b, c[AC.wb_min]), c[AC.wb_max])
-    st[AS.w_b] = w_b
+    sig_th = math.sqrt(max(st[ASMO_STATE.s2], 1e-30)) / (cc * math.sqrt(den))
+    w_b = (c[ASMO_CONST.e_tgt] / (c[ASMO_CONST.k_n] * sig_th)) ** (2.0 / 3.0)
+    w_b = min(max(w_b, c[ASMO_CONST.wb_min]), c[ASMO_CONST.wb_max])
+    st[ASMO_STATE.w_b] = w_b
     k1 = w_b
     k2 = w_b * w_b / 3.0
     a = 1.0 - math.exp(-3.0 * T_s * w_b)
     # (R5) m = j·q·conj(psi_hat)/(c·|psi_hat|²): the flux-angle error (true minus estimate;
     #      m = Dw/(s + gamma) in steady state), low-passed at 3 w_b
-    m_re = st[AS.m_re] + a * (-(qr_im * p_re - qr_re * p_im) / (cc * den) - st[AS.m_re])
-    m_im = st[AS.m_im] + a * ((qr_re * p_re + qr_im * p_im) / (cc * den) - st[AS.m_im])
-    st[AS.m_re] = m_re
-    st[AS.m_im] = m_im
+    m_re = st[ASMO_STATE.m_re] + a * (
+        -(qr_im * p_re - qr_re * p_im) / (cc * den) - st[ASMO_STATE.m_re]
+    )
+    m_im = st[ASMO_STATE.m_im] + a * (
+        (qr_re * p_re + qr_im * p_im) / (cc * den) - st[ASMO_STATE.m_im]
+    )
+    st[ASMO_STATE.m_re] = m_re
+    st[ASMO_STATE.m_im] = m_im
     # (R6) DC of m faded near f_e = 0 (a steady z is a bias there, not a speed error):
     #      m_u = m - fade·m_lp, m_lp = LPF_wq(m), fade = 1/(1 + (w_e,f/w_q)²), on w_e_hat
     #      low-passed at lambda0 (the raw one closes a one-sample loop with the DC of m)
-    b = T_s * c[AC.w_q]
-    st[AS.mlp_re] += b * (m_re - st[AS.mlp_re])
-    st[AS.mlp_im] += b * (m_im - st[AS.mlp_im])
-    wef += c[AC.wef_a] * (w_e - wef)
-    st[AS.wef] = wef
-    r2 = wef / c[AC.w_q]
+    b = T_s * c[ASMO_CONST.w_q]
+    st[ASMO_STATE.mlp_re] += b * (m_re - st[ASMO_STATE.mlp_re])
+    st[ASMO_STATE.mlp_im] += b * (m_im - st[ASMO_STATE.mlp_im])
+    wef += c[ASMO_CONST.wef_a] * (w_e - wef)
+    st[ASMO_STATE.wef] = wef
+    r2 = wef / c[ASMO_CONST.w_q]
     fade = 1.0 / (1.0 + r2 * r2)
-    mu_re = m_re - fade * st[AS.mlp_re]
-    mu_im = m_im - fade * st[AS.mlp_im]
+    mu_re = m_re - fade * st[ASMO_STATE.mlp_re]
+    mu_im = m_im - fade * st[ASMO_STATE.mlp_im]
     # the R_r / R_s options' regressors (§3.5): z_f and its products with psi_hat,
     # computed only while an option is on
-    options = c[AC.lambda_eta] > 0.0 or c[AC.lambda_Rs] > 0.0
+    options = c[ASMO_CONST.lambda_eta] > 0.0 or c[ASMO_CONST.lambda_Rs] > 0.0
     zf_re = 0.0
     zf_im = 0.0
     if options:
-        a_f = c[AC.zf_a]
-        zf_re = st[AS.zf_re] + a_f * (z_re - st[AS.zf_re])
-        zf_im = st[AS.zf_im] + a_f * (z_im - st[AS.zf_im])
-        st[AS.zf_re] = zf_re
-        st[AS.zf_im] = zf_im
+        a_f = c[ASMO_CONST.zf_a]
+        zf_re = st[ASMO_STATE.zf_re] + a_f * (z_re - st[ASMO_STATE.zf_re])
+        zf_im = st[ASMO_STATE.zf_im] + a_f * (z_im - st[ASMO_STATE.zf_im])
+        st[ASMO_STATE.zf_re] = zf_re
+        st[ASMO_STATE.zf_im] = zf_im
     dw = 0.0
     u = 0.0
     if gate_open:
         # (R7) Dw = Re{(s + gamma)·m}: gamma = alpha + j·beta = j·w_e,f + g·(eta - j·w_r), the
         #      synchronous flux-error pole, g = 1 + c·K2 (the flux gain of the last sample)
-        g_re = 1.0 + cc * st[AS.K2_re]
-        g_im = cc * st[AS.K2_im]
+        g_re = 1.0 + cc * st[ASMO_STATE.K2_re]
+        g_im = cc * st[ASMO_STATE.K2_im]
         al = g_re * eta + g_im * w_r
         be = wef + g_im * eta - g_re * w_r
         dw = al * mu_re - be * mu_im
@@ -255,59 +345,63 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
         if pw > 0.0:
             # (R8) with the projection: the high-frequency part along the current direction
             #      iota, the steady part across it (R_s-free), scaled to Dw
-            ia = math.sqrt(max(i_re * i_re + i_im * i_im, c[AC.imin2]))
+            ia = math.sqrt(max(i_re * i_re + i_im * i_im, c[ASMO_CONST.imin2]))
             pa = math.sqrt(den)
             io_r = (i_re * p_re + i_im * p_im) / (ia * pa)
             io_i = (i_im * p_re - i_re * p_im) / (ia * pa)
-            h_re = m_re - st[AS.mlp_re]
-            h_im = m_im - st[AS.mlp_im]
+            h_re = m_re - st[ASMO_STATE.mlp_re]
+            h_im = m_im - st[ASMO_STATE.mlp_im]
             u_p = (io_r * h_re + io_i * h_im) / max(io_r, 0.3)
             g2 = al * al + be * be
             dd = -(io_r * be + io_i * al) / g2  # Im{conj(iota)/gamma}
             d0 = 0.1 / math.sqrt(g2)
-            u_dc = (io_r * st[AS.mlp_im] - io_i * st[AS.mlp_re]) * dd / (dd * dd + d0 * d0)
+            u_dc = (
+                (io_r * st[ASMO_STATE.mlp_im] - io_i * st[ASMO_STATE.mlp_re])
+                * dd
+                / (dd * dd + d0 * d0)
+            )
             dw = (1.0 - pw) * dw + pw * (al * u_p + (1.0 - fade) * u_dc)
             u = (1.0 - pw) * u + pw * u_p
         # (R9) speed and load-torque observer, all three poles at -w_b:
         #      w_r_hat = x + k1·u,  dx/dt = n_p·(T_e_hat - tau_L_hat - B·w_m_hat)/J + k1·dw,
         #      tau_L_hat = t_I - (J/n_p)·k2·u,  dt_I/dt = -(J/n_p)·k2·dw
         acc = 0.0
-        if c[AC.mech_ff] != 0.0:
-            acc = n_p * (T_e - st[AS.tau_L] - c[AC.B] * w_r / n_p) / c[AC.J]
-        jn = c[AC.J] / n_p
-        st[AS.x] += T_s * (k1 * dw + acc)
-        st[AS.t_I] -= T_s * k2 * dw * jn
-        st[AS.tau_L] = st[AS.t_I] - k2 * u * jn
-        st[AS.d] = k1 * u
+        if c[ASMO_CONST.mech_ff] != 0.0:
+            acc = n_p * (T_e - st[ASMO_STATE.tau_L] - c[ASMO_CONST.B] * w_r / n_p) / c[ASMO_CONST.J]
+        jn = c[ASMO_CONST.J] / n_p
+        st[ASMO_STATE.x] += T_s * (k1 * dw + acc)
+        st[ASMO_STATE.t_I] -= T_s * k2 * dw * jn
+        st[ASMO_STATE.tau_L] = st[ASMO_STATE.t_I] - k2 * u * jn
+        st[ASMO_STATE.d] = k1 * u
         if options:
-            wn2 = max(w_e * w_e, c[AC.w_n2])
+            wn2 = max(w_e * w_e, c[ASMO_CONST.w_n2])
             dot = zf_re * p_re + zf_im * p_im  # Re{conj(z_f) psi_hat}
             crs = zf_re * p_im - zf_im * p_re  # Im{conj(z_f) psi_hat}
             eps_w = dot * w_e / (den * wn2)
             if (
-                c[AC.lambda_eta] > 0.0
-                and abs(w_e) >= c[AC.eta_w_min]
-                and abs(T_e) >= c[AC.eta_T_min]
-                and (c[AC.eta_eps_max] <= 0.0 or abs(eps_w) <= c[AC.eta_eps_max])
+                c[ASMO_CONST.lambda_eta] > 0.0
+                and abs(w_e) >= c[ASMO_CONST.eta_w_min]
+                and abs(T_e) >= c[ASMO_CONST.eta_T_min]
+                and (c[ASMO_CONST.eta_eps_max] <= 0.0 or abs(eps_w) <= c[ASMO_CONST.eta_eps_max])
             ):
-                dl_re = c[AC.L_m] * i_re - p_re
-                dl_im = c[AC.L_m] * i_im - p_im
-                if c[AC.eta_law] == ETA_IN_PHASE:
+                dl_re = c[ASMO_CONST.L_m] * i_re - p_re
+                dl_im = c[ASMO_CONST.L_m] * i_im - p_im
+                if c[ASMO_CONST.eta_law] == ETA_IN_PHASE:
                     # in_phase: only the part of (L_m i_s - psi_hat) along psi_hat (the
                     # magnetising transient of the flux ripple) times the cross product; the
                     # quadrature (steady-slip) part is confounded with the speed error
                     reg = (dl_re * p_re + dl_im * p_im) / den * crs
                 else:
                     reg = zf_re * dl_im - zf_im * dl_re  # Im{conj(z_f)(L_m i_s - psi_hat)}
-                if c[AC.eta_rate_max] > 0.0:  # slew limit of eta_hat (1/s²)
-                    d_eta = c[AC.lambda_eta] * reg * w_e / (den * wn2)
-                    d_eta = min(max(d_eta, -c[AC.eta_rate_max]), c[AC.eta_rate_max])
+                if c[ASMO_CONST.eta_rate_max] > 0.0:  # slew limit of eta_hat (1/s²)
+                    d_eta = c[ASMO_CONST.lambda_eta] * reg * w_e / (den * wn2)
+                    d_eta = min(max(d_eta, -c[ASMO_CONST.eta_rate_max]), c[ASMO_CONST.eta_rate_max])
                     eta += T_s * d_eta
                 else:
-                    eta += T_s * c[AC.lambda_eta] * reg * w_e / (den * wn2)  # (16b)
-                eta = min(max(eta, c[AC.eta_min]), c[AC.eta_max])
-                st[AS.eta] = eta
-            if c[AC.lambda_Rs] > 0.0 and abs(w_e) <= c[AC.Rs_w_max]:
+                    eta += T_s * c[ASMO_CONST.lambda_eta] * reg * w_e / (den * wn2)  # (16b)
+                eta = min(max(eta, c[ASMO_CONST.eta_min]), c[ASMO_CONST.eta_max])
+                st[ASMO_STATE.eta] = eta
+            if c[ASMO_CONST.lambda_Rs] > 0.0 and abs(w_e) <= c[ASMO_CONST.Rs_w_max]:
                 # R_s estimate (docs/asmo_adaptation.md §4, design §6): a stator-resistance
                 # error dR_s adds z_R = -(dR_s/(sigma L_s))·h, h = i_s·(1 + j w_e (g - 1)/
                 # lambda0)/g, to z in steady state. In steady state the speed law (R5)-(R7)
@@ -316,8 +410,8 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
                 # the cross product eps_x), by a normalised gradient:
                 # dR_s_hat/dt = lambda_Rs·eps_R·phi/(phi² + phi_min²),
                 # phi = Im{conj(gamma)·conj(-h/(sigma L_s))·psi_hat}/(D·|gamma|)
-                qs_re = 1.0 - w_e * g_im / c[AC.lambda0]
-                qs_im = w_e * (g_re - 1.0) / c[AC.lambda0]
+                qs_re = 1.0 - w_e * g_im / c[ASMO_CONST.lambda0]
+                qs_im = w_e * (g_re - 1.0) / c[ASMO_CONST.lambda0]
                 qi_re = qs_re * i_re - qs_im * i_im
                 qi_im = qs_re * i_im + qs_im * i_re
                 gg = g_re * g_re + g_im * g_im
@@ -327,34 +421,34 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
                 eps_r = (crs * al - dot * be) / (den * ga)
                 dot_h = hh_re * p_re + hh_im * p_im
                 crs_h = hh_re * p_im - hh_im * p_re
-                phi = -c[AC.b] * (crs_h * al - dot_h * be) / (den * ga)
-                d_rs = c[AC.lambda_Rs] * eps_r * phi / (phi * phi + c[AC.phi_min2])
-                a_s = st[AS.a_s] + T_s * c[AC.b] * d_rs  # a_s = R_s_hat/(sigma L_s)
-                st[AS.a_s] = min(max(a_s, c[AC.a_s_min]), c[AC.a_s_max])
-        w_r = st[AS.x] + k1 * u
-        st[AS.w_r] = w_r
+                phi = -c[ASMO_CONST.b] * (crs_h * al - dot_h * be) / (den * ga)
+                d_rs = c[ASMO_CONST.lambda_Rs] * eps_r * phi / (phi * phi + c[ASMO_CONST.phi_min2])
+                a_s = st[ASMO_STATE.a_s] + T_s * c[ASMO_CONST.b] * d_rs  # a_s = R_s_hat/(sigma L_s)
+                st[ASMO_STATE.a_s] = min(max(a_s, c[ASMO_CONST.a_s_min]), c[ASMO_CONST.a_s_max])
+        w_r = st[ASMO_STATE.x] + k1 * u
+        st[ASMO_STATE.w_r] = w_r
         # (R10) while the gate is open; the state is reported, the laws run on unchanged
-        e_l2 = c[AC.e_lost2] * den
-        if st[AS.lost] == 0.0:
-            if st[AS.nu] > c[AC.nu_on] * st[AS.s2] + e_l2:
-                st[AS.lost] = 1.0
-        elif st[AS.nu] < c[AC.nu_off] * st[AS.s2] + 0.25 * e_l2:
-            st[AS.lost] = 0.0
+        e_l2 = c[ASMO_CONST.e_lost2] * den
+        if st[ASMO_STATE.lost] == 0.0:
+            if st[ASMO_STATE.nu] > c[ASMO_CONST.nu_on] * st[ASMO_STATE.s2] + e_l2:
+                st[ASMO_STATE.lost] = 1.0
+        elif st[ASMO_STATE.nu] < c[ASMO_CONST.nu_off] * st[ASMO_STATE.s2] + 0.25 * e_l2:
+            st[ASMO_STATE.lost] = 0.0
     else:
-        st[AS.lost] = 0.0
+        st[ASMO_STATE.lost] = 0.0
     # K2 = (g - 1)/c of eq. (13), used by the prediction. While the gate is closed w_r_hat
     # is frozen (possibly far from the truth), and a gain scheduled on it can inflate the
     # flux estimate until the gate opens on a false flux (measured: 20 Wb at 600 rpm with
     # a drive held at 0.3 psi_s_nom); so the flux observer runs with g = 1 (K2 = 0) then.
     if not gate_open:
-        st[AS.K2_re] = 0.0
-        st[AS.K2_im] = 0.0
-    elif c[AC.flux_gain] != UNITY:
+        st[ASMO_STATE.K2_re] = 0.0
+        st[ASMO_STATE.K2_im] = 0.0
+    elif c[ASMO_CONST.flux_gain] != UNITY:
         # g = (lambda0 - j w_e)/(eta - j w_r) = (lambda0 - j w_e)(eta + j w_r)/(eta² + w_r²)
         d = eta * eta + w_r * w_r
-        g_re = (c[AC.lambda0] * eta + w_e * w_r) / d
-        g_im = (c[AC.lambda0] * w_r - w_e * eta) / d
-        if c[AC.flux_gain] == HYBRID:
+        g_re = (c[ASMO_CONST.lambda0] * eta + w_e * w_r) / d
+        g_im = (c[ASMO_CONST.lambda0] * w_r - w_e * eta) / d
+        if c[ASMO_CONST.flux_gain] == HYBRID:
             # hybrid (docs/asmo_gain_choice.md): g = 1 + w_g·(g13 - 1), w_g = 1 - u_P·u_w,
             #   u_P = (1 + tanh(w_e·w_sl/(kappa·eta²) + b·sig²/(w_sl² + sig²)))/2
             #         -> 1 motoring, 0 generating (sign of the air-gap power T_e·w_e, i.e.
@@ -364,44 +458,44 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
             # so g = 1 only at low-frequency motoring and (13) elsewhere. K2 follows its
             # target through a first-order low-pass at lambda0 (a smooth gain, not
             # correlated sample by sample with the current noise in z).
-            u_p = motoring(w_e, eta * c[AC.L_m] * cross_pi / den, eta, KAPPA_P)
-            r2 = w_e / c[AC.lambda0]
+            u_p = motoring(w_e, eta * c[ASMO_CONST.L_m] * cross_pi / den, eta, KAPPA_P)
+            r2 = w_e / c[ASMO_CONST.lambda0]
             r2 *= r2
             w_g = 1.0 - u_p / (1.0 + r2 * r2)
-            a_g = min(T_s * c[AC.lambda0], 1.0)
-            st[AS.K2_re] += a_g * (w_g * (g_re - 1.0) / cc - st[AS.K2_re])
-            st[AS.K2_im] += a_g * (w_g * g_im / cc - st[AS.K2_im])
+            a_g = min(T_s * c[ASMO_CONST.lambda0], 1.0)
+            st[ASMO_STATE.K2_re] += a_g * (w_g * (g_re - 1.0) / cc - st[ASMO_STATE.K2_re])
+            st[ASMO_STATE.K2_im] += a_g * (w_g * g_im / cc - st[ASMO_STATE.K2_im])
         else:
-            st[AS.K2_re] = (g_re - 1.0) / cc
-            st[AS.K2_im] = g_im / cc
+            st[ASMO_STATE.K2_re] = (g_re - 1.0) / cc
+            st[ASMO_STATE.K2_im] = g_im / cc
     return (w_r, T_e, w_e, dw, u, ih_re, ih_im, p_re, p_im, eta)
 
 
 def asmo_predict_py(st, c, v_re, v_im):
     """Heun/RK2 step of (9)-(10) over one period with v, z, w_r_hat, eta_hat held
     (u = b·v + z, q = K2·z); returns the new |psi_hat|."""
-    z_re = st[AS.z_re]
-    z_im = st[AS.z_im]
+    z_re = st[ASMO_STATE.z_re]
+    z_im = st[ASMO_STATE.z_im]
     i_re, i_im, p_re, p_im = im_observer_heun(
-        st[AS.i_re],
-        st[AS.i_im],
-        st[AS.psi_re],
-        st[AS.psi_im],
-        c[AC.b] * v_re + z_re,
-        c[AC.b] * v_im + z_im,
-        st[AS.K2_re] * z_re - st[AS.K2_im] * z_im,
-        st[AS.K2_re] * z_im + st[AS.K2_im] * z_re,
-        st[AS.eta],
-        st[AS.w_r],
-        st[AS.a_s],
-        c[AC.cc],
-        c[AC.L_m],
-        c[AC.T_s],
+        st[ASMO_STATE.i_re],
+        st[ASMO_STATE.i_im],
+        st[ASMO_STATE.psi_re],
+        st[ASMO_STATE.psi_im],
+        c[ASMO_CONST.b] * v_re + z_re,
+        c[ASMO_CONST.b] * v_im + z_im,
+        st[ASMO_STATE.K2_re] * z_re - st[ASMO_STATE.K2_im] * z_im,
+        st[ASMO_STATE.K2_re] * z_im + st[ASMO_STATE.K2_im] * z_re,
+        st[ASMO_STATE.eta],
+        st[ASMO_STATE.w_r],
+        st[ASMO_STATE.a_s],
+        c[ASMO_CONST.cc],
+        c[ASMO_CONST.L_m],
+        c[ASMO_CONST.T_s],
     )
-    st[AS.i_re] = i_re
-    st[AS.i_im] = i_im
-    st[AS.psi_re] = p_re
-    st[AS.psi_im] = p_im
+    st[ASMO_STATE.i_re] = i_re
+    st[ASMO_STATE.i_im] = i_im
+    st[ASMO_STATE.psi_re] = p_re
+    st[ASMO_STATE.psi_im] = p_im
     return math.sqrt(p_re * p_re + p_im * p_im)  # |psi_hat| for the next sample's gate
 
 
@@ -413,36 +507,38 @@ def asmo_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
     """The estimator interface's correct (observers/base.py): the gate on the |psi_hat| of
     the last prediction, :func:`asmo_correct`, the estimate; a gate still closed
     ``fault_samples`` after the start is the fault. Returns 0."""
-    psi_abs = g[OB.psi_gate]
+    psi_abs = g[BASE_STATE.psi_gate]
     gate = gate_update(g, gc, psi_abs)
     w_r, T_e, w_e, dw, u, ih_re, ih_im, p_re, p_im, eta = asmo_correct(st, c, i_re, i_im, gate)
-    g[OB.k] += 1.0
-    R_r = gc[OBC.L_r] * eta
-    estimate_out(o, g, gc, w_r / gc[OBC.n_p], T_e, p_re, p_im, ih_re, ih_im, i_re, i_im, R_r, gate)
-    if not gate and g[OB.k] > gc[OBC.fault_samples]:
-        o[EO.health] = FAULT
-        o[EO.health_a] = psi_abs
-        o[EO.health_b] = g[OB.k] * gc[OBC.T_s]
-    elif st[AS.lost] != 0.0:  # (R10): lost track, re-acquiring (the values fixed per event)
-        if st[AS.t_lost] < 0.0:  # a new event: its time, and the count of events
-            st[AS.t_lost] = (g[OB.k] - 1.0) * gc[OBC.T_s]
-            st[AS.n_lost] += 1.0
-            if st[AS.n_lost] == 1.0:
-                st[AS.t_lost0] = st[AS.t_lost]
-        o[EO.health] = LOST
-        o[EO.health_a] = c[AC.lost_rpm]
-        o[EO.health_b] = st[AS.t_lost]
+    g[BASE_STATE.k] += 1.0
+    R_r = gc[BASE_CONST.L_r] * eta
+    estimate_out(
+        o, g, gc, w_r / gc[BASE_CONST.n_p], T_e, p_re, p_im, ih_re, ih_im, i_re, i_im, R_r, gate
+    )
+    if not gate and g[BASE_STATE.k] > gc[BASE_CONST.fault_samples]:
+        o[ESTIMATE_OUT.health] = FAULT
+        o[ESTIMATE_OUT.health_a] = psi_abs
+        o[ESTIMATE_OUT.health_b] = g[BASE_STATE.k] * gc[BASE_CONST.T_s]
+    elif st[ASMO_STATE.lost] != 0.0:  # (R10): lost track, re-acquiring (the values fixed per event)
+        if st[ASMO_STATE.t_lost] < 0.0:  # a new event: its time, and the count of events
+            st[ASMO_STATE.t_lost] = (g[BASE_STATE.k] - 1.0) * gc[BASE_CONST.T_s]
+            st[ASMO_STATE.n_lost] += 1.0
+            if st[ASMO_STATE.n_lost] == 1.0:
+                st[ASMO_STATE.t_lost0] = st[ASMO_STATE.t_lost]
+        o[ESTIMATE_OUT.health] = LOST
+        o[ESTIMATE_OUT.health_a] = c[ASMO_CONST.lost_rpm]
+        o[ESTIMATE_OUT.health_b] = st[ASMO_STATE.t_lost]
     else:
-        st[AS.t_lost] = -1.0
-    o[EO.d0] = w_e
-    o[EO.d1] = dw
-    o[EO.d2] = u
+        st[ASMO_STATE.t_lost] = -1.0
+    o[ESTIMATE_OUT.d0] = w_e
+    o[ESTIMATE_OUT.d1] = dw
+    o[ESTIMATE_OUT.d2] = u
     return 0
 
 
 def asmo_predict_block_py(st, c, g, gc, v_re, v_im):
     """:func:`asmo_predict`; keeps |psi_hat| for the next sample's gate."""
-    g[OB.psi_gate] = asmo_predict(st, c, v_re, v_im)
+    g[BASE_STATE.psi_gate] = asmo_predict(st, c, v_re, v_im)
     advance_theta(g, gc)
 
 
@@ -501,7 +597,7 @@ def asmo_constants(params: Params) -> np.ndarray:
     nu_n = 4.0 / (2.0 - e.K1 * T_s / e.Phi)
     w_lost = eta_nom * m.L_m / m.k_T * m.T_rated / (psi_r_nom * psi_r_nom)
     return new_vector(
-        AC,
+        ASMO_CONST,
         K1=e.K1,
         Phi=e.Phi,
         L_m=m.L_m,
@@ -563,6 +659,9 @@ def asmo_constants(params: Params) -> np.ndarray:
 class ASMO(ObserverBase, name="asmo"):
     """The adaptive sliding-mode observer behind the estimator interface (sensorless)."""
 
+    state_layout = ASMO_STATE
+    const_layout = ASMO_CONST
+
     FAULT_AFTER = 1.0  # s: a gate still closed this long after the start is reported as a fault
 
     def __init__(self, params: Params):
@@ -572,7 +671,7 @@ class ASMO(ObserverBase, name="asmo"):
         self._c = asmo_constants(params)
         z = 0.0
         self._st = new_vector(
-            AS,
+            ASMO_STATE,
             i_re=z,
             i_im=z,
             psi_re=z,
@@ -608,14 +707,14 @@ class ASMO(ObserverBase, name="asmo"):
             n_lost=z,
             t_lost0=-1.0,
         )
-        self._gc[OBC.fault_samples] = int(round(self.FAULT_AFTER / T_s))
+        self._gc[BASE_CONST.fault_samples] = int(round(self.FAULT_AFTER / T_s))
         self._correct_block, self._predict_block = asmo_correct_block, asmo_predict_block
 
     # diagnostics of the last correction: w_e_hat, and the speed-error and flux-angle-error
     # signals of (R7)-(R8) that (R9) integrated
-    w_e = property(lambda self: float(self._o[EO.d0]))
-    dw = property(lambda self: float(self._o[EO.d1]))
-    u = property(lambda self: float(self._o[EO.d2]))
+    w_e = property(lambda self: float(self._o[ESTIMATE_OUT.d0]))
+    dw = property(lambda self: float(self._o[ESTIMATE_OUT.d1]))
+    u = property(lambda self: float(self._o[ESTIMATE_OUT.d2]))
 
     def set_params(self, params: Params) -> None:
         """New gains while running (at a sample boundary: between ``predict`` and the next
@@ -625,7 +724,9 @@ class ASMO(ObserverBase, name="asmo"):
         kept. ``motor`` and ``drive`` must not change (the states are in their units)."""
         const = asmo_constants(params)
         st = self._st  # the R_s estimate within the new clamps
-        st[AS.a_s] = min(max(st[AS.a_s], const[AC.a_s_min]), const[AC.a_s_max])
+        st[ASMO_STATE.a_s] = min(
+            max(st[ASMO_STATE.a_s], const[ASMO_CONST.a_s_min]), const[ASMO_CONST.a_s_max]
+        )
         e = params.estimator
         self.gate.set_levels(
             params.psi_r_nom, e.psi_gate, e.gate_hysteresis, e.gate_hold, params.drive.T_s
@@ -636,25 +737,25 @@ class ASMO(ObserverBase, name="asmo"):
     def lost_events(self) -> tuple[int, float]:
         """The lost-track events (R10) since the start and the time of the first (s, from
         the first sample; nan if none)."""
-        n = int(self._st[AS.n_lost])
-        return n, float(self._st[AS.t_lost0]) if n else math.nan
+        n = int(self._st[ASMO_STATE.n_lost])
+        return n, float(self._st[ASMO_STATE.t_lost0]) if n else math.nan
 
     # state views for tests and analysis
     @property
     def state(self) -> dict[str, float | complex]:
         st = self._st
         return {
-            "i_hat": complex(st[AS.i_re], st[AS.i_im]),
-            "psi_hat": complex(st[AS.psi_re], st[AS.psi_im]),
-            "x": float(st[AS.x]),
-            "tau_L": float(st[AS.tau_L]),
-            "w_b": float(st[AS.w_b]),
-            "sigma_ab": math.sqrt(max(float(st[AS.s2]), 0.0)),
-            "m": complex(st[AS.m_re], st[AS.m_im]),
-            "eta": float(st[AS.eta]),
-            "w_r": float(st[AS.w_r]),
-            "K2": complex(st[AS.K2_re], st[AS.K2_im]),
-            "R_s": float(st[AS.a_s]) * self.sLs,
+            "i_hat": complex(st[ASMO_STATE.i_re], st[ASMO_STATE.i_im]),
+            "psi_hat": complex(st[ASMO_STATE.psi_re], st[ASMO_STATE.psi_im]),
+            "x": float(st[ASMO_STATE.x]),
+            "tau_L": float(st[ASMO_STATE.tau_L]),
+            "w_b": float(st[ASMO_STATE.w_b]),
+            "sigma_ab": math.sqrt(max(float(st[ASMO_STATE.s2]), 0.0)),
+            "m": complex(st[ASMO_STATE.m_re], st[ASMO_STATE.m_im]),
+            "eta": float(st[ASMO_STATE.eta]),
+            "w_r": float(st[ASMO_STATE.w_r]),
+            "K2": complex(st[ASMO_STATE.K2_re], st[ASMO_STATE.K2_im]),
+            "R_s": float(st[ASMO_STATE.a_s]) * self.sLs,
         }
 
     def set_state(
@@ -667,12 +768,12 @@ class ASMO(ObserverBase, name="asmo"):
         """Initialise states (tests: wrong initial flux, initial speed error)."""
         st = self._st
         if psi_r_ab is not None:
-            st[AS.psi_re], st[AS.psi_im] = psi_r_ab.real, psi_r_ab.imag
-            self._g[OB.psi_gate] = abs(psi_r_ab)
+            st[ASMO_STATE.psi_re], st[ASMO_STATE.psi_im] = psi_r_ab.real, psi_r_ab.imag
+            self._g[BASE_STATE.psi_gate] = abs(psi_r_ab)
         if i_s_ab is not None:
-            st[AS.i_re], st[AS.i_im] = i_s_ab.real, i_s_ab.imag
+            st[ASMO_STATE.i_re], st[ASMO_STATE.i_im] = i_s_ab.real, i_s_ab.imag
         if w_m is not None:
             w_r = w_m * self.n_p
-            st[AS.w_r] = w_r
-            st[AS.x] = w_r - st[AS.d]  # (R9): w_r_hat = x + k1·u
+            st[ASMO_STATE.w_r] = w_r
+            st[ASMO_STATE.x] = w_r - st[ASMO_STATE.d]  # (R9): w_r_hat = x + k1·u
             self._w_m = w_m

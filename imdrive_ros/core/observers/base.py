@@ -15,7 +15,7 @@ comparison. :class:`Estimate` is what the estimator topics carry.
 Each observer module writes both calls once, as block kernels on float64 vectors:
 ``<name>_correct_block(st, c, g, gc, i_re, i_im, w_m_meas, o)`` and
 ``<name>_predict_block(st, c, g, gc, v_re, v_im)`` (its own state and constants, the
-shared state :data:`OB` and constants :data:`OBC`, the estimate out :data:`EO`). The
+shared state :data:`BASE_STATE` and constants :data:`BASE_CONST`, the estimate out :data:`ESTIMATE_OUT`). The
 classes call them once per sample; the fused loops (:mod:`..fused`) call the same compiled
 functions through :mod:`.blocks`. Text (the health reasons) is made here from the codes and
 values the kernels leave (:func:`health_text`), for both.
@@ -26,11 +26,11 @@ from __future__ import annotations
 import errno
 import math
 from dataclasses import dataclass
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from typing import Any, ClassVar, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-from .._kernels import c_div, c_mul, jit, layout, wrap_angle
+from .._kernels import Layout, c_div, c_mul, jit, wrap_angle
 from ..errors import check_finite
 from ..params import Params
 from ..registry import ESTIMATORS, estimator_info
@@ -65,31 +65,77 @@ class Estimator(Protocol):
 # The state every observer shares: the adaptation gate (open, hold count, reason code,
 # |psi_r_hat| when it closed), the angle integral theta_m_hat and the speed it integrates,
 # the samples corrected, and the gate input kept from the prediction (the ASMO's).
-OB = layout("ObserverBase", "gate_open gate_count gate_code gate_psi theta_m w_m k psi_gate")
+class ObserverBaseState(NamedTuple):
+    gate_open: int = 0
+    gate_count: int = 1
+    gate_code: int = 2
+    gate_psi: int = 3
+    theta_m: int = 4
+    w_m: int = 5
+    k: int = 6
+    psi_gate: int = 7
+
+
+BASE_STATE = ObserverBaseState()
+
+
 # Its constants: gate levels and hold, T_s, the nominal-model constants the estimate is
 # reported with, the ASMO's fault time in samples, and ``two`` = 2.0 read at run time, so
 # that ``math.pow(x, two)`` stays the libm pow that CPython's ``x ** 2`` calls (measured:
 # pow differs from x*x in the last bit for ~0.1 % of arguments, and numba turns a literal
 # exponent 2.0 into x*x).
-OBC = layout(
-    "ObserverBaseConst",
-    "on_level off_level hold_samples T_s n_p L_m L_r Lm_Lr sLs k_T R_r fault_samples two",
-)
+class ObserverBaseConst(NamedTuple):
+    on_level: int = 0
+    off_level: int = 1
+    hold_samples: int = 2
+    T_s: int = 3
+    n_p: int = 4
+    L_m: int = 5
+    L_r: int = 6
+    Lm_Lr: int = 7
+    sLs: int = 8
+    k_T: int = 9
+    R_r: int = 10
+    fault_samples: int = 11
+    two: int = 12
+
+
+BASE_CONST = ObserverBaseConst()
+
+
 # The sample-k estimate as the block kernels leave it (:class:`Estimate` is made from it):
 # health is a reason code with its values health_a, health_b; d0..d2 are diagnostics.
-EO = layout(
-    "EstimateOut",
-    "w_m theta_m T_e psi_re psi_im ih_re ih_im ir_re ir_im ps_re ps_im R_r gate_open "
-    "health health_a health_b d0 d1 d2",
-)
+class EstimateOut(NamedTuple):
+    w_m: int = 0
+    theta_m: int = 1
+    T_e: int = 2
+    psi_re: int = 3
+    psi_im: int = 4
+    ih_re: int = 5
+    ih_im: int = 6
+    ir_re: int = 7
+    ir_im: int = 8
+    ps_re: int = 9
+    ps_im: int = 10
+    R_r: int = 11
+    gate_open: int = 12
+    health: int = 13
+    health_a: int = 14
+    health_b: int = 15
+    d0: int = 16
+    d1: int = 17
+    d2: int = 18
+
+
+ESTIMATE_OUT = EstimateOut()
 
 
 def estimate_vector(e: Estimate) -> list[float]:
-    """The fields of ``e`` as the vector :data:`EO` holds them (its values up to R_r; the
+    """The fields of ``e`` as the vector :data:`ESTIMATE_OUT` holds them (its values up to R_r; the
     rest zero): the inverse of :meth:`ObserverBase.correct`'s reading of that vector, for
     the recorded row of any estimator (:func:`..lockstep.sample_row`)."""
-    o = [0.0] * len(EO)
-    L = EO
+    o = [0.0] * len(ESTIMATE_OUT)
+    L = ESTIMATE_OUT
     o[L.w_m], o[L.theta_m], o[L.T_e], o[L.R_r] = e.w_m, e.theta_m, e.T_e, e.R_r
     p, i, ir, ps = e.psi_r_ab, e.i_s_ab, e.i_r_ab, e.psi_s_ab
     o[L.psi_re], o[L.psi_im], o[L.ih_re], o[L.ih_im] = p.real, p.imag, i.real, i.imag
@@ -155,24 +201,26 @@ abs_overflows = jit(abs_overflows_py)
 
 def gate_update_py(g, gc, psi_abs):
     """The gate of §3.6 (:class:`AdaptationGate`) on the shared state ``g``; returns open."""
-    if g[OB.gate_open] != 0.0 and psi_abs >= gc[OBC.off_level]:  # the common case, first
+    if (
+        g[BASE_STATE.gate_open] != 0.0 and psi_abs >= gc[BASE_CONST.off_level]
+    ):  # the common case, first
         return True
-    if g[OB.gate_open] != 0.0:
-        if psi_abs < gc[OBC.off_level]:
-            g[OB.gate_open] = 0.0
-            g[OB.gate_count] = 0.0
-            g[OB.gate_code] = CLOSED
-            g[OB.gate_psi] = psi_abs
-    elif psi_abs > gc[OBC.on_level]:
-        g[OB.gate_count] += 1.0
-        if g[OB.gate_count] >= gc[OBC.hold_samples]:
-            g[OB.gate_open] = 1.0
-            g[OB.gate_code] = OK
+    if g[BASE_STATE.gate_open] != 0.0:
+        if psi_abs < gc[BASE_CONST.off_level]:
+            g[BASE_STATE.gate_open] = 0.0
+            g[BASE_STATE.gate_count] = 0.0
+            g[BASE_STATE.gate_code] = CLOSED
+            g[BASE_STATE.gate_psi] = psi_abs
+    elif psi_abs > gc[BASE_CONST.on_level]:
+        g[BASE_STATE.gate_count] += 1.0
+        if g[BASE_STATE.gate_count] >= gc[BASE_CONST.hold_samples]:
+            g[BASE_STATE.gate_open] = 1.0
+            g[BASE_STATE.gate_code] = OK
         else:
-            g[OB.gate_code] = HOLD
+            g[BASE_STATE.gate_code] = HOLD
     else:
-        g[OB.gate_count] = 0.0
-    return g[OB.gate_open] != 0.0
+        g[BASE_STATE.gate_count] = 0.0
+    return g[BASE_STATE.gate_open] != 0.0
 
 
 gate_update = jit(gate_update_py)
@@ -183,25 +231,27 @@ def estimate_out_py(o, g, gc, w_m, T_e, p_re, p_im, ih_re, ih_im, i_re, i_im, R_
     psi_s = (L_m/L_r) psi_r + sigma L_s i_s from the measured current (as CPython's complex
     arithmetic computes them: :func:`.._kernels.c_mul`), the gate's reason; keep w_m for
     the angle."""
-    g[OB.w_m] = w_m
-    o[EO.w_m] = w_m
-    o[EO.theta_m] = g[OB.theta_m]
-    o[EO.T_e] = T_e
-    o[EO.psi_re] = p_re
-    o[EO.psi_im] = p_im
-    o[EO.ih_re] = ih_re
-    o[EO.ih_im] = ih_im
-    x_re, x_im = c_mul(gc[OBC.L_m], 0.0, i_re, i_im)
-    o[EO.ir_re], o[EO.ir_im] = c_div(p_re - x_re, p_im - x_im, gc[OBC.L_r], 0.0)
-    a_re, a_im = c_mul(gc[OBC.Lm_Lr], 0.0, p_re, p_im)
-    b_re, b_im = c_mul(gc[OBC.sLs], 0.0, i_re, i_im)
-    o[EO.ps_re] = a_re + b_re
-    o[EO.ps_im] = a_im + b_im
-    o[EO.R_r] = R_r
-    o[EO.gate_open] = 1.0 if gate else 0.0
-    o[EO.health] = g[OB.gate_code]
-    o[EO.health_a] = g[OB.gate_psi]
-    o[EO.health_b] = 0.0
+    g[BASE_STATE.w_m] = w_m
+    o[ESTIMATE_OUT.w_m] = w_m
+    o[ESTIMATE_OUT.theta_m] = g[BASE_STATE.theta_m]
+    o[ESTIMATE_OUT.T_e] = T_e
+    o[ESTIMATE_OUT.psi_re] = p_re
+    o[ESTIMATE_OUT.psi_im] = p_im
+    o[ESTIMATE_OUT.ih_re] = ih_re
+    o[ESTIMATE_OUT.ih_im] = ih_im
+    x_re, x_im = c_mul(gc[BASE_CONST.L_m], 0.0, i_re, i_im)
+    o[ESTIMATE_OUT.ir_re], o[ESTIMATE_OUT.ir_im] = c_div(
+        p_re - x_re, p_im - x_im, gc[BASE_CONST.L_r], 0.0
+    )
+    a_re, a_im = c_mul(gc[BASE_CONST.Lm_Lr], 0.0, p_re, p_im)
+    b_re, b_im = c_mul(gc[BASE_CONST.sLs], 0.0, i_re, i_im)
+    o[ESTIMATE_OUT.ps_re] = a_re + b_re
+    o[ESTIMATE_OUT.ps_im] = a_im + b_im
+    o[ESTIMATE_OUT.R_r] = R_r
+    o[ESTIMATE_OUT.gate_open] = 1.0 if gate else 0.0
+    o[ESTIMATE_OUT.health] = g[BASE_STATE.gate_code]
+    o[ESTIMATE_OUT.health_a] = g[BASE_STATE.gate_psi]
+    o[ESTIMATE_OUT.health_b] = 0.0
 
 
 estimate_out = jit(estimate_out_py)
@@ -210,7 +260,7 @@ estimate_out = jit(estimate_out_py)
 def flux_gate_py(g, gc, p_re, p_im):
     """The gate of §3.6 on |psi_hat| = sqrt(p_re ** 2 + p_im ** 2) as CPython computes it:
     (open, overflow); on an overflow (CPython would raise) the gate is left as it was."""
-    two = gc[OBC.two]  # x ** 2 as CPython computes it (libm pow), see OBC
+    two = gc[BASE_CONST.two]  # x ** 2 as CPython computes it (libm pow), see OBC
     a, bad_a = sq_overflows(p_re, two)
     if bad_a:
         return False, True
@@ -226,11 +276,23 @@ flux_gate = jit(flux_gate_py)
 def flux_estimate_out_py(o, g, gc, w_r, eps, p_re, p_im, ih_re, ih_im, i_re, i_im, gate):
     """:func:`estimate_out` of a rotor-flux observer: w_m = w_r/n_p, T_e = k_T·Im{psi_r* i_s}
     from the measured current, the speed law's error ``eps`` as the first diagnostic."""
-    T_e = gc[OBC.k_T] * (p_re * i_im - p_im * i_re)
+    T_e = gc[BASE_CONST.k_T] * (p_re * i_im - p_im * i_re)
     estimate_out(
-        o, g, gc, w_r / gc[OBC.n_p], T_e, p_re, p_im, ih_re, ih_im, i_re, i_im, gc[OBC.R_r], gate
+        o,
+        g,
+        gc,
+        w_r / gc[BASE_CONST.n_p],
+        T_e,
+        p_re,
+        p_im,
+        ih_re,
+        ih_im,
+        i_re,
+        i_im,
+        gc[BASE_CONST.R_r],
+        gate,
     )
-    o[EO.d0] = eps
+    o[ESTIMATE_OUT.d0] = eps
 
 
 flux_estimate_out = jit(flux_estimate_out_py)
@@ -238,7 +300,9 @@ flux_estimate_out = jit(flux_estimate_out_py)
 
 def advance_theta_py(g, gc):
     """theta_m_hat integrates w_m_hat over the period just predicted."""
-    g[OB.theta_m] = wrap_angle(g[OB.theta_m] + gc[OBC.T_s] * g[OB.w_m])
+    g[BASE_STATE.theta_m] = wrap_angle(
+        g[BASE_STATE.theta_m] + gc[BASE_CONST.T_s] * g[BASE_STATE.w_m]
+    )
 
 
 advance_theta = jit(advance_theta_py)
@@ -248,19 +312,19 @@ def _set_levels(
     gc: np.ndarray, psi_r_nom: float, ratio: float, hysteresis: float, hold: float, T_s: float
 ) -> None:
     on = ratio * psi_r_nom
-    gc[OBC.on_level] = on
-    gc[OBC.off_level] = on * (1.0 - hysteresis)
-    gc[OBC.hold_samples] = int(round(hold / T_s))
+    gc[BASE_CONST.on_level] = on
+    gc[BASE_CONST.off_level] = on * (1.0 - hysteresis)
+    gc[BASE_CONST.hold_samples] = int(round(hold / T_s))
 
 
 def base_vectors(T_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Fresh shared state (gate closed: magnetising) and constants (levels still zero)."""
-    g = np.zeros(len(OB))
-    g[OB.gate_code] = MAGNETISING
-    gc = np.zeros(len(OBC))
-    gc[OBC.T_s] = T_s
-    gc[OBC.fault_samples] = math.inf
-    gc[OBC.two] = 2.0
+    g = np.zeros(len(BASE_STATE))
+    g[BASE_STATE.gate_code] = MAGNETISING
+    gc = np.zeros(len(BASE_CONST))
+    gc[BASE_CONST.T_s] = T_s
+    gc[BASE_CONST.fault_samples] = math.inf
+    gc[BASE_CONST.two] = 2.0
     return g, gc
 
 
@@ -269,7 +333,7 @@ class AdaptationGate:
 
     The level is relative to the nominal rotor flux, so a drive run at a lower flux
     reference than ours still adapts. Its state lives in the shared observer vectors
-    (:data:`OB`, :data:`OBC`; an observer's gate works on the observer's own);
+    (:data:`BASE_STATE`, :data:`BASE_CONST`; an observer's gate works on the observer's own);
     :func:`gate_update` is the arithmetic.
     """
 
@@ -291,11 +355,11 @@ class AdaptationGate:
         """New levels and hold; the open/closed state and the hold count are kept."""
         _set_levels(self._c, psi_r_nom, ratio, hysteresis, hold, T_s)
 
-    on_level = property(lambda self: float(self._c[OBC.on_level]))
-    off_level = property(lambda self: float(self._c[OBC.off_level]))
-    hold_samples = property(lambda self: int(self._c[OBC.hold_samples]))
-    open = property(lambda self: bool(self._g[OB.gate_open]))
-    count = property(lambda self: int(self._g[OB.gate_count]))
+    on_level = property(lambda self: float(self._c[BASE_CONST.on_level]))
+    off_level = property(lambda self: float(self._c[BASE_CONST.off_level]))
+    hold_samples = property(lambda self: int(self._c[BASE_CONST.hold_samples]))
+    open = property(lambda self: bool(self._g[BASE_STATE.gate_open]))
+    count = property(lambda self: int(self._g[BASE_STATE.gate_count]))
 
     def text(self, code: float, a: float = 0.0, b: float = 0.0) -> str:
         """:func:`health_text` with this gate's levels; the same string object while code
@@ -309,10 +373,22 @@ class AdaptationGate:
     @property
     def reason(self) -> str:
         """Why the gate is closed, or "ok"."""
-        return self.text(float(self._g[OB.gate_code]), float(self._g[OB.gate_psi]))
+        return self.text(float(self._g[BASE_STATE.gate_code]), float(self._g[BASE_STATE.gate_psi]))
 
     def update(self, psi_abs: float) -> bool:
         return gate_update(self._g, self._c, psi_abs)
+
+
+class ObserverVectors(NamedTuple):
+    """The float64 vectors an observer's block kernels run on (the same arrays, not
+    copies: writing an entry changes the observer). Read them by layout, e.g.
+    ``v.st[type(est).state_layout.psi_re]``."""
+
+    st: np.ndarray  # its state (layout: the class's ``state_layout``)
+    c: np.ndarray  # its constants (``const_layout``)
+    g: np.ndarray  # the state every observer shares (:data:`BASE_STATE`)
+    gc: np.ndarray  # the shared constants (:data:`BASE_CONST`)
+    o: np.ndarray  # the sample-k estimate as the correct block leaves it (:data:`ESTIMATE_OUT`)
 
 
 class ObserverBase:
@@ -320,12 +396,16 @@ class ObserverBase:
     name="x")``: the name, ``needs_speed`` and the fused loops' ``kind`` come from
     :data:`..registry.ESTIMATORS`), the shared vectors (gate, angle, estimate out), the
     input checks, and ``correct``/``predict`` on the block kernels a subclass sets in
-    ``self._correct_block`` / ``self._predict_block`` with its ``self._st`` and ``self._c``.
+    ``self._correct_block`` / ``self._predict_block`` with its ``self._st`` and ``self._c``
+    (laid out by its ``state_layout`` / ``const_layout``). Other modules read the vectors
+    through :meth:`vectors`.
     """
 
     name: ClassVar[str]
     needs_speed: ClassVar[bool]
     kind: ClassVar[float]
+    state_layout: ClassVar[Layout]
+    const_layout: ClassVar[Layout]
     _st: np.ndarray
     _c: np.ndarray
     _correct_block: Any
@@ -348,23 +428,32 @@ class ObserverBase:
         self.gate = AdaptationGate.of(params)
         self._g, self._gc = self.gate._g, self.gate._c
         gc = self._gc
-        gc[OBC.n_p] = m.n_p
-        gc[OBC.L_m], gc[OBC.L_r], gc[OBC.Lm_Lr], gc[OBC.sLs] = m.L_m, m.L_r, self.Lm_Lr, self.sLs
-        gc[OBC.k_T], gc[OBC.R_r] = self.k_T, self.R_r
-        self._o = np.zeros(len(EO))
+        gc[BASE_CONST.n_p] = m.n_p
+        gc[BASE_CONST.L_m], gc[BASE_CONST.L_r], gc[BASE_CONST.Lm_Lr], gc[BASE_CONST.sLs] = (
+            m.L_m,
+            m.L_r,
+            self.Lm_Lr,
+            self.sLs,
+        )
+        gc[BASE_CONST.k_T], gc[BASE_CONST.R_r] = self.k_T, self.R_r
+        self._o = np.zeros(len(ESTIMATE_OUT))
+
+    def vectors(self) -> ObserverVectors:
+        """The vectors the block kernels run on (the observer's own arrays)."""
+        return ObserverVectors(self._st, self._c, self._g, self._gc, self._o)
 
     @property
     def theta_m(self) -> float:
         """Integral of w_m_hat from the start, wrapped to [-pi, pi)."""
-        return float(self._g[OB.theta_m])
+        return float(self._g[BASE_STATE.theta_m])
 
     @property
     def _w_m(self) -> float:
-        return float(self._g[OB.w_m])
+        return float(self._g[BASE_STATE.w_m])
 
     @_w_m.setter
     def _w_m(self, w_m: float) -> None:
-        self._g[OB.w_m] = w_m
+        self._g[BASE_STATE.w_m] = w_m
 
     def _check_inputs(self, i_s_ab: complex, w_m_meas: float) -> None:
         if not math.isfinite(i_s_ab.real + i_s_ab.imag):
@@ -390,7 +479,7 @@ class ObserverBase:
             raise OverflowError("absolute value too large")
         # the fields of EO up to the diagnostics, in its order
         (w, th, T_e, p_re, p_im, ih_re, ih_im, ir_re, ir_im, ps_re, ps_im, R_r, gate, h, ha, hb) = (
-            self._o[: EO.d0].tolist()
+            self._o[: ESTIMATE_OUT.d0].tolist()
         )
         return Estimate(
             w,

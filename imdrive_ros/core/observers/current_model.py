@@ -21,15 +21,16 @@ R_r detuning as the theory says (slip-gain error).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
-from .._kernels import c_div, c_mul, jit, layout
+from .._kernels import c_div, c_mul, jit
 from ..errors import check_finite
 from ..params import Params
 from .base import (
     ABS_OVERFLOW,
-    OBC,
+    BASE_CONST,
     ObserverBase,
     abs_overflows,
     advance_theta,
@@ -37,25 +38,45 @@ from .base import (
     gate_update,
 )
 
+
 # State: the flux, the current of this sample and of the last, w_r = n_p·w_m (measured).
-CS = layout("CurrentModelState", "psi_re psi_im i_re i_im ip_re ip_im w_r")
-CC = layout("CurrentModelConst", "eta L_m")
+class CurrentModelState(NamedTuple):
+    psi_re: int = 0
+    psi_im: int = 1
+    i_re: int = 2
+    i_im: int = 3
+    ip_re: int = 4
+    ip_im: int = 5
+    w_r: int = 6
+
+
+CM_STATE = CurrentModelState()
+
+
+class CurrentModelConst(NamedTuple):
+    eta: int = 0
+    L_m: int = 1
+
+
+CM_CONST = CurrentModelConst()
 
 
 def cm_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
     """Sample k: keep i_k and w_r, the gate on |psi_r_hat|, the estimate (psi_r_hat of
     the last prediction). Returns 0 (or ABS_OVERFLOW, observers/base.py)."""
-    st[CS.i_re] = i_re
-    st[CS.i_im] = i_im
-    st[CS.w_r] = gc[OBC.n_p] * w_m_meas
-    p_re = st[CS.psi_re]
-    p_im = st[CS.psi_im]
+    st[CM_STATE.i_re] = i_re
+    st[CM_STATE.i_im] = i_im
+    st[CM_STATE.w_r] = gc[BASE_CONST.n_p] * w_m_meas
+    p_re = st[CM_STATE.psi_re]
+    p_im = st[CM_STATE.psi_im]
     psi_abs, bad = abs_overflows(p_re, p_im)  # abs: libm hypot, as CPython's
     if bad:
         return ABS_OVERFLOW
     gate = gate_update(g, gc, psi_abs)
-    T_e = gc[OBC.k_T] * (p_re * i_im - p_im * i_re)
-    estimate_out(o, g, gc, w_m_meas, T_e, p_re, p_im, i_re, i_im, i_re, i_im, gc[OBC.R_r], gate)
+    T_e = gc[BASE_CONST.k_T] * (p_re * i_im - p_im * i_re)
+    estimate_out(
+        o, g, gc, w_m_meas, T_e, p_re, p_im, i_re, i_im, i_re, i_im, gc[BASE_CONST.R_r], gate
+    )
     return 0
 
 
@@ -63,10 +84,10 @@ def cm_predict_block_py(st, c, g, gc, v_re, v_im):
     """The exact step of the module docstring over [t_k, t_{k+1}), in the operations of
     CPython's complex arithmetic (:func:`.._kernels.c_mul`, :func:`.._kernels.c_div`,
     cmath.exp = exp(re)·(cos, sin)) on which it was first written."""
-    T = gc[OBC.T_s]
-    eta = c[CC.eta]
+    T = gc[BASE_CONST.T_s]
+    eta = c[CM_CONST.eta]
     A_re = -eta
-    A_im = st[CS.w_r]
+    A_im = st[CM_STATE.w_r]
     at_re, at_im = c_mul(A_re, A_im, T, 0.0)  # A*T
     ex = math.exp(at_re)
     ph_re = ex * math.cos(at_im)  # phi = exp(A T)
@@ -76,17 +97,17 @@ def cm_predict_block_py(st, c, g, gc, v_re, v_im):
     G0_re, G0_im = c_div(n_re, n_im, A_re, A_im)
     aa_re, aa_im = c_mul(A_re, A_im, A_re, A_im)
     G1_re, G1_im = c_div(n_re - at_re, n_im - at_im, aa_re, aa_im)
-    i_re = st[CS.i_re]
-    i_im = st[CS.i_im]
-    s_re, s_im = c_div(i_re - st[CS.ip_re], i_im - st[CS.ip_im], T, 0.0)  # slope
-    st[CS.ip_re] = i_re
-    st[CS.ip_im] = i_im
+    i_re = st[CM_STATE.i_re]
+    i_im = st[CM_STATE.i_im]
+    s_re, s_im = c_div(i_re - st[CM_STATE.ip_re], i_im - st[CM_STATE.ip_im], T, 0.0)  # slope
+    st[CM_STATE.ip_re] = i_re
+    st[CM_STATE.ip_im] = i_im
     t0_re, t0_im = c_mul(G0_re, G0_im, i_re, i_im)
     t1_re, t1_im = c_mul(G1_re, G1_im, s_re, s_im)
-    u_re, u_im = c_mul(eta * c[CC.L_m], 0.0, t0_re + t1_re, t0_im + t1_im)
-    q_re, q_im = c_mul(ph_re, ph_im, st[CS.psi_re], st[CS.psi_im])
-    st[CS.psi_re] = q_re + u_re
-    st[CS.psi_im] = q_im + u_im
+    u_re, u_im = c_mul(eta * c[CM_CONST.L_m], 0.0, t0_re + t1_re, t0_im + t1_im)
+    q_re, q_im = c_mul(ph_re, ph_im, st[CM_STATE.psi_re], st[CM_STATE.psi_im])
+    st[CM_STATE.psi_re] = q_re + u_re
+    st[CM_STATE.psi_im] = q_im + u_im
     advance_theta(g, gc)
 
 
@@ -95,16 +116,19 @@ cm_predict_block = jit(cm_predict_block_py)
 
 
 class CurrentModelObserver(ObserverBase, name="current_model"):
+    state_layout = CM_STATE
+    const_layout = CM_CONST
+
     def __init__(self, params: Params):
         super().__init__(params)
         self.eta = params.motor.eta
-        self._st = np.zeros(len(CS))
+        self._st = np.zeros(len(CM_STATE))
         self._c = np.array([self.eta, self.L_m])
         self._correct_block, self._predict_block = cm_correct_block, cm_predict_block
 
     @property
     def psi_r_ab(self) -> complex:
-        return complex(self._st[CS.psi_re], self._st[CS.psi_im])
+        return complex(self._st[CM_STATE.psi_re], self._st[CM_STATE.psi_im])
 
     def _check_inputs(self, i_s_ab: complex, w_m_meas: float) -> None:
         if not math.isfinite(i_s_ab.real + i_s_ab.imag + w_m_meas):

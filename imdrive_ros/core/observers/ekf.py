@@ -61,35 +61,70 @@ q_psi = 0.99986e-9, q_w = 1.0006e-2).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from .. import _kernels
-from .._kernels import layout, new_vector
+from .._kernels import new_vector
 from ..errors import check_finite
 from ..params import Params
-from .base import NONFINITE, OB, OBC, ObserverBase, advance_theta, estimate_out, gate_update
+from .base import (
+    BASE_CONST,
+    BASE_STATE,
+    NONFINITE,
+    ObserverBase,
+    advance_theta,
+    estimate_out,
+    gate_update,
+)
+
 
 # State x: current, rotor flux, w_r. The covariance P, the gain K and the Jacobian A are
 # matrices over x in this order (their indices are numbers in the loops below, as in (E2)).
 # Constants: motor data, T_s and the noise covariances R, Q = diag(q_i, q_i, q_psi, q_psi,
 # q_w).
-EX = layout("EkfState", "i_re i_im psi_re psi_im w_r")
-EC = layout("EkfConst", "a_s eta L_m cc b T_s R q_i q_psi q_w")
+class EkfState(NamedTuple):
+    i_re: int = 0
+    i_im: int = 1
+    psi_re: int = 2
+    psi_im: int = 3
+    w_r: int = 4
+
+
+EKF_STATE = EkfState()
+
+
+class EkfConst(NamedTuple):
+    a_s: int = 0
+    eta: int = 1
+    L_m: int = 2
+    cc: int = 3
+    b: int = 4
+    T_s: int = 5
+    R: int = 6
+    q_i: int = 7
+    q_psi: int = 8
+    q_w: int = 9
+
+
+EKF_CONST = EkfConst()
+
+
 P0_W = 100.0  # (rad/s)²: speed variance when the gate opens
 
 
 def ekf_f_py(x0, x1, x2, x3, w, c, v_re, v_im):
     """(1)-(2): derivatives of i_s and psi_r (real arithmetic)."""
-    a_s = c[EC.a_s]
-    eta = c[EC.eta]
-    Lm = c[EC.L_m]
-    cc = c[EC.cc]
+    a_s = c[EKF_CONST.a_s]
+    eta = c[EKF_CONST.eta]
+    Lm = c[EKF_CONST.L_m]
+    cc = c[EKF_CONST.cc]
     r_re = eta * (x2 - Lm * x0)
     r_im = eta * (x3 - Lm * x1)
     return (
-        -a_s * x0 + cc * (r_re + w * x3) + c[EC.b] * v_re,
-        -a_s * x1 + cc * (r_im - w * x2) + c[EC.b] * v_im,
+        -a_s * x0 + cc * (r_re + w * x3) + c[EKF_CONST.b] * v_re,
+        -a_s * x1 + cc * (r_im - w * x2) + c[EKF_CONST.b] * v_im,
         -r_re - w * x3,
         -r_im + w * x2,
     )
@@ -100,7 +135,7 @@ _f = _kernels.jit(ekf_f_py)
 
 def ekf_correct_py(x, P, c, i_re, i_im, gate_open):
     """(E3); mutates x and P."""
-    R = c[EC.R]
+    R = c[EKF_CONST.R]
     s00 = P[0, 0] + R
     s01 = P[0, 1]
     s10 = P[1, 0]
@@ -110,8 +145,8 @@ def ekf_correct_py(x, P, c, i_re, i_im, gate_open):
     i01 = -s01 / det
     i10 = -s10 / det
     i11 = s00 / det
-    y0 = i_re - x[EX.i_re]
-    y1 = i_im - x[EX.i_im]
+    y0 = i_re - x[EKF_STATE.i_re]
+    y1 = i_im - x[EKF_STATE.i_im]
     K = np.empty((5, 2))
     n = 5 if gate_open else 4
     for r in range(5):
@@ -138,21 +173,21 @@ def ekf_correct_py(x, P, c, i_re, i_im, gate_open):
 
 def ekf_predict_py(x, P, c, v_re, v_im, gate_open):
     """(E4) with the Heun/RK2 state step; mutates x and P."""
-    h = c[EC.T_s]
-    i_re = x[EX.i_re]
-    i_im = x[EX.i_im]
-    p_re = x[EX.psi_re]
-    p_im = x[EX.psi_im]
-    w = x[EX.w_r]
+    h = c[EKF_CONST.T_s]
+    i_re = x[EKF_STATE.i_re]
+    i_im = x[EKF_STATE.i_im]
+    p_re = x[EKF_STATE.psi_re]
+    p_im = x[EKF_STATE.psi_im]
+    w = x[EKF_STATE.w_r]
     a1, a2, a3, a4 = _f(i_re, i_im, p_re, p_im, w, c, v_re, v_im)
     b1, b2, b3, b4 = _f(
         i_re + h * a1, i_im + h * a2, p_re + h * a3, p_im + h * a4, w, c, v_re, v_im
     )
     # Jacobian (E2) at the corrected state, times h
-    eta = c[EC.eta]
-    cc = c[EC.cc]
-    a_1 = c[EC.a_s] + cc * c[EC.L_m] * eta
-    eLm = eta * c[EC.L_m]
+    eta = c[EKF_CONST.eta]
+    cc = c[EKF_CONST.cc]
+    a_1 = c[EKF_CONST.a_s] + cc * c[EKF_CONST.L_m] * eta
+    eLm = eta * c[EKF_CONST.L_m]
     A = np.zeros((5, 5))
     A[0, 0] = -a_1
     A[0, 2] = cc * eta
@@ -172,10 +207,10 @@ def ekf_predict_py(x, P, c, v_re, v_im, gate_open):
         A[2, 4] = -p_im
         A[3, 4] = p_re
     hh = 0.5 * h
-    x[EX.i_re] = i_re + hh * (a1 + b1)
-    x[EX.i_im] = i_im + hh * (a2 + b2)
-    x[EX.psi_re] = p_re + hh * (a3 + b3)
-    x[EX.psi_im] = p_im + hh * (a4 + b4)
+    x[EKF_STATE.i_re] = i_re + hh * (a1 + b1)
+    x[EKF_STATE.i_im] = i_im + hh * (a2 + b2)
+    x[EKF_STATE.psi_re] = p_re + hh * (a3 + b3)
+    x[EKF_STATE.psi_im] = p_im + hh * (a4 + b4)
     # F = I + hA + (hA)²/2
     F = np.empty((5, 5))
     for r in range(5):
@@ -200,17 +235,17 @@ def ekf_predict_py(x, P, c, v_re, v_im, gate_open):
                 acc += FP[r, k] * F[s, k]
             P[r, s] = acc
             P[s, r] = acc
-    P[0, 0] += c[EC.q_i]
-    P[1, 1] += c[EC.q_i]
-    P[2, 2] += c[EC.q_psi]
-    P[3, 3] += c[EC.q_psi]
+    P[0, 0] += c[EKF_CONST.q_i]
+    P[1, 1] += c[EKF_CONST.q_i]
+    P[2, 2] += c[EKF_CONST.q_psi]
+    P[3, 3] += c[EKF_CONST.q_psi]
     if gate_open:
-        P[4, 4] += c[EC.q_w]
+        P[4, 4] += c[EKF_CONST.q_w]
 
 
 ekf_correct = _kernels.jit(ekf_correct_py)
 ekf_predict = _kernels.jit(ekf_predict_py)
-N_X = len(EX)  # the state vector of the blocks: x, then P row by row
+N_X = len(EKF_STATE)  # the state vector of the blocks: x, then P row by row
 
 
 def ekf_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
@@ -219,21 +254,33 @@ def ekf_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
     0."""
     x = st[:N_X]
     P = st[N_X:].reshape((N_X, N_X))
-    p_re = x[EX.psi_re]
-    p_im = x[EX.psi_im]
-    was_open = g[OB.gate_open] != 0.0
+    p_re = x[EKF_STATE.psi_re]
+    p_im = x[EKF_STATE.psi_im]
+    was_open = g[BASE_STATE.gate_open] != 0.0
     gate = gate_update(g, gc, math.sqrt(p_re * p_re + p_im * p_im))
     if gate and not was_open:
         P[4, 4] = P0_W
     ekf_correct(x, P, c, i_re, i_im, gate)
-    w_r = x[EX.w_r]
-    p_re = x[EX.psi_re]
-    p_im = x[EX.psi_im]
-    T_e = gc[OBC.k_T] * (p_re * i_im - p_im * i_re)
-    ih_re = x[EX.i_re]
-    ih_im = x[EX.i_im]
+    w_r = x[EKF_STATE.w_r]
+    p_re = x[EKF_STATE.psi_re]
+    p_im = x[EKF_STATE.psi_im]
+    T_e = gc[BASE_CONST.k_T] * (p_re * i_im - p_im * i_re)
+    ih_re = x[EKF_STATE.i_re]
+    ih_im = x[EKF_STATE.i_im]
     estimate_out(
-        o, g, gc, w_r / gc[OBC.n_p], T_e, p_re, p_im, ih_re, ih_im, i_re, i_im, gc[OBC.R_r], gate
+        o,
+        g,
+        gc,
+        w_r / gc[BASE_CONST.n_p],
+        T_e,
+        p_re,
+        p_im,
+        ih_re,
+        ih_im,
+        i_re,
+        i_im,
+        gc[BASE_CONST.R_r],
+        gate,
     )
     return 0 if math.isfinite(w_r + p_re + p_im) else NONFINITE
 
@@ -242,7 +289,7 @@ def ekf_predict_block_py(st, c, g, gc, v_re, v_im):
     """(E4) and the angle."""
     x = st[:N_X]
     P = st[N_X:].reshape((N_X, N_X))
-    ekf_predict(x, P, c, v_re, v_im, g[OB.gate_open] != 0.0)
+    ekf_predict(x, P, c, v_re, v_im, g[BASE_STATE.gate_open] != 0.0)
     advance_theta(g, gc)
 
 
@@ -264,13 +311,16 @@ def noise_covariances(params: Params) -> tuple[float, float, float, float]:
 class EKF(ObserverBase, name="ekf"):
     """Speed/flux EKF behind the estimator interface (sensorless)."""
 
+    state_layout = EKF_STATE
+    const_layout = EKF_CONST
+
     def __init__(self, params: Params):
         m = params.motor
         T_s = params.drive.T_s
         super().__init__(params)
         R, q_i, q_psi, q_w = noise_covariances(params)
         self._c = new_vector(
-            EC,
+            EKF_CONST,
             a_s=m.a_s,
             eta=m.eta,
             L_m=m.L_m,
@@ -284,7 +334,7 @@ class EKF(ObserverBase, name="ekf"):
         )
         self._st = np.concatenate(
             [
-                new_vector(EX, i_re=0.0, i_im=0.0, psi_re=0.0, psi_im=0.0, w_r=0.0),
+                new_vector(EKF_STATE, i_re=0.0, i_im=0.0, psi_re=0.0, psi_im=0.0, w_r=0.0),
                 np.diag([1.0, 1.0, 1e-2, 1e-2, 0.0]).ravel(),
             ]
         )

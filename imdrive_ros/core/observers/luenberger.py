@@ -88,20 +88,58 @@ The R_r law of Kubota & Matsuse (needs flux excitation) is not implemented.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 from .. import _kernels
-from .._kernels import im_observer_heun, layout, new_vector
+from .._kernels import im_observer_heun, new_vector
 from ..params import Params
-from .base import EO, POW_OVERFLOW, ObserverBase, advance_theta, flux_estimate_out, flux_gate
+from .base import (
+    ESTIMATE_OUT,
+    POW_OVERFLOW,
+    ObserverBase,
+    advance_theta,
+    flux_estimate_out,
+    flux_gate,
+)
+
 
 # State: observer current and flux, the current error e_i of the last correction, the
 # speed-law integrator xi, w_r_hat, and the gains g_i, g_psi for the next period.
-LS = layout(
-    "LuenbergerState",
-    "i_re i_im psi_re psi_im e_re e_im xi w_r g_i_re g_i_im g_psi_re g_psi_im",
-)
+class LuenbergerState(NamedTuple):
+    i_re: int = 0
+    i_im: int = 1
+    psi_re: int = 2
+    psi_im: int = 3
+    e_re: int = 4
+    e_im: int = 5
+    xi: int = 6
+    w_r: int = 7
+    g_i_re: int = 8
+    g_i_im: int = 9
+    g_psi_re: int = 10
+    g_psi_im: int = 11
+
+
+LUENBERGER_STATE = LuenbergerState()
+
+
 # Constants: a_s = R_s/(sigma L_s), a_1, motor data, T_s, k, w_lambda, the PI gains.
-LC = layout("LuenbergerConst", "a_s a1 eta L_m cc b T_s k w_lambda K_p K_i psi_min2")
+class LuenbergerConst(NamedTuple):
+    a_s: int = 0
+    a1: int = 1
+    eta: int = 2
+    L_m: int = 3
+    cc: int = 4
+    b: int = 5
+    T_s: int = 6
+    k: int = 7
+    w_lambda: int = 8
+    K_p: int = 9
+    K_i: int = 10
+    psi_min2: int = 11
+
+
+LUENBERGER_CONST = LuenbergerConst()
 
 
 def luenberger_correct_py(st, c, i_re, i_im, gate_open):
@@ -109,66 +147,70 @@ def luenberger_correct_py(st, c, i_re, i_im, gate_open):
 
     Returns (w_r_hat, eps, i_hat_re, i_hat_im, psi_re, psi_im).
     """
-    ih_re = st[LS.i_re]
-    ih_im = st[LS.i_im]
-    p_re = st[LS.psi_re]
-    p_im = st[LS.psi_im]
+    ih_re = st[LUENBERGER_STATE.i_re]
+    ih_im = st[LUENBERGER_STATE.i_im]
+    p_re = st[LUENBERGER_STATE.psi_re]
+    p_im = st[LUENBERGER_STATE.psi_im]
     e_re = i_re - ih_re
     e_im = i_im - ih_im
-    st[LS.e_re] = e_re
-    st[LS.e_im] = e_im
+    st[LUENBERGER_STATE.e_re] = e_re
+    st[LUENBERGER_STATE.e_im] = e_im
     eps = 0.0
     if gate_open:
-        den = max(p_re * p_re + p_im * p_im, c[LC.psi_min2])
+        den = max(p_re * p_re + p_im * p_im, c[LUENBERGER_CONST.psi_min2])
         eps = (e_re * p_im - e_im * p_re) / den  # Im{conj(e_i) psi_hat}
-        st[LS.xi] += c[LC.T_s] * c[LC.K_i] * eps
-        st[LS.w_r] = c[LC.K_p] * eps + st[LS.xi]
-    w = st[LS.w_r]
-    k = c[LC.k]
-    eta = c[LC.eta]
-    a_s = c[LC.a_s]
-    gi_re = (k - 1.0) * (c[LC.a1] + eta)  # (L4)
+        st[LUENBERGER_STATE.xi] += c[LUENBERGER_CONST.T_s] * c[LUENBERGER_CONST.K_i] * eps
+        st[LUENBERGER_STATE.w_r] = c[LUENBERGER_CONST.K_p] * eps + st[LUENBERGER_STATE.xi]
+    w = st[LUENBERGER_STATE.w_r]
+    k = c[LUENBERGER_CONST.k]
+    eta = c[LUENBERGER_CONST.eta]
+    a_s = c[LUENBERGER_CONST.a_s]
+    gi_re = (k - 1.0) * (c[LUENBERGER_CONST.a1] + eta)  # (L4)
     gi_im = -(k - 1.0) * w
     R_re = k * k * a_s
     R_im = 0.0
-    wl = c[LC.w_lambda]
+    wl = c[LUENBERGER_CONST.w_lambda]
     if wl > 0.0:  # (L5)
         ws = w if abs(w) < wl else math.copysign(wl, w)
         r = math.sqrt(eta * eta + ws * ws)
         R_re = k * k * a_s * eta / r
         R_im = k * k * a_s * ws / r
-    st[LS.g_i_re] = gi_re
-    st[LS.g_i_im] = gi_im
-    st[LS.g_psi_re] = (R_re - a_s - gi_re) / c[LC.cc]
-    st[LS.g_psi_im] = (R_im - gi_im) / c[LC.cc]
+    st[LUENBERGER_STATE.g_i_re] = gi_re
+    st[LUENBERGER_STATE.g_i_im] = gi_im
+    st[LUENBERGER_STATE.g_psi_re] = (R_re - a_s - gi_re) / c[LUENBERGER_CONST.cc]
+    st[LUENBERGER_STATE.g_psi_im] = (R_im - gi_im) / c[LUENBERGER_CONST.cc]
     return w, eps, ih_re, ih_im, p_re, p_im
 
 
 def luenberger_predict_py(st, c, v_re, v_im):
     """Heun/RK2 step of (L1)-(L2) over one period, v, e_i, gains and w_r_hat held
     (u = b·v + g_i·e_i, q = g_psi·e_i)."""
-    e_re = st[LS.e_re]
-    e_im = st[LS.e_im]
+    e_re = st[LUENBERGER_STATE.e_re]
+    e_im = st[LUENBERGER_STATE.e_im]
     i_re, i_im, p_re, p_im = im_observer_heun(
-        st[LS.i_re],
-        st[LS.i_im],
-        st[LS.psi_re],
-        st[LS.psi_im],
-        c[LC.b] * v_re + st[LS.g_i_re] * e_re - st[LS.g_i_im] * e_im,
-        c[LC.b] * v_im + st[LS.g_i_re] * e_im + st[LS.g_i_im] * e_re,
-        st[LS.g_psi_re] * e_re - st[LS.g_psi_im] * e_im,
-        st[LS.g_psi_re] * e_im + st[LS.g_psi_im] * e_re,
-        c[LC.eta],
-        st[LS.w_r],
-        c[LC.a_s],
-        c[LC.cc],
-        c[LC.L_m],
-        c[LC.T_s],
+        st[LUENBERGER_STATE.i_re],
+        st[LUENBERGER_STATE.i_im],
+        st[LUENBERGER_STATE.psi_re],
+        st[LUENBERGER_STATE.psi_im],
+        c[LUENBERGER_CONST.b] * v_re
+        + st[LUENBERGER_STATE.g_i_re] * e_re
+        - st[LUENBERGER_STATE.g_i_im] * e_im,
+        c[LUENBERGER_CONST.b] * v_im
+        + st[LUENBERGER_STATE.g_i_re] * e_im
+        + st[LUENBERGER_STATE.g_i_im] * e_re,
+        st[LUENBERGER_STATE.g_psi_re] * e_re - st[LUENBERGER_STATE.g_psi_im] * e_im,
+        st[LUENBERGER_STATE.g_psi_re] * e_im + st[LUENBERGER_STATE.g_psi_im] * e_re,
+        c[LUENBERGER_CONST.eta],
+        st[LUENBERGER_STATE.w_r],
+        c[LUENBERGER_CONST.a_s],
+        c[LUENBERGER_CONST.cc],
+        c[LUENBERGER_CONST.L_m],
+        c[LUENBERGER_CONST.T_s],
     )
-    st[LS.i_re] = i_re
-    st[LS.i_im] = i_im
-    st[LS.psi_re] = p_re
-    st[LS.psi_im] = p_im
+    st[LUENBERGER_STATE.i_re] = i_re
+    st[LUENBERGER_STATE.i_im] = i_im
+    st[LUENBERGER_STATE.psi_re] = p_re
+    st[LUENBERGER_STATE.psi_im] = p_im
 
 
 luenberger_correct = _kernels.jit(luenberger_correct_py)
@@ -178,7 +220,7 @@ luenberger_predict = _kernels.jit(luenberger_predict_py)
 def luenberger_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
     """The estimator interface's correct: the gate on |psi_hat| (:func:`.base.flux_gate`),
     :func:`luenberger_correct`, the estimate. Returns 0 (or POW_OVERFLOW, observers/base.py)."""
-    gate, overflow = flux_gate(g, gc, st[LS.psi_re], st[LS.psi_im])
+    gate, overflow = flux_gate(g, gc, st[LUENBERGER_STATE.psi_re], st[LUENBERGER_STATE.psi_im])
     if overflow:
         return POW_OVERFLOW
     w_r, eps, ih_re, ih_im, p_re, p_im = luenberger_correct(st, c, i_re, i_im, gate)
@@ -207,6 +249,9 @@ def speed_law_gains(params: Params) -> tuple[float, float]:
 class Luenberger(ObserverBase, name="luenberger"):
     """Speed-adaptive full-order observer behind the estimator interface (sensorless)."""
 
+    state_layout = LUENBERGER_STATE
+    const_layout = LUENBERGER_CONST
+
     def __init__(self, params: Params):
         m = params.motor
         T_s = params.drive.T_s
@@ -214,7 +259,7 @@ class Luenberger(ObserverBase, name="luenberger"):
         lu = params.luenberger
         K_p, K_i = speed_law_gains(params)
         self._c = new_vector(
-            LC,
+            LUENBERGER_CONST,
             a_s=m.a_s,
             a1=m.a1,
             eta=m.eta,
@@ -230,7 +275,7 @@ class Luenberger(ObserverBase, name="luenberger"):
         )
         z = 0.0
         self._st = new_vector(
-            LS,
+            LUENBERGER_STATE,
             i_re=z,
             i_im=z,
             psi_re=z,
@@ -249,10 +294,14 @@ class Luenberger(ObserverBase, name="luenberger"):
             luenberger_predict_block,
         )
 
-    eps = property(lambda self: float(self._o[EO.d0]))  # speed-law error of the last sample
+    eps = property(
+        lambda self: float(self._o[ESTIMATE_OUT.d0])
+    )  # speed-law error of the last sample
 
     @property
     def gains(self) -> tuple[complex, complex]:
         """(g_i, g_psi) of the last correction."""
         st = self._st
-        return complex(st[LS.g_i_re], st[LS.g_i_im]), complex(st[LS.g_psi_re], st[LS.g_psi_im])
+        return complex(st[LUENBERGER_STATE.g_i_re], st[LUENBERGER_STATE.g_i_im]), complex(
+            st[LUENBERGER_STATE.g_psi_re], st[LUENBERGER_STATE.g_psi_im]
+        )

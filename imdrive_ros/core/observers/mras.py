@@ -64,13 +64,14 @@ f_e -> 0 the voltage model carries no information at all.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 from .. import _kernels
-from .._kernels import layout, new_vector
+from .._kernels import new_vector
 from ..params import Params
 from .base import (
-    EO,
-    OBC,
+    BASE_CONST,
+    ESTIMATE_OUT,
     POW_OVERFLOW,
     ObserverBase,
     advance_theta,
@@ -79,16 +80,45 @@ from .base import (
     sq_overflows,
 )
 
+
 # State: voltage-model flux psi_v, current-model flux psi_i and its high-passed form psi_h,
 # the speed-law integrator xi, w_r_hat, the previous current and the voltage held over
 # the period (integrated at the next sample), started (0 before the first sample).
-MS = layout(
-    "MrasState",
-    "psi_v_re psi_v_im psi_i_re psi_i_im psi_h_re psi_h_im xi w_r i_prev_re i_prev_im v_re "
-    "v_im started",
-)
+class MrasState(NamedTuple):
+    psi_v_re: int = 0
+    psi_v_im: int = 1
+    psi_i_re: int = 2
+    psi_i_im: int = 3
+    psi_h_re: int = 4
+    psi_h_im: int = 5
+    xi: int = 6
+    w_r: int = 7
+    i_prev_re: int = 8
+    i_prev_im: int = 9
+    v_re: int = 10
+    v_im: int = 11
+    started: int = 12
+
+
+MRAS_STATE = MrasState()
+
+
 # Constants: a = exp(-w_c T_s), phi = (1 - a)/(w_c T_s), motor data, T_s, the PI gains.
-MC = layout("MrasConst", "a phi Lr_Lm R_s sigma_L_s T_s eta eta_L_m K_p K_i psi_min2")
+class MrasConst(NamedTuple):
+    a: int = 0
+    phi: int = 1
+    Lr_Lm: int = 2
+    R_s: int = 3
+    sigma_L_s: int = 4
+    T_s: int = 5
+    eta: int = 6
+    eta_L_m: int = 7
+    K_p: int = 8
+    K_i: int = 9
+    psi_min2: int = 10
+
+
+MRAS_CONST = MrasConst()
 
 
 def mras_correct_py(st, c, i_re, i_im, gate_open):
@@ -96,22 +126,26 @@ def mras_correct_py(st, c, i_re, i_im, gate_open):
 
     Returns (w_r_hat, eps, psi_i_re, psi_i_im).
     """
-    T = c[MC.T_s]
-    if st[MS.started] != 0.0:
-        ip_re = st[MS.i_prev_re]
-        ip_im = st[MS.i_prev_im]
-        a = c[MC.a]
-        phi = c[MC.phi]
+    T = c[MRAS_CONST.T_s]
+    if st[MRAS_STATE.started] != 0.0:
+        ip_re = st[MRAS_STATE.i_prev_re]
+        ip_im = st[MRAS_STATE.i_prev_im]
+        a = c[MRAS_CONST.a]
+        phi = c[MRAS_CONST.phi]
         # (V): LPI of the increment of v - R_s i - sigma L_s di/dt over the period
-        rt = c[MC.R_s] * T * 0.5
-        du_re = T * st[MS.v_re] - rt * (ip_re + i_re) - c[MC.sigma_L_s] * (i_re - ip_re)
-        du_im = T * st[MS.v_im] - rt * (ip_im + i_im) - c[MC.sigma_L_s] * (i_im - ip_im)
-        k = c[MC.Lr_Lm] * phi
-        st[MS.psi_v_re] = a * st[MS.psi_v_re] + k * du_re
-        st[MS.psi_v_im] = a * st[MS.psi_v_im] + k * du_im
+        rt = c[MRAS_CONST.R_s] * T * 0.5
+        du_re = (
+            T * st[MRAS_STATE.v_re] - rt * (ip_re + i_re) - c[MRAS_CONST.sigma_L_s] * (i_re - ip_re)
+        )
+        du_im = (
+            T * st[MRAS_STATE.v_im] - rt * (ip_im + i_im) - c[MRAS_CONST.sigma_L_s] * (i_im - ip_im)
+        )
+        k = c[MRAS_CONST.Lr_Lm] * phi
+        st[MRAS_STATE.psi_v_re] = a * st[MRAS_STATE.psi_v_re] + k * du_re
+        st[MRAS_STATE.psi_v_im] = a * st[MRAS_STATE.psi_v_im] + k * du_im
         # (C): exact step for a linear current, w_r_hat held; A = -eta + j w_r
-        eta = c[MC.eta]
-        w = st[MS.w_r]
+        eta = c[MRAS_CONST.eta]
+        w = st[MRAS_STATE.w_r]
         ex = math.exp(-eta * T)
         E_re = ex * math.cos(w * T)
         E_im = ex * math.sin(w * T)
@@ -129,31 +163,32 @@ def mras_correct_py(st, c, i_re, i_im, gate_open):
         s_im = (i_im - ip_im) / T
         u_re = G0_re * ip_re - G0_im * ip_im + G1_re * s_re - G1_im * s_im
         u_im = G0_re * ip_im + G0_im * ip_re + G1_re * s_im + G1_im * s_re
-        p_re = st[MS.psi_i_re]
-        p_im = st[MS.psi_i_im]
-        q_re = E_re * p_re - E_im * p_im + c[MC.eta_L_m] * u_re
-        q_im = E_re * p_im + E_im * p_re + c[MC.eta_L_m] * u_im
+        p_re = st[MRAS_STATE.psi_i_re]
+        p_im = st[MRAS_STATE.psi_i_im]
+        q_re = E_re * p_re - E_im * p_im + c[MRAS_CONST.eta_L_m] * u_re
+        q_im = E_re * p_im + E_im * p_re + c[MRAS_CONST.eta_L_m] * u_im
         # the same high-pass on the current model: LPI of its increment
-        st[MS.psi_h_re] = a * st[MS.psi_h_re] + phi * (q_re - p_re)
-        st[MS.psi_h_im] = a * st[MS.psi_h_im] + phi * (q_im - p_im)
-        st[MS.psi_i_re] = q_re
-        st[MS.psi_i_im] = q_im
-    st[MS.started] = 1.0
-    st[MS.i_prev_re] = i_re
-    st[MS.i_prev_im] = i_im
+        st[MRAS_STATE.psi_h_re] = a * st[MRAS_STATE.psi_h_re] + phi * (q_re - p_re)
+        st[MRAS_STATE.psi_h_im] = a * st[MRAS_STATE.psi_h_im] + phi * (q_im - p_im)
+        st[MRAS_STATE.psi_i_re] = q_re
+        st[MRAS_STATE.psi_i_im] = q_im
+    st[MRAS_STATE.started] = 1.0
+    st[MRAS_STATE.i_prev_re] = i_re
+    st[MRAS_STATE.i_prev_im] = i_im
     eps = 0.0
     if gate_open:
-        v_re = st[MS.psi_v_re]
-        v_im = st[MS.psi_v_im]
-        h_re = st[MS.psi_h_re]
-        h_im = st[MS.psi_h_im]
+        v_re = st[MRAS_STATE.psi_v_re]
+        v_im = st[MRAS_STATE.psi_v_im]
+        h_re = st[MRAS_STATE.psi_h_re]
+        h_im = st[MRAS_STATE.psi_h_im]
         den = max(
-            math.sqrt((v_re * v_re + v_im * v_im) * (h_re * h_re + h_im * h_im)), c[MC.psi_min2]
+            math.sqrt((v_re * v_re + v_im * v_im) * (h_re * h_re + h_im * h_im)),
+            c[MRAS_CONST.psi_min2],
         )
         eps = (h_re * v_im - h_im * v_re) / den  # (S): sin(delta)
-        st[MS.xi] += T * c[MC.K_i] * eps
-        st[MS.w_r] = c[MC.K_p] * eps + st[MS.xi]
-    return st[MS.w_r], eps, st[MS.psi_i_re], st[MS.psi_i_im]
+        st[MRAS_STATE.xi] += T * c[MRAS_CONST.K_i] * eps
+        st[MRAS_STATE.w_r] = c[MRAS_CONST.K_p] * eps + st[MRAS_STATE.xi]
+    return st[MRAS_STATE.w_r], eps, st[MRAS_STATE.psi_i_re], st[MRAS_STATE.psi_i_im]
 
 
 mras_correct = _kernels.jit(mras_correct_py)
@@ -164,11 +199,11 @@ def mras_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
     |psi_r^v| (the current model's alone collapses when w_r_hat lags: apparent slip, which
     would close the gate and freeze the lag in), :func:`mras_correct`, the estimate.
     Returns 0 (or POW_OVERFLOW, observers/base.py)."""
-    two = gc[OBC.two]  # x ** 2 as CPython computes it (libm pow), see OBC
-    a0, bad0 = sq_overflows(st[MS.psi_i_re], two)
-    a1, bad1 = sq_overflows(st[MS.psi_i_im], two)
-    b0, bad2 = sq_overflows(st[MS.psi_v_re], two)
-    b1, bad3 = sq_overflows(st[MS.psi_v_im], two)
+    two = gc[BASE_CONST.two]  # x ** 2 as CPython computes it (libm pow), see OBC
+    a0, bad0 = sq_overflows(st[MRAS_STATE.psi_i_re], two)
+    a1, bad1 = sq_overflows(st[MRAS_STATE.psi_i_im], two)
+    b0, bad2 = sq_overflows(st[MRAS_STATE.psi_v_re], two)
+    b1, bad3 = sq_overflows(st[MRAS_STATE.psi_v_im], two)
     if bad0 or bad1 or bad2 or bad3:
         return POW_OVERFLOW
     a = a0 + a1
@@ -181,8 +216,8 @@ def mras_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
 
 def mras_predict_block_py(st, c, g, gc, v_re, v_im):
     """Keep the voltage: applied over [t_k, t_{k+1}), integrated at sample k+1."""
-    st[MS.v_re] = v_re
-    st[MS.v_im] = v_im
+    st[MRAS_STATE.v_re] = v_re
+    st[MRAS_STATE.v_im] = v_im
     advance_theta(g, gc)
 
 
@@ -193,13 +228,16 @@ mras_predict_block = _kernels.jit(mras_predict_block_py)
 class MRAS(ObserverBase, name="mras"):
     """Rotor-flux MRAS behind the estimator interface (sensorless)."""
 
+    state_layout = MRAS_STATE
+    const_layout = MRAS_CONST
+
     def __init__(self, params: Params):
         m = params.motor
         T_s = params.drive.T_s
         super().__init__(params)
         w_c, alpha_w = params.mras.w_c, params.mras.alpha_w
         self._c = new_vector(
-            MC,
+            MRAS_CONST,
             a=math.exp(-w_c * T_s),
             phi=-math.expm1(-w_c * T_s) / (w_c * T_s),
             Lr_Lm=m.L_r / m.L_m,
@@ -214,7 +252,7 @@ class MRAS(ObserverBase, name="mras"):
         )
         z = 0.0
         self._st = new_vector(
-            MS,
+            MRAS_STATE,
             psi_v_re=z,
             psi_v_im=z,
             psi_i_re=z,
@@ -231,14 +269,16 @@ class MRAS(ObserverBase, name="mras"):
         )
         self._correct_block, self._predict_block = mras_correct_block, mras_predict_block
 
-    eps = property(lambda self: float(self._o[EO.d0]))  # speed-law error of the last sample
+    eps = property(
+        lambda self: float(self._o[ESTIMATE_OUT.d0])
+    )  # speed-law error of the last sample
 
     @property
     def state(self) -> dict[str, object]:
         st = self._st
         return {
-            "psi_v": complex(st[MS.psi_v_re], st[MS.psi_v_im]),
-            "psi_i": complex(st[MS.psi_i_re], st[MS.psi_i_im]),
-            "psi_h": complex(st[MS.psi_h_re], st[MS.psi_h_im]),
-            "w_r": float(st[MS.w_r]),
+            "psi_v": complex(st[MRAS_STATE.psi_v_re], st[MRAS_STATE.psi_v_im]),
+            "psi_i": complex(st[MRAS_STATE.psi_i_re], st[MRAS_STATE.psi_i_im]),
+            "psi_h": complex(st[MRAS_STATE.psi_h_re], st[MRAS_STATE.psi_h_im]),
+            "w_r": float(st[MRAS_STATE.w_r]),
         }

@@ -74,18 +74,58 @@ Adaptation gate of §3.6 as for every observer here.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 from .. import _kernels
-from .._kernels import im_observer_heun, layout, new_vector, smo_switch
+from .._kernels import im_observer_heun, new_vector, smo_switch
 from ..params import Params
-from .base import EO, POW_OVERFLOW, ObserverBase, advance_theta, flux_estimate_out, flux_gate
+from .base import (
+    ESTIMATE_OUT,
+    POW_OVERFLOW,
+    ObserverBase,
+    advance_theta,
+    flux_estimate_out,
+    flux_gate,
+)
+
 
 # State: observer current and flux, z and its low-pass z_f, the speed-law integrator xi
 # and w_r_hat.
-TS = layout("SmoState", "i_re i_im psi_re psi_im z_re z_im zf_re zf_im xi w_r")
+class SmoState(NamedTuple):
+    i_re: int = 0
+    i_im: int = 1
+    psi_re: int = 2
+    psi_im: int = 3
+    z_re: int = 4
+    z_im: int = 5
+    zf_re: int = 6
+    zf_im: int = 7
+    xi: int = 8
+    w_r: int = 9
+
+
+SMO_STATE = SmoState()
+
+
 # Constants: the current SMO's K1, Phi and z_f filter (shared with the ASMO), motor data,
 # T_s, the fixed flux gain K2 = (g - 1)/c, the PI gains.
-TC = layout("SmoConst", "K1 Phi zf_a a_s eta L_m cc b T_s K2 K_p K_i psi_min2")
+class SmoConst(NamedTuple):
+    K1: int = 0
+    Phi: int = 1
+    zf_a: int = 2
+    a_s: int = 3
+    eta: int = 4
+    L_m: int = 5
+    cc: int = 6
+    b: int = 7
+    T_s: int = 8
+    K2: int = 9
+    K_p: int = 10
+    K_i: int = 11
+    psi_min2: int = 12
+
+
+SMO_CONST = SmoConst()
 
 
 def smo_correct_py(st, c, i_re, i_im, gate_open):
@@ -93,52 +133,52 @@ def smo_correct_py(st, c, i_re, i_im, gate_open):
 
     Returns (w_r_hat, eps, i_hat_re, i_hat_im, psi_re, psi_im).
     """
-    ih_re = st[TS.i_re]
-    ih_im = st[TS.i_im]
-    p_re = st[TS.psi_re]
-    p_im = st[TS.psi_im]
-    z_re, z_im = smo_switch(i_re, i_im, ih_re, ih_im, c[TC.K1], c[TC.Phi])
-    st[TS.z_re] = z_re
-    st[TS.z_im] = z_im
-    a = c[TC.zf_a]
-    zf_re = st[TS.zf_re] + a * (z_re - st[TS.zf_re])
-    zf_im = st[TS.zf_im] + a * (z_im - st[TS.zf_im])
-    st[TS.zf_re] = zf_re
-    st[TS.zf_im] = zf_im
+    ih_re = st[SMO_STATE.i_re]
+    ih_im = st[SMO_STATE.i_im]
+    p_re = st[SMO_STATE.psi_re]
+    p_im = st[SMO_STATE.psi_im]
+    z_re, z_im = smo_switch(i_re, i_im, ih_re, ih_im, c[SMO_CONST.K1], c[SMO_CONST.Phi])
+    st[SMO_STATE.z_re] = z_re
+    st[SMO_STATE.z_im] = z_im
+    a = c[SMO_CONST.zf_a]
+    zf_re = st[SMO_STATE.zf_re] + a * (z_re - st[SMO_STATE.zf_re])
+    zf_im = st[SMO_STATE.zf_im] + a * (z_im - st[SMO_STATE.zf_im])
+    st[SMO_STATE.zf_re] = zf_re
+    st[SMO_STATE.zf_im] = zf_im
     eps = 0.0
     if gate_open:
-        den = max(p_re * p_re + p_im * p_im, c[TC.psi_min2])
+        den = max(p_re * p_re + p_im * p_im, c[SMO_CONST.psi_min2])
         eps = (zf_re * p_im - zf_im * p_re) / den  # (T)
-        st[TS.xi] += c[TC.T_s] * c[TC.K_i] * eps
-        st[TS.w_r] = c[TC.K_p] * eps + st[TS.xi]
-    return st[TS.w_r], eps, ih_re, ih_im, p_re, p_im
+        st[SMO_STATE.xi] += c[SMO_CONST.T_s] * c[SMO_CONST.K_i] * eps
+        st[SMO_STATE.w_r] = c[SMO_CONST.K_p] * eps + st[SMO_STATE.xi]
+    return st[SMO_STATE.w_r], eps, ih_re, ih_im, p_re, p_im
 
 
 def smo_predict_py(st, c, v_re, v_im):
     """Heun/RK2 step of (9)-(10) over one period with v, z and w_r_hat held
     (u = b·v + z, q = (g - 1)·z/c)."""
-    z_re = st[TS.z_re]
-    z_im = st[TS.z_im]
+    z_re = st[SMO_STATE.z_re]
+    z_im = st[SMO_STATE.z_im]
     i_re, i_im, p_re, p_im = im_observer_heun(
-        st[TS.i_re],
-        st[TS.i_im],
-        st[TS.psi_re],
-        st[TS.psi_im],
-        c[TC.b] * v_re + z_re,
-        c[TC.b] * v_im + z_im,
-        c[TC.K2] * z_re,
-        c[TC.K2] * z_im,
-        c[TC.eta],
-        st[TS.w_r],
-        c[TC.a_s],
-        c[TC.cc],
-        c[TC.L_m],
-        c[TC.T_s],
+        st[SMO_STATE.i_re],
+        st[SMO_STATE.i_im],
+        st[SMO_STATE.psi_re],
+        st[SMO_STATE.psi_im],
+        c[SMO_CONST.b] * v_re + z_re,
+        c[SMO_CONST.b] * v_im + z_im,
+        c[SMO_CONST.K2] * z_re,
+        c[SMO_CONST.K2] * z_im,
+        c[SMO_CONST.eta],
+        st[SMO_STATE.w_r],
+        c[SMO_CONST.a_s],
+        c[SMO_CONST.cc],
+        c[SMO_CONST.L_m],
+        c[SMO_CONST.T_s],
     )
-    st[TS.i_re] = i_re
-    st[TS.i_im] = i_im
-    st[TS.psi_re] = p_re
-    st[TS.psi_im] = p_im
+    st[SMO_STATE.i_re] = i_re
+    st[SMO_STATE.i_im] = i_im
+    st[SMO_STATE.psi_re] = p_re
+    st[SMO_STATE.psi_im] = p_im
 
 
 smo_correct = _kernels.jit(smo_correct_py)
@@ -148,7 +188,7 @@ smo_predict = _kernels.jit(smo_predict_py)
 def smo_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
     """The estimator interface's correct: the gate on |psi_hat| (:func:`.base.flux_gate`),
     :func:`smo_correct`, the estimate. Returns 0 (or POW_OVERFLOW, observers/base.py)."""
-    gate, overflow = flux_gate(g, gc, st[TS.psi_re], st[TS.psi_im])
+    gate, overflow = flux_gate(g, gc, st[SMO_STATE.psi_re], st[SMO_STATE.psi_im])
     if overflow:
         return POW_OVERFLOW
     w_r, eps, ih_re, ih_im, p_re, p_im = smo_correct(st, c, i_re, i_im, gate)
@@ -178,6 +218,9 @@ def speed_law_gains(params: Params) -> tuple[float, float]:
 class TextbookSMO(ObserverBase, name="smo"):
     """Fixed-gain adaptive SMO with the cross-product speed law (sensorless)."""
 
+    state_layout = SMO_STATE
+    const_layout = SMO_CONST
+
     def __init__(self, params: Params):
         m = params.motor
         T_s = params.drive.T_s
@@ -185,7 +228,7 @@ class TextbookSMO(ObserverBase, name="smo"):
         a = params.asmo  # the same current SMO as the ASMO (K1, Phi, z_f)
         K_p, K_i = speed_law_gains(params)
         self._c = new_vector(
-            TC,
+            SMO_CONST,
             K1=a.K1,
             Phi=a.Phi,
             zf_a=1.0 - math.exp(-T_s / a.tau_z),
@@ -202,7 +245,7 @@ class TextbookSMO(ObserverBase, name="smo"):
         )
         z = 0.0
         self._st = new_vector(
-            TS,
+            SMO_STATE,
             i_re=z,
             i_im=z,
             psi_re=z,
@@ -216,4 +259,6 @@ class TextbookSMO(ObserverBase, name="smo"):
         )
         self._correct_block, self._predict_block = smo_correct_block, smo_predict_block
 
-    eps = property(lambda self: float(self._o[EO.d0]))  # speed-law error of the last sample
+    eps = property(
+        lambda self: float(self._o[ESTIMATE_OUT.d0])
+    )  # speed-law error of the last sample
