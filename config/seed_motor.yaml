@@ -52,7 +52,7 @@
       psi_ripple_hz: 2.0    # Hz
       flux_source: estimator   # estimator | internal (own current model on the speed feedback)
     estimator:              # docs/design.md §3; defaults of §3.7 (§6: what measurements changed)
-      type: asmo            # asmo | current_model (sensored: flux from the measured speed) | mras | luenberger | ekf | smo (baselines, §4)
+      type: asmo            # asmo | current_model (sensored) | mras | luenberger | ekf | smo
       voltage_source: command   # command | applied
       psi_gate: 0.5         # adaptation gate at 0.5 psi_r_nom (relative, docs/design.md §3.6)
       gate_hysteresis: 0.1

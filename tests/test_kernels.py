@@ -41,6 +41,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -632,3 +633,38 @@ def test_layouts_are_typed_and_dense():
             assert cls not in seen, f"{m}.{name} and {seen[cls]}: one instance per layout"
             seen[cls] = f"{m}.{name}"
     assert len(seen) == 29, sorted(seen.values())  # every layout of the core
+
+
+_LAY: Any = None  # set in the test: a module global, as in the kernels
+
+
+def _read_by_layout(st):
+    return st[_LAY.psi_re] * st[_LAY.i_im]
+
+
+def _read_by_index(st):
+    return st[2] * st[1]
+
+
+def test_numba_folds_a_global_namedtuple_layout_to_constants():
+    """A kernel reading st[LAYOUT.field] through a module-global typing.NamedTuple compiles
+    to the same machine code as one with bare indices (no cost for the names)."""
+    global _LAY
+    if not _kernels.JIT:
+        pytest.skip("numba off")
+    import re
+
+    import numba
+
+    from imdrive_ros.core.observers.asmo import ASMO_STATE
+
+    assert (ASMO_STATE.psi_re, ASMO_STATE.i_im) == (2, 1)
+    _LAY = ASMO_STATE
+    code = []
+    for fn in (_read_by_layout, _read_by_index):
+        j = numba.njit(fn)  # not cached: compiled here
+        j(np.arange(3.0))
+        asm = next(iter(j.inspect_asm().values()))
+        lines = [ln for ln in asm.splitlines() if ln.startswith("\t") and not ln.startswith("\t.")]
+        code.append([re.sub(r"_ZN\w+|\.const\.\w+", "NAME", ln) for ln in lines])
+    assert code[0] == code[1] and code[0]

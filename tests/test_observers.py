@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -114,3 +117,63 @@ def test_every_estimator_is_on_the_one_base_with_its_registry_row():
         assert est.name == name and est.needs_speed is info.needs_speed, name
         assert est.gate.on_level == p.estimator.psi_gate * p.psi_r_nom, name
     assert [n for n, e in ESTIMATORS.items() if e.needs_speed] == ["current_model"]
+
+
+# ------------------------------------------------- the specs and what is generated from them
+def test_generated_files_are_current():
+    """The registry's table, the dispatch of observers/blocks.py and the observer list of
+    config/seed_motor.yaml are what `python -m imdrive_ros.core.observers.generate`
+    writes from the observers' specs (a new or changed spec without the generator run
+    fails here, not silently in the fused loop)."""
+    from imdrive_ros.core.observers import generate
+
+    assert [str(p) for p in generate.stale()] == []
+    found = generate.discover()
+    from imdrive_ros.core.registry import ESTIMATORS
+
+    assert sorted(found) == sorted(ESTIMATORS)  # every module with a SPEC has its row
+    for name, (module, spec) in found.items():
+        cls = getattr(__import__(f"imdrive_ros.core.observers.{module}", fromlist=["x"]), spec.cls)
+        assert cls.spec is spec and cls.name == name, name
+
+
+def test_unknown_kind_is_an_error_not_another_observers_kernels():
+    """The fused loops' dispatch refuses a kind no observer has (ValueError naming the
+    generator), for correct and predict, compiled or not; a class whose observer is not
+    in the registry yet gets such a kind."""
+    from imdrive_ros.core.observers import blocks
+    from imdrive_ros.core.observers.base import ObserverBase
+
+    est = CurrentModelObserver(load_params())
+    st, c, g, gc, o = est.vectors()
+    before = [a.copy() for a in (st, c, g, gc, o)]
+    for fn in (blocks.estimator_correct, blocks.estimator_correct_py):
+        with pytest.raises(ValueError, match="no observer has it.*generate"):
+            fn(-1.0, st, c, g, gc, 1.0, 0.0, 0.0, o)
+    for fn in (blocks.estimator_predict, blocks.estimator_predict_py):
+        with pytest.raises(ValueError, match="no observer has it.*generate"):
+            fn(99.0, st, c, g, gc, 1.0, 0.0)
+    assert all(np.array_equal(a, b) for a, b in zip(before, (st, c, g, gc, o)))  # untouched
+
+    spec = dataclasses.replace(CurrentModelObserver.spec, name="not_generated_yet")
+
+    class Toy(ObserverBase, spec=spec):
+        pass
+
+    assert Toy.kind == -1.0 and Toy.name == "not_generated_yet"
+
+
+def test_loading_params_imports_no_kernels():
+    """`import imdrive_ros.core.params` (and the registry, the specs' light module) loads
+    neither numba nor an observer module: the CLI parses and checks parameters without
+    the kernels (measured with python -X importtime: 0.13 s against 1.4 s with them)."""
+    code = (
+        "import sys, imdrive_ros.core.params, imdrive_ros.core.registry, "
+        "imdrive_ros.core.observers.spec\n"
+        "bad = [m for m in sys.modules if m.split('.')[0] == 'numba' or m.startswith("
+        "'imdrive_ros.core.observers.') and m != 'imdrive_ros.core.observers.spec' "
+        "or m == 'imdrive_ros.core._kernels']\n"
+        "print(bad)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr

@@ -7,11 +7,11 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..core.registry import COMPARED
+from ..core.registry import COMPARED, LINEARISED
 from ..progress import Progress
 from .options import params_option
 
-OBSERVERS = ("asmo", "luenberger", "mras", "ekf", "smo")  # those with a linearised map
+OBSERVERS = LINEARISED  # those with a linearised map (their specs say)
 DEFAULT_SPEEDS = "0:200:10,200:600:25,600:1500:50"  # rpm: finer where f_e crosses 0
 
 

@@ -14,6 +14,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..core.registry import TUNABLE
+
 HELP = "tune an observer's normalised gains (ES-PSO or CMA-ES) on sweep cases"
 
 
@@ -26,7 +28,7 @@ def add_tune_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         "specs (reported only). Writes DIR/params.yaml (an overlay every command takes with "
         "--params), DIR/<method>/trials/ (Parquet), DIR/scores.json|md, DIR/convergence.png.",
     )
-    p.add_argument("--observer", required=True, help="asmo, mras, luenberger, ekf or smo")
+    p.add_argument("--observer", required=True, help=f"one of {', '.join(TUNABLE)}")
     p.add_argument("--train", nargs="+", required=True, metavar="SPEC", help="sweep specs")
     p.add_argument("--validate", nargs="+", required=True, metavar="SPEC", help="sweep specs")
     p.add_argument("--test", nargs="+", default=[], metavar="SPEC", help="sweep specs")

@@ -71,7 +71,7 @@ from .machine import (
     switched_advance,
 )
 from .observers.base import ESTIMATE_OUT, FAULT, ObserverBase, health_text
-from .observers.blocks import K_CM, estimator_correct, estimator_predict
+from .observers.blocks import K_CURRENT_MODEL, estimator_correct, estimator_predict
 from .observers.current_model import CurrentModelObserver, cm_correct_block, cm_predict_block
 from .registry import ESTIMATORS, EstimatorInfo
 
@@ -168,7 +168,7 @@ def drive_loop_py(
     applied = f[LOOP_FLAGS.applied] != 0.0
     internal = f[LOOP_FLAGS.internal] != 0.0
     kind = f[LOOP_FLAGS.kind]
-    cm = kind == K_CM
+    cm = kind == K_CURRENT_MODEL
     h = f[LOOP_FLAGS.h]
     nsub = int(f[LOOP_FLAGS.nsub])
     noisy = sc[SENSOR_CONST.noise] != 0.0
@@ -293,7 +293,7 @@ def observer_loop_py(k0, k1, kind, st, c, g, gc, o, i_re, i_im, v_re, v_im, w, p
     libm hypot, as CPython's), R_r_hat and the gate. Returns (samples done, DONE or CHECK:
     an input or state the stepwise estimator raises on)."""
     for k in range(k0, k1):
-        if kind == K_CM or not finite2(i_re[k], i_im[k]):
+        if kind == K_CURRENT_MODEL or not finite2(i_re[k], i_im[k]):
             return k, CHECK
         if estimator_correct(kind, st, c, g, gc, i_re[k], i_im[k], math.nan, o):
             return k, CHECK

@@ -9,7 +9,7 @@ controller, inverter, estimator predict, plant advance) is the map
     X_{k+1} = R(-w_e T_s)·F(X_k),    X = (plant i_s, psi_r, w_m | controller tau_i, x_psi,
                                           x_d, x_q | voltages in flight | observer state)
 
-with the observer's dynamic fields of :data:`.linear.LAYOUTS` (its noise estimate frozen
+with the observer's dynamic fields (its spec's, :func:`.linear.dynamic_fields`) (its noise estimate frozen
 at ``sigma_i`` as there), the plant's theta_m and the sample counters left out (they feed
 nothing once the start-up is over and the gate is open), and every stationary-frame
 vector rotated by e^{-j w_e T_s}. The drive is rotation-equivariant (complex arithmetic,
@@ -44,9 +44,10 @@ from ...core.lockstep import Drive, lockstep_sample
 from ...core.machine import MACHINE_STATE, InductionMachine
 from ...core.observers.base import ObserverBase
 from ...core.params import Params
+from ...core.registry import estimator_info
 from ...core.transforms import ab_to_abc, abc_to_ab
 from ..run import observer_params
-from .linear import LAYOUTS, NotConverged, detuned, operating_point
+from .linear import OBSERVERS, NotConverged, detuned, dynamic_fields, operating_point
 
 if TYPE_CHECKING:
     from ...core.scenario import Scenario
@@ -86,10 +87,11 @@ class ClosedLoopMap:
         detune: dict[str, float] | None = None,
         const: dict[str, float] | None = None,
     ):
-        if name not in LAYOUTS:
-            raise ValueError(f"observer {name!r}: not one of {', '.join(LAYOUTS)}")
-        if name == "ekf":
-            raise ValueError("observer 'ekf': the closed-loop map does not carry its covariance")
+        if name not in OBSERVERS:
+            raise ValueError(f"observer {name!r}: not one of {', '.join(OBSERVERS)}")
+        why = estimator_info(name).spec().no_closed_loop
+        if why:
+            raise ValueError(f"observer {name!r}: {why}")
         p = observer_params(params, name)
         self.params, self.name = p, name
         self.n_rpm, self.T_L, self.sigma_i = n_rpm, T_L, sigma_i
@@ -110,7 +112,7 @@ class ClosedLoopMap:
             vec.st[A.ASMO_STATE.s2] = 2.0 / 3.0 * sigma_i**2  # ... at sigma_ab² = (2/3) sigma_i²
         lay = type(est).state_layout
         set_constants(est, const)
-        fields, _ = LAYOUTS[name](p)
+        fields, _ = dynamic_fields(p, name)
         # (label, where, index) per real coordinate; vec: positions of the re parts
         self.names: list[str] = []
         self._where: list[tuple[str, int]] = []

@@ -17,7 +17,8 @@ of its state,
 
     X_{k+1} = F(X_k, delta_k),    y_k = w_m_hat,   i_k = (I + delta_k)·e^{j w_e k T_s}
 
-with X the *dynamic* fields of the kernel's named state layout (:data:`LAYOUTS`):
+with X the *dynamic* fields of the kernel's named state layout (its spec's,
+:func:`dynamic_fields`):
 stationary-frame vectors rotated by e^{-j w_e T_s} after the step, rotation-invariant
 complex pairs and reals as they are, the EKF's covariance as R·P·R' (its upper triangle);
 not the fields a correction overwrites before anything reads them (``z``, the Luenberger
@@ -61,7 +62,9 @@ from ...core.fused import observer_loop
 from ...core.observers import make_estimator
 from ...core.observers.base import BASE_STATE, ESTIMATE_OUT, OK
 from ...core.observers.blocks import estimator_correct, estimator_predict
+from ...core.observers.spec import Field
 from ...core.params import Params
+from ...core.registry import LINEARISED, estimator_info
 from ..run import observer_params
 
 RPM = metrics.RPM  # rad/s -> rpm
@@ -187,114 +190,17 @@ _one_sample = jit(_one_sample_py)
 
 
 # ------------------------------------------------------------------- state layouts
-@dataclass(frozen=True)
-class Field:
-    """A dynamic field of a kernel's state layout: ``name`` (``i`` = ``i_re``/``i_im`` for
-    the complex kinds), ``kind`` ("vec": a stationary-frame vector, rotated into the
-    synchronous frame; "pair": a rotation-invariant complex; "real"), and the size of a
-    typical value (finite-difference steps are 1e-6 of it)."""
-
-    name: str
-    kind: str
-    scale: float
+# the observers with a linearised map: those whose spec names its dynamic fields
+OBSERVERS = LINEARISED
 
 
-def _asmo_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
-    e, m = p.asmo, p.motor
-    psi, imax, wr = p.psi_r_nom, p.controller.I_max, m.n_p * m.w_m_rated
-    options = e.lambda_eta > 0.0 or e.lambda_Rs > 0.0
-    f = [Field("i", "vec", imax), Field("psi", "vec", psi), Field("q", "vec", 0.01 * m.c * psi)]
-    if options:
-        f.append(Field("zf", "vec", e.K1))
-    f += [Field("m", "pair", 0.01), Field("mlp", "pair", 0.01)]
-    if e.flux_gain != "unity":
-        f.append(Field("K2", "pair", 1.0 / m.c))
-    f += [Field(n, "real", wr) for n in ("x", "w_r", "wef")]
-    f += [Field(n, "real", m.T_rated) for n in ("t_I", "tau_L", "tef")]
-    if e.lambda_eta > 0.0:
-        f.append(Field("eta", "real", m.eta))
-    if e.lambda_Rs > 0.0:
-        f.append(Field("a_s", "real", m.a_s))
-    left = {
-        "z_re": "overwritten by the correction before the prediction reads it",
-        "z_im": "overwritten by the correction before the prediction reads it",
-        "e_prev_re": "noise estimate frozen (the innovation memory feeds only (R1))",
-        "e_prev_im": "noise estimate frozen (the innovation memory feeds only (R1))",
-        "s2": "noise estimate frozen at the stated sigma (bandwidth (R4))",
-        "w_b": "diagnostic: recomputed from s2 and |psi_hat| every correction",
-        "d": "diagnostic: k1·u of the last correction (read only by set_state)",
-    }
-    for n in ("nu", "lost", "t_lost", "n_lost", "t_lost0"):  # (R10): the health flag only
-        left[n] = "diagnostic: the loss-of-track test (R10) feeds the health, never the estimate"
-    if not options:
-        left["zf_re"] = left["zf_im"] = "R_r / R_s options off: z_f not computed"
-    if e.flux_gain == "unity":
-        left["K2_re"] = left["K2_im"] = "g = 1: K2 stays 0"
-    if e.lambda_eta <= 0.0:
-        left["eta"] = "R_r adaptation off: a constant"
-    if e.lambda_Rs <= 0.0:
-        left["a_s"] = "R_s estimate off: a constant"
-    return f, left
-
-
-def _luenberger_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
-    wr = p.motor.n_p * p.motor.w_m_rated
-    f = [
-        Field("i", "vec", p.controller.I_max),
-        Field("psi", "vec", p.psi_r_nom),
-        Field("xi", "real", wr),
-    ]
-    over = "overwritten by the correction before the prediction reads it"
-    left = {n: over for n in ("e_re", "e_im", "w_r", "g_i_re", "g_i_im", "g_psi_re", "g_psi_im")}
-    return f, left
-
-
-def _mras_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
-    psi, imax = p.psi_r_nom, p.controller.I_max
-    wr = p.motor.n_p * p.motor.w_m_rated
-    f = [
-        Field("psi_v", "vec", psi),
-        Field("psi_i", "vec", psi),
-        Field("psi_h", "vec", psi),
-        Field("i_prev", "vec", imax),  # the last sample's current and voltage (delays)
-        Field("v", "vec", p.inverter.V_max),
-        Field("xi", "real", wr),
-        Field("w_r", "real", wr),
-    ]
-    return f, {"started": "1 after the first sample: a constant"}
-
-
-def _smo_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
-    wr = p.motor.n_p * p.motor.w_m_rated
-    f = [
-        Field("i", "vec", p.controller.I_max),
-        Field("psi", "vec", p.psi_r_nom),
-        Field("zf", "vec", p.asmo.K1),
-        Field("xi", "real", wr),
-    ]
-    over = "overwritten by the correction before the prediction reads it"
-    return f, {"z_re": over, "z_im": over, "w_r": over}
-
-
-def _ekf_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
-    wr = p.motor.n_p * p.motor.w_m_rated
-    f = [
-        Field("i", "vec", p.controller.I_max),
-        Field("psi", "vec", p.psi_r_nom),
-        Field("w_r", "real", wr),
-    ]
-    return f, {}  # + the covariance P (upper triangle, R·P·R'), see ObserverMap
-
-
-# observer name -> (dynamic fields, {left-out field: why}) for a parameter set
-LAYOUTS = {
-    "asmo": _asmo_fields,
-    "luenberger": _luenberger_fields,
-    "mras": _mras_fields,
-    "smo": _smo_fields,
-    "ekf": _ekf_fields,
-}
-OBSERVERS = tuple(LAYOUTS)
+def dynamic_fields(p: Params, name: str) -> tuple[list[Field], dict[str, str]]:
+    """(dynamic fields, {left-out field: why}) of observer ``name`` for a parameter set:
+    its spec's (core/observers/<module>.py)."""
+    fields_of = estimator_info(name).spec().dynamic_fields
+    if fields_of is None:
+        raise ValueError(f"observer {name!r}: not one of {', '.join(OBSERVERS)}")
+    return fields_of(p)
 
 
 class NotConverged(ImdriveError, RuntimeError):
@@ -307,7 +213,7 @@ class ObserverMap:
     (A rms per phase; 0 = the noise-free cap)."""
 
     def __init__(self, params: Params, name: str, op: OperatingPoint, sigma_i: float = 0.0):
-        if name not in LAYOUTS:
+        if name not in OBSERVERS:
             raise ValueError(f"observer {name!r}: not one of {', '.join(OBSERVERS)}")
         p = observer_params(params, name)
         self.params, self.name, self.op = p, name, op
@@ -332,10 +238,12 @@ class ObserverMap:
             self.st0[A.ASMO_STATE.s2] = 2.0 / 3.0 * sigma_i**2  # ... at sigma_ab² = (2/3) sigma_i²
             self.w_b = self._asmo_wb(A)
         if name == "mras":
-            self.st0[type(est).state_layout.started] = 1.0
+            from ...core.observers.mras import MRAS_STATE
+
+            self.st0[MRAS_STATE.started] = 1.0
         lay = type(est).state_layout
         self.layout = lay
-        self.fields, self.left_out = LAYOUTS[name](p)
+        self.fields, self.left_out = dynamic_fields(p, name)
         names: list[str] = []
         idx: list[int] = []  # the state vector's index of each coordinate
         scale: list[float] = []

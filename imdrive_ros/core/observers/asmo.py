@@ -85,6 +85,7 @@ from .base import (
     estimate_out,
     gate_update,
 )
+from .spec import Dim, Field, ObserverSpec, dim
 
 
 # State: observer current and flux, z; the noise estimate (R1: the previous innovation
@@ -656,11 +657,106 @@ def asmo_constants(params: Params) -> np.ndarray:
     )
 
 
-class ASMO(ObserverBase, name="asmo"):
-    """The adaptive sliding-mode observer behind the estimator interface (sensorless)."""
+def asmo_dynamic_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
+    """The state fields the linearised map perturbs (analysis/stability/linear.py), and
+    why each other one is left out, for the options of ``p``."""
+    e, m = p.asmo, p.motor
+    psi, imax, wr = p.psi_r_nom, p.controller.I_max, m.n_p * m.w_m_rated
+    options = e.lambda_eta > 0.0 or e.lambda_Rs > 0.0
+    f = [Field("i", "vec", imax), Field("psi", "vec", psi), Field("q", "vec", 0.01 * m.c * psi)]
+    if options:
+        f.append(Field("zf", "vec", e.K1))
+    f += [Field("m", "pair", 0.01), Field("mlp", "pair", 0.01)]
+    if e.flux_gain != "unity":
+        f.append(Field("K2", "pair", 1.0 / m.c))
+    f += [Field(n, "real", wr) for n in ("x", "w_r", "wef")]
+    f += [Field(n, "real", m.T_rated) for n in ("t_I", "tau_L", "tef")]
+    if e.lambda_eta > 0.0:
+        f.append(Field("eta", "real", m.eta))
+    if e.lambda_Rs > 0.0:
+        f.append(Field("a_s", "real", m.a_s))
+    left = {
+        "z_re": "overwritten by the correction before the prediction reads it",
+        "z_im": "overwritten by the correction before the prediction reads it",
+        "e_prev_re": "noise estimate frozen (the innovation memory feeds only (R1))",
+        "e_prev_im": "noise estimate frozen (the innovation memory feeds only (R1))",
+        "s2": "noise estimate frozen at the stated sigma (bandwidth (R4))",
+        "w_b": "diagnostic: recomputed from s2 and |psi_hat| every correction",
+        "d": "diagnostic: k1·u of the last correction (read only by set_state)",
+    }
+    for n in ("nu", "lost", "t_lost", "n_lost", "t_lost0"):  # (R10): the health flag only
+        left[n] = "diagnostic: the loss-of-track test (R10) feeds the health, never the estimate"
+    if not options:
+        left["zf_re"] = left["zf_im"] = "R_r / R_s options off: z_f not computed"
+    if e.flux_gain == "unity":
+        left["K2_re"] = left["K2_im"] = "g = 1: K2 stays 0"
+    if e.lambda_eta <= 0.0:
+        left["eta"] = "R_r adaptation off: a constant"
+    if e.lambda_Rs <= 0.0:
+        left["a_s"] = "R_s estimate off: a constant"
+    return f, left
 
-    state_layout = ASMO_STATE
-    const_layout = ASMO_CONST
+
+def _kappa_to_phi(kappa: float, p: Params) -> float:
+    return p.asmo.K1 * p.drive.T_s / kappa
+
+
+def _phi_to_kappa(p: Params) -> float:
+    return p.asmo.K1 * p.drive.T_s / p.asmo.Phi
+
+
+def asmo_tune_rule(p: Params) -> str | None:
+    """The bandwidth floor lambda0 = lambda0_ratio*eta_nom must not exceed the cap
+    K1/(4 Phi) (R4: the clamp would be empty)."""
+    lam0 = p.asmo.lambda0_ratio * p.motor.eta
+    cap = p.asmo.K1 / (4.0 * p.asmo.Phi)
+    if not lam0 <= cap:
+        return (
+            f"ASMO bandwidth clamp (R4): floor lambda0 = lambda0_ratio*eta = {lam0:.4g} 1/s "
+            f"exceeds the cap K1/(4 Phi) = {cap:.4g} rad/s"
+        )
+    return None
+
+
+SPEC = ObserverSpec(
+    name="asmo",
+    label="ASMO (§3)",
+    needs_speed=False,
+    compared=True,
+    cls="ASMO",
+    state_layout=ASMO_STATE,
+    const_layout=ASMO_CONST,
+    correct_block=asmo_correct_block,
+    predict_block=asmo_predict_block,
+    dynamic_fields=asmo_dynamic_fields,
+    tune=(
+        Dim(
+            "kappa",
+            "estimator.Phi",
+            0.1,
+            0.9,
+            True,
+            "K1*T_s/Phi, the current SMO's gain per sample inside the layer (condition 2: < 1)",
+            _kappa_to_phi,
+            _phi_to_kappa,
+        ),
+        dim("lambda0_ratio", 1.0, 16.0, "flux-error pole of (13) and bandwidth floor, x eta"),
+        dim("ripple_rpm", 0.1, 5.0, "target RMS of the noise ripple (R4), rpm"),
+        dim("i_noise", 0.01, 0.25, "prior of the noise estimate (R1), A rms per phase"),
+        dim("tau_noise", 0.01, 1.0, "averaging time of the noise estimate (R1), s"),
+        dim(
+            "w_n",
+            2.0 * math.pi * 1.0,
+            2.0 * math.pi * 20.0,
+            "corner of the R_s projection (R2), rad/s",
+        ),
+    ),
+    tune_rule=asmo_tune_rule,
+)
+
+
+class ASMO(ObserverBase, spec=SPEC):
+    """The adaptive sliding-mode observer behind the estimator interface (sensorless)."""
 
     FAULT_AFTER = 1.0  # s: a gate still closed this long after the start is reported as a fault
 
@@ -708,7 +804,6 @@ class ASMO(ObserverBase, name="asmo"):
             t_lost0=-1.0,
         )
         self._gc[BASE_CONST.fault_samples] = int(round(self.FAULT_AFTER / T_s))
-        self._correct_block, self._predict_block = asmo_correct_block, asmo_predict_block
 
     # diagnostics of the last correction: w_e_hat, and the speed-error and flux-angle-error
     # signals of (R7)-(R8) that (R9) integrated

@@ -33,7 +33,8 @@ import numpy as np
 from .._kernels import Layout, c_div, c_mul, jit, wrap_angle
 from ..errors import check_finite
 from ..params import Params
-from ..registry import ESTIMATORS, estimator_info
+from ..registry import ESTIMATORS
+from .spec import ObserverSpec
 
 
 @dataclass(slots=True)
@@ -392,15 +393,16 @@ class ObserverVectors(NamedTuple):
 
 
 class ObserverBase:
-    """What every observer class shares: its registry row (``class X(ObserverBase,
-    name="x")``: the name, ``needs_speed`` and the fused loops' ``kind`` come from
-    :data:`..registry.ESTIMATORS`), the shared vectors (gate, angle, estimate out), the
-    input checks, and ``correct``/``predict`` on the block kernels a subclass sets in
-    ``self._correct_block`` / ``self._predict_block`` with its ``self._st`` and ``self._c``
-    (laid out by its ``state_layout`` / ``const_layout``). Other modules read the vectors
-    through :meth:`vectors`.
+    """What every observer class shares: its spec (``class X(ObserverBase, spec=SPEC)``:
+    the name, ``needs_speed``, the layouts and the block kernels come from its module's
+    :class:`.spec.ObserverSpec`, the fused loops' ``kind`` from its row in the registry),
+    the shared vectors (gate, angle, estimate out), the input checks, and
+    ``correct``/``predict`` on the spec's block kernels with the subclass's ``self._st`` and
+    ``self._c`` (laid out by ``state_layout`` / ``const_layout``). Other modules read the
+    vectors through :meth:`vectors`.
     """
 
+    spec: ClassVar[ObserverSpec]
     name: ClassVar[str]
     needs_speed: ClassVar[bool]
     kind: ClassVar[float]
@@ -411,11 +413,14 @@ class ObserverBase:
     _correct_block: Any
     _predict_block: Any
 
-    def __init_subclass__(cls, *, name: str, **kw: Any) -> None:
+    def __init_subclass__(cls, *, spec: ObserverSpec, **kw: Any) -> None:
         super().__init_subclass__(**kw)
-        cls.name = name
-        cls.needs_speed = estimator_info(name).needs_speed
-        cls.kind = KINDS[name]
+        cls.spec = spec
+        cls.name, cls.needs_speed = spec.name, spec.needs_speed
+        # not in the registry yet (a new observer before the generator ran): a kind the
+        # dispatch of observers/blocks.py refuses (ValueError), never another's kernels
+        cls.kind = KINDS.get(spec.name, -1.0)
+        cls.state_layout, cls.const_layout = spec.state_layout, spec.const_layout
 
     def __init__(self, params: Params) -> None:
         m = params.motor
@@ -437,6 +442,7 @@ class ObserverBase:
         )
         gc[BASE_CONST.k_T], gc[BASE_CONST.R_r] = self.k_T, self.R_r
         self._o = np.zeros(len(ESTIMATE_OUT))
+        self._correct_block, self._predict_block = self.spec.correct_block, self.spec.predict_block
 
     def vectors(self) -> ObserverVectors:
         """The vectors the block kernels run on (the observer's own arrays)."""

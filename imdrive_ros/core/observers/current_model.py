@@ -37,6 +37,7 @@ from .base import (
     estimate_out,
     gate_update,
 )
+from .spec import ObserverSpec
 
 
 # State: the flux, the current of this sample and of the last, w_r = n_p·w_m (measured).
@@ -115,16 +116,25 @@ cm_correct_block = jit(cm_correct_block_py)
 cm_predict_block = jit(cm_predict_block_py)
 
 
-class CurrentModelObserver(ObserverBase, name="current_model"):
-    state_layout = CM_STATE
-    const_layout = CM_CONST
+SPEC = ObserverSpec(
+    name="current_model",
+    label="current model (sensored)",
+    needs_speed=True,
+    compared=False,
+    cls="CurrentModelObserver",
+    state_layout=CM_STATE,
+    const_layout=CM_CONST,
+    correct_block=cm_correct_block,
+    predict_block=cm_predict_block,
+)
 
+
+class CurrentModelObserver(ObserverBase, spec=SPEC):
     def __init__(self, params: Params):
         super().__init__(params)
         self.eta = params.motor.eta
         self._st = np.zeros(len(CM_STATE))
         self._c = np.array([self.eta, self.L_m])
-        self._correct_block, self._predict_block = cm_correct_block, cm_predict_block
 
     @property
     def psi_r_ab(self) -> complex:

@@ -78,6 +78,7 @@ from .base import (
     estimate_out,
     gate_update,
 )
+from .spec import Field, ObserverSpec, dim
 
 
 # State x: current, rotor flux, w_r. The covariance P, the gain K and the Jacobian A are
@@ -308,11 +309,40 @@ def noise_covariances(params: Params) -> tuple[float, float, float, float]:
     )
 
 
-class EKF(ObserverBase, name="ekf"):
-    """Speed/flux EKF behind the estimator interface (sensorless)."""
+def ekf_dynamic_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
+    """The state fields the linearised map perturbs (+ the covariance P, upper triangle,
+    R·P·R': analysis/stability/linear.py's ObserverMap)."""
+    wr = p.motor.n_p * p.motor.w_m_rated
+    f = [
+        Field("i", "vec", p.controller.I_max),
+        Field("psi", "vec", p.psi_r_nom),
+        Field("w_r", "real", wr),
+    ]
+    return f, {}
 
-    state_layout = EKF_STATE
-    const_layout = EKF_CONST
+
+SPEC = ObserverSpec(
+    name="ekf",
+    label="EKF",
+    needs_speed=False,
+    compared=True,
+    cls="EKF",
+    state_layout=EKF_STATE,
+    const_layout=EKF_CONST,
+    correct_block=ekf_correct_block,
+    predict_block=ekf_predict_block,
+    dynamic_fields=ekf_dynamic_fields,
+    no_closed_loop="the closed-loop map does not carry its covariance",
+    tune=(
+        dim("ekf_v_noise", 0.1, 20.0, "voltage model error over a sample (E5), V rms"),
+        dim("ekf_eta_noise", 0.002, 1.0, "flux model error as a relative eta error (E5)"),
+        dim("ekf_a_noise", 0.05, 20.0, "speed random walk, x rated acceleration (E5)"),
+    ),
+)
+
+
+class EKF(ObserverBase, spec=SPEC):
+    """Speed/flux EKF behind the estimator interface (sensorless)."""
 
     def __init__(self, params: Params):
         m = params.motor
@@ -340,7 +370,6 @@ class EKF(ObserverBase, name="ekf"):
         )
         self._x = self._st[:N_X]  # views: the state and the covariance
         self._P = self._st[N_X:].reshape((N_X, N_X))
-        self._correct_block, self._predict_block = ekf_correct_block, ekf_predict_block
 
     @property
     def covariance(self) -> np.ndarray:

@@ -101,6 +101,7 @@ from .base import (
     flux_estimate_out,
     flux_gate,
 )
+from .spec import Field, ObserverSpec, dim
 
 
 # State: observer current and flux, the current error e_i of the last correction, the
@@ -246,11 +247,66 @@ def speed_law_gains(params: Params) -> tuple[float, float]:
     return lu.rho_p / G, lu.w_s / G
 
 
-class Luenberger(ObserverBase, name="luenberger"):
-    """Speed-adaptive full-order observer behind the estimator interface (sensorless)."""
+def luenberger_dynamic_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
+    """The state fields the linearised map perturbs, and why the others are left out."""
+    wr = p.motor.n_p * p.motor.w_m_rated
+    f = [
+        Field("i", "vec", p.controller.I_max),
+        Field("psi", "vec", p.psi_r_nom),
+        Field("xi", "real", wr),
+    ]
+    over = "overwritten by the correction before the prediction reads it"
+    left = {n: over for n in ("e_re", "e_im", "w_r", "g_i_re", "g_i_im", "g_psi_re", "g_psi_im")}
+    return f, left
 
-    state_layout = LUENBERGER_STATE
-    const_layout = LUENBERGER_CONST
+
+def luenberger_tune_rule(p: Params) -> str | None:
+    """k < (a_1 + eta)/a_s, the sign condition of the speed law's DC gain at speed, and
+    w_lambda > the rated slip frequency (both (L5))."""
+    m, lu = p.motor, p.luenberger
+    k_max = (m.a1 + m.eta) / m.a_s
+    if not lu.k < k_max:
+        return (
+            f"Luenberger sign condition (L5): k = {lu.k:.4g} must be < (a_1 + eta)/a_s = "
+            f"{k_max:.4g} for this motor"
+        )
+    w_sl = m.R_r * m.T_rated / (1.5 * m.n_p * p.psi_r_nom**2)
+    if not lu.w_lambda > w_sl:
+        return (
+            f"Luenberger sign condition (L5): w_lambda = {lu.w_lambda:.4g} rad/s must exceed "
+            f"the rated slip frequency {w_sl:.4g} rad/s"
+        )
+    return None
+
+
+SPEC = ObserverSpec(
+    name="luenberger",
+    label="Luenberger (Kubota, mod.)",
+    needs_speed=False,
+    compared=True,
+    cls="Luenberger",
+    state_layout=LUENBERGER_STATE,
+    const_layout=LUENBERGER_CONST,
+    correct_block=luenberger_correct_block,
+    predict_block=luenberger_predict_block,
+    dynamic_fields=luenberger_dynamic_fields,
+    tune=(
+        dim("luen_k", 1.05, 1.85, "observer poles at k x the motor's (L4)"),
+        dim(
+            "luen_w_lambda",
+            2.0 * math.pi * 2.5,
+            2.0 * math.pi * 40.0,
+            "saturation of the rotation (L5)",
+        ),
+        dim("luen_w_s", 100.0, 5000.0, "speed-law rate (L6), rad/s"),
+        dim("luen_rho_p", 0.005, 2.0, "speed-law proportional share (L6)"),
+    ),
+    tune_rule=luenberger_tune_rule,
+)
+
+
+class Luenberger(ObserverBase, spec=SPEC):
+    """Speed-adaptive full-order observer behind the estimator interface (sensorless)."""
 
     def __init__(self, params: Params):
         m = params.motor
@@ -288,10 +344,6 @@ class Luenberger(ObserverBase, name="luenberger"):
             g_i_im=z,
             g_psi_re=z,
             g_psi_im=z,
-        )
-        self._correct_block, self._predict_block = (
-            luenberger_correct_block,
-            luenberger_predict_block,
         )
 
     eps = property(

@@ -79,6 +79,7 @@ from .base import (
     gate_update,
     sq_overflows,
 )
+from .spec import Field, ObserverSpec, dim
 
 
 # State: voltage-model flux psi_v, current-model flux psi_i and its high-passed form psi_h,
@@ -225,11 +226,42 @@ mras_correct_block = _kernels.jit(mras_correct_block_py)
 mras_predict_block = _kernels.jit(mras_predict_block_py)
 
 
-class MRAS(ObserverBase, name="mras"):
-    """Rotor-flux MRAS behind the estimator interface (sensorless)."""
+def mras_dynamic_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
+    """The state fields the linearised map perturbs, and why the others are left out."""
+    psi, imax = p.psi_r_nom, p.controller.I_max
+    wr = p.motor.n_p * p.motor.w_m_rated
+    f = [
+        Field("psi_v", "vec", psi),
+        Field("psi_i", "vec", psi),
+        Field("psi_h", "vec", psi),
+        Field("i_prev", "vec", imax),  # the last sample's current and voltage (delays)
+        Field("v", "vec", p.inverter.V_max),
+        Field("xi", "real", wr),
+        Field("w_r", "real", wr),
+    ]
+    return f, {"started": "1 after the first sample: a constant"}
 
-    state_layout = MRAS_STATE
-    const_layout = MRAS_CONST
+
+SPEC = ObserverSpec(
+    name="mras",
+    label="MRAS (Schauder)",
+    needs_speed=False,
+    compared=True,
+    cls="MRAS",
+    state_layout=MRAS_STATE,
+    const_layout=MRAS_CONST,
+    correct_block=mras_correct_block,
+    predict_block=mras_predict_block,
+    dynamic_fields=mras_dynamic_fields,
+    tune=(
+        dim("mras_w_c", 2.0 * math.pi * 0.2, 2.0 * math.pi * 10.0, "LPI / high-pass corner, rad/s"),
+        dim("mras_alpha_w", 15.0, 1500.0, "speed-loop bandwidth K_p, 1/s"),
+    ),
+)
+
+
+class MRAS(ObserverBase, spec=SPEC):
+    """Rotor-flux MRAS behind the estimator interface (sensorless)."""
 
     def __init__(self, params: Params):
         m = params.motor
@@ -267,7 +299,6 @@ class MRAS(ObserverBase, name="mras"):
             v_im=z,
             started=z,
         )
-        self._correct_block, self._predict_block = mras_correct_block, mras_predict_block
 
     eps = property(
         lambda self: float(self._o[ESTIMATE_OUT.d0])

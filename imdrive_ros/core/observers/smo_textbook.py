@@ -87,6 +87,7 @@ from .base import (
     flux_estimate_out,
     flux_gate,
 )
+from .spec import Field, ObserverSpec, dim
 
 
 # State: observer current and flux, z and its low-pass z_f, the speed-law integrator xi
@@ -215,11 +216,40 @@ def speed_law_gains(params: Params) -> tuple[float, float]:
     return s.rho_p * a.Phi / (m.c * a.K1 * params.drive.T_s), s.w_i / G_T
 
 
-class TextbookSMO(ObserverBase, name="smo"):
-    """Fixed-gain adaptive SMO with the cross-product speed law (sensorless)."""
+def smo_dynamic_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
+    """The state fields the linearised map perturbs, and why the others are left out."""
+    wr = p.motor.n_p * p.motor.w_m_rated
+    f = [
+        Field("i", "vec", p.controller.I_max),
+        Field("psi", "vec", p.psi_r_nom),
+        Field("zf", "vec", p.asmo.K1),
+        Field("xi", "real", wr),
+    ]
+    over = "overwritten by the correction before the prediction reads it"
+    return f, {"z_re": over, "z_im": over, "w_r": over}
 
-    state_layout = SMO_STATE
-    const_layout = SMO_CONST
+
+SPEC = ObserverSpec(
+    name="smo",
+    label="textbook SMO",
+    needs_speed=False,
+    compared=True,
+    cls="TextbookSMO",
+    state_layout=SMO_STATE,
+    const_layout=SMO_CONST,
+    correct_block=smo_correct_block,
+    predict_block=smo_predict_block,
+    dynamic_fields=smo_dynamic_fields,
+    tune=(
+        dim("smo_g", 0.5, 2.0, "fixed flux gain g (10)"),
+        dim("smo_w_i", 300.0, 50000.0, "integral rate at the rated point (T2), rad/s"),
+        dim("smo_rho_p", 0.0, 0.5, "one-sample loop gain of K_p (T2)", log=False),
+    ),
+)
+
+
+class TextbookSMO(ObserverBase, spec=SPEC):
+    """Fixed-gain adaptive SMO with the cross-product speed law (sensorless)."""
 
     def __init__(self, params: Params):
         m = params.motor
@@ -257,7 +287,6 @@ class TextbookSMO(ObserverBase, name="smo"):
             xi=z,
             w_r=z,
         )
-        self._correct_block, self._predict_block = smo_correct_block, smo_predict_block
 
     eps = property(
         lambda self: float(self._o[ESTIMATE_OUT.d0])
