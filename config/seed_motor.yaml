@@ -62,7 +62,7 @@
       flux_gain: hybrid     # scheduled: eq. (13), pole at -lambda0 | unity: g = 1 | hybrid: g = 1 at low-f_e motoring, (13) elsewhere (docs/asmo_gain_choice.md)
       lambda0_ratio: 4.0    # lambda0 = 4 eta_nom = 53 1/s (also the floor of the speed observer's bandwidth)
       w_n: 31.41592653589793    # rad/s = 2 pi 5 Hz, corner of the R_s projection (R2); floor in the R_r/R_s regressors
-      tau_z: 0.002          # s, low-pass z_f of the R_r/R_s regressors and the textbook SMO
+      tau_z: 0.002          # s, low-pass z_f of the R_r/R_s regressors
       mech_ff: true         # mechanical model with J_hat = motor.J, B_hat = motor.B in the speed observer (R9)
       psi_min: 0.5          # fraction of psi_r_nom (0.25 Wb for the seed motor)
       ripple_rpm: 0.5       # rpm, target RMS of the noise ripple: bandwidth w_b from the measured noise (R4; 350 rad/s at 0.05 A)
@@ -77,10 +77,12 @@
       # MRAS: not the tuned values (2 pi 7 Hz, 50: flux error 9 % and mean error 2 rpm at 300-1440 rpm, docs/tuning.md)
       mras_w_c: 12.566370614359172  # rad/s = 2 pi 2 Hz, MRAS low-pass integrator / high-pass corner
       mras_alpha_w: 150.0   # 1/s, MRAS speed-loop bandwidth K_p (K_i = eta K_p)
+      mras_psi_min: 0.5     # MRAS speed-law flux floor, fraction of psi_r_nom (as the ASMO's psi_min)
       luen_k: 1.5           # Luenberger poles at k x motor poles (Kubota gains)
       luen_w_lambda: 62.83185307179586  # rad/s = 2 pi 10 Hz: regeneration gain rotation saturates here; 0 = plain Kubota
       luen_w_s: 685.2       # rad/s, Luenberger speed-law rate: K_i = w_s/G, G = c/(k a1 + (k-1) eta) (3000 here)
       luen_rho_p: 0.1142    # Luenberger proportional share: K_p = rho_p/G (0.5 here)
+      luen_psi_min: 0.5     # Luenberger speed-law flux floor, fraction of psi_r_nom (as the ASMO's psi_min)
       ekf_i_noise: 0.05     # A rms, EKF current-sensor noise: R = i_noise^2
       # EKF: not the tuned values (they diverge on the sample bag S2short's fast reversal, docs/tuning.md)
       ekf_v_noise: 1.4      # V rms over a sample, EKF voltage model error: q_i = (b T_s v_noise)^2 (1.0e-4 here)
@@ -90,6 +92,10 @@
       smo_g: 0.835          # textbook SMO fixed flux gain (1: flux observer = current model, K2 = 0; before 1.0)
       smo_rho_p: 0.112      # textbook SMO one-sample loop gain of K_p: K_p = rho_p Phi/(c K1 T_s), < 1 (0.00332 here; before 0)
       smo_w_i: 7250.0       # rad/s, textbook SMO integral rate at the rated point: K_i = w_i/G_T (9.17 here; before 3953)
+      smo_K1: 10000.0       # A/s, textbook SMO switching gain (its own since issue 17; the ASMO's value)
+      smo_Phi: 2.0          # A, textbook SMO boundary layer (K1/Phi*T_s = 0.5 < 1)
+      smo_tau_z: 0.002      # s, textbook SMO low-pass z_f of its law
+      smo_psi_min: 0.5      # textbook SMO speed-law flux floor, fraction of psi_r_nom
       eta_law: "16b"        # R_r regressor: 16b (as written) | in_phase (docs/asmo_adaptation.md)
       eta_eps_max: 0.0      # ... and |eps_w| <= eta_eps_max (no speed-estimate transient); 0 = always
       eta_rate_max: 0.0     # slew limit of eta_hat, fraction of nominal per s; 0 = none

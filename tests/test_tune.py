@@ -144,7 +144,7 @@ def test_normalised_gains_reproduce_todays_on_the_seed_motor_and_scale_with_the_
     assert K_p == 0.0 and K_i == pytest.approx(5.0, rel=7e-4)
     assert (p.smo.rho_p, p.smo.w_i) == (0.112, 7250.0)  # tuned (docs/tuning.md)
     K_p, K_i = smo_textbook.speed_law_gains(p)
-    assert K_p * p.motor.c * p.asmo.K1 * p.drive.T_s / p.asmo.Phi == pytest.approx(0.112)
+    assert K_p * p.motor.c * p.smo.K1 * p.drive.T_s / p.smo.Phi == pytest.approx(0.112)
     assert K_i == pytest.approx(5.0 * 7250.0 / 3953.0, rel=7e-4)
     c = Luenberger(p).vectors().c
     assert (c[LUENBERGER_CONST.K_p], c[LUENBERGER_CONST.K_i]) == luenberger.speed_law_gains(

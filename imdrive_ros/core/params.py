@@ -260,10 +260,10 @@ class EstimatorParams(_Group):
 
 @dataclass(frozen=True)
 class AsmoParams(_Group):
-    """The ASMO (§3, defaults §3.7). The textbook SMO shares its current SMO (K1, Phi,
-    tau_z), and every speed law its flux floor psi_min. The speed law (R1)-(R9) of §3.4
-    takes every gain from the motor data and three design values: ripple_rpm, i_noise,
-    tau_noise."""
+    """The ASMO (§3, defaults §3.7). The speed law (R1)-(R9) of §3.4 takes every gain from
+    the motor data and three design values: ripple_rpm, i_noise, tau_noise. (No other
+    observer reads these: the textbook SMO's current SMO and every baseline's flux floor
+    are their own parameters.)"""
 
     prefix = "estimator."
     K1: float = _pos("current-SMO switching gain K1, A/s (condition 1: >~3e3)")
@@ -282,9 +282,7 @@ class AsmoParams(_Group):
         "corner of the R_s projection (R2), rad/s (electrical); floor of w_e_hat in the "
         "R_r / R_s regressors (16b)"
     )
-    tau_z: float = _pos(
-        "low-pass of z in the R_r / R_s regressors (z_f, 16b) and the textbook SMO's law, s"
-    )
+    tau_z: float = _pos("low-pass of z in the R_r / R_s regressors (z_f, 16b), s")
     mech_ff: bool = par("mechanical model n_p(T_e - tau_L - B w_m)/J in the speed observer (R9)")
     psi_min: float = par(
         "flux floor of the speed law, fraction of the nominal rotor flux", lo=0.05, hi=1.0
@@ -353,6 +351,9 @@ class MrasParams(_Group):
     prefix = "estimator.mras_"
     w_c: float = _pos("MRAS: corner of the low-pass integrator and high-pass, rad/s")
     alpha_w: float = _pos("MRAS: speed-law bandwidth K_p = alpha_w, 1/s (K_i = eta*K_p)")
+    psi_min: float = par(
+        "MRAS: flux floor of the speed law, fraction of the nominal rotor flux", lo=0.05, hi=1.0
+    )
 
 
 @dataclass(frozen=True)
@@ -373,6 +374,11 @@ class LuenbergerParams(_Group):
     )
     rho_p: float = _nonneg(
         "Luenberger: proportional share of the speed law, K_p = rho_p/G (dimensionless, L6)"
+    )
+    psi_min: float = par(
+        "Luenberger: flux floor of the speed law, fraction of the nominal rotor flux",
+        lo=0.05,
+        hi=1.0,
     )
 
 
@@ -413,6 +419,15 @@ class SmoParams(_Group):
         "textbook SMO: integral gain of the law at the rated point, rad/s: K_i = w_i/G_T, "
         "G_T = c w_e w_sl/(eta^2 + w_sl^2) the law's DC gain there (g = 1)"
     )
+    # its current SMO, like the ASMO's (§3.1) but its own values
+    K1: float = _pos("textbook SMO: current-SMO switching gain K1, A/s (condition 1: >~3e3)")
+    Phi: float = _pos("textbook SMO: boundary layer Phi, A (condition 2: 0 < K1/Phi*T_s < 1)")
+    tau_z: float = _pos("textbook SMO: low-pass of z in the law (z_f), s")
+    psi_min: float = par(
+        "textbook SMO: flux floor of the speed law, fraction of the nominal rotor flux",
+        lo=0.05,
+        hi=1.0,
+    )
 
 
 # --------------------------------------------------------------------------- the set
@@ -436,12 +451,16 @@ class Params:
     def __post_init__(self) -> None:
         """The rules that tie parameters together (besides the motor's own)."""
         a, T_s = self.asmo, self.drive.T_s
-        if not a.K1 / a.Phi * T_s < 1.0:
-            raise ParameterError(
-                f"estimator.K1 = {a.K1!r}, estimator.Phi = {a.Phi!r}: break gain condition 2 "
-                f"of the design note (0 < K1/Phi*T_s < 1; here {a.K1 / a.Phi * T_s:.3g} with "
-                f"drive.T_s = {T_s!r})"
-            )
+        for pre, K1, Phi in (
+            ("estimator.", a.K1, a.Phi),
+            ("estimator.smo_", self.smo.K1, self.smo.Phi),
+        ):
+            if not K1 / Phi * T_s < 1.0:
+                raise ParameterError(
+                    f"{pre}K1 = {K1!r}, {pre}Phi = {Phi!r}: break gain condition 2 of the "
+                    f"design note (0 < K1/Phi*T_s < 1; here {K1 / Phi * T_s:.3g} with "
+                    f"drive.T_s = {T_s!r})"
+                )
         if not a.tau_noise >= T_s:
             raise ParameterError(
                 f"estimator.tau_noise = {a.tau_noise!r}: must be >= drive.T_s = {T_s!r} "
@@ -481,8 +500,12 @@ class Params:
 
     @property
     def psi_min2(self) -> float:
-        """(psi_min·psi_r_nom)²: the squared flux floor of the observers' speed laws."""
-        return (self.asmo.psi_min * self.psi_r_nom) ** 2
+        """(psi_min·psi_r_nom)²: the squared flux floor of the ASMO's speed law."""
+        return self.flux_floor2(self.asmo.psi_min)
+
+    def flux_floor2(self, psi_min: float) -> float:
+        """(psi_min·psi_r_nom)²: a speed law's squared flux floor (psi_min: its fraction)."""
+        return (psi_min * self.psi_r_nom) ** 2
 
 
 # The tables derived from the declarations: the group classes by attribute of Params, each

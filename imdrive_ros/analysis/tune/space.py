@@ -6,8 +6,9 @@ motor data (docs/design.md §3.7 for the ASMO, §4 for the baselines), so a valu
 one motor means the same on another. A :class:`Dim` maps the unit interval onto its box
 [lo, hi] (geometrically with ``log``, the default; linearly for a coordinate whose box
 starts at 0); every box lies inside the parameter's rule in ``core.params.SPECS``
-(tested). The shared parameters (the gate, ``psi_min``, ``tau_z``, ``K1``) are left out:
-they belong to more than one observer.
+(tested). Not searched: the adaptation gate (common to every observer), and each current
+SMO's ``K1``, ``tau_z`` and each speed law's flux floor ``psi_min`` (every observer's own
+parameters since issue 17: searching one moves no other observer).
 
 | observer | coordinates (box) | parameter |
 |---|---|---|

@@ -327,7 +327,7 @@ class Luenberger(ObserverBase, spec=SPEC):
             w_lambda=lu.w_lambda,
             K_p=K_p,
             K_i=K_i,
-            psi_min2=params.psi_min2,
+            psi_min2=params.flux_floor2(params.luenberger.psi_min),
         )
         z = 0.0
         self._st = new_vector(

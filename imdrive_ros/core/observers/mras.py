@@ -280,7 +280,7 @@ class MRAS(ObserverBase, spec=SPEC):
             eta_L_m=m.eta * m.L_m,
             K_p=alpha_w,
             K_i=m.eta * alpha_w,
-            psi_min2=params.psi_min2,
+            psi_min2=params.flux_floor2(params.mras.psi_min),
         )
         z = 0.0
         self._st = new_vector(

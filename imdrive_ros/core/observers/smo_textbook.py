@@ -1,6 +1,7 @@
 """Textbook adaptive sliding-mode observer, docs/design.md §3.3: a baseline for the ASMO.
 
-The same current SMO as the ASMO (eq. (8)-(9), the same K1, Phi and the same z_f filter),
+The same current SMO as the ASMO (eq. (8)-(9) and the z_f filter; its own K1, Phi, tau_z:
+``estimator.smo_K1``, ``smo_Phi``, ``smo_tau_z``, the ASMO's values by default),
 but the flux SMO (10) with a *fixed real* gain g and the *cross-product* speed law:
 
     s = sat(e_i/Phi),  e_i = i_s - i_hat,  z = K1·s                                    (8)
@@ -209,11 +210,11 @@ smo_predict_block = _kernels.jit(smo_predict_block_py)
 
 def speed_law_gains(params: Params) -> tuple[float, float]:
     """(K_p, K_i) of the law (T) from (T2)."""
-    m, a, s = params.motor, params.asmo, params.smo
+    m, s = params.motor, params.smo
     w_sl = m.R_r * m.T_rated / (1.5 * m.n_p * params.psi_r_nom**2)
     w_e = m.n_p * m.w_m_rated + w_sl
     G_T = m.c * w_e * w_sl / (m.eta**2 + w_sl**2)
-    return s.rho_p * a.Phi / (m.c * a.K1 * params.drive.T_s), s.w_i / G_T
+    return s.rho_p * s.Phi / (m.c * s.K1 * params.drive.T_s), s.w_i / G_T
 
 
 def smo_dynamic_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
@@ -222,7 +223,7 @@ def smo_dynamic_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
     f = [
         Field("i", "vec", p.controller.I_max),
         Field("psi", "vec", p.psi_r_nom),
-        Field("zf", "vec", p.asmo.K1),
+        Field("zf", "vec", p.smo.K1),
         Field("xi", "real", wr),
     ]
     over = "overwritten by the correction before the prediction reads it"
@@ -255,7 +256,7 @@ class TextbookSMO(ObserverBase, spec=SPEC):
         m = params.motor
         T_s = params.drive.T_s
         super().__init__(params)
-        a = params.asmo  # the same current SMO as the ASMO (K1, Phi, z_f)
+        a = params.smo  # its current SMO (K1, Phi, z_f): the ASMO's equations, its own values
         K_p, K_i = speed_law_gains(params)
         self._c = new_vector(
             SMO_CONST,
@@ -271,7 +272,7 @@ class TextbookSMO(ObserverBase, spec=SPEC):
             K2=(params.smo.g - 1.0) / m.c,
             K_p=K_p,
             K_i=K_i,
-            psi_min2=params.psi_min2,
+            psi_min2=params.flux_floor2(a.psi_min),
         )
         z = 0.0
         self._st = new_vector(
