@@ -14,12 +14,16 @@ Generated from the specs (tests/test_observers.py checks they are current):
 * the dispatch of the fused loops (``core/observers/blocks.py``): one branch per
   observer, numba needs them written out; an unknown kind raises, never falls through;
 * the observer list of ``estimator.type`` in ``config/seed_motor.yaml`` (its comment).
+
+When it rewrites blocks.py it removes the package's compiled kernels (``*.nbi``, ``*.nbc``):
+numba's cache does not notice that a kernel calls changed code in another module.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import re
 import sys
@@ -186,10 +190,24 @@ def main(argv: list[str] | None = None) -> int:
         for p in bad:
             print(f"{p}: not current; run python -m imdrive_ros.core.observers.generate")
         return 1 if bad else 0
+    wrote = []
     for p, t in targets().items():
         if p.read_text(encoding="utf-8") != t:
             p.write_text(t, encoding="utf-8")
+            wrote.append(p)
             print(f"wrote {p}")
+    if PKG / "blocks.py" in wrote:
+        # numba's cache does not see a change of a kernel another module's kernel calls:
+        # the fused loops compiled with the old dispatch would run on (docs/design.md §4.4)
+        stale_cache = [f for f in CORE.rglob("*.nb[ic]")]
+        for f in stale_cache:
+            f.unlink()
+        print(f"removed {len(stale_cache)} compiled kernels of the package's numba cache", end="")
+        print(
+            " (clear NUMBA_CACHE_DIR too if you use one)"
+            if os.environ.get("NUMBA_CACHE_DIR")
+            else ""
+        )
     return 0
 
 
