@@ -327,9 +327,15 @@ class DSFOC:
         self._period, self._step_abc = dsfoc_period, controller_step
 
     @property
+    def state(self) -> np.ndarray:
+        """The integrators' vector (layout :data:`DSFOC_STATE`), the array itself (writing an
+        entry changes the controller: analysis/stability/closed.py sets and restores it)."""
+        return self._st
+
+    @property
     def telemetry(self) -> np.ndarray:
-        """The last period's internal signals, the vector of layout :data:`DSFOC_TELEMETRY` (read
-        only: the row of the recorded signals, :func:`.lockstep.sample_row`)."""
+        """The last period's internal signals, the vector of layout :data:`DSFOC_TELEMETRY`
+        (the array itself; the row of the recorded signals, :func:`.lockstep.sample_row`)."""
         return self._tele
 
     T_ref = property(lambda self: float(self._tele[DSFOC_TELEMETRY.T_ref]))

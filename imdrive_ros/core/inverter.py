@@ -201,6 +201,12 @@ class Inverter:
         self._step = inverter_step
 
     @property
+    def state(self) -> np.ndarray:
+        """The state vector (layout :data:`INVERTER_STATE`: the trip latch, the limit flag),
+        the array itself (analysis/stability/closed.py saves and restores it)."""
+        return self._st
+
+    @property
     def tripped(self) -> bool:
         """The over-current trip has latched."""
         return bool(self._st[INVERTER_STATE.tripped])

@@ -785,6 +785,12 @@ class InductionMachine:
 
     # ------------------------------------------------------------------ state
     @property
+    def state(self) -> np.ndarray:
+        """The state vector (layout :data:`MACHINE_STATE`): the array itself, so writing an
+        entry changes the machine (analysis/stability/closed.py sets and restores it)."""
+        return self._x
+
+    @property
     def i_s_ab(self) -> complex:
         return complex(self._x[MACHINE_STATE.i_re], self._x[MACHINE_STATE.i_im])
 

@@ -161,8 +161,8 @@ class ClosedLoopMap:
     def read(self) -> np.ndarray:
         """X of the drive's present state (stationary frame as it is)."""
         d = self.drive
-        x = d.plant.machine._x
-        ctl = d.controller.dsfoc._st
+        x = d.plant.machine.state
+        ctl = d.controller.dsfoc.state
         st = self.est.vectors().st
         vr = abc_to_ab(*d.v_ref_next)
         v = abc_to_ab(*d.v_next)
@@ -172,7 +172,11 @@ class ClosedLoopMap:
 
     def write(self, X: np.ndarray) -> None:
         d = self.drive
-        src = {"x": d.plant.machine._x, "ctl": d.controller.dsfoc._st, "obs": self.est.vectors().st}
+        src = {
+            "x": d.plant.machine.state,
+            "ctl": d.controller.dsfoc.state,
+            "obs": self.est.vectors().st,
+        }
         vv = [0.0] * 4
         for (w, i), val in zip(self._where, X):
             if w == "v":
@@ -194,25 +198,25 @@ class ClosedLoopMap:
     def _snapshot(self):
         d = self.drive
         return (
-            d.plant.machine._x.copy(),
-            d.controller.dsfoc._st.copy(),
+            d.plant.machine.state.copy(),
+            d.controller.dsfoc.state.copy(),
             self.est.vectors().st.copy(),
             self.est.vectors().g.copy(),
             d.v_ref_next,
             d.v_next,
-            d.inverter.inverter._st.copy(),  # the trip latch: a wild Newton step may set it
-            d.controller.dsfoc._tele.copy(),
+            d.inverter.inverter.state.copy(),  # the trip latch: a wild Newton step may set it
+            d.controller.dsfoc.telemetry.copy(),
         )
 
     def _restore(self, s: tuple) -> None:
         d = self.drive
-        d.plant.machine._x[:] = s[0]
-        d.controller.dsfoc._st[:] = s[1]
+        d.plant.machine.state[:] = s[0]
+        d.controller.dsfoc.state[:] = s[1]
         self.est.vectors().st[:] = s[2]
         self.est.vectors().g[:] = s[3]
         d.v_ref_next, d.v_next = s[4], s[5]
-        d.inverter.inverter._st[:] = s[6]
-        d.controller.dsfoc._tele[:] = s[7]
+        d.inverter.inverter.state[:] = s[6]
+        d.controller.dsfoc.telemetry[:] = s[7]
 
     def step(self, X: np.ndarray, w_e: float) -> tuple[np.ndarray, float]:
         """(R(-w_e T_s)·F(X), w_m_hat of the sample) from the reference snapshot."""
@@ -245,9 +249,9 @@ class ClosedLoopMap:
         X = self.read()
         ang = cmath.phase(complex(X[2], X[3]))
         self.X_start = self._rot(X, -ang)
-        w_r = m.n_p * self.drive.plant.machine._x[MACHINE_STATE.w_m]
+        w_r = m.n_p * self.drive.plant.machine.state[MACHINE_STATE.w_m]
         op = operating_point(
-            self.plant, self.drive.plant.machine._x[MACHINE_STATE.w_m] * RPM, self.T_L
+            self.plant, self.drive.plant.machine.state[MACHINE_STATE.w_m] * RPM, self.T_L
         )
         self.w_e_start = w_r + op.w_sl
         return self.X_start
