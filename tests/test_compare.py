@@ -374,3 +374,62 @@ def test_shipped_bags_reproduce_the_golden_metrics(tmp_path):
                 assert sc["J"] == pytest.approx(rms + 0.1 * sc["run_max_abs_rpm"], rel=1e-12)
                 assert sc["run_max_abs_rpm"] == sp["max_abs_rpm"]  # |e| = 0 before 0.3 s
     assert diverged == {("S3short", "mras"), ("S4short", "mras")}
+
+
+def test_cli_compare_into_a_read_only_folder_is_one_line_before_any_bag_is_read(
+    bag, tmp_path, capsys
+):
+    """A read-only --out was an internal error after every observer had run; now one line,
+    exit 2, before the run, nothing left."""
+    from test_sim import read_only_dir
+
+    with read_only_dir(tmp_path / "ro") as ro:
+        out = ro / "cmp"
+        assert main(["compare", str(bag), "--observers", "ekf", "--out", str(out)]) == 2
+        assert list(ro.iterdir()) == []
+    cap = capsys.readouterr()
+    assert cap.out == "" and cap.err.count("\n") == 1, cap.err
+    assert cap.err.startswith(f"imdrive compare: --out {out}: cannot write there: "), cap.err
+
+
+def _enospc(*a, **k):
+    import errno
+    import os
+
+    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+@pytest.mark.parametrize("what", ["metrics", "plot"])
+def test_cli_compare_on_a_full_disk_is_one_line_and_leaves_no_partial_file(
+    bag, tmp_path, capsys, monkeypatch, what
+):
+    """The disk fills while metrics.json (or the PNG, drawn in the plotting process) is
+    written: one line naming the folder and the error, exit 2; every file in --out is whole
+    (none half-written, no temporary file)."""
+    import matplotlib.figure
+
+    def text_then_full(path, *a, **k):  # part of the file reaches the disk
+        path.write_bytes(b"partial")
+        _enospc()
+
+    def png_then_full(fig, path, *a, **k):
+        Path(path).write_bytes(b"\x89PNG partial")
+        _enospc()
+
+    if what == "metrics":
+        monkeypatch.setattr(Path, "write_text", text_then_full)
+    else:
+        monkeypatch.setattr(matplotlib.figure.Figure, "savefig", png_then_full)
+    out = tmp_path / "cmp"
+    assert main(["compare", str(bag), "--observers", "ekf", "--out", str(out)]) == 2
+    cap = capsys.readouterr()
+    assert cap.err.splitlines()[-1] == (
+        f"imdrive compare: cannot write the results into {out}: No space left on device"
+    ), cap.err
+    assert "Traceback" not in cap.err and "internal error" not in cap.err
+    left = sorted(p.name for p in out.iterdir()) if out.exists() else []
+    assert not [n for n in left if n.startswith(".") or n.endswith(".tmp")], left
+    assert "metrics.json" not in left and "metrics.md" not in left, left
+    assert not [n for n in left if b"partial" in (out / n).read_bytes()[:16]], left
+    if what == "plot":
+        assert not [n for n in left if n.endswith(".png")], left

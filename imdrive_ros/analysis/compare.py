@@ -26,6 +26,7 @@ import re
 from pathlib import Path
 
 from ..core.registry import COMPARED
+from ..files import replace_text
 from ..progress import Progress
 from .inputs import CompareError, load_inputs
 from .jsonout import write_json
@@ -124,5 +125,5 @@ def compare(
         plot_process.wait()
     if res.bags:
         write_json(out / "metrics.json", result_json(res))
-        (out / "metrics.md").write_text(markdown(res), encoding="utf-8")
+        replace_text(out / "metrics.md", markdown(res))
     return res

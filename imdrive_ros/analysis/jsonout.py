@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import replace_text
+
 
 def json_ready(x):
     """``x`` with NaN/inf -> None, numpy scalars -> Python, tuples -> lists (recursively)."""
@@ -26,6 +28,7 @@ def json_ready(x):
 
 
 def write_json(path: Path, obj, indent: int = 2) -> None:
-    """Write ``json_ready(obj)`` to ``path`` (UTF-8, newline at the end)."""
+    """Write ``json_ready(obj)`` to ``path`` (UTF-8, newline at the end), at once
+    (:func:`..files.replace_text`: a full disk leaves the old file and no temporary one)."""
     text = json.dumps(json_ready(obj), indent=indent, allow_nan=False)
-    Path(path).write_text(text + "\n", encoding="utf-8")
+    replace_text(Path(path), text + "\n")

@@ -10,6 +10,7 @@ import numpy as np
 from .. import topics as T
 from ..core import metrics
 from ..core.metrics import RPM, ErrorStats
+from ..files import replace_file
 from .inputs import BagInputs
 from .plotting import envelope
 from .score import BagResult, CompareResult, ObserverRun, ObserverScore
@@ -288,5 +289,10 @@ def plot_bag(
             x.legend(loc="upper left", fontsize=7)  # "best" searches every point: slow
     ax[0].set_title(inp.name)
     fig.subplots_adjust(left=0.08, right=0.98, bottom=0.05, top=0.96, hspace=0.1)
-    fig.savefig(path, dpi=90, pil_kwargs={"compress_level": 1})  # see plotting.py
-    plt.close(fig)
+    try:  # see plotting.py for the compression; replaced at once (a full disk: no half PNG)
+        replace_file(
+            path,
+            lambda tmp: fig.savefig(tmp, format="png", dpi=90, pil_kwargs={"compress_level": 1}),
+        )
+    finally:
+        plt.close(fig)

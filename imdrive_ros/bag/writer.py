@@ -31,6 +31,7 @@ import numpy as np
 import yaml
 
 from .. import topics as T
+from ..files import replace_text
 from ..wire import NS, FixedLayout, typestore
 from . import mcapio
 
@@ -161,18 +162,6 @@ def _schema(msgtype: str) -> tuple[str, str, str]:
     return enc, msgdef, ts.hash_rihs01(msgtype)
 
 
-def _replace_text(path: Path, text: str) -> None:
-    """``path`` replaced by ``text`` at once (written to ``path``.tmp, renamed); on an error
-    (a full disk) the temporary file is removed and the old ``path`` kept."""
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        tmp.write_text(text, "utf8")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
 class BagWriter:
     """Write a rosbag2 bag (v9, MCAP, zstd chunks with CRCs) with the run's texts.
 
@@ -229,7 +218,7 @@ class BagWriter:
         self._handles: dict[str, Topic] = {}
         self._schemas: dict[str, int] = {}
         self._fh.flush()
-        _replace_text(self.path / "imdrive.yaml", dump_yaml(texts))
+        replace_text(self.path / "imdrive.yaml", dump_yaml(texts))
 
     # ----------------------------------------------------------------- topics
     def add_topic(
@@ -392,7 +381,7 @@ class BagWriter:
             self._sink.finish()
         finally:
             self._fh.close()
-        _replace_text(self.path / "metadata.yaml", dump_yaml({"rosbag2_bagfile_information": info}))
+        replace_text(self.path / "metadata.yaml", dump_yaml({"rosbag2_bagfile_information": info}))
 
     def _metadata(self) -> dict:
         s = self._sink

@@ -29,7 +29,21 @@ def cmd_compare(args) -> int:
         print(f"imdrive compare: {exc}", file=sys.stderr)
         return 2
     from ..analysis.plotting import PlotProcess
+    from ..bag.errors import os_error_text
 
+    out = Path(args.out)
+    made = not out.exists()
+    try:  # a folder we cannot write into is refused before any bag is read
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".imdrive-compare-probe"
+        probe.touch()
+        probe.unlink()
+    except OSError as exc:
+        print(
+            f"imdrive compare: --out {out}: cannot write there: {os_error_text(exc)}",
+            file=sys.stderr,
+        )
+        return 2
     try:
         with (
             compiling(lambda s: say(f"imdrive compare: {s}")),
@@ -51,6 +65,17 @@ def cmd_compare(args) -> int:
     except ParameterError as exc:
         print(f"imdrive compare: {exc}", file=sys.stderr)
         return 2
+    except (
+        OSError
+    ) as exc:  # a full disk while the results are written: each file is whole or absent
+        print(
+            f"imdrive compare: cannot write the results into {out}: {os_error_text(exc)}",
+            file=sys.stderr,
+        )
+        return 2
+    finally:
+        if made and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()  # nothing written: no empty folder left
     if res.bags:
         print(markdown(res))
         print(
