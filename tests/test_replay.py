@@ -129,6 +129,30 @@ def test_replay_of_a_window_with_another_estimator_and_a_rate(sim_bag, tmp_path,
     js = _replayed(out)[T.EST_JOINT_STATE]
     assert np.array_equal(js.t_ns, p.inp.t_ns)
     assert np.array_equal(js.fields["velocity"], offline(p).w_m)
+    from imdrive_ros.cli.options import lock_domain
+
+    fd = lock_domain(domain, "test")  # the replay held its domain and let it go at its end
+    assert fd is not None
+    os.close(fd)
+
+
+def test_replay_refuses_a_domain_held_by_another_run(sim_bag, tmp_path, domain, capfd):
+    """The replay's default domain (ROS_DOMAIN_ID here) was taken unlocked: a replay could
+    join a launch's network. Now it is held as launch holds its own; one held by another
+    run is refused, naming the holder, before any node starts."""
+    from imdrive_ros.cli.options import lock_domain
+
+    fd = lock_domain(domain, "imdrive launch --scenario S1")
+    assert fd is not None
+    try:
+        for extra in ([], ["--domain-id", str(domain)]):
+            assert main(["replay", str(sim_bag), *extra, "--out", str(tmp_path / "o")]) == 2
+            err = capfd.readouterr().err
+            last = err.splitlines()[-1]  # after the warning for an id above 101, if given
+            assert f"= {domain} is held by another run" in last, err
+            assert "imdrive launch --scenario S1" in last and not (tmp_path / "o").exists()
+    finally:
+        os.close(fd)
 
 
 def test_replay_refuses_an_existing_outbag_and_bad_options(sim_bag, tmp_path, capsys):

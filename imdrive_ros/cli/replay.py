@@ -8,18 +8,56 @@ import argparse
 import sys
 
 from ..core.registry import COMPARED
-from .options import check_domain_id, domain_id_option, params_option
+from .options import (
+    DOMAIN_ID_MAX,
+    check_domain_id,
+    domain_id_option,
+    hold_domain,
+    params_option,
+)
+
+
+def _replay_domain(domain_id: int | None) -> tuple[int, int | None] | None:
+    """The replay's domain and its lock (:func:`.options.hold_domain`, as ``launch`` holds
+    its own): ``--domain-id``, else the environment's ROS_DOMAIN_ID, else a free one of
+    1..101; None after one line if it is held by another run or not a domain id."""
+    import os
+
+    if not check_domain_id("replay", domain_id):
+        return None
+    env = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    if domain_id is None and env:
+        domain_id = int(env) if env.isdigit() else -1
+        if not 0 <= domain_id <= DOMAIN_ID_MAX:
+            print(
+                f"imdrive replay: ROS_DOMAIN_ID = {env!r}: must be an integer in "
+                f"0..{DOMAIN_ID_MAX} (or give --domain-id)",
+                file=sys.stderr,
+            )
+            return None
+    return hold_domain("replay", domain_id)
 
 
 def cmd_replay(args) -> int:
     """Exit 0 replayed; 1 the replay stopped, or the input was read with --accept-partial
     and has problems (printed, and in OUTBAG's metadata); 2 refused (bad options or input)."""
+    held = _replay_domain(args.domain_id)
+    if held is None:
+        return 2
+    try:
+        return _replay(args, held[0])
+    finally:
+        if held[1] is not None:
+            import os
+
+            os.close(held[1])  # the domain's lock (held till the nodes have ended)
+
+
+def _replay(args, domain_id: int) -> int:
     from ..analysis.inputs import CompareError
     from ..analysis.replay import ReplayError, parse_rate, parse_window, replay
     from ..core.errors import ParameterError
 
-    if not check_domain_id("replay", args.domain_id):
-        return 2
     try:  # bad options: ValueError; anything else that is a ValueError is a bug (guard)
         rate, window = parse_rate(args.rate), parse_window(args.window)
     except ValueError as exc:
@@ -33,7 +71,7 @@ def cmd_replay(args) -> int:
             args.params,
             rate,
             window,
-            args.domain_id,
+            domain_id,
             args.timeout,
             log=lambda s: print(s, file=sys.stderr, flush=True),
             accept_partial=args.accept_partial,
@@ -93,7 +131,11 @@ def add_replay_parser(subparsers, prog_parser=None) -> argparse.ArgumentParser:
         "checks instead of refusing it: its problems go into the output bag's metadata; "
         "exit status 1",
     )
-    domain_id_option(r, "ROS_DOMAIN_ID (default: the environment's, else 100 + pid %% 100)")
+    domain_id_option(
+        r,
+        "ROS_DOMAIN_ID (default: the environment's, else a free one of 1..101; one held by "
+        "another run is refused)",
+    )
     r.add_argument(
         "--timeout", type=float, default=None, metavar="S", help="wall-time limit of the replay, s"
     )
