@@ -595,3 +595,30 @@ def test_compile_notice_says_it_once_on_a_cache_miss_only():
     with _kernels.compile_notice(said.append, "compiling"):
         _kernels.clarke(1.0, 2.0, 3.0)  # from the on-disk cache
     assert said == []
+
+
+@pytest.mark.parametrize("t, ramp, sample", [(0.0, 0.0, 0), (0.05, 0.1, 796)])
+def test_cli_launch_refuses_a_scenario_the_plant_would_refuse_before_any_node(
+    tmp_path, t, ramp, sample
+):
+    """`launch` checked the sample cap but not the plant events, so the network started and
+    the plant node failed mid-run; now it refuses the scenario with simulate's line, before
+    any node starts (no domain taken, nothing written)."""
+    scen = tmp_path / "bad.yaml"
+    scen.write_text(
+        "scenario:\n  name: bad\n  t_end: 0.2\n  speed_reference: [[0.0, 0.0]]\n"
+        f"  plant_events: [{{t: {t}, param: L_m, scale: 1.2, ramp: {ramp}}}]\n"
+    )
+    r = subprocess.run(
+        [sys.executable, "-m", "imdrive_ros.cli", "launch", "--scenario", str(scen)]
+        + ["--sensored", "--record", str(tmp_path / "bag")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
+    want = f"imdrive launch: scenario.plant_events: the plant at sample {sample} "
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.splitlines() == [r.stderr.strip()] and r.stderr.startswith(want), r.stderr
+    assert "is refused: motor.L_m = " in r.stderr
+    assert r.stdout == "" and list(tmp_path.iterdir()) == [scen]

@@ -48,7 +48,13 @@ import sys
 import time
 from pathlib import Path
 
-from .options import check_domain_id, domain_id_option, hold_domain, params_option
+from .options import (
+    check_domain_id,
+    domain_id_option,
+    hold_domain,
+    load_checked_run,
+    params_option,
+)
 
 NODES = ("scenario", "plant", "inverter", "controller", "estimator")
 
@@ -202,7 +208,6 @@ def _stop(procs: dict[str, subprocess.Popen]) -> None:
 def cmd_launch(args) -> int:
     from ..core.errors import ParameterError
     from ..core.registry import estimator_info
-    from ..core.scenario import load_run
 
     say = lambda s: print(f"imdrive launch: {s}", file=sys.stderr, flush=True)  # noqa: E731
     if not check_domain_id("launch", args.domain_id):
@@ -217,9 +222,8 @@ def cmd_launch(args) -> int:
     if not rate > 0.0 or rate == float("inf"):
         say(f"--rate = {args.rate}: must be > 0 and finite (a multiple of real time)")
         return 2
-    try:  # the scenario's own params overlays under the user's --params
-        params, scenario = load_run(args.scenario, *args.params)
-        scenario.n_samples(params.drive.T_s)  # the cap of samples per run, before any node
+    try:  # as simulate checks them: a scenario the plant would refuse starts no node
+        params, _, scenario = load_checked_run(args.scenario, args.params)
     except ParameterError as exc:
         say(str(exc))
         return 2

@@ -137,3 +137,22 @@ def hold_domain(command: str, domain_id: int | None) -> tuple[int, int | None] |
         file=_sys.stderr,
     )
     return None
+
+
+def load_checked_run(scenario_file, params_files):
+    """``(params, blocks, scenario)`` of a run, checked before anything is allocated or any
+    node starts: the scenario's own params overlays under ``params_files``, each block's
+    parameters as the network gives them (node sections to their node alone), the cap of
+    samples per run, and the plant's motor valid at each plant event. ParameterError names
+    what is wrong (``simulate`` and ``launch`` refuse the same inputs with the same line)."""
+    from ..core.machine import check_plant_events
+    from ..core.params import BLOCKS, load_node_params, run_params
+    from ..core.scenario import load_run
+
+    _, scenario = load_run(scenario_file, *params_files)
+    blocks = load_node_params(BLOCKS, *scenario.params, *params_files)
+    params = run_params(blocks)
+    scenario.n_samples(params.drive.T_s)
+    T_s, motor = params.drive.T_s, params.motor
+    check_plant_events(motor, scenario.plant_changes(T_s, motor), T_s)
+    return params, blocks, scenario

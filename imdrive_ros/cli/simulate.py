@@ -40,19 +40,11 @@ def cmd_simulate(args) -> int:
 def _simulate(args, plots) -> int:
     from ..bag.errors import os_error_text
     from ..core.errors import ParameterError
-    from ..core.machine import check_plant_events
-    from ..core.params import BLOCKS, load_node_params, run_params
     from ..core.registry import estimator_info
-    from ..core.scenario import load_run
+    from .options import load_checked_run
 
-    try:  # the scenario's own params overlays under the user's --params
-        params, scenario = load_run(args.scenario, *args.params)
-        # per node, as the network has them
-        blocks = load_node_params(BLOCKS, *scenario.params, *args.params)
-        params = run_params(blocks)
-        scenario.n_samples(params.drive.T_s)  # the cap of samples per run, before any array
-        T_s, motor = params.drive.T_s, params.motor  # the plant's motor at each event: valid
-        check_plant_events(motor, scenario.plant_changes(T_s, motor), T_s)
+    try:
+        params, blocks, scenario = load_checked_run(args.scenario, args.params)
     except ParameterError as exc:
         print(f"imdrive simulate: {exc}", file=sys.stderr)
         return 2
