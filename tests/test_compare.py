@@ -433,3 +433,25 @@ def test_cli_compare_on_a_full_disk_is_one_line_and_leaves_no_partial_file(
     assert not [n for n in left if b"partial" in (out / n).read_bytes()[:16]], left
     if what == "plot":
         assert not [n for n in left if n.endswith(".png")], left
+
+
+def test_a_params_files_node_sections_reach_the_estimator_as_in_the_network(bag, tmp_path):
+    """`compare --params` applied every section of the file to the observer (a /controller
+    section too, which the network gives to the controller alone); now the estimator's own
+    view: /** and /estimator sections, the later file winning, over the bag's params."""
+    from imdrive_ros.analysis.inputs import bag_params
+
+    text = read_bag(bag).params_text
+    files = {}
+    for name, body in {
+        "ctl": "/controller:\n  ros__parameters:\n    motor: {R_s: 3.0}\n",
+        "est": "/estimator:\n  ros__parameters:\n    motor: {R_s: 2.0}\n",
+        "all": "/**:\n  ros__parameters:\n    motor: {R_s: 1.7}\n",
+    }.items():
+        files[name] = tmp_path / f"{name}.yaml"
+        files[name].write_text(body)
+    R_s = lambda *f: bag_params(text, list(f), []).motor.R_s  # noqa: E731
+    assert R_s() == R_s(files["ctl"]) == load_params().motor.R_s
+    assert R_s(files["est"]) == 2.0 and R_s(files["ctl"], files["est"]) == 2.0
+    assert R_s(files["est"], files["all"]) == 2.0  # a node's section over /**, as rcl does
+    assert R_s(files["all"]) == 1.7

@@ -714,3 +714,19 @@ def test_realism_map_counts_failures_per_observer_and_the_asmo_only_draws():
     assert e["rms"]["n"] == 4 and e["rms"]["worst"] == 9.0 and e["mean_of_mean"] == -22.0 / 4
     md = R.summary_md(res, {"cases": 10, "cpu_s": 1.0, "wall_s": 1.0, "cpu_per_case": 0.125})
     assert "fails where the EKF holds (`ok`) in **3** draws" in md
+
+
+def test_a_params_file_with_one_nodes_section_is_refused_by_a_sweep(tmp_path):
+    """A sweep case runs one parameter set for every block, so a /controller section (the
+    controller's alone in the network) was applied to the plant and the observer too:
+    refused now, naming the file and the section; a /** file is taken."""
+    node = tmp_path / "ctl.yaml"
+    node.write_text("/controller:\n  ros__parameters:\n    motor: {R_s: 3.0}\n")
+    whole = tmp_path / "all.yaml"
+    whole.write_text("/**:\n  ros__parameters:\n    motor: {R_s: 1.6}\n")
+    body = "observers: [asmo]\naxes: {speed_rpm: [300.0]}\nparams: [%s]\n"
+    with pytest.raises(ParameterError) as err:
+        parse(body % node, base_dir=tmp_path)
+    msg = str(err.value)
+    assert f"sweep.params[0] = {node}: section /controller applies to one node" in msg, msg
+    assert parse(body % whole, base_dir=tmp_path).params_files == (str(whole),)

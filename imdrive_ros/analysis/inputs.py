@@ -79,7 +79,7 @@ import numpy as np
 from .. import topics as T
 from ..bag import BagData, BagError, read_bag
 from ..core.errors import ImdriveError, ParameterError
-from ..core.params import SPECS, load_params, parse_params_text, read_params_file
+from ..core.params import SPECS, load_node_params, parse_params_text, read_params_file
 from ..core.scenario import parse_scenario
 from .windows import choose_windows
 
@@ -176,7 +176,9 @@ def bag_params(params_text: str | None, params_files, notes: list[str], given_ou
         notes.append("no imdrive.params in the bag: motor data from --params, the rest defaults")
     if given_out is not None:
         given_out |= given
-    return load_params(flat, *params_files)
+    # the estimator's parameters as the network gives them (a /controller section of a
+    # --params file is the controller's alone): what the estimator node of a replay gets
+    return load_node_params(("estimator",), *params_files, base=flat)["estimator"]
 
 
 @dataclass

@@ -619,6 +619,22 @@ def read_params_file(path: PathLike) -> dict[str, Any]:
     return parse_params_text(_params_file_text(path), str(path))
 
 
+def read_whole_params_file(path: PathLike, where: str) -> dict[str, Any]:
+    """:func:`read_params_file` of a file whose values every block takes (a sweep or tune
+    case runs one parameter set for the whole drive): a section of one node (``/controller``)
+    is refused, naming ``where`` and the section, since the network gives it to that node
+    alone and a case cannot."""
+    text = _params_file_text(path)
+    nodes = [k for k in parse_params_sections(text, str(path)) if k not in ALL_NODES]
+    if nodes:
+        raise ParameterError(
+            f"{where} = {path}: section {nodes[0]} applies to one node, and a case runs one "
+            "parameter set for every block: put its values under /** (or run the node "
+            "network, imdrive launch, which gives each node its section)"
+        )
+    return parse_params_text(text, str(path))
+
+
 def _params_file_text(path: PathLike) -> str:
     try:
         return read_text(path)
@@ -653,19 +669,26 @@ ALL_NODES = ("/**", "/*")  # the wildcard sections that apply to every node (roo
 
 
 def load_node_params(
-    nodes: tuple[str, ...], *sources: PathLike | Mapping[str, Any] | None
+    nodes: tuple[str, ...],
+    *sources: PathLike | Mapping[str, Any] | None,
+    base: Mapping[str, Any] | None = None,
 ) -> dict[str, Params]:
     """The parameters of each node of ``nodes`` (in the root namespace) as the ROS 2 node
     network gives them: the sections of the defaults and of the files merged by section
     key across files (``--params-file`` in order: a later file's value of a key replaces
     an earlier one's), then a node gets, in the order the keys first appear, the sections
     ``/**``, ``/*`` and ``/<node>``; dicts of dotted overrides (``-p``) come last, for every
-    node. A section of another node (``/recorder``) is no block's. (docs/design.md §7.3.)"""
+    node. A section of another node (``/recorder``) is no block's. ``base``: a whole
+    parameter set (a recording's ``imdrive.params``) given to every node as the first
+    ``--params-file`` after the defaults. (docs/design.md §7.3.)"""
     files: list[PathLike] = [default_config_dir() / "seed_motor.yaml"]
     files += [s for s in sources if s is not None and not isinstance(s, Mapping)]
+    layers = [parse_params_sections(_params_file_text(f), str(f)) for f in files]
+    if base is not None:
+        layers.insert(1, {ALL_NODES[0]: _nest_keys(base)})
     merged: dict[str, dict[str, Any]] = {}
-    for f in files:
-        for key, body in parse_params_sections(_params_file_text(f), str(f)).items():
+    for sections in layers:
+        for key, body in sections.items():
             merged.setdefault(key, {}).update(body)
     out: dict[str, Params] = {}
     for node in nodes:

@@ -37,7 +37,7 @@ from imdrive_ros.core.params import (
     check_value,
     overlay_yaml,
     parse_params_text,
-    read_params_file,
+    read_whole_params_file,
 )
 from imdrive_ros.core.registry import ESTIMATORS
 from imdrive_ros.core.rules import number
@@ -424,8 +424,8 @@ def parse_spec(text: str, source: str = "<spec>", base_dir=None) -> SweepSpec:
     if not isinstance(pf, list):
         pf = [pf]
     params_files = tuple(str(src.path(f"sweep.params[{i}]", p)) for i, p in enumerate(pf))
-    for p in params_files:
-        read_params_file(p)  # fails here, naming the file
+    for i, p in enumerate(params_files):
+        read_whole_params_file(p, f"sweep.params[{i}]")  # fails here, naming the file
     raw_set = s.get("set", {}) or {}
     if not isinstance(raw_set, dict):
         raise src.err(f"sweep.set = {raw_set!r}: must be a mapping of parameter names")
@@ -617,7 +617,7 @@ class _ParamsCache:
 
     def _file(self, path: str) -> dict:
         if path not in self.files:
-            self.files[path] = read_params_file(path)
+            self.files[path] = read_whole_params_file(path, "sweep params file")
         return self.files[path]
 
     def get(self, motor: str | None, dotted: dict, extra: dict, where: str):

@@ -60,7 +60,7 @@ from imdrive_ros import __version__
 from imdrive_ros.analysis.sweep.table import TUNE_COLUMNS, ResumeRefused, SweepTable, arrow_schema
 from imdrive_ros.core.errors import ParameterError
 from imdrive_ros.core.metrics import J_DIVERGED
-from imdrive_ros.core.params import Params, parse_params_text, read_params_file
+from imdrive_ros.core.params import Params, parse_params_text, read_whole_params_file
 from imdrive_ros.progress import Progress
 
 from .optim import METHODS, make_optimizer
@@ -378,7 +378,7 @@ class Tuner:
             )
         self.space = space_for(cfg.observer)
         self.out = Path(cfg.out)
-        self.base = read_params_file(cfg.params) if cfg.params else {}
+        self.base = read_whole_params_file(cfg.params, "--params") if cfg.params else {}
         self.sets = {
             "train": load_set("train", cfg.train, cfg.observer),
             "validate": load_set("validate", cfg.validate, cfg.observer),
