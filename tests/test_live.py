@@ -177,6 +177,8 @@ def test_a_live_run_follows_commands_from_ros_and_foxglove_paced_and_stops_in_or
     text = run.text()
     assert code == 0, text[-4000:]
     assert "the live run ended in order" in text and "Traceback" not in text, text[-3000:]
+    assert "the live run was stopped; all nodes exited cleanly" in text, text[-3000:]
+    assert "the scenario ended" not in text, text[-3000:]  # a live run has none to end
     assert "refused: clients may publish" in text, text[-3000:]
     slipped = "behind the wall-clock schedule" in text
     print(

@@ -331,13 +331,13 @@ def cmd_launch(args) -> int:
                 preexec_fn=functools.partial(_die_with_parent, os.getpid()),
             )
         try:
-            return _supervise(procs, args.timeout + 2.0, say, args.record)
+            return _supervise(procs, args.timeout + 2.0, say, args.record, args.live)
         except KeyboardInterrupt:
             if not args.live or procs[owner].poll() is not None:
                 raise
         say("stopping the live run: the run owner ends it in order (Ctrl-C again: at once)")
         procs[owner].send_signal(signal.SIGINT)
-        return _supervise(procs, args.timeout + 2.0, say, args.record)
+        return _supervise(procs, args.timeout + 2.0, say, args.record, args.live)
     except KeyboardInterrupt:
         say("interrupted: stopping the nodes")
         _stop(procs)
@@ -347,10 +347,12 @@ def cmd_launch(args) -> int:
         signal.signal(signal.SIGTERM, old_term)
 
 
-def _supervise(procs, grace: float, say, record) -> int:
+def _supervise(procs, grace: float, say, record, live: bool = False) -> int:
     """Wait for the drive nodes; on a failure give the others ``grace`` s, stop the rest
     and name the cause: of the nodes that had exited by then, the first by :func:`_cause`
-    (a node stopped by a signal may exit after the others it stopped)."""
+    (a node stopped by a signal may exit after the others it stopped). ``live``: the run
+    ends when it is stopped, not with a scenario (the closing line says so)."""
+    ended_what = "the live run was stopped" if live else "the scenario ended"
     drive = [n for n in procs if n != "recorder" and n not in AUX]
     watched = [n for n in procs if n not in AUX]
     exits: dict[str, tuple[float, int]] = {}  # node -> (when seen, exit code)
@@ -387,7 +389,7 @@ def _supervise(procs, grace: float, say, record) -> int:
                     if n not in exits and p.returncode != 0:
                         say(f"  {n} {_describe(p.returncode)} (stopped)")
                 if not failed and all(procs[n].returncode == 0 for n in watched):
-                    say("the scenario ended; all nodes exited cleanly (the last ones late)")
+                    say(f"{ended_what}; all nodes exited cleanly (the last ones late)")
                     return 0
                 if not failed:
                     say(f"failed: node {early} ended (exit code 0) before the others")
@@ -427,5 +429,5 @@ def _supervise(procs, grace: float, say, record) -> int:
                     say(f"failed: the recorder {_describe(rc)}")
                     return 1
                 say(f"recorded {record}")
-            say("the scenario ended; all nodes exited cleanly")
+            say(f"{ended_what}; all nodes exited cleanly")
             return 0
