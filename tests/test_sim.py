@@ -622,3 +622,30 @@ def test_cli_launch_refuses_a_scenario_the_plant_would_refuse_before_any_node(
     assert r.stderr.splitlines() == [r.stderr.strip()] and r.stderr.startswith(want), r.stderr
     assert "is refused: motor.L_m = " in r.stderr
     assert r.stdout == "" and list(tmp_path.iterdir()) == [scen]
+
+
+def test_cli_simulate_decimates_the_telemetry_as_the_network_does(tmp_path, capsys):
+    """`simulate --telemetry-every 10` records the five topics that feed nothing in the
+    loop at k = 0, 10, 20, ... as `launch --telemetry-every 10` publishes them (the network
+    = offline test compares those bags), the lock-step topics at every sample; 0 refused."""
+    from imdrive_ros import topics as T
+
+    scen = tmp_path / "short.yaml"
+    scen.write_text(SHORT)
+    out = tmp_path / "run"
+    args = ["simulate", "--scenario", str(scen), "--sensored", "--out", str(out)]
+    assert cli_main([*args, "--telemetry-every", "10"]) == 0
+    capsys.readouterr()
+    topics = read_bag(out).topics
+    n = topics[T.PHASE_CURRENTS].count
+    for t in T.TELEMETRY:
+        assert topics[t].count == (n + 9) // 10, t
+        assert (
+            np.diff(topics[t].t_ns)
+            == 10 * (topics[T.PHASE_CURRENTS].t_ns[1] - topics[T.PHASE_CURRENTS].t_ns[0])
+        ).all(), t
+    assert cli_main([*args[:-1], str(tmp_path / "r0"), "--telemetry-every", "0"]) == 2
+    assert capsys.readouterr().err == (
+        "imdrive simulate: --telemetry-every = 0: must be an integer >= 1\n"
+    )
+    assert not (tmp_path / "r0").exists()

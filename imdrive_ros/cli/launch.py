@@ -50,10 +50,12 @@ from pathlib import Path
 
 from .options import (
     check_domain_id,
+    check_telemetry_every,
     domain_id_option,
     hold_domain,
     load_checked_run,
     params_option,
+    telemetry_every_option,
 )
 
 NODES = ("scenario", "plant", "inverter", "controller", "estimator")
@@ -110,14 +112,7 @@ def add_launch_parser(subparsers) -> None:
         help="references from /drive/cmd/speed and /drive/cmd/load_torque (std_msgs/Float64), "
         "paced to the wall clock, until Ctrl-C",
     )
-    p.add_argument(
-        "--telemetry-every",
-        type=int,
-        default=1,
-        metavar="N",
-        help="publish the 5 topics that feed nothing in the loop every N-th sample "
-        "(telemetry.every; default 1)",
-    )
+    telemetry_every_option(p)
     p.add_argument(
         "--rate",
         type=float,
@@ -215,8 +210,7 @@ def cmd_launch(args) -> int:
     if args.rate is not None and not args.live:
         say("--rate: only with --live")
         return 2
-    if args.telemetry_every < 1:
-        say(f"--telemetry-every = {args.telemetry_every}: must be an integer >= 1")
+    if not check_telemetry_every("launch", args.telemetry_every):
         return 2
     rate = 1.0 if args.rate is None else args.rate
     if not rate > 0.0 or rate == float("inf"):

@@ -18,6 +18,30 @@ def params_option(p, help_text: str) -> None:
     )
 
 
+def telemetry_every_option(p) -> None:
+    """``--telemetry-every N``: the topics that feed nothing in the loop
+    (``topics.TELEMETRY``) every N-th sample, as the nodes' ``telemetry.every`` gives them
+    (``launch``) and the offline writer alike (``simulate``): network = offline at any N."""
+    p.add_argument(
+        "--telemetry-every",
+        type=int,
+        default=1,
+        metavar="N",
+        help="record/publish the 5 topics that feed nothing in the loop every N-th sample "
+        "(telemetry.every; default 1)",
+    )
+
+
+def check_telemetry_every(command: str, every: int) -> bool:
+    """False (after one line on stderr) unless ``every`` >= 1."""
+    if every >= 1:
+        return True
+    print(
+        f"imdrive {command}: --telemetry-every = {every}: must be an integer >= 1", file=sys.stderr
+    )
+    return False
+
+
 def domain_id_option(p, help_text: str) -> None:
     """``--domain-id N``: the ROS_DOMAIN_ID of the run (checked by :func:`check_domain_id`)."""
     p.add_argument(

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from ..progress import Progress
-from .options import params_option
+from .options import params_option, telemetry_every_option
 
 
 def _default_out(scenario: str, sensored: bool) -> Path:
@@ -41,8 +41,10 @@ def _simulate(args, plots) -> int:
     from ..bag.errors import os_error_text
     from ..core.errors import ParameterError
     from ..core.registry import estimator_info
-    from .options import load_checked_run
+    from .options import check_telemetry_every, load_checked_run
 
+    if not check_telemetry_every("simulate", args.telemetry_every):
+        return 2
     try:
         params, blocks, scenario = load_checked_run(args.scenario, args.params)
     except ParameterError as exc:
@@ -108,7 +110,12 @@ def _run_and_write(args, params, blocks, scenario, out, png, tmp, plots) -> int:
         plots.submit(plot_run, result, tmp)  # drawn while the bag is written
         what = f"the bag {out}"
         try:
-            counts = write_sim_bag(result, out, progress=Progress("write bag", progress.enabled))
+            counts = write_sim_bag(
+                result,
+                out,
+                progress=Progress("write bag", progress.enabled),
+                telemetry_every=args.telemetry_every,
+            )
         finally:
             plots.wait(raise_errors=False)  # the job has ended before its file is removed
         what = f"the plot {png}"
@@ -175,6 +182,7 @@ def add_parsers(sub) -> None:
         "beside it); default: sensorless, speed feedback from the estimator",
     )
     params_option(s, "ROS 2 params file overlaid on config/seed_motor.yaml")
+    telemetry_every_option(s)
     s.add_argument("--out", help="bag folder to create (default runs/<scenario>_<mode>_<time>)")
     s.add_argument("--progress", action="store_true", help="show progress even when not a tty")
     s.add_argument(
