@@ -105,9 +105,11 @@ def write_sim_bag(
         (T.VOLTAGE_COMMAND, abc, xyz("v_ref_a", "v_ref_b", "v_ref_c")),
         (T.PHASE_VOLTAGES, abc, xyz("v_a", "v_b", "v_c")),
     ]
-    truth = [(t, x, y) for t, (_, (x, y)) in T.TRUTH.items() if x in s]  # options on
-    for topic, x, y in truth:
-        columns.append((topic, vector3_stamped_layout(""), {"x": s[x], "y": s[y], "z": zero}))
+    truth = [(t, f, xyz) for t, (_, xyz, f) in T.TRUTH.items() if xyz[0] in s]  # options on
+    switched = []  # its period starts at the stamp: the last sample has none (NaN)
+    for topic, frame, (x, y, z) in truth:
+        c = (topic, vector3_stamped_layout(frame), {"x": s[x], "y": s[y], "z": s[z] if z else zero})
+        (switched if topic == T.SWITCHED else columns).append(c)
     every = telemetry_every
     tele = [c for c in columns if every > 1 and c[0] in T.TELEMETRY]
     columns = [c for c in columns if not (every > 1 and c[0] in T.TELEMETRY)]
@@ -126,6 +128,12 @@ def write_sim_bag(
         for t, _, _ in truth:
             w.add_topic(t, T.VECTOR3_STAMPED)
         w.write_samples(t_ns, columns, extra)
+        if switched:  # samples 0 .. n - 2: the periods the run integrated
+            m = max(len(t_ns) - 1, 0)
+            w.write_samples(
+                t_ns[:m],
+                [(t, lay, {f: v[:m] for f, v in vals.items()}) for t, lay, vals in switched],
+            )
         if tele:
             w.write_samples(
                 t_ns[::every],

@@ -23,7 +23,7 @@ import numpy as np
 from .core.fused import Fallback, run_drive
 from .core.inverter import CurrentSensor
 from .core.lockstep import COLUMNS, Drive, lockstep_sample, stepwise_row
-from .core.machine import TR
+from .core.machine import TR, TRUTH_SIGNALS
 from .core.params import Params
 from .core.scenario import Scenario
 from .results import SimResult
@@ -145,10 +145,17 @@ def _stepwise(
 
 
 def _truth(drive: Drive, tr: np.ndarray | None) -> dict[str, np.ndarray]:
-    """The recorded signals of the plant options' truth (none with every option off)."""
+    """The recorded signals of the plant options' truth (none with every option off). The
+    switched voltages (carrier PWM) are recorded for the period that starts at each sample,
+    as the voltage command is (row k + 1 of ``tr``, which the plant holds after that
+    period): NaN at the last sample, whose period the run does not integrate."""
     if tr is None:
         return {}
-    return {name: tr[:, j] for name, j in drive.plant.machine.truth_signals().items()}
+    switched = TRUTH_SIGNALS["pwm"]
+    return {
+        name: np.append(tr[1:, j], np.nan) if name in switched else tr[:, j]
+        for name, j in drive.plant.machine.truth_signals().items()
+    }
 
 
 def rpm(w: np.ndarray | float):

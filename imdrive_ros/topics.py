@@ -65,11 +65,17 @@ TYPES = {
 PLANT_STATOR_INDUCTANCE = "/motor/stator_inductance"  # x = L_s(psi_s) (H), y = |psi_s| (Wb)
 PLANT_TEMPERATURE = "/motor/temperature"  # x = theta_s, y = theta_r: rises (K)
 PLANT_RESISTANCE = "/motor/resistance"  # x = R_s, y = R_r (ohm) at those temperatures
-TRUTH = {  # topic: (option, (the recorded signals in x, y)); z = 0
-    PLANT_STATOR_INDUCTANCE: ("saturation", ("L_s_true", "psi_s_true")),
-    PLANT_TEMPERATURE: ("thermal", ("theta_s", "theta_r")),
-    PLANT_RESISTANCE: ("thermal", ("R_s_true", "R_r_true")),
+# carrier PWM: the period average of the switched phase voltages (V) over the period that
+# starts at the stamp (as /inverter/phase_voltages, which then carries the command the legs
+# switch from): only the plant, which switches, knows it; frame "abc"
+PLANT_PHASE_VOLTAGES = "/motor/phase_voltages"
+TRUTH = {  # topic: (option, (the recorded signals in x, y, z; None: z = 0), frame_id)
+    PLANT_STATOR_INDUCTANCE: ("saturation", ("L_s_true", "psi_s_true", None), ""),
+    PLANT_TEMPERATURE: ("thermal", ("theta_s", "theta_r", None), ""),
+    PLANT_RESISTANCE: ("thermal", ("R_s_true", "R_r_true", None), ""),
+    PLANT_PHASE_VOLTAGES: ("pwm", ("v_a_switched", "v_b_switched", "v_c_switched"), "abc"),
 }
+SWITCHED = PLANT_PHASE_VOLTAGES  # its stamp is one sample behind the plant's (period start)
 
 # frame_id written in each stamped message: phase quantities "abc", space vectors
 # "alpha_beta", the rotor joint "" (JointState carries the joint name instead).

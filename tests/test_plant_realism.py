@@ -517,3 +517,36 @@ def test_carrier_rk4_error_against_the_exact_switched_period_falls_as_h4():
         errs.append(abs(m.i_s_ab - want_i) + abs(m.psi_r_ab - want_p))
     ratios = [a / b for a, b in zip(errs, errs[1:]) if b > 1e-11]
     assert len(ratios) >= 2 and all(13.0 < r < 19.0 for r in ratios), (errs, ratios)
+
+
+@pytest.mark.parametrize("t_d", [0.0, 2.0e-6])
+def test_the_switched_phase_voltages_are_recorded_beside_the_command(t_d):
+    """Carrier PWM: the plant's period average of the switched phase voltages (truth topic
+    /motor/phase_voltages, signals v_*_switched, for the period that starts at each sample
+    as the command is) equals the command the legs switch from to 1e-12 V_dc without dead
+    time; with t_d = 2 us, where the three currents keep one sign over the period and stay
+    out of the ±i_band fade, it is the command plus the averaged dead-time error
+    -s·V_dc·t_d/T_s per pole, seen on the phases (design §1.3) to 1e-9 V_dc. The last
+    sample, whose period the run does not integrate, is NaN (not recorded)."""
+    params, sc = load_run("S7", {**FAST, "inverter.t_d": t_d})
+    r = simulate(
+        params, dataclasses.replace(sc, t_end=1.0, windows=(), load_steps=()), sensored=True
+    )
+    assert r.error is None
+    V_dc, T_s, band = params.inverter.V_dc, params.drive.T_s, params.inverter.i_band
+    sw = np.array([r[f"v_{x}_switched"] for x in "abc"])
+    cmd = np.array([r[f"v_{x}"] for x in "abc"])
+    assert np.isnan(sw[:, -1]).all() and np.isfinite(sw[:, :-1]).all()
+    sw, cmd = sw[:, :-1], cmd[:, :-1]
+    if t_d == 0.0:
+        assert np.max(np.abs(sw - cmd)) < 1e-12 * V_dc
+        return
+    i = np.array([r[f"i_{x}"] for x in "abc"])  # noise-free: the plant's own currents
+    s = np.sign(i[:, :-1])
+    one_sign = (np.abs(i[:, :-1]) > band).all(axis=0) & (s == np.sign(i[:, 1:])).all(axis=0)
+    pole = -s * V_dc * t_d / T_s - s * params.inverter.V_on
+    want = cmd + pole - pole.mean(axis=0)
+    assert one_sign.sum() > 5000  # most of the run
+    assert np.max(np.abs(sw - want)[:, one_sign]) < 1e-9 * V_dc
+    err = (sw - cmd)[:, one_sign]
+    assert np.max(np.abs(err)) > 0.5 * V_dc * t_d / T_s  # the dead time is there to see

@@ -132,6 +132,7 @@ def drive_loop_py(
     noisy = sc[SC.noise] != 0.0
     n_ev = ev_k.shape[0]
     real = po[PO.sat] != 0.0 or po[PO.thermal] != 0.0
+    truth = tr.shape[0] > 0
     carrier = po[PO.pwm] != 0.0
     T_s = f[LF.T_s]
     trip = -1.0
@@ -159,9 +160,10 @@ def drive_loop_py(
         ia, ib, ic_ = sensor_measure(sc, ta, tb, tc, na, nb, nc)
         if real:  # the plant options (machine.plant_options)
             T_e = plant_torque(x, pc, po)
-            plant_truth(x, pc, po, tr, k)
         else:
             T_e = pc[MP.kT] * (p_re * i_im - p_im * i_re)
+        if truth:  # an option with truth signals on (machine._truth): tr has a row a sample
+            plant_truth(x, pc, po, tr, k)
         y = (ia, ib, ic_, x[MX.theta_m], w_m, T_e, p_re, p_im)  # the row's plant part
         wr = w_ref[k]
         tl = T_L[k]
@@ -419,7 +421,7 @@ def run_drive(
     pc = machine._pc.copy()
     out = np.empty((n, len(COLUMNS)))
     hl = np.empty((n, len(HL)))
-    tr = np.empty((n if machine._real else 0, len(TR)))
+    tr = np.empty((n if machine._truth else 0, len(TR)))
     args = (
         w_ref, T_L, noise, ev_k, ev_pc, f, vf, machine._x, pc, machine._po, sensor._c,
         est._st, est._c, est._g, est._gc, est._o, ctl._st, ctl._c, ctl._tele,
@@ -464,7 +466,7 @@ def run_drive(
     elif how == DIVERGED:
         stop = (k, diverged_message(v1, v2, v3))
     n_health = rows - 1 if how == TRIPPED else rows
-    truth = tr[:rows] if machine._real else None
+    truth = tr[:rows] if machine._truth else None
     return DriveRun(out[:rows], health_changes(hl[:n_health], est), stop, wall, truth)
 
 

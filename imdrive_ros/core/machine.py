@@ -68,10 +68,13 @@ PO = layout(
 PWM_MODES = {"single": 1.0, "double": 2.0}
 # The plant's ground truth of the options (published only with the option on, docs/design.md
 # §7.2): L_s(psi_s) (H), |psi_s| (Wb), the rises theta_s, theta_r (K), R_s, R_r (ohm)
-TR = layout("PlantTruth", "L_s psi_s theta_s theta_r R_s R_r")
+# v_a v_b v_c: the period average of the switched phase voltages over the period that ended
+# at the row's sample (carrier PWM; recorded for the period that starts there, sim._truth)
+TR = layout("PlantTruth", "L_s psi_s theta_s theta_r R_s R_r v_a v_b v_c")
 TRUTH_SIGNALS = {  # the recorded signal of each truth field, by option
     "saturation": ("L_s_true", "psi_s_true"),
     "thermal": ("theta_s", "theta_r", "R_s_true", "R_r_true"),
+    "pwm": ("v_a_switched", "v_b_switched", "v_c_switched"),
 }
 DIVERGED = 1e6  # |i_s| (A), |psi_r| (Wb) or |w_m| (rad/s) at or above this: the plant diverged
 _SAFE2 = (0.99 * DIVERGED) ** 2
@@ -256,6 +259,9 @@ def plant_truth_py(x, pc, po, out, k):
     R_s, R_r = plant_resistances(x, pc, po)
     out[k, TR.R_s] = R_s
     out[k, TR.R_r] = R_r
+    out[k, TR.v_a] = x[MX.v_avg_a]
+    out[k, TR.v_b] = x[MX.v_avg_b]
+    out[k, TR.v_c] = x[MX.v_avg_c]
 
 
 plant_truth = jit(plant_truth_py, inline=True)
@@ -671,6 +677,7 @@ class InductionMachine:
         self._po = plant_options(plant, inverter)
         self.pwm = bool(self._po[PO.pwm] != 0.0)  # carrier PWM: step_abc
         self._real = bool(self._po[PO.sat] != 0.0 or self._po[PO.thermal] != 0.0)
+        self._truth = self._real or self.pwm  # an option with truth signals is on
         if plant is not None and plant.thermal is not None:  # a hot start (scenario)
             self._x[MX.th_s] = plant.thermal.theta_s0
             self._x[MX.th_r] = plant.thermal.theta_r0
@@ -816,9 +823,10 @@ class InductionMachine:
 
     def truth_signals(self) -> dict[str, int]:
         """{recorded signal name: TR index} of the options on (empty: none)."""
-        names = dict(zip(("saturation", "thermal"), (self.saturation, self.thermal)))
+        names = {"saturation": self.saturation, "thermal": self.thermal, "pwm": self.pwm}
         fields = {"L_s_true": TR.L_s, "psi_s_true": TR.psi_s, "theta_s": TR.theta_s}
         fields |= {"theta_r": TR.theta_r, "R_s_true": TR.R_s, "R_r_true": TR.R_r}
+        fields |= {"v_a_switched": TR.v_a, "v_b_switched": TR.v_b, "v_c_switched": TR.v_c}
         return {s: fields[s] for opt, on in names.items() if on for s in TRUTH_SIGNALS[opt]}
 
     @property

@@ -3,7 +3,8 @@
 Subscribes /inverter/phase_voltages and /drive/load_torque stamped t_k, integrates
 [t_k, t_{k+1}) and publishes i_{k+1}: /motor/phase_currents, /motor/joint_state,
 /motor/rotor_flux (every ``telemetry.every``-th sample) and /clock (and, with a scenario
-plant option on, its truth topics of topics.TRUTH, every sample). Sample 0 (i_0) goes out
+plant option on, its truth topics of topics.TRUTH, every sample; the switched voltages of
+carrier PWM one sample behind, stamped at their period's start). Sample 0 (i_0) goes out
 at the start of the run. The scenario's plant events and sensor errors apply as in the
 offline simulator (in a live run too: there the scenario's references and end are not used).
 
@@ -43,12 +44,14 @@ class PlantNode(DriveNode):
         self.pub_joint = self.output(T.MOTOR_JOINT_STATE)
         self.pub_flux = self.output(T.MOTOR_ROTOR_FLUX)
         self.pub_clock = self.output(T.CLOCK)
-        # the plant options' truth, only with the option on (T.TRUTH)
-        signals = self.block.machine.truth_signals()
+        # the plant options' truth, only with the option on (T.TRUTH); each entry: the
+        # publisher, its frame, the samples back its stamp is (the switched voltages: the
+        # period that ended now, stamped at its start) and the truth fields of x, y, z
+        sig = self.block.machine.truth_signals()
         self.truth = [
-            (self.output(topic), signals[x], signals[y])
-            for topic, (_, (x, y)) in T.TRUTH.items()
-            if x in signals
+            (self.output(topic), frame, int(topic == T.SWITCHED), sig[x], sig[y], sig.get(z))
+            for topic, (_, (x, y, z), frame) in T.TRUTH.items()
+            if x in sig
         ]
         self.every = self.telemetry_every()
 
@@ -80,8 +83,11 @@ class PlantNode(DriveNode):
             self.pub_flux(
                 cdr_vector3_stamped(t, T.FRAME_AB, p.real, p.imag, math.hypot(p.real, p.imag))
             )
-        for pub, x, y in self.truth:
-            pub(cdr_vector3_stamped(t, "", float(out.truth[x]), float(out.truth[y]), 0.0))
+        for pub, frame, back, x, y, z in self.truth:
+            if k >= back:
+                v = out.truth
+                vz = 0.0 if z is None else float(v[z])
+                pub(cdr_vector3_stamped((k - back) * self.dt, frame, float(v[x]), float(v[y]), vz))
         self.pub_clock(cdr_clock(t))
 
 
