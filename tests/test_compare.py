@@ -374,3 +374,84 @@ def test_shipped_bags_reproduce_the_golden_metrics(tmp_path):
                 assert sc["J"] == pytest.approx(rms + 0.1 * sc["run_max_abs_rpm"], rel=1e-12)
                 assert sc["run_max_abs_rpm"] == sp["max_abs_rpm"]  # |e| = 0 before 0.3 s
     assert diverged == {("S3short", "mras"), ("S4short", "mras")}
+
+
+def test_cli_compare_into_a_read_only_folder_is_one_line_before_any_bag_is_read(
+    bag, tmp_path, capsys
+):
+    """A read-only --out was an internal error after every observer had run; now one line,
+    exit 2, before the run, nothing left."""
+    from test_sim import read_only_dir
+
+    with read_only_dir(tmp_path / "ro") as ro:
+        out = ro / "cmp"
+        assert main(["compare", str(bag), "--observers", "ekf", "--out", str(out)]) == 2
+        assert list(ro.iterdir()) == []
+    cap = capsys.readouterr()
+    assert cap.out == "" and cap.err.count("\n") == 1, cap.err
+    assert cap.err.startswith(f"imdrive compare: --out {out}: cannot write there: "), cap.err
+
+
+def _enospc(*a, **k):
+    import errno
+    import os
+
+    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+@pytest.mark.parametrize("what", ["metrics", "plot"])
+def test_cli_compare_on_a_full_disk_is_one_line_and_leaves_no_partial_file(
+    bag, tmp_path, capsys, monkeypatch, what
+):
+    """The disk fills while metrics.json (or the PNG, drawn in the plotting process) is
+    written: one line naming the folder and the error, exit 2; every file in --out is whole
+    (none half-written, no temporary file)."""
+    import matplotlib.figure
+
+    def text_then_full(path, *a, **k):  # part of the file reaches the disk
+        path.write_bytes(b"partial")
+        _enospc()
+
+    def png_then_full(fig, path, *a, **k):
+        Path(path).write_bytes(b"\x89PNG partial")
+        _enospc()
+
+    if what == "metrics":
+        monkeypatch.setattr(Path, "write_text", text_then_full)
+    else:
+        monkeypatch.setattr(matplotlib.figure.Figure, "savefig", png_then_full)
+    out = tmp_path / "cmp"
+    assert main(["compare", str(bag), "--observers", "ekf", "--out", str(out)]) == 2
+    cap = capsys.readouterr()
+    assert cap.err.splitlines()[-1] == (
+        f"imdrive compare: cannot write the results into {out}: No space left on device"
+    ), cap.err
+    assert "Traceback" not in cap.err and "internal error" not in cap.err
+    left = sorted(p.name for p in out.iterdir()) if out.exists() else []
+    assert not [n for n in left if n.startswith(".") or n.endswith(".tmp")], left
+    assert "metrics.json" not in left and "metrics.md" not in left, left
+    assert not [n for n in left if b"partial" in (out / n).read_bytes()[:16]], left
+    if what == "plot":
+        assert not [n for n in left if n.endswith(".png")], left
+
+
+def test_a_params_files_node_sections_reach_the_estimator_as_in_the_network(bag, tmp_path):
+    """`compare --params` applied every section of the file to the observer (a /controller
+    section too, which the network gives to the controller alone); now the estimator's own
+    view: /** and /estimator sections, the later file winning, over the bag's params."""
+    from imdrive_ros.analysis.inputs import bag_params
+
+    text = read_bag(bag).params_text
+    files = {}
+    for name, body in {
+        "ctl": "/controller:\n  ros__parameters:\n    motor: {R_s: 3.0}\n",
+        "est": "/estimator:\n  ros__parameters:\n    motor: {R_s: 2.0}\n",
+        "all": "/**:\n  ros__parameters:\n    motor: {R_s: 1.7}\n",
+    }.items():
+        files[name] = tmp_path / f"{name}.yaml"
+        files[name].write_text(body)
+    R_s = lambda *f: bag_params(text, list(f), []).motor.R_s  # noqa: E731
+    assert R_s() == R_s(files["ctl"]) == load_params().motor.R_s
+    assert R_s(files["est"]) == 2.0 and R_s(files["ctl"], files["est"]) == 2.0
+    assert R_s(files["est"], files["all"]) == 2.0  # a node's section over /**, as rcl does
+    assert R_s(files["all"]) == 1.7

@@ -595,3 +595,57 @@ def test_compile_notice_says_it_once_on_a_cache_miss_only():
     with _kernels.compile_notice(said.append, "compiling"):
         _kernels.clarke(1.0, 2.0, 3.0)  # from the on-disk cache
     assert said == []
+
+
+@pytest.mark.parametrize("t, ramp, sample", [(0.0, 0.0, 0), (0.05, 0.1, 796)])
+def test_cli_launch_refuses_a_scenario_the_plant_would_refuse_before_any_node(
+    tmp_path, t, ramp, sample
+):
+    """`launch` checked the sample cap but not the plant events, so the network started and
+    the plant node failed mid-run; now it refuses the scenario with simulate's line, before
+    any node starts (no domain taken, nothing written)."""
+    scen = tmp_path / "bad.yaml"
+    scen.write_text(
+        "scenario:\n  name: bad\n  t_end: 0.2\n  speed_reference: [[0.0, 0.0]]\n"
+        f"  plant_events: [{{t: {t}, param: L_m, scale: 1.2, ramp: {ramp}}}]\n"
+    )
+    r = subprocess.run(
+        [sys.executable, "-m", "imdrive_ros.cli", "launch", "--scenario", str(scen)]
+        + ["--sensored", "--record", str(tmp_path / "bag")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
+    want = f"imdrive launch: scenario.plant_events: the plant at sample {sample} "
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.splitlines() == [r.stderr.strip()] and r.stderr.startswith(want), r.stderr
+    assert "is refused: motor.L_m = " in r.stderr
+    assert r.stdout == "" and list(tmp_path.iterdir()) == [scen]
+
+
+def test_cli_simulate_decimates_the_telemetry_as_the_network_does(tmp_path, capsys):
+    """`simulate --telemetry-every 10` records the five topics that feed nothing in the
+    loop at k = 0, 10, 20, ... as `launch --telemetry-every 10` publishes them (the network
+    = offline test compares those bags), the lock-step topics at every sample; 0 refused."""
+    from imdrive_ros import topics as T
+
+    scen = tmp_path / "short.yaml"
+    scen.write_text(SHORT)
+    out = tmp_path / "run"
+    args = ["simulate", "--scenario", str(scen), "--sensored", "--out", str(out)]
+    assert cli_main([*args, "--telemetry-every", "10"]) == 0
+    capsys.readouterr()
+    topics = read_bag(out).topics
+    n = topics[T.PHASE_CURRENTS].count
+    for t in T.TELEMETRY:
+        assert topics[t].count == (n + 9) // 10, t
+        assert (
+            np.diff(topics[t].t_ns)
+            == 10 * (topics[T.PHASE_CURRENTS].t_ns[1] - topics[T.PHASE_CURRENTS].t_ns[0])
+        ).all(), t
+    assert cli_main([*args[:-1], str(tmp_path / "r0"), "--telemetry-every", "0"]) == 2
+    assert capsys.readouterr().err == (
+        "imdrive simulate: --telemetry-every = 0: must be an integer >= 1\n"
+    )
+    assert not (tmp_path / "r0").exists()

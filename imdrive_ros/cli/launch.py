@@ -48,7 +48,15 @@ import sys
 import time
 from pathlib import Path
 
-from .options import check_domain_id, domain_id_option, hold_domain, params_option
+from .options import (
+    check_domain_id,
+    check_telemetry_every,
+    domain_id_option,
+    hold_domain,
+    load_checked_run,
+    params_option,
+    telemetry_every_option,
+)
 
 NODES = ("scenario", "plant", "inverter", "controller", "estimator")
 
@@ -104,14 +112,7 @@ def add_launch_parser(subparsers) -> None:
         help="references from /drive/cmd/speed and /drive/cmd/load_torque (std_msgs/Float64), "
         "paced to the wall clock, until Ctrl-C",
     )
-    p.add_argument(
-        "--telemetry-every",
-        type=int,
-        default=1,
-        metavar="N",
-        help="publish the 5 topics that feed nothing in the loop every N-th sample "
-        "(telemetry.every; default 1)",
-    )
+    telemetry_every_option(p)
     p.add_argument(
         "--rate",
         type=float,
@@ -202,7 +203,6 @@ def _stop(procs: dict[str, subprocess.Popen]) -> None:
 def cmd_launch(args) -> int:
     from ..core.errors import ParameterError
     from ..core.registry import estimator_info
-    from ..core.scenario import load_run
 
     say = lambda s: print(f"imdrive launch: {s}", file=sys.stderr, flush=True)  # noqa: E731
     if not check_domain_id("launch", args.domain_id):
@@ -210,16 +210,14 @@ def cmd_launch(args) -> int:
     if args.rate is not None and not args.live:
         say("--rate: only with --live")
         return 2
-    if args.telemetry_every < 1:
-        say(f"--telemetry-every = {args.telemetry_every}: must be an integer >= 1")
+    if not check_telemetry_every("launch", args.telemetry_every):
         return 2
     rate = 1.0 if args.rate is None else args.rate
     if not rate > 0.0 or rate == float("inf"):
         say(f"--rate = {args.rate}: must be > 0 and finite (a multiple of real time)")
         return 2
-    try:  # the scenario's own params overlays under the user's --params
-        params, scenario = load_run(args.scenario, *args.params)
-        scenario.n_samples(params.drive.T_s)  # the cap of samples per run, before any node
+    try:  # as simulate checks them: a scenario the plant would refuse starts no node
+        params, _, scenario = load_checked_run(args.scenario, args.params)
     except ParameterError as exc:
         say(str(exc))
         return 2
@@ -327,13 +325,13 @@ def cmd_launch(args) -> int:
                 preexec_fn=functools.partial(_die_with_parent, os.getpid()),
             )
         try:
-            return _supervise(procs, args.timeout + 2.0, say, args.record)
+            return _supervise(procs, args.timeout + 2.0, say, args.record, args.live)
         except KeyboardInterrupt:
             if not args.live or procs[owner].poll() is not None:
                 raise
         say("stopping the live run: the run owner ends it in order (Ctrl-C again: at once)")
         procs[owner].send_signal(signal.SIGINT)
-        return _supervise(procs, args.timeout + 2.0, say, args.record)
+        return _supervise(procs, args.timeout + 2.0, say, args.record, args.live)
     except KeyboardInterrupt:
         say("interrupted: stopping the nodes")
         _stop(procs)
@@ -343,10 +341,12 @@ def cmd_launch(args) -> int:
         signal.signal(signal.SIGTERM, old_term)
 
 
-def _supervise(procs, grace: float, say, record) -> int:
+def _supervise(procs, grace: float, say, record, live: bool = False) -> int:
     """Wait for the drive nodes; on a failure give the others ``grace`` s, stop the rest
     and name the cause: of the nodes that had exited by then, the first by :func:`_cause`
-    (a node stopped by a signal may exit after the others it stopped)."""
+    (a node stopped by a signal may exit after the others it stopped). ``live``: the run
+    ends when it is stopped, not with a scenario (the closing line says so)."""
+    ended_what = "the live run was stopped" if live else "the scenario ended"
     drive = [n for n in procs if n != "recorder" and n not in AUX]
     watched = [n for n in procs if n not in AUX]
     exits: dict[str, tuple[float, int]] = {}  # node -> (when seen, exit code)
@@ -383,7 +383,7 @@ def _supervise(procs, grace: float, say, record) -> int:
                     if n not in exits and p.returncode != 0:
                         say(f"  {n} {_describe(p.returncode)} (stopped)")
                 if not failed and all(procs[n].returncode == 0 for n in watched):
-                    say("the scenario ended; all nodes exited cleanly (the last ones late)")
+                    say(f"{ended_what}; all nodes exited cleanly (the last ones late)")
                     return 0
                 if not failed:
                     say(f"failed: node {early} ended (exit code 0) before the others")
@@ -423,5 +423,5 @@ def _supervise(procs, grace: float, say, record) -> int:
                     say(f"failed: the recorder {_describe(rc)}")
                     return 1
                 say(f"recorded {record}")
-            say("the scenario ended; all nodes exited cleanly")
+            say(f"{ended_what}; all nodes exited cleanly")
             return 0

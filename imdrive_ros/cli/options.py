@@ -18,6 +18,30 @@ def params_option(p, help_text: str) -> None:
     )
 
 
+def telemetry_every_option(p) -> None:
+    """``--telemetry-every N``: the topics that feed nothing in the loop
+    (``topics.TELEMETRY``) every N-th sample, as the nodes' ``telemetry.every`` gives them
+    (``launch``) and the offline writer alike (``simulate``): network = offline at any N."""
+    p.add_argument(
+        "--telemetry-every",
+        type=int,
+        default=1,
+        metavar="N",
+        help="record/publish the 5 topics that feed nothing in the loop every N-th sample "
+        "(telemetry.every; default 1)",
+    )
+
+
+def check_telemetry_every(command: str, every: int) -> bool:
+    """False (after one line on stderr) unless ``every`` >= 1."""
+    if every >= 1:
+        return True
+    print(
+        f"imdrive {command}: --telemetry-every = {every}: must be an integer >= 1", file=sys.stderr
+    )
+    return False
+
+
 def domain_id_option(p, help_text: str) -> None:
     """``--domain-id N``: the ROS_DOMAIN_ID of the run (checked by :func:`check_domain_id`)."""
     p.add_argument(
@@ -137,3 +161,22 @@ def hold_domain(command: str, domain_id: int | None) -> tuple[int, int | None] |
         file=_sys.stderr,
     )
     return None
+
+
+def load_checked_run(scenario_file, params_files):
+    """``(params, blocks, scenario)`` of a run, checked before anything is allocated or any
+    node starts: the scenario's own params overlays under ``params_files``, each block's
+    parameters as the network gives them (node sections to their node alone), the cap of
+    samples per run, and the plant's motor valid at each plant event. ParameterError names
+    what is wrong (``simulate`` and ``launch`` refuse the same inputs with the same line)."""
+    from ..core.machine import check_plant_events
+    from ..core.params import BLOCKS, load_node_params, run_params
+    from ..core.scenario import load_run
+
+    _, scenario = load_run(scenario_file, *params_files)
+    blocks = load_node_params(BLOCKS, *scenario.params, *params_files)
+    params = run_params(blocks)
+    scenario.n_samples(params.drive.T_s)
+    T_s, motor = params.drive.T_s, params.motor
+    check_plant_events(motor, scenario.plant_changes(T_s, motor), T_s)
+    return params, blocks, scenario

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from ..progress import Progress
-from .options import params_option
+from .options import params_option, telemetry_every_option
 
 
 def _default_out(scenario: str, sensored: bool) -> Path:
@@ -40,19 +40,13 @@ def cmd_simulate(args) -> int:
 def _simulate(args, plots) -> int:
     from ..bag.errors import os_error_text
     from ..core.errors import ParameterError
-    from ..core.machine import check_plant_events
-    from ..core.params import BLOCKS, load_node_params, run_params
     from ..core.registry import estimator_info
-    from ..core.scenario import load_run
+    from .options import check_telemetry_every, load_checked_run
 
-    try:  # the scenario's own params overlays under the user's --params
-        params, scenario = load_run(args.scenario, *args.params)
-        # per node, as the network has them
-        blocks = load_node_params(BLOCKS, *scenario.params, *args.params)
-        params = run_params(blocks)
-        scenario.n_samples(params.drive.T_s)  # the cap of samples per run, before any array
-        T_s, motor = params.drive.T_s, params.motor  # the plant's motor at each event: valid
-        check_plant_events(motor, scenario.plant_changes(T_s, motor), T_s)
+    if not check_telemetry_every("simulate", args.telemetry_every):
+        return 2
+    try:
+        params, blocks, scenario = load_checked_run(args.scenario, args.params)
     except ParameterError as exc:
         print(f"imdrive simulate: {exc}", file=sys.stderr)
         return 2
@@ -116,7 +110,12 @@ def _run_and_write(args, params, blocks, scenario, out, png, tmp, plots) -> int:
         plots.submit(plot_run, result, tmp)  # drawn while the bag is written
         what = f"the bag {out}"
         try:
-            counts = write_sim_bag(result, out, progress=Progress("write bag", progress.enabled))
+            counts = write_sim_bag(
+                result,
+                out,
+                progress=Progress("write bag", progress.enabled),
+                telemetry_every=args.telemetry_every,
+            )
         finally:
             plots.wait(raise_errors=False)  # the job has ended before its file is removed
         what = f"the plot {png}"
@@ -183,6 +182,7 @@ def add_parsers(sub) -> None:
         "beside it); default: sensorless, speed feedback from the estimator",
     )
     params_option(s, "ROS 2 params file overlaid on config/seed_motor.yaml")
+    telemetry_every_option(s)
     s.add_argument("--out", help="bag folder to create (default runs/<scenario>_<mode>_<time>)")
     s.add_argument("--progress", action="store_true", help="show progress even when not a tty")
     s.add_argument(

@@ -124,6 +124,8 @@ PWM_MODES = {"single": 1.0, "double": 2.0}
 
 # The plant's ground truth of the options (published only with the option on, docs/design.md
 # §7.2): L_s(psi_s) (H), |psi_s| (Wb), the rises theta_s, theta_r (K), R_s, R_r (ohm)
+# v_a v_b v_c: the period average of the switched phase voltages over the period that ended
+# at the row's sample (carrier PWM; recorded for the period that starts there, sim._truth)
 class PlantTruth(NamedTuple):
     L_s: int = 0
     psi_s: int = 1
@@ -131,6 +133,9 @@ class PlantTruth(NamedTuple):
     theta_r: int = 3
     R_s: int = 4
     R_r: int = 5
+    v_a: int = 6
+    v_b: int = 7
+    v_c: int = 8
 
 
 PLANT_TRUTH = PlantTruth()
@@ -139,6 +144,7 @@ PLANT_TRUTH = PlantTruth()
 TRUTH_SIGNALS = {  # the recorded signal of each truth field, by option
     "saturation": ("L_s_true", "psi_s_true"),
     "thermal": ("theta_s", "theta_r", "R_s_true", "R_r_true"),
+    "pwm": ("v_a_switched", "v_b_switched", "v_c_switched"),
 }
 DIVERGED = 1e6  # |i_s| (A), |psi_r| (Wb) or |w_m| (rad/s) at or above this: the plant diverged
 _SAFE2 = (0.99 * DIVERGED) ** 2
@@ -335,6 +341,9 @@ def plant_truth_py(x, pc, po, out, k):
     R_s, R_r = plant_resistances(x, pc, po)
     out[k, PLANT_TRUTH.R_s] = R_s
     out[k, PLANT_TRUTH.R_r] = R_r
+    out[k, PLANT_TRUTH.v_a] = x[MACHINE_STATE.v_avg_a]
+    out[k, PLANT_TRUTH.v_b] = x[MACHINE_STATE.v_avg_b]
+    out[k, PLANT_TRUTH.v_c] = x[MACHINE_STATE.v_avg_c]
 
 
 plant_truth = jit(plant_truth_py, inline=True)
@@ -770,6 +779,7 @@ class InductionMachine:
         self._real = bool(
             self._po[PLANT_OPTIONS.sat] != 0.0 or self._po[PLANT_OPTIONS.thermal] != 0.0
         )
+        self._truth = self._real or self.pwm  # an option with truth signals is on
         if plant is not None and plant.thermal is not None:  # a hot start (scenario)
             self._x[MACHINE_STATE.th_s] = plant.thermal.theta_s0
             self._x[MACHINE_STATE.th_r] = plant.thermal.theta_r0
@@ -936,7 +946,7 @@ class InductionMachine:
 
     def truth_signals(self) -> dict[str, int]:
         """{recorded signal name: TR index} of the options on (empty: none)."""
-        names = dict(zip(("saturation", "thermal"), (self.saturation, self.thermal)))
+        names = {"saturation": self.saturation, "thermal": self.thermal, "pwm": self.pwm}
         fields = {
             "L_s_true": PLANT_TRUTH.L_s,
             "psi_s_true": PLANT_TRUTH.psi_s,
@@ -946,6 +956,11 @@ class InductionMachine:
             "theta_r": PLANT_TRUTH.theta_r,
             "R_s_true": PLANT_TRUTH.R_s,
             "R_r_true": PLANT_TRUTH.R_r,
+        }
+        fields |= {
+            "v_a_switched": PLANT_TRUTH.v_a,
+            "v_b_switched": PLANT_TRUTH.v_b,
+            "v_c_switched": PLANT_TRUTH.v_c,
         }
         return {s: fields[s] for opt, on in names.items() if on for s in TRUTH_SIGNALS[opt]}
 
