@@ -22,7 +22,10 @@ Every network run is measured beside the bare ring of the same run, run just bef
 just after it (their geometric mean; ``--runs``, default 3; the medians and the ratios are
 printed), the load average before and after stated.
 ``--profile``: then one run of each mode with :class:`Profile` (publish, decode, step,
-buffer work per node, us/sample).
+buffer work per node, us/sample), and the lock-step's Python alone (:func:`python_only`:
+the nodes joined by a queue instead of DDS) beside the process CPU a step of the
+one-process network and of its ring: what DDS, rcl and the executor take, so the best
+ratio to the ring that cutting Python could reach.
 Run: .venv/bin/python benchmarks/bench_network.py [--samples N] [--runs R] [--profile]
      [--telemetry-every N] [--only one|per-node] [--executor events|single] [--viewer PAIRS]
 """
@@ -45,6 +48,7 @@ import numpy as np
 NODES = ("scenario", "plant", "inverter", "controller", "estimator")
 RING = 4
 EXTRA: list[str] = []  # ROS arguments of every network node (--telemetry-every)
+CPU: dict[str, float] = {}  # process CPU us per step of the last one-process run: net, ring
 SCENARIO = """scenario:
   name: bench
   description: "network benchmark: magnetise, ramp to 300 rpm, 2 N*m load step"
@@ -246,11 +250,22 @@ def one_process(files, domain: int, executor: str, profile: list | None = None) 
         prof.install()
     try:
         nodes = [cls(context=ctx) for cls in NODE_CLASSES]
+        s = nodes[0]
+        cpu = [0.0, 0.0]  # process CPU at the start and at the end of the run
+
+        def at(i, f):
+            def g(*a):
+                cpu[i] = time.process_time()
+                return f(*a)
+
+            return g
+
+        s.begin, s._finish = at(0, s.begin), at(1, s._finish)
         ex = make_executor(executor, ctx)
         code = spin_nodes(nodes, ex, wall_limit=120)
         if code != 0:
             raise RuntimeError(f"one process: {[n.error for n in nodes]}")
-        s = nodes[0]
+        CPU["net"] = (cpu[1] - cpu[0]) / s.run_samples * 1e6
         if prof is not None:
             profile += prof.lines(s.run_samples, "")
         return s.run_samples / (s.t_end - s.t_go)
@@ -273,6 +288,79 @@ def offline(files) -> tuple[float, int]:
     simulate(p, sc, sensored=False)  # warm-up
     r = min((simulate(p, sc, sensored=False) for _ in range(3)), key=lambda r: r.wall_s)
     return r.n / r.wall_s, r.n
+
+
+def python_only(files, domain: int, reps: int = 3) -> float:
+    """CPU us per sample of the lock-step's Python alone (``--profile``): the five nodes
+    in one context, each publication handed to the subscribing ports' ``_on_msg``
+    through a queue in this thread instead of DDS (no publish, take or executor; the
+    publishers are made, so the nodes are the same); the least of ``reps`` runs."""
+    import collections
+
+    import rclpy
+
+    from imdrive_ros.nodes.base import DriveNode
+    from imdrive_ros.nodes.container import NODE_CLASSES
+
+    scen, fast = files
+    queue: collections.deque = collections.deque()
+    readers: dict[str, list] = collections.defaultdict(list)
+    output = DriveNode.output
+
+    def queued_output(node, topic):
+        output(node, topic)
+        subs = readers[topic]
+
+        def publish(b):
+            for reader, port in subs:
+                queue.append((reader, port, b))
+
+        return publish
+
+    best = math.inf
+    DriveNode.output = queued_output
+    try:
+        for _ in range(reps):
+            ctx = rclpy.Context()
+            rclpy.init(
+                args=[
+                    "bench",
+                    "--ros-args",
+                    "--params-file",
+                    str(fast),
+                    "-p",
+                    f"scenario:={scen}",
+                    "-p",
+                    "mode:=sensorless",
+                    *EXTRA,
+                ],
+                context=ctx,
+                domain_id=domain,
+            )
+            readers.clear()
+            nodes = [cls(context=ctx) for cls in NODE_CLASSES]
+            try:
+                for node in nodes:
+                    for port in node.ports:
+                        readers[port.topic].append((node, port))
+                n = nodes[0].run_samples
+                c0 = time.process_time()
+                for node in nodes:
+                    node.begin(n)
+                while queue:
+                    node, port, b = queue.popleft()
+                    node._on_msg(port, b)
+                cpu = time.process_time() - c0
+                if any(node.state != "done" for node in nodes):
+                    raise RuntimeError(f"python only: {[node.error for node in nodes]}")
+                best = min(best, cpu / n * 1e6)
+            finally:
+                for node in nodes:
+                    node.destroy_node()
+                rclpy.try_shutdown(context=ctx)
+    finally:
+        DriveNode.output = output
+    return best
 
 
 # ---------------------------------------------------------------------------- profile
@@ -418,6 +506,7 @@ class RingMember:
         self.held: list = []
         self.done = False
         self.t_go = self.t_end = None
+        self.cpu_go = self.cpu_end = 0.0  # process CPU at the start and the end
         self.wake = None
 
     def _send(self, k: int) -> None:
@@ -436,7 +525,7 @@ class RingMember:
         k = (sec * 1_000_000_000 + nsec) // 100_000
         if self.i == 0:
             if k + 1 >= self.laps:
-                self.t_end = time.monotonic()
+                self.t_end, self.cpu_end = time.monotonic(), time.process_time()
                 self.done = True
                 self._wake()
                 return
@@ -464,7 +553,7 @@ class RingMember:
                 self.publish(raw)
 
     def start(self) -> None:
-        self.t_go = time.monotonic()
+        self.t_go, self.cpu_go = time.monotonic(), time.process_time()
         self._send(0)
 
 
@@ -557,7 +646,9 @@ def ring_one_process(laps: int, domain: int) -> float:
         ex.add_node(m.node)
     try:
         _spin_ring(members, ex)
-        return laps / (members[0].t_end - members[0].t_go)
+        m = members[0]
+        CPU["ring"] = (m.cpu_end - m.cpu_go) / laps * 1e6
+        return laps / (m.t_end - m.t_go)
     finally:
         ex.shutdown()
         for m in members:
@@ -616,14 +707,18 @@ def main(argv=None) -> int:
         rate, n_off = offline(files)
         print(f"offline simulator (sim.simulate, best of 3): {rate:.0f} steps/s")
         one, per = [], []  # (network, ring) per run
+        cpus = []  # one process: (network CPU us a step, ring CPU us a lap) per run
         for r in range(a.runs):
             # the ring just before and just after each network run (geometric mean): this
             # machine's speed drifts within seconds
             if a.only != "per-node":
                 ring = ring_one_process(n, a.domain_id)
+                ring_cpu = CPU["ring"]
                 net = one_process(files, a.domain_id, a.executor)
+                net_cpu = CPU["net"]
                 ring = math.sqrt(ring * ring_one_process(n, a.domain_id))
                 one.append((net, ring))
+                cpus.append((net_cpu, math.sqrt(ring_cpu * CPU["ring"])))
                 print(
                     f"run {r + 1}: all {len(NODES)} nodes in one process {net:7.0f} steps/s, "
                     f"bare ring of {RING} in one process {ring:7.0f}: ratio {net / ring:.2f}",
@@ -646,6 +741,7 @@ def main(argv=None) -> int:
             pairs.append((without, with_, got))
         prof_one: list[str] = []
         prof_per: list[str] = []
+        alone = python_only(files, a.domain_id) if a.profile and a.only != "per-node" else None
         if a.profile:
             if a.only != "per-node":
                 one_process(files, a.domain_id, a.executor, profile=prof_one)
@@ -668,6 +764,19 @@ def main(argv=None) -> int:
                 + ", ".join(f"{x[0] / x[1]:.2f}" for x in rows)
                 + ")"
             )
+    if cpus:
+        net_cpu, ring_cpu = (float(np.median([c[i] for c in cpus])) for i in (0, 1))
+        print(
+            f"  one process, CPU: network {net_cpu:.1f} us a step, ring {ring_cpu:.1f} us a lap "
+            f"(ratio {ring_cpu / net_cpu:.2f})"
+            + (
+                f"; the lock-step's Python alone (no DDS, python_only) {alone:.1f} us a step, "
+                f"so DDS, rcl and the executor {net_cpu - alone:.1f}: with no Python at all the "
+                f"ratio could be {ring_cpu / (net_cpu - alone):.2f} at most"
+                if alone is not None
+                else ""
+            )
+        )
     if pairs:
         w0, w1, got = (np.median([p[i] for p in pairs]) for i in range(3))
         print(

@@ -59,7 +59,14 @@ from ..core.params import SPECS, Spec
 from . import run_protocol as rp
 from .diagnostics import ERROR, OK, WARN, Diagnostics, status, worst
 from .params import check, declare, declare_drive_params, node_spec
-from .ports import KINDS, MSG_CLASSES, Limits, Port, lockstep_qos, raw_publisher
+from .ports import (
+    KINDS,
+    MSG_CLASSES,
+    Limits,
+    Port,
+    lockstep_qos,
+    raw_publisher,
+)
 from .run_protocol import CONTROL_READER_QOS, CONTROL_WRITER_QOS, ReadyReporter, Report
 
 DRIVE_NODES = ("plant", "inverter", "controller", "estimator")
@@ -274,8 +281,11 @@ class DriveNode(Node):
         raise NotImplementedError
 
     # ---------------------------------------------------------------- lock-step
-    def _on_msg(self, port: Port, raw) -> None:
-        if self.state is not RUNNING and self.state is not WAITING:
+    def _on_msg(self, port: Port, raw, info=None) -> None:
+        """A message of ``port``'s topic (CDR bytes; ``info``, the message info, is not
+        read: :class:`~.ports.LockstepSubscription`)."""
+        state = self.state
+        if state is not RUNNING and state is not WAITING:
             return
         try:
             t, vals = port.decode(raw)
@@ -284,7 +294,8 @@ class DriveNode(Node):
             return
         k, r = divmod(t, self.dt)
         k -= port.offset
-        if r or k < self.k or k in port.buf:
+        buf = port.buf
+        if r or k < self.k or k in buf:
             if not r and k >= self._k_first and not shared(port.topic):
                 self.mixed(port.topic, f"a second message for sample {k}")
                 return
@@ -297,7 +308,7 @@ class DriveNode(Node):
             return
         lim = port.limit
         for v in vals:
-            if not abs(v) <= lim:  # NaN fails this too
+            if not -lim <= v <= lim:  # |v| <= lim; NaN fails this too
                 self._reject(port, k, vals)
                 vals = port.hold
                 break
@@ -310,8 +321,8 @@ class DriveNode(Node):
                     f"{port.burst} rejected message(s)"
                 )
                 port.burst = 0
-        port.buf[k] = vals
-        if k == self.k and self.state is RUNNING:
+        buf[k] = vals
+        if k == self.k and state is RUNNING:
             self._advance()
 
     def check_publishers(self) -> None:
@@ -363,22 +374,25 @@ class DriveNode(Node):
             )
 
     def _advance(self) -> None:
+        """Step every complete sample from ``self.k`` on (docs/design.md §7.1). The lean
+        path of the lock-step: whether sample k is complete is asked port by port (no
+        KeyError raised and caught per message: measured ~0.7 us a time, 8 a sample)."""
         ports = self.ports
         while self.state is RUNNING:
             k = self.k
             if k > self.last:
                 self._finish()
                 return
-            try:
-                vals = [p.buf[k] for p in ports]
-            except KeyError:  # sample k is not complete yet
-                return
             for p in ports:
-                del p.buf[k]
+                if k not in p.buf:
+                    return  # sample k is not complete yet
+            vals = []
+            for p in ports:
+                vals.append(p.buf.pop(k))
                 if p.bad and k in p.bad:
                     p.bad.discard(k)
                     p.held_run += 1
-                else:
+                elif p.held_run:
                     p.held_run = 0
             try:
                 self.step(k, *vals)
