@@ -63,6 +63,7 @@ from .ports import (
     KINDS,
     MSG_CLASSES,
     Limits,
+    LockstepSubscription,
     Port,
     lockstep_qos,
     raw_publisher,
@@ -235,8 +236,14 @@ class DriveNode(Node):
         """A lock-step input of ``kind`` (``xyz``, ``xy``, ``velocity``, ``torque_z``)."""
         port = Port.of(topic, kind, limit, offset)
         msgtype = T.TYPES.get(topic) or KINDS[kind].msgtype  # contract type, else by kind
-        port.sub = self.create_subscription(
-            MSG_CLASSES[msgtype], topic, functools.partial(self._on_msg, port), self.qos, raw=True
+        port.sub = LockstepSubscription.of(
+            self.create_subscription(
+                MSG_CLASSES[msgtype],
+                topic,
+                functools.partial(self._on_msg, port),
+                self.qos,
+                raw=True,
+            )
         )
         self.ports.append(port)
         self.ready.subs[topic] = port.sub

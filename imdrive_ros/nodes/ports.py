@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -56,6 +57,41 @@ def raw_publisher(pub) -> Callable[[bytes], None]:
     254 against 223 us CPU per sample (median of the 5 quietest of 10 runs each), best
     3990 against 4590 steps/s. That 13 % is kept; ``publish`` where the handle lacks it."""
     return getattr(pub.handle, "publish_raw", None) or pub.publish
+
+
+class _Plain:
+    """An rclpy enum member as the EventsExecutor reads it: a plain ``value``."""
+
+    def __init__(self, value: int):
+        self.value = value
+
+
+class LockstepSubscription(Subscription):
+    """A lock-step input's subscription, read cheaply by the executor.
+
+    rclpy's EventsExecutor (C++) reads ``handle``, ``callback``, ``_callback_type.value``
+    and ``CallbackType.MessageOnly.value`` of the subscription on every message it
+    delivers; in rclpy the first two are Python properties and the last two Python enum
+    descriptors: measured here 0.23 + 0.25 + 0.60 + 1.26 = 2.3 us an event, 11 events a
+    sample in the one-process network. Here they are plain attributes
+    (:meth:`of`: the class of a made subscription is switched to this one, its handle
+    and callback copied). The message-only callback type is a plain value, not rclpy's
+    enum member, so the Python executors (``single``) take the callback as one that
+    wants the message info too: the callback must accept ``(msg, info=None)``."""
+
+    class CallbackType:  # the executor compares the two values
+        MessageOnly = _Plain(Subscription.CallbackType.MessageOnly.value)
+
+    handle = callback = None  # shadow rclpy's properties: the instance's values are read
+
+    @classmethod
+    def of(cls, sub: Subscription) -> Subscription:
+        """Make ``sub`` (a message-only subscription) one of these; returns it."""
+        handle, callback = sub.handle, sub.callback
+        sub.__class__ = cls
+        sub.handle, sub.callback = handle, callback
+        sub._callback_type = cls.CallbackType.MessageOnly
+        return sub
 
 
 @dataclass(frozen=True)
