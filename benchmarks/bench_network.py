@@ -25,7 +25,8 @@ printed), the load average before and after stated.
 buffer work per node, us/sample), and the lock-step's Python alone (:func:`python_only`:
 the nodes joined by a queue instead of DDS) beside the process CPU a step of the
 one-process network and of its ring: what DDS, rcl and the executor take, so the best
-ratio to the ring that cutting Python could reach.
+ratio to the ring that cutting Python could reach; and what one delivered message and
+one publish with no reader cost (:func:`delivery_cost`).
 Run: .venv/bin/python benchmarks/bench_network.py [--samples N] [--runs R] [--profile]
      [--telemetry-every N] [--only one|per-node] [--executor events|single] [--viewer PAIRS]
 """
@@ -361,6 +362,64 @@ def python_only(files, domain: int, reps: int = 3) -> float:
     finally:
         DriveNode.output = output
     return best
+
+
+def delivery_cost(domain: int, batch: int = 1000, batches: int = 10, reps: int = 5):
+    """(CPU us a message the EventsExecutor delivers to a lock-step subscription, CPU us a
+    publish with no reader) in one process (``--profile``): the least of ``reps`` runs of
+    ``batches`` x ``batch`` messages published first, then taken by spinning."""
+    import rclpy
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.node import Node
+    from rclpy.task import Future
+
+    from imdrive_ros.nodes.ports import LockstepSubscription, lockstep_qos
+    from imdrive_ros.nodes.runtime import make_executor
+    from imdrive_ros.wire import cdr_vector3_stamped
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    raw = cdr_vector3_stamped(0, "abc", 1.0, 2.0, 3.0)
+    take = publish = math.inf
+    try:
+        for r in range(reps):
+            node = Node(f"bench_delivery_{r}", context=ctx)
+            got, done = [0], [Future()]
+
+            def on_msg(b, info=None, got=got, done=done):
+                got[0] += 1
+                if got[0] == batch:
+                    done[0].set_result(True)
+
+            topic = f"/bench_delivery/m{r}"
+            LockstepSubscription.of(
+                node.create_subscription(Vector3Stamped, topic, on_msg, lockstep_qos(), raw=True)
+            )
+            pub = node.create_publisher(Vector3Stamped, topic, lockstep_qos())
+            lone = node.create_publisher(Vector3Stamped, f"{topic}_unread", lockstep_qos())
+            ex = make_executor("events", ctx)
+            ex.add_node(node)
+            t_end = time.monotonic() + 10.0
+            while pub.get_subscription_count() < 1 and time.monotonic() < t_end:
+                time.sleep(0.01)
+            cpu = 0.0
+            for _ in range(batches):
+                got[0], done[0] = 0, Future()
+                for _ in range(batch):
+                    pub.handle.publish_raw(raw)
+                c0 = time.process_time()
+                ex.spin_until_future_complete(done[0], timeout_sec=30.0)
+                cpu += time.process_time() - c0
+            take = min(take, cpu / (batch * batches) * 1e6)
+            c0 = time.process_time()
+            for _ in range(batch):
+                lone.handle.publish_raw(raw)
+            publish = min(publish, (time.process_time() - c0) / batch * 1e6)
+            ex.shutdown()
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    return take, publish
 
 
 # ---------------------------------------------------------------------------- profile
@@ -742,6 +801,7 @@ def main(argv=None) -> int:
         prof_one: list[str] = []
         prof_per: list[str] = []
         alone = python_only(files, a.domain_id) if a.profile and a.only != "per-node" else None
+        cost = delivery_cost(a.domain_id) if a.profile and a.only != "per-node" else None
         if a.profile:
             if a.only != "per-node":
                 one_process(files, a.domain_id, a.executor, profile=prof_one)
@@ -776,6 +836,12 @@ def main(argv=None) -> int:
                 if alone is not None
                 else ""
             )
+        )
+    if cost is not None:
+        print(
+            f"  one process, one message: {cost[0]:.2f} us CPU a message the EventsExecutor "
+            f"delivers (a step of the network needs 11, a lap of the ring 4), {cost[1]:.2f} us "
+            "a publish with no reader (the network makes 7 a step at telemetry.every = 1)"
         )
     if pairs:
         w0, w1, got = (np.median([p[i] for p in pairs]) for i in range(3))

@@ -330,6 +330,9 @@ class DriveNode(Node):
                 port.burst = 0
         buf[k] = vals
         if k == self.k and state is RUNNING:
+            for p in self.ports:  # step only a complete sample (saves the call otherwise)
+                if k not in p.buf:
+                    return
             self._advance()
 
     def check_publishers(self) -> None:

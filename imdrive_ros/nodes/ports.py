@@ -72,10 +72,11 @@ class LockstepSubscription(Subscription):
     rclpy's EventsExecutor (C++) reads ``handle``, ``callback``, ``_callback_type.value``
     and ``CallbackType.MessageOnly.value`` of the subscription on every message it
     delivers; in rclpy the first two are Python properties and the last two Python enum
-    descriptors: measured here 0.23 + 0.25 + 0.60 + 1.26 = 2.3 us an event, 11 events a
-    sample in the one-process network. Here they are plain attributes
-    (:meth:`of`: the class of a made subscription is switched to this one, its handle
-    and callback copied). The message-only callback type is a plain value, not rclpy's
+    descriptors. Here they are plain attributes (:meth:`of`: the class of a made
+    subscription is switched to this one, its handle and callback copied). Measured
+    (``bench_network.py``'s :func:`delivery_cost` way, 9 alternating runs, load 16.5):
+    3.66 -> 3.26 us CPU a delivered message (min; median 3.77 -> 3.47), 11 a sample in
+    the one-process network. The message-only callback type is a plain value, not rclpy's
     enum member, so the Python executors (``single``) take the callback as one that
     wants the message info too: the callback must accept ``(msg, info=None)``."""
 
