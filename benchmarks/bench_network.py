@@ -24,9 +24,10 @@ printed), the load average before and after stated.
 ``--profile``: then one run of each mode with :class:`Profile` (publish, decode, step,
 buffer work per node, us/sample), and the lock-step's Python alone (:func:`python_only`:
 the nodes joined by a queue instead of DDS) beside the process CPU a step of the
-one-process network and of its ring: what DDS, rcl and the executor take, so the best
-ratio to the ring that cutting Python could reach; and what one delivered message and
-one publish with no reader cost (:func:`delivery_cost`).
+one-process network and of its ring: what the rest takes (DDS, rcl, the executor; and
+the nodes' Python runs slower between them than alone, so the rest is an upper bound),
+so what cutting the nodes' Python could reach at least; and what one delivered message
+and one publish with no reader cost (:func:`delivery_cost`).
 Run: .venv/bin/python benchmarks/bench_network.py [--samples N] [--runs R] [--profile]
      [--telemetry-every N] [--only one|per-node] [--executor events|single] [--viewer PAIRS]
 """
@@ -831,8 +832,9 @@ def main(argv=None) -> int:
             f"(ratio {ring_cpu / net_cpu:.2f})"
             + (
                 f"; the lock-step's Python alone (no DDS, python_only) {alone:.1f} us a step, "
-                f"so DDS, rcl and the executor {net_cpu - alone:.1f}: with no Python at all the "
-                f"ratio could be {ring_cpu / (net_cpu - alone):.2f} at most"
+                f"the rest (DDS, rcl, the executor, and the Python slowed by running between "
+                f"them) {net_cpu - alone:.1f}: were that Python free, the ratio would be at least "
+                f"{ring_cpu / (net_cpu - alone):.2f}"
                 if alone is not None
                 else ""
             )
