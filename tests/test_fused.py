@@ -127,10 +127,14 @@ CASES = {
         SHORT,
         False,
     ),
-    # the gate closes again (dead time without compensation: the ASMO's flux collapses
-    # during the fast ramp, and the drive trips afterwards; 3 us: since issue 20's leak of
-    # q (design §3.4 (R3)) the ASMO holds its flux at the former 2 us)
-    "dead_time_gate_closes": ({"inverter.t_d": 3.0e-6}, SHORT, True),
+    # the gate closes again (the plant's R_s x2 against the model: the ASMO's flux collapses
+    # during the fast ramp, and the drive trips afterwards; 3 us of dead time did it until
+    # the ASMO modelled the dead-time voltage (design §3.6 (R11)): it holds its flux there now)
+    "gate_closes": (
+        {},
+        SHORT + "  plant_events:\n    - {t: 0.0, param: R_s, scale: 2.0}\n",
+        True,
+    ),
     # sensor errors
     "noise_offset_quantum": ({}, NOISY, False),
     # limits, field weakening, flux ripple
@@ -156,7 +160,7 @@ CASES = {
 def test_short_runs_fused_equal_stepwise(case):
     over, text, sensored = CASES[case]
     r = both(over, text, sensored)
-    if case == "dead_time_gate_closes":
+    if case == "gate_closes":
         assert any("gate closed" in h[2] for h in r.health)
         assert r.error is None or "over-current trip" in r.error
     else:

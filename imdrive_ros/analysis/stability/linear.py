@@ -213,6 +213,11 @@ def _asmo_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
         f.append(Field("eta", "real", m.eta))
     if e.lambda_Rs > 0.0:
         f.append(Field("a_s", "real", m.a_s))
+    from ...core.observers import asmo as A
+
+    dead = A.asmo_constants(p)[A.AC.dv_dead] != 0.0  # the dead-time voltage model (R11)
+    if dead and p.controller.delay:
+        f.append(Field("vn", "vec", p.inverter.V_dc))
     left = {
         "z_re": "overwritten by the correction before the prediction reads it",
         "z_im": "overwritten by the correction before the prediction reads it",
@@ -222,6 +227,11 @@ def _asmo_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
         "w_b": "diagnostic: recomputed from s2 and |psi_hat| every correction",
         "d": "diagnostic: k1·u of the last correction (read only by set_state)",
     }
+    left["vd_re"] = left["vd_im"] = (
+        "(R11): set by the correction from the measured current (or vn) before the prediction"
+    )
+    if not (dead and p.controller.delay):
+        left["vn_re"] = left["vn_im"] = "(R11): no dead time or no delay: vn not used"
     for n in ("nu", "lost", "t_lost", "n_lost", "t_lost0"):  # (R10): the health flag only
         left[n] = "diagnostic: the loss-of-track test (R10) feeds the health, never the estimate"
     if not options:

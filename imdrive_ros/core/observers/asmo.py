@@ -71,7 +71,8 @@ import math
 import numpy as np
 
 from .. import _kernels
-from .._kernels import im_observer_heun, layout, new_vector, smo_switch
+from .._kernels import clarke, im_observer_heun, inv_clarke, layout, new_vector, smo_switch
+from ..inverter import dead_time_comp
 from ..params import Params
 from .base import (
     EO,
@@ -95,8 +96,10 @@ AS = layout(
     "AsmoState",
     "i_re i_im psi_re psi_im z_re z_im e_prev_re e_prev_im s2 q_re q_im m_re m_im mlp_re "
     "mlp_im wef tef x t_I tau_L w_b d eta w_r K2_re K2_im a_s zf_re zf_im nu lost t_lost "
-    "n_lost t_lost0",
+    "n_lost t_lost0 vd_re vd_im vn_re vn_im",
 )
+# (vd: the inverter's dead-time voltage the next prediction subtracts from the command,
+# vn: the one of the latest measured current, waiting for its command; (R0))
 # Constants (asmo_constants): the rules of §3.7 from the motor data, T_s and the gains.
 AC = layout(
     "AsmoConst",
@@ -104,7 +107,7 @@ AC = layout(
     "w_q k_l pw_motoring L_m_kT wb_min wb_max e_tgt k_n g_inv s2_a wef_a tef_a w_proj tq0 imin2 "
     "zf_a w_n2 lambda_eta eta_min eta_max eta_w_min eta_T_min eta_law eta_eps_max "
     "eta_rate_max lambda_Rs Rs_w_max phi_min2 a_s_min a_s_max nu_a nu_n nu_on nu_off "
-    "e_lost2 lost_rpm",
+    "e_lost2 lost_rpm dv_dead i_band dt_lag",
 )
 # codes of the flux_gain and eta_law options in the constant vector
 UNITY, SCHEDULED, HYBRID = 0.0, 1.0, 2.0
@@ -133,6 +136,32 @@ def motoring_py(w_e, w_sl, eta, kappa):
 motoring = _kernels.jit(motoring_py, inline=True)
 
 
+def dead_time_voltage_py(st, c, i_re, i_im):
+    """(R11) the inverter's dead-time voltage of the command the next prediction integrates,
+    from the measured current i_k (design §3.6): the pole error -sgn(i_x)·e, e = V_dc·t_d/T_s
+    + V_on, sgn linear within ±i_band, as phase-to-neutral voltages (the controller's
+    compensation formula, ``inverter.dead_time_comp``) on the balanced phase currents of
+    i_k, in alpha-beta. The command stamped t_k was computed from i_{k-1} when
+    ``controller.delay`` = 1 (the current the compensation and the inverter's sign read),
+    so vd takes the last sample's vn then; with delay 0, i_k's own. Mutates ``st``."""
+    if c[AC.dv_dead] == 0.0:
+        return
+    ia, ib, ic = inv_clarke(i_re, i_im)
+    da, db, dc = dead_time_comp(ia, ib, ic, c[AC.dv_dead], c[AC.i_band])
+    v_re, v_im = clarke(da, db, dc)
+    if c[AC.dt_lag] != 0.0:
+        st[AS.vd_re] = st[AS.vn_re]
+        st[AS.vd_im] = st[AS.vn_im]
+        st[AS.vn_re] = v_re
+        st[AS.vn_im] = v_im
+    else:
+        st[AS.vd_re] = v_re
+        st[AS.vd_im] = v_im
+
+
+dead_time_voltage = _kernels.jit(dead_time_voltage_py, inline=True)
+
+
 def asmo_correct_py(st, c, i_re, i_im, gate_open):
     """Correction of sample k (module docstring; design §3.4 (R1)-(R9)); mutates ``st``.
 
@@ -147,6 +176,7 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
     z_re, z_im = smo_switch(i_re, i_im, ih_re, ih_im, c[AC.K1], c[AC.Phi])  # (8)
     st[AS.z_re] = z_re
     st[AS.z_im] = z_im
+    dead_time_voltage(st, c, i_re, i_im)  # (R11), for the prediction
     eta = st[AS.eta]
     w_r = st[AS.w_r]
     n_p = c[AC.n_p]
@@ -379,9 +409,12 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
 
 def asmo_predict_py(st, c, v_re, v_im):
     """Heun/RK2 step of (9)-(10) over one period with v, z, w_r_hat, eta_hat held
-    (u = b·v + z, q = K2·z); returns the new |psi_hat|."""
+    (u = b·v + z, q = K2·z; v the command less the dead-time voltage vd of (R11));
+    returns the new |psi_hat|."""
     z_re = st[AS.z_re]
     z_im = st[AS.z_im]
+    v_re -= st[AS.vd_re]  # (R11): the applied voltage the inverter makes of the command
+    v_im -= st[AS.vd_im]
     i_re, i_im, p_re, p_im = im_observer_heun(
         st[AS.i_re],
         st[AS.i_im],
@@ -500,6 +533,9 @@ def asmo_constants(params: Params) -> np.ndarray:
     nu_a = 1.0 - math.exp(-T_s * r["wb_max"])
     nu_n = 4.0 / (2.0 - e.K1 * T_s / e.Phi)
     w_lost = eta_nom * m.L_m / m.k_T * m.T_rated / (psi_r_nom * psi_r_nom)
+    inv = params.inverter
+    applied = params.estimator.voltage_source == "applied"
+    dv_dead = 0.0 if applied else inv.V_dc * inv.t_d / T_s + inv.V_on
     return new_vector(
         AC,
         K1=e.K1,
@@ -557,6 +593,11 @@ def asmo_constants(params: Params) -> np.ndarray:
         nu_off=nu_n,
         e_lost2=(e.Phi / e.K1 * m.c * w_lost) ** 2,
         lost_rpm=w_lost / m.n_p * 30.0 / math.pi,
+        # (R11) the inverter's dead-time voltage (its nominal data, as the controller's
+        # compensation reads them; none when the estimator is fed the applied voltage)
+        dv_dead=dv_dead,
+        i_band=params.inverter.i_band,
+        dt_lag=1.0 if params.controller.delay else 0.0,
     )
 
 
@@ -607,6 +648,10 @@ class ASMO(ObserverBase, name="asmo"):
             t_lost=-1.0,
             n_lost=z,
             t_lost0=-1.0,
+            vd_re=z,
+            vd_im=z,
+            vn_re=z,
+            vn_im=z,
         )
         self._gc[OBC.fault_samples] = int(round(self.FAULT_AFTER / T_s))
         self._correct_block, self._predict_block = asmo_correct_block, asmo_predict_block
