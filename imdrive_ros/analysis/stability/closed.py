@@ -392,6 +392,7 @@ def simulate_with(params: Params, scenario, const: dict[str, float] | None = Non
     from ...core.inverter import CurrentSensor
     from ...sim import simulate
 
-    d = Drive(params, sensored=False, sensor=CurrentSensor.from_spec(scenario.sensor))
+    sensor = CurrentSensor.from_spec(scenario.sensor)
+    d = Drive(params, sensored=False, sensor=sensor, plant=scenario.plant)  # as simulate's own
     set_constants(d.estimator.estimator, const)
     return simulate(params, scenario, sensored=False, drive=d), d

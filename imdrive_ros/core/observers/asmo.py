@@ -29,7 +29,11 @@ correct (sample k, measured i_k; ``_kernels``-style function :func:`asmo_correct
     nu = LPF_wd(|e_i|²), w_d = K1/(4 Phi): lost track while nu > nu_on·sigma_ab² + e_lost²,
     e_lost = (Phi/K1)·c·|psi_hat|·(rated slip), until nu < nu_off·sigma_ab² + e_lost²/4;
     reported (health LOST), no state changed on it (self-recovery, design §3.7)          (R10)
-predict (Heun/RK2 over [t_k, t_{k+1}) with the voltage stamped t_k, z held):
+    vd = Clarke{e·(sgn_b(i_x) - mean sgn_b)}, e = V_dc·t_d/T_s + V_on, on the phases of the
+    measured i_{k-delay}: the inverter's dead-time voltage, taken off the command in the
+    prediction (nominal inverter data of imdrive.params, as the controller's compensation
+    reads them; design §3.6, docs/asmo_dead_time.md)                                    (R11)
+predict (Heun/RK2 over [t_k, t_{k+1}) with the voltage stamped t_k less vd, z held):
     di_hat/dt  = -(R_s/sigma L_s)·i_hat + c·[eta_hat·(psi_hat - L_m·i_hat) - j·w_r_hat·psi_hat]
                  + b·v_s + z                                                           (9)
     dpsi_hat/dt = eta_hat·(L_m·i_hat - psi_hat) + j·w_r_hat·psi_hat + (g - 1)·z/c      (10)
