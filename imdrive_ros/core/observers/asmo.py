@@ -111,7 +111,7 @@ AC = layout(
     "w_q k_l pw_motoring L_m_kT wb_min wb_max e_tgt k_n g_inv s2_a wef_a tef_a w_proj tq0 imin2 "
     "zf_a w_n2 lambda_eta eta_min eta_max eta_w_min eta_T_min eta_law eta_eps_max "
     "eta_rate_max lambda_Rs Rs_w_max phi_min2 a_s_min a_s_max nu_a nu_n nu_on nu_off "
-    "e_lost2 lost_rpm dv_dead i_band dt_lag",
+    "e_lost2 lost_rpm dv_dead i_band dt_lag mlp_a0",
 )
 # codes of the flux_gain and eta_law options in the constant vector
 UNITY, SCHEDULED, HYBRID = 0.0, 1.0, 2.0
@@ -255,7 +255,11 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
     # (R6) DC of m faded near f_e = 0 (a steady z is a bias there, not a speed error):
     #      m_u = m - fade·m_lp, m_lp = LPF_wq(m), fade = 1/(1 + (w_e,f/w_q)²), on w_e_hat
     #      low-passed at lambda0 (the raw one closes a one-sample loop with the DC of m)
-    b = T_s * c[AC.w_q]
+    #      While the gate is closed there is no speed law: a DC of m at f_e ~ 0 (a voltage
+    #      error across i_s while magnetising, e.g. what is left of the dead time) is bias
+    #      only, so m_lp follows it at lambda0 (mlp_a0) and the gate opens on m_u ~ 0
+    #      instead of releasing e^(-w_q·t) of it through k1·u (docs/asmo_dead_time.md §5)
+    b = T_s * c[AC.w_q] if gate_open else c[AC.mlp_a0]
     st[AS.mlp_re] += b * (m_re - st[AS.mlp_re])
     st[AS.mlp_im] += b * (m_im - st[AS.mlp_im])
     wef += c[AC.wef_a] * (w_e - wef)
@@ -602,6 +606,7 @@ def asmo_constants(params: Params) -> np.ndarray:
         dv_dead=dv_dead,
         i_band=params.inverter.i_band,
         dt_lag=1.0 if params.controller.delay else 0.0,
+        mlp_a0=min(T_s * lambda0, 1.0),  # (R6) rate of m_lp while the gate is closed
     )
 
 
