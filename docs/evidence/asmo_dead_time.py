@@ -8,8 +8,9 @@ The runs are the realistic map's draws with t_d = 2 us (``config/sweeps/realism.
 Monte Carlo seed 1 by default: the spec's own case texts), run in process with
 :func:`imdrive_ros.analysis.stability.closed.simulate_with`, so that one path of the ASMO
 can be switched by its constant (set by name in the constant vector): ``before`` = the
-ASMO without the model (``dv_dead = 0``), and one path changed on top of it; ``after`` =
-the shipped constants. ``equiv`` runs the same draws with no dead time but the plant's R_s
+ASMO without the model (``dv_dead = 0``) and with m_lp at w_q while the gate is closed
+(``mlp_a0 = T_s·w_q``), and one path changed on top of it; ``after`` = the shipped
+constants. ``equiv`` runs the same draws with no dead time but the plant's R_s
 multiplied by ``RS_EQ`` (the dead time's in-phase fundamental as a resistance), for the
 ASMO and the two best baselines. Status per run: tripped, diverged (the sweep's
 divergence rule), recovered (a loss-of-track event, R10), else ok; loss of control is not
@@ -35,19 +36,26 @@ from imdrive_ros.analysis.stability.closed import simulate_with
 from imdrive_ros.analysis.sweep.case import params_of, scenario_of
 from imdrive_ros.analysis.sweep.spec import expand, parse_spec
 from imdrive_ros.core.metrics import RPM, divergence_time, window_stats
-from imdrive_ros.core.observers.asmo import AS
+from imdrive_ros.core.observers.asmo import AC, AS, asmo_constants
+from imdrive_ros.core.params import load_params
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = Path(__file__).resolve().parent / "dead_time"
 SPEC = ROOT / "config" / "sweeps" / "realism.yaml"
-BEFORE = {"dv_dead": 0.0}  # the ASMO fed the command as if it were the applied voltage
+_C = asmo_constants(load_params())
+# the ASMO before this work: fed the command as if it were the applied voltage, and the DC
+# low-pass m_lp (R6) at w_q while the gate is closed
+MLP_WQ = {"mlp_a0": float(_C[AC.T_s] * _C[AC.w_q])}
+BEFORE = {"dv_dead": 0.0, **MLP_WQ}
 VARIANTS = {  # name: constants (one path changed on top of BEFORE), after = shipped
     "before": BEFORE,
     "before, noise estimate frozen at the prior (w_b 350 rad/s)": {**BEFORE, "s2_a": 0.0},
     "before, R_s projection (R2), (R8) off": {**BEFORE, "w_proj": 1e-9},
     "before, flux gain unity": {**BEFORE, "flux_gain": 0.0},
     "before, leak k_l 0.3": {**BEFORE, "k_l": 0.3},
-    "after (shipped: the dead-time model (R11))": {},
+    "the dead-time model (R11) alone": MLP_WQ,
+    "m_lp at lambda0 while the gate is closed (R6) alone": {"dv_dead": 0.0},
+    "after (shipped: both)": {},
 }
 # the dead time's fundamental (4/pi)·V_dc·t_d/T_s = 8.15 V, in phase with i_s, over |i_s|
 # 5.5 A (no load) ... 7.5 A (rated): 1.1-1.5 ohm, R_s x1.7-2.0; the middle
@@ -160,9 +168,10 @@ def main(argv):
             **({"t_d = 2 us": summary(res_td)} if res_td else {}),
         }
         print(obs, out["equiv"][obs], flush=True)
-    res = [run(c) for c in draws(seed, t_d=0.0)]
-    out["t_d = 0 draws (the ASMO, before = after)"] = summary(res)
-    print("t_d = 0", summary(res), flush=True)
+    for tag, const in (("before", BEFORE), ("after", {})):
+        res = [run(c, const) for c in draws(seed, t_d=0.0)]
+        out[f"t_d = 0 draws, {tag}"] = summary(res)
+        print("t_d = 0", tag, summary(res), flush=True)
     dest = OUT / ("paths.json" if seed == 1 else f"paths_seed{seed}.json")
     dest.write_text(json.dumps(out, indent=1) + "\n")
     print("written", dest)
