@@ -405,6 +405,7 @@ def simulate_with(
     from ...core.inverter import CurrentSensor
     from ...sim import simulate
 
-    d = Drive(params, sensored=False, sensor=CurrentSensor.from_spec(scenario.sensor))
+    sensor = CurrentSensor.from_spec(scenario.sensor)
+    d = Drive(params, sensored=False, sensor=sensor, plant=scenario.plant)  # as simulate's own
     set_constants(cast(ObserverBase, d.estimator.estimator), const)
     return simulate(params, scenario, sensored=False, drive=d), d
