@@ -1,4 +1,4 @@
-"""The ASMO's model of the inverter's dead-time voltage (docs/design.md §3.6 (R11),
+"""The observers' model of the inverter's dead-time voltage (docs/design.md §3.6 (R11),
 docs/asmo_dead_time.md).
 
 * the voltage it takes off the command is the one the averaging inverter takes off: with
@@ -18,8 +18,9 @@ import pytest
 from imdrive_ros.analysis.stability.closed import simulate_with
 from imdrive_ros.core.lockstep import Drive, lockstep_sample
 from imdrive_ros.core.metrics import RPM
-from imdrive_ros.core.observers.asmo import ASMO_CONST, ASMO_STATE
+from imdrive_ros.core.observers.base import BASE_CONST, BASE_STATE
 from imdrive_ros.core.params import load_params
+from imdrive_ros.core.registry import ESTIMATORS, make_estimator
 from imdrive_ros.core.scenario import parse_scenario
 from imdrive_ros.core.transforms import abc_to_ab
 
@@ -43,13 +44,13 @@ def test_the_model_is_the_voltage_the_inverter_takes_off(comp, delay):
         {"inverter.t_d": 2.0e-6, "controller.dead_time_comp": comp, "controller.delay": delay}
     )
     d = Drive(p, sensored=False)
-    st = d.estimator.estimator.vectors().st
+    g = d.estimator.estimator.vectors().g  # (R11) lives in the state every observer shares
     e = p.inverter.V_dc * p.inverter.t_d / p.drive.T_s
     err = []
     for k in range(4000):  # magnetising, the gate opening, the start of a ramp
         io = lockstep_sample(d, 0.0 if k < 2500 else (k - 2500) * 1e-4 * 300.0, 0.0)
         gap = abc_to_ab(*io.v_ref_abc) - abc_to_ab(*io.v_abc)  # command less applied
-        err.append(abs(complex(st[ASMO_STATE.vd_re], st[ASMO_STATE.vd_im]) - gap))
+        err.append(abs(complex(g[BASE_STATE.vd_re], g[BASE_STATE.vd_im]) - gap))
         if k == 3999:
             assert abs(gap) > 0.9 * e  # the dead time is there (4/3·e on a phase axis)
     assert max(err) < 1e-9 * e
@@ -71,12 +72,20 @@ def test_at_standstill_the_dead_time_no_longer_kicks_the_estimate(seed):
     assert out["model"] < 0.5 * LOST_RPM, out  # 3.5-15 rpm measured (noise)
 
 
-def test_fed_the_applied_voltage_nothing_is_subtracted():
-    from imdrive_ros.core.observers.asmo import asmo_constants
-
-    p = load_params({"inverter.t_d": 2.0e-6, "estimator.voltage_source": "applied"})
-    assert asmo_constants(p)[ASMO_CONST.dv_dead] == 0.0
-    q = load_params({"inverter.t_d": 2.0e-6, "inverter.V_on": 0.5})
-    assert asmo_constants(q)[ASMO_CONST.dv_dead] == pytest.approx(
+@pytest.mark.parametrize("name", list(ESTIMATORS))
+def test_every_observer_gets_the_model_and_none_when_fed_the_applied_voltage(name):
+    """(R11) is the observers' input, not the ASMO's alone: every observer's shared
+    constants carry it (the baselines are compared on the same voltage), and none is
+    subtracted from the applied voltage."""
+    p = load_params({"inverter.t_d": 2.0e-6, "estimator.type": name})
+    assert make_estimator(p).vectors().gc[BASE_CONST.dv_dead] == pytest.approx(
+        320.0 * 2e-6 / 1e-4, rel=1e-12
+    )
+    q = load_params(
+        {"inverter.t_d": 2.0e-6, "estimator.voltage_source": "applied", "estimator.type": name}
+    )
+    assert make_estimator(q).vectors().gc[BASE_CONST.dv_dead] == 0.0
+    r = load_params({"inverter.t_d": 2.0e-6, "inverter.V_on": 0.5, "estimator.type": name})
+    assert make_estimator(r).vectors().gc[BASE_CONST.dv_dead] == pytest.approx(
         320.0 * 2e-6 / 1e-4 + 0.5, rel=1e-12
     )

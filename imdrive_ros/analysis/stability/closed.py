@@ -42,7 +42,7 @@ from ...core import metrics
 from ...core.dsfoc import DSFOC_STATE
 from ...core.lockstep import Drive, lockstep_sample
 from ...core.machine import MACHINE_STATE, InductionMachine
-from ...core.observers.base import ObserverBase
+from ...core.observers.base import BASE_CONST, ObserverBase
 from ...core.params import Params
 from ...core.registry import estimator_info
 from ...core.transforms import ab_to_abc, abc_to_ab
@@ -59,15 +59,21 @@ _CTL = ("tau_i", "x_psi", "x_d", "x_q")  # DSFOC integrators (synchronous frame:
 
 
 def set_constants(est: ObserverBase, const: dict[str, float] | None) -> None:
-    """Set entries of an estimator's constant vector by their layout names (a study that
-    switches one path of the observer off); ValueError naming an unknown entry."""
+    """Set entries of an estimator's constant vector, or of the constants every observer
+    shares (:data:`BASE_CONST`, e.g. the dead-time model's ``dv_dead``), by their layout
+    names (a study that switches one path of the observer off); ValueError naming an
+    unknown entry."""
     if not const:
         return
-    lay, c = type(est).const_layout, est.vectors().c
+    vec = est.vectors()
+    lay, c = type(est).const_layout, vec.c
     for k, v in const.items():
-        if k not in lay._fields:
+        if k in lay._fields:
+            c[getattr(lay, k)] = float(v)
+        elif k in BASE_CONST._fields:
+            vec.gc[getattr(BASE_CONST, k)] = float(v)
+        else:
             raise ValueError(f"{est.name}: no constant {k!r} to set")
-        c[getattr(lay, k)] = float(v)
 
 
 class ClosedLoopMap:

@@ -76,8 +76,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import _kernels
-from .._kernels import clarke, im_observer_heun, inv_clarke, new_vector, smo_switch
-from ..inverter import dead_time_comp
+from .._kernels import im_observer_heun, new_vector, smo_switch
 from ..params import Params
 from .base import (
     BASE_CONST,
@@ -134,12 +133,6 @@ class AsmoState(NamedTuple):
     t_lost: int = 31
     n_lost: int = 32
     t_lost0: int = 33
-    # vd: the inverter's dead-time voltage the next prediction subtracts from the command,
-    # vn: the one of the latest measured current, waiting for its command; (R11)
-    vd_re: int = 34
-    vd_im: int = 35
-    vn_re: int = 36
-    vn_im: int = 37
 
 
 ASMO_STATE = AsmoState()
@@ -197,10 +190,7 @@ class AsmoConst(NamedTuple):
     nu_off: int = 47
     e_lost2: int = 48
     lost_rpm: int = 49
-    dv_dead: int = 50
-    i_band: int = 51
-    dt_lag: int = 52
-    mlp_a0: int = 53
+    mlp_a0: int = 50
 
 
 ASMO_CONST = AsmoConst()
@@ -233,32 +223,6 @@ def motoring_py(w_e, w_sl, eta, kappa):
 motoring = _kernels.jit(motoring_py, inline=True)
 
 
-def dead_time_voltage_py(st, c, i_re, i_im):
-    """(R11) the inverter's dead-time voltage of the command the next prediction integrates,
-    from the measured current i_k (design §3.6): the pole error -sgn(i_x)·e, e = V_dc·t_d/T_s
-    + V_on, sgn linear within ±i_band, as phase-to-neutral voltages (the controller's
-    compensation formula, ``inverter.dead_time_comp``) on the balanced phase currents of
-    i_k, in alpha-beta. The command stamped t_k was computed from i_{k-1} when
-    ``controller.delay`` = 1 (the current the compensation and the inverter's sign read),
-    so vd takes the last sample's vn then; with delay 0, i_k's own. Mutates ``st``."""
-    if c[ASMO_CONST.dv_dead] == 0.0:
-        return
-    ia, ib, ic = inv_clarke(i_re, i_im)
-    da, db, dc = dead_time_comp(ia, ib, ic, c[ASMO_CONST.dv_dead], c[ASMO_CONST.i_band])
-    v_re, v_im = clarke(da, db, dc)
-    if c[ASMO_CONST.dt_lag] != 0.0:
-        st[ASMO_STATE.vd_re] = st[ASMO_STATE.vn_re]
-        st[ASMO_STATE.vd_im] = st[ASMO_STATE.vn_im]
-        st[ASMO_STATE.vn_re] = v_re
-        st[ASMO_STATE.vn_im] = v_im
-    else:
-        st[ASMO_STATE.vd_re] = v_re
-        st[ASMO_STATE.vd_im] = v_im
-
-
-dead_time_voltage = _kernels.jit(dead_time_voltage_py, inline=True)
-
-
 def asmo_correct_py(st, c, i_re, i_im, gate_open):
     """Correction of sample k (module docstring; design §3.4 (R1)-(R9)); mutates ``st``.
 
@@ -273,7 +237,6 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
     z_re, z_im = smo_switch(i_re, i_im, ih_re, ih_im, c[ASMO_CONST.K1], c[ASMO_CONST.Phi])  # (8)
     st[ASMO_STATE.z_re] = z_re
     st[ASMO_STATE.z_im] = z_im
-    dead_time_voltage(st, c, i_re, i_im)  # (R11), for the prediction
     eta = st[ASMO_STATE.eta]
     w_r = st[ASMO_STATE.w_r]
     n_p = c[ASMO_CONST.n_p]
@@ -520,12 +483,10 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
 
 def asmo_predict_py(st, c, v_re, v_im):
     """Heun/RK2 step of (9)-(10) over one period with v, z, w_r_hat, eta_hat held
-    (u = b·v + z, q = K2·z; v the command less the dead-time voltage vd of (R11));
-    returns the new |psi_hat|."""
+    (u = b·v + z, q = K2·z; v the command less the inverter's dead-time voltage (R11),
+    which every observer's input gets: base.inverter_voltage); returns the new |psi_hat|."""
     z_re = st[ASMO_STATE.z_re]
     z_im = st[ASMO_STATE.z_im]
-    v_re -= st[ASMO_STATE.vd_re]  # (R11): the applied voltage the inverter makes of the command
-    v_im -= st[ASMO_STATE.vd_im]
     i_re, i_im, p_re, p_im = im_observer_heun(
         st[ASMO_STATE.i_re],
         st[ASMO_STATE.i_im],
@@ -646,9 +607,6 @@ def asmo_constants(params: Params) -> np.ndarray:
     nu_a = 1.0 - math.exp(-T_s * r["wb_max"])
     nu_n = 4.0 / (2.0 - e.K1 * T_s / e.Phi)
     w_lost = eta_nom * m.L_m / m.k_T * m.T_rated / (psi_r_nom * psi_r_nom)
-    inv = params.inverter
-    applied = params.estimator.voltage_source == "applied"
-    dv_dead = 0.0 if applied else inv.V_dc * inv.t_d / T_s + inv.V_on
     return new_vector(
         ASMO_CONST,
         K1=e.K1,
@@ -706,11 +664,6 @@ def asmo_constants(params: Params) -> np.ndarray:
         nu_off=nu_n,
         e_lost2=(e.Phi / e.K1 * m.c * w_lost) ** 2,
         lost_rpm=w_lost / m.n_p * 30.0 / math.pi,
-        # (R11) the inverter's dead-time voltage (its nominal data, as the controller's
-        # compensation reads them; none when the estimator is fed the applied voltage)
-        dv_dead=dv_dead,
-        i_band=params.inverter.i_band,
-        dt_lag=1.0 if params.controller.delay else 0.0,
         mlp_a0=min(T_s * lambda0, 1.0),  # (R6) rate of m_lp while the gate is closed
     )
 
@@ -733,9 +686,6 @@ def asmo_dynamic_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
         f.append(Field("eta", "real", m.eta))
     if e.lambda_Rs > 0.0:
         f.append(Field("a_s", "real", m.a_s))
-    dead = asmo_constants(p)[ASMO_CONST.dv_dead] != 0.0  # the dead-time voltage model (R11)
-    if dead and p.controller.delay:
-        f.append(Field("vn", "vec", p.inverter.V_dc))
     left = {
         "z_re": "overwritten by the correction before the prediction reads it",
         "z_im": "overwritten by the correction before the prediction reads it",
@@ -745,11 +695,6 @@ def asmo_dynamic_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
         "w_b": "diagnostic: recomputed from s2 and |psi_hat| every correction",
         "d": "diagnostic: k1·u of the last correction (read only by set_state)",
     }
-    left["vd_re"] = left["vd_im"] = (
-        "(R11): set by the correction from the measured current (or vn) before the prediction"
-    )
-    if not (dead and p.controller.delay):
-        left["vn_re"] = left["vn_im"] = "(R11): no dead time or no delay: vn not used"
     for n in ("nu", "lost", "t_lost", "n_lost", "t_lost0"):  # (R10): the health flag only
         left[n] = "diagnostic: the loss-of-track test (R10) feeds the health, never the estimate"
     if not options:
@@ -868,10 +813,6 @@ class ASMO(ObserverBase, spec=SPEC):
             t_lost=-1.0,
             n_lost=z,
             t_lost0=-1.0,
-            vd_re=z,
-            vd_im=z,
-            vn_re=z,
-            vn_im=z,
         )
         self._gc[BASE_CONST.fault_samples] = int(round(self.FAULT_AFTER / T_s))
 

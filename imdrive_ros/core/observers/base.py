@@ -30,8 +30,9 @@ from typing import Any, ClassVar, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-from .._kernels import Layout, c_div, c_mul, jit, wrap_angle
+from .._kernels import Layout, c_div, c_mul, clarke, inv_clarke, jit, wrap_angle
 from ..errors import check_finite
+from ..inverter import dead_time_comp
 from ..params import Params
 from ..registry import ESTIMATORS
 from .spec import ObserverSpec
@@ -65,7 +66,9 @@ class Estimator(Protocol):
 
 # The state every observer shares: the adaptation gate (open, hold count, reason code,
 # |psi_r_hat| when it closed), the angle integral theta_m_hat and the speed it integrates,
-# the samples corrected, and the gate input kept from the prediction (the ASMO's).
+# the samples corrected, and the gate input kept from the prediction (the ASMO's); the
+# inverter's dead-time voltage (R11) the next prediction takes off the command (vd) and the
+# one of the latest measured current, waiting for its command (vn, controller.delay = 1).
 class ObserverBaseState(NamedTuple):
     gate_open: int = 0
     gate_count: int = 1
@@ -75,6 +78,10 @@ class ObserverBaseState(NamedTuple):
     w_m: int = 5
     k: int = 6
     psi_gate: int = 7
+    vd_re: int = 8
+    vd_im: int = 9
+    vn_re: int = 10
+    vn_im: int = 11
 
 
 BASE_STATE = ObserverBaseState()
@@ -99,6 +106,9 @@ class ObserverBaseConst(NamedTuple):
     R_r: int = 10
     fault_samples: int = 11
     two: int = 12
+    dv_dead: int = 13
+    i_band: int = 14
+    dt_lag: int = 15
 
 
 BASE_CONST = ObserverBaseConst()
@@ -318,6 +328,34 @@ def _set_levels(
     gc[BASE_CONST.hold_samples] = int(round(hold / T_s))
 
 
+def inverter_voltage_py(g, gc, i_re, i_im):
+    """(R11) the inverter's dead-time voltage of the command the next prediction integrates,
+    from the measured current i_k (design §3.6, docs/asmo_dead_time.md), the same for every
+    observer: the pole error -sgn(i_x)·e, e = V_dc·t_d/T_s + V_on, sgn linear within
+    ±i_band, as phase-to-neutral voltages (the controller's compensation formula,
+    ``inverter.dead_time_comp``) on the balanced phase currents of i_k, in alpha-beta. The
+    command stamped t_k was computed from i_{k-1} when ``controller.delay`` = 1 (the current
+    the compensation and the inverter's sign read), so vd takes the last sample's vn then;
+    with delay 0, i_k's own. Nothing when e = 0 (no dead time, or the observer fed the
+    applied voltage). Mutates ``g``."""
+    if gc[BASE_CONST.dv_dead] == 0.0:
+        return
+    ia, ib, ic = inv_clarke(i_re, i_im)
+    da, db, dc = dead_time_comp(ia, ib, ic, gc[BASE_CONST.dv_dead], gc[BASE_CONST.i_band])
+    v_re, v_im = clarke(da, db, dc)
+    if gc[BASE_CONST.dt_lag] != 0.0:
+        g[BASE_STATE.vd_re] = g[BASE_STATE.vn_re]
+        g[BASE_STATE.vd_im] = g[BASE_STATE.vn_im]
+        g[BASE_STATE.vn_re] = v_re
+        g[BASE_STATE.vn_im] = v_im
+    else:
+        g[BASE_STATE.vd_re] = v_re
+        g[BASE_STATE.vd_im] = v_im
+
+
+inverter_voltage = jit(inverter_voltage_py, inline=True)
+
+
 def base_vectors(T_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Fresh shared state (gate closed: magnetising) and constants (levels still zero)."""
     g = np.zeros(len(BASE_STATE))
@@ -441,6 +479,13 @@ class ObserverBase:
             self.sLs,
         )
         gc[BASE_CONST.k_T], gc[BASE_CONST.R_r] = self.k_T, self.R_r
+        # (R11): the inverter's nominal data, as the controller's compensation reads them;
+        # none when the observer is fed the applied voltage (estimator.voltage_source)
+        inv = params.inverter
+        applied = params.estimator.voltage_source == "applied"
+        gc[BASE_CONST.dv_dead] = 0.0 if applied else inv.V_dc * inv.t_d / self.T_s + inv.V_on
+        gc[BASE_CONST.i_band] = inv.i_band
+        gc[BASE_CONST.dt_lag] = 1.0 if params.controller.delay else 0.0
         self._o = np.zeros(len(ESTIMATE_OUT))
         self._correct_block, self._predict_block = self.spec.correct_block, self.spec.predict_block
 
@@ -474,6 +519,7 @@ class ObserverBase:
 
     def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
         self._check_inputs(i_s_ab, w_m_meas)
+        inverter_voltage(self._g, self._gc, i_s_ab.real, i_s_ab.imag)  # (R11)
         status = self._correct_block(
             self._st, self._c, self._g, self._gc, i_s_ab.real, i_s_ab.imag, w_m_meas, self._o
         )
@@ -502,4 +548,6 @@ class ObserverBase:
 
     def predict(self, v_s_ab: complex) -> None:
         self._check_voltage(v_s_ab)
-        self._predict_block(self._st, self._c, self._g, self._gc, v_s_ab.real, v_s_ab.imag)
+        g = self._g  # (R11): the voltage the inverter applies of the command
+        v_re, v_im = v_s_ab.real - g[BASE_STATE.vd_re], v_s_ab.imag - g[BASE_STATE.vd_im]
+        self._predict_block(self._st, self._c, g, self._gc, v_re, v_im)

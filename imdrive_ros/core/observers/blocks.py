@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from .._kernels import jit
 from .asmo import asmo_correct_block, asmo_predict_block
-from .base import KINDS
+from .base import BASE_STATE, KINDS, inverter_voltage
 from .current_model import cm_correct_block, cm_predict_block
 from .ekf import ekf_correct_block, ekf_predict_block
 from .luenberger import luenberger_correct_block, luenberger_predict_block
@@ -31,7 +31,10 @@ K_SMO = KINDS["smo"]
 
 
 def estimator_correct_py(kind, st, c, g, gc, i_re, i_im, w_m_meas, o):
-    """The correct block of estimator ``kind``; returns its status (0: ok)."""
+    """The correct block of estimator ``kind``; returns its status (0: ok). First the
+    inverter's dead-time voltage of the next prediction (R11, every observer's
+    input: :func:`.base.inverter_voltage`)."""
+    inverter_voltage(g, gc, i_re, i_im)
     if kind == K_ASMO:
         return asmo_correct_block(st, c, g, gc, i_re, i_im, w_m_meas, o)
     elif kind == K_CURRENT_MODEL:
@@ -52,7 +55,10 @@ def estimator_correct_py(kind, st, c, g, gc, i_re, i_im, w_m_meas, o):
 
 
 def estimator_predict_py(kind, st, c, g, gc, v_re, v_im):
-    """The predict block of estimator ``kind``."""
+    """The predict block of estimator ``kind``, on the command less the inverter's
+    dead-time voltage (R11)."""
+    v_re = v_re - g[BASE_STATE.vd_re]
+    v_im = v_im - g[BASE_STATE.vd_im]
     if kind == K_ASMO:
         asmo_predict_block(st, c, g, gc, v_re, v_im)
     elif kind == K_CURRENT_MODEL:

@@ -105,7 +105,7 @@ from .._kernels import jit
         imports.append(f"from .{module} import {', '.join(sorted((c, p)))}")
     imports.insert(
         next((i for i, t in enumerate(imports) if t > "from .base"), len(imports)),
-        "from .base import KINDS",
+        "from .base import BASE_STATE, KINDS, inverter_voltage",
     )
     for i, n in enumerate(order):
         module, s = found[n]
@@ -129,14 +129,20 @@ from .._kernels import jit
         "",
         "",
         "def estimator_correct_py(kind, st, c, g, gc, i_re, i_im, w_m_meas, o):",
-        '    """The correct block of estimator ``kind``; returns its status (0: ok)."""',
+        '    """The correct block of estimator ``kind``; returns its status (0: ok). First the',
+        "    inverter's dead-time voltage of the next prediction (R11, every observer's",
+        '    input: :func:`.base.inverter_voltage`)."""',
+        "    inverter_voltage(g, gc, i_re, i_im)",
         *corr,
         "    else:",
         unknown,
         "",
         "",
         "def estimator_predict_py(kind, st, c, g, gc, v_re, v_im):",
-        '    """The predict block of estimator ``kind``."""',
+        '    """The predict block of estimator ``kind``, on the command less the inverter\'s',
+        '    dead-time voltage (R11)."""',
+        "    v_re = v_re - g[BASE_STATE.vd_re]",
+        "    v_im = v_im - g[BASE_STATE.vd_im]",
         *pred,
         "    else:",
         unknown,
