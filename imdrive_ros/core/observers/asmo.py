@@ -18,6 +18,7 @@ correct (sample k, measured i_k; ``_kernels``-style function :func:`asmo_correct
     m = LPF_3w_b(j·r·q·conj(psi_hat)/(c·D)),  r = (w_l + j w_e,f)/(w_q + j w_e,f)
           (r restores the steady gain of the leak w_q: m = Dw/(s + gamma) in steady state) (R5)
     m_u = m - fade·LPF_wq(m),  fade = 1/(1 + (w_e,f/w_q)²),  w_e,f = LPF_lambda0(w_e_hat) (R6)
+          (the low-pass of m at lambda0 instead of w_q while the gate is closed)
   while the gate is open:
     dw = Re{gamma·m_u},  u = Re m_u,  gamma = j·w_e,f + g·(eta_hat - j·w_r_hat)         (R7)
     (dw, u) blended towards the R_s-free parts across / along i_s with the weight pi    (R8)
@@ -258,7 +259,7 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
     #      While the gate is closed there is no speed law: a DC of m at f_e ~ 0 (a voltage
     #      error across i_s while magnetising, e.g. what is left of the dead time) is bias
     #      only, so m_lp follows it at lambda0 (mlp_a0) and the gate opens on m_u ~ 0
-    #      instead of releasing e^(-w_q·t) of it through k1·u (docs/asmo_dead_time.md §5)
+    #      instead of releasing e^(-w_q·t) of it through k1·u (docs/asmo_dead_time.md §3b)
     b = T_s * c[AC.w_q] if gate_open else c[AC.mlp_a0]
     st[AS.mlp_re] += b * (m_re - st[AS.mlp_re])
     st[AS.mlp_im] += b * (m_im - st[AS.mlp_im])
