@@ -449,22 +449,27 @@ def test_the_replays_exercise_every_branch(both):
 
 def test_constant_vectors_stay_constant():
     """A kernel writes only its state: the constant vectors after a run equal fresh ones
-    (the ASMO's R_s estimate is a state, not a constant)."""
-    p = load_params({"estimator.lambda_Rs": 50.0, "estimator.lambda_eta": 2000.0})
+    (the ASMO's R_s and R_r estimates are states, not constants; R_s pauses while the R_r
+    law runs, (R11), so each has its run)."""
     sc = parse_scenario(TRAJECTORIES["regen"][2], **RATED)
     from imdrive_ros.core.inverter import CurrentSensor
     from imdrive_ros.core.lockstep import Drive
     from imdrive_ros.sim import simulate
 
-    drive = Drive(p, True, CurrentSensor())
-    est = drive.estimator.estimator
-    c0 = est._c.copy()
-    a_s0 = est.state["R_s"]
-    ctl_c0 = drive.controller.dsfoc._c.copy()
-    assert simulate(p, sc, sensored=True, drive=drive).error is None
-    assert est._c.tobytes() == c0.tobytes()
-    assert drive.controller.dsfoc._c.tobytes() == ctl_c0.tobytes()
-    assert est.state["R_s"] != a_s0  # it is estimated, in the state
+    for field, over in (
+        ("R_s", {"estimator.lambda_Rs": 50.0}),
+        ("eta", {"estimator.lambda_eta": 2000.0}),
+    ):
+        p = load_params(over)
+        drive = Drive(p, True, CurrentSensor())
+        est = drive.estimator.estimator
+        c0 = est._c.copy()
+        x0 = est.state[field]
+        ctl_c0 = drive.controller.dsfoc._c.copy()
+        assert simulate(p, sc, sensored=True, drive=drive).error is None
+        assert est._c.tobytes() == c0.tobytes()
+        assert drive.controller.dsfoc._c.tobytes() == ctl_c0.tobytes()
+        assert est.state[field] != x0, field  # it is estimated, in the state
     # set_params rebuilds the constants and keeps every state, the R_s estimate too
     st = est._st.copy()
     est.set_params(load_params({"estimator.lambda_Rs": 50.0, "estimator.K1": 9000.0}))

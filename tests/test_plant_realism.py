@@ -420,7 +420,8 @@ def test_report_rows_show_every_observer_on_s7_to_s9():
     from imdrive_ros.core.registry import COMPARED
 
     rows = realism_rows(log=lambda s: None)
-    assert len(rows) == len(COMPARED) * 8  # S7, S7c, S8 and S9 have two windows each
+    # S7, S7c, S8, S9 and hot_motor have two windows each
+    assert len(rows) == len(COMPARED) * 10
     for r in rows:
         if r.scenario in ("S8", "S9"):
             assert abs(r.nameplate.mean) < 1.0 and r.nameplate.rms < 1.0, r

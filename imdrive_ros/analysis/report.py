@@ -402,8 +402,9 @@ def to_markdown(
 
 
 # The plant beyond its nameplate (docs/design.md §1.1-1.2): every compared observer in the
-# loop on these scenarios, and on the same runs with the nameplate plant (options off)
-REALISM = ("S7", "S7c", "S8", "S9")
+# loop on these scenarios, and on the same runs with the nameplate plant (options off);
+# hot_motor: issue 20's hot motor at 150 rpm, +-rated (config/scenarios/hot_motor.yaml)
+REALISM = ("S7", "S7c", "S8", "S9", "hot_motor")
 
 
 @dataclass
@@ -453,7 +454,7 @@ def realism_markdown(rows: list[RealismRow]) -> list[str]:
         return []
     lines = [
         "",
-        "## The plant beyond its nameplate (S7/S7c carrier PWM, S8 saturation, S9 hot)",
+        "## The plant beyond its nameplate (S7/S7c carrier PWM, S8 saturation, S9 hot, hot_motor)",
         "",
         "Every observer in the loop (sensorless); e over the steady windows, the plant with its "
         "scenario's options and the same run on the nameplate plant behind the averaged "

@@ -12,6 +12,8 @@ correct (sample k, measured i_k; ``_kernels``-style function :func:`asmo_correct
     sigma_ab² += (T_s/tau_noise)·(|e_i,k - e_i,k-1|²/(2G) - sigma_ab²)                 (R1)
     z_q = z - pi·Re{z·conj(i_s)}/max(|i_s|², (0.1 I_max)²)·i_s,
           pi = 1/[(1 + (w_e,f/w_n)^4)(1 + (T_e,f/(0.2 T_rated))²)]                     (R2)
+          times (1 + tanh((sgn(w_e,f)·T_e,f + 0.2 T_rated)/(0.05 T_rated)))/2: off in
+          regeneration beyond the false torque of an R_s error (R2'; issue 20 part 3)
     q += T_s·(z_q - w_l·q),  w_l = w_q + k_l·|w_e,f|  (stationary frame: the flux-angle
           error, not its rate; the leak grows with f_e, docs/asmo_robustness.md)      (R3)
     w_b = clamp[(e_tgt/(K_n·sigma_ab/(c·sqrt D)))^(2/3), lambda0, K1/(4 Phi)]          (R4)
@@ -25,6 +27,9 @@ correct (sample k, measured i_k; ``_kernels``-style function :func:`asmo_correct
     tau_L_hat = t_I - (J/n_p)·k2·u,   dt_I/dt = -(J/n_p)·k2·dw,   k1 = w_b, k2 = w_b²/3   (R9)
     deta_hat/dt = lambda_eta·Im{conj(z_f)·(L_m·i_s - psi_hat)}·w_e_hat/(D·max(w_e_hat², w_n²)),
                   clamped to [eta_min, eta_max]·eta_nom, z_f = LPF_tau_z(z)            (16b)
+    dR_s_hat/dt = lambda_Rs·(w_b/w_b,max)³·tq²/(1 + tq²)·eps_R·phi/(phi² + phi_min²) while
+                  |w_e_hat| <= Rs_w_max and lambda_eta = 0, tq = T_e,f/(0.2 T_rated),
+                  lambda_Rs = w_q (R11)
     g = (lambda0 - j·w_e_hat)/(eta_hat - j·w_r_hat)  (13), or g = 1 (hybrid: §6)
     nu = LPF_wd(|e_i|²), w_d = K1/(4 Phi): lost track while nu > nu_on·sigma_ab² + e_lost²,
     e_lost = (Phi/K1)·c·|psi_hat|·(rated slip), until nu < nu_off·sigma_ab² + e_lost²/4;
@@ -56,8 +61,9 @@ config/seed_motor.yaml):
 * ``eta_law``: ``16b`` as written (did not converge in closed loop: keep lambda_eta = 0),
   or ``in_phase`` (only the part of L_m·i_s - psi_hat along psi_hat, excited by the flux
   ripple), with a slew limit ``eta_rate_max`` and the window |w_e_hat| >= eta_w_min.
-* ``lambda_Rs``: an on-line R_s estimate at low speed (off: it identifies R_s in S5e/S5f
-  but is not robust to sensor noise nor at f_e ~ 0 under load, docs/asmo_adaptation.md §4).
+* ``lambda_Rs``: the on-line R_s estimate at low speed under load (R11, on since issue 20
+  part 3: its rate scaled down with the measured noise and to zero at no load; design
+  §3.4, docs/asmo_robustness.md §9); R_r may follow it (R12, the study THERMAL_RR, off).
   Both read z_f and its projections, computed only while one of them is on.
 
 Both functions run on real arithmetic so that the numba-compiled kernel and the Python
@@ -104,12 +110,15 @@ AC = layout(
     "w_q k_l pw_motoring L_m_kT wb_min wb_max e_tgt k_n g_inv s2_a wef_a tef_a w_proj tq0 imin2 "
     "zf_a w_n2 lambda_eta eta_min eta_max eta_w_min eta_T_min eta_law eta_eps_max "
     "eta_rate_max lambda_Rs Rs_w_max phi_min2 a_s_min a_s_max nu_a nu_n nu_on nu_off "
-    "e_lost2 lost_rpm",
+    "e_lost2 lost_rpm wb_max3_inv eta_per_a_s",
 )
 # codes of the flux_gain and eta_law options in the constant vector
 UNITY, SCHEDULED, HYBRID = 0.0, 1.0, 2.0
 FLUX_GAINS = {"unity": UNITY, "scheduled": SCHEDULED, "hybrid": HYBRID}
 ETA_16B, ETA_IN_PHASE = 0.0, 1.0
+# the R_s projection's regeneration factor (R2), const pw_motoring: none (before issue 20
+# part 3), the smooth sign of the air-gap power (a study), or the torque margin (shipped)
+PW_ALWAYS, PW_MOTORING, PW_MARGIN = 0.0, 1.0, 2.0
 # growth of the leak of q (R3) with the stator frequency, w_l = w_q + K_LEAK·|w_e,f|: the
 # integrator's quality factor w_e/w_l tends to 1/K_LEAK (docs/asmo_robustness.md §3)
 K_LEAK = 0.1
@@ -119,6 +128,11 @@ LOST_SIGMAS = 6.0
 # sharpness of the smooth sign of the air-gap power (motoring): the hybrid flux gain's u_P
 # and the motoring factor of the R_s projection (R2)
 KAPPA_P = 0.01
+# (R12) R_r_hat follows the on-line R_s estimate, R_r_hat/R_r0 = R_s_hat/R_s0 (a motor
+# heating evenly), while the R_r law (lambda_eta) is off: a study, not shipped (it halves
+# the hot motor's R_r bias but doubles it where R_s and R_r are off apart, the maps' points
+# and S5e/S5f; docs/asmo_robustness.md §9)
+THERMAL_RR = False
 
 
 def motoring_py(w_e, w_sl, eta, kappa):
@@ -178,8 +192,16 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
     st[AS.tef] += c[AC.tef_a] * (T_e - st[AS.tef])
     tq = st[AS.tef] / c[AC.tq0]
     pw = 1.0 / ((1.0 + r4 * r4) * (1.0 + tq * tq))
-    if c[AC.pw_motoring] != 0.0:
-        # a study, off: pi only while motoring (by the sign of the air-gap power on the
+    if c[AC.pw_motoring] == PW_MARGIN:
+        # (R2') shipped: pi off in regeneration beyond the false torque of an R_s error,
+        #       pi *= (1 + tanh((sgn(w_e,f)·T_e,f + tq0)/(tq0/4)))/2, sgn(w) = w/sqrt(w² + w_q²):
+        #       the projection that holds the no-load fold stays on at light load, the one
+        #       that biases low-speed regeneration goes; the on-line R_s (R11) carries the
+        #       R_s error there (docs/asmo_robustness.md §9)
+        sg = wef / math.sqrt(wef * wef + c[AC.w_q] * c[AC.w_q])
+        pw *= 0.5 * (1.0 + math.tanh((sg * st[AS.tef] + c[AC.tq0]) / (0.25 * c[AC.tq0])))
+    elif c[AC.pw_motoring] == PW_MOTORING:
+        # a study: pi only while motoring (by the sign of the air-gap power on the
         # low-passed w_e,f and T_e,f). It removes the low-speed regeneration band but lets
         # the no-load R_s -10 % fold happen (the R_s error makes T_e_hat negative there;
         # docs/asmo_robustness.md §6)
@@ -307,7 +329,10 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
                     eta += T_s * c[AC.lambda_eta] * reg * w_e / (den * wn2)  # (16b)
                 eta = min(max(eta, c[AC.eta_min]), c[AC.eta_max])
                 st[AS.eta] = eta
-            if c[AC.lambda_Rs] > 0.0 and abs(w_e) <= c[AC.Rs_w_max]:
+            # (R11) not while the R_r law runs: both null the cross product Im{conj(z_f)·psi_hat}
+            # (eps_R for a real gamma), two integrators on one error (measured: G6's adapted
+            # RMS 0.09 -> 0.88 rpm with both on)
+            if c[AC.lambda_Rs] > 0.0 and c[AC.lambda_eta] == 0.0 and abs(w_e) <= c[AC.Rs_w_max]:
                 # R_s estimate (docs/asmo_adaptation.md §4, design §6): a stator-resistance
                 # error dR_s adds z_R = -(dR_s/(sigma L_s))·h, h = i_s·(1 + j w_e (g - 1)/
                 # lambda0)/g, to z in steady state. In steady state the speed law (R5)-(R7)
@@ -328,9 +353,19 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
                 dot_h = hh_re * p_re + hh_im * p_im
                 crs_h = hh_re * p_im - hh_im * p_re
                 phi = -c[AC.b] * (crs_h * al - dot_h * be) / (den * ga)
-                d_rs = c[AC.lambda_Rs] * eps_r * phi / (phi * phi + c[AC.phi_min2])
+                # (R11) the rate scaled by (w_b/w_b,max)³ ∝ 1/sigma_ab² (R4), so that the
+                # estimate's noise variance (∝ rate·sigma_ab²) stays the noise-free one, and
+                # weighted by tq²/(1 + tq²), the complement of the light-load factor of (R2):
+                # R_s is observable under load (R_s·i_s; at no load only i_d, along psi_hat)
+                w_rs = w_b * w_b * w_b * c[AC.wb_max3_inv] * tq * tq / (1.0 + tq * tq)
+                d_rs = w_rs * c[AC.lambda_Rs] * eps_r * phi / (phi * phi + c[AC.phi_min2])
                 a_s = st[AS.a_s] + T_s * c[AC.b] * d_rs  # a_s = R_s_hat/(sigma L_s)
-                st[AS.a_s] = min(max(a_s, c[AC.a_s_min]), c[AC.a_s_max])
+                a_s = min(max(a_s, c[AC.a_s_min]), c[AC.a_s_max])
+                st[AS.a_s] = a_s
+                if c[AC.eta_per_a_s] > 0.0:
+                    # (R12) R_r by the thermal coupling: R_r_hat/R_r0 = R_s_hat/R_s0 (a motor
+                    # heating evenly; the observer's own R_s estimate, no plant data)
+                    st[AS.eta] = c[AC.eta_per_a_s] * a_s
         w_r = st[AS.x] + k1 * u
         st[AS.w_r] = w_r
         # (R10) while the gate is open; the state is reported, the laws run on unchanged
@@ -519,7 +554,7 @@ def asmo_constants(params: Params) -> np.ndarray:
         # (R1)-(R9), docs/asmo_ripple.md §4.3
         w_q=eta_nom / 2.0,  # leak of q at f_e = 0, low-pass m_lp and DC fade corner
         k_l=K_LEAK,  # growth of the leak of q with |w_e,f| (R3)
-        pw_motoring=0.0,  # 1: the R_s projection (R2) only while motoring (a study: not shipped)
+        pw_motoring=PW_MARGIN,  # the R_s projection's regeneration factor (R2'); studies: 0, 1
         L_m_kT=m.L_m / m.k_T,  # w_sl = eta·(L_m/k_T)·T_e/|psi_hat|²
         wb_min=r["wb_min"],
         wb_max=r["wb_max"],
@@ -557,6 +592,9 @@ def asmo_constants(params: Params) -> np.ndarray:
         nu_off=nu_n,
         e_lost2=(e.Phi / e.K1 * m.c * w_lost) ** 2,
         lost_rpm=w_lost / m.n_p * 30.0 / math.pi,
+        # the on-line R_s's noise scaling (R11) and R_r's thermal coupling to it (R12)
+        wb_max3_inv=1.0 / (r["wb_max"] * r["wb_max"] * r["wb_max"]),
+        eta_per_a_s=eta_nom / m.a_s if THERMAL_RR else 0.0,
     )
 
 
