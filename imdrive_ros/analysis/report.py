@@ -425,7 +425,7 @@ def realism_rows(param_sources=(), scenarios=REALISM, log=print) -> list[Realism
     rows = []
     for sid in scenarios:
         params, sc = load_run(sid, *param_sources)
-        plain = replace(sc, plant=PlantSpec())
+        plain = replace(sc, plant=PlantSpec(), plant_events=())  # hot_motor's R_s, R_r events too
         log(
             f"plant realism {sc.name}: {len(COMPARED)} observers sensorless, real and nameplate plant"
         )
