@@ -433,3 +433,49 @@ def test_shipped_rs_tracking_leaves_the_hot_motor_only_its_r_r_bias():
         assert st.rms <= 1.1 * abs(bias)
     print(f"R_s_hat / R_s(plant) {ratio:.4f}")
     assert abs(ratio - 1.0) <= 0.02
+
+
+@pytest.mark.parametrize(
+    "n_rpm, load_pu, sigma, rs, mean_max, rms_max",
+    [
+        # rated regeneration at 60 rpm with R_s +10 %, noise free: diverged at ad45972
+        # (every observer fails it); shipped +18.58 / 18.66 rpm; bounds 1.5x
+        (60.0, -1.0, 0.0, 1.1, 28.0, 28.0),
+        # the nominal map's worst noisy point, 30 rpm -0.5 pu (f_e ~ 0): -10.12 / 10.15 at
+        # ad45972, shipped -4.89 / 4.92 rpm; bounds 1.5x
+        (30.0, -0.5, 0.05, 1.0, 7.4, 7.4),
+    ],
+)
+def test_low_speed_regeneration_on_the_map_with_rs_tracked(
+    n_rpm, load_pu, sigma, rs, mean_max, rms_max
+):
+    """Issue 20 part 3 on the robustness map's own cases (config/sweeps/robustness.yaml
+    restricted to one point, the spec's timeline and window): with R_s tracked (R11) and the
+    projection off in regeneration beyond its torque margin (R2'), the low-speed
+    regenerating band holds (docs/asmo_robustness.md §9.2): no divergence (|e| <= 300 rpm
+    from 0.3 s), steady |mean| and RMS within 1.5x of the measured."""
+    import yaml
+
+    from imdrive_ros.analysis.sweep.case import params_of, scenario_of
+    from imdrive_ros.analysis.sweep.spec import expand, parse_spec
+
+    path = Path(__file__).parents[1] / "config" / "sweeps" / "robustness.yaml"
+    doc = yaml.safe_load(path.read_text())
+    sw = doc["sweep"]
+    sw["observers"] = ["asmo"]
+    sw["axes"].update(
+        speed_rpm=[n_rpm], load_pu=[load_pu], noise_std=[sigma], plant_R_s=[rs], plant_R_r=[1.0]
+    )
+    (case,) = expand(parse_spec(yaml.safe_dump(doc), str(path), path.parent))
+    p = params_of(case.params_text)
+    sc = scenario_of(case, p)
+    r = simulate(p, sc, sensored=False)
+    assert r.error is None, r.error
+    e = (r["w_m_hat"] - r["w_m"]) * RPM
+    assert metrics.divergence_time(r.t, e) is None
+    w = sc.windows[0]
+    st = metrics.window_stats(r.t, e, w.t0, w.t1)
+    print(
+        f"\n{n_rpm:g} rpm {load_pu:+g} pu R_s x{rs:g} sigma {sigma:g}: {st.mean:+.2f} / {st.rms:.2f} rpm"
+    )
+    assert abs(st.mean) <= mean_max and st.rms <= rms_max
