@@ -278,13 +278,16 @@ def test_noise_free_steady_rms(params, tag):
     """Issue 9: noise-free steady RMS <= 0.1 rpm at 0 (loaded), 30 and 300 rpm, motoring and
     regenerating, open loop (the shipped law: 0.04-1.13 rpm, the fix <= 0.01; §5). Margin:
     RMS <= 0.03 rpm and |mean| <= 0.03 rpm (3x the largest the fix measured on either
-    motor's points, 0.01; the RMS of a slow ringing would pass 0.1 at ~10x its decay)."""
+    motor's points, 0.01; the RMS of a slow ringing would pass 0.1 at ~10x its decay).
+    30rpm_regen since issue 20 part 3: the on-line R_s (R11) moves at rated regeneration
+    (f_e ~ 0.3 Hz), -0.012 / 0.057 rpm measured: its RMS margin 0.086 (1.5x)."""
     sc = point(params, tag)
     t, e = open_loop(params, record(params, sc))
     w = window(t, e, sc, "steady")
     print(f"\n{tag} noise-free open loop: mean {w.mean:+.4f} rpm, RMS {w.rms:.4f} rpm")
     assert w.rms <= 0.1  # issue 9
-    assert w.rms <= 0.03 and abs(w.mean) <= 0.03  # regression margin
+    rms_margin = 0.086 if tag == "30rpm_regen" else 0.03
+    assert w.rms <= rms_margin and abs(w.mean) <= 0.03  # regression margin
 
 
 def test_noise_free_load_step_run_max(params):

@@ -61,7 +61,8 @@ def stability(tmp_path, name: str, *args: str, overrides: str = "") -> dict:
     argv = ["stability", "--out", str(tmp_path / name), *args]
     if overrides:
         f = tmp_path / f"{name}.yaml"
-        f.write_text(f"/**:\n  ros__parameters:\n    estimator:\n      {overrides}\n")
+        body = "".join(f"\n      {o.strip()}" for o in overrides.split(";"))
+        f.write_text(f"/**:\n  ros__parameters:\n    estimator:{body}\n")
         argv += ["--params", str(f)]
     assert main(argv) == 0
     return json.loads((tmp_path / name / "stability.json").read_text())
@@ -122,11 +123,13 @@ def test_asmo_g1_no_longer_unstable_under_load_but_light_regeneration_is(tmp_pat
     points are stable with g = 1 and with the shipped hybrid gain, at both frozen
     bandwidths. Both are unstable at 60 rpm under a light regenerating load (-1.2 N m,
     f_e 1.7 Hz): the R_s projection (R2), (R8) is on there (docs/stability.md). The
-    command also writes the Lyapunov run of S1, and the replayed ASMO is the run's."""
+    command also writes the Lyapunov run of S1, and the replayed ASMO is the run's. With R_s
+    a parameter (lambda_Rs 0): the on-line R_s (R11) adds its own integrator, unstable beside
+    a sensored drive at 150 rpm rated regeneration (+1.78 1/s; docs/asmo_robustness.md §9.6)."""
     args = ["--speeds", "60,150,300", "--loads=-7.2,-1.2", "--sigma-i", "0,0.05"]
     unity = stability(tmp_path, "unity", *args, "--scenario", "none",
-                      overrides="flux_gain: unity")  # fmt: skip
-    hybrid = stability(tmp_path, "hybrid", *args)
+                      overrides="flux_gain: unity; lambda_Rs: 0.0")  # fmt: skip
+    hybrid = stability(tmp_path, "hybrid", *args, overrides="lambda_Rs: 0.0")
     for run in (unity, hybrid):
         assert len(run["cases"]) == 2  # sigma_i 0 (the cap) and 0.05 A
         for case in run["cases"]:
@@ -263,8 +266,9 @@ def asmo_current_flux_rows(p: Params, M: L.ObserverMap) -> tuple[np.ndarray, lis
 def test_asmo_current_flux_part_equals_the_analytic_jacobian(flux_gain, n_rpm, T_L):
     """The i_hat, psi_hat rows of the ASMO's finite-difference A (every column: the
     speed-law states enter through w_r_hat and K2) equal the analytic ones within 1e-6 of
-    their largest entry (measured: ~2e-8)."""
-    p = load_params({"estimator.flux_gain": flux_gain})
+    their largest entry (measured: ~2e-8). R_s a parameter (lambda_Rs 0: the analytic rows
+    hold R_s_hat at the model's)."""
+    p = load_params({"estimator.flux_gain": flux_gain, "estimator.lambda_Rs": 0.0})
     M = L.ObserverMap(p, "asmo", L.operating_point(p, n_rpm, T_L))
     An = M.linearise()[0]
     rows, idx = asmo_current_flux_rows(p, M)
@@ -443,8 +447,10 @@ def test_an_out_folder_that_cannot_be_made_is_a_bad_option(tmp_path, capsys):
 
 
 # ------------------------------------------------------------ 6. the closed sensorless loop
-# The ASMO before issue 20: the leak of q fixed at w_q.
-BEFORE_20 = {"k_l": 0.0}
+# The ASMO before issue 20: the leak of q fixed at w_q (and no on-line R_s: NO_RS, its
+# parameter, with the projection in regeneration too, pw_motoring 0)
+BEFORE_20 = {"k_l": 0.0, "pw_motoring": 0.0}
+NO_RS = {"estimator.lambda_Rs": 0.0}
 
 
 def _fe_mode(cm: C.ClosedLoopMap) -> tuple[float, float, int]:
@@ -469,6 +475,7 @@ def test_closed_loop_map_predicts_the_rated_speed_oscillation_the_open_loop_miss
     estimate frozen at its 0.05 A prior) grows at the predicted rate (within 15 %) and
     frequency (within 2 %). At the fixed point the estimate equals the reference (the speed
     PI integrates) and exactly one eigenvector is the rotation of the whole state."""
+    params = load_params(NO_RS)
     cm = C.ClosedLoopMap(params, "asmo", 1440.0, 0.0, 0.05, {"R_s": 0.9}, BEFORE_20)
     cm.start()
     cm.fixed_point()
@@ -483,7 +490,7 @@ def test_closed_loop_map_predicts_the_rated_speed_oscillation_the_open_loop_miss
     lam_open = om.poles()[1]
     open_re = float(np.max(lam_open.real[np.isfinite(lam_open.real)]))
     # the run: the map's steady timeline, noise free, w_b frozen at the 0.05 A prior
-    p = load_params({"estimator.tau_noise": 1.0e6})
+    p = load_params({"estimator.tau_noise": 1.0e6}, NO_RS)
     sc, _ = X._steady_scenario(p, 1440.0, 0.0)
     sc = dataclasses.replace(sc, plant_events=(PlantEvent(0.0, "R_s", 0.9, 0.0),))
     r, _ = C.simulate_with(p, sc, BEFORE_20)

@@ -65,6 +65,22 @@ def set_constants(est, const: dict[str, float] | None) -> None:
         est._c[getattr(lay, k)] = float(v)
 
 
+def _rs_idle_closed(p: Params, est, n_rpm: float, T_L: float) -> bool:
+    """The ASMO's on-line R_s (R11) cannot move at this closed-loop point: off (also by a
+    constant set by name), paused under the R_r law, the stator frequency (the rotor's
+    electrical speed, the slip aside) above Rs_w_max, or no load."""
+    from ...core.observers import asmo as A
+
+    c = est._c
+    w_r = p.motor.n_p * n_rpm / RPM
+    return (
+        c[A.AC.lambda_Rs] <= 0.0
+        or c[A.AC.lambda_eta] > 0.0
+        or abs(w_r) > c[A.AC.Rs_w_max]
+        or T_L == 0.0
+    )
+
+
 class ClosedLoopMap:
     """One sample of the sensorless drive with observer ``name`` (model ``params``, plant
     ``params`` detuned by ``detune``, e.g. ``{"R_s": 0.9}``) at the speed reference
@@ -108,6 +124,8 @@ class ClosedLoopMap:
         lay = _module_layout(est)
         set_constants(est, const)
         fields, _ = LAYOUTS[name](p)
+        if name == "asmo" and _rs_idle_closed(p, est, n_rpm, T_L):
+            fields = [f for f in fields if f.name != "a_s"]  # R_s_hat a constant here (R11)
         # (label, where, index) per real coordinate; vec: positions of the re parts
         self.names: list[str] = []
         self._where: list[tuple[str, int]] = []

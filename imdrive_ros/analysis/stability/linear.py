@@ -304,6 +304,21 @@ def _module_layout(est) -> tuple:
     return getattr(mod, lay)
 
 
+def _rs_idle(p: Params, op: OperatingPoint) -> str | None:
+    """Why the ASMO's on-line R_s (R11) does not move at ``op`` (None if it does): off, paused
+    under the R_r law, |w_e| above Rs_w_max, or no load (its weight tq²/(1 + tq²) is 0)."""
+    e = p.asmo
+    if e.lambda_Rs <= 0.0:
+        return "R_s estimate off: a constant"
+    if e.lambda_eta > 0.0:
+        return "R_s estimate paused while the R_r law runs (R11): a constant"
+    if abs(op.w_e) > e.Rs_w_max:
+        return "R_s estimate idle above Rs_w_max (R11): a constant here"
+    if op.T_e == 0.0:
+        return "R_s estimate idle at no load (R11's load weight is 0): a constant here"
+    return None
+
+
 class NotConverged(ImdriveError, RuntimeError):
     """No fixed point of the observer map was found at this operating point."""
 
@@ -312,6 +327,13 @@ class ObserverMap:
     """One sample of observer ``name`` (model ``params``) beside the plant at ``op``, in
     the synchronous frame (module docstring). ``sigma_i``: the ASMO's frozen noise level
     (A rms per phase; 0 = the noise-free cap)."""
+
+    def _freeze_idle_rs(self, p: Params, op: OperatingPoint) -> None:
+        """R_s_hat as a constant where (R11) cannot move it (a neutral mode otherwise)."""
+        why = _rs_idle(p, op)
+        if why is not None and any(f.name == "a_s" for f in self.fields):
+            self.fields = [f for f in self.fields if f.name != "a_s"]
+            self.left_out["a_s"] = why
 
     def __init__(self, params: Params, name: str, op: OperatingPoint, sigma_i: float = 0.0):
         if name not in LAYOUTS:
@@ -342,6 +364,8 @@ class ObserverMap:
         lay = _module_layout(est)
         self.layout = lay
         self.fields, self.left_out = LAYOUTS[name](p)
+        if name == "asmo":
+            self._freeze_idle_rs(p, op)
         names, idx, scale, vec = [], [], [], []
         for f in self.fields:
             parts = (f.name + "_re", f.name + "_im") if f.kind in ("vec", "pair") else (f.name,)
