@@ -450,7 +450,7 @@ def test_the_replays_exercise_every_branch(both):
 def test_constant_vectors_stay_constant():
     """A kernel writes only its state: the constant vectors after a run equal fresh ones
     (the ASMO's R_s and R_r estimates are states, not constants; R_s pauses while the R_r
-    law runs, (R11), so each has its run)."""
+    law runs, (R12), so each has its run)."""
     sc = parse_scenario(TRAJECTORIES["regen"][2], **RATED)
     from imdrive_ros.core.inverter import CurrentSensor
     from imdrive_ros.core.lockstep import Drive

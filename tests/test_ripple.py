@@ -279,7 +279,7 @@ def test_noise_free_steady_rms(params, tag):
     regenerating, open loop (the shipped law: 0.04-1.13 rpm, the fix <= 0.01; §5). Margin:
     RMS <= 0.03 rpm and |mean| <= 0.03 rpm (3x the largest the fix measured on either
     motor's points, 0.01; the RMS of a slow ringing would pass 0.1 at ~10x its decay).
-    30rpm_regen since issue 20 part 3: the on-line R_s (R11) moves at rated regeneration
+    30rpm_regen since issue 20 part 3: the on-line R_s (R12) moves at rated regeneration
     (f_e ~ 0.3 Hz), -0.012 / 0.057 rpm measured: its RMS margin 0.086 (1.5x)."""
     sc = point(params, tag)
     t, e = open_loop(params, record(params, sc))
@@ -386,7 +386,7 @@ def test_rs_minus_10pct_at_30rpm_stays_bounded(params):
 
 
 def test_rs_option_identifies_rs_on_the_new_law(params):
-    """The on-line R_s estimate (R11, on by default since issue 20 part 3; design §3.4: the
+    """The on-line R_s estimate (R12, on by default since issue 20 part 3; design §3.4: the
     gradient on the part of z_f the speed law (R7) does not null): in S5e / S5f (R_s +-10 %
     at 30 rpm, rated load at 1.5 s) R_s_hat ends within 2 % of the plant's R_s (measured
     1.100 / 0.900) and the loaded window's |mean| <= 1 rpm (measured +0.36 / -0.38; untracked
@@ -410,7 +410,7 @@ def test_rs_option_identifies_rs_on_the_new_law(params):
 
 
 def test_shipped_rs_tracking_leaves_the_hot_motor_only_its_r_r_bias():
-    """Issue 20 part 3, (R11) on by default: in the hot motor (config/scenarios/hot_motor.yaml,
+    """Issue 20 part 3, (R12) on by default: in the hot motor (config/scenarios/hot_motor.yaml,
     plant R_s x1.15 and R_r x1.3, 150 rpm, +-rated) R_s_hat ends within 2 % of the plant's
     (measured 1.142 of nominal, -0.7 %), and what is left in both windows is the R_r error's
     bias, (1.3 - 1)·rated slip·T_e/T_rated (Kubota; 17.7 rpm at rated torque), within 10 %
@@ -453,7 +453,7 @@ def test_low_speed_regeneration_on_the_map_with_rs_tracked(
     n_rpm, load_pu, sigma, rs, mean_max, rms_max
 ):
     """Issue 20 part 3 on the robustness map's own cases (config/sweeps/robustness.yaml
-    restricted to one point, the spec's timeline and window): with R_s tracked (R11) and the
+    restricted to one point, the spec's timeline and window): with R_s tracked (R12) and the
     projection off in regeneration beyond its torque margin (R2'), the low-speed
     regenerating band holds (docs/asmo_robustness.md §9.2): no divergence (|e| <= 300 rpm
     from 0.3 s), steady |mean| and RMS within 1.5x of the measured."""

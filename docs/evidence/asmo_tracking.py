@@ -11,7 +11,7 @@ prints what it measured and writes ``docs/evidence/robust/<part>.json`` (and a P
 The variants switch the observer's constants by name in process
 (:func:`imdrive_ros.analysis.stability.closed.simulate_with`): ``BEFORE`` is the ASMO at
 ad45972 (no on-line R_s, the projection (R2) in regeneration too), ``SHIPPED`` the shipped
-constants, ``THERMAL`` the shipped ones with R_r_hat/R_r0 = R_s_hat/R_s0 (R12; measured, not
+constants, ``THERMAL`` the shipped ones with R_r_hat/R_r0 = R_s_hat/R_s0 (R13; measured, not
 shipped). About 1 min here.
 """
 
@@ -41,7 +41,7 @@ OUT = Path(__file__).resolve().parent / "robust"
 HOT = ROOT / "config" / "scenarios" / "hot_motor.yaml"
 BEFORE = {"lambda_Rs": 0.0, "pw_motoring": 0.0}
 SHIPPED: dict[str, float] = {}
-# R12: eta_hat = (eta_nom/a_s0)·a_s, i.e. R_r_hat/R_r0 = R_s_hat/R_s0
+# R13: eta_hat = (eta_nom/a_s0)·a_s, i.e. R_r_hat/R_r0 = R_s_hat/R_s0
 THERMAL = {"eta_per_a_s": None}
 EXCITATION = {
     "controller.psi_ripple": 0.1,
@@ -87,7 +87,7 @@ def hot():
     variants = (
         ("before (ad45972)", BEFORE, None),
         ("shipped", SHIPPED, None),
-        ("shipped + thermal R_r (R12)", THERMAL, None),
+        ("shipped + thermal R_r (R13)", THERMAL, None),
         ("shipped + excitation (psi_ripple 10 % 2 Hz, in-phase R_r law)", SHIPPED, "exc"),
         ("before + excitation", BEFORE, "exc"),
     )

@@ -66,7 +66,7 @@ def set_constants(est, const: dict[str, float] | None) -> None:
 
 
 def _rs_idle_closed(p: Params, est, n_rpm: float, T_L: float) -> bool:
-    """The ASMO's on-line R_s (R11) cannot move at this closed-loop point: off (also by a
+    """The ASMO's on-line R_s (R12) cannot move at this closed-loop point: off (also by a
     constant set by name), paused under the R_r law, the stator frequency (the rotor's
     electrical speed, the slip aside) above Rs_w_max, or no load."""
     from ...core.observers import asmo as A
@@ -125,7 +125,7 @@ class ClosedLoopMap:
         set_constants(est, const)
         fields, _ = LAYOUTS[name](p)
         if name == "asmo" and _rs_idle_closed(p, est, n_rpm, T_L):
-            fields = [f for f in fields if f.name != "a_s"]  # R_s_hat a constant here (R11)
+            fields = [f for f in fields if f.name != "a_s"]  # R_s_hat a constant here (R12)
         # (label, where, index) per real coordinate; vec: positions of the re parts
         self.names: list[str] = []
         self._where: list[tuple[str, int]] = []

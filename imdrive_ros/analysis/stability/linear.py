@@ -305,17 +305,17 @@ def _module_layout(est) -> tuple:
 
 
 def _rs_idle(p: Params, op: OperatingPoint) -> str | None:
-    """Why the ASMO's on-line R_s (R11) does not move at ``op`` (None if it does): off, paused
+    """Why the ASMO's on-line R_s (R12) does not move at ``op`` (None if it does): off, paused
     under the R_r law, |w_e| above Rs_w_max, or no load (its weight tq²/(1 + tq²) is 0)."""
     e = p.asmo
     if e.lambda_Rs <= 0.0:
         return "R_s estimate off: a constant"
     if e.lambda_eta > 0.0:
-        return "R_s estimate paused while the R_r law runs (R11): a constant"
+        return "R_s estimate paused while the R_r law runs (R12): a constant"
     if abs(op.w_e) > e.Rs_w_max:
-        return "R_s estimate idle above Rs_w_max (R11): a constant here"
+        return "R_s estimate idle above Rs_w_max (R12): a constant here"
     if op.T_e == 0.0:
-        return "R_s estimate idle at no load (R11's load weight is 0): a constant here"
+        return "R_s estimate idle at no load (R12's load weight is 0): a constant here"
     return None
 
 
@@ -329,7 +329,7 @@ class ObserverMap:
     (A rms per phase; 0 = the noise-free cap)."""
 
     def _freeze_idle_rs(self, p: Params, op: OperatingPoint) -> None:
-        """R_s_hat as a constant where (R11) cannot move it (a neutral mode otherwise)."""
+        """R_s_hat as a constant where (R12) cannot move it (a neutral mode otherwise)."""
         why = _rs_idle(p, op)
         if why is not None and any(f.name == "a_s" for f in self.fields):
             self.fields = [f for f in self.fields if f.name != "a_s"]

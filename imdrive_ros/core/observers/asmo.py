@@ -29,7 +29,7 @@ correct (sample k, measured i_k; ``_kernels``-style function :func:`asmo_correct
                   clamped to [eta_min, eta_max]·eta_nom, z_f = LPF_tau_z(z)            (16b)
     dR_s_hat/dt = lambda_Rs·(w_b/w_b,max)³·tq²/(1 + tq²)·eps_R·phi/(phi² + phi_min²) while
                   |w_e_hat| <= Rs_w_max and lambda_eta = 0, tq = T_e,f/(0.2 T_rated),
-                  lambda_Rs = w_q (R11)
+                  lambda_Rs = w_q (R12)
     g = (lambda0 - j·w_e_hat)/(eta_hat - j·w_r_hat)  (13), or g = 1 (hybrid: §6)
     nu = LPF_wd(|e_i|²), w_d = K1/(4 Phi): lost track while nu > nu_on·sigma_ab² + e_lost²,
     e_lost = (Phi/K1)·c·|psi_hat|·(rated slip), until nu < nu_off·sigma_ab² + e_lost²/4;
@@ -61,9 +61,9 @@ config/seed_motor.yaml):
 * ``eta_law``: ``16b`` as written (did not converge in closed loop: keep lambda_eta = 0),
   or ``in_phase`` (only the part of L_m·i_s - psi_hat along psi_hat, excited by the flux
   ripple), with a slew limit ``eta_rate_max`` and the window |w_e_hat| >= eta_w_min.
-* ``lambda_Rs``: the on-line R_s estimate at low speed under load (R11, on since issue 20
+* ``lambda_Rs``: the on-line R_s estimate at low speed under load (R12, on since issue 20
   part 3: its rate scaled down with the measured noise and to zero at no load; design
-  §3.4, docs/asmo_robustness.md §9); R_r may follow it (R12, the study THERMAL_RR, off).
+  §3.4, docs/asmo_robustness.md §9); R_r may follow it (R13, the study THERMAL_RR, off).
   Both read z_f and its projections, computed only while one of them is on.
 
 Both functions run on real arithmetic so that the numba-compiled kernel and the Python
@@ -128,7 +128,7 @@ LOST_SIGMAS = 6.0
 # sharpness of the smooth sign of the air-gap power (motoring): the hybrid flux gain's u_P
 # and the motoring factor of the R_s projection (R2)
 KAPPA_P = 0.01
-# (R12) R_r_hat follows the on-line R_s estimate, R_r_hat/R_r0 = R_s_hat/R_s0 (a motor
+# (R13) R_r_hat follows the on-line R_s estimate, R_r_hat/R_r0 = R_s_hat/R_s0 (a motor
 # heating evenly), while the R_r law (lambda_eta) is off: a study, not shipped (it halves
 # the hot motor's R_r bias but doubles it where R_s and R_r are off apart, the maps' points
 # and S5e/S5f; docs/asmo_robustness.md §9)
@@ -196,7 +196,7 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
         # (R2') shipped: pi off in regeneration beyond the false torque of an R_s error,
         #       pi *= (1 + tanh((sgn(w_e,f)·T_e,f + tq0)/(tq0/4)))/2, sgn(w) = w/sqrt(w² + w_q²):
         #       the projection that holds the no-load fold stays on at light load, the one
-        #       that biases low-speed regeneration goes; the on-line R_s (R11) carries the
+        #       that biases low-speed regeneration goes; the on-line R_s (R12) carries the
         #       R_s error there (docs/asmo_robustness.md §9)
         sg = wef / math.sqrt(wef * wef + c[AC.w_q] * c[AC.w_q])
         pw *= 0.5 * (1.0 + math.tanh((sg * st[AS.tef] + c[AC.tq0]) / (0.25 * c[AC.tq0])))
@@ -329,7 +329,7 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
                     eta += T_s * c[AC.lambda_eta] * reg * w_e / (den * wn2)  # (16b)
                 eta = min(max(eta, c[AC.eta_min]), c[AC.eta_max])
                 st[AS.eta] = eta
-            # (R11) not while the R_r law runs: both null the cross product Im{conj(z_f)·psi_hat}
+            # (R12) not while the R_r law runs: both null the cross product Im{conj(z_f)·psi_hat}
             # (eps_R for a real gamma), two integrators on one error (measured: G6's adapted
             # RMS 0.09 -> 0.88 rpm with both on)
             if c[AC.lambda_Rs] > 0.0 and c[AC.lambda_eta] == 0.0 and abs(w_e) <= c[AC.Rs_w_max]:
@@ -353,7 +353,7 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
                 dot_h = hh_re * p_re + hh_im * p_im
                 crs_h = hh_re * p_im - hh_im * p_re
                 phi = -c[AC.b] * (crs_h * al - dot_h * be) / (den * ga)
-                # (R11) the rate scaled by (w_b/w_b,max)³ ∝ 1/sigma_ab² (R4), so that the
+                # (R12) the rate scaled by (w_b/w_b,max)³ ∝ 1/sigma_ab² (R4), so that the
                 # estimate's noise variance (∝ rate·sigma_ab²) stays the noise-free one, and
                 # weighted by tq²/(1 + tq²), the complement of the light-load factor of (R2):
                 # R_s is observable under load (R_s·i_s; at no load only i_d, along psi_hat)
@@ -363,7 +363,7 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
                 a_s = min(max(a_s, c[AC.a_s_min]), c[AC.a_s_max])
                 st[AS.a_s] = a_s
                 if c[AC.eta_per_a_s] > 0.0:
-                    # (R12) R_r by the thermal coupling: R_r_hat/R_r0 = R_s_hat/R_s0 (a motor
+                    # (R13) R_r by the thermal coupling: R_r_hat/R_r0 = R_s_hat/R_s0 (a motor
                     # heating evenly; the observer's own R_s estimate, no plant data)
                     st[AS.eta] = c[AC.eta_per_a_s] * a_s
         w_r = st[AS.x] + k1 * u
@@ -592,7 +592,7 @@ def asmo_constants(params: Params) -> np.ndarray:
         nu_off=nu_n,
         e_lost2=(e.Phi / e.K1 * m.c * w_lost) ** 2,
         lost_rpm=w_lost / m.n_p * 30.0 / math.pi,
-        # the on-line R_s's noise scaling (R11) and R_r's thermal coupling to it (R12)
+        # the on-line R_s's noise scaling (R12) and R_r's thermal coupling to it (R13)
         wb_max3_inv=1.0 / (r["wb_max"] * r["wb_max"] * r["wb_max"]),
         eta_per_a_s=eta_nom / m.a_s if THERMAL_RR else 0.0,
     )
