@@ -93,5 +93,5 @@
       eta_law: "16b"        # R_r regressor: 16b (as written) | in_phase (docs/asmo_adaptation.md)
       eta_eps_max: 0.0      # ... and |eps_w| <= eta_eps_max (no speed-estimate transient); 0 = always
       eta_rate_max: 0.0     # slew limit of eta_hat, fraction of nominal per s; 0 = none
-      lambda_Rs: 6.676986584107328   # on-line R_s estimate (R12), 1/s: w_q = eta_nom/2 of the seed motor (docs/asmo_robustness.md §9); 0 = off
+      lambda_Rs: 6.676986584107328   # on-line R_s estimate (R12), 1/s: w_q = eta_nom/2 of the seed motor (docs/asmo_robustness.md §10); 0 = off
       Rs_w_max: 31.41592653589793   # rad/s = 2 pi 5 Hz (w_n): R_s estimate only below this |w_e_hat|

@@ -416,7 +416,7 @@ def test_shipped_rs_tracking_leaves_the_hot_motor_only_its_r_r_bias():
     bias, (1.3 - 1)·rated slip·T_e/T_rated (Kubota; 17.7 rpm at rated torque), within 10 %
     (measured +18.09 / 18.09 and -18.21 / 18.65 rpm, mean / RMS; with R_s untracked the
     regenerating window was -24.26 / 24.26): speed and R_r are not separable there without
-    excitation (docs/asmo_robustness.md §9.3)."""
+    excitation (docs/asmo_robustness.md §10.3)."""
     p, sc = load_run(Path(__file__).parents[1] / "config" / "scenarios" / "hot_motor.yaml")
     assert p.asmo.lambda_Rs > 0.0  # shipped on
     est = A.ASMO(p)
@@ -455,7 +455,7 @@ def test_low_speed_regeneration_on_the_map_with_rs_tracked(
     """Issue 20 part 3 on the robustness map's own cases (config/sweeps/robustness.yaml
     restricted to one point, the spec's timeline and window): with R_s tracked (R12) and the
     projection off in regeneration beyond its torque margin (R2'), the low-speed
-    regenerating band holds (docs/asmo_robustness.md §9.2): no divergence (|e| <= 300 rpm
+    regenerating band holds (docs/asmo_robustness.md §10.2): no divergence (|e| <= 300 rpm
     from 0.3 s), steady |mean| and RMS within 1.5x of the measured."""
     import yaml
 

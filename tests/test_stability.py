@@ -125,7 +125,7 @@ def test_asmo_g1_no_longer_unstable_under_load_but_light_regeneration_is(tmp_pat
     f_e 1.7 Hz): the R_s projection (R2), (R8) is on there (docs/stability.md). The
     command also writes the Lyapunov run of S1, and the replayed ASMO is the run's. With R_s
     a parameter (lambda_Rs 0): the on-line R_s (R12) adds its own integrator, unstable beside
-    a sensored drive at 150 rpm rated regeneration (+1.78 1/s; docs/asmo_robustness.md §9.6)."""
+    a sensored drive at 150 rpm rated regeneration (+1.78 1/s; docs/asmo_robustness.md §10.6)."""
     args = ["--speeds", "60,150,300", "--loads=-7.2,-1.2", "--sigma-i", "0,0.05"]
     unity = stability(tmp_path, "unity", *args, "--scenario", "none",
                       overrides="flux_gain: unity; lambda_Rs: 0.0")  # fmt: skip

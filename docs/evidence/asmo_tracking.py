@@ -1,5 +1,5 @@
 """Issue 20, part 3: on-line R_s tracking, the R_s projection's regeneration factor, and
-what R_r needs (docs/asmo_robustness.md §9 shows the outputs). A thin caller of the package:
+what R_r needs (docs/asmo_robustness.md §10 shows the outputs). A thin caller of the package:
 
     .venv/bin/python docs/evidence/asmo_tracking.py [PART ...]
 

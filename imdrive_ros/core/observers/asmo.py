@@ -63,7 +63,7 @@ config/seed_motor.yaml):
   ripple), with a slew limit ``eta_rate_max`` and the window |w_e_hat| >= eta_w_min.
 * ``lambda_Rs``: the on-line R_s estimate at low speed under load (R12, on since issue 20
   part 3: its rate scaled down with the measured noise and to zero at no load; design
-  §3.4, docs/asmo_robustness.md §9); R_r may follow it (R13, the study THERMAL_RR, off).
+  §3.4, docs/asmo_robustness.md §10); R_r may follow it (R13, the study THERMAL_RR, off).
   Both read z_f and its projections, computed only while one of them is on.
 
 Both functions run on real arithmetic so that the numba-compiled kernel and the Python
@@ -131,7 +131,7 @@ KAPPA_P = 0.01
 # (R13) R_r_hat follows the on-line R_s estimate, R_r_hat/R_r0 = R_s_hat/R_s0 (a motor
 # heating evenly), while the R_r law (lambda_eta) is off: a study, not shipped (it halves
 # the hot motor's R_r bias but doubles it where R_s and R_r are off apart, the maps' points
-# and S5e/S5f; docs/asmo_robustness.md §9)
+# and S5e/S5f; docs/asmo_robustness.md §10)
 THERMAL_RR = False
 
 
@@ -197,7 +197,7 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
         #       pi *= (1 + tanh((sgn(w_e,f)·T_e,f + tq0)/(tq0/4)))/2, sgn(w) = w/sqrt(w² + w_q²):
         #       the projection that holds the no-load fold stays on at light load, the one
         #       that biases low-speed regeneration goes; the on-line R_s (R12) carries the
-        #       R_s error there (docs/asmo_robustness.md §9)
+        #       R_s error there (docs/asmo_robustness.md §10)
         sg = wef / math.sqrt(wef * wef + c[AC.w_q] * c[AC.w_q])
         pw *= 0.5 * (1.0 + math.tanh((sg * st[AS.tef] + c[AC.tq0]) / (0.25 * c[AC.tq0])))
     elif c[AC.pw_motoring] == PW_MOTORING:
