@@ -31,7 +31,13 @@ from imdrive_ros.core.inverter import CurrentSensor
 from imdrive_ros.core.lockstep import Drive, EstimatorBlock
 from imdrive_ros.core.observers import asmo as A
 from imdrive_ros.core.params import Params, load_params
-from imdrive_ros.core.scenario import PlantEvent, Scenario, load_scenario, parse_scenario
+from imdrive_ros.core.scenario import (
+    PlantEvent,
+    Scenario,
+    load_run,
+    load_scenario,
+    parse_scenario,
+)
 from imdrive_ros.sim import SimResult, simulate
 
 RPM = metrics.RPM
@@ -272,13 +278,16 @@ def test_noise_free_steady_rms(params, tag):
     """Issue 9: noise-free steady RMS <= 0.1 rpm at 0 (loaded), 30 and 300 rpm, motoring and
     regenerating, open loop (the shipped law: 0.04-1.13 rpm, the fix <= 0.01; §5). Margin:
     RMS <= 0.03 rpm and |mean| <= 0.03 rpm (3x the largest the fix measured on either
-    motor's points, 0.01; the RMS of a slow ringing would pass 0.1 at ~10x its decay)."""
+    motor's points, 0.01; the RMS of a slow ringing would pass 0.1 at ~10x its decay).
+    30rpm_regen since issue 20 part 3: the on-line R_s (R12) moves at rated regeneration
+    (f_e ~ 0.3 Hz), -0.012 / 0.057 rpm measured: its RMS margin 0.086 (1.5x)."""
     sc = point(params, tag)
     t, e = open_loop(params, record(params, sc))
     w = window(t, e, sc, "steady")
     print(f"\n{tag} noise-free open loop: mean {w.mean:+.4f} rpm, RMS {w.rms:.4f} rpm")
     assert w.rms <= 0.1  # issue 9
-    assert w.rms <= 0.03 and abs(w.mean) <= 0.03  # regression margin
+    rms_margin = 0.086 if tag == "30rpm_regen" else 0.03
+    assert w.rms <= rms_margin and abs(w.mean) <= 0.03  # regression margin
 
 
 def test_noise_free_load_step_run_max(params):
@@ -377,13 +386,14 @@ def test_rs_minus_10pct_at_30rpm_stays_bounded(params):
 
 
 def test_rs_option_identifies_rs_on_the_new_law(params):
-    """The on-line R_s option (lambda_Rs, off by default) re-derived on the new law (design
-    §6: the gradient on the part of z_f the speed law (R7) does not null): in S5e / S5f
-    (R_s +-10 % at 30 rpm, rated load at 1.5 s) R_s_hat ends within 2 % of the plant's R_s
-    (measured 1.100 / 0.900) and the loaded window meets G2's bounds, |mean| <= 1 and RMS
-    <= 1 rpm (measured +0.01 / 0.21 and -0.01 / 0.62; without the option +2.94 / 3.88 and
-    -3.89 / 8.06; with the law's former cross-product regressor both diverged)."""
-    p = load_params({"estimator.lambda_Rs": 50.0})
+    """The on-line R_s estimate (R12, on by default since issue 20 part 3; design §3.4: the
+    gradient on the part of z_f the speed law (R7) does not null): in S5e / S5f (R_s +-10 %
+    at 30 rpm, rated load at 1.5 s) R_s_hat ends within 2 % of the plant's R_s (measured
+    1.100 / 0.900) and the loaded window's |mean| <= 1 rpm (measured +0.36 / -0.38; untracked
+    +2.96 / -3.72), its RMS (the load step's transient in it) <= 3.9 rpm, 1.2x the 3.25 /
+    2.91 measured (untracked 3.46 / 5.97)."""
+    p = params
+    assert p.asmo.lambda_Rs > 0.0
     for sid, scale in (("S5e", 1.1), ("S5f", 0.9)):
         sc = load_scenario(sid, n_rated_rpm=p.motor.n_rated, T_rated=p.motor.T_rated)
         est = A.ASMO(p)
@@ -394,8 +404,81 @@ def test_rs_option_identifies_rs_on_the_new_law(params):
         e = (r["w_m_hat"] - r["w_m"]) * RPM
         w = window(r.t, e, sc, "loaded_30rpm")
         ratio = est.state["R_s"] / (p.motor.R_s * scale)
-        print(
-            f"\n{sid} with lambda_Rs: loaded {w.mean:+.3f} / {w.rms:.3f} rpm, R_s_hat/R_s {ratio:.4f}"
-        )
+        print(f"\n{sid}: loaded {w.mean:+.3f} / {w.rms:.3f} rpm, R_s_hat/R_s {ratio:.4f}")
         assert abs(ratio - 1.0) <= 0.02
-        assert abs(w.mean) <= 1.0 and w.rms <= 1.0
+        assert abs(w.mean) <= 1.0 and w.rms <= 3.9
+
+
+def test_shipped_rs_tracking_leaves_the_hot_motor_only_its_r_r_bias():
+    """Issue 20 part 3, (R12) on by default: in the hot motor (config/scenarios/hot_motor.yaml,
+    plant R_s x1.15 and R_r x1.3, 150 rpm, +-rated) R_s_hat ends within 2 % of the plant's
+    (measured 1.142 of nominal, -0.7 %), and what is left in both windows is the R_r error's
+    bias, (1.3 - 1)·rated slip·T_e/T_rated (Kubota; 17.7 rpm at rated torque), within 10 %
+    (measured +18.09 / 18.09 and -18.21 / 18.65 rpm, mean / RMS; with R_s untracked the
+    regenerating window was -24.26 / 24.26): speed and R_r are not separable there without
+    excitation (docs/asmo_robustness.md §10.3)."""
+    p, sc = load_run(Path(__file__).parents[1] / "config" / "scenarios" / "hot_motor.yaml")
+    assert p.asmo.lambda_Rs > 0.0  # shipped on
+    est = A.ASMO(p)
+    drive = Drive(p, False, CurrentSensor.from_spec(sc.sensor))
+    drive.estimator = EstimatorBlock(p, estimator=est)
+    r = simulate(p, sc, sensored=False, drive=drive)
+    assert r.error is None, r.error
+    ratio = est.state["R_s"] / (1.15 * p.motor.R_s)
+    slip_rpm = A.asmo_constants(p)[A.ASMO_CONST.lost_rpm]  # the rated slip, mechanical rpm
+    e = (r["w_m_hat"] - r["w_m"]) * RPM
+    for w in sc.windows:
+        st = metrics.window_stats(r.t, e, w.t0, w.t1)
+        m = (r.t >= w.t0) & (r.t < w.t1)
+        bias = 0.3 * slip_rpm * float(np.mean(r["T_e"][m])) / p.motor.T_rated
+        print(f"\n{w.name}: {st.mean:+.2f} / {st.rms:.2f} rpm, R_r bias {bias:+.2f} rpm")
+        assert abs(st.mean / bias - 1.0) <= 0.1, (w.name, st, bias)
+        assert st.rms <= 1.1 * abs(bias)
+    print(f"R_s_hat / R_s(plant) {ratio:.4f}")
+    assert abs(ratio - 1.0) <= 0.02
+
+
+@pytest.mark.parametrize(
+    "n_rpm, load_pu, sigma, rs, mean_max, rms_max",
+    [
+        # rated regeneration at 60 rpm with R_s +10 %, noise free: diverged at ad45972
+        # (every observer fails it); shipped +18.58 / 18.66 rpm; bounds 1.5x
+        (60.0, -1.0, 0.0, 1.1, 28.0, 28.0),
+        # the nominal map's worst noisy point, 30 rpm -0.5 pu (f_e ~ 0): -10.12 / 10.15 at
+        # ad45972, shipped -4.89 / 4.92 rpm; bounds 1.5x
+        (30.0, -0.5, 0.05, 1.0, 7.4, 7.4),
+    ],
+)
+def test_low_speed_regeneration_on_the_map_with_rs_tracked(
+    n_rpm, load_pu, sigma, rs, mean_max, rms_max
+):
+    """Issue 20 part 3 on the robustness map's own cases (config/sweeps/robustness.yaml
+    restricted to one point, the spec's timeline and window): with R_s tracked (R12) and the
+    projection off in regeneration beyond its torque margin (R2'), the low-speed
+    regenerating band holds (docs/asmo_robustness.md §10.2): no divergence (|e| <= 300 rpm
+    from 0.3 s), steady |mean| and RMS within 1.5x of the measured."""
+    import yaml
+
+    from imdrive_ros.analysis.sweep.case import params_of, scenario_of
+    from imdrive_ros.analysis.sweep.spec import expand, parse_spec
+
+    path = Path(__file__).parents[1] / "config" / "sweeps" / "robustness.yaml"
+    doc = yaml.safe_load(path.read_text())
+    sw = doc["sweep"]
+    sw["observers"] = ["asmo"]
+    sw["axes"].update(
+        speed_rpm=[n_rpm], load_pu=[load_pu], noise_std=[sigma], plant_R_s=[rs], plant_R_r=[1.0]
+    )
+    (case,) = expand(parse_spec(yaml.safe_dump(doc), str(path), path.parent))
+    p = params_of(case.params_text)
+    sc = scenario_of(case, p)
+    r = simulate(p, sc, sensored=False)
+    assert r.error is None, r.error
+    e = (r["w_m_hat"] - r["w_m"]) * RPM
+    assert metrics.divergence_time(r.t, e) is None
+    w = sc.windows[0]
+    st = metrics.window_stats(r.t, e, w.t0, w.t1)
+    print(
+        f"\n{n_rpm:g} rpm {load_pu:+g} pu R_s x{rs:g} sigma {sigma:g}: {st.mean:+.2f} / {st.rms:.2f} rpm"
+    )
+    assert abs(st.mean) <= mean_max and st.rms <= rms_max

@@ -76,6 +76,22 @@ def set_constants(est: ObserverBase, const: dict[str, float] | None) -> None:
             raise ValueError(f"{est.name}: no constant {k!r} to set")
 
 
+def _rs_idle_closed(p: Params, est: ObserverBase, n_rpm: float, T_L: float) -> bool:
+    """The ASMO's on-line R_s (R12) cannot move at this closed-loop point: off (also by a
+    constant set by name), paused under the R_r law, the stator frequency (the rotor's
+    electrical speed, the slip aside) above Rs_w_max, or no load."""
+    from ...core.observers.asmo import ASMO_CONST
+
+    c = est.vectors().c
+    w_r = p.motor.n_p * n_rpm / RPM
+    return bool(
+        c[ASMO_CONST.lambda_Rs] <= 0.0
+        or c[ASMO_CONST.lambda_eta] > 0.0
+        or abs(w_r) > c[ASMO_CONST.Rs_w_max]
+        or T_L == 0.0
+    )
+
+
 class ClosedLoopMap:
     """One sample of the sensorless drive with observer ``name`` (model ``params``, plant
     ``params`` detuned by ``detune``, e.g. ``{"R_s": 0.9}``) at the speed reference
@@ -119,6 +135,8 @@ class ClosedLoopMap:
         lay = type(est).state_layout
         set_constants(est, const)
         fields, _ = dynamic_fields(p, name)
+        if name == "asmo" and _rs_idle_closed(p, est, n_rpm, T_L):
+            fields = [f for f in fields if f.name != "a_s"]  # R_s_hat a constant here (R12)
         # (label, where, index) per real coordinate; vec: positions of the re parts
         self.names: list[str] = []
         self._where: list[tuple[str, int]] = []

@@ -203,6 +203,21 @@ def dynamic_fields(p: Params, name: str) -> tuple[list[Field], dict[str, str]]:
     return fields_of(p)
 
 
+def _rs_idle(p: Params, op: OperatingPoint) -> str | None:
+    """Why the ASMO's on-line R_s (R12) does not move at ``op`` (None if it does): off, paused
+    under the R_r law, |w_e| above Rs_w_max, or no load (its weight tq²/(1 + tq²) is 0)."""
+    e = p.asmo
+    if e.lambda_Rs <= 0.0:
+        return "R_s estimate off: a constant"
+    if e.lambda_eta > 0.0:
+        return "R_s estimate paused while the R_r law runs (R12): a constant"
+    if abs(op.w_e) > e.Rs_w_max:
+        return "R_s estimate idle above Rs_w_max (R12): a constant here"
+    if op.T_e == 0.0:
+        return "R_s estimate idle at no load (R12's load weight is 0): a constant here"
+    return None
+
+
 class NotConverged(ImdriveError, RuntimeError):
     """No fixed point of the observer map was found at this operating point."""
 
@@ -244,6 +259,11 @@ class ObserverMap:
         lay = type(est).state_layout
         self.layout = lay
         self.fields, self.left_out = dynamic_fields(p, name)
+        why = _rs_idle(p, op) if name == "asmo" else None
+        if why is not None and any(f.name == "a_s" for f in self.fields):
+            # R_s_hat a constant where (R12) cannot move it (a neutral mode otherwise)
+            self.fields = [f for f in self.fields if f.name != "a_s"]
+            self.left_out["a_s"] = why
         names: list[str] = []
         idx: list[int] = []  # the state vector's index of each coordinate
         scale: list[float] = []
