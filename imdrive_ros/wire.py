@@ -40,6 +40,7 @@ from __future__ import annotations
 import functools
 import math
 import struct
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,6 +55,7 @@ LOAD_FRAME = "rotor"  # frame_id of /drive/load_torque: the torque acts about th
 
 NS = 1_000_000_000
 _ENC = b"\x00\x01\x00\x00"  # CDR little-endian encapsulation header
+Buf = bytes | bytearray | memoryview  # a CDR payload (a bag reader hands out memoryviews)
 _STAMP = struct.Struct("<iI")
 _STAMP_BE = struct.Struct(">iI")
 _U32 = struct.Struct("<I")
@@ -260,7 +262,7 @@ _VECTOR3 = ("x", "y", "z")
 _WRENCH = ("force_x", "force_y", "force_z", "torque_x", "torque_y", "torque_z")
 
 
-def _doubles(names, first: int) -> tuple[tuple[str, int, str], ...]:
+def _doubles(names: Iterable[str], first: int) -> tuple[tuple[str, int, str], ...]:
     return tuple((n, first + 8 * i, "<f8") for i, n in enumerate(names))
 
 
@@ -304,7 +306,7 @@ def joint_velocity_layout(name: str, frame_id: str = "") -> FixedLayout:
     return FixedLayout(T.JOINT_STATE, raw, _STAMP_FIELDS + (("velocity", 12 + len(blob), "<f8"),))
 
 
-def _cdr_string(b, off: int) -> tuple[str, int] | None:
+def _cdr_string(b: Buf, off: int) -> tuple[str, int] | None:
     """The CDR string at ``off`` (aligned to 4 after the encapsulation): (text, end)."""
     off += -(off - 4) % 4
     if off + 4 > len(b):
@@ -319,7 +321,7 @@ def _cdr_string(b, off: int) -> tuple[str, int] | None:
         return None
 
 
-def fixed_layout_of(msgtype: str, b) -> FixedLayout | None:
+def fixed_layout_of(msgtype: str, b: Buf) -> FixedLayout | None:
     """The fixed layout that payload ``b`` of ``msgtype`` would have, from its strings and
     counts, or None (another type, several joints, a frame_id that is not UTF-8...).
 
@@ -341,10 +343,10 @@ def fixed_layout_of(msgtype: str, b) -> FixedLayout | None:
     off += -(off - 4) % 4
     if off + 4 > len(b) or _U32.unpack_from(b, off)[0] != 1:
         return None
-    name = _cdr_string(b, off + 4)
-    if name is None:
+    joint = _cdr_string(b, off + 4)
+    if joint is None:
         return None
-    name, off = name
+    name, off = joint
     counts = []
     for _ in range(3):
         off += -(off - 4) % 4
@@ -361,41 +363,43 @@ def fixed_layout_of(msgtype: str, b) -> FixedLayout | None:
 
 
 # ------------------------------------------------------------------------- unpackers
-def _check_le(b) -> None:
+def _check_le(b: Buf) -> None:
     if b[1] != 1:
         raise ValueError(f"CDR encapsulation {bytes(b[:4]).hex()} is not CDR_LE (00010000)")
 
 
-def _stamp_end(b) -> tuple[int, int]:
+def _stamp_end(b: Buf) -> tuple[int, int]:
     """(t_ns, offset after the header's frame_id), offsets relative to the payload."""
     _check_le(b)
     sec, nsec = _STAMP.unpack_from(b, 4)
     return sec * NS + nsec, 16 + _U32.unpack_from(b, 12)[0]
 
 
-def uncdr_vector3_stamped(b) -> tuple[int, float, float, float]:
+def uncdr_vector3_stamped(b: Buf) -> tuple[int, float, float, float]:
     """Vector3Stamped CDR -> (t_ns, x, y, z)."""
     t, off = _stamp_end(b)
-    return (t, *_D3.unpack_from(b, off + (-(off - 4) % 8)))
+    x, y, z = _D3.unpack_from(b, off + (-(off - 4) % 8))
+    return t, x, y, z
 
 
-def _wrench(b) -> tuple[int, float, float, float, float, float, float]:
+def _wrench(b: Buf) -> tuple[int, float, float, float, float, float, float]:
     t, off = _stamp_end(b)
-    return (t, *_D6.unpack_from(b, off + (-(off - 4) % 8)))
+    fx, fy, fz, tx, ty, tz = _D6.unpack_from(b, off + (-(off - 4) % 8))
+    return t, fx, fy, fz, tx, ty, tz
 
 
-def uncdr_wrench_stamped(b) -> tuple[int, float]:
+def uncdr_wrench_stamped(b: Buf) -> tuple[int, float]:
     """WrenchStamped CDR -> (t_ns, torque_z)."""
     w = _wrench(b)
     return w[0], w[6]
 
 
-def uncdr_wrench_stamped_all(b) -> tuple[int, float, float, float, float, float, float]:
+def uncdr_wrench_stamped_all(b: Buf) -> tuple[int, float, float, float, float, float, float]:
     """WrenchStamped CDR -> (t_ns, force_x, force_y, force_z, torque_x, torque_y, torque_z)."""
     return _wrench(b)
 
 
-def uncdr_joint_state(b) -> tuple[int, float, float, float]:
+def uncdr_joint_state(b: Buf) -> tuple[int, float, float, float]:
     """JointState CDR -> (t_ns, position[0], velocity[0], effort[0]); NaN for an empty array."""
     t, off = _stamp_end(b)
     off += -(off - 4) % 4
@@ -404,7 +408,7 @@ def uncdr_joint_state(b) -> tuple[int, float, float, float]:
     for _ in range(n_names):
         off += -(off - 4) % 4
         off += 4 + _U32.unpack_from(b, off)[0]
-    out = [t]
+    out: list[float] = []
     for _ in range(3):
         off += -(off - 4) % 4
         n = _U32.unpack_from(b, off)[0]
@@ -415,24 +419,26 @@ def uncdr_joint_state(b) -> tuple[int, float, float, float]:
             off += 8 * n
         else:
             out.append(_NAN)
-    return tuple(out)
+    return t, out[0], out[1], out[2]
 
 
-def uncdr_stamp(b) -> tuple[int]:
+def uncdr_stamp(b: Buf) -> tuple[int]:
     """The header stamp of any message that starts with a std_msgs/Header (or a Clock)."""
     _check_le(b)
     sec, nsec = _STAMP.unpack_from(b, 4)
     return (sec * NS + nsec,)
 
 
-def stamp_ns(b) -> int:
+def stamp_ns(b: Buf) -> int:
     """The header stamp (ns) of a message that starts with a std_msgs/Header or is a Clock,
     in either byte order (bit 0 of the encapsulation's second byte: 1 = little endian)."""
     sec, nsec = (_STAMP if b[1] & 1 else _STAMP_BE).unpack_from(b, 4)
     return sec * NS + nsec
 
 
-def _fixed_joint_velocity(ref: bytes, values_from_end: int, velocity_from_end: int):
+def _fixed_joint_velocity(
+    ref: bytes, values_from_end: int, velocity_from_end: int
+) -> Callable[[Buf], tuple[int, float] | None]:
     """Fast reader of the velocity of one JointState layout of ours (``ref``): a message
     of the same size whose header strings and counts (bytes 12 .. the values) equal those
     of ``ref`` has its velocity at a fixed offset; returns None for any other message."""
@@ -440,7 +446,7 @@ def _fixed_joint_velocity(ref: bytes, values_from_end: int, velocity_from_end: i
     fixed_end, at = size - values_from_end, size - velocity_from_end
     prefix = ref[12:fixed_end]
 
-    def velocity(b):
+    def velocity(b: Buf) -> tuple[int, float] | None:
         if len(b) == size and b[1] == 1 and b[12:fixed_end] == prefix:
             sec, nsec = _STAMP.unpack_from(b, 4)
             return sec * NS + nsec, _D.unpack_from(b, at)[0]
@@ -456,7 +462,7 @@ _STATE_VELOCITY = _fixed_joint_velocity(_STATE_REF, 40, 24)
 _VELOCITY_ONLY = _fixed_joint_velocity(cdr_joint_velocity(0, JOINT, 0.0), 12, 12)
 
 
-def uncdr_joint_velocity(b) -> tuple[int, float]:
+def uncdr_joint_velocity(b: Buf) -> tuple[int, float]:
     """JointState CDR -> (t_ns, velocity[0]); NaN for an empty velocity array.
 
     The lock-step hot path: the two layouts our nodes write (one joint ``rotor``, frame

@@ -463,6 +463,22 @@ def test_a_file_cut_after_any_complete_chunk_recovers_exactly_those(tmp_path):
             shutil.rmtree(bag)
 
 
+def test_reindex_ignores_an_old_metadata_yaml_that_is_not_a_mapping(tmp_path):
+    """A damaged old metadata.yaml whose rosbag2_bagfile_information is a text, a list or
+    a number counts as none (its custom_data and ros_distro unread) and is kept as the
+    backup; it was an AttributeError (a traceback) on its ros_distro."""
+    for bad in ("a text", ["a", "list"], 7):
+        bag = tmp_path / f"bag_{type(bad).__name__}"
+        _one_topic_bag(bag, 50, 16384)
+        (bag / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": bad}))
+        res = reindex(bag)
+        assert res["message_count"] == 100 and res["metadata_backup"] == "metadata.yaml.orig"
+        info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        assert info["ros_distro"] == "jazzy" and info["message_count"] == 100
+        d = read_bag(bag)
+        assert d.integrity.ok and (d.params_text, d.scenario_text) == (PARAMS, SCENARIO)
+
+
 CHILD = """
 import sys, time
 from imdrive_ros.bag import BagWriter

@@ -15,6 +15,19 @@ The CDR payloads are packed and unpacked in :mod:`imdrive_ros.wire`.
 """
 
 import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # what the loader below gives, for the type checker
+    from .errors import BagError as BagError
+    from .meta import texts_from as texts_from
+    from .reader import BagData as BagData
+    from .reader import FileReport as FileReport
+    from .reader import Integrity as Integrity
+    from .reader import TopicData as TopicData
+    from .reader import read_bag as read_bag
+    from .writer import BagWriter as BagWriter
+    from .writer import Qos as Qos
+    from .writer import Topic as Topic
 
 # Loaded on first use (PEP 562), so that ``imdrive --help`` and ``imdrive bag --help``,
 # which import :mod:`.cli`, do not load numpy and the readers (0.07 s against 0.33 s here).
@@ -33,7 +46,7 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> object:  # PEP 562
     if name in _EXPORTS:
         return getattr(importlib.import_module(_EXPORTS[name], __name__), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Sequence
 
 
-def cmd_info(args) -> int:
+def cmd_info(args: argparse.Namespace) -> int:
     from .errors import BagError
     from .info import format_info
     from .reader import read_bag
@@ -37,7 +38,7 @@ def cmd_info(args) -> int:
     return 0
 
 
-def cmd_reindex(args) -> int:
+def cmd_reindex(args: argparse.Namespace) -> int:
     from .errors import BagError, os_error_text
     from .reindex import format_reindex, reindex
 
@@ -53,7 +54,9 @@ def cmd_reindex(args) -> int:
     return 0
 
 
-def add_bag_parser(subparsers) -> argparse.ArgumentParser:
+def add_bag_parser(
+    subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
+) -> argparse.ArgumentParser:
     """``imdrive bag info|reindex``."""
     b = subparsers.add_parser("bag", help="bag tools")
     bsub = b.add_subparsers(dest="bag_command", required=True)
@@ -82,7 +85,7 @@ def add_bag_parser(subparsers) -> argparse.ArgumentParser:
     return b
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="imdrive")
     add_bag_parser(ap.add_subparsers(dest="command", required=True))
     args = ap.parse_args(["bag", *(sys.argv[1:] if argv is None else argv)])

@@ -44,6 +44,7 @@ import io
 import struct
 import zlib
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, BinaryIO, TypeVar
 
 import numpy as np
 from mcap.data_stream import ReadDataStream
@@ -60,6 +61,11 @@ from mcap.records import (
 )
 
 from ..core.errors import ImdriveError
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from ..wire import Buf
 
 MAGIC = b"\x89MCAP0\r\n"
 CHUNK_SIZE = 2**20  # close a chunk after the message that takes it past this many bytes
@@ -116,7 +122,7 @@ class McapSink:
     """The file side of the writer: header, top-level records, chunks with their message
     indexes, and at :meth:`finish` the data-end CRC, the summary and the footer."""
 
-    def __init__(self, fh, library: str, compression: str = "zstd"):
+    def __init__(self, fh: BinaryIO, library: str, compression: str = "zstd") -> None:
         if compression not in ("zstd", ""):
             raise ValueError(f"compression {compression!r}: only 'zstd' or '' (none)")
         self.fh = fh
@@ -139,7 +145,7 @@ class McapSink:
         self._write(MAGIC)
         self._write(record(Opcode.HEADER, _str("ros2") + _str(library)))
 
-    def _write(self, b) -> None:
+    def _write(self, b: Buf) -> None:
         self.fh.write(b)
         self.crc = zlib.crc32(b, self.crc)
         self.pos += len(b) if isinstance(b, bytes) else memoryview(b).nbytes
@@ -163,7 +169,7 @@ class McapSink:
             record(Opcode.METADATA_INDEX, _U64.pack(offset) + _U64.pack(len(rec)) + _str(name))
         )
 
-    def chunk(self, data, cids: np.ndarray, logs: np.ndarray, offs: np.ndarray) -> None:
+    def chunk(self, data: Buf, cids: np.ndarray, logs: np.ndarray, offs: np.ndarray) -> None:
         """Write one chunk of message records (``data``) and its message indexes.
         ``cids``, ``logs``, ``offs``: channel, log time and offset in ``data`` of each."""
         usize = memoryview(data).nbytes
@@ -284,7 +290,9 @@ class ChunkBuilder:
         self._offs: list[int] = []
         self._room = self.limit - self._base  # bytes the per-message buffer may take
 
-    def add(self, cid: int, log_time: int, raw, publish_time=None, sequence: int = 0) -> None:
+    def add(
+        self, cid: int, log_time: int, raw: Buf, publish_time: int | None = None, sequence: int = 0
+    ) -> None:
         """One message record (publish time = log time unless given: reindex keeps both)."""
         buf = self._buf
         self._offs.append(len(buf))
@@ -306,7 +314,9 @@ class ChunkBuilder:
             self._base += len(self._buf)
         self._new()
 
-    def add_records(self, data, cids, logs, sizes) -> None:
+    def add_records(
+        self, data: Buf | np.ndarray, cids: np.ndarray, logs: np.ndarray, sizes: ArrayLike
+    ) -> None:
         """Message records packed back to back in ``data`` (1-D uint8 array or bytes), with
         the channel, log time and byte size of each; cut into chunks like :meth:`add`."""
         self._seal()
@@ -363,7 +373,7 @@ class ChunkBuilder:
 class Closed:
     """Stands in for the chunk builder of a closed writer: every write is refused."""
 
-    def add(self, *args, **kwargs) -> None:
+    def add(self, *args: object, **kwargs: object) -> None:
         raise ValueError("the bag is closed: no more messages can be written")
 
     add_records = add
@@ -411,14 +421,14 @@ class Scan:
     chunk_indexes: list[ChunkIndex] = field(default_factory=list)
     orphan_indexes: int = 0  # MessageIndex records not right after a chunk
 
-    def summary_crc_ok(self, data) -> bool | None:
+    def summary_crc_ok(self, data: Buf) -> bool | None:
         """None: the file has no summary CRC (0); else whether it matches."""
         if not self.summary_crc:
             return None
         start = self.summary_start or self.footer_pos
         return zlib.crc32(memoryview(data)[start : self.footer_pos + 25]) == self.summary_crc
 
-    def data_crc_ok(self, data) -> bool | None:
+    def data_crc_ok(self, data: Buf) -> bool | None:
         """None: no data-section CRC (0, or no DataEnd); else whether it matches."""
         if self.data_end is None or not self.data_end[1]:
             return None
@@ -460,11 +470,11 @@ class Scan:
                 f"offset {lost[0]})"
             )
 
-    def chunk_into(self, data, c: ChunkInfo, out) -> None:
-        """Decompress chunk ``c`` into ``out`` (a writable buffer of ``c.usize`` bytes) and
+    def chunk_into(self, data: Buf, c: ChunkInfo, out: np.ndarray) -> None:
+        """Decompress chunk ``c`` into ``out`` (a uint8 array of ``c.usize`` bytes) and
         verify its CRC when it has one (else McapFormatError naming the chunk)."""
         raw = memoryview(data)[c.data_pos : c.data_pos + c.data_len]
-        out = memoryview(out)
+        view = out.data  # a memoryview of the uint8 array
         try:
             if c.compression == "zstd":
                 import zstandard
@@ -472,7 +482,7 @@ class Scan:
                 reader = zstandard.ZstdDecompressor().stream_reader(raw)
                 n = 0
                 while n < c.usize:
-                    k = reader.readinto(out[n:])
+                    k = reader.readinto(view[n:])
                     if not k:
                         break
                     n += k
@@ -483,8 +493,8 @@ class Scan:
 
                     raw = memoryview(lz4.frame.decompress(raw))
                 n = min(len(raw), c.usize)
-                out[:n] = raw[:n]
-                extra = raw[n : n + 1]
+                view[:n] = raw[:n]
+                extra = bytes(raw[n : n + 1])
             else:
                 raise McapFormatError(f"{c.where()}: unknown compression {c.compression!r}")
         except McapFormatError:
@@ -498,11 +508,14 @@ class Scan:
                 f"{c.where()}: {'more than' if len(extra) else n} bytes uncompressed, the "
                 f"chunk says {c.usize}"
             )
-        if c.crc and zlib.crc32(out) != c.crc:
+        if c.crc and zlib.crc32(view) != c.crc:
             raise McapFormatError(f"{c.where()}: CRC mismatch (the chunk is corrupted)")
 
 
-def _parse(cls, data, pos: int, length: int):
+_R = TypeVar("_R", Schema, Channel, Metadata, Statistics, ChunkIndex, MetadataIndex, SummaryOffset)
+
+
+def _parse(cls: type[_R], data: Buf, pos: int, length: int) -> _R:
     """An ``mcap.records`` record from its body (a malformed body is McapFormatError)."""
     body = memoryview(data)[pos + 9 : pos + 9 + length]
     try:
@@ -513,13 +526,13 @@ def _parse(cls, data, pos: int, length: int):
         ) from None
 
 
-def _parse_message(data, pos: int, length: int) -> Message:
+def _parse_message(data: Buf, pos: int, length: int) -> Message:
     """A top-level Message record (its length was checked by :func:`scan`)."""
     body = memoryview(data)[pos + 9 : pos + 9 + length]
     return Message.read(ReadDataStream(io.BytesIO(body)), length)
 
 
-def _chunk(data, pos: int, length: int) -> ChunkInfo:
+def _chunk(data: Buf, pos: int, length: int) -> ChunkInfo:
     b = pos + 9
     end = b + length
     if length < _CHUNK_HEAD.size + 4 + 8:
@@ -541,7 +554,7 @@ def _chunk(data, pos: int, length: int) -> ChunkInfo:
     return ChunkInfo(pos, 9 + length, start, stop, usize, crc, comp, q + 8, dlen)
 
 
-def scan(data) -> Scan:
+def scan(data: Buf) -> Scan:
     """Walk every top-level record of a whole MCAP file (``data``: its bytes) and check
     the framing; raises McapFormatError saying where the file stops making sense."""
     size = len(data)
@@ -551,8 +564,7 @@ def scan(data) -> Scan:
         raise McapFormatError(f"not an MCAP file (starts with {bytes(data[:8])!r})")
     s = Scan(size)
     pos = 8
-    last_chunk: ChunkInfo | None = None
-    after_chunk = False  # only MessageIndex records since the last chunk
+    open_chunk: ChunkInfo | None = None  # the last chunk, while only MessageIndex records follow
     in_summary = False
     while True:
         if pos + 9 > size:
@@ -580,7 +592,7 @@ def scan(data) -> Scan:
                 )
             break
         if op == Opcode.MESSAGE_INDEX:
-            if not after_chunk:
+            if open_chunk is None:
                 s.orphan_indexes += 1
             elif length < 6:
                 raise McapFormatError(f"message index at offset {pos}: {length} bytes")
@@ -588,13 +600,12 @@ def scan(data) -> Scan:
                 cid, n = _MI_HEAD.unpack_from(data, pos + 9)
                 if n % 16 or 6 + n > length:
                     raise McapFormatError(f"message index at offset {pos}: {n} entry bytes")
-                last_chunk.indexes.append((cid, pos + 15, n))
+                open_chunk.indexes.append((cid, pos + 15, n))
         else:
-            after_chunk = False
+            open_chunk = None
         if op == Opcode.CHUNK:
-            last_chunk = _chunk(data, pos, length)
-            s.chunks.append(last_chunk)
-            after_chunk = True
+            open_chunk = _chunk(data, pos, length)
+            s.chunks.append(open_chunk)
         elif op == Opcode.DATA_END:
             if length < 4:
                 raise McapFormatError(f"data end at offset {pos}: {length} bytes")
@@ -613,14 +624,14 @@ def scan(data) -> Scan:
             except Exception:  # noqa: BLE001 - whatever the parser meets: a malformed record
                 raise McapFormatError(f"malformed header record at offset {pos}") from None
         elif op == Opcode.SCHEMA:
-            rec = _parse(Schema, data, pos, length)
-            (s.summary_schemas if in_summary else s.schemas)[rec.id] = rec
+            schema = _parse(Schema, data, pos, length)
+            (s.summary_schemas if in_summary else s.schemas)[schema.id] = schema
         elif op == Opcode.CHANNEL:
-            rec = _parse(Channel, data, pos, length)
-            (s.summary_channels if in_summary else s.channels)[rec.id] = rec
+            channel = _parse(Channel, data, pos, length)
+            (s.summary_channels if in_summary else s.channels)[channel.id] = channel
         elif op == Opcode.METADATA and not in_summary:
-            rec = _parse(Metadata, data, pos, length)
-            s.metadata.append((rec.name, rec.metadata))
+            meta = _parse(Metadata, data, pos, length)
+            s.metadata.append((meta.name, meta.metadata))
         elif op == Opcode.STATISTICS:
             s.statistics = _parse(Statistics, data, pos, length)
         elif op == Opcode.CHUNK_INDEX:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -27,13 +28,13 @@ TEXT_KEYS = {
 _Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
-def _kind(v) -> str:
+def _kind(v: object) -> str:
     return {dict: "a mapping", list: "a list", str: "a string", type(None): "empty"}.get(
         type(v), f"{type(v).__name__} {v!r:.40}"
     )
 
 
-def load_yaml_file(path: Path):
+def load_yaml_file(path: Path) -> Any:
     """A YAML file's document; not UTF-8 or not YAML is a one-line BagError."""
     try:
         raw = path.read_bytes()
@@ -48,7 +49,7 @@ def load_yaml_file(path: Path):
     return parse_yaml(text, str(path))
 
 
-def parse_yaml(text: str, where: str):
+def parse_yaml(text: str, where: str) -> Any:
     """A YAML document; not YAML is a one-line BagError naming ``where``."""
     try:
         return yaml.load(text, Loader=_Loader)
@@ -59,7 +60,7 @@ def parse_yaml(text: str, where: str):
         raise BagError(f"{where}: not valid YAML ({why}{line})") from None
 
 
-def texts_in(mapping, where: str) -> dict[str, str]:
+def texts_in(mapping: object, where: str) -> dict[str, str]:
     """``imdrive.params`` / ``imdrive.scenario`` of a custom_data-like mapping (None: none).
     A value that is not a string is a BagError naming ``where`` and the key."""
     if mapping is None:
@@ -79,7 +80,7 @@ def texts_in(mapping, where: str) -> dict[str, str]:
     return out
 
 
-def texts_from(mapping) -> tuple[str | None, str | None]:
+def texts_from(mapping: object) -> tuple[str | None, str | None]:
     """(params, scenario) of a mapping, leniently (values that are not strings ignored)."""
     m = mapping if isinstance(mapping, dict) else {}
     p = next((m[k] for k in ("imdrive.params", "params") if isinstance(m.get(k), str)), None)
@@ -100,7 +101,7 @@ class BagMetadata:
     topic_types: dict[str, list[str]] | None = None
 
 
-def _int(v, where: str) -> int:
+def _int(v: object, where: str) -> int:
     if isinstance(v, bool) or not isinstance(v, int) or v < 0:
         raise BagError(f"{where} is {_kind(v)}, expected an integer >= 0")
     return v

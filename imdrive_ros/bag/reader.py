@@ -50,10 +50,13 @@ from __future__ import annotations
 import glob
 import os
 import struct
+from collections.abc import Callable, Collection, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from mcap.records import Channel, Message, Schema
 from numpy.lib.stride_tricks import as_strided
 
 from .. import topics as T
@@ -68,6 +71,14 @@ from ..wire import (
 from . import mcapio
 from .errors import BagError
 from .meta import agreed_texts, load_imdrive_yaml, load_metadata, parse_yaml, texts_in
+
+if TYPE_CHECKING:
+    from ..wire import Buf
+    from .meta import BagMetadata
+
+    Decoder = Callable[[Buf], tuple[Any, ...]]  # a CDR payload -> (t_ns, its fields)
+    Records = dict[tuple[int, int], Schema | Channel]  # (opcode 3 or 4, id) -> the record
+    Spans = list[tuple[mcapio.ChunkInfo, int, int]]  # (chunk, start, stop) in U
 
 
 @dataclass
@@ -161,7 +172,7 @@ class BagData:
 
 
 # msgtype -> (decoder, names of the decoded fields after t_ns)
-_DECODERS = {
+_DECODERS: dict[str, tuple[Decoder, tuple[str, ...]]] = {
     T.VECTOR3_STAMPED: (uncdr_vector3_stamped, ("x", "y", "z")),
     T.JOINT_STATE: (uncdr_joint_state, ("position", "velocity", "effort")),
     T.WRENCH_STAMPED: (
@@ -171,7 +182,7 @@ _DECODERS = {
 }
 
 
-def _decoder_for(schema) -> tuple:
+def _decoder_for(schema: Schema | None) -> tuple[Decoder | None, tuple[str, ...]]:
     """Decoder for a channel: fixed layouts, else the header stamp if the type starts
     with a std_msgs/Header (or is a Clock), else none (t_ns = log time)."""
     if schema is None:
@@ -240,30 +251,39 @@ def _col(run: tuple, offset: int, fmt: str) -> np.ndarray:
     return np.ndarray((b - a,), fmt, buffer=buf, offset=o0 + offset, strides=(step,))
 
 
-def _walk_gap(U, a: int, b: int, found: dict) -> None:
+def _walk_gap(U: np.ndarray, a: int, b: int, found: Records) -> None:
     """Records between indexed messages: must be non-message records ending exactly at b."""
-    from mcap.records import Channel, Schema
-
     from .mcapio import _parse
 
+    buf = U.data  # the bytes of U (a memoryview), what struct and the parser read
     while a < b:
         if a + 9 > b:
             raise _NotFast("a chunk has bytes that are not a whole record")
-        op, length = struct.unpack_from("<BQ", U, a)
+        op, length = struct.unpack_from("<BQ", buf, a)
         if a + 9 + length > b:
             raise _NotFast("a record inside a chunk overlaps an indexed message")
         if op == 5:
             raise _NotFast("a message inside a chunk is not in its message index")
         if op in (3, 4):
             try:
-                rec = _parse(Schema if op == 3 else Channel, U, a, length)
+                rec = _parse(Schema, buf, a, length) if op == 3 else _parse(Channel, buf, a, length)
             except mcapio.McapFormatError as exc:
                 raise _NotFast(str(exc)) from None
             found.setdefault((op, rec.id), rec)
         a += 9 + length
 
 
-def _fast(data, sc: mcapio.Scan, U, spans, channels, schemas, want, inner, raw) -> list[_Part]:
+def _fast(
+    data: Buf,
+    sc: mcapio.Scan,
+    U: np.ndarray,
+    spans: Spans,
+    channels: dict[int, Channel],
+    schemas: dict[int, Schema],
+    want: Collection[str] | None,
+    inner: Records,
+    raw: Collection[str],
+) -> list[_Part]:
     """Every message of the wanted channels, vectorised (see the module docstring).
     ``U``: the uncompressed chunks back to back, ``spans``: (chunk, start, stop) in U."""
     if sc.messages:
@@ -273,14 +293,14 @@ def _fast(data, sc: mcapio.Scan, U, spans, channels, schemas, want, inner, raw) 
     base = np.array([a for _, a, _ in spans] + [U.size], np.int64)
     sizes = np.diff(base)
     offs, logs, cids = [], [], []
-    for i, (c, _, _) in enumerate(spans):
-        for cid, p, n in c.indexes:
+    for i, (chunk, _, _) in enumerate(spans):
+        for channel_id, p, n in chunk.indexes:
             e = np.frombuffer(data, "<u8", count=n // 8, offset=p).reshape(-1, 2)
             if e.size and int(e[:, 1].max()) + mcapio.MESSAGE_HEAD_SIZE > sizes[i]:
                 raise _Corrupt("a message index points outside its chunk")
             logs.append(e[:, 0])
             offs.append(e[:, 1].astype(np.int64) + base[i])
-            cids.append(np.full(len(e), cid, np.int64))
+            cids.append(np.full(len(e), channel_id, np.int64))
     off = np.concatenate(offs) if offs else np.zeros(0, np.int64)
     log = np.concatenate(logs) if logs else np.zeros(0, np.uint64)
     cid = np.concatenate(cids) if cids else np.zeros(0, np.int64)
@@ -303,8 +323,11 @@ def _fast(data, sc: mcapio.Scan, U, spans, channels, schemas, want, inner, raw) 
             raise _Corrupt("records of a chunk overlap (or run past it)")
         for g in np.flatnonzero(ends != starts):
             _walk_gap(U, int(ends[g]), int(starts[g]), inner)
-    for (op, i), rec in inner.items():  # schemas and channels inside chunks (rosbags)
-        (schemas if op == 3 else channels).setdefault(i, rec)
+    for (_, i), rec in inner.items():  # schemas and channels inside chunks (rosbags)
+        if isinstance(rec, Schema):  # op 3
+            schemas.setdefault(i, rec)
+        else:
+            channels.setdefault(i, rec)
     if not set(np.unique(cid).tolist()) <= set(channels):
         raise _NotFast("messages of a channel without a channel record")
     parts = []
@@ -326,19 +349,28 @@ def _fast(data, sc: mcapio.Scan, U, spans, channels, schemas, want, inner, raw) 
     return parts
 
 
-def _fast_channel(U, off, length, log_idx, c: int, ch, schema) -> _Part:
+def _fast_channel(
+    U: np.ndarray,
+    off: np.ndarray,
+    length: np.ndarray,
+    log_idx: np.ndarray,
+    c: int,
+    ch: Channel,
+    schema: Schema | None,
+) -> _Part:
     msgtype = schema.name if schema else ""
     dec, names = _decoder_for(schema)
     m = off.size
     t_ns = np.empty(m, np.int64)
     log_ns = np.empty(m, np.int64)
-    fields = {k: np.empty(m, np.float64) for k in names} if dec is not None else None
+    fields = {k: np.empty(m, np.float64) for k in names}
     head = mcapio.MESSAGE_HEAD_SIZE
     one = not m or (length == length[0]).all()  # one record size (a lock-step bag)
     for L in length[:1] if one else np.unique(length):  # a group per record size
         sel = np.arange(m) if one else np.flatnonzero(length == L)
         P = int(L) - 22
-        lay, words, values = None, (), ()
+        words: tuple[tuple[int, str, int], ...] = ()
+        values: Sequence[tuple[str, int, str]] = ()
         if dec is None:
             width = head
         elif names:
@@ -373,20 +405,29 @@ def _fast_channel(U, off, length, log_idx, c: int, ch, schema) -> _Part:
             t_ns[idx] = v["sec"].astype(np.int64) * NS + v["nanosec"]
             for k in names:
                 fields[k][idx] = v[k] if k in v else np.nan
-    return _Part(c, ch.topic, msgtype, t_ns, log_ns, fields)
+    return _Part(c, ch.topic, msgtype, t_ns, log_ns, fields if dec is not None else None)
 
 
 # ------------------------------------------------------------------ general path
 def _general(
-    f: Path, data, sc: mcapio.Scan, U, spans, channels, schemas, want, inner, raw
+    f: Path,
+    data: Buf,
+    sc: mcapio.Scan,
+    U: np.ndarray,
+    spans: Spans,
+    channels: dict[int, Channel],
+    schemas: dict[int, Schema],
+    want: Collection[str] | None,
+    inner: Records,
+    raw: Collection[str],
 ) -> list[_Part]:
     """One message at a time through the ``mcap`` package's record parser."""
-    from mcap.records import Channel, Chunk, Message, Schema
+    from mcap.records import Chunk
     from mcap.stream_reader import breakup_chunk
 
     acc: dict[int, tuple] = {}  # channel -> (decoder, msgtype, rows, logs, payloads or None)
 
-    def take(msg) -> None:
+    def take(msg: Message) -> None:
         entry = acc.get(msg.channel_id)
         if entry is None:
             ch = channels.get(msg.channel_id)
@@ -397,7 +438,7 @@ def _general(
             else:
                 schema = schemas.get(ch.schema_id)
                 dec = _decoder_for(schema)[0]
-                keep = [] if ch.topic in raw else None
+                keep: list[bytes] | None = [] if ch.topic in raw else None
                 entry = acc[msg.channel_id] = (dec, schema.name if schema else "", [], [], keep)
         dec, msgtype, rows, logs, payloads = entry
         if logs is None:
@@ -460,7 +501,14 @@ def _general(
 
 
 # ----------------------------------------------------------------------- reading
-def _read_file(f: Path, bag: Path, want, fast: bool, problem, raw=frozenset()) -> tuple:
+def _read_file(
+    f: Path,
+    bag: Path,
+    want: Collection[str] | None,
+    fast: bool,
+    problem: Callable[[str], None],
+    raw: Collection[str] = frozenset(),
+) -> tuple[list[_Part], FileReport, list[tuple[str, dict[str, str]]]]:
     """(parts, report, text copies) of one .mcap file, verified (module docstring)."""
     try:
         data = f.read_bytes()
@@ -484,7 +532,7 @@ def _read_file(f: Path, bag: Path, want, fast: bool, problem, raw=frozenset()) -
         )
     schemas = {**sc.schemas, **sc.summary_schemas}
     channels = {**sc.channels, **sc.summary_channels}
-    inner = {(3, i): r for i, r in sc.schemas.items()}
+    inner: Records = {(3, i): r for i, r in sc.schemas.items()}
     inner.update({(4, i): r for i, r in sc.channels.items()})
     order = sc.chunks
     if sc.chunk_indexes:  # the summary's order, as the mcap package's indexed reader
@@ -495,7 +543,8 @@ def _read_file(f: Path, bag: Path, want, fast: bool, problem, raw=frozenset()) -
         U = np.empty(total, np.uint8)
     except (MemoryError, ValueError):
         raise BagError(f"{f}: the chunks claim {total} bytes uncompressed: corrupted") from None
-    spans, pos = [], 0
+    spans: Spans = []
+    pos = 0
     for c in order:
         try:
             sc.chunk_into(data, c, U[pos : pos + c.usize])
@@ -549,12 +598,12 @@ def _read_file(f: Path, bag: Path, want, fast: bool, problem, raw=frozenset()) -
                     f"{expected.get(p.cid, 0)}"
                 )
     copies = []
-    for name, rec in sc.metadata:
+    for name, record in sc.metadata:
         label = f"MCAP metadata record {name!r} ({f.name})"
         if name == "imdrive":
-            copies.append((label, texts_in(rec, f"{f}: metadata record 'imdrive'")))
-        elif name == "rosbag2" and "serialized_metadata" in rec:
-            doc = parse_yaml(rec["serialized_metadata"], f"{f}: metadata record 'rosbag2'")
+            copies.append((label, texts_in(record, f"{f}: metadata record 'imdrive'")))
+        elif name == "rosbag2" and "serialized_metadata" in record:
+            doc = parse_yaml(record["serialized_metadata"], f"{f}: metadata record 'rosbag2'")
             doc = doc.get("rosbag2_bagfile_information", doc) if isinstance(doc, dict) else doc
             if not isinstance(doc, dict):
                 raise BagError(f"{f}: metadata record 'rosbag2' is not a mapping")
@@ -569,11 +618,11 @@ def _read_file(f: Path, bag: Path, want, fast: bool, problem, raw=frozenset()) -
 
 def read_bag(
     path: str | os.PathLike,
-    topics=None,
+    topics: str | Iterable[str] | None = None,
     *,
     accept_partial: bool = False,
     fast: bool = True,
-    raw=(),
+    raw: str | Iterable[str] = (),
 ) -> BagData:
     """Read a rosbag2 MCAP bag folder into numpy arrays, verified (module docstring).
 
@@ -657,14 +706,20 @@ def read_bag(
     return BagData(path, texts.get("imdrive.params"), texts.get("imdrive.scenario"), out, integ)
 
 
-def _check_counts(meta, out: dict, want, integ: Integrity, problem) -> str:
+def _check_counts(
+    meta: BagMetadata,
+    out: dict[str, TopicData],
+    want: Collection[str] | None,
+    integ: Integrity,
+    problem: Callable[[str], None],
+) -> str:
     """Counts per topic (and in all) against metadata.yaml; the line for the report (the
     MCAP statistics were compared per file, in :func:`_read_file`)."""
     where = meta.path
     checked = ["the MCAP statistics"]
     if not all(r.statistics for r in integ.files):
         checked = ["the MCAP statistics (absent in some file: not checked there)"]
-    if meta.topic_counts is None:
+    if meta.topic_counts is None or meta.topic_types is None:  # both or neither
         checked.append("(metadata.yaml lists no topics_with_message_count: not checked)")
     else:
         checked.append("metadata.yaml")

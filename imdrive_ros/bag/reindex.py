@@ -29,15 +29,21 @@ from __future__ import annotations
 import glob
 import os
 import struct
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 import yaml
+from mcap.records import Channel, Chunk, McapRecord, Message, Metadata, Schema, Statistics
 
 from ..wire import typestore
 from . import mcapio
 from .errors import BagError
 from .mcapio import MAGIC
 from .meta import TEXT_KEYS as _TEXT_KEYS
+
+if TYPE_CHECKING:
+    from mcap.summary import Summary
 
 _HDR = struct.Struct("<BQ")
 OP_FOOTER = 0x02
@@ -46,17 +52,17 @@ OP_FOOTER = 0x02
 class _Limited:
     """Read-only view of the first ``limit`` bytes of a binary file (StreamReader input)."""
 
-    def __init__(self, fh, limit: int):
+    def __init__(self, fh: BinaryIO, limit: int) -> None:
         self.fh, self.left = fh, limit
 
-    def read(self, n: int = -1) -> bytes:
+    def read(self, n: int | None = -1) -> bytes:
         n = self.left if n is None or n < 0 else min(n, self.left)
         data = self.fh.read(n) if n else b""
         self.left -= len(data)
         return data
 
 
-def _scan(fh, size: int) -> tuple[int, bool, int]:
+def _scan(fh: BinaryIO, size: int) -> tuple[int, bool, int]:
     """Walk the top-level record headers after the magic: (end offset of the last
     complete record, footer seen, number of complete records)."""
     pos, n = len(MAGIC), 0
@@ -76,8 +82,9 @@ def _scan(fh, size: int) -> tuple[int, bool, int]:
     return pos, False, n
 
 
-def _summary_ok(path: Path):
-    """The summary of a complete MCAP (with statistics), else None."""
+def _summary_ok(path: Path) -> tuple[Summary, Statistics, dict[str, dict[str, str]]] | None:
+    """The summary of a complete MCAP, its statistics and metadata records; None for a
+    file without a summary or statistics."""
     from mcap.reader import make_reader
 
     try:
@@ -87,12 +94,12 @@ def _summary_ok(path: Path):
             if summary is None or summary.statistics is None:
                 return None
             meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-            return summary, meta
+            return summary, summary.statistics, meta
     except Exception:  # noqa: BLE001 - any failure: not a complete file, recover it
         return None
 
 
-def _qos_list(channel) -> list:
+def _qos_list(channel: Channel) -> list[Any]:
     text = (channel.metadata or {}).get("offered_qos_profiles", "")
     if not text:
         return []
@@ -103,7 +110,7 @@ def _qos_list(channel) -> list:
     return val if isinstance(val, list) else []
 
 
-def _type_hash(msgtype: str, schema) -> str:
+def _type_hash(msgtype: str, schema: Schema | None) -> str:
     ts = typestore()
     try:
         if msgtype not in ts.fielddefs and schema is not None and schema.encoding == "ros2msg":
@@ -126,11 +133,11 @@ def _free_name(path: Path) -> Path:
 
 
 class _FileStats:
-    def __init__(self, name: str):
+    def __init__(self, name: str) -> None:
         self.name = name
         self.count = 0
-        self.t_min = None
-        self.t_max = None
+        self.t_min: int | None = None
+        self.t_max: int | None = None
         self.per_channel: dict[int, int] = {}
 
     def add(self, cid: int, t: int) -> None:
@@ -142,16 +149,115 @@ class _FileStats:
             self.t_max = t
 
 
-def _recover(path: Path, tmp: Path, texts: dict[str, str]) -> dict:
-    """Copy every complete record of ``path`` into a new complete MCAP ``tmp``."""
-    from mcap.exceptions import EndOfFile, McapError
-    from mcap.records import Channel, Chunk, Message, Metadata, Schema
-    from mcap.stream_reader import StreamReader, breakup_chunk
+@dataclass
+class _FileRead:
+    """What one ``.mcap`` file gave: its line of the report (``info``: path, state, counts,
+    what was lost), its message counts, schemas, channels and metadata records (by name)."""
 
+    info: dict[str, Any]
+    stats: _FileStats
+    schemas: dict[int, Schema]
+    channels: dict[int, Channel]
+    metadata: dict[str, dict[str, str]]
+
+
+class _Copy:
+    """The complete records of one file copied into a new MCAP (see :func:`_recover`):
+    schemas and channels get new ids in order of first use, a channel whose schema was
+    never seen is dropped and so are the messages of a channel never seen (counted)."""
+
+    def __init__(self, sink: mcapio.McapSink, info: dict[str, Any], st: _FileStats) -> None:
+        self.sink, self.info, self.st = sink, info, st
+        self.chunks = mcapio.ChunkBuilder(sink)
+        self.schemas: dict[int, Schema] = {}  # original id -> record
+        self.channels: dict[int, Channel] = {}
+        self.out_schema: dict[int, int] = {}  # original id -> new id
+        self.out_channel: dict[int, int] = {}
+        self.metadata: dict[str, dict[str, str]] = {}
+        self._ids = {"schema": 0, "channel": 0}
+
+    def _new_id(self, kind: str) -> int:
+        self._ids[kind] += 1
+        return self._ids[kind]
+
+    def channel_id(self, cid: int) -> int | None:
+        """The new id of channel ``cid`` (its schema and channel written on first use)."""
+        new = self.out_channel.get(cid)
+        if new is None and cid in self.channels:
+            ch = self.channels[cid]
+            sid = 0
+            if ch.schema_id:
+                known = self.out_schema.get(ch.schema_id)
+                if known is None:
+                    s = self.schemas[ch.schema_id]
+                    sid = self.out_schema[ch.schema_id] = self._new_id("schema")
+                    self.sink.schema(sid, s.name, s.encoding, s.data)
+                else:
+                    sid = known
+            new = self.out_channel[cid] = self._new_id("channel")
+            self.sink.channel(new, sid, ch.topic, ch.message_encoding, dict(ch.metadata))
+        return new
+
+    def take(self, rec: McapRecord) -> None:
+        """One schema, channel or message record (any other kind is not copied)."""
+        if isinstance(rec, Schema):
+            self.schemas[rec.id] = rec
+        elif isinstance(rec, Channel):
+            if rec.schema_id and rec.schema_id not in self.schemas:
+                return
+            self.channels[rec.id] = rec
+            self.channel_id(rec.id)
+        elif isinstance(rec, Message):
+            new = self.channel_id(rec.channel_id)
+            if new is None:
+                self.info["unknown_channel_messages"] += 1
+                return
+            self.chunks.add(new, rec.log_time, rec.data, rec.publish_time, rec.sequence)
+            self.st.add(rec.channel_id, rec.log_time)
+
+    def records(self, fh: BinaryIO, end: int) -> None:
+        """Every complete top-level record of the first ``end`` bytes of ``fh``, in file
+        order; a chunk whose CRC fails is skipped and noted, an unreadable record stops."""
+        from mcap.exceptions import EndOfFile, McapError
+        from mcap.stream_reader import StreamReader, breakup_chunk
+
+        info = self.info
+        fh.seek(0)
+        # StreamReader reads its input only by .read(n); its signature names IO classes
+        reader = StreamReader(_Limited(fh, end), emit_chunks=True)  # type: ignore[arg-type]
+        try:
+            for rec in reader.records:
+                if isinstance(rec, Chunk):
+                    try:
+                        inner = breakup_chunk(rec, validate_crc=True)
+                    except Exception as exc:  # noqa: BLE001 - a corrupt chunk
+                        info["corrupt_chunks"] += 1
+                        info.setdefault("corrupt", []).append(
+                            f"chunk {rec.message_start_time}..{rec.message_end_time} ns: "
+                            f"{type(exc).__name__}"
+                        )
+                        continue
+                    info["chunks"] += 1
+                    for r in inner:
+                        self.take(r)
+                elif isinstance(rec, Metadata):
+                    self.metadata[rec.name] = dict(rec.metadata)
+                    if rec.name not in ("imdrive", "rosbag2"):
+                        self.sink.metadata(rec.name, dict(rec.metadata))
+                else:
+                    self.take(rec)
+        except EndOfFile:
+            pass  # expected: a killed file ends after its last complete record
+        except (McapError, struct.error, ValueError, UnicodeDecodeError) as exc:
+            info["stop"] = f"unreadable record ({type(exc).__name__}: {exc})"
+
+
+def _recover(path: Path, tmp: Path, texts: dict[str, str]) -> _FileRead:
+    """Copy every complete record of ``path`` into a new complete MCAP ``tmp``."""
     from .writer import _library
 
     size = path.stat().st_size
-    info = {
+    info: dict[str, Any] = {
         "path": path.name,
         "state": "recovered",
         "size": size,
@@ -161,9 +267,6 @@ def _recover(path: Path, tmp: Path, texts: dict[str, str]) -> dict:
         "stop": None,
     }
     st = _FileStats(path.name)
-    schemas, channels = {}, {}  # original id -> record
-    out_schema, out_channel = {}, {}  # original id -> new id
-    metadata: dict[str, dict] = {}
     with open(path, "rb") as fh:
         head = fh.read(len(MAGIC))
         if head != MAGIC:
@@ -176,90 +279,21 @@ def _recover(path: Path, tmp: Path, texts: dict[str, str]) -> dict:
             end, footer, _ = _scan(fh, size)
         info["tail_bytes_lost"] = size - end
         with open(tmp, "xb") as out:
-            sink = mcapio.McapSink(out, f"{_library()} bag reindex")
-            chunks = mcapio.ChunkBuilder(sink)
+            copy = _Copy(mcapio.McapSink(out, f"{_library()} bag reindex"), info, st)
             if texts:
-                sink.metadata("imdrive", dict(texts))
-            ids = {"schema": 0, "channel": 0}
-
-            def new_id(kind: str) -> int:
-                ids[kind] += 1
-                return ids[kind]
-
-            def channel_id(cid: int):
-                new = out_channel.get(cid)
-                if new is None and cid in channels:
-                    ch = channels[cid]
-                    sid = 0
-                    if ch.schema_id:
-                        sid = out_schema.get(ch.schema_id)
-                        if sid is None:
-                            s = schemas[ch.schema_id]
-                            sid = out_schema[ch.schema_id] = new_id("schema")
-                            sink.schema(sid, s.name, s.encoding, s.data)
-                    new = out_channel[cid] = new_id("channel")
-                    sink.channel(new, sid, ch.topic, ch.message_encoding, dict(ch.metadata))
-                return new
-
-            def take(rec) -> None:
-                if isinstance(rec, Schema):
-                    schemas[rec.id] = rec
-                elif isinstance(rec, Channel):
-                    if rec.schema_id and rec.schema_id not in schemas:
-                        return
-                    channels[rec.id] = rec
-                    channel_id(rec.id)
-                elif isinstance(rec, Message):
-                    new = channel_id(rec.channel_id)
-                    if new is None:
-                        info["unknown_channel_messages"] += 1
-                        return
-                    chunks.add(new, rec.log_time, rec.data, rec.publish_time, rec.sequence)
-                    st.add(rec.channel_id, rec.log_time)
-
+                copy.sink.metadata("imdrive", dict(texts))
             if head == MAGIC:
-                fh.seek(0)
-                reader = StreamReader(_Limited(fh, end), emit_chunks=True)
-                try:
-                    for rec in reader.records:
-                        if isinstance(rec, Chunk):
-                            try:
-                                inner = breakup_chunk(rec, validate_crc=True)
-                            except Exception as exc:  # noqa: BLE001 - a corrupt chunk
-                                info["corrupt_chunks"] += 1
-                                info.setdefault("corrupt", []).append(
-                                    f"chunk {rec.message_start_time}..{rec.message_end_time} ns: "
-                                    f"{type(exc).__name__}"
-                                )
-                                continue
-                            info["chunks"] += 1
-                            for r in inner:
-                                take(r)
-                        elif isinstance(rec, Metadata):
-                            metadata[rec.name] = dict(rec.metadata)
-                            if rec.name not in ("imdrive", "rosbag2"):
-                                sink.metadata(rec.name, dict(rec.metadata))
-                        else:
-                            take(rec)
-                except EndOfFile:
-                    pass  # expected: a killed file ends after its last complete record
-                except (McapError, struct.error, ValueError, UnicodeDecodeError) as exc:
-                    info["stop"] = f"unreadable record ({type(exc).__name__}: {exc})"
-            chunks.close_chunk()
-            sink.finish()
+                copy.records(fh, end)
+            copy.chunks.close_chunk()
+            copy.sink.finish()
     info.update(footer=footer, messages=st.count, start_ns=st.t_min, end_ns=st.t_max)
-    return {
-        "info": info,
-        "stats": st,
-        "schemas": schemas,
-        "channels": channels,
-        "metadata": metadata,
-    }
+    return _FileRead(info, st, copy.schemas, copy.channels, copy.metadata)
 
 
-def _read_complete(path: Path, summary, meta) -> dict:
+def _read_complete(
+    path: Path, summary: Summary, s: Statistics, meta: dict[str, dict[str, str]]
+) -> _FileRead:
     st = _FileStats(path.name)
-    s = summary.statistics
     st.count = s.message_count
     st.per_channel = dict(s.channel_message_counts)
     if s.message_count:
@@ -274,23 +308,36 @@ def _read_complete(path: Path, summary, meta) -> dict:
         "end_ns": st.t_max,
         "tail_bytes_lost": 0,
     }
-    return {
-        "info": info,
-        "stats": st,
-        "schemas": summary.schemas,
-        "channels": summary.channels,
-        "metadata": meta,
-    }
+    return _FileRead(info, st, summary.schemas, summary.channels, meta)
 
 
-def _load_yaml(path: Path):
+def _read_or_recover(f: Path, texts: dict[str, str]) -> _FileRead:
+    """A complete file as it is; else its complete records copied into a new file put in
+    its place, the original kept beside it as ``<name>.orig``."""
+    ok = _summary_ok(f)
+    if ok is not None:
+        return _read_complete(f, *ok)
+    tmp = _free_name(f.with_name(f.name + ".reindex.tmp"))
+    try:
+        res = _recover(f, tmp, texts)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    orig = _free_name(f.with_name(f.name + ".orig"))
+    os.rename(f, orig)  # keep the original, then put the readable copy in place
+    os.replace(tmp, f)
+    res.info["original"] = orig.name
+    return res
+
+
+def _load_yaml(path: Path) -> Any:
     try:
         return yaml.safe_load(path.read_text("utf8"))
     except (OSError, yaml.YAMLError, UnicodeDecodeError):
         return None
 
 
-def _texts(bag: Path, old_info) -> dict[str, str]:
+def _texts(bag: Path, old_info: object) -> dict[str, str]:
     """imdrive texts known before reading the MCAP files: old metadata, imdrive.yaml."""
     out: dict[str, str] = {}
     sources = []
@@ -307,46 +354,18 @@ def _texts(bag: Path, old_info) -> dict[str, str]:
     return out
 
 
-def reindex(bag_dir: str | os.PathLike) -> dict:
-    """Rebuild ``metadata.yaml`` of ``bag_dir`` from its ``.mcap`` files (recovering files
-    without a summary, see the module doc). Returns what was found, recovered and lost."""
-    bag = Path(bag_dir)
-    if not bag.is_dir():
-        raise BagError(f"{bag}: not a folder")
-    files = [Path(f) for f in sorted(glob.glob(os.path.join(glob.escape(str(bag)), "*.mcap")))]
-    if not files:
-        raise BagError(f"{bag}: no .mcap file to reindex")
-    meta_path = bag / "metadata.yaml"
-    old_doc = _load_yaml(meta_path) if meta_path.is_file() else None
-    old_info = old_doc.get("rosbag2_bagfile_information") if isinstance(old_doc, dict) else None
-    texts = _texts(bag, old_info)
-
-    results, notes = [], []
-    for f in files:
-        ok = _summary_ok(f)
-        if ok is not None:
-            results.append(_read_complete(f, *ok))
-            continue
-        tmp = _free_name(f.with_name(f.name + ".reindex.tmp"))
-        try:
-            res = _recover(f, tmp, texts)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
-        orig = _free_name(f.with_name(f.name + ".orig"))
-        os.rename(f, orig)  # keep the original, then put the readable copy in place
-        os.replace(tmp, f)
-        res["info"]["original"] = orig.name
-        results.append(res)
-
-    # custom_data: old metadata.yaml and imdrive.yaml, then MCAP metadata records
+def _custom_data(
+    results: list[_FileRead], old_info: object, texts: dict[str, str]
+) -> tuple[dict[str, str], dict[object, dict[str, Any]]]:
+    """(custom_data, topic_metadata by topic name) from the old metadata.yaml and
+    imdrive.yaml (``texts``), then the MCAP metadata records of each file."""
     custom = dict(old_info.get("custom_data") or {}) if isinstance(old_info, dict) else {}
     custom = {k: v for k, v in custom.items() if isinstance(v, str)}
     for k, v in texts.items():
         custom.setdefault(k, v)
-    old_topics: dict[str, dict] = {}
+    old_topics: dict[object, dict[str, Any]] = {}  # keyed by what the YAML says
     for r in results:
-        rb = r["metadata"].get("rosbag2", {}).get("serialized_metadata")
+        rb = r.metadata.get("rosbag2", {}).get("serialized_metadata")
         if rb:
             try:
                 doc = yaml.safe_load(rb) or {}
@@ -359,19 +378,25 @@ def reindex(bag_dir: str | os.PathLike) -> dict:
                     old_topics.setdefault(tm.get("name"), tm)
             except (yaml.YAMLError, AttributeError, TypeError):
                 pass
-        for k, v in r["metadata"].get("imdrive", {}).items():
+        for k, v in r.metadata.get("imdrive", {}).items():
             if _TEXT_KEYS.get(k):
                 custom.setdefault(_TEXT_KEYS[k], v)
     if isinstance(old_info, dict):
         for t in old_info.get("topics_with_message_count") or []:
             tm = (t or {}).get("topic_metadata") or {}
             old_topics.setdefault(tm.get("name"), tm)
+    return custom, old_topics
 
-    # topics over all files, keyed (name, type), in order of appearance
-    topics: dict[tuple[str, str], dict] = {}
+
+def _topics(
+    results: list[_FileRead], old_topics: dict[object, dict[str, Any]]
+) -> dict[tuple[str, str], dict[str, Any]]:
+    """The topics over all files, keyed (name, type), in order of appearance: their
+    metadata.yaml entries (the type hash kept from the old entry of the same type)."""
+    topics: dict[tuple[str, str], dict[str, Any]] = {}
     for r in results:
-        for cid, ch in r["channels"].items():
-            sch = r["schemas"].get(ch.schema_id)
+        for cid, ch in r.channels.items():
+            sch = r.schemas.get(ch.schema_id)
             msgtype = sch.name if sch else ""
             key = (ch.topic, msgtype)
             entry = topics.get(key)
@@ -388,20 +413,29 @@ def reindex(bag_dir: str | os.PathLike) -> dict:
                     },
                     "message_count": 0,
                 }
-            entry["message_count"] += r["stats"].per_channel.get(cid, 0)
+            entry["message_count"] += r.stats.per_channel.get(cid, 0)
+    return topics
 
-    stats = [r["stats"] for r in results]
+
+def _bag_info(
+    files: list[Path],
+    stats: list[_FileStats],
+    topics: dict[tuple[str, str], dict[str, Any]],
+    custom: dict[str, str],
+    old_info: object,
+) -> dict[str, Any]:
+    """The ``rosbag2_bagfile_information`` of metadata.yaml (rosbag2 version 9)."""
     t_mins = [s.t_min for s in stats if s.t_min is not None]
     t_maxs = [s.t_max for s in stats if s.t_max is not None]
     start = min(t_mins) if t_mins else 0
-    total = sum(s.count for s in stats)
-    info = {
+    distro = old_info.get("ros_distro") if isinstance(old_info, dict) else None
+    return {
         "version": 9,
         "storage_identifier": "mcap",
         "relative_file_paths": [f.name for f in files],
         "duration": {"nanoseconds": (max(t_maxs) - start) if t_maxs else 0},
         "starting_time": {"nanoseconds_since_epoch": start},
-        "message_count": total,
+        "message_count": sum(s.count for s in stats),
         "topics_with_message_count": list(topics.values()),
         "compression_format": "",
         "compression_mode": "",
@@ -409,31 +443,44 @@ def reindex(bag_dir: str | os.PathLike) -> dict:
             {
                 "path": s.name,
                 "starting_time": {"nanoseconds_since_epoch": s.t_min or 0},
-                "duration": {"nanoseconds": (s.t_max - s.t_min) if s.count else 0},
+                "duration": {
+                    "nanoseconds": (s.t_max - s.t_min)
+                    if s.count and s.t_max is not None and s.t_min is not None
+                    else 0
+                },
                 "message_count": s.count,
             }
             for s in stats
         ],
         "custom_data": custom or None,
-        "ros_distro": (old_info or {}).get("ros_distro") or "jazzy",
+        "ros_distro": distro or "jazzy",
     }
+
+
+def _write_metadata(bag: Path, info: dict[str, Any]) -> Path | None:
+    """Write ``bag/metadata.yaml`` unless it already says exactly that; a previous one
+    that differs is kept as ``metadata.yaml.orig`` (returned, else None)."""
+    meta_path = bag / "metadata.yaml"
     text = yaml.safe_dump(
         {"rosbag2_bagfile_information": info}, sort_keys=False, allow_unicode=True, width=1000
     )
     backup = None
     if meta_path.is_file():
         if meta_path.read_text("utf8", errors="replace") == text:
-            text = None
-        else:
-            backup = _free_name(bag / "metadata.yaml.orig")
-            os.rename(meta_path, backup)
-    if text is not None:
-        tmp = bag / "metadata.yaml.tmp"
-        tmp.write_text(text, "utf8")
-        os.replace(tmp, meta_path)
+            return None
+        backup = _free_name(bag / "metadata.yaml.orig")
+        os.rename(meta_path, backup)
+    tmp = bag / "metadata.yaml.tmp"
+    tmp.write_text(text, "utf8")
+    os.replace(tmp, meta_path)
+    return backup
 
+
+def _notes(results: list[_FileRead], custom: dict[str, str]) -> list[str]:
+    """What the report says was recovered, lost and missing."""
+    notes = []
     for r in results:
-        i = r["info"]
+        i = r.info
         if i["state"] != "recovered":
             continue
         last = f"log time {i['end_ns']} ns" if i["end_ns"] is not None else "the start"
@@ -465,21 +512,42 @@ def reindex(bag_dir: str | os.PathLike) -> dict:
             f"custom_data has no {', '.join(missing)} (no imdrive.yaml, no MCAP "
             "metadata record, no old metadata.yaml with them)"
         )
+    return notes
+
+
+def reindex(bag_dir: str | os.PathLike) -> dict[str, Any]:
+    """Rebuild ``metadata.yaml`` of ``bag_dir`` from its ``.mcap`` files (recovering files
+    without a summary, see the module doc). Returns what was found, recovered and lost."""
+    bag = Path(bag_dir)
+    if not bag.is_dir():
+        raise BagError(f"{bag}: not a folder")
+    files = [Path(f) for f in sorted(glob.glob(os.path.join(glob.escape(str(bag)), "*.mcap")))]
+    if not files:
+        raise BagError(f"{bag}: no .mcap file to reindex")
+    meta_path = bag / "metadata.yaml"
+    old_doc = _load_yaml(meta_path) if meta_path.is_file() else None
+    old_info = old_doc.get("rosbag2_bagfile_information") if isinstance(old_doc, dict) else None
+    texts = _texts(bag, old_info)
+    results = [_read_or_recover(f, texts) for f in files]
+    custom, old_topics = _custom_data(results, old_info, texts)
+    topics = _topics(results, old_topics)
+    info = _bag_info(files, [r.stats for r in results], topics, custom, old_info)
+    backup = _write_metadata(bag, info)
     return {
         "bag": str(bag),
-        "files": [r["info"] for r in results],
+        "files": [r.info for r in results],
         "topics": {k[0]: {"type": k[1], "count": v["message_count"]} for k, v in topics.items()},
-        "message_count": total,
-        "start_ns": start,
+        "message_count": info["message_count"],
+        "start_ns": info["starting_time"]["nanoseconds_since_epoch"],
         "duration_ns": info["duration"]["nanoseconds"],
         "custom_data_keys": sorted(custom),
         "metadata_backup": backup.name if backup else None,
-        "recovered": any(r["info"]["state"] == "recovered" for r in results),
-        "notes": notes,
+        "recovered": any(r.info["state"] == "recovered" for r in results),
+        "notes": _notes(results, custom),
     }
 
 
-def format_reindex(res: dict) -> str:
+def format_reindex(res: dict[str, Any]) -> str:
     """The human-readable report of ``reindex`` (what the CLI prints)."""
     lines = [f"bag: {res['bag']}"]
     for i in res["files"]:

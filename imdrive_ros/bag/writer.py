@@ -26,12 +26,13 @@ import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, SupportsInt
 
 import numpy as np
 import yaml
 
 from .. import topics as T
-from ..wire import NS, FixedLayout, typestore
+from ..wire import NS, Buf, FixedLayout, typestore
 from . import mcapio
 
 HISTORY = ("system_default", "keep_last", "keep_all", "unknown")
@@ -73,17 +74,17 @@ class Qos:
     avoid_ros_namespace_conventions: bool = False
 
     @classmethod
-    def from_profile(cls, q) -> Qos:
+    def from_profile(cls, q: Any) -> Qos:
         """From an rclpy ``QoSProfile`` (or anything with its attributes): policies by their
         rmw numbers (unknown numbers -> "unknown"), durations by ``.nanoseconds``."""
 
-        def name(table, v) -> str:
+        def name(table: Sequence[str], v: SupportsInt) -> str:
             try:
                 return table[int(v)]
             except (ValueError, TypeError, IndexError):
                 return "unknown"
 
-        def dur(d) -> tuple[int, int]:
+        def dur(d: Any) -> tuple[int, int]:
             return divmod(int(d.nanoseconds), NS)
 
         return cls(
@@ -124,7 +125,9 @@ class Topic:
     digest: str  # RIHS01 type hash
 
 
-class _LiteralDumper(getattr(yaml, "CSafeDumper", yaml.SafeDumper)):
+# the base is chosen at run time (PyYAML's C emitter when it has one): mypy cannot take a
+# call as a base class, and PyYAML ships no types (types-PyYAML is not a requirement)
+class _LiteralDumper(getattr(yaml, "CSafeDumper", yaml.SafeDumper)):  # type: ignore[misc]
     """Multi-line strings as YAML block literals, so the texts read like the files (the C
     emitter when PyYAML has it: 10x faster on a metadata.yaml)."""
 
@@ -135,7 +138,7 @@ _LiteralDumper.add_representer(
 )
 
 
-def dump_yaml(doc) -> str:
+def dump_yaml(doc: object) -> str:
     """Block style, keys in their order, texts as literals."""
     return yaml.dump(
         doc,
@@ -225,7 +228,9 @@ class BagWriter:
         self._fh = open(self.file, "xb")
         self._sink = mcapio.McapSink(self._fh, _library(), compression)
         self._sink.metadata("imdrive", texts)
-        self._chunks = mcapio.ChunkBuilder(self._sink, chunk_size)
+        self._chunks: mcapio.ChunkBuilder | mcapio.Closed = mcapio.ChunkBuilder(
+            self._sink, chunk_size
+        )
         self._handles: dict[str, Topic] = {}
         self._schemas: dict[str, int] = {}
         self._fh.flush()
@@ -271,17 +276,17 @@ class BagWriter:
         return handle
 
     # ----------------------------------------------------------------- messages
-    def write(self, handle_or_topic, t_ns: int, raw) -> None:
+    def write(self, handle_or_topic: Topic | str, t_ns: int, raw: Buf) -> None:
         """Write one CDR message at log time ``t_ns`` (a topic name is added on first use)."""
-        if handle_or_topic.__class__ is str:
+        if isinstance(handle_or_topic, str):
             handle_or_topic = self._handles.get(handle_or_topic) or self.add_topic(handle_or_topic)
         self._chunks.add(handle_or_topic.id, t_ns, raw)
 
     def write_samples(
         self,
         t_ns: np.ndarray,
-        columns: Sequence[tuple[object, FixedLayout, Mapping[str, np.ndarray]]],
-        extra: Iterable[tuple[int, int, object, bytes]] = (),
+        columns: Sequence[tuple[Topic | str, FixedLayout, Mapping[str, np.ndarray]]],
+        extra: Iterable[tuple[int, int, Topic | str, bytes]] = (),
     ) -> None:
         """Write ``len(t_ns)`` samples at once: for sample k one message per column, in the
         order of ``columns``, each at log time ``t_ns[k]`` with header stamp ``t_ns[k]``.
@@ -330,19 +335,28 @@ class BagWriter:
         # the record stream: rows back to back, with the extra messages spliced in
         ncol = len(columns)
         cids = np.array([h.id for h in handles], np.int64)
-        sizes = np.array(sizes, np.int64)
-        col_start = np.concatenate(([0], np.cumsum(sizes)))
+        size = np.array(sizes, np.int64)
+        col_start = np.concatenate(([0], np.cumsum(size)))
         flat = rows.reshape(-1)
         done = 0  # records (k * ncol + column) written so far
-        for k, pos, h, raw in sorted(extra, key=lambda e: (e[0], e[1])):
+        for k, pos, to, raw in sorted(extra, key=lambda e: (e[0], e[1])):
             if not (0 <= k < n and 0 <= pos <= ncol):
                 raise ValueError(f"extra message at sample {k}, position {pos}: out of range")
-            self._records(flat, t, cids, sizes, col_start, done, k * ncol + pos)
+            self._records(flat, t, cids, size, col_start, done, k * ncol + pos)
             done = k * ncol + pos
-            self.write(h, int(t[k]), raw)
-        self._records(flat, t, cids, sizes, col_start, done, n * ncol)
+            self.write(to, int(t[k]), raw)
+        self._records(flat, t, cids, size, col_start, done, n * ncol)
 
-    def _records(self, flat, t, cids, sizes, col_start, g0: int, g1: int) -> None:
+    def _records(
+        self,
+        flat: np.ndarray,
+        t: np.ndarray,
+        cids: np.ndarray,
+        sizes: np.ndarray,
+        col_start: np.ndarray,
+        g0: int,
+        g1: int,
+    ) -> None:
         """Records g0 .. g1 - 1 of the row stream (g = k * ncol + column) to the builder."""
         if g1 <= g0:
             return
@@ -357,8 +371,8 @@ class BagWriter:
             flat[byte(g0) : byte(g1)], cids[g % ncol], t[g // ncol], sizes[g % ncol]
         )
 
-    def _topic(self, h, msgtype: str) -> Topic:
-        if h.__class__ is str:
+    def _topic(self, h: Topic | str, msgtype: str) -> Topic:
+        if isinstance(h, str):
             h = self._handles.get(h) or self.add_topic(h)
         if h.msgtype != msgtype:
             raise ValueError(f"topic {h.topic} has type {h.msgtype}, the layout is {msgtype}")
@@ -369,7 +383,8 @@ class BagWriter:
     def counts(self) -> dict[str, int]:
         """Messages written per topic (every added topic, also those without messages)."""
         closed = self._sink.channel_counts
-        pending = {} if self.closed else self._chunks.pending_counts
+        chunks = self._chunks
+        pending = chunks.pending_counts if isinstance(chunks, mcapio.ChunkBuilder) else {}
         return {
             name: closed.get(h.id, 0) + pending.get(h.id, 0) for name, h in self._handles.items()
         }
@@ -382,9 +397,10 @@ class BagWriter:
 
     def close(self) -> None:
         """Write the open chunk, the summary and metadata.yaml; safe to call twice."""
-        if self.closed:
+        chunks = self._chunks
+        if not isinstance(chunks, mcapio.ChunkBuilder):  # closed: safe to call twice
             return
-        chunks, self._chunks = self._chunks, mcapio.Closed()
+        self._chunks = mcapio.Closed()
         try:
             chunks.close_chunk()
             info = self._metadata()
@@ -398,7 +414,7 @@ class BagWriter:
         s = self._sink
         counts = s.channel_counts
         start = s.t_min if s.t_min is not None else 0
-        duration = (s.t_max - s.t_min) if s.t_min is not None else 0
+        duration = (s.t_max - s.t_min) if s.t_min is not None and s.t_max is not None else 0
         return {
             "version": 9,
             "storage_identifier": "mcap",
@@ -440,5 +456,5 @@ class BagWriter:
     def __enter__(self) -> BagWriter:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
