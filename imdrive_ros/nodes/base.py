@@ -47,11 +47,18 @@ import functools
 import math
 import os
 import time
+from collections.abc import Callable, Iterable
+from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
+from rclpy.task import Future
+from rclpy.topic_endpoint_info import TopicEndpointInfo
 
 from .. import topics as T
 from ..core.errors import ParameterError
@@ -74,7 +81,7 @@ def shared(topic: str) -> bool:
     return topic in (T.SPEED_REFERENCE, T.LOAD_TORQUE) or topic.startswith("/drive/cmd/")
 
 
-def _pids(info) -> list[int] | None:
+def _pids(info: TopicEndpointInfo) -> list[int] | None:
     """The processes of this machine that may hold the publisher ``info``: a Fast DDS GUID
     holds the low 16 bits of its process id (bytes 4-5, little endian; discovery is
     LOCALHOST). None (unknown) for another layout."""
@@ -88,13 +95,13 @@ def _pids(info) -> list[int] | None:
         return None
 
 
-def _gone(info) -> bool:
+def _gone(info: TopicEndpointInfo) -> bool:
     """Whether the publisher ``info`` is a killed process's (DDS keeps it for its lease,
     20 s): no process here has its process id."""
     return _pids(info) == []
 
 
-def _publishers(info) -> str:
+def _publishers(info: Iterable[TopicEndpointInfo]) -> str:
     """``/plant (pid 123), /plant (pid 456, this process)``: the node and its process (or
     its DDS participant, when that is not known): tells two nodes of one name apart."""
     out = []
@@ -118,7 +125,13 @@ class DriveNode(Node):
 
     NAME = "drive"
 
-    def __init__(self, name: str | None = None, *, context=None, parameter_overrides=None):
+    def __init__(
+        self,
+        name: str | None = None,
+        *,
+        context: Context | None = None,
+        parameter_overrides: list[Parameter] | None = None,
+    ) -> None:
         super().__init__(
             name or self.NAME, context=context, parameter_overrides=parameter_overrides
         )
@@ -179,31 +192,34 @@ class DriveNode(Node):
         # reaches the others; made now, so that it is matched before it is needed
         self.run_pub = self.create_publisher(DiagnosticArray, rp.RUN, CONTROL_WRITER_QOS)
         self.ports: list[Port] = []
-        self._pubs: dict[str, object] = {}
+        self._pubs: dict[str, Publisher] = {}
         self.k = self._k_first = 0
-        self.last: int | None = None
+        self.last: float | None = None  # the last sample to step (inf: a live run)
         self.n: int | None = None
         self._t0 = self._t_seen = time.monotonic()
         self._k_seen = self.k
-        self.t_go = self.t_end = None
-        self.wake = None  # a Future the spin loop waits on: completed on done / failed
+        self.t_go: float | None = None
+        self.t_end: float | None = None
+        self.wake: Future | None = (
+            None  # a Future the spin loop waits on: completed on done / failed
+        )
         self.ready = ReadyReporter(self, {}, self._pubs)
         self._run_sub = self.create_subscription(
             DiagnosticArray, rp.RUN, self._on_run, CONTROL_READER_QOS
         )
-        self.diagnostics = Diagnostics(self, period)
+        self.diagnostics = Diagnostics(self, self.diagnostic_status, period)
         self._rate = (self.k, self._t0, 0.0)  # (k, time, steps/s) of the last status
         self._graph: dict[str, int] = {}  # lock-step input -> publishers counted
         self._t_graph = 0.0
         self._said_wait = False
 
     # ---------------------------------------------------------------- parameters
-    def node_param(self, name: str, default, description: str, **rule):
+    def node_param(self, name: str, default: Any, description: str, **rule: Any) -> Any:
         """Declare a node parameter (not part of Params) with a descriptor; return its value."""
         spec = self._specs[name] = node_spec(default, description, **rule)
         return check(name, declare(self, name, default, spec, description), spec)
 
-    def on_set_parameters(self, params) -> SetParametersResult:
+    def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Every value set (at start and while running) is validated by its rule; after
         the start a valid change is refused too: the node reads its parameters once."""
         for p in params:
@@ -235,7 +251,7 @@ class DriveNode(Node):
         self.ready.subs[topic] = port.sub
         return port
 
-    def output(self, topic: str):
+    def output(self, topic: str) -> Callable[[bytes], None]:
         """A publisher of a contract topic; returns a function that publishes CDR bytes
         (:func:`~imdrive_ros.nodes.ports.raw_publisher`)."""
         msgtype = T.TYPES.get(topic) or T.VECTOR3_STAMPED  # else a truth topic (T.TRUTH)
@@ -270,11 +286,11 @@ class DriveNode(Node):
     def on_done(self) -> None:
         pass
 
-    def step(self, k: int, *values) -> None:
+    def step(self, k: int, *values: Any) -> None:
         raise NotImplementedError
 
     # ---------------------------------------------------------------- lock-step
-    def _on_msg(self, port: Port, raw) -> None:
+    def _on_msg(self, port: Port, raw: bytes) -> None:
         if self.state is not RUNNING and self.state is not WAITING:
             return
         try:
@@ -332,7 +348,7 @@ class DriveNode(Node):
                         self.mixed(p.topic, "", info)
                         return
 
-    def mixed(self, topic: str, what: str, info=None) -> None:
+    def mixed(self, topic: str, what: str, info: list[TopicEndpointInfo] | None = None) -> None:
         """Another network publishes into this one: abort the run naming ``topic``, the
         number of its publishers and who they are."""
         if info is None:
@@ -344,7 +360,7 @@ class DriveNode(Node):
             "of its own: imdrive launch picks a free one)"
         )
 
-    def _reject(self, port: Port, k: int, vals) -> None:
+    def _reject(self, port: Port, k: int, vals: object) -> None:
         port.rejected += 1
         port.bad.add(k)
         if not port.burst:
@@ -365,8 +381,8 @@ class DriveNode(Node):
     def _advance(self) -> None:
         ports = self.ports
         while self.state is RUNNING:
-            k = self.k
-            if k > self.last:
+            k, last = self.k, self.last
+            if last is not None and k > last:
                 self._finish()
                 return
             try:
@@ -547,7 +563,7 @@ class DriveNode(Node):
         """What a subclass adds to its /diagnostics status: (level, message, values)."""
         return OK, "", []
 
-    def diagnostic_status(self) -> list:
+    def diagnostic_status(self) -> list[DiagnosticStatus]:
         """The node's /diagnostics status ``<node>: lock-step``: ERROR when failed, WARN
         while inputs were rejected or dropped, else OK (or what :meth:`health` says);
         values: state, sample, samples, samples done, steps/s (since the last status),
@@ -621,7 +637,7 @@ class RunOwner(DriveNode):
 
     A subclass sets ``run_samples`` and ``run_name`` in its constructor."""
 
-    def __init__(self, name=None, **kw):
+    def __init__(self, name: str | None = None, **kw: Any) -> None:
         super().__init__(name, **kw)
         self.wait_nodes = self.node_param(
             "lockstep.nodes",
@@ -630,7 +646,7 @@ class RunOwner(DriveNode):
         )
         self.reports: dict[str, Report] = {}
         self._graph_seen: dict[str, tuple] = {}
-        self._go_why = "waiting for the first report"
+        self._go_why: str | None = "waiting for the first report"
         self._ready_sub = self.create_subscription(
             DiagnosticArray, rp.READY, self._on_ready, CONTROL_READER_QOS
         )
@@ -703,7 +719,7 @@ class RunOwner(DriveNode):
         self.fail(why, log)  # on_done publishes the abort (by this node, the reason)
 
     def on_done(self) -> None:
-        if self.state is DONE:
+        if self.state is DONE and self.t_end is not None and self.t_go is not None:
             wall = self.t_end - self.t_go
             rate = self.run_samples / wall if wall > 0 else float("inf")
             self.get_logger().info(

@@ -24,7 +24,7 @@ NODE_CLASSES = (ScenarioNode, PlantNode, InverterNode, ControllerNode, Estimator
 LIVE_NODE_CLASSES = (LiveNode, *NODE_CLASSES[1:])
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv if argv is None else argv)
     live = (
         "--live" in argv[: argv.index("--ros-args")] if "--ros-args" in argv else "--live" in argv

@@ -12,6 +12,7 @@ input stays rejected for ``lockstep.max_invalid`` samples the command is zero (s
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 from .. import topics as T
 from ..core.errors import ParameterError
@@ -20,13 +21,14 @@ from ..core.registry import estimator_info
 from ..wire import cdr_vector3_stamped
 from .base import DriveNode
 from .diagnostics import OK, WARN
+from .ports import Abc, AlphaBeta, One
 from .runtime import node_main
 
 
 class ControllerNode(DriveNode):
     NAME = "controller"
 
-    def __init__(self, name=None, **kw):
+    def __init__(self, name: str | None = None, **kw: Any) -> None:
         super().__init__(name, **kw)
         mode = self.node_param(
             "mode",
@@ -67,7 +69,9 @@ class ControllerNode(DriveNode):
             return WARN, "zero voltage (safe state): inputs invalid", values
         return OK, "", values
 
-    def step(self, k, i_abc, w_ref, w_fb, psi_r=(0.0, 0.0)) -> None:
+    def step(
+        self, k: int, i_abc: Abc, w_ref: One, w_fb: One, psi_r: AlphaBeta = (0.0, 0.0)
+    ) -> None:
         bad = [p.topic for p in self.ports if p.held_run >= self.max_invalid]
         if bad and not self.safe:
             self.get_logger().error(
@@ -81,7 +85,7 @@ class ControllerNode(DriveNode):
         self.pub_v(cdr_vector3_stamped((k + self.delay) * self.dt, T.FRAME_ABC, *v))
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     return node_main([ControllerNode], argv)
 
 

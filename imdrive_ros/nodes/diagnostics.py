@@ -18,8 +18,11 @@ so runs and bags stay equal to the offline ones. Reliable, keep-last 10, volatil
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 TOPIC = "/diagnostics"
@@ -43,7 +46,9 @@ def worst(*levels: bytes) -> bytes:
     return max(levels, key=lambda b: b[0])
 
 
-def status(name: str, level: bytes, message: str, values) -> DiagnosticStatus:
+def status(
+    name: str, level: bytes, message: str, values: Iterable[tuple[object, object]]
+) -> DiagnosticStatus:
     """A DiagnosticStatus of this drive: ``values`` are (key, value) pairs, stringified."""
     return DiagnosticStatus(
         level=level,
@@ -60,17 +65,20 @@ def parse(st: DiagnosticStatus) -> dict[str, str]:
 
 
 class Diagnostics:
-    """Publishes ``node.diagnostic_status()`` (a list of DiagnosticStatus) on /diagnostics
-    every ``period`` s of a steady clock (a timer of the node)."""
+    """Publishes ``statuses()`` (a list of DiagnosticStatus, e.g. the node's
+    ``diagnostic_status``) on /diagnostics every ``period`` s of a steady clock (a timer
+    of ``node``)."""
 
-    def __init__(self, node, period: float = 1.0):
-        self.node, self.period = node, period
+    def __init__(
+        self, node: Node, statuses: Callable[[], list[DiagnosticStatus]], period: float = 1.0
+    ) -> None:
+        self.node, self.statuses, self.period = node, statuses, period
         self.pub = node.create_publisher(DiagnosticArray, TOPIC, QOS)
         self.timer = node.create_timer(
             period, self.publish, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
 
     def publish(self) -> None:
-        msg = DiagnosticArray(status=self.node.diagnostic_status())
+        msg = DiagnosticArray(status=self.statuses())
         msg.header.stamp = self.node.get_clock().now().to_msg()
         self.pub.publish(msg)

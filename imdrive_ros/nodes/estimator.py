@@ -30,8 +30,10 @@ from __future__ import annotations
 
 import math
 import sys
+from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.parameter import Parameter
 
 from .. import topics as T
 from ..core.errors import ParameterError
@@ -42,6 +44,7 @@ from ..core.registry import make_estimator
 from ..wire import JOINT, cdr_joint_state, cdr_vector3_stamped, health_message
 from .base import DriveNode
 from .diagnostics import OK, WARN
+from .ports import Abc, One
 from .runtime import node_main
 
 # estimator gains that may change while running (structure, i.e. the type and which voltage
@@ -65,7 +68,7 @@ class EstimatorNode(DriveNode):
         T.EST_HEALTH,
     )
 
-    def __init__(self, name=None, **kw):
+    def __init__(self, name: str | None = None, **kw: Any) -> None:
         super().__init__(name, **kw)
         p = self.params
         self.block = EstimatorBlock(p)
@@ -85,10 +88,10 @@ class EstimatorNode(DriveNode):
             self.input(T.MOTOR_JOINT_STATE, "velocity", lim.speed)
         self.pubs = [self.output(t) for t in self.OUTPUTS]
         self.every = self.telemetry_every()
-        self._health_obj = None
-        self._health = None
+        self._health_obj: str | None = None
+        self._health: tuple[bool, str] | None = None
         self.tunable = hasattr(self.block.estimator, "set_params")  # new gains while running
-        self._pending: dict = {}  # accepted gain changes, applied at the next sample
+        self._pending: dict[str, Any] = {}  # accepted gain changes, applied at the next sample
         self.gain_changes: list[tuple[int, dict]] = []
 
     def start_at(self, k0: int) -> None:
@@ -99,7 +102,7 @@ class EstimatorNode(DriveNode):
         self.volt.buf.clear()
         self.volt.prefill(k0, (0.0, 0.0, 0.0))  # offset -1: the slot of v_{k0-1}
 
-    def on_set_parameters(self, params) -> SetParametersResult:
+    def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         if (
             not self._running_params
             or not params
@@ -142,7 +145,7 @@ class EstimatorNode(DriveNode):
             return WARN, reason, values
         return (OK, "", values) if gate_open else (WARN, f"gate closed: {reason}", values)
 
-    def step(self, k, i_abc, v_abc, w_m=(math.nan,)) -> None:
+    def step(self, k: int, i_abc: Abc, v_abc: Abc, w_m: One = (math.nan,)) -> None:
         if k != self.k0:
             self.block.predict(v_abc)
         if self._pending:  # sample boundary t_k
@@ -166,7 +169,7 @@ class EstimatorNode(DriveNode):
             self._health_obj = e.health
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     return node_main([EstimatorNode], argv)
 
 

@@ -16,6 +16,7 @@ carries ``tripped`` and ``trip`` (the message), level ERROR once tripped.
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 from .. import topics as T
 from ..core.lockstep import ZERO3, InverterBlock
@@ -23,13 +24,14 @@ from ..wire import cdr_vector3_stamped
 from .base import DriveNode
 from .diagnostics import ERROR, OK
 from .params import load_scenario_param
+from .ports import Abc
 from .runtime import node_main
 
 
 class InverterNode(DriveNode):
     NAME = "inverter"
 
-    def __init__(self, name=None, **kw):
+    def __init__(self, name: str | None = None, **kw: Any) -> None:
         super().__init__(name, **kw)
         self.delay = self.params.controller.delay
         self.first_sample(-self.delay)  # sample -1 turns v*_0 into v_0
@@ -52,14 +54,14 @@ class InverterNode(DriveNode):
         values = [("tripped", str(tripped).lower()), ("trip", self.block.trip_message)]
         return (ERROR, self.block.trip_message, values) if tripped else (OK, "", values)
 
-    def step(self, k, v_ref_abc, i_meas_abc) -> None:
+    def step(self, k: int, v_ref_abc: Abc, i_meas_abc: Abc) -> None:
         v = self.block.step(v_ref_abc, i_meas_abc)
         self.pub_v(cdr_vector3_stamped((k + self.delay) * self.dt, T.FRAME_ABC, *v))
         if self.block.tripped:
             self.fault(f"sample {k} (t = {k * self.dt * 1e-9:.4f} s): {self.block.trip_message}")
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     return node_main([InverterNode], argv)
 
 

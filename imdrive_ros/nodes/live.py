@@ -31,8 +31,10 @@ last sample of it and exits 0, then the owner publishes ``ended``.
 
 from __future__ import annotations
 
+import functools
 import sys
 import time
+from typing import Any
 
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
@@ -41,6 +43,7 @@ from .. import topics as T
 from ..core.live import LiveReferences
 from . import run_protocol as rp
 from .base import RUNNING
+from .ports import Abc
 from .runtime import node_main
 from .scenario import ScenarioNode
 
@@ -52,7 +55,7 @@ SLIP = 0.1  # s behind the schedule before it is re-anchored
 class LiveNode(ScenarioNode):
     NAME = "live"
 
-    def __init__(self, name=None, **kw):
+    def __init__(self, name: str | None = None, **kw: Any) -> None:
         super().__init__(name, **kw)
         self.rate = self.node_param(
             "live.rate",
@@ -66,11 +69,14 @@ class LiveNode(ScenarioNode):
         self.cmd = {CMD_SPEED: 0.0, CMD_LOAD_TORQUE: 0.0}
         self.commands = 0  # commands received (valid ones)
         self._cmd_subs = [
-            self.create_subscription(Float64, t, lambda m, t=t: self._on_cmd(t, m.data), CMD_QOS)
+            self.create_subscription(Float64, t, functools.partial(self._on_cmd_msg, t), CMD_QOS)
             for t in T.COMMANDS
         ]
         self._anchor = (0, 0.0)  # (sample, wall time) of the schedule
         self.slips = 0
+
+    def _on_cmd_msg(self, topic: str, msg: Float64) -> None:
+        self._on_cmd(topic, msg.data)
 
     def _on_cmd(self, topic: str, value: float) -> None:
         why = LiveReferences.check(topic, value)
@@ -84,8 +90,9 @@ class LiveNode(ScenarioNode):
         self._anchor = (0, time.perf_counter())
         self.publish(0)
 
-    def step(self, k, _i_abc) -> None:
-        if self.n == rp.LIVE or k + 1 < self.n:
+    def step(self, k: int, _i_abc: Abc) -> None:
+        n = self.n  # set by begin(), before the first step
+        if n == rp.LIVE or (n is not None and k + 1 < n):
             self.pace(k + 1)
             self.publish(k + 1)
 
@@ -133,7 +140,7 @@ class LiveNode(ScenarioNode):
         return super().health()[:2] + (values,)
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     return node_main([LiveNode], argv)
 
 

@@ -22,6 +22,7 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
@@ -38,7 +39,9 @@ SUFFIX = ": lock-step"  # the drive nodes' status names (DriveNode.diagnostic_st
 class MonitorNode(Node):
     """Follows /drive/run and /diagnostics; :meth:`draw` updates the progress line."""
 
-    def __init__(self, enabled: bool | None = None, label: str = "", *, context=None):
+    def __init__(
+        self, enabled: bool | None = None, label: str = "", *, context: Context | None = None
+    ) -> None:
         super().__init__("monitor", context=context)
         self.progress = Progress("launch", enabled)  # enabled None: if stderr is a terminal
         self.label = label
@@ -109,7 +112,7 @@ class MonitorNode(Node):
         self.progress(k, n)
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     stop = StopFlag().install()
     argv = sys.argv if argv is None else argv
     ap = argparse.ArgumentParser(prog="monitor", description=__doc__.splitlines()[0])

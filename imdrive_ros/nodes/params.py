@@ -19,16 +19,47 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Callable
+from typing import Any, Literal, Protocol, overload
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from ..core.errors import ParameterError
 from ..core.params import SPECS, Params, Spec, check_value, read_params_file
 from ..core.rules import number_hint
-from ..core.scenario import default_config_dir, load_scenario
+from ..core.scenario import Scenario, default_config_dir, load_scenario
+
+
+class ParamNode(Protocol):
+    """What :func:`declare` needs of a node: rclpy's declaration and the validation
+    callback the node registered (:meth:`DriveNode.on_set_parameters`), removed to read a
+    value it refused."""
+
+    def declare_parameter(
+        self, name: str, value: Any = None, descriptor: ParameterDescriptor | None = None
+    ) -> Parameter: ...
+
+    def remove_on_set_parameters_callback(
+        self, callback: Callable[[list[Parameter]], SetParametersResult]
+    ) -> None: ...
+
+    def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult: ...
+
+
+class ScenarioParamNode(Protocol):
+    """What :func:`load_scenario_param` needs: a node parameter and the drive's Params."""
+
+    params: Params
+
+    def node_param(self, name: str, default: Any, description: str, **rule: Any) -> Any: ...
+
 
 _BIG = sys.float_info.max
 _I64 = 2**63 - 1
@@ -58,7 +89,7 @@ def descriptor(spec: Spec) -> ParameterDescriptor:
     return d
 
 
-def node_spec(default, description: str, **rule) -> Spec | None:
+def node_spec(default: Any, description: str, **rule: Any) -> Spec | None:
     """The rule of a node's own parameter from its default's type and ``rule`` (the
     :class:`Spec` fields ``lo``, ``hi``, ``lo_open``, ``hi_open``, ``choices``); None for a
     string array, which its ROS type checks."""
@@ -67,7 +98,7 @@ def node_spec(default, description: str, **rule) -> Spec | None:
     return Spec(type(default), description, **rule)
 
 
-def check(name: str, value, spec: Spec | None = None):
+def check(name: str, value: Any, spec: Spec | None = None) -> Any:
     """Validate a value of ``name``: a SPECS name, or a node's own of rule ``spec`` (None
     for a string array: nothing beyond its ROS type). Raises ParameterError."""
     if spec is None and name not in SPECS:
@@ -75,7 +106,9 @@ def check(name: str, value, spec: Spec | None = None):
     return check_value(name, value, spec)
 
 
-def declare(node: Node, name: str, default, spec: Spec | None, description: str = ""):
+def declare(
+    node: ParamNode, name: str, default: Any, spec: Spec | None, description: str = ""
+) -> Any:
     """Declare one parameter; a refused value becomes ``ParameterError(name = value: rule)``.
 
     ``default`` may be a ``Parameter.Type``: then only an override sets the value (None
@@ -97,7 +130,7 @@ def declare(node: Node, name: str, default, spec: Spec | None, description: str 
         ) from None
 
 
-def _refused_value(node: Node, name: str):
+def _refused_value(node: ParamNode, name: str) -> Any:
     """The value the node was given for ``name`` and refused by its type or range.
 
     rclpy 7.1 has no public getter of a node's parameter overrides (the value is only in
@@ -107,7 +140,7 @@ def _refused_value(node: Node, name: str):
     return node.declare_parameter(name, None, ParameterDescriptor(dynamic_typing=True)).value
 
 
-def declare_drive_params(node: Node) -> Params:
+def declare_drive_params(node: ParamNode) -> Params:
     """Declare every SPECS parameter (defaults: config/seed_motor.yaml) and build Params;
     a name without a default there is set only by a params file (or ``-p``)."""
     defaults = read_params_file(default_config_dir() / "seed_motor.yaml")
@@ -120,7 +153,11 @@ def declare_drive_params(node: Node) -> Params:
     return Params.from_flat(flat)
 
 
-def load_scenario_param(node, required: bool = True):
+@overload
+def load_scenario_param(node: ScenarioParamNode, required: Literal[True] = True) -> Scenario: ...
+@overload
+def load_scenario_param(node: ScenarioParamNode, required: bool) -> Scenario | None: ...
+def load_scenario_param(node: ScenarioParamNode, required: bool = True) -> Scenario | None:
     """Declare ``scenario`` (id of config/scenarios or a file) and load it (not
     ``required``: None when not given)."""
     name = node.node_param(

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import sys
+from typing import Any
 
 from .. import topics as T
 from ..core.inverter import CurrentSensor
@@ -22,13 +23,14 @@ from ..wire import JOINT, cdr_clock, cdr_joint_state, cdr_vector3_stamped
 from . import run_protocol as rp
 from .base import DriveNode
 from .params import load_scenario_param
+from .ports import Abc, One
 from .runtime import node_main
 
 
 class PlantNode(DriveNode):
     NAME = "plant"
 
-    def __init__(self, name=None, **kw):
+    def __init__(self, name: str | None = None, **kw: Any) -> None:
         super().__init__(name, **kw)
         self.scenario = load_scenario_param(self)
         T_s = self.params.drive.T_s
@@ -64,7 +66,7 @@ class PlantNode(DriveNode):
             )
         self.publish(0)
 
-    def step(self, k, v_abc, T_L) -> None:
+    def step(self, k: int, v_abc: Abc, T_L: One) -> None:
         self.block.advance(v_abc, T_L[0])
         self.publish(k + 1)
 
@@ -80,12 +82,14 @@ class PlantNode(DriveNode):
             self.pub_flux(
                 cdr_vector3_stamped(t, T.FRAME_AB, p.real, p.imag, math.hypot(p.real, p.imag))
             )
-        for pub, x, y in self.truth:
-            pub(cdr_vector3_stamped(t, "", float(out.truth[x]), float(out.truth[y]), 0.0))
+        truth = out.truth
+        if truth is not None:  # None without a truth option (self.truth is empty then)
+            for pub, x, y in self.truth:
+                pub(cdr_vector3_stamped(t, "", float(truth[x]), float(truth[y]), 0.0))
         self.pub_clock(cdr_clock(t))
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     return node_main([PlantNode], argv)
 
 

@@ -20,10 +20,15 @@ is written to a BagWriter (log time = header stamp).
 
 from __future__ import annotations
 
+import functools
 import math
 import time
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.context import Context
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.task import Future
 
@@ -34,6 +39,9 @@ from .base import FAILED
 from .estimator import EstimatorNode
 from .ports import MSG_CLASSES, lockstep_qos, raw_publisher
 from .run_protocol import CONTROL_WRITER_QOS, ReadyReporter
+
+if TYPE_CHECKING:
+    from ..bag import BagWriter
 
 EST_TOPICS = EstimatorNode.OUTPUTS  # what the player records
 PER_SAMPLE = tuple(t for t in EST_TOPICS if t != T.EST_HEALTH)  # the health: on change only
@@ -47,15 +55,15 @@ class PlayerNode(Node):
 
     def __init__(
         self,
-        samples,
+        samples: Sequence[tuple[int, bytes, bytes]],
         voltage_topic: str,
         dt_ns: int,
-        rate="lockstep",
-        writer=None,
+        rate: str | float = "lockstep",
+        writer: BagWriter | None = None,
         name: str = "player",
-        context=None,
+        context: Context | None = None,
         run_name: str = "replay",
-    ):
+    ) -> None:
         super().__init__(name, context=context)
         self.samples = samples
         self.dt = dt_ns
@@ -69,7 +77,7 @@ class PlayerNode(Node):
         self._pi, self._pv = raw_publisher(self.pub_i), raw_publisher(self.pub_v)
         self.subs = {
             t: self.create_subscription(
-                MSG_CLASSES[T.TYPES[t]], t, lambda raw, t=t: self._on_output(t, raw), qos, raw=True
+                MSG_CLASSES[T.TYPES[t]], t, functools.partial(self._on_output, t), qos, raw=True
             )
             for t in EST_TOPICS
         }
@@ -85,7 +93,8 @@ class PlayerNode(Node):
         self.next = 0  # index into samples of the next one to publish
         self.got = self.k_first - 1  # last sample index whose joint state arrived
         self.started = False
-        self.t_go = self.t_end = None
+        self.t_go: float | None = None
+        self.t_end: float | None = None
         self.done = Future()
         self.error: str | None = None
 
@@ -105,13 +114,13 @@ class PlayerNode(Node):
             while self.next < len(self.samples) and self.next <= self.got - self.k_first + 1:
                 self._publish(self.next)
                 self.next += 1
-        else:
+        elif self.t_go is not None:  # started
             due = (now - self.t_go) * float(self.rate) * NS / self.dt
             while self.next < len(self.samples) and self.next <= due:
                 self._publish(self.next)
                 self.next += 1
 
-    def _on_output(self, topic: str, raw) -> None:
+    def _on_output(self, topic: str, raw: bytes) -> None:
         self.counts[topic] += 1
         t = stamp_ns(raw)
         if self.writer is not None:
@@ -129,7 +138,7 @@ class PlayerNode(Node):
         return all(self.counts[t] >= n for t in PER_SAMPLE)
 
     # ------------------------------------------------------------------ start
-    def matched(self, estimator) -> str | None:
+    def matched(self, estimator: EstimatorNode) -> str | None:
         """None when the estimator and the player are matched both ways."""
         r = self.ready.report()
         if not r.ready:
@@ -164,7 +173,7 @@ class PlayerNode(Node):
 def spin_replay(
     player: PlayerNode,
     estimator: EstimatorNode,
-    executor,
+    executor: Executor,
     start_timeout: float = 30.0,
     wall_limit: float | None = None,
 ) -> str | None:
@@ -173,7 +182,7 @@ def spin_replay(
         executor.add_node(n)
     t0 = time.monotonic()
     deadline = math.inf if wall_limit is None else t0 + wall_limit
-    why = "not started"
+    why: str | None = "not started"
     while True:
         executor.spin_until_future_complete(player.done, timeout_sec=0.005)
         now = time.monotonic()

@@ -16,7 +16,9 @@ from dataclasses import dataclass, field
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -24,6 +26,12 @@ from std_msgs.msg import Float64
 from .. import topics as T
 from ..core.params import Params
 from ..wire import NS, uncdr_joint_velocity, uncdr_vector3_stamped, uncdr_wrench_stamped
+
+Values = tuple[float, ...]  # what one lock-step input decodes from a message:
+Abc = tuple[float, float, float]  # of an "xyz" port (phase quantities a, b, c)
+AlphaBeta = tuple[float, float]  # of an "xy" port (a space vector)
+One = tuple[float]  # of a "velocity" or "torque_z" port
+Decode = Callable[[bytes], tuple[int, Values]]  # CDR -> (t_ns, values)
 
 MSG_CLASSES = {
     T.VECTOR3_STAMPED: Vector3Stamped,
@@ -46,7 +54,7 @@ def lockstep_qos(depth: int = 0) -> QoSProfile:
     )
 
 
-def raw_publisher(pub) -> Callable[[bytes], None]:
+def raw_publisher(pub: Publisher) -> Callable[[bytes], None]:
     """The function that publishes CDR bytes on ``pub``: the rcl handle's ``publish_raw``.
 
     ``Publisher.publish(bytes)`` is the public way and calls the same ``publish_raw`` after
@@ -83,7 +91,7 @@ _V3_HEAD = struct.Struct("<xBxxiII")  # CDR_LE flag (1), stamp sec, nanosec, fra
 _V3 = struct.Struct("<3d")
 
 
-def _xyz(b):
+def _xyz(b: bytes) -> tuple[int, Values]:
     """Vector3Stamped CDR -> (t_ns, (x, y, z)): what :func:`~imdrive_ros.wire.uncdr_vector3_stamped`
     reads (tested), in one header unpack (the lock-step hot path: measured here 1.7 -> 0.4 us, best of 9
     on a loaded machine)."""
@@ -94,17 +102,17 @@ def _xyz(b):
     return sec * NS + nsec, _V3.unpack_from(b, off + (-(off - 4) % 8))
 
 
-def _xy(b):
+def _xy(b: bytes) -> tuple[int, Values]:
     t, v = _xyz(b)
     return t, v[:2]
 
 
-def _velocity(b):
+def _velocity(b: bytes) -> tuple[int, Values]:
     t, v = uncdr_joint_velocity(b)
     return t, (v,)
 
 
-def _torque_z(b):
+def _torque_z(b: bytes) -> tuple[int, Values]:
     t, tz = uncdr_wrench_stamped(b)
     return t, (tz,)
 
@@ -114,7 +122,7 @@ class Kind:
     """What an input reads from its messages: ``decode(cdr) -> (t_ns, values)``, the
     message type (for a topic outside the contract) and the number of values."""
 
-    decode: Callable
+    decode: Decode
     msgtype: str
     width: int
 
@@ -132,18 +140,18 @@ class Port:
     """One lock-step input: messages buffered by sample index, with its fault counters."""
 
     topic: str
-    decode: Callable
+    decode: Decode
     limit: float
     offset: int = 0
-    buf: dict = field(default_factory=dict)  # k -> values tuple
-    bad: set = field(default_factory=set)  # k whose value was rejected (held)
-    hold: tuple = ()  # value of the latest valid sample ...
+    buf: dict[int, Values] = field(default_factory=dict)  # k -> values tuple
+    bad: set[int] = field(default_factory=set)  # k whose value was rejected (held)
+    hold: Values = ()  # value of the latest valid sample ...
     hold_k: int = -(2**62)  # ... and its index
     rejected: int = 0  # non-finite / out-of-range values
     dropped: int = 0  # late, duplicate, off-grid, undecodable
     held_run: int = 0  # consecutive stepped samples that were held
     burst: int = 0  # current burst of rejected messages
-    sub: object = None
+    sub: Subscription | None = None
 
     @classmethod
     def of(cls, topic: str, kind: str, limit: float, offset: int = 0) -> Port:
@@ -151,6 +159,6 @@ class Port:
         k = KINDS[kind]
         return cls(topic, k.decode, limit, offset, hold=(0.0,) * k.width)
 
-    def prefill(self, k: int, values: tuple) -> None:
+    def prefill(self, k: int, values: Values) -> None:
         """Provide sample k without a message (e.g. the inverter's i_{-1} = 0)."""
         self.buf[k] = values

@@ -45,15 +45,21 @@ import importlib
 import signal
 import sys
 import time
+from collections.abc import Callable, Iterable
+from types import FrameType
+from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.context import Context
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
 
 from .. import topics as T
-from ..bag import BagWriter, Qos
+from ..bag import BagWriter, Qos, Topic
 from ..core.errors import ParameterError
 from ..wire import stamp_ns, typestore
 from .ports import lockstep_qos
@@ -63,7 +69,7 @@ from .runtime import make_executor
 _STAMP_FIELDS = ("std_msgs/Header", "builtin_interfaces/Time")
 
 
-def message_class(msgtype: str):
+def message_class(msgtype: str) -> Any:
     """``pkg/msg/Name`` -> the rclpy message class (``pkg.msg.Name``)."""
     parts = msgtype.split("/")
     if len(parts) == 2:  # pkg/Name (ROS 1 style) -> pkg/msg/Name
@@ -91,7 +97,7 @@ def stamp_kind(msgtype: str) -> str | None:
     return "header" if first in _STAMP_FIELDS else None
 
 
-def _as_list(value) -> list[str]:
+def _as_list(value: str | Iterable[object] | None) -> list[str]:
     if value is None or value == "":
         return []
     if isinstance(value, str):
@@ -107,7 +113,9 @@ class Recorder(Node):
     :func:`spin` (or call :meth:`housekeeping` from your own spin loop), then :meth:`close`.
     """
 
-    def __init__(self, node_name: str = "recorder", *, context=None, **overrides):
+    def __init__(
+        self, node_name: str = "recorder", *, context: Context | None = None, **overrides: Any
+    ) -> None:
         super().__init__(
             node_name,
             context=context,
@@ -179,10 +187,11 @@ class Recorder(Node):
 
         self.writer = BagWriter(bag, params_text, scenario_text)
         self.bag = self.writer.path
-        self._subs: dict[str, object] = {}
-        self._handles: dict[str, object] = {}
+        self._subs: dict[str, Subscription] = {}
+        self._handles: dict[str, Topic] = {}
         self.received = 0
-        self.t_first = self.t_last = None  # time.monotonic() of the first and last message
+        self.t_first: float | None = None
+        self.t_last: float | None = None  # time.monotonic() of the first and last message
         for name, ty in wanted.items():
             self._subscribe(name, ty)
         self._last_flush = time.monotonic()
@@ -218,7 +227,7 @@ class Recorder(Node):
             cls, topic, self._callback(topic, msgtype), self.qos, raw=True
         )
 
-    def _callback(self, topic: str, msgtype: str):
+    def _callback(self, topic: str, msgtype: str) -> Callable[[bytes], None]:
         stamped = stamp_kind(msgtype) == "header"
         writer = self.writer
         handles = self._handles
@@ -240,7 +249,7 @@ class Recorder(Node):
 
         return cb
 
-    def _offered_qos(self, topic: str) -> list:
+    def _offered_qos(self, topic: str) -> list[Qos]:
         try:
             return [
                 Qos.from_profile(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)
@@ -285,14 +294,21 @@ class Recorder(Node):
             self.writer.close()
             n = sum(self.writer.counts.values())
             rate = ""
-            if n > 1 and self.t_last > self.t_first:
-                rate = f" ({(n - 1) / (self.t_last - self.t_first):.0f} msg/s first to last)"
+            t_first, t_last = self.t_first, self.t_last
+            if n > 1 and t_first is not None and t_last is not None and t_last > t_first:
+                rate = f" ({(n - 1) / (t_last - t_first):.0f} msg/s first to last)"
             self.get_logger().info(
                 f"closed {self.bag}: {n} messages on {len(self.writer.counts)} topics{rate}"
             )
 
 
-def spin(executor, recorder: Recorder, stop, period: float = 0.05, drain: bool = True) -> None:
+def spin(
+    executor: Executor,
+    recorder: Recorder,
+    stop: Callable[[], bool],
+    period: float = 0.05,
+    drain: bool = True,
+) -> None:
     """Drive ``executor`` with spin_once until ``stop()`` is true, then drain: keep reading
     until no message came for 0.2 s (or ``recorder.drain_timeout``). Does not close."""
     while not stop():
@@ -313,19 +329,19 @@ def spin(executor, recorder: Recorder, stop, period: float = 0.05, drain: bool =
 class _StopFlag:
     """Set by SIGINT/SIGTERM; a second signal also sets ``hard`` (skip the drain)."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.set = False
         self.hard = False
 
     def __call__(self) -> bool:
         return self.set
 
-    def handler(self, signum, frame) -> None:
+    def handler(self, signum: int, frame: FrameType | None) -> None:
         self.hard = self.set
         self.set = True
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     args = sys.argv if args is None else args
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)

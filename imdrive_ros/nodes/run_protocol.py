@@ -25,7 +25,9 @@ from dataclasses import dataclass
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
 
 READY = "/drive/ready"  # one status per node: its matching
 RUN = "/drive/run"  # from the run owner: running / ended / aborted
@@ -51,8 +53,8 @@ class Report:
 
     ready: bool
     why: str
-    subs: dict  # topic -> publishers matched
-    pubs: dict  # topic -> subscribers matched
+    subs: dict[str, int]  # topic -> publishers matched
+    pubs: dict[str, int]  # topic -> subscribers matched
 
 
 def report_message(name: str, r: Report) -> DiagnosticArray:
@@ -69,7 +71,8 @@ def report_message(name: str, r: Report) -> DiagnosticArray:
 
 def parse_report(st: DiagnosticStatus) -> Report:
     """The :class:`Report` of one status of a /drive/ready message."""
-    subs, pubs = {}, {}
+    subs: dict[str, int] = {}
+    pubs: dict[str, int] = {}
     for kv in st.values:
         kind, _, topic = kv.key.partition(":")
         (subs if kind == "sub" else pubs)[topic] = int(kv.value)
@@ -84,9 +87,12 @@ class ReadyReporter:
     subscriptions and publishers as ``{topic: handle}``; call :meth:`poll` while waiting.
     """
 
-    def __init__(self, node: Node, subs: dict, pubs: dict):
+    def __init__(
+        self, node: Node, subs: dict[str, Subscription], pubs: dict[str, Publisher]
+    ) -> None:
         self.node, self.subs, self.pubs = node, subs, pubs
         self._pub = node.create_publisher(DiagnosticArray, READY, CONTROL_WRITER_QOS)
+        self._last: tuple[bool, tuple[tuple[str, int], ...], tuple[tuple[str, int], ...]] | None
         self._last = None
 
     def report(self) -> Report:

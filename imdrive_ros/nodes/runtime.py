@@ -18,23 +18,28 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable, MutableMapping, Sequence
 from pathlib import Path
+from types import FrameType
 
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.context import Context
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
+from rclpy.timer import Timer
 from rclpy.utilities import remove_ros_args
 
 from . import run_protocol as rp
-from .base import DONE, FAILED, RUNNING, WAITING
+from .base import DONE, FAILED, RUNNING, WAITING, DriveNode
 
 DDS_PROFILE = Path(__file__).with_name("fastdds.xml")
 
 
-def make_executor(kind: str = "events", context=None):
+def make_executor(kind: str = "events", context: Context | None = None) -> Executor:
     """``events``: rclpy's EventsExecutor (driven by spin_once; its spin() runs nothing
     here); ``single``: SingleThreadedExecutor."""
     if kind == "events":
@@ -69,7 +74,7 @@ class StopFlag:
     REPEAT_S = 0.5
     DELIVER_S = 0.02
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.signum: int | None = None
         self._t_first = 0.0
         self._future: Future | None = None
@@ -77,7 +82,7 @@ class StopFlag:
     def __call__(self) -> bool:
         return self.signum is not None
 
-    def handler(self, signum, frame) -> None:
+    def handler(self, signum: int, frame: FrameType | None) -> None:
         """Record ``signum`` (the signal thread; touches nothing else)."""
         if self.signum is not None:
             if signum == self.signum and time.monotonic() - self._t_first < self.REPEAT_S:
@@ -117,11 +122,17 @@ class StopFlag:
                     self.handler(signum, None)
 
 
-def _ignore(signum, frame) -> None:
+def _ignore(signum: int, frame: FrameType | None) -> None:
     """The Python-level handler of SIGINT / SIGTERM (:meth:`StopFlag.install`)."""
 
 
-def spin_nodes(nodes, executor, wall_limit: float | None = None, extra=(), stop=None) -> int:
+def spin_nodes(
+    nodes: Sequence[DriveNode],
+    executor: Executor,
+    wall_limit: float | None = None,
+    extra: Sequence[Node] = (),
+    stop: Callable[[], bool] | None = None,
+) -> int:
     """Spin until every node is done (0) or one failed (1); ``wall_limit`` s bounds it.
 
     ``extra`` nodes (a test collector, a recorder) are spun too but not waited for.
@@ -133,7 +144,9 @@ def spin_nodes(nodes, executor, wall_limit: float | None = None, extra=(), stop=
         executor.add_node(n)
     deadline = math.inf if wall_limit is None else time.monotonic() + wall_limit
     ctx = nodes[0].context
-    wake = t_failed = timer = None
+    wake: Future | None = None
+    t_failed: float | None = None
+    timer: Timer | None = None
     ending = False  # a live run ends in order after a stop
     if isinstance(stop, StopFlag):  # a signal completes the wake future from here
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -159,9 +172,13 @@ def spin_nodes(nodes, executor, wall_limit: float | None = None, extra=(), stop=
             failed = [n.get_name() for n in nodes if n.state is FAILED]
             if failed and t_failed is None:  # the others get their own timeout to tell
                 t_failed = now  # what they miss, then they are stopped
-            if failed and (
-                now - t_failed > max(n.timeout for n in nodes) + 1.0
-                or all(n.state in (DONE, FAILED) for n in nodes)
+            if (
+                failed
+                and t_failed is not None
+                and (
+                    now - t_failed > max(n.timeout for n in nodes) + 1.0
+                    or all(n.state in (DONE, FAILED) for n in nodes)
+                )
             ):
                 for n in nodes:
                     n.fail(f"stopped because node {failed[0]} failed")
@@ -182,7 +199,7 @@ def spin_nodes(nodes, executor, wall_limit: float | None = None, extra=(), stop=
             nodes[0].destroy_timer(timer)
 
 
-def use_dds_profile(env=None) -> None:
+def use_dds_profile(env: MutableMapping[str, str] | None = None) -> None:
     """Use the project's Fast DDS profile (50 ms writer heartbeat instead of 3 s, so the
     final acknowledgements, and with them the end of a run, come quickly) unless the user
     gave one. Must run before the first ``rclpy.init`` of the process."""
@@ -194,7 +211,7 @@ def use_dds_profile(env=None) -> None:
 PEER_WAIT = 1.0  # s a node stopped while waiting looks for a peer that waits for it
 
 
-def _peers(nodes, timeout: float) -> bool:
+def _peers(nodes: Sequence[DriveNode], timeout: float) -> bool:
     """Whether a /drive/run reader outside this process is in the graph (a node that
     would wait for these ones), looking for up to ``timeout`` s (discovery)."""
     own = {n.get_name() for n in nodes}
@@ -207,7 +224,7 @@ def _peers(nodes, timeout: float) -> bool:
         time.sleep(0.02)
 
 
-def stop_nodes(nodes, signum: int) -> int:
+def stop_nodes(nodes: Sequence[DriveNode], signum: int) -> int:
     """The nodes of a process were stopped by signal ``signum``: the exit code.
 
     0 when nothing was cut short: every node had done its part of the run, or the nodes
@@ -229,7 +246,7 @@ def stop_nodes(nodes, signum: int) -> int:
     return 128 + signum
 
 
-def node_main(classes, argv=None) -> int:
+def node_main(classes: Sequence[type[DriveNode]], argv: list[str] | None = None) -> int:
     """Console-script body: ``<node> [--executor events|single] --ros-args ...``.
 
     Exit codes: 0 the run ended, or the node was stopped by SIGINT / SIGTERM with nothing
@@ -252,21 +269,21 @@ def node_main(classes, argv=None) -> int:
     except Exception as exc:  # noqa: BLE001 - e.g. an unreadable params file
         print(f"{names}: {exc}", file=sys.stderr)
         return 2
-    nodes = []
+    nodes: list[DriveNode] = []
     try:
         try:
             for cls in classes:
                 nodes.append(cls())
-                if stop():
+                if stop.signum is not None:
                     return 128 + stop.signum  # stopped while starting: no run to cut
         except Exception as exc:  # noqa: BLE001 - bad parameters, scenario, ...
             print(f"{names}: {exc}", file=sys.stderr)
             return 2
         code = spin_nodes(nodes, make_executor(opts.executor), opts.wall_limit, stop=stop)
-        if code == 0 and stop():
+        if code == 0 and stop.signum is not None:
             name = signal.Signals(stop.signum).name
             print(f"{names}: stopped by {name}: the live run ended in order", file=sys.stderr)
-        if code == 130 and stop():
+        if code == 130 and stop.signum is not None:
             cut = stop_nodes(nodes, stop.signum)
             if cut:
                 return cut

@@ -11,18 +11,20 @@ and ends it when the plant's last current has arrived (see ``nodes/base.py``).
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 from .. import topics as T
 from ..wire import JOINT, LOAD_FRAME, cdr_joint_velocity, cdr_wrench_torque_z
 from .base import RunOwner
 from .params import load_scenario_param
+from .ports import Abc
 from .runtime import node_main
 
 
 class ScenarioNode(RunOwner):
     NAME = "scenario"
 
-    def __init__(self, name=None, **kw):
+    def __init__(self, name: str | None = None, **kw: Any) -> None:
         super().__init__(name, **kw)
         sc = self.scenario = load_scenario_param(self)
         T_s = self.params.drive.T_s
@@ -36,8 +38,9 @@ class ScenarioNode(RunOwner):
     def on_start(self) -> None:
         self.publish(0)
 
-    def step(self, k, _i_abc) -> None:
-        if k + 1 < self.n:
+    def step(self, k: int, _i_abc: Abc) -> None:
+        n = self.n  # set by begin(), before the first step
+        if n is not None and k + 1 < n:
             self.publish(k + 1)
 
     def publish(self, k: int) -> None:
@@ -50,7 +53,7 @@ class ScenarioNode(RunOwner):
         self.pub_T(cdr_wrench_torque_z(t, LOAD_FRAME, T_L))
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     return node_main([ScenarioNode], argv)
 
 

@@ -45,14 +45,19 @@ from __future__ import annotations
 
 import collections
 import sys
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import rclpy
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
+from rclpy.context import Context
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
 from rclpy.task import Future
 
 from .. import topics as T
@@ -62,6 +67,13 @@ from . import run_protocol as rp
 from .ports import MSG_CLASSES, raw_publisher
 from .recorder import normalize_type
 from .runtime import StopFlag, make_executor, use_dds_profile
+
+if TYPE_CHECKING:  # foxglove is imported when a viewer starts (ImportError: one line)
+    from foxglove.websocket import ChannelView, Client, ClientChannel, ServerListener
+
+    _ListenerBase = ServerListener  # its callbacks not overridden here do nothing
+else:
+    _ListenerBase = object
 
 # what the viewer can serve: the contract topics and the drive's diagnostics
 KNOWN = {**T.TYPES, D.TOPIC: T.DIAGNOSTIC_ARRAY, rp.RUN: T.DIAGNOSTIC_ARRAY, **T.COMMANDS}
@@ -85,22 +97,24 @@ def _qos(topic: str, depth: int) -> QoSProfile:
     )
 
 
-class _Listener:
+class _Listener(_ListenerBase):
     """Foxglove server callbacks (on the server's threads): queue the (un)subscriptions
     for the ROS thread, which alone touches the node."""
 
-    def __init__(self):
-        self.queue: collections.deque = collections.deque()
-        self.published: collections.deque = collections.deque()  # (topic, cdr) to publish
+    def __init__(self) -> None:
+        self.queue: collections.deque[tuple[int, str]] = collections.deque()
+        self.published: collections.deque[tuple[str | None, Any]] = (
+            collections.deque()
+        )  # (topic, cdr) to publish
         self.client_channels: dict[tuple[int, int], str | None] = {}  # -> topic or refused
 
-    def on_subscribe(self, client, channel) -> None:
+    def on_subscribe(self, client: Client, channel: ChannelView) -> None:
         self.queue.append((+1, channel.topic))
 
-    def on_unsubscribe(self, client, channel) -> None:
+    def on_unsubscribe(self, client: Client, channel: ChannelView) -> None:
         self.queue.append((-1, channel.topic))
 
-    def on_client_advertise(self, client, channel) -> None:
+    def on_client_advertise(self, client: Client, channel: ClientChannel) -> None:
         ok = (
             channel.topic in T.COMMANDS
             and channel.encoding == "cdr"
@@ -110,22 +124,30 @@ class _Listener:
         if not ok:
             self.published.append((None, channel))
 
-    def on_client_unadvertise(self, client, client_channel_id) -> None:
+    def on_client_unadvertise(self, client: Client, client_channel_id: int) -> None:
         self.client_channels.pop((client.id, client_channel_id), None)
 
-    def on_message_data(self, client, client_channel_id, data) -> None:
+    def on_message_data(self, client: Client, client_channel_id: int, data: bytes) -> None:
         self.published.append((self.client_channels.get((client.id, client_channel_id)), data))
 
 
 class ViewerNode(Node):
     """Foxglove WebSocket server of the drive's topics (see the module docstring)."""
 
-    def __init__(self, name: str = "viewer", *, context=None, parameter_overrides=None):
+    def __init__(
+        self,
+        name: str = "viewer",
+        *,
+        context: Context | None = None,
+        parameter_overrides: list[Parameter] | None = None,
+    ) -> None:
         super().__init__(name, context=context, parameter_overrides=parameter_overrides)
         import foxglove
         from foxglove.websocket import Capability
 
-        def declare(pname, default, description, lo=None, hi=None):
+        def declare(
+            pname: str, default: Any, description: str, lo: int | None = None, hi: int | None = None
+        ) -> Any:
             d = ParameterDescriptor(description=description)
             if lo is not None:
                 d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=1)]
@@ -177,7 +199,7 @@ class ViewerNode(Node):
         except Exception as exc:  # noqa: BLE001 - the SDK's error type is not public
             raise OSError(f"cannot serve on {host}:{port}: {exc}") from None
         self.url = f"ws://{host}:{self.server.port}"
-        self.subs: dict[str, object] = {}
+        self.subs: dict[str, Subscription] = {}
         self.refs: collections.Counter = collections.Counter()
         self.counts: collections.Counter = collections.Counter()  # messages received per topic
         self.forwarded: collections.Counter = collections.Counter()
@@ -194,7 +216,7 @@ class ViewerNode(Node):
             f"decimation {self.decimation}); layout: config/foxglove/imdrive_drive.json"
         )
 
-    def _callback(self, topic: str):
+    def _callback(self, topic: str) -> Callable[[bytes], None]:
         channel = self.channels[topic]
         counts, forwarded = self.counts, self.forwarded
         every = self.decimation if topic in SAMPLED else 1
@@ -234,10 +256,10 @@ class ViewerNode(Node):
                 self.destroy_subscription(self.subs.pop(topic))
         p = self.listener.published
         while p:
-            topic, data = p.popleft()
-            if topic is not None:
-                self.commands[topic](bytes(data))
-                self.relayed[topic] += 1
+            to, data = p.popleft()
+            if to is not None:
+                self.commands[to](bytes(data))
+                self.relayed[to] += 1
                 continue
             self.refused += 1
             if hasattr(data, "topic"):  # a refused channel
@@ -254,7 +276,7 @@ class ViewerNode(Node):
         self.server.stop()
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     stop = StopFlag().install()
     args = sys.argv if args is None else args
     use_dds_profile()
