@@ -48,7 +48,9 @@ import json
 import math
 import time
 from collections import OrderedDict
+from collections.abc import Callable, Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
@@ -70,6 +72,9 @@ from imdrive_ros.core.scenario import Scenario, parse_scenario
 
 from .spec import Case
 
+if TYPE_CHECKING:
+    from imdrive_ros.analysis.score import ObserverRun
+
 # ------------------------------------------------------------------ caches (per process)
 
 
@@ -78,9 +83,9 @@ class _LRU:
 
     def __init__(self, size: int):
         self.size = size
-        self.d: OrderedDict = OrderedDict()
+        self.d: OrderedDict[str, Any] = OrderedDict()
 
-    def get(self, key, make):
+    def get(self, key: str, make: Callable[[], Any]) -> Any:
         if key in self.d:
             self.d.move_to_end(key)
             return self.d[key]
@@ -112,7 +117,7 @@ def scenario_of(case: Case, p: Params) -> Scenario:
     )
 
 
-def _closed_loop(p: Params, sc: Scenario, sensored: bool) -> dict:
+def _closed_loop(p: Params, sc: Scenario, sensored: bool) -> dict[str, Any]:
     """Run the drive; the arrays the scores and a replay need."""
     from imdrive_ros.analysis.inputs import clarke
     from imdrive_ros.core.inverter import CurrentSensor
@@ -138,7 +143,7 @@ def _closed_loop(p: Params, sc: Scenario, sensored: bool) -> dict:
     }
 
 
-def _replay(p: Params, name: str, run: dict, sc: Scenario) -> dict:
+def _replay(p: Params, name: str, run: dict[str, Any], sc: Scenario) -> ObserverRun:
     """Observer ``name`` (params ``p``) open loop on a run's measured currents and voltage."""
     from imdrive_ros.analysis.inputs import BagInputs
     from imdrive_ros.analysis.run import run_observer
@@ -257,7 +262,7 @@ def _score(
     )
 
 
-def _run(case: Case, row: dict) -> None:
+def _run(case: Case, row: dict[str, Any]) -> None:
     if case.kind == "bags":
         from imdrive_ros.analysis.inputs import load_inputs
         from imdrive_ros.analysis.run import run_observer
@@ -269,15 +274,15 @@ def _run(case: Case, row: dict) -> None:
         row["scenario_name"] = inp.name
         if inp.w_m is None:
             raise ValueError(f"{case.bag}: no /motor/joint_state: no ground truth to score")
-        run = run_observer(case.observer, dataclasses.replace(inp, params=p))
+        obs_run = run_observer(case.observer, dataclasses.replace(inp, params=p))
         _score(
             row,
             inp.t,
             inp.w_m,
-            run.w_m,
+            obs_run.w_m,
             inp.windows,
             w_rated=p.motor.w_m_rated,
-            error=run.error,
+            error=obs_run.error,
             tripped=False,
         )
         return
@@ -352,7 +357,7 @@ def _plant_json(scenario_text: str) -> str:
     return json.dumps(plant, sort_keys=True) if plant else ""
 
 
-def warm_params(cases) -> list[str]:
+def warm_params(cases: Iterable[Case]) -> list[str]:
     """Warm-up entries whose runs call every kernel the cases call: the first of each
     observer (and of each sensored drive estimator) with each plant-option set of the cases;
     defaults for a bag's observer."""
@@ -372,7 +377,7 @@ def warm_params(cases) -> list[str]:
     return list(out.values())
 
 
-def warm_kernels(params_texts) -> float:
+def warm_kernels(params_texts: Iterable[str]) -> float:
     """Load (on a cold numba cache: compile) every kernel runs with these params call: a
     50-sample drive run sensored, a replay and a sensorless run with each. Returns s."""
     from imdrive_ros.core.registry import ESTIMATORS

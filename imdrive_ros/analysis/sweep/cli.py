@@ -8,9 +8,12 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Sequence
 
 
-def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
+def add_sweep_parser(
+    subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
+) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "sweep",
         help="many runs at once on Dask: a robustness map of the observers",
@@ -56,7 +59,7 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.set_defaults(func=cmd_sweep)
 
 
-def cmd_sweep(args) -> int:
+def cmd_sweep(args: argparse.Namespace) -> int:
     from imdrive_ros.core.errors import ParameterError
 
     from .engine import run_sweep
@@ -119,7 +122,7 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m imdrive_ros.analysis.sweep", description=add_sweep_parser.__doc__
     )

@@ -31,9 +31,11 @@ import os
 import sys
 import time
 from collections import deque
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from itertools import count
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Self
 
 from distributed import WorkerPlugin
 
@@ -45,12 +47,18 @@ from .case import failed_row, run_case, warm_kernels, warm_params
 from .spec import Case, SweepSpec, cases_digest, digest, expand
 from .table import ResumeRefused, SweepTable, sweep_schema
 
+if TYPE_CHECKING:
+    from distributed import Client, LocalCluster, Worker
+
+Log = Callable[[str], None]
+Row = dict[str, Any]  # one row of the sweep table (:func:`~.case.run_case`)
+
 TARGET_TASK_S = 0.25  # a sensorless task grows to about this much work
 MAX_CHUNK = 64
 _TASK_IDS = count()
 
 
-def run_chunk(cases: list[Case]) -> list[dict]:
+def run_chunk(cases: list[Case]) -> list[Row]:
     """The task a worker runs: its cases, one row each."""
     return [run_case(c) for c in cases]
 
@@ -61,14 +69,17 @@ def run_chunk(cases: list[Case]) -> list[dict]:
 class SerialEngine:
     """Cases run one after another in this process (debugging, small tuning budgets)."""
 
-    n_workers = 1
     startup_s = 0.0
 
-    def __init__(self, log=None):
-        self.log = log or (lambda s: None)
+    def __init__(self, log: Log | None = None) -> None:
+        self.log: Log = log or (lambda s: None)
         self.warmed: set[str] = set()
 
-    def warm(self, params_texts) -> None:
+    @property
+    def n_workers(self) -> int:
+        return 1
+
+    def warm(self, params_texts: Iterable[str]) -> None:
         """Load the kernels runs with these params call (see :func:`~.case.warm_params`)."""
         new = [t for t in dict.fromkeys(params_texts) if t not in self.warmed]
         if new:
@@ -76,11 +87,16 @@ class SerialEngine:
             self.log(f"kernels loaded in this process ({t:.1f} s; compiles on a cold cache)")
             self.warmed.update(new)
 
-    def run(self, cases, on_rows) -> None:
+    def run(self, cases: Iterable[Case], on_rows: Callable[[list[Row]], None]) -> None:
         for c in cases:
             on_rows([run_case(c)])
 
-    def map(self, fn, items, progress=None) -> list:
+    def map(
+        self,
+        fn: Callable[..., Any],
+        items: Iterable[Sequence[Any]],
+        progress: Callable[[int, int], None] | None = None,
+    ) -> list[Any]:
         """``[fn(*item) for item in items]`` (picklable ``fn`` and items), in order;
         ``progress(done, total)`` after each. The goal runs of ``imdrive report`` go so."""
         items = list(items)
@@ -94,33 +110,43 @@ class SerialEngine:
     def close(self) -> None:
         pass
 
-    def __enter__(self):
+    def __enter__(self) -> Self:
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 
 class Engine(SerialEngine):
     """Dask distributed: our own LocalCluster (``workers`` processes) or ``scheduler``."""
 
-    def __init__(self, workers: int | None = None, scheduler: str | None = None, log=None):
+    def __init__(
+        self, workers: int | None = None, scheduler: str | None = None, log: Log | None = None
+    ) -> None:
         super().__init__(log)
         self.workers = workers or os.cpu_count() or 1
         self.scheduler = scheduler
-        self.client = None
-        self.cluster = None
+        self.client: Client | None = None
+        self.cluster: LocalCluster | None = None
         self.startup_s = math.nan
         self._plugins: set[str] = set()
 
     def start(self) -> float:
         """Start (or connect to) the cluster; seconds taken (the warm-up excluded)."""
+        self._start()
+        return self.startup_s
+
+    def _connected(self) -> Client:
+        """The client; the cluster started (or connected to) on first use."""
+        return self.client if self.client is not None else self._start()
+
+    def _start(self) -> Client:
         import dask
         from distributed import Client, LocalCluster
 
         t0 = time.perf_counter()
         if self.scheduler:
-            self.client = Client(self.scheduler)
+            client = self.client = Client(self.scheduler)
         else:
             # allowed-failures 0: every worker death comes back to run() (one retry there);
             # no statistical profiler sampling the case's thread every 10 ms (measured: a
@@ -137,10 +163,10 @@ class Engine(SerialEngine):
                     dashboard_address=":0",  # a free port: no clash with another cluster
                     silence_logs=logging.ERROR,
                 )
-            self.client = Client(self.cluster)
-        self.client.wait_for_workers(1 if self.scheduler else self.workers)
+            client = self.client = Client(self.cluster)
+        client.wait_for_workers(1 if self.scheduler else self.workers)
         self.startup_s = time.perf_counter() - t0
-        return self.startup_s
+        return client
 
     @property
     def n_workers(self) -> int:
@@ -148,48 +174,46 @@ class Engine(SerialEngine):
             return self.workers
         return max(1, sum(self.client.nthreads().values()))
 
-    def warm(self, params_texts) -> None:
+    def warm(self, params_texts: Iterable[str]) -> None:
         """Kernels compiled in this process first, then loaded once by every worker."""
         texts = tuple(dict.fromkeys(params_texts))
         name = "imdrive-warm-" + digest(*sorted(texts))[:16]
         if name in self._plugins:
             return
         super().warm(texts)
-        if self.client is None:
-            self.start()
+        client = self._connected()
         t0 = time.perf_counter()
         if self.scheduler:  # another host may have a cold cache: one worker per host first
             hosts: dict[str, str] = {}
-            for addr, w in self.client.scheduler_info(n_workers=-1)["workers"].items():
+            for addr, w in client.scheduler_info(n_workers=-1)["workers"].items():
                 hosts.setdefault(w.get("host", addr), addr)
-            self.client.run(warm_kernels, texts, workers=list(hosts.values()))
-        self.client.register_plugin(_WarmPlugin(texts), name=name)
+            client.run(warm_kernels, texts, workers=list(hosts.values()))
+        client.register_plugin(_WarmPlugin(texts), name=name)
         self._plugins.add(name)
         self.log(f"{self.n_workers} workers loaded the kernels ({time.perf_counter() - t0:.1f} s)")
 
-    def run(self, cases, on_rows) -> None:
+    def run(self, cases: Iterable[Case], on_rows: Callable[[list[Row]], None]) -> None:
         """Run ``cases``; ``on_rows(rows)`` gets each finished task's rows (any order)."""
         from distributed import as_completed
         from distributed.scheduler import KilledWorker
 
-        if self.client is None:
-            self.start()
+        client = self._connected()
         todo = deque(cases)
-        retry: deque = deque()  # cases of a task whose worker died: alone, second attempt
+        retry: deque[Case] = deque()  # cases of a task whose worker died: alone, second attempt
         cost = _Cost()
         ac = as_completed()
         inflight = 0
         limit = 2 * self.n_workers
-        meta = {}
+        meta: dict[object, tuple[list[Case], int]] = {}  # task key -> its cases, attempt
 
-        def submit():
+        def submit() -> None:
             nonlocal inflight
             while inflight < limit and (retry or todo):
                 if retry:
                     chunk, attempt = [retry.popleft()], 2
                 else:
                     chunk, attempt = _take_chunk(todo, cost.chunk(len(todo), self.n_workers)), 1
-                fut = self.client.submit(
+                fut = client.submit(
                     run_chunk,
                     chunk,
                     key=f"imdrive-sweep-{next(_TASK_IDS)}-{chunk[0].key[:16]}-a{attempt}",
@@ -225,15 +249,19 @@ class Engine(SerialEngine):
                 on_rows(rows)
             submit()
 
-    def map(self, fn, items, progress=None) -> list:
+    def map(
+        self,
+        fn: Callable[..., Any],
+        items: Iterable[Sequence[Any]],
+        progress: Callable[[int, int], None] | None = None,
+    ) -> list[Any]:
         """:meth:`SerialEngine.map` on the workers: one task per item, results in order."""
         from distributed import as_completed
 
-        if self.client is None:
-            self.start()
+        client = self._connected()
         items = list(items)
         futs = [
-            self.client.submit(fn, *item, key=f"imdrive-map-{next(_TASK_IDS)}", pure=False)
+            client.submit(fn, *item, key=f"imdrive-map-{next(_TASK_IDS)}", pure=False)
             for item in items
         ]
         for done, _ in enumerate(as_completed(futs), 1):
@@ -252,7 +280,7 @@ class Engine(SerialEngine):
         self.client = self.cluster = None
 
 
-def _take_chunk(todo: deque, size: int) -> list[Case]:
+def _take_chunk(todo: deque[Case], size: int) -> list[Case]:
     """Up to ``size`` cases, but a whole group (a shared drive run or bag) at most."""
     first = todo.popleft()
     chunk = [first]
@@ -267,11 +295,11 @@ def _take_chunk(todo: deque, size: int) -> list[Case]:
 class _Cost:
     """Measured cost per case -> chunk size for about TARGET_TASK_S of work per task."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.n = 0
         self.s = 0.0
 
-    def add(self, rows):
+    def add(self, rows: Iterable[Row]) -> None:
         for r in rows:
             if math.isfinite(r["cost_s"]):
                 self.n += 1
@@ -288,10 +316,10 @@ class _Cost:
 class _WarmPlugin(WorkerPlugin):
     """Every worker (also one that joins or is restarted later) loads the kernels once."""
 
-    def __init__(self, params_texts):
+    def __init__(self, params_texts: Iterable[str]) -> None:
         self.params_texts = tuple(params_texts)
 
-    def setup(self, worker):
+    def setup(self, worker: Worker) -> None:
         warm_kernels(self.params_texts)
 
 
@@ -344,7 +372,7 @@ class OutLocked(ParameterError):
 
 
 @contextmanager
-def out_lock(out: Path, command: str):
+def out_lock(out: Path, command: str) -> Iterator[None]:
     """Hold ``out``/.imdrive.lock (``fcntl.flock``, exclusive, not waiting) while a sweep or
     a tuning run reads and writes ``out``, so two runs never mix their rows in one table
     (issue 19, item 3): a second run on the same folder is refused (:class:`OutLocked`,
@@ -371,7 +399,7 @@ def out_lock(out: Path, command: str):
         os.close(fd)  # releases the lock
 
 
-def run_sweep(spec: SweepSpec, out, **kw) -> dict:
+def run_sweep(spec: SweepSpec, out: str | os.PathLike[str], **kw: Any) -> dict[str, Any]:
     """Run a spec into ``out`` (see the module docstring; the keywords of
     :func:`_run_sweep`), holding ``out``'s lock (:func:`out_lock`) from before the resume
     check to the last output. Returns counts and timings."""
@@ -381,7 +409,7 @@ def run_sweep(spec: SweepSpec, out, **kw) -> dict:
 
 def _run_sweep(
     spec: SweepSpec,
-    out,
+    out: str | os.PathLike[str],
     *,
     workers: int | None = None,
     scheduler: str | None = None,
@@ -391,13 +419,54 @@ def _run_sweep(
     flush_s: float = 10.0,
     progress: bool | None = None,
     plots: bool = True,
-    log=None,
-) -> dict:
+    log: Log | None = None,
+) -> dict[str, Any]:
     """:func:`run_sweep` under the lock."""
-    log = log or (lambda s: print(s, file=sys.stderr, flush=True))
+    say: Log = log or (lambda s: print(s, file=sys.stderr, flush=True))
     cases = expand(spec)
-    digest = cases_digest(cases)
     table = SweepTable(out)
+    done_keys = _open_table(spec, table, out, cases, resume, restart)
+    todo = [c for c in cases if c.key not in done_keys]
+    say(
+        f"sweep {spec.name}: {len(cases)} cases ({spec.n_points} points x "
+        f"{len(spec.observers)} observers, {spec.kind}); {len(done_keys)} already in the "
+        f"table, {len(todo)} to run"
+    )
+    stats: dict[str, Any] = {
+        "cases": len(cases),
+        "skipped": len(done_keys),
+        "ran": 0,
+        "refused": 0,
+        "failed": 0,
+        "diverged": 0,
+        "startup_s": 0.0,
+        "run_s": 0.0,
+        "parts": 0,
+    }
+    if todo:
+        eng = SerialEngine(say) if workers == 0 else Engine(workers, scheduler, say)
+        try:
+            done = (len(done_keys), len(cases))
+            _run_cases(spec, eng, table, todo, done, stats, batch, flush_s, progress)
+        finally:
+            eng.close()
+    from .outputs import write_outputs
+
+    stats["outputs"] = write_outputs(spec, table, plots=plots)
+    return stats
+
+
+def _open_table(
+    spec: SweepSpec,
+    table: SweepTable,
+    out: str | os.PathLike[str],
+    cases: list[Case],
+    resume: bool,
+    restart: bool,
+) -> set[str]:
+    """Check that ``table`` may be resumed (else ResumeRefused), or clear it for
+    ``restart``; write its manifest and the spec; return the keys of ``cases`` it holds."""
+    digest = cases_digest(cases)
     have = table.manifest()
     if (have is not None or table.parts()) and not restart:
         if not resume:
@@ -432,68 +501,60 @@ def _run_sweep(
     )
     (table.out / "spec.yaml").write_text(spec.text)
     wanted = {c.key for c in cases}
-    done_keys = set(table.keys()) & wanted
-    todo = [c for c in cases if c.key not in done_keys]
-    log(
-        f"sweep {spec.name}: {len(cases)} cases ({spec.n_points} points x "
-        f"{len(spec.observers)} observers, {spec.kind}); {len(done_keys)} already in the "
-        f"table, {len(todo)} to run"
-    )
+    return set(table.keys()) & wanted
+
+
+def _run_cases(
+    spec: SweepSpec,
+    eng: SerialEngine,
+    table: SweepTable,
+    todo: list[Case],
+    done: tuple[int, int],
+    stats: dict[str, Any],
+    batch: int,
+    flush_s: float,
+    progress: bool | None,
+) -> None:
+    """Run ``todo`` on ``eng``: the rows go into ``table`` in part files of ``batch`` rows
+    (or every ``flush_s`` s, and on the way out, Ctrl-C too); counts and times in
+    ``stats``; a progress line over all cases (``done``: (cases already in the table,
+    cases of the sweep))."""
     schema = sweep_schema(spec)
-    stats = {
-        "cases": len(cases),
-        "skipped": len(done_keys),
-        "ran": 0,
-        "refused": 0,
-        "failed": 0,
-        "diverged": 0,
-        "startup_s": 0.0,
-        "run_s": 0.0,
-        "parts": 0,
-    }
-    buf: list[dict] = []
+    skipped, total = done
+    buf: list[Row] = []
     last = [time.perf_counter()]
 
-    def flush():
+    def flush() -> None:
         if buf:
             table.write_part(buf, schema)
             stats["parts"] += 1
             buf.clear()
         last[0] = time.perf_counter()
 
-    if todo:
-        eng = SerialEngine(log) if workers == 0 else Engine(workers, scheduler, log)
-        try:
-            eng.warm(warm_params(todo))
-            stats["startup_s"] = eng.startup_s
-            bar = SweepProgress(f"sweep {spec.name}", progress)
+    eng.warm(warm_params(todo))
+    stats["startup_s"] = eng.startup_s
+    bar = SweepProgress(f"sweep {spec.name}", progress)
 
-            def on_rows(rows):
-                buf.extend(rows)
-                stats["ran"] += len(rows)
-                for k in ("refused", "failed", "diverged"):  # by status: apart
-                    stats[k] += sum(r["status"] == k for r in rows)
-                if len(buf) >= batch or time.perf_counter() - last[0] >= flush_s:
-                    flush()
-                bar.update(
-                    len(done_keys) + stats["ran"],
-                    len(cases),
-                    stats["refused"],
-                    stats["failed"],
-                    stats["diverged"],
-                    stats["ran"],
-                )
+    def on_rows(rows: list[Row]) -> None:
+        buf.extend(rows)
+        stats["ran"] += len(rows)
+        for k in ("refused", "failed", "diverged"):  # by status: apart
+            stats[k] += sum(r["status"] == k for r in rows)
+        if len(buf) >= batch or time.perf_counter() - last[0] >= flush_s:
+            flush()
+        bar.update(
+            skipped + stats["ran"],
+            total,
+            stats["refused"],
+            stats["failed"],
+            stats["diverged"],
+            stats["ran"],
+        )
 
-            t0 = time.perf_counter()
-            try:
-                eng.run(todo, on_rows)
-            finally:
-                flush()  # also on Ctrl-C: the finished rows are kept
-                stats["run_s"] = time.perf_counter() - t0
-            stats["workers"] = eng.n_workers
-        finally:
-            eng.close()
-    from .outputs import write_outputs
-
-    stats["outputs"] = write_outputs(spec, table, plots=plots)
-    return stats
+    t0 = time.perf_counter()
+    try:
+        eng.run(todo, on_rows)
+    finally:
+        flush()  # also on Ctrl-C: the finished rows are kept
+        stats["run_s"] = time.perf_counter() - t0
+    stats["workers"] = eng.n_workers

@@ -14,13 +14,19 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Iterable, Iterator
 from itertools import product
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from imdrive_ros.core.metrics import SETTLE_S
 
 from .spec import LOAD_AXES, SPEED_AXES, SweepSpec
+
+if TYPE_CHECKING:
+    from .table import SweepTable
 
 # cell marks by status, the first present wins: no run scored, then the observer results
 _MARKS = (
@@ -53,7 +59,7 @@ def _f(x: float, fmt: str = ".2f") -> str:
     return "–" if x is None or not math.isfinite(x) else format(x, fmt)
 
 
-def per_observer(rows: list[dict], observers) -> list[dict]:
+def per_observer(rows: list[dict[str, Any]], observers: Iterable[str]) -> list[dict[str, Any]]:
     """Counts and steady-RMS statistics per observer (the summary's table)."""
     out = []
     for o in observers:
@@ -82,7 +88,7 @@ def per_observer(rows: list[dict], observers) -> list[dict]:
     return out
 
 
-def _axes_of(spec: SweepSpec):
+def _axes_of(spec: SweepSpec) -> tuple[str | None, str | None]:
     names = spec.axis_names
     y = next((n for n in SPEED_AXES if n in names), None)
     x = next((n for n in LOAD_AXES if n in names), None)
@@ -91,7 +97,9 @@ def _axes_of(spec: SweepSpec):
     return y, x
 
 
-def _sheets(spec: SweepSpec, rows: list[dict], y, x):
+def _sheets(
+    spec: SweepSpec, rows: list[dict[str, Any]], y: str | None, x: str | None
+) -> Iterator[tuple[str, dict[str, Any]]]:
     """(title, {axis: value}) for every level combination of the other varying axes."""
     other = []
     for a in spec.axes:
@@ -114,7 +122,7 @@ def _safe(s: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.=+-]+", "_", s).strip("_") or "all"
 
 
-def _tick(v) -> str:
+def _tick(v: object) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
@@ -170,7 +178,7 @@ def _grid(ax, rows, x, y, xs, ys, norm):
     return im
 
 
-def heatmaps(spec: SweepSpec, rows: list[dict], out) -> list[str]:
+def heatmaps(spec: SweepSpec, rows: list[dict[str, Any]], out: Path) -> list[str]:
     """One PNG per sheet (see the module docstring); returns the file names."""
     import matplotlib
 
@@ -209,7 +217,7 @@ def heatmaps(spec: SweepSpec, rows: list[dict], out) -> list[str]:
             else:
                 im = _grid(ax, ro, x, y, xs, ys, norm)
             ax.set_title(o, fontsize=9)
-        fig.supxlabel(_LABELS.get(x, x or ""), fontsize=8)
+        fig.supxlabel(_LABELS.get(x, x) if x else "", fontsize=8)
         axs[0][0].set_ylabel(_LABELS.get(y, y), fontsize=8)
         if im is not None:
             fig.colorbar(im, ax=axs[0].tolist(), shrink=0.9, label="steady RMS of e (rpm)")
@@ -280,7 +288,7 @@ def summary_md(spec: SweepSpec, rows: list[dict], pngs: list[str], n_cases: int)
     return "\n".join(lines)
 
 
-def write_outputs(spec: SweepSpec, table, plots: bool = True) -> dict:
+def write_outputs(spec: SweepSpec, table: SweepTable, plots: bool = True) -> dict[str, Any]:
     """Write ``summary.md`` (and the PNGs) from the table; returns what was written."""
     t = table.read()
     rows = [] if t is None else t.drop_columns(["params_text", "scenario_text"]).to_pylist()

@@ -20,6 +20,8 @@ import hashlib
 import itertools
 import json
 import math
+import os
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -128,13 +130,23 @@ class Axis:
     hi: float | None = None
     log: bool = False
 
-    def draw(self, rng: np.random.Generator):
+    @property
+    def grid(self) -> tuple[Any, ...] | range:
+        """The axis's values (a continuous Monte-Carlo range has none: ValueError)."""
+        if self.values is None:
+            raise ValueError(f"axis {self.name}: a continuous range has no list of values")
+        return self.values
+
+    def draw(self, rng: np.random.Generator) -> Any:
         if self.values is not None:
             return self.values[int(rng.integers(len(self.values)))]
         u = float(rng.random())
+        lo, hi = self.lo, self.hi
+        if lo is None or hi is None:
+            raise ValueError(f"axis {self.name}: neither values nor a range")
         if self.log:
-            return math.exp(math.log(self.lo) + (math.log(self.hi) - math.log(self.lo)) * u)
-        return self.lo + (self.hi - self.lo) * u
+            return math.exp(math.log(lo) + (math.log(hi) - math.log(lo)) * u)
+        return lo + (hi - lo) * u
 
 
 @dataclass(frozen=True)
@@ -167,7 +179,7 @@ class SweepSpec:
         """Points of the axis space (cases per observer)."""
         if self.sampling == "monte_carlo":
             return self.n_draws
-        return math.prod(len(a.values) for a in self.axes)
+        return math.prod(len(a.grid) for a in self.axes)
 
     @property
     def n_cases(self) -> int:
@@ -231,7 +243,7 @@ class _Src:
     def err(self, msg: str) -> ParameterError:
         return ParameterError(f"{self.source}: {msg}")
 
-    def path(self, field: str, value, what: str = "file") -> Path:
+    def path(self, field: str, value: object, what: str = "file") -> Path:
         """A path relative to the spec's folder, else the working directory, else the
         project's config folder."""
         if not isinstance(value, str) or not value:
@@ -252,7 +264,9 @@ class _Src:
         )
 
 
-def _number(src: _Src, f: str, v, kind: type, lo, lo_open: bool, rule: str):
+def _number(
+    src: _Src, f: str, v: Any, kind: type, lo: float | None, lo_open: bool, rule: str
+) -> Any:
     if kind is bool:
         if not isinstance(v, bool):
             raise src.err(f"{f} = {v!r}: must be {rule}")
@@ -271,7 +285,7 @@ def _number(src: _Src, f: str, v, kind: type, lo, lo_open: bool, rule: str):
         raise src.err(str(exc)) from None
 
 
-def _cap(src: _Src, f: str, value, n: float, what: str = "the range has {} values") -> None:
+def _cap(src: _Src, f: str, value: object, n: float, what: str = "the range has {} values") -> None:
     """Refuse an axis (or draws) of more than MAX_CASES values before they are made."""
     if n > MAX_CASES:
         size = "too many to count" if math.isinf(n) else f"{n:.6g}"
@@ -281,7 +295,7 @@ def _cap(src: _Src, f: str, value, n: float, what: str = "the range has {} value
         )
 
 
-def _axis(src: _Src, name: str, raw, sampling: str) -> Axis:
+def _axis(src: _Src, name: str, raw: Any, sampling: str) -> Axis:
     f = f"sweep.axes.{name}"
     if "." in name:  # a parameter of the params files
         if name == "estimator.type":
@@ -371,9 +385,8 @@ def _axis(src: _Src, name: str, raw, sampling: str) -> Axis:
     return Axis(name, kind, out)
 
 
-def parse_spec(text: str, source: str = "<spec>", base_dir=None) -> SweepSpec:
-    """Parse and validate spec YAML text (paths relative to ``base_dir``)."""
-    src = _Src(source, Path(base_dir) if base_dir is not None else Path.cwd())
+def _sweep_mapping(src: _Src, text: str) -> dict[str, Any]:
+    """The ``sweep:`` mapping of a spec's YAML, with only known keys."""
     try:
         doc = safe_yaml(text)
     except yaml.YAMLError as exc:
@@ -384,16 +397,12 @@ def parse_spec(text: str, source: str = "<spec>", base_dir=None) -> SweepSpec:
     bad = [k for k in s if k not in _TOP]
     if bad:
         raise src.err(f"sweep.{bad[0]} = {s[bad[0]]!r}: unknown key; known keys: {', '.join(_TOP)}")
-    name = s.get("name", Path(source).stem)
-    if not isinstance(name, str) or not name:
-        raise src.err(f"sweep.name = {name!r}: must be a non-empty string")
-    desc = s.get("description", "")
-    if not isinstance(desc, str):
-        raise src.err(f"sweep.description = {desc!r}: must be a string")
-    kind = s.get("kind", "sensorless")
-    if kind not in KINDS:
-        raise src.err(f"sweep.kind = {kind!r}: must be one of {', '.join(KINDS)}")
+    return s
 
+
+def _observers(src: _Src, s: dict[str, Any], kind: str) -> tuple[list[str], str | None]:
+    """``sweep.observers`` (scored: each estimates the speed) and, for a sensored sweep,
+    ``sweep.drive_estimator`` (the one in the loop; None for the other kinds)."""
     obs = s.get("observers")
     if not isinstance(obs, list) or not obs:
         raise src.err(
@@ -419,7 +428,13 @@ def parse_spec(text: str, source: str = "<spec>", base_dir=None) -> SweepSpec:
             )
     elif "drive_estimator" in s:
         raise src.err(f"sweep.drive_estimator = {s['drive_estimator']!r}: only for kind: sensored")
+    return obs, drive_est
 
+
+def _parameters(
+    src: _Src, s: dict[str, Any]
+) -> tuple[tuple[str, ...], tuple[tuple[str, Any], ...]]:
+    """(params files, each read once here; the ``sweep.set`` overrides, validated)."""
     pf = s.get("params", [])
     if not isinstance(pf, list):
         pf = [pf]
@@ -438,7 +453,11 @@ def parse_spec(text: str, source: str = "<spec>", base_dir=None) -> SweepSpec:
             overrides.append((k, check_value(k, v)))
         except ParameterError as exc:
             raise src.err(f"sweep.set.{exc}") from None
+    return params_files, tuple(overrides)
 
+
+def _plant(src: _Src, s: dict[str, Any], kind: str) -> dict[str, Any]:
+    """``sweep.plant``: every case's plant options, by the scenario's own rules."""
     raw_plant = s.get("plant", {}) or {}
     try:  # the scenario's plant mapping, checked by the scenario's own rules
         _scenario_plant(raw_plant)
@@ -446,7 +465,11 @@ def parse_spec(text: str, source: str = "<spec>", base_dir=None) -> SweepSpec:
         raise src.err(f"sweep.{str(exc).removeprefix('scenario.')}") from None
     if raw_plant and kind == "bags":
         raise src.err(f"sweep.plant = {raw_plant!r}: not for kind: bags (the recording fixes it)")
+    return raw_plant
 
+
+def _sampling(src: _Src, s: dict[str, Any]) -> tuple[str, int, int]:
+    """``sweep.sampling``: (mode, number of draws, draw seed); 0, 0 for factorial."""
     samp = s.get("sampling", {"mode": "factorial"})
     if not isinstance(samp, dict):
         raise src.err(
@@ -474,28 +497,43 @@ def parse_spec(text: str, source: str = "<spec>", base_dir=None) -> SweepSpec:
         for k in ("n", "seed"):
             if k in samp:
                 raise src.err(f"sweep.sampling.{k} = {samp[k]!r}: only for mode: monte_carlo")
+    return mode, n_draws, draw_seed
 
+
+def _axes(
+    src: _Src, s: dict[str, Any], kind: str, mode: str, n_draws: int, n_observers: int
+) -> tuple[Axis, ...]:
+    """``sweep.axes``: each axis, the set of them for ``kind``, the number of cases under
+    the cap, and the files and folders the motor, bag and scenario axes name."""
     raw_axes = s.get("axes", {})
     if not isinstance(raw_axes, dict) or not raw_axes:
         raise src.err(f"sweep.axes = {raw_axes!r}: must be a non-empty mapping of axes")
     axes = tuple(_axis(src, str(k), v, mode) for k, v in raw_axes.items())
-    names = [a.name for a in axes]
-    _check_axis_set(src, kind, names)
-    points = n_draws if mode == "monte_carlo" else math.prod(len(a.values) for a in axes)
-    if points * len(obs) > MAX_CASES:
+    _check_axis_set(src, kind, [a.name for a in axes])
+    points = n_draws if mode == "monte_carlo" else math.prod(len(a.grid) for a in axes)
+    if points * n_observers > MAX_CASES:
         raise src.err(
-            f"sweep: {points} points x {len(obs)} observers = {points * len(obs)} cases, over "
-            f"the cap of {MAX_CASES} cases per sweep (analysis.sweep.spec.MAX_CASES); "
+            f"sweep: {points} points x {n_observers} observers = {points * n_observers} cases, "
+            f"over the cap of {MAX_CASES} cases per sweep (analysis.sweep.spec.MAX_CASES); "
             "split the spec"
         )
     for a in axes:
         if a.name in ("motor", "bag", "scenario"):
             what = "folder" if a.name == "bag" else "file"
-            for i, v in enumerate(a.values):
-                if a.name == "scenario" and not (v.endswith((".yaml", ".yml")) or "/" in v):
+            for i, v in enumerate(a.grid):
+                if (
+                    a.name == "scenario"
+                    and isinstance(v, str)
+                    and not (v.endswith((".yaml", ".yml")) or "/" in v)
+                ):
                     continue  # an id, checked when expanded
                 src.path(f"sweep.axes.{a.name}[{i}]", v, what)
+    return axes
 
+
+def _timeline(src: _Src, s: dict[str, Any], names: list[str]) -> tuple[tuple[str, float], ...]:
+    """``sweep.timeline`` of an operating-point sweep: every key of ``_TIMELINE``, given
+    or its default."""
     tl = s.get("timeline", {}) or {}
     op_mode = any(n in names for n in SPEED_AXES)
     if not isinstance(tl, dict):
@@ -513,6 +551,30 @@ def parse_spec(text: str, source: str = "<spec>", base_dir=None) -> SweepSpec:
         rule = f"a number {'>' if lo_open else '>='} {lo:g} ({unit})"
         v = _number(src, f"sweep.timeline.{k}", tl.get(k, dflt), float, lo, lo_open, rule)
         timeline.append((k, v))
+    return tuple(timeline)
+
+
+def parse_spec(
+    text: str, source: str = "<spec>", base_dir: str | os.PathLike[str] | None = None
+) -> SweepSpec:
+    """Parse and validate spec YAML text (paths relative to ``base_dir``)."""
+    src = _Src(source, Path(base_dir) if base_dir is not None else Path.cwd())
+    s = _sweep_mapping(src, text)
+    name = s.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name:
+        raise src.err(f"sweep.name = {name!r}: must be a non-empty string")
+    desc = s.get("description", "")
+    if not isinstance(desc, str):
+        raise src.err(f"sweep.description = {desc!r}: must be a string")
+    kind = s.get("kind", "sensorless")
+    if kind not in KINDS:
+        raise src.err(f"sweep.kind = {kind!r}: must be one of {', '.join(KINDS)}")
+    obs, drive_est = _observers(src, s, kind)
+    params_files, overrides = _parameters(src, s)
+    raw_plant = _plant(src, s, kind)
+    mode, n_draws, draw_seed = _sampling(src, s)
+    axes = _axes(src, s, kind, mode, n_draws, len(obs))
+    timeline = _timeline(src, s, [a.name for a in axes])
     return SweepSpec(
         name,
         desc,
@@ -520,8 +582,8 @@ def parse_spec(text: str, source: str = "<spec>", base_dir=None) -> SweepSpec:
         tuple(obs),
         drive_est,
         params_files,
-        tuple(overrides),
-        tuple(timeline),
+        overrides,
+        timeline,
         mode,
         n_draws,
         draw_seed,
@@ -571,7 +633,7 @@ def _check_axis_set(src: _Src, kind: str, names: list[str]) -> None:
                 )
 
 
-def load_spec(path) -> SweepSpec:
+def load_spec(path: str | os.PathLike[str]) -> SweepSpec:
     """Read and validate a spec file."""
     p = Path(path)
     try:
@@ -584,14 +646,14 @@ def load_spec(path) -> SweepSpec:
 # ----------------------------------------------------------------------------- expansion
 
 
-def _points(spec: SweepSpec):
+def _points(spec: SweepSpec) -> Iterator[tuple[Any, ...]]:
     """Axis value tuples in spec order: factorial (first axis outermost) or seeded draws."""
     if spec.sampling == "monte_carlo":
         rng = np.random.default_rng(spec.draw_seed)
         for _ in range(spec.n_draws):
             yield tuple(a.draw(rng) for a in spec.axes)
     else:
-        yield from itertools.product(*(a.values for a in spec.axes))
+        yield from itertools.product(*(a.grid for a in spec.axes))
 
 
 def bag_digest(folder: Path) -> str:
@@ -608,19 +670,21 @@ def bag_digest(folder: Path) -> str:
 class _ParamsCache:
     """Resolved Params (and their text) per distinct overlay chain."""
 
-    def __init__(self, src: _Src, spec: SweepSpec):
+    def __init__(self, src: _Src, spec: SweepSpec) -> None:
         self.src = src
-        self.files = {}
+        self.files: dict[str, dict[str, Any]] = {}
         self.base = [self._file(p) for p in spec.params_files]
         self.set = dict(spec.overrides)
         self.cache: dict[str, tuple[Params, str]] = {}
 
-    def _file(self, path: str) -> dict:
+    def _file(self, path: str) -> dict[str, Any]:
         if path not in self.files:
             self.files[path] = read_params_file(path)
         return self.files[path]
 
-    def get(self, motor: str | None, dotted: dict, extra: dict, where: str):
+    def get(
+        self, motor: str | None, dotted: dict[str, Any], extra: dict[str, Any], where: str
+    ) -> tuple[Params, str]:
         layers = list(self.base)
         if motor is not None:
             layers.append(self._file(str(self.src.path("sweep.axes.motor", motor))))
@@ -657,7 +721,14 @@ def _plant_options(spec: SweepSpec, vals: dict) -> dict:
     return opts
 
 
-def _op_scenario(spec, vals, p: Params, sensor: dict, plant: dict, opts: dict) -> str:
+def _op_scenario(
+    spec: SweepSpec,
+    vals: dict[str, Any],
+    p: Params,
+    sensor: dict[str, Any],
+    plant: dict[str, Any],
+    opts: dict[str, Any],
+) -> str:
     m = p.motor
     tl_kw = dict(spec.timeline)
     if "speed_pu" in vals:
@@ -767,8 +838,8 @@ def expand(spec: SweepSpec, overrides: dict[str, Any] | None = None) -> list[Cas
         if spec.kind == "bags":
             b = vals["bag"]
             if b not in bags:
-                folder = src.path("sweep.axes.bag", b, "folder")
-                bags[b] = (str(folder), bag_digest(folder))
+                found = src.path("sweep.axes.bag", b, "folder")
+                bags[b] = (str(found), bag_digest(found))
             folder, dig = bags[b]
             flat = {**{k: v for f in pc.base for k, v in f.items()}, **pc.set, **dotted}
             for obs in spec.observers:

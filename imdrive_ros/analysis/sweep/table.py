@@ -19,6 +19,8 @@ from typing import TYPE_CHECKING, Any
 from imdrive_ros.core.errors import ParameterError
 
 if TYPE_CHECKING:
+    import pyarrow as pa
+
     from .spec import SweepSpec
 
 # Columns of every row, in table order; the axis columns go after "observer".
@@ -71,8 +73,8 @@ TUNE_COLUMNS = (
     "cost_s",
     "cpu_s",
 )
-_STRING = ("key", "kind", "observer", "scenario_name", "status", "error", "version")
-_STRING += ("params_text", "scenario_text")
+_STRING: tuple[str, ...] = ("key", "kind", "observer", "scenario_name", "status", "error")
+_STRING += ("version", "params_text", "scenario_text")
 _INT = ("index", "seed", "n_samples")
 _BOOL = ("failed", "tripped", "diverged", "lost_control", "recovered")
 _FLOAT_LISTS = ("win_mean", "win_rms", "win_max", "win_f_e_hz")
@@ -172,7 +174,7 @@ class SweepTable:
         tmp.write_text(json.dumps(m, indent=1))
         os.replace(tmp, self.manifest_path)
 
-    def write_part(self, rows: list[dict], schema) -> Path:
+    def write_part(self, rows: list[dict[str, Any]], schema: pa.Schema) -> Path:
         import pyarrow as pa
         import pyarrow.parquet as pq
 

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from imdrive_ros.core.params import overlay_yaml
 
@@ -90,7 +92,9 @@ def convergence_png(
     plt.close(fig)
 
 
-def write_outputs(out: Path, scores: dict, train, validate) -> dict:
+def write_outputs(
+    out: Path, scores: dict[str, Any], train: Sequence[str], validate: Sequence[str]
+) -> dict[str, Any]:
     """The overlays (``params.yaml``: the chosen; ``<method>/params.yaml``), the scores
     and the plot; returns their paths. ``train``, ``validate``: the sets' spec names."""
     obs = scores["observer"]

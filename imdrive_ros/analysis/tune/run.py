@@ -53,8 +53,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pyarrow as pa  # type: ignore[import-untyped]
-import pyarrow.parquet as pq  # type: ignore[import-untyped]
+import pyarrow as pa
+import pyarrow.parquet as pq
 
 from imdrive_ros import __version__
 from imdrive_ros.analysis.sweep.table import TUNE_COLUMNS, ResumeRefused, SweepTable, arrow_schema
@@ -118,7 +118,9 @@ class CaseSet:
 
         return [(f"{s.name}:{c.index}", c) for s in self.specs for c in expand(s, overrides)]
 
-    def cases(self, overrides: dict[str, Any], base: dict[str, Any] | None = None):
+    def cases(
+        self, overrides: dict[str, Any], base: dict[str, Any] | None = None
+    ) -> list[tuple[str, Case]]:
         """:meth:`expand` of ``{**base, **overrides}``, fast: the set is expanded once per
         base and a candidate only rebuilds each distinct observer parameter set with its
         overrides on top (the last layer of ``expand`` too), so the texts and case keys
