@@ -22,8 +22,11 @@ error, rotor-flux magnitude with the true one where recorded, R_r_hat).
 
 from __future__ import annotations
 
+import os
 import re
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..core.registry import COMPARED
 from ..progress import Progress
@@ -33,6 +36,9 @@ from .render import fmt_num, markdown, plot_bag, result_json
 from .run import run_observer
 from .score import BagFailure, CompareResult, bag_result, score
 
+if TYPE_CHECKING:
+    from .plotting import PlotProcess
+
 OBSERVERS = COMPARED
 PROGRESS_AFTER_S = 3.0  # bags longer than this (recorded time) get a progress bar
 
@@ -41,7 +47,7 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "bag"
 
 
-def check_observers(observers) -> None:
+def check_observers(observers: Iterable[str]) -> None:
     """ValueError naming the unknown ones."""
     bad = [o for o in observers if o not in OBSERVERS]
     if bad:
@@ -49,17 +55,17 @@ def check_observers(observers) -> None:
 
 
 def compare(
-    bags,
-    out,
-    observers=OBSERVERS,
-    params_files=(),
-    windows=None,
+    bags: Iterable[str | os.PathLike[str]],
+    out: str | os.PathLike[str],
+    observers: Sequence[str] = OBSERVERS,
+    params_files: Sequence[str | os.PathLike[str]] = (),
+    windows: Sequence[tuple[str, float, float]] | None = None,
     progress: bool | None = None,
-    log=None,
+    log: Callable[[str], None] | None = None,
     *,
     accept_partial: bool = False,
     plots: bool = True,
-    plot_process=None,
+    plot_process: PlotProcess | None = None,
 ) -> CompareResult:
     """Run ``observers`` over each bag; write metrics.json, metrics.md and the PNGs into ``out``.
 
@@ -102,13 +108,14 @@ def compare(
             runs[name] = run_observer(name, inp, pb)
             scores[name] = m = score(inp, name, runs[name])
             if log:
-                what = (
-                    f"RMSE {fmt_num(m.speed.rms)} / mean {fmt_num(m.speed.mean)} rpm, steady "
-                    f"RMS {fmt_num(m.e.steady_rms)} rpm, run max {fmt_num(m.e.run_max_abs)} rpm, "
-                    f"J {fmt_num(m.e.J)}"
-                    if m.ground_truth
-                    else "no ground truth"
-                )
+                what = "no ground truth"
+                if m.ground_truth:
+                    sp, e = m.scored
+                    what = (
+                        f"RMSE {fmt_num(sp.rms)} / mean {fmt_num(sp.mean)} rpm, steady "
+                        f"RMS {fmt_num(e.steady_rms)} rpm, run max {fmt_num(e.run_max_abs)} "
+                        f"rpm, J {fmt_num(e.J)}"
+                    )
                 log(
                     f"  {name:<10} {m.samples} samples, {m.us_per_sample:.2f} µs/sample, {what}"
                     + ("" if m.status == "ok" else f"  [{m.status}]")

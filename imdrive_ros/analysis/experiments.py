@@ -28,15 +28,20 @@ The 0.4 s window spans the ≈ 0.8 Hz ringing that low-speed regenerating points
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 
 from ..core import metrics
 from ..core.lockstep import ControllerBlock, Drive
+from ..core.observers.asmo import ASMO
 from ..core.params import Params, load_params
-from ..core.scenario import load_scenario, parse_scenario
+from ..core.scenario import Scenario, load_scenario, parse_scenario
 from ..sim import SimResult, simulate
 from .summary import recoveries, run_metrics
+
+Breakpoints = Sequence[tuple[float, float]]  # (t s, value) of a scenario signal
 
 RPM = metrics.RPM  # rad/s -> rpm
 T_RELEASE = metrics.SETTLE_S  # s, speed reference released (design note §5.2)
@@ -67,10 +72,17 @@ def steady_timeline(
     }
 
 
-def _scenario(params: Params, name: str, t_end: float, speed_bp, load_bp, windows=()):
+def _scenario(
+    params: Params,
+    name: str,
+    t_end: float,
+    speed_bp: Breakpoints,
+    load_bp: Breakpoints,
+    windows: Iterable[tuple[str, float, float]] = (),
+) -> Scenario:
     """An in-memory scenario (rpm, N*m breakpoints), parsed and validated like a file."""
 
-    def bps(pts):
+    def bps(pts: Breakpoints) -> str:
         return "[" + ", ".join(f"[{float(t)!r}, {float(v)!r}]" for t, v in pts) + "]"
 
     win = "".join(
@@ -86,7 +98,9 @@ def _scenario(params: Params, name: str, t_end: float, speed_bp, load_bp, window
     return parse_scenario(text, n_rated_rpm=m.n_rated, T_rated=m.T_rated, source=f"<{name}>")
 
 
-def _steady_scenario(params: Params, speed_rpm: float, load_Nm: float, **timing):
+def _steady_scenario(
+    params: Params, speed_rpm: float, load_Nm: float, **timing: float
+) -> tuple[Scenario, dict[str, float]]:
     tl = steady_timeline(speed_rpm, **timing)
     sc = _scenario(
         params,
@@ -99,6 +113,17 @@ def _steady_scenario(params: Params, speed_rpm: float, load_Nm: float, **timing)
     return sc, tl
 
 
+def _asmo(drive: Drive) -> ASMO:
+    """The drive's estimator, whose state or gate the experiment uses: the ASMO's."""
+    est = drive.estimator.estimator
+    if not isinstance(est, ASMO):
+        raise ValueError(
+            f"estimator.type = {type(est).__name__}: this experiment needs the ASMO "
+            "(estimator.type: asmo)"
+        )
+    return est
+
+
 def _gate_mask(r: SimResult) -> np.ndarray:
     """Per-sample gate state from the health change list."""
     gate = np.zeros(r.n, dtype=bool)
@@ -107,10 +132,12 @@ def _gate_mask(r: SimResult) -> np.ndarray:
     return gate
 
 
-def _steady_metrics(r: SimResult, tl: dict, speed_rpm: float, load_Nm: float) -> dict:
+def _steady_metrics(
+    r: SimResult, tl: dict[str, float], speed_rpm: float, load_Nm: float
+) -> dict[str, Any]:
     t = r.t
     band = 0.02 * r.params.motor.n_rated  # ±2 % of rated speed (§5.4 recovery band)
-    out = {
+    out: dict[str, Any] = {
         "speed_rpm": speed_rpm,
         "load_Nm": load_Nm,
         "error": r.error,
@@ -159,8 +186,8 @@ def steady_point(
     sensored: bool = False,
     t_settle: float = 0.8,
     t_window: float = 0.4,
-    **timing,
-) -> dict:
+    **timing: float,
+) -> dict[str, Any]:
     """G1 (§5.4): steady estimation error at one operating point.
 
     Timeline in the module docstring (ramp to ``speed_rpm`` after the 0.3 s release, the
@@ -180,12 +207,12 @@ def steady_point(
 
 def g1_grid(
     params: Params,
-    speeds=(150, 300, 600, 1000, 1440),
-    loads_pu=(-1, -0.5, 0, 0.5, 1),
+    speeds: Iterable[float] = (150, 300, 600, 1000, 1440),
+    loads_pu: Iterable[float] = (-1, -0.5, 0, 0.5, 1),
     sensored: bool = False,
-    progress=None,
-    **kw,
-) -> list[dict]:
+    progress: Callable[[int, int], None] | None = None,
+    **kw: float,
+) -> list[dict[str, Any]]:
     """G1 (§5.4) over a grid: :func:`steady_point` at every speed (rpm) x load (p.u. of
     ``motor.T_rated``; negative = regeneration). Each point is the dict of
     :func:`steady_point` (speed_rpm, load_Nm, mean, rms, max, stable, ...).
@@ -251,7 +278,7 @@ def initial_speed_error(
     e1 = (r1["w_m_hat"] - r1["w_m"]) * RPM
     out["e_before"] = e_before = float(e1[last].mean())
     out["f_e_hz"] = float(np.mean(r1["w_e_hat"][last]) / (2.0 * math.pi))
-    asmo = drive.estimator.estimator
+    asmo = _asmo(drive)
     asmo.set_state(w_m=drive.plant.machine.w_m + error_rpm / RPM)
     sc2 = _scenario(params, "g5_observe", t_observe, [(0.0, speed_rpm)], [(0.0, load_Nm)])
     r2 = simulate(params, sc2, sensored=True, drive=drive)
@@ -316,8 +343,9 @@ def speed_state_kick(
     out["tripped"] = drive.inverter.tripped
     if r1.error is not None:
         return out
-    asmo = drive.estimator.estimator
-    asmo.set_state(w_m=asmo.state["w_r"] / params.motor.n_p + kick_rpm / RPM)
+    asmo = _asmo(drive)
+    w_r = asmo.state["w_r"].real  # a float (the state holds complex fluxes too)
+    asmo.set_state(w_m=w_r / params.motor.n_p + kick_rpm / RPM)
     sc2 = _scenario(params, "kick_observe", t_observe, [(0.0, speed_rpm)], [(0.0, load_Nm)])
     r2 = simulate(params, sc2, sensored=False, drive=drive, stepwise=stepwise)
     ev = recoveries(r2)
@@ -475,7 +503,7 @@ def low_flux_drive(
     psi_abs = np.hypot(r["psi_r_a"][m], r["psi_r_b"][m])
     out.update(
         ratio=ratio,
-        gate_level=drive.estimator.estimator.gate.on_level,
+        gate_level=_asmo(drive).gate.on_level,
         psi_r=float(psi_abs.mean()) if m.any() else math.nan,
         psi_r_hat_max=float(np.hypot(r["psi_r_hat_a"], r["psi_r_hat_b"]).max()),
         t_gate_open=float(r.t[opened[0]]) if opened.size else math.nan,

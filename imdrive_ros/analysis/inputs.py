@@ -71,15 +71,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .. import topics as T
-from ..bag import BagData, BagError, read_bag
+from ..bag import BagData, BagError, TopicData, read_bag
 from ..core.errors import ImdriveError, ParameterError
-from ..core.params import SPECS, load_params, parse_params_text, read_params_file
+from ..core.params import SPECS, Params, load_params, parse_params_text, read_params_file
 from ..core.scenario import parse_scenario
 from .windows import choose_windows
 
@@ -118,7 +120,7 @@ class BagInputs:
 
     path: Path
     name: str
-    params: object
+    params: Params
     t_ns: np.ndarray  # stamps of the current samples used
     t: np.ndarray  # s from the bag's first current sample
     i_ab: np.ndarray
@@ -149,7 +151,12 @@ class BagInputs:
         return None if self.w_m is None else np.isfinite(self.w_m)
 
 
-def bag_params(params_text: str | None, params_files, notes: list[str], given_out=None):
+def bag_params(
+    params_text: str | None,
+    params_files: Sequence[str | os.PathLike[str]],
+    notes: list[str],
+    given_out: set[str] | None = None,
+) -> Params:
     """The bag's ``imdrive.params`` over the defaults, then ``params_files`` (see above).
     ``given_out``: a set that receives the names given (not defaults)."""
     flat = parse_params_text(params_text, "imdrive.params") if params_text else {}
@@ -189,7 +196,7 @@ class Plausibility:
     failures: list[str] = field(default_factory=list)
 
 
-def current_bound(params, I_max_given: bool) -> tuple[float, str]:
+def current_bound(params: Params, I_max_given: bool) -> tuple[float, str]:
     """The largest plausible current magnitude, A, and where it comes from (module docstring)."""
     inv = params.inverter
     if I_max_given:
@@ -204,12 +211,22 @@ def current_bound(params, I_max_given: bool) -> tuple[float, str]:
     )
 
 
-def _rule(res: Plausibility, topic: str, td, cols, mag, label, bound, source, unit) -> None:
+def _rule(
+    res: Plausibility,
+    topic: str,
+    td: TopicData,
+    cols: Iterable[str],
+    mag: np.ndarray,
+    label: str,
+    bound: float,
+    source: str,
+    unit: str,
+) -> None:
     """One topic: ``cols`` finite and ``mag`` (per message) at most ``bound``."""
     vals = np.column_stack([td.fields[c] for c in cols])
     fin = np.isfinite(vals).all(axis=1)
 
-    def first(mask):
+    def first(mask: np.ndarray) -> int:
         idx = np.flatnonzero(mask)
         return int(idx[np.argmin(td.t_ns[idx])])
 
@@ -239,7 +256,9 @@ def _rule(res: Plausibility, topic: str, td, cols, mag, label, bound, source, un
     )
 
 
-def plausibility(params, topics: dict, voltage_topic: str, I_max_given: bool) -> Plausibility:
+def plausibility(
+    params: Params, topics: dict[str, TopicData], voltage_topic: str, I_max_given: bool
+) -> Plausibility:
     """The value rules of the module docstring over every message of the currents, the
     voltage topic used and the truth topics present (``topics``: ``BagData.topics``)."""
     res = Plausibility()
@@ -351,7 +370,7 @@ class Held:
     exact: int  # stamps that have a message of exactly that stamp
 
 
-def at_stamps(td, names, t_ns: np.ndarray) -> Held:
+def at_stamps(td: TopicData, names: Sequence[str], t_ns: np.ndarray) -> Held:
     """Fields ``names`` of topic ``td`` at the sorted stamps ``t_ns``: held from the last
     earlier (or equal) stamp of the topic, NaN before its first stamp (never zero)."""
     order = np.argsort(td.t_ns, kind="stable")
@@ -367,7 +386,9 @@ def at_stamps(td, names, t_ns: np.ndarray) -> Held:
     return Held(cols, int(t_ns.size - np.count_nonzero(ok)), exact)
 
 
-def _cleaned(td, what: str, notes: list[str], cols=("x", "y", "z")):
+def _cleaned(
+    td: TopicData, what: str, notes: list[str], cols: Sequence[str] = ("x", "y", "z")
+) -> TopicData:
     """``td`` in stamp order, exact duplicates dropped (the rules of :func:`clean_stamps`
     on the fields ``cols``)."""
     order = clean_stamps(td.t_ns, np.column_stack([td.fields[k] for k in cols]), what, None, notes)
@@ -379,7 +400,7 @@ def _cleaned(td, what: str, notes: list[str], cols=("x", "y", "z")):
     )
 
 
-def decimation(td, T_s_ns: int) -> int:
+def decimation(td: TopicData, T_s_ns: int) -> int:
     """N > 1 if the stamps of ``td`` (a topic of ``topics.TELEMETRY``) are every N-th sample
     of ``T_s_ns`` (median step exactly N·T_s: a run with ``telemetry.every`` = N), else 1."""
     if td.count < 2:
@@ -390,8 +411,14 @@ def decimation(td, T_s_ns: int) -> int:
 
 
 def _truth_at(
-    topic: str, td, cols, t_ns: np.ndarray, t: np.ndarray, notes: list[str], T_s_ns: int = 0
-):
+    topic: str,
+    td: TopicData,
+    cols: Sequence[str],
+    t_ns: np.ndarray,
+    t: np.ndarray,
+    notes: list[str],
+    T_s_ns: int = 0,
+) -> list[np.ndarray]:
     """Truth topic ``topic`` at the current stamps ``t_ns``: the stamp rules of the voltage
     (sorted, exact duplicates dropped, conflicting ones refused: raises CompareError),
     held from its last earlier stamp, NaN before its first (not scored); each departure
@@ -437,13 +464,24 @@ INPUT_TOPICS = (
 )
 
 
-def load_inputs(path, params_files=(), windows=None, *, accept_partial=False) -> BagInputs:
+def load_inputs(
+    path: str | os.PathLike[str],
+    params_files: Sequence[str | os.PathLike[str]] = (),
+    windows: Sequence[tuple[str, float, float]] | None = None,
+    *,
+    accept_partial: bool = False,
+) -> BagInputs:
     """Read one bag into :class:`BagInputs` (see the module docstring for the rules)."""
     return read_inputs(path, params_files, windows, accept_partial=accept_partial)[0]
 
 
 def read_inputs(
-    path, params_files=(), windows=None, *, accept_partial=False, raw=()
+    path: str | os.PathLike[str],
+    params_files: Sequence[str | os.PathLike[str]] = (),
+    windows: Sequence[tuple[str, float, float]] | None = None,
+    *,
+    accept_partial: bool = False,
+    raw: Iterable[str] = (),
 ) -> tuple[BagInputs, BagData]:
     """:func:`load_inputs` and the :class:`~imdrive_ros.bag.BagData` it was made from
     (``raw``: topics whose CDR payloads it keeps, for ``imdrive replay``)."""
@@ -562,9 +600,7 @@ def read_inputs(
         td = data.topics.get(tp)
         if td is not None and td.count:
             signals.append(at_stamps(td, (fname,), t_ns).cols[0])
-    wins, src = choose_windows(
-        t, windows, scenario, signals, w_m, params.motor.w_m_rated if w_m is not None else None
-    )
+    wins, src = choose_windows(t, windows, scenario, signals, w_m, params.motor.w_m_rated)
     name = path.name or str(path)
     inp = BagInputs(
         path, name, params, t_ns, t, i_ab, v_ab, vtopic, w_m, psi_abs, wins, src, R_r_true,

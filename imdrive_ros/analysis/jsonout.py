@@ -25,7 +25,7 @@ def json_ready(x):
     return x
 
 
-def write_json(path: Path, obj, indent: int = 2) -> None:
+def write_json(path: Path, obj: object, indent: int = 2) -> None:
     """Write ``json_ready(obj)`` to ``path`` (UTF-8, newline at the end)."""
     text = json.dumps(json_ready(obj), indent=indent, allow_nan=False)
     Path(path).write_text(text + "\n", encoding="utf-8")

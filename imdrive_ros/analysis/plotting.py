@@ -11,14 +11,26 @@ in time order, so a line plot of it covers exactly the pixels the full signal wo
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from multiprocessing.connection import Connection
+    from multiprocessing.process import BaseProcess
+
+    from matplotlib.axes import Axes
+
+    from ..core.metrics import ErrorStats
+    from ..core.scenario import Window as WindowSpec
 
 MAX_POINTS = 4000  # per signal: ~2 points per horizontal pixel of a 10-inch figure
 
 
-def envelope(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS):
+def envelope(
+    t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS
+) -> tuple[np.ndarray, np.ndarray]:
     """``(t_env, y_env)``: ``y`` reduced to the min and max of each of max_points/2 buckets
     (NaN-aware: a bucket of NaN stays NaN), in time order; unchanged if already short."""
     n = y.size
@@ -47,7 +59,9 @@ def envelope(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS):
     return te, ye
 
 
-def annotate_windows(ax, windows, stats) -> None:
+def annotate_windows(
+    ax: Axes, windows: Iterable[WindowSpec], stats: Mapping[str, ErrorStats]
+) -> None:
     """Shade each steady window of ``windows`` on ``ax`` and write its mean and RMS of the
     speed error (``stats[name]``: an ErrorStats) at the top."""
     for w in windows:
@@ -78,9 +92,10 @@ class PlotProcess:
         (those the jobs' functions and arguments need to unpickle)."""
         import multiprocessing as mp
 
-        self.proc = self.conn = None
+        self.proc: BaseProcess | None = None
+        self.conn: Connection | None = None
         self.pending = 0
-        self.errors: list = []  # failures kept by wait(raise_errors=False)
+        self.errors: list[OSError | str] = []  # failures kept by wait(raise_errors=False)
         if "fork" in mp.get_all_start_methods():
             ctx = mp.get_context("fork")
             self.conn, child = ctx.Pipe()
@@ -90,7 +105,7 @@ class PlotProcess:
             self.proc.start()
             child.close()
 
-    def submit(self, fn: Callable, *args) -> None:
+    def submit(self, fn: Callable[..., object], *args: object) -> None:
         if self.conn is not None:
             try:
                 self.conn.send((fn, args))
@@ -138,11 +153,11 @@ class PlotProcess:
     def __enter__(self) -> PlotProcess:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 
-def _plot_child(conn, parent_end, preload=()) -> None:
+def _plot_child(conn: Connection, parent_end: Connection, preload: Iterable[str] = ()) -> None:
     parent_end.close()  # the fork's copy: else closing the parent's end never ends recv()
     import importlib
 
@@ -161,7 +176,7 @@ def _plot_child(conn, parent_end, preload=()) -> None:
             return
         try:
             fn(*args)
-            err = None
+            err: OSError | str | None = None
         except OSError as exc:  # a full disk, a read-only folder: the parent's wait() raises it
             err = OSError(exc.errno, exc.strerror, exc.filename)
         except Exception as exc:  # noqa: BLE001 - reported by the parent's wait()

@@ -3,6 +3,7 @@ and one PNG per bag."""
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +47,7 @@ def observer_json(m: ObserverScore) -> dict:
     if m.speed is not None and m.e is not None:
         out["speed"] = _stats_json(m.speed)
         out["windows"] = {
-            w.label: {"t0": w.t0, "t1": w.t1, **_stats_json(w.error)} for w in m.windows
+            w.label: {"t0": w.t0, "t1": w.t1, **_stats_json(w.scored)} for w in m.windows
         }
         out["score"] = {
             "settle_s": m.e.settle_s,
@@ -118,12 +119,12 @@ def result_json(res: CompareResult) -> dict:
 # ------------------------------------------------------------------------------ markdown
 
 
-def fmt_num(x, spec=".2f") -> str:
+def fmt_num(x: float | None, spec: str = ".2f") -> str:
     """``x`` formatted, or a dash for None / nan."""
     return "–" if x is None or x != x else format(x, spec)
 
 
-def _row(cells) -> str:
+def _row(cells: Iterable[str]) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
@@ -168,7 +169,7 @@ def markdown(res: CompareResult) -> str:
             head += ["run max", "J", "R_r err %", "µs/sample", "status"]
             lines += [_row(head), "|" + "---|" * len(head)]
             for m in obs:
-                s = m.speed
+                s, e = m.scored
                 row = [
                     m.label,
                     fmt_num(s.rms),
@@ -177,9 +178,9 @@ def markdown(res: CompareResult) -> str:
                     fmt_num(s.max_abs),
                 ]
                 for w in m.windows:
-                    st = w.error
+                    st = w.scored
                     row.append(f"{fmt_num(st.mean)} / {fmt_num(st.rms)} / {fmt_num(st.max_abs)}")
-                row += [fmt_num(m.e.run_max_abs), fmt_num(m.e.J)]
+                row += [fmt_num(e.run_max_abs), fmt_num(e.J)]
                 row.append(fmt_num(m.R_r.error_final_pct) if m.R_r.estimated else "not est.")
                 row += [fmt_num(m.us_per_sample), m.status]
                 lines.append(_row(row))
@@ -244,7 +245,7 @@ def plot_bag(
         label = scores[name].label
         line(ax[0], r.w_m * RPM, lw=1.0, label=label)
         if inp.w_m is not None:
-            e = scores[name].e
+            _, e = scores[name].scored
             line(
                 ax[1],
                 (r.w_m - inp.w_m) * RPM,
@@ -261,9 +262,9 @@ def plot_bag(
     ax[0].set_ylabel("speed, rpm")
     if inp.w_m is not None:
         ax[1].set_ylabel("w_m_hat - w_m, rpm")
-        kept = [n for n in runs if not scores[n].e.diverged] or list(runs)
-        finite = [np.abs((runs[n].w_m - inp.w_m) * RPM) for n in kept]
-        finite = np.concatenate([f[np.isfinite(f)] for f in finite]) if finite else np.array([])
+        kept = [n for n in runs if not scores[n].scored[1].diverged] or list(runs)
+        errs = [np.abs((runs[n].w_m - inp.w_m) * RPM) for n in kept]
+        finite = np.concatenate([f[np.isfinite(f)] for f in errs]) if errs else np.array([])
         if finite.size:  # zoom on the errors of the observers that did not diverge
             lim = max(float(np.percentile(finite, 99)) * 1.5, 1.0)
             ax[1].set_ylim(-lim, lim)

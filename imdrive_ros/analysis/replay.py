@@ -40,26 +40,31 @@ import math
 import os
 import tempfile
 import time
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from .. import topics as T
+from ..bag import BagData
 from ..core.errors import ImdriveError
+from ..core.params import Params
 from ..core.registry import COMPARED
 from .inputs import BagInputs, read_inputs
 from .run import observer_params, run_observer
 from .score import ObserverRun
 
 TRUTH_TOPICS = (T.MOTOR_JOINT_STATE, T.MOTOR_ROTOR_FLUX)
+Sample = tuple[int, bytes, bytes]  # (k, current raw CDR, voltage raw CDR)
 
 
 class ReplayError(ImdriveError, RuntimeError):
     """The replay cannot run or did not finish: the message says why."""
 
 
-def parse_rate(text) -> str | float:
+def parse_rate(text: str | float | None) -> str | float:
     if text is None or str(text).strip().lower() == "lockstep":
         return "lockstep"
     try:
@@ -71,7 +76,7 @@ def parse_rate(text) -> str | float:
     return f
 
 
-def parse_window(text) -> tuple[float, float] | None:
+def parse_window(text: str | None) -> tuple[float, float] | None:
     if not text:
         return None
     parts = str(text).split(":")
@@ -87,9 +92,9 @@ def parse_window(text) -> tuple[float, float] | None:
 @dataclass
 class ReplayPlan:
     inp: BagInputs  # the (windowed) inputs, as imdrive compare reads them
-    params: object
-    samples: list  # [(k, current raw CDR, voltage raw CDR)]
-    truth: dict  # topic -> [(t_ns, raw)] within the window
+    params: Params
+    samples: list[Sample]  # [(k, current raw CDR, voltage raw CDR)]
+    truth: dict[str, list[tuple[int, bytes]]]  # topic -> [(t_ns, raw)] within the window
     scenario_text: str | None
     synthesised: int = 0  # voltages held (no message of that stamp in the bag)
     notes: list[str] = field(default_factory=list)
@@ -100,23 +105,26 @@ class ReplayPlan:
         return self.samples[0][0]
 
 
-def _raw_messages(data, topics) -> dict:
+def _raw_messages(data: BagData, topics: Iterable[str]) -> dict[str, list[tuple[int, bytes]]]:
     """topic -> [(stamp, raw CDR)] in log-time order, as the verified reader read them."""
     out = {}
     for t in topics:
         td = data.topics.get(t)
-        out[t] = [] if td is None else list(zip(td.t_ns.tolist(), td.raw))
+        out[t] = [] if td is None or td.raw is None else list(zip(td.t_ns.tolist(), td.raw))
     return out
 
 
 def plan(
-    bag, estimator: str | None = None, params_files=(), window=None, *, accept_partial=False
+    bag: str | os.PathLike[str],
+    estimator: str | None = None,
+    params_files: Sequence[str | os.PathLike[str]] = (),
+    window: tuple[float, float] | None = None,
+    *,
+    accept_partial: bool = False,
 ) -> ReplayPlan:
     """Read and check ``bag`` and build the samples to play (raises CompareError/ReplayError).
     ``accept_partial``: as ``imdrive compare --accept-partial`` (the problems in
     ``ReplayPlan.problems``)."""
-    from ..wire import cdr_vector3_stamped, uncdr_vector3_stamped
-
     bag = Path(bag)
     played = (T.PHASE_CURRENTS, T.VOLTAGE_COMMAND, T.PHASE_VOLTAGES, *TRUTH_TOPICS)
     inp, data = read_inputs(bag, params_files, accept_partial=accept_partial, raw=played)
@@ -148,23 +156,7 @@ def plan(
                 f"{inp.duration:.4f} s bag"
             )
     raw = _raw_messages(data, (T.PHASE_CURRENTS, inp.voltage_topic, *TRUTH_TOPICS))
-    cur = {}
-    for s, r in raw[T.PHASE_CURRENTS]:
-        cur.setdefault(s, r)  # the first of exact duplicates, as compare keeps it
-    volt = {}
-    for s, r in raw[inp.voltage_topic]:
-        volt.setdefault(s, r)
-    vst = np.array(sorted(volt), dtype=np.int64)
-    samples, synth = [], 0
-    for j in sel.tolist():
-        t = int(inp.t_ns[j])
-        cv = volt.get(t)
-        if cv is None:  # held from the last earlier voltage (load_inputs keeps no sample
-            i = int(np.searchsorted(vst, t, side="right")) - 1  # before the first one)
-            xyz = uncdr_vector3_stamped(volt[int(vst[i])])[1:]
-            cv = cdr_vector3_stamped(t, T.FRAME_ABC, *xyz)
-            synth += 1
-        samples.append((t // dt, cur[t], cv))
+    samples, synth = _samples(inp.t_ns[sel], dt, raw[T.PHASE_CURRENTS], raw[inp.voltage_topic])
     lo, hi = int(inp.t_ns[sel[0]]), int(inp.t_ns[sel[-1]])
     truth = {tp: [(s, r) for s, r in raw[tp] if lo <= s <= hi] for tp in TRUTH_TOPICS if raw[tp]}
     notes = list(inp.notes)
@@ -199,12 +191,44 @@ def plan(
     return ReplayPlan(win, params, samples, truth, scen, synth, notes, list(inp.problems))
 
 
+def _samples(
+    t_ns: np.ndarray,
+    dt: int,
+    currents: list[tuple[int, bytes]],
+    voltages: list[tuple[int, bytes]],
+) -> tuple[list[Sample], int]:
+    """The samples to play at the current stamps ``t_ns`` (sample period ``dt`` ns): the
+    recorded current and voltage messages of each (the first of exact duplicates, as
+    compare keeps it); a stamp without a voltage message gets the last earlier voltage,
+    re-stamped (load_inputs keeps no sample before the first one). Returns the samples and
+    how many voltages were so synthesised."""
+    from ..wire import cdr_vector3_stamped, uncdr_vector3_stamped
+
+    cur: dict[int, bytes] = {}
+    for s, r in currents:
+        cur.setdefault(s, r)
+    volt: dict[int, bytes] = {}
+    for s, r in voltages:
+        volt.setdefault(s, r)
+    vst = np.array(sorted(volt), dtype=np.int64)
+    samples, synth = [], 0
+    for t in t_ns.tolist():
+        cv = volt.get(t)
+        if cv is None:  # held from the last earlier voltage
+            i = int(np.searchsorted(vst, t, side="right")) - 1
+            xyz = uncdr_vector3_stamped(volt[int(vst[i])])[1:]
+            cv = cdr_vector3_stamped(t, T.FRAME_ABC, *xyz)
+            synth += 1
+        samples.append((t // dt, cur[t], cv))
+    return samples, synth
+
+
 def offline(p: ReplayPlan, estimator: str | None = None) -> ObserverRun:
     """The same estimate computed offline by the core (``imdrive compare``'s loop)."""
     return run_observer(estimator or p.params.estimator.type, p.inp)
 
 
-def _domain(domain_id) -> int:
+def _domain(domain_id: int | str | None) -> int:
     if domain_id is not None:
         return int(domain_id)
     env = os.environ.get("ROS_DOMAIN_ID")
@@ -212,32 +236,25 @@ def _domain(domain_id) -> int:
 
 
 def replay(
-    bag,
-    out,
+    bag: str | os.PathLike[str],
+    out: str | os.PathLike[str],
     estimator: str | None = None,
-    params_files=(),
-    rate="lockstep",
-    window=None,
-    domain_id=None,
+    params_files: Sequence[str | os.PathLike[str]] = (),
+    rate: str | float = "lockstep",
+    window: tuple[float, float] | None = None,
+    domain_id: int | str | None = None,
     wall_limit: float | None = None,
     start_timeout: float = 30.0,
-    log=None,
+    log: Callable[[str], None] | None = None,
     prepared: ReplayPlan | None = None,
     accept_partial: bool = False,
-) -> dict:
+) -> dict[str, Any]:
     """Replay ``bag`` through a live estimator node into the new bag ``out``; returns a summary.
 
     ``prepared``: the :func:`plan` of the same arguments, if already made.
     ``accept_partial``: replay a damaged or implausible bag (:func:`plan`); its problems
     go into ``out``'s metadata (``custom_data`` ``imdrive.input_problems``) and the summary.
     Raises CompareError / ReplayError / ParameterError with the reason."""
-    import rclpy
-
-    from ..bag import BagWriter
-    from ..nodes.estimator import EstimatorNode
-    from ..nodes.player import EST_TOPICS, PlayerNode, spin_replay
-    from ..nodes.runtime import make_executor, use_dds_profile
-
     out = Path(out)
     if out.exists():
         raise ReplayError(f"{out} already exists: refusing to overwrite a bag")
@@ -245,7 +262,6 @@ def replay(
     if prepared is None:
         prepared = plan(bag, estimator, params_files, window, accept_partial=accept_partial)
     p = prepared
-    params_text = p.params.to_yaml()
     if log:
         log(
             f"replay {bag}: {len(p.samples)} samples from k = {p.k0}, {p.inp.voltage_topic}, "
@@ -255,6 +271,50 @@ def replay(
             log(f"  note: {n}")
         for n in p.problems:
             log(f"  FLAGGED: {n}")
+    why, wall, counts = _play(p, bag, out, rate, _domain(domain_id), start_timeout, wall_limit)
+    res = {
+        "bag": str(bag),
+        "out": str(out),
+        "samples": len(p.samples),
+        "k0": p.k0,
+        "estimator": p.params.estimator.type,
+        "voltage_topic": p.inp.voltage_topic,
+        "rate": rate,
+        "synthesised_voltages": p.synthesised,
+        "notes": p.notes,
+        "problems": p.problems,
+        "outputs": counts,
+        "wall_s": wall,
+        "steps_per_s": len(p.samples) / wall if wall > 0 else None,
+        "error": why,
+    }
+    if why is not None:
+        raise ReplayError(f"replay of {bag} stopped: {why} (partial bag kept in {out})")
+    return res
+
+
+def _play(
+    p: ReplayPlan,
+    bag: str | os.PathLike[str],
+    out: Path,
+    rate: str | float,
+    domain_id: int,
+    start_timeout: float,
+    wall_limit: float | None,
+) -> tuple[str | None, float, dict[str, int]]:
+    """Play ``p`` to an estimator node (in a ROS context of its own, domain ``domain_id``)
+    and record both into the bag ``out``: (why it stopped or None, wall s from the start,
+    messages per estimator output)."""
+    import rclpy
+    from rclpy.executors import Executor
+    from rclpy.node import Node
+
+    from ..bag import BagWriter
+    from ..nodes.estimator import EstimatorNode
+    from ..nodes.player import EST_TOPICS, PlayerNode, spin_replay
+    from ..nodes.runtime import make_executor, use_dds_profile
+
+    params_text = p.params.to_yaml()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     use_dds_profile()
     tmp = tempfile.mkdtemp(prefix="imdrive_replay_")
@@ -264,9 +324,10 @@ def replay(
     rclpy.init(
         args=["imdrive-replay", "--ros-args", "--params-file", str(pfile)],
         context=ctx,
-        domain_id=_domain(domain_id),
+        domain_id=domain_id,
     )
-    nodes, ex, why = [], None, None
+    nodes: list[Node] = []
+    ex: Executor | None = None
     flagged = {}
     if p.problems:
         flagged["imdrive.input_problems"] = (
@@ -313,22 +374,4 @@ def replay(
         rclpy.try_shutdown(context=ctx)
         pfile.unlink(missing_ok=True)
         os.rmdir(tmp)
-    res = {
-        "bag": str(bag),
-        "out": str(out),
-        "samples": len(p.samples),
-        "k0": p.k0,
-        "estimator": p.params.estimator.type,
-        "voltage_topic": p.inp.voltage_topic,
-        "rate": rate,
-        "synthesised_voltages": p.synthesised,
-        "notes": p.notes,
-        "problems": p.problems,
-        "outputs": counts,
-        "wall_s": wall,
-        "steps_per_s": len(p.samples) / wall if wall > 0 else None,
-        "error": why,
-    }
-    if why is not None:
-        raise ReplayError(f"replay of {bag} stopped: {why} (partial bag kept in {out})")
-    return res
+    return why, wall, counts

@@ -19,10 +19,13 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from ..core import metrics
+from ..core.config import PathLike
 from ..core.metrics import RPM, ErrorStats
 from ..core.params import Params, load_params
 from ..core.registry import COMPARED, estimator_info
@@ -34,12 +37,17 @@ from .jsonout import write_json
 from .plotting import annotate_windows, envelope
 from .summary import loss_of_control, recoveries, run_metrics, speed_error
 
+if TYPE_CHECKING:
+    import numpy as np
+
+ParamSource = PathLike | Mapping[str, Any]  # a params file, or a mapping over it
+
 SCENARIOS = ("S1", "S2", "S3", "S4", "S5a", "S5b", "S5c", "S5d", "S5e", "S5f", "S5g", "S6")
 G2_MEAN_RPM = 1.0  # §5.4 G2: |mean e| <= 1 rpm and steady RMS(e) <= 1 rpm
 G2_RMS_RPM = 1.0
 
 
-def _err(r: SimResult):
+def _err(r: SimResult) -> np.ndarray:
     return (r["w_m_hat"] - r["w_m"]) * RPM
 
 
@@ -172,7 +180,7 @@ def plot_scenario(name: str, sensored: SimResult, sensorless: SimResult, png: Pa
     plt.close(fig)
 
 
-def _fmt(x, f: str = "+.2f") -> str:
+def _fmt(x: float | None, f: str = "+.2f") -> str:
     return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, f)
 
 
@@ -185,105 +193,101 @@ def _loaded(row: ScenarioRow) -> WindowRow | None:
 NOT_RUN = "not run (imdrive report --quick)"
 
 
-def goals(rows: dict[str, ScenarioRow], params: Params, extra: dict) -> list[Goal]:
-    """G1-G7 of §5.4, each with the measured number and met / not met / not run (None)."""
-    g = []
-    grid = extra.get("g1_grid")
+def _g1_steady_accuracy(grid: list[dict[str, Any]] | None) -> Goal:
+    """G1 (§5.4) over the operating-point grid of :func:`goal_runs`."""
     rule = "steady abs(mean e) <= 7 rpm, 150-1440 rpm, loads -rated..rated"
-    if grid:
-        worst = max(grid, key=lambda p: abs(p["mean"]) if p["stable"] else math.inf)
-        worst_rms = max(grid, key=lambda p: p["rms"] if p["stable"] else math.inf)
-        ok = all(p["stable"] and abs(p["mean"]) <= 7.0 for p in grid)
-        g.append(
-            Goal(
-                "G1",
-                rule,
-                f"worst mean {worst['mean']:+.2f} rpm at {worst['speed_rpm']:g} rpm, "
-                f"{worst['load_Nm']:+g} N m; worst RMS {worst_rms['rms']:.2f} rpm at "
-                f"{worst_rms['speed_rpm']:g} rpm, {worst_rms['load_Nm']:+g} N m "
-                f"({len(grid)} points)",
-                ok,
-            )
-        )
+    if not grid:
+        return Goal("G1", rule, NOT_RUN, None)
+    worst = max(grid, key=lambda p: abs(p["mean"]) if p["stable"] else math.inf)
+    worst_rms = max(grid, key=lambda p: p["rms"] if p["stable"] else math.inf)
+    ok = all(p["stable"] and abs(p["mean"]) <= 7.0 for p in grid)
+    return Goal(
+        "G1",
+        rule,
+        f"worst mean {worst['mean']:+.2f} rpm at {worst['speed_rpm']:g} rpm, "
+        f"{worst['load_Nm']:+g} N m; worst RMS {worst_rms['rms']:.2f} rpm at "
+        f"{worst_rms['speed_rpm']:g} rpm, {worst_rms['load_Nm']:+g} N m "
+        f"({len(grid)} points)",
+        ok,
+    )
+
+
+def _g2_low_speed_load(s5g: ScenarioRow) -> Goal:
+    """G2 (§5.4) on S5g: 30 rpm, rated load, current noise."""
+    w = _loaded(s5g)
+    st = w.sensorless if w else ErrorStats(math.nan, math.nan, math.nan, math.nan, 0)
+    lost = s5g.loss_of_control_s
+    ok = (
+        not s5g.diverged_sensorless
+        and lost is None
+        and abs(st.mean) <= G2_MEAN_RPM
+        and st.rms <= G2_RMS_RPM
+    )
+    if s5g.diverged_sensorless:
+        measured = "diverged"
+    elif lost is not None:
+        measured = f"loss of control from {lost:.3f} s"
     else:
-        g.append(Goal("G1", rule, NOT_RUN, None))
-    s5g = rows.get("S5g")
-    if s5g:
-        w = _loaded(s5g)
-        st = w.sensorless if w else ErrorStats(math.nan, math.nan, math.nan, math.nan, 0)
-        lost = s5g.loss_of_control_s
-        ok = (
-            not s5g.diverged_sensorless
-            and lost is None
-            and abs(st.mean) <= G2_MEAN_RPM
-            and st.rms <= G2_RMS_RPM
-        )
-        if s5g.diverged_sensorless:
-            measured = "diverged"
-        elif lost is not None:
-            measured = f"loss of control from {lost:.3f} s"
-        else:
-            measured = f"mean {st.mean:+.2f} rpm, RMS {st.rms:.2f} rpm"
-        g.append(
-            Goal(
-                "G2",
-                "30 rpm rated load, sigma_i = 0.05 A: abs(mean e) <= 1 rpm and steady "
-                "RMS(e) <= 1 rpm, no loss of control",
-                measured,
-                ok,
-            )
-        )
-    s4 = rows.get("S4")
-    if s4 and s4.load_steps:
-        ls = next(iter(s4.load_steps.values()))
-        w = _loaded(s4)
-        m = w.sensorless.mean if w else math.nan
-        rms = w.sensorless.rms if w else math.nan
-        ok = (
-            ls.dip_ratio <= 1.2
-            and ls.recovery <= 0.5
-            and abs(m) <= 5.0
-            and not s4.diverged_sensorless
-        )
-        g.append(
-            Goal(
-                "G3",
-                "S4 dip <= 1.2 x sensored, recovery <= 0.5 s, abs(mean e) <= 5 rpm",
-                f"dip {ls.dip:.0f}/{ls.dip_sensored:.0f} rpm = {ls.dip_ratio:.2f}x, "
-                f"recovery {ls.recovery:.3f} s, mean {m:+.2f} rpm (RMS {rms:.2f} rpm)",
-                ok,
-            )
-        )
-    s2 = rows.get("S2")
-    if s2:
-        g.append(
-            Goal(
-                "G4",
-                "S2 max abs(e) <= 20 rpm",
-                f"max {s2.max_abs_e:.1f} rpm",
-                not s2.diverged_sensorless and s2.max_abs_e <= 20.0,
-            )
-        )
-    g5 = extra.get("g5")
+        measured = f"mean {st.mean:+.2f} rpm, RMS {st.rms:.2f} rpm"
+    return Goal(
+        "G2",
+        "30 rpm rated load, sigma_i = 0.05 A: abs(mean e) <= 1 rpm and steady "
+        "RMS(e) <= 1 rpm, no loss of control",
+        measured,
+        ok,
+    )
+
+
+def _g3_load_step(s4: ScenarioRow) -> Goal:
+    """G3 (§5.4) on the first load step of S4, against the sensored drive's."""
+    ls = next(iter(s4.load_steps.values()))
+    w = _loaded(s4)
+    m = w.sensorless.mean if w else math.nan
+    rms = w.sensorless.rms if w else math.nan
+    ok = ls.dip_ratio <= 1.2 and ls.recovery <= 0.5 and abs(m) <= 5.0 and not s4.diverged_sensorless
+    return Goal(
+        "G3",
+        "S4 dip <= 1.2 x sensored, recovery <= 0.5 s, abs(mean e) <= 5 rpm",
+        f"dip {ls.dip:.0f}/{ls.dip_sensored:.0f} rpm = {ls.dip_ratio:.2f}x, "
+        f"recovery {ls.recovery:.3f} s, mean {m:+.2f} rpm (RMS {rms:.2f} rpm)",
+        ok,
+    )
+
+
+def _g4_s2_max_error(s2: ScenarioRow) -> Goal:
+    """G4 (§5.4): the largest speed error of S2."""
+    return Goal(
+        "G4",
+        "S2 max abs(e) <= 20 rpm",
+        f"max {s2.max_abs_e:.1f} rpm",
+        not s2.diverged_sensorless and s2.max_abs_e <= 20.0,
+    )
+
+
+def _g5_convergence(g5: list[dict[str, Any]] | None) -> Goal:
+    """G5 (§5.4) over the initial-error runs of :func:`goal_runs`."""
     rule = "±30 rpm initial error removed (abs(e) <= 3 rpm) in <= 50 ms at f_e >= 5 Hz"
-    if g5:
+    if not g5:
+        return Goal("G5", rule, NOT_RUN, None)
 
-        def t_of(p):
-            t = p.get("t_threshold", math.nan)
-            return t if math.isfinite(t) else math.inf
+    def t_of(p: dict[str, Any]) -> float:
+        t = p.get("t_threshold", math.nan)
+        return t if math.isfinite(t) else math.inf
 
-        worst = max(g5, key=t_of)
-        g.append(
-            Goal(
-                "G5",
-                rule,
-                f"worst {t_of(worst) * 1e3:.1f} ms at {worst['speed_rpm']:g} rpm, "
-                f"{worst['load_Nm']:+g} N m ({worst['error_rpm']:+g} rpm)",
-                all(t_of(p) <= 0.05 for p in g5),
-            )
-        )
-    else:
-        g.append(Goal("G5", rule, NOT_RUN, None))
+    worst = max(g5, key=t_of)
+    return Goal(
+        "G5",
+        rule,
+        f"worst {t_of(worst) * 1e3:.1f} ms at {worst['speed_rpm']:g} rpm, "
+        f"{worst['load_Nm']:+g} N m ({worst['error_rpm']:+g} rpm)",
+        all(t_of(p) <= 0.05 for p in g5),
+    )
+
+
+def _g6_rotor_resistance(rows: dict[str, ScenarioRow], extra: dict[str, Any]) -> Goal | None:
+    """G6 (§5.4) on S5a / S5b (R_r x1.5 / x0.5): the bias without adaptation against the
+    slip model's prediction, and with config/rr_identification.yaml (``extra``); None
+    without either scenario."""
     parts, ok6 = [], True
     idents = extra.get("g6_identification")
     for sid, scale in (("S5a", 1.5), ("S5b", 0.5)):
@@ -309,16 +313,19 @@ def goals(rows: dict[str, ScenarioRow], params: Params, extra: dict) -> list[Goa
                 f"{_fmt(ident.get('R_r_ratio', math.nan), '.2f')} x nominal"
             )
         parts.append(text)
-    if parts:
-        g.append(
-            Goal(
-                "G6",
-                "bias = (dRr/Rr) w_sl within 20 % (adaptation off); "
-                "abs(e) <= 10 rpm 5 s after the load with adaptation + flux ripple",
-                "; ".join(parts),
-                ok6 if idents is not None or not ok6 else None,  # a failed bias is known
-            )
-        )
+    if not parts:
+        return None
+    return Goal(
+        "G6",
+        "bias = (dRr/Rr) w_sl within 20 % (adaptation off); "
+        "abs(e) <= 10 rpm 5 s after the load with adaptation + flux ripple",
+        "; ".join(parts),
+        ok6 if idents is not None or not ok6 else None,  # a failed bias is known
+    )
+
+
+def _g7_stator_resistance(rows: dict[str, ScenarioRow]) -> Goal | None:
+    """G7 (§5.4) on S5e / S5f (R_s ±10 % at 30 rpm); None without either."""
     parts, ok7 = [], True
     for sid in ("S5e", "S5f"):
         r = rows.get(sid)
@@ -326,9 +333,25 @@ def goals(rows: dict[str, ScenarioRow], params: Params, extra: dict) -> list[Goa
             dv = r.diverged_sensorless
             ok7 &= not dv
             parts.append(f"{sid}: " + ("diverged" if dv else f"max abs(e) {r.max_abs_e:.1f} rpm"))
-    if parts:
-        g.append(Goal("G7", "stable with R_s ±10 % at 30 rpm", "; ".join(parts), ok7))
-    return g
+    if not parts:
+        return None
+    return Goal("G7", "stable with R_s ±10 % at 30 rpm", "; ".join(parts), ok7)
+
+
+def goals(rows: dict[str, ScenarioRow], params: Params, extra: dict[str, Any]) -> list[Goal]:
+    """G1-G7 of §5.4, each with the measured number and met / not met / not run (None);
+    a goal whose scenarios are not in ``rows`` is left out (G2-G4, G6, G7)."""
+    s5g, s4, s2 = rows.get("S5g"), rows.get("S4"), rows.get("S2")
+    g: list[Goal | None] = [
+        _g1_steady_accuracy(extra.get("g1_grid")),
+        _g2_low_speed_load(s5g) if s5g else None,
+        _g3_load_step(s4) if s4 and s4.load_steps else None,
+        _g4_s2_max_error(s2) if s2 else None,
+        _g5_convergence(extra.get("g5")),
+        _g6_rotor_resistance(rows, extra),
+        _g7_stator_resistance(rows),
+    ]
+    return [x for x in g if x is not None]
 
 
 def _status(met: bool | None) -> str:
@@ -418,7 +441,11 @@ class RealismRow:
     diverged: bool
 
 
-def realism_rows(param_sources=(), scenarios=REALISM, log=print) -> list[RealismRow]:
+def realism_rows(
+    param_sources: Sequence[ParamSource] = (),
+    scenarios: Sequence[str] = REALISM,
+    log: Callable[[str], None] = print,
+) -> list[RealismRow]:
     """Each compared observer sensorless on ``scenarios`` (their own params overlays under
     ``param_sources``), with the scenario's plant and with the nameplate plant."""
     rows = []
@@ -474,14 +501,14 @@ def realism_markdown(rows: list[RealismRow]) -> list[str]:
 
 def run_report(
     out_dir: Path,
-    param_sources=(),
-    scenarios=SCENARIOS,
-    log=print,
+    param_sources: Sequence[ParamSource] = (),
+    scenarios: Sequence[str] = SCENARIOS,
+    log: Callable[[str], None] = print,
     with_goal_runs: bool = True,
     progress: bool | None = None,
     plots: bool = True,
     workers: int = 0,
-    realism=REALISM,
+    realism: Sequence[str] = REALISM,
 ) -> Report:
     """Run the scenarios and (unless ``with_goal_runs`` is false) the goal runs
     (:func:`goal_runs`, on ``workers``); write report.md, report.json and (unless ``plots``
@@ -531,7 +558,13 @@ def run_report(
     return Report(rows, goal_rows, md, extra)
 
 
-def goal_runs(params: Params, param_sources=(), workers: int = 0, log=print, progress=None):
+def goal_runs(
+    params: Params,
+    param_sources: Sequence[ParamSource] = (),
+    workers: int = 0,
+    log: Callable[[str], None] = print,
+    progress: bool | None = None,
+) -> dict[str, Any]:
     """The goal runs beyond the scenarios, on the sweep engine (``imdrive sweep``'s): the G1
     grid (25 steady points), the G5 initial-error runs (8) and the G6 identification runs
     (S5a, S5b with ``config/rr_identification.yaml``), each one pure call. ``workers`` 0
@@ -551,7 +584,9 @@ def goal_runs(params: Params, param_sources=(), workers: int = 0, log=print, pro
         if workers:
             engine.warm([params.to_yaml(), ident.to_yaml()])
         log("G1 grid (sensorless steady points) ...")
-        out = {"g1_grid": engine.map(experiments.steady_point, g1, Progress("G1 grid", progress))}
+        out: dict[str, Any] = {
+            "g1_grid": engine.map(experiments.steady_point, g1, Progress("G1 grid", progress))
+        }
         log("G6 R_r identification runs (config/rr_identification.yaml) ...")
         out["g6_identification"] = dict(zip(("S5a", "S5b"), engine.map(g6_point, g6)))
         log("G5 initial speed errors ...")

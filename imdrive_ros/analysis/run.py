@@ -11,23 +11,31 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Callable
 
 import numpy as np
 
 from ..core.fused import DONE, observer_loop
 from ..core.observers import make_estimator
+from ..core.observers.base import Estimator
+from ..core.params import Params
 from .inputs import BagInputs
 from .score import ObserverRun
 
 _CHUNK = 8192  # samples between progress calls
 
 
-def observer_params(params, name: str):
+def observer_params(params: Params, name: str) -> Params:
     """``params`` with ``estimator.type = name`` (validated again)."""
     return dataclasses.replace(params, estimator=dataclasses.replace(params.estimator, type=name))
 
 
-def run_observer(name: str, inp: BagInputs, progress=None, stepwise: bool = False) -> ObserverRun:
+def run_observer(
+    name: str,
+    inp: BagInputs,
+    progress: Callable[[int, int], None] | None = None,
+    stepwise: bool = False,
+) -> ObserverRun:
     """Run observer ``name`` over the bag's inputs.
 
     ``progress(k, n)`` is called between chunks of samples. A failure part-way (a
@@ -95,7 +103,18 @@ def run_observer(name: str, inp: BagInputs, progress=None, stepwise: bool = Fals
     return _result(name, p, w, psi, rr, gate, done, compute, error, obs)
 
 
-def _result(name, p, w, psi, rr, gate, done, compute, error, obs) -> ObserverRun:
+def _result(
+    name: str,
+    p: Params,
+    w: np.ndarray,
+    psi: np.ndarray,
+    rr: np.ndarray,
+    gate: np.ndarray,
+    done: int,
+    compute: float,
+    error: str | None,
+    obs: Estimator,
+) -> ObserverRun:
     varies = bool(np.isfinite(rr).any() and np.nanmax(rr) != np.nanmin(rr))
     estimates_rr = varies or (name == "asmo" and p.asmo.lambda_eta > 0.0)
     n_lost, t_lost = getattr(obs, "lost_events", (0, math.nan))  # the ASMO's (R10)

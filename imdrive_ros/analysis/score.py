@@ -48,6 +48,13 @@ class WindowScore:
     error: ErrorStats | None  # None without ground truth
     mean_estimate_rpm: float | None = None  # without ground truth
 
+    @property
+    def scored(self) -> ErrorStats:
+        """The window's speed error (a bag with ground truth; else ValueError)."""
+        if self.error is None:
+            raise ValueError(f"window {self.label}: no ground truth, no speed error")
+        return self.error
+
 
 @dataclass
 class GateStats:
@@ -97,6 +104,13 @@ class ObserverScore:
     @property
     def us_per_sample(self) -> float:
         return self.compute_s / max(self.samples, 1) * 1e6
+
+    @property
+    def scored(self) -> tuple[ErrorStats, SpeedErrorMetrics]:
+        """(speed, e) of a run on a bag with ground truth (else ValueError)."""
+        if self.speed is None or self.e is None:
+            raise ValueError(f"{self.observer}: no ground truth, no speed error")
+        return self.speed, self.e
 
     @property
     def samples_per_s(self) -> float | None:
@@ -240,7 +254,7 @@ def bag_result(inp: BagInputs, scores: dict[str, ObserverScore], plot: str) -> B
         voltage_topic=inp.voltage_topic,
         ground_truth=inp.w_m is not None,
         true_flux=inp.psi_abs is not None,
-        windows=[tuple(w) for w in inp.windows],
+        windows=list(inp.windows),
         windows_source=inp.windows_source,
         notes=list(inp.notes),
         plot=plot,

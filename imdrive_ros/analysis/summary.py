@@ -8,6 +8,8 @@ from ``metrics.SETTLE_S``, divergence, loss of control and the objective J.
 from __future__ import annotations
 
 import math
+import os
+from typing import Any
 
 import numpy as np
 
@@ -46,7 +48,7 @@ def run_metrics(r: SimResult) -> dict:
     w, w_ref = r["w_m"], r["w_m_ref"]
     psi_err = (r["psi_s_abs"] - r["psi_s_ref"]) / r.params.controller.psi_s_nom * 100.0
     se = speed_error(r)
-    out = {"windows": {}, "load_steps": {}}
+    out: dict[str, dict[str, Any]] = {"windows": {}, "load_steps": {}}
     for win in r.scenario.windows:
         tr = metrics.window_stats(t, (w - w_ref) * RPM, win.t0, win.t1)
         es = se.windows[win.name]
@@ -138,7 +140,7 @@ def format_summary(r: SimResult, bag: str | None = None, counts: dict | None = N
     return "\n".join(lines)
 
 
-def plot_run(r: SimResult, png_path) -> None:
+def plot_run(r: SimResult, png_path: str | os.PathLike[str]) -> None:
     """Speed, speed error (steady mean / RMS per window), torque, flux and dq currents."""
     import matplotlib
 

@@ -9,10 +9,15 @@ Samples without a value (NaN: before a topic's first stamp) belong to no window.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..core.metrics import RPM, SETTLE_S
+
+if TYPE_CHECKING:
+    from ..core.scenario import Scenario
 
 Window = tuple[str, float, float]  # (label, t0, t1)
 
@@ -21,7 +26,7 @@ def parse_windows(text: str | None) -> list[Window] | None:
     """``LABEL:T0:T1,LABEL:T0:T1`` -> [(label, t0, t1)]; None for no option."""
     if not text:
         return None
-    out = []
+    out: list[Window] = []
     for item in text.split(","):
         parts = item.strip().split(":")
         if len(parts) != 3:
@@ -39,7 +44,12 @@ def parse_windows(text: str | None) -> list[Window] | None:
 MIN_STEADY_S = 0.3  # s, every steady part at least this long gets a window
 
 
-def detect_windows(t, signals, min_len=MIN_STEADY_S, settle=0.5) -> list[tuple[float, float]]:
+def detect_windows(
+    t: np.ndarray,
+    signals: Sequence[np.ndarray],
+    min_len: float = MIN_STEADY_S,
+    settle: float = 0.5,
+) -> list[tuple[float, float]]:
     """Steady windows where every signal of ``signals`` holds (to 1e-9 of its range): of
     each stretch of at least ``min_len`` s (up to the next change), the part after
     max(``settle``, half of it), but never less than its last ``min_len``/2: every steady
@@ -76,7 +86,7 @@ def detect_windows(t, signals, min_len=MIN_STEADY_S, settle=0.5) -> list[tuple[f
     return out
 
 
-def detect_from_speed(t, w, rated_w) -> list[tuple[float, float]]:
+def detect_from_speed(t: np.ndarray, w: np.ndarray, rated_w: float) -> list[tuple[float, float]]:
     """Steady windows of the true speed: |w(t) - w(t - 0.1 s)| < 0.2 % of rated, >= 0.3 s."""
     if t.size < 10:
         return []
@@ -94,7 +104,14 @@ def detect_from_speed(t, w, rated_w) -> list[tuple[float, float]]:
     return out
 
 
-def choose_windows(t, given, scenario, signals, w_m, rated_w) -> tuple[list[Window], str]:
+def choose_windows(
+    t: np.ndarray,
+    given: Sequence[Window] | None,
+    scenario: Scenario | None,
+    signals: Sequence[np.ndarray],
+    w_m: np.ndarray | None,
+    rated_w: float,
+) -> tuple[list[Window], str]:
     """The bag's windows and where they came from (see the module docstring).
 
     ``signals``: the speed reference and load torque at the samples (those recorded);
@@ -105,12 +122,13 @@ def choose_windows(t, given, scenario, signals, w_m, rated_w) -> tuple[list[Wind
         return [(w.name, w.t0, w.t1) for w in scenario.windows], "imdrive.scenario"
     if signals:
         spans, src = detect_windows(t, signals), "detected (speed reference / load torque hold)"
+        level = signals[0]
     elif w_m is not None:
         spans, src = detect_from_speed(t, w_m, rated_w), "detected (true speed steady)"
+        level = w_m
     else:
         return [], "none (no reference, no ground truth)"
-    level = signals[0] if signals else w_m
-    wins = []
+    wins: list[Window] = []
     for a, b in spans:
         m = (t >= a) & (t <= b)
         wins.append((f"steady{len(wins) + 1}_{level[m].mean() * RPM:.0f}rpm", a, b))
