@@ -14,6 +14,8 @@ nodes use (tested); magnitudes are ``math.hypot`` as in the nodes.
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Callable
 
 import numpy as np
 
@@ -56,7 +58,10 @@ def _hypot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def write_sim_bag(
-    result: SimResult, path, progress=None, telemetry_every: int = 1
+    result: SimResult,
+    path: str | os.PathLike[str],
+    progress: Callable[[int, int], None] | None = None,
+    telemetry_every: int = 1,
 ) -> dict[str, int]:
     """Write ``result`` to a new bag folder ``path``; returns the per-topic message counts.
 

@@ -16,11 +16,11 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from .core.fused import Fallback, run_drive
+from .core.fused import DriveRun, Fallback, run_drive
 from .core.inverter import CurrentSensor
 from .core.lockstep import COLUMNS, Drive, lockstep_sample, stepwise_row
 from .core.machine import TR
@@ -33,7 +33,7 @@ def simulate(
     params: Params,
     scenario: Scenario,
     sensored: bool = True,
-    progress=None,
+    progress: Callable[[int, int], None] | None = None,
     drive: Drive | None = None,
     stepwise: bool = False,
     blocks: Mapping[str, Params] | None = None,
@@ -84,7 +84,16 @@ def simulate(
 
 
 def _stepwise(
-    params, scenario, sensored, progress, drive, w_ref, T_L, events, done=None, notice=None
+    params: Params,
+    scenario: Scenario,
+    sensored: bool,
+    progress: Callable[[int, int], None] | None,
+    drive: Drive,
+    w_ref: np.ndarray,
+    T_L: np.ndarray,
+    events: dict[int, list[tuple[str, float]]],
+    done: DriveRun | None = None,
+    notice: str | None = None,
 ) -> SimResult:
     """:func:`simulate`, one :func:`lockstep_sample` per sample (after the samples
     ``done`` of the fused loop, when it stopped before the end). ``notice`` (the fallback's
@@ -151,6 +160,6 @@ def _truth(drive: Drive, tr: np.ndarray | None) -> dict[str, np.ndarray]:
     return {name: tr[:, j] for name, j in drive.plant.machine.truth_signals().items()}
 
 
-def rpm(w: np.ndarray | float):
+def rpm(w: np.ndarray | float) -> np.ndarray:
     """rad/s (mechanical) -> rpm."""
     return np.asarray(w) * (30.0 / math.pi)

@@ -39,6 +39,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from collections.abc import Sequence
 
 from ..bag.cli import add_bag_parser
 from . import compare, launch, replay, report, simulate, stability, tune
@@ -46,7 +47,9 @@ from . import compare, launch, replay, report, simulate, stability, tune
 SWEEP_HELP = "many runs at once on Dask: a robustness map of the observers"
 
 
-def _sweep_stub(args) -> int:  # main() builds the real parser for `imdrive sweep`
+def _sweep_stub(
+    args: argparse.Namespace,
+) -> int:  # main() builds the real parser for `imdrive sweep`
     raise SystemExit("imdrive sweep: internal error (the sweep parser was not built)")
 
 
@@ -80,7 +83,7 @@ REFUSED = 2
 INTERNAL_ERROR = 3
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), "")
     args = build_parser(command).parse_args(argv)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -9,7 +10,7 @@ from ..core.registry import COMPARED
 from .options import params_option
 
 
-def cmd_compare(args) -> int:
+def cmd_compare(args: argparse.Namespace) -> int:
     """Exit 0 when every bag was compared; 1 when a bag read with ``--accept-partial`` had
     problems (scored, flagged: each problem logged and in every output); 2 for bad
     options or when a bag was refused (the others are still compared and written; each
@@ -77,7 +78,7 @@ def cmd_compare(args) -> int:
     return 0
 
 
-def add_compare_parser(subparsers) -> None:
+def add_compare_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Register ``imdrive compare`` on the CLI's subparsers."""
     c = subparsers.add_parser(
         "compare",

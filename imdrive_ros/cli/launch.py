@@ -38,6 +38,7 @@ Exit code: 0 the run ended, 1 a node failed (or a drive fault), 2 bad arguments,
 
 from __future__ import annotations
 
+import argparse
 import ctypes
 import functools
 import importlib.util
@@ -46,6 +47,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from .options import check_domain_id, domain_id_option, hold_domain, params_option
@@ -53,7 +55,7 @@ from .options import check_domain_id, domain_id_option, hold_domain, params_opti
 NODES = ("scenario", "plant", "inverter", "controller", "estimator")
 
 
-def add_launch_parser(subparsers) -> None:
+def add_launch_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = subparsers.add_parser(
         "launch",
         help="run the drive as a ROS 2 node network (lock-step, bit for bit)",
@@ -199,7 +201,7 @@ def _stop(procs: dict[str, subprocess.Popen]) -> None:
         p.wait()
 
 
-def cmd_launch(args) -> int:
+def cmd_launch(args: argparse.Namespace) -> int:
     from ..core.errors import ParameterError
     from ..core.registry import estimator_info
     from ..core.scenario import load_run
@@ -343,7 +345,12 @@ def cmd_launch(args) -> int:
         signal.signal(signal.SIGTERM, old_term)
 
 
-def _supervise(procs, grace: float, say, record) -> int:
+def _supervise(
+    procs: dict[str, subprocess.Popen[bytes]],
+    grace: float,
+    say: Callable[[str], None],
+    record: str | None,
+) -> int:
     """Wait for the drive nodes; on a failure give the others ``grace`` s, stop the rest
     and name the cause: of the nodes that had exited by then, the first by :func:`_cause`
     (a node stopped by a signal may exit after the others it stopped)."""
@@ -372,7 +379,7 @@ def _supervise(procs, grace: float, say, record) -> int:
             for n in drive:
                 if n not in exits and n not in late and _frozen(procs[n].pid):
                     late[n] = "its process was stopped (SIGSTOP?) while the others waited"
-        early = min(ended, key=ended.get) if ended and len(ended) < len(drive) else None
+        early = min(ended, key=ended.__getitem__) if ended and len(ended) < len(drive) else None
         if t_fail is None and early and now - ended[early] > grace + EARLY_END:
             say(f"node {early} exited with code 0 and the others have not ended: stopping them")
             t_fail = now - grace  # the others wait for it: stop them now

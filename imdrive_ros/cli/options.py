@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 # ROS 2 domain ids: 0..232 (the DDS ports 7400 + 250 * id + ... stay below 65536); above 101
@@ -11,14 +12,14 @@ DOMAIN_ID_MAX = 232
 DOMAIN_ID_SAFE = 101
 
 
-def params_option(p, help_text: str) -> None:
+def params_option(p: argparse.ArgumentParser, help_text: str) -> None:
     """``--params FILE`` (repeatable, in order): params files overlaid as ``help_text`` says."""
     p.add_argument(
         "--params", action="append", default=[], metavar="FILE", help=help_text + " (repeatable)"
     )
 
 
-def domain_id_option(p, help_text: str) -> None:
+def domain_id_option(p: argparse.ArgumentParser, help_text: str) -> None:
     """``--domain-id N``: the ROS_DOMAIN_ID of the run (checked by :func:`check_domain_id`)."""
     p.add_argument(
         "--domain-id",

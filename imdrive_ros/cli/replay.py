@@ -6,12 +6,13 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Sequence
 
 from ..core.registry import COMPARED
 from .options import check_domain_id, domain_id_option, params_option
 
 
-def cmd_replay(args) -> int:
+def cmd_replay(args: argparse.Namespace) -> int:
     """Exit 0 replayed; 1 the replay stopped, or the input was read with --accept-partial
     and has problems (printed, and in OUTBAG's metadata); 2 refused (bad options or input)."""
     from ..analysis.inputs import CompareError
@@ -60,11 +61,14 @@ def cmd_replay(args) -> int:
     return 0
 
 
-def add_replay_parser(subparsers, prog_parser=None) -> argparse.ArgumentParser:
-    r = (
-        prog_parser
-        if prog_parser is not None
-        else subparsers.add_parser(
+def add_replay_parser(
+    subparsers: argparse._SubParsersAction[argparse.ArgumentParser] | None,
+    prog_parser: argparse.ArgumentParser | None = None,
+) -> argparse.ArgumentParser:
+    if prog_parser is not None:
+        r = prog_parser
+    elif subparsers is not None:
+        r = subparsers.add_parser(
             "replay",
             help="play a bag's currents and voltages through a live estimator node "
             "and record its outputs",
@@ -72,7 +76,8 @@ def add_replay_parser(subparsers, prog_parser=None) -> argparse.ArgumentParser:
             "stamps) into a live estimator node, lock-step or at a real-time factor, and record "
             "the estimator's outputs (with the played inputs) into OUTBAG.",
         )
-    )
+    else:
+        raise TypeError("add_replay_parser: give the subparsers or the program's parser")
     r.add_argument("bag", metavar="BAG", help="rosbag2 folder")
     r.add_argument(
         "--estimator", choices=COMPARED, help="estimator.type (default: the bag's parameters)"
@@ -101,7 +106,7 @@ def add_replay_parser(subparsers, prog_parser=None) -> argparse.ArgumentParser:
     return r
 
 
-def main(argv=None, prog="imdrive replay") -> int:
+def main(argv: Sequence[str] | None = None, prog: str = "imdrive replay") -> int:
     ap = argparse.ArgumentParser(prog=prog, description="replay a bag through the estimator node")
     add_replay_parser(None, ap)
     args = ap.parse_args(argv)

@@ -3,6 +3,7 @@ plant-realism scenarios S7-S9)."""
 
 from __future__ import annotations
 
+import argparse
 import datetime
 import sys
 from pathlib import Path
@@ -10,7 +11,7 @@ from pathlib import Path
 from .options import params_option
 
 
-def cmd_report(args) -> int:
+def cmd_report(args: argparse.Namespace) -> int:
     from ..analysis.report import run_report
     from ..core.errors import ParameterError
 
@@ -35,7 +36,7 @@ def cmd_report(args) -> int:
     return 0
 
 
-def add_parser(sub) -> None:
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     rp = sub.add_parser(
         "report",
         help="ASMO accuracy report over S1-S6 (sensored and sensorless), "

@@ -2,14 +2,22 @@
 
 from __future__ import annotations
 
+import argparse
 import datetime
 import math
 import os
 import sys
+from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..progress import Progress
 from .options import params_option
+
+if TYPE_CHECKING:
+    from ..analysis.plotting import PlotProcess
+    from ..core.params import Params
+    from ..core.scenario import Scenario
 
 
 def _default_out(scenario: str, sensored: bool) -> Path:
@@ -28,7 +36,7 @@ def compiling(say):
     return compile_notice(say, COMPILING)
 
 
-def cmd_simulate(args) -> int:
+def cmd_simulate(args: argparse.Namespace) -> int:
     from ..analysis.plotting import PlotProcess
 
     # forked first: the child imports matplotlib and the plot's modules (no simulator, no
@@ -37,7 +45,7 @@ def cmd_simulate(args) -> int:
         return _simulate(args, plots)
 
 
-def _simulate(args, plots) -> int:
+def _simulate(args: argparse.Namespace, plots: PlotProcess) -> int:
     from ..bag.errors import os_error_text
     from ..core.errors import ParameterError
     from ..core.machine import check_plant_events
@@ -86,7 +94,16 @@ def _simulate(args, plots) -> int:
         tmp.unlink(missing_ok=True)  # after the plot job has ended (_run_and_write): none left
 
 
-def _run_and_write(args, params, blocks, scenario, out, png, tmp, plots) -> int:
+def _run_and_write(
+    args: argparse.Namespace,
+    params: Params,
+    blocks: Mapping[str, Params],
+    scenario: Scenario,
+    out: Path,
+    png: Path,
+    tmp: Path,
+    plots: PlotProcess,
+) -> int:
     """Run, then write the bag and the plot (its job drawn into ``tmp`` meanwhile)."""
     from ..bag.errors import os_error_text
     from ..sim import simulate
@@ -138,7 +155,7 @@ def _run_and_write(args, params, blocks, scenario, out, png, tmp, plots) -> int:
     return 1 if result.error else 0
 
 
-def cmd_scenarios(args) -> int:
+def cmd_scenarios(args: argparse.Namespace) -> int:
     """List the scenarios at the motor's rated point (``--params``; per-unit files scale)."""
     from ..core.errors import ParameterError
     from ..core.params import load_params
@@ -162,7 +179,7 @@ def cmd_scenarios(args) -> int:
     return 0
 
 
-def add_parsers(sub) -> None:
+def add_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     s = sub.add_parser(
         "simulate",
         help="run a scenario offline and record it to a bag",
