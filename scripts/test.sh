@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 if [ -z "${IMDRIVE_SKIP_LINT:-}" ] && [ $# -eq 0 ]; then
-  echo "== ruff check, ruff format --check, mypy (imdrive_ros/core)"
+  echo "== ruff check, ruff format --check, mypy (imdrive_ros)"
   .venv/bin/ruff check --quiet .
   .venv/bin/ruff format --check --quiet .
   .venv/bin/mypy
