@@ -82,7 +82,7 @@ from .. import topics as T
 from ..bag import BagData, BagError, TopicData, read_bag
 from ..core.errors import ImdriveError, ParameterError
 from ..core.params import SPECS, Params, load_params, parse_params_text, read_params_file
-from ..core.scenario import parse_scenario
+from ..core.scenario import Scenario, parse_scenario
 from .windows import choose_windows
 
 _TWO_THIRDS = 2.0 / 3.0
@@ -500,17 +500,7 @@ def read_inputs(
     cur = data.topics.get(T.PHASE_CURRENTS)
     if cur is None or cur.count == 0:
         raise CompareError(f"{path}: no {T.PHASE_CURRENTS} messages: nothing to replay")
-    # voltage per estimator.voltage_source, else the other topic
-    first = T.VOLTAGE_COMMAND if params.estimator.voltage_source == "command" else T.PHASE_VOLTAGES
-    other = T.PHASE_VOLTAGES if first == T.VOLTAGE_COMMAND else T.VOLTAGE_COMMAND
-    vtopic = next(
-        (tp for tp in (first, other) if tp in data.topics and data.topics[tp].count), None
-    )
-    if vtopic is None:
-        raise CompareError(
-            f"{path}: neither {T.VOLTAGE_COMMAND} nor {T.PHASE_VOLTAGES} has "
-            "messages: the observers need the voltage"
-        )
+    vtopic, first = _voltage_topic(path, params, data.topics)
     pl = plausibility(params, data.topics, vtopic, "controller.I_max" in given)
     if pl.failures and not accept_partial:
         more = f" (and {len(pl.failures) - 1} more rule(s) broken)" if len(pl.failures) > 1 else ""
@@ -519,62 +509,21 @@ def read_inputs(
             f"{more}; refused (--accept-partial scores it, flagged)"
         )
     problems += [f"implausible: {f}" for f in pl.failures]
-    cvals = np.column_stack([cur.fields[k] for k in ("x", "y", "z")])
-    try:
-        order = clean_stamps(cur.t_ns, cvals, T.PHASE_CURRENTS, params.drive.T_s_ns, notes)
-    except CompareError as exc:
-        raise CompareError(f"{path}: {exc}") from None
+    t_ns, i_ab = _currents(path, cur, params.drive.T_s_ns, notes)
     checks = pl.checks + [
         f"{T.PHASE_CURRENTS}: stamps in order or sorted, duplicates only exact, median step "
         "within 1 % of drive.T_s, every step within 0.5-1.5 drive.T_s (clean_stamps)"
     ]
-    t_ns = cur.t_ns[order]
     t_ns0 = int(t_ns[0])
-    i_ab = clarke(*(cur.fields[k][order] for k in ("x", "y", "z")))
     if vtopic != first:
         notes.append(
             f"estimator.voltage_source = {params.estimator.voltage_source} but the bag "
             f"has no {first}: used {vtopic}"
         )
-    try:
-        vd = _cleaned(data.topics[vtopic], vtopic, notes)
-    except CompareError as exc:
-        raise CompareError(f"{path}: {exc}") from None
-    volt = at_stamps(vd, ("x", "y", "z"), t_ns)
-    if volt.before >= t_ns.size:
-        raise CompareError(
-            f"{path}: {vtopic} starts at stamp {int(vd.t_ns[0])} ns, after the last current "
-            f"sample ({int(t_ns[-1])} ns): no sample has a voltage"
-        )
-    use = slice(volt.before, None)  # the current samples that have a voltage
-    if volt.before:
-        notes.append(
-            f"{vtopic} starts {volt.before} sample(s) after {T.PHASE_CURRENTS} (at t = "
-            f"{(int(t_ns[volt.before]) - t_ns0) * 1e-9:.6g} s): the current samples before "
-            "it are not used (the observers start there)"
-        )
+    use, v_ab = _voltages(path, data.topics[vtopic], vtopic, t_ns, notes)
     t_ns, i_ab = t_ns[use], i_ab[use]
-    if volt.exact < t_ns.size:
-        notes.append(
-            f"{vtopic}: {t_ns.size - volt.exact} of {t_ns.size} current stamps without a "
-            "voltage of the same stamp (held the last earlier one)"
-        )
-    v_ab = clarke(*(c[use] for c in volt.cols))
     t = (t_ns - t_ns0) * 1e-9
-    w_m = psi_abs = None
-    js = data.topics.get(T.MOTOR_JOINT_STATE)
-    fl = data.topics.get(T.MOTOR_ROTOR_FLUX)
-    try:
-        if js is not None and js.count and "velocity" in js.fields:
-            (w_m,) = _truth_at(T.MOTOR_JOINT_STATE, js, ("velocity",), t_ns, t, notes)
-        else:
-            notes.append(f"no {T.MOTOR_JOINT_STATE}: no ground truth, speed error not scored")
-        if fl is not None and fl.count:
-            psi_abs = np.hypot(
-                *_truth_at(T.MOTOR_ROTOR_FLUX, fl, ("x", "y"), t_ns, t, notes, params.drive.T_s_ns)
-            )
-    except CompareError as exc:
-        raise CompareError(f"{path}: {exc}") from None
+    w_m, psi_abs = _truths(path, data.topics, t_ns, t, params.drive.T_s_ns, notes)
     scenario = None
     if data.scenario_text:
         try:
@@ -586,15 +535,7 @@ def read_inputs(
             )
         except ParameterError as exc:
             notes.append(f"imdrive.scenario not usable ({exc})")
-    # plant R_r from the scenario (the bag's motor.* is the nominal model)
-    R_r_true = None
-    if scenario is not None:
-        k = np.rint(t / params.drive.T_s).astype(np.int64)
-        scale = scenario.plant_scale_samples("R_r", params.drive.T_s)
-        if scale is None:
-            R_r_true = np.full(t.size, params.motor.R_r)
-        else:
-            R_r_true = params.motor.R_r * scale[np.clip(k, 0, scale.size - 1)]
+    R_r_true = None if scenario is None else _plant_R_r(scenario, params, t)
     signals = []  # speed reference / load torque, for detected windows
     for tp, fname in ((T.SPEED_REFERENCE, "velocity"), (T.LOAD_TORQUE, "torque_z")):
         td = data.topics.get(tp)
@@ -607,3 +548,96 @@ def read_inputs(
         notes, problems, checks,
     )  # fmt: skip
     return inp, data
+
+
+def _voltage_topic(path: Path, params: Params, topics: dict[str, TopicData]) -> tuple[str, str]:
+    """(the voltage topic used, the one ``estimator.voltage_source`` asks for): that one,
+    else the other one when only it has messages."""
+    first = T.VOLTAGE_COMMAND if params.estimator.voltage_source == "command" else T.PHASE_VOLTAGES
+    other = T.PHASE_VOLTAGES if first == T.VOLTAGE_COMMAND else T.VOLTAGE_COMMAND
+    vtopic = next((tp for tp in (first, other) if tp in topics and topics[tp].count), None)
+    if vtopic is None:
+        raise CompareError(
+            f"{path}: neither {T.VOLTAGE_COMMAND} nor {T.PHASE_VOLTAGES} has "
+            "messages: the observers need the voltage"
+        )
+    return vtopic, first
+
+
+def _currents(
+    path: Path, cur: TopicData, T_s_ns: int, notes: list[str]
+) -> tuple[np.ndarray, np.ndarray]:
+    """(stamps, i_ab) of the current samples, by the stamp rules of :func:`clean_stamps`."""
+    cvals = np.column_stack([cur.fields[k] for k in ("x", "y", "z")])
+    try:
+        order = clean_stamps(cur.t_ns, cvals, T.PHASE_CURRENTS, T_s_ns, notes)
+    except CompareError as exc:
+        raise CompareError(f"{path}: {exc}") from None
+    return cur.t_ns[order], clarke(*(cur.fields[k][order] for k in ("x", "y", "z")))
+
+
+def _voltages(
+    path: Path, td: TopicData, vtopic: str, t_ns: np.ndarray, notes: list[str]
+) -> tuple[slice, np.ndarray]:
+    """(the current samples that have a voltage, v_ab at them): the voltage held from its
+    last earlier stamp; the samples before its first message are not used."""
+    try:
+        vd = _cleaned(td, vtopic, notes)
+    except CompareError as exc:
+        raise CompareError(f"{path}: {exc}") from None
+    volt = at_stamps(vd, ("x", "y", "z"), t_ns)
+    if volt.before >= t_ns.size:
+        raise CompareError(
+            f"{path}: {vtopic} starts at stamp {int(vd.t_ns[0])} ns, after the last current "
+            f"sample ({int(t_ns[-1])} ns): no sample has a voltage"
+        )
+    use = slice(volt.before, None)  # the current samples that have a voltage
+    if volt.before:
+        notes.append(
+            f"{vtopic} starts {volt.before} sample(s) after {T.PHASE_CURRENTS} (at t = "
+            f"{(int(t_ns[volt.before]) - int(t_ns[0])) * 1e-9:.6g} s): the current samples "
+            "before it are not used (the observers start there)"
+        )
+    n = t_ns[use].size
+    if volt.exact < n:
+        notes.append(
+            f"{vtopic}: {n - volt.exact} of {n} current stamps without a "
+            "voltage of the same stamp (held the last earlier one)"
+        )
+    return use, clarke(*(c[use] for c in volt.cols))
+
+
+def _truths(
+    path: Path,
+    topics: dict[str, TopicData],
+    t_ns: np.ndarray,
+    t: np.ndarray,
+    T_s_ns: int,
+    notes: list[str],
+) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(true w_m, true |psi_r|) at the current stamps, each None without its topic."""
+    w_m = psi_abs = None
+    js = topics.get(T.MOTOR_JOINT_STATE)
+    fl = topics.get(T.MOTOR_ROTOR_FLUX)
+    try:
+        if js is not None and js.count and "velocity" in js.fields:
+            (w_m,) = _truth_at(T.MOTOR_JOINT_STATE, js, ("velocity",), t_ns, t, notes)
+        else:
+            notes.append(f"no {T.MOTOR_JOINT_STATE}: no ground truth, speed error not scored")
+        if fl is not None and fl.count:
+            psi_abs = np.hypot(
+                *_truth_at(T.MOTOR_ROTOR_FLUX, fl, ("x", "y"), t_ns, t, notes, T_s_ns)
+            )
+    except CompareError as exc:
+        raise CompareError(f"{path}: {exc}") from None
+    return w_m, psi_abs
+
+
+def _plant_R_r(scenario: Scenario, params: Params, t: np.ndarray) -> np.ndarray:
+    """The plant's R_r at each sample, from the scenario's plant scale (the bag's motor.*
+    is the nominal model)."""
+    k = np.rint(t / params.drive.T_s).astype(np.int64)
+    scale = scenario.plant_scale_samples("R_r", params.drive.T_s)
+    if scale is None:
+        return np.full(t.size, params.motor.R_r)
+    return params.motor.R_r * scale[np.clip(k, 0, scale.size - 1)]

@@ -534,6 +534,29 @@ def _read_file(
     channels = {**sc.channels, **sc.summary_channels}
     inner: Records = {(3, i): r for i, r in sc.schemas.items()}
     inner.update({(4, i): r for i, r in sc.channels.items()})
+    U, spans = _uncompressed(f, data, sc, rep, problem)
+    parts = None
+    if fast:
+        try:
+            parts = _fast(data, sc, U, spans, channels, schemas, want, inner, raw)
+        except _NotFast as why:
+            rep.reader = f"general ({why})"
+            if isinstance(why, _Corrupt):  # refuse to guess (fuzz suite, issue 14)
+                problem(f"{f}: {why}: corrupted; the records were read without the index")
+    else:
+        rep.reader = "general (asked for)"
+    if parts is None:
+        parts = _general(f, data, sc, U, spans, channels, schemas, want, inner, raw)
+    _check_records(f, sc, inner, schemas, channels, parts, problem)
+    return parts, rep, _text_copies(f, sc)
+
+
+def _uncompressed(
+    f: Path, data: Buf, sc: mcapio.Scan, rep: FileReport, problem: Callable[[str], None]
+) -> tuple[np.ndarray, Spans]:
+    """(U, spans): the chunks uncompressed back to back in the summary's order (as the
+    mcap package's indexed reader), each CRC checked (a bad chunk is a problem, its
+    messages lost); then the data-section CRC."""
     order = sc.chunks
     if sc.chunk_indexes:  # the summary's order, as the mcap package's indexed reader
         at = {c.pos: c for c in sc.chunks}
@@ -554,22 +577,23 @@ def _read_file(
         spans.append((c, pos, pos + c.usize))
         pos += c.usize
         rep.chunk_crcs += bool(c.crc)
-    U = U[:pos]
     rep.data_crc = sc.data_crc_ok(data)  # after the chunks: their CRCs say which is bad
     if rep.data_crc is False:
         problem(f"{f}: data-section CRC mismatch: a record of the data section is corrupted")
-    parts = None
-    if fast:
-        try:
-            parts = _fast(data, sc, U, spans, channels, schemas, want, inner, raw)
-        except _NotFast as why:
-            rep.reader = f"general ({why})"
-            if isinstance(why, _Corrupt):  # refuse to guess (fuzz suite, issue 14)
-                problem(f"{f}: {why}: corrupted; the records were read without the index")
-    else:
-        rep.reader = "general (asked for)"
-    if parts is None:
-        parts = _general(f, data, sc, U, spans, channels, schemas, want, inner, raw)
+    return U[:pos], spans
+
+
+def _check_records(
+    f: Path,
+    sc: mcapio.Scan,
+    inner: Records,
+    schemas: dict[int, Schema],
+    channels: dict[int, Channel],
+    parts: list[_Part],
+    problem: Callable[[str], None],
+) -> None:
+    """The schemas and channels inside chunks equal the summary's, the contract topics
+    have their types in CDR, and the messages read per channel the MCAP statistics."""
     for (op, i), rec in inner.items():
         other = (schemas if op == 3 else channels).get(i)
         if other is not None and other != rec:
@@ -597,6 +621,11 @@ def _read_file(
                     f"{f}: {p.topic}: {p.log_ns.size} messages read, the MCAP statistics say "
                     f"{expected.get(p.cid, 0)}"
                 )
+
+
+def _text_copies(f: Path, sc: mcapio.Scan) -> list[tuple[str, dict[str, str]]]:
+    """The copies of the imdrive texts in the file's MCAP metadata records (``imdrive``,
+    and rosbag2's ``custom_data``), each labelled."""
     copies = []
     for name, record in sc.metadata:
         label = f"MCAP metadata record {name!r} ({f.name})"
@@ -613,7 +642,7 @@ def _read_file(
                     texts_in(doc.get("custom_data"), f"{f}: metadata record 'rosbag2' custom_data"),
                 )
             )
-    return parts, rep, copies
+    return copies
 
 
 def read_bag(

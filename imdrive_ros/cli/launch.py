@@ -49,8 +49,13 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .options import check_domain_id, domain_id_option, hold_domain, params_option
+
+if TYPE_CHECKING:
+    from ..core.params import Params
+    from ..core.scenario import Scenario
 
 NODES = ("scenario", "plant", "inverter", "controller", "estimator")
 
@@ -202,43 +207,11 @@ def _stop(procs: dict[str, subprocess.Popen]) -> None:
 
 
 def cmd_launch(args: argparse.Namespace) -> int:
-    from ..core.errors import ParameterError
-    from ..core.registry import estimator_info
-    from ..core.scenario import load_run
-
     say = lambda s: print(f"imdrive launch: {s}", file=sys.stderr, flush=True)  # noqa: E731
-    if not check_domain_id("launch", args.domain_id):
+    run = _checked_run(args, say)
+    if run is None:
         return 2
-    if args.rate is not None and not args.live:
-        say("--rate: only with --live")
-        return 2
-    if args.telemetry_every < 1:
-        say(f"--telemetry-every = {args.telemetry_every}: must be an integer >= 1")
-        return 2
-    rate = 1.0 if args.rate is None else args.rate
-    if not rate > 0.0 or rate == float("inf"):
-        say(f"--rate = {args.rate}: must be > 0 and finite (a multiple of real time)")
-        return 2
-    try:  # the scenario's own params overlays under the user's --params
-        params, scenario = load_run(args.scenario, *args.params)
-        scenario.n_samples(params.drive.T_s)  # the cap of samples per run, before any node
-    except ParameterError as exc:
-        say(str(exc))
-        return 2
-    if not args.sensored and estimator_info(params.estimator.type).needs_speed:
-        say(f"estimator.type = {params.estimator.type} needs the measured speed: use --sensored")
-        return 2
-    if args.record:
-        if importlib.util.find_spec("imdrive_ros.nodes.recorder") is None:
-            say(
-                "--record: the recorder node (imdrive_ros.nodes.recorder) is not available "
-                "in this installation"
-            )
-            return 2
-        if os.path.lexists(args.record):
-            say(f"--record {args.record}: already exists (bags are never overwritten)")
-            return 2
-        Path(args.record).absolute().parent.mkdir(parents=True, exist_ok=True)
+    params, scenario, rate = run
 
     from ..nodes.runtime import use_dds_profile
 
@@ -252,6 +225,70 @@ def cmd_launch(args: argparse.Namespace) -> int:
     files = [str(Path(f).absolute()) for f in (*scenario.params, *args.params)]
     scen = str(Path(scenario.source).absolute())
     mode = "sensored" if args.sensored else "sensorless"
+    cmds, owner = _commands(args, files, scen, _ros_args(args, files, scen, mode, rate))
+    what = (
+        f"live run at <= {rate:g}x real time ({mode}; sensor and plant events of scenario "
+        f"{scenario.name}); Ctrl-C ends it"
+        if args.live
+        else f"scenario {scenario.name} ({scenario.n_samples(params.drive.T_s)} samples, {mode})"
+    )
+    say(
+        f"{what}, "
+        f"{'one process' if args.single_process else 'one process per node'}, "
+        f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}"
+    )
+    return _run_processes(args, cmds, owner, env, say)
+
+
+def _checked_run(
+    args: argparse.Namespace, say: Callable[[str], None]
+) -> tuple[Params, Scenario, float] | None:
+    """The run's params, scenario and pacing rate, every option checked before a node
+    starts; None (exit 2) after saying what is wrong."""
+    from ..core.errors import ParameterError
+    from ..core.registry import estimator_info
+    from ..core.scenario import load_run
+
+    if not check_domain_id("launch", args.domain_id):
+        return None
+    if args.rate is not None and not args.live:
+        say("--rate: only with --live")
+        return None
+    if args.telemetry_every < 1:
+        say(f"--telemetry-every = {args.telemetry_every}: must be an integer >= 1")
+        return None
+    rate = 1.0 if args.rate is None else args.rate
+    if not rate > 0.0 or rate == float("inf"):
+        say(f"--rate = {args.rate}: must be > 0 and finite (a multiple of real time)")
+        return None
+    try:  # the scenario's own params overlays under the user's --params
+        params, scenario = load_run(args.scenario, *args.params)
+        scenario.n_samples(params.drive.T_s)  # the cap of samples per run, before any node
+    except ParameterError as exc:
+        say(str(exc))
+        return None
+    if not args.sensored and estimator_info(params.estimator.type).needs_speed:
+        say(f"estimator.type = {params.estimator.type} needs the measured speed: use --sensored")
+        return None
+    if args.record:
+        if importlib.util.find_spec("imdrive_ros.nodes.recorder") is None:
+            say(
+                "--record: the recorder node (imdrive_ros.nodes.recorder) is not available "
+                "in this installation"
+            )
+            return None
+        if os.path.lexists(args.record):
+            say(f"--record {args.record}: already exists (bags are never overwritten)")
+            return None
+        Path(args.record).absolute().parent.mkdir(parents=True, exist_ok=True)
+    return params, scenario, rate
+
+
+def _ros_args(
+    args: argparse.Namespace, files: list[str], scen: str, mode: str, rate: float
+) -> list[str]:
+    """The drive nodes' ``--ros-args``: the params files in order, then the run's own
+    parameters (scenario, mode, lock-step timeout and peers, pacing, telemetry)."""
     wait = list(NODES[1:]) + (["recorder"] if args.record else [])
     ros = ["--ros-args"]
     for f in files:
@@ -272,6 +309,14 @@ def cmd_launch(args: argparse.Namespace) -> int:
         ros += ["-p", f"live.rate:={float(rate)}"]
     if args.telemetry_every != 1:
         ros += ["-p", f"telemetry.every:={args.telemetry_every}"]
+    return ros
+
+
+def _commands(
+    args: argparse.Namespace, files: list[str], scen: str, ros: list[str]
+) -> tuple[dict[str, list[str]], str]:
+    """(command line of each process, in start order: the recorder first; the name of
+    the process that owns the run: scenario, live or the one-process container)."""
     owner = "live" if args.live else "scenario"
     py = [sys.executable, "-m"]
     cmds: dict[str, list[str]] = {}
@@ -306,19 +351,19 @@ def cmd_launch(args: argparse.Namespace) -> int:
         cmds["viewer"] = py + ["imdrive_ros.nodes.viewer"] + view
     if args.progress or sys.stderr.isatty():
         cmds["monitor"] = py + ["imdrive_ros.nodes.monitor", "--force", "--ros-args", *sim_time]
+    return cmds, owner
 
-    what = (
-        f"live run at <= {rate:g}x real time ({mode}; sensor and plant events of scenario "
-        f"{scenario.name}); Ctrl-C ends it"
-        if args.live
-        else f"scenario {scenario.name} ({scenario.n_samples(params.drive.T_s)} samples, {mode})"
-    )
-    say(
-        f"{what}, "
-        f"{'one process' if args.single_process else 'one process per node'}, "
-        f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}"
-    )
-    procs: dict[str, subprocess.Popen] = {}
+
+def _run_processes(
+    args: argparse.Namespace,
+    cmds: dict[str, list[str]],
+    owner: str,
+    env: dict[str, str],
+    say: Callable[[str], None],
+) -> int:
+    """Start every process and supervise them (:func:`_supervise`); the exit code. Ctrl-C
+    in a live run asks the run owner to end it in order (again: the nodes are stopped)."""
+    procs: dict[str, subprocess.Popen[bytes]] = {}
     old_term = signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         for name, cmd in cmds.items():
