@@ -21,7 +21,7 @@ import itertools
 import json
 import math
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -297,6 +297,22 @@ def _cap(src: _Src, f: str, value: object, n: float, what: str = "the range has 
 
 def _axis(src: _Src, name: str, raw: Any, sampling: str) -> Axis:
     f = f"sweep.axes.{name}"
+    kind, check = _axis_rule(src, name, raw)
+    if isinstance(raw, dict):
+        return _range_axis(src, name, raw, kind, check, sampling)
+    vals = raw if isinstance(raw, list) else [raw]
+    if not vals:
+        raise src.err(f"{f} = []: needs at least one value")
+    out = tuple(check(f"{f}[{i}]" if isinstance(raw, list) else f, v) for i, v in enumerate(vals))
+    if len(set(out)) != len(out):
+        raise src.err(f"{f} = {raw!r}: values must be unique")
+    return Axis(name, kind, out)
+
+
+def _axis_rule(src: _Src, name: str, raw: Any) -> tuple[type, Callable[[str, Any], Any]]:
+    """(value type, ``check(field, value)``) of axis ``name``: a parameter of the params
+    files (its rule in SPECS) or one of the sweep's own axes (``_RULES``)."""
+    f = f"sweep.axes.{name}"
     if "." in name:  # a parameter of the params files
         if name == "estimator.type":
             raise src.err(f"{f}: the observers are given by sweep.observers")
@@ -305,84 +321,91 @@ def _axis(src: _Src, name: str, raw: Any, sampling: str) -> Axis:
                 check_value(name, raw)
             except ParameterError as exc:
                 raise src.err(f"sweep.axes.{exc}") from None
-        kind = SPECS[name].kind
 
-        def check(fi, v):
+        def check_param(fi: str, v: Any) -> Any:
             try:
                 return check_value(name, v)
             except ParameterError as exc:
                 raise src.err(f"{fi}{str(exc)[len(name) :]}") from None
-    elif name in _RULES:
+
+        return SPECS[name].kind, check_param
+    if name in _RULES:
         kind, lo, lo_open, rule = _RULES[name]
 
-        def check(fi, v):
+        def check_own(fi: str, v: Any) -> Any:
             return _number(src, fi, v, kind, lo, lo_open, rule)
-    else:
-        known = ", ".join(
-            SPEED_AXES + LOAD_AXES + SENSOR_AXES + PLANT_AXES + PLANT_OPTION_AXES + FILE_AXES
-        )
+
+        return kind, check_own
+    known = ", ".join(
+        SPEED_AXES + LOAD_AXES + SENSOR_AXES + PLANT_AXES + PLANT_OPTION_AXES + FILE_AXES
+    )
+    raise src.err(
+        f"{f} = {raw!r}: unknown axis; known: {known}, or any parameter name "
+        "of config/seed_motor.yaml (e.g. controller.dead_time_comp)"
+    )
+
+
+def _range_axis(
+    src: _Src,
+    name: str,
+    raw: dict[str, Any],
+    kind: type,
+    check: Callable[[str, Any], Any],
+    sampling: str,
+) -> Axis:
+    """An axis given as a range: from, to and num (linear or log) or step; without either,
+    a continuous range drawn by monte_carlo sampling."""
+    f = f"sweep.axes.{name}"
+    bad = [k for k in raw if k not in ("from", "to", "num", "step", "log")]
+    if bad:
         raise src.err(
-            f"{f} = {raw!r}: unknown axis; known: {known}, or any parameter name "
-            "of config/seed_motor.yaml (e.g. controller.dead_time_comp)"
+            f"{f}.{bad[0]} = {raw[bad[0]]!r}: unknown key; a range has "
+            "from, to and num or step (optional log: true)"
         )
-    if isinstance(raw, dict):
-        bad = [k for k in raw if k not in ("from", "to", "num", "step", "log")]
-        if bad:
-            raise src.err(
-                f"{f}.{bad[0]} = {raw[bad[0]]!r}: unknown key; a range has "
-                "from, to and num or step (optional log: true)"
-            )
-        if kind not in (int, float):
-            raise src.err(f"{f} = {raw!r}: a range needs a numeric axis; give a list")
-        for k in ("from", "to"):
-            if k not in raw:
-                raise src.err(f"{f}.{k} = (missing): a range needs from and to")
-        a, b = check(f"{f}.from", raw["from"]), check(f"{f}.to", raw["to"])
-        log = raw.get("log", False)
-        if not isinstance(log, bool):
-            raise src.err(f"{f}.log = {log!r}: must be true or false")
-        if log and not (a > 0 and b > 0):
-            raise src.err(f"{f} = {raw!r}: a log range needs from and to > 0")
-        if "num" in raw and "step" in raw:
-            raise src.err(f"{f} = {raw!r}: give num or step, not both")
-        if kind is int:
-            if "num" in raw or log:
-                raise src.err(f"{f} = {raw!r}: an integer range is from..to (optional step)")
-            st = _number(src, f"{f}.step", raw.get("step", 1), int, 0.0, True, "an integer > 0")
-            if b < a:
-                raise src.err(f"{f} = {raw!r}: to must be >= from")
-            _cap(src, f, raw, (b - a) // st + 1)
-            return Axis(name, kind, range(a, b + 1, st))
-        if "num" in raw:
-            n = _number(src, f"{f}.num", raw["num"], int, 0.0, True, "an integer > 0")
-            _cap(src, f"{f}.num", n, n)
-            pts = np.geomspace(a, b, n) if log else np.linspace(a, b, n)
-            return Axis(name, kind, tuple(check(f, float(v)) for v in pts))
-        if "step" in raw:
-            st = _number(src, f"{f}.step", raw["step"], float, 0.0, True, "a number > 0")
-            if log:
-                raise src.err(f"{f} = {raw!r}: a log range takes num, not step")
-            if b < a:
-                raise src.err(f"{f} = {raw!r}: to must be >= from with a step")
-            span = (b - a) / st  # inf when b - a overflows: over the cap like any huge count
-            _cap(src, f"{f}.step", st, math.inf if not math.isfinite(span) else span + 1)
-            n = int(math.floor(span + 1e-9)) + 1
-            return Axis(name, kind, tuple(check(f, a + i * st) for i in range(n)))
-        if sampling != "monte_carlo":
-            raise src.err(
-                f"{f} = {raw!r}: a range needs num or step in factorial "
-                "sampling (continuous ranges are for monte_carlo)"
-            )
-        if not b > a:
-            raise src.err(f"{f} = {raw!r}: to must be > from")
-        return Axis(name, kind, None, a, b, log)
-    vals = raw if isinstance(raw, list) else [raw]
-    if not vals:
-        raise src.err(f"{f} = []: needs at least one value")
-    out = tuple(check(f"{f}[{i}]" if isinstance(raw, list) else f, v) for i, v in enumerate(vals))
-    if len(set(out)) != len(out):
-        raise src.err(f"{f} = {raw!r}: values must be unique")
-    return Axis(name, kind, out)
+    if kind not in (int, float):
+        raise src.err(f"{f} = {raw!r}: a range needs a numeric axis; give a list")
+    for k in ("from", "to"):
+        if k not in raw:
+            raise src.err(f"{f}.{k} = (missing): a range needs from and to")
+    a, b = check(f"{f}.from", raw["from"]), check(f"{f}.to", raw["to"])
+    log = raw.get("log", False)
+    if not isinstance(log, bool):
+        raise src.err(f"{f}.log = {log!r}: must be true or false")
+    if log and not (a > 0 and b > 0):
+        raise src.err(f"{f} = {raw!r}: a log range needs from and to > 0")
+    if "num" in raw and "step" in raw:
+        raise src.err(f"{f} = {raw!r}: give num or step, not both")
+    if kind is int:
+        if "num" in raw or log:
+            raise src.err(f"{f} = {raw!r}: an integer range is from..to (optional step)")
+        st = _number(src, f"{f}.step", raw.get("step", 1), int, 0.0, True, "an integer > 0")
+        if b < a:
+            raise src.err(f"{f} = {raw!r}: to must be >= from")
+        _cap(src, f, raw, (b - a) // st + 1)
+        return Axis(name, kind, range(a, b + 1, st))
+    if "num" in raw:
+        n = _number(src, f"{f}.num", raw["num"], int, 0.0, True, "an integer > 0")
+        _cap(src, f"{f}.num", n, n)
+        pts = np.geomspace(a, b, n) if log else np.linspace(a, b, n)
+        return Axis(name, kind, tuple(check(f, float(v)) for v in pts))
+    if "step" in raw:
+        st = _number(src, f"{f}.step", raw["step"], float, 0.0, True, "a number > 0")
+        if log:
+            raise src.err(f"{f} = {raw!r}: a log range takes num, not step")
+        if b < a:
+            raise src.err(f"{f} = {raw!r}: to must be >= from with a step")
+        span = (b - a) / st  # inf when b - a overflows: over the cap like any huge count
+        _cap(src, f"{f}.step", st, math.inf if not math.isfinite(span) else span + 1)
+        n = int(math.floor(span + 1e-9)) + 1
+        return Axis(name, kind, tuple(check(f, a + i * st) for i in range(n)))
+    if sampling != "monte_carlo":
+        raise src.err(
+            f"{f} = {raw!r}: a range needs num or step in factorial "
+            "sampling (continuous ranges are for monte_carlo)"
+        )
+    if not b > a:
+        raise src.err(f"{f} = {raw!r}: to must be > from")
+    return Axis(name, kind, None, a, b, log)
 
 
 def _sweep_mapping(src: _Src, text: str) -> dict[str, Any]:
