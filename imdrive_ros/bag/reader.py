@@ -662,21 +662,7 @@ def read_bag(
     Any bad input is a :class:`BagError` of one line naming the file and the problem."""
     path = Path(path)
     meta_path = path / "metadata.yaml"
-    files = (
-        sorted(glob.glob(os.path.join(glob.escape(str(path)), "*.mcap"))) if path.is_dir() else []
-    )
-    if not path.is_dir() or (not files and not meta_path.is_file()):
-        raise BagError(f"{path}: not a rosbag2 folder (no metadata.yaml and no .mcap file)")
-    if not meta_path.is_file():
-        raise BagError(
-            f"{path}: no metadata.yaml (the recorder was probably killed before it "
-            f"closed the bag); recover it with `imdrive bag reindex {path}`"
-        )
-    if not files:
-        raise BagError(
-            f"{path}: metadata.yaml but no .mcap file (a non-MCAP storage, or the "
-            "data files were moved)"
-        )
+    files = _mcap_files(path)
     meta = load_metadata(meta_path)
     want = None if topics is None else [topics] if isinstance(topics, str) else list(topics)
     raw = frozenset([raw] if isinstance(raw, str) else raw)
@@ -701,38 +687,70 @@ def read_bag(
     if yml is not None:
         copies.append(("imdrive.yaml", yml))
     integ = Integrity(problems=problems)
-    acc: dict[str, list] = {}  # topic -> [msgtype, parts]
+    acc: dict[str, tuple[str, list[_Part]]] = {}  # topic -> (msgtype, parts)
     for f in files:
         parts, rep, more = _read_file(Path(f), path, want, fast, problem, raw)
         integ.files.append(rep)
         copies += more
         for p in parts:
-            entry = acc.setdefault(p.topic, [p.msgtype, []])
+            entry = acc.setdefault(p.topic, (p.msgtype, []))
             if entry[0] != p.msgtype:
                 raise BagError(f"{f}: topic {p.topic} has type {p.msgtype} and {entry[0]}")
             entry[1].append(p)
     texts, integ.copies = agreed_texts(path, copies)
-
-    out: dict[str, TopicData] = {}
-    for topic, (msgtype, parts) in acc.items():
-        log_ns = np.concatenate([p.log_ns for p in parts])
-        t_ns = np.concatenate([p.t_ns for p in parts])
-        names_ = _DECODERS.get(msgtype, (None, ()))[1]
-        if all(p.fields is None for p in parts):
-            fields = {}
-        else:
-            fields = {k: np.concatenate([p.fields[k] for p in parts]) for k in names_}
-        payloads = [b for p in parts for b in p.raw] if topic in raw else None
-        if not np.all(log_ns[1:] >= log_ns[:-1]):
-            order = np.argsort(log_ns, kind="stable")
-            log_ns, t_ns = log_ns[order], t_ns[order]
-            fields = {k: v[order] for k, v in fields.items()}
-            if payloads is not None:
-                payloads = [payloads[i] for i in order.tolist()]
-        out[topic] = TopicData(msgtype, t_ns, log_ns, fields, payloads)
-
+    out = {
+        topic: _topic_data(msgtype, parts, topic in raw) for topic, (msgtype, parts) in acc.items()
+    }
     integ.counts = _check_counts(meta, out, want, integ, problem)
     return BagData(path, texts.get("imdrive.params"), texts.get("imdrive.scenario"), out, integ)
+
+
+def _mcap_files(path: Path) -> list[str]:
+    """The ``.mcap`` files of bag folder ``path`` (sorted), which must have its
+    ``metadata.yaml`` too (else a BagError saying what is missing and what to do)."""
+    meta_path = path / "metadata.yaml"
+    files = (
+        sorted(glob.glob(os.path.join(glob.escape(str(path)), "*.mcap"))) if path.is_dir() else []
+    )
+    if not path.is_dir() or (not files and not meta_path.is_file()):
+        raise BagError(f"{path}: not a rosbag2 folder (no metadata.yaml and no .mcap file)")
+    if not meta_path.is_file():
+        raise BagError(
+            f"{path}: no metadata.yaml (the recorder was probably killed before it "
+            f"closed the bag); recover it with `imdrive bag reindex {path}`"
+        )
+    if not files:
+        raise BagError(
+            f"{path}: metadata.yaml but no .mcap file (a non-MCAP storage, or the "
+            "data files were moved)"
+        )
+    return files
+
+
+def _topic_data(msgtype: str, parts: list[_Part], keep_raw: bool) -> TopicData:
+    """One topic's parts (one per file, in file order) as one TopicData, in log-time order
+    (a stable sort when the files' messages interleave)."""
+    log_ns = np.concatenate([p.log_ns for p in parts])
+    t_ns = np.concatenate([p.t_ns for p in parts])
+    names_ = _DECODERS.get(msgtype, (None, ()))[1]
+    fields: dict[str, np.ndarray] = {}
+    if not all(p.fields is None for p in parts):
+        fields = {k: np.concatenate([_fields(p)[k] for p in parts]) for k in names_}
+    payloads = [b for p in parts for b in p.raw or ()] if keep_raw else None
+    if not np.all(log_ns[1:] >= log_ns[:-1]):
+        order = np.argsort(log_ns, kind="stable")
+        log_ns, t_ns = log_ns[order], t_ns[order]
+        fields = {k: v[order] for k, v in fields.items()}
+        if payloads is not None:
+            payloads = [payloads[i] for i in order.tolist()]
+    return TopicData(msgtype, t_ns, log_ns, fields, payloads)
+
+
+def _fields(p: _Part) -> dict[str, np.ndarray]:
+    """A decoded part's fields (a part of a topic with a decoder has them)."""
+    if p.fields is None:
+        raise BagError(f"{p.topic}: a file's part has no decoded fields and another has")
+    return p.fields
 
 
 def _check_counts(
