@@ -554,6 +554,69 @@ def _chunk(data: Buf, pos: int, length: int) -> ChunkInfo:
     return ChunkInfo(pos, 9 + length, start, stop, usize, crc, comp, q + 8, dlen)
 
 
+def _footer(s: Scan, data: Buf, pos: int, length: int) -> None:
+    """The footer record at ``pos``: its summary offsets and CRC into ``s``; the file must
+    end with the closing magic right after it."""
+    if length != 20:
+        raise McapFormatError(f"footer at offset {pos} of {length} bytes (not 20)")
+    _, _, s.summary_start, s.summary_offsets_start, s.summary_crc = _FOOTER.unpack_from(data, pos)
+    s.footer_pos = pos
+    if pos + _FOOTER_SIZE + 8 != s.size or bytes(data[pos + _FOOTER_SIZE :]) != MAGIC:
+        raise McapFormatError(
+            f"{s.size - pos - _FOOTER_SIZE} bytes after the footer at offset {pos}, "
+            "expected the 8-byte closing magic"
+        )
+
+
+def _message_index(s: Scan, data: Buf, pos: int, length: int, open_chunk: ChunkInfo | None) -> None:
+    """A MessageIndex record: one of ``open_chunk``'s (channel, offset, entry bytes), or
+    an orphan (counted) when it does not follow a chunk."""
+    if open_chunk is None:
+        s.orphan_indexes += 1
+    elif length < 6:
+        raise McapFormatError(f"message index at offset {pos}: {length} bytes")
+    else:
+        cid, n = _MI_HEAD.unpack_from(data, pos + 9)
+        if n % 16 or 6 + n > length:
+            raise McapFormatError(f"message index at offset {pos}: {n} entry bytes")
+        open_chunk.indexes.append((cid, pos + 15, n))
+
+
+def _record(s: Scan, op: int, data: Buf, pos: int, length: int, in_summary: bool) -> None:
+    """Any other top-level record into ``s``: messages outside chunks, the header's
+    library, schemas and channels (of the data section or the summary), metadata,
+    statistics, chunk indexes; the other index records are parsed (checked) only."""
+    if op == Opcode.MESSAGE:
+        if length < 22:
+            raise McapFormatError(f"message at offset {pos}: {length} bytes")
+        s.messages.append(pos)
+    elif op == Opcode.HEADER:
+        h = memoryview(data)[pos + 9 : pos + 9 + length]
+        try:
+            stream = ReadDataStream(io.BytesIO(h))
+            stream.read_prefixed_string()
+            s.library = stream.read_prefixed_string()
+        except Exception:  # noqa: BLE001 - whatever the parser meets: a malformed record
+            raise McapFormatError(f"malformed header record at offset {pos}") from None
+    elif op == Opcode.SCHEMA:
+        schema = _parse(Schema, data, pos, length)
+        (s.summary_schemas if in_summary else s.schemas)[schema.id] = schema
+    elif op == Opcode.CHANNEL:
+        channel = _parse(Channel, data, pos, length)
+        (s.summary_channels if in_summary else s.channels)[channel.id] = channel
+    elif op == Opcode.METADATA and not in_summary:
+        meta = _parse(Metadata, data, pos, length)
+        s.metadata.append((meta.name, meta.metadata))
+    elif op == Opcode.STATISTICS:
+        s.statistics = _parse(Statistics, data, pos, length)
+    elif op == Opcode.CHUNK_INDEX:
+        s.chunk_indexes.append(_parse(ChunkIndex, data, pos, length))
+    elif op == Opcode.METADATA_INDEX:
+        _parse(MetadataIndex, data, pos, length)
+    elif op == Opcode.SUMMARY_OFFSET:
+        _parse(SummaryOffset, data, pos, length)
+
+
 def scan(data: Buf) -> Scan:
     """Walk every top-level record of a whole MCAP file (``data``: its bytes) and check
     the framing; raises McapFormatError saying where the file stops making sense."""
@@ -579,28 +642,10 @@ def scan(data: Buf) -> Scan:
                 f"file ({size} bytes): truncated or corrupted"
             )
         if op == Opcode.FOOTER:
-            if length != 20:
-                raise McapFormatError(f"footer at offset {pos} of {length} bytes (not 20)")
-            _, _, s.summary_start, s.summary_offsets_start, s.summary_crc = _FOOTER.unpack_from(
-                data, pos
-            )
-            s.footer_pos = pos
-            if pos + _FOOTER_SIZE + 8 != size or bytes(data[pos + _FOOTER_SIZE :]) != MAGIC:
-                raise McapFormatError(
-                    f"{size - pos - _FOOTER_SIZE} bytes after the footer at offset {pos}, "
-                    "expected the 8-byte closing magic"
-                )
+            _footer(s, data, pos, length)
             break
         if op == Opcode.MESSAGE_INDEX:
-            if open_chunk is None:
-                s.orphan_indexes += 1
-            elif length < 6:
-                raise McapFormatError(f"message index at offset {pos}: {length} bytes")
-            else:
-                cid, n = _MI_HEAD.unpack_from(data, pos + 9)
-                if n % 16 or 6 + n > length:
-                    raise McapFormatError(f"message index at offset {pos}: {n} entry bytes")
-                open_chunk.indexes.append((cid, pos + 15, n))
+            _message_index(s, data, pos, length, open_chunk)
         else:
             open_chunk = None
         if op == Opcode.CHUNK:
@@ -611,35 +656,8 @@ def scan(data: Buf) -> Scan:
                 raise McapFormatError(f"data end at offset {pos}: {length} bytes")
             s.data_end = (pos, _U32.unpack_from(data, pos + 9)[0])
             in_summary = True
-        elif op == Opcode.MESSAGE:
-            if length < 22:
-                raise McapFormatError(f"message at offset {pos}: {length} bytes")
-            s.messages.append(pos)
-        elif op == Opcode.HEADER:
-            h = memoryview(data)[pos + 9 : pos + 9 + length]
-            try:
-                stream = ReadDataStream(io.BytesIO(h))
-                stream.read_prefixed_string()
-                s.library = stream.read_prefixed_string()
-            except Exception:  # noqa: BLE001 - whatever the parser meets: a malformed record
-                raise McapFormatError(f"malformed header record at offset {pos}") from None
-        elif op == Opcode.SCHEMA:
-            schema = _parse(Schema, data, pos, length)
-            (s.summary_schemas if in_summary else s.schemas)[schema.id] = schema
-        elif op == Opcode.CHANNEL:
-            channel = _parse(Channel, data, pos, length)
-            (s.summary_channels if in_summary else s.channels)[channel.id] = channel
-        elif op == Opcode.METADATA and not in_summary:
-            meta = _parse(Metadata, data, pos, length)
-            s.metadata.append((meta.name, meta.metadata))
-        elif op == Opcode.STATISTICS:
-            s.statistics = _parse(Statistics, data, pos, length)
-        elif op == Opcode.CHUNK_INDEX:
-            s.chunk_indexes.append(_parse(ChunkIndex, data, pos, length))
-        elif op == Opcode.METADATA_INDEX:
-            _parse(MetadataIndex, data, pos, length)
-        elif op == Opcode.SUMMARY_OFFSET:
-            _parse(SummaryOffset, data, pos, length)
+        else:
+            _record(s, op, data, pos, length, in_summary)
         pos += 9 + length
     if s.summary_start and (
         s.data_end is None
