@@ -14,6 +14,8 @@ nodes use (tested); magnitudes are ``math.hypot`` as in the nodes.
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Callable
 
 import numpy as np
 
@@ -56,7 +58,10 @@ def _hypot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def write_sim_bag(
-    result: SimResult, path, progress=None, telemetry_every: int = 1
+    result: SimResult,
+    path: str | os.PathLike[str],
+    progress: Callable[[int, int], None] | None = None,
+    telemetry_every: int = 1,
 ) -> dict[str, int]:
     """Write ``result`` to a new bag folder ``path``; returns the per-topic message counts.
 
@@ -106,7 +111,7 @@ def write_sim_bag(
         (T.PHASE_VOLTAGES, abc, xyz("v_a", "v_b", "v_c")),
     ]
     truth = [(t, f, xyz) for t, (_, xyz, f) in T.TRUTH.items() if xyz[0] in s]  # options on
-    switched = []  # its period starts at the stamp: the last sample has none (NaN)
+    switched: list = []  # its period starts at the stamp: the last sample has none (NaN)
     for topic, frame, (x, y, z) in truth:
         c = (topic, vector3_stamped_layout(frame), {"x": s[x], "y": s[y], "z": s[z] if z else zero})
         (switched if topic == T.SWITCHED else columns).append(c)

@@ -71,16 +71,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .. import topics as T
-from ..bag import BagData, BagError, read_bag
+from ..bag import BagData, BagError, TopicData, read_bag
 from ..core.errors import ImdriveError, ParameterError
-from ..core.params import SPECS, load_node_params, parse_params_text, read_params_file
-from ..core.scenario import parse_scenario
+from ..core.params import SPECS, Params, load_node_params, parse_params_text, read_params_file
+from ..core.scenario import Scenario, parse_scenario
 from .windows import choose_windows
 
 _TWO_THIRDS = 2.0 / 3.0
@@ -118,7 +120,7 @@ class BagInputs:
 
     path: Path
     name: str
-    params: object
+    params: Params
     t_ns: np.ndarray  # stamps of the current samples used
     t: np.ndarray  # s from the bag's first current sample
     i_ab: np.ndarray
@@ -149,7 +151,12 @@ class BagInputs:
         return None if self.w_m is None else np.isfinite(self.w_m)
 
 
-def bag_params(params_text: str | None, params_files, notes: list[str], given_out=None):
+def bag_params(
+    params_text: str | None,
+    params_files: Sequence[str | os.PathLike[str]],
+    notes: list[str],
+    given_out: set[str] | None = None,
+) -> Params:
     """The bag's ``imdrive.params`` over the defaults, then ``params_files`` (see above).
     ``given_out``: a set that receives the names given (not defaults)."""
     flat = parse_params_text(params_text, "imdrive.params") if params_text else {}
@@ -191,7 +198,7 @@ class Plausibility:
     failures: list[str] = field(default_factory=list)
 
 
-def current_bound(params, I_max_given: bool) -> tuple[float, str]:
+def current_bound(params: Params, I_max_given: bool) -> tuple[float, str]:
     """The largest plausible current magnitude, A, and where it comes from (module docstring)."""
     inv = params.inverter
     if I_max_given:
@@ -206,12 +213,22 @@ def current_bound(params, I_max_given: bool) -> tuple[float, str]:
     )
 
 
-def _rule(res: Plausibility, topic: str, td, cols, mag, label, bound, source, unit) -> None:
+def _rule(
+    res: Plausibility,
+    topic: str,
+    td: TopicData,
+    cols: Iterable[str],
+    mag: np.ndarray,
+    label: str,
+    bound: float,
+    source: str,
+    unit: str,
+) -> None:
     """One topic: ``cols`` finite and ``mag`` (per message) at most ``bound``."""
     vals = np.column_stack([td.fields[c] for c in cols])
     fin = np.isfinite(vals).all(axis=1)
 
-    def first(mask):
+    def first(mask: np.ndarray) -> int:
         idx = np.flatnonzero(mask)
         return int(idx[np.argmin(td.t_ns[idx])])
 
@@ -241,7 +258,9 @@ def _rule(res: Plausibility, topic: str, td, cols, mag, label, bound, source, un
     )
 
 
-def plausibility(params, topics: dict, voltage_topic: str, I_max_given: bool) -> Plausibility:
+def plausibility(
+    params: Params, topics: dict[str, TopicData], voltage_topic: str, I_max_given: bool
+) -> Plausibility:
     """The value rules of the module docstring over every message of the currents, the
     voltage topic used and the truth topics present (``topics``: ``BagData.topics``)."""
     res = Plausibility()
@@ -353,7 +372,7 @@ class Held:
     exact: int  # stamps that have a message of exactly that stamp
 
 
-def at_stamps(td, names, t_ns: np.ndarray) -> Held:
+def at_stamps(td: TopicData, names: Sequence[str], t_ns: np.ndarray) -> Held:
     """Fields ``names`` of topic ``td`` at the sorted stamps ``t_ns``: held from the last
     earlier (or equal) stamp of the topic, NaN before its first stamp (never zero)."""
     order = np.argsort(td.t_ns, kind="stable")
@@ -369,7 +388,9 @@ def at_stamps(td, names, t_ns: np.ndarray) -> Held:
     return Held(cols, int(t_ns.size - np.count_nonzero(ok)), exact)
 
 
-def _cleaned(td, what: str, notes: list[str], cols=("x", "y", "z")):
+def _cleaned(
+    td: TopicData, what: str, notes: list[str], cols: Sequence[str] = ("x", "y", "z")
+) -> TopicData:
     """``td`` in stamp order, exact duplicates dropped (the rules of :func:`clean_stamps`
     on the fields ``cols``)."""
     order = clean_stamps(td.t_ns, np.column_stack([td.fields[k] for k in cols]), what, None, notes)
@@ -381,7 +402,7 @@ def _cleaned(td, what: str, notes: list[str], cols=("x", "y", "z")):
     )
 
 
-def decimation(td, T_s_ns: int) -> int:
+def decimation(td: TopicData, T_s_ns: int) -> int:
     """N > 1 if the stamps of ``td`` (a topic of ``topics.TELEMETRY``) are every N-th sample
     of ``T_s_ns`` (median step exactly N·T_s: a run with ``telemetry.every`` = N), else 1."""
     if td.count < 2:
@@ -392,8 +413,14 @@ def decimation(td, T_s_ns: int) -> int:
 
 
 def _truth_at(
-    topic: str, td, cols, t_ns: np.ndarray, t: np.ndarray, notes: list[str], T_s_ns: int = 0
-):
+    topic: str,
+    td: TopicData,
+    cols: Sequence[str],
+    t_ns: np.ndarray,
+    t: np.ndarray,
+    notes: list[str],
+    T_s_ns: int = 0,
+) -> list[np.ndarray]:
     """Truth topic ``topic`` at the current stamps ``t_ns``: the stamp rules of the voltage
     (sorted, exact duplicates dropped, conflicting ones refused: raises CompareError),
     held from its last earlier stamp, NaN before its first (not scored); each departure
@@ -439,13 +466,24 @@ INPUT_TOPICS = (
 )
 
 
-def load_inputs(path, params_files=(), windows=None, *, accept_partial=False) -> BagInputs:
+def load_inputs(
+    path: str | os.PathLike[str],
+    params_files: Sequence[str | os.PathLike[str]] = (),
+    windows: Sequence[tuple[str, float, float]] | None = None,
+    *,
+    accept_partial: bool = False,
+) -> BagInputs:
     """Read one bag into :class:`BagInputs` (see the module docstring for the rules)."""
     return read_inputs(path, params_files, windows, accept_partial=accept_partial)[0]
 
 
 def read_inputs(
-    path, params_files=(), windows=None, *, accept_partial=False, raw=()
+    path: str | os.PathLike[str],
+    params_files: Sequence[str | os.PathLike[str]] = (),
+    windows: Sequence[tuple[str, float, float]] | None = None,
+    *,
+    accept_partial: bool = False,
+    raw: Iterable[str] = (),
 ) -> tuple[BagInputs, BagData]:
     """:func:`load_inputs` and the :class:`~imdrive_ros.bag.BagData` it was made from
     (``raw``: topics whose CDR payloads it keeps, for ``imdrive replay``)."""
@@ -464,17 +502,7 @@ def read_inputs(
     cur = data.topics.get(T.PHASE_CURRENTS)
     if cur is None or cur.count == 0:
         raise CompareError(f"{path}: no {T.PHASE_CURRENTS} messages: nothing to replay")
-    # voltage per estimator.voltage_source, else the other topic
-    first = T.VOLTAGE_COMMAND if params.estimator.voltage_source == "command" else T.PHASE_VOLTAGES
-    other = T.PHASE_VOLTAGES if first == T.VOLTAGE_COMMAND else T.VOLTAGE_COMMAND
-    vtopic = next(
-        (tp for tp in (first, other) if tp in data.topics and data.topics[tp].count), None
-    )
-    if vtopic is None:
-        raise CompareError(
-            f"{path}: neither {T.VOLTAGE_COMMAND} nor {T.PHASE_VOLTAGES} has "
-            "messages: the observers need the voltage"
-        )
+    vtopic, first = _voltage_topic(path, params, data.topics)
     pl = plausibility(params, data.topics, vtopic, "controller.I_max" in given)
     if pl.failures and not accept_partial:
         more = f" (and {len(pl.failures) - 1} more rule(s) broken)" if len(pl.failures) > 1 else ""
@@ -483,25 +511,80 @@ def read_inputs(
             f"{more}; refused (--accept-partial scores it, flagged)"
         )
     problems += [f"implausible: {f}" for f in pl.failures]
-    cvals = np.column_stack([cur.fields[k] for k in ("x", "y", "z")])
-    try:
-        order = clean_stamps(cur.t_ns, cvals, T.PHASE_CURRENTS, params.drive.T_s_ns, notes)
-    except CompareError as exc:
-        raise CompareError(f"{path}: {exc}") from None
+    t_ns, i_ab = _currents(path, cur, params.drive.T_s_ns, notes)
     checks = pl.checks + [
         f"{T.PHASE_CURRENTS}: stamps in order or sorted, duplicates only exact, median step "
         "within 1 % of drive.T_s, every step within 0.5-1.5 drive.T_s (clean_stamps)"
     ]
-    t_ns = cur.t_ns[order]
     t_ns0 = int(t_ns[0])
-    i_ab = clarke(*(cur.fields[k][order] for k in ("x", "y", "z")))
     if vtopic != first:
         notes.append(
             f"estimator.voltage_source = {params.estimator.voltage_source} but the bag "
             f"has no {first}: used {vtopic}"
         )
+    use, v_ab = _voltages(path, data.topics[vtopic], vtopic, t_ns, notes)
+    t_ns, i_ab = t_ns[use], i_ab[use]
+    t = (t_ns - t_ns0) * 1e-9
+    w_m, psi_abs = _truths(path, data.topics, t_ns, t, params.drive.T_s_ns, notes)
+    scenario = None
+    if data.scenario_text:
+        try:
+            scenario = parse_scenario(
+                data.scenario_text,
+                n_rated_rpm=params.motor.n_rated,
+                T_rated=params.motor.T_rated,
+                source="imdrive.scenario",
+            )
+        except ParameterError as exc:
+            notes.append(f"imdrive.scenario not usable ({exc})")
+    R_r_true = None if scenario is None else _plant_R_r(scenario, params, t)
+    signals = []  # speed reference / load torque, for detected windows
+    for tp, fname in ((T.SPEED_REFERENCE, "velocity"), (T.LOAD_TORQUE, "torque_z")):
+        td = data.topics.get(tp)
+        if td is not None and td.count:
+            signals.append(at_stamps(td, (fname,), t_ns).cols[0])
+    wins, src = choose_windows(t, windows, scenario, signals, w_m, params.motor.w_m_rated)
+    name = path.name or str(path)
+    inp = BagInputs(
+        path, name, params, t_ns, t, i_ab, v_ab, vtopic, w_m, psi_abs, wins, src, R_r_true,
+        notes, problems, checks,
+    )  # fmt: skip
+    return inp, data
+
+
+def _voltage_topic(path: Path, params: Params, topics: dict[str, TopicData]) -> tuple[str, str]:
+    """(the voltage topic used, the one ``estimator.voltage_source`` asks for): that one,
+    else the other one when only it has messages."""
+    first = T.VOLTAGE_COMMAND if params.estimator.voltage_source == "command" else T.PHASE_VOLTAGES
+    other = T.PHASE_VOLTAGES if first == T.VOLTAGE_COMMAND else T.VOLTAGE_COMMAND
+    vtopic = next((tp for tp in (first, other) if tp in topics and topics[tp].count), None)
+    if vtopic is None:
+        raise CompareError(
+            f"{path}: neither {T.VOLTAGE_COMMAND} nor {T.PHASE_VOLTAGES} has "
+            "messages: the observers need the voltage"
+        )
+    return vtopic, first
+
+
+def _currents(
+    path: Path, cur: TopicData, T_s_ns: int, notes: list[str]
+) -> tuple[np.ndarray, np.ndarray]:
+    """(stamps, i_ab) of the current samples, by the stamp rules of :func:`clean_stamps`."""
+    cvals = np.column_stack([cur.fields[k] for k in ("x", "y", "z")])
     try:
-        vd = _cleaned(data.topics[vtopic], vtopic, notes)
+        order = clean_stamps(cur.t_ns, cvals, T.PHASE_CURRENTS, T_s_ns, notes)
+    except CompareError as exc:
+        raise CompareError(f"{path}: {exc}") from None
+    return cur.t_ns[order], clarke(*(cur.fields[k][order] for k in ("x", "y", "z")))
+
+
+def _voltages(
+    path: Path, td: TopicData, vtopic: str, t_ns: np.ndarray, notes: list[str]
+) -> tuple[slice, np.ndarray]:
+    """(the current samples that have a voltage, v_ab at them): the voltage held from its
+    last earlier stamp; the samples before its first message are not used."""
+    try:
+        vd = _cleaned(td, vtopic, notes)
     except CompareError as exc:
         raise CompareError(f"{path}: {exc}") from None
     volt = at_stamps(vd, ("x", "y", "z"), t_ns)
@@ -514,20 +597,30 @@ def read_inputs(
     if volt.before:
         notes.append(
             f"{vtopic} starts {volt.before} sample(s) after {T.PHASE_CURRENTS} (at t = "
-            f"{(int(t_ns[volt.before]) - t_ns0) * 1e-9:.6g} s): the current samples before "
-            "it are not used (the observers start there)"
+            f"{(int(t_ns[volt.before]) - int(t_ns[0])) * 1e-9:.6g} s): the current samples "
+            "before it are not used (the observers start there)"
         )
-    t_ns, i_ab = t_ns[use], i_ab[use]
-    if volt.exact < t_ns.size:
+    n = t_ns[use].size
+    if volt.exact < n:
         notes.append(
-            f"{vtopic}: {t_ns.size - volt.exact} of {t_ns.size} current stamps without a "
+            f"{vtopic}: {n - volt.exact} of {n} current stamps without a "
             "voltage of the same stamp (held the last earlier one)"
         )
-    v_ab = clarke(*(c[use] for c in volt.cols))
-    t = (t_ns - t_ns0) * 1e-9
+    return use, clarke(*(c[use] for c in volt.cols))
+
+
+def _truths(
+    path: Path,
+    topics: dict[str, TopicData],
+    t_ns: np.ndarray,
+    t: np.ndarray,
+    T_s_ns: int,
+    notes: list[str],
+) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(true w_m, true |psi_r|) at the current stamps, each None without its topic."""
     w_m = psi_abs = None
-    js = data.topics.get(T.MOTOR_JOINT_STATE)
-    fl = data.topics.get(T.MOTOR_ROTOR_FLUX)
+    js = topics.get(T.MOTOR_JOINT_STATE)
+    fl = topics.get(T.MOTOR_ROTOR_FLUX)
     try:
         if js is not None and js.count and "velocity" in js.fields:
             (w_m,) = _truth_at(T.MOTOR_JOINT_STATE, js, ("velocity",), t_ns, t, notes)
@@ -535,41 +628,18 @@ def read_inputs(
             notes.append(f"no {T.MOTOR_JOINT_STATE}: no ground truth, speed error not scored")
         if fl is not None and fl.count:
             psi_abs = np.hypot(
-                *_truth_at(T.MOTOR_ROTOR_FLUX, fl, ("x", "y"), t_ns, t, notes, params.drive.T_s_ns)
+                *_truth_at(T.MOTOR_ROTOR_FLUX, fl, ("x", "y"), t_ns, t, notes, T_s_ns)
             )
     except CompareError as exc:
         raise CompareError(f"{path}: {exc}") from None
-    scenario = None
-    if data.scenario_text:
-        try:
-            scenario = parse_scenario(
-                data.scenario_text,
-                n_rated_rpm=params.motor.n_rated,
-                T_rated=params.motor.T_rated,
-                source="imdrive.scenario",
-            )
-        except ParameterError as exc:
-            notes.append(f"imdrive.scenario not usable ({exc})")
-    # plant R_r from the scenario (the bag's motor.* is the nominal model)
-    R_r_true = None
-    if scenario is not None:
-        k = np.rint(t / params.drive.T_s).astype(np.int64)
-        scale = scenario.plant_scale_samples("R_r", params.drive.T_s)
-        if scale is None:
-            R_r_true = np.full(t.size, params.motor.R_r)
-        else:
-            R_r_true = params.motor.R_r * scale[np.clip(k, 0, scale.size - 1)]
-    signals = []  # speed reference / load torque, for detected windows
-    for tp, fname in ((T.SPEED_REFERENCE, "velocity"), (T.LOAD_TORQUE, "torque_z")):
-        td = data.topics.get(tp)
-        if td is not None and td.count:
-            signals.append(at_stamps(td, (fname,), t_ns).cols[0])
-    wins, src = choose_windows(
-        t, windows, scenario, signals, w_m, params.motor.w_m_rated if w_m is not None else None
-    )
-    name = path.name or str(path)
-    inp = BagInputs(
-        path, name, params, t_ns, t, i_ab, v_ab, vtopic, w_m, psi_abs, wins, src, R_r_true,
-        notes, problems, checks,
-    )  # fmt: skip
-    return inp, data
+    return w_m, psi_abs
+
+
+def _plant_R_r(scenario: Scenario, params: Params, t: np.ndarray) -> np.ndarray:
+    """The plant's R_r at each sample, from the scenario's plant scale (the bag's motor.*
+    is the nominal model)."""
+    k = np.rint(t / params.drive.T_s).astype(np.int64)
+    scale = scenario.plant_scale_samples("R_r", params.drive.T_s)
+    if scale is None:
+        return np.full(t.size, params.motor.R_r)
+    return params.motor.R_r * scale[np.clip(k, 0, scale.size - 1)]

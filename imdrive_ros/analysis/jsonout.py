@@ -27,7 +27,7 @@ def json_ready(x):
     return x
 
 
-def write_json(path: Path, obj, indent: int | None = 2) -> None:
+def write_json(path: Path, obj: object, indent: int | None = 2) -> None:
     """Write ``json_ready(obj)`` to ``path`` (UTF-8, newline at the end), at once
     (:func:`..files.replace_text`: a full disk leaves the old file and no temporary one)."""
     text = json.dumps(json_ready(obj), indent=indent, allow_nan=False)

@@ -38,6 +38,7 @@ Exit code: 0 the run ended, 1 a node failed (or a drive fault), 2 bad arguments,
 
 from __future__ import annotations
 
+import argparse
 import ctypes
 import functools
 import importlib.util
@@ -46,7 +47,9 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .options import (
     check_domain_id,
@@ -58,10 +61,14 @@ from .options import (
     telemetry_every_option,
 )
 
+if TYPE_CHECKING:
+    from ..core.params import Params
+    from ..core.scenario import Scenario
+
 NODES = ("scenario", "plant", "inverter", "controller", "estimator")
 
 
-def add_launch_parser(subparsers) -> None:
+def add_launch_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = subparsers.add_parser(
         "launch",
         help="run the drive as a ROS 2 node network (lock-step, bit for bit)",
@@ -200,41 +207,12 @@ def _stop(procs: dict[str, subprocess.Popen]) -> None:
         p.wait()
 
 
-def cmd_launch(args) -> int:
-    from ..core.errors import ParameterError
-    from ..core.registry import estimator_info
-
+def cmd_launch(args: argparse.Namespace) -> int:
     say = lambda s: print(f"imdrive launch: {s}", file=sys.stderr, flush=True)  # noqa: E731
-    if not check_domain_id("launch", args.domain_id):
+    run = _checked_run(args, say)
+    if run is None:
         return 2
-    if args.rate is not None and not args.live:
-        say("--rate: only with --live")
-        return 2
-    if not check_telemetry_every("launch", args.telemetry_every):
-        return 2
-    rate = 1.0 if args.rate is None else args.rate
-    if not rate > 0.0 or rate == float("inf"):
-        say(f"--rate = {args.rate}: must be > 0 and finite (a multiple of real time)")
-        return 2
-    try:  # as simulate checks them: a scenario the plant would refuse starts no node
-        params, _, scenario = load_checked_run(args.scenario, args.params)
-    except ParameterError as exc:
-        say(str(exc))
-        return 2
-    if not args.sensored and estimator_info(params.estimator.type).needs_speed:
-        say(f"estimator.type = {params.estimator.type} needs the measured speed: use --sensored")
-        return 2
-    if args.record:
-        if importlib.util.find_spec("imdrive_ros.nodes.recorder") is None:
-            say(
-                "--record: the recorder node (imdrive_ros.nodes.recorder) is not available "
-                "in this installation"
-            )
-            return 2
-        if os.path.lexists(args.record):
-            say(f"--record {args.record}: already exists (bags are never overwritten)")
-            return 2
-        Path(args.record).absolute().parent.mkdir(parents=True, exist_ok=True)
+    params, scenario, rate = run
 
     from ..nodes.runtime import use_dds_profile
 
@@ -248,6 +226,67 @@ def cmd_launch(args) -> int:
     files = [str(Path(f).absolute()) for f in (*scenario.params, *args.params)]
     scen = str(Path(scenario.source).absolute())
     mode = "sensored" if args.sensored else "sensorless"
+    cmds, owner = _commands(args, files, scen, _ros_args(args, files, scen, mode, rate))
+    what = (
+        f"live run at <= {rate:g}x real time ({mode}; sensor and plant events of scenario "
+        f"{scenario.name}); Ctrl-C ends it"
+        if args.live
+        else f"scenario {scenario.name} ({scenario.n_samples(params.drive.T_s)} samples, {mode})"
+    )
+    say(
+        f"{what}, "
+        f"{'one process' if args.single_process else 'one process per node'}, "
+        f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}"
+    )
+    return _run_processes(args, cmds, owner, env, say)
+
+
+def _checked_run(
+    args: argparse.Namespace, say: Callable[[str], None]
+) -> tuple[Params, Scenario, float] | None:
+    """The run's params, scenario and pacing rate, every option checked before a node
+    starts; None (exit 2) after saying what is wrong."""
+    from ..core.errors import ParameterError
+    from ..core.registry import estimator_info
+
+    if not check_domain_id("launch", args.domain_id):
+        return None
+    if args.rate is not None and not args.live:
+        say("--rate: only with --live")
+        return None
+    if not check_telemetry_every("launch", args.telemetry_every):
+        return None
+    rate = 1.0 if args.rate is None else args.rate
+    if not rate > 0.0 or rate == float("inf"):
+        say(f"--rate = {args.rate}: must be > 0 and finite (a multiple of real time)")
+        return None
+    try:  # as simulate checks them: a scenario the plant would refuse starts no node
+        params, _, scenario = load_checked_run(args.scenario, args.params)
+    except ParameterError as exc:
+        say(str(exc))
+        return None
+    if not args.sensored and estimator_info(params.estimator.type).needs_speed:
+        say(f"estimator.type = {params.estimator.type} needs the measured speed: use --sensored")
+        return None
+    if args.record:
+        if importlib.util.find_spec("imdrive_ros.nodes.recorder") is None:
+            say(
+                "--record: the recorder node (imdrive_ros.nodes.recorder) is not available "
+                "in this installation"
+            )
+            return None
+        if os.path.lexists(args.record):
+            say(f"--record {args.record}: already exists (bags are never overwritten)")
+            return None
+        Path(args.record).absolute().parent.mkdir(parents=True, exist_ok=True)
+    return params, scenario, rate
+
+
+def _ros_args(
+    args: argparse.Namespace, files: list[str], scen: str, mode: str, rate: float
+) -> list[str]:
+    """The drive nodes' ``--ros-args``: the params files in order, then the run's own
+    parameters (scenario, mode, lock-step timeout and peers, pacing, telemetry)."""
     wait = list(NODES[1:]) + (["recorder"] if args.record else [])
     ros = ["--ros-args"]
     for f in files:
@@ -268,6 +307,14 @@ def cmd_launch(args) -> int:
         ros += ["-p", f"live.rate:={float(rate)}"]
     if args.telemetry_every != 1:
         ros += ["-p", f"telemetry.every:={args.telemetry_every}"]
+    return ros
+
+
+def _commands(
+    args: argparse.Namespace, files: list[str], scen: str, ros: list[str]
+) -> tuple[dict[str, list[str]], str]:
+    """(command line of each process, in start order: the recorder first; the name of
+    the process that owns the run: scenario, live or the one-process container)."""
     owner = "live" if args.live else "scenario"
     py = [sys.executable, "-m"]
     cmds: dict[str, list[str]] = {}
@@ -302,19 +349,19 @@ def cmd_launch(args) -> int:
         cmds["viewer"] = py + ["imdrive_ros.nodes.viewer"] + view
     if args.progress or sys.stderr.isatty():
         cmds["monitor"] = py + ["imdrive_ros.nodes.monitor", "--force", "--ros-args", *sim_time]
+    return cmds, owner
 
-    what = (
-        f"live run at <= {rate:g}x real time ({mode}; sensor and plant events of scenario "
-        f"{scenario.name}); Ctrl-C ends it"
-        if args.live
-        else f"scenario {scenario.name} ({scenario.n_samples(params.drive.T_s)} samples, {mode})"
-    )
-    say(
-        f"{what}, "
-        f"{'one process' if args.single_process else 'one process per node'}, "
-        f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}"
-    )
-    procs: dict[str, subprocess.Popen] = {}
+
+def _run_processes(
+    args: argparse.Namespace,
+    cmds: dict[str, list[str]],
+    owner: str,
+    env: dict[str, str],
+    say: Callable[[str], None],
+) -> int:
+    """Start every process and supervise them (:func:`_supervise`); the exit code. Ctrl-C
+    in a live run asks the run owner to end it in order (again: the nodes are stopped)."""
+    procs: dict[str, subprocess.Popen[bytes]] = {}
     old_term = signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         for name, cmd in cmds.items():
@@ -341,7 +388,13 @@ def cmd_launch(args) -> int:
         signal.signal(signal.SIGTERM, old_term)
 
 
-def _supervise(procs, grace: float, say, record, live: bool = False) -> int:
+def _supervise(
+    procs: dict[str, subprocess.Popen[bytes]],
+    grace: float,
+    say: Callable[[str], None],
+    record: str | None,
+    live: bool = False,
+) -> int:
     """Wait for the drive nodes; on a failure give the others ``grace`` s, stop the rest
     and name the cause: of the nodes that had exited by then, the first by :func:`_cause`
     (a node stopped by a signal may exit after the others it stopped). ``live``: the run
@@ -372,7 +425,7 @@ def _supervise(procs, grace: float, say, record, live: bool = False) -> int:
             for n in drive:
                 if n not in exits and n not in late and _frozen(procs[n].pid):
                     late[n] = "its process was stopped (SIGSTOP?) while the others waited"
-        early = min(ended, key=ended.get) if ended and len(ended) < len(drive) else None
+        early = min(ended, key=ended.__getitem__) if ended and len(ended) < len(drive) else None
         if t_fail is None and early and now - ended[early] > grace + EARLY_END:
             say(f"node {early} exited with code 0 and the others have not ended: stopping them")
             t_fail = now - grace  # the others wait for it: stop them now

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Sequence
 
 from ..core.registry import COMPARED
 from .options import (
@@ -38,7 +39,7 @@ def _replay_domain(domain_id: int | None) -> tuple[int, int | None] | None:
     return hold_domain("replay", domain_id)
 
 
-def cmd_replay(args) -> int:
+def cmd_replay(args: argparse.Namespace) -> int:
     """Exit 0 replayed; 1 the replay stopped, or the input was read with --accept-partial
     and has problems (printed, and in OUTBAG's metadata); 2 refused (bad options or input)."""
     held = _replay_domain(args.domain_id)
@@ -53,7 +54,7 @@ def cmd_replay(args) -> int:
             os.close(held[1])  # the domain's lock (held till the nodes have ended)
 
 
-def _replay(args, domain_id: int) -> int:
+def _replay(args: argparse.Namespace, domain_id: int) -> int:
     from ..analysis.inputs import CompareError
     from ..analysis.replay import ReplayError, parse_rate, parse_window, replay
     from ..core.errors import ParameterError
@@ -98,11 +99,14 @@ def _replay(args, domain_id: int) -> int:
     return 0
 
 
-def add_replay_parser(subparsers, prog_parser=None) -> argparse.ArgumentParser:
-    r = (
-        prog_parser
-        if prog_parser is not None
-        else subparsers.add_parser(
+def add_replay_parser(
+    subparsers: argparse._SubParsersAction[argparse.ArgumentParser] | None,
+    prog_parser: argparse.ArgumentParser | None = None,
+) -> argparse.ArgumentParser:
+    if prog_parser is not None:
+        r = prog_parser
+    elif subparsers is not None:
+        r = subparsers.add_parser(
             "replay",
             help="play a bag's currents and voltages through a live estimator node "
             "and record its outputs",
@@ -110,7 +114,8 @@ def add_replay_parser(subparsers, prog_parser=None) -> argparse.ArgumentParser:
             "stamps) into a live estimator node, lock-step or at a real-time factor, and record "
             "the estimator's outputs (with the played inputs) into OUTBAG.",
         )
-    )
+    else:
+        raise TypeError("add_replay_parser: give the subparsers or the program's parser")
     r.add_argument("bag", metavar="BAG", help="rosbag2 folder")
     r.add_argument(
         "--estimator", choices=COMPARED, help="estimator.type (default: the bag's parameters)"
@@ -143,7 +148,7 @@ def add_replay_parser(subparsers, prog_parser=None) -> argparse.ArgumentParser:
     return r
 
 
-def main(argv=None, prog="imdrive replay") -> int:
+def main(argv: Sequence[str] | None = None, prog: str = "imdrive replay") -> int:
     ap = argparse.ArgumentParser(prog=prog, description="replay a bag through the estimator node")
     add_replay_parser(None, ap)
     args = ap.parse_args(argv)

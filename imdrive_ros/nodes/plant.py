@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import sys
+from typing import Any
 
 from .. import topics as T
 from ..core.inverter import CurrentSensor
@@ -23,13 +24,14 @@ from ..wire import JOINT, cdr_clock, cdr_joint_state, cdr_vector3_stamped
 from . import run_protocol as rp
 from .base import DriveNode
 from .params import load_scenario_param
+from .ports import Abc, One
 from .runtime import node_main
 
 
 class PlantNode(DriveNode):
     NAME = "plant"
 
-    def __init__(self, name=None, **kw):
+    def __init__(self, name: str | None = None, **kw: Any) -> None:
         super().__init__(name, **kw)
         self.scenario = load_scenario_param(self)
         T_s = self.params.drive.T_s
@@ -49,7 +51,14 @@ class PlantNode(DriveNode):
         # period that ended now, stamped at its start) and the truth fields of x, y, z
         sig = self.block.machine.truth_signals()
         self.truth = [
-            (self.output(topic), frame, int(topic == T.SWITCHED), sig[x], sig[y], sig.get(z))
+            (
+                self.output(topic),
+                frame,
+                int(topic == T.SWITCHED),
+                sig[x],
+                sig[y],
+                None if z is None else sig[z],
+            )
             for topic, (_, (x, y, z), frame) in T.TRUTH.items()
             if x in sig
         ]
@@ -67,7 +76,7 @@ class PlantNode(DriveNode):
             )
         self.publish(0)
 
-    def step(self, k, v_abc, T_L) -> None:
+    def step(self, k: int, v_abc: Abc, T_L: One) -> None:
         self.block.advance(v_abc, T_L[0])
         self.publish(k + 1)
 
@@ -83,15 +92,17 @@ class PlantNode(DriveNode):
             self.pub_flux(
                 cdr_vector3_stamped(t, T.FRAME_AB, p.real, p.imag, math.hypot(p.real, p.imag))
             )
-        for pub, frame, back, x, y, z in self.truth:
-            if k >= back:
-                v = out.truth
-                vz = 0.0 if z is None else float(v[z])
-                pub(cdr_vector3_stamped((k - back) * self.dt, frame, float(v[x]), float(v[y]), vz))
+        truth = out.truth
+        if truth is not None:  # None without a truth option (self.truth is empty then)
+            for pub, frame, back, x, y, z in self.truth:
+                if k >= back:
+                    vz = 0.0 if z is None else float(truth[z])
+                    stamp = (k - back) * self.dt
+                    pub(cdr_vector3_stamped(stamp, frame, float(truth[x]), float(truth[y]), vz))
         self.pub_clock(cdr_clock(t))
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     return node_main([PlantNode], argv)
 
 

@@ -259,7 +259,7 @@ class ClosedLoopMap:
         m = self.params.motor
         sc, tl = _steady_scenario(self.params, self.n_rpm, self.T_L)
         t_end = tl["t_load1"] + t_start
-        sc = dataclasses.replace(sc, t_end=t_end, windows=[])
+        sc = dataclasses.replace(sc, t_end=t_end, windows=())
         r = simulate(self.params, sc, sensored=False, drive=self.drive)
         from ...core.observers.base import BASE_STATE
 
