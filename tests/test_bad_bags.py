@@ -382,7 +382,7 @@ def test_a_sample_time_other_than_drive_T_s_is_refused(tmp_path, unchanged):
     refused(b, "0.0002 s apart", "drive.T_s = 0.0001 s", "--params")
     pf = tmp_path / "ts.yaml"
     pf.write_text(
-        "/**:\n  ros__parameters:\n    drive: {T_s: 2.0e-4}\n    estimator: {K1: 5000.0}\n"
+        "/**:\n  ros__parameters:\n    drive: {T_s: 2.0e-4}\n    estimator: {K1: 5000.0, smo_K1: 5000.0}\n"
     )
     assert load_inputs(b, [pf]).n == N
 
