@@ -215,6 +215,10 @@ def launcher_case(
         os.kill(run.seen[name], signal.SIGABRT)
     time.sleep(1.0 if left else 0.0)
     text = run.text()
+    if left:  # the whole output with the orphan's stacks (the assertion's repr is cut short)
+        dump = Path(os.environ.get("ROS_LOG_DIR") or "/tmp") / f"orphan-{os.getpid()}.txt"
+        dump.write_text(text, encoding="utf-8")
+        print(f"\norphan {left}: its output and stacks in {dump}", file=sys.stderr)
     assert not left and t_gone < GONE_WITHIN, (t_gone, left, text[-8000:])
     assert not TRACE.search(text), text[-4000:]
     return t_gone, text
