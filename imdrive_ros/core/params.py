@@ -647,15 +647,18 @@ def read_whole_params_file(path: PathLike, where: str) -> dict[str, Any]:
     case runs one parameter set for the whole drive): a section of one node (``/controller``)
     is refused, naming ``where`` and the section, since the network gives it to that node
     alone and a case cannot."""
-    text = _params_file_text(path)
-    nodes = [k for k in parse_params_sections(text, str(path)) if k not in ALL_NODES]
+    sections = parse_params_sections(_params_file_text(path), str(path))
+    nodes = [k for k in sections if k not in ALL_NODES]
     if nodes:
         raise ParameterError(
             f"{where} = {path}: section {nodes[0]} applies to one node, and a case runs one "
             "parameter set for every block: put its values under /** (or run the node "
             "network, imdrive launch, which gives each node its section)"
         )
-    return parse_params_text(text, str(path))
+    flat: dict[str, Any] = {}
+    for body in sections.values():  # /** and /* only, merged as parse_params_text does
+        flat.update(body)
+    return flat
 
 
 def _params_file_text(path: PathLike) -> str:
