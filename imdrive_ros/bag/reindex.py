@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any, BinaryIO
 import yaml
 from mcap.records import Channel, Chunk, McapRecord, Message, Metadata, Schema, Statistics
 
+from ..files import replace_text
 from ..wire import typestore
 from . import mcapio
 from .errors import BagError
@@ -470,9 +471,7 @@ def _write_metadata(bag: Path, info: dict[str, Any]) -> Path | None:
             return None
         backup = _free_name(bag / "metadata.yaml.orig")
         os.rename(meta_path, backup)
-    tmp = bag / "metadata.yaml.tmp"
-    tmp.write_text(text, "utf8")
-    os.replace(tmp, meta_path)
+    replace_text(meta_path, text)
     return backup
 
 

@@ -11,12 +11,12 @@ The sweep writes every column, with one column per axis after ``observer``
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from imdrive_ros.core.errors import ParameterError
+from imdrive_ros.files import replace_file, replace_text
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -170,9 +170,7 @@ class SweepTable:
 
     def write_manifest(self, m: dict) -> None:
         self.out.mkdir(parents=True, exist_ok=True)
-        tmp = self.manifest_path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(m, indent=1))
-        os.replace(tmp, self.manifest_path)
+        replace_text(self.manifest_path, json.dumps(m, indent=1))
 
     def write_part(self, rows: list[dict[str, Any]], schema: pa.Schema) -> Path:
         import pyarrow as pa
@@ -182,7 +180,6 @@ class SweepTable:
         parts = self.parts()
         n = int(parts[-1].stem.split("-")[1]) + 1 if parts else 0
         path = self.dir / f"part-{n:05d}.parquet"
-        tmp = self.dir / f".part-{n:05d}.parquet.tmp"
-        pq.write_table(pa.Table.from_pylist(rows, schema=schema), tmp, compression="zstd")
-        os.replace(tmp, path)
+        table = pa.Table.from_pylist(rows, schema=schema)
+        replace_file(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
         return path

@@ -44,7 +44,6 @@ import dataclasses
 import hashlib
 import json
 import math
-import os
 import shutil
 import sys
 import time
@@ -61,6 +60,7 @@ from imdrive_ros.analysis.sweep.table import TUNE_COLUMNS, ResumeRefused, SweepT
 from imdrive_ros.core.errors import ParameterError
 from imdrive_ros.core.metrics import J_DIVERGED
 from imdrive_ros.core.params import Params, parse_params_text, read_whole_params_file
+from imdrive_ros.files import replace_file, replace_text
 from imdrive_ros.progress import Progress
 
 from .optim import METHODS, make_optimizer
@@ -322,9 +322,8 @@ def read_trials(folder: Path) -> list[list[dict]]:
 def _write_gen(folder: Path, gen: int, rows: list[dict], schema: Any) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"gen-{gen:05d}.parquet"
-    tmp = folder / f".gen-{gen:05d}.parquet.tmp"
-    pq.write_table(pa.Table.from_pylist(rows, schema=schema), tmp)
-    os.replace(tmp, path)
+    table = pa.Table.from_pylist(rows, schema=schema)
+    replace_file(path, lambda tmp: pq.write_table(table, tmp))
 
 
 class TuneProgress(Progress):
@@ -445,9 +444,7 @@ class Tuner:
         return {"identity": self.identity, "runs": [], "labels": self.labels}
 
     def _save_manifest(self, man: dict) -> None:
-        tmp = self.out / ".tune.json.tmp"
-        tmp.write_text(json.dumps(man, indent=1))
-        os.replace(tmp, self.out / "tune.json")
+        replace_text(self.out / "tune.json", json.dumps(man, indent=1))
 
     # -- candidates ----------------------------------------------------------------------
 
