@@ -631,8 +631,13 @@ def parse_params_text(text: str, source: str = "<text>") -> dict[str, Any]:
     Accepts ``/**`` and node-name sections (all merged in file order; for what one node
     gets, see :func:`load_node_params`).
     """
+    return _merged(parse_params_sections(text, source))
+
+
+def _merged(sections: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """Every section's values in one flat dict, later sections winning (file order)."""
     flat: dict[str, Any] = {}
-    for body in parse_params_sections(text, source).values():
+    for body in sections.values():
         flat.update(body)
     return flat
 
@@ -655,10 +660,7 @@ def read_whole_params_file(path: PathLike, where: str) -> dict[str, Any]:
             "parameter set for every block: put its values under /** (or run the node "
             "network, imdrive launch, which gives each node its section)"
         )
-    flat: dict[str, Any] = {}
-    for body in sections.values():  # /** and /* only, merged as parse_params_text does
-        flat.update(body)
-    return flat
+    return _merged(sections)  # /** and /* only
 
 
 def _params_file_text(path: PathLike) -> str:
