@@ -157,7 +157,8 @@ def run_stability(
     ``out`` the files: stability.json, stability.md, pole_map[_sigma<S>].png,
     root_locus[_sigma<S>].png (the first case: nominal), lyapunov_<scenario>.png."""
     t0 = time.perf_counter()
-    sig: list[float | None] = list(sigmas) if observer == "asmo" and sigmas else [None]
+    noise = estimator_info(observer).spec().freeze_noise is not None  # the ASMO
+    sig: list[float | None] = list(sigmas) if noise and sigmas else [None]
     results = run_grid(params, observer, speeds, loads, cases, sig, progress) if speeds else []
     res = StabilityResult(observer, results, list(speeds), list(loads))
     runs = []

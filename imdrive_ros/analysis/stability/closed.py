@@ -76,27 +76,12 @@ def set_constants(est: ObserverBase, const: dict[str, float] | None) -> None:
             raise ValueError(f"{est.name}: no constant {k!r} to set")
 
 
-def _rs_idle_closed(p: Params, est: ObserverBase, n_rpm: float, T_L: float) -> bool:
-    """The ASMO's on-line R_s (R12) cannot move at this closed-loop point: off (also by a
-    constant set by name), paused under the R_r law, the stator frequency (the rotor's
-    electrical speed, the slip aside) above Rs_w_max, or no load."""
-    from ...core.observers.asmo import ASMO_CONST
-
-    c = est.vectors().c
-    w_r = p.motor.n_p * n_rpm / RPM
-    return bool(
-        c[ASMO_CONST.lambda_Rs] <= 0.0
-        or c[ASMO_CONST.lambda_eta] > 0.0
-        or abs(w_r) > c[ASMO_CONST.Rs_w_max]
-        or T_L == 0.0
-    )
-
-
 class ClosedLoopMap:
     """One sample of the sensorless drive with observer ``name`` (model ``params``, plant
     ``params`` detuned by ``detune``, e.g. ``{"R_s": 0.9}``) at the speed reference
-    ``n_rpm`` and load torque ``T_L`` (N m); ``sigma_i``: the ASMO's frozen noise level
-    (A rms per phase, 0 = the noise-free cap); ``const``: entries of the observer's
+    ``n_rpm`` and load torque ``T_L`` (N m); ``sigma_i``: the frozen noise level of an
+    observer that adapts to the noise (its spec's ``freeze_noise``: the ASMO; A rms per
+    phase, 0 = the noise-free cap); ``const``: entries of the observer's
     constant vector set by name (a study switching one path off, e.g. ``{"k_l": 0.0}``)."""
 
     def __init__(
@@ -126,17 +111,19 @@ class ClosedLoopMap:
         self.drive = d
         est = cast(ObserverBase, d.estimator.estimator)  # every observer of the registry
         self.est = est
-        if name == "asmo":
-            from ...core.observers import asmo as A
-
-            vec = est.vectors()
-            vec.c[A.ASMO_CONST.s2_a] = 0.0  # the noise estimate frozen ...
-            vec.st[A.ASMO_STATE.s2] = 2.0 / 3.0 * sigma_i**2  # ... at sigma_ab² = (2/3) sigma_i²
+        spec = estimator_info(name).spec()
+        vec = est.vectors()
+        if spec.freeze_noise is not None:
+            spec.freeze_noise(vec.st, vec.c, sigma_i)
         lay = type(est).state_layout
         set_constants(est, const)
         fields, _ = dynamic_fields(p, name)
-        if name == "asmo" and _rs_idle_closed(p, est, n_rpm, T_L):
-            fields = [f for f in fields if f.name != "a_s"]  # R_s_hat a constant here (R12)
+        if spec.idle_fields is not None:
+            # the fields a step cannot move here (e.g. the ASMO's R_s_hat, R12) under the
+            # constants as set by name: the stator frequency taken as the rotor's electrical
+            # speed (the slip aside), no load as T_L = 0
+            idle = spec.idle_fields(vec.c, p.motor.n_p * n_rpm / RPM, T_L)
+            fields = [f for f in fields if f.name not in idle]
         # (label, where, index) per real coordinate; vec: positions of the re parts
         self.names: list[str] = []
         self._where: list[tuple[str, int]] = []

@@ -165,7 +165,7 @@ class Point:
     dominant: complex = complex(math.nan, math.nan)
     lam: np.ndarray = field(default_factory=lambda: np.empty(0, complex))
     bias_rpm: float = math.nan  # w_m_hat - w_m at the fixed point
-    w_b: float = math.nan  # ASMO: the bandwidth (R4) at the fixed point
+    w_b: float = math.nan  # the spec's speed_bandwidth (the ASMO's (R4)) at the point
     residual: float = math.nan
     note: str = ""
     found: str = ""  # how the fixed point was found (ObserverMap.fixed_point)
@@ -229,8 +229,7 @@ def point(
     pt.max_re = float(fin[k].real)
     pt.cls = classify(pt.max_re)
     pt.bias_rpm = (M.w_m_hat - op.w_m) * RPM
-    if name == "asmo":
-        pt.w_b = M.w_b
+    pt.w_b = M.w_b  # nan unless the observer's spec has a speed_bandwidth (the ASMO)
     return pt
 
 

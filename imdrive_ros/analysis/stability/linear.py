@@ -38,6 +38,8 @@ estimate sigma_ab² is frozen (its averaging rate set to 0 in a copy of the cons
 innovation memory then has no effect and is not a state) at a stated value: 0 gives the
 noise-free cap K1/(4 Phi), ``sigma_i`` (A rms per phase) the bandwidth of that noise level,
 sigma_ab = sqrt(2/3)·sigma_i. w_b still follows |psi_hat| through (R4), as in the kernel.
+The observer's module says how (its spec's hooks ``freeze_noise``, ``speed_bandwidth``;
+``idle_fields``: the on-line R_s where (R12) cannot move it, left out).
 
 The frequency-response helpers (:func:`freq_response`, :func:`rms_white`, ...) turn
 (A, B, C, D) into noise transfer functions (docs/asmo_ripple.md §2).
@@ -50,7 +52,6 @@ import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -203,29 +204,16 @@ def dynamic_fields(p: Params, name: str) -> tuple[list[Field], dict[str, str]]:
     return fields_of(p)
 
 
-def _rs_idle(p: Params, op: OperatingPoint) -> str | None:
-    """Why the ASMO's on-line R_s (R12) does not move at ``op`` (None if it does): off, paused
-    under the R_r law, |w_e| above Rs_w_max, or no load (its weight tq²/(1 + tq²) is 0)."""
-    e = p.asmo
-    if e.lambda_Rs <= 0.0:
-        return "R_s estimate off: a constant"
-    if e.lambda_eta > 0.0:
-        return "R_s estimate paused while the R_r law runs (R12): a constant"
-    if abs(op.w_e) > e.Rs_w_max:
-        return "R_s estimate idle above Rs_w_max (R12): a constant here"
-    if op.T_e == 0.0:
-        return "R_s estimate idle at no load (R12's load weight is 0): a constant here"
-    return None
-
-
 class NotConverged(ImdriveError, RuntimeError):
     """No fixed point of the observer map was found at this operating point."""
 
 
 class ObserverMap:
     """One sample of observer ``name`` (model ``params``) beside the plant at ``op``, in
-    the synchronous frame (module docstring). ``sigma_i``: the ASMO's frozen noise level
-    (A rms per phase; 0 = the noise-free cap)."""
+    the synchronous frame (module docstring). ``sigma_i``: the frozen noise level of an
+    observer that adapts to the noise (its spec's ``freeze_noise``: the ASMO; A rms per
+    phase; 0 = the noise-free cap); ``w_b``: its spec's ``speed_bandwidth`` there (nan
+    without one); the fields its spec's ``idle_fields`` names are left out."""
 
     def __init__(self, params: Params, name: str, op: OperatingPoint, sigma_i: float = 0.0):
         if name not in OBSERVERS:
@@ -246,12 +234,15 @@ class ObserverMap:
         g[BASE_STATE.psi_gate] = p.psi_r_nom
         self.g0 = g
         self.sigma_i = sigma_i
-        if name == "asmo":
-            from ...core.observers import asmo as A
-
-            self.c[A.ASMO_CONST.s2_a] = 0.0  # the noise estimate frozen ...
-            self.st0[A.ASMO_STATE.s2] = 2.0 / 3.0 * sigma_i**2  # ... at sigma_ab² = (2/3) sigma_i²
-            self.w_b = self._asmo_wb(A)
+        spec = estimator_info(name).spec()
+        if spec.freeze_noise is not None:
+            spec.freeze_noise(self.st0, self.c, sigma_i)
+        # the bandwidth at the frozen noise level and |psi_hat| = |psi_r| of the point
+        self.w_b = (
+            math.nan
+            if spec.speed_bandwidth is None
+            else spec.speed_bandwidth(self.st0, self.c, abs(op.psi_r))
+        )
         if name == "mras":
             from ...core.observers.mras import MRAS_STATE
 
@@ -259,11 +250,12 @@ class ObserverMap:
         lay = type(est).state_layout
         self.layout = lay
         self.fields, self.left_out = dynamic_fields(p, name)
-        why = _rs_idle(p, op) if name == "asmo" else None
-        if why is not None and any(f.name == "a_s" for f in self.fields):
-            # R_s_hat a constant where (R12) cannot move it (a neutral mode otherwise)
-            self.fields = [f for f in self.fields if f.name != "a_s"]
-            self.left_out["a_s"] = why
+        idle = {} if spec.idle_fields is None else spec.idle_fields(self.c, op.w_e, op.T_e)
+        for fname, why in idle.items():
+            if any(f.name == fname for f in self.fields):
+                # a constant where a step cannot move it (a neutral mode otherwise)
+                self.fields = [f for f in self.fields if f.name != fname]
+                self.left_out[fname] = why
         names: list[str] = []
         idx: list[int] = []  # the state vector's index of each coordinate
         scale: list[float] = []
@@ -295,15 +287,6 @@ class ObserverMap:
         self.resid = math.nan
         self.found = ""
         self.run_note = ""
-
-    def _asmo_wb(self, A: ModuleType) -> float:
-        """w_b of (R4) at the frozen noise level and |psi_hat| = |psi_r| of the point."""
-        c = self.c
-        sig_ab = math.sqrt(max(self.st0[A.ASMO_STATE.s2], 1e-30))
-        psi = max(abs(self.op.psi_r), math.sqrt(c[A.ASMO_CONST.psi_min2]))
-        sig_th = sig_ab / (c[A.ASMO_CONST.cc] * psi)
-        w_b = (c[A.ASMO_CONST.e_tgt] / (c[A.ASMO_CONST.k_n] * sig_th)) ** (2.0 / 3.0)
-        return min(max(w_b, c[A.ASMO_CONST.wb_min]), c[A.ASMO_CONST.wb_max])
 
     # ------------------------------------------------------------------ the map
     def _rotation(self, angle: float) -> np.ndarray:

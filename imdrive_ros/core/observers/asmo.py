@@ -762,6 +762,43 @@ def asmo_dynamic_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
     return f, left
 
 
+def asmo_freeze_noise(st: np.ndarray, c: np.ndarray, sigma_i: float) -> None:
+    """The stability maps' noise level (spec hook ``freeze_noise``): the noise estimate of
+    (R1) frozen (its averaging rate 0; the innovation memory then feeds nothing and is not
+    a state) at sigma_ab² = (2/3)·sigma_i², so that (R4) gives the bandwidth of that noise
+    level (sigma_i 0: the noise-free cap K1/(4 Phi))."""
+    c[ASMO_CONST.s2_a] = 0.0  # the noise estimate frozen ...
+    st[ASMO_STATE.s2] = 2.0 / 3.0 * sigma_i**2  # ... at sigma_ab² = (2/3) sigma_i²
+
+
+def asmo_speed_bandwidth(st: np.ndarray, c: np.ndarray, psi_abs: float) -> float:
+    """w_b of (R4) at the noise level in ``st`` and |psi_hat| = ``psi_abs`` (spec hook
+    ``speed_bandwidth``: the stability maps' bandwidth at an operating point)."""
+    sig_ab = math.sqrt(max(st[ASMO_STATE.s2], 1e-30))
+    psi = max(psi_abs, math.sqrt(c[ASMO_CONST.psi_min2]))
+    sig_th = sig_ab / (c[ASMO_CONST.cc] * psi)
+    w_b = (c[ASMO_CONST.e_tgt] / (c[ASMO_CONST.k_n] * sig_th)) ** (2.0 / 3.0)
+    return min(max(w_b, c[ASMO_CONST.wb_min]), c[ASMO_CONST.wb_max])
+
+
+def asmo_idle_fields(c: np.ndarray, w_e: float, torque: float) -> dict[str, str]:
+    """Why the on-line R_s (R12, the field ``a_s``) does not move at a steady point of
+    stator frequency ``w_e`` and torque ``torque`` (spec hook ``idle_fields``; {} if it
+    does): off (also by a constant set by name), paused under the R_r law, |w_e| above
+    Rs_w_max, or no load (its weight tq²/(1 + tq²) is 0)."""
+    if c[ASMO_CONST.lambda_Rs] <= 0.0:
+        why = "R_s estimate off: a constant"
+    elif c[ASMO_CONST.lambda_eta] > 0.0:
+        why = "R_s estimate paused while the R_r law runs (R12): a constant"
+    elif abs(w_e) > c[ASMO_CONST.Rs_w_max]:
+        why = "R_s estimate idle above Rs_w_max (R12): a constant here"
+    elif torque == 0.0:
+        why = "R_s estimate idle at no load (R12's load weight is 0): a constant here"
+    else:
+        return {}
+    return {"a_s": why}
+
+
 def _kappa_to_phi(kappa: float, p: Params) -> float:
     return p.asmo.K1 * p.drive.T_s / kappa
 
@@ -817,6 +854,9 @@ SPEC = ObserverSpec(
         ),
     ),
     tune_rule=asmo_tune_rule,
+    freeze_noise=asmo_freeze_noise,
+    speed_bandwidth=asmo_speed_bandwidth,
+    idle_fields=asmo_idle_fields,
 )
 
 

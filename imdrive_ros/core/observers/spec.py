@@ -4,7 +4,9 @@ Each observer module under ``core/observers/`` ends its kernels with one ``SPEC`
 builds its class on it (``class X(ObserverBase, spec=SPEC)``). Everything else reads the
 specs: the registry (name, label, needs the measured speed, compared by default: the
 light table :mod:`._index`, generated), the fused loops' dispatch (:mod:`.blocks`,
-generated), the stability maps (the dynamic state fields), ``imdrive tune`` (the search
+generated), the stability maps (the dynamic state fields and the hooks for what an
+observer must set or leave out there: its frozen noise estimate, its speed bandwidth, its
+idle fields), ``imdrive tune`` (the search
 space and its rules) and the CLI's observer choices. ``python -m
 imdrive_ros.core.observers.generate`` writes the generated files from the specs; a test
 checks they are current (docs/design.md, "Adding an observer").
@@ -21,6 +23,8 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from .._kernels import Layout
     from ..params import Params
 
@@ -87,6 +91,11 @@ def dim(name: str, lo: float, hi: float, doc: str, log: bool = True) -> Dim:
 
 # dynamic fields of a parameter set: (the fields, {left-out field: why})
 FieldsOf = Callable[["Params"], tuple[list[Field], dict[str, str]]]
+# the stability maps' hooks (ObserverSpec): (st, c, sigma_i) -> None, the noise estimate
+# frozen in place; (st, c, |psi|) -> w_b; (c, w_e, T) -> {idle dynamic field: why}
+FreezeNoise = Callable[["np.ndarray", "np.ndarray", float], None]
+SpeedBandwidth = Callable[["np.ndarray", "np.ndarray", float], float]
+IdleFields = Callable[["np.ndarray", float, float], dict[str, str]]
 
 
 @dataclass(frozen=True)
@@ -99,7 +108,18 @@ class ObserverSpec:
     state fields the linearised map (analysis/stability/linear.py) perturbs, None for an
     observer without one; ``no_closed_loop``: why the closed-loop map cannot carry its
     state ("": it can; the EKF's covariance it cannot). ``tune``: its search space, ``tune_rule`` the stability
-    conditions a candidate must keep (a one-line reason, or None)."""
+    conditions a candidate must keep (a one-line reason, or None).
+
+    The stability maps' hooks, each None for an observer with nothing of the kind (the
+    baselines): ``freeze_noise(st, c, sigma_i)`` freezes an adaptive noise estimate in a
+    state and constant vector, in place, at sigma_i (A rms per phase; 0: noise free), the
+    maps' ``sigma_i`` (None: the observer has no noise level to freeze);
+    ``speed_bandwidth(st, c, psi_abs)`` the speed estimate's bandwidth (rad/s) the
+    correction computes from that state at |psi_hat| = psi_abs (None: the maps report
+    nan); ``idle_fields(c, w_e, T)`` the dynamic fields a step cannot move at a steady
+    point of stator frequency w_e (electrical rad/s) and torque T (N m) under the
+    constants c, each with why (they are left out of the maps: a neutral mode otherwise;
+    None: none)."""
 
     name: str  # estimator.type
     label: str  # how tables and plots name it
@@ -114,3 +134,6 @@ class ObserverSpec:
     no_closed_loop: str = ""
     tune: tuple[Dim, ...] = ()
     tune_rule: Callable[[Params], str | None] | None = field(default=None, compare=False)
+    freeze_noise: FreezeNoise | None = field(default=None, compare=False)
+    speed_bandwidth: SpeedBandwidth | None = field(default=None, compare=False)
+    idle_fields: IdleFields | None = field(default=None, compare=False)
