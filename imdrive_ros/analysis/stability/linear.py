@@ -243,10 +243,9 @@ class ObserverMap:
             if spec.speed_bandwidth is None
             else spec.speed_bandwidth(self.st0, self.c, abs(op.psi_r))
         )
-        if name == "mras":
-            from ...core.observers.mras import MRAS_STATE
-
-            self.st0[MRAS_STATE.started] = 1.0
+        self._steady: dict[str, complex] = (
+            {} if spec.steady_state is None else spec.steady_state(self.st0, p, op.w_e, op.psi_r)
+        )
         lay = type(est).state_layout
         self.layout = lay
         self.fields, self.left_out = dynamic_fields(p, name)
@@ -467,10 +466,7 @@ class ObserverMap:
             "i_prev": op.I * back,
             "v": op.V * back,
         }
-        if self.name == "mras":
-            w_c = p.mras.w_c
-            hp = 1j * op.w_e / (1j * op.w_e + w_c)  # the common high-pass
-            vals["psi_v"] = vals["psi_h"] = op.psi_r * hp
+        vals.update(self._steady)
         X = np.zeros(self.ns)
         j = 0
         for f in self.fields:

@@ -66,6 +66,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numpy as np
+
 from .. import _kernels
 from .._kernels import new_vector
 from ..params import Params
@@ -242,6 +244,15 @@ def mras_dynamic_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
     return f, {"started": "1 after the first sample: a constant"}
 
 
+def mras_steady_state(st: np.ndarray, p: Params, w_e: float, psi_r: complex) -> dict[str, complex]:
+    """The stability maps' start (ObserverSpec.steady_state): the observer marked started,
+    and both flux models' high-passed flux at a steady point, psi_r·jw_e/(jw_e + w_c) (the
+    common high-pass of the voltage and current models, synchronous frame)."""
+    st[MRAS_STATE.started] = 1.0
+    hp = 1j * w_e / (1j * w_e + p.mras.w_c)
+    return {"psi_v": psi_r * hp, "psi_h": psi_r * hp}
+
+
 SPEC = ObserverSpec(
     name="mras",
     label="MRAS (Schauder)",
@@ -253,6 +264,7 @@ SPEC = ObserverSpec(
     correct_block=mras_correct_block,
     predict_block=mras_predict_block,
     dynamic_fields=mras_dynamic_fields,
+    steady_state=mras_steady_state,
     tune=(
         dim("mras_w_c", 2.0 * math.pi * 0.2, 2.0 * math.pi * 10.0, "LPI / high-pass corner, rad/s"),
         dim("mras_alpha_w", 15.0, 1500.0, "speed-loop bandwidth K_p, 1/s"),

@@ -96,6 +96,9 @@ FieldsOf = Callable[["Params"], tuple[list[Field], dict[str, str]]]
 FreezeNoise = Callable[["np.ndarray", "np.ndarray", float], None]
 SpeedBandwidth = Callable[["np.ndarray", "np.ndarray", float], float]
 IdleFields = Callable[["np.ndarray", float, float], dict[str, str]]
+# (st, params, w_e, psi_r) -> {state field: its steady value}: the state a linearisation
+# starts from where the plain match with the plant does not give it (e.g. a filter's)
+SteadyState = Callable[["np.ndarray", "Params", float, complex], dict[str, complex]]
 
 
 @dataclass(frozen=True)
@@ -119,7 +122,10 @@ class ObserverSpec:
     nan); ``idle_fields(c, w_e, T)`` the dynamic fields a step cannot move at a steady
     point of stator frequency w_e (electrical rad/s) and torque T (N m) under the
     constants c, each with why (they are left out of the maps: a neutral mode otherwise;
-    None: none)."""
+    None: none); ``steady_state(st, params, w_e, psi_r)`` marks the state vector ``st``
+    as running (in place) and returns the steady values of the fields the linearised map's
+    start cannot take from the plant alone, at stator frequency w_e and rotor flux psi_r
+    (synchronous frame; None: the plant's match is the whole start)."""
 
     name: str  # estimator.type
     label: str  # how tables and plots name it
@@ -137,3 +143,4 @@ class ObserverSpec:
     freeze_noise: FreezeNoise | None = field(default=None, compare=False)
     speed_bandwidth: SpeedBandwidth | None = field(default=None, compare=False)
     idle_fields: IdleFields | None = field(default=None, compare=False)
+    steady_state: SteadyState | None = field(default=None, compare=False)
