@@ -4,7 +4,7 @@
   one-process-per-node mode: the launcher names it within ``NAMED_WITHIN`` s of the kill
   and ends within ``ENDED_WITHIN`` s, no node process outlives it (no orphans, no hangs).
 * **A drive node stopped** (SIGTERM): named as that node's stop (exit code 143 after it
-  aborted the run for the others, or killed by SIGTERM if it was still importing), not
+  aborted the run for the others, or killed by SIGTERM if it was still starting), not
   a bystander's failure, within ``STOP_NAMED_WITHIN`` s (it waits up to 1 s for the others
   to acknowledge the abort, and up to 1 s for a peer while waiting for the start).
 * **The launcher killed** (SIGKILL): every node ends by itself (PR_SET_PDEATHSIG), none
@@ -54,6 +54,7 @@ ENDED_WITHIN = TIMEOUT + 2.0 + 7.0  # s to the launcher's exit: grace, then SIGT
 EARLY_END = 10.0  # launcher.EARLY_END: a node that ended (0) before the others, named late
 GONE_WITHIN = 5.0  # s for every node to end after the launcher was killed
 TRACE = re.compile(r"Traceback|RCLError|context is invalid")
+STALLED = "Timeout (0:00:"  # faulthandler: a node ended by its stop's deadline (StopFlag)
 
 
 @pytest.fixture(autouse=True)
@@ -221,6 +222,11 @@ def launcher_case(
         print(f"\norphan {left}: its output and stacks in {dump}", file=sys.stderr)
     assert not left and t_gone < GONE_WITHIN, (t_gone, left, text[-8000:])
     assert not TRACE.search(text), text[-4000:]
+    if STALLED in text:  # a node ended by its stop's deadline: keep its stacks
+        log = Path(os.environ.get("ROS_LOG_DIR") or "/tmp")
+        dump = log / f"stalled-{os.getpid()}-{len(list(log.glob('stalled-*')))}.txt"
+        dump.write_text(text, encoding="utf-8")
+        print(f"\na node ended by its stop's deadline: its stacks in {dump}", file=sys.stderr)
     return t_gone, text
 
 
@@ -444,6 +450,115 @@ def test_a_signal_while_the_main_thread_is_inside_the_wake_future_does_not_hang(
     assert out.returncode == 0 and out.stdout.split() == ["15", "True", "15"], out
 
 
+SLOW_NODE = """
+import sys, time
+from imdrive_ros.nodes.base import DriveNode
+from imdrive_ros.nodes.runtime import node_main
+class SlowStart(DriveNode):  # a start as slow as rclpy.init and numba's kernels under load
+    NAME = "slow_start"
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        print("constructing", flush=True)
+        time.sleep(60)
+sys.exit(node_main([SlowStart], ["slow_start"]))
+"""
+LAUNCHER = """
+import functools, os, subprocess, sys
+from imdrive_ros.cli.launch import _die_with_parent
+p = subprocess.Popen([sys.executable, "-c", sys.argv[1]], start_new_session=True,
+                     preexec_fn=functools.partial(_die_with_parent, os.getpid()))
+print(p.pid, flush=True)
+p.wait()
+"""
+
+
+def _exists(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
+def test_a_node_whose_launcher_dies_while_it_starts_ends_at_once(ros_domain):
+    """The orphan race's start-up window (issue 19): the launcher SIGKILLed while a node
+    is still being made (here a constructor that takes 60 s, as rclpy.init and the numba
+    kernels can under load). Its PDEATHSIG was recorded and acted on only after the
+    construction, so the node outlived its launcher for as long; now a stop before the
+    nodes are made ends the process at once (SIGTERM's default action)."""
+    launcher = subprocess.Popen(
+        [sys.executable, "-c", LAUNCHER, SLOW_NODE], stdout=subprocess.PIPE, text=True
+    )
+    node = None
+    try:
+        assert launcher.stdout is not None
+        node = int(launcher.stdout.readline())
+        assert launcher.stdout.readline().strip() == "constructing"
+        launcher.kill()
+        launcher.wait(timeout=10)
+        t_kill = time.monotonic()
+        while _exists(node) and time.monotonic() - t_kill < 5.0:
+            time.sleep(0.02)
+        gone = time.monotonic() - t_kill
+        assert not _exists(node), f"the node outlived its killed launcher by {gone:.1f} s"
+        assert gone < 2.0, gone
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+            launcher.wait(timeout=10)
+        if node is not None and _exists(node):
+            os.killpg(node, signal.SIGKILL)
+
+
+SLOW_STOP = """
+import ctypes, sys
+from imdrive_ros.nodes import runtime
+from imdrive_ros.nodes.base import DriveNode
+runtime.StopFlag.DEADLINE_S = 2.0
+class SlowStop(DriveNode):
+    NAME = "slow_stop"
+    said = False
+    def poll(self, now):
+        super().poll(now)
+        if not self.said:
+            self.said = True
+            print("spinning", flush=True)
+    def destroy_node(self):  # a teardown that blocks in C, the GIL held (DDS, say)
+        ctypes.PyDLL(None).sleep(60)
+sys.exit(runtime.node_main([SlowStop], ["slow_stop"]))
+"""
+
+
+def test_a_node_whose_teardown_blocks_after_a_stop_ends_within_the_deadline(ros_domain):
+    """The orphan race's last window (issue 19): after the stop signal every step is
+    bounded but the teardown (the DDS participant, the interpreter), which can block in C
+    (here: a sleep with the GIL held, so no Python thread can run either); with its
+    launcher dead nobody SIGKILLs such a node. Now the first stop signal arms a watchdog
+    that needs no GIL: the stacks go to stderr and the process ends (exit code 1)."""
+    proc = subprocess.Popen(
+        [sys.executable, "-c", SLOW_STOP],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stdout is not None
+        assert proc.stdout.readline().strip() == "spinning"
+        proc.send_signal(signal.SIGTERM)
+        t_stop = time.monotonic()
+        try:
+            _, err = proc.communicate(timeout=6.0)
+        except subprocess.TimeoutExpired:
+            pytest.fail("the node was still alive 6 s after its stop (blocked in its teardown)")
+        took = time.monotonic() - t_stop
+        assert proc.returncode == 1 and took < 5.0, (proc.returncode, took, err[-3000:])
+        assert "Timeout (0:00:02)!" in err and "in destroy_node" in err, err[-3000:]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+
+
 @pytest.mark.skipif(
     not os.environ.get("IMDRIVE_FAULT_CAMPAIGN"),
     reason="on demand with the fault campaign: IMDRIVE_FAULT_CAMPAIGN=30 (100 kills)",
@@ -458,6 +573,7 @@ def test_launcher_kill_campaign_under_load(files, ros_domain, tmp_path):
     rng = random.Random(int(os.environ.get("IMDRIVE_FAULT_SEED", "2024")))
     burn = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(2)]
     gone = []
+    stalled = 0  # nodes ended by their stop's deadline (StopFlag.DEADLINE_S), not by themselves
     try:
         for i in range(n):
             made = []
@@ -468,7 +584,9 @@ def test_launcher_kill_campaign_under_load(files, ros_domain, tmp_path):
                 return made[-1][0]
 
             try:
-                gone.append(launcher_case(start, files, rng.uniform(0.0, 1.0))[0])
+                t_gone, text = launcher_case(start, files, rng.uniform(0.0, 1.0))
+                gone.append(t_gone)
+                stalled += text.count(STALLED)
             finally:
                 for run, fd in made:
                     run.cleanup()
@@ -480,7 +598,8 @@ def test_launcher_kill_campaign_under_load(files, ros_domain, tmp_path):
     g = np.array(gone)
     print(
         f"\nlauncher killed {n} times under load: every node gone within {g.max():.2f} s "
-        f"(mean {g.mean():.2f}, median {np.median(g):.2f}); 0 orphans, 0 tracebacks"
+        f"(mean {g.mean():.2f}, median {np.median(g):.2f}); 0 orphans, 0 tracebacks; "
+        f"{stalled} node(s) ended by their stop's deadline"
     )
 
 
@@ -492,11 +611,16 @@ def test_a_repeated_pdeathsig_does_not_skip_the_abort_but_a_later_signal_ends_at
     from imdrive_ros.nodes import runtime
 
     exits: list[int] = []
+    armed: list[float] = []  # the stop's deadline (faulthandler's watchdog), not armed here
     monkeypatch.setattr(runtime.os, "_exit", exits.append)
+    monkeypatch.setattr(
+        runtime.faulthandler, "dump_traceback_later", lambda t, exit: armed.append(t)
+    )
     stop = runtime.StopFlag()
     stop.handler(signal.SIGTERM, None)
     stop.handler(signal.SIGTERM, None)  # the repeat: the run is still aborted in order
     assert stop() and stop.signum == signal.SIGTERM and exits == []
+    assert armed == [stop.DEADLINE_S]  # the first signal arms the deadline, once
     stop.handler(signal.SIGINT, None)  # another signal: at once
     assert exits == [128 + signal.SIGINT]
     stop._t_first -= stop.REPEAT_S

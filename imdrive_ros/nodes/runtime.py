@@ -12,6 +12,7 @@ cuts it short) while its context is still valid.
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import math
 import os
 import signal
@@ -69,27 +70,50 @@ class StopFlag:
     that lock for ever; nor by completing the future from that thread (it schedules the
     future's callbacks on the executor from outside its thread): either left a node alive
     after its launcher was killed (the issue: 1 run in ~20 under load; the second: once
-    in ~35 runs here)."""
+    in ~35 runs here).
+
+    **A stop ends the process within** ``DEADLINE_S``: the first signal also arms
+    faulthandler's watchdog (``dump_traceback_later(exit=True)``, a C thread that needs
+    neither the GIL nor the main thread), which writes every thread's Python stack to
+    stderr and ends the process (exit code 1) if it is still alive then. What follows a
+    stop is bounded step by step (the abort's acknowledgements, :data:`PEER_WAIT`) except
+    the teardown of the DDS participant and of the interpreter, which can block (e.g. on a
+    shared-memory port of Fast DDS left locked or half made by a killed process): with no
+    launcher left to SIGKILL it, such a node was an orphan for ever. A node that ends a live
+    run in order on the stop (:meth:`DriveNode.end_on_stop`) calls :meth:`keep_going`."""
 
     REPEAT_S = 0.5
     DELIVER_S = 0.02
+    DEADLINE_S = 4.0  # s from the first stop signal to the end of the process, at most
 
     def __init__(self) -> None:
         self.signum: int | None = None
         self._t_first = 0.0
         self._future: Future | None = None
+        self.kept = False  # the process went on after the stop (keep_going)
 
     def __call__(self) -> bool:
         return self.signum is not None
 
     def handler(self, signum: int, frame: FrameType | None) -> None:
-        """Record ``signum`` (the signal thread; touches nothing else)."""
+        """Record ``signum`` and arm the deadline (the signal thread; touches nothing else)."""
         if self.signum is not None:
             if signum == self.signum and time.monotonic() - self._t_first < self.REPEAT_S:
                 return
             os._exit(128 + signum)
         self._t_first = time.monotonic()
         self.signum = signum
+        self.arm()
+
+    def arm(self) -> None:
+        """End the process (stacks on stderr, exit code 1) if it is alive in ``DEADLINE_S``."""
+        faulthandler.dump_traceback_later(self.DEADLINE_S, exit=True)
+
+    def keep_going(self) -> None:
+        """The process goes on after the stop (a live run ends in order): no deadline until
+        :meth:`arm` again."""
+        self.kept = True
+        faulthandler.cancel_dump_traceback_later()
 
     def wakes(self, future: Future) -> Future:
         """Complete ``future`` too when a signal comes (now, if one came); returns it."""
@@ -104,15 +128,16 @@ class StopFlag:
             f.set_result(self.signum)
 
     def install(self) -> StopFlag:
-        """Take SIGINT / SIGTERM (from the main thread, before ``rclpy.init``): the Python
-        handler does nothing, a daemon thread reads the wakeup pipe and calls
-        :meth:`handler`."""
+        """Take SIGINT / SIGTERM (from the main thread): the Python handler does nothing,
+        a daemon thread reads the wakeup pipe and calls :meth:`handler`. The pipe and its
+        reader come first: a signal between two of these calls either keeps its default
+        action (the process ends) or is recorded, never lost."""
         r, w = os.pipe()
         os.set_blocking(w, False)
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, _ignore)
         signal.set_wakeup_fd(w, warn_on_full_buffer=False)
         threading.Thread(target=self._watch, args=(r,), name="signals", daemon=True).start()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, _ignore)
         return self
 
     def _watch(self, fd: int) -> None:
@@ -124,6 +149,19 @@ class StopFlag:
 
 def _ignore(signum: int, frame: FrameType | None) -> None:
     """The Python-level handler of SIGINT / SIGTERM (:meth:`StopFlag.install`)."""
+
+
+def end_on_signals() -> None:
+    """SIGINT / SIGTERM end the process at once (their default action, by the kernel),
+    until :meth:`StopFlag.install` takes them: :func:`node_main` while the nodes start.
+
+    A stop that comes then has no run to cut (the node has not reported ready; the others
+    cannot have started one with it), and a start is slow (``rclpy.init``, the numba
+    kernels, seconds under load) and runs in C most of the time: a signal recorded then
+    was acted on only after the construction, and a node whose launcher was killed in that
+    window outlived it for as long (issue 19's orphan race, the start-up window)."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_DFL)
 
 
 def spin_nodes(
@@ -157,6 +195,8 @@ def spin_nodes(
                 ending = any([n.end_on_stop() for n in nodes])
                 if not ending:
                     return 130
+                if isinstance(stop, StopFlag):
+                    stop.keep_going()
             if wake is None or wake.done():
                 wake = Future()
                 for n in nodes:
@@ -254,9 +294,10 @@ def node_main(classes: Sequence[type[DriveNode]], argv: list[str] | None = None)
     error), 2 bad parameters, 3 a drive fault of a node of this process (e.g. the
     inverter's over-current trip; it aborted the run for the others), 128 + the signal
     number (130 SIGINT, 143 SIGTERM) stopped by that signal while a run went or others
-    waited for it: it aborted the run for every node first (:func:`stop_nodes`).
+    waited for it: it aborted the run for every node first (:func:`stop_nodes`). Stopped
+    while the nodes are still being made: killed by that signal (:func:`end_on_signals`).
     """
-    stop = StopFlag().install()  # before rclpy.init: see the module docstring
+    end_on_signals()  # while starting: a stop ends the process at once (no run to cut)
     argv = sys.argv if argv is None else argv
     names = "+".join(c.NAME for c in classes)
     ap = argparse.ArgumentParser(prog=names, description="imdrive lock-step node(s)")
@@ -274,12 +315,15 @@ def node_main(classes: Sequence[type[DriveNode]], argv: list[str] | None = None)
         try:
             for cls in classes:
                 nodes.append(cls())
-                if stop.signum is not None:
-                    return 128 + stop.signum  # stopped while starting: no run to cut
         except Exception as exc:  # noqa: BLE001 - bad parameters, scenario, ...
             print(f"{names}: {exc}", file=sys.stderr)
             return 2
+        # from here on a stop aborts the run (or the wait for it) in order: spin_nodes
+        # sees the signal within StopFlag.DELIVER_S
+        stop = StopFlag().install()
         code = spin_nodes(nodes, make_executor(opts.executor), opts.wall_limit, stop=stop)
+        if stop.kept:
+            stop.arm()  # the live run ended in order (keep_going): the teardown is bounded
         if code == 0 and stop.signum is not None:
             name = signal.Signals(stop.signum).name
             print(f"{names}: stopped by {name}: the live run ended in order", file=sys.stderr)
