@@ -405,6 +405,43 @@ def test_record_subprocess_sigint(tmp_path, ros_env):
     run_check_bag(path)
 
 
+SLOW_RECORDER = """
+import sys, time
+from imdrive_ros.nodes import recorder
+texts = recorder.Recorder._texts
+def slow(self, *args):  # a start as slow as the params, scenario and node under load
+    print("starting", flush=True)
+    time.sleep(60)
+    return texts(self, *args)
+recorder.Recorder._texts = slow
+sys.exit(recorder.main(["recorder", "--ros-args", "-p", "bag:=" + sys.argv[1]]))
+"""
+
+
+def test_a_recorder_stopped_before_its_bag_ends_at_once(tmp_path, ros_env):
+    """A stop that comes while the recorder starts, before its bag folder is made, ends it
+    at once (killed by SIGTERM, no bag): it waited for the end of the start, however long
+    (issue 19's orphan race: a recorder whose launcher was killed then outlived it). Once
+    the bag is made a stop still drains and closes it (the test below)."""
+    _, env = ros_env
+    path = tmp_path / "bag"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", SLOW_RECORDER, str(path)], env=env, stdout=subprocess.PIPE
+    )
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == b"starting"
+        proc.send_signal(signal.SIGTERM)
+        try:
+            rc = proc.wait(timeout=3.0)
+        except subprocess.TimeoutExpired:
+            pytest.fail("the recorder was still starting 3 s after SIGTERM")
+        assert rc == -signal.SIGTERM and not path.exists(), rc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5)
+
+
 def test_record_subprocess_sigterm_without_messages(tmp_path, ros_env):
     """SIGTERM also closes the bag cleanly (exit 0), even with nothing recorded."""
     _, env = ros_env

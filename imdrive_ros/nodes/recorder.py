@@ -34,7 +34,8 @@ Parameters:
   callbacks) or ``single`` (``SingleThreadedExecutor``, about 5x the overhead per message).
 
 SIGINT / SIGTERM: drain, close the bag (MCAP summary and ``metadata.yaml``), exit 0. A
-second signal skips the drain. A hard kill (SIGKILL, power loss) leaves no
+second signal skips the drain. Before the bag folder is made (the start) a stop ends the
+process at once (killed by the signal; nothing was recorded). A hard kill (SIGKILL, power loss) leaves no
 ``metadata.yaml`` and loses the open chunk (up to ~1 MiB uncompressed of the newest
 messages); ``imdrive bag reindex BAG`` recovers the rest.
 """
@@ -114,7 +115,12 @@ class Recorder(Node):
     """
 
     def __init__(
-        self, node_name: str = "recorder", *, context: Context | None = None, **overrides: Any
+        self,
+        node_name: str = "recorder",
+        *,
+        context: Context | None = None,
+        before_bag: Callable[[], None] | None = None,
+        **overrides: Any,
     ) -> None:
         super().__init__(
             node_name,
@@ -185,6 +191,8 @@ class Recorder(Node):
             elif name not in wanted:
                 self._pending.append(name)
 
+        if before_bag is not None:  # main(): from here on a stop closes the bag
+            before_bag()
         self.writer = BagWriter(bag, params_text, scenario_text)
         self.bag = self.writer.path
         self._subs: dict[str, Subscription] = {}
@@ -342,6 +350,13 @@ class _StopFlag:
 
 
 def main(args: list[str] | None = None) -> int:
+    # Until the bag is made a stop ends the process at once (SIGINT's and SIGTERM's default
+    # action): nothing is recorded yet, and the start (rclpy.init, the node, the params and
+    # scenario files) can be slow or block in C, where a signal only recorded would wait
+    # for it (a recorder whose launcher was killed then outlived it). From the bag on, a
+    # stop drains and closes it (_StopFlag).
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_DFL)
     args = sys.argv if args is None else args
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -349,12 +364,15 @@ def main(args: list[str] | None = None) -> int:
         print(f"recorder: {exc}", file=sys.stderr)
         return 2
     stop = _StopFlag()
-    signal.signal(signal.SIGINT, stop.handler)
-    signal.signal(signal.SIGTERM, stop.handler)
+
+    def take_signals() -> None:
+        signal.signal(signal.SIGINT, stop.handler)
+        signal.signal(signal.SIGTERM, stop.handler)
+
     rec = None
     try:
         try:
-            rec = Recorder()
+            rec = Recorder(before_bag=take_signals)
         except (ValueError, FileExistsError, OSError, ParameterError) as exc:
             print(f"recorder: {exc}", file=sys.stderr)  # one line, no traceback
             return 2
