@@ -59,12 +59,13 @@ STALLED = "Timeout (0:00:"  # faulthandler: a node ended by its stop's deadline 
 
 @pytest.fixture(autouse=True)
 def udp_only(monkeypatch):
-    """Fast DDS over UDP only in these tests (``FASTDDS_BUILTIN_TRANSPORTS``): a process
-    killed while it creates a shared-memory port leaves it at size 0 in /dev/shm, and every
-    later participant that picks that port spins forever in boost's open_or_create
-    (seen here once: a later test hung in ``rcl_node_init``). Without shared memory the
-    kills leave nothing behind; what is tested (naming, orphans, recovery) does not depend
-    on the transport."""
+    """``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` in these tests, meant to keep Fast DDS off
+    shared memory: a process killed while it creates a shared-memory port leaves it at size
+    0 in /dev/shm, and every later participant that picks that port spins forever in
+    boost's open_or_create (seen here: a later test hung in ``rcl_node_init``). Measured
+    since: under ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` rmw_fastrtps keeps shared
+    memory anyway (an XML profile neither), so the ``ros_domain`` fixture removes such
+    stale ports before each test (conftest.stale_shm_ports)."""
     monkeypatch.setenv("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
 
 
@@ -626,3 +627,24 @@ def test_a_repeated_pdeathsig_does_not_skip_the_abort_but_a_later_signal_ends_at
     stop._t_first -= stop.REPEAT_S
     stop.handler(signal.SIGTERM, None)  # the same one later (a second Ctrl-C): at once
     assert exits == [128 + signal.SIGINT, 128 + signal.SIGTERM]
+
+
+def test_a_stale_shared_memory_port_is_found_and_one_in_use_is_not():
+    """conftest.stale_shm_ports: a zero-size port file nobody holds is stale (a Fast DDS
+    participant would spin on it forever); the same file held open by a process is not,
+    nor is a lock companion (``_el``) or a port with its segment."""
+    from conftest import stale_shm_ports
+
+    shm = Path("/dev/shm")
+    stale, held, lock = shm / "fastrtps_port1", shm / "fastrtps_port2", shm / "fastrtps_port3_el"
+    for f in (stale, held, lock):
+        f.write_bytes(b"")
+    try:
+        with held.open("rb"):
+            found = stale_shm_ports()
+            assert stale in found
+            assert held not in found and lock not in found
+        assert held in stale_shm_ports()  # no longer held
+    finally:
+        for f in (stale, held, lock):
+            f.unlink(missing_ok=True)
