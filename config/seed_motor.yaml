@@ -88,6 +88,7 @@
       ekf_v_noise: 1.4      # V rms over a sample, EKF voltage model error: q_i = (b T_s v_noise)^2 (1.0e-4 here)
       ekf_eta_noise: 0.04724  # EKF flux model error, relative eta error: q_psi = (eta_noise eta psi_r_nom T_s)^2 (1.0e-9 here)
       ekf_a_noise: 1.042    # EKF speed random walk, x rated acceleration: q_w = (a_noise n_p T_rated T_s/J)^2 (0.01 here)
+      ekf_eta_rate: 0.0     # 1/s, EKF with R_r in its state (E6): R_r's relative rate of change, q_eta = (rate eta T_s)^2; 0 = off (the rule's value 0.005: docs/asmo_robustness.md §13)
       # textbook SMO: tuned by imdrive tune (ES-PSO, docs/tuning.md)
       smo_g: 0.835          # textbook SMO fixed flux gain (1: flux observer = current model, K2 = 0; before 1.0)
       smo_rho_p: 0.112      # textbook SMO one-sample loop gain of K_p: K_p = rho_p Phi/(c K1 T_s), < 1 (0.00332 here; before 0)

@@ -226,3 +226,36 @@ def test_mras_models_agree_when_given_the_true_speed(runs):
             mag.append(abs(s["psi_v"]) / abs(s["psi_h"]) - 1.0)
     assert np.degrees(np.abs(ang).max()) < 0.3
     assert np.abs(mag).max() < 0.005
+
+
+EKF_RR_RATE = 0.005  # 1/s: estimator.ekf_eta_rate by its rule (docs/asmo_robustness.md §13)
+HOT_ROTOR_1440 = """scenario:
+  name: ekf_rr_1440
+  t_end: 5.0
+  speed_reference: [[0.0, 0.0], [0.3, 0.0], [0.8, 1440.0]]
+  load_torque: [[0.0, 0.0], [1.5, 0.0], [1.5, 7.2]]
+  plant_events: [{t: 0.0, param: R_r, scale: 1.3, ramp: 0.0}]
+  windows: [{name: late, t0: 4.5, t1: 5.0}]
+"""
+
+
+def test_ekf_with_rr_in_its_state_moves_rr_toward_a_hot_rotor():
+    """(E6), closed loop sensorless, plant R_r x1.3, rated load at 1440 rpm (where the load
+    step's transient carries R_r; docs/asmo_robustness.md §13): with R_r in the state the
+    estimate ends above 1.15 x nominal (measured 1.21; the plain EKF's stays 1.0) and the
+    speed bias of the late window is less than half the plain EKF's (measured +6.6 against
+    +18.7 rpm, the rated slip's 0.3 x 59 rpm). Not a tracking proof: §13 shows the estimate
+    moving the wrong way at 300-750 rpm and for a cold rotor (x0.7) at 1440 rpm."""
+    sc = parse_scenario(HOT_ROTOR_1440, n_rated_rpm=1440.0, T_rated=7.2, source="ekf_rr")
+    out = {}
+    for rate in (0.0, EKF_RR_RATE):
+        p = load_params({"estimator.type": "ekf", "estimator.ekf_eta_rate": rate})
+        r = simulate(p, sc, sensored=False)
+        assert r.error is None, r.error
+        m = _window(r, "late")
+        bias = float(((r["w_m_hat"] - r["w_m"]) * RPM)[m].mean())
+        out[rate] = (bias, float(r["R_r_hat"][-1] / p.motor.R_r))
+    (bias_off, rr_off), (bias_on, rr_on) = out[0.0], out[EKF_RR_RATE]
+    assert rr_off == 1.0 and 16.0 < bias_off < 21.0, out
+    assert 1.15 < rr_on < 1.4, out
+    assert abs(bias_on) < 0.5 * abs(bias_off), out

@@ -399,6 +399,10 @@ class EkfParams(_Group):
         "EKF: speed random walk, fraction of the rated acceleration n_p T_rated/J over a "
         "sample: q_w = (a_noise n_p T_rated T_s/J)^2 (E5)"
     )
+    eta_rate: float = _nonneg(
+        "EKF: R_r in the state (E6), the relative rate of change of R_r per second its random "
+        "walk allows: q_eta = (eta_rate eta T_s)^2 per sample; 0 = off (the 5-state EKF)"
+    )
 
 
 @dataclass(frozen=True)

@@ -272,6 +272,11 @@ class ObserverMap:
         self.cov = name == "ekf"
         if self.cov:
             nx = len(lay)
+            if len(self.st0) != nx + nx * nx:
+                raise ValueError(
+                    "the linearised map does not carry the EKF's R_r state "
+                    "(estimator.ekf_eta_rate > 0, ekf.py (E6)): set it to 0"
+                )
             self.tri = np.triu_indices(nx)
             self.nx = nx
             names += [f"P{r}{s}" for r, s in zip(*self.tri)]

@@ -1,4 +1,4 @@
-"""Extended Kalman filter for speed and rotor flux, docs/design.md §4.3: a baseline.
+"""Extended Kalman filter for speed, rotor flux (and R_r, (E6)), docs/design.md §4.3: a baseline.
 
 State x = [i_sa, i_sb, psi_ra, psi_rb, w_r], input v_s (held over the period), measurement
 y = i_s (H = [I_2 0]). Process model: eq. (1)-(2) with the speed a random walk,
@@ -40,6 +40,28 @@ Noise covariances from physical noise levels and the motor data (per sample, T =
 ratios Q/R set the gain, so ``ekf_i_noise`` is the sensor's datum and the other three are
 the tuning. The forms are per sample, like the filter: at another T_s they keep the
 physical errors, not the continuous-time intensities.
+
+R_r in the state (the baseline's standard adaptive form, ``estimator.ekf_eta_rate`` > 0;
+off by default, and then the filter above is run bit for bit). As commonly written, the
+sixth-order EKF of speed and rotor resistance (e.g. Kim, Sul and Park, IEEE TIA 1994, and
+Barut, Bogosyan and Gokasan, IEEE TIE 2007, who estimate R_r with the speed; the exact
+forms differ: here the textbook one) takes x = [i_sa, i_sb, psi_ra, psi_rb, w_r, eta],
+eta = R_r/L_r a random walk like the speed, (1)-(2) at eta_hat, and adds to (E2) the column
+
+    d(di_s/dt)/d eta = c·(psi_r - L_m·i_s),  d(dpsi_r/dt)/d eta = L_m·i_s - psi_r,
+    deta/dt = 0  (+ noise q_eta = (eta_rate·eta_nom·T)² per sample)                   (E6)
+
+eta_rate: the relative rate of change of R_r per second the random walk allows, a thermal
+datum like the other noise levels (its rule, docs/asmo_robustness.md §13: R_r's whole
+thermal range, ±30 %, within a minute, the fastest a small motor's rotor heats: 0.005/s).
+While the gate is closed eta is held like the speed (its gain row, covariance row/column
+and q_eta zero); when it opens P_ee starts at (P0_ETA_REL·eta_nom)², the thermal range.
+eta_hat is clamped to ETA_CLAMP = 0.5-2 x eta_nom: a rotor between -40 and +200 °C is
+within about 0.75-1.6 x its 20 °C resistance, so outside the clamp the estimate has left
+the physics (along the direction a steady state cannot observe, below) and would drag the
+flux model (time constant 1/eta) with it. The published R_r is L_r·eta_hat. In a steady
+state eta and w_r are not separable (only the slip's R_r/s enters the impedance): what the
+filter learns of eta comes from transients (docs/asmo_robustness.md §13 measures it).
 
 Tuning (how the defaults were chosen). R = 0.05² A² is the design's measurement
 variance (a 0.05 A rms sensor; a noise-free simulation still has model error, which the
@@ -107,18 +129,24 @@ class EkfConst(NamedTuple):
     q_i: int = 7
     q_psi: int = 8
     q_w: int = 9
+    n: int = 10  # states: 5, or 6 with R_r in the state (E6)
+    q_eta: int = 11
+    eta_min: int = 12
+    eta_max: int = 13
 
 
 EKF_CONST = EkfConst()
 
 
 P0_W = 100.0  # (rad/s)²: speed variance when the gate opens
+ETA = 5  # (E6): the index of eta in x (after the layout's five states)
+P0_ETA_REL = 0.3  # (E6): eta's standard deviation when the gate opens, x eta_nom
+ETA_CLAMP = (0.5, 2.0)  # (E6): eta_hat within these multiples of eta_nom
 
 
-def ekf_f_py(x0, x1, x2, x3, w, c, v_re, v_im):
-    """(1)-(2): derivatives of i_s and psi_r (real arithmetic)."""
+def ekf_f_py(x0, x1, x2, x3, w, eta, c, v_re, v_im):
+    """(1)-(2): derivatives of i_s and psi_r (real arithmetic) at this eta."""
     a_s = c[EKF_CONST.a_s]
-    eta = c[EKF_CONST.eta]
     Lm = c[EKF_CONST.L_m]
     cc = c[EKF_CONST.cc]
     r_re = eta * (x2 - Lm * x0)
@@ -135,7 +163,9 @@ _f = _kernels.jit(ekf_f_py)
 
 
 def ekf_correct_py(x, P, c, i_re, i_im, gate_open):
-    """(E3); mutates x and P."""
+    """(E3); mutates x and P (n = len(x): 5, or 6 with eta (E6)). With the gate closed
+    the speed (and eta) are held: gain rows, covariance rows and columns zero."""
+    N = x.shape[0]
     R = c[EKF_CONST.R]
     s00 = P[0, 0] + R
     s01 = P[0, 1]
@@ -148,48 +178,55 @@ def ekf_correct_py(x, P, c, i_re, i_im, gate_open):
     i11 = s00 / det
     y0 = i_re - x[EKF_STATE.i_re]
     y1 = i_im - x[EKF_STATE.i_im]
-    K = np.empty((5, 2))
-    n = 5 if gate_open else 4
-    for r in range(5):
+    K = np.empty((N, 2))
+    n = N if gate_open else 4
+    for r in range(N):
         K[r, 0] = P[r, 0] * i00 + P[r, 1] * i10
         K[r, 1] = P[r, 0] * i01 + P[r, 1] * i11
     if not gate_open:
-        K[4, 0] = 0.0
-        K[4, 1] = 0.0
+        for r in range(4, N):
+            K[r, 0] = 0.0
+            K[r, 1] = 0.0
     for r in range(n):
         x[r] += K[r, 0] * y0 + K[r, 1] * y1
+    if N > ETA:  # (E6): eta_hat within the clamps
+        x[ETA] = min(max(x[ETA], c[EKF_CONST.eta_min]), c[EKF_CONST.eta_max])
     # P = (I - K H) P, then symmetrised
-    Q = np.empty((5, 5))
-    for r in range(5):
-        for s in range(5):
+    Q = np.empty((N, N))
+    for r in range(N):
+        for s in range(N):
             Q[r, s] = P[r, s] - K[r, 0] * P[0, s] - K[r, 1] * P[1, s]
-    for r in range(5):
-        for s in range(5):
+    for r in range(N):
+        for s in range(N):
             P[r, s] = 0.5 * (Q[r, s] + Q[s, r])
     if not gate_open:
-        for r in range(5):
-            P[4, r] = 0.0
-            P[r, 4] = 0.0
+        for k in range(4, N):
+            for r in range(N):
+                P[k, r] = 0.0
+                P[r, k] = 0.0
 
 
 def ekf_predict_py(x, P, c, v_re, v_im, gate_open):
-    """(E4) with the Heun/RK2 state step; mutates x and P."""
+    """(E4) with the Heun/RK2 state step; mutates x and P (n = len(x): 5, or 6 with eta
+    (E6), whose column of A is zero while the gate is closed, as the speed's)."""
+    N = x.shape[0]
     h = c[EKF_CONST.T_s]
     i_re = x[EKF_STATE.i_re]
     i_im = x[EKF_STATE.i_im]
     p_re = x[EKF_STATE.psi_re]
     p_im = x[EKF_STATE.psi_im]
     w = x[EKF_STATE.w_r]
-    a1, a2, a3, a4 = _f(i_re, i_im, p_re, p_im, w, c, v_re, v_im)
+    eta = x[ETA] if N > ETA else c[EKF_CONST.eta]
+    a1, a2, a3, a4 = _f(i_re, i_im, p_re, p_im, w, eta, c, v_re, v_im)
     b1, b2, b3, b4 = _f(
-        i_re + h * a1, i_im + h * a2, p_re + h * a3, p_im + h * a4, w, c, v_re, v_im
+        i_re + h * a1, i_im + h * a2, p_re + h * a3, p_im + h * a4, w, eta, c, v_re, v_im
     )
     # Jacobian (E2) at the corrected state, times h
-    eta = c[EKF_CONST.eta]
     cc = c[EKF_CONST.cc]
-    a_1 = c[EKF_CONST.a_s] + cc * c[EKF_CONST.L_m] * eta
-    eLm = eta * c[EKF_CONST.L_m]
-    A = np.zeros((5, 5))
+    Lm = c[EKF_CONST.L_m]
+    a_1 = c[EKF_CONST.a_s] + cc * Lm * eta
+    eLm = eta * Lm
+    A = np.zeros((N, N))
     A[0, 0] = -a_1
     A[0, 2] = cc * eta
     A[0, 3] = cc * w
@@ -207,32 +244,39 @@ def ekf_predict_py(x, P, c, v_re, v_im, gate_open):
         A[1, 4] = -cc * p_re
         A[2, 4] = -p_im
         A[3, 4] = p_re
+        if N > ETA:  # (E6): the eta column, d f/d eta
+            d_re = p_re - Lm * i_re
+            d_im = p_im - Lm * i_im
+            A[0, ETA] = cc * d_re
+            A[1, ETA] = cc * d_im
+            A[2, ETA] = -d_re
+            A[3, ETA] = -d_im
     hh = 0.5 * h
     x[EKF_STATE.i_re] = i_re + hh * (a1 + b1)
     x[EKF_STATE.i_im] = i_im + hh * (a2 + b2)
     x[EKF_STATE.psi_re] = p_re + hh * (a3 + b3)
     x[EKF_STATE.psi_im] = p_im + hh * (a4 + b4)
     # F = I + hA + (hA)²/2
-    F = np.empty((5, 5))
-    for r in range(5):
-        for s in range(5):
+    F = np.empty((N, N))
+    for r in range(N):
+        for s in range(N):
             acc = 0.0
-            for k in range(5):
+            for k in range(N):
                 acc += A[r, k] * A[k, s]
             F[r, s] = h * A[r, s] + hh * h * acc
         F[r, r] += 1.0
     # P = F P F' + Q
-    FP = np.empty((5, 5))
-    for r in range(5):
-        for s in range(5):
+    FP = np.empty((N, N))
+    for r in range(N):
+        for s in range(N):
             acc = 0.0
-            for k in range(5):
+            for k in range(N):
                 acc += F[r, k] * P[k, s]
             FP[r, s] = acc
-    for r in range(5):
-        for s in range(r, 5):
+    for r in range(N):
+        for s in range(r, N):
             acc = 0.0
-            for k in range(5):
+            for k in range(N):
                 acc += FP[r, k] * F[s, k]
             P[r, s] = acc
             P[s, r] = acc
@@ -242,25 +286,32 @@ def ekf_predict_py(x, P, c, v_re, v_im, gate_open):
     P[3, 3] += c[EKF_CONST.q_psi]
     if gate_open:
         P[4, 4] += c[EKF_CONST.q_w]
+        if N > ETA:
+            P[ETA, ETA] += c[EKF_CONST.q_eta]
 
 
 ekf_correct = _kernels.jit(ekf_correct_py)
 ekf_predict = _kernels.jit(ekf_predict_py)
-N_X = len(EKF_STATE)  # the state vector of the blocks: x, then P row by row
+N_X = len(EKF_STATE)  # the state vector of the blocks: x, then P row by row (n = N_X)
+N_X_ETA = N_X + 1  # ... with R_r in the state (E6): x = [.., w_r, eta], P 6 x 6
 
 
 def ekf_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
     """The estimator interface's correct: the gate on |psi_hat| (P_ww starts at P0_W when
-    it opens), (E3), the estimate. Returns NONFINITE when the state is no longer finite, else
-    0."""
-    x = st[:N_X]
-    P = st[N_X:].reshape((N_X, N_X))
+    it opens; P_ee at (P0_ETA_REL eta_nom)² with eta (E6)), (E3), the estimate. Returns
+    NONFINITE when the state is no longer finite, else 0."""
+    n = int(c[EKF_CONST.n])
+    x = st[:n]
+    P = st[n:].reshape((n, n))
     p_re = x[EKF_STATE.psi_re]
     p_im = x[EKF_STATE.psi_im]
     was_open = g[BASE_STATE.gate_open] != 0.0
     gate = gate_update(g, gc, math.sqrt(p_re * p_re + p_im * p_im))
     if gate and not was_open:
         P[4, 4] = P0_W
+        if n > ETA:
+            s_eta = P0_ETA_REL * c[EKF_CONST.eta]
+            P[ETA, ETA] = s_eta * s_eta
     ekf_correct(x, P, c, i_re, i_im, gate)
     w_r = x[EKF_STATE.w_r]
     p_re = x[EKF_STATE.psi_re]
@@ -280,7 +331,7 @@ def ekf_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
         ih_im,
         i_re,
         i_im,
-        gc[BASE_CONST.R_r],
+        gc[BASE_CONST.L_r] * x[ETA] if n > ETA else gc[BASE_CONST.R_r],
         gate,
     )
     return 0 if math.isfinite(w_r + p_re + p_im) else NONFINITE
@@ -288,8 +339,9 @@ def ekf_correct_block_py(st, c, g, gc, i_re, i_im, w_m_meas, o):
 
 def ekf_predict_block_py(st, c, g, gc, v_re, v_im):
     """(E4) and the angle."""
-    x = st[:N_X]
-    P = st[N_X:].reshape((N_X, N_X))
+    n = int(c[EKF_CONST.n])
+    x = st[:n]
+    P = st[n:].reshape((n, n))
     ekf_predict(x, P, c, v_re, v_im, g[BASE_STATE.gate_open] != 0.0)
     advance_theta(g, gc)
 
@@ -307,6 +359,12 @@ def noise_covariances(params: Params) -> tuple[float, float, float, float]:
         (e.eta_noise * m.eta * params.psi_r_nom * T) ** 2,
         (e.a_noise * m.n_p * m.T_rated * T / m.J) ** 2,
     )
+
+
+def eta_noise_covariance(params: Params) -> float:
+    """q_eta of (E6), per sample: (eta_rate·eta_nom·T_s)² (0: R_r not in the state)."""
+    m, e, T = params.motor, params.ekf, params.drive.T_s
+    return (e.eta_rate * m.eta * T) ** 2
 
 
 def ekf_dynamic_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
@@ -349,6 +407,8 @@ class EKF(ObserverBase, spec=SPEC):
         T_s = params.drive.T_s
         super().__init__(params)
         R, q_i, q_psi, q_w = noise_covariances(params)
+        q_eta = eta_noise_covariance(params)
+        n = N_X_ETA if params.ekf.eta_rate > 0.0 else N_X  # (E6): R_r in the state
         self._c = new_vector(
             EKF_CONST,
             a_s=m.a_s,
@@ -361,20 +421,24 @@ class EKF(ObserverBase, spec=SPEC):
             q_i=q_i,
             q_psi=q_psi,
             q_w=q_w,
+            n=float(n),
+            q_eta=q_eta,
+            eta_min=ETA_CLAMP[0] * m.eta,
+            eta_max=ETA_CLAMP[1] * m.eta,
         )
-        self._st = np.concatenate(
-            [
-                new_vector(EKF_STATE, i_re=0.0, i_im=0.0, psi_re=0.0, psi_im=0.0, w_r=0.0),
-                np.diag([1.0, 1.0, 1e-2, 1e-2, 0.0]).ravel(),
-            ]
-        )
-        self._x = self._st[:N_X]  # views: the state and the covariance
-        self._P = self._st[N_X:].reshape((N_X, N_X))
+        x0 = new_vector(EKF_STATE, i_re=0.0, i_im=0.0, psi_re=0.0, psi_im=0.0, w_r=0.0)
+        P0 = [1.0, 1.0, 1e-2, 1e-2, 0.0]
+        if n == N_X_ETA:  # eta starts at the nameplate, held (P_ee = 0) until the gate opens
+            x0 = np.append(x0, m.eta)
+            P0.append(0.0)
+        self._st = np.concatenate([x0, np.diag(P0).ravel()])
+        self._x = self._st[:n]  # views: the state and the covariance
+        self._P = self._st[n:].reshape((n, n))
 
     @property
     def covariance(self) -> np.ndarray:
         return self._P.copy()
 
     def _diverged(self) -> None:
-        ih_re, ih_im, p_re, p_im, w_r = self._x.tolist()  # in the order of EX
+        ih_re, ih_im, p_re, p_im, w_r = self._x[:N_X].tolist()  # in the order of EX
         check_finite("EKF state (diverged)", w_r, p_re, p_im)
