@@ -36,7 +36,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ._kernels import clarke, inv_clarke, jit, new_vector
-from .errors import check_finite
+from .errors import INPUT, check_finite
 from .inverter import dead_time_comp
 from .params import Params
 
@@ -351,10 +351,10 @@ class DSFOC:
 
     @staticmethod
     def _check(i_s_ab: complex, w_m_ref: float, w_m: float, psi_r_hat_ab: complex) -> None:
-        check_finite("controller input i_s_ab", i_s_ab.real, i_s_ab.imag)
-        check_finite("controller input w_m (speed feedback)", w_m)
-        check_finite("controller input w_m_ref", w_m_ref)
-        check_finite("controller input psi_r_hat", psi_r_hat_ab.real, psi_r_hat_ab.imag)
+        check_finite(INPUT.ctl_i, i_s_ab.real, i_s_ab.imag)
+        check_finite(INPUT.ctl_w, w_m)
+        check_finite(INPUT.ctl_w_ref, w_m_ref)
+        check_finite(INPUT.ctl_psi, psi_r_hat_ab.real, psi_r_hat_ab.imag)
 
     @property
     def tau_i(self) -> float:

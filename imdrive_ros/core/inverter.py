@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from ._kernels import jit
-from .errors import ParameterError, check_finite
+from .errors import INPUT, ParameterError, check_finite
 from .params import InverterParams
 
 if TYPE_CHECKING:
@@ -223,8 +223,8 @@ class Inverter:
         va, vb, vc = v_ref_abc
         ia, ib, ic = i_meas_abc
         if not math.isfinite(va + vb + vc + ia + ib + ic):
-            check_finite("inverter input voltage_command", va, vb, vc)
-            check_finite("inverter input phase_currents (dead-time sign)", ia, ib, ic)
+            check_finite(INPUT.inv_v, va, vb, vc)
+            check_finite(INPUT.inv_i, ia, ib, ic)
         ua, ub, uc, i_trip = self._step(self._st, self._c, va, vb, vc, ia, ib, ic)
         if i_trip >= 0.0:
             self.trip(i_trip)

@@ -36,7 +36,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ._kernels import clarke, inv_clarke, jit, wrap_angle
-from .errors import ParameterError, check_finite
+from .errors import ABS_TOO_LARGE, INPUT, ParameterError, check_finite
 from .inverter import phase_extremes, sgn_band
 from .params import InverterParams, MotorParams
 from .scenario import PLANT_PARAMS, PlantSpec
@@ -753,6 +753,15 @@ def diverged_message(a_i: float, a_p: float, w: float) -> str:
     )
 
 
+def advance_error(status: int, a_i: float, a_p: float, w: float) -> ArithmeticError:
+    """What a plant advance that returned ``status`` (not 0) raises: OverflowError where
+    CPython's abs overflowed (:data:`ABS_OVERFLOW`), else the diverged state (the
+    stepwise plant and the fused loop, :func:`.fused.run_drive`, raise it from here)."""
+    if status == ABS_OVERFLOW:
+        return OverflowError(ABS_TOO_LARGE)
+    return FloatingPointError(diverged_message(a_i, a_p, w))
+
+
 class InductionMachine:
     """The plant: integrates eq. (1)-(4) over one sample period per :meth:`step` (with the
     scenario's ``plant`` options: (S1)-(S5), (T1)-(T3), and :meth:`step_abc` behind the
@@ -870,15 +879,13 @@ class InductionMachine:
             self.step(complex(*clarke(*v_abc)), T_L, T_s)
             return
         if not math.isfinite(v_abc[0] + v_abc[1] + v_abc[2] + T_L):
-            check_finite("plant input v_abc", *v_abc)
-            check_finite("plant input T_L", T_L)
+            check_finite(INPUT.plant_v_abc, *v_abc)
+            check_finite(INPUT.plant_T_L, T_L)
         status, a_i, a_p, w = switched_advance(
             self._x, self._pc, self._po, *v_abc, T_L, T_s, self.substeps
         )
-        if status == ABS_OVERFLOW:
-            raise OverflowError("absolute value too large")
         if status:
-            raise FloatingPointError(diverged_message(a_i, a_p, w))
+            raise advance_error(status, a_i, a_p, w)
 
     @property
     def v_avg_abc(self) -> tuple[float, float, float]:
@@ -1001,8 +1008,8 @@ class InductionMachine:
         :func:`machine_advance` (compiled with numba when available, about 10x faster than
         CPython here)."""
         if not math.isfinite(v_s_ab.real + v_s_ab.imag + T_L):
-            check_finite("plant input v_s_ab", v_s_ab.real, v_s_ab.imag)
-            check_finite("plant input T_L", T_L)
+            check_finite(INPUT.plant_v_ab, v_s_ab.real, v_s_ab.imag)
+            check_finite(INPUT.plant_T_L, T_L)
         h, n = T_s / self.substeps, self.substeps
         if self._real:
             status, a_i, a_p, w = plant_advance(
@@ -1012,7 +1019,5 @@ class InductionMachine:
             status, a_i, a_p, w = machine_advance(
                 self._x, self._pc, v_s_ab.real, v_s_ab.imag, T_L, h, n
             )
-        if status == ABS_OVERFLOW:
-            raise OverflowError("absolute value too large")
         if status:
-            raise FloatingPointError(diverged_message(a_i, a_p, w))
+            raise advance_error(status, a_i, a_p, w)

@@ -31,7 +31,7 @@ from typing import Any, ClassVar, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 
 from .._kernels import Layout, c_div, c_mul, clarke, inv_clarke, jit, wrap_angle
-from ..errors import check_finite
+from ..errors import ABS_TOO_LARGE, INPUT, check_finite
 from ..inverter import dead_time_comp
 from ..params import Params
 from ..registry import ESTIMATORS
@@ -508,14 +508,27 @@ class ObserverBase:
 
     def _check_inputs(self, i_s_ab: complex, w_m_meas: float) -> None:
         if not math.isfinite(i_s_ab.real + i_s_ab.imag):
-            check_finite("estimator input i_s_ab", i_s_ab.real, i_s_ab.imag)
+            check_finite(INPUT.est_i, i_s_ab.real, i_s_ab.imag)
 
     def _check_voltage(self, v_s_ab: complex) -> None:
         if not math.isfinite(v_s_ab.real + v_s_ab.imag):
-            check_finite("estimator input v_s_ab", v_s_ab.real, v_s_ab.imag)
+            check_finite(INPUT.est_v, v_s_ab.real, v_s_ab.imag)
 
     def _diverged(self) -> None:
         """The correction kernel reported a non-finite state (the EKF checks its own)."""
+
+    def raise_status(self, status: int) -> None:
+        """What a status of the correct block (:data:`NONFINITE`, :data:`POW_OVERFLOW`,
+        :data:`ABS_OVERFLOW`) raises, from the observer's state: :meth:`correct` and the
+        fused loop (:func:`..fused.run_drive`, where its kernel stopped on one) call it.
+        Returns when the status raises nothing here (a non-finite state of an observer
+        without a check of its own)."""
+        if status == NONFINITE:
+            self._diverged()
+        elif status == POW_OVERFLOW:
+            raise OverflowError(errno.ERANGE, "Numerical result out of range")
+        elif status == ABS_OVERFLOW:
+            raise OverflowError(ABS_TOO_LARGE)
 
     def correct(self, i_s_ab: complex, w_m_meas: float = math.nan) -> Estimate:
         self._check_inputs(i_s_ab, w_m_meas)
@@ -523,12 +536,8 @@ class ObserverBase:
         status = self._correct_block(
             self._st, self._c, self._g, self._gc, i_s_ab.real, i_s_ab.imag, w_m_meas, self._o
         )
-        if status == NONFINITE:
-            self._diverged()
-        elif status == POW_OVERFLOW:
-            raise OverflowError(errno.ERANGE, "Numerical result out of range")
-        elif status == ABS_OVERFLOW:
-            raise OverflowError("absolute value too large")
+        if status:
+            self.raise_status(status)
         # the fields of EO up to the diagnostics, in its order
         (w, th, T_e, p_re, p_im, ih_re, ih_im, ir_re, ir_im, ps_re, ps_im, R_r, gate, h, ha, hb) = (
             self._o[: ESTIMATE_OUT.d0].tolist()

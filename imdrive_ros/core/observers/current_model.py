@@ -26,7 +26,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._kernels import c_div, c_mul, jit
-from ..errors import check_finite
+from ..errors import INPUT, check_finite
 from ..params import Params
 from .base import (
     ABS_OVERFLOW,
@@ -142,10 +142,8 @@ class CurrentModelObserver(ObserverBase, spec=SPEC):
 
     def _check_inputs(self, i_s_ab: complex, w_m_meas: float) -> None:
         if not math.isfinite(i_s_ab.real + i_s_ab.imag + w_m_meas):
-            check_finite("estimator input i_s_ab", i_s_ab.real, i_s_ab.imag)
-            check_finite(
-                "estimator input w_m (measured speed; this observer needs a sensor)", w_m_meas
-            )
+            check_finite(INPUT.est_i, i_s_ab.real, i_s_ab.imag)
+            check_finite(INPUT.est_w, w_m_meas)
 
     def _check_voltage(self, v_s_ab: complex) -> None:
         """The voltage is not used."""
