@@ -6,9 +6,11 @@ bit for bit. By default the whole run is one compiled loop
 (:func:`imdrive_ros.core.fused.run_drive`, about 20x faster); ``stepwise=True`` calls
 :func:`imdrive_ros.core.lockstep.lockstep_sample` once per sample (the blocks the nodes
 call), for debugging. Both run the same kernels on the same state, so they give the same
-bits (tests/test_fused.py), and record the one row (:data:`imdrive_ros.core.lockstep.SIG`). What the fused loop cannot run (a drive with
-replaced blocks, a block input that is not finite) runs step by step, with a one-line
-notice on stderr (none when that stops at once: the error says it all).
+bits (tests/test_fused.py), and record the one row (:data:`imdrive_ros.core.lockstep.SIG`). A block input that is not finite ends
+either run at its sample with the block's error (the fused loop checks what the blocks
+check). What the fused loop cannot run (a drive with replaced or patched blocks:
+:func:`imdrive_ros.core.fused.unsupported`) runs step by step, with a one-line notice on
+stderr (none when that stops at once: the error says it all).
 """
 
 from __future__ import annotations

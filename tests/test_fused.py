@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from imdrive_ros import sim
 from imdrive_ros.analysis.inputs import BagInputs
 from imdrive_ros.analysis.run import run_observer
 from imdrive_ros.core.inverter import CurrentSensor
@@ -248,10 +249,10 @@ def test_a_patched_block_runs_step_by_step(capsys):
     assert r.n == 1234 and "i_s_ab" in r.error
 
 
-def test_a_non_finite_input_falls_back_and_names_the_error(capsys):
+def test_a_non_finite_input_ends_the_run_and_names_the_error(capsys):
     """A NaN reaching a block inside the fused loop (here an ASMO flux set to NaN): the
-    drive is restored and the run repeated step by step, which names the block and the
-    values; the samples before are kept."""
+    run ends there with the stepwise block's error, which names the block and the values;
+    the samples before are kept."""
     p = load_params()
     sc = scenario(SHORT)
     runs = []
@@ -265,10 +266,10 @@ def test_a_non_finite_input_falls_back_and_names_the_error(capsys):
     assert runs[0].n == 0 and "controller input psi_r_hat" in runs[0].error
 
 
-def test_a_non_finite_value_mid_run_continues_step_by_step_from_there(capsys):
+def test_a_non_finite_value_mid_run_ends_the_fused_run_there(capsys):
     """An infinite load-torque estimate in the ASMO's state: harmless while the gate is
-    closed, the speed estimate goes non-finite when it opens. The samples before run fused
-    (run again up to there), the rest step by step: the same result as all step by step."""
+    closed, the speed estimate goes non-finite when it opens. The fused loop ends the run
+    there: the same result as all step by step."""
     from imdrive_ros.core.observers.asmo import ASMO_STATE
 
     p = load_params()
@@ -397,3 +398,109 @@ def test_a_trip_before_a_refused_plant_event_ends_the_run_there():
     text = HARD_STEP + "  plant_events: [{t: 0.04, param: L_m, scale: 1.2}]\n"
     r = both({**FAST, "inverter.trip_ratio": 1.02}, text, False)
     assert "over-current trip" in r.error and r.n < 400
+
+
+# ---------------------------------------------------------------- a block's check, fused
+
+
+def _nan_at(monkeypatch, method: str, k: int, value: float) -> None:
+    """The scenario's samples of ``method`` with ``value`` at sample ``k`` (both paths)."""
+    from imdrive_ros.core.scenario import Scenario
+
+    real = getattr(Scenario, method)
+
+    def samples(self, T_s):
+        x = real(self, T_s).copy()
+        x[k] = value
+        return x
+
+    monkeypatch.setattr(Scenario, method, samples)
+
+
+def _no_stepwise_sample(*args):
+    raise AssertionError("the run fell back to the stepwise path")
+
+
+def _poison(case: str, drive: Drive) -> None:
+    """Put a non-finite value in a block's state (before the second run of a drive)."""
+    from imdrive_ros.core.dsfoc import DSFOC_STATE
+    from imdrive_ros.core.observers.ekf import EKF_STATE
+
+    if case == "inverter":  # the speed PI's integrator: the command is not finite
+        drive.controller.dsfoc._st[DSFOC_STATE.tau_i] = math.nan
+    elif case == "ekf":  # the EKF's own check of its state (a correct block's status)
+        drive.estimator.estimator.vectors().st[EKF_STATE.w_r] = math.inf
+
+
+@pytest.mark.parametrize(
+    ("case", "over", "sensored", "text"),
+    [
+        ("w_ref", {}, True, "controller input w_m_ref = (nan,)"),
+        ("T_L", {}, False, "plant input T_L = (inf,)"),
+        ("T_L", {"controller.delay": 0, "estimator.voltage_source": "applied"}, True,
+         "plant input T_L = (inf,)"),
+        ("inverter", {}, False, "inverter input voltage_command = ("),
+        ("inverter", {"controller.delay": 0}, True, "inverter input voltage_command = ("),
+        ("ekf", {"estimator.type": "ekf"}, True, "EKF state (diverged) = ("),
+    ],
+)  # fmt: skip
+def test_a_block_check_ends_the_fused_run_as_the_stepwise_one(
+    case, over, sensored, text, monkeypatch, capsys
+):
+    """A non-finite input meets a block's check mid-run: the fused loop ends the run there
+    itself (no step-by-step run, no notice), with the stepwise run's samples, health and
+    error text (the block's own message, from the one formatter), and leaves the drive
+    as the stepwise run does (the sample's partial work included)."""
+    p = load_params(over)
+    sc = scenario(SHORT)
+    k = 2345
+    if case == "w_ref":
+        _nan_at(monkeypatch, "speed_reference_samples", k, math.nan)
+    elif case == "T_L":
+        _nan_at(monkeypatch, "load_torque_samples", k, math.inf)
+    runs, drives = [], []
+    for stepwise in (False, True):
+        drive = Drive(p, sensored, CurrentSensor(noise_std=0.01, seed=4))
+        if case in ("inverter", "ekf"):  # a first run, then the state poisoned
+            simulate(p, scenario(SHORT, 0.2345), sensored=sensored, drive=drive)
+            _poison(case, drive)
+        with monkeypatch.context() as m:
+            if not stepwise:  # the fused run calls no stepwise sample (no fallback)
+                m.setattr(sim, "lockstep_sample", _no_stepwise_sample)
+            runs.append(simulate(p, sc, sensored=sensored, drive=drive, stepwise=stepwise))
+        drives.append(drive)
+    assert "step by step" not in capsys.readouterr().err
+    a, b = runs
+    assert_same(a, b)
+    assert a.n == k if case in ("w_ref", "T_L") else a.n < k
+    assert a.error.startswith(f"sample {a.n} (t = ") and text in a.error
+    assert a.error.endswith(": must be finite (NaN or inf received)")
+    d1, d2 = drives
+    assert d1.plant.machine._x.tobytes() == d2.plant.machine._x.tobytes()
+    for v1, v2 in zip(d1.estimator.estimator.vectors(), d2.estimator.estimator.vectors()):
+        assert v1.tobytes() == v2.tobytes()
+    assert d1.controller.dsfoc._st.tobytes() == d2.controller.dsfoc._st.tobytes()
+    assert d1.controller.dsfoc.telemetry.tobytes() == d2.controller.dsfoc.telemetry.tobytes()
+    assert repr((d1.v_next, d1.v_ref_next)) == repr((d2.v_next, d2.v_ref_next))
+    assert d1.plant.sensor.noise_rows(3).tobytes() == d2.plant.sensor.noise_rows(3).tobytes()
+
+
+def test_a_check_in_the_sample_that_tripped_leaves_the_trip_as_the_stepwise_run(monkeypatch):
+    """The inverter trips in the sample whose plant input then fails its check: the run
+    ends with the plant's error, and the inverter has latched the trip with its message,
+    as the stepwise drive has."""
+    p = load_params({**FAST, "inverter.trip_ratio": 1.02})
+    sc = scenario(HARD_STEP)
+    k = simulate(p, sc, sensored=False, stepwise=True).n - 1  # the sample that trips
+    _nan_at(monkeypatch, "load_torque_samples", k, math.nan)
+    runs, drives = [], []
+    for stepwise in (False, True):
+        drive = Drive(p, False)
+        runs.append(simulate(p, sc, sensored=False, drive=drive, stepwise=stepwise))
+        drives.append(drive)
+    assert_same(*runs)
+    assert runs[0].n == k and "plant input T_L = (nan,)" in runs[0].error
+    d1, d2 = drives
+    assert d1.inverter.tripped and d2.inverter.tripped
+    assert d1.inverter.trip_message == d2.inverter.trip_message != ""
+    assert d1.plant.machine._x.tobytes() == d2.plant.machine._x.tobytes()

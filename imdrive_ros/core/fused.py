@@ -14,12 +14,26 @@ tests/test_fused.py checks it). Sensor noise comes from the sensor's own seeded 
 (:meth:`.inverter.CurrentSensor.noise_rows`).
 
 :func:`run_drive` runs a :class:`.lockstep.Drive` that way (its blocks' state vectors are
-the kernel's: a drive can be run again, or continue from where it stopped); it raises
-:class:`Fallback` (the drive restored) for what the loop does not do: drives whose blocks
-were replaced or patched, and a non-finite input to a block (the stepwise blocks raise
-there with a text of their own, the sample's partial work included). The over-current
-trip, a diverged plant and a refused plant event (the samples before it run, then its
-error, the text the stepwise plant gives) end the run like the stepwise run ends.
+the kernel's: a drive can be run again, or continue from where it stopped). The
+over-current trip, a diverged plant, a refused plant event (the samples before it run,
+then its error, the text the stepwise plant gives) and a block's check end the run like
+the stepwise run ends: a non-finite block input (the loop checks what each stepwise block
+checks, in its order, and returns the check's code and values; the message is the
+block's, :data:`.errors.INPUT` formatted by :func:`.errors.nonfinite_message`, which
+:func:`.errors.check_finite` uses too), the EKF's non-finite state and an overflow
+CPython would raise (a correct block's status, :meth:`.observers.base.ObserverBase.
+raise_status`; the plant's, :func:`.machine.advance_error`: an OverflowError is raised, as
+the stepwise run raises it), with the sample's partial work done as the stepwise blocks do
+it before they raise.
+
+:class:`Fallback` (the drive restored, the run handed to the stepwise path) is left for
+what a compiled kernel cannot do: a drive whose blocks were replaced by another class or
+whose methods were patched (:func:`unsupported`), since the kernel calls the blocks'
+compiled kernels, never a Python method someone put in their place; an error numba
+raises inside the loop (an ArithmeticError such as ZeroDivisionError: numba's exception
+carries no state to resume from, and which CPython error the stepwise path raises there
+is CPython's to say); and a correct block's status that its observer raises nothing for
+(none does today: only the EKF returns NONFINITE).
 
 :func:`observer_loop` is ``imdrive compare``'s loop: correct(i_k), then predict(v_k).
 """
@@ -37,6 +51,7 @@ import numpy as np
 
 from ._kernels import clarke, inv_clarke, jit
 from .dsfoc import DSFOC, controller_step
+from .errors import INPUT, INPUT_CODE, InputCodes, SignalError, nonfinite_message
 from .inverter import (
     INVERTER_STATE,
     SENSOR_CONST,
@@ -61,6 +76,7 @@ from .machine import (
     PLANT_OPTIONS,
     PLANT_TRUTH,
     InductionMachine,
+    advance_error,
     diverged_message,
     machine_advance,
     plant_advance,
@@ -88,7 +104,8 @@ HEALTH = LoopHealth()
 
 
 # the loop's options and counters: sensored, delay, applied, internal, the estimator's
-# kind, the plant step (h, substeps), the next plant event
+# kind, the plant step (h, substeps), the next plant event, T_s, and |i_s| of a trip in
+# the last sample (-1: none; for a run that ends there on another error: run_drive)
 class LoopFlags(NamedTuple):
     sensored: int = 0
     delay: int = 1
@@ -99,6 +116,7 @@ class LoopFlags(NamedTuple):
     nsub: int = 6
     ev_next: int = 7
     T_s: int = 8
+    trip: int = 9
 
 
 LOOP_FLAGS = LoopFlags()
@@ -117,8 +135,15 @@ class InFlight(NamedTuple):
 IN_FLIGHT = InFlight()
 
 
-# how a loop ended
-DONE, TRIPPED, DIVERGED, CHECK = 0, 1, 2, 3
+# how a loop ended: DONE; TRIPPED; DIVERGED (the plant); CHECK (an error numba raised:
+# the run is handed to the stepwise path); STATUS (the estimator's correct block returned
+# the status v1: :meth:`.observers.base.ObserverBase.raise_status`); OVERFLOW (the plant's
+# advance overflowed: :func:`.machine.advance_error`); FAILED + c: the block input check c
+# (:data:`.errors.INPUT_CODE`) failed on the values v1.. (:data:`INPUT_SIZE` of them)
+DONE, TRIPPED, DIVERGED, CHECK, STATUS, OVERFLOW, FAILED = 0, 1, 2, 3, 4, 5, 8
+# how many values each input check of the blocks passes to check_finite (INPUT_CODE order)
+INPUT_SIZE = InputCodes(2, 1, 2, 2, 1, 1, 2, 3, 3, 2, 3, 1)
+E = INPUT_CODE  # the kernel's codes of the checks
 
 
 def _finite2(a, b):
@@ -135,16 +160,17 @@ finite3 = jit(_finite3)
 
 def _predict(kind, st, c, g, gc, cm, applied, vr_a, vr_b, vr_c, v_a, v_b, v_c):
     """Step 3 of the contract: the estimator predicts over [t_k, t_{k+1}) with the voltage
-    stamped t_k, the applied one or the command (``estimator.voltage_source``). False (and
-    no prediction) when that voltage is not finite: the caller stops the loop there."""
+    stamped t_k, the applied one or the command (``estimator.voltage_source``). Returns
+    whether it ran (not when that voltage is not finite: the caller stops the loop there,
+    with the voltage's Clarke vector, also returned)."""
     if applied:
         u_re, u_im = clarke(v_a, v_b, v_c)
     else:
         u_re, u_im = clarke(vr_a, vr_b, vr_c)
     if not cm and not finite2(u_re, u_im):
-        return False
+        return False, u_re, u_im
     estimator_predict(kind, st, c, g, gc, u_re, u_im)
-    return True
+    return True, u_re, u_im
 
 
 predict = jit(_predict)
@@ -160,8 +186,10 @@ def drive_loop_py(
     Returns (samples done, how it ended, v1, v2, v3): DONE; TRIPPED (the sample that
     tripped is recorded; v1 = |i_s| when the trip happened in this call, else -1);
     DIVERGED (the plant, at the returned sample, not recorded; v1..v3 = |i_s|, |psi_r|,
-    w_m); CHECK (a block input was not finite at the returned sample: the stepwise
-    blocks raise there with their own text).
+    w_m); at the returned sample, not recorded, its work up to there done as the stepwise
+    blocks do it before they raise: FAILED + c (a block input check failed: c, the values
+    v1..), STATUS (the estimator's correct block returned the status v1), OVERFLOW (the
+    plant's advance).
     """
     sensored = f[LOOP_FLAGS.sensored] != 0.0
     delay = f[LOOP_FLAGS.delay] != 0.0
@@ -212,10 +240,13 @@ def drive_loop_py(
         # 2. estimator correct
         ci_re, ci_im = clarke(ia, ib, ic_)
         w_meas = w_m if sensored else math.nan
-        if not finite2(ci_re, ci_im) or (cm and not math.isfinite(w_meas)):
-            return k, CHECK, 0.0, 0.0, 0.0
-        if estimator_correct(kind, est_st, est_c, est_g, est_gc, ci_re, ci_im, w_meas, est_o):
-            return k, CHECK, 0.0, 0.0, 0.0
+        if not finite2(ci_re, ci_im):
+            return k, FAILED + E.est_i, ci_re, ci_im, 0.0
+        if cm and not math.isfinite(w_meas):
+            return k, FAILED + E.est_w, w_meas, 0.0, 0.0
+        status = estimator_correct(kind, est_st, est_c, est_g, est_gc, ci_re, ci_im, w_meas, est_o)
+        if status:
+            return k, STATUS, float(status), 0.0, 0.0
         w_fb = w_m if sensored else est_o[ESTIMATE_OUT.w_m]
         if delay:
             vr_a = vf[IN_FLIGHT.ref_a]
@@ -225,29 +256,47 @@ def drive_loop_py(
             v_b = vf[IN_FLIGHT.b]
             v_c = vf[IN_FLIGHT.c]
             # 3. predict over [t_k, t_{k+1}) with the voltage stamped t_k
-            if not predict(
+            ran, u_re, u_im = predict(
                 kind, est_st, est_c, est_g, est_gc, cm, applied, vr_a, vr_b, vr_c, v_a, v_b, v_c
-            ):
-                return k, CHECK, 0.0, 0.0, 0.0
+            )
+            if not ran:
+                return k, FAILED + E.est_v, u_re, u_im, 0.0
         # 4. controller (its own current model with flux_source = internal)
         q_re = est_o[ESTIMATE_OUT.psi_re]
         q_im = est_o[ESTIMATE_OUT.psi_im]
-        if internal:
-            if not (finite2(ci_re, ci_im) and math.isfinite(w_fb)):
-                return k, CHECK, 0.0, 0.0, 0.0
+        if internal:  # the flux model's checks (ci passed the estimator's)
+            if not math.isfinite(w_fb):
+                return k, FAILED + E.est_w, w_fb, 0.0, 0.0
             cm_correct_block(cm_st, cm_c, cm_g, cm_gc, ci_re, ci_im, w_fb, cm_o)
             q_re = cm_o[ESTIMATE_OUT.psi_re]
             q_im = cm_o[ESTIMATE_OUT.psi_im]
             cm_predict_block(cm_st, cm_c, cm_g, cm_gc, 0.0, 0.0)
-        if not (finite2(ci_re, ci_im) and finite2(w_fb, wr) and finite2(q_re, q_im)):
-            return k, CHECK, 0.0, 0.0, 0.0
+        if not finite2(ci_re, ci_im):  # (passed the estimator's check: kept for the order)
+            return k, FAILED + E.ctl_i, ci_re, ci_im, 0.0
+        if not math.isfinite(w_fb):
+            return k, FAILED + E.ctl_w, w_fb, 0.0, 0.0
+        if not math.isfinite(wr):
+            return k, FAILED + E.ctl_w_ref, wr, 0.0, 0.0
+        if not finite2(q_re, q_im):
+            return k, FAILED + E.ctl_psi, q_re, q_im, 0.0
         ca, cb, cc = controller_step(dst, dc, tele, ia, ib, ic_, wr, w_fb, q_re, q_im)
         # 5. inverter (the dead-time sign from the measured currents)
-        if not (finite3(ca, cb, cc) and finite3(ia, ib, ic_)):
-            return k, CHECK, 0.0, 0.0, 0.0
+        if not finite3(ca, cb, cc):
+            if delay:  # the stepwise drive holds the command already (lockstep_sample)
+                vf[IN_FLIGHT.ref_a] = ca
+                vf[IN_FLIGHT.ref_b] = cb
+                vf[IN_FLIGHT.ref_c] = cc
+            return k, FAILED + E.inv_v, ca, cb, cc
+        if not finite3(ia, ib, ic_):
+            if delay:
+                vf[IN_FLIGHT.ref_a] = ca
+                vf[IN_FLIGHT.ref_b] = cb
+                vf[IN_FLIGHT.ref_c] = cc
+            return k, FAILED + E.inv_i, ia, ib, ic_
         sa, sb, s_c, i_trip = inverter_step(ist, ic, ca, cb, cc, ia, ib, ic_)
         if i_trip >= 0.0:
             trip = i_trip
+            f[LOOP_FLAGS.trip] = i_trip
         if delay:
             vf[IN_FLIGHT.ref_a] = ca
             vf[IN_FLIGHT.ref_b] = cb
@@ -257,14 +306,19 @@ def drive_loop_py(
             vf[IN_FLIGHT.c] = s_c
         else:
             vr_a, vr_b, vr_c, v_a, v_b, v_c = ca, cb, cc, sa, sb, s_c
-            if not predict(
+            ran, u_re, u_im = predict(
                 kind, est_st, est_c, est_g, est_gc, cm, applied, vr_a, vr_b, vr_c, v_a, v_b, v_c
-            ):
-                return k, CHECK, 0.0, 0.0, 0.0
+            )
+            if not ran:
+                return k, FAILED + E.est_v, u_re, u_im, 0.0
         # 6. plant: [t_k, t_{k+1}) with v_k and T_L,k
         u_re, u_im = clarke(v_a, v_b, v_c)
-        if not (finite2(u_re, u_im) and math.isfinite(tl)):
-            return k, CHECK, 0.0, 0.0, 0.0
+        if carrier and not finite3(v_a, v_b, v_c):
+            return k, FAILED + E.plant_v_abc, v_a, v_b, v_c
+        if not carrier and not finite2(u_re, u_im):
+            return k, FAILED + E.plant_v_ab, u_re, u_im, 0.0
+        if not math.isfinite(tl):
+            return k, FAILED + E.plant_T_L, tl, 0.0, 0.0
         if carrier:
             status, a_i, a_p, w_new = switched_advance(x, pc, po, v_a, v_b, v_c, tl, T_s, nsub)
         elif real:
@@ -272,7 +326,7 @@ def drive_loop_py(
         else:
             status, a_i, a_p, w_new = machine_advance(x, pc, u_re, u_im, tl, h, nsub)
         if status == ABS_OVERFLOW:
-            return k, CHECK, 0.0, 0.0, 0.0
+            return k, OVERFLOW, a_i, a_p, w_new
         if status:
             return k, DIVERGED, a_i, a_p, w_new
         # the recorded row (lockstep.SIG)
@@ -317,8 +371,9 @@ observer_loop = jit(observer_loop_py)
 
 class Fallback(Exception):
     """The fused loop cannot give this run's result from sample ``len(done.data)`` on
-    (``done``: the samples before, run fused, or None: from the start); the message says
-    why (one line). The drive is in the state after ``done``: run the rest step by step."""
+    (``done``: the samples before, run fused, or None: from the start): a replaced or
+    patched block, an error numba raised (module docstring); the message says why (one
+    line). The drive is in the state after ``done``: run the rest step by step."""
 
     def __init__(self, message: str, done: DriveRun | None = None):
         super().__init__(message)
@@ -418,10 +473,13 @@ def run_drive(
     (``Scenario.plant_changes``) in the fused loop, as ``len(w_ref)`` calls of
     :func:`.lockstep.lockstep_sample` would (each sample's events applied first). The
     drive's blocks end in the state the stepwise run leaves. ``progress(k, n)`` is called
-    between chunks (not at the end). A refused plant event ends the run at its sample
-    (``stop``: the plant's error). Raises :class:`Fallback` for what the loop cannot do:
-    with the drive unchanged (replaced blocks), or after the samples before the one it
-    cannot run (a non-finite block input), run fused again up to there.
+    between chunks (not at the end). A refused plant event or a block's check (a
+    non-finite input, the EKF's state) ends the run at its sample (``stop``: the error
+    text the stepwise block raises); an overflow the stepwise run raises (OverflowError)
+    is raised. Raises :class:`Fallback` for what the loop cannot do (module docstring):
+    with the drive unchanged (replaced blocks, an error numba raised), or after the
+    samples before the one it cannot run (a correct block's status its observer raises
+    nothing for), run fused again up to there.
     """
     why = unsupported(drive)
     if why is not None:
@@ -458,6 +516,7 @@ def run_drive(
             machine.substeps,
             0.0,
             plant.T_s,
+            -1.0,
         ]
     )
     vf = np.array([*drive.v_ref_next, *drive.v_next], dtype=np.float64)
@@ -483,15 +542,16 @@ def run_drive(
     except ArithmeticError as exc:  # numba raises ZeroDivisionError like CPython
         how, why, at_sample = CHECK, f"{type(exc).__name__}: {exc}", False
     else:
-        why, at_sample = f"a non-finite block input at sample {k}", True
+        why, at_sample = f"a correct block's status {v1:g} at sample {k}", True
     wall = time.perf_counter() - t0
-    if how == CHECK:
+    error = _end_error(how, v1, v2, v3, est) if how >= STATUS else None
+    if how == CHECK or (how == STATUS and error is None):
         for a, s in zip(arrays, saved):
             a[:] = s
         sensor.restore(noise_at)
         raise Fallback(why, _prefix(drive, w_ref, T_L, events, k) if at_sample else None)
     # the blocks' state beyond the vectors: plant parameters, sensor, in-flight voltages
-    started = k + 1 if how == DIVERGED else k  # samples whose plant output ran
+    started = k if how in (DONE, TRIPPED) else k + 1  # samples whose plant output ran
     applied_ev = int(np.searchsorted(ev_k, started - 1, side="right"))
     if applied_ev:
         machine._set(ev_par[applied_ev - 1])
@@ -501,15 +561,39 @@ def run_drive(
     drive.v_ref_next, drive.v_next = tuple(vf[:3].tolist()), tuple(vf[3:].tolist())
     rows = k
     stop = None
+    if how not in (DONE, TRIPPED) and f[LOOP_FLAGS.trip] >= 0.0:
+        inv.trip(float(f[LOOP_FLAGS.trip]))  # the sample tripped before its error, as stepwise
     if how == TRIPPED:
         if v1 >= 0.0:
             inv.trip(v1)
         stop = (k - 1, inv.trip_message)
     elif how == DIVERGED:
         stop = (k, diverged_message(v1, v2, v3))
+    elif isinstance(error, ValueError):  # what the stepwise run ends with (sim._stepwise)
+        stop = (k, str(error))
+    elif error is not None:  # an OverflowError: the stepwise run raises it, as here
+        raise error
     n_health = rows - 1 if how == TRIPPED else rows
     truth = tr[:rows] if machine._truth else None
     return DriveRun(out[:rows], health_changes(hl[:n_health], est), stop, wall, truth)
+
+
+def _end_error(how: int, v1: float, v2: float, v3: float, est: ObserverBase) -> Exception | None:
+    """The error the stepwise block raises where :func:`drive_loop` ended with ``how``
+    (STATUS, OVERFLOW or FAILED + a check) and the values it returned, from the block's own
+    formatter (:func:`.errors.nonfinite_message`, :meth:`~.observers.base.ObserverBase.
+    raise_status`, :func:`.machine.advance_error`); None where it raises nothing (a status
+    the observer has no check for: the stepwise run goes on)."""
+    if how == OVERFLOW:
+        return advance_error(ABS_OVERFLOW, v1, v2, v3)
+    if how == STATUS:
+        try:
+            est.raise_status(int(v1))
+        except (ValueError, ArithmeticError) as exc:
+            return exc
+        return None
+    code = how - FAILED
+    return SignalError(nonfinite_message(INPUT[code], (v1, v2, v3)[: INPUT_SIZE[code]]))
 
 
 def _prefix(
