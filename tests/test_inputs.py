@@ -245,8 +245,10 @@ def test_domain_id_is_checked(capsys):
         assert not check_domain_id("launch", bad)
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and f"--domain-id = {bad}" in err and "0..232" in err
-    assert check_domain_id("launch", 150) and "warning" in capsys.readouterr().err
-    assert check_domain_id("launch", 0) and check_domain_id("launch", 101)
+    for warned in (102, 150, 214):  # their ports in Linux's ephemeral range
+        assert check_domain_id("launch", warned) and "warning" in capsys.readouterr().err
+    for safe in (0, 101, 215, 232):  # the ROS 2 documentation's Linux-safe ranges
+        assert check_domain_id("launch", safe) and capsys.readouterr().err == ""
     assert check_domain_id("launch", None) and capsys.readouterr().err == ""
 
 

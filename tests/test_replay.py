@@ -148,7 +148,7 @@ def test_replay_refuses_a_domain_held_by_another_run(sim_bag, tmp_path, domain, 
         for extra in ([], ["--domain-id", str(domain)]):
             assert main(["replay", str(sim_bag), *extra, "--out", str(tmp_path / "o")]) == 2
             err = capfd.readouterr().err
-            last = err.splitlines()[-1]  # after the warning for an id above 101, if given
+            last = err.splitlines()[-1]  # after the warning for an id in 102..214, if given
             assert f"= {domain} is held by another run" in last, err
             assert "imdrive launch --scenario S1" in last and not (tmp_path / "o").exists()
     finally:

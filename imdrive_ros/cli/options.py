@@ -5,11 +5,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-# ROS 2 domain ids: 0..232 (the DDS ports 7400 + 250 * id + ... stay below 65536); above 101
-# the ports of a domain reach into Linux's ephemeral port range (32768-60999), where another
-# program may hold them: the ROS 2 documentation's safe range on Linux is 0..101.
+# ROS 2 domain ids: 0..232 (the DDS ports 7400 + 250 * id + ... stay below 65536); the ports
+# of 102..214 reach into Linux's default ephemeral port range (32768-60999), where another
+# program may hold them: the ROS 2 documentation ("About Domain ID", Linux) calls 0..101 and
+# 215..232 safe.
 DOMAIN_ID_MAX = 232
-DOMAIN_ID_SAFE = 101
+DOMAIN_ID_SAFE = 101  # 0..101 ...
+DOMAIN_ID_SAFE_HIGH = 215  # ... and 215..232
+SAFE_TEXT = f"0..{DOMAIN_ID_SAFE} and {DOMAIN_ID_SAFE_HIGH}..{DOMAIN_ID_MAX} are safe on Linux"
 
 
 def params_option(p: argparse.ArgumentParser, help_text: str) -> None:
@@ -49,27 +52,27 @@ def domain_id_option(p: argparse.ArgumentParser, help_text: str) -> None:
         "--domain-id",
         type=int,
         metavar="N",
-        help=f"{help_text}; 0..{DOMAIN_ID_MAX}, 0..{DOMAIN_ID_SAFE} is safe on Linux",
+        help=f"{help_text}; 0..{DOMAIN_ID_MAX}, {SAFE_TEXT}",
     )
 
 
 def check_domain_id(command: str, domain_id: int | None) -> bool:
     """False (after one line on stderr) if ``domain_id`` is outside 0..232; a warning line
-    above 101 (the Linux-safe range); True otherwise (also for None: the default)."""
+    for 102..214 (outside the Linux-safe ranges); True otherwise (also for None: the
+    default)."""
     if domain_id is None:
         return True
     if not 0 <= domain_id <= DOMAIN_ID_MAX:
         print(
             f"imdrive {command}: --domain-id = {domain_id}: must be an integer in "
-            f"0..{DOMAIN_ID_MAX} (ROS 2 domain ids; 0..{DOMAIN_ID_SAFE} is safe on Linux)",
+            f"0..{DOMAIN_ID_MAX} (ROS 2 domain ids; {SAFE_TEXT})",
             file=sys.stderr,
         )
         return False
-    if domain_id > DOMAIN_ID_SAFE:
+    if DOMAIN_ID_SAFE < domain_id < DOMAIN_ID_SAFE_HIGH:
         print(
-            f"imdrive {command}: warning: --domain-id = {domain_id} is above "
-            f"{DOMAIN_ID_SAFE}: its DDS ports may fall in Linux's ephemeral port range "
-            f"(another program may hold them); 0..{DOMAIN_ID_SAFE} is safe",
+            f"imdrive {command}: warning: --domain-id = {domain_id}: its DDS ports fall in "
+            f"Linux's ephemeral port range (another program may hold them); {SAFE_TEXT}",
             file=sys.stderr,
         )
     return True
