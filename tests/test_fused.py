@@ -297,6 +297,42 @@ def test_both_paths_record_the_one_row_of_lockstep_sig():
     assert_same(a, b)
 
 
+def test_the_sample_order_is_the_contract_and_both_paths_read_it(monkeypatch):
+    """lockstep.SAMPLE_ORDER is the contract's order (docs/design.md §7.1): the output
+    first, correct before the controller, the voltage of t_k before predict (computed in
+    the sample without delay, in flight with), the plant's advance last. Both paths run
+    that one table: with another order put in its place (predict before the controller
+    without delay: the estimator predicts with the zero voltage) the run changes, and the
+    stepwise path and the fused loop's source (run by CPython: the compiled loop folds the
+    table in at compilation) change alike."""
+    from imdrive_ros.core import fused, lockstep
+
+    S = lockstep.STEP
+    for delay, row in enumerate(lockstep.SAMPLE_ORDER):
+        assert sorted(row) == list(range(len(S))), row  # every step once
+        at = row.index
+        assert at(S.output) == 0 and at(S.advance) == len(row) - 1
+        assert at(S.correct) < at(S.control) < at(S.invert)
+        assert at(S.correct) < at(S.predict)
+        if not delay:
+            assert at(S.invert) < at(S.predict)
+    p = load_params(FAST)
+    sc = scenario(HARD_STEP, 0.02, p)
+    over = {"controller.delay": 0}
+    p0 = load_params({**FAST, **over})
+    normal = simulate(p0, sc, stepwise=True)
+    swapped = (S.output, S.correct, S.predict, S.control, S.invert, S.advance)
+    monkeypatch.setattr(lockstep, "SAMPLE_ORDER", (swapped, lockstep.SAMPLE_ORDER[1]))
+    monkeypatch.setattr(fused, "SAMPLE_ORDER", lockstep.SAMPLE_ORDER)
+    monkeypatch.setattr(fused, "drive_loop", fused.drive_loop_py)
+    step = simulate(p0, sc, stepwise=True)
+    loop = simulate(p0, sc)
+    assert_same(step, loop)
+    psi, psi0 = step.signals["psi_r_hat_a"], normal.signals["psi_r_hat_a"]
+    assert np.abs(psi0).max() > 0.1  # magnetising: the voltage reaches the estimate
+    assert psi.tobytes() != psi0.tobytes()
+
+
 def test_a_drive_runs_on_from_its_state_like_the_stepwise_one():
     """Two runs on one drive (with a state change between, as the G5 experiment does), a
     controller replaced by another ControllerBlock, noisy sensors: the fused and stepwise

@@ -637,7 +637,7 @@ def test_layouts_are_typed_and_dense():
             assert tuple(v) == tuple(range(len(v))), f"{m}.{name}: indices {tuple(v)}"
             assert cls not in seen, f"{m}.{name} and {seen[cls]}: one instance per layout"
             seen[cls] = f"{m}.{name}"
-    assert len(seen) == 29, sorted(seen.values())  # every layout of the core
+    assert len(seen) == 30, sorted(seen.values())  # every layout of the core, and lockstep.STEP
 
 
 _LAY: Any = None  # set in the test: a module global, as in the kernels

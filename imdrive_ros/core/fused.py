@@ -1,9 +1,10 @@
 """The fused loops: N samples of the lock-step contract, or of an observer over recorded
 inputs, inside one compiled kernel.
 
-:func:`drive_loop` runs the order of :func:`.lockstep.lockstep_sample` (plant output and
-sensor, estimator correct, controller, inverter, estimator predict, plant advance; both
-``controller.delay`` values, ``estimator.voltage_source`` command/applied,
+:func:`drive_loop` runs the order of :func:`.lockstep.lockstep_sample`, the one table
+:data:`.lockstep.SAMPLE_ORDER` (plant output and sensor, estimator correct, controller,
+inverter, estimator predict, plant advance, in its row for ``controller.delay``; both
+delays, ``estimator.voltage_source`` command/applied,
 ``controller.flux_source`` estimator/internal) with the scenario's plant events, and
 records per sample the row of :data:`.lockstep.SIG` (:func:`.lockstep.sample_row`, as
 the stepwise path records it) and the estimator's health (gate, reason
@@ -62,6 +63,8 @@ from .inverter import (
 )
 from .lockstep import (
     COLUMNS,
+    SAMPLE_ORDER,
+    STEP,
     ControllerBlock,
     Drive,
     EstimatorBlock,
@@ -144,6 +147,7 @@ DONE, TRIPPED, DIVERGED, CHECK, STATUS, OVERFLOW, FAILED = 0, 1, 2, 3, 4, 5, 8
 # how many values each input check of the blocks passes to check_finite (INPUT_CODE order)
 INPUT_SIZE = InputCodes(2, 1, 2, 2, 1, 1, 2, 3, 3, 2, 3, 1)
 E = INPUT_CODE  # the kernel's codes of the checks
+S_OUTPUT, S_CORRECT, S_PREDICT, S_CONTROL, S_INVERT = STEP[:5]  # the steps' codes
 
 
 def _finite2(a, b):
@@ -193,6 +197,7 @@ def drive_loop_py(
     """
     sensored = f[LOOP_FLAGS.sensored] != 0.0
     delay = f[LOOP_FLAGS.delay] != 0.0
+    order = 1 if delay else 0  # SAMPLE_ORDER's row
     applied = f[LOOP_FLAGS.applied] != 0.0
     internal = f[LOOP_FLAGS.internal] != 0.0
     kind = f[LOOP_FLAGS.kind]
@@ -215,120 +220,117 @@ def drive_loop_py(
                 pc[m] = ev_pc[j, m]
             j += 1
         f[LOOP_FLAGS.ev_next] = j
-        # 1. plant output and sensor
-        i_re = x[MACHINE_STATE.i_re]
-        i_im = x[MACHINE_STATE.i_im]
-        p_re = x[MACHINE_STATE.psi_re]
-        p_im = x[MACHINE_STATE.psi_im]
-        w_m = x[MACHINE_STATE.w_m]
-        ta, tb, tc = inv_clarke(i_re, i_im)
-        na = nb = nc = 0.0
-        if noisy:
-            na = noise[k, 0]
-            nb = noise[k, 1]
-            nc = noise[k, 2]
-        ia, ib, ic_ = sensor_measure(sc, ta, tb, tc, na, nb, nc)
-        if real:  # the plant options (machine.plant_options)
-            T_e = plant_torque(x, pc, po)
-        else:
-            T_e = pc[MACHINE_CONST.kT] * (p_re * i_im - p_im * i_re)
-        if truth:  # an option with truth signals on (machine._truth): tr has a row a sample
-            plant_truth(x, pc, po, tr, k)
-        y = (ia, ib, ic_, x[MACHINE_STATE.theta_m], w_m, T_e, p_re, p_im)  # the row's plant part
-        wr = w_ref[k]
-        tl = T_L[k]
-        # 2. estimator correct
-        ci_re, ci_im = clarke(ia, ib, ic_)
-        w_meas = w_m if sensored else math.nan
-        if not finite2(ci_re, ci_im):
-            return k, FAILED + E.est_i, ci_re, ci_im, 0.0
-        if cm and not math.isfinite(w_meas):
-            return k, FAILED + E.est_w, w_meas, 0.0, 0.0
-        status = estimator_correct(kind, est_st, est_c, est_g, est_gc, ci_re, ci_im, w_meas, est_o)
-        if status:
-            return k, STATUS, float(status), 0.0, 0.0
-        w_fb = w_m if sensored else est_o[ESTIMATE_OUT.w_m]
-        if delay:
+        if delay:  # the voltages stamped t_k, in flight from the last sample
             vr_a = vf[IN_FLIGHT.ref_a]
             vr_b = vf[IN_FLIGHT.ref_b]
             vr_c = vf[IN_FLIGHT.ref_c]
             v_a = vf[IN_FLIGHT.a]
             v_b = vf[IN_FLIGHT.b]
             v_c = vf[IN_FLIGHT.c]
-            # 3. predict over [t_k, t_{k+1}) with the voltage stamped t_k
-            ran, u_re, u_im = predict(
-                kind, est_st, est_c, est_g, est_gc, cm, applied, vr_a, vr_b, vr_c, v_a, v_b, v_c
-            )
-            if not ran:
-                return k, FAILED + E.est_v, u_re, u_im, 0.0
-        # 4. controller (its own current model with flux_source = internal)
-        q_re = est_o[ESTIMATE_OUT.psi_re]
-        q_im = est_o[ESTIMATE_OUT.psi_im]
-        if internal:  # the flux model's checks (ci passed the estimator's)
-            if not math.isfinite(w_fb):
-                return k, FAILED + E.est_w, w_fb, 0.0, 0.0
-            cm_correct_block(cm_st, cm_c, cm_g, cm_gc, ci_re, ci_im, w_fb, cm_o)
-            q_re = cm_o[ESTIMATE_OUT.psi_re]
-            q_im = cm_o[ESTIMATE_OUT.psi_im]
-            cm_predict_block(cm_st, cm_c, cm_g, cm_gc, 0.0, 0.0)
-        if not finite2(ci_re, ci_im):  # (passed the estimator's check: kept for the order)
-            return k, FAILED + E.ctl_i, ci_re, ci_im, 0.0
-        if not math.isfinite(w_fb):
-            return k, FAILED + E.ctl_w, w_fb, 0.0, 0.0
-        if not math.isfinite(wr):
-            return k, FAILED + E.ctl_w_ref, wr, 0.0, 0.0
-        if not finite2(q_re, q_im):
-            return k, FAILED + E.ctl_psi, q_re, q_im, 0.0
-        ca, cb, cc = controller_step(dst, dc, tele, ia, ib, ic_, wr, w_fb, q_re, q_im)
-        # 5. inverter (the dead-time sign from the measured currents)
-        if not finite3(ca, cb, cc):
-            if delay:  # the stepwise drive holds the command already (lockstep_sample)
-                vf[IN_FLIGHT.ref_a] = ca
-                vf[IN_FLIGHT.ref_b] = cb
-                vf[IN_FLIGHT.ref_c] = cc
-            return k, FAILED + E.inv_v, ca, cb, cc
-        if not finite3(ia, ib, ic_):
-            if delay:
-                vf[IN_FLIGHT.ref_a] = ca
-                vf[IN_FLIGHT.ref_b] = cb
-                vf[IN_FLIGHT.ref_c] = cc
-            return k, FAILED + E.inv_i, ia, ib, ic_
-        sa, sb, s_c, i_trip = inverter_step(ist, ic, ca, cb, cc, ia, ib, ic_)
-        if i_trip >= 0.0:
-            trip = i_trip
-            f[LOOP_FLAGS.trip] = i_trip
-        if delay:
-            vf[IN_FLIGHT.ref_a] = ca
-            vf[IN_FLIGHT.ref_b] = cb
-            vf[IN_FLIGHT.ref_c] = cc
-            vf[IN_FLIGHT.a] = sa
-            vf[IN_FLIGHT.b] = sb
-            vf[IN_FLIGHT.c] = s_c
-        else:
-            vr_a, vr_b, vr_c, v_a, v_b, v_c = ca, cb, cc, sa, sb, s_c
-            ran, u_re, u_im = predict(
-                kind, est_st, est_c, est_g, est_gc, cm, applied, vr_a, vr_b, vr_c, v_a, v_b, v_c
-            )
-            if not ran:
-                return k, FAILED + E.est_v, u_re, u_im, 0.0
-        # 6. plant: [t_k, t_{k+1}) with v_k and T_L,k
-        u_re, u_im = clarke(v_a, v_b, v_c)
-        if carrier and not finite3(v_a, v_b, v_c):
-            return k, FAILED + E.plant_v_abc, v_a, v_b, v_c
-        if not carrier and not finite2(u_re, u_im):
-            return k, FAILED + E.plant_v_ab, u_re, u_im, 0.0
-        if not math.isfinite(tl):
-            return k, FAILED + E.plant_T_L, tl, 0.0, 0.0
-        if carrier:
-            status, a_i, a_p, w_new = switched_advance(x, pc, po, v_a, v_b, v_c, tl, T_s, nsub)
-        elif real:
-            status, a_i, a_p, w_new = plant_advance(x, pc, po, u_re, u_im, tl, h, nsub)
-        else:
-            status, a_i, a_p, w_new = machine_advance(x, pc, u_re, u_im, tl, h, nsub)
-        if status == ABS_OVERFLOW:
-            return k, OVERFLOW, a_i, a_p, w_new
-        if status:
-            return k, DIVERGED, a_i, a_p, w_new
+        y = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        ia = ib = ic_ = ci_re = ci_im = w_fb = ca = cb = cc = 0.0
+        wr = w_ref[k]
+        tl = T_L[k]
+        for step in SAMPLE_ORDER[order]:  # lockstep_sample's steps, in its order
+            if step == S_OUTPUT:  # the plant's output and its sensor
+                i_re = x[MACHINE_STATE.i_re]
+                i_im = x[MACHINE_STATE.i_im]
+                p_re = x[MACHINE_STATE.psi_re]
+                p_im = x[MACHINE_STATE.psi_im]
+                w_m = x[MACHINE_STATE.w_m]
+                ta, tb, tc = inv_clarke(i_re, i_im)
+                na = nb = nc = 0.0
+                if noisy:
+                    na = noise[k, 0]
+                    nb = noise[k, 1]
+                    nc = noise[k, 2]
+                ia, ib, ic_ = sensor_measure(sc, ta, tb, tc, na, nb, nc)
+                if real:  # the plant options (machine.plant_options)
+                    T_e = plant_torque(x, pc, po)
+                else:
+                    T_e = pc[MACHINE_CONST.kT] * (p_re * i_im - p_im * i_re)
+                if truth:  # an option with truth signals on (machine._truth): a row a sample
+                    plant_truth(x, pc, po, tr, k)
+                y = (ia, ib, ic_, x[MACHINE_STATE.theta_m], w_m, T_e, p_re, p_im)  # the row's
+            elif step == S_CORRECT:  # the estimator's correct(i_k)
+                ci_re, ci_im = clarke(ia, ib, ic_)
+                w_meas = y[4] if sensored else math.nan
+                if not finite2(ci_re, ci_im):
+                    return k, FAILED + E.est_i, ci_re, ci_im, 0.0
+                if cm and not math.isfinite(w_meas):
+                    return k, FAILED + E.est_w, w_meas, 0.0, 0.0
+                status = estimator_correct(
+                    kind, est_st, est_c, est_g, est_gc, ci_re, ci_im, w_meas, est_o
+                )
+                if status:
+                    return k, STATUS, float(status), 0.0, 0.0
+                w_fb = y[4] if sensored else est_o[ESTIMATE_OUT.w_m]
+            elif step == S_PREDICT:  # over [t_k, t_{k+1}) with the voltage stamped t_k
+                ran, u_re, u_im = predict(
+                    kind, est_st, est_c, est_g, est_gc, cm, applied, vr_a, vr_b, vr_c, v_a, v_b, v_c
+                )
+                if not ran:
+                    return k, FAILED + E.est_v, u_re, u_im, 0.0
+            elif step == S_CONTROL:  # the controller (its own current model: internal)
+                q_re = est_o[ESTIMATE_OUT.psi_re]
+                q_im = est_o[ESTIMATE_OUT.psi_im]
+                if internal:  # the flux model's checks (ci passed the estimator's)
+                    if not math.isfinite(w_fb):
+                        return k, FAILED + E.est_w, w_fb, 0.0, 0.0
+                    cm_correct_block(cm_st, cm_c, cm_g, cm_gc, ci_re, ci_im, w_fb, cm_o)
+                    q_re = cm_o[ESTIMATE_OUT.psi_re]
+                    q_im = cm_o[ESTIMATE_OUT.psi_im]
+                    cm_predict_block(cm_st, cm_c, cm_g, cm_gc, 0.0, 0.0)
+                if not finite2(ci_re, ci_im):  # (passed the estimator's: kept for the order)
+                    return k, FAILED + E.ctl_i, ci_re, ci_im, 0.0
+                if not math.isfinite(w_fb):
+                    return k, FAILED + E.ctl_w, w_fb, 0.0, 0.0
+                if not math.isfinite(wr):
+                    return k, FAILED + E.ctl_w_ref, wr, 0.0, 0.0
+                if not finite2(q_re, q_im):
+                    return k, FAILED + E.ctl_psi, q_re, q_im, 0.0
+                ca, cb, cc = controller_step(dst, dc, tele, ia, ib, ic_, wr, w_fb, q_re, q_im)
+                if delay:  # the command stamped t_{k+1}, held as the stepwise drive holds it
+                    vf[IN_FLIGHT.ref_a] = ca
+                    vf[IN_FLIGHT.ref_b] = cb
+                    vf[IN_FLIGHT.ref_c] = cc
+                else:
+                    vr_a, vr_b, vr_c = ca, cb, cc
+            elif step == S_INVERT:  # the inverter (the dead-time sign from the measured i)
+                if not finite3(ca, cb, cc):
+                    return k, FAILED + E.inv_v, ca, cb, cc
+                if not finite3(ia, ib, ic_):
+                    return k, FAILED + E.inv_i, ia, ib, ic_
+                sa, sb, s_c, i_trip = inverter_step(ist, ic, ca, cb, cc, ia, ib, ic_)
+                if i_trip >= 0.0:
+                    trip = i_trip
+                    f[LOOP_FLAGS.trip] = i_trip
+                if delay:
+                    vf[IN_FLIGHT.a] = sa
+                    vf[IN_FLIGHT.b] = sb
+                    vf[IN_FLIGHT.c] = s_c
+                else:
+                    v_a, v_b, v_c = sa, sb, s_c
+            else:  # the plant: [t_k, t_{k+1}) with v_k and T_L,k
+                u_re, u_im = clarke(v_a, v_b, v_c)
+                if carrier and not finite3(v_a, v_b, v_c):
+                    return k, FAILED + E.plant_v_abc, v_a, v_b, v_c
+                if not carrier and not finite2(u_re, u_im):
+                    return k, FAILED + E.plant_v_ab, u_re, u_im, 0.0
+                if not math.isfinite(tl):
+                    return k, FAILED + E.plant_T_L, tl, 0.0, 0.0
+                if carrier:
+                    status, a_i, a_p, w_new = switched_advance(
+                        x, pc, po, v_a, v_b, v_c, tl, T_s, nsub
+                    )
+                elif real:
+                    status, a_i, a_p, w_new = plant_advance(x, pc, po, u_re, u_im, tl, h, nsub)
+                else:
+                    status, a_i, a_p, w_new = machine_advance(x, pc, u_re, u_im, tl, h, nsub)
+                if status == ABS_OVERFLOW:
+                    return k, OVERFLOW, a_i, a_p, w_new
+                if status:
+                    return k, DIVERGED, a_i, a_p, w_new
         # the recorded row (lockstep.SIG)
         sample_row(out[k], y, wr, tl, (vr_a, vr_b, vr_c), (v_a, v_b, v_c), est_o, tele)
         hl[k, HEALTH.gate] = est_o[ESTIMATE_OUT.gate_open]

@@ -18,8 +18,8 @@ Sample k closes like this (docs/design.md §7.1; one-sample controller delay):
 6. plant: integrates [t_k, t_{k+1}) with v_k and T_L,k.
 
 With ``controller.delay = 0`` step 4 yields v*_k, step 5 v_k, and step 3's predict runs
-after them. :func:`lockstep_sample` is that order (the fused loop of :mod:`.fused` runs it
-again on the blocks' kernels). The signals recorded per sample are one table,
+after them. :data:`SAMPLE_ORDER` writes that order once: :func:`lockstep_sample` calls the
+blocks in it, the fused loop of :mod:`.fused` runs the blocks' kernels in it. The signals recorded per sample are one table,
 :data:`SIG` (:data:`COLUMNS`), filled by :func:`sample_row` in both paths.
 """
 
@@ -344,19 +344,60 @@ def stepwise_row(io: SampleIO, tele: np.ndarray) -> tuple[float, ...]:
     )
 
 
+# The steps of a drive sample (the module docstring's 1, 3-6; the scenario's references,
+# step 2, are the caller's inputs), and their order by ``controller.delay`` (0, 1): the one
+# definition of a sample's order. :func:`lockstep_sample` calls the blocks in it, the
+# fused loop (:func:`.fused.drive_loop`) runs their kernels in it.
+class SampleStep(NamedTuple):
+    output: int = 0  # the plant's output and its sensor: i_k (and the truth)
+    correct: int = 1  # the estimator's correct(i_k): the estimate of sample k
+    predict: int = 2  # the estimator's predict over [t_k, t_{k+1}) with the voltage of t_k
+    control: int = 3  # the controller: the command stamped t_{k+delay}
+    invert: int = 4  # the inverter: the applied voltage stamped t_{k+delay}
+    advance: int = 5  # the plant: [t_k, t_{k+1}) with v_k and T_L,k
+
+
+STEP = SampleStep()
+SAMPLE_ORDER: tuple[tuple[int, ...], tuple[int, ...]] = (
+    # delay 0: the voltage of t_k is computed in this sample, so predict follows it
+    (STEP.output, STEP.correct, STEP.control, STEP.invert, STEP.predict, STEP.advance),
+    # delay 1: the voltage of t_k is in flight from the last sample; predict comes first
+    (STEP.output, STEP.correct, STEP.predict, STEP.control, STEP.invert, STEP.advance),
+)
+_OUTPUT, _CORRECT, _PREDICT, _CONTROL, _INVERT, _ADVANCE = STEP
+_NAN = float("nan")
+
+
 def lockstep_sample(drive: Drive, w_m_ref: float, T_L: float) -> SampleIO:
-    """Run sample k of the drive in the contract order (see module docstring)."""
-    out = drive.plant.output()
-    est = drive.estimator.correct(out.i_meas_abc, out.w_m if drive.sensored else float("nan"))
-    w_fb = out.w_m if drive.sensored else est.w_m
-    if drive.delay:
-        v_ref, v = drive.v_ref_next, drive.v_next
-        drive.estimator.predict(v if drive.use_applied else v_ref)
-        drive.v_ref_next = drive.controller.step(out.i_meas_abc, w_m_ref, w_fb, est.psi_r_ab)
-        drive.v_next = drive.inverter.step(drive.v_ref_next, out.i_meas_abc)
-    else:
-        v_ref = drive.controller.step(out.i_meas_abc, w_m_ref, w_fb, est.psi_r_ab)
-        v = drive.inverter.step(v_ref, out.i_meas_abc)
-        drive.estimator.predict(v if drive.use_applied else v_ref)
-    drive.plant.advance(v, T_L)
+    """Run sample k of the drive in the contract order, :data:`SAMPLE_ORDER` (see module
+    docstring). With ``controller.delay`` the voltages stamped t_k are the ones in flight
+    (``drive.v_ref_next``, ``drive.v_next``) and the controller and inverter compute those
+    of t_{k+1}; without, they compute those of t_k."""
+    delay = bool(drive.delay)
+    v_ref, v = (drive.v_ref_next, drive.v_next) if delay else (ZERO3, ZERO3)
+    out: PlantOutput
+    est: Estimate
+    w_fb, cmd = _NAN, ZERO3
+    for step in SAMPLE_ORDER[delay]:
+        if step == _OUTPUT:
+            out = drive.plant.output()
+        elif step == _CORRECT:
+            est = drive.estimator.correct(out.i_meas_abc, out.w_m if drive.sensored else _NAN)
+            w_fb = out.w_m if drive.sensored else est.w_m
+        elif step == _PREDICT:
+            drive.estimator.predict(v if drive.use_applied else v_ref)
+        elif step == _CONTROL:
+            cmd = drive.controller.step(out.i_meas_abc, w_m_ref, w_fb, est.psi_r_ab)
+            if delay:
+                drive.v_ref_next = cmd
+            else:
+                v_ref = cmd
+        elif step == _INVERT:
+            applied = drive.inverter.step(cmd, out.i_meas_abc)
+            if delay:
+                drive.v_next = applied
+            else:
+                v = applied
+        else:
+            drive.plant.advance(v, T_L)
     return SampleIO(out, w_m_ref, T_L, est, v_ref, v)
