@@ -417,15 +417,29 @@ def test_compiled_compare_replay_equals_the_per_sample_calls(replay_inputs, name
         assert a.w_m.tobytes() == r["w_m_hat"].tobytes()
 
 
-def test_compare_replay_with_a_bad_sample_names_it_as_before(replay_inputs):
+@pytest.mark.parametrize(
+    "name, bad, k, text",
+    [
+        ("luenberger", "i", 2500, "estimator input i_s_ab = (nan, 0.0)"),
+        ("asmo", "v", 2500, "estimator input v_s_ab = (inf, 1.0)"),
+        ("ekf", "i", 2500, "estimator input i_s_ab = (nan, 0.0)"),
+    ],
+)
+def test_compare_replay_with_a_bad_sample_names_it_as_before(replay_inputs, name, bad, k, text):
+    """The compiled loop ends on the estimator's checks where the per-sample calls raise:
+    the same samples, the same error text (the estimator's own), the same estimates."""
     p, r, i_ab, v_ab = replay_inputs
-    i_bad = i_ab.copy()
-    i_bad[2500] = complex(math.nan, 0.0)
-    inp = _inputs(p, r, i_bad, v_ab)
-    a = run_observer("luenberger", inp)
-    b = run_observer("luenberger", inp, stepwise=True)
-    assert a.error == b.error and a.error.startswith("stopped at sample 2500 (t = 0.2500 s)")
-    assert a.samples == b.samples == 2500
+    i_bad, v_bad = i_ab.copy(), v_ab.copy()
+    if bad == "i":
+        i_bad[2500] = complex(math.nan, 0.0)
+    elif bad == "v":
+        v_bad[2500] = complex(math.inf, 1.0)
+    inp = _inputs(p, r, i_bad, v_bad)
+    a = run_observer(name, inp)
+    b = run_observer(name, inp, stepwise=True)
+    assert a.error == b.error and a.error.startswith(f"stopped at sample {k} (t = ")
+    assert text in a.error, a.error
+    assert a.samples == b.samples == k
     for f in ("w_m", "psi_abs", "R_r", "gate"):
         assert getattr(a, f).tobytes() == getattr(b, f).tobytes(), f
 

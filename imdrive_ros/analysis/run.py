@@ -3,8 +3,9 @@ node would run it (per sample k: ``correct(i_k)``, then ``predict(v_k)``; no ROS
 
 The loop is compiled (:func:`imdrive_ros.core.fused.observer_loop`: the estimator's own
 block kernels on its state vectors, the same bits as its ``correct``/``predict``); a
-sample the estimator would refuse (a non-finite input or state) is left to the
-per-sample Python loop (``stepwise=True``), which names the error exactly."""
+sample the estimator refuses (a non-finite input or state) ends it there with the error
+the estimator raises (:func:`imdrive_ros.core.fused.end_error`), as the per-sample Python
+loop (``stepwise=True``) ends; only an error numba raises is left to that loop."""
 
 from __future__ import annotations
 
@@ -12,12 +13,13 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable
+from typing import cast
 
 import numpy as np
 
-from ..core.fused import DONE, observer_loop
+from ..core.fused import CHECK, DONE, end_error, observer_loop
 from ..core.observers import make_estimator
-from ..core.observers.base import Estimator
+from ..core.observers.base import Estimator, ObserverBase
 from ..core.params import Params
 from .inputs import BagInputs
 from .score import ObserverRun
@@ -55,21 +57,27 @@ def run_observer(
         vec = (obs.kind, *obs.vectors())
         io = (i_re, i_im, v_re, v_im, w, psi, rr, gate)
         observer_loop(0, 0, *vec, *io)  # load the compiled loop outside the timed part
-        k, how = 0, DONE
+        k, how, v1, v2, v3 = 0, DONE, 0.0, 0.0, 0.0
         t0 = time.perf_counter()
         try:
             for a in range(0, n, _CHUNK):
-                k, how = observer_loop(a, min(a + _CHUNK, n), *vec, *io)
+                k, how, v1, v2, v3 = observer_loop(a, min(a + _CHUNK, n), *vec, *io)
                 if how != DONE:
                     break
                 if progress is not None:
                     progress(k, n)
         except ArithmeticError:  # numba raises ZeroDivisionError like CPython
-            how = -1
+            how = CHECK
         compute = time.perf_counter() - t0
         if how == DONE:
             return _result(name, p, w, psi, rr, gate, n, compute, None, obs)
-        w[:] = psi[:] = rr[:] = np.nan  # the per-sample loop names the error (rare path)
+        exc = end_error(how, v1, v2, v3, cast(ObserverBase, obs)) if how != CHECK else None
+        if exc is not None:  # the estimator's check at sample k, as the stepwise loop says it
+            if progress is not None:
+                progress(n, n)  # close the bar
+            stop = f"stopped at sample {k} (t = {inp.t[k]:.4f} s): {exc}"
+            return _result(name, p, w, psi, rr, gate, k, compute, stop, obs)
+        w[:] = psi[:] = rr[:] = np.nan  # the per-sample loop says what numba raised (rare)
         gate[:] = False
     warm = make_estimator(p)  # load the compiled kernels outside the timed loop
     warm.correct(0j, math.nan)

@@ -36,7 +36,8 @@ carries no state to resume from, and which CPython error the stepwise path raise
 is CPython's to say); and a correct block's status that its observer raises nothing for
 (none does today: only the EKF returns NONFINITE).
 
-:func:`observer_loop` is ``imdrive compare``'s loop: correct(i_k), then predict(v_k).
+:func:`observer_loop` is ``imdrive compare``'s loop: correct(i_k), then predict(v_k); it
+ends on the estimator's checks as the drive loop does (:func:`end_error` names the error).
 """
 
 from __future__ import annotations
@@ -348,21 +349,27 @@ drive_loop = jit(drive_loop_py)
 def observer_loop_py(k0, k1, kind, st, c, g, gc, o, i_re, i_im, v_re, v_im, w, psi, rr, gate):
     """``imdrive compare``'s loop over recorded inputs, samples k0..k1-1: correct(i_k)
     without a measured speed, then predict(v_k); per sample w_m_hat, |psi_r_hat| (abs:
-    libm hypot, as CPython's), R_r_hat and the gate. Returns (samples done, DONE or CHECK:
-    an input or state the stepwise estimator raises on)."""
+    libm hypot, as CPython's), R_r_hat and the gate. Returns (samples done, how it ended,
+    v1, v2, v3) as :func:`drive_loop` does: DONE; at the returned sample, not recorded,
+    its work up to there done as the stepwise estimator does it before it raises: FAILED
+    + c (the estimator's input check c failed on the values v1..; the current model's
+    measured speed is NaN here), STATUS (the correct block returned the status v1)."""
     for k in range(k0, k1):
-        if kind == K_CURRENT_MODEL or not finite2(i_re[k], i_im[k]):
-            return k, CHECK
-        if estimator_correct(kind, st, c, g, gc, i_re[k], i_im[k], math.nan, o):
-            return k, CHECK
+        if not finite2(i_re[k], i_im[k]):
+            return k, FAILED + E.est_i, i_re[k], i_im[k], 0.0
+        if kind == K_CURRENT_MODEL:
+            return k, FAILED + E.est_w, math.nan, 0.0, 0.0
+        status = estimator_correct(kind, st, c, g, gc, i_re[k], i_im[k], math.nan, o)
+        if status:
+            return k, STATUS, float(status), 0.0, 0.0
         if not finite2(v_re[k], v_im[k]):
-            return k, CHECK
+            return k, FAILED + E.est_v, v_re[k], v_im[k], 0.0
         estimator_predict(kind, st, c, g, gc, v_re[k], v_im[k])
         w[k] = o[ESTIMATE_OUT.w_m]
         psi[k] = abs(complex(o[ESTIMATE_OUT.psi_re], o[ESTIMATE_OUT.psi_im]))
         rr[k] = o[ESTIMATE_OUT.R_r]
         gate[k] = o[ESTIMATE_OUT.gate_open] != 0.0
-    return k1, DONE
+    return k1, DONE, 0.0, 0.0, 0.0
 
 
 observer_loop = jit(observer_loop_py)
@@ -546,7 +553,7 @@ def run_drive(
     else:
         why, at_sample = f"a correct block's status {v1:g} at sample {k}", True
     wall = time.perf_counter() - t0
-    error = _end_error(how, v1, v2, v3, est) if how >= STATUS else None
+    error = end_error(how, v1, v2, v3, est) if how >= STATUS else None
     if how == CHECK or (how == STATUS and error is None):
         for a, s in zip(arrays, saved):
             a[:] = s
@@ -580,8 +587,9 @@ def run_drive(
     return DriveRun(out[:rows], health_changes(hl[:n_health], est), stop, wall, truth)
 
 
-def _end_error(how: int, v1: float, v2: float, v3: float, est: ObserverBase) -> Exception | None:
-    """The error the stepwise block raises where :func:`drive_loop` ended with ``how``
+def end_error(how: int, v1: float, v2: float, v3: float, est: ObserverBase) -> Exception | None:
+    """The error the stepwise block raises where :func:`drive_loop` (or
+    :func:`observer_loop`) ended with ``how``
     (STATUS, OVERFLOW or FAILED + a check) and the values it returned, from the block's own
     formatter (:func:`.errors.nonfinite_message`, :meth:`~.observers.base.ObserverBase.
     raise_status`, :func:`.machine.advance_error`); None where it raises nothing (a status

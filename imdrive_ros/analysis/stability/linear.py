@@ -386,7 +386,7 @@ class ObserverMap:
         psi = np.empty(n)
         rr = np.empty(n)
         gate = np.zeros(n, bool)
-        done, _ = observer_loop(
+        done, *_ = observer_loop(
             0, n, self.kind, st, self.c, g, self.gc, self.o,
             np.ascontiguousarray(i.real), np.ascontiguousarray(i.imag),
             np.ascontiguousarray(v.real), np.ascontiguousarray(v.imag), w, psi, rr, gate,
