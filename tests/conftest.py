@@ -27,6 +27,8 @@ from pathlib import Path
 
 import pytest
 
+from imdrive_ros.nodes.shm import remove_stale_shm_ports
+
 DOMAIN_IDS = (*range(1, 102), *range(215, 233))
 _turn = itertools.count(os.getpid())  # start each search elsewhere: no instant reuse
 
@@ -76,46 +78,12 @@ def lock_domain() -> tuple[int, int]:
     raise RuntimeError(f"every ROS domain id of {DOMAIN_IDS[0]}..{DOMAIN_IDS[-1]} is in use")
 
 
-def stale_shm_ports() -> list[Path]:
-    """Fast DDS shared-memory port files left at size 0 that no process has open or mapped:
-    a process killed while it created the port leaves one, and every later participant
-    that picks that port spins forever in its open (seen here: a whole test run hung; a
-    node 60 s in construction). Only this user's files, only when nothing holds them."""
-    shm = Path("/dev/shm")
-    empty = [  # the port segment itself (not its zero-size _el / _sl lock companions)
-        f
-        for f in shm.glob("fastrtps_port*")
-        if re.fullmatch(r"fastrtps_port\d+", f.name) and f.is_file() and f.stat().st_size == 0
-    ]
-    if not empty:
-        return []
-    held: set[str] = set()
-    for proc in Path("/proc").iterdir():
-        if not proc.name.isdigit():
-            continue
-        try:
-            held.update(
-                line.rsplit(None, 1)[-1]
-                for line in (proc / "maps").read_text().splitlines()
-                if "/dev/shm/" in line
-            )
-            held.update(os.readlink(fd) for fd in (proc / "fd").iterdir())
-        except OSError:  # gone, or not ours
-            continue
-    return [f for f in empty if str(f) not in held and f.owner() == Path.home().owner()]
-
-
-def remove_stale_shm_ports() -> None:
-    for f in stale_shm_ports():
-        f.unlink(missing_ok=True)
-
-
 @pytest.fixture
 def ros_domain(tmp_path, monkeypatch) -> int:
     """A ROS domain id no other process uses while the test runs, set in the environment
     with localhost discovery and logs under tmp_path. The tests kill processes, and a
     process killed while it creates a shared-memory port leaves ``/dev/shm/fastrtps_port<N>``
-    at size 0 (:func:`stale_shm_ports`): those are removed first. (``FASTDDS_BUILTIN_TRANSPORTS
+    at size 0 (:func:`imdrive_ros.nodes.shm.stale_shm_ports`): those are removed first. (``FASTDDS_BUILTIN_TRANSPORTS
     =UDPv4`` is set too, but measured here it does not take effect under localhost discovery,
     nor does an XML profile: rmw_fastrtps keeps shared memory.)"""
     remove_stale_shm_ports()

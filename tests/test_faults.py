@@ -629,22 +629,36 @@ def test_a_repeated_pdeathsig_does_not_skip_the_abort_but_a_later_signal_ends_at
     assert exits == [128 + signal.SIGINT, 128 + signal.SIGTERM]
 
 
-def test_a_stale_shared_memory_port_is_found_and_one_in_use_is_not():
-    """conftest.stale_shm_ports: a zero-size port file nobody holds is stale (a Fast DDS
-    participant would spin on it forever); the same file held open by a process is not,
-    nor is a lock companion (``_el``) or a port with its segment."""
-    from conftest import stale_shm_ports
+def test_a_stale_shared_memory_port_is_found_and_one_in_use_is_not(tmp_path):
+    """nodes.shm: a zero-size port file nobody holds is stale (a Fast DDS participant would
+    spin on it forever) and is removed; the same file held open by a process is not, nor
+    is a lock companion (``_el``) or a port with its segment."""
+    from imdrive_ros.nodes.shm import remove_stale_shm_ports, stale_shm_ports
 
-    shm = Path("/dev/shm")
-    stale, held, lock = shm / "fastrtps_port1", shm / "fastrtps_port2", shm / "fastrtps_port3_el"
+    stale, held = tmp_path / "fastrtps_port1", tmp_path / "fastrtps_port2"
+    lock, used = tmp_path / "fastrtps_port3_el", tmp_path / "fastrtps_port4"
     for f in (stale, held, lock):
         f.write_bytes(b"")
+    used.write_bytes(b"x" * 64)
+    with held.open("rb"):
+        assert stale_shm_ports(tmp_path) == [stale]
+        assert remove_stale_shm_ports(tmp_path) == 1
+        assert not stale.exists() and held.exists() and lock.exists() and used.exists()
+    assert stale_shm_ports(tmp_path) == [held]  # no longer held
+    assert stale_shm_ports(tmp_path / "missing") == []
+
+
+def test_use_dds_profile_removes_a_stale_port_before_a_process_joins_dds():
+    """Every entry point's use_dds_profile (the launcher's, each node's, replay's) removes
+    the stale ports first, and the launcher says so."""
+    from imdrive_ros.nodes import runtime
+
+    stale = Path("/dev/shm") / f"fastrtps_port{900000 + os.getpid() % 99999}"
+    stale.write_bytes(b"")
+    env: dict[str, str] = {}
     try:
-        with held.open("rb"):
-            found = stale_shm_ports()
-            assert stale in found
-            assert held not in found and lock not in found
-        assert held in stale_shm_ports()  # no longer held
+        assert runtime.use_dds_profile(env) >= 1
+        assert not stale.exists()
+        assert env["FASTRTPS_DEFAULT_PROFILES_FILE"].endswith("fastdds.xml")
     finally:
-        for f in (stale, held, lock):
-            f.unlink(missing_ok=True)
+        stale.unlink(missing_ok=True)

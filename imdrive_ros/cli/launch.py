@@ -222,7 +222,12 @@ def cmd_launch(args: argparse.Namespace) -> int:
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(held[0])
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    use_dds_profile(env)
+    stale = use_dds_profile(env)
+    if stale:
+        say(
+            f"removed {stale} stale Fast DDS shared-memory port file(s) of /dev/shm (left by "
+            "a killed DDS process; a node opening one would hang)"
+        )
     files = [str(Path(f).absolute()) for f in (*scenario.params, *args.params)]
     scen = str(Path(scenario.source).absolute())
     mode = "sensored" if args.sensored else "sensorless"

@@ -12,7 +12,8 @@ one process; ``recorder`` writes bags; ``player`` plays samples into an estimato
 * ``run_protocol``: the ``/drive/ready`` and ``/drive/run`` messages (start, end, abort);
 * ``base``: :class:`~imdrive_ros.nodes.base.DriveNode` (lock-step by stamp, faults) and
   :class:`~imdrive_ros.nodes.base.RunOwner`;
-* ``runtime``: executors, the spin loop, the Fast DDS profile, the console-script body.
+* ``runtime``: executors, the spin loop, the Fast DDS profile, the console-script body;
+* ``shm``: the stale Fast DDS shared-memory ports a killed process leaves, removed.
 
 The wire format itself (CDR) is :mod:`imdrive_ros.wire`; topics and timing follow
 docs/design.md §7. Nodes import the core, the wire codec and the bag writer, never the

@@ -36,6 +36,7 @@ from rclpy.utilities import remove_ros_args
 
 from . import run_protocol as rp
 from .base import DONE, FAILED, RUNNING, WAITING, DriveNode
+from .shm import remove_stale_shm_ports
 
 DDS_PROFILE = Path(__file__).with_name("fastdds.xml")
 
@@ -239,13 +240,16 @@ def spin_nodes(
             nodes[0].destroy_timer(timer)
 
 
-def use_dds_profile(env: MutableMapping[str, str] | None = None) -> None:
+def use_dds_profile(env: MutableMapping[str, str] | None = None) -> int:
     """Use the project's Fast DDS profile (50 ms writer heartbeat instead of 3 s, so the
     final acknowledgements, and with them the end of a run, come quickly) unless the user
-    gave one. Must run before the first ``rclpy.init`` of the process."""
+    gave one, and remove the stale shared-memory ports a killed DDS process left (a
+    participant opening one hangs: :mod:`.shm`); returns how many. Must run before the
+    first ``rclpy.init`` of the process."""
     env = os.environ if env is None else env
     if DDS_PROFILE.is_file() and not env.get("FASTRTPS_DEFAULT_PROFILES_FILE"):
         env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(DDS_PROFILE)
+    return remove_stale_shm_ports()
 
 
 PEER_WAIT = 1.0  # s a node stopped while waiting looks for a peer that waits for it
