@@ -1,7 +1,8 @@
 """Adding an observer is one module plus what the generator writes (issue 17, "done when").
 
 A copy of the package gets one new file, ``core/observers/toy.py`` (the Luenberger
-observer's equations under another name, with block kernels of its own), the generator
+observer's equations under another name, with block kernels and a parameter group of its
+own), the generator
 runs there, and the toy then runs through ``imdrive simulate`` (the fused loop with the
 generated dispatch, compiled in a fresh ``NUMBA_CACHE_DIR``), ``imdrive compare``,
 ``imdrive stability`` (these two on the kernels' Python source, ``IMDRIVE_NO_JIT=1``: the
@@ -27,7 +28,10 @@ under another name, with block kernels of its own, declared in this one file."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
+
 from .. import _kernels
+from ..groups import Group, par
 from .luenberger import (
     LUENBERGER_CONST,
     LUENBERGER_STATE,
@@ -51,6 +55,23 @@ def toy_predict_block_py(st, c, g, gc, v_re, v_im):
 toy_correct_block = _kernels.jit(toy_correct_block_py)
 toy_predict_block = _kernels.jit(toy_predict_block_py)
 
+
+@dataclass(frozen=True)
+class ToyParams(Group):
+    """The toy's own parameter: its observer poles (what the Luenberger observer calls k)."""
+
+    prefix = "estimator.toy_"
+    k: float = par("toy: observer poles at k times the motor poles", lo=1.0, hi=1.85, seed=1.5)
+
+
+def as_luenberger(params):
+    """The parameter set with the toy's k as the Luenberger observer's."""
+    return replace(params, luenberger=replace(params.luenberger, k=params.toy.k))
+
+
+def toy_tune_rule(params):
+    return luenberger_tune_rule(as_luenberger(params))
+
 SPEC = ObserverSpec(
     name="toy",
     label="toy (Luenberger)",
@@ -62,13 +83,17 @@ SPEC = ObserverSpec(
     correct_block=toy_correct_block,
     predict_block=toy_predict_block,
     dynamic_fields=luenberger_dynamic_fields,
-    tune=(dim("luen_k", 1.05, 1.85, "observer poles at k x the motor's (L4)"),),
-    tune_rule=luenberger_tune_rule,
+    tune=(dim("toy_k", 1.05, 1.85, "observer poles at k x the motor's (L4)"),),
+    tune_rule=toy_tune_rule,
+    params=ToyParams,
 )
 
 
 class Toy(Luenberger, spec=SPEC):
-    """The Luenberger observer's class on the toy's spec."""
+    """The Luenberger observer's class on the toy's spec, with the toy's own k."""
+
+    def __init__(self, params):
+        super().__init__(as_luenberger(params))
 '''
 
 TINY = """\
@@ -122,7 +147,13 @@ def test_the_generator_writes_the_toys_rows(copy):
     )
     blocks = (obs / "blocks.py").read_text()
     assert "K_TOY = " in blocks and "return toy_correct_block(" in blocks
-    assert "| smo | toy" in (d / "config" / "seed_motor.yaml").read_text()
+    seed = (d / "config" / "seed_motor.yaml").read_text()
+    assert "| smo | toy" in seed
+    # its parameter group: copied into the light module params reads, a field of Params,
+    # and its value (the declaration's seed) in the defaults file, under estimator
+    assert "class ToyParams(Group):" in (d / "imdrive_ros/core/observer_params.py").read_text()
+    assert "    toy: obs.ToyParams\n" in (d / "imdrive_ros/core/params.py").read_text()
+    assert "      toy_k: 1.5  # toy\n" in seed
     out = _run(d, env, "-m", "imdrive_ros.core.observers.generate", "--check")
     assert out == ""  # current now
     # the copy's own files: the package imported is the copy's, not the worktree's
@@ -136,7 +167,15 @@ def test_the_toy_runs_through_simulate_compare_stability_and_tune(copy):
     # simulate: the fused loop with the toy's kernels compiled in the fresh cache
     _run(d, env, *cli, "simulate", "--scenario", "tiny.yaml", "--params", "toy.yaml",
          "--out", "bag")  # fmt: skip
-    assert "type: toy" in (d / "bag" / "imdrive.yaml").read_text()  # its parameters
+    bag_params = (d / "bag" / "imdrive.yaml").read_text()
+    assert "type: toy" in bag_params and "toy_k: 1.5" in bag_params  # its parameters
+    # its parameter is validated by its own rule
+    (d / "bad.yaml").write_text("/**:\n  ros__parameters:\n    estimator: {toy_k: 3.0}\n")
+    r = subprocess.run(
+        [sys.executable, *cli, "simulate", "--scenario", "tiny.yaml", "--params", "bad.yaml",
+         "--out", "bad"], cwd=d, env=env, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 2 and "estimator.toy_k = 3.0: must be" in r.stderr, r.stderr
     py = dict(env, IMDRIVE_NO_JIT="1")
     # compare: the toy replayed over the bag beside the Luenberger observer, equal
     _run(d, py, *cli, "compare", "bag", "--observers", "toy,luenberger", "--out", "cmp")
@@ -155,4 +194,4 @@ def test_the_toy_runs_through_simulate_compare_stability_and_tune(copy):
     # tune: one generation of two candidates on the tiny set
     _run(d, env, *cli, "tune", "--observer", "toy", "--train", "train.yaml", "--validate",
          "val.yaml", "--budget", "2", "--popsize", "2", "--workers", "0", "--out", "tune")  # fmt: skip
-    assert (d / "tune" / "params.yaml").exists()
+    assert "toy_k" in (d / "tune" / "params.yaml").read_text()  # its own coordinate

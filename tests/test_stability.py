@@ -174,7 +174,7 @@ def luenberger_jacobian(p: Params, op: L.OperatingPoint, X: np.ndarray):
     ih, ps, xi = complex(X[0], X[1]), complex(X[2], X[3]), X[4]
     e = op.I - ih
     D = abs(ps) ** 2
-    assert D > p.psi_min2
+    assert D > p.flux_floor2(p.asmo.psi_min)
     eps = (e.conjugate() * ps).imag / D
     K_p, K_i = speed_law_gains(p)  # (L6)
     w = K_p * eps + xi + h * K_i * eps

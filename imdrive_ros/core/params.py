@@ -6,20 +6,23 @@ seed-motor file ``config/seed_motor.yaml``; any other file overlays them. The va
 only in the YAML files.
 
 Declaration: every parameter is one dataclass field (name, type annotation, and
-:func:`par` with its rule and description). From these fields come the validated
+:func:`~.groups.par` with its rule and description; :mod:`.groups`). From these fields come the validated
 dataclasses, the table :data:`SPECS` (flat name -> :class:`Spec`; :func:`check_value`
 validates against it and the ROS nodes turn it into parameter descriptors), the flat names
 of files and bags and the text of :meth:`Params.to_yaml`.
 
 Groups: ``motor``, ``drive``, ``inverter``, ``controller``, the common estimator settings
-``estimator`` (type, voltage source, adaptation gate), and one group per observer:
-``asmo``, ``mras``, ``luenberger``, ``ekf``, ``smo`` (the registry's names). The flat names
+``estimator`` (type, voltage source, adaptation gate), declared here, and one group per
+observer (``asmo``, ``mras``, ``luenberger``, ``ekf``, ``smo``: the registry's names),
+declared in the observer's module and copied by the generator into
+:mod:`.observer_params`, which this module reads (no kernels loaded). The flat names
 in files and bags are those of the contract: a group's prefix plus the field name, e.g.
 ``params.asmo.K1`` is ``estimator.K1`` and ``params.mras.w_c`` is ``estimator.mras_w_c``.
 
 Rules between parameters: the motor's own (L_m < L_s, L_m <= L_r) when a
 :class:`MotorParams` is made, so that a plant changed during a run is checked too; every
-other one (gain condition 2, the noise averaging time) in :meth:`Params.__post_init__`.
+other one (gain condition 2, the noise averaging time) in its group's
+:meth:`~.groups.Group.check`, which :meth:`Params.__post_init__` calls.
 
 Derived quantities (sigma, time constants, controller gains) are computed from these
 values by the formulas of docs/design.md (§1, §2), never stored twice.
@@ -29,107 +32,40 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
-from typing import Any, ClassVar, get_type_hints
+from dataclasses import dataclass, fields, replace
+from typing import Any, get_type_hints
 
 import yaml
 
+from . import observer_params as obs
 from .config import PathLike, default_config_dir, read_text, safe_yaml, yaml_error
 from .errors import ParameterError
+from .groups import Group, Spec, nonneg, par, pos
 from .registry import ESTIMATORS
 from .rules import number, shown
-
-
-@dataclass(frozen=True)
-class Spec:
-    """Rule of one parameter: type, bounds (inclusive unless *_open), choices, description."""
-
-    kind: type
-    description: str
-    lo: float | None = None
-    hi: float | None = None
-    lo_open: bool = False
-    hi_open: bool = False
-    choices: tuple[str, ...] | None = None
-
-    def rule(self) -> str:
-        if self.choices:
-            return "one of " + ", ".join(self.choices)
-        if self.kind is bool:
-            return "true or false"
-        parts = []
-        if self.lo is not None:
-            parts.append(("> " if self.lo_open else ">= ") + f"{self.lo:g}")
-        if self.hi is not None:
-            parts.append(("< " if self.hi_open else "<= ") + f"{self.hi:g}")
-        base = "an integer" if self.kind is int else "a finite number"
-        return base + (" " + " and ".join(parts) if parts else "")
-
-
-def par(
-    description: str,
-    *,
-    lo: float | None = None,
-    hi: float | None = None,
-    lo_open: bool = False,
-    hi_open: bool = False,
-    choices: tuple[str, ...] | None = None,
-    after_baselines: bool = False,
-) -> Any:
-    """Declare a parameter field: its description and rule (the type is the annotation).
-
-    ``after_baselines``: params files and ``imdrive.params`` list this field after the
-    baselines' (the ASMO's later identification options were appended there); only the
-    order of the text depends on it.
-    """
-    rule = {"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open, "choices": choices}
-    return field(
-        metadata={"description": description, "rule": rule, "after_baselines": after_baselines}
-    )
-
-
-def _pos(description: str, hi: float | None = None, **kw: Any) -> Any:
-    return par(description, lo=0.0, lo_open=True, hi=hi, **kw)
-
-
-def _nonneg(description: str, hi: float | None = None, **kw: Any) -> Any:
-    return par(description, lo=0.0, hi=hi, **kw)
-
 
 # --------------------------------------------------------------------------- groups
 
 
 @dataclass(frozen=True)
-class _Group:
-    """Base of the parameter groups: every field validated against SPECS at construction.
-    A field's flat name (files, bags, ROS) is ``prefix + field name``."""
-
-    prefix: ClassVar[str] = ""
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            check_value(self.prefix + f.name, getattr(self, f.name))
-
-
-@dataclass(frozen=True)
-class MotorParams(_Group):
+class MotorParams(Group):
     """T-equivalent circuit and mechanics (§1): what controller and estimators believe.
     Derived constants as properties."""
 
     prefix = "motor."
-    R_s: float = _pos("stator resistance, ohm")
-    R_r: float = _pos("rotor resistance referred to the stator, ohm")
-    L_s: float = _pos("stator self-inductance, H")
-    L_r: float = _pos("rotor self-inductance, H")
-    L_m: float = _pos("magnetising inductance, H (L_m < L_s, L_m <= L_r)")
+    R_s: float = pos("stator resistance, ohm")
+    R_r: float = pos("rotor resistance referred to the stator, ohm")
+    L_s: float = pos("stator self-inductance, H")
+    L_r: float = pos("rotor self-inductance, H")
+    L_m: float = pos("magnetising inductance, H (L_m < L_s, L_m <= L_r)")
     n_p: int = par("pole pairs", lo=1, hi=64)
-    J: float = _pos("inertia of motor and load, kg m^2")
-    B: float = _nonneg("viscous friction, N m s/rad")
-    n_rated: float = _pos("rated speed, rpm (per-unit base of scenarios)")
-    T_rated: float = _pos("rated torque, N m (per-unit base of scenarios)")
+    J: float = pos("inertia of motor and load, kg m^2")
+    B: float = nonneg("viscous friction, N m s/rad")
+    n_rated: float = pos("rated speed, rpm (per-unit base of scenarios)")
+    T_rated: float = pos("rated torque, N m (per-unit base of scenarios)")
 
     def __post_init__(self) -> None:
-        _Group.__post_init__(self)
+        Group.__post_init__(self)
         if not self.L_m < self.L_s:
             raise ParameterError(f"motor.L_m = {self.L_m!r}: must be < motor.L_s = {self.L_s!r}")
         if not self.L_m <= self.L_r:
@@ -179,7 +115,7 @@ class MotorParams(_Group):
 
 
 @dataclass(frozen=True)
-class DriveParams(_Group):
+class DriveParams(Group):
     """Drive timing and plant integration."""
 
     prefix = "drive."
@@ -193,12 +129,12 @@ class DriveParams(_Group):
 
 
 @dataclass(frozen=True)
-class InverterParams(_Group):
+class InverterParams(Group):
     prefix = "inverter."
-    V_dc: float = _pos("DC-link voltage, V")
-    t_d: float = _nonneg("dead time, s (voltage error V_dc*t_d/T_s per pole)", hi=1e-5)
-    V_on: float = _nonneg("device on-state drop, V", hi=10.0)
-    i_band: float = _pos("current band around zero where the dead-time sign is linear, A")
+    V_dc: float = pos("DC-link voltage, V")
+    t_d: float = nonneg("dead time, s (voltage error V_dc*t_d/T_s per pole)", hi=1e-5)
+    V_on: float = nonneg("device on-state drop, V", hi=10.0)
+    i_band: float = pos("current band around zero where the dead-time sign is linear, A")
     trip_ratio: float = par(
         "over-current trip level as a multiple of controller.I_max", lo=1.0, lo_open=True, hi=10.0
     )
@@ -210,22 +146,22 @@ class InverterParams(_Group):
 
 
 @dataclass(frozen=True)
-class ControllerParams(_Group):
+class ControllerParams(Group):
     """DSFOC controller (§2); its gains follow from these bandwidths."""
 
     prefix = "controller."
-    psi_s_nom: float = _pos("stator-flux reference, Wb peak")
-    I_max: float = _pos("current-reference limit, A peak")
-    alpha_s: float = _pos("speed-loop bandwidth alpha_s, rad/s")
-    alpha_i: float = _pos("speed-loop integral bandwidth alpha_i (design: alpha_s/4), rad/s")
-    alpha_psi: float = _pos("flux-loop bandwidth, rad/s")
-    alpha_c: float = _pos("current-loop bandwidth, rad/s")
-    T_max_pu: float = _pos("torque-reference limit, multiple of motor.T_rated")
+    psi_s_nom: float = pos("stator-flux reference, Wb peak")
+    I_max: float = pos("current-reference limit, A peak")
+    alpha_s: float = pos("speed-loop bandwidth alpha_s, rad/s")
+    alpha_i: float = pos("speed-loop integral bandwidth alpha_i (design: alpha_s/4), rad/s")
+    alpha_psi: float = pos("flux-loop bandwidth, rad/s")
+    alpha_c: float = pos("current-loop bandwidth, rad/s")
+    T_max_pu: float = pos("torque-reference limit, multiple of motor.T_rated")
     pullout_margin: float = par("fraction of the pull-out torque allowed", lo=0.1, hi=1.0)
-    psi_ramp: float = _nonneg("stator-flux reference ramp time at start-up, s")
-    t_magnetise: float = _nonneg("torque held at zero from the start for this time, s")
+    psi_ramp: float = nonneg("stator-flux reference ramp time at start-up, s")
+    t_magnetise: float = nonneg("torque held at zero from the start for this time, s")
     delay: int = par("computation delay in samples (1 = DSP-like default, 0 = ideal)", lo=0, hi=1)
-    angle_advance: float = _nonneg(
+    angle_advance: float = nonneg(
         "rotation of the voltage by angle_advance*T_s*w_e (1.5 compensates delay + ZOH)", hi=3.0
     )
     dead_time_comp: bool = par(
@@ -238,7 +174,7 @@ class ControllerParams(_Group):
         lo=0.0,
         hi=0.3,
     )
-    psi_ripple_hz: float = _pos("flux-reference ripple frequency, Hz")
+    psi_ripple_hz: float = pos("flux-reference ripple frequency, Hz")
     flux_source: str = par(
         "orientation flux: the estimator's psi_r_hat or the "
         "controller's own current model on its speed feedback",
@@ -247,7 +183,7 @@ class ControllerParams(_Group):
 
 
 @dataclass(frozen=True)
-class EstimatorParams(_Group):
+class EstimatorParams(Group):
     """Estimator selection and the settings every observer shares (the gate of §3.6)."""
 
     prefix = "estimator."
@@ -255,183 +191,7 @@ class EstimatorParams(_Group):
     voltage_source: str = par("voltage fed to the estimator", choices=("command", "applied"))
     psi_gate: float = par("adaptation gate, fraction of the nominal rotor flux", lo=0.05, hi=0.95)
     gate_hysteresis: float = par("gate hysteresis, fraction of the gate level", lo=0.0, hi=0.5)
-    gate_hold: float = _nonneg("time the flux must stay above the gate before it opens, s")
-
-
-@dataclass(frozen=True)
-class AsmoParams(_Group):
-    """The ASMO (§3, defaults §3.7). The speed law (R1)-(R9) of §3.4 takes every gain from
-    the motor data and three design values: ripple_rpm, i_noise, tau_noise. (No other
-    observer reads these: the textbook SMO's current SMO and every baseline's flux floor
-    are their own parameters.)"""
-
-    prefix = "estimator."
-    K1: float = _pos("current-SMO switching gain K1, A/s (condition 1: >~3e3)")
-    Phi: float = _pos("boundary layer Phi, A (condition 2: 0 < K1/Phi*T_s < 1)")
-    flux_gain: str = par(
-        "rotor-flux SMO gain: scheduled = eq. (13), unity = g = 1, "
-        "hybrid = g = 1 at low-frequency motoring blended smoothly "
-        "into (13) elsewhere (docs/asmo_gain_choice.md)",
-        choices=("scheduled", "unity", "hybrid"),
-    )
-    lambda0_ratio: float = _pos(
-        "flux-error pole of eq. (13), lambda0 = ratio * eta_nom; also the floor of the "
-        "speed observer's bandwidth w_b (R4)"
-    )
-    w_n: float = _pos(
-        "corner of the R_s projection (R2), rad/s (electrical); floor of w_e_hat in the "
-        "R_r / R_s regressors (16b)"
-    )
-    tau_z: float = _pos("low-pass of z in the R_r / R_s regressors (z_f, 16b), s")
-    mech_ff: bool = par("mechanical model n_p(T_e - tau_L - B w_m)/J in the speed observer (R9)")
-    psi_min: float = par(
-        "flux floor of the speed law, fraction of the nominal rotor flux", lo=0.05, hi=1.0
-    )
-    ripple_rpm: float = _pos(
-        "target RMS of the speed estimate's noise ripple, rpm: sets the bandwidth "
-        "w_b = (e_tgt/(K_n sigma_theta))^(2/3) from the measured noise (R4)"
-    )
-    i_noise: float = _pos(
-        "current-sensor noise, A rms per phase: prior of the noise estimate sigma_ab (R1)"
-    )
-    tau_noise: float = _pos("averaging time of the noise estimate sigma_ab (R1), s (>= drive.T_s)")
-    lambda_eta: float = _nonneg("rotor-resistance adaptation gain of (16b), 0 = off")
-    eta_min: float = par("lower clamp of eta_hat, fraction of nominal", lo=0.05, hi=1.0)
-    eta_max: float = par("upper clamp of eta_hat, fraction of nominal", lo=1.0, hi=20.0)
-    # identification window of the R_r law (docs/asmo_adaptation.md)
-    eta_w_min: float = _nonneg(
-        "R_r identification window: adapt eta_hat only while "
-        "|w_e_hat| >= eta_w_min, rad/s (0 = always)"
-    )
-    eta_T_min: float = _nonneg(
-        "R_r identification window: adapt eta_hat only while "
-        "|T_e_hat| >= eta_T_min*motor.T_rated (0 = always)"
-    )
-    eta_law: str = par(
-        "R_r law regressor: 16b = Im{conj(z_f)(L_m i_s - psi_hat)}; "
-        "in_phase = only the part of (L_m i_s - psi_hat) along psi_hat "
-        "(needs the flux ripple)",
-        choices=("16b", "in_phase"),
-        after_baselines=True,
-    )
-    eta_eps_max: float = _nonneg(
-        "R_r identification window: adapt eta_hat only while "
-        "|eps_w| <= eta_eps_max, i.e. no speed-estimate transient "
-        "(0 = always)",
-        after_baselines=True,
-    )
-    eta_rate_max: float = _nonneg(
-        "slew limit of eta_hat in the R_r law, fraction of the "
-        "nominal eta per second (0 = no limit)",
-        after_baselines=True,
-    )
-    lambda_Rs: float = _nonneg(
-        "on-line R_s estimate from the part of z_f the speed law does not null "
-        "(eps_R, docs/design.md §6), convergence rate 1/s (0 = off; R_s_hat kept within "
-        "0.5-1.5 motor.R_s)",
-        after_baselines=True,
-    )
-    Rs_w_max: float = _pos(
-        "R_s estimate only while |w_e_hat| <= Rs_w_max, rad/s (electrical)", after_baselines=True
-    )
-
-
-# baselines of §4 (estimator.type mras | luenberger | ekf | smo)
-
-
-# Each baseline's gains follow from motor data and these normalised values (bandwidths,
-# ratios, physical noise levels), as the ASMO's do (docs/design.md §3.7, §4); the formulas
-# are in the observers' modules (the functions that build their constants).
-
-
-@dataclass(frozen=True)
-class MrasParams(_Group):
-    """MRAS (§4.1): already bandwidths; K_i = eta*K_p follows from the motor data."""
-
-    prefix = "estimator.mras_"
-    w_c: float = _pos("MRAS: corner of the low-pass integrator and high-pass, rad/s")
-    alpha_w: float = _pos("MRAS: speed-law bandwidth K_p = alpha_w, 1/s (K_i = eta*K_p)")
-    psi_min: float = par(
-        "MRAS: flux floor of the speed law, fraction of the nominal rotor flux", lo=0.05, hi=1.0
-    )
-
-
-@dataclass(frozen=True)
-class LuenbergerParams(_Group):
-    """Kubota observer (§4.2): pole ratio k, the regeneration rotation, and the speed law as a
-    bandwidth and a ratio, K_p and K_i from the motor data (luenberger.speed_law_gains)."""
-
-    prefix = "estimator.luen_"
-    k: float = par("Luenberger: observer poles at k times the motor poles", lo=1.0, hi=1.85)
-    w_lambda: float = _nonneg(
-        "Luenberger: regeneration gain modification, rotation "
-        "angle atan(sat(w_r_hat, w_lambda)/eta), rad/s "
-        "(electrical; 0 = plain Kubota gains)"
-    )
-    w_s: float = _pos(
-        "Luenberger: speed-law bandwidth w_s, rad/s: K_i = w_s/G, G = c/(k a_1 + (k - 1) eta) "
-        "the gain from a speed error to the law's error eps below the current-error pole (L6)"
-    )
-    rho_p: float = _nonneg(
-        "Luenberger: proportional share of the speed law, K_p = rho_p/G (dimensionless, L6)"
-    )
-    psi_min: float = par(
-        "Luenberger: flux floor of the speed law, fraction of the nominal rotor flux",
-        lo=0.05,
-        hi=1.0,
-    )
-
-
-@dataclass(frozen=True)
-class EkfParams(_Group):
-    """EKF (§4.3): R and Q from physical noise levels and the motor data (ekf.noise_covariances)."""
-
-    prefix = "estimator.ekf_"
-    i_noise: float = _pos("EKF: current-sensor noise, A rms: R = i_noise^2 (E5)")
-    v_noise: float = _pos(
-        "EKF: stator-voltage model error, V rms held over a sample: q_i = (b T_s v_noise)^2 (E5)"
-    )
-    eta_noise: float = _pos(
-        "EKF: rotor-flux model error as a relative error of eta over a sample at the nominal "
-        "flux: q_psi = (eta_noise eta psi_r_nom T_s)^2 (E5)"
-    )
-    a_noise: float = _pos(
-        "EKF: speed random walk, fraction of the rated acceleration n_p T_rated/J over a "
-        "sample: q_w = (a_noise n_p T_rated T_s/J)^2 (E5)"
-    )
-    eta_rate: float = _nonneg(
-        "EKF: R_r in the state (E6), the relative rate of change of R_r per second its random "
-        "walk allows: q_eta = (eta_rate eta T_s)^2 per sample; 0 = off (the 5-state EKF)"
-    )
-
-
-@dataclass(frozen=True)
-class SmoParams(_Group):
-    """Textbook SMO (§3.3): fixed flux gain g; K_p and K_i from a loop gain and a rated-point
-    rate (smo_textbook.speed_law_gains)."""
-
-    prefix = "estimator.smo_"
-    g: float = _pos("textbook SMO: fixed real flux gain g (K2 = (g - 1) K1/c)")
-    rho_p: float = par(
-        "textbook SMO: one-sample loop gain of the law's proportional path, "
-        "K_p = rho_p Phi/(c K1 T_s) (the algebraic loop needs rho_p < 1)",
-        lo=0.0,
-        hi=1.0,
-        hi_open=True,
-    )
-    w_i: float = _nonneg(
-        "textbook SMO: integral gain of the law at the rated point, rad/s: K_i = w_i/G_T, "
-        "G_T = c w_e w_sl/(eta^2 + w_sl^2) the law's DC gain there (g = 1)"
-    )
-    # its current SMO, like the ASMO's (§3.1) but its own values
-    K1: float = _pos("textbook SMO: current-SMO switching gain K1, A/s (condition 1: >~3e3)")
-    Phi: float = _pos("textbook SMO: boundary layer Phi, A (condition 2: 0 < K1/Phi*T_s < 1)")
-    tau_z: float = _pos("textbook SMO: low-pass of z in the law (z_f), s")
-    psi_min: float = par(
-        "textbook SMO: flux floor of the speed law, fraction of the nominal rotor flux",
-        lo=0.05,
-        hi=1.0,
-    )
+    gate_hold: float = nonneg("time the flux must stay above the gate before it opens, s")
 
 
 # --------------------------------------------------------------------------- the set
@@ -446,30 +206,19 @@ class Params:
     inverter: InverterParams
     controller: ControllerParams
     estimator: EstimatorParams
-    asmo: AsmoParams
-    mras: MrasParams
-    luenberger: LuenbergerParams
-    ekf: EkfParams
-    smo: SmoParams
+    # --- generated from the observer specs (python -m imdrive_ros.core.observers.generate): do not edit
+    asmo: obs.AsmoParams
+    mras: obs.MrasParams
+    luenberger: obs.LuenbergerParams
+    ekf: obs.EkfParams
+    smo: obs.SmoParams
+    # --- end of the generated table
 
     def __post_init__(self) -> None:
-        """The rules that tie parameters together (besides the motor's own)."""
-        a, T_s = self.asmo, self.drive.T_s
-        for pre, K1, Phi in (
-            ("estimator.", a.K1, a.Phi),
-            ("estimator.smo_", self.smo.K1, self.smo.Phi),
-        ):
-            if not K1 / Phi * T_s < 1.0:
-                raise ParameterError(
-                    f"{pre}K1 = {K1!r}, {pre}Phi = {Phi!r}: break gain condition 2 of the "
-                    f"design note (0 < K1/Phi*T_s < 1; here {K1 / Phi * T_s:.3g} with "
-                    f"drive.T_s = {T_s!r})"
-                )
-        if not a.tau_noise >= T_s:
-            raise ParameterError(
-                f"estimator.tau_noise = {a.tau_noise!r}: must be >= drive.T_s = {T_s!r} "
-                "(the noise estimate (R1) averages over tau_noise/T_s samples)"
-            )
+        """The rules that tie parameters together (besides the motor's own): each group's
+        :meth:`~.groups.Group.check` (gain condition 2, the noise averaging time, ...)."""
+        for f in fields(self):
+            getattr(self, f.name).check(self)
 
     @classmethod
     def from_flat(cls, flat: Mapping[str, Any]) -> Params:
@@ -502,11 +251,6 @@ class Params:
         """No-load rotor flux for the stator-flux reference: psi_r = (L_m/L_r)·psi_s."""
         return self.motor.L_m / self.motor.L_s * self.controller.psi_s_nom
 
-    @property
-    def psi_min2(self) -> float:
-        """(psi_min·psi_r_nom)²: the squared flux floor of the ASMO's speed law."""
-        return self.flux_floor2(self.asmo.psi_min)
-
     def flux_floor2(self, psi_min: float) -> float:
         """(psi_min·psi_r_nom)²: a speed law's squared flux floor (psi_min: its fraction)."""
         return (psi_min * self.psi_r_nom) ** 2
@@ -514,7 +258,7 @@ class Params:
 
 # The tables derived from the declarations: the group classes by attribute of Params, each
 # flat name's (group, field) in the order of the params files, and each flat name's Spec.
-_GROUPS: dict[str, type[_Group]] = {f.name: get_type_hints(Params)[f.name] for f in fields(Params)}
+_GROUPS: dict[str, type[Group]] = {f.name: get_type_hints(Params)[f.name] for f in fields(Params)}
 
 
 def _declarations() -> tuple[dict[str, tuple[str, str]], dict[str, Spec]]:
@@ -760,17 +504,12 @@ def run_params(blocks: Mapping[str, Params]) -> Params:
                 "(give it in the /** section)"
             )
     plant, est = blocks["plant"], blocks["estimator"]
-    return Params(
+    return replace(  # the estimator's groups and every observer's from the estimator
+        est,
         motor=plant.motor,
         drive=plant.drive,
         inverter=blocks["inverter"].inverter,
         controller=blocks["controller"].controller,
-        estimator=est.estimator,
-        asmo=est.asmo,
-        mras=est.mras,
-        luenberger=est.luenberger,
-        ekf=est.ekf,
-        smo=est.smo,
     )
 
 

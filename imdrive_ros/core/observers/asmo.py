@@ -78,12 +78,15 @@ source give the same bits.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
 from .. import _kernels
 from .._kernels import im_observer_heun, new_vector, smo_switch
+from ..errors import ParameterError
+from ..groups import Group, condition_2, nonneg, par, pos
 from ..params import Params
 from .base import (
     BASE_CONST,
@@ -664,7 +667,7 @@ def asmo_constants(params: Params) -> np.ndarray:
         Phi=e.Phi,
         L_m=m.L_m,
         k_T=m.k_T,
-        psi_min2=params.psi_min2,
+        psi_min2=params.flux_floor2(params.asmo.psi_min),
         n_p=m.n_p,
         J=m.J,
         B=m.B,
@@ -820,6 +823,97 @@ def asmo_tune_rule(p: Params) -> str | None:
     return None
 
 
+# ------------------------------------------------------------------- the parameters
+
+
+@dataclass(frozen=True)
+class AsmoParams(Group):
+    """The ASMO (§3, defaults §3.7). The speed law (R1)-(R9) of §3.4 takes every gain from
+    the motor data and three design values: ripple_rpm, i_noise, tau_noise. (No other
+    observer reads these: the textbook SMO's current SMO and every baseline's flux floor
+    are their own parameters.)"""
+
+    prefix = "estimator."
+    K1: float = pos("current-SMO switching gain K1, A/s (condition 1: >~3e3)")
+    Phi: float = pos("boundary layer Phi, A (condition 2: 0 < K1/Phi*T_s < 1)")
+    flux_gain: str = par(
+        "rotor-flux SMO gain: scheduled = eq. (13), unity = g = 1, "
+        "hybrid = g = 1 at low-frequency motoring blended smoothly "
+        "into (13) elsewhere (docs/asmo_gain_choice.md)",
+        choices=("scheduled", "unity", "hybrid"),
+    )
+    lambda0_ratio: float = pos(
+        "flux-error pole of eq. (13), lambda0 = ratio * eta_nom; also the floor of the "
+        "speed observer's bandwidth w_b (R4)"
+    )
+    w_n: float = pos(
+        "corner of the R_s projection (R2), rad/s (electrical); floor of w_e_hat in the "
+        "R_r / R_s regressors (16b)"
+    )
+    tau_z: float = pos("low-pass of z in the R_r / R_s regressors (z_f, 16b), s")
+    mech_ff: bool = par("mechanical model n_p(T_e - tau_L - B w_m)/J in the speed observer (R9)")
+    psi_min: float = par(
+        "flux floor of the speed law, fraction of the nominal rotor flux", lo=0.05, hi=1.0
+    )
+    ripple_rpm: float = pos(
+        "target RMS of the speed estimate's noise ripple, rpm: sets the bandwidth "
+        "w_b = (e_tgt/(K_n sigma_theta))^(2/3) from the measured noise (R4)"
+    )
+    i_noise: float = pos(
+        "current-sensor noise, A rms per phase: prior of the noise estimate sigma_ab (R1)"
+    )
+    tau_noise: float = pos("averaging time of the noise estimate sigma_ab (R1), s (>= drive.T_s)")
+    lambda_eta: float = nonneg("rotor-resistance adaptation gain of (16b), 0 = off")
+    eta_min: float = par("lower clamp of eta_hat, fraction of nominal", lo=0.05, hi=1.0)
+    eta_max: float = par("upper clamp of eta_hat, fraction of nominal", lo=1.0, hi=20.0)
+    # identification window of the R_r law (docs/asmo_adaptation.md)
+    eta_w_min: float = nonneg(
+        "R_r identification window: adapt eta_hat only while "
+        "|w_e_hat| >= eta_w_min, rad/s (0 = always)"
+    )
+    eta_T_min: float = nonneg(
+        "R_r identification window: adapt eta_hat only while "
+        "|T_e_hat| >= eta_T_min*motor.T_rated (0 = always)"
+    )
+    eta_law: str = par(
+        "R_r law regressor: 16b = Im{conj(z_f)(L_m i_s - psi_hat)}; "
+        "in_phase = only the part of (L_m i_s - psi_hat) along psi_hat "
+        "(needs the flux ripple)",
+        choices=("16b", "in_phase"),
+        after_baselines=True,
+    )
+    eta_eps_max: float = nonneg(
+        "R_r identification window: adapt eta_hat only while "
+        "|eps_w| <= eta_eps_max, i.e. no speed-estimate transient "
+        "(0 = always)",
+        after_baselines=True,
+    )
+    eta_rate_max: float = nonneg(
+        "slew limit of eta_hat in the R_r law, fraction of the "
+        "nominal eta per second (0 = no limit)",
+        after_baselines=True,
+    )
+    lambda_Rs: float = nonneg(
+        "on-line R_s estimate from the part of z_f the speed law does not null "
+        "(eps_R, docs/design.md §6), convergence rate 1/s (0 = off; R_s_hat kept within "
+        "0.5-1.5 motor.R_s)",
+        after_baselines=True,
+    )
+    Rs_w_max: float = pos(
+        "R_s estimate only while |w_e_hat| <= Rs_w_max, rad/s (electrical)", after_baselines=True
+    )
+
+    def check(self, params: Params) -> None:
+        """Gain condition 2 of the current SMO, and the noise estimate's averaging time."""
+        T_s = params.drive.T_s
+        condition_2("estimator.", self.K1, self.Phi, T_s)
+        if not self.tau_noise >= T_s:
+            raise ParameterError(
+                f"estimator.tau_noise = {self.tau_noise!r}: must be >= drive.T_s = {T_s!r} "
+                "(the noise estimate (R1) averages over tau_noise/T_s samples)"
+            )
+
+
 SPEC = ObserverSpec(
     name="asmo",
     label="ASMO (§3)",
@@ -857,6 +951,7 @@ SPEC = ObserverSpec(
     freeze_noise=asmo_freeze_noise,
     speed_bandwidth=asmo_speed_bandwidth,
     idle_fields=asmo_idle_fields,
+    params=AsmoParams,
 )
 
 

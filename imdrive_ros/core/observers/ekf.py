@@ -83,6 +83,7 @@ q_psi = 0.99986e-9, q_w = 1.0006e-2).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -90,6 +91,7 @@ import numpy as np
 from .. import _kernels
 from .._kernels import new_vector
 from ..errors import check_finite
+from ..groups import Group, nonneg, pos
 from ..params import Params
 from .base import (
     BASE_CONST,
@@ -379,6 +381,32 @@ def ekf_dynamic_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
     return f, {}
 
 
+# ------------------------------------------------------------------- the parameters
+
+
+@dataclass(frozen=True)
+class EkfParams(Group):
+    """EKF (§4.3): R and Q from physical noise levels and the motor data (ekf.noise_covariances)."""
+
+    prefix = "estimator.ekf_"
+    i_noise: float = pos("EKF: current-sensor noise, A rms: R = i_noise^2 (E5)")
+    v_noise: float = pos(
+        "EKF: stator-voltage model error, V rms held over a sample: q_i = (b T_s v_noise)^2 (E5)"
+    )
+    eta_noise: float = pos(
+        "EKF: rotor-flux model error as a relative error of eta over a sample at the nominal "
+        "flux: q_psi = (eta_noise eta psi_r_nom T_s)^2 (E5)"
+    )
+    a_noise: float = pos(
+        "EKF: speed random walk, fraction of the rated acceleration n_p T_rated/J over a "
+        "sample: q_w = (a_noise n_p T_rated T_s/J)^2 (E5)"
+    )
+    eta_rate: float = nonneg(
+        "EKF: R_r in the state (E6), the relative rate of change of R_r per second its random "
+        "walk allows: q_eta = (eta_rate eta T_s)^2 per sample; 0 = off (the 5-state EKF)"
+    )
+
+
 SPEC = ObserverSpec(
     name="ekf",
     label="EKF",
@@ -396,6 +424,7 @@ SPEC = ObserverSpec(
         dim("ekf_eta_noise", 0.002, 1.0, "flux model error as a relative eta error (E5)"),
         dim("ekf_a_noise", 0.05, 20.0, "speed random walk, x rated acceleration (E5)"),
     ),
+    params=EkfParams,
 )
 
 

@@ -88,10 +88,12 @@ The R_r law of Kubota & Matsuse (needs flux excitation) is not implemented.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import NamedTuple
 
 from .. import _kernels
 from .._kernels import im_observer_heun, new_vector
+from ..groups import Group, nonneg, par, pos
 from ..params import Params
 from .base import (
     ESTIMATE_OUT,
@@ -279,6 +281,35 @@ def luenberger_tune_rule(p: Params) -> str | None:
     return None
 
 
+# ------------------------------------------------------------------- the parameters
+
+
+@dataclass(frozen=True)
+class LuenbergerParams(Group):
+    """Kubota observer (§4.2): pole ratio k, the regeneration rotation, and the speed law as a
+    bandwidth and a ratio, K_p and K_i from the motor data (luenberger.speed_law_gains)."""
+
+    prefix = "estimator.luen_"
+    k: float = par("Luenberger: observer poles at k times the motor poles", lo=1.0, hi=1.85)
+    w_lambda: float = nonneg(
+        "Luenberger: regeneration gain modification, rotation "
+        "angle atan(sat(w_r_hat, w_lambda)/eta), rad/s "
+        "(electrical; 0 = plain Kubota gains)"
+    )
+    w_s: float = pos(
+        "Luenberger: speed-law bandwidth w_s, rad/s: K_i = w_s/G, G = c/(k a_1 + (k - 1) eta) "
+        "the gain from a speed error to the law's error eps below the current-error pole (L6)"
+    )
+    rho_p: float = nonneg(
+        "Luenberger: proportional share of the speed law, K_p = rho_p/G (dimensionless, L6)"
+    )
+    psi_min: float = par(
+        "Luenberger: flux floor of the speed law, fraction of the nominal rotor flux",
+        lo=0.05,
+        hi=1.0,
+    )
+
+
 SPEC = ObserverSpec(
     name="luenberger",
     label="Luenberger (Kubota, mod.)",
@@ -302,6 +333,7 @@ SPEC = ObserverSpec(
         dim("luen_rho_p", 0.005, 2.0, "speed-law proportional share (L6)"),
     ),
     tune_rule=luenberger_tune_rule,
+    params=LuenbergerParams,
 )
 
 

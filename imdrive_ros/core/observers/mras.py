@@ -64,12 +64,14 @@ f_e -> 0 the voltage model carries no information at all.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
 from .. import _kernels
 from .._kernels import new_vector
+from ..groups import Group, par, pos
 from ..params import Params
 from .base import (
     BASE_CONST,
@@ -253,6 +255,21 @@ def mras_steady_state(st: np.ndarray, p: Params, w_e: float, psi_r: complex) -> 
     return {"psi_v": psi_r * hp, "psi_h": psi_r * hp}
 
 
+# ------------------------------------------------------------------- the parameters
+
+
+@dataclass(frozen=True)
+class MrasParams(Group):
+    """MRAS (§4.1): already bandwidths; K_i = eta*K_p follows from the motor data."""
+
+    prefix = "estimator.mras_"
+    w_c: float = pos("MRAS: corner of the low-pass integrator and high-pass, rad/s")
+    alpha_w: float = pos("MRAS: speed-law bandwidth K_p = alpha_w, 1/s (K_i = eta*K_p)")
+    psi_min: float = par(
+        "MRAS: flux floor of the speed law, fraction of the nominal rotor flux", lo=0.05, hi=1.0
+    )
+
+
 SPEC = ObserverSpec(
     name="mras",
     label="MRAS (Schauder)",
@@ -269,6 +286,7 @@ SPEC = ObserverSpec(
         dim("mras_w_c", 2.0 * math.pi * 0.2, 2.0 * math.pi * 10.0, "LPI / high-pass corner, rad/s"),
         dim("mras_alpha_w", 15.0, 1500.0, "speed-loop bandwidth K_p, 1/s"),
     ),
+    params=MrasParams,
 )
 
 

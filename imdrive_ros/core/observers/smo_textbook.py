@@ -75,10 +75,12 @@ Adaptation gate of §3.6 as for every observer here.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import NamedTuple
 
 from .. import _kernels
 from .._kernels import im_observer_heun, new_vector, smo_switch
+from ..groups import Group, condition_2, nonneg, par, pos
 from ..params import Params
 from .base import (
     ESTIMATE_OUT,
@@ -230,6 +232,42 @@ def smo_dynamic_fields(p: Params) -> tuple[list[Field], dict[str, str]]:
     return f, {"z_re": over, "z_im": over, "w_r": over}
 
 
+# ------------------------------------------------------------------- the parameters
+
+
+@dataclass(frozen=True)
+class SmoParams(Group):
+    """Textbook SMO (§3.3): fixed flux gain g; K_p and K_i from a loop gain and a rated-point
+    rate (smo_textbook.speed_law_gains)."""
+
+    prefix = "estimator.smo_"
+    g: float = pos("textbook SMO: fixed real flux gain g (K2 = (g - 1) K1/c)")
+    rho_p: float = par(
+        "textbook SMO: one-sample loop gain of the law's proportional path, "
+        "K_p = rho_p Phi/(c K1 T_s) (the algebraic loop needs rho_p < 1)",
+        lo=0.0,
+        hi=1.0,
+        hi_open=True,
+    )
+    w_i: float = nonneg(
+        "textbook SMO: integral gain of the law at the rated point, rad/s: K_i = w_i/G_T, "
+        "G_T = c w_e w_sl/(eta^2 + w_sl^2) the law's DC gain there (g = 1)"
+    )
+    # its current SMO, like the ASMO's (§3.1) but its own values
+    K1: float = pos("textbook SMO: current-SMO switching gain K1, A/s (condition 1: >~3e3)")
+    Phi: float = pos("textbook SMO: boundary layer Phi, A (condition 2: 0 < K1/Phi*T_s < 1)")
+    tau_z: float = pos("textbook SMO: low-pass of z in the law (z_f), s")
+    psi_min: float = par(
+        "textbook SMO: flux floor of the speed law, fraction of the nominal rotor flux",
+        lo=0.05,
+        hi=1.0,
+    )
+
+    def check(self, params: Params) -> None:
+        """Gain condition 2 of its current SMO."""
+        condition_2("estimator.smo_", self.K1, self.Phi, params.drive.T_s)
+
+
 SPEC = ObserverSpec(
     name="smo",
     label="textbook SMO",
@@ -246,6 +284,7 @@ SPEC = ObserverSpec(
         dim("smo_w_i", 300.0, 50000.0, "integral rate at the rated point (T2), rad/s"),
         dim("smo_rho_p", 0.0, 0.5, "one-sample loop gain of K_p (T2)", log=False),
     ),
+    params=SmoParams,
 )
 
 

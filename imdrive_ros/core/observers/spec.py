@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     import numpy as np
 
     from .._kernels import Layout
+    from ..groups import Group
     from ..params import Params
 
 
@@ -125,7 +126,9 @@ class ObserverSpec:
     None: none); ``steady_state(st, params, w_e, psi_r)`` marks the state vector ``st``
     as running (in place) and returns the steady values of the fields the linearised map's
     start cannot take from the plant alone, at stator frequency w_e and rotor flux psi_r
-    (synchronous frame; None: the plant's match is the whole start)."""
+    (synchronous frame; None: the plant's match is the whole start). ``params``: its
+    parameter group (a :class:`~..groups.Group` declared in its module; ``Params.<name>``;
+    None: it has none), which the generator copies into :mod:`..observer_params`."""
 
     name: str  # estimator.type
     label: str  # how tables and plots name it
@@ -144,3 +147,4 @@ class ObserverSpec:
     speed_bandwidth: SpeedBandwidth | None = field(default=None, compare=False)
     idle_fields: IdleFields | None = field(default=None, compare=False)
     steady_state: SteadyState | None = field(default=None, compare=False)
+    params: type[Group] | None = None
