@@ -350,7 +350,7 @@ def test_a_drive_runs_on_from_its_state_like_the_stepwise_one():
     (a1, b1, d1), (a2, b2, d2) = runs
     assert_same(a1, a2)
     assert_same(b1, b2)
-    assert d1.plant.machine._x.tobytes() == d2.plant.machine._x.tobytes()
+    assert d1.plant.machine.state.tobytes() == d2.plant.machine.state.tobytes()
     assert (
         d1.estimator.estimator.vectors().st.tobytes()
         == d2.estimator.estimator.vectors().st.tobytes()
@@ -370,7 +370,7 @@ def test_a_run_that_stops_leaves_the_drive_as_the_stepwise_one():
     d1, d2 = drives
     assert d1.inverter.tripped and d2.inverter.tripped
     assert d1.inverter.trip_message == d2.inverter.trip_message
-    assert d1.plant.machine._x.tobytes() == d2.plant.machine._x.tobytes()
+    assert d1.plant.machine.state.tobytes() == d2.plant.machine.state.tobytes()
     assert d1.plant.sensor.noise_rows(3).tobytes() == d2.plant.sensor.noise_rows(3).tobytes()
     # a tripped drive run again stops at its first sample, with the same message
     a = simulate(p, sc, sensored=False, drive=d1)
@@ -526,7 +526,7 @@ def test_a_block_check_ends_the_fused_run_as_the_stepwise_one(
     assert a.error.startswith(f"sample {a.n} (t = ") and text in a.error
     assert a.error.endswith(": must be finite (NaN or inf received)")
     d1, d2 = drives
-    assert d1.plant.machine._x.tobytes() == d2.plant.machine._x.tobytes()
+    assert d1.plant.machine.state.tobytes() == d2.plant.machine.state.tobytes()
     for v1, v2 in zip(d1.estimator.estimator.vectors(), d2.estimator.estimator.vectors()):
         assert v1.tobytes() == v2.tobytes()
     assert d1.controller.dsfoc._st.tobytes() == d2.controller.dsfoc._st.tobytes()
@@ -553,4 +553,4 @@ def test_a_check_in_the_sample_that_tripped_leaves_the_trip_as_the_stepwise_run(
     d1, d2 = drives
     assert d1.inverter.tripped and d2.inverter.tripped
     assert d1.inverter.trip_message == d2.inverter.trip_message != ""
-    assert d1.plant.machine._x.tobytes() == d2.plant.machine._x.tobytes()
+    assert d1.plant.machine.state.tobytes() == d2.plant.machine.state.tobytes()

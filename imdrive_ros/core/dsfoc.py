@@ -261,6 +261,14 @@ def controller_step_py(st, c, tele, ia, ib, ic, w_ref, w_fb, p_re, p_im):
 controller_step = jit(controller_step_py)
 
 
+class DsfocVectors(NamedTuple):
+    """The float64 vectors the controller's kernel runs on (the same arrays, not copies)."""
+
+    st: np.ndarray  # the integrators (layout :data:`DSFOC_STATE`)
+    c: np.ndarray  # the constants (:data:`DSFOC_CONST`)
+    tele: np.ndarray  # the last sample's telemetry (:data:`DSFOC_TELEMETRY`)
+
+
 class DSFOC:
     """Stator-flux-oriented vector controller. One :meth:`step` per sample.
 
@@ -331,6 +339,10 @@ class DSFOC:
         """The integrators' vector (layout :data:`DSFOC_STATE`), the array itself (writing an
         entry changes the controller: analysis/stability/closed.py sets and restores it)."""
         return self._st
+
+    def vectors(self) -> DsfocVectors:
+        """The vectors its kernel runs on (the controller's own arrays; the fused loop's)."""
+        return DsfocVectors(self._st, self._c, self._tele)
 
     @property
     def telemetry(self) -> np.ndarray:

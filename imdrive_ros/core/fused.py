@@ -250,7 +250,7 @@ def drive_loop_py(
                     T_e = plant_torque(x, pc, po)
                 else:
                     T_e = pc[MACHINE_CONST.kT] * (p_re * i_im - p_im * i_re)
-                if truth:  # an option with truth signals on (machine._truth): a row a sample
+                if truth:  # an option with truth signals on (machine.has_truth): a row a sample
                     plant_truth(x, pc, po, tr, k)
                 y = (ia, ib, ic_, x[MACHINE_STATE.theta_m], w_m, T_e, p_re, p_im)  # the row's
             elif step == S_CORRECT:  # the estimator's correct(i_k)
@@ -509,7 +509,8 @@ def run_drive(
             return done  # the run ended (trip, diverged) before the refused event
         return DriveRun(done.data, done.health, (k, exc), done.wall_s, done.truth)
     ev, cv = est.vectors(), cm.vectors()
-    arrays = [machine._x, ev.st, ev.g, ev.o, ctl._st, ctl._tele, inv._st]
+    mv, dv = machine.vectors(), ctl.vectors()
+    arrays = [mv.x, ev.st, ev.g, ev.o, dv.st, dv.tele, inv.state]
     arrays += [cv.st, cv.g, cv.o]
     saved = [a.copy() for a in arrays]
     noise_at = sensor.snapshot()
@@ -529,13 +530,13 @@ def run_drive(
         ]
     )
     vf = np.array([*drive.v_ref_next, *drive.v_next], dtype=np.float64)
-    pc = machine._pc.copy()
+    pc = mv.pc.copy()
     out = np.empty((n, len(COLUMNS)))
     hl = np.empty((n, len(HEALTH)))
-    tr = np.empty((n if machine._truth else 0, len(PLANT_TRUTH)))
+    tr = np.empty((n if machine.has_truth else 0, len(PLANT_TRUTH)))
     args = (
-        w_ref, T_L, noise, ev_k, ev_pc, f, vf, machine._x, pc, machine._po, sensor._c,
-        *ev, ctl._st, ctl._c, ctl._tele, *cv, inv._st, inv._c, out, hl, tr,
+        w_ref, T_L, noise, ev_k, ev_pc, f, vf, mv.x, pc, mv.po, sensor.constants,
+        *ev, *dv, *cv, inv.state, inv.constants, out, hl, tr,
     )  # fmt: skip
     k, how, v1, v2, v3 = 0, DONE, 0.0, 0.0, 0.0
     t0 = time.perf_counter()
@@ -563,7 +564,7 @@ def run_drive(
     started = k if how in (DONE, TRIPPED) else k + 1  # samples whose plant output ran
     applied_ev = int(np.searchsorted(ev_k, started - 1, side="right"))
     if applied_ev:
-        machine._set(ev_par[applied_ev - 1])
+        machine.set_motor(ev_par[applied_ev - 1])
     if started < n:
         sensor.restore(noise_at)
         sensor.noise_rows(started)
@@ -583,7 +584,7 @@ def run_drive(
     elif error is not None:  # an OverflowError: the stepwise run raises it, as here
         raise error
     n_health = rows - 1 if how == TRIPPED else rows
-    truth = tr[:rows] if machine._truth else None
+    truth = tr[:rows] if machine.has_truth else None
     return DriveRun(out[:rows], health_changes(hl[:n_health], est), stop, wall, truth)
 
 

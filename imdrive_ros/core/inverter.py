@@ -207,6 +207,12 @@ class Inverter:
         return self._st
 
     @property
+    def constants(self) -> np.ndarray:
+        """The constant vector its kernel runs on (layout :data:`INVERTER_CONST`), the array
+        itself (the fused loop's)."""
+        return self._c
+
+    @property
     def tripped(self) -> bool:
         """The over-current trip has latched."""
         return bool(self._st[INVERTER_STATE.tripped])
@@ -312,6 +318,12 @@ class CurrentSensor:
             self._n += take
             n -= take
         return np.concatenate(parts) if parts else np.zeros((0, 3))
+
+    @property
+    def constants(self) -> np.ndarray:
+        """The constant vector its kernel runs on (layout :data:`SENSOR_CONST`), the array
+        itself (the fused loop's)."""
+        return self._c
 
     def snapshot(self) -> tuple:
         """The generator's and the block's state (:meth:`restore` puts it back)."""

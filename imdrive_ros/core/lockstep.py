@@ -73,7 +73,7 @@ class PlantBlock:
     def output(self) -> PlantOutput:
         m = self.machine
         i_abc = ab_to_abc(m.i_s_ab)
-        truth = m.truth() if m._truth else None
+        truth = m.truth() if m.has_truth else None
         return PlantOutput(self.sensor.measure(i_abc), m.theta_m, m.w_m, m.T_e, m.psi_r_ab, truth)
 
     def advance(self, v_abc: tuple[float, float, float], T_L: float) -> None:

@@ -762,6 +762,14 @@ def advance_error(status: int, a_i: float, a_p: float, w: float) -> ArithmeticEr
     return FloatingPointError(diverged_message(a_i, a_p, w))
 
 
+class MachineVectors(NamedTuple):
+    """The float64 vectors the plant's kernels run on (the same arrays, not copies)."""
+
+    x: np.ndarray  # the state (layout :data:`MACHINE_STATE`)
+    pc: np.ndarray  # the motor's constants (:data:`MACHINE_CONST`; a plant event sets them)
+    po: np.ndarray  # the plant options (:data:`PLANT_OPTIONS`)
+
+
 class InductionMachine:
     """The plant: integrates eq. (1)-(4) over one sample period per :meth:`step` (with the
     scenario's ``plant`` options: (S1)-(S5), (T1)-(T3), and :meth:`step_abc` behind the
@@ -788,11 +796,11 @@ class InductionMachine:
         self._real = bool(
             self._po[PLANT_OPTIONS.sat] != 0.0 or self._po[PLANT_OPTIONS.thermal] != 0.0
         )
-        self._truth = self._real or self.pwm  # an option with truth signals is on
+        self.has_truth = self._real or self.pwm  # an option with truth signals is on
         if plant is not None and plant.thermal is not None:  # a hot start (scenario)
             self._x[MACHINE_STATE.th_s] = plant.thermal.theta_s0
             self._x[MACHINE_STATE.th_r] = plant.thermal.theta_r0
-        self._set(motor)
+        self.set_motor(motor)
 
     @property
     def saturation(self) -> bool:
@@ -808,6 +816,10 @@ class InductionMachine:
         """The state vector (layout :data:`MACHINE_STATE`): the array itself, so writing an
         entry changes the machine (analysis/stability/closed.py sets and restores it)."""
         return self._x
+
+    def vectors(self) -> MachineVectors:
+        """The vectors its kernels run on (the machine's own arrays; the fused loop's)."""
+        return MachineVectors(self._x, self._pc, self._po)
 
     @property
     def i_s_ab(self) -> complex:
@@ -851,7 +863,9 @@ class InductionMachine:
         self._x[MACHINE_STATE.theta_m] = v
 
     # ------------------------------------------------------------------ parameters
-    def _set(self, m: MotorParams) -> None:
+    def set_motor(self, m: MotorParams) -> None:
+        """The plant's motor from now on (``m`` validated already: its own rules; the
+        states kept, as :meth:`apply_changes`)."""
         self.par = m
         self._pc = plant_constants(m)
         (self._eta, self._np, self._a1, self._c, self._etaLm, self._kT, self._invJ, self._B) = (
@@ -869,7 +883,7 @@ class InductionMachine:
         plant events, validated together; the plant is unchanged if refused). The states
         (i_s, psi_r) are kept, i.e. a change of an inductance is a change of the circuit,
         not of the stored flux."""
-        self._set(changed(self.par, changes))
+        self.set_motor(changed(self.par, changes))
 
     def step_abc(self, v_abc: tuple[float, float, float], T_L: float, T_s: float) -> None:
         """With carrier PWM: one period behind the switching inverter whose command is the
