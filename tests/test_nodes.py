@@ -1126,7 +1126,10 @@ def test_every_node_publishes_diagnostics_on_a_steady_clock_and_honours_use_sim_
     run_wall = s.t_end - s.t_go
     for name in NODES:
         sts = _statuses(diag.got, name)
-        assert len(sts) >= max(3, run_wall / 0.2 - 2), (name, len(sts), run_wall)
+        # a tick a period through the run; a loaded machine delays some (seen: 18 in 4.02 s
+        # with the suite beside it), and rclpy's timer does not catch up: the median gap
+        # below checks the period itself
+        assert len(sts) >= max(3, 0.75 * run_wall / 0.2 - 2), (name, len(sts), run_wall)
         for _, m, st in sts:
             assert st.hardware_id == "imdrive_ros" and st.level in (
                 DiagnosticStatus.OK,
