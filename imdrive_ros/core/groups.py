@@ -8,18 +8,28 @@ its own in its module (``core/observers/<x>.py``), and the generator copies that
 declaration into :mod:`.observer_params` (light: no kernels), which :mod:`.params`
 reads (``python -m imdrive_ros.core.observers.generate``). So an observer's declaration
 may use only the names that module imports: ``dataclass``, ``Group``, ``par``, ``pos``,
-``nonneg``, ``condition_2``, ``ParameterError`` and ``Params`` (as an annotation).
+``nonneg``, ``condition_2``, ``ParameterError`` and ``ParamSet`` (the annotation of
+``check``'s argument).
 
 This module is light (dataclasses only) so that both can import it.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, ClassVar
 
-if TYPE_CHECKING:
-    from .params import Params
+from .errors import ParameterError
+
+# The whole parameter set, :class:`.params.Params`, as a group's :meth:`Group.check` gets
+# it: not imported (params imports the groups), so typed loosely here
+ParamSet = Any
+
+# The check of one value against its rule, :func:`.params.check_value`: the table of every
+# group's parameters is built by :mod:`.params` from the groups, which sets this when it
+# has it (so that this module imports nothing that imports it).
+validate: Callable[[str, Any], Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -85,27 +95,26 @@ def nonneg(description: str, hi: float | None = None, **kw: Any) -> Any:
 @dataclass(frozen=True)
 class Group:
     """Base of the parameter groups: every field validated against the parameter table
-    (:func:`.params.check_value`) at construction. A field's flat name (files, bags, ROS)
+    (:data:`validate`, :func:`.params.check_value`) at construction. A field's flat name (files, bags, ROS)
     is ``prefix + field name``. :meth:`check` holds the group's rules that involve other
     groups (:meth:`.params.Params.__post_init__` calls it)."""
 
     prefix: ClassVar[str] = ""
 
     def __post_init__(self) -> None:
-        from .params import check_value  # the table of every group: built by params
-
+        check = validate
+        if check is None:  # pragma: no cover (params sets it on import, before any group)
+            raise RuntimeError("a parameter group made before imdrive_ros.core.params loaded")
         for f in fields(self):
-            check_value(self.prefix + f.name, getattr(self, f.name))
+            check(self.prefix + f.name, getattr(self, f.name))
 
-    def check(self, params: Params) -> None:
+    def check(self, params: ParamSet) -> None:
         """Raise ParameterError if the group's values do not fit ``params`` (the rest)."""
 
 
 def condition_2(prefix: str, K1: float, Phi: float, T_s: float) -> None:
     """Gain condition 2 of a current SMO (the ASMO's, the textbook SMO's): 0 < K1/Phi*T_s
     < 1, else ParameterError naming ``prefix`` + K1 and Phi."""
-    from .errors import ParameterError
-
     if not K1 / Phi * T_s < 1.0:
         raise ParameterError(
             f"{prefix}K1 = {K1!r}, {prefix}Phi = {Phi!r}: break gain condition 2 of the "

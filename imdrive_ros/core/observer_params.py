@@ -9,13 +9,9 @@ with it numba): see :mod:`.groups` for what a declaration may use.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 from .errors import ParameterError  # noqa: F401 (the names a declaration may use)
-from .groups import Group, condition_2, nonneg, par, pos  # noqa: F401
-
-if TYPE_CHECKING:
-    from .params import Params
+from .groups import Group, ParamSet, condition_2, nonneg, par, pos  # noqa: F401
 
 
 # asmo: core/observers/asmo.py
@@ -96,7 +92,7 @@ class AsmoParams(Group):
         "R_s estimate only while |w_e_hat| <= Rs_w_max, rad/s (electrical)", after_baselines=True
     )
 
-    def check(self, params: Params) -> None:
+    def check(self, params: ParamSet) -> None:
         """Gain condition 2 of the current SMO, and the noise estimate's averaging time."""
         T_s = params.drive.T_s
         condition_2("estimator.", self.K1, self.Phi, T_s)
@@ -200,6 +196,6 @@ class SmoParams(Group):
         hi=1.0,
     )
 
-    def check(self, params: Params) -> None:
+    def check(self, params: ParamSet) -> None:
         """Gain condition 2 of its current SMO."""
         condition_2("estimator.smo_", self.K1, self.Phi, params.drive.T_s)

@@ -37,6 +37,7 @@ from typing import Any, get_type_hints
 
 import yaml
 
+from . import groups
 from . import observer_params as obs
 from .config import PathLike, default_config_dir, read_text, safe_yaml, yaml_error
 from .errors import ParameterError
@@ -311,6 +312,9 @@ def check_value(name: str, value: Any, spec: Spec | None = None) -> Any:
         hi=spec.hi,
         hi_open=spec.hi_open,
     )
+
+
+groups.validate = check_value  # every group's values checked against the table (groups.py)
 
 
 # --------------------------------------------------------------------------- files and text

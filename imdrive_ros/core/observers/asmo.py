@@ -86,7 +86,7 @@ import numpy as np
 from .. import _kernels
 from .._kernels import im_observer_heun, new_vector, smo_switch
 from ..errors import ParameterError
-from ..groups import Group, condition_2, nonneg, par, pos
+from ..groups import Group, ParamSet, condition_2, nonneg, par, pos
 from ..params import Params
 from .base import (
     BASE_CONST,
@@ -903,7 +903,7 @@ class AsmoParams(Group):
         "R_s estimate only while |w_e_hat| <= Rs_w_max, rad/s (electrical)", after_baselines=True
     )
 
-    def check(self, params: Params) -> None:
+    def check(self, params: ParamSet) -> None:
         """Gain condition 2 of the current SMO, and the noise estimate's averaging time."""
         T_s = params.drive.T_s
         condition_2("estimator.", self.K1, self.Phi, T_s)

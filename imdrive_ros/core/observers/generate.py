@@ -181,13 +181,9 @@ with it numba): see :mod:`.groups` for what a declaration may use.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 from .errors import ParameterError  # noqa: F401 (the names a declaration may use)
-from .groups import Group, condition_2, nonneg, par, pos  # noqa: F401
-
-if TYPE_CHECKING:
-    from .params import Params
+from .groups import Group, ParamSet, condition_2, nonneg, par, pos  # noqa: F401
 '''
     parts = [head]
     for n, cls in groups_of(found, order):

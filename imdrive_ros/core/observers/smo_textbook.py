@@ -80,7 +80,7 @@ from typing import NamedTuple
 
 from .. import _kernels
 from .._kernels import im_observer_heun, new_vector, smo_switch
-from ..groups import Group, condition_2, nonneg, par, pos
+from ..groups import Group, ParamSet, condition_2, nonneg, par, pos
 from ..params import Params
 from .base import (
     ESTIMATE_OUT,
@@ -263,7 +263,7 @@ class SmoParams(Group):
         hi=1.0,
     )
 
-    def check(self, params: Params) -> None:
+    def check(self, params: ParamSet) -> None:
         """Gain condition 2 of its current SMO."""
         condition_2("estimator.smo_", self.K1, self.Phi, params.drive.T_s)
 
