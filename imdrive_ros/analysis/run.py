@@ -21,6 +21,7 @@ from ..core.fused import CHECK, DONE, end_error, observer_loop
 from ..core.observers import make_estimator
 from ..core.observers.base import Estimator, ObserverBase
 from ..core.params import Params
+from ..core.registry import estimator_info
 from .inputs import BagInputs
 from .score import ObserverRun
 
@@ -124,6 +125,7 @@ def _result(
     obs: Estimator,
 ) -> ObserverRun:
     varies = bool(np.isfinite(rr).any() and np.nanmax(rr) != np.nanmin(rr))
-    estimates_rr = varies or (name == "asmo" and p.asmo.lambda_eta > 0.0)
+    adapts = estimator_info(name).spec().estimates_R_r
+    estimates_rr = varies or (adapts is not None and adapts(p))
     n_lost, t_lost = getattr(obs, "lost_events", (0, math.nan))  # the ASMO's (R10)
     return ObserverRun(w, psi, rr, gate, done, compute, error, estimates_rr, n_lost, t_lost)

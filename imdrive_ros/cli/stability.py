@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..core.registry import COMPARED, LINEARISED
+from ..core.registry import COMPARED, LINEARISED, estimator_info
 from ..progress import Progress
 from .options import params_option
 
@@ -21,7 +21,7 @@ def cmd_stability(args: argparse.Namespace) -> int:
 
     say = lambda s: print(f"imdrive stability: {s}", file=sys.stderr, flush=True)  # noqa: E731
     try:
-        from ..analysis.stability import run_stability
+        from ..analysis.stability import LYAPUNOV, run_stability
         from ..analysis.stability.grid import check_reachable, parse_detune, parse_values
         from ..core.params import load_params
 
@@ -38,20 +38,23 @@ def cmd_stability(args: argparse.Namespace) -> int:
         )
         cases = parse_detune(args.detune)
         check_reachable(params, speeds, loads, cases)
-        asmo = args.observer == "asmo"
-        if args.sigma_i is not None and not asmo:
+        spec = estimator_info(args.observer).spec()  # (choices: one of OBSERVERS)
+        noise = spec.freeze_noise is not None  # an adaptive noise level the maps freeze
+        lyap = args.observer == LYAPUNOV
+        if args.sigma_i is not None and not noise:
             raise ValueError("--sigma-i: the frozen noise level is the ASMO's (its bandwidth (R4))")
-        if args.scenario is not None and not asmo:
+        if args.scenario is not None and not lyap:
             raise ValueError("--scenario: the Lyapunov function (§3.3) is the ASMO's")
         sigmas = None
-        if asmo:
-            text = args.sigma_i if args.sigma_i is not None else f"0,{params.asmo.i_noise:g}"
+        if noise:
+            prior = "" if spec.noise_prior is None else f",{spec.noise_prior(params):g}"
+            text = args.sigma_i if args.sigma_i is not None else f"0{prior}"
             sigmas = parse_values(text, "--sigma-i", 1.0)
             if min(sigmas) < 0.0:
                 raise ValueError(f"--sigma-i: {min(sigmas):g} A is negative")
         scenarios = []
         names = [s.strip() for s in (args.scenario or "S1").split(",") if s.strip()]
-        if asmo and [n.lower() for n in names] != ["none"]:
+        if lyap and [n.lower() for n in names] != ["none"]:
             from ..core.scenario import load_scenario
 
             for name in names:

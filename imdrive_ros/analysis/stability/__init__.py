@@ -25,6 +25,10 @@ from ...core.registry import estimator_info
 from ..jsonout import write_json
 from .grid import CLASS_RULES, MARGIN, Case, CaseResult, run_grid
 
+# the observer whose Lyapunov function (design §3.3) lyapunov.py evaluates: the ASMO's
+# design, not a hook of every observer
+LYAPUNOV = "asmo"
+
 
 @dataclass
 class StabilityResult:
@@ -119,7 +123,7 @@ class StabilityResult:
             "bandwidth": (
                 "noise estimate frozen at sigma_ab = sqrt(2/3) sigma_i (sigma_i 0: the "
                 "noise-free cap K1/(4 Phi)); w_b follows |psi_hat| through (R4)"
-                if self.observer == "asmo"
+                if estimator_info(self.observer).spec().freeze_noise is not None
                 else None
             ),
             "cases": [
@@ -162,7 +166,7 @@ def run_stability(
     results = run_grid(params, observer, speeds, loads, cases, sig, progress) if speeds else []
     res = StabilityResult(observer, results, list(speeds), list(loads))
     runs = []
-    if observer == "asmo":
+    if observer == LYAPUNOV:
         from .lyapunov import lyapunov_run
 
         for sc in scenarios:

@@ -268,11 +268,11 @@ class ObserverMap:
                 idx.append(getattr(lay, part))
                 scale.append(f.scale)
         self.n_fields = len(idx)
-        self.cov = name == "ekf"
+        self.cov = spec.covariance
         if self.cov:
             nx = len(lay)
             if len(self.st0) != nx + nx * nx:
-                raise ValueError(
+                raise ValueError(  # the one such observer: the EKF with R_r in its state
                     "the linearised map does not carry the EKF's R_r state "
                     "(estimator.ekf_eta_rate > 0, ekf.py (E6)): set it to 0"
                 )

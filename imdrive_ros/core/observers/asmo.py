@@ -949,6 +949,8 @@ SPEC = ObserverSpec(
     ),
     tune_rule=asmo_tune_rule,
     freeze_noise=asmo_freeze_noise,
+    noise_prior=lambda p: p.asmo.i_noise,  # (R1)'s prior
+    estimates_R_r=lambda p: p.asmo.lambda_eta > 0.0,  # the R_r law (16b) on
     speed_bandwidth=asmo_speed_bandwidth,
     idle_fields=asmo_idle_fields,
     params=AsmoParams,

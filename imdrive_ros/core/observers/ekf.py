@@ -425,6 +425,7 @@ SPEC = ObserverSpec(
         dim("ekf_a_noise", 0.05, 20.0, "speed random walk, x rated acceleration (E5)"),
     ),
     params=EkfParams,
+    covariance=True,
 )
 
 

@@ -128,7 +128,13 @@ class ObserverSpec:
     start cannot take from the plant alone, at stator frequency w_e and rotor flux psi_r
     (synchronous frame; None: the plant's match is the whole start). ``params``: its
     parameter group (a :class:`~..groups.Group` declared in its module; ``Params.<name>``;
-    None: it has none), which the generator copies into :mod:`..observer_params`."""
+    None: it has none), which the generator copies into :mod:`..observer_params`.
+    ``noise_prior(params)``: the current noise (A rms per phase) it is designed for, the
+    maps' second ``sigma_i`` beside 0 (with ``freeze_noise``); ``estimates_R_r(params)``:
+    whether it adapts R_r with these parameters, even where the estimate does not move
+    (None: when its R_r estimate varies); ``covariance``: its state vector ends with the
+    covariance of its layout's fields (an EKF's P, nx x nx), which the linearised map
+    carries as its upper triangle."""
 
     name: str  # estimator.type
     label: str  # how tables and plots name it
@@ -148,3 +154,6 @@ class ObserverSpec:
     idle_fields: IdleFields | None = field(default=None, compare=False)
     steady_state: SteadyState | None = field(default=None, compare=False)
     params: type[Group] | None = None
+    noise_prior: Callable[[Params], float] | None = field(default=None, compare=False)
+    estimates_R_r: Callable[[Params], bool] | None = field(default=None, compare=False)
+    covariance: bool = False
