@@ -340,6 +340,34 @@ def parse_scenario(
         raise ParameterError(f"scenario.description = {desc!r}: must be a string")
     t_end = _time("scenario.t_end", s["t_end"], "a number > 0 (s)", lo_open=True)
 
+    w_scale, t_scale = _unit_scales(s, n_rated_rpm, T_rated)
+    speed = _breakpoints("scenario.speed_reference", s["speed_reference"], w_scale)
+    load = _breakpoints("scenario.load_torque", s.get("load_torque", [[0.0, 0.0]]), t_scale)
+
+    events = _plant_events(s, t_end)
+    sensor = _sensor(s)
+    windows = _windows(s, t_end)
+    steps = _load_steps(s, load, t_end)
+
+    return Scenario(
+        name,
+        desc,
+        t_end,
+        speed,
+        load,
+        events,
+        sensor,
+        windows,
+        steps,
+        text,
+        source,
+        _plant(s.get("plant", {})),
+        _overlays(s.get("params", []), source),
+    )
+
+
+def _unit_scales(s: dict, n_rated_rpm: float, T_rated: float) -> tuple[float, float]:
+    """The SI factors of the file's speed and torque units (``scenario.units``)."""
     units = _mapping("scenario.units", s.get("units", {}), ("speed", "torque"))
     su, tu = units.get("speed", "rpm"), units.get("torque", "N*m")
     if su not in SPEED_UNITS:
@@ -351,10 +379,11 @@ def parse_scenario(
             f"scenario.units.torque = {tu!r}: must be one of {', '.join(TORQUE_UNITS)}"
         )
     w_scale = {"rpm": _RPM, "rad/s": 1.0, "pu": n_rated_rpm * _RPM}[su]
-    t_scale = T_rated if tu == "pu" else 1.0
-    speed = _breakpoints("scenario.speed_reference", s["speed_reference"], w_scale)
-    load = _breakpoints("scenario.load_torque", s.get("load_torque", [[0.0, 0.0]]), t_scale)
+    return w_scale, T_rated if tu == "pu" else 1.0
 
+
+def _plant_events(s: dict, t_end: float) -> tuple[PlantEvent, ...]:
+    """``scenario.plant_events``, each checked."""
     events = []
     for i, e in enumerate(_list("scenario.plant_events", s.get("plant_events", []))):
         f = f"scenario.plant_events[{i}]"
@@ -371,7 +400,11 @@ def parse_scenario(
         if sc <= 0:
             raise ParameterError(f"{f}.scale = {sc!r}: must be > 0")
         events.append(PlantEvent(t, e["param"], sc, rp))
+    return tuple(events)
 
+
+def _sensor(s: dict) -> SensorSpec:
+    """``scenario.sensor``: noise, offset, quantisation and seed, each checked."""
     sr = _mapping(
         "scenario.sensor", s.get("sensor", {}), ("noise_std", "offset", "quantum", "seed")
     )
@@ -387,7 +420,11 @@ def parse_scenario(
     seed = sr.get("seed", 1)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ParameterError(f"scenario.sensor.seed = {seed!r}: must be a non-negative integer")
+    return SensorSpec(noise, off, quantum, seed)
 
+
+def _windows(s: dict, t_end: float) -> tuple[Window, ...]:
+    """``scenario.windows``: named, unique, within [0, t_end], t0 < t1."""
     windows, names = [], set()
     for i, w in enumerate(_list("scenario.windows", s.get("windows", []))):
         f = f"scenario.windows[{i}]"
@@ -403,33 +440,20 @@ def parse_scenario(
         if not t0 < t1:
             raise ParameterError(f"{f} = {w!r}: t0 must be < t1")
         windows.append(Window(w["name"], t0, t1))
+    return tuple(windows)
 
+
+def _load_steps(s: dict, load: tuple, t_end: float) -> tuple[float, ...]:
+    """``scenario.load_steps``, or the times where the load torque steps up in magnitude."""
     if "load_steps" in s:
-        steps = tuple(
+        return tuple(
             _in_range(f"scenario.load_steps[{i}]", _num(f"scenario.load_steps[{i}]", t), t_end)
             for i, t in enumerate(_list("scenario.load_steps", s["load_steps"]))
         )
-    else:
-        steps = tuple(
-            b[0]
-            for a, b in zip(load, load[1:])
-            if _ns(a[0]) == _ns(b[0]) and abs(b[1]) > abs(a[1]) and b[0] <= t_end
-        )
-
-    return Scenario(
-        name,
-        desc,
-        t_end,
-        speed,
-        load,
-        tuple(events),
-        SensorSpec(noise, off, quantum, seed),
-        tuple(windows),
-        steps,
-        text,
-        source,
-        _plant(s.get("plant", {})),
-        _overlays(s.get("params", []), source),
+    return tuple(
+        b[0]
+        for a, b in zip(load, load[1:])
+        if _ns(a[0]) == _ns(b[0]) and abs(b[1]) > abs(a[1]) and b[0] <= t_end
     )
 
 
