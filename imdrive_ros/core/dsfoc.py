@@ -103,16 +103,11 @@ class DsfocTelemetry(NamedTuple):
 DSFOC_TELEMETRY = DsfocTelemetry()
 
 
-def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
-    """One DSFOC period (steps 1-7 of the module docstring) on real arithmetic; mutates the state ``st``.
-
-    Returns (v_re, v_im, T_ref, i_d_ref, i_q_ref, i_d, i_q, |psi_s|, psi_s_ref, w_e,
-    v_limited, i_limited).
-    """
-    k = st[DSFOC_STATE.k]
-    st[DSFOC_STATE.k] = k + 1.0
+def orientation_py(c, i_re, i_im, w_m, p_re, p_im):
+    """Step 1: the stator flux psi_s = (L_m/L_r)·psi_r + sigma·L_s·i_s from the rotor-flux
+    estimate, its magnitude and direction (u_re, u_im), the currents i_d, i_q along and
+    across it, and the stator frequency w_e = n_p·w_m + eta·L_m·Im{conj(psi_r) i_s}/|psi_r|²."""
     floor = c[DSFOC_CONST.psi_floor]
-    # 1. orientation
     ps_re = c[DSFOC_CONST.Lm_Lr] * p_re + c[DSFOC_CONST.sigma_L_s] * i_re
     ps_im = c[DSFOC_CONST.Lm_Lr] * p_im + c[DSFOC_CONST.sigma_L_s] * i_im
     psi_abs = math.sqrt(ps_re * ps_re + ps_im * ps_im)  # not hypot: numba and CPython differ
@@ -126,6 +121,44 @@ def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
     i_q = i_im * u_re - i_re * u_im
     pr2 = max(p_re * p_re + p_im * p_im, floor * floor)
     w_e = c[DSFOC_CONST.n_p] * w_m + c[DSFOC_CONST.eta_L_m] * (p_re * i_im - p_im * i_re) / pr2
+    return psi_abs, u_re, u_im, i_d, i_q, w_e
+
+
+orientation = jit(orientation_py, inline=True)
+
+
+def current_loops_py(st, c, i_d, i_q, i_d_ref, i_q_ref, w_e, psi_abs):
+    """Step 5: the current PIs with the back-EMF feed-forward; at the voltage limit the
+    voltage is scaled to it and the integrators frozen. Returns (v_d, v_q, limited)."""
+    e_d = i_d_ref - i_d
+    e_q = i_q_ref - i_q
+    v_d = c[DSFOC_CONST.k_pc] * e_d + st[DSFOC_STATE.x_d] + c[DSFOC_CONST.R_s] * i_d
+    v_q = c[DSFOC_CONST.k_pc] * e_q + st[DSFOC_STATE.x_q] + c[DSFOC_CONST.R_s] * i_q + w_e * psi_abs
+    v_abs = math.sqrt(v_d * v_d + v_q * v_q)
+    v_limited = v_abs > c[DSFOC_CONST.V_max]
+    if v_limited:
+        sc = c[DSFOC_CONST.V_max] / v_abs
+        v_d *= sc
+        v_q *= sc
+    else:
+        st[DSFOC_STATE.x_d] += c[DSFOC_CONST.T_s] * c[DSFOC_CONST.k_ic] * e_d
+        st[DSFOC_STATE.x_q] += c[DSFOC_CONST.T_s] * c[DSFOC_CONST.k_ic] * e_q
+    return v_d, v_q, v_limited
+
+
+current_loops = jit(current_loops_py, inline=True)
+
+
+def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
+    """One DSFOC period (steps 1-7 of the module docstring) on real arithmetic; mutates the state ``st``.
+
+    Returns (v_re, v_im, T_ref, i_d_ref, i_q_ref, i_d, i_q, |psi_s|, psi_s_ref, w_e,
+    v_limited, i_limited).
+    """
+    k = st[DSFOC_STATE.k]
+    st[DSFOC_STATE.k] = k + 1.0
+    floor = c[DSFOC_CONST.psi_floor]
+    psi_abs, u_re, u_im, i_d, i_q, w_e = orientation(c, i_re, i_im, w_m, p_re, p_im)  # 1.
     # 6. start-up flux ramp; 4. optional field weakening
     psi_ref = c[DSFOC_CONST.psi_s_nom] * min(1.0, k / c[DSFOC_CONST.ramp_samples])
     if c[DSFOC_CONST.field_weakening] != 0.0 and w_e != 0.0:
@@ -176,20 +209,7 @@ def dsfoc_step_py(st, c, i_re, i_im, w_ref, w_m, p_re, p_im, T_in, use_T_in):
         freeze = True
     if not freeze and not magnetising:
         st[DSFOC_STATE.tau_i] += c[DSFOC_CONST.T_s] * c[DSFOC_CONST.k_i] * (w_ref - w_m)
-    # 5. current PIs with back-EMF feed-forward, voltage limit with frozen integrators
-    e_d = i_d_ref - i_d
-    e_q = i_q_ref - i_q
-    v_d = c[DSFOC_CONST.k_pc] * e_d + st[DSFOC_STATE.x_d] + c[DSFOC_CONST.R_s] * i_d
-    v_q = c[DSFOC_CONST.k_pc] * e_q + st[DSFOC_STATE.x_q] + c[DSFOC_CONST.R_s] * i_q + w_e * psi_abs
-    v_abs = math.sqrt(v_d * v_d + v_q * v_q)
-    v_limited = v_abs > c[DSFOC_CONST.V_max]
-    if v_limited:
-        sc = c[DSFOC_CONST.V_max] / v_abs
-        v_d *= sc
-        v_q *= sc
-    else:
-        st[DSFOC_STATE.x_d] += c[DSFOC_CONST.T_s] * c[DSFOC_CONST.k_ic] * e_d
-        st[DSFOC_STATE.x_q] += c[DSFOC_CONST.T_s] * c[DSFOC_CONST.k_ic] * e_q
+    v_d, v_q, v_limited = current_loops(st, c, i_d, i_q, i_d_ref, i_q_ref, w_e, psi_abs)  # 5.
     # back to alpha-beta, advanced by angle_advance*T_s*w_e
     ang = c[DSFOC_CONST.advance] * w_e
     ca = math.cos(ang)

@@ -557,7 +557,7 @@ def run_drive(
     if why is not None:
         raise Fallback(why)
     n = len(w_ref)
-    plant, machine, sensor = drive.plant, drive.plant.machine, drive.plant.sensor
+    machine, sensor = drive.plant.machine, drive.plant.sensor
     inv = drive.inverter.inverter
     est = cast(ObserverBase, drive.estimator.estimator)  # unsupported() checked it
     ctl = drive.controller.dsfoc
@@ -578,20 +578,7 @@ def run_drive(
     saved = [a.copy() for a in arrays]
     noise_at = sensor.snapshot()
     noise = sensor.noise_rows(n)
-    f = np.array(
-        [
-            float(drive.sensored),
-            float(bool(drive.delay)),
-            float(drive.use_applied),
-            float(drive.controller.internal is not None),
-            est.kind,
-            plant.T_s / machine.substeps,
-            machine.substeps,
-            0.0,
-            plant.T_s,
-            -1.0,
-        ]
-    )
+    f = _loop_flags(drive, est.kind)
     vf = np.array([*drive.v_ref_next, *drive.v_next], dtype=np.float64)
     pc = mv.pc.copy()
     out = np.empty((n, len(COLUMNS)))
@@ -601,22 +588,7 @@ def run_drive(
         w_ref, T_L, noise, ev_k, ev_pc, f, vf, (mv.x, pc, mv.po), sensor.constants,
         tuple(ev), tuple(dv), tuple(cv), (inv.state, inv.constants), out, hl, tr,
     )  # fmt: skip
-    k, how, v1, v2, v3 = 0, DONE, 0.0, 0.0, 0.0
-    t0 = time.perf_counter()
-    try:
-        drive_loop(0, 0, *args)  # load (or compile) the loop outside the timed part
-        t0 = time.perf_counter()
-        for k0 in range(0, n, chunk):
-            k, how, v1, v2, v3 = drive_loop(k0, min(k0 + chunk, n), *args)
-            if how != DONE:
-                break
-            if progress is not None and k < n:  # the caller reports the end
-                progress(k, n)
-    except ArithmeticError as exc:  # numba raises ZeroDivisionError like CPython
-        how, why, at_sample = CHECK, f"{type(exc).__name__}: {exc}", False
-    else:
-        why, at_sample = f"a correct block's status {v1:g} at sample {k}", True
-    wall = time.perf_counter() - t0
+    (k, how, v1, v2, v3), why, at_sample, wall = _run_chunks(args, n, chunk, progress)
     error = end_error(how, v1, v2, v3, est) if how >= STATUS else None
     if how == CHECK or (how == STATUS and error is None):
         for a, s in zip(arrays, saved):
@@ -632,23 +604,73 @@ def run_drive(
         sensor.restore(noise_at)
         sensor.noise_rows(started)
     drive.v_ref_next, drive.v_next = tuple(vf[:3].tolist()), tuple(vf[3:].tolist())
-    rows = k
-    stop = None
     if how not in (DONE, TRIPPED) and f[LOOP_FLAGS.trip] >= 0.0:
         inv.trip(float(f[LOOP_FLAGS.trip]))  # the sample tripped before its error, as stepwise
+    stop = _stop(how, k, v1, v2, v3, error, inv)
+    n_health = k - 1 if how == TRIPPED else k
+    truth = tr[:k] if machine.has_truth else None
+    return DriveRun(out[:k], health_changes(hl[:n_health], est), stop, wall, truth)
+
+
+def _loop_flags(drive: Drive, kind: float) -> np.ndarray:
+    """The loop's options and counters (:data:`LOOP_FLAGS`) for ``drive``."""
+    plant, machine = drive.plant, drive.plant.machine
+    return np.array(
+        [
+            float(drive.sensored),
+            float(bool(drive.delay)),
+            float(drive.use_applied),
+            float(drive.controller.internal is not None),
+            kind,
+            plant.T_s / machine.substeps,
+            machine.substeps,
+            0.0,
+            plant.T_s,
+            -1.0,
+        ]
+    )
+
+
+def _run_chunks(
+    args: tuple, n: int, chunk: int, progress: Callable[[int, int], None] | None
+) -> tuple[tuple[int, int, float, float, float], str, bool, float]:
+    """:func:`drive_loop` over samples 0..n-1 in chunks (``progress`` between them):
+    (its result, why a Fallback would be raised, whether at the returned sample, the
+    loop's wall time). An error numba raises ends it with CHECK."""
+    k, how, v1, v2, v3 = 0, DONE, 0.0, 0.0, 0.0
+    t0 = time.perf_counter()
+    try:
+        drive_loop(0, 0, *args)  # load (or compile) the loop outside the timed part
+        t0 = time.perf_counter()
+        for k0 in range(0, n, chunk):
+            k, how, v1, v2, v3 = drive_loop(k0, min(k0 + chunk, n), *args)
+            if how != DONE:
+                break
+            if progress is not None and k < n:  # the caller reports the end
+                progress(k, n)
+    except ArithmeticError as exc:  # numba raises ZeroDivisionError like CPython
+        how, why, at_sample = CHECK, f"{type(exc).__name__}: {exc}", False
+    else:
+        why, at_sample = f"a correct block's status {v1:g} at sample {k}", True
+    return (k, how, v1, v2, v3), why, at_sample, time.perf_counter() - t0
+
+
+def _stop(
+    how: int, k: int, v1: float, v2: float, v3: float, error: Exception | None, inv: Inverter
+) -> tuple[int, str] | None:
+    """How the run stopped, as :class:`DriveRun` says it (None: it ran to the end), the
+    trip latched in ``inv``; raises an OverflowError, as the stepwise run raises it."""
     if how == TRIPPED:
         if v1 >= 0.0:
             inv.trip(v1)
-        stop = (k - 1, inv.trip_message)
-    elif how == DIVERGED:
-        stop = (k, diverged_message(v1, v2, v3))
-    elif isinstance(error, ValueError):  # what the stepwise run ends with (sim._stepwise)
-        stop = (k, str(error))
-    elif error is not None:  # an OverflowError: the stepwise run raises it, as here
+        return (k - 1, inv.trip_message)
+    if how == DIVERGED:
+        return (k, diverged_message(v1, v2, v3))
+    if isinstance(error, ValueError):  # what the stepwise run ends with (sim._stepwise)
+        return (k, str(error))
+    if error is not None:  # an OverflowError: the stepwise run raises it, as here
         raise error
-    n_health = rows - 1 if how == TRIPPED else rows
-    truth = tr[:rows] if machine.has_truth else None
-    return DriveRun(out[:rows], health_changes(hl[:n_health], est), stop, wall, truth)
+    return None
 
 
 def end_error(how: int, v1: float, v2: float, v3: float, est: ObserverBase) -> Exception | None:
