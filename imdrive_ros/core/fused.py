@@ -181,125 +181,12 @@ def _predict(kind, st, c, g, gc, cm, applied, vr_a, vr_b, vr_c, v_a, v_b, v_c):
 predict = jit(_predict)
 
 
-def _output_py(k, x, pc, po, sc, noise, tr, noisy, real, truth):
-    """Step output of sample k: the plant's output and its sensor. Returns the row's plant
-    part (i_a, i_b, i_c measured, theta_m, w_m, T_e, psi_r alpha, beta); with ``truth``
-    the plant's truth row k of ``tr`` is written."""
-    i_re = x[MACHINE_STATE.i_re]
-    i_im = x[MACHINE_STATE.i_im]
-    p_re = x[MACHINE_STATE.psi_re]
-    p_im = x[MACHINE_STATE.psi_im]
-    ta, tb, tc = inv_clarke(i_re, i_im)
-    na = nb = nc = 0.0
-    if noisy:
-        na = noise[k, 0]
-        nb = noise[k, 1]
-        nc = noise[k, 2]
-    ia, ib, ic_ = sensor_measure(sc, ta, tb, tc, na, nb, nc)
-    if real:  # the plant options (machine.plant_options)
-        T_e = plant_torque(x, pc, po)
-    else:
-        T_e = pc[MACHINE_CONST.kT] * (p_re * i_im - p_im * i_re)
-    if truth:  # an option with truth signals on (machine.has_truth): a row a sample
-        plant_truth(x, pc, po, tr, k)
-    return (ia, ib, ic_, x[MACHINE_STATE.theta_m], x[MACHINE_STATE.w_m], T_e, p_re, p_im)
-
-
-def _correct_py(kind, cm, est, ia, ib, ic_, w_meas):
-    """Step correct: the estimator's correct(i_k) on its vectors ``est`` (st, c, g, gc,
-    o). Returns (how, v1, v2, the current's Clarke vector): how 0, or FAILED + the check
-    or STATUS, with its values."""
-    st, c, g, gc, o = est
-    ci_re, ci_im = clarke(ia, ib, ic_)
-    if not finite2(ci_re, ci_im):
-        return FAILED + E.est_i, ci_re, ci_im, ci_re, ci_im
-    if cm and not math.isfinite(w_meas):
-        return FAILED + E.est_w, w_meas, 0.0, ci_re, ci_im
-    status = estimator_correct(kind, st, c, g, gc, ci_re, ci_im, w_meas, o)
-    if status:
-        return STATUS, float(status), 0.0, ci_re, ci_im
-    return 0, 0.0, 0.0, ci_re, ci_im
-
-
-def _control_py(internal, cmv, est_o, ctl, ia, ib, ic_, ci_re, ci_im, w_ref, w_fb):
-    """Step control: the controller (orienting on its own current model, ``cmv``, with
-    ``internal``; on the estimate ``est_o`` otherwise) on its vectors ``ctl`` (st, c, tele).
-    Returns (how, a, b, c): how 0 and the command (abc), or FAILED + the check and its
-    values."""
-    q_re = est_o[ESTIMATE_OUT.psi_re]
-    q_im = est_o[ESTIMATE_OUT.psi_im]
-    if internal:  # the flux model's checks (ci passed the estimator's)
-        cm_st, cm_c, cm_g, cm_gc, cm_o = cmv
-        if not math.isfinite(w_fb):
-            return FAILED + E.est_w, w_fb, 0.0, 0.0
-        cm_correct_block(cm_st, cm_c, cm_g, cm_gc, ci_re, ci_im, w_fb, cm_o)
-        q_re = cm_o[ESTIMATE_OUT.psi_re]
-        q_im = cm_o[ESTIMATE_OUT.psi_im]
-        cm_predict_block(cm_st, cm_c, cm_g, cm_gc, 0.0, 0.0)
-    if not finite2(ci_re, ci_im):  # (passed the estimator's: kept for the order)
-        return FAILED + E.ctl_i, ci_re, ci_im, 0.0
-    if not math.isfinite(w_fb):
-        return FAILED + E.ctl_w, w_fb, 0.0, 0.0
-    if not math.isfinite(w_ref):
-        return FAILED + E.ctl_w_ref, w_ref, 0.0, 0.0
-    if not finite2(q_re, q_im):
-        return FAILED + E.ctl_psi, q_re, q_im, 0.0
-    dst, dc, tele = ctl
-    ca, cb, cc = controller_step(dst, dc, tele, ia, ib, ic_, w_ref, w_fb, q_re, q_im)
-    return 0, ca, cb, cc
-
-
-def _invert_py(ist, ic, ca, cb, cc, ia, ib, ic_):
-    """Step invert: the inverter (the dead-time sign from the measured currents). Returns
-    (how, a, b, c, |i_s| of a trip or -1): how 0 and the applied voltage (abc), or FAILED
-    + the check and its values."""
-    if not finite3(ca, cb, cc):
-        return FAILED + E.inv_v, ca, cb, cc, -1.0
-    if not finite3(ia, ib, ic_):
-        return FAILED + E.inv_i, ia, ib, ic_, -1.0
-    sa, sb, s_c, i_trip = inverter_step(ist, ic, ca, cb, cc, ia, ib, ic_)
-    return 0, sa, sb, s_c, i_trip
-
-
-def _advance_py(x, pc, po, carrier, real, v_a, v_b, v_c, tl, T_s, h, nsub):
-    """Step advance: the plant over [t_k, t_{k+1}) with v_k and T_L,k. Returns (how, v1,
-    v2, v3): how 0; FAILED + the check and its values; OVERFLOW or DIVERGED with |i_s|,
-    |psi_r| and w_m."""
-    u_re, u_im = clarke(v_a, v_b, v_c)
-    if carrier and not finite3(v_a, v_b, v_c):
-        return FAILED + E.plant_v_abc, v_a, v_b, v_c
-    if not carrier and not finite2(u_re, u_im):
-        return FAILED + E.plant_v_ab, u_re, u_im, 0.0
-    if not math.isfinite(tl):
-        return FAILED + E.plant_T_L, tl, 0.0, 0.0
-    if carrier:
-        status, a_i, a_p, w_new = switched_advance(x, pc, po, v_a, v_b, v_c, tl, T_s, nsub)
-    elif real:
-        status, a_i, a_p, w_new = plant_advance(x, pc, po, u_re, u_im, tl, h, nsub)
-    else:
-        status, a_i, a_p, w_new = machine_advance(x, pc, u_re, u_im, tl, h, nsub)
-    if status == ABS_OVERFLOW:
-        return OVERFLOW, a_i, a_p, w_new
-    if status:
-        return DIVERGED, a_i, a_p, w_new
-    return 0, 0.0, 0.0, 0.0
-
-
-output_step = jit(_output_py, inline=True)
-correct_step = jit(_correct_py, inline=True)
-control_step = jit(_control_py, inline=True)
-invert_step = jit(_invert_py, inline=True)
-advance_step = jit(_advance_py, inline=True)
-
-
 def drive_loop_py(
-    k0, k1, w_ref, T_L, noise, ev_k, ev_pc, f, vf, plant, sc, est, ctl, cmv, inv, out, hl, tr
-):
-    """Samples k0..k1-1 of the lock-step contract (module docstring), the steps of
-    :data:`.lockstep.SAMPLE_ORDER` in its order; mutates every state. The blocks' vectors:
-    ``plant`` (x, pc, po), the sensor's constants ``sc``, the estimator's ``est`` (st, c,
-    g, gc, o), the controller's ``ctl`` (st, c, tele), its current model's ``cmv`` (as
-    est), the inverter's ``inv`` (st, c).
+    k0, k1, w_ref, T_L, noise, ev_k, ev_pc, f, vf, x, pc, po, sc,
+    est_st, est_c, est_g, est_gc, est_o, dst, dc, tele,
+    cm_st, cm_c, cm_g, cm_gc, cm_o, ist, ic, out, hl, tr,
+):  # fmt: skip
+    """Samples k0..k1-1 of the lock-step contract (module docstring); mutates every state.
 
     Returns (samples done, how it ended, v1, v2, v3): DONE; TRIPPED (the sample that
     tripped is recorded; v1 = |i_s| when the trip happened in this call, else -1);
@@ -309,10 +196,6 @@ def drive_loop_py(
     v1..), STATUS (the estimator's correct block returned the status v1), OVERFLOW (the
     plant's advance).
     """
-    x, pc, po = plant
-    est_st, est_c, est_g, est_gc, est_o = est
-    ist, ic = inv
-    tele = ctl[2]
     sensored = f[LOOP_FLAGS.sensored] != 0.0
     delay = f[LOOP_FLAGS.delay] != 0.0
     order = 1 if delay else 0  # SAMPLE_ORDER's row
@@ -346,17 +229,42 @@ def drive_loop_py(
             v_b = vf[IN_FLIGHT.b]
             v_c = vf[IN_FLIGHT.c]
         y = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        ci_re = ci_im = w_fb = ca = cb = cc = 0.0
+        ia = ib = ic_ = ci_re = ci_im = w_fb = ca = cb = cc = 0.0
         wr = w_ref[k]
         tl = T_L[k]
         for step in SAMPLE_ORDER[order]:  # lockstep_sample's steps, in its order
-            if step == S_OUTPUT:
-                y = output_step(k, x, pc, po, sc, noise, tr, noisy, real, truth)
-            elif step == S_CORRECT:
+            if step == S_OUTPUT:  # the plant's output and its sensor
+                i_re = x[MACHINE_STATE.i_re]
+                i_im = x[MACHINE_STATE.i_im]
+                p_re = x[MACHINE_STATE.psi_re]
+                p_im = x[MACHINE_STATE.psi_im]
+                w_m = x[MACHINE_STATE.w_m]
+                ta, tb, tc = inv_clarke(i_re, i_im)
+                na = nb = nc = 0.0
+                if noisy:
+                    na = noise[k, 0]
+                    nb = noise[k, 1]
+                    nc = noise[k, 2]
+                ia, ib, ic_ = sensor_measure(sc, ta, tb, tc, na, nb, nc)
+                if real:  # the plant options (machine.plant_options)
+                    T_e = plant_torque(x, pc, po)
+                else:
+                    T_e = pc[MACHINE_CONST.kT] * (p_re * i_im - p_im * i_re)
+                if truth:  # an option with truth signals on (machine.has_truth): a row a sample
+                    plant_truth(x, pc, po, tr, k)
+                y = (ia, ib, ic_, x[MACHINE_STATE.theta_m], w_m, T_e, p_re, p_im)  # the row's
+            elif step == S_CORRECT:  # the estimator's correct(i_k)
+                ci_re, ci_im = clarke(ia, ib, ic_)
                 w_meas = y[4] if sensored else math.nan
-                how, a1, a2, ci_re, ci_im = correct_step(kind, cm, est, y[0], y[1], y[2], w_meas)
-                if how:
-                    return k, how, a1, a2, 0.0
+                if not finite2(ci_re, ci_im):
+                    return k, FAILED + E.est_i, ci_re, ci_im, 0.0
+                if cm and not math.isfinite(w_meas):
+                    return k, FAILED + E.est_w, w_meas, 0.0, 0.0
+                status = estimator_correct(
+                    kind, est_st, est_c, est_g, est_gc, ci_re, ci_im, w_meas, est_o
+                )
+                if status:
+                    return k, STATUS, float(status), 0.0, 0.0
                 w_fb = y[4] if sensored else est_o[ESTIMATE_OUT.w_m]
             elif step == S_PREDICT:  # over [t_k, t_{k+1}) with the voltage stamped t_k
                 ran, u_re, u_im = predict(
@@ -364,22 +272,37 @@ def drive_loop_py(
                 )
                 if not ran:
                     return k, FAILED + E.est_v, u_re, u_im, 0.0
-            elif step == S_CONTROL:
-                how, ca, cb, cc = control_step(
-                    internal, cmv, est_o, ctl, y[0], y[1], y[2], ci_re, ci_im, wr, w_fb
-                )
-                if how:
-                    return k, how, ca, cb, cc
+            elif step == S_CONTROL:  # the controller (its own current model: internal)
+                q_re = est_o[ESTIMATE_OUT.psi_re]
+                q_im = est_o[ESTIMATE_OUT.psi_im]
+                if internal:  # the flux model's checks (ci passed the estimator's)
+                    if not math.isfinite(w_fb):
+                        return k, FAILED + E.est_w, w_fb, 0.0, 0.0
+                    cm_correct_block(cm_st, cm_c, cm_g, cm_gc, ci_re, ci_im, w_fb, cm_o)
+                    q_re = cm_o[ESTIMATE_OUT.psi_re]
+                    q_im = cm_o[ESTIMATE_OUT.psi_im]
+                    cm_predict_block(cm_st, cm_c, cm_g, cm_gc, 0.0, 0.0)
+                if not finite2(ci_re, ci_im):  # (passed the estimator's: kept for the order)
+                    return k, FAILED + E.ctl_i, ci_re, ci_im, 0.0
+                if not math.isfinite(w_fb):
+                    return k, FAILED + E.ctl_w, w_fb, 0.0, 0.0
+                if not math.isfinite(wr):
+                    return k, FAILED + E.ctl_w_ref, wr, 0.0, 0.0
+                if not finite2(q_re, q_im):
+                    return k, FAILED + E.ctl_psi, q_re, q_im, 0.0
+                ca, cb, cc = controller_step(dst, dc, tele, ia, ib, ic_, wr, w_fb, q_re, q_im)
                 if delay:  # the command stamped t_{k+1}, held as the stepwise drive holds it
                     vf[IN_FLIGHT.ref_a] = ca
                     vf[IN_FLIGHT.ref_b] = cb
                     vf[IN_FLIGHT.ref_c] = cc
                 else:
                     vr_a, vr_b, vr_c = ca, cb, cc
-            elif step == S_INVERT:
-                how, sa, sb, s_c, i_trip = invert_step(ist, ic, ca, cb, cc, y[0], y[1], y[2])
-                if how:
-                    return k, how, sa, sb, s_c
+            elif step == S_INVERT:  # the inverter (the dead-time sign from the measured i)
+                if not finite3(ca, cb, cc):
+                    return k, FAILED + E.inv_v, ca, cb, cc
+                if not finite3(ia, ib, ic_):
+                    return k, FAILED + E.inv_i, ia, ib, ic_
+                sa, sb, s_c, i_trip = inverter_step(ist, ic, ca, cb, cc, ia, ib, ic_)
                 if i_trip >= 0.0:
                     trip = i_trip
                     f[LOOP_FLAGS.trip] = i_trip
@@ -389,12 +312,26 @@ def drive_loop_py(
                     vf[IN_FLIGHT.c] = s_c
                 else:
                     v_a, v_b, v_c = sa, sb, s_c
-            else:
-                how, a1, a2, a3 = advance_step(
-                    x, pc, po, carrier, real, v_a, v_b, v_c, tl, T_s, h, nsub
-                )
-                if how:
-                    return k, how, a1, a2, a3
+            else:  # the plant: [t_k, t_{k+1}) with v_k and T_L,k
+                u_re, u_im = clarke(v_a, v_b, v_c)
+                if carrier and not finite3(v_a, v_b, v_c):
+                    return k, FAILED + E.plant_v_abc, v_a, v_b, v_c
+                if not carrier and not finite2(u_re, u_im):
+                    return k, FAILED + E.plant_v_ab, u_re, u_im, 0.0
+                if not math.isfinite(tl):
+                    return k, FAILED + E.plant_T_L, tl, 0.0, 0.0
+                if carrier:
+                    status, a_i, a_p, w_new = switched_advance(
+                        x, pc, po, v_a, v_b, v_c, tl, T_s, nsub
+                    )
+                elif real:
+                    status, a_i, a_p, w_new = plant_advance(x, pc, po, u_re, u_im, tl, h, nsub)
+                else:
+                    status, a_i, a_p, w_new = machine_advance(x, pc, u_re, u_im, tl, h, nsub)
+                if status == ABS_OVERFLOW:
+                    return k, OVERFLOW, a_i, a_p, w_new
+                if status:
+                    return k, DIVERGED, a_i, a_p, w_new
         # the recorded row (lockstep.SIG)
         sample_row(out[k], y, wr, tl, (vr_a, vr_b, vr_c), (v_a, v_b, v_c), est_o, tele)
         hl[k, HEALTH.gate] = est_o[ESTIMATE_OUT.gate_open]
@@ -585,8 +522,8 @@ def run_drive(
     hl = np.empty((n, len(HEALTH)))
     tr = np.empty((n if machine.has_truth else 0, len(PLANT_TRUTH)))
     args = (
-        w_ref, T_L, noise, ev_k, ev_pc, f, vf, (mv.x, pc, mv.po), sensor.constants,
-        tuple(ev), tuple(dv), tuple(cv), (inv.state, inv.constants), out, hl, tr,
+        w_ref, T_L, noise, ev_k, ev_pc, f, vf, mv.x, pc, mv.po, sensor.constants,
+        *ev, *dv, *cv, inv.state, inv.constants, out, hl, tr,
     )  # fmt: skip
     (k, how, v1, v2, v3), why, at_sample, wall = _run_chunks(args, n, chunk, progress)
     error = end_error(how, v1, v2, v3, est) if how >= STATUS else None
