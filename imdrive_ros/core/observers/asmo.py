@@ -243,197 +243,6 @@ def motoring_py(w_e, w_sl, eta, kappa):
 motoring = _kernels.jit(motoring_py, inline=True)
 
 
-def asmo_projection_weight_py(st, c, T_e, eta, den):
-    """(R2) the weight pi of the R_s-blind projection of z, and tq (the low-passed torque
-    over its scale tq0); updates the low-passed torque T_e,f in ``st``."""
-    # (R2) R_s-blind part of z at low f_e and light load: with g = 1 an R_s error adds
-    #      -(dR_s/sigma L_s)·i_s to z, so the part of z along i_s is dropped with weight pi
-    wef = st[ASMO_STATE.wef]
-    r4 = wef / c[ASMO_CONST.w_proj]
-    r4 *= r4
-    st[ASMO_STATE.tef] += c[ASMO_CONST.tef_a] * (T_e - st[ASMO_STATE.tef])
-    tq = st[ASMO_STATE.tef] / c[ASMO_CONST.tq0]
-    pw = 1.0 / ((1.0 + r4 * r4) * (1.0 + tq * tq))
-    if c[ASMO_CONST.pw_motoring] == PW_MARGIN:
-        # (R2') shipped: pi off in regeneration beyond the false torque of an R_s error,
-        #       pi *= (1 + tanh((sgn(w_e,f)·T_e,f + tq0)/(tq0/4)))/2, sgn(w) = w/sqrt(w² + w_q²):
-        #       the projection that holds the no-load fold stays on at light load, the one
-        #       that biases low-speed regeneration goes; the on-line R_s (R12) carries the
-        #       R_s error there (docs/asmo_robustness.md §10)
-        sg = wef / math.sqrt(wef * wef + c[ASMO_CONST.w_q] * c[ASMO_CONST.w_q])
-        pw *= 0.5 * (
-            1.0
-            + math.tanh((sg * st[ASMO_STATE.tef] + c[ASMO_CONST.tq0]) / (0.25 * c[ASMO_CONST.tq0]))
-        )
-    elif c[ASMO_CONST.pw_motoring] == PW_MOTORING:
-        # a study: pi only while motoring (by the sign of the air-gap power on the
-        # low-passed w_e,f and T_e,f). It removes the low-speed regeneration band but lets
-        # the no-load R_s -10 % fold happen (the R_s error makes T_e_hat negative there;
-        # docs/asmo_robustness.md §6)
-        pw *= motoring(wef, eta * c[ASMO_CONST.L_m_kT] * st[ASMO_STATE.tef] / den, eta, KAPPA_P)
-    return pw, tq
-
-
-asmo_projection_weight = _kernels.jit(asmo_projection_weight_py, inline=True)
-
-
-def asmo_projected_error_py(st, c, i_re, i_im, p_re, p_im, den, m_re, m_im, al, be):
-    """(R8) the flux-angle error along the current direction iota (its high-frequency
-    part, u_p) and across it (the steady, R_s-free part, u_dc), for the blend with pi."""
-    # (R8) with the projection: the high-frequency part along the current direction
-    #      iota, the steady part across it (R_s-free), scaled to Dw
-    ia = math.sqrt(max(i_re * i_re + i_im * i_im, c[ASMO_CONST.imin2]))
-    pa = math.sqrt(den)
-    io_r = (i_re * p_re + i_im * p_im) / (ia * pa)
-    io_i = (i_im * p_re - i_re * p_im) / (ia * pa)
-    h_re = m_re - st[ASMO_STATE.mlp_re]
-    h_im = m_im - st[ASMO_STATE.mlp_im]
-    u_p = (io_r * h_re + io_i * h_im) / max(io_r, 0.3)
-    g2 = al * al + be * be
-    dd = -(io_r * be + io_i * al) / g2  # Im{conj(iota)/gamma}
-    d0 = 0.1 / math.sqrt(g2)
-    u_dc = (io_r * st[ASMO_STATE.mlp_im] - io_i * st[ASMO_STATE.mlp_re]) * dd / (dd * dd + d0 * d0)
-    return u_p, u_dc
-
-
-asmo_projected_error = _kernels.jit(asmo_projected_error_py, inline=True)
-
-
-def asmo_adaptation_py(
-    st, c, eta, i_re, i_im, p_re, p_im, zf_re, zf_im, den, w_e, T_e, T_s, g_re, g_im, al, be,
-    w_b, tq,
-):  # fmt: skip
-    """The identification options on the regressor z_f (§3.5): the R_r law (16b) in its
-    window, or the on-line R_s (R12) (and (R13)); updates ``st``, returns eta_hat."""
-    wn2 = max(w_e * w_e, c[ASMO_CONST.w_n2])
-    dot = zf_re * p_re + zf_im * p_im  # Re{conj(z_f) psi_hat}
-    crs = zf_re * p_im - zf_im * p_re  # Im{conj(z_f) psi_hat}
-    eps_w = dot * w_e / (den * wn2)
-    if (
-        c[ASMO_CONST.lambda_eta] > 0.0
-        and abs(w_e) >= c[ASMO_CONST.eta_w_min]
-        and abs(T_e) >= c[ASMO_CONST.eta_T_min]
-        and (c[ASMO_CONST.eta_eps_max] <= 0.0 or abs(eps_w) <= c[ASMO_CONST.eta_eps_max])
-    ):
-        dl_re = c[ASMO_CONST.L_m] * i_re - p_re
-        dl_im = c[ASMO_CONST.L_m] * i_im - p_im
-        if c[ASMO_CONST.eta_law] == ETA_IN_PHASE:
-            # in_phase: only the part of (L_m i_s - psi_hat) along psi_hat (the
-            # magnetising transient of the flux ripple) times the cross product; the
-            # quadrature (steady-slip) part is confounded with the speed error
-            reg = (dl_re * p_re + dl_im * p_im) / den * crs
-        else:
-            reg = zf_re * dl_im - zf_im * dl_re  # Im{conj(z_f)(L_m i_s - psi_hat)}
-        if c[ASMO_CONST.eta_rate_max] > 0.0:  # slew limit of eta_hat (1/s²)
-            d_eta = c[ASMO_CONST.lambda_eta] * reg * w_e / (den * wn2)
-            d_eta = min(max(d_eta, -c[ASMO_CONST.eta_rate_max]), c[ASMO_CONST.eta_rate_max])
-            eta += T_s * d_eta
-        else:
-            eta += T_s * c[ASMO_CONST.lambda_eta] * reg * w_e / (den * wn2)  # (16b)
-        eta = min(max(eta, c[ASMO_CONST.eta_min]), c[ASMO_CONST.eta_max])
-        st[ASMO_STATE.eta] = eta
-    # (R12) not while the R_r law runs: both null the cross product Im{conj(z_f)·psi_hat}
-    # (eps_R for a real gamma), two integrators on one error (measured: G6's adapted
-    # RMS 0.09 -> 0.88 rpm with both on)
-    if (
-        c[ASMO_CONST.lambda_Rs] > 0.0
-        and c[ASMO_CONST.lambda_eta] == 0.0
-        and abs(w_e) <= c[ASMO_CONST.Rs_w_max]
-    ):
-        # R_s estimate (docs/asmo_adaptation.md §4, design §6): a stator-resistance
-        # error dR_s adds z_R = -(dR_s/(sigma L_s))·h, h = i_s·(1 + j w_e (g - 1)/
-        # lambda0)/g, to z in steady state. In steady state the speed law (R5)-(R7)
-        # nulls Re{conj(gamma)·conj(z)·psi_hat}; the R_s law nulls the other part,
-        # eps_R = Im{conj(gamma)·conj(z_f)·psi_hat}/(D·|gamma|) (for a real gamma, (13),
-        # the cross product eps_x), by a normalised gradient:
-        # dR_s_hat/dt = lambda_Rs·eps_R·phi/(phi² + phi_min²),
-        # phi = Im{conj(gamma)·conj(-h/(sigma L_s))·psi_hat}/(D·|gamma|)
-        qs_re = 1.0 - w_e * g_im / c[ASMO_CONST.lambda0]
-        qs_im = w_e * (g_re - 1.0) / c[ASMO_CONST.lambda0]
-        qi_re = qs_re * i_re - qs_im * i_im
-        qi_im = qs_re * i_im + qs_im * i_re
-        gg = g_re * g_re + g_im * g_im
-        hh_re = (qi_re * g_re + qi_im * g_im) / gg
-        hh_im = (qi_im * g_re - qi_re * g_im) / gg
-        ga = math.sqrt(al * al + be * be)
-        eps_r = (crs * al - dot * be) / (den * ga)
-        dot_h = hh_re * p_re + hh_im * p_im
-        crs_h = hh_re * p_im - hh_im * p_re
-        phi = -c[ASMO_CONST.b] * (crs_h * al - dot_h * be) / (den * ga)
-        # (R12) the rate scaled by (w_b/w_b,max)³ ∝ 1/sigma_ab² (R4), so that the
-        # estimate's noise variance (∝ rate·sigma_ab²) stays the noise-free one, and
-        # weighted by tq²/(1 + tq²), the complement of the light-load factor of (R2):
-        # R_s is observable under load (R_s·i_s; at no load only i_d, along psi_hat)
-        w_rs = w_b * w_b * w_b * c[ASMO_CONST.wb_max3_inv] * tq * tq / (1.0 + tq * tq)
-        d_rs = w_rs * c[ASMO_CONST.lambda_Rs] * eps_r * phi / (phi * phi + c[ASMO_CONST.phi_min2])
-        a_s = st[ASMO_STATE.a_s] + T_s * c[ASMO_CONST.b] * d_rs  # a_s = R_s_hat/(sigma L_s)
-        a_s = min(max(a_s, c[ASMO_CONST.a_s_min]), c[ASMO_CONST.a_s_max])
-        st[ASMO_STATE.a_s] = a_s
-        if c[ASMO_CONST.eta_per_a_s] > 0.0:
-            # (R13) R_r by the thermal coupling: R_r_hat/R_r0 = R_s_hat/R_s0 (a motor
-            # heating evenly; the observer's own R_s estimate, no plant data)
-            st[ASMO_STATE.eta] = c[ASMO_CONST.eta_per_a_s] * a_s
-    return eta
-
-
-asmo_adaptation = _kernels.jit(asmo_adaptation_py, inline=True)
-
-
-def asmo_lost_test_py(st, c, den):
-    """(R10) the loss-of-track state, with hysteresis, while the gate is open (reported;
-    the laws run on unchanged)."""
-    # (R10) while the gate is open; the state is reported, the laws run on unchanged
-    e_l2 = c[ASMO_CONST.e_lost2] * den
-    if st[ASMO_STATE.lost] == 0.0:
-        if st[ASMO_STATE.nu] > c[ASMO_CONST.nu_on] * st[ASMO_STATE.s2] + e_l2:
-            st[ASMO_STATE.lost] = 1.0
-    elif st[ASMO_STATE.nu] < c[ASMO_CONST.nu_off] * st[ASMO_STATE.s2] + 0.25 * e_l2:
-        st[ASMO_STATE.lost] = 0.0
-
-
-asmo_lost_test = _kernels.jit(asmo_lost_test_py, inline=True)
-
-
-def asmo_flux_gain_py(st, c, gate_open, eta, w_r, w_e, cross_pi, den, T_s):
-    """K2 of the flux observer for the next prediction (the ``flux_gain`` option), in ``st``."""
-    cc = c[ASMO_CONST.cc]
-    # K2 = (g - 1)/c of eq. (13), used by the prediction. While the gate is closed w_r_hat
-    # is frozen (possibly far from the truth), and a gain scheduled on it can inflate the
-    # flux estimate until the gate opens on a false flux (measured: 20 Wb at 600 rpm with
-    # a drive held at 0.3 psi_s_nom); so the flux observer runs with g = 1 (K2 = 0) then.
-    if not gate_open:
-        st[ASMO_STATE.K2_re] = 0.0
-        st[ASMO_STATE.K2_im] = 0.0
-    elif c[ASMO_CONST.flux_gain] != UNITY:
-        # g = (lambda0 - j w_e)/(eta - j w_r) = (lambda0 - j w_e)(eta + j w_r)/(eta² + w_r²)
-        d = eta * eta + w_r * w_r
-        g_re = (c[ASMO_CONST.lambda0] * eta + w_e * w_r) / d
-        g_im = (c[ASMO_CONST.lambda0] * w_r - w_e * eta) / d
-        if c[ASMO_CONST.flux_gain] == HYBRID:
-            # hybrid (docs/asmo_gain_choice.md): g = 1 + w_g·(g13 - 1), w_g = 1 - u_P·u_w,
-            #   u_P = (1 + tanh(w_e·w_sl/(kappa·eta²) + b·sig²/(w_sl² + sig²)))/2
-            #         -> 1 motoring, 0 generating (sign of the air-gap power T_e·w_e, i.e.
-            #         of w_e·w_sl; the bias b leans to g = 1 near no load and fades once
-            #         |w_sl| >> sig), kappa = 0.01, b = 1, sig = 0.2·eta,
-            #   u_w = 1/(1 + (w_e/lambda0)^4)   -> 1 at low stator frequency,
-            # so g = 1 only at low-frequency motoring and (13) elsewhere. K2 follows its
-            # target through a first-order low-pass at lambda0 (a smooth gain, not
-            # correlated sample by sample with the current noise in z).
-            u_p = motoring(w_e, eta * c[ASMO_CONST.L_m] * cross_pi / den, eta, KAPPA_P)
-            r2 = w_e / c[ASMO_CONST.lambda0]
-            r2 *= r2
-            w_g = 1.0 - u_p / (1.0 + r2 * r2)
-            a_g = min(T_s * c[ASMO_CONST.lambda0], 1.0)
-            st[ASMO_STATE.K2_re] += a_g * (w_g * (g_re - 1.0) / cc - st[ASMO_STATE.K2_re])
-            st[ASMO_STATE.K2_im] += a_g * (w_g * g_im / cc - st[ASMO_STATE.K2_im])
-        else:
-            st[ASMO_STATE.K2_re] = (g_re - 1.0) / cc
-            st[ASMO_STATE.K2_im] = g_im / cc
-
-
-asmo_flux_gain = _kernels.jit(asmo_flux_gain_py, inline=True)
-
-
 def asmo_correct_py(st, c, i_re, i_im, gate_open):
     """Correction of sample k (module docstring; design §3.4 (R1)-(R9)); mutates ``st``.
 
@@ -473,8 +282,31 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
     #       its fluctuation, plus the innovation e_lost² = (Phi/K1·c·|psi_hat|·dw_lost)² of a
     #       speed error dw_lost = the rated slip (design §3.7); on above nu_on, off below nu_off
     st[ASMO_STATE.nu] += c[ASMO_CONST.nu_a] * ((e_re * e_re + e_im * e_im) - st[ASMO_STATE.nu])
+    # (R2) R_s-blind part of z at low f_e and light load: with g = 1 an R_s error adds
+    #      -(dR_s/sigma L_s)·i_s to z, so the part of z along i_s is dropped with weight pi
     wef = st[ASMO_STATE.wef]
-    pw, tq = asmo_projection_weight(st, c, T_e, eta, den)  # (R2)
+    r4 = wef / c[ASMO_CONST.w_proj]
+    r4 *= r4
+    st[ASMO_STATE.tef] += c[ASMO_CONST.tef_a] * (T_e - st[ASMO_STATE.tef])
+    tq = st[ASMO_STATE.tef] / c[ASMO_CONST.tq0]
+    pw = 1.0 / ((1.0 + r4 * r4) * (1.0 + tq * tq))
+    if c[ASMO_CONST.pw_motoring] == PW_MARGIN:
+        # (R2') shipped: pi off in regeneration beyond the false torque of an R_s error,
+        #       pi *= (1 + tanh((sgn(w_e,f)·T_e,f + tq0)/(tq0/4)))/2, sgn(w) = w/sqrt(w² + w_q²):
+        #       the projection that holds the no-load fold stays on at light load, the one
+        #       that biases low-speed regeneration goes; the on-line R_s (R12) carries the
+        #       R_s error there (docs/asmo_robustness.md §10)
+        sg = wef / math.sqrt(wef * wef + c[ASMO_CONST.w_q] * c[ASMO_CONST.w_q])
+        pw *= 0.5 * (
+            1.0
+            + math.tanh((sg * st[ASMO_STATE.tef] + c[ASMO_CONST.tq0]) / (0.25 * c[ASMO_CONST.tq0]))
+        )
+    elif c[ASMO_CONST.pw_motoring] == PW_MOTORING:
+        # a study: pi only while motoring (by the sign of the air-gap power on the
+        # low-passed w_e,f and T_e,f). It removes the low-speed regeneration band but lets
+        # the no-load R_s -10 % fold happen (the R_s error makes T_e_hat negative there;
+        # docs/asmo_robustness.md §6)
+        pw *= motoring(wef, eta * c[ASMO_CONST.L_m_kT] * st[ASMO_STATE.tef] / den, eta, KAPPA_P)
     i2 = max(i_re * i_re + i_im * i_im, c[ASMO_CONST.imin2])
     pr = pw * (z_re * i_re + z_im * i_im) / i2
     zq_re = z_re - pr * i_re
@@ -551,8 +383,24 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
         be = wef + g_im * eta - g_re * w_r
         dw = al * mu_re - be * mu_im
         u = mu_re
-        if pw > 0.0:  # (R8) with the projection, scaled to Dw
-            u_p, u_dc = asmo_projected_error(st, c, i_re, i_im, p_re, p_im, den, m_re, m_im, al, be)
+        if pw > 0.0:
+            # (R8) with the projection: the high-frequency part along the current direction
+            #      iota, the steady part across it (R_s-free), scaled to Dw
+            ia = math.sqrt(max(i_re * i_re + i_im * i_im, c[ASMO_CONST.imin2]))
+            pa = math.sqrt(den)
+            io_r = (i_re * p_re + i_im * p_im) / (ia * pa)
+            io_i = (i_im * p_re - i_re * p_im) / (ia * pa)
+            h_re = m_re - st[ASMO_STATE.mlp_re]
+            h_im = m_im - st[ASMO_STATE.mlp_im]
+            u_p = (io_r * h_re + io_i * h_im) / max(io_r, 0.3)
+            g2 = al * al + be * be
+            dd = -(io_r * be + io_i * al) / g2  # Im{conj(iota)/gamma}
+            d0 = 0.1 / math.sqrt(g2)
+            u_dc = (
+                (io_r * st[ASMO_STATE.mlp_im] - io_i * st[ASMO_STATE.mlp_re])
+                * dd
+                / (dd * dd + d0 * d0)
+            )
             dw = (1.0 - pw) * dw + pw * (al * u_p + (1.0 - fade) * u_dc)
             u = (1.0 - pw) * u + pw * u_p
         # (R9) speed and load-torque observer, all three poles at -w_b:
@@ -566,17 +414,124 @@ def asmo_correct_py(st, c, i_re, i_im, gate_open):
         st[ASMO_STATE.t_I] -= T_s * k2 * dw * jn
         st[ASMO_STATE.tau_L] = st[ASMO_STATE.t_I] - k2 * u * jn
         st[ASMO_STATE.d] = k1 * u
-        if options:  # (16b), (R12)
-            eta = asmo_adaptation(
-                st, c, eta, i_re, i_im, p_re, p_im, zf_re, zf_im, den, w_e, T_e, T_s,
-                g_re, g_im, al, be, w_b, tq,
-            )  # fmt: skip
+        if options:
+            wn2 = max(w_e * w_e, c[ASMO_CONST.w_n2])
+            dot = zf_re * p_re + zf_im * p_im  # Re{conj(z_f) psi_hat}
+            crs = zf_re * p_im - zf_im * p_re  # Im{conj(z_f) psi_hat}
+            eps_w = dot * w_e / (den * wn2)
+            if (
+                c[ASMO_CONST.lambda_eta] > 0.0
+                and abs(w_e) >= c[ASMO_CONST.eta_w_min]
+                and abs(T_e) >= c[ASMO_CONST.eta_T_min]
+                and (c[ASMO_CONST.eta_eps_max] <= 0.0 or abs(eps_w) <= c[ASMO_CONST.eta_eps_max])
+            ):
+                dl_re = c[ASMO_CONST.L_m] * i_re - p_re
+                dl_im = c[ASMO_CONST.L_m] * i_im - p_im
+                if c[ASMO_CONST.eta_law] == ETA_IN_PHASE:
+                    # in_phase: only the part of (L_m i_s - psi_hat) along psi_hat (the
+                    # magnetising transient of the flux ripple) times the cross product; the
+                    # quadrature (steady-slip) part is confounded with the speed error
+                    reg = (dl_re * p_re + dl_im * p_im) / den * crs
+                else:
+                    reg = zf_re * dl_im - zf_im * dl_re  # Im{conj(z_f)(L_m i_s - psi_hat)}
+                if c[ASMO_CONST.eta_rate_max] > 0.0:  # slew limit of eta_hat (1/s²)
+                    d_eta = c[ASMO_CONST.lambda_eta] * reg * w_e / (den * wn2)
+                    d_eta = min(max(d_eta, -c[ASMO_CONST.eta_rate_max]), c[ASMO_CONST.eta_rate_max])
+                    eta += T_s * d_eta
+                else:
+                    eta += T_s * c[ASMO_CONST.lambda_eta] * reg * w_e / (den * wn2)  # (16b)
+                eta = min(max(eta, c[ASMO_CONST.eta_min]), c[ASMO_CONST.eta_max])
+                st[ASMO_STATE.eta] = eta
+            # (R12) not while the R_r law runs: both null the cross product Im{conj(z_f)·psi_hat}
+            # (eps_R for a real gamma), two integrators on one error (measured: G6's adapted
+            # RMS 0.09 -> 0.88 rpm with both on)
+            if (
+                c[ASMO_CONST.lambda_Rs] > 0.0
+                and c[ASMO_CONST.lambda_eta] == 0.0
+                and abs(w_e) <= c[ASMO_CONST.Rs_w_max]
+            ):
+                # R_s estimate (docs/asmo_adaptation.md §4, design §6): a stator-resistance
+                # error dR_s adds z_R = -(dR_s/(sigma L_s))·h, h = i_s·(1 + j w_e (g - 1)/
+                # lambda0)/g, to z in steady state. In steady state the speed law (R5)-(R7)
+                # nulls Re{conj(gamma)·conj(z)·psi_hat}; the R_s law nulls the other part,
+                # eps_R = Im{conj(gamma)·conj(z_f)·psi_hat}/(D·|gamma|) (for a real gamma, (13),
+                # the cross product eps_x), by a normalised gradient:
+                # dR_s_hat/dt = lambda_Rs·eps_R·phi/(phi² + phi_min²),
+                # phi = Im{conj(gamma)·conj(-h/(sigma L_s))·psi_hat}/(D·|gamma|)
+                qs_re = 1.0 - w_e * g_im / c[ASMO_CONST.lambda0]
+                qs_im = w_e * (g_re - 1.0) / c[ASMO_CONST.lambda0]
+                qi_re = qs_re * i_re - qs_im * i_im
+                qi_im = qs_re * i_im + qs_im * i_re
+                gg = g_re * g_re + g_im * g_im
+                hh_re = (qi_re * g_re + qi_im * g_im) / gg
+                hh_im = (qi_im * g_re - qi_re * g_im) / gg
+                ga = math.sqrt(al * al + be * be)
+                eps_r = (crs * al - dot * be) / (den * ga)
+                dot_h = hh_re * p_re + hh_im * p_im
+                crs_h = hh_re * p_im - hh_im * p_re
+                phi = -c[ASMO_CONST.b] * (crs_h * al - dot_h * be) / (den * ga)
+                # (R12) the rate scaled by (w_b/w_b,max)³ ∝ 1/sigma_ab² (R4), so that the
+                # estimate's noise variance (∝ rate·sigma_ab²) stays the noise-free one, and
+                # weighted by tq²/(1 + tq²), the complement of the light-load factor of (R2):
+                # R_s is observable under load (R_s·i_s; at no load only i_d, along psi_hat)
+                w_rs = w_b * w_b * w_b * c[ASMO_CONST.wb_max3_inv] * tq * tq / (1.0 + tq * tq)
+                d_rs = (
+                    w_rs
+                    * c[ASMO_CONST.lambda_Rs]
+                    * eps_r
+                    * phi
+                    / (phi * phi + c[ASMO_CONST.phi_min2])
+                )
+                a_s = st[ASMO_STATE.a_s] + T_s * c[ASMO_CONST.b] * d_rs  # a_s = R_s_hat/(sigma L_s)
+                a_s = min(max(a_s, c[ASMO_CONST.a_s_min]), c[ASMO_CONST.a_s_max])
+                st[ASMO_STATE.a_s] = a_s
+                if c[ASMO_CONST.eta_per_a_s] > 0.0:
+                    # (R13) R_r by the thermal coupling: R_r_hat/R_r0 = R_s_hat/R_s0 (a motor
+                    # heating evenly; the observer's own R_s estimate, no plant data)
+                    st[ASMO_STATE.eta] = c[ASMO_CONST.eta_per_a_s] * a_s
         w_r = st[ASMO_STATE.x] + k1 * u
         st[ASMO_STATE.w_r] = w_r
-        asmo_lost_test(st, c, den)  # (R10)
+        # (R10) while the gate is open; the state is reported, the laws run on unchanged
+        e_l2 = c[ASMO_CONST.e_lost2] * den
+        if st[ASMO_STATE.lost] == 0.0:
+            if st[ASMO_STATE.nu] > c[ASMO_CONST.nu_on] * st[ASMO_STATE.s2] + e_l2:
+                st[ASMO_STATE.lost] = 1.0
+        elif st[ASMO_STATE.nu] < c[ASMO_CONST.nu_off] * st[ASMO_STATE.s2] + 0.25 * e_l2:
+            st[ASMO_STATE.lost] = 0.0
     else:
         st[ASMO_STATE.lost] = 0.0
-    asmo_flux_gain(st, c, gate_open, eta, w_r, w_e, cross_pi, den, T_s)  # (13)
+    # K2 = (g - 1)/c of eq. (13), used by the prediction. While the gate is closed w_r_hat
+    # is frozen (possibly far from the truth), and a gain scheduled on it can inflate the
+    # flux estimate until the gate opens on a false flux (measured: 20 Wb at 600 rpm with
+    # a drive held at 0.3 psi_s_nom); so the flux observer runs with g = 1 (K2 = 0) then.
+    if not gate_open:
+        st[ASMO_STATE.K2_re] = 0.0
+        st[ASMO_STATE.K2_im] = 0.0
+    elif c[ASMO_CONST.flux_gain] != UNITY:
+        # g = (lambda0 - j w_e)/(eta - j w_r) = (lambda0 - j w_e)(eta + j w_r)/(eta² + w_r²)
+        d = eta * eta + w_r * w_r
+        g_re = (c[ASMO_CONST.lambda0] * eta + w_e * w_r) / d
+        g_im = (c[ASMO_CONST.lambda0] * w_r - w_e * eta) / d
+        if c[ASMO_CONST.flux_gain] == HYBRID:
+            # hybrid (docs/asmo_gain_choice.md): g = 1 + w_g·(g13 - 1), w_g = 1 - u_P·u_w,
+            #   u_P = (1 + tanh(w_e·w_sl/(kappa·eta²) + b·sig²/(w_sl² + sig²)))/2
+            #         -> 1 motoring, 0 generating (sign of the air-gap power T_e·w_e, i.e.
+            #         of w_e·w_sl; the bias b leans to g = 1 near no load and fades once
+            #         |w_sl| >> sig), kappa = 0.01, b = 1, sig = 0.2·eta,
+            #   u_w = 1/(1 + (w_e/lambda0)^4)   -> 1 at low stator frequency,
+            # so g = 1 only at low-frequency motoring and (13) elsewhere. K2 follows its
+            # target through a first-order low-pass at lambda0 (a smooth gain, not
+            # correlated sample by sample with the current noise in z).
+            u_p = motoring(w_e, eta * c[ASMO_CONST.L_m] * cross_pi / den, eta, KAPPA_P)
+            r2 = w_e / c[ASMO_CONST.lambda0]
+            r2 *= r2
+            w_g = 1.0 - u_p / (1.0 + r2 * r2)
+            a_g = min(T_s * c[ASMO_CONST.lambda0], 1.0)
+            st[ASMO_STATE.K2_re] += a_g * (w_g * (g_re - 1.0) / cc - st[ASMO_STATE.K2_re])
+            st[ASMO_STATE.K2_im] += a_g * (w_g * g_im / cc - st[ASMO_STATE.K2_im])
+        else:
+            st[ASMO_STATE.K2_re] = (g_re - 1.0) / cc
+            st[ASMO_STATE.K2_im] = g_im / cc
     return (w_r, T_e, w_e, dw, u, ih_re, ih_im, p_re, p_im, eta)
 
 
