@@ -64,7 +64,7 @@ from ..bag import BagWriter, Qos, Topic
 from ..core.errors import ParameterError
 from ..wire import stamp_ns, typestore
 from .ports import lockstep_qos
-from .runtime import make_executor
+from .runtime import end_on_signals, make_executor
 
 # first field types that put a stamp at CDR bytes 4..12 (rosidl's names of the field types)
 _STAMP_FIELDS = ("std_msgs/Header", "builtin_interfaces/Time")
@@ -355,8 +355,7 @@ def main(args: list[str] | None = None) -> int:
     # scenario files) can be slow or block in C, where a signal only recorded would wait
     # for it (a recorder whose launcher was killed then outlived it). From the bag on, a
     # stop drains and closes it (_StopFlag).
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, signal.SIG_DFL)
+    end_on_signals()
     args = sys.argv if args is None else args
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)

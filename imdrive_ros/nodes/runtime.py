@@ -154,7 +154,8 @@ def _ignore(signum: int, frame: FrameType | None) -> None:
 
 def end_on_signals() -> None:
     """SIGINT / SIGTERM end the process at once (their default action, by the kernel),
-    until :meth:`StopFlag.install` takes them: :func:`node_main` while the nodes start.
+    until :meth:`StopFlag.install` takes them: :func:`node_main` while the nodes start, the
+    recorder's main until its bag folder is made.
 
     A stop that comes then has no run to cut (the node has not reported ready; the others
     cannot have started one with it), and a start is slow (``rclpy.init``, the numba

@@ -5,14 +5,17 @@ A process killed while Fast DDS creates a shared-memory port leaves
 spins forever in boost's ``open_or_create`` (seen here: a node 60 s in construction, a
 whole test run hung). ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` and a UDP-only XML profile do
 not keep rmw_fastrtps off shared memory under ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``
-(measured), so :func:`~imdrive_ros.nodes.runtime.use_dds_profile`, which every entry
-point calls before ``rclpy.init``, removes such files first. No ROS import here.
+(measured), so :func:`~imdrive_ros.nodes.runtime.use_dds_profile` removes such files
+first; the launcher, each drive node, replay, the viewer and the monitor call it before
+``rclpy.init`` (a recorder started by ``imdrive launch`` gets the launcher's clean-up).
+No ROS import here.
 """
 
 from __future__ import annotations
 
 import os
 import re
+import stat
 from pathlib import Path
 
 SHM = Path("/dev/shm")
@@ -24,14 +27,9 @@ def stale_shm_ports(shm: Path = SHM) -> list[Path]:
     being created is held open by its creator from the moment it exists (size 0 until
     its ``ftruncate``), so it is never taken for stale."""
     try:
-        empty = [
-            f
-            for f in shm.glob("fastrtps_port*")
-            if _PORT.fullmatch(f.name) and f.is_file() and f.stat().st_size == 0
-        ]
+        empty = [f for f in shm.glob("fastrtps_port*") if _empty_port(f)]
     except OSError:  # no /dev/shm (not Linux), or unreadable
         return []
-    empty = [f for f in empty if f.stat().st_uid == os.getuid()]
     if not empty:
         return []
     held: set[str] = set()
@@ -48,6 +46,18 @@ def stale_shm_ports(shm: Path = SHM) -> list[Path]:
         except OSError:  # gone, or another user's
             continue
     return [f for f in empty if str(f) not in held]
+
+
+def _empty_port(f: Path) -> bool:
+    """``f`` is a port segment of this user at size 0 (one stat; False if it is gone: another
+    process may remove it meanwhile)."""
+    if not _PORT.fullmatch(f.name):
+        return False
+    try:
+        st = f.stat()
+    except OSError:
+        return False
+    return stat.S_ISREG(st.st_mode) and st.st_size == 0 and st.st_uid == os.getuid()
 
 
 def remove_stale_shm_ports(shm: Path = SHM) -> int:
